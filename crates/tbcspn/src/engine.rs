@@ -1,0 +1,582 @@
+//! The engine: the marking of a net over time, and the firing rule.
+//!
+//! Callers push inputs with the current time ([`Engine::publish`], [`Engine::advance`]) and
+//! drain events ([`Engine::take_events`]); the engine never reads a clock and does no I/O.
+//!
+//! Enabling is incremental. After every call the engine runs to *quiescence*: no transition
+//! is enabled. From a quiescent marking, a binding can only become enabled through a token
+//! that arrived since (a new input or a produced token), or through an inhibiting token that
+//! left. So each new token is queued as an *anchor* on the transitions that bind from its
+//! place, and only those transitions are searched, only for bindings that contain the anchor;
+//! a token leaving an inhibitor place asks for one full search of the transitions it
+//! inhibits. Nothing else is ever re-examined.
+
+use crate::event::{
+    Alternative, Blocked, BoundVar, DropReason, Event, EventBody, PlacedToken, ProducedToken,
+    WindowCheck,
+};
+use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
+use crate::place::PlaceStore;
+use crate::rng::SplitMix64;
+use crate::search::{Candidate, Search};
+use crate::time::Time;
+use crate::token::{Token, TokenDraft, TokenId};
+use crate::Error;
+use std::collections::{BTreeSet, VecDeque};
+use std::sync::Arc;
+
+/// Bounds and the seed. Every bound that is reached is recorded as a `bound_reached` event.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// Seed of the `random` choice policy.
+    pub seed: u64,
+    /// Firings per call to `advance` (and per expiry instant) before the engine stops and
+    /// reports; protects against nets that never quiesce.
+    pub steps_max: u64,
+    /// Candidate tokens one search may visit.
+    pub search_visits_max: u64,
+    /// Pending anchors per transition; the oldest are dropped (and reported) beyond this.
+    pub anchors_max: usize,
+    /// Record a `not_fired` event whenever an examination finds no binding.
+    pub record_not_fired: bool,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            seed: 0,
+            steps_max: 100_000,
+            search_visits_max: 1_000_000,
+            anchors_max: 100_000,
+            record_not_fired: true,
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+struct TransitionState {
+    anchors: VecDeque<(PlaceIdx, Arc<Token>)>,
+    full_search: bool,
+    dirty: bool,
+    candidate: Option<Candidate>,
+}
+
+/// A running net.
+#[derive(Debug)]
+pub struct Engine {
+    net: Net,
+    config: Config,
+    places: Vec<PlaceStore>,
+    state: Vec<TransitionState>,
+    dirty: Vec<TransitionIdx>,
+    enabled: BTreeSet<TransitionIdx>,
+    clock: Time,
+    next_id: u64,
+    firings: u64,
+    seq: u64,
+    rng: SplitMix64,
+    events: Vec<Event>,
+}
+
+impl Engine {
+    pub fn new(net: Net, config: Config) -> Engine {
+        let places = net
+            .needs_created_index
+            .iter()
+            .map(|c| PlaceStore::new(*c))
+            .collect();
+        let state = (0..net.transitions.len())
+            .map(|_| TransitionState::default())
+            .collect();
+        Engine {
+            rng: SplitMix64::new(config.seed),
+            net,
+            config,
+            places,
+            state,
+            dirty: Vec::new(),
+            enabled: BTreeSet::new(),
+            clock: Time(i64::MIN),
+            next_id: 1,
+            firings: 0,
+            seq: 0,
+            events: Vec::new(),
+        }
+    }
+
+    pub fn net(&self) -> &Net {
+        &self.net
+    }
+    /// The last time the engine was advanced to.
+    pub fn now(&self) -> Time {
+        self.clock
+    }
+    pub fn firings(&self) -> u64 {
+        self.firings
+    }
+
+    /// Takes the events recorded since the last call.
+    pub fn take_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+    /// Discards the pending events (for callers that only count, such as benchmarks).
+    pub fn clear_events(&mut self) -> usize {
+        let n = self.events.len();
+        self.events.clear();
+        n
+    }
+
+    /// Records that something at the edge could not become a token (a malformed line, a
+    /// packet that did not decode), so the record shows it even though nothing entered.
+    pub fn reject_input(&mut self, now: Time, origin: &str, reason: &str) -> Result<(), Error> {
+        self.advance(now)?;
+        self.emit(EventBody::InputRejected {
+            origin: origin.to_string(),
+            reason: reason.to_string(),
+        });
+        Ok(())
+    }
+
+    /// Publishes `draft` and then runs the net to quiescence at `now`.
+    pub fn inject(&mut self, now: Time, draft: TokenDraft) -> Result<TokenId, Error> {
+        let r = self.publish(now, draft);
+        self.run_to_quiescence();
+        r
+    }
+
+    /// Delivers `draft` to every place that subscribes to one of its topics, without firing
+    /// yet (several tokens of the same instant can be published before one `advance`).
+    /// Expiries due before `now` are processed first, with their consequences.
+    pub fn publish(&mut self, now: Time, draft: TokenDraft) -> Result<TokenId, Error> {
+        self.advance(now)?;
+        let id = TokenId(self.next_id);
+        self.next_id += 1;
+        if let Err(problem) = draft.check() {
+            let token = Arc::new(draft.into_token(id, Vec::new()));
+            let reason = DropReason::Invalid { problem };
+            return Err(self.dropped(token, reason));
+        }
+        let token = Arc::new(draft.into_token(id, Vec::new()));
+        if token.expiry() <= now {
+            let reason = DropReason::ExpiredOnArrival {
+                expiry: token.expiry(),
+            };
+            return Err(self.dropped(token, reason));
+        }
+        let targets = self.subscribers(&token);
+        if targets.is_empty() {
+            return Err(self.dropped(token, DropReason::NoSubscriber));
+        }
+        let mut placed = Vec::new();
+        let mut last_drop = None;
+        for p in targets {
+            match self.admit(p, &token) {
+                Ok(()) => {
+                    self.place_token(p, &token);
+                    placed.push(self.net.place_name(p).clone());
+                }
+                Err(reason) => last_drop = Some(self.dropped(token.clone(), reason)),
+            }
+        }
+        if placed.is_empty() {
+            return Err(last_drop.unwrap_or(Error::Dropped {
+                token: id,
+                reason: DropReason::NoSubscriber,
+            }));
+        }
+        self.emit(EventBody::TokenEntered {
+            token,
+            places: placed,
+        });
+        Ok(id)
+    }
+
+    /// Moves time forward to `now`: expires tokens at their exact expiry instants (running
+    /// the net to quiescence at each), then runs it to quiescence at `now`.
+    pub fn advance(&mut self, now: Time) -> Result<(), Error> {
+        if now < self.clock {
+            return Err(Error::TimeWentBackwards {
+                now,
+                clock: self.clock,
+            });
+        }
+        while let Some(next) = self.next_expiry().filter(|e| *e <= now) {
+            self.clock = next;
+            self.expire(next);
+            self.run_to_quiescence();
+        }
+        self.clock = now;
+        self.run_to_quiescence();
+        Ok(())
+    }
+
+    /// The live tokens of every place, in place order, each place's tokens by expiry.
+    pub fn marking(&self) -> Vec<(Arc<str>, Vec<Arc<Token>>)> {
+        self.net
+            .places
+            .iter()
+            .zip(&self.places)
+            .map(|(d, s)| (d.name.clone(), s.iter().cloned().collect()))
+            .collect()
+    }
+
+    /// The live tokens of one place, by expiry.
+    pub fn tokens_in(&self, place: &str) -> Vec<Arc<Token>> {
+        match self.net.place_index(place) {
+            Some(p) => self.places[p.0 as usize].iter().cloned().collect(),
+            None => Vec::new(),
+        }
+    }
+
+    /// Why `transition` cannot fire now (`Err`), or the tokens it would bind (`Ok`). Used to
+    /// explain a marking; it changes nothing. `None` for an unknown transition.
+    pub fn why_not(&self, transition: &str) -> Option<Result<Vec<TokenId>, Blocked>> {
+        let ti = self.net.transition_index(transition)?;
+        let tr = &self.net.transitions[ti.0 as usize];
+        let s = Search::new(&self.net, tr, &self.places, self.config.search_visits_max);
+        Some(s.run(None).map(|c| c.ids()))
+    }
+
+    fn emit(&mut self, body: EventBody) {
+        self.events.push(Event {
+            seq: self.seq,
+            t: self.clock,
+            body,
+        });
+        self.seq += 1;
+    }
+
+    fn dropped(&mut self, token: Arc<Token>, reason: DropReason) -> Error {
+        let err = Error::Dropped {
+            token: token.id(),
+            reason: reason.clone(),
+        };
+        self.emit(EventBody::TokenDropped { token, reason });
+        err
+    }
+
+    fn subscribers(&self, token: &Token) -> Vec<PlaceIdx> {
+        let mut out: Vec<PlaceIdx> = Vec::new();
+        for topic in token.topics() {
+            if let Some(subs) = self.net.topics.get(&topic.name) {
+                for &(p, floor) in subs {
+                    if topic.relevance >= floor && !out.contains(&p) {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+        out.sort();
+        out
+    }
+
+    /// Whether place `p` accepts `token`: room left and the schema satisfied.
+    fn admit(&self, p: PlaceIdx, token: &Token) -> Result<(), DropReason> {
+        let def = &self.net.places[p.0 as usize];
+        if self.places[p.0 as usize].len() >= def.capacity {
+            return Err(DropReason::PlaceFull {
+                place: def.name.clone(),
+                capacity: def.capacity,
+            });
+        }
+        for (field, kind) in &def.schema {
+            if !token.payload().get(field).is_some_and(|v| v.fits(*kind)) {
+                return Err(DropReason::SchemaMismatch {
+                    place: def.name.clone(),
+                    field: field.clone(),
+                    expected: kind.name(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn mark_dirty(&mut self, t: TransitionIdx) {
+        let st = &mut self.state[t.0 as usize];
+        if !st.dirty {
+            st.dirty = true;
+            self.dirty.push(t);
+        }
+    }
+
+    /// Puts a token in a place and tells the transitions that care.
+    fn place_token(&mut self, p: PlaceIdx, token: &Arc<Token>) {
+        self.places[p.0 as usize].insert(token.clone());
+        for i in 0..self.net.users[p.0 as usize].len() {
+            let t = self.net.users[p.0 as usize][i];
+            let st = &mut self.state[t.0 as usize];
+            st.anchors.push_back((p, token.clone()));
+            if st.anchors.len() > self.config.anchors_max {
+                st.anchors.pop_front();
+                let limit = self.config.anchors_max as u64;
+                self.emit(EventBody::BoundReached {
+                    bound: "anchors_max",
+                    limit,
+                });
+            }
+            self.mark_dirty(t);
+        }
+        for i in 0..self.net.inhibited[p.0 as usize].len() {
+            let t = self.net.inhibited[p.0 as usize][i];
+            if self.state[t.0 as usize].candidate.is_some() {
+                self.mark_dirty(t);
+            }
+        }
+    }
+
+    /// Tells the transitions that care that a token has left place `p`.
+    fn token_left(&mut self, p: PlaceIdx, id: TokenId) {
+        for i in 0..self.net.users[p.0 as usize].len() {
+            let t = self.net.users[p.0 as usize][i];
+            let uses = self.state[t.0 as usize]
+                .candidate
+                .as_ref()
+                .is_some_and(|c| c.contains(id));
+            if uses {
+                self.mark_dirty(t);
+            }
+        }
+        for i in 0..self.net.inhibited[p.0 as usize].len() {
+            let t = self.net.inhibited[p.0 as usize][i];
+            self.state[t.0 as usize].full_search = true;
+            self.mark_dirty(t);
+        }
+    }
+
+    fn next_expiry(&self) -> Option<Time> {
+        self.places.iter().filter_map(|p| p.first_expiry()).min()
+    }
+
+    fn expire(&mut self, now: Time) {
+        for pi in 0..self.places.len() {
+            let p = PlaceIdx(pi as u32);
+            for tok in self.places[pi].expire_until(now) {
+                self.emit(EventBody::Expired {
+                    token: tok.id(),
+                    label: tok.label_arc().clone(),
+                    place: self.net.place_name(p).clone(),
+                });
+                self.token_left(p, tok.id());
+            }
+        }
+    }
+
+    fn run_to_quiescence(&mut self) {
+        let mut steps = 0u64;
+        loop {
+            self.examine_dirty();
+            let Some(chosen) = self.choose() else {
+                return;
+            };
+            self.fire(chosen);
+            steps += 1;
+            if steps >= self.config.steps_max {
+                let limit = self.config.steps_max;
+                self.emit(EventBody::BoundReached {
+                    bound: "steps_max",
+                    limit,
+                });
+                return;
+            }
+        }
+    }
+
+    fn examine_dirty(&mut self) {
+        let mut dirty = std::mem::take(&mut self.dirty);
+        dirty.sort_unstable();
+        for &t in &dirty {
+            self.state[t.0 as usize].dirty = false;
+            self.examine(t);
+        }
+        dirty.clear();
+        // Reuse the allocation; examining never marks anything dirty.
+        self.dirty = dirty;
+    }
+
+    /// Finds the transition's candidate binding: a full search if one was asked for, then
+    /// one search per pending anchor, oldest first, dropping anchors that bind nothing.
+    fn examine(&mut self, ti: TransitionIdx) {
+        let i = ti.0 as usize;
+        let tr = &self.net.transitions[i];
+        let visits = self.config.search_visits_max;
+        let mut found = None;
+        let mut reports = Vec::new();
+        let st = &mut self.state[i];
+        st.candidate = None;
+        if st.full_search {
+            match Search::new(&self.net, tr, &self.places, visits).run(None) {
+                Ok(c) => found = Some(c),
+                Err(b) => {
+                    st.full_search = false;
+                    reports.push((None, b));
+                }
+            }
+        }
+        while found.is_none() {
+            let Some((p, tok)) = st.anchors.front() else {
+                break;
+            };
+            if !self.places[p.0 as usize].contains(tok) {
+                st.anchors.pop_front();
+                continue;
+            }
+            match Search::new(&self.net, tr, &self.places, visits).run(Some((*p, tok))) {
+                Ok(c) => found = Some(c),
+                Err(b) => {
+                    reports.push((Some(tok.id()), b));
+                    st.anchors.pop_front();
+                }
+            }
+        }
+        let enabled = found.is_some();
+        st.candidate = found;
+        if enabled {
+            self.enabled.insert(ti);
+        } else {
+            self.enabled.remove(&ti);
+        }
+        for (prompted_by, reason) in reports {
+            if let Blocked::SearchBudget { visits } = reason {
+                self.emit(EventBody::BoundReached {
+                    bound: "search_visits_max",
+                    limit: visits,
+                });
+            }
+            if self.config.record_not_fired {
+                let transition = self.net.transitions[i].name.clone();
+                self.emit(EventBody::NotFired {
+                    transition,
+                    prompted_by,
+                    reason,
+                });
+            }
+        }
+    }
+
+    fn choose(&mut self) -> Option<TransitionIdx> {
+        match self.net.policy {
+            ChoicePolicy::Priority => self.enabled.iter().copied().min_by(|a, b| {
+                let (ta, tb) = (
+                    &self.net.transitions[a.0 as usize],
+                    &self.net.transitions[b.0 as usize],
+                );
+                let ca = self.state[a.0 as usize].candidate.as_ref();
+                let cb = self.state[b.0 as usize].candidate.as_ref();
+                tb.priority
+                    .cmp(&ta.priority)
+                    .then(ca.map(|c| c.oldest_t).cmp(&cb.map(|c| c.oldest_t)))
+                    .then(a.cmp(b))
+            }),
+            ChoicePolicy::Random => {
+                let n = self.enabled.len() as u64;
+                if n == 0 {
+                    return None;
+                }
+                let k = self.rng.below(n) as usize;
+                self.enabled.iter().nth(k).copied()
+            }
+        }
+    }
+
+    fn fire(&mut self, ti: TransitionIdx) {
+        let i = ti.0 as usize;
+        self.enabled.remove(&ti);
+        let Some(cand) = self.state[i].candidate.take() else {
+            return;
+        };
+        let alternatives = self
+            .enabled
+            .iter()
+            .filter_map(|o| {
+                let c = self.state[o.0 as usize].candidate.as_ref()?;
+                Some(Alternative {
+                    transition: self.net.transitions[o.0 as usize].name.clone(),
+                    tokens: c.ids(),
+                })
+            })
+            .collect();
+        self.firings += 1;
+        let tr = &self.net.transitions[i];
+        let mut consumed = Vec::new();
+        let mut read = Vec::new();
+        let mut left = Vec::new();
+        for (slot, tok) in tr.slots.iter().zip(&cand.tokens) {
+            let placed = PlacedToken {
+                place: self.net.place_name(slot.place).clone(),
+                token: tok.id(),
+                label: tok.label_arc().clone(),
+            };
+            if slot.consume {
+                self.places[slot.place.0 as usize].remove(tok);
+                left.push((slot.place, tok.id()));
+                consumed.push(placed);
+            } else {
+                read.push(placed);
+            }
+        }
+        let bindings = tr
+            .vars
+            .iter()
+            .zip(&tr.var_names)
+            .map(|(&(a, b), name)| BoundVar {
+                var: name.clone(),
+                tokens: cand.tokens[a as usize..b as usize]
+                    .iter()
+                    .map(|t| t.id())
+                    .collect(),
+            })
+            .collect();
+        let window = tr.window.map(|w| WindowCheck {
+            rule: w.name(),
+            spread: cand.spread,
+            bound: w.bound(),
+        });
+        let (name, priority) = (tr.name.clone(), tr.priority);
+        let mut provenance: Vec<TokenId> = Vec::with_capacity(cand.tokens.len());
+        for t in &cand.tokens {
+            if !provenance.contains(&t.id()) {
+                provenance.push(t.id());
+            }
+        }
+        for (p, id) in left {
+            self.token_left(p, id);
+        }
+        let mut produced = Vec::with_capacity(cand.produced.len());
+        for (p, pr) in cand.produced {
+            let id = TokenId(self.next_id);
+            self.next_id += 1;
+            let draft = TokenDraft {
+                label: pr.label,
+                topics: pr.topics,
+                source: pr.source,
+                confidence: pr.confidence,
+                t: self.clock,
+                ttl: pr.ttl,
+                payload: pr.payload,
+            };
+            let token = Arc::new(draft.into_token(id, provenance.clone()));
+            self.place_token(p, &token);
+            produced.push(ProducedToken {
+                place: self.net.place_name(p).clone(),
+                token,
+            });
+        }
+        self.mark_dirty(ti);
+        let policy = match self.net.policy {
+            ChoicePolicy::Priority => "priority",
+            ChoicePolicy::Random => "random",
+        };
+        self.emit(EventBody::Fired {
+            transition: name,
+            firing: self.firings,
+            priority,
+            bindings,
+            consumed,
+            read,
+            produced,
+            window,
+            policy,
+            alternatives,
+        });
+    }
+}

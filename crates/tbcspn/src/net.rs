@@ -1,0 +1,631 @@
+//! Net definitions: places, transitions, arcs, windows and the choice policy.
+//!
+//! A [`Net`] is built once by [`NetBuilder`], validated as a whole (every problem is
+//! returned, not just the first) and never changes while it runs. This module knows nothing
+//! of any file format or expression language: guards and output expressions arrive as trait
+//! objects, so the engine stays free of parsers.
+
+use crate::time::Span;
+use crate::token::{Payload, Token, Topic};
+use crate::value::ValueKind;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt;
+use std::sync::Arc;
+
+/// Index of a place in its net.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct PlaceIdx(pub u32);
+/// Index of a transition in its net.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct TransitionIdx(pub u32);
+
+/// The tokens bound to a transition's variables, as a guard or an output expression sees
+/// them. Variable `i` is the `i`-th input arc, then the read arcs, in declaration order.
+#[derive(Clone, Copy, Debug)]
+pub struct Binding<'a> {
+    pub(crate) tokens: &'a [&'a Token],
+    pub(crate) vars: &'a [(u32, u32)],
+}
+
+impl<'a> Binding<'a> {
+    /// The tokens bound to variable `var` (one per unit of arc multiplicity).
+    pub fn var(&self, var: usize) -> &'a [&'a Token] {
+        match self.vars.get(var) {
+            Some(&(a, b)) => &self.tokens[a as usize..b as usize],
+            None => &[],
+        }
+    }
+    /// The first token of variable `var`.
+    pub fn one(&self, var: usize) -> Option<&'a Token> {
+        self.var(var).first().copied()
+    }
+    pub fn all(&self) -> &'a [&'a Token] {
+        self.tokens
+    }
+}
+
+/// Why evaluating an expression failed at run time.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum EvalErrorKind {
+    TypeMismatch,
+    MissingField,
+    IndexOutOfRange,
+    DivisionByZero,
+    Overflow,
+    NotFinite,
+    OutOfRange,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct EvalError {
+    pub kind: EvalErrorKind,
+    pub detail: String,
+}
+
+impl EvalError {
+    pub fn new(kind: EvalErrorKind, detail: impl Into<String>) -> EvalError {
+        EvalError {
+            kind,
+            detail: detail.into(),
+        }
+    }
+}
+
+impl fmt::Display for EvalError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{:?}: {}", self.kind, self.detail)
+    }
+}
+
+/// A guard over the bound tokens. It must be a pure function of the binding: the engine
+/// caches enabling decisions and replays runs, so a guard must not read clocks or state.
+pub trait Guard: Send + Sync {
+    fn eval(&self, b: &Binding<'_>) -> Result<bool, EvalError>;
+}
+
+impl<F> Guard for F
+where
+    F: Fn(&Binding<'_>) -> Result<bool, EvalError> + Send + Sync,
+{
+    fn eval(&self, b: &Binding<'_>) -> Result<bool, EvalError> {
+        self(b)
+    }
+}
+
+/// What one output arc makes of a binding: the parts of the produced token that the net
+/// computes. The engine adds the id, `t` (the firing time) and the provenance.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Produced {
+    pub label: Arc<str>,
+    pub topics: Vec<Topic>,
+    pub source: Arc<str>,
+    pub confidence: f64,
+    pub ttl: Span,
+    pub payload: Payload,
+}
+
+/// An output expression. Returning `Ok(None)` means "this arc produces nothing for this
+/// binding" (a conditional output). It must be pure, like a [`Guard`].
+pub trait Produce: Send + Sync {
+    fn produce(&self, b: &Binding<'_>) -> Result<Option<Produced>, EvalError>;
+}
+
+impl<F> Produce for F
+where
+    F: Fn(&Binding<'_>) -> Result<Option<Produced>, EvalError> + Send + Sync,
+{
+    fn produce(&self, b: &Binding<'_>) -> Result<Option<Produced>, EvalError> {
+        self(b)
+    }
+}
+
+/// The synchronisation window of a transition: a bound on the spread of a key over all
+/// tokens of a binding (and over windowed inhibitors).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "rule")]
+pub enum WindowRule {
+    /// The paper's rule: `|(t'+ttl') − (t+ttl)| ≤ ths` for every pair of bound tokens.
+    Expiry { ths: Span },
+    /// The creation-time spread: `max t − min t ≤ w`.
+    Creation { w: Span },
+}
+
+impl WindowRule {
+    pub fn bound(&self) -> Span {
+        match *self {
+            WindowRule::Expiry { ths } => ths,
+            WindowRule::Creation { w } => w,
+        }
+    }
+    pub fn name(&self) -> &'static str {
+        match self {
+            WindowRule::Expiry { .. } => "expiry",
+            WindowRule::Creation { .. } => "creation",
+        }
+    }
+}
+
+/// How an inhibitor arc looks at its place.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InhibitorScope {
+    /// Any live token in the place inhibits.
+    Any,
+    /// Only a token that falls inside the binding's synchronisation window inhibits.
+    Window,
+}
+
+/// How the engine chooses among enabled transitions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ChoicePolicy {
+    /// Highest priority, then oldest evidence (smallest creation time among the bound
+    /// tokens), then the stable transition order of the net.
+    Priority,
+    /// A uniformly random enabled transition, drawn from the engine's seeded generator.
+    Random,
+}
+
+/// A topic subscription of a place.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Subscription {
+    pub topic: Arc<str>,
+    /// Tokens whose relevance for the topic is below this are not delivered.
+    pub relevance_min: f64,
+}
+
+/// A place: a bounded multiset of tokens, fed by topics and output arcs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlaceDef {
+    pub name: Arc<str>,
+    pub subscriptions: Vec<Subscription>,
+    /// `tokens_per_place_max` for this place; reaching it is reported, never silent.
+    pub capacity: usize,
+    /// Payload fields every token in the place must carry, with their kinds.
+    pub schema: Vec<(Arc<str>, ValueKind)>,
+}
+
+impl PlaceDef {
+    pub fn new(name: &str) -> PlaceDef {
+        PlaceDef {
+            name: Arc::from(name),
+            subscriptions: Vec::new(),
+            capacity: 1_000_000,
+            schema: Vec::new(),
+        }
+    }
+    pub fn subscribe(mut self, topic: &str) -> PlaceDef {
+        self.subscriptions.push(Subscription {
+            topic: Arc::from(topic),
+            relevance_min: 0.0,
+        });
+        self
+    }
+    pub fn capacity(mut self, n: usize) -> PlaceDef {
+        self.capacity = n;
+        self
+    }
+}
+
+/// A transition as written by a net author, with places named.
+pub struct TransitionDef {
+    pub name: Arc<str>,
+    pub priority: i32,
+    /// Consuming arcs: (place, variable, multiplicity).
+    pub inputs: Vec<(String, String, u32)>,
+    /// Read (test) arcs: (place, variable); the token is bound but stays.
+    pub reads: Vec<(String, String)>,
+    pub inhibitors: Vec<(String, InhibitorScope)>,
+    pub guard: Option<Box<dyn Guard>>,
+    pub window: Option<WindowRule>,
+    pub outputs: Vec<(String, Box<dyn Produce>)>,
+}
+
+impl fmt::Debug for TransitionDef {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("TransitionDef")
+            .field("name", &self.name)
+            .field("priority", &self.priority)
+            .field("inputs", &self.inputs)
+            .field("reads", &self.reads)
+            .field("inhibitors", &self.inhibitors)
+            .field("window", &self.window)
+            .finish_non_exhaustive()
+    }
+}
+
+impl TransitionDef {
+    pub fn new(name: &str) -> TransitionDef {
+        TransitionDef {
+            name: Arc::from(name),
+            priority: 0,
+            inputs: Vec::new(),
+            reads: Vec::new(),
+            inhibitors: Vec::new(),
+            guard: None,
+            window: None,
+            outputs: Vec::new(),
+        }
+    }
+    pub fn input(mut self, place: &str, var: &str, multiplicity: u32) -> Self {
+        self.inputs.push((place.into(), var.into(), multiplicity));
+        self
+    }
+    pub fn read(mut self, place: &str, var: &str) -> Self {
+        self.reads.push((place.into(), var.into()));
+        self
+    }
+    pub fn inhibitor(mut self, place: &str, scope: InhibitorScope) -> Self {
+        self.inhibitors.push((place.into(), scope));
+        self
+    }
+    pub fn guard(mut self, g: impl Guard + 'static) -> Self {
+        self.guard = Some(Box::new(g));
+        self
+    }
+    pub fn window(mut self, w: WindowRule) -> Self {
+        self.window = Some(w);
+        self
+    }
+    pub fn priority(mut self, p: i32) -> Self {
+        self.priority = p;
+        self
+    }
+    pub fn output(mut self, place: &str, p: impl Produce + 'static) -> Self {
+        self.outputs.push((place.into(), Box::new(p)));
+        self
+    }
+}
+
+/// One unit of an arc in a binding: which variable, which place, whether it is consumed.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Slot {
+    pub place: PlaceIdx,
+    pub consume: bool,
+    /// The previous slot of the same arc (multiplicity > 1), whose token must sort before
+    /// this one's so that each multiset of tokens is bound once, not once per permutation.
+    pub prev_same_arc: Option<u32>,
+}
+
+/// A validated transition with places resolved to indices.
+pub(crate) struct Transition {
+    pub name: Arc<str>,
+    pub priority: i32,
+    pub slots: Vec<Slot>,
+    pub vars: Vec<(u32, u32)>,
+    pub var_names: Vec<Arc<str>>,
+    pub inhibitors: Vec<(PlaceIdx, InhibitorScope)>,
+    pub guard: Option<Box<dyn Guard>>,
+    pub window: Option<WindowRule>,
+    pub outputs: Vec<(PlaceIdx, Box<dyn Produce>)>,
+}
+
+/// A problem found while building a net.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "problem")]
+#[non_exhaustive]
+pub enum NetError {
+    DuplicatePlace { place: String },
+    DuplicateTransition { transition: String },
+    UnknownPlace { transition: String, place: String },
+    DuplicateVariable { transition: String, var: String },
+    ZeroMultiplicity { transition: String, place: String },
+    NoInputs { transition: String },
+    WindowedInhibitorWithoutWindow { transition: String, place: String },
+    ZeroCapacity { place: String },
+    RelevanceOutOfRange { place: String, topic: String },
+}
+
+impl fmt::Display for NetError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NetError::DuplicatePlace { place } => write!(f, "place `{place}` is defined twice"),
+            NetError::DuplicateTransition { transition } => {
+                write!(f, "transition `{transition}` is defined twice")
+            }
+            NetError::UnknownPlace { transition, place } => {
+                write!(f, "transition `{transition}` refers to unknown place `{place}`")
+            }
+            NetError::DuplicateVariable { transition, var } => {
+                write!(f, "transition `{transition}` binds variable `{var}` twice")
+            }
+            NetError::ZeroMultiplicity { transition, place } => write!(
+                f,
+                "transition `{transition}`: arc from `{place}` has multiplicity 0"
+            ),
+            NetError::NoInputs { transition } => {
+                write!(f, "transition `{transition}` has no input or read arc")
+            }
+            NetError::WindowedInhibitorWithoutWindow { transition, place } => write!(
+                f,
+                "transition `{transition}`: inhibitor on `{place}` is windowed but the transition has no window"
+            ),
+            NetError::ZeroCapacity { place } => write!(f, "place `{place}` has capacity 0"),
+            NetError::RelevanceOutOfRange { place, topic } => write!(
+                f,
+                "place `{place}`: relevance_min for topic `{topic}` is outside [0, 1]"
+            ),
+        }
+    }
+}
+
+/// A validated, immutable net.
+pub struct Net {
+    pub(crate) name: Arc<str>,
+    pub(crate) policy: ChoicePolicy,
+    pub(crate) places: Vec<PlaceDef>,
+    pub(crate) transitions: Vec<Transition>,
+    /// topic → subscribing places with their relevance floor, in place order.
+    pub(crate) topics: BTreeMap<Arc<str>, Vec<(PlaceIdx, f64)>>,
+    /// place → transitions that bind from it (input or read arcs), in transition order.
+    pub(crate) users: Vec<Vec<TransitionIdx>>,
+    /// place → transitions that it inhibits.
+    pub(crate) inhibited: Vec<Vec<TransitionIdx>>,
+    /// place → whether some transition windows on creation time over it.
+    pub(crate) needs_created_index: Vec<bool>,
+}
+
+impl fmt::Debug for Net {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Net")
+            .field("name", &self.name)
+            .field("places", &self.places.len())
+            .field("transitions", &self.transitions.len())
+            .finish()
+    }
+}
+
+impl Net {
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    pub fn policy(&self) -> ChoicePolicy {
+        self.policy
+    }
+    pub fn places(&self) -> &[PlaceDef] {
+        &self.places
+    }
+    pub fn place_index(&self, name: &str) -> Option<PlaceIdx> {
+        self.places
+            .iter()
+            .position(|p| &*p.name == name)
+            .map(|i| PlaceIdx(i as u32))
+    }
+    pub fn transition_index(&self, name: &str) -> Option<TransitionIdx> {
+        self.transitions
+            .iter()
+            .position(|t| &*t.name == name)
+            .map(|i| TransitionIdx(i as u32))
+    }
+    pub fn transition_names(&self) -> impl Iterator<Item = &str> {
+        self.transitions.iter().map(|t| &*t.name)
+    }
+    pub fn transition_count(&self) -> usize {
+        self.transitions.len()
+    }
+    pub(crate) fn place_name(&self, p: PlaceIdx) -> &Arc<str> {
+        &self.places[p.0 as usize].name
+    }
+}
+
+/// Collects places and transitions, then validates them together.
+#[derive(Debug)]
+pub struct NetBuilder {
+    name: Arc<str>,
+    policy: ChoicePolicy,
+    places: Vec<PlaceDef>,
+    transitions: Vec<TransitionDef>,
+}
+
+impl NetBuilder {
+    pub fn new(name: &str) -> NetBuilder {
+        NetBuilder {
+            name: Arc::from(name),
+            policy: ChoicePolicy::Priority,
+            places: Vec::new(),
+            transitions: Vec::new(),
+        }
+    }
+    pub fn policy(mut self, p: ChoicePolicy) -> Self {
+        self.policy = p;
+        self
+    }
+    pub fn place(mut self, p: PlaceDef) -> Self {
+        self.places.push(p);
+        self
+    }
+    pub fn transition(mut self, t: TransitionDef) -> Self {
+        self.transitions.push(t);
+        self
+    }
+    pub fn add_place(&mut self, p: PlaceDef) {
+        self.places.push(p);
+    }
+    pub fn add_transition(&mut self, t: TransitionDef) {
+        self.transitions.push(t);
+    }
+
+    /// Validates the whole net and returns every problem found.
+    pub fn build(self) -> Result<Net, Vec<NetError>> {
+        let mut errors = Vec::new();
+        let mut index: BTreeMap<Arc<str>, PlaceIdx> = BTreeMap::new();
+        for (i, p) in self.places.iter().enumerate() {
+            if index.insert(p.name.clone(), PlaceIdx(i as u32)).is_some() {
+                errors.push(NetError::DuplicatePlace {
+                    place: p.name.to_string(),
+                });
+            }
+            if p.capacity == 0 {
+                errors.push(NetError::ZeroCapacity {
+                    place: p.name.to_string(),
+                });
+            }
+            for s in &p.subscriptions {
+                if !(0.0..=1.0).contains(&s.relevance_min) {
+                    errors.push(NetError::RelevanceOutOfRange {
+                        place: p.name.to_string(),
+                        topic: s.topic.to_string(),
+                    });
+                }
+            }
+        }
+        let mut seen = BTreeMap::new();
+        let mut transitions = Vec::new();
+        for t in self.transitions {
+            if seen.insert(t.name.clone(), ()).is_some() {
+                errors.push(NetError::DuplicateTransition {
+                    transition: t.name.to_string(),
+                });
+            }
+            if let Some(t) = resolve(t, &index, &mut errors) {
+                transitions.push(t);
+            }
+        }
+        if !errors.is_empty() {
+            return Err(errors);
+        }
+        Ok(finish(
+            self.name,
+            self.policy,
+            self.places,
+            transitions,
+        ))
+    }
+}
+
+fn resolve(
+    t: TransitionDef,
+    index: &BTreeMap<Arc<str>, PlaceIdx>,
+    errors: &mut Vec<NetError>,
+) -> Option<Transition> {
+    let before = errors.len();
+    let name = t.name.to_string();
+    let look = |place: &str, errors: &mut Vec<NetError>| match index.get(place) {
+        Some(p) => Some(*p),
+        None => {
+            errors.push(NetError::UnknownPlace {
+                transition: name.clone(),
+                place: place.to_string(),
+            });
+            None
+        }
+    };
+    if t.inputs.is_empty() && t.reads.is_empty() {
+        errors.push(NetError::NoInputs {
+            transition: name.clone(),
+        });
+    }
+    let mut slots = Vec::new();
+    let mut vars = Vec::new();
+    let mut var_names: Vec<Arc<str>> = Vec::new();
+    let arcs = t
+        .inputs
+        .iter()
+        .map(|(p, v, m)| (p, v, *m, true))
+        .chain(t.reads.iter().map(|(p, v)| (p, v, 1, false)));
+    for (place, var, mult, consume) in arcs {
+        if var_names.iter().any(|n| **n == **var) {
+            errors.push(NetError::DuplicateVariable {
+                transition: name.clone(),
+                var: var.clone(),
+            });
+        }
+        if mult == 0 {
+            errors.push(NetError::ZeroMultiplicity {
+                transition: name.clone(),
+                place: place.clone(),
+            });
+        }
+        let p = look(place, errors);
+        let start = slots.len() as u32;
+        for k in 0..mult {
+            slots.push(Slot {
+                place: p.unwrap_or(PlaceIdx(0)),
+                consume,
+                prev_same_arc: (k > 0).then(|| start + k - 1),
+            });
+        }
+        vars.push((start, slots.len() as u32));
+        var_names.push(Arc::from(var.as_str()));
+    }
+    let mut inhibitors = Vec::new();
+    for (place, scope) in &t.inhibitors {
+        if *scope == InhibitorScope::Window && t.window.is_none() {
+            errors.push(NetError::WindowedInhibitorWithoutWindow {
+                transition: name.clone(),
+                place: place.clone(),
+            });
+        }
+        if let Some(p) = look(place, errors) {
+            inhibitors.push((p, *scope));
+        }
+    }
+    let mut outputs = Vec::new();
+    for (place, produce) in t.outputs {
+        if let Some(p) = look(&place, errors) {
+            outputs.push((p, produce));
+        }
+    }
+    (errors.len() == before).then_some(Transition {
+        name: t.name,
+        priority: t.priority,
+        slots,
+        vars,
+        var_names,
+        inhibitors,
+        guard: t.guard,
+        window: t.window,
+        outputs,
+    })
+}
+
+fn finish(
+    name: Arc<str>,
+    policy: ChoicePolicy,
+    places: Vec<PlaceDef>,
+    transitions: Vec<Transition>,
+) -> Net {
+    let mut topics: BTreeMap<Arc<str>, Vec<(PlaceIdx, f64)>> = BTreeMap::new();
+    for (i, p) in places.iter().enumerate() {
+        for s in &p.subscriptions {
+            topics
+                .entry(s.topic.clone())
+                .or_default()
+                .push((PlaceIdx(i as u32), s.relevance_min));
+        }
+    }
+    let mut users = vec![Vec::new(); places.len()];
+    let mut inhibited = vec![Vec::new(); places.len()];
+    let mut needs_created_index = vec![false; places.len()];
+    for (ti, t) in transitions.iter().enumerate() {
+        let tix = TransitionIdx(ti as u32);
+        for s in &t.slots {
+            let u: &mut Vec<TransitionIdx> = &mut users[s.place.0 as usize];
+            if !u.contains(&tix) {
+                u.push(tix);
+            }
+            if matches!(t.window, Some(WindowRule::Creation { .. })) {
+                needs_created_index[s.place.0 as usize] = true;
+            }
+        }
+        for (p, _) in &t.inhibitors {
+            inhibited[p.0 as usize].push(tix);
+            if matches!(t.window, Some(WindowRule::Creation { .. })) {
+                needs_created_index[p.0 as usize] = true;
+            }
+        }
+    }
+    Net {
+        name,
+        policy,
+        places,
+        transitions,
+        topics,
+        users,
+        inhibited,
+        needs_created_index,
+    }
+}

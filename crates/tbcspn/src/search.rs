@@ -1,0 +1,345 @@
+//! Binding search: finding tokens for a transition's arcs that satisfy its window,
+//! inhibitors, guard and output expressions.
+//!
+//! The search is a depth-first walk over the arcs in declaration order. Each arc's candidates
+//! come from a range query on its place's index, narrowed by the window of the tokens chosen
+//! so far, so a join against a large place visits only the tokens inside the window. A search
+//! may be *anchored* on one new token: only bindings that contain it are looked for, which is
+//! what keeps enabling incremental (see `engine`). Every search has a visit budget.
+
+use crate::event::Blocked;
+use crate::net::{
+    Binding, EvalError, EvalErrorKind, InhibitorScope, Net, PlaceIdx, Produced, Transition,
+};
+use crate::place::{window_key, PlaceStore};
+use crate::time::{Span, Time};
+use crate::token::{Token, TokenId};
+use std::sync::Arc;
+
+/// A binding that passed every check, with what firing it would produce.
+#[derive(Debug, Clone)]
+pub(crate) struct Candidate {
+    /// Tokens in slot order.
+    pub tokens: Vec<Arc<Token>>,
+    pub produced: Vec<(PlaceIdx, Produced)>,
+    /// The oldest creation time among the bound tokens (the "oldest evidence" key).
+    pub oldest_t: Time,
+    pub spread: Span,
+}
+
+impl Candidate {
+    pub fn contains(&self, id: TokenId) -> bool {
+        self.tokens.iter().any(|t| t.id() == id)
+    }
+    pub fn ids(&self) -> Vec<TokenId> {
+        self.tokens.iter().map(|t| t.id()).collect()
+    }
+}
+
+pub(crate) struct Search<'a> {
+    net: &'a Net,
+    tr: &'a Transition,
+    places: &'a [PlaceStore],
+    assigned: Vec<Option<&'a Arc<Token>>>,
+    fixed: Option<usize>,
+    visits: u64,
+    visits_max: u64,
+    aborted: bool,
+    best: Option<Blocked>,
+}
+
+impl<'a> Search<'a> {
+    pub fn new(
+        net: &'a Net,
+        tr: &'a Transition,
+        places: &'a [PlaceStore],
+        visits_max: u64,
+    ) -> Search<'a> {
+        Search {
+            net,
+            tr,
+            places,
+            assigned: vec![None; tr.slots.len()],
+            fixed: None,
+            visits: 0,
+            visits_max,
+            aborted: false,
+            best: None,
+        }
+    }
+
+    /// The first binding in search order, or the deepest reason there is none.
+    pub fn run(mut self, anchor: Option<(PlaceIdx, &'a Arc<Token>)>) -> Result<Candidate, Blocked> {
+        match anchor {
+            None => {
+                if let Some(c) = self.dfs(0) {
+                    return Ok(c);
+                }
+            }
+            Some((place, tok)) => {
+                for s in 0..self.tr.slots.len() {
+                    if self.tr.slots[s].place != place || self.aborted {
+                        continue;
+                    }
+                    self.fixed = Some(s);
+                    self.assigned[s] = Some(tok);
+                    let found = self.dfs(0);
+                    self.assigned[s] = None;
+                    if let Some(c) = found {
+                        return Ok(c);
+                    }
+                }
+            }
+        }
+        Err(self.best.unwrap_or_else(|| Blocked::MissingToken {
+            place: self.net.place_name(self.tr.slots[0].place).clone(),
+        }))
+    }
+
+    fn note(&mut self, b: Blocked) {
+        if self.best.as_ref().is_none_or(|old| b.rank() >= old.rank()) {
+            self.best = Some(b);
+        }
+    }
+
+    fn key(&self, t: &Token) -> Time {
+        window_key(self.tr.window.as_ref(), t)
+    }
+
+    /// The interval of keys a further token may have, given those bound so far.
+    fn window_range(&self) -> (Time, Time) {
+        let Some(w) = self.tr.window.as_ref() else {
+            return (Time(i64::MIN), Time::MAX);
+        };
+        let mut lo = Time::MAX;
+        let mut hi = Time(i64::MIN);
+        for t in self.assigned.iter().flatten() {
+            let k = self.key(t);
+            lo = lo.min(k);
+            hi = hi.max(k);
+        }
+        if lo > hi {
+            return (Time(i64::MIN), Time::MAX);
+        }
+        (hi.minus(w.bound()), lo.plus(w.bound()))
+    }
+
+    /// Whether `tok` may fill slot `s`: not already bound elsewhere, and sorted after the
+    /// previous slot of the same arc.
+    fn admissible(&self, s: usize, tok: &Token) -> bool {
+        for (i, a) in self.assigned.iter().enumerate() {
+            if i != s && a.is_some_and(|a| a.id() == tok.id()) {
+                return false;
+            }
+        }
+        match self.tr.slots[s].prev_same_arc {
+            Some(p) => match self.assigned[p as usize] {
+                Some(prev) => (self.key(prev), prev.id()) < (self.key(tok), tok.id()),
+                None => true,
+            },
+            None => true,
+        }
+    }
+
+    fn dfs(&mut self, s: usize) -> Option<Candidate> {
+        if s == self.tr.slots.len() {
+            return self.complete();
+        }
+        if self.fixed == Some(s) {
+            let tok = self.assigned[s]?;
+            let (lo, hi) = self.window_range_without(s);
+            let k = self.key(tok);
+            if !self.admissible(s, tok) {
+                return None;
+            }
+            if k < lo || k > hi {
+                self.note_window(s);
+                return None;
+            }
+            return self.dfs(s + 1);
+        }
+        let slot = self.tr.slots[s];
+        let store: &'a PlaceStore = &self.places[slot.place.0 as usize];
+        if store.len() == 0 {
+            self.note(Blocked::MissingToken {
+                place: self.net.place_name(slot.place).clone(),
+            });
+            return None;
+        }
+        let (lo, hi) = self.window_range();
+        let mut any = false;
+        for tok in store.range(self.tr.window.as_ref(), lo, hi) {
+            self.visits += 1;
+            if self.visits > self.visits_max {
+                self.aborted = true;
+                self.note(Blocked::SearchBudget {
+                    visits: self.visits_max,
+                });
+                break;
+            }
+            if !self.admissible(s, tok) {
+                continue;
+            }
+            any = true;
+            self.assigned[s] = Some(tok);
+            if let Some(c) = self.dfs(s + 1) {
+                return Some(c);
+            }
+            if self.aborted {
+                break;
+            }
+        }
+        self.assigned[s] = None;
+        if !any && !self.aborted {
+            self.note_window(s);
+        }
+        None
+    }
+
+    fn window_range_without(&mut self, s: usize) -> (Time, Time) {
+        let keep = self.assigned[s].take();
+        let r = self.window_range();
+        self.assigned[s] = keep;
+        r
+    }
+
+    fn note_window(&mut self, s: usize) {
+        let place = self.net.place_name(self.tr.slots[s].place).clone();
+        match self.tr.window {
+            Some(w) => self.note(Blocked::WindowClosed {
+                place,
+                bound: w.bound(),
+            }),
+            None => self.note(Blocked::MissingToken { place }),
+        }
+    }
+
+    fn complete(&mut self) -> Option<Candidate> {
+        let (lo, hi) = self.window_range();
+        for &(p, scope) in &self.tr.inhibitors {
+            let store = &self.places[p.0 as usize];
+            let hit = match scope {
+                InhibitorScope::Any => store.iter().next(),
+                InhibitorScope::Window => store.range(self.tr.window.as_ref(), lo, hi).next(),
+            };
+            if let Some(t) = hit {
+                self.note(Blocked::Inhibited {
+                    place: self.net.place_name(p).clone(),
+                    token: t.id(),
+                    label: t.label_arc().clone(),
+                    scope,
+                });
+                return None;
+            }
+        }
+        let refs: Vec<&Token> = self.assigned.iter().flatten().map(|t| &***t).collect();
+        let b = Binding {
+            tokens: &refs,
+            vars: &self.tr.vars,
+        };
+        let ids = || refs.iter().map(|t| t.id()).collect::<Vec<_>>();
+        if let Some(g) = &self.tr.guard {
+            match g.eval(&b) {
+                Ok(true) => {}
+                Ok(false) => {
+                    let tokens = ids();
+                    self.note(Blocked::GuardFalse { tokens });
+                    return None;
+                }
+                Err(error) => {
+                    let tokens = ids();
+                    self.note(Blocked::EvalFailed { tokens, error });
+                    return None;
+                }
+            }
+        }
+        let mut produced = Vec::with_capacity(self.tr.outputs.len());
+        for (p, out) in &self.tr.outputs {
+            match out.produce(&b) {
+                Ok(Some(pr)) => {
+                    if let Err(error) = self.check_produced(*p, &pr) {
+                        let tokens = ids();
+                        self.note(Blocked::EvalFailed { tokens, error });
+                        return None;
+                    }
+                    produced.push((*p, pr));
+                }
+                Ok(None) => {}
+                Err(error) => {
+                    let tokens = ids();
+                    self.note(Blocked::EvalFailed { tokens, error });
+                    return None;
+                }
+            }
+        }
+        if let Some(full) = self.full_output(&produced) {
+            self.note(Blocked::OutputPlaceFull {
+                place: self.net.place_name(full).clone(),
+            });
+            return None;
+        }
+        let spread = match self.tr.window.as_ref() {
+            Some(w) => {
+                let keys = refs.iter().map(|t| window_key(Some(w), t));
+                let (mn, mx) = keys.fold((Time::MAX, Time(i64::MIN)), |(a, b), k| {
+                    (a.min(k), b.max(k))
+                });
+                mx.distance(mn)
+            }
+            None => Span::ZERO,
+        };
+        let oldest_t = refs.iter().map(|t| t.t()).min().unwrap_or(Time::ZERO);
+        Some(Candidate {
+            tokens: self.assigned.iter().flatten().map(|t| (*t).clone()).collect(),
+            produced,
+            oldest_t,
+            spread,
+        })
+    }
+
+    /// A produced token must be as valid as an input: confidence in [0, 1], positive ttl,
+    /// and the target place's schema satisfied.
+    fn check_produced(&self, p: PlaceIdx, pr: &Produced) -> Result<(), EvalError> {
+        if !(0.0..=1.0).contains(&pr.confidence) {
+            let detail = format!("produced confidence {} is outside [0, 1]", pr.confidence);
+            return Err(EvalError::new(EvalErrorKind::OutOfRange, detail));
+        }
+        if pr.ttl.0 <= 0 {
+            let detail = "produced ttl must be greater than zero";
+            return Err(EvalError::new(EvalErrorKind::OutOfRange, detail));
+        }
+        let def = &self.net.places[p.0 as usize];
+        for (field, kind) in &def.schema {
+            if !pr.payload.get(field).is_some_and(|v| v.fits(*kind)) {
+                let detail = format!(
+                    "place `{}` needs payload field `{field}` of type {}",
+                    def.name,
+                    kind.name()
+                );
+                return Err(EvalError::new(EvalErrorKind::TypeMismatch, detail));
+            }
+        }
+        Ok(())
+    }
+
+    /// The first output place that would overflow its capacity if this binding fired.
+    fn full_output(&self, produced: &[(PlaceIdx, Produced)]) -> Option<PlaceIdx> {
+        for (i, (p, _)) in produced.iter().enumerate() {
+            if produced[..i].iter().any(|(q, _)| q == p) {
+                continue;
+            }
+            let adding = produced.iter().filter(|(q, _)| q == p).count();
+            let removing = self
+                .tr
+                .slots
+                .iter()
+                .filter(|s| s.consume && s.place == *p)
+                .count();
+            let len = self.places[p.0 as usize].len();
+            if len + adding > self.net.places[p.0 as usize].capacity + removing {
+                return Some(*p);
+            }
+        }
+        None
+    }
+}

@@ -1,0 +1,214 @@
+//! Tokens: immutable, typed facts in the communication space.
+//!
+//! One struct serves the paper's ObsToken, InterpToken, MissionToken, authorisation and task
+//! tokens: they differ by label, topic and payload, not by Rust type, because nets are data.
+//! A token is built once (by the engine, from a [`TokenDraft`] or a firing) and then only
+//! shared behind an `Arc`; nothing can change it afterwards.
+
+use crate::time::{Span, Time};
+use crate::value::Value;
+use serde::Serialize;
+use std::fmt;
+use std::sync::Arc;
+
+/// A token's identity, unique within one engine run and assigned in arrival order, so that
+/// the same inputs always give the same ids.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(transparent)]
+pub struct TokenId(pub u64);
+
+impl fmt::Display for TokenId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "#{}", self.0)
+    }
+}
+
+/// Payload fields, sorted by name so that look-ups are a binary search and the serialised
+/// form is canonical.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Payload(Vec<(Arc<str>, Value)>);
+
+impl Payload {
+    /// Builds a payload; a later duplicate name replaces an earlier one.
+    pub fn new(mut fields: Vec<(Arc<str>, Value)>) -> Payload {
+        fields.sort_by(|a, b| a.0.cmp(&b.0));
+        fields.dedup_by(|later, earlier| {
+            if later.0 == earlier.0 {
+                std::mem::swap(later, earlier);
+                true
+            } else {
+                false
+            }
+        });
+        Payload(fields)
+    }
+    pub fn get(&self, name: &str) -> Option<&Value> {
+        self.0
+            .binary_search_by(|(k, _)| (**k).cmp(name))
+            .ok()
+            .map(|i| &self.0[i].1)
+    }
+    pub fn iter(&self) -> impl Iterator<Item = (&str, &Value)> {
+        self.0.iter().map(|(k, v)| (&**k, v))
+    }
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+impl Serialize for Payload {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(self.0.len()))?;
+        for (k, v) in &self.0 {
+            m.serialize_entry(&**k, v)?;
+        }
+        m.end()
+    }
+}
+
+/// A topic a token is published on, with its TB-CSPN relevance weight in [0, 1].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Topic {
+    pub name: Arc<str>,
+    pub relevance: f64,
+}
+
+/// A token. Fields are read through accessors; there is no way to mutate one.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Token {
+    id: TokenId,
+    label: Arc<str>,
+    topics: Vec<Topic>,
+    source: Arc<str>,
+    confidence: f64,
+    t: Time,
+    ttl: Span,
+    payload: Payload,
+    provenance: Vec<TokenId>,
+}
+
+impl Token {
+    pub fn id(&self) -> TokenId {
+        self.id
+    }
+    /// The semantic type, e.g. `PossibleUAV`.
+    pub fn label(&self) -> &str {
+        &self.label
+    }
+    pub fn label_arc(&self) -> &Arc<str> {
+        &self.label
+    }
+    pub fn topics(&self) -> &[Topic] {
+        &self.topics
+    }
+    /// The sensor, consultant, supervisor or transition the token came from.
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+    pub fn confidence(&self) -> f64 {
+        self.confidence
+    }
+    /// Creation time: sensor time for observations, firing time for produced tokens.
+    pub fn t(&self) -> Time {
+        self.t
+    }
+    pub fn ttl(&self) -> Span {
+        self.ttl
+    }
+    /// The instant the token stops counting: `t + ttl`. At exactly this instant it is gone.
+    pub fn expiry(&self) -> Time {
+        self.t.plus(self.ttl)
+    }
+    pub fn payload(&self) -> &Payload {
+        &self.payload
+    }
+    /// The ids of the tokens this one was produced from (empty for inputs).
+    pub fn provenance(&self) -> &[TokenId] {
+        &self.provenance
+    }
+    pub fn is_alive_at(&self, now: Time) -> bool {
+        now < self.expiry()
+    }
+}
+
+/// What a caller (a bridge, a consultant, a supervisor, a test) submits; the engine checks it
+/// and turns it into a [`Token`] with an id.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TokenDraft {
+    pub label: Arc<str>,
+    pub topics: Vec<Topic>,
+    pub source: Arc<str>,
+    pub confidence: f64,
+    pub t: Time,
+    pub ttl: Span,
+    pub payload: Payload,
+}
+
+/// Why a draft cannot become a token.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "problem")]
+pub enum DraftProblem {
+    ConfidenceOutOfRange { confidence: f64 },
+    NonPositiveTtl,
+    EmptyLabel,
+    RelevanceOutOfRange { topic: String },
+}
+
+impl fmt::Display for DraftProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DraftProblem::ConfidenceOutOfRange { confidence } => {
+                write!(f, "confidence {confidence} is outside [0, 1]")
+            }
+            DraftProblem::NonPositiveTtl => write!(f, "ttl must be greater than zero"),
+            DraftProblem::EmptyLabel => write!(f, "label is empty"),
+            DraftProblem::RelevanceOutOfRange { topic } => {
+                write!(f, "relevance of topic {topic:?} is outside [0, 1]")
+            }
+        }
+    }
+}
+
+impl TokenDraft {
+    pub fn check(&self) -> Result<(), DraftProblem> {
+        if !(0.0..=1.0).contains(&self.confidence) {
+            return Err(DraftProblem::ConfidenceOutOfRange {
+                confidence: self.confidence,
+            });
+        }
+        if self.ttl.0 <= 0 {
+            return Err(DraftProblem::NonPositiveTtl);
+        }
+        if self.label.is_empty() {
+            return Err(DraftProblem::EmptyLabel);
+        }
+        if let Some(t) = self
+            .topics
+            .iter()
+            .find(|t| !(0.0..=1.0).contains(&t.relevance))
+        {
+            return Err(DraftProblem::RelevanceOutOfRange {
+                topic: t.name.to_string(),
+            });
+        }
+        Ok(())
+    }
+
+    pub(crate) fn into_token(self, id: TokenId, provenance: Vec<TokenId>) -> Token {
+        Token {
+            id,
+            label: self.label,
+            topics: self.topics,
+            source: self.source,
+            confidence: self.confidence,
+            t: self.t,
+            ttl: self.ttl,
+            payload: self.payload,
+            provenance,
+        }
+    }
+}
