@@ -1,5 +1,735 @@
-pub fn probe() {
-    let e = cel::parser::Parser::new().parse("a.b > 1.0 && c in [1,2]").unwrap();
-    let _: &cel::common::ast::Expr = &e.expr;
-    println!("{:?}", e);
+//! Net files: the TOML format in which nets are written, and its compilation into a
+//! `tbcspn` net; also the JSON-lines format of timestamped input tokens that a run reads.
+//!
+//! This crate owns parsing, validation with positions (every problem found, each with file,
+//! line and column), CEL compilation of guards and output expressions, and the Graphviz
+//! rendering of a net. It must not run nets or touch the network; it reads only the text it
+//! is handed (the caller opens files).
+
+mod dot;
+mod expr;
+mod format;
+mod inputs;
+
+pub use dot::to_dot;
+pub use expr::{compile, CompileError, Compiled, Ty, VarDecl, V};
+pub use inputs::{parse_inputs, InputEvent, InputLineError};
+
+use format::{NetFile, NumOrExpr, TopicOut, TopicSpec};
+use std::fmt;
+use std::sync::Arc;
+use tbcspn::{
+    Binding, ChoicePolicy, EvalError, EvalErrorKind, InhibitorScope, Net, NetBuilder, Payload,
+    PlaceDef, Produced, Span, Subscription, Topic, TransitionDef, Value, ValueKind, WindowRule,
+};
+use toml::Spanned;
+
+/// Default `tokens_per_place_max` when a place does not set `capacity`.
+pub const PLACE_CAPACITY_DEFAULT: usize = 100_000;
+
+/// What kind of problem a diagnostic reports; callers and tests branch on this.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Problem {
+    /// The TOML itself is malformed, or a field has the wrong shape.
+    Syntax,
+    /// A name that is defined twice.
+    Duplicate,
+    /// A reference to a place that does not exist.
+    UnknownPlace,
+    /// An expression names a variable, field or function that does not exist.
+    UnknownName,
+    /// An expression combines values of the wrong types.
+    TypeMismatch,
+    /// An expression that does not parse, or uses CEL outside the supported subset.
+    BadExpression,
+    /// A value outside its allowed range (negative window, capacity 0, unknown rule...).
+    BadValue,
+}
+
+/// One problem, with its place in the file.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Diagnostic {
+    pub file: String,
+    pub line: usize,
+    pub col: usize,
+    pub problem: Problem,
+    pub message: String,
+}
+
+impl fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}:{}:{}: {:?}: {}",
+            self.file, self.line, self.col, self.problem, self.message
+        )
+    }
+}
+
+/// Every problem found in a net file.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct NetFileError {
+    pub diagnostics: Vec<Diagnostic>,
+}
+
+impl NetFileError {
+    /// The kind of the first problem.
+    pub fn kind(&self) -> Option<Problem> {
+        self.diagnostics.first().map(|d| d.problem)
+    }
+}
+
+impl fmt::Display for NetFileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, d) in self.diagnostics.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "{d}")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for NetFileError {}
+
+/// A place as written, for display and export.
+#[derive(Clone, Debug)]
+pub struct PlaceInfo {
+    pub name: String,
+    pub doc: String,
+    pub topics: Vec<(String, f64)>,
+    pub capacity: usize,
+    pub schema: Vec<(String, ValueKind)>,
+}
+
+#[derive(Clone, Debug)]
+pub struct ArcInfo {
+    pub place: String,
+    pub var: String,
+    pub multiplicity: u32,
+}
+
+#[derive(Clone, Debug)]
+pub struct OutputInfo {
+    pub place: String,
+    pub label: String,
+    pub when: Option<String>,
+}
+
+/// A transition as written, for display and export.
+#[derive(Clone, Debug)]
+pub struct TransitionInfo {
+    pub name: String,
+    pub doc: String,
+    pub priority: i32,
+    pub inputs: Vec<ArcInfo>,
+    pub reads: Vec<ArcInfo>,
+    pub inhibitors: Vec<(String, InhibitorScope)>,
+    pub window: Option<WindowRule>,
+    pub guard: Option<String>,
+    pub outputs: Vec<OutputInfo>,
+}
+
+#[derive(Clone, Debug)]
+enum Num {
+    Const(f64),
+    Expr(Compiled),
+}
+
+impl Num {
+    fn eval(&self, b: &Binding<'_>) -> Result<f64, EvalError> {
+        match self {
+            Num::Const(x) => Ok(*x),
+            Num::Expr(c) => c.eval_f64(b),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+struct OutputCode {
+    place: String,
+    label: Arc<str>,
+    topics: Vec<Topic>,
+    source: Arc<str>,
+    when: Option<Compiled>,
+    confidence: Num,
+    ttl_s: Num,
+    payload: Vec<(Arc<str>, Compiled)>,
+}
+
+#[derive(Clone, Debug)]
+struct TransitionCode {
+    guard: Option<Compiled>,
+    outputs: Vec<OutputCode>,
+}
+
+/// A parsed, checked and compiled net file. [`NetSpec::build`] makes engine nets from it as
+/// often as needed without compiling again.
+#[derive(Clone, Debug)]
+pub struct NetSpec {
+    pub name: String,
+    pub doc: String,
+    pub policy: ChoicePolicy,
+    pub places: Vec<PlaceInfo>,
+    pub transitions: Vec<TransitionInfo>,
+    code: Vec<TransitionCode>,
+}
+
+impl NetSpec {
+    /// A fresh engine net.
+    pub fn build(&self) -> Result<Net, NetFileError> {
+        let mut b = NetBuilder::new(&self.name).policy(self.policy);
+        for p in &self.places {
+            b.add_place(PlaceDef {
+                name: Arc::from(p.name.as_str()),
+                subscriptions: p
+                    .topics
+                    .iter()
+                    .map(|(t, r)| Subscription {
+                        topic: Arc::from(t.as_str()),
+                        relevance_min: *r,
+                    })
+                    .collect(),
+                capacity: p.capacity,
+                schema: p
+                    .schema
+                    .iter()
+                    .map(|(k, v)| (Arc::from(k.as_str()), *v))
+                    .collect(),
+            });
+        }
+        for (info, code) in self.transitions.iter().zip(&self.code) {
+            b.add_transition(engine_transition(info, code));
+        }
+        b.build().map_err(|errors| NetFileError {
+            diagnostics: errors
+                .into_iter()
+                .map(|e| Diagnostic {
+                    file: self.name.clone(),
+                    line: 1,
+                    col: 1,
+                    problem: Problem::BadValue,
+                    message: e.to_string(),
+                })
+                .collect(),
+        })
+    }
+}
+
+fn engine_transition(info: &TransitionInfo, code: &TransitionCode) -> TransitionDef {
+    let mut t = TransitionDef::new(&info.name).priority(info.priority);
+    for a in &info.inputs {
+        t = t.input(&a.place, &a.var, a.multiplicity);
+    }
+    for a in &info.reads {
+        t = t.read(&a.place, &a.var);
+    }
+    for (p, s) in &info.inhibitors {
+        t = t.inhibitor(p, *s);
+    }
+    if let Some(w) = info.window {
+        t = t.window(w);
+    }
+    if let Some(g) = code.guard.clone() {
+        t = t.guard(move |b: &Binding<'_>| g.eval_bool(b));
+    }
+    for o in &code.outputs {
+        let o2 = o.clone();
+        t = t.output(&o.place, move |b: &Binding<'_>| produce(&o2, b));
+    }
+    t
+}
+
+fn produce(o: &OutputCode, b: &Binding<'_>) -> Result<Option<Produced>, EvalError> {
+    if let Some(w) = &o.when {
+        if !w.eval_bool(b)? {
+            return Ok(None);
+        }
+    }
+    let confidence = o.confidence.eval(b)?;
+    let ttl_s = o.ttl_s.eval(b)?;
+    let ttl = Span::from_secs_f64(ttl_s).ok_or_else(|| {
+        EvalError::new(
+            EvalErrorKind::OutOfRange,
+            format!("ttl_s {ttl_s} is not a valid duration"),
+        )
+    })?;
+    let mut fields = Vec::with_capacity(o.payload.len());
+    for (k, c) in &o.payload {
+        fields.push((k.clone(), c.eval(b)?.to_value()?));
+    }
+    Ok(Some(Produced {
+        label: o.label.clone(),
+        topics: o.topics.clone(),
+        source: o.source.clone(),
+        confidence,
+        ttl,
+        payload: Payload::new(fields),
+    }))
+}
+
+/// Parses, checks and compiles a net file. `file` names it in diagnostics.
+pub fn parse_net(file: &str, text: &str) -> Result<NetSpec, NetFileError> {
+    let mut cx = Cx {
+        file,
+        text,
+        diags: Vec::new(),
+    };
+    let raw: NetFile = match toml::from_str(text) {
+        Ok(r) => r,
+        Err(e) => {
+            let at = e.span().map(|s| s.start).unwrap_or(0);
+            cx.diag(at, Problem::Syntax, e.message().to_string());
+            return Err(cx.finish());
+        }
+    };
+    let spec = cx.net(raw);
+    if cx.diags.is_empty() {
+        Ok(spec)
+    } else {
+        Err(cx.finish())
+    }
+}
+
+struct Cx<'a> {
+    file: &'a str,
+    text: &'a str,
+    diags: Vec<Diagnostic>,
+}
+
+impl Cx<'_> {
+    fn line_col(&self, offset: usize) -> (usize, usize) {
+        let offset = offset.min(self.text.len());
+        let before = &self.text[..offset];
+        let line = before.matches('\n').count() + 1;
+        let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        (line, col)
+    }
+
+    fn diag(&mut self, offset: usize, problem: Problem, message: String) {
+        let (line, col) = self.line_col(offset);
+        self.diags.push(Diagnostic {
+            file: self.file.to_string(),
+            line,
+            col,
+            problem,
+            message,
+        });
+    }
+
+    fn finish(&mut self) -> NetFileError {
+        let mut diagnostics = std::mem::take(&mut self.diags);
+        diagnostics.sort_by_key(|d| (d.line, d.col));
+        NetFileError { diagnostics }
+    }
+
+    /// Where the text of a string value starts, after its opening quote(s).
+    fn string_start<T>(&self, s: &Spanned<T>) -> usize {
+        let start = s.span().start;
+        let rest = self.text.get(start..).unwrap_or("");
+        if rest.starts_with("\"\"\"") || rest.starts_with("'''") {
+            // A newline right after the opening quotes is not part of the string.
+            let skip = if rest[3..].starts_with('\n') { 4 } else { 3 };
+            start + skip
+        } else if rest.starts_with('"') || rest.starts_with('\'') {
+            start + 1
+        } else {
+            start
+        }
+    }
+
+    fn net(&mut self, raw: NetFile) -> NetSpec {
+        let policy = match raw.net.choice.as_ref().map(|c| c.get_ref().as_str()) {
+            None | Some("priority") => ChoicePolicy::Priority,
+            Some("random") => ChoicePolicy::Random,
+            Some(other) => {
+                let at = raw.net.choice.as_ref().map_or(0, |c| c.span().start);
+                self.diag(
+                    at,
+                    Problem::BadValue,
+                    format!("choice must be \"priority\" or \"random\", not {other:?}"),
+                );
+                ChoicePolicy::Priority
+            }
+        };
+        let places: Vec<PlaceInfo> = raw.places.iter().map(|p| self.place(p)).collect();
+        for (i, p) in raw.places.iter().enumerate() {
+            if raw.places[..i]
+                .iter()
+                .any(|q| q.name.get_ref() == p.name.get_ref())
+            {
+                let msg = format!("place `{}` is defined twice", p.name.get_ref());
+                self.diag(p.name.span().start, Problem::Duplicate, msg);
+            }
+        }
+        let mut transitions = Vec::new();
+        let mut code = Vec::new();
+        for (i, t) in raw.transitions.iter().enumerate() {
+            if raw.transitions[..i]
+                .iter()
+                .any(|q| q.name.get_ref() == t.name.get_ref())
+            {
+                let msg = format!("transition `{}` is defined twice", t.name.get_ref());
+                self.diag(t.name.span().start, Problem::Duplicate, msg);
+            }
+            let (info, c) = self.transition(t, &places);
+            transitions.push(info);
+            code.push(c);
+        }
+        NetSpec {
+            name: raw.net.name,
+            doc: raw.net.doc,
+            policy,
+            places,
+            transitions,
+            code,
+        }
+    }
+
+    fn place(&mut self, p: &format::Place) -> PlaceInfo {
+        let topics = p
+            .topics
+            .iter()
+            .map(|t| match t {
+                TopicSpec::Name(n) => (n.clone(), 0.0),
+                TopicSpec::Weighted {
+                    topic,
+                    relevance_min,
+                } => (topic.clone(), *relevance_min),
+            })
+            .collect::<Vec<_>>();
+        for (t, r) in &topics {
+            if !(0.0..=1.0).contains(r) {
+                let msg = format!("relevance_min of topic `{t}` must be in [0, 1]");
+                self.diag(p.name.span().start, Problem::BadValue, msg);
+            }
+        }
+        let capacity = match &p.capacity {
+            None => PLACE_CAPACITY_DEFAULT,
+            Some(c) if *c.get_ref() > 0 => *c.get_ref() as usize,
+            Some(c) => {
+                self.diag(
+                    c.span().start,
+                    Problem::BadValue,
+                    "capacity must be at least 1".into(),
+                );
+                1
+            }
+        };
+        let mut schema = Vec::new();
+        for (field, kind) in &p.schema {
+            match ValueKind::parse(kind.get_ref()) {
+                Some(k) => schema.push((field.clone(), k)),
+                None => {
+                    let msg = format!(
+                        "unknown type {:?} for field `{field}` (bool, int, double, string, position, list, map)",
+                        kind.get_ref()
+                    );
+                    self.diag(kind.span().start, Problem::BadValue, msg);
+                }
+            }
+        }
+        PlaceInfo {
+            name: p.name.get_ref().clone(),
+            doc: p.doc.clone(),
+            topics,
+            capacity,
+            schema,
+        }
+    }
+
+    fn place_ref(
+        &mut self,
+        name: &Spanned<String>,
+        places: &[PlaceInfo],
+        tr: &str,
+    ) -> Option<usize> {
+        let found = places.iter().position(|p| &p.name == name.get_ref());
+        if found.is_none() {
+            let known: Vec<&str> = places.iter().map(|p| p.name.as_str()).collect();
+            let msg = format!(
+                "transition `{tr}` refers to unknown place `{}` (places: {})",
+                name.get_ref(),
+                known.join(", ")
+            );
+            self.diag(self.string_start(name), Problem::UnknownPlace, msg);
+        }
+        found
+    }
+
+    fn transition(
+        &mut self,
+        t: &format::Transition,
+        places: &[PlaceInfo],
+    ) -> (TransitionInfo, TransitionCode) {
+        let tr = t.name.get_ref().clone();
+        let mut vars = Vec::new();
+        let arcs = |cx: &mut Self, list: &[format::Arc], consume: bool, vars: &mut Vec<VarDecl>| {
+            let mut out = Vec::new();
+            for a in list {
+                let p = cx.place_ref(&a.place, places, &tr);
+                let m = a.multiplicity.as_ref().map_or(1, |m| *m.get_ref());
+                if !(1..=64).contains(&m) || (!consume && m != 1) {
+                    let at = a
+                        .multiplicity
+                        .as_ref()
+                        .map_or(a.var.span().start, |m| m.span().start);
+                    let msg = if consume {
+                        "multiplicity must be between 1 and 64"
+                    } else {
+                        "read arcs have multiplicity 1"
+                    };
+                    cx.diag(at, Problem::BadValue, msg.into());
+                }
+                if vars.iter().any(|v: &VarDecl| v.name == *a.var.get_ref()) {
+                    let msg = format!("variable `{}` is bound twice", a.var.get_ref());
+                    cx.diag(a.var.span().start, Problem::Duplicate, msg);
+                }
+                let schema = p.and_then(|i| {
+                    let s = &places[i].schema;
+                    (!s.is_empty()).then(|| {
+                        Arc::new(s.iter().map(|(k, v)| (Arc::from(k.as_str()), *v)).collect())
+                    })
+                });
+                vars.push(VarDecl {
+                    name: a.var.get_ref().clone(),
+                    index: vars.len(),
+                    many: m > 1,
+                    schema,
+                });
+                out.push(ArcInfo {
+                    place: a.place.get_ref().clone(),
+                    var: a.var.get_ref().clone(),
+                    multiplicity: m.clamp(1, 64) as u32,
+                });
+            }
+            out
+        };
+        let inputs = arcs(self, &t.inputs, true, &mut vars);
+        let reads = arcs(self, &t.reads, false, &mut vars);
+        if inputs.is_empty() && reads.is_empty() {
+            let msg = format!("transition `{tr}` has no inputs or reads");
+            self.diag(t.name.span().start, Problem::BadValue, msg);
+        }
+        let window = t.window.as_ref().and_then(|w| self.window(w));
+        let mut inhibitors = Vec::new();
+        for i in &t.inhibitors {
+            self.place_ref(&i.place, places, &tr);
+            let scope = match i.scope.as_ref().map(|s| s.get_ref().as_str()) {
+                None | Some("any") => InhibitorScope::Any,
+                Some("window") => InhibitorScope::Window,
+                Some(other) => {
+                    let at = i.scope.as_ref().map_or(0, |s| s.span().start);
+                    self.diag(
+                        at,
+                        Problem::BadValue,
+                        format!("inhibitor scope must be \"any\" or \"window\", not {other:?}"),
+                    );
+                    InhibitorScope::Any
+                }
+            };
+            if scope == InhibitorScope::Window && window.is_none() {
+                let msg = "a windowed inhibitor needs the transition to have a window".to_string();
+                self.diag(i.place.span().start, Problem::BadValue, msg);
+            }
+            inhibitors.push((i.place.get_ref().clone(), scope));
+        }
+        let guard = t
+            .guard
+            .as_ref()
+            .map(|g| self.expr_of(g, &vars, Some(&Ty::Bool), "a guard"));
+        let mut outputs = Vec::new();
+        let mut out_code = Vec::new();
+        for o in &t.outputs {
+            self.place_ref(&o.place, places, &tr);
+            let when = o
+                .when
+                .as_ref()
+                .map(|w| self.expr_of(w, &vars, Some(&Ty::Bool), "`when`"));
+            let confidence = self.num(&o.confidence, &vars, "confidence");
+            let ttl_s = self.num(&o.ttl_s, &vars, "ttl_s");
+            let payload = o
+                .payload
+                .iter()
+                .map(|(k, v)| {
+                    (
+                        Arc::from(k.as_str()),
+                        self.expr_of(v, &vars, None, "a payload field"),
+                    )
+                })
+                .collect();
+            let topics = o
+                .topics
+                .iter()
+                .map(|t| match t {
+                    TopicOut::Name(n) => Topic {
+                        name: Arc::from(n.as_str()),
+                        relevance: 1.0,
+                    },
+                    TopicOut::Weighted { topic, relevance } => Topic {
+                        name: Arc::from(topic.as_str()),
+                        relevance: *relevance,
+                    },
+                })
+                .collect();
+            outputs.push(OutputInfo {
+                place: o.place.get_ref().clone(),
+                label: o.label.get_ref().clone(),
+                when: o.when.as_ref().map(|w| w.get_ref().clone()),
+            });
+            out_code.push(OutputCode {
+                place: o.place.get_ref().clone(),
+                label: Arc::from(o.label.get_ref().as_str()),
+                topics,
+                source: Arc::from(o.source.clone().unwrap_or_else(|| tr.clone()).as_str()),
+                when,
+                confidence,
+                ttl_s,
+                payload,
+            });
+        }
+        let info = TransitionInfo {
+            name: tr.clone(),
+            doc: t.doc.clone(),
+            priority: t.priority,
+            inputs,
+            reads,
+            inhibitors,
+            window,
+            guard: t.guard.as_ref().map(|g| g.get_ref().clone()),
+            outputs,
+        };
+        (
+            info,
+            TransitionCode {
+                guard,
+                outputs: out_code,
+            },
+        )
+    }
+
+    fn window(&mut self, w: &Spanned<format::Window>) -> Option<WindowRule> {
+        let at = w.span().start;
+        let win = w.get_ref();
+        let secs = |v: &Option<Spanned<f64>>| v.as_ref().map(|s| (*s.get_ref(), s.span().start));
+        let (value, name) = match win.rule.get_ref().as_str() {
+            "expiry" => (secs(&win.ths_s), "ths_s"),
+            "creation" => (secs(&win.w_s), "w_s"),
+            other => {
+                let msg = format!("window rule must be \"expiry\" or \"creation\", not {other:?}");
+                self.diag(win.rule.span().start, Problem::BadValue, msg);
+                return None;
+            }
+        };
+        let Some((v, vat)) = value else {
+            self.diag(
+                at,
+                Problem::BadValue,
+                format!("this window rule needs `{name}`"),
+            );
+            return None;
+        };
+        let Some(span) = Span::from_secs_f64(v) else {
+            self.diag(
+                vat,
+                Problem::BadValue,
+                format!("`{name}` must be a non-negative number of seconds"),
+            );
+            return None;
+        };
+        Some(match win.rule.get_ref().as_str() {
+            "expiry" => WindowRule::Expiry { ths: span },
+            _ => WindowRule::Creation { w: span },
+        })
+    }
+
+    fn num(&mut self, n: &Spanned<NumOrExpr>, vars: &[VarDecl], what: &str) -> Num {
+        match n.get_ref() {
+            NumOrExpr::Num(x) => Num::Const(*x),
+            NumOrExpr::Expr(src) => {
+                let base = self.string_start(n);
+                Num::Expr(self.compile_at(base, src, vars, Some(&Ty::Double), what))
+            }
+        }
+    }
+
+    fn expr_of(
+        &mut self,
+        s: &Spanned<String>,
+        vars: &[VarDecl],
+        want: Option<&Ty>,
+        what: &str,
+    ) -> Compiled {
+        let base = self.string_start(s);
+        self.compile_at(base, s.get_ref(), vars, want, what)
+    }
+
+    fn compile_at(
+        &mut self,
+        base: usize,
+        src: &str,
+        vars: &[VarDecl],
+        want: Option<&Ty>,
+        what: &str,
+    ) -> Compiled {
+        match compile(src, vars) {
+            Ok(c) => {
+                let fits = match want {
+                    None => true,
+                    Some(Ty::Double) => matches!(c.ty, Ty::Double | Ty::Int | Ty::Dyn),
+                    Some(w) => c.ty == *w || c.ty == Ty::Dyn,
+                };
+                if !fits {
+                    let msg = format!(
+                        "{what} must be a {}, but this expression is a {}",
+                        want.map_or("value", |w| ty_name(w)),
+                        ty_name(&c.ty)
+                    );
+                    self.diag(base, Problem::TypeMismatch, msg);
+                }
+                c
+            }
+            Err(errors) => {
+                for e in errors {
+                    let problem = classify(&e.message);
+                    self.diag(base + e.offset, problem, e.message);
+                }
+                Compiled::null()
+            }
+        }
+    }
+}
+
+fn ty_name(t: &Ty) -> &'static str {
+    match t {
+        Ty::Bool => "bool",
+        Ty::Double => "number",
+        Ty::Int => "int",
+        Ty::Str => "string",
+        _ => "value of another type",
+    }
+}
+
+fn classify(message: &str) -> Problem {
+    if message.starts_with("syntax") {
+        Problem::BadExpression
+    } else if message.starts_with("unknown")
+        || message.starts_with("no function")
+        || message.starts_with("no method")
+        || message.starts_with("a token has")
+        || message.starts_with("a position has")
+    {
+        Problem::UnknownName
+    } else if message.contains("not supported") || message.starts_with("empty") {
+        Problem::BadExpression
+    } else {
+        Problem::TypeMismatch
+    }
+}
+
+/// Makes a value for a JSON payload (re-exported for the input format's users).
+pub fn value_from_json(j: &serde_json::Value) -> Result<Value, String> {
+    Value::from_json(j)
 }

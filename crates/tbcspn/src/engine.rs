@@ -41,6 +41,8 @@ pub struct Config {
     pub record_not_fired: bool,
 }
 
+// The engine clock starts at `Time::ZERO`: callers give times relative to their epoch.
+
 impl Default for Config {
     fn default() -> Self {
         Config {
@@ -96,7 +98,7 @@ impl Engine {
             state,
             dirty: Vec::new(),
             enabled: BTreeSet::new(),
-            clock: Time(i64::MIN),
+            clock: Time::ZERO,
             next_id: 1,
             firings: 0,
             seq: 0,

@@ -40,7 +40,10 @@ impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Error::TimeWentBackwards { now, clock } => {
-                write!(f, "time went backwards: {now} is before the engine clock {clock}")
+                write!(
+                    f,
+                    "time went backwards: {now} is before the engine clock {clock}"
+                )
             }
             Error::Dropped { token, reason } => {
                 let why = serde_json::to_string(reason).unwrap_or_default();

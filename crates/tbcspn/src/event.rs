@@ -80,7 +80,10 @@ pub enum Blocked {
     /// The guard was false for every binding tried; the last one tried is named.
     GuardFalse { tokens: Vec<TokenId> },
     /// The guard or an output expression failed; the binding counts as not enabled.
-    EvalFailed { tokens: Vec<TokenId>, error: EvalError },
+    EvalFailed {
+        tokens: Vec<TokenId>,
+        error: EvalError,
+    },
     /// The search visited `search_visits_max` candidates and stopped.
     SearchBudget { visits: u64 },
 }
@@ -110,7 +113,11 @@ pub enum DropReason {
     /// The place is at its `tokens_per_place_max`.
     PlaceFull { place: Arc<str>, capacity: usize },
     /// A payload field required by the place's schema is missing or of the wrong kind.
-    SchemaMismatch { place: Arc<str>, field: Arc<str>, expected: &'static str },
+    SchemaMismatch {
+        place: Arc<str>,
+        field: Arc<str>,
+        expected: &'static str,
+    },
     /// The draft itself is invalid.
     Invalid { problem: DraftProblem },
 }

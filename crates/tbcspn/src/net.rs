@@ -487,12 +487,7 @@ impl NetBuilder {
         if !errors.is_empty() {
             return Err(errors);
         }
-        Ok(finish(
-            self.name,
-            self.policy,
-            self.places,
-            transitions,
-        ))
+        Ok(finish(self.name, self.policy, self.places, transitions))
     }
 }
 

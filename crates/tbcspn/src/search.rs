@@ -290,7 +290,12 @@ impl<'a> Search<'a> {
         };
         let oldest_t = refs.iter().map(|t| t.t()).min().unwrap_or(Time::ZERO);
         Some(Candidate {
-            tokens: self.assigned.iter().flatten().map(|t| (*t).clone()).collect(),
+            tokens: self
+                .assigned
+                .iter()
+                .flatten()
+                .map(|t| (*t).clone())
+                .collect(),
             produced,
             oldest_t,
             spread,

@@ -149,7 +149,10 @@ fn from_json_at(j: &serde_json::Value, path: &str) -> Result<Value, String> {
             }
             let mut m = BTreeMap::new();
             for (k, v) in o {
-                m.insert(Arc::from(k.as_str()), from_json_at(v, &format!("{path}.{k}"))?);
+                m.insert(
+                    Arc::from(k.as_str()),
+                    from_json_at(v, &format!("{path}.{k}"))?,
+                );
             }
             Value::Map(Arc::new(m))
         }

@@ -1,0 +1,1064 @@
+//! CEL expressions compiled into closures over the bound tokens.
+//!
+//! Guards and output expressions are written in CEL and parsed with the `cel` crate's parser.
+//! We do not use its interpreter: each expression is type-checked once against the variables
+//! of its transition (and the schemas of their places) and compiled into a tree of closures
+//! that read token fields directly, so evaluating a guard allocates nothing and costs a few
+//! nanoseconds instead of the interpreter's microsecond. The subset is documented in
+//! `docs/net-format.md`; anything outside it (comprehension macros, structs, bytes) is a
+//! compile error with its position, never a surprise at run time.
+//!
+//! Evaluation is total: a run-time problem (a payload field missing from an unschema'd place,
+//! an overflow, a non-finite result) is an [`EvalError`], which the engine records.
+
+use cel::common::ast::{operators as op, CallExpr, EntryExpr, Expr, IdedExpr, LiteralValue};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use tbcspn::{Binding, EvalError, EvalErrorKind, Payload, Position, Token, Value, ValueKind};
+
+/// Static types. `Dyn` defers the check to run time (payloads of places without a schema).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Ty {
+    Null,
+    Bool,
+    Int,
+    Double,
+    Str,
+    Pos,
+    List,
+    Map,
+    Token(Option<Arc<Schema>>),
+    Tokens(Option<Arc<Schema>>),
+    Payload(Option<Arc<Schema>>),
+    Dyn,
+}
+
+pub type Schema = Vec<(Arc<str>, ValueKind)>;
+
+impl Ty {
+    fn name(&self) -> &'static str {
+        match self {
+            Ty::Null => "null",
+            Ty::Bool => "bool",
+            Ty::Int => "int",
+            Ty::Double => "double",
+            Ty::Str => "string",
+            Ty::Pos => "position",
+            Ty::List => "list",
+            Ty::Map => "map",
+            Ty::Token(_) => "token",
+            Ty::Tokens(_) => "list of tokens",
+            Ty::Payload(_) => "payload",
+            Ty::Dyn => "dyn",
+        }
+    }
+    fn of_kind(k: ValueKind) -> Ty {
+        match k {
+            ValueKind::Null => Ty::Null,
+            ValueKind::Bool => Ty::Bool,
+            ValueKind::Int => Ty::Int,
+            ValueKind::Float => Ty::Double,
+            ValueKind::Str => Ty::Str,
+            ValueKind::Pos => Ty::Pos,
+            ValueKind::List => Ty::List,
+            ValueKind::Map => Ty::Map,
+        }
+    }
+    fn numeric(&self) -> bool {
+        matches!(self, Ty::Int | Ty::Double | Ty::Dyn)
+    }
+    fn is(&self, other: &Ty) -> bool {
+        self == other || *self == Ty::Dyn
+    }
+}
+
+/// A run-time value, borrowing from the bound tokens wherever it can.
+#[derive(Clone, Debug)]
+pub enum V<'a> {
+    Null,
+    Bool(bool),
+    Int(i64),
+    Double(f64),
+    Str(&'a str),
+    String(Arc<str>),
+    Pos(Position),
+    Value(&'a Value),
+    Owned(Value),
+    Token(&'a Token),
+    Tokens(&'a [&'a Token]),
+    Payload(&'a Payload),
+}
+
+impl<'a> V<'a> {
+    fn of_value(v: &'a Value) -> V<'a> {
+        match v {
+            Value::Null => V::Null,
+            Value::Bool(b) => V::Bool(*b),
+            Value::Int(i) => V::Int(*i),
+            Value::Float(f) => V::Double(*f),
+            Value::Str(s) => V::Str(s),
+            Value::Pos(p) => V::Pos(*p),
+            _ => V::Value(v),
+        }
+    }
+    fn of_owned(v: Value) -> V<'a> {
+        match v {
+            Value::Null => V::Null,
+            Value::Bool(b) => V::Bool(b),
+            Value::Int(i) => V::Int(i),
+            Value::Float(f) => V::Double(f),
+            Value::Str(s) => V::String(s),
+            Value::Pos(p) => V::Pos(p),
+            other => V::Owned(other),
+        }
+    }
+    fn type_name(&self) -> &'static str {
+        match self {
+            V::Null => "null",
+            V::Bool(_) => "bool",
+            V::Int(_) => "int",
+            V::Double(_) => "double",
+            V::Str(_) | V::String(_) => "string",
+            V::Pos(_) => "position",
+            V::Value(v) => v_kind(v),
+            V::Owned(v) => v_kind(v),
+            V::Token(_) => "token",
+            V::Tokens(_) => "list of tokens",
+            V::Payload(_) => "payload",
+        }
+    }
+    fn as_str(&self) -> Option<&str> {
+        match self {
+            V::Str(s) => Some(s),
+            V::String(s) => Some(s),
+            _ => None,
+        }
+    }
+    fn as_f64(&self) -> Option<f64> {
+        match self {
+            V::Int(i) => Some(*i as f64),
+            V::Double(d) => Some(*d),
+            _ => None,
+        }
+    }
+    fn composite(&self) -> Option<&Value> {
+        match self {
+            V::Value(v) => Some(v),
+            V::Owned(v) => Some(v),
+            _ => None,
+        }
+    }
+    /// Converts to an owned payload value.
+    pub fn to_value(&self) -> Result<Value, EvalError> {
+        Ok(match self {
+            V::Null => Value::Null,
+            V::Bool(b) => Value::Bool(*b),
+            V::Int(i) => Value::Int(*i),
+            V::Double(d) => Value::Float(*d),
+            V::Str(s) => Value::Str(Arc::from(*s)),
+            V::String(s) => Value::Str(s.clone()),
+            V::Pos(p) => Value::Pos(*p),
+            V::Value(v) => (*v).clone(),
+            V::Owned(v) => v.clone(),
+            V::Token(t) => Value::Int(t.id().0 as i64),
+            V::Tokens(ts) => Value::List(
+                ts.iter()
+                    .map(|t| Value::Int(t.id().0 as i64))
+                    .collect::<Vec<_>>()
+                    .into(),
+            ),
+            V::Payload(p) => Value::Map(Arc::new(
+                p.iter().map(|(k, v)| (Arc::from(k), v.clone())).collect(),
+            )),
+        })
+    }
+}
+
+fn v_kind(v: &Value) -> &'static str {
+    v.kind().name()
+}
+
+type Eval = dyn for<'a> Fn(&Binding<'a>) -> Result<V<'a>, EvalError> + Send + Sync;
+
+/// A compiled expression with its static type.
+#[derive(Clone)]
+pub struct Compiled {
+    pub ty: Ty,
+    f: Arc<Eval>,
+}
+
+impl std::fmt::Debug for Compiled {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Compiled({:?})", self.ty)
+    }
+}
+
+impl Compiled {
+    pub fn eval<'a>(&self, b: &Binding<'a>) -> Result<V<'a>, EvalError> {
+        (self.f)(b)
+    }
+    pub fn eval_bool(&self, b: &Binding<'_>) -> Result<bool, EvalError> {
+        match self.eval(b)? {
+            V::Bool(x) => Ok(x),
+            other => Err(mismatch("bool", &other)),
+        }
+    }
+    pub fn eval_f64(&self, b: &Binding<'_>) -> Result<f64, EvalError> {
+        let v = self.eval(b)?;
+        v.as_f64().ok_or_else(|| mismatch("number", &v))
+    }
+}
+
+fn mismatch(want: &str, got: &V<'_>) -> EvalError {
+    EvalError::new(
+        EvalErrorKind::TypeMismatch,
+        format!("expected {want}, found {}", got.type_name()),
+    )
+}
+
+/// A compile error at an offset (in bytes) inside the expression text.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CompileError {
+    pub offset: usize,
+    pub message: String,
+}
+
+/// A variable a transition binds, as expressions see it.
+#[derive(Clone, Debug)]
+pub struct VarDecl {
+    pub name: String,
+    pub index: usize,
+    pub many: bool,
+    pub schema: Option<Arc<Schema>>,
+}
+
+/// Parses and compiles `src` with `vars` in scope.
+pub fn compile(src: &str, vars: &[VarDecl]) -> Result<Compiled, Vec<CompileError>> {
+    let parsed = cel::parser::Parser::new()
+        .max_recursion_depth(64)
+        .parse_with_source_info(src);
+    let (ast, info) = match parsed {
+        Ok(x) => x,
+        Err(errs) => {
+            return Err(errs
+                .errors
+                .iter()
+                .map(|e| CompileError {
+                    offset: line_col_to_offset(src, e.pos.0, e.pos.1),
+                    message: format!("syntax: {}", e.msg),
+                })
+                .collect())
+        }
+    };
+    let mut c = Compiler {
+        vars,
+        info: &info,
+        errors: Vec::new(),
+    };
+    let out = c.expr(&ast);
+    if c.errors.is_empty() {
+        Ok(out)
+    } else {
+        Err(c.errors)
+    }
+}
+
+fn line_col_to_offset(src: &str, line: isize, col: isize) -> usize {
+    let mut off = 0usize;
+    for (i, l) in src.split_inclusive('\n').enumerate() {
+        if i as isize + 1 == line {
+            return off + (col.max(0) as usize).min(l.len());
+        }
+        off += l.len();
+    }
+    off.min(src.len())
+}
+
+struct Compiler<'v> {
+    vars: &'v [VarDecl],
+    info: &'v cel::common::ast::SourceInfo,
+    errors: Vec<CompileError>,
+}
+
+fn ok<'a>(v: V<'a>) -> Result<V<'a>, EvalError> {
+    Ok(v)
+}
+
+fn make(
+    ty: Ty,
+    f: impl for<'a> Fn(&Binding<'a>) -> Result<V<'a>, EvalError> + Send + Sync + 'static,
+) -> Compiled {
+    Compiled { ty, f: Arc::new(f) }
+}
+
+/// Evaluates to a type-checked `null` after an error, so compilation can go on and report
+/// every problem in the expression.
+fn poisoned() -> Compiled {
+    make(Ty::Dyn, |_| ok(V::Null))
+}
+
+impl Compiler<'_> {
+    fn err(&mut self, e: &IdedExpr, msg: impl Into<String>) -> Compiled {
+        let offset = self
+            .info
+            .offset_for(e.id)
+            .map(|o| o.0 as usize)
+            .unwrap_or(0);
+        self.errors.push(CompileError {
+            offset,
+            message: msg.into(),
+        });
+        poisoned()
+    }
+
+    fn expr(&mut self, e: &IdedExpr) -> Compiled {
+        match &e.expr {
+            Expr::Literal(l) => literal(l),
+            Expr::Ident(name) => self.ident(e, name),
+            Expr::Select(s) => {
+                let operand = self.expr(&s.operand);
+                if s.test {
+                    self.has(e, operand, &s.field)
+                } else {
+                    self.select(e, operand, &s.field)
+                }
+            }
+            Expr::Call(call) => self.call(e, call),
+            Expr::List(l) => {
+                let items: Vec<Compiled> = l.elements.iter().map(|x| self.expr(x)).collect();
+                make(Ty::List, move |b| {
+                    let mut out = Vec::with_capacity(items.len());
+                    for i in &items {
+                        out.push(i.eval(b)?.to_value()?);
+                    }
+                    ok(V::Owned(Value::List(out.into())))
+                })
+            }
+            Expr::Map(m) => self.map_literal(e, &m.entries),
+            Expr::Comprehension(_) => {
+                self.err(e, "comprehension macros (all, exists, map, filter) are not supported in net expressions")
+            }
+            Expr::Struct(_) => self.err(e, "message construction is not supported in net expressions"),
+            Expr::Unspecified => self.err(e, "empty expression"),
+        }
+    }
+
+    fn map_literal(
+        &mut self,
+        e: &IdedExpr,
+        entries: &[cel::common::ast::IdedEntryExpr],
+    ) -> Compiled {
+        let mut fields: Vec<(Arc<str>, Compiled)> = Vec::new();
+        for en in entries {
+            match &en.expr {
+                EntryExpr::MapEntry(me) => match &me.key.expr {
+                    Expr::Literal(LiteralValue::String(s)) => {
+                        let v = self.expr(&me.value);
+                        fields.push((Arc::from(s.inner()), v));
+                    }
+                    _ => {
+                        self.err(&me.key, "map keys must be string literals");
+                    }
+                },
+                EntryExpr::StructField(_) => {
+                    self.err(e, "struct fields are not supported");
+                }
+            }
+        }
+        make(Ty::Map, move |b| {
+            let mut m = BTreeMap::new();
+            for (k, v) in &fields {
+                m.insert(k.clone(), v.eval(b)?.to_value()?);
+            }
+            ok(V::Owned(Value::Map(Arc::new(m))))
+        })
+    }
+
+    fn ident(&mut self, e: &IdedExpr, name: &str) -> Compiled {
+        let Some(var) = self.vars.iter().find(|v| v.name == name).cloned() else {
+            let known: Vec<&str> = self.vars.iter().map(|v| v.name.as_str()).collect();
+            return self.err(
+                e,
+                format!(
+                    "unknown variable `{name}` (this transition binds: {})",
+                    known.join(", ")
+                ),
+            );
+        };
+        let idx = var.index;
+        if var.many {
+            make(Ty::Tokens(var.schema), move |b| ok(V::Tokens(b.var(idx))))
+        } else {
+            make(Ty::Token(var.schema), move |b| match b.one(idx) {
+                Some(t) => ok(V::Token(t)),
+                None => Err(EvalError::new(
+                    EvalErrorKind::MissingField,
+                    "unbound variable",
+                )),
+            })
+        }
+    }
+
+    fn select(&mut self, e: &IdedExpr, operand: Compiled, field: &str) -> Compiled {
+        match operand.ty.clone() {
+            Ty::Token(schema) => self.token_field(e, operand, field, schema),
+            Ty::Payload(schema) => {
+                let ty = match &schema {
+                    Some(s) => match s.iter().find(|(k, _)| &**k == field) {
+                        Some((_, k)) => Ty::of_kind(*k),
+                        None => {
+                            let names: Vec<&str> = s.iter().map(|(k, _)| &**k).collect();
+                            return self.err(
+                                e,
+                                format!(
+                                    "unknown payload field `{field}` (the place's schema has: {})",
+                                    names.join(", ")
+                                ),
+                            );
+                        }
+                    },
+                    None => Ty::Dyn,
+                };
+                let name: Arc<str> = Arc::from(field);
+                make(ty, move |b| match operand.eval(b)? {
+                    V::Payload(p) => match p.get(&name) {
+                        Some(v) => ok(V::of_value(v)),
+                        None => Err(EvalError::new(
+                            EvalErrorKind::MissingField,
+                            format!("payload has no field `{name}`"),
+                        )),
+                    },
+                    other => Err(mismatch("payload", &other)),
+                })
+            }
+            Ty::Pos => {
+                let axis = match field {
+                    "e_m" => 0,
+                    "n_m" => 1,
+                    "u_m" => 2,
+                    _ => {
+                        return self
+                            .err(e, format!("a position has e_m, n_m and u_m, not `{field}`"))
+                    }
+                };
+                make(Ty::Double, move |b| match operand.eval(b)? {
+                    V::Pos(p) => ok(V::Double([p.e_m, p.n_m, p.u_m][axis])),
+                    other => Err(mismatch("position", &other)),
+                })
+            }
+            Ty::Map | Ty::Dyn => {
+                let name: Arc<str> = Arc::from(field);
+                make(Ty::Dyn, move |b| {
+                    let v = operand.eval(b)?;
+                    dyn_select(v, &name)
+                })
+            }
+            other => self.err(
+                e,
+                format!("cannot select `{field}` from a {}", other.name()),
+            ),
+        }
+    }
+
+    fn token_field(
+        &mut self,
+        e: &IdedExpr,
+        operand: Compiled,
+        field: &str,
+        schema: Option<Arc<Schema>>,
+    ) -> Compiled {
+        fn tok<'a>(v: V<'a>) -> Result<&'a Token, EvalError> {
+            match v {
+                V::Token(t) => Ok(t),
+                other => Err(mismatch("token", &other)),
+            }
+        }
+        macro_rules! field {
+            ($ty:expr, |$t:ident| $body:expr) => {
+                make($ty, move |b| {
+                    let $t = tok(operand.eval(b)?)?;
+                    ok($body)
+                })
+            };
+        }
+        match field {
+            "id" => field!(Ty::Int, |t| V::Int(t.id().0 as i64)),
+            "label" => field!(Ty::Str, |t| V::Str(t.label())),
+            "source" => field!(Ty::Str, |t| V::Str(t.source())),
+            "confidence" => field!(Ty::Double, |t| V::Double(t.confidence())),
+            "t" => field!(Ty::Double, |t| V::Double(t.t().as_secs_f64())),
+            "ttl" => field!(Ty::Double, |t| V::Double(t.ttl().as_secs_f64())),
+            "expiry" => field!(Ty::Double, |t| V::Double(t.expiry().as_secs_f64())),
+            "payload" => field!(Ty::Payload(schema.clone()), |t| V::Payload(t.payload())),
+            _ => self.err(
+                e,
+                format!("a token has id, label, source, confidence, t, ttl, expiry and payload, not `{field}`"),
+            ),
+        }
+    }
+
+    fn has(&mut self, e: &IdedExpr, operand: Compiled, field: &str) -> Compiled {
+        if !matches!(operand.ty, Ty::Payload(_) | Ty::Map | Ty::Dyn) {
+            return self.err(
+                e,
+                "has() takes a payload or map field, e.g. has(r.payload.track_id)",
+            );
+        }
+        let name: Arc<str> = Arc::from(field);
+        make(Ty::Bool, move |b| {
+            Ok(V::Bool(match operand.eval(b)? {
+                V::Payload(p) => p.get(&name).is_some(),
+                v => matches!(v.composite(), Some(Value::Map(m)) if m.contains_key(&*name)),
+            }))
+        })
+    }
+
+    fn call(&mut self, e: &IdedExpr, call: &CallExpr) -> Compiled {
+        let name = call.func_name.as_str();
+        if let Some(target) = &call.target {
+            let recv = self.expr(target);
+            let args: Vec<Compiled> = call.args.iter().map(|a| self.expr(a)).collect();
+            return self.method(e, name, recv, args);
+        }
+        let args: Vec<Compiled> = call.args.iter().map(|a| self.expr(a)).collect();
+        match (name, args.len()) {
+            (op::LOGICAL_AND, 2) | (op::LOGICAL_OR, 2) => {
+                self.logic(e, name == op::LOGICAL_AND, args)
+            }
+            (op::LOGICAL_NOT, 1) => {
+                let a = self.want(e, &args[0], &Ty::Bool, "`!`");
+                make(Ty::Bool, move |b| Ok(V::Bool(!a.eval_bool(b)?)))
+            }
+            (op::NEGATE, 1) => {
+                let a = args[0].clone();
+                if !a.ty.numeric() {
+                    return self.err(e, format!("cannot negate a {}", a.ty.name()));
+                }
+                make(a.ty.clone(), move |b| match a.eval(b)? {
+                    V::Int(i) => i.checked_neg().map(V::Int).ok_or_else(overflow),
+                    V::Double(d) => Ok(V::Double(-d)),
+                    other => Err(mismatch("number", &other)),
+                })
+            }
+            (op::CONDITIONAL, 3) => {
+                let c = self.want(e, &args[0], &Ty::Bool, "a condition");
+                let (x, y) = (args[1].clone(), args[2].clone());
+                let ty = if x.ty == y.ty { x.ty.clone() } else { Ty::Dyn };
+                make(ty, move |b| {
+                    if c.eval_bool(b)? {
+                        x.eval(b)
+                    } else {
+                        y.eval(b)
+                    }
+                })
+            }
+            (op::ADD | op::SUBSTRACT | op::MULTIPLY | op::DIVIDE | op::MODULO, 2) => {
+                self.arith(e, name, args)
+            }
+            (op::EQUALS | op::NOT_EQUALS, 2) => {
+                let (x, y) = (args[0].clone(), args[1].clone());
+                if !comparable(&x.ty, &y.ty) {
+                    return self.err(
+                        e,
+                        format!("cannot compare a {} with a {}", x.ty.name(), y.ty.name()),
+                    );
+                }
+                let neg = name == op::NOT_EQUALS;
+                make(Ty::Bool, move |b| {
+                    let eq = equal(&x.eval(b)?, &y.eval(b)?)?;
+                    Ok(V::Bool(eq != neg))
+                })
+            }
+            (op::LESS | op::LESS_EQUALS | op::GREATER | op::GREATER_EQUALS, 2) => {
+                self.order(e, name, args)
+            }
+            (op::IN, 2) => {
+                let (x, y) = (args[0].clone(), args[1].clone());
+                if !matches!(y.ty, Ty::List | Ty::Map | Ty::Dyn) {
+                    return self.err(
+                        e,
+                        format!(
+                            "`in` needs a list or map on the right, found a {}",
+                            y.ty.name()
+                        ),
+                    );
+                }
+                make(Ty::Bool, move |b| {
+                    let needle = x.eval(b)?;
+                    let hay = y.eval(b)?;
+                    contains(&hay, &needle).map(V::Bool)
+                })
+            }
+            (op::INDEX, 2) => self.index(e, args),
+            _ => self.function(e, name, args),
+        }
+    }
+
+    fn want(&mut self, e: &IdedExpr, c: &Compiled, ty: &Ty, what: &str) -> Compiled {
+        if c.ty.is(ty) {
+            c.clone()
+        } else {
+            self.err(
+                e,
+                format!("{what} needs a {}, found a {}", ty.name(), c.ty.name()),
+            )
+        }
+    }
+
+    fn logic(&mut self, e: &IdedExpr, and: bool, args: Vec<Compiled>) -> Compiled {
+        let x = self.want(e, &args[0], &Ty::Bool, if and { "`&&`" } else { "`||`" });
+        let y = self.want(e, &args[1], &Ty::Bool, if and { "`&&`" } else { "`||`" });
+        make(Ty::Bool, move |b| {
+            let l = x.eval_bool(b)?;
+            if l != and {
+                return Ok(V::Bool(l));
+            }
+            Ok(V::Bool(y.eval_bool(b)?))
+        })
+    }
+
+    fn arith(&mut self, e: &IdedExpr, name: &str, args: Vec<Compiled>) -> Compiled {
+        let (x, y) = (args[0].clone(), args[1].clone());
+        if name == op::ADD && (x.ty == Ty::Str || y.ty == Ty::Str) {
+            if !(x.ty.is(&Ty::Str) || matches!(x.ty, Ty::Int | Ty::Double))
+                || !(y.ty.is(&Ty::Str) || matches!(y.ty, Ty::Int | Ty::Double))
+            {
+                return self.err(
+                    e,
+                    format!("cannot add a {} and a {}", x.ty.name(), y.ty.name()),
+                );
+            }
+            return make(Ty::Str, move |b| {
+                let (l, r) = (x.eval(b)?, y.eval(b)?);
+                Ok(V::String(Arc::from(format!(
+                    "{}{}",
+                    display(&l),
+                    display(&r)
+                ))))
+            });
+        }
+        if !x.ty.numeric() || !y.ty.numeric() {
+            return self.err(
+                e,
+                format!(
+                    "arithmetic needs numbers, found a {} and a {}",
+                    x.ty.name(),
+                    y.ty.name()
+                ),
+            );
+        }
+        let ty = match (&x.ty, &y.ty) {
+            (Ty::Int, Ty::Int) => Ty::Int,
+            (Ty::Dyn, _) | (_, Ty::Dyn) => Ty::Dyn,
+            _ => Ty::Double,
+        };
+        let which = name.to_string();
+        make(ty, move |b| arith(&which, x.eval(b)?, y.eval(b)?))
+    }
+
+    fn order(&mut self, e: &IdedExpr, name: &str, args: Vec<Compiled>) -> Compiled {
+        let (x, y) = (args[0].clone(), args[1].clone());
+        let ok_types = (x.ty.numeric() && y.ty.numeric())
+            || (matches!(x.ty, Ty::Str | Ty::Dyn) && matches!(y.ty, Ty::Str | Ty::Dyn));
+        if !ok_types {
+            return self.err(
+                e,
+                format!("cannot order a {} and a {}", x.ty.name(), y.ty.name()),
+            );
+        }
+        let which = name.to_string();
+        make(Ty::Bool, move |b| {
+            let (l, r) = (x.eval(b)?, y.eval(b)?);
+            let ord = match (l.as_f64(), r.as_f64(), l.as_str(), r.as_str()) {
+                (Some(a), Some(b), _, _) => a.partial_cmp(&b),
+                (_, _, Some(a), Some(b)) => Some(a.cmp(b)),
+                _ => None,
+            };
+            let Some(ord) = ord else {
+                return Err(EvalError::new(
+                    EvalErrorKind::TypeMismatch,
+                    format!("cannot order a {} and a {}", l.type_name(), r.type_name()),
+                ));
+            };
+            use std::cmp::Ordering::*;
+            Ok(V::Bool(match which.as_str() {
+                op::LESS => ord == Less,
+                op::LESS_EQUALS => ord != Greater,
+                op::GREATER => ord == Greater,
+                _ => ord != Less,
+            }))
+        })
+    }
+
+    fn index(&mut self, e: &IdedExpr, args: Vec<Compiled>) -> Compiled {
+        let (x, i) = (args[0].clone(), args[1].clone());
+        let ty = match &x.ty {
+            Ty::Tokens(s) => Ty::Token(s.clone()),
+            Ty::List | Ty::Map | Ty::Dyn | Ty::Payload(_) => Ty::Dyn,
+            other => return self.err(e, format!("cannot index a {}", other.name())),
+        };
+        make(ty, move |b| {
+            let (c, k) = (x.eval(b)?, i.eval(b)?);
+            match (&c, &k) {
+                (V::Tokens(ts), V::Int(n)) => usize::try_from(*n)
+                    .ok()
+                    .and_then(|n| ts.get(n))
+                    .map(|t| V::Token(t))
+                    .ok_or_else(|| out_of_range(*n)),
+                (V::Payload(p), _) => match k.as_str().and_then(|s| p.get(s)) {
+                    Some(v) => Ok(V::of_value(v)),
+                    None => Err(EvalError::new(
+                        EvalErrorKind::MissingField,
+                        "no such payload field",
+                    )),
+                },
+                _ => match (c, k) {
+                    (V::Value(v), k) => index_value(v, &k).map(V::of_value),
+                    (V::Owned(v), k) => index_value(&v, &k).map(|x| V::of_owned(x.clone())),
+                    (c, _) => Err(mismatch("list or map", &c)),
+                },
+            }
+        })
+    }
+
+    fn function(&mut self, e: &IdedExpr, name: &str, args: Vec<Compiled>) -> Compiled {
+        let n = args.len();
+        let num = |c: &Compiled| c.ty.numeric();
+        match (name, n) {
+            ("abs" | "sqrt", 1) if num(&args[0]) => {
+                let a = args[0].clone();
+                let sqrt = name == "sqrt";
+                make(Ty::Double, move |b| {
+                    let x = a.eval_f64(b)?;
+                    finite(if sqrt { x.sqrt() } else { x.abs() })
+                })
+            }
+            ("min" | "max", 2) if num(&args[0]) && num(&args[1]) => {
+                let (x, y) = (args[0].clone(), args[1].clone());
+                let is_min = name == "min";
+                make(Ty::Double, move |b| {
+                    let (l, r) = (x.eval_f64(b)?, y.eval_f64(b)?);
+                    Ok(V::Double(if is_min { l.min(r) } else { l.max(r) }))
+                })
+            }
+            ("noisy_or", 2) if num(&args[0]) && num(&args[1]) => {
+                let (x, y) = (args[0].clone(), args[1].clone());
+                make(Ty::Double, move |b| {
+                    let (l, r) = (x.eval_f64(b)?, y.eval_f64(b)?);
+                    finite(1.0 - (1.0 - l) * (1.0 - r))
+                })
+            }
+            ("angle_diff", 2) if num(&args[0]) && num(&args[1]) => {
+                let (x, y) = (args[0].clone(), args[1].clone());
+                make(Ty::Double, move |b| {
+                    let d = (x.eval_f64(b)? - y.eval_f64(b)?).rem_euclid(360.0);
+                    finite(d.min(360.0 - d))
+                })
+            }
+            ("distance", 2) if args[0].ty.is(&Ty::Pos) && args[1].ty.is(&Ty::Pos) => {
+                let (x, y) = (args[0].clone(), args[1].clone());
+                make(Ty::Double, move |b| match (x.eval(b)?, y.eval(b)?) {
+                    (V::Pos(p), V::Pos(q)) => finite(p.distance_m(&q)),
+                    (p, _) => Err(mismatch("two positions", &p)),
+                })
+            }
+            ("bearing_deg", 1) if args[0].ty.is(&Ty::Pos) => {
+                let x = args[0].clone();
+                make(Ty::Double, move |b| match x.eval(b)? {
+                    V::Pos(p) => finite(p.bearing_deg()),
+                    other => Err(mismatch("position", &other)),
+                })
+            }
+            ("pos", 3) if args.iter().all(num) => {
+                let a = args.clone();
+                make(Ty::Pos, move |b| {
+                    let p = Position {
+                        e_m: a[0].eval_f64(b)?,
+                        n_m: a[1].eval_f64(b)?,
+                        u_m: a[2].eval_f64(b)?,
+                    };
+                    Ok(V::Pos(p))
+                })
+            }
+            ("size", 1)
+                if matches!(
+                    args[0].ty,
+                    Ty::List | Ty::Map | Ty::Str | Ty::Tokens(_) | Ty::Dyn
+                ) =>
+            {
+                let x = args[0].clone();
+                make(Ty::Int, move |b| {
+                    let v = x.eval(b)?;
+                    let n = match &v {
+                        V::Tokens(t) => t.len(),
+                        V::Str(s) => s.chars().count(),
+                        V::String(s) => s.chars().count(),
+                        _ => match v.composite() {
+                            Some(Value::List(l)) => l.len(),
+                            Some(Value::Map(m)) => m.len(),
+                            _ => return Err(mismatch("list, map or string", &v)),
+                        },
+                    };
+                    Ok(V::Int(n as i64))
+                })
+            }
+            ("double", 1) if num(&args[0]) => {
+                let x = args[0].clone();
+                make(Ty::Double, move |b| Ok(V::Double(x.eval_f64(b)?)))
+            }
+            ("int", 1) if num(&args[0]) => {
+                let x = args[0].clone();
+                make(Ty::Int, move |b| {
+                    let f = x.eval_f64(b)?.trunc();
+                    if f.abs() < 9.2e18 {
+                        Ok(V::Int(f as i64))
+                    } else {
+                        Err(overflow())
+                    }
+                })
+            }
+            ("string", 1) => {
+                let x = args[0].clone();
+                make(Ty::Str, move |b| {
+                    Ok(V::String(Arc::from(display(&x.eval(b)?))))
+                })
+            }
+            _ => {
+                let tys: Vec<&str> = args.iter().map(|a| a.ty.name()).collect();
+                self.err(e, format!("no function `{name}` taking ({}); see docs/net-format.md for the functions", tys.join(", ")))
+            }
+        }
+    }
+
+    fn method(
+        &mut self,
+        e: &IdedExpr,
+        name: &str,
+        recv: Compiled,
+        args: Vec<Compiled>,
+    ) -> Compiled {
+        match (name, args.len()) {
+            ("startsWith" | "endsWith" | "contains", 1)
+                if recv.ty.is(&Ty::Str) && args[0].ty.is(&Ty::Str) =>
+            {
+                let a = args[0].clone();
+                let which = name.to_string();
+                make(Ty::Bool, move |b| {
+                    let (s, x) = (recv.eval(b)?, a.eval(b)?);
+                    let (Some(s), Some(x)) = (s.as_str(), x.as_str()) else {
+                        return Err(mismatch("string", &s));
+                    };
+                    Ok(V::Bool(match which.as_str() {
+                        "startsWith" => s.starts_with(x),
+                        "endsWith" => s.ends_with(x),
+                        _ => s.contains(x),
+                    }))
+                })
+            }
+            _ => self.err(e, format!("no method `{name}` on a {}", recv.ty.name())),
+        }
+    }
+}
+
+fn literal(l: &LiteralValue) -> Compiled {
+    match l {
+        LiteralValue::Boolean(b) => {
+            let b = *b.inner();
+            make(Ty::Bool, move |_| ok(V::Bool(b)))
+        }
+        LiteralValue::Int(i) => {
+            let i = *i.inner();
+            make(Ty::Int, move |_| ok(V::Int(i)))
+        }
+        LiteralValue::UInt(u) => {
+            let i = i64::try_from(*u.inner()).unwrap_or(i64::MAX);
+            make(Ty::Int, move |_| ok(V::Int(i)))
+        }
+        LiteralValue::Double(d) => {
+            let d = *d.inner();
+            make(Ty::Double, move |_| ok(V::Double(d)))
+        }
+        LiteralValue::String(s) => {
+            let s: Arc<str> = Arc::from(s.inner());
+            make(Ty::Str, move |_| ok(V::String(s.clone())))
+        }
+        LiteralValue::Null => make(Ty::Null, |_| ok(V::Null)),
+        LiteralValue::Bytes(_) => make(Ty::Dyn, |_| {
+            Err(EvalError::new(
+                EvalErrorKind::TypeMismatch,
+                "bytes are not supported",
+            ))
+        }),
+    }
+}
+
+fn comparable(a: &Ty, b: &Ty) -> bool {
+    a == b
+        || matches!(a, Ty::Dyn | Ty::Null)
+        || matches!(b, Ty::Dyn | Ty::Null)
+        || (a.numeric() && b.numeric())
+        || (matches!(a, Ty::Token(_)) && matches!(b, Ty::Token(_)))
+}
+
+fn equal(a: &V<'_>, b: &V<'_>) -> Result<bool, EvalError> {
+    if let (Some(x), Some(y)) = (a.as_f64(), b.as_f64()) {
+        return Ok(x == y);
+    }
+    if let (Some(x), Some(y)) = (a.as_str(), b.as_str()) {
+        return Ok(x == y);
+    }
+    Ok(match (a, b) {
+        (V::Null, V::Null) => true,
+        (V::Null, _) | (_, V::Null) => false,
+        (V::Bool(x), V::Bool(y)) => x == y,
+        (V::Pos(x), V::Pos(y)) => x == y,
+        (V::Token(x), V::Token(y)) => x.id() == y.id(),
+        _ => match (a.composite(), b.composite()) {
+            (Some(x), Some(y)) => x == y,
+            _ => {
+                return Err(EvalError::new(
+                    EvalErrorKind::TypeMismatch,
+                    format!(
+                        "cannot compare a {} with a {}",
+                        a.type_name(),
+                        b.type_name()
+                    ),
+                ))
+            }
+        },
+    })
+}
+
+fn contains(hay: &V<'_>, needle: &V<'_>) -> Result<bool, EvalError> {
+    match hay.composite() {
+        Some(Value::List(l)) => {
+            for item in l.iter() {
+                if equal(&V::of_value(item), needle).unwrap_or(false) {
+                    return Ok(true);
+                }
+            }
+            Ok(false)
+        }
+        Some(Value::Map(m)) => Ok(needle.as_str().is_some_and(|k| m.contains_key(k))),
+        _ => match hay {
+            V::Payload(p) => Ok(needle.as_str().is_some_and(|k| p.get(k).is_some())),
+            _ => Err(mismatch("list or map", hay)),
+        },
+    }
+}
+
+fn arith<'a>(which: &str, l: V<'a>, r: V<'a>) -> Result<V<'a>, EvalError> {
+    if let (V::Int(a), V::Int(b)) = (&l, &r) {
+        let (a, b) = (*a, *b);
+        let out = match which {
+            op::ADD => a.checked_add(b),
+            op::SUBSTRACT => a.checked_sub(b),
+            op::MULTIPLY => a.checked_mul(b),
+            op::DIVIDE | op::MODULO if b == 0 => {
+                return Err(EvalError::new(
+                    EvalErrorKind::DivisionByZero,
+                    "integer division by zero",
+                ))
+            }
+            op::DIVIDE => a.checked_div(b),
+            _ => a.checked_rem(b),
+        };
+        return out.map(V::Int).ok_or_else(overflow);
+    }
+    let (Some(a), Some(b)) = (l.as_f64(), r.as_f64()) else {
+        return Err(EvalError::new(
+            EvalErrorKind::TypeMismatch,
+            format!(
+                "arithmetic needs numbers, found a {} and a {}",
+                l.type_name(),
+                r.type_name()
+            ),
+        ));
+    };
+    finite(match which {
+        op::ADD => a + b,
+        op::SUBSTRACT => a - b,
+        op::MULTIPLY => a * b,
+        op::DIVIDE => a / b,
+        _ => a % b,
+    })
+}
+
+fn index_value<'v>(v: &'v Value, k: &V<'_>) -> Result<&'v Value, EvalError> {
+    match (v, k) {
+        (Value::List(l), V::Int(n)) => usize::try_from(*n)
+            .ok()
+            .and_then(|i| l.get(i))
+            .ok_or_else(|| out_of_range(*n)),
+        (Value::Map(m), k) => match k.as_str().and_then(|s| m.get(s)) {
+            Some(x) => Ok(x),
+            None => Err(EvalError::new(EvalErrorKind::MissingField, "no such key")),
+        },
+        _ => Err(EvalError::new(
+            EvalErrorKind::TypeMismatch,
+            format!("cannot index a {}", v.kind().name()),
+        )),
+    }
+}
+
+fn dyn_select<'a>(v: V<'a>, name: &str) -> Result<V<'a>, EvalError> {
+    match v {
+        V::Value(Value::Map(m)) => m.get(name).map(V::of_value).ok_or_else(|| {
+            EvalError::new(EvalErrorKind::MissingField, format!("no field `{name}`"))
+        }),
+        V::Owned(Value::Map(m)) => m.get(name).map(|x| V::of_owned(x.clone())).ok_or_else(|| {
+            EvalError::new(EvalErrorKind::MissingField, format!("no field `{name}`"))
+        }),
+        V::Pos(p) => match name {
+            "e_m" => Ok(V::Double(p.e_m)),
+            "n_m" => Ok(V::Double(p.n_m)),
+            "u_m" => Ok(V::Double(p.u_m)),
+            _ => Err(EvalError::new(
+                EvalErrorKind::MissingField,
+                format!("no field `{name}`"),
+            )),
+        },
+        other => Err(mismatch("map", &other)),
+    }
+}
+
+fn display(v: &V<'_>) -> String {
+    match v {
+        V::Str(s) => s.to_string(),
+        V::String(s) => s.to_string(),
+        V::Int(i) => i.to_string(),
+        V::Double(d) => d.to_string(),
+        V::Bool(b) => b.to_string(),
+        V::Null => "null".into(),
+        other => other.to_value().map(|x| x.to_string()).unwrap_or_default(),
+    }
+}
+
+fn finite<'a>(x: f64) -> Result<V<'a>, EvalError> {
+    if x.is_finite() {
+        Ok(V::Double(x))
+    } else {
+        Err(EvalError::new(
+            EvalErrorKind::NotFinite,
+            "result is not a finite number",
+        ))
+    }
+}
+
+fn overflow() -> EvalError {
+    EvalError::new(EvalErrorKind::Overflow, "integer overflow")
+}
+
+fn out_of_range(n: i64) -> EvalError {
+    EvalError::new(
+        EvalErrorKind::IndexOutOfRange,
+        format!("index {n} is out of range"),
+    )
+}
+
+impl Compiled {
+    /// A placeholder for an expression that failed to compile (the net is not built then).
+    pub(crate) fn null() -> Compiled {
+        poisoned()
+    }
+}

@@ -1,0 +1,125 @@
+//! The input-event format: one JSON object per line, each an instant and optionally a token
+//! published at it. Blank lines and lines starting with `#` are skipped.
+//!
+//! ```text
+//! {"at": 10.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"],
+//!   "source": "radar-1", "confidence": 0.8, "t": 9.9, "ttl_s": 20,
+//!   "payload": {"altitude_m": 120, "pos": {"$pos": [900, 2400, 120]}}}}
+//! {"at": 60.0}
+//! ```
+//! `t` defaults to `at` (sensor time and arrival time are kept apart when they differ);
+//! `topics` entries are names or `{"topic": ..., "relevance": ...}`. A malformed line is an
+//! [`InputLineError`] with its line number; the lines around it are still read.
+
+use serde::Deserialize;
+use std::sync::Arc;
+use tbcspn::{Payload, Span, Time, TokenDraft, Topic, Value};
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct InputEvent {
+    /// 1-based line in the file.
+    pub line: usize,
+    pub at: Time,
+    pub token: Option<TokenDraft>,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct InputLineError {
+    pub line: usize,
+    pub message: String,
+}
+
+impl std::fmt::Display for InputLineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "line {}: {}", self.line, self.message)
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Line {
+    at: f64,
+    #[serde(default)]
+    token: Option<RawToken>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum RawTopic {
+    Name(String),
+    Weighted { topic: String, relevance: f64 },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawToken {
+    label: String,
+    topics: Vec<RawTopic>,
+    source: String,
+    confidence: f64,
+    #[serde(default)]
+    t: Option<f64>,
+    ttl_s: f64,
+    #[serde(default)]
+    payload: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Reads every line; good lines and bad lines come back in file order.
+pub fn parse_inputs(text: &str) -> Vec<Result<InputEvent, InputLineError>> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| {
+            let l = l.trim();
+            !l.is_empty() && !l.starts_with('#')
+        })
+        .map(|(i, l)| parse_line(i + 1, l))
+        .collect()
+}
+
+fn parse_line(line: usize, text: &str) -> Result<InputEvent, InputLineError> {
+    let err = |message: String| InputLineError { line, message };
+    let raw: Line = serde_json::from_str(text).map_err(|e| err(e.to_string()))?;
+    let at = Time::from_secs_f64(raw.at).ok_or_else(|| err("`at` is not a valid time".into()))?;
+    let token = match raw.token {
+        None => None,
+        Some(t) => {
+            let created = match t.t {
+                Some(s) => {
+                    Time::from_secs_f64(s).ok_or_else(|| err("`t` is not a valid time".into()))?
+                }
+                None => at,
+            };
+            let ttl = Span::from_secs_f64(t.ttl_s)
+                .ok_or_else(|| err("`ttl_s` must be a non-negative number".into()))?;
+            let mut fields = Vec::with_capacity(t.payload.len());
+            for (k, v) in &t.payload {
+                let v = Value::from_json(v).map_err(|m| err(format!("payload.{k}: {m}")))?;
+                fields.push((Arc::from(k.as_str()), v));
+            }
+            let topics = t
+                .topics
+                .into_iter()
+                .map(|x| match x {
+                    RawTopic::Name(n) => Topic {
+                        name: Arc::from(n.as_str()),
+                        relevance: 1.0,
+                    },
+                    RawTopic::Weighted { topic, relevance } => Topic {
+                        name: Arc::from(topic.as_str()),
+                        relevance,
+                    },
+                })
+                .collect();
+            Some(TokenDraft {
+                label: Arc::from(t.label.as_str()),
+                topics,
+                source: Arc::from(t.source.as_str()),
+                confidence: t.confidence,
+                t: created,
+                ttl,
+                payload: Payload::new(fields),
+            })
+        }
+    };
+    Ok(InputEvent { line, at, token })
+}

@@ -1,0 +1,183 @@
+//! Runs a net over a stream of timestamped input tokens and renders what happened.
+//!
+//! This crate owns the built-in scenarios (the coastal net and its four input files, embedded
+//! at build time), the run loop that feeds an input stream to an engine and collects its
+//! record, and the human-readable timeline. It must not parse command lines or open sockets;
+//! it takes text and returns data, so tests drive it exactly as the binary does.
+
+mod timeline;
+
+pub use timeline::{render_evidence, render_timeline};
+
+use netspec::{parse_inputs, parse_net, InputLineError, NetFileError, NetSpec};
+use serde::Serialize;
+use std::sync::Arc;
+use tbcspn::{Blocked, Config, Engine, Error, Record, Time, Token};
+
+/// The shipped coastal case-study net.
+pub const COASTAL_NET: &str = include_str!("../../../nets/coastal.toml");
+
+/// A built-in scenario: a name, what it shows, and its input file.
+#[derive(Clone, Copy, Debug)]
+pub struct Builtin {
+    pub name: &'static str,
+    pub about: &'static str,
+    pub inputs: &'static str,
+}
+
+pub const BUILTINS: &[Builtin] = &[
+    Builtin {
+        name: "nominal",
+        about: "radar + RF + EO in their windows, operator approves: InterceptMission and tasks",
+        inputs: include_str!("../../../scenarios/coastal/nominal.jsonl"),
+    },
+    Builtin {
+        name: "stale-eo",
+        about: "EO confirmation after the CandidateTarget expired: no ConfirmedThreat",
+        inputs: include_str!("../../../scenarios/coastal/stale-eo.jsonl"),
+    },
+    Builtin {
+        name: "authorisation-withheld",
+        about: "ConfirmedThreat formed, operator denies: no mission, threat stays in the marking",
+        inputs: include_str!("../../../scenarios/coastal/authorisation-withheld.jsonl"),
+    },
+    Builtin {
+        name: "conflicting",
+        about: "civilian Remote ID in the window inhibits the CandidateTarget",
+        inputs: include_str!("../../../scenarios/coastal/conflicting.jsonl"),
+    },
+];
+
+pub fn builtin(name: &str) -> Option<&'static Builtin> {
+    BUILTINS.iter().find(|b| b.name == name)
+}
+
+/// The coastal net, parsed and compiled.
+pub fn coastal_net() -> Result<NetSpec, NetFileError> {
+    parse_net("nets/coastal.toml", COASTAL_NET)
+}
+
+/// A transition that has tokens waiting in one of its input places but cannot fire.
+#[derive(Clone, Debug, Serialize)]
+pub struct Waiting {
+    pub transition: String,
+    pub reason: Blocked,
+}
+
+/// Everything a run produced.
+#[derive(Debug)]
+pub struct RunOutput {
+    pub record: Record,
+    pub end: Time,
+    pub marking: Vec<(Arc<str>, Vec<Arc<Token>>)>,
+    pub waiting: Vec<Waiting>,
+    pub input_errors: Vec<InputLineError>,
+}
+
+impl RunOutput {
+    /// Live tokens with this label in the final marking.
+    pub fn live(&self, label: &str) -> Vec<&Arc<Token>> {
+        self.marking
+            .iter()
+            .flat_map(|(_, ts)| ts.iter())
+            .filter(|t| t.label() == label)
+            .collect()
+    }
+}
+
+/// Runs `spec` over the input-event text. Bad lines and refused tokens are recorded as
+/// events and reported; the run goes on.
+pub fn run(spec: &NetSpec, inputs: &str, config: Config) -> Result<RunOutput, NetFileError> {
+    let net = spec.build()?;
+    let mut engine = Engine::new(net, config);
+    let mut record = Record::new();
+    let mut input_errors = Vec::new();
+    for item in parse_inputs(inputs) {
+        let result = match item {
+            Ok(ev) => match ev.token {
+                Some(draft) => engine.inject(ev.at, draft).map(|_| ()),
+                None => engine.advance(ev.at),
+            }
+            .map_err(|e| (ev.line, e)),
+            Err(e) => {
+                let origin = format!("inputs:{}", e.line);
+                let now = engine.now();
+                // The clock cannot go backwards here, so recording cannot fail.
+                let _ = engine.reject_input(now, &origin, &e.message);
+                input_errors.push(e);
+                Ok(())
+            }
+        };
+        if let Err((line, e)) = result {
+            // Dropped tokens are already in the record; a time that went backwards is not.
+            if let Error::TimeWentBackwards { .. } = e {
+                let now = engine.now();
+                let _ = engine.reject_input(now, &format!("inputs:{line}"), &e.to_string());
+            }
+            input_errors.push(InputLineError {
+                line,
+                message: e.to_string(),
+            });
+        }
+        record.extend(engine.take_events());
+    }
+    let marking = engine.marking();
+    let waiting = waiting(&engine, spec, &marking);
+    Ok(RunOutput {
+        record,
+        end: engine.now(),
+        marking,
+        waiting,
+        input_errors,
+    })
+}
+
+fn waiting(
+    engine: &Engine,
+    spec: &NetSpec,
+    marking: &[(Arc<str>, Vec<Arc<Token>>)],
+) -> Vec<Waiting> {
+    let occupied = |p: &str| marking.iter().any(|(n, ts)| &**n == p && !ts.is_empty());
+    spec.transitions
+        .iter()
+        .filter(|t| t.inputs.iter().chain(&t.reads).any(|a| occupied(&a.place)))
+        .filter_map(|t| match engine.why_not(&t.name)? {
+            Ok(_) => None,
+            Err(reason) => Some(Waiting {
+                transition: t.name.clone(),
+                reason,
+            }),
+        })
+        .collect()
+}
+
+/// The run's events as JSON lines (one object per event, each with `t` and `kind`), then a
+/// final `final_marking` object.
+pub fn to_json_lines(out: &RunOutput) -> String {
+    let mut s = String::new();
+    for e in out.record.events() {
+        s.push_str(&serde_json::to_string(e).unwrap_or_default());
+        s.push('\n');
+    }
+    #[derive(Serialize)]
+    struct Final<'a> {
+        t: Time,
+        kind: &'static str,
+        marking: Vec<(&'a str, &'a [Arc<Token>])>,
+        waiting: &'a [Waiting],
+    }
+    let fin = Final {
+        t: out.end,
+        kind: "final_marking",
+        marking: out
+            .marking
+            .iter()
+            .filter(|(_, ts)| !ts.is_empty())
+            .map(|(p, ts)| (&**p, ts.as_slice()))
+            .collect(),
+        waiting: &out.waiting,
+    };
+    s.push_str(&serde_json::to_string(&fin).unwrap_or_default());
+    s.push('\n');
+    s
+}

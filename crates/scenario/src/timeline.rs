@@ -1,0 +1,217 @@
+//! The readable timeline: one line per event, in engine time, then the final marking, what
+//! is waiting and why, and the evidence tree of every mission formed.
+
+use crate::RunOutput;
+use std::fmt::Write;
+use tbcspn::{Blocked, DropReason, EventBody, Evidence, Origin, Token};
+
+fn tok(t: &Token) -> String {
+    format!("{} {}", t.id(), t.label())
+}
+
+fn conf(t: &Token) -> String {
+    format!(
+        "conf {:.2}, ttl {:.0}s",
+        t.confidence(),
+        t.ttl().as_secs_f64()
+    )
+}
+
+/// Why a transition did not fire, in words.
+pub fn blocked(b: &Blocked) -> String {
+    match b {
+        Blocked::MissingToken { place } => format!("no token in {place}"),
+        Blocked::WindowClosed { place, bound } => {
+            format!("tokens in {place} are outside the {bound} window")
+        }
+        Blocked::Inhibited {
+            place,
+            token,
+            label,
+            ..
+        } => {
+            format!("inhibited by {token} {label} in {place}")
+        }
+        Blocked::OutputPlaceFull { place } => format!("output place {place} is full"),
+        Blocked::GuardFalse { tokens } => {
+            let ids: Vec<String> = tokens.iter().map(|t| t.to_string()).collect();
+            format!("guard false for [{}]", ids.join(", "))
+        }
+        Blocked::EvalFailed { tokens, error } => {
+            let ids: Vec<String> = tokens.iter().map(|t| t.to_string()).collect();
+            format!(
+                "expression failed for [{}]: {}",
+                ids.join(", "),
+                error.detail
+            )
+        }
+        Blocked::SearchBudget { visits } => format!("search stopped after {visits} visits"),
+    }
+}
+
+fn dropped(r: &DropReason) -> String {
+    match r {
+        DropReason::ExpiredOnArrival { expiry } => {
+            format!("stale on arrival (expired at {expiry})")
+        }
+        DropReason::NoSubscriber => "no place subscribes to its topics".into(),
+        DropReason::PlaceFull { place, capacity } => format!("{place} is full ({capacity})"),
+        DropReason::SchemaMismatch {
+            place,
+            field,
+            expected,
+        } => {
+            format!("{place} needs payload field `{field}` of type {expected}")
+        }
+        DropReason::Invalid { problem } => problem.to_string(),
+    }
+}
+
+pub fn render_timeline(out: &RunOutput) -> String {
+    let mut s = String::new();
+    for e in out.record.events() {
+        let t = format!("{:>9.3}", e.t.as_secs_f64());
+        let line = match &e.body {
+            EventBody::TokenEntered { token, places } => {
+                let p: Vec<&str> = places.iter().map(|p| &**p).collect();
+                format!(
+                    "▶ {} from {} ({}) → {}",
+                    tok(token),
+                    token.source(),
+                    conf(token),
+                    p.join(", ")
+                )
+            }
+            EventBody::TokenDropped { token, reason } => {
+                format!(
+                    "⊘ {} from {} refused: {}",
+                    tok(token),
+                    token.source(),
+                    dropped(reason)
+                )
+            }
+            EventBody::InputRejected { origin, reason } => {
+                format!("⊘ input {origin} rejected: {reason}")
+            }
+            EventBody::Fired {
+                transition,
+                firing,
+                consumed,
+                read,
+                produced,
+                window,
+                alternatives,
+                ..
+            } => {
+                let c: Vec<String> = consumed
+                    .iter()
+                    .map(|p| format!("{} {}", p.token, p.label))
+                    .collect();
+                let mut l = format!(
+                    "✓ {transition} fired (#{firing}): consumed [{}]",
+                    c.join(", ")
+                );
+                if !read.is_empty() {
+                    let r: Vec<String> = read
+                        .iter()
+                        .map(|p| format!("{} {}", p.token, p.label))
+                        .collect();
+                    let _ = write!(l, ", read [{}]", r.join(", "));
+                }
+                if let Some(w) = window {
+                    let _ = write!(l, ", window {} spread {} ≤ {}", w.rule, w.spread, w.bound);
+                }
+                for p in produced {
+                    let _ = write!(
+                        l,
+                        "\n{:>9}   → {} ({}) in {}",
+                        "",
+                        tok(&p.token),
+                        conf(&p.token),
+                        p.place
+                    );
+                }
+                if !alternatives.is_empty() {
+                    let a: Vec<&str> = alternatives.iter().map(|a| &*a.transition).collect();
+                    let _ = write!(l, "\n{:>9}   also enabled, not taken: {}", "", a.join(", "));
+                }
+                l
+            }
+            EventBody::Expired {
+                token,
+                label,
+                place,
+            } => format!("✗ {token} {label} expired in {place}"),
+            EventBody::NotFired {
+                transition,
+                prompted_by,
+                reason,
+            } => {
+                let by = prompted_by
+                    .map(|p| format!(" (on {p})"))
+                    .unwrap_or_default();
+                format!("· {transition} not fired{by}: {}", blocked(reason))
+            }
+            EventBody::BoundReached { bound, limit } => {
+                format!("! bound {bound} = {limit} reached")
+            }
+        };
+        let _ = writeln!(s, "{t}  {line}");
+    }
+    let _ = writeln!(s, "\nFinal marking at {:.3}s:", out.end.as_secs_f64());
+    let mut any = false;
+    for (place, tokens) in &out.marking {
+        if tokens.is_empty() {
+            continue;
+        }
+        any = true;
+        let ts: Vec<String> = tokens
+            .iter()
+            .map(|t| format!("{} (expires {:.1}s)", tok(t), t.expiry().as_secs_f64()))
+            .collect();
+        let _ = writeln!(s, "  {place}: {}", ts.join(", "));
+    }
+    if !any {
+        let _ = writeln!(s, "  (empty)");
+    }
+    if !out.waiting.is_empty() {
+        let _ = writeln!(s, "\nWaiting, and why:");
+        for w in &out.waiting {
+            let _ = writeln!(s, "  {}: {}", w.transition, blocked(&w.reason));
+        }
+    }
+    for m in out.record.tokens_labelled("InterceptMission") {
+        if let Some(ev) = out.record.explain(m.id()) {
+            let _ = writeln!(s, "\nEvidence for {}:", tok(m));
+            s.push_str(&render_evidence(&ev));
+        }
+    }
+    s
+}
+
+/// An evidence tree as indented lines.
+pub fn render_evidence(ev: &Evidence) -> String {
+    let mut s = String::new();
+    walk(ev, 1, &mut s);
+    s
+}
+
+fn walk(ev: &Evidence, depth: usize, s: &mut String) {
+    let how = match &ev.origin {
+        Origin::Input { .. } => format!("input from {}", ev.token.source()),
+        Origin::Fired { transition, firing } => format!("by {transition} (#{firing})"),
+    };
+    let _ = writeln!(
+        s,
+        "{:indent$}{} at {:.3}s, {} — {}",
+        "",
+        tok(&ev.token),
+        ev.token.t().as_secs_f64(),
+        conf(&ev.token),
+        how,
+        indent = depth * 2
+    );
+    for c in &ev.from {
+        walk(c, depth + 1, s);
+    }
+}
