@@ -560,7 +560,7 @@ impl Compiler<'_> {
                 if !comparable(&x.ty, &y.ty) {
                     return self.err(
                         e,
-                        format!("cannot compare a {} with a {}", x.ty.name(), y.ty.name()),
+                        format!("cannot compare {} with {}", x.ty.name(), y.ty.name()),
                     );
                 }
                 let neg = name == op::NOT_EQUALS;
@@ -623,10 +623,7 @@ impl Compiler<'_> {
             if !(x.ty.is(&Ty::Str) || matches!(x.ty, Ty::Int | Ty::Double))
                 || !(y.ty.is(&Ty::Str) || matches!(y.ty, Ty::Int | Ty::Double))
             {
-                return self.err(
-                    e,
-                    format!("cannot add a {} and a {}", x.ty.name(), y.ty.name()),
-                );
+                return self.err(e, format!("cannot add {} and {}", x.ty.name(), y.ty.name()));
             }
             return make(Ty::Str, move |b| {
                 let (l, r) = (x.eval(b)?, y.eval(b)?);
@@ -641,7 +638,7 @@ impl Compiler<'_> {
             return self.err(
                 e,
                 format!(
-                    "arithmetic needs numbers, found a {} and a {}",
+                    "arithmetic needs numbers, found {} and {}",
                     x.ty.name(),
                     y.ty.name()
                 ),
@@ -663,7 +660,7 @@ impl Compiler<'_> {
         if !ok_types {
             return self.err(
                 e,
-                format!("cannot order a {} and a {}", x.ty.name(), y.ty.name()),
+                format!("cannot order {} and {}", x.ty.name(), y.ty.name()),
             );
         }
         let which = name.to_string();
@@ -677,7 +674,7 @@ impl Compiler<'_> {
             let Some(ord) = ord else {
                 return Err(EvalError::new(
                     EvalErrorKind::TypeMismatch,
-                    format!("cannot order a {} and a {}", l.type_name(), r.type_name()),
+                    format!("cannot order {} and {}", l.type_name(), r.type_name()),
                 ));
             };
             use std::cmp::Ordering::*;
@@ -918,11 +915,7 @@ fn equal(a: &V<'_>, b: &V<'_>) -> Result<bool, EvalError> {
             _ => {
                 return Err(EvalError::new(
                     EvalErrorKind::TypeMismatch,
-                    format!(
-                        "cannot compare a {} with a {}",
-                        a.type_name(),
-                        b.type_name()
-                    ),
+                    format!("cannot compare {} with {}", a.type_name(), b.type_name()),
                 ))
             }
         },
@@ -969,7 +962,7 @@ fn arith<'a>(which: &str, l: V<'a>, r: V<'a>) -> Result<V<'a>, EvalError> {
         return Err(EvalError::new(
             EvalErrorKind::TypeMismatch,
             format!(
-                "arithmetic needs numbers, found a {} and a {}",
+                "arithmetic needs numbers, found {} and {}",
                 l.type_name(),
                 r.type_name()
             ),

@@ -326,8 +326,16 @@ impl Engine {
         }
     }
 
-    /// Tells the transitions that care that a token has left place `p`.
+    /// Tells the transitions that care that a token has left place `p` (already removed).
     fn token_left(&mut self, p: PlaceIdx, id: TokenId) {
+        // A binding refused because `p` was full is searched again once there is room.
+        if self.places[p.0 as usize].len() + 1 == self.net.places[p.0 as usize].capacity {
+            for i in 0..self.net.producers[p.0 as usize].len() {
+                let t = self.net.producers[p.0 as usize][i];
+                self.state[t.0 as usize].full_search = true;
+                self.mark_dirty(t);
+            }
+        }
         for i in 0..self.net.users[p.0 as usize].len() {
             let t = self.net.users[p.0 as usize][i];
             let uses = self.state[t.0 as usize]

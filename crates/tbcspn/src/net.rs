@@ -364,6 +364,8 @@ pub struct Net {
     pub(crate) users: Vec<Vec<TransitionIdx>>,
     /// place → transitions that it inhibits.
     pub(crate) inhibited: Vec<Vec<TransitionIdx>>,
+    /// place → transitions with an output arc into it (woken when a full place frees room).
+    pub(crate) producers: Vec<Vec<TransitionIdx>>,
     /// place → whether some transition windows on creation time over it.
     pub(crate) needs_created_index: Vec<bool>,
 }
@@ -595,6 +597,7 @@ fn finish(
     let mut users = vec![Vec::new(); places.len()];
     let mut inhibited = vec![Vec::new(); places.len()];
     let mut needs_created_index = vec![false; places.len()];
+    let mut producers = vec![Vec::new(); places.len()];
     for (ti, t) in transitions.iter().enumerate() {
         let tix = TransitionIdx(ti as u32);
         for s in &t.slots {
@@ -604,6 +607,12 @@ fn finish(
             }
             if matches!(t.window, Some(WindowRule::Creation { .. })) {
                 needs_created_index[s.place.0 as usize] = true;
+            }
+        }
+        for (p, _) in &t.outputs {
+            let u: &mut Vec<TransitionIdx> = &mut producers[p.0 as usize];
+            if !u.contains(&tix) {
+                u.push(tix);
             }
         }
         for (p, _) in &t.inhibitors {
@@ -621,6 +630,7 @@ fn finish(
         topics,
         users,
         inhibited,
+        producers,
         needs_created_index,
     }
 }

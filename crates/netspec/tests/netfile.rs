@@ -1,0 +1,285 @@
+//! Net files at the boundary: every problem reported with file, line and column; guards and
+//! output expressions evaluated through the engine exactly as a run does.
+
+use expect_test::{expect, Expect};
+use netspec::{parse_net, Problem};
+use std::sync::Arc;
+use tbcspn::{Config, Engine, EventBody, Payload, Span, Time, TokenDraft, Topic, Value};
+
+fn check(text: &str, expect: Expect) {
+    let got = match parse_net("test.toml", text) {
+        Ok(spec) => format!(
+            "ok: {} places, {} transitions",
+            spec.places.len(),
+            spec.transitions.len()
+        ),
+        Err(e) => e.to_string(),
+    };
+    expect.assert_eq(&got);
+}
+
+const PLACES: &str = r#"
+[net]
+name = "t"
+
+[[place]]
+name = "obs"
+topics = ["obs"]
+schema = { alt_m = "double", id = "string", pos = "position" }
+
+[[place]]
+name = "out"
+"#;
+
+#[test]
+fn a_valid_net_compiles() {
+    let text = format!(
+        "{PLACES}\n[[transition]]\nname = \"t\"\ninputs = [{{ place = \"obs\", var = \"o\" }}]\nguard = \"o.payload.alt_m < 100.0\"\n[[transition.output]]\nplace = \"out\"\nlabel = \"Low\"\nconfidence = 1.0\nttl_s = 10\n"
+    );
+    check(&text, expect![[r#"ok: 2 places, 1 transitions"#]]);
+}
+
+#[test]
+fn every_problem_is_reported_with_its_position() {
+    let text = format!(
+        r#"{PLACES}
+[[transition]]
+name = "t"
+inputs = [{{ place = "obz", var = "o" }}]
+window = {{ rule = "expiry", ths_s = -1.0 }}
+guard = "o.payload.alt_m < 100.0"
+
+[[transition]]
+name = "u"
+inputs = [{{ place = "obs", var = "o" }}]
+guard = "o.payload.altitude > 3.0 && o.payload.id > 4 && q.confidence > 0.1"
+[[transition.output]]
+place = "out"
+label = "X"
+confidence = "o.payload.id"
+ttl_s = "o.t +"
+"#
+    );
+    check(
+        &text,
+        expect![[r#"
+            test.toml:15:22: UnknownPlace: transition `t` refers to unknown place `obz` (places: obs, out)
+            test.toml:16:37: BadValue: `ths_s` must be a non-negative number of seconds
+            test.toml:22:19: UnknownName: unknown payload field `altitude` (the place's schema has: alt_m, id, pos)
+            test.toml:22:51: TypeMismatch: cannot order string and int
+            test.toml:22:58: UnknownName: unknown variable `q` (this transition binds: o)
+            test.toml:26:15: TypeMismatch: confidence must be a number, but this expression is a string
+            test.toml:27:15: BadExpression: syntax: Syntax error: mismatched input '<EOF>' expecting {'[', '{', '(', '.', '-', '!', 'true', 'false', 'null', NUM_FLOAT, NUM_INT, NUM_UINT, STRING, BYTES, IDENTIFIER}"#]],
+    );
+}
+
+#[test]
+fn toml_syntax_errors_name_the_line() {
+    check(
+        "[net]\nname = \"x\"\n[[place]\nname = 3\n",
+        expect![[r#"test.toml:3:8: Syntax: invalid table header
+expected `.`, `]]`"#]],
+    );
+}
+
+#[test]
+fn unknown_fields_and_bad_rules_are_errors() {
+    let err = parse_net("x.toml", "[net]\nname = \"x\"\ncolour = 1\n").expect_err("unknown field");
+    assert_eq!(err.kind(), Some(Problem::Syntax));
+    let text = format!(
+        "{PLACES}\n[[transition]]\nname = \"t\"\ninputs = [{{ place = \"obs\", var = \"o\" }}]\nwindow = {{ rule = \"sometime\", ths_s = 1.0 }}\ninhibitors = [{{ place = \"out\", scope = \"window\" }}]\n"
+    );
+    let err = parse_net("x.toml", &text).expect_err("bad rule");
+    let problems: Vec<Problem> = err.diagnostics.iter().map(|d| d.problem).collect();
+    assert_eq!(
+        problems,
+        vec![Problem::BadValue, Problem::BadValue],
+        "{err}"
+    );
+}
+
+#[test]
+fn unsupported_cel_is_a_compile_error_not_a_runtime_surprise() {
+    let text = format!(
+        "{PLACES}\n[[transition]]\nname = \"t\"\ninputs = [{{ place = \"obs\", var = \"o\" }}]\nguard = \"[1, 2].all(x, x > 0)\"\n"
+    );
+    let err = parse_net("x.toml", &text).expect_err("comprehension");
+    assert_eq!(err.kind(), Some(Problem::BadExpression));
+}
+
+#[test]
+fn the_shipped_coastal_net_is_valid() {
+    let text = include_str!("../../../nets/coastal.toml");
+    let spec = parse_net("nets/coastal.toml", text).expect("coastal net compiles");
+    assert_eq!(spec.transitions.len(), 10);
+    spec.build().expect("builds an engine net");
+}
+
+/// Mutated net files must give errors, never panics (a small deterministic fuzz).
+#[test]
+fn mutated_net_files_never_panic() {
+    let base = include_str!("../../../nets/coastal.toml");
+    let bytes = base.as_bytes();
+    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let junk = [
+        b'"', b'[', b']', b'{', b'=', b'(', b')', b'.', b'\n', b'&', b'!', b'x', b'0',
+    ];
+    let mut errors = 0;
+    for _ in 0..300 {
+        let mut m = bytes.to_vec();
+        for _ in 0..1 + next() % 4 {
+            let at = (next() as usize) % m.len();
+            match next() % 3 {
+                0 => {
+                    m.remove(at);
+                }
+                1 => m.insert(at, junk[(next() as usize) % junk.len()]),
+                _ => m[at] = junk[(next() as usize) % junk.len()],
+            }
+        }
+        let text = String::from_utf8_lossy(&m);
+        if parse_net("fuzz.toml", &text).is_err() {
+            errors += 1;
+        }
+    }
+    assert!(errors > 100, "most mutations are caught ({errors}/300)");
+}
+
+fn one_transition(guard: &str, payload_expr: &str) -> String {
+    format!(
+        r#"{PLACES}
+[[transition]]
+name = "t"
+inputs = [{{ place = "obs", var = "o" }}]
+guard = '''{guard}'''
+[[transition.output]]
+place = "out"
+label = "Out"
+confidence = 0.5
+ttl_s = 10
+payload = {{ v = '''{payload_expr}''' }}
+"#
+    )
+}
+
+/// Runs one observation through a one-transition net; returns the produced `v`, or the
+/// reason it did not fire.
+fn eval(guard: &str, payload_expr: &str, alt_m: f64) -> String {
+    let spec =
+        parse_net("e.toml", &one_transition(guard, payload_expr)).unwrap_or_else(|e| panic!("{e}"));
+    let mut engine = Engine::new(spec.build().expect("builds"), Config::default());
+    let draft = TokenDraft {
+        label: Arc::from("Obs"),
+        topics: vec![Topic {
+            name: Arc::from("obs"),
+            relevance: 1.0,
+        }],
+        source: Arc::from("s"),
+        confidence: 0.8,
+        t: Time::ZERO,
+        ttl: Span::from_secs_f64(10.0).expect("finite"),
+        payload: Payload::new(vec![
+            (Arc::from("alt_m"), Value::Float(alt_m)),
+            (Arc::from("id"), Value::str("trk-1")),
+            (
+                Arc::from("pos"),
+                Value::Pos(tbcspn::Position {
+                    e_m: 300.0,
+                    n_m: 400.0,
+                    u_m: 0.0,
+                }),
+            ),
+        ]),
+    };
+    let _ = engine.inject(Time::ZERO, draft);
+    if let Some(t) = engine.tokens_in("out").first() {
+        return t
+            .payload()
+            .get("v")
+            .map(|v| v.to_string())
+            .unwrap_or_default();
+    }
+    engine
+        .take_events()
+        .iter()
+        .find_map(|e| match &e.body {
+            EventBody::NotFired { reason, .. } => {
+                Some(serde_json::to_string(reason).unwrap_or_default())
+            }
+            _ => None,
+        })
+        .unwrap_or_default()
+}
+
+#[test]
+fn expressions_evaluate_as_documented() {
+    let cases = [
+        ("true", "o.payload.alt_m * 2", "200"),
+        (
+            "true",
+            "o.payload.alt_m / 3.0 > 33.0 ? \"high\" : \"low\"",
+            "\"high\"",
+        ),
+        ("o.payload.alt_m >= 100", "1 + 2 * 3", "7"),
+        ("true", "distance(o.payload.pos, pos(0.0, 0.0, 0.0))", "500"),
+        ("true", "int(bearing_deg(o.payload.pos))", "36"),
+        ("true", "angle_diff(350.0, 10.0)", "20"),
+        ("true", "noisy_or(0.5, 0.5)", "0.75"),
+        (
+            "true",
+            "o.payload.id.startsWith(\"trk\") && o.payload.id in [\"trk-1\", \"trk-2\"]",
+            "true",
+        ),
+        (
+            "true",
+            "\"M-\" + o.payload.id + \"-\" + string(o.id)",
+            "\"M-trk-1-1\"",
+        ),
+        ("true", "size(o.payload.id)", "5"),
+        (
+            "true",
+            "has(o.payload.alt_m) && !has(o.payload.nope)",
+            "true",
+        ),
+        (
+            "true",
+            "{\"a\": 1, \"b\": [o.label, o.source]}",
+            "{a: 1, b: [\"Obs\", \"s\"]}",
+        ),
+        ("true", "min(o.confidence, 0.3) + max(1, 2)", "2.3"),
+        ("true", "o.payload.pos.e_m - o.payload.pos.n_m", "-100"),
+        (
+            "o.payload.alt_m > 500.0",
+            "1",
+            r#"{"why":"guard_false","tokens":[1]}"#,
+        ),
+        (
+            "true",
+            "9223372036854775807 + 1",
+            r#"{"why":"eval_failed","tokens":[1],"error":{"kind":"overflow","detail":"integer overflow"}}"#,
+        ),
+        (
+            "true",
+            "1 / 0",
+            r#"{"why":"eval_failed","tokens":[1],"error":{"kind":"division_by_zero","detail":"integer division by zero"}}"#,
+        ),
+        (
+            "true",
+            "o.payload.alt_m / 0.0",
+            r#"{"why":"eval_failed","tokens":[1],"error":{"kind":"not_finite","detail":"result is not a finite number"}}"#,
+        ),
+    ];
+    for (guard, expr, want) in cases {
+        assert_eq!(
+            eval(guard, expr, 100.0),
+            want,
+            "guard {guard:?}, v = {expr:?}"
+        );
+    }
+}
