@@ -1,0 +1,195 @@
+//! The paper's case study and its three counterfactual trajectories, end to end through the
+//! shipped net file and input files.
+
+use scenario::{builtin, coastal_net, run, to_json_lines, RunOutput};
+use tbcspn::{Blocked, Config, EventBody};
+
+fn run_builtin(name: &str) -> RunOutput {
+    let spec = coastal_net().expect("coastal net compiles");
+    let b = builtin(name).expect("built-in scenario");
+    let out = run(&spec, b.inputs, Config::default()).expect("runs");
+    assert!(out.input_errors.is_empty(), "{:?}", out.input_errors);
+    out
+}
+
+fn fired(out: &RunOutput, transition: &str) -> usize {
+    out.record
+        .events()
+        .iter()
+        .filter(|e| matches!(&e.body, EventBody::Fired { transition: t, .. } if &**t == transition))
+        .count()
+}
+
+#[test]
+fn nominal_ends_in_an_intercept_mission_explained_down_to_the_sensors_and_the_operator() {
+    let out = run_builtin("nominal");
+    let missions = out.record.tokens_labelled("InterceptMission");
+    assert_eq!(missions.len(), 1);
+    let tree = out.record.explain(missions[0].id()).expect("explained");
+    let sources: Vec<(&str, &str)> = tree
+        .inputs()
+        .iter()
+        .map(|t| (t.label(), t.source()))
+        .collect();
+    assert_eq!(
+        sources,
+        vec![
+            ("RadarTrack", "radar/coastal-1"),
+            ("RfDetection", "rf/passive-1"),
+            ("EoDetection", "eo/uav-2-gimbal"),
+            ("Authorisation", "operator/lt.rossi"),
+        ]
+    );
+    let labels: Vec<&str> = tree.walk().iter().map(|e| e.token.label()).collect();
+    for l in [
+        "ConfirmedThreat",
+        "CandidateTarget",
+        "PossibleUAV",
+        "LikelyDroneLink",
+        "ConfirmedAerialObject",
+    ] {
+        assert!(labels.contains(&l), "{l} in the evidence tree");
+    }
+    assert_eq!(out.record.tokens_labelled("UAVTask").len(), 2);
+    assert_eq!(out.record.tokens_labelled("UGVTask").len(), 1);
+    assert_eq!(out.live("UAVCommand").len(), 2);
+    assert_eq!(out.live("UGVCommand").len(), 1);
+    let vehicles: Vec<String> = out
+        .live("UAVCommand")
+        .iter()
+        .chain(out.live("UGVCommand").iter())
+        .map(|t| {
+            t.payload()
+                .get("vehicle")
+                .map(|v| v.to_string())
+                .unwrap_or_default()
+        })
+        .collect();
+    assert_eq!(vehicles, vec!["\"uav-1\"", "\"uav-2\"", "\"ugv-1\""]);
+    assert_eq!(
+        missions[0]
+            .payload()
+            .get("authorised_by")
+            .map(|v| v.to_string()),
+        Some("\"operator/lt.rossi\"".into())
+    );
+}
+
+#[test]
+fn stale_eo_forms_no_confirmed_threat() {
+    let out = run_builtin("stale-eo");
+    assert_eq!(
+        fired(&out, "t3_candidate_target"),
+        1,
+        "the candidate did form"
+    );
+    assert_eq!(
+        fired(&out, "t4_eo_confirm"),
+        1,
+        "the late EO was interpreted"
+    );
+    assert_eq!(fired(&out, "t5_confirmed_threat"), 0);
+    assert!(out.record.tokens_labelled("ConfirmedThreat").is_empty());
+    let candidate_expired = out.record.events().iter().any(
+        |e| matches!(&e.body, EventBody::Expired { label, .. } if &**label == "CandidateTarget"),
+    );
+    assert!(
+        candidate_expired,
+        "the CandidateTarget's expiry is in the record"
+    );
+    assert!(out.waiting.iter().any(|w| w.transition == "t5_confirmed_threat"
+        && matches!(&w.reason, Blocked::MissingToken { place } if &**place == "candidate_target")));
+}
+
+#[test]
+fn authorisation_withheld_keeps_the_threat_and_forms_no_mission() {
+    let out = run_builtin("authorisation-withheld");
+    assert_eq!(
+        out.live("ConfirmedThreat").len(),
+        1,
+        "the assessment persists for inspection"
+    );
+    assert!(out.record.tokens_labelled("InterceptMission").is_empty());
+    assert_eq!(fired(&out, "t6_mission_release"), 0);
+    assert!(out
+        .waiting
+        .iter()
+        .any(|w| w.transition == "t6_mission_release"
+            && matches!(w.reason, Blocked::GuardFalse { .. })));
+}
+
+#[test]
+fn conflicting_interpretations_form_no_candidate_and_stay_visible() {
+    let out = run_builtin("conflicting");
+    assert!(out.record.tokens_labelled("CandidateTarget").is_empty());
+    assert_eq!(out.live("PossibleUAV").len(), 1);
+    assert_eq!(out.live("LikelyCivilianTraffic").len(), 1);
+    let inhibited = out.record.events().iter().any(|e| {
+        matches!(&e.body,
+        EventBody::NotFired { transition, reason: Blocked::Inhibited { label, .. }, .. }
+            if &**transition == "t3_candidate_target" && &**label == "LikelyCivilianTraffic")
+    });
+    assert!(
+        inhibited,
+        "the record says the civilian token inhibited transition 3"
+    );
+}
+
+#[test]
+fn removing_the_civilian_inhibitor_lets_the_conflict_through() {
+    // The inhibitor is what stops the conflicting scenario: without it, a candidate forms.
+    let text = scenario::COASTAL_NET.replace(
+        "inhibitors = [{ place = \"civilian_traffic\", scope = \"window\" }]\n",
+        "",
+    );
+    assert_ne!(text, scenario::COASTAL_NET);
+    let spec = netspec::parse_net("no-inhibitor.toml", &text).expect("compiles");
+    let b = builtin("conflicting").expect("built-in");
+    let out = run(&spec, b.inputs, Config::default()).expect("runs");
+    assert_eq!(out.record.tokens_labelled("CandidateTarget").len(), 1);
+}
+
+#[test]
+fn a_coastal_run_is_byte_identical_every_time() {
+    for b in scenario::BUILTINS {
+        let a = to_json_lines(&run_builtin(b.name));
+        assert_eq!(a, to_json_lines(&run_builtin(b.name)), "{}", b.name);
+    }
+}
+
+#[test]
+fn the_nominal_timeline_reads_as_expected() {
+    let out = run_builtin("nominal");
+    expect_test::expect_file!["nominal.timeline"].assert_eq(&scenario::render_timeline(&out));
+}
+
+#[test]
+fn bad_input_lines_are_recorded_and_the_run_goes_on() {
+    let spec = coastal_net().expect("compiles");
+    let nominal = builtin("nominal").expect("built-in").inputs;
+    let mut lines: Vec<&str> = nominal.lines().collect();
+    lines.insert(2, "{\"at\": 10.1, \"token\": {\"label\": \"RadarTrack\"");
+    lines.insert(3, "{\"at\": 10.2, \"token\": {\"label\": \"RadarTrack\", \"topics\": [\"sensor/radar\"], \"source\": \"r\", \"confidence\": 0.9, \"ttl_s\": 5, \"payload\": {\"track_id\": 7}}}");
+    lines.insert(4, "{\"at\": 1.0}");
+    let text = lines.join("\n");
+    let out = run(&spec, &text, Config::default()).expect("runs");
+    assert_eq!(out.input_errors.len(), 3, "{:?}", out.input_errors);
+    let kinds: Vec<&str> = out.record.events().iter().map(|e| e.body.kind()).collect();
+    assert_eq!(
+        kinds.iter().filter(|k| **k == "input_rejected").count(),
+        2,
+        "malformed + time backwards"
+    );
+    assert!(out.record.events().iter().any(|e| matches!(
+        &e.body,
+        EventBody::TokenDropped {
+            reason: tbcspn::DropReason::SchemaMismatch { .. },
+            ..
+        }
+    )));
+    assert_eq!(
+        out.record.tokens_labelled("InterceptMission").len(),
+        1,
+        "nothing else was lost"
+    );
+}
