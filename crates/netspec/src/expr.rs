@@ -80,6 +80,8 @@ pub enum V<'a> {
     Int(i64),
     Double(f64),
     Str(&'a str),
+    /// A string shared with a token's payload: copying it into a produced token is free.
+    ArcStr(&'a Arc<str>),
     String(Arc<str>),
     Pos(Position),
     Value(&'a Value),
@@ -96,7 +98,7 @@ impl<'a> V<'a> {
             Value::Bool(b) => V::Bool(*b),
             Value::Int(i) => V::Int(*i),
             Value::Float(f) => V::Double(*f),
-            Value::Str(s) => V::Str(s),
+            Value::Str(s) => V::ArcStr(s),
             Value::Pos(p) => V::Pos(*p),
             _ => V::Value(v),
         }
@@ -118,7 +120,7 @@ impl<'a> V<'a> {
             V::Bool(_) => "bool",
             V::Int(_) => "int",
             V::Double(_) => "double",
-            V::Str(_) | V::String(_) => "string",
+            V::Str(_) | V::ArcStr(_) | V::String(_) => "string",
             V::Pos(_) => "position",
             V::Value(v) => v_kind(v),
             V::Owned(v) => v_kind(v),
@@ -130,6 +132,7 @@ impl<'a> V<'a> {
     fn as_str(&self) -> Option<&str> {
         match self {
             V::Str(s) => Some(s),
+            V::ArcStr(s) => Some(s),
             V::String(s) => Some(s),
             _ => None,
         }
@@ -156,6 +159,7 @@ impl<'a> V<'a> {
             V::Int(i) => Value::Int(*i),
             V::Double(d) => Value::Float(*d),
             V::Str(s) => Value::Str(Arc::from(*s)),
+            V::ArcStr(s) => Value::Str((*s).clone()),
             V::String(s) => Value::Str(s.clone()),
             V::Pos(p) => Value::Pos(*p),
             V::Value(v) => (*v).clone(),
@@ -789,6 +793,7 @@ impl Compiler<'_> {
                     let n = match &v {
                         V::Tokens(t) => t.len(),
                         V::Str(s) => s.chars().count(),
+                        V::ArcStr(s) => s.chars().count(),
                         V::String(s) => s.chars().count(),
                         _ => match v.composite() {
                             Some(Value::List(l)) => l.len(),
@@ -1018,6 +1023,7 @@ fn dyn_select<'a>(v: V<'a>, name: &str) -> Result<V<'a>, EvalError> {
 fn display(v: &V<'_>) -> String {
     match v {
         V::Str(s) => s.to_string(),
+        V::ArcStr(s) => s.to_string(),
         V::String(s) => s.to_string(),
         V::Int(i) => i.to_string(),
         V::Double(d) => d.to_string(),

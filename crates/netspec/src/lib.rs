@@ -151,7 +151,7 @@ impl Num {
 struct OutputCode {
     place: String,
     label: Arc<str>,
-    topics: Vec<Topic>,
+    topics: Arc<[Topic]>,
     source: Arc<str>,
     when: Option<Compiled>,
     confidence: Num,

@@ -3,7 +3,7 @@
 
 use crate::RunOutput;
 use std::fmt::Write;
-use tbcspn::{Blocked, DropReason, EventBody, Evidence, Origin, Token};
+use tbcspn::{ArcKind, Blocked, DropReason, EventBody, Evidence, Origin, Token};
 
 fn tok(t: &Token) -> String {
     format!("{} {}", t.id(), t.label())
@@ -96,27 +96,26 @@ pub fn render_timeline(out: &RunOutput) -> String {
             EventBody::Fired {
                 transition,
                 firing,
-                consumed,
-                read,
+                bound,
                 produced,
                 window,
                 alternatives,
                 ..
             } => {
-                let c: Vec<String> = consumed
-                    .iter()
-                    .map(|p| format!("{} {}", p.token, p.label))
-                    .collect();
+                let list = |kind: ArcKind| {
+                    let v: Vec<String> = bound
+                        .iter()
+                        .filter(|b| b.arc == kind)
+                        .map(|b| format!("{} {}", b.token, b.label))
+                        .collect();
+                    v.join(", ")
+                };
                 let mut l = format!(
                     "✓ {transition} fired (#{firing}): consumed [{}]",
-                    c.join(", ")
+                    list(ArcKind::Input)
                 );
-                if !read.is_empty() {
-                    let r: Vec<String> = read
-                        .iter()
-                        .map(|p| format!("{} {}", p.token, p.label))
-                        .collect();
-                    let _ = write!(l, ", read [{}]", r.join(", "));
+                if bound.iter().any(|b| b.arc == ArcKind::Read) {
+                    let _ = write!(l, ", read [{}]", list(ArcKind::Read));
                 }
                 if let Some(w) = window {
                     let _ = write!(l, ", window {} spread {} ≤ {}", w.rule, w.spread, w.bound);

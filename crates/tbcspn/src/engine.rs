@@ -12,7 +12,7 @@
 //! inhibits. Nothing else is ever re-examined.
 
 use crate::event::{
-    Alternative, Blocked, BoundVar, DropReason, Event, EventBody, PlacedToken, ProducedToken,
+    Alternative, ArcKind, Blocked, BoundToken, DropReason, Event, EventBody, ProducedToken,
     WindowCheck,
 };
 use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
@@ -154,11 +154,11 @@ impl Engine {
         let id = TokenId(self.next_id);
         self.next_id += 1;
         if let Err(problem) = draft.check() {
-            let token = Arc::new(draft.into_token(id, Vec::new()));
+            let token = Arc::new(draft.into_token(id, Arc::from([])));
             let reason = DropReason::Invalid { problem };
             return Err(self.dropped(token, reason));
         }
-        let token = Arc::new(draft.into_token(id, Vec::new()));
+        let token = Arc::new(draft.into_token(id, Arc::from([])));
         if token.expiry() <= now {
             let reason = DropReason::ExpiredOnArrival {
                 expiry: token.expiry(),
@@ -257,8 +257,8 @@ impl Engine {
         err
     }
 
-    fn subscribers(&self, token: &Token) -> Vec<PlaceIdx> {
-        let mut out: Vec<PlaceIdx> = Vec::new();
+    fn subscribers(&self, token: &Token) -> smallvec::SmallVec<[PlaceIdx; 4]> {
+        let mut out: smallvec::SmallVec<[PlaceIdx; 4]> = smallvec::SmallVec::new();
         for topic in token.topics() {
             if let Some(subs) = self.net.topics.get(&topic.name) {
                 for &(p, floor) in subs {
@@ -308,6 +308,9 @@ impl Engine {
             let t = self.net.users[p.0 as usize][i];
             let st = &mut self.state[t.0 as usize];
             st.anchors.push_back((p, token.clone()));
+            // A transition that already has a candidate keeps it: new anchors queue behind
+            // it and are searched once it has fired or lost it.
+            let has_candidate = st.candidate.is_some();
             if st.anchors.len() > self.config.anchors_max {
                 st.anchors.pop_front();
                 let limit = self.config.anchors_max as u64;
@@ -316,7 +319,9 @@ impl Engine {
                     limit,
                 });
             }
-            self.mark_dirty(t);
+            if !has_candidate {
+                self.mark_dirty(t);
+            }
         }
         for i in 0..self.net.inhibited[p.0 as usize].len() {
             let t = self.net.inhibited[p.0 as usize][i];
@@ -501,70 +506,42 @@ impl Engine {
                 let c = self.state[o.0 as usize].candidate.as_ref()?;
                 Some(Alternative {
                     transition: self.net.transitions[o.0 as usize].name.clone(),
-                    tokens: c.ids(),
+                    tokens: c.ids.clone(),
                 })
             })
             .collect();
         self.firings += 1;
         let tr = &self.net.transitions[i];
-        let mut consumed = Vec::new();
-        let mut read = Vec::new();
-        let mut left = Vec::new();
+        let mut bound = Vec::with_capacity(cand.tokens.len());
         for (slot, tok) in tr.slots.iter().zip(&cand.tokens) {
-            let placed = PlacedToken {
+            if slot.consume {
+                self.places[slot.place.0 as usize].remove(tok);
+            }
+            bound.push(BoundToken {
+                var: tr.var_names[slot.var as usize].clone(),
+                arc: if slot.consume { ArcKind::Input } else { ArcKind::Read },
                 place: self.net.place_name(slot.place).clone(),
                 token: tok.id(),
                 label: tok.label_arc().clone(),
-            };
-            if slot.consume {
-                self.places[slot.place.0 as usize].remove(tok);
-                left.push((slot.place, tok.id()));
-                consumed.push(placed);
-            } else {
-                read.push(placed);
-            }
+            });
         }
-        let bindings = tr
-            .vars
-            .iter()
-            .zip(&tr.var_names)
-            .map(|(&(a, b), name)| BoundVar {
-                var: name.clone(),
-                tokens: cand.tokens[a as usize..b as usize]
-                    .iter()
-                    .map(|t| t.id())
-                    .collect(),
-            })
-            .collect();
         let window = tr.window.map(|w| WindowCheck {
             rule: w.name(),
             spread: cand.spread,
             bound: w.bound(),
         });
         let (name, priority) = (tr.name.clone(), tr.priority);
-        let mut provenance: Vec<TokenId> = Vec::with_capacity(cand.tokens.len());
-        for t in &cand.tokens {
-            if !provenance.contains(&t.id()) {
-                provenance.push(t.id());
+        for (slot_i, tok) in cand.tokens.iter().enumerate() {
+            let slot = self.net.transitions[i].slots[slot_i];
+            if slot.consume {
+                self.token_left(slot.place, tok.id());
             }
-        }
-        for (p, id) in left {
-            self.token_left(p, id);
         }
         let mut produced = Vec::with_capacity(cand.produced.len());
         for (p, pr) in cand.produced {
             let id = TokenId(self.next_id);
             self.next_id += 1;
-            let draft = TokenDraft {
-                label: pr.label,
-                topics: pr.topics,
-                source: pr.source,
-                confidence: pr.confidence,
-                t: self.clock,
-                ttl: pr.ttl,
-                payload: pr.payload,
-            };
-            let token = Arc::new(draft.into_token(id, provenance.clone()));
+            let token = Arc::new(Token::produced(id, pr, self.clock, cand.ids.clone()));
             self.place_token(p, &token);
             produced.push(ProducedToken {
                 place: self.net.place_name(p).clone(),
@@ -580,9 +557,7 @@ impl Engine {
             transition: name,
             firing: self.firings,
             priority,
-            bindings,
-            consumed,
-            read,
+            bound,
             produced,
             window,
             policy,

@@ -20,14 +20,6 @@ pub struct Event {
     pub body: EventBody,
 }
 
-/// A token in a place, by reference.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct PlacedToken {
-    pub place: Arc<str>,
-    pub token: TokenId,
-    pub label: Arc<str>,
-}
-
 /// A token made by a firing, in full.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ProducedToken {
@@ -35,11 +27,23 @@ pub struct ProducedToken {
     pub token: Arc<Token>,
 }
 
-/// A variable of a firing and the tokens bound to it: the inputs the guard saw.
+/// Whether a bound token came through a consuming input arc or a read arc.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArcKind {
+    Input,
+    Read,
+}
+
+/// One token a firing bound: what the guard saw, and what was consumed (`input`) or only
+/// read (`read`).
 #[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct BoundVar {
+pub struct BoundToken {
     pub var: Arc<str>,
-    pub tokens: Vec<TokenId>,
+    pub arc: ArcKind,
+    pub place: Arc<str>,
+    pub token: TokenId,
+    pub label: Arc<str>,
 }
 
 /// The window a firing's evidence was checked against.
@@ -55,7 +59,7 @@ pub struct WindowCheck {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Alternative {
     pub transition: Arc<str>,
-    pub tokens: Vec<TokenId>,
+    pub tokens: Arc<[TokenId]>,
 }
 
 /// Why an examination of a transition found no binding to fire. When several reasons apply,
@@ -142,9 +146,8 @@ pub enum EventBody {
         /// The n-th firing of the run, from 1.
         firing: u64,
         priority: i32,
-        bindings: Vec<BoundVar>,
-        consumed: Vec<PlacedToken>,
-        read: Vec<PlacedToken>,
+        /// The bound tokens, in arc order: the guard's inputs, consumed or read.
+        bound: Vec<BoundToken>,
         produced: Vec<ProducedToken>,
         window: Option<WindowCheck>,
         policy: &'static str,

@@ -26,7 +26,7 @@ mod value;
 pub use engine::{Config, Engine};
 pub use error::{Error, ErrorKind};
 pub use event::{
-    Alternative, Blocked, BoundVar, DropReason, Event, EventBody, PlacedToken, ProducedToken,
+    Alternative, ArcKind, Blocked, BoundToken, DropReason, Event, EventBody, ProducedToken,
     WindowCheck,
 };
 pub use net::{

@@ -100,7 +100,7 @@ where
 #[derive(Clone, Debug, PartialEq)]
 pub struct Produced {
     pub label: Arc<str>,
-    pub topics: Vec<Topic>,
+    pub topics: Arc<[Topic]>,
     pub source: Arc<str>,
     pub confidence: f64,
     pub ttl: Span,
@@ -283,6 +283,7 @@ impl TransitionDef {
 /// One unit of an arc in a binding: which variable, which place, whether it is consumed.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Slot {
+    pub var: u32,
     pub place: PlaceIdx,
     pub consume: bool,
     /// The previous slot of the same arc (multiplicity > 1), whose token must sort before
@@ -540,6 +541,7 @@ fn resolve(
         let start = slots.len() as u32;
         for k in 0..mult {
             slots.push(Slot {
+                var: vars.len() as u32,
                 place: p.unwrap_or(PlaceIdx(0)),
                 consume,
                 prev_same_arc: (k > 0).then(|| start + k - 1),

@@ -14,14 +14,20 @@ use crate::net::{
 use crate::place::{window_key, PlaceStore};
 use crate::time::{Span, Time};
 use crate::token::{Token, TokenId};
+use smallvec::SmallVec;
 use std::sync::Arc;
+
+/// Bindings of up to this many tokens are searched without touching the heap.
+const SLOTS_INLINE: usize = 6;
 
 /// A binding that passed every check, with what firing it would produce.
 #[derive(Debug, Clone)]
 pub(crate) struct Candidate {
     /// Tokens in slot order.
-    pub tokens: Vec<Arc<Token>>,
-    pub produced: Vec<(PlaceIdx, Produced)>,
+    pub tokens: SmallVec<[Arc<Token>; SLOTS_INLINE]>,
+    /// Their ids, shared by the provenance of every produced token and the record.
+    pub ids: Arc<[TokenId]>,
+    pub produced: SmallVec<[(PlaceIdx, Produced); 2]>,
     /// The oldest creation time among the bound tokens (the "oldest evidence" key).
     pub oldest_t: Time,
     pub spread: Span,
@@ -32,7 +38,7 @@ impl Candidate {
         self.tokens.iter().any(|t| t.id() == id)
     }
     pub fn ids(&self) -> Vec<TokenId> {
-        self.tokens.iter().map(|t| t.id()).collect()
+        self.ids.to_vec()
     }
 }
 
@@ -40,7 +46,7 @@ pub(crate) struct Search<'a> {
     net: &'a Net,
     tr: &'a Transition,
     places: &'a [PlaceStore],
-    assigned: Vec<Option<&'a Arc<Token>>>,
+    assigned: SmallVec<[Option<&'a Arc<Token>>; SLOTS_INLINE]>,
     fixed: Option<usize>,
     visits: u64,
     visits_max: u64,
@@ -59,7 +65,7 @@ impl<'a> Search<'a> {
             net,
             tr,
             places,
-            assigned: vec![None; tr.slots.len()],
+            assigned: smallvec::smallvec![None; tr.slots.len()],
             fixed: None,
             visits: 0,
             visits_max,
@@ -232,7 +238,8 @@ impl<'a> Search<'a> {
                 return None;
             }
         }
-        let refs: Vec<&Token> = self.assigned.iter().flatten().map(|t| &***t).collect();
+        let refs: SmallVec<[&Token; SLOTS_INLINE]> =
+            self.assigned.iter().flatten().map(|t| &***t).collect();
         let b = Binding {
             tokens: &refs,
             vars: &self.tr.vars,
@@ -253,7 +260,7 @@ impl<'a> Search<'a> {
                 }
             }
         }
-        let mut produced = Vec::with_capacity(self.tr.outputs.len());
+        let mut produced = SmallVec::new();
         for (p, out) in &self.tr.outputs {
             match out.produce(&b) {
                 Ok(Some(pr)) => {
@@ -290,6 +297,7 @@ impl<'a> Search<'a> {
         };
         let oldest_t = refs.iter().map(|t| t.t()).min().unwrap_or(Time::ZERO);
         Some(Candidate {
+            ids: refs.iter().map(|t| t.id()).collect(),
             tokens: self
                 .assigned
                 .iter()

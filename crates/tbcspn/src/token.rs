@@ -82,13 +82,13 @@ pub struct Topic {
 pub struct Token {
     id: TokenId,
     label: Arc<str>,
-    topics: Vec<Topic>,
+    topics: Arc<[Topic]>,
     source: Arc<str>,
     confidence: f64,
     t: Time,
     ttl: Span,
     payload: Payload,
-    provenance: Vec<TokenId>,
+    provenance: Arc<[TokenId]>,
 }
 
 impl Token {
@@ -111,6 +111,24 @@ impl Token {
     }
     pub fn confidence(&self) -> f64 {
         self.confidence
+    }
+    pub(crate) fn produced(
+        id: TokenId,
+        p: crate::net::Produced,
+        t: Time,
+        provenance: Arc<[TokenId]>,
+    ) -> Token {
+        Token {
+            id,
+            label: p.label,
+            topics: p.topics,
+            source: p.source,
+            confidence: p.confidence,
+            t,
+            ttl: p.ttl,
+            payload: p.payload,
+            provenance,
+        }
     }
     /// Creation time: sensor time for observations, firing time for produced tokens.
     pub fn t(&self) -> Time {
@@ -198,11 +216,11 @@ impl TokenDraft {
         Ok(())
     }
 
-    pub(crate) fn into_token(self, id: TokenId, provenance: Vec<TokenId>) -> Token {
+    pub(crate) fn into_token(self, id: TokenId, provenance: Arc<[TokenId]>) -> Token {
         Token {
             id,
             label: self.label,
-            topics: self.topics,
+            topics: self.topics.into(),
             source: self.source,
             confidence: self.confidence,
             t: self.t,

@@ -36,7 +36,7 @@ fn out(label: &'static str) -> impl Fn(&Binding<'_>) -> Result<Option<Produced>,
     move |_b: &Binding<'_>| {
         Ok(Some(Produced {
             label: Arc::from(label),
-            topics: vec![],
+            topics: Arc::from([]),
             source: Arc::from("t"),
             confidence: 1.0,
             ttl: Span::from_secs_f64(100.0).expect("finite"),
