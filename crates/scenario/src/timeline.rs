@@ -3,7 +3,7 @@
 
 use crate::RunOutput;
 use std::fmt::Write;
-use tbcspn::{ArcKind, Blocked, DropReason, EventBody, Evidence, Origin, Token};
+use tbcspn::{ArcKind, Blocked, Firing, DropReason, EventBody, Evidence, Origin, Token};
 
 fn tok(t: &Token) -> String {
     format!("{} {}", t.id(), t.label())
@@ -93,15 +93,16 @@ pub fn render_timeline(out: &RunOutput) -> String {
             EventBody::InputRejected { origin, reason } => {
                 format!("⊘ input {origin} rejected: {reason}")
             }
-            EventBody::Fired {
-                transition,
-                firing,
-                bound,
-                produced,
-                window,
-                alternatives,
-                ..
-            } => {
+            EventBody::Fired(f) => {
+                let Firing {
+                    transition,
+                    firing,
+                    bound,
+                    produced,
+                    window,
+                    alternatives,
+                    ..
+                } = &**f;
                 let list = |kind: ArcKind| {
                     let v: Vec<String> = bound
                         .iter()

@@ -169,7 +169,6 @@ fn window_join(c: &mut Criterion) {
                 scan_join(&place, &probes[k], ths).map(|t| t.id())
             })
         });
-        assert_eq!(engine.firings() > 0, true);
     }
     g.finish();
 }

@@ -12,7 +12,7 @@
 //! inhibits. Nothing else is ever re-examined.
 
 use crate::event::{
-    Alternative, ArcKind, Blocked, BoundToken, DropReason, Event, EventBody, ProducedToken,
+    Alternative, ArcKind, Blocked, BoundToken, DropReason, Event, EventBody, Firing, ProducedToken,
     WindowCheck,
 };
 use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
@@ -553,7 +553,7 @@ impl Engine {
             ChoicePolicy::Priority => "priority",
             ChoicePolicy::Random => "random",
         };
-        self.emit(EventBody::Fired {
+        self.emit(EventBody::Fired(Box::new(Firing {
             transition: name,
             firing: self.firings,
             priority,
@@ -562,6 +562,6 @@ impl Engine {
             window,
             policy,
             alternatives,
-        });
+        })));
     }
 }

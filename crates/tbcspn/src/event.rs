@@ -126,6 +126,21 @@ pub enum DropReason {
     Invalid { problem: DraftProblem },
 }
 
+/// One firing: the transition, what it bound, what it produced, and what else could have fired.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Firing {
+    pub transition: Arc<str>,
+    /// The n-th firing of the run, from 1.
+    pub firing: u64,
+    pub priority: i32,
+    /// The bound tokens, in arc order: the guard's inputs, consumed or read.
+    pub bound: Vec<BoundToken>,
+    pub produced: Vec<ProducedToken>,
+    pub window: Option<WindowCheck>,
+    pub policy: &'static str,
+    pub alternatives: Vec<Alternative>,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "kind")]
 pub enum EventBody {
@@ -141,18 +156,8 @@ pub enum EventBody {
     },
     /// Something at the edge could not even become a draft (e.g. a malformed line).
     InputRejected { origin: String, reason: String },
-    Fired {
-        transition: Arc<str>,
-        /// The n-th firing of the run, from 1.
-        firing: u64,
-        priority: i32,
-        /// The bound tokens, in arc order: the guard's inputs, consumed or read.
-        bound: Vec<BoundToken>,
-        produced: Vec<ProducedToken>,
-        window: Option<WindowCheck>,
-        policy: &'static str,
-        alternatives: Vec<Alternative>,
-    },
+    /// A transition fired (boxed: firings are the largest events, and most events are not).
+    Fired(Box<Firing>),
     Expired {
         token: TokenId,
         label: Arc<str>,
@@ -174,7 +179,7 @@ impl EventBody {
             EventBody::TokenEntered { .. } => "token_entered",
             EventBody::TokenDropped { .. } => "token_dropped",
             EventBody::InputRejected { .. } => "input_rejected",
-            EventBody::Fired { .. } => "fired",
+            EventBody::Fired(_) => "fired",
             EventBody::Expired { .. } => "expired",
             EventBody::NotFired { .. } => "not_fired",
             EventBody::BoundReached { .. } => "bound_reached",

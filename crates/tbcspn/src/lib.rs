@@ -26,7 +26,7 @@ mod value;
 pub use engine::{Config, Engine};
 pub use error::{Error, ErrorKind};
 pub use event::{
-    Alternative, ArcKind, Blocked, BoundToken, DropReason, Event, EventBody, ProducedToken,
+    Alternative, ArcKind, Blocked, BoundToken, DropReason, Event, EventBody, Firing, ProducedToken,
     WindowCheck,
 };
 pub use net::{

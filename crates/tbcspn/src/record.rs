@@ -77,16 +77,11 @@ impl Record {
                 };
                 self.tokens.insert(token.id(), (token.clone(), origin));
             }
-            EventBody::Fired {
-                transition,
-                firing,
-                produced,
-                ..
-            } => {
-                for p in produced {
+            EventBody::Fired(f) => {
+                for p in &f.produced {
                     let origin = Origin::Fired {
-                        transition: transition.clone(),
-                        firing: *firing,
+                        transition: f.transition.clone(),
+                        firing: f.firing,
                     };
                     self.tokens.insert(p.token.id(), (p.token.clone(), origin));
                 }

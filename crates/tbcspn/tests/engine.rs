@@ -206,7 +206,7 @@ fn inhibitor_blocks_and_releases_when_the_inhibiting_token_expires() {
     let fire = e
         .take_events()
         .into_iter()
-        .find(|ev| matches!(ev.body, EventBody::Fired { .. }))
+        .find(|ev| matches!(ev.body, EventBody::Fired(_)))
         .expect("fired");
     assert_eq!(fire.t, secs(3.0));
 }
@@ -377,7 +377,7 @@ fn higher_priority_wins_and_the_alternative_is_named() {
         .take_events()
         .into_iter()
         .find_map(|ev| match ev.body {
-            EventBody::Fired { alternatives, .. } => Some(alternatives),
+            EventBody::Fired(f) => Some(f.alternatives),
             _ => None,
         })
         .expect("fired");
@@ -635,3 +635,4 @@ fn a_binding_refused_for_a_full_output_place_fires_once_there_is_room() {
     assert_eq!(e.tokens_in("box").len(), 1);
     assert_eq!(e.tokens_in("gone").len(), 1);
 }
+
