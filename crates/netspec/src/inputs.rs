@@ -109,7 +109,8 @@ fn parse_line(line: usize, text: &str) -> Result<InputEvent, InputLineError> {
                         relevance,
                     },
                 })
-                .collect();
+                .collect::<Vec<_>>()
+                .into();
             Some(TokenDraft {
                 label: Arc::from(t.label.as_str()),
                 topics,

@@ -176,10 +176,10 @@ fn eval(guard: &str, payload_expr: &str, alt_m: f64) -> String {
     let mut engine = Engine::new(spec.build().expect("builds"), Config::default());
     let draft = TokenDraft {
         label: Arc::from("Obs"),
-        topics: vec![Topic {
+        topics: Arc::from([Topic {
             name: Arc::from("obs"),
             relevance: 1.0,
-        }],
+        }]),
         source: Arc::from("s"),
         confidence: 0.8,
         t: Time::ZERO,

@@ -3,7 +3,7 @@
 
 use crate::RunOutput;
 use std::fmt::Write;
-use tbcspn::{ArcKind, Blocked, Firing, DropReason, EventBody, Evidence, Origin, Token};
+use tbcspn::{ArcKind, Blocked, DropReason, EventBody, Evidence, Origin, Token};
 
 fn tok(t: &Token) -> String {
     format!("{} {}", t.id(), t.label())
@@ -94,45 +94,38 @@ pub fn render_timeline(out: &RunOutput) -> String {
                 format!("⊘ input {origin} rejected: {reason}")
             }
             EventBody::Fired(f) => {
-                let Firing {
-                    transition,
-                    firing,
-                    bound,
-                    produced,
-                    window,
-                    alternatives,
-                    ..
-                } = &**f;
                 let list = |kind: ArcKind| {
-                    let v: Vec<String> = bound
-                        .iter()
+                    let v: Vec<String> = f
+                        .bound()
                         .filter(|b| b.arc == kind)
-                        .map(|b| format!("{} {}", b.token, b.label))
+                        .map(|b| tok(b.token))
                         .collect();
                     v.join(", ")
                 };
                 let mut l = format!(
-                    "✓ {transition} fired (#{firing}): consumed [{}]",
+                    "✓ {} fired (#{}): consumed [{}]",
+                    f.transition(),
+                    f.firing,
                     list(ArcKind::Input)
                 );
-                if bound.iter().any(|b| b.arc == ArcKind::Read) {
+                if f.bound().any(|b| b.arc == ArcKind::Read) {
                     let _ = write!(l, ", read [{}]", list(ArcKind::Read));
                 }
-                if let Some(w) = window {
+                if let Some(w) = f.window() {
                     let _ = write!(l, ", window {} spread {} ≤ {}", w.rule, w.spread, w.bound);
                 }
-                for p in produced {
+                for (place, token) in f.produced() {
                     let _ = write!(
                         l,
                         "\n{:>9}   → {} ({}) in {}",
                         "",
-                        tok(&p.token),
-                        conf(&p.token),
-                        p.place
+                        tok(token),
+                        conf(token),
+                        place
                     );
                 }
-                if !alternatives.is_empty() {
-                    let a: Vec<&str> = alternatives.iter().map(|a| &*a.transition).collect();
+                if !f.alternatives().is_empty() {
+                    let a: Vec<&str> = f.alternatives().iter().map(|a| &*a.transition).collect();
                     let _ = write!(l, "\n{:>9}   also enabled, not taken: {}", "", a.join(", "));
                 }
                 l

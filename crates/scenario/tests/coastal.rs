@@ -16,7 +16,7 @@ fn fired(out: &RunOutput, transition: &str) -> usize {
     out.record
         .events()
         .iter()
-        .filter(|e| matches!(&e.body, EventBody::Fired(f) if &*f.transition == transition))
+        .filter(|e| matches!(&e.body, EventBody::Fired(f) if &**f.transition() == transition))
         .count()
 }
 

@@ -8,83 +8,26 @@
 //! - `fork_join`: a plain fork/join net without windows, on this engine and on `libpetri`'s
 //!   precompiled executor.
 
+mod workloads;
+
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
 use std::sync::Arc;
 use std::time::Duration;
 use tbcspn::*;
-
-fn secs(s: f64) -> Time {
-    Time::from_secs_f64(s).expect("finite")
-}
-
-fn obs(topic: &str, label: &str, t: f64, conf: f64, fields: Vec<(&str, Value)>) -> TokenDraft {
-    TokenDraft {
-        label: Arc::from(label),
-        topics: vec![Topic { name: Arc::from(topic), relevance: 1.0 }],
-        source: Arc::from("bench"),
-        confidence: conf,
-        t: secs(t),
-        ttl: Span::from_secs_f64(30.0).expect("finite"),
-        payload: Payload::new(fields.into_iter().map(|(k, v)| (Arc::from(k), v)).collect()),
-    }
-}
-
-fn pos(e: f64, n: f64, u: f64) -> Value {
-    Value::Pos(Position { e_m: e, n_m: n, u_m: u })
-}
-
-/// Five observations per target: a drone radar track, its RF link, its EO confirmation, and
-/// a boat and a bird that the radar consultant must reject. 1 ms apart.
-fn coastal_stream(targets: usize) -> Vec<(Time, TokenDraft)> {
-    let mut v = Vec::with_capacity(targets * 5);
-    for i in 0..targets {
-        let t0 = i as f64 * 0.005;
-        let id = Value::str(&format!("trk-{i}"));
-        let bearing = (i * 37 % 360) as f64;
-        let (e, n) = (2500.0 * bearing.to_radians().sin(), 2500.0 * bearing.to_radians().cos());
-        let radar = |alt: f64, speed: f64, id: Value| {
-            vec![("track_id", id), ("altitude_m", Value::Float(alt)), ("speed_mps", Value::Float(speed)), ("pos", pos(e, n, alt))]
-        };
-        v.push((secs(t0), obs("sensor/radar", "RadarTrack", t0, 0.8, radar(120.0, 18.0, id.clone()))));
-        v.push((
-            secs(t0 + 0.001),
-            obs("sensor/rf", "RfDetection", t0 + 0.001, 0.7, vec![
-                ("band", Value::str("2.4GHz")),
-                ("signature", Value::str("fhss")),
-                ("bearing_deg", Value::Float(bearing + 2.0)),
-                ("remote_id", Value::Bool(false)),
-            ]),
-        ));
-        v.push((secs(t0 + 0.002), obs("sensor/radar", "RadarTrack", t0 + 0.002, 0.8, radar(2.0, 8.0, Value::str("boat")))));
-        v.push((secs(t0 + 0.003), obs("sensor/radar", "RadarTrack", t0 + 0.003, 0.6, radar(40.0, 7.0, Value::str("bird")))));
-        v.push((
-            secs(t0 + 0.004),
-            obs("sensor/eo", "EoDetection", t0 + 0.004, 0.9, vec![
-                ("class", Value::str("small_uav")),
-                ("class_likelihood", Value::Float(0.85)),
-                ("pos", pos(e + 10.0, n, 118.0)),
-            ]),
-        ));
-    }
-    v
-}
+use workloads::*;
 
 fn coastal(c: &mut Criterion) {
-    let text = include_str!("../../../nets/coastal.toml");
-    let spec = netspec::parse_net("coastal.toml", text).expect("coastal net");
+    let spec = coastal_spec();
     let stream = coastal_stream(2_000);
     let mut g = c.benchmark_group("coastal");
     g.throughput(Throughput::Elements(stream.len() as u64));
     g.bench_function("observations", |b| {
         b.iter_batched(
-            || (Engine::new(spec.build().expect("builds"), Config::default()), stream.clone()),
-            |(mut engine, stream)| {
-                for (at, d) in stream {
-                    let _ = engine.inject(at, d);
-                    engine.clear_events();
-                }
-                assert_eq!(engine.firings(), 2_000 * 5);
-                engine
+            || stream.clone(),
+            |stream| {
+                let n = run_coastal(&spec, stream);
+                assert_eq!(n, 2_000 * 5);
+                n
             },
             BatchSize::LargeInput,
         )
@@ -92,55 +35,23 @@ fn coastal(c: &mut Criterion) {
     g.finish();
 }
 
-/// Place `a` holds `n` live tokens whose expiries are spread 0.1 s apart; the window is
-/// ±0.5 s, so about ten tokens fall inside it whatever `n` is. A `b` token reads one `a` with
-/// the same key parity (the guard) and is consumed.
-fn join_net() -> Net {
-    let guard = |b: &Binding<'_>| {
-        let (Some(x), Some(y)) = (b.one(0), b.one(1)) else { return Ok(false) };
-        Ok(x.payload().get("k") == y.payload().get("k"))
-    };
-    NetBuilder::new("join")
-        .place(PlaceDef::new("a").subscribe("a").capacity(1_000_000))
-        .place(PlaceDef::new("b").subscribe("b"))
-        .transition(
-            TransitionDef::new("join")
-                .input("b", "y", 1)
-                .read("a", "x")
-                .window(WindowRule::Expiry { ths: Span::from_secs_f64(0.5).expect("finite") })
-                .guard(guard),
-        )
-        .build()
-        .expect("valid")
-}
-
-fn keyed(topic: &str, t: f64, ttl: f64, k: i64) -> TokenDraft {
-    let mut d = obs(topic, "K", t, 0.9, vec![("k", Value::Int(k))]);
-    d.ttl = Span::from_secs_f64(ttl).expect("finite");
-    d
-}
-
-/// The plain baseline: a multiset in a vector, scanned whole for tokens inside the window,
-/// the first (oldest-expiring) one that passes the guard chosen.
-fn scan_join<'a>(place: &'a [Arc<Token>], probe: &Token, ths: Span) -> Option<&'a Arc<Token>> {
-    let mut best: Option<&Arc<Token>> = None;
-    for t in place {
-        if t.expiry().distance(probe.expiry()) <= ths
-            && t.payload().get("k") == probe.payload().get("k")
-            && best.is_none_or(|b| (t.expiry(), t.id()) < (b.expiry(), b.id()))
-        {
-            best = Some(t);
-        }
-    }
-    best
-}
-
 fn window_join(c: &mut Criterion) {
     let mut g = c.benchmark_group("window_join");
     for n in [10usize, 1_000, 100_000] {
-        let mut engine = Engine::new(join_net(), Config { record_not_fired: false, ..Config::default() });
+        let mut engine = Engine::new(
+            join_net(),
+            Config {
+                record_not_fired: false,
+                ..Config::default()
+            },
+        );
         for i in 0..n {
-            engine.inject(Time::ZERO, keyed("a", 0.0, 1000.0 + i as f64 * 0.1, (i % 2) as i64)).expect("placed");
+            engine
+                .inject(
+                    Time::ZERO,
+                    keyed("a", 0.0, 1000.0 + i as f64 * 0.1, (i % 2) as i64),
+                )
+                .expect("placed");
         }
         engine.clear_events();
         let place: Vec<Arc<Token>> = engine.tokens_in("a");
@@ -173,100 +84,19 @@ fn window_join(c: &mut Criterion) {
     g.finish();
 }
 
-const FORK_JOIN_TOKENS: usize = 10_000;
-
-fn fork_join_ours() -> Net {
-    let unit = |label: &'static str| {
-        let (label, source): (Arc<str>, Arc<str>) = (Arc::from(label), Arc::from("fj"));
-        move |_b: &Binding<'_>| {
-            Ok(Some(Produced {
-                label: label.clone(),
-                topics: Arc::from([]),
-                source: source.clone(),
-                confidence: 1.0,
-                ttl: Span(i64::MAX / 4),
-                payload: Payload::default(),
-            }))
-        }
-    };
-    NetBuilder::new("fork-join")
-        .place(PlaceDef::new("start").subscribe("start").capacity(1_000_000))
-        .place(PlaceDef::new("left").capacity(1_000_000))
-        .place(PlaceDef::new("right").capacity(1_000_000))
-        .place(PlaceDef::new("done").capacity(1_000_000))
-        .transition(TransitionDef::new("fork").input("start", "s", 1).output("left", unit("L")).output("right", unit("R")))
-        .transition(TransitionDef::new("join").input("left", "l", 1).input("right", "r", 1).output("done", unit("D")))
-        .build()
-        .expect("valid")
-}
-
 fn fork_join(c: &mut Criterion) {
     let mut g = c.benchmark_group("fork_join");
     g.throughput(Throughput::Elements((2 * FORK_JOIN_TOKENS) as u64));
-    let drafts: Vec<TokenDraft> = (0..FORK_JOIN_TOKENS)
-        .map(|_| {
-            let mut d = obs("start", "S", 0.0, 1.0, vec![]);
-            d.ttl = Span(i64::MAX / 4);
-            d
-        })
-        .collect();
+    let drafts = fork_join_drafts();
     g.bench_function("tbcspn", |b| {
-        b.iter_batched(
-            || (Engine::new(fork_join_ours(), Config { steps_max: u64::MAX, ..Config::default() }), drafts.clone()),
-            |(mut engine, drafts)| {
-                for d in drafts {
-                    let _ = engine.publish(Time::ZERO, d);
-                }
-                let _ = engine.advance(Time::ZERO);
-                engine.clear_events();
-                assert_eq!(engine.firings(), 2 * FORK_JOIN_TOKENS as u64);
-                engine
-            },
-            BatchSize::LargeInput,
-        )
+        b.iter_batched(|| drafts.clone(), run_fork_join_ours, BatchSize::LargeInput)
     });
-
-    use libpetri::{and, fork, one, out_place, transform, CompiledNet, Marking, NoopEventStore, PetriNet, Place,
-        PrecompiledNet, PrecompiledNetExecutor, Token as LToken, Transition};
-    let start = Place::<u64>::new("start");
-    let left = Place::<u64>::new("left");
-    let right = Place::<u64>::new("right");
-    let done = Place::<u64>::new("done");
-    let fork_t = Transition::builder("fork")
-        .input(one(&start))
-        .output(and(vec![out_place(&left), out_place(&right)]))
-        .action(fork())
-        .build();
-    let join_t = Transition::builder("join")
-        .input(one(&left))
-        .input(one(&right))
-        .output(out_place(&done))
-        .action(transform(|_ctx| Arc::new(1u64)))
-        .build();
-    let net = PetriNet::builder("fork-join").transition(fork_t).transition(join_t).build();
-    let program = PrecompiledNet::from_compiled(CompiledNet::compile(&net));
+    let lp = LibpetriForkJoin::new();
     g.bench_function("libpetri", |b| {
-        b.iter_batched(
-            || {
-                let mut m = Marking::new();
-                for i in 0..FORK_JOIN_TOKENS as u64 {
-                    m.add(&start, LToken::at(i, 0));
-                }
-                m
-            },
-            |m| {
-                let mut ex = PrecompiledNetExecutor::<NoopEventStore>::new(&program, m);
-                ex.run_sync();
-                let n = ex.marking().count("done");
-                assert_eq!(n, FORK_JOIN_TOKENS);
-                n
-            },
-            BatchSize::LargeInput,
-        )
+        b.iter_batched(|| lp.marking(), |m| lp.run(m), BatchSize::LargeInput)
     });
     g.finish();
 }
-
 fn config() -> Criterion {
     Criterion::default()
         .sample_size(20)

@@ -11,18 +11,15 @@
 //! a token leaving an inhibitor place asks for one full search of the transitions it
 //! inhibits. Nothing else is ever re-examined.
 
-use crate::event::{
-    Alternative, ArcKind, Blocked, BoundToken, DropReason, Event, EventBody, Firing, ProducedToken,
-    WindowCheck,
-};
+use crate::event::{Alternative, Blocked, DropReason, Event, EventBody, Firing};
 use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
 use crate::place::PlaceStore;
 use crate::rng::SplitMix64;
 use crate::search::{Candidate, Search};
 use crate::time::Time;
-use crate::token::{Token, TokenDraft, TokenId};
+use crate::token::{Provenance, Token, TokenDraft, TokenId};
 use crate::Error;
-use std::collections::{BTreeSet, VecDeque};
+use std::collections::VecDeque;
 use std::sync::Arc;
 
 /// Bounds and the seed. Every bound that is reached is recorded as a `bound_reached` event.
@@ -71,7 +68,9 @@ pub struct Engine {
     places: Vec<PlaceStore>,
     state: Vec<TransitionState>,
     dirty: Vec<TransitionIdx>,
-    enabled: BTreeSet<TransitionIdx>,
+    /// Transitions with a candidate binding, sorted (a vector: it is small and churns on
+    /// every firing, which a tree would pay for in allocations).
+    enabled: Vec<TransitionIdx>,
     clock: Time,
     next_id: u64,
     firings: u64,
@@ -97,7 +96,7 @@ impl Engine {
             places,
             state,
             dirty: Vec::new(),
-            enabled: BTreeSet::new(),
+            enabled: Vec::new(),
             clock: Time::ZERO,
             next_id: 1,
             firings: 0,
@@ -154,11 +153,11 @@ impl Engine {
         let id = TokenId(self.next_id);
         self.next_id += 1;
         if let Err(problem) = draft.check() {
-            let token = Arc::new(draft.into_token(id, Arc::from([])));
+            let token = Arc::new(draft.into_token(id, Provenance::new()));
             let reason = DropReason::Invalid { problem };
             return Err(self.dropped(token, reason));
         }
-        let token = Arc::new(draft.into_token(id, Arc::from([])));
+        let token = Arc::new(draft.into_token(id, Provenance::new()));
         if token.expiry() <= now {
             let reason = DropReason::ExpiredOnArrival {
                 expiry: token.expiry(),
@@ -169,7 +168,7 @@ impl Engine {
         if targets.is_empty() {
             return Err(self.dropped(token, DropReason::NoSubscriber));
         }
-        let mut placed = Vec::new();
+        let mut placed = smallvec::SmallVec::new();
         let mut last_drop = None;
         for p in targets {
             match self.admit(p, &token) {
@@ -445,10 +444,12 @@ impl Engine {
         }
         let enabled = found.is_some();
         st.candidate = found;
-        if enabled {
-            self.enabled.insert(ti);
-        } else {
-            self.enabled.remove(&ti);
+        match (self.enabled.binary_search(&ti), enabled) {
+            (Err(at), true) => self.enabled.insert(at, ti),
+            (Ok(at), false) => {
+                self.enabled.remove(at);
+            }
+            _ => {}
         }
         for (prompted_by, reason) in reports {
             if let Blocked::SearchBudget { visits } = reason {
@@ -495,7 +496,9 @@ impl Engine {
 
     fn fire(&mut self, ti: TransitionIdx) {
         let i = ti.0 as usize;
-        self.enabled.remove(&ti);
+        if let Ok(at) = self.enabled.binary_search(&ti) {
+            self.enabled.remove(at);
+        }
         let Some(cand) = self.state[i].candidate.take() else {
             return;
         };
@@ -511,56 +514,29 @@ impl Engine {
             })
             .collect();
         self.firings += 1;
-        let tr = &self.net.transitions[i];
-        let mut bound = Vec::with_capacity(cand.tokens.len());
-        for (slot, tok) in tr.slots.iter().zip(&cand.tokens) {
-            if slot.consume {
-                self.places[slot.place.0 as usize].remove(tok);
-            }
-            bound.push(BoundToken {
-                var: tr.var_names[slot.var as usize].clone(),
-                arc: if slot.consume { ArcKind::Input } else { ArcKind::Read },
-                place: self.net.place_name(slot.place).clone(),
-                token: tok.id(),
-                label: tok.label_arc().clone(),
-            });
-        }
-        let window = tr.window.map(|w| WindowCheck {
-            rule: w.name(),
-            spread: cand.spread,
-            bound: w.bound(),
-        });
-        let (name, priority) = (tr.name.clone(), tr.priority);
         for (slot_i, tok) in cand.tokens.iter().enumerate() {
             let slot = self.net.transitions[i].slots[slot_i];
             if slot.consume {
+                self.places[slot.place.0 as usize].remove(tok);
                 self.token_left(slot.place, tok.id());
             }
         }
-        let mut produced = Vec::with_capacity(cand.produced.len());
+        let mut produced = smallvec::SmallVec::new();
         for (p, pr) in cand.produced {
             let id = TokenId(self.next_id);
             self.next_id += 1;
             let token = Arc::new(Token::produced(id, pr, self.clock, cand.ids.clone()));
             self.place_token(p, &token);
-            produced.push(ProducedToken {
-                place: self.net.place_name(p).clone(),
-                token,
-            });
+            produced.push((p, token));
         }
         self.mark_dirty(ti);
-        let policy = match self.net.policy {
-            ChoicePolicy::Priority => "priority",
-            ChoicePolicy::Random => "random",
-        };
         self.emit(EventBody::Fired(Box::new(Firing {
-            transition: name,
+            meta: self.net.transitions[i].meta.clone(),
             firing: self.firings,
-            priority,
-            bound,
+            policy: self.net.policy,
+            tokens: cand.tokens,
             produced,
-            window,
-            policy,
+            spread: cand.spread,
             alternatives,
         })));
     }

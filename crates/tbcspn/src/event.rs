@@ -4,10 +4,12 @@
 //! Events are plain data with a stable JSON form (`kind` tag, `t` in seconds). Given the same
 //! net, inputs and seed, the engine produces the same sequence of events, byte for byte.
 
-use crate::net::{EvalError, InhibitorScope};
+use crate::net::{ChoicePolicy, EvalError, InhibitorScope, PlaceIdx, WindowRule};
+use crate::search::SLOTS_INLINE;
 use crate::time::{Span, Time};
-use crate::token::{DraftProblem, Token, TokenId};
+use crate::token::{DraftProblem, Provenance, Token, TokenId};
 use serde::Serialize;
+use smallvec::SmallVec;
 use std::sync::Arc;
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -20,30 +22,12 @@ pub struct Event {
     pub body: EventBody,
 }
 
-/// A token made by a firing, in full.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct ProducedToken {
-    pub place: Arc<str>,
-    pub token: Arc<Token>,
-}
-
 /// Whether a bound token came through a consuming input arc or a read arc.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ArcKind {
     Input,
     Read,
-}
-
-/// One token a firing bound: what the guard saw, and what was consumed (`input`) or only
-/// read (`read`).
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct BoundToken {
-    pub var: Arc<str>,
-    pub arc: ArcKind,
-    pub place: Arc<str>,
-    pub token: TokenId,
-    pub label: Arc<str>,
 }
 
 /// The window a firing's evidence was checked against.
@@ -59,7 +43,7 @@ pub struct WindowCheck {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Alternative {
     pub transition: Arc<str>,
-    pub tokens: Arc<[TokenId]>,
+    pub tokens: Provenance,
 }
 
 /// Why an examination of a transition found no binding to fire. When several reasons apply,
@@ -82,10 +66,10 @@ pub enum Blocked {
     /// An output place has no room for what the firing would produce.
     OutputPlaceFull { place: Arc<str> },
     /// The guard was false for every binding tried; the last one tried is named.
-    GuardFalse { tokens: Vec<TokenId> },
+    GuardFalse { tokens: Provenance },
     /// The guard or an output expression failed; the binding counts as not enabled.
     EvalFailed {
-        tokens: Vec<TokenId>,
+        tokens: Provenance,
         error: EvalError,
     },
     /// The search visited `search_visits_max` candidates and stopped.
@@ -126,19 +110,126 @@ pub enum DropReason {
     Invalid { problem: DraftProblem },
 }
 
+/// What the record needs to name a transition's parts; built once per net and shared by
+/// every firing of the transition, so recording a firing clones one `Arc`, not a name per
+/// token.
+#[derive(Debug, PartialEq)]
+pub struct TransitionMeta {
+    pub name: Arc<str>,
+    pub priority: i32,
+    /// Per slot (one per unit of arc multiplicity, inputs then reads): variable, arc kind,
+    /// place.
+    pub slots: Vec<(Arc<str>, ArcKind, PlaceIdx)>,
+    pub window: Option<WindowRule>,
+    /// Names of every place of the net, by index.
+    pub places: Arc<[Arc<str>]>,
+}
+
 /// One firing: the transition, what it bound, what it produced, and what else could have fired.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Firing {
-    pub transition: Arc<str>,
+    pub(crate) meta: Arc<TransitionMeta>,
     /// The n-th firing of the run, from 1.
     pub firing: u64,
-    pub priority: i32,
-    /// The bound tokens, in arc order: the guard's inputs, consumed or read.
-    pub bound: Vec<BoundToken>,
-    pub produced: Vec<ProducedToken>,
-    pub window: Option<WindowCheck>,
-    pub policy: &'static str,
-    pub alternatives: Vec<Alternative>,
+    pub(crate) policy: ChoicePolicy,
+    /// The bound tokens, in slot order.
+    pub(crate) tokens: SmallVec<[Arc<Token>; SLOTS_INLINE]>,
+    pub(crate) produced: SmallVec<[(PlaceIdx, Arc<Token>); 3]>,
+    pub(crate) spread: Span,
+    pub(crate) alternatives: SmallVec<[Alternative; 1]>,
+}
+
+/// A token a firing bound, as the guard saw it.
+#[derive(Clone, Copy, Debug)]
+pub struct Bound<'a> {
+    pub var: &'a str,
+    pub arc: ArcKind,
+    pub place: &'a str,
+    pub token: &'a Arc<Token>,
+}
+
+impl Firing {
+    pub fn transition(&self) -> &Arc<str> {
+        &self.meta.name
+    }
+    pub fn priority(&self) -> i32 {
+        self.meta.priority
+    }
+    /// The bound tokens, in arc order: the guard's inputs, consumed (`input`) or `read`.
+    pub fn bound(&self) -> impl Iterator<Item = Bound<'_>> {
+        self.meta
+            .slots
+            .iter()
+            .zip(&self.tokens)
+            .map(|((var, arc, p), token)| Bound {
+                var,
+                arc: *arc,
+                place: &self.meta.places[p.0 as usize],
+                token,
+            })
+    }
+    /// The produced tokens with the places they went to.
+    pub fn produced(&self) -> impl Iterator<Item = (&str, &Arc<Token>)> {
+        self.produced
+            .iter()
+            .map(|(p, t)| (&*self.meta.places[p.0 as usize], t))
+    }
+    pub fn window(&self) -> Option<WindowCheck> {
+        self.meta.window.map(|w| WindowCheck {
+            rule: w.name(),
+            spread: self.spread,
+            bound: w.bound(),
+        })
+    }
+    pub fn policy(&self) -> ChoicePolicy {
+        self.policy
+    }
+    pub fn alternatives(&self) -> &[Alternative] {
+        &self.alternatives
+    }
+}
+
+impl Serialize for Firing {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        #[derive(Serialize)]
+        struct B<'a> {
+            var: &'a str,
+            arc: ArcKind,
+            place: &'a str,
+            token: TokenId,
+            label: &'a str,
+        }
+        #[derive(Serialize)]
+        struct P<'a> {
+            place: &'a str,
+            token: &'a Token,
+        }
+        let bound: Vec<B<'_>> = self
+            .bound()
+            .map(|b| B {
+                var: b.var,
+                arc: b.arc,
+                place: b.place,
+                token: b.token.id(),
+                label: b.token.label(),
+            })
+            .collect();
+        let produced: Vec<P<'_>> = self
+            .produced()
+            .map(|(place, token)| P { place, token })
+            .collect();
+        let mut st = s.serialize_struct("Firing", 8)?;
+        st.serialize_field("transition", &*self.meta.name)?;
+        st.serialize_field("firing", &self.firing)?;
+        st.serialize_field("priority", &self.meta.priority)?;
+        st.serialize_field("bound", &bound)?;
+        st.serialize_field("produced", &produced)?;
+        st.serialize_field("window", &self.window())?;
+        st.serialize_field("policy", &self.policy)?;
+        st.serialize_field("alternatives", &self.alternatives[..])?;
+        st.end()
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -147,7 +238,7 @@ pub enum EventBody {
     /// An input token entered the space and was delivered to these places.
     TokenEntered {
         token: Arc<Token>,
-        places: Vec<Arc<str>>,
+        places: SmallVec<[Arc<str>; 2]>,
     },
     /// A token could not be placed somewhere (an input may still have entered other places).
     TokenDropped {

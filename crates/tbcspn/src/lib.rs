@@ -26,7 +26,7 @@ mod value;
 pub use engine::{Config, Engine};
 pub use error::{Error, ErrorKind};
 pub use event::{
-    Alternative, ArcKind, Blocked, BoundToken, DropReason, Event, EventBody, Firing, ProducedToken,
+    Alternative, ArcKind, Blocked, Bound, DropReason, Event, EventBody, Firing, TransitionMeta,
     WindowCheck,
 };
 pub use net::{
@@ -36,5 +36,5 @@ pub use net::{
 };
 pub use record::{Evidence, Origin, Record};
 pub use time::{Span, Time};
-pub use token::{DraftProblem, Payload, Token, TokenDraft, TokenId, Topic};
+pub use token::{DraftProblem, Payload, Provenance, Token, TokenDraft, TokenId, Topic};
 pub use value::{Position, Value, ValueKind};

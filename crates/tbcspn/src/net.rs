@@ -302,6 +302,8 @@ pub(crate) struct Transition {
     pub guard: Option<Box<dyn Guard>>,
     pub window: Option<WindowRule>,
     pub outputs: Vec<(PlaceIdx, Box<dyn Produce>)>,
+    /// Names for the record, shared by every firing.
+    pub meta: Arc<crate::event::TransitionMeta>,
 }
 
 /// A problem found while building a net.
@@ -568,7 +570,15 @@ fn resolve(
             outputs.push((p, produce));
         }
     }
+    let placeholder = Arc::new(crate::event::TransitionMeta {
+        name: t.name.clone(),
+        priority: t.priority,
+        slots: Vec::new(),
+        window: t.window,
+        places: Arc::from([]),
+    });
     (errors.len() == before).then_some(Transition {
+        meta: placeholder,
         name: t.name,
         priority: t.priority,
         slots,
@@ -585,8 +595,30 @@ fn finish(
     name: Arc<str>,
     policy: ChoicePolicy,
     places: Vec<PlaceDef>,
-    transitions: Vec<Transition>,
+    mut transitions: Vec<Transition>,
 ) -> Net {
+    let names: Arc<[Arc<str>]> = places.iter().map(|p| p.name.clone()).collect();
+    for t in &mut transitions {
+        let slots = t
+            .slots
+            .iter()
+            .map(|s| {
+                let arc = if s.consume {
+                    crate::event::ArcKind::Input
+                } else {
+                    crate::event::ArcKind::Read
+                };
+                (t.var_names[s.var as usize].clone(), arc, s.place)
+            })
+            .collect();
+        t.meta = Arc::new(crate::event::TransitionMeta {
+            name: t.name.clone(),
+            priority: t.priority,
+            slots,
+            window: t.window,
+            places: names.clone(),
+        });
+    }
     let mut topics: BTreeMap<Arc<str>, Vec<(PlaceIdx, f64)>> = BTreeMap::new();
     for (i, p) in places.iter().enumerate() {
         for s in &p.subscriptions {

@@ -73,17 +73,17 @@ impl Record {
         match &e.body {
             EventBody::TokenEntered { token, places } => {
                 let origin = Origin::Input {
-                    places: places.clone(),
+                    places: places.to_vec(),
                 };
                 self.tokens.insert(token.id(), (token.clone(), origin));
             }
             EventBody::Fired(f) => {
-                for p in &f.produced {
+                for (_, token) in f.produced() {
                     let origin = Origin::Fired {
-                        transition: f.transition.clone(),
+                        transition: f.transition().clone(),
                         firing: f.firing,
                     };
-                    self.tokens.insert(p.token.id(), (p.token.clone(), origin));
+                    self.tokens.insert(token.id(), (token.clone(), origin));
                 }
             }
             _ => {}

@@ -13,20 +13,20 @@ use crate::net::{
 };
 use crate::place::{window_key, PlaceStore};
 use crate::time::{Span, Time};
-use crate::token::{Token, TokenId};
+use crate::token::{Provenance, Token, TokenId};
 use smallvec::SmallVec;
 use std::sync::Arc;
 
 /// Bindings of up to this many tokens are searched without touching the heap.
-const SLOTS_INLINE: usize = 6;
+pub(crate) const SLOTS_INLINE: usize = 6;
 
 /// A binding that passed every check, with what firing it would produce.
 #[derive(Debug, Clone)]
 pub(crate) struct Candidate {
     /// Tokens in slot order.
     pub tokens: SmallVec<[Arc<Token>; SLOTS_INLINE]>,
-    /// Their ids, shared by the provenance of every produced token and the record.
-    pub ids: Arc<[TokenId]>,
+    /// Their ids: the provenance of every produced token.
+    pub ids: Provenance,
     pub produced: SmallVec<[(PlaceIdx, Produced); 2]>,
     /// The oldest creation time among the bound tokens (the "oldest evidence" key).
     pub oldest_t: Time,
@@ -244,7 +244,7 @@ impl<'a> Search<'a> {
             tokens: &refs,
             vars: &self.tr.vars,
         };
-        let ids = || refs.iter().map(|t| t.id()).collect::<Vec<_>>();
+        let ids = || refs.iter().map(|t| t.id()).collect::<Provenance>();
         if let Some(g) = &self.tr.guard {
             match g.eval(&b) {
                 Ok(true) => {}

@@ -8,8 +8,13 @@
 use crate::time::{Span, Time};
 use crate::value::Value;
 use serde::Serialize;
+use smallvec::SmallVec;
 use std::fmt;
 use std::sync::Arc;
+
+/// Ids of the tokens a token was made from: inline up to four, which covers every
+/// transition of the shipped nets without a heap allocation.
+pub type Provenance = SmallVec<[TokenId; 4]>;
 
 /// A token's identity, unique within one engine run and assigned in arrival order, so that
 /// the same inputs always give the same ids.
@@ -88,7 +93,7 @@ pub struct Token {
     t: Time,
     ttl: Span,
     payload: Payload,
-    provenance: Arc<[TokenId]>,
+    provenance: Provenance,
 }
 
 impl Token {
@@ -116,7 +121,7 @@ impl Token {
         id: TokenId,
         p: crate::net::Produced,
         t: Time,
-        provenance: Arc<[TokenId]>,
+        provenance: Provenance,
     ) -> Token {
         Token {
             id,
@@ -158,7 +163,8 @@ impl Token {
 #[derive(Clone, Debug, PartialEq)]
 pub struct TokenDraft {
     pub label: Arc<str>,
-    pub topics: Vec<Topic>,
+    /// Shared, so that a bridge publishing many tokens on the same topics allocates them once.
+    pub topics: Arc<[Topic]>,
     pub source: Arc<str>,
     pub confidence: f64,
     pub t: Time,
@@ -216,11 +222,11 @@ impl TokenDraft {
         Ok(())
     }
 
-    pub(crate) fn into_token(self, id: TokenId, provenance: Arc<[TokenId]>) -> Token {
+    pub(crate) fn into_token(self, id: TokenId, provenance: Provenance) -> Token {
         Token {
             id,
             label: self.label,
-            topics: self.topics.into(),
+            topics: self.topics,
             source: self.source,
             confidence: self.confidence,
             t: self.t,

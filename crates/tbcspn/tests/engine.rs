@@ -15,10 +15,10 @@ fn span(s: f64) -> Span {
 fn draft(topic: &str, label: &str, t: f64, ttl: f64) -> TokenDraft {
     TokenDraft {
         label: Arc::from(label),
-        topics: vec![Topic {
+        topics: Arc::from([Topic {
             name: Arc::from(topic),
             relevance: 1.0,
-        }],
+        }]),
         source: Arc::from("test"),
         confidence: 0.9,
         t: secs(t),
@@ -377,7 +377,7 @@ fn higher_priority_wins_and_the_alternative_is_named() {
         .take_events()
         .into_iter()
         .find_map(|ev| match ev.body {
-            EventBody::Fired(f) => Some(f.alternatives),
+            EventBody::Fired(f) => Some(f.alternatives().to_vec()),
             _ => None,
         })
         .expect("fired");
@@ -561,9 +561,15 @@ fn topic_relevance_floor_filters_delivery() {
     let net = NetBuilder::new("rel").place(p).build().expect("valid");
     let mut e = Engine::new(net, Config::default());
     let mut weak = draft("aerial", "W", 0.0, 10.0);
-    weak.topics[0].relevance = 0.4;
+    weak.topics = Arc::from([Topic {
+        name: Arc::from("aerial"),
+        relevance: 0.4,
+    }]);
     let mut strong = draft("aerial", "S", 0.0, 10.0);
-    strong.topics[0].relevance = 0.6;
+    strong.topics = Arc::from([Topic {
+        name: Arc::from("aerial"),
+        relevance: 0.6,
+    }]);
     assert!(e.inject(secs(0.0), weak).is_err());
     assert!(e.inject(secs(0.0), strong).is_ok());
     assert_eq!(e.tokens_in("a").len(), 1);
@@ -635,4 +641,3 @@ fn a_binding_refused_for_a_full_output_place_fires_once_there_is_room() {
     assert_eq!(e.tokens_in("box").len(), 1);
     assert_eq!(e.tokens_in("gone").len(), 1);
 }
-

@@ -1,0 +1,32 @@
+//! One workload, once, for instruction counting (`scripts/profile`, under callgrind): wall
+//! time on a shared two-core VM is too noisy to compare small changes, instructions are not.
+//!
+//! `cargo bench -p tbcspn --bench profile -- coastal|fork_join_ours|fork_join_libpetri`
+
+mod workloads;
+
+use workloads::*;
+
+fn main() {
+    let which = std::env::args()
+        .skip(1)
+        .find(|a| !a.starts_with('-'))
+        .unwrap_or_default();
+    match which.as_str() {
+        "coastal" => {
+            let spec = coastal_spec();
+            println!("firings {}", run_coastal(&spec, coastal_stream(2_000)));
+        }
+        "fork_join_ours" => {
+            println!(
+                "firings {}",
+                run_fork_join_ours(fork_join_drafts()).firings()
+            );
+        }
+        "fork_join_libpetri" => {
+            let lp = LibpetriForkJoin::new();
+            println!("done {}", lp.run(lp.marking()));
+        }
+        _ => eprintln!("usage: profile coastal|fork_join_ours|fork_join_libpetri"),
+    }
+}
