@@ -489,7 +489,7 @@ impl Engine {
                     return None;
                 }
                 let k = self.rng.below(n) as usize;
-                self.enabled.iter().nth(k).copied()
+                self.enabled.get(k).copied()
             }
         }
     }
