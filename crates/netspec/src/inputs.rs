@@ -13,7 +13,7 @@
 
 use serde::Deserialize;
 use std::sync::Arc;
-use tbcspn::{Payload, Span, Time, TokenDraft, Topic, Value};
+use tbcspn::{Payload, Span, Time, TokenDraft, TokenHead, Topic, Value};
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct InputEvent {
@@ -100,21 +100,15 @@ fn parse_line(line: usize, text: &str) -> Result<InputEvent, InputLineError> {
                 .topics
                 .into_iter()
                 .map(|x| match x {
-                    RawTopic::Name(n) => Topic {
-                        name: Arc::from(n.as_str()),
-                        relevance: 1.0,
-                    },
+                    RawTopic::Name(n) => Topic::new(&n),
                     RawTopic::Weighted { topic, relevance } => Topic {
                         name: Arc::from(topic.as_str()),
                         relevance,
                     },
                 })
-                .collect::<Vec<_>>()
-                .into();
+                .collect();
             Some(TokenDraft {
-                label: Arc::from(t.label.as_str()),
-                topics,
-                source: Arc::from(t.source.as_str()),
+                head: TokenHead::new(&t.label, topics, &t.source),
                 confidence: t.confidence,
                 t: created,
                 ttl,

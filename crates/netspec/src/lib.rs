@@ -20,7 +20,8 @@ use std::fmt;
 use std::sync::Arc;
 use tbcspn::{
     Binding, ChoicePolicy, EvalError, EvalErrorKind, InhibitorScope, Net, NetBuilder, Payload,
-    PlaceDef, Produced, Span, Subscription, Topic, TransitionDef, Value, ValueKind, WindowRule,
+    PlaceDef, Produced, Span, Subscription, TokenHead, Topic, TransitionDef, Value, ValueKind,
+    WindowRule,
 };
 use toml::Spanned;
 
@@ -150,9 +151,7 @@ impl Num {
 #[derive(Clone, Debug)]
 struct OutputCode {
     place: String,
-    label: Arc<str>,
-    topics: Arc<[Topic]>,
-    source: Arc<str>,
+    head: Arc<TokenHead>,
     when: Option<Compiled>,
     confidence: Num,
     ttl_s: Num,
@@ -261,9 +260,7 @@ fn produce(o: &OutputCode, b: &Binding<'_>) -> Result<Option<Produced>, EvalErro
         fields.push((k.clone(), c.eval(b)?.to_value()?));
     }
     Ok(Some(Produced {
-        label: o.label.clone(),
-        topics: o.topics.clone(),
-        source: o.source.clone(),
+        head: o.head.clone(),
         confidence,
         ttl,
         payload: Payload::new(fields),
@@ -581,9 +578,11 @@ impl Cx<'_> {
             });
             out_code.push(OutputCode {
                 place: o.place.get_ref().clone(),
-                label: Arc::from(o.label.get_ref().as_str()),
-                topics,
-                source: Arc::from(o.source.clone().unwrap_or_else(|| tr.clone()).as_str()),
+                head: TokenHead::new(
+                    o.label.get_ref(),
+                    topics,
+                    o.source.as_deref().unwrap_or(&tr),
+                ),
                 when,
                 confidence,
                 ttl_s,

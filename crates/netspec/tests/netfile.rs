@@ -4,7 +4,7 @@
 use expect_test::{expect, Expect};
 use netspec::{parse_net, Problem};
 use std::sync::Arc;
-use tbcspn::{Config, Engine, EventBody, Payload, Span, Time, TokenDraft, Topic, Value};
+use tbcspn::{Config, Engine, EventBody, Payload, Span, Time, TokenDraft, TokenHead, Topic, Value};
 
 fn check(text: &str, expect: Expect) {
     let got = match parse_net("test.toml", text) {
@@ -175,12 +175,7 @@ fn eval(guard: &str, payload_expr: &str, alt_m: f64) -> String {
         parse_net("e.toml", &one_transition(guard, payload_expr)).unwrap_or_else(|e| panic!("{e}"));
     let mut engine = Engine::new(spec.build().expect("builds"), Config::default());
     let draft = TokenDraft {
-        label: Arc::from("Obs"),
-        topics: Arc::from([Topic {
-            name: Arc::from("obs"),
-            relevance: 1.0,
-        }]),
-        source: Arc::from("s"),
+        head: TokenHead::new("Obs", vec![Topic::new("obs")], "s"),
         confidence: 0.8,
         t: Time::ZERO,
         ttl: Span::from_secs_f64(10.0).expect("finite"),

@@ -124,8 +124,8 @@ pub fn render_timeline(out: &RunOutput) -> String {
                         place
                     );
                 }
-                if !f.alternatives().is_empty() {
-                    let a: Vec<&str> = f.alternatives().iter().map(|a| &*a.transition).collect();
+                let a: Vec<&str> = f.alternatives().map(|a| &**a).collect();
+                if !a.is_empty() {
                     let _ = write!(l, "\n{:>9}   also enabled, not taken: {}", "", a.join(", "));
                 }
                 l

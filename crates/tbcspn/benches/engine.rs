@@ -89,7 +89,11 @@ fn fork_join(c: &mut Criterion) {
     g.throughput(Throughput::Elements((2 * FORK_JOIN_TOKENS) as u64));
     let drafts = fork_join_drafts();
     g.bench_function("tbcspn", |b| {
-        b.iter_batched(|| drafts.clone(), run_fork_join_ours, BatchSize::LargeInput)
+        b.iter_batched(
+            || fork_join_engine(drafts.clone()),
+            run_fork_join_ours,
+            BatchSize::LargeInput,
+        )
     });
     let lp = LibpetriForkJoin::new();
     g.bench_function("libpetri", |b| {

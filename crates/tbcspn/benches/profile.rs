@@ -18,10 +18,8 @@ fn main() {
             println!("firings {}", run_coastal(&spec, coastal_stream(2_000)));
         }
         "fork_join_ours" => {
-            println!(
-                "firings {}",
-                run_fork_join_ours(fork_join_drafts()).firings()
-            );
+            let engine = fork_join_engine(fork_join_drafts());
+            println!("firings {}", run_fork_join_ours(engine).firings());
         }
         "fork_join_libpetri" => {
             let lp = LibpetriForkJoin::new();

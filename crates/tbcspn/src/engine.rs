@@ -11,7 +11,7 @@
 //! a token leaving an inhibitor place asks for one full search of the transitions it
 //! inhibits. Nothing else is ever re-examined.
 
-use crate::event::{Alternative, Blocked, DropReason, Event, EventBody, Firing};
+use crate::event::{Blocked, DropReason, Event, EventBody, Firing};
 use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
 use crate::place::PlaceStore;
 use crate::rng::SplitMix64;
@@ -136,6 +136,35 @@ impl Engine {
             reason: reason.to_string(),
         });
         Ok(())
+    }
+
+    /// Puts a token straight into a place, bypassing topics: the initial marking of a net
+    /// (and, later, a marking rebuilt from a store). Nothing fires until the next `advance`.
+    /// Checked and recorded like any input.
+    pub fn mark(&mut self, place: &str, draft: TokenDraft) -> Result<TokenId, Error> {
+        let id = TokenId(self.next_id);
+        self.next_id += 1;
+        let problem = draft.check().err();
+        let token = Arc::new(draft.into_token(id, Provenance::new()));
+        let Some(p) = self.net.place_index(place) else {
+            return Err(self.dropped(token, DropReason::NoSubscriber));
+        };
+        if let Some(problem) = problem {
+            return Err(self.dropped(token, DropReason::Invalid { problem }));
+        }
+        if token.expiry() <= self.clock {
+            let reason = DropReason::ExpiredOnArrival {
+                expiry: token.expiry(),
+            };
+            return Err(self.dropped(token, reason));
+        }
+        if let Err(reason) = self.admit(p, &token) {
+            return Err(self.dropped(token, reason));
+        }
+        self.place_token(p, &token);
+        let places = smallvec::smallvec![self.net.place_name(p).clone()];
+        self.emit(EventBody::TokenEntered { token, places });
+        Ok(id)
     }
 
     /// Publishes `draft` and then runs the net to quiescence at `now`.
@@ -502,17 +531,7 @@ impl Engine {
         let Some(cand) = self.state[i].candidate.take() else {
             return;
         };
-        let alternatives = self
-            .enabled
-            .iter()
-            .filter_map(|o| {
-                let c = self.state[o.0 as usize].candidate.as_ref()?;
-                Some(Alternative {
-                    transition: self.net.transitions[o.0 as usize].name.clone(),
-                    tokens: c.ids.clone(),
-                })
-            })
-            .collect();
+        let alternatives = self.enabled.iter().map(|o| o.0).collect();
         self.firings += 1;
         for (slot_i, tok) in cand.tokens.iter().enumerate() {
             let slot = self.net.transitions[i].slots[slot_i];
@@ -533,7 +552,6 @@ impl Engine {
         self.emit(EventBody::Fired(Box::new(Firing {
             meta: self.net.transitions[i].meta.clone(),
             firing: self.firings,
-            policy: self.net.policy,
             tokens: cand.tokens,
             produced,
             spread: cand.spread,

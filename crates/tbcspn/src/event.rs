@@ -39,13 +39,6 @@ pub struct WindowCheck {
     pub bound: Span,
 }
 
-/// A transition that was enabled at the same choice point and not taken.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Alternative {
-    pub transition: Arc<str>,
-    pub tokens: Provenance,
-}
-
 /// Why an examination of a transition found no binding to fire. When several reasons apply,
 /// the one found deepest in the search is given (guard errors > guard false > inhibitor >
 /// output place full > window > missing token).
@@ -121,8 +114,11 @@ pub struct TransitionMeta {
     /// place.
     pub slots: Vec<(Arc<str>, ArcKind, PlaceIdx)>,
     pub window: Option<WindowRule>,
+    pub policy: ChoicePolicy,
     /// Names of every place of the net, by index.
     pub places: Arc<[Arc<str>]>,
+    /// Names of every transition of the net, by index.
+    pub transitions: Arc<[Arc<str>]>,
 }
 
 /// One firing: the transition, what it bound, what it produced, and what else could have fired.
@@ -131,12 +127,12 @@ pub struct Firing {
     pub(crate) meta: Arc<TransitionMeta>,
     /// The n-th firing of the run, from 1.
     pub firing: u64,
-    pub(crate) policy: ChoicePolicy,
     /// The bound tokens, in slot order.
     pub(crate) tokens: SmallVec<[Arc<Token>; SLOTS_INLINE]>,
-    pub(crate) produced: SmallVec<[(PlaceIdx, Arc<Token>); 3]>,
+    pub(crate) produced: SmallVec<[(PlaceIdx, Arc<Token>); 2]>,
     pub(crate) spread: Span,
-    pub(crate) alternatives: SmallVec<[Alternative; 1]>,
+    /// Transitions that were enabled at this choice point and not taken, by index.
+    pub(crate) alternatives: SmallVec<[u32; 2]>,
 }
 
 /// A token a firing bound, as the guard saw it.
@@ -182,10 +178,13 @@ impl Firing {
         })
     }
     pub fn policy(&self) -> ChoicePolicy {
-        self.policy
+        self.meta.policy
     }
-    pub fn alternatives(&self) -> &[Alternative] {
-        &self.alternatives
+    /// The transitions that were enabled at this choice point and not taken.
+    pub fn alternatives(&self) -> impl Iterator<Item = &Arc<str>> {
+        self.alternatives
+            .iter()
+            .map(|i| &self.meta.transitions[*i as usize])
     }
 }
 
@@ -226,8 +225,9 @@ impl Serialize for Firing {
         st.serialize_field("bound", &bound)?;
         st.serialize_field("produced", &produced)?;
         st.serialize_field("window", &self.window())?;
-        st.serialize_field("policy", &self.policy)?;
-        st.serialize_field("alternatives", &self.alternatives[..])?;
+        st.serialize_field("policy", &self.meta.policy)?;
+        let alternatives: Vec<&str> = self.alternatives().map(|a| &**a).collect();
+        st.serialize_field("alternatives", &alternatives)?;
         st.end()
     }
 }

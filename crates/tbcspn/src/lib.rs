@@ -26,8 +26,7 @@ mod value;
 pub use engine::{Config, Engine};
 pub use error::{Error, ErrorKind};
 pub use event::{
-    Alternative, ArcKind, Blocked, Bound, DropReason, Event, EventBody, Firing, TransitionMeta,
-    WindowCheck,
+    ArcKind, Blocked, Bound, DropReason, Event, EventBody, Firing, TransitionMeta, WindowCheck,
 };
 pub use net::{
     Binding, ChoicePolicy, EvalError, EvalErrorKind, Guard, InhibitorScope, Net, NetBuilder,
@@ -36,5 +35,17 @@ pub use net::{
 };
 pub use record::{Evidence, Origin, Record};
 pub use time::{Span, Time};
-pub use token::{DraftProblem, Payload, Provenance, Token, TokenDraft, TokenId, Topic};
+pub use token::{DraftProblem, Payload, Provenance, Token, TokenDraft, TokenHead, TokenId, Topic};
 pub use value::{Position, Value, ValueKind};
+
+#[cfg(all(test, target_pointer_width = "64"))]
+mod sizes {
+    // Tokens and firings are the two allocations made per firing. Kept at or under 120
+    // bytes with their Arc header, they stay in the allocator's fast bins (glibc's are up to
+    // 128-byte chunks): measured, this halves the cost of recording a firing.
+    #[test]
+    fn hot_allocations_stay_small() {
+        assert!(std::mem::size_of::<crate::Token>() + 16 <= 120);
+        assert!(std::mem::size_of::<crate::Firing>() <= 120);
+    }
+}

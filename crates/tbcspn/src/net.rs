@@ -6,7 +6,7 @@
 //! objects, so the engine stays free of parsers.
 
 use crate::time::Span;
-use crate::token::{Payload, Token, Topic};
+use crate::token::{Payload, Token, TokenHead};
 use crate::value::ValueKind;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -99,9 +99,8 @@ where
 /// computes. The engine adds the id, `t` (the firing time) and the provenance.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Produced {
-    pub label: Arc<str>,
-    pub topics: Arc<[Topic]>,
-    pub source: Arc<str>,
+    /// Label, topics and source: usually one head per output arc, built with the net.
+    pub head: Arc<TokenHead>,
     pub confidence: f64,
     pub ttl: Span,
     pub payload: Payload,
@@ -575,7 +574,9 @@ fn resolve(
         priority: t.priority,
         slots: Vec::new(),
         window: t.window,
+        policy: ChoicePolicy::Priority,
         places: Arc::from([]),
+        transitions: Arc::from([]),
     });
     (errors.len() == before).then_some(Transition {
         meta: placeholder,
@@ -598,6 +599,7 @@ fn finish(
     mut transitions: Vec<Transition>,
 ) -> Net {
     let names: Arc<[Arc<str>]> = places.iter().map(|p| p.name.clone()).collect();
+    let tnames: Arc<[Arc<str>]> = transitions.iter().map(|t| t.name.clone()).collect();
     for t in &mut transitions {
         let slots = t
             .slots
@@ -616,7 +618,9 @@ fn finish(
             priority: t.priority,
             slots,
             window: t.window,
+            policy,
             places: names.clone(),
+            transitions: tnames.clone(),
         });
     }
     let mut topics: BTreeMap<Arc<str>, Vec<(PlaceIdx, f64)>> = BTreeMap::new();

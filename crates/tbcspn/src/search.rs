@@ -18,7 +18,7 @@ use smallvec::SmallVec;
 use std::sync::Arc;
 
 /// Bindings of up to this many tokens are searched without touching the heap.
-pub(crate) const SLOTS_INLINE: usize = 6;
+pub(crate) const SLOTS_INLINE: usize = 3;
 
 /// A binding that passed every check, with what firing it would produce.
 #[derive(Debug, Clone)]

@@ -82,13 +82,41 @@ pub struct Topic {
     pub relevance: f64,
 }
 
+impl Topic {
+    /// A topic with relevance 1.
+    pub fn new(name: &str) -> Topic {
+        Topic {
+            name: Arc::from(name),
+            relevance: 1.0,
+        }
+    }
+}
+
+/// What a source repeats on every token it makes — label, topics, source — kept once and
+/// shared, so that making a token copies one pointer instead of three.
+#[derive(Debug, PartialEq, Serialize)]
+pub struct TokenHead {
+    pub label: Arc<str>,
+    pub topics: Vec<Topic>,
+    pub source: Arc<str>,
+}
+
+impl TokenHead {
+    pub fn new(label: &str, topics: Vec<Topic>, source: &str) -> Arc<TokenHead> {
+        Arc::new(TokenHead {
+            label: Arc::from(label),
+            topics,
+            source: Arc::from(source),
+        })
+    }
+}
+
 /// A token. Fields are read through accessors; there is no way to mutate one.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Token {
     id: TokenId,
-    label: Arc<str>,
-    topics: Arc<[Topic]>,
-    source: Arc<str>,
+    #[serde(flatten)]
+    head: Arc<TokenHead>,
     confidence: f64,
     t: Time,
     ttl: Span,
@@ -102,17 +130,20 @@ impl Token {
     }
     /// The semantic type, e.g. `PossibleUAV`.
     pub fn label(&self) -> &str {
-        &self.label
+        &self.head.label
     }
     pub fn label_arc(&self) -> &Arc<str> {
-        &self.label
+        &self.head.label
     }
     pub fn topics(&self) -> &[Topic] {
-        &self.topics
+        &self.head.topics
     }
     /// The sensor, consultant, supervisor or transition the token came from.
     pub fn source(&self) -> &str {
-        &self.source
+        &self.head.source
+    }
+    pub fn head(&self) -> &Arc<TokenHead> {
+        &self.head
     }
     pub fn confidence(&self) -> f64 {
         self.confidence
@@ -125,9 +156,7 @@ impl Token {
     ) -> Token {
         Token {
             id,
-            label: p.label,
-            topics: p.topics,
-            source: p.source,
+            head: p.head,
             confidence: p.confidence,
             t,
             ttl: p.ttl,
@@ -162,10 +191,8 @@ impl Token {
 /// and turns it into a [`Token`] with an id.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TokenDraft {
-    pub label: Arc<str>,
-    /// Shared, so that a bridge publishing many tokens on the same topics allocates them once.
-    pub topics: Arc<[Topic]>,
-    pub source: Arc<str>,
+    /// Label, topics and source; a bridge reuses one head for all tokens of one kind.
+    pub head: Arc<TokenHead>,
     pub confidence: f64,
     pub t: Time,
     pub ttl: Span,
@@ -207,10 +234,11 @@ impl TokenDraft {
         if self.ttl.0 <= 0 {
             return Err(DraftProblem::NonPositiveTtl);
         }
-        if self.label.is_empty() {
+        if self.head.label.is_empty() {
             return Err(DraftProblem::EmptyLabel);
         }
         if let Some(t) = self
+            .head
             .topics
             .iter()
             .find(|t| !(0.0..=1.0).contains(&t.relevance))
@@ -225,9 +253,7 @@ impl TokenDraft {
     pub(crate) fn into_token(self, id: TokenId, provenance: Provenance) -> Token {
         Token {
             id,
-            label: self.label,
-            topics: self.topics,
-            source: self.source,
+            head: self.head,
             confidence: self.confidence,
             t: self.t,
             ttl: self.ttl,

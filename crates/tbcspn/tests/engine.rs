@@ -14,12 +14,7 @@ fn span(s: f64) -> Span {
 
 fn draft(topic: &str, label: &str, t: f64, ttl: f64) -> TokenDraft {
     TokenDraft {
-        label: Arc::from(label),
-        topics: Arc::from([Topic {
-            name: Arc::from(topic),
-            relevance: 1.0,
-        }]),
-        source: Arc::from("test"),
+        head: TokenHead::new(label, vec![Topic::new(topic)], "test"),
         confidence: 0.9,
         t: secs(t),
         ttl: span(ttl),
@@ -33,11 +28,10 @@ fn with_payload(mut d: TokenDraft, k: &str, v: Value) -> TokenDraft {
 }
 
 fn out(label: &'static str) -> impl Fn(&Binding<'_>) -> Result<Option<Produced>, EvalError> {
+    let head = TokenHead::new(label, Vec::new(), "t");
     move |_b: &Binding<'_>| {
         Ok(Some(Produced {
-            label: Arc::from(label),
-            topics: Arc::from([]),
-            source: Arc::from("t"),
+            head: head.clone(),
             confidence: 1.0,
             ttl: Span::from_secs_f64(100.0).expect("finite"),
             payload: Payload::default(),
@@ -377,11 +371,11 @@ fn higher_priority_wins_and_the_alternative_is_named() {
         .take_events()
         .into_iter()
         .find_map(|ev| match ev.body {
-            EventBody::Fired(f) => Some(f.alternatives().to_vec()),
+            EventBody::Fired(f) => Some(f.alternatives().cloned().collect::<Vec<_>>()),
             _ => None,
         })
         .expect("fired");
-    assert_eq!(&*fire[0].transition, "low");
+    assert_eq!(&*fire[0], "low");
 }
 
 #[test]
@@ -561,15 +555,23 @@ fn topic_relevance_floor_filters_delivery() {
     let net = NetBuilder::new("rel").place(p).build().expect("valid");
     let mut e = Engine::new(net, Config::default());
     let mut weak = draft("aerial", "W", 0.0, 10.0);
-    weak.topics = Arc::from([Topic {
-        name: Arc::from("aerial"),
-        relevance: 0.4,
-    }]);
+    weak.head = TokenHead::new(
+        "W",
+        vec![Topic {
+            name: Arc::from("aerial"),
+            relevance: 0.4,
+        }],
+        "t",
+    );
     let mut strong = draft("aerial", "S", 0.0, 10.0);
-    strong.topics = Arc::from([Topic {
-        name: Arc::from("aerial"),
-        relevance: 0.6,
-    }]);
+    strong.head = TokenHead::new(
+        "S",
+        vec![Topic {
+            name: Arc::from("aerial"),
+            relevance: 0.6,
+        }],
+        "t",
+    );
     assert!(e.inject(secs(0.0), weak).is_err());
     assert!(e.inject(secs(0.0), strong).is_ok());
     assert_eq!(e.tokens_in("a").len(), 1);
@@ -640,4 +642,21 @@ fn a_binding_refused_for_a_full_output_place_fires_once_there_is_room() {
     assert_eq!(e.tokens_in("a").len(), 0, "room in box wakes `fill`");
     assert_eq!(e.tokens_in("box").len(), 1);
     assert_eq!(e.tokens_in("gone").len(), 1);
+}
+
+#[test]
+fn an_initial_marking_fires_only_on_advance() {
+    let mut e = Engine::new(join_net(None), Config::default());
+    e.mark("a", draft("a", "A", 0.0, 10.0)).expect("marked");
+    e.mark("b", draft("b", "B", 0.0, 10.0)).expect("marked");
+    assert_eq!(e.firings(), 0);
+    assert!(matches!(
+        e.mark("nowhere", draft("a", "A", 0.0, 10.0)),
+        Err(Error::Dropped {
+            reason: DropReason::NoSubscriber,
+            ..
+        })
+    ));
+    e.advance(Time::ZERO).expect("forward");
+    assert_eq!(e.firings(), 1);
 }

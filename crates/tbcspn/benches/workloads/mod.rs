@@ -11,12 +11,7 @@ pub fn secs(s: f64) -> Time {
 
 pub fn obs(topic: &str, label: &str, t: f64, conf: f64, fields: Vec<(&str, Value)>) -> TokenDraft {
     TokenDraft {
-        label: Arc::from(label),
-        topics: Arc::from([Topic {
-            name: Arc::from(topic),
-            relevance: 1.0,
-        }]),
-        source: Arc::from("bench"),
+        head: TokenHead::new(label, vec![Topic::new(topic)], "bench"),
         confidence: conf,
         t: secs(t),
         ttl: Span::from_secs_f64(30.0).expect("finite"),
@@ -166,13 +161,10 @@ pub const FORK_JOIN_TOKENS: usize = 10_000;
 
 pub fn fork_join_ours() -> Net {
     let unit = |label: &'static str| {
-        let (label, source): (Arc<str>, Arc<str>) = (Arc::from(label), Arc::from("fj"));
-        let topics: Arc<[Topic]> = Arc::from([]);
+        let head = TokenHead::new(label, Vec::new(), "fj");
         move |_b: &Binding<'_>| {
             Ok(Some(Produced {
-                label: label.clone(),
-                topics: topics.clone(),
-                source: source.clone(),
+                head: head.clone(),
                 confidence: 1.0,
                 ttl: Span(i64::MAX / 4),
                 payload: Payload::default(),
@@ -229,8 +221,9 @@ pub fn fork_join_drafts() -> Vec<TokenDraft> {
         .collect()
 }
 
-/// The fork/join net on this engine: all start tokens published, then one advance.
-pub fn run_fork_join_ours(drafts: Vec<TokenDraft>) -> Engine {
+/// The fork/join net on this engine with its initial marking (the setup, like libpetri's
+/// `Marking`; recorded as `token_entered` events).
+pub fn fork_join_engine(drafts: Vec<TokenDraft>) -> Engine {
     let mut engine = Engine::new(
         fork_join_ours(),
         Config {
@@ -239,8 +232,13 @@ pub fn run_fork_join_ours(drafts: Vec<TokenDraft>) -> Engine {
         },
     );
     for d in drafts {
-        let _ = engine.publish(Time::ZERO, d);
+        let _ = engine.mark("start", d);
     }
+    engine
+}
+
+/// Runs it to quiescence, recording every firing, then drops the record.
+pub fn run_fork_join_ours(mut engine: Engine) -> Engine {
     let _ = engine.advance(Time::ZERO);
     engine.clear_events();
     assert_eq!(engine.firings(), 2 * FORK_JOIN_TOKENS as u64);
