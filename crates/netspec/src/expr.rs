@@ -183,12 +183,32 @@ fn v_kind(v: &Value) -> &'static str {
 }
 
 type Eval = dyn for<'a> Fn(&Binding<'a>) -> Result<V<'a>, EvalError> + Send + Sync;
+type NumFn = dyn Fn(&Binding<'_>) -> Result<f64, EvalError> + Send + Sync;
+type BoolFn = dyn Fn(&Binding<'_>) -> Result<bool, EvalError> + Send + Sync;
+
+/// What an expression reads, when it is a plain access path: lets the compiler fuse
+/// `x.payload.f` into one closure instead of three.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Path {
+    Other,
+    /// A single-token variable.
+    Var(usize),
+    /// `var.payload`.
+    Payload(usize),
+}
 
 /// A compiled expression with its static type.
+///
+/// Besides the general evaluator (`f`, yielding a [`V`]), numeric and boolean expressions
+/// carry specialised evaluators that never build a `V`: a five-term guard over payload
+/// fields then runs as a handful of direct closure calls on `f64` and `bool`.
 #[derive(Clone)]
 pub struct Compiled {
     pub ty: Ty,
     f: Arc<Eval>,
+    num: Option<Arc<NumFn>>,
+    boolf: Option<Arc<BoolFn>>,
+    path: Path,
 }
 
 impl std::fmt::Debug for Compiled {
@@ -202,14 +222,42 @@ impl Compiled {
         (self.f)(b)
     }
     pub fn eval_bool(&self, b: &Binding<'_>) -> Result<bool, EvalError> {
+        if let Some(f) = &self.boolf {
+            return f(b);
+        }
         match self.eval(b)? {
             V::Bool(x) => Ok(x),
             other => Err(mismatch("bool", &other)),
         }
     }
     pub fn eval_f64(&self, b: &Binding<'_>) -> Result<f64, EvalError> {
+        if let Some(f) = &self.num {
+            return f(b);
+        }
         let v = self.eval(b)?;
         v.as_f64().ok_or_else(|| mismatch("number", &v))
+    }
+    fn with_num(
+        mut self,
+        f: impl Fn(&Binding<'_>) -> Result<f64, EvalError> + Send + Sync + 'static,
+    ) -> Compiled {
+        self.num = Some(Arc::new(f));
+        self
+    }
+    fn with_bool(
+        mut self,
+        f: impl Fn(&Binding<'_>) -> Result<bool, EvalError> + Send + Sync + 'static,
+    ) -> Compiled {
+        self.boolf = Some(Arc::new(f));
+        self
+    }
+    fn with_path(mut self, p: Path) -> Compiled {
+        self.path = p;
+        self
+    }
+    /// A numeric evaluator if this expression has a fast one.
+    fn fast_num(&self) -> Option<Arc<NumFn>> {
+        self.num.clone()
     }
 }
 
@@ -292,7 +340,50 @@ fn make(
     ty: Ty,
     f: impl for<'a> Fn(&Binding<'a>) -> Result<V<'a>, EvalError> + Send + Sync + 'static,
 ) -> Compiled {
-    Compiled { ty, f: Arc::new(f) }
+    Compiled {
+        ty,
+        f: Arc::new(f),
+        num: None,
+        boolf: None,
+        path: Path::Other,
+    }
+}
+
+/// A boolean expression given only its fast evaluator.
+fn make_bool(
+    f: impl Fn(&Binding<'_>) -> Result<bool, EvalError> + Send + Sync + 'static,
+) -> Compiled {
+    let f = Arc::new(f);
+    let g = f.clone();
+    let mut c = make(Ty::Bool, move |b| Ok(V::Bool(g(b)?)));
+    c.boolf = Some(f);
+    c
+}
+
+/// A double expression given only its fast evaluator.
+fn make_num(
+    f: impl Fn(&Binding<'_>) -> Result<f64, EvalError> + Send + Sync + 'static,
+) -> Compiled {
+    let f = Arc::new(f);
+    let g = f.clone();
+    let mut c = make(Ty::Double, move |b| Ok(V::Double(g(b)?)));
+    c.num = Some(f);
+    c
+}
+
+fn unbound() -> EvalError {
+    EvalError::new(EvalErrorKind::MissingField, "unbound variable")
+}
+
+fn value_f64(v: &Value) -> Result<f64, EvalError> {
+    match v {
+        Value::Float(f) => Ok(*f),
+        Value::Int(i) => Ok(*i as f64),
+        other => Err(EvalError::new(
+            EvalErrorKind::TypeMismatch,
+            format!("expected number, found {}", other.kind().name()),
+        )),
+    }
 }
 
 /// Evaluates to a type-checked `null` after an error, so compilation can go on and report
@@ -395,11 +486,9 @@ impl Compiler<'_> {
         } else {
             make(Ty::Token(var.schema), move |b| match b.one(idx) {
                 Some(t) => ok(V::Token(t)),
-                None => Err(EvalError::new(
-                    EvalErrorKind::MissingField,
-                    "unbound variable",
-                )),
+                None => Err(unbound()),
             })
+            .with_path(Path::Var(idx))
         }
     }
 
@@ -424,6 +513,9 @@ impl Compiler<'_> {
                     None => Ty::Dyn,
                 };
                 let name: Arc<str> = Arc::from(field);
+                if let Path::Payload(idx) = operand.path {
+                    return payload_field(ty, idx, name);
+                }
                 make(ty, move |b| match operand.eval(b)? {
                     V::Payload(p) => match p.get(&name) {
                         Some(v) => ok(V::of_value(v)),
@@ -485,6 +577,26 @@ impl Compiler<'_> {
                 })
             };
         }
+        if let Path::Var(idx) = operand.path {
+            let fast: Option<fn(&Token) -> f64> = match field {
+                "confidence" => Some(|t| t.confidence()),
+                "t" => Some(|t| t.t().as_secs_f64()),
+                "ttl" => Some(|t| t.ttl().as_secs_f64()),
+                "expiry" => Some(|t| t.expiry().as_secs_f64()),
+                _ => None,
+            };
+            if let Some(get) = fast {
+                return make_num(move |b| b.one(idx).map(get).ok_or_else(unbound));
+            }
+            if field == "payload" {
+                return make(Ty::Payload(schema), move |b| {
+                    b.one(idx)
+                        .map(|t| V::Payload(t.payload()))
+                        .ok_or_else(unbound)
+                })
+                .with_path(Path::Payload(idx));
+            }
+        }
         match field {
             "id" => field!(Ty::Int, |t| V::Int(t.id().0 as i64)),
             "label" => field!(Ty::Str, |t| V::Str(t.label())),
@@ -531,7 +643,7 @@ impl Compiler<'_> {
             }
             (op::LOGICAL_NOT, 1) => {
                 let a = self.want(e, &args[0], &Ty::Bool, "`!`");
-                make(Ty::Bool, move |b| Ok(V::Bool(!a.eval_bool(b)?)))
+                make_bool(move |b| Ok(!a.eval_bool(b)?))
             }
             (op::NEGATE, 1) => {
                 let a = args[0].clone();
@@ -568,9 +680,12 @@ impl Compiler<'_> {
                     );
                 }
                 let neg = name == op::NOT_EQUALS;
-                make(Ty::Bool, move |b| {
+                if let (Some(nx), Some(ny)) = (x.fast_num(), y.fast_num()) {
+                    return make_bool(move |b| Ok((nx(b)? == ny(b)?) != neg));
+                }
+                make_bool(move |b| {
                     let eq = equal(&x.eval(b)?, &y.eval(b)?)?;
-                    Ok(V::Bool(eq != neg))
+                    Ok(eq != neg)
                 })
             }
             (op::LESS | op::LESS_EQUALS | op::GREATER | op::GREATER_EQUALS, 2) => {
@@ -594,7 +709,7 @@ impl Compiler<'_> {
                 })
             }
             (op::INDEX, 2) => self.index(e, args),
-            _ => self.function(e, name, args),
+            _ => numeric(self.function(e, name, args)),
         }
     }
 
@@ -612,12 +727,12 @@ impl Compiler<'_> {
     fn logic(&mut self, e: &IdedExpr, and: bool, args: Vec<Compiled>) -> Compiled {
         let x = self.want(e, &args[0], &Ty::Bool, if and { "`&&`" } else { "`||`" });
         let y = self.want(e, &args[1], &Ty::Bool, if and { "`&&`" } else { "`||`" });
-        make(Ty::Bool, move |b| {
+        make_bool(move |b| {
             let l = x.eval_bool(b)?;
             if l != and {
-                return Ok(V::Bool(l));
+                return Ok(l);
             }
-            Ok(V::Bool(y.eval_bool(b)?))
+            y.eval_bool(b)
         })
     }
 
@@ -653,6 +768,28 @@ impl Compiler<'_> {
             (Ty::Dyn, _) | (_, Ty::Dyn) => Ty::Dyn,
             _ => Ty::Double,
         };
+        if ty == Ty::Double {
+            if let (Some(nx), Some(ny)) = (x.fast_num(), y.fast_num()) {
+                let f: fn(f64, f64) -> f64 = match name {
+                    op::ADD => |a, b| a + b,
+                    op::SUBSTRACT => |a, b| a - b,
+                    op::MULTIPLY => |a, b| a * b,
+                    op::DIVIDE => |a, b| a / b,
+                    _ => |a, b| a % b,
+                };
+                return make_num(move |b| {
+                    let r = f(nx(b)?, ny(b)?);
+                    if r.is_finite() {
+                        Ok(r)
+                    } else {
+                        Err(EvalError::new(
+                            EvalErrorKind::NotFinite,
+                            "result is not a finite number",
+                        ))
+                    }
+                });
+            }
+        }
         let which = name.to_string();
         make(ty, move |b| arith(&which, x.eval(b)?, y.eval(b)?))
     }
@@ -668,6 +805,15 @@ impl Compiler<'_> {
             );
         }
         let which = name.to_string();
+        if let (Some(nx), Some(ny)) = (x.fast_num(), y.fast_num()) {
+            let cmp: fn(f64, f64) -> bool = match name {
+                op::LESS => |a, b| a < b,
+                op::LESS_EQUALS => |a, b| a <= b,
+                op::GREATER => |a, b| a > b,
+                _ => |a, b| a >= b,
+            };
+            return make_bool(move |b| Ok(cmp(nx(b)?, ny(b)?)));
+        }
         make(Ty::Bool, move |b| {
             let (l, r) = (x.eval(b)?, y.eval(b)?);
             let ord = match (l.as_f64(), r.as_f64(), l.as_str(), r.as_str()) {
@@ -866,11 +1012,11 @@ fn literal(l: &LiteralValue) -> Compiled {
     match l {
         LiteralValue::Boolean(b) => {
             let b = *b.inner();
-            make(Ty::Bool, move |_| ok(V::Bool(b)))
+            make(Ty::Bool, move |_| ok(V::Bool(b))).with_bool(move |_| Ok(b))
         }
         LiteralValue::Int(i) => {
             let i = *i.inner();
-            make(Ty::Int, move |_| ok(V::Int(i)))
+            make(Ty::Int, move |_| ok(V::Int(i))).with_num(move |_| Ok(i as f64))
         }
         LiteralValue::UInt(u) => {
             let i = i64::try_from(*u.inner()).unwrap_or(i64::MAX);
@@ -878,7 +1024,7 @@ fn literal(l: &LiteralValue) -> Compiled {
         }
         LiteralValue::Double(d) => {
             let d = *d.inner();
-            make(Ty::Double, move |_| ok(V::Double(d)))
+            make(Ty::Double, move |_| ok(V::Double(d))).with_num(move |_| Ok(d))
         }
         LiteralValue::String(s) => {
             let s: Arc<str> = Arc::from(s.inner());
@@ -892,6 +1038,57 @@ fn literal(l: &LiteralValue) -> Compiled {
             ))
         }),
     }
+}
+
+/// `var.payload.name`, fused: one closure per evaluator, no intermediate values.
+fn payload_field(ty: Ty, idx: usize, name: Arc<str>) -> Compiled {
+    fn missing(name: &str) -> EvalError {
+        EvalError::new(
+            EvalErrorKind::MissingField,
+            format!("payload has no field `{name}`"),
+        )
+    }
+    let (n1, n2, n3) = (name.clone(), name.clone(), name);
+    let mut c = make(ty.clone(), move |b| {
+        let t = b.one(idx).ok_or_else(unbound)?;
+        t.payload()
+            .get(&n1)
+            .map(V::of_value)
+            .ok_or_else(|| missing(&n1))
+    });
+    if matches!(ty, Ty::Double | Ty::Int | Ty::Dyn) {
+        c = c.with_num(move |b| {
+            let t = b.one(idx).ok_or_else(unbound)?;
+            value_f64(t.payload().get(&n2).ok_or_else(|| missing(&n2))?)
+        });
+    }
+    if matches!(ty, Ty::Bool | Ty::Dyn) {
+        c = c.with_bool(move |b| {
+            let t = b.one(idx).ok_or_else(unbound)?;
+            match t.payload().get(&n3) {
+                Some(&Value::Bool(x)) => Ok(x),
+                Some(other) => Err(EvalError::new(
+                    EvalErrorKind::TypeMismatch,
+                    format!("expected bool, found {}", other.kind().name()),
+                )),
+                None => Err(missing(&n3)),
+            }
+        });
+    }
+    c
+}
+
+/// Gives a double-typed expression a numeric evaluator, so that its parents can take the
+/// fast path.
+fn numeric(c: Compiled) -> Compiled {
+    if c.num.is_some() || c.ty != Ty::Double {
+        return c;
+    }
+    let g = c.clone();
+    c.with_num(move |b| {
+        let v = g.eval(b)?;
+        v.as_f64().ok_or_else(|| mismatch("number", &v))
+    })
 }
 
 fn comparable(a: &Ty, b: &Ty) -> bool {

@@ -25,9 +25,9 @@ fn coastal(c: &mut Criterion) {
         b.iter_batched(
             || stream.clone(),
             |stream| {
-                let n = run_coastal(&spec, stream);
-                assert_eq!(n, 2_000 * 5);
-                n
+                let engine = run_coastal(&spec, stream);
+                assert_eq!(engine.firings(), 2_000 * 5);
+                engine
             },
             BatchSize::LargeInput,
         )

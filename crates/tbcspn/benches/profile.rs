@@ -15,7 +15,10 @@ fn main() {
     match which.as_str() {
         "coastal" => {
             let spec = coastal_spec();
-            println!("firings {}", run_coastal(&spec, coastal_stream(2_000)));
+            println!(
+                "firings {}",
+                run_coastal(&spec, coastal_stream(2_000)).firings()
+            );
         }
         "fork_join_ours" => {
             let engine = fork_join_engine(fork_join_drafts());

@@ -72,6 +72,9 @@ pub struct Engine {
     /// every firing, which a tree would pay for in allocations).
     enabled: Vec<TransitionIdx>,
     clock: Time,
+    /// A lower bound on the earliest expiry in any place, so that advancing the clock does
+    /// not look at every place each time.
+    expiry_floor: Time,
     next_id: u64,
     firings: u64,
     seq: u64,
@@ -98,6 +101,7 @@ impl Engine {
             dirty: Vec::new(),
             enabled: Vec::new(),
             clock: Time::ZERO,
+            expiry_floor: Time::MAX,
             next_id: 1,
             firings: 0,
             seq: 0,
@@ -230,7 +234,7 @@ impl Engine {
                 clock: self.clock,
             });
         }
-        while let Some(next) = self.next_expiry().filter(|e| *e <= now) {
+        while let Some(next) = self.next_expiry(now) {
             self.clock = next;
             self.expire(next);
             self.run_to_quiescence();
@@ -332,6 +336,7 @@ impl Engine {
     /// Puts a token in a place and tells the transitions that care.
     fn place_token(&mut self, p: PlaceIdx, token: &Arc<Token>) {
         self.places[p.0 as usize].insert(token.clone());
+        self.expiry_floor = self.expiry_floor.min(token.expiry());
         for i in 0..self.net.users[p.0 as usize].len() {
             let t = self.net.users[p.0 as usize][i];
             let st = &mut self.state[t.0 as usize];
@@ -386,8 +391,14 @@ impl Engine {
         }
     }
 
-    fn next_expiry(&self) -> Option<Time> {
-        self.places.iter().filter_map(|p| p.first_expiry()).min()
+    /// The earliest expiry at or before `until`, if any.
+    fn next_expiry(&mut self, until: Time) -> Option<Time> {
+        if self.expiry_floor > until {
+            return None;
+        }
+        let next = self.places.iter().filter_map(|p| p.first_expiry()).min();
+        self.expiry_floor = next.unwrap_or(Time::MAX);
+        next.filter(|e| *e <= until)
     }
 
     fn expire(&mut self, now: Time) {
@@ -443,7 +454,8 @@ impl Engine {
         let tr = &self.net.transitions[i];
         let visits = self.config.search_visits_max;
         let mut found = None;
-        let mut reports = Vec::new();
+        let mut reports: smallvec::SmallVec<[(Option<TokenId>, Blocked); 2]> =
+            smallvec::SmallVec::new();
         let st = &mut self.state[i];
         st.candidate = None;
         if st.full_search {

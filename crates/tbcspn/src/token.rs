@@ -48,6 +48,15 @@ impl Payload {
         Payload(fields)
     }
     pub fn get(&self, name: &str) -> Option<&Value> {
+        // Payloads are small: a scan that compares lengths before bytes beats a binary search
+        // whose every step is a string comparison.
+        if self.0.len() <= 8 {
+            return self
+                .0
+                .iter()
+                .find(|(k, _)| k.len() == name.len() && **k == *name)
+                .map(|(_, v)| v);
+        }
         self.0
             .binary_search_by(|(k, _)| (**k).cmp(name))
             .ok()

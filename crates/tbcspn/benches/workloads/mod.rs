@@ -201,14 +201,15 @@ pub fn coastal_spec() -> netspec::NetSpec {
     netspec::parse_net("coastal.toml", text).expect("coastal net")
 }
 
-/// Runs the coastal stream through a fresh engine; returns the firings.
-pub fn run_coastal(spec: &netspec::NetSpec, stream: Vec<(Time, TokenDraft)>) -> u64 {
+/// Runs the coastal stream through a fresh engine, draining the record after every input;
+/// returns the engine so that its teardown is not timed.
+pub fn run_coastal(spec: &netspec::NetSpec, stream: Vec<(Time, TokenDraft)>) -> Engine {
     let mut engine = Engine::new(spec.build().expect("builds"), Config::default());
     for (at, d) in stream {
         let _ = engine.inject(at, d);
         engine.clear_events();
     }
-    engine.firings()
+    engine
 }
 
 pub fn fork_join_drafts() -> Vec<TokenDraft> {
