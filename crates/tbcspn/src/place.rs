@@ -3,33 +3,36 @@
 //!
 //! Both expiry processing and window look-ups are range queries on these ordered indices, so
 //! neither ever scans the whole place: the cost of a window join grows with the number of
-//! tokens *inside* the window, not with the size of the place. A place that holds few tokens
-//! (the common case: most places are passed through) keeps them in a sorted vector, which
-//! never allocates once warm; past `SMALL_MAX` it switches to a B-tree.
+//! tokens *inside* the window, not with the size of the place.
 
 use crate::net::WindowRule;
 use crate::time::Time;
 use crate::token::{Token, TokenId};
-use std::collections::{btree_map, BTreeMap};
+use std::collections::{btree_map, vec_deque, BTreeMap, VecDeque};
 use std::ops::Bound;
 use std::sync::Arc;
 
 type Key = (Time, TokenId);
 
-/// Above this many tokens a place index becomes a B-tree; below a quarter of it, a vector
-/// again (the gap keeps a place that hovers at the limit from switching on every token).
-const SMALL_MAX: usize = 32;
+/// How far from either end of a sorted deque an insertion or removal may land before the
+/// index switches to a B-tree: shifting up to this many entries is cheaper than a tree.
+const SHIFT_MAX: usize = 64;
+/// A B-tree index that shrinks below this many tokens becomes a deque again.
+const TREE_MIN: usize = 16;
 
+/// Tokens in key order. Most places see tokens arrive in expiry order and leave oldest
+/// first (a sensor stream with one TTL), which a sorted deque serves in O(1) at both ends
+/// without allocating once warm; a place whose traffic lands in the middle becomes a B-tree.
 #[derive(Debug)]
 enum Index {
-    Small(Vec<(Key, Arc<Token>)>),
-    Large(BTreeMap<Key, Arc<Token>>),
+    Deque(VecDeque<(Key, Arc<Token>)>),
+    Tree(BTreeMap<Key, Arc<Token>>),
 }
 
 /// Tokens of an index in key order, from either representation, without boxing.
 pub(crate) enum Iter<'a> {
-    Small(std::slice::Iter<'a, (Key, Arc<Token>)>),
-    Large(btree_map::Range<'a, Key, Arc<Token>>),
+    Deque(vec_deque::Iter<'a, (Key, Arc<Token>)>),
+    Tree(btree_map::Range<'a, Key, Arc<Token>>),
     Empty,
 }
 
@@ -37,8 +40,8 @@ impl<'a> Iterator for Iter<'a> {
     type Item = &'a Arc<Token>;
     fn next(&mut self) -> Option<&'a Arc<Token>> {
         match self {
-            Iter::Small(i) => i.next().map(|(_, t)| t),
-            Iter::Large(i) => i.next().map(|(_, t)| t),
+            Iter::Deque(i) => i.next().map(|(_, t)| t),
+            Iter::Tree(i) => i.next().map(|(_, t)| t),
             Iter::Empty => None,
         }
     }
@@ -46,26 +49,39 @@ impl<'a> Iterator for Iter<'a> {
 
 impl Index {
     fn new() -> Index {
-        Index::Small(Vec::new())
+        Index::Deque(VecDeque::new())
     }
 
     fn len(&self) -> usize {
         match self {
-            Index::Small(v) => v.len(),
-            Index::Large(m) => m.len(),
+            Index::Deque(v) => v.len(),
+            Index::Tree(m) => m.len(),
         }
+    }
+
+    fn to_tree(v: &mut VecDeque<(Key, Arc<Token>)>) -> Index {
+        Index::Tree(std::mem::take(v).into_iter().collect())
     }
 
     fn insert(&mut self, k: Key, t: Arc<Token>) {
         match self {
-            Index::Small(v) => {
-                let at = v.partition_point(|(x, _)| *x < k);
-                v.insert(at, (k, t));
-                if v.len() > SMALL_MAX {
-                    *self = Index::Large(std::mem::take(v).into_iter().collect());
+            Index::Deque(v) => {
+                if v.back().is_none_or(|(last, _)| *last < k) {
+                    v.push_back((k, t));
+                } else if v.front().is_some_and(|(first, _)| k < *first) {
+                    v.push_front((k, t));
+                } else {
+                    let at = v.partition_point(|(x, _)| *x < k);
+                    if at.min(v.len() - at) <= SHIFT_MAX {
+                        v.insert(at, (k, t));
+                    } else {
+                        let mut tree = Index::to_tree(v);
+                        tree.insert(k, t);
+                        *self = tree;
+                    }
                 }
             }
-            Index::Large(m) => {
+            Index::Tree(m) => {
                 m.insert(k, t);
             }
         }
@@ -73,18 +89,27 @@ impl Index {
 
     fn remove(&mut self, k: &Key) -> bool {
         match self {
-            Index::Small(v) => match v.binary_search_by(|(x, _)| x.cmp(k)) {
-                Ok(i) => {
-                    v.remove(i);
-                    true
+            Index::Deque(v) => {
+                if v.front().is_some_and(|(x, _)| x == k) {
+                    v.pop_front();
+                    return true;
                 }
-                Err(_) => false,
-            },
-            Index::Large(m) => {
+                let Ok(at) = v.binary_search_by(|(x, _)| x.cmp(k)) else {
+                    return false;
+                };
+                if at.min(v.len() - at) <= SHIFT_MAX {
+                    v.remove(at);
+                } else {
+                    let mut tree = Index::to_tree(v);
+                    tree.remove(k);
+                    *self = tree;
+                }
+                true
+            }
+            Index::Tree(m) => {
                 let gone = m.remove(k).is_some();
-                if m.len() < SMALL_MAX / 4 {
-                    let v: Vec<(Key, Arc<Token>)> = std::mem::take(m).into_iter().collect();
-                    *self = Index::Small(v);
+                if m.len() < TREE_MIN {
+                    *self = Index::Deque(std::mem::take(m).into_iter().collect());
                 }
                 gone
             }
@@ -93,29 +118,33 @@ impl Index {
 
     fn contains(&self, k: &Key) -> bool {
         match self {
-            Index::Small(v) => v.binary_search_by(|(x, _)| x.cmp(k)).is_ok(),
-            Index::Large(m) => m.contains_key(k),
+            Index::Deque(v) => v.binary_search_by(|(x, _)| x.cmp(k)).is_ok(),
+            Index::Tree(m) => m.contains_key(k),
         }
     }
 
     fn first_key(&self) -> Option<Key> {
         match self {
-            Index::Small(v) => v.first().map(|(k, _)| *k),
-            Index::Large(m) => m.keys().next().copied(),
+            Index::Deque(v) => v.front().map(|(k, _)| *k),
+            Index::Tree(m) => m.keys().next().copied(),
         }
     }
 
     /// Removes the tokens with keys before `end`, in key order.
     fn take_before(&mut self, end: Key) -> Vec<Arc<Token>> {
         match self {
-            Index::Small(v) => {
+            Index::Deque(v) => {
                 let n = v.partition_point(|(x, _)| *x < end);
                 v.drain(..n).map(|(_, t)| t).collect()
             }
-            Index::Large(m) => {
+            Index::Tree(m) => {
                 let rest = m.split_off(&end);
                 let gone = std::mem::replace(m, rest);
-                gone.into_values().collect()
+                let out = gone.into_values().collect();
+                if m.len() < TREE_MIN {
+                    *self = Index::Deque(std::mem::take(m).into_iter().collect());
+                }
+                out
             }
         }
     }
@@ -125,12 +154,12 @@ impl Index {
             return Iter::Empty;
         }
         match self {
-            Index::Small(v) => {
+            Index::Deque(v) => {
                 let a = v.partition_point(|(x, _)| *x < lo);
                 let b = v.partition_point(|(x, _)| *x <= hi);
-                Iter::Small(v[a..b].iter())
+                Iter::Deque(v.range(a..b))
             }
-            Index::Large(m) => Iter::Large(m.range((Bound::Included(lo), Bound::Included(hi)))),
+            Index::Tree(m) => Iter::Tree(m.range((Bound::Included(lo), Bound::Included(hi)))),
         }
     }
 }
@@ -210,5 +239,91 @@ impl PlaceStore {
     pub fn iter(&self) -> Iter<'_> {
         self.by_expiry
             .range((Time(i64::MIN), TokenId(0)), (Time::MAX, TokenId(u64::MAX)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The index against a plain ordered map, over seeded random traffic that exercises both
+    //! representations and the switches between them.
+    use super::*;
+    use crate::time::Span;
+    use crate::token::{Payload, Provenance, TokenDraft, TokenHead};
+
+    fn tok(id: u64, expiry_us: i64) -> Arc<Token> {
+        let d = TokenDraft {
+            head: TokenHead::new("T", Vec::new(), "test"),
+            confidence: 1.0,
+            t: Time(0),
+            ttl: Span(expiry_us),
+            payload: Payload::default(),
+        };
+        Arc::new(d.into_token(TokenId(id), Provenance::new()))
+    }
+
+    #[test]
+    fn index_matches_an_ordered_map_under_random_traffic() {
+        let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let mut index = Index::new();
+        let mut model: BTreeMap<Key, Arc<Token>> = BTreeMap::new();
+        let mut seen_tree = false;
+        for id in 1..20_000u64 {
+            let r = next() % 100;
+            if r < 55 || model.is_empty() {
+                // Mostly in order (a stream), sometimes anywhere.
+                let base = model.keys().next_back().map_or(1, |k| k.0 .0);
+                let e = if next() % 10 < 8 {
+                    base + 1 + (next() % 5) as i64
+                } else {
+                    1 + (next() % 100_000) as i64
+                };
+                let t = tok(id, e);
+                index.insert((t.expiry(), t.id()), t.clone());
+                model.insert((t.expiry(), t.id()), t);
+            } else if r < 90 {
+                // Mostly the oldest, sometimes any.
+                let k = if next() % 10 < 7 {
+                    *model.keys().next().expect("non-empty")
+                } else {
+                    *model
+                        .keys()
+                        .nth((next() as usize) % model.len())
+                        .expect("in range")
+                };
+                assert!(index.remove(&k));
+                model.remove(&k);
+            } else if r < 95 {
+                let lo = (next() % 100_000) as i64;
+                let hi = lo + (next() % 1_000) as i64;
+                let got: Vec<TokenId> = index
+                    .range((Time(lo), TokenId(0)), (Time(hi), TokenId(u64::MAX)))
+                    .map(|t| t.id())
+                    .collect();
+                let want: Vec<TokenId> = model
+                    .range((Time(lo), TokenId(0))..=(Time(hi), TokenId(u64::MAX)))
+                    .map(|(_, t)| t.id())
+                    .collect();
+                assert_eq!(got, want);
+            } else {
+                let end = (Time((next() % 50_000) as i64), TokenId(0));
+                let got: Vec<TokenId> = index.take_before(end).iter().map(|t| t.id()).collect();
+                let rest = model.split_off(&end);
+                let want: Vec<TokenId> = std::mem::replace(&mut model, rest)
+                    .values()
+                    .map(|t| t.id())
+                    .collect();
+                assert_eq!(got, want);
+            }
+            seen_tree |= matches!(index, Index::Tree(_));
+            assert_eq!(index.len(), model.len());
+            assert_eq!(index.first_key(), model.keys().next().copied());
+        }
+        assert!(seen_tree, "the traffic reached the B-tree representation");
     }
 }
