@@ -26,7 +26,7 @@ fn main() {
         }
         "fork_join_libpetri" => {
             let lp = LibpetriForkJoin::new();
-            println!("done {}", lp.run(lp.marking()));
+            println!("done {}", lp.run(lp.marking()).marking().count("done"));
         }
         _ => eprintln!("usage: profile coastal|fork_join_ours|fork_join_libpetri"),
     }

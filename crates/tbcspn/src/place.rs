@@ -94,6 +94,10 @@ impl Index {
                     v.pop_front();
                     return true;
                 }
+                if v.back().is_some_and(|(x, _)| x == k) {
+                    v.pop_back();
+                    return true;
+                }
                 let Ok(at) = v.binary_search_by(|(x, _)| x.cmp(k)) else {
                     return false;
                 };
@@ -118,7 +122,14 @@ impl Index {
 
     fn contains(&self, k: &Key) -> bool {
         match self {
-            Index::Deque(v) => v.binary_search_by(|(x, _)| x.cmp(k)).is_ok(),
+            Index::Deque(v) => match (v.front(), v.back()) {
+                (Some((first, _)), Some((last, _))) => {
+                    // Consumed tokens are mostly the oldest: they fall before the front.
+                    first == k
+                        || (first < k && k <= last && v.binary_search_by(|(x, _)| x.cmp(k)).is_ok())
+                }
+                _ => false,
+            },
             Index::Tree(m) => m.contains_key(k),
         }
     }
@@ -155,8 +166,14 @@ impl Index {
         }
         match self {
             Index::Deque(v) => {
-                let a = v.partition_point(|(x, _)| *x < lo);
-                let b = v.partition_point(|(x, _)| *x <= hi);
+                let a = match v.front() {
+                    Some((first, _)) if lo <= *first => 0,
+                    _ => v.partition_point(|(x, _)| *x < lo),
+                };
+                let b = match v.back() {
+                    Some((last, _)) if *last <= hi => v.len(),
+                    _ => v.partition_point(|(x, _)| *x <= hi),
+                };
                 Iter::Deque(v.range(a..b))
             }
             Index::Tree(m) => Iter::Tree(m.range((Bound::Included(lo), Bound::Included(hi)))),

@@ -238,10 +238,10 @@ pub fn fork_join_engine(drafts: Vec<TokenDraft>) -> Engine {
     engine
 }
 
-/// Runs it to quiescence, recording every firing, then drops the record.
+/// Runs it to quiescence, recording every firing; the engine and its record are returned,
+/// so their teardown is not timed (as the libpetri executor's is not).
 pub fn run_fork_join_ours(mut engine: Engine) -> Engine {
     let _ = engine.advance(Time::ZERO);
-    engine.clear_events();
     assert_eq!(engine.firings(), 2 * FORK_JOIN_TOKENS as u64);
     engine
 }
@@ -291,12 +291,15 @@ impl LibpetriForkJoin {
         m
     }
 
-    pub fn run(&self, m: libpetri::Marking) -> usize {
+    /// Runs to quiescence; returns the executor so that its teardown is not timed.
+    pub fn run(
+        &self,
+        m: libpetri::Marking,
+    ) -> libpetri::PrecompiledNetExecutor<'_, libpetri::NoopEventStore> {
         let mut ex =
             libpetri::PrecompiledNetExecutor::<libpetri::NoopEventStore>::new(&self.program, m);
         ex.run_sync();
-        let n = ex.marking().count("done");
-        assert_eq!(n, FORK_JOIN_TOKENS);
-        n
+        assert_eq!(ex.marking().count("done"), FORK_JOIN_TOKENS);
+        ex
     }
 }
