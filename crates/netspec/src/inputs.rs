@@ -12,6 +12,7 @@
 //! [`InputLineError`] with its line number; the lines around it are still read.
 
 use serde::Deserialize;
+use std::collections::HashMap;
 use std::sync::Arc;
 use tbcspn::{Payload, Span, Time, TokenDraft, TokenHead, Topic, Value};
 
@@ -64,19 +65,48 @@ struct RawToken {
     payload: serde_json::Map<String, serde_json::Value>,
 }
 
+/// Field names and token heads seen so far in one file: repeated ones are shared, as a
+/// bridge would share them, instead of allocated per line.
+#[derive(Default)]
+struct Interner {
+    keys: HashMap<String, Arc<str>>,
+    heads: HashMap<String, Arc<TokenHead>>,
+}
+
+impl Interner {
+    fn key(&mut self, k: &str) -> Arc<str> {
+        self.keys
+            .entry(k.to_string())
+            .or_insert_with(|| Arc::from(k))
+            .clone()
+    }
+    fn head(&mut self, label: &str, source: &str, topics: Vec<Topic>) -> Arc<TokenHead> {
+        let id = format!("{label}\u{1f}{source}\u{1f}{:?}", topics);
+        self.heads
+            .entry(id)
+            .or_insert_with(|| TokenHead::new(label, topics, source))
+            .clone()
+    }
+}
+
 /// Reads every line; good lines and bad lines come back in file order.
 pub fn parse_inputs(text: &str) -> Vec<Result<InputEvent, InputLineError>> {
+    let mut interner = Interner::default();
     text.lines()
         .enumerate()
         .filter(|(_, l)| {
             let l = l.trim();
             !l.is_empty() && !l.starts_with('#')
         })
-        .map(|(i, l)| parse_line(i + 1, l))
+        .map(|(i, l)| parse_line(i + 1, l, &mut interner))
         .collect()
 }
 
-fn parse_line(line: usize, text: &str) -> Result<InputEvent, InputLineError> {
+fn parse_line(
+    line: usize,
+    text: &str,
+    interner: &mut Interner,
+) -> Result<InputEvent, InputLineError> {
     let err = |message: String| InputLineError { line, message };
     let raw: Line = serde_json::from_str(text).map_err(|e| err(e.to_string()))?;
     let at = Time::from_secs_f64(raw.at).ok_or_else(|| err("`at` is not a valid time".into()))?;
@@ -94,7 +124,7 @@ fn parse_line(line: usize, text: &str) -> Result<InputEvent, InputLineError> {
             let mut fields = Vec::with_capacity(t.payload.len());
             for (k, v) in &t.payload {
                 let v = Value::from_json(v).map_err(|m| err(format!("payload.{k}: {m}")))?;
-                fields.push((Arc::from(k.as_str()), v));
+                fields.push((interner.key(k), v));
             }
             let topics = t
                 .topics
@@ -108,7 +138,7 @@ fn parse_line(line: usize, text: &str) -> Result<InputEvent, InputLineError> {
                 })
                 .collect();
             Some(TokenDraft {
-                head: TokenHead::new(&t.label, topics, &t.source),
+                head: interner.head(&t.label, &t.source, topics),
                 confidence: t.confidence,
                 t: created,
                 ttl,

@@ -155,6 +155,8 @@ struct OutputCode {
     when: Option<Compiled>,
     confidence: Num,
     ttl_s: Num,
+    /// `ttl_s` converted once, when it is a constant.
+    ttl: Option<Span>,
     payload: Vec<(Arc<str>, Compiled)>,
 }
 
@@ -248,13 +250,18 @@ fn produce(o: &OutputCode, b: &Binding<'_>) -> Result<Option<Produced>, EvalErro
         }
     }
     let confidence = o.confidence.eval(b)?;
-    let ttl_s = o.ttl_s.eval(b)?;
-    let ttl = Span::from_secs_f64(ttl_s).ok_or_else(|| {
-        EvalError::new(
-            EvalErrorKind::OutOfRange,
-            format!("ttl_s {ttl_s} is not a valid duration"),
-        )
-    })?;
+    let ttl = match o.ttl {
+        Some(ttl) => ttl,
+        None => {
+            let ttl_s = o.ttl_s.eval(b)?;
+            Span::from_secs_f64(ttl_s).ok_or_else(|| {
+                EvalError::new(
+                    EvalErrorKind::OutOfRange,
+                    format!("ttl_s {ttl_s} is not a valid duration"),
+                )
+            })?
+        }
+    };
     let mut fields = Vec::with_capacity(o.payload.len());
     for (k, c) in &o.payload {
         fields.push((k.clone(), c.eval(b)?.to_value()?));
@@ -585,6 +592,10 @@ impl Cx<'_> {
                 ),
                 when,
                 confidence,
+                ttl: match ttl_s {
+                    Num::Const(x) => Span::from_secs_f64(x),
+                    Num::Expr(_) => None,
+                },
                 ttl_s,
                 payload,
             });

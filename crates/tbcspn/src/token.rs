@@ -36,6 +36,10 @@ pub struct Payload(Vec<(Arc<str>, Value)>);
 impl Payload {
     /// Builds a payload; a later duplicate name replaces an earlier one.
     pub fn new(mut fields: Vec<(Arc<str>, Value)>) -> Payload {
+        // Producers usually hand fields over already sorted (a net's output arcs do).
+        if fields.windows(2).all(|w| w[0].0 < w[1].0) {
+            return Payload(fields);
+        }
         fields.sort_by(|a, b| a.0.cmp(&b.0));
         fields.dedup_by(|later, earlier| {
             if later.0 == earlier.0 {

@@ -2,6 +2,8 @@
 
 #![allow(dead_code)]
 
+use std::cell::RefCell;
+use std::collections::HashMap;
 use std::sync::Arc;
 use tbcspn::*;
 
@@ -9,13 +11,37 @@ pub fn secs(s: f64) -> Time {
     Time::from_secs_f64(s).expect("finite")
 }
 
+thread_local! {
+    // What a bridge keeps per message type: one head per (label, topic), one name per field.
+    static HEADS: RefCell<HashMap<(String, String), Arc<TokenHead>>> = RefCell::new(HashMap::new());
+    static KEYS: RefCell<HashMap<String, Arc<str>>> = RefCell::new(HashMap::new());
+}
+
+fn head(label: &str, topic: &str) -> Arc<TokenHead> {
+    HEADS.with(|h| {
+        h.borrow_mut()
+            .entry((label.to_string(), topic.to_string()))
+            .or_insert_with(|| TokenHead::new(label, vec![Topic::new(topic)], "bench"))
+            .clone()
+    })
+}
+
+fn key(k: &str) -> Arc<str> {
+    KEYS.with(|m| {
+        m.borrow_mut()
+            .entry(k.to_string())
+            .or_insert_with(|| Arc::from(k))
+            .clone()
+    })
+}
+
 pub fn obs(topic: &str, label: &str, t: f64, conf: f64, fields: Vec<(&str, Value)>) -> TokenDraft {
     TokenDraft {
-        head: TokenHead::new(label, vec![Topic::new(topic)], "bench"),
+        head: head(label, topic),
         confidence: conf,
         t: secs(t),
         ttl: Span::from_secs_f64(30.0).expect("finite"),
-        payload: Payload::new(fields.into_iter().map(|(k, v)| (Arc::from(k), v)).collect()),
+        payload: Payload::new(fields.into_iter().map(|(k, v)| (key(k), v)).collect()),
     }
 }
 
