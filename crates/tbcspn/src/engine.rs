@@ -561,13 +561,13 @@ impl Engine {
             produced.push((p, token));
         }
         self.mark_dirty(ti);
-        self.emit(EventBody::Fired(Box::new(Firing {
+        self.emit(EventBody::Fired(Firing {
             meta: self.net.transitions[i].meta.clone(),
             firing: self.firings,
             tokens: cand.tokens,
             produced,
             spread: cand.spread,
             alternatives,
-        })));
+        }));
     }
 }

@@ -248,7 +248,7 @@ pub enum EventBody {
     /// Something at the edge could not even become a draft (e.g. a malformed line).
     InputRejected { origin: String, reason: String },
     /// A transition fired (boxed: firings are the largest events, and most events are not).
-    Fired(Box<Firing>),
+    Fired(Firing),
     Expired {
         token: TokenId,
         label: Arc<str>,
