@@ -8,6 +8,7 @@
 
 use crate::params::{Params, MOTORS_MAX};
 use crate::tap::{Intervention, Tap};
+use std::sync::Arc;
 
 /// Motor pulse widths in µs, one per motor; slots past the class's `motors` are ignored.
 pub type Pulses = [u16; MOTORS_MAX];
@@ -146,7 +147,7 @@ struct Latches {
 /// One vehicle's board.
 #[derive(Debug)]
 pub struct Board {
-    vehicle: String,
+    vehicle: Arc<str>,
     p: Params,
     step: u16,
     land_us: u64,
@@ -164,7 +165,7 @@ impl Board {
     /// output starts at the cut pulse: motors off until commanded.
     pub fn new(vehicle: &str, p: Params) -> Board {
         Board {
-            vehicle: vehicle.to_string(),
+            vehicle: Arc::from(vehicle),
             step: p.ramp_step_us(),
             land_us: (p.land_s as f64 * 1e6) as u64,
             tone_timeout_us: p.tone_timeout_ms as u64 * 1000,
@@ -306,14 +307,13 @@ impl Board {
         };
         // Thrust clamp: window comparator on each pulse, and the slew limiter.
         let mut thrust = None;
-        for m in 0..p.motors {
-            let c = cmd[m];
+        for (&c, &prev) in cmd[..p.motors].iter().zip(&self.prev[..p.motors]) {
             let cause = if c > p.pwm_max_us {
                 Some(Cause::AboveWindow)
             } else if c < p.pwm_min_us && c != p.cut_us {
                 Some(Cause::BelowWindow)
             } else if c != p.cut_us
-                && c.abs_diff(self.prev[m].clamp(p.pwm_min_us, p.pwm_max_us)) > self.step
+                && c.abs_diff(prev.clamp(p.pwm_min_us, p.pwm_max_us)) > self.step
             {
                 Some(Cause::RampRate)
             } else {

@@ -3,12 +3,13 @@
 
 use crate::board::{Action, Cause, Channel, Pulses};
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 /// A channel starting, changing or stopping an intervention.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Intervention {
     pub t_us: u64,
-    pub vehicle: String,
+    pub vehicle: Arc<str>,
     pub channel: Channel,
     /// Why it intervenes (or, for a release, why it had).
     pub cause: Option<Cause>,
