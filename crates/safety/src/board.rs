@@ -375,10 +375,10 @@ impl Board {
             }
         }
         // Window, then slew limit from the previous output (taken into the window).
-        for m in 0..n {
-            let w = out[m].clamp(p.pwm_min_us, p.pwm_max_us);
-            let prev = self.prev[m].clamp(p.pwm_min_us, p.pwm_max_us);
-            out[m] = w.clamp(
+        for (o, &prev) in out[..n].iter_mut().zip(&self.prev[..n]) {
+            let w = (*o).clamp(p.pwm_min_us, p.pwm_max_us);
+            let prev = prev.clamp(p.pwm_min_us, p.pwm_max_us);
+            *o = w.clamp(
                 prev.saturating_sub(self.step),
                 prev.saturating_add(self.step),
             );
