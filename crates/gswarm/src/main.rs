@@ -96,12 +96,16 @@ fn run(a: RunArgs) -> Result<()> {
         Some(p) => load_net(p)?,
         None => scenario::coastal_net().map_err(|e| anyhow::anyhow!("{e}"))?,
     };
+    let mut faults: scenario::FaultPlan = &[];
     let inputs = match (&a.events, &a.scenario) {
         (Some(p), _) => read(p)?,
         (None, name) => {
             let name = name.as_deref().unwrap_or("nominal");
             match scenario::builtin(name) {
-                Some(b) => b.inputs.to_string(),
+                Some(b) => {
+                    faults = b.faults;
+                    b.inputs.to_string()
+                }
                 None => {
                     let names: Vec<&str> = scenario::BUILTINS.iter().map(|b| b.name).collect();
                     bail!("unknown scenario {name:?}; built-in: {}", names.join(", "))
@@ -113,7 +117,8 @@ fn run(a: RunArgs) -> Result<()> {
         seed: a.seed,
         ..Config::default()
     };
-    let out = scenario::run(&spec, &inputs, config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let out = scenario::run_with_faults(&spec, &inputs, config, faults)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     if a.json {
         print!("{}", scenario::to_json_lines(&out));
     } else {

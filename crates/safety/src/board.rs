@@ -154,8 +154,8 @@ pub struct Board {
     tone_timeout_us: u64,
     prev: Pulses,
     latches: Latches,
-    /// Per channel, the cause it is intervening for (None when passing).
-    active: [Option<Cause>; 6],
+    /// Per channel, what it is demanding and why (None when passing).
+    active: [Option<(Action, Cause)>; 6],
     frames_active: [u64; 6],
     tap: Tap,
 }
@@ -261,14 +261,17 @@ impl Board {
         let h = p.hysteresis_deg;
         let tilt = s.tilt_deg.abs();
         let rate = s.rate_dps.abs();
-        let tilt_cut = above(
-            l.attitude_cut && !rate.is_nan(),
-            tilt,
-            p.tilt_cut_deg,
-            p.tilt_cut_deg - h,
-        );
-        let rate_cut = above(l.attitude_cut, rate, p.rate_cut_dps, p.rate_cut_dps * 0.9);
-        l.attitude_cut = tilt_cut || rate_cut;
+        // An attitude cut latches: a vehicle that tripped at the cut angle or rate is falling
+        // or tumbling, and restarting its motors on the way down is worse than staying off.
+        // It releases on a manual reset once tilt and rate are back under their limits
+        // (less the hysteresis).
+        let tilt_cut = above(false, tilt, p.tilt_cut_deg, p.tilt_cut_deg);
+        let rate_cut = above(false, rate, p.rate_cut_dps, p.rate_cut_dps);
+        if tilt_cut || rate_cut {
+            l.attitude_cut = true;
+        } else if s.reset && tilt < p.tilt_cut_deg - h && rate < p.rate_cut_dps * 0.9 {
+            l.attitude_cut = false;
+        }
         l.attitude_clamp = above(
             l.attitude_clamp,
             tilt,
@@ -278,10 +281,10 @@ impl Board {
         let attitude = if l.attitude_cut {
             Some((
                 Action::Cut,
-                if tilt_cut {
-                    Cause::Tilt
-                } else {
+                if rate_cut && !tilt_cut {
                     Cause::AngularRate
+                } else {
+                    Cause::Tilt
                 },
             ))
         } else if l.attitude_clamp {
@@ -389,7 +392,7 @@ impl Board {
     /// Reports channels that start, change or stop intervening.
     fn report(&mut self, t_us: u64, cmd: &Pulses, out: &Pulses, v: &[Option<(Action, Cause)>; 6]) {
         for (i, verdict) in v.iter().enumerate() {
-            let now = verdict.map(|(_, c)| c);
+            let now = *verdict;
             if now.is_some() {
                 self.frames_active[i] += 1;
             }
@@ -398,7 +401,7 @@ impl Board {
                     t_us,
                     vehicle: self.vehicle.clone(),
                     channel: CHANNELS[i],
-                    cause: now.or(self.active[i]),
+                    cause: now.or(self.active[i]).map(|(_, c)| c),
                     action: verdict.map_or(Action::Pass, |(a, _)| a),
                     released: now.is_none(),
                     frames: self.frames_active[i],

@@ -111,6 +111,18 @@ fn tilt_clamps_then_cuts_with_hysteresis() {
         tilt(p.tilt_cut_deg - p.hysteresis_deg + 0.01),
     );
     assert_eq!(o.action, Action::Cut, "cut holds inside the band");
+    // An attitude cut latches: level again, still cut, until a manual reset.
+    assert_eq!(step(&mut b, &mut t, 1500, tilt(0.0)).action, Action::Cut);
+    let o = step(
+        &mut b,
+        &mut t,
+        1500,
+        Sensors {
+            reset: true,
+            ..tilt(0.0)
+        },
+    );
+    assert_ne!(o.action, Action::Cut);
 }
 
 #[test]

@@ -5,7 +5,12 @@
 //! record, and the human-readable timeline. It must not parse command lines or open sockets;
 //! it takes text and returns data, so tests drive it exactly as the binary does.
 
+mod executors;
 mod timeline;
+
+pub use executors::{
+    execute, FaultPlan, SafetyEvent, VehicleReport, CLASSES, COMPROMISED_UAV1, EXECUTION_S,
+};
 
 pub use timeline::{render_evidence, render_timeline};
 
@@ -23,6 +28,8 @@ pub struct Builtin {
     pub name: &'static str,
     pub about: &'static str,
     pub inputs: &'static str,
+    /// Faults injected into the executors that carry out the dispatched commands.
+    pub faults: FaultPlan,
 }
 
 pub const BUILTINS: &[Builtin] = &[
@@ -30,21 +37,31 @@ pub const BUILTINS: &[Builtin] = &[
         name: "nominal",
         about: "radar + RF + EO in their windows, operator approves: InterceptMission and tasks",
         inputs: include_str!("../../../scenarios/coastal/nominal.jsonl"),
+        faults: &[],
     },
     Builtin {
         name: "stale-eo",
         about: "EO confirmation after the CandidateTarget expired: no ConfirmedThreat",
         inputs: include_str!("../../../scenarios/coastal/stale-eo.jsonl"),
+        faults: &[],
     },
     Builtin {
         name: "authorisation-withheld",
         about: "ConfirmedThreat formed, operator denies: no mission, threat stays in the marking",
         inputs: include_str!("../../../scenarios/coastal/authorisation-withheld.jsonl"),
+        faults: &[],
     },
     Builtin {
         name: "conflicting",
         about: "civilian Remote ID in the window inhibits the CandidateTarget",
         inputs: include_str!("../../../scenarios/coastal/conflicting.jsonl"),
+        faults: &[],
+    },
+    Builtin {
+        name: "compromised-worker",
+        about: "nominal mission; uav-1's controller is compromised: its board clamps, then cuts, the others fly on",
+        inputs: include_str!("../../../scenarios/coastal/nominal.jsonl"),
+        faults: COMPROMISED_UAV1,
     },
 ];
 
@@ -72,6 +89,9 @@ pub struct RunOutput {
     pub marking: Vec<(Arc<str>, Vec<Arc<Token>>)>,
     pub waiting: Vec<Waiting>,
     pub input_errors: Vec<InputLineError>,
+    /// The executors that carried out dispatched commands, and their boards' interventions.
+    pub vehicles: Vec<VehicleReport>,
+    pub safety: Vec<SafetyEvent>,
 }
 
 impl RunOutput {
@@ -88,6 +108,17 @@ impl RunOutput {
 /// Runs `spec` over the input-event text. Bad lines and refused tokens are recorded as
 /// events and reported; the run goes on.
 pub fn run(spec: &NetSpec, inputs: &str, config: Config) -> Result<RunOutput, NetFileError> {
+    run_with_faults(spec, inputs, config, &[])
+}
+
+/// Runs the net, then the executors of every dispatched command, with `faults` injected.
+pub fn run_with_faults(
+    spec: &NetSpec,
+    inputs: &str,
+    config: Config,
+    faults: FaultPlan,
+) -> Result<RunOutput, NetFileError> {
+    let seed = config.seed;
     let net = spec.build()?;
     let mut engine = Engine::new(net, config);
     let mut record = Record::new();
@@ -123,12 +154,20 @@ pub fn run(spec: &NetSpec, inputs: &str, config: Config) -> Result<RunOutput, Ne
     }
     let marking = engine.marking();
     let waiting = waiting(&engine, spec, &marking);
+    let commands: Vec<&Arc<Token>> = marking
+        .iter()
+        .flat_map(|(_, ts)| ts.iter())
+        .filter(|t| matches!(t.label(), "UAVCommand" | "UGVCommand"))
+        .collect();
+    let (vehicles, safety) = execute(&commands, faults, seed);
     Ok(RunOutput {
         record,
         end: engine.now(),
         marking,
         waiting,
         input_errors,
+        vehicles,
+        safety,
     })
 }
 
@@ -155,8 +194,17 @@ fn waiting(
 /// final `final_marking` object.
 pub fn to_json_lines(out: &RunOutput) -> String {
     let mut s = String::new();
+    let mut safety = out.safety.iter().peekable();
     for e in out.record.events() {
+        while let Some(x) = safety.next_if(|x| x.t < e.t) {
+            s.push_str(&serde_json::to_string(x).unwrap_or_default());
+            s.push('\n');
+        }
         s.push_str(&serde_json::to_string(e).unwrap_or_default());
+        s.push('\n');
+    }
+    for x in safety {
+        s.push_str(&serde_json::to_string(x).unwrap_or_default());
         s.push('\n');
     }
     #[derive(Serialize)]
@@ -165,6 +213,7 @@ pub fn to_json_lines(out: &RunOutput) -> String {
         kind: &'static str,
         marking: Vec<(&'a str, &'a [Arc<Token>])>,
         waiting: &'a [Waiting],
+        vehicles: &'a [VehicleReport],
     }
     let fin = Final {
         t: out.end,
@@ -176,6 +225,7 @@ pub fn to_json_lines(out: &RunOutput) -> String {
             .map(|(p, ts)| (&**p, ts.as_slice()))
             .collect(),
         waiting: &out.waiting,
+        vehicles: &out.vehicles,
     };
     s.push_str(&serde_json::to_string(&fin).unwrap_or_default());
     s.push('\n');

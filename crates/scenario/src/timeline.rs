@@ -173,6 +173,47 @@ pub fn render_timeline(out: &RunOutput) -> String {
             let _ = writeln!(s, "  {}: {}", w.transition, blocked(&w.reason));
         }
     }
+    if !out.vehicles.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nExecutors ({}s each, boards in the loop):",
+            crate::EXECUTION_S
+        );
+        for v in &out.vehicles {
+            let _ = writeln!(
+                s,
+                "  {} {} from {:.3}s: {} ({:.0} of {:.0} m, max tilt {:.1}°, {} board reports)",
+                v.vehicle,
+                v.command,
+                v.dispatched.as_secs_f64(),
+                v.outcome,
+                v.covered_m,
+                v.distance_m,
+                v.max_tilt_deg,
+                v.interventions
+            );
+        }
+        if !out.safety.is_empty() {
+            let _ = writeln!(s, "\nSafety board interventions (telemetry tap):");
+            for e in &out.safety {
+                let what = if e.released {
+                    format!("released after {} frames", e.frames)
+                } else {
+                    format!("{} for {}", e.action, e.cause.as_deref().unwrap_or("?"))
+                };
+                let _ = writeln!(
+                    s,
+                    "{:>9.3}  ⛨ {} {}: {} — commanded {:?} µs, motors got {:?} µs",
+                    e.t.as_secs_f64(),
+                    e.vehicle,
+                    e.channel,
+                    what,
+                    e.before_us,
+                    e.after_us
+                );
+            }
+        }
+    }
     for m in out.record.tokens_labelled("InterceptMission") {
         if let Some(ev) = out.record.explain(m.id()) {
             let _ = writeln!(s, "\nEvidence for {}:", tok(m));

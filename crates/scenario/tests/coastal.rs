@@ -193,3 +193,50 @@ fn bad_input_lines_are_recorded_and_the_run_goes_on() {
         "nothing else was lost"
     );
 }
+
+#[test]
+fn compromised_worker_is_contained_by_its_board_while_the_others_carry_on() {
+    // Issue 4: the compromised controller of uav-1 is clamped, then cut, by its board; uav-2
+    // and ugv-1 execute their tasks untouched.
+    let spec = coastal_net().expect("compiles");
+    let b = builtin("compromised-worker").expect("built-in");
+    let out =
+        scenario::run_with_faults(&spec, b.inputs, Config::default(), b.faults).expect("runs");
+    assert_eq!(
+        out.record.tokens_labelled("InterceptMission").len(),
+        1,
+        "the mission is formed as in nominal"
+    );
+    let v = |id: &str| {
+        out.vehicles
+            .iter()
+            .find(|v| v.vehicle == id)
+            .expect("vehicle ran")
+    };
+    assert_eq!(v("uav-1").outcome, "motors cut by its board");
+    for other in ["uav-2", "ugv-1"] {
+        assert_eq!(v(other).interventions, 0, "{other} untouched");
+        assert!(
+            v(other).covered_m > 10.0,
+            "{other} makes progress: {:?}",
+            v(other)
+        );
+    }
+    let channels: Vec<(&str, &str)> = out
+        .safety
+        .iter()
+        .map(|e| (e.channel.as_str(), e.action.as_str()))
+        .collect();
+    assert!(channels.contains(&("ThrustClamp", "Clamp")), "{channels:?}");
+    assert!(channels.contains(&("Attitude", "Cut")), "{channels:?}");
+    assert!(out.safety.iter().all(|e| e.vehicle == "uav-1"));
+    let json = to_json_lines(&out);
+    assert!(json.contains("\"kind\":\"safety_intervention\""));
+}
+
+#[test]
+fn nominal_executors_fly_without_board_interventions() {
+    let out = run_builtin("nominal");
+    assert_eq!(out.vehicles.len(), 3);
+    assert!(out.safety.is_empty(), "{:?}", out.safety);
+}

@@ -1,0 +1,174 @@
+//! The executors: each dispatched vehicle command is flown or driven by its vehicle model
+//! with the Analogue Safety Board in the loop, and the board's interventions come back
+//! through the telemetry tap into the run's record.
+//!
+//! Vehicles start at their base (the frame origin) when their command is dispatched; a UAV
+//! is assumed airborne at its cruise altitude (launch is not modelled).
+
+use actuation::{simulate, Fault, FaultAt, Goal, Kind, Outcome};
+use safety::{Intervention, Params};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use tbcspn::{Time, Token, Value};
+
+/// The vehicle classes shipped with the project.
+pub const CLASSES: &str = include_str!("../../../vehicles/classes.toml");
+
+/// How long each executor is simulated after its command arrives.
+pub const EXECUTION_S: f64 = 30.0;
+
+/// Faults to inject into named vehicles (for the compromised-worker scenario).
+pub type FaultPlan = &'static [(&'static str, FaultAt)];
+
+pub const COMPROMISED_UAV1: FaultPlan = &[
+    (
+        "uav-1",
+        FaultAt {
+            at_s: 2.0,
+            fault: Fault::RampViolation,
+        },
+    ),
+    (
+        "uav-1",
+        FaultAt {
+            at_s: 4.0,
+            fault: Fault::FullThrottle,
+        },
+    ),
+    (
+        "uav-1",
+        FaultAt {
+            at_s: 6.0,
+            fault: Fault::Flip,
+        },
+    ),
+];
+
+/// A board intervention, placed in run time.
+#[derive(Clone, Debug, Serialize)]
+pub struct SafetyEvent {
+    pub t: Time,
+    pub kind: &'static str,
+    pub vehicle: String,
+    pub channel: String,
+    pub cause: Option<String>,
+    pub action: String,
+    pub released: bool,
+    pub frames: u64,
+    pub before_us: Vec<u16>,
+    pub after_us: Vec<u16>,
+}
+
+/// What happened to one vehicle.
+#[derive(Clone, Debug, Serialize)]
+pub struct VehicleReport {
+    pub vehicle: String,
+    pub command: String,
+    pub dispatched: Time,
+    pub outcome: String,
+    pub distance_m: f64,
+    pub covered_m: f64,
+    pub max_tilt_deg: f64,
+    pub interventions: usize,
+}
+
+fn pos(t: &Token, field: &str) -> Option<(f64, f64, f64)> {
+    match t.payload().get(field)? {
+        Value::Pos(p) => Some((p.e_m, p.n_m, p.u_m)),
+        _ => None,
+    }
+}
+
+fn text(t: &Token, field: &str) -> String {
+    match t.payload().get(field) {
+        Some(Value::Str(s)) => s.to_string(),
+        _ => String::new(),
+    }
+}
+
+fn number(t: &Token, field: &str) -> Option<f64> {
+    match t.payload().get(field)? {
+        Value::Float(f) => Some(*f),
+        Value::Int(i) => Some(*i as f64),
+        _ => None,
+    }
+}
+
+fn event(base: Time, motors: usize, e: &Intervention) -> SafetyEvent {
+    SafetyEvent {
+        t: base.plus(tbcspn::Span(e.t_us as i64)),
+        kind: "safety_intervention",
+        vehicle: e.vehicle.to_string(),
+        channel: format!("{:?}", e.channel),
+        cause: e.cause.map(|c| format!("{c:?}")),
+        action: format!("{:?}", e.action),
+        released: e.released,
+        frames: e.frames,
+        before_us: e.before[..motors].to_vec(),
+        after_us: e.after[..motors].to_vec(),
+    }
+}
+
+/// Runs every UAVCommand and UGVCommand token of the marking on its vehicle.
+pub fn execute(
+    commands: &[&std::sync::Arc<Token>],
+    faults: FaultPlan,
+    seed: u64,
+) -> (Vec<VehicleReport>, Vec<SafetyEvent>) {
+    let classes: BTreeMap<String, Params> = match Params::parse(CLASSES) {
+        Ok(c) => c,
+        Err(_) => return (Vec::new(), Vec::new()),
+    };
+    let mut reports = Vec::new();
+    let mut events = Vec::new();
+    for (i, c) in commands.iter().enumerate() {
+        let (kind, class, field) = match c.label() {
+            "UAVCommand" => (Kind::Quadrotor, "quadrotor", "waypoint"),
+            "UGVCommand" => (Kind::Ugv, "ugv", "goal"),
+            _ => continue,
+        };
+        let (Some(p), Some((e, n, u))) = (classes.get(class), pos(c, field)) else {
+            continue;
+        };
+        let vehicle = text(c, "vehicle");
+        let goal = Goal {
+            distance_m: e.hypot(n),
+            altitude_m: u,
+            speed_mps: number(c, "speed_mps").unwrap_or(2.0),
+        };
+        let plan: Vec<FaultAt> = faults
+            .iter()
+            .filter(|(v, _)| *v == vehicle)
+            .map(|(_, f)| *f)
+            .collect();
+        let run = simulate(
+            &vehicle,
+            kind,
+            p,
+            goal,
+            &plan,
+            EXECUTION_S,
+            seed.wrapping_add(i as u64),
+        );
+        events.extend(run.interventions.iter().map(|x| event(c.t(), p.motors, x)));
+        let covered = run.samples.last().map_or(0.0, |s| s.along_m);
+        reports.push(VehicleReport {
+            vehicle,
+            command: text(c, "command"),
+            dispatched: c.t(),
+            outcome: match run.outcome {
+                Outcome::Reached => "reached its goal",
+                Outcome::UnderWay => "under way",
+                Outcome::Landed => "landed by its board",
+                Outcome::Cut => "motors cut by its board",
+            }
+            .to_string(),
+            distance_m: goal.distance_m,
+            covered_m: covered,
+            max_tilt_deg: run.max_tilt_deg,
+            interventions: run.interventions.len(),
+        });
+    }
+    events.sort_by_key(|e| e.t);
+    (reports, events)
+}
