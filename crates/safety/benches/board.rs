@@ -31,6 +31,15 @@ fn frames(c: &mut Criterion) {
             b.frame(t, black_box(&hover), black_box(&Sensors::NOMINAL))
         })
     });
+    let mut over = hover;
+    over[..4].fill(2100);
+    let tilted_near = Sensors { tilt_deg: 40.0, range_m: 2.0, ..Sensors::NOMINAL };
+    g.bench_function("frame_clamping_steady", |bch| {
+        bch.iter(|| {
+            t += dt;
+            b.frame(t, black_box(&over), black_box(&tilted_near))
+        })
+    });
     let mut wild = hover;
     let mut k = 0u16;
     let tilted = Sensors {
@@ -38,7 +47,9 @@ fn frames(c: &mut Criterion) {
         range_m: 2.0,
         ..Sensors::NOMINAL
     };
-    g.bench_function("frame_clamping", |bch| {
+    // Worst case: the command jumps every frame, so the thrust channel's cause changes and a
+    // report goes through the tap on almost every frame.
+    g.bench_function("frame_clamping_reporting", |bch| {
         bch.iter(|| {
             t += dt;
             k = k.wrapping_add(97);
