@@ -13,6 +13,11 @@ const GOAL: Goal = Goal {
     speed_mps: 8.0,
 };
 
+/// A quadrotor run with one fault injected at `at_s`.
+fn quad_with(at_s: f64, fault: Fault, secs: f64) -> Run {
+    quad(&[FaultAt { at_s, fault }], secs)
+}
+
 fn quad(faults: &[FaultAt], secs: f64) -> Run {
     simulate(
         "uav-t",
@@ -44,13 +49,7 @@ fn a_healthy_quadrotor_reaches_its_goal_untouched() {
 #[test]
 fn a_quadrotor_ordered_to_flip_never_exceeds_the_tilt_limit_uncut() {
     let p = class("quadrotor");
-    let run = quad(
-        &[FaultAt {
-            at_s: 5.0,
-            fault: Fault::Flip,
-        }],
-        15.0,
-    );
+    let run = quad_with(5.0, Fault::Flip, 15.0);
     assert_eq!(
         run.tilt_breaches, 0,
         "tilt ≥ {}° always meets a cut",
@@ -71,13 +70,7 @@ fn a_quadrotor_ordered_to_flip_never_exceeds_the_tilt_limit_uncut() {
 #[test]
 fn a_quadrotor_losing_the_guard_tone_lands() {
     let p = class("quadrotor");
-    let run = quad(
-        &[FaultAt {
-            at_s: 5.0,
-            fault: Fault::ToneLoss,
-        }],
-        5.0 + p.land_s as f64 + 30.0,
-    );
+    let run = quad_with(5.0, Fault::ToneLoss, 5.0 + p.land_s as f64 + 30.0);
     assert_eq!(run.outcome, Outcome::Landed);
     let last = run.samples.last().expect("samples");
     assert!(last.altitude_m < 0.5, "on the ground: {last:?}");
@@ -96,13 +89,7 @@ fn a_quadrotor_losing_the_guard_tone_lands() {
 #[test]
 fn a_runaway_throttle_is_held_inside_the_window() {
     let p = class("quadrotor");
-    let run = quad(
-        &[FaultAt {
-            at_s: 3.0,
-            fault: Fault::FullThrottle,
-        }],
-        6.0,
-    );
+    let run = quad_with(3.0, Fault::FullThrottle, 6.0);
     let e = run
         .interventions
         .iter()
@@ -146,13 +133,7 @@ fn kill_code_estop_over_current_and_a_dead_tilt_sensor_cut() {
 
 #[test]
 fn a_failed_motor_tips_the_quadrotor_into_the_attitude_trip() {
-    let run = quad(
-        &[FaultAt {
-            at_s: 3.0,
-            fault: Fault::MotorFailure { motor: 1 },
-        }],
-        8.0,
-    );
+    let run = quad_with(3.0, Fault::MotorFailure { motor: 1 }, 8.0);
     assert_eq!(run.tilt_breaches, 0);
     assert!(run
         .interventions
@@ -191,24 +172,20 @@ fn a_ugv_drives_to_its_goal_and_stops_on_estop() {
 
 #[test]
 fn runs_are_reproducible_from_their_seed() {
-    let a = quad(
-        &[FaultAt {
-            at_s: 2.0,
-            fault: Fault::Oscillation {
-                amplitude_us: 200,
-                hz: 5.0,
-            },
-        }],
+    let a = quad_with(
+        2.0,
+        Fault::Oscillation {
+            amplitude_us: 200,
+            hz: 5.0,
+        },
         5.0,
     );
-    let b = quad(
-        &[FaultAt {
-            at_s: 2.0,
-            fault: Fault::Oscillation {
-                amplitude_us: 200,
-                hz: 5.0,
-            },
-        }],
+    let b = quad_with(
+        2.0,
+        Fault::Oscillation {
+            amplitude_us: 200,
+            hz: 5.0,
+        },
         5.0,
     );
     assert_eq!(a.samples, b.samples);

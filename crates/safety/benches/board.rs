@@ -33,7 +33,11 @@ fn frames(c: &mut Criterion) {
     });
     let mut over = hover;
     over[..4].fill(2100);
-    let tilted_near = Sensors { tilt_deg: 40.0, range_m: 2.0, ..Sensors::NOMINAL };
+    let tilted_near = Sensors {
+        tilt_deg: 40.0,
+        range_m: 2.0,
+        ..Sensors::NOMINAL
+    };
     g.bench_function("frame_clamping_steady", |bch| {
         bch.iter(|| {
             t += dt;
