@@ -146,22 +146,11 @@ impl Engine {
     /// (and, later, a marking rebuilt from a store). Nothing fires until the next `advance`.
     /// Checked and recorded like any input.
     pub fn mark(&mut self, place: &str, draft: TokenDraft) -> Result<TokenId, Error> {
-        let id = TokenId(self.next_id);
-        self.next_id += 1;
-        let problem = draft.check().err();
-        let token = Arc::new(draft.into_token(id, Provenance::new()));
+        let token = self.new_input(draft)?;
+        let id = token.id();
         let Some(p) = self.net.place_index(place) else {
             return Err(self.dropped(token, DropReason::NoSubscriber));
         };
-        if let Some(problem) = problem {
-            return Err(self.dropped(token, DropReason::Invalid { problem }));
-        }
-        if token.expiry() <= self.clock {
-            let reason = DropReason::ExpiredOnArrival {
-                expiry: token.expiry(),
-            };
-            return Err(self.dropped(token, reason));
-        }
         if let Err(reason) = self.admit(p, &token) {
             return Err(self.dropped(token, reason));
         }
@@ -183,20 +172,8 @@ impl Engine {
     /// Expiries due before `now` are processed first, with their consequences.
     pub fn publish(&mut self, now: Time, draft: TokenDraft) -> Result<TokenId, Error> {
         self.advance(now)?;
-        let id = TokenId(self.next_id);
-        self.next_id += 1;
-        if let Err(problem) = draft.check() {
-            let token = Arc::new(draft.into_token(id, Provenance::new()));
-            let reason = DropReason::Invalid { problem };
-            return Err(self.dropped(token, reason));
-        }
-        let token = Arc::new(draft.into_token(id, Provenance::new()));
-        if token.expiry() <= now {
-            let reason = DropReason::ExpiredOnArrival {
-                expiry: token.expiry(),
-            };
-            return Err(self.dropped(token, reason));
-        }
+        let token = self.new_input(draft)?;
+        let id = token.id();
         let targets = self.subscribers(&token);
         if targets.is_empty() {
             return Err(self.dropped(token, DropReason::NoSubscriber));
@@ -278,6 +255,25 @@ impl Engine {
             body,
         });
         self.seq += 1;
+    }
+
+    /// Gives an input draft its id and checks it: valid, and not stale at the current time.
+    /// A refused draft is recorded as a dropped token.
+    fn new_input(&mut self, draft: TokenDraft) -> Result<Arc<Token>, Error> {
+        let id = TokenId(self.next_id);
+        self.next_id += 1;
+        let problem = draft.check().err();
+        let token = Arc::new(draft.into_token(id, Provenance::new()));
+        if let Some(problem) = problem {
+            return Err(self.dropped(token, DropReason::Invalid { problem }));
+        }
+        if token.expiry() <= self.clock {
+            let reason = DropReason::ExpiredOnArrival {
+                expiry: token.expiry(),
+            };
+            return Err(self.dropped(token, reason));
+        }
+        Ok(token)
     }
 
     fn dropped(&mut self, token: Arc<Token>, reason: DropReason) -> Error {
