@@ -15,7 +15,7 @@ use crate::event::{Blocked, DropReason, Event, EventBody, Firing};
 use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
 use crate::place::PlaceStore;
 use crate::rng::SplitMix64;
-use crate::search::{Candidate, Search};
+use crate::search::{Candidate, Search, SLOTS_INLINE};
 use crate::time::Time;
 use crate::token::{Provenance, Token, TokenDraft, TokenId};
 use crate::Error;
@@ -54,7 +54,8 @@ impl Default for Config {
 
 #[derive(Debug, Default)]
 struct TransitionState {
-    anchors: VecDeque<(PlaceIdx, Arc<Token>)>,
+    /// New tokens still to be searched from: place, expiry and id (a key, not a reference).
+    anchors: VecDeque<(PlaceIdx, Time, TokenId)>,
     full_search: bool,
     dirty: bool,
     candidate: Option<Candidate>,
@@ -336,7 +337,7 @@ impl Engine {
         for i in 0..self.net.users[p.0 as usize].len() {
             let t = self.net.users[p.0 as usize][i];
             let st = &mut self.state[t.0 as usize];
-            st.anchors.push_back((p, token.clone()));
+            st.anchors.push_back((p, token.expiry(), token.id()));
             // A transition that already has a candidate keeps it: new anchors queue behind
             // it and are searched once it has fired or lost it.
             let has_candidate = st.candidate.is_some();
@@ -464,17 +465,18 @@ impl Engine {
             }
         }
         while found.is_none() {
-            let Some((p, tok)) = st.anchors.front() else {
+            let Some(&(p, expiry, id)) = st.anchors.front() else {
                 break;
             };
-            if !self.places[p.0 as usize].contains(tok) {
+            let Some(tok) = self.places[p.0 as usize].get(expiry, id) else {
+                // Consumed or expired since it arrived.
                 st.anchors.pop_front();
                 continue;
-            }
-            match Search::new(&self.net, tr, &self.places, visits).run(Some((*p, tok))) {
+            };
+            match Search::new(&self.net, tr, &self.places, visits).run(Some((p, tok))) {
                 Ok(c) => found = Some(c),
                 Err(b) => {
-                    reports.push((Some(tok.id()), b));
+                    reports.push((Some(id), b));
                     st.anchors.pop_front();
                 }
             }
@@ -540,14 +542,40 @@ impl Engine {
             return;
         };
         let alternatives = self.enabled.iter().map(|o| o.0).collect();
-        self.firings += 1;
-        for (slot_i, tok) in cand.tokens.iter().enumerate() {
+        // The bound tokens move out of their places into the record (read ones are shared).
+        // Every one is still there: a token leaving a place invalidates candidates using it.
+        let mut tokens: smallvec::SmallVec<[Arc<Token>; SLOTS_INLINE]> = smallvec::SmallVec::new();
+        for (slot_i, (&expiry, &id)) in cand.expiries.iter().zip(&cand.ids).enumerate() {
             let slot = self.net.transitions[i].slots[slot_i];
+            let store = &mut self.places[slot.place.0 as usize];
+            let tok = if slot.consume {
+                store.take(expiry, id)
+            } else {
+                store.get(expiry, id).cloned()
+            };
+            match tok {
+                Some(t) => tokens.push(t),
+                None => {
+                    // A broken invariant: put back what was taken, record it, search again.
+                    for (k, t) in tokens.into_iter().enumerate() {
+                        let s = self.net.transitions[i].slots[k];
+                        if s.consume {
+                            self.places[s.place.0 as usize].insert(t);
+                        }
+                    }
+                    self.emit(EventBody::BoundReached {
+                        bound: "stale_candidate",
+                        limit: 0,
+                    });
+                    self.mark_dirty(ti);
+                    return;
+                }
+            }
             if slot.consume {
-                self.places[slot.place.0 as usize].remove(tok);
-                self.token_left(slot.place, tok.id());
+                self.token_left(slot.place, id);
             }
         }
+        self.firings += 1;
         let mut produced = smallvec::SmallVec::new();
         for (p, pr) in cand.produced {
             let id = TokenId(self.next_id);
@@ -560,7 +588,7 @@ impl Engine {
         self.emit(EventBody::Fired(Firing {
             meta: self.net.transitions[i].meta.clone(),
             firing: self.firings,
-            tokens: cand.tokens,
+            tokens,
             produced,
             spread: cand.spread,
             alternatives,

@@ -87,31 +87,28 @@ impl Index {
         }
     }
 
-    fn remove(&mut self, k: &Key) -> bool {
+    /// Removes the token with key `k`, handing it back.
+    fn remove(&mut self, k: &Key) -> Option<Arc<Token>> {
         match self {
             Index::Deque(v) => {
                 if v.front().is_some_and(|(x, _)| x == k) {
-                    v.pop_front();
-                    return true;
+                    return v.pop_front().map(|(_, t)| t);
                 }
                 if v.back().is_some_and(|(x, _)| x == k) {
-                    v.pop_back();
-                    return true;
+                    return v.pop_back().map(|(_, t)| t);
                 }
-                let Ok(at) = v.binary_search_by(|(x, _)| x.cmp(k)) else {
-                    return false;
-                };
+                let at = v.binary_search_by(|(x, _)| x.cmp(k)).ok()?;
                 if at.min(v.len() - at) <= SHIFT_MAX {
-                    v.remove(at);
+                    v.remove(at).map(|(_, t)| t)
                 } else {
                     let mut tree = Index::to_tree(v);
-                    tree.remove(k);
+                    let gone = tree.remove(k);
                     *self = tree;
+                    gone
                 }
-                true
             }
             Index::Tree(m) => {
-                let gone = m.remove(k).is_some();
+                let gone = m.remove(k);
                 if m.len() < TREE_MIN {
                     *self = Index::Deque(std::mem::take(m).into_iter().collect());
                 }
@@ -120,17 +117,18 @@ impl Index {
         }
     }
 
-    fn contains(&self, k: &Key) -> bool {
+    /// The token with key `k`, if present.
+    fn get(&self, k: &Key) -> Option<&Arc<Token>> {
         match self {
-            Index::Deque(v) => match (v.front(), v.back()) {
-                (Some((first, _)), Some((last, _))) => {
-                    // Consumed tokens are mostly the oldest: they fall before the front.
-                    first == k
-                        || (first < k && k <= last && v.binary_search_by(|(x, _)| x.cmp(k)).is_ok())
+            Index::Deque(v) => match v.front() {
+                Some((first, t)) if first == k => Some(t),
+                Some((first, _)) if first < k => {
+                    let at = v.binary_search_by(|(x, _)| x.cmp(k)).ok()?;
+                    v.get(at).map(|(_, t)| t)
                 }
-                _ => false,
+                _ => None,
             },
-            Index::Tree(m) => m.contains_key(k),
+            Index::Tree(m) => m.get(k),
         }
     }
 
@@ -215,15 +213,18 @@ impl PlaceStore {
         self.by_expiry.insert((tok.expiry(), tok.id()), tok);
     }
 
-    pub fn remove(&mut self, tok: &Token) -> bool {
+    /// Removes the token with this expiry and id, handing it back.
+    pub fn take(&mut self, expiry: Time, id: TokenId) -> Option<Arc<Token>> {
+        let tok = self.by_expiry.remove(&(expiry, id))?;
         if let Some(c) = &mut self.by_created {
-            c.remove(&(tok.t(), tok.id()));
+            c.remove(&(tok.t(), id));
         }
-        self.by_expiry.remove(&(tok.expiry(), tok.id()))
+        Some(tok)
     }
 
-    pub fn contains(&self, tok: &Token) -> bool {
-        self.by_expiry.contains(&(tok.expiry(), tok.id()))
+    /// The token with this expiry and id, if it is still here.
+    pub fn get(&self, expiry: Time, id: TokenId) -> Option<&Arc<Token>> {
+        self.by_expiry.get(&(expiry, id))
     }
 
     pub fn first_expiry(&self) -> Option<Time> {
@@ -313,7 +314,8 @@ mod tests {
                         .nth((next() as usize) % model.len())
                         .expect("in range")
                 };
-                assert!(index.remove(&k));
+                assert!(index.remove(&k).is_some());
+                assert!(index.get(&k).is_none());
                 model.remove(&k);
             } else if r < 95 {
                 let lo = (next() % 100_000) as i64;
@@ -340,6 +342,9 @@ mod tests {
             seen_tree |= matches!(index, Index::Tree(_));
             assert_eq!(index.len(), model.len());
             assert_eq!(index.first_key(), model.keys().next().copied());
+            if let Some(k) = model.keys().nth(model.len() / 2) {
+                assert_eq!(index.get(k).map(|t| t.id()), Some(k.1));
+            }
         }
         assert!(seen_tree, "the traffic reached the B-tree representation");
     }

@@ -23,9 +23,11 @@ pub(crate) const SLOTS_INLINE: usize = 3;
 /// A binding that passed every check, with what firing it would produce.
 #[derive(Debug, Clone)]
 pub(crate) struct Candidate {
-    /// Tokens in slot order.
-    pub tokens: SmallVec<[Arc<Token>; SLOTS_INLINE]>,
-    /// Their ids: the provenance of every produced token.
+    /// Expiries of the bound tokens in slot order (with `ids`, their keys in the places:
+    /// the candidate holds no reference, so the tokens move straight from their places into
+    /// the record when it fires).
+    pub expiries: SmallVec<[Time; SLOTS_INLINE]>,
+    /// Their ids in slot order: the provenance of every produced token.
     pub ids: Provenance,
     pub produced: SmallVec<[(PlaceIdx, Produced); 2]>,
     /// The oldest creation time among the bound tokens (the "oldest evidence" key).
@@ -35,7 +37,7 @@ pub(crate) struct Candidate {
 
 impl Candidate {
     pub fn contains(&self, id: TokenId) -> bool {
-        self.tokens.iter().any(|t| t.id() == id)
+        self.ids.contains(&id)
     }
     pub fn ids(&self) -> Vec<TokenId> {
         self.ids.to_vec()
@@ -298,12 +300,7 @@ impl<'a> Search<'a> {
         let oldest_t = refs.iter().map(|t| t.t()).min().unwrap_or(Time::ZERO);
         Some(Candidate {
             ids: refs.iter().map(|t| t.id()).collect(),
-            tokens: self
-                .assigned
-                .iter()
-                .flatten()
-                .map(|t| (*t).clone())
-                .collect(),
+            expiries: refs.iter().map(|t| t.expiry()).collect(),
             produced,
             oldest_t,
             spread,
