@@ -6,7 +6,9 @@
 //! - `window_join`: one window join against a place holding 10, 1,000 or 100,000 live
 //!   tokens, on the engine (ordered index + anchored search) and as a plain linear scan.
 //! - `fork_join`: a plain fork/join net without windows, on this engine and on `libpetri`'s
-//!   precompiled executor.
+//!   precompiled executor, both without a record (`NoopEventStore`, libpetri's fastest) and
+//!   recording its events in memory (`InMemoryEventStore`: like this engine, which always
+//!   records every firing).
 
 mod workloads;
 
@@ -98,6 +100,13 @@ fn fork_join(c: &mut Criterion) {
     let lp = LibpetriForkJoin::new();
     g.bench_function("libpetri", |b| {
         b.iter_batched(|| lp.marking(), |m| lp.run(m), BatchSize::LargeInput)
+    });
+    g.bench_function("libpetri_recording", |b| {
+        b.iter_batched(
+            || lp.marking(),
+            |m| lp.run_recording(m),
+            BatchSize::LargeInput,
+        )
     });
     g.finish();
 }

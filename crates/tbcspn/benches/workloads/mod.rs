@@ -317,6 +317,19 @@ impl LibpetriForkJoin {
         m
     }
 
+    /// Runs to quiescence recording libpetri's own events in memory (the closest match to
+    /// this engine, which always records); returns the executor, teardown untimed.
+    pub fn run_recording(
+        &self,
+        m: libpetri::Marking,
+    ) -> libpetri::PrecompiledNetExecutor<'_, libpetri::InMemoryEventStore> {
+        let mut ex =
+            libpetri::PrecompiledNetExecutor::<libpetri::InMemoryEventStore>::new(&self.program, m);
+        ex.run_sync();
+        assert_eq!(ex.marking().count("done"), FORK_JOIN_TOKENS);
+        ex
+    }
+
     /// Runs to quiescence; returns the executor so that its teardown is not timed.
     pub fn run(
         &self,
