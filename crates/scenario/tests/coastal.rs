@@ -240,3 +240,49 @@ fn nominal_executors_fly_without_board_interventions() {
     assert_eq!(out.vehicles.len(), 3);
     assert!(out.safety.is_empty(), "{:?}", out.safety);
 }
+
+#[test]
+fn mutated_input_files_never_panic_and_every_bad_line_is_reported() {
+    let spec = coastal_net().expect("compiles");
+    let base = builtin("nominal")
+        .expect("built-in")
+        .inputs
+        .as_bytes()
+        .to_vec();
+    let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let junk = [
+        b'"', b'{', b'}', b'[', b':', b',', b'-', b'9', b'e', b'\n', b'x', 0xff,
+    ];
+    for _ in 0..150 {
+        let mut m = base.clone();
+        for _ in 0..1 + next() % 6 {
+            let at = (next() as usize) % m.len();
+            match next() % 3 {
+                0 => {
+                    m.remove(at);
+                }
+                1 => m.insert(at, junk[(next() as usize) % junk.len()]),
+                _ => m[at] = junk[(next() as usize) % junk.len()],
+            }
+        }
+        let text = String::from_utf8_lossy(&m);
+        let out = run(&spec, &text, Config::default()).expect("the net itself is fine");
+        let rejected = out
+            .record
+            .events()
+            .iter()
+            .filter(|e| matches!(e.body, EventBody::InputRejected { .. }))
+            .count();
+        let parse_errors = netspec::parse_inputs(&text)
+            .iter()
+            .filter(|r| r.is_err())
+            .count();
+        assert!(rejected >= parse_errors, "every malformed line is recorded");
+    }
+}
