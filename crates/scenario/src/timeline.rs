@@ -245,6 +245,23 @@ fn walk(ev: &Evidence, depth: usize, s: &mut String) {
         how,
         indent = depth * 2
     );
+    if let Origin::Input { .. } = ev.origin {
+        // The leaves are what a reviewer checks: what the sensor said, what the operator
+        // decided and why.
+        let fields: Vec<String> = ev
+            .token
+            .payload()
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect();
+        let _ = writeln!(
+            s,
+            "{:indent$}  {}",
+            "",
+            fields.join(", "),
+            indent = depth * 2
+        );
+    }
     for c in &ev.from {
         walk(c, depth + 1, s);
     }
