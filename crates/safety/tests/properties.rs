@@ -132,3 +132,59 @@ proptest! {
         }
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// The combination rule against an independent statement of each channel: the board's
+    /// action is at least as restrictive as every channel that must be tripping, and it
+    /// passes only when none is.
+    #[test]
+    fn the_combination_rule_holds(seq in frames()) {
+        let p = quad();
+        let dt = p.frame_us();
+        let mut b = Board::new("p", p.clone());
+        let (mut estop, mut kill, mut power, mut attitude_cut) = (false, false, false, false);
+        let mut lost_since: Option<u64> = None;
+        let mut prev = *b.last_output();
+        for (i, f) in seq.iter().enumerate() {
+            let t = (i as u64 + 1) * dt;
+            let s = f.s;
+            // Latches, as documented.
+            if s.estop { estop = true } else if s.reset { estop = false }
+            if s.kill_code { kill = true } else if s.reset { kill = false }
+            let over = s.current_a.is_nan() || s.current_a > p.current_max_a || s.temp_c.is_nan() || s.temp_c > p.temp_max_c;
+            if over { power = true } else if s.reset { power = false }
+            let tilt = s.tilt_deg.abs();
+            let rate = s.rate_dps.abs();
+            let cut_now = tilt.is_nan() || rate.is_nan() || tilt >= p.tilt_cut_deg || rate >= p.rate_cut_dps;
+            if cut_now { attitude_cut = true } else if s.reset && tilt < p.tilt_cut_deg - p.hysteresis_deg && rate < p.rate_cut_dps * 0.9 { attitude_cut = false }
+            if s.tone { lost_since = None } else if lost_since.is_none() { lost_since = Some(t) }
+            let land = lost_since.is_some_and(|l| t - l >= p.tone_timeout_ms as u64 * 1000);
+            let freeze = s.range_m.is_nan() || s.range_m < p.freeze_range_m;
+            let clamp = tilt >= p.tilt_clamp_deg || s.range_m < p.bias_range_m
+                || f.cmd.iter().any(|&c| c > p.pwm_max_us || (c < p.pwm_min_us && c != p.cut_us));
+            let ramp = f.cmd.iter().zip(&prev[..4]).any(|(&c, &q)| c != p.cut_us && c.abs_diff(q.clamp(p.pwm_min_us, p.pwm_max_us)) > p.ramp_step_us());
+
+            let o = b.frame(t, &full(f.cmd), &s);
+            let must = if estop || kill || power || attitude_cut {
+                Action::Cut
+            } else if land {
+                Action::Land
+            } else if freeze {
+                Action::Freeze
+            } else if clamp || ramp {
+                Action::Clamp
+            } else {
+                Action::Pass
+            };
+            // Hysteresis can keep a clamp or freeze on a little longer than the fresh
+            // thresholds say, never shorter; cut and land are exact.
+            prop_assert!(o.action >= must, "frame {i}: {:?} < {:?}", o.action, must);
+            if must >= Action::Land {
+                prop_assert_eq!(o.action, must, "frame {}", i);
+            }
+            prev = o.pulses;
+        }
+    }
+}
