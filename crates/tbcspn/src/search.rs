@@ -84,6 +84,13 @@ impl<'a> Search<'a> {
                     return Ok(c);
                 }
             }
+            // One slot, filled by the anchor: nothing to search, only to check.
+            Some((place, tok)) if self.tr.slots.len() == 1 && self.tr.slots[0].place == place => {
+                self.assigned[0] = Some(tok);
+                if let Some(c) = self.complete() {
+                    return Ok(c);
+                }
+            }
             Some((place, tok)) => {
                 for s in 0..self.tr.slots.len() {
                     if self.tr.slots[s].place != place || self.aborted {
