@@ -342,6 +342,13 @@ impl<'a> Search<'a> {
     /// The first output place that would overflow its capacity if this binding fired.
     fn full_output(&self, produced: &[(PlaceIdx, Produced)]) -> Option<PlaceIdx> {
         for (i, (p, _)) in produced.iter().enumerate() {
+            // Almost always there is room for everything: no need to count.
+            let room = self.net.places[p.0 as usize]
+                .capacity
+                .saturating_sub(self.places[p.0 as usize].len());
+            if room >= produced.len() {
+                continue;
+            }
             if produced[..i].iter().any(|(q, _)| q == p) {
                 continue;
             }
