@@ -386,12 +386,6 @@ fn value_f64(v: &Value) -> Result<f64, EvalError> {
     }
 }
 
-/// Evaluates to a type-checked `null` after an error, so compilation can go on and report
-/// every problem in the expression.
-fn poisoned() -> Compiled {
-    make(Ty::Dyn, |_| ok(V::Null))
-}
-
 impl Compiler<'_> {
     fn err(&mut self, e: &IdedExpr, msg: impl Into<String>) -> Compiled {
         let offset = self
@@ -403,7 +397,7 @@ impl Compiler<'_> {
             offset,
             message: msg.into(),
         });
-        poisoned()
+        Compiled::null()
     }
 
     fn expr(&mut self, e: &IdedExpr) -> Compiled {
@@ -1253,8 +1247,9 @@ fn out_of_range(n: i64) -> EvalError {
 }
 
 impl Compiled {
-    /// A placeholder for an expression that failed to compile (the net is not built then).
+    /// A placeholder for an expression that failed to compile: it evaluates to `null`, so
+    /// compilation can go on and report every problem (the net is not built then).
     pub(crate) fn null() -> Compiled {
-        poisoned()
+        make(Ty::Dyn, |_| ok(V::Null))
     }
 }

@@ -2,14 +2,13 @@
 //! priorities, choice and determinism.
 
 use std::sync::Arc;
+mod common;
+
+use common::{out, span};
 use tbcspn::*;
 
 fn secs(s: f64) -> Time {
     Time::from_secs_f64(s).expect("finite")
-}
-
-fn span(s: f64) -> Span {
-    Span::from_secs_f64(s).expect("finite")
 }
 
 fn draft(topic: &str, label: &str, t: f64, ttl: f64) -> TokenDraft {
@@ -27,24 +26,12 @@ fn with_payload(mut d: TokenDraft, k: &str, v: Value) -> TokenDraft {
     d
 }
 
-fn out(label: &'static str) -> impl Fn(&Binding<'_>) -> Result<Option<Produced>, EvalError> {
-    let head = TokenHead::new(label, Vec::new(), "t");
-    move |_b: &Binding<'_>| {
-        Ok(Some(Produced {
-            head: head.clone(),
-            confidence: 1.0,
-            ttl: Span::from_secs_f64(100.0).expect("finite"),
-            payload: Payload::default(),
-        }))
-    }
-}
-
 /// a + b → ab, with a window on the transition.
 fn join_net(window: Option<WindowRule>) -> Net {
     let mut t = TransitionDef::new("join")
         .input("a", "x", 1)
         .input("b", "y", 1)
-        .output("ab", out("AB"));
+        .output("ab", out("AB", 100.0));
     if let Some(w) = window {
         t = t.window(w);
     }
@@ -170,7 +157,7 @@ fn inhibited_net(scope: InhibitorScope) -> Net {
                 .input("b", "y", 1)
                 .inhibitor("no", scope)
                 .window(WindowRule::Creation { w: span(2.0) })
-                .output("ab", out("AB")),
+                .output("ab", out("AB", 100.0)),
         )
         .build()
         .expect("valid net")
@@ -241,7 +228,7 @@ fn read_arc_binds_without_consuming() {
             TransitionDef::new("grant")
                 .input("req", "r", 1)
                 .read("auth", "a")
-                .output("done", out("Done")),
+                .output("done", out("Done", 100.0)),
         )
         .build()
         .expect("valid");
@@ -267,7 +254,7 @@ fn multiplicity_binds_distinct_tokens_once() {
         .transition(
             TransitionDef::new("pair")
                 .input("a", "xs", 2)
-                .output("pairs", out("Pair")),
+                .output("pairs", out("Pair", 100.0)),
         )
         .build()
         .expect("valid");
@@ -288,7 +275,7 @@ fn guarded_net(g: impl Guard + 'static) -> Net {
             TransitionDef::new("t")
                 .input("a", "x", 1)
                 .guard(g)
-                .output("out", out("O")),
+                .output("out", out("O", 100.0)),
         )
         .build()
         .expect("valid")
@@ -352,13 +339,13 @@ fn higher_priority_wins_and_the_alternative_is_named() {
             TransitionDef::new("low")
                 .input("a", "x", 1)
                 .priority(1)
-                .output("low", out("L")),
+                .output("low", out("L", 100.0)),
         )
         .transition(
             TransitionDef::new("high")
                 .input("a", "x", 1)
                 .priority(5)
-                .output("high", out("H")),
+                .output("high", out("H", 100.0)),
         )
         .build()
         .expect("valid");
@@ -389,13 +376,13 @@ fn oldest_evidence_breaks_priority_ties() {
             TransitionDef::new("ta")
                 .input("a", "x", 1)
                 .input("go", "g", 1)
-                .output("out", out("FromA")),
+                .output("out", out("FromA", 100.0)),
         )
         .transition(
             TransitionDef::new("tb")
                 .input("b", "x", 1)
                 .input("go", "g", 1)
-                .output("out", out("FromB")),
+                .output("out", out("FromB", 100.0)),
         )
         .build()
         .expect("valid");
@@ -418,17 +405,17 @@ fn random_run(seed: u64) -> String {
         .transition(
             TransitionDef::new("t1")
                 .input("a", "x", 1)
-                .output("out", out("1")),
+                .output("out", out("1", 100.0)),
         )
         .transition(
             TransitionDef::new("t2")
                 .input("a", "x", 1)
-                .output("out", out("2")),
+                .output("out", out("2", 100.0)),
         )
         .transition(
             TransitionDef::new("t3")
                 .input("a", "x", 1)
-                .output("out", out("3")),
+                .output("out", out("3", 100.0)),
         )
         .build()
         .expect("valid");
@@ -497,7 +484,7 @@ fn steps_max_stops_a_net_that_never_quiesces() {
         .transition(
             TransitionDef::new("spin")
                 .input("p", "x", 1)
-                .output("p", out("P")),
+                .output("p", out("P", 100.0)),
         )
         .build()
         .expect("valid");
@@ -621,13 +608,13 @@ fn a_binding_refused_for_a_full_output_place_fires_once_there_is_room() {
         .transition(
             TransitionDef::new("fill")
                 .input("a", "x", 1)
-                .output("box", out("Boxed")),
+                .output("box", out("Boxed", 100.0)),
         )
         .transition(
             TransitionDef::new("empty")
                 .input("box", "b", 1)
                 .input("drain", "d", 1)
-                .output("gone", out("Gone")),
+                .output("gone", out("Gone", 100.0)),
         )
         .build()
         .expect("valid");

@@ -10,23 +10,10 @@
 use proptest::prelude::*;
 use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
+mod common;
+
+use common::{out, span};
 use tbcspn::*;
-
-fn span(s: f64) -> Span {
-    Span::from_secs_f64(s).expect("finite")
-}
-
-fn out(label: &'static str) -> impl Fn(&Binding<'_>) -> Result<Option<Produced>, EvalError> {
-    let head = TokenHead::new(label, Vec::new(), "t");
-    move |_b: &Binding<'_>| {
-        Ok(Some(Produced {
-            head: head.clone(),
-            confidence: 1.0,
-            ttl: Span::from_secs_f64(5.0).expect("finite"),
-            payload: Payload::default(),
-        }))
-    }
-}
 
 const THS_S: f64 = 2.0;
 
@@ -43,14 +30,14 @@ fn net() -> Net {
                 .input("b", "y", 1)
                 .inhibitor("no", InhibitorScope::Window)
                 .window(WindowRule::Expiry { ths: span(THS_S) })
-                .output("ab", out("AB")),
+                .output("ab", out("AB", 5.0)),
         )
         .transition(
             TransitionDef::new("pair")
                 .input("ab", "p", 2)
                 .priority(1)
                 .window(WindowRule::Creation { w: span(1.0) })
-                .output("pairs", out("Pair")),
+                .output("pairs", out("Pair", 5.0)),
         )
         .build()
         .expect("valid")
