@@ -79,10 +79,15 @@ pub fn to_dot(spec: &NetSpec) -> String {
                 esc(&a.var)
             );
         }
-        for (p, scope) in &t.inhibitors {
-            let l = match scope {
+        for inh in &t.inhibitors {
+            let p = &inh.place;
+            let l = match inh.scope {
                 InhibitorScope::Any => "inhibit",
                 InhibitorScope::Window => "inhibit in window",
+            };
+            let l = match &inh.when {
+                Some((_, when)) => format!("{l} if {}", esc(when)),
+                None => l.to_string(),
             };
             let _ = writeln!(
                 o,

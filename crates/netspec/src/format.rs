@@ -65,6 +65,11 @@ pub struct Inhibitor {
     pub place: Spanned<String>,
     #[serde(default)]
     pub scope: Option<Spanned<String>>,
+    /// For a conditional inhibitor: the variable its token is bound to in `when`.
+    #[serde(default)]
+    pub var: Option<Spanned<String>>,
+    #[serde(default)]
+    pub when: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -119,6 +119,14 @@ pub struct OutputInfo {
     pub when: Option<String>,
 }
 
+/// An inhibitor arc as written. `when` is `(var, condition)` for a conditional one.
+#[derive(Clone, Debug)]
+pub struct InhibitorInfo {
+    pub place: String,
+    pub scope: InhibitorScope,
+    pub when: Option<(String, String)>,
+}
+
 /// A transition as written, for display and export.
 #[derive(Clone, Debug)]
 pub struct TransitionInfo {
@@ -127,7 +135,7 @@ pub struct TransitionInfo {
     pub priority: i32,
     pub inputs: Vec<ArcInfo>,
     pub reads: Vec<ArcInfo>,
-    pub inhibitors: Vec<(String, InhibitorScope)>,
+    pub inhibitors: Vec<InhibitorInfo>,
     pub window: Option<WindowRule>,
     pub guard: Option<String>,
     pub outputs: Vec<OutputInfo>,
@@ -163,6 +171,8 @@ struct OutputCode {
 #[derive(Clone, Debug)]
 struct TransitionCode {
     guard: Option<Compiled>,
+    /// The compiled `when` of each conditional inhibitor, in order.
+    inhibitors: Vec<Compiled>,
     outputs: Vec<OutputCode>,
 }
 
@@ -227,8 +237,17 @@ fn engine_transition(info: &TransitionInfo, code: &TransitionCode) -> Transition
     for a in &info.reads {
         t = t.read(&a.place, &a.var);
     }
-    for (p, s) in &info.inhibitors {
-        t = t.inhibitor(p, *s);
+    let mut conditions = code.inhibitors.iter();
+    for i in &info.inhibitors {
+        match (&i.when, conditions.next().filter(|_| i.when.is_some())) {
+            (Some((var, _)), Some(c)) => {
+                let c = c.clone();
+                t = t.inhibitor_when(&i.place, i.scope, var, move |b: &Binding<'_>| {
+                    c.eval_bool(b)
+                });
+            }
+            _ => t = t.inhibitor(&i.place, i.scope),
+        }
     }
     if let Some(w) = info.window {
         t = t.window(w);
@@ -519,6 +538,7 @@ impl Cx<'_> {
         }
         let window = t.window.as_ref().and_then(|w| self.window(w));
         let mut inhibitors = Vec::new();
+        let mut inhibitor_code = Vec::new();
         for i in &t.inhibitors {
             self.place_ref(&i.place, places, &tr);
             let scope = match i.scope.as_ref().map(|s| s.get_ref().as_str()) {
@@ -538,7 +558,49 @@ impl Cx<'_> {
                 let msg = "a windowed inhibitor needs the transition to have a window".to_string();
                 self.diag(i.place.span().start, Problem::BadValue, msg);
             }
-            inhibitors.push((i.place.get_ref().clone(), scope));
+            let when = match (&i.var, &i.when) {
+                (Some(var), Some(when)) => {
+                    if vars.iter().any(|v| v.name == *var.get_ref()) {
+                        let msg = format!("variable `{}` is bound twice", var.get_ref());
+                        self.diag(var.span().start, Problem::Duplicate, msg);
+                    }
+                    let p = self.place_ref(&i.place, places, &tr);
+                    let schema = p.and_then(|i| {
+                        let s = &places[i].schema;
+                        (!s.is_empty()).then(|| {
+                            Arc::new(s.iter().map(|(k, v)| (Arc::from(k.as_str()), *v)).collect())
+                        })
+                    });
+                    let mut scope_vars = vars.clone();
+                    scope_vars.push(VarDecl {
+                        name: var.get_ref().clone(),
+                        index: vars.len() + inhibitor_code.len(),
+                        many: false,
+                        schema,
+                    });
+                    let c =
+                        self.expr_of(when, &scope_vars, Some(&Ty::Bool), "an inhibitor's `when`");
+                    inhibitor_code.push(c);
+                    Some((var.get_ref().clone(), when.get_ref().clone()))
+                }
+                (None, None) => None,
+                (Some(v), None) => {
+                    let msg = "an inhibitor with `var` needs a `when` condition".to_string();
+                    self.diag(v.span().start, Problem::BadValue, msg);
+                    None
+                }
+                (None, Some(w)) => {
+                    let msg =
+                        "an inhibitor with `when` needs a `var` to bind its token to".to_string();
+                    self.diag(w.span().start, Problem::BadValue, msg);
+                    None
+                }
+            };
+            inhibitors.push(InhibitorInfo {
+                place: i.place.get_ref().clone(),
+                scope,
+                when,
+            });
         }
         let guard = t
             .guard
@@ -615,6 +677,7 @@ impl Cx<'_> {
             info,
             TransitionCode {
                 guard,
+                inhibitors: inhibitor_code,
                 outputs: out_code,
             },
         )

@@ -278,3 +278,81 @@ fn expressions_evaluate_as_documented() {
         );
     }
 }
+
+const KEYED: &str = r#"
+[net]
+name = "keyed"
+
+[[place]]
+name = "track"
+topics = ["track"]
+schema = { id = "string" }
+
+[[place]]
+name = "civilian"
+topics = ["civilian"]
+schema = { id = "string" }
+
+[[place]]
+name = "candidate"
+
+[[transition]]
+name = "t"
+inputs = [{ place = "track", var = "u" }]
+window = { rule = "expiry", ths_s = 5.0 }
+inhibitors = [{ place = "civilian", scope = "window", var = "c", when = "c.payload.id == u.payload.id" }]
+[[transition.output]]
+place = "candidate"
+label = "Candidate"
+confidence = 1.0
+ttl_s = 10
+payload = { id = "u.payload.id" }
+"#;
+
+fn keyed(topic: &str, t: f64, id: &str) -> TokenDraft {
+    TokenDraft {
+        head: TokenHead::new("X", vec![Topic::new(topic)], "test"),
+        confidence: 1.0,
+        t: Time::from_secs_f64(t).expect("finite"),
+        ttl: Span::from_secs_f64(30.0).expect("finite"),
+        payload: Payload::new(vec![(Arc::from("id"), Value::str(id))]),
+    }
+}
+
+#[test]
+fn a_conditional_inhibitor_blocks_only_the_tokens_it_matches() {
+    let spec = parse_net("keyed.toml", KEYED).expect("valid");
+    let mut e = Engine::new(spec.build().expect("builds"), Config::default());
+    e.publish(Time::ZERO, keyed("civilian", 0.0, "b"))
+        .expect("ok");
+    e.publish(Time::ZERO, keyed("track", 0.0, "a")).expect("ok");
+    e.publish(Time::ZERO, keyed("track", 0.0, "b")).expect("ok");
+    e.advance(Time::ZERO).expect("ok");
+    let made: Vec<String> = e
+        .tokens_in("candidate")
+        .iter()
+        .map(|t| format!("{:?}", t.payload().get("id")))
+        .collect();
+    assert_eq!(made, vec![format!("{:?}", Some(&Value::str("a")))]);
+    let events = e.take_events();
+    let inhibited = events.iter().any(|ev| {
+        matches!(
+            &ev.body,
+            EventBody::NotFired {
+                reason: tbcspn::Blocked::Inhibited { .. },
+                ..
+            }
+        )
+    });
+    assert!(inhibited, "the blocked track is recorded as inhibited");
+    // The track's own variable is not visible to the guard side: `c` only exists in `when`.
+    let bad = KEYED.replace(
+        "[[transition.output]]",
+        "guard = \"c.payload.id == \\\"x\\\"\"\n[[transition.output]]",
+    );
+    let err = parse_net("keyed.toml", &bad).expect_err("c is not bound in the guard");
+    assert!(err.to_string().contains('c'), "{err}");
+    let half = KEYED.replace(", var = \"c\"", "");
+    let err = parse_net("keyed.toml", &half).expect_err("when without var");
+    assert!(err.to_string().contains("needs a `var`"), "{err}");
+}

@@ -29,9 +29,9 @@ pub use event::{
     ArcKind, Blocked, Bound, DropReason, Event, EventBody, Firing, TransitionMeta, WindowCheck,
 };
 pub use net::{
-    Binding, ChoicePolicy, EvalError, EvalErrorKind, Guard, InhibitorScope, Net, NetBuilder,
-    NetError, PlaceDef, PlaceIdx, Produce, Produced, Subscription, TransitionDef, TransitionIdx,
-    WindowRule,
+    Binding, ChoicePolicy, EvalError, EvalErrorKind, Guard, InhibitorDef, InhibitorScope, Net,
+    NetBuilder, NetError, PlaceDef, PlaceIdx, Produce, Produced, Subscription, TransitionDef,
+    TransitionIdx, WindowRule,
 };
 pub use record::{Evidence, Origin, Record};
 pub use time::{Span, Time};

@@ -31,8 +31,10 @@ pub struct Binding<'a> {
 impl<'a> Binding<'a> {
     /// The tokens bound to variable `var` (one per unit of arc multiplicity).
     pub fn var(&self, var: usize) -> &'a [&'a Token] {
+        // A conditional inhibitor's variable is only bound while its condition is checked;
+        // elsewhere its range lies past the bound tokens and reads as empty.
         match self.vars.get(var) {
-            Some(&(a, b)) => &self.tokens[a as usize..b as usize],
+            Some(&(a, b)) => self.tokens.get(a as usize..b as usize).unwrap_or(&[]),
             None => &[],
         }
     }
@@ -217,10 +219,32 @@ pub struct TransitionDef {
     pub inputs: Vec<(String, String, u32)>,
     /// Read (test) arcs: (place, variable); the token is bound but stays.
     pub reads: Vec<(String, String)>,
-    pub inhibitors: Vec<(String, InhibitorScope)>,
+    pub inhibitors: Vec<InhibitorDef>,
     pub guard: Option<Box<dyn Guard>>,
     pub window: Option<WindowRule>,
     pub outputs: Vec<(String, Box<dyn Produce>)>,
+}
+
+/// An inhibitor arc as written: a place, a scope, and optionally a condition.
+///
+/// With a condition, only a token for which it holds inhibits: the condition is a guard over
+/// the binding plus the candidate inhibitor, bound to `var`. This is the coloured form of
+/// the inhibitor ("no LikelyCivilianTraffic *on this bearing* in the window"), which a net
+/// needs as soon as it tracks more than one object at a time.
+pub struct InhibitorDef {
+    pub place: String,
+    pub scope: InhibitorScope,
+    pub when: Option<(String, Box<dyn Guard>)>,
+}
+
+impl fmt::Debug for InhibitorDef {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("InhibitorDef")
+            .field("place", &self.place)
+            .field("scope", &self.scope)
+            .field("var", &self.when.as_ref().map(|(v, _)| v))
+            .finish()
+    }
 }
 
 impl fmt::Debug for TransitionDef {
@@ -258,7 +282,27 @@ impl TransitionDef {
         self
     }
     pub fn inhibitor(mut self, place: &str, scope: InhibitorScope) -> Self {
-        self.inhibitors.push((place.into(), scope));
+        self.inhibitors.push(InhibitorDef {
+            place: place.into(),
+            scope,
+            when: None,
+        });
+        self
+    }
+    /// An inhibitor arc whose token only inhibits when `when` holds, with the token bound
+    /// to variable `var` next to the binding's own variables.
+    pub fn inhibitor_when(
+        mut self,
+        place: &str,
+        scope: InhibitorScope,
+        var: &str,
+        when: impl Guard + 'static,
+    ) -> Self {
+        self.inhibitors.push(InhibitorDef {
+            place: place.into(),
+            scope,
+            when: Some((var.into(), Box::new(when))),
+        });
         self
     }
     pub fn guard(mut self, g: impl Guard + 'static) -> Self {
@@ -297,12 +341,20 @@ pub(crate) struct Transition {
     pub slots: Vec<Slot>,
     pub vars: Vec<(u32, u32)>,
     pub var_names: Vec<Arc<str>>,
-    pub inhibitors: Vec<(PlaceIdx, InhibitorScope)>,
+    pub inhibitors: Vec<Inhibitor>,
     pub guard: Option<Box<dyn Guard>>,
     pub window: Option<WindowRule>,
     pub outputs: Vec<(PlaceIdx, Box<dyn Produce>)>,
     /// Names for the record, shared by every firing.
     pub meta: Arc<crate::event::TransitionMeta>,
+}
+
+/// A validated inhibitor arc. A conditional one binds its token to variable `var`, whose
+/// range in `Transition::vars` is the one slot just past the binding's tokens.
+pub(crate) struct Inhibitor {
+    pub place: PlaceIdx,
+    pub scope: InhibitorScope,
+    pub when: Option<Box<dyn Guard>>,
 }
 
 /// A problem found while building a net.
@@ -552,15 +604,34 @@ fn resolve(
         var_names.push(Arc::from(var.as_str()));
     }
     let mut inhibitors = Vec::new();
-    for (place, scope) in &t.inhibitors {
-        if *scope == InhibitorScope::Window && t.window.is_none() {
+    let bound = slots.len() as u32;
+    for inh in t.inhibitors {
+        if inh.scope == InhibitorScope::Window && t.window.is_none() {
             errors.push(NetError::WindowedInhibitorWithoutWindow {
                 transition: name.clone(),
-                place: place.clone(),
+                place: inh.place.clone(),
             });
         }
-        if let Some(p) = look(place, errors) {
-            inhibitors.push((p, *scope));
+        let when = match inh.when {
+            Some((var, g)) => {
+                if var_names.iter().any(|v| **v == *var) {
+                    errors.push(NetError::DuplicateVariable {
+                        transition: name.clone(),
+                        var: var.clone(),
+                    });
+                }
+                vars.push((bound, bound + 1));
+                var_names.push(Arc::from(var.as_str()));
+                Some(g)
+            }
+            None => None,
+        };
+        if let Some(p) = look(&inh.place, errors) {
+            inhibitors.push(Inhibitor {
+                place: p,
+                scope: inh.scope,
+                when,
+            });
         }
     }
     let mut outputs = Vec::new();
@@ -653,8 +724,11 @@ fn finish(
                 u.push(tix);
             }
         }
-        for (p, _) in &t.inhibitors {
-            inhibited[p.0 as usize].push(tix);
+        for inh in &t.inhibitors {
+            let p = inh.place;
+            if !inhibited[p.0 as usize].contains(&tix) {
+                inhibited[p.0 as usize].push(tix);
+            }
             if matches!(t.window, Some(WindowRule::Creation { .. })) {
                 needs_created_index[p.0 as usize] = true;
             }

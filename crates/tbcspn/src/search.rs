@@ -9,7 +9,8 @@
 
 use crate::event::Blocked;
 use crate::net::{
-    Binding, EvalError, EvalErrorKind, InhibitorScope, Net, PlaceIdx, Produced, Transition,
+    Binding, EvalError, EvalErrorKind, Inhibitor, InhibitorScope, Net, PlaceIdx, Produced,
+    Transition,
 };
 use crate::place::{window_key, PlaceStore};
 use crate::time::{Span, Time};
@@ -231,24 +232,44 @@ impl<'a> Search<'a> {
 
     fn complete(&mut self) -> Option<Candidate> {
         let (lo, hi) = self.window_range();
-        for &(p, scope) in &self.tr.inhibitors {
-            let store = &self.places[p.0 as usize];
-            let hit = match scope {
-                InhibitorScope::Any => store.iter().next(),
-                InhibitorScope::Window => store.range(self.tr.window.as_ref(), lo, hi).next(),
+        let mut refs: SmallVec<[&Token; SLOTS_INLINE]> =
+            self.assigned.iter().flatten().map(|t| &***t).collect();
+        let bound = refs.len();
+        for inh in &self.tr.inhibitors {
+            let store = &self.places[inh.place.0 as usize];
+            let found = match inh.scope {
+                InhibitorScope::Any => first_inhibiting(store.iter(), inh, &mut refs, self.tr),
+                InhibitorScope::Window => first_inhibiting(
+                    store.range(self.tr.window.as_ref(), lo, hi),
+                    inh,
+                    &mut refs,
+                    self.tr,
+                ),
+            };
+            refs.truncate(bound);
+            let hit = match found {
+                Ok((hit, visits)) => {
+                    self.visits += visits;
+                    hit
+                }
+                // A condition that cannot be evaluated inhibits: failing safe means not
+                // firing.
+                Err((tokens, error)) => {
+                    self.note(Blocked::EvalFailed { tokens, error });
+                    return None;
+                }
             };
             if let Some(t) = hit {
                 self.note(Blocked::Inhibited {
-                    place: self.net.place_name(p).clone(),
+                    place: self.net.place_name(inh.place).clone(),
                     token: t.id(),
                     label: t.label_arc().clone(),
-                    scope,
+                    scope: inh.scope,
                 });
                 return None;
             }
         }
-        let refs: SmallVec<[&Token; SLOTS_INLINE]> =
-            self.assigned.iter().flatten().map(|t| &***t).collect();
+        let refs = refs;
         let b = Binding {
             tokens: &refs,
             vars: &self.tr.vars,
@@ -366,4 +387,38 @@ impl<'a> Search<'a> {
         }
         None
     }
+}
+
+/// The inhibiting token found, if any, and how many tokens were examined.
+type Inhibiting<'t> = (Option<&'t Arc<Token>>, u64);
+
+/// The first token of an inhibitor place that inhibits the binding in `refs` (its tokens
+/// come first; the candidate inhibitor is bound after them), with how many were examined.
+fn first_inhibiting<'t>(
+    tokens: impl Iterator<Item = &'t Arc<Token>>,
+    inh: &Inhibitor,
+    refs: &mut SmallVec<[&'t Token; SLOTS_INLINE]>,
+    tr: &Transition,
+) -> Result<Inhibiting<'t>, (Provenance, EvalError)> {
+    let mut tokens = tokens;
+    let Some(when) = &inh.when else {
+        return Ok((tokens.next(), 0));
+    };
+    let bound = refs.len();
+    let mut visits = 0;
+    for t in tokens {
+        visits += 1;
+        refs.truncate(bound);
+        refs.push(t);
+        let b = Binding {
+            tokens: refs,
+            vars: &tr.vars,
+        };
+        match when.eval(&b) {
+            Ok(false) => {}
+            Ok(true) => return Ok((Some(t), visits)),
+            Err(error) => return Err((refs.iter().map(|t| t.id()).collect(), error)),
+        }
+    }
+    Ok((None, visits))
 }
