@@ -910,6 +910,22 @@ impl Compiler<'_> {
                     other => Err(mismatch("position", &other)),
                 })
             }
+            ("bearing_from", 2) if args[0].ty.is(&Ty::Pos) && args[1].ty.is(&Ty::Pos) => {
+                // The bearing of the second position seen from the first: what a sensor
+                // standing somewhere other than the origin measures.
+                let (x, y) = (args[0].clone(), args[1].clone());
+                make(Ty::Double, move |b| match (x.eval(b)?, y.eval(b)?) {
+                    (V::Pos(o), V::Pos(p)) => finite(
+                        Position {
+                            e_m: p.e_m - o.e_m,
+                            n_m: p.n_m - o.n_m,
+                            u_m: 0.0,
+                        }
+                        .bearing_deg(),
+                    ),
+                    (p, _) => Err(mismatch("two positions", &p)),
+                })
+            }
             ("pos", 3) if args.iter().all(num) => {
                 let a = args.clone();
                 make(Ty::Pos, move |b| {

@@ -225,6 +225,11 @@ fn expressions_evaluate_as_documented() {
         ("true", "distance(o.payload.pos, pos(0.0, 0.0, 0.0))", "500"),
         ("true", "int(bearing_deg(o.payload.pos))", "36"),
         ("true", "angle_diff(350.0, 10.0)", "20"),
+        (
+            "true",
+            "int(bearing_from(pos(100.0, 100.0, 0.0), pos(100.0, 0.0, 50.0)))",
+            "180",
+        ),
         ("true", "noisy_or(0.5, 0.5)", "0.75"),
         (
             "true",
