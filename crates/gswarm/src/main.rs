@@ -31,6 +31,32 @@ enum Command {
     },
     /// List the built-in scenarios.
     Scenarios,
+    /// Monte Carlo evaluation on the coastal-surveillance simulator, with a report.
+    Sim(SimArgs),
+}
+
+#[derive(clap::Args)]
+struct SimArgs {
+    /// Worlds per condition (each run with every strategy).
+    #[arg(long, default_value_t = 200)]
+    runs: u64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Directory for report.html, summary.json and the plots.
+    #[arg(long, default_value = "sim-report")]
+    out: PathBuf,
+    /// Conditions to run (comma-separated; default: all).
+    #[arg(long, value_delimiter = ',')]
+    conditions: Vec<String>,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// A supervisor policy file (default: policies/coastal.toml, built in).
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// Print summary.json to stdout instead of the table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args, Default)]
@@ -47,9 +73,23 @@ struct RunArgs {
     /// Print one JSON object per event instead of the timeline.
     #[arg(long)]
     json: bool,
-    /// Seed for the `random` choice policy.
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// Seed: of the `random` choice policy, and of the world in simulator scenarios
+    /// (default 1 there).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Simulator scenarios: the fusion strategy (tb-cspn, opportunistic, single-sensor).
+    #[arg(long, default_value = "tb-cspn")]
+    strategy: String,
+    /// Simulator scenarios: a supervisor policy file (default: policies/coastal.toml).
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// Simulator scenarios: `human` makes every ConfirmedThreat wait for an operator's
+    /// answer on the terminal; `delegated` uses the policy's delegation.
+    #[arg(long)]
+    supervisor: Option<String>,
+    /// Simulator scenarios: the operator's name, recorded on human authorisations.
+    #[arg(long, default_value = "operator")]
+    operator: String,
 }
 
 #[derive(Subcommand)]
@@ -70,8 +110,12 @@ fn main() -> ExitCode {
             for b in scenario::BUILTINS {
                 println!("{:<24} {}", b.name, b.about);
             }
+            for (name, about) in sim::condition::SCENARIOS {
+                println!("{name:<24} (simulator) {about}");
+            }
             Ok(())
         }
+        Some(Command::Sim(a)) => monte_carlo(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -92,6 +136,9 @@ fn load_net(path: &PathBuf) -> Result<netspec::NetSpec> {
 }
 
 fn run(a: RunArgs) -> Result<()> {
+    if let Some(cond) = a.scenario.as_deref().and_then(sim::condition::scenario) {
+        return run_sim(&a, &cond);
+    }
     let spec = match &a.net {
         Some(p) => load_net(p)?,
         None => scenario::coastal_net().map_err(|e| anyhow::anyhow!("{e}"))?,
@@ -107,14 +154,18 @@ fn run(a: RunArgs) -> Result<()> {
                     b.inputs.to_string()
                 }
                 None => {
-                    let names: Vec<&str> = scenario::BUILTINS.iter().map(|b| b.name).collect();
+                    let names: Vec<&str> = scenario::BUILTINS
+                        .iter()
+                        .map(|b| b.name)
+                        .chain(sim::condition::SCENARIOS.iter().map(|s| s.0))
+                        .collect();
                     bail!("unknown scenario {name:?}; built-in: {}", names.join(", "))
                 }
             }
         }
     };
     let config = Config {
-        seed: a.seed,
+        seed: a.seed.unwrap_or(0),
         ..Config::default()
     };
     let out = scenario::run_with_faults(&spec, &inputs, config, faults)
@@ -149,4 +200,145 @@ fn net(c: NetCommand) -> Result<()> {
             Ok(())
         }
     }
+}
+
+fn load_policy(path: &Option<PathBuf>) -> Result<agents::policy::Policy> {
+    match path {
+        Some(p) => {
+            let text = read(p)?;
+            agents::policy::Policy::parse(&p.display().to_string(), &text)
+                .map_err(|e| anyhow::anyhow!("{e}"))
+        }
+        None => sim::coastal_policy().map_err(|e| anyhow::anyhow!("{e}")),
+    }
+}
+
+fn strategy(name: &str) -> Result<sim::Strategy> {
+    sim::Strategy::ALL
+        .into_iter()
+        .find(|s| s.name() == name)
+        .with_context(|| format!("unknown strategy {name:?} (tb-cspn, opportunistic, single-sensor)"))
+}
+
+/// The operator on the terminal: each ConfirmedThreat is put to them, and the simulation
+/// waits for the answer. End of input, or anything but `a`/`approve`, is a denial.
+struct Terminal {
+    who: String,
+}
+
+impl agents::supervisor::Operator for Terminal {
+    fn decide(&mut self, req: &agents::supervisor::ThreatRequest) -> agents::supervisor::OperatorAnswer {
+        use std::io::{BufRead, Write};
+        eprintln!(
+            "\n[{:.1}s] ConfirmedThreat {} on {} at ({:.0} E, {:.0} N, {:.0} U), confidence {:.2}.",
+            req.at.as_secs_f64(),
+            req.threat,
+            req.target,
+            req.pos.e_m,
+            req.pos.n_m,
+            req.pos.u_m,
+            req.confidence
+        );
+        eprint!("Authorise interception? [a]pprove / [d]eny, then a reason: ");
+        let _ = std::io::stderr().flush();
+        let mut line = String::new();
+        let read = std::io::stdin().lock().read_line(&mut line).unwrap_or(0);
+        let line = line.trim();
+        let (word, reason) = line.split_once(' ').unwrap_or((line, ""));
+        let approve = read > 0 && matches!(word, "a" | "approve" | "y" | "yes");
+        let reason = match (reason.trim(), approve, read) {
+            (_, _, 0) => "no answer from the operator (end of input)".to_string(),
+            ("", true, _) => "approved at the console".to_string(),
+            ("", false, _) => "denied at the console".to_string(),
+            (r, _, _) => r.to_string(),
+        };
+        agents::supervisor::OperatorAnswer {
+            approve,
+            who: self.who.clone(),
+            reason,
+        }
+    }
+}
+
+fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
+    let mut policy = load_policy(&a.policy)?;
+    match a.supervisor.as_deref() {
+        None => {}
+        Some("human") => policy.supervisor.mode = agents::policy::Mode::Human,
+        Some("delegated") => policy.supervisor.mode = agents::policy::Mode::Delegated,
+        Some(other) => bail!("--supervisor must be human or delegated, not {other:?}"),
+    }
+    let opts = sim::Options {
+        strategy: strategy(&a.strategy)?,
+        seed: a.seed.unwrap_or(1),
+        policy,
+        record_not_fired: true,
+    };
+    let mut terminal = Terminal {
+        who: a.operator.clone(),
+    };
+    let human = opts.policy.supervisor.mode == agents::policy::Mode::Human;
+    let operator: Option<&mut dyn agents::supervisor::Operator> =
+        if human { Some(&mut terminal) } else { None };
+    let run = sim::simulate(cond, &opts, operator).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if a.json {
+        print!("{}", scenario::to_json_lines(&run.output));
+    } else {
+        print!("{}", sim::score::render(&run));
+    }
+    Ok(())
+}
+
+fn monte_carlo(a: SimArgs) -> Result<()> {
+    let policy = load_policy(&a.policy)?;
+    let all = sim::Condition::all();
+    let conditions: Vec<sim::Condition> = if a.conditions.is_empty() {
+        all
+    } else {
+        a.conditions
+            .iter()
+            .map(|n| {
+                sim::Condition::by_name(n).with_context(|| {
+                    let names: Vec<String> = sim::Condition::all().into_iter().map(|c| c.name).collect();
+                    format!("unknown condition {n:?}; known: {}", names.join(", "))
+                })
+            })
+            .collect::<Result<_>>()?
+    };
+    let threads = a
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let total = conditions.len() as u64 * a.runs * sim::Strategy::ALL.len() as u64;
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} runs ({per_sec}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let started = std::time::Instant::now();
+    let summary = sim::montecarlo::study(a.runs, a.seed, &conditions, &policy, threads, &|_, _| {
+        bar.inc(1)
+    })
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    bar.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    let footer = format!(
+        "gswarm sim --runs {} --seed {} --out {}: {} simulated runs on {threads} threads in {elapsed:.1} s",
+        a.runs,
+        a.seed,
+        a.out.display(),
+        total
+    );
+    let written = sim::report::write_report(&a.out, &summary, &footer).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print!("{}", sim::montecarlo::table(&summary));
+        eprintln!("{footer}");
+        for p in written {
+            eprintln!("wrote {}", p.display());
+        }
+    }
+    Ok(())
 }

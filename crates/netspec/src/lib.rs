@@ -189,6 +189,20 @@ pub struct NetSpec {
 }
 
 impl NetSpec {
+    /// The same net with every synchronisation window removed, windowed inhibitors made
+    /// `any`: the "opportunistic fusion" baseline, which fuses whatever live evidence there
+    /// is regardless of when it was observed.
+    pub fn without_windows(mut self) -> NetSpec {
+        for t in &mut self.transitions {
+            t.window = None;
+            for i in &mut t.inhibitors {
+                i.scope = InhibitorScope::Any;
+            }
+        }
+        self.name = format!("{}-without-windows", self.name);
+        self
+    }
+
     /// A fresh engine net.
     pub fn build(&self) -> Result<Net, NetFileError> {
         let mut b = NetBuilder::new(&self.name).policy(self.policy);

@@ -12,7 +12,7 @@ pub use executors::{
     execute, FaultPlan, SafetyEvent, VehicleReport, CLASSES, COMPROMISED_UAV1, EXECUTION_S,
 };
 
-pub use timeline::{render_evidence, render_timeline};
+pub use timeline::{render_evidence, render_timeline, tok};
 
 use netspec::{parse_inputs, parse_net, InputLineError, NetFileError, NetSpec};
 use serde::Serialize;
@@ -92,6 +92,22 @@ pub struct RunOutput {
     /// The executors that carried out dispatched commands, and their boards' interventions.
     pub vehicles: Vec<VehicleReport>,
     pub safety: Vec<SafetyEvent>,
+    /// What agents and the world did around the net (decisions, tasks, fallbacks,
+    /// interceptions), in time order.
+    pub agents: Vec<AgentEvent>,
+}
+
+/// Something an agent or the simulated world did, for the record and the timeline.
+#[derive(Clone, Debug, Serialize)]
+pub struct AgentEvent {
+    pub t: Time,
+    /// Always `"agent"`, so JSON readers can tell these from engine events.
+    pub kind: &'static str,
+    /// Who acted: `supervisor:…`, `worker/dispatch`, `uav-1`, `world`.
+    pub actor: String,
+    /// What kind of act: `authorisation`, `task`, `fallback`, `capture`, `leak`, …
+    pub what: &'static str,
+    pub text: String,
 }
 
 impl RunOutput {
@@ -168,6 +184,7 @@ pub fn run_with_faults(
         input_errors,
         vehicles,
         safety,
+        agents: Vec::new(),
     })
 }
 
@@ -195,17 +212,25 @@ fn waiting(
 pub fn to_json_lines(out: &RunOutput) -> String {
     let mut s = String::new();
     let mut safety = out.safety.iter().peekable();
+    let mut agents = out.agents.iter().peekable();
+    let line = |s: &mut String, j: String| {
+        s.push_str(&j);
+        s.push('\n');
+    };
     for e in out.record.events() {
         while let Some(x) = safety.next_if(|x| x.t < e.t) {
-            s.push_str(&serde_json::to_string(x).unwrap_or_default());
-            s.push('\n');
+            line(&mut s, serde_json::to_string(x).unwrap_or_default());
         }
-        s.push_str(&serde_json::to_string(e).unwrap_or_default());
-        s.push('\n');
+        while let Some(x) = agents.next_if(|x| x.t <= e.t) {
+            line(&mut s, serde_json::to_string(x).unwrap_or_default());
+        }
+        line(&mut s, serde_json::to_string(e).unwrap_or_default());
     }
     for x in safety {
-        s.push_str(&serde_json::to_string(x).unwrap_or_default());
-        s.push('\n');
+        line(&mut s, serde_json::to_string(x).unwrap_or_default());
+    }
+    for x in agents {
+        line(&mut s, serde_json::to_string(x).unwrap_or_default());
     }
     #[derive(Serialize)]
     struct Final<'a> {

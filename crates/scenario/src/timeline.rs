@@ -5,7 +5,8 @@ use crate::RunOutput;
 use std::fmt::Write;
 use tbcspn::{ArcKind, Blocked, DropReason, EventBody, Evidence, Origin, Token};
 
-fn tok(t: &Token) -> String {
+/// A token in one short phrase: id, label and its most telling payload fields.
+pub fn tok(t: &Token) -> String {
     format!("{} {}", t.id(), t.label())
 }
 
@@ -69,7 +70,11 @@ fn dropped(r: &DropReason) -> String {
 
 pub fn render_timeline(out: &RunOutput) -> String {
     let mut s = String::new();
+    let mut agents = out.agents.iter().peekable();
     for e in out.record.events() {
+        while let Some(a) = agents.next_if(|a| a.t <= e.t) {
+            let _ = writeln!(s, "{:>9.3}  ◆ {}: {}", a.t.as_secs_f64(), a.actor, a.text);
+        }
         let t = format!("{:>9.3}", e.t.as_secs_f64());
         let line = match &e.body {
             EventBody::TokenEntered { token, places } => {
@@ -150,6 +155,9 @@ pub fn render_timeline(out: &RunOutput) -> String {
             }
         };
         let _ = writeln!(s, "{t}  {line}");
+    }
+    for a in agents {
+        let _ = writeln!(s, "{:>9.3}  ◆ {}: {}", a.t.as_secs_f64(), a.actor, a.text);
     }
     let _ = writeln!(s, "\nFinal marking at {:.3}s:", out.end.as_secs_f64());
     let mut any = false;

@@ -11,7 +11,7 @@ use std::fmt;
 use std::sync::Arc;
 
 /// A point in the local east-north-up frame of the coordination site, in metres.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Position {
     pub e_m: f64,
     pub n_m: f64,

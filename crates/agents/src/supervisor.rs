@@ -1,0 +1,263 @@
+//! Supervisor agents: the only source of authority in the system.
+//!
+//! A supervisor reviews a ConfirmedThreat against its policy and issues an authorisation
+//! token — approve or deny, always with who, why, scope and expiry. Rules of engagement are
+//! checked first and cannot be overridden by anyone: no engagement over a no-engagement zone
+//! or a civilian corridor, only allowed mission types, at most `missions_max` at once, and
+//! only with a vehicle available. Then authority comes either from the policy's delegation
+//! (mission class, area, period) or from an operator's answer.
+
+use crate::policy::{Mode, Policy, ZoneKind};
+use serde::Serialize;
+use std::sync::Arc;
+use tbcspn::{Payload, Position, Span, Time, TokenDraft, TokenHead, TokenId, Topic, Value};
+
+pub const AUTHORISATION_TOPIC: &str = "supervisor/authorisation";
+
+/// What the supervisor is asked to decide.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ThreatRequest {
+    pub threat: TokenId,
+    pub target: String,
+    pub pos: Position,
+    pub confidence: f64,
+    pub at: Time,
+    /// Evidence near the target says it may not be what it seems: a Remote ID that does not
+    /// come from where it claims, or a cooperative broadcast nearby. Delegated authority
+    /// does not cover a contested identity; only a person may decide it.
+    pub contested: Option<String>,
+}
+
+/// What the supervisor knows of its resources when it decides.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct Resources {
+    pub missions_active: u32,
+    /// Vehicles free and above the policy's battery floor.
+    pub vehicles_available: u32,
+}
+
+/// An operator's answer.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct OperatorAnswer {
+    pub approve: bool,
+    pub who: String,
+    pub reason: String,
+}
+
+/// A person on watch. The command line asks on the terminal; tests and Monte Carlo runs
+/// script the answers.
+pub trait Operator {
+    fn decide(&mut self, req: &ThreatRequest) -> OperatorAnswer;
+}
+
+/// An operator who answers the same way every time: a test double and a Monte Carlo stand-in.
+#[derive(Clone, Debug)]
+pub struct Standing {
+    pub answer: OperatorAnswer,
+}
+
+impl Operator for Standing {
+    fn decide(&mut self, _req: &ThreatRequest) -> OperatorAnswer {
+        self.answer.clone()
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    Approve,
+    Deny,
+}
+
+/// Why a request was denied, where the reason is the rules' rather than a person's.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "rule")]
+pub enum Refusal {
+    MissionTypeNotAllowed,
+    NoEngagementZone { zone: String },
+    CivilianCorridor { zone: String },
+    MissionsMax { max: u32 },
+    NoVehicle,
+    OutsideDelegation,
+    ContestedIdentity,
+    NoOperator,
+    Operator,
+}
+
+impl Refusal {
+    /// A refusal for lack of capacity may be lifted later; the others stand.
+    pub fn is_temporary(&self) -> bool {
+        matches!(self, Refusal::MissionsMax { .. } | Refusal::NoVehicle)
+    }
+}
+
+/// A decision, and the token that carries it into the net.
+#[derive(Clone, Debug)]
+pub struct Authorisation {
+    pub verdict: Verdict,
+    pub refusal: Option<Refusal>,
+    pub who: String,
+    pub reason: String,
+    pub scope: String,
+    /// When the decision takes effect (an operator takes time to answer).
+    pub effective: Time,
+    pub expires: Time,
+    pub draft: TokenDraft,
+}
+
+#[derive(Debug)]
+pub struct Supervisor {
+    pub policy: Policy,
+    decided: u64,
+}
+
+impl Supervisor {
+    pub fn new(policy: Policy) -> Supervisor {
+        Supervisor { policy, decided: 0 }
+    }
+
+    pub fn decisions(&self) -> u64 {
+        self.decided
+    }
+
+    /// Reviews one request. With no operator, what needs a person is denied.
+    pub fn review(
+        &mut self,
+        req: &ThreatRequest,
+        res: Resources,
+        operator: Option<&mut dyn Operator>,
+    ) -> Authorisation {
+        self.decided += 1;
+        let rules = &self.policy.supervisor;
+        let me = format!("supervisor:{}", rules.name);
+        let deny = |why: Refusal, reason: String, scope: &str| (Verdict::Deny, Some(why), me.clone(), reason, scope.to_string(), req.at);
+        let (e, n) = (req.pos.e_m, req.pos.n_m);
+        let zone = self.policy.zones.iter().find(|z| z.polygon.contains(e, n));
+        let outcome = if !rules.mission_types.iter().any(|m| m == "intercept") {
+            deny(
+                Refusal::MissionTypeNotAllowed,
+                "interception is not an allowed mission type".into(),
+                "rules",
+            )
+        } else if let Some(z) = zone {
+            let (why, what) = match z.kind {
+                ZoneKind::NoEngagement => (
+                    Refusal::NoEngagementZone {
+                        zone: z.name.clone(),
+                    },
+                    "no-engagement zone",
+                ),
+                ZoneKind::CivilianCorridor => (
+                    Refusal::CivilianCorridor {
+                        zone: z.name.clone(),
+                    },
+                    "civilian corridor",
+                ),
+            };
+            deny(why, format!("target is inside the {what} {:?}", z.name), &z.name)
+        } else if res.missions_active >= rules.missions_max {
+            deny(
+                Refusal::MissionsMax {
+                    max: rules.missions_max,
+                },
+                format!("{} missions already active (max {})", res.missions_active, rules.missions_max),
+                "rules",
+            )
+        } else if res.vehicles_available == 0 {
+            deny(
+                Refusal::NoVehicle,
+                format!("no vehicle free with battery >= {:.0}%", rules.battery_min * 100.0),
+                "resources",
+            )
+        } else {
+            let t = req.at.as_secs_f64();
+            let delegated = match (&self.policy.delegation, rules.mode) {
+                (Some(d), Mode::Delegated)
+                    if d.mission_class == "intercept"
+                        && d.area.contains(e, n)
+                        && (d.from_s..=d.until_s).contains(&t)
+                        && req.contested.is_none() =>
+                {
+                    Some(d)
+                }
+                _ => None,
+            };
+            match (delegated, operator) {
+                (Some(d), _) => (
+                    Verdict::Approve,
+                    None,
+                    format!("delegation:{}", d.granted_by),
+                    format!("{} (delegated to {})", d.reason, rules.name),
+                    "delegation.area".to_string(),
+                    req.at,
+                ),
+                (None, Some(op)) => {
+                    let a = op.decide(req);
+                    let at = req.at.plus(Span::from_secs_f64(rules.operator_delay_s).unwrap_or(Span(0)));
+                    (
+                        if a.approve { Verdict::Approve } else { Verdict::Deny },
+                        (!a.approve).then_some(Refusal::Operator),
+                        format!("operator:{}", a.who),
+                        a.reason,
+                        "target".to_string(),
+                        at,
+                    )
+                }
+                (None, None) => match rules.mode {
+                    Mode::Delegated if req.contested.is_some() => deny(
+                        Refusal::ContestedIdentity,
+                        format!(
+                            "identity contested ({}): delegation does not cover it and no operator is on watch",
+                            req.contested.as_deref().unwrap_or("")
+                        ),
+                        "target",
+                    ),
+                    Mode::Delegated => deny(
+                        Refusal::OutsideDelegation,
+                        "outside the delegated envelope and no operator on watch".into(),
+                        "delegation.area",
+                    ),
+                    Mode::Human => deny(Refusal::NoOperator, "no operator on watch".into(), "target"),
+                },
+            }
+        };
+        let (verdict, refusal, who, reason, scope, effective) = outcome;
+        let ttl = rules.authorisation_ttl_s;
+        let expires = effective.plus(Span::from_secs_f64(ttl).unwrap_or(Span(0)));
+        let decision = match verdict {
+            Verdict::Approve => "approve",
+            Verdict::Deny => "deny",
+        };
+        let fields: Vec<(Arc<str>, Value)> = vec![
+            ("decision", Value::str(decision)),
+            ("mission_type", Value::str("intercept")),
+            ("target", Value::str(&req.target)),
+            ("threat", Value::Int(req.threat.0 as i64)),
+            ("reason", Value::str(&reason)),
+            ("scope", Value::str(&scope)),
+            ("authorised_by", Value::str(&who)),
+            ("supervisor", Value::str(&rules.name)),
+            ("expires_s", Value::Float(expires.as_secs_f64())),
+        ]
+        .into_iter()
+        .map(|(k, v)| (Arc::from(k), v))
+        .collect();
+        let draft = TokenDraft {
+            head: TokenHead::new("Authorisation", vec![Topic::new(AUTHORISATION_TOPIC)], &who),
+            confidence: 1.0,
+            t: effective,
+            ttl: Span::from_secs_f64(ttl).unwrap_or(Span(0)),
+            payload: Payload::new(fields),
+        };
+        Authorisation {
+            verdict,
+            refusal,
+            who,
+            reason,
+            scope,
+            effective,
+            expires,
+            draft,
+        }
+    }
+}

@@ -1,0 +1,441 @@
+//! Conditions: the traffic, the threats to the sensors and links, and the fleet of a run.
+//!
+//! A condition is a recipe; [`Condition::world`] draws one concrete world from it with a
+//! seed, so a Monte Carlo study runs many worlds per condition and every strategy sees the
+//! same worlds.
+
+use crate::rng::Rng;
+use crate::world::{Behaviour, Emissions, Fate, Kind, Object, RemoteIdTx, World};
+use agents::obs::{Band, LinkSignature};
+use agents::workers::VehicleKind;
+use serde::Serialize;
+use tbcspn::Position;
+
+/// A link's behaviour: latency, jitter, loss, and periods when it is cut.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LinkSpec {
+    pub latency_s: f64,
+    pub jitter_s: f64,
+    pub loss: f64,
+    /// `[from, until)` intervals in which nothing gets through.
+    pub partitions: Vec<(f64, f64)>,
+}
+
+impl LinkSpec {
+    pub fn nominal(latency_s: f64) -> LinkSpec {
+        LinkSpec {
+            latency_s,
+            jitter_s: latency_s / 4.0,
+            loss: 0.01,
+            partitions: Vec::new(),
+        }
+    }
+    /// When a message sent at `t` arrives, or `None` if it is lost.
+    pub fn send(&self, t: f64, rng: &mut Rng) -> Option<f64> {
+        if self.partitions.iter().any(|&(a, b)| t >= a && t < b) || rng.chance(self.loss) {
+            return None;
+        }
+        Some(t + self.latency_s + rng.uniform(0.0, self.jitter_s))
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorName {
+    Radar,
+    Rf,
+    Acoustic,
+}
+
+/// A vehicle's navigation is spoofed: its GNSS position is off by `offset` in `[from, until)`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GpsSpoof {
+    pub vehicle: String,
+    pub from_s: f64,
+    pub until_s: f64,
+    pub offset: (f64, f64),
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct VehicleSpec {
+    pub id: String,
+    pub kind: VehicleKind,
+    pub base: Position,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Condition {
+    pub name: String,
+    pub about: String,
+    pub duration_s: f64,
+    pub hostiles: u32,
+    /// Hostiles appear at random in `[0, hostile_spread_s]`.
+    pub hostile_spread_s: f64,
+    pub civilians: u32,
+    pub birds: u32,
+    pub boats: u32,
+    pub manned: u32,
+    pub spoofers: u32,
+    /// Civilian Remote ID positions are GNSS-spoofed by this much (m east, m north).
+    pub civilian_rid_offset: Option<(f64, f64)>,
+    pub gps_spoof: Option<GpsSpoof>,
+    /// `[from, until)` in which the RF receiver is jammed.
+    pub jamming: Option<(f64, f64)>,
+    pub dropouts: Vec<(SensorName, f64, f64)>,
+    pub sensor_link: LinkSpec,
+    pub vehicle_link: LinkSpec,
+    /// When set, the vehicle-link partition starts at a random time in this range and lasts
+    /// `partition_s` (Monte Carlo); a fixed partition is given in `vehicle_link` instead.
+    pub partition_random: Option<(f64, f64, f64)>,
+    pub wind_mps: f64,
+    pub fleet: Vec<VehicleSpec>,
+}
+
+/// The default fleet: two UAVs and one UGV at their bases behind the shoreline.
+pub fn default_fleet() -> Vec<VehicleSpec> {
+    let at = |e, n| Position {
+        e_m: e,
+        n_m: n,
+        u_m: 0.0,
+    };
+    vec![
+        VehicleSpec {
+            id: "uav-1".into(),
+            kind: VehicleKind::Uav,
+            base: at(-800.0, -300.0),
+        },
+        VehicleSpec {
+            id: "uav-2".into(),
+            kind: VehicleKind::Uav,
+            base: at(800.0, -300.0),
+        },
+        VehicleSpec {
+            id: "ugv-1".into(),
+            kind: VehicleKind::Ugv,
+            base: at(0.0, -300.0),
+        },
+    ]
+}
+
+/// The protected asset: the port.
+pub const ASSET: Position = Position {
+    e_m: 0.0,
+    n_m: -400.0,
+    u_m: 0.0,
+};
+
+impl Condition {
+    fn base(name: &str, about: &str) -> Condition {
+        Condition {
+            name: name.into(),
+            about: about.into(),
+            duration_s: 600.0,
+            hostiles: 1,
+            hostile_spread_s: 60.0,
+            civilians: 1,
+            birds: 4,
+            boats: 2,
+            manned: 1,
+            spoofers: 0,
+            civilian_rid_offset: None,
+            gps_spoof: None,
+            jamming: None,
+            dropouts: Vec::new(),
+            sensor_link: LinkSpec::nominal(0.05),
+            vehicle_link: LinkSpec::nominal(0.1),
+            partition_random: None,
+            wind_mps: 5.0,
+            fleet: default_fleet(),
+        }
+    }
+
+    pub fn nominal() -> Condition {
+        Condition::base(
+            "nominal",
+            "one hostile, one civilian drone, birds, boats, an aircraft on the corridor",
+        )
+    }
+
+    /// Two RF spoofers fake drone links at sea; the civilian's Remote ID is GNSS-spoofed;
+    /// uav-1's navigation is spoofed for part of the run.
+    pub fn spoofing() -> Condition {
+        Condition {
+            spoofers: 2,
+            civilian_rid_offset: Some((900.0, 400.0)),
+            gps_spoof: Some(GpsSpoof {
+                vehicle: "uav-1".into(),
+                from_s: 60.0,
+                until_s: 400.0,
+                offset: (250.0, -150.0),
+            }),
+            ..Condition::base(
+                "spoofing",
+                "nominal traffic plus two RF spoofers, a GNSS-spoofed civilian Remote ID and a GNSS-spoofed UAV",
+            )
+        }
+    }
+
+    pub fn jamming() -> Condition {
+        Condition {
+            jamming: Some((0.0, 450.0)),
+            ..Condition::base(
+                "jamming",
+                "nominal traffic; the RF receiver is jammed for the first 450 s",
+            )
+        }
+    }
+
+    pub fn comms_loss() -> Condition {
+        Condition {
+            partition_random: Some((120.0, 260.0, 60.0)),
+            ..Condition::base(
+                "comms-loss",
+                "nominal traffic; the coordination-vehicle link is cut for 60 s at a random time in 120-260 s",
+            )
+        }
+    }
+
+    pub fn swarm() -> Condition {
+        Condition {
+            hostiles: 3,
+            hostile_spread_s: 120.0,
+            civilians: 2,
+            birds: 6,
+            boats: 3,
+            ..Condition::base(
+                "swarm",
+                "three hostiles and two civilian drones at once, with birds, boats and an aircraft",
+            )
+        }
+    }
+
+    /// The conditions of a Monte Carlo study, in report order.
+    pub fn all() -> Vec<Condition> {
+        vec![
+            Condition::nominal(),
+            Condition::spoofing(),
+            Condition::jamming(),
+            Condition::comms_loss(),
+            Condition::swarm(),
+        ]
+    }
+
+    pub fn by_name(name: &str) -> Option<Condition> {
+        Condition::all().into_iter().find(|c| c.name == name)
+    }
+
+    /// The vehicle link of a run with this seed (a random partition drawn if asked for).
+    pub fn vehicle_link(&self, seed: u64) -> LinkSpec {
+        let mut l = self.vehicle_link.clone();
+        if let Some((lo, hi, len)) = self.partition_random {
+            let mut r = Rng::stream(seed, "partition");
+            let at = r.uniform(lo, hi);
+            l.partitions.push((at, at + len));
+        }
+        l
+    }
+
+    /// One concrete world drawn from this condition.
+    pub fn world(&self, seed: u64) -> World {
+        let mut r = Rng::stream(seed, "traffic");
+        let mut objects = Vec::new();
+        let mut next = 0u32;
+        let mut add = |kind: Kind,
+                       name: String,
+                       pos: Position,
+                       appear_s: f64,
+                       behaviour: Behaviour,
+                       emissions: Emissions| {
+            next += 1;
+            objects.push(Object {
+                id: next,
+                kind,
+                name,
+                pos,
+                vel: (0.0, 0.0),
+                appear_s,
+                until_s: f64::INFINITY,
+                behaviour,
+                emissions,
+                fate: Fate::Flying,
+            });
+        };
+        let at = |e, n, u| Position {
+            e_m: e,
+            n_m: n,
+            u_m: u,
+        };
+        for i in 0..self.hostiles {
+            let b = r.uniform(-60.0, 60.0).to_radians();
+            let range = r.uniform(5500.0, 7000.0);
+            let alt = r.uniform(40.0, 150.0);
+            let band = [Band::G2_4, Band::G5_8, Band::M868][r.below(3)];
+            let sig = [LinkSignature::Fhss, LinkSignature::Dsss][r.below(2)];
+            add(
+                Kind::Hostile,
+                format!("hostile-{}", i + 1),
+                at(ASSET.e_m + range * b.sin(), ASSET.n_m + range * b.cos(), alt),
+                r.uniform(0.0, self.hostile_spread_s),
+                Behaviour::Direct {
+                    goal: at(ASSET.e_m, ASSET.n_m, alt),
+                    speed: r.uniform(12.0, 18.0),
+                    weave_deg: r.uniform(0.0, 8.0),
+                    weave_s: r.uniform(15.0, 30.0),
+                },
+                Emissions {
+                    link: Some((band, sig, 27.0)),
+                    remote_id: None,
+                    tonal: Some((r.uniform(140.0, 260.0), 5, 90.0)),
+                },
+            );
+        }
+        for i in 0..self.civilians {
+            let (ce, cn) = (r.uniform(-3000.0, 3000.0), r.uniform(400.0, 2200.0));
+            let h = r.uniform(250.0, 400.0);
+            let alt = r.uniform(60.0, 120.0);
+            let waypoints = vec![
+                at(ce - h, cn - h, alt),
+                at(ce + h, cn - h, alt),
+                at(ce + h, cn + h, alt),
+                at(ce - h, cn + h, alt),
+            ];
+            add(
+                Kind::CivilianDrone,
+                format!("civilian-{}", i + 1),
+                waypoints[0],
+                0.0,
+                Behaviour::Survey {
+                    waypoints,
+                    next: 1,
+                    speed: r.uniform(8.0, 12.0),
+                },
+                Emissions {
+                    link: Some((Band::G2_4, LinkSignature::Ofdm, 20.0)),
+                    remote_id: Some(RemoteIdTx {
+                        uas_id: format!("RID-IT-{:05}", 10_000 + r.below(90_000)),
+                        offset: self.civilian_rid_offset.unwrap_or((0.0, 0.0)),
+                    }),
+                    tonal: Some((r.uniform(150.0, 250.0), 4, 85.0)),
+                },
+            );
+        }
+        for i in 0..self.birds {
+            add(
+                Kind::Bird,
+                format!("bird-{}", i + 1),
+                at(
+                    r.uniform(-4000.0, 4000.0),
+                    r.uniform(100.0, 4000.0),
+                    r.uniform(20.0, 100.0),
+                ),
+                0.0,
+                Behaviour::Wander {
+                    speed: r.uniform(8.0, 14.0),
+                    heading: r.uniform(0.0, std::f64::consts::TAU),
+                    turn_at: 0.0,
+                },
+                Emissions {
+                    link: None,
+                    remote_id: None,
+                    tonal: None,
+                },
+            );
+        }
+        for i in 0..self.boats {
+            let dir = if r.chance(0.5) { 1.0 } else { -1.0 };
+            add(
+                Kind::Boat,
+                format!("boat-{}", i + 1),
+                at(-dir * r.uniform(2000.0, 6000.0), r.uniform(500.0, 5000.0), 1.0),
+                0.0,
+                Behaviour::Straight {
+                    ve: dir * r.uniform(4.0, 10.0),
+                    vn: r.normal(0.5),
+                },
+                Emissions {
+                    link: None,
+                    remote_id: None,
+                    tonal: Some((r.uniform(15.0, 40.0), 6, 140.0)),
+                },
+            );
+        }
+        for i in 0..self.manned {
+            add(
+                Kind::Manned,
+                format!("aircraft-{}", i + 1),
+                at(4000.0 + r.normal(100.0), 9000.0, r.uniform(350.0, 500.0)),
+                r.uniform(0.0, 300.0),
+                Behaviour::Straight {
+                    ve: 0.0,
+                    vn: -r.uniform(50.0, 60.0),
+                },
+                Emissions {
+                    link: None,
+                    remote_id: None,
+                    tonal: Some((r.uniform(80.0, 95.0), 6, 125.0)),
+                },
+            );
+        }
+        for i in 0..self.spoofers {
+            add(
+                Kind::Spoofer,
+                format!("spoofer-{}", i + 1),
+                at(r.uniform(-4000.0, 4000.0), r.uniform(1500.0, 4000.0), 2.0),
+                0.0,
+                Behaviour::Fixed,
+                Emissions {
+                    link: Some((Band::G2_4, LinkSignature::Fhss, 30.0)),
+                    remote_id: None,
+                    tonal: None,
+                },
+            );
+        }
+        World::new(objects, ASSET, self.wind_mps, Rng::stream(seed, "world"))
+    }
+}
+
+/// The simulator scenarios of `gswarm run`: one world each (with `--seed`, default 1),
+/// designed to show one behaviour.
+pub const SCENARIOS: &[(&str, &str)] = &[
+    (
+        "spoofing",
+        "two RF spoofers, a spoofed civilian Remote ID, no hostile: spoofed RF alone forms no mission",
+    ),
+    (
+        "jamming",
+        "RF jammed while a hostile approaches: the candidate forms later, on acoustic evidence",
+    ),
+    (
+        "comms-loss",
+        "the vehicle link is cut during the mission: fallback to loiter, then return; new task on reconnection",
+    ),
+    (
+        "swarm",
+        "three hostiles and two civilian drones at once: one mission per hostile, civilians left alone",
+    ),
+    ("sim-nominal", "the simulator's nominal world: one hostile among civilian traffic"),
+];
+
+/// The condition of a `gswarm run` simulator scenario.
+pub fn scenario(name: &str) -> Option<Condition> {
+    let c = match name {
+        "spoofing" => Condition {
+            hostiles: 0,
+            ..Condition::spoofing()
+        },
+        "jamming" => Condition::jamming(),
+        "comms-loss" => {
+            let mut c = Condition::comms_loss();
+            c.partition_random = None;
+            c.vehicle_link.partitions.push((COMMS_LOSS_FROM_S, COMMS_LOSS_FROM_S + 60.0));
+            c
+        }
+        "swarm" => Condition::swarm(),
+        "sim-nominal" => Condition::nominal(),
+        _ => return None,
+    };
+    Some(c)
+}
+
+/// When the `comms-loss` scenario cuts the vehicle link (for 60 s).
+pub const COMMS_LOSS_FROM_S: f64 = 265.0;

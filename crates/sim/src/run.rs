@@ -1,0 +1,951 @@
+//! One simulated run: the world, its sensors, the consultants, the engine, the supervisor, the
+//! workers and the executors, coupled through lossy links in simulated time.
+//!
+//! The loop steps the world every 100 ms. Sensor reports travel to the coordination node over
+//! the sensor link and reach the consultants at their arrival time; the consultants' tokens
+//! are published into the engine; the node's workers and supervisor react to what the net
+//! produces; instructions and heartbeats travel to the vehicles over the vehicle link, and
+//! vehicle status comes back the same way.
+
+use crate::condition::{Condition, SensorName};
+use crate::fleet::{self, Happening, Msg, Vehicle};
+use crate::rng::Rng;
+use crate::sensors::{self, Buoys, Radar, Report, RfReceiver, EO_PERIOD_S};
+use crate::world::{Fate, Kind, Object};
+use agents::consultants::Panel;
+use agents::obs::{ObsId, Observation, Reading};
+use agents::policy::Policy;
+use agents::supervisor::{Operator, Resources, Supervisor, ThreatRequest, Verdict};
+use agents::workers::{
+    assign_mission, assign_observe, instruct, task_token, Instruction, Role, VehicleKind,
+    VehicleStatus,
+};
+use netspec::{parse_net, NetFileError, NetSpec};
+use scenario::{AgentEvent, RunOutput};
+use serde::Serialize;
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap};
+use std::fmt;
+use std::sync::OnceLock;
+use tbcspn::{Config, Engine, EventBody, Position, Record, Time, TokenDraft, TokenId, Value};
+
+pub const SWARM_NET: &str = include_str!("../../../nets/swarm.toml");
+pub const SINGLE_SENSOR_NET: &str = include_str!("../../../nets/single-sensor.toml");
+pub const COASTAL_POLICY: &str = include_str!("../../../policies/coastal.toml");
+
+/// An observer whose track has not been reported for this long is released.
+pub const TRACK_SILENT_S: f64 = 12.0;
+/// An observer that has had its target in camera range this long without a confirmation is
+/// released.
+pub const OBSERVE_DWELL_S: f64 = 20.0;
+
+/// The simulation step.
+pub const DT_S: f64 = 0.1;
+
+/// How the coordination node fuses evidence. All three run through the same simulator,
+/// consultants, supervisor, workers and executors; only the net differs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Strategy {
+    /// TB-CSPN: `nets/swarm.toml`, with its synchronisation windows.
+    TbCspn,
+    /// Baseline (a): the same net with every window removed (windowed inhibitors become
+    /// `any`): whatever live evidence there is gets fused.
+    Opportunistic,
+    /// Baseline (b): `nets/single-sensor.toml`, a radar PossibleUAV alone is a threat.
+    SingleSensor,
+}
+
+impl Strategy {
+    pub const ALL: [Strategy; 3] = [
+        Strategy::TbCspn,
+        Strategy::Opportunistic,
+        Strategy::SingleSensor,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::TbCspn => "tb-cspn",
+            Strategy::Opportunistic => "opportunistic",
+            Strategy::SingleSensor => "single-sensor",
+        }
+    }
+    /// The compiled net of this strategy (compiled once per process).
+    pub fn spec(self) -> Result<&'static NetSpec, NetFileError> {
+        static NETS: OnceLock<[Result<NetSpec, NetFileError>; 3]> = OnceLock::new();
+        let nets = NETS.get_or_init(|| {
+            let swarm = parse_net("nets/swarm.toml", SWARM_NET);
+            let opportunistic = swarm.clone().map(|s| s.without_windows());
+            [
+                swarm,
+                opportunistic,
+                parse_net("nets/single-sensor.toml", SINGLE_SENSOR_NET),
+            ]
+        });
+        let i = Strategy::ALL.iter().position(|s| *s == self).unwrap_or(0);
+        nets[i].as_ref().map_err(|e| e.clone())
+    }
+}
+
+/// The coastal policy shipped with the simulator.
+pub fn coastal_policy() -> Result<Policy, agents::policy::PolicyError> {
+    Policy::parse("policies/coastal.toml", COASTAL_POLICY)
+}
+
+#[derive(Debug)]
+pub enum SimError {
+    Net(NetFileError),
+    Engine(tbcspn::Error),
+}
+
+impl fmt::Display for SimError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SimError::Net(e) => write!(f, "{e}"),
+            SimError::Engine(e) => write!(f, "engine: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for SimError {}
+
+impl From<tbcspn::Error> for SimError {
+    fn from(e: tbcspn::Error) -> Self {
+        SimError::Engine(e)
+    }
+}
+
+/// One observation as the scorer sees it: with its hidden cause.
+#[derive(Clone, Debug, Serialize)]
+pub struct ObsLog {
+    pub id: ObsId,
+    pub t: f64,
+    pub arrived: f64,
+    pub modality: &'static str,
+    pub truth: Option<u32>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct MissionLog {
+    pub mission_id: String,
+    pub token: TokenId,
+    pub target: String,
+    pub formed: f64,
+    pub vehicles: Vec<(String, Role)>,
+    pub ended: Option<(f64, String)>,
+}
+
+/// Everything one run produced.
+#[derive(Debug)]
+pub struct SimRun {
+    pub condition: String,
+    pub strategy: Strategy,
+    pub seed: u64,
+    pub output: RunOutput,
+    pub observations: Vec<ObsLog>,
+    pub objects: Vec<Object>,
+    pub missions: Vec<MissionLog>,
+    pub fallbacks: u32,
+}
+
+#[derive(Clone, Debug)]
+pub struct Options {
+    pub strategy: Strategy,
+    pub seed: u64,
+    pub policy: Policy,
+    /// Record `not_fired` events (the timeline wants them; Monte Carlo does not need them).
+    pub record_not_fired: bool,
+}
+
+/// A time-ordered queue: items come out in arrival order, ties in push order.
+struct Queue<T> {
+    heap: BinaryHeap<Reverse<(i64, u64)>>,
+    items: BTreeMap<u64, T>,
+    seq: u64,
+}
+
+impl<T> Queue<T> {
+    fn new() -> Queue<T> {
+        Queue {
+            heap: BinaryHeap::new(),
+            items: BTreeMap::new(),
+            seq: 0,
+        }
+    }
+    fn push(&mut self, at: f64, item: T) {
+        self.seq += 1;
+        self.heap.push(Reverse(((at * 1e6) as i64, self.seq)));
+        self.items.insert(self.seq, item);
+    }
+    fn pop_due(&mut self, now: f64) -> Option<T> {
+        let &Reverse((at, seq)) = self.heap.peek()?;
+        if at > (now * 1e6) as i64 {
+            return None;
+        }
+        self.heap.pop();
+        self.items.remove(&seq)
+    }
+}
+
+enum ToNode {
+    Obs(Report),
+    Status(fleet::Report),
+}
+
+#[derive(Clone, Debug)]
+enum Booking {
+    /// `looked_s`: seconds the observer has had the target within camera range.
+    Observe { target: String, released: bool, looked_s: f64, fallbacks_seen: u32 },
+    Mission { mission_id: String, fallbacks_seen: u32 },
+}
+
+#[derive(Clone, Debug)]
+struct ObserveRequest {
+    target: String,
+    pos: Position,
+    token: TokenId,
+    expires: f64,
+    assigned: Option<String>,
+}
+
+#[derive(Clone, Debug)]
+struct Pending {
+    req: ThreatRequest,
+    next_s: f64,
+    /// The reason of the last denial: an unchanged denial is not issued again.
+    last: String,
+}
+
+/// The coordination node's books: what it last heard of each vehicle, who is booked for
+/// what, and the tracks it is following.
+struct Node {
+    view: BTreeMap<String, (fleet::Report, f64)>,
+    booked: BTreeMap<String, Booking>,
+    observes: Vec<ObserveRequest>,
+    missions: Vec<MissionLog>,
+    undispatched: Vec<(String, TokenId, String, Position)>,
+    pending: Vec<Pending>,
+    track_seen: BTreeMap<String, (f64, Position)>,
+    battery_min: f64,
+}
+
+impl Node {
+    /// The fleet as the workers may assign it. Observers released by a confirmed threat
+    /// count as free for missions: they are already on the spot.
+    fn fleet(&self, t: f64, for_mission: bool) -> Vec<VehicleStatus> {
+        self.view
+            .iter()
+            .map(|(id, (rep, heard))| {
+                let fresh = t - heard <= 5.0;
+                let free = match self.booked.get(id) {
+                    None => rep.status.available,
+                    Some(Booking::Observe { released, .. }) => for_mission && *released,
+                    Some(Booking::Mission { .. }) => false,
+                };
+                VehicleStatus {
+                    available: fresh && free,
+                    ..rep.status.clone()
+                }
+            })
+            .collect()
+    }
+    fn missions_active(&self) -> u32 {
+        self.missions.iter().filter(|m| m.ended.is_none()).count() as u32
+    }
+}
+
+fn payload_str(tok: &tbcspn::Token, k: &str) -> String {
+    match tok.payload().get(k) {
+        Some(Value::Str(s)) => s.to_string(),
+        _ => String::new(),
+    }
+}
+
+fn payload_pos(tok: &tbcspn::Token, k: &str) -> Position {
+    match tok.payload().get(k) {
+        Some(Value::Pos(p)) => *p,
+        _ => Position {
+            e_m: 0.0,
+            n_m: 0.0,
+            u_m: 0.0,
+        },
+    }
+}
+
+fn modality(r: &Reading) -> &'static str {
+    match r {
+        Reading::Radar(_) => "radar",
+        Reading::Rf(_) => "rf",
+        Reading::Acoustic(_) => "acoustic",
+        Reading::Eo(_) => "eo",
+    }
+}
+
+fn at(t: f64) -> Time {
+    Time::from_secs_f64(t).unwrap_or(Time::ZERO)
+}
+
+struct Sim<'o> {
+    engine: Engine,
+    record: Record,
+    agents: Vec<AgentEvent>,
+    node: Node,
+    vehicles: Vec<Vehicle>,
+    to_vehicle: Queue<(usize, f64, Msg)>,
+    auths: Queue<TokenDraft>,
+    supervisor: Supervisor,
+    operator: Option<&'o mut dyn Operator>,
+    link: crate::condition::LinkSpec,
+    rng_link: Rng,
+}
+
+impl Sim<'_> {
+    fn note(&mut self, t: f64, actor: &str, what: &'static str, text: String) {
+        self.agents.push(AgentEvent {
+            t: at(t),
+            kind: "agent",
+            actor: actor.to_string(),
+            what,
+            text,
+        });
+    }
+
+    fn send(&mut self, t: f64, vehicle: &str, msg: Msg) {
+        let Some(i) = self.vehicles.iter().position(|v| v.id == vehicle) else {
+            return;
+        };
+        if let Some(arrive) = self.link.send(t, &mut self.rng_link) {
+            self.to_vehicle.push(arrive, (i, t, msg));
+        }
+    }
+
+    fn publish(&mut self, t: f64, draft: TokenDraft) -> Result<Option<TokenId>, SimError> {
+        match self.engine.publish(at(t), draft) {
+            Ok(id) => Ok(Some(id)),
+            // A refused token is already in the record as `token_dropped`; the run goes on.
+            Err(e) if matches!(e.kind(), tbcspn::ErrorKind::Dropped) => Ok(None),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// Publishes a task token and sends its first instruction.
+    fn dispatch(&mut self, t: f64, task: &agents::workers::Task, mission_token: u64) -> Result<(), SimError> {
+        let id = self.publish(t, task_token(task, mission_token, at(t), 600.0))?;
+        let instruction = instruct(task);
+        self.note(
+            t,
+            "worker/dispatch",
+            "task",
+            format!("{} → {} as {} ({})", task.mission_id, task.vehicle, task.role.name(), describe(&instruction)),
+        );
+        self.send(
+            t,
+            &task.vehicle.clone(),
+            Msg::Instruct {
+                task_token: id.map_or(0, |i| i.0),
+                mission_id: task.mission_id.clone(),
+                role: task.role,
+                instruction,
+            },
+        );
+        Ok(())
+    }
+
+    fn try_observes(&mut self, t: f64) -> Result<(), SimError> {
+        for i in 0..self.node.observes.len() {
+            let o = self.node.observes[i].clone();
+            if o.assigned.is_some() || o.expires <= t {
+                continue;
+            }
+            let fleet = self.node.fleet(t, false);
+            let pos = self.node.track_seen.get(&o.target).map_or(o.pos, |s| s.1);
+            let id = format!("OBS-{}-{}", o.target, o.token.0);
+            if let Some(task) = assign_observe(&id, &o.target, pos, &fleet, self.node.battery_min) {
+                self.node.booked.insert(
+                    task.vehicle.clone(),
+                    Booking::Observe {
+                        target: o.target.clone(),
+                        released: false,
+                        looked_s: 0.0,
+                        fallbacks_seen: self.node.view.get(&task.vehicle).map_or(0, |r| r.0.fallbacks),
+                    },
+                );
+                self.node.observes[i].assigned = Some(task.vehicle.clone());
+                self.dispatch(t, &task, o.token.0)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn try_missions(&mut self, t: f64) -> Result<(), SimError> {
+        let waiting = std::mem::take(&mut self.node.undispatched);
+        for (mission_id, token, target, pos) in waiting {
+            let fleet = self.node.fleet(t, true);
+            let pos = self.node.track_seen.get(&target).map_or(pos, |s| s.1);
+            let tasks = assign_mission(&mission_id, &target, pos, &fleet, self.node.battery_min);
+            if tasks.is_empty() {
+                self.node.undispatched.push((mission_id, token, target, pos));
+                continue;
+            }
+            // Observers of this target that the assignment did not pick go home.
+            let observers: Vec<String> = self
+                .node
+                .booked
+                .iter()
+                .filter(|(_, b)| matches!(b, Booking::Observe { target: x, .. } if *x == target))
+                .map(|(v, _)| v.clone())
+                .collect();
+            for v in observers {
+                if !tasks.iter().any(|k| k.vehicle == v) {
+                    self.node.booked.remove(&v);
+                    self.send(t, &v, Msg::Recall);
+                }
+            }
+            for task in &tasks {
+                self.node.booked.insert(
+                    task.vehicle.clone(),
+                    Booking::Mission {
+                        mission_id: mission_id.clone(),
+                        fallbacks_seen: self.node.view.get(&task.vehicle).map_or(0, |r| r.0.fallbacks),
+                    },
+                );
+                self.dispatch(t, task, token.0)?;
+            }
+            if let Some(m) = self.node.missions.iter_mut().find(|m| m.mission_id == mission_id) {
+                m.vehicles = tasks.iter().map(|k| (k.vehicle.clone(), k.role)).collect();
+            }
+        }
+        Ok(())
+    }
+
+    /// Evidence near `pos` that contests a threat's identity, if any.
+    fn contested(&self, pos: &Position) -> Option<String> {
+        // A civilian broadcast contests what is near where it claims to be; a spoofed one
+        // contests what lies on the bearing it really comes from.
+        let civilian = self.engine.tokens_in("civilian_traffic").iter().any(|k| {
+            matches!(k.payload().get("pos"), Some(Value::Pos(p)) if p.distance_m(pos) <= 500.0)
+        });
+        if civilian {
+            return Some("a cooperative Remote ID broadcast within 500 m".into());
+        }
+        let spoofed = self.engine.tokens_in("possible_spoofing").iter().any(|k| {
+            match (k.payload().get("site"), k.payload().get("bearing_deg")) {
+                (Some(Value::Pos(site)), Some(Value::Float(b))) => {
+                    let toward = Position { e_m: pos.e_m - site.e_m, n_m: pos.n_m - site.n_m, u_m: 0.0 }.bearing_deg();
+                    let d = (toward - b).rem_euclid(360.0);
+                    d.min(360.0 - d) <= 10.0
+                }
+                _ => false,
+            }
+        });
+        spoofed.then(|| "a Remote ID on the target's bearing that does not come from where it claims".into())
+    }
+
+    fn review(&mut self, t: f64, req: ThreatRequest, last: Option<String>) {
+        let fleet = self.node.fleet(t, true);
+        let min = self.node.battery_min;
+        let res = Resources {
+            missions_active: self.node.missions_active(),
+            vehicles_available: fleet
+                .iter()
+                .filter(|v| v.kind == VehicleKind::Uav && v.available && v.battery >= min)
+                .count() as u32,
+        };
+        let op: Option<&mut dyn Operator> = match &mut self.operator {
+            Some(o) => Some(&mut **o),
+            None => None,
+        };
+        let a = self.supervisor.review(&req, res, op);
+        if a.verdict == Verdict::Deny && last.as_deref() == Some(a.reason.as_str()) {
+            self.node.pending.push(Pending {
+                req,
+                next_s: t + 5.0,
+                last: a.reason,
+            });
+            return;
+        }
+        let verdict = match a.verdict {
+            Verdict::Approve => "approved",
+            Verdict::Deny => "denied",
+        };
+        let actor = a.who.clone();
+        self.note(
+            t,
+            &actor,
+            "authorisation",
+            format!(
+                "{verdict} interception of {} (threat {}): {} [scope {}, effective {:.1}s, expires {:.1}s]",
+                req.target,
+                req.threat,
+                a.reason,
+                a.scope,
+                a.effective.as_secs_f64(),
+                a.expires.as_secs_f64()
+            ),
+        );
+        let effective = a.effective.as_secs_f64();
+        self.auths.push(effective, a.draft);
+        match &a.refusal {
+            Some(r) if r.is_temporary() => self.node.pending.push(Pending {
+                req,
+                next_s: t + 5.0,
+                last: a.reason.clone(),
+            }),
+            Some(_) => self.release_observers(t, &req.target),
+            None => {}
+        }
+    }
+
+    fn release_observers(&mut self, t: f64, target: &str) {
+        let observers: Vec<String> = self
+            .node
+            .booked
+            .iter()
+            .filter(|(_, b)| matches!(b, Booking::Observe { target: x, .. } if x == target))
+            .map(|(v, _)| v.clone())
+            .collect();
+        for v in observers {
+            self.node.booked.remove(&v);
+            self.send(t, &v, Msg::Recall);
+        }
+    }
+
+    fn react(&mut self, t: f64, events: &[tbcspn::Event]) -> Result<(), SimError> {
+        for e in events {
+            let EventBody::Fired(f) = &e.body else {
+                continue;
+            };
+            for (_, tok) in f.produced() {
+                match tok.label() {
+                    "ObserveTask" => {
+                        self.node.observes.push(ObserveRequest {
+                            target: payload_str(tok, "target"),
+                            pos: payload_pos(tok, "pos"),
+                            token: tok.id(),
+                            expires: tok.expiry().as_secs_f64(),
+                            assigned: None,
+                        });
+                    }
+                    "ConfirmedThreat" => {
+                        let target = payload_str(tok, "target");
+                        for b in self.node.booked.values_mut() {
+                            if let Booking::Observe { target: x, released, .. } = b {
+                                if *x == target {
+                                    *released = true;
+                                }
+                            }
+                        }
+                        let pos = payload_pos(tok, "pos");
+                        let req = ThreatRequest {
+                            threat: tok.id(),
+                            target,
+                            pos,
+                            confidence: tok.confidence(),
+                            at: at(t),
+                            contested: self.contested(&pos),
+                        };
+                        self.review(t, req, None);
+                    }
+                    "InterceptMission" => {
+                        let mission_id = payload_str(tok, "mission_id");
+                        let target = payload_str(tok, "target");
+                        let pos = payload_pos(tok, "pos");
+                        self.node.missions.push(MissionLog {
+                            mission_id: mission_id.clone(),
+                            token: tok.id(),
+                            target: target.clone(),
+                            formed: t,
+                            vehicles: Vec::new(),
+                            ended: None,
+                        });
+                        self.node.undispatched.push((mission_id, tok.id(), target, pos));
+                    }
+                    _ => {}
+                }
+            }
+        }
+        self.try_observes(t)?;
+        self.try_missions(t)
+    }
+
+    fn on_status(&mut self, t: f64, rep: fleet::Report) -> Result<(), SimError> {
+        let id = rep.status.id.clone();
+        if let Some((target, _)) = &rep.captured {
+            let ended: Vec<usize> = (0..self.node.missions.len())
+                .filter(|&i| self.node.missions[i].ended.is_none() && self.node.missions[i].target == *target)
+                .collect();
+            for i in ended {
+                self.end_mission(t, i, format!("{id} reports the capture"));
+            }
+        }
+        if let Some(Booking::Observe { target, fallbacks_seen, .. }) = self.node.booked.get(&id).cloned() {
+            if rep.fallbacks > fallbacks_seen && rep.mode != "tasked" {
+                // An observer that fell back lost its task; the look is still wanted, so the
+                // request goes back to the worker as a new task.
+                self.node.booked.remove(&id);
+                for o in self.node.observes.iter_mut() {
+                    if o.target == target && o.assigned.as_deref() == Some(id.as_str()) {
+                        o.assigned = None;
+                    }
+                }
+                self.note(t, "worker/observe", "redispatch", format!("{id} fell back while observing {target}: the look is assigned again"));
+            }
+        }
+        if let Some(Booking::Mission { mission_id, fallbacks_seen }) = self.node.booked.get(&id).cloned() {
+            if rep.fallbacks > fallbacks_seen && rep.mode != "tasked" {
+                // The vehicle fell back and its link is up again (this report arrived): the
+                // mission still stands, so it gets a new task token.
+                let m = self.node.missions.iter().find(|m| m.mission_id == mission_id).cloned();
+                if let Some(m) = m.filter(|m| m.ended.is_none()) {
+                    let role = m.vehicles.iter().find(|(v, _)| *v == id).map_or(Role::Intercept, |x| x.1);
+                    let pos = self.node.track_seen.get(&m.target).map_or(Position { e_m: 0.0, n_m: 0.0, u_m: 0.0 }, |s| s.1);
+                    let task = agents::workers::Task {
+                        mission_id: m.mission_id.clone(),
+                        vehicle: id.clone(),
+                        kind: rep.status.kind,
+                        role,
+                        target: m.target.clone(),
+                        target_pos: pos,
+                    };
+                    self.note(t, "worker/dispatch", "redispatch", format!("{id} fell back and is reachable again: new task for {}", m.mission_id));
+                    self.node.booked.insert(id.clone(), Booking::Mission { mission_id, fallbacks_seen: rep.fallbacks });
+                    self.dispatch(t, &task, m.token.0)?;
+                }
+            }
+        }
+        self.node.view.insert(id, (rep, t));
+        Ok(())
+    }
+
+    fn end_mission(&mut self, t: f64, i: usize, why: String) {
+        let m = &mut self.node.missions[i];
+        m.ended = Some((t, why.clone()));
+        let (mission_id, vehicles) = (m.mission_id.clone(), m.vehicles.clone());
+        self.note(t, "worker/dispatch", "mission_end", format!("{mission_id} ended: {why}"));
+        for (v, _) in vehicles {
+            if matches!(self.node.booked.get(&v), Some(Booking::Mission { mission_id: x, .. }) if *x == mission_id) {
+                self.node.booked.remove(&v);
+                self.send(t, &v, Msg::Recall);
+            }
+        }
+    }
+
+    /// The node's once-a-second duties.
+    fn housekeeping(&mut self, t: f64) -> Result<(), SimError> {
+        for i in 0..self.vehicles.len() {
+            let id = self.vehicles[i].id.clone();
+            self.send(t, &id, Msg::Heartbeat);
+        }
+        for i in 0..self.node.missions.len() {
+            let m = &self.node.missions[i];
+            if m.ended.is_some() {
+                continue;
+            }
+            let seen = self.node.track_seen.get(&m.target).map_or(m.formed, |s| s.0);
+            if t - seen > 60.0 {
+                self.end_mission(t, i, "track lost for 60 s".into());
+            } else if t - m.formed > 420.0 {
+                self.end_mission(t, i, "timed out after 420 s".into());
+            }
+        }
+        let expired: Vec<(String, String)> = self
+            .node
+            .observes
+            .iter()
+            .filter(|o| o.expires <= t)
+            .filter_map(|o| o.assigned.clone().map(|v| (v, o.target.clone())))
+            .collect();
+        self.node.observes.retain(|o| o.expires > t);
+        for (v, target) in expired {
+            if matches!(self.node.booked.get(&v), Some(Booking::Observe { target: x, released: false, .. }) if *x == target) {
+                self.node.booked.remove(&v);
+                self.send(t, &v, Msg::Recall);
+            }
+        }
+        self.observers_done(t);
+        let due: Vec<Pending> = {
+            let (due, later): (Vec<Pending>, Vec<Pending>) =
+                std::mem::take(&mut self.node.pending).into_iter().partition(|p| p.next_s <= t);
+            self.node.pending = later;
+            due
+        };
+        for p in due {
+            let alive = self.engine.tokens_in("confirmed_threat").iter().any(|k| k.id() == p.req.threat);
+            let silent = self
+                .node
+                .track_seen
+                .get(&p.req.target)
+                .is_none_or(|s| t - s.0 > TRACK_SILENT_S);
+            if alive && silent {
+                self.note(t, "supervisor", "authorisation", format!("threat {} on {} not reviewed again: its track has been silent for {TRACK_SILENT_S} s", p.req.threat, p.req.target));
+            } else if alive {
+                let req = ThreatRequest { at: at(t), ..p.req };
+                self.review(t, req, Some(p.last));
+            }
+        }
+        self.try_observes(t)?;
+        self.try_missions(t)
+    }
+
+    /// An observer is released when its track falls silent (the radar lost it or renumbered
+    /// it) or when it has had the target in camera range for `OBSERVE_DWELL_S` without a
+    /// confirmation: looking longer at a bird does not make it a drone.
+    fn observers_done(&mut self, t: f64) {
+        let mut done = Vec::new();
+        for (v, b) in self.node.booked.iter_mut() {
+            let Booking::Observe { target, released: false, looked_s, .. } = b else {
+                continue;
+            };
+            let Some(&(seen, pos)) = self.node.track_seen.get(target) else {
+                continue;
+            };
+            if t - seen > TRACK_SILENT_S {
+                done.push((v.clone(), format!("track {target} silent for {TRACK_SILENT_S} s")));
+                continue;
+            }
+            let near = self
+                .node
+                .view
+                .get(v)
+                .is_some_and(|(r, _)| r.status.pos.distance_m(&pos) <= 1500.0);
+            if near {
+                *looked_s += 1.0;
+                if *looked_s >= OBSERVE_DWELL_S {
+                    done.push((v.clone(), format!("{OBSERVE_DWELL_S} s on {target} without an EO confirmation")));
+                }
+            }
+        }
+        for (v, why) in done {
+            self.node.booked.remove(&v);
+            self.note(t, "worker/observe", "observe_end", format!("{v} released: {why}"));
+            self.send(t, &v, Msg::Recall);
+        }
+    }
+
+    fn track_update(&mut self, t: f64, draft: &TokenDraft, measured: f64) {
+        let (Some(Value::Str(track)), Some(Value::Pos(p))) = (draft.payload.get("track_id"), draft.payload.get("pos")) else {
+            return;
+        };
+        let track = track.to_string();
+        self.node.track_seen.insert(track.clone(), (measured, *p));
+        let followers: Vec<String> = self
+            .node
+            .booked
+            .iter()
+            .filter(|(_, b)| match b {
+                Booking::Observe { target, .. } => *target == track,
+                Booking::Mission { mission_id, .. } => self.node.missions.iter().any(|m| m.mission_id == *mission_id && m.target == track),
+            })
+            .map(|(v, _)| v.clone())
+            .collect();
+        for v in followers {
+            self.send(t, &v, Msg::Track { target: track.clone(), at: *p, measured_s: measured });
+        }
+    }
+}
+
+fn describe(i: &Instruction) -> String {
+    let p = |p: &Position| format!("({:.0}, {:.0}, {:.0})", p.e_m, p.n_m, p.u_m);
+    match i {
+        Instruction::Intercept { at, speed_mps, .. } => format!("intercept towards {} at {speed_mps} m/s", p(at)),
+        Instruction::Shadow { at, standoff_m, .. } => format!("shadow {} at {standoff_m} m", p(at)),
+        Instruction::Observe { at, standoff_m, .. } => format!("observe {} from {standoff_m} m", p(at)),
+        Instruction::Navigate { goal } => format!("navigate to {}", p(goal)),
+        Instruction::TrackUpdate { at, .. } => format!("track update {}", p(at)),
+        Instruction::ReturnToBase => "return to base".into(),
+    }
+}
+
+/// Runs one condition with one strategy and seed. `operator` answers the supervisor where
+/// the policy needs a person; without one, such requests are denied.
+pub fn simulate(
+    cond: &Condition,
+    opts: &Options,
+    operator: Option<&mut dyn Operator>,
+) -> Result<SimRun, SimError> {
+    let spec = opts.strategy.spec().map_err(SimError::Net)?;
+    let net = spec.build().map_err(SimError::Net)?;
+    let config = Config {
+        seed: opts.seed,
+        record_not_fired: opts.record_not_fired,
+        ..Config::default()
+    };
+    let mut world = cond.world(opts.seed);
+    let mut sim = Sim {
+        engine: Engine::new(net, config),
+        record: Record::new(),
+        agents: Vec::new(),
+        node: Node {
+            view: BTreeMap::new(),
+            booked: BTreeMap::new(),
+            observes: Vec::new(),
+            missions: Vec::new(),
+            undispatched: Vec::new(),
+            pending: Vec::new(),
+            track_seen: BTreeMap::new(),
+            battery_min: opts.policy.supervisor.battery_min,
+        },
+        vehicles: cond.fleet.iter().map(Vehicle::new).collect(),
+        to_vehicle: Queue::new(),
+        auths: Queue::new(),
+        supervisor: Supervisor::new(opts.policy.clone()),
+        operator,
+        link: cond.vehicle_link(opts.seed),
+        rng_link: Rng::stream(opts.seed, "vehicle-link"),
+    };
+    let mut rng_sensors = Rng::stream(opts.seed, "sensors");
+    let mut rng_sensor_link = Rng::stream(opts.seed, "sensor-link");
+    let mut rng_eo = Rng::stream(opts.seed, "eo");
+    let (mut radar, mut rf, mut buoys) = (Radar::default(), RfReceiver::default(), Buoys::default());
+    let mut panel = Panel::default();
+    let mut to_node: Queue<ToNode> = Queue::new();
+    let mut observations = Vec::new();
+    let mut reports = Vec::new();
+    let mut drafts = Vec::new();
+    let mut happenings: Vec<Happening> = Vec::new();
+    let mut eo_next = vec![0.0; sim.vehicles.len()];
+    let mut next_obs = 0u64;
+    let mut leaked = Vec::new();
+    let steps = (cond.duration_s / DT_S).round() as u64;
+    for k in 1..=steps {
+        let t = k as f64 * DT_S;
+        world.step(DT_S);
+        for o in &world.objects {
+            if let Fate::Leaked { t: lt } = o.fate {
+                if !leaked.contains(&o.id) {
+                    leaked.push(o.id);
+                    sim.note(lt, "world", "leak", format!("{} reached the protected asset", o.name));
+                }
+            }
+        }
+        for v in &mut sim.vehicles {
+            v.nav_error = match &cond.gps_spoof {
+                Some(g) if g.vehicle == v.id && t >= g.from_s && t < g.until_s => g.offset,
+                _ => (0.0, 0.0),
+            };
+        }
+        reports.clear();
+        if !sensors::dropped(&cond.dropouts, SensorName::Radar, t) {
+            radar.sample(&world, &mut rng_sensors, &mut reports);
+        }
+        if !sensors::dropped(&cond.dropouts, SensorName::Rf, t) {
+            let jammed = cond.jamming.is_some_and(|(a, b)| t >= a && t < b);
+            rf.sample(&world, jammed, &mut rng_sensors, &mut reports);
+        }
+        if !sensors::dropped(&cond.dropouts, SensorName::Acoustic, t) {
+            buoys.sample(&world, &mut rng_sensors, &mut reports);
+        }
+        for r in reports.drain(..) {
+            if let Some(arrive) = cond.sensor_link.send(r.t + r.latency_s, &mut rng_sensor_link) {
+                to_node.push(arrive, ToNode::Obs(r));
+            }
+        }
+        for i in 0..sim.vehicles.len() {
+            let v = &sim.vehicles[i];
+            let Some(cue) = v.camera_cue() else {
+                continue;
+            };
+            if t < eo_next[i] {
+                continue;
+            }
+            eo_next[i] = t + EO_PERIOD_S;
+            let mut seen = Vec::new();
+            sensors::eo_look(&world, &v.id, &v.pos, v.nav_error, &cue, &mut rng_eo, &mut seen);
+            for r in seen {
+                // EO reports come down the vehicle link: a partition blinds the node to them.
+                if let Some(arrive) = sim.link.send(r.t + r.latency_s, &mut sim.rng_link) {
+                    to_node.push(arrive, ToNode::Obs(r));
+                }
+            }
+        }
+        while let Some(m) = to_node.pop_due(t) {
+            match m {
+                ToNode::Obs(r) => {
+                    next_obs += 1;
+                    let id = ObsId(next_obs);
+                    observations.push(ObsLog {
+                        id,
+                        t: r.t,
+                        arrived: t,
+                        modality: modality(&r.reading),
+                        truth: r.truth,
+                    });
+                    let obs = Observation {
+                        id,
+                        t: at(r.t),
+                        reading: r.reading,
+                    };
+                    drafts.clear();
+                    panel.consult(&obs, &mut drafts);
+                    for d in drafts.drain(..) {
+                        if &*d.head.label == "PossibleUAV" {
+                            sim.track_update(t, &d, r.t);
+                        }
+                        sim.publish(t, d)?;
+                    }
+                }
+                ToNode::Status(rep) => sim.on_status(t, rep)?,
+            }
+        }
+        while let Some(d) = sim.auths.pop_due(t) {
+            sim.publish(t, d)?;
+        }
+        sim.engine.advance(at(t))?;
+        let events = sim.engine.take_events();
+        sim.react(t, &events)?;
+        sim.record.extend(events);
+        let whole_second = k % 10 == 0;
+        if whole_second {
+            sim.housekeeping(t)?;
+        }
+        while let Some((i, issued, msg)) = sim.to_vehicle.pop_due(t) {
+            sim.vehicles[i].receive(t, issued, &msg, &mut happenings);
+        }
+        for v in &mut sim.vehicles {
+            v.step(t, DT_S, &mut world, &mut happenings);
+        }
+        if whole_second {
+            for i in 0..sim.vehicles.len() {
+                let rep = sim.vehicles[i].report();
+                if let Some(arrive) = sim.link.send(t, &mut sim.rng_link) {
+                    to_node.push(arrive, ToNode::Status(rep));
+                }
+            }
+        }
+        for h in happenings.drain(..) {
+            sim.note(h.t, &h.vehicle, h.what, h.text);
+        }
+        // The node's own events may be stamped slightly before the engine's latest; keep
+        // the agent log in time order for the timeline.
+        sim.record.extend(sim.engine.take_events());
+    }
+    sim.agents.sort_by_key(|a| a.t);
+    let fallbacks = sim.vehicles.iter().map(|v| v.fallbacks).sum();
+    let end = sim.engine.now();
+    let marking = sim.engine.marking();
+    let Sim {
+        record,
+        agents,
+        node,
+        ..
+    } = sim;
+    let _ = Kind::Hostile;
+    Ok(SimRun {
+        condition: cond.name.clone(),
+        strategy: opts.strategy,
+        seed: opts.seed,
+        output: RunOutput {
+            record,
+            end,
+            marking,
+            waiting: Vec::new(),
+            input_errors: Vec::new(),
+            vehicles: Vec::new(),
+            safety: Vec::new(),
+            agents,
+        },
+        observations,
+        objects: world.objects,
+        missions: node.missions,
+        fallbacks,
+    })
+}
