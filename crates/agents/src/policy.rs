@@ -166,9 +166,9 @@ impl Policy {
             problems,
         };
         let p: Policy = toml::from_str(text).map_err(|e| {
-            let line = e
-                .span()
-                .map_or(1, |s| text[..s.start.min(text.len())].lines().count().max(1));
+            let line = e.span().map_or(1, |s| {
+                text[..s.start.min(text.len())].lines().count().max(1)
+            });
             fail(vec![PolicyProblem::Syntax {
                 line,
                 message: e.message().to_string(),
@@ -213,7 +213,10 @@ impl Policy {
             if !MISSION_TYPES.contains(&t.as_str()) {
                 out.push(bad(
                     &format!("supervisor.mission_types[{i}]"),
-                    format!("unknown mission type {t:?} (known: {})", MISSION_TYPES.join(", ")),
+                    format!(
+                        "unknown mission type {t:?} (known: {})",
+                        MISSION_TYPES.join(", ")
+                    ),
                 ));
             }
         }
@@ -248,7 +251,10 @@ impl Policy {
                     });
                 }
                 if d.granted_by.trim().is_empty() {
-                    out.push(bad("delegation.granted_by", "must name who delegated".into()));
+                    out.push(bad(
+                        "delegation.granted_by",
+                        "must name who delegated".into(),
+                    ));
                 }
             }
             (None, Mode::Human) => {}

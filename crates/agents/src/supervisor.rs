@@ -130,7 +130,16 @@ impl Supervisor {
         self.decided += 1;
         let rules = &self.policy.supervisor;
         let me = format!("supervisor:{}", rules.name);
-        let deny = |why: Refusal, reason: String, scope: &str| (Verdict::Deny, Some(why), me.clone(), reason, scope.to_string(), req.at);
+        let deny = |why: Refusal, reason: String, scope: &str| {
+            (
+                Verdict::Deny,
+                Some(why),
+                me.clone(),
+                reason,
+                scope.to_string(),
+                req.at,
+            )
+        };
         let (e, n) = (req.pos.e_m, req.pos.n_m);
         let zone = self.policy.zones.iter().find(|z| z.polygon.contains(e, n));
         let outcome = if !rules.mission_types.iter().any(|m| m == "intercept") {
@@ -154,19 +163,29 @@ impl Supervisor {
                     "civilian corridor",
                 ),
             };
-            deny(why, format!("target is inside the {what} {:?}", z.name), &z.name)
+            deny(
+                why,
+                format!("target is inside the {what} {:?}", z.name),
+                &z.name,
+            )
         } else if res.missions_active >= rules.missions_max {
             deny(
                 Refusal::MissionsMax {
                     max: rules.missions_max,
                 },
-                format!("{} missions already active (max {})", res.missions_active, rules.missions_max),
+                format!(
+                    "{} missions already active (max {})",
+                    res.missions_active, rules.missions_max
+                ),
                 "rules",
             )
         } else if res.vehicles_available == 0 {
             deny(
                 Refusal::NoVehicle,
-                format!("no vehicle free with battery >= {:.0}%", rules.battery_min * 100.0),
+                format!(
+                    "no vehicle free with battery >= {:.0}%",
+                    rules.battery_min * 100.0
+                ),
                 "resources",
             )
         } else {

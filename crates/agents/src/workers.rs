@@ -146,11 +146,24 @@ pub fn assign_observe(
 #[serde(rename_all = "snake_case", tag = "instruction")]
 pub enum Instruction {
     /// Pursue the target with lead, at `speed_mps`; track updates follow.
-    Intercept { target: String, at: Position, speed_mps: f64 },
+    Intercept {
+        target: String,
+        at: Position,
+        speed_mps: f64,
+    },
     /// Hold `offset_m` above and `standoff_m` short of the target, camera on it.
-    Shadow { target: String, at: Position, standoff_m: f64, offset_m: f64 },
+    Shadow {
+        target: String,
+        at: Position,
+        standoff_m: f64,
+        offset_m: f64,
+    },
     /// Fly to `standoff_m` of a point and look.
-    Observe { target: String, at: Position, standoff_m: f64 },
+    Observe {
+        target: String,
+        at: Position,
+        standoff_m: f64,
+    },
     /// Drive to a goal.
     Navigate { goal: Position },
     /// A newer position of the target of the current task.

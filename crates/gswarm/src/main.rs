@@ -217,7 +217,9 @@ fn strategy(name: &str) -> Result<sim::Strategy> {
     sim::Strategy::ALL
         .into_iter()
         .find(|s| s.name() == name)
-        .with_context(|| format!("unknown strategy {name:?} (tb-cspn, opportunistic, single-sensor)"))
+        .with_context(|| {
+            format!("unknown strategy {name:?} (tb-cspn, opportunistic, single-sensor)")
+        })
 }
 
 /// The operator on the terminal: each ConfirmedThreat is put to them, and the simulation
@@ -227,7 +229,10 @@ struct Terminal {
 }
 
 impl agents::supervisor::Operator for Terminal {
-    fn decide(&mut self, req: &agents::supervisor::ThreatRequest) -> agents::supervisor::OperatorAnswer {
+    fn decide(
+        &mut self,
+        req: &agents::supervisor::ThreatRequest,
+    ) -> agents::supervisor::OperatorAnswer {
         use std::io::{BufRead, Write};
         eprintln!(
             "\n[{:.1}s] ConfirmedThreat {} on {} at ({:.0} E, {:.0} N, {:.0} U), confidence {:.2}.",
@@ -299,7 +304,8 @@ fn monte_carlo(a: SimArgs) -> Result<()> {
             .iter()
             .map(|n| {
                 sim::Condition::by_name(n).with_context(|| {
-                    let names: Vec<String> = sim::Condition::all().into_iter().map(|c| c.name).collect();
+                    let names: Vec<String> =
+                        sim::Condition::all().into_iter().map(|c| c.name).collect();
                     format!("unknown condition {n:?}; known: {}", names.join(", "))
                 })
             })
@@ -330,7 +336,8 @@ fn monte_carlo(a: SimArgs) -> Result<()> {
         a.out.display(),
         total
     );
-    let written = sim::report::write_report(&a.out, &summary, &footer).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let written =
+        sim::report::write_report(&a.out, &summary, &footer).map_err(|e| anyhow::anyhow!("{e}"))?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

@@ -274,7 +274,11 @@ impl Condition {
             add(
                 Kind::Hostile,
                 format!("hostile-{}", i + 1),
-                at(ASSET.e_m + range * b.sin(), ASSET.n_m + range * b.cos(), alt),
+                at(
+                    ASSET.e_m + range * b.sin(),
+                    ASSET.n_m + range * b.cos(),
+                    alt,
+                ),
                 r.uniform(0.0, self.hostile_spread_s),
                 Behaviour::Direct {
                     goal: at(ASSET.e_m, ASSET.n_m, alt),
@@ -346,7 +350,11 @@ impl Condition {
             add(
                 Kind::Boat,
                 format!("boat-{}", i + 1),
-                at(-dir * r.uniform(2000.0, 6000.0), r.uniform(500.0, 5000.0), 1.0),
+                at(
+                    -dir * r.uniform(2000.0, 6000.0),
+                    r.uniform(500.0, 5000.0),
+                    1.0,
+                ),
                 0.0,
                 Behaviour::Straight {
                     ve: dir * r.uniform(4.0, 10.0),
@@ -427,7 +435,9 @@ pub fn scenario(name: &str) -> Option<Condition> {
         "comms-loss" => {
             let mut c = Condition::comms_loss();
             c.partition_random = None;
-            c.vehicle_link.partitions.push((COMMS_LOSS_FROM_S, COMMS_LOSS_FROM_S + 60.0));
+            c.vehicle_link
+                .partitions
+                .push((COMMS_LOSS_FROM_S, COMMS_LOSS_FROM_S + 60.0));
             c
         }
         "swarm" => Condition::swarm(),

@@ -42,7 +42,9 @@ pub enum Mode {
     Idle,
     Tasked,
     /// Link lost: hold position until `until`.
-    Loiter { until: f64 },
+    Loiter {
+        until: f64,
+    },
     Return,
 }
 
@@ -179,7 +181,11 @@ impl Vehicle {
                 out.push(self.happening(
                     now,
                     "task",
-                    format!("{} for {} (task token {task_token})", role.name(), mission_id),
+                    format!(
+                        "{} for {} (task token {task_token})",
+                        role.name(),
+                        mission_id
+                    ),
                 ));
             }
             Msg::Track {
@@ -256,8 +262,18 @@ impl Vehicle {
         } else {
             (self.battery + dt / 600.0).min(1.0)
         };
-        if self.mode == Mode::Tasked && (self.battery < 0.15 || self.task.as_ref().is_some_and(|t| now - t.started_s > TASK_MAX_S)) {
-            out.push(self.happening(now, "abort", format!("task abandoned (battery {:.0}%)", self.battery * 100.0)));
+        if self.mode == Mode::Tasked
+            && (self.battery < 0.15
+                || self
+                    .task
+                    .as_ref()
+                    .is_some_and(|t| now - t.started_s > TASK_MAX_S))
+        {
+            out.push(self.happening(
+                now,
+                "abort",
+                format!("task abandoned (battery {:.0}%)", self.battery * 100.0),
+            ));
             self.task = None;
             self.mode = Mode::Return;
         }
@@ -267,12 +283,20 @@ impl Vehicle {
             Mode::Loiter { until } => {
                 if now >= until {
                     self.mode = Mode::Return;
-                    out.push(self.happening(now, "return", "loiter over, returning to base".into()));
+                    out.push(self.happening(
+                        now,
+                        "return",
+                        "loiter over, returning to base".into(),
+                    ));
                 }
             }
             Mode::Return => {
                 let home = Position {
-                    u_m: if self.kind == VehicleKind::Uav { 60.0 } else { 0.0 },
+                    u_m: if self.kind == VehicleKind::Uav {
+                        60.0
+                    } else {
+                        0.0
+                    },
                     ..self.base
                 };
                 if self.fly(home, speed, dt) < 20.0 {
@@ -344,7 +368,11 @@ impl Vehicle {
                         };
                         let name = o.name.clone();
                         self.captured = Some((task.target.clone(), name.clone()));
-                        out.push(self.happening(now, "capture", format!("captured {what} ({name}) on {}", task.mission_id)));
+                        out.push(self.happening(
+                            now,
+                            "capture",
+                            format!("captured {what} ({name}) on {}", task.mission_id),
+                        ));
                     }
                     self.task = None;
                     self.mode = Mode::Return;
@@ -352,11 +380,25 @@ impl Vehicle {
             }
             Role::EoShadow => {
                 let back = self.offset_towards(&cue_now, 150.0);
-                self.fly(Position { u_m: cue_now.u_m + 40.0, ..back }, 20.0, dt);
+                self.fly(
+                    Position {
+                        u_m: cue_now.u_m + 40.0,
+                        ..back
+                    },
+                    20.0,
+                    dt,
+                );
             }
             Role::Observe => {
                 let stand = self.offset_towards(&cue_now, 300.0);
-                self.fly(Position { u_m: cue_now.u_m.max(40.0), ..stand }, 20.0, dt);
+                self.fly(
+                    Position {
+                        u_m: cue_now.u_m.max(40.0),
+                        ..stand
+                    },
+                    20.0,
+                    dt,
+                );
             }
             Role::ShorelineObserve => {
                 let goal = task.goal.unwrap_or(task.cue);

@@ -200,7 +200,16 @@ pub fn table(s: &Summary) -> String {
     let _ = writeln!(
         out,
         "{:<11} {:<14} {:>9} {:>10} {:>11} {:>9} {:>6} {:>7} {:>9} {:>12}",
-        "condition", "strategy", "intercept", "civ-false", "false/run", "latency", "stale", "unauth", "fallback", "civ-captured"
+        "condition",
+        "strategy",
+        "intercept",
+        "civ-false",
+        "false/run",
+        "latency",
+        "stale",
+        "unauth",
+        "fallback",
+        "civ-captured"
     );
     for c in &s.cells {
         let lat = c

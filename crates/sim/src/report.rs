@@ -37,7 +37,12 @@ fn plot_err<E: std::fmt::Debug>(e: E) -> ReportError {
 }
 
 /// Grouped bars: one group per condition, one bar per strategy.
-fn bars(s: &Summary, title: &str, y_max: f64, value: fn(&Cell) -> f64) -> Result<String, ReportError> {
+fn bars(
+    s: &Summary,
+    title: &str,
+    y_max: f64,
+    value: fn(&Cell) -> f64,
+) -> Result<String, ReportError> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (820, 360)).into_drawing_area();
@@ -69,9 +74,15 @@ fn bars(s: &Summary, title: &str, y_max: f64, value: fn(&Cell) -> f64) -> Result
             let c = colour(*strategy);
             let w = 0.8 / s.strategies.len() as f64;
             let rects = s.conditions.iter().enumerate().filter_map(|(i, cond)| {
-                let cell = s.cells.iter().find(|x| &x.condition == cond && x.strategy == *strategy)?;
+                let cell = s
+                    .cells
+                    .iter()
+                    .find(|x| &x.condition == cond && x.strategy == *strategy)?;
                 let x0 = i as f64 + 0.1 + k as f64 * w;
-                Some(Rectangle::new([(x0, 0.0), (x0 + w * 0.9, value(cell))], c.filled()))
+                Some(Rectangle::new(
+                    [(x0, 0.0), (x0 + w * 0.9, value(cell))],
+                    c.filled(),
+                ))
             });
             chart
                 .draw_series(rects)
@@ -104,7 +115,10 @@ fn latency_cdf(s: &Summary) -> Result<String, ReportError> {
             .fold(60.0, f64::max)
             .ceil();
         let mut chart = ChartBuilder::on(&root)
-            .caption("First detection to InterceptMission: empirical CDF (all conditions)", ("sans-serif", 18))
+            .caption(
+                "First detection to InterceptMission: empirical CDF (all conditions)",
+                ("sans-serif", 18),
+            )
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(52)
@@ -125,13 +139,19 @@ fn latency_cdf(s: &Summary) -> Result<String, ReportError> {
                 .collect();
             v.sort_by(f64::total_cmp);
             let n = v.len().max(1) as f64;
-            let pts: Vec<(f64, f64)> = v.iter().enumerate().map(|(i, x)| (*x, (i + 1) as f64 / n)).collect();
+            let pts: Vec<(f64, f64)> = v
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (*x, (i + 1) as f64 / n))
+                .collect();
             let c = colour(*strategy);
             chart
                 .draw_series(LineSeries::new(pts, c.stroke_width(2)))
                 .map_err(plot_err)?
                 .label(format!("{} (n = {})", strategy.name(), v.len()))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 14, y)], c.stroke_width(2))
+                });
         }
         chart
             .configure_series_labels()
@@ -150,7 +170,9 @@ fn write(path: &Path, text: &str) -> Result<(), ReportError> {
 }
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 /// Writes `summary.json`, the plots and `report.html` into `dir` (created if needed).
@@ -166,9 +188,25 @@ pub fn write_report(dir: &Path, s: &Summary, footer: &str) -> Result<Vec<PathBuf
         Ok(())
     };
     put("summary.json", &json)?;
-    put("interception.svg", &bars(s, "Hostile interception rate", 1.0, |c| c.interception_rate)?)?;
-    let fmax = s.cells.iter().map(|c| c.false_missions_per_run).fold(0.5, f64::max) * 1.15;
-    put("false-missions.svg", &bars(s, "False missions per run (target not hostile)", fmax, |c| c.false_missions_per_run)?)?;
+    put(
+        "interception.svg",
+        &bars(s, "Hostile interception rate", 1.0, |c| c.interception_rate)?,
+    )?;
+    let fmax = s
+        .cells
+        .iter()
+        .map(|c| c.false_missions_per_run)
+        .fold(0.5, f64::max)
+        * 1.15;
+    put(
+        "false-missions.svg",
+        &bars(
+            s,
+            "False missions per run (target not hostile)",
+            fmax,
+            |c| c.false_missions_per_run,
+        )?,
+    )?;
     put("latency.svg", &latency_cdf(s)?)?;
     let mut h = String::new();
     let _ = write!(

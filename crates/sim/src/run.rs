@@ -194,8 +194,16 @@ enum ToNode {
 #[derive(Clone, Debug)]
 enum Booking {
     /// `looked_s`: seconds the observer has had the target within camera range.
-    Observe { target: String, released: bool, looked_s: f64, fallbacks_seen: u32 },
-    Mission { mission_id: String, fallbacks_seen: u32 },
+    Observe {
+        target: String,
+        released: bool,
+        looked_s: f64,
+        fallbacks_seen: u32,
+    },
+    Mission {
+        mission_id: String,
+        fallbacks_seen: u32,
+    },
 }
 
 #[derive(Clone, Debug)]
@@ -328,14 +336,25 @@ impl Sim<'_> {
     }
 
     /// Publishes a task token and sends its first instruction.
-    fn dispatch(&mut self, t: f64, task: &agents::workers::Task, mission_token: u64) -> Result<(), SimError> {
+    fn dispatch(
+        &mut self,
+        t: f64,
+        task: &agents::workers::Task,
+        mission_token: u64,
+    ) -> Result<(), SimError> {
         let id = self.publish(t, task_token(task, mission_token, at(t), 600.0))?;
         let instruction = instruct(task);
         self.note(
             t,
             "worker/dispatch",
             "task",
-            format!("{} → {} as {} ({})", task.mission_id, task.vehicle, task.role.name(), describe(&instruction)),
+            format!(
+                "{} → {} as {} ({})",
+                task.mission_id,
+                task.vehicle,
+                task.role.name(),
+                describe(&instruction)
+            ),
         );
         self.send(
             t,
@@ -366,7 +385,11 @@ impl Sim<'_> {
                         target: o.target.clone(),
                         released: false,
                         looked_s: 0.0,
-                        fallbacks_seen: self.node.view.get(&task.vehicle).map_or(0, |r| r.0.fallbacks),
+                        fallbacks_seen: self
+                            .node
+                            .view
+                            .get(&task.vehicle)
+                            .map_or(0, |r| r.0.fallbacks),
                     },
                 );
                 self.node.observes[i].assigned = Some(task.vehicle.clone());
@@ -383,7 +406,9 @@ impl Sim<'_> {
             let pos = self.node.track_seen.get(&target).map_or(pos, |s| s.1);
             let tasks = assign_mission(&mission_id, &target, pos, &fleet, self.node.battery_min);
             if tasks.is_empty() {
-                self.node.undispatched.push((mission_id, token, target, pos));
+                self.node
+                    .undispatched
+                    .push((mission_id, token, target, pos));
                 continue;
             }
             // Observers of this target that the assignment did not pick go home.
@@ -405,12 +430,21 @@ impl Sim<'_> {
                     task.vehicle.clone(),
                     Booking::Mission {
                         mission_id: mission_id.clone(),
-                        fallbacks_seen: self.node.view.get(&task.vehicle).map_or(0, |r| r.0.fallbacks),
+                        fallbacks_seen: self
+                            .node
+                            .view
+                            .get(&task.vehicle)
+                            .map_or(0, |r| r.0.fallbacks),
                     },
                 );
                 self.dispatch(t, task, token.0)?;
             }
-            if let Some(m) = self.node.missions.iter_mut().find(|m| m.mission_id == mission_id) {
+            if let Some(m) = self
+                .node
+                .missions
+                .iter_mut()
+                .find(|m| m.mission_id == mission_id)
+            {
                 m.vehicles = tasks.iter().map(|k| (k.vehicle.clone(), k.role)).collect();
             }
         }
@@ -421,23 +455,30 @@ impl Sim<'_> {
     fn contested(&self, pos: &Position) -> Option<String> {
         // A civilian broadcast contests what is near where it claims to be; a spoofed one
         // contests what lies on the bearing it really comes from.
-        let civilian = self.engine.tokens_in("civilian_traffic").iter().any(|k| {
-            matches!(k.payload().get("pos"), Some(Value::Pos(p)) if p.distance_m(pos) <= 500.0)
-        });
+        let civilian = self.engine.tokens_in("civilian_traffic").iter().any(
+            |k| matches!(k.payload().get("pos"), Some(Value::Pos(p)) if p.distance_m(pos) <= 500.0),
+        );
         if civilian {
             return Some("a cooperative Remote ID broadcast within 500 m".into());
         }
         let spoofed = self.engine.tokens_in("possible_spoofing").iter().any(|k| {
             match (k.payload().get("site"), k.payload().get("bearing_deg")) {
                 (Some(Value::Pos(site)), Some(Value::Float(b))) => {
-                    let toward = Position { e_m: pos.e_m - site.e_m, n_m: pos.n_m - site.n_m, u_m: 0.0 }.bearing_deg();
+                    let toward = Position {
+                        e_m: pos.e_m - site.e_m,
+                        n_m: pos.n_m - site.n_m,
+                        u_m: 0.0,
+                    }
+                    .bearing_deg();
                     let d = (toward - b).rem_euclid(360.0);
                     d.min(360.0 - d) <= 10.0
                 }
                 _ => false,
             }
         });
-        spoofed.then(|| "a Remote ID on the target's bearing that does not come from where it claims".into())
+        spoofed.then(|| {
+            "a Remote ID on the target's bearing that does not come from where it claims".into()
+        })
     }
 
     fn review(&mut self, t: f64, req: ThreatRequest, last: Option<String>) {
@@ -510,6 +551,7 @@ impl Sim<'_> {
     }
 
     fn react(&mut self, t: f64, events: &[tbcspn::Event]) -> Result<(), SimError> {
+        let mut asked = false;
         for e in events {
             let EventBody::Fired(f) = &e.body else {
                 continue;
@@ -517,6 +559,7 @@ impl Sim<'_> {
             for (_, tok) in f.produced() {
                 match tok.label() {
                     "ObserveTask" => {
+                        asked = true;
                         self.node.observes.push(ObserveRequest {
                             target: payload_str(tok, "target"),
                             pos: payload_pos(tok, "pos"),
@@ -528,7 +571,12 @@ impl Sim<'_> {
                     "ConfirmedThreat" => {
                         let target = payload_str(tok, "target");
                         for b in self.node.booked.values_mut() {
-                            if let Booking::Observe { target: x, released, .. } = b {
+                            if let Booking::Observe {
+                                target: x,
+                                released,
+                                ..
+                            } = b
+                            {
                                 if *x == target {
                                     *released = true;
                                 }
@@ -546,6 +594,7 @@ impl Sim<'_> {
                         self.review(t, req, None);
                     }
                     "InterceptMission" => {
+                        asked = true;
                         let mission_id = payload_str(tok, "mission_id");
                         let target = payload_str(tok, "target");
                         let pos = payload_pos(tok, "pos");
@@ -557,27 +606,39 @@ impl Sim<'_> {
                             vehicles: Vec::new(),
                             ended: None,
                         });
-                        self.node.undispatched.push((mission_id, tok.id(), target, pos));
+                        self.node
+                            .undispatched
+                            .push((mission_id, tok.id(), target, pos));
                     }
                     _ => {}
                 }
             }
         }
-        self.try_observes(t)?;
-        self.try_missions(t)
+        if asked {
+            self.try_observes(t)?;
+            self.try_missions(t)?;
+        }
+        Ok(())
     }
 
     fn on_status(&mut self, t: f64, rep: fleet::Report) -> Result<(), SimError> {
         let id = rep.status.id.clone();
         if let Some((target, _)) = &rep.captured {
             let ended: Vec<usize> = (0..self.node.missions.len())
-                .filter(|&i| self.node.missions[i].ended.is_none() && self.node.missions[i].target == *target)
+                .filter(|&i| {
+                    self.node.missions[i].ended.is_none() && self.node.missions[i].target == *target
+                })
                 .collect();
             for i in ended {
                 self.end_mission(t, i, format!("{id} reports the capture"));
             }
         }
-        if let Some(Booking::Observe { target, fallbacks_seen, .. }) = self.node.booked.get(&id).cloned() {
+        if let Some(Booking::Observe {
+            target,
+            fallbacks_seen,
+            ..
+        }) = self.node.booked.get(&id).cloned()
+        {
             if rep.fallbacks > fallbacks_seen && rep.mode != "tasked" {
                 // An observer that fell back lost its task; the look is still wanted, so the
                 // request goes back to the worker as a new task.
@@ -587,17 +648,42 @@ impl Sim<'_> {
                         o.assigned = None;
                     }
                 }
-                self.note(t, "worker/observe", "redispatch", format!("{id} fell back while observing {target}: the look is assigned again"));
+                self.note(
+                    t,
+                    "worker/observe",
+                    "redispatch",
+                    format!("{id} fell back while observing {target}: the look is assigned again"),
+                );
             }
         }
-        if let Some(Booking::Mission { mission_id, fallbacks_seen }) = self.node.booked.get(&id).cloned() {
+        if let Some(Booking::Mission {
+            mission_id,
+            fallbacks_seen,
+        }) = self.node.booked.get(&id).cloned()
+        {
             if rep.fallbacks > fallbacks_seen && rep.mode != "tasked" {
                 // The vehicle fell back and its link is up again (this report arrived): the
                 // mission still stands, so it gets a new task token.
-                let m = self.node.missions.iter().find(|m| m.mission_id == mission_id).cloned();
+                let m = self
+                    .node
+                    .missions
+                    .iter()
+                    .find(|m| m.mission_id == mission_id)
+                    .cloned();
                 if let Some(m) = m.filter(|m| m.ended.is_none()) {
-                    let role = m.vehicles.iter().find(|(v, _)| *v == id).map_or(Role::Intercept, |x| x.1);
-                    let pos = self.node.track_seen.get(&m.target).map_or(Position { e_m: 0.0, n_m: 0.0, u_m: 0.0 }, |s| s.1);
+                    let role = m
+                        .vehicles
+                        .iter()
+                        .find(|(v, _)| *v == id)
+                        .map_or(Role::Intercept, |x| x.1);
+                    let pos = self.node.track_seen.get(&m.target).map_or(
+                        Position {
+                            e_m: 0.0,
+                            n_m: 0.0,
+                            u_m: 0.0,
+                        },
+                        |s| s.1,
+                    );
                     let task = agents::workers::Task {
                         mission_id: m.mission_id.clone(),
                         vehicle: id.clone(),
@@ -606,8 +692,22 @@ impl Sim<'_> {
                         target: m.target.clone(),
                         target_pos: pos,
                     };
-                    self.note(t, "worker/dispatch", "redispatch", format!("{id} fell back and is reachable again: new task for {}", m.mission_id));
-                    self.node.booked.insert(id.clone(), Booking::Mission { mission_id, fallbacks_seen: rep.fallbacks });
+                    self.note(
+                        t,
+                        "worker/dispatch",
+                        "redispatch",
+                        format!(
+                            "{id} fell back and is reachable again: new task for {}",
+                            m.mission_id
+                        ),
+                    );
+                    self.node.booked.insert(
+                        id.clone(),
+                        Booking::Mission {
+                            mission_id,
+                            fallbacks_seen: rep.fallbacks,
+                        },
+                    );
                     self.dispatch(t, &task, m.token.0)?;
                 }
             }
@@ -620,9 +720,15 @@ impl Sim<'_> {
         let m = &mut self.node.missions[i];
         m.ended = Some((t, why.clone()));
         let (mission_id, vehicles) = (m.mission_id.clone(), m.vehicles.clone());
-        self.note(t, "worker/dispatch", "mission_end", format!("{mission_id} ended: {why}"));
+        self.note(
+            t,
+            "worker/dispatch",
+            "mission_end",
+            format!("{mission_id} ended: {why}"),
+        );
         for (v, _) in vehicles {
-            if matches!(self.node.booked.get(&v), Some(Booking::Mission { mission_id: x, .. }) if *x == mission_id) {
+            if matches!(self.node.booked.get(&v), Some(Booking::Mission { mission_id: x, .. }) if *x == mission_id)
+            {
                 self.node.booked.remove(&v);
                 self.send(t, &v, Msg::Recall);
             }
@@ -640,7 +746,11 @@ impl Sim<'_> {
             if m.ended.is_some() {
                 continue;
             }
-            let seen = self.node.track_seen.get(&m.target).map_or(m.formed, |s| s.0);
+            let seen = self
+                .node
+                .track_seen
+                .get(&m.target)
+                .map_or(m.formed, |s| s.0);
             if t - seen > 60.0 {
                 self.end_mission(t, i, "track lost for 60 s".into());
             } else if t - m.formed > 420.0 {
@@ -656,20 +766,26 @@ impl Sim<'_> {
             .collect();
         self.node.observes.retain(|o| o.expires > t);
         for (v, target) in expired {
-            if matches!(self.node.booked.get(&v), Some(Booking::Observe { target: x, released: false, .. }) if *x == target) {
+            if matches!(self.node.booked.get(&v), Some(Booking::Observe { target: x, released: false, .. }) if *x == target)
+            {
                 self.node.booked.remove(&v);
                 self.send(t, &v, Msg::Recall);
             }
         }
         self.observers_done(t);
         let due: Vec<Pending> = {
-            let (due, later): (Vec<Pending>, Vec<Pending>) =
-                std::mem::take(&mut self.node.pending).into_iter().partition(|p| p.next_s <= t);
+            let (due, later): (Vec<Pending>, Vec<Pending>) = std::mem::take(&mut self.node.pending)
+                .into_iter()
+                .partition(|p| p.next_s <= t);
             self.node.pending = later;
             due
         };
         for p in due {
-            let alive = self.engine.tokens_in("confirmed_threat").iter().any(|k| k.id() == p.req.threat);
+            let alive = self
+                .engine
+                .tokens_in("confirmed_threat")
+                .iter()
+                .any(|k| k.id() == p.req.threat);
             let silent = self
                 .node
                 .track_seen
@@ -692,14 +808,23 @@ impl Sim<'_> {
     fn observers_done(&mut self, t: f64) {
         let mut done = Vec::new();
         for (v, b) in self.node.booked.iter_mut() {
-            let Booking::Observe { target, released: false, looked_s, .. } = b else {
+            let Booking::Observe {
+                target,
+                released: false,
+                looked_s,
+                ..
+            } = b
+            else {
                 continue;
             };
             let Some(&(seen, pos)) = self.node.track_seen.get(target) else {
                 continue;
             };
             if t - seen > TRACK_SILENT_S {
-                done.push((v.clone(), format!("track {target} silent for {TRACK_SILENT_S} s")));
+                done.push((
+                    v.clone(),
+                    format!("track {target} silent for {TRACK_SILENT_S} s"),
+                ));
                 continue;
             }
             let near = self
@@ -710,19 +835,29 @@ impl Sim<'_> {
             if near {
                 *looked_s += 1.0;
                 if *looked_s >= OBSERVE_DWELL_S {
-                    done.push((v.clone(), format!("{OBSERVE_DWELL_S} s on {target} without an EO confirmation")));
+                    done.push((
+                        v.clone(),
+                        format!("{OBSERVE_DWELL_S} s on {target} without an EO confirmation"),
+                    ));
                 }
             }
         }
         for (v, why) in done {
             self.node.booked.remove(&v);
-            self.note(t, "worker/observe", "observe_end", format!("{v} released: {why}"));
+            self.note(
+                t,
+                "worker/observe",
+                "observe_end",
+                format!("{v} released: {why}"),
+            );
             self.send(t, &v, Msg::Recall);
         }
     }
 
     fn track_update(&mut self, t: f64, draft: &TokenDraft, measured: f64) {
-        let (Some(Value::Str(track)), Some(Value::Pos(p))) = (draft.payload.get("track_id"), draft.payload.get("pos")) else {
+        let (Some(Value::Str(track)), Some(Value::Pos(p))) =
+            (draft.payload.get("track_id"), draft.payload.get("pos"))
+        else {
             return;
         };
         let track = track.to_string();
@@ -733,12 +868,24 @@ impl Sim<'_> {
             .iter()
             .filter(|(_, b)| match b {
                 Booking::Observe { target, .. } => *target == track,
-                Booking::Mission { mission_id, .. } => self.node.missions.iter().any(|m| m.mission_id == *mission_id && m.target == track),
+                Booking::Mission { mission_id, .. } => self
+                    .node
+                    .missions
+                    .iter()
+                    .any(|m| m.mission_id == *mission_id && m.target == track),
             })
             .map(|(v, _)| v.clone())
             .collect();
         for v in followers {
-            self.send(t, &v, Msg::Track { target: track.clone(), at: *p, measured_s: measured });
+            self.send(
+                t,
+                &v,
+                Msg::Track {
+                    target: track.clone(),
+                    at: *p,
+                    measured_s: measured,
+                },
+            );
         }
     }
 }
@@ -746,9 +893,13 @@ impl Sim<'_> {
 fn describe(i: &Instruction) -> String {
     let p = |p: &Position| format!("({:.0}, {:.0}, {:.0})", p.e_m, p.n_m, p.u_m);
     match i {
-        Instruction::Intercept { at, speed_mps, .. } => format!("intercept towards {} at {speed_mps} m/s", p(at)),
+        Instruction::Intercept { at, speed_mps, .. } => {
+            format!("intercept towards {} at {speed_mps} m/s", p(at))
+        }
         Instruction::Shadow { at, standoff_m, .. } => format!("shadow {} at {standoff_m} m", p(at)),
-        Instruction::Observe { at, standoff_m, .. } => format!("observe {} from {standoff_m} m", p(at)),
+        Instruction::Observe { at, standoff_m, .. } => {
+            format!("observe {} from {standoff_m} m", p(at))
+        }
         Instruction::Navigate { goal } => format!("navigate to {}", p(goal)),
         Instruction::TrackUpdate { at, .. } => format!("track update {}", p(at)),
         Instruction::ReturnToBase => "return to base".into(),
@@ -795,7 +946,8 @@ pub fn simulate(
     let mut rng_sensors = Rng::stream(opts.seed, "sensors");
     let mut rng_sensor_link = Rng::stream(opts.seed, "sensor-link");
     let mut rng_eo = Rng::stream(opts.seed, "eo");
-    let (mut radar, mut rf, mut buoys) = (Radar::default(), RfReceiver::default(), Buoys::default());
+    let (mut radar, mut rf, mut buoys) =
+        (Radar::default(), RfReceiver::default(), Buoys::default());
     let mut panel = Panel::default();
     let mut to_node: Queue<ToNode> = Queue::new();
     let mut observations = Vec::new();
@@ -813,7 +965,12 @@ pub fn simulate(
             if let Fate::Leaked { t: lt } = o.fate {
                 if !leaked.contains(&o.id) {
                     leaked.push(o.id);
-                    sim.note(lt, "world", "leak", format!("{} reached the protected asset", o.name));
+                    sim.note(
+                        lt,
+                        "world",
+                        "leak",
+                        format!("{} reached the protected asset", o.name),
+                    );
                 }
             }
         }
@@ -835,21 +992,31 @@ pub fn simulate(
             buoys.sample(&world, &mut rng_sensors, &mut reports);
         }
         for r in reports.drain(..) {
-            if let Some(arrive) = cond.sensor_link.send(r.t + r.latency_s, &mut rng_sensor_link) {
+            if let Some(arrive) = cond
+                .sensor_link
+                .send(r.t + r.latency_s, &mut rng_sensor_link)
+            {
                 to_node.push(arrive, ToNode::Obs(r));
             }
         }
-        for i in 0..sim.vehicles.len() {
-            let v = &sim.vehicles[i];
+        for (v, next) in sim.vehicles.iter().zip(eo_next.iter_mut()) {
             let Some(cue) = v.camera_cue() else {
                 continue;
             };
-            if t < eo_next[i] {
+            if t < *next {
                 continue;
             }
-            eo_next[i] = t + EO_PERIOD_S;
+            *next = t + EO_PERIOD_S;
             let mut seen = Vec::new();
-            sensors::eo_look(&world, &v.id, &v.pos, v.nav_error, &cue, &mut rng_eo, &mut seen);
+            sensors::eo_look(
+                &world,
+                &v.id,
+                &v.pos,
+                v.nav_error,
+                &cue,
+                &mut rng_eo,
+                &mut seen,
+            );
             for r in seen {
                 // EO reports come down the vehicle link: a partition blinds the node to them.
                 if let Some(arrive) = sim.link.send(r.t + r.latency_s, &mut sim.rng_link) {

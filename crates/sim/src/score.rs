@@ -200,7 +200,12 @@ pub fn render(run: &SimRun) -> String {
             EventBody::TokenEntered { token, .. } => {
                 *entered.entry(token.label().to_string()).or_default() += 1;
                 if token.label() == "Authorisation" {
-                    let _ = writeln!(s, "{t:>8.1}  ▶ {} from {}", scenario::tok(token), token.source());
+                    let _ = writeln!(
+                        s,
+                        "{t:>8.1}  ▶ {} from {}",
+                        scenario::tok(token),
+                        token.source()
+                    );
                 }
             }
             EventBody::Expired { label, .. } => {
@@ -211,7 +216,12 @@ pub fn render(run: &SimRun) -> String {
                     continue;
                 }
                 let bound: Vec<String> = f.bound().map(|b| scenario::tok(b.token)).collect();
-                let _ = write!(s, "{t:>8.1}  ✓ {} on [{}]", f.transition(), bound.join(", "));
+                let _ = write!(
+                    s,
+                    "{t:>8.1}  ✓ {} on [{}]",
+                    f.transition(),
+                    bound.join(", ")
+                );
                 if let Some(w) = f.window() {
                     let _ = write!(s, " (window {} spread {} ≤ {})", w.rule, w.spread, w.bound);
                 }
@@ -221,7 +231,9 @@ pub fn render(run: &SimRun) -> String {
                 }
             }
             EventBody::TokenDropped { token, reason } => {
-                *dropped.entry((token.label().to_string(), dropped_reason(reason))).or_default() += 1;
+                *dropped
+                    .entry((token.label().to_string(), dropped_reason(reason)))
+                    .or_default() += 1;
             }
             EventBody::BoundReached { bound, limit } => {
                 let _ = writeln!(s, "{t:>8.1}  ! bound {bound} = {limit} reached");
@@ -232,19 +244,38 @@ pub fn render(run: &SimRun) -> String {
     for a in agents {
         let _ = writeln!(s, "{:>8.1}  ◆ {}: {}", a.t.as_secs_f64(), a.actor, a.text);
     }
-    let _ = writeln!(s, "\nTokens published, by label (and how many expired unused):");
+    let _ = writeln!(
+        s,
+        "\nTokens published, by label (and how many expired unused):"
+    );
     for (label, n) in &entered {
-        let _ = writeln!(s, "  {label:<24} {n:>6}   expired {:>6}", expired.get(label).copied().unwrap_or(0));
+        let _ = writeln!(
+            s,
+            "  {label:<24} {n:>6}   expired {:>6}",
+            expired.get(label).copied().unwrap_or(0)
+        );
     }
     if !dropped.is_empty() {
-        let _ = writeln!(s, "\nTokens refused by the engine (each a token_dropped event in the record):");
+        let _ = writeln!(
+            s,
+            "\nTokens refused by the engine (each a token_dropped event in the record):"
+        );
         for ((label, why), n) in &dropped {
             let _ = writeln!(s, "  {label:<24} {n:>6}   {why}");
         }
     }
     let _ = writeln!(s, "\nFinal marking (coordination places):");
     for (place, tokens) in &out.marking {
-        if tokens.is_empty() || !["candidate_target", "observe_task", "confirmed_threat", "intercept_mission", "authorisation"].contains(&&**place) {
+        if tokens.is_empty()
+            || ![
+                "candidate_target",
+                "observe_task",
+                "confirmed_threat",
+                "intercept_mission",
+                "authorisation",
+            ]
+            .contains(&&**place)
+        {
             continue;
         }
         let ts: Vec<String> = tokens.iter().map(|t| scenario::tok(t)).collect();
@@ -254,16 +285,30 @@ pub fn render(run: &SimRun) -> String {
         if let Some(ev) = out.record.explain(m.id()) {
             let truth = target_truth(run, &ev)
                 .and_then(|t| run.objects.iter().find(|o| o.id == t))
-                .map_or("no object".to_string(), |o| format!("{} ({:?})", o.name, o.kind));
-            let _ = writeln!(s, "\nEvidence for {} — ground truth: {truth}:", scenario::tok(m));
+                .map_or("no object".to_string(), |o| {
+                    format!("{} ({:?})", o.name, o.kind)
+                });
+            let _ = writeln!(
+                s,
+                "\nEvidence for {} — ground truth: {truth}:",
+                scenario::tok(m)
+            );
             s.push_str(&evidence_summary(run, &ev));
         }
     }
     let _ = writeln!(s, "\nGround truth:");
     for o in &run.objects {
         let first = run.observations.iter().find(|x| x.truth == Some(o.id));
-        let seen = first.map_or("never observed".to_string(), |x| format!("first observed at {:.1}s by {}", x.t, x.modality));
-        let _ = writeln!(s, "  {:<12} {:<14} {:?}; {seen}", o.name, format!("{:?}", o.kind), o.fate);
+        let seen = first.map_or("never observed".to_string(), |x| {
+            format!("first observed at {:.1}s by {}", x.t, x.modality)
+        });
+        let _ = writeln!(
+            s,
+            "  {:<12} {:<14} {:?}; {seen}",
+            o.name,
+            format!("{:?}", o.kind),
+            o.fate
+        );
     }
     let sc = score(run);
     let _ = writeln!(
@@ -286,7 +331,10 @@ pub fn render(run: &SimRun) -> String {
 
 fn dropped_reason(r: &tbcspn::DropReason) -> String {
     let j = serde_json::to_value(r).unwrap_or_default();
-    j.get("why").and_then(|w| w.as_str()).unwrap_or("refused").replace('_', " ")
+    j.get("why")
+        .and_then(|w| w.as_str())
+        .unwrap_or("refused")
+        .replace('_', " ")
 }
 
 /// An evidence tree in a few lines: the firings that built it, and its inputs grouped by
@@ -298,9 +346,10 @@ pub fn evidence_summary(run: &SimRun, ev: &Evidence) -> String {
         .walk()
         .into_iter()
         .filter_map(|n| match &n.origin {
-            Origin::Fired { transition, .. } if !transition.contains("refresh") => {
-                Some((n.token.t().as_secs_f64(), format!("{} → {}", transition, n.token.label())))
-            }
+            Origin::Fired { transition, .. } if !transition.contains("refresh") => Some((
+                n.token.t().as_secs_f64(),
+                format!("{} → {}", transition, n.token.label()),
+            )),
             _ => None,
         })
         .collect();
@@ -314,9 +363,14 @@ pub fn evidence_summary(run: &SimRun, ev: &Evidence) -> String {
         let _ = writeln!(s, "    {t:>7.1}s  {f}");
     }
     if refreshes > 0 {
-        let _ = writeln!(s, "    (the candidate was refreshed {refreshes} times by new reports of its track)");
+        let _ = writeln!(
+            s,
+            "    (the candidate was refreshed {refreshes} times by new reports of its track)"
+        );
     }
-    let mut groups: BTreeMap<(String, String), (u32, f64, f64, Vec<u64>)> = BTreeMap::new();
+    // (label, source) -> (count, first t, last t, observation numbers cited)
+    type Group = (u32, f64, f64, Vec<u64>);
+    let mut groups: BTreeMap<(String, String), Group> = BTreeMap::new();
     for tok in ev.inputs() {
         let g = groups
             .entry((tok.label().to_string(), tok.source().to_string()))
@@ -336,18 +390,28 @@ pub fn evidence_summary(run: &SimRun, ev: &Evidence) -> String {
         }
     }
     for ((label, source), (n, lo, hi, obs)) in groups {
-        let when = if (hi - lo).abs() < 1e-9 { format!("{lo:.1}s") } else { format!("{lo:.1}–{hi:.1}s") };
+        let when = if (hi - lo).abs() < 1e-9 {
+            format!("{lo:.1}s")
+        } else {
+            format!("{lo:.1}–{hi:.1}s")
+        };
         let mut line = format!("    {n:>3} × {label} from {source}, {when}");
         if !obs.is_empty() {
-            let modalities: BTreeMap<&str, u32> = obs.iter().filter_map(|i| run.observations.get((*i as usize).wrapping_sub(1))).fold(BTreeMap::new(), |mut m, o| {
-                *m.entry(o.modality).or_default() += 1;
-                m
-            });
+            let modalities: BTreeMap<&str, u32> = obs
+                .iter()
+                .filter_map(|i| run.observations.get((*i as usize).wrapping_sub(1)))
+                .fold(BTreeMap::new(), |mut m, o| {
+                    *m.entry(o.modality).or_default() += 1;
+                    m
+                });
             let m: Vec<String> = modalities.iter().map(|(k, v)| format!("{v} {k}")).collect();
             let _ = write!(line, "; sensor reports: {}", m.join(", "));
         }
         if label == "Authorisation" {
-            let auth = ev.inputs().into_iter().find(|t| t.label() == "Authorisation");
+            let auth = ev
+                .inputs()
+                .into_iter()
+                .find(|t| t.label() == "Authorisation");
             if let Some(a) = auth {
                 if let Some(Value::Str(r)) = a.payload().get("reason") {
                     let _ = write!(line, " — \"{r}\"");

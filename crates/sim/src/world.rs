@@ -65,7 +65,11 @@ pub enum Behaviour {
         speed: f64,
     },
     /// Change heading at random every few seconds (birds).
-    Wander { speed: f64, heading: f64, turn_at: f64 },
+    Wander {
+        speed: f64,
+        heading: f64,
+        turn_at: f64,
+    },
     /// Constant velocity.
     Straight { ve: f64, vn: f64 },
     /// Does not move.
@@ -78,11 +82,17 @@ pub enum Behaviour {
 pub enum Fate {
     Flying,
     /// Captured by a vehicle at `t`.
-    Intercepted { t: f64 },
+    Intercepted {
+        t: f64,
+    },
     /// A hostile reached the protected asset at `t`.
-    Leaked { t: f64 },
+    Leaked {
+        t: f64,
+    },
     /// Left the area.
-    Gone { t: f64 },
+    Gone {
+        t: f64,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]

@@ -52,6 +52,12 @@ impl Default for Config {
     }
 }
 
+/// A search blocked by inhibiting tokens: its anchor (`None`: a full search) and the tokens.
+type Parked = (
+    Option<(PlaceIdx, Time, TokenId)>,
+    smallvec::SmallVec<[TokenId; 2]>,
+);
+
 #[derive(Debug, Default)]
 struct TransitionState {
     /// New tokens still to be searched from: place, expiry and id (a key, not a reference).
@@ -59,6 +65,9 @@ struct TransitionState {
     full_search: bool,
     dirty: bool,
     candidate: Option<Candidate>,
+    /// Searches that an inhibiting token blocked, kept until one of those tokens leaves:
+    /// an anchor (or `None` for a full search) and the tokens that inhibited it.
+    parked: Vec<Parked>,
 }
 
 /// A running net.
@@ -246,7 +255,7 @@ impl Engine {
         let ti = self.net.transition_index(transition)?;
         let tr = &self.net.transitions[ti.0 as usize];
         let s = Search::new(&self.net, tr, &self.places, self.config.search_visits_max);
-        Some(s.run(None).map(|c| c.ids()))
+        Some(s.run(None).map(|c| c.ids()).map_err(|f| f.blocked))
     }
 
     fn emit(&mut self, body: EventBody) {
@@ -381,9 +390,25 @@ impl Engine {
                 self.mark_dirty(t);
             }
         }
+        // Only the searches this token blocked can succeed now that it is gone: they are
+        // taken up again, and nothing else is.
         for i in 0..self.net.inhibited[p.0 as usize].len() {
             let t = self.net.inhibited[p.0 as usize][i];
-            self.state[t.0 as usize].full_search = true;
+            let st = &mut self.state[t.0 as usize];
+            if !st.parked.iter().any(|e| e.1.contains(&id)) {
+                continue;
+            }
+            let (wake, keep): (Vec<Parked>, Vec<Parked>) = std::mem::take(&mut st.parked)
+                .into_iter()
+                .partition(|e| e.1.contains(&id));
+            st.parked = keep;
+            // Woken anchors are older than the queued ones: they go first, in their order.
+            for (anchor, _) in wake.into_iter().rev() {
+                match anchor {
+                    Some(a) => st.anchors.push_front(a),
+                    None => st.full_search = true,
+                }
+            }
             self.mark_dirty(t);
         }
     }
@@ -458,9 +483,12 @@ impl Engine {
         if st.full_search {
             match Search::new(&self.net, tr, &self.places, visits).run(None) {
                 Ok(c) => found = Some(c),
-                Err(b) => {
+                Err(f) => {
                     st.full_search = false;
-                    reports.push((None, b));
+                    if !f.inhibited_by.is_empty() {
+                        st.parked.push((None, f.inhibited_by));
+                    }
+                    reports.push((None, f.blocked));
                 }
             }
         }
@@ -475,8 +503,11 @@ impl Engine {
             };
             match Search::new(&self.net, tr, &self.places, visits).run(Some((p, tok))) {
                 Ok(c) => found = Some(c),
-                Err(b) => {
-                    reports.push((Some(id), b));
+                Err(f) => {
+                    if !f.inhibited_by.is_empty() {
+                        st.parked.push((Some((p, expiry, id)), f.inhibited_by));
+                    }
+                    reports.push((Some(id), f.blocked));
                     st.anchors.pop_front();
                 }
             }

@@ -55,6 +55,16 @@ pub(crate) struct Search<'a> {
     visits_max: u64,
     aborted: bool,
     best: Option<Blocked>,
+    /// Every inhibiting token that blocked some binding in this search.
+    inhibited_by: SmallVec<[TokenId; 2]>,
+}
+
+/// A search that found nothing: the most telling reason, and the inhibiting tokens that
+/// blocked a binding (the search is worth repeating when one of them leaves).
+#[derive(Debug)]
+pub(crate) struct Failed {
+    pub blocked: Blocked,
+    pub inhibited_by: SmallVec<[TokenId; 2]>,
 }
 
 impl<'a> Search<'a> {
@@ -74,11 +84,12 @@ impl<'a> Search<'a> {
             visits_max,
             aborted: false,
             best: None,
+            inhibited_by: SmallVec::new(),
         }
     }
 
     /// The first binding in search order, or the deepest reason there is none.
-    pub fn run(mut self, anchor: Option<(PlaceIdx, &'a Arc<Token>)>) -> Result<Candidate, Blocked> {
+    pub fn run(mut self, anchor: Option<(PlaceIdx, &'a Arc<Token>)>) -> Result<Candidate, Failed> {
         match anchor {
             None => {
                 if let Some(c) = self.dfs(0) {
@@ -107,9 +118,13 @@ impl<'a> Search<'a> {
                 }
             }
         }
-        Err(self.best.unwrap_or_else(|| Blocked::MissingToken {
+        let blocked = self.best.unwrap_or_else(|| Blocked::MissingToken {
             place: self.net.place_name(self.tr.slots[0].place).clone(),
-        }))
+        });
+        Err(Failed {
+            blocked,
+            inhibited_by: self.inhibited_by,
+        })
     }
 
     fn note(&mut self, b: Blocked) {
@@ -230,19 +245,28 @@ impl<'a> Search<'a> {
         }
     }
 
-    fn complete(&mut self) -> Option<Candidate> {
-        let (lo, hi) = self.window_range();
-        let mut refs: SmallVec<[&Token; SLOTS_INLINE]> =
-            self.assigned.iter().flatten().map(|t| &***t).collect();
+    /// Whether an inhibitor (the plain ones, or the conditional ones) blocks the binding in
+    /// `refs`; the reason is noted. A condition that cannot be evaluated inhibits: failing
+    /// safe means not firing.
+    fn inhibited(
+        &mut self,
+        refs: &mut SmallVec<[&'a Token; SLOTS_INLINE]>,
+        conditional: bool,
+        lo: Time,
+        hi: Time,
+    ) -> bool {
         let bound = refs.len();
         for inh in &self.tr.inhibitors {
+            if inh.when.is_some() != conditional {
+                continue;
+            }
             let store = &self.places[inh.place.0 as usize];
             let found = match inh.scope {
-                InhibitorScope::Any => first_inhibiting(store.iter(), inh, &mut refs, self.tr),
+                InhibitorScope::Any => first_inhibiting(store.iter(), inh, refs, self.tr),
                 InhibitorScope::Window => first_inhibiting(
                     store.range(self.tr.window.as_ref(), lo, hi),
                     inh,
-                    &mut refs,
+                    refs,
                     self.tr,
                 ),
             };
@@ -252,31 +276,45 @@ impl<'a> Search<'a> {
                     self.visits += visits;
                     hit
                 }
-                // A condition that cannot be evaluated inhibits: failing safe means not
-                // firing.
                 Err((tokens, error)) => {
                     self.note(Blocked::EvalFailed { tokens, error });
-                    return None;
+                    return true;
                 }
             };
             if let Some(t) = hit {
+                if !self.inhibited_by.contains(&t.id()) {
+                    self.inhibited_by.push(t.id());
+                }
                 self.note(Blocked::Inhibited {
                     place: self.net.place_name(inh.place).clone(),
                     token: t.id(),
                     label: t.label_arc().clone(),
                     scope: inh.scope,
                 });
-                return None;
+                return true;
             }
         }
-        let refs = refs;
-        let b = Binding {
-            tokens: &refs,
-            vars: &self.tr.vars,
-        };
-        let ids = || refs.iter().map(|t| t.id()).collect::<Provenance>();
+        false
+    }
+
+    fn complete(&mut self) -> Option<Candidate> {
+        let (lo, hi) = self.window_range();
+        let mut refs: SmallVec<[&Token; SLOTS_INLINE]> =
+            self.assigned.iter().flatten().map(|t| &***t).collect();
+        // Plain inhibitors cost a look-up: they go first. Conditional ones cost an
+        // evaluation per token in the place: they go after the guard, which is usually the
+        // more selective test.
+        if self.inhibited(&mut refs, false, lo, hi) {
+            return None;
+        }
         if let Some(g) = &self.tr.guard {
-            match g.eval(&b) {
+            let b = Binding {
+                tokens: &refs,
+                vars: &self.tr.vars,
+            };
+            let verdict = g.eval(&b);
+            let ids = || refs.iter().map(|t| t.id()).collect::<Provenance>();
+            match verdict {
                 Ok(true) => {}
                 Ok(false) => {
                     let tokens = ids();
@@ -290,6 +328,15 @@ impl<'a> Search<'a> {
                 }
             }
         }
+        if self.inhibited(&mut refs, true, lo, hi) {
+            return None;
+        }
+        let refs = refs;
+        let b = Binding {
+            tokens: &refs,
+            vars: &self.tr.vars,
+        };
+        let ids = || refs.iter().map(|t| t.id()).collect::<Provenance>();
         let mut produced = SmallVec::new();
         for (p, out) in &self.tr.outputs {
             match out.produce(&b) {

@@ -5,7 +5,9 @@
 //! - no token is consumed twice, and a consumed token never appears in a later binding;
 //! - produced tokens carry exactly the bound tokens as provenance;
 //! - no binding fires while a token of its windowed inhibitor place lies in the window;
-//! - the same stream gives the same record, byte for byte.
+//! - the same stream gives the same record, byte for byte;
+//! - the engine is complete: after every input, no transition has an enabled binding left
+//!   (checked against a fresh full search, `why_not`), whatever inhibitors came and went.
 
 use proptest::prelude::*;
 use std::collections::{HashMap, HashSet};
@@ -22,6 +24,7 @@ fn net() -> Net {
         .place(PlaceDef::new("a").subscribe("a"))
         .place(PlaceDef::new("b").subscribe("b"))
         .place(PlaceDef::new("no").subscribe("no"))
+        .place(PlaceDef::new("veto").subscribe("veto"))
         .place(PlaceDef::new("ab"))
         .place(PlaceDef::new("pairs"))
         .transition(
@@ -29,6 +32,13 @@ fn net() -> Net {
                 .input("a", "x", 1)
                 .input("b", "y", 1)
                 .inhibitor("no", InhibitorScope::Window)
+                // A conditional inhibitor: a veto counts only against an `a` it outranks.
+                .inhibitor_when("veto", InhibitorScope::Any, "v", |b: &Binding<'_>| {
+                    match (b.one(0), b.one(2)) {
+                        (Some(x), Some(v)) => Ok(v.confidence() >= x.confidence()),
+                        _ => Ok(false),
+                    }
+                })
                 .window(WindowRule::Expiry { ths: span(THS_S) })
                 .output("ab", out("AB", 5.0)),
         )
@@ -53,7 +63,7 @@ struct Input {
 
 fn inputs() -> impl Strategy<Value = Vec<Input>> {
     prop::collection::vec(
-        (0u32..800, 0u8..5, 1u32..6000, 0u32..1500).prop_map(|(dt_ms, topic, ttl_ms, age_ms)| {
+        (0u32..800, 0u8..6, 1u32..6000, 0u32..1500).prop_map(|(dt_ms, topic, ttl_ms, age_ms)| {
             Input {
                 dt_ms,
                 topic,
@@ -65,32 +75,46 @@ fn inputs() -> impl Strategy<Value = Vec<Input>> {
     )
 }
 
-fn run(seq: &[Input]) -> Vec<Event> {
+/// The record, and every moment the engine left an enabled binding unfired.
+fn run(seq: &[Input]) -> (Vec<Event>, Vec<String>) {
     let mut e = Engine::new(net(), Config::default());
     let mut now = Time::ZERO;
     let heads = [
         TokenHead::new("A", vec![Topic::new("a")], "s"),
         TokenHead::new("B", vec![Topic::new("b")], "s"),
         TokenHead::new("No", vec![Topic::new("no")], "s"),
+        TokenHead::new("Veto", vec![Topic::new("veto")], "s"),
     ];
     let mut all = Vec::new();
+    let mut incomplete = Vec::new();
     for i in seq {
         now = now.plus(Span(i.dt_ms as i64 * 1000));
         // Topics 3 and 4 are more a/b tokens, so joins are frequent.
-        let head = heads[(i.topic % 3) as usize].clone();
+        let head = heads[match i.topic {
+            0 | 3 => 0,
+            1 | 4 => 1,
+            2 => 2,
+            _ => 3,
+        }]
+        .clone();
         let d = TokenDraft {
             head,
-            confidence: 0.5,
+            confidence: (i.age_ms % 10) as f64 / 10.0,
             t: now.minus(Span(i.age_ms as i64 * 1000)),
             ttl: Span(i.ttl_ms as i64 * 1000),
             payload: Payload::default(),
         };
         let _ = e.inject(now, d);
         all.extend(e.take_events());
+        for t in ["join", "pair"] {
+            if let Some(Ok(ids)) = e.why_not(t) {
+                incomplete.push(format!("{t} left enabled on {ids:?} at {now}"));
+            }
+        }
     }
     let _ = e.advance(now.plus(span(10.0)));
     all.extend(e.take_events());
-    all
+    (all, incomplete)
 }
 
 proptest! {
@@ -98,7 +122,8 @@ proptest! {
 
     #[test]
     fn every_firing_respects_the_invariants(seq in inputs()) {
-        let events = run(&seq);
+        let (events, incomplete) = run(&seq);
+        prop_assert!(incomplete.is_empty(), "not quiescent: {:?}", incomplete);
         let mut consumed: HashSet<TokenId> = HashSet::new();
         let mut tokens: HashMap<TokenId, Arc<Token>> = HashMap::new();
         let mut inhibitors: Vec<Arc<Token>> = Vec::new();
@@ -150,7 +175,7 @@ proptest! {
                 _ => {}
             }
         }
-        let again = run(&seq);
+        let (again, _) = run(&seq);
         let bytes = |v: &[Event]| v.iter().map(|e| serde_json::to_string(e).unwrap_or_default()).collect::<Vec<_>>();
         prop_assert_eq!(bytes(&events), bytes(&again));
     }
@@ -170,12 +195,13 @@ fn the_random_net_really_fires_both_transitions_and_meets_its_inhibitor() {
     let seq: Vec<Input> = (0..2000)
         .map(|_| Input {
             dt_ms: (next() % 400) as u32,
-            topic: (next() % 5) as u8,
+            topic: (next() % 6) as u8,
             ttl_ms: 1 + (next() % 6000) as u32,
             age_ms: (next() % 1500) as u32,
         })
         .collect();
-    let events = run(&seq);
+    let (events, incomplete) = run(&seq);
+    assert!(incomplete.is_empty(), "{incomplete:?}");
     let fired = |name: &str| {
         events
             .iter()
@@ -194,4 +220,16 @@ fn the_random_net_really_fires_both_transitions_and_meets_its_inhibitor() {
         )
     });
     assert!(inhibited);
+    // Both inhibitors block something: the windowed one and the conditional veto.
+    let by = |label: &str| {
+        events.iter().any(|e| {
+            matches!(&e.body, EventBody::NotFired { reason: Blocked::Inhibited { label: l, .. }, .. } if &**l == label)
+        })
+    };
+    assert!(
+        by("No") && by("Veto"),
+        "No: {}, Veto: {}",
+        by("No"),
+        by("Veto")
+    );
 }
