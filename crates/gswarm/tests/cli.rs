@@ -116,3 +116,116 @@ fn unknown_scenario_is_a_clear_error() {
     assert!(!ok);
     assert!(err.contains("unknown scenario \"nope\""), "{err}");
 }
+
+#[test]
+fn simulator_scenarios_print_a_timeline_or_json() {
+    let (ok, out, err) = gswarm(&["run", "--scenario", "swarm"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("t6_mission_release on"), "{out}");
+    assert!(out.contains("delegation:cdr.rossi: approved interception"));
+    assert!(out.contains("Ground truth:") && out.contains("Score:"));
+    let (ok, out, err) = gswarm(&["run", "--scenario", "spoofing", "--json"]);
+    assert!(ok, "{err}");
+    let mut agents = 0;
+    for line in out.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).expect("JSON per line");
+        assert!(v["t"].is_number() && v["kind"].is_string(), "{line}");
+        agents += usize::from(v["kind"] == "agent");
+    }
+    assert!(agents > 0);
+    let (ok, _, err) = gswarm(&["run", "--scenario", "swarm", "--strategy", "bogus"]);
+    assert!(!ok && err.contains("unknown strategy"), "{err}");
+}
+
+#[test]
+fn a_human_supervisor_answers_on_standard_input() {
+    use std::io::Write;
+    use std::process::Stdio;
+    let ask = |answer: &str| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_gswarm"))
+            .args([
+                "run",
+                "--scenario",
+                "sim-nominal",
+                "--supervisor",
+                "human",
+                "--operator",
+                "lt.bianchi",
+            ])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawns");
+        let mut stdin = child.stdin.take().expect("stdin");
+        stdin.write_all(answer.as_bytes()).expect("writes");
+        drop(stdin);
+        let out = child.wait_with_output().expect("runs");
+        assert!(out.status.success());
+        (
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (out, prompt) = ask("a confirmed on camera\n");
+    assert!(prompt.contains("Authorise interception?"), "{prompt}");
+    assert!(
+        out.contains("operator:lt.bianchi: approved interception"),
+        "{out}"
+    );
+    assert!(out.contains("confirmed on camera"));
+    assert!(out.contains("t6_mission_release on"));
+    let (out, _) = ask("d not on my watch\n");
+    assert!(
+        out.contains("operator:lt.bianchi: denied interception"),
+        "{out}"
+    );
+    assert!(!out.contains("t6_mission_release on"));
+    // No answer at all (end of input) is a denial, never an approval.
+    let (out, _) = ask("");
+    assert!(out.contains("no answer from the operator"), "{out}");
+    assert!(!out.contains("t6_mission_release on"));
+}
+
+#[test]
+fn monte_carlo_writes_the_report() {
+    let dir = std::env::temp_dir().join(format!("gswarm-sim-{}", std::process::id()));
+    let d = dir.display().to_string();
+    let (ok, out, err) = gswarm(&[
+        "sim",
+        "--runs",
+        "2",
+        "--seed",
+        "5",
+        "--conditions",
+        "nominal,jamming",
+        "--out",
+        &d,
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("tb-cspn") && out.contains("single-sensor") && out.contains("opportunistic")
+    );
+    for f in [
+        "report.html",
+        "summary.json",
+        "interception.svg",
+        "false-missions.svg",
+        "latency.svg",
+    ] {
+        let text = std::fs::read_to_string(dir.join(f)).unwrap_or_default();
+        assert!(text.len() > 200, "{f}: {} bytes", text.len());
+        if f.ends_with(".svg") {
+            assert!(text.contains("<svg"), "{f}");
+        }
+    }
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("summary.json")).unwrap_or_default(),
+    )
+    .expect("json");
+    assert_eq!(summary["cells"].as_array().map(Vec::len), Some(6));
+    assert_eq!(summary["runs_per_condition"], 2);
+    let (ok, _, err) = gswarm(&["sim", "--runs", "1", "--conditions", "tsunami", "--out", &d]);
+    assert!(!ok && err.contains("unknown condition"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -321,11 +321,14 @@ impl Vehicle {
         };
         match task.role {
             Role::Intercept => {
-                // Terminal guidance by the vehicle's own seeker: the nearest aerial object
-                // near the predicted target position, once it is within seeker range.
+                // Terminal guidance by the vehicle's own seeker: the nearest small UAV near
+                // the predicted target position, once it is within seeker range. At that
+                // range its classifier tells a drone from a bird, but not a hostile drone
+                // from a civilian one.
+                let drone = |k: Kind| matches!(k, Kind::Hostile | Kind::CivilianDrone);
                 let locked = world
                     .active()
-                    .filter(|o| o.kind.is_aerial())
+                    .filter(|o| drone(o.kind))
                     .filter(|o| o.pos.distance_m(&self.pos) <= SEEKER_RANGE_M)
                     .filter(|o| o.pos.distance_m(&cue_now) <= SEEKER_RANGE_M)
                     .min_by(|a, b| {
@@ -355,7 +358,7 @@ impl Vehicle {
                 self.fly(aim, self.speed_max(), dt);
                 let hit = world
                     .active()
-                    .filter(|o| o.kind.is_aerial())
+                    .filter(|o| drone(o.kind))
                     .find(|o| o.pos.distance_m(&self.pos) <= CAPTURE_RADIUS_M)
                     .map(|o| o.id);
                 if let Some(id) = hit {
