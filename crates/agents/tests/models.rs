@@ -1,7 +1,7 @@
 //! The consultants' and workers' models at their edges: what each accepts, what it rejects,
 //! and that the same inputs always give the same outputs.
 
-use agents::consultants::{Consultant, Panel};
+use agents::consultants::Panel;
 use agents::obs::*;
 use agents::workers::{
     assign_mission, assign_observe, instruct, Instruction, Role, VehicleKind, VehicleStatus,
