@@ -7,9 +7,10 @@
 //! is enabled. From a quiescent marking, a binding can only become enabled through a token
 //! that arrived since (a new input or a produced token), or through an inhibiting token that
 //! left. So each new token is queued as an *anchor* on the transitions that bind from its
-//! place, and only those transitions are searched, only for bindings that contain the anchor;
-//! a token leaving an inhibitor place asks for one full search of the transitions it
-//! inhibits. Nothing else is ever re-examined.
+//! place, and only those transitions are searched, only for bindings that contain the anchor.
+//! A search that an inhibiting token blocked is *parked* with that token's id; when the token
+//! leaves, exactly those searches are taken up again. Nothing else is ever re-examined (the
+//! property test checks the result against a fresh full search after every input).
 
 use crate::event::{Blocked, DropReason, Event, EventBody, Firing};
 use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
