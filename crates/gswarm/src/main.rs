@@ -54,6 +54,9 @@ struct SimArgs {
     /// A supervisor policy file (default: policies/coastal.toml, built in).
     #[arg(long)]
     policy: Option<PathBuf>,
+    /// A fleet file (default: vehicles/fleet.toml, built in).
+    #[arg(long)]
+    fleet: Option<PathBuf>,
     /// Print summary.json to stdout instead of the table.
     #[arg(long)]
     json: bool,
@@ -90,6 +93,9 @@ struct RunArgs {
     /// Simulator scenarios: the operator's name, recorded on human authorisations.
     #[arg(long, default_value = "operator")]
     operator: String,
+    /// Simulator scenarios: a fleet file (default: vehicles/fleet.toml, built in).
+    #[arg(long)]
+    fleet: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -265,7 +271,22 @@ impl agents::supervisor::Operator for Terminal {
     }
 }
 
+fn load_fleet(path: &Option<PathBuf>) -> Result<Option<Vec<sim::condition::VehicleSpec>>> {
+    let Some(p) = path else {
+        return Ok(None);
+    };
+    let text = read(p)?;
+    sim::condition::parse_fleet(&p.display().to_string(), &text)
+        .map(Some)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
 fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
+    let mut cond = cond.clone();
+    if let Some(fleet) = load_fleet(&a.fleet)? {
+        cond.fleet = fleet;
+    }
+    let cond = &cond;
     let mut policy = load_policy(&a.policy)?;
     match a.supervisor.as_deref() {
         None => {}
@@ -311,6 +332,12 @@ fn monte_carlo(a: SimArgs) -> Result<()> {
             })
             .collect::<Result<_>>()?
     };
+    let mut conditions = conditions;
+    if let Some(fleet) = load_fleet(&a.fleet)? {
+        for c in &mut conditions {
+            c.fleet = fleet.clone();
+        }
+    }
     let threads = a
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));

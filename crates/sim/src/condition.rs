@@ -82,6 +82,8 @@ pub struct Condition {
     /// `[from, until)` in which the RF receiver is jammed.
     pub jamming: Option<(f64, f64)>,
     pub dropouts: Vec<(SensorName, f64, f64)>,
+    /// When set, `sensor` drops out at a random time in `[lo, hi)` for `len` seconds.
+    pub dropout_random: Option<(SensorName, f64, f64, f64)>,
     pub sensor_link: LinkSpec,
     pub vehicle_link: LinkSpec,
     /// When set, the vehicle-link partition starts at a random time in this range and lasts
@@ -117,6 +119,103 @@ pub fn default_fleet() -> Vec<VehicleSpec> {
     ]
 }
 
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FleetFile {
+    #[serde(rename = "vehicle")]
+    vehicles: Vec<VehicleEntry>,
+}
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct VehicleEntry {
+    id: String,
+    kind: String,
+    base: [f64; 2],
+}
+
+/// A fleet file that cannot be used, with every problem found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FleetError {
+    pub file: String,
+    pub problems: Vec<String>,
+}
+
+impl std::fmt::Display for FleetError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let lines: Vec<String> = self
+            .problems
+            .iter()
+            .map(|p| format!("{}: {p}", self.file))
+            .collect();
+        write!(f, "{}", lines.join("\n"))
+    }
+}
+
+impl std::error::Error for FleetError {}
+
+/// Parses and validates a fleet file (`vehicles/fleet.toml`): unique ids, kinds `uav` or
+/// `ugv`, finite bases ashore (n ≤ 0), at least one UAV.
+pub fn parse_fleet(file: &str, text: &str) -> Result<Vec<VehicleSpec>, FleetError> {
+    let fail = |problems| FleetError {
+        file: file.to_string(),
+        problems,
+    };
+    let raw: FleetFile = toml::from_str(text).map_err(|e| {
+        let line = e.span().map_or(1, |s| {
+            text[..s.start.min(text.len())].lines().count().max(1)
+        });
+        fail(vec![format!("line {line}: {}", e.message())])
+    })?;
+    let mut problems = Vec::new();
+    let mut out: Vec<VehicleSpec> = Vec::new();
+    for (i, v) in raw.vehicles.iter().enumerate() {
+        let at = format!("vehicle[{i}] ({})", v.id);
+        let kind = match v.kind.as_str() {
+            "uav" => Some(VehicleKind::Uav),
+            "ugv" => Some(VehicleKind::Ugv),
+            other => {
+                problems.push(format!("{at}.kind: {other:?} is not \"uav\" or \"ugv\""));
+                None
+            }
+        };
+        if v.id.trim().is_empty() {
+            problems.push(format!("vehicle[{i}].id: empty"));
+        }
+        if raw.vehicles[..i].iter().any(|o| o.id == v.id) {
+            problems.push(format!("{at}.id: defined twice"));
+        }
+        let [e, n] = v.base;
+        if !(e.is_finite() && n.is_finite()) || n > 0.0 || e.abs() > 10_000.0 {
+            problems.push(format!(
+                "{at}.base: [{e}, {n}] is not a base ashore within 10 km (n <= 0)"
+            ));
+        }
+        if let Some(kind) = kind {
+            out.push(VehicleSpec {
+                id: v.id.clone(),
+                kind,
+                base: Position {
+                    e_m: e,
+                    n_m: n,
+                    u_m: 0.0,
+                },
+            });
+        }
+    }
+    if !out.iter().any(|v| v.kind == VehicleKind::Uav) && problems.is_empty() {
+        problems.push("a fleet needs at least one UAV (EO confirmation and interception)".into());
+    }
+    if problems.is_empty() {
+        Ok(out)
+    } else {
+        Err(fail(problems))
+    }
+}
+
+/// The shipped fleet file; `default_fleet` is what it says.
+pub const FLEET: &str = include_str!("../../../vehicles/fleet.toml");
+
 /// The protected asset: the port.
 pub const ASSET: Position = Position {
     e_m: 0.0,
@@ -141,6 +240,7 @@ impl Condition {
             gps_spoof: None,
             jamming: None,
             dropouts: Vec::new(),
+            dropout_random: None,
             sensor_link: LinkSpec::nominal(0.05),
             vehicle_link: LinkSpec::nominal(0.1),
             partition_random: None,
@@ -195,6 +295,17 @@ impl Condition {
         }
     }
 
+    /// The radar goes dark for 90 s while the hostile approaches.
+    pub fn dropout() -> Condition {
+        Condition {
+            dropout_random: Some((SensorName::Radar, 60.0, 200.0, 90.0)),
+            ..Condition::base(
+                "dropout",
+                "nominal traffic; the radar drops out for 90 s at a random time in 60-200 s",
+            )
+        }
+    }
+
     pub fn swarm() -> Condition {
         Condition {
             hostiles: 3,
@@ -216,6 +327,7 @@ impl Condition {
             Condition::spoofing(),
             Condition::jamming(),
             Condition::comms_loss(),
+            Condition::dropout(),
             Condition::swarm(),
         ]
     }
@@ -233,6 +345,17 @@ impl Condition {
             l.partitions.push((at, at + len));
         }
         l
+    }
+
+    /// The sensor dropouts of a run with this seed (a random one drawn if asked for).
+    pub fn dropouts(&self, seed: u64) -> Vec<(SensorName, f64, f64)> {
+        let mut d = self.dropouts.clone();
+        if let Some((sensor, lo, hi, len)) = self.dropout_random {
+            let mut r = Rng::stream(seed, "dropout");
+            let at = r.uniform(lo, hi);
+            d.push((sensor, at, at + len));
+        }
+        d
     }
 
     /// One concrete world drawn from this condition.

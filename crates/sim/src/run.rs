@@ -943,6 +943,7 @@ pub fn simulate(
         link: cond.vehicle_link(opts.seed),
         rng_link: Rng::stream(opts.seed, "vehicle-link"),
     };
+    let dropouts = cond.dropouts(opts.seed);
     let mut rng_sensors = Rng::stream(opts.seed, "sensors");
     let mut rng_sensor_link = Rng::stream(opts.seed, "sensor-link");
     let mut rng_eo = Rng::stream(opts.seed, "eo");
@@ -981,14 +982,14 @@ pub fn simulate(
             };
         }
         reports.clear();
-        if !sensors::dropped(&cond.dropouts, SensorName::Radar, t) {
+        if !sensors::dropped(&dropouts, SensorName::Radar, t) {
             radar.sample(&world, &mut rng_sensors, &mut reports);
         }
-        if !sensors::dropped(&cond.dropouts, SensorName::Rf, t) {
+        if !sensors::dropped(&dropouts, SensorName::Rf, t) {
             let jammed = cond.jamming.is_some_and(|(a, b)| t >= a && t < b);
             rf.sample(&world, jammed, &mut rng_sensors, &mut reports);
         }
-        if !sensors::dropped(&cond.dropouts, SensorName::Acoustic, t) {
+        if !sensors::dropped(&dropouts, SensorName::Acoustic, t) {
             buoys.sample(&world, &mut rng_sensors, &mut reports);
         }
         for r in reports.drain(..) {

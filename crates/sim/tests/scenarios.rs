@@ -329,3 +329,90 @@ fn baselines_run_on_the_same_world() {
         .iter()
         .any(|t| t.window.is_some()));
 }
+
+#[test]
+fn a_radar_dropout_silences_the_radar_and_rf_alone_forms_nothing() {
+    use sim::condition::{Condition, SensorName};
+    let cond = Condition::dropout();
+    let seed = 2;
+    let (_, from, until) = cond.dropouts(seed)[0];
+    assert_eq!(cond.dropouts(seed)[0].0, SensorName::Radar);
+    let r = simulate(&cond, &opts(seed), None).expect("runs");
+    let radar_in_gap = r
+        .observations
+        .iter()
+        .filter(|o| o.modality == "radar" && o.t >= from && o.t < until)
+        .count();
+    assert_eq!(radar_in_gap, 0);
+    assert!(
+        r.observations
+            .iter()
+            .any(|o| o.modality == "radar" && o.t >= until),
+        "the radar comes back"
+    );
+    // RF links kept arriving, yet no candidate formed without a radar track.
+    let rec = &r.output.record;
+    let links = rec
+        .tokens_labelled("LikelyDroneLink")
+        .iter()
+        .filter(|t| (from..until).contains(&t.t().as_secs_f64()))
+        .count();
+    assert!(links > 0, "RF still reports during the gap");
+    let candidates = rec
+        .tokens_labelled("CandidateTarget")
+        .iter()
+        .filter(|t| t.t().as_secs_f64() >= from + 30.0 && t.t().as_secs_f64() < until)
+        .count();
+    assert_eq!(
+        candidates, 0,
+        "no candidate once the last radar evidence has expired"
+    );
+}
+
+#[test]
+fn the_fleet_file_is_validated_and_any_fleet_flies() {
+    use sim::condition::{default_fleet, parse_fleet, FLEET};
+    assert_eq!(
+        parse_fleet("vehicles/fleet.toml", FLEET).expect("valid"),
+        default_fleet()
+    );
+    let bad = "[[vehicle]]\nid = \"uav-1\"\nkind = \"boat\"\nbase = [0, 100]\n[[vehicle]]\nid = \"uav-1\"\nkind = \"ugv\"\nbase = [0, -10]\n";
+    let e = parse_fleet("f.toml", bad).expect_err("invalid");
+    let text = e.to_string();
+    assert!(
+        text.contains("f.toml: vehicle[0] (uav-1).kind: \"boat\""),
+        "{text}"
+    );
+    assert!(
+        text.contains("vehicle[0] (uav-1).base: [0, 100] is not a base ashore"),
+        "{text}"
+    );
+    assert!(
+        text.contains("vehicle[1] (uav-1).id: defined twice"),
+        "{text}"
+    );
+    let e = parse_fleet("f.toml", "[[vehicle]]\nid = \"u\"\nkind = \"uav\"\n")
+        .expect_err("missing base");
+    assert!(e.to_string().contains("line 1"), "{e}");
+    // Four UAVs, no UGV: the swarm flies with what it has.
+    let four = (1..=4)
+        .map(|i| {
+            format!(
+                "[[vehicle]]\nid = \"uav-{i}\"\nkind = \"uav\"\nbase = [{}, -300]\n",
+                i * 500 - 1250
+            )
+        })
+        .collect::<String>();
+    let mut cond = scenario("swarm").expect("scenario");
+    cond.fleet = parse_fleet("four.toml", &four).expect("valid");
+    let r = simulate(&cond, &opts(1), None).expect("runs");
+    let used: std::collections::BTreeSet<&str> = r
+        .output
+        .agents
+        .iter()
+        .filter(|a| a.what == "task")
+        .map(|a| a.actor.as_str())
+        .collect();
+    assert!(used.len() >= 3, "more vehicles are used: {used:?}");
+    assert!(score(&r).intercepted >= 2);
+}
