@@ -304,7 +304,8 @@ impl<'a> Search<'a> {
         // Plain inhibitors cost a look-up: they go first. Conditional ones cost an
         // evaluation per token in the place: they go after the guard, which is usually the
         // more selective test.
-        if self.inhibited(&mut refs, false, lo, hi) {
+        let inhibitors = !self.tr.inhibitors.is_empty();
+        if inhibitors && self.inhibited(&mut refs, false, lo, hi) {
             return None;
         }
         if let Some(g) = &self.tr.guard {
@@ -328,7 +329,7 @@ impl<'a> Search<'a> {
                 }
             }
         }
-        if self.inhibited(&mut refs, true, lo, hi) {
+        if inhibitors && self.inhibited(&mut refs, true, lo, hi) {
             return None;
         }
         let refs = refs;
