@@ -203,12 +203,11 @@ impl Store {
 
 fn read_head(conn: &Connection) -> Result<(u64, [u8; 32]), StoreError> {
     let get = |k: &str| -> Result<Option<String>, StoreError> {
-        Ok(conn
-            .query_row("SELECT value FROM meta WHERE key = ?1", params![k], |r| {
-                r.get(0)
-            })
-            .optional()
-            .map_err(|e| StoreError::NotAStore(e.to_string()))?)
+        conn.query_row("SELECT value FROM meta WHERE key = ?1", params![k], |r| {
+            r.get(0)
+        })
+        .optional()
+        .map_err(|e| StoreError::NotAStore(e.to_string()))
     };
     if get("format")?.as_deref() != Some(FORMAT) {
         return Err(StoreError::NotAStore(
