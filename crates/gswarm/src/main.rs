@@ -33,6 +33,61 @@ enum Command {
     Scenarios,
     /// Monte Carlo evaluation on the coastal-surveillance simulator, with a report.
     Sim(SimArgs),
+    /// Signing keys for authorisations.
+    Keys {
+        #[command(subcommand)]
+        command: KeysCommand,
+    },
+    /// Sign an authorisation as an input line (for an events file).
+    Auth {
+        #[command(subcommand)]
+        command: AuthCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum KeysCommand {
+    /// Create a new ed25519 key file (owner-readable only). Prints the public key and the
+    /// registry entry to add; never the secret.
+    New {
+        /// Key id, e.g. `lt.rossi-2026`.
+        #[arg(long)]
+        id: String,
+        /// Who holds it, as recorded on what it signs, e.g. `operator/lt.rossi`.
+        #[arg(long)]
+        holder: String,
+        /// Where to write the key file (refused if it exists).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum AuthCommand {
+    /// Print a signed Authorisation input line.
+    Sign {
+        #[arg(long)]
+        key: PathBuf,
+        /// Arrival and issue time (s).
+        #[arg(long)]
+        at: f64,
+        #[arg(long, default_value = "approve")]
+        decision: String,
+        #[arg(long, default_value = "intercept")]
+        mission_type: String,
+        #[arg(long)]
+        target: String,
+        /// Target position `E,N,U` (m).
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        pos: Vec<f64>,
+        #[arg(long)]
+        reason: String,
+        #[arg(long, default_value_t = 120.0)]
+        ttl_s: f64,
+        /// A value never used before by this key (default: derived from the other fields).
+        #[arg(long)]
+        nonce: Option<String>,
+    },
 }
 
 #[derive(clap::Args)]
@@ -122,6 +177,8 @@ fn main() -> ExitCode {
             Ok(())
         }
         Some(Command::Sim(a)) => monte_carlo(a),
+        Some(Command::Keys { command }) => keys(command),
+        Some(Command::Auth { command }) => auth(command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -374,5 +431,80 @@ fn monte_carlo(a: SimArgs) -> Result<()> {
             eprintln!("wrote {}", p.display());
         }
     }
+    Ok(())
+}
+
+fn keys(c: KeysCommand) -> Result<()> {
+    let KeysCommand::New { id, holder, out } = c;
+    let key = authority::Key::generate(&id, &holder).map_err(|e| anyhow::anyhow!("{e}"))?;
+    write_secret(&out, &key.to_file())?;
+    println!("wrote {} (secret, owner-readable only)", out.display());
+    println!("public key {}", key.public_hex());
+    println!(
+        "registry entry:\n[[key]]\nid = {:?}\nholder = {:?}\npublic = {:?}\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 86400",
+        id,
+        holder,
+        key.public_hex()
+    );
+    Ok(())
+}
+
+/// Writes a secret file: created new, owner-only where the platform has permissions.
+fn write_secret(path: &PathBuf, text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut o = std::fs::OpenOptions::new();
+    o.write(true).create_new(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        o.mode(0o600);
+    }
+    let mut f = o
+        .open(path)
+        .with_context(|| format!("cannot create {} (it must not exist)", path.display()))?;
+    f.write_all(text.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+fn auth(c: AuthCommand) -> Result<()> {
+    let AuthCommand::Sign {
+        key,
+        at,
+        decision,
+        mission_type,
+        target,
+        pos,
+        reason,
+        ttl_s,
+        nonce,
+    } = c;
+    let key = authority::Key::from_file(&read(&key)?).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (Some(t), Some(expires)) = (
+        tbcspn::Time::from_secs_f64(at),
+        tbcspn::Time::from_secs_f64(at + ttl_s),
+    ) else {
+        bail!("--at and --ttl-s must be finite seconds");
+    };
+    let [e, n, u] = pos[..] else {
+        bail!("--pos needs E,N,U");
+    };
+    let nonce = nonce.unwrap_or_else(|| format!("{}-{target}-{decision}-{at}", key.id));
+    let grant = authority::Grant {
+        decision,
+        mission_type,
+        target,
+        target_pos: tbcspn::Position {
+            e_m: e,
+            n_m: n,
+            u_m: u,
+        },
+        reason,
+        issued: t,
+        expires,
+        nonce,
+    };
+    let draft = authority::sign(&key, &grant, Vec::new());
+    println!("{}", netspec::draft_line(t, &draft));
     Ok(())
 }

@@ -148,3 +148,76 @@ fn parse_line(
     };
     Ok(InputEvent { line, at, token })
 }
+
+fn value_json(v: &Value) -> serde_json::Value {
+    use serde_json::json;
+    match v {
+        Value::Null => serde_json::Value::Null,
+        Value::Bool(b) => json!(b),
+        Value::Int(i) => json!(i),
+        Value::Float(x) => json!(x),
+        Value::Str(s) => json!(&**s),
+        Value::Pos(p) => json!({"$pos": [p.e_m, p.n_m, p.u_m]}),
+        Value::List(l) => serde_json::Value::Array(l.iter().map(value_json).collect()),
+        Value::Map(m) => serde_json::Value::Object(
+            m.iter()
+                .map(|(k, v)| (k.to_string(), value_json(v)))
+                .collect(),
+        ),
+    }
+}
+
+/// One line of the input-event format that publishes `token` at `at`: what a store keeps of
+/// every input so that a run can be replayed. [`parse_inputs`] reads it back to the same draft.
+pub fn input_line(at: Time, token: &tbcspn::Token) -> String {
+    draft_line(
+        at,
+        &TokenDraft {
+            head: token.head().clone(),
+            confidence: token.confidence(),
+            t: token.t(),
+            ttl: token.ttl(),
+            payload: token.payload().clone(),
+        },
+    )
+}
+
+/// One line of the input-event format that publishes `draft` at `at`.
+pub fn draft_line(at: Time, draft: &TokenDraft) -> String {
+    use serde_json::json;
+    let topics: Vec<serde_json::Value> = draft
+        .head
+        .topics
+        .iter()
+        .map(|t| {
+            if t.relevance == 1.0 {
+                json!(&*t.name)
+            } else {
+                json!({"topic": &*t.name, "relevance": t.relevance})
+            }
+        })
+        .collect();
+    let payload: serde_json::Map<String, serde_json::Value> = draft
+        .payload
+        .iter()
+        .map(|(k, v)| (k.to_string(), value_json(v)))
+        .collect();
+    json!({
+        "at": at.as_secs_f64(),
+        "token": {
+            "label": &*draft.head.label,
+            "topics": topics,
+            "source": &*draft.head.source,
+            "confidence": draft.confidence,
+            "t": draft.t.as_secs_f64(),
+            "ttl_s": draft.ttl.as_secs_f64(),
+            "payload": payload,
+        }
+    })
+    .to_string()
+}
+
+/// A line that only advances the clock to `at`.
+pub fn advance_line(at: Time) -> String {
+    serde_json::json!({ "at": at.as_secs_f64() }).to_string()
+}

@@ -17,7 +17,7 @@ pub use timeline::{render_evidence, render_timeline, tok};
 use netspec::{parse_inputs, parse_net, InputLineError, NetFileError, NetSpec};
 use serde::Serialize;
 use std::sync::Arc;
-use tbcspn::{Blocked, Config, Engine, Error, Record, Time, Token};
+use tbcspn::{Blocked, Config, Engine, Error, Record, Time, Token, TokenDraft};
 
 /// The shipped coastal case-study net.
 pub const COASTAL_NET: &str = include_str!("../../../nets/coastal.toml");
@@ -127,12 +127,44 @@ pub fn run(spec: &NetSpec, inputs: &str, config: Config) -> Result<RunOutput, Ne
     run_with_faults(spec, inputs, config, &[])
 }
 
+/// The key registry of the coastal case study (`keys/registry.toml`).
+pub const REGISTRY: &str = include_str!("../../../keys/registry.toml");
+
+/// The built-in registry, parsed.
+pub fn coastal_registry() -> Result<authority::Registry, Vec<String>> {
+    authority::Registry::parse("keys/registry.toml", REGISTRY)
+}
+
 /// Runs the net, then the executors of every dispatched command, with `faults` injected.
+/// Authorisations are checked against the built-in registry.
 pub fn run_with_faults(
     spec: &NetSpec,
     inputs: &str,
     config: Config,
     faults: FaultPlan,
+) -> Result<RunOutput, NetFileError> {
+    let mut gate = authority::Gate::new(coastal_registry().unwrap_or_default());
+    run_gated(spec, inputs, config, faults, &mut gate)
+}
+
+/// Whether a draft is an authorisation: it is, if it is published on the authorisation topic
+/// or labelled so. Either way it must pass the gate.
+pub fn is_authorisation(d: &TokenDraft) -> bool {
+    &*d.head.label == "Authorisation"
+        || d.head
+            .topics
+            .iter()
+            .any(|t| &*t.name == authority::AUTHORISATION_TOPIC)
+}
+
+/// Runs the net with every authorisation checked by `gate` first: a refused one is an
+/// `input_rejected` event with its reason, and changes nothing else.
+pub fn run_gated(
+    spec: &NetSpec,
+    inputs: &str,
+    config: Config,
+    faults: FaultPlan,
+    gate: &mut authority::Gate,
 ) -> Result<RunOutput, NetFileError> {
     let seed = config.seed;
     let net = spec.build()?;
@@ -142,6 +174,18 @@ pub fn run_with_faults(
     for item in parse_inputs(inputs) {
         let result = match item {
             Ok(ev) => match ev.token {
+                Some(draft) if is_authorisation(&draft) => match gate.admit(ev.at, &draft) {
+                    Ok(()) => engine.inject(ev.at, draft).map(|_| ()),
+                    Err(why) => {
+                        let origin = format!("inputs:{} ({})", ev.line, draft.head.source);
+                        let reason = format!("authorisation refused: {why}");
+                        input_errors.push(InputLineError {
+                            line: ev.line,
+                            message: reason.clone(),
+                        });
+                        engine.reject_input(ev.at, &origin, &reason)
+                    }
+                },
                 Some(draft) => engine.inject(ev.at, draft).map(|_| ()),
                 None => engine.advance(ev.at),
             }

@@ -286,3 +286,136 @@ fn mutated_input_files_never_panic_and_every_bad_line_is_reported() {
         assert!(rejected >= parse_errors, "every malformed line is recorded");
     }
 }
+
+fn approve_line() -> String {
+    builtin("nominal")
+        .expect("nominal")
+        .inputs
+        .lines()
+        .find(|l| l.contains("\"Authorisation\""))
+        .expect("the signed approval")
+        .to_string()
+}
+
+fn rejections(out: &RunOutput) -> Vec<String> {
+    out.record
+        .events()
+        .iter()
+        .filter_map(|e| match &e.body {
+            EventBody::InputRejected { reason, .. } => Some(reason.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn run_text(text: &str) -> RunOutput {
+    run(&coastal_net().expect("net"), text, Config::default()).expect("runs")
+}
+
+#[test]
+fn a_forged_authorisation_is_refused_recorded_and_changes_nothing() {
+    let nominal = builtin("nominal").expect("nominal").inputs;
+    let forged = nominal.replace(
+        "outside civilian corridor",
+        "outside civilian corridor, and the beach too",
+    );
+    let out = run_text(&forged);
+    assert_eq!(fired(&out, "t6_mission_release"), 0);
+    assert!(
+        !out.live("ConfirmedThreat").is_empty(),
+        "the threat still waits"
+    );
+    let r = rejections(&out);
+    assert_eq!(r.len(), 1, "{r:?}");
+    assert!(r[0].contains("signature does not verify"), "{r:?}");
+    // Unsigned, as the case study was before signing: refused too.
+    let unsigned = nominal.replace("\"signature\":\"", "\"sig_removed\":\"");
+    let r = rejections(&run_text(&unsigned));
+    assert!(r.iter().any(|x| x.contains("`signature` missing")), "{r:?}");
+}
+
+#[test]
+fn a_replayed_or_expired_authorisation_is_refused() {
+    let withheld = builtin("authorisation-withheld").expect("withheld").inputs;
+    let approve = approve_line();
+    let replayed = approve.replace("\"at\":25.0", "\"at\":27.0");
+    let deny = withheld
+        .lines()
+        .find(|l| l.contains("\"deny\""))
+        .expect("the denial");
+    let later = format!(
+        "{deny}\n{}\n{replayed}",
+        approve.replace("\"at\":25.0", "\"at\":26.0")
+    );
+    let text = withheld.replace(deny, &later);
+    let out = run_text(&text);
+    assert_eq!(
+        fired(&out, "t6_mission_release"),
+        1,
+        "the first presentation counts"
+    );
+    let r = rejections(&out);
+    assert_eq!(r.len(), 1, "{r:?}");
+    assert!(r[0].contains("replayed"), "{r:?}");
+    let late = approve.replace("\"at\":25.0", "\"at\":150.0");
+    let nominal = builtin("nominal")
+        .expect("nominal")
+        .inputs
+        .replace(&approve, &late);
+    let out = run_text(&nominal);
+    assert!(
+        rejections(&out).iter().any(|x| x.contains("expired")),
+        "{:?}",
+        rejections(&out)
+    );
+    assert_eq!(fired(&out, "t6_mission_release"), 0);
+}
+
+#[test]
+fn an_authorisation_signed_by_a_revoked_key_is_refused() {
+    // RFC 8032 test vector 1: its secret is public, which is why keys/registry.toml revokes it.
+    let seed: Vec<u8> = (0..32)
+        .map(|i| {
+            u8::from_str_radix(
+                &"9d61b19deffd5a60ba844af492ec2cc44449c5697b326919703bac031cae7f60"
+                    [2 * i..2 * i + 2],
+                16,
+            )
+            .expect("hex")
+        })
+        .collect();
+    let key = authority::Key::from_seed(
+        "watch-2025",
+        "operator/watch",
+        seed.try_into().expect("32 bytes"),
+    );
+    let t = |s: f64| tbcspn::Time::from_secs_f64(s).expect("t");
+    let g = authority::Grant {
+        decision: "approve".into(),
+        mission_type: "intercept".into(),
+        target: "trk-17".into(),
+        target_pos: tbcspn::Position {
+            e_m: 800.0,
+            n_m: 2400.0,
+            u_m: 120.0,
+        },
+        reason: "leaked key".into(),
+        issued: t(25.0),
+        expires: t(145.0),
+        nonce: "x".into(),
+    };
+    let line = netspec::draft_line(t(25.0), &authority::sign(&key, &g, Vec::new()));
+    let text = builtin("nominal")
+        .expect("nominal")
+        .inputs
+        .replace(&approve_line(), &line);
+    let out = run_text(&text);
+    assert!(
+        rejections(&out)
+            .iter()
+            .any(|x| x.contains("revoked key \"watch-2025\"")),
+        "{:?}",
+        rejections(&out)
+    );
+    assert_eq!(fired(&out, "t6_mission_release"), 0);
+}
