@@ -7,38 +7,7 @@
 use serde::Deserialize;
 use std::fmt;
 
-/// A polygon in the local frame: vertices `[east_m, north_m]`, implicitly closed.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(transparent)]
-pub struct Polygon(pub Vec<[f64; 2]>);
-
-impl Polygon {
-    /// Even-odd rule: a point on no edge is inside when a ray from it crosses the boundary
-    /// an odd number of times.
-    pub fn contains(&self, e: f64, n: f64) -> bool {
-        let v = &self.0;
-        let mut inside = false;
-        let mut j = v.len().wrapping_sub(1);
-        for i in 0..v.len() {
-            let ([xi, yi], [xj, yj]) = (v[i], v[j]);
-            if (yi > n) != (yj > n) && e < (xj - xi) * (n - yi) / (yj - yi) + xi {
-                inside = !inside;
-            }
-            j = i;
-        }
-        inside
-    }
-    /// Twice the signed area (shoelace); zero for a degenerate polygon.
-    fn area2(&self) -> f64 {
-        let v = &self.0;
-        (0..v.len())
-            .map(|i| {
-                let ([x0, y0], [x1, y1]) = (v[i], v[(i + 1) % v.len()]);
-                x0 * y1 - x1 * y0
-            })
-            .sum()
-    }
-}
+pub use authority::Polygon;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]

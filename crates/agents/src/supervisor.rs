@@ -8,11 +8,65 @@
 //! (mission class, area, period) or from an operator's answer.
 
 use crate::policy::{Mode, Policy, ZoneKind};
+use authority::{Grant, Key, Polygon, Registered, Registry};
 use serde::Serialize;
-use std::sync::Arc;
-use tbcspn::{Payload, Position, Span, Time, TokenDraft, TokenHead, TokenId, Topic, Value};
+use std::collections::BTreeMap;
+use tbcspn::{Position, Span, Time, TokenDraft, TokenId, Value};
 
-pub const AUTHORISATION_TOPIC: &str = "supervisor/authorisation";
+pub const AUTHORISATION_TOPIC: &str = authority::AUTHORISATION_TOPIC;
+
+/// The signing keys a supervisor's decisions are signed with, one per holder, and what each
+/// may authorise: the supervisor's own key may only deny; the delegation's key approves its
+/// mission class in its area and period; an operator's key approves interception anywhere
+/// the rules of engagement allow.
+///
+/// `Keyring::simulated` derives every key from a seed, for simulation and tests, where runs
+/// must be repeatable; a deployment loads operators' own key files instead.
+#[derive(Debug)]
+pub struct Keyring {
+    seed: u64,
+    keys: BTreeMap<String, (Key, Registered)>,
+}
+
+impl Keyring {
+    pub fn simulated(seed: u64) -> Keyring {
+        Keyring {
+            seed,
+            keys: BTreeMap::new(),
+        }
+    }
+    fn key(
+        &mut self,
+        holder: &str,
+        types: &[&str],
+        area: Option<Polygon>,
+        period: (f64, f64),
+    ) -> &Key {
+        let seed = self.seed;
+        &self
+            .keys
+            .entry(holder.to_string())
+            .or_insert_with(|| {
+                let mut s = [0u8; 32];
+                let h = holder.bytes().fold(seed ^ 0xcbf2_9ce4_8422_2325, |h, b| {
+                    (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+                });
+                for (i, b) in s.iter_mut().enumerate() {
+                    *b = (h.rotate_left(i as u32 * 7) >> (i % 8)) as u8 ^ i as u8;
+                }
+                let k = Key::from_seed(&format!("{holder}/sim"), holder, s);
+                let r = k.registration(types, area, period.0, period.1);
+                (k, r)
+            })
+            .0
+    }
+    /// The registry of every key made so far.
+    pub fn registry(&self) -> Registry {
+        Registry {
+            keys: self.keys.values().map(|(_, r)| r.clone()).collect(),
+        }
+    }
+}
 
 /// What the supervisor is asked to decide.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -108,12 +162,20 @@ pub struct Authorisation {
 #[derive(Debug)]
 pub struct Supervisor {
     pub policy: Policy,
+    pub keys: Keyring,
     decided: u64,
 }
 
 impl Supervisor {
     pub fn new(policy: Policy) -> Supervisor {
-        Supervisor { policy, decided: 0 }
+        Supervisor::with_keys(policy, Keyring::simulated(0))
+    }
+    pub fn with_keys(policy: Policy, keys: Keyring) -> Supervisor {
+        Supervisor {
+            policy,
+            keys,
+            decided: 0,
+        }
     }
 
     pub fn decisions(&self) -> u64 {
@@ -247,27 +309,39 @@ impl Supervisor {
             Verdict::Approve => "approve",
             Verdict::Deny => "deny",
         };
-        let fields: Vec<(Arc<str>, Value)> = vec![
-            ("decision", Value::str(decision)),
-            ("mission_type", Value::str("intercept")),
-            ("target", Value::str(&req.target)),
-            ("threat", Value::Int(req.threat.0 as i64)),
-            ("reason", Value::str(&reason)),
-            ("scope", Value::str(&scope)),
-            ("authorised_by", Value::str(&who)),
-            ("supervisor", Value::str(&rules.name)),
-            ("expires_s", Value::Float(expires.as_secs_f64())),
-        ]
-        .into_iter()
-        .map(|(k, v)| (Arc::from(k), v))
-        .collect();
-        let draft = TokenDraft {
-            head: TokenHead::new("Authorisation", vec![Topic::new(AUTHORISATION_TOPIC)], &who),
-            confidence: 1.0,
-            t: effective,
-            ttl: Span::from_secs_f64(ttl).unwrap_or(Span(0)),
-            payload: Payload::new(fields),
+        let supervisor = rules.name.clone();
+        let everywhere = (0.0, f64::MAX);
+        let key = if let Some(d) = who
+            .strip_prefix("delegation:")
+            .and(self.policy.delegation.as_ref())
+        {
+            let area = Some(d.area.clone());
+            let (class, period) = (d.mission_class.clone(), (d.from_s, d.until_s));
+            self.keys.key(&who, &[class.as_str()], area, period)
+        } else if who.starts_with("operator:") {
+            self.keys.key(&who, &["intercept"], None, everywhere)
+        } else {
+            self.keys.key(&who, &[], None, everywhere)
         };
+        let grant = Grant {
+            decision: decision.into(),
+            mission_type: "intercept".into(),
+            target: req.target.clone(),
+            target_pos: req.pos,
+            reason: reason.clone(),
+            issued: effective,
+            expires,
+            nonce: format!("{who}/{}", self.decided),
+        };
+        let draft = authority::sign(
+            key,
+            &grant,
+            vec![
+                ("threat", Value::Int(req.threat.0 as i64)),
+                ("scope", Value::str(&scope)),
+                ("supervisor", Value::str(&supervisor)),
+            ],
+        );
         Authorisation {
             verdict,
             refusal,

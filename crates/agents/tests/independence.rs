@@ -5,7 +5,7 @@
 use std::process::Command;
 
 #[test]
-fn agents_reach_no_crate_of_ours_but_the_engine() {
+fn agents_reach_no_crate_of_ours_but_the_engine_and_authority() {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = Command::new(cargo)
         .args([
@@ -42,7 +42,11 @@ fn agents_reach_no_crate_of_ours_but_the_engine() {
             .map(str::to_string)
             .collect()
     };
-    // Followed to the end: agents -> tbcspn -> nothing of ours.
-    assert_eq!(deps_of("agents"), vec!["tbcspn".to_string()]);
+    // Followed to the end: agents -> authority -> tbcspn -> nothing of ours.
+    assert_eq!(
+        deps_of("agents"),
+        vec!["authority".to_string(), "tbcspn".to_string()]
+    );
+    assert_eq!(deps_of("authority"), vec!["tbcspn".to_string()]);
     assert!(deps_of("tbcspn").is_empty(), "{:?}", deps_of("tbcspn"));
 }

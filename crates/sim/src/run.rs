@@ -301,6 +301,7 @@ struct Sim<'o> {
     to_vehicle: Queue<(usize, f64, Msg)>,
     auths: Queue<TokenDraft>,
     supervisor: Supervisor,
+    gate: authority::Gate,
     operator: Option<&'o mut dyn Operator>,
     link: crate::condition::LinkSpec,
     rng_link: Rng,
@@ -938,7 +939,11 @@ pub fn simulate(
         vehicles: cond.fleet.iter().map(Vehicle::new).collect(),
         to_vehicle: Queue::new(),
         auths: Queue::new(),
-        supervisor: Supervisor::new(opts.policy.clone()),
+        supervisor: Supervisor::with_keys(
+            opts.policy.clone(),
+            agents::supervisor::Keyring::simulated(opts.seed),
+        ),
+        gate: authority::Gate::default(),
         operator,
         link: cond.vehicle_link(opts.seed),
         rng_link: Rng::stream(opts.seed, "vehicle-link"),
@@ -1055,7 +1060,22 @@ pub fn simulate(
             }
         }
         while let Some(d) = sim.auths.pop_due(t) {
-            sim.publish(t, d)?;
+            // The node checks every authorisation as any other would: signature, key,
+            // scope, expiry, replay.
+            sim.gate.registry = sim.supervisor.keys.registry();
+            match sim.gate.admit(at(t), &d) {
+                Ok(()) => {
+                    sim.publish(t, d)?;
+                }
+                Err(why) => {
+                    let origin = d.head.source.to_string();
+                    sim.engine.reject_input(
+                        at(t),
+                        &origin,
+                        &format!("authorisation refused: {why}"),
+                    )?;
+                }
+            }
         }
         sim.engine.advance(at(t))?;
         let events = sim.engine.take_events();

@@ -215,6 +215,16 @@ fn every_mission_is_authorised_and_explained_down_to_sensor_reports() {
         let r = run(name, 1);
         let missions = r.output.record.tokens_labelled("InterceptMission");
         assert!(!missions.is_empty(), "{name}");
+        let refused = r
+            .output
+            .record
+            .events()
+            .iter()
+            .any(|e| matches!(e.body, tbcspn::EventBody::InputRejected { .. }));
+        assert!(
+            !refused,
+            "{name}: the supervisor's own authorisations pass the gate"
+        );
         for m in missions {
             let ev = r.output.record.explain(m.id()).expect("explained");
             let inputs = ev.inputs();
