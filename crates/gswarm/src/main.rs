@@ -43,6 +43,56 @@ enum Command {
         #[command(subcommand)]
         command: AuthCommand,
     },
+    /// Check a store's chain.
+    Audit {
+        #[command(subcommand)]
+        command: AuditCommand,
+    },
+    /// The evidence tree of a mission in a store, from observations to safety interventions.
+    Explain {
+        db: PathBuf,
+        /// The mission id (e.g. M-trk-17-9) or its token id.
+        mission: String,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Re-run a store's recorded calls and report any divergence from its record.
+    Replay { db: PathBuf },
+    /// A coordination node: runs a net on an input file, recording into a store; started
+    /// again on the same store it recovers, resumes after the last input it recorded, and
+    /// dispatches every mission exactly once.
+    Node(NodeArgs),
+}
+
+#[derive(Subcommand)]
+enum AuditCommand {
+    /// Verify every entry's link in the chain; name the first bad one.
+    Verify {
+        db: PathBuf,
+        /// The head (hex) the store must end at, as published by `audit head`.
+        #[arg(long)]
+        head: Option<String>,
+    },
+    /// Print the store's head: publish it to detect a rewritten store later.
+    Head { db: PathBuf },
+}
+
+#[derive(clap::Args)]
+struct NodeArgs {
+    #[arg(long)]
+    db: PathBuf,
+    /// The input-event file (JSON lines).
+    #[arg(long)]
+    events: PathBuf,
+    /// The net (default: the built-in coastal net).
+    #[arg(long)]
+    net: Option<PathBuf>,
+    /// The key registry (default: keys/registry.toml).
+    #[arg(long)]
+    registry: Option<PathBuf>,
+    /// Wait this long between input lines, as a live feed would.
+    #[arg(long, default_value_t = 0)]
+    pace_ms: u64,
 }
 
 #[derive(Subcommand)]
@@ -151,6 +201,13 @@ struct RunArgs {
     /// Simulator scenarios: a fleet file (default: vehicles/fleet.toml, built in).
     #[arg(long)]
     fleet: Option<PathBuf>,
+    /// Record the run into a new store (SQLite, hash-chained): `gswarm audit verify`,
+    /// `gswarm explain` and `gswarm replay` read it.
+    #[arg(long)]
+    db: Option<PathBuf>,
+    /// The key registry authorisations are checked against (default: keys/registry.toml).
+    #[arg(long)]
+    registry: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -179,6 +236,10 @@ fn main() -> ExitCode {
         Some(Command::Sim(a)) => monte_carlo(a),
         Some(Command::Keys { command }) => keys(command),
         Some(Command::Auth { command }) => auth(command),
+        Some(Command::Audit { command }) => audit(command),
+        Some(Command::Explain { db, mission, json }) => explain(&db, &mission, json),
+        Some(Command::Replay { db }) => replay(&db),
+        Some(Command::Node(a)) => run_node(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -202,10 +263,25 @@ fn run(a: RunArgs) -> Result<()> {
     if let Some(cond) = a.scenario.as_deref().and_then(sim::condition::scenario) {
         return run_sim(&a, &cond);
     }
-    let spec = match &a.net {
-        Some(p) => load_net(p)?,
-        None => scenario::coastal_net().map_err(|e| anyhow::anyhow!("{e}"))?,
+    let (net_file, net_text) = match &a.net {
+        Some(p) => (p.display().to_string(), read(p)?),
+        None => (
+            "nets/coastal.toml".to_string(),
+            scenario::COASTAL_NET.to_string(),
+        ),
     };
+    let spec = netspec::parse_net(&net_file, &net_text).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let registry_text = match &a.registry {
+        Some(p) => read(p)?,
+        None => scenario::REGISTRY.to_string(),
+    };
+    let registry = authority::Registry::parse(
+        &a.registry
+            .as_ref()
+            .map_or("keys/registry.toml".into(), |p| p.display().to_string()),
+        &registry_text,
+    )
+    .map_err(|e| anyhow::anyhow!("{}", e.join("\n")))?;
     let mut faults: scenario::FaultPlan = &[];
     let inputs = match (&a.events, &a.scenario) {
         (Some(p), _) => read(p)?,
@@ -231,8 +307,24 @@ fn run(a: RunArgs) -> Result<()> {
         seed: a.seed.unwrap_or(0),
         ..Config::default()
     };
-    let out = scenario::run_with_faults(&spec, &inputs, config, faults)
+    let mut gate = authority::Gate::new(registry);
+    let out = scenario::run_gated(&spec, &inputs, config.clone(), faults, &mut gate)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(db) = &a.db {
+        let net = node::NetSource {
+            file: &net_file,
+            text: &net_text,
+            without_windows: false,
+        };
+        let head = node::record_run(db, net, Some(&registry_text), &config, &out)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        eprintln!(
+            "recorded into {}: {} entries, head {}",
+            db.display(),
+            head.0,
+            head.1
+        );
+    }
     if a.json {
         print!("{}", scenario::to_json_lines(&out));
     } else {
@@ -364,6 +456,30 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
     let operator: Option<&mut dyn agents::supervisor::Operator> =
         if human { Some(&mut terminal) } else { None };
     let run = sim::simulate(cond, &opts, operator).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(db) = &a.db {
+        let (file, text) = match opts.strategy {
+            sim::Strategy::SingleSensor => ("nets/single-sensor.toml", sim::run::SINGLE_SENSOR_NET),
+            _ => ("nets/swarm.toml", sim::run::SWARM_NET),
+        };
+        let net = node::NetSource {
+            file,
+            text,
+            without_windows: opts.strategy == sim::Strategy::Opportunistic,
+        };
+        let config = Config {
+            seed: opts.seed,
+            record_not_fired: opts.record_not_fired,
+            ..Config::default()
+        };
+        let head = node::record_run(db, net, None, &config, &run.output)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        eprintln!(
+            "recorded into {}: {} entries, head {}",
+            db.display(),
+            head.0,
+            head.1
+        );
+    }
     if a.json {
         print!("{}", scenario::to_json_lines(&run.output));
     } else {
@@ -506,5 +622,238 @@ fn auth(c: AuthCommand) -> Result<()> {
     };
     let draft = authority::sign(&key, &grant, Vec::new());
     println!("{}", netspec::draft_line(t, &draft));
+    Ok(())
+}
+
+fn audit(c: AuditCommand) -> Result<()> {
+    match c {
+        AuditCommand::Verify { db, head } => match store::verify(&db, head.as_deref()) {
+            Ok(v) => {
+                println!(
+                    "{}: ok, {} entries, head {}",
+                    db.display(),
+                    v.entries,
+                    v.head
+                );
+                Ok(())
+            }
+            Err(b) => bail!("{}: {b}", db.display()),
+        },
+        AuditCommand::Head { db } => {
+            let s = store::Store::open(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let (seq, head) = s.head();
+            println!("{head} {seq}");
+            Ok(())
+        }
+    }
+}
+
+fn open_replayed(db: &PathBuf) -> Result<node::Replayed> {
+    if let Err(b) = store::verify(db, None) {
+        bail!("{}: {b}", db.display());
+    }
+    let s = store::Store::open(db).map_err(|e| anyhow::anyhow!("{e}"))?;
+    node::replay(&s).map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))
+}
+
+fn replay(db: &PathBuf) -> Result<()> {
+    let r = open_replayed(db)?;
+    println!(
+        "{}: replay identical: {} calls re-run on net `{}`, {} events, each equal to the record",
+        db.display(),
+        r.calls,
+        r.spec.name,
+        r.events
+    );
+    Ok(())
+}
+
+fn explain(db: &PathBuf, mission: &str, json: bool) -> Result<()> {
+    let r = open_replayed(db)?;
+    let s = store::Store::open(db).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let entries = s.entries(None).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let m = r
+        .record
+        .tokens_labelled("InterceptMission")
+        .into_iter()
+        .find(|t| {
+            matches!(t.payload().get("mission_id"), Some(tbcspn::Value::Str(id)) if &**id == mission)
+                || t.id().0.to_string() == mission
+                || t.id().to_string() == mission
+        })
+        .cloned();
+    let Some(m) = m else {
+        let ids: Vec<String> = r
+            .record
+            .tokens_labelled("InterceptMission")
+            .iter()
+            .map(|t| {
+                t.payload()
+                    .get("mission_id")
+                    .map_or(t.id().to_string(), |v| v.to_string())
+            })
+            .collect();
+        bail!(
+            "no mission {mission:?} in {}; missions: {}",
+            db.display(),
+            ids.join(", ")
+        );
+    };
+    let ev = r
+        .record
+        .explain(m.id())
+        .context("the mission has no evidence")?;
+    // Downstream: what the mission became (tasks, commands), and what the vehicles' safety
+    // boards did while carrying them out.
+    let downstream: Vec<std::sync::Arc<tbcspn::Token>> = r
+        .record
+        .events()
+        .iter()
+        .filter_map(|e| match &e.body {
+            tbcspn::EventBody::Fired(f) => {
+                Some(f.produced().map(|(_, t)| t.clone()).collect::<Vec<_>>())
+            }
+            _ => None,
+        })
+        .flatten()
+        .filter(|t| {
+            t.id() != m.id()
+                && r.record
+                    .explain(t.id())
+                    .is_some_and(|e| e.walk().iter().any(|n| n.token.id() == m.id()))
+        })
+        .collect();
+    let vehicles: Vec<String> = downstream
+        .iter()
+        .filter_map(|t| match t.payload().get("vehicle") {
+            Some(tbcspn::Value::Str(v)) => Some(v.to_string()),
+            _ => None,
+        })
+        .collect();
+    let safety: Vec<serde_json::Value> = entries
+        .iter()
+        .filter(|e| e.kind == node::kind::SAFETY)
+        .filter_map(|e| serde_json::from_str::<serde_json::Value>(&e.body).ok())
+        .filter(|v| {
+            v["vehicle"]
+                .as_str()
+                .is_some_and(|x| vehicles.iter().any(|y| y == x))
+        })
+        .collect();
+    let id = m
+        .payload()
+        .get("mission_id")
+        .map_or(m.id().to_string(), |v| v.to_string());
+    let dispatch: Vec<&store::Entry> = entries
+        .iter()
+        .filter(|e| {
+            (e.kind == node::kind::DISPATCH || e.kind == node::kind::ACK)
+                && e.body.contains(id.trim_matches('"'))
+        })
+        .collect();
+    if json {
+        let out = serde_json::json!({
+            "mission": &*m,
+            "evidence": ev,
+            "downstream": downstream,
+            "dispatch": dispatch.iter().map(|e| serde_json::json!({"seq": e.seq, "kind": e.kind, "t": node::secs(e.t_us)})).collect::<Vec<_>>(),
+            "safety": safety,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    println!(
+        "Mission {id} ({}) at {:.3}s, from {}:",
+        m.id(),
+        m.t().as_secs_f64(),
+        db.display()
+    );
+    println!("\nEvidence, down to the observations and the authorisation:");
+    print!("{}", scenario::render_evidence(&ev));
+    for t in ev.inputs() {
+        if t.label() == "Authorisation" {
+            let f = |k: &str| t.payload().get(k).map_or("-".into(), |v| v.to_string());
+            println!(
+                "\nAuthorised by {} (key {}), scope: {} {} at {}, reason {}, valid {}–{} s.",
+                t.source(),
+                f("key_id"),
+                f("mission_type"),
+                f("target"),
+                f("target_pos"),
+                f("reason"),
+                f("issued_s"),
+                f("expires_s")
+            );
+        }
+    }
+    if !downstream.is_empty() {
+        println!("\nWhat it became:");
+        for t in &downstream {
+            println!("  {:>9.3}s  {}", t.t().as_secs_f64(), scenario::tok(t));
+        }
+    }
+    for e in &dispatch {
+        println!(
+            "  {:>9.3}s  {} (store entry {})",
+            node::secs(e.t_us),
+            e.kind,
+            e.seq
+        );
+    }
+    if !safety.is_empty() {
+        println!("\nSafety interventions on its vehicles:");
+        for v in &safety {
+            println!(
+                "  {:>9.3}s  {} {}: {} ({})",
+                v["t"].as_f64().unwrap_or_default(),
+                v["vehicle"].as_str().unwrap_or("?"),
+                v["channel"].as_str().unwrap_or("?"),
+                v["action"].as_str().unwrap_or("?"),
+                v["cause"].as_str().unwrap_or("-")
+            );
+        }
+    }
+    Ok(())
+}
+
+fn run_node(a: NodeArgs) -> Result<()> {
+    let (net_file, net_text) = match &a.net {
+        Some(p) => (p.display().to_string(), read(p)?),
+        None => (
+            "nets/coastal.toml".to_string(),
+            scenario::COASTAL_NET.to_string(),
+        ),
+    };
+    let registry = match &a.registry {
+        Some(p) => read(p)?,
+        None => scenario::REGISTRY.to_string(),
+    };
+    let events = read(&a.events)?;
+    let deliver = Box::new(|id: &str, _m: &tbcspn::Token| {
+        println!("dispatched {id}");
+        true
+    });
+    let (mut n, rec) = node::Node::start(&a.db, &net_file, &net_text, &registry, deliver)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.db.display()))?;
+    eprintln!(
+        "node on {}: {} inputs recorded before ({} calls, {} events replayed and checked); dispatched now {:?}, redelivered {:?}",
+        a.db.display(),
+        rec.inputs,
+        rec.calls,
+        rec.events,
+        rec.dispatched_now,
+        rec.redelivered
+    );
+    for line in events.lines().skip(rec.inputs as usize) {
+        n.feed(line).map_err(|e| anyhow::anyhow!("{e}"))?;
+        if a.pace_ms > 0 {
+            std::thread::sleep(std::time::Duration::from_millis(a.pace_ms));
+        }
+    }
+    let (seq, head) = n.head();
+    eprintln!(
+        "node done: {} inputs, {seq} entries, head {head}",
+        n.inputs()
+    );
     Ok(())
 }

@@ -221,3 +221,106 @@ pub fn draft_line(at: Time, draft: &TokenDraft) -> String {
 pub fn advance_line(at: Time) -> String {
     serde_json::json!({ "at": at.as_secs_f64() }).to_string()
 }
+
+/// One call made on an engine, as a store keeps it: replaying the calls of a run in order on
+/// a fresh engine of the same net gives the same events.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Call {
+    /// `Engine::inject`: publish and run.
+    Inject {
+        at: Time,
+        draft: TokenDraft,
+    },
+    /// `Engine::publish`: publish, run at the next advance.
+    Publish {
+        at: Time,
+        draft: TokenDraft,
+    },
+    Advance {
+        at: Time,
+    },
+    /// `Engine::reject_input`: something at the edge was refused.
+    Reject {
+        at: Time,
+        origin: String,
+        reason: String,
+    },
+}
+
+impl Call {
+    pub fn at(&self) -> Time {
+        match self {
+            Call::Inject { at, .. }
+            | Call::Publish { at, .. }
+            | Call::Advance { at }
+            | Call::Reject { at, .. } => *at,
+        }
+    }
+
+    pub fn to_json(&self) -> String {
+        use serde_json::json;
+        match self {
+            Call::Inject { at, draft } => json!({"call": "inject", "line": draft_line(*at, draft)}),
+            Call::Publish { at, draft } => {
+                json!({"call": "publish", "line": draft_line(*at, draft)})
+            }
+            Call::Advance { at } => json!({"call": "advance", "at": at.0}),
+            Call::Reject { at, origin, reason } => {
+                json!({"call": "reject", "at": at.0, "origin": origin, "reason": reason})
+            }
+        }
+        .to_string()
+    }
+
+    pub fn from_json(text: &str) -> Result<Call, String> {
+        let v: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        let micros = |k: &str| {
+            v.get(k)
+                .and_then(|x| x.as_i64())
+                .map(Time)
+                .ok_or(format!("`{k}` missing"))
+        };
+        let line = || -> Result<(Time, TokenDraft), String> {
+            let l = v
+                .get("line")
+                .and_then(|x| x.as_str())
+                .ok_or("`line` missing")?;
+            match parse_inputs(l).pop() {
+                Some(Ok(InputEvent {
+                    at, token: Some(d), ..
+                })) => Ok((at, d)),
+                Some(Err(e)) => Err(e.message),
+                _ => Err("no token in `line`".into()),
+            }
+        };
+        match v.get("call").and_then(|c| c.as_str()) {
+            Some("inject") => line().map(|(at, draft)| Call::Inject { at, draft }),
+            Some("publish") => line().map(|(at, draft)| Call::Publish { at, draft }),
+            Some("advance") => Ok(Call::Advance { at: micros("at")? }),
+            Some("reject") => Ok(Call::Reject {
+                at: micros("at")?,
+                origin: v
+                    .get("origin")
+                    .and_then(|x| x.as_str())
+                    .unwrap_or_default()
+                    .to_string(),
+                reason: v
+                    .get("reason")
+                    .and_then(|x| x.as_str())
+                    .unwrap_or_default()
+                    .to_string(),
+            }),
+            other => Err(format!("unknown call {other:?}")),
+        }
+    }
+
+    /// Makes the call on `engine`.
+    pub fn apply(&self, engine: &mut tbcspn::Engine) -> Result<(), tbcspn::Error> {
+        match self {
+            Call::Inject { at, draft } => engine.inject(*at, draft.clone()).map(|_| ()),
+            Call::Publish { at, draft } => engine.publish(*at, draft.clone()).map(|_| ()),
+            Call::Advance { at } => engine.advance(*at),
+            Call::Reject { at, origin, reason } => engine.reject_input(*at, origin, reason),
+        }
+    }
+}

@@ -13,7 +13,9 @@ mod inputs;
 
 pub use dot::to_dot;
 pub use expr::{compile, CompileError, Compiled, Ty, VarDecl, V};
-pub use inputs::{advance_line, draft_line, input_line, parse_inputs, InputEvent, InputLineError};
+pub use inputs::{
+    advance_line, draft_line, input_line, parse_inputs, Call, InputEvent, InputLineError,
+};
 
 use format::{NetFile, NumOrExpr, TopicOut, TopicSpec};
 use std::fmt;

@@ -14,7 +14,7 @@ pub use executors::{
 
 pub use timeline::{render_evidence, render_timeline, tok};
 
-use netspec::{parse_inputs, parse_net, InputLineError, NetFileError, NetSpec};
+use netspec::{parse_inputs, parse_net, Call, InputLineError, NetFileError, NetSpec};
 use serde::Serialize;
 use std::sync::Arc;
 use tbcspn::{Blocked, Config, Engine, Error, Record, Time, Token, TokenDraft};
@@ -95,6 +95,8 @@ pub struct RunOutput {
     /// What agents and the world did around the net (decisions, tasks, fallbacks,
     /// interceptions), in time order.
     pub agents: Vec<AgentEvent>,
+    /// Every call made on the engine, in order: replaying them gives the same record.
+    pub calls: Vec<netspec::Call>,
 }
 
 /// Something an agent or the simulated world did, for the record and the timeline.
@@ -171,39 +173,63 @@ pub fn run_gated(
     let mut engine = Engine::new(net, config);
     let mut record = Record::new();
     let mut input_errors = Vec::new();
+    let mut calls = Vec::new();
     for item in parse_inputs(inputs) {
-        let result = match item {
+        let call = match item {
             Ok(ev) => match ev.token {
                 Some(draft) if is_authorisation(&draft) => match gate.admit(ev.at, &draft) {
-                    Ok(()) => engine.inject(ev.at, draft).map(|_| ()),
+                    Ok(()) => Ok(Call::Inject { at: ev.at, draft }),
                     Err(why) => {
-                        let origin = format!("inputs:{} ({})", ev.line, draft.head.source);
                         let reason = format!("authorisation refused: {why}");
                         input_errors.push(InputLineError {
                             line: ev.line,
                             message: reason.clone(),
                         });
-                        engine.reject_input(ev.at, &origin, &reason)
+                        Ok(Call::Reject {
+                            at: ev.at,
+                            origin: format!("inputs:{} ({})", ev.line, draft.head.source),
+                            reason,
+                        })
                     }
                 },
-                Some(draft) => engine.inject(ev.at, draft).map(|_| ()),
-                None => engine.advance(ev.at),
+                Some(draft) => Ok(Call::Inject { at: ev.at, draft }),
+                None => Ok(Call::Advance { at: ev.at }),
             }
-            .map_err(|e| (ev.line, e)),
+            .map(|c| (ev.line, c)),
             Err(e) => {
-                let origin = format!("inputs:{}", e.line);
-                let now = engine.now();
-                // The clock cannot go backwards here, so recording cannot fail.
-                let _ = engine.reject_input(now, &origin, &e.message);
+                let reason = e.message.clone();
+                let line = e.line;
                 input_errors.push(e);
+                // The clock cannot go backwards here, so recording cannot fail.
+                Err(Call::Reject {
+                    at: engine.now(),
+                    origin: format!("inputs:{line}"),
+                    reason,
+                })
+            }
+        };
+        let result = match call {
+            Ok((line, c)) => {
+                let r = c.apply(&mut engine).map_err(|e| (line, e));
+                calls.push(c);
+                r
+            }
+            Err(c) => {
+                let _ = c.apply(&mut engine);
+                calls.push(c);
                 Ok(())
             }
         };
         if let Err((line, e)) = result {
             // Dropped tokens are already in the record; a time that went backwards is not.
             if let Error::TimeWentBackwards { .. } = e {
-                let now = engine.now();
-                let _ = engine.reject_input(now, &format!("inputs:{line}"), &e.to_string());
+                let c = Call::Reject {
+                    at: engine.now(),
+                    origin: format!("inputs:{line}"),
+                    reason: e.to_string(),
+                };
+                let _ = c.apply(&mut engine);
+                calls.push(c);
             }
             input_errors.push(InputLineError {
                 line,
@@ -229,6 +255,7 @@ pub fn run_gated(
         vehicles,
         safety,
         agents: Vec::new(),
+        calls,
     })
 }
 

@@ -302,6 +302,7 @@ struct Sim<'o> {
     auths: Queue<TokenDraft>,
     supervisor: Supervisor,
     gate: authority::Gate,
+    calls: Vec<netspec::Call>,
     operator: Option<&'o mut dyn Operator>,
     link: crate::condition::LinkSpec,
     rng_link: Rng,
@@ -328,6 +329,10 @@ impl Sim<'_> {
     }
 
     fn publish(&mut self, t: f64, draft: TokenDraft) -> Result<Option<TokenId>, SimError> {
+        self.calls.push(netspec::Call::Publish {
+            at: at(t),
+            draft: draft.clone(),
+        });
         match self.engine.publish(at(t), draft) {
             Ok(id) => Ok(Some(id)),
             // A refused token is already in the record as `token_dropped`; the run goes on.
@@ -944,6 +949,7 @@ pub fn simulate(
             agents::supervisor::Keyring::simulated(opts.seed),
         ),
         gate: authority::Gate::default(),
+        calls: Vec::new(),
         operator,
         link: cond.vehicle_link(opts.seed),
         rng_link: Rng::stream(opts.seed, "vehicle-link"),
@@ -1078,6 +1084,7 @@ pub fn simulate(
             }
         }
         sim.engine.advance(at(t))?;
+        sim.calls.push(netspec::Call::Advance { at: at(t) });
         let events = sim.engine.take_events();
         sim.react(t, &events)?;
         sim.record.extend(events);
@@ -1114,6 +1121,7 @@ pub fn simulate(
         record,
         agents,
         node,
+        calls,
         ..
     } = sim;
     let _ = Kind::Hostile;
@@ -1130,6 +1138,7 @@ pub fn simulate(
             vehicles: Vec::new(),
             safety: Vec::new(),
             agents,
+            calls,
         },
         observations,
         objects: world.objects,

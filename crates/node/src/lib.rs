@@ -1,0 +1,533 @@
+//! The recording coordination node: runs that leave a durable, verifiable record, and a node
+//! that recovers from its record and dispatches every mission exactly once.
+//!
+//! This crate owns the layout of a run in a store (which entry kinds, what their bodies
+//! hold), replay (re-running the recorded calls on a fresh engine and comparing every event
+//! with the record), recovery, and the two-phase mission dispatch. It must not know wire
+//! formats or terminals: it takes input lines and returns what happened.
+//!
+//! **Entries.** `net` (the net file's name and text, the engine seed: a store carries what it
+//! needs to be replayed), `registry` (the key registry in force), `input` (an input line as
+//! received, numbered), `call` (the engine call it became: inject, publish, advance, reject),
+//! `engine` (every engine event, as `gswarm run --json` prints it), `agent` and `safety` (what
+//! agents, vehicles and safety boards did), `dispatch` and `ack` (the two phases of handing a
+//! mission to the vehicles).
+//!
+//! **Exactly-once dispatch.** Phase one: the firing that forms an InterceptMission is
+//! committed with the input that caused it. Phase two: a `dispatch` entry is committed, then
+//! the mission is delivered, then an `ack` entry. On restart, a mission with no `dispatch`
+//! entry is dispatched; one with `dispatch` but no `ack` is delivered again under the same
+//! mission id (receivers deduplicate by it); none is dispatched twice, since the decision to
+//! dispatch is itself a durable entry.
+
+use authority::{Gate, Registry};
+use netspec::{parse_inputs, parse_net, Call, NetFileError, NetSpec};
+use scenario::{is_authorisation, RunOutput};
+use serde_json::json;
+use std::collections::BTreeSet;
+use std::fmt;
+use std::path::Path;
+use store::{Store, StoreError};
+use tbcspn::{Config, Engine, EventBody, Record, Time, Value};
+
+pub mod kind {
+    pub const NET: &str = "net";
+    pub const REGISTRY: &str = "registry";
+    pub const INPUT: &str = "input";
+    pub const CALL: &str = "call";
+    pub const ENGINE: &str = "engine";
+    pub const AGENT: &str = "agent";
+    pub const SAFETY: &str = "safety";
+    pub const DISPATCH: &str = "dispatch";
+    pub const ACK: &str = "ack";
+}
+
+#[derive(Debug)]
+pub enum NodeError {
+    Store(StoreError),
+    Net(NetFileError),
+    /// A stored entry that cannot be read back.
+    BadEntry {
+        seq: u64,
+        why: String,
+    },
+    /// The store holds no `net` entry: it is not a recorded run.
+    NoNet,
+    /// The node was started with a different net than the one its store was recorded with.
+    NetChanged {
+        stored: String,
+    },
+    /// Replaying the record gave a different event than the one recorded.
+    Diverged(Divergence),
+}
+
+impl fmt::Display for NodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NodeError::Store(e) => write!(f, "{e}"),
+            NodeError::Net(e) => write!(f, "{e}"),
+            NodeError::BadEntry { seq, why } => write!(f, "entry {seq} cannot be read: {why}"),
+            NodeError::NoNet => write!(f, "the store holds no net: it is not a recorded run"),
+            NodeError::NetChanged { stored } => write!(
+                f,
+                "the store was recorded with net `{stored}`, not this one"
+            ),
+            NodeError::Diverged(d) => write!(f, "{d}"),
+        }
+    }
+}
+
+impl std::error::Error for NodeError {}
+
+impl From<StoreError> for NodeError {
+    fn from(e: StoreError) -> Self {
+        NodeError::Store(e)
+    }
+}
+
+/// Where a replay first differs from the record.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Divergence {
+    /// The store entry of the recorded event (or of the last one, if the replay has more).
+    pub seq: u64,
+    pub recorded: Option<String>,
+    pub replayed: Option<String>,
+}
+
+impl fmt::Display for Divergence {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let cut = |s: &Option<String>| match s {
+            Some(s) if s.len() > 300 => format!("{}…", &s[..300]),
+            Some(s) => s.clone(),
+            None => "(nothing)".into(),
+        };
+        write!(
+            f,
+            "replay diverges at entry {}:\n  recorded: {}\n  replayed: {}",
+            self.seq,
+            cut(&self.recorded),
+            cut(&self.replayed)
+        )
+    }
+}
+
+fn event_json(e: &tbcspn::Event) -> String {
+    serde_json::to_string(e).unwrap_or_default()
+}
+
+fn net_entry(file: &str, text: &str, config: &Config, without_windows: bool) -> String {
+    json!({
+        "file": file,
+        "text": text,
+        "seed": config.seed,
+        "record_not_fired": config.record_not_fired,
+        "without_windows": without_windows,
+    })
+    .to_string()
+}
+
+/// The net a run was recorded with: its file name and text, and whether its windows were
+/// removed (the opportunistic baseline).
+#[derive(Clone, Copy, Debug)]
+pub struct NetSource<'a> {
+    pub file: &'a str,
+    pub text: &'a str,
+    pub without_windows: bool,
+}
+
+/// Writes a finished run into a new store at `path`: its net, its registry, every engine
+/// call, every event, and what agents and boards did. Returns the store's head.
+pub fn record_run(
+    path: &Path,
+    net: NetSource<'_>,
+    registry: Option<&str>,
+    config: &Config,
+    out: &RunOutput,
+) -> Result<(u64, String), NodeError> {
+    let mut s = Store::create(path)?;
+    let mut batch: Vec<(&str, i64, String)> = vec![(
+        kind::NET,
+        0,
+        net_entry(net.file, net.text, config, net.without_windows),
+    )];
+    if let Some(r) = registry {
+        batch.push((kind::REGISTRY, 0, json!({"text": r}).to_string()));
+    }
+    batch.extend(
+        out.calls
+            .iter()
+            .map(|c| (kind::CALL, c.at().0, c.to_json())),
+    );
+    batch.extend(
+        out.record
+            .events()
+            .iter()
+            .map(|e| (kind::ENGINE, e.t.0, event_json(e))),
+    );
+    batch.extend(out.agents.iter().map(|a| {
+        (
+            kind::AGENT,
+            a.t.0,
+            serde_json::to_string(a).unwrap_or_default(),
+        )
+    }));
+    batch.extend(out.safety.iter().map(|x| {
+        (
+            kind::SAFETY,
+            x.t.0,
+            serde_json::to_string(x).unwrap_or_default(),
+        )
+    }));
+    s.append(batch)?;
+    Ok(s.head())
+}
+
+/// A store's run, replayed.
+#[derive(Debug)]
+pub struct Replayed {
+    pub spec: NetSpec,
+    pub engine: Engine,
+    pub record: Record,
+    pub calls: u64,
+    pub events: u64,
+    pub registry: Option<String>,
+    pub net_text: String,
+    /// Authorisations that were admitted, in order (to rebuild a gate's memory).
+    pub admitted: Vec<tbcspn::TokenDraft>,
+}
+
+/// Re-runs every recorded call on a fresh engine of the recorded net and checks each event
+/// against the record, byte for byte.
+pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
+    let entries = store.entries(None)?;
+    let net = entries
+        .iter()
+        .find(|e| e.kind == kind::NET)
+        .ok_or(NodeError::NoNet)?;
+    let bad = |seq: u64, why: &dyn fmt::Display| NodeError::BadEntry {
+        seq,
+        why: why.to_string(),
+    };
+    let v: serde_json::Value = serde_json::from_str(&net.body).map_err(|e| bad(net.seq, &e))?;
+    let (file, text) = (
+        v["file"].as_str().unwrap_or("net").to_string(),
+        v["text"]
+            .as_str()
+            .ok_or_else(|| bad(net.seq, &"no net text"))?
+            .to_string(),
+    );
+    let config = Config {
+        seed: v["seed"].as_u64().unwrap_or(0),
+        record_not_fired: v["record_not_fired"].as_bool().unwrap_or(true),
+        ..Config::default()
+    };
+    let mut spec = parse_net(&file, &text).map_err(NodeError::Net)?;
+    if v["without_windows"].as_bool() == Some(true) {
+        spec = spec.without_windows();
+    }
+    let mut engine = Engine::new(spec.build().map_err(NodeError::Net)?, config);
+    let registry = entries
+        .iter()
+        .find(|e| e.kind == kind::REGISTRY)
+        .and_then(|e| serde_json::from_str::<serde_json::Value>(&e.body).ok())
+        .and_then(|v| v["text"].as_str().map(str::to_string));
+    let recorded: Vec<&store::Entry> = entries.iter().filter(|e| e.kind == kind::ENGINE).collect();
+    let mut replayed: Vec<tbcspn::Event> = Vec::new();
+    let mut admitted = Vec::new();
+    let mut calls = 0;
+    for e in entries.iter().filter(|e| e.kind == kind::CALL) {
+        let c = Call::from_json(&e.body).map_err(|why| bad(e.seq, &why))?;
+        if let Call::Inject { draft, .. } | Call::Publish { draft, .. } = &c {
+            if is_authorisation(draft) {
+                admitted.push(draft.clone());
+            }
+        }
+        // A call that failed when recorded fails the same way now; only its events count.
+        let _ = c.apply(&mut engine);
+        replayed.extend(engine.take_events());
+        calls += 1;
+    }
+    for (i, ev) in replayed.iter().enumerate() {
+        let mine = event_json(ev);
+        match recorded.get(i) {
+            Some(r) if r.body == mine => {}
+            Some(r) => {
+                return Err(NodeError::Diverged(Divergence {
+                    seq: r.seq,
+                    recorded: Some(r.body.clone()),
+                    replayed: Some(mine),
+                }))
+            }
+            None => {
+                return Err(NodeError::Diverged(Divergence {
+                    seq: recorded.last().map_or(0, |r| r.seq),
+                    recorded: None,
+                    replayed: Some(mine),
+                }))
+            }
+        }
+    }
+    if let Some(r) = recorded.get(replayed.len()) {
+        return Err(NodeError::Diverged(Divergence {
+            seq: r.seq,
+            recorded: Some(r.body.clone()),
+            replayed: None,
+        }));
+    }
+    let mut record = Record::new();
+    let events = replayed.len() as u64;
+    record.extend(replayed);
+    Ok(Replayed {
+        spec,
+        engine,
+        record,
+        calls,
+        events,
+        registry,
+        net_text: text,
+        admitted,
+    })
+}
+
+/// What a node did on start.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Recovery {
+    /// Input lines already in the store (the node resumes after them).
+    pub inputs: u64,
+    pub calls: u64,
+    pub events: u64,
+    /// Missions formed before the restart but never dispatched: dispatched now.
+    pub dispatched_now: Vec<String>,
+    /// Missions dispatched but never acknowledged: delivered again now.
+    pub redelivered: Vec<String>,
+}
+
+/// A coordination node recording into a store.
+pub struct Node {
+    store: Store,
+    engine: Engine,
+    gate: Gate,
+    record: Record,
+    inputs: u64,
+    dispatched: BTreeSet<String>,
+    acked: BTreeSet<String>,
+    deliver: Box<dyn FnMut(&str, &tbcspn::Token) -> bool>,
+}
+
+impl fmt::Debug for Node {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Node")
+            .field("inputs", &self.inputs)
+            .field("dispatched", &self.dispatched.len())
+            .finish_non_exhaustive()
+    }
+}
+
+fn mission_id(t: &tbcspn::Token) -> String {
+    match t.payload().get("mission_id") {
+        Some(Value::Str(s)) => s.to_string(),
+        _ => format!("M-{}", t.id()),
+    }
+}
+
+impl Node {
+    /// Starts a node on the store at `path`: a new store records this net; an existing one is
+    /// replayed (it must hold the same net), its gate's memory rebuilt, and any mission
+    /// formed but not dispatched, or dispatched but not acknowledged, is handled. `deliver`
+    /// hands a mission to the vehicles and says whether they acknowledged it.
+    pub fn start(
+        path: &Path,
+        net_file: &str,
+        net_text: &str,
+        registry_text: &str,
+        deliver: Box<dyn FnMut(&str, &tbcspn::Token) -> bool>,
+    ) -> Result<(Node, Recovery), NodeError> {
+        let registry = Registry::parse("registry", registry_text).unwrap_or_default();
+        let config = Config::default();
+        let fresh = !path.exists();
+        let mut store = Store::open_or_create(path)?;
+        if fresh || store.head().0 == 0 {
+            store.append([
+                (kind::NET, 0, net_entry(net_file, net_text, &config, false)),
+                (
+                    kind::REGISTRY,
+                    0,
+                    json!({"text": registry_text}).to_string(),
+                ),
+            ])?;
+        }
+        let r = replay(&store)?;
+        if r.net_text != net_text {
+            return Err(NodeError::NetChanged {
+                stored: r.spec.name.clone(),
+            });
+        }
+        let mut gate = Gate::new(registry);
+        for d in &r.admitted {
+            // Re-admitting rebuilds the replay memory: a nonce used before the crash stays used.
+            let _ = gate.admit(d.t, d);
+        }
+        let entries = store.entries(None)?;
+        let ids = |k: &str| -> BTreeSet<String> {
+            entries
+                .iter()
+                .filter(|e| e.kind == k)
+                .filter_map(|e| serde_json::from_str::<serde_json::Value>(&e.body).ok())
+                .filter_map(|v| v["mission_id"].as_str().map(str::to_string))
+                .collect()
+        };
+        let mut node = Node {
+            inputs: entries.iter().filter(|e| e.kind == kind::INPUT).count() as u64,
+            dispatched: ids(kind::DISPATCH),
+            acked: ids(kind::ACK),
+            store,
+            engine: r.engine,
+            gate,
+            record: r.record,
+            deliver,
+        };
+        let mut rec = Recovery {
+            inputs: node.inputs,
+            calls: r.calls,
+            events: r.events,
+            ..Recovery::default()
+        };
+        let missions: Vec<std::sync::Arc<tbcspn::Token>> = node
+            .record
+            .tokens_labelled("InterceptMission")
+            .into_iter()
+            .cloned()
+            .collect();
+        for m in missions {
+            let id = mission_id(&m);
+            if !node.dispatched.contains(&id) {
+                node.dispatch(&m)?;
+                rec.dispatched_now.push(id);
+            } else if !node.acked.contains(&id) {
+                node.deliver_and_ack(&id, &m)?;
+                rec.redelivered.push(id);
+            }
+        }
+        Ok((node, rec))
+    }
+
+    /// Input lines consumed so far (across restarts).
+    pub fn inputs(&self) -> u64 {
+        self.inputs
+    }
+
+    pub fn record(&self) -> &Record {
+        &self.record
+    }
+
+    pub fn head(&self) -> (u64, String) {
+        self.store.head()
+    }
+
+    /// Feeds one input line. The line, the call it becomes and every event are committed
+    /// together; then any mission it formed is dispatched. Returns the dispatched mission ids.
+    pub fn feed(&mut self, text: &str) -> Result<Vec<String>, NodeError> {
+        let n = self.inputs + 1;
+        let now = self.engine.now();
+        let call = match parse_inputs(text).pop() {
+            None => None,
+            Some(Ok(ev)) => Some(match ev.token {
+                Some(d) if is_authorisation(&d) => match self.gate.admit(ev.at, &d) {
+                    Ok(()) => Call::Inject {
+                        at: ev.at,
+                        draft: d,
+                    },
+                    Err(why) => Call::Reject {
+                        at: ev.at.max(now),
+                        origin: format!("input {n} ({})", d.head.source),
+                        reason: format!("authorisation refused: {why}"),
+                    },
+                },
+                Some(d) => Call::Inject {
+                    at: ev.at,
+                    draft: d,
+                },
+                None => Call::Advance { at: ev.at },
+            }),
+            Some(Err(e)) => Some(Call::Reject {
+                at: now,
+                origin: format!("input {n}"),
+                reason: e.message,
+            }),
+        };
+        let mut batch: Vec<(&str, i64, String)> = vec![(
+            kind::INPUT,
+            now.0,
+            json!({"n": n, "text": text}).to_string(),
+        )];
+        let mut events = Vec::new();
+        if let Some(c) = call {
+            let result = c.apply(&mut self.engine);
+            batch.push((kind::CALL, c.at().0, c.to_json()));
+            if let Err(e) = result {
+                // A time that went backwards is refused and recorded, and the node goes on.
+                let r = Call::Reject {
+                    at: self.engine.now(),
+                    origin: format!("input {n}"),
+                    reason: e.to_string(),
+                };
+                let _ = r.apply(&mut self.engine);
+                batch.push((kind::CALL, r.at().0, r.to_json()));
+            }
+            events = self.engine.take_events();
+        }
+        batch.extend(events.iter().map(|e| (kind::ENGINE, e.t.0, event_json(e))));
+        self.store.append(batch)?;
+        self.inputs = n;
+        let formed: Vec<std::sync::Arc<tbcspn::Token>> = events
+            .iter()
+            .filter_map(|e| match &e.body {
+                EventBody::Fired(f) => Some(
+                    f.produced()
+                        .filter(|(_, t)| t.label() == "InterceptMission")
+                        .map(|(_, t)| t.clone())
+                        .collect::<Vec<_>>(),
+                ),
+                _ => None,
+            })
+            .flatten()
+            .collect();
+        self.record.extend(events);
+        let mut out = Vec::new();
+        for m in formed {
+            out.push(self.dispatch(&m)?);
+        }
+        Ok(out)
+    }
+
+    /// Phase two: the decision to dispatch is committed, then the mission is delivered.
+    fn dispatch(&mut self, m: &tbcspn::Token) -> Result<String, NodeError> {
+        let id = mission_id(m);
+        if self.dispatched.contains(&id) {
+            return Ok(id);
+        }
+        let body = json!({"mission_id": id, "token": m.id().0, "target": m.payload().get("target").map(|v| v.to_string())}).to_string();
+        self.store
+            .append([(kind::DISPATCH, self.engine.now().0, body)])?;
+        self.dispatched.insert(id.clone());
+        self.deliver_and_ack(&id, m)?;
+        Ok(id)
+    }
+
+    fn deliver_and_ack(&mut self, id: &str, m: &tbcspn::Token) -> Result<(), NodeError> {
+        if (self.deliver)(id, m) {
+            self.store.append([(
+                kind::ACK,
+                self.engine.now().0,
+                json!({"mission_id": id}).to_string(),
+            )])?;
+            self.acked.insert(id.to_string());
+        }
+        Ok(())
+    }
+}
+
+/// `t` in seconds for display.
+pub fn secs(t_us: i64) -> f64 {
+    Time(t_us).as_secs_f64()
+}
