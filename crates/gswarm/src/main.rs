@@ -93,6 +93,13 @@ struct NodeArgs {
     /// Wait this long between input lines, as a live feed would.
     #[arg(long, default_value_t = 0)]
     pace_ms: u64,
+    /// Testing aid: abort the process after the N-th mission formed in this process is
+    /// recorded, before it is dispatched (phase one done, phase two not).
+    #[arg(long, hide = true)]
+    crash_after_formed: Option<u32>,
+    /// Testing aid: abort after the N-th dispatch decision is recorded, before delivery.
+    #[arg(long, hide = true)]
+    crash_after_dispatch: Option<u32>,
 }
 
 #[derive(Subcommand)]
@@ -829,12 +836,27 @@ fn run_node(a: NodeArgs) -> Result<()> {
         None => scenario::REGISTRY.to_string(),
     };
     let events = read(&a.events)?;
-    let deliver = Box::new(|id: &str, _m: &tbcspn::Token| {
+    let crash_dispatch = a.crash_after_dispatch;
+    let mut delivered = 0u32;
+    let deliver = Box::new(move |id: &str, _m: &tbcspn::Token| {
+        delivered += 1;
+        if crash_dispatch == Some(delivered) {
+            std::process::abort();
+        }
         println!("dispatched {id}");
         true
     });
     let (mut n, rec) = node::Node::start(&a.db, &net_file, &net_text, &registry, deliver)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.db.display()))?;
+    if let Some(k) = a.crash_after_formed {
+        let mut formed = 0u32;
+        n.on_before_dispatch(Box::new(move |_| {
+            formed += 1;
+            if formed == k {
+                std::process::abort();
+            }
+        }));
+    }
     eprintln!(
         "node on {}: {} inputs recorded before ({} calls, {} events replayed and checked); dispatched now {:?}, redelivered {:?}",
         a.db.display(),

@@ -229,3 +229,113 @@ fn monte_carlo_writes_the_report() {
     assert!(!ok && err.contains("unknown condition"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_recorded_run_verifies_replays_explains_and_tampering_is_named() {
+    let dir = std::env::temp_dir().join(format!("gswarm-db-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let db = dir.join("nominal.db");
+    let d = db.display().to_string();
+    let (ok, _, err) = gswarm(&["run", "--scenario", "compromised-worker", "--db", &d]);
+    assert!(ok && err.contains("recorded into"), "{err}");
+    let (ok, out, _) = gswarm(&["audit", "verify", &d]);
+    assert!(ok && out.contains(": ok,"), "{out}");
+    let (ok, head, _) = gswarm(&["audit", "head", &d]);
+    assert!(ok);
+    let head = head
+        .split_whitespace()
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    let (ok, out, err) = gswarm(&["replay", &d]);
+    assert!(ok && out.contains("replay identical"), "{out}{err}");
+    let (ok, out, err) = gswarm(&["explain", &d, "M-trk-17-9"]);
+    assert!(ok, "{err}");
+    for needle in [
+        "RadarTrack",
+        "RfDetection",
+        "EoDetection",
+        "Authorised by operator/lt.rossi",
+        "UAVCommand",
+        "Safety interventions",
+        "Cut",
+    ] {
+        assert!(out.contains(needle), "{needle} missing:\n{out}");
+    }
+    let (ok, out, _) = gswarm(&["explain", &d, "M-trk-17-9", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    assert!(ok && v["evidence"]["from"].is_array() && v["safety"].is_array());
+    let (ok, _, err) = gswarm(&["explain", &d, "M-nope"]);
+    assert!(!ok && err.contains("missions: "), "{err}");
+    // One byte changed on disk: named, with its entry.
+    let mut bytes = std::fs::read(&db).expect("read");
+    let at = bytes
+        .windows(15)
+        .position(|w| w == b"radar/coastal-1")
+        .expect("on disk");
+    bytes[at + 14] = b'2';
+    std::fs::write(&db, &bytes).expect("write");
+    let (ok, _, err) = gswarm(&["audit", "verify", &d]);
+    assert!(!ok && err.contains("does not match the chain"), "{err}");
+    let (ok, _, err) = gswarm(&["audit", "verify", &d, "--head", &head]);
+    assert!(!ok && err.contains("entry"), "{err}");
+    let (ok, _, err) = gswarm(&["replay", &d]);
+    assert!(!ok && err.contains("does not match"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn keys_new_writes_an_owner_only_file_and_never_prints_the_secret() {
+    let dir = std::env::temp_dir().join(format!("gswarm-keys-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let k = dir.join("me.key");
+    let kp = k.display().to_string();
+    let (ok, out, err) = gswarm(&[
+        "keys",
+        "new",
+        "--id",
+        "me-1",
+        "--holder",
+        "operator/me",
+        "--out",
+        &kp,
+    ]);
+    assert!(ok, "{err}");
+    let text = std::fs::read_to_string(&k).expect("key file");
+    let secret = text
+        .lines()
+        .find(|l| l.starts_with("secret"))
+        .expect("secret line");
+    let secret = secret.trim_start_matches("secret = ").trim_matches('"');
+    assert_eq!(secret.len(), 64);
+    assert!(!out.contains(secret) && !err.contains(secret));
+    assert!(out.contains("public key") && out.contains("[[key]]"));
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(&k).expect("meta").permissions().mode() & 0o777;
+        assert_eq!(mode, 0o600);
+    }
+    let (ok, _, err) = gswarm(&["keys", "new", "--id", "x", "--holder", "y", "--out", &kp]);
+    assert!(!ok && err.contains("must not exist"), "{err}");
+    // What it signs passes a registry that lists it.
+    let (ok, line, err) = gswarm(&[
+        "auth",
+        "sign",
+        "--key",
+        &kp,
+        "--at",
+        "25",
+        "--target",
+        "trk-17",
+        "--pos",
+        "800,2400,120",
+        "--reason",
+        "test",
+    ]);
+    assert!(ok, "{err}");
+    assert!(line.contains("\"key_id\":\"me-1\"") && line.contains("\"signature\""));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -302,6 +302,12 @@ pub struct Recovery {
     pub redelivered: Vec<String>,
 }
 
+/// Hands a mission (id, token) to the vehicles; true when they acknowledge it.
+pub type Deliver = Box<dyn FnMut(&str, &tbcspn::Token) -> bool>;
+
+/// Called with a mission id between the two phases of its dispatch.
+pub type Hook = Box<dyn FnMut(&str)>;
+
 /// A coordination node recording into a store.
 pub struct Node {
     store: Store,
@@ -311,7 +317,8 @@ pub struct Node {
     inputs: u64,
     dispatched: BTreeSet<String>,
     acked: BTreeSet<String>,
-    deliver: Box<dyn FnMut(&str, &tbcspn::Token) -> bool>,
+    deliver: Deliver,
+    before_dispatch: Option<Hook>,
 }
 
 impl fmt::Debug for Node {
@@ -340,7 +347,7 @@ impl Node {
         net_file: &str,
         net_text: &str,
         registry_text: &str,
-        deliver: Box<dyn FnMut(&str, &tbcspn::Token) -> bool>,
+        deliver: Deliver,
     ) -> Result<(Node, Recovery), NodeError> {
         let registry = Registry::parse("registry", registry_text).unwrap_or_default();
         let config = Config::default();
@@ -385,6 +392,7 @@ impl Node {
             gate,
             record: r.record,
             deliver,
+            before_dispatch: None,
         };
         let mut rec = Recovery {
             inputs: node.inputs,
@@ -409,6 +417,13 @@ impl Node {
             }
         }
         Ok((node, rec))
+    }
+
+    /// Called between the two phases, with the mission id: after the firing that formed the
+    /// mission is committed and before the dispatch decision is. The crash tests kill the
+    /// process here.
+    pub fn on_before_dispatch(&mut self, hook: Hook) {
+        self.before_dispatch = Some(hook);
     }
 
     /// Input lines consumed so far (across restarts).
@@ -495,6 +510,9 @@ impl Node {
         self.record.extend(events);
         let mut out = Vec::new();
         for m in formed {
+            if let Some(h) = self.before_dispatch.as_mut() {
+                h(&mission_id(&m));
+            }
             out.push(self.dispatch(&m)?);
         }
         Ok(out)

@@ -1,0 +1,216 @@
+//! The coordination node under SIGKILL: killed at 20 seeded random points while it works
+//! through a steady input stream, it never loses a mission, never dispatches one twice, and
+//! its chain verifies after every kill.
+
+use authority::{sign, Grant, Key};
+use node::kind;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use store::Store;
+use tbcspn::{Position, Time};
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gs-crash-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("dir");
+    d
+}
+
+fn engine_bodies(db: &Path) -> Vec<String> {
+    Store::open(db)
+        .expect("open")
+        .entries(Some(kind::ENGINE))
+        .expect("entries")
+        .into_iter()
+        .map(|e| e.body)
+        .collect()
+}
+
+fn count(db: &Path, k: &str) -> usize {
+    Store::open(db)
+        .expect("open")
+        .entries(Some(k))
+        .expect("entries")
+        .len()
+}
+
+/// Thirty targets, each seen by radar, RF and EO, each authorised by a test key.
+fn long_stream(key: &Key) -> String {
+    let mut out = String::new();
+    for k in 0..30 {
+        let t0 = 10.0 + 40.0 * k as f64;
+        let trk = format!("trk-{k}");
+        out.push_str(&format!("{{\"at\": {t0}, \"token\": {{\"label\": \"RadarTrack\", \"topics\": [\"sensor/radar\"], \"source\": \"radar/coastal-1\", \"confidence\": 0.72, \"ttl_s\": 30, \"payload\": {{\"track_id\": \"{trk}\", \"altitude_m\": 120.0, \"speed_mps\": 18.0, \"pos\": {{\"$pos\": [800.0, 2400.0, 120.0]}}}}}}}}\n"));
+        out.push_str(&format!("{{\"at\": {}, \"token\": {{\"label\": \"RfDetection\", \"topics\": [\"sensor/rf\"], \"source\": \"rf/passive-1\", \"confidence\": 0.65, \"ttl_s\": 30, \"payload\": {{\"band\": \"2.4GHz\", \"signature\": \"fhss\", \"bearing_deg\": 20.0, \"remote_id\": false}}}}}}\n", t0 + 1.5));
+        out.push_str(&format!("{{\"at\": {}, \"token\": {{\"label\": \"EoDetection\", \"topics\": [\"sensor/eo\"], \"source\": \"eo/uav-2\", \"confidence\": 0.9, \"ttl_s\": 20, \"payload\": {{\"class\": \"small_uav\", \"class_likelihood\": 0.86, \"pos\": {{\"$pos\": [820.0, 2380.0, 118.0]}}}}}}}}\n", t0 + 8.0));
+        let at = Time::from_secs_f64(t0 + 15.0).expect("t");
+        let g = Grant {
+            decision: "approve".into(),
+            mission_type: "intercept".into(),
+            target: trk.clone(),
+            target_pos: Position {
+                e_m: 800.0,
+                n_m: 2400.0,
+                u_m: 120.0,
+            },
+            reason: "test".into(),
+            issued: at,
+            expires: Time::from_secs_f64(t0 + 135.0).expect("t"),
+            nonce: format!("n-{k}"),
+        };
+        out.push_str(&netspec::draft_line(at, &sign(key, &g, Vec::new())));
+        out.push('\n');
+        out.push_str(&format!("{{\"at\": {}}}\n", t0 + 20.0));
+    }
+    out
+}
+
+fn missions(db: &Path) -> Vec<String> {
+    let mut v: Vec<String> = engine_bodies(db)
+        .iter()
+        .filter(|b| {
+            b.contains("\"kind\":\"fired\"") && b.contains("\"transition\":\"t6_mission_release\"")
+        })
+        .filter_map(|b| {
+            b.split("\"mission_id\":\"")
+                .nth(1)
+                .and_then(|r| r.split('"').next())
+                .map(str::to_string)
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_twice() {
+    let d = dir("crash");
+    let key = Key::from_seed("crash-test", "operator/test", [42; 32]);
+    let registry = d.join("registry.toml");
+    std::fs::write(&registry, format!("[[key]]\nid = \"crash-test\"\nholder = \"operator/test\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 100000\n", key.public_hex())).expect("registry");
+    let events = d.join("events.jsonl");
+    std::fs::write(&events, long_stream(&key)).expect("events");
+    let db = d.join("node.db");
+    let node = |pace: &str| {
+        Command::new(env!("CARGO_BIN_EXE_gswarm"))
+            .args(["node", "--db"])
+            .arg(&db)
+            .arg("--events")
+            .arg(&events)
+            .arg("--registry")
+            .arg(&registry)
+            .args(["--pace-ms", pace])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("node starts")
+    };
+    // A seeded sequence of kill delays.
+    let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+    let mut seen: Vec<String> = Vec::new();
+    // Restarts that found a mission between its two phases (formed, or dispatched but not
+    // acknowledged) and completed it.
+    let mut recovered_phase_two = 0;
+    for round in 0..20 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        let after = std::time::Duration::from_millis(15 + x % 60);
+        let mut child = node("1");
+        std::thread::sleep(after);
+        let _ = child.kill();
+        if let Ok(out) = child.wait_with_output() {
+            let log = String::from_utf8_lossy(&out.stderr).into_owned();
+            recovered_phase_two +=
+                usize::from(log.contains("dispatched now [\"") || log.contains("redelivered [\""));
+        }
+        if !db.exists() {
+            continue;
+        }
+        let v = store::verify(&db, None);
+        assert!(v.is_ok(), "round {round}: {v:?}");
+        let now = missions(&db);
+        for m in &seen {
+            assert!(now.contains(m), "round {round}: mission {m} lost");
+        }
+        seen = now;
+    }
+    // Let it finish.
+    let out = node("0").wait_with_output().expect("finishes");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("restarts that completed a half-dispatched mission: {recovered_phase_two}");
+    assert!(store::verify(&db, None).is_ok());
+    let all = missions(&db);
+    assert_eq!(all.len(), 30, "every target became a mission");
+    let dispatches: Vec<String> = Store::open(&db)
+        .expect("open")
+        .entries(Some(kind::DISPATCH))
+        .expect("d")
+        .into_iter()
+        .map(|e| e.body)
+        .collect();
+    for m in &all {
+        let n = dispatches
+            .iter()
+            .filter(|b| b.contains(&format!("\"mission_id\":\"{m}\"")))
+            .count();
+        assert_eq!(n, 1, "{m} dispatched {n} times");
+    }
+    assert_eq!(count(&db, kind::ACK), 30);
+    assert!(
+        seen.len() < 30,
+        "the kills really interrupted the run ({} missions before the end)",
+        seen.len()
+    );
+}
+
+#[test]
+fn a_crash_between_the_two_phases_is_completed_on_restart_exactly_once() {
+    let d = dir("phases");
+    let key = Key::from_seed("crash-test", "operator/test", [42; 32]);
+    let registry = d.join("registry.toml");
+    std::fs::write(&registry, format!("[[key]]\nid = \"crash-test\"\nholder = \"operator/test\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 100000\n", key.public_hex())).expect("registry");
+    let events = d.join("events.jsonl");
+    std::fs::write(&events, long_stream(&key)).expect("events");
+    for (flag, expect) in [
+        ("--crash-after-formed", "dispatched now [\""),
+        ("--crash-after-dispatch", "redelivered [\""),
+    ] {
+        let db = d.join(format!("{flag}.db"));
+        let run = |extra: &[&str]| {
+            Command::new(env!("CARGO_BIN_EXE_gswarm"))
+                .args(["node", "--db"])
+                .arg(&db)
+                .arg("--events")
+                .arg(&events)
+                .arg("--registry")
+                .arg(&registry)
+                .args(extra)
+                .output()
+                .expect("runs")
+        };
+        let crashed = run(&[flag, "3"]);
+        assert!(!crashed.status.success(), "{flag}: the node aborted");
+        assert!(store::verify(&db, None).is_ok());
+        assert_eq!(
+            missions(&db).len(),
+            3,
+            "{flag}: three missions formed before the crash"
+        );
+        let resumed = run(&[]);
+        assert!(resumed.status.success());
+        let log = String::from_utf8_lossy(&resumed.stderr);
+        assert!(log.contains(expect), "{flag}: {log}");
+        assert_eq!(missions(&db).len(), 30);
+        assert_eq!(
+            count(&db, kind::DISPATCH),
+            30,
+            "{flag}: one dispatch per mission"
+        );
+        assert_eq!(count(&db, kind::ACK), 30);
+    }
+}

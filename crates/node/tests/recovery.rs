@@ -1,0 +1,213 @@
+//! Recorded runs replay exactly; a node recovers from its store and dispatches each mission
+//! exactly once (the kill test is `crates/gswarm/tests/crash.rs`).
+
+use node::{kind, record_run, replay, NetSource, Node, NodeError};
+use std::path::{Path, PathBuf};
+use store::Store;
+use tbcspn::Config;
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gs-node-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("dir");
+    d
+}
+
+fn coastal() -> NetSource<'static> {
+    NetSource {
+        file: "nets/coastal.toml",
+        text: scenario::COASTAL_NET,
+        without_windows: false,
+    }
+}
+
+fn nominal() -> &'static str {
+    scenario::builtin("nominal").expect("nominal").inputs
+}
+
+#[test]
+fn a_recorded_run_replays_identically_and_a_different_history_is_caught() {
+    let d = dir("replay");
+    let spec = scenario::coastal_net().expect("net");
+    let out = scenario::run(&spec, nominal(), Config::default()).expect("runs");
+    let db = d.join("run.db");
+    record_run(
+        &db,
+        coastal(),
+        Some(scenario::REGISTRY),
+        &Config::default(),
+        &out,
+    )
+    .expect("recorded");
+    let r = replay(&Store::open(&db).expect("open")).expect("identical");
+    assert_eq!(r.events as usize, out.record.events().len());
+    assert_eq!(r.record.tokens_labelled("InterceptMission").len(), 1);
+    // A record whose firings came from another net (the civilian inhibitor removed) under
+    // this net's name: the chain is sound, the replay is not.
+    let altered = scenario::COASTAL_NET.replace(
+        "inhibitors = [{ place = \"civilian_traffic\", scope = \"window\" }]\n",
+        "",
+    );
+    let other = netspec::parse_net("x", &altered).expect("net");
+    let conflicting = scenario::builtin("conflicting")
+        .expect("conflicting")
+        .inputs;
+    let out = scenario::run(&other, conflicting, Config::default()).expect("runs");
+    let db = d.join("other.db");
+    record_run(&db, coastal(), None, &Config::default(), &out).expect("recorded");
+    assert!(store::verify(&db, None).is_ok());
+    match replay(&Store::open(&db).expect("open")) {
+        Err(NodeError::Diverged(div)) => assert!(div.seq > 0, "{div}"),
+        other => panic!("expected a divergence, got {other:?}"),
+    }
+}
+
+fn lines(text: &str) -> Vec<String> {
+    text.lines().map(str::to_string).collect()
+}
+
+fn engine_bodies(db: &Path) -> Vec<String> {
+    Store::open(db)
+        .expect("open")
+        .entries(Some(kind::ENGINE))
+        .expect("entries")
+        .into_iter()
+        .map(|e| e.body)
+        .collect()
+}
+
+fn count(db: &Path, k: &str) -> usize {
+    Store::open(db)
+        .expect("open")
+        .entries(Some(k))
+        .expect("entries")
+        .len()
+}
+
+fn acked() -> node::Deliver {
+    Box::new(|_, _| true)
+}
+
+#[test]
+fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
+    let d = dir("resume");
+    let input = lines(nominal());
+    let whole = d.join("whole.db");
+    let (mut n, _) = Node::start(
+        &whole,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        acked(),
+    )
+    .expect("node");
+    for l in &input {
+        n.feed(l).expect("fed");
+    }
+    drop(n);
+    let cut = d.join("cut.db");
+    let (mut n, rec) = Node::start(
+        &cut,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        acked(),
+    )
+    .expect("node");
+    assert_eq!(rec.inputs, 0);
+    for l in &input[..3] {
+        n.feed(l).expect("fed");
+    }
+    drop(n);
+    let (mut n, rec) = Node::start(
+        &cut,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        acked(),
+    )
+    .expect("restarts");
+    assert_eq!(rec.inputs, 3);
+    for l in &input[rec.inputs as usize..] {
+        n.feed(l).expect("fed");
+    }
+    drop(n);
+    assert_eq!(engine_bodies(&cut), engine_bodies(&whole));
+    assert_eq!(
+        (count(&cut, kind::DISPATCH), count(&cut, kind::ACK)),
+        (1, 1)
+    );
+    assert!(store::verify(&cut, None).is_ok());
+    // Another net on this store is refused.
+    let other = scenario::COASTAL_NET.replace("ths_s = 5.0", "ths_s = 6.0");
+    assert!(matches!(
+        Node::start(
+            &cut,
+            "nets/coastal.toml",
+            &other,
+            scenario::REGISTRY,
+            acked()
+        ),
+        Err(NodeError::NetChanged { .. })
+    ));
+}
+
+#[test]
+fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
+    let d = dir("ack");
+    let db = d.join("n.db");
+    let (mut n, _) = Node::start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        Box::new(|_, _| false),
+    )
+    .expect("node");
+    for l in lines(nominal()) {
+        n.feed(&l).expect("fed");
+    }
+    drop(n);
+    assert_eq!((count(&db, kind::DISPATCH), count(&db, kind::ACK)), (1, 0));
+    let delivered = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
+    let seen = delivered.clone();
+    let (_, rec) = Node::start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        Box::new(move |id, _| {
+            seen.borrow_mut().push(id.to_string());
+            true
+        }),
+    )
+    .expect("restarts");
+    assert_eq!(rec.redelivered.len(), 1);
+    assert!(rec.dispatched_now.is_empty());
+    assert_eq!(delivered.borrow().len(), 1);
+    assert_eq!((count(&db, kind::DISPATCH), count(&db, kind::ACK)), (1, 1));
+    // A replayed authorisation after the restart is still a replay.
+    let (mut n, _) = Node::start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        acked(),
+    )
+    .expect("restarts");
+    let auth = lines(nominal())
+        .into_iter()
+        .find(|l| l.contains("\"Authorisation\""))
+        .expect("auth");
+    n.feed(&auth.replace("\"at\":25.0", "\"at\":31.0"))
+        .expect("fed");
+    let calls = Store::open(&db)
+        .expect("open")
+        .entries(Some(kind::CALL))
+        .expect("calls");
+    assert!(
+        calls.last().is_some_and(|c| c.body.contains("replayed")),
+        "{:?}",
+        calls.last()
+    );
+}
