@@ -655,7 +655,7 @@ fn audit(c: AuditCommand) -> Result<()> {
     }
 }
 
-fn open_replayed(db: &PathBuf) -> Result<node::Replayed> {
+fn open_replayed(db: &std::path::Path) -> Result<node::Replayed> {
     if let Err(b) = store::verify(db, None) {
         bail!("{}: {b}", db.display());
     }
@@ -663,7 +663,7 @@ fn open_replayed(db: &PathBuf) -> Result<node::Replayed> {
     node::replay(&s).map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))
 }
 
-fn replay(db: &PathBuf) -> Result<()> {
+fn replay(db: &std::path::Path) -> Result<()> {
     let r = open_replayed(db)?;
     println!(
         "{}: replay identical: {} calls re-run on net `{}`, {} events, each equal to the record",
@@ -675,7 +675,7 @@ fn replay(db: &PathBuf) -> Result<()> {
     Ok(())
 }
 
-fn explain(db: &PathBuf, mission: &str, json: bool) -> Result<()> {
+fn explain(db: &std::path::Path, mission: &str, json: bool) -> Result<()> {
     let r = open_replayed(db)?;
     let s = store::Store::open(db).map_err(|e| anyhow::anyhow!("{e}"))?;
     let entries = s.entries(None).map_err(|e| anyhow::anyhow!("{e}"))?;
