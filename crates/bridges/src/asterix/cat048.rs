@@ -1,0 +1,292 @@
+//! Category 048, monoradar target reports (edition 1.21): the items a coastal radar uses
+//! typed, the rest of the UAP skipped by format.
+
+use super::{
+    be, item, item_len, join_record, signed, split_block, AsterixError, Fmt, RawRecord, UapItem,
+};
+use serde::Serialize;
+
+pub const CAT: u8 = 48;
+
+const F1: Fmt = Fmt::Fixed(1);
+
+/// The UAP, FRN 1 to 28.
+pub const UAP: &[UapItem] = &[
+    item("010", Fmt::Fixed(2)),
+    item("140", Fmt::Fixed(3)),
+    item("020", Fmt::Variable(1)),
+    item("040", Fmt::Fixed(4)),
+    item("070", Fmt::Fixed(2)),
+    item("090", Fmt::Fixed(2)),
+    item("130", Fmt::Compound(&[F1, F1, F1, F1, F1, F1, F1])),
+    item("220", Fmt::Fixed(3)),
+    item("240", Fmt::Fixed(6)),
+    item("250", Fmt::Repetitive(8)),
+    item("161", Fmt::Fixed(2)),
+    item("042", Fmt::Fixed(4)),
+    item("200", Fmt::Fixed(4)),
+    item("170", Fmt::Variable(1)),
+    item("210", Fmt::Fixed(4)),
+    item("030", Fmt::Variable(1)),
+    item("080", Fmt::Fixed(2)),
+    item("100", Fmt::Fixed(4)),
+    item("110", Fmt::Fixed(2)),
+    item("120", Fmt::Compound(&[Fmt::Fixed(2), Fmt::Repetitive(6)])),
+    item("230", Fmt::Fixed(2)),
+    item("260", Fmt::Fixed(7)),
+    item("055", Fmt::Fixed(1)),
+    item("050", Fmt::Fixed(2)),
+    item("065", Fmt::Fixed(1)),
+    item("060", Fmt::Fixed(2)),
+    item("SP", Fmt::Explicit),
+    item("RE", Fmt::Explicit),
+];
+
+/// I048/130, the plot's characteristics (the subfields a consultant uses).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Plot {
+    /// SSR plot runlength, degrees (LSB 360/2^13).
+    pub srl_deg: Option<f64>,
+    /// Number of received SSR replies.
+    pub srr: Option<u8>,
+    /// Amplitude of received replies, dBm.
+    pub sam_dbm: Option<i8>,
+}
+
+/// I048/170, track status.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct TrackStatus {
+    /// Tentative (not yet confirmed) track.
+    pub tentative: bool,
+    /// 0 combined, 1 PSR, 2 SSR/Mode S, 3 invalid.
+    pub rad: u8,
+    pub doubtful: bool,
+    pub manoeuvring: bool,
+    /// Climbing/descending mode: 0 maintaining, 1 climbing, 2 descending, 3 unknown.
+    pub cdm: u8,
+}
+
+/// One monoradar target report.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct TargetReport {
+    /// I048/010.
+    pub sac: u8,
+    pub sic: u8,
+    /// I048/140, time of day, seconds since midnight UTC (LSB 1/128 s).
+    pub tod_s: f64,
+    /// I048/020: detection type (0 none, 1 PSR, 2 SSR, 3 SSR+PSR, 4–7 Mode S …), simulated,
+    /// RDP chain 2, special position, field monitor.
+    pub typ: u8,
+    pub sim: bool,
+    pub rdp: bool,
+    pub spi: bool,
+    pub rab: bool,
+    /// I048/040, measured position in polar coordinates: range (LSB 1/256 NM), azimuth
+    /// (LSB 360/2^16 degrees).
+    pub polar: Option<(f64, f64)>,
+    /// I048/070, Mode-3/A code (12 bits; print with `{:04o}`).
+    pub mode3a: Option<u16>,
+    /// I048/090, flight level (LSB 1/4 FL).
+    pub flight_level: Option<f64>,
+    /// I048/130.
+    pub plot: Option<Plot>,
+    /// I048/220, 24-bit ICAO aircraft address.
+    pub aircraft_address: Option<u32>,
+    /// I048/240, aircraft identification (8 characters).
+    pub callsign: Option<String>,
+    /// I048/161, track number (12 bits).
+    pub track_number: Option<u16>,
+    /// I048/042, calculated position in Cartesian coordinates (LSB 1/128 NM).
+    pub xy_nm: Option<(f64, f64)>,
+    /// I048/200, calculated ground speed (knots; LSB 2^-14 NM/s) and heading (LSB 360/2^16).
+    pub velocity: Option<(f64, f64)>,
+    /// I048/170.
+    pub track_status: Option<TrackStatus>,
+    /// Items present that this codec does not interpret (skipped by their format).
+    pub skipped: Vec<&'static str>,
+}
+
+const ANGLE: f64 = 360.0 / 65536.0;
+const GS_KT: f64 = 3600.0 / 16384.0;
+
+fn icao6(c: u8) -> char {
+    match c {
+        1..=26 => (b'A' + c - 1) as char,
+        48..=57 => c as char,
+        _ => ' ',
+    }
+}
+
+fn to_icao6(c: char) -> u8 {
+    match c {
+        'A'..='Z' => c as u8 - b'A' + 1,
+        '0'..='9' => c as u8,
+        _ => 32,
+    }
+}
+
+fn decode(r: &RawRecord) -> Result<TargetReport, AsterixError> {
+    let need = |n: &'static str| r.get(n).ok_or(AsterixError::Missing { item: n });
+    let i010 = need("010")?;
+    let i020 = need("020")?;
+    let mut t = TargetReport {
+        sac: i010[0],
+        sic: i010[1],
+        tod_s: be(need("140")?) as f64 / 128.0,
+        typ: i020[0] >> 5,
+        sim: i020[0] & 0x10 != 0,
+        rdp: i020[0] & 0x08 != 0,
+        spi: i020[0] & 0x04 != 0,
+        rab: i020[0] & 0x02 != 0,
+        ..TargetReport::default()
+    };
+    for (_, name, b) in &r.items {
+        match *name {
+            "010" | "140" | "020" => {}
+            "040" => t.polar = Some((be(&b[0..2]) as f64 / 256.0, be(&b[2..4]) as f64 * ANGLE)),
+            "070" => t.mode3a = Some((be(b) & 0x0fff) as u16),
+            "090" => t.flight_level = Some(signed(be(b) & 0x3fff, 14) as f64 / 4.0),
+            "130" => {
+                let primary = item_len("130", Fmt::Variable(1), b, 0)?;
+                let mut p = primary;
+                let mut plot = Plot::default();
+                for k in 0..7 {
+                    if b[0] & (0x80 >> k) != 0 {
+                        let v = b[p];
+                        match k {
+                            0 => plot.srl_deg = Some(v as f64 * 360.0 / 8192.0),
+                            1 => plot.srr = Some(v),
+                            2 => plot.sam_dbm = Some(v as i8),
+                            _ => {}
+                        }
+                        p += 1;
+                    }
+                }
+                t.plot = Some(plot);
+            }
+            "220" => t.aircraft_address = Some(be(b)),
+            "240" => {
+                let bits = b.iter().fold(0u64, |a, x| (a << 8) | *x as u64);
+                t.callsign = Some(
+                    (0..8)
+                        .map(|i| icao6(((bits >> (42 - 6 * i)) & 0x3f) as u8))
+                        .collect(),
+                );
+            }
+            "161" => t.track_number = Some((be(b) & 0x0fff) as u16),
+            "042" => {
+                t.xy_nm = Some((
+                    signed(be(&b[0..2]), 16) as f64 / 128.0,
+                    signed(be(&b[2..4]), 16) as f64 / 128.0,
+                ))
+            }
+            "200" => t.velocity = Some((be(&b[0..2]) as f64 * GS_KT, be(&b[2..4]) as f64 * ANGLE)),
+            "170" => {
+                t.track_status = Some(TrackStatus {
+                    tentative: b[0] & 0x80 != 0,
+                    rad: (b[0] >> 5) & 3,
+                    doubtful: b[0] & 0x10 != 0,
+                    manoeuvring: b[0] & 0x08 != 0,
+                    cdm: (b[0] >> 1) & 3,
+                })
+            }
+            other => t.skipped.push(other),
+        }
+    }
+    Ok(t)
+}
+
+/// Decodes a CAT048 data block.
+pub fn decode_block(data: &[u8]) -> Result<Vec<Result<TargetReport, AsterixError>>, AsterixError> {
+    Ok(split_block(CAT, UAP, data)?
+        .into_iter()
+        .map(|r| r.and_then(|r| decode(&r)))
+        .collect())
+}
+
+fn q(v: f64, lsb: f64, min: f64, max: f64, item: &'static str) -> Result<i64, AsterixError> {
+    let x = (v / lsb).round();
+    if !x.is_finite() || x < min || x > max {
+        return Err(AsterixError::Range { item });
+    }
+    Ok(x as i64)
+}
+
+/// Encodes one report as a record (FSPEC and items).
+pub fn encode(t: &TargetReport) -> Result<Vec<u8>, AsterixError> {
+    let mut items: Vec<(&'static str, Vec<u8>)> = vec![("010", vec![t.sac, t.sic])];
+    let tod = q(t.tod_s, 1.0 / 128.0, 0.0, 16_777_215.0, "140")? as u32;
+    items.push(("140", tod.to_be_bytes()[1..].to_vec()));
+    let i020 = (t.typ & 7) << 5
+        | (t.sim as u8) << 4
+        | (t.rdp as u8) << 3
+        | (t.spi as u8) << 2
+        | (t.rab as u8) << 1;
+    items.push(("020", vec![i020]));
+    if let Some((rho, theta)) = t.polar {
+        let r = q(rho, 1.0 / 256.0, 0.0, 65535.0, "040")? as u16;
+        let a = (q(theta.rem_euclid(360.0), ANGLE, 0.0, 65536.0, "040")? % 65536) as u16;
+        items.push(("040", [r.to_be_bytes(), a.to_be_bytes()].concat()));
+    }
+    if let Some(c) = t.mode3a {
+        items.push(("070", (c & 0x0fff).to_be_bytes().to_vec()));
+    }
+    if let Some(fl) = t.flight_level {
+        let v = q(fl, 0.25, -8192.0, 8191.0, "090")? as i32 as u32 & 0x3fff;
+        items.push(("090", (v as u16).to_be_bytes().to_vec()));
+    }
+    if let Some(p) = &t.plot {
+        let mut primary = 0u8;
+        let mut subs = Vec::new();
+        if let Some(s) = p.srl_deg {
+            primary |= 0x80;
+            subs.push(q(s, 360.0 / 8192.0, 0.0, 255.0, "130")? as u8);
+        }
+        if let Some(s) = p.srr {
+            primary |= 0x40;
+            subs.push(s);
+        }
+        if let Some(s) = p.sam_dbm {
+            primary |= 0x20;
+            subs.push(s as u8);
+        }
+        items.push(("130", [vec![primary], subs].concat()));
+    }
+    if let Some(a) = t.aircraft_address {
+        if a > 0x00ff_ffff {
+            return Err(AsterixError::Range { item: "220" });
+        }
+        items.push(("220", a.to_be_bytes()[1..].to_vec()));
+    }
+    if let Some(cs) = &t.callsign {
+        let chars: Vec<char> = cs.chars().chain(std::iter::repeat(' ')).take(8).collect();
+        let bits = chars
+            .iter()
+            .fold(0u64, |a, c| (a << 6) | to_icao6(*c) as u64);
+        items.push(("240", bits.to_be_bytes()[2..].to_vec()));
+    }
+    if let Some(n) = t.track_number {
+        items.push(("161", (n & 0x0fff).to_be_bytes().to_vec()));
+    }
+    if let Some((x, y)) = t.xy_nm {
+        let x = q(x, 1.0 / 128.0, -32768.0, 32767.0, "042")? as i16;
+        let y = q(y, 1.0 / 128.0, -32768.0, 32767.0, "042")? as i16;
+        items.push(("042", [x.to_be_bytes(), y.to_be_bytes()].concat()));
+    }
+    if let Some((gs, hdg)) = t.velocity {
+        let g = q(gs, GS_KT, 0.0, 65535.0, "200")? as u16;
+        let h = (q(hdg.rem_euclid(360.0), ANGLE, 0.0, 65536.0, "200")? % 65536) as u16;
+        items.push(("200", [g.to_be_bytes(), h.to_be_bytes()].concat()));
+    }
+    if let Some(s) = t.track_status {
+        let o = (s.tentative as u8) << 7
+            | (s.rad & 3) << 5
+            | (s.doubtful as u8) << 4
+            | (s.manoeuvring as u8) << 3
+            | (s.cdm & 3) << 1;
+        items.push(("170", vec![o]));
+    }
+    let mut out = Vec::new();
+    join_record(UAP, &items, &mut out);
+    Ok(out)
+}
