@@ -128,11 +128,12 @@ fn to_icao6(c: char) -> u8 {
 fn decode(r: &RawRecord) -> Result<TargetReport, AsterixError> {
     let need = |n: &'static str| r.get(n).ok_or(AsterixError::Missing { item: n });
     let i010 = need("010")?;
+    let tod_s = be(need("140")?) as f64 / 128.0;
     let i020 = need("020")?;
     let mut t = TargetReport {
         sac: i010[0],
         sic: i010[1],
-        tod_s: be(need("140")?) as f64 / 128.0,
+        tod_s,
         typ: i020[0] >> 5,
         sim: i020[0] & 0x10 != 0,
         rdp: i020[0] & 0x08 != 0,
