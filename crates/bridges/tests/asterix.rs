@@ -105,9 +105,9 @@ fn track() -> impl Strategy<Value = cat062::SystemTrack> {
                     sic,
                     service: present[0].then_some(sid),
                     tod_s: tod as f64 / 128.0,
-                    wgs84: present[1].then(|| (lat as f64 * ll, lon as f64 * ll)),
-                    xy_m: present[2].then(|| (x as f64 * 0.5, y as f64 * 0.5)),
-                    velocity_mps: present[2].then(|| (vx as f64 * 0.25, vy as f64 * 0.25)),
+                    wgs84: present[1].then_some((lat as f64 * ll, lon as f64 * ll)),
+                    xy_m: present[2].then_some((x as f64 * 0.5, y as f64 * 0.5)),
+                    velocity_mps: present[2].then_some((vx as f64 * 0.25, vy as f64 * 0.25)),
                     flight_level: present[3].then(|| fl as f64 / 4.0),
                     track_number: tn,
                     status: present[0].then_some(cat062::TrackStatus {
@@ -273,13 +273,7 @@ fn every_refusal_is_typed_and_the_rest_of_the_block_survives() {
     );
     // Items we do not interpret are skipped by format and listed: 048/030 (variable),
     // 048/250 (repetitive), 048/SP (explicit).
-    let mut r = vec![
-        0b1110_0001,
-        0b0000_0101,
-        0b0000_0101,
-        0b0000_0000 | 0,
-        0b0000_0010,
-    ];
+    let mut r = vec![0b1110_0001, 0b0000_0101, 0b0000_0101, 0, 0b0000_0010];
     r.truncate(0);
     // FSPEC: FRN 1, 2, 3 (010, 140, 020); FRN 10 (250); FRN 16 (030); FRN 27 (SP).
     let fspec = [0b1110_0001u8, 0b0010_0001, 0b0100_0001, 0b0000_0100];
