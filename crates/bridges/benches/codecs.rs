@@ -1,1 +1,158 @@
-fn main() {}
+//! Codec throughput, against a baseline in the same process, and the latency from an ASTERIX
+//! datagram arriving on loopback to its observation token entering the coastal net.
+//!
+//!   cargo bench -p bridges --bench codecs
+//!
+//! Baseline: the same reports as JSON objects through serde_json — what a bridge that
+//! received JSON would pay — so the ratio says what the binary codec costs against it.
+
+use bridges::asterix::{block, cat048};
+use criterion::{criterion_group, Criterion, Throughput};
+use std::hint::black_box;
+use std::net::UdpSocket;
+use std::time::{Duration, Instant};
+
+fn reports(n: usize) -> Vec<cat048::TargetReport> {
+    (0..n)
+        .map(|i| cat048::TargetReport {
+            sac: 25,
+            sic: 201,
+            tod_s: 36000.0 + i as f64 / 128.0,
+            typ: 1,
+            polar: Some((
+                (i % 2000) as f64 / 256.0 + 1.0,
+                (i * 37 % 65536) as f64 * 360.0 / 65536.0,
+            )),
+            flight_level: Some((i % 40) as f64 / 4.0),
+            track_number: Some((i % 4096) as u16),
+            velocity: Some((
+                (i % 200) as f64 * 3600.0 / 16384.0,
+                (i * 91 % 65536) as f64 * 360.0 / 65536.0,
+            )),
+            track_status: Some(cat048::TrackStatus {
+                rad: 1,
+                ..Default::default()
+            }),
+            ..Default::default()
+        })
+        .collect()
+}
+
+fn codecs(c: &mut Criterion) {
+    let rs = reports(100);
+    let recs: Vec<Vec<u8>> = rs
+        .iter()
+        .map(|r| cat048::encode(r).expect("encodes"))
+        .collect();
+    let b = block(48, &recs).expect("block");
+    let json: Vec<String> = rs
+        .iter()
+        .map(|r| serde_json::to_string(r).expect("json"))
+        .collect();
+    let mut g = c.benchmark_group("cat048_100_records");
+    g.throughput(Throughput::Elements(100));
+    g.bench_function("decode", |bench| {
+        bench.iter(|| black_box(cat048::decode_block(black_box(&b))))
+    });
+    g.bench_function("encode", |bench| {
+        bench.iter(|| {
+            let recs: Vec<Vec<u8>> = rs
+                .iter()
+                .map(|r| cat048::encode(black_box(r)).expect("encodes"))
+                .collect();
+            black_box(block(48, &recs))
+        })
+    });
+    g.bench_function("baseline_json_parse", |bench| {
+        bench.iter(|| {
+            for j in &json {
+                black_box(serde_json::from_str::<serde_json::Value>(black_box(j)).expect("json"));
+            }
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, codecs);
+
+/// One report per datagram over 127.0.0.1; the receiver decodes, maps to a RadarTrack and
+/// publishes it into the coastal net. Prints p50/p99/max of send → token entered.
+fn loopback_latency() {
+    let n = 10_000;
+    let rx = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    rx.set_read_timeout(Some(Duration::from_secs(2)))
+        .expect("timeout");
+    let addr = rx.local_addr().expect("addr");
+    let spec = scenario::coastal_net().expect("net");
+    let mut engine = tbcspn::Engine::new(
+        spec.build().expect("net"),
+        tbcspn::Config {
+            record_not_fired: false,
+            ..Default::default()
+        },
+    );
+    let head = tbcspn::TokenHead::new(
+        "RadarTrack",
+        vec![tbcspn::Topic::new("sensor/radar")],
+        "radar/coastal-1",
+    );
+    let site = tbcspn::Position {
+        e_m: 0.0,
+        n_m: -200.0,
+        u_m: 30.0,
+    };
+    let datagrams: Vec<Vec<u8>> = reports(n)
+        .iter()
+        .map(|r| block(48, &[cat048::encode(r).expect("encodes")]).expect("block"))
+        .collect();
+    let start = Instant::now();
+    let sender = std::thread::spawn(move || {
+        let tx = UdpSocket::bind("127.0.0.1:0").expect("bind");
+        let mut sent = Vec::with_capacity(datagrams.len());
+        for d in &datagrams {
+            sent.push(start.elapsed());
+            tx.send_to(d, addr).expect("send");
+            // A steady feed, not a burst: a radar's reports arrive spread over its scan.
+            std::thread::sleep(Duration::from_micros(100));
+        }
+        sent
+    });
+    let mut buf = [0u8; 2048];
+    let mut arrived = Vec::with_capacity(n);
+    for i in 0..n {
+        let Ok(len) = rx.recv(&mut buf) else { break };
+        for r in cat048::decode_block(&buf[..len])
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            if let Some(d) = cat048::observation(&r, site, 36000.0, &head) {
+                let now = tbcspn::Time::from_secs_f64(i as f64 / 128.0 + 1.0).expect("t");
+                let _ = engine.publish(now.max(engine.now()), d);
+            }
+        }
+        engine.clear_events();
+        arrived.push(start.elapsed());
+    }
+    let sent = sender.join().expect("sender");
+    let mut lat: Vec<f64> = sent
+        .iter()
+        .zip(&arrived)
+        .map(|(s, a)| (a.as_secs_f64() - s.as_secs_f64()) * 1e6)
+        .collect();
+    lat.sort_by(f64::total_cmp);
+    let q = |p: f64| lat[((lat.len() - 1) as f64 * p) as usize];
+    println!(
+        "asterix loopback → token entered: {} datagrams, p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        lat.len(),
+        q(0.5),
+        q(0.99),
+        lat.last().copied().unwrap_or_default()
+    );
+}
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    loopback_latency();
+}

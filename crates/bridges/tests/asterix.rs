@@ -299,3 +299,53 @@ fn every_refusal_is_typed_and_the_rest_of_the_block_survives() {
         Err(AsterixError::Range { item: "090" })
     );
 }
+
+#[test]
+fn a_cat048_report_becomes_a_radar_track_the_coastal_net_reads() {
+    let drone = cat048::TargetReport {
+        sac: 25,
+        sic: 201,
+        tod_s: 36010.0,
+        typ: 1,
+        polar: Some((2530.0 / 1852.0, 18.4)),
+        flight_level: Some(4.0),
+        track_number: Some(17),
+        velocity: Some((35.0, 200.0)),
+        ..Default::default()
+    };
+    let b = block(48, &[cat048::encode(&drone).expect("encodes")]).expect("block");
+    let r = cat048::decode_block(&b)
+        .expect("block")
+        .remove(0)
+        .expect("record");
+    let head = tbcspn::TokenHead::new(
+        "RadarTrack",
+        vec![tbcspn::Topic::new("sensor/radar")],
+        "radar/coastal-1",
+    );
+    let site = tbcspn::Position {
+        e_m: 0.0,
+        n_m: 0.0,
+        u_m: 0.0,
+    };
+    let d = cat048::observation(&r, site, 36000.0, &head).expect("positioned");
+    assert_eq!(
+        d.t.as_secs_f64(),
+        10.0,
+        "sensor time, relative to the run's epoch"
+    );
+    let spec = scenario::coastal_net().expect("net");
+    let mut e = tbcspn::Engine::new(spec.build().expect("net"), tbcspn::Config::default());
+    e.inject(tbcspn::Time::from_secs_f64(10.3).expect("t"), d)
+        .expect("accepted by radar_obs's schema");
+    let possible = e.tokens_in("possible_uav");
+    assert_eq!(
+        possible.len(),
+        1,
+        "t1 judged it drone-like: 122 m up, 18 m/s"
+    );
+    assert_eq!(
+        possible[0].payload().get("track_id"),
+        Some(&tbcspn::Value::str("trk-17"))
+    );
+}

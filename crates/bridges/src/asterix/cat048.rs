@@ -291,3 +291,53 @@ pub fn encode(t: &TargetReport) -> Result<Vec<u8>, AsterixError> {
     join_record(UAP, &items, &mut out);
     Ok(out)
 }
+
+/// The observation token of a target report, for a radar at `site` (local frame, metres):
+/// a `RadarTrack` on `sensor/radar` as the coastal net's `radar_obs` place expects it.
+/// Altitude comes from the flight level (standard atmosphere, FL × 100 ft); `t` is the
+/// report's time of day relative to `epoch_s`, so sensor time and ingest time stay apart.
+pub fn observation(
+    r: &TargetReport,
+    site: tbcspn::Position,
+    epoch_s: f64,
+    head: &std::sync::Arc<tbcspn::TokenHead>,
+) -> Option<tbcspn::TokenDraft> {
+    use std::sync::Arc;
+    use tbcspn::{Payload, Position, Span, Time, Value};
+    let (rho_nm, theta) = r.polar?;
+    let range_m = rho_nm * 1852.0;
+    let altitude_m = r.flight_level.map_or(0.0, |fl| fl * 100.0 * 0.3048);
+    let (gs_kt, _) = r.velocity.unwrap_or((0.0, 0.0));
+    let a = theta.to_radians();
+    let pos = Position {
+        e_m: site.e_m + range_m * a.sin(),
+        n_m: site.n_m + range_m * a.cos(),
+        u_m: altitude_m,
+    };
+    let track = r.track_number.map_or_else(
+        || format!("plot-{}-{}", r.sac, r.sic),
+        |n| format!("trk-{n}"),
+    );
+    let fields: Vec<(Arc<str>, Value)> = vec![
+        (Arc::from("track_id"), Value::str(&track)),
+        (Arc::from("altitude_m"), Value::Float(altitude_m)),
+        (
+            Arc::from("speed_mps"),
+            Value::Float(gs_kt * 1852.0 / 3600.0),
+        ),
+        (Arc::from("range_m"), Value::Float(range_m)),
+        (Arc::from("azimuth_deg"), Value::Float(theta)),
+        (Arc::from("pos"), Value::Pos(pos)),
+    ];
+    Some(tbcspn::TokenDraft {
+        head: head.clone(),
+        confidence: if r.track_status.is_some_and(|s| s.tentative) {
+            0.6
+        } else {
+            0.8
+        },
+        t: Time::from_secs_f64(r.tod_s - epoch_s)?,
+        ttl: Span::from_secs_f64(30.0)?,
+        payload: Payload::new(fields),
+    })
+}
