@@ -11,3 +11,4 @@
 //! cross-checked against CroatiaControl's independent `asterix-decoder` (`tests/interop.rs`).
 
 pub mod asterix;
+pub mod mavlink;
