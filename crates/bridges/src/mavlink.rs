@@ -107,18 +107,15 @@ impl Link {
         let (system, msgid) = (raw.system_id(), raw.message_id());
         let system = system as u8;
         match (raw, &self.signing) {
-            (MAVLinkMessageRaw::V2(v2), Some(s)) => {
-                if !s.verify_signature(v2) {
-                    let signed =
-                        v2.incompatibility_flags() & mavlink::consts::v2::IFLAG_SIGNED != 0;
-                    return Err(if signed {
-                        self.stats.bad_signature += 1;
-                        Rejection::BadSignature { system, msgid }
-                    } else {
-                        self.stats.unsigned += 1;
-                        Rejection::Unsigned { system, msgid }
-                    });
-                }
+            (MAVLinkMessageRaw::V2(v2), Some(s)) if !s.verify_signature(v2) => {
+                let signed = v2.incompatibility_flags() & mavlink::consts::v2::IFLAG_SIGNED != 0;
+                return Err(if signed {
+                    self.stats.bad_signature += 1;
+                    Rejection::BadSignature { system, msgid }
+                } else {
+                    self.stats.unsigned += 1;
+                    Rejection::Unsigned { system, msgid }
+                });
             }
             (MAVLinkMessageRaw::V1(_), Some(_)) => {
                 self.stats.unsigned += 1;
