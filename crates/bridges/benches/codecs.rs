@@ -73,7 +73,42 @@ fn codecs(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, codecs);
+fn mavlink(c: &mut Criterion) {
+    use bridges::mavlink::{command, guided, Command, Geo, Link};
+    let mut tx = Link::new(255, 190, Some([7; 32]), 0);
+    let msgs: Vec<_> = (0..100)
+        .map(|i| {
+            if i % 2 == 0 {
+                command((7, 1), Command::Arm)
+            } else {
+                guided(
+                    (7, 1),
+                    Geo {
+                        lat_deg: 43.0 + i as f64 * 1e-4,
+                        lon_deg: 10.0,
+                        alt_m: 50.0,
+                    },
+                )
+            }
+        })
+        .collect();
+    let signed: Vec<u8> = msgs.iter().flat_map(|m| tx.encode(m)).collect();
+    let mut plain_tx = Link::new(255, 190, None, 0);
+    let unsigned: Vec<u8> = msgs.iter().flat_map(|m| plain_tx.encode(m)).collect();
+    let mut g = c.benchmark_group("mavlink_100_frames");
+    g.throughput(Throughput::Elements(100));
+    g.bench_function("decode_unsigned", |b| {
+        b.iter(|| black_box(Link::new(7, 1, None, 0).decode(black_box(&unsigned))))
+    });
+    // Signature checking is per stream and refuses repeated timestamps, so each iteration
+    // verifies the same batch on a fresh link.
+    g.bench_function("decode_signed_verified", |b| {
+        b.iter(|| black_box(Link::new(7, 1, Some([7; 32]), 0).decode(black_box(&signed))))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, codecs, mavlink);
 
 /// One report per datagram over 127.0.0.1; the receiver decodes, maps to a RadarTrack and
 /// publishes it into the coastal net. Prints p50/p99/max of send → token entered.

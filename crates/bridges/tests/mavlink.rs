@@ -1,0 +1,99 @@
+//! The MAVLink link on its own: what it signs it reads back, under any key and sequence;
+//! tampering is refused; no input panics it.
+
+use bridges::mavlink::{command, guided, mission_items, Command, Geo, Link, Rejection};
+use mavlink::dialects::common::MavMessage;
+use proptest::prelude::*;
+
+fn messages(lat: f64, lon: f64, alt: f64) -> Vec<MavMessage> {
+    let t = (7, 1);
+    let mut v = vec![
+        command(t, Command::Arm),
+        command(t, Command::Land),
+        command(t, Command::ReturnToLaunch),
+        command(t, Command::Mode(4)),
+        guided(
+            t,
+            Geo {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: alt,
+            },
+        ),
+    ];
+    v.extend(
+        mission_items(
+            t,
+            &[Geo {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: alt,
+            }],
+        )
+        .into_iter()
+        .map(MavMessage::MISSION_ITEM_INT),
+    );
+    v
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    #[test]
+    fn what_we_sign_we_read_back(key in any::<[u8; 32]>(), lat in -90.0f64..90.0, lon in -180.0f64..180.0, alt in 0.0f64..500.0, signed in any::<bool>()) {
+        let key = signed.then_some(key);
+        let mut tx = Link::new(255, 190, key, 1);
+        let mut rx = Link::new(7, 1, key, 1);
+        let sent = messages(lat, lon, alt);
+        let bytes: Vec<u8> = sent.iter().flat_map(|m| tx.encode(m)).collect();
+        let got: Vec<MavMessage> = rx.decode(&bytes).into_iter().map(|r| r.map(|(_, m)| m)).collect::<Result<_, _>>().expect("all accepted");
+        prop_assert_eq!(got, sent);
+        prop_assert_eq!(rx.stats.accepted, 6);
+    }
+
+    #[test]
+    fn any_flipped_byte_is_refused_or_harmless_and_nothing_panics(bytes in prop::collection::vec(any::<u8>(), 0..400), at in any::<prop::sample::Index>(), bit in 0u8..8) {
+        let mut rx = Link::new(7, 1, Some([9; 32]), 0);
+        let _ = rx.decode(&bytes);
+        let mut tx = Link::new(255, 190, Some([9; 32]), 0);
+        let mut frame = tx.encode(&command((7, 1), Command::Arm));
+        let k = at.index(frame.len());
+        frame[k] ^= 1 << bit;
+        let mut rx = Link::new(7, 1, Some([9; 32]), 0);
+        // A flipped bit never yields the original command accepted under a valid signature.
+        for r in rx.decode(&frame) {
+            if let Ok((_, m)) = r {
+                prop_assert!(m != command((7, 1), Command::Arm), "tampered frame accepted as the original");
+            }
+        }
+    }
+}
+
+#[test]
+fn a_replayed_signed_frame_is_refused() {
+    let mut tx = Link::new(255, 190, Some([5; 32]), 0);
+    let frame = tx.encode(&command((7, 1), Command::Arm));
+    let mut rx = Link::new(7, 1, Some([5; 32]), 0);
+    assert!(rx.decode(&frame)[0].is_ok());
+    assert!(
+        matches!(rx.decode(&frame)[0], Err(Rejection::BadSignature { .. })),
+        "same timestamp again: a replay"
+    );
+    assert_eq!(rx.stats.bad_signature, 1);
+}
+
+#[test]
+fn the_fuzz_seed_is_a_signed_command() {
+    // crates/bridges/fuzz/corpus/mavlink/arm.bin: a COMMAND_LONG (arm) signed with [9; 32].
+    // Its signature timestamp is from when it was made, so a signing link would now refuse
+    // it as a stale stream; its structure is read without verification.
+    let seed = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fuzz/corpus/mavlink/arm.bin"
+    ))
+    .expect("seed");
+    let mut rx = Link::new(7, 1, None, 0);
+    let got = rx.decode(&seed);
+    assert_eq!(got.len(), 1);
+    assert!(matches!(&got[0], Ok((_, m)) if *m == command((7, 1), Command::Arm)));
+}
