@@ -61,10 +61,8 @@ proptest! {
         frame[k] ^= 1 << bit;
         let mut rx = Link::new(7, 1, Some([9; 32]), 0);
         // A flipped bit never yields the original command accepted under a valid signature.
-        for r in rx.decode(&frame) {
-            if let Ok((_, m)) = r {
-                prop_assert!(m != command((7, 1), Command::Arm), "tampered frame accepted as the original");
-            }
+        for (_, m) in rx.decode(&frame).into_iter().flatten() {
+            prop_assert!(m != command((7, 1), Command::Arm), "tampered frame accepted as the original");
         }
     }
 }
