@@ -11,4 +11,6 @@
 //! cross-checked against CroatiaControl's independent `asterix-decoder` (`tests/interop.rs`).
 
 pub mod asterix;
+pub mod geo;
 pub mod mavlink;
+pub mod remoteid;
