@@ -14,3 +14,4 @@ pub mod asterix;
 pub mod geo;
 pub mod mavlink;
 pub mod remoteid;
+pub mod reports;

@@ -145,7 +145,7 @@ fn le32(b: &[u8]) -> u32 {
 
 /// Altitudes: 0.5 m steps with a −1000 m offset; 0 means unknown.
 fn alt(raw: u16) -> Option<f64> {
-    (raw != 0).then(|| raw as f64 * 0.5 - 1000.0)
+    (raw != 0).then_some(raw as f64 * 0.5 - 1000.0)
 }
 fn put_alt(v: Option<f64>, field: &'static str) -> Result<u16, RidError> {
     match v {

@@ -1,0 +1,175 @@
+//! Two documented JSON-lines detection reports, for sensors whose vendors speak no standard:
+//! passive-RF detections of non-cooperative control/telemetry links, and acoustic array
+//! detections. One JSON object per line; blank lines and `#` comments are skipped.
+//!
+//! ```text
+//! {"t": 11.5, "receiver": "rf-1", "site": [0, -200, 30], "band": "2.4GHz", "signature": "fhss",
+//!  "rssi_dbm": -71.0, "snr_db": 14.0, "bearing_deg": 20.0}
+//! {"t": 12.0, "array": "buoy-3", "site": [0, 1500, 0], "bearing_deg": 31.0, "snr_db": 9.0,
+//!  "signature_class": "propeller", "fundamental_hz": 180.0, "harmonics": 5}
+//! ```
+//!
+//! RF: `band` one of `433MHz`, `868MHz`, `2.4GHz`, `5.8GHz`; `signature` one of `fhss`,
+//! `dsss`, `ofdm`. Acoustic: `signature_class` is the array's own label, kept for the record;
+//! the consultant judges by `fundamental_hz` and `harmonics`. `t` is the sensor's time (s).
+
+use agents::obs::{AcousticReport, Band, LinkSignature, Reading, RfReport, RfSignal};
+use serde::Deserialize;
+use std::fmt;
+use tbcspn::Position;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RfLine {
+    t: f64,
+    receiver: String,
+    site: [f64; 3],
+    band: String,
+    signature: String,
+    #[serde(default)]
+    rssi_dbm: Option<f64>,
+    snr_db: f64,
+    bearing_deg: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AcousticLine {
+    t: f64,
+    array: String,
+    site: [f64; 3],
+    bearing_deg: f64,
+    snr_db: f64,
+    #[serde(default)]
+    signature_class: Option<String>,
+    fundamental_hz: f64,
+    harmonics: u32,
+}
+
+/// A line that is not a report, with its number and what was wrong.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ReportError {
+    pub line: usize,
+    pub message: String,
+}
+
+impl fmt::Display for ReportError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "line {}: {}", self.line, self.message)
+    }
+}
+
+impl std::error::Error for ReportError {}
+
+fn pos(s: [f64; 3]) -> Position {
+    Position {
+        e_m: s[0],
+        n_m: s[1],
+        u_m: s[2],
+    }
+}
+
+fn finite(line: usize, xs: &[(&str, f64)]) -> Result<(), ReportError> {
+    match xs.iter().find(|(_, x)| !x.is_finite()) {
+        Some((k, _)) => Err(ReportError {
+            line,
+            message: format!("`{k}` is not a finite number"),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Parses passive-RF link detections: `(t, reading)` per good line, an error per bad one.
+pub fn rf_lines(text: &str) -> Vec<Result<(f64, Reading), ReportError>> {
+    lines(text, |line, s| {
+        let r: RfLine = serde_json::from_str(s).map_err(|e| ReportError {
+            line,
+            message: e.to_string(),
+        })?;
+        finite(
+            line,
+            &[
+                ("t", r.t),
+                ("snr_db", r.snr_db),
+                ("bearing_deg", r.bearing_deg),
+                ("rssi_dbm", r.rssi_dbm.unwrap_or(0.0)),
+            ],
+        )?;
+        let band = match r.band.as_str() {
+            "433MHz" => Band::M433,
+            "868MHz" => Band::M868,
+            "2.4GHz" => Band::G2_4,
+            "5.8GHz" => Band::G5_8,
+            other => {
+                return Err(ReportError {
+                    line,
+                    message: format!("unknown band {other:?}"),
+                })
+            }
+        };
+        let signature = match r.signature.as_str() {
+            "fhss" => LinkSignature::Fhss,
+            "dsss" => LinkSignature::Dsss,
+            "ofdm" => LinkSignature::Ofdm,
+            other => {
+                return Err(ReportError {
+                    line,
+                    message: format!("unknown signature {other:?}"),
+                })
+            }
+        };
+        Ok((
+            r.t,
+            Reading::Rf(RfReport {
+                sensor: r.receiver,
+                site: pos(r.site),
+                band,
+                bearing_deg: r.bearing_deg.rem_euclid(360.0),
+                snr_db: r.snr_db,
+                signal: RfSignal::ControlLink { signature },
+            }),
+        ))
+    })
+}
+
+/// Parses acoustic array detections.
+pub fn acoustic_lines(text: &str) -> Vec<Result<(f64, Reading), ReportError>> {
+    lines(text, |line, s| {
+        let a: AcousticLine = serde_json::from_str(s).map_err(|e| ReportError {
+            line,
+            message: e.to_string(),
+        })?;
+        finite(
+            line,
+            &[
+                ("t", a.t),
+                ("snr_db", a.snr_db),
+                ("bearing_deg", a.bearing_deg),
+                ("fundamental_hz", a.fundamental_hz),
+            ],
+        )?;
+        let _ = a.signature_class;
+        Ok((
+            a.t,
+            Reading::Acoustic(AcousticReport {
+                sensor: a.array,
+                site: pos(a.site),
+                bearing_deg: a.bearing_deg.rem_euclid(360.0),
+                snr_db: a.snr_db,
+                fundamental_hz: a.fundamental_hz,
+                harmonics: a.harmonics,
+            }),
+        ))
+    })
+}
+
+fn lines(
+    text: &str,
+    f: impl Fn(usize, &str) -> Result<(f64, Reading), ReportError>,
+) -> Vec<Result<(f64, Reading), ReportError>> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+        .map(|(i, l)| f(i + 1, l))
+        .collect()
+}
