@@ -13,5 +13,6 @@
 pub mod asterix;
 pub mod geo;
 pub mod mavlink;
+pub mod onvif;
 pub mod remoteid;
 pub mod reports;

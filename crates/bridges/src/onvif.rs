@@ -1,0 +1,264 @@
+//! ONVIF Profile M / S analytics metadata (`tt:MetadataStream` → `tt:VideoAnalytics` →
+//! `tt:Frame` → `tt:Object` → `tt:Appearance` with `tt:Shape` and `tt:Class`), parsed
+//! namespace-aware with `quick-xml`: elements count by their namespace
+//! (`http://www.onvif.org/ver10/schema`), whatever prefix a camera uses.
+//!
+//! The camera's time (`UtcTime`) and our ingest time are kept apart: the detections carry
+//! the former, the caller stamps the latter. Mapping a detection to an EO observation needs
+//! the camera's pose; [`observation`] geolocates to first order from where the gimbal points.
+
+use agents::obs::{EoClass, EoReport};
+use quick_xml::events::{BytesStart, Event};
+use quick_xml::name::ResolveResult;
+use quick_xml::reader::NsReader;
+use quick_xml::XmlVersion;
+use serde::Serialize;
+use std::fmt;
+use tbcspn::Position;
+
+pub const TT: &str = "http://www.onvif.org/ver10/schema";
+
+/// One analysed object.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Detection {
+    pub object_id: String,
+    /// Normalised frame coordinates ([-1, 1], origin at the centre, y up).
+    pub bbox: Option<[f64; 4]>,
+    pub center: Option<(f64, f64)>,
+    /// Class candidates: ONVIF type and likelihood, as the camera listed them.
+    pub classes: Vec<(String, f64)>,
+}
+
+/// One analysed video frame.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Frame {
+    /// Camera time, seconds since the Unix epoch (from `UtcTime`).
+    pub camera_time_s: f64,
+    pub source: Option<String>,
+    pub objects: Vec<Detection>,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum OnvifError {
+    /// Not well-formed XML, at byte `at`.
+    Xml { at: u64, why: String },
+    /// A frame without a readable `UtcTime`.
+    Time { value: String },
+    /// No `tt:MetadataStream` root in the ONVIF namespace.
+    NotMetadata,
+}
+
+impl fmt::Display for OnvifError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            OnvifError::Xml { at, why } => write!(f, "XML at byte {at}: {why}"),
+            OnvifError::Time { value } => {
+                write!(f, "UtcTime {value:?} is not an xs:dateTime in UTC")
+            }
+            OnvifError::NotMetadata => {
+                write!(f, "no tt:MetadataStream in the ONVIF schema namespace")
+            }
+        }
+    }
+}
+
+impl std::error::Error for OnvifError {}
+
+/// `YYYY-MM-DDThh:mm:ss[.fff]Z` to seconds since the Unix epoch.
+pub fn utc_seconds(s: &str) -> Option<f64> {
+    let s = s.strip_suffix('Z').or_else(|| s.strip_suffix("+00:00"))?;
+    let (date, time) = s.split_once('T')?;
+    let mut d = date.splitn(3, '-').map(|x| x.parse::<i64>().ok());
+    let (y, m, day) = (d.next()??, d.next()??, d.next()??);
+    let mut t = time.splitn(3, ':');
+    let (hh, mm) = (
+        t.next()?.parse::<i64>().ok()?,
+        t.next()?.parse::<i64>().ok()?,
+    );
+    let ss: f64 = t.next()?.parse().ok()?;
+    if !(1..=12).contains(&m)
+        || !(1..=31).contains(&day)
+        || hh > 23
+        || mm > 59
+        || !(0.0..61.0).contains(&ss)
+    {
+        return None;
+    }
+    // Days from the civil date (Howard Hinnant's algorithm).
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + day - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some((days * 86_400 + hh * 3600 + mm * 60) as f64 + ss)
+}
+
+fn attr(e: &BytesStart<'_>, name: &str) -> Option<String> {
+    e.attributes()
+        .flatten()
+        .find(|a| a.key.local_name().as_ref() == name)
+        .and_then(|a| {
+            a.normalized_value(XmlVersion::Implicit1_0)
+                .ok()
+                .map(|v| v.into_owned())
+        })
+}
+
+fn num(e: &BytesStart<'_>, name: &str) -> Option<f64> {
+    attr(e, name)
+        .and_then(|v| v.trim().parse().ok())
+        .filter(|x: &f64| x.is_finite())
+}
+
+/// Parses one metadata document into its frames.
+pub fn parse(xml: &str) -> Result<Vec<Frame>, OnvifError> {
+    let mut r = NsReader::from_str(xml);
+    r.config_mut().trim_text(true);
+    let mut frames = Vec::new();
+    let mut root = false;
+    let mut frame: Option<Frame> = None;
+    let mut object: Option<Detection> = None;
+    let mut type_likelihood: Option<f64> = None;
+    let mut in_type = false;
+    loop {
+        let at = r.buffer_position();
+        let (ns, ev) = r.read_resolved_event().map_err(|e| OnvifError::Xml {
+            at,
+            why: e.to_string(),
+        })?;
+        let tt = matches!(ns, ResolveResult::Bound(n) if n.as_ref() == TT);
+        match ev {
+            Event::Start(ref e) | Event::Empty(ref e) if tt => {
+                let local = e.local_name();
+                match local.as_ref() {
+                    "MetadataStream" => root = true,
+                    "Frame" => {
+                        let t = attr(e, "UtcTime").unwrap_or_default();
+                        let camera_time_s = utc_seconds(&t).ok_or(OnvifError::Time { value: t })?;
+                        frame = Some(Frame {
+                            camera_time_s,
+                            source: attr(e, "Source"),
+                            objects: Vec::new(),
+                        });
+                    }
+                    "Object" => {
+                        object = Some(Detection {
+                            object_id: attr(e, "ObjectId").unwrap_or_default(),
+                            bbox: None,
+                            center: None,
+                            classes: Vec::new(),
+                        })
+                    }
+                    "BoundingBox" => {
+                        if let (Some(o), Some(l), Some(t), Some(rt), Some(b)) = (
+                            object.as_mut(),
+                            num(e, "left"),
+                            num(e, "top"),
+                            num(e, "right"),
+                            num(e, "bottom"),
+                        ) {
+                            o.bbox = Some([l, t, rt, b]);
+                        }
+                    }
+                    "CenterOfGravity" => {
+                        if let (Some(o), Some(x), Some(y)) =
+                            (object.as_mut(), num(e, "x"), num(e, "y"))
+                        {
+                            o.center = Some((x, y));
+                        }
+                    }
+                    "Type" => {
+                        in_type = matches!(ev, Event::Start(_));
+                        type_likelihood = num(e, "Likelihood");
+                    }
+                    // Profile S cameras list candidates as ClassCandidate/Type + Likelihood.
+                    "Likelihood" => {}
+                    _ => {}
+                }
+            }
+            Event::Text(t) if in_type => {
+                if let Some(o) = object.as_mut() {
+                    o.classes.push((
+                        t.xml_content(XmlVersion::Implicit1_0).into_owned(),
+                        type_likelihood.unwrap_or(0.0),
+                    ));
+                }
+            }
+            Event::End(ref e) if tt => match e.local_name().as_ref() {
+                "Type" => in_type = false,
+                "Object" => {
+                    if let (Some(f), Some(o)) = (frame.as_mut(), object.take()) {
+                        f.objects.push(o);
+                    }
+                }
+                "Frame" => frames.extend(frame.take()),
+                _ => {}
+            },
+            Event::Eof => break,
+            _ => {}
+        }
+    }
+    if !root {
+        return Err(OnvifError::NotMetadata);
+    }
+    Ok(frames)
+}
+
+/// Our class for an ONVIF type string (case-insensitive). ONVIF's own vocabulary has no
+/// drone; analytics that detect them report `UAV` or `Drone` (ours accept both).
+pub fn class_of(onvif_type: &str) -> EoClass {
+    match onvif_type.to_ascii_lowercase().as_str() {
+        "uav" | "drone" | "smalluav" | "small_uav" => EoClass::SmallUav,
+        "animal" | "bird" => EoClass::Bird,
+        "aircraft" | "airplane" => EoClass::Aircraft,
+        "boat" | "vessel" | "watercraft" => EoClass::Boat,
+        _ => EoClass::Unknown,
+    }
+}
+
+/// Where a gimballed camera is and looks.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct CameraPose {
+    pub platform: Position,
+    /// The point the optical axis passes through (the cue the gimbal was pointed at).
+    pub aim: Position,
+    pub hfov_deg: f64,
+    pub vfov_deg: f64,
+}
+
+/// An EO observation of a detection: its best class, and a first-order geolocation — the aim
+/// point moved across the image plane by the detection's centre, at the aim's range.
+pub fn observation(d: &Detection, pose: &CameraPose, camera: &str) -> EoReport {
+    let (class, likelihood) = d
+        .classes
+        .iter()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or((EoClass::Unknown, 0.0), |(t, l)| (class_of(t), *l));
+    let (cx, cy) = d
+        .center
+        .or(d.bbox.map(|b| ((b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0)))
+        .unwrap_or((0.0, 0.0));
+    let (de, dn, du) = (
+        pose.aim.e_m - pose.platform.e_m,
+        pose.aim.n_m - pose.platform.n_m,
+        pose.aim.u_m - pose.platform.u_m,
+    );
+    let range = (de * de + dn * dn + du * du).sqrt();
+    let ground = (de * de + dn * dn).sqrt().max(1e-9);
+    // Right of the optical axis (horizontal), and up.
+    let (re, rn) = (dn / ground, -de / ground);
+    let half_w = range * (pose.hfov_deg.to_radians() / 2.0).tan();
+    let half_h = range * (pose.vfov_deg.to_radians() / 2.0).tan();
+    EoReport {
+        sensor: camera.to_string(),
+        platform: pose.platform,
+        class,
+        likelihood,
+        geolocated: Position {
+            e_m: pose.aim.e_m + cx * half_w * re,
+            n_m: pose.aim.n_m + cx * half_w * rn,
+            u_m: pose.aim.u_m + cy * half_h,
+        },
+    }
+}
