@@ -426,3 +426,22 @@ fn the_fleet_file_is_validated_and_any_fleet_flies() {
     assert!(used.len() >= 3, "more vehicles are used: {used:?}");
     assert!(score(&r).intercepted >= 2);
 }
+
+#[test]
+fn a_monte_carlo_study_is_a_function_of_its_seed() {
+    use sim::condition::Condition;
+    use sim::montecarlo::study;
+    let policy = coastal_policy().expect("policy");
+    let conds = vec![Condition::nominal()];
+    let a = study(2, 11, &conds, &policy, 2, &|_, _| {}).expect("runs");
+    let b = study(2, 11, &conds, &policy, 1, &|_, _| {}).expect("runs");
+    let json = |s: &sim::montecarlo::Summary| serde_json::to_string(s).expect("json");
+    assert_eq!(
+        json(&a),
+        json(&b),
+        "the same seed gives the same summary, whatever the threads"
+    );
+    assert_eq!(a.cells.len(), 3);
+    let c = study(2, 12, &conds, &policy, 2, &|_, _| {}).expect("runs");
+    assert_ne!(json(&a), json(&c));
+}
