@@ -1,0 +1,256 @@
+//! The UGV bridge: navigation goals out as `geometry_msgs/msg/PoseStamped`, odometry in as
+//! `nav_msgs/msg/Odometry`, over ROS 2's DDS mapping with `ros2-client` on RustDDS, so a stock
+//! ROS 2 node sees ordinary topics (`/gswarm/<ugv>/goal_pose`, `/gswarm/<ugv>/odom`).
+//!
+//! This crate owns the ROS 2 message shapes it speaks and the DDS participant's network
+//! configuration. It must not know the net or the simulator: it takes goals and returns
+//! odometry. Kept apart from `bridges` because a DDS stack is heavy to build.
+//!
+//! **Network rule.** DDS discovers peers by multicast on every interface unless told not
+//! to. The participant here is restricted to 127.0.0.1 by default
+//! (`DomainParticipantBuilder::with_only_networks`), with same-host discovery over
+//! loopback unicast; a wider network is an explicit choice of the caller.
+
+use ros2_client::{
+    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
+    Subscription,
+};
+use rustdds::DomainParticipantBuilder;
+use serde::de::{SeqAccess, Visitor};
+use serde::ser::SerializeTuple;
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::fmt;
+use std::net::{IpAddr, Ipv4Addr};
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Time {
+    pub sec: i32,
+    pub nanosec: u32,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    pub stamp: Time,
+    pub frame_id: String,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub w: f64,
+}
+
+impl Default for Quaternion {
+    fn default() -> Self {
+        Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 1.0,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub position: Point,
+    pub orientation: Quaternion,
+}
+
+/// `geometry_msgs/msg/PoseStamped`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseStamped {
+    pub header: Header,
+    pub pose: Pose,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Twist {
+    pub linear: Vector3,
+    pub angular: Vector3,
+}
+
+/// A 6×6 row-major covariance: a fixed CDR array of 36 doubles (no length prefix).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Covariance(pub [f64; 36]);
+
+impl Default for Covariance {
+    fn default() -> Self {
+        Covariance([0.0; 36])
+    }
+}
+
+impl Serialize for Covariance {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut t = s.serialize_tuple(36)?;
+        for x in &self.0 {
+            t.serialize_element(x)?;
+        }
+        t.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for Covariance {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Covariance;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("36 doubles")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut a: A) -> Result<Covariance, A::Error> {
+                let mut c = [0.0; 36];
+                for (i, x) in c.iter_mut().enumerate() {
+                    *x = a
+                        .next_element()?
+                        .ok_or_else(|| serde::de::Error::invalid_length(i, &self))?;
+                }
+                Ok(Covariance(c))
+            }
+        }
+        d.deserialize_tuple(36, V)
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseWithCovariance {
+    pub pose: Pose,
+    pub covariance: Covariance,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TwistWithCovariance {
+    pub twist: Twist,
+    pub covariance: Covariance,
+}
+
+/// `nav_msgs/msg/Odometry`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Odometry {
+    pub header: Header,
+    pub child_frame_id: String,
+    pub pose: PoseWithCovariance,
+    pub twist: TwistWithCovariance,
+}
+
+#[derive(Debug)]
+pub enum LinkError {
+    Dds(String),
+}
+
+impl fmt::Display for LinkError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            LinkError::Dds(e) => write!(f, "ROS 2 / DDS: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for LinkError {}
+
+fn dds<E: fmt::Debug>(e: E) -> LinkError {
+    LinkError::Dds(format!("{e:?}"))
+}
+
+/// One UGV's ROS 2 link: a goal publisher and an odometry subscription.
+pub struct UgvLink {
+    _node: Node,
+    goals: Publisher<PoseStamped>,
+    odom: Subscription<Odometry>,
+}
+
+impl fmt::Debug for UgvLink {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("UgvLink")
+    }
+}
+
+impl UgvLink {
+    /// A link for `ugv` (e.g. `ugv_1`) on DDS domain `domain`, loopback only.
+    pub fn loopback(domain: u16, ugv: &str) -> Result<UgvLink, LinkError> {
+        UgvLink::on(domain, ugv, &[IpAddr::V4(Ipv4Addr::LOCALHOST)])
+    }
+
+    /// A link restricted to these local interface addresses.
+    pub fn on(domain: u16, ugv: &str, networks: &[IpAddr]) -> Result<UgvLink, LinkError> {
+        let dp = DomainParticipantBuilder::new(domain)
+            .with_only_networks(networks.iter().copied())
+            .same_host_loopback(true)
+            .build()
+            .map_err(dds)?;
+        let ctx = Context::from_domain_participant(dp).map_err(dds)?;
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/gswarm", &format!("{ugv}_bridge")).map_err(dds)?,
+                NodeOptions::new(),
+            )
+            .map_err(dds)?;
+        let ns = format!("/gswarm/{ugv}");
+        let qos = QosProfile::publisher_default();
+        let goal_topic = node
+            .create_topic(
+                &Name::new(&ns, "goal_pose").map_err(dds)?,
+                MessageTypeName::new("geometry_msgs", "PoseStamped"),
+                &qos,
+            )
+            .map_err(dds)?;
+        let odom_topic = node
+            .create_topic(
+                &Name::new(&ns, "odom").map_err(dds)?,
+                MessageTypeName::new("nav_msgs", "Odometry"),
+                &qos,
+            )
+            .map_err(dds)?;
+        let goals = node
+            .create_publisher::<PoseStamped>(&goal_topic, None)
+            .map_err(dds)?;
+        let odom = node
+            .create_subscription::<Odometry>(&odom_topic, None)
+            .map_err(dds)?;
+        Ok(UgvLink {
+            _node: node,
+            goals,
+            odom,
+        })
+    }
+
+    /// Publishes a navigation goal (local frame: x east, y north, metres).
+    pub fn send_goal(&self, frame_id: &str, x: f64, y: f64, stamp: Time) -> Result<(), LinkError> {
+        let msg = PoseStamped {
+            header: Header {
+                stamp,
+                frame_id: frame_id.into(),
+            },
+            pose: Pose {
+                position: Point { x, y, z: 0.0 },
+                orientation: Quaternion::default(),
+            },
+        };
+        self.goals.publish(msg).map_err(dds)
+    }
+
+    /// Odometry received since the last call.
+    pub fn odometry(&self) -> Vec<Odometry> {
+        let mut out = Vec::new();
+        while let Ok(Some((m, _))) = self.odom.take() {
+            out.push(m);
+        }
+        out
+    }
+}
