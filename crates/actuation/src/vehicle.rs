@@ -176,7 +176,7 @@ fn corrupt(f: Fault, p: &Params, frame: u64, t: f64, cmd: &mut Pulses) {
             }
         }
         Fault::RampViolation => {
-            let v = if frame % 2 == 0 {
+            let v = if frame.is_multiple_of(2) {
                 p.pwm_min_us
             } else {
                 p.pwm_max_us
