@@ -30,6 +30,12 @@ struct RfLine {
     rssi_dbm: Option<f64>,
     snr_db: f64,
     bearing_deg: f64,
+    /// The receiver's own detection confidence, when it gives one.
+    #[serde(default)]
+    confidence: Option<f64>,
+    /// Whether the emission decoded as Remote ID.
+    #[serde(default)]
+    remote_id: Option<bool>,
 }
 
 #[derive(Deserialize)]
@@ -129,6 +135,57 @@ pub fn rf_lines(text: &str) -> Vec<Result<(f64, Reading), ReportError>> {
                 signal: RfSignal::ControlLink { signature },
             }),
         ))
+    })
+}
+
+/// One RF report line as the coastal case study's `RfDetection` token (`sensor/rf`): band,
+/// signature, bearing, RSSI and the Remote ID flag, at the receiver's confidence (0.5 when
+/// it gives none). `t` is relative to `epoch_s`.
+pub fn rf_detection(line: &str, epoch_s: f64) -> Result<tbcspn::TokenDraft, ReportError> {
+    use std::sync::Arc;
+    use tbcspn::{Payload, Span, Time, TokenDraft, TokenHead, Topic, Value};
+    let r: RfLine = serde_json::from_str(line).map_err(|e| ReportError {
+        line: 1,
+        message: e.to_string(),
+    })?;
+    finite(
+        1,
+        &[
+            ("t", r.t),
+            ("snr_db", r.snr_db),
+            ("bearing_deg", r.bearing_deg),
+        ],
+    )?;
+    let bad = |m: &str| ReportError {
+        line: 1,
+        message: m.to_string(),
+    };
+    let fields: Vec<(Arc<str>, Value)> = vec![
+        (Arc::from("band"), Value::str(&r.band)),
+        (Arc::from("signature"), Value::str(&r.signature)),
+        (
+            Arc::from("bearing_deg"),
+            Value::Float(r.bearing_deg.rem_euclid(360.0)),
+        ),
+        (
+            Arc::from("rssi_dbm"),
+            Value::Float(r.rssi_dbm.unwrap_or(f64::NAN).max(-200.0)),
+        ),
+        (
+            Arc::from("remote_id"),
+            Value::Bool(r.remote_id.unwrap_or(false)),
+        ),
+    ];
+    Ok(TokenDraft {
+        head: TokenHead::new(
+            "RfDetection",
+            vec![Topic::new("sensor/rf")],
+            &format!("rf/{}", r.receiver),
+        ),
+        confidence: r.confidence.unwrap_or(0.5).clamp(0.0, 1.0),
+        t: Time::from_secs_f64(r.t - epoch_s).ok_or_else(|| bad("`t` out of range"))?,
+        ttl: Span::from_secs_f64(30.0).ok_or_else(|| bad("ttl"))?,
+        payload: Payload::new(fields),
     })
 }
 

@@ -215,6 +215,11 @@ struct RunArgs {
     /// The key registry authorisations are checked against (default: keys/registry.toml).
     #[arg(long)]
     registry: Option<PathBuf>,
+    /// The case study on the wire: every sensor report through its encoder onto 127.0.0.1
+    /// and back (ASTERIX, the RF report, ONVIF), commands out over MAVLink and ROS 2/DDS
+    /// (domain `ROS_DOMAIN_ID`, default 0, loopback only).
+    #[arg(long)]
+    wire: bool,
 }
 
 #[derive(Subcommand)]
@@ -315,8 +320,19 @@ fn run(a: RunArgs) -> Result<()> {
         ..Config::default()
     };
     let mut gate = authority::Gate::new(registry);
-    let out = scenario::run_gated(&spec, &inputs, config.clone(), faults, &mut gate)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (out, traffic) = if a.wire {
+        let domain = std::env::var("ROS_DOMAIN_ID")
+            .ok()
+            .and_then(|d| d.parse().ok())
+            .unwrap_or(0);
+        let (o, t) = wire::run(&spec, &inputs, config.clone(), faults, &mut gate, domain)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        (o, Some(t))
+    } else {
+        let o = scenario::run_gated(&spec, &inputs, config.clone(), faults, &mut gate)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        (o, None)
+    };
     if let Some(db) = &a.db {
         let net = node::NetSource {
             file: &net_file,
@@ -339,6 +355,12 @@ fn run(a: RunArgs) -> Result<()> {
     }
     for e in &out.input_errors {
         eprintln!("gswarm: input {e}");
+    }
+    if let Some(t) = traffic {
+        eprintln!(
+            "on the wire (127.0.0.1): {} ASTERIX, {} RF-report and {} ONVIF datagrams ({} bytes) in; {} signed MAVLink guided targets out, {} acknowledged; {} ROS 2 goals out",
+            t.asterix_datagrams, t.rf_report_datagrams, t.onvif_datagrams, t.bytes_in, t.mavlink_frames_out, t.mavlink_acks_in, t.ros2_goals
+        );
     }
     Ok(())
 }

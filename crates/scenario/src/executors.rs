@@ -109,9 +109,54 @@ fn event(base: Time, motors: usize, e: &Intervention) -> SafetyEvent {
     }
 }
 
+/// A command as a vehicle received it, however it travelled (a token in-process, MAVLink or
+/// ROS 2 on the wire).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Dispatched {
+    pub vehicle: String,
+    /// `UAVCommand` or `UGVCommand`.
+    pub label: String,
+    pub command: String,
+    pub at: Time,
+    /// Goal in the local frame: east, north, up (m).
+    pub goal: (f64, f64, f64),
+    pub speed_mps: Option<f64>,
+}
+
+/// The commands among `tokens` (UAVCommand, UGVCommand) as their vehicles receive them.
+pub fn dispatched(tokens: &[&std::sync::Arc<Token>]) -> Vec<Dispatched> {
+    tokens
+        .iter()
+        .filter_map(|c| {
+            let field = match c.label() {
+                "UAVCommand" => "waypoint",
+                "UGVCommand" => "goal",
+                _ => return None,
+            };
+            Some(Dispatched {
+                vehicle: text(c, "vehicle"),
+                label: c.label().to_string(),
+                command: text(c, "command"),
+                at: c.t(),
+                goal: pos(c, field)?,
+                speed_mps: number(c, "speed_mps"),
+            })
+        })
+        .collect()
+}
+
 /// Runs every UAVCommand and UGVCommand token of the marking on its vehicle.
 pub fn execute(
     commands: &[&std::sync::Arc<Token>],
+    faults: FaultPlan,
+    seed: u64,
+) -> (Vec<VehicleReport>, Vec<SafetyEvent>) {
+    execute_dispatched(&dispatched(commands), faults, seed)
+}
+
+/// Runs each received command on its vehicle, board in the loop.
+pub fn execute_dispatched(
+    commands: &[Dispatched],
     faults: FaultPlan,
     seed: u64,
 ) -> (Vec<VehicleReport>, Vec<SafetyEvent>) {
@@ -122,27 +167,27 @@ pub fn execute(
     let mut reports = Vec::new();
     let mut events = Vec::new();
     for (i, c) in commands.iter().enumerate() {
-        let (kind, class, field) = match c.label() {
-            "UAVCommand" => (Kind::Quadrotor, "quadrotor", "waypoint"),
-            "UGVCommand" => (Kind::Ugv, "ugv", "goal"),
+        let (kind, class) = match c.label.as_str() {
+            "UAVCommand" => (Kind::Quadrotor, "quadrotor"),
+            "UGVCommand" => (Kind::Ugv, "ugv"),
             _ => continue,
         };
-        let (Some(p), Some((e, n, u))) = (classes.get(class), pos(c, field)) else {
+        let Some(p) = classes.get(class) else {
             continue;
         };
-        let vehicle = text(c, "vehicle");
+        let (e, n, u) = c.goal;
         let goal = Goal {
             distance_m: e.hypot(n),
             altitude_m: u,
-            speed_mps: number(c, "speed_mps").unwrap_or(2.0),
+            speed_mps: c.speed_mps.unwrap_or(2.0),
         };
         let plan: Vec<FaultAt> = faults
             .iter()
-            .filter(|(v, _)| *v == vehicle)
+            .filter(|(v, _)| *v == c.vehicle)
             .map(|(_, f)| *f)
             .collect();
         let run = simulate(
-            &vehicle,
+            &c.vehicle,
             kind,
             p,
             goal,
@@ -150,12 +195,12 @@ pub fn execute(
             EXECUTION_S,
             seed.wrapping_add(i as u64),
         );
-        events.extend(run.interventions.iter().map(|x| event(c.t(), p.motors, x)));
+        events.extend(run.interventions.iter().map(|x| event(c.at, p.motors, x)));
         let covered = run.samples.last().map_or(0.0, |s| s.along_m);
         reports.push(VehicleReport {
-            vehicle,
-            command: text(c, "command"),
-            dispatched: c.t(),
+            vehicle: c.vehicle.clone(),
+            command: c.command.clone(),
+            dispatched: c.at,
             outcome: match run.outcome {
                 Outcome::Reached => "reached its goal",
                 Outcome::UnderWay => "under way",

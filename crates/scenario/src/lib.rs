@@ -9,7 +9,8 @@ mod executors;
 mod timeline;
 
 pub use executors::{
-    execute, FaultPlan, SafetyEvent, VehicleReport, CLASSES, COMPROMISED_UAV1, EXECUTION_S,
+    dispatched, execute, execute_dispatched, Dispatched, FaultPlan, SafetyEvent, VehicleReport,
+    CLASSES, COMPROMISED_UAV1, EXECUTION_S,
 };
 
 pub use timeline::{render_evidence, render_timeline, tok};
@@ -259,7 +260,8 @@ pub fn run_gated(
     })
 }
 
-fn waiting(
+/// The transitions with tokens in an input place that cannot fire, and why.
+pub fn waiting(
     engine: &Engine,
     spec: &NetSpec,
     marking: &[(Arc<str>, Vec<Arc<Token>>)],

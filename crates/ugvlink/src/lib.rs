@@ -254,3 +254,74 @@ impl UgvLink {
         out
     }
 }
+
+/// The vehicle's side of the same topics: it takes goals and reports odometry. The wire run
+/// uses it as the UGV's ROS 2 stack; a real UGV runs its own.
+pub struct UgvEndpoint {
+    _node: Node,
+    goals: Subscription<PoseStamped>,
+    odom: Publisher<Odometry>,
+}
+
+impl fmt::Debug for UgvEndpoint {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("UgvEndpoint")
+    }
+}
+
+impl UgvEndpoint {
+    pub fn loopback(domain: u16, ugv: &str) -> Result<UgvEndpoint, LinkError> {
+        let dp = DomainParticipantBuilder::new(domain)
+            .with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)])
+            .same_host_loopback(true)
+            .build()
+            .map_err(dds)?;
+        let ctx = Context::from_domain_participant(dp).map_err(dds)?;
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/gswarm", &format!("{ugv}_vehicle")).map_err(dds)?,
+                NodeOptions::new(),
+            )
+            .map_err(dds)?;
+        let ns = format!("/gswarm/{ugv}");
+        let qos = QosProfile::publisher_default();
+        let goal_topic = node
+            .create_topic(
+                &Name::new(&ns, "goal_pose").map_err(dds)?,
+                MessageTypeName::new("geometry_msgs", "PoseStamped"),
+                &qos,
+            )
+            .map_err(dds)?;
+        let odom_topic = node
+            .create_topic(
+                &Name::new(&ns, "odom").map_err(dds)?,
+                MessageTypeName::new("nav_msgs", "Odometry"),
+                &qos,
+            )
+            .map_err(dds)?;
+        let goals = node
+            .create_subscription::<PoseStamped>(&goal_topic, None)
+            .map_err(dds)?;
+        let odom = node
+            .create_publisher::<Odometry>(&odom_topic, None)
+            .map_err(dds)?;
+        Ok(UgvEndpoint {
+            _node: node,
+            goals,
+            odom,
+        })
+    }
+
+    /// Goals received since the last call.
+    pub fn goals(&self) -> Vec<PoseStamped> {
+        let mut out = Vec::new();
+        while let Ok(Some((m, _))) = self.goals.take() {
+            out.push(m);
+        }
+        out
+    }
+
+    pub fn report(&self, o: Odometry) -> Result<(), LinkError> {
+        self.odom.publish(o).map_err(dds)
+    }
+}

@@ -1,0 +1,517 @@
+//! The coastal case study on the wire: every sensor report goes through its encoder onto a
+//! 127.0.0.1 UDP socket and back through its decoder before it becomes a token; every
+//! command leaves as MAVLink (UAVs) or ROS 2 over DDS (the UGV) and is executed as the
+//! vehicle received it. Nothing here interprets a format: this crate is the thin socket edge
+//! around the `bridges` codecs and `ugvlink`.
+//!
+//! Formats: radar `RadarTrack` → ASTERIX CAT048; RF `RfDetection` → the documented RF
+//! JSON-lines report; EO `EoDetection` → ONVIF analytics metadata (the gimbal centres its
+//! target, so the camera pose's aim point is the detection's position); authorisations stay
+//! on the supervisor's channel (signed tokens, checked by the gate). `UAVCommand` → MAVLink
+//! SET_POSITION_TARGET_GLOBAL_INT, signed, to each UAV's autopilot endpoint, which answers
+//! COMMAND_ACK; `UGVCommand` → `geometry_msgs/PoseStamped` on `/gswarm/<ugv>/goal_pose`.
+
+use bridges::asterix::{block, cat048};
+use bridges::geo::LocalFrame;
+use bridges::mavlink::{guided, Geo, Link};
+use bridges::onvif::{self, CameraPose};
+use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA};
+use netspec::{parse_inputs, Call, NetFileError, NetSpec};
+use scenario::{execute_dispatched, is_authorisation, Dispatched, FaultPlan, RunOutput};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt;
+use std::net::UdpSocket;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tbcspn::{Config, Engine, Payload, Position, Time, TokenDraft, Value};
+
+/// The case study's frame: the coordination site (radar, RF receiver) at the origin.
+pub const FRAME: LocalFrame = LocalFrame {
+    lat0_deg: 43.70,
+    lon0_deg: 10.30,
+    alt0_m: 0.0,
+};
+/// ToD of the run's time zero (ASTERIX carries time of day).
+const EPOCH_TOD_S: f64 = 36000.0;
+/// Unix time of the run's time zero (ONVIF carries UTC).
+const EPOCH_UNIX_S: f64 = 1_796_428_800.0; // 2026-12-04T00:00:00Z
+/// The camera's configured detection confidence (ONVIF carries likelihood only).
+const EO_CONFIDENCE: f64 = 0.9;
+/// The shared MAVLink signing key of the case study's links (a demo key; deployments load
+/// theirs).
+const MAV_KEY: [u8; 32] = [0x5a; 32];
+
+/// What crossed the wire.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Traffic {
+    pub asterix_datagrams: u32,
+    pub rf_report_datagrams: u32,
+    pub onvif_datagrams: u32,
+    pub bytes_in: usize,
+    pub mavlink_frames_out: u32,
+    pub mavlink_acks_in: u32,
+    pub ros2_goals: u32,
+    /// What the vehicles received, as they received it.
+    pub received: Vec<Dispatched>,
+}
+
+#[derive(Debug)]
+pub enum WireError {
+    Net(NetFileError),
+    Io(std::io::Error),
+    /// A datagram did not decode back into a report (it should always: we encoded it).
+    Codec(String),
+    /// A vehicle's link did not deliver within its timeout.
+    Undelivered {
+        vehicle: String,
+        over: &'static str,
+    },
+}
+
+impl fmt::Display for WireError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            WireError::Net(e) => write!(f, "{e}"),
+            WireError::Io(e) => write!(f, "socket: {e}"),
+            WireError::Codec(e) => write!(f, "codec: {e}"),
+            WireError::Undelivered { vehicle, over } => {
+                write!(f, "{vehicle}: nothing arrived over {over}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for WireError {}
+
+impl From<std::io::Error> for WireError {
+    fn from(e: std::io::Error) -> Self {
+        WireError::Io(e)
+    }
+}
+
+fn f(d: &TokenDraft, k: &str) -> Option<f64> {
+    match d.payload.get(k) {
+        Some(Value::Float(x)) => Some(*x),
+        Some(Value::Int(x)) => Some(*x as f64),
+        _ => None,
+    }
+}
+
+fn s(d: &TokenDraft, k: &str) -> String {
+    match d.payload.get(k) {
+        Some(Value::Str(x)) => x.to_string(),
+        _ => String::new(),
+    }
+}
+
+fn p(d: &TokenDraft, k: &str) -> Option<Position> {
+    match d.payload.get(k) {
+        Some(Value::Pos(x)) => Some(*x),
+        _ => None,
+    }
+}
+
+/// Loopback sockets: one per sensor feed, one for the sensors' side.
+struct Feeds {
+    tx: UdpSocket,
+    radar: UdpSocket,
+    rf: UdpSocket,
+    eo: UdpSocket,
+}
+
+fn bind() -> std::io::Result<UdpSocket> {
+    let s = UdpSocket::bind("127.0.0.1:0")?;
+    s.set_read_timeout(Some(Duration::from_secs(2)))?;
+    Ok(s)
+}
+
+impl Feeds {
+    fn new() -> std::io::Result<Feeds> {
+        Ok(Feeds {
+            tx: bind()?,
+            radar: bind()?,
+            rf: bind()?,
+            eo: bind()?,
+        })
+    }
+    /// Sends one datagram to `to` and reads it there: the report really crosses the socket.
+    fn cross(
+        &self,
+        to: &UdpSocket,
+        bytes: &[u8],
+        traffic: &mut Traffic,
+    ) -> Result<Vec<u8>, WireError> {
+        self.tx.send_to(bytes, to.local_addr()?)?;
+        let mut buf = vec![0u8; 65_536];
+        let n = to.recv(&mut buf)?;
+        buf.truncate(n);
+        traffic.bytes_in += n;
+        Ok(buf)
+    }
+}
+
+/// A sensor token through its wire format and back.
+fn over_the_wire(
+    d: &TokenDraft,
+    feeds: &Feeds,
+    traffic: &mut Traffic,
+) -> Result<Option<TokenDraft>, WireError> {
+    let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
+    match &*d.head.label {
+        "RadarTrack" => {
+            let pos = p(d, "pos").unwrap_or(Position {
+                e_m: 0.0,
+                n_m: 0.0,
+                u_m: 0.0,
+            });
+            let range_m = f(d, "range_m").unwrap_or(pos.e_m.hypot(pos.n_m));
+            let azimuth = f(d, "azimuth_deg").unwrap_or(pos.bearing_deg());
+            let track = s(d, "track_id").trim_start_matches("trk-").parse().ok();
+            let r = cat048::TargetReport {
+                sac: 25,
+                sic: 201,
+                tod_s: EPOCH_TOD_S + d.t.as_secs_f64(),
+                typ: 1,
+                polar: Some((range_m / 1852.0, azimuth)),
+                flight_level: f(d, "altitude_m").map(|a| a / 0.3048 / 100.0),
+                track_number: track,
+                velocity: f(d, "speed_mps").map(|v| (v * 3600.0 / 1852.0, 0.0)),
+                ..Default::default()
+            };
+            let datagram =
+                block(48, &[cat048::encode(&r).map_err(|e| codec(&e))?]).map_err(|e| codec(&e))?;
+            let got = feeds.cross(&feeds.radar, &datagram, traffic)?;
+            traffic.asterix_datagrams += 1;
+            let back = cat048::decode_block(&got)
+                .map_err(|e| codec(&e))?
+                .into_iter()
+                .next()
+                .ok_or_else(|| codec(&"empty block"))?
+                .map_err(|e| codec(&e))?;
+            let mut tok = cat048::observation(
+                &back,
+                Position {
+                    e_m: 0.0,
+                    n_m: 0.0,
+                    u_m: 0.0,
+                },
+                EPOCH_TOD_S,
+                &d.head,
+            )
+            .ok_or_else(|| codec(&"no position"))?;
+            if track.is_none() {
+                // Plot reports without a track number keep the sender's label for the track.
+                tok.payload = Payload::new(
+                    tok.payload
+                        .iter()
+                        .map(|(k, v)| {
+                            (
+                                Arc::from(k),
+                                if k == "track_id" {
+                                    Value::str(&s(d, "track_id"))
+                                } else {
+                                    v.clone()
+                                },
+                            )
+                        })
+                        .collect(),
+                );
+            }
+            tok.confidence = d.confidence;
+            Ok(Some(tok))
+        }
+        "RfDetection" => {
+            let sig = s(d, "signature");
+            let line = serde_json::json!({
+                "t": d.t.as_secs_f64(),
+                "receiver": d.head.source.trim_start_matches("rf/"),
+                "site": [0.0, 0.0, 0.0],
+                "band": s(d, "band"),
+                "signature": if sig.contains("fhss") { "fhss" } else if sig.contains("dsss") { "dsss" } else { "ofdm" },
+                "rssi_dbm": f(d, "rssi_dbm"),
+                "snr_db": f(d, "rssi_dbm").map_or(10.0, |r| r + 100.0),
+                "bearing_deg": f(d, "bearing_deg"),
+                "confidence": d.confidence,
+                "remote_id": matches!(d.payload.get("remote_id"), Some(Value::Bool(true))),
+            })
+            .to_string();
+            let got = feeds.cross(&feeds.rf, line.as_bytes(), traffic)?;
+            traffic.rf_report_datagrams += 1;
+            let text = String::from_utf8(got).map_err(|e| codec(&e))?;
+            let mut tok = bridges::reports::rf_detection(&text, 0.0).map_err(|e| codec(&e))?;
+            tok.head = d.head.clone();
+            Ok(Some(tok))
+        }
+        "EoDetection" => {
+            let at = p(d, "pos").unwrap_or(Position {
+                e_m: 0.0,
+                n_m: 0.0,
+                u_m: 0.0,
+            });
+            let unix = EPOCH_UNIX_S + d.t.as_secs_f64();
+            let secs = unix.floor() as i64;
+            let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+            let utc = format!(
+                "{}T{:02}:{:02}:{:06.3}Z",
+                civil(days),
+                rem / 3600,
+                (rem % 3600) / 60,
+                (rem % 60) as f64 + (unix - unix.floor())
+            );
+            let class = if s(d, "class") == "small_uav" {
+                "UAV"
+            } else {
+                "Other"
+            };
+            let xml = format!(
+                "<tt:MetadataStream xmlns:tt=\"{}\"><tt:VideoAnalytics><tt:Frame UtcTime=\"{utc}\" Source=\"{}\"><tt:Object ObjectId=\"1\"><tt:Appearance><tt:Shape><tt:BoundingBox left=\"-0.05\" top=\"0.05\" right=\"0.05\" bottom=\"-0.05\"/><tt:CenterOfGravity x=\"0\" y=\"0\"/></tt:Shape><tt:Class><tt:Type Likelihood=\"{}\">{class}</tt:Type></tt:Class></tt:Appearance></tt:Object></tt:Frame></tt:VideoAnalytics></tt:MetadataStream>",
+                onvif::TT,
+                d.head.source,
+                f(d, "class_likelihood").unwrap_or(0.0)
+            );
+            let got = feeds.cross(&feeds.eo, xml.as_bytes(), traffic)?;
+            traffic.onvif_datagrams += 1;
+            let frames = onvif::parse(&String::from_utf8(got).map_err(|e| codec(&e))?)
+                .map_err(|e| codec(&e))?;
+            let frame = frames.first().ok_or_else(|| codec(&"no frame"))?;
+            let det = frame.objects.first().ok_or_else(|| codec(&"no object"))?;
+            let pose = CameraPose {
+                platform: Position {
+                    u_m: at.u_m + 40.0,
+                    n_m: at.n_m - 800.0,
+                    ..at
+                },
+                aim: at,
+                hfov_deg: 30.0,
+                vfov_deg: 20.0,
+            };
+            let eo = onvif::observation(det, &pose, &d.head.source);
+            let fields: Vec<(Arc<str>, Value)> = vec![
+                (
+                    Arc::from("class"),
+                    Value::str(if eo.class == agents::obs::EoClass::SmallUav {
+                        "small_uav"
+                    } else {
+                        "unknown"
+                    }),
+                ),
+                (Arc::from("class_likelihood"), Value::Float(eo.likelihood)),
+                (Arc::from("pos"), Value::Pos(eo.geolocated)),
+            ];
+            Ok(Some(TokenDraft {
+                head: d.head.clone(),
+                confidence: EO_CONFIDENCE,
+                t: Time::from_secs_f64(frame.camera_time_s - EPOCH_UNIX_S)
+                    .ok_or_else(|| codec(&"time"))?,
+                ttl: d.ttl,
+                payload: Payload::new(fields),
+            }))
+        }
+        _ => Ok(None),
+    }
+}
+
+/// `YYYY-MM-DD` of a day number since 1970-01-01 (Howard Hinnant's civil-from-days).
+fn civil(z: i64) -> String {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}")
+}
+
+/// Runs the case study with every report and command on the wire. `domain` is the DDS
+/// domain of the UGV link (tests use distinct ones so that runs do not meet).
+pub fn run(
+    spec: &NetSpec,
+    inputs: &str,
+    config: Config,
+    faults: FaultPlan,
+    gate: &mut authority::Gate,
+    domain: u16,
+) -> Result<(RunOutput, Traffic), WireError> {
+    let seed = config.seed;
+    let mut engine = Engine::new(spec.build().map_err(WireError::Net)?, config);
+    let feeds = Feeds::new()?;
+    let mut traffic = Traffic::default();
+    let mut record = tbcspn::Record::new();
+    let mut calls = Vec::new();
+    let mut input_errors = Vec::new();
+    for item in parse_inputs(inputs) {
+        let call = match item {
+            Ok(ev) => match ev.token {
+                Some(d) if is_authorisation(&d) => match gate.admit(ev.at, &d) {
+                    Ok(()) => Call::Inject {
+                        at: ev.at,
+                        draft: d,
+                    },
+                    Err(why) => Call::Reject {
+                        at: ev.at,
+                        origin: format!("inputs:{}", ev.line),
+                        reason: format!("authorisation refused: {why}"),
+                    },
+                },
+                Some(d) => match over_the_wire(&d, &feeds, &mut traffic)? {
+                    Some(w) => Call::Inject {
+                        at: ev.at,
+                        draft: w,
+                    },
+                    None => Call::Inject {
+                        at: ev.at,
+                        draft: d,
+                    },
+                },
+                None => Call::Advance { at: ev.at },
+            },
+            Err(e) => {
+                let c = Call::Reject {
+                    at: engine.now(),
+                    origin: format!("inputs:{}", e.line),
+                    reason: e.message.clone(),
+                };
+                input_errors.push(e);
+                c
+            }
+        };
+        let _ = call.apply(&mut engine);
+        calls.push(call);
+        record.extend(engine.take_events());
+    }
+    let marking = engine.marking();
+    let waiting = scenario::waiting(&engine, spec, &marking);
+    let commands: Vec<&Arc<tbcspn::Token>> = marking
+        .iter()
+        .flat_map(|(_, ts)| ts.iter())
+        .filter(|t| matches!(t.label(), "UAVCommand" | "UGVCommand"))
+        .collect();
+    let sent = scenario::dispatched(&commands);
+    traffic.received = deliver(&sent, domain, &mut traffic)?;
+    let (vehicles, safety) = execute_dispatched(&traffic.received, faults, seed);
+    Ok((
+        RunOutput {
+            record,
+            end: engine.now(),
+            marking,
+            waiting,
+            input_errors,
+            vehicles,
+            safety,
+            agents: Vec::new(),
+            calls,
+        },
+        traffic,
+    ))
+}
+
+/// Sends each command over its vehicle's link and returns what each vehicle received.
+fn deliver(
+    sent: &[Dispatched],
+    domain: u16,
+    traffic: &mut Traffic,
+) -> Result<Vec<Dispatched>, WireError> {
+    let mut received = Vec::new();
+    let mut node = Link::new(255, 190, Some(MAV_KEY), 0);
+    let gcs = bind()?;
+    let mut autopilots: BTreeMap<String, (UdpSocket, Link)> = BTreeMap::new();
+    for (i, c) in sent.iter().enumerate() {
+        if c.label == "UAVCommand" {
+            let sys = 1 + i as u8;
+            let (sock, link) = match autopilots.entry(c.vehicle.clone()) {
+                std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::btree_map::Entry::Vacant(v) => {
+                    v.insert((bind()?, Link::new(sys, 1, Some(MAV_KEY), 0)))
+                }
+            };
+            let (lat, lon, alt) = FRAME.to_geo(&Position {
+                e_m: c.goal.0,
+                n_m: c.goal.1,
+                u_m: c.goal.2,
+            });
+            let frame = node.encode(&guided(
+                (sys, 1),
+                Geo {
+                    lat_deg: lat,
+                    lon_deg: lon,
+                    alt_m: alt,
+                },
+            ));
+            gcs.send_to(&frame, sock.local_addr()?)?;
+            traffic.mavlink_frames_out += 1;
+            let mut buf = [0u8; 512];
+            let n = sock.recv(&mut buf)?;
+            let target = link
+                .decode(&buf[..n])
+                .into_iter()
+                .flatten()
+                .find_map(|(_, m)| match m {
+                    MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => Some(t),
+                    _ => None,
+                });
+            let Some(t) = target else {
+                return Err(WireError::Undelivered {
+                    vehicle: c.vehicle.clone(),
+                    over: "MAVLink",
+                });
+            };
+            let local =
+                FRAME.to_local(t.lat_int as f64 / 1e7, t.lon_int as f64 / 1e7, t.alt as f64);
+            let ack = link.encode(&MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command: MavCmd::MAV_CMD_DO_REPOSITION,
+                result: MavResult::MAV_RESULT_ACCEPTED,
+                ..Default::default()
+            }));
+            sock.send_to(&ack, gcs.local_addr()?)?;
+            let n = gcs.recv(&mut buf)?;
+            traffic.mavlink_acks_in += node
+                .decode(&buf[..n])
+                .iter()
+                .filter(|r| matches!(r, Ok((_, MavMessage::COMMAND_ACK(_)))))
+                .count() as u32;
+            received.push(Dispatched {
+                goal: (local.e_m, local.n_m, local.u_m),
+                ..c.clone()
+            });
+        } else {
+            let name = c.vehicle.replace('-', "_");
+            let bridge = ugvlink::UgvLink::loopback(domain, &name)
+                .map_err(|e| WireError::Codec(e.to_string()))?;
+            let ugv = ugvlink::UgvEndpoint::loopback(domain, &name)
+                .map_err(|e| WireError::Codec(e.to_string()))?;
+            let deadline = Instant::now() + Duration::from_secs(20);
+            let mut goal = None;
+            while goal.is_none() && Instant::now() < deadline {
+                bridge
+                    .send_goal(
+                        "site",
+                        c.goal.0,
+                        c.goal.1,
+                        ugvlink::Time {
+                            sec: c.at.as_secs_f64() as i32,
+                            nanosec: 0,
+                        },
+                    )
+                    .map_err(|e| WireError::Codec(e.to_string()))?;
+                std::thread::sleep(Duration::from_millis(100));
+                goal = ugv.goals().into_iter().next();
+            }
+            let Some(g) = goal else {
+                return Err(WireError::Undelivered {
+                    vehicle: c.vehicle.clone(),
+                    over: "ROS 2",
+                });
+            };
+            traffic.ros2_goals += 1;
+            received.push(Dispatched {
+                goal: (g.pose.position.x, g.pose.position.y, g.pose.position.z),
+                ..c.clone()
+            });
+        }
+    }
+    Ok(received)
+}
