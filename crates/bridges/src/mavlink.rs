@@ -215,6 +215,22 @@ pub enum Command {
     Mode(u32),
 }
 
+/// The same commands as COMMAND_INT (frame global, relative altitude; no position given).
+pub fn command_int(target: (u8, u8), c: Command) -> MavMessage {
+    let MavMessage::COMMAND_LONG(l) = command(target, c) else {
+        return command(target, c);
+    };
+    MavMessage::COMMAND_INT(mavlink::dialects::common::COMMAND_INT_DATA {
+        command: l.command,
+        param1: l.param1,
+        param2: l.param2,
+        target_system: l.target_system,
+        target_component: l.target_component,
+        frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        ..Default::default()
+    })
+}
+
 pub fn command(target: (u8, u8), c: Command) -> MavMessage {
     let (command, p1, p2) = match c {
         Command::Arm => (MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0),

@@ -1,7 +1,9 @@
 //! The MAVLink link on its own: what it signs it reads back, under any key and sequence;
 //! tampering is refused; no input panics it.
 
-use bridges::mavlink::{command, guided, mission_items, Command, Geo, Link, Rejection};
+use bridges::mavlink::{
+    command, command_int, guided, mission_items, Command, Geo, Link, Rejection,
+};
 use mavlink::dialects::common::MavMessage;
 use proptest::prelude::*;
 
@@ -12,6 +14,7 @@ fn messages(lat: f64, lon: f64, alt: f64) -> Vec<MavMessage> {
         command(t, Command::Land),
         command(t, Command::ReturnToLaunch),
         command(t, Command::Mode(4)),
+        command_int(t, Command::Land),
         guided(
             t,
             Geo {
@@ -47,8 +50,9 @@ proptest! {
         let sent = messages(lat, lon, alt);
         let bytes: Vec<u8> = sent.iter().flat_map(|m| tx.encode(m)).collect();
         let got: Vec<MavMessage> = rx.decode(&bytes).into_iter().map(|r| r.map(|(_, m)| m)).collect::<Result<_, _>>().expect("all accepted");
+        let n = sent.len();
         prop_assert_eq!(got, sent);
-        prop_assert_eq!(rx.stats.accepted, 6);
+        prop_assert_eq!(rx.stats.accepted as usize, n);
     }
 
     #[test]

@@ -184,6 +184,14 @@ fn pymavlink_reads_what_we_sign_and_refuses_it_under_the_wrong_key() {
     let v = tool(&["decode", &hex(&WRONG), &f]);
     assert_eq!(v["messages"].as_array().map(Vec::len), Some(0));
     assert_eq!(v["bad_signature"], 4);
+    // Unsigned, on an unsigned link: pymavlink reads it as plain MAVLink 2.
+    let u = tmp("ours-unsigned.bin");
+    std::fs::write(&u, ours(&mut Link::new(255, 190, None, 0))).expect("write");
+    let v = tool(&["decode", "none", &u]);
+    let m = v["messages"].as_array().expect("messages");
+    assert_eq!(m.len(), 4, "{v}");
+    assert!(m.iter().all(|x| x["signed"] == false));
+    assert_eq!(m[2]["lat_int"].as_i64(), Some(437712345));
 }
 
 #[test]

@@ -345,9 +345,24 @@ fn the_case_study_runs_on_the_wire_to_the_same_mission() {
     std::env::set_var("ROS_DOMAIN_ID", "43");
     let (ok, wired, err) = gswarm(&["run", "--scenario", "nominal", "--wire"]);
     assert!(ok, "{err}");
-    assert!(err.contains("2 ASTERIX, 1 RF-report and 1 ONVIF datagrams") && err.contains("2 acknowledged; 1 ROS 2 goals out"), "{err}");
+    assert!(
+        err.contains("2 ASTERIX, 1 RF-report and 1 ONVIF datagrams")
+            && err.contains("2 acknowledged; 1 ROS 2 goals out"),
+        "{err}"
+    );
     let (_, local, _) = gswarm(&["run", "--scenario", "nominal"]);
-    let fired = |t: &str| t.lines().filter(|l| l.contains(" fired (#")).map(|l| l.split(" fired").next().unwrap_or_default().trim().to_string()).collect::<Vec<_>>();
+    let fired = |t: &str| {
+        t.lines()
+            .filter(|l| l.contains(" fired (#"))
+            .map(|l| {
+                l.split(" fired")
+                    .next()
+                    .unwrap_or_default()
+                    .trim()
+                    .to_string()
+            })
+            .collect::<Vec<_>>()
+    };
     assert_eq!(fired(&wired), fired(&local));
     assert!(wired.contains("t6_mission_release fired"));
 }

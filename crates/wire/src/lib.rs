@@ -391,7 +391,20 @@ pub fn run(
         .filter(|t| matches!(t.label(), "UAVCommand" | "UGVCommand"))
         .collect();
     let sent = scenario::dispatched(&commands);
-    traffic.received = deliver(&sent, domain, &mut traffic)?;
+    let (received, refused) = deliver(&sent, domain, &mut traffic)?;
+    traffic.received = received;
+    // A frame the node's link refused (bad signature, replay, unsigned, malformed) is an
+    // event in the record, not a silent drop.
+    for why in refused {
+        let c = Call::Reject {
+            at: engine.now(),
+            origin: "mavlink".into(),
+            reason: why,
+        };
+        let _ = c.apply(&mut engine);
+        calls.push(c);
+        record.extend(engine.take_events());
+    }
     let (vehicles, safety) = execute_dispatched(&traffic.received, faults, seed);
     Ok((
         RunOutput {
@@ -513,5 +526,5 @@ fn deliver(
             });
         }
     }
-    Ok(received)
+    Ok((received, refused))
 }
