@@ -427,8 +427,9 @@ fn deliver(
     sent: &[Dispatched],
     domain: u16,
     traffic: &mut Traffic,
-) -> Result<Vec<Dispatched>, WireError> {
+) -> Result<(Vec<Dispatched>, Vec<String>), WireError> {
     let mut received = Vec::new();
+    let mut refused = Vec::new();
     let mut node = Link::new(255, 190, Some(MAV_KEY), 0);
     let gcs = bind()?;
     let mut autopilots: BTreeMap<String, (UdpSocket, Link)> = BTreeMap::new();
@@ -481,11 +482,13 @@ fn deliver(
             }));
             sock.send_to(&ack, gcs.local_addr()?)?;
             let n = gcs.recv(&mut buf)?;
-            traffic.mavlink_acks_in += node
-                .decode(&buf[..n])
-                .iter()
-                .filter(|r| matches!(r, Ok((_, MavMessage::COMMAND_ACK(_)))))
-                .count() as u32;
+            for r in node.decode(&buf[..n]) {
+                match r {
+                    Ok((_, MavMessage::COMMAND_ACK(_))) => traffic.mavlink_acks_in += 1,
+                    Ok(_) => {}
+                    Err(why) => refused.push(format!("MAVLink frame refused: {why:?}")),
+                }
+            }
             received.push(Dispatched {
                 goal: (local.e_m, local.n_m, local.u_m),
                 ..c.clone()
