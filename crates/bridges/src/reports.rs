@@ -10,7 +10,8 @@
 //! ```
 //!
 //! RF: `band` one of `433MHz`, `868MHz`, `2.4GHz`, `5.8GHz`; `signature` one of `fhss`,
-//! `dsss`, `ofdm`. Acoustic: `signature_class` is the array's own label, kept for the record;
+//! `dsss`, `ofdm`; optional `confidence`, `remote_id` (bool) and `noise_rise_db` (the
+//! receiver is jammed: no link is reported). Acoustic: `signature_class` is the array's own label, kept for the record;
 //! the consultant judges by `fundamental_hz` and `harmonics`. `t` is the sensor's time (s).
 
 use agents::obs::{AcousticReport, Band, LinkSignature, Reading, RfReport, RfSignal};
@@ -36,6 +37,10 @@ struct RfLine {
     /// Whether the emission decoded as Remote ID.
     #[serde(default)]
     remote_id: Option<bool>,
+    /// Set when the receiver reports it is jammed: its noise-floor rise (dB); the line then
+    /// reports no link.
+    #[serde(default)]
+    noise_rise_db: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -124,6 +129,10 @@ pub fn rf_lines(text: &str) -> Vec<Result<(f64, Reading), ReportError>> {
                 })
             }
         };
+        let signal = match r.noise_rise_db {
+            Some(noise_rise_db) if noise_rise_db.is_finite() => RfSignal::Jammed { noise_rise_db },
+            _ => RfSignal::ControlLink { signature },
+        };
         Ok((
             r.t,
             Reading::Rf(RfReport {
@@ -132,7 +141,7 @@ pub fn rf_lines(text: &str) -> Vec<Result<(f64, Reading), ReportError>> {
                 band,
                 bearing_deg: r.bearing_deg.rem_euclid(360.0),
                 snr_db: r.snr_db,
-                signal: RfSignal::ControlLink { signature },
+                signal,
             }),
         ))
     })

@@ -484,7 +484,24 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
     let human = opts.policy.supervisor.mode == agents::policy::Mode::Human;
     let operator: Option<&mut dyn agents::supervisor::Operator> =
         if human { Some(&mut terminal) } else { None };
-    let run = sim::simulate(cond, &opts, operator).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut carrier = if a.wire {
+        Some(wire::SensorWire::new().map_err(|e| anyhow::anyhow!("{e}"))?)
+    } else {
+        None
+    };
+    let transport: Option<&mut dyn sim::Transport> = match carrier.as_mut() {
+        Some(w) => Some(w),
+        None => None,
+    };
+    let run =
+        sim::simulate_with(cond, &opts, operator, transport).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(w) = &carrier {
+        let t = &w.traffic;
+        eprintln!(
+            "sensors on the wire (127.0.0.1): {} ASTERIX, {} RF-report, {} Remote ID, {} acoustic and {} ONVIF datagrams, {} bytes; {} lost",
+            t.asterix, t.rf_reports, t.remote_id, t.acoustic, t.onvif, t.bytes, t.lost
+        );
+    }
     if let Some(db) = &a.db {
         let (file, text) = match opts.strategy {
             sim::Strategy::SingleSensor => ("nets/single-sensor.toml", sim::run::SINGLE_SENSOR_NET),

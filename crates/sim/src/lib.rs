@@ -18,4 +18,6 @@ pub mod sensors;
 pub mod world;
 
 pub use condition::Condition;
-pub use run::{coastal_policy, simulate, Options, SimError, SimRun, Strategy};
+pub use run::{
+    coastal_policy, simulate, simulate_with, Options, SimError, SimRun, Strategy, Transport,
+};

@@ -919,6 +919,23 @@ pub fn simulate(
     opts: &Options,
     operator: Option<&mut dyn Operator>,
 ) -> Result<SimRun, SimError> {
+    simulate_with(cond, opts, operator, None)
+}
+
+/// How sensor reports reach the coordination node: in-process by default; a transport can
+/// carry each through its wire format and back (`crates/wire`). Sensor time and the report
+/// are what the transport returns; a report it cannot carry is dropped and counted by it.
+pub trait Transport {
+    fn carry(&mut self, t: f64, reading: Reading) -> Option<Reading>;
+}
+
+/// [`simulate`], with every sensor report carried by `transport`.
+pub fn simulate_with(
+    cond: &Condition,
+    opts: &Options,
+    operator: Option<&mut dyn Operator>,
+    mut transport: Option<&mut dyn Transport>,
+) -> Result<SimRun, SimError> {
     let spec = opts.strategy.spec().map_err(SimError::Net)?;
     let net = spec.build().map_err(SimError::Net)?;
     let config = Config {
@@ -1038,7 +1055,13 @@ pub fn simulate(
         }
         while let Some(m) = to_node.pop_due(t) {
             match m {
-                ToNode::Obs(r) => {
+                ToNode::Obs(mut r) => {
+                    if let Some(tr) = transport.as_deref_mut() {
+                        match tr.carry(r.t, r.reading) {
+                            Some(reading) => r.reading = reading,
+                            None => continue,
+                        }
+                    }
                     next_obs += 1;
                     let id = ObsId(next_obs);
                     observations.push(ObsLog {

@@ -531,3 +531,248 @@ fn deliver(
     }
     Ok((received, refused))
 }
+
+/// What the simulator's sensors put on the wire.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SensorTraffic {
+    pub asterix: u32,
+    pub rf_reports: u32,
+    pub remote_id: u32,
+    pub acoustic: u32,
+    pub onvif: u32,
+    pub bytes: usize,
+    /// Reports that did not come back from their format (counted, then dropped).
+    pub lost: u32,
+}
+
+/// Carries each of the simulator's sensor reports through its wire format over 127.0.0.1:
+/// radar plots as ASTERIX CAT048, RF links and jamming as RF report lines, Remote ID as
+/// ASTM F3411 packs inside the receiver's JSON envelope (bearing and SNR are the receiver's
+/// own), acoustic detections as acoustic report lines, EO detections as ONVIF metadata.
+pub struct SensorWire {
+    feeds: Feeds,
+    /// Plots received per radar track number: CAT048 carries no plot count.
+    plots: BTreeMap<u16, u32>,
+    pub traffic: SensorTraffic,
+    scratch: Traffic,
+}
+
+impl fmt::Debug for SensorWire {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("SensorWire")
+            .field("traffic", &self.traffic)
+            .finish()
+    }
+}
+
+impl SensorWire {
+    pub fn new() -> Result<SensorWire, WireError> {
+        Ok(SensorWire {
+            feeds: Feeds::new()?,
+            plots: BTreeMap::new(),
+            traffic: SensorTraffic::default(),
+            scratch: Traffic::default(),
+        })
+    }
+
+    fn carry_reading(
+        &mut self,
+        t: f64,
+        reading: agents::obs::Reading,
+    ) -> Result<agents::obs::Reading, WireError> {
+        use agents::obs::{EoClass, RadarPlot, Reading, RfReport, RfSignal};
+        let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
+        let before = self.scratch.bytes_in;
+        let out = match reading {
+            Reading::Radar(p) => {
+                let r = cat048::TargetReport {
+                    sac: 25,
+                    sic: 201,
+                    tod_s: EPOCH_TOD_S + t,
+                    typ: 1,
+                    polar: Some((p.range_m / 1852.0, p.azimuth_deg)),
+                    flight_level: Some((p.altitude_m / 0.3048 / 100.0).clamp(-2048.0, 2047.0)),
+                    track_number: Some((p.track % 4096) as u16),
+                    velocity: Some((p.speed_mps * 3600.0 / 1852.0, p.course_deg)),
+                    ..Default::default()
+                };
+                let datagram = block(48, &[cat048::encode(&r).map_err(|e| codec(&e))?])
+                    .map_err(|e| codec(&e))?;
+                let got = self
+                    .feeds
+                    .cross(&self.feeds.radar, &datagram, &mut self.scratch)?;
+                self.traffic.asterix += 1;
+                let b = cat048::decode_block(&got)
+                    .map_err(|e| codec(&e))?
+                    .into_iter()
+                    .next()
+                    .ok_or_else(|| codec(&"empty"))?
+                    .map_err(|e| codec(&e))?;
+                let (rho, az) = b.polar.ok_or_else(|| codec(&"no position"))?;
+                let (gs, hdg) = b.velocity.unwrap_or((0.0, 0.0));
+                let tn = b.track_number.unwrap_or(0);
+                let plots = self.plots.entry(tn).or_insert(0);
+                *plots += 1;
+                Reading::Radar(RadarPlot {
+                    sensor: p.sensor,
+                    site: p.site,
+                    track: tn as u32,
+                    range_m: rho * 1852.0,
+                    azimuth_deg: az,
+                    altitude_m: b.flight_level.unwrap_or(0.0) * 100.0 * 0.3048,
+                    speed_mps: gs * 1852.0 / 3600.0,
+                    course_deg: hdg,
+                    track_plots: *plots,
+                })
+            }
+            Reading::Rf(RfReport {
+                sensor,
+                site,
+                band,
+                bearing_deg,
+                snr_db,
+                signal:
+                    RfSignal::RemoteId {
+                        uas_id,
+                        claimed,
+                        claimed_speed_mps,
+                    },
+            }) => {
+                use bridges::remoteid::{encode_pack, Location, Message};
+                let (lat, lon, alt) = FRAME.to_geo(&claimed);
+                let pack = encode_pack(&[
+                    Message::BasicId {
+                        id_type: 1,
+                        ua_type: 2,
+                        uas_id,
+                    },
+                    Message::Location(Location {
+                        status: 2,
+                        direction_deg: None,
+                        speed_h_mps: Some(claimed_speed_mps.clamp(0.0, 250.0)),
+                        speed_v_mps: None,
+                        lat_deg: lat,
+                        lon_deg: lon,
+                        alt_baro_m: None,
+                        alt_geo_m: Some(alt.clamp(-999.0, 31000.0)),
+                        height_m: None,
+                        height_agl: false,
+                        h_accuracy: 10,
+                        v_accuracy: 4,
+                        baro_accuracy: 0,
+                        speed_accuracy: 2,
+                        tenths_since_hour: None,
+                        ts_accuracy: 0,
+                    }),
+                ])
+                .map_err(|e| codec(&e))?;
+                let hex: String = pack.iter().map(|b| format!("{b:02x}")).collect();
+                let envelope = serde_json::json!({"receiver": sensor, "site": [site.e_m, site.n_m, site.u_m], "band": band.name(), "bearing_deg": bearing_deg, "snr_db": snr_db, "frame": hex}).to_string();
+                let got =
+                    self.feeds
+                        .cross(&self.feeds.rf, envelope.as_bytes(), &mut self.scratch)?;
+                self.traffic.remote_id += 1;
+                let v: serde_json::Value = serde_json::from_slice(&got).map_err(|e| codec(&e))?;
+                let frame_hex = v["frame"].as_str().unwrap_or_default();
+                let bytes: Vec<u8> = (0..frame_hex.len() / 2)
+                    .filter_map(|i| u8::from_str_radix(&frame_hex[2 * i..2 * i + 2], 16).ok())
+                    .collect();
+                let msgs = bridges::remoteid::decode(&bytes).map_err(|e| codec(&e))?;
+                let rx = bridges::remoteid::Reception {
+                    receiver: v["receiver"].as_str().unwrap_or_default().to_string(),
+                    site,
+                    bearing_deg: v["bearing_deg"].as_f64().unwrap_or(bearing_deg),
+                    snr_db: v["snr_db"].as_f64().unwrap_or(snr_db),
+                };
+                let mut r = bridges::remoteid::observation(&msgs, &rx, &FRAME)
+                    .ok_or_else(|| codec(&"no id or location"))?;
+                r.band = band;
+                Reading::Rf(r)
+            }
+            Reading::Rf(r) => {
+                let sig = match &r.signal {
+                    RfSignal::ControlLink { signature } => format!("{signature:?}").to_lowercase(),
+                    _ => "fhss".to_string(),
+                };
+                let noise = match &r.signal {
+                    RfSignal::Jammed { noise_rise_db } => Some(*noise_rise_db),
+                    _ => None,
+                };
+                let line = serde_json::json!({"t": t, "receiver": r.sensor, "site": [r.site.e_m, r.site.n_m, r.site.u_m], "band": r.band.name(), "signature": sig, "snr_db": r.snr_db, "bearing_deg": r.bearing_deg, "noise_rise_db": noise}).to_string();
+                let got = self
+                    .feeds
+                    .cross(&self.feeds.rf, line.as_bytes(), &mut self.scratch)?;
+                self.traffic.rf_reports += 1;
+                let text = String::from_utf8(got).map_err(|e| codec(&e))?;
+                bridges::reports::rf_lines(&text)
+                    .into_iter()
+                    .next()
+                    .ok_or_else(|| codec(&"no line"))?
+                    .map_err(|e| codec(&e))?
+                    .1
+            }
+            Reading::Acoustic(a) => {
+                let line = serde_json::json!({"t": t, "array": a.sensor, "site": [a.site.e_m, a.site.n_m, a.site.u_m], "bearing_deg": a.bearing_deg, "snr_db": a.snr_db, "fundamental_hz": a.fundamental_hz, "harmonics": a.harmonics}).to_string();
+                let got = self
+                    .feeds
+                    .cross(&self.feeds.rf, line.as_bytes(), &mut self.scratch)?;
+                self.traffic.acoustic += 1;
+                let text = String::from_utf8(got).map_err(|e| codec(&e))?;
+                bridges::reports::acoustic_lines(&text)
+                    .into_iter()
+                    .next()
+                    .ok_or_else(|| codec(&"no line"))?
+                    .map_err(|e| codec(&e))?
+                    .1
+            }
+            Reading::Eo(e) => {
+                let class = match e.class {
+                    EoClass::SmallUav => "UAV",
+                    EoClass::Bird => "Animal",
+                    EoClass::Aircraft => "Aircraft",
+                    EoClass::Boat => "Boat",
+                    EoClass::Unknown => "Other",
+                };
+                let xml = format!(
+                    "<tt:MetadataStream xmlns:tt=\"{}\"><tt:VideoAnalytics><tt:Frame UtcTime=\"2026-12-04T10:00:00Z\" Source=\"{}\"><tt:Object ObjectId=\"1\"><tt:Appearance><tt:Shape><tt:BoundingBox left=\"-0.02\" top=\"0.02\" right=\"0.02\" bottom=\"-0.02\"/><tt:CenterOfGravity x=\"0\" y=\"0\"/></tt:Shape><tt:Class><tt:Type Likelihood=\"{}\">{class}</tt:Type></tt:Class></tt:Appearance></tt:Object></tt:Frame></tt:VideoAnalytics></tt:MetadataStream>",
+                    onvif::TT, e.sensor, e.likelihood
+                );
+                let got = self
+                    .feeds
+                    .cross(&self.feeds.eo, xml.as_bytes(), &mut self.scratch)?;
+                self.traffic.onvif += 1;
+                let frames = onvif::parse(&String::from_utf8(got).map_err(|e| codec(&e))?)
+                    .map_err(|e| codec(&e))?;
+                let det = frames
+                    .first()
+                    .and_then(|f| f.objects.first())
+                    .ok_or_else(|| codec(&"no object"))?;
+                let pose = CameraPose {
+                    platform: e.platform,
+                    aim: e.geolocated,
+                    hfov_deg: 30.0,
+                    vfov_deg: 20.0,
+                };
+                let mut eo = onvif::observation(det, &pose, &e.sensor);
+                if det.classes.iter().all(|(c, _)| c == "Boat") {
+                    eo.class = EoClass::Boat;
+                }
+                Reading::Eo(eo)
+            }
+        };
+        self.traffic.bytes += self.scratch.bytes_in - before;
+        Ok(out)
+    }
+}
+
+impl sim::Transport for SensorWire {
+    fn carry(&mut self, t: f64, reading: agents::obs::Reading) -> Option<agents::obs::Reading> {
+        match self.carry_reading(t, reading) {
+            Ok(r) => Some(r),
+            Err(_) => {
+                self.traffic.lost += 1;
+                None
+            }
+        }
+    }
+}

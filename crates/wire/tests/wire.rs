@@ -94,3 +94,34 @@ fn a_compromised_worker_is_contained_on_the_wire_too() {
         outcome(&wired)
     );
 }
+
+#[test]
+fn the_simulators_sensors_on_the_wire_give_the_in_process_outcome() {
+    let cond = sim::condition::scenario("sim-nominal").expect("scenario");
+    let opts = sim::Options {
+        strategy: sim::Strategy::TbCspn,
+        seed: 1,
+        policy: sim::coastal_policy().expect("policy"),
+        record_not_fired: false,
+    };
+    let local = sim::simulate(&cond, &opts, None).expect("in process");
+    let mut w = wire::SensorWire::new().expect("sockets");
+    let wired = sim::simulate_with(&cond, &opts, None, Some(&mut w)).expect("on the wire");
+    let t = &w.traffic;
+    assert!(
+        t.asterix > 100
+            && t.rf_reports > 100
+            && t.remote_id > 10
+            && t.acoustic > 100
+            && t.onvif > 10,
+        "{t:?}"
+    );
+    assert_eq!(t.lost, 0, "every report came back from its format");
+    let (a, b) = (sim::score::score(&local), sim::score::score(&wired));
+    assert_eq!(
+        (b.hostiles, b.intercepted, b.false_missions),
+        (a.hostiles, a.intercepted, a.false_missions),
+        "{a:?}\n{b:?}"
+    );
+    assert_eq!(b.unauthorised_missions, 0);
+}
