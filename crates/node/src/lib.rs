@@ -153,31 +153,44 @@ pub fn record_run(
     if let Some(r) = registry {
         batch.push((kind::REGISTRY, 0, json!({"text": r}).to_string()));
     }
-    batch.extend(
+    // One time line: at each instant, the calls made, then what the engine did, then what
+    // agents and boards did. Each kind keeps its own order (the sort is stable).
+    let mut timeline: Vec<(i64, u8, (&str, i64, String))> = Vec::new();
+    timeline.extend(
         out.calls
             .iter()
-            .map(|c| (kind::CALL, c.at().0, c.to_json())),
+            .map(|c| (c.at().0, 0, (kind::CALL, c.at().0, c.to_json()))),
     );
-    batch.extend(
+    timeline.extend(
         out.record
             .events()
             .iter()
-            .map(|e| (kind::ENGINE, e.t.0, event_json(e))),
+            .map(|e| (e.t.0, 1, (kind::ENGINE, e.t.0, event_json(e)))),
     );
-    batch.extend(out.agents.iter().map(|a| {
+    timeline.extend(out.agents.iter().map(|a| {
         (
-            kind::AGENT,
             a.t.0,
-            serde_json::to_string(a).unwrap_or_default(),
+            2,
+            (
+                kind::AGENT,
+                a.t.0,
+                serde_json::to_string(a).unwrap_or_default(),
+            ),
         )
     }));
-    batch.extend(out.safety.iter().map(|x| {
+    timeline.extend(out.safety.iter().map(|x| {
         (
-            kind::SAFETY,
             x.t.0,
-            serde_json::to_string(x).unwrap_or_default(),
+            3,
+            (
+                kind::SAFETY,
+                x.t.0,
+                serde_json::to_string(x).unwrap_or_default(),
+            ),
         )
     }));
+    timeline.sort_by_key(|(t, k, _)| (*t, *k));
+    batch.extend(timeline.into_iter().map(|(_, _, e)| e));
     s.append(batch)?;
     Ok(s.head())
 }

@@ -39,6 +39,15 @@ fn a_recorded_run_replays_identically_and_a_different_history_is_caught() {
         &out,
     )
     .expect("recorded");
+    let all = Store::open(&db)
+        .expect("open")
+        .entries(None)
+        .expect("entries");
+    assert!(
+        all.windows(2).all(|w| w[0].t_us <= w[1].t_us),
+        "the store is one time line"
+    );
+    assert!(all.iter().any(|e| e.kind == kind::SAFETY) || out.safety.is_empty());
     let r = replay(&Store::open(&db).expect("open")).expect("identical");
     assert_eq!(r.events as usize, out.record.events().len());
     assert_eq!(r.record.tokens_labelled("InterceptMission").len(), 1);
