@@ -168,6 +168,45 @@ fn dds<E: fmt::Debug>(e: E) -> LinkError {
     LinkError::Dds(format!("{e:?}"))
 }
 
+/// A node for `ugv` (`/gswarm/<ugv>_<role>`) on a participant restricted to `networks`,
+/// and the UGV's two topics: its goal and its odometry.
+fn ugv_topics(
+    domain: u16,
+    ugv: &str,
+    networks: &[IpAddr],
+    role: &str,
+) -> Result<(Node, rustdds::Topic, rustdds::Topic), LinkError> {
+    let dp = DomainParticipantBuilder::new(domain)
+        .with_only_networks(networks.iter().copied())
+        .same_host_loopback(true)
+        .build()
+        .map_err(dds)?;
+    let ctx = Context::from_domain_participant(dp).map_err(dds)?;
+    let node = ctx
+        .new_node(
+            NodeName::new("/gswarm", &format!("{ugv}_{role}")).map_err(dds)?,
+            NodeOptions::new(),
+        )
+        .map_err(dds)?;
+    let ns = format!("/gswarm/{ugv}");
+    let qos = QosProfile::publisher_default();
+    let goal = node
+        .create_topic(
+            &Name::new(&ns, "goal_pose").map_err(dds)?,
+            MessageTypeName::new("geometry_msgs", "PoseStamped"),
+            &qos,
+        )
+        .map_err(dds)?;
+    let odom = node
+        .create_topic(
+            &Name::new(&ns, "odom").map_err(dds)?,
+            MessageTypeName::new("nav_msgs", "Odometry"),
+            &qos,
+        )
+        .map_err(dds)?;
+    Ok((node, goal, odom))
+}
+
 /// One UGV's ROS 2 link: a goal publisher and an odometry subscription.
 pub struct UgvLink {
     _node: Node,
@@ -189,34 +228,7 @@ impl UgvLink {
 
     /// A link restricted to these local interface addresses.
     pub fn on(domain: u16, ugv: &str, networks: &[IpAddr]) -> Result<UgvLink, LinkError> {
-        let dp = DomainParticipantBuilder::new(domain)
-            .with_only_networks(networks.iter().copied())
-            .same_host_loopback(true)
-            .build()
-            .map_err(dds)?;
-        let ctx = Context::from_domain_participant(dp).map_err(dds)?;
-        let mut node = ctx
-            .new_node(
-                NodeName::new("/gswarm", &format!("{ugv}_bridge")).map_err(dds)?,
-                NodeOptions::new(),
-            )
-            .map_err(dds)?;
-        let ns = format!("/gswarm/{ugv}");
-        let qos = QosProfile::publisher_default();
-        let goal_topic = node
-            .create_topic(
-                &Name::new(&ns, "goal_pose").map_err(dds)?,
-                MessageTypeName::new("geometry_msgs", "PoseStamped"),
-                &qos,
-            )
-            .map_err(dds)?;
-        let odom_topic = node
-            .create_topic(
-                &Name::new(&ns, "odom").map_err(dds)?,
-                MessageTypeName::new("nav_msgs", "Odometry"),
-                &qos,
-            )
-            .map_err(dds)?;
+        let (mut node, goal_topic, odom_topic) = ugv_topics(domain, ugv, networks, "bridge")?;
         let goals = node
             .create_publisher::<PoseStamped>(&goal_topic, None)
             .map_err(dds)?;
@@ -271,34 +283,8 @@ impl fmt::Debug for UgvEndpoint {
 
 impl UgvEndpoint {
     pub fn loopback(domain: u16, ugv: &str) -> Result<UgvEndpoint, LinkError> {
-        let dp = DomainParticipantBuilder::new(domain)
-            .with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)])
-            .same_host_loopback(true)
-            .build()
-            .map_err(dds)?;
-        let ctx = Context::from_domain_participant(dp).map_err(dds)?;
-        let mut node = ctx
-            .new_node(
-                NodeName::new("/gswarm", &format!("{ugv}_vehicle")).map_err(dds)?,
-                NodeOptions::new(),
-            )
-            .map_err(dds)?;
-        let ns = format!("/gswarm/{ugv}");
-        let qos = QosProfile::publisher_default();
-        let goal_topic = node
-            .create_topic(
-                &Name::new(&ns, "goal_pose").map_err(dds)?,
-                MessageTypeName::new("geometry_msgs", "PoseStamped"),
-                &qos,
-            )
-            .map_err(dds)?;
-        let odom_topic = node
-            .create_topic(
-                &Name::new(&ns, "odom").map_err(dds)?,
-                MessageTypeName::new("nav_msgs", "Odometry"),
-                &qos,
-            )
-            .map_err(dds)?;
+        let (mut node, goal_topic, odom_topic) =
+            ugv_topics(domain, ugv, &[IpAddr::V4(Ipv4Addr::LOCALHOST)], "vehicle")?;
         let goals = node
             .create_subscription::<PoseStamped>(&goal_topic, None)
             .map_err(dds)?;
