@@ -4,28 +4,10 @@
 
 use bridges::asterix::{blocks, cat048, cat062};
 use serde_json::Value;
-use std::path::PathBuf;
 use std::process::Command;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// The interop Python, installed on first use.
-fn python() -> PathBuf {
-    let py = root().join(".interop/venv/bin/python");
-    if !py.exists() {
-        let ok = Command::new("bash")
-            .arg(root().join("scripts/setup-interop"))
-            .status()
-            .expect("setup runs");
-        assert!(
-            ok.success(),
-            "scripts/setup-interop failed: the interop peers are not installed"
-        );
-    }
-    py
-}
+mod common;
+use common::{python, root};
 
 fn tool(args: &[&str]) -> String {
     let out = Command::new(python())

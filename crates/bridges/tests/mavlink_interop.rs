@@ -12,31 +12,14 @@ use mavlink::dialects::common::{
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;
-use std::path::PathBuf;
 use std::process::{Command as Process, Stdio};
 use std::time::Duration;
 
+mod common;
+use common::{python, root};
+
 const KEY: [u8; 32] = [0x11; 32];
 const WRONG: [u8; 32] = [0x22; 32];
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn python() -> PathBuf {
-    let py = root().join(".interop/venv/bin/python");
-    if !py.exists() {
-        let ok = Process::new("bash")
-            .arg(root().join("scripts/setup-interop"))
-            .status()
-            .expect("setup runs");
-        assert!(
-            ok.success(),
-            "scripts/setup-interop failed: the interop peers are not installed"
-        );
-    }
-    py
-}
 
 fn hex(k: &[u8; 32]) -> String {
     k.iter().map(|b| format!("{b:02x}")).collect()

@@ -6,23 +6,14 @@ use agents::consultants::Panel;
 use agents::obs::{EoClass, ObsId, Observation, Reading};
 use bridges::onvif::{observation, parse, utc_seconds, CameraPose, OnvifError};
 use serde_json::Value;
-use std::path::PathBuf;
 use std::process::Command;
 use tbcspn::{Position, Time};
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod common;
+use common::{python, root};
 
 fn producer() -> Value {
-    let py = root().join(".interop/venv/bin/python");
-    if !py.exists() {
-        assert!(Command::new("bash")
-            .arg(root().join("scripts/setup-interop"))
-            .status()
-            .expect("setup")
-            .success());
-    }
+    let py = python();
     let out = Command::new(py)
         .arg(root().join("scripts/interop/onvif_tool.py"))
         .output()
