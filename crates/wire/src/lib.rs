@@ -249,27 +249,20 @@ fn over_the_wire(
                 n_m: 0.0,
                 u_m: 0.0,
             });
-            let unix = EPOCH_UNIX_S + d.t.as_secs_f64();
-            let secs = unix.floor() as i64;
-            let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-            let utc = format!(
-                "{}T{:02}:{:02}:{:06.3}Z",
-                civil(days),
-                rem / 3600,
-                (rem % 3600) / 60,
-                (rem % 60) as f64 + (unix - unix.floor())
-            );
+            let utc = utc_of(d.t.as_secs_f64());
             let class = if s(d, "class") == "small_uav" {
                 "UAV"
             } else {
                 "Other"
             };
-            let xml = format!(
-                "<tt:MetadataStream xmlns:tt=\"{}\"><tt:VideoAnalytics><tt:Frame UtcTime=\"{utc}\" Source=\"{}\"><tt:Object ObjectId=\"1\"><tt:Appearance><tt:Shape><tt:BoundingBox left=\"-0.05\" top=\"0.05\" right=\"0.05\" bottom=\"-0.05\"/><tt:CenterOfGravity x=\"0\" y=\"0\"/></tt:Shape><tt:Class><tt:Type Likelihood=\"{}\">{class}</tt:Type></tt:Class></tt:Appearance></tt:Object></tt:Frame></tt:VideoAnalytics></tt:MetadataStream>",
-                onvif::TT,
-                d.head.source,
-                f(d, "class_likelihood").unwrap_or(0.0)
+            let xml = onvif_frame(
+                &utc,
+                &d.head.source,
+                0.05,
+                f(d, "class_likelihood").unwrap_or(0.0),
+                class,
             );
+
             let got = feeds.cross(&feeds.eo, xml.as_bytes(), traffic)?;
             traffic.onvif_datagrams += 1;
             let frames = onvif::parse(&String::from_utf8(got).map_err(|e| codec(&e))?)
@@ -310,6 +303,28 @@ fn over_the_wire(
         }
         _ => Ok(None),
     }
+}
+
+/// One analysed frame with one centred object, as a camera's analytics would send it.
+fn onvif_frame(utc: &str, source: &str, half: f64, likelihood: f64, class: &str) -> String {
+    format!(
+        "<tt:MetadataStream xmlns:tt=\"{tt}\"><tt:VideoAnalytics><tt:Frame UtcTime=\"{utc}\" Source=\"{source}\"><tt:Object ObjectId=\"1\"><tt:Appearance><tt:Shape><tt:BoundingBox left=\"-{half}\" top=\"{half}\" right=\"{half}\" bottom=\"-{half}\"/><tt:CenterOfGravity x=\"0\" y=\"0\"/></tt:Shape><tt:Class><tt:Type Likelihood=\"{likelihood}\">{class}</tt:Type></tt:Class></tt:Appearance></tt:Object></tt:Frame></tt:VideoAnalytics></tt:MetadataStream>",
+        tt = onvif::TT
+    )
+}
+
+/// The camera's `UtcTime` for run time `t` (s).
+fn utc_of(t: f64) -> String {
+    let unix = EPOCH_UNIX_S + t;
+    let secs = unix.floor() as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    format!(
+        "{}T{:02}:{:02}:{:06.3}Z",
+        civil(days),
+        rem / 3600,
+        (rem % 3600) / 60,
+        (rem % 60) as f64 + (unix - unix.floor())
+    )
 }
 
 /// `YYYY-MM-DD` of a day number since 1970-01-01 (Howard Hinnant's civil-from-days).
@@ -733,10 +748,8 @@ impl SensorWire {
                     EoClass::Boat => "Boat",
                     EoClass::Unknown => "Other",
                 };
-                let xml = format!(
-                    "<tt:MetadataStream xmlns:tt=\"{}\"><tt:VideoAnalytics><tt:Frame UtcTime=\"2026-12-04T10:00:00Z\" Source=\"{}\"><tt:Object ObjectId=\"1\"><tt:Appearance><tt:Shape><tt:BoundingBox left=\"-0.02\" top=\"0.02\" right=\"0.02\" bottom=\"-0.02\"/><tt:CenterOfGravity x=\"0\" y=\"0\"/></tt:Shape><tt:Class><tt:Type Likelihood=\"{}\">{class}</tt:Type></tt:Class></tt:Appearance></tt:Object></tt:Frame></tt:VideoAnalytics></tt:MetadataStream>",
-                    onvif::TT, e.sensor, e.likelihood
-                );
+                let xml = onvif_frame(&utc_of(t), &e.sensor, 0.02, e.likelihood, class);
+
                 let got = self
                     .feeds
                     .cross(&self.feeds.eo, xml.as_bytes(), &mut self.scratch)?;
