@@ -76,10 +76,12 @@ pub fn utc_seconds(s: &str) -> Option<f64> {
         t.next()?.parse::<i64>().ok()?,
     );
     let ss: f64 = t.next()?.parse().ok()?;
-    if !(1..=12).contains(&m)
+    // xs:dateTime allows any year; a camera's clock does not: four digits, or it is wrong.
+    if !(1..=9999).contains(&y)
+        || !(1..=12).contains(&m)
         || !(1..=31).contains(&day)
-        || hh > 23
-        || mm > 59
+        || !(0..=23).contains(&hh)
+        || !(0..=59).contains(&mm)
         || !(0.0..61.0).contains(&ss)
     {
         return None;

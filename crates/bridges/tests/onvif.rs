@@ -83,6 +83,9 @@ fn prefixes_do_not_matter_namespaces_do_and_bad_documents_are_typed() {
         utc_seconds("2026-12-13T02:30:00Z").expect("t")
     );
     assert_eq!(utc_seconds("1970-01-02T00:00:01.5Z"), Some(86401.5));
+    // Found by the fuzzer: an absurd year overflowed the day count. It is refused now.
+    assert_eq!(utc_seconds("20244444444444446-12-13T02:30:00.250Z"), None);
+    assert_eq!(utc_seconds("2026-12-13T-1:30:00Z"), None);
     assert!(matches!(
         parse("<tt:MetadataStream xmlns:tt=\"http://www.onvif.org/ver10/schema\"><tt:Frame"),
         Err(OnvifError::Xml { .. })
