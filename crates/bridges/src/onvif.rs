@@ -123,6 +123,7 @@ pub fn parse(xml: &str) -> Result<Vec<Frame>, OnvifError> {
     let mut object: Option<Detection> = None;
     let mut type_likelihood: Option<f64> = None;
     let mut in_type = false;
+    let mut type_text = String::new();
     loop {
         let at = r.buffer_position();
         let (ns, ev) = r.read_resolved_event().map_err(|e| OnvifError::Xml {
@@ -172,6 +173,7 @@ pub fn parse(xml: &str) -> Result<Vec<Frame>, OnvifError> {
                     }
                     "Type" => {
                         in_type = matches!(ev, Event::Start(_));
+                        type_text.clear();
                         type_likelihood = num(e, "Likelihood");
                     }
                     // Profile S cameras list candidates as ClassCandidate/Type + Likelihood.
@@ -180,15 +182,34 @@ pub fn parse(xml: &str) -> Result<Vec<Frame>, OnvifError> {
                 }
             }
             Event::Text(t) if in_type => {
-                if let Some(o) = object.as_mut() {
-                    o.classes.push((
-                        t.xml_content(XmlVersion::Implicit1_0).into_owned(),
-                        type_likelihood.unwrap_or(0.0),
-                    ));
+                type_text.push_str(&t.xml_content(XmlVersion::Implicit1_0));
+            }
+            // Entity and character references arrive apart from the text around them.
+            Event::GeneralRef(r) if in_type => {
+                if let Ok(Some(c)) = r.resolve_char_ref() {
+                    type_text.push(c);
+                } else {
+                    let name = r.into_inner();
+                    type_text.push_str(match &*name {
+                        "amp" => "&",
+                        "lt" => "<",
+                        "gt" => ">",
+                        "quot" => "\"",
+                        "apos" => "'",
+                        _ => "",
+                    });
                 }
             }
             Event::End(ref e) if tt => match e.local_name().as_ref() {
-                "Type" => in_type = false,
+                "Type" => {
+                    in_type = false;
+                    if let Some(o) = object.as_mut() {
+                        o.classes.push((
+                            std::mem::take(&mut type_text),
+                            type_likelihood.unwrap_or(0.0),
+                        ));
+                    }
+                }
                 "Object" => {
                     if let (Some(f), Some(o)) = (frame.as_mut(), object.take()) {
                         f.objects.push(o);
@@ -263,4 +284,78 @@ pub fn observation(d: &Detection, pose: &CameraPose, camera: &str) -> EoReport {
             u_m: pose.aim.u_m + cy * half_h,
         },
     }
+}
+
+/// Seconds since the Unix epoch as `YYYY-MM-DDThh:mm:ss.fffZ` (milliseconds, as cameras send).
+pub fn utc_string(t: f64) -> String {
+    let ms = (t * 1000.0).round() as i64;
+    let (secs, ms) = (ms.div_euclid(1000), ms.rem_euclid(1000));
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil from days (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{ms:03}Z",
+        rem / 3600,
+        (rem % 3600) / 60,
+        rem % 60
+    )
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Frames as a `tt:MetadataStream` document ([`parse`] reads it back).
+pub fn to_xml(frames: &[Frame]) -> String {
+    use std::fmt::Write;
+    let mut x = format!("<tt:MetadataStream xmlns:tt=\"{TT}\"><tt:VideoAnalytics>");
+    for f in frames {
+        let _ = write!(x, "<tt:Frame UtcTime=\"{}\"", utc_string(f.camera_time_s));
+        if let Some(s) = &f.source {
+            let _ = write!(x, " Source=\"{}\"", esc(s));
+        }
+        x.push('>');
+        for o in &f.objects {
+            let _ = write!(
+                x,
+                "<tt:Object ObjectId=\"{}\"><tt:Appearance>",
+                esc(&o.object_id)
+            );
+            if o.bbox.is_some() || o.center.is_some() {
+                x.push_str("<tt:Shape>");
+                if let Some([l, t, r, b]) = o.bbox {
+                    let _ = write!(
+                        x,
+                        "<tt:BoundingBox left=\"{l}\" top=\"{t}\" right=\"{r}\" bottom=\"{b}\"/>"
+                    );
+                }
+                if let Some((cx, cy)) = o.center {
+                    let _ = write!(x, "<tt:CenterOfGravity x=\"{cx}\" y=\"{cy}\"/>");
+                }
+                x.push_str("</tt:Shape>");
+            }
+            if !o.classes.is_empty() {
+                x.push_str("<tt:Class>");
+                for (c, l) in &o.classes {
+                    let _ = write!(x, "<tt:Type Likelihood=\"{l}\">{}</tt:Type>", esc(c));
+                }
+                x.push_str("</tt:Class>");
+            }
+            x.push_str("</tt:Appearance></tt:Object>");
+        }
+        x.push_str("</tt:Frame>");
+    }
+    x.push_str("</tt:VideoAnalytics></tt:MetadataStream>");
+    x
 }

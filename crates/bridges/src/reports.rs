@@ -239,3 +239,45 @@ fn lines(
         .map(|(i, l)| f(i + 1, l))
         .collect()
 }
+
+/// The report line of an RF reading (what a receiver sends; [`rf_lines`] reads it back).
+/// A Remote ID reading has its own format ([`crate::remoteid`]) and is refused here.
+pub fn rf_line(t: f64, r: &RfReport) -> Option<String> {
+    let (signature, noise) = match &r.signal {
+        RfSignal::ControlLink { signature } => (*signature, None),
+        RfSignal::Jammed { noise_rise_db } => (LinkSignature::Fhss, Some(*noise_rise_db)),
+        RfSignal::RemoteId { .. } => return None,
+    };
+    let sig = match signature {
+        LinkSignature::Fhss => "fhss",
+        LinkSignature::Dsss => "dsss",
+        LinkSignature::Ofdm => "ofdm",
+    };
+    Some(
+        serde_json::json!({
+            "t": t,
+            "receiver": r.sensor,
+            "site": [r.site.e_m, r.site.n_m, r.site.u_m],
+            "band": r.band.name(),
+            "signature": sig,
+            "snr_db": r.snr_db,
+            "bearing_deg": r.bearing_deg,
+            "noise_rise_db": noise,
+        })
+        .to_string(),
+    )
+}
+
+/// The report line of an acoustic reading ([`acoustic_lines`] reads it back).
+pub fn acoustic_line(t: f64, a: &AcousticReport) -> String {
+    serde_json::json!({
+        "t": t,
+        "array": a.sensor,
+        "site": [a.site.e_m, a.site.n_m, a.site.u_m],
+        "bearing_deg": a.bearing_deg,
+        "snr_db": a.snr_db,
+        "fundamental_hz": a.fundamental_hz,
+        "harmonics": a.harmonics,
+    })
+    .to_string()
+}

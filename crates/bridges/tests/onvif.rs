@@ -154,3 +154,26 @@ proptest::proptest! {
         let _ = parse(&doc[..n]);
     }
 }
+
+proptest::proptest! {
+    #[test]
+    fn frames_round_trip_through_the_writer(
+        ms in 0i64..4_000_000_000_000,
+        objects in proptest::collection::vec((0u32..1000, -1.0f64..1.0, -1.0f64..1.0, proptest::collection::vec(("[A-Za-z&<]{1,8}", 0.0f64..1.0), 0..3)), 0..4),
+    ) {
+        use bridges::onvif::{to_xml, Detection, Frame};
+        let frame = Frame {
+            camera_time_s: ms as f64 / 1000.0,
+            source: Some("eo/uav-1 & co".into()),
+            objects: objects
+                .into_iter()
+                .map(|(id, x, y, classes)| Detection { object_id: id.to_string(), bbox: Some([x - 0.1, y + 0.1, x + 0.1, y - 0.1]), center: Some((x, y)), classes })
+                .collect(),
+        };
+        let back = parse(&to_xml(std::slice::from_ref(&frame))).expect("parses");
+        proptest::prop_assert_eq!(back.len(), 1);
+        proptest::prop_assert!((back[0].camera_time_s - frame.camera_time_s).abs() < 1e-6);
+        proptest::prop_assert_eq!(&back[0].source, &frame.source);
+        proptest::prop_assert_eq!(&back[0].objects, &frame.objects);
+    }
+}

@@ -62,3 +62,41 @@ fn reports_are_read_bad_lines_named_and_consultants_judge_them() {
         Some(&tbcspn::Value::Float(330.0))
     );
 }
+
+mod round_trip {
+    use agents::obs::{AcousticReport, Band, LinkSignature, Reading, RfReport, RfSignal};
+    use bridges::reports::{acoustic_line, acoustic_lines, rf_line, rf_lines};
+    use proptest::prelude::*;
+    use tbcspn::Position;
+
+    fn band() -> impl Strategy<Value = Band> {
+        prop_oneof![
+            Just(Band::M433),
+            Just(Band::M868),
+            Just(Band::G2_4),
+            Just(Band::G5_8)
+        ]
+    }
+
+    proptest! {
+        #[test]
+        fn rf_reports_round_trip(t in 0.0f64..1e6, b in band(), sig in 0u8..3, jammed in any::<bool>(), bearing in 0.0f64..360.0, snr in -20.0f64..80.0, e in -1e4f64..1e4, noise in 0.0f64..60.0) {
+            let signal = if jammed {
+                RfSignal::Jammed { noise_rise_db: noise }
+            } else {
+                RfSignal::ControlLink { signature: [LinkSignature::Fhss, LinkSignature::Dsss, LinkSignature::Ofdm][sig as usize] }
+            };
+            let r = RfReport { sensor: "rf-1".into(), site: Position { e_m: e, n_m: -200.0, u_m: 30.0 }, band: b, bearing_deg: bearing, snr_db: snr, signal };
+            let line = rf_line(t, &r).expect("not Remote ID");
+            let back = rf_lines(&line).pop().expect("a line").expect("reads");
+            prop_assert_eq!(back, (t, Reading::Rf(r)));
+        }
+
+        #[test]
+        fn acoustic_reports_round_trip(t in 0.0f64..1e6, bearing in 0.0f64..360.0, snr in -20.0f64..80.0, f0 in 1.0f64..2000.0, h in 0u32..20) {
+            let a = AcousticReport { sensor: "buoy-2".into(), site: Position { e_m: 1500.0, n_m: 1500.0, u_m: 0.0 }, bearing_deg: bearing, snr_db: snr, fundamental_hz: f0, harmonics: h };
+            let back = acoustic_lines(&acoustic_line(t, &a)).pop().expect("a line").expect("reads");
+            prop_assert_eq!(back, (t, Reading::Acoustic(a)));
+        }
+    }
+}

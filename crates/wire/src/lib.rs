@@ -249,14 +249,13 @@ fn over_the_wire(
                 n_m: 0.0,
                 u_m: 0.0,
             });
-            let utc = utc_of(d.t.as_secs_f64());
             let class = if s(d, "class") == "small_uav" {
                 "UAV"
             } else {
                 "Other"
             };
             let xml = onvif_frame(
-                &utc,
+                d.t.as_secs_f64(),
                 &d.head.source,
                 0.05,
                 f(d, "class_likelihood").unwrap_or(0.0),
@@ -306,39 +305,17 @@ fn over_the_wire(
 }
 
 /// One analysed frame with one centred object, as a camera's analytics would send it.
-fn onvif_frame(utc: &str, source: &str, half: f64, likelihood: f64, class: &str) -> String {
-    format!(
-        "<tt:MetadataStream xmlns:tt=\"{tt}\"><tt:VideoAnalytics><tt:Frame UtcTime=\"{utc}\" Source=\"{source}\"><tt:Object ObjectId=\"1\"><tt:Appearance><tt:Shape><tt:BoundingBox left=\"-{half}\" top=\"{half}\" right=\"{half}\" bottom=\"-{half}\"/><tt:CenterOfGravity x=\"0\" y=\"0\"/></tt:Shape><tt:Class><tt:Type Likelihood=\"{likelihood}\">{class}</tt:Type></tt:Class></tt:Appearance></tt:Object></tt:Frame></tt:VideoAnalytics></tt:MetadataStream>",
-        tt = onvif::TT
-    )
-}
-
-/// The camera's `UtcTime` for run time `t` (s).
-fn utc_of(t: f64) -> String {
-    let unix = EPOCH_UNIX_S + t;
-    let secs = unix.floor() as i64;
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    format!(
-        "{}T{:02}:{:02}:{:06.3}Z",
-        civil(days),
-        rem / 3600,
-        (rem % 3600) / 60,
-        (rem % 60) as f64 + (unix - unix.floor())
-    )
-}
-
-/// `YYYY-MM-DD` of a day number since 1970-01-01 (Howard Hinnant's civil-from-days).
-fn civil(z: i64) -> String {
-    let z = z + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}-{m:02}-{d:02}")
+fn onvif_frame(t: f64, source: &str, half: f64, likelihood: f64, class: &str) -> String {
+    onvif::to_xml(&[onvif::Frame {
+        camera_time_s: EPOCH_UNIX_S + t,
+        source: Some(source.to_string()),
+        objects: vec![onvif::Detection {
+            object_id: "1".into(),
+            bbox: Some([-half, half, half, -half]),
+            center: Some((0.0, 0.0)),
+            classes: vec![(class.to_string(), likelihood)],
+        }],
+    }])
 }
 
 /// Runs the case study with every report and command on the wire. `domain` is the DDS
@@ -748,7 +725,7 @@ impl SensorWire {
                     EoClass::Boat => "Boat",
                     EoClass::Unknown => "Other",
                 };
-                let xml = onvif_frame(&utc_of(t), &e.sensor, 0.02, e.likelihood, class);
+                let xml = onvif_frame(t, &e.sensor, 0.02, e.likelihood, class);
 
                 let got = self
                     .feeds
