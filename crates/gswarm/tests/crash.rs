@@ -82,14 +82,20 @@ fn missions(db: &Path) -> Vec<String> {
     v
 }
 
-#[test]
-fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_twice() {
-    let d = dir("crash");
+/// A registry with the test key, and the 30-mission input stream it authorises.
+fn stream_files(d: &Path) -> (PathBuf, PathBuf) {
     let key = Key::from_seed("crash-test", "operator/test", [42; 32]);
     let registry = d.join("registry.toml");
     std::fs::write(&registry, format!("[[key]]\nid = \"crash-test\"\nholder = \"operator/test\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 100000\n", key.public_hex())).expect("registry");
     let events = d.join("events.jsonl");
     std::fs::write(&events, long_stream(&key)).expect("events");
+    (registry, events)
+}
+
+#[test]
+fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_twice() {
+    let d = dir("crash");
+    let (registry, events) = stream_files(&d);
     let db = d.join("node.db");
     let node = |pace: &str| {
         Command::new(env!("CARGO_BIN_EXE_gswarm"))
@@ -171,11 +177,7 @@ fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_
 #[test]
 fn a_crash_between_the_two_phases_is_completed_on_restart_exactly_once() {
     let d = dir("phases");
-    let key = Key::from_seed("crash-test", "operator/test", [42; 32]);
-    let registry = d.join("registry.toml");
-    std::fs::write(&registry, format!("[[key]]\nid = \"crash-test\"\nholder = \"operator/test\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 100000\n", key.public_hex())).expect("registry");
-    let events = d.join("events.jsonl");
-    std::fs::write(&events, long_stream(&key)).expect("events");
+    let (registry, events) = stream_files(&d);
     for (flag, expect) in [
         ("--crash-after-formed", "dispatched now [\""),
         ("--crash-after-dispatch", "redelivered [\""),
