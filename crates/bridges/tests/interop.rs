@@ -4,23 +4,14 @@
 
 use bridges::asterix::{blocks, cat048, cat062};
 use serde_json::Value;
-use std::process::Command;
 
 mod common;
-use common::{python, root};
+use common::run_script;
 
 fn tool(args: &[&str]) -> String {
-    let out = Command::new(python())
-        .arg(root().join("scripts/interop/asterix_tool.py"))
-        .args(args)
-        .output()
-        .expect("python runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).trim().to_string()
+    String::from_utf8_lossy(&run_script("asterix_tool.py", args))
+        .trim()
+        .to_string()
 }
 
 fn theirs(bytes: &[u8], name: &str) -> Vec<Value> {

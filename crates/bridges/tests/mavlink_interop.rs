@@ -16,7 +16,7 @@ use std::process::{Command as Process, Stdio};
 use std::time::Duration;
 
 mod common;
-use common::{python, root};
+use common::{python, root, run_script};
 
 const KEY: [u8; 32] = [0x11; 32];
 const WRONG: [u8; 32] = [0x22; 32];
@@ -26,17 +26,7 @@ fn hex(k: &[u8; 32]) -> String {
 }
 
 fn tool(args: &[&str]) -> Value {
-    let out = Process::new(python())
-        .arg(root().join("scripts/interop/mavlink_tool.py"))
-        .args(args)
-        .output()
-        .expect("python runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap_or(Value::Null)
+    serde_json::from_slice(&run_script("mavlink_tool.py", args)).unwrap_or(Value::Null)
 }
 
 fn tmp(name: &str) -> String {

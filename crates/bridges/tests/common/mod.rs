@@ -30,3 +30,19 @@ pub fn python() -> PathBuf {
     }
     py
 }
+
+/// Runs `scripts/interop/<script>` with `args` under the interop Python and returns its stdout;
+/// a failing peer fails the test with the peer's own stderr.
+pub fn run_script(script: &str, args: &[&str]) -> Vec<u8> {
+    let out = Command::new(python())
+        .arg(root().join("scripts/interop").join(script))
+        .args(args)
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+}
