@@ -216,7 +216,9 @@ struct RunArgs {
     #[arg(long)]
     registry: Option<PathBuf>,
     /// The case study on the wire: every sensor report through its encoder onto 127.0.0.1
-    /// and back (ASTERIX, the RF report, ONVIF), commands out over MAVLink and ROS 2/DDS
+    /// and back (ASTERIX, RF and acoustic report lines, Remote ID, ONVIF); in simulator
+    /// scenarios every node ↔ vehicle message too (heartbeats, tasks as mission uploads,
+    /// track updates, recalls, status) over signed MAVLink 2 to UAVs and ROS 2/DDS to UGVs
     /// (domain `ROS_DOMAIN_ID`, default 0, loopback only).
     #[arg(long)]
     wire: bool,
@@ -260,6 +262,14 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The DDS domain of the ROS 2 links: `ROS_DOMAIN_ID`, as ROS 2 itself reads it; 0 without.
+fn ros_domain() -> u16 {
+    std::env::var("ROS_DOMAIN_ID")
+        .ok()
+        .and_then(|d| d.parse().ok())
+        .unwrap_or(0)
 }
 
 fn read(path: &PathBuf) -> Result<String> {
@@ -321,12 +331,15 @@ fn run(a: RunArgs) -> Result<()> {
     };
     let mut gate = authority::Gate::new(registry);
     let (out, traffic) = if a.wire {
-        let domain = std::env::var("ROS_DOMAIN_ID")
-            .ok()
-            .and_then(|d| d.parse().ok())
-            .unwrap_or(0);
-        let (o, t) = wire::run(&spec, &inputs, config.clone(), faults, &mut gate, domain)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (o, t) = wire::run(
+            &spec,
+            &inputs,
+            config.clone(),
+            faults,
+            &mut gate,
+            ros_domain(),
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
         (o, Some(t))
     } else {
         let o = scenario::run_gated(&spec, &inputs, config.clone(), faults, &mut gate)
@@ -485,7 +498,7 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
     let operator: Option<&mut dyn agents::supervisor::Operator> =
         if human { Some(&mut terminal) } else { None };
     let mut carrier = if a.wire {
-        Some(wire::SensorWire::new().map_err(|e| anyhow::anyhow!("{e}"))?)
+        Some(wire::SimWire::new(&cond.fleet, ros_domain()).map_err(|e| anyhow::anyhow!("{e}"))?)
     } else {
         None
     };
@@ -496,10 +509,17 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
     let run =
         sim::simulate_with(cond, &opts, operator, transport).map_err(|e| anyhow::anyhow!("{e}"))?;
     if let Some(w) = &carrier {
-        let t = &w.traffic;
+        if let Some(s) = &w.sensors {
+            let t = &s.traffic;
+            eprintln!(
+                "sensors on the wire (127.0.0.1): {} ASTERIX, {} RF-report, {} Remote ID, {} acoustic and {} ONVIF datagrams, {} bytes; {} lost",
+                t.asterix, t.rf_reports, t.remote_id, t.acoustic, t.onvif, t.bytes, t.lost
+            );
+        }
+        let v = &w.vehicles.traffic;
         eprintln!(
-            "sensors on the wire (127.0.0.1): {} ASTERIX, {} RF-report, {} Remote ID, {} acoustic and {} ONVIF datagrams, {} bytes; {} lost",
-            t.asterix, t.rf_reports, t.remote_id, t.acoustic, t.onvif, t.bytes, t.lost
+            "vehicles on the wire: MAVLink {} frames out, {} in ({} mission uploads, {} items, {} track updates, {} recalls); ROS 2 {} samples out, {} in; {} bytes; {} refused, {} lost",
+            v.mavlink_out, v.mavlink_in, v.mission_uploads, v.mission_items, v.position_targets, v.recalls, v.ros2_out, v.ros2_in, v.bytes, v.refused, v.lost
         );
     }
     if let Some(db) = &a.db {

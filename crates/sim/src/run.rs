@@ -292,7 +292,7 @@ fn at(t: f64) -> Time {
     Time::from_secs_f64(t).unwrap_or(Time::ZERO)
 }
 
-struct Sim<'o> {
+struct Sim<'o, 'w> {
     engine: Engine,
     record: Record,
     agents: Vec<AgentEvent>,
@@ -304,11 +304,12 @@ struct Sim<'o> {
     gate: authority::Gate,
     calls: Vec<netspec::Call>,
     operator: Option<&'o mut dyn Operator>,
+    transport: Option<&'w mut dyn Transport>,
     link: crate::condition::LinkSpec,
     rng_link: Rng,
 }
 
-impl Sim<'_> {
+impl Sim<'_, '_> {
     fn note(&mut self, t: f64, actor: &str, what: &'static str, text: String) {
         self.agents.push(AgentEvent {
             t: at(t),
@@ -323,8 +324,17 @@ impl Sim<'_> {
         let Some(i) = self.vehicles.iter().position(|v| v.id == vehicle) else {
             return;
         };
-        if let Some(arrive) = self.link.send(t, &mut self.rng_link) {
-            self.to_vehicle.push(arrive, (i, t, msg));
+        let Some(arrive) = self.link.send(t, &mut self.rng_link) else {
+            return;
+        };
+        let (id, kind) = (self.vehicles[i].id.clone(), self.vehicles[i].kind);
+        let carried = match self.transport.as_deref_mut() {
+            Some(tr) => tr.command(&id, kind, t, msg),
+            None => Some((t, msg)),
+        };
+        // What the vehicle's end decoded is what it acts on, with the issue time it read.
+        if let Some((issued, msg)) = carried {
+            self.to_vehicle.push(arrive, (i, issued, msg));
         }
     }
 
@@ -922,19 +932,40 @@ pub fn simulate(
     simulate_with(cond, opts, operator, None)
 }
 
-/// How sensor reports reach the coordination node: in-process by default; a transport can
-/// carry each through its wire format and back (`crates/wire`). Sensor time and the report
-/// are what the transport returns; a report it cannot carry is dropped and counted by it.
+/// How sensor reports reach the coordination node and how the node and its vehicles talk:
+/// in-process by default; a transport can carry each through its wire format and back
+/// (`crates/wire`: ASTERIX, RF and acoustic report lines, ONVIF; MAVLink to UAVs, ROS 2 to
+/// UGVs). What the far end decoded is what the simulation goes on with; a message a
+/// transport cannot carry is dropped (`None`) and counted by it. The link model (latency,
+/// loss, partitions) stays the simulator's: a transport carries what the link delivers.
 pub trait Transport {
+    /// A sensor report on its way to the node.
     fn carry(&mut self, t: f64, reading: Reading) -> Option<Reading>;
+    /// A message from the node to `vehicle`, issued at `issued`: the issue time and the
+    /// message as the vehicle's end read them.
+    fn command(
+        &mut self,
+        vehicle: &str,
+        kind: VehicleKind,
+        issued: f64,
+        msg: Msg,
+    ) -> Option<(f64, Msg)> {
+        let _ = (vehicle, kind);
+        Some((issued, msg))
+    }
+    /// A vehicle's status report at `t`, as the node's end read it.
+    fn status(&mut self, t: f64, report: fleet::Report) -> Option<fleet::Report> {
+        let _ = t;
+        Some(report)
+    }
 }
 
-/// [`simulate`], with every sensor report carried by `transport`.
+/// [`simulate`], with every sensor report and vehicle message carried by `transport`.
 pub fn simulate_with(
     cond: &Condition,
     opts: &Options,
     operator: Option<&mut dyn Operator>,
-    mut transport: Option<&mut dyn Transport>,
+    transport: Option<&mut dyn Transport>,
 ) -> Result<SimRun, SimError> {
     let spec = opts.strategy.spec().map_err(SimError::Net)?;
     let net = spec.build().map_err(SimError::Net)?;
@@ -968,6 +999,7 @@ pub fn simulate_with(
         gate: authority::Gate::default(),
         calls: Vec::new(),
         operator,
+        transport,
         link: cond.vehicle_link(opts.seed),
         rng_link: Rng::stream(opts.seed, "vehicle-link"),
     };
@@ -1056,7 +1088,7 @@ pub fn simulate_with(
         while let Some(m) = to_node.pop_due(t) {
             match m {
                 ToNode::Obs(mut r) => {
-                    if let Some(tr) = transport.as_deref_mut() {
+                    if let Some(tr) = sim.transport.as_deref_mut() {
                         match tr.carry(r.t, r.reading) {
                             Some(reading) => r.reading = reading,
                             None => continue,
@@ -1125,7 +1157,13 @@ pub fn simulate_with(
             for i in 0..sim.vehicles.len() {
                 let rep = sim.vehicles[i].report();
                 if let Some(arrive) = sim.link.send(t, &mut sim.rng_link) {
-                    to_node.push(arrive, ToNode::Status(rep));
+                    let carried = match sim.transport.as_deref_mut() {
+                        Some(tr) => tr.status(t, rep),
+                        None => Some(rep),
+                    };
+                    if let Some(rep) = carried {
+                        to_node.push(arrive, ToNode::Status(rep));
+                    }
                 }
             }
         }

@@ -1,6 +1,10 @@
 //! The UGV bridge: navigation goals out as `geometry_msgs/msg/PoseStamped`, odometry in as
 //! `nav_msgs/msg/Odometry`, over ROS 2's DDS mapping with `ros2-client` on RustDDS, so a stock
 //! ROS 2 node sees ordinary topics (`/gswarm/<ugv>/goal_pose`, `/gswarm/<ugv>/odom`).
+//! What has no stock ROS 2 message (the node's heartbeat, task headers, recalls and track
+//! updates; the vehicle's mode, battery, task and fallback count) travels as
+//! `std_msgs/msg/String` on `/gswarm/<ugv>/command` and `/gswarm/<ugv>/status`; the text is
+//! the caller's (the `wire` crate documents its JSON).
 //!
 //! This crate owns the ROS 2 message shapes it speaks and the DDS participant's network
 //! configuration. It must not know the net or the simulator: it takes goals and returns
@@ -140,6 +144,12 @@ pub struct TwistWithCovariance {
     pub covariance: Covariance,
 }
 
+/// `std_msgs/msg/String`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Text {
+    pub data: String,
+}
+
 /// `nav_msgs/msg/Odometry`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Odometry {
@@ -168,14 +178,22 @@ fn dds<E: fmt::Debug>(e: E) -> LinkError {
     LinkError::Dds(format!("{e:?}"))
 }
 
+/// The UGV's topics: goal, odometry, command, status.
+struct Topics {
+    goal: rustdds::Topic,
+    odom: rustdds::Topic,
+    command: rustdds::Topic,
+    status: rustdds::Topic,
+}
+
 /// A node for `ugv` (`/gswarm/<ugv>_<role>`) on a participant restricted to `networks`,
-/// and the UGV's two topics: its goal and its odometry.
+/// and the UGV's topics.
 fn ugv_topics(
     domain: u16,
     ugv: &str,
     networks: &[IpAddr],
     role: &str,
-) -> Result<(Node, rustdds::Topic, rustdds::Topic), LinkError> {
+) -> Result<(Node, Topics), LinkError> {
     let dp = DomainParticipantBuilder::new(domain)
         .with_only_networks(networks.iter().copied())
         .same_host_loopback(true)
@@ -204,7 +222,37 @@ fn ugv_topics(
             &qos,
         )
         .map_err(dds)?;
-    Ok((node, goal, odom))
+    let text = |node: &mut Node, name: &str| {
+        node.create_topic(
+            &Name::new(&ns, name).map_err(dds)?,
+            MessageTypeName::new("std_msgs", "String"),
+            &qos,
+        )
+        .map_err(dds)
+    };
+    let mut node = node;
+    let command = text(&mut node, "command")?;
+    let status = text(&mut node, "status")?;
+    Ok((
+        node,
+        Topics {
+            goal,
+            odom,
+            command,
+            status,
+        },
+    ))
+}
+
+fn drain<T>(s: &Subscription<T>) -> Vec<T>
+where
+    T: 'static + for<'de> Deserialize<'de>,
+{
+    let mut out = Vec::new();
+    while let Ok(Some((m, _))) = s.take() {
+        out.push(m);
+    }
+    out
 }
 
 /// One UGV's ROS 2 link: a goal publisher and an odometry subscription.
@@ -212,6 +260,8 @@ pub struct UgvLink {
     _node: Node,
     goals: Publisher<PoseStamped>,
     odom: Subscription<Odometry>,
+    command: Publisher<Text>,
+    status: Subscription<Text>,
 }
 
 impl fmt::Debug for UgvLink {
@@ -228,17 +278,25 @@ impl UgvLink {
 
     /// A link restricted to these local interface addresses.
     pub fn on(domain: u16, ugv: &str, networks: &[IpAddr]) -> Result<UgvLink, LinkError> {
-        let (mut node, goal_topic, odom_topic) = ugv_topics(domain, ugv, networks, "bridge")?;
+        let (mut node, t) = ugv_topics(domain, ugv, networks, "bridge")?;
         let goals = node
-            .create_publisher::<PoseStamped>(&goal_topic, None)
+            .create_publisher::<PoseStamped>(&t.goal, None)
             .map_err(dds)?;
         let odom = node
-            .create_subscription::<Odometry>(&odom_topic, None)
+            .create_subscription::<Odometry>(&t.odom, None)
+            .map_err(dds)?;
+        let command = node
+            .create_publisher::<Text>(&t.command, None)
+            .map_err(dds)?;
+        let status = node
+            .create_subscription::<Text>(&t.status, None)
             .map_err(dds)?;
         Ok(UgvLink {
             _node: node,
             goals,
             odom,
+            command,
+            status,
         })
     }
 
@@ -259,11 +317,19 @@ impl UgvLink {
 
     /// Odometry received since the last call.
     pub fn odometry(&self) -> Vec<Odometry> {
-        let mut out = Vec::new();
-        while let Ok(Some((m, _))) = self.odom.take() {
-            out.push(m);
-        }
-        out
+        drain(&self.odom)
+    }
+
+    /// Publishes a line on `/gswarm/<ugv>/command`.
+    pub fn send_command(&self, text: &str) -> Result<(), LinkError> {
+        self.command
+            .publish(Text { data: text.into() })
+            .map_err(dds)
+    }
+
+    /// Status lines received since the last call.
+    pub fn statuses(&self) -> Vec<String> {
+        drain(&self.status).into_iter().map(|t| t.data).collect()
     }
 }
 
@@ -273,6 +339,8 @@ pub struct UgvEndpoint {
     _node: Node,
     goals: Subscription<PoseStamped>,
     odom: Publisher<Odometry>,
+    command: Subscription<Text>,
+    status: Publisher<Text>,
 }
 
 impl fmt::Debug for UgvEndpoint {
@@ -283,31 +351,44 @@ impl fmt::Debug for UgvEndpoint {
 
 impl UgvEndpoint {
     pub fn loopback(domain: u16, ugv: &str) -> Result<UgvEndpoint, LinkError> {
-        let (mut node, goal_topic, odom_topic) =
-            ugv_topics(domain, ugv, &[IpAddr::V4(Ipv4Addr::LOCALHOST)], "vehicle")?;
+        let (mut node, t) = ugv_topics(domain, ugv, &[IpAddr::V4(Ipv4Addr::LOCALHOST)], "vehicle")?;
         let goals = node
-            .create_subscription::<PoseStamped>(&goal_topic, None)
+            .create_subscription::<PoseStamped>(&t.goal, None)
             .map_err(dds)?;
         let odom = node
-            .create_publisher::<Odometry>(&odom_topic, None)
+            .create_publisher::<Odometry>(&t.odom, None)
+            .map_err(dds)?;
+        let command = node
+            .create_subscription::<Text>(&t.command, None)
+            .map_err(dds)?;
+        let status = node
+            .create_publisher::<Text>(&t.status, None)
             .map_err(dds)?;
         Ok(UgvEndpoint {
             _node: node,
             goals,
             odom,
+            command,
+            status,
         })
     }
 
     /// Goals received since the last call.
     pub fn goals(&self) -> Vec<PoseStamped> {
-        let mut out = Vec::new();
-        while let Ok(Some((m, _))) = self.goals.take() {
-            out.push(m);
-        }
-        out
+        drain(&self.goals)
     }
 
     pub fn report(&self, o: Odometry) -> Result<(), LinkError> {
         self.odom.publish(o).map_err(dds)
+    }
+
+    /// Command lines received since the last call.
+    pub fn commands(&self) -> Vec<String> {
+        drain(&self.command).into_iter().map(|t| t.data).collect()
+    }
+
+    /// Publishes a line on `/gswarm/<ugv>/status`.
+    pub fn report_status(&self, text: &str) -> Result<(), LinkError> {
+        self.status.publish(Text { data: text.into() }).map_err(dds)
     }
 }

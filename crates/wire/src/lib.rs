@@ -26,6 +26,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tbcspn::{Config, Engine, Payload, Position, Time, TokenDraft, Value};
 
+pub mod vehicles;
+
 /// The case study's frame: the coordination site (radar, RF receiver) at the origin.
 pub const FRAME: LocalFrame = LocalFrame {
     lat0_deg: 43.70,
@@ -764,5 +766,59 @@ impl sim::Transport for SensorWire {
                 None
             }
         }
+    }
+}
+
+/// The whole simulation on the wire: sensor reports through their formats ([`SensorWire`]),
+/// and every node ↔ vehicle message over MAVLink or ROS 2 ([`vehicles::VehicleWire`]).
+/// `sensors: None` keeps the sensor reports in process (their formats quantise positions and
+/// speeds, so a marginal run can turn out differently; the vehicle links alone lose only the
+/// battery's fractions of a percent).
+#[derive(Debug)]
+pub struct SimWire {
+    pub sensors: Option<SensorWire>,
+    pub vehicles: vehicles::VehicleWire,
+}
+
+impl SimWire {
+    /// Links for `fleet`; UGVs on DDS domain `domain`.
+    pub fn new(fleet: &[sim::condition::VehicleSpec], domain: u16) -> Result<SimWire, WireError> {
+        let mut w = SimWire::vehicles_only(fleet, domain)?;
+        w.sensors = Some(SensorWire::new()?);
+        Ok(w)
+    }
+
+    /// Only the node ↔ vehicle links on the wire.
+    pub fn vehicles_only(
+        fleet: &[sim::condition::VehicleSpec],
+        domain: u16,
+    ) -> Result<SimWire, WireError> {
+        let fleet: Vec<(String, agents::workers::VehicleKind)> =
+            fleet.iter().map(|v| (v.id.clone(), v.kind)).collect();
+        Ok(SimWire {
+            sensors: None,
+            vehicles: vehicles::VehicleWire::new(&fleet, domain, MAV_KEY)?,
+        })
+    }
+}
+
+impl sim::Transport for SimWire {
+    fn carry(&mut self, t: f64, reading: agents::obs::Reading) -> Option<agents::obs::Reading> {
+        match self.sensors.as_mut() {
+            Some(s) => s.carry(t, reading),
+            None => Some(reading),
+        }
+    }
+    fn command(
+        &mut self,
+        vehicle: &str,
+        _kind: agents::workers::VehicleKind,
+        issued: f64,
+        msg: sim::fleet::Msg,
+    ) -> Option<(f64, sim::fleet::Msg)> {
+        self.vehicles.command(vehicle, issued, msg)
+    }
+    fn status(&mut self, _t: f64, report: sim::fleet::Report) -> Option<sim::fleet::Report> {
+        self.vehicles.status(report)
     }
 }

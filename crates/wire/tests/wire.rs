@@ -95,19 +95,59 @@ fn a_compromised_worker_is_contained_on_the_wire_too() {
     );
 }
 
-#[test]
-fn the_simulators_sensors_on_the_wire_give_the_in_process_outcome() {
-    let cond = sim::condition::scenario("sim-nominal").expect("scenario");
-    let opts = sim::Options {
+fn opts() -> sim::Options {
+    sim::Options {
         strategy: sim::Strategy::TbCspn,
         seed: 1,
         policy: sim::coastal_policy().expect("policy"),
         record_not_fired: false,
-    };
-    let local = sim::simulate(&cond, &opts, None).expect("in process");
-    let mut w = wire::SensorWire::new().expect("sockets");
-    let wired = sim::simulate_with(&cond, &opts, None, Some(&mut w)).expect("on the wire");
-    let t = &w.traffic;
+    }
+}
+
+/// What the vehicles did, in order: tasks, fallbacks, returns, recalls, captures.
+fn vehicle_acts(r: &sim::SimRun) -> Vec<(String, String, String)> {
+    r.output
+        .agents
+        .iter()
+        .filter(|e| e.actor.starts_with("uav") || e.actor.starts_with("ugv"))
+        .map(|e| {
+            (
+                format!("{:.1}", e.t.as_secs_f64()),
+                e.actor.clone(),
+                e.what.to_string(),
+            )
+        })
+        .collect()
+}
+
+fn assert_links_used(v: &wire::vehicles::VehicleTraffic) {
+    // Every vehicle message crossed its link: heartbeats and statuses each second, the
+    // tasks as mission uploads (UAVs) or goals (the UGV), track updates, recalls.
+    assert!(
+        v.mavlink_out > 1000
+            && v.mavlink_in > 1000
+            && v.mission_uploads >= 2
+            && v.mission_items >= 4
+            && v.position_targets > 10
+            && v.recalls >= 1
+            && v.ros2_out > 100
+            && v.ros2_in > 100,
+        "{v:?}"
+    );
+    assert_eq!((v.lost, v.refused), (0, 0), "{v:?}");
+}
+
+/// The whole nominal run on the wire: sensors through their formats, vehicles over MAVLink
+/// and ROS 2. The formats quantise (ASTERIX range to 1/256 NM, altitude to 1/4 FL, ...),
+/// so which look is asked for when may differ; the outcome may not.
+#[test]
+fn the_simulation_on_the_wire_gives_the_in_process_outcome() {
+    let cond = sim::condition::scenario("sim-nominal").expect("scenario");
+    let local = sim::simulate(&cond, &opts(), None).expect("in process");
+    let mut w = wire::SimWire::new(&cond.fleet, 41).expect("sockets and DDS");
+    let wired = sim::simulate_with(&cond, &opts(), None, Some(&mut w)).expect("on the wire");
+    assert_links_used(&w.vehicles.traffic);
+    let t = &w.sensors.as_ref().expect("sensors on the wire").traffic;
     assert!(
         t.asterix > 100
             && t.rf_reports > 100
@@ -119,9 +159,47 @@ fn the_simulators_sensors_on_the_wire_give_the_in_process_outcome() {
     assert_eq!(t.lost, 0, "every report came back from its format");
     let (a, b) = (sim::score::score(&local), sim::score::score(&wired));
     assert_eq!(
-        (b.hostiles, b.intercepted, b.false_missions),
-        (a.hostiles, a.intercepted, a.false_missions),
+        (
+            b.hostiles,
+            b.intercepted,
+            b.leaked,
+            b.missions,
+            b.false_missions,
+            b.fallbacks
+        ),
+        (
+            a.hostiles,
+            a.intercepted,
+            a.leaked,
+            a.missions,
+            a.false_missions,
+            a.fallbacks
+        ),
         "{a:?}\n{b:?}"
     );
     assert_eq!(b.unauthorised_missions, 0);
+}
+
+/// The vehicle links alone on the wire are exact up to the battery's percent: the vehicles
+/// act as they did in process, at the same times: tasks read off mission uploads and ROS 2
+/// goals, the link-loss fallback on missing heartbeats, the re-tasking after it (issued
+/// after the fallback, as the SYSTEM_TIME on the wire says), recalls and the capture.
+#[test]
+fn over_mavlink_and_ros2_the_vehicles_act_as_in_process() {
+    for (scenario, domain) in [("sim-nominal", 43), ("comms-loss", 44)] {
+        let cond = sim::condition::scenario(scenario).expect("scenario");
+        let local = sim::simulate(&cond, &opts(), None).expect("in process");
+        let mut w = wire::SimWire::vehicles_only(&cond.fleet, domain).expect("sockets and DDS");
+        let wired = sim::simulate_with(&cond, &opts(), None, Some(&mut w)).expect("on the wire");
+        assert_links_used(&w.vehicles.traffic);
+        assert_eq!(vehicle_acts(&wired), vehicle_acts(&local), "{scenario}");
+        let (a, b) = (sim::score::score(&local), sim::score::score(&wired));
+        assert_eq!(format!("{a:?}"), format!("{b:?}"), "{scenario}");
+        if scenario == "comms-loss" {
+            assert!(
+                a.fallbacks >= 3,
+                "the partition made the vehicles fall back: {a:?}"
+            );
+        }
+    }
 }

@@ -1,0 +1,1066 @@
+//! The simulator's vehicle links on the wire: every message between the coordination node
+//! and a vehicle (heartbeats, task instructions, track updates, recalls; status reports
+//! back) is encoded, crosses 127.0.0.1, and is decoded at the far end before the far end acts
+//! on it. UAVs speak signed MAVLink 2 over UDP; UGVs speak ROS 2 over DDS.
+//!
+//! **What a vehicle knows.** An autopilot knows mission plans, not mission names, so on the
+//! wire a task is identified by its task token alone (MISSION_COUNT's `opaque_id`, echoed in
+//! MISSION_CURRENT's `mission_id`). The vehicle's end names its task `task-<token>`; the
+//! node's end, which sent the task, maps that back to the mission and target. Track updates
+//! carry no target name either: they refer to the vehicle's current task, and one for any
+//! other target (which the vehicle would ignore) goes out as a heartbeat, which is what it
+//! amounts to.
+//!
+//! **MAVLink mapping** (node: system 255, component 190; UAV *i*: system *i*+1, component 1).
+//! Each node message leads with SYSTEM_TIME (`time_boot_ms` = issue time), so the vehicle
+//! reads the issue time it uses to ignore pre-fallback instructions off the wire.
+//! - heartbeat → HEARTBEAT (MAV_TYPE_GCS);
+//! - instruction → the MISSION_COUNT / MISSION_REQUEST_INT / MISSION_ITEM_INT / MISSION_ACK
+//!   handshake, items by instruction: intercept = DO_CHANGE_SPEED + NAV_WAYPOINT; shadow =
+//!   DO_SET_ROI_LOCATION + NAV_WAYPOINT (param2 standoff, param3 height offset); observe =
+//!   DO_SET_ROI_LOCATION + NAV_LOITER_UNLIM (param3 radius = standoff); navigate =
+//!   NAV_WAYPOINT; return = NAV_RETURN_TO_LAUNCH. A UAV's role follows from its instruction
+//!   (the worker's translation is one-to-one);
+//! - track update → SET_POSITION_TARGET_GLOBAL_INT (`time_boot_ms` = measurement time);
+//! - recall → COMMAND_LONG NAV_RETURN_TO_LAUNCH, answered by COMMAND_ACK.
+//!
+//! Status, once a second, in one datagram: HEARTBEAT whose `custom_mode` (autopilot-specific
+//! by the standard) holds our mode in bits 0–7 (0 idle, 1 tasked, 2 fallback loiter,
+//! 3 return), availability in bit 8 and the fallback count in bits 16–31;
+//! GLOBAL_POSITION_INT; SYS_STATUS (`battery_remaining`, whole percent: the node sees the
+//! battery to 1 %); MISSION_CURRENT (`mission_id` = task token, 0 for none); STATUSTEXT
+//! `captured task-<token> <object>` once, on a capture.
+//!
+//! **ROS 2 mapping** (`/gswarm/<ugv>/...`, loopback DDS): the goal of a navigate
+//! instruction as `geometry_msgs/PoseStamped` on `goal_pose` (stamp = issue time); position
+//! as `nav_msgs/Odometry` on `odom`; everything else as JSON in `std_msgs/String` on
+//! `command` (`{"msg":"heartbeat"|"recall"|"track"|"task", "issued":s, ...}`) and `status`
+//! (`{"mode", "available", "battery", "fallbacks", "task", "captured"}`).
+
+use crate::FRAME;
+use agents::workers::{Instruction, Role, VehicleKind, VehicleStatus};
+use bridges::mavlink::{Link, MissionUpload, UploadState};
+use mavlink::dialects::common::{
+    MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavModeFlag,
+    MavResult, MavSeverity, MavState, MavType, PositionTargetTypemask, COMMAND_ACK_DATA,
+    COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, MISSION_ACK_DATA,
+    MISSION_CURRENT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
+    SET_POSITION_TARGET_GLOBAL_INT_DATA, STATUSTEXT_DATA, SYSTEM_TIME_DATA, SYS_STATUS_DATA,
+};
+use serde::Serialize;
+use serde_json::json;
+use sim::fleet::{Msg, Report};
+use std::collections::BTreeMap;
+use std::net::UdpSocket;
+use std::time::{Duration, Instant};
+use tbcspn::Position;
+
+const NODE: (u8, u8) = (255, 190);
+const AUTOPILOT_COMPONENT: u8 = 1;
+/// How long a DDS sample may take to arrive before the message counts as lost.
+const DDS_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// What crossed the vehicle links.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct VehicleTraffic {
+    /// MAVLink frames the node sent and the UAVs accepted.
+    pub mavlink_out: u32,
+    /// MAVLink frames the UAVs sent and the node accepted.
+    pub mavlink_in: u32,
+    pub mission_uploads: u32,
+    pub mission_items: u32,
+    pub position_targets: u32,
+    pub recalls: u32,
+    /// ROS 2 samples each way.
+    pub ros2_out: u32,
+    pub ros2_in: u32,
+    pub bytes: usize,
+    /// Frames refused by a signature check or malformed (counted: the crate drops them).
+    pub refused: u32,
+    /// Messages that did not arrive or did not decode into what was sent.
+    pub lost: u32,
+}
+
+/// What the node sent a vehicle for a task token.
+#[derive(Clone, Debug)]
+struct Sent {
+    mission_id: String,
+    target: String,
+    role: Role,
+}
+
+/// A UAV's autopilot end: its socket, its signed MAVLink endpoint, and what it has read.
+struct Autopilot {
+    sys: u8,
+    sock: UdpSocket,
+    link: Link,
+    /// The issue time of the node's latest message (its SYSTEM_TIME).
+    issued_ms: u32,
+    /// The mission being uploaded: its task token and the items received so far.
+    upload: Option<(u32, u16, Vec<MISSION_ITEM_INT_DATA>)>,
+}
+
+struct Ugv {
+    id: String,
+    bridge: ugvlink::UgvLink,
+    end: ugvlink::UgvEndpoint,
+}
+
+/// The node's ends of all vehicle links and the vehicles' ends, on loopback.
+pub struct VehicleWire {
+    domain: u16,
+    gcs: UdpSocket,
+    node: Link,
+    uavs: BTreeMap<String, Autopilot>,
+    ugvs: BTreeMap<String, Ugv>,
+    sent: BTreeMap<u64, Sent>,
+    /// The latest task token the node sent each vehicle.
+    current: BTreeMap<String, u64>,
+    pub traffic: VehicleTraffic,
+}
+
+impl std::fmt::Debug for VehicleWire {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VehicleWire")
+            .field("traffic", &self.traffic)
+            .finish()
+    }
+}
+
+fn bind() -> std::io::Result<UdpSocket> {
+    let s = UdpSocket::bind("127.0.0.1:0")?;
+    s.set_read_timeout(Some(Duration::from_secs(2)))?;
+    Ok(s)
+}
+
+fn e7(x: f64) -> i32 {
+    (x * 1e7).round().clamp(i32::MIN as f64, i32::MAX as f64) as i32
+}
+
+fn ms(t: f64) -> u32 {
+    (t * 1000.0).round().clamp(0.0, u32::MAX as f64) as u32
+}
+
+fn geo(p: &Position) -> (i32, i32, f32) {
+    let (lat, lon, alt) = FRAME.to_geo(p);
+    (e7(lat), e7(lon), alt as f32)
+}
+
+fn local(lat: i32, lon: i32, alt: f32) -> Position {
+    FRAME.to_local(lat as f64 / 1e7, lon as f64 / 1e7, alt as f64)
+}
+
+fn task_name(token: u64) -> String {
+    format!("task-{token}")
+}
+
+fn token_of(name: &str) -> Option<u64> {
+    name.strip_prefix("task-")?.parse().ok()
+}
+
+fn mode_code(mode: &str) -> u32 {
+    match mode {
+        "tasked" => 1,
+        "fallback_loiter" => 2,
+        "return" => 3,
+        _ => 0,
+    }
+}
+
+fn mode_name(code: u32) -> &'static str {
+    match code & 0xff {
+        1 => "tasked",
+        2 => "fallback_loiter",
+        3 => "return",
+        _ => "idle",
+    }
+}
+
+fn role_of(name: &str) -> Option<Role> {
+    [
+        Role::Intercept,
+        Role::EoShadow,
+        Role::Observe,
+        Role::ShorelineObserve,
+    ]
+    .into_iter()
+    .find(|r| r.name() == name)
+}
+
+/// An instruction as mission items for system `sys`.
+fn items(sys: u8, i: &Instruction) -> Vec<MISSION_ITEM_INT_DATA> {
+    let item = |command, p: Option<&Position>, params: [f32; 4]| {
+        let (x, y, z) = p.map_or((0, 0, 0.0), geo);
+        MISSION_ITEM_INT_DATA {
+            command,
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+            x,
+            y,
+            z,
+            param1: params[0],
+            param2: params[1],
+            param3: params[2],
+            param4: params[3],
+            target_system: sys,
+            target_component: AUTOPILOT_COMPONENT,
+            autocontinue: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            ..Default::default()
+        }
+    };
+    let mut v = match i {
+        Instruction::Intercept { at, speed_mps, .. } => vec![
+            item(
+                MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+                None,
+                [1.0, *speed_mps as f32, -1.0, 0.0],
+            ),
+            item(MavCmd::MAV_CMD_NAV_WAYPOINT, Some(at), [0.0; 4]),
+        ],
+        Instruction::Shadow {
+            at,
+            standoff_m,
+            offset_m,
+            ..
+        } => vec![
+            item(MavCmd::MAV_CMD_DO_SET_ROI_LOCATION, Some(at), [0.0; 4]),
+            item(
+                MavCmd::MAV_CMD_NAV_WAYPOINT,
+                Some(at),
+                [0.0, *standoff_m as f32, *offset_m as f32, 0.0],
+            ),
+        ],
+        Instruction::Observe { at, standoff_m, .. } => vec![
+            item(MavCmd::MAV_CMD_DO_SET_ROI_LOCATION, Some(at), [0.0; 4]),
+            item(
+                MavCmd::MAV_CMD_NAV_LOITER_UNLIM,
+                Some(at),
+                [0.0, 0.0, *standoff_m as f32, 0.0],
+            ),
+        ],
+        Instruction::Navigate { goal } => {
+            vec![item(MavCmd::MAV_CMD_NAV_WAYPOINT, Some(goal), [0.0; 4])]
+        }
+        Instruction::TrackUpdate { at, .. } => {
+            vec![item(MavCmd::MAV_CMD_NAV_WAYPOINT, Some(at), [0.0; 4])]
+        }
+        Instruction::ReturnToBase => {
+            vec![item(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, None, [0.0; 4])]
+        }
+    };
+    for (k, it) in v.iter_mut().enumerate() {
+        it.seq = k as u16;
+        it.current = u8::from(k == 0);
+    }
+    v
+}
+
+/// The vehicle's reading of a received mission: its role and instruction.
+fn instruction(target: &str, items: &[MISSION_ITEM_INT_DATA]) -> Option<(Role, Instruction)> {
+    let at = |i: &MISSION_ITEM_INT_DATA| local(i.x, i.y, i.z);
+    let target = target.to_string();
+    let cmds: Vec<MavCmd> = items.iter().map(|i| i.command).collect();
+    use MavCmd::*;
+    match cmds.as_slice() {
+        [MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT] => Some((
+            Role::Intercept,
+            Instruction::Intercept {
+                target,
+                at: at(&items[1]),
+                speed_mps: items[0].param2 as f64,
+            },
+        )),
+        [MAV_CMD_DO_SET_ROI_LOCATION, MAV_CMD_NAV_WAYPOINT] => Some((
+            Role::EoShadow,
+            Instruction::Shadow {
+                target,
+                at: at(&items[1]),
+                standoff_m: items[1].param2 as f64,
+                offset_m: items[1].param3 as f64,
+            },
+        )),
+        [MAV_CMD_DO_SET_ROI_LOCATION, MAV_CMD_NAV_LOITER_UNLIM] => Some((
+            Role::Observe,
+            Instruction::Observe {
+                target,
+                at: at(&items[1]),
+                standoff_m: items[1].param3 as f64,
+            },
+        )),
+        [MAV_CMD_NAV_WAYPOINT] => Some((
+            Role::ShorelineObserve,
+            Instruction::Navigate {
+                goal: at(&items[0]),
+            },
+        )),
+        [MAV_CMD_NAV_RETURN_TO_LAUNCH] => Some((Role::Intercept, Instruction::ReturnToBase)),
+        _ => None,
+    }
+}
+
+impl VehicleWire {
+    /// Links for a fleet: UAVs on MAVLink signed with `key`, UGVs on ROS 2 in DDS domain
+    /// `domain` (tests use distinct domains so that runs do not meet).
+    pub fn new(
+        fleet: &[(String, VehicleKind)],
+        domain: u16,
+        key: [u8; 32],
+    ) -> Result<VehicleWire, crate::WireError> {
+        let mut w = VehicleWire {
+            domain,
+            gcs: bind()?,
+            node: Link::new(NODE.0, NODE.1, Some(key), 0),
+            uavs: BTreeMap::new(),
+            ugvs: BTreeMap::new(),
+            sent: BTreeMap::new(),
+            current: BTreeMap::new(),
+            traffic: VehicleTraffic::default(),
+        };
+        for (id, kind) in fleet {
+            match kind {
+                VehicleKind::Uav => {
+                    let sys = u8::try_from(w.uavs.len() + 1)
+                        .ok()
+                        .filter(|s| *s < NODE.0)
+                        .ok_or_else(|| crate::WireError::Codec("more than 254 UAVs".into()))?;
+                    w.uavs.insert(
+                        id.clone(),
+                        Autopilot {
+                            sys,
+                            sock: bind()?,
+                            link: Link::new(sys, AUTOPILOT_COMPONENT, Some(key), 0),
+                            issued_ms: 0,
+                            upload: None,
+                        },
+                    );
+                }
+                VehicleKind::Ugv => {
+                    let ugv = w.open_ugv(id)?;
+                    w.ugvs.insert(id.clone(), ugv);
+                }
+            }
+        }
+        Ok(w)
+    }
+
+    /// Opens a UGV's two ends and waits until DDS has matched every topic both ways, so
+    /// that no real message is published into an unmatched writer and lost.
+    fn open_ugv(&self, id: &str) -> Result<Ugv, crate::WireError> {
+        let name = id.replace('-', "_");
+        let dds = |e: ugvlink::LinkError| crate::WireError::Codec(e.to_string());
+        let ugv = Ugv {
+            id: id.to_string(),
+            bridge: ugvlink::UgvLink::loopback(self.domain, &name).map_err(dds)?,
+            end: ugvlink::UgvEndpoint::loopback(self.domain, &name).map_err(dds)?,
+        };
+        let deadline = Instant::now() + DDS_TIMEOUT * 3;
+        let (mut command, mut goal, mut status, mut odom) = (false, false, false, false);
+        while !(command && goal && status && odom) {
+            if Instant::now() > deadline {
+                return Err(crate::WireError::Undelivered {
+                    vehicle: id.to_string(),
+                    over: "ROS 2 (discovery)",
+                });
+            }
+            let probe = r#"{"msg":"probe"}"#;
+            if !command {
+                ugv.bridge.send_command(probe).map_err(dds)?;
+            }
+            if !goal {
+                ugv.bridge
+                    .send_goal("probe", 0.0, 0.0, ugvlink::Time::default())
+                    .map_err(dds)?;
+            }
+            if !status {
+                ugv.end.report_status(probe).map_err(dds)?;
+            }
+            if !odom {
+                ugv.end
+                    .report(ugvlink::Odometry {
+                        child_frame_id: "probe".into(),
+                        ..Default::default()
+                    })
+                    .map_err(dds)?;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+            command |= !ugv.end.commands().is_empty();
+            goal |= !ugv.end.goals().is_empty();
+            status |= !ugv.bridge.statuses().is_empty();
+            odom |= !ugv.bridge.odometry().is_empty();
+        }
+        // Late probes still in flight are drained here, not read as messages.
+        std::thread::sleep(Duration::from_millis(100));
+        let _ = (
+            ugv.end.commands(),
+            ugv.end.goals(),
+            ugv.bridge.statuses(),
+            ugv.bridge.odometry(),
+        );
+        Ok(ugv)
+    }
+
+    /// A node → vehicle message across its link: the issue time and message as the
+    /// vehicle's end read them.
+    pub fn command(&mut self, vehicle: &str, issued: f64, msg: Msg) -> Option<(f64, Msg)> {
+        // A track update for anything but the vehicle's current task is ignored by the
+        // vehicle; on the wire it is what it amounts to, a sign of life.
+        let msg = match msg {
+            Msg::Track { ref target, .. }
+                if self
+                    .current
+                    .get(vehicle)
+                    .and_then(|k| self.sent.get(k))
+                    .is_none_or(|s| s.target != *target) =>
+            {
+                Msg::Heartbeat
+            }
+            m => m,
+        };
+        if let Msg::Instruct {
+            task_token,
+            mission_id,
+            role,
+            instruction,
+        } = &msg
+        {
+            let target = match instruction {
+                Instruction::Intercept { target, .. }
+                | Instruction::Shadow { target, .. }
+                | Instruction::Observe { target, .. } => target.clone(),
+                _ => String::new(),
+            };
+            self.sent.insert(
+                *task_token,
+                Sent {
+                    mission_id: mission_id.clone(),
+                    target,
+                    role: *role,
+                },
+            );
+            self.current.insert(vehicle.to_string(), *task_token);
+        }
+        let got = if self.uavs.contains_key(vehicle) {
+            self.uav_command(vehicle, issued, &msg)
+        } else if self.ugvs.contains_key(vehicle) {
+            self.ugv_command(vehicle, issued, &msg)
+        } else {
+            None
+        };
+        if got.is_none() {
+            self.traffic.lost += 1;
+        }
+        got
+    }
+
+    /// A vehicle → node status report across its link, as the node's end read it.
+    pub fn status(&mut self, report: Report) -> Option<Report> {
+        let id = report.status.id.clone();
+        let got = if self.uavs.contains_key(&id) {
+            self.uav_status(&id, &report)
+        } else if self.ugvs.contains_key(&id) {
+            self.ugv_status(&id, &report)
+        } else {
+            None
+        };
+        if got.is_none() {
+            self.traffic.lost += 1;
+        }
+        got
+    }
+
+    /// Node → autopilot: one datagram, read and decoded on the autopilot's socket.
+    fn uplink(&mut self, vehicle: &str, msgs: &[MavMessage]) -> Option<Vec<MavMessage>> {
+        let ap = self.uavs.get_mut(vehicle)?;
+        let bytes: Vec<u8> = msgs.iter().flat_map(|m| self.node.encode(m)).collect();
+        self.gcs.send_to(&bytes, ap.sock.local_addr().ok()?).ok()?;
+        let mut buf = [0u8; 2048];
+        let n = ap.sock.recv(&mut buf).ok()?;
+        self.traffic.bytes += n;
+        let mut out = Vec::new();
+        for r in ap.link.decode(&buf[..n]) {
+            match r {
+                Ok((h, m)) if h.system_id == NODE.0 as u32 => {
+                    self.traffic.mavlink_out += 1;
+                    out.push(m);
+                }
+                Ok(_) => {}
+                Err(_) => self.traffic.refused += 1,
+            }
+        }
+        Some(out)
+    }
+
+    /// Autopilot → node: one datagram, read and decoded on the node's socket.
+    fn downlink(&mut self, vehicle: &str, msgs: &[MavMessage]) -> Option<Vec<MavMessage>> {
+        let ap = self.uavs.get_mut(vehicle)?;
+        let bytes: Vec<u8> = msgs.iter().flat_map(|m| ap.link.encode(m)).collect();
+        ap.sock.send_to(&bytes, self.gcs.local_addr().ok()?).ok()?;
+        let mut buf = [0u8; 2048];
+        let n = self.gcs.recv(&mut buf).ok()?;
+        self.traffic.bytes += n;
+        let mut out = Vec::new();
+        for r in self.node.decode(&buf[..n]) {
+            match r {
+                Ok((h, m)) if h.system_id == ap.sys as u32 => {
+                    self.traffic.mavlink_in += 1;
+                    out.push(m);
+                }
+                Ok(_) => {}
+                Err(_) => self.traffic.refused += 1,
+            }
+        }
+        Some(out)
+    }
+
+    fn uav_command(&mut self, vehicle: &str, issued: f64, msg: &Msg) -> Option<(f64, Msg)> {
+        let sys = self.uavs.get(vehicle)?.sys;
+        let time = MavMessage::SYSTEM_TIME(SYSTEM_TIME_DATA {
+            time_unix_usec: 0,
+            time_boot_ms: ms(issued),
+        });
+        let body = match msg {
+            Msg::Heartbeat => MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                mavtype: MavType::MAV_TYPE_GCS,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+                ..Default::default()
+            }),
+            Msg::Recall => MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                command: MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                target_system: sys,
+                target_component: AUTOPILOT_COMPONENT,
+                ..Default::default()
+            }),
+            Msg::Track { at, measured_s, .. } => {
+                let (lat, lon, alt) = geo(at);
+                MavMessage::SET_POSITION_TARGET_GLOBAL_INT(SET_POSITION_TARGET_GLOBAL_INT_DATA {
+                    time_boot_ms: ms(*measured_s),
+                    lat_int: lat,
+                    lon_int: lon,
+                    alt,
+                    type_mask: PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
+                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE
+                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE
+                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE
+                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE
+                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE
+                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+                    target_system: sys,
+                    target_component: AUTOPILOT_COMPONENT,
+                    coordinate_frame: MavFrame::MAV_FRAME_GLOBAL,
+                    ..Default::default()
+                })
+            }
+            Msg::Instruct {
+                task_token,
+                instruction,
+                ..
+            } => {
+                let upload =
+                    MissionUpload::new((sys, AUTOPILOT_COMPONENT), items(sys, instruction));
+                return self.upload(vehicle, *task_token, upload, time);
+            }
+        };
+        let got = self.uplink(vehicle, &[time, body])?;
+        self.autopilot_reads(vehicle, got)
+    }
+
+    /// What the autopilot makes of the frames it read (outside a mission upload).
+    fn autopilot_reads(&mut self, vehicle: &str, got: Vec<MavMessage>) -> Option<(f64, Msg)> {
+        let mut out = None;
+        for m in got {
+            let ap = self.uavs.get_mut(vehicle)?;
+            match m {
+                MavMessage::SYSTEM_TIME(t) => ap.issued_ms = t.time_boot_ms,
+                MavMessage::HEARTBEAT(_) => out = Some(Msg::Heartbeat),
+                MavMessage::COMMAND_LONG(c)
+                    if c.command == MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH =>
+                {
+                    let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                        command: c.command,
+                        result: MavResult::MAV_RESULT_ACCEPTED,
+                        target_system: NODE.0,
+                        target_component: NODE.1,
+                        ..Default::default()
+                    });
+                    let acked = self.downlink(vehicle, &[ack])?;
+                    if !acked
+                        .iter()
+                        .any(|m| matches!(m, MavMessage::COMMAND_ACK(_)))
+                    {
+                        return None;
+                    }
+                    self.traffic.recalls += 1;
+                    out = Some(Msg::Recall);
+                }
+                MavMessage::SET_POSITION_TARGET_GLOBAL_INT(p) => {
+                    let token = *self.current.get(vehicle)?;
+                    self.traffic.position_targets += 1;
+                    out = Some(Msg::Track {
+                        target: task_name(token),
+                        at: local(p.lat_int, p.lon_int, p.alt),
+                        measured_s: p.time_boot_ms as f64 / 1000.0,
+                    });
+                }
+                _ => {}
+            }
+        }
+        let issued = self.uavs.get(vehicle)?.issued_ms as f64 / 1000.0;
+        out.map(|m| (issued, m))
+    }
+
+    /// The mission handshake, driven to its end: the node's upload state machine on one
+    /// side, the autopilot's requests and acknowledgement on the other.
+    fn upload(
+        &mut self,
+        vehicle: &str,
+        token: u64,
+        mut upload: MissionUpload,
+        time: MavMessage,
+    ) -> Option<(f64, Msg)> {
+        let mut count = upload.start();
+        if let MavMessage::MISSION_COUNT(c) = &mut count {
+            c.opaque_id = u32::try_from(token).ok()?;
+        }
+        let mut to_vehicle = vec![time, count];
+        self.traffic.mission_uploads += 1;
+        // Bounded: one round per item plus the count and the acknowledgement.
+        for _ in 0..64 {
+            let got = self.uplink(vehicle, &to_vehicle)?;
+            let answer = self.autopilot_mission(vehicle, got)?;
+            let back = self.downlink(vehicle, &[answer])?;
+            to_vehicle.clear();
+            for m in &back {
+                if let Some(reply) = upload.on(m) {
+                    self.traffic.mission_items += 1;
+                    to_vehicle.push(reply);
+                }
+            }
+            if let UploadState::Done { result } = upload.state {
+                if result != MavMissionResult::MAV_MISSION_ACCEPTED {
+                    return None;
+                }
+                let ap = self.uavs.get_mut(vehicle)?;
+                let (opaque, _, items) = ap.upload.take()?;
+                let name = task_name(opaque as u64);
+                let (role, instruction) = instruction(&name, &items)?;
+                return Some((
+                    ap.issued_ms as f64 / 1000.0,
+                    Msg::Instruct {
+                        task_token: opaque as u64,
+                        mission_id: name,
+                        role,
+                        instruction,
+                    },
+                ));
+            }
+            if to_vehicle.is_empty() {
+                return None;
+            }
+        }
+        None
+    }
+
+    /// The autopilot's side of an upload: request the next item, or acknowledge the plan.
+    fn autopilot_mission(&mut self, vehicle: &str, got: Vec<MavMessage>) -> Option<MavMessage> {
+        let ap = self.uavs.get_mut(vehicle)?;
+        for m in got {
+            match m {
+                MavMessage::SYSTEM_TIME(t) => ap.issued_ms = t.time_boot_ms,
+                MavMessage::MISSION_COUNT(c) => ap.upload = Some((c.opaque_id, c.count, vec![])),
+                MavMessage::MISSION_ITEM_INT(i) => {
+                    if let Some((_, _, items)) = ap.upload.as_mut() {
+                        if i.seq as usize == items.len() {
+                            items.push(i);
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+        let (_, count, items) = ap.upload.as_ref()?;
+        Some(if items.len() < *count as usize {
+            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq: items.len() as u16,
+                target_system: NODE.0,
+                target_component: NODE.1,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            })
+        } else {
+            MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+                target_system: NODE.0,
+                target_component: NODE.1,
+                mavtype: MavMissionResult::MAV_MISSION_ACCEPTED,
+                mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+                ..Default::default()
+            })
+        })
+    }
+
+    fn uav_status(&mut self, vehicle: &str, r: &Report) -> Option<Report> {
+        let token = r.mission_id.as_deref().and_then(token_of).unwrap_or(0);
+        let custom_mode = mode_code(r.mode)
+            | (u32::from(r.status.available) << 8)
+            | (r.fallbacks.min(0xffff) << 16);
+        let (lat, lon, alt) = geo(&r.status.pos);
+        let mut frames = vec![
+            MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode,
+                mavtype: MavType::MAV_TYPE_QUADROTOR,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+                base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                    | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            }),
+            MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+                lat,
+                lon,
+                alt: (alt * 1000.0) as i32,
+                relative_alt: (alt * 1000.0) as i32,
+                ..Default::default()
+            }),
+            MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+                battery_remaining: (r.status.battery * 100.0).round().clamp(0.0, 100.0) as i8,
+                ..Default::default()
+            }),
+            MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+                mission_id: u32::try_from(token).ok()?,
+                ..Default::default()
+            }),
+        ];
+        if let Some((task, object)) = &r.captured {
+            frames.push(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity: MavSeverity::MAV_SEVERITY_NOTICE,
+                text: format!("captured {task} {object}").as_str().into(),
+                ..Default::default()
+            }));
+        }
+        let got = self.downlink(vehicle, &frames)?;
+        let (mut mode, mut pos, mut battery, mut task, mut captured) = (None, None, None, 0, None);
+        for m in got {
+            match m {
+                MavMessage::HEARTBEAT(h) => mode = Some(h.custom_mode),
+                MavMessage::GLOBAL_POSITION_INT(p) => {
+                    pos = Some(local(p.lat, p.lon, p.relative_alt as f32 / 1000.0))
+                }
+                MavMessage::SYS_STATUS(s) => battery = Some(s.battery_remaining as f64 / 100.0),
+                MavMessage::MISSION_CURRENT(c) => task = c.mission_id as u64,
+                MavMessage::STATUSTEXT(s) => {
+                    let text = s.text.to_str().unwrap_or_default().to_string();
+                    let mut words = text.split_whitespace();
+                    if words.next() == Some("captured") {
+                        captured = words.next().zip(words.next()).and_then(|(t, o)| {
+                            Some((self.sent.get(&token_of(t)?)?.target.clone(), o.to_string()))
+                        });
+                    }
+                }
+                _ => {}
+            }
+        }
+        self.node_reads(
+            vehicle,
+            VehicleKind::Uav,
+            mode?,
+            pos?,
+            battery?,
+            task,
+            captured,
+        )
+    }
+
+    /// The node's reading of a status: task token → its mission and role.
+    #[allow(clippy::too_many_arguments)]
+    fn node_reads(
+        &self,
+        vehicle: &str,
+        kind: VehicleKind,
+        mode: u32,
+        pos: Position,
+        battery: f64,
+        task: u64,
+        captured: Option<(String, String)>,
+    ) -> Option<Report> {
+        let sent = self.sent.get(&task);
+        Some(Report {
+            status: VehicleStatus {
+                id: vehicle.to_string(),
+                kind,
+                pos,
+                battery,
+                available: mode & 0x100 != 0,
+            },
+            mode: mode_name(mode),
+            role: sent.map(|s| s.role),
+            mission_id: sent.map(|s| s.mission_id.clone()),
+            fallbacks: mode >> 16,
+            captured,
+        })
+    }
+
+    fn ugv_command(&mut self, vehicle: &str, issued: f64, msg: &Msg) -> Option<(f64, Msg)> {
+        let line = match msg {
+            Msg::Heartbeat => json!({"msg": "heartbeat", "issued": issued}),
+            Msg::Recall => json!({"msg": "recall", "issued": issued}),
+            Msg::Track { at, measured_s, .. } => json!({
+                "msg": "track", "issued": issued,
+                "task": self.current.get(vehicle),
+                "at": [at.e_m, at.n_m, at.u_m], "measured": measured_s,
+            }),
+            Msg::Instruct {
+                task_token,
+                role,
+                instruction,
+                ..
+            } => json!({
+                "msg": "task", "issued": issued, "task": task_token, "role": role.name(),
+                "instruction": match instruction {
+                    Instruction::Navigate { .. } => "navigate",
+                    _ => "return",
+                },
+            }),
+        }
+        .to_string();
+        let ugv = self.ugvs.get(vehicle)?;
+        ugv.bridge.send_command(&line).ok()?;
+        if let Msg::Instruct {
+            instruction: Instruction::Navigate { goal },
+            ..
+        } = msg
+        {
+            let stamp = ugvlink::Time {
+                sec: issued.floor() as i32,
+                nanosec: ((issued - issued.floor()) * 1e9) as u32,
+            };
+            ugv.bridge
+                .send_goal("site", goal.e_m, goal.n_m, stamp)
+                .ok()?;
+        }
+        self.traffic.ros2_out += 1;
+        // The vehicle's end.
+        let text = await_one(|| ugv.end.commands())?;
+        let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+        let issued = v["issued"].as_f64()?;
+        let out = match v["msg"].as_str()? {
+            "heartbeat" => Msg::Heartbeat,
+            "recall" => Msg::Recall,
+            "track" => {
+                let a = v["at"].as_array()?;
+                let c = |k: usize| a.get(k).and_then(|x| x.as_f64());
+                Msg::Track {
+                    target: task_name(v["task"].as_u64()?),
+                    at: Position {
+                        e_m: c(0)?,
+                        n_m: c(1)?,
+                        u_m: c(2)?,
+                    },
+                    measured_s: v["measured"].as_f64()?,
+                }
+            }
+            "task" => {
+                let token = v["task"].as_u64()?;
+                let instruction = if v["instruction"].as_str()? == "navigate" {
+                    let g = await_one(|| ugv.end.goals())?;
+                    self.traffic.ros2_out += 1;
+                    Instruction::Navigate {
+                        goal: Position {
+                            e_m: g.pose.position.x,
+                            n_m: g.pose.position.y,
+                            u_m: g.pose.position.z,
+                        },
+                    }
+                } else {
+                    Instruction::ReturnToBase
+                };
+                Msg::Instruct {
+                    task_token: token,
+                    mission_id: task_name(token),
+                    role: role_of(v["role"].as_str()?)?,
+                    instruction,
+                }
+            }
+            _ => return None,
+        };
+        Some((issued, out))
+    }
+
+    fn ugv_status(&mut self, vehicle: &str, r: &Report) -> Option<Report> {
+        let ugv = self.ugvs.get(vehicle)?;
+        let line = json!({
+            "mode": r.mode, "available": r.status.available, "battery": r.status.battery,
+            "fallbacks": r.fallbacks,
+            "task": r.mission_id.as_deref().and_then(token_of),
+            "captured": r.captured,
+        })
+        .to_string();
+        ugv.end.report_status(&line).ok()?;
+        ugv.end
+            .report(ugvlink::Odometry {
+                header: ugvlink::Header {
+                    stamp: ugvlink::Time::default(),
+                    frame_id: "site".into(),
+                },
+                child_frame_id: ugv.id.clone(),
+                pose: ugvlink::PoseWithCovariance {
+                    pose: ugvlink::Pose {
+                        position: ugvlink::Point {
+                            x: r.status.pos.e_m,
+                            y: r.status.pos.n_m,
+                            z: r.status.pos.u_m,
+                        },
+                        ..Default::default()
+                    },
+                    ..Default::default()
+                },
+                ..Default::default()
+            })
+            .ok()?;
+        let text = await_one(|| ugv.bridge.statuses())?;
+        let odom = await_one(|| ugv.bridge.odometry())?;
+        self.traffic.ros2_in += 2;
+        let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+        let mode = mode_code(v["mode"].as_str()?)
+            | (u32::from(v["available"].as_bool()?) << 8)
+            | ((v["fallbacks"].as_u64()? as u32).min(0xffff) << 16);
+        let captured = v["captured"].as_array().and_then(|c| {
+            let t = token_of(c.first()?.as_str()?)?;
+            Some((
+                self.sent.get(&t)?.target.clone(),
+                c.get(1)?.as_str()?.to_string(),
+            ))
+        });
+        let p = odom.pose.pose.position;
+        self.node_reads(
+            vehicle,
+            VehicleKind::Ugv,
+            mode,
+            Position {
+                e_m: p.x,
+                n_m: p.y,
+                u_m: p.z,
+            },
+            v["battery"].as_f64()?,
+            v["task"].as_u64().unwrap_or(0),
+            captured,
+        )
+    }
+}
+
+/// Waits for the first sample a DDS reader yields.
+fn await_one<T>(mut poll: impl FnMut() -> Vec<T>) -> Option<T> {
+    let deadline = Instant::now() + DDS_TIMEOUT;
+    loop {
+        if let Some(x) = poll().into_iter().next() {
+            return Some(x);
+        }
+        if Instant::now() > deadline {
+            return None;
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_instruction_reads_back_as_it_was_sent() {
+        let at = Position {
+            e_m: 1200.0,
+            n_m: 3400.0,
+            u_m: 120.0,
+        };
+        let t = "task-9".to_string();
+        for (role, i) in [
+            (
+                Role::Intercept,
+                Instruction::Intercept {
+                    target: t.clone(),
+                    at,
+                    speed_mps: 25.0,
+                },
+            ),
+            (
+                Role::EoShadow,
+                Instruction::Shadow {
+                    target: t.clone(),
+                    at,
+                    standoff_m: 150.0,
+                    offset_m: 40.0,
+                },
+            ),
+            (
+                Role::Observe,
+                Instruction::Observe {
+                    target: t.clone(),
+                    at,
+                    standoff_m: 300.0,
+                },
+            ),
+            (Role::ShorelineObserve, Instruction::Navigate { goal: at }),
+        ] {
+            let (r, back) = instruction(&t, &items(3, &i)).expect("decodes");
+            assert_eq!(r, role);
+            let close = |a: &Position, b: &Position| a.distance_m(b) < 0.05;
+            match (&i, &back) {
+                (
+                    Instruction::Intercept {
+                        at: a,
+                        speed_mps: s,
+                        ..
+                    },
+                    Instruction::Intercept {
+                        at: b,
+                        speed_mps: s2,
+                        ..
+                    },
+                ) => assert!(close(a, b) && s == s2),
+                (
+                    Instruction::Shadow {
+                        at: a,
+                        standoff_m: s,
+                        offset_m: o,
+                        ..
+                    },
+                    Instruction::Shadow {
+                        at: b,
+                        standoff_m: s2,
+                        offset_m: o2,
+                        ..
+                    },
+                ) => assert!(close(a, b) && s == s2 && o == o2),
+                (
+                    Instruction::Observe {
+                        at: a,
+                        standoff_m: s,
+                        ..
+                    },
+                    Instruction::Observe {
+                        at: b,
+                        standoff_m: s2,
+                        ..
+                    },
+                ) => assert!(close(a, b) && s == s2),
+                (Instruction::Navigate { goal: a }, Instruction::Navigate { goal: b }) => {
+                    assert!(close(a, b))
+                }
+                other => panic!("read back differently: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn mode_availability_and_fallbacks_share_custom_mode_without_loss() {
+        for mode in ["idle", "tasked", "fallback_loiter", "return"] {
+            for (avail, fb) in [(false, 0u32), (true, 7), (false, 65535)] {
+                let c = mode_code(mode) | (u32::from(avail) << 8) | (fb << 16);
+                assert_eq!(mode_name(c), mode);
+                assert_eq!(c & 0x100 != 0, avail);
+                assert_eq!(c >> 16, fb);
+            }
+        }
+    }
+}
