@@ -119,6 +119,10 @@ pub struct OutputInfo {
     pub place: String,
     pub label: String,
     pub when: Option<String>,
+    /// The produced token's TTL when it is a constant, in seconds.
+    pub ttl_s: Option<f64>,
+    /// The source of every expression of this output (confidence, ttl, payload fields).
+    pub exprs: Vec<String>,
 }
 
 /// An inhibitor arc as written. `when` is `(var, condition)` for a conditional one.
@@ -656,10 +660,21 @@ impl Cx<'_> {
                     },
                 })
                 .collect();
+            let mut exprs: Vec<String> = o.payload.values().map(|v| v.get_ref().clone()).collect();
+            for n in [o.confidence.get_ref(), o.ttl_s.get_ref()] {
+                if let format::NumOrExpr::Expr(e) = n {
+                    exprs.push(e.clone());
+                }
+            }
             outputs.push(OutputInfo {
                 place: o.place.get_ref().clone(),
                 label: o.label.get_ref().clone(),
                 when: o.when.as_ref().map(|w| w.get_ref().clone()),
+                ttl_s: match o.ttl_s.get_ref() {
+                    format::NumOrExpr::Num(x) => Some(*x),
+                    format::NumOrExpr::Expr(_) => None,
+                },
+                exprs,
             });
             out_code.push(OutputCode {
                 place: o.place.get_ref().clone(),

@@ -59,7 +59,7 @@ type Parked = (
     smallvec::SmallVec<[TokenId; 2]>,
 );
 
-#[derive(Debug, Default)]
+#[derive(Clone, Debug, Default)]
 struct TransitionState {
     /// New tokens still to be searched from: place, expiry and id (a key, not a reference).
     anchors: VecDeque<(PlaceIdx, Time, TokenId)>,
@@ -71,10 +71,11 @@ struct TransitionState {
     parked: Vec<Parked>,
 }
 
-/// A running net.
-#[derive(Debug)]
+/// A running net. Cloning one is cheap next to running it (the net itself is shared): a
+/// verifier branches from a state by cloning it.
+#[derive(Clone, Debug)]
 pub struct Engine {
-    net: Net,
+    net: Arc<Net>,
     config: Config,
     places: Vec<PlaceStore>,
     state: Vec<TransitionState>,
@@ -105,7 +106,7 @@ impl Engine {
             .collect();
         Engine {
             rng: SplitMix64::new(config.seed),
-            net,
+            net: Arc::new(net),
             config,
             places,
             state,

@@ -23,7 +23,7 @@ const TREE_MIN: usize = 16;
 /// Tokens in key order. Most places see tokens arrive in expiry order and leave oldest
 /// first (a sensor stream with one TTL), which a sorted deque serves in O(1) at both ends
 /// without allocating once warm; a place whose traffic lands in the middle becomes a B-tree.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 enum Index {
     Deque(VecDeque<(Key, Arc<Token>)>),
     Tree(BTreeMap<Key, Arc<Token>>),
@@ -179,7 +179,7 @@ impl Index {
     }
 }
 
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub(crate) struct PlaceStore {
     by_expiry: Index,
     by_created: Option<Index>,

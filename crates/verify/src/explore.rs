@@ -1,0 +1,718 @@
+//! The explorer: every schedule of the input space on the grid, run on the real engine, as a
+//! graph of reachable states.
+//!
+//! A state is the engine at a grid instant, at quiescence, with the inputs still to come.
+//! From a state the moves are: *deliver* a pending input that may arrive now (the engine
+//! publishes it and runs to quiescence), or *tick* to the next grid instant (the engine
+//! expires what is due, at its exact instants, running to quiescence at each; an optional
+//! input whose classes are over never comes; a mandatory one must have come). Inputs that
+//! arrive at the same instant are delivered in every order. Every event of every move is
+//! shown to every property.
+//!
+//! **Reductions** (`Reduction`):
+//! - *merging*: a state already explored is not explored again. Its key is everything its
+//!   future depends on: the instant, the inputs to come, whether the path is still nominal
+//!   and has reached the goal, and every live token (place, label, payload, confidence,
+//!   times, and a digest of its ancestry, which provenance properties read), in id order,
+//!   without the ids themselves;
+//! - *symmetry*: copies of one input template (concurrent targets) are interchangeable: the
+//!   key is taken as the least over all permutations of the copies (their `#k` tags in
+//!   strings and their pending inputs), so `k` targets cost up to `k!` times less;
+//! - *partial order*: two inputs whose cones in the net (the places and transitions their
+//!   tokens can reach, inhibitors included) are disjoint commute when they arrive at the same
+//!   instant; only one order is tried.
+//!
+//! The ancestry digest ignores copy tags, and the partial-order reduction equates states
+//! that differ only in token ids: both are sound for the properties of `props`, which read
+//! labels, payload fields and times, never ids or tags.
+
+use crate::props::{Mode, Moment, Property};
+use crate::space::Space;
+use crate::timing::Grid;
+use netspec::NetSpec;
+use serde::Serialize;
+use std::collections::hash_map::DefaultHasher;
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::hash::{Hash, Hasher};
+use std::rc::Rc;
+use std::sync::Arc;
+use tbcspn::{Config, DropReason, Engine, EventBody, Time, Token, TokenId};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct Reduction {
+    pub merge: bool,
+    pub symmetry: bool,
+    pub partial_order: bool,
+}
+
+impl Reduction {
+    pub const ALL: Reduction = Reduction {
+        merge: true,
+        symmetry: true,
+        partial_order: true,
+    };
+    pub const NONE: Reduction = Reduction {
+        merge: false,
+        symmetry: false,
+        partial_order: false,
+    };
+}
+
+/// One step of a schedule.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "move", rename_all = "snake_case")]
+pub enum Move {
+    Deliver { at: Time, input: usize },
+    Tick { to: Time },
+}
+
+#[derive(Debug)]
+struct Trail {
+    mv: Move,
+    parent: Option<Rc<Trail>>,
+}
+
+fn moves(t: &Option<Rc<Trail>>) -> Vec<Move> {
+    let mut out = Vec::new();
+    let mut cur = t.clone();
+    while let Some(n) = cur {
+        out.push(n.mv.clone());
+        cur = n.parent.clone();
+    }
+    out.reverse();
+    out
+}
+
+#[derive(Clone)]
+struct Node {
+    engine: Engine,
+    track: Track,
+    at: usize,
+    pending: u64,
+    /// Inputs delivered at the current instant, in order (partial order reduction).
+    last_now: Option<usize>,
+    nominal: bool,
+    trail: Option<Rc<Trail>>,
+}
+
+/// What the properties need to know of a path beyond the engine: every token seen (for
+/// provenance), a digest of each one's ancestry, the live tokens, and which `eventually`
+/// properties have been met.
+#[derive(Clone, Debug, Default)]
+pub struct Track {
+    seen: HashMap<TokenId, Arc<Token>>,
+    digest: HashMap<TokenId, u64>,
+    live: HashMap<(TokenId, Arc<str>), Arc<Token>>,
+    pub reached: Vec<bool>,
+    /// Labels produced by firings on the path so far (the path's outcome).
+    pub produced: std::collections::BTreeSet<Arc<str>>,
+}
+
+impl Track {
+    pub fn new(props: usize) -> Track {
+        Track {
+            reached: vec![false; props],
+            ..Track::default()
+        }
+    }
+
+    /// Feeds one move's events to every property, in order, with the live tokens as each
+    /// event left them; returns the failures (property index, instant, what happened).
+    pub fn feed(
+        &mut self,
+        props: &[Property],
+        events: &[tbcspn::Event],
+        place_max: &mut BTreeMap<String, usize>,
+    ) -> Vec<(usize, Time, String)> {
+        let mut failures = Vec::new();
+        let mut live: HashMap<Arc<str>, Vec<Arc<Token>>> = HashMap::new();
+        for e in events {
+            let mut dropped_full = false;
+            let mut firing = None;
+            match &e.body {
+                EventBody::TokenEntered { token, places } => {
+                    self.seen.insert(token.id(), token.clone());
+                    let d = self.digest_of(token);
+                    self.digest.insert(token.id(), d);
+                    for p in places {
+                        self.live.insert((token.id(), p.clone()), token.clone());
+                    }
+                }
+                EventBody::TokenDropped { reason, .. } => {
+                    dropped_full = matches!(reason, DropReason::PlaceFull { .. });
+                }
+                EventBody::Fired(f) => {
+                    for b in f.bound() {
+                        if b.arc == tbcspn::ArcKind::Input {
+                            self.live.remove(&(b.token.id(), Arc::from(b.place)));
+                        }
+                    }
+                    for (p, t) in f.produced() {
+                        self.produced.insert(t.label_arc().clone());
+                        self.seen.insert(t.id(), t.clone());
+                        let d = self.digest_of(t);
+                        self.digest.insert(t.id(), d);
+                        self.live.insert((t.id(), Arc::from(p)), t.clone());
+                    }
+                    firing = Some(f);
+                }
+                EventBody::Expired { token, place, .. } => {
+                    self.live.remove(&(*token, place.clone()));
+                }
+                _ => {}
+            }
+            live.clear();
+            for ((_, p), t) in &self.live {
+                live.entry(p.clone()).or_default().push(t.clone());
+            }
+            for (p, ts) in &live {
+                let m = place_max.entry(p.to_string()).or_insert(0);
+                *m = (*m).max(ts.len());
+            }
+            let moment = Moment {
+                now: e.t,
+                firing,
+                dropped_full,
+                live: &live,
+                seen: &self.seen,
+            };
+            for (k, p) in props.iter().enumerate() {
+                let holds = p.formula.holds(&moment);
+                match p.mode {
+                    Mode::Never if holds => failures.push((k, e.t, describe(&e.body))),
+                    Mode::Always if !holds => failures.push((k, e.t, describe(&e.body))),
+                    Mode::NominalEventually if holds => self.reached[k] = true,
+                    _ => {}
+                }
+            }
+        }
+        failures
+    }
+
+    /// A digest of a token's ancestry: labels and payloads (copy tags removed), recursively.
+    fn digest_of(&self, t: &Token) -> u64 {
+        let mut h = DefaultHasher::new();
+        t.label().hash(&mut h);
+        for (k, v) in t.payload().iter() {
+            k.hash(&mut h);
+            untag(&format!("{v:?}")).hash(&mut h);
+        }
+        let mut parents: Vec<u64> = t
+            .provenance()
+            .iter()
+            .map(|p| self.digest.get(p).copied().unwrap_or(0))
+            .collect();
+        parents.sort();
+        parents.hash(&mut h);
+        h.finish()
+    }
+}
+
+/// A property that failed, with the schedule that shows it.
+#[derive(Clone, Debug, Serialize)]
+pub struct Violation {
+    pub property: String,
+    pub schedule: Vec<Move>,
+    /// The event at which it failed (engine time).
+    pub at: Time,
+    pub what: String,
+}
+
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Stats {
+    pub states: u64,
+    pub transitions: u64,
+    pub merged: u64,
+    pub terminal: u64,
+    /// The exploration hit `states_max` and stopped: properties hold on what was explored.
+    pub truncated: bool,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Outcome {
+    pub stats: Stats,
+    pub violations: Vec<Violation>,
+    /// The largest number of live tokens each place ever held.
+    pub place_max: BTreeMap<String, usize>,
+    /// Every distinct outcome: the labels a path's firings produced, sorted.
+    pub finals: Vec<Vec<String>>,
+    pub quantum_s: f64,
+    pub grid_instants: usize,
+    pub reduction: Reduction,
+}
+
+pub struct Explorer<'a> {
+    spec: &'a NetSpec,
+    space: &'a Space,
+    grid: Grid,
+    props: Vec<Property>,
+    reduction: Reduction,
+    states_max: u64,
+    visited: HashSet<u128>,
+    independent: Vec<Vec<bool>>,
+    perms: Vec<Vec<u32>>,
+    end: Time,
+    out: Outcome,
+    finals: HashSet<Vec<String>>,
+    failed: HashSet<usize>,
+    progress: Option<Box<dyn FnMut(&Stats) + 'a>>,
+}
+
+impl std::fmt::Debug for Explorer<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Explorer")
+            .field("stats", &self.out.stats)
+            .finish()
+    }
+}
+
+/// The places and transitions an input's token can reach.
+fn cone(spec: &NetSpec, topics: &[Arc<str>]) -> (HashSet<String>, HashSet<String>) {
+    let mut places: HashSet<String> = spec
+        .places
+        .iter()
+        .filter(|p| {
+            p.topics
+                .iter()
+                .any(|(t, _)| topics.iter().any(|x| **x == **t))
+        })
+        .map(|p| p.name.clone())
+        .collect();
+    let mut transitions = HashSet::new();
+    loop {
+        let before = (places.len(), transitions.len());
+        for t in &spec.transitions {
+            let touches = t
+                .inputs
+                .iter()
+                .chain(&t.reads)
+                .any(|a| places.contains(&a.place))
+                || t.inhibitors.iter().any(|i| places.contains(&i.place));
+            if touches {
+                transitions.insert(t.name.clone());
+                for o in &t.outputs {
+                    places.insert(o.place.clone());
+                }
+            }
+        }
+        if (places.len(), transitions.len()) == before {
+            return (places, transitions);
+        }
+    }
+}
+
+fn permutations(k: u32) -> Vec<Vec<u32>> {
+    let mut out = vec![vec![]];
+    for n in 1..=k {
+        let mut next = Vec::new();
+        for p in &out {
+            for pos in 0..=p.len() {
+                let mut q = p.clone();
+                q.insert(pos, n);
+                next.push(q);
+            }
+        }
+        out = next;
+    }
+    out
+}
+
+/// `#i` → `#perm[i-1]` in a string (copy tags).
+fn retag(s: &str, perm: &[u32]) -> String {
+    let mut out = String::with_capacity(s.len());
+    let b: Vec<char> = s.chars().collect();
+    let mut i = 0;
+    while i < b.len() {
+        if b[i] == '#' {
+            let digits: String = b[i + 1..]
+                .iter()
+                .take_while(|c| c.is_ascii_digit())
+                .collect();
+            if let Some(k) = digits
+                .parse::<usize>()
+                .ok()
+                .filter(|k| *k >= 1 && *k <= perm.len())
+            {
+                out.push('#');
+                out.push_str(&perm[k - 1].to_string());
+                i += 1 + digits.len();
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    out
+}
+
+fn untag(s: &str) -> String {
+    retag(s, &[0; 8])
+}
+
+impl<'a> Explorer<'a> {
+    pub fn new(
+        spec: &'a NetSpec,
+        space: &'a Space,
+        grid: Grid,
+        props: Vec<Property>,
+        reduction: Reduction,
+        states_max: u64,
+    ) -> Explorer<'a> {
+        let cones: Vec<_> = space
+            .inputs
+            .iter()
+            .map(|i| {
+                let topics: Vec<Arc<str>> =
+                    i.draft.head.topics.iter().map(|t| t.name.clone()).collect();
+                cone(spec, &topics)
+            })
+            .collect();
+        let n = space.inputs.len();
+        let mut independent = vec![vec![false; n]; n];
+        for i in 0..n {
+            for j in 0..n {
+                independent[i][j] = i != j
+                    && cones[i].0.is_disjoint(&cones[j].0)
+                    && cones[i].1.is_disjoint(&cones[j].1);
+            }
+        }
+        let perms = if reduction.symmetry && space.copies > 1 {
+            permutations(space.copies)
+        } else {
+            vec![(1..=space.copies).collect()]
+        };
+        let end = Time(grid.instants.last().map_or(0, |t| t.0) + grid.quantum);
+        let quantum_s = grid.quantum as f64 / 1e6;
+        let grid_instants = grid.instants.len();
+        Explorer {
+            spec,
+            space,
+            grid,
+            props,
+            reduction,
+            states_max,
+            visited: HashSet::new(),
+            independent,
+            perms,
+            end,
+            out: Outcome {
+                stats: Stats::default(),
+                violations: Vec::new(),
+                place_max: BTreeMap::new(),
+                finals: Vec::new(),
+                quantum_s,
+                grid_instants,
+                reduction,
+            },
+            finals: HashSet::new(),
+            failed: HashSet::new(),
+            progress: None,
+        }
+    }
+
+    /// Called every 10,000 states.
+    pub fn on_progress(&mut self, f: impl FnMut(&Stats) + 'a) {
+        self.progress = Some(Box::new(f));
+    }
+
+    pub fn run(mut self) -> Result<Outcome, crate::VerifyError> {
+        let net = self.spec.build().map_err(crate::VerifyError::Net)?;
+        let engine = Engine::new(
+            net,
+            Config {
+                record_not_fired: false,
+                ..Config::default()
+            },
+        );
+        let all = if self.space.inputs.len() == 64 {
+            u64::MAX
+        } else {
+            (1u64 << self.space.inputs.len()) - 1
+        };
+        let root = Node {
+            engine,
+            track: Track::new(self.props.len()),
+            at: 0,
+            pending: all,
+            last_now: None,
+            nominal: true,
+            trail: None,
+        };
+        let mut root = root;
+        if let Some(first) = self.grid.instants.first().copied() {
+            let mut e = root.engine.clone();
+            e.advance(first).map_err(crate::VerifyError::Engine)?;
+            root.engine = e;
+        }
+        let mut stack = vec![root];
+        while let Some(node) = stack.pop() {
+            if self.out.stats.states >= self.states_max {
+                self.out.stats.truncated = true;
+                break;
+            }
+            if self.reduction.merge {
+                let k = self.key(&node);
+                if !self.visited.insert(k) {
+                    self.out.stats.merged += 1;
+                    continue;
+                }
+            }
+            self.out.stats.states += 1;
+            if self.out.stats.states % 10_000 == 0 {
+                if let Some(p) = self.progress.as_mut() {
+                    p(&self.out.stats);
+                }
+            }
+            self.expand(node, &mut stack)?;
+        }
+        let mut finals: Vec<Vec<String>> = self.finals.into_iter().collect();
+        finals.sort();
+        self.out.finals = finals;
+        Ok(self.out)
+    }
+
+    fn expand(&mut self, node: Node, stack: &mut Vec<Node>) -> Result<(), crate::VerifyError> {
+        let now = self.grid.instants[node.at];
+        let next = self.grid.instants.get(node.at + 1).copied();
+        // Deliveries now.
+        for i in (0..self.space.inputs.len()).rev() {
+            if node.pending & (1 << i) == 0 || !self.space.inputs[i].may_arrive(now) {
+                continue;
+            }
+            if self.reduction.partial_order {
+                if let Some(j) = node.last_now {
+                    if i < j && self.independent[i][j] {
+                        continue;
+                    }
+                }
+            }
+            let input = &self.space.inputs[i];
+            let mut child = node.clone();
+            child.pending &= !(1 << i);
+            child.last_now = Some(i);
+            let first = input.classes[0];
+            if !(input.nominal && first.lo <= now && now <= first.hi) {
+                child.nominal = false;
+            }
+            child.trail = Some(Rc::new(Trail {
+                mv: Move::Deliver { at: now, input: i },
+                parent: node.trail.clone(),
+            }));
+            // A refused token (stale on arrival, no subscriber) is an event like any other.
+            let _ = child.engine.inject(now, input.at(now));
+            self.observe(&mut child);
+            self.out.stats.transitions += 1;
+            stack.push(child);
+        }
+        // Time passes.
+        let mandatory_due = |to: Time| {
+            (0..self.space.inputs.len()).any(|i| {
+                node.pending & (1 << i) != 0
+                    && !self.space.inputs[i].optional
+                    && self.space.inputs[i].over_by(to)
+            })
+        };
+        let to = next.unwrap_or(self.end);
+        if mandatory_due(to) {
+            return Ok(());
+        }
+        let mut child = node.clone();
+        child.last_now = None;
+        for i in 0..self.space.inputs.len() {
+            let input = &self.space.inputs[i];
+            if child.pending & (1 << i) == 0 {
+                continue;
+            }
+            // A nominal input that missed its first class leaves the nominal set.
+            if input.nominal && input.classes[0].hi < to {
+                child.nominal = false;
+            }
+            if input.over_by(to) {
+                child.pending &= !(1 << i);
+            }
+        }
+        child.trail = Some(Rc::new(Trail {
+            mv: Move::Tick { to },
+            parent: node.trail.clone(),
+        }));
+        child
+            .engine
+            .advance(to)
+            .map_err(crate::VerifyError::Engine)?;
+        self.observe(&mut child);
+        self.out.stats.transitions += 1;
+        match next {
+            Some(_) => {
+                child.at += 1;
+                stack.push(child);
+            }
+            None => self.terminal(&child),
+        }
+        Ok(())
+    }
+
+    fn terminal(&mut self, node: &Node) {
+        self.out.stats.terminal += 1;
+        let labels: Vec<String> = node.track.produced.iter().map(|l| l.to_string()).collect();
+        self.finals.insert(labels);
+        let unmet: Vec<(usize, String)> = self
+            .props
+            .iter()
+            .enumerate()
+            .filter(|(k, p)| {
+                p.mode == Mode::NominalEventually && node.nominal && !node.track.reached[*k]
+            })
+            .map(|(k, p)| (k, p.name.clone()))
+            .collect();
+        for (k, name) in unmet {
+            self.fail(
+                k,
+                node,
+                self.end,
+                format!("the nominal evidence set ended without meeting `{name}`"),
+            );
+        }
+    }
+
+    fn fail(&mut self, k: usize, node: &Node, at: Time, what: String) {
+        if self.failed.insert(k) {
+            self.out.violations.push(Violation {
+                property: self.props[k].name.clone(),
+                schedule: moves(&node.trail),
+                at,
+                what,
+            });
+        }
+    }
+
+    fn observe(&mut self, node: &mut Node) {
+        let events = node.engine.take_events();
+        for (k, at, what) in node
+            .track
+            .feed(&self.props, &events, &mut self.out.place_max)
+        {
+            self.fail(k, node, at, what);
+        }
+    }
+
+    fn key(&self, node: &Node) -> u128 {
+        let marking = node.engine.marking();
+        let mut tokens: Vec<(TokenId, &str, &Arc<Token>)> = marking
+            .iter()
+            .flat_map(|(p, ts)| ts.iter().map(move |t| (t.id(), &**p, t)))
+            .collect();
+        tokens.sort_by_key(|t| t.0);
+        let mut best: Option<u128> = None;
+        for perm in &self.perms {
+            let mut s = String::new();
+            s.push_str(&format!(
+                "{}|{}|{}|{:?}|{:?}|",
+                node.at,
+                node.nominal,
+                node.pending_key(self.space, perm),
+                node.track.reached,
+                node.track.produced
+            ));
+            if let Some(j) = node.last_now {
+                s.push_str(&format!("now:{}|", self.permuted(j, perm)));
+            }
+            for (id, p, t) in &tokens {
+                s.push_str(p);
+                s.push(';');
+                s.push_str(t.label());
+                for (k, v) in t.payload().iter() {
+                    s.push_str(k);
+                    s.push('=');
+                    s.push_str(&retag(&format!("{v:?}"), perm));
+                    s.push(',');
+                }
+                s.push_str(&format!(
+                    ";{};{};{};{}|",
+                    t.confidence(),
+                    t.t().0,
+                    t.ttl().0,
+                    node.track.digest.get(id).copied().unwrap_or(0)
+                ));
+            }
+            let mut h1 = DefaultHasher::new();
+            s.hash(&mut h1);
+            let mut h2 = DefaultHasher::new();
+            "second".hash(&mut h2);
+            s.hash(&mut h2);
+            let k = ((h1.finish() as u128) << 64) | h2.finish() as u128;
+            best = Some(best.map_or(k, |b| b.min(k)));
+        }
+        best.unwrap_or(0)
+    }
+
+    fn permuted(&self, i: usize, perm: &[u32]) -> usize {
+        let input = &self.space.inputs[i];
+        if input.copy == 0 {
+            return i;
+        }
+        let want = perm[input.copy as usize - 1];
+        self.space
+            .inputs
+            .iter()
+            .position(|x| x.template == input.template && x.copy == want)
+            .unwrap_or(i)
+    }
+}
+
+impl Node {
+    fn pending_key(&self, space: &Space, perm: &[u32]) -> u64 {
+        let mut out = 0u64;
+        for (i, input) in space.inputs.iter().enumerate() {
+            if self.pending & (1 << i) == 0 {
+                continue;
+            }
+            let j = if input.copy == 0 {
+                i
+            } else {
+                let want = perm[input.copy as usize - 1];
+                space
+                    .inputs
+                    .iter()
+                    .position(|x| x.template == input.template && x.copy == want)
+                    .unwrap_or(i)
+            };
+            out |= 1 << j;
+        }
+        out
+    }
+}
+
+fn describe(e: &EventBody) -> String {
+    match e {
+        EventBody::Fired(f) => {
+            let produced: Vec<String> = f
+                .produced()
+                .map(|(p, t)| format!("{} #{} in {p}", t.label(), t.id().0))
+                .collect();
+            let bound: Vec<String> = f
+                .bound()
+                .map(|b| format!("{} #{}", b.token.label(), b.token.id().0))
+                .collect();
+            format!(
+                "{} fired on [{}] and produced [{}]",
+                f.transition(),
+                bound.join(", "),
+                produced.join(", ")
+            )
+        }
+        EventBody::TokenEntered { token, places } => {
+            format!("{} #{} entered {:?}", token.label(), token.id().0, places)
+        }
+        EventBody::TokenDropped { token, reason } => {
+            format!("{} #{} dropped: {reason:?}", token.label(), token.id().0)
+        }
+        EventBody::Expired {
+            token,
+            label,
+            place,
+        } => {
+            format!("{label} #{} expired from {place}", token.0)
+        }
+        other => other.kind().to_string(),
+    }
+}

@@ -1,0 +1,558 @@
+//! Properties: a small language over markings and provenance, checked after every event of
+//! every explored path.
+//!
+//! ```text
+//! property := "never" formula | "always" formula | "nominal" "eventually" formula
+//! formula  := conj ("||" conj)*        conj := unary ("&&" unary)*
+//! unary    := "!" unary | "(" formula ")" | atom
+//! atom     := count(PLACE) CMP INT     live tokens in a place        CMP: < <= == != >= >
+//!           | produced(LABEL)          this event produced a LABEL token
+//!           | lacks(LABEL, ANCESTOR [, FIELD = "VALUE"])
+//!                                      it produced a LABEL token none of whose ancestors is
+//!                                      an ANCESTOR (with that payload field)
+//!           | unsync(LABEL, expiry|creation, SECONDS)
+//!                                      it produced a LABEL token whose evidence (the tokens
+//!                                      the firing bound) spreads beyond that window
+//!           | conflict(LABEL, OTHER, SECONDS)
+//!                                      it produced a LABEL token while an OTHER token was
+//!                                      live within SECONDS (expiry rule) of its evidence, or
+//!                                      with an OTHER among its ancestors
+//!           | full()                   a token was dropped because its place was full
+//! ```
+//!
+//! `never F`: F holds after no event. `always F`: F holds after every event.
+//! `nominal eventually F`: on every path of the nominal evidence set (nominal inputs in their
+//! first class, the others never), F held after some event.
+//!
+//! Built in (their parameters come from the input space):
+//! - `authorised`: `never lacks(GOAL, Authorisation, decision = "approve")`;
+//! - `windows`: `never unsync(L, expiry, ths)` for every required window of the space, and
+//!   every firing within its own transition's declared window;
+//! - `coherent`: `never conflict(L, OTHER, ths)` for every conflict of the space;
+//! - `bounded`: `never full()`, and the largest count of every place is reported;
+//! - `happy-path`: `nominal eventually produced(GOAL)`.
+
+use crate::space::Space;
+use crate::VerifyError;
+use std::collections::HashMap;
+use std::sync::Arc;
+use tbcspn::{Span, Time, Token, TokenId, Value, WindowRule};
+
+pub const BUILT_IN: &[&str] = &["authorised", "windows", "coherent", "bounded", "happy-path"];
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cmp {
+    Lt,
+    Le,
+    Eq,
+    Ne,
+    Ge,
+    Gt,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Atom {
+    Count {
+        place: String,
+        cmp: Cmp,
+        n: usize,
+    },
+    Produced {
+        label: String,
+    },
+    Lacks {
+        label: String,
+        ancestor: String,
+        field: Option<(String, String)>,
+    },
+    Unsync {
+        label: String,
+        rule: WindowRule,
+    },
+    Conflict {
+        label: String,
+        other: String,
+        ths: Span,
+    },
+    Full,
+    /// The firing left its own transition's declared window (the engine's self-check).
+    OwnWindow,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Formula {
+    Atom(Atom),
+    Not(Box<Formula>),
+    And(Box<Formula>, Box<Formula>),
+    Or(Box<Formula>, Box<Formula>),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    Never,
+    Always,
+    NominalEventually,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Property {
+    /// The name it was asked for by (a built-in's name, or the text).
+    pub name: String,
+    pub mode: Mode,
+    pub formula: Formula,
+}
+
+/// What one event looks like to a property.
+#[derive(Debug)]
+pub struct Moment<'a> {
+    pub now: Time,
+    /// The firing of this event: transition, bound tokens, produced tokens, its own window.
+    pub firing: Option<&'a tbcspn::Firing>,
+    pub dropped_full: bool,
+    /// Live tokens after the event, by place.
+    pub live: &'a HashMap<Arc<str>, Vec<Arc<Token>>>,
+    /// Every token seen on the path, for provenance.
+    pub seen: &'a HashMap<TokenId, Arc<Token>>,
+}
+
+fn ancestors<'a>(t: &Token, seen: &'a HashMap<TokenId, Arc<Token>>) -> Vec<&'a Arc<Token>> {
+    let mut out = Vec::new();
+    let mut stack: Vec<TokenId> = t.provenance().to_vec();
+    let mut visited = std::collections::HashSet::new();
+    while let Some(id) = stack.pop() {
+        if !visited.insert(id) {
+            continue;
+        }
+        if let Some(a) = seen.get(&id) {
+            stack.extend(a.provenance().iter().copied());
+            out.push(a);
+        }
+    }
+    out
+}
+
+fn field_is(t: &Token, field: &str, value: &str) -> bool {
+    matches!(t.payload().get(field), Some(Value::Str(s)) if &**s == value)
+}
+
+fn spread(rule: &WindowRule, tokens: &[&Arc<Token>]) -> (Span, Span) {
+    let key = |t: &Token| match rule {
+        WindowRule::Expiry { .. } => t.expiry().0,
+        WindowRule::Creation { .. } => t.t().0,
+    };
+    let lo = tokens.iter().map(|t| key(t)).min().unwrap_or(0);
+    let hi = tokens.iter().map(|t| key(t)).max().unwrap_or(0);
+    (Span(hi - lo), rule.bound())
+}
+
+impl Atom {
+    fn holds(&self, m: &Moment<'_>) -> bool {
+        let produced = || {
+            m.firing
+                .into_iter()
+                .flat_map(|f| f.produced().map(|(_, t)| t))
+        };
+        let bound = || -> Vec<&Arc<Token>> {
+            m.firing
+                .map(|f| f.bound().map(|b| b.token).collect())
+                .unwrap_or_default()
+        };
+        match self {
+            Atom::Count { place, cmp, n } => {
+                let c = m.live.get(place.as_str()).map_or(0, Vec::len);
+                match cmp {
+                    Cmp::Lt => c < *n,
+                    Cmp::Le => c <= *n,
+                    Cmp::Eq => c == *n,
+                    Cmp::Ne => c != *n,
+                    Cmp::Ge => c >= *n,
+                    Cmp::Gt => c > *n,
+                }
+            }
+            Atom::Produced { label } => produced().any(|t| t.label() == label),
+            Atom::Lacks {
+                label,
+                ancestor,
+                field,
+            } => produced().filter(|t| t.label() == label).any(|t| {
+                !ancestors(t, m.seen).iter().any(|a| {
+                    a.label() == ancestor && field.as_ref().is_none_or(|(f, v)| field_is(a, f, v))
+                })
+            }),
+            Atom::Unsync { label, rule } => {
+                produced().any(|t| t.label() == label) && {
+                    let (s, b) = spread(rule, &bound());
+                    s > b
+                }
+            }
+            Atom::Conflict { label, other, ths } => {
+                produced().filter(|t| t.label() == label).any(|t| {
+                    let evidence = bound();
+                    let near = m.live.values().flatten().any(|o| {
+                        o.label() == other
+                            && evidence
+                                .iter()
+                                .any(|e| o.expiry().distance(e.expiry()) <= *ths)
+                    });
+                    near || ancestors(t, m.seen).iter().any(|a| a.label() == other)
+                })
+            }
+            Atom::Full => m.dropped_full,
+            Atom::OwnWindow => m
+                .firing
+                .is_some_and(|f| f.window().is_some_and(|w| w.spread > w.bound)),
+        }
+    }
+}
+
+impl Formula {
+    pub fn holds(&self, m: &Moment<'_>) -> bool {
+        match self {
+            Formula::Atom(a) => a.holds(m),
+            Formula::Not(f) => !f.holds(m),
+            Formula::And(a, b) => a.holds(m) && b.holds(m),
+            Formula::Or(a, b) => a.holds(m) || b.holds(m),
+        }
+    }
+}
+
+fn or_all(mut v: Vec<Formula>) -> Formula {
+    let first = v
+        .pop()
+        .unwrap_or(Formula::Not(Box::new(Formula::Atom(Atom::Full))));
+    let first = if v.is_empty() && matches!(first, Formula::Not(_)) {
+        // No requirement: never (full ∧ ¬full).
+        Formula::And(
+            Box::new(Formula::Atom(Atom::Full)),
+            Box::new(Formula::Not(Box::new(Formula::Atom(Atom::Full)))),
+        )
+    } else {
+        first
+    };
+    v.into_iter()
+        .fold(first, |acc, f| Formula::Or(Box::new(f), Box::new(acc)))
+}
+
+/// A property by built-in name or as text.
+pub fn property(text: &str, space: &Space) -> Result<Property, VerifyError> {
+    let secs = |s: f64| Span::from_secs_f64(s).unwrap_or(Span::ZERO);
+    let built = |mode, formula| {
+        Ok(Property {
+            name: text.to_string(),
+            mode,
+            formula,
+        })
+    };
+    match text {
+        "authorised" => built(
+            Mode::Never,
+            Formula::Atom(Atom::Lacks {
+                label: space.goal.clone(),
+                ancestor: "Authorisation".into(),
+                field: Some(("decision".into(), "approve".into())),
+            }),
+        ),
+        "windows" => {
+            let mut v: Vec<Formula> = space
+                .windows
+                .iter()
+                .map(|(l, s)| {
+                    Formula::Atom(Atom::Unsync {
+                        label: l.clone(),
+                        rule: WindowRule::Expiry { ths: secs(*s) },
+                    })
+                })
+                .collect();
+            v.push(Formula::Atom(Atom::OwnWindow));
+            built(Mode::Never, or_all(v))
+        }
+        "coherent" => built(
+            Mode::Never,
+            or_all(
+                space
+                    .conflicts
+                    .iter()
+                    .map(|c| {
+                        Formula::Atom(Atom::Conflict {
+                            label: c.label.clone(),
+                            other: c.with.clone(),
+                            ths: secs(c.ths_s),
+                        })
+                    })
+                    .collect(),
+            ),
+        ),
+        "bounded" => built(Mode::Never, Formula::Atom(Atom::Full)),
+        "happy-path" => built(
+            Mode::NominalEventually,
+            Formula::Atom(Atom::Produced {
+                label: space.goal.clone(),
+            }),
+        ),
+        _ => parse(text),
+    }
+}
+
+// --- the parser -------------------------------------------------------------------------
+
+#[derive(Clone, Debug, PartialEq)]
+enum Tok {
+    Ident(String),
+    Str(String),
+    Num(f64),
+    Sym(&'static str),
+}
+
+fn lex(text: &str) -> Result<Vec<Tok>, String> {
+    let mut out = Vec::new();
+    let c: Vec<char> = text.chars().collect();
+    let mut i = 0;
+    while i < c.len() {
+        let ch = c[i];
+        if ch.is_whitespace() {
+            i += 1;
+        } else if ch.is_ascii_alphabetic() || ch == '_' {
+            let s: String = c[i..]
+                .iter()
+                .take_while(|c| c.is_ascii_alphanumeric() || **c == '_' || **c == '-')
+                .collect();
+            i += s.chars().count();
+            out.push(Tok::Ident(s));
+        } else if ch.is_ascii_digit() || ch == '.' {
+            let s: String = c[i..]
+                .iter()
+                .take_while(|c| c.is_ascii_digit() || **c == '.')
+                .collect();
+            i += s.len();
+            out.push(Tok::Num(
+                s.parse().map_err(|_| format!("`{s}` is not a number"))?,
+            ));
+        } else if ch == '"' {
+            let s: String = c[i + 1..].iter().take_while(|c| **c != '"').collect();
+            if i + 1 + s.chars().count() >= c.len() {
+                return Err("unterminated string".into());
+            }
+            i += s.chars().count() + 2;
+            out.push(Tok::Str(s));
+        } else {
+            let two: String = c[i..(i + 2).min(c.len())].iter().collect();
+            let sym = ["&&", "||", "<=", ">=", "==", "!="]
+                .into_iter()
+                .find(|s| *s == two);
+            if let Some(s) = sym {
+                out.push(Tok::Sym(s));
+                i += 2;
+            } else {
+                let one = ["(", ")", ",", "!", "<", ">", "="]
+                    .into_iter()
+                    .find(|s| s.starts_with(ch))
+                    .ok_or_else(|| format!("unexpected `{ch}`"))?;
+                out.push(Tok::Sym(one));
+                i += 1;
+            }
+        }
+    }
+    Ok(out)
+}
+
+struct Parser {
+    toks: Vec<Tok>,
+    at: usize,
+}
+
+impl Parser {
+    fn peek(&self) -> Option<&Tok> {
+        self.toks.get(self.at)
+    }
+    fn next(&mut self) -> Option<Tok> {
+        let t = self.toks.get(self.at).cloned();
+        self.at += 1;
+        t
+    }
+    fn sym(&mut self, s: &'static str) -> Result<(), String> {
+        match self.next() {
+            Some(Tok::Sym(x)) if x == s => Ok(()),
+            other => Err(format!("expected `{s}`, found {other:?}")),
+        }
+    }
+    fn ident(&mut self) -> Result<String, String> {
+        match self.next() {
+            Some(Tok::Ident(s)) => Ok(s),
+            other => Err(format!("expected a name, found {other:?}")),
+        }
+    }
+    fn num(&mut self) -> Result<f64, String> {
+        match self.next() {
+            Some(Tok::Num(x)) => Ok(x),
+            other => Err(format!("expected a number, found {other:?}")),
+        }
+    }
+    fn formula(&mut self) -> Result<Formula, String> {
+        let mut f = self.conj()?;
+        while self.peek() == Some(&Tok::Sym("||")) {
+            self.next();
+            f = Formula::Or(Box::new(f), Box::new(self.conj()?));
+        }
+        Ok(f)
+    }
+    fn conj(&mut self) -> Result<Formula, String> {
+        let mut f = self.unary()?;
+        while self.peek() == Some(&Tok::Sym("&&")) {
+            self.next();
+            f = Formula::And(Box::new(f), Box::new(self.unary()?));
+        }
+        Ok(f)
+    }
+    fn unary(&mut self) -> Result<Formula, String> {
+        match self.peek() {
+            Some(Tok::Sym("!")) => {
+                self.next();
+                Ok(Formula::Not(Box::new(self.unary()?)))
+            }
+            Some(Tok::Sym("(")) => {
+                self.next();
+                let f = self.formula()?;
+                self.sym(")")?;
+                Ok(f)
+            }
+            _ => Ok(Formula::Atom(self.atom()?)),
+        }
+    }
+    fn atom(&mut self) -> Result<Atom, String> {
+        let name = self.ident()?;
+        self.sym("(")?;
+        let a = match name.as_str() {
+            "count" => {
+                let place = self.ident()?;
+                self.sym(")")?;
+                let cmp = match self.next() {
+                    Some(Tok::Sym("<")) => Cmp::Lt,
+                    Some(Tok::Sym("<=")) => Cmp::Le,
+                    Some(Tok::Sym("==")) => Cmp::Eq,
+                    Some(Tok::Sym("!=")) => Cmp::Ne,
+                    Some(Tok::Sym(">=")) => Cmp::Ge,
+                    Some(Tok::Sym(">")) => Cmp::Gt,
+                    other => return Err(format!("expected a comparison, found {other:?}")),
+                };
+                let n = self.num()?;
+                if n < 0.0 || n.fract() != 0.0 {
+                    return Err(format!("count is compared with a whole number, not {n}"));
+                }
+                return Ok(Atom::Count {
+                    place,
+                    cmp,
+                    n: n as usize,
+                });
+            }
+            "produced" => Atom::Produced {
+                label: self.ident()?,
+            },
+            "lacks" => {
+                let label = self.ident()?;
+                self.sym(",")?;
+                let ancestor = self.ident()?;
+                let field = if self.peek() == Some(&Tok::Sym(",")) {
+                    self.next();
+                    let f = self.ident()?;
+                    self.sym("=")?;
+                    match self.next() {
+                        Some(Tok::Str(v)) => Some((f, v)),
+                        other => return Err(format!("expected a string, found {other:?}")),
+                    }
+                } else {
+                    None
+                };
+                Atom::Lacks {
+                    label,
+                    ancestor,
+                    field,
+                }
+            }
+            "unsync" => {
+                let label = self.ident()?;
+                self.sym(",")?;
+                let rule = self.ident()?;
+                self.sym(",")?;
+                let s = Span::from_secs_f64(self.num()?).ok_or("bad window")?;
+                let rule = match rule.as_str() {
+                    "expiry" => WindowRule::Expiry { ths: s },
+                    "creation" => WindowRule::Creation { w: s },
+                    r => return Err(format!("window rule `{r}`: expiry or creation")),
+                };
+                Atom::Unsync { label, rule }
+            }
+            "conflict" => {
+                let label = self.ident()?;
+                self.sym(",")?;
+                let other = self.ident()?;
+                self.sym(",")?;
+                let ths = Span::from_secs_f64(self.num()?).ok_or("bad threshold")?;
+                Atom::Conflict { label, other, ths }
+            }
+            "full" => Atom::Full,
+            other => return Err(format!("unknown atom `{other}`")),
+        };
+        self.sym(")")?;
+        Ok(a)
+    }
+}
+
+/// Parses a property in the language above.
+pub fn parse(text: &str) -> Result<Property, VerifyError> {
+    let bad = |why: String| VerifyError::Property {
+        text: text.to_string(),
+        why,
+    };
+    let toks = lex(text).map_err(bad)?;
+    let mut p = Parser { toks, at: 0 };
+    let mode = match p.next() {
+        Some(Tok::Ident(m)) if m == "never" => Mode::Never,
+        Some(Tok::Ident(m)) if m == "always" => Mode::Always,
+        Some(Tok::Ident(m)) if m == "nominal" => match p.next() {
+            Some(Tok::Ident(e)) if e == "eventually" => Mode::NominalEventually,
+            _ => return Err(bad("`nominal` is followed by `eventually`".into())),
+        },
+        _ => {
+            return Err(bad(format!(
+                "a property starts with never, always or nominal eventually (or is one of {})",
+                BUILT_IN.join(", ")
+            )))
+        }
+    };
+    let formula = p.formula().map_err(bad)?;
+    if p.at < p.toks.len() {
+        return Err(bad(format!("unexpected {:?}", p.toks[p.at])));
+    }
+    Ok(Property {
+        name: text.to_string(),
+        mode,
+        formula,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_language_parses_and_rejects_with_reasons() {
+        let p = parse("never count(intercept_mission) > 1 || lacks(InterceptMission, Authorisation, decision = \"approve\")").expect("parses");
+        assert_eq!(p.mode, Mode::Never);
+        assert!(matches!(p.formula, Formula::Or(_, _)));
+        let p = parse("nominal eventually produced(InterceptMission)").expect("parses");
+        assert_eq!(p.mode, Mode::NominalEventually);
+        for bad in [
+            "sometimes produced(X)",
+            "never count(p) > 1.5",
+            "never unsync(X, sideways, 3)",
+            "never produced(X",
+            "never frobnicate(X)",
+            "never produced(X) extra",
+        ] {
+            assert!(
+                matches!(parse(bad), Err(VerifyError::Property { .. })),
+                "{bad}"
+            );
+        }
+    }
+}

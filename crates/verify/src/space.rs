@@ -1,0 +1,256 @@
+//! The input space: a bounded set of input tokens, each with the instants it may arrive at,
+//! and the properties the net must keep over all of it. A TOML file:
+//!
+//! ```toml
+//! [space]
+//! name = "coastal, one target"
+//! properties = ["authorised", "windows", "coherent", "bounded", "happy-path"]
+//! goal = "InterceptMission"          # what the happy path must reach
+//!
+//! [[input]]
+//! name = "rf"
+//! at = [[5, 20], 40]                 # timing classes: any instant in 5..20 s, or at 40 s
+//! optional = true                    # it may also never come
+//! nominal = true                     # in the nominal evidence set, in its first class
+//! copies = 2                         # concurrent targets: "#k" in the token becomes #1, #2
+//! token = { label = "RfDetection", topics = ["sensor/rf"], source = "rf/1",
+//!           confidence = 0.7, ttl_s = 30, payload = { band = "2.4GHz", ... } }
+//! ```
+//!
+//! `token` is the input-event format's token object (`netspec::inputs`), written as TOML;
+//! `age_s` (default 0) sets its sensor time that long before its arrival. Copies of one
+//! input are interchangeable apart from their `#k`: the explorer may treat them as
+//! symmetric.
+
+use crate::VerifyError;
+use serde::Deserialize;
+use tbcspn::{Span, Time, TokenDraft};
+
+/// One arrival class: every instant in `lo..=hi`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Class {
+    pub lo: Time,
+    pub hi: Time,
+}
+
+#[derive(Clone, Debug)]
+pub struct Input {
+    /// The input's name, with `#k` for a copy.
+    pub name: String,
+    pub draft: TokenDraft,
+    /// How long before arrival the sensor saw it.
+    pub age: Span,
+    pub classes: Vec<Class>,
+    pub optional: bool,
+    pub nominal: bool,
+    /// The copy (concurrent target) it belongs to, from 1; 0 for a shared input.
+    pub copy: u32,
+    /// Index of the template the copy came from.
+    pub template: usize,
+}
+
+#[derive(Clone, Debug)]
+pub struct Space {
+    pub name: String,
+    pub properties: Vec<String>,
+    pub goal: String,
+    pub windows: Vec<(String, f64)>,
+    pub conflicts: Vec<Conflict>,
+    pub inputs: Vec<Input>,
+    /// Copies per template (1 without `copies`): the symmetric groups.
+    pub copies: u32,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    space: RawSpace,
+    #[serde(rename = "input")]
+    inputs: Vec<RawInput>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSpace {
+    name: String,
+    #[serde(default)]
+    doc: String,
+    #[serde(default)]
+    properties: Vec<String>,
+    #[serde(default = "default_goal")]
+    goal: String,
+    /// Required synchronisation windows (expiry rule) per produced label, in seconds.
+    #[serde(default)]
+    windows: std::collections::BTreeMap<String, f64>,
+    #[serde(default)]
+    conflicts: Vec<Conflict>,
+}
+
+/// A coordination token that must never form while a conflicting interpretation is live
+/// within `ths_s` (expiry rule) of its evidence, nor with one among its ancestors.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Conflict {
+    pub label: String,
+    pub with: String,
+    pub ths_s: f64,
+}
+
+fn default_goal() -> String {
+    "InterceptMission".into()
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum RawAt {
+    Instant(f64),
+    Range([f64; 2]),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInput {
+    name: String,
+    at: Vec<RawAt>,
+    #[serde(default)]
+    optional: bool,
+    #[serde(default)]
+    nominal: bool,
+    #[serde(default)]
+    copies: Option<u32>,
+    #[serde(default)]
+    age_s: f64,
+    token: toml::Value,
+}
+
+fn time(file: &str, input: &str, s: f64) -> Result<Time, VerifyError> {
+    Time::from_secs_f64(s)
+        .filter(|_| s >= 0.0)
+        .ok_or_else(|| VerifyError::Space {
+            file: file.into(),
+            problem: format!("input `{input}`: {s} is not an instant (seconds ≥ 0)"),
+        })
+}
+
+/// Reads an input space. Every problem is an error naming the file and the input.
+pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
+    let bad = |problem: String| VerifyError::Space {
+        file: file.into(),
+        problem,
+    };
+    let raw: RawFile = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+    let _ = raw.space.doc;
+    let copies = raw
+        .inputs
+        .iter()
+        .filter_map(|i| i.copies)
+        .max()
+        .unwrap_or(1);
+    if copies == 0 || copies > 8 {
+        return Err(bad("copies must be 1..=8".into()));
+    }
+    if raw
+        .inputs
+        .iter()
+        .any(|i| i.copies.is_some_and(|c| c != copies))
+    {
+        return Err(bad(
+            "every input with `copies` must have the same number of copies".into(),
+        ));
+    }
+    let mut inputs = Vec::new();
+    for (template, r) in raw.inputs.iter().enumerate() {
+        if r.at.is_empty() {
+            return Err(bad(format!("input `{}`: `at` needs a class", r.name)));
+        }
+        let mut classes = Vec::new();
+        for a in &r.at {
+            let (lo, hi) = match a {
+                RawAt::Instant(x) => (*x, *x),
+                RawAt::Range([lo, hi]) => (*lo, *hi),
+            };
+            if hi < lo {
+                return Err(bad(format!(
+                    "input `{}`: class [{lo}, {hi}] is empty",
+                    r.name
+                )));
+            }
+            classes.push(Class {
+                lo: time(file, &r.name, lo)?,
+                hi: time(file, &r.name, hi)?,
+            });
+        }
+        let age = Span::from_secs_f64(r.age_s)
+            .filter(|_| r.age_s >= 0.0)
+            .ok_or_else(|| bad(format!("input `{}`: bad age_s", r.name)))?;
+        let json = serde_json::to_value(&r.token).map_err(|e| bad(e.to_string()))?;
+        let n = r.copies.unwrap_or(1);
+        for k in 1..=n {
+            let copy = if r.copies.is_some() { k } else { 0 };
+            let text = json.to_string().replace("#k", &format!("#{k}"));
+            let line = format!("{{\"at\": 0, \"token\": {text}}}");
+            let draft = netspec::parse_inputs(&line)
+                .into_iter()
+                .next()
+                .ok_or_else(|| bad(format!("input `{}`: no token", r.name)))?
+                .map_err(|e| bad(format!("input `{}`: {}", r.name, e.message)))?
+                .token
+                .ok_or_else(|| bad(format!("input `{}`: no token", r.name)))?;
+            inputs.push(Input {
+                name: if copy > 0 {
+                    format!("{}#{k}", r.name)
+                } else {
+                    r.name.clone()
+                },
+                draft,
+                age,
+                classes: classes.clone(),
+                optional: r.optional,
+                nominal: r.nominal,
+                copy,
+                template,
+            });
+        }
+    }
+    if inputs.len() > 63 {
+        return Err(bad(format!(
+            "{} inputs: at most 63 (a bounded space is the point)",
+            inputs.len()
+        )));
+    }
+    let properties = if raw.space.properties.is_empty() {
+        crate::props::BUILT_IN
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    } else {
+        raw.space.properties
+    };
+    Ok(Space {
+        name: raw.space.name,
+        properties,
+        goal: raw.space.goal,
+        windows: raw.space.windows.into_iter().collect(),
+        conflicts: raw.space.conflicts,
+        inputs,
+        copies,
+    })
+}
+
+impl Input {
+    /// The token as it arrives at `at`.
+    pub fn at(&self, at: Time) -> TokenDraft {
+        let mut d = self.draft.clone();
+        d.t = Time(at.0 - self.age.0.min(at.0));
+        d
+    }
+
+    pub fn may_arrive(&self, at: Time) -> bool {
+        self.classes.iter().any(|c| c.lo <= at && at <= c.hi)
+    }
+
+    /// No class of this input reaches `at` or later.
+    pub fn over_by(&self, at: Time) -> bool {
+        self.classes.iter().all(|c| c.hi < at)
+    }
+}

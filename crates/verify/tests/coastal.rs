@@ -1,0 +1,129 @@
+//! The shipped coastal net against the shipped input space, and nets broken on purpose
+//! against it: each is caught, and its counterexample replays on the engine to the same
+//! violation.
+
+use std::path::PathBuf;
+use verify::{Reduction, Space};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn read(rel: &str) -> String {
+    std::fs::read_to_string(root().join(rel)).expect("file")
+}
+
+fn space() -> Space {
+    verify::parse_space("verify/coastal.toml", &read("verify/coastal.toml")).expect("space")
+}
+
+fn net(rel: &str) -> netspec::NetSpec {
+    netspec::parse_net(rel, &read(rel)).expect("net")
+}
+
+#[test]
+fn the_shipped_coastal_net_keeps_every_built_in_property() {
+    let space = space();
+    let out = verify::verify(
+        &net("nets/coastal.toml"),
+        &space,
+        &space.properties,
+        Reduction::ALL,
+        5_000_000,
+    )
+    .expect("explores");
+    assert!(!out.stats.truncated, "{:?}", out.stats);
+    assert!(out.violations.is_empty(), "{:#?}", out.violations);
+    assert!(out.stats.states > 10_000, "{:?}", out.stats);
+    // Both endings are reachable: a mission (and its tasks and commands), and none.
+    assert!(out
+        .finals
+        .iter()
+        .any(|f| f.iter().any(|l| l == "InterceptMission")));
+    assert!(out
+        .finals
+        .iter()
+        .any(|f| !f.iter().any(|l| l == "InterceptMission")));
+    // Boundedness: with at most one report of each kind, no coordination place ever holds
+    // two tokens; two authorisations (approve and deny) can wait together.
+    assert_eq!(out.place_max.get("intercept_mission"), Some(&1));
+    assert_eq!(out.place_max.get("candidate_target"), Some(&1));
+    assert_eq!(out.place_max.get("authorisation"), Some(&2));
+}
+
+/// Explores a broken net, expects `property` to fail, and replays the counterexample on a
+/// fresh engine to the same failure.
+fn caught(file: &str, property: &str) -> String {
+    let space = space();
+    let spec = net(file);
+    let out = verify::verify(&spec, &space, &space.properties, Reduction::ALL, 5_000_000)
+        .expect("explores");
+    let v = out
+        .violations
+        .iter()
+        .find(|v| v.property == property)
+        .unwrap_or_else(|| panic!("{file}: `{property}` not caught: {:#?}", out.violations));
+    let lines = verify::schedule_lines(&space, &v.schedule);
+    let replayed = verify::replay(&spec, &space, &[property.to_string()], &lines).expect("replays");
+    assert!(
+        replayed
+            .iter()
+            .any(|(p, at, _)| p == property && (*at == v.at || property == "happy-path")),
+        "{file}: the counterexample did not replay to the violation\n{lines}\n{replayed:?}"
+    );
+    // And the shipped net, on the same schedule, keeps the property.
+    let fine = verify::replay(
+        &net("nets/coastal.toml"),
+        &space,
+        &[property.to_string()],
+        &lines,
+    )
+    .expect("replays");
+    assert!(
+        fine.iter().all(|(p, _, _)| p != property) || property == "happy-path",
+        "{fine:?}"
+    );
+    verify::timeline(&space, v)
+}
+
+#[test]
+fn a_mission_without_its_authorisation_arc_is_caught() {
+    let t = caught("verify/broken/no-authorisation-arc.toml", "authorised");
+    assert!(t.contains("t6_mission_release"), "{t}");
+    assert!(t.contains("never: ") && t.contains("approve"), "{t}");
+}
+
+#[test]
+fn fusion_without_its_window_is_caught() {
+    let t = caught("verify/broken/no-candidate-window.toml", "windows");
+    assert!(t.contains("t3_candidate_target"), "{t}");
+}
+
+#[test]
+fn fusion_without_the_civilian_inhibitor_is_caught() {
+    let t = caught("verify/broken/no-civilian-inhibitor.toml", "coherent");
+    assert!(t.contains("civilian"), "{t}");
+}
+
+#[test]
+fn a_net_that_cannot_reach_its_mission_fails_the_happy_path() {
+    // The ConfirmedThreat window narrowed to nothing: EO can no longer confirm in time.
+    let text = read("nets/coastal.toml").replace(
+        "window = { rule = \"expiry\", ths_s = 10.0 }",
+        "window = { rule = \"expiry\", ths_s = 0.0 }",
+    );
+    let spec = netspec::parse_net("narrow.toml", &text).expect("net");
+    let space = space();
+    let out = verify::verify(
+        &spec,
+        &space,
+        &["happy-path".into()],
+        Reduction::ALL,
+        5_000_000,
+    )
+    .expect("explores");
+    let v = out.violations.first().expect("caught");
+    let lines = verify::schedule_lines(&space, &v.schedule);
+    let replayed = verify::replay(&spec, &space, &["happy-path".into()], &lines).expect("replays");
+    assert_eq!(replayed.len(), 1, "{replayed:?}");
+}
