@@ -3,6 +3,8 @@
 //! It owns argument parsing, file and terminal I/O and exit codes, and nothing else: every
 //! piece of behaviour lives in a library crate, so what the binary does, tests can do.
 
+mod verify_cmd;
+
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -62,6 +64,9 @@ enum Command {
     /// again on the same store it recovers, resumes after the last input it recorded, and
     /// dispatches every mission exactly once.
     Node(NodeArgs),
+    /// Verify a net before it flies: every schedule of a bounded input space explored on the
+    /// engine, coordination properties checked, counterexamples that replay.
+    Verify(verify_cmd::VerifyArgs),
 }
 
 #[derive(Subcommand)]
@@ -254,6 +259,7 @@ fn main() -> ExitCode {
         Some(Command::Explain { db, mission, json }) => explain(&db, &mission, json),
         Some(Command::Replay { db }) => replay(&db),
         Some(Command::Node(a)) => run_node(a),
+        Some(Command::Verify(a)) => verify_cmd::verify(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -366,3 +366,65 @@ fn the_case_study_runs_on_the_wire_to_the_same_mission() {
     assert_eq!(fired(&wired), fired(&local));
     assert!(wired.contains("t6_mission_release fired"));
 }
+
+#[test]
+fn verify_holds_on_the_shipped_net_and_a_broken_nets_counterexample_replays_in_run() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let p = |rel: &str| root.join(rel).display().to_string();
+    let (ok, out, err) = gswarm(&[
+        "verify",
+        &p("nets/coastal.toml"),
+        "--inputs",
+        &p("verify/coastal.toml"),
+        "--json",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).expect("one JSON object");
+    assert_eq!(v["holds"], true, "{out}");
+    assert!(v["stats"]["states"].as_u64().is_some_and(|s| s > 10_000));
+    let dir = std::env::temp_dir().join(format!("gswarm-verify-{}", std::process::id()));
+    let broken = p("verify/broken/no-authorisation-arc.toml");
+    let (ok, out, err) = gswarm(&[
+        "verify",
+        &broken,
+        "--inputs",
+        &p("verify/coastal.toml"),
+        "--counterexamples",
+        &dir.display().to_string(),
+    ]);
+    assert!(!ok, "a violated property fails the command");
+    assert!(
+        out.contains("VIOLATED  authorised") && err.contains("violated"),
+        "{out}\n{err}"
+    );
+    let cx = dir.join("authorised.jsonl").display().to_string();
+    // The counterexample on the broken net: a mission with no authorisation behind it.
+    let (ok, out, err) = gswarm(&["run", "--net", &broken, "--events", &cx, "--json"]);
+    assert!(ok, "{err}");
+    let mission = out
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find(|e| e["transition"] == "t6_mission_release")
+        .expect("the broken net releases a mission");
+    let bound: Vec<&str> = mission["bound"]
+        .as_array()
+        .expect("bound")
+        .iter()
+        .filter_map(|b| b["label"].as_str())
+        .collect();
+    assert_eq!(bound, ["ConfirmedThreat"], "{mission}");
+    // The same events on the shipped net release nothing.
+    let (ok, out, _) = gswarm(&[
+        "run",
+        "--net",
+        &p("nets/coastal.toml"),
+        "--events",
+        &cx,
+        "--json",
+    ]);
+    assert!(ok);
+    assert!(!out.contains("t6_mission_release\",\"firing"), "{out}");
+    assert!(out
+        .lines()
+        .all(|l| !l.contains("\"InterceptMission\"") || l.contains("not_fired")));
+}

@@ -241,6 +241,9 @@ pub struct Outcome {
     pub reduction: Reduction,
 }
 
+/// A callback shown the statistics as the exploration goes.
+type Progress<'a> = Box<dyn FnMut(&Stats) + 'a>;
+
 pub struct Explorer<'a> {
     spec: &'a NetSpec,
     space: &'a Space,
@@ -255,7 +258,7 @@ pub struct Explorer<'a> {
     out: Outcome,
     finals: HashSet<Vec<String>>,
     failed: HashSet<usize>,
-    progress: Option<Box<dyn FnMut(&Stats) + 'a>>,
+    progress: Option<Progress<'a>>,
 }
 
 impl std::fmt::Debug for Explorer<'_> {
@@ -458,7 +461,7 @@ impl<'a> Explorer<'a> {
                 }
             }
             self.out.stats.states += 1;
-            if self.out.stats.states % 10_000 == 0 {
+            if self.out.stats.states.is_multiple_of(10_000) {
                 if let Some(p) = self.progress.as_mut() {
                     p(&self.out.stats);
                 }

@@ -150,12 +150,15 @@ pub fn to_pnml(spec: &NetSpec) -> String {
             xml(&p.name)
         ));
     }
-    let mut arc = 0;
-    let mut edge = |s: &mut String, from: String, to: String, w: u32| {
-        arc += 1;
-        s.push_str(&format!(
-            "      <arc id=\"a{arc}\" source=\"{from}\" target=\"{to}\"><inscription><text>{w}</text></inscription></arc>\n"
-        ));
+    // One arc per (source, target), its weight the sum: two outputs into one place are one
+    // arc of weight 2, which every P/T tool reads the same way.
+    let mut arcs: Vec<((String, String), u32)> = Vec::new();
+    let mut add = |from: String, to: String, w: u32| match arcs
+        .iter_mut()
+        .find(|(k, _)| k.0 == from && k.1 == to)
+    {
+        Some((_, x)) => *x += w,
+        None => arcs.push(((from, to), w)),
     };
     for t in &spec.transitions {
         s.push_str(&format!(
@@ -170,36 +173,23 @@ pub fn to_pnml(spec: &NetSpec) -> String {
             ));
         }
         s.push_str("</transition>\n");
+        let tid = format!("t.{}", xml(&t.name));
         for a in &t.inputs {
-            edge(
-                &mut s,
-                format!("p.{}", xml(&a.place)),
-                format!("t.{}", xml(&t.name)),
-                a.multiplicity,
-            );
+            add(format!("p.{}", xml(&a.place)), tid.clone(), a.multiplicity);
         }
         for r in &t.reads {
-            edge(
-                &mut s,
-                format!("p.{}", xml(&r.place)),
-                format!("t.{}", xml(&t.name)),
-                1,
-            );
-            edge(
-                &mut s,
-                format!("t.{}", xml(&t.name)),
-                format!("p.{}", xml(&r.place)),
-                1,
-            );
+            add(format!("p.{}", xml(&r.place)), tid.clone(), 1);
+            add(tid.clone(), format!("p.{}", xml(&r.place)), 1);
         }
         for o in &t.outputs {
-            edge(
-                &mut s,
-                format!("t.{}", xml(&t.name)),
-                format!("p.{}", xml(&o.place)),
-                1,
-            );
+            add(tid.clone(), format!("p.{}", xml(&o.place)), 1);
         }
+    }
+    for (k, ((from, to), w)) in arcs.iter().enumerate() {
+        s.push_str(&format!(
+            "      <arc id=\"a{}\" source=\"{from}\" target=\"{to}\"><inscription><text>{w}</text></inscription></arc>\n",
+            k + 1
+        ));
     }
     s.push_str("    </page>\n  </net>\n</pnml>\n");
     s

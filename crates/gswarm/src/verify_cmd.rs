@@ -1,0 +1,255 @@
+//! `gswarm verify`: the verifier on a net file and an input space.
+
+use anyhow::{anyhow, Context, Result};
+use clap::Args;
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub struct VerifyArgs {
+    /// The net file.
+    pub net: PathBuf,
+    /// The input space (e.g. verify/coastal.toml): the inputs, their timing classes, and the
+    /// properties to check.
+    #[arg(long)]
+    pub inputs: PathBuf,
+    /// A property to check instead of the space's: a built-in name (authorised, windows,
+    /// coherent, bounded, happy-path) or the property language (docs/verify.md). Repeatable.
+    #[arg(long = "property")]
+    pub properties: Vec<String>,
+    /// Explore without merging states, symmetry or partial-order reduction.
+    #[arg(long)]
+    pub no_reduction: bool,
+    /// Stop after this many states (the result then says it is partial).
+    #[arg(long, default_value_t = 20_000_000)]
+    pub states_max: u64,
+    /// Write each counterexample as an input-event file here (`gswarm run --net NET --events
+    /// FILE` replays it).
+    #[arg(long)]
+    pub counterexamples: Option<PathBuf>,
+    /// Print the incidence matrix and the P- and T-invariants.
+    #[arg(long)]
+    pub structure: bool,
+    /// Write the net as PNML (ISO/IEC 15909-2) to this file.
+    #[arg(long)]
+    pub pnml: Option<PathBuf>,
+    /// One JSON object: statistics, outcomes, violations with their schedules.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn verify(a: VerifyArgs) -> Result<()> {
+    let net_text = std::fs::read_to_string(&a.net).with_context(|| a.net.display().to_string())?;
+    let spec =
+        netspec::parse_net(&a.net.display().to_string(), &net_text).map_err(|e| anyhow!("{e}"))?;
+    let space_text =
+        std::fs::read_to_string(&a.inputs).with_context(|| a.inputs.display().to_string())?;
+    let space = verify::parse_space(&a.inputs.display().to_string(), &space_text)
+        .map_err(|e| anyhow!("{e}"))?;
+    if let Some(p) = &a.pnml {
+        std::fs::write(p, verify::structure::to_pnml(&spec))
+            .with_context(|| p.display().to_string())?;
+        eprintln!("PNML written to {}", p.display());
+    }
+    let structure = verify::structure::structure(&spec);
+    let properties = if a.properties.is_empty() {
+        space.properties.clone()
+    } else {
+        a.properties.clone()
+    };
+    let props = properties
+        .iter()
+        .map(|p| verify::property(p, &space))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| anyhow!("{e}"))?;
+    let grid = verify::timing::grid(&spec, &space).map_err(|e| anyhow!("{e}"))?;
+    let reduction = if a.no_reduction {
+        verify::Reduction::NONE
+    } else {
+        verify::Reduction::ALL
+    };
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {elapsed} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+    );
+    if a.json {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let started = std::time::Instant::now();
+    let mut explorer =
+        verify::Explorer::new(&spec, &space, grid.clone(), props, reduction, a.states_max);
+    let b = bar.clone();
+    explorer.on_progress(move |s| {
+        b.set_message(format!(
+            "{} states, {} merged, {} transitions",
+            s.states, s.merged, s.transitions
+        ));
+        b.tick();
+    });
+    let out = explorer.run().map_err(|e| anyhow!("{e}"))?;
+    bar.finish_and_clear();
+    let secs = started.elapsed().as_secs_f64();
+    let mut files = Vec::new();
+    if let Some(dir) = &a.counterexamples {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+        for v in &out.violations {
+            let f = dir.join(format!(
+                "{}.jsonl",
+                v.property
+                    .replace(|c: char| !c.is_ascii_alphanumeric() && c != '-', "_")
+            ));
+            std::fs::write(&f, verify::schedule_lines(&space, &v.schedule))
+                .with_context(|| f.display().to_string())?;
+            files.push(f);
+        }
+    }
+    if a.json {
+        let violations: Vec<serde_json::Value> = out
+            .violations
+            .iter()
+            .map(|v| {
+                serde_json::json!({
+                    "property": v.property, "at_s": v.at.as_secs_f64(), "what": v.what,
+                    "schedule": v.schedule,
+                    "events": verify::schedule_lines(&space, &v.schedule),
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "net": spec.name, "space": space.name, "properties": properties,
+                "quantum_s": out.quantum_s, "grid_instants": out.grid_instants,
+                "stats": out.stats, "seconds": secs,
+                "states_per_s": out.stats.states as f64 / secs.max(1e-9),
+                "holds": out.violations.is_empty() && !out.stats.truncated,
+                "violations": violations, "outcomes": out.finals, "place_max": out.place_max,
+                "structure": structure,
+            })
+        );
+    } else {
+        println!(
+            "{} on {} ({} inputs): quantum {} s, {} grid instants",
+            spec.name,
+            space.name,
+            space.inputs.len(),
+            out.quantum_s,
+            out.grid_instants
+        );
+        println!(
+            "explored {} states ({} merged), {} transitions, {} terminal, in {:.2} s ({:.0} states/s){}",
+            out.stats.states,
+            out.stats.merged,
+            out.stats.transitions,
+            out.stats.terminal,
+            secs,
+            out.stats.states as f64 / secs.max(1e-9),
+            if out.stats.truncated { " — PARTIAL: states-max reached" } else { "" }
+        );
+        for p in &properties {
+            match out.violations.iter().find(|v| &v.property == p) {
+                None => println!("  holds     {p}"),
+                Some(v) => {
+                    println!("  VIOLATED  {p}");
+                    for l in verify::timeline(&space, v).lines() {
+                        println!("      {l}");
+                    }
+                }
+            }
+        }
+        println!("outcomes (labels produced on a path):");
+        for f in &out.finals {
+            println!(
+                "  {}",
+                if f.is_empty() {
+                    "(nothing)".to_string()
+                } else {
+                    f.join(", ")
+                }
+            );
+        }
+        for f in &files {
+            println!(
+                "counterexample: {} (replay: gswarm run --net {} --events {})",
+                f.display(),
+                a.net.display(),
+                f.display()
+            );
+        }
+        if a.structure {
+            println!("incidence (places × transitions):");
+            println!(
+                "  {:<20} {}",
+                "",
+                structure
+                    .transitions
+                    .iter()
+                    .enumerate()
+                    .map(|(i, _)| format!("{i:>3}"))
+                    .collect::<String>()
+            );
+            for (p, row) in structure.places.iter().zip(&structure.incidence) {
+                println!(
+                    "  {p:<20} {}",
+                    row.iter().map(|x| format!("{x:>3}")).collect::<String>()
+                );
+            }
+            for (i, t) in structure.transitions.iter().enumerate() {
+                println!("  {i:>3} = {t}");
+            }
+            let named = |v: &Vec<i64>, names: &[String]| {
+                v.iter()
+                    .zip(names)
+                    .filter(|(x, _)| **x != 0)
+                    .map(|(x, n)| {
+                        if *x == 1 {
+                            n.clone()
+                        } else {
+                            format!("{x}·{n}")
+                        }
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" + ")
+            };
+            println!(
+                "P-invariants: {}",
+                if structure.p_invariants.is_empty() {
+                    "none (topic-fed places are sources: nothing is conserved)".into()
+                } else {
+                    structure
+                        .p_invariants
+                        .iter()
+                        .map(|v| named(v, &structure.places))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                }
+            );
+            println!(
+                "T-invariants: {}",
+                if structure.t_invariants.is_empty() {
+                    "none (no firing sequence reproduces a marking)".into()
+                } else {
+                    structure
+                        .t_invariants
+                        .iter()
+                        .map(|v| named(v, &structure.transitions))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                }
+            );
+        }
+    }
+    if !out.violations.is_empty() {
+        return Err(anyhow!(
+            "{} of {} properties violated",
+            out.violations.len(),
+            properties.len()
+        ));
+    }
+    if out.stats.truncated {
+        return Err(anyhow!(
+            "exploration stopped at --states-max: nothing is proven"
+        ));
+    }
+    Ok(())
+}
