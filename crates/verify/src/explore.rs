@@ -36,7 +36,7 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::hash::{Hash, Hasher};
 use std::rc::Rc;
 use std::sync::Arc;
-use tbcspn::{Config, DropReason, Engine, EventBody, Time, Token, TokenId};
+use tbcspn::{Config, DropReason, Engine, EventBody, Time, Token, TokenId, Value};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct Reduction {
@@ -193,9 +193,10 @@ impl Track {
     fn digest_of(&self, t: &Token) -> u64 {
         let mut h = DefaultHasher::new();
         t.label().hash(&mut h);
+        let mut tags = Vec::new();
         for (k, v) in t.payload().iter() {
             k.hash(&mut h);
-            untag(&format!("{v:?}")).hash(&mut h);
+            hash_value(v, &mut h, &mut tags);
         }
         let mut parents: Vec<u64> = t
             .provenance()
@@ -320,36 +321,48 @@ fn permutations(k: u32) -> Vec<Vec<u32>> {
     out
 }
 
-/// `#i` → `#perm[i-1]` in a string (copy tags).
-fn retag(s: &str, perm: &[u32]) -> String {
-    let mut out = String::with_capacity(s.len());
-    let b: Vec<char> = s.chars().collect();
-    let mut i = 0;
-    while i < b.len() {
-        if b[i] == '#' {
-            let digits: String = b[i + 1..]
-                .iter()
-                .take_while(|c| c.is_ascii_digit())
-                .collect();
-            if let Some(k) = digits
-                .parse::<usize>()
-                .ok()
-                .filter(|k| *k >= 1 && *k <= perm.len())
-            {
-                out.push('#');
-                out.push_str(&perm[k - 1].to_string());
-                i += 1 + digits.len();
-                continue;
+/// Hashes a payload value with its copy tags (`#k`) left out and collected, in order.
+fn hash_value(v: &Value, h: &mut DefaultHasher, tags: &mut Vec<u32>) {
+    match v {
+        Value::Null => 0u8.hash(h),
+        Value::Bool(b) => (1u8, *b).hash(h),
+        Value::Int(i) => (2u8, *i).hash(h),
+        Value::Float(x) => (3u8, x.to_bits()).hash(h),
+        Value::Str(s) => {
+            4u8.hash(h);
+            let b = s.as_bytes();
+            let mut i = 0;
+            while i < b.len() {
+                if b[i] == b'#' && i + 1 < b.len() && b[i + 1].is_ascii_digit() {
+                    let mut k = 0u32;
+                    i += 1;
+                    while i < b.len() && b[i].is_ascii_digit() {
+                        k = k.saturating_mul(10).saturating_add(u32::from(b[i] - b'0'));
+                        i += 1;
+                    }
+                    tags.push(k);
+                    b'#'.hash(h);
+                } else {
+                    b[i].hash(h);
+                    i += 1;
+                }
             }
         }
-        out.push(b[i]);
-        i += 1;
+        Value::Pos(p) => (5u8, p.e_m.to_bits(), p.n_m.to_bits(), p.u_m.to_bits()).hash(h),
+        Value::List(l) => {
+            (6u8, l.len()).hash(h);
+            for x in l.iter() {
+                hash_value(x, h, tags);
+            }
+        }
+        Value::Map(m) => {
+            (7u8, m.len()).hash(h);
+            for (k, x) in m.iter() {
+                k.hash(h);
+                hash_value(x, h, tags);
+            }
+        }
     }
-    out
-}
-
-fn untag(s: &str) -> String {
-    retag(s, &[0; 8])
 }
 
 impl<'a> Explorer<'a> {
@@ -605,43 +618,61 @@ impl<'a> Explorer<'a> {
             .flat_map(|(p, ts)| ts.iter().map(move |t| (t.id(), &**p, t)))
             .collect();
         tokens.sort_by_key(|t| t.0);
+        // Each token once: a hash of everything but its copy tags, and the tags in order;
+        // a permutation then only renames the tags.
+        let sigs: Vec<(u64, Vec<u32>)> = tokens
+            .iter()
+            .map(|(id, p, t)| {
+                let mut h = DefaultHasher::new();
+                let mut tags = Vec::new();
+                p.hash(&mut h);
+                t.label().hash(&mut h);
+                for (k, v) in t.payload().iter() {
+                    k.hash(&mut h);
+                    hash_value(v, &mut h, &mut tags);
+                }
+                t.confidence().to_bits().hash(&mut h);
+                t.t().0.hash(&mut h);
+                t.ttl().0.hash(&mut h);
+                node.track.digest.get(id).copied().unwrap_or(0).hash(&mut h);
+                (h.finish(), tags)
+            })
+            .collect();
         let mut best: Option<u128> = None;
         for perm in &self.perms {
-            let mut s = String::new();
-            s.push_str(&format!(
-                "{}|{}|{}|{:?}|{:?}|",
-                node.at,
-                node.nominal,
-                node.pending_key(self.space, perm),
-                node.track.reached,
-                node.track.produced
-            ));
-            if let Some(j) = node.last_now {
-                s.push_str(&format!("now:{}|", self.permuted(j, perm)));
-            }
-            for (id, p, t) in &tokens {
-                s.push_str(p);
-                s.push(';');
-                s.push_str(t.label());
-                for (k, v) in t.payload().iter() {
-                    s.push_str(k);
-                    s.push('=');
-                    s.push_str(&retag(&format!("{v:?}"), perm));
-                    s.push(',');
-                }
-                s.push_str(&format!(
-                    ";{};{};{};{}|",
-                    t.confidence(),
-                    t.t().0,
-                    t.ttl().0,
-                    node.track.digest.get(id).copied().unwrap_or(0)
-                ));
-            }
             let mut h1 = DefaultHasher::new();
-            s.hash(&mut h1);
             let mut h2 = DefaultHasher::new();
-            "second".hash(&mut h2);
-            s.hash(&mut h2);
+            0xA5u8.hash(&mut h2);
+            let mut both = |x: u64| {
+                x.hash(&mut h1);
+                x.hash(&mut h2);
+            };
+            both(node.at as u64);
+            both(u64::from(node.nominal));
+            both(node.pending_key(self.space, perm));
+            for r in &node.track.reached {
+                both(u64::from(*r));
+            }
+            for l in &node.track.produced {
+                let mut h = DefaultHasher::new();
+                l.hash(&mut h);
+                both(h.finish());
+            }
+            both(
+                node.last_now
+                    .map_or(u64::MAX, |j| self.permuted(j, perm) as u64),
+            );
+            for (sig, tags) in &sigs {
+                both(*sig);
+                for t in tags {
+                    let k = *t as usize;
+                    both(if k >= 1 && k <= perm.len() {
+                        u64::from(perm[k - 1])
+                    } else {
+                        u64::from(*t)
+                    });
+                }
+            }
             let k = ((h1.finish() as u128) << 64) | h2.finish() as u128;
             best = Some(best.map_or(k, |b| b.min(k)));
         }
