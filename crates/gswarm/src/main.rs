@@ -67,6 +67,49 @@ enum Command {
     /// Verify a net before it flies: every schedule of a bounded input space explored on the
     /// engine, coordination properties checked, counterexamples that replay.
     Verify(verify_cmd::VerifyArgs),
+    /// The operator's web console: a live coordination node on the coastal scenario,
+    /// recording into a store, served on 127.0.0.1:8080.
+    Serve(ServeArgs),
+    /// Console accounts.
+    Users {
+        #[command(subcommand)]
+        command: UsersCommand,
+    },
+}
+
+#[derive(clap::Args, Debug)]
+struct ServeArgs {
+    /// The store to record into (created if absent; an existing one is resumed).
+    #[arg(long, default_value = "console.db")]
+    db: PathBuf,
+    /// Where to listen (loopback by default; `127.0.0.1:0` picks a free port and prints it).
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    listen: std::net::SocketAddr,
+    /// The operators' accounts (`gswarm users add`).
+    #[arg(long, default_value = "console-users.toml")]
+    users: PathBuf,
+    /// The operators' signing keys (default: next to the store, `<db>.keys/`).
+    #[arg(long)]
+    keys: Option<PathBuf>,
+    /// Simulated seconds per second.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Leave `Secure` off the session cookie (for a browser that refuses it on plain http).
+    #[arg(long)]
+    insecure_cookies: bool,
+}
+
+#[derive(Subcommand, Debug)]
+enum UsersCommand {
+    /// Adds or replaces an account; the password is read from standard input.
+    Add {
+        name: String,
+        /// operator (may authorise) or viewer.
+        #[arg(long, default_value = "viewer")]
+        role: String,
+        #[arg(long, default_value = "console-users.toml")]
+        users: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -260,12 +303,62 @@ fn main() -> ExitCode {
         Some(Command::Replay { db }) => replay(&db),
         Some(Command::Node(a)) => run_node(a),
         Some(Command::Verify(a)) => verify_cmd::verify(a),
+        Some(Command::Serve(a)) => serve(a),
+        Some(Command::Users { command }) => users(command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("gswarm: {e:#}");
             ExitCode::FAILURE
+        }
+    }
+}
+
+fn serve(a: ServeArgs) -> Result<()> {
+    if !a.listen.ip().is_loopback() {
+        eprintln!(
+            "gswarm serve: listening on {}, beyond this machine",
+            a.listen
+        );
+    }
+    let keys = a.keys.clone().unwrap_or_else(|| {
+        let mut p = a.db.clone().into_os_string();
+        p.push(".keys");
+        PathBuf::from(p)
+    });
+    webconsole::serve(
+        webconsole::ConsoleConfig {
+            listen: a.listen,
+            db: a.db,
+            users: a.users,
+            keys_dir: keys,
+            speed: a.speed,
+            secure_cookies: !a.insecure_cookies,
+        },
+        |addr| {
+            use std::io::Write;
+            println!("console on http://{addr}/");
+            let _ = std::io::stdout().flush();
+        },
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+fn users(c: UsersCommand) -> Result<()> {
+    match c {
+        UsersCommand::Add { name, role, users } => {
+            let role = match role.as_str() {
+                "operator" => webconsole::users::Role::Operator,
+                "viewer" => webconsole::users::Role::Viewer,
+                r => bail!("role `{r}`: operator or viewer"),
+            };
+            let mut pw = String::new();
+            std::io::stdin().read_line(&mut pw)?;
+            webconsole::users::Users::add(&users, &name, role, pw.trim_end_matches(['\n', '\r']))
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            eprintln!("{name} ({role:?}) written to {}", users.display());
+            Ok(())
         }
     }
 }

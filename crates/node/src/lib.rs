@@ -448,6 +448,12 @@ impl Node {
         &self.record
     }
 
+    /// The engine, to inspect (marking, why a transition is not enabled); it changes only
+    /// through `feed`.
+    pub fn engine(&self) -> &Engine {
+        &self.engine
+    }
+
     pub fn head(&self) -> (u64, String) {
         self.store.head()
     }

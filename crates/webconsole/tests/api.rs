@@ -1,0 +1,293 @@
+//! Every route of the API, against the OpenAPI file and on the wire: what a session may
+//! read, what only an operator with the CSRF token may change, and every malformed or
+//! oversized body refused with a clear 4xx and nothing changed.
+
+mod common;
+use common::*;
+
+#[test]
+fn the_openapi_file_documents_exactly_the_routes_served() {
+    let doc: serde_json::Value =
+        serde_json::from_str(webconsole::api::OPENAPI).expect("OpenAPI is JSON");
+    let mut documented: Vec<(String, String)> = Vec::new();
+    for (path, ops) in doc["paths"].as_object().expect("paths") {
+        for method in ops.as_object().expect("operations").keys() {
+            documented.push((method.to_uppercase(), path.clone()));
+        }
+    }
+    documented.sort();
+    let mut served: Vec<(String, String)> = webconsole::api::ROUTES
+        .iter()
+        .map(|(m, p)| (m.to_string(), p.to_string()))
+        .collect();
+    served.sort();
+    assert_eq!(documented, served);
+    // And the router really answers each of them (not 404 "no such route").
+    let (addr, _) = start("routes", 1.0);
+    let (cookie, _) = login(addr, OPERATOR);
+    for (m, p) in webconsole::api::ROUTES {
+        let path = p
+            .replace("{place}", "radar_obs")
+            .replace("{name}", "t1_radar_suspicious")
+            .replace("{id}", "1");
+        if *p == "/api/stream" {
+            continue; // streams: checked below
+        }
+        let r = http(addr, m, &path, &[("Cookie", &cookie)], b"");
+        assert!(
+            r.body != r#"{"error":"no such route"}"#,
+            "{m} {path}: {r:?}"
+        );
+    }
+}
+
+#[test]
+fn reading_needs_a_session_and_a_session_reads_everything() {
+    let (addr, _) = start("read", 20.0);
+    for path in [
+        "/api/session",
+        "/api/state",
+        "/api/net",
+        "/api/places/radar_obs",
+        "/api/transitions/t6_mission_release",
+        "/api/tokens/1/evidence",
+        "/api/queue",
+        "/api/missions",
+        "/api/events",
+        "/api/map",
+        "/api/stream",
+    ] {
+        let r = http(addr, "GET", path, &[], b"");
+        assert_eq!(r.status, 401, "{path} without a session: {r:?}");
+        let r = http(addr, "GET", path, &[("Cookie", "gs_session=forged")], b"");
+        assert_eq!(r.status, 401, "{path} with a forged session: {r:?}");
+    }
+    for path in ["/", "/console.js", "/console.css", "/api/openapi.json"] {
+        assert_eq!(http(addr, "GET", path, &[], b"").status, 200, "{path}");
+    }
+    let (cookie, _) = login(addr, VIEWER);
+    let c = [("Cookie", cookie.as_str())];
+    threat(addr, &cookie);
+    let s = http(addr, "GET", "/api/state", &c, b"").json();
+    assert!(s["counts"]["confirmed_threat"] == 1, "{s}");
+    let net = http(addr, "GET", "/api/net", &c, b"").json();
+    assert_eq!(net["transitions"].as_array().map(Vec::len), Some(10));
+    let p = http(addr, "GET", "/api/places/confirmed_threat", &c, b"").json();
+    assert_eq!(p["tokens"][0]["label"], "ConfirmedThreat");
+    assert!(p["tokens"][0]["provenance"]
+        .as_array()
+        .is_some_and(|v| v.len() == 2));
+    assert_eq!(
+        http(addr, "GET", "/api/places/nowhere", &c, b"").status,
+        404
+    );
+    let t = http(addr, "GET", "/api/transitions/t6_mission_release", &c, b"").json();
+    assert_eq!(t["why_not"]["blocked"]["why"], "missing_token", "{t}");
+    assert_eq!(t["why_not"]["blocked"]["place"], "authorisation", "{t}");
+    assert_eq!(
+        http(addr, "GET", "/api/transitions/t99", &c, b"").status,
+        404
+    );
+    let id = p["tokens"][0]["id"].as_u64().expect("id");
+    let e = http(addr, "GET", &format!("/api/tokens/{id}/evidence"), &c, b"").json();
+    assert_eq!(e["token"]["label"], "ConfirmedThreat");
+    assert_eq!(
+        http(addr, "GET", "/api/tokens/x/evidence", &c, b"").status,
+        400
+    );
+    assert_eq!(
+        http(addr, "GET", "/api/tokens/999999/evidence", &c, b"").status,
+        404
+    );
+    let ev = http(
+        addr,
+        "GET",
+        "/api/events?kind=fired&q=t5_confirmed",
+        &c,
+        b"",
+    )
+    .json();
+    assert_eq!(ev["total"], 1, "{ev}");
+    let m = http(addr, "GET", "/api/map", &c, b"").json();
+    assert_eq!(m["tracks"][0]["interpretation"], "ConfirmedThreat", "{m}");
+    assert!(m["zones"].as_array().is_some_and(|z| z.len() == 2));
+    // The stream answers as server-sent events, with the current version first.
+    let mut s = std::net::TcpStream::connect(addr).expect("connect");
+    use std::io::{Read, Write};
+    write!(
+        s,
+        "GET /api/stream HTTP/1.1\r\nHost: {addr}\r\nCookie: {cookie}\r\n\r\n"
+    )
+    .expect("write");
+    s.set_read_timeout(Some(std::time::Duration::from_secs(5)))
+        .expect("timeout");
+    let mut buf = vec![0u8; 4096];
+    let n = s.read(&mut buf).expect("read");
+    let head = String::from_utf8_lossy(&buf[..n]);
+    assert!(head.contains("text/event-stream"), "{head}");
+}
+
+#[test]
+fn deciding_needs_an_operator_a_csrf_token_and_a_well_formed_body() {
+    let (addr, _) = start("decide", 20.0);
+    let (op, csrf) = login(addr, OPERATOR);
+    let (viewer, vcsrf) = login(addr, VIEWER);
+    let id = threat(addr, &op);
+    let path = format!("/api/queue/{id}/decision");
+    let ok_body = br#"{"decision": "approve", "reason": "ROE 3.2"}"#;
+    let head =
+        |c: &str| http(addr, "GET", "/api/state", &[("Cookie", c)], b"").json()["head"].clone();
+    let before = head(&op);
+    let json = ("Content-Type", "application/json");
+    type Case<'a> = (&'a str, Vec<(&'a str, &'a str)>, Vec<u8>, u16);
+    let cases: Vec<Case> = vec![
+        ("no session", vec![json], ok_body.to_vec(), 401),
+        (
+            "no CSRF token",
+            vec![json, ("Cookie", &op)],
+            ok_body.to_vec(),
+            403,
+        ),
+        (
+            "wrong CSRF token",
+            vec![json, ("Cookie", &op), ("X-CSRF-Token", "00")],
+            ok_body.to_vec(),
+            403,
+        ),
+        (
+            "another origin",
+            vec![
+                json,
+                ("Cookie", &op),
+                ("X-CSRF-Token", &csrf),
+                ("Origin", "http://evil.example"),
+            ],
+            ok_body.to_vec(),
+            403,
+        ),
+        (
+            "a viewer",
+            vec![json, ("Cookie", &viewer), ("X-CSRF-Token", &vcsrf)],
+            ok_body.to_vec(),
+            403,
+        ),
+        (
+            "not JSON",
+            vec![json, ("Cookie", &op), ("X-CSRF-Token", &csrf)],
+            b"approve!".to_vec(),
+            400,
+        ),
+        (
+            "not an object",
+            vec![json, ("Cookie", &op), ("X-CSRF-Token", &csrf)],
+            b"[1,2]".to_vec(),
+            400,
+        ),
+        (
+            "no decision",
+            vec![json, ("Cookie", &op), ("X-CSRF-Token", &csrf)],
+            br#"{"reason": "x"}"#.to_vec(),
+            400,
+        ),
+        (
+            "a strange decision",
+            vec![json, ("Cookie", &op), ("X-CSRF-Token", &csrf)],
+            br#"{"decision": "maybe", "reason": "x"}"#.to_vec(),
+            400,
+        ),
+        (
+            "no reason",
+            vec![json, ("Cookie", &op), ("X-CSRF-Token", &csrf)],
+            br#"{"decision": "approve"}"#.to_vec(),
+            400,
+        ),
+        (
+            "oversized",
+            vec![json, ("Cookie", &op), ("X-CSRF-Token", &csrf)],
+            format!(
+                r#"{{"decision": "approve", "reason": "{}"}}"#,
+                "x".repeat(20_000)
+            )
+            .into_bytes(),
+            413,
+        ),
+    ];
+    for (what, headers, body, code) in &cases {
+        let r = http(addr, "POST", &path, headers, body);
+        assert_eq!(r.status, *code, "{what}: {r:?}");
+        if *code != 413 {
+            assert!(r.json()["error"].is_string(), "{what}: a JSON error: {r:?}");
+        }
+    }
+    let auth = [
+        json,
+        ("Cookie", op.as_str()),
+        ("X-CSRF-Token", csrf.as_str()),
+    ];
+    assert_eq!(
+        http(addr, "POST", "/api/queue/abc/decision", &auth, ok_body).status,
+        400
+    );
+    assert_eq!(
+        http(addr, "POST", "/api/queue/424242/decision", &auth, ok_body).status,
+        409
+    );
+    // Nothing of that reached the store: only the clock's advances, no input line refused
+    // or admitted, no decision.
+    let ev = http(
+        addr,
+        "GET",
+        "/api/events?kind=input_rejected",
+        &[("Cookie", &op)],
+        b"",
+    )
+    .json();
+    assert_eq!(ev["total"], 0, "{ev}");
+    assert_eq!(ev["decisions"].as_array().map(Vec::len), Some(0));
+    assert!(head(&op).as_u64() >= before.as_u64());
+    // The operator's signed approval releases the mission.
+    let r = http(addr, "POST", &path, &auth, ok_body);
+    assert_eq!(r.status, 200, "{r:?}");
+    assert_eq!(r.json()["missions"][0], "M-trk-17-9", "{r:?}");
+    let m = http(addr, "GET", "/api/missions", &[("Cookie", &op)], b"").json();
+    assert_eq!(m[0]["authorised_by"], "operator/lt.rossi");
+    // The threat is consumed: deciding again is a conflict.
+    assert_eq!(http(addr, "POST", &path, &auth, ok_body).status, 409);
+}
+
+#[test]
+fn login_refuses_wrong_passwords_and_malformed_bodies() {
+    let (addr, _) = start("login", 1.0);
+    let json = ("Content-Type", "application/json");
+    for (body, code) in [
+        (
+            br#"{"user": "lt.rossi", "password": "wrong-pass"}"#.to_vec(),
+            401,
+        ),
+        (
+            br#"{"user": "nobody", "password": "rossi-pass-1"}"#.to_vec(),
+            401,
+        ),
+        (br#"{"user": "lt.rossi"}"#.to_vec(), 400),
+        (b"user=lt.rossi".to_vec(), 400),
+        (vec![b'{'; 20_000], 413),
+    ] {
+        let r = http(addr, "POST", "/api/login", &[json], &body);
+        assert_eq!(r.status, code, "{r:?}");
+        assert!(!r.headers.to_lowercase().contains("set-cookie"), "{r:?}");
+    }
+    let (cookie, csrf) = login(addr, OPERATOR);
+    assert!(cookie.starts_with("gs_session="));
+    let r = http(
+        addr,
+        "POST",
+        "/api/logout",
+        &[("Cookie", &cookie), ("X-CSRF-Token", &csrf)],
+        b"",
+    );
+    assert_eq!(r.status, 204);
+    assert_eq!(
+        http(addr, "GET", "/api/state", &[("Cookie", &cookie)], b"").status,
+        401
+    );
+}

@@ -1,0 +1,129 @@
+//! A console on a free loopback port, with an operator and a viewer, and a plain HTTP/1.1
+//! client (no client crate: these requests are what a browser or a script would send).
+
+#![allow(dead_code)]
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::PathBuf;
+
+pub const OPERATOR: (&str, &str) = ("lt.rossi", "rossi-pass-1");
+pub const VIEWER: (&str, &str) = ("watch", "watch-pass-1");
+
+pub fn start(tag: &str, speed: f64) -> (SocketAddr, PathBuf) {
+    let dir = std::env::temp_dir().join(format!("gswarm-console-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let users = dir.join("users.toml");
+    webconsole::users::Users::add(
+        &users,
+        OPERATOR.0,
+        webconsole::users::Role::Operator,
+        OPERATOR.1,
+    )
+    .expect("operator");
+    webconsole::users::Users::add(&users, VIEWER.0, webconsole::users::Role::Viewer, VIEWER.1)
+        .expect("viewer");
+    let cfg = webconsole::ConsoleConfig {
+        listen: "127.0.0.1:0".parse().expect("addr"),
+        db: dir.join("console.db"),
+        users,
+        keys_dir: dir.join("keys"),
+        speed,
+        secure_cookies: true,
+    };
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let r = webconsole::serve(cfg, |a| {
+            let _ = tx.send(a);
+        });
+        eprintln!("console ended: {r:?}");
+    });
+    let addr = rx
+        .recv_timeout(std::time::Duration::from_secs(30))
+        .expect("console started");
+    (addr, dir)
+}
+
+#[derive(Debug)]
+pub struct Reply {
+    pub status: u16,
+    pub headers: String,
+    pub body: String,
+}
+
+impl Reply {
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::from_str(&self.body).unwrap_or(serde_json::Value::Null)
+    }
+}
+
+pub fn http(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: &[u8],
+) -> Reply {
+    let mut s = TcpStream::connect(addr).expect("connect");
+    let mut req = format!(
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n",
+        body.len()
+    );
+    for (k, v) in headers {
+        req.push_str(&format!("{k}: {v}\r\n"));
+    }
+    req.push_str("\r\n");
+    s.write_all(req.as_bytes()).expect("write");
+    let _ = s.write_all(body);
+    let mut out = Vec::new();
+    let _ = s.read_to_end(&mut out);
+    let text = String::from_utf8_lossy(&out).into_owned();
+    let (head, body) = text.split_once("\r\n\r\n").unwrap_or((&text, ""));
+    let status = head
+        .split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0);
+    Reply {
+        status,
+        headers: head.to_string(),
+        body: body.to_string(),
+    }
+}
+
+/// Logs in; returns the cookie header value and the CSRF token.
+pub fn login(addr: SocketAddr, who: (&str, &str)) -> (String, String) {
+    let body = serde_json::json!({"user": who.0, "password": who.1}).to_string();
+    let r = http(
+        addr,
+        "POST",
+        "/api/login",
+        &[("Content-Type", "application/json")],
+        body.as_bytes(),
+    );
+    assert_eq!(r.status, 200, "{r:?}");
+    let cookie = r
+        .headers
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("set-cookie: ")
+                .or_else(|| l.strip_prefix("Set-Cookie: "))
+        })
+        .and_then(|c| c.split(';').next())
+        .expect("a session cookie")
+        .to_string();
+    (cookie, r.json()["csrf"].as_str().expect("csrf").to_string())
+}
+
+/// Waits until the queue holds a ConfirmedThreat; returns its token id.
+pub fn threat(addr: SocketAddr, cookie: &str) -> u64 {
+    for _ in 0..600 {
+        let q = http(addr, "GET", "/api/queue", &[("Cookie", cookie)], b"").json();
+        if let Some(id) = q.get(0).and_then(|t| t["id"].as_u64()) {
+            return id;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    panic!("no ConfirmedThreat appeared");
+}
