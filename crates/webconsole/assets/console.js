@@ -251,10 +251,10 @@ async function drawMap() {
     const b = base[k.vehicle]; if (!b || !k.to) continue;
     kids.push(el("line", { class: "task", x1: b[0], y1: Y(b[1]), x2: k.to[0], y2: Y(k.to[1]), stroke: "#2d8a4e", "stroke-width": 20, "stroke-dasharray": "60 40" }, el("title", { text: `${k.vehicle}: ${k.label} ${k.role || k.command} for ${k.mission_id}` })));
   }
-  for (const v of m.vehicles) {
+  for (const [i, v] of m.vehicles.entries()) {
     const tasks = m.tasks.filter((k) => k.vehicle === v.id);
     kids.push(el("g", { class: "vehicle", "data-vehicle": v.id }, el("rect", { x: v.base[0] - 60, y: Y(v.base[1]) - 60, width: 120, height: 120, fill: v.kind === "uav" ? "#2d8a4e" : "#5f3dc4" }),
-      el("text", { x: v.base[0] - 120, y: Y(v.base[1]) + 200, "font-size": "120", text: `${v.id}${tasks.length ? " · " + (tasks[0].role || tasks[0].command) : ""}` })));
+      el("text", { x: v.base[0] - 120, y: Y(v.base[1]) + 220 + i * 150, "font-size": "120", text: `${v.id}${tasks.length ? " · " + (tasks[0].role || tasks[0].command) : ""}` })));
   }
   svg.replaceChildren(...kids);
   $("#map-legend").textContent = `${m.frame}. Tracks: blue PossibleUAV, orange CandidateTarget, red ConfirmedThreat, dark orange InterceptMission. Green squares UAVs, purple UGVs; dashed lines their tasks. Shaded: no-engagement zone and civilian corridor.`;
@@ -265,7 +265,7 @@ async function drawQueue() {
   const items = q.map((t) => {
     const ev = el("div", { class: "evidence", hidden: "" }, evidenceTree(t.evidence));
     const reason = el("input", { class: "reason", placeholder: "reason (required)", size: "50" });
-    const out = el("p", { class: "result" });
+    const out = $("#decision-result");
     const decide = async (decision) => {
       out.className = "result"; out.textContent = "…";
       try {
@@ -279,8 +279,7 @@ async function drawQueue() {
     return el("div", { class: "threat", "data-id": String(t.id) },
       el("h4", { text: `ConfirmedThreat #${t.id} — target ${t.target} (confidence ${t.confidence.toFixed(2)}, expires at ${t.expiry.toFixed(0)} s)` }),
       el("button", { class: "evidence-toggle", onclick: () => { ev.hidden = !ev.hidden; } , text: "Evidence" }), ev, ...done,
-      S.role === "operator" ? el("div", {}, reason, el("button", { class: "approve", onclick: () => decide("approve"), text: "Approve" }), el("button", { class: "deny", onclick: () => decide("deny"), text: "Deny" })) : el("p", { class: "hint", text: "viewers cannot authorise" }),
-      out);
+      S.role === "operator" ? el("div", {}, reason, el("button", { class: "approve", onclick: () => decide("approve"), text: "Approve" }), el("button", { class: "deny", onclick: () => decide("deny"), text: "Deny" })) : el("p", { class: "hint", text: "viewers cannot authorise" }));
   });
   // Keep what the operator is typing: redraw only when the set of threats changes.
   const ids = q.map((t) => t.id).join(",");
