@@ -97,6 +97,10 @@ struct ServeArgs {
     /// Leave `Secure` off the session cookie (for a browser that refuses it on plain http).
     #[arg(long)]
     insecure_cookies: bool,
+    /// `compromised-worker`: uav-1's controller attacks its motors once tasked (its safety
+    /// board clamps, then cuts; the record view shows it).
+    #[arg(long)]
+    faults: Option<String>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -335,6 +339,11 @@ fn serve(a: ServeArgs) -> Result<()> {
             keys_dir: keys,
             speed: a.speed,
             secure_cookies: !a.insecure_cookies,
+            faults: match a.faults.as_deref() {
+                None => &[],
+                Some("compromised-worker") => scenario::COMPROMISED_UAV1,
+                Some(f) => bail!("--faults {f}: the one fault plan is compromised-worker"),
+            },
         },
         |addr| {
             use std::io::Write;

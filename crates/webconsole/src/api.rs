@@ -388,7 +388,7 @@ async fn events(
         }
         Json(
             json!({"total": total, "events": out, "decisions": s.decisions,
-            "safety": s.events.iter().filter(|e| e["kind"] == "safety_intervention").cloned().collect::<Vec<_>>()}),
+            "safety": s.safety}),
         )
     })
 }

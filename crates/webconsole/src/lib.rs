@@ -30,6 +30,8 @@ pub struct ConsoleConfig {
     pub speed: f64,
     /// `Secure` on the session cookie (browsers accept it on http://127.0.0.1 and localhost).
     pub secure_cookies: bool,
+    /// Faults injected into the simulated executors.
+    pub faults: scenario::FaultPlan,
 }
 
 #[derive(Debug)]
@@ -64,6 +66,7 @@ pub fn serve(cfg: ConsoleConfig, ready: impl FnOnce(SocketAddr)) -> Result<(), C
             .iter()
             .map(|u| (u.name.clone(), u.role))
             .collect(),
+        faults: cfg.faults,
     })
     .map_err(ConsoleError::Node)?;
     let app = Arc::new(api::App::new(shared, users, cfg.secure_cookies));

@@ -41,6 +41,7 @@ pub struct Snapshot {
     pub map: Value,
     pub events: Vec<Value>,
     pub decisions: Vec<Value>,
+    pub safety: Vec<Value>,
 }
 
 pub struct Shared {
@@ -61,6 +62,8 @@ pub struct LiveConfig {
     pub keys_dir: PathBuf,
     pub speed: f64,
     pub operators: Vec<(String, Role)>,
+    /// Faults injected into the simulated executors (`scenario::COMPROMISED_UAV1`), or none.
+    pub faults: scenario::FaultPlan,
 }
 
 const POLICY: &str = include_str!("../../../policies/coastal.toml");
@@ -128,6 +131,10 @@ struct Live {
     nonce: u64,
     decisions: Vec<Value>,
     version: u64,
+    faults: scenario::FaultPlan,
+    /// Commands already handed to the simulated executors, and what their boards did.
+    executed: std::collections::BTreeSet<u64>,
+    safety: Vec<Value>,
 }
 
 /// Starts the node thread. Errors (a store that cannot be opened, a key that cannot be read)
@@ -205,7 +212,31 @@ impl Live {
             nonce: 0,
             decisions: Vec::new(),
             version: 0,
+            faults: cfg.faults,
+            executed: std::collections::BTreeSet::new(),
+            safety: Vec::new(),
         })
+    }
+
+    /// Hands new executor commands to the simulated vehicles (controller → safety board →
+    /// motors) and keeps the boards' interventions for the record view.
+    fn execute_new(&mut self) {
+        let commands: Vec<Arc<tbcspn::Token>> = ["uav_command", "ugv_command"]
+            .iter()
+            .flat_map(|p| self.node.engine().tokens_in(p))
+            .filter(|t| !self.executed.contains(&t.id().0))
+            .collect();
+        if commands.is_empty() {
+            return;
+        }
+        self.executed.extend(commands.iter().map(|t| t.id().0));
+        let refs: Vec<&Arc<tbcspn::Token>> = commands.iter().collect();
+        let (_, safety) = scenario::execute(&refs, self.faults, 1);
+        self.safety.extend(
+            safety
+                .iter()
+                .map(|e| serde_json::to_value(e).unwrap_or(Value::Null)),
+        );
     }
 
     fn now(&self) -> f64 {
@@ -333,6 +364,7 @@ impl Live {
     }
 
     fn publish(&mut self, shared: &Shared) {
+        self.execute_new();
         self.version += 1;
         let snap = self.snapshot();
         if let Ok(mut s) = shared.snapshot.write() {
@@ -470,6 +502,7 @@ impl Live {
             map: self.map(),
             events,
             decisions: self.decisions.clone(),
+            safety: self.safety.clone(),
         }
     }
 

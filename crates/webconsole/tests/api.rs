@@ -291,3 +291,33 @@ fn login_refuses_wrong_passwords_and_malformed_bodies() {
         401
     );
 }
+
+#[test]
+fn a_compromised_workers_safety_interventions_reach_the_record_view() {
+    let (addr, _) = start_with("safety", 20.0, scenario::COMPROMISED_UAV1);
+    let (op, csrf) = login(addr, OPERATOR);
+    let id = threat(addr, &op);
+    let auth = [
+        ("Content-Type", "application/json"),
+        ("Cookie", op.as_str()),
+        ("X-CSRF-Token", csrf.as_str()),
+    ];
+    let r = http(
+        addr,
+        "POST",
+        &format!("/api/queue/{id}/decision"),
+        &auth,
+        br#"{"decision": "approve", "reason": "ROE 3.2"}"#,
+    );
+    assert_eq!(r.status, 200, "{r:?}");
+    let ev = http(addr, "GET", "/api/events?limit=1", &[("Cookie", &op)], b"").json();
+    let safety = ev["safety"].as_array().expect("safety list");
+    assert!(!safety.is_empty(), "{ev}");
+    assert!(safety.iter().all(|s| s["vehicle"] == "uav-1"), "{safety:?}");
+    assert!(
+        safety
+            .iter()
+            .any(|s| s["action"].as_str().is_some_and(|a| a.contains("Cut"))),
+        "{safety:?}"
+    );
+}

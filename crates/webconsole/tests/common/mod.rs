@@ -11,6 +11,10 @@ pub const OPERATOR: (&str, &str) = ("lt.rossi", "rossi-pass-1");
 pub const VIEWER: (&str, &str) = ("watch", "watch-pass-1");
 
 pub fn start(tag: &str, speed: f64) -> (SocketAddr, PathBuf) {
+    start_with(tag, speed, &[])
+}
+
+pub fn start_with(tag: &str, speed: f64, faults: scenario::FaultPlan) -> (SocketAddr, PathBuf) {
     let dir = std::env::temp_dir().join(format!("gswarm-console-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
@@ -31,6 +35,7 @@ pub fn start(tag: &str, speed: f64) -> (SocketAddr, PathBuf) {
         keys_dir: dir.join("keys"),
         speed,
         secure_cookies: true,
+        faults,
     };
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
