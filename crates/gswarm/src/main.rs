@@ -3,6 +3,7 @@
 //! It owns argument parsing, file and terminal I/O and exit codes, and nothing else: every
 //! piece of behaviour lives in a library crate, so what the binary does, tests can do.
 
+mod bench_cmd;
 mod verify_cmd;
 
 use anyhow::{bail, Context, Result};
@@ -70,6 +71,11 @@ enum Command {
     /// The operator's web console: a live coordination node on the coastal scenario,
     /// recording into a store, served on 127.0.0.1:8080.
     Serve(ServeArgs),
+    /// Benchmarks that write reports (`gswarm bench scale`).
+    Bench {
+        #[command(subcommand)]
+        command: bench_cmd::BenchCommand,
+    },
     /// Console accounts.
     Users {
         #[command(subcommand)]
@@ -308,6 +314,7 @@ fn main() -> ExitCode {
         Some(Command::Node(a)) => run_node(a),
         Some(Command::Verify(a)) => verify_cmd::verify(a),
         Some(Command::Serve(a)) => serve(a),
+        Some(Command::Bench { command }) => bench_cmd::bench(command),
         Some(Command::Users { command }) => users(command),
     };
     match result {

@@ -1,0 +1,123 @@
+//! `gswarm bench scale`: the coordination overhead from 10 to 10,000 vehicles, hierarchical
+//! against flat routing; a table, JSON, log-log plots and the fitted slopes.
+
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use mesh::deploy::Routing;
+use mesh::scale::{loglog_slope, plot, run, ScalePoint};
+use std::path::PathBuf;
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Per sensor event: messages, bytes, processing time and report-to-task latency for
+    /// swarms of 10, 100, 1,000 and 10,000 vehicles.
+    Scale(ScaleArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ScaleArgs {
+    /// Where to write scale.json and the plots.
+    #[arg(long, default_value = "scale-report")]
+    pub out: PathBuf,
+    /// The largest swarm (a power of ten from 10).
+    #[arg(long, default_value_t = 10_000)]
+    pub max: usize,
+    /// Targets per sector (each is three sensor reports).
+    #[arg(long, default_value_t = 2)]
+    pub targets: usize,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A per-event figure of one scale point.
+type Metric = dyn Fn(&ScalePoint) -> f64;
+
+pub fn bench(c: BenchCommand) -> Result<()> {
+    let BenchCommand::Scale(a) = c;
+    let spec = scenario::coastal_net().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let sizes: Vec<usize> = [10, 100, 1_000, 10_000, 100_000]
+        .into_iter()
+        .filter(|n| *n <= a.max)
+        .collect();
+    let bar = indicatif::ProgressBar::new((sizes.len() * 2) as u64);
+    if a.json {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let mut points: Vec<ScalePoint> = Vec::new();
+    for n in &sizes {
+        for routing in [Routing::Hierarchical, Routing::Flat] {
+            bar.set_message(format!("{n} vehicles, {routing:?}"));
+            points.push(run(&spec, *n, routing, a.targets).map_err(|e| anyhow::anyhow!("{e}"))?);
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    let slope = |r: Routing, f: &dyn Fn(&ScalePoint) -> f64| {
+        loglog_slope(
+            &points
+                .iter()
+                .filter(|p| p.routing == r)
+                .map(|p| (p.vehicles as f64, f(p)))
+                .collect::<Vec<_>>(),
+        )
+    };
+    let metrics: [(&str, &Metric); 4] = [
+        ("messages", &|p| p.messages_per_event),
+        ("bytes", &|p| p.bytes_per_event),
+        ("cpu_us", &|p| p.cpu_us_per_event),
+        ("latency_us", &|p| p.latency_us),
+    ];
+    let slopes: serde_json::Value = metrics
+        .iter()
+        .map(|(name, f)| {
+            (name.to_string(), serde_json::json!({"hierarchical": slope(Routing::Hierarchical, *f), "flat": slope(Routing::Flat, *f)}))
+        })
+        .collect::<serde_json::Map<_, _>>()
+        .into();
+    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
+    let report = serde_json::json!({"points": points, "slopes": slopes});
+    std::fs::write(
+        a.out.join("scale.json"),
+        serde_json::to_string_pretty(&report)?,
+    )?;
+    for (name, f) in metrics {
+        std::fs::write(
+            a.out.join(format!("scale-{name}.svg")),
+            plot(&points, name, f),
+        )?;
+    }
+    if a.json {
+        println!("{report}");
+        return Ok(());
+    }
+    println!("vehicles  sectors  nodes   routing       events  msgs/event  bytes/event  cpu µs/event  latency µs  missions  tasks");
+    for p in &points {
+        println!(
+            "{:<9} {:<8} {:<7} {:<13} {:<7} {:<11.2} {:<12.0} {:<13.1} {:<11.1} {:<9} {}",
+            p.vehicles,
+            p.sectors,
+            p.nodes,
+            format!("{:?}", p.routing).to_lowercase(),
+            p.sensor_events,
+            p.messages_per_event,
+            p.bytes_per_event,
+            p.cpu_us_per_event,
+            p.latency_us,
+            p.missions,
+            p.tasks
+        );
+    }
+    println!("log-log slopes of the per-event cost against vehicles:");
+    for (name, _) in metrics {
+        println!(
+            "  {name:<11} hierarchical {:>6.3}   flat {:>6.3}",
+            slopes[name]["hierarchical"].as_f64().unwrap_or(f64::NAN),
+            slopes[name]["flat"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    println!(
+        "written: {}/scale.json and scale-{{messages,bytes,cpu_us,latency_us}}.svg",
+        a.out.display()
+    );
+    Ok(())
+}
