@@ -11,7 +11,7 @@
 //! baseline): every node subscribes to `gswarm/**` and sees every token, keeping what is
 //! its own.
 
-use crate::bus::{Bus, Delivery, NodeId};
+use crate::bus::Bus;
 use crate::keys;
 use netspec::{input_line, parse_inputs, NetSpec};
 use std::collections::BTreeSet;
@@ -23,32 +23,6 @@ use tbcspn::{Config, Engine, EventBody, Time, Token};
 pub enum Routing {
     Hierarchical,
     Flat,
-}
-
-/// A vehicle of a sector.
-#[derive(Clone, Debug)]
-pub struct Vehicle {
-    pub id: String,
-    pub sector: usize,
-    pub node: NodeId,
-    /// Its task key, the only one it acts on.
-    pub key: Arc<str>,
-    /// Tasks it received.
-    pub tasks: Vec<String>,
-}
-
-struct Sector {
-    name: String,
-    node: NodeId,
-    engine: Engine,
-    vehicles: Vec<usize>,
-}
-
-struct Command {
-    node: NodeId,
-    engine: Engine,
-    /// Targets already authorised (one mission per target).
-    authorised: BTreeSet<String>,
 }
 
 /// What happened, for the caller.
@@ -65,12 +39,216 @@ pub enum Happening {
     },
 }
 
+/// A vehicle's id from its sector and slot: slots 0 and 1 are UAVs, the others UGVs.
+pub fn vehicle_id(sector: &str, slot: usize) -> String {
+    format!("{}-{sector}-{slot}", if slot < 2 { "uav" } else { "ugv" })
+}
+
+/// What a node publishes: key and payload.
+pub type Out = Vec<(String, Vec<u8>)>;
+
+/// A sector node: owns its sensor places and fuses locally (transitions 1–5); forwards
+/// coordination-level tokens upward.
+#[derive(Debug)]
+pub struct SectorNode {
+    pub name: String,
+    engine: Engine,
+}
+
+impl SectorNode {
+    pub fn new(spec: &NetSpec, name: &str) -> Result<SectorNode, DeployError> {
+        Ok(SectorNode {
+            name: name.to_string(),
+            engine: Engine::new(spec.build().map_err(DeployError::Net)?, config()),
+        })
+    }
+
+    pub fn subscriptions(&self, routing: Routing) -> Vec<String> {
+        match routing {
+            Routing::Hierarchical => vec![format!("gswarm/{}/sensor/**", self.name)],
+            Routing::Flat => vec!["gswarm/**".into()],
+        }
+    }
+
+    pub fn on(&mut self, key: &str, payload: &[u8]) -> Out {
+        // Under flat routing a sector sees every report: it reads the key, and only its own
+        // reports go into its net.
+        let own = format!("gswarm/{}/sensor/", self.name);
+        if !key.starts_with(&own) {
+            return Vec::new();
+        }
+        let text = String::from_utf8_lossy(payload);
+        let mut up = Vec::new();
+        for ev in parse_inputs(&text).into_iter().filter_map(Result::ok) {
+            let Some(d) = ev.token else { continue };
+            let at = ev.at.max(self.engine.now());
+            let _ = self.engine.inject(at, d);
+            for x in self.engine.take_events() {
+                if let EventBody::Fired(f) = &x.body {
+                    for (_, t) in f.produced() {
+                        if matches!(t.label(), "CandidateTarget" | "ConfirmedThreat") {
+                            up.push((
+                                keys::coord(&self.name, t.label()),
+                                input_line(x.t, t).into_bytes(),
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+        up
+    }
+
+    pub fn summary(&self, at: Time, available: usize) -> (String, Vec<u8>) {
+        let body = serde_json::json!({"at": at.as_secs_f64(), "sector": self.name, "available": available});
+        (keys::summary(&self.name), body.to_string().into_bytes())
+    }
+}
+
+/// The command node: releases missions for the ConfirmedThreats its sectors forward (the
+/// supervisor's delegated authorisation, transitions 6–9) and sends each task to the
+/// threat's sector's vehicle for that role.
+#[derive(Debug)]
+pub struct CommandNode {
+    engine: Engine,
+    authorised: BTreeSet<String>,
+}
+
+impl CommandNode {
+    pub fn new(spec: &NetSpec) -> Result<CommandNode, DeployError> {
+        Ok(CommandNode {
+            engine: Engine::new(
+                command_spec(spec).build().map_err(DeployError::Net)?,
+                config(),
+            ),
+            authorised: BTreeSet::new(),
+        })
+    }
+
+    pub fn subscriptions(routing: Routing) -> Vec<String> {
+        match routing {
+            Routing::Hierarchical => vec!["gswarm/*/coord/**".into(), "gswarm/*/summary".into()],
+            Routing::Flat => vec!["gswarm/**".into()],
+        }
+    }
+
+    pub fn on(&mut self, key: &str, payload: &[u8]) -> (Out, Vec<Happening>) {
+        let mut out = Vec::new();
+        let mut happened = Vec::new();
+        let parts: Vec<&str> = key.split('/').collect();
+        if parts.len() != 4 || parts[2] != "coord" || parts[3] != "ConfirmedThreat" {
+            return (out, happened); // summaries, candidates: situational awareness only
+        }
+        let sector = parts[1].to_string();
+        let text = String::from_utf8_lossy(payload);
+        for ev in parse_inputs(&text).into_iter().filter_map(Result::ok) {
+            let Some(d) = ev.token else { continue };
+            let target = match d.payload.get("target") {
+                Some(tbcspn::Value::Str(s)) => s.to_string(),
+                _ => continue,
+            };
+            let now = ev.at.max(self.engine.now());
+            let _ = self.engine.inject(now, d);
+            // The command's supervisor: interception over the sea approaches is delegated.
+            if self.authorised.insert(target.clone()) {
+                let auth = format!(
+                    r#"{{"at": {s}, "token": {{"label": "Authorisation", "topics": ["supervisor/authorisation"], "source": "delegation:command", "confidence": 1.0, "ttl_s": 120, "payload": {{"decision": "approve", "mission_type": "intercept", "target": "{target}", "reason": "delegated"}}}}}}"#,
+                    s = now.as_secs_f64()
+                );
+                if let Some(Ok(a)) = parse_inputs(&auth).pop() {
+                    if let Some(t) = a.token {
+                        let _ = self.engine.inject(now, t);
+                    }
+                }
+            }
+            for x in self.engine.take_events() {
+                let EventBody::Fired(f) = &x.body else {
+                    continue;
+                };
+                for (_, t) in f.produced() {
+                    match t.label() {
+                        "InterceptMission" => happened.push(Happening::Mission {
+                            mission_id: payload_str(t, "mission_id"),
+                            target: payload_str(t, "target"),
+                            at: x.t,
+                        }),
+                        "UAVTask" | "UGVTask" => {
+                            // The net names roles (uav-1 intercepts, uav-2 shadows, ugv-1
+                            // observes); the sector's own vehicles take them.
+                            let slot = match payload_str(t, "vehicle").as_str() {
+                                "uav-1" => 0,
+                                "uav-2" => 1,
+                                _ => 2,
+                            };
+                            let key = keys::task(&sector, &vehicle_id(&sector, slot));
+                            out.push((key, input_line(x.t, t).into_bytes()));
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+        (out, happened)
+    }
+}
+
+/// A vehicle's worker: acts on its own task key only.
+#[derive(Clone, Debug)]
+pub struct VehicleNode {
+    pub id: String,
+    pub sector: String,
+    pub key: Arc<str>,
+    pub tasks: Vec<String>,
+}
+
+impl VehicleNode {
+    pub fn new(sector: &str, slot: usize) -> VehicleNode {
+        let id = vehicle_id(sector, slot);
+        VehicleNode {
+            key: Arc::from(keys::task(sector, &id)),
+            id,
+            sector: sector.to_string(),
+            tasks: Vec::new(),
+        }
+    }
+
+    pub fn subscriptions(&self, routing: Routing) -> Vec<String> {
+        match routing {
+            Routing::Hierarchical => vec![self.key.to_string()],
+            Routing::Flat => vec!["gswarm/**".into()],
+        }
+    }
+
+    pub fn on(&mut self, key: &str, payload: &[u8]) -> Option<Happening> {
+        if *key != *self.key {
+            return None;
+        }
+        let text = String::from_utf8_lossy(payload);
+        let mission = parse_inputs(&text)
+            .into_iter()
+            .filter_map(Result::ok)
+            .filter_map(|e| e.token)
+            .map(|d| match d.payload.get("mission_id") {
+                Some(tbcspn::Value::Str(s)) => s.to_string(),
+                _ => String::new(),
+            })
+            .next()
+            .unwrap_or_default();
+        self.tasks.push(mission.clone());
+        Some(Happening::Task {
+            vehicle: self.id.clone(),
+            mission_id: mission,
+        })
+    }
+}
+
+/// All the nodes of a deployment in one process, on one bus.
 pub struct Deployment<B: Bus> {
     pub bus: B,
     pub routing: Routing,
-    sectors: Vec<Sector>,
-    command: Command,
-    pub vehicles: Vec<Vehicle>,
+    sectors: Vec<SectorNode>,
+    command: CommandNode,
+    pub vehicles: Vec<VehicleNode>,
     pub happened: Vec<Happening>,
 }
 
@@ -126,7 +304,7 @@ fn payload_str(t: &Token, k: &str) -> String {
 }
 
 impl<B: Bus> Deployment<B> {
-    /// `sectors` sectors of `per_sector` vehicles each (two UAVs, then UGVs, by sector).
+    /// `sectors` sectors of `per_sector` vehicles each (two UAVs, then UGVs).
     pub fn new(
         mut bus: B,
         routing: Routing,
@@ -134,60 +312,31 @@ impl<B: Bus> Deployment<B> {
         sectors: usize,
         per_sector: usize,
     ) -> Result<Deployment<B>, DeployError> {
-        let cmd_spec = command_spec(spec);
-        let mut s = Vec::new();
-        let mut vehicles = Vec::new();
-        for k in 0..sectors {
-            let name = format!("s{k}");
-            let mut vs = Vec::new();
-            for j in 0..per_sector {
-                vs.push(vehicles.len());
-                let id = format!("{}-{name}-{j}", if j < 2 { "uav" } else { "ugv" });
-                vehicles.push(Vehicle {
-                    key: Arc::from(keys::task(&name, &id)),
-                    id,
-                    sector: k,
-                    node: 0,
-                    tasks: Vec::new(),
-                });
+        let s: Vec<SectorNode> = (0..sectors)
+            .map(|k| SectorNode::new(spec, &format!("s{k}")))
+            .collect::<Result<_, _>>()?;
+        let vehicles: Vec<VehicleNode> = s
+            .iter()
+            .flat_map(|x| (0..per_sector).map(move |j| VehicleNode::new(&x.name, j)))
+            .collect();
+        for (k, x) in s.iter().enumerate() {
+            for e in x.subscriptions(routing) {
+                bus.subscribe(k, &e);
             }
-            s.push(Sector {
-                name,
-                node: k,
-                engine: Engine::new(spec.build().map_err(DeployError::Net)?, config()),
-                vehicles: vs,
-            });
         }
-        let command = Command {
-            node: sectors,
-            engine: Engine::new(cmd_spec.build().map_err(DeployError::Net)?, config()),
-            authorised: BTreeSet::new(),
-        };
-        for (i, v) in vehicles.iter_mut().enumerate() {
-            v.node = sectors + 1 + i;
+        for e in CommandNode::subscriptions(routing) {
+            bus.subscribe(sectors, &e);
         }
-        match routing {
-            Routing::Hierarchical => {
-                for x in &s {
-                    bus.subscribe(x.node, &format!("gswarm/{}/sensor/**", x.name));
-                }
-                bus.subscribe(command.node, "gswarm/*/coord/**");
-                bus.subscribe(command.node, "gswarm/*/summary");
-                for v in &vehicles {
-                    bus.subscribe(v.node, &keys::task(&s[v.sector].name, &v.id));
-                }
-            }
-            Routing::Flat => {
-                for n in 0..sectors + 1 + vehicles.len() {
-                    bus.subscribe(n, "gswarm/**");
-                }
+        for (i, v) in vehicles.iter().enumerate() {
+            for e in v.subscriptions(routing) {
+                bus.subscribe(sectors + 1 + i, &e);
             }
         }
         Ok(Deployment {
             bus,
             routing,
             sectors: s,
-            command,
+            command: CommandNode::new(spec)?,
             vehicles,
             happened: Vec::new(),
         })
@@ -205,18 +354,14 @@ impl<B: Bus> Deployment<B> {
 
     /// Each sector's availability summary (once a simulated second, say).
     pub fn summaries(&mut self, at: Time) {
-        for k in 0..self.sectors.len() {
-            let s = &self.sectors[k];
-            let free = s
+        for x in &self.sectors {
+            let free = self
                 .vehicles
                 .iter()
-                .filter(|v| self.vehicles[**v].tasks.is_empty())
+                .filter(|v| v.sector == x.name && v.tasks.is_empty())
                 .count();
-            let body =
-                serde_json::json!({"at": at.as_secs_f64(), "sector": s.name, "available": free})
-                    .to_string();
-            let key = keys::summary(&s.name);
-            self.bus.put(&key, body.as_bytes());
+            let (key, body) = x.summary(at, free);
+            self.bus.put(&key, &body);
         }
     }
 
@@ -229,142 +374,23 @@ impl<B: Bus> Deployment<B> {
             }
             let sectors = self.sectors.len();
             for n in ready {
-                let msgs = self.bus.take(n);
-                if n < sectors {
-                    for (key, p) in msgs {
-                        self.sector_receives(n, &key, &p);
-                    }
-                } else if n == self.command.node {
-                    for (key, p) in msgs {
-                        self.command_receives(&key, &p);
-                    }
-                } else {
-                    self.vehicle_receives(n - sectors - 1, msgs);
-                }
-            }
-        }
-    }
-
-    fn vehicle_receives(&mut self, i: usize, msgs: Vec<Delivery>) {
-        for (key, p) in msgs {
-            if *key != *self.vehicles[i].key {
-                continue;
-            }
-            let text = String::from_utf8_lossy(&p);
-            let mission = parse_inputs(&text)
-                .into_iter()
-                .filter_map(Result::ok)
-                .filter_map(|e| e.token)
-                .map(|d| match d.payload.get("mission_id") {
-                    Some(tbcspn::Value::Str(s)) => s.to_string(),
-                    _ => String::new(),
-                })
-                .next()
-                .unwrap_or_default();
-            self.vehicles[i].tasks.push(mission.clone());
-            self.happened.push(Happening::Task {
-                vehicle: self.vehicles[i].id.clone(),
-                mission_id: mission,
-            });
-        }
-    }
-
-    fn sector_receives(&mut self, k: usize, key: &str, payload: &[u8]) {
-        // Under flat routing a sector sees every sensor report: it reads the key, and only
-        // its own reports go into its net.
-        let own = format!("gswarm/{}/sensor/", self.sectors[k].name);
-        if !key.starts_with(&own) {
-            return;
-        }
-        let text = String::from_utf8_lossy(payload);
-        let mut up = Vec::new();
-        for ev in parse_inputs(&text).into_iter().filter_map(Result::ok) {
-            let Some(d) = ev.token else { continue };
-            let e = &mut self.sectors[k].engine;
-            let _ = e.inject(ev.at, d);
-            for x in e.take_events() {
-                if let EventBody::Fired(f) = &x.body {
-                    for (_, t) in f.produced() {
-                        if matches!(t.label(), "CandidateTarget" | "ConfirmedThreat") {
-                            up.push((x.t, t.clone()));
-                        }
+                for (key, p) in self.bus.take(n) {
+                    let out = if n < sectors {
+                        self.sectors[n].on(&key, &p)
+                    } else if n == sectors {
+                        let (out, h) = self.command.on(&key, &p);
+                        self.happened.extend(h);
+                        out
+                    } else {
+                        self.happened
+                            .extend(self.vehicles[n - sectors - 1].on(&key, &p));
+                        Vec::new()
+                    };
+                    for (k, body) in out {
+                        self.bus.put(&k, &body);
                     }
                 }
             }
-        }
-        for (at, t) in up {
-            let key = keys::coord(&self.sectors[k].name, t.label());
-            let line = input_line(at, &t);
-            self.bus.put(&key, line.as_bytes());
-        }
-    }
-
-    fn command_receives(&mut self, key: &str, payload: &[u8]) {
-        let parts: Vec<&str> = key.split('/').collect();
-        if parts.len() != 4 || parts[2] != "coord" || parts[3] != "ConfirmedThreat" {
-            return; // summaries, candidates: situational awareness only here
-        }
-        let Some(k) = self.sectors.iter().position(|s| s.name == parts[1]) else {
-            return;
-        };
-        let text = String::from_utf8_lossy(payload);
-        for ev in parse_inputs(&text).into_iter().filter_map(Result::ok) {
-            let Some(d) = ev.token else { continue };
-            let target = match d.payload.get("target") {
-                Some(tbcspn::Value::Str(s)) => s.to_string(),
-                _ => continue,
-            };
-            let now = ev.at.max(self.command.engine.now());
-            let _ = self.command.engine.inject(now, d);
-            // The command's supervisor: interception over the sea approaches is delegated.
-            if self.command.authorised.insert(target.clone()) {
-                let auth = format!(
-                    r#"{{"at": {s}, "token": {{"label": "Authorisation", "topics": ["supervisor/authorisation"], "source": "delegation:command", "confidence": 1.0, "ttl_s": 120, "payload": {{"decision": "approve", "mission_type": "intercept", "target": "{target}", "reason": "delegated"}}}}}}"#,
-                    s = now.as_secs_f64()
-                );
-                if let Some(Ok(a)) = parse_inputs(&auth).pop() {
-                    if let Some(t) = a.token {
-                        let _ = self.command.engine.inject(now, t);
-                    }
-                }
-            }
-            let mut tasks = Vec::new();
-            for x in self.command.engine.take_events() {
-                if let EventBody::Fired(f) = &x.body {
-                    for (_, t) in f.produced() {
-                        match t.label() {
-                            "InterceptMission" => self.happened.push(Happening::Mission {
-                                mission_id: payload_str(t, "mission_id"),
-                                target: payload_str(t, "target"),
-                                at: x.t,
-                            }),
-                            "UAVTask" | "UGVTask" => tasks.push((x.t, t.clone())),
-                            _ => {}
-                        }
-                    }
-                }
-            }
-            self.dispatch(k, tasks);
-        }
-    }
-
-    /// The command's worker assignment: the net names roles (uav-1 intercepts, uav-2
-    /// shadows, ugv-1 observes); the sector's own vehicles take them.
-    fn dispatch(&mut self, k: usize, tasks: Vec<(Time, Arc<Token>)>) {
-        for (at, t) in tasks {
-            let role_vehicle = payload_str(&t, "vehicle");
-            let slot = match role_vehicle.as_str() {
-                "uav-1" => 0,
-                "uav-2" => 1,
-                _ => 2,
-            };
-            let vs = &self.sectors[k].vehicles;
-            let Some(v) = vs.get(slot.min(vs.len().saturating_sub(1))) else {
-                continue;
-            };
-            let key = keys::task(&self.sectors[k].name, &self.vehicles[*v].id);
-            let line = input_line(at, &t);
-            self.bus.put(&key, line.as_bytes());
         }
     }
 }

@@ -37,10 +37,7 @@ fn across_sector_and_command_nodes_the_case_study_reaches_its_mission() {
         // Each sector's own vehicles got that sector's tasks, and nobody else's.
         for v in &d.vehicles {
             assert_eq!(v.tasks.len(), 1, "{routing:?} {v:?}");
-            assert!(
-                v.tasks[0].contains(&format!("trk-s{}-0", v.sector)),
-                "{v:?}"
-            );
+            assert!(v.tasks[0].contains(&format!("trk-{}-0", v.sector)), "{v:?}");
         }
     }
     // The single-process run of the same reports forms the same mission.
