@@ -1,0 +1,168 @@
+//! The mesh on Zenoh: [`ZenohBus`] is a `mesh::bus::Bus` over one Zenoh session, so a node
+//! process runs its role (sector, command, vehicle, gateway) on the real middleware.
+//!
+//! This crate owns the Zenoh configuration and nothing else. **Network rule:** the default is
+//! loopback only: multicast scouting off, gossip off, TCP on 127.0.0.1 (a router listens, every
+//! other node is a client connecting to it), so no packet leaves the machine; a wider
+//! deployment passes its own endpoints explicitly.
+
+use mesh::bus::{Bus, BusStats, Delivery, NodeId};
+use std::sync::mpsc;
+use std::sync::Arc;
+use zenoh::Wait;
+
+#[derive(Debug)]
+pub enum LinkError {
+    Config(String),
+    Open(String),
+}
+
+impl std::fmt::Display for LinkError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LinkError::Config(e) => write!(f, "zenoh configuration: {e}"),
+            LinkError::Open(e) => write!(f, "zenoh: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for LinkError {}
+
+/// How a node joins: as the router (listening) or as a client of it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Join {
+    Router { listen: String },
+    Client { connect: String },
+}
+
+/// A loopback-only Zenoh configuration.
+pub fn config(join: &Join) -> Result<zenoh::Config, LinkError> {
+    let mut c = zenoh::Config::default();
+    let set = |c: &mut zenoh::Config, k: &str, v: &str| {
+        c.insert_json5(k, v)
+            .map_err(|e| LinkError::Config(format!("{k} = {v}: {e}")))
+    };
+    set(&mut c, "scouting/multicast/enabled", "false")?;
+    set(&mut c, "scouting/gossip/enabled", "false")?;
+    match join {
+        Join::Router { listen } => {
+            set(&mut c, "mode", r#""router""#)?;
+            set(&mut c, "listen/endpoints", &format!(r#"["{listen}"]"#))?;
+            set(&mut c, "connect/endpoints", "[]")?;
+        }
+        Join::Client { connect } => {
+            set(&mut c, "mode", r#""client""#)?;
+            set(&mut c, "connect/endpoints", &format!(r#"["{connect}"]"#))?;
+            set(&mut c, "listen/endpoints", "[]")?;
+        }
+    }
+    Ok(c)
+}
+
+/// One node's bus: puts go out on the session, subscriptions' samples come back in order.
+pub struct ZenohBus {
+    session: zenoh::Session,
+    node: NodeId,
+    rx: mpsc::Receiver<Delivery>,
+    tx: mpsc::Sender<Delivery>,
+    pending: Vec<Delivery>,
+    subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    stats: BusStats,
+}
+
+impl std::fmt::Debug for ZenohBus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ZenohBus")
+            .field("stats", &self.stats)
+            .finish()
+    }
+}
+
+impl ZenohBus {
+    pub fn open(join: &Join, node: NodeId) -> Result<ZenohBus, LinkError> {
+        let session = zenoh::open(config(join)?)
+            .wait()
+            .map_err(|e| LinkError::Open(e.to_string()))?;
+        let (tx, rx) = mpsc::channel();
+        Ok(ZenohBus {
+            session,
+            node,
+            rx,
+            tx,
+            pending: Vec::new(),
+            subscribers: Vec::new(),
+            stats: BusStats::default(),
+        })
+    }
+
+    /// Waits up to `timeout` for a delivery (a node's event loop blocks here).
+    pub fn wait(&mut self, timeout: std::time::Duration) -> bool {
+        if !self.pending.is_empty() {
+            return true;
+        }
+        match self.rx.recv_timeout(timeout) {
+            Ok(d) => {
+                self.pending.push(d);
+                true
+            }
+            Err(_) => false,
+        }
+    }
+}
+
+impl Bus for ZenohBus {
+    fn subscribe(&mut self, _node: NodeId, expr: &str) {
+        let tx = self.tx.clone();
+        let sub = self
+            .session
+            .declare_subscriber(expr.to_string())
+            .callback(move |sample| {
+                let key: Arc<str> = Arc::from(sample.key_expr().as_str());
+                let bytes: Arc<[u8]> = Arc::from(sample.payload().to_bytes().as_ref());
+                let _ = tx.send((key, bytes));
+            })
+            .wait();
+        if let Ok(s) = sub {
+            self.subscribers.push(s);
+        }
+    }
+
+    fn put(&mut self, key: &str, payload: &[u8]) {
+        self.stats.puts += 1;
+        if self
+            .session
+            .put(key.to_string(), payload.to_vec())
+            .wait()
+            .is_ok()
+        {
+            self.stats.bytes += (key.len() + payload.len()) as u64;
+        }
+    }
+
+    fn take(&mut self, node: NodeId) -> Vec<Delivery> {
+        if node != self.node {
+            return Vec::new();
+        }
+        let mut out = std::mem::take(&mut self.pending);
+        out.extend(self.rx.try_iter());
+        self.stats.messages += out.len() as u64;
+        out
+    }
+
+    fn ready(&mut self) -> Vec<NodeId> {
+        if !self.pending.is_empty() {
+            return vec![self.node];
+        }
+        match self.rx.try_recv() {
+            Ok(d) => {
+                self.pending.push(d);
+                vec![self.node]
+            }
+            Err(_) => Vec::new(),
+        }
+    }
+
+    fn stats(&self) -> BusStats {
+        self.stats
+    }
+}

@@ -1,0 +1,49 @@
+//! Zenoh on loopback: a router and clients in one process, the mesh's bus between them.
+
+use mesh::bus::Bus;
+use std::time::{Duration, Instant};
+use zenohlink::{Join, ZenohBus};
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+#[test]
+fn a_client_receives_what_another_publishes_through_the_router() {
+    let port = free_port();
+    let _router = ZenohBus::open(
+        &Join::Router {
+            listen: format!("tcp/127.0.0.1:{port}"),
+        },
+        0,
+    )
+    .expect("router");
+    let connect = format!("tcp/127.0.0.1:{port}");
+    let mut a = ZenohBus::open(
+        &Join::Client {
+            connect: connect.clone(),
+        },
+        1,
+    )
+    .expect("client a");
+    let mut b = ZenohBus::open(&Join::Client { connect }, 2).expect("client b");
+    a.subscribe(1, "gswarm/s1/sensor/**");
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut got = Vec::new();
+    // Subscriptions propagate asynchronously: publish until the first sample arrives.
+    while got.is_empty() && Instant::now() < deadline {
+        b.put("gswarm/s1/sensor/radar", b"{\"at\": 1}");
+        b.put("gswarm/s2/sensor/radar", b"not for a");
+        a.wait(Duration::from_millis(100));
+        got.extend(a.take(1));
+    }
+    assert!(!got.is_empty(), "nothing arrived");
+    assert!(
+        got.iter().all(|(k, _)| &**k == "gswarm/s1/sensor/radar"),
+        "{got:?}"
+    );
+    assert_eq!(&*got[0].1, b"{\"at\": 1}");
+}
