@@ -4,6 +4,7 @@
 //! piece of behaviour lives in a library crate, so what the binary does, tests can do.
 
 mod bench_cmd;
+mod mesh_cmd;
 mod verify_cmd;
 
 use anyhow::{bail, Context, Result};
@@ -137,11 +138,15 @@ enum AuditCommand {
 
 #[derive(clap::Args)]
 struct NodeArgs {
+    /// One node of a distributed deployment on Zenoh (role, sector, routing, endpoints):
+    /// see docs/mesh.md. Without it, a single recording node on `--db` and `--events`.
     #[arg(long)]
-    db: PathBuf,
+    config: Option<PathBuf>,
+    #[arg(long)]
+    db: Option<PathBuf>,
     /// The input-event file (JSON lines).
     #[arg(long)]
-    events: PathBuf,
+    events: Option<PathBuf>,
     /// The net (default: the built-in coastal net).
     #[arg(long)]
     net: Option<PathBuf>,
@@ -998,6 +1003,12 @@ fn explain(db: &std::path::Path, mission: &str, json: bool) -> Result<()> {
 }
 
 fn run_node(a: NodeArgs) -> Result<()> {
+    if let Some(c) = &a.config {
+        return mesh_cmd::run(c);
+    }
+    let (Some(db), Some(events)) = (a.db.clone(), a.events.clone()) else {
+        bail!("gswarm node needs --config FILE, or --db and --events");
+    };
     let (net_file, net_text) = match &a.net {
         Some(p) => (p.display().to_string(), read(p)?),
         None => (
@@ -1009,7 +1020,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
         Some(p) => read(p)?,
         None => scenario::REGISTRY.to_string(),
     };
-    let events = read(&a.events)?;
+    let events = read(&events)?;
     let crash_dispatch = a.crash_after_dispatch;
     let mut delivered = 0u32;
     let deliver = Box::new(move |id: &str, _m: &tbcspn::Token| {
@@ -1020,8 +1031,8 @@ fn run_node(a: NodeArgs) -> Result<()> {
         println!("dispatched {id}");
         true
     });
-    let (mut n, rec) = node::Node::start(&a.db, &net_file, &net_text, &registry, deliver)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", a.db.display()))?;
+    let (mut n, rec) = node::Node::start(&db, &net_file, &net_text, &registry, deliver)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
     if let Some(k) = a.crash_after_formed {
         let mut formed = 0u32;
         n.on_before_dispatch(Box::new(move |_| {
@@ -1033,7 +1044,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
     }
     eprintln!(
         "node on {}: {} inputs recorded before ({} calls, {} events replayed and checked); dispatched now {:?}, redelivered {:?}",
-        a.db.display(),
+        db.display(),
         rec.inputs,
         rec.calls,
         rec.events,

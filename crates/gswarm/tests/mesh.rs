@@ -1,0 +1,245 @@
+//! The case study across processes on Zenoh (loopback): a router, three sector nodes, a
+//! command node, three sensor gateways and three vehicle workers, each a `gswarm node
+//! --config` process. Every target's mission is released once and its tasks reach the
+//! sector's vehicles, as in the single-process deployment; and no process has a socket on
+//! anything but 127.0.0.1.
+
+use std::collections::BTreeSet;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+struct Proc {
+    name: String,
+    child: Child,
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn spawn(dir: &Path, name: &str, config: &str, tx: &mpsc::Sender<(String, String)>) -> Proc {
+    let file = dir.join(format!("{name}.toml"));
+    std::fs::write(&file, config).expect("config");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gswarm"))
+        .args(["node", "--config"])
+        .arg(&file)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("gswarm node");
+    let out = child.stdout.take().expect("stdout");
+    let (tx, n) = (tx.clone(), name.to_string());
+    std::thread::spawn(move || {
+        for l in BufReader::new(out).lines().map_while(Result::ok) {
+            let _ = tx.send((n.clone(), l));
+        }
+    });
+    Proc {
+        name: name.to_string(),
+        child,
+    }
+}
+
+/// Socket inodes of a process.
+fn sockets(pid: u32) -> BTreeSet<String> {
+    std::fs::read_dir(format!("/proc/{pid}/fd"))
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .filter_map(|e| std::fs::read_link(e.path()).ok())
+        .filter_map(|l| {
+            let s = l.to_string_lossy().to_string();
+            s.strip_prefix("socket:[")
+                .and_then(|x| x.strip_suffix(']'))
+                .map(str::to_string)
+        })
+        .collect()
+}
+
+/// Every IP socket of the system's tables with its local and remote address (hex, as the
+/// kernel prints them), by inode.
+fn ip_sockets() -> Vec<(String, String, String, String)> {
+    let mut out = Vec::new();
+    for t in ["tcp", "udp", "tcp6", "udp6"] {
+        let Ok(text) = std::fs::read_to_string(format!("/proc/net/{t}")) else {
+            continue;
+        };
+        for l in text.lines().skip(1) {
+            let f: Vec<&str> = l.split_whitespace().collect();
+            if f.len() > 9 {
+                out.push((
+                    t.to_string(),
+                    f[1].to_string(),
+                    f[2].to_string(),
+                    f[9].to_string(),
+                ));
+            }
+        }
+    }
+    out
+}
+
+fn loopback(hex_addr: &str) -> bool {
+    let ip = hex_addr.split(':').next().unwrap_or("");
+    match ip.len() {
+        // 127.x.x.x little-endian: the last byte printed first is 7F... no: the first octet is
+        // the lowest byte, printed last.
+        8 => ip.ends_with("7F"),
+        // ::1, or ::ffff:127.x.x.x
+        32 => {
+            ip == "00000000000000000000000001000000"
+                || (ip.starts_with("0000000000000000FFFF0000") && ip.ends_with("7F"))
+        }
+        _ => false,
+    }
+}
+
+fn zero(hex_addr: &str) -> bool {
+    hex_addr
+        .split(':')
+        .next()
+        .is_some_and(|ip| ip.chars().all(|c| c == '0'))
+}
+
+#[test]
+fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback() {
+    let dir = std::env::temp_dir().join(format!("gswarm-mesh-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let (tx, rx) = mpsc::channel();
+    let base = |role: &str, extra: &str| {
+        format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 40\nskew_bound_s = 0.5\n{extra}")
+    };
+    let mut procs = vec![spawn(&dir, "router", &base("router", ""), &tx)];
+    std::thread::sleep(Duration::from_millis(500));
+    for s in ["s0", "s1", "s2"] {
+        procs.push(spawn(
+            &dir,
+            &format!("sector-{s}"),
+            &base("sector", &format!("sector = \"{s}\"")),
+            &tx,
+        ));
+    }
+    procs.push(spawn(&dir, "command", &base("command", ""), &tx));
+    for slot in 0..3 {
+        procs.push(spawn(
+            &dir,
+            &format!("vehicle-{slot}"),
+            &base("vehicle", &format!("sector = \"s0\"\nslot = {slot}")),
+            &tx,
+        ));
+    }
+    // Gateways last, with a head start for the subscriptions to reach the router.
+    for s in ["s0", "s1", "s2"] {
+        procs.push(spawn(
+            &dir,
+            &format!("gateway-{s}"),
+            &base("gateway", &format!("sector = \"{s}\"\nstart_s = 3")),
+            &tx,
+        ));
+    }
+    let mut missions = Vec::new();
+    let mut tasks = Vec::new();
+    let mut checked_sockets = 0;
+    let mut seen_sockets = 0;
+    let deadline = Instant::now() + Duration::from_secs(35);
+    while Instant::now() < deadline && !(missions.len() >= 3 && tasks.len() >= 3) {
+        if let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(200)) {
+            let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
+            if let Some(m) = v["target"].as_str() {
+                missions.push((who.clone(), m.to_string()));
+            }
+            if let Some(t) = v["task"].as_str() {
+                tasks.push((
+                    v["vehicle"].as_str().unwrap_or_default().to_string(),
+                    t.to_string(),
+                ));
+            }
+        }
+        // While they talk: every socket of every node is on loopback.
+        if checked_sockets < 3 && missions.len() > checked_sockets {
+            let table = ip_sockets();
+            for p in &procs {
+                for inode in sockets(p.child.id()) {
+                    for (kind, local, remote, _) in table.iter().filter(|s| s.3 == inode) {
+                        seen_sockets += 1;
+                        assert!(
+                            loopback(local) && (loopback(remote) || zero(remote)),
+                            "{}: {kind} socket {local} -> {remote} is not on loopback",
+                            p.name
+                        );
+                    }
+                }
+            }
+            checked_sockets += 1;
+        }
+    }
+    let targets: BTreeSet<&str> = missions.iter().map(|(_, t)| t.as_str()).collect();
+    assert_eq!(
+        missions.len(),
+        3,
+        "each target's mission exactly once: {missions:?}"
+    );
+    assert_eq!(
+        targets,
+        BTreeSet::from(["trk-s0-0", "trk-s1-0", "trk-s2-0"])
+    );
+    let vehicles: BTreeSet<&str> = tasks.iter().map(|(v, _)| v.as_str()).collect();
+    assert_eq!(
+        vehicles,
+        BTreeSet::from(["uav-s0-0", "uav-s0-1", "ugv-s0-2"]),
+        "{tasks:?}"
+    );
+    assert!(
+        tasks.iter().all(|(_, m)| m.starts_with("M-trk-s0-0-")),
+        "{tasks:?}"
+    );
+    assert!(checked_sockets >= 1);
+    // Every node has its TCP connection to the router (and the router its listener).
+    assert!(
+        seen_sockets >= procs.len(),
+        "{seen_sockets} sockets seen for {} processes",
+        procs.len()
+    );
+    // The same reports in one process give the same missions.
+    let spec = scenario::coastal_net().expect("net");
+    let mut d = mesh::deploy::Deployment::new(
+        mesh::bus::LocalBus::new(),
+        mesh::deploy::Routing::Hierarchical,
+        &spec,
+        3,
+        3,
+    )
+    .expect("deploys");
+    for k in 0..3 {
+        for (_, m, line) in mesh::scale::burst(k, 0, 10.0) {
+            d.sense(k, m, &line);
+            d.pump();
+        }
+    }
+    let local: BTreeSet<String> = d
+        .happened
+        .iter()
+        .filter_map(|h| match h {
+            mesh::deploy::Happening::Mission { target, .. } => Some(target.clone()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        local.iter().map(String::as_str).collect::<BTreeSet<_>>(),
+        targets
+    );
+}
