@@ -9,6 +9,8 @@
 //! skew_bound_s = 0.5           # sector: windows shrunk by twice this (crates/mesh/src/skew.rs)
 //! run_s = 30                   # then exit
 //! start_s = 2                  # gateway: first report this long after start
+//! sectors = ["s0", "s1"]       # command: whom to send heartbeats
+//! clock_s = 8                  # scenario time at start (heartbeats, watchdogs)
 //! ```
 //!
 //! Each node prints what it does as JSON lines on standard output (`mission`, `task`,
@@ -41,6 +43,17 @@ struct NodeConfig {
     run_s: f64,
     #[serde(default = "start_s")]
     start_s: f64,
+    /// Command: the sectors it sends heartbeats to.
+    #[serde(default)]
+    sectors: Vec<String>,
+    /// The scenario time at this process's start (command heartbeats and vehicle
+    /// watchdogs count from it; the gateways' reports start at 10 s).
+    #[serde(default = "clock_s")]
+    clock_s: f64,
+}
+
+fn clock_s() -> f64 {
+    10.0 - start_s()
 }
 
 fn hierarchical() -> String {
@@ -110,11 +123,19 @@ pub fn run(path: &Path) -> Result<()> {
             for e in node.subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
+            let mut second = Instant::now();
             while Instant::now() < deadline {
                 bus.wait(Duration::from_millis(100));
                 for (key, p) in bus.take(0) {
                     for (k, body) in node.on(&key, &p) {
                         say(serde_json::json!({"forwarded": k}));
+                        bus.put(&k, &body);
+                    }
+                }
+                // What the command node has not acknowledged goes again, once a second.
+                if second.elapsed() >= Duration::from_secs(1) {
+                    second = Instant::now();
+                    for (k, body) in node.resend() {
                         bus.put(&k, &body);
                     }
                 }
@@ -125,7 +146,17 @@ pub fn run(path: &Path) -> Result<()> {
             for e in CommandNode::subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
+            let sectors: Vec<String> = c.sectors.clone();
+            let started = Instant::now();
+            let mut second = Instant::now();
             while Instant::now() < deadline {
+                if second.elapsed() >= Duration::from_secs(1) {
+                    second = Instant::now();
+                    let at = c.clock_s + started.elapsed().as_secs_f64();
+                    for (k, body) in CommandNode::heartbeats(&sectors, at) {
+                        bus.put(&k, &body);
+                    }
+                }
                 bus.wait(Duration::from_millis(100));
                 for (key, p) in bus.take(0) {
                     let (out, happened) = node.on(&key, &p);
@@ -149,8 +180,13 @@ pub fn run(path: &Path) -> Result<()> {
             for e in node.subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
+            let started = Instant::now();
             while Instant::now() < deadline {
                 bus.wait(Duration::from_millis(100));
+                let now = c.clock_s + started.elapsed().as_secs_f64();
+                if let Some(mesh::deploy::Happening::Fallback { vehicle, at }) = node.tick(now) {
+                    say(serde_json::json!({"fallback": vehicle, "at": at}));
+                }
                 for (key, p) in bus.take(0) {
                     if let Some(mesh::deploy::Happening::Task {
                         vehicle,

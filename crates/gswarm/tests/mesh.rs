@@ -133,7 +133,12 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
             &tx,
         ));
     }
-    procs.push(spawn(&dir, "command", &base("command", ""), &tx));
+    procs.push(spawn(
+        &dir,
+        "command",
+        &base("command", "sectors = [\"s0\", \"s1\", \"s2\"]\nclock_s = 7"),
+        &tx,
+    ));
     for slot in 0..3 {
         procs.push(spawn(
             &dir,

@@ -27,6 +27,12 @@ pub struct BusStats {
 pub trait Bus {
     fn subscribe(&mut self, node: NodeId, expr: &str);
     fn put(&mut self, key: &str, payload: &[u8]);
+    /// A publication by `from`: a fabric that models partitions delivers it only to nodes
+    /// on `from`'s side.
+    fn put_from(&mut self, from: NodeId, key: &str, payload: &[u8]) {
+        let _ = from;
+        self.put(key, payload);
+    }
     /// What arrived for `node` since the last call, in order.
     fn take(&mut self, node: NodeId) -> Vec<Delivery>;
     /// The nodes with something waiting, in the order they first received it (nodes are
@@ -43,6 +49,9 @@ pub struct LocalBus {
     wild: Vec<(NodeId, String)>,
     inbox: Vec<VecDeque<Delivery>>,
     woken: Vec<NodeId>,
+    /// Nodes cut off from the rest: nothing crosses between them and the others.
+    island: Option<std::collections::BTreeSet<NodeId>>,
+    pub dropped: u64,
     stats: BusStats,
 }
 
@@ -55,6 +64,46 @@ fn prefix(s: &str) -> Option<String> {
 impl LocalBus {
     pub fn new() -> LocalBus {
         LocalBus::default()
+    }
+
+    /// Cuts `nodes` off from the others (a partition) until [`LocalBus::heal`].
+    pub fn cut(&mut self, nodes: impl IntoIterator<Item = NodeId>) {
+        self.island = Some(nodes.into_iter().collect());
+    }
+
+    pub fn heal(&mut self) {
+        self.island = None;
+    }
+
+    fn deliver(&mut self, from: Option<NodeId>, key: &str, payload: &[u8]) {
+        self.stats.puts += 1;
+        let k: Arc<str> = Arc::from(key);
+        let p: Arc<[u8]> = Arc::from(payload);
+        let exact = prefix(key).and_then(|x| self.by_prefix.get(&x));
+        let mut to: Vec<NodeId> = exact
+            .into_iter()
+            .flatten()
+            .chain(self.wild.iter())
+            .filter(|(_, e)| matches(e, key))
+            .map(|(n, _)| *n)
+            .collect();
+        // One copy per node, however many of its subscriptions match.
+        to.sort_unstable();
+        to.dedup();
+        for n in to {
+            if let (Some(island), Some(f)) = (&self.island, from) {
+                if island.contains(&f) != island.contains(&n) {
+                    self.dropped += 1;
+                    continue;
+                }
+            }
+            self.stats.messages += 1;
+            self.stats.bytes += (key.len() + payload.len()) as u64;
+            if self.inbox[n].is_empty() {
+                self.woken.push(n);
+            }
+            self.inbox[n].push_back((k.clone(), p.clone()));
+        }
     }
 }
 
@@ -74,28 +123,11 @@ impl Bus for LocalBus {
     }
 
     fn put(&mut self, key: &str, payload: &[u8]) {
-        self.stats.puts += 1;
-        let k: Arc<str> = Arc::from(key);
-        let p: Arc<[u8]> = Arc::from(payload);
-        let exact = prefix(key).and_then(|x| self.by_prefix.get(&x));
-        let mut to: Vec<NodeId> = exact
-            .into_iter()
-            .flatten()
-            .chain(self.wild.iter())
-            .filter(|(_, e)| matches(e, key))
-            .map(|(n, _)| *n)
-            .collect();
-        // One copy per node, however many of its subscriptions match.
-        to.sort_unstable();
-        to.dedup();
-        for n in to {
-            self.stats.messages += 1;
-            self.stats.bytes += (key.len() + payload.len()) as u64;
-            if self.inbox[n].is_empty() {
-                self.woken.push(n);
-            }
-            self.inbox[n].push_back((k.clone(), p.clone()));
-        }
+        self.deliver(None, key, payload);
+    }
+
+    fn put_from(&mut self, from: NodeId, key: &str, payload: &[u8]) {
+        self.deliver(Some(from), key, payload);
     }
 
     fn take(&mut self, node: NodeId) -> Vec<Delivery> {

@@ -11,7 +11,7 @@
 //! baseline): every node subscribes to `gswarm/**` and sees every token, keeping what is
 //! its own.
 
-use crate::bus::Bus;
+use crate::bus::{Bus, NodeId};
 use crate::keys;
 use netspec::{input_line, parse_inputs, NetSpec};
 use std::collections::BTreeSet;
@@ -37,6 +37,17 @@ pub enum Happening {
         vehicle: String,
         mission_id: String,
     },
+    /// A vehicle heard nothing from the command node for `LINK_TIMEOUT_S`: it dropped its
+    /// task and holds (then returns), as its local safe behaviour.
+    Fallback {
+        vehicle: String,
+        at: f64,
+    },
+    /// A task issued before the vehicle fell back, or one it already has: not acted on.
+    Ignored {
+        vehicle: String,
+        mission_id: String,
+    },
 }
 
 /// A vehicle's id from its sector and slot: slots 0 and 1 are UAVs, the others UGVs.
@@ -53,6 +64,8 @@ pub type Out = Vec<(String, Vec<u8>)>;
 pub struct SectorNode {
     pub name: String,
     engine: Engine,
+    /// ConfirmedThreats forwarded upward: key, line, target, acknowledged.
+    outbox: Vec<(String, Vec<u8>, String, bool)>,
 }
 
 impl SectorNode {
@@ -60,17 +73,39 @@ impl SectorNode {
         Ok(SectorNode {
             name: name.to_string(),
             engine: Engine::new(spec.build().map_err(DeployError::Net)?, config()),
+            outbox: Vec::new(),
         })
     }
 
     pub fn subscriptions(&self, routing: Routing) -> Vec<String> {
         match routing {
-            Routing::Hierarchical => vec![format!("gswarm/{}/sensor/**", self.name)],
+            Routing::Hierarchical => vec![
+                format!("gswarm/{}/sensor/**", self.name),
+                keys::ack(&self.name),
+            ],
             Routing::Flat => vec!["gswarm/**".into()],
         }
     }
 
+    /// The ConfirmedThreats the command node has not acknowledged, sent again (after a
+    /// partition heals, they reach it; it releases one mission per target whatever the
+    /// number of copies).
+    pub fn resend(&self) -> Out {
+        self.outbox
+            .iter()
+            .filter(|o| !o.3)
+            .map(|o| (o.0.clone(), o.1.clone()))
+            .collect()
+    }
+
     pub fn on(&mut self, key: &str, payload: &[u8]) -> Out {
+        if key == keys::ack(&self.name) {
+            let target = String::from_utf8_lossy(payload).to_string();
+            for o in self.outbox.iter_mut().filter(|o| o.2 == target) {
+                o.3 = true;
+            }
+            return Vec::new();
+        }
         // Under flat routing a sector sees every report: it reads the key, and only its own
         // reports go into its net.
         let own = format!("gswarm/{}/sensor/", self.name);
@@ -87,10 +122,13 @@ impl SectorNode {
                 if let EventBody::Fired(f) = &x.body {
                     for (_, t) in f.produced() {
                         if matches!(t.label(), "CandidateTarget" | "ConfirmedThreat") {
-                            up.push((
-                                keys::coord(&self.name, t.label()),
-                                input_line(x.t, t).into_bytes(),
-                            ));
+                            let key = keys::coord(&self.name, t.label());
+                            let line = input_line(x.t, t).into_bytes();
+                            if t.label() == "ConfirmedThreat" {
+                                let target = payload_str(t, "target");
+                                self.outbox.push((key.clone(), line.clone(), target, false));
+                            }
+                            up.push((key, line));
                         }
                     }
                 }
@@ -113,6 +151,9 @@ pub struct CommandNode {
     engine: Engine,
     authorised: BTreeSet<String>,
 }
+
+/// Seconds without a heartbeat before a tasked vehicle falls back.
+pub const LINK_TIMEOUT_S: f64 = 3.0;
 
 impl CommandNode {
     pub fn new(spec: &NetSpec) -> Result<CommandNode, DeployError> {
@@ -147,6 +188,12 @@ impl CommandNode {
                 Some(tbcspn::Value::Str(s)) => s.to_string(),
                 _ => continue,
             };
+            out.push((keys::ack(&sector), target.clone().into_bytes()));
+            // A copy of a threat already handled (sent again after a partition): only the
+            // acknowledgement; nothing is released twice.
+            if self.authorised.contains(&target) {
+                continue;
+            }
             let now = ev.at.max(self.engine.now());
             let _ = self.engine.inject(now, d);
             // The command's supervisor: interception over the sea approaches is delegated.
@@ -190,6 +237,19 @@ impl CommandNode {
         }
         (out, happened)
     }
+
+    /// One heartbeat per sector.
+    pub fn heartbeats(sectors: &[String], at: f64) -> Out {
+        sectors
+            .iter()
+            .map(|s| {
+                (
+                    keys::heartbeat(s),
+                    serde_json::json!({"at": at}).to_string().into_bytes(),
+                )
+            })
+            .collect()
+    }
 }
 
 /// A vehicle's worker: acts on its own task key only.
@@ -199,6 +259,11 @@ pub struct VehicleNode {
     pub sector: String,
     pub key: Arc<str>,
     pub tasks: Vec<String>,
+    /// Tasked and not fallen back.
+    pub tasked: bool,
+    pub fallbacks: u32,
+    last_heard: f64,
+    fell_back_at: Option<f64>,
 }
 
 impl VehicleNode {
@@ -209,32 +274,71 @@ impl VehicleNode {
             id,
             sector: sector.to_string(),
             tasks: Vec::new(),
+            tasked: false,
+            fallbacks: 0,
+            last_heard: 0.0,
+            fell_back_at: None,
         }
     }
 
     pub fn subscriptions(&self, routing: Routing) -> Vec<String> {
         match routing {
-            Routing::Hierarchical => vec![self.key.to_string()],
+            Routing::Hierarchical => vec![self.key.to_string(), keys::heartbeat(&self.sector)],
             Routing::Flat => vec!["gswarm/**".into()],
         }
     }
 
+    /// The link watchdog, once a second: a tasked vehicle that has not heard the command
+    /// node for `LINK_TIMEOUT_S` falls back.
+    pub fn tick(&mut self, now: f64) -> Option<Happening> {
+        if self.tasked && now - self.last_heard > LINK_TIMEOUT_S {
+            self.tasked = false;
+            self.fallbacks += 1;
+            self.fell_back_at = Some(now);
+            return Some(Happening::Fallback {
+                vehicle: self.id.clone(),
+                at: now,
+            });
+        }
+        None
+    }
+
     pub fn on(&mut self, key: &str, payload: &[u8]) -> Option<Happening> {
+        if key == keys::heartbeat(&self.sector) {
+            let v: serde_json::Value = serde_json::from_slice(payload).unwrap_or_default();
+            if let Some(at) = v["at"].as_f64() {
+                self.last_heard = self.last_heard.max(at);
+            }
+            return None;
+        }
         if *key != *self.key {
             return None;
         }
         let text = String::from_utf8_lossy(payload);
-        let mission = parse_inputs(&text)
+        let Some(d) = parse_inputs(&text)
             .into_iter()
             .filter_map(Result::ok)
             .filter_map(|e| e.token)
-            .map(|d| match d.payload.get("mission_id") {
-                Some(tbcspn::Value::Str(s)) => s.to_string(),
-                _ => String::new(),
-            })
             .next()
-            .unwrap_or_default();
+        else {
+            return None;
+        };
+        let mission = match d.payload.get("mission_id") {
+            Some(tbcspn::Value::Str(s)) => s.to_string(),
+            _ => String::new(),
+        };
+        let issued = d.t.as_secs_f64();
+        // A task issued before the fallback is stale; one already held is a duplicate.
+        if self.fell_back_at.is_some_and(|f| issued < f) || self.tasks.contains(&mission) {
+            return Some(Happening::Ignored {
+                vehicle: self.id.clone(),
+                mission_id: mission,
+            });
+        }
         self.tasks.push(mission.clone());
+        self.tasked = true;
+        self.fell_back_at = None;
+        self.last_heard = self.last_heard.max(issued);
         Some(Happening::Task {
             vehicle: self.id.clone(),
             mission_id: mission,
@@ -349,7 +453,8 @@ impl<B: Bus> Deployment<B> {
     /// A sensor gateway of sector `k` publishes one observation line.
     pub fn sense(&mut self, k: usize, modality: &str, line: &str) {
         let key = keys::sensor(&self.sectors[k].name, modality);
-        self.bus.put(&key, line.as_bytes());
+        // The gateway is on its sector's side of any partition.
+        self.bus.put_from(k, &key, line.as_bytes());
     }
 
     /// Each sector's availability summary (once a simulated second, say).
@@ -361,8 +466,50 @@ impl<B: Bus> Deployment<B> {
                 .filter(|v| v.sector == x.name && v.tasks.is_empty())
                 .count();
             let (key, body) = x.summary(at, free);
-            self.bus.put(&key, &body);
+            self.bus.put_from(
+                self.sectors
+                    .iter()
+                    .position(|y| y.name == x.name)
+                    .unwrap_or(0),
+                &key,
+                &body,
+            );
         }
+    }
+
+    /// Once a simulated second: the command node's heartbeats, the sectors' unacknowledged
+    /// forwards, the vehicles' link watchdogs.
+    pub fn tick(&mut self, now: f64) {
+        let names: Vec<String> = self.sectors.iter().map(|s| s.name.clone()).collect();
+        let command = self.sectors.len();
+        for (k, body) in CommandNode::heartbeats(&names, now) {
+            self.bus.put_from(command, &k, &body);
+        }
+        for i in 0..self.sectors.len() {
+            let r = self.sectors[i].resend();
+            for (k, body) in r {
+                self.bus.put_from(i, &k, &body);
+            }
+        }
+        self.pump();
+        for v in &mut self.vehicles {
+            self.happened.extend(v.tick(now));
+        }
+    }
+
+    /// The nodes of sector `k`'s side: the sector node (and its gateways) and its vehicles.
+    pub fn side_of(&self, k: usize) -> Vec<NodeId> {
+        let s = self.sectors.len();
+        let name = &self.sectors[k].name;
+        std::iter::once(k)
+            .chain(
+                self.vehicles
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| &v.sector == name)
+                    .map(|(i, _)| s + 1 + i),
+            )
+            .collect()
     }
 
     /// Delivers until nothing is in flight; every node woken by a delivery handles it.
@@ -387,7 +534,7 @@ impl<B: Bus> Deployment<B> {
                         Vec::new()
                     };
                     for (k, body) in out {
-                        self.bus.put(&k, &body);
+                        self.bus.put_from(n, &k, &body);
                     }
                 }
             }

@@ -6,6 +6,8 @@
 //! | `gswarm/<sector>/sensor/<modality>` | a sensor gateway's observation tokens |
 //! | `gswarm/<sector>/coord/<label>` | coordination-level tokens a sector forwards upward |
 //! | `gswarm/<sector>/summary` | a sector's vehicle availability summary |
+//! | `gswarm/<sector>/ack` | the command node has a sector's ConfirmedThreat |
+//! | `gswarm/<sector>/heartbeat` | the command node is reachable (once a second) |
 //! | `gswarm/<sector>/vehicle/<id>/task` | a task for one vehicle |
 //! | `gswarm/<sector>/vehicle/<id>/status` | that vehicle's status |
 
@@ -17,6 +19,12 @@ pub fn coord(sector: &str, label: &str) -> String {
 }
 pub fn summary(sector: &str) -> String {
     format!("gswarm/{sector}/summary")
+}
+pub fn heartbeat(sector: &str) -> String {
+    format!("gswarm/{sector}/heartbeat")
+}
+pub fn ack(sector: &str) -> String {
+    format!("gswarm/{sector}/ack")
 }
 pub fn task(sector: &str, vehicle: &str) -> String {
     format!("gswarm/{sector}/vehicle/{vehicle}/task")

@@ -158,3 +158,96 @@ fn the_scale_study_measures_a_flat_per_event_cost_for_hierarchical_routing() {
         "flat messages per event grow with the swarm: slope {sf}, {f:?}"
     );
 }
+
+/// A sector cut off from the command node keeps fusing its own sensors; its tasked vehicles
+/// fall back when the heartbeats stop; on reconnection its ConfirmedThreat reaches the command
+/// node, whose mission reaches the vehicles (issued after their fallback), and nothing is
+/// dispatched twice. The other sector is not affected.
+#[test]
+fn a_cut_off_sector_fuses_alone_its_vehicles_fall_back_and_nothing_is_dispatched_twice() {
+    let mut d =
+        Deployment::new(LocalBus::new(), Routing::Hierarchical, &spec(), 2, 3).expect("deploys");
+    let mut reports: Vec<(f64, usize, &'static str, String)> = Vec::new();
+    for (at, m, l) in mesh::scale::burst(1, 0, 10.0) {
+        reports.push((at, 1, m, l)); // target A in s1, before the cut
+    }
+    for (at, m, l) in mesh::scale::burst(1, 1, 30.0) {
+        reports.push((at, 1, m, l)); // target B in s1, during the cut
+    }
+    for (at, m, l) in mesh::scale::burst(0, 0, 30.0) {
+        reports.push((at, 0, m, l)); // a target in s0, during the cut
+    }
+    reports.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let missions = |d: &Deployment<LocalBus>| -> Vec<String> {
+        d.happened
+            .iter()
+            .filter_map(|h| match h {
+                Happening::Mission { target, .. } => Some(target.clone()),
+                _ => None,
+            })
+            .collect()
+    };
+    let mut next = 0;
+    let mut during_cut = Vec::new();
+    for s in 1..=80 {
+        let now = s as f64;
+        while next < reports.len() && reports[next].0 <= now {
+            let (_, k, m, l) = &reports[next];
+            d.sense(*k, m, l);
+            d.pump();
+            next += 1;
+        }
+        if s == 20 {
+            let side = d.side_of(1);
+            d.bus.cut(side);
+        }
+        if s == 60 {
+            during_cut = missions(&d);
+            d.bus.heal();
+        }
+        d.tick(now);
+    }
+    assert!(d.bus.dropped > 0, "the partition dropped traffic");
+    // While cut off, only A (before the cut) and s0's target were released.
+    assert_eq!(
+        during_cut,
+        vec!["trk-s1-0".to_string(), "trk-s0-0".to_string()],
+        "{:?}",
+        d.happened
+    );
+    // After it, B too, once; every target exactly once.
+    let all = missions(&d);
+    assert_eq!(all.len(), 3, "{all:?} {:?}", d.happened);
+    assert!(all.contains(&"trk-s1-1".to_string()));
+    for v in d.vehicles.iter().filter(|v| v.sector == "s1") {
+        assert_eq!(
+            v.fallbacks, 1,
+            "{v:?} fell back once, when the heartbeats stopped"
+        );
+        assert_eq!(v.tasks.len(), 2, "{v:?}: A, then B after the fallback");
+        assert!(
+            v.tasks[0].contains("trk-s1-0") && v.tasks[1].contains("trk-s1-1"),
+            "{v:?}"
+        );
+        assert!(v.tasked, "{v:?} is on B");
+    }
+    for v in d.vehicles.iter().filter(|v| v.sector == "s0") {
+        assert_eq!(
+            (v.fallbacks, v.tasks.len()),
+            (0, 1),
+            "{v:?} was never cut off"
+        );
+    }
+    let falls: Vec<f64> = d
+        .happened
+        .iter()
+        .filter_map(|h| match h {
+            Happening::Fallback { at, .. } => Some(*at),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        falls.iter().all(|t| *t > 20.0 && *t <= 25.0),
+        "fell back within the link timeout of the cut: {falls:?}"
+    );
+}
