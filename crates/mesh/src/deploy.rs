@@ -315,14 +315,10 @@ impl VehicleNode {
             return None;
         }
         let text = String::from_utf8_lossy(payload);
-        let Some(d) = parse_inputs(&text)
+        let d = parse_inputs(&text)
             .into_iter()
             .filter_map(Result::ok)
-            .filter_map(|e| e.token)
-            .next()
-        else {
-            return None;
-        };
+            .find_map(|e| e.token)?;
         let mission = match d.payload.get("mission_id") {
             Some(tbcspn::Value::Str(s)) => s.to_string(),
             _ => String::new(),
