@@ -50,6 +50,15 @@ struct NodeConfig {
     /// watchdogs count from it; the gateways' reports start at 10 s).
     #[serde(default = "clock_s")]
     clock_s: f64,
+    /// Command: record into this store and resume from it after a restart (missions are
+    /// dispatched exactly once across crashes); authorisations are then signed with `key`
+    /// and admitted by the gate against `registry`.
+    #[serde(default)]
+    db: Option<std::path::PathBuf>,
+    #[serde(default)]
+    key: Option<std::path::PathBuf>,
+    #[serde(default)]
+    registry: Option<std::path::PathBuf>,
 }
 
 fn clock_s() -> f64 {
@@ -141,6 +150,7 @@ pub fn run(path: &Path) -> Result<()> {
                 }
             }
         }
+        "command" if c.db.is_some() => recording_command(&c, &mut bus, deadline)?,
         "command" => {
             let mut node = CommandNode::new(&spec).map_err(|e| anyhow!("{e}"))?;
             for e in CommandNode::subscriptions(routing) {
@@ -222,4 +232,211 @@ pub fn run(path: &Path) -> Result<()> {
         ),
     }
     Ok(())
+}
+
+/// The command node's net: the coastal net with its ConfirmedThreat place fed by the topic
+/// the sectors forward on.
+fn command_net_text() -> String {
+    scenario::COASTAL_NET.replacen(
+        "name = \"confirmed_threat\"\n",
+        "name = \"confirmed_threat\"\ntopics = [\"coord/threat\"]\n",
+        1,
+    )
+}
+
+/// Targets and the sectors their ConfirmedThreats came from, from what the store holds.
+fn sectors_in_store(db: &Path) -> std::collections::BTreeMap<String, String> {
+    let mut out = std::collections::BTreeMap::new();
+    let Ok(store) = store::Store::open(db) else {
+        return out;
+    };
+    for e in store.entries(Some(node::kind::INPUT)).unwrap_or_default() {
+        let v: serde_json::Value = serde_json::from_str(&e.body).unwrap_or_default();
+        for ev in netspec::parse_inputs(v["text"].as_str().unwrap_or(""))
+            .into_iter()
+            .flatten()
+        {
+            if let Some(d) = ev.token {
+                if let (Some(s), Some(tbcspn::Value::Str(t))) = (
+                    d.head.source.strip_prefix("sector/"),
+                    d.payload.get("target"),
+                ) {
+                    out.insert(t.to_string(), s.to_string());
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The three tasks of a mission for its sector's vehicles, as input-event lines.
+fn task_lines(sector: &str, m: &tbcspn::Token) -> Vec<(String, Vec<u8>)> {
+    let mission = match m.payload().get("mission_id") {
+        Some(tbcspn::Value::Str(s)) => s.to_string(),
+        _ => return Vec::new(),
+    };
+    let pos = m
+        .payload()
+        .get("pos")
+        .cloned()
+        .unwrap_or(tbcspn::Value::Null);
+    (0..3)
+        .map(|slot| {
+            let (label, role) = match slot {
+                0 => ("UAVTask", "intercept"),
+                1 => ("UAVTask", "eo_shadow"),
+                _ => ("UGVTask", "shoreline_observe"),
+            };
+            let vehicle = mesh::deploy::vehicle_id(sector, slot);
+            let d = tbcspn::TokenDraft {
+                head: tbcspn::TokenHead::new(label, vec![], "worker/dispatch"),
+                confidence: m.confidence(),
+                t: m.t(),
+                ttl: tbcspn::Span::from_secs_f64(600.0).unwrap_or(tbcspn::Span::ZERO),
+                payload: tbcspn::Payload::new(vec![
+                    (
+                        std::sync::Arc::from("mission_id"),
+                        tbcspn::Value::str(&mission),
+                    ),
+                    (
+                        std::sync::Arc::from("vehicle"),
+                        tbcspn::Value::str(&vehicle),
+                    ),
+                    (std::sync::Arc::from("role"), tbcspn::Value::str(role)),
+                    (std::sync::Arc::from("target_pos"), pos.clone()),
+                ]),
+            };
+            (
+                mesh::keys::task(sector, &vehicle),
+                netspec::draft_line(m.t(), &d).into_bytes(),
+            )
+        })
+        .collect()
+}
+
+/// The command node on a store: every threat, authorisation and event recorded; restarted
+/// on the same store it replays it, finishes any dispatch a crash interrupted, and goes on.
+fn recording_command(c: &NodeConfig, bus: &mut ZenohBus, deadline: Instant) -> Result<()> {
+    use std::cell::RefCell;
+    use std::rc::Rc;
+    let db = c.db.clone().ok_or_else(|| anyhow!("db"))?;
+    let key_file = c
+        .key
+        .as_ref()
+        .ok_or_else(|| anyhow!("a recording command node needs `key`"))?;
+    let reg_file = c
+        .registry
+        .as_ref()
+        .ok_or_else(|| anyhow!("a recording command node needs `registry`"))?;
+    let key = authority::Key::from_file(
+        &std::fs::read_to_string(key_file).with_context(|| key_file.display().to_string())?,
+    )
+    .map_err(|e| anyhow!("{}: {e:?}", key_file.display()))?;
+    let registry =
+        std::fs::read_to_string(reg_file).with_context(|| reg_file.display().to_string())?;
+    let sectors = Rc::new(RefCell::new(sectors_in_store(&db)));
+    let outbox: Rc<RefCell<Vec<(String, Vec<u8>)>>> = Rc::new(RefCell::new(Vec::new()));
+    let deliver = {
+        let (sectors, outbox) = (sectors.clone(), outbox.clone());
+        Box::new(move |mission_id: &str, m: &tbcspn::Token| {
+            let target = match m.payload().get("target") {
+                Some(tbcspn::Value::Str(s)) => s.to_string(),
+                _ => return false,
+            };
+            let Some(s) = sectors.borrow().get(&target).cloned() else {
+                return false;
+            };
+            // At least once: a delivery a crash interrupted is made again on restart, and the
+            // vehicles act on a mission's task once.
+            say(serde_json::json!({"delivered": mission_id, "target": target}));
+            outbox.borrow_mut().extend(task_lines(&s, m));
+            true
+        })
+    };
+    let net = command_net_text();
+    let (mut node, rec) = node::Node::start(&db, "nets/command.toml", &net, &registry, deliver)
+        .map_err(|e| anyhow!("{}: {e}", db.display()))?;
+    say(
+        serde_json::json!({"recovered_inputs": rec.inputs, "dispatched_now": rec.dispatched_now, "redelivered": rec.redelivered}),
+    );
+    for e in CommandNode::subscriptions(Routing::Hierarchical) {
+        bus.subscribe(0, &e);
+    }
+    let started = Instant::now();
+    let mut second = Instant::now();
+    let mut nonce = 0u64;
+    loop {
+        for (k, body) in outbox.borrow_mut().drain(..) {
+            bus.put(&k, &body);
+        }
+        if Instant::now() >= deadline {
+            return Ok(());
+        }
+        if second.elapsed() >= Duration::from_secs(1) {
+            second = Instant::now();
+            let at = c.clock_s + started.elapsed().as_secs_f64();
+            for (k, body) in CommandNode::heartbeats(&c.sectors, at) {
+                bus.put(&k, &body);
+            }
+        }
+        bus.wait(Duration::from_millis(100));
+        for (k, p) in bus.take(0) {
+            let parts: Vec<&str> = k.split('/').collect();
+            if parts.len() != 4 || parts[2] != "coord" || parts[3] != "ConfirmedThreat" {
+                continue;
+            }
+            let text = String::from_utf8_lossy(&p).to_string();
+            let Some(Ok(ev)) = netspec::parse_inputs(&text).pop() else {
+                continue;
+            };
+            let Some(d) = ev.token else { continue };
+            let Some(tbcspn::Value::Str(target)) = d.payload.get("target").cloned() else {
+                continue;
+            };
+            let target = target.to_string();
+            bus.put(&mesh::keys::ack(parts[1]), target.as_bytes());
+            // Already recorded (sent again after a partition or a restart): nothing twice.
+            let has = |label: &str| {
+                node.record().tokens_labelled(label).iter().any(
+                    |t| matches!(t.payload().get("target"), Some(tbcspn::Value::Str(s)) if **s == *target),
+                )
+            };
+            let (threat_known, authorised) = (has("ConfirmedThreat"), has("Authorisation"));
+            if threat_known && authorised {
+                continue;
+            }
+            sectors
+                .borrow_mut()
+                .insert(target.clone(), parts[1].to_string());
+            let now = ev.at.max(node.engine().now());
+            if !threat_known {
+                let _ = node.feed(&netspec::draft_line(now, &d));
+            }
+            // The supervisor's standing delegation, signed and admitted by the gate.
+            nonce += 1;
+            let grant = authority::Grant {
+                decision: "approve".into(),
+                mission_type: "intercept".into(),
+                target: target.clone(),
+                target_pos: match d.payload.get("pos") {
+                    Some(tbcspn::Value::Pos(p)) => *p,
+                    _ => tbcspn::Position {
+                        e_m: 0.0,
+                        n_m: 0.0,
+                        u_m: 0.0,
+                    },
+                },
+                reason: "standing delegation: hostile sUAS over the sea approaches".into(),
+                issued: now,
+                expires: now.plus(tbcspn::Span(120_000_000)),
+                nonce: format!("{}/{}-{nonce}-{}", key.id, now.0, std::process::id()),
+            };
+            let auth = authority::sign(&key, &grant, vec![]);
+            if let Ok(released) = node.feed(&netspec::draft_line(now, &auth)) {
+                for id in released {
+                    say(serde_json::json!({"released": id, "target": target}));
+                }
+            }
+        }
+    }
 }

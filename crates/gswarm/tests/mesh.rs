@@ -248,3 +248,157 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
         targets
     );
 }
+
+/// The command node records into a store; killed (SIGKILL) after its first mission and
+/// started again on the same store, it resumes: the second sector's threat, sent again until
+/// acknowledged, gets its mission, and no mission is released or acted on twice.
+/// Authorisations are signed with the supervisor's key and admitted by the node's gate.
+#[test]
+fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mission() {
+    let dir = std::env::temp_dir().join(format!("gswarm-mesh-kill-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let key = authority::Key::generate("command-2026", "supervisor/command").expect("key");
+    std::fs::write(dir.join("command.key"), key.to_file()).expect("key file");
+    std::fs::write(
+        dir.join("registry.toml"),
+        format!("[[key]]\nid = \"command-2026\"\nholder = \"supervisor/command\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 86400\n", key.public_hex()),
+    )
+    .expect("registry");
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let (tx, rx) = mpsc::channel();
+    let base = |role: &str, extra: &str| {
+        format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 45\n{extra}")
+    };
+    let command = base(
+        "command",
+        &format!(
+            "sectors = [\"s0\", \"s1\"]\nclock_s = 7\ndb = \"{}\"\nkey = \"{}\"\nregistry = \"{}\"",
+            dir.join("command.db").display(),
+            dir.join("command.key").display(),
+            dir.join("registry.toml").display()
+        ),
+    );
+    let mut procs = vec![spawn(&dir, "router", &base("router", ""), &tx)];
+    std::thread::sleep(Duration::from_millis(500));
+    for s in ["s0", "s1"] {
+        procs.push(spawn(
+            &dir,
+            &format!("sector-{s}"),
+            &base("sector", &format!("sector = \"{s}\"")),
+            &tx,
+        ));
+        for slot in 0..3 {
+            procs.push(spawn(
+                &dir,
+                &format!("vehicle-{s}-{slot}"),
+                &base("vehicle", &format!("sector = \"{s}\"\nslot = {slot}")),
+                &tx,
+            ));
+        }
+    }
+    let mut cmd = spawn(&dir, "command", &command, &tx);
+    procs.push(spawn(
+        &dir,
+        "gateway-s0",
+        &base("gateway", "sector = \"s0\"\nstart_s = 3"),
+        &tx,
+    ));
+    procs.push(spawn(
+        &dir,
+        "gateway-s1",
+        &base("gateway", "sector = \"s1\"\nstart_s = 16"),
+        &tx,
+    ));
+    let mut missions: Vec<String> = Vec::new();
+    let mut tasks: Vec<(String, String)> = Vec::new();
+    let mut ignored = 0;
+    let mut restarted = false;
+    let mut recovered = None;
+    let mut delivered = 0;
+    let deadline = Instant::now() + Duration::from_secs(42);
+    while Instant::now() < deadline && tasks.len() < 6 {
+        let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(200)) else {
+            continue;
+        };
+        let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
+        if who == "command" {
+            if let (Some(t), true) = (v["target"].as_str(), v["released"].is_string()) {
+                missions.push(t.to_string());
+            }
+            if v["delivered"].is_string() {
+                delivered += 1;
+            }
+            if let Some(n) = v["recovered_inputs"].as_u64() {
+                if restarted {
+                    recovered = Some(n);
+                }
+            }
+        }
+        if let Some(m) = v["task"].as_str() {
+            tasks.push((who.clone(), m.to_string()));
+        }
+        if v["ignored"].is_string() {
+            ignored += 1;
+        }
+        // The first mission is out: kill the command node, and start it again on its store.
+        if !restarted && delivered == 1 {
+            let _ = cmd.child.kill();
+            let _ = cmd.child.wait();
+            cmd = spawn(&dir, "command", &command, &tx);
+            restarted = true;
+        }
+    }
+    drop(cmd);
+    assert!(restarted, "the command node was never killed: {missions:?}");
+    assert!(
+        recovered.is_some_and(|n| n >= 2),
+        "the restarted node resumed from its store: {recovered:?}"
+    );
+    // The store is the authority: its chain verifies, and replayed it holds exactly one
+    // mission per target, each behind a signed authorisation the gate admitted.
+    std::thread::sleep(Duration::from_millis(300));
+    let db = dir.join("command.db");
+    assert!(
+        store::verify(&db, None).is_ok(),
+        "the command's store verifies"
+    );
+    let r = node::replay(&store::Store::open(&db).expect("store")).expect("replays");
+    let mut formed: Vec<String> = r
+        .record
+        .tokens_labelled("InterceptMission")
+        .iter()
+        .map(|m| match m.payload().get("target") {
+            Some(tbcspn::Value::Str(s)) => s.to_string(),
+            _ => String::new(),
+        })
+        .collect();
+    formed.sort();
+    assert_eq!(
+        formed,
+        ["trk-s0-0", "trk-s1-0"],
+        "each mission once across the restart ({missions:?} released after it)"
+    );
+    assert_eq!(
+        r.admitted.len(),
+        2,
+        "two authorisations, both admitted by the gate"
+    );
+    let per_vehicle: BTreeSet<&str> = tasks.iter().map(|(w, _)| w.as_str()).collect();
+    assert_eq!(
+        per_vehicle.len(),
+        6,
+        "every vehicle of both sectors tasked: {tasks:?}"
+    );
+    assert_eq!(tasks.len(), 6, "and each once: {tasks:?}");
+    assert!(
+        tasks
+            .iter()
+            .all(|(w, m)| m.contains(&format!("trk-{}-0", &w[8..10]))),
+        "{tasks:?}"
+    );
+    // A delivery the kill interrupted is made again; the vehicles ignore what they have.
+    assert!(delivered >= 2, "{delivered}");
+    let _ = ignored;
+    drop(procs);
+}

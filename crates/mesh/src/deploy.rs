@@ -13,10 +13,10 @@
 
 use crate::bus::{Bus, NodeId};
 use crate::keys;
-use netspec::{input_line, parse_inputs, NetSpec};
+use netspec::{draft_line, input_line, parse_inputs, NetSpec};
 use std::collections::BTreeSet;
 use std::sync::Arc;
-use tbcspn::{Config, Engine, EventBody, Time, Token};
+use tbcspn::{Config, Engine, EventBody, Time, Token, TokenDraft};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -123,7 +123,20 @@ impl SectorNode {
                     for (_, t) in f.produced() {
                         if matches!(t.label(), "CandidateTarget" | "ConfirmedThreat") {
                             let key = keys::coord(&self.name, t.label());
-                            let line = input_line(x.t, t).into_bytes();
+                            // Forwarded under the sector's name, so that the command node
+                            // (and its store) knows where the evidence is.
+                            let d = TokenDraft {
+                                head: tbcspn::TokenHead::new(
+                                    t.label(),
+                                    t.head().topics.clone(),
+                                    &format!("sector/{}", self.name),
+                                ),
+                                confidence: t.confidence(),
+                                t: t.t(),
+                                ttl: t.ttl(),
+                                payload: t.payload().clone(),
+                            };
+                            let line = draft_line(x.t, &d).into_bytes();
                             if t.label() == "ConfirmedThreat" {
                                 let target = payload_str(t, "target");
                                 self.outbox.push((key.clone(), line.clone(), target, false));
