@@ -335,7 +335,7 @@ fn recording_command(c: &NodeConfig, bus: &mut ZenohBus, deadline: Instant) -> R
     let registry =
         std::fs::read_to_string(reg_file).with_context(|| reg_file.display().to_string())?;
     let sectors = Rc::new(RefCell::new(sectors_in_store(&db)));
-    let outbox: Rc<RefCell<Vec<(String, Vec<u8>)>>> = Rc::new(RefCell::new(Vec::new()));
+    let outbox: Rc<RefCell<mesh::deploy::Out>> = Rc::new(RefCell::new(Vec::new()));
     let deliver = {
         let (sectors, outbox) = (sectors.clone(), outbox.clone());
         Box::new(move |mission_id: &str, m: &tbcspn::Token| {
