@@ -9,6 +9,8 @@
 //! skew_bound_s = 0.5           # sector: windows shrunk by twice this (crates/mesh/src/skew.rs)
 //! run_s = 30                   # then exit
 //! start_s = 2                  # gateway: first report this long after start
+//! target = 0                   # gateway: which target of its sector (trk-<sector>-<target>)
+//! router_connect = "tcp/127.0.0.1:7447"   # router: link to another router
 //! sectors = ["s0", "s1"]       # command: whom to send heartbeats
 //! clock_s = 8                  # scenario time at start (heartbeats, watchdogs)
 //! ```
@@ -53,6 +55,12 @@ struct NodeConfig {
     /// Command: record into this store and resume from it after a restart (missions are
     /// dispatched exactly once across crashes); authorisations are then signed with `key`
     /// and admitted by the gate against `registry`.
+    /// Router: another router to link to (a sector's router to the command's).
+    #[serde(default)]
+    router_connect: Option<String>,
+    /// Gateway: which of its sector's targets it reports (track `trk-<sector>-<target>`).
+    #[serde(default)]
+    target: usize,
     #[serde(default)]
     db: Option<std::path::PathBuf>,
     #[serde(default)]
@@ -101,6 +109,7 @@ pub fn run(path: &Path) -> Result<()> {
     let join = if c.role == "router" {
         Join::Router {
             listen: c.endpoint.clone(),
+            connect: c.router_connect.clone(),
         }
     } else {
         Join::Client {
@@ -150,7 +159,7 @@ pub fn run(path: &Path) -> Result<()> {
                 }
             }
         }
-        "command" if c.db.is_some() => recording_command(&c, &mut bus, deadline)?,
+        "command" if c.db.is_some() => return recording_command(&c, bus, deadline),
         "command" => {
             let mut node = CommandNode::new(&spec).map_err(|e| anyhow!("{e}"))?;
             for e in CommandNode::subscriptions(routing) {
@@ -213,8 +222,9 @@ pub fn run(path: &Path) -> Result<()> {
             // from `start_s` (the coastal nominal geometry, its times kept relative).
             let k: usize = c.sector.trim_start_matches('s').parse().unwrap_or(0);
             let started = Instant::now();
-            for (at, modality, line) in mesh::scale::burst(k, 0, 10.0) {
-                let due = Duration::from_secs_f64(c.start_s + (at - 10.0));
+            let t0 = c.clock_s + c.start_s;
+            for (at, modality, line) in mesh::scale::burst(k, c.target, t0) {
+                let due = Duration::from_secs_f64(c.start_s + (at - t0));
                 if let Some(wait) = due.checked_sub(started.elapsed()) {
                     std::thread::sleep(wait);
                 }
@@ -316,7 +326,7 @@ fn task_lines(sector: &str, m: &tbcspn::Token) -> Vec<(String, Vec<u8>)> {
 
 /// The command node on a store: every threat, authorisation and event recorded; restarted
 /// on the same store it replays it, finishes any dispatch a crash interrupted, and goes on.
-fn recording_command(c: &NodeConfig, bus: &mut ZenohBus, deadline: Instant) -> Result<()> {
+fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result<()> {
     use std::cell::RefCell;
     use std::rc::Rc;
     let db = c.db.clone().ok_or_else(|| anyhow!("db"))?;
@@ -335,9 +345,11 @@ fn recording_command(c: &NodeConfig, bus: &mut ZenohBus, deadline: Instant) -> R
     let registry =
         std::fs::read_to_string(reg_file).with_context(|| reg_file.display().to_string())?;
     let sectors = Rc::new(RefCell::new(sectors_in_store(&db)));
-    let outbox: Rc<RefCell<mesh::deploy::Out>> = Rc::new(RefCell::new(Vec::new()));
+    // The delivery publishes the tasks itself before it reports success: the store records a
+    // mission as delivered only once its tasks are on the wire.
+    let bus = Rc::new(RefCell::new(bus));
     let deliver = {
-        let (sectors, outbox) = (sectors.clone(), outbox.clone());
+        let (sectors, out) = (sectors.clone(), bus.clone());
         Box::new(move |mission_id: &str, m: &tbcspn::Token| {
             let target = match m.payload().get("target") {
                 Some(tbcspn::Value::Str(s)) => s.to_string(),
@@ -348,8 +360,13 @@ fn recording_command(c: &NodeConfig, bus: &mut ZenohBus, deadline: Instant) -> R
             };
             // At least once: a delivery a crash interrupted is made again on restart, and the
             // vehicles act on a mission's task once.
+            let Ok(mut b) = out.try_borrow_mut() else {
+                return false;
+            };
+            for (k, body) in task_lines(&s, m) {
+                b.put(&k, &body);
+            }
             say(serde_json::json!({"delivered": mission_id, "target": target}));
-            outbox.borrow_mut().extend(task_lines(&s, m));
             true
         })
     };
@@ -360,15 +377,12 @@ fn recording_command(c: &NodeConfig, bus: &mut ZenohBus, deadline: Instant) -> R
         serde_json::json!({"recovered_inputs": rec.inputs, "dispatched_now": rec.dispatched_now, "redelivered": rec.redelivered}),
     );
     for e in CommandNode::subscriptions(Routing::Hierarchical) {
-        bus.subscribe(0, &e);
+        bus.borrow_mut().subscribe(0, &e);
     }
     let started = Instant::now();
     let mut second = Instant::now();
     let mut nonce = 0u64;
     loop {
-        for (k, body) in outbox.borrow_mut().drain(..) {
-            bus.put(&k, &body);
-        }
         if Instant::now() >= deadline {
             return Ok(());
         }
@@ -376,11 +390,12 @@ fn recording_command(c: &NodeConfig, bus: &mut ZenohBus, deadline: Instant) -> R
             second = Instant::now();
             let at = c.clock_s + started.elapsed().as_secs_f64();
             for (k, body) in CommandNode::heartbeats(&c.sectors, at) {
-                bus.put(&k, &body);
+                bus.borrow_mut().put(&k, &body);
             }
         }
-        bus.wait(Duration::from_millis(100));
-        for (k, p) in bus.take(0) {
+        bus.borrow_mut().wait(Duration::from_millis(100));
+        let arrived = bus.borrow_mut().take(0);
+        for (k, p) in arrived {
             let parts: Vec<&str> = k.split('/').collect();
             if parts.len() != 4 || parts[2] != "coord" || parts[3] != "ConfirmedThreat" {
                 continue;
@@ -394,7 +409,8 @@ fn recording_command(c: &NodeConfig, bus: &mut ZenohBus, deadline: Instant) -> R
                 continue;
             };
             let target = target.to_string();
-            bus.put(&mesh::keys::ack(parts[1]), target.as_bytes());
+            bus.borrow_mut()
+                .put(&mesh::keys::ack(parts[1]), target.as_bytes());
             // Already recorded (sent again after a partition or a restart): nothing twice.
             let has = |label: &str| {
                 node.record().tokens_labelled(label).iter().any(

@@ -11,6 +11,14 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+/// The deployments here are eleven processes each on two cores: one at a time, so that
+/// their timing is the middleware's and not the scheduler's.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
@@ -116,6 +124,7 @@ fn zero(hex_addr: &str) -> bool {
 
 #[test]
 fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback() {
+    let _one_at_a_time = serial();
     let dir = std::env::temp_dir().join(format!("gswarm-mesh-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     let ep = format!("tcp/127.0.0.1:{}", free_port());
@@ -255,6 +264,7 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
 /// Authorisations are signed with the supervisor's key and admitted by the node's gate.
 #[test]
 fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mission() {
+    let _one_at_a_time = serial();
     let dir = std::env::temp_dir().join(format!("gswarm-mesh-kill-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
@@ -400,5 +410,161 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     // A delivery the kill interrupted is made again; the vehicles ignore what they have.
     assert!(delivered >= 2, "{delivered}");
     let _ = ignored;
+    drop(procs);
+}
+
+/// A sector cut off on the real middleware: sector s1 and its vehicles hang off their own
+/// Zenoh router, linked to the command's. Restarting that router without its link makes s1 an
+/// island: its vehicles, tasked with target A, hear no heartbeat and fall back; a second
+/// target B is fused inside the island. Restarting the router with its link heals it: s1's
+/// unacknowledged ConfirmedThreat reaches the command node, B's mission is released once, and
+/// the vehicles take it (issued after their fallback).
+#[test]
+fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission() {
+    let _one_at_a_time = serial();
+    let dir = std::env::temp_dir().join(format!("gswarm-mesh-cut-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let (main, island) = (
+        format!("tcp/127.0.0.1:{}", free_port()),
+        format!("tcp/127.0.0.1:{}", free_port()),
+    );
+    let (tx, rx) = mpsc::channel();
+    let t0 = Instant::now();
+    // Scenario time = 8 s at the test's start, for every process.
+    let clock = || 8.0 + t0.elapsed().as_secs_f64();
+    let conf = |role: &str, ep: &str, extra: &str| {
+        format!(
+            "role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 60\nclock_s = {:.3}\n{extra}",
+            clock()
+        )
+    };
+    let mut procs = vec![spawn(&dir, "router-main", &conf("router", &main, ""), &tx)];
+    let linked = |c: f64| {
+        format!("role = \"router\"\nendpoint = \"{island}\"\nrouter_connect = \"{main}\"\nrun_s = 60\nclock_s = {c:.3}\n")
+    };
+    let mut r1 = spawn(&dir, "router-s1", &linked(clock()), &tx);
+    std::thread::sleep(Duration::from_millis(500));
+    procs.push(spawn(
+        &dir,
+        "command",
+        &conf("command", &main, "sectors = [\"s1\"]"),
+        &tx,
+    ));
+    procs.push(spawn(
+        &dir,
+        "sector-s1",
+        &conf("sector", &island, "sector = \"s1\""),
+        &tx,
+    ));
+    for slot in 0..3 {
+        procs.push(spawn(
+            &dir,
+            &format!("vehicle-{slot}"),
+            &conf(
+                "vehicle",
+                &island,
+                &format!("sector = \"s1\"\nslot = {slot}"),
+            ),
+            &tx,
+        ));
+    }
+    procs.push(spawn(
+        &dir,
+        "gateway-a",
+        &conf(
+            "gateway",
+            &island,
+            "sector = \"s1\"\ntarget = 0\nstart_s = 3",
+        ),
+        &tx,
+    ));
+    let mut released: Vec<String> = Vec::new();
+    let mut tasks: Vec<(String, String)> = Vec::new();
+    let mut fallbacks: Vec<String> = Vec::new();
+    let mut phase = 0; // 0: before the cut, 1: cut, 2: B reported inside the island, 3: healed
+    let mut threats_fused = 0;
+    let deadline = Instant::now() + Duration::from_secs(55);
+    while Instant::now() < deadline && !(phase == 3 && tasks.len() >= 6) {
+        if let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(200)) {
+            let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
+            if let Some(t) = v["target"].as_str() {
+                released.push(t.to_string());
+            }
+            if let Some(m) = v["task"].as_str() {
+                tasks.push((who.clone(), m.to_string()));
+            }
+            if v["fallback"].is_string() {
+                fallbacks.push(who.clone());
+            }
+            if v["forwarded"]
+                .as_str()
+                .is_some_and(|k| k.ends_with("/ConfirmedThreat"))
+                && who == "sector-s1"
+            {
+                threats_fused += 1;
+            }
+        }
+        if phase == 0 && tasks.len() >= 3 {
+            // Cut: s1's router again, without its link.
+            let _ = r1.child.kill();
+            let _ = r1.child.wait();
+            r1 = spawn(&dir, "router-s1", &conf("router", &island, ""), &tx);
+            phase = 1;
+        }
+        if phase == 1 && fallbacks.len() >= 3 {
+            // The island is up again (its vehicles' watchdogs fired): target B appears in it.
+            procs.push(spawn(
+                &dir,
+                "gateway-b",
+                &conf(
+                    "gateway",
+                    &island,
+                    "sector = \"s1\"\ntarget = 1\nstart_s = 2",
+                ),
+                &tx,
+            ));
+            phase = 2;
+        }
+        if phase == 2 && threats_fused >= 2 {
+            // B was fused inside the island and its forward went nowhere. Heal: the router
+            // with its link.
+            assert_eq!(released.len(), 1, "nothing crossed the cut: {released:?}");
+            let _ = r1.child.kill();
+            let _ = r1.child.wait();
+            r1 = spawn(&dir, "router-s1", &linked(clock()), &tx);
+            phase = 3;
+        }
+    }
+    drop(r1);
+    assert_eq!(
+        phase, 3,
+        "never healed: tasks {tasks:?}, fallbacks {fallbacks:?}, threats fused {threats_fused}"
+    );
+    let mut f = fallbacks.clone();
+    f.sort();
+    assert_eq!(
+        f,
+        ["vehicle-0", "vehicle-1", "vehicle-2"],
+        "each vehicle fell back once when cut off"
+    );
+    released.sort();
+    assert_eq!(
+        released,
+        ["trk-s1-0", "trk-s1-1"],
+        "each mission once: {released:?}"
+    );
+    assert_eq!(tasks.len(), 6, "A then B for each vehicle: {tasks:?}");
+    for slot in 0..3 {
+        let mine: Vec<&str> = tasks
+            .iter()
+            .filter(|(w, _)| *w == format!("vehicle-{slot}"))
+            .map(|(_, m)| m.as_str())
+            .collect();
+        assert!(
+            mine.len() == 2 && mine[0].contains("trk-s1-0") && mine[1].contains("trk-s1-1"),
+            "{mine:?}"
+        );
+    }
     drop(procs);
 }

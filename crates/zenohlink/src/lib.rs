@@ -31,8 +31,15 @@ impl std::error::Error for LinkError {}
 /// How a node joins: as the router (listening) or as a client of it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Join {
-    Router { listen: String },
-    Client { connect: String },
+    /// A router listening on `listen`, linked to another router at `connect` if given (a
+    /// sector's router linked to the command's; restarted without the link, it is an island).
+    Router {
+        listen: String,
+        connect: Option<String>,
+    },
+    Client {
+        connect: String,
+    },
 }
 
 /// A loopback-only Zenoh configuration.
@@ -45,10 +52,13 @@ pub fn config(join: &Join) -> Result<zenoh::Config, LinkError> {
     set(&mut c, "scouting/multicast/enabled", "false")?;
     set(&mut c, "scouting/gossip/enabled", "false")?;
     match join {
-        Join::Router { listen } => {
+        Join::Router { listen, connect } => {
             set(&mut c, "mode", r#""router""#)?;
             set(&mut c, "listen/endpoints", &format!(r#"["{listen}"]"#))?;
-            set(&mut c, "connect/endpoints", "[]")?;
+            match connect {
+                Some(to) => set(&mut c, "connect/endpoints", &format!(r#"["{to}"]"#))?,
+                None => set(&mut c, "connect/endpoints", "[]")?,
+            }
         }
         Join::Client { connect } => {
             set(&mut c, "mode", r#""client""#)?;

@@ -47,3 +47,55 @@ fn a_client_receives_what_another_publishes_through_the_router() {
     );
     assert_eq!(&*got[0].1, b"{\"at\": 1}");
 }
+
+#[test]
+fn clients_come_back_when_their_router_does() {
+    let port = free_port();
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let router = ZenohBus::open(
+        &Join::Router {
+            listen: listen.clone(),
+            connect: None,
+        },
+        0,
+    )
+    .expect("router");
+    let mut a = ZenohBus::open(
+        &Join::Client {
+            connect: listen.clone(),
+        },
+        1,
+    )
+    .expect("a");
+    let mut b = ZenohBus::open(
+        &Join::Client {
+            connect: listen.clone(),
+        },
+        2,
+    )
+    .expect("b");
+    a.subscribe(1, "x/**");
+    let got = |a: &mut ZenohBus, b: &mut ZenohBus| {
+        let deadline = Instant::now() + Duration::from_secs(15);
+        while Instant::now() < deadline {
+            b.put("x/y", b"1");
+            a.wait(Duration::from_millis(200));
+            if !a.take(1).is_empty() {
+                return true;
+            }
+        }
+        false
+    };
+    assert!(got(&mut a, &mut b));
+    drop(router);
+    std::thread::sleep(Duration::from_secs(1));
+    let _router = ZenohBus::open(
+        &Join::Router {
+            listen,
+            connect: None,
+        },
+        0,
+    )
+    .expect("router again");
+    assert!(got(&mut a, &mut b), "the clients reconnected");
+}
