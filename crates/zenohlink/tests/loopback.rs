@@ -17,6 +17,7 @@ fn a_client_receives_what_another_publishes_through_the_router() {
     let _router = ZenohBus::open(
         &Join::Router {
             listen: format!("tcp/127.0.0.1:{port}"),
+            connect: None,
         },
         0,
     )
