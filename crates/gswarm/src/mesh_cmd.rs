@@ -138,6 +138,28 @@ pub fn run(path: &Path) -> Result<()> {
         }
         "sector" => {
             let mut node = SectorNode::new(&spec, &c.sector).map_err(|e| anyhow!("{e}"))?;
+            // With a store, every delivery is committed before the sector acts on it; started
+            // again on the same store, the sector replays them (the engine is deterministic, so
+            // its places and its unacknowledged forwards come back as they were) and goes on.
+            let mut log = match &c.db {
+                Some(db) => {
+                    let st = store::Store::open_or_create(db)
+                        .map_err(|e| anyhow!("{}: {e:?}", db.display()))?;
+                    let past = st.entries(Some("delivery")).map_err(|e| anyhow!("{e:?}"))?;
+                    for e in &past {
+                        let v: serde_json::Value =
+                            serde_json::from_str(&e.body).unwrap_or_default();
+                        let (k, p) = (
+                            v["key"].as_str().unwrap_or(""),
+                            v["payload"].as_str().unwrap_or(""),
+                        );
+                        let _ = node.on(k, p.as_bytes());
+                    }
+                    say(serde_json::json!({"recovered_inputs": past.len()}));
+                    Some(st)
+                }
+                None => None,
+            };
             for e in node.subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
@@ -145,6 +167,11 @@ pub fn run(path: &Path) -> Result<()> {
             while Instant::now() < deadline {
                 bus.wait(Duration::from_millis(100));
                 for (key, p) in bus.take(0) {
+                    if let Some(st) = log.as_mut() {
+                        let body = serde_json::json!({"key": &*key, "payload": String::from_utf8_lossy(&p)}).to_string();
+                        st.append([("delivery", 0, body)])
+                            .map_err(|e| anyhow!("{e:?}"))?;
+                    }
                     for (k, body) in node.on(&key, &p) {
                         say(serde_json::json!({"forwarded": k}));
                         bus.put(&k, &body);

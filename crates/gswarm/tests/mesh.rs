@@ -568,3 +568,114 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
     }
     drop(procs);
 }
+
+/// A sector node records every delivery into its store; killed (SIGKILL) between target B's
+/// radar and RF reports and its EO report, and started again on the same store, it replays
+/// them: B's CandidateTarget is back, the EO report completes it, and B's mission is released.
+/// A's ConfirmedThreat, formed before the kill, is not released twice.
+#[test]
+fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
+    let _one_at_a_time = serial();
+    let dir = std::env::temp_dir().join(format!("gswarm-mesh-sector-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let (tx, rx) = mpsc::channel();
+    let t0 = Instant::now();
+    let clock = || 8.0 + t0.elapsed().as_secs_f64();
+    let conf = |role: &str, extra: &str| {
+        format!(
+            "role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 40\nclock_s = {:.3}\n{extra}",
+            clock()
+        )
+    };
+    let sector = format!(
+        "sector = \"s0\"\ndb = \"{}\"",
+        dir.join("sector-s0.db").display()
+    );
+    let mut procs = vec![spawn(&dir, "router", &conf("router", ""), &tx)];
+    std::thread::sleep(Duration::from_millis(500));
+    procs.push(spawn(
+        &dir,
+        "command",
+        &conf("command", "sectors = [\"s0\"]"),
+        &tx,
+    ));
+    let mut s0 = spawn(&dir, "sector-s0", &conf("sector", &sector), &tx);
+    for slot in 0..3 {
+        procs.push(spawn(
+            &dir,
+            &format!("vehicle-{slot}"),
+            &conf("vehicle", &format!("sector = \"s0\"\nslot = {slot}")),
+            &tx,
+        ));
+    }
+    // A: radar at 3 s, RF at 4.5 s, EO at 11 s. B: radar at 8 s, RF at 9.5 s, EO at 16 s.
+    procs.push(spawn(
+        &dir,
+        "gateway-a",
+        &conf("gateway", "sector = \"s0\"\ntarget = 0\nstart_s = 3"),
+        &tx,
+    ));
+    procs.push(spawn(
+        &dir,
+        "gateway-b",
+        &conf("gateway", "sector = \"s0\"\ntarget = 1\nstart_s = 8"),
+        &tx,
+    ));
+    let mut released: Vec<String> = Vec::new();
+    let mut tasks = 0;
+    let mut forwarded_threats = 0;
+    let mut recovered: Option<u64> = None;
+    let mut killed = false;
+    let deadline = Instant::now() + Duration::from_secs(35);
+    while Instant::now() < deadline && !(released.len() >= 2 && tasks >= 6) {
+        if let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(100)) {
+            let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
+            if who == "command" {
+                if let Some(t) = v["target"].as_str() {
+                    released.push(t.to_string());
+                }
+            }
+            if v["task"].is_string() {
+                tasks += 1;
+            }
+            if who == "sector-s0" {
+                if v["forwarded"]
+                    .as_str()
+                    .is_some_and(|k| k.ends_with("/ConfirmedThreat"))
+                {
+                    forwarded_threats += 1;
+                }
+                if let (true, Some(n)) = (killed, v["recovered_inputs"].as_u64()) {
+                    recovered = Some(n);
+                }
+            }
+        }
+        // A is confirmed and B's radar and RF are in (t > 10.5 s): kill the sector mid-B.
+        if !killed && forwarded_threats >= 1 && t0.elapsed() > Duration::from_millis(11_500) {
+            assert!(
+                t0.elapsed() < Duration::from_secs(15),
+                "too late to split B across the kill"
+            );
+            let _ = s0.child.kill();
+            let _ = s0.child.wait();
+            s0 = spawn(&dir, "sector-s0", &conf("sector", &sector), &tx);
+            killed = true;
+        }
+    }
+    drop(s0);
+    assert!(killed, "the sector was never killed");
+    assert!(
+        recovered.is_some_and(|n| n >= 5),
+        "it replayed A's and B's reports from its store: {recovered:?}"
+    );
+    released.sort();
+    assert_eq!(
+        released,
+        ["trk-s0-0", "trk-s0-1"],
+        "each mission once, B's evidence not lost"
+    );
+    assert_eq!(tasks, 6, "two tasks per vehicle");
+    drop(procs);
+}
