@@ -468,21 +468,15 @@ impl<B: Bus> Deployment<B> {
 
     /// Each sector's availability summary (once a simulated second, say).
     pub fn summaries(&mut self, at: Time) {
-        for x in &self.sectors {
+        for (k, x) in self.sectors.iter().enumerate() {
             let free = self
                 .vehicles
                 .iter()
                 .filter(|v| v.sector == x.name && v.tasks.is_empty())
                 .count();
             let (key, body) = x.summary(at, free);
-            self.bus.put_from(
-                self.sectors
-                    .iter()
-                    .position(|y| y.name == x.name)
-                    .unwrap_or(0),
-                &key,
-                &body,
-            );
+            // Sector `k` is node `k`.
+            self.bus.put_from(k, &key, &body);
         }
     }
 

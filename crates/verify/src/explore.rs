@@ -649,7 +649,10 @@ impl<'a> Explorer<'a> {
             };
             both(node.at as u64);
             both(u64::from(node.nominal));
-            both(node.pending_key(self.space, perm));
+            let pending = (0..self.space.inputs.len())
+                .filter(|i| node.pending & (1 << i) != 0)
+                .fold(0u64, |m, i| m | 1 << self.permuted(i, perm));
+            both(pending);
             for r in &node.track.reached {
                 both(u64::from(*r));
             }
@@ -690,29 +693,6 @@ impl<'a> Explorer<'a> {
             .iter()
             .position(|x| x.template == input.template && x.copy == want)
             .unwrap_or(i)
-    }
-}
-
-impl Node {
-    fn pending_key(&self, space: &Space, perm: &[u32]) -> u64 {
-        let mut out = 0u64;
-        for (i, input) in space.inputs.iter().enumerate() {
-            if self.pending & (1 << i) == 0 {
-                continue;
-            }
-            let j = if input.copy == 0 {
-                i
-            } else {
-                let want = perm[input.copy as usize - 1];
-                space
-                    .inputs
-                    .iter()
-                    .position(|x| x.template == input.template && x.copy == want)
-                    .unwrap_or(i)
-            };
-            out |= 1 << j;
-        }
-        out
     }
 }
 

@@ -42,10 +42,10 @@ use agents::workers::{Instruction, Role, VehicleKind, VehicleStatus};
 use bridges::mavlink::{Link, MissionUpload, UploadState};
 use mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavModeFlag,
-    MavResult, MavSeverity, MavState, MavType, PositionTargetTypemask, COMMAND_ACK_DATA,
-    COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, MISSION_ACK_DATA,
-    MISSION_CURRENT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
-    SET_POSITION_TARGET_GLOBAL_INT_DATA, STATUSTEXT_DATA, SYSTEM_TIME_DATA, SYS_STATUS_DATA,
+    MavResult, MavSeverity, MavState, MavType, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
+    GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, MISSION_ACK_DATA, MISSION_CURRENT_DATA,
+    MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, STATUSTEXT_DATA, SYSTEM_TIME_DATA,
+    SYS_STATUS_DATA,
 };
 use serde::Serialize;
 use serde_json::json;
@@ -533,25 +533,20 @@ impl VehicleWire {
                 ..Default::default()
             }),
             Msg::Track { at, measured_s, .. } => {
-                let (lat, lon, alt) = geo(at);
-                MavMessage::SET_POSITION_TARGET_GLOBAL_INT(SET_POSITION_TARGET_GLOBAL_INT_DATA {
-                    time_boot_ms: ms(*measured_s),
-                    lat_int: lat,
-                    lon_int: lon,
-                    alt,
-                    type_mask: PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
-                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE
-                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE
-                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE
-                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE
-                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE
-                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE
-                        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
-                    target_system: sys,
-                    target_component: AUTOPILOT_COMPONENT,
-                    coordinate_frame: MavFrame::MAV_FRAME_GLOBAL,
-                    ..Default::default()
-                })
+                // The worker's guided target, stamped with the measurement time.
+                let (lat_deg, lon_deg, alt_m) = FRAME.to_geo(at);
+                let mut m = bridges::mavlink::guided(
+                    (sys, AUTOPILOT_COMPONENT),
+                    bridges::mavlink::Geo {
+                        lat_deg,
+                        lon_deg,
+                        alt_m,
+                    },
+                );
+                if let MavMessage::SET_POSITION_TARGET_GLOBAL_INT(d) = &mut m {
+                    d.time_boot_ms = ms(*measured_s);
+                }
+                m
             }
             Msg::Instruct {
                 task_token,
