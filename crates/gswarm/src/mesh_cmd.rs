@@ -13,6 +13,11 @@
 //! router_connect = "tcp/127.0.0.1:7447"   # router: link to another router
 //! sectors = ["s0", "s1"]       # command: whom to send heartbeats
 //! clock_s = 8                  # scenario time at start (heartbeats, watchdogs)
+//! border_margin_deg = 15       # sector, on a shared site: forward reports this near a neighbour
+//! wedges = [{ sector = "s0", from_deg = 0, to_deg = 120 }, ...]   # sector: the site's split
+//! bearing_deg = 117            # gateway: report a target at this bearing from the shared site
+//! track = "trk-edge"           # gateway: its track id (with bearing_deg)
+//! modalities = ["radar"]       # gateway: only these of its reports (radar, rf, eo)
 //! ```
 //!
 //! Each node prints what it does as JSON lines on standard output (`mission`, `task`,
@@ -63,6 +68,19 @@ struct NodeConfig {
     target: usize,
     #[serde(default)]
     db: Option<std::path::PathBuf>,
+    /// Sector: the shared site's wedges (crates/mesh/src/sectors.rs) and the border margin.
+    #[serde(default)]
+    wedges: Vec<mesh::sectors::Wedge>,
+    #[serde(default = "margin")]
+    border_margin_deg: f64,
+    /// Gateway: a target at this bearing from the shared site, with this track id, and
+    /// only these modalities of its reports (all three if empty).
+    #[serde(default)]
+    bearing_deg: Option<f64>,
+    #[serde(default)]
+    track: Option<String>,
+    #[serde(default)]
+    modalities: Vec<String>,
     #[serde(default)]
     key: Option<std::path::PathBuf>,
     #[serde(default)]
@@ -71,6 +89,10 @@ struct NodeConfig {
 
 fn clock_s() -> f64 {
     10.0 - start_s()
+}
+
+fn margin() -> f64 {
+    15.0
 }
 
 fn hierarchical() -> String {
@@ -138,6 +160,14 @@ pub fn run(path: &Path) -> Result<()> {
         }
         "sector" => {
             let mut node = SectorNode::new(&spec, &c.sector).map_err(|e| anyhow!("{e}"))?;
+            if !c.wedges.is_empty() {
+                let map = mesh::sectors::SectorMap::new(c.wedges.clone(), c.border_margin_deg)
+                    .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+                if !map.wedges().iter().any(|w| w.sector == c.sector) {
+                    bail!("{}: no wedge for sector {}", path.display(), c.sector);
+                }
+                node = node.with_map(std::sync::Arc::new(map));
+            }
             // With a store, every delivery is committed before the sector acts on it; started
             // again on the same store, the sector replays them (the engine is deterministic, so
             // its places and its unacknowledged forwards come back as they were) and goes on.
@@ -250,7 +280,19 @@ pub fn run(path: &Path) -> Result<()> {
             let k: usize = c.sector.trim_start_matches('s').parse().unwrap_or(0);
             let started = Instant::now();
             let t0 = c.clock_s + c.start_s;
-            for (at, modality, line) in mesh::scale::burst(k, c.target, t0) {
+            let reports = match (c.bearing_deg, &c.track) {
+                (Some(b), track) => {
+                    let track = track
+                        .clone()
+                        .unwrap_or_else(|| format!("trk-{}-b{b}", c.sector));
+                    mesh::scale::burst_at(&track, b, t0)
+                }
+                (None, _) => mesh::scale::burst(k, c.target, t0),
+            };
+            for (at, modality, line) in reports {
+                if !c.modalities.is_empty() && !c.modalities.iter().any(|m| m == modality) {
+                    continue;
+                }
                 let due = Duration::from_secs_f64(c.start_s + (at - t0));
                 if let Some(wait) = due.checked_sub(started.elapsed()) {
                     std::thread::sleep(wait);

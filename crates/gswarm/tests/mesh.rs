@@ -679,3 +679,117 @@ fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
     assert_eq!(tasks, 6, "two tasks per vehicle");
     drop(procs);
 }
+
+/// One site split into three wedges, across processes: a target at 117° is tracked by s0's
+/// radar and heard and seen by s1's RF receiver and EO camera (two gateway processes). Each
+/// sector forwards its reports near the s0/s1 boundary to the other, over Zenoh; the target
+/// is fused in both, released once, from its owner s0, and s0's vehicles take its tasks.
+#[test]
+fn a_window_spanning_a_sector_boundary_is_fused_across_processes_and_released_once() {
+    let _one_at_a_time = serial();
+    let dir = std::env::temp_dir().join(format!("gswarm-mesh-edge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let (tx, rx) = mpsc::channel();
+    let base = |role: &str, extra: &str| {
+        format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 30\nskew_bound_s = 0.5\n{extra}")
+    };
+    let wedges = "border_margin_deg = 15\nwedges = [{ sector = \"s0\", from_deg = 0.0, to_deg = 120.0 }, { sector = \"s1\", from_deg = 120.0, to_deg = 240.0 }, { sector = \"s2\", from_deg = 240.0, to_deg = 360.0 }]";
+    let mut procs = vec![spawn(&dir, "router", &base("router", ""), &tx)];
+    std::thread::sleep(Duration::from_millis(500));
+    for s in ["s0", "s1", "s2"] {
+        procs.push(spawn(
+            &dir,
+            &format!("sector-{s}"),
+            &base("sector", &format!("sector = \"{s}\"\n{wedges}")),
+            &tx,
+        ));
+    }
+    procs.push(spawn(
+        &dir,
+        "command",
+        &base("command", "sectors = [\"s0\", \"s1\", \"s2\"]\nclock_s = 7"),
+        &tx,
+    ));
+    for s in ["s0", "s1"] {
+        for slot in 0..3 {
+            procs.push(spawn(
+                &dir,
+                &format!("vehicle-{s}-{slot}"),
+                &base("vehicle", &format!("sector = \"{s}\"\nslot = {slot}")),
+                &tx,
+            ));
+        }
+    }
+    let edge = "bearing_deg = 117.0\ntrack = \"trk-edge\"\nstart_s = 3";
+    procs.push(spawn(
+        &dir,
+        "gateway-s0",
+        &base(
+            "gateway",
+            &format!("sector = \"s0\"\n{edge}\nmodalities = [\"radar\"]"),
+        ),
+        &tx,
+    ));
+    procs.push(spawn(
+        &dir,
+        "gateway-s1",
+        &base(
+            "gateway",
+            &format!("sector = \"s1\"\n{edge}\nmodalities = [\"rf\", \"eo\"]"),
+        ),
+        &tx,
+    ));
+    let mut missions = Vec::new();
+    let mut tasks = Vec::new();
+    let mut borders = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(28);
+    while Instant::now() < deadline && tasks.len() < 3 {
+        if let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(200)) {
+            let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
+            if let Some(m) = v["mission"].as_str() {
+                missions.push(m.to_string());
+            }
+            if let Some(t) = v["task"].as_str() {
+                tasks.push((
+                    v["vehicle"].as_str().unwrap_or_default().to_string(),
+                    t.to_string(),
+                ));
+            }
+            if let Some(k) = v["forwarded"].as_str().filter(|k| k.contains("/border/")) {
+                borders.push((who, k.to_string()));
+            }
+        }
+    }
+    // Let any second release (there must be none) arrive.
+    let settle = Instant::now() + Duration::from_secs(2);
+    while Instant::now() < settle {
+        if let Ok((_, line)) = rx.recv_timeout(Duration::from_millis(200)) {
+            let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
+            if let Some(m) = v["mission"].as_str() {
+                missions.push(m.to_string());
+            }
+        }
+    }
+    assert_eq!(missions.len(), 1, "released once: {missions:?}");
+    assert!(missions[0].starts_with("M-trk-edge-"), "{missions:?}");
+    let vehicles: BTreeSet<&str> = tasks.iter().map(|(v, _)| v.as_str()).collect();
+    assert_eq!(
+        vehicles,
+        BTreeSet::from(["uav-s0-0", "uav-s0-1", "ugv-s0-2"]),
+        "the owner's vehicles: {tasks:?}"
+    );
+    let sent: BTreeSet<(&str, &str)> = borders
+        .iter()
+        .map(|(w, k)| (w.as_str(), k.as_str()))
+        .collect();
+    assert_eq!(
+        sent,
+        BTreeSet::from([
+            ("sector-s0", "gswarm/s1/border/s0/radar"),
+            ("sector-s1", "gswarm/s0/border/s1/rf"),
+            ("sector-s1", "gswarm/s0/border/s1/eo"),
+        ]),
+        "only the boundary reports crossed, each to its neighbour"
+    );
+}

@@ -13,6 +13,7 @@
 
 use crate::bus::{Bus, NodeId};
 use crate::keys;
+use crate::sectors::{self, SectorMap};
 use netspec::{draft_line, input_line, parse_inputs, NetSpec};
 use std::collections::BTreeSet;
 use std::sync::Arc;
@@ -66,6 +67,14 @@ pub struct SectorNode {
     engine: Engine,
     /// ConfirmedThreats forwarded upward: key, line, target, acknowledged.
     outbox: Vec<(String, Vec<u8>, String, bool)>,
+    /// The boundaries of a shared site, if the sectors share one.
+    map: Option<Arc<SectorMap>>,
+    /// Fused tokens kept here because a neighbour's wedge holds their position (that
+    /// neighbour, seeing the same boundary evidence, forwards them): label and target.
+    pub held: Vec<(String, String)>,
+    /// Reports this sector forwarded to a neighbour, and received from one.
+    pub borders_sent: u64,
+    pub borders_received: u64,
 }
 
 impl SectorNode {
@@ -74,15 +83,32 @@ impl SectorNode {
             name: name.to_string(),
             engine: Engine::new(spec.build().map_err(DeployError::Net)?, config()),
             outbox: Vec::new(),
+            map: None,
+            held: Vec::new(),
+            borders_sent: 0,
+            borders_received: 0,
         })
+    }
+
+    /// This sector's wedge of a shared site: reports near a boundary are forwarded to the
+    /// neighbour, and only what lies in this wedge is forwarded upward.
+    pub fn with_map(mut self, map: Arc<SectorMap>) -> SectorNode {
+        self.map = Some(map);
+        self
     }
 
     pub fn subscriptions(&self, routing: Routing) -> Vec<String> {
         match routing {
-            Routing::Hierarchical => vec![
-                format!("gswarm/{}/sensor/**", self.name),
-                keys::ack(&self.name),
-            ],
+            Routing::Hierarchical => {
+                let mut v = vec![
+                    format!("gswarm/{}/sensor/**", self.name),
+                    keys::ack(&self.name),
+                ];
+                if self.map.is_some() {
+                    v.push(format!("gswarm/{}/border/**", self.name));
+                }
+                v
+            }
             Routing::Flat => vec!["gswarm/**".into()],
         }
     }
@@ -107,21 +133,48 @@ impl SectorNode {
             return Vec::new();
         }
         // Under flat routing a sector sees every report: it reads the key, and only its own
-        // reports go into its net.
+        // reports (and, on a shared site, those its neighbours forward to it) go into its net.
         let own = format!("gswarm/{}/sensor/", self.name);
-        if !key.starts_with(&own) {
+        let border = format!("gswarm/{}/border/", self.name);
+        let modality = if let Some(m) = key.strip_prefix(&own) {
+            Some(m)
+        } else if key.starts_with(&border) && self.map.is_some() {
+            self.borders_received += 1;
+            None
+        } else {
             return Vec::new();
-        }
+        };
         let text = String::from_utf8_lossy(payload);
         let mut up = Vec::new();
         for ev in parse_inputs(&text).into_iter().filter_map(Result::ok) {
             let Some(d) = ev.token else { continue };
+            // A report of its own near a boundary goes to the neighbour too (one hop: a
+            // forwarded report is never forwarded again).
+            if let (Some(map), Some(m), Some(b)) = (&self.map, modality, sectors::bearing_of(&d)) {
+                for n in map.borders(&self.name, b) {
+                    up.push((
+                        keys::border(n, &self.name, m),
+                        draft_line(ev.at, &d).into_bytes(),
+                    ));
+                    self.borders_sent += 1;
+                }
+            }
             let at = ev.at.max(self.engine.now());
             let _ = self.engine.inject(at, d);
             for x in self.engine.take_events() {
                 if let EventBody::Fired(f) = &x.body {
                     for (_, t) in f.produced() {
                         if matches!(t.label(), "CandidateTarget" | "ConfirmedThreat") {
+                            let outside = self.map.as_ref().is_some_and(|m| {
+                                t.payload().get("pos").is_some_and(|p| {
+                                    matches!(p, tbcspn::Value::Pos(p) if !m.owns(&self.name, p.bearing_deg()))
+                                })
+                            });
+                            if outside {
+                                self.held
+                                    .push((t.label().to_string(), payload_str(t, "target")));
+                                continue;
+                            }
                             let key = keys::coord(&self.name, t.label());
                             // Forwarded under the sector's name, so that the command node
                             // (and its store) knows where the evidence is.
@@ -419,7 +472,7 @@ fn payload_str(t: &Token, k: &str) -> String {
 impl<B: Bus> Deployment<B> {
     /// `sectors` sectors of `per_sector` vehicles each (two UAVs, then UGVs).
     pub fn new(
-        mut bus: B,
+        bus: B,
         routing: Routing,
         spec: &NetSpec,
         sectors: usize,
@@ -428,6 +481,39 @@ impl<B: Bus> Deployment<B> {
         let s: Vec<SectorNode> = (0..sectors)
             .map(|k| SectorNode::new(spec, &format!("s{k}")))
             .collect::<Result<_, _>>()?;
+        Deployment::assemble(bus, routing, spec, s, per_sector)
+    }
+
+    /// One site shared by the map's sectors (in its order): reports near a boundary are
+    /// forwarded to the neighbour, and each fused target goes upward from its owner only.
+    pub fn on_site(
+        bus: B,
+        routing: Routing,
+        spec: &NetSpec,
+        map: SectorMap,
+        per_sector: usize,
+    ) -> Result<Deployment<B>, DeployError> {
+        let map = Arc::new(map);
+        let s: Vec<SectorNode> = map
+            .wedges()
+            .iter()
+            .map(|w| SectorNode::new(spec, &w.sector).map(|n| n.with_map(map.clone())))
+            .collect::<Result<_, _>>()?;
+        Deployment::assemble(bus, routing, spec, s, per_sector)
+    }
+
+    pub fn sector(&self, k: usize) -> &SectorNode {
+        &self.sectors[k]
+    }
+
+    fn assemble(
+        mut bus: B,
+        routing: Routing,
+        spec: &NetSpec,
+        s: Vec<SectorNode>,
+        per_sector: usize,
+    ) -> Result<Deployment<B>, DeployError> {
+        let sectors = s.len();
         let vehicles: Vec<VehicleNode> = s
             .iter()
             .flat_map(|x| (0..per_sector).map(move |j| VehicleNode::new(&x.name, j)))

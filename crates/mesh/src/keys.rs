@@ -4,6 +4,7 @@
 //! | key | what |
 //! |---|---|
 //! | `gswarm/<sector>/sensor/<modality>` | a sensor gateway's observation tokens |
+//! | `gswarm/<sector>/border/<from>/<modality>` | a report near sector `<from>`'s boundary, forwarded to its neighbour `<sector>` |
 //! | `gswarm/<sector>/coord/<label>` | coordination-level tokens a sector forwards upward |
 //! | `gswarm/<sector>/summary` | a sector's vehicle availability summary |
 //! | `gswarm/<sector>/ack` | the command node has a sector's ConfirmedThreat |
@@ -13,6 +14,10 @@
 
 pub fn sensor(sector: &str, modality: &str) -> String {
     format!("gswarm/{sector}/sensor/{modality}")
+}
+/// Where sector `from` forwards a report near its boundary with `to`.
+pub fn border(to: &str, from: &str, modality: &str) -> String {
+    format!("gswarm/{to}/border/{from}/{modality}")
 }
 pub fn coord(sector: &str, label: &str) -> String {
     format!("gswarm/{sector}/coord/{label}")

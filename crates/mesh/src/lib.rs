@@ -3,7 +3,8 @@
 //! This crate owns the key expressions of the distributed coordination space ([`keys`]),
 //! the publish/subscribe fabric between nodes as a trait with an in-process router
 //! ([`bus`]), a deployment of the coastal case study across sector, command and vehicle
-//! nodes with hierarchical and flat routing ([`deploy`]), the conservative synchronisation
+//! nodes with hierarchical and flat routing ([`deploy`]), sector boundaries and the forwarding
+//! of reports near them ([`sectors`]), the conservative synchronisation
 //! window under a clock-skew bound ([`skew`]), and the scale study ([`scale`]).
 //!
 //! It must not change what a net means: each node runs the unmodified engine on the nets it
@@ -15,4 +16,5 @@ pub mod bus;
 pub mod deploy;
 pub mod keys;
 pub mod scale;
+pub mod sectors;
 pub mod skew;

@@ -56,12 +56,44 @@ fn draft(
 /// One target's three reports in sector `k` at `t0`: radar, RF on the same bearing, EO in the
 /// window (the coastal nominal geometry).
 pub fn burst(k: usize, j: usize, t0: f64) -> [(f64, &'static str, String); 3] {
-    let p = Value::Pos(Position {
+    let p = Position {
         e_m: 800.0,
         n_m: 2400.0,
         u_m: 120.0,
-    });
-    let track = format!("trk-s{k}-{j}");
+    };
+    let eo = Position {
+        e_m: 820.0,
+        n_m: 2380.0,
+        u_m: 118.0,
+    };
+    reports(&format!("trk-s{k}-{j}"), p, 20.0, eo, t0)
+}
+
+/// The same target's reports at bearing `bearing_deg` from a shared site, at the nominal
+/// range: the radar on the bearing, the RF line of bearing 1.5° off it, the EO fix 20 m
+/// from the radar's.
+pub fn burst_at(track: &str, bearing_deg: f64, t0: f64) -> [(f64, &'static str, String); 3] {
+    let at = |b: f64, r: f64, u: f64| {
+        let b = b.to_radians();
+        Position {
+            e_m: r * b.sin(),
+            n_m: r * b.cos(),
+            u_m: u,
+        }
+    };
+    let radar = at(bearing_deg, 2530.0, 120.0);
+    let eo = at(bearing_deg + 0.3, 2515.0, 118.0);
+    reports(track, radar, bearing_deg + 1.5, eo, t0)
+}
+
+fn reports(
+    track: &str,
+    radar_pos: Position,
+    rf_bearing_deg: f64,
+    eo_pos: Position,
+    t0: f64,
+) -> [(f64, &'static str, String); 3] {
+    let p = Value::Pos(radar_pos);
     let radar = draft(
         "RadarTrack",
         "sensor/radar",
@@ -70,7 +102,7 @@ pub fn burst(k: usize, j: usize, t0: f64) -> [(f64, &'static str, String); 3] {
         30.0,
         0.72,
         vec![
-            ("track_id", Value::str(&track)),
+            ("track_id", Value::str(track)),
             ("altitude_m", Value::Float(120.0)),
             ("speed_mps", Value::Float(18.0)),
             ("pos", p.clone()),
@@ -86,7 +118,7 @@ pub fn burst(k: usize, j: usize, t0: f64) -> [(f64, &'static str, String); 3] {
         vec![
             ("band", Value::str("2.4GHz")),
             ("signature", Value::str("ocusync-like-fhss")),
-            ("bearing_deg", Value::Float(20.0)),
+            ("bearing_deg", Value::Float(rf_bearing_deg)),
             ("remote_id", Value::Bool(false)),
         ],
     );
@@ -100,14 +132,7 @@ pub fn burst(k: usize, j: usize, t0: f64) -> [(f64, &'static str, String); 3] {
         vec![
             ("class", Value::str("small_uav")),
             ("class_likelihood", Value::Float(0.86)),
-            (
-                "pos",
-                Value::Pos(Position {
-                    e_m: 820.0,
-                    n_m: 2380.0,
-                    u_m: 118.0,
-                }),
-            ),
+            ("pos", Value::Pos(eo_pos)),
         ],
     );
     let line = |d: &TokenDraft| draft_line(d.t, d);

@@ -251,3 +251,112 @@ fn a_cut_off_sector_fuses_alone_its_vehicles_fall_back_and_nothing_is_dispatched
         "fell back within the link timeout of the cut: {falls:?}"
     );
 }
+
+/// Missions released, by target, and which sector's vehicles took each one's tasks.
+fn released(d: &Deployment<LocalBus>) -> (Vec<String>, Vec<(String, String)>) {
+    let mut missions = Vec::new();
+    let mut tasks = Vec::new();
+    for h in &d.happened {
+        match h {
+            Happening::Mission { target, .. } => missions.push(target.clone()),
+            Happening::Task {
+                vehicle,
+                mission_id,
+            } => tasks.push((vehicle.clone(), mission_id.clone())),
+            _ => {}
+        }
+    }
+    (missions, tasks)
+}
+
+/// One site split into three 120° wedges, with a target whose evidence falls on both sides
+/// of the s0/s1 boundary: s0's radar tracks it at 117°, s1's RF receiver and EO camera see it.
+/// Without forwarding neither sector holds a whole window; with it the target is fused, and
+/// released once, by the sector whose wedge holds it (s0), whose vehicles take the tasks. A
+/// second target at 125° (inside s1, near the boundary) is seen by s1's sensors alone: s0 is
+/// sent its reports and fuses them too, but only s1 forwards it upward.
+#[test]
+fn a_window_spanning_a_sector_boundary_is_fused_and_released_once_by_its_owner() {
+    let map = || mesh::sectors::SectorMap::equal(3, 15.0).expect("map");
+    let spanning = mesh::scale::burst_at("trk-edge", 117.0, 10.0);
+    let inside_s1 = mesh::scale::burst_at("trk-near", 125.0, 70.0);
+    // Who senses what: the radar report of the first by s0; the rest by s1.
+    let who = [0usize, 1, 1];
+    let feed = |d: &mut Deployment<LocalBus>| {
+        for (i, (_, m, l)) in spanning.iter().enumerate() {
+            d.sense(who[i], m, l);
+            d.pump();
+        }
+        for (_, m, l) in &inside_s1 {
+            d.sense(1, m, l);
+            d.pump();
+        }
+    };
+    // Separate sites: nothing crosses, and the spanning target is fused by nobody.
+    let mut apart =
+        Deployment::new(LocalBus::new(), Routing::Hierarchical, &spec(), 3, 3).expect("deploys");
+    feed(&mut apart);
+    assert_eq!(released(&apart).0, vec!["trk-near".to_string()]);
+
+    let mut site = Deployment::on_site(LocalBus::new(), Routing::Hierarchical, &spec(), map(), 3)
+        .expect("deploys");
+    feed(&mut site);
+    let (missions, tasks) = released(&site);
+    assert_eq!(
+        missions,
+        vec!["trk-edge".to_string(), "trk-near".to_string()],
+        "each target released once: {:?}",
+        site.happened
+    );
+    for (vehicle, mission) in &tasks {
+        let owner = if mission.contains("trk-edge") {
+            "s0"
+        } else {
+            "s1"
+        };
+        assert!(
+            vehicle.contains(&format!("-{owner}-")),
+            "{mission} tasked to {vehicle}, not to its owner {owner}"
+        );
+    }
+    assert_eq!(tasks.len(), 6, "three tasks per mission: {tasks:?}");
+    // The non-owner fused each target too, and kept it.
+    let held = |k: usize| site.sector(k).held.clone();
+    assert!(
+        held(1).contains(&("ConfirmedThreat".into(), "trk-edge".into())),
+        "s1 holds the edge target: {:?}",
+        held(1)
+    );
+    assert!(
+        held(0).contains(&("ConfirmedThreat".into(), "trk-near".into())),
+        "s0 holds the near one: {:?}",
+        held(0)
+    );
+    // Crossing reports: the edge radar to s1; the edge RF and EO and all three near-s1
+    // reports to s0. Nothing went to s2.
+    assert_eq!(site.sector(0).borders_sent, 1);
+    assert_eq!(site.sector(1).borders_sent, 5);
+    assert_eq!(site.sector(2).borders_received, 0);
+}
+
+/// On a shared site, a report far from every boundary never leaves its sector: exactly one
+/// receiver per sensor report, as without a map.
+#[test]
+fn reports_far_from_a_boundary_never_cross_sectors() {
+    let map = mesh::sectors::SectorMap::equal(3, 15.0).expect("map");
+    let mut d = Deployment::on_site(LocalBus::new(), Routing::Hierarchical, &spec(), map, 3)
+        .expect("deploys");
+    for (k, bearing) in [(0usize, 60.0), (1, 180.0), (2, 300.0)] {
+        for (_, m, l) in mesh::scale::burst_at(&format!("trk-mid-{k}"), bearing, 10.0) {
+            d.sense(k, m, &l);
+            d.pump();
+        }
+    }
+    assert_eq!(released(&d).0.len(), 3, "{:?}", d.happened);
+    for k in 0..3 {
+        assert_eq!(d.sector(k).borders_sent, 0);
+        assert!(d.sector(k).held.is_empty());
+    }
+    let st = d.bus.stats();
+    assert_eq!(st.messages, st.puts, "one receiver per publication: {st:?}");
+}
