@@ -610,6 +610,7 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
         seed: a.seed.unwrap_or(1),
         policy,
         record_not_fired: true,
+        skew_bound_s: 0.0,
     };
     let mut terminal = Terminal {
         who: a.operator.clone(),

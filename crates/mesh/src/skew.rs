@@ -15,18 +15,9 @@
 //! windows (coastal: `δ` = 0.5 s against windows of 5 and 10 s).
 
 use netspec::NetSpec;
-use tbcspn::{Span, WindowRule};
+use tbcspn::Span;
 
 /// `spec` with every window shrunk by `2 · skew`.
 pub fn conservative(spec: &NetSpec, skew: Span) -> NetSpec {
-    let mut s = spec.clone();
-    let shrink = |b: Span| Span((b.0 - 2 * skew.0).max(0));
-    for t in &mut s.transitions {
-        t.window = t.window.map(|w| match w {
-            WindowRule::Expiry { ths } => WindowRule::Expiry { ths: shrink(ths) },
-            WindowRule::Creation { w } => WindowRule::Creation { w: shrink(w) },
-        });
-    }
-    s.name = format!("{}-skew-{}us", s.name, skew.0);
-    s
+    spec.clone().with_windows_shrunk(Span(2 * skew.0))
 }

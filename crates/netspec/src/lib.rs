@@ -195,6 +195,21 @@ pub struct NetSpec {
 }
 
 impl NetSpec {
+    /// The same net with every synchronisation window narrowed by `by` (never below zero):
+    /// the conservative windows of a node fusing evidence stamped by clocks that may
+    /// disagree (`by` is twice their skew bound; see `crates/mesh/src/skew.rs`).
+    pub fn with_windows_shrunk(mut self, by: Span) -> NetSpec {
+        let shrink = |b: Span| Span((b.0 - by.0).max(0));
+        for t in &mut self.transitions {
+            t.window = t.window.map(|w| match w {
+                WindowRule::Expiry { ths } => WindowRule::Expiry { ths: shrink(ths) },
+                WindowRule::Creation { w } => WindowRule::Creation { w: shrink(w) },
+            });
+        }
+        self.name = format!("{}-windows-less-{}us", self.name, by.0);
+        self
+    }
+
     /// The same net with every synchronisation window removed, windowed inhibitors made
     /// `any`: the "opportunistic fusion" baseline, which fuses whatever live evidence there
     /// is regardless of when it was observed.

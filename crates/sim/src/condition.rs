@@ -91,6 +91,10 @@ pub struct Condition {
     pub partition_random: Option<(f64, f64, f64)>,
     pub wind_mps: f64,
     pub fleet: Vec<VehicleSpec>,
+    /// Each sensor's clock error (s) by modality (`radar`, `rf`, `acoustic`, `eo`): its
+    /// reports are stamped with the measurement time plus this. Ground truth keeps the
+    /// true time.
+    pub clock_offsets: Vec<(String, f64)>,
 }
 
 /// The default fleet: two UAVs and one UGV at their bases behind the shoreline.
@@ -246,7 +250,16 @@ impl Condition {
             partition_random: None,
             wind_mps: 5.0,
             fleet: default_fleet(),
+            clock_offsets: Vec::new(),
         }
+    }
+
+    /// The clock error of the sensors of one modality.
+    pub fn clock_offset(&self, modality: &str) -> f64 {
+        self.clock_offsets
+            .iter()
+            .find(|(m, _)| m == modality)
+            .map_or(0.0, |(_, o)| *o)
     }
 
     pub fn nominal() -> Condition {

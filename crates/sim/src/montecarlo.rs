@@ -149,6 +149,7 @@ pub fn study(
                     seed: run_seed(seed, i),
                     policy: policy.clone(),
                     record_not_fired: false,
+                    skew_bound_s: 0.0,
                 };
                 match simulate(&conditions[c], &opts, None) {
                     Ok(run) => {

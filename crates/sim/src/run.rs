@@ -122,6 +122,8 @@ pub struct ObsLog {
     pub arrived: f64,
     pub modality: &'static str,
     pub truth: Option<u32>,
+    /// The sensor's stamp: `t` plus its clock's error.
+    pub stamped: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -154,6 +156,9 @@ pub struct Options {
     pub policy: Policy,
     /// Record `not_fired` events (the timeline wants them; Monte Carlo does not need them).
     pub record_not_fired: bool,
+    /// The node's stated bound on its sensors' clock errors (s): its windows are narrowed by
+    /// twice this (the conservative rule of `crates/mesh/src/skew.rs`); zero for none.
+    pub skew_bound_s: f64,
 }
 
 /// A time-ordered queue: items come out in arrival order, ties in push order.
@@ -968,7 +973,11 @@ pub fn simulate_with(
     transport: Option<&mut dyn Transport>,
 ) -> Result<SimRun, SimError> {
     let spec = opts.strategy.spec().map_err(SimError::Net)?;
-    let net = spec.build().map_err(SimError::Net)?;
+    let net = match tbcspn::Span::from_secs_f64(2.0 * opts.skew_bound_s) {
+        Some(by) if by.0 > 0 => spec.clone().with_windows_shrunk(by).build(),
+        _ => spec.build(),
+    }
+    .map_err(SimError::Net)?;
     let config = Config {
         seed: opts.seed,
         record_not_fired: opts.record_not_fired,
@@ -1088,6 +1097,9 @@ pub fn simulate_with(
         while let Some(m) = to_node.pop_due(t) {
             match m {
                 ToNode::Obs(mut r) => {
+                    // From here on the report carries its sensor's clock, as a real one does.
+                    let truth_t = r.t;
+                    r.t += cond.clock_offset(modality(&r.reading));
                     if let Some(tr) = sim.transport.as_deref_mut() {
                         match tr.carry(r.t, r.reading) {
                             Some(reading) => r.reading = reading,
@@ -1098,10 +1110,11 @@ pub fn simulate_with(
                     let id = ObsId(next_obs);
                     observations.push(ObsLog {
                         id,
-                        t: r.t,
+                        t: truth_t,
                         arrived: t,
                         modality: modality(&r.reading),
                         truth: r.truth,
+                        stamped: r.t,
                     });
                     let obs = Observation {
                         id,

@@ -15,6 +15,7 @@ fn opts(seed: u64) -> Options {
         seed,
         policy: coastal_policy().expect("shipped policy"),
         record_not_fired: false,
+        skew_bound_s: 0.0,
     }
 }
 

@@ -101,6 +101,7 @@ fn opts() -> sim::Options {
         seed: 1,
         policy: sim::coastal_policy().expect("policy"),
         record_not_fired: false,
+        skew_bound_s: 0.0,
     }
 }
 
