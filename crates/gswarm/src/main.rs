@@ -59,6 +59,10 @@ enum Command {
         mission: String,
         #[arg(long)]
         json: bool,
+        /// A sector node's store (`gswarm node` with `db`): evidence the mission's command
+        /// node received from that sector is followed into it, down to the sensor reports.
+        #[arg(long = "sector", value_name = "DB")]
+        sectors: Vec<PathBuf>,
     },
     /// Re-run a store's recorded calls and report any divergence from its record.
     Replay { db: PathBuf },
@@ -314,7 +318,12 @@ fn main() -> ExitCode {
         Some(Command::Keys { command }) => keys(command),
         Some(Command::Auth { command }) => auth(command),
         Some(Command::Audit { command }) => audit(command),
-        Some(Command::Explain { db, mission, json }) => explain(&db, &mission, json),
+        Some(Command::Explain {
+            db,
+            mission,
+            json,
+            sectors,
+        }) => explain(&db, &mission, json, &sectors),
         Some(Command::Replay { db }) => replay(&db),
         Some(Command::Node(a)) => run_node(a),
         Some(Command::Verify(a)) => verify_cmd::verify(a),
@@ -855,7 +864,44 @@ fn replay(db: &std::path::Path) -> Result<()> {
     Ok(())
 }
 
-fn explain(db: &std::path::Path, mission: &str, json: bool) -> Result<()> {
+/// Follows forwarded tokens into their sectors' records: each node of `ev` that a sector
+/// forwarded (source `sector/<name>`, with its token id there) gets that token's evidence in
+/// the sector as its own. Returns how many were followed.
+fn graft_sectors(ev: &mut tbcspn::Evidence, sectors: &[(String, tbcspn::Record)]) -> usize {
+    let mut n = 0;
+    for child in &mut ev.from {
+        n += graft_sectors(child, sectors);
+    }
+    let from = ev
+        .token
+        .source()
+        .strip_prefix("sector/")
+        .map(str::to_string);
+    let id = match ev.token.payload().get(mesh::deploy::SECTOR_TOKEN_FIELD) {
+        Some(tbcspn::Value::Int(i)) => Some(tbcspn::TokenId(*i as u64)),
+        _ => None,
+    };
+    if let (Some(name), Some(id)) = (from, id) {
+        if let Some((_, rec)) = sectors.iter().find(|(s, _)| *s == name) {
+            if let Some(there) = rec.explain(id) {
+                ev.from.push(there);
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
+fn explain(
+    db: &std::path::Path,
+    mission: &str,
+    json: bool,
+    sector_dbs: &[std::path::PathBuf],
+) -> Result<()> {
+    let sectors: Vec<(String, tbcspn::Record)> = sector_dbs
+        .iter()
+        .map(|p| mesh_cmd::sector_record(p))
+        .collect::<Result<_>>()?;
     let r = open_replayed(db)?;
     let s = store::Store::open(db).map_err(|e| anyhow::anyhow!("{e}"))?;
     let entries = s.entries(None).map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -886,10 +932,11 @@ fn explain(db: &std::path::Path, mission: &str, json: bool) -> Result<()> {
             ids.join(", ")
         );
     };
-    let ev = r
+    let mut ev = r
         .record
         .explain(m.id())
         .context("the mission has no evidence")?;
+    let followed = graft_sectors(&mut ev, &sectors);
     // Downstream: what the mission became (tasks, commands), and what the vehicles' safety
     // boards did while carrying them out.
     let downstream: Vec<std::sync::Arc<tbcspn::Token>> = r
@@ -955,6 +1002,12 @@ fn explain(db: &std::path::Path, mission: &str, json: bool) -> Result<()> {
         m.t().as_secs_f64(),
         db.display()
     );
+    if !sectors.is_empty() {
+        println!(
+            "(evidence followed into {followed} forwarded token(s) of {} sector store(s))",
+            sectors.len()
+        );
+    }
     println!("\nEvidence, down to the observations and the authorisation:");
     print!("{}", scenario::render_evidence(&ev));
     for t in ev.inputs() {

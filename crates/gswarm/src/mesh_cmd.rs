@@ -140,15 +140,7 @@ pub fn run(path: &Path) -> Result<()> {
     };
     let mut bus = ZenohBus::open(&join, 0).map_err(|e| anyhow!("{e}"))?;
     let deadline = Instant::now() + Duration::from_secs_f64(c.run_s);
-    let spec = scenario::coastal_net().map_err(|e| anyhow!("{e}"))?;
-    let spec = if c.skew_bound_s > 0.0 {
-        mesh::skew::conservative(
-            &spec,
-            tbcspn::Span::from_secs_f64(c.skew_bound_s).ok_or_else(|| anyhow!("skew_bound_s"))?,
-        )
-    } else {
-        spec
-    };
+    let spec = node_spec(&c)?;
     say(
         serde_json::json!({"node": c.role, "sector": c.sector, "slot": c.slot, "routing": c.routing, "up": true}),
     );
@@ -159,33 +151,26 @@ pub fn run(path: &Path) -> Result<()> {
             }
         }
         "sector" => {
-            let mut node = SectorNode::new(&spec, &c.sector).map_err(|e| anyhow!("{e}"))?;
-            if !c.wedges.is_empty() {
-                let map = mesh::sectors::SectorMap::new(c.wedges.clone(), c.border_margin_deg)
-                    .map_err(|e| anyhow!("{}: {e}", path.display()))?;
-                if !map.wedges().iter().any(|w| w.sector == c.sector) {
-                    bail!("{}: no wedge for sector {}", path.display(), c.sector);
-                }
-                node = node.with_map(std::sync::Arc::new(map));
-            }
+            let mut node = sector_node(&c, &spec, path)?;
             // With a store, every delivery is committed before the sector acts on it; started
             // again on the same store, the sector replays them (the engine is deterministic, so
             // its places and its unacknowledged forwards come back as they were) and goes on.
+            // The store opens with the node's configuration, so that its record can be rebuilt
+            // elsewhere (`gswarm explain --sector`).
             let mut log = match &c.db {
                 Some(db) => {
-                    let st = store::Store::open_or_create(db)
+                    let mut st = store::Store::open_or_create(db)
                         .map_err(|e| anyhow!("{}: {e:?}", db.display()))?;
-                    let past = st.entries(Some("delivery")).map_err(|e| anyhow!("{e:?}"))?;
-                    for e in &past {
-                        let v: serde_json::Value =
-                            serde_json::from_str(&e.body).unwrap_or_default();
-                        let (k, p) = (
-                            v["key"].as_str().unwrap_or(""),
-                            v["payload"].as_str().unwrap_or(""),
-                        );
-                        let _ = node.on(k, p.as_bytes());
+                    if st
+                        .entries(Some(SECTOR_CONFIG))
+                        .map_err(|e| anyhow!("{e:?}"))?
+                        .is_empty()
+                    {
+                        st.append([(SECTOR_CONFIG, 0, text.clone())])
+                            .map_err(|e| anyhow!("{e:?}"))?;
                     }
-                    say(serde_json::json!({"recovered_inputs": past.len()}));
+                    let past = replay_deliveries(&st, &mut node)?;
+                    say(serde_json::json!({"recovered_inputs": past}));
                     Some(st)
                 }
                 None => None,
@@ -311,6 +296,69 @@ pub fn run(path: &Path) -> Result<()> {
         ),
     }
     Ok(())
+}
+
+/// The store entry holding a sector node's configuration file.
+const SECTOR_CONFIG: &str = "sector_config";
+
+/// The net a node runs: the coastal net, its windows narrowed under the skew bound.
+fn node_spec(c: &NodeConfig) -> Result<netspec::NetSpec> {
+    let spec = scenario::coastal_net().map_err(|e| anyhow!("{e}"))?;
+    Ok(if c.skew_bound_s > 0.0 {
+        mesh::skew::conservative(
+            &spec,
+            tbcspn::Span::from_secs_f64(c.skew_bound_s).ok_or_else(|| anyhow!("skew_bound_s"))?,
+        )
+    } else {
+        spec
+    })
+}
+
+fn sector_node(c: &NodeConfig, spec: &netspec::NetSpec, path: &Path) -> Result<SectorNode> {
+    let mut node = SectorNode::new(spec, &c.sector).map_err(|e| anyhow!("{e}"))?;
+    if !c.wedges.is_empty() {
+        let map = mesh::sectors::SectorMap::new(c.wedges.clone(), c.border_margin_deg)
+            .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        if !map.wedges().iter().any(|w| w.sector == c.sector) {
+            bail!("{}: no wedge for sector {}", path.display(), c.sector);
+        }
+        node = node.with_map(std::sync::Arc::new(map));
+    }
+    Ok(node)
+}
+
+/// Feeds a sector node every delivery its store holds, in order; returns how many.
+fn replay_deliveries(st: &store::Store, node: &mut SectorNode) -> Result<usize> {
+    let past = st.entries(Some("delivery")).map_err(|e| anyhow!("{e:?}"))?;
+    for e in &past {
+        let v: serde_json::Value = serde_json::from_str(&e.body).unwrap_or_default();
+        let (k, p) = (
+            v["key"].as_str().unwrap_or(""),
+            v["payload"].as_str().unwrap_or(""),
+        );
+        let _ = node.on(k, p.as_bytes());
+    }
+    Ok(past.len())
+}
+
+/// A sector node's record, rebuilt from its store: its configuration and deliveries replayed
+/// through the deterministic engine.
+pub fn sector_record(db: &Path) -> Result<(String, tbcspn::Record)> {
+    let st = store::Store::open(db).map_err(|e| anyhow!("{}: {e:?}", db.display()))?;
+    let conf = st
+        .entries(Some(SECTOR_CONFIG))
+        .map_err(|e| anyhow!("{e:?}"))?
+        .into_iter()
+        .next()
+        .ok_or_else(|| anyhow!("{}: not a sector node's store", db.display()))?;
+    let c: NodeConfig = toml::from_str(&conf.body)
+        .map_err(|e| anyhow!("{}: its configuration: {e}", db.display()))?;
+    let mut node = sector_node(&c, &node_spec(&c)?, db)?.recording();
+    replay_deliveries(&st, &mut node)?;
+    let record = node
+        .into_record()
+        .ok_or_else(|| anyhow!("the sector node kept no record"))?;
+    Ok((c.sector, record))
 }
 
 /// The command node's net: the coastal net with its ConfirmedThreat place fed by the topic

@@ -292,10 +292,15 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     let mut procs = vec![spawn(&dir, "router", &base("router", ""), &tx)];
     std::thread::sleep(Duration::from_millis(500));
     for s in ["s0", "s1"] {
+        // The sectors record too: the mission is then explained across nodes.
+        let db = dir.join(format!("sector-{s}.db"));
         procs.push(spawn(
             &dir,
             &format!("sector-{s}"),
-            &base("sector", &format!("sector = \"{s}\"")),
+            &base(
+                "sector",
+                &format!("sector = \"{s}\"\ndb = \"{}\"", db.display()),
+            ),
             &tx,
         ));
         for slot in 0..3 {
@@ -411,6 +416,60 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     assert!(delivered >= 2, "{delivered}");
     let _ = ignored;
     drop(procs);
+    // Explained across nodes: the command's store holds the mission down to the forwarded
+    // ConfirmedThreat and the signed authorisation; the sector's store, replayed, holds the
+    // rest, down to the radar, RF and EO reports.
+    let mission = r
+        .record
+        .tokens_labelled("InterceptMission")
+        .iter()
+        .find(|m| matches!(m.payload().get("target"), Some(tbcspn::Value::Str(s)) if &**s == "trk-s0-0"))
+        .and_then(|m| match m.payload().get("mission_id") {
+            Some(tbcspn::Value::Str(s)) => Some(s.to_string()),
+            _ => None,
+        })
+        .expect("s0's mission");
+    let labels = |sector_db: Option<&Path>| -> Vec<String> {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
+        c.args(["explain", "--json"]).arg(&db).arg(&mission);
+        if let Some(s) = sector_db {
+            c.arg("--sector").arg(s);
+        }
+        let out = c.output().expect("gswarm explain");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+        let mut labels = Vec::new();
+        let mut stack = vec![&v["evidence"]];
+        while let Some(n) = stack.pop() {
+            labels.extend(n["token"]["label"].as_str().map(str::to_string));
+            stack.extend(n["from"].as_array().into_iter().flatten());
+        }
+        labels
+    };
+    let alone = labels(None);
+    assert!(
+        alone.contains(&"ConfirmedThreat".to_string())
+            && alone.contains(&"Authorisation".to_string()),
+        "{alone:?}"
+    );
+    assert!(!alone.contains(&"RadarTrack".to_string()), "{alone:?}");
+    let across = labels(Some(&dir.join("sector-s0.db")));
+    for l in [
+        "Authorisation",
+        "CandidateTarget",
+        "RadarTrack",
+        "RfDetection",
+        "EoDetection",
+    ] {
+        assert!(
+            across.contains(&l.to_string()),
+            "{l} missing from {across:?}"
+        );
+    }
 }
 
 /// A sector cut off on the real middleware: sector s1 and its vehicles hang off their own

@@ -56,6 +56,11 @@ pub fn vehicle_id(sector: &str, slot: usize) -> String {
     format!("{}-{sector}-{slot}", if slot < 2 { "uav" } else { "ugv" })
 }
 
+/// The payload fields a forwarded token carries besides its own: the sector it was fused in
+/// and its token id there (its evidence is in that sector's record).
+pub const SECTOR_FIELD: &str = "sector";
+pub const SECTOR_TOKEN_FIELD: &str = "sector_token";
+
 /// What a node publishes: key and payload.
 pub type Out = Vec<(String, Vec<u8>)>;
 
@@ -75,6 +80,9 @@ pub struct SectorNode {
     /// Reports this sector forwarded to a neighbour, and received from one.
     pub borders_sent: u64,
     pub borders_received: u64,
+    /// Every event of the sector's engine, when asked for (`recording`): what explains a
+    /// forwarded token down to the sector's sensor reports.
+    record: Option<tbcspn::Record>,
 }
 
 impl SectorNode {
@@ -87,7 +95,22 @@ impl SectorNode {
             held: Vec::new(),
             borders_sent: 0,
             borders_received: 0,
+            record: None,
         })
+    }
+
+    /// Keeps the engine's events (a node rebuilding its record from its store does).
+    pub fn recording(mut self) -> SectorNode {
+        self.record = Some(tbcspn::Record::new());
+        self
+    }
+
+    pub fn record(&self) -> Option<&tbcspn::Record> {
+        self.record.as_ref()
+    }
+
+    pub fn into_record(self) -> Option<tbcspn::Record> {
+        self.record
     }
 
     /// This sector's wedge of a shared site: reports near a boundary are forwarded to the
@@ -161,7 +184,8 @@ impl SectorNode {
             }
             let at = ev.at.max(self.engine.now());
             let _ = self.engine.inject(at, d);
-            for x in self.engine.take_events() {
+            let events = self.engine.take_events();
+            for x in &events {
                 if let EventBody::Fired(f) = &x.body {
                     for (_, t) in f.produced() {
                         if matches!(t.label(), "CandidateTarget" | "ConfirmedThreat") {
@@ -176,8 +200,19 @@ impl SectorNode {
                                 continue;
                             }
                             let key = keys::coord(&self.name, t.label());
-                            // Forwarded under the sector's name, so that the command node
-                            // (and its store) knows where the evidence is.
+                            // Forwarded under the sector's name and with the token's id
+                            // there, so that the command node (and its store) knows where
+                            // the rest of the evidence is.
+                            let mut payload: Vec<(Arc<str>, tbcspn::Value)> = t
+                                .payload()
+                                .iter()
+                                .map(|(k, v)| (Arc::from(k), v.clone()))
+                                .collect();
+                            payload.push((Arc::from(SECTOR_FIELD), tbcspn::Value::str(&self.name)));
+                            payload.push((
+                                Arc::from(SECTOR_TOKEN_FIELD),
+                                tbcspn::Value::Int(t.id().0 as i64),
+                            ));
                             let d = TokenDraft {
                                 head: tbcspn::TokenHead::new(
                                     t.label(),
@@ -187,7 +222,7 @@ impl SectorNode {
                                 confidence: t.confidence(),
                                 t: t.t(),
                                 ttl: t.ttl(),
-                                payload: t.payload().clone(),
+                                payload: tbcspn::Payload::new(payload),
                             };
                             let line = draft_line(x.t, &d).into_bytes();
                             if t.label() == "ConfirmedThreat" {
@@ -198,6 +233,9 @@ impl SectorNode {
                         }
                     }
                 }
+            }
+            if let Some(r) = self.record.as_mut() {
+                r.extend(events);
             }
         }
         up
