@@ -27,6 +27,39 @@ pub struct ScaleArgs {
     pub targets: usize,
     #[arg(long)]
     pub json: bool,
+    /// `local`: the in-process router (to 10,000 vehicles); `zenoh`: every node its own
+    /// Zenoh session, all clients of one Zenoh router on 127.0.0.1 (to 1,000 vehicles here).
+    #[arg(long, default_value = "local")]
+    pub bus: String,
+}
+
+/// The CPU seconds this process has used, all threads (the middleware's too): utime and
+/// stime from /proc/self/stat, in clock ticks of 1/100 s.
+fn process_cpu_s() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = after.split_whitespace().collect();
+    // After the command name: state is field 3, utime 14 and stime 15 (1-based).
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
+fn zenoh_point(
+    spec: &netspec::NetSpec,
+    n: usize,
+    routing: Routing,
+    targets: usize,
+) -> Result<ScalePoint> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())?;
+    let fabric = zenohlink::fabric::Fabric::open(
+        &format!("tcp/127.0.0.1:{port}"),
+        mesh::scale::nodes_for(n),
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))?;
+    mesh::scale::run_on(fabric, spec, n, routing, targets, &process_cpu_s)
+        .map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 /// A per-event figure of one scale point.
@@ -47,7 +80,13 @@ pub fn bench(c: BenchCommand) -> Result<()> {
     for n in &sizes {
         for routing in [Routing::Hierarchical, Routing::Flat] {
             bar.set_message(format!("{n} vehicles, {routing:?}"));
-            points.push(run(&spec, *n, routing, a.targets).map_err(|e| anyhow::anyhow!("{e}"))?);
+            points.push(match a.bus.as_str() {
+                "local" => {
+                    run(&spec, *n, routing, a.targets).map_err(|e| anyhow::anyhow!("{e}"))?
+                }
+                "zenoh" => zenoh_point(&spec, *n, routing, a.targets)?,
+                b => anyhow::bail!("--bus {b}: local or zenoh"),
+            });
             bar.inc(1);
         }
     }

@@ -249,12 +249,30 @@ pub fn run(path: &Path) -> Result<()> {
                     say(serde_json::json!({"fallback": vehicle, "at": at}));
                 }
                 for (key, p) in bus.take(0) {
-                    if let Some(mesh::deploy::Happening::Task {
-                        vehicle,
-                        mission_id,
-                    }) = node.on(&key, &p)
-                    {
-                        say(serde_json::json!({"task": mission_id, "vehicle": vehicle}));
+                    // Every task received is acknowledged, acted on or not (a duplicate, or
+                    // one issued before a fallback): the command node sends it until then.
+                    match node.on(&key, &p) {
+                        Some(mesh::deploy::Happening::Task {
+                            vehicle,
+                            mission_id,
+                        }) => {
+                            say(serde_json::json!({"task": mission_id, "vehicle": vehicle}));
+                            bus.put(
+                                &mesh::keys::task_ack(&c.sector, &vehicle),
+                                mission_id.as_bytes(),
+                            );
+                        }
+                        Some(mesh::deploy::Happening::Ignored {
+                            vehicle,
+                            mission_id,
+                        }) => {
+                            say(serde_json::json!({"ignored": mission_id, "vehicle": vehicle}));
+                            bus.put(
+                                &mesh::keys::task_ack(&c.sector, &vehicle),
+                                mission_id.as_bytes(),
+                            );
+                        }
+                        _ => {}
                     }
                 }
             }
@@ -441,6 +459,9 @@ fn task_lines(sector: &str, m: &tbcspn::Token) -> Vec<(String, Vec<u8>)> {
         .collect()
 }
 
+/// Tasks sent and not yet acknowledged, by task key and mission id: the line to send again.
+type Unacked = std::collections::BTreeMap<(String, String), Vec<u8>>;
+
 /// The command node on a store: every threat, authorisation and event recorded; restarted
 /// on the same store it replays it, finishes any dispatch a crash interrupted, and goes on.
 fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result<()> {
@@ -462,11 +483,15 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
     let registry =
         std::fs::read_to_string(reg_file).with_context(|| reg_file.display().to_string())?;
     let sectors = Rc::new(RefCell::new(sectors_in_store(&db)));
-    // The delivery publishes the tasks itself before it reports success: the store records a
-    // mission as delivered only once its tasks are on the wire.
+    // The delivery publishes the tasks itself before it reports success, and keeps each one
+    // until its vehicle acknowledges it, sending it again every second: a put handed to the
+    // middleware may still be in its queue when the process dies, so "published" is not
+    // "delivered". After a restart every task of every mission in the store is sent again
+    // until acknowledged (the vehicles act on a mission once).
     let bus = Rc::new(RefCell::new(bus));
+    let unacked: Rc<RefCell<Unacked>> = Rc::default();
     let deliver = {
-        let (sectors, out) = (sectors.clone(), bus.clone());
+        let (sectors, out, unacked) = (sectors.clone(), bus.clone(), unacked.clone());
         Box::new(move |mission_id: &str, m: &tbcspn::Token| {
             let target = match m.payload().get("target") {
                 Some(tbcspn::Value::Str(s)) => s.to_string(),
@@ -482,6 +507,9 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
             };
             for (k, body) in task_lines(&s, m) {
                 b.put(&k, &body);
+                unacked
+                    .borrow_mut()
+                    .insert((k, mission_id.to_string()), body);
             }
             say(serde_json::json!({"delivered": mission_id, "target": target}));
             true
@@ -496,6 +524,20 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
     for e in CommandNode::subscriptions(Routing::Hierarchical) {
         bus.borrow_mut().subscribe(0, &e);
     }
+    bus.borrow_mut().subscribe(0, "gswarm/*/vehicle/*/ack");
+    // Restarted: the missions already in the store go again until acknowledged.
+    for m in node.record().tokens_labelled("InterceptMission") {
+        let (Some(tbcspn::Value::Str(target)), Some(tbcspn::Value::Str(id))) =
+            (m.payload().get("target"), m.payload().get("mission_id"))
+        else {
+            continue;
+        };
+        if let Some(s) = sectors.borrow().get(&**target) {
+            for (k, body) in task_lines(s, m) {
+                unacked.borrow_mut().insert((k, id.to_string()), body);
+            }
+        }
+    }
     let started = Instant::now();
     let mut second = Instant::now();
     let mut nonce = 0u64;
@@ -509,10 +551,20 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
             for (k, body) in CommandNode::heartbeats(&c.sectors, at) {
                 bus.borrow_mut().put(&k, &body);
             }
+            for ((k, _), body) in unacked.borrow().iter() {
+                bus.borrow_mut().put(k, body);
+            }
         }
         bus.borrow_mut().wait(Duration::from_millis(100));
         let arrived = bus.borrow_mut().take(0);
         for (k, p) in arrived {
+            if let Some(task_key) = k.strip_suffix("/ack").filter(|t| t.contains("/vehicle/")) {
+                let mission = String::from_utf8_lossy(&p).to_string();
+                unacked
+                    .borrow_mut()
+                    .remove(&(format!("{task_key}/task"), mission));
+                continue;
+            }
             let parts: Vec<&str> = k.split('/').collect();
             if parts.len() != 4 || parts[2] != "coord" || parts[3] != "ConfirmedThreat" {
                 continue;

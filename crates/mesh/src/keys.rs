@@ -11,6 +11,7 @@
 //! | `gswarm/<sector>/heartbeat` | the command node is reachable (once a second) |
 //! | `gswarm/<sector>/vehicle/<id>/task` | a task for one vehicle |
 //! | `gswarm/<sector>/vehicle/<id>/status` | that vehicle's status |
+//! | `gswarm/<sector>/vehicle/<id>/ack` | that vehicle has a task (its mission id) |
 
 pub fn sensor(sector: &str, modality: &str) -> String {
     format!("gswarm/{sector}/sensor/{modality}")
@@ -33,6 +34,11 @@ pub fn ack(sector: &str) -> String {
 }
 pub fn task(sector: &str, vehicle: &str) -> String {
     format!("gswarm/{sector}/vehicle/{vehicle}/task")
+}
+
+/// A vehicle's acknowledgement of a task it received (acted on or not).
+pub fn task_ack(sector: &str, vehicle: &str) -> String {
+    format!("gswarm/{sector}/vehicle/{vehicle}/ack")
 }
 
 /// Whether `key` (no wildcards) is in the set `expr` denotes.

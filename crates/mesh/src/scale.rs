@@ -143,25 +143,47 @@ fn reports(
     ]
 }
 
-/// Runs `bursts_per_sector` targets in every sector, one after another in time.
+/// Runs `bursts_per_sector` targets in every sector, one after another in time, on the
+/// in-process bus (single-threaded: its wall time is its CPU time).
 pub fn run(
     spec: &NetSpec,
     vehicles: usize,
     routing: Routing,
     bursts_per_sector: usize,
 ) -> Result<ScalePoint, crate::deploy::DeployError> {
-    let sectors = vehicles.div_ceil(PER_SECTOR).max(1);
-    let mut d = Deployment::new(
+    let started = Instant::now();
+    run_on(
         LocalBus::new(),
-        routing,
         spec,
-        sectors,
-        PER_SECTOR.min(vehicles),
-    )?;
+        vehicles,
+        routing,
+        bursts_per_sector,
+        &move || started.elapsed().as_secs_f64(),
+    )
+}
+
+/// The nodes a deployment of `vehicles` vehicles has: sectors, the command node, vehicles.
+pub fn nodes_for(vehicles: usize) -> usize {
+    let sectors = vehicles.div_ceil(PER_SECTOR).max(1);
+    sectors + 1 + sectors * PER_SECTOR.min(vehicles)
+}
+
+/// [`run`] on any bus; `cpu_s` reads the CPU seconds the whole deployment has used (on a
+/// middleware with threads of its own, the process's CPU time, not the wall clock).
+pub fn run_on<B: Bus>(
+    bus: B,
+    spec: &NetSpec,
+    vehicles: usize,
+    routing: Routing,
+    bursts_per_sector: usize,
+    cpu_s: &dyn Fn() -> f64,
+) -> Result<ScalePoint, crate::deploy::DeployError> {
+    let sectors = vehicles.div_ceil(PER_SECTOR).max(1);
+    let mut d = Deployment::new(bus, routing, spec, sectors, PER_SECTOR.min(vehicles))?;
     let mut events = 0u64;
     let mut latency = 0.0;
     let mut completions = 0u64;
-    let started = Instant::now();
+    let cpu0 = cpu_s();
     for j in 0..bursts_per_sector {
         // Targets 60 s apart, so each sector's tokens expire between them.
         let t0 = 10.0 + 60.0 * j as f64;
@@ -187,7 +209,7 @@ pub fn run(
             }
         }
     }
-    let secs = started.elapsed().as_secs_f64();
+    let secs = cpu_s() - cpu0;
     let st = d.bus.stats();
     let missions = d
         .happened

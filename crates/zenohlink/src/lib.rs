@@ -1,10 +1,14 @@
 //! The mesh on Zenoh: [`ZenohBus`] is a `mesh::bus::Bus` over one Zenoh session, so a node
-//! process runs its role (sector, command, vehicle, gateway) on the real middleware.
+//! process runs its role (sector, command, vehicle, gateway) on the real middleware; and
+//! [`fabric::Fabric`] is one over many sessions in one process (one per node, all clients of
+//! one router), which runs the scale study on the real middleware.
 //!
 //! This crate owns the Zenoh configuration and nothing else. **Network rule:** the default is
 //! loopback only: multicast scouting off, gossip off, TCP on 127.0.0.1 (a router listens, every
 //! other node is a client connecting to it), so no packet leaves the machine; a wider
 //! deployment passes its own endpoints explicitly.
+
+pub mod fabric;
 
 use mesh::bus::{Bus, BusStats, Delivery, NodeId};
 use std::sync::mpsc;
