@@ -33,9 +33,21 @@ pub struct ScaleArgs {
     pub bus: String,
 }
 
-/// The CPU seconds this process has used, all threads (the middleware's too): utime and
-/// stime from /proc/self/stat, in clock ticks of 1/100 s.
+/// The CPU seconds this process has used, all threads (the middleware's too): the sum of
+/// every thread's time on CPU from /proc/self/task/*/schedstat (nanoseconds; Zenoh's runtime
+/// threads live as long as the process, so none of their time is lost to an exit), or utime
+/// and stime from /proc/self/stat (ticks of 1/100 s) where schedstat is missing.
 fn process_cpu_s() -> f64 {
+    let threads: f64 = std::fs::read_dir("/proc/self/task")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .sum();
+    if threads > 0.0 {
+        return threads / 1e9;
+    }
     let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
     let after = stat.rsplit_once(')').map_or("", |(_, r)| r);
     let f: Vec<&str> = after.split_whitespace().collect();

@@ -53,20 +53,25 @@ impl Fabric {
     /// A router listening on `listen` (a `tcp/127.0.0.1:<port>` endpoint) and `nodes` client
     /// sessions connected to it.
     pub fn open(listen: &str, nodes: usize) -> Result<Fabric, LinkError> {
-        let router = zenoh::open(config(&Join::Router {
+        let mut rc = config(&Join::Router {
             listen: listen.to_string(),
             connect: None,
-        })?)
-        .wait()
-        .map_err(|e| LinkError::Open(e.to_string()))?;
+        })?;
+        // A router accepts 1,000 sessions by default; the study's largest deployment here has
+        // 1,101 nodes.
+        rc.insert_json5("transport/unicast/max_sessions", &(nodes + 16).to_string())
+            .map_err(|e| LinkError::Config(e.to_string()))?;
+        let router = zenoh::open(rc)
+            .wait()
+            .map_err(|e| LinkError::Open(e.to_string()))?;
         let client = config(&Join::Client {
             connect: listen.to_string(),
         })?;
         let sessions = (0..nodes)
-            .map(|_| {
+            .map(|i| {
                 zenoh::open(client.clone())
                     .wait()
-                    .map_err(|e| LinkError::Open(e.to_string()))
+                    .map_err(|e| LinkError::Open(format!("node {i} of {nodes}: {e}")))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let (tx, rx) = mpsc::channel();
