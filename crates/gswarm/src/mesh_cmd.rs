@@ -203,7 +203,7 @@ pub fn run(path: &Path) -> Result<()> {
         }
         "command" if c.db.is_some() => return recording_command(&c, bus, deadline),
         "command" => {
-            let mut node = CommandNode::new(&spec).map_err(|e| anyhow!("{e}"))?;
+            let mut node = CommandNode::new().map_err(|e| anyhow!("{e}"))?;
             for e in CommandNode::subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
@@ -379,16 +379,6 @@ pub fn sector_record(db: &Path) -> Result<(String, tbcspn::Record)> {
     Ok((c.sector, record))
 }
 
-/// The command node's net: the coastal net with its ConfirmedThreat place fed by the topic
-/// the sectors forward on.
-fn command_net_text() -> String {
-    scenario::COASTAL_NET.replacen(
-        "name = \"confirmed_threat\"\n",
-        "name = \"confirmed_threat\"\ntopics = [\"coord/threat\"]\n",
-        1,
-    )
-}
-
 /// Targets and the sectors their ConfirmedThreats came from, from what the store holds.
 fn sectors_in_store(db: &Path) -> std::collections::BTreeMap<String, String> {
     let mut out = std::collections::BTreeMap::new();
@@ -515,7 +505,7 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
             true
         })
     };
-    let net = command_net_text();
+    let net = mesh::deploy::command_net_text();
     let (mut node, rec) = node::Node::start(&db, "nets/command.toml", &net, &registry, deliver)
         .map_err(|e| anyhow!("{}: {e}", db.display()))?;
     say(

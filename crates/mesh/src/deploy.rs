@@ -260,12 +260,9 @@ pub struct CommandNode {
 pub const LINK_TIMEOUT_S: f64 = 3.0;
 
 impl CommandNode {
-    pub fn new(spec: &NetSpec) -> Result<CommandNode, DeployError> {
+    pub fn new() -> Result<CommandNode, DeployError> {
         Ok(CommandNode {
-            engine: Engine::new(
-                command_spec(spec).build().map_err(DeployError::Net)?,
-                config(),
-            ),
+            engine: Engine::new(command_spec()?.build().map_err(DeployError::Net)?, config()),
             authorised: BTreeSet::new(),
         })
     }
@@ -488,16 +485,20 @@ fn config() -> Config {
     }
 }
 
-/// The command node's net: the coastal net with its ConfirmedThreat place fed by the
-/// coordination topic its sectors forward on.
-pub fn command_spec(sector: &NetSpec) -> NetSpec {
-    let mut s = sector.clone();
-    for p in &mut s.places {
-        if p.name == "confirmed_threat" {
-            p.topics.push(("coord/threat".into(), 0.0));
-        }
-    }
-    s
+/// The command node's net file: the coastal net with its ConfirmedThreat place also fed by
+/// the coordination topic its sectors forward on. One text for every command node: the
+/// recording one stores it (and replays it after a restart); the others parse it.
+pub fn command_net_text() -> String {
+    scenario::COASTAL_NET.replacen(
+        "name = \"confirmed_threat\"\n",
+        "name = \"confirmed_threat\"\ntopics = [\"coord/threat\"]\n",
+        1,
+    )
+}
+
+/// [`command_net_text`], parsed.
+pub fn command_spec() -> Result<NetSpec, DeployError> {
+    netspec::parse_net("nets/command.toml", &command_net_text()).map_err(DeployError::Net)
 }
 
 fn payload_str(t: &Token, k: &str) -> String {
@@ -519,7 +520,7 @@ impl<B: Bus> Deployment<B> {
         let s: Vec<SectorNode> = (0..sectors)
             .map(|k| SectorNode::new(spec, &format!("s{k}")))
             .collect::<Result<_, _>>()?;
-        Deployment::assemble(bus, routing, spec, s, per_sector)
+        Deployment::assemble(bus, routing, s, per_sector)
     }
 
     /// One site shared by the map's sectors (in its order): reports near a boundary are
@@ -537,7 +538,7 @@ impl<B: Bus> Deployment<B> {
             .iter()
             .map(|w| SectorNode::new(spec, &w.sector).map(|n| n.with_map(map.clone())))
             .collect::<Result<_, _>>()?;
-        Deployment::assemble(bus, routing, spec, s, per_sector)
+        Deployment::assemble(bus, routing, s, per_sector)
     }
 
     pub fn sector(&self, k: usize) -> &SectorNode {
@@ -547,7 +548,6 @@ impl<B: Bus> Deployment<B> {
     fn assemble(
         mut bus: B,
         routing: Routing,
-        spec: &NetSpec,
         s: Vec<SectorNode>,
         per_sector: usize,
     ) -> Result<Deployment<B>, DeployError> {
@@ -573,7 +573,7 @@ impl<B: Bus> Deployment<B> {
             bus,
             routing,
             sectors: s,
-            command: CommandNode::new(spec)?,
+            command: CommandNode::new()?,
             vehicles,
             happened: Vec::new(),
         })
