@@ -651,7 +651,7 @@ impl Cx<'_> {
                 .map(|w| self.expr_of(w, &vars, Some(&Ty::Bool), "`when`"));
             let confidence = self.num(&o.confidence, &vars, "confidence");
             let ttl_s = self.num(&o.ttl_s, &vars, "ttl_s");
-            let payload = o
+            let mut payload: Vec<(Arc<str>, Compiled)> = o
                 .payload
                 .iter()
                 .map(|(k, v)| {
@@ -661,6 +661,9 @@ impl Cx<'_> {
                     )
                 })
                 .collect();
+            // In a payload's order (by name) once here, so that producing a token does not
+            // sort its fields every time.
+            payload.sort_by(|a, b| a.0.cmp(&b.0));
             let topics = o
                 .topics
                 .iter()
