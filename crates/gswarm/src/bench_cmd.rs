@@ -62,11 +62,8 @@ fn zenoh_point(
     routing: Routing,
     targets: usize,
 ) -> Result<ScalePoint> {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())?;
     let fabric = zenohlink::fabric::Fabric::open(
-        &format!("tcp/127.0.0.1:{port}"),
+        &zenohlink::loopback_endpoint()?,
         mesh::scale::nodes_for(n),
     )
     .map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -251,29 +251,24 @@ pub fn run(path: &Path) -> Result<()> {
                 for (key, p) in bus.take(0) {
                     // Every task received is acknowledged, acted on or not (a duplicate, or
                     // one issued before a fallback): the command node sends it until then.
-                    match node.on(&key, &p) {
+                    let (what, vehicle, mission_id) = match node.on(&key, &p) {
                         Some(mesh::deploy::Happening::Task {
                             vehicle,
                             mission_id,
-                        }) => {
-                            say(serde_json::json!({"task": mission_id, "vehicle": vehicle}));
-                            bus.put(
-                                &mesh::keys::task_ack(&c.sector, &vehicle),
-                                mission_id.as_bytes(),
-                            );
-                        }
+                        }) => ("task", vehicle, mission_id),
                         Some(mesh::deploy::Happening::Ignored {
                             vehicle,
                             mission_id,
-                        }) => {
-                            say(serde_json::json!({"ignored": mission_id, "vehicle": vehicle}));
-                            bus.put(
-                                &mesh::keys::task_ack(&c.sector, &vehicle),
-                                mission_id.as_bytes(),
-                            );
-                        }
-                        _ => {}
-                    }
+                        }) => ("ignored", vehicle, mission_id),
+                        _ => continue,
+                    };
+                    let mut line = serde_json::json!({"vehicle": vehicle});
+                    line[what] = serde_json::Value::from(mission_id.as_str());
+                    say(line);
+                    bus.put(
+                        &mesh::keys::task_ack(&c.sector, &vehicle),
+                        mission_id.as_bytes(),
+                    );
                 }
             }
         }

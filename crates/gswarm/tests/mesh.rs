@@ -19,11 +19,16 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
+/// A fresh scratch directory for one test's configurations and stores.
+fn scratch(tag: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("gswarm-mesh-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    dir
+}
+
+fn endpoint() -> String {
+    zenohlink::loopback_endpoint().expect("a free port")
 }
 
 struct Proc {
@@ -125,9 +130,8 @@ fn zero(hex_addr: &str) -> bool {
 #[test]
 fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback() {
     let _one_at_a_time = serial();
-    let dir = std::env::temp_dir().join(format!("gswarm-mesh-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
-    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let dir = scratch("case");
+    let ep = endpoint();
     let (tx, rx) = mpsc::channel();
     let base = |role: &str, extra: &str| {
         format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 40\nskew_bound_s = 0.5\n{extra}")
@@ -265,9 +269,7 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
 #[test]
 fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mission() {
     let _one_at_a_time = serial();
-    let dir = std::env::temp_dir().join(format!("gswarm-mesh-kill-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
+    let dir = scratch("kill");
     let key = authority::Key::generate("command-2026", "supervisor/command").expect("key");
     std::fs::write(dir.join("command.key"), key.to_file()).expect("key file");
     std::fs::write(
@@ -275,7 +277,7 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
         format!("[[key]]\nid = \"command-2026\"\nholder = \"supervisor/command\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 86400\n", key.public_hex()),
     )
     .expect("registry");
-    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let ep = endpoint();
     let (tx, rx) = mpsc::channel();
     let base = |role: &str, extra: &str| {
         format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 45\n{extra}")
@@ -481,13 +483,8 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
 #[test]
 fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission() {
     let _one_at_a_time = serial();
-    let dir = std::env::temp_dir().join(format!("gswarm-mesh-cut-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let (main, island) = (
-        format!("tcp/127.0.0.1:{}", free_port()),
-        format!("tcp/127.0.0.1:{}", free_port()),
-    );
+    let dir = scratch("cut");
+    let (main, island) = (endpoint(), endpoint());
     let (tx, rx) = mpsc::channel();
     let t0 = Instant::now();
     // Scenario time = 8 s at the test's start, for every process.
@@ -635,10 +632,8 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
 #[test]
 fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
     let _one_at_a_time = serial();
-    let dir = std::env::temp_dir().join(format!("gswarm-mesh-sector-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let dir = scratch("sector");
+    let ep = endpoint();
     let (tx, rx) = mpsc::channel();
     let t0 = Instant::now();
     let clock = || 8.0 + t0.elapsed().as_secs_f64();
@@ -746,9 +741,8 @@ fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
 #[test]
 fn a_window_spanning_a_sector_boundary_is_fused_across_processes_and_released_once() {
     let _one_at_a_time = serial();
-    let dir = std::env::temp_dir().join(format!("gswarm-mesh-edge-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
-    let ep = format!("tcp/127.0.0.1:{}", free_port());
+    let dir = scratch("edge");
+    let ep = endpoint();
     let (tx, rx) = mpsc::channel();
     let base = |role: &str, extra: &str| {
         format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 30\nskew_bound_s = 0.5\n{extra}")

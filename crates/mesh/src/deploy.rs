@@ -105,10 +105,6 @@ impl SectorNode {
         self
     }
 
-    pub fn record(&self) -> Option<&tbcspn::Record> {
-        self.record.as_ref()
-    }
-
     pub fn into_record(self) -> Option<tbcspn::Record> {
         self.record
     }
@@ -173,7 +169,9 @@ impl SectorNode {
             let Some(d) = ev.token else { continue };
             // A report of its own near a boundary goes to the neighbour too (one hop: a
             // forwarded report is never forwarded again).
-            if let (Some(map), Some(m), Some(b)) = (&self.map, modality, sectors::bearing_of(&d)) {
+            if let (Some(map), Some(m), Some(b)) =
+                (&self.map, modality, sectors::bearing_of(&d.payload))
+            {
                 for n in map.borders(&self.name, b) {
                     up.push((
                         keys::border(n, &self.name, m),
@@ -190,9 +188,8 @@ impl SectorNode {
                     for (_, t) in f.produced() {
                         if matches!(t.label(), "CandidateTarget" | "ConfirmedThreat") {
                             let outside = self.map.as_ref().is_some_and(|m| {
-                                t.payload().get("pos").is_some_and(|p| {
-                                    matches!(p, tbcspn::Value::Pos(p) if !m.owns(&self.name, p.bearing_deg()))
-                                })
+                                sectors::bearing_of(t.payload())
+                                    .is_some_and(|b| !m.owns(&self.name, b))
                             });
                             if outside {
                                 self.held

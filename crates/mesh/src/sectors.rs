@@ -13,7 +13,7 @@
 //! fused token's position forwards it upward (the *owner*), so the command node hears each
 //! target once. Deployments whose sectors are separate sites have no map: nothing crosses.
 
-use tbcspn::{TokenDraft, Value};
+use tbcspn::{Payload, Value};
 
 #[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 pub struct Wedge {
@@ -191,10 +191,10 @@ impl SectorMap {
     }
 }
 
-/// The bearing a report or a fused token is about: its position's, or the bearing it
-/// measured (a passive RF receiver's line of bearing). `None` for tokens with neither.
-pub fn bearing_of(d: &TokenDraft) -> Option<f64> {
-    match (d.payload.get("pos"), d.payload.get("bearing_deg")) {
+/// The bearing a report or a fused token is about, from its payload: its position's, or the
+/// bearing it measured (a passive RF receiver's line of bearing). `None` for neither.
+pub fn bearing_of(payload: &Payload) -> Option<f64> {
+    match (payload.get("pos"), payload.get("bearing_deg")) {
         (Some(Value::Pos(p)), _) => Some(p.bearing_deg()),
         (_, Some(Value::Float(b))) => Some(*b),
         (_, Some(Value::Int(b))) => Some(*b as f64),

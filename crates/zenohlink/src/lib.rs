@@ -32,6 +32,15 @@ impl std::fmt::Display for LinkError {
 
 impl std::error::Error for LinkError {}
 
+/// A TCP endpoint on 127.0.0.1 whose port was free a moment ago (the kernel picked it): for
+/// a router that tests, benchmarks and one-machine deployments start.
+pub fn loopback_endpoint() -> std::io::Result<String> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    Ok(format!("tcp/127.0.0.1:{port}"))
+}
+
 /// How a node joins: as the router (listening) or as a client of it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Join {

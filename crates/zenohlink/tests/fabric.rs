@@ -5,23 +5,14 @@
 use mesh::deploy::Routing;
 use zenohlink::fabric::Fabric;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
-
 #[test]
 fn on_zenoh_the_deployment_forms_the_same_missions_with_the_same_messages_per_event() {
     let spec = scenario::coastal_net().expect("net");
     for routing in [Routing::Hierarchical, Routing::Flat] {
         let vehicles = 30;
-        let fabric = Fabric::open(
-            &format!("tcp/127.0.0.1:{}", free_port()),
-            mesh::scale::nodes_for(vehicles),
-        )
-        .expect("router and sessions");
+        let ep = zenohlink::loopback_endpoint().expect("a free port");
+        let fabric =
+            Fabric::open(&ep, mesh::scale::nodes_for(vehicles)).expect("router and sessions");
         let z = mesh::scale::run_on(fabric, &spec, vehicles, routing, 2, &|| 0.0).expect("runs");
         let local = mesh::scale::run(&spec, vehicles, routing, 2).expect("runs");
         assert_eq!((z.missions, z.tasks), (6, 18), "{routing:?}: {z:?}");

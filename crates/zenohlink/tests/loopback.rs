@@ -4,25 +4,17 @@ use mesh::bus::Bus;
 use std::time::{Duration, Instant};
 use zenohlink::{Join, ZenohBus};
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
-
 #[test]
 fn a_client_receives_what_another_publishes_through_the_router() {
-    let port = free_port();
+    let connect = zenohlink::loopback_endpoint().expect("a free port");
     let _router = ZenohBus::open(
         &Join::Router {
-            listen: format!("tcp/127.0.0.1:{port}"),
+            listen: connect.clone(),
             connect: None,
         },
         0,
     )
     .expect("router");
-    let connect = format!("tcp/127.0.0.1:{port}");
     let mut a = ZenohBus::open(
         &Join::Client {
             connect: connect.clone(),
@@ -51,8 +43,7 @@ fn a_client_receives_what_another_publishes_through_the_router() {
 
 #[test]
 fn clients_come_back_when_their_router_does() {
-    let port = free_port();
-    let listen = format!("tcp/127.0.0.1:{port}");
+    let listen = zenohlink::loopback_endpoint().expect("a free port");
     let router = ZenohBus::open(
         &Join::Router {
             listen: listen.clone(),
