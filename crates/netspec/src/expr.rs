@@ -14,7 +14,9 @@
 use cel::common::ast::{operators as op, CallExpr, EntryExpr, Expr, IdedExpr, LiteralValue};
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use tbcspn::{Binding, EvalError, EvalErrorKind, Payload, Position, Token, Value, ValueKind};
+use tbcspn::{
+    Binding, EvalError, EvalErrorKind, FieldName, Payload, Position, Token, Value, ValueKind,
+};
 
 /// Static types. `Dyn` defers the check to run time (payloads of places without a schema).
 #[derive(Clone, Debug, PartialEq)]
@@ -490,9 +492,14 @@ impl Compiler<'_> {
         match operand.ty.clone() {
             Ty::Token(schema) => self.token_field(e, operand, field, schema),
             Ty::Payload(schema) => {
+                // The schema's own name, shared with the net's outputs (see `Cx::names`).
+                let mut name: Arc<str> = Arc::from(field);
                 let ty = match &schema {
                     Some(s) => match s.iter().find(|(k, _)| &**k == field) {
-                        Some((_, k)) => Ty::of_kind(*k),
+                        Some((k, kind)) => {
+                            name = k.clone();
+                            Ty::of_kind(*kind)
+                        }
                         None => {
                             let names: Vec<&str> = s.iter().map(|(k, _)| &**k).collect();
                             return self.err(
@@ -506,7 +513,6 @@ impl Compiler<'_> {
                     },
                     None => Ty::Dyn,
                 };
-                let name: Arc<str> = Arc::from(field);
                 if let Path::Payload(idx) = operand.path {
                     return payload_field(ty, idx, name);
                 }
@@ -1058,30 +1064,30 @@ fn payload_field(ty: Ty, idx: usize, name: Arc<str>) -> Compiled {
             format!("payload has no field `{name}`"),
         )
     }
+    let name = FieldName::new(name);
     let (n1, n2, n3) = (name.clone(), name.clone(), name);
     let mut c = make(ty.clone(), move |b| {
         let t = b.one(idx).ok_or_else(unbound)?;
-        t.payload()
-            .get(&n1)
+        n1.get(t.payload())
             .map(V::of_value)
-            .ok_or_else(|| missing(&n1))
+            .ok_or_else(|| missing(n1.name()))
     });
     if matches!(ty, Ty::Double | Ty::Int | Ty::Dyn) {
         c = c.with_num(move |b| {
             let t = b.one(idx).ok_or_else(unbound)?;
-            value_f64(t.payload().get(&n2).ok_or_else(|| missing(&n2))?)
+            value_f64(n2.get(t.payload()).ok_or_else(|| missing(n2.name()))?)
         });
     }
     if matches!(ty, Ty::Bool | Ty::Dyn) {
         c = c.with_bool(move |b| {
             let t = b.one(idx).ok_or_else(unbound)?;
-            match t.payload().get(&n3) {
+            match n3.get(t.payload()) {
                 Some(&Value::Bool(x)) => Ok(x),
                 Some(other) => Err(EvalError::new(
                     EvalErrorKind::TypeMismatch,
                     format!("expected bool, found {}", other.kind().name()),
                 )),
-                None => Err(missing(&n3)),
+                None => Err(missing(n3.name())),
             }
         });
     }

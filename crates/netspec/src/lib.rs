@@ -18,6 +18,7 @@ pub use inputs::{
 };
 
 use format::{NetFile, NumOrExpr, TopicOut, TopicSpec};
+use std::collections::BTreeMap;
 use std::fmt;
 use std::sync::Arc;
 use tbcspn::{
@@ -192,6 +193,8 @@ pub struct NetSpec {
     pub places: Vec<PlaceInfo>,
     pub transitions: Vec<TransitionInfo>,
     code: Vec<TransitionCode>,
+    /// Each place's schema with the net's shared field names (see `Cx::names`).
+    schemas: Vec<expr::Schema>,
 }
 
 impl NetSpec {
@@ -227,7 +230,7 @@ impl NetSpec {
     /// A fresh engine net.
     pub fn build(&self) -> Result<Net, NetFileError> {
         let mut b = NetBuilder::new(&self.name).policy(self.policy);
-        for p in &self.places {
+        for (i, p) in self.places.iter().enumerate() {
             b.add_place(PlaceDef {
                 name: Arc::from(p.name.as_str()),
                 subscriptions: p
@@ -239,11 +242,7 @@ impl NetSpec {
                     })
                     .collect(),
                 capacity: p.capacity,
-                schema: p
-                    .schema
-                    .iter()
-                    .map(|(k, v)| (Arc::from(k.as_str()), *v))
-                    .collect(),
+                schema: self.schemas.get(i).cloned().unwrap_or_default(),
             });
         }
         for (info, code) in self.transitions.iter().zip(&self.code) {
@@ -334,6 +333,7 @@ pub fn parse_net(file: &str, text: &str) -> Result<NetSpec, NetFileError> {
         file,
         text,
         diags: Vec::new(),
+        names: BTreeMap::new(),
     };
     let raw: NetFile = match toml::from_str(text) {
         Ok(r) => r,
@@ -355,9 +355,36 @@ struct Cx<'a> {
     file: &'a str,
     text: &'a str,
     diags: Vec<Diagnostic>,
+    /// Every payload field name of the net, once: schemas, the fields guards read and the
+    /// fields outputs write share one allocation per name, so that a guard finds a field of
+    /// a token this net produced by comparing pointers (see [`tbcspn::FieldName`]).
+    names: BTreeMap<String, Arc<str>>,
 }
 
 impl Cx<'_> {
+    fn name(&mut self, s: &str) -> Arc<str> {
+        if let Some(n) = self.names.get(s) {
+            return n.clone();
+        }
+        let n: Arc<str> = Arc::from(s);
+        self.names.insert(s.to_string(), n.clone());
+        n
+    }
+
+    /// A place's schema with the net's shared field names (`None` when it has none).
+    fn schema_of(&mut self, place: &PlaceInfo) -> Option<Arc<expr::Schema>> {
+        if place.schema.is_empty() {
+            return None;
+        }
+        Some(Arc::new(
+            place
+                .schema
+                .iter()
+                .map(|(k, v)| (self.name(k), *v))
+                .collect(),
+        ))
+    }
+
     fn line_col(&self, offset: usize) -> (usize, usize) {
         let offset = offset.min(self.text.len());
         let before = &self.text[..offset];
@@ -436,6 +463,10 @@ impl Cx<'_> {
             transitions.push(info);
             code.push(c);
         }
+        let schemas = places
+            .iter()
+            .map(|p| self.schema_of(p).map_or_else(Vec::new, |s| (*s).clone()))
+            .collect();
         NetSpec {
             name: raw.net.name,
             doc: raw.net.doc,
@@ -443,6 +474,7 @@ impl Cx<'_> {
             places,
             transitions,
             code,
+            schemas,
         }
     }
 
@@ -545,12 +577,7 @@ impl Cx<'_> {
                     let msg = format!("variable `{}` is bound twice", a.var.get_ref());
                     cx.diag(a.var.span().start, Problem::Duplicate, msg);
                 }
-                let schema = p.and_then(|i| {
-                    let s = &places[i].schema;
-                    (!s.is_empty()).then(|| {
-                        Arc::new(s.iter().map(|(k, v)| (Arc::from(k.as_str()), *v)).collect())
-                    })
-                });
+                let schema = p.and_then(|i| cx.schema_of(&places[i]));
                 vars.push(VarDecl {
                     name: a.var.get_ref().clone(),
                     index: vars.len(),
@@ -600,12 +627,7 @@ impl Cx<'_> {
                         self.diag(var.span().start, Problem::Duplicate, msg);
                     }
                     let p = self.place_ref(&i.place, places, &tr);
-                    let schema = p.and_then(|i| {
-                        let s = &places[i].schema;
-                        (!s.is_empty()).then(|| {
-                            Arc::new(s.iter().map(|(k, v)| (Arc::from(k.as_str()), *v)).collect())
-                        })
-                    });
+                    let schema = p.and_then(|i| self.schema_of(&places[i]));
                     let mut scope_vars = vars.clone();
                     scope_vars.push(VarDecl {
                         name: var.get_ref().clone(),
@@ -656,7 +678,7 @@ impl Cx<'_> {
                 .iter()
                 .map(|(k, v)| {
                     (
-                        Arc::from(k.as_str()),
+                        self.name(k),
                         self.expr_of(v, &vars, None, "a payload field"),
                     )
                 })

@@ -321,11 +321,11 @@ impl Engine {
                 capacity: def.capacity,
             });
         }
-        for (field, kind) in &def.schema {
-            if !token.payload().get(field).is_some_and(|v| v.fits(*kind)) {
+        for (field, kind) in &self.net.schemas[p.0 as usize] {
+            if !field.get(token.payload()).is_some_and(|v| v.fits(*kind)) {
                 return Err(DropReason::SchemaMismatch {
                     place: def.name.clone(),
-                    field: field.clone(),
+                    field: field.name().clone(),
                     expected: kind.name(),
                 });
             }

@@ -35,7 +35,9 @@ pub use net::{
 };
 pub use record::{Evidence, Origin, Record};
 pub use time::{Span, Time};
-pub use token::{DraftProblem, Payload, Provenance, Token, TokenDraft, TokenHead, TokenId, Topic};
+pub use token::{
+    DraftProblem, FieldName, Payload, Provenance, Token, TokenDraft, TokenHead, TokenId, Topic,
+};
 pub use value::{Position, Value, ValueKind};
 
 #[cfg(all(test, target_pointer_width = "64"))]

@@ -6,7 +6,7 @@
 //! objects, so the engine stays free of parsers.
 
 use crate::time::Span;
-use crate::token::{Payload, Token, TokenHead};
+use crate::token::{FieldName, Payload, Token, TokenHead};
 use crate::value::ValueKind;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -422,6 +422,9 @@ pub struct Net {
     pub(crate) producers: Vec<Vec<TransitionIdx>>,
     /// place → whether some transition windows on creation time over it.
     pub(crate) needs_created_index: Vec<bool>,
+    /// place → its schema, with field names prepared for look-ups (admission and produced
+    /// tokens check every token against it).
+    pub(crate) schemas: Vec<Vec<(FieldName, ValueKind)>>,
 }
 
 impl fmt::Debug for Net {
@@ -734,6 +737,15 @@ fn finish(
             }
         }
     }
+    let schemas = places
+        .iter()
+        .map(|p| {
+            p.schema
+                .iter()
+                .map(|(k, v)| (FieldName::new(k.clone()), *v))
+                .collect()
+        })
+        .collect();
     Net {
         name,
         policy,
@@ -744,5 +756,6 @@ fn finish(
         inhibited,
         producers,
         needs_created_index,
+        schemas,
     }
 }

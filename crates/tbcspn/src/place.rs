@@ -120,9 +120,11 @@ impl Index {
     /// The token with key `k`, if present.
     fn get(&self, k: &Key) -> Option<&Arc<Token>> {
         match self {
-            Index::Deque(v) => match v.front() {
-                Some((first, t)) if first == k => Some(t),
-                Some((first, _)) if first < k => {
+            // The ends first: an anchor is usually the newest token, a binding the oldest.
+            Index::Deque(v) => match (v.front(), v.back()) {
+                (Some((first, t)), _) if first == k => Some(t),
+                (_, Some((last, t))) if last == k => Some(t),
+                (Some((first, _)), Some((last, _))) if first < k && k < last => {
                     let at = v.binary_search_by(|(x, _)| x.cmp(k)).ok()?;
                     v.get(at).map(|(_, t)| t)
                 }

@@ -395,8 +395,9 @@ impl<'a> Search<'a> {
             return Err(EvalError::new(EvalErrorKind::OutOfRange, detail));
         }
         let def = &self.net.places[p.0 as usize];
-        for (field, kind) in &def.schema {
-            if !pr.payload.get(field).is_some_and(|v| v.fits(*kind)) {
+        for (field, kind) in &self.net.schemas[p.0 as usize] {
+            if !field.get(&pr.payload).is_some_and(|v| v.fits(*kind)) {
+                let field = field.name();
                 let detail = format!(
                     "place `{}` needs payload field `{field}` of type {}",
                     def.name,

@@ -10,6 +10,7 @@ use crate::value::Value;
 use serde::Serialize;
 use smallvec::SmallVec;
 use std::fmt;
+use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
 use std::sync::Arc;
 
 /// Ids of the tokens a token was made from: inline up to four, which covers every
@@ -52,19 +53,18 @@ impl Payload {
         Payload(fields)
     }
     pub fn get(&self, name: &str) -> Option<&Value> {
+        self.position(name).map(|i| &self.0[i].1)
+    }
+    fn position(&self, name: &str) -> Option<usize> {
         // Payloads are small: a scan that compares lengths before bytes beats a binary search
         // whose every step is a string comparison.
         if self.0.len() <= 8 {
             return self
                 .0
                 .iter()
-                .find(|(k, _)| k.len() == name.len() && **k == *name)
-                .map(|(_, v)| v);
+                .position(|(k, _)| k.len() == name.len() && **k == *name);
         }
-        self.0
-            .binary_search_by(|(k, _)| (**k).cmp(name))
-            .ok()
-            .map(|i| &self.0[i].1)
+        self.0.binary_search_by(|(k, _)| (**k).cmp(name)).ok()
     }
     pub fn iter(&self) -> impl Iterator<Item = (&str, &Value)> {
         self.0.iter().map(|(k, v)| (&**k, v))
@@ -74,6 +74,62 @@ impl Payload {
     }
     pub fn is_empty(&self) -> bool {
         self.0.is_empty()
+    }
+}
+
+/// A payload field name prepared for look-ups repeated over many tokens: a place's schema
+/// field, or a field a guard reads.
+///
+/// Tokens of one kind carry their fields in the same order, so the field is almost always at
+/// the index where it was last found; it is tried there first (a pointer comparison when the
+/// token's name and this one are the same allocation, as a net's own names are), and only a
+/// miss scans the payload. The index is a hint, never a result: a wrong one costs a scan.
+#[derive(Debug)]
+pub struct FieldName {
+    name: Arc<str>,
+    // Atomic so that one net can serve engines on several threads; relaxed, because any
+    // value is correct.
+    hint: AtomicU32,
+}
+
+impl Clone for FieldName {
+    fn clone(&self) -> FieldName {
+        FieldName {
+            name: self.name.clone(),
+            hint: AtomicU32::new(self.hint.load(Relaxed)),
+        }
+    }
+}
+
+impl PartialEq for FieldName {
+    fn eq(&self, other: &FieldName) -> bool {
+        self.name == other.name
+    }
+}
+
+impl FieldName {
+    pub fn new(name: Arc<str>) -> FieldName {
+        FieldName {
+            name,
+            hint: AtomicU32::new(0),
+        }
+    }
+    pub fn name(&self) -> &Arc<str> {
+        &self.name
+    }
+    /// The field's value in `payload`, if it has the field.
+    #[inline]
+    pub fn get<'p>(&self, payload: &'p Payload) -> Option<&'p Value> {
+        let fields = &payload.0;
+        let at = self.hint.load(Relaxed) as usize;
+        if let Some((k, v)) = fields.get(at) {
+            if Arc::ptr_eq(k, &self.name) || **k == *self.name {
+                return Some(v);
+            }
+        }
+        let at = payload.position(&self.name)?;
+        self.hint.store(at as u32, Relaxed);
+        Some(&fields[at].1)
     }
 }
 
@@ -273,5 +329,41 @@ impl TokenDraft {
             payload: self.payload,
             provenance,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn payload(fields: &[(&str, i64)]) -> Payload {
+        Payload::new(
+            fields
+                .iter()
+                .map(|(k, v)| (Arc::from(*k), Value::Int(*v)))
+                .collect(),
+        )
+    }
+
+    #[test]
+    fn a_field_name_finds_its_field_whatever_the_hint_says() {
+        let name = FieldName::new(Arc::from("speed"));
+        let a = payload(&[("alt", 1), ("speed", 2)]);
+        let b = payload(&[("speed", 3), ("track", 4), ("zone", 5)]);
+        let c = payload(&[("alt", 6), ("track", 7)]);
+        // Alternating layouts move the hint back and forth; every answer stays right.
+        for _ in 0..3 {
+            assert_eq!(name.get(&a), Some(&Value::Int(2)));
+            assert_eq!(name.get(&b), Some(&Value::Int(3)));
+            assert_eq!(name.get(&c), None);
+        }
+        // A same-length name at the hinted index is not taken for it.
+        let d = payload(&[("alt", 8), ("speex", 9)]);
+        assert_eq!(name.get(&a), Some(&Value::Int(2)));
+        assert_eq!(name.get(&d), None);
+        // A shared allocation is found by pointer, a copy by content.
+        let shared: Arc<str> = Arc::from("speed");
+        let e = Payload::new(vec![(shared.clone(), Value::Int(10))]);
+        assert_eq!(FieldName::new(shared).get(&e), Some(&Value::Int(10)));
     }
 }
