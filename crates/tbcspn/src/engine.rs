@@ -16,7 +16,7 @@ use crate::event::{Blocked, DropReason, Event, EventBody, Firing};
 use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
 use crate::place::PlaceStore;
 use crate::rng::SplitMix64;
-use crate::search::{Candidate, Search, SLOTS_INLINE};
+use crate::search::{Candidate, Outputs, Search, SLOTS_INLINE};
 use crate::time::Time;
 use crate::token::{Provenance, Token, TokenDraft, TokenId};
 use crate::Error;
@@ -66,6 +66,8 @@ struct TransitionState {
     full_search: bool,
     dirty: bool,
     candidate: Option<Candidate>,
+    /// What the candidate would produce (reused from one candidate to the next).
+    produced: Outputs,
     /// Searches that an inhibiting token blocked, kept until one of those tokens leaves:
     /// an anchor (or `None` for a full search) and the tokens that inhibited it.
     parked: Vec<Parked>,
@@ -256,8 +258,10 @@ impl Engine {
     pub fn why_not(&self, transition: &str) -> Option<Result<Vec<TokenId>, Blocked>> {
         let ti = self.net.transition_index(transition)?;
         let tr = &self.net.transitions[ti.0 as usize];
-        let s = Search::new(&self.net, tr, &self.places, self.config.search_visits_max);
-        Some(s.run(None).map(|c| c.ids()).map_err(|f| f.blocked))
+        let mut produced = Vec::new();
+        let visits = self.config.search_visits_max;
+        let s = Search::new(&self.net, tr, &self.places, &mut produced, visits);
+        Some(s.run(None).map(|c| c.ids().to_vec()).map_err(|f| f.blocked))
     }
 
     fn emit(&mut self, body: EventBody) {
@@ -478,19 +482,44 @@ impl Engine {
         let tr = &self.net.transitions[i];
         let visits = self.config.search_visits_max;
         let mut found = None;
-        let mut reports: smallvec::SmallVec<[(Option<TokenId>, Blocked); 2]> =
-            smallvec::SmallVec::new();
+        // Each search that finds nothing is recorded as it ends (the closure borrows only
+        // the record, so the transition's state stays open meanwhile).
+        let (events, seq, clock) = (&mut self.events, &mut self.seq, self.clock);
+        let record_not_fired = self.config.record_not_fired;
+        let mut report = |prompted_by: Option<TokenId>, reason: Blocked| {
+            let mut push = |body| {
+                events.push(Event {
+                    seq: *seq,
+                    t: clock,
+                    body,
+                });
+                *seq += 1;
+            };
+            if let Blocked::SearchBudget { visits } = reason {
+                push(EventBody::BoundReached {
+                    bound: "search_visits_max",
+                    limit: visits,
+                });
+            }
+            if record_not_fired {
+                push(EventBody::NotFired {
+                    transition: tr.name.clone(),
+                    prompted_by,
+                    reason,
+                });
+            }
+        };
         let st = &mut self.state[i];
         st.candidate = None;
         if st.full_search {
-            match Search::new(&self.net, tr, &self.places, visits).run(None) {
+            match Search::new(&self.net, tr, &self.places, &mut st.produced, visits).run(None) {
                 Ok(c) => found = Some(c),
                 Err(f) => {
                     st.full_search = false;
                     if !f.inhibited_by.is_empty() {
                         st.parked.push((None, f.inhibited_by));
                     }
-                    reports.push((None, f.blocked));
+                    report(None, f.blocked);
                 }
             }
         }
@@ -503,13 +532,14 @@ impl Engine {
                 st.anchors.pop_front();
                 continue;
             };
-            match Search::new(&self.net, tr, &self.places, visits).run(Some((p, tok))) {
+            let search = Search::new(&self.net, tr, &self.places, &mut st.produced, visits);
+            match search.run(Some((p, tok))) {
                 Ok(c) => found = Some(c),
                 Err(f) => {
                     if !f.inhibited_by.is_empty() {
                         st.parked.push((Some((p, expiry, id)), f.inhibited_by));
                     }
-                    reports.push((Some(id), f.blocked));
+                    report(Some(id), f.blocked);
                     st.anchors.pop_front();
                 }
             }
@@ -522,22 +552,6 @@ impl Engine {
                 self.enabled.remove(at);
             }
             _ => {}
-        }
-        for (prompted_by, reason) in reports {
-            if let Blocked::SearchBudget { visits } = reason {
-                self.emit(EventBody::BoundReached {
-                    bound: "search_visits_max",
-                    limit: visits,
-                });
-            }
-            if self.config.record_not_fired {
-                let transition = self.net.transitions[i].name.clone();
-                self.emit(EventBody::NotFired {
-                    transition,
-                    prompted_by,
-                    reason,
-                });
-            }
         }
     }
 
@@ -578,7 +592,7 @@ impl Engine {
         // The bound tokens move out of their places into the record (read ones are shared).
         // Every one is still there: a token leaving a place invalidates candidates using it.
         let mut tokens: smallvec::SmallVec<[Arc<Token>; SLOTS_INLINE]> = smallvec::SmallVec::new();
-        for (slot_i, (&expiry, &id)) in cand.expiries.iter().zip(&cand.ids).enumerate() {
+        for (slot_i, &(expiry, id)) in cand.keys.iter().enumerate() {
             let slot = self.net.transitions[i].slots[slot_i];
             let store = &mut self.places[slot.place.0 as usize];
             let tok = if slot.consume {
@@ -610,13 +624,16 @@ impl Engine {
         }
         self.firings += 1;
         let mut produced = smallvec::SmallVec::new();
-        for (p, pr) in cand.produced {
+        let provenance = cand.ids();
+        let mut outputs = std::mem::take(&mut self.state[i].produced);
+        for (p, pr) in outputs.drain(..) {
             let id = TokenId(self.next_id);
             self.next_id += 1;
-            let token = Arc::new(Token::produced(id, pr, self.clock, cand.ids.clone()));
+            let token = Arc::new(Token::produced(id, pr, self.clock, provenance.clone()));
             self.place_token(p, &token);
             produced.push((p, token));
         }
+        self.state[i].produced = outputs;
         self.mark_dirty(ti);
         self.emit(EventBody::Fired(Firing {
             meta: self.net.transitions[i].meta.clone(),

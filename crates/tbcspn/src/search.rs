@@ -21,16 +21,15 @@ use std::sync::Arc;
 /// Bindings of up to this many tokens are searched without touching the heap.
 pub(crate) const SLOTS_INLINE: usize = 3;
 
-/// A binding that passed every check, with what firing it would produce.
+/// A binding that passed every check. What firing it would produce is in the output buffer
+/// the search was given (kept by the transition, so that neither a search nor a firing
+/// moves or allocates it).
 #[derive(Debug, Clone)]
 pub(crate) struct Candidate {
-    /// Expiries of the bound tokens in slot order (with `ids`, their keys in the places:
-    /// the candidate holds no reference, so the tokens move straight from their places into
-    /// the record when it fires).
-    pub expiries: SmallVec<[Time; SLOTS_INLINE]>,
-    /// Their ids in slot order: the provenance of every produced token.
-    pub ids: Provenance,
-    pub produced: SmallVec<[(PlaceIdx, Produced); 2]>,
+    /// The bound tokens' keys in their places (expiry, id), in slot order: the candidate
+    /// holds no reference, so the tokens move straight from their places into the record
+    /// when it fires. The ids are the provenance of every produced token.
+    pub keys: SmallVec<[(Time, TokenId); SLOTS_INLINE]>,
     /// The oldest creation time among the bound tokens (the "oldest evidence" key).
     pub oldest_t: Time,
     pub spread: Span,
@@ -38,17 +37,22 @@ pub(crate) struct Candidate {
 
 impl Candidate {
     pub fn contains(&self, id: TokenId) -> bool {
-        self.ids.contains(&id)
+        self.keys.iter().any(|k| k.1 == id)
     }
-    pub fn ids(&self) -> Vec<TokenId> {
-        self.ids.to_vec()
+    pub fn ids(&self) -> Provenance {
+        self.keys.iter().map(|k| k.1).collect()
     }
 }
 
-pub(crate) struct Search<'a> {
+/// What a candidate binding would produce: output place and token, per output arc.
+pub(crate) type Outputs = Vec<(PlaceIdx, Produced)>;
+
+pub(crate) struct Search<'a, 'b> {
     net: &'a Net,
     tr: &'a Transition,
     places: &'a [PlaceStore],
+    /// Filled with what the found binding produces (its contents are meaningless otherwise).
+    produced: &'b mut Outputs,
     assigned: SmallVec<[Option<&'a Arc<Token>>; SLOTS_INLINE]>,
     fixed: Option<usize>,
     visits: u64,
@@ -67,17 +71,19 @@ pub(crate) struct Failed {
     pub inhibited_by: SmallVec<[TokenId; 2]>,
 }
 
-impl<'a> Search<'a> {
+impl<'a, 'b> Search<'a, 'b> {
     pub fn new(
         net: &'a Net,
         tr: &'a Transition,
         places: &'a [PlaceStore],
+        produced: &'b mut Outputs,
         visits_max: u64,
-    ) -> Search<'a> {
+    ) -> Search<'a, 'b> {
         Search {
             net,
             tr,
             places,
+            produced,
             assigned: smallvec::smallvec![None; tr.slots.len()],
             fixed: None,
             visits: 0,
@@ -298,13 +304,17 @@ impl<'a> Search<'a> {
     }
 
     fn complete(&mut self) -> Option<Candidate> {
-        let (lo, hi) = self.window_range();
         let mut refs: SmallVec<[&Token; SLOTS_INLINE]> =
             self.assigned.iter().flatten().map(|t| &***t).collect();
         // Plain inhibitors cost a look-up: they go first. Conditional ones cost an
         // evaluation per token in the place: they go after the guard, which is usually the
         // more selective test.
         let inhibitors = !self.tr.inhibitors.is_empty();
+        let (lo, hi) = if inhibitors {
+            self.window_range()
+        } else {
+            (Time::ZERO, Time::ZERO)
+        };
         if inhibitors && self.inhibited(&mut refs, false, lo, hi) {
             return None;
         }
@@ -338,7 +348,7 @@ impl<'a> Search<'a> {
             vars: &self.tr.vars,
         };
         let ids = || refs.iter().map(|t| t.id()).collect::<Provenance>();
-        let mut produced = SmallVec::new();
+        self.produced.clear();
         for (p, out) in &self.tr.outputs {
             match out.produce(&b) {
                 Ok(Some(pr)) => {
@@ -347,7 +357,7 @@ impl<'a> Search<'a> {
                         self.note(Blocked::EvalFailed { tokens, error });
                         return None;
                     }
-                    produced.push((*p, pr));
+                    self.produced.push((*p, pr));
                 }
                 Ok(None) => {}
                 Err(error) => {
@@ -357,29 +367,33 @@ impl<'a> Search<'a> {
                 }
             }
         }
-        if let Some(full) = self.full_output(&produced) {
+        if let Some(full) = self.full_output(self.produced) {
             self.note(Blocked::OutputPlaceFull {
                 place: self.net.place_name(full).clone(),
             });
             return None;
         }
-        let spread = match self.tr.window.as_ref() {
-            Some(w) => {
-                let keys = refs.iter().map(|t| window_key(Some(w), t));
-                let (mn, mx) = keys.fold((Time::MAX, Time(i64::MIN)), |(a, b), k| {
-                    (a.min(k), b.max(k))
-                });
-                mx.distance(mn)
+        // One pass for the keys, the oldest evidence and the window's spread.
+        let window = self.tr.window.as_ref();
+        let mut keys = SmallVec::new();
+        let (mut oldest_t, mut mn, mut mx) = (Time::MAX, Time::MAX, Time(i64::MIN));
+        for t in &refs {
+            keys.push((t.expiry(), t.id()));
+            oldest_t = oldest_t.min(t.t());
+            if window.is_some() {
+                let k = window_key(window, t);
+                mn = mn.min(k);
+                mx = mx.max(k);
             }
-            None => Span::ZERO,
-        };
-        let oldest_t = refs.iter().map(|t| t.t()).min().unwrap_or(Time::ZERO);
+        }
         Some(Candidate {
-            ids: refs.iter().map(|t| t.id()).collect(),
-            expiries: refs.iter().map(|t| t.expiry()).collect(),
-            produced,
+            keys,
             oldest_t,
-            spread,
+            spread: if window.is_some() {
+                mx.distance(mn)
+            } else {
+                Span::ZERO
+            },
         })
     }
 

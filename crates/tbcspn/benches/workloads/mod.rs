@@ -228,7 +228,9 @@ pub fn coastal_spec() -> netspec::NetSpec {
 }
 
 /// Runs the coastal stream through a fresh engine, draining the record after every input;
-/// returns the engine so that its teardown is not timed.
+/// returns the engine so that its teardown is not timed. (Never inlined: the profile
+/// counts instructions inside it.)
+#[inline(never)]
 pub fn run_coastal(spec: &netspec::NetSpec, stream: Vec<(Time, TokenDraft)>) -> Engine {
     let mut engine = Engine::new(spec.build().expect("builds"), Config::default());
     for (at, d) in stream {
@@ -266,6 +268,7 @@ pub fn fork_join_engine(drafts: Vec<TokenDraft>) -> Engine {
 
 /// Runs it to quiescence, recording every firing; the engine and its record are returned,
 /// so their teardown is not timed (as the libpetri executor's is not).
+#[inline(never)]
 pub fn run_fork_join_ours(mut engine: Engine) -> Engine {
     let _ = engine.advance(Time::ZERO);
     assert_eq!(engine.firings(), 2 * FORK_JOIN_TOKENS as u64);
