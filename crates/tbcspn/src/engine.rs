@@ -73,6 +73,15 @@ struct TransitionState {
     parked: Vec<Parked>,
 }
 
+/// Queues transition `t` for examination, once.
+fn mark(state: &mut [TransitionState], dirty: &mut Vec<TransitionIdx>, t: TransitionIdx) {
+    let st = &mut state[t.0 as usize];
+    if !st.dirty {
+        st.dirty = true;
+        dirty.push(t);
+    }
+}
+
 /// A running net. Cloning one is cheap next to running it (the net itself is shared): a
 /// verifier branches from a state by cloning it.
 #[derive(Clone, Debug)]
@@ -338,62 +347,64 @@ impl Engine {
     }
 
     fn mark_dirty(&mut self, t: TransitionIdx) {
-        let st = &mut self.state[t.0 as usize];
-        if !st.dirty {
-            st.dirty = true;
-            self.dirty.push(t);
-        }
+        mark(&mut self.state, &mut self.dirty, t);
     }
 
     /// Puts a token in a place and tells the transitions that care.
     fn place_token(&mut self, p: PlaceIdx, token: &Arc<Token>) {
-        self.places[p.0 as usize].insert(token.clone());
-        self.expiry_floor = self.expiry_floor.min(token.expiry());
-        for i in 0..self.net.users[p.0 as usize].len() {
-            let t = self.net.users[p.0 as usize][i];
+        let pi = p.0 as usize;
+        self.places[pi].insert(token.clone());
+        let (expiry, id) = (token.expiry(), token.id());
+        self.expiry_floor = self.expiry_floor.min(expiry);
+        // The net is borrowed apart from the state it describes, so the loops below index
+        // the state directly.
+        let net = &*self.net;
+        let mut overflowed = 0;
+        for &t in &net.users[pi] {
             let st = &mut self.state[t.0 as usize];
-            st.anchors.push_back((p, token.expiry(), token.id()));
-            // A transition that already has a candidate keeps it: new anchors queue behind
-            // it and are searched once it has fired or lost it.
-            let has_candidate = st.candidate.is_some();
+            st.anchors.push_back((p, expiry, id));
             if st.anchors.len() > self.config.anchors_max {
                 st.anchors.pop_front();
-                let limit = self.config.anchors_max as u64;
-                self.emit(EventBody::BoundReached {
-                    bound: "anchors_max",
-                    limit,
-                });
+                overflowed += 1;
             }
-            if !has_candidate {
-                self.mark_dirty(t);
+            // A transition that already has a candidate keeps it: new anchors queue behind
+            // it and are searched once it has fired or lost it.
+            if st.candidate.is_none() {
+                mark(&mut self.state, &mut self.dirty, t);
             }
         }
-        for i in 0..self.net.inhibited[p.0 as usize].len() {
-            let t = self.net.inhibited[p.0 as usize][i];
+        for &t in &net.inhibited[pi] {
             if self.state[t.0 as usize].candidate.is_some() {
-                self.mark_dirty(t);
+                mark(&mut self.state, &mut self.dirty, t);
             }
+        }
+        for _ in 0..overflowed {
+            let limit = self.config.anchors_max as u64;
+            self.emit(EventBody::BoundReached {
+                bound: "anchors_max",
+                limit,
+            });
         }
     }
 
     /// Tells the transitions that care that a token has left place `p` (already removed).
     fn token_left(&mut self, p: PlaceIdx, id: TokenId) {
+        let pi = p.0 as usize;
+        let net = &*self.net;
         // A binding refused because `p` was full is searched again once there is room.
-        if self.places[p.0 as usize].len() + 1 == self.net.places[p.0 as usize].capacity {
-            for i in 0..self.net.producers[p.0 as usize].len() {
-                let t = self.net.producers[p.0 as usize][i];
+        if self.places[pi].len() + 1 == net.places[pi].capacity {
+            for &t in &net.producers[pi] {
                 self.state[t.0 as usize].full_search = true;
-                self.mark_dirty(t);
+                mark(&mut self.state, &mut self.dirty, t);
             }
         }
-        for i in 0..self.net.users[p.0 as usize].len() {
-            let t = self.net.users[p.0 as usize][i];
+        for &t in &net.users[pi] {
             let uses = self.state[t.0 as usize]
                 .candidate
                 .as_ref()
                 .is_some_and(|c| c.contains(id));
             if uses {
-                self.mark_dirty(t);
+                mark(&mut self.state, &mut self.dirty, t);
             }
         }
         // Only the searches this token blocked can succeed now that it is gone: they are
@@ -620,6 +631,15 @@ impl Engine {
             }
             if slot.consume {
                 self.token_left(slot.place, id);
+            }
+        }
+        // The anchor that found this binding is spent if the firing consumed its token:
+        // dropped now rather than looked up in vain at the next examination.
+        let st = &mut self.state[i];
+        if let Some(&(_, _, a)) = st.anchors.front() {
+            let slots = &self.net.transitions[i].slots;
+            if cand.keys.iter().zip(slots).any(|(k, s)| s.consume && k.1 == a) {
+                st.anchors.pop_front();
             }
         }
         self.firings += 1;
