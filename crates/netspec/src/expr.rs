@@ -875,61 +875,53 @@ impl Compiler<'_> {
             ("abs" | "sqrt", 1) if num(&args[0]) => {
                 let a = args[0].clone();
                 let sqrt = name == "sqrt";
-                make(Ty::Double, move |b| {
+                make_num(move |b| {
                     let x = a.eval_f64(b)?;
-                    finite(if sqrt { x.sqrt() } else { x.abs() })
+                    finite_f64(if sqrt { x.sqrt() } else { x.abs() })
                 })
             }
             ("min" | "max", 2) if num(&args[0]) && num(&args[1]) => {
                 let (x, y) = (args[0].clone(), args[1].clone());
                 let is_min = name == "min";
-                make(Ty::Double, move |b| {
+                make_num(move |b| {
                     let (l, r) = (x.eval_f64(b)?, y.eval_f64(b)?);
-                    Ok(V::Double(if is_min { l.min(r) } else { l.max(r) }))
+                    Ok(if is_min { l.min(r) } else { l.max(r) })
                 })
             }
             ("noisy_or", 2) if num(&args[0]) && num(&args[1]) => {
                 let (x, y) = (args[0].clone(), args[1].clone());
-                make(Ty::Double, move |b| {
+                make_num(move |b| {
                     let (l, r) = (x.eval_f64(b)?, y.eval_f64(b)?);
-                    finite(1.0 - (1.0 - l) * (1.0 - r))
+                    finite_f64(1.0 - (1.0 - l) * (1.0 - r))
                 })
             }
             ("angle_diff", 2) if num(&args[0]) && num(&args[1]) => {
                 let (x, y) = (args[0].clone(), args[1].clone());
-                make(Ty::Double, move |b| {
+                make_num(move |b| {
                     let d = (x.eval_f64(b)? - y.eval_f64(b)?).rem_euclid(360.0);
-                    finite(d.min(360.0 - d))
+                    finite_f64(d.min(360.0 - d))
                 })
             }
             ("distance", 2) if args[0].ty.is(&Ty::Pos) && args[1].ty.is(&Ty::Pos) => {
                 let (x, y) = (args[0].clone(), args[1].clone());
-                make(Ty::Double, move |b| match (x.eval(b)?, y.eval(b)?) {
-                    (V::Pos(p), V::Pos(q)) => finite(p.distance_m(&q)),
-                    (p, _) => Err(mismatch("two positions", &p)),
-                })
+                make_num(move |b| finite_f64(pos_of(&x, b)?.distance_m(&pos_of(&y, b)?)))
             }
             ("bearing_deg", 1) if args[0].ty.is(&Ty::Pos) => {
                 let x = args[0].clone();
-                make(Ty::Double, move |b| match x.eval(b)? {
-                    V::Pos(p) => finite(p.bearing_deg()),
-                    other => Err(mismatch("position", &other)),
-                })
+                make_num(move |b| finite_f64(pos_of(&x, b)?.bearing_deg()))
             }
             ("bearing_from", 2) if args[0].ty.is(&Ty::Pos) && args[1].ty.is(&Ty::Pos) => {
                 // The bearing of the second position seen from the first: what a sensor
                 // standing somewhere other than the origin measures.
                 let (x, y) = (args[0].clone(), args[1].clone());
-                make(Ty::Double, move |b| match (x.eval(b)?, y.eval(b)?) {
-                    (V::Pos(o), V::Pos(p)) => finite(
-                        Position {
-                            e_m: p.e_m - o.e_m,
-                            n_m: p.n_m - o.n_m,
-                            u_m: 0.0,
-                        }
-                        .bearing_deg(),
-                    ),
-                    (p, _) => Err(mismatch("two positions", &p)),
+                make_num(move |b| {
+                    let (o, p) = (pos_of(&x, b)?, pos_of(&y, b)?);
+                    let seen = Position {
+                        e_m: p.e_m - o.e_m,
+                        n_m: p.n_m - o.n_m,
+                        u_m: 0.0,
+                    };
+                    finite_f64(seen.bearing_deg())
                 })
             }
             ("pos", 3) if args.iter().all(num) => {
@@ -968,7 +960,7 @@ impl Compiler<'_> {
             }
             ("double", 1) if num(&args[0]) => {
                 let x = args[0].clone();
-                make(Ty::Double, move |b| Ok(V::Double(x.eval_f64(b)?)))
+                make_num(move |b| x.eval_f64(b))
             }
             ("int", 1) if num(&args[0]) => {
                 let x = args[0].clone();
@@ -1247,13 +1239,25 @@ fn display(v: &V<'_>) -> String {
 }
 
 fn finite<'a>(x: f64) -> Result<V<'a>, EvalError> {
+    finite_f64(x).map(V::Double)
+}
+
+fn finite_f64(x: f64) -> Result<f64, EvalError> {
     if x.is_finite() {
-        Ok(V::Double(x))
+        Ok(x)
     } else {
         Err(EvalError::new(
             EvalErrorKind::NotFinite,
             "result is not a finite number",
         ))
+    }
+}
+
+/// The position an expression of type position yields.
+fn pos_of(c: &Compiled, b: &Binding<'_>) -> Result<Position, EvalError> {
+    match c.eval(b)? {
+        V::Pos(p) => Ok(p),
+        other => Err(mismatch("position", &other)),
     }
 }
 

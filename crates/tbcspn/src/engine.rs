@@ -638,7 +638,12 @@ impl Engine {
         let st = &mut self.state[i];
         if let Some(&(_, _, a)) = st.anchors.front() {
             let slots = &self.net.transitions[i].slots;
-            if cand.keys.iter().zip(slots).any(|(k, s)| s.consume && k.1 == a) {
+            if cand
+                .keys
+                .iter()
+                .zip(slots)
+                .any(|(k, s)| s.consume && k.1 == a)
+            {
                 st.anchors.pop_front();
             }
         }

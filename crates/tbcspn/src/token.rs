@@ -123,13 +123,33 @@ impl FieldName {
         let fields = &payload.0;
         let at = self.hint.load(Relaxed) as usize;
         if let Some((k, v)) = fields.get(at) {
-            if Arc::ptr_eq(k, &self.name) || **k == *self.name {
+            if Arc::ptr_eq(k, &self.name) || same_name(k, &self.name) {
                 return Some(v);
             }
         }
         let at = payload.position(&self.name)?;
         self.hint.store(at as u32, Relaxed);
         Some(&fields[at].1)
+    }
+}
+
+/// Whether two field names are equal. Field names are short: two overlapping word loads
+/// per side compare them without a call to `memcmp`.
+#[inline]
+fn same_name(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    let n = a.len();
+    if n != b.len() {
+        return false;
+    }
+    let word = |s: &[u8], at: usize| -> u64 {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(&s[at..at + 8]);
+        u64::from_ne_bytes(w)
+    };
+    match n {
+        8..=16 => word(a, 0) == word(b, 0) && word(a, n - 8) == word(b, n - 8),
+        _ => a == b,
     }
 }
 
@@ -356,6 +376,19 @@ mod tests {
             assert_eq!(name.get(&a), Some(&Value::Int(2)));
             assert_eq!(name.get(&b), Some(&Value::Int(3)));
             assert_eq!(name.get(&c), None);
+        }
+        // Names of 8 to 16 bytes are compared by words: every byte still counts.
+        for (x, y) in [
+            ("altitude", "altitude"),
+            ("altitude", "altitudf"),
+            ("altitude_m", "altitude_n"),
+            ("altitude_m", "bltitude_m"),
+            ("a_sixteen_byte_k", "a_sixteen_byte_k"),
+            ("a_sixteen_byte_k", "a_sixteen_bytE_k"),
+            ("short", "shorT"),
+            ("seventeen_bytes_x", "seventeen_bytes_y"),
+        ] {
+            assert_eq!(same_name(x, y), x == y, "{x} / {y}");
         }
         // A same-length name at the hinted index is not taken for it.
         let d = payload(&[("alt", 8), ("speex", 9)]);
