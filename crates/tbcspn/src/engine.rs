@@ -65,12 +65,22 @@ struct TransitionState {
     anchors: VecDeque<(PlaceIdx, Time, TokenId)>,
     full_search: bool,
     dirty: bool,
-    candidate: Option<Candidate>,
+    /// The candidate binding, written in place by the search that found it (a search
+    /// returning it would have it copied straight after writing it, which stalls).
+    found: Candidate,
+    /// Whether `found` is a live candidate.
+    has_candidate: bool,
     /// What the candidate would produce (reused from one candidate to the next).
     produced: Outputs,
     /// Searches that an inhibiting token blocked, kept until one of those tokens leaves:
     /// an anchor (or `None` for a full search) and the tokens that inhibited it.
     parked: Vec<Parked>,
+}
+
+impl TransitionState {
+    fn candidate(&self) -> Option<&Candidate> {
+        self.has_candidate.then_some(&self.found)
+    }
 }
 
 /// Queues transition `t` for examination, once.
@@ -267,10 +277,20 @@ impl Engine {
     pub fn why_not(&self, transition: &str) -> Option<Result<Vec<TokenId>, Blocked>> {
         let ti = self.net.transition_index(transition)?;
         let tr = &self.net.transitions[ti.0 as usize];
-        let mut produced = Vec::new();
+        let (mut produced, mut found) = (Vec::new(), Candidate::default());
         let visits = self.config.search_visits_max;
-        let s = Search::new(&self.net, tr, &self.places, &mut produced, visits);
-        Some(s.run(None).map(|c| c.ids().to_vec()).map_err(|f| f.blocked))
+        let s = Search::new(
+            &self.net,
+            tr,
+            &self.places,
+            (&mut produced, &mut found),
+            visits,
+        );
+        Some(
+            s.run(None)
+                .map(|()| found.ids().to_vec())
+                .map_err(|f| f.blocked),
+        )
     }
 
     fn emit(&mut self, body: EventBody) {
@@ -369,12 +389,12 @@ impl Engine {
             }
             // A transition that already has a candidate keeps it: new anchors queue behind
             // it and are searched once it has fired or lost it.
-            if st.candidate.is_none() {
+            if !st.has_candidate {
                 mark(&mut self.state, &mut self.dirty, t);
             }
         }
         for &t in &net.inhibited[pi] {
-            if self.state[t.0 as usize].candidate.is_some() {
+            if self.state[t.0 as usize].has_candidate {
                 mark(&mut self.state, &mut self.dirty, t);
             }
         }
@@ -400,8 +420,7 @@ impl Engine {
         }
         for &t in &net.users[pi] {
             let uses = self.state[t.0 as usize]
-                .candidate
-                .as_ref()
+                .candidate()
                 .is_some_and(|c| c.contains(id));
             if uses {
                 mark(&mut self.state, &mut self.dirty, t);
@@ -492,7 +511,7 @@ impl Engine {
         let i = ti.0 as usize;
         let tr = &self.net.transitions[i];
         let visits = self.config.search_visits_max;
-        let mut found = None;
+        let mut found = false;
         // Each search that finds nothing is recorded as it ends (the closure borrows only
         // the record, so the transition's state stays open meanwhile).
         let (events, seq, clock) = (&mut self.events, &mut self.seq, self.clock);
@@ -521,10 +540,11 @@ impl Engine {
             }
         };
         let st = &mut self.state[i];
-        st.candidate = None;
+        st.has_candidate = false;
         if st.full_search {
-            match Search::new(&self.net, tr, &self.places, &mut st.produced, visits).run(None) {
-                Ok(c) => found = Some(c),
+            let out = (&mut st.produced, &mut st.found);
+            match Search::new(&self.net, tr, &self.places, out, visits).run(None) {
+                Ok(()) => found = true,
                 Err(f) => {
                     st.full_search = false;
                     if !f.inhibited_by.is_empty() {
@@ -534,7 +554,7 @@ impl Engine {
                 }
             }
         }
-        while found.is_none() {
+        while !found {
             let Some(&(p, expiry, id)) = st.anchors.front() else {
                 break;
             };
@@ -543,9 +563,10 @@ impl Engine {
                 st.anchors.pop_front();
                 continue;
             };
-            let search = Search::new(&self.net, tr, &self.places, &mut st.produced, visits);
+            let out = (&mut st.produced, &mut st.found);
+            let search = Search::new(&self.net, tr, &self.places, out, visits);
             match search.run(Some((p, tok))) {
-                Ok(c) => found = Some(c),
+                Ok(()) => found = true,
                 Err(f) => {
                     if !f.inhibited_by.is_empty() {
                         st.parked.push((Some((p, expiry, id)), f.inhibited_by));
@@ -555,8 +576,8 @@ impl Engine {
                 }
             }
         }
-        let enabled = found.is_some();
-        st.candidate = found;
+        let enabled = found;
+        st.has_candidate = found;
         match (self.enabled.binary_search(&ti), enabled) {
             (Err(at), true) => self.enabled.insert(at, ti),
             (Ok(at), false) => {
@@ -573,8 +594,8 @@ impl Engine {
                     &self.net.transitions[a.0 as usize],
                     &self.net.transitions[b.0 as usize],
                 );
-                let ca = self.state[a.0 as usize].candidate.as_ref();
-                let cb = self.state[b.0 as usize].candidate.as_ref();
+                let ca = self.state[a.0 as usize].candidate();
+                let cb = self.state[b.0 as usize].candidate();
                 tb.priority
                     .cmp(&ta.priority)
                     .then(ca.map(|c| c.oldest_t).cmp(&cb.map(|c| c.oldest_t)))
@@ -596,9 +617,12 @@ impl Engine {
         if let Ok(at) = self.enabled.binary_search(&ti) {
             self.enabled.remove(at);
         }
-        let Some(cand) = self.state[i].candidate.take() else {
+        let st = &mut self.state[i];
+        if !st.has_candidate {
             return;
-        };
+        }
+        st.has_candidate = false;
+        let cand = st.found.clone();
         let alternatives = self.enabled.iter().map(|o| o.0).collect();
         // The bound tokens move out of their places into the record (read ones are shared).
         // Every one is still there: a token leaving a place invalidates candidates using it.

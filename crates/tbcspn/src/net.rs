@@ -112,6 +112,25 @@ pub struct Produced {
 /// binding" (a conditional output). It must be pure, like a [`Guard`].
 pub trait Produce: Send + Sync {
     fn produce(&self, b: &Binding<'_>) -> Result<Option<Produced>, EvalError>;
+
+    /// What the engine calls: pushes what [`Produce::produce`] yields onto `out` (tagged
+    /// with `place`) and says whether it yielded anything. Being generic over the
+    /// implementation, it builds the token where it is kept, instead of returning it across
+    /// a dynamic call for the engine to copy (measured: that copy stalled the firing path).
+    fn produce_into(
+        &self,
+        b: &Binding<'_>,
+        place: PlaceIdx,
+        out: &mut Vec<(PlaceIdx, Produced)>,
+    ) -> Result<bool, EvalError> {
+        match self.produce(b)? {
+            Some(p) => {
+                out.push((place, p));
+                Ok(true)
+            }
+            None => Ok(false),
+        }
+    }
 }
 
 impl<F> Produce for F

@@ -24,7 +24,7 @@ pub(crate) const SLOTS_INLINE: usize = 3;
 /// A binding that passed every check. What firing it would produce is in the output buffer
 /// the search was given (kept by the transition, so that neither a search nor a firing
 /// moves or allocates it).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub(crate) struct Candidate {
     /// The bound tokens' keys in their places (expiry, id), in slot order: the candidate
     /// holds no reference, so the tokens move straight from their places into the record
@@ -53,6 +53,8 @@ pub(crate) struct Search<'a, 'b> {
     places: &'a [PlaceStore],
     /// Filled with what the found binding produces (its contents are meaningless otherwise).
     produced: &'b mut Outputs,
+    /// Filled with the found binding.
+    found: &'b mut Candidate,
     assigned: SmallVec<[Option<&'a Arc<Token>>; SLOTS_INLINE]>,
     fixed: Option<usize>,
     visits: u64,
@@ -76,7 +78,7 @@ impl<'a, 'b> Search<'a, 'b> {
         net: &'a Net,
         tr: &'a Transition,
         places: &'a [PlaceStore],
-        produced: &'b mut Outputs,
+        (produced, found): (&'b mut Outputs, &'b mut Candidate),
         visits_max: u64,
     ) -> Search<'a, 'b> {
         Search {
@@ -84,7 +86,13 @@ impl<'a, 'b> Search<'a, 'b> {
             tr,
             places,
             produced,
-            assigned: smallvec::smallvec![None; tr.slots.len()],
+            found,
+            // Built from an array value rather than by `memset`: the search reads it back at
+            // once, and a read of memory just `memset` waits for the store to drain.
+            assigned: match tr.slots.len() {
+                n @ 0..=SLOTS_INLINE => SmallVec::from_buf_and_len([None; SLOTS_INLINE], n),
+                n => smallvec::smallvec![None; n],
+            },
             fixed: None,
             visits: 0,
             visits_max,
@@ -94,19 +102,20 @@ impl<'a, 'b> Search<'a, 'b> {
         }
     }
 
-    /// The first binding in search order, or the deepest reason there is none.
-    pub fn run(mut self, anchor: Option<(PlaceIdx, &'a Arc<Token>)>) -> Result<Candidate, Failed> {
+    /// The first binding in search order (written to the candidate given), or the deepest
+    /// reason there is none.
+    pub fn run(mut self, anchor: Option<(PlaceIdx, &'a Arc<Token>)>) -> Result<(), Failed> {
         match anchor {
             None => {
-                if let Some(c) = self.dfs(0) {
-                    return Ok(c);
+                if self.dfs(0) {
+                    return Ok(());
                 }
             }
             // One slot, filled by the anchor: nothing to search, only to check.
             Some((place, tok)) if self.tr.slots.len() == 1 && self.tr.slots[0].place == place => {
                 self.assigned[0] = Some(tok);
-                if let Some(c) = self.complete() {
-                    return Ok(c);
+                if self.complete() {
+                    return Ok(());
                 }
             }
             Some((place, tok)) => {
@@ -118,8 +127,8 @@ impl<'a, 'b> Search<'a, 'b> {
                     self.assigned[s] = Some(tok);
                     let found = self.dfs(0);
                     self.assigned[s] = None;
-                    if let Some(c) = found {
-                        return Ok(c);
+                    if found {
+                        return Ok(());
                     }
                 }
             }
@@ -178,20 +187,22 @@ impl<'a, 'b> Search<'a, 'b> {
         }
     }
 
-    fn dfs(&mut self, s: usize) -> Option<Candidate> {
+    fn dfs(&mut self, s: usize) -> bool {
         if s == self.tr.slots.len() {
             return self.complete();
         }
         if self.fixed == Some(s) {
-            let tok = self.assigned[s]?;
+            let Some(tok) = self.assigned[s] else {
+                return false;
+            };
             let (lo, hi) = self.window_range_without(s);
             let k = self.key(tok);
             if !self.admissible(s, tok) {
-                return None;
+                return false;
             }
             if k < lo || k > hi {
                 self.note_window(s);
-                return None;
+                return false;
             }
             return self.dfs(s + 1);
         }
@@ -201,7 +212,7 @@ impl<'a, 'b> Search<'a, 'b> {
             self.note(Blocked::MissingToken {
                 place: self.net.place_name(slot.place).clone(),
             });
-            return None;
+            return false;
         }
         let (lo, hi) = self.window_range();
         let mut any = false;
@@ -219,8 +230,8 @@ impl<'a, 'b> Search<'a, 'b> {
             }
             any = true;
             self.assigned[s] = Some(tok);
-            if let Some(c) = self.dfs(s + 1) {
-                return Some(c);
+            if self.dfs(s + 1) {
+                return true;
             }
             if self.aborted {
                 break;
@@ -230,7 +241,7 @@ impl<'a, 'b> Search<'a, 'b> {
         if !any && !self.aborted {
             self.note_window(s);
         }
-        None
+        false
     }
 
     fn window_range_without(&mut self, s: usize) -> (Time, Time) {
@@ -303,7 +314,7 @@ impl<'a, 'b> Search<'a, 'b> {
         false
     }
 
-    fn complete(&mut self) -> Option<Candidate> {
+    fn complete(&mut self) -> bool {
         let mut refs: SmallVec<[&Token; SLOTS_INLINE]> =
             self.assigned.iter().flatten().map(|t| &***t).collect();
         // Plain inhibitors cost a look-up: they go first. Conditional ones cost an
@@ -316,7 +327,7 @@ impl<'a, 'b> Search<'a, 'b> {
             (Time::ZERO, Time::ZERO)
         };
         if inhibitors && self.inhibited(&mut refs, false, lo, hi) {
-            return None;
+            return false;
         }
         if let Some(g) = &self.tr.guard {
             let b = Binding {
@@ -330,19 +341,18 @@ impl<'a, 'b> Search<'a, 'b> {
                 Ok(false) => {
                     let tokens = ids();
                     self.note(Blocked::GuardFalse { tokens });
-                    return None;
+                    return false;
                 }
                 Err(error) => {
                     let tokens = ids();
                     self.note(Blocked::EvalFailed { tokens, error });
-                    return None;
+                    return false;
                 }
             }
         }
         if inhibitors && self.inhibited(&mut refs, true, lo, hi) {
-            return None;
+            return false;
         }
-        let refs = refs;
         let b = Binding {
             tokens: &refs,
             vars: &self.tr.vars,
@@ -350,20 +360,23 @@ impl<'a, 'b> Search<'a, 'b> {
         let ids = || refs.iter().map(|t| t.id()).collect::<Provenance>();
         self.produced.clear();
         for (p, out) in &self.tr.outputs {
-            match out.produce(&b) {
-                Ok(Some(pr)) => {
-                    if let Err(error) = self.check_produced(*p, &pr) {
+            match out.produce_into(&b, *p, self.produced) {
+                Ok(true) => {
+                    let checked = match self.produced.last() {
+                        Some((_, pr)) => self.check_produced(*p, pr),
+                        None => Ok(()),
+                    };
+                    if let Err(error) = checked {
                         let tokens = ids();
                         self.note(Blocked::EvalFailed { tokens, error });
-                        return None;
+                        return false;
                     }
-                    self.produced.push((*p, pr));
                 }
-                Ok(None) => {}
+                Ok(false) => {}
                 Err(error) => {
                     let tokens = ids();
                     self.note(Blocked::EvalFailed { tokens, error });
-                    return None;
+                    return false;
                 }
             }
         }
@@ -371,14 +384,16 @@ impl<'a, 'b> Search<'a, 'b> {
             self.note(Blocked::OutputPlaceFull {
                 place: self.net.place_name(full).clone(),
             });
-            return None;
+            return false;
         }
-        // One pass for the keys, the oldest evidence and the window's spread.
+        // One pass for the keys, the oldest evidence and the window's spread, written where
+        // the candidate is kept.
         let window = self.tr.window.as_ref();
-        let mut keys = SmallVec::new();
+        let found = &mut *self.found;
+        found.keys.clear();
         let (mut oldest_t, mut mn, mut mx) = (Time::MAX, Time::MAX, Time(i64::MIN));
         for t in &refs {
-            keys.push((t.expiry(), t.id()));
+            found.keys.push((t.expiry(), t.id()));
             oldest_t = oldest_t.min(t.t());
             if window.is_some() {
                 let k = window_key(window, t);
@@ -386,15 +401,13 @@ impl<'a, 'b> Search<'a, 'b> {
                 mx = mx.max(k);
             }
         }
-        Some(Candidate {
-            keys,
-            oldest_t,
-            spread: if window.is_some() {
-                mx.distance(mn)
-            } else {
-                Span::ZERO
-            },
-        })
+        found.oldest_t = oldest_t;
+        found.spread = if window.is_some() {
+            mx.distance(mn)
+        } else {
+            Span::ZERO
+        };
+        true
     }
 
     /// A produced token must be as valid as an input: confidence in [0, 1], positive ttl,
