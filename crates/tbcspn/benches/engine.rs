@@ -9,12 +9,18 @@
 //!   precompiled executor, both without a record (`NoopEventStore`, libpetri's fastest) and
 //!   recording its events in memory (`InMemoryEventStore`: like this engine, which always
 //!   records every firing).
+//! - `fork_join/paired`: the same two engines run alternately, one of ours then one of
+//!   libpetri's (no record, then recording), each run timed on its own. A shared VM's speed
+//!   drifts by tens of percent within a minute, which separate benchmarks taken one after the
+//!   other turn into a drifting ratio; paired runs see the same machine, so the ratio of each
+//!   pair is written to `target/criterion/fork_join_paired.json` for `scripts/bench-report`.
 
 mod workloads;
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
+use std::cell::RefCell;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tbcspn::*;
 use workloads::*;
 
@@ -108,7 +114,58 @@ fn fork_join(c: &mut Criterion) {
             BatchSize::LargeInput,
         )
     });
+    // (ours, libpetri, libpetri recording) seconds of each round.
+    let rounds: RefCell<Vec<[f64; 3]>> = RefCell::new(Vec::new());
+    g.bench_function("paired", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let engine = fork_join_engine(drafts.clone());
+                let t = Instant::now();
+                let engine = run_fork_join_ours(engine);
+                let ours = t.elapsed();
+                let m = lp.marking();
+                let t = Instant::now();
+                let ex = lp.run(m);
+                let theirs = t.elapsed();
+                let m = lp.marking();
+                let t = Instant::now();
+                let exr = lp.run_recording(m);
+                let theirs_rec = t.elapsed();
+                // Teardown outside the timed parts, as in the benchmarks above.
+                drop((engine, ex, exr));
+                rounds.borrow_mut().push([
+                    ours.as_secs_f64(),
+                    theirs.as_secs_f64(),
+                    theirs_rec.as_secs_f64(),
+                ]);
+                total += ours + theirs + theirs_rec;
+            }
+            total
+        })
+    });
     g.finish();
+    write_rounds("fork_join_paired.json", &rounds.borrow());
+}
+
+/// Writes the paired rounds next to criterion's own results (`target/criterion`).
+fn write_rounds(name: &str, rounds: &[[f64; 3]]) {
+    let Ok(exe) = std::env::current_exe() else {
+        return;
+    };
+    // target/<profile>/deps/engine-<hash>
+    let Some(target) = exe.ancestors().nth(3) else {
+        return;
+    };
+    let dir = target.join("criterion");
+    let json = serde_json::json!({
+        "columns": ["tbcspn_s", "libpetri_s", "libpetri_recording_s"],
+        "rounds": rounds,
+    });
+    let _ = std::fs::create_dir_all(&dir);
+    if let Err(e) = std::fs::write(dir.join(name), json.to_string()) {
+        eprintln!("could not write {name}: {e}");
+    }
 }
 fn config() -> Criterion {
     Criterion::default()
