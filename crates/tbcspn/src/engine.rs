@@ -16,7 +16,7 @@ use crate::event::{Blocked, DropReason, Event, EventBody, Firing};
 use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
 use crate::place::PlaceStore;
 use crate::rng::SplitMix64;
-use crate::search::{Candidate, Outputs, Search, SLOTS_INLINE};
+use crate::search::{Candidate, Outputs, Search};
 use crate::time::Time;
 use crate::token::{Provenance, Token, TokenDraft, TokenId};
 use crate::Error;
@@ -623,10 +623,32 @@ impl Engine {
         }
         st.has_candidate = false;
         let cand = st.found.clone();
-        let alternatives = self.enabled.iter().map(|o| o.0).collect();
+        // Built first, and filled in place: a small vector moved straight after being
+        // filled is read back before its stores have landed, which stalls (measured).
+        // The provenance every produced token carries, as a plain array copied whole into
+        // each (a vector's clone is written id by id and read back at once: a stall).
+        let n = cand.keys.len();
+        let mut ids = [TokenId(0); 4];
+        for (slot, k) in ids.iter_mut().zip(&cand.keys) {
+            *slot = k.1;
+        }
+        let provenance = || match n {
+            0..=4 => Provenance::from_buf_and_len(ids, n),
+            _ => cand.ids(),
+        };
+        let mut firing = Firing {
+            meta: self.net.transitions[i].meta.clone(),
+            firing: self.firings + 1,
+            tokens: smallvec::SmallVec::new(),
+            produced: smallvec::SmallVec::new(),
+            spread: cand.spread,
+            alternatives: smallvec::SmallVec::new(),
+        };
+        for o in &self.enabled {
+            firing.alternatives.push(o.0);
+        }
         // The bound tokens move out of their places into the record (read ones are shared).
         // Every one is still there: a token leaving a place invalidates candidates using it.
-        let mut tokens: smallvec::SmallVec<[Arc<Token>; SLOTS_INLINE]> = smallvec::SmallVec::new();
         for (slot_i, &(expiry, id)) in cand.keys.iter().enumerate() {
             let slot = self.net.transitions[i].slots[slot_i];
             let store = &mut self.places[slot.place.0 as usize];
@@ -636,10 +658,10 @@ impl Engine {
                 store.get(expiry, id).cloned()
             };
             match tok {
-                Some(t) => tokens.push(t),
+                Some(t) => firing.tokens.push(t),
                 None => {
                     // A broken invariant: put back what was taken, record it, search again.
-                    for (k, t) in tokens.into_iter().enumerate() {
+                    for (k, t) in firing.tokens.drain(..).enumerate() {
                         let s = self.net.transitions[i].slots[k];
                         if s.consume {
                             self.places[s.place.0 as usize].insert(t);
@@ -672,25 +694,19 @@ impl Engine {
             }
         }
         self.firings += 1;
-        let mut produced = smallvec::SmallVec::new();
-        let provenance = cand.ids();
+        // Every produced token is made, then every one is placed (in the same order).
         let mut outputs = std::mem::take(&mut self.state[i].produced);
         for (p, pr) in outputs.drain(..) {
             let id = TokenId(self.next_id);
             self.next_id += 1;
-            let token = Arc::new(Token::produced(id, pr, self.clock, provenance.clone()));
-            self.place_token(p, &token);
-            produced.push((p, token));
+            let token = Arc::new(Token::produced(id, pr, self.clock, provenance()));
+            firing.produced.push((p, token));
         }
         self.state[i].produced = outputs;
+        for (p, token) in &firing.produced {
+            self.place_token(*p, token);
+        }
         self.mark_dirty(ti);
-        self.emit(EventBody::Fired(Firing {
-            meta: self.net.transitions[i].meta.clone(),
-            firing: self.firings,
-            tokens,
-            produced,
-            spread: cand.spread,
-            alternatives,
-        }));
+        self.emit(EventBody::Fired(firing));
     }
 }
