@@ -211,6 +211,79 @@ pub struct Compiled {
     num: Option<Arc<NumFn>>,
     boolf: Option<Arc<BoolFn>>,
     path: Path,
+    /// What a comparison may read directly instead of calling this expression: a constant,
+    /// or a number field of a bound token.
+    operand: Operand,
+    /// The terms of a chain of `&&` (true) or `||` (false), flattened: evaluated in one loop.
+    chain: Option<(bool, Arc<[Arc<BoolFn>]>)>,
+}
+
+/// A numeric operand a comparison can read in place (see `Compiler::order`).
+#[derive(Clone)]
+enum Operand {
+    Other,
+    Const(f64),
+    /// A number in the payload of the token bound to a variable.
+    Field(usize, FieldName),
+    /// A number of the token itself (confidence, t, ttl, expiry).
+    Token(usize, fn(&Token) -> f64),
+    /// A string constant.
+    Text(Arc<str>),
+    /// A string in the payload of the token bound to a variable.
+    TextField(usize, FieldName),
+}
+
+impl Operand {
+    #[inline]
+    fn read(&self, b: &Binding<'_>) -> Result<f64, EvalError> {
+        match self {
+            Operand::Const(k) => Ok(*k),
+            Operand::Field(idx, name) => {
+                let t = b.one(*idx).ok_or_else(unbound)?;
+                value_f64(
+                    name.get(t.payload())
+                        .ok_or_else(|| missing_field(name.name()))?,
+                )
+            }
+            Operand::Token(idx, get) => b.one(*idx).map(get).ok_or_else(unbound),
+            _ => Err(unbound()),
+        }
+    }
+    fn numeric(&self) -> bool {
+        matches!(
+            self,
+            Operand::Const(_) | Operand::Field(..) | Operand::Token(..)
+        )
+    }
+    fn textual(&self) -> bool {
+        matches!(self, Operand::Text(_) | Operand::TextField(..))
+    }
+    /// The string this operand reads (only for `textual` operands).
+    #[inline]
+    fn text<'a>(&'a self, b: &Binding<'a>) -> Result<&'a str, EvalError> {
+        match self {
+            Operand::Text(s) => Ok(s),
+            Operand::TextField(idx, name) => {
+                let t = b.one(*idx).ok_or_else(unbound)?;
+                match name.get(t.payload()) {
+                    Some(Value::Str(s)) => Ok(s),
+                    Some(other) => Err(EvalError::new(
+                        EvalErrorKind::TypeMismatch,
+                        format!("expected string, found {}", other.kind().name()),
+                    )),
+                    None => Err(missing_field(name.name())),
+                }
+            }
+            _ => Err(unbound()),
+        }
+    }
+}
+
+fn missing_field(name: &str) -> EvalError {
+    EvalError::new(
+        EvalErrorKind::MissingField,
+        format!("payload has no field `{name}`"),
+    )
 }
 
 impl std::fmt::Debug for Compiled {
@@ -256,6 +329,20 @@ impl Compiled {
     fn with_path(mut self, p: Path) -> Compiled {
         self.path = p;
         self
+    }
+    fn with_operand(mut self, o: Operand) -> Compiled {
+        self.operand = o;
+        self
+    }
+    /// The boolean evaluator, made from the general one if there is no fast one.
+    fn bool_fn(&self) -> Arc<BoolFn> {
+        match &self.boolf {
+            Some(f) => f.clone(),
+            None => {
+                let c = self.clone();
+                Arc::new(move |b| c.eval_bool(b))
+            }
+        }
     }
     /// A numeric evaluator if this expression has a fast one.
     fn fast_num(&self) -> Option<Arc<NumFn>> {
@@ -348,6 +435,8 @@ fn make(
         num: None,
         boolf: None,
         path: Path::Other,
+        operand: Operand::Other,
+        chain: None,
     }
 }
 
@@ -586,7 +675,8 @@ impl Compiler<'_> {
                 _ => None,
             };
             if let Some(get) = fast {
-                return make_num(move |b| b.one(idx).map(get).ok_or_else(unbound));
+                return make_num(move |b| b.one(idx).map(get).ok_or_else(unbound))
+                    .with_operand(Operand::Token(idx, get));
             }
             if field == "payload" {
                 return make(Ty::Payload(schema), move |b| {
@@ -680,6 +770,11 @@ impl Compiler<'_> {
                     );
                 }
                 let neg = name == op::NOT_EQUALS;
+                // A string field against a string constant (or two fields) read in place.
+                if x.operand.textual() && y.operand.textual() {
+                    let (ox, oy) = (x.operand.clone(), y.operand.clone());
+                    return make_bool(move |b| Ok((ox.text(b)? == oy.text(b)?) != neg));
+                }
                 if let (Some(nx), Some(ny)) = (x.fast_num(), y.fast_num()) {
                     return make_bool(move |b| Ok((nx(b)? == ny(b)?) != neg));
                 }
@@ -727,13 +822,28 @@ impl Compiler<'_> {
     fn logic(&mut self, e: &IdedExpr, and: bool, args: Vec<Compiled>) -> Compiled {
         let x = self.want(e, &args[0], &Ty::Bool, if and { "`&&`" } else { "`||`" });
         let y = self.want(e, &args[1], &Ty::Bool, if and { "`&&`" } else { "`||`" });
-        make_bool(move |b| {
-            let l = x.eval_bool(b)?;
-            if l != and {
-                return Ok(l);
+        // `a && b && c` parses as a tree; its terms are evaluated in one loop, left to right,
+        // stopping at the first that decides (as the tree would).
+        let mut terms: Vec<Arc<BoolFn>> = Vec::new();
+        for c in [&x, &y] {
+            match &c.chain {
+                Some((kind, ts)) if *kind == and => terms.extend(ts.iter().cloned()),
+                _ => terms.push(c.bool_fn()),
             }
-            y.eval_bool(b)
-        })
+        }
+        let terms: Arc<[Arc<BoolFn>]> = terms.into();
+        let each = terms.clone();
+        let mut c = make_bool(move |b| {
+            for t in each.iter() {
+                let v = t(b)?;
+                if v != and {
+                    return Ok(v);
+                }
+            }
+            Ok(and)
+        });
+        c.chain = Some((and, terms));
+        c
     }
 
     fn arith(&mut self, e: &IdedExpr, name: &str, args: Vec<Compiled>) -> Compiled {
@@ -812,6 +922,11 @@ impl Compiler<'_> {
                 op::GREATER => |a, b| a > b,
                 _ => |a, b| a >= b,
             };
+            // A field against a constant (the usual guard term) reads both in place.
+            if x.operand.numeric() && y.operand.numeric() {
+                let (ox, oy) = (x.operand.clone(), y.operand.clone());
+                return make_bool(move |b| Ok(cmp(ox.read(b)?, oy.read(b)?)));
+            }
             return make_bool(move |b| Ok(cmp(nx(b)?, ny(b)?)));
         }
         make(Ty::Bool, move |b| {
@@ -1024,7 +1139,9 @@ fn literal(l: &LiteralValue) -> Compiled {
         }
         LiteralValue::Int(i) => {
             let i = *i.inner();
-            make(Ty::Int, move |_| ok(V::Int(i))).with_num(move |_| Ok(i as f64))
+            make(Ty::Int, move |_| ok(V::Int(i)))
+                .with_num(move |_| Ok(i as f64))
+                .with_operand(Operand::Const(i as f64))
         }
         LiteralValue::UInt(u) => {
             let i = i64::try_from(*u.inner()).unwrap_or(i64::MAX);
@@ -1032,11 +1149,14 @@ fn literal(l: &LiteralValue) -> Compiled {
         }
         LiteralValue::Double(d) => {
             let d = *d.inner();
-            make(Ty::Double, move |_| ok(V::Double(d))).with_num(move |_| Ok(d))
+            make(Ty::Double, move |_| ok(V::Double(d)))
+                .with_num(move |_| Ok(d))
+                .with_operand(Operand::Const(d))
         }
         LiteralValue::String(s) => {
             let s: Arc<str> = Arc::from(s.inner());
-            make(Ty::Str, move |_| ok(V::String(s.clone())))
+            let text = Operand::Text(s.clone());
+            make(Ty::Str, move |_| ok(V::String(s.clone()))).with_operand(text)
         }
         LiteralValue::Null => make(Ty::Null, |_| ok(V::Null)),
         LiteralValue::Bytes(_) => make(Ty::Dyn, |_| {
@@ -1050,12 +1170,7 @@ fn literal(l: &LiteralValue) -> Compiled {
 
 /// `var.payload.name`, fused: one closure per evaluator, no intermediate values.
 fn payload_field(ty: Ty, idx: usize, name: Arc<str>) -> Compiled {
-    fn missing(name: &str) -> EvalError {
-        EvalError::new(
-            EvalErrorKind::MissingField,
-            format!("payload has no field `{name}`"),
-        )
-    }
+    let missing = missing_field;
     let name = FieldName::new(name);
     let (n1, n2, n3) = (name.clone(), name.clone(), name);
     let mut c = make(ty.clone(), move |b| {
@@ -1064,11 +1179,17 @@ fn payload_field(ty: Ty, idx: usize, name: Arc<str>) -> Compiled {
             .map(V::of_value)
             .ok_or_else(|| missing(n1.name()))
     });
+    if ty == Ty::Str {
+        c = c.with_operand(Operand::TextField(idx, n2.clone()));
+    }
     if matches!(ty, Ty::Double | Ty::Int | Ty::Dyn) {
-        c = c.with_num(move |b| {
-            let t = b.one(idx).ok_or_else(unbound)?;
-            value_f64(n2.get(t.payload()).ok_or_else(|| missing(n2.name()))?)
-        });
+        let field = Operand::Field(idx, n2.clone());
+        c = c
+            .with_num(move |b| {
+                let t = b.one(idx).ok_or_else(unbound)?;
+                value_f64(n2.get(t.payload()).ok_or_else(|| missing(n2.name()))?)
+            })
+            .with_operand(field);
     }
     if matches!(ty, Ty::Bool | Ty::Dyn) {
         c = c.with_bool(move |b| {

@@ -274,6 +274,51 @@ fn expressions_evaluate_as_documented() {
             "o.payload.alt_m / 0.0",
             r#"{"why":"eval_failed","tokens":[1],"error":{"kind":"not_finite","detail":"result is not a finite number"}}"#,
         ),
+        // Chains of && and || (evaluated as one loop) and comparisons of fields with
+        // constants (read in place), either way round: left to right, stopping at the
+        // first term that decides, errors where they are reached.
+        (
+            "o.payload.alt_m >= 50 && o.payload.alt_m <= 150 && o.confidence >= 0.5 && 20.0 < o.payload.alt_m",
+            "1",
+            "1",
+        ),
+        (
+            "o.payload.alt_m >= 50 && o.payload.alt_m <= 150 && o.confidence >= 0.9",
+            "1",
+            r#"{"why":"guard_false","tokens":[1]}"#,
+        ),
+        (
+            "o.payload.alt_m > 500.0 || o.confidence > 0.9 || 150 > o.payload.alt_m",
+            "1",
+            "1",
+        ),
+        (
+            "o.payload.alt_m < 0.0 && o.payload.alt_m / 0.0 > 1.0",
+            "1",
+            r#"{"why":"guard_false","tokens":[1]}"#,
+        ),
+        (
+            "o.payload.alt_m > 0.0 && o.payload.alt_m / 0.0 > 1.0 && false",
+            "1",
+            r#"{"why":"eval_failed","tokens":[1],"error":{"kind":"not_finite","detail":"result is not a finite number"}}"#,
+        ),
+        (
+            "(o.payload.alt_m < 0.0 || o.confidence < 0.5) || (o.payload.alt_m > 99.0 && o.payload.alt_m < 101.0)",
+            "1",
+            "1",
+        ),
+        ("o.payload.id == \"trk-1\" && \"trk-1\" == o.payload.id", "1", "1"),
+        (
+            "o.payload.id != \"trk-1\"",
+            "1",
+            r#"{"why":"guard_false","tokens":[1]}"#,
+        ),
+        ("o.payload.id == o.payload.id && o.source != \"x\"", "1", "1"),
+        (
+            "!(o.payload.alt_m > 99.0 && o.payload.alt_m < 101.0) || o.confidence == 0.0",
+            "1",
+            r#"{"why":"guard_false","tokens":[1]}"#,
+        ),
     ];
     for (guard, expr, want) in cases {
         assert_eq!(
