@@ -15,7 +15,8 @@ use cel::common::ast::{operators as op, CallExpr, EntryExpr, Expr, IdedExpr, Lit
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use tbcspn::{
-    Binding, EvalError, EvalErrorKind, FieldName, Payload, Position, Token, Value, ValueKind,
+    same_text, Binding, EvalError, EvalErrorKind, FieldName, Payload, Position, Token, Value,
+    ValueKind,
 };
 
 /// Static types. `Dyn` defers the check to run time (payloads of places without a schema).
@@ -773,7 +774,7 @@ impl Compiler<'_> {
                 // A string field against a string constant (or two fields) read in place.
                 if x.operand.textual() && y.operand.textual() {
                     let (ox, oy) = (x.operand.clone(), y.operand.clone());
-                    return make_bool(move |b| Ok((ox.text(b)? == oy.text(b)?) != neg));
+                    return make_bool(move |b| Ok(same_text(ox.text(b)?, oy.text(b)?) != neg));
                 }
                 if let (Some(nx), Some(ny)) = (x.fast_num(), y.fast_num()) {
                     return make_bool(move |b| Ok((nx(b)? == ny(b)?) != neg));

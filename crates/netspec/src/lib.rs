@@ -323,7 +323,8 @@ fn produce(o: &OutputCode, b: &Binding<'_>) -> Result<Option<Produced>, EvalErro
         head: o.head.clone(),
         confidence,
         ttl,
-        payload: Payload::new(fields),
+        // Sorted and without duplicates since the net was compiled.
+        payload: Payload::from_sorted(fields),
     }))
 }
 

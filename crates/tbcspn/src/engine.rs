@@ -18,7 +18,7 @@ use crate::place::PlaceStore;
 use crate::rng::SplitMix64;
 use crate::search::{Candidate, Outputs, Search};
 use crate::time::Time;
-use crate::token::{Provenance, Token, TokenDraft, TokenId};
+use crate::token::{same_text, Provenance, Token, TokenDraft, TokenId};
 use crate::Error;
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -332,8 +332,19 @@ impl Engine {
 
     fn subscribers(&self, token: &Token) -> smallvec::SmallVec<[PlaceIdx; 4]> {
         let mut out: smallvec::SmallVec<[PlaceIdx; 4]> = smallvec::SmallVec::new();
+        let topics = &self.net.topics;
         for topic in token.topics() {
-            if let Some(subs) = self.net.topics.get(&topic.name) {
+            // A net has a handful of topics: a scan with a cheap comparison beats the tree's
+            // ordered string comparisons.
+            let subs = if topics.len() <= 16 {
+                topics
+                    .iter()
+                    .find(|(k, _)| Arc::ptr_eq(k, &topic.name) || same_text(k, &topic.name))
+                    .map(|(_, v)| v)
+            } else {
+                topics.get(&topic.name)
+            };
+            if let Some(subs) = subs {
                 for &(p, floor) in subs {
                     if topic.relevance >= floor && !out.contains(&p) {
                         out.push(p);

@@ -36,7 +36,8 @@ pub use net::{
 pub use record::{Evidence, Origin, Record};
 pub use time::{Span, Time};
 pub use token::{
-    DraftProblem, FieldName, Payload, Provenance, Token, TokenDraft, TokenHead, TokenId, Topic,
+    same_text, DraftProblem, FieldName, Payload, Provenance, Token, TokenDraft, TokenHead, TokenId,
+    Topic,
 };
 pub use value::{Position, Value, ValueKind};
 

@@ -52,6 +52,14 @@ impl Payload {
         });
         Payload(fields)
     }
+    /// A payload from fields already sorted by name without duplicates (a net's outputs,
+    /// sorted once when the net is compiled): skips [`Payload::new`]'s check, which costs a
+    /// string comparison per field. Checked in debug builds; unsorted fields here would make
+    /// look-ups miss, never anything unsafe.
+    pub fn from_sorted(fields: Vec<(Arc<str>, Value)>) -> Payload {
+        debug_assert!(fields.windows(2).all(|w| w[0].0 < w[1].0));
+        Payload(fields)
+    }
     pub fn get(&self, name: &str) -> Option<&Value> {
         self.position(name).map(|i| &self.0[i].1)
     }
@@ -123,32 +131,47 @@ impl FieldName {
         let fields = &payload.0;
         let at = self.hint.load(Relaxed) as usize;
         if let Some((k, v)) = fields.get(at) {
-            if Arc::ptr_eq(k, &self.name) || same_name(k, &self.name) {
+            if Arc::ptr_eq(k, &self.name) || same_text(k, &self.name) {
                 return Some(v);
             }
         }
+        self.find(payload)
+    }
+    /// The scan behind a wrong hint, kept out of line so that the hinted path inlines.
+    #[cold]
+    #[inline(never)]
+    fn find<'p>(&self, payload: &'p Payload) -> Option<&'p Value> {
         let at = payload.position(&self.name)?;
         self.hint.store(at as u32, Relaxed);
-        Some(&fields[at].1)
+        Some(&payload.0[at].1)
     }
 }
 
-/// Whether two field names are equal. Field names are short: two overlapping word loads
-/// per side compare them without a call to `memcmp`.
-#[inline]
-fn same_name(a: &str, b: &str) -> bool {
+/// Whether two short strings (field names, labels, enumerated payload values such as
+/// `"small_uav"`) are equal: two overlapping word loads per side compare up to 16 bytes
+/// without a call to `memcmp`, which costs more than the comparison itself.
+#[inline(always)]
+pub fn same_text(a: &str, b: &str) -> bool {
     let (a, b) = (a.as_bytes(), b.as_bytes());
     let n = a.len();
     if n != b.len() {
         return false;
     }
-    let word = |s: &[u8], at: usize| -> u64 {
+    let w8 = |s: &[u8], at: usize| -> u64 {
         let mut w = [0u8; 8];
         w.copy_from_slice(&s[at..at + 8]);
         u64::from_ne_bytes(w)
     };
+    let w4 = |s: &[u8], at: usize| -> u32 {
+        let mut w = [0u8; 4];
+        w.copy_from_slice(&s[at..at + 4]);
+        u32::from_ne_bytes(w)
+    };
     match n {
-        8..=16 => word(a, 0) == word(b, 0) && word(a, n - 8) == word(b, n - 8),
+        0 => true,
+        1..=3 => a == b,
+        4..=7 => (w4(a, 0) ^ w4(b, 0)) | (w4(a, n - 4) ^ w4(b, n - 4)) == 0,
+        8..=16 => (w8(a, 0) ^ w8(b, 0)) | (w8(a, n - 8) ^ w8(b, n - 8)) == 0,
         _ => a == b,
     }
 }
@@ -377,7 +400,7 @@ mod tests {
             assert_eq!(name.get(&b), Some(&Value::Int(3)));
             assert_eq!(name.get(&c), None);
         }
-        // Names of 8 to 16 bytes are compared by words: every byte still counts.
+        // Names of 4 to 16 bytes are compared by words: every byte still counts.
         for (x, y) in [
             ("altitude", "altitude"),
             ("altitude", "altitudf"),
@@ -386,9 +409,15 @@ mod tests {
             ("a_sixteen_byte_k", "a_sixteen_byte_k"),
             ("a_sixteen_byte_k", "a_sixteen_bytE_k"),
             ("short", "shorT"),
+            ("short", "short"),
+            ("pos", "pos"),
+            ("pos", "poz"),
+            ("band", "bend"),
+            ("band", "band"),
+            ("", ""),
             ("seventeen_bytes_x", "seventeen_bytes_y"),
         ] {
-            assert_eq!(same_name(x, y), x == y, "{x} / {y}");
+            assert_eq!(same_text(x, y), x == y, "{x} / {y}");
         }
         // A same-length name at the hinted index is not taken for it.
         let d = payload(&[("alt", 8), ("speex", 9)]);
