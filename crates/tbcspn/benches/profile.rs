@@ -1,7 +1,7 @@
 //! One workload, once, for instruction counting (`scripts/profile`, under callgrind): wall
 //! time on a shared two-core VM is too noisy to compare small changes, instructions are not.
 //!
-//! `cargo bench -p tbcspn --bench profile -- coastal|fork_join_ours|fork_join_libpetri`
+//! `cargo bench -p tbcspn --bench profile -- coastal|fork_join_ours|fork_join_libpetri|fork_join_libpetri_recording`
 
 mod workloads;
 
@@ -28,6 +28,13 @@ fn main() {
             let lp = LibpetriForkJoin::new();
             println!("done {}", lp.run(lp.marking()).marking().count("done"));
         }
-        _ => eprintln!("usage: profile coastal|fork_join_ours|fork_join_libpetri"),
+        "fork_join_libpetri_recording" => {
+            let lp = LibpetriForkJoin::new();
+            let done = lp.run_recording(lp.marking()).marking().count("done");
+            println!("done {done}");
+        }
+        _ => eprintln!(
+            "usage: profile coastal|fork_join_ours|fork_join_libpetri|fork_join_libpetri_recording"
+        ),
     }
 }

@@ -322,6 +322,7 @@ impl LibpetriForkJoin {
 
     /// Runs to quiescence recording libpetri's own events in memory (the closest match to
     /// this engine, which always records); returns the executor, teardown untimed.
+    #[inline(never)]
     pub fn run_recording(
         &self,
         m: libpetri::Marking,
@@ -334,6 +335,7 @@ impl LibpetriForkJoin {
     }
 
     /// Runs to quiescence; returns the executor so that its teardown is not timed.
+    #[inline(never)]
     pub fn run(
         &self,
         m: libpetri::Marking,
