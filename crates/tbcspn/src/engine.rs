@@ -83,6 +83,13 @@ impl TransitionState {
     }
 }
 
+/// Appends an event to the record (a function of the record alone, so that it can be called
+/// while other parts of the engine are borrowed).
+fn record(events: &mut Vec<Event>, seq: &mut u64, t: Time, body: EventBody) {
+    events.push(Event { seq: *seq, t, body });
+    *seq += 1;
+}
+
 /// Queues transition `t` for examination, once.
 fn mark(state: &mut [TransitionState], dirty: &mut Vec<TransitionIdx>, t: TransitionIdx) {
     let st = &mut state[t.0 as usize];
@@ -294,12 +301,7 @@ impl Engine {
     }
 
     fn emit(&mut self, body: EventBody) {
-        self.events.push(Event {
-            seq: self.seq,
-            t: self.clock,
-            body,
-        });
-        self.seq += 1;
+        record(&mut self.events, &mut self.seq, self.clock, body);
     }
 
     /// Gives an input draft its id and checks it: valid, and not stale at the current time.
@@ -528,14 +530,7 @@ impl Engine {
         let (events, seq, clock) = (&mut self.events, &mut self.seq, self.clock);
         let record_not_fired = self.config.record_not_fired;
         let mut report = |prompted_by: Option<TokenId>, reason: Blocked| {
-            let mut push = |body| {
-                events.push(Event {
-                    seq: *seq,
-                    t: clock,
-                    body,
-                });
-                *seq += 1;
-            };
+            let mut push = |body| record(events, seq, clock, body);
             if let Blocked::SearchBudget { visits } = reason {
                 push(EventBody::BoundReached {
                     bound: "search_visits_max",
