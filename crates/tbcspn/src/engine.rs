@@ -12,7 +12,7 @@
 //! leaves, exactly those searches are taken up again. Nothing else is ever re-examined (the
 //! property test checks the result against a fresh full search after every input).
 
-use crate::event::{Blocked, DropReason, Event, EventBody, Firing};
+use crate::event::{Alternatives, Blocked, DropReason, Event, EventBody, Firing};
 use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
 use crate::place::PlaceStore;
 use crate::rng::SplitMix64;
@@ -647,8 +647,7 @@ impl Engine {
             firing: self.firings + 1,
             tokens: smallvec::SmallVec::new(),
             produced: smallvec::SmallVec::new(),
-            spread: cand.spread,
-            alternatives: smallvec::SmallVec::new(),
+            alternatives: Alternatives::new(),
         };
         for o in &self.enabled {
             firing.alternatives.push(o.0);

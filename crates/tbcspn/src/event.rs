@@ -5,6 +5,7 @@
 //! net, inputs and seed, the engine produces the same sequence of events, byte for byte.
 
 use crate::net::{ChoicePolicy, EvalError, InhibitorScope, PlaceIdx, WindowRule};
+use crate::place::window_key;
 use crate::search::SLOTS_INLINE;
 use crate::time::{Span, Time};
 use crate::token::{DraftProblem, Provenance, Token, TokenId};
@@ -130,9 +131,46 @@ pub struct Firing {
     /// The bound tokens, in slot order.
     pub(crate) tokens: SmallVec<[Arc<Token>; SLOTS_INLINE]>,
     pub(crate) produced: SmallVec<[(PlaceIdx, Arc<Token>); 2]>,
-    pub(crate) spread: Span,
     /// Transitions that were enabled at this choice point and not taken, by index.
-    pub(crate) alternatives: SmallVec<[u32; 2]>,
+    pub(crate) alternatives: Alternatives,
+}
+
+/// Transition indices in increasing order: a bit set while they are below 64 (most nets),
+/// a list beyond. Kept to 16 bytes so that an event stays within two cache lines (the window's
+/// spread is likewise not stored but computed from the bound tokens when asked for).
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) enum Alternatives {
+    Few(u64),
+    // Boxed on purpose: a thin pointer keeps the enum, and so every event, smaller.
+    #[allow(clippy::box_collection)]
+    Many(Box<Vec<u32>>),
+}
+
+impl Alternatives {
+    pub fn new() -> Alternatives {
+        Alternatives::Few(0)
+    }
+    /// Adds `i`, which is greater than every index added before.
+    pub fn push(&mut self, i: u32) {
+        match self {
+            Alternatives::Few(bits) if i < 64 => *bits |= 1 << i,
+            Alternatives::Few(bits) => {
+                let mut v: Vec<u32> = (0..64).filter(|k| *bits & (1 << k) != 0).collect();
+                v.push(i);
+                *self = Alternatives::Many(Box::new(v));
+            }
+            Alternatives::Many(v) => v.push(i),
+        }
+    }
+    pub fn iter(&self) -> impl Iterator<Item = u32> + '_ {
+        let (bits, list) = match self {
+            Alternatives::Few(bits) => (*bits, &[][..]),
+            Alternatives::Many(v) => (0, &v[..]),
+        };
+        (0..64u32)
+            .filter(move |k| bits & (1 << k) != 0)
+            .chain(list.iter().copied())
+    }
 }
 
 /// A token a firing bound, as the guard saw it.
@@ -171,10 +209,20 @@ impl Firing {
             .map(|(p, t)| (&*self.meta.places[p.0 as usize], t))
     }
     pub fn window(&self) -> Option<WindowCheck> {
-        self.meta.window.map(|w| WindowCheck {
-            rule: w.name(),
-            spread: self.spread,
-            bound: w.bound(),
+        self.meta.window.map(|w| {
+            let keys = self.tokens.iter().map(|t| window_key(Some(&w), t));
+            let (mn, mx) = keys.fold((Time::MAX, Time(i64::MIN)), |(a, b), k| {
+                (a.min(k), b.max(k))
+            });
+            WindowCheck {
+                rule: w.name(),
+                spread: if mn <= mx {
+                    mx.distance(mn)
+                } else {
+                    Span::ZERO
+                },
+                bound: w.bound(),
+            }
         })
     }
     pub fn policy(&self) -> ChoicePolicy {
@@ -184,7 +232,7 @@ impl Firing {
     pub fn alternatives(&self) -> impl Iterator<Item = &Arc<str>> {
         self.alternatives
             .iter()
-            .map(|i| &self.meta.transitions[*i as usize])
+            .map(|i| &self.meta.transitions[i as usize])
     }
 }
 
@@ -275,5 +323,28 @@ impl EventBody {
             EventBody::NotFired { .. } => "not_fired",
             EventBody::BoundReached { .. } => "bound_reached",
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Alternatives;
+
+    #[test]
+    fn alternatives_keep_their_order_in_the_bit_set_and_beyond_it() {
+        let mut few = Alternatives::new();
+        for i in [0, 3, 63] {
+            few.push(i);
+        }
+        assert_eq!(few.iter().collect::<Vec<_>>(), vec![0, 3, 63]);
+        assert!(matches!(few, Alternatives::Few(_)));
+        let mut many = Alternatives::new();
+        let want: Vec<u32> = vec![1, 2, 40, 64, 65, 200];
+        for &i in &want {
+            many.push(i);
+        }
+        assert!(matches!(many, Alternatives::Many(_)));
+        assert_eq!(many.iter().collect::<Vec<_>>(), want);
+        assert_eq!(Alternatives::new().iter().count(), 0);
     }
 }

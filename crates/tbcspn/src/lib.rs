@@ -50,5 +50,7 @@ mod sizes {
     fn hot_allocations_stay_small() {
         assert!(std::mem::size_of::<crate::Token>() + 16 <= 120);
         assert!(std::mem::size_of::<crate::Firing>() <= 120);
+        // Two cache lines per event in the record.
+        assert!(std::mem::size_of::<crate::Event>() <= 128);
     }
 }

@@ -13,7 +13,7 @@ use crate::net::{
     Transition,
 };
 use crate::place::{window_key, PlaceStore};
-use crate::time::{Span, Time};
+use crate::time::Time;
 use crate::token::{Provenance, Token, TokenId};
 use smallvec::SmallVec;
 use std::sync::Arc;
@@ -32,7 +32,6 @@ pub(crate) struct Candidate {
     pub keys: SmallVec<[(Time, TokenId); SLOTS_INLINE]>,
     /// The oldest creation time among the bound tokens (the "oldest evidence" key).
     pub oldest_t: Time,
-    pub spread: Span,
 }
 
 impl Candidate {
@@ -386,27 +385,15 @@ impl<'a, 'b> Search<'a, 'b> {
             });
             return false;
         }
-        // One pass for the keys, the oldest evidence and the window's spread, written where
-        // the candidate is kept.
-        let window = self.tr.window.as_ref();
+        // One pass for the keys and the oldest evidence, written where the candidate is kept.
         let found = &mut *self.found;
         found.keys.clear();
-        let (mut oldest_t, mut mn, mut mx) = (Time::MAX, Time::MAX, Time(i64::MIN));
+        let mut oldest_t = Time::MAX;
         for t in &refs {
             found.keys.push((t.expiry(), t.id()));
             oldest_t = oldest_t.min(t.t());
-            if window.is_some() {
-                let k = window_key(window, t);
-                mn = mn.min(k);
-                mx = mx.max(k);
-            }
         }
         found.oldest_t = oldest_t;
-        found.spread = if window.is_some() {
-            mx.distance(mn)
-        } else {
-            Span::ZERO
-        };
         true
     }
 
