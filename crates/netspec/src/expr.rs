@@ -212,14 +212,16 @@ pub struct Compiled {
     num: Option<Arc<NumFn>>,
     boolf: Option<Arc<BoolFn>>,
     path: Path,
-    /// What a comparison may read directly instead of calling this expression: a constant,
-    /// or a number field of a bound token.
+    /// What a comparison may read directly instead of calling this expression (`Other` when
+    /// it cannot).
     operand: Operand,
     /// The terms of a chain of `&&` (true) or `||` (false), flattened: evaluated in one loop.
     chain: Option<(bool, Arc<[Arc<BoolFn>]>)>,
 }
 
-/// A numeric operand a comparison can read in place (see `Compiler::order`).
+/// An operand a comparison can read in place, without calling the expression's closures:
+/// a number or a string, constant or read from a bound token (see `Compiler::order` and
+/// the `==` / `!=` case of `Compiler::call`).
 #[derive(Clone)]
 enum Operand {
     Other,
@@ -239,14 +241,8 @@ impl Operand {
     fn read(&self, b: &Binding<'_>) -> Result<f64, EvalError> {
         match self {
             Operand::Const(k) => Ok(*k),
-            Operand::Field(idx, name) => {
-                let t = b.one(*idx).ok_or_else(unbound)?;
-                value_f64(
-                    name.get(t.payload())
-                        .ok_or_else(|| missing_field(name.name()))?,
-                )
-            }
-            Operand::Token(idx, get) => b.one(*idx).map(get).ok_or_else(unbound),
+            Operand::Field(idx, name) => number_field(b, *idx, name),
+            Operand::Token(idx, get) => token_number(b, *idx, *get),
             _ => Err(unbound()),
         }
     }
@@ -278,6 +274,22 @@ impl Operand {
             _ => Err(unbound()),
         }
     }
+}
+
+/// The number in payload field `name` of the token bound to variable `idx`.
+#[inline]
+fn number_field(b: &Binding<'_>, idx: usize, name: &FieldName) -> Result<f64, EvalError> {
+    let t = b.one(idx).ok_or_else(unbound)?;
+    value_f64(
+        name.get(t.payload())
+            .ok_or_else(|| missing_field(name.name()))?,
+    )
+}
+
+/// A number of the token bound to variable `idx` (its confidence, t, ttl or expiry).
+#[inline]
+fn token_number(b: &Binding<'_>, idx: usize, get: fn(&Token) -> f64) -> Result<f64, EvalError> {
+    b.one(idx).map(get).ok_or_else(unbound)
 }
 
 fn missing_field(name: &str) -> EvalError {
@@ -676,7 +688,7 @@ impl Compiler<'_> {
                 _ => None,
             };
             if let Some(get) = fast {
-                return make_num(move |b| b.one(idx).map(get).ok_or_else(unbound))
+                return make_num(move |b| token_number(b, idx, get))
                     .with_operand(Operand::Token(idx, get));
             }
             if field == "payload" {
@@ -1171,26 +1183,22 @@ fn literal(l: &LiteralValue) -> Compiled {
 
 /// `var.payload.name`, fused: one closure per evaluator, no intermediate values.
 fn payload_field(ty: Ty, idx: usize, name: Arc<str>) -> Compiled {
-    let missing = missing_field;
     let name = FieldName::new(name);
-    let (n1, n2, n3) = (name.clone(), name.clone(), name);
+    let (n1, n3) = (name.clone(), name.clone());
     let mut c = make(ty.clone(), move |b| {
         let t = b.one(idx).ok_or_else(unbound)?;
         n1.get(t.payload())
             .map(V::of_value)
-            .ok_or_else(|| missing(n1.name()))
+            .ok_or_else(|| missing_field(n1.name()))
     });
     if ty == Ty::Str {
-        c = c.with_operand(Operand::TextField(idx, n2.clone()));
+        c = c.with_operand(Operand::TextField(idx, name.clone()));
     }
     if matches!(ty, Ty::Double | Ty::Int | Ty::Dyn) {
-        let field = Operand::Field(idx, n2.clone());
+        let n2 = name.clone();
         c = c
-            .with_num(move |b| {
-                let t = b.one(idx).ok_or_else(unbound)?;
-                value_f64(n2.get(t.payload()).ok_or_else(|| missing(n2.name()))?)
-            })
-            .with_operand(field);
+            .with_num(move |b| number_field(b, idx, &n2))
+            .with_operand(Operand::Field(idx, name));
     }
     if matches!(ty, Ty::Bool | Ty::Dyn) {
         c = c.with_bool(move |b| {
@@ -1201,7 +1209,7 @@ fn payload_field(ty: Ty, idx: usize, name: Arc<str>) -> Compiled {
                     EvalErrorKind::TypeMismatch,
                     format!("expected bool, found {}", other.kind().name()),
                 )),
-                None => Err(missing(n3.name())),
+                None => Err(missing_field(n3.name())),
             }
         });
     }

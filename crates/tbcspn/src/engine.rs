@@ -629,8 +629,6 @@ impl Engine {
         }
         st.has_candidate = false;
         let cand = st.found.clone();
-        // Built first, and filled in place: a small vector moved straight after being
-        // filled is read back before its stores have landed, which stalls (measured).
         // The provenance every produced token carries, as a plain array copied whole into
         // each (a vector's clone is written id by id and read back at once: a stall).
         let n = cand.keys.len();
@@ -642,6 +640,8 @@ impl Engine {
             0..=4 => Provenance::from_buf_and_len(ids, n),
             _ => cand.ids(),
         };
+        // Built first, and filled in place: a small vector moved straight after being
+        // filled is read back before its stores have landed, which stalls (measured).
         let mut firing = Firing {
             meta: self.net.transitions[i].meta.clone(),
             firing: self.firings + 1,

@@ -64,13 +64,10 @@ impl Payload {
         self.position(name).map(|i| &self.0[i].1)
     }
     fn position(&self, name: &str) -> Option<usize> {
-        // Payloads are small: a scan that compares lengths before bytes beats a binary search
+        // Payloads are small: a scan that compares lengths, then words, beats a binary search
         // whose every step is a string comparison.
         if self.0.len() <= 8 {
-            return self
-                .0
-                .iter()
-                .position(|(k, _)| k.len() == name.len() && **k == *name);
+            return self.0.iter().position(|(k, _)| same_text(k, name));
         }
         self.0.binary_search_by(|(k, _)| (**k).cmp(name)).ok()
     }
