@@ -6,6 +6,9 @@ import sys
 import warnings
 
 warnings.simplefilter("ignore")
+# pm4py prints a licence banner on stderr when imported from a script; this flag (which it
+# checks) keeps the test's output to what the test says.
+sys._pm4py_welcome_shown = True
 import pm4py  # noqa: E402
 
 net, initial, final = pm4py.read_pnml(sys.argv[1])

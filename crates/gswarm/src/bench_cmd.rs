@@ -19,18 +19,27 @@ pub struct ScaleArgs {
     /// Where to write scale.json and the plots.
     #[arg(long, default_value = "scale-report")]
     pub out: PathBuf,
-    /// The largest swarm (a power of ten from 10).
-    #[arg(long, default_value_t = 10_000)]
+    /// The largest swarm: 10, 100, 1000, 10000 or 100000 vehicles.
+    #[arg(long, default_value_t = 10_000, value_parser = power_of_ten)]
     pub max: usize,
-    /// Targets per sector (each is three sensor reports).
-    #[arg(long, default_value_t = 2)]
-    pub targets: usize,
+    /// Targets per sector, each three sensor reports (1 to 1000).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=1000))]
+    pub targets: u16,
+    /// Print scale.json to standard output instead of the table.
     #[arg(long)]
     pub json: bool,
     /// `local`: the in-process router (to 10,000 vehicles); `zenoh`: every node its own
     /// Zenoh session, all clients of one Zenoh router on 127.0.0.1 (to 1,000 vehicles here).
-    #[arg(long, default_value = "local")]
+    #[arg(long, default_value = "local", value_parser = ["local", "zenoh"])]
     pub bus: String,
+}
+
+/// A swarm size the study has a point for.
+fn power_of_ten(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if [10, 100, 1_000, 10_000, 100_000].contains(&n) => Ok(n),
+        _ => Err("a power of ten: 10, 100, 1000, 10000 or 100000".into()),
+    }
 }
 
 /// The CPU seconds this process has used, all threads (the middleware's too): the sum of
@@ -90,10 +99,9 @@ pub fn bench(c: BenchCommand) -> Result<()> {
         for routing in [Routing::Hierarchical, Routing::Flat] {
             bar.set_message(format!("{n} vehicles, {routing:?}"));
             points.push(match a.bus.as_str() {
-                "local" => {
-                    run(&spec, *n, routing, a.targets).map_err(|e| anyhow::anyhow!("{e}"))?
-                }
-                "zenoh" => zenoh_point(&spec, *n, routing, a.targets)?,
+                "local" => run(&spec, *n, routing, usize::from(a.targets))
+                    .map_err(|e| anyhow::anyhow!("{e}"))?,
+                "zenoh" => zenoh_point(&spec, *n, routing, usize::from(a.targets))?,
                 b => anyhow::bail!("--bus {b}: local or zenoh"),
             });
             bar.inc(1);
@@ -135,12 +143,12 @@ pub fn bench(c: BenchCommand) -> Result<()> {
         )?;
     }
     if a.json {
-        println!("{report}");
+        outln!("{report}")?;
         return Ok(());
     }
-    println!("vehicles  sectors  nodes   routing       events  msgs/event  bytes/event  cpu µs/event  latency µs  missions  tasks");
+    outln!("vehicles  sectors  nodes   routing       events  msgs/event  bytes/event  cpu µs/event  latency µs  missions  tasks")?;
     for p in &points {
-        println!(
+        outln!(
             "{:<9} {:<8} {:<7} {:<13} {:<7} {:<11.2} {:<12.0} {:<13.1} {:<11.1} {:<9} {}",
             p.vehicles,
             p.sectors,
@@ -153,19 +161,19 @@ pub fn bench(c: BenchCommand) -> Result<()> {
             p.latency_us,
             p.missions,
             p.tasks
-        );
+        )?;
     }
-    println!("log-log slopes of the per-event cost against vehicles:");
+    outln!("log-log slopes of the per-event cost against vehicles:")?;
     for (name, _) in metrics {
-        println!(
+        outln!(
             "  {name:<11} hierarchical {:>6.3}   flat {:>6.3}",
             slopes[name]["hierarchical"].as_f64().unwrap_or(f64::NAN),
             slopes[name]["flat"].as_f64().unwrap_or(f64::NAN)
-        );
+        )?;
     }
-    println!(
+    outln!(
         "written: {}/scale.json and scale-{{messages,bytes,cpu_us,latency_us}}.svg",
         a.out.display()
-    );
+    )?;
     Ok(())
 }

@@ -3,12 +3,16 @@
 //! It owns argument parsing, file and terminal I/O and exit codes, and nothing else: every
 //! piece of behaviour lives in a library crate, so what the binary does, tests can do.
 
+#[macro_use]
+mod out;
 mod bench_cmd;
+mod files;
 mod mesh_cmd;
 mod verify_cmd;
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
+use files::FileKind;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tbcspn::Config;
@@ -54,9 +58,12 @@ enum Command {
     },
     /// The evidence tree of a mission in a store, from observations to safety interventions.
     Explain {
+        /// The store the mission was recorded in (`gswarm run --db`, `gswarm node --db`).
         db: PathBuf,
         /// The mission id (e.g. M-trk-17-9) or its token id.
         mission: String,
+        /// Print the evidence tree, what the mission became and its safety interventions as one
+        /// JSON object.
         #[arg(long)]
         json: bool,
         /// A sector node's store (`gswarm node` with `db`): evidence the mission's command
@@ -65,7 +72,10 @@ enum Command {
         sectors: Vec<PathBuf>,
     },
     /// Re-run a store's recorded calls and report any divergence from its record.
-    Replay { db: PathBuf },
+    Replay {
+        /// The store to re-run (`gswarm run --db`, `gswarm node --db`).
+        db: PathBuf,
+    },
     /// A coordination node: runs a net on an input file, recording into a store; started
     /// again on the same store it recovers, resumes after the last input it recorded, and
     /// dispatches every mission exactly once.
@@ -102,8 +112,8 @@ struct ServeArgs {
     /// The operators' signing keys (default: next to the store, `<db>.keys/`).
     #[arg(long)]
     keys: Option<PathBuf>,
-    /// Simulated seconds per second.
-    #[arg(long, default_value_t = 1.0)]
+    /// Simulated seconds per second (0.01 to 1000).
+    #[arg(long, default_value_t = 1.0, value_parser = speed)]
     speed: f64,
     /// Leave `Secure` off the session cookie (for a browser that refuses it on plain http).
     #[arg(long)]
@@ -118,10 +128,12 @@ struct ServeArgs {
 enum UsersCommand {
     /// Adds or replaces an account; the password is read from standard input.
     Add {
+        /// The account's name (letters, digits, `.`, `-`, `_`).
         name: String,
         /// operator (may authorise) or viewer.
-        #[arg(long, default_value = "viewer")]
+        #[arg(long, default_value = "viewer", value_parser = ["operator", "viewer"])]
         role: String,
+        /// The users file to add to (created if absent; `gswarm serve --users` reads it).
         #[arg(long, default_value = "console-users.toml")]
         users: PathBuf,
     },
@@ -131,13 +143,17 @@ enum UsersCommand {
 enum AuditCommand {
     /// Verify every entry's link in the chain; name the first bad one.
     Verify {
+        /// The store to check.
         db: PathBuf,
         /// The head (hex) the store must end at, as published by `audit head`.
         #[arg(long)]
         head: Option<String>,
     },
     /// Print the store's head: publish it to detect a rewritten store later.
-    Head { db: PathBuf },
+    Head {
+        /// The store whose head to print.
+        db: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -146,6 +162,7 @@ struct NodeArgs {
     /// see docs/mesh.md. Without it, a single recording node on `--db` and `--events`.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// The store to record into: created if absent, recovered and resumed if it exists.
     #[arg(long)]
     db: Option<PathBuf>,
     /// The input-event file (JSON lines).
@@ -157,8 +174,8 @@ struct NodeArgs {
     /// The key registry (default: keys/registry.toml).
     #[arg(long)]
     registry: Option<PathBuf>,
-    /// Wait this long between input lines, as a live feed would.
-    #[arg(long, default_value_t = 0)]
+    /// Wait this long between input lines, as a live feed would (0 to 60000 ms).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=60_000))]
     pace_ms: u64,
     /// Testing aid: abort the process after the N-th mission formed in this process is
     /// recorded, before it is dispatched (phase one done, phase two not).
@@ -190,23 +207,29 @@ enum KeysCommand {
 enum AuthCommand {
     /// Print a signed Authorisation input line.
     Sign {
+        /// The signer's key file (`gswarm keys new`).
         #[arg(long)]
         key: PathBuf,
-        /// Arrival and issue time (s).
-        #[arg(long)]
+        /// Arrival and issue time (s of engine time, 0 or more).
+        #[arg(long, value_parser = secs_at, allow_hyphen_values = true)]
         at: f64,
-        #[arg(long, default_value = "approve")]
+        /// approve, or deny (a denial needs no mission scope).
+        #[arg(long, default_value = "approve", value_parser = ["approve", "deny"])]
         decision: String,
+        /// The mission type authorised; the key's registry entry must list it.
         #[arg(long, default_value = "intercept")]
         mission_type: String,
+        /// The target (track) the decision is about, e.g. trk-17.
         #[arg(long)]
         target: String,
         /// Target position `E,N,U` (m).
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         pos: Vec<f64>,
+        /// Why, in the signer's words; recorded with the decision and shown by `explain`.
         #[arg(long)]
         reason: String,
-        #[arg(long, default_value_t = 120.0)]
+        /// How long the decision stays valid after --at (s, more than 0).
+        #[arg(long, default_value_t = 120.0, value_parser = positive_secs)]
         ttl_s: f64,
         /// A value never used before by this key (default: derived from the other fields).
         #[arg(long)]
@@ -216,9 +239,10 @@ enum AuthCommand {
 
 #[derive(clap::Args)]
 struct SimArgs {
-    /// Worlds per condition (each run with every strategy).
-    #[arg(long, default_value_t = 200)]
+    /// Worlds per condition, each run with every strategy (1 to 100000).
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..=100_000))]
     runs: u64,
+    /// The study's seed: the same seed and runs give the same worlds and the same report.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Directory for report.html, summary.json and the plots.
@@ -227,9 +251,9 @@ struct SimArgs {
     /// Conditions to run (comma-separated; default: all).
     #[arg(long, value_delimiter = ',')]
     conditions: Vec<String>,
-    /// Worker threads (default: the machine's cores).
-    #[arg(long)]
-    threads: Option<usize>,
+    /// Worker threads (default: the machine's cores; 1 to 1024).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=1024))]
+    threads: Option<u16>,
     /// A supervisor policy file (default: policies/coastal.toml, built in).
     #[arg(long)]
     policy: Option<PathBuf>,
@@ -259,15 +283,15 @@ struct RunArgs {
     /// (default 1 there).
     #[arg(long)]
     seed: Option<u64>,
-    /// Simulator scenarios: the fusion strategy (tb-cspn, opportunistic, single-sensor).
-    #[arg(long, default_value = "tb-cspn")]
+    /// Simulator scenarios: the fusion strategy.
+    #[arg(long, default_value = "tb-cspn", value_parser = ["tb-cspn", "opportunistic", "single-sensor"])]
     strategy: String,
     /// Simulator scenarios: a supervisor policy file (default: policies/coastal.toml).
     #[arg(long)]
     policy: Option<PathBuf>,
     /// Simulator scenarios: `human` makes every ConfirmedThreat wait for an operator's
     /// answer on the terminal; `delegated` uses the policy's delegation.
-    #[arg(long)]
+    #[arg(long, value_parser = ["human", "delegated"])]
     supervisor: Option<String>,
     /// Simulator scenarios: the operator's name, recorded on human authorisations.
     #[arg(long, default_value = "operator")]
@@ -294,9 +318,15 @@ struct RunArgs {
 #[derive(Subcommand)]
 enum NetCommand {
     /// Parse, type-check and compile a net file; print every problem with its position.
-    Check { file: PathBuf },
-    /// Print the net as a Graphviz graph.
-    Dot { file: PathBuf },
+    Check {
+        /// The net file (TOML, docs/net-format.md), e.g. nets/coastal.toml.
+        file: PathBuf,
+    },
+    /// Print the net as a Graphviz graph (render it with Graphviz: `| dot -Tsvg > net.svg`).
+    Dot {
+        /// The net file (TOML, docs/net-format.md), e.g. nets/coastal.toml.
+        file: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -305,15 +335,7 @@ fn main() -> ExitCode {
         None => run(RunArgs::default()),
         Some(Command::Run(a)) => run(a),
         Some(Command::Net { command }) => net(command),
-        Some(Command::Scenarios) => {
-            for b in scenario::BUILTINS {
-                println!("{:<24} {}", b.name, b.about);
-            }
-            for (name, about) in sim::condition::SCENARIOS {
-                println!("{name:<24} (simulator) {about}");
-            }
-            Ok(())
-        }
+        Some(Command::Scenarios) => scenarios(),
         Some(Command::Sim(a)) => monte_carlo(a),
         Some(Command::Keys { command }) => keys(command),
         Some(Command::Auth { command }) => auth(command),
@@ -333,11 +355,47 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader closed our standard output (`| head`): it wanted no more.
+        Err(e) if out::is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("gswarm: {e:#}");
             ExitCode::FAILURE
         }
     }
+}
+
+/// Seconds of engine time at which something happens: finite, not negative.
+fn secs_at(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),
+        _ => Err("seconds of engine time: a finite number, 0 or more".into()),
+    }
+}
+
+/// A duration in seconds: finite and more than zero.
+fn positive_secs(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err("a duration in seconds: a finite number more than 0".into()),
+    }
+}
+
+/// Simulated seconds per wall-clock second.
+fn speed(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if (0.01..=1000.0).contains(&x) => Ok(x),
+        _ => Err("simulated seconds per second: a number from 0.01 to 1000".into()),
+    }
+}
+
+fn scenarios() -> Result<()> {
+    for b in scenario::BUILTINS {
+        outln!("{:<24} {}", b.name, b.about)?;
+    }
+    for (name, about) in sim::condition::SCENARIOS {
+        outln!("{name:<24} (simulator) {about}")?;
+    }
+    Ok(())
 }
 
 fn serve(a: ServeArgs) -> Result<()> {
@@ -367,12 +425,18 @@ fn serve(a: ServeArgs) -> Result<()> {
             },
         },
         |addr| {
-            use std::io::Write;
-            println!("console on http://{addr}/");
-            let _ = std::io::stdout().flush();
+            // The server outlives a closed standard output; the address then goes to stderr.
+            if outln!("console on http://{addr}/").is_err() {
+                eprintln!("console on http://{addr}/");
+            }
         },
     )
-    .map_err(|e| anyhow::anyhow!("{e}"))
+    .map_err(|e| match e {
+        webconsole::ConsoleError::Users(webconsole::users::UsersError::Missing(p)) => {
+            FileKind::Users.missing(&p)
+        }
+        e => anyhow::anyhow!("{e}"),
+    })
 }
 
 fn users(c: UsersCommand) -> Result<()> {
@@ -401,12 +465,8 @@ fn ros_domain() -> u16 {
         .unwrap_or(0)
 }
 
-fn read(path: &PathBuf) -> Result<String> {
-    std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))
-}
-
-fn load_net(path: &PathBuf) -> Result<netspec::NetSpec> {
-    let text = read(path)?;
+fn load_net(path: &std::path::Path) -> Result<netspec::NetSpec> {
+    let text = files::read(path, FileKind::Net)?;
     netspec::parse_net(&path.display().to_string(), &text).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
@@ -415,7 +475,7 @@ fn run(a: RunArgs) -> Result<()> {
         return run_sim(&a, &cond);
     }
     let (net_file, net_text) = match &a.net {
-        Some(p) => (p.display().to_string(), read(p)?),
+        Some(p) => (p.display().to_string(), files::read(p, FileKind::Net)?),
         None => (
             "nets/coastal.toml".to_string(),
             scenario::COASTAL_NET.to_string(),
@@ -423,7 +483,7 @@ fn run(a: RunArgs) -> Result<()> {
     };
     let spec = netspec::parse_net(&net_file, &net_text).map_err(|e| anyhow::anyhow!("{e}"))?;
     let registry_text = match &a.registry {
-        Some(p) => read(p)?,
+        Some(p) => files::read(p, FileKind::Registry)?,
         None => scenario::REGISTRY.to_string(),
     };
     let registry = authority::Registry::parse(
@@ -435,7 +495,7 @@ fn run(a: RunArgs) -> Result<()> {
     .map_err(|e| anyhow::anyhow!("{}", e.join("\n")))?;
     let mut faults: scenario::FaultPlan = &[];
     let inputs = match (&a.events, &a.scenario) {
-        (Some(p), _) => read(p)?,
+        (Some(p), _) => files::read(p, FileKind::Events)?,
         (None, name) => {
             let name = name.as_deref().unwrap_or("nominal");
             match scenario::builtin(name) {
@@ -491,9 +551,9 @@ fn run(a: RunArgs) -> Result<()> {
         );
     }
     if a.json {
-        print!("{}", scenario::to_json_lines(&out));
+        out!("{}", scenario::to_json_lines(&out))?;
     } else {
-        print!("{}", scenario::render_timeline(&out));
+        out!("{}", scenario::render_timeline(&out))?;
     }
     for e in &out.input_errors {
         eprintln!("gswarm: input {e}");
@@ -511,18 +571,18 @@ fn net(c: NetCommand) -> Result<()> {
     match c {
         NetCommand::Check { file } => {
             let spec = load_net(&file)?;
-            println!(
+            outln!(
                 "{}: net `{}` is valid: {} places, {} transitions",
                 file.display(),
                 spec.name,
                 spec.places.len(),
                 spec.transitions.len()
-            );
+            )?;
             Ok(())
         }
         NetCommand::Dot { file } => {
             let spec = load_net(&file)?;
-            print!("{}", netspec::to_dot(&spec));
+            out!("{}", netspec::to_dot(&spec))?;
             Ok(())
         }
     }
@@ -531,7 +591,7 @@ fn net(c: NetCommand) -> Result<()> {
 fn load_policy(path: &Option<PathBuf>) -> Result<agents::policy::Policy> {
     match path {
         Some(p) => {
-            let text = read(p)?;
+            let text = files::read(p, FileKind::Policy)?;
             agents::policy::Policy::parse(&p.display().to_string(), &text)
                 .map_err(|e| anyhow::anyhow!("{e}"))
         }
@@ -595,7 +655,7 @@ fn load_fleet(path: &Option<PathBuf>) -> Result<Option<Vec<sim::condition::Vehic
     let Some(p) = path else {
         return Ok(None);
     };
-    let text = read(p)?;
+    let text = files::read(p, FileKind::Fleet)?;
     sim::condition::parse_fleet(&p.display().to_string(), &text)
         .map(Some)
         .map_err(|e| anyhow::anyhow!("{e}"))
@@ -677,9 +737,9 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
         );
     }
     if a.json {
-        print!("{}", scenario::to_json_lines(&run.output));
+        out!("{}", scenario::to_json_lines(&run.output))?;
     } else {
-        print!("{}", sim::score::render(&run));
+        out!("{}", sim::score::render(&run))?;
     }
     Ok(())
 }
@@ -709,6 +769,7 @@ fn monte_carlo(a: SimArgs) -> Result<()> {
     }
     let threads = a
         .threads
+        .map(usize::from)
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let total = conditions.len() as u64 * a.runs * sim::Strategy::ALL.len() as u64;
     let bar = indicatif::ProgressBar::new(total);
@@ -735,9 +796,9 @@ fn monte_carlo(a: SimArgs) -> Result<()> {
     let written =
         sim::report::write_report(&a.out, &summary, &footer).map_err(|e| anyhow::anyhow!("{e}"))?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        outln!("{}", serde_json::to_string_pretty(&summary)?)?;
     } else {
-        print!("{}", sim::montecarlo::table(&summary));
+        out!("{}", sim::montecarlo::table(&summary))?;
         eprintln!("{footer}");
         for p in written {
             eprintln!("wrote {}", p.display());
@@ -750,14 +811,14 @@ fn keys(c: KeysCommand) -> Result<()> {
     let KeysCommand::New { id, holder, out } = c;
     let key = authority::Key::generate(&id, &holder).map_err(|e| anyhow::anyhow!("{e}"))?;
     write_secret(&out, &key.to_file())?;
-    println!("wrote {} (secret, owner-readable only)", out.display());
-    println!("public key {}", key.public_hex());
-    println!(
+    outln!("wrote {} (secret, owner-readable only)", out.display())?;
+    outln!("public key {}", key.public_hex())?;
+    outln!(
         "registry entry:\n[[key]]\nid = {:?}\nholder = {:?}\npublic = {:?}\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 86400",
         id,
         holder,
         key.public_hex()
-    );
+    )?;
     Ok(())
 }
 
@@ -791,7 +852,8 @@ fn auth(c: AuthCommand) -> Result<()> {
         ttl_s,
         nonce,
     } = c;
-    let key = authority::Key::from_file(&read(&key)?).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let key = authority::Key::from_file(&files::read(&key, FileKind::Key)?)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     let (Some(t), Some(expires)) = (
         tbcspn::Time::from_secs_f64(at),
         tbcspn::Time::from_secs_f64(at + ttl_s),
@@ -817,34 +879,37 @@ fn auth(c: AuthCommand) -> Result<()> {
         nonce,
     };
     let draft = authority::sign(&key, &grant, Vec::new());
-    println!("{}", netspec::draft_line(t, &draft));
+    outln!("{}", netspec::draft_line(t, &draft))?;
     Ok(())
 }
 
 fn audit(c: AuditCommand) -> Result<()> {
     match c {
-        AuditCommand::Verify { db, head } => match store::verify(&db, head.as_deref()) {
-            Ok(v) => {
-                println!(
+        AuditCommand::Verify { db, head } => {
+            files::existing(&db, FileKind::Store)?;
+            match store::verify(&db, head.as_deref()) {
+                Ok(v) => outln!(
                     "{}: ok, {} entries, head {}",
                     db.display(),
                     v.entries,
                     v.head
-                );
-                Ok(())
-            }
-            Err(b) => bail!("{}: {b}", db.display()),
-        },
+                ),
+                Err(b) => bail!("{}: {b}", db.display()),
+            }?;
+            Ok(())
+        }
         AuditCommand::Head { db } => {
+            files::existing(&db, FileKind::Store)?;
             let s = store::Store::open(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
             let (seq, head) = s.head();
-            println!("{head} {seq}");
+            outln!("{head} {seq}")?;
             Ok(())
         }
     }
 }
 
 fn open_replayed(db: &std::path::Path) -> Result<node::Replayed> {
+    files::existing(db, FileKind::Store)?;
     if let Err(b) = store::verify(db, None) {
         bail!("{}: {b}", db.display());
     }
@@ -854,13 +919,13 @@ fn open_replayed(db: &std::path::Path) -> Result<node::Replayed> {
 
 fn replay(db: &std::path::Path) -> Result<()> {
     let r = open_replayed(db)?;
-    println!(
+    outln!(
         "{}: replay identical: {} calls re-run on net `{}`, {} events, each equal to the record",
         db.display(),
         r.calls,
         r.spec.name,
         r.events
-    );
+    )?;
     Ok(())
 }
 
@@ -892,6 +957,15 @@ fn graft_sectors(ev: &mut tbcspn::Evidence, sectors: &[(String, tbcspn::Record)]
     n
 }
 
+/// A mission's id as its operators write it (`M-trk-17-9`), or its token id without one.
+fn mission_name(t: &tbcspn::Token) -> String {
+    match t.payload().get("mission_id") {
+        Some(tbcspn::Value::Str(s)) => s.to_string(),
+        Some(v) => v.to_string(),
+        None => t.id().to_string(),
+    }
+}
+
 fn explain(
     db: &std::path::Path,
     mission: &str,
@@ -920,11 +994,7 @@ fn explain(
             .record
             .tokens_labelled("InterceptMission")
             .iter()
-            .map(|t| {
-                t.payload()
-                    .get("mission_id")
-                    .map_or(t.id().to_string(), |v| v.to_string())
-            })
+            .map(|t| mission_name(t))
             .collect();
         bail!(
             "no mission {mission:?} in {}; missions: {}",
@@ -974,15 +1044,11 @@ fn explain(
                 .is_some_and(|x| vehicles.iter().any(|y| y == x))
         })
         .collect();
-    let id = m
-        .payload()
-        .get("mission_id")
-        .map_or(m.id().to_string(), |v| v.to_string());
+    let id = mission_name(&m);
     let dispatch: Vec<&store::Entry> = entries
         .iter()
         .filter(|e| {
-            (e.kind == node::kind::DISPATCH || e.kind == node::kind::ACK)
-                && e.body.contains(id.trim_matches('"'))
+            (e.kind == node::kind::DISPATCH || e.kind == node::kind::ACK) && e.body.contains(&id)
         })
         .collect();
     if json {
@@ -993,27 +1059,27 @@ fn explain(
             "dispatch": dispatch.iter().map(|e| serde_json::json!({"seq": e.seq, "kind": e.kind, "t": node::secs(e.t_us)})).collect::<Vec<_>>(),
             "safety": safety,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?)?;
         return Ok(());
     }
-    println!(
+    outln!(
         "Mission {id} ({}) at {:.3}s, from {}:",
         m.id(),
         m.t().as_secs_f64(),
         db.display()
-    );
+    )?;
     if !sectors.is_empty() {
-        println!(
+        outln!(
             "(evidence followed into {followed} forwarded token(s) of {} sector store(s))",
             sectors.len()
-        );
+        )?;
     }
-    println!("\nEvidence, down to the observations and the authorisation:");
-    print!("{}", scenario::render_evidence(&ev));
+    outln!("\nEvidence, down to the observations and the authorisation:")?;
+    out!("{}", scenario::render_evidence(&ev))?;
     for t in ev.inputs() {
         if t.label() == "Authorisation" {
             let f = |k: &str| t.payload().get(k).map_or("-".into(), |v| v.to_string());
-            println!(
+            outln!(
                 "\nAuthorised by {} (key {}), scope: {} {} at {}, reason {}, valid {}–{} s.",
                 t.source(),
                 f("key_id"),
@@ -1023,34 +1089,34 @@ fn explain(
                 f("reason"),
                 f("issued_s"),
                 f("expires_s")
-            );
+            )?;
         }
     }
     if !downstream.is_empty() {
-        println!("\nWhat it became:");
+        outln!("\nWhat it became:")?;
         for t in &downstream {
-            println!("  {:>9.3}s  {}", t.t().as_secs_f64(), scenario::tok(t));
+            outln!("  {:>9.3}s  {}", t.t().as_secs_f64(), scenario::tok(t))?;
         }
     }
     for e in &dispatch {
-        println!(
+        outln!(
             "  {:>9.3}s  {} (store entry {})",
             node::secs(e.t_us),
             e.kind,
             e.seq
-        );
+        )?;
     }
     if !safety.is_empty() {
-        println!("\nSafety interventions on its vehicles:");
+        outln!("\nSafety interventions on its vehicles:")?;
         for v in &safety {
-            println!(
+            outln!(
                 "  {:>9.3}s  {} {}: {} ({})",
                 v["t"].as_f64().unwrap_or_default(),
                 v["vehicle"].as_str().unwrap_or("?"),
                 v["channel"].as_str().unwrap_or("?"),
                 v["action"].as_str().unwrap_or("?"),
                 v["cause"].as_str().unwrap_or("-")
-            );
+            )?;
         }
     }
     Ok(())
@@ -1064,17 +1130,17 @@ fn run_node(a: NodeArgs) -> Result<()> {
         bail!("gswarm node needs --config FILE, or --db and --events");
     };
     let (net_file, net_text) = match &a.net {
-        Some(p) => (p.display().to_string(), read(p)?),
+        Some(p) => (p.display().to_string(), files::read(p, FileKind::Net)?),
         None => (
             "nets/coastal.toml".to_string(),
             scenario::COASTAL_NET.to_string(),
         ),
     };
     let registry = match &a.registry {
-        Some(p) => read(p)?,
+        Some(p) => files::read(p, FileKind::Registry)?,
         None => scenario::REGISTRY.to_string(),
     };
-    let events = read(&events)?;
+    let events = files::read(&events, FileKind::Events)?;
     let crash_dispatch = a.crash_after_dispatch;
     let mut delivered = 0u32;
     let deliver = Box::new(move |id: &str, _m: &tbcspn::Token| {
@@ -1082,8 +1148,9 @@ fn run_node(a: NodeArgs) -> Result<()> {
         if crash_dispatch == Some(delivered) {
             std::process::abort();
         }
-        println!("dispatched {id}");
-        true
+        // Printing is this node's delivery: unprinted, the mission stays unacknowledged and is
+        // delivered again when the node restarts.
+        outln!("dispatched {id}").is_ok()
     });
     let (mut n, rec) = node::Node::start(&db, &net_file, &net_text, &registry, deliver)
         .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
@@ -1117,4 +1184,34 @@ fn run_node(a: NodeArgs) -> Result<()> {
         n.inputs()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    /// Every argument of every command, as `path: --name` for those without a help line.
+    fn undocumented(cmd: &clap::Command, path: &str, out: &mut Vec<String>) {
+        for a in cmd.get_arguments() {
+            let builtin = matches!(a.get_id().as_str(), "help" | "version");
+            if !builtin && a.get_help().is_none() {
+                out.push(format!("{path}: {}", a.get_id()));
+            }
+        }
+        for s in cmd.get_subcommands() {
+            if s.get_about().is_none() {
+                out.push(format!("{path} {}: (no about)", s.get_name()));
+            }
+            undocumented(s, &format!("{path} {}", s.get_name()), out);
+        }
+    }
+
+    // Issue 24: every argument has a help line.
+    #[test]
+    fn every_argument_and_command_has_a_help_line() {
+        let mut missing = Vec::new();
+        undocumented(&Cli::command(), "gswarm", &mut missing);
+        assert!(missing.is_empty(), "no help text: {missing:#?}");
+    }
 }

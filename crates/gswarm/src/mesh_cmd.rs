@@ -23,7 +23,7 @@
 //! Each node prints what it does as JSON lines on standard output (`mission`, `task`,
 //! `forwarded`, `report`).
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, bail, Result};
 use mesh::bus::Bus;
 use mesh::deploy::{CommandNode, Routing, SectorNode, VehicleNode};
 use serde::Deserialize;
@@ -115,7 +115,7 @@ fn say(v: serde_json::Value) {
 }
 
 pub fn run(path: &Path) -> Result<()> {
-    let text = std::fs::read_to_string(path).with_context(|| path.display().to_string())?;
+    let text = crate::files::read(path, crate::files::FileKind::NodeConfig)?;
     let c: NodeConfig = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     if !(c.endpoint.starts_with("tcp/127.") || c.endpoint.starts_with("tcp/localhost:")) {
         eprintln!(
@@ -357,6 +357,7 @@ fn replay_deliveries(st: &store::Store, node: &mut SectorNode) -> Result<usize> 
 /// A sector node's record, rebuilt from its store: its configuration and deliveries replayed
 /// through the deterministic engine.
 pub fn sector_record(db: &Path) -> Result<(String, tbcspn::Record)> {
+    crate::files::existing(db, crate::files::FileKind::Store)?;
     let st = store::Store::open(db).map_err(|e| anyhow!("{}: {e:?}", db.display()))?;
     let conf = st
         .entries(Some(SECTOR_CONFIG))
@@ -461,12 +462,10 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
         .registry
         .as_ref()
         .ok_or_else(|| anyhow!("a recording command node needs `registry`"))?;
-    let key = authority::Key::from_file(
-        &std::fs::read_to_string(key_file).with_context(|| key_file.display().to_string())?,
-    )
-    .map_err(|e| anyhow!("{}: {e:?}", key_file.display()))?;
-    let registry =
-        std::fs::read_to_string(reg_file).with_context(|| reg_file.display().to_string())?;
+    let key =
+        authority::Key::from_file(&crate::files::read(key_file, crate::files::FileKind::Key)?)
+            .map_err(|e| anyhow!("{}: {e:?}", key_file.display()))?;
+    let registry = crate::files::read(reg_file, crate::files::FileKind::Registry)?;
     let sectors = Rc::new(RefCell::new(sectors_in_store(&db)));
     // The delivery publishes the tasks itself before it reports success, and keeps each one
     // until its vehicle acknowledges it, sending it again every second: a put handed to the

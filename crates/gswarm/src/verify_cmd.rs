@@ -19,8 +19,8 @@ pub struct VerifyArgs {
     /// Explore without merging states, symmetry or partial-order reduction.
     #[arg(long)]
     pub no_reduction: bool,
-    /// Stop after this many states (the result then says it is partial).
-    #[arg(long, default_value_t = 20_000_000)]
+    /// Stop after this many states, 1 or more (the result then says it is partial).
+    #[arg(long, default_value_t = 20_000_000, value_parser = clap::value_parser!(u64).range(1..=1_000_000_000_000))]
     pub states_max: u64,
     /// Write each counterexample as an input-event file here (`gswarm run --net NET --events
     /// FILE` replays it).
@@ -38,11 +38,10 @@ pub struct VerifyArgs {
 }
 
 pub fn verify(a: VerifyArgs) -> Result<()> {
-    let net_text = std::fs::read_to_string(&a.net).with_context(|| a.net.display().to_string())?;
+    let net_text = crate::files::read(&a.net, crate::files::FileKind::Net)?;
     let spec =
         netspec::parse_net(&a.net.display().to_string(), &net_text).map_err(|e| anyhow!("{e}"))?;
-    let space_text =
-        std::fs::read_to_string(&a.inputs).with_context(|| a.inputs.display().to_string())?;
+    let space_text = crate::files::read(&a.inputs, crate::files::FileKind::Space)?;
     let space = verify::parse_space(&a.inputs.display().to_string(), &space_text)
         .map_err(|e| anyhow!("{e}"))?;
     if let Some(p) = &a.pnml {
@@ -115,7 +114,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                 })
             })
             .collect();
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "net": spec.name, "space": space.name, "properties": properties,
@@ -126,17 +125,17 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                 "violations": violations, "outcomes": out.finals, "place_max": out.place_max,
                 "structure": structure,
             })
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "{} on {} ({} inputs): quantum {} s, {} grid instants",
             spec.name,
             space.name,
             space.inputs.len(),
             out.quantum_s,
             out.grid_instants
-        );
-        println!(
+        )?;
+        outln!(
             "explored {} states ({} merged), {} transitions, {} terminal, in {:.2} s ({:.0} states/s){}",
             out.stats.states,
             out.stats.merged,
@@ -145,40 +144,40 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
             secs,
             out.stats.states as f64 / secs.max(1e-9),
             if out.stats.truncated { " — PARTIAL: states-max reached" } else { "" }
-        );
+        )?;
         for p in &properties {
             match out.violations.iter().find(|v| &v.property == p) {
-                None => println!("  holds     {p}"),
+                None => outln!("  holds     {p}")?,
                 Some(v) => {
-                    println!("  VIOLATED  {p}");
+                    outln!("  VIOLATED  {p}")?;
                     for l in verify::timeline(&space, v).lines() {
-                        println!("      {l}");
+                        outln!("      {l}")?;
                     }
                 }
             }
         }
-        println!("outcomes (labels produced on a path):");
+        outln!("outcomes (labels produced on a path):")?;
         for f in &out.finals {
-            println!(
+            outln!(
                 "  {}",
                 if f.is_empty() {
                     "(nothing)".to_string()
                 } else {
                     f.join(", ")
                 }
-            );
+            )?;
         }
         for f in &files {
-            println!(
+            outln!(
                 "counterexample: {} (replay: gswarm run --net {} --events {})",
                 f.display(),
                 a.net.display(),
                 f.display()
-            );
+            )?;
         }
         if a.structure {
-            println!("incidence (places × transitions):");
-            println!(
+            outln!("incidence (places × transitions):")?;
+            outln!(
                 "  {:<20} {}",
                 "",
                 structure
@@ -187,15 +186,15 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                     .enumerate()
                     .map(|(i, _)| format!("{i:>3}"))
                     .collect::<String>()
-            );
+            )?;
             for (p, row) in structure.places.iter().zip(&structure.incidence) {
-                println!(
+                outln!(
                     "  {p:<20} {}",
                     row.iter().map(|x| format!("{x:>3}")).collect::<String>()
-                );
+                )?;
             }
             for (i, t) in structure.transitions.iter().enumerate() {
-                println!("  {i:>3} = {t}");
+                outln!("  {i:>3} = {t}")?;
             }
             let named = |v: &Vec<i64>, names: &[String]| {
                 v.iter()
@@ -211,7 +210,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                     .collect::<Vec<_>>()
                     .join(" + ")
             };
-            println!(
+            outln!(
                 "P-invariants: {}",
                 if structure.p_invariants.is_empty() {
                     "none (topic-fed places are sources: nothing is conserved)".into()
@@ -223,8 +222,8 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                         .collect::<Vec<_>>()
                         .join("; ")
                 }
-            );
-            println!(
+            )?;
+            outln!(
                 "T-invariants: {}",
                 if structure.t_invariants.is_empty() {
                     "none (no firing sequence reproduces a marking)".into()
@@ -236,7 +235,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                         .collect::<Vec<_>>()
                         .join("; ")
                 }
-            );
+            )?;
         }
     }
     if !out.violations.is_empty() {

@@ -134,7 +134,10 @@ fn simulator_scenarios_print_a_timeline_or_json() {
     }
     assert!(agents > 0);
     let (ok, _, err) = gswarm(&["run", "--scenario", "swarm", "--strategy", "bogus"]);
-    assert!(!ok && err.contains("unknown strategy"), "{err}");
+    assert!(
+        !ok && err.contains("possible values: tb-cspn, opportunistic, single-sensor"),
+        "{err}"
+    );
 }
 
 #[test]

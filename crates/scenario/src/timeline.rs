@@ -68,8 +68,12 @@ fn dropped(r: &DropReason) -> String {
     }
 }
 
+/// The key to the timeline's first column and symbols, printed as its first line.
+pub const LEGEND: &str = "time s (engine clock: when it happened; an input's arrival) · ▶ token entered · ⊘ refused · ✓ fired, → produced · · not fired, why · ✗ expired · ◆ agent · ⛨ safety board · ! bound reached";
+
 pub fn render_timeline(out: &RunOutput) -> String {
     let mut s = String::new();
+    let _ = writeln!(s, "{LEGEND}");
     let mut agents = out.agents.iter().peekable();
     for e in out.record.events() {
         while let Some(a) = agents.next_if(|a| a.t <= e.t) {
@@ -239,13 +243,19 @@ pub fn render_evidence(ev: &Evidence) -> String {
 }
 
 fn walk(ev: &Evidence, depth: usize, s: &mut String) {
-    let how = match &ev.origin {
-        Origin::Input { .. } => format!("input from {}", ev.token.source()),
-        Origin::Fired { transition, firing } => format!("by {transition} (#{firing})"),
+    // An input's t is its source's own stamp (a sensor's measurement time), earlier than its
+    // arrival, which is what the timeline's first column shows; a produced token's t is the
+    // firing's.
+    let (when, how) = match &ev.origin {
+        Origin::Input { .. } => (
+            "stamped at source",
+            format!("input from {}", ev.token.source()),
+        ),
+        Origin::Fired { transition, firing } => ("formed", format!("by {transition} (#{firing})")),
     };
     let _ = writeln!(
         s,
-        "{:indent$}{} at {:.3}s, {} — {}",
+        "{:indent$}{} {when} {:.3}s, {} — {}",
         "",
         tok(&ev.token),
         ev.token.t().as_secs_f64(),

@@ -11,11 +11,13 @@ fn root() -> PathBuf {
 
 fn python() -> PathBuf {
     let py = root().join(".interop/venv/bin/python");
+    // Output captured: pm4py prints a 13-line licence banner on stderr when imported from
+    // `python -c`, which would land in every test run's output (issue 24).
     let ready = py.exists()
         && Command::new(&py)
             .args(["-c", "import pm4py"])
-            .status()
-            .is_ok_and(|s| s.success());
+            .output()
+            .is_ok_and(|o| o.status.success());
     if !ready {
         let ok = Command::new("bash")
             .arg(root().join("scripts/setup-interop"))

@@ -18,7 +18,7 @@
 use argon2::password_hash::{PasswordHash, PasswordHasher, PasswordVerifier, SaltString};
 use argon2::Argon2;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -41,8 +41,12 @@ pub struct Users {
 }
 
 #[derive(Debug)]
+#[non_exhaustive]
 pub enum UsersError {
-    Io(std::io::Error),
+    /// There is no users file at this path (`gswarm users add` creates one).
+    Missing(PathBuf),
+    /// The file exists but could not be read or written.
+    Io(PathBuf, std::io::Error),
     Malformed(String),
     Hash(String),
 }
@@ -50,7 +54,8 @@ pub enum UsersError {
 impl std::fmt::Display for UsersError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            UsersError::Io(e) => write!(f, "{e}"),
+            UsersError::Missing(p) => write!(f, "no users file at {}", p.display()),
+            UsersError::Io(p, e) => write!(f, "users file {}: {e}", p.display()),
             UsersError::Malformed(e) => write!(f, "users file: {e}"),
             UsersError::Hash(e) => write!(f, "password hash: {e}"),
         }
@@ -58,6 +63,13 @@ impl std::fmt::Display for UsersError {
 }
 
 impl std::error::Error for UsersError {}
+
+fn read(path: &Path) -> Result<String, UsersError> {
+    std::fs::read_to_string(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => UsersError::Missing(path.to_path_buf()),
+        _ => UsersError::Io(path.to_path_buf(), e),
+    })
+}
 
 fn salt() -> Result<SaltString, UsersError> {
     let mut b = [0u8; 16];
@@ -93,7 +105,7 @@ impl Users {
     }
 
     pub fn load(path: &Path) -> Result<Users, UsersError> {
-        Users::parse(&std::fs::read_to_string(path).map_err(UsersError::Io)?)
+        Users::parse(&read(path)?)
     }
 
     /// Adds (or replaces) a user and writes the file.
@@ -115,8 +127,8 @@ impl Users {
             hash: hash(password)?,
         });
         let text = toml::to_string(&u).map_err(|e| UsersError::Malformed(e.to_string()))?;
-        std::fs::write(path, text).map_err(UsersError::Io)?;
-        Users::parse(&std::fs::read_to_string(path).map_err(UsersError::Io)?).map(|_| ())
+        std::fs::write(path, text).map_err(|e| UsersError::Io(path.to_path_buf(), e))?;
+        Users::parse(&read(path)?).map(|_| ())
     }
 
     /// The user, if the password is theirs. Verification takes the same time for an unknown

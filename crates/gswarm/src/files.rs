@@ -1,0 +1,120 @@
+//! Files named on the command line: what each is, and, when one is missing, which command
+//! or shipped file makes it.
+//!
+//! A newcomer's first error is usually a file that is not there yet; "No such file or
+//! directory" alone leaves them to guess what the file is and how to get one (issue 24). Every
+//! file the binary reads goes through [`read`], and every store or users file it opens is
+//! first checked by [`existing`], so each missing file names its path and its fix. The fixes
+//! name `gswarm` commands, which only this crate knows.
+
+use anyhow::{bail, Context, Result};
+use std::path::Path;
+
+/// What a file on the command line is.
+#[derive(Clone, Copy, Debug)]
+pub enum FileKind {
+    Net,
+    Events,
+    Registry,
+    Key,
+    Policy,
+    Fleet,
+    Space,
+    Store,
+    Users,
+    NodeConfig,
+}
+
+impl FileKind {
+    fn what(self) -> &'static str {
+        match self {
+            FileKind::Net => "net file",
+            FileKind::Events => "input-event file",
+            FileKind::Registry => "key registry",
+            FileKind::Key => "key file",
+            FileKind::Policy => "supervisor policy file",
+            FileKind::Fleet => "fleet file",
+            FileKind::Space => "input space",
+            FileKind::Store => "store",
+            FileKind::Users => "users file",
+            FileKind::NodeConfig => "node configuration",
+        }
+    }
+
+    /// How a user gets a file of this kind at `path`.
+    fn fix(self, path: &Path) -> String {
+        let p = path.display();
+        match self {
+            FileKind::Net => {
+                "the shipped nets are in nets/ (nets/coastal.toml); the format is docs/net-format.md"
+                    .into()
+            }
+            FileKind::Events => format!(
+                "write one JSON object per line ({{\"at\": 10.0, \"token\": {{...}}}}, docs/net-format.md), \
+                 or see one with `gswarm run --scenario nominal --json`; `{p}` is read, never created"
+            ),
+            FileKind::Registry => format!(
+                "make a key with `gswarm keys new --id ID --holder operator/NAME --out NAME.key`, and put \
+                 the registry entry it prints into {p} (keys/registry.toml is the repository's)"
+            ),
+            FileKind::Key => format!(
+                "make it with `gswarm keys new --id ID --holder operator/NAME --out {p}`, then add the \
+                 entry it prints to the key registry"
+            ),
+            FileKind::Policy => {
+                "the shipped policy is policies/coastal.toml (docs/agents.md); without --policy it is built in"
+                    .into()
+            }
+            FileKind::Fleet => {
+                "the shipped fleet is vehicles/fleet.toml; without --fleet it is built in".into()
+            }
+            FileKind::Space => {
+                "the shipped input space is verify/coastal.toml (docs/verify.md)".into()
+            }
+            FileKind::Store => format!(
+                "record one with `gswarm run --db {p}` (or `gswarm node --db {p} --events FILE`)"
+            ),
+            FileKind::Users => format!(
+                "create it with `gswarm users add NAME --role operator --users {p}` (the password is \
+                 read from standard input)"
+            ),
+            FileKind::NodeConfig => {
+                "scripts/deployment writes a deployment's configurations; the format is docs/mesh.md"
+                    .into()
+            }
+        }
+    }
+
+    /// The error for a missing file of this kind.
+    pub fn missing(self, path: &Path) -> anyhow::Error {
+        anyhow::anyhow!(
+            "no {} at {}: {}",
+            self.what(),
+            path.display(),
+            self.fix(path)
+        )
+    }
+}
+
+/// Reads a file named on the command line.
+pub fn read(path: &Path, kind: FileKind) -> Result<String> {
+    match std::fs::read_to_string(path) {
+        Ok(t) => Ok(t),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(kind.missing(path)),
+        Err(e) => {
+            Err(e).with_context(|| format!("cannot read the {} {}", kind.what(), path.display()))
+        }
+    }
+}
+
+/// Refuses a path that does not exist, naming how to make it. For files a library opens
+/// itself (stores, users), so that their first error is this one.
+pub fn existing(path: &Path, kind: FileKind) -> Result<()> {
+    if !path.exists() {
+        return Err(kind.missing(path));
+    }
+    if path.is_dir() {
+        bail!("{} is a directory, not a {}", path.display(), kind.what());
+    }
+    Ok(())
+}
