@@ -8,10 +8,11 @@
 //! (mission class, area, period) or from an operator's answer.
 
 use crate::policy::{Mode, Policy, ZoneKind};
-use authority::{Grant, Key, Polygon, Registered, Registry};
+use authority::{Key, Polygon, Registered, Registry};
 use serde::Serialize;
 use std::collections::BTreeMap;
-use tbcspn::{Position, Span, Time, TokenDraft, TokenId, Value};
+use std::sync::Arc;
+use tbcspn::{Position, Span, Time, Token, TokenDraft, TokenId, Value};
 
 pub const AUTHORISATION_TOPIC: &str = authority::AUTHORISATION_TOPIC;
 
@@ -72,6 +73,8 @@ impl Keyring {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ThreatRequest {
     pub threat: TokenId,
+    /// The threat token itself: the decision is signed for it (its id and digest).
+    pub subject: Arc<Token>,
     pub target: String,
     pub pos: Position,
     pub confidence: f64,
@@ -163,8 +166,13 @@ pub struct Authorisation {
 pub struct Supervisor {
     pub policy: Policy,
     pub keys: Keyring,
+    /// The deployment its decisions are signed for.
+    pub deployment: String,
     decided: u64,
 }
+
+/// The deployment the simulator's node runs as, unless told otherwise.
+pub const SIM_DEPLOYMENT: &str = "guarded-swarms/simulator";
 
 impl Supervisor {
     pub fn new(policy: Policy) -> Supervisor {
@@ -174,6 +182,7 @@ impl Supervisor {
         Supervisor {
             policy,
             keys,
+            deployment: SIM_DEPLOYMENT.into(),
             decided: 0,
         }
     }
@@ -323,16 +332,16 @@ impl Supervisor {
         } else {
             self.keys.key(&who, &[], None, everywhere)
         };
-        let grant = Grant {
-            decision: decision.into(),
-            mission_type: "intercept".into(),
-            target: req.target.clone(),
-            target_pos: req.pos,
-            reason: reason.clone(),
-            issued: effective,
+        let grant = authority::grant_for(
+            &req.subject,
+            &self.deployment,
+            decision,
+            "intercept",
+            &reason,
+            effective,
             expires,
-            nonce: format!("{who}/{}", self.decided),
-        };
+            &format!("{who}/{}", self.decided),
+        );
         let draft = authority::sign(
             key,
             &grant,

@@ -98,9 +98,41 @@ fn delegated_mode_needs_a_delegation_that_the_rules_allow() {
     ));
 }
 
+/// A ConfirmedThreat token as an engine makes it (the decision is signed for a real token).
+fn threat(pos: Position) -> std::sync::Arc<tbcspn::Token> {
+    use tbcspn::{
+        Config, Engine, NetBuilder, Payload, PlaceDef, Span, TokenDraft, TokenHead, Topic,
+    };
+    let net = NetBuilder::new("t")
+        .place(PlaceDef::new("threats").subscribe("threat"))
+        .build()
+        .expect("net");
+    let mut engine = Engine::new(net, Config::default());
+    let draft = TokenDraft {
+        head: TokenHead::new("ConfirmedThreat", vec![Topic::new("threat")], "test"),
+        confidence: 0.95,
+        t: Time::from_secs_f64(100.0).expect("t"),
+        ttl: Span::from_secs_f64(300.0).expect("ttl"),
+        payload: Payload::new(vec![
+            ("target".into(), Value::str("R1")),
+            ("pos".into(), Value::Pos(pos)),
+        ]),
+    };
+    engine
+        .publish(Time::from_secs_f64(100.0).expect("t"), draft)
+        .expect("published");
+    engine.tokens_in("threats").remove(0)
+}
+
 fn request(e: f64, n: f64) -> ThreatRequest {
+    let pos = Position {
+        e_m: e,
+        n_m: n,
+        u_m: 80.0,
+    };
     ThreatRequest {
         threat: TokenId(7),
+        subject: threat(pos),
         target: "R1".into(),
         pos: Position {
             e_m: e,

@@ -6,19 +6,25 @@
 //! it may enter a net. It must not know nets, places or transports: it sees token drafts and
 //! returns a verdict with a reason.
 //!
-//! An authorisation's payload carries `decision`, `mission_type`, `target`, `target_pos`,
-//! `reason`, `authorised_by`, `issued_s`, `expires_s`, `nonce`, `key_id` and `signature`
-//! (ed25519 over the canonical JSON array of the other fields, in that order).
+//! An authorisation's payload carries `decision`, `mission_type`, `subject`, `subject_digest`,
+//! `deployment`, `target`, `reason`, `authorised_by`, `issued_us`, `expires_us`, `nonce`,
+//! `key_id` and `signature` (ed25519 over the canonical JSON array of the other fields, in
+//! that order). The gate is the engine's [`tbcspn::Authority`]: the engine asks it about every
+//! token bound for an authority place, with the live subject the token names, and nothing
+//! else can put a token there (see `tbcspn`'s authority module).
 
 use ed25519_dalek::{Signature, Signer, SigningKey, VerifyingKey};
 use serde::Deserialize;
-use std::collections::BTreeSet;
+use std::collections::BTreeMap;
 use std::fmt;
 use std::sync::Arc;
-use tbcspn::{Payload, Position, Span, Time, TokenDraft, TokenHead, Topic, Value};
+use tbcspn::{
+    Payload, Petition, Refusal, Span, Time, Token, TokenDraft, TokenHead, Topic, Value,
+    SUBJECT_FIELD,
+};
 
 /// A polygon in the local frame: vertices `[east_m, north_m]`, implicitly closed.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, serde::Serialize)]
 #[serde(transparent)]
 pub struct Polygon(pub Vec<[f64; 2]>);
 
@@ -164,34 +170,66 @@ impl Key {
 }
 
 /// What an authorisation says, before it is signed.
+///
+/// It is bound to what it decides about: the `subject` (the token id of, say, a
+/// ConfirmedThreat, in the deployment named by `deployment`) and that token's digest
+/// ([`subject_digest`]), so it cannot be moved to another threat, another evidence set, another
+/// node or another run. There is no position in it: scope is checked against the subject's
+/// own evidence, never against a claim by the signer.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grant {
+    /// `approve` or `deny`.
     pub decision: String,
     pub mission_type: String,
+    /// The subject's id in its deployment's engine.
+    pub subject: u64,
+    /// [`subject_digest`] of the subject token, hex.
+    pub subject_digest: String,
+    /// The deployment the authorisation is valid in (fixed when its store is created).
+    pub deployment: String,
+    /// The target as people name it (a track id); must agree with the subject's `target`.
     pub target: String,
-    pub target_pos: Position,
     pub reason: String,
     pub issued: Time,
     pub expires: Time,
     pub nonce: String,
 }
 
+const FORMAT: &str = "guarded-swarms/authorisation/v2";
+
 fn canonical(g: &Grant, authorised_by: &str, key_id: &str) -> Vec<u8> {
     serde_json::json!([
-        "guarded-swarms/authorisation/v1",
+        FORMAT,
         g.decision,
         g.mission_type,
+        g.subject,
+        g.subject_digest,
+        g.deployment,
         g.target,
-        [g.target_pos.e_m, g.target_pos.n_m, g.target_pos.u_m],
         g.reason,
         authorised_by,
-        g.issued.as_secs_f64(),
-        g.expires.as_secs_f64(),
+        g.issued.0,
+        g.expires.0,
         g.nonce,
         key_id
     ])
     .to_string()
     .into_bytes()
+}
+
+/// The digest an authorisation binds its subject by: BLAKE3 over the subject token as it is
+/// recorded (id, label, source, time, lifetime, confidence, payload and the ids of the evidence
+/// it was formed from), hex. Any other token, or the same id formed from other evidence, has
+/// another digest.
+pub fn subject_digest(subject: &Token) -> String {
+    let mut h = blake3::Hasher::new();
+    h.update(b"guarded-swarms/subject/v1\0");
+    h.update(
+        serde_json::to_string(subject)
+            .unwrap_or_default()
+            .as_bytes(),
+    );
+    hex(h.finalize().as_bytes())
 }
 
 pub const AUTHORISATION_TOPIC: &str = "supervisor/authorisation";
@@ -203,12 +241,14 @@ pub fn sign(key: &Key, g: &Grant, extra: Vec<(&str, Value)>) -> TokenDraft {
     let mut fields: Vec<(Arc<str>, Value)> = vec![
         ("decision", Value::str(&g.decision)),
         ("mission_type", Value::str(&g.mission_type)),
+        (SUBJECT_FIELD, Value::Int(g.subject as i64)),
+        ("subject_digest", Value::str(&g.subject_digest)),
+        ("deployment", Value::str(&g.deployment)),
         ("target", Value::str(&g.target)),
-        ("target_pos", Value::Pos(g.target_pos)),
         ("reason", Value::str(&g.reason)),
         ("authorised_by", Value::str(&who)),
-        ("issued_s", Value::Float(g.issued.as_secs_f64())),
-        ("expires_s", Value::Float(g.expires.as_secs_f64())),
+        ("issued_us", Value::Int(g.issued.0)),
+        ("expires_us", Value::Int(g.expires.0)),
         ("nonce", Value::str(&g.nonce)),
         ("key_id", Value::str(&key.id)),
         ("signature", Value::str(&hex(&sig.to_bytes()))),
@@ -226,8 +266,37 @@ pub fn sign(key: &Key, g: &Grant, extra: Vec<(&str, Value)>) -> TokenDraft {
     }
 }
 
+/// A grant for `subject` as it is now: its id and digest filled in, the rest as given.
+#[allow(clippy::too_many_arguments)]
+pub fn grant_for(
+    subject: &Token,
+    deployment: &str,
+    decision: &str,
+    mission_type: &str,
+    reason: &str,
+    issued: Time,
+    expires: Time,
+    nonce: &str,
+) -> Grant {
+    Grant {
+        decision: decision.into(),
+        mission_type: mission_type.into(),
+        subject: subject.id().0,
+        subject_digest: subject_digest(subject),
+        deployment: deployment.into(),
+        target: match subject.payload().get("target") {
+            Some(Value::Str(s)) => s.to_string(),
+            _ => String::new(),
+        },
+        reason: reason.into(),
+        issued,
+        expires,
+        nonce: nonce.into(),
+    }
+}
+
 /// A key as the registry knows it.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Registered {
     pub id: String,
@@ -243,7 +312,7 @@ pub struct Registered {
     pub revoked: bool,
 }
 
-#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Registry {
     #[serde(default, rename = "key")]
@@ -251,6 +320,11 @@ pub struct Registry {
 }
 
 impl Registry {
+    /// The registry as a registry file (what [`Registry::parse`] reads back).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
     /// Parses and checks a registry file; every problem is named by key and field.
     pub fn parse(file: &str, text: &str) -> Result<Registry, Vec<String>> {
         let r: Registry = toml::from_str(text).map_err(|e| {
@@ -293,6 +367,7 @@ impl Registry {
 /// Why an authorisation was refused.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 #[serde(rename_all = "snake_case", tag = "refused")]
+#[non_exhaustive]
 pub enum Rejection {
     /// A field is missing or of the wrong type (`signature`, `key_id`, …).
     Malformed {
@@ -311,6 +386,11 @@ pub enum Rejection {
         holder: String,
         claimed: String,
     },
+    /// Signed for another deployment (another node's store, another run).
+    OtherDeployment {
+        signed_for: String,
+        here: String,
+    },
     /// The key is not valid at this time.
     KeyNotValid {
         at_s: f64,
@@ -323,7 +403,12 @@ pub enum Rejection {
         issued_s: f64,
         now_s: f64,
     },
-    /// The mission type or the target position is outside what the key may authorise.
+    /// The subject the engine found is not the one that was signed for (another token under
+    /// the same id, or the same id formed from other evidence).
+    SubjectMismatch {
+        why: String,
+    },
+    /// The mission type or the subject's position is outside what the key may authorise.
     OutOfScope {
         why: String,
     },
@@ -331,6 +416,32 @@ pub enum Rejection {
     Replayed {
         nonce: String,
     },
+    /// A bound was reached (nonces remembered, denials per key, a denial's lifetime).
+    Bound {
+        bound: &'static str,
+        limit: u64,
+    },
+}
+
+impl Rejection {
+    /// A stable name for the refusal, as the engine records it.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Rejection::Malformed { .. } => "malformed",
+            Rejection::UnknownKey { .. } => "unknown_key",
+            Rejection::Revoked { .. } => "revoked",
+            Rejection::BadSignature => "bad_signature",
+            Rejection::NotTheHolder { .. } => "not_the_holder",
+            Rejection::OtherDeployment { .. } => "other_deployment",
+            Rejection::KeyNotValid { .. } => "key_not_valid",
+            Rejection::Expired { .. } => "expired",
+            Rejection::NotYetIssued { .. } => "not_yet_issued",
+            Rejection::SubjectMismatch { .. } => "subject_mismatch",
+            Rejection::OutOfScope { .. } => "out_of_scope",
+            Rejection::Replayed { .. } => "replayed",
+            Rejection::Bound { .. } => "bound_reached",
+        }
+    }
 }
 
 impl fmt::Display for Rejection {
@@ -346,6 +457,9 @@ impl fmt::Display for Rejection {
                 f,
                 "claims to be from {claimed:?} but the key is {holder:?}'s"
             ),
+            Rejection::OtherDeployment { signed_for, here } => {
+                write!(f, "signed for deployment {signed_for:?}, this is {here:?}")
+            }
             Rejection::KeyNotValid { at_s } => write!(f, "the key is not valid at {at_s} s"),
             Rejection::Expired { expires_s, now_s } => {
                 write!(f, "expired at {expires_s} s (now {now_s} s)")
@@ -353,93 +467,139 @@ impl fmt::Display for Rejection {
             Rejection::NotYetIssued { issued_s, now_s } => {
                 write!(f, "issued in the future ({issued_s} s, now {now_s} s)")
             }
+            Rejection::SubjectMismatch { why } => write!(f, "not the signed subject: {why}"),
             Rejection::OutOfScope { why } => write!(f, "out of scope: {why}"),
             Rejection::Replayed { nonce } => write!(f, "replayed: nonce {nonce:?} was used before"),
+            Rejection::Bound { bound, limit } => write!(f, "bound {bound} = {limit} reached"),
         }
     }
 }
 
-/// Checks authorisations against the registry, and remembers the nonces it has admitted.
+/// How many nonces a gate remembers at once. A nonce is forgotten once its token has expired
+/// (an expired token is refused anyway); when this many are live, further authorisations are
+/// refused (fail closed) until some expire.
+pub const NONCES_MAX: usize = 100_000;
+/// Live denials per key: a key's denials beyond this are refused, so no key can fill an
+/// authority place with denials and crowd out approvals.
+pub const DENIALS_PER_KEY_MAX: usize = 8;
+/// The longest a denial may be valid.
+pub const DENIAL_TTL_MAX_S: f64 = 600.0;
+
+/// Checks authorisations against the registry for one deployment, and remembers the nonces of
+/// every authorisation whose signature verified, admitted or not.
 #[derive(Clone, Debug, Default)]
 pub struct Gate {
     pub registry: Registry,
-    seen: BTreeSet<String>,
+    deployment: String,
+    /// Nonce → when its token expires.
+    seen: BTreeMap<String, Time>,
+    /// Key id → expiries of its live admitted denials.
+    denials: BTreeMap<String, Vec<Time>>,
+}
+
+/// The fields of an authorisation token, read but not yet trusted.
+struct Claim {
+    grant: Grant,
+    authorised_by: String,
+    key_id: String,
+    signature: [u8; 64],
+}
+
+fn claim(p: &Payload) -> Result<Claim, Rejection> {
+    let malformed = |k: &str| Rejection::Malformed { field: k.into() };
+    let s = |k: &str| match p.get(k) {
+        Some(Value::Str(v)) => Ok(v.to_string()),
+        _ => Err(malformed(k)),
+    };
+    let int = |k: &str| match p.get(k) {
+        Some(Value::Int(v)) => Ok(*v),
+        _ => Err(malformed(k)),
+    };
+    let subject = u64::try_from(int(SUBJECT_FIELD)?).map_err(|_| malformed(SUBJECT_FIELD))?;
+    Ok(Claim {
+        grant: Grant {
+            decision: s("decision")?,
+            mission_type: s("mission_type")?,
+            subject,
+            subject_digest: s("subject_digest")?,
+            deployment: s("deployment")?,
+            target: s("target")?,
+            reason: s("reason")?,
+            issued: Time(int("issued_us")?),
+            expires: Time(int("expires_us")?),
+            nonce: s("nonce")?,
+        },
+        authorised_by: s("authorised_by")?,
+        key_id: s("key_id")?,
+        signature: unhex::<64>(&s("signature")?).ok_or_else(|| malformed("signature"))?,
+    })
 }
 
 impl Gate {
-    pub fn new(registry: Registry) -> Gate {
+    /// A gate for the deployment named `deployment`: only authorisations signed for it pass.
+    pub fn new(registry: Registry, deployment: &str) -> Gate {
         Gate {
             registry,
-            seen: BTreeSet::new(),
+            deployment: deployment.into(),
+            seen: BTreeMap::new(),
+            denials: BTreeMap::new(),
         }
     }
 
-    /// Admits or refuses an authorisation draft arriving at `now`. Admitting records its
-    /// nonce: the same authorisation is refused the second time.
-    pub fn admit(&mut self, now: Time, d: &TokenDraft) -> Result<(), Rejection> {
-        let p = &d.payload;
-        let s = |k: &str| match p.get(k) {
-            Some(Value::Str(v)) => Ok(v.to_string()),
-            _ => Err(Rejection::Malformed { field: k.into() }),
-        };
-        let num = |k: &str| match p.get(k) {
-            Some(Value::Float(v)) => Ok(*v),
-            Some(Value::Int(v)) => Ok(*v as f64),
-            _ => Err(Rejection::Malformed { field: k.into() }),
-        };
-        let pos = match p.get("target_pos") {
-            Some(Value::Pos(p)) => *p,
-            _ => {
-                return Err(Rejection::Malformed {
-                    field: "target_pos".into(),
-                })
-            }
-        };
-        let key_id = s("key_id")?;
-        let sig = unhex::<64>(&s("signature")?).ok_or(Rejection::Malformed {
-            field: "signature".into(),
-        })?;
-        let time = |x: f64, field: &str| {
-            Time::from_secs_f64(x).ok_or(Rejection::Malformed {
-                field: field.into(),
-            })
-        };
-        let g = Grant {
-            decision: s("decision")?,
-            mission_type: s("mission_type")?,
-            target: s("target")?,
-            target_pos: pos,
-            reason: s("reason")?,
-            issued: time(num("issued_s")?, "issued_s")?,
-            expires: time(num("expires_s")?, "expires_s")?,
-            nonce: s("nonce")?,
-        };
-        let claimed = s("authorised_by")?;
+    pub fn deployment(&self) -> &str {
+        &self.deployment
+    }
+
+    /// Nonces remembered now (bounded by [`NONCES_MAX`]).
+    pub fn nonces_remembered(&self) -> usize {
+        self.seen.len()
+    }
+
+    /// Admits or refuses the authorisation `token` about `subject`, arriving at `now`; the
+    /// subject's position is its payload field `position_field`. Once the signature verifies,
+    /// the nonce is remembered whatever the verdict: the same token is refused ever after.
+    pub fn check(
+        &mut self,
+        now: Time,
+        token: &Token,
+        subject: &Token,
+        position_field: &str,
+    ) -> Result<(), Rejection> {
+        let c = claim(token.payload())?;
+        let g = &c.grant;
         let k = self
             .registry
             .keys
             .iter()
-            .find(|k| k.id == key_id)
+            .find(|k| k.id == c.key_id)
+            .cloned()
             .ok_or_else(|| Rejection::UnknownKey {
-                key_id: key_id.clone(),
+                key_id: c.key_id.clone(),
             })?;
         if k.revoked {
-            return Err(Rejection::Revoked { key_id });
+            return Err(Rejection::Revoked { key_id: c.key_id });
         }
         let vk = unhex::<32>(&k.public)
             .and_then(|b| VerifyingKey::from_bytes(&b).ok())
             .ok_or_else(|| Rejection::UnknownKey {
-                key_id: key_id.clone(),
+                key_id: c.key_id.clone(),
             })?;
         vk.verify_strict(
-            &canonical(&g, &claimed, &key_id),
-            &Signature::from_bytes(&sig),
+            &canonical(g, &c.authorised_by, &c.key_id),
+            &Signature::from_bytes(&c.signature),
         )
         .map_err(|_| Rejection::BadSignature)?;
-        if claimed != k.holder || &*d.head.source != k.holder.as_str() {
+        self.remember(now, &g.nonce, g.expires)?;
+        if c.authorised_by != k.holder || token.source() != k.holder.as_str() {
             return Err(Rejection::NotTheHolder {
                 holder: k.holder.clone(),
-                claimed,
+                claimed: c.authorised_by,
+            });
+        }
+        if g.deployment != self.deployment {
+            return Err(Rejection::OtherDeployment {
+                signed_for: g.deployment.clone(),
+                here: self.deployment.clone(),
             });
         }
         let now_s = now.as_secs_f64();
@@ -458,33 +618,141 @@ impl Gate {
                 now_s,
             });
         }
-        // A denial needs no scope: anyone registered may say no.
-        if g.decision == "approve" {
-            if !k.mission_types.contains(&g.mission_type) {
-                return Err(Rejection::OutOfScope {
-                    why: format!("{} may not authorise {:?}", k.holder, g.mission_type),
-                });
-            }
-            if let Some(a) = &k.area {
-                if !a.contains(pos.e_m, pos.n_m) {
-                    return Err(Rejection::OutOfScope {
-                        why: format!(
-                            "target at ({:.0}, {:.0}) is outside {}'s area",
-                            pos.e_m, pos.n_m, k.holder
-                        ),
-                    });
-                }
-            }
-        }
         // The token must say what was signed: its own time and lifetime too.
-        if d.t != g.issued || d.t.plus(d.ttl) != g.expires {
+        if token.t() != g.issued || token.expiry() != g.expires {
             return Err(Rejection::Malformed {
                 field: "t/ttl (not as signed)".into(),
             });
         }
-        if !self.seen.insert(g.nonce.clone()) {
-            return Err(Rejection::Replayed { nonce: g.nonce });
+        bound_to(g, subject)?;
+        in_scope(&k, g, subject, position_field)?;
+        match g.decision.as_str() {
+            "approve" => Ok(()),
+            "deny" => self.deny(now, &c.key_id, g),
+            _ => Err(Rejection::Malformed {
+                field: "decision (approve or deny)".into(),
+            }),
         }
+    }
+
+    /// Remembers a nonce until its token expires; refuses one seen before, and any when the
+    /// memory is full.
+    fn remember(&mut self, now: Time, nonce: &str, expires: Time) -> Result<(), Rejection> {
+        self.seen.retain(|_, e| *e > now);
+        if self.seen.contains_key(nonce) {
+            return Err(Rejection::Replayed {
+                nonce: nonce.into(),
+            });
+        }
+        if self.seen.len() >= NONCES_MAX {
+            return Err(Rejection::Bound {
+                bound: "nonces_max",
+                limit: NONCES_MAX as u64,
+            });
+        }
+        self.seen.insert(nonce.into(), expires);
         Ok(())
+    }
+
+    /// A denial: its lifetime is capped, and a key has at most [`DENIALS_PER_KEY_MAX`] live.
+    fn deny(&mut self, now: Time, key_id: &str, g: &Grant) -> Result<(), Rejection> {
+        if (g.expires.0 - g.issued.0) as f64 / 1e6 > DENIAL_TTL_MAX_S {
+            return Err(Rejection::Bound {
+                bound: "denial_ttl_max_s",
+                limit: DENIAL_TTL_MAX_S as u64,
+            });
+        }
+        let live = self.denials.entry(key_id.into()).or_default();
+        live.retain(|e| *e > now);
+        if live.len() >= DENIALS_PER_KEY_MAX {
+            return Err(Rejection::Bound {
+                bound: "denials_per_key_max",
+                limit: DENIALS_PER_KEY_MAX as u64,
+            });
+        }
+        live.push(g.expires);
+        Ok(())
+    }
+}
+
+/// The subject the engine found must be the one signed for: same id, same digest, and the
+/// same target as people name it.
+fn bound_to(g: &Grant, subject: &Token) -> Result<(), Rejection> {
+    if subject.id().0 != g.subject {
+        return Err(Rejection::SubjectMismatch {
+            why: format!("signed for #{}, found {}", g.subject, subject.id()),
+        });
+    }
+    if subject_digest(subject) != g.subject_digest {
+        return Err(Rejection::SubjectMismatch {
+            why: format!(
+                "{} {} is not the token that was signed for (its evidence differs)",
+                subject.id(),
+                subject.label()
+            ),
+        });
+    }
+    let target = match subject.payload().get("target") {
+        Some(Value::Str(s)) => s.to_string(),
+        _ => String::new(),
+    };
+    if target != g.target {
+        return Err(Rejection::SubjectMismatch {
+            why: format!(
+                "signed for target {:?}, the subject is {target:?}",
+                g.target
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Scope, checked against the subject's own position, never a claim by the signer.
+fn in_scope(
+    k: &Registered,
+    g: &Grant,
+    subject: &Token,
+    position_field: &str,
+) -> Result<(), Rejection> {
+    if !k.mission_types.contains(&g.mission_type) {
+        return Err(Rejection::OutOfScope {
+            why: format!("{} may not decide on {:?}", k.holder, g.mission_type),
+        });
+    }
+    let Some(area) = &k.area else {
+        return Ok(());
+    };
+    let Some(Value::Pos(pos)) = subject.payload().get(position_field) else {
+        return Err(Rejection::OutOfScope {
+            why: format!(
+                "{}'s area cannot be checked: the subject has no position `{position_field}`",
+                k.holder
+            ),
+        });
+    };
+    if !area.contains(pos.e_m, pos.n_m) {
+        return Err(Rejection::OutOfScope {
+            why: format!(
+                "the subject's evidence puts it at ({:.0}, {:.0}), outside {}'s area",
+                pos.e_m, pos.n_m, k.holder
+            ),
+        });
+    }
+    Ok(())
+}
+
+impl tbcspn::Authority for Gate {
+    fn admit(&mut self, p: &Petition<'_>) -> Result<(), Refusal> {
+        self.check(p.now, p.token, p.subject, p.position_field)
+            .map_err(|r| Refusal {
+                kind: r.kind(),
+                detail: r.to_string(),
+            })
+    }
+    fn clone_box(&self) -> Box<dyn tbcspn::Authority> {
+        Box::new(self.clone())
+    }
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
     }
 }

@@ -1,155 +1,404 @@
-//! The gate admits exactly the authorisations its registry allows, once, and refuses every
-//! other with a reason.
+//! The gate, as the engine's authority, admits exactly the decisions its registry allows,
+//! each once, for the very subject it was signed for, and refuses every other with a
+//! recorded reason that changes nothing else (issue 16: one test per attack class).
 
-use authority::{sign, Gate, Grant, Key, Polygon, Registry, Rejection};
-use tbcspn::{Position, Time, Value};
+use authority::{grant_for, sign, Gate, Key, Polygon, Registry, DENIALS_PER_KEY_MAX};
+use std::sync::Arc;
+use tbcspn::{
+    Config, DropReason, Engine, Error, EventBody, NetBuilder, Payload, PlaceDef, Position, Span,
+    Time, Token, TokenDraft, TokenHead, Topic, Value,
+};
+
+const HERE: &str = "deployment/test-a";
 
 fn t(s: f64) -> Time {
     Time::from_secs_f64(s).expect("t")
 }
 
-fn grant(nonce: &str, e: f64, n: f64) -> Grant {
-    Grant {
-        decision: "approve".into(),
-        mission_type: "intercept".into(),
-        target: "R7".into(),
-        target_pos: Position {
-            e_m: e,
-            n_m: n,
-            u_m: 100.0,
-        },
-        reason: "hostile sUAS inbound".into(),
-        issued: t(10.0),
-        expires: t(130.0),
-        nonce: nonce.into(),
-    }
-}
-
-fn setup() -> (Key, Key, Gate) {
-    let op = Key::from_seed("op-1", "operator/lt.bianchi", [7; 32]);
-    let old = Key::from_seed("op-0", "operator/old", [9; 32]);
-    let sea = Polygon(vec![
+fn sea() -> Polygon {
+    Polygon(vec![
         [-5000.0, 200.0],
         [5000.0, 200.0],
         [5000.0, 8000.0],
         [-5000.0, 8000.0],
-    ]);
+    ])
+}
+
+/// An operator with intercept authority over the sea, a revoked key, a key with no mission
+/// types, and the gate for deployment `HERE`.
+fn keys() -> (Key, Key, Key, Registry) {
+    let op = Key::from_seed("op-1", "operator/lt.bianchi", [7; 32]);
+    let old = Key::from_seed("op-0", "operator/old", [9; 32]);
+    let nobody = Key::from_seed("op-9", "operator/nobody", [11; 32]);
     let mut revoked = old.registration(&["intercept"], None, 0.0, 1000.0);
     revoked.revoked = true;
     let registry = Registry {
         keys: vec![
-            op.registration(&["intercept"], Some(sea), 0.0, 1000.0),
+            op.registration(&["intercept"], Some(sea()), 0.0, 1000.0),
             revoked,
+            nobody.registration(&[], None, 0.0, 1000.0),
         ],
     };
-    (op, old, Gate::new(registry))
+    (op, old, nobody, registry)
 }
 
-#[test]
-fn a_valid_authorisation_is_admitted_once() {
-    let (op, _, mut gate) = setup();
-    let d = sign(&op, &grant("n1", 1000.0, 3000.0), Vec::new());
-    assert_eq!(&*d.head.source, "operator/lt.bianchi");
-    assert_eq!(gate.admit(t(11.0), &d), Ok(()));
-    assert_eq!(
-        gate.admit(t(12.0), &d),
-        Err(Rejection::Replayed { nonce: "n1".into() })
-    );
+/// A net whose authority place `decisions` (not named like the coastal one) takes decisions
+/// about tokens in `threats`.
+fn engine(registry: Registry, deployment: &str) -> Engine {
+    let net = NetBuilder::new("gate-test")
+        .place(PlaceDef::new("threats").subscribe("threat"))
+        .place(
+            PlaceDef::new("decisions")
+                .subscribe("supervisor/authorisation")
+                .subscribe("orders")
+                .capacity(1000)
+                .authority(&["threats"], "pos"),
+        )
+        .build()
+        .expect("net");
+    Engine::new(net, Config::default()).with_authority(Box::new(Gate::new(registry, deployment)))
 }
 
-#[test]
-fn forged_altered_expired_out_of_scope_unknown_and_revoked_are_refused() {
-    let (op, old, mut gate) = setup();
-    // Altered after signing: a field changed.
-    let mut d = sign(&op, &grant("n2", 1000.0, 3000.0), Vec::new());
-    let fields: Vec<(std::sync::Arc<str>, Value)> = d
-        .payload
-        .iter()
-        .map(|(k, v)| {
+/// Publishes a threat at (e, n) and returns its token.
+fn threat(engine: &mut Engine, at: f64, target: &str, e: f64, n: f64) -> Arc<Token> {
+    let draft = TokenDraft {
+        head: TokenHead::new("ConfirmedThreat", vec![Topic::new("threat")], "net"),
+        confidence: 0.97,
+        t: t(at),
+        ttl: Span::from_secs_f64(300.0).expect("ttl"),
+        payload: Payload::new(vec![
+            ("target".into(), Value::str(target)),
             (
-                std::sync::Arc::from(k),
-                if k == "target" {
-                    Value::str("R8")
-                } else {
-                    v.clone()
-                },
-            )
-        })
-        .collect();
-    d.payload = tbcspn::Payload::new(fields);
-    assert_eq!(gate.admit(t(11.0), &d), Err(Rejection::BadSignature));
-    // Forged: signed by someone else's key under op-1's id.
-    let mallory = Key::from_seed("op-1", "operator/lt.bianchi", [1; 32]);
-    assert_eq!(
-        gate.admit(
-            t(11.0),
-            &sign(&mallory, &grant("n3", 1000.0, 3000.0), Vec::new())
+                "pos".into(),
+                Value::Pos(Position {
+                    e_m: e,
+                    n_m: n,
+                    u_m: 100.0,
+                }),
+            ),
+        ]),
+    };
+    let id = engine.publish(t(at), draft).expect("threat enters");
+    engine
+        .tokens_in("threats")
+        .into_iter()
+        .find(|x| x.id() == id)
+        .expect("live")
+}
+
+fn approval(key: &Key, subject: &Token, nonce: &str, from: f64, until: f64) -> TokenDraft {
+    sign(
+        key,
+        &grant_for(
+            subject,
+            HERE,
+            "approve",
+            "intercept",
+            "hostile sUAS inbound",
+            t(from),
+            t(until),
+            nonce,
         ),
-        Err(Rejection::BadSignature)
-    );
-    // Expired, and not yet issued.
-    let d = sign(&op, &grant("n4", 1000.0, 3000.0), Vec::new());
-    assert!(matches!(
-        gate.admit(t(130.0), &d),
-        Err(Rejection::Expired { .. })
-    ));
-    assert!(matches!(
-        gate.admit(t(5.0), &d),
-        Err(Rejection::NotYetIssued { .. })
-    ));
-    // Out of scope: over the harbour, or a mission type the key may not authorise.
-    let d = sign(&op, &grant("n5", 0.0, 0.0), Vec::new());
-    assert!(matches!(
-        gate.admit(t(11.0), &d),
-        Err(Rejection::OutOfScope { .. })
-    ));
-    let mut g = grant("n6", 1000.0, 3000.0);
-    g.mission_type = "strike".into();
-    assert!(matches!(
-        gate.admit(t(11.0), &sign(&op, &g, Vec::new())),
-        Err(Rejection::OutOfScope { .. })
-    ));
-    // A denial needs no scope.
-    g.decision = "deny".into();
-    assert_eq!(gate.admit(t(11.0), &sign(&op, &g, Vec::new())), Ok(()));
-    // Unknown and revoked keys.
-    let stranger = Key::from_seed("op-9", "operator/x", [3; 32]);
-    assert_eq!(
-        gate.admit(
-            t(11.0),
-            &sign(&stranger, &grant("n7", 1000.0, 3000.0), Vec::new())
-        ),
-        Err(Rejection::UnknownKey {
-            key_id: "op-9".into()
-        })
-    );
-    assert_eq!(
-        gate.admit(
-            t(11.0),
-            &sign(&old, &grant("n8", 1000.0, 3000.0), Vec::new())
-        ),
-        Err(Rejection::Revoked {
-            key_id: "op-0".into()
-        })
-    );
-    // Unsigned.
-    let mut d = sign(&op, &grant("n9", 1000.0, 3000.0), Vec::new());
-    d.payload = tbcspn::Payload::new(
-        d.payload
+        Vec::new(),
+    )
+}
+
+/// What the engine did with `d` at `at`: `Ok` if it entered the authority place, else the
+/// refusal's kind; and the refusal must be in the record, the marking unchanged.
+fn present(engine: &mut Engine, at: f64, d: TokenDraft) -> Result<(), &'static str> {
+    let before = engine.tokens_in("threats");
+    engine.take_events();
+    let r = engine.publish(t(at), d);
+    let events = engine.take_events();
+    match r {
+        Ok(_) => Ok(()),
+        Err(Error::Dropped {
+            reason: DropReason::Unauthorised { kind, .. },
+            ..
+        }) => {
+            assert!(
+                events
+                    .iter()
+                    .any(|e| matches!(&e.body, EventBody::TokenDropped {
+                    reason: DropReason::Unauthorised { kind: k, .. }, ..
+                } if *k == kind)),
+                "the refusal is recorded: {events:?}"
+            );
+            assert_eq!(
+                engine.tokens_in("threats"),
+                before,
+                "a refusal changes nothing"
+            );
+            Err(kind)
+        }
+        // Stale on arrival: the engine refuses it before any authority is asked.
+        Err(Error::Dropped {
+            reason: DropReason::ExpiredOnArrival { .. },
+            ..
+        }) => Err("expired_on_arrival"),
+        Err(e) => panic!("unexpected {e:?}"),
+    }
+}
+
+fn decisions(engine: &Engine) -> usize {
+    engine.tokens_in("decisions").len()
+}
+
+#[test]
+fn a_valid_approval_is_admitted_once() {
+    let (op, _, _, reg) = keys();
+    let mut e = engine(reg, HERE);
+    let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    let d = approval(&op, &th, "n1", 10.0, 130.0);
+    assert_eq!(&*d.head.source, "operator/lt.bianchi");
+    assert_eq!(present(&mut e, 11.0, d.clone()), Ok(()));
+    assert_eq!(present(&mut e, 12.0, d), Err("replayed"));
+    assert_eq!(decisions(&e), 1);
+}
+
+#[test]
+fn forged_altered_expired_early_unknown_revoked_and_unsigned_are_refused() {
+    let (op, old, _, reg) = keys();
+    let mut e = engine(reg, HERE);
+    let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    let good = approval(&op, &th, "n1", 10.0, 130.0);
+    let mut altered = good.clone();
+    altered.payload = Payload::new(
+        altered
+            .payload
             .iter()
-            .filter(|(k, _)| *k != "signature")
-            .map(|(k, v)| (std::sync::Arc::from(k), v.clone()))
+            .map(|(k, v)| match k {
+                "reason" => (Arc::from(k), Value::str("something else")),
+                _ => (Arc::from(k), v.clone()),
+            })
             .collect(),
     );
-    assert_eq!(
-        gate.admit(t(11.0), &d),
-        Err(Rejection::Malformed {
-            field: "signature".into()
-        })
+    assert_eq!(present(&mut e, 11.0, altered), Err("bad_signature"));
+    let forged = approval(
+        &Key::from_seed("op-1", "operator/lt.bianchi", [8; 32]),
+        &th,
+        "n2",
+        10.0,
+        130.0,
     );
-    // A refused token leaves no trace: the valid original is still admitted.
-    let d = sign(&op, &grant("n2", 1000.0, 3000.0), Vec::new());
-    assert_eq!(gate.admit(t(11.0), &d), Ok(()));
+    assert_eq!(present(&mut e, 11.0, forged), Err("bad_signature"));
+    let expired = approval(&op, &th, "n3", 10.0, 20.0);
+    assert_eq!(present(&mut e, 21.0, expired), Err("expired_on_arrival"));
+    let early = approval(&op, &th, "n4", 40.0, 130.0);
+    assert_eq!(present(&mut e, 22.0, early.clone()), Err("not_yet_issued"));
+    // Its nonce was remembered although it was refused: it never counts later either.
+    assert_eq!(present(&mut e, 41.0, early), Err("replayed"));
+    let stranger = approval(
+        &Key::from_seed("x", "operator/x", [3; 32]),
+        &th,
+        "n5",
+        10.0,
+        130.0,
+    );
+    assert_eq!(present(&mut e, 42.0, stranger), Err("unknown_key"));
+    let leaked = approval(&old, &th, "n6", 10.0, 130.0);
+    assert_eq!(present(&mut e, 42.0, leaked), Err("revoked"));
+    let mut unsigned = good.clone();
+    unsigned.payload = Payload::new(
+        good.payload
+            .iter()
+            .filter(|(k, _)| *k != "signature")
+            .map(|(k, v)| (Arc::from(k), v.clone()))
+            .collect(),
+    );
+    assert_eq!(present(&mut e, 43.0, unsigned), Err("malformed"));
+    assert_eq!(decisions(&e), 0);
+    // The valid original still counts.
+    assert_eq!(present(&mut e, 44.0, good), Ok(()));
+}
+
+#[test]
+fn scope_is_the_subjects_own_position_never_a_claim() {
+    // Issue 16: a threat in the no-engagement zone (south of the shore line, y < 200) cannot
+    // be approved by a key whose area is the sea, whatever the signer says: there is no
+    // position in the signed form, and the gate reads the threat's own evidence.
+    let (op, _, _, reg) = keys();
+    let mut e = engine(reg, HERE);
+    let harbour = threat(&mut e, 10.0, "R8", 300.0, -150.0);
+    let d = approval(&op, &harbour, "n1", 10.0, 130.0);
+    assert_eq!(present(&mut e, 11.0, d), Err("out_of_scope"));
+}
+
+#[test]
+fn an_approval_binds_to_its_subject_and_its_evidence() {
+    let (op, _, _, reg) = keys();
+    let mut e = engine(reg.clone(), HERE);
+    let a = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    let b = threat(&mut e, 11.0, "R9", 1200.0, 3100.0);
+    // Moved to another threat: its subject field names b, the digest is a's.
+    let mut grant = grant_for(
+        &a,
+        HERE,
+        "approve",
+        "intercept",
+        "r",
+        t(11.0),
+        t(130.0),
+        "n1",
+    );
+    grant.subject = b.id().0;
+    assert_eq!(
+        present(&mut e, 12.0, sign(&op, &grant, Vec::new())),
+        Err("subject_mismatch")
+    );
+    // A wildcard target.
+    let mut grant = grant_for(
+        &a,
+        HERE,
+        "approve",
+        "intercept",
+        "r",
+        t(11.0),
+        t(130.0),
+        "n2",
+    );
+    grant.target = "*".into();
+    assert_eq!(
+        present(&mut e, 12.0, sign(&op, &grant, Vec::new())),
+        Err("subject_mismatch")
+    );
+    // A subject that is not live.
+    let mut grant = grant_for(
+        &a,
+        HERE,
+        "approve",
+        "intercept",
+        "r",
+        t(11.0),
+        t(130.0),
+        "n3",
+    );
+    grant.subject = 999;
+    assert_eq!(
+        present(&mut e, 12.0, sign(&op, &grant, Vec::new())),
+        Err("no_subject")
+    );
+    // The same token id formed from other evidence in a fresh engine: another digest.
+    let mut other = engine(reg, HERE);
+    let a2 = threat(&mut other, 10.0, "R7", 1100.0, 3000.0);
+    assert_eq!(a2.id(), a.id());
+    let d = approval(&op, &a, "n4", 11.0, 130.0);
+    assert_eq!(present(&mut other, 12.0, d), Err("subject_mismatch"));
+}
+
+#[test]
+fn an_approval_is_refused_in_another_deployment() {
+    let (op, _, _, reg) = keys();
+    let mut there = engine(reg, "deployment/test-b");
+    let th = threat(&mut there, 10.0, "R7", 1000.0, 3000.0);
+    let d = approval(&op, &th, "n1", 10.0, 130.0);
+    assert_eq!(present(&mut there, 11.0, d), Err("other_deployment"));
+}
+
+#[test]
+fn a_denial_flood_cannot_crowd_out_an_approval() {
+    let (op, _, nobody, reg) = keys();
+    let mut e = engine(reg, HERE);
+    let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    let deny = |key: &Key, i: usize, ttl: f64| {
+        sign(
+            key,
+            &grant_for(
+                &th,
+                HERE,
+                "deny",
+                "intercept",
+                "no",
+                t(10.0),
+                t(10.0 + ttl),
+                &format!("d{i}"),
+            ),
+            Vec::new(),
+        )
+    };
+    // A key with no mission types may not decide, not even no.
+    let refused: Vec<_> = (0..1000)
+        .map(|i| present(&mut e, 11.0, deny(&nobody, i, 120.0)))
+        .collect();
+    assert!(refused.iter().all(|r| *r == Err("out_of_scope")));
+    // A key in scope: a few denials, then the bound; a day-long one is refused outright.
+    assert_eq!(
+        present(&mut e, 11.0, deny(&op, 5000, 86_400.0)),
+        Err("bound_reached")
+    );
+    let mine: Vec<_> = (0..1000)
+        .map(|i| present(&mut e, 11.0, deny(&op, 2000 + i, 120.0)))
+        .collect();
+    assert_eq!(
+        mine.iter().filter(|r| r.is_ok()).count(),
+        DENIALS_PER_KEY_MAX
+    );
+    assert!(mine
+        .iter()
+        .skip(DENIALS_PER_KEY_MAX)
+        .all(|r| *r == Err("bound_reached")));
+    assert_eq!(decisions(&e), DENIALS_PER_KEY_MAX);
+    // The approval is admitted.
+    assert_eq!(
+        present(&mut e, 12.0, approval(&op, &th, "yes", 12.0, 130.0)),
+        Ok(())
+    );
+}
+
+#[test]
+fn an_unsigned_token_under_any_label_cannot_enter_an_authority_place() {
+    let (_, _, _, reg) = keys();
+    let mut e = engine(reg.clone(), HERE);
+    let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    // A "Warrant" on another topic the place subscribes to, naming the threat: refused.
+    let warrant = TokenDraft {
+        head: TokenHead::new("Warrant", vec![Topic::new("orders")], "someone"),
+        confidence: 1.0,
+        t: t(11.0),
+        ttl: Span::from_secs_f64(60.0).expect("ttl"),
+        payload: Payload::new(vec![
+            ("subject".into(), Value::Int(th.id().0 as i64)),
+            ("decision".into(), Value::str("approve")),
+        ]),
+    };
+    assert_eq!(present(&mut e, 11.0, warrant.clone()), Err("malformed"));
+    // Put straight into the place (`mark`), it is refused the same way.
+    assert!(e.mark("decisions", warrant.clone()).is_err());
+    assert_eq!(decisions(&e), 0);
+    // An engine with no authority installed admits nothing there.
+    let net = NetBuilder::new("bare")
+        .place(PlaceDef::new("threats").subscribe("threat"))
+        .place(
+            PlaceDef::new("decisions")
+                .subscribe("orders")
+                .authority(&["threats"], "pos"),
+        )
+        .build()
+        .expect("net");
+    let mut bare = Engine::new(net, Config::default());
+    let th = threat(&mut bare, 10.0, "R7", 1000.0, 3000.0);
+    let mut w = warrant;
+    w.payload = Payload::new(vec![("subject".into(), Value::Int(th.id().0 as i64))]);
+    assert_eq!(present(&mut bare, 11.0, w), Err("no_authority"));
+}
+
+#[test]
+fn nonce_memory_is_bounded_by_expiry() {
+    let (op, _, _, reg) = keys();
+    let mut e = engine(reg, HERE);
+    let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    for i in 0..5 {
+        let d = approval(&op, &th, &format!("n{i}"), 10.0, 20.0);
+        assert_eq!(present(&mut e, 11.0, d), Ok(()));
+    }
+    // Expired by 30 s: the next admission forgets them.
+    let d = approval(&op, &th, "later", 30.0, 100.0);
+    assert_eq!(present(&mut e, 30.0, d), Ok(()));
+    let gate = e
+        .authority_mut()
+        .and_then(|a| a.as_any_mut().downcast_mut::<Gate>())
+        .expect("the gate");
+    assert_eq!(gate.nonces_remembered(), 1);
 }
 
 #[test]

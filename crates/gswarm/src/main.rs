@@ -120,8 +120,14 @@ struct ServeArgs {
     insecure_cookies: bool,
     /// `compromised-worker`: uav-1's controller attacks its motors once tasked (its safety
     /// board clamps, then cuts; the record view shows it).
-    #[arg(long)]
+    #[arg(long, value_parser = ["compromised-worker"])]
     faults: Option<String>,
+    /// The operators' keys are valid from this engine time (s) …
+    #[arg(long, default_value_t = 0.0, value_parser = secs_at)]
+    key_valid_from_s: f64,
+    /// … until this one (s, after --key-valid-from-s): what the node's registry says of them.
+    #[arg(long, default_value_t = 86_400.0, value_parser = positive_secs)]
+    key_valid_until_s: f64,
 }
 
 #[derive(Subcommand, Debug)]
@@ -174,6 +180,10 @@ struct NodeArgs {
     /// The key registry (default: keys/registry.toml).
     #[arg(long)]
     registry: Option<PathBuf>,
+    /// The deployment a new store is created as (default: a random id, printed on start);
+    /// authorisations must be signed for it.
+    #[arg(long)]
+    deployment: Option<String>,
     /// Wait this long between input lines, as a live feed would (0 to 60000 ms).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=60_000))]
     pace_ms: u64,
@@ -216,15 +226,27 @@ enum AuthCommand {
         /// approve, or deny (a denial needs no mission scope).
         #[arg(long, default_value = "approve", value_parser = ["approve", "deny"])]
         decision: String,
-        /// The mission type authorised; the key's registry entry must list it.
+        /// The mission type decided on; the key's registry entry must list it.
         #[arg(long, default_value = "intercept")]
         mission_type: String,
-        /// The target (track) the decision is about, e.g. trk-17.
+        /// The token id of what is decided on (e.g. 9 for the ConfirmedThreat #9): the
+        /// decision is signed for that very token and its evidence.
         #[arg(long)]
-        target: String,
-        /// Target position `E,N,U` (m).
-        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-        pos: Vec<f64>,
+        subject: u64,
+        /// The input-event file the subject forms in: it is run up to --at to find the
+        /// subject as the deployment will have it.
+        #[arg(long)]
+        events: PathBuf,
+        /// The net (default: the built-in coastal net).
+        #[arg(long)]
+        net: Option<PathBuf>,
+        /// The key registry the deployment checks against (default: keys/registry.toml).
+        #[arg(long)]
+        registry: Option<PathBuf>,
+        /// The deployment the decision is valid in: a recording node prints its own when it
+        /// starts; `gswarm run` runs as the built-in case study's.
+        #[arg(long, default_value = scenario::DEPLOYMENT)]
+        deployment: String,
         /// Why, in the signer's words; recorded with the decision and shown by `explain`.
         #[arg(long)]
         reason: String,
@@ -306,6 +328,9 @@ struct RunArgs {
     /// The key registry authorisations are checked against (default: keys/registry.toml).
     #[arg(long)]
     registry: Option<PathBuf>,
+    /// The deployment this run is: authorisations signed for another are refused.
+    #[arg(long, default_value = scenario::DEPLOYMENT)]
+    deployment: String,
     /// The case study on the wire: every sensor report through its encoder onto 127.0.0.1
     /// and back (ASTERIX, RF and acoustic report lines, Remote ID, ONVIF); in simulator
     /// scenarios every node ↔ vehicle message too (heartbeats, tasks as mission uploads,
@@ -332,7 +357,10 @@ enum NetCommand {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => run(RunArgs::default()),
+        None => run(RunArgs {
+            deployment: scenario::DEPLOYMENT.into(),
+            ..RunArgs::default()
+        }),
         Some(Command::Run(a)) => run(a),
         Some(Command::Net { command }) => net(command),
         Some(Command::Scenarios) => scenarios(),
@@ -399,6 +427,13 @@ fn scenarios() -> Result<()> {
 }
 
 fn serve(a: ServeArgs) -> Result<()> {
+    if a.key_valid_until_s <= a.key_valid_from_s {
+        bail!(
+            "--key-valid-until-s ({}) must be after --key-valid-from-s ({})",
+            a.key_valid_until_s,
+            a.key_valid_from_s
+        );
+    }
     if !a.listen.ip().is_loopback() {
         eprintln!(
             "gswarm serve: listening on {}, beyond this machine",
@@ -418,6 +453,7 @@ fn serve(a: ServeArgs) -> Result<()> {
             keys_dir: keys,
             speed: a.speed,
             secure_cookies: !a.insecure_cookies,
+            key_valid_s: (a.key_valid_from_s, a.key_valid_until_s),
             faults: match a.faults.as_deref() {
                 None => &[],
                 Some("compromised-worker") => scenario::COMPROMISED_UAV1,
@@ -482,17 +518,7 @@ fn run(a: RunArgs) -> Result<()> {
         ),
     };
     let spec = netspec::parse_net(&net_file, &net_text).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let registry_text = match &a.registry {
-        Some(p) => files::read(p, FileKind::Registry)?,
-        None => scenario::REGISTRY.to_string(),
-    };
-    let registry = authority::Registry::parse(
-        &a.registry
-            .as_ref()
-            .map_or("keys/registry.toml".into(), |p| p.display().to_string()),
-        &registry_text,
-    )
-    .map_err(|e| anyhow::anyhow!("{}", e.join("\n")))?;
+    let (registry_text, registry) = load_registry(&a.registry)?;
     let mut faults: scenario::FaultPlan = &[];
     let inputs = match (&a.events, &a.scenario) {
         (Some(p), _) => files::read(p, FileKind::Events)?,
@@ -518,20 +544,13 @@ fn run(a: RunArgs) -> Result<()> {
         seed: a.seed.unwrap_or(0),
         ..Config::default()
     };
-    let mut gate = authority::Gate::new(registry);
+    let gate = authority::Gate::new(registry, &a.deployment);
     let (out, traffic) = if a.wire {
-        let (o, t) = wire::run(
-            &spec,
-            &inputs,
-            config.clone(),
-            faults,
-            &mut gate,
-            ros_domain(),
-        )
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let (o, t) = wire::run(&spec, &inputs, config.clone(), faults, gate, ros_domain())
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         (o, Some(t))
     } else {
-        let o = scenario::run_gated(&spec, &inputs, config.clone(), faults, &mut gate)
+        let o = scenario::run_gated(&spec, &inputs, config.clone(), faults, gate)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         (o, None)
     };
@@ -541,7 +560,7 @@ fn run(a: RunArgs) -> Result<()> {
             text: &net_text,
             without_windows: false,
         };
-        let head = node::record_run(db, net, Some(&registry_text), &config, &out)
+        let head = node::record_run(db, net, Some(&registry_text), &a.deployment, &config, &out)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         eprintln!(
             "recorded into {}: {} entries, head {}",
@@ -727,7 +746,9 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
             record_not_fired: opts.record_not_fired,
             ..Config::default()
         };
-        let head = node::record_run(db, net, None, &config, &run.output)
+        let registry = run.registry.to_toml();
+        let deployment = agents::supervisor::SIM_DEPLOYMENT;
+        let head = node::record_run(db, net, Some(&registry), deployment, &config, &run.output)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         eprintln!(
             "recorded into {}: {} entries, head {}",
@@ -846,8 +867,11 @@ fn auth(c: AuthCommand) -> Result<()> {
         at,
         decision,
         mission_type,
-        target,
-        pos,
+        subject,
+        events,
+        net,
+        registry,
+        deployment,
         reason,
         ttl_s,
         nonce,
@@ -860,27 +884,52 @@ fn auth(c: AuthCommand) -> Result<()> {
     ) else {
         bail!("--at and --ttl-s must be finite seconds");
     };
-    let [e, n, u] = pos[..] else {
-        bail!("--pos needs E,N,U");
+    let spec = match &net {
+        Some(p) => load_net(p)?,
+        None => scenario::coastal_net().map_err(|e| anyhow::anyhow!("{e}"))?,
     };
-    let nonce = nonce.unwrap_or_else(|| format!("{}-{target}-{decision}-{at}", key.id));
-    let grant = authority::Grant {
-        decision,
-        mission_type,
-        target,
-        target_pos: tbcspn::Position {
-            e_m: e,
-            n_m: n,
-            u_m: u,
-        },
-        reason,
-        issued: t,
+    let gate = authority::Gate::new(load_registry(&registry)?.1, &deployment);
+    let inputs = files::read(&events, FileKind::Events)?;
+    let Some(token) = scenario::subject_at(&spec, &inputs, gate, t, tbcspn::TokenId(subject))
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+    else {
+        bail!(
+            "no token #{subject} is live at {at} s in {} run on net `{}`: name a live token with --subject",
+            events.display(),
+            spec.name
+        );
+    };
+    let nonce = nonce.unwrap_or_else(|| format!("{}/{subject}-{decision}-{}", key.id, t.0));
+    let grant = authority::grant_for(
+        &token,
+        &deployment,
+        &decision,
+        &mission_type,
+        &reason,
+        t,
         expires,
-        nonce,
-    };
+        &nonce,
+    );
     let draft = authority::sign(&key, &grant, Vec::new());
+    eprintln!(
+        "signed for {} {} (digest {}) in deployment {deployment:?}",
+        token.id(),
+        token.label(),
+        grant.subject_digest
+    );
     outln!("{}", netspec::draft_line(t, &draft))?;
     Ok(())
+}
+
+/// The key registry named by `--registry` (its text and the parsed registry), or the built-in.
+fn load_registry(path: &Option<PathBuf>) -> Result<(String, authority::Registry)> {
+    let (name, text) = match path {
+        Some(p) => (p.display().to_string(), files::read(p, FileKind::Registry)?),
+        None => ("keys/registry.toml".into(), scenario::REGISTRY.to_string()),
+    };
+    let registry = authority::Registry::parse(&name, &text)
+        .map_err(|e| anyhow::anyhow!("{}", e.join("\n")))?;
+    Ok((text, registry))
 }
 
 fn audit(c: AuditCommand) -> Result<()> {
@@ -957,15 +1006,6 @@ fn graft_sectors(ev: &mut tbcspn::Evidence, sectors: &[(String, tbcspn::Record)]
     n
 }
 
-/// A mission's id as its operators write it (`M-trk-17-9`), or its token id without one.
-fn mission_name(t: &tbcspn::Token) -> String {
-    match t.payload().get("mission_id") {
-        Some(tbcspn::Value::Str(s)) => s.to_string(),
-        Some(v) => v.to_string(),
-        None => t.id().to_string(),
-    }
-}
-
 fn explain(
     db: &std::path::Path,
     mission: &str,
@@ -979,22 +1019,25 @@ fn explain(
     let r = open_replayed(db)?;
     let s = store::Store::open(db).map_err(|e| anyhow::anyhow!("{e}"))?;
     let entries = s.entries(None).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let m = r
-        .record
-        .tokens_labelled("InterceptMission")
-        .into_iter()
+    // Missions are what the net declares them: any net, any label.
+    let roles = &r.spec.roles;
+    let missions: Vec<&std::sync::Arc<tbcspn::Token>> = roles
+        .missions
+        .iter()
+        .flat_map(|(label, _)| r.record.tokens_labelled(label))
+        .collect();
+    let m = missions
+        .iter()
         .find(|t| {
-            matches!(t.payload().get("mission_id"), Some(tbcspn::Value::Str(id)) if &**id == mission)
+            node::mission_id(roles, t) == mission
                 || t.id().0.to_string() == mission
                 || t.id().to_string() == mission
         })
-        .cloned();
+        .map(|t| (*t).clone());
     let Some(m) = m else {
-        let ids: Vec<String> = r
-            .record
-            .tokens_labelled("InterceptMission")
+        let ids: Vec<String> = missions
             .iter()
-            .map(|t| mission_name(t))
+            .map(|t| node::mission_id(roles, t))
             .collect();
         bail!(
             "no mission {mission:?} in {}; missions: {}",
@@ -1044,7 +1087,7 @@ fn explain(
                 .is_some_and(|x| vehicles.iter().any(|y| y == x))
         })
         .collect();
-    let id = mission_name(&m);
+    let id = node::mission_id(roles, &m);
     let dispatch: Vec<&store::Entry> = entries
         .iter()
         .filter(|e| {
@@ -1076,21 +1119,34 @@ fn explain(
     }
     outln!("\nEvidence, down to the observations and the authorisation:")?;
     out!("{}", scenario::render_evidence(&ev))?;
-    for t in ev.inputs() {
-        if t.label() == "Authorisation" {
-            let f = |k: &str| t.payload().get(k).map_or("-".into(), |v| v.to_string());
-            outln!(
-                "\nAuthorised by {} (key {}), scope: {} {} at {}, reason {}, valid {}–{} s.",
-                t.source(),
-                f("key_id"),
-                f("mission_type"),
-                f("target"),
-                f("target_pos"),
-                f("reason"),
-                f("issued_s"),
-                f("expires_s")
-            )?;
+    // The decisions in its evidence: inputs that entered the net's authority places.
+    for n in ev.walk() {
+        let tbcspn::Origin::Input { places } = &n.origin else {
+            continue;
+        };
+        if !places.iter().any(|p| roles.is_authority_place(p)) {
+            continue;
         }
+        let t = &n.token;
+        let f = |k: &str| t.payload().get(k).map_or("-".into(), |v| v.to_string());
+        let us = |k: &str| match t.payload().get(k) {
+            Some(tbcspn::Value::Int(v)) => format!("{:.3}", *v as f64 / 1e6),
+            _ => "-".into(),
+        };
+        outln!(
+            "\nDecided by {} (key {}): {} {} for #{} (target {}, digest {}) in deployment {}, reason {}, valid {}–{} s.",
+            t.source(),
+            f("key_id"),
+            f("decision"),
+            f("mission_type"),
+            f("subject"),
+            f("target"),
+            f("subject_digest"),
+            f("deployment"),
+            f("reason"),
+            us("issued_us"),
+            us("expires_us")
+        )?;
     }
     if !downstream.is_empty() {
         outln!("\nWhat it became:")?;
@@ -1152,8 +1208,15 @@ fn run_node(a: NodeArgs) -> Result<()> {
         // delivered again when the node restarts.
         outln!("dispatched {id}").is_ok()
     });
-    let (mut n, rec) = node::Node::start(&db, &net_file, &net_text, &registry, deliver)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
+    let (mut n, rec) = node::Node::start_as(
+        &db,
+        &net_file,
+        &net_text,
+        &registry,
+        a.deployment.as_deref(),
+        deliver,
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
     if let Some(k) = a.crash_after_formed {
         let mut formed = 0u32;
         n.on_before_dispatch(Box::new(move |_| {
@@ -1164,8 +1227,9 @@ fn run_node(a: NodeArgs) -> Result<()> {
         }));
     }
     eprintln!(
-        "node on {}: {} inputs recorded before ({} calls, {} events replayed and checked); dispatched now {:?}, redelivered {:?}",
+        "node on {} (deployment {}): {} inputs recorded before ({} calls, {} events replayed and checked); dispatched now {:?}, redelivered {:?}",
         db.display(),
+        n.deployment(),
         rec.inputs,
         rec.calls,
         rec.events,

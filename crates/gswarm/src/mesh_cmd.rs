@@ -203,7 +203,8 @@ pub fn run(path: &Path) -> Result<()> {
         }
         "command" if c.db.is_some() => return recording_command(&c, bus, deadline),
         "command" => {
-            let mut node = CommandNode::new().map_err(|e| anyhow!("{e}"))?;
+            let (key, registry) = mesh::deploy::simulated_delegation();
+            let mut node = CommandNode::new(key, registry).map_err(|e| anyhow!("{e}"))?;
             for e in CommandNode::subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
@@ -581,25 +582,27 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
             if !threat_known {
                 let _ = node.feed(&netspec::draft_line(now, &d));
             }
-            // The supervisor's standing delegation, signed and admitted by the gate.
-            nonce += 1;
-            let grant = authority::Grant {
-                decision: "approve".into(),
-                mission_type: "intercept".into(),
-                target: target.clone(),
-                target_pos: match d.payload.get("pos") {
-                    Some(tbcspn::Value::Pos(p)) => *p,
-                    _ => tbcspn::Position {
-                        e_m: 0.0,
-                        n_m: 0.0,
-                        u_m: 0.0,
-                    },
-                },
-                reason: "standing delegation: hostile sUAS over the sea approaches".into(),
-                issued: now,
-                expires: now.plus(tbcspn::Span(120_000_000)),
-                nonce: format!("{}/{}-{nonce}-{}", key.id, now.0, std::process::id()),
+            // The supervisor's standing delegation: a decision signed for the live threat
+            // token, which the node's gate checks against that threat's own position.
+            let Some(subject) = node
+                .engine()
+                .tokens_in("confirmed_threat")
+                .into_iter()
+                .find(|t| matches!(t.payload().get("target"), Some(tbcspn::Value::Str(s)) if **s == *target))
+            else {
+                continue;
             };
+            nonce += 1;
+            let grant = authority::grant_for(
+                &subject,
+                node.deployment(),
+                "approve",
+                "intercept",
+                "standing delegation: hostile sUAS over the sea approaches",
+                now,
+                now.plus(tbcspn::Span(120_000_000)),
+                &format!("{}/{}-{nonce}-{}", key.id, now.0, std::process::id()),
+            );
             let auth = authority::sign(&key, &grant, vec![]);
             if let Ok(released) = node.feed(&netspec::draft_line(now, &auth)) {
                 for id in released {

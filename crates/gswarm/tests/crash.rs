@@ -2,12 +2,12 @@
 //! through a steady input stream, it never loses a mission, never dispatches one twice, and
 //! its chain verifies after every kill.
 
-use authority::{sign, Grant, Key};
+use authority::{sign, Key};
 use node::kind;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use store::Store;
-use tbcspn::{Position, Time};
+use tbcspn::Time;
 
 fn dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("gs-crash-{}-{name}", std::process::id()));
@@ -34,8 +34,14 @@ fn count(db: &Path, k: &str) -> usize {
         .len()
 }
 
-/// Thirty targets, each seen by radar, RF and EO, each authorised by a test key.
-fn long_stream(key: &Key) -> String {
+/// The deployment the test's node is created as: its authorisations are signed for it.
+const DEPLOYMENT: &str = "crash-test";
+
+/// Thirty targets, each seen by radar, RF and EO, each authorised by a test key, the
+/// authorisation signed for the ConfirmedThreat the node will have formed by then.
+fn long_stream(key: &Key, registry: &str) -> String {
+    let spec = scenario::coastal_net().expect("net");
+    let registry = authority::Registry::parse("registry", registry).expect("registry");
     let mut out = String::new();
     for k in 0..30 {
         let t0 = 10.0 + 40.0 * k as f64;
@@ -44,20 +50,22 @@ fn long_stream(key: &Key) -> String {
         out.push_str(&format!("{{\"at\": {}, \"token\": {{\"label\": \"RfDetection\", \"topics\": [\"sensor/rf\"], \"source\": \"rf/passive-1\", \"confidence\": 0.65, \"ttl_s\": 30, \"payload\": {{\"band\": \"2.4GHz\", \"signature\": \"fhss\", \"bearing_deg\": 20.0, \"remote_id\": false}}}}}}\n", t0 + 1.5));
         out.push_str(&format!("{{\"at\": {}, \"token\": {{\"label\": \"EoDetection\", \"topics\": [\"sensor/eo\"], \"source\": \"eo/uav-2\", \"confidence\": 0.9, \"ttl_s\": 20, \"payload\": {{\"class\": \"small_uav\", \"class_likelihood\": 0.86, \"pos\": {{\"$pos\": [820.0, 2380.0, 118.0]}}}}}}}}\n", t0 + 8.0));
         let at = Time::from_secs_f64(t0 + 15.0).expect("t");
-        let g = Grant {
-            decision: "approve".into(),
-            mission_type: "intercept".into(),
-            target: trk.clone(),
-            target_pos: Position {
-                e_m: 800.0,
-                n_m: 2400.0,
-                u_m: 120.0,
-            },
-            reason: "test".into(),
-            issued: at,
-            expires: Time::from_secs_f64(t0 + 135.0).expect("t"),
-            nonce: format!("n-{k}"),
-        };
+        let gate = authority::Gate::new(registry.clone(), DEPLOYMENT);
+        let threat = scenario::marking_at(&spec, &out, gate, at)
+            .expect("runs")
+            .into_iter()
+            .find(|t| t.label() == "ConfirmedThreat")
+            .expect("a ConfirmedThreat to authorise");
+        let g = authority::grant_for(
+            &threat,
+            DEPLOYMENT,
+            "approve",
+            "intercept",
+            "test",
+            at,
+            Time::from_secs_f64(t0 + 135.0).expect("t"),
+            &format!("n-{k}"),
+        );
         out.push_str(&netspec::draft_line(at, &sign(key, &g, Vec::new())));
         out.push('\n');
         out.push_str(&format!("{{\"at\": {}}}\n", t0 + 20.0));
@@ -86,9 +94,10 @@ fn missions(db: &Path) -> Vec<String> {
 fn stream_files(d: &Path) -> (PathBuf, PathBuf) {
     let key = Key::from_seed("crash-test", "operator/test", [42; 32]);
     let registry = d.join("registry.toml");
-    std::fs::write(&registry, format!("[[key]]\nid = \"crash-test\"\nholder = \"operator/test\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 100000\n", key.public_hex())).expect("registry");
+    let text = format!("[[key]]\nid = \"crash-test\"\nholder = \"operator/test\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 100000\n", key.public_hex());
+    std::fs::write(&registry, &text).expect("registry");
     let events = d.join("events.jsonl");
-    std::fs::write(&events, long_stream(&key)).expect("events");
+    std::fs::write(&events, long_stream(&key, &text)).expect("events");
     (registry, events)
 }
 
@@ -105,6 +114,7 @@ fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_
             .arg(&events)
             .arg("--registry")
             .arg(&registry)
+            .args(["--deployment", DEPLOYMENT])
             .args(["--pace-ms", pace])
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -191,6 +201,7 @@ fn a_crash_between_the_two_phases_is_completed_on_restart_exactly_once() {
                 .arg(&events)
                 .arg("--registry")
                 .arg(&registry)
+                .args(["--deployment", DEPLOYMENT])
                 .args(extra)
                 .output()
                 .expect("runs")

@@ -396,11 +396,16 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
         ["trk-s0-0", "trk-s1-0"],
         "each mission once across the restart ({missions:?} released after it)"
     );
-    assert_eq!(
-        r.admitted.len(),
-        2,
-        "two authorisations, both admitted by the gate"
-    );
+    let admitted = r
+        .record
+        .events()
+        .iter()
+        .filter(|e| {
+            matches!(&e.body, tbcspn::EventBody::TokenEntered { places, .. }
+            if places.iter().any(|p| r.spec.roles.is_authority_place(p)))
+        })
+        .count();
+    assert_eq!(admitted, 2, "two authorisations, both admitted by the gate");
     let per_vehicle: BTreeSet<&str> = tasks.iter().map(|(w, _)| w.as_str()).collect();
     assert_eq!(
         per_vehicle.len(),

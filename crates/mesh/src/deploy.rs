@@ -251,16 +251,48 @@ impl SectorNode {
 pub struct CommandNode {
     engine: Engine,
     authorised: BTreeSet<String>,
+    /// The standing delegation's key: it signs a decision for each threat, which the
+    /// engine's gate checks like any other (scope against the threat's own position).
+    delegation: authority::Key,
+    signed: u64,
+}
+
+/// The deployment an in-process command node runs as.
+pub const COMMAND_DEPLOYMENT: &str = "guarded-swarms/mesh-command";
+
+/// The in-process deployment's standing delegation: a simulated key, and the registry that
+/// lets it authorise interception over the sea approaches only.
+pub fn simulated_delegation() -> (authority::Key, authority::Registry) {
+    let key = authority::Key::from_seed("delegation-command/sim", "delegation:command", [42; 32]);
+    let sea = authority::Polygon(vec![
+        [-8000.0, 150.0],
+        [8000.0, 150.0],
+        [8000.0, 9000.0],
+        [-8000.0, 9000.0],
+    ]);
+    let registry = authority::Registry {
+        keys: vec![key.registration(&["intercept"], Some(sea), 0.0, 1.0e9)],
+    };
+    (key, registry)
 }
 
 /// Seconds without a heartbeat before a tasked vehicle falls back.
 pub const LINK_TIMEOUT_S: f64 = 3.0;
 
 impl CommandNode {
-    pub fn new() -> Result<CommandNode, DeployError> {
+    /// A command node whose standing delegation signs with `delegation`, checked against
+    /// `registry` for [`COMMAND_DEPLOYMENT`].
+    pub fn new(
+        delegation: authority::Key,
+        registry: authority::Registry,
+    ) -> Result<CommandNode, DeployError> {
+        let gate = authority::Gate::new(registry, COMMAND_DEPLOYMENT);
         Ok(CommandNode {
-            engine: Engine::new(command_spec()?.build().map_err(DeployError::Net)?, config()),
+            engine: Engine::new(command_spec()?.build().map_err(DeployError::Net)?, config())
+                .with_authority(Box::new(gate)),
             authorised: BTreeSet::new(),
+            delegation,
+            signed: 0,
         })
     }
 
@@ -293,17 +325,34 @@ impl CommandNode {
                 continue;
             }
             let now = ev.at.max(self.engine.now());
-            let _ = self.engine.inject(now, d);
-            // The command's supervisor: interception over the sea approaches is delegated.
+            // A threat the net refuses (malformed, stale) is in the record; nothing follows.
+            let Ok(id) = self.engine.inject(now, d) else {
+                continue;
+            };
+            // The command's supervisor: interception over the sea approaches is delegated. The
+            // decision is signed for this threat token and goes in as any input does; the
+            // gate checks it against the threat's own position.
             if self.authorised.insert(target.clone()) {
-                let auth = format!(
-                    r#"{{"at": {s}, "token": {{"label": "Authorisation", "topics": ["supervisor/authorisation"], "source": "delegation:command", "confidence": 1.0, "ttl_s": 120, "payload": {{"decision": "approve", "mission_type": "intercept", "target": "{target}", "reason": "delegated"}}}}}}"#,
-                    s = now.as_secs_f64()
-                );
-                if let Some(Ok(a)) = parse_inputs(&auth).pop() {
-                    if let Some(t) = a.token {
-                        let _ = self.engine.inject(now, t);
-                    }
+                if let Some(subject) = self
+                    .engine
+                    .tokens_in("confirmed_threat")
+                    .into_iter()
+                    .find(|t| t.id() == id)
+                {
+                    self.signed += 1;
+                    let grant = authority::grant_for(
+                        &subject,
+                        COMMAND_DEPLOYMENT,
+                        "approve",
+                        "intercept",
+                        "standing delegation: hostile sUAS over the sea approaches",
+                        now,
+                        now.plus(tbcspn::Span(120_000_000)),
+                        &format!("{}/{}", self.delegation.id, self.signed),
+                    );
+                    let draft = authority::sign(&self.delegation, &grant, vec![]);
+                    // A refusal is a `token_dropped` event in the record.
+                    let _ = self.engine.inject(now, draft);
                 }
             }
             for x in self.engine.take_events() {
@@ -570,7 +619,10 @@ impl<B: Bus> Deployment<B> {
             bus,
             routing,
             sectors: s,
-            command: CommandNode::new()?,
+            command: {
+                let (key, registry) = simulated_delegation();
+                CommandNode::new(key, registry)?
+            },
             vehicles,
             happened: Vec::new(),
         })

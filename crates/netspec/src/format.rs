@@ -13,6 +13,42 @@ pub struct NetFile {
     pub places: Vec<Place>,
     #[serde(default, rename = "transition")]
     pub transitions: Vec<Transition>,
+    #[serde(default, rename = "authority")]
+    pub authority: Vec<Authority>,
+    #[serde(default, rename = "mission")]
+    pub missions: Vec<Mission>,
+    #[serde(default, rename = "command")]
+    pub commands: Vec<Command>,
+}
+
+/// `[[authority]]`: a place only admitted, signed decisions may enter from outside.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Authority {
+    pub place: Spanned<String>,
+    /// Where the tokens its decisions are about (their subjects) live.
+    pub subjects: Vec<Spanned<String>>,
+    /// The subjects' position field: scope is checked against it.
+    pub position: Spanned<String>,
+}
+
+/// `[[mission]]`: a label that is a mission, and its id field.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Mission {
+    pub label: Spanned<String>,
+    pub id_field: Spanned<String>,
+}
+
+/// `[[command]]`: a label that is a vehicle command for an executor, and which executor.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Command {
+    pub label: Spanned<String>,
+    /// `quadrotor` or `ugv`.
+    pub executor: Spanned<String>,
+    /// The payload field with the goal position.
+    pub goal: Spanned<String>,
 }
 
 #[derive(Debug, Deserialize)]

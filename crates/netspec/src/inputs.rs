@@ -314,6 +314,55 @@ impl Call {
         }
     }
 
+    /// The one function from a read input line to an engine call, for every driver (the
+    /// case-study runner, the wire loop, the recording node, the console's node): a token is
+    /// injected, an instant without one advances the clock, and a line that did not parse is
+    /// a reject at the engine's current time, named `origin`. Authority is not decided here:
+    /// whatever a token is, the engine's authority decides whether it may enter an authority
+    /// place, so no driver can let one in by calling something else.
+    pub fn for_input(item: &Result<InputEvent, InputLineError>, now: Time, origin: &str) -> Call {
+        match item {
+            Ok(InputEvent {
+                at, token: Some(d), ..
+            }) => Call::Inject {
+                at: *at,
+                draft: d.clone(),
+            },
+            Ok(InputEvent {
+                at, token: None, ..
+            }) => Call::Advance { at: *at },
+            Err(e) => Call::Reject {
+                at: now,
+                origin: origin.to_string(),
+                reason: e.message.clone(),
+            },
+        }
+    }
+
+    /// Makes the call on `engine` and returns every call made, for the record: a call whose
+    /// time is before the engine's clock is refused by the engine without a trace, so a
+    /// reject saying so is made too. The error is the original call's.
+    pub fn feed(
+        self,
+        engine: &mut tbcspn::Engine,
+        origin: &str,
+    ) -> (Vec<Call>, Result<(), tbcspn::Error>) {
+        let result = self.apply(engine);
+        let mut made = vec![self];
+        if let Err(e @ tbcspn::Error::TimeWentBackwards { .. }) = &result {
+            let reject = Call::Reject {
+                at: engine.now(),
+                origin: origin.to_string(),
+                reason: e.to_string(),
+            };
+            // At the engine's own time, a reject cannot go backwards.
+            if reject.apply(engine).is_ok() {
+                made.push(reject);
+            }
+        }
+        (made, result)
+    }
+
     /// Makes the call on `engine`.
     pub fn apply(&self, engine: &mut tbcspn::Engine) -> Result<(), tbcspn::Error> {
         match self {

@@ -192,10 +192,65 @@ pub struct NetSpec {
     pub policy: ChoicePolicy,
     pub places: Vec<PlaceInfo>,
     pub transitions: Vec<TransitionInfo>,
+    /// What the net declares its places and labels to be (authority, missions, commands).
+    pub roles: Roles,
     code: Vec<TransitionCode>,
     /// Each place's schema with the net's shared field names (see `Cx::names`).
     schemas: Vec<expr::Schema>,
 }
+
+/// The roles a net declares: code that needs to know what a mission or a command is reads
+/// them here, never a label of a particular net.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Roles {
+    pub authority: Vec<AuthorityInfo>,
+    /// Mission labels with their id fields.
+    pub missions: Vec<(String, String)>,
+    pub commands: Vec<CommandInfo>,
+}
+
+/// A vehicle command label: which executor carries it out, and where its goal is.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CommandInfo {
+    pub label: String,
+    /// `quadrotor` or `ugv` (see [`EXECUTORS`]).
+    pub executor: String,
+    /// The payload field holding the goal position.
+    pub goal: String,
+}
+
+/// One authority place and what its decisions are about.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AuthorityInfo {
+    pub place: String,
+    pub subjects: Vec<String>,
+    pub position: String,
+}
+
+impl Roles {
+    /// The id field of `label` if it is a mission.
+    pub fn mission_id_field(&self, label: &str) -> Option<&str> {
+        self.missions
+            .iter()
+            .find(|(l, _)| l == label)
+            .map(|(_, f)| f.as_str())
+    }
+    /// The command declaration of `label`, if it is a vehicle command.
+    pub fn command(&self, label: &str) -> Option<&CommandInfo> {
+        self.commands.iter().find(|c| c.label == label)
+    }
+    /// Whether `label` is a mission.
+    pub fn is_mission(&self, label: &str) -> bool {
+        self.mission_id_field(label).is_some()
+    }
+    /// Whether `place` is an authority place.
+    pub fn is_authority_place(&self, place: &str) -> bool {
+        self.authority.iter().any(|a| a.place == place)
+    }
+}
+
+/// The executor kinds a `[[command]]` may name.
+pub const EXECUTORS: [&str; 2] = ["quadrotor", "ugv"];
 
 impl NetSpec {
     /// The same net with every synchronisation window narrowed by `by` (never below zero):
@@ -243,6 +298,15 @@ impl NetSpec {
                     .collect(),
                 capacity: p.capacity,
                 schema: self.schemas.get(i).cloned().unwrap_or_default(),
+                authority: self
+                    .roles
+                    .authority
+                    .iter()
+                    .find(|a| a.place == p.name)
+                    .map(|a| tbcspn::AuthorityRole {
+                        subjects: a.subjects.iter().map(|s| Arc::from(s.as_str())).collect(),
+                        position_field: Arc::from(a.position.as_str()),
+                    }),
             });
         }
         for (info, code) in self.transitions.iter().zip(&self.code) {
@@ -468,15 +532,88 @@ impl Cx<'_> {
             .iter()
             .map(|p| self.schema_of(p).map_or_else(Vec::new, |s| (*s).clone()))
             .collect();
+        let roles = self.roles(&raw, &places);
         NetSpec {
             name: raw.net.name,
             doc: raw.net.doc,
             policy,
             places,
             transitions,
+            roles,
             code,
             schemas,
         }
+    }
+
+    /// The `[[authority]]`, `[[mission]]` and `[[command]]` declarations, checked.
+    fn roles(&mut self, raw: &NetFile, places: &[PlaceInfo]) -> Roles {
+        let mut roles = Roles::default();
+        let known = |cx: &mut Self, name: &toml::Spanned<String>, what: &str| {
+            let found = places.iter().any(|p| p.name == *name.get_ref());
+            if !found {
+                let msg = format!("{what} `{}` is not a place of this net", name.get_ref());
+                cx.diag(name.span().start, Problem::UnknownPlace, msg);
+            }
+            found
+        };
+        for a in &raw.authority {
+            if roles
+                .authority
+                .iter()
+                .any(|x| x.place == *a.place.get_ref())
+            {
+                let msg = format!("authority place `{}` is declared twice", a.place.get_ref());
+                self.diag(a.place.span().start, Problem::Duplicate, msg);
+            }
+            known(self, &a.place, "authority place");
+            if a.subjects.is_empty() {
+                let msg = "an authority place needs the subject places its decisions are about";
+                self.diag(a.place.span().start, Problem::BadValue, msg.into());
+            }
+            for s in &a.subjects {
+                if known(self, s, "subject place") {
+                    let schema = places.iter().find(|p| p.name == *s.get_ref());
+                    let typed = schema
+                        .and_then(|p| p.schema.iter().find(|(f, _)| f == a.position.get_ref()));
+                    if let Some((_, kind)) = typed {
+                        if *kind != ValueKind::Pos {
+                            let msg = format!(
+                                "subject place `{}`: position field `{}` is not a position",
+                                s.get_ref(),
+                                a.position.get_ref()
+                            );
+                            self.diag(a.position.span().start, Problem::TypeMismatch, msg);
+                        }
+                    }
+                }
+            }
+            roles.authority.push(AuthorityInfo {
+                place: a.place.get_ref().clone(),
+                subjects: a.subjects.iter().map(|s| s.get_ref().clone()).collect(),
+                position: a.position.get_ref().clone(),
+            });
+        }
+        for m in &raw.missions {
+            roles
+                .missions
+                .push((m.label.get_ref().clone(), m.id_field.get_ref().clone()));
+        }
+        for c in &raw.commands {
+            if !EXECUTORS.contains(&c.executor.get_ref().as_str()) {
+                let msg = format!(
+                    "executor must be one of {}, not {:?}",
+                    EXECUTORS.join(", "),
+                    c.executor.get_ref()
+                );
+                self.diag(c.executor.span().start, Problem::BadValue, msg);
+            }
+            roles.commands.push(CommandInfo {
+                label: c.label.get_ref().clone(),
+                executor: c.executor.get_ref().clone(),
+                goal: c.goal.get_ref().clone(),
+            });
+        }
+        roles
     }
 
     fn place(&mut self, p: &format::Place) -> PlaceInfo {

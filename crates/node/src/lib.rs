@@ -7,13 +7,21 @@
 //! formats or terminals: it takes input lines and returns what happened.
 //!
 //! **Entries.** `net` (the net file's name and text, the engine seed: a store carries what it
-//! needs to be replayed), `registry` (the key registry in force), `input` (an input line as
+//! needs to be replayed), `registry` (the key registry in force), `deployment` (the
+//! deployment's identity, made when the store is created: authorisations are signed for it,
+//! and one signed for another store is refused), `input` (an input line as
 //! received, numbered), `call` (the engine call it became: inject, publish, advance, reject),
 //! `engine` (every engine event, as `gswarm run --json` prints it), `agent` and `safety` (what
 //! agents, vehicles and safety boards did), `dispatch` and `ack` (the two phases of handing a
 //! mission to the vehicles).
 //!
-//! **Exactly-once dispatch.** Phase one: the firing that forms an InterceptMission is
+//! **Authority.** The engine of a run, of its replay and of a node is built with the store's
+//! registry and deployment as its authority ([`authority_of`]), so replay checks every
+//! authorisation again exactly as it was checked live, and a restarted node's nonce memory is
+//! rebuilt by the same path that built it, whatever the verdicts were.
+//!
+//! **Exactly-once dispatch.** Phase one: the firing that forms a mission (a label the net
+//! declares one) is
 //! committed with the input that caused it. Phase two: a `dispatch` entry is committed, then
 //! the mission is delivered, then an `ack` entry. On restart, a mission with no `dispatch`
 //! entry is dispatched; one with `dispatch` but no `ack` is delivered again under the same
@@ -21,8 +29,8 @@
 //! dispatch is itself a durable entry.
 
 use authority::{Gate, Registry};
-use netspec::{parse_inputs, parse_net, Call, NetFileError, NetSpec};
-use scenario::{is_authorisation, RunOutput};
+use netspec::{parse_inputs, parse_net, Call, NetFileError, NetSpec, Roles};
+use scenario::RunOutput;
 use serde_json::json;
 use std::collections::BTreeSet;
 use std::fmt;
@@ -33,6 +41,7 @@ use tbcspn::{Config, Engine, EventBody, Record, Time, Value};
 pub mod kind {
     pub const NET: &str = "net";
     pub const REGISTRY: &str = "registry";
+    pub const DEPLOYMENT: &str = "deployment";
     pub const INPUT: &str = "input";
     pub const CALL: &str = "call";
     pub const ENGINE: &str = "engine";
@@ -59,6 +68,14 @@ pub enum NodeError {
     },
     /// Replaying the record gave a different event than the one recorded.
     Diverged(Divergence),
+    /// The node was started with a different key registry than its store was recorded with.
+    RegistryChanged,
+    /// The node was started as another deployment than its store was created as.
+    DeploymentChanged {
+        stored: String,
+    },
+    /// No randomness for a new deployment's identity.
+    Random(String),
 }
 
 impl fmt::Display for NodeError {
@@ -73,6 +90,14 @@ impl fmt::Display for NodeError {
                 "the store was recorded with net `{stored}`, not this one"
             ),
             NodeError::Diverged(d) => write!(f, "{d}"),
+            NodeError::RegistryChanged => write!(
+                f,
+                "the store was recorded with another key registry: a node keeps the registry it was created with"
+            ),
+            NodeError::DeploymentChanged { stored } => {
+                write!(f, "the store was created as deployment {stored:?}, not this one")
+            }
+            NodeError::Random(e) => write!(f, "no randomness for a deployment id: {e}"),
         }
     }
 }
@@ -135,21 +160,39 @@ pub struct NetSource<'a> {
     pub without_windows: bool,
 }
 
-/// Writes a finished run into a new store at `path`: its net, its registry, every engine
-/// call, every event, and what agents and boards did. Returns the store's head.
+/// The engine's authority for a store: a gate on its registry (none: nothing is admitted)
+/// for its deployment.
+pub fn authority_of(registry: Option<&str>, deployment: &str) -> Result<Gate, NodeError> {
+    let registry = match registry {
+        Some(text) => Registry::parse("registry", text).map_err(|p| NodeError::BadEntry {
+            seq: 0,
+            why: p.join("; "),
+        })?,
+        None => Registry::default(),
+    };
+    Ok(Gate::new(registry, deployment))
+}
+
+/// Writes a finished run into a new store at `path`: its net, its registry and deployment
+/// (what its engine's gate was), every engine call, every event, and what agents and boards
+/// did. Returns the store's head.
 pub fn record_run(
     path: &Path,
     net: NetSource<'_>,
     registry: Option<&str>,
+    deployment: &str,
     config: &Config,
     out: &RunOutput,
 ) -> Result<(u64, String), NodeError> {
     let mut s = Store::create(path)?;
-    let mut batch: Vec<(&str, i64, String)> = vec![(
-        kind::NET,
-        0,
-        net_entry(net.file, net.text, config, net.without_windows),
-    )];
+    let mut batch: Vec<(&str, i64, String)> = vec![
+        (
+            kind::NET,
+            0,
+            net_entry(net.file, net.text, config, net.without_windows),
+        ),
+        (kind::DEPLOYMENT, 0, json!({"id": deployment}).to_string()),
+    ];
     if let Some(r) = registry {
         batch.push((kind::REGISTRY, 0, json!({"text": r}).to_string()));
     }
@@ -204,9 +247,8 @@ pub struct Replayed {
     pub calls: u64,
     pub events: u64,
     pub registry: Option<String>,
+    pub deployment: String,
     pub net_text: String,
-    /// Authorisations that were admitted, in order (to rebuild a gate's memory).
-    pub admitted: Vec<tbcspn::TokenDraft>,
 }
 
 /// Re-runs every recorded call on a fresh engine of the recorded net and checks each event
@@ -238,23 +280,23 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
     if v["without_windows"].as_bool() == Some(true) {
         spec = spec.without_windows();
     }
-    let mut engine = Engine::new(spec.build().map_err(NodeError::Net)?, config);
-    let registry = entries
-        .iter()
-        .find(|e| e.kind == kind::REGISTRY)
-        .and_then(|e| serde_json::from_str::<serde_json::Value>(&e.body).ok())
-        .and_then(|v| v["text"].as_str().map(str::to_string));
+    let text_of = |k: &str, field: &str| {
+        entries
+            .iter()
+            .find(|e| e.kind == k)
+            .and_then(|e| serde_json::from_str::<serde_json::Value>(&e.body).ok())
+            .and_then(|v| v[field].as_str().map(str::to_string))
+    };
+    let registry = text_of(kind::REGISTRY, "text");
+    let deployment = text_of(kind::DEPLOYMENT, "id").unwrap_or_default();
+    let gate = authority_of(registry.as_deref(), &deployment)?;
+    let mut engine =
+        Engine::new(spec.build().map_err(NodeError::Net)?, config).with_authority(Box::new(gate));
     let recorded: Vec<&store::Entry> = entries.iter().filter(|e| e.kind == kind::ENGINE).collect();
     let mut replayed: Vec<tbcspn::Event> = Vec::new();
-    let mut admitted = Vec::new();
     let mut calls = 0;
     for e in entries.iter().filter(|e| e.kind == kind::CALL) {
         let c = Call::from_json(&e.body).map_err(|why| bad(e.seq, &why))?;
-        if let Call::Inject { draft, .. } | Call::Publish { draft, .. } = &c {
-            if is_authorisation(draft) {
-                admitted.push(draft.clone());
-            }
-        }
         // A call that failed when recorded fails the same way now; only its events count.
         let _ = c.apply(&mut engine);
         replayed.extend(engine.take_events());
@@ -297,8 +339,8 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
         calls,
         events,
         registry,
+        deployment,
         net_text: text,
-        admitted,
     })
 }
 
@@ -325,7 +367,8 @@ pub type Hook = Box<dyn FnMut(&str)>;
 pub struct Node {
     store: Store,
     engine: Engine,
-    gate: Gate,
+    roles: Roles,
+    deployment: String,
     record: Record,
     inputs: u64,
     dispatched: BTreeSet<String>,
@@ -343,11 +386,26 @@ impl fmt::Debug for Node {
     }
 }
 
-fn mission_id(t: &tbcspn::Token) -> String {
-    match t.payload().get("mission_id") {
+/// A mission's id: its declared id field, or its token id.
+pub fn mission_id(roles: &Roles, t: &tbcspn::Token) -> String {
+    match roles
+        .mission_id_field(t.label())
+        .and_then(|f| t.payload().get(f))
+    {
         Some(Value::Str(s)) => s.to_string(),
-        _ => format!("M-{}", t.id()),
+        Some(v) => v.to_string(),
+        None => format!("M-{}", t.id()),
     }
+}
+
+/// A new deployment's identity: 128 random bits, hex.
+fn new_deployment() -> Result<String, NodeError> {
+    let mut b = [0u8; 16];
+    getrandom::getrandom(&mut b).map_err(|e| NodeError::Random(e.to_string()))?;
+    Ok(format!(
+        "deployment/{}",
+        b.iter().map(|x| format!("{x:02x}")).collect::<String>()
+    ))
 }
 
 impl Node {
@@ -362,7 +420,21 @@ impl Node {
         registry_text: &str,
         deliver: Deliver,
     ) -> Result<(Node, Recovery), NodeError> {
-        let registry = Registry::parse("registry", registry_text).unwrap_or_default();
+        Node::start_as(path, net_file, net_text, registry_text, None, deliver)
+    }
+
+    /// [`Node::start`], naming the deployment a new store is created as (default: a random
+    /// one). An existing store keeps its own; naming another is refused.
+    pub fn start_as(
+        path: &Path,
+        net_file: &str,
+        net_text: &str,
+        registry_text: &str,
+        deployment: Option<&str>,
+        deliver: Deliver,
+    ) -> Result<(Node, Recovery), NodeError> {
+        // A registry that does not parse is refused before anything is written.
+        authority_of(Some(registry_text), "")?;
         let config = Config::default();
         let fresh = !path.exists();
         let mut store = Store::open_or_create(path)?;
@@ -374,18 +446,32 @@ impl Node {
                     0,
                     json!({"text": registry_text}).to_string(),
                 ),
+                (
+                    kind::DEPLOYMENT,
+                    0,
+                    json!({"id": match deployment {
+                        Some(d) => d.to_string(),
+                        None => new_deployment()?,
+                    }})
+                    .to_string(),
+                ),
             ])?;
         }
+        // Replay rebuilds the engine with the store's own registry and deployment as its
+        // authority, so the gate's nonce memory is what it was, whatever the verdicts were.
         let r = replay(&store)?;
         if r.net_text != net_text {
             return Err(NodeError::NetChanged {
                 stored: r.spec.name.clone(),
             });
         }
-        let mut gate = Gate::new(registry);
-        for d in &r.admitted {
-            // Re-admitting rebuilds the replay memory: a nonce used before the crash stays used.
-            let _ = gate.admit(d.t, d);
+        if r.registry.as_deref() != Some(registry_text) {
+            return Err(NodeError::RegistryChanged);
+        }
+        if deployment.is_some_and(|d| d != r.deployment) {
+            return Err(NodeError::DeploymentChanged {
+                stored: r.deployment.clone(),
+            });
         }
         let entries = store.entries(None)?;
         let ids = |k: &str| -> BTreeSet<String> {
@@ -402,7 +488,8 @@ impl Node {
             acked: ids(kind::ACK),
             store,
             engine: r.engine,
-            gate,
+            roles: r.spec.roles.clone(),
+            deployment: r.deployment.clone(),
             record: r.record,
             deliver,
             before_dispatch: None,
@@ -414,13 +501,14 @@ impl Node {
             ..Recovery::default()
         };
         let missions: Vec<std::sync::Arc<tbcspn::Token>> = node
-            .record
-            .tokens_labelled("InterceptMission")
-            .into_iter()
+            .roles
+            .missions
+            .iter()
+            .flat_map(|(label, _)| node.record.tokens_labelled(label))
             .cloned()
             .collect();
         for m in missions {
-            let id = mission_id(&m);
+            let id = mission_id(&node.roles, &m);
             if !node.dispatched.contains(&id) {
                 node.dispatch(&m)?;
                 rec.dispatched_now.push(id);
@@ -458,56 +546,33 @@ impl Node {
         self.store.head()
     }
 
+    /// The deployment this node's store was created as: authorisations must be signed for it.
+    pub fn deployment(&self) -> &str {
+        &self.deployment
+    }
+
+    /// What the node's net declares its places and labels to be.
+    pub fn roles(&self) -> &Roles {
+        &self.roles
+    }
+
     /// Feeds one input line. The line, the call it becomes and every event are committed
     /// together; then any mission it formed is dispatched. Returns the dispatched mission ids.
     pub fn feed(&mut self, text: &str) -> Result<Vec<String>, NodeError> {
         let n = self.inputs + 1;
         let now = self.engine.now();
-        let call = match parse_inputs(text).pop() {
-            None => None,
-            Some(Ok(ev)) => Some(match ev.token {
-                Some(d) if is_authorisation(&d) => match self.gate.admit(ev.at, &d) {
-                    Ok(()) => Call::Inject {
-                        at: ev.at,
-                        draft: d,
-                    },
-                    Err(why) => Call::Reject {
-                        at: ev.at.max(now),
-                        origin: format!("input {n} ({})", d.head.source),
-                        reason: format!("authorisation refused: {why}"),
-                    },
-                },
-                Some(d) => Call::Inject {
-                    at: ev.at,
-                    draft: d,
-                },
-                None => Call::Advance { at: ev.at },
-            }),
-            Some(Err(e)) => Some(Call::Reject {
-                at: now,
-                origin: format!("input {n}"),
-                reason: e.message,
-            }),
-        };
         let mut batch: Vec<(&str, i64, String)> = vec![(
             kind::INPUT,
             now.0,
             json!({"n": n, "text": text}).to_string(),
         )];
         let mut events = Vec::new();
-        if let Some(c) = call {
-            let result = c.apply(&mut self.engine);
-            batch.push((kind::CALL, c.at().0, c.to_json()));
-            if let Err(e) = result {
-                // A time that went backwards is refused and recorded, and the node goes on.
-                let r = Call::Reject {
-                    at: self.engine.now(),
-                    origin: format!("input {n}"),
-                    reason: e.to_string(),
-                };
-                let _ = r.apply(&mut self.engine);
-                batch.push((kind::CALL, r.at().0, r.to_json()));
-            }
+        if let Some(item) = parse_inputs(text).pop() {
+            let origin = format!("input {n}");
+            // Refusals (a bad line, a token the net or its authority refused, a time that went
+            // backwards) are events in the record; the node goes on.
+            let (made, _) = Call::for_input(&item, now, &origin).feed(&mut self.engine, &origin);
+            batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
             events = self.engine.take_events();
         }
         batch.extend(events.iter().map(|e| (kind::ENGINE, e.t.0, event_json(e))));
@@ -518,7 +583,7 @@ impl Node {
             .filter_map(|e| match &e.body {
                 EventBody::Fired(f) => Some(
                     f.produced()
-                        .filter(|(_, t)| t.label() == "InterceptMission")
+                        .filter(|(_, t)| self.roles.is_mission(t.label()))
                         .map(|(_, t)| t.clone())
                         .collect::<Vec<_>>(),
                 ),
@@ -530,7 +595,7 @@ impl Node {
         let mut out = Vec::new();
         for m in formed {
             if let Some(h) = self.before_dispatch.as_mut() {
-                h(&mission_id(&m));
+                h(&mission_id(&self.roles, &m));
             }
             out.push(self.dispatch(&m)?);
         }
@@ -539,7 +604,7 @@ impl Node {
 
     /// Phase two: the decision to dispatch is committed, then the mission is delivered.
     fn dispatch(&mut self, m: &tbcspn::Token) -> Result<String, NodeError> {
-        let id = mission_id(m);
+        let id = mission_id(&self.roles, m);
         if self.dispatched.contains(&id) {
             return Ok(id);
         }

@@ -35,6 +35,7 @@ fn a_recorded_run_replays_identically_and_a_different_history_is_caught() {
         &db,
         coastal(),
         Some(scenario::REGISTRY),
+        scenario::DEPLOYMENT,
         &Config::default(),
         &out,
     )
@@ -63,7 +64,15 @@ fn a_recorded_run_replays_identically_and_a_different_history_is_caught() {
         .inputs;
     let out = scenario::run(&other, conflicting, Config::default()).expect("runs");
     let db = d.join("other.db");
-    record_run(&db, coastal(), None, &Config::default(), &out).expect("recorded");
+    record_run(
+        &db,
+        coastal(),
+        None,
+        scenario::DEPLOYMENT,
+        &Config::default(),
+        &out,
+    )
+    .expect("recorded");
     assert!(store::verify(&db, None).is_ok());
     match replay(&Store::open(&db).expect("open")) {
         Err(NodeError::Diverged(div)) => assert!(div.seq > 0, "{div}"),
@@ -93,6 +102,24 @@ fn count(db: &Path, k: &str) -> usize {
         .len()
 }
 
+/// A node created as the case study's deployment, which its signed authorisations are for.
+fn start(
+    path: &Path,
+    file: &str,
+    net: &str,
+    registry: &str,
+    deliver: node::Deliver,
+) -> Result<(Node, node::Recovery), NodeError> {
+    Node::start_as(
+        path,
+        file,
+        net,
+        registry,
+        Some(scenario::DEPLOYMENT),
+        deliver,
+    )
+}
+
 fn acked() -> node::Deliver {
     Box::new(|_, _| true)
 }
@@ -102,7 +129,7 @@ fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
     let d = dir("resume");
     let input = lines(nominal());
     let whole = d.join("whole.db");
-    let (mut n, _) = Node::start(
+    let (mut n, _) = start(
         &whole,
         "nets/coastal.toml",
         scenario::COASTAL_NET,
@@ -115,7 +142,7 @@ fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
     }
     drop(n);
     let cut = d.join("cut.db");
-    let (mut n, rec) = Node::start(
+    let (mut n, rec) = start(
         &cut,
         "nets/coastal.toml",
         scenario::COASTAL_NET,
@@ -128,7 +155,7 @@ fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
         n.feed(l).expect("fed");
     }
     drop(n);
-    let (mut n, rec) = Node::start(
+    let (mut n, rec) = start(
         &cut,
         "nets/coastal.toml",
         scenario::COASTAL_NET,
@@ -150,7 +177,7 @@ fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
     // Another net on this store is refused.
     let other = scenario::COASTAL_NET.replace("ths_s = 5.0", "ths_s = 6.0");
     assert!(matches!(
-        Node::start(
+        start(
             &cut,
             "nets/coastal.toml",
             &other,
@@ -165,7 +192,7 @@ fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
 fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
     let d = dir("ack");
     let db = d.join("n.db");
-    let (mut n, _) = Node::start(
+    let (mut n, _) = start(
         &db,
         "nets/coastal.toml",
         scenario::COASTAL_NET,
@@ -180,7 +207,7 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
     assert_eq!((count(&db, kind::DISPATCH), count(&db, kind::ACK)), (1, 0));
     let delivered = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
     let seen = delivered.clone();
-    let (_, rec) = Node::start(
+    let (_, rec) = start(
         &db,
         "nets/coastal.toml",
         scenario::COASTAL_NET,
@@ -195,8 +222,9 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
     assert!(rec.dispatched_now.is_empty());
     assert_eq!(delivered.borrow().len(), 1);
     assert_eq!((count(&db, kind::DISPATCH), count(&db, kind::ACK)), (1, 1));
-    // A replayed authorisation after the restart is still a replay.
-    let (mut n, _) = Node::start(
+    // The authorisation presented again after the restart: refused (its threat went into the
+    // mission it released), recorded, and no second mission.
+    let (mut n, _) = start(
         &db,
         "nets/coastal.toml",
         scenario::COASTAL_NET,
@@ -210,13 +238,96 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
         .expect("auth");
     n.feed(&auth.replace("\"at\":25.0", "\"at\":31.0"))
         .expect("fed");
-    let calls = Store::open(&db)
-        .expect("open")
-        .entries(Some(kind::CALL))
-        .expect("calls");
-    assert!(
-        calls.last().is_some_and(|c| c.body.contains("replayed")),
-        "{:?}",
-        calls.last()
+    let last = engine_bodies(&db).last().cloned().unwrap_or_default();
+    assert!(last.contains("\"why\":\"unauthorised\""), "{last}");
+    assert_eq!(count(&db, kind::DISPATCH), 1);
+}
+
+/// Issue 16: a node restarted used to re-admit its recorded authorisations at their issue
+/// time; when the key's validity began after that, re-admission failed, the error was
+/// discarded, and the nonce was forgotten, so the same token counted again after a restart.
+/// Now the restart rebuilds the gate by replaying the recorded calls at their arrival times,
+/// through the engine's one authority path: the nonce is remembered whatever the verdict.
+#[test]
+fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue() {
+    let d = dir("late-key");
+    let db = d.join("node.db");
+    let key = authority::Key::from_seed("late-2026", "operator/late", [5; 32]);
+    let registry = format!(
+        "[[key]]\nid = \"late-2026\"\nholder = \"operator/late\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 20\nvalid_until_s = 1000\n",
+        key.public_hex()
     );
+    let sensors: Vec<String> = lines(nominal())
+        .into_iter()
+        .filter(|l| l.contains("\"token\"") && !l.contains("\"Authorisation\""))
+        .collect();
+    let spec = scenario::coastal_net().expect("net");
+    let at = tbcspn::Time::from_secs_f64(25.0).expect("t");
+    let gate = authority::Gate::new(
+        authority::Registry::parse("r", &registry).expect("registry"),
+        scenario::DEPLOYMENT,
+    );
+    let threat = scenario::marking_at(&spec, &sensors.join("\n"), gate, at)
+        .expect("runs")
+        .into_iter()
+        .find(|t| t.label() == "ConfirmedThreat")
+        .expect("the threat");
+    // Issued at 19 s, before the key's validity; presented at 25 s, inside it. A denial, so
+    // that the threat stays live for the replay to name.
+    let issued = tbcspn::Time::from_secs_f64(19.0).expect("t");
+    let grant = authority::grant_for(
+        &threat,
+        scenario::DEPLOYMENT,
+        "deny",
+        "intercept",
+        "hold",
+        issued,
+        issued.plus(tbcspn::Span::from_secs_f64(120.0).expect("ttl")),
+        "late/1",
+    );
+    let line = netspec::draft_line(at, &authority::sign(&key, &grant, Vec::new()));
+    let (mut n, _) = start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        &registry,
+        acked(),
+    )
+    .expect("node");
+    for l in &sensors {
+        n.feed(l).expect("fed");
+    }
+    n.feed(&line).expect("fed");
+    assert_eq!(
+        n.engine().tokens_in("authorisation").len(),
+        1,
+        "admitted once"
+    );
+    drop(n);
+    let (mut n, _) = start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        &registry,
+        acked(),
+    )
+    .expect("restarts");
+    n.feed(&line.replace("\"at\":25.0", "\"at\":26.0"))
+        .expect("fed");
+    let last = engine_bodies(&db).last().cloned().unwrap_or_default();
+    assert!(last.contains("\"kind\":\"replayed\""), "{last}");
+    assert_eq!(n.engine().tokens_in("authorisation").len(), 1, "not twice");
+    drop(n);
+    // A registry swapped on restart is refused before anything is fed.
+    let other = registry.replace("valid_until_s = 1000", "valid_until_s = 2000");
+    match start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        &other,
+        acked(),
+    ) {
+        Err(NodeError::RegistryChanged) => {}
+        other => panic!("expected RegistryChanged, got {other:?}"),
+    }
 }

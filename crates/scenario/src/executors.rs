@@ -114,8 +114,10 @@ fn event(base: Time, motors: usize, e: &Intervention) -> SafetyEvent {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Dispatched {
     pub vehicle: String,
-    /// `UAVCommand` or `UGVCommand`.
+    /// The command's label, as the net names it.
     pub label: String,
+    /// Which executor carries it out (`quadrotor`, `ugv`), as the net declares.
+    pub executor: String,
     pub command: String,
     pub at: Time,
     /// Goal in the local frame: east, north, up (m).
@@ -123,19 +125,18 @@ pub struct Dispatched {
     pub speed_mps: Option<f64>,
 }
 
-/// The commands among `tokens` (UAVCommand, UGVCommand) as their vehicles receive them.
-pub fn dispatched(tokens: &[&std::sync::Arc<Token>]) -> Vec<Dispatched> {
+/// The commands among `tokens` (the labels `roles` declares commands) as their vehicles
+/// receive them.
+pub fn dispatched(roles: &netspec::Roles, tokens: &[&std::sync::Arc<Token>]) -> Vec<Dispatched> {
     tokens
         .iter()
         .filter_map(|c| {
-            let field = match c.label() {
-                "UAVCommand" => "waypoint",
-                "UGVCommand" => "goal",
-                _ => return None,
-            };
+            let decl = roles.command(c.label())?;
+            let field = decl.goal.as_str();
             Some(Dispatched {
                 vehicle: text(c, "vehicle"),
                 label: c.label().to_string(),
+                executor: decl.executor.clone(),
                 command: text(c, "command"),
                 at: c.t(),
                 goal: pos(c, field)?,
@@ -145,13 +146,14 @@ pub fn dispatched(tokens: &[&std::sync::Arc<Token>]) -> Vec<Dispatched> {
         .collect()
 }
 
-/// Runs every UAVCommand and UGVCommand token of the marking on its vehicle.
+/// Runs every command token (as the net declares them) on its vehicle.
 pub fn execute(
+    spec: &netspec::NetSpec,
     commands: &[&std::sync::Arc<Token>],
     faults: FaultPlan,
     seed: u64,
 ) -> (Vec<VehicleReport>, Vec<SafetyEvent>) {
-    execute_dispatched(&dispatched(commands), faults, seed)
+    execute_dispatched(&dispatched(&spec.roles, commands), faults, seed)
 }
 
 /// Runs each received command on its vehicle, board in the loop.
@@ -167,9 +169,9 @@ pub fn execute_dispatched(
     let mut reports = Vec::new();
     let mut events = Vec::new();
     for (i, c) in commands.iter().enumerate() {
-        let (kind, class) = match c.label.as_str() {
-            "UAVCommand" => (Kind::Quadrotor, "quadrotor"),
-            "UGVCommand" => (Kind::Ugv, "ugv"),
+        let (kind, class) = match c.executor.as_str() {
+            "quadrotor" => (Kind::Quadrotor, "quadrotor"),
+            "ugv" => (Kind::Ugv, "ugv"),
             _ => continue,
         };
         let Some(p) = classes.get(class) else {

@@ -18,7 +18,7 @@ pub use timeline::{render_evidence, render_timeline, tok};
 use netspec::{parse_inputs, parse_net, Call, InputLineError, NetFileError, NetSpec};
 use serde::Serialize;
 use std::sync::Arc;
-use tbcspn::{Blocked, Config, Engine, Error, Record, Time, Token, TokenDraft};
+use tbcspn::{Blocked, Config, Engine, Record, Time, Token};
 
 /// The shipped coastal case-study net.
 pub const COASTAL_NET: &str = include_str!("../../../nets/coastal.toml");
@@ -98,6 +98,8 @@ pub struct RunOutput {
     pub agents: Vec<AgentEvent>,
     /// Every call made on the engine, in order: replaying them gives the same record.
     pub calls: Vec<netspec::Call>,
+    /// The labels the net declares missions (for the evidence trees of the timeline).
+    pub missions: Vec<String>,
 }
 
 /// Something an agent or the simulated world did, for the record and the timeline.
@@ -138,115 +140,43 @@ pub fn coastal_registry() -> Result<authority::Registry, Vec<String>> {
     authority::Registry::parse("keys/registry.toml", REGISTRY)
 }
 
+/// The deployment the built-in case study runs as: the authorisations in `scenarios/coastal/`
+/// are signed for it, and are refused anywhere else (a recording node's store names its own).
+pub const DEPLOYMENT: &str = "guarded-swarms/case-study";
+
 /// Runs the net, then the executors of every dispatched command, with `faults` injected.
-/// Authorisations are checked against the built-in registry.
+/// Authorisations are checked against the built-in registry, for [`DEPLOYMENT`].
 pub fn run_with_faults(
     spec: &NetSpec,
     inputs: &str,
     config: Config,
     faults: FaultPlan,
 ) -> Result<RunOutput, NetFileError> {
-    let mut gate = authority::Gate::new(coastal_registry().unwrap_or_default());
-    run_gated(spec, inputs, config, faults, &mut gate)
+    let gate = authority::Gate::new(coastal_registry().unwrap_or_default(), DEPLOYMENT);
+    run_gated(spec, inputs, config, faults, gate)
 }
 
-/// Whether a draft is an authorisation: it is, if it is published on the authorisation topic
-/// or labelled so. Either way it must pass the gate.
-pub fn is_authorisation(d: &TokenDraft) -> bool {
-    &*d.head.label == "Authorisation"
-        || d.head
-            .topics
-            .iter()
-            .any(|t| &*t.name == authority::AUTHORISATION_TOPIC)
-}
-
-/// Runs the net with every authorisation checked by `gate` first: a refused one is an
-/// `input_rejected` event with its reason, and changes nothing else.
+/// Runs the net with `gate` as the engine's authority: an authorisation it refuses is a
+/// `token_dropped` event with its reason, and changes nothing else.
 pub fn run_gated(
     spec: &NetSpec,
     inputs: &str,
     config: Config,
     faults: FaultPlan,
-    gate: &mut authority::Gate,
+    gate: authority::Gate,
 ) -> Result<RunOutput, NetFileError> {
     let seed = config.seed;
     let net = spec.build()?;
-    let mut engine = Engine::new(net, config);
-    let mut record = Record::new();
-    let mut input_errors = Vec::new();
-    let mut calls = Vec::new();
-    for item in parse_inputs(inputs) {
-        let call = match item {
-            Ok(ev) => match ev.token {
-                Some(draft) if is_authorisation(&draft) => match gate.admit(ev.at, &draft) {
-                    Ok(()) => Ok(Call::Inject { at: ev.at, draft }),
-                    Err(why) => {
-                        let reason = format!("authorisation refused: {why}");
-                        input_errors.push(InputLineError {
-                            line: ev.line,
-                            message: reason.clone(),
-                        });
-                        Ok(Call::Reject {
-                            at: ev.at,
-                            origin: format!("inputs:{} ({})", ev.line, draft.head.source),
-                            reason,
-                        })
-                    }
-                },
-                Some(draft) => Ok(Call::Inject { at: ev.at, draft }),
-                None => Ok(Call::Advance { at: ev.at }),
-            }
-            .map(|c| (ev.line, c)),
-            Err(e) => {
-                let reason = e.message.clone();
-                let line = e.line;
-                input_errors.push(e);
-                // The clock cannot go backwards here, so recording cannot fail.
-                Err(Call::Reject {
-                    at: engine.now(),
-                    origin: format!("inputs:{line}"),
-                    reason,
-                })
-            }
-        };
-        let result = match call {
-            Ok((line, c)) => {
-                let r = c.apply(&mut engine).map_err(|e| (line, e));
-                calls.push(c);
-                r
-            }
-            Err(c) => {
-                let _ = c.apply(&mut engine);
-                calls.push(c);
-                Ok(())
-            }
-        };
-        if let Err((line, e)) = result {
-            // Dropped tokens are already in the record; a time that went backwards is not.
-            if let Error::TimeWentBackwards { .. } = e {
-                let c = Call::Reject {
-                    at: engine.now(),
-                    origin: format!("inputs:{line}"),
-                    reason: e.to_string(),
-                };
-                let _ = c.apply(&mut engine);
-                calls.push(c);
-            }
-            input_errors.push(InputLineError {
-                line,
-                message: e.to_string(),
-            });
-        }
-        record.extend(engine.take_events());
-    }
+    let mut engine = Engine::new(net, config).with_authority(Box::new(gate));
+    let Driven {
+        record,
+        input_errors,
+        calls,
+    } = drive(&mut engine, inputs, None);
     let marking = engine.marking();
     let waiting = waiting(&engine, spec, &marking);
-    let commands: Vec<&Arc<Token>> = marking
-        .iter()
-        .flat_map(|(_, ts)| ts.iter())
-        .filter(|t| matches!(t.label(), "UAVCommand" | "UGVCommand"))
-        .collect();
-    let (vehicles, safety) = execute(&commands, faults, seed);
+    let commands = commands_in(spec, &marking);
+    let (vehicles, safety) = execute(spec, &commands, faults, seed);
     Ok(RunOutput {
         record,
         end: engine.now(),
@@ -257,7 +187,100 @@ pub fn run_gated(
         safety,
         agents: Vec::new(),
         calls,
+        missions: mission_labels(spec),
     })
+}
+
+/// What driving an engine over an input stream made.
+struct Driven {
+    record: Record,
+    input_errors: Vec<InputLineError>,
+    calls: Vec<Call>,
+}
+
+/// Feeds every input line (up to `until`, if given) to `engine` through the one function from
+/// line to call ([`Call::for_input`]); bad lines and refused tokens are recorded and reported,
+/// and the run goes on.
+fn drive(engine: &mut Engine, inputs: &str, until: Option<Time>) -> Driven {
+    let mut d = Driven {
+        record: Record::new(),
+        input_errors: Vec::new(),
+        calls: Vec::new(),
+    };
+    for item in parse_inputs(inputs) {
+        let line = match &item {
+            Ok(ev) if until.is_some_and(|u| ev.at > u) => break,
+            Ok(ev) => ev.line,
+            Err(e) => e.line,
+        };
+        if let Err(e) = &item {
+            d.input_errors.push(e.clone());
+        }
+        let origin = format!("inputs:{line}");
+        let (made, result) = Call::for_input(&item, engine.now(), &origin).feed(engine, &origin);
+        d.calls.extend(made);
+        if let (Ok(_), Err(e)) = (&item, result) {
+            d.input_errors.push(InputLineError {
+                line,
+                message: e.to_string(),
+            });
+        }
+        d.record.extend(engine.take_events());
+    }
+    d
+}
+
+/// The live token `subject` once `inputs` have run on `spec` up to `at` with `gate` as the
+/// engine's authority: what an authorisation issued at `at` would be about (`gswarm auth sign`
+/// signs for it). `None` when no such token is live then.
+pub fn subject_at(
+    spec: &NetSpec,
+    inputs: &str,
+    gate: authority::Gate,
+    at: Time,
+    subject: tbcspn::TokenId,
+) -> Result<Option<Arc<Token>>, NetFileError> {
+    Ok(marking_at(spec, inputs, gate, at)?
+        .into_iter()
+        .find(|t| t.id() == subject))
+}
+
+/// Every live token once `inputs` have run on `spec` up to `at` with `gate` as the engine's
+/// authority (with the engine's default configuration, as a recording node runs).
+pub fn marking_at(
+    spec: &NetSpec,
+    inputs: &str,
+    gate: authority::Gate,
+    at: Time,
+) -> Result<Vec<Arc<Token>>, NetFileError> {
+    let mut engine = Engine::new(spec.build()?, Config::default()).with_authority(Box::new(gate));
+    drive(&mut engine, inputs, Some(at));
+    // Expiries due by `at` happen first, as they would before the authorisation arrives.
+    if engine.advance(at).is_err() {
+        return Ok(Vec::new());
+    }
+    Ok(engine
+        .marking()
+        .into_iter()
+        .flat_map(|(_, ts)| ts)
+        .collect())
+}
+
+/// The labels `spec` declares missions.
+pub fn mission_labels(spec: &NetSpec) -> Vec<String> {
+    spec.roles.missions.iter().map(|(l, _)| l.clone()).collect()
+}
+
+/// The live tokens of `marking` whose labels the net declares vehicle commands.
+pub fn commands_in<'a>(
+    spec: &NetSpec,
+    marking: &'a [(Arc<str>, Vec<Arc<Token>>)],
+) -> Vec<&'a Arc<Token>> {
+    marking
+        .iter()
+        .flat_map(|(_, ts)| ts.iter())
+        .filter(|t| spec.roles.command(t.label()).is_some())
+        .collect()
 }
 
 /// The transitions with tokens in an input place that cannot fire, and why.

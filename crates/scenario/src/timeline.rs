@@ -65,6 +65,11 @@ fn dropped(r: &DropReason) -> String {
             format!("{place} needs payload field `{field}` of type {expected}")
         }
         DropReason::Invalid { problem } => problem.to_string(),
+        DropReason::Unauthorised {
+            place,
+            kind,
+            detail,
+        } => format!("refused by the authority of {place}: {detail} ({kind})"),
     }
 }
 
@@ -226,10 +231,12 @@ pub fn render_timeline(out: &RunOutput) -> String {
             }
         }
     }
-    for m in out.record.tokens_labelled("InterceptMission") {
-        if let Some(ev) = out.record.explain(m.id()) {
-            let _ = writeln!(s, "\nEvidence for {}:", tok(m));
-            s.push_str(&render_evidence(&ev));
+    for label in &out.missions {
+        for m in out.record.tokens_labelled(label) {
+            if let Some(ev) = out.record.explain(m.id()) {
+                let _ = writeln!(s, "\nEvidence for {}:", tok(m));
+                s.push_str(&render_evidence(&ev));
+            }
         }
     }
     s

@@ -168,9 +168,15 @@ fn bad_input_lines_are_recorded_and_the_run_goes_on() {
     let spec = coastal_net().expect("compiles");
     let nominal = builtin("nominal").expect("built-in").inputs;
     let mut lines: Vec<&str> = nominal.lines().collect();
-    lines.insert(2, "{\"at\": 10.1, \"token\": {\"label\": \"RadarTrack\"");
-    lines.insert(3, "{\"at\": 10.2, \"token\": {\"label\": \"RadarTrack\", \"topics\": [\"sensor/radar\"], \"source\": \"r\", \"confidence\": 0.9, \"ttl_s\": 5, \"payload\": {\"track_id\": 7}}}");
-    lines.insert(4, "{\"at\": 1.0}");
+    // After the authorisation: a bad line that becomes a token takes a token id, and earlier
+    // it would have renumbered the threat the authorisation is signed for.
+    let after = lines.len() - 1;
+    lines.insert(
+        after,
+        "{\"at\": 25.1, \"token\": {\"label\": \"RadarTrack\"",
+    );
+    lines.insert(after + 1, "{\"at\": 25.2, \"token\": {\"label\": \"RadarTrack\", \"topics\": [\"sensor/radar\"], \"source\": \"r\", \"confidence\": 0.9, \"ttl_s\": 5, \"payload\": {\"track_id\": 7}}}");
+    lines.insert(after + 2, "{\"at\": 1.0}");
     let text = lines.join("\n");
     let out = run(&spec, &text, Config::default()).expect("runs");
     assert_eq!(out.input_errors.len(), 3, "{:?}", out.input_errors);
@@ -303,6 +309,14 @@ fn rejections(out: &RunOutput) -> Vec<String> {
         .iter()
         .filter_map(|e| match &e.body {
             EventBody::InputRejected { reason, .. } => Some(reason.clone()),
+            EventBody::TokenDropped {
+                reason: tbcspn::DropReason::Unauthorised { detail, .. },
+                ..
+            } => Some(detail.to_string()),
+            EventBody::TokenDropped {
+                reason: tbcspn::DropReason::ExpiredOnArrival { .. },
+                token,
+            } if token.label() == "Authorisation" => Some("expired on arrival".into()),
             _ => None,
         })
         .collect()
@@ -354,9 +368,12 @@ fn a_replayed_or_expired_authorisation_is_refused() {
         1,
         "the first presentation counts"
     );
+    // The second presentation names a threat the first one's mission consumed: there is
+    // nothing left to authorise (and the gate's nonce memory would refuse it anyway: the
+    // authority crate's tests and the node's restart test show that on its own).
     let r = rejections(&out);
     assert_eq!(r.len(), 1, "{r:?}");
-    assert!(r[0].contains("replayed"), "{r:?}");
+    assert!(r[0].contains("its subject #9 is not live"), "{r:?}");
     let late = approve.replace("\"at\":25.0", "\"at\":150.0");
     let nominal = builtin("nominal")
         .expect("nominal")
@@ -393,12 +410,10 @@ fn an_authorisation_signed_by_a_revoked_key_is_refused() {
     let g = authority::Grant {
         decision: "approve".into(),
         mission_type: "intercept".into(),
+        subject: 9,
+        subject_digest: "unchecked: the key is refused first".into(),
+        deployment: scenario::DEPLOYMENT.into(),
         target: "trk-17".into(),
-        target_pos: tbcspn::Position {
-            e_m: 800.0,
-            n_m: 2400.0,
-            u_m: 120.0,
-        },
         reason: "leaked key".into(),
         issued: t(25.0),
         expires: t(145.0),

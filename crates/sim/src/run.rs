@@ -147,6 +147,9 @@ pub struct SimRun {
     pub objects: Vec<Object>,
     pub missions: Vec<MissionLog>,
     pub fallbacks: u32,
+    /// The keys the run's supervisor signed with (a recorded run's store keeps them, so its
+    /// replay checks every authorisation again).
+    pub registry: authority::Registry,
 }
 
 #[derive(Clone, Debug)]
@@ -306,7 +309,6 @@ struct Sim<'o, 'w> {
     to_vehicle: Queue<(usize, f64, Msg)>,
     auths: Queue<TokenDraft>,
     supervisor: Supervisor,
-    gate: authority::Gate,
     calls: Vec<netspec::Call>,
     operator: Option<&'o mut dyn Operator>,
     transport: Option<&'w mut dyn Transport>,
@@ -340,6 +342,18 @@ impl Sim<'_, '_> {
         // What the vehicle's end decoded is what it acts on, with the issue time it read.
         if let Some((issued, msg)) = carried {
             self.to_vehicle.push(arrive, (i, issued, msg));
+        }
+    }
+
+    /// Tells the engine's gate of every key the simulated keyring has made.
+    fn register_keys(&mut self) {
+        let registry = self.supervisor.keys.registry();
+        if let Some(gate) = self
+            .engine
+            .authority_mut()
+            .and_then(|a| a.as_any_mut().downcast_mut::<authority::Gate>())
+        {
+            gate.registry = registry;
         }
     }
 
@@ -606,6 +620,7 @@ impl Sim<'_, '_> {
                         let pos = payload_pos(tok, "pos");
                         let req = ThreatRequest {
                             threat: tok.id(),
+                            subject: tok.clone(),
                             target,
                             pos,
                             confidence: tok.confidence(),
@@ -985,7 +1000,10 @@ pub fn simulate_with(
     };
     let mut world = cond.world(opts.seed);
     let mut sim = Sim {
-        engine: Engine::new(net, config),
+        engine: Engine::new(net, config).with_authority(Box::new(authority::Gate::new(
+            authority::Registry::default(),
+            agents::supervisor::SIM_DEPLOYMENT,
+        ))),
         record: Record::new(),
         agents: Vec::new(),
         node: Node {
@@ -1005,7 +1023,6 @@ pub fn simulate_with(
             opts.policy.clone(),
             agents::supervisor::Keyring::simulated(opts.seed),
         ),
-        gate: authority::Gate::default(),
         calls: Vec::new(),
         operator,
         transport,
@@ -1134,22 +1151,11 @@ pub fn simulate_with(
             }
         }
         while let Some(d) = sim.auths.pop_due(t) {
-            // The node checks every authorisation as any other would: signature, key,
-            // scope, expiry, replay.
-            sim.gate.registry = sim.supervisor.keys.registry();
-            match sim.gate.admit(at(t), &d) {
-                Ok(()) => {
-                    sim.publish(t, d)?;
-                }
-                Err(why) => {
-                    let origin = d.head.source.to_string();
-                    sim.engine.reject_input(
-                        at(t),
-                        &origin,
-                        &format!("authorisation refused: {why}"),
-                    )?;
-                }
-            }
+            // The node's engine checks every authorisation as any other would (signature,
+            // key, subject, scope, expiry, replay); the simulated keyring registers a key
+            // the first time it signs, so the engine's gate learns of it first.
+            sim.register_keys();
+            sim.publish(t, d)?;
         }
         sim.engine.advance(at(t))?;
         sim.calls.push(netspec::Call::Advance { at: at(t) });
@@ -1191,6 +1197,7 @@ pub fn simulate_with(
     let fallbacks = sim.vehicles.iter().map(|v| v.fallbacks).sum();
     let end = sim.engine.now();
     let marking = sim.engine.marking();
+    let keys = sim.supervisor.keys.registry();
     let Sim {
         record,
         agents,
@@ -1213,10 +1220,12 @@ pub fn simulate_with(
             safety: Vec::new(),
             agents,
             calls,
+            missions: scenario::mission_labels(&spec),
         },
         observations,
         objects: world.objects,
         missions: node.missions,
         fallbacks,
+        registry: keys,
     })
 }

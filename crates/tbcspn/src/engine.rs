@@ -12,6 +12,7 @@
 //! leaves, exactly those searches are taken up again. Nothing else is ever re-examined (the
 //! property test checks the result against a fresh full search after every input).
 
+use crate::authority::{gate, Admitted, Authority, AuthorityRole};
 use crate::event::{Alternatives, Blocked, DropReason, Event, EventBody, Firing};
 use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
 use crate::place::PlaceStore;
@@ -120,6 +121,8 @@ pub struct Engine {
     seq: u64,
     rng: SplitMix64,
     events: Vec<Event>,
+    /// Decides what enters authority places from outside; none admits nothing there.
+    authority: Option<Box<dyn Authority>>,
 }
 
 impl Engine {
@@ -146,7 +149,20 @@ impl Engine {
             firings: 0,
             seq: 0,
             events: Vec::new(),
+            authority: None,
         }
+    }
+
+    /// Installs the authority that decides which outside tokens enter the net's authority
+    /// places. Without one, those places admit nothing from outside.
+    pub fn with_authority(mut self, authority: Box<dyn Authority>) -> Engine {
+        self.authority = Some(authority);
+        self
+    }
+
+    /// The installed authority, for its owner to update (its key registry, say).
+    pub fn authority_mut(&mut self) -> Option<&mut (dyn Authority + 'static)> {
+        self.authority.as_deref_mut()
     }
 
     pub fn net(&self) -> &Net {
@@ -191,10 +207,14 @@ impl Engine {
         let Some(p) = self.net.place_index(place) else {
             return Err(self.dropped(token, DropReason::NoSubscriber));
         };
+        let admitted = match self.authorise(&token, &[p]) {
+            Ok(a) => a,
+            Err(reason) => return Err(self.dropped(token, reason)),
+        };
         if let Err(reason) = self.admit(p, &token) {
             return Err(self.dropped(token, reason));
         }
-        self.place_token(p, &token);
+        self.place_input(p, &token, &admitted);
         let places = smallvec::smallvec![self.net.place_name(p).clone()];
         self.emit(EventBody::TokenEntered { token, places });
         Ok(id)
@@ -218,12 +238,16 @@ impl Engine {
         if targets.is_empty() {
             return Err(self.dropped(token, DropReason::NoSubscriber));
         }
+        let admitted = match self.authorise(&token, &targets) {
+            Ok(a) => a,
+            Err(reason) => return Err(self.dropped(token, reason)),
+        };
         let mut placed = smallvec::SmallVec::new();
         let mut last_drop = None;
         for p in targets {
             match self.admit(p, &token) {
                 Ok(()) => {
-                    self.place_token(p, &token);
+                    self.place_input(p, &token, &admitted);
                     placed.push(self.net.place_name(p).clone());
                 }
                 Err(reason) => last_drop = Some(self.dropped(token.clone(), reason)),
@@ -359,6 +383,39 @@ impl Engine {
     }
 
     /// Whether place `p` accepts `token`: room left and the schema satisfied.
+    /// The authority check of an outside token bound for `targets`: the one path by which
+    /// anything from outside reaches an authority place (`mark` and `publish` call it, and
+    /// place what it admits with its witness only).
+    fn authorise(&mut self, token: &Token, targets: &[PlaceIdx]) -> Result<Admitted, DropReason> {
+        let mut authority = self.authority.take();
+        let roles: smallvec::SmallVec<[(Arc<str>, Option<&AuthorityRole>); 4]> = targets
+            .iter()
+            .map(|p| {
+                let def = &self.net.places[p.0 as usize];
+                (def.name.clone(), def.authority.as_ref())
+            })
+            .collect();
+        let live = |place: &str, id: TokenId| {
+            let p = self.net.place_index(place)?;
+            self.places[p.0 as usize]
+                .iter()
+                .find(|t| t.id() == id)
+                .cloned()
+        };
+        let verdict = gate(self.clock, token, &roles, authority.as_mut(), &live);
+        self.authority = authority;
+        verdict.map_err(|(place, r)| DropReason::Unauthorised {
+            place,
+            kind: r.kind,
+            detail: Arc::from(r.detail),
+        })
+    }
+
+    /// Places an outside token; only [`Engine::authorise`]'s witness lets it.
+    fn place_input(&mut self, p: PlaceIdx, token: &Arc<Token>, _: &Admitted) {
+        self.place_token(p, token);
+    }
+
     fn admit(&self, p: PlaceIdx, token: &Token) -> Result<(), DropReason> {
         let def = &self.net.places[p.0 as usize];
         if self.places[p.0 as usize].len() >= def.capacity {

@@ -102,6 +102,13 @@ pub enum DropReason {
     },
     /// The draft itself is invalid.
     Invalid { problem: DraftProblem },
+    /// It was for an authority place and the engine's authority refused it (or none is
+    /// installed): `kind` names the refusal, `detail` says it in words.
+    Unauthorised {
+        place: Arc<str>,
+        kind: &'static str,
+        detail: Arc<str>,
+    },
 }
 
 /// What the record needs to name a transition's parts; built once per net and shared by

@@ -11,6 +11,7 @@
 //!
 //! Architecture invariant: nothing here reads the wall clock or touches the outside world.
 
+mod authority;
 mod engine;
 mod error;
 mod event;
@@ -23,6 +24,7 @@ mod time;
 mod token;
 mod value;
 
+pub use authority::{Authority, AuthorityRole, Petition, Refusal, SUBJECT_FIELD};
 pub use engine::{Config, Engine};
 pub use error::{Error, ErrorKind};
 pub use event::{

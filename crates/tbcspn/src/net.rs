@@ -5,6 +5,7 @@
 //! of any file format or expression language: guards and output expressions arrive as trait
 //! objects, so the engine stays free of parsers.
 
+use crate::authority::AuthorityRole;
 use crate::time::Span;
 use crate::token::{FieldName, Payload, Token, TokenHead};
 use crate::value::ValueKind;
@@ -206,6 +207,9 @@ pub struct PlaceDef {
     pub capacity: usize,
     /// Payload fields every token in the place must carry, with their kinds.
     pub schema: Vec<(Arc<str>, ValueKind)>,
+    /// Set for an authority place: outside tokens enter it only through the engine's
+    /// [`Authority`](crate::Authority), naming a live subject.
+    pub authority: Option<AuthorityRole>,
 }
 
 impl PlaceDef {
@@ -215,7 +219,17 @@ impl PlaceDef {
             subscriptions: Vec::new(),
             capacity: 1_000_000,
             schema: Vec::new(),
+            authority: None,
         }
+    }
+    /// Makes this an authority place whose tokens' subjects live in `subjects`, with their
+    /// position in `position_field`.
+    pub fn authority(mut self, subjects: &[&str], position_field: &str) -> PlaceDef {
+        self.authority = Some(AuthorityRole {
+            subjects: subjects.iter().map(|s| Arc::from(*s)).collect(),
+            position_field: Arc::from(position_field),
+        });
+        self
     }
     pub fn subscribe(mut self, topic: &str) -> PlaceDef {
         self.subscriptions.push(Subscription {
@@ -390,6 +404,8 @@ pub enum NetError {
     WindowedInhibitorWithoutWindow { transition: String, place: String },
     ZeroCapacity { place: String },
     RelevanceOutOfRange { place: String, topic: String },
+    AuthorityWithoutSubject { place: String },
+    UnknownSubjectPlace { place: String, subject: String },
 }
 
 impl fmt::Display for NetError {
@@ -420,6 +436,14 @@ impl fmt::Display for NetError {
             NetError::RelevanceOutOfRange { place, topic } => write!(
                 f,
                 "place `{place}`: relevance_min for topic `{topic}` is outside [0, 1]"
+            ),
+            NetError::AuthorityWithoutSubject { place } => write!(
+                f,
+                "authority place `{place}` names no subject places (what its decisions are about)"
+            ),
+            NetError::UnknownSubjectPlace { place, subject } => write!(
+                f,
+                "authority place `{place}`: subject place `{subject}` does not exist"
             ),
         }
     }
@@ -548,6 +572,20 @@ impl NetBuilder {
                         topic: s.topic.to_string(),
                     });
                 }
+            }
+        }
+        for p in &self.places {
+            let Some(role) = &p.authority else { continue };
+            if role.subjects.is_empty() {
+                errors.push(NetError::AuthorityWithoutSubject {
+                    place: p.name.to_string(),
+                });
+            }
+            for s in role.subjects.iter().filter(|s| !index.contains_key(*s)) {
+                errors.push(NetError::UnknownSubjectPlace {
+                    place: p.name.to_string(),
+                    subject: s.to_string(),
+                });
             }
         }
         let mut seen = BTreeMap::new();

@@ -439,7 +439,8 @@ impl<'a> Explorer<'a> {
                 record_not_fired: false,
                 ..Config::default()
             },
-        );
+        )
+        .with_authority(Box::new(crate::model_authority::ModelAuthority));
         let all = if self.space.inputs.len() == 64 {
             u64::MAX
         } else {
@@ -515,7 +516,8 @@ impl<'a> Explorer<'a> {
                 parent: node.trail.clone(),
             }));
             // A refused token (stale on arrival, no subscriber) is an event like any other.
-            let _ = child.engine.inject(now, input.at(now));
+            let draft = crate::model_authority::bind(self.spec, &child.engine, input.at(now));
+            let _ = child.engine.inject(now, draft);
             self.observe(&mut child);
             self.out.stats.transitions += 1;
             stack.push(child);

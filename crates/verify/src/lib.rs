@@ -13,6 +13,7 @@
 //! from the input space.
 
 pub mod explore;
+pub mod model_authority;
 pub mod props;
 pub mod space;
 pub mod structure;
@@ -153,7 +154,8 @@ pub fn replay(
             record_not_fired: false,
             ..Config::default()
         },
-    );
+    )
+    .with_authority(Box::new(model_authority::ModelAuthority));
     let mut track = Track::new(props.len());
     let mut max = Default::default();
     let mut out = Vec::new();
@@ -164,6 +166,8 @@ pub fn replay(
         })?;
         match ev.token {
             Some(d) => {
+                let d = model_authority::bind(spec, &engine, d);
+                // A refused token is an event like any other.
                 let _ = engine.inject(ev.at, d);
             }
             None => engine.advance(ev.at).map_err(VerifyError::Engine)?,

@@ -112,16 +112,20 @@ fn the_verifier_reaches_exactly_the_outcomes_of_every_engine_run() {
             orders = next;
         }
         for order in orders {
+            // The verifier's model of the gate: an authorisation is signed for the live
+            // threat it answers (none before it exists).
             let mut e = Engine::new(
                 spec.build().expect("builds"),
                 Config {
                     record_not_fired: false,
                     ..Config::default()
                 },
-            );
+            )
+            .with_authority(Box::new(verify::model_authority::ModelAuthority));
             for i in order {
                 let t = choices[i][pick[i]].expect("chosen");
-                let _ = e.inject(t, space.inputs[i].at(t));
+                let d = verify::model_authority::bind(&spec, &e, space.inputs[i].at(t));
+                let _ = e.inject(t, d);
             }
             e.advance(end).expect("advances");
             let produced: BTreeSet<String> = e

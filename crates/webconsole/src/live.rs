@@ -4,7 +4,7 @@
 //! snapshot it publishes after every change and sends it commands.
 
 use crate::users::Role;
-use authority::{Grant, Key};
+use authority::Key;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -64,6 +64,8 @@ pub struct LiveConfig {
     pub operators: Vec<(String, Role)>,
     /// Faults injected into the simulated executors (`scenario::COMPROMISED_UAV1`), or none.
     pub faults: scenario::FaultPlan,
+    /// The operators' keys' period of validity (s of engine time: from, until).
+    pub key_valid_s: (f64, f64),
 }
 
 const POLICY: &str = include_str!("../../../policies/coastal.toml");
@@ -179,10 +181,12 @@ impl Live {
             }
             let key = load_key(&cfg.keys_dir, name)?;
             registry.push_str(&format!(
-                "\n# Console operator {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\narea = {SEA}\nvalid_from_s = 0\nvalid_until_s = 86400\n",
+                "\n# Console operator {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\narea = {SEA}\nvalid_from_s = {:?}\nvalid_until_s = {:?}\n",
                 key.id,
                 key.holder,
-                key.public_hex()
+                key.public_hex(),
+                cfg.key_valid_s.0,
+                cfg.key_valid_s.1,
             ));
             keys.insert(name.clone(), key);
         }
@@ -221,17 +225,18 @@ impl Live {
     /// Hands new executor commands to the simulated vehicles (controller → safety board →
     /// motors) and keeps the boards' interventions for the record view.
     fn execute_new(&mut self) {
-        let commands: Vec<Arc<tbcspn::Token>> = ["uav_command", "ugv_command"]
-            .iter()
-            .flat_map(|p| self.node.engine().tokens_in(p))
+        let marking = self.node.engine().marking();
+        let commands: Vec<Arc<tbcspn::Token>> = scenario::commands_in(&self.spec, &marking)
+            .into_iter()
             .filter(|t| !self.executed.contains(&t.id().0))
+            .cloned()
             .collect();
         if commands.is_empty() {
             return;
         }
         self.executed.extend(commands.iter().map(|t| t.id().0));
         let refs: Vec<&Arc<tbcspn::Token>> = commands.iter().collect();
-        let (_, safety) = scenario::execute(&refs, self.faults, 1);
+        let (_, safety) = scenario::execute(&self.spec, &refs, self.faults, 1);
         self.safety.extend(
             safety
                 .iter()
@@ -324,20 +329,18 @@ impl Live {
             .max(self.node.engine().now());
         self.nonce += 1;
         let target = str_of(tok.payload().get("target"));
-        let grant = Grant {
-            decision: if approve { "approve" } else { "deny" }.into(),
-            mission_type: "intercept".into(),
-            target: target.clone(),
-            target_pos: pos(tok.payload().get("pos")).unwrap_or(Position {
-                e_m: 0.0,
-                n_m: 0.0,
-                u_m: 0.0,
-            }),
-            reason: reason.to_string(),
-            issued: now,
-            expires: now.plus(Span(120_000_000)),
-            nonce: format!("{}/{}-{}", key.id, now.0, self.nonce),
-        };
+        // Signed for this very threat token in this node's deployment: the gate checks the
+        // scope against the threat's own position.
+        let grant = authority::grant_for(
+            &tok,
+            self.node.deployment(),
+            if approve { "approve" } else { "deny" },
+            "intercept",
+            reason,
+            now,
+            now.plus(Span(120_000_000)),
+            &format!("{}/{}-{}", key.id, now.0, self.nonce),
+        );
         let draft = authority::sign(key, &grant, vec![]);
         let line = netspec::draft_line(now, &draft);
         let before = self.node.record().events().len();
@@ -349,6 +352,10 @@ impl Live {
             .iter()
             .find_map(|e| match &e.body {
                 EventBody::InputRejected { reason, .. } => Some(reason.clone()),
+                EventBody::TokenDropped {
+                    reason: tbcspn::DropReason::Unauthorised { detail, .. },
+                    ..
+                } => Some(format!("authorisation refused: {detail}")),
                 _ => None,
             });
         let entry = json!({

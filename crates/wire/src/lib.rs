@@ -17,7 +17,7 @@ use bridges::mavlink::{guided, Geo, Link};
 use bridges::onvif::{self, CameraPose};
 use mavlink::dialects::common::{MavCmd, MavMessage, MavResult, COMMAND_ACK_DATA};
 use netspec::{parse_inputs, Call, NetFileError, NetSpec};
-use scenario::{execute_dispatched, is_authorisation, Dispatched, FaultPlan, RunOutput};
+use scenario::{execute_dispatched, Dispatched, FaultPlan, RunOutput};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -327,64 +327,54 @@ pub fn run(
     inputs: &str,
     config: Config,
     faults: FaultPlan,
-    gate: &mut authority::Gate,
+    gate: authority::Gate,
     domain: u16,
 ) -> Result<(RunOutput, Traffic), WireError> {
     let seed = config.seed;
-    let mut engine = Engine::new(spec.build().map_err(WireError::Net)?, config);
+    let mut engine =
+        Engine::new(spec.build().map_err(WireError::Net)?, config).with_authority(Box::new(gate));
     let feeds = Feeds::new()?;
     let mut traffic = Traffic::default();
     let mut record = tbcspn::Record::new();
     let mut calls = Vec::new();
     let mut input_errors = Vec::new();
     for item in parse_inputs(inputs) {
-        let call = match item {
-            Ok(ev) => match ev.token {
-                Some(d) if is_authorisation(&d) => match gate.admit(ev.at, &d) {
-                    Ok(()) => Call::Inject {
-                        at: ev.at,
-                        draft: d,
-                    },
-                    Err(why) => Call::Reject {
-                        at: ev.at,
-                        origin: format!("inputs:{}", ev.line),
-                        reason: format!("authorisation refused: {why}"),
-                    },
-                },
-                Some(d) => match over_the_wire(&d, &feeds, &mut traffic)? {
-                    Some(w) => Call::Inject {
-                        at: ev.at,
-                        draft: w,
-                    },
-                    None => Call::Inject {
-                        at: ev.at,
-                        draft: d,
-                    },
-                },
-                None => Call::Advance { at: ev.at },
-            },
+        let line = match &item {
+            Ok(ev) => ev.line,
+            Err(e) => e.line,
+        };
+        let origin = format!("inputs:{line}");
+        // Reports travel through their wire format and back; the engine then decides as it
+        // does for any input (authorisations are checked by its authority, on every path).
+        let item = match item {
+            Ok(mut ev) => {
+                if let Some(d) = &ev.token {
+                    if let Some(w) = over_the_wire(d, &feeds, &mut traffic)? {
+                        ev.token = Some(w);
+                    }
+                }
+                Ok(ev)
+            }
             Err(e) => {
-                let c = Call::Reject {
-                    at: engine.now(),
-                    origin: format!("inputs:{}", e.line),
-                    reason: e.message.clone(),
-                };
-                input_errors.push(e);
-                c
+                input_errors.push(e.clone());
+                Err(e)
             }
         };
-        let _ = call.apply(&mut engine);
-        calls.push(call);
+        let (made, result) =
+            Call::for_input(&item, engine.now(), &origin).feed(&mut engine, &origin);
+        calls.extend(made);
+        if let (Ok(_), Err(e)) = (&item, result) {
+            input_errors.push(netspec::InputLineError {
+                line,
+                message: e.to_string(),
+            });
+        }
         record.extend(engine.take_events());
     }
     let marking = engine.marking();
     let waiting = scenario::waiting(&engine, spec, &marking);
-    let commands: Vec<&Arc<tbcspn::Token>> = marking
-        .iter()
-        .flat_map(|(_, ts)| ts.iter())
-        .filter(|t| matches!(t.label(), "UAVCommand" | "UGVCommand"))
-        .collect();
-    let sent = scenario::dispatched(&commands);
+    let commands = scenario::commands_in(spec, &marking);
+    let sent = scenario::dispatched(&spec.roles, &commands);
     let (received, refused) = deliver(&sent, domain, &mut traffic)?;
     traffic.received = received;
     // A frame the node's link refused (bad signature, replay, unsigned, malformed) is an
@@ -411,6 +401,7 @@ pub fn run(
             safety,
             agents: Vec::new(),
             calls,
+            missions: scenario::mission_labels(spec),
         },
         traffic,
     ))
@@ -428,7 +419,7 @@ fn deliver(
     let gcs = bind()?;
     let mut autopilots: BTreeMap<String, (UdpSocket, Link)> = BTreeMap::new();
     for (i, c) in sent.iter().enumerate() {
-        if c.label == "UAVCommand" {
+        if c.executor == "quadrotor" {
             let sys = 1 + i as u8;
             let (sock, link) = match autopilots.entry(c.vehicle.clone()) {
                 std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),

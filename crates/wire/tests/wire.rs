@@ -21,9 +21,12 @@ fn nominal_on_the_wire_ends_as_it_does_in_process() {
     let b = scenario::builtin("nominal").expect("nominal");
     let local = scenario::run_with_faults(&spec, b.inputs, Config::default(), b.faults)
         .expect("in process");
-    let mut gate = authority::Gate::new(scenario::coastal_registry().expect("registry"));
-    let (wired, traffic) = wire::run(&spec, b.inputs, Config::default(), b.faults, &mut gate, 41)
-        .expect("on the wire");
+    let gate = authority::Gate::new(
+        scenario::coastal_registry().expect("registry"),
+        scenario::DEPLOYMENT,
+    );
+    let (wired, traffic) =
+        wire::run(&spec, b.inputs, Config::default(), b.faults, gate, 41).expect("on the wire");
     assert_eq!(firings(&wired), firings(&local));
     assert!(firings(&wired).contains(&"t6_mission_release".to_string()));
     assert_eq!(wired.record.tokens_labelled("InterceptMission").len(), 1);
@@ -44,14 +47,7 @@ fn nominal_on_the_wire_ends_as_it_does_in_process() {
         (2, 2, 1)
     );
     // What the vehicles received is what was sent, to MAVLink's 1e-7° and f32 altitude.
-    let sent = scenario::dispatched(
-        &wired
-            .marking
-            .iter()
-            .flat_map(|(_, ts)| ts.iter())
-            .filter(|t| matches!(t.label(), "UAVCommand" | "UGVCommand"))
-            .collect::<Vec<_>>(),
-    );
+    let sent = scenario::dispatched(&spec.roles, &scenario::commands_in(&spec, &wired.marking));
     assert_eq!(sent.len(), traffic.received.len());
     for (s, r) in sent.iter().zip(&traffic.received) {
         assert_eq!((&s.vehicle, &s.label), (&r.vehicle, &r.label));
@@ -76,9 +72,12 @@ fn a_compromised_worker_is_contained_on_the_wire_too() {
     let b = scenario::builtin("compromised-worker").expect("scenario");
     let local = scenario::run_with_faults(&spec, b.inputs, Config::default(), b.faults)
         .expect("in process");
-    let mut gate = authority::Gate::new(scenario::coastal_registry().expect("registry"));
-    let (wired, _) = wire::run(&spec, b.inputs, Config::default(), b.faults, &mut gate, 42)
-        .expect("on the wire");
+    let gate = authority::Gate::new(
+        scenario::coastal_registry().expect("registry"),
+        scenario::DEPLOYMENT,
+    );
+    let (wired, _) =
+        wire::run(&spec, b.inputs, Config::default(), b.faults, gate, 42).expect("on the wire");
     let outcome = |o: &scenario::RunOutput| {
         o.vehicles
             .iter()

@@ -1,0 +1,141 @@
+//! Authority places and the one way into them.
+//!
+//! A net declares some places *authority places* ([`AuthorityRole`] on a [`PlaceDef`]): the
+//! places that hold a supervisor's decisions. A token may enter one from outside only when the
+//! engine's installed [`Authority`] admits it, and only naming a *subject*: a live token, in one
+//! of the place's declared subject places, that the decision is about. This module owns that
+//! check; [`Engine`](crate::Engine) calls it from the one function every outside token goes
+//! through (`mark`, `publish` and `inject` all do), and places an outside token only with the
+//! [`Admitted`] witness that check returns. Tokens a firing produces are the net's own and are
+//! not checked here.
+//!
+//! It must not verify signatures or know keys: that is an [`Authority`] implementation's job
+//! (the `authority` crate's gate). Without one installed, authority places admit nothing.
+//!
+//! [`PlaceDef`]: crate::PlaceDef
+
+use crate::token::{Token, TokenId};
+use crate::{Time, Value};
+use std::fmt;
+use std::sync::Arc;
+
+/// The payload field in which an authority token names its subject: the subject token's id.
+pub const SUBJECT_FIELD: &str = "subject";
+
+/// What makes a place an authority place.
+#[derive(Clone, Debug, PartialEq)]
+pub struct AuthorityRole {
+    /// The places an authority token's subject must be live in.
+    pub subjects: Vec<Arc<str>>,
+    /// The subject's payload field holding its position: scope (an area) is checked against
+    /// it, never against anything the signer claims.
+    pub position_field: Arc<str>,
+}
+
+/// What an [`Authority`] is asked about one token.
+#[derive(Debug)]
+pub struct Petition<'a> {
+    pub now: Time,
+    /// The authority place the token is for.
+    pub place: &'a str,
+    pub token: &'a Token,
+    /// The live subject the token names, found by the engine in a declared subject place.
+    pub subject: &'a Token,
+    /// The subject's position field (as declared by the net).
+    pub position_field: &'a str,
+}
+
+/// Why an authority token was refused, as recorded.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Refusal {
+    /// A short, stable name callers can branch on (`bad_signature`, `out_of_scope`, …).
+    pub kind: &'static str,
+    pub detail: String,
+}
+
+impl fmt::Display for Refusal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.kind, self.detail)
+    }
+}
+
+/// Decides which tokens may enter authority places.
+///
+/// Implementations must be deterministic (the same petitions in the same order get the same
+/// answers: replay and verification depend on it) and must not do I/O. They must remember
+/// what they need to refuse a replay (nonces) themselves, whatever the answer was.
+pub trait Authority: fmt::Debug + Send + Sync {
+    fn admit(&mut self, p: &Petition<'_>) -> Result<(), Refusal>;
+    /// A copy with the same memory (the verifier branches engines by cloning them).
+    fn clone_box(&self) -> Box<dyn Authority>;
+    /// The implementation, for its owner to reach (to update a key registry, say); it must
+    /// not be a way to admit anything but through [`Authority::admit`].
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
+}
+
+impl Clone for Box<dyn Authority> {
+    fn clone(&self) -> Self {
+        self.clone_box()
+    }
+}
+
+/// Proof that an outside token passed the authority check for the places it is going to.
+/// Only [`gate`] makes one; the engine places outside tokens only with one.
+#[derive(Debug)]
+pub(crate) struct Admitted(());
+
+/// The one check: `token` may go to `targets` (the places it would enter) if none of them is
+/// an authority place, or if `authority` admits it for the first authority place among them,
+/// naming a subject that `live` finds in one of that place's subject places.
+pub(crate) fn gate(
+    now: Time,
+    token: &Token,
+    targets: &[(Arc<str>, Option<&AuthorityRole>)],
+    authority: Option<&mut Box<dyn Authority>>,
+    live: &dyn Fn(&str, TokenId) -> Option<Arc<Token>>,
+) -> Result<Admitted, (Arc<str>, Refusal)> {
+    let Some((place, role)) = targets.iter().find_map(|(p, r)| r.map(|r| (p.clone(), r))) else {
+        return Ok(Admitted(()));
+    };
+    let refuse = |kind, detail: String| Err((place.clone(), Refusal { kind, detail }));
+    let Some(authority) = authority else {
+        return refuse(
+            "no_authority",
+            "no authority is installed in this engine, so its authority places admit nothing"
+                .into(),
+        );
+    };
+    let id = match token.payload().get(SUBJECT_FIELD) {
+        Some(Value::Int(i)) if *i > 0 => TokenId(*i as u64),
+        _ => {
+            return refuse(
+                "no_subject",
+                format!("an authority token must name its subject's token id in `{SUBJECT_FIELD}`"),
+            )
+        }
+    };
+    let Some(subject) = role.subjects.iter().find_map(|s| live(s, id)) else {
+        return refuse(
+            "no_subject",
+            format!(
+                "its subject {id} is not live in {}",
+                role.subjects
+                    .iter()
+                    .map(|s| &**s)
+                    .collect::<Vec<_>>()
+                    .join(" or ")
+            ),
+        );
+    };
+    let petition = Petition {
+        now,
+        place: &place,
+        token,
+        subject: &subject,
+        position_field: &role.position_field,
+    };
+    match authority.admit(&petition) {
+        Ok(()) => Ok(Admitted(())),
+        Err(r) => Err((place, r)),
+    }
+}

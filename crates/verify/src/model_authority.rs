@@ -1,0 +1,69 @@
+//! The verifier's model of the gate: an authorisation in an input space stands for one that a
+//! person validly signed for the subject they saw.
+//!
+//! The explorer checks coordination, not cryptography (the `authority` crate's gate is tested
+//! on its own, attack by attack): an input bound for one of the net's authority places is
+//! bound, as it arrives, to the first live token of that place's subject places (what a
+//! supervisor would sign for), and [`ModelAuthority`] admits what names a live subject, which
+//! the engine has already checked. With no live subject, the input names none and the engine
+//! refuses it, as it would refuse a real one: nobody can sign for a threat that is not there.
+//! It must not be installed in anything that runs missions; it lives here, in the pure
+//! verifier, and the architecture test refuses any other implementation outside `authority`.
+
+use netspec::NetSpec;
+use std::sync::Arc;
+use tbcspn::{Authority, Engine, Petition, Refusal, TokenDraft, Value, SUBJECT_FIELD};
+
+/// Admits every authority token that names a live subject (the engine checks that).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ModelAuthority;
+
+impl Authority for ModelAuthority {
+    fn admit(&mut self, _: &Petition<'_>) -> Result<(), Refusal> {
+        Ok(())
+    }
+    fn clone_box(&self) -> Box<dyn Authority> {
+        Box::new(*self)
+    }
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
+    }
+}
+
+/// The subject places of the authority place `draft` is bound for, if it is bound for one.
+fn subjects_for<'a>(spec: &'a NetSpec, draft: &TokenDraft) -> Option<&'a [String]> {
+    spec.roles.authority.iter().find_map(|a| {
+        let place = spec.places.iter().find(|p| p.name == a.place)?;
+        let subscribed = draft
+            .head
+            .topics
+            .iter()
+            .any(|t| place.topics.iter().any(|(name, _)| **name == *t.name));
+        subscribed.then_some(a.subjects.as_slice())
+    })
+}
+
+/// `draft` as it arrives: an authority input is signed for the first live subject.
+pub fn bind(spec: &NetSpec, engine: &Engine, draft: TokenDraft) -> TokenDraft {
+    let Some(subjects) = subjects_for(spec, &draft) else {
+        return draft;
+    };
+    let Some(subject) = subjects
+        .iter()
+        .flat_map(|p| engine.tokens_in(p))
+        .min_by_key(|t| t.id())
+    else {
+        return draft;
+    };
+    let mut fields: Vec<(Arc<str>, Value)> = draft
+        .payload
+        .iter()
+        .filter(|(k, _)| *k != SUBJECT_FIELD)
+        .map(|(k, v)| (Arc::from(k), v.clone()))
+        .collect();
+    fields.push((Arc::from(SUBJECT_FIELD), Value::Int(subject.id().0 as i64)));
+    TokenDraft {
+        payload: tbcspn::Payload::new(fields),
+        ..draft
+    }
+}
