@@ -1128,7 +1128,11 @@ fn explain(
             continue;
         }
         let t = &n.token;
-        let f = |k: &str| t.payload().get(k).map_or("-".into(), |v| v.to_string());
+        let f = |k: &str| match t.payload().get(k) {
+            Some(tbcspn::Value::Str(s)) => s.to_string(),
+            Some(v) => v.to_string(),
+            None => "-".into(),
+        };
         let us = |k: &str| match t.payload().get(k) {
             Some(tbcspn::Value::Int(v)) => format!("{:.3}", *v as f64 / 1e6),
             _ => "-".into(),

@@ -259,7 +259,7 @@ fn a_recorded_run_verifies_replays_explains_and_tampering_is_named() {
         "RadarTrack",
         "RfDetection",
         "EoDetection",
-        "Authorised by operator/lt.rossi",
+        "Decided by operator/lt.rossi (key lt.rossi-2027): approve intercept for #9 (target trk-17",
         "UAVCommand",
         "Safety interventions",
         "Cut",
@@ -323,23 +323,67 @@ fn keys_new_writes_an_owner_only_file_and_never_prints_the_secret() {
     }
     let (ok, _, err) = gswarm(&["keys", "new", "--id", "x", "--holder", "y", "--out", &kp]);
     assert!(!ok && err.contains("must not exist"), "{err}");
-    // What it signs passes a registry that lists it.
-    let (ok, line, err) = gswarm(&[
-        "auth",
-        "sign",
-        "--key",
-        &kp,
-        "--at",
-        "25",
-        "--target",
-        "trk-17",
-        "--pos",
-        "800,2400,120",
-        "--reason",
-        "test",
-    ]);
+    // What it signs, for the ConfirmedThreat #9 of the case study's evidence, releases the
+    // mission in a run whose registry lists the key.
+    let sensors: String = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/coastal/nominal.jsonl"
+    ))
+    .expect("nominal")
+    .lines()
+    .filter(|l| !l.contains("\"Authorisation\""))
+    .map(|l| format!("{l}\n"))
+    .collect();
+    let events = dir.join("sensors.jsonl");
+    std::fs::write(&events, &sensors).expect("events");
+    let public = out
+        .lines()
+        .find_map(|l| l.strip_prefix("public key "))
+        .expect("public key");
+    let registry = dir.join("registry.toml");
+    std::fs::write(
+        &registry,
+        format!("[[key]]\nid = \"me-1\"\nholder = \"operator/me\"\npublic = \"{public}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 86400\n"),
+    )
+    .expect("registry");
+    let (ev, reg) = (events.display().to_string(), registry.display().to_string());
+    let sign = |subject: &str| {
+        gswarm(&[
+            "auth",
+            "sign",
+            "--key",
+            &kp,
+            "--at",
+            "25",
+            "--subject",
+            subject,
+            "--events",
+            &ev,
+            "--registry",
+            &reg,
+            "--reason",
+            "test",
+        ])
+    };
+    let (ok, line, err) = sign("9");
     assert!(ok, "{err}");
-    assert!(line.contains("\"key_id\":\"me-1\"") && line.contains("\"signature\""));
+    assert!(line.contains("\"key_id\":\"me-1\"") && line.contains("\"subject\":9"));
+    assert!(err.contains("signed for #9 ConfirmedThreat"), "{err}");
+    let with = dir.join("with.jsonl");
+    // The signed line goes where the operator's answer would come: before the last instant.
+    let (head, last) = sensors.trim_end().rsplit_once('\n').expect("lines");
+    std::fs::write(&with, format!("{head}\n{line}{last}\n")).expect("events");
+    let (ok, run, err) = gswarm(&[
+        "run",
+        "--events",
+        &with.display().to_string(),
+        "--registry",
+        &reg,
+    ]);
+    assert!(ok && run.contains("t6_mission_release fired"), "{run}{err}");
+    // No token #99 is live at 25 s: nothing to sign for.
+    let (ok, _, err) = sign("99");
+    assert!(!ok && err.contains("no token #99 is live at 25 s"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

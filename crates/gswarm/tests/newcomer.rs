@@ -141,10 +141,10 @@ fn a_missing_file_names_its_path_and_the_command_that_makes_it() {
             "me.key",
             "--at",
             "25",
-            "--target",
-            "trk-17",
-            "--pos",
-            "800,2400,120",
+            "--subject",
+            "9",
+            "--events",
+            "e.jsonl",
             "--reason",
             "ROE",
         ],
@@ -188,7 +188,16 @@ fn nonsensical_arguments_are_refused_with_the_valid_range() {
     let dir = scratch("args");
     let sign = |extra: &[&'static str]| -> Vec<&'static str> {
         let mut v = vec![
-            "auth", "sign", "--key", "k", "--target", "trk-17", "--pos", "1,2,3", "--reason", "r",
+            "auth",
+            "sign",
+            "--key",
+            "k",
+            "--subject",
+            "9",
+            "--events",
+            "e.jsonl",
+            "--reason",
+            "r",
         ];
         v.extend_from_slice(extra);
         v

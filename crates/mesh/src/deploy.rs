@@ -49,6 +49,12 @@ pub enum Happening {
         vehicle: String,
         mission_id: String,
     },
+    /// The command node's engine refused an authorisation (its gate's reason): no mission.
+    Refused {
+        target: String,
+        kind: &'static str,
+        detail: String,
+    },
 }
 
 /// A vehicle's id from its sector and slot: slots 0 and 1 are UAVs, the others UGVs.
@@ -260,16 +266,26 @@ pub struct CommandNode {
 /// The deployment an in-process command node runs as.
 pub const COMMAND_DEPLOYMENT: &str = "guarded-swarms/mesh-command";
 
+/// The harbour's no-engagement zone of the coastal case study (`policies/coastal.toml`).
+pub const HARBOUR: [[f64; 2]; 4] = [
+    [-700.0, -900.0],
+    [700.0, -900.0],
+    [700.0, 150.0],
+    [-700.0, 150.0],
+];
+
 /// The in-process deployment's standing delegation: a simulated key, and the registry that
-/// lets it authorise interception over the sea approaches only.
+/// lets it authorise interception anywhere within 20 km of the site except over the harbour
+/// (the sectors of an in-process site surround it).
 pub fn simulated_delegation() -> (authority::Key, authority::Registry) {
     let key = authority::Key::from_seed("delegation-command/sim", "delegation:command", [42; 32]);
-    let sea = authority::Polygon(vec![
-        [-8000.0, 150.0],
-        [8000.0, 150.0],
-        [8000.0, 9000.0],
-        [-8000.0, 9000.0],
-    ]);
+    // One even-odd polygon with a hole: the square, then the harbour, joined by an edge that
+    // is walked both ways (so a ray crosses it twice, or not at all).
+    let r = 20_000.0;
+    let mut ring = vec![[-r, -r], [r, -r], [r, r], [-r, r], [-r, -r]];
+    ring.extend(HARBOUR);
+    ring.push(HARBOUR[0]);
+    let sea = authority::Polygon(ring);
     let registry = authority::Registry {
         keys: vec![key.registration(&["intercept"], Some(sea), 0.0, 1.0e9)],
     };
@@ -356,6 +372,17 @@ impl CommandNode {
                 }
             }
             for x in self.engine.take_events() {
+                if let EventBody::TokenDropped {
+                    reason: tbcspn::DropReason::Unauthorised { kind, detail, .. },
+                    ..
+                } = &x.body
+                {
+                    happened.push(Happening::Refused {
+                        target: target.clone(),
+                        kind,
+                        detail: detail.to_string(),
+                    });
+                }
                 let EventBody::Fired(f) = &x.body else {
                     continue;
                 };

@@ -360,3 +360,42 @@ fn reports_far_from_a_boundary_never_cross_sectors() {
     let st = d.bus.stats();
     assert_eq!(st.messages, st.puts, "one receiver per publication: {st:?}");
 }
+
+/// Issue 16: the command node used to inject an unsigned Authorisation past any gate for
+/// whatever ConfirmedThreat came over the bus. Now its standing delegation signs a decision
+/// for the threat token, and the engine's gate checks it against that token's own position: a
+/// threat whose (forged) position is over the harbour is refused, recorded, and released
+/// nowhere; the same threat over the sea is released once.
+#[test]
+fn a_confirmed_threat_with_a_forged_position_over_the_harbour_is_not_authorised() {
+    let (key, registry) = mesh::deploy::simulated_delegation();
+    let mut node = mesh::deploy::CommandNode::new(key, registry).expect("node");
+    let threat = |target: &str, e: f64, n: f64| {
+        format!(
+            "{{\"at\": 20.0, \"token\": {{\"label\": \"ConfirmedThreat\", \"topics\": [\"coord/threat\"], \"source\": \"sector/s0\", \"confidence\": 0.97, \"ttl_s\": 300, \"payload\": {{\"target\": \"{target}\", \"pos\": {{\"$pos\": [{e}, {n}, 120.0]}}}}}}}}"
+        )
+    };
+    let (_, happened) = node.on(
+        "gswarm/s0/coord/ConfirmedThreat",
+        threat("trk-forged", 0.0, -300.0).as_bytes(),
+    );
+    assert!(
+        happened.iter().any(|h| matches!(h, Happening::Refused { kind: "out_of_scope", target, .. } if target == "trk-forged")),
+        "{happened:?}"
+    );
+    assert!(
+        !happened
+            .iter()
+            .any(|h| matches!(h, Happening::Mission { .. })),
+        "{happened:?}"
+    );
+    let (_, happened) = node.on(
+        "gswarm/s0/coord/ConfirmedThreat",
+        threat("trk-sea", 800.0, 2400.0).as_bytes(),
+    );
+    let missions: Vec<&Happening> = happened
+        .iter()
+        .filter(|h| matches!(h, Happening::Mission { .. }))
+        .collect();
+    assert_eq!(missions.len(), 1, "{happened:?}");
+}
