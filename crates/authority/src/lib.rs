@@ -197,9 +197,14 @@ pub struct Grant {
 
 const FORMAT: &str = "guarded-swarms/authorisation/v2";
 
-fn canonical(g: &Grant, authorised_by: &str, key_id: &str) -> Vec<u8> {
+/// What is signed: the format, the token's label and topics (so a decision cannot be routed to
+/// another place than the one it was signed for), then the grant, the signer and the key.
+fn canonical(head: &TokenHead, g: &Grant, authorised_by: &str, key_id: &str) -> Vec<u8> {
+    let topics: Vec<&str> = head.topics.iter().map(|t| &*t.name).collect();
     serde_json::json!([
         FORMAT,
+        &*head.label,
+        topics,
         g.decision,
         g.mission_type,
         g.subject,
@@ -234,10 +239,24 @@ pub fn subject_digest(subject: &Token) -> String {
 
 pub const AUTHORISATION_TOPIC: &str = "supervisor/authorisation";
 
-/// Signs a grant: the Authorisation token draft, its source the key's holder.
+/// Signs a grant: the Authorisation token draft on the supervisor's topic, its source the
+/// key's holder.
 pub fn sign(key: &Key, g: &Grant, extra: Vec<(&str, Value)>) -> TokenDraft {
+    sign_as(key, g, "Authorisation", AUTHORISATION_TOPIC, extra)
+}
+
+/// Signs a grant as a token labelled `label` on `topic` (a net's authority place names its
+/// own: a warrant, a dispatch order); label and topic are signed too.
+pub fn sign_as(
+    key: &Key,
+    g: &Grant,
+    label: &str,
+    topic: &str,
+    extra: Vec<(&str, Value)>,
+) -> TokenDraft {
     let who = key.holder.clone();
-    let sig = key.signing.sign(&canonical(g, &who, &key.id));
+    let head = TokenHead::new(label, vec![Topic::new(topic)], &who);
+    let sig = key.signing.sign(&canonical(&head, g, &who, &key.id));
     let mut fields: Vec<(Arc<str>, Value)> = vec![
         ("decision", Value::str(&g.decision)),
         ("mission_type", Value::str(&g.mission_type)),
@@ -258,7 +277,7 @@ pub fn sign(key: &Key, g: &Grant, extra: Vec<(&str, Value)>) -> TokenDraft {
     .collect();
     fields.extend(extra.into_iter().map(|(k, v)| (Arc::from(k), v)));
     TokenDraft {
-        head: TokenHead::new("Authorisation", vec![Topic::new(AUTHORISATION_TOPIC)], &who),
+        head,
         confidence: 1.0,
         t: g.issued,
         ttl: Span(g.expires.0.saturating_sub(g.issued.0).max(1)),
@@ -585,7 +604,7 @@ impl Gate {
                 key_id: c.key_id.clone(),
             })?;
         vk.verify_strict(
-            &canonical(g, &c.authorised_by, &c.key_id),
+            &canonical(token.head(), g, &c.authorised_by, &c.key_id),
             &Signature::from_bytes(&c.signature),
         )
         .map_err(|_| Rejection::BadSignature)?;

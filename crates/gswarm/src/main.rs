@@ -247,6 +247,12 @@ enum AuthCommand {
         /// starts; `gswarm run` runs as the built-in case study's.
         #[arg(long, default_value = scenario::DEPLOYMENT)]
         deployment: String,
+        /// The decision token's label (a net's authority place may take warrants, orders, …).
+        #[arg(long, default_value = "Authorisation")]
+        label: String,
+        /// The topic it is published on (one the authority place subscribes to).
+        #[arg(long, default_value = authority::AUTHORISATION_TOPIC)]
+        topic: String,
         /// Why, in the signer's words; recorded with the decision and shown by `explain`.
         #[arg(long)]
         reason: String,
@@ -872,6 +878,8 @@ fn auth(c: AuthCommand) -> Result<()> {
         net,
         registry,
         deployment,
+        label,
+        topic,
         reason,
         ttl_s,
         nonce,
@@ -910,7 +918,7 @@ fn auth(c: AuthCommand) -> Result<()> {
         expires,
         &nonce,
     );
-    let draft = authority::sign(&key, &grant, Vec::new());
+    let draft = authority::sign_as(&key, &grant, &label, &topic, Vec::new());
     eprintln!(
         "signed for {} {} (digest {}) in deployment {deployment:?}",
         token.id(),
