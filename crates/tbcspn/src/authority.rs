@@ -81,6 +81,29 @@ impl Clone for Box<dyn Authority> {
 
 /// Proof that an outside token passed the authority check for the places it is going to.
 /// Only [`gate`] makes one; the engine places outside tokens only with one.
+///
+/// A driver cannot bypass the check: the witness cannot be named, made or forged outside this
+/// crate, and the functions that place a token are private. Each of these fails to compile
+/// (the doctests below are the proof, run with the workspace's tests):
+///
+/// ```compile_fail
+/// // The witness is not exported, so no driver can make one.
+/// let _ = tbcspn::Admitted(());
+/// ```
+///
+/// ```compile_fail
+/// // The engine's placing functions are private: only `mark`/`publish`/`inject` reach them,
+/// // and those go through the authority check.
+/// fn bypass(e: &mut tbcspn::Engine, t: std::sync::Arc<tbcspn::Token>) {
+///     e.place_token(tbcspn::PlaceIdx(0), &t);
+/// }
+/// ```
+///
+/// ```compile_fail
+/// fn bypass(e: &mut tbcspn::Engine, t: std::sync::Arc<tbcspn::Token>) {
+///     e.place_input(tbcspn::PlaceIdx(0), &t, todo!());
+/// }
+/// ```
 #[derive(Debug)]
 pub(crate) struct Admitted(());
 

@@ -382,7 +382,6 @@ impl Engine {
         out
     }
 
-    /// Whether place `p` accepts `token`: room left and the schema satisfied.
     /// The authority check of an outside token bound for `targets`: the one path by which
     /// anything from outside reaches an authority place (`mark` and `publish` call it, and
     /// place what it admits with its witness only).
@@ -416,6 +415,7 @@ impl Engine {
         self.place_token(p, token);
     }
 
+    /// Whether place `p` accepts `token`: room left and the schema satisfied.
     fn admit(&self, p: PlaceIdx, token: &Token) -> Result<(), DropReason> {
         let def = &self.net.places[p.0 as usize];
         if self.places[p.0 as usize].len() >= def.capacity {
