@@ -57,7 +57,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
     };
     let props = properties
         .iter()
-        .map(|p| verify::property(p, &space))
+        .map(|p| verify::property(p, &space, &spec))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| anyhow!("{e}"))?;
     let grid = verify::timing::grid(&spec, &space).map_err(|e| anyhow!("{e}"))?;

@@ -68,7 +68,7 @@ pub fn verify(
 ) -> Result<Outcome, VerifyError> {
     let props = properties
         .iter()
-        .map(|p| property(p, space))
+        .map(|p| property(p, space, spec))
         .collect::<Result<Vec<_>, _>>()?;
     let grid = timing::grid(spec, space)?;
     Explorer::new(spec, space, grid, props, reduction, states_max).run()
@@ -146,7 +146,7 @@ pub fn replay(
 ) -> Result<Vec<(String, Time, String)>, VerifyError> {
     let props = properties
         .iter()
-        .map(|p| property(p, space))
+        .map(|p| property(p, space, spec))
         .collect::<Result<Vec<_>, _>>()?;
     let mut engine = Engine::new(
         spec.build().map_err(VerifyError::Net)?,

@@ -25,7 +25,9 @@
 //! first class, the others never), F held after some event.
 //!
 //! Built in (their parameters come from the input space):
-//! - `authorised`: `never lacks(GOAL, Authorisation, decision = "approve")`;
+//! - `authorised`: no token of a mission label the net declares (`[[mission]]`) forms without
+//!   an approving decision among its ancestors: an outside token on a topic of one of the
+//!   net's declared authority places (`[[authority]]`) with `decision = "approve"`;
 //! - `windows`: `never unsync(L, expiry, ths)` for every required window of the space, and
 //!   every firing within its own transition's declared window;
 //! - `coherent`: `never conflict(L, OTHER, ths)` for every conflict of the space;
@@ -34,6 +36,7 @@
 
 use crate::space::Space;
 use crate::VerifyError;
+use netspec::NetSpec;
 use std::collections::HashMap;
 use std::sync::Arc;
 use tbcspn::{Span, Time, Token, TokenId, Value, WindowRule};
@@ -64,6 +67,13 @@ pub enum Atom {
         label: String,
         ancestor: String,
         field: Option<(String, String)>,
+    },
+    /// It produced a token of one of `missions` with no approving authority token among its
+    /// ancestors: an outside token on one of `topics` (the authority places' subscriptions)
+    /// whose `decision` is `approve`. Built from the net's declarations.
+    Unauthorised {
+        missions: Vec<String>,
+        topics: Vec<String>,
     },
     Unsync {
         label: String,
@@ -179,6 +189,15 @@ impl Atom {
                     a.label() == ancestor && field.as_ref().is_none_or(|(f, v)| field_is(a, f, v))
                 })
             }),
+            Atom::Unauthorised { missions, topics } => produced()
+                .filter(|t| missions.iter().any(|m| m == t.label()))
+                .any(|t| {
+                    !ancestors(t, m.seen).iter().any(|a| {
+                        a.provenance().is_empty()
+                            && a.topics().iter().any(|x| topics.iter().any(|y| &*x.name == y.as_str()))
+                            && field_is(a, "decision", "approve")
+                    })
+                }),
             Atom::Unsync { label, rule } => {
                 produced().any(|t| t.label() == label) && {
                     let (s, b) = spread(rule, &bound());
@@ -233,8 +252,20 @@ fn or_all(mut v: Vec<Formula>) -> Formula {
         .fold(first, |acc, f| Formula::Or(Box::new(f), Box::new(acc)))
 }
 
-/// A property by built-in name or as text.
-pub fn property(text: &str, space: &Space) -> Result<Property, VerifyError> {
+/// What the happy path must reach: the space's `goal`, else the net's first declared mission.
+pub fn goal(space: &Space, spec: &NetSpec) -> Result<String, VerifyError> {
+    space
+        .goal
+        .clone()
+        .or_else(|| spec.roles.missions.first().map(|(l, _)| l.clone()))
+        .ok_or_else(|| VerifyError::Property {
+            text: "happy-path".into(),
+            why: "the space names no `goal` and the net declares no [[mission]]".into(),
+        })
+}
+
+/// A property by built-in name or as text; built-ins read the net's declared roles.
+pub fn property(text: &str, space: &Space, spec: &NetSpec) -> Result<Property, VerifyError> {
     let secs = |s: f64| Span::from_secs_f64(s).unwrap_or(Span::ZERO);
     let built = |mode, formula| {
         Ok(Property {
@@ -244,14 +275,28 @@ pub fn property(text: &str, space: &Space) -> Result<Property, VerifyError> {
         })
     };
     match text {
-        "authorised" => built(
-            Mode::Never,
-            Formula::Atom(Atom::Lacks {
-                label: space.goal.clone(),
-                ancestor: "Authorisation".into(),
-                field: Some(("decision".into(), "approve".into())),
-            }),
-        ),
+        "authorised" => {
+            let missions: Vec<String> =
+                spec.roles.missions.iter().map(|(l, _)| l.clone()).collect();
+            if missions.is_empty() || spec.roles.authority.is_empty() {
+                return Err(VerifyError::Property {
+                    text: text.into(),
+                    why: "the net declares no [[mission]] or no [[authority]] place, so there is \
+                          nothing whose authorisation could be checked"
+                        .into(),
+                });
+            }
+            let topics = spec
+                .places
+                .iter()
+                .filter(|p| spec.roles.is_authority_place(&p.name))
+                .flat_map(|p| p.topics.iter().map(|(t, _)| t.to_string()))
+                .collect();
+            built(
+                Mode::Never,
+                Formula::Atom(Atom::Unauthorised { missions, topics }),
+            )
+        }
         "windows" => {
             let mut v: Vec<Formula> = space
                 .windows
@@ -286,7 +331,7 @@ pub fn property(text: &str, space: &Space) -> Result<Property, VerifyError> {
         "happy-path" => built(
             Mode::NominalEventually,
             Formula::Atom(Atom::Produced {
-                label: space.goal.clone(),
+                label: goal(space, spec)?,
             }),
         ),
         _ => parse(text),

@@ -5,7 +5,7 @@
 //! [space]
 //! name = "coastal, one target"
 //! properties = ["authorised", "windows", "coherent", "bounded", "happy-path"]
-//! goal = "InterceptMission"          # what the happy path must reach
+//! goal = "InterceptMission"          # what the happy path must reach (default: the net's first [[mission]])
 //!
 //! [[input]]
 //! name = "rf"
@@ -53,7 +53,8 @@ pub struct Input {
 pub struct Space {
     pub name: String,
     pub properties: Vec<String>,
-    pub goal: String,
+    /// What the happy path must reach; `None`: the net's first declared mission.
+    pub goal: Option<String>,
     pub windows: Vec<(String, f64)>,
     pub conflicts: Vec<Conflict>,
     pub inputs: Vec<Input>,
@@ -77,8 +78,8 @@ struct RawSpace {
     doc: String,
     #[serde(default)]
     properties: Vec<String>,
-    #[serde(default = "default_goal")]
-    goal: String,
+    #[serde(default)]
+    goal: Option<String>,
     /// Required synchronisation windows (expiry rule) per produced label, in seconds.
     #[serde(default)]
     windows: std::collections::BTreeMap<String, f64>,
@@ -94,10 +95,6 @@ pub struct Conflict {
     pub label: String,
     pub with: String,
     pub ths_s: f64,
-}
-
-fn default_goal() -> String {
-    "InterceptMission".into()
 }
 
 #[derive(Deserialize)]
