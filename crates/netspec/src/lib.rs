@@ -253,6 +253,21 @@ impl Roles {
 pub const EXECUTORS: [&str; 2] = ["quadrotor", "ugv"];
 
 impl NetSpec {
+    /// The authority place an outside token would enter (one of its topics is that place's
+    /// subscription), with what the net declares about it; `None` if it is bound for none.
+    pub fn authority_for(&self, topics: &[tbcspn::Topic]) -> Option<&AuthorityInfo> {
+        self.roles.authority.iter().find(|a| {
+            self.places
+                .iter()
+                .find(|p| p.name == a.place)
+                .is_some_and(|p| {
+                    topics
+                        .iter()
+                        .any(|t| p.topics.iter().any(|(name, _)| name.as_str() == &*t.name))
+                })
+        })
+    }
+
     /// The same net with every synchronisation window narrowed by `by` (never below zero):
     /// the conservative windows of a node fusing evidence stamped by clocks that may
     /// disagree (`by` is twice their skew bound; see `crates/mesh/src/skew.rs`).

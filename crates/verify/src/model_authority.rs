@@ -32,15 +32,8 @@ impl Authority for ModelAuthority {
 
 /// The subject places of the authority place `draft` is bound for, if it is bound for one.
 fn subjects_for<'a>(spec: &'a NetSpec, draft: &TokenDraft) -> Option<&'a [String]> {
-    spec.roles.authority.iter().find_map(|a| {
-        let place = spec.places.iter().find(|p| p.name == a.place)?;
-        let subscribed = draft
-            .head
-            .topics
-            .iter()
-            .any(|t| place.topics.iter().any(|(name, _)| **name == *t.name));
-        subscribed.then_some(a.subjects.as_slice())
-    })
+    spec.authority_for(&draft.head.topics)
+        .map(|a| a.subjects.as_slice())
 }
 
 /// `draft` as it arrives: an authority input is signed for the first live subject.

@@ -194,7 +194,9 @@ impl Atom {
                 .any(|t| {
                     !ancestors(t, m.seen).iter().any(|a| {
                         a.provenance().is_empty()
-                            && a.topics().iter().any(|x| topics.iter().any(|y| &*x.name == y.as_str()))
+                            && a.topics()
+                                .iter()
+                                .any(|x| topics.iter().any(|y| &*x.name == y.as_str()))
                             && field_is(a, "decision", "approve")
                     })
                 }),

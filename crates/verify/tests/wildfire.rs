@@ -13,7 +13,8 @@ fn read(rel: &str) -> String {
 }
 
 fn space() -> verify::Space {
-    verify::parse_space("verify/wildfire.toml", &read("verify/wildfire.toml")).expect("space parses")
+    verify::parse_space("verify/wildfire.toml", &read("verify/wildfire.toml"))
+        .expect("space parses")
 }
 
 fn check(net_text: &str) -> verify::Outcome {
@@ -28,7 +29,9 @@ fn the_wildfire_net_keeps_its_authorisation_and_reaches_its_declared_mission() {
     assert!(!out.stats.truncated, "explored to the end");
     assert!(out.violations.is_empty(), "{:#?}", out.violations);
     assert!(
-        out.finals.iter().any(|o| o.iter().any(|l| l == "SuppressionSortie")),
+        out.finals
+            .iter()
+            .any(|o| o.iter().any(|l| l == "SuppressionSortie")),
         "a sortie is reachable: {:?}",
         out.finals
     );
@@ -48,7 +51,10 @@ fn a_sortie_released_by_a_denial_is_caught_as_unauthorised() {
         .unwrap_or_else(|| panic!("not caught: {:#?}", out.violations));
     let space = space();
     let lines = verify::schedule_lines(&space, &v.schedule);
-    assert!(lines.contains("\"deny\""), "the counterexample delivers the denial:\n{lines}");
+    assert!(
+        lines.contains("\"deny\""),
+        "the counterexample delivers the denial:\n{lines}"
+    );
     assert!(!lines.contains("\"approve\""), "and no approval:\n{lines}");
 }
 
@@ -56,7 +62,11 @@ fn a_sortie_released_by_a_denial_is_caught_as_unauthorised() {
 fn a_net_without_declared_missions_cannot_be_checked_for_authorisation() {
     let net = read("nets/wildfire.toml");
     let cut = net.split("[[mission]]").next().expect("head").to_string()
-        + &net.split("[[command]]").skip(1).map(|c| format!("[[command]]{c}")).collect::<String>();
+        + &net
+            .split("[[command]]")
+            .skip(1)
+            .map(|c| format!("[[command]]{c}"))
+            .collect::<String>();
     let spec = netspec::parse_net("wildfire.toml", &cut).expect("net parses");
     let err = verify::property("authorised", &space(), &spec).expect_err("refused");
     assert!(err.to_string().contains("[[mission]]"), "{err}");

@@ -91,16 +91,17 @@ fn load_key(dir: &std::path::Path, name: &str) -> Result<Key, String> {
     Ok(key)
 }
 
-/// The sensor reports of the coastal case study, without its authorisation: the operator
-/// decides here.
-fn scenario_lines() -> Vec<(f64, String)> {
+/// The sensor reports of the case study, without the decisions bound for the net's authority
+/// places: the operator decides here.
+fn scenario_lines(spec: &netspec::NetSpec) -> Vec<(f64, String)> {
     let text = scenario::builtin("nominal").map_or("", |b| b.inputs);
     netspec::parse_inputs(text)
         .into_iter()
         .filter_map(Result::ok)
         .filter_map(|ev| {
             let d = ev.token?;
-            (&*d.head.label != "Authorisation")
+            spec.authority_for(&d.head.topics)
+                .is_none()
                 .then(|| (ev.at.as_secs_f64(), netspec::draft_line(ev.at, &d)))
         })
         .collect()
@@ -200,7 +201,7 @@ impl Live {
         .map_err(|e| format!("{}: {e}", cfg.db.display()))?;
         let spec = scenario::coastal_net().map_err(|e| e.to_string())?;
         let offset = node.engine().now().as_secs_f64();
-        let script = scenario_lines();
+        let script = scenario_lines(&spec);
         // On a store that already holds a run, the script is not fed again.
         let next = if offset > 0.0 { script.len() } else { 0 };
         Ok(Live {
@@ -467,9 +468,17 @@ impl Live {
                 .cloned()
                 .collect()
         };
-        let queue: Vec<Value> = engine
-            .tokens_in("confirmed_threat")
+        // What awaits a decision: the live subjects of the net's authority places.
+        let subjects: Vec<&str> = self
+            .spec
+            .roles
+            .authority
             .iter()
+            .flat_map(|a| a.subjects.iter().map(String::as_str))
+            .collect();
+        let queue: Vec<Value> = subjects
+            .iter()
+            .flat_map(|p| engine.tokens_in(p))
             .map(|t| {
                 json!({
                     "id": t.id().0, "target": str_of(t.payload().get("target")),
@@ -479,12 +488,20 @@ impl Live {
                 })
             })
             .collect();
-        let missions: Vec<Value> = record
-            .tokens_labelled("InterceptMission")
+        let missions: Vec<Value> = self
+            .spec
+            .roles
+            .missions
             .iter()
-            .map(|m| {
+            .flat_map(|(label, id_field)| {
+                record
+                    .tokens_labelled(label)
+                    .into_iter()
+                    .map(move |m| (m, id_field))
+            })
+            .map(|(m, id_field)| {
                 json!({
-                    "id": m.id().0, "mission_id": str_of(m.payload().get("mission_id")),
+                    "id": m.id().0, "mission_id": str_of(m.payload().get(id_field.as_str())),
                     "target": str_of(m.payload().get("target")),
                     "authorised_by": str_of(m.payload().get("authorised_by")),
                     "t": m.t().as_secs_f64(),
