@@ -8,7 +8,7 @@
 //! (mission class, area, period) or from an operator's answer.
 
 use crate::policy::{Mode, Policy, ZoneKind};
-use authority::{Key, Polygon, Registered, Registry};
+use authority::{Deployment, Key, Polygon, Registered, Registry, Utc};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -41,7 +41,7 @@ impl Keyring {
         holder: &str,
         types: &[&str],
         area: Option<Polygon>,
-        period: (f64, f64),
+        period: (Utc, Utc),
     ) -> &Key {
         let seed = self.seed;
         &self
@@ -61,6 +61,45 @@ impl Keyring {
             })
             .0
     }
+    /// The standing delegation of `d` in `deployment`: `d.granted_by` (a person's key that may
+    /// delegate its mission class) signs it for the delegated key `holder` (no authority of
+    /// its own). Returns that key and the delegation's JSON text, carried in its decisions.
+    fn delegated(
+        &mut self,
+        holder: &str,
+        d: &crate::policy::Delegation,
+        deployment: &Deployment,
+    ) -> (&Key, String) {
+        let everywhere = (Utc(0), Utc(i64::MAX));
+        let delegate = self.key(holder, &[], None, everywhere).id.clone();
+        if let Some((_, r)) = self.keys.get_mut(holder) {
+            r.delegated = true;
+        }
+        let person = self.key(&d.granted_by, &[d.mission_class.as_str()], None, everywhere);
+        let signed = authority::Delegation::sign(
+            person,
+            authority::Delegation {
+                format: String::new(),
+                delegate,
+                deployment: deployment.id.clone(),
+                epoch: deployment.epoch,
+                mission_types: vec![d.mission_class.clone()],
+                area: Some(d.area.clone()),
+                valid_from: deployment.epoch.plus_secs(d.from_s),
+                valid_until: deployment.epoch.plus_secs(d.until_s),
+                reason: d.reason.clone(),
+                nonce: format!("{}/standing", d.granted_by),
+                signed_by: String::new(),
+                key_id: String::new(),
+                signature: String::new(),
+            },
+        );
+        if let Some((_, r)) = self.keys.get_mut(&d.granted_by) {
+            r.may_delegate = true;
+        }
+        (&self.keys[holder].0, signed.to_json())
+    }
+
     /// The registry of every key made so far.
     pub fn registry(&self) -> Registry {
         Registry {
@@ -75,6 +114,9 @@ pub struct ThreatRequest {
     pub threat: TokenId,
     /// The threat token itself: the decision is signed for it (its id and digest).
     pub subject: Arc<Token>,
+    /// The digest of the subject's evidence tree as the node's record holds it
+    /// (`authority::evidence_digest`): what the decision is signed for.
+    pub evidence: String,
     pub target: String,
     pub pos: Position,
     pub confidence: f64,
@@ -166,13 +208,22 @@ pub struct Authorisation {
 pub struct Supervisor {
     pub policy: Policy,
     pub keys: Keyring,
-    /// The deployment its decisions are signed for.
-    pub deployment: String,
+    /// The deployment its decisions are signed for (its id and epoch).
+    pub deployment: Deployment,
     decided: u64,
 }
 
 /// The deployment the simulator's node runs as, unless told otherwise.
 pub const SIM_DEPLOYMENT: &str = "guarded-swarms/simulator";
+
+/// The UTC instant a simulated run's time 0 stands for (2027-06-01T00:00:00Z): simulated
+/// decisions are signed, and simulated keys valid, in calendar time like real ones.
+pub const SIM_EPOCH: Utc = Utc(1_811_808_000_000_000);
+
+/// The simulator's deployment: [`SIM_DEPLOYMENT`] with its [`SIM_EPOCH`].
+pub fn sim_deployment() -> Deployment {
+    Deployment::new(SIM_DEPLOYMENT, SIM_EPOCH)
+}
 
 impl Supervisor {
     pub fn new(policy: Policy) -> Supervisor {
@@ -182,7 +233,7 @@ impl Supervisor {
         Supervisor {
             policy,
             keys,
-            deployment: SIM_DEPLOYMENT.into(),
+            deployment: sim_deployment(),
             decided: 0,
         }
     }
@@ -319,29 +370,30 @@ impl Supervisor {
             Verdict::Deny => "deny",
         };
         let supervisor = rules.name.clone();
-        let everywhere = (0.0, f64::MAX);
-        let key = if let Some(d) = who
+        let everywhere = (Utc(0), Utc(i64::MAX));
+        let (key, delegation) = if let Some(d) = who
             .strip_prefix("delegation:")
             .and(self.policy.delegation.as_ref())
         {
-            let area = Some(d.area.clone());
-            let (class, period) = (d.mission_class.clone(), (d.from_s, d.until_s));
-            self.keys.key(&who, &[class.as_str()], area, period)
+            let (k, text) = self.keys.delegated(&who, d, &self.deployment);
+            (k, Some(text))
         } else if who.starts_with("operator:") {
-            self.keys.key(&who, &["intercept"], None, everywhere)
+            (self.keys.key(&who, &["intercept"], None, everywhere), None)
         } else {
-            self.keys.key(&who, &[], None, everywhere)
+            (self.keys.key(&who, &[], None, everywhere), None)
         };
-        let grant = authority::grant_for(
+        let mut grant = authority::grant_for(
             &req.subject,
+            req.evidence.clone(),
             &self.deployment,
             decision,
             "intercept",
             &reason,
-            effective,
-            expires,
+            self.deployment.utc(effective),
+            self.deployment.utc(expires),
             &format!("{who}/{}", self.decided),
         );
+        grant.delegation = delegation;
         let draft = authority::sign(
             key,
             &grant,

@@ -130,9 +130,11 @@ fn request(e: f64, n: f64) -> ThreatRequest {
         n_m: n,
         u_m: 80.0,
     };
+    let subject = threat(pos);
     ThreatRequest {
         threat: TokenId(7),
-        subject: threat(pos),
+        evidence: authority::evidence_digest(&subject, &|_| None),
+        subject,
         target: "R1".into(),
         pos: Position {
             e_m: e,

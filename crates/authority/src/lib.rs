@@ -13,13 +13,17 @@
 //! token bound for an authority place, with the live subject the token names, and nothing
 //! else can put a token there (see `tbcspn`'s authority module).
 
+mod utc;
+
+pub use utc::{Deployment, Utc};
+
 use ed25519_dalek::{Signature, Signer, SigningKey, VerifyingKey};
 use serde::Deserialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::fmt;
 use std::sync::Arc;
 use tbcspn::{
-    Payload, Petition, Refusal, Span, Time, Token, TokenDraft, TokenHead, Topic, Value,
+    Payload, Petition, Refusal, Span, Time, Token, TokenDraft, TokenHead, TokenId, Topic, Value,
     SUBJECT_FIELD,
 };
 
@@ -148,13 +152,14 @@ impl Key {
             .ok_or_else(|| KeyError::Malformed("secret is not 64 hex digits".into()))?;
         Ok(Key::from_seed(&f.id, &f.holder, seed))
     }
-    /// The registry entry for this key, granting `mission_types` in `area` over the period.
+    /// The registry entry for this key, granting `mission_types` in `area` from `from` until
+    /// `until` (UTC).
     pub fn registration(
         &self,
         mission_types: &[&str],
         area: Option<Polygon>,
-        from_s: f64,
-        until_s: f64,
+        from: Utc,
+        until: Utc,
     ) -> Registered {
         Registered {
             id: self.id.clone(),
@@ -162,9 +167,11 @@ impl Key {
             public: self.public_hex(),
             mission_types: mission_types.iter().map(|s| s.to_string()).collect(),
             area,
-            valid_from_s: from_s,
-            valid_until_s: until_s,
+            valid_from: from,
+            valid_until: until,
             revoked: false,
+            may_delegate: false,
+            delegated: false,
         }
     }
 }
@@ -187,15 +194,21 @@ pub struct Grant {
     pub subject_digest: String,
     /// The deployment the authorisation is valid in (fixed when its store is created).
     pub deployment: String,
+    /// That deployment's epoch: the UTC instant its engine time 0 stands for.
+    pub epoch: Utc,
     /// The target as people name it (a track id); must agree with the subject's `target`.
     pub target: String,
     pub reason: String,
-    pub issued: Time,
-    pub expires: Time,
+    /// When it was signed and until when it holds, UTC.
+    pub issued: Utc,
+    pub expires: Utc,
     pub nonce: String,
+    /// For a decision by a delegated key (one with no authority of its own): the standing
+    /// delegation a person signed for it, as its JSON text ([`Delegation`]).
+    pub delegation: Option<String>,
 }
 
-const FORMAT: &str = "guarded-swarms/authorisation/v2";
+const FORMAT: &str = "guarded-swarms/authorisation/v3";
 
 /// What is signed: the format, the token's label and topics (so a decision cannot be routed to
 /// another place than the one it was signed for), then the grant, the signer and the key.
@@ -210,31 +223,76 @@ fn canonical(head: &TokenHead, g: &Grant, authorised_by: &str, key_id: &str) -> 
         g.subject,
         g.subject_digest,
         g.deployment,
+        g.epoch.0,
         g.target,
         g.reason,
         authorised_by,
         g.issued.0,
         g.expires.0,
         g.nonce,
-        key_id
+        key_id,
+        g.delegation
     ])
     .to_string()
     .into_bytes()
 }
 
-/// The digest an authorisation binds its subject by: BLAKE3 over the subject token as it is
-/// recorded (id, label, source, time, lifetime, confidence, payload and the ids of the evidence
-/// it was formed from), hex. Any other token, or the same id formed from other evidence, has
-/// another digest.
-pub fn subject_digest(subject: &Token) -> String {
+/// The digest of one token given the digests of the tokens it was formed from (in its
+/// provenance order; `None` for one not known): BLAKE3 over the token as recorded (id, label,
+/// topics, source, time, lifetime, confidence, payload, provenance ids) and then each of those
+/// digests. The signer's side ([`evidence_digest`]) and the gate's ([`Gate`]'s memory of what
+/// entered its net) compute it with this one function.
+fn link_digest(token: &Token, parents: impl Iterator<Item = Option<[u8; 32]>>) -> [u8; 32] {
     let mut h = blake3::Hasher::new();
-    h.update(b"guarded-swarms/subject/v1\0");
-    h.update(
-        serde_json::to_string(subject)
-            .unwrap_or_default()
-            .as_bytes(),
-    );
-    hex(h.finalize().as_bytes())
+    h.update(b"guarded-swarms/evidence/v1\0");
+    h.update(serde_json::to_string(token).unwrap_or_default().as_bytes());
+    for p in parents {
+        match p {
+            Some(d) => h.update(&d),
+            None => h.update(b"\0unknown"),
+        };
+    }
+    *h.finalize().as_bytes()
+}
+
+/// The digest an authorisation binds its subject by: over the subject token and, recursively,
+/// the whole evidence tree it was formed from, down to the sensor reports (each as recorded,
+/// found by `lookup`, e.g. in a [`tbcspn::Record`]), hex. Any other token, or the same token
+/// formed from other evidence (other sensors, positions, times), has another digest.
+pub fn evidence_digest(subject: &Token, lookup: &dyn Fn(TokenId) -> Option<Arc<Token>>) -> String {
+    // Post-order over the evidence DAG with an explicit stack: a long derivation chain must
+    // not overflow the call stack.
+    let mut done: BTreeMap<TokenId, [u8; 32]> = BTreeMap::new();
+    let root = subject.id();
+    let mut stack: Vec<(Arc<Token>, bool)> = Vec::new();
+    let start = lookup(root)
+        .filter(|t| t.as_ref() == subject)
+        .unwrap_or_else(|| Arc::new(subject.clone()));
+    stack.push((start, false));
+    while let Some((t, expanded)) = stack.pop() {
+        if done.contains_key(&t.id()) {
+            continue;
+        }
+        if expanded {
+            let d = link_digest(&t, t.provenance().iter().map(|p| done.get(p).copied()));
+            done.insert(t.id(), d);
+            continue;
+        }
+        stack.push((t.clone(), true));
+        for p in t.provenance() {
+            if !done.contains_key(p) {
+                if let Some(pt) = lookup(*p) {
+                    stack.push((pt, false));
+                }
+            }
+        }
+    }
+    done.get(&root).map(|d| hex(d)).unwrap_or_default()
+}
+
+/// [`evidence_digest`] over the tokens of a record.
+pub fn evidence_digest_in(record: &tbcspn::Record, subject: &Token) -> String {
+    evidence_digest(subject, &|id| record.token(id).cloned())
 }
 
 pub const AUTHORISATION_TOPIC: &str = "supervisor/authorisation";
@@ -263,11 +321,12 @@ pub fn sign_as(
         (SUBJECT_FIELD, Value::Int(g.subject as i64)),
         ("subject_digest", Value::str(&g.subject_digest)),
         ("deployment", Value::str(&g.deployment)),
+        ("epoch_utc_us", Value::Int(g.epoch.0)),
         ("target", Value::str(&g.target)),
         ("reason", Value::str(&g.reason)),
         ("authorised_by", Value::str(&who)),
-        ("issued_us", Value::Int(g.issued.0)),
-        ("expires_us", Value::Int(g.expires.0)),
+        ("issued_utc_us", Value::Int(g.issued.0)),
+        ("expires_utc_us", Value::Int(g.expires.0)),
         ("nonce", Value::str(&g.nonce)),
         ("key_id", Value::str(&key.id)),
         ("signature", Value::str(&hex(&sig.to_bytes()))),
@@ -275,34 +334,41 @@ pub fn sign_as(
     .into_iter()
     .map(|(k, v)| (Arc::from(k), v))
     .collect();
+    if let Some(d) = &g.delegation {
+        fields.push((Arc::from("delegation"), Value::str(d)));
+    }
     fields.extend(extra.into_iter().map(|(k, v)| (Arc::from(k), v)));
+    // Its engine time is its deployment's: the issue instant, mapped from UTC by the epoch.
     TokenDraft {
         head,
         confidence: 1.0,
-        t: g.issued,
+        t: Time(g.issued.0.saturating_sub(g.epoch.0)),
         ttl: Span(g.expires.0.saturating_sub(g.issued.0).max(1)),
         payload: Payload::new(fields),
     }
 }
 
-/// A grant for `subject` as it is now: its id and digest filled in, the rest as given.
+/// A grant for `subject` as it is now: its id and `evidence` (the [`evidence_digest`] of its
+/// evidence tree, as the signer sees it) filled in, the rest as given.
 #[allow(clippy::too_many_arguments)]
 pub fn grant_for(
     subject: &Token,
-    deployment: &str,
+    evidence: String,
+    deployment: &Deployment,
     decision: &str,
     mission_type: &str,
     reason: &str,
-    issued: Time,
-    expires: Time,
+    issued: Utc,
+    expires: Utc,
     nonce: &str,
 ) -> Grant {
     Grant {
         decision: decision.into(),
         mission_type: mission_type.into(),
         subject: subject.id().0,
-        subject_digest: subject_digest(subject),
-        deployment: deployment.into(),
+        subject_digest: evidence,
+        deployment: deployment.id.clone(),
+        epoch: deployment.epoch,
         target: match subject.payload().get("target") {
             Some(Value::Str(s)) => s.to_string(),
             _ => String::new(),
@@ -311,6 +377,79 @@ pub fn grant_for(
         issued,
         expires,
         nonce: nonce.into(),
+        delegation: None,
+    }
+}
+
+/// A standing delegation: a person (a key that `may_delegate`) lets a delegated key (an
+/// automaton's, with no authority of its own) decide on their behalf, within a scope and a
+/// period, in one deployment. Made with `gswarm auth delegate`; carried, as its JSON text, in
+/// every decision the delegated key signs; the gate checks the person's signature and scope
+/// (and the person's own) against the decision's subject, as it would the person's own decision.
+#[derive(Clone, Debug, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Delegation {
+    pub format: String,
+    /// The key id of the delegated key.
+    pub delegate: String,
+    pub deployment: String,
+    pub epoch: Utc,
+    pub mission_types: Vec<String>,
+    /// Where the delegate may decide (the subject's own position must be inside, and inside
+    /// the person's own area); everywhere the person may, if absent.
+    pub area: Option<Polygon>,
+    pub valid_from: Utc,
+    pub valid_until: Utc,
+    pub reason: String,
+    pub nonce: String,
+    /// The person who signed it (their key's holder) and their key.
+    pub signed_by: String,
+    pub key_id: String,
+    pub signature: String,
+}
+
+const DELEGATION_FORMAT: &str = "guarded-swarms/delegation/v1";
+
+impl Delegation {
+    fn canonical(&self) -> Vec<u8> {
+        serde_json::json!([
+            DELEGATION_FORMAT,
+            self.delegate,
+            self.deployment,
+            self.epoch.0,
+            self.mission_types,
+            self.area,
+            self.valid_from.0,
+            self.valid_until.0,
+            self.reason,
+            self.nonce,
+            self.signed_by,
+            self.key_id
+        ])
+        .to_string()
+        .into_bytes()
+    }
+
+    /// Signs a delegation to `delegate` with a person's `key`; every other field as given
+    /// (`format`, `signed_by`, `key_id` and `signature` are filled in).
+    pub fn sign(key: &Key, mut terms: Delegation) -> Delegation {
+        terms.format = DELEGATION_FORMAT.into();
+        terms.signed_by = key.holder.clone();
+        terms.key_id = key.id.clone();
+        terms.signature = hex(&key.signing.sign(&terms.canonical()).to_bytes());
+        terms
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+
+    pub fn parse(text: &str) -> Result<Delegation, String> {
+        let d: Delegation = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        if d.format != DELEGATION_FORMAT {
+            return Err(format!("format {:?}, not {DELEGATION_FORMAT:?}", d.format));
+        }
+        Ok(d)
     }
 }
 
@@ -325,10 +464,18 @@ pub struct Registered {
     /// Where this key may authorise; everywhere if absent.
     #[serde(default)]
     pub area: Option<Polygon>,
-    pub valid_from_s: f64,
-    pub valid_until_s: f64,
+    /// The key's period, UTC (`valid_from = "2027-01-01T00:00:00Z"`).
+    pub valid_from: Utc,
+    pub valid_until: Utc,
     #[serde(default)]
     pub revoked: bool,
+    /// A person's key that may sign standing delegations (within its own scope).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub may_delegate: bool,
+    /// An automaton's key with no authority of its own: it decides only under a standing
+    /// delegation a person signed for it, carried in each decision ([`Delegation`]).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub delegated: bool,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Deserialize, serde::Serialize)]
@@ -366,8 +513,13 @@ impl Registry {
             if r.keys[..i].iter().any(|o| o.id == k.id) {
                 problems.push(format!("{at}.id: registered twice"));
             }
-            if k.valid_until_s.partial_cmp(&k.valid_from_s) != Some(std::cmp::Ordering::Greater) {
-                problems.push(format!("{at}.valid_until_s: the period is empty"));
+            if k.valid_until <= k.valid_from {
+                problems.push(format!("{at}.valid_until: the period is empty"));
+            }
+            if k.delegated && (!k.mission_types.is_empty() || k.area.is_some() || k.may_delegate) {
+                problems.push(format!(
+                    "{at}.delegated: a delegated key has no authority of its own (no mission_types, area or may_delegate); its scope is its delegation's"
+                ));
             }
             if let Some(a) = &k.area {
                 if a.0.len() < 3 || a.area2().abs() < 1e-6 {
@@ -412,15 +564,15 @@ pub enum Rejection {
     },
     /// The key is not valid at this time.
     KeyNotValid {
-        at_s: f64,
+        at: Utc,
     },
     Expired {
-        expires_s: f64,
-        now_s: f64,
+        expires: Utc,
+        now: Utc,
     },
     NotYetIssued {
-        issued_s: f64,
-        now_s: f64,
+        issued: Utc,
+        now: Utc,
     },
     /// The subject the engine found is not the one that was signed for (another token under
     /// the same id, or the same id formed from other evidence).
@@ -434,6 +586,10 @@ pub enum Rejection {
     /// This very authorisation (its nonce) was presented before.
     Replayed {
         nonce: String,
+    },
+    /// A delegated key's decision without a valid standing delegation for it.
+    NotDelegated {
+        why: String,
     },
     /// A bound was reached (nonces remembered, denials per key, a denial's lifetime).
     Bound {
@@ -458,6 +614,7 @@ impl Rejection {
             Rejection::SubjectMismatch { .. } => "subject_mismatch",
             Rejection::OutOfScope { .. } => "out_of_scope",
             Rejection::Replayed { .. } => "replayed",
+            Rejection::NotDelegated { .. } => "not_delegated",
             Rejection::Bound { .. } => "bound_reached",
         }
     }
@@ -479,16 +636,15 @@ impl fmt::Display for Rejection {
             Rejection::OtherDeployment { signed_for, here } => {
                 write!(f, "signed for deployment {signed_for:?}, this is {here:?}")
             }
-            Rejection::KeyNotValid { at_s } => write!(f, "the key is not valid at {at_s} s"),
-            Rejection::Expired { expires_s, now_s } => {
-                write!(f, "expired at {expires_s} s (now {now_s} s)")
-            }
-            Rejection::NotYetIssued { issued_s, now_s } => {
-                write!(f, "issued in the future ({issued_s} s, now {now_s} s)")
+            Rejection::KeyNotValid { at } => write!(f, "the key is not valid at {at}"),
+            Rejection::Expired { expires, now } => write!(f, "expired at {expires} (now {now})"),
+            Rejection::NotYetIssued { issued, now } => {
+                write!(f, "issued in the future ({issued}, now {now})")
             }
             Rejection::SubjectMismatch { why } => write!(f, "not the signed subject: {why}"),
             Rejection::OutOfScope { why } => write!(f, "out of scope: {why}"),
             Rejection::Replayed { nonce } => write!(f, "replayed: nonce {nonce:?} was used before"),
+            Rejection::NotDelegated { why } => write!(f, "not under a valid delegation: {why}"),
             Rejection::Bound { bound, limit } => write!(f, "bound {bound} = {limit} reached"),
         }
     }
@@ -509,11 +665,16 @@ pub const DENIAL_TTL_MAX_S: f64 = 600.0;
 #[derive(Clone, Debug, Default)]
 pub struct Gate {
     pub registry: Registry,
-    deployment: String,
-    /// Nonce → when its token expires.
+    deployment: Deployment,
+    /// Nonce → when its token expires (engine time).
     seen: BTreeMap<String, Time>,
     /// Key id → expiries of its live admitted denials.
     denials: BTreeMap<String, Vec<Time>>,
+    /// The evidence digest of every token that entered the net and has not expired (only a
+    /// live token can be a subject or be bound into a new one), and the same by expiry, to
+    /// forget them.
+    evidence: HashMap<TokenId, [u8; 32]>,
+    evidence_expiry: BTreeSet<(Time, TokenId)>,
 }
 
 /// The fields of an authorisation token, read but not yet trusted.
@@ -542,11 +703,17 @@ fn claim(p: &Payload) -> Result<Claim, Rejection> {
             subject,
             subject_digest: s("subject_digest")?,
             deployment: s("deployment")?,
+            epoch: Utc(int("epoch_utc_us")?),
             target: s("target")?,
             reason: s("reason")?,
-            issued: Time(int("issued_us")?),
-            expires: Time(int("expires_us")?),
+            issued: Utc(int("issued_utc_us")?),
+            expires: Utc(int("expires_utc_us")?),
             nonce: s("nonce")?,
+            delegation: match p.get("delegation") {
+                None => None,
+                Some(Value::Str(v)) => Some(v.to_string()),
+                Some(_) => return Err(malformed("delegation")),
+            },
         },
         authorised_by: s("authorised_by")?,
         key_id: s("key_id")?,
@@ -555,17 +722,45 @@ fn claim(p: &Payload) -> Result<Claim, Rejection> {
 }
 
 impl Gate {
-    /// A gate for the deployment named `deployment`: only authorisations signed for it pass.
-    pub fn new(registry: Registry, deployment: &str) -> Gate {
+    /// A gate for `deployment`: only authorisations signed for it (its id and its epoch) pass.
+    pub fn new(registry: Registry, deployment: Deployment) -> Gate {
         Gate {
             registry,
-            deployment: deployment.into(),
+            deployment,
             seen: BTreeMap::new(),
             denials: BTreeMap::new(),
+            evidence: HashMap::new(),
+            evidence_expiry: BTreeSet::new(),
         }
     }
 
-    pub fn deployment(&self) -> &str {
+    /// Remembers the evidence digest of a token that entered the net, from its parents' (all
+    /// live when it formed, so all remembered), and forgets those that have expired.
+    fn witness(&mut self, now: Time, token: &Token) {
+        while let Some(&(e, id)) = self.evidence_expiry.first() {
+            if e >= now {
+                break;
+            }
+            self.evidence_expiry.pop_first();
+            self.evidence.remove(&id);
+        }
+        let d = link_digest(
+            token,
+            token
+                .provenance()
+                .iter()
+                .map(|p| self.evidence.get(p).copied()),
+        );
+        self.evidence.insert(token.id(), d);
+        self.evidence_expiry.insert((token.expiry(), token.id()));
+    }
+
+    /// The evidence digest of a live token the gate has seen enter its net, hex.
+    pub fn evidence_of(&self, id: TokenId) -> Option<String> {
+        self.evidence.get(&id).map(|d| hex(d))
+    }
+
+    pub fn deployment(&self) -> &Deployment {
         &self.deployment
     }
 
@@ -608,50 +803,172 @@ impl Gate {
             &Signature::from_bytes(&c.signature),
         )
         .map_err(|_| Rejection::BadSignature)?;
-        self.remember(now, &g.nonce, g.expires)?;
-        if c.authorised_by != k.holder || token.source() != k.holder.as_str() {
+        let expires_here = self.deployment.engine_time(g.expires);
+        self.remember(now, &g.nonce, expires_here)?;
+        if c.authorised_by != k.holder {
             return Err(Rejection::NotTheHolder {
                 holder: k.holder.clone(),
                 claimed: c.authorised_by,
             });
         }
-        if g.deployment != self.deployment {
+        if token.source() != k.holder.as_str() {
+            return Err(Rejection::NotTheHolder {
+                holder: k.holder.clone(),
+                claimed: token.source().to_string(),
+            });
+        }
+        if g.deployment != self.deployment.id || g.epoch != self.deployment.epoch {
             return Err(Rejection::OtherDeployment {
-                signed_for: g.deployment.clone(),
-                here: self.deployment.clone(),
+                signed_for: format!("{} (epoch {})", g.deployment, g.epoch),
+                here: format!("{} (epoch {})", self.deployment.id, self.deployment.epoch),
             });
         }
-        let now_s = now.as_secs_f64();
-        if !(k.valid_from_s..k.valid_until_s).contains(&now_s) {
-            return Err(Rejection::KeyNotValid { at_s: now_s });
+        let now_utc = self.deployment.utc(now);
+        if !(k.valid_from..k.valid_until).contains(&now_utc) {
+            return Err(Rejection::KeyNotValid { at: now_utc });
         }
-        if now >= g.expires {
+        // Whose authority this is: the key's own, or, for a delegated key, the person's who
+        // delegated to it, narrowed to the delegation's scope.
+        let delegation = self.delegation_for(&k, g, now_utc)?;
+        if now_utc >= g.expires {
             return Err(Rejection::Expired {
-                expires_s: g.expires.as_secs_f64(),
-                now_s,
+                expires: g.expires,
+                now: now_utc,
             });
         }
-        if g.issued > now {
+        if g.issued > now_utc {
             return Err(Rejection::NotYetIssued {
-                issued_s: g.issued.as_secs_f64(),
-                now_s,
+                issued: g.issued,
+                now: now_utc,
             });
         }
-        // The token must say what was signed: its own time and lifetime too.
-        if token.t() != g.issued || token.expiry() != g.expires {
+        // The token must say what was signed: its own time and lifetime too, in this
+        // deployment's engine time.
+        if token.t() != self.deployment.engine_time(g.issued) || token.expiry() != expires_here {
             return Err(Rejection::Malformed {
                 field: "t/ttl (not as signed)".into(),
             });
         }
-        bound_to(g, subject)?;
-        in_scope(&k, g, subject, position_field)?;
+        bound_to(g, subject, self.evidence.get(&subject.id()))?;
+        match &delegation {
+            None => in_scope(
+                &k.holder,
+                &k.mission_types,
+                k.area.as_ref(),
+                g,
+                subject,
+                position_field,
+            )?,
+            Some((person, d)) => {
+                in_scope(
+                    &person.holder,
+                    &person.mission_types,
+                    person.area.as_ref(),
+                    g,
+                    subject,
+                    position_field,
+                )?;
+                in_scope(
+                    &format!("{}'s delegation {:?}", person.holder, d.nonce),
+                    &d.mission_types,
+                    d.area.as_ref(),
+                    g,
+                    subject,
+                    position_field,
+                )?;
+            }
+        }
         match g.decision.as_str() {
             "approve" => Ok(()),
-            "deny" => self.deny(now, &c.key_id, g),
+            "deny" => self.deny(now, &c.key_id, g, expires_here),
             _ => Err(Rejection::Malformed {
                 field: "decision (approve or deny)".into(),
             }),
         }
+    }
+
+    /// For a delegated key's decision, the delegation it carries, checked: signed by a
+    /// registered, unrevoked person's key that may delegate and is valid now, for this key,
+    /// this deployment, and now. A key with authority of its own decides under none.
+    fn delegation_for(
+        &self,
+        k: &Registered,
+        g: &Grant,
+        now: Utc,
+    ) -> Result<Option<(Registered, Delegation)>, Rejection> {
+        let not = |why: String| Err(Rejection::NotDelegated { why });
+        let text = match (k.delegated, &g.delegation) {
+            (false, None) => return Ok(None),
+            (false, Some(_)) => {
+                return not(format!(
+                    "{} has authority of its own and decides under no delegation",
+                    k.id
+                ))
+            }
+            (true, None) => {
+                return not(format!(
+                    "{} is a delegated key and names no delegation",
+                    k.id
+                ))
+            }
+            (true, Some(t)) => t,
+        };
+        let d = match Delegation::parse(text) {
+            Ok(d) => d,
+            Err(e) => return not(format!("unreadable: {e}")),
+        };
+        if d.delegate != k.id {
+            return not(format!("it delegates to {:?}, not {:?}", d.delegate, k.id));
+        }
+        let Some(person) = self
+            .registry
+            .keys
+            .iter()
+            .find(|p| p.id == d.key_id)
+            .cloned()
+        else {
+            return not(format!("signed by unknown key {:?}", d.key_id));
+        };
+        if person.revoked {
+            return not(format!("signed by revoked key {:?}", d.key_id));
+        }
+        if !person.may_delegate || person.delegated {
+            return not(format!("{:?} may not delegate", d.key_id));
+        }
+        if d.signed_by != person.holder {
+            return not(format!(
+                "signed by {:?}, but the key is {:?}'s",
+                d.signed_by, person.holder
+            ));
+        }
+        let vk = unhex::<32>(&person.public).and_then(|b| VerifyingKey::from_bytes(&b).ok());
+        let sig = unhex::<64>(&d.signature).map(|b| Signature::from_bytes(&b));
+        let verified = match (vk, sig) {
+            (Some(vk), Some(sig)) => vk.verify_strict(&d.canonical(), &sig).is_ok(),
+            _ => false,
+        };
+        if !verified {
+            return not("its signature does not verify: forged or altered".into());
+        }
+        if d.deployment != self.deployment.id || d.epoch != self.deployment.epoch {
+            return not(format!(
+                "signed for deployment {:?} (epoch {}), this is {:?} (epoch {})",
+                d.deployment, d.epoch, self.deployment.id, self.deployment.epoch
+            ));
+        }
+        if !(d.valid_from..d.valid_until).contains(&now) {
+            return not(format!(
+                "valid {} to {}, now is {now}",
+                d.valid_from, d.valid_until
+            ));
+        }
+        if !(person.valid_from..person.valid_until).contains(&now) {
+            return not(format!(
+                "the delegator's key {:?} is not valid at {now}",
+                d.key_id
+            ));
+        }
+        Ok(Some((person, d)))
     }
 
     /// Remembers a nonce until its token expires; refuses one seen before, and any when the
@@ -674,7 +991,13 @@ impl Gate {
     }
 
     /// A denial: its lifetime is capped, and a key has at most [`DENIALS_PER_KEY_MAX`] live.
-    fn deny(&mut self, now: Time, key_id: &str, g: &Grant) -> Result<(), Rejection> {
+    fn deny(
+        &mut self,
+        now: Time,
+        key_id: &str,
+        g: &Grant,
+        expires_here: Time,
+    ) -> Result<(), Rejection> {
         if (g.expires.0 - g.issued.0) as f64 / 1e6 > DENIAL_TTL_MAX_S {
             return Err(Rejection::Bound {
                 bound: "denial_ttl_max_s",
@@ -689,20 +1012,24 @@ impl Gate {
                 limit: DENIALS_PER_KEY_MAX as u64,
             });
         }
-        live.push(g.expires);
+        live.push(expires_here);
         Ok(())
     }
 }
 
 /// The subject the engine found must be the one signed for: same id, same digest, and the
 /// same target as people name it.
-fn bound_to(g: &Grant, subject: &Token) -> Result<(), Rejection> {
+fn bound_to(g: &Grant, subject: &Token, digest: Option<&[u8; 32]>) -> Result<(), Rejection> {
     if subject.id().0 != g.subject {
         return Err(Rejection::SubjectMismatch {
             why: format!("signed for #{}, found {}", g.subject, subject.id()),
         });
     }
-    if subject_digest(subject) != g.subject_digest {
+    // A subject the gate has not seen enter is digested alone (its evidence unknown here).
+    let digest = digest
+        .copied()
+        .unwrap_or_else(|| link_digest(subject, std::iter::empty()));
+    if hex(&digest) != g.subject_digest {
         return Err(Rejection::SubjectMismatch {
             why: format!(
                 "{} {} is not the token that was signed for (its evidence differs)",
@@ -728,32 +1055,33 @@ fn bound_to(g: &Grant, subject: &Token) -> Result<(), Rejection> {
 
 /// Scope, checked against the subject's own position, never a claim by the signer.
 fn in_scope(
-    k: &Registered,
+    holder: &str,
+    mission_types: &[String],
+    area: Option<&Polygon>,
     g: &Grant,
     subject: &Token,
     position_field: &str,
 ) -> Result<(), Rejection> {
-    if !k.mission_types.contains(&g.mission_type) {
+    if !mission_types.contains(&g.mission_type) {
         return Err(Rejection::OutOfScope {
-            why: format!("{} may not decide on {:?}", k.holder, g.mission_type),
+            why: format!("{holder} may not decide on {:?}", g.mission_type),
         });
     }
-    let Some(area) = &k.area else {
+    let Some(area) = area else {
         return Ok(());
     };
     let Some(Value::Pos(pos)) = subject.payload().get(position_field) else {
         return Err(Rejection::OutOfScope {
             why: format!(
-                "{}'s area cannot be checked: the subject has no position `{position_field}`",
-                k.holder
+                "{holder}'s area cannot be checked: the subject has no position `{position_field}`"
             ),
         });
     };
     if !area.contains(pos.e_m, pos.n_m) {
         return Err(Rejection::OutOfScope {
             why: format!(
-                "the subject's evidence puts it at ({:.0}, {:.0}), outside {}'s area",
-                pos.e_m, pos.n_m, k.holder
+                "the subject's evidence puts it at ({:.2}, {:.2}), outside {holder}'s area",
+                pos.e_m, pos.n_m
             ),
         });
     }
@@ -767,6 +1095,9 @@ impl tbcspn::Authority for Gate {
                 kind: r.kind(),
                 detail: r.to_string(),
             })
+    }
+    fn observe(&mut self, now: Time, token: &Arc<Token>) {
+        self.witness(now, token);
     }
     fn clone_box(&self) -> Box<dyn tbcspn::Authority> {
         Box::new(self.clone())

@@ -2,7 +2,9 @@
 //! each once, for the very subject it was signed for, and refuses every other with a
 //! recorded reason that changes nothing else (issue 16: one test per attack class).
 
-use authority::{grant_for, sign, Gate, Key, Polygon, Registry, DENIALS_PER_KEY_MAX};
+use authority::{
+    grant_for, sign, Deployment, Gate, Key, Polygon, Registry, Utc, DENIALS_PER_KEY_MAX,
+};
 use std::sync::Arc;
 use tbcspn::{
     Config, DropReason, Engine, Error, EventBody, NetBuilder, Payload, PlaceDef, Position, Span,
@@ -10,9 +12,20 @@ use tbcspn::{
 };
 
 const HERE: &str = "deployment/test-a";
+/// The test deployments' epoch: engine time 0 is 2027-03-14T09:00:00Z.
+const EPOCH: Utc = Utc(1_805_014_800_000_000);
 
 fn t(s: f64) -> Time {
     Time::from_secs_f64(s).expect("t")
+}
+
+/// The UTC instant of engine time `s` in the test deployments.
+fn u(s: f64) -> Utc {
+    EPOCH.plus_secs(s)
+}
+
+fn here() -> Deployment {
+    Deployment::new(HERE, EPOCH)
 }
 
 fn sea() -> Polygon {
@@ -30,13 +43,13 @@ fn keys() -> (Key, Key, Key, Registry) {
     let op = Key::from_seed("op-1", "operator/lt.bianchi", [7; 32]);
     let old = Key::from_seed("op-0", "operator/old", [9; 32]);
     let nobody = Key::from_seed("op-9", "operator/nobody", [11; 32]);
-    let mut revoked = old.registration(&["intercept"], None, 0.0, 1000.0);
+    let mut revoked = old.registration(&["intercept"], None, u(0.0), u(1000.0));
     revoked.revoked = true;
     let registry = Registry {
         keys: vec![
-            op.registration(&["intercept"], Some(sea()), 0.0, 1000.0),
+            op.registration(&["intercept"], Some(sea()), u(0.0), u(1000.0)),
             revoked,
-            nobody.registration(&[], None, 0.0, 1000.0),
+            nobody.registration(&[], None, u(0.0), u(1000.0)),
         ],
     };
     (op, old, nobody, registry)
@@ -56,7 +69,10 @@ fn engine(registry: Registry, deployment: &str) -> Engine {
         )
         .build()
         .expect("net");
-    Engine::new(net, Config::default()).with_authority(Box::new(Gate::new(registry, deployment)))
+    Engine::new(net, Config::default()).with_authority(Box::new(Gate::new(
+        registry,
+        Deployment::new(deployment, EPOCH),
+    )))
 }
 
 /// Publishes a threat at (e, n) and returns its token.
@@ -86,17 +102,23 @@ fn threat(engine: &mut Engine, at: f64, target: &str, e: f64, n: f64) -> Arc<Tok
         .expect("live")
 }
 
+/// The evidence digest of a token published from outside: it has no evidence but itself.
+fn alone(t: &Token) -> String {
+    authority::evidence_digest(t, &|_| None)
+}
+
 fn approval(key: &Key, subject: &Token, nonce: &str, from: f64, until: f64) -> TokenDraft {
     sign(
         key,
         &grant_for(
             subject,
-            HERE,
+            alone(subject),
+            &here(),
             "approve",
             "intercept",
             "hostile sUAS inbound",
-            t(from),
-            t(until),
+            u(from),
+            u(until),
             nonce,
         ),
         Vec::new(),
@@ -233,12 +255,13 @@ fn an_approval_binds_to_its_subject_and_its_evidence() {
     // Moved to another threat: its subject field names b, the digest is a's.
     let mut grant = grant_for(
         &a,
-        HERE,
+        alone(&a),
+        &here(),
         "approve",
         "intercept",
         "r",
-        t(11.0),
-        t(130.0),
+        u(11.0),
+        u(130.0),
         "n1",
     );
     grant.subject = b.id().0;
@@ -249,12 +272,13 @@ fn an_approval_binds_to_its_subject_and_its_evidence() {
     // A wildcard target.
     let mut grant = grant_for(
         &a,
-        HERE,
+        alone(&a),
+        &here(),
         "approve",
         "intercept",
         "r",
-        t(11.0),
-        t(130.0),
+        u(11.0),
+        u(130.0),
         "n2",
     );
     grant.target = "*".into();
@@ -265,12 +289,13 @@ fn an_approval_binds_to_its_subject_and_its_evidence() {
     // A subject that is not live.
     let mut grant = grant_for(
         &a,
-        HERE,
+        alone(&a),
+        &here(),
         "approve",
         "intercept",
         "r",
-        t(11.0),
-        t(130.0),
+        u(11.0),
+        u(130.0),
         "n3",
     );
     grant.subject = 999;
@@ -305,12 +330,13 @@ fn a_denial_flood_cannot_crowd_out_an_approval() {
             key,
             &grant_for(
                 &th,
-                HERE,
+                alone(&th),
+                &here(),
                 "deny",
                 "intercept",
                 "no",
-                t(10.0),
-                t(10.0 + ttl),
+                u(10.0),
+                u(10.0 + ttl),
                 &format!("d{i}"),
             ),
             Vec::new(),
@@ -424,7 +450,7 @@ fn key_files_round_trip_and_never_show_the_secret() {
 
 #[test]
 fn the_registry_is_validated() {
-    let bad = "[[key]]\nid = \"a\"\nholder = \"h\"\npublic = \"zz\"\nmission_types = []\nvalid_from_s = 5\nvalid_until_s = 1\n[[key]]\nid = \"a\"\nholder = \"h\"\npublic = \"zz\"\nmission_types = []\nvalid_from_s = 0\nvalid_until_s = 1\n";
+    let bad = "[[key]]\nid = \"a\"\nholder = \"h\"\npublic = \"zz\"\nmission_types = []\nvalid_from = \"2027-01-01T00:00:05Z\"\nvalid_until = \"2027-01-01T00:00:01Z\"\n[[key]]\nid = \"a\"\nholder = \"h\"\npublic = \"zz\"\nmission_types = []\nvalid_from = \"2027-01-01T00:00:00Z\"\nvalid_until = \"2027-01-01T00:00:01Z\"\n";
     let problems = Registry::parse("r.toml", bad).expect_err("invalid");
     let all = problems.join("\n");
     assert!(
@@ -432,9 +458,192 @@ fn the_registry_is_validated() {
         "{all}"
     );
     assert!(
-        all.contains("key[0] (a).valid_until_s: the period is empty"),
+        all.contains("key[0] (a).valid_until: the period is empty"),
         "{all}"
     );
     assert!(all.contains("key[1] (a).id: registered twice"), "{all}");
     assert!(Registry::parse("r.toml", include_str!("../../../keys/registry.toml")).is_ok());
+}
+
+/// A person who may delegate (intercept over the sea), an automaton's delegated key, another
+/// automaton's, and a person who may not delegate; the registry of all four.
+fn delegation_keys() -> (Key, Key, Key, Key, Registry) {
+    let person = Key::from_seed("cdr-1", "commander/cdr.neri", [21; 32]);
+    let auto = Key::from_seed("auto-1", "automaton/command-1", [22; 32]);
+    let other = Key::from_seed("auto-2", "automaton/command-2", [23; 32]);
+    let op = Key::from_seed("op-1", "operator/lt.bianchi", [7; 32]);
+    let mut p = person.registration(&["intercept"], Some(sea()), u(0.0), u(1000.0));
+    p.may_delegate = true;
+    let mut a = auto.registration(&[], None, u(0.0), u(1000.0));
+    a.delegated = true;
+    let mut o = other.registration(&[], None, u(0.0), u(1000.0));
+    o.delegated = true;
+    let registry = Registry {
+        keys: vec![
+            p,
+            a,
+            o,
+            op.registration(&["intercept"], Some(sea()), u(0.0), u(1000.0)),
+        ],
+    };
+    (person, auto, other, op, registry)
+}
+
+/// A standing delegation to `delegate` over `area` for 0–500 s, signed by `by`.
+fn delegation(by: &Key, delegate: &str, area: Option<Polygon>) -> authority::Delegation {
+    authority::Delegation::sign(
+        by,
+        authority::Delegation {
+            format: String::new(),
+            delegate: delegate.into(),
+            deployment: HERE.into(),
+            epoch: EPOCH,
+            mission_types: vec!["intercept".into()],
+            area,
+            valid_from: u(0.0),
+            valid_until: u(500.0),
+            reason: "sea approaches, standing ROE".into(),
+            nonce: "standing-1".into(),
+            signed_by: String::new(),
+            key_id: String::new(),
+            signature: String::new(),
+        },
+    )
+}
+
+/// `key`'s approval of `subject` under `d` (its JSON text, as carried).
+fn delegated(key: &Key, subject: &Token, d: Option<String>, nonce: &str) -> TokenDraft {
+    let mut g = grant_for(
+        subject,
+        alone(subject),
+        &here(),
+        "approve",
+        "intercept",
+        "standing delegation",
+        u(11.0),
+        u(130.0),
+        nonce,
+    );
+    g.delegation = d;
+    sign(key, &g, Vec::new())
+}
+
+#[test]
+fn a_standing_delegation_is_a_signed_authorisation_checked_against_the_threat() {
+    let (person, auto, other, op, reg) = delegation_keys();
+    let mut e = engine(reg, HERE);
+    let sea_threat = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    let harbour = threat(&mut e, 10.0, "R8", 300.0, -150.0);
+    let d = delegation(&person, "auto-1", None).to_json();
+    // Within the person's scope: admitted, once.
+    assert_eq!(
+        present(
+            &mut e,
+            12.0,
+            delegated(&auto, &sea_threat, Some(d.clone()), "a1")
+        ),
+        Ok(())
+    );
+    // The harbour threat: outside the person's own area, whatever the delegation says.
+    let everywhere = delegation(
+        &person,
+        "auto-1",
+        Some(Polygon(vec![
+            [-9e4, -9e4],
+            [9e4, -9e4],
+            [9e4, 9e4],
+            [-9e4, 9e4],
+        ])),
+    )
+    .to_json();
+    assert_eq!(
+        present(
+            &mut e,
+            12.0,
+            delegated(&auto, &harbour, Some(everywhere), "a2")
+        ),
+        Err("out_of_scope")
+    );
+    // A delegation narrowed to a box far from the threat: out of its scope.
+    let far = delegation(
+        &person,
+        "auto-1",
+        Some(Polygon(vec![
+            [5000.0, 5000.0],
+            [6000.0, 5000.0],
+            [6000.0, 6000.0],
+        ])),
+    )
+    .to_json();
+    let t2 = threat(&mut e, 12.0, "R9", 1100.0, 3000.0);
+    assert_eq!(
+        present(&mut e, 13.0, delegated(&auto, &t2, Some(far), "a3")),
+        Err("out_of_scope")
+    );
+    // The delegation's area widened after signing.
+    let widened = d.replace("\"area\":null", "\"area\":[[0,0],[1,0],[1,1]]");
+    assert_ne!(widened, d);
+    assert_eq!(
+        present(&mut e, 13.0, delegated(&auto, &t2, Some(widened), "a4")),
+        Err("not_delegated")
+    );
+    // No delegation at all; another automaton carrying auto-1's; a person's key that may
+    // not delegate; a delegation for another deployment; an operator's own key carrying one.
+    assert_eq!(
+        present(&mut e, 13.0, delegated(&auto, &t2, None, "a5")),
+        Err("not_delegated")
+    );
+    assert_eq!(
+        present(&mut e, 13.0, delegated(&other, &t2, Some(d.clone()), "a6")),
+        Err("not_delegated")
+    );
+    let by_op = delegation(&op, "auto-1", None).to_json();
+    assert_eq!(
+        present(&mut e, 13.0, delegated(&auto, &t2, Some(by_op), "a7")),
+        Err("not_delegated")
+    );
+    let mut elsewhere = delegation(&person, "auto-1", None);
+    elsewhere.deployment = "deployment/test-b".into();
+    let elsewhere = authority::Delegation::sign(&person, elsewhere).to_json();
+    assert_eq!(
+        present(&mut e, 13.0, delegated(&auto, &t2, Some(elsewhere), "a8")),
+        Err("not_delegated")
+    );
+    assert_eq!(
+        present(&mut e, 13.0, delegated(&op, &t2, Some(d.clone()), "a9")),
+        Err("not_delegated")
+    );
+    // Only the first approval went in.
+    assert_eq!(e.tokens_in("decisions").len(), 1);
+    // And once the delegation's period is over, the delegated key decides nothing.
+    let t3 = threat(&mut e, 600.0, "R10", 1000.0, 3100.0);
+    let mut g = grant_for(
+        &t3,
+        alone(&t3),
+        &here(),
+        "approve",
+        "intercept",
+        "late",
+        u(600.0),
+        u(700.0),
+        "a10",
+    );
+    g.delegation = Some(d);
+    assert_eq!(
+        present(&mut e, 601.0, sign(&auto, &g, Vec::new())),
+        Err("not_delegated")
+    );
+}
+
+#[test]
+fn a_delegated_key_may_hold_no_authority_of_its_own() {
+    let (_, auto, _, _, _) = delegation_keys();
+    let mut r = auto.registration(&["intercept"], None, u(0.0), u(1.0));
+    r.delegated = true;
+    let text = Registry { keys: vec![r] }.to_toml();
+    let problems = Registry::parse("r.toml", &text).expect_err("refused");
+    assert!(
+        problems.join("\n").contains("no authority of its own"),
+        "{problems:?}"
+    );
 }

@@ -23,6 +23,7 @@ pub enum FileKind {
     Store,
     Users,
     NodeConfig,
+    Delegation,
 }
 
 impl FileKind {
@@ -38,6 +39,7 @@ impl FileKind {
             FileKind::Store => "store",
             FileKind::Users => "users file",
             FileKind::NodeConfig => "node configuration",
+            FileKind::Delegation => "standing delegation",
         }
     }
 
@@ -82,6 +84,11 @@ impl FileKind {
                 "scripts/deployment writes a deployment's configurations; the format is docs/mesh.md"
                     .into()
             }
+            FileKind::Delegation => format!(
+                "a person whose key may delegate signs one with `gswarm auth delegate --key ME.key \
+                 --to KEY_ID --mission-type intercept --valid-from UTC --valid-until UTC \
+                 --deployment ID --epoch UTC --reason WHY --nonce N --out {p}`"
+            ),
         }
     }
 

@@ -122,12 +122,14 @@ struct ServeArgs {
     /// board clamps, then cuts; the record view shows it).
     #[arg(long, value_parser = ["compromised-worker"])]
     faults: Option<String>,
-    /// The operators' keys are valid from this engine time (s) …
-    #[arg(long, default_value_t = 0.0, value_parser = secs_at)]
-    key_valid_from_s: f64,
-    /// … until this one (s, after --key-valid-from-s): what the node's registry says of them.
-    #[arg(long, default_value_t = 86_400.0, value_parser = positive_secs)]
-    key_valid_until_s: f64,
+    /// The operators' keys are valid from this UTC time (e.g. 2027-03-14T08:00:00Z; default:
+    /// 24 h before the console starts) …
+    #[arg(long, value_parser = utc_time)]
+    key_valid_from: Option<authority::Utc>,
+    /// … until this one (after --key-valid-from; default: 12 h after the console starts):
+    /// what the node's registry says of them.
+    #[arg(long, value_parser = utc_time)]
+    key_valid_until: Option<authority::Utc>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -184,6 +186,10 @@ struct NodeArgs {
     /// authorisations must be signed for it.
     #[arg(long)]
     deployment: Option<String>,
+    /// With --deployment: the UTC instant its engine time 0 stands for (default: the case
+    /// study's, 2027-03-14T09:00:00Z). A random deployment's epoch is when its store is made.
+    #[arg(long, value_parser = utc_time, requires = "deployment")]
+    epoch: Option<authority::Utc>,
     /// Wait this long between input lines, as a live feed would (0 to 60000 ms).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=60_000))]
     pace_ms: u64,
@@ -216,53 +222,128 @@ enum KeysCommand {
 #[derive(Subcommand)]
 enum AuthCommand {
     /// Print a signed Authorisation input line.
-    Sign {
-        /// The signer's key file (`gswarm keys new`).
-        #[arg(long)]
-        key: PathBuf,
-        /// Arrival and issue time (s of engine time, 0 or more).
-        #[arg(long, value_parser = secs_at, allow_hyphen_values = true)]
-        at: f64,
-        /// approve, or deny (a denial needs no mission scope).
-        #[arg(long, default_value = "approve", value_parser = ["approve", "deny"])]
-        decision: String,
-        /// The mission type decided on; the key's registry entry must list it.
-        #[arg(long, default_value = "intercept")]
-        mission_type: String,
-        /// The token id of what is decided on (e.g. 9 for the ConfirmedThreat #9): the
-        /// decision is signed for that very token and its evidence.
-        #[arg(long)]
-        subject: u64,
-        /// The input-event file the subject forms in: it is run up to --at to find the
-        /// subject as the deployment will have it.
-        #[arg(long)]
-        events: PathBuf,
-        /// The net (default: the built-in coastal net).
-        #[arg(long)]
-        net: Option<PathBuf>,
-        /// The key registry the deployment checks against (default: keys/registry.toml).
-        #[arg(long)]
-        registry: Option<PathBuf>,
-        /// The deployment the decision is valid in: a recording node prints its own when it
-        /// starts; `gswarm run` runs as the built-in case study's.
-        #[arg(long, default_value = scenario::DEPLOYMENT)]
-        deployment: String,
-        /// The decision token's label (a net's authority place may take warrants, orders, …).
-        #[arg(long, default_value = "Authorisation")]
-        label: String,
-        /// The topic it is published on (one the authority place subscribes to).
-        #[arg(long, default_value = authority::AUTHORISATION_TOPIC)]
-        topic: String,
-        /// Why, in the signer's words; recorded with the decision and shown by `explain`.
-        #[arg(long)]
-        reason: String,
-        /// How long the decision stays valid after --at (s, more than 0).
-        #[arg(long, default_value_t = 120.0, value_parser = positive_secs)]
-        ttl_s: f64,
-        /// A value never used before by this key (default: derived from the other fields).
-        #[arg(long)]
-        nonce: Option<String>,
-    },
+    Sign(SignArgs),
+    /// Sign a standing delegation: let an automaton's delegated key decide on your behalf,
+    /// within a scope and a period, in one deployment. Writes it as JSON; the automaton
+    /// carries it in every decision it signs, and the gate checks it against each threat.
+    Delegate(DelegateArgs),
+}
+
+#[derive(clap::Args, Debug)]
+struct SignArgs {
+    /// The signer's key file (`gswarm keys new`).
+    #[arg(long)]
+    key: PathBuf,
+    /// Arrival and issue time (s of engine time, 0 or more).
+    #[arg(long, value_parser = secs_at, allow_hyphen_values = true)]
+    at: f64,
+    /// approve, or deny (a denial needs no mission scope).
+    #[arg(long, default_value = "approve", value_parser = ["approve", "deny"])]
+    decision: String,
+    /// The mission type decided on; the key's registry entry must list it.
+    #[arg(long, default_value = "intercept")]
+    mission_type: String,
+    /// The token id of what is decided on (e.g. 9 for the ConfirmedThreat #9): the
+    /// decision is signed for that very token and its evidence.
+    #[arg(long)]
+    subject: u64,
+    /// The input-event file the subject forms in: it is run up to --at to find the
+    /// subject as the deployment will have it.
+    #[arg(long)]
+    events: PathBuf,
+    /// The net (default: the built-in coastal net).
+    #[arg(long)]
+    net: Option<PathBuf>,
+    /// The key registry the deployment checks against (default: keys/registry.toml).
+    #[arg(long)]
+    registry: Option<PathBuf>,
+    /// The deployment the decision is valid in: a recording node prints its own when it
+    /// starts; `gswarm run` runs as the built-in case study's.
+    #[arg(long, default_value = scenario::DEPLOYMENT)]
+    deployment: String,
+    /// That deployment's epoch: the UTC instant its engine time 0 stands for (a recording
+    /// node prints it; the case study's is 2027-03-14T09:00:00Z).
+    #[arg(long, value_parser = utc_time, default_value = "2027-03-14T09:00:00Z")]
+    epoch: authority::Utc,
+    /// The decision token's label (a net's authority place may take warrants, orders, …).
+    #[arg(long, default_value = "Authorisation")]
+    label: String,
+    /// The topic it is published on (one the authority place subscribes to).
+    #[arg(long, default_value = authority::AUTHORISATION_TOPIC)]
+    topic: String,
+    /// Why, in the signer's words; recorded with the decision and shown by `explain`.
+    #[arg(long)]
+    reason: String,
+    /// How long the decision stays valid after --at (s, more than 0).
+    #[arg(long, default_value_t = 120.0, value_parser = positive_secs)]
+    ttl_s: f64,
+    /// A value never used before by this key (default: derived from the other fields).
+    #[arg(long)]
+    nonce: Option<String>,
+}
+
+#[derive(clap::Args, Debug)]
+struct DelegateArgs {
+    /// Your key file (its registry entry must say `may_delegate = true`).
+    #[arg(long)]
+    key: PathBuf,
+    /// The delegated key's id (its registry entry says `delegated = true`).
+    #[arg(long)]
+    to: String,
+    /// A mission type it may decide (repeat for several); within your own.
+    #[arg(long = "mission-type", required = true)]
+    mission_types: Vec<String>,
+    /// Where: a polygon "e,n;e,n;e,n;..." in metres of the site frame (default: wherever
+    /// you may decide). The threat's own position must be inside it, and inside yours.
+    #[arg(long, value_parser = polygon)]
+    area: Option<authority::Polygon>,
+    /// From (UTC, e.g. 2027-03-14T08:00:00Z) …
+    #[arg(long, value_parser = utc_time)]
+    valid_from: authority::Utc,
+    /// … until (UTC, after --valid-from).
+    #[arg(long, value_parser = utc_time)]
+    valid_until: authority::Utc,
+    /// The deployment it is valid in (a recording node prints its own).
+    #[arg(long, default_value = scenario::DEPLOYMENT)]
+    deployment: String,
+    /// That deployment's epoch (UTC).
+    #[arg(long, value_parser = utc_time, default_value = "2027-03-14T09:00:00Z")]
+    epoch: authority::Utc,
+    /// Why, in your words (the rules of engagement it stands for).
+    #[arg(long)]
+    reason: String,
+    /// A value you never used before for a delegation.
+    #[arg(long)]
+    nonce: String,
+    /// Where to write it.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// A polygon "e,n;e,n;e,n" (at least three vertices, with an area).
+fn polygon(s: &str) -> Result<authority::Polygon, String> {
+    let bad =
+        || format!("{s:?}: a polygon \"e,n;e,n;e,n;...\" of at least three vertices, in metres");
+    let pts: Vec<[f64; 2]> = s
+        .split(';')
+        .map(|p| {
+            let (e, n) = p.split_once(',').ok_or_else(bad)?;
+            let (e, n) = (
+                e.trim().parse::<f64>().map_err(|_| bad())?,
+                n.trim().parse::<f64>().map_err(|_| bad())?,
+            );
+            if e.is_finite() && n.is_finite() {
+                Ok([e, n])
+            } else {
+                Err(bad())
+            }
+        })
+        .collect::<Result<_, _>>()?;
+    let poly = authority::Polygon(pts);
+    if poly.0.len() < 3 || poly.area2().abs() < 1e-6 {
+        return Err(bad());
+    }
+    Ok(poly)
 }
 
 #[derive(clap::Args)]
@@ -337,6 +418,9 @@ struct RunArgs {
     /// The deployment this run is: authorisations signed for another are refused.
     #[arg(long, default_value = scenario::DEPLOYMENT)]
     deployment: String,
+    /// Its epoch: the UTC instant engine time 0 stands for.
+    #[arg(long, value_parser = utc_time, default_value = "2027-03-14T09:00:00Z")]
+    epoch: authority::Utc,
     /// The case study on the wire: every sensor report through its encoder onto 127.0.0.1
     /// and back (ASTERIX, RF and acoustic report lines, Remote ID, ONVIF); in simulator
     /// scenarios every node ↔ vehicle message too (heartbeats, tasks as mission uploads,
@@ -365,6 +449,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         None => run(RunArgs {
             deployment: scenario::DEPLOYMENT.into(),
+            epoch: scenario::EPOCH,
             ..RunArgs::default()
         }),
         Some(Command::Run(a)) => run(a),
@@ -406,6 +491,20 @@ fn secs_at(s: &str) -> Result<f64, String> {
     }
 }
 
+/// A UTC time, RFC 3339 with `Z` (2027-03-14T09:00:00Z).
+fn utc_time(s: &str) -> Result<authority::Utc, String> {
+    authority::Utc::parse(s)
+}
+
+/// Now, UTC: for what a person means by "now" (a key's period), never for engine time.
+fn wall_clock() -> authority::Utc {
+    authority::Utc(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_micros() as i64),
+    )
+}
+
 /// A duration in seconds: finite and more than zero.
 fn positive_secs(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
@@ -433,12 +532,13 @@ fn scenarios() -> Result<()> {
 }
 
 fn serve(a: ServeArgs) -> Result<()> {
-    if a.key_valid_until_s <= a.key_valid_from_s {
-        bail!(
-            "--key-valid-until-s ({}) must be after --key-valid-from-s ({})",
-            a.key_valid_until_s,
-            a.key_valid_from_s
-        );
+    let now = wall_clock();
+    let (from, until) = (
+        a.key_valid_from.unwrap_or(now.plus_secs(-86_400.0)),
+        a.key_valid_until.unwrap_or(now.plus_secs(12.0 * 3600.0)),
+    );
+    if until <= from {
+        bail!("--key-valid-until ({until}) must be after --key-valid-from ({from})");
     }
     if !a.listen.ip().is_loopback() {
         eprintln!(
@@ -459,7 +559,7 @@ fn serve(a: ServeArgs) -> Result<()> {
             keys_dir: keys,
             speed: a.speed,
             secure_cookies: !a.insecure_cookies,
-            key_valid_s: (a.key_valid_from_s, a.key_valid_until_s),
+            key_valid: (from, until),
             faults: match a.faults.as_deref() {
                 None => &[],
                 Some("compromised-worker") => scenario::COMPROMISED_UAV1,
@@ -550,7 +650,8 @@ fn run(a: RunArgs) -> Result<()> {
         seed: a.seed.unwrap_or(0),
         ..Config::default()
     };
-    let gate = authority::Gate::new(registry, &a.deployment);
+    let deployment = authority::Deployment::new(&a.deployment, a.epoch);
+    let gate = authority::Gate::new(registry, deployment.clone());
     let (out, traffic) = if a.wire {
         let (o, t) = wire::run(&spec, &inputs, config.clone(), faults, gate, ros_domain())
             .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -566,7 +667,7 @@ fn run(a: RunArgs) -> Result<()> {
             text: &net_text,
             without_windows: false,
         };
-        let head = node::record_run(db, net, Some(&registry_text), &a.deployment, &config, &out)
+        let head = node::record_run(db, net, Some(&registry_text), &deployment, &config, &out)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         eprintln!(
             "recorded into {}: {} entries, head {}",
@@ -753,8 +854,8 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
             ..Config::default()
         };
         let registry = run.registry.to_toml();
-        let deployment = agents::supervisor::SIM_DEPLOYMENT;
-        let head = node::record_run(db, net, Some(&registry), deployment, &config, &run.output)
+        let deployment = agents::supervisor::sim_deployment();
+        let head = node::record_run(db, net, Some(&registry), &deployment, &config, &run.output)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         eprintln!(
             "recorded into {}: {} entries, head {}",
@@ -840,11 +941,16 @@ fn keys(c: KeysCommand) -> Result<()> {
     write_secret(&out, &key.to_file())?;
     outln!("wrote {} (secret, owner-readable only)", out.display())?;
     outln!("public key {}", key.public_hex())?;
+    // A year from the start of today (UTC): a period a person would write.
+    let now = wall_clock();
+    let today = authority::Utc(now.0 - now.0.rem_euclid(86_400_000_000));
     outln!(
-        "registry entry:\n[[key]]\nid = {:?}\nholder = {:?}\npublic = {:?}\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 86400",
+        "registry entry:\n[[key]]\nid = {:?}\nholder = {:?}\npublic = {:?}\nmission_types = [\"intercept\"]\nvalid_from = \"{}\"\nvalid_until = \"{}\"",
         id,
         holder,
-        key.public_hex()
+        key.public_hex(),
+        today,
+        today.plus_secs(365.0 * 86_400.0)
     )?;
     Ok(())
 }
@@ -868,7 +974,69 @@ fn write_secret(path: &PathBuf, text: &str) -> Result<()> {
 }
 
 fn auth(c: AuthCommand) -> Result<()> {
-    let AuthCommand::Sign {
+    match c {
+        AuthCommand::Sign(a) => auth_sign(a),
+        AuthCommand::Delegate(a) => auth_delegate(a),
+    }
+}
+
+/// `gswarm auth delegate`: a person's standing delegation to an automaton's key.
+fn auth_delegate(a: DelegateArgs) -> Result<()> {
+    let DelegateArgs {
+        key,
+        to,
+        mission_types,
+        area,
+        valid_from,
+        valid_until,
+        deployment,
+        epoch,
+        reason,
+        nonce,
+        out,
+    } = a;
+    if valid_until <= valid_from {
+        bail!("--valid-until ({valid_until}) must be after --valid-from ({valid_from})");
+    }
+    let key = authority::Key::from_file(&files::read(&key, FileKind::Key)?)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let d = authority::Delegation::sign(
+        &key,
+        authority::Delegation {
+            format: String::new(),
+            delegate: to,
+            deployment,
+            epoch,
+            mission_types,
+            area,
+            valid_from,
+            valid_until,
+            reason,
+            nonce,
+            signed_by: String::new(),
+            key_id: String::new(),
+            signature: String::new(),
+        },
+    );
+    std::fs::write(&out, d.to_json() + "\n")
+        .map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
+    eprintln!(
+        "{} delegates {:?} to {} in {} (epoch {}), {} to {}: wrote {}",
+        d.signed_by,
+        d.mission_types,
+        d.delegate,
+        d.deployment,
+        d.epoch,
+        d.valid_from,
+        d.valid_until,
+        out.display()
+    );
+    Ok(())
+}
+
+/// `gswarm auth sign`: a signed decision about one live token, as an input line.
+fn auth_sign(a: SignArgs) -> Result<()> {
+    let SignArgs {
         key,
         at,
         decision,
@@ -878,12 +1046,14 @@ fn auth(c: AuthCommand) -> Result<()> {
         net,
         registry,
         deployment,
+        epoch,
         label,
         topic,
         reason,
         ttl_s,
         nonce,
-    } = c;
+    } = a;
+    let deployment = authority::Deployment::new(&deployment, epoch);
     let key = authority::Key::from_file(&files::read(&key, FileKind::Key)?)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let (Some(t), Some(expires)) = (
@@ -896,10 +1066,11 @@ fn auth(c: AuthCommand) -> Result<()> {
         Some(p) => load_net(p)?,
         None => scenario::coastal_net().map_err(|e| anyhow::anyhow!("{e}"))?,
     };
-    let gate = authority::Gate::new(load_registry(&registry)?.1, &deployment);
+    let gate = authority::Gate::new(load_registry(&registry)?.1, deployment.clone());
     let inputs = files::read(&events, FileKind::Events)?;
-    let Some(token) = scenario::subject_at(&spec, &inputs, gate, t, tbcspn::TokenId(subject))
-        .map_err(|e| anyhow::anyhow!("{e}"))?
+    let Some((token, evidence)) =
+        scenario::subject_at(&spec, &inputs, gate, t, tbcspn::TokenId(subject))
+            .map_err(|e| anyhow::anyhow!("{e}"))?
     else {
         bail!(
             "no token #{subject} is live at {at} s in {} run on net `{}`: name a live token with --subject",
@@ -910,20 +1081,25 @@ fn auth(c: AuthCommand) -> Result<()> {
     let nonce = nonce.unwrap_or_else(|| format!("{}/{subject}-{decision}-{}", key.id, t.0));
     let grant = authority::grant_for(
         &token,
+        evidence,
         &deployment,
         &decision,
         &mission_type,
         &reason,
-        t,
-        expires,
+        deployment.utc(t),
+        deployment.utc(expires),
         &nonce,
     );
     let draft = authority::sign_as(&key, &grant, &label, &topic, Vec::new());
     eprintln!(
-        "signed for {} {} (digest {}) in deployment {deployment:?}",
+        "signed for {} {} (digest {}) in deployment {:?} (epoch {}), valid {} to {}",
         token.id(),
         token.label(),
-        grant.subject_digest
+        grant.subject_digest,
+        deployment.id,
+        deployment.epoch,
+        grant.issued,
+        grant.expires
     );
     outln!("{}", netspec::draft_line(t, &draft))?;
     Ok(())
@@ -1141,12 +1317,12 @@ fn explain(
             Some(v) => v.to_string(),
             None => "-".into(),
         };
-        let us = |k: &str| match t.payload().get(k) {
-            Some(tbcspn::Value::Int(v)) => format!("{:.3}", *v as f64 / 1e6),
+        let utc = |k: &str| match t.payload().get(k) {
+            Some(tbcspn::Value::Int(v)) => authority::Utc(*v).to_string(),
             _ => "-".into(),
         };
         outln!(
-            "\nDecided by {} (key {}): {} {} for #{} (target {}, digest {}) in deployment {}, reason {}, valid {}–{} s.",
+            "\nDecided by {} (key {}): {} {} for #{} (target {}, digest {}) in deployment {}, reason {}, valid {} to {}.",
             t.source(),
             f("key_id"),
             f("decision"),
@@ -1156,8 +1332,8 @@ fn explain(
             f("subject_digest"),
             f("deployment"),
             f("reason"),
-            us("issued_us"),
-            us("expires_us")
+            utc("issued_utc_us"),
+            utc("expires_utc_us")
         )?;
     }
     if !downstream.is_empty() {
@@ -1220,12 +1396,16 @@ fn run_node(a: NodeArgs) -> Result<()> {
         // delivered again when the node restarts.
         outln!("dispatched {id}").is_ok()
     });
+    let named = a
+        .deployment
+        .as_deref()
+        .map(|d| authority::Deployment::new(d, a.epoch.unwrap_or(scenario::EPOCH)));
     let (mut n, rec) = node::Node::start_as(
         &db,
         &net_file,
         &net_text,
         &registry,
-        a.deployment.as_deref(),
+        named.as_ref(),
         deliver,
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
@@ -1239,9 +1419,10 @@ fn run_node(a: NodeArgs) -> Result<()> {
         }));
     }
     eprintln!(
-        "node on {} (deployment {}): {} inputs recorded before ({} calls, {} events replayed and checked); dispatched now {:?}, redelivered {:?}",
+        "node on {} (deployment {}, epoch {}): {} inputs recorded before ({} calls, {} events replayed and checked); dispatched now {:?}, redelivered {:?}",
         db.display(),
-        n.deployment(),
+        n.deployment().id,
+        n.deployment().epoch,
         rec.inputs,
         rec.calls,
         rec.events,

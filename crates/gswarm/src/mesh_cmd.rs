@@ -85,6 +85,16 @@ struct NodeConfig {
     key: Option<std::path::PathBuf>,
     #[serde(default)]
     registry: Option<std::path::PathBuf>,
+    /// Command: the standing delegation a person signed for `key` (`gswarm auth delegate`),
+    /// carried in every decision it signs; without one, `key` must have authority of its own.
+    #[serde(default)]
+    delegation: Option<std::path::PathBuf>,
+    /// Command: the deployment a new store is created as, and its epoch (UTC), so that a
+    /// delegation can be signed for it before the node first starts (default: random, now).
+    #[serde(default)]
+    deployment: Option<String>,
+    #[serde(default)]
+    epoch: Option<String>,
 }
 
 fn clock_s() -> f64 {
@@ -203,8 +213,9 @@ pub fn run(path: &Path) -> Result<()> {
         }
         "command" if c.db.is_some() => return recording_command(&c, bus, deadline),
         "command" => {
-            let (key, registry) = mesh::deploy::simulated_delegation();
-            let mut node = CommandNode::new(key, registry).map_err(|e| anyhow!("{e}"))?;
+            let (key, registry, delegation) = mesh::deploy::simulated_delegation();
+            let mut node =
+                CommandNode::new(key, registry, delegation).map_err(|e| anyhow!("{e}"))?;
             for e in CommandNode::subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
@@ -467,6 +478,26 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
         authority::Key::from_file(&crate::files::read(key_file, crate::files::FileKind::Key)?)
             .map_err(|e| anyhow!("{}: {e:?}", key_file.display()))?;
     let registry = crate::files::read(reg_file, crate::files::FileKind::Registry)?;
+    let delegation = match &c.delegation {
+        Some(p) => {
+            let text = crate::files::read(p, crate::files::FileKind::Delegation)?;
+            authority::Delegation::parse(text.trim())
+                .map_err(|e| anyhow!("{}: {e}", p.display()))?;
+            Some(text.trim().to_string())
+        }
+        None => None,
+    };
+    let deployment = match (&c.deployment, &c.epoch) {
+        (Some(id), epoch) => Some(authority::Deployment::new(
+            id,
+            match epoch {
+                Some(e) => authority::Utc::parse(e).map_err(|e| anyhow!("epoch: {e}"))?,
+                None => scenario::EPOCH,
+            },
+        )),
+        (None, None) => None,
+        (None, Some(_)) => return Err(anyhow!("`epoch` needs `deployment`")),
+    };
     let sectors = Rc::new(RefCell::new(sectors_in_store(&db)));
     // The delivery publishes the tasks itself before it reports success, and keeps each one
     // until its vehicle acknowledges it, sending it again every second: a put handed to the
@@ -501,8 +532,15 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
         })
     };
     let net = mesh::deploy::command_net_text();
-    let (mut node, rec) = node::Node::start(&db, "nets/command.toml", &net, &registry, deliver)
-        .map_err(|e| anyhow!("{}: {e}", db.display()))?;
+    let (mut node, rec) = node::Node::start_as(
+        &db,
+        "nets/command.toml",
+        &net,
+        &registry,
+        deployment.as_ref(),
+        deliver,
+    )
+    .map_err(|e| anyhow!("{}: {e}", db.display()))?;
     say(
         serde_json::json!({"recovered_inputs": rec.inputs, "dispatched_now": rec.dispatched_now, "redelivered": rec.redelivered}),
     );
@@ -593,16 +631,18 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
                 continue;
             };
             nonce += 1;
-            let grant = authority::grant_for(
+            let mut grant = authority::grant_for(
                 &subject,
+                authority::evidence_digest_in(node.record(), &subject),
                 node.deployment(),
                 "approve",
                 "intercept",
                 "standing delegation: hostile sUAS over the sea approaches",
-                now,
-                now.plus(tbcspn::Span(120_000_000)),
+                node.deployment().utc(now),
+                node.deployment().utc(now.plus(tbcspn::Span(120_000_000))),
                 &format!("{}/{}-{nonce}-{}", key.id, now.0, std::process::id()),
             );
+            grant.delegation = delegation.clone();
             let auth = authority::sign(&key, &grant, vec![]);
             if let Ok(released) = node.feed(&netspec::draft_line(now, &auth)) {
                 for id in released {

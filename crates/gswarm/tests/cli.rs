@@ -259,7 +259,7 @@ fn a_recorded_run_verifies_replays_explains_and_tampering_is_named() {
         "RadarTrack",
         "RfDetection",
         "EoDetection",
-        "Decided by operator/lt.rossi (key lt.rossi-2027): approve intercept for #9 (target trk-17",
+        "Decided by operator/lt.rossi (key lt.rossi-2027-03): approve intercept for #9 (target trk-17",
         "UAVCommand",
         "Safety interventions",
         "Cut",
@@ -343,7 +343,7 @@ fn keys_new_writes_an_owner_only_file_and_never_prints_the_secret() {
     let registry = dir.join("registry.toml");
     std::fs::write(
         &registry,
-        format!("[[key]]\nid = \"me-1\"\nholder = \"operator/me\"\npublic = \"{public}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 86400\n"),
+        format!("[[key]]\nid = \"me-1\"\nholder = \"operator/me\"\npublic = \"{public}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2027-01-01T00:00:00Z\"\nvalid_until = \"2028-01-01T00:00:00Z\"\n"),
     )
     .expect("registry");
     let (ev, reg) = (events.display().to_string(), registry.display().to_string());

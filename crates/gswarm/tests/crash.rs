@@ -50,20 +50,22 @@ fn long_stream(key: &Key, registry: &str) -> String {
         out.push_str(&format!("{{\"at\": {}, \"token\": {{\"label\": \"RfDetection\", \"topics\": [\"sensor/rf\"], \"source\": \"rf/passive-1\", \"confidence\": 0.65, \"ttl_s\": 30, \"payload\": {{\"band\": \"2.4GHz\", \"signature\": \"fhss\", \"bearing_deg\": 20.0, \"remote_id\": false}}}}}}\n", t0 + 1.5));
         out.push_str(&format!("{{\"at\": {}, \"token\": {{\"label\": \"EoDetection\", \"topics\": [\"sensor/eo\"], \"source\": \"eo/uav-2\", \"confidence\": 0.9, \"ttl_s\": 20, \"payload\": {{\"class\": \"small_uav\", \"class_likelihood\": 0.86, \"pos\": {{\"$pos\": [820.0, 2380.0, 118.0]}}}}}}}}\n", t0 + 8.0));
         let at = Time::from_secs_f64(t0 + 15.0).expect("t");
-        let gate = authority::Gate::new(registry.clone(), DEPLOYMENT);
-        let threat = scenario::marking_at(&spec, &out, gate, at)
-            .expect("runs")
+        let dep = authority::Deployment::new(DEPLOYMENT, scenario::EPOCH);
+        let gate = authority::Gate::new(registry.clone(), dep.clone());
+        let (marking, record) = scenario::state_at(&spec, &out, gate, at).expect("runs");
+        let threat = marking
             .into_iter()
             .find(|t| t.label() == "ConfirmedThreat")
             .expect("a ConfirmedThreat to authorise");
         let g = authority::grant_for(
             &threat,
-            DEPLOYMENT,
+            authority::evidence_digest_in(&record, &threat),
+            &dep,
             "approve",
             "intercept",
             "test",
-            at,
-            Time::from_secs_f64(t0 + 135.0).expect("t"),
+            dep.utc(at),
+            dep.utc(Time::from_secs_f64(t0 + 135.0).expect("t")),
             &format!("n-{k}"),
         );
         out.push_str(&netspec::draft_line(at, &sign(key, &g, Vec::new())));
@@ -94,7 +96,7 @@ fn missions(db: &Path) -> Vec<String> {
 fn stream_files(d: &Path) -> (PathBuf, PathBuf) {
     let key = Key::from_seed("crash-test", "operator/test", [42; 32]);
     let registry = d.join("registry.toml");
-    let text = format!("[[key]]\nid = \"crash-test\"\nholder = \"operator/test\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 100000\n", key.public_hex());
+    let text = format!("[[key]]\nid = \"crash-test\"\nholder = \"operator/test\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2027-01-01T00:00:00Z\"\nvalid_until = \"2028-01-01T00:00:00Z\"\n", key.public_hex());
     std::fs::write(&registry, &text).expect("registry");
     let events = d.join("events.jsonl");
     std::fs::write(&events, long_stream(&key, &text)).expect("events");

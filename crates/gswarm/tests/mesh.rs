@@ -270,13 +270,51 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
 fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mission() {
     let _one_at_a_time = serial();
     let dir = scratch("kill");
-    let key = authority::Key::generate("command-2026", "supervisor/command").expect("key");
+    // A commander may delegate interception; the command automaton's key has no authority
+    // of its own, only the standing delegation the commander signs for it with `gswarm`.
+    let commander = authority::Key::generate("cdr-2026", "commander/cdr.neri").expect("key");
+    let key = authority::Key::generate("command-auto-2026", "automaton/command").expect("key");
+    std::fs::write(dir.join("commander.key"), commander.to_file()).expect("key file");
     std::fs::write(dir.join("command.key"), key.to_file()).expect("key file");
     std::fs::write(
         dir.join("registry.toml"),
-        format!("[[key]]\nid = \"command-2026\"\nholder = \"supervisor/command\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 0\nvalid_until_s = 86400\n", key.public_hex()),
+        format!(
+            "[[key]]\nid = \"cdr-2026\"\nholder = \"commander/cdr.neri\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2020-01-01T00:00:00Z\"\nvalid_until = \"2100-01-01T00:00:00Z\"\nmay_delegate = true\n\n[[key]]\nid = \"command-auto-2026\"\nholder = \"automaton/command\"\npublic = \"{}\"\nmission_types = []\nvalid_from = \"2020-01-01T00:00:00Z\"\nvalid_until = \"2100-01-01T00:00:00Z\"\ndelegated = true\n",
+            commander.public_hex(),
+            key.public_hex()
+        ),
     )
     .expect("registry");
+    let delegated = Command::new(env!("CARGO_BIN_EXE_gswarm"))
+        .args(["auth", "delegate", "--key"])
+        .arg(dir.join("commander.key"))
+        .args([
+            "--to",
+            "command-auto-2026",
+            "--mission-type",
+            "intercept",
+            "--valid-from",
+            "2020-01-01T00:00:00Z",
+            "--valid-until",
+            "2100-01-01T00:00:00Z",
+            "--deployment",
+            "mesh-test/command",
+            "--epoch",
+            "2026-01-01T00:00:00Z",
+            "--reason",
+            "standing ROE: hostile sUAS over the sectors",
+            "--nonce",
+            "standing-1",
+            "--out",
+        ])
+        .arg(dir.join("delegation.json"))
+        .output()
+        .expect("gswarm auth delegate");
+    assert!(
+        delegated.status.success(),
+        "{}",
+        String::from_utf8_lossy(&delegated.stderr)
+    );
     let ep = endpoint();
     let (tx, rx) = mpsc::channel();
     let base = |role: &str, extra: &str| {
@@ -285,10 +323,11 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     let command = base(
         "command",
         &format!(
-            "sectors = [\"s0\", \"s1\"]\nclock_s = 7\ndb = \"{}\"\nkey = \"{}\"\nregistry = \"{}\"",
+            "sectors = [\"s0\", \"s1\"]\nclock_s = 7\ndb = \"{}\"\nkey = \"{}\"\nregistry = \"{}\"\ndelegation = \"{}\"\ndeployment = \"mesh-test/command\"\nepoch = \"2026-01-01T00:00:00Z\"",
             dir.join("command.db").display(),
             dir.join("command.key").display(),
-            dir.join("registry.toml").display()
+            dir.join("registry.toml").display(),
+            dir.join("delegation.json").display()
         ),
     );
     let mut procs = vec![spawn(&dir, "router", &base("router", ""), &tx)];

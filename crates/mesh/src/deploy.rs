@@ -257,14 +257,26 @@ impl SectorNode {
 pub struct CommandNode {
     engine: Engine,
     authorised: BTreeSet<String>,
-    /// The standing delegation's key: it signs a decision for each threat, which the
-    /// engine's gate checks like any other (scope against the threat's own position).
-    delegation: authority::Key,
+    /// The automaton's delegated key: it signs a decision for each threat, carrying the
+    /// standing delegation a person signed for it, which the engine's gate checks like any
+    /// other decision (the person's scope and the delegation's against the threat's own
+    /// position).
+    key: authority::Key,
+    /// That delegation, as its JSON text ([`authority::Delegation`]).
+    delegation: String,
     signed: u64,
 }
 
 /// The deployment an in-process command node runs as.
 pub const COMMAND_DEPLOYMENT: &str = "guarded-swarms/mesh-command";
+
+/// The UTC instant an in-process command node's time 0 stands for (2027-06-01T00:00:00Z).
+pub const COMMAND_EPOCH: authority::Utc = authority::Utc(1_811_808_000_000_000);
+
+/// [`COMMAND_DEPLOYMENT`] with its [`COMMAND_EPOCH`].
+pub fn command_deployment() -> authority::Deployment {
+    authority::Deployment::new(COMMAND_DEPLOYMENT, COMMAND_EPOCH)
+}
 
 /// The harbour's no-engagement zone of the coastal case study (`policies/coastal.toml`).
 pub const HARBOUR: [[f64; 2]; 4] = [
@@ -274,11 +286,13 @@ pub const HARBOUR: [[f64; 2]; 4] = [
     [-700.0, 150.0],
 ];
 
-/// The in-process deployment's standing delegation: a simulated key, and the registry that
-/// lets it authorise interception anywhere within 20 km of the site except over the harbour
-/// (the sectors of an in-process site surround it).
-pub fn simulated_delegation() -> (authority::Key, authority::Registry) {
-    let key = authority::Key::from_seed("delegation-command/sim", "delegation:command", [42; 32]);
+/// The in-process deployment's standing delegation: a simulated commander's key (may
+/// delegate interception anywhere within 20 km of the site except over the harbour), the
+/// command automaton's delegated key, the registry of both, and the delegation the commander
+/// signed for the automaton (the sectors of an in-process site surround it).
+pub fn simulated_delegation() -> (authority::Key, authority::Registry, String) {
+    let commander = authority::Key::from_seed("commander/sim", "commander/sim", [41; 32]);
+    let key = authority::Key::from_seed("command-auto/sim", "automaton/command", [42; 32]);
     // One even-odd polygon with a hole: the square, then the harbour, joined by an edge that
     // is walked both ways (so a ray crosses it twice, or not at all).
     let r = 20_000.0;
@@ -286,27 +300,52 @@ pub fn simulated_delegation() -> (authority::Key, authority::Registry) {
     ring.extend(HARBOUR);
     ring.push(HARBOUR[0]);
     let sea = authority::Polygon(ring);
+    let until = COMMAND_EPOCH.plus_secs(1.0e9);
+    let mut person = commander.registration(&["intercept"], Some(sea), COMMAND_EPOCH, until);
+    person.may_delegate = true;
+    let mut auto = key.registration(&[], None, COMMAND_EPOCH, until);
+    auto.delegated = true;
     let registry = authority::Registry {
-        keys: vec![key.registration(&["intercept"], Some(sea), 0.0, 1.0e9)],
+        keys: vec![person, auto],
     };
-    (key, registry)
+    let d = authority::Delegation::sign(
+        &commander,
+        authority::Delegation {
+            format: String::new(),
+            delegate: key.id.clone(),
+            deployment: COMMAND_DEPLOYMENT.into(),
+            epoch: COMMAND_EPOCH,
+            mission_types: vec!["intercept".into()],
+            area: None,
+            valid_from: COMMAND_EPOCH,
+            valid_until: until,
+            reason: "hostile sUAS over the sea approaches".into(),
+            nonce: "sim-standing-1".into(),
+            signed_by: String::new(),
+            key_id: String::new(),
+            signature: String::new(),
+        },
+    );
+    (key, registry, d.to_json())
 }
 
 /// Seconds without a heartbeat before a tasked vehicle falls back.
 pub const LINK_TIMEOUT_S: f64 = 3.0;
 
 impl CommandNode {
-    /// A command node whose standing delegation signs with `delegation`, checked against
-    /// `registry` for [`COMMAND_DEPLOYMENT`].
+    /// A command node whose automaton signs with its delegated `key` under `delegation`
+    /// (JSON text), checked against `registry` for [`COMMAND_DEPLOYMENT`].
     pub fn new(
-        delegation: authority::Key,
+        key: authority::Key,
         registry: authority::Registry,
+        delegation: String,
     ) -> Result<CommandNode, DeployError> {
-        let gate = authority::Gate::new(registry, COMMAND_DEPLOYMENT);
+        let gate = authority::Gate::new(registry, command_deployment());
         Ok(CommandNode {
             engine: Engine::new(command_spec()?.build().map_err(DeployError::Net)?, config())
                 .with_authority(Box::new(gate)),
             authorised: BTreeSet::new(),
+            key,
             delegation,
             signed: 0,
         })
@@ -356,17 +395,21 @@ impl CommandNode {
                     .find(|t| t.id() == id)
                 {
                     self.signed += 1;
-                    let grant = authority::grant_for(
+                    // A forwarded threat is an input here: its evidence is in its sector's
+                    // record, and its digest here is of the token alone.
+                    let mut grant = authority::grant_for(
                         &subject,
-                        COMMAND_DEPLOYMENT,
+                        authority::evidence_digest(&subject, &|_| None),
+                        &command_deployment(),
                         "approve",
                         "intercept",
                         "standing delegation: hostile sUAS over the sea approaches",
-                        now,
-                        now.plus(tbcspn::Span(120_000_000)),
-                        &format!("{}/{}", self.delegation.id, self.signed),
+                        command_deployment().utc(now),
+                        command_deployment().utc(now).plus_secs(120.0),
+                        &format!("{}/{}", self.key.id, self.signed),
                     );
-                    let draft = authority::sign(&self.delegation, &grant, vec![]);
+                    grant.delegation = Some(self.delegation.clone());
+                    let draft = authority::sign(&self.key, &grant, vec![]);
                     // A refusal is a `token_dropped` event in the record.
                     let _ = self.engine.inject(now, draft);
                 }
@@ -647,8 +690,8 @@ impl<B: Bus> Deployment<B> {
             routing,
             sectors: s,
             command: {
-                let (key, registry) = simulated_delegation();
-                CommandNode::new(key, registry)?
+                let (key, registry, delegation) = simulated_delegation();
+                CommandNode::new(key, registry, delegation)?
             },
             vehicles,
             happened: Vec::new(),

@@ -368,8 +368,8 @@ fn reports_far_from_a_boundary_never_cross_sectors() {
 /// nowhere; the same threat over the sea is released once.
 #[test]
 fn a_confirmed_threat_with_a_forged_position_over_the_harbour_is_not_authorised() {
-    let (key, registry) = mesh::deploy::simulated_delegation();
-    let mut node = mesh::deploy::CommandNode::new(key, registry).expect("node");
+    let (key, registry, delegation) = mesh::deploy::simulated_delegation();
+    let mut node = mesh::deploy::CommandNode::new(key, registry, delegation).expect("node");
     let threat = |target: &str, e: f64, n: f64| {
         format!(
             "{{\"at\": 20.0, \"token\": {{\"label\": \"ConfirmedThreat\", \"topics\": [\"coord/threat\"], \"source\": \"sector/s0\", \"confidence\": 0.97, \"ttl_s\": 300, \"payload\": {{\"target\": \"{target}\", \"pos\": {{\"$pos\": [{e}, {n}, 120.0]}}}}}}}}"

@@ -28,7 +28,7 @@
 //! mission id (receivers deduplicate by it); none is dispatched twice, since the decision to
 //! dispatch is itself a durable entry.
 
-use authority::{Gate, Registry};
+use authority::{Deployment, Gate, Registry, Utc};
 use netspec::{parse_inputs, parse_net, Call, NetFileError, NetSpec, Roles};
 use scenario::RunOutput;
 use serde_json::json;
@@ -162,7 +162,7 @@ pub struct NetSource<'a> {
 
 /// The engine's authority for a store: a gate on its registry (none: nothing is admitted)
 /// for its deployment.
-pub fn authority_of(registry: Option<&str>, deployment: &str) -> Result<Gate, NodeError> {
+pub fn authority_of(registry: Option<&str>, deployment: &Deployment) -> Result<Gate, NodeError> {
     let registry = match registry {
         Some(text) => Registry::parse("registry", text).map_err(|p| NodeError::BadEntry {
             seq: 0,
@@ -170,7 +170,7 @@ pub fn authority_of(registry: Option<&str>, deployment: &str) -> Result<Gate, No
         })?,
         None => Registry::default(),
     };
-    Ok(Gate::new(registry, deployment))
+    Ok(Gate::new(registry, deployment.clone()))
 }
 
 /// Writes a finished run into a new store at `path`: its net, its registry and deployment
@@ -180,7 +180,7 @@ pub fn record_run(
     path: &Path,
     net: NetSource<'_>,
     registry: Option<&str>,
-    deployment: &str,
+    deployment: &Deployment,
     config: &Config,
     out: &RunOutput,
 ) -> Result<(u64, String), NodeError> {
@@ -191,7 +191,7 @@ pub fn record_run(
             0,
             net_entry(net.file, net.text, config, net.without_windows),
         ),
-        (kind::DEPLOYMENT, 0, json!({"id": deployment}).to_string()),
+        (kind::DEPLOYMENT, 0, deployment_entry(deployment)),
     ];
     if let Some(r) = registry {
         batch.push((kind::REGISTRY, 0, json!({"text": r}).to_string()));
@@ -247,7 +247,7 @@ pub struct Replayed {
     pub calls: u64,
     pub events: u64,
     pub registry: Option<String>,
-    pub deployment: String,
+    pub deployment: Deployment,
     pub net_text: String,
 }
 
@@ -288,7 +288,17 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
             .and_then(|v| v[field].as_str().map(str::to_string))
     };
     let registry = text_of(kind::REGISTRY, "text");
-    let deployment = text_of(kind::DEPLOYMENT, "id").unwrap_or_default();
+    let deployment = entries
+        .iter()
+        .find(|e| e.kind == kind::DEPLOYMENT)
+        .and_then(|e| serde_json::from_str::<serde_json::Value>(&e.body).ok())
+        .map(|v| {
+            Deployment::new(
+                v["id"].as_str().unwrap_or_default(),
+                Utc(v["epoch_utc_us"].as_i64().unwrap_or(0)),
+            )
+        })
+        .unwrap_or_default();
     let gate = authority_of(registry.as_deref(), &deployment)?;
     let mut engine =
         Engine::new(spec.build().map_err(NodeError::Net)?, config).with_authority(Box::new(gate));
@@ -368,7 +378,7 @@ pub struct Node {
     store: Store,
     engine: Engine,
     roles: Roles,
-    deployment: String,
+    deployment: Deployment,
     record: Record,
     inputs: u64,
     dispatched: BTreeSet<String>,
@@ -398,14 +408,26 @@ pub fn mission_id(roles: &Roles, t: &tbcspn::Token) -> String {
     }
 }
 
-/// A new deployment's identity: 128 random bits, hex.
-fn new_deployment() -> Result<String, NodeError> {
+/// A new deployment: 128 random bits, hex, and its epoch now (the UTC instant its engine
+/// time 0 stands for).
+fn new_deployment() -> Result<Deployment, NodeError> {
     let mut b = [0u8; 16];
     getrandom::getrandom(&mut b).map_err(|e| NodeError::Random(e.to_string()))?;
-    Ok(format!(
-        "deployment/{}",
-        b.iter().map(|x| format!("{x:02x}")).collect::<String>()
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as i64);
+    Ok(Deployment::new(
+        &format!(
+            "deployment/{}",
+            b.iter().map(|x| format!("{x:02x}")).collect::<String>()
+        ),
+        Utc(now),
     ))
+}
+
+/// The `deployment` entry's body.
+fn deployment_entry(d: &Deployment) -> String {
+    json!({"id": d.id, "epoch_utc_us": d.epoch.0, "epoch": d.epoch.to_string()}).to_string()
 }
 
 impl Node {
@@ -430,11 +452,11 @@ impl Node {
         net_file: &str,
         net_text: &str,
         registry_text: &str,
-        deployment: Option<&str>,
+        deployment: Option<&Deployment>,
         deliver: Deliver,
     ) -> Result<(Node, Recovery), NodeError> {
         // A registry that does not parse is refused before anything is written.
-        authority_of(Some(registry_text), "")?;
+        authority_of(Some(registry_text), &Deployment::default())?;
         let config = Config::default();
         let fresh = !path.exists();
         let mut store = Store::open_or_create(path)?;
@@ -449,11 +471,10 @@ impl Node {
                 (
                     kind::DEPLOYMENT,
                     0,
-                    json!({"id": match deployment {
-                        Some(d) => d.to_string(),
+                    deployment_entry(&match deployment {
+                        Some(d) => d.clone(),
                         None => new_deployment()?,
-                    }})
-                    .to_string(),
+                    }),
                 ),
             ])?;
         }
@@ -468,9 +489,9 @@ impl Node {
         if r.registry.as_deref() != Some(registry_text) {
             return Err(NodeError::RegistryChanged);
         }
-        if deployment.is_some_and(|d| d != r.deployment) {
+        if deployment.is_some_and(|d| *d != r.deployment) {
             return Err(NodeError::DeploymentChanged {
-                stored: r.deployment.clone(),
+                stored: format!("{} (epoch {})", r.deployment.id, r.deployment.epoch),
             });
         }
         let entries = store.entries(None)?;
@@ -547,7 +568,7 @@ impl Node {
     }
 
     /// The deployment this node's store was created as: authorisations must be signed for it.
-    pub fn deployment(&self) -> &str {
+    pub fn deployment(&self) -> &Deployment {
         &self.deployment
     }
 

@@ -35,7 +35,7 @@ fn a_recorded_run_replays_identically_and_a_different_history_is_caught() {
         &db,
         coastal(),
         Some(scenario::REGISTRY),
-        scenario::DEPLOYMENT,
+        &scenario::deployment(),
         &Config::default(),
         &out,
     )
@@ -68,7 +68,7 @@ fn a_recorded_run_replays_identically_and_a_different_history_is_caught() {
         &db,
         coastal(),
         None,
-        scenario::DEPLOYMENT,
+        &scenario::deployment(),
         &Config::default(),
         &out,
     )
@@ -115,7 +115,7 @@ fn start(
         file,
         net,
         registry,
-        Some(scenario::DEPLOYMENT),
+        Some(&scenario::deployment()),
         deliver,
     )
 }
@@ -254,7 +254,7 @@ fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue(
     let db = d.join("node.db");
     let key = authority::Key::from_seed("late-2026", "operator/late", [5; 32]);
     let registry = format!(
-        "[[key]]\nid = \"late-2026\"\nholder = \"operator/late\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from_s = 20\nvalid_until_s = 1000\n",
+        "[[key]]\nid = \"late-2026\"\nholder = \"operator/late\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2027-03-14T09:00:20Z\"\nvalid_until = \"2027-03-14T09:16:40Z\"\n",
         key.public_hex()
     );
     let sensors: Vec<String> = lines(nominal())
@@ -265,10 +265,10 @@ fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue(
     let at = tbcspn::Time::from_secs_f64(25.0).expect("t");
     let gate = authority::Gate::new(
         authority::Registry::parse("r", &registry).expect("registry"),
-        scenario::DEPLOYMENT,
+        scenario::deployment(),
     );
-    let threat = scenario::marking_at(&spec, &sensors.join("\n"), gate, at)
-        .expect("runs")
+    let (marking, record) = scenario::state_at(&spec, &sensors.join("\n"), gate, at).expect("runs");
+    let threat = marking
         .into_iter()
         .find(|t| t.label() == "ConfirmedThreat")
         .expect("the threat");
@@ -277,12 +277,13 @@ fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue(
     let issued = tbcspn::Time::from_secs_f64(19.0).expect("t");
     let grant = authority::grant_for(
         &threat,
-        scenario::DEPLOYMENT,
+        authority::evidence_digest_in(&record, &threat),
+        &scenario::deployment(),
         "deny",
         "intercept",
         "hold",
-        issued,
-        issued.plus(tbcspn::Span::from_secs_f64(120.0).expect("ttl")),
+        scenario::deployment().utc(issued),
+        scenario::deployment().utc(issued.plus(tbcspn::Span::from_secs_f64(120.0).expect("ttl"))),
         "late/1",
     );
     let line = netspec::draft_line(at, &authority::sign(&key, &grant, Vec::new()));
@@ -319,7 +320,7 @@ fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue(
     assert_eq!(n.engine().tokens_in("authorisation").len(), 1, "not twice");
     drop(n);
     // A registry swapped on restart is refused before anything is fed.
-    let other = registry.replace("valid_until_s = 1000", "valid_until_s = 2000");
+    let other = registry.replace("09:16:40Z", "09:33:20Z");
     match start(
         &db,
         "nets/coastal.toml",

@@ -144,6 +144,15 @@ pub fn coastal_registry() -> Result<authority::Registry, Vec<String>> {
 /// are signed for it, and are refused anywhere else (a recording node's store names its own).
 pub const DEPLOYMENT: &str = "guarded-swarms/case-study";
 
+/// The UTC instant the case study's engine time 0 stands for: 2027-03-14T09:00:00Z (its
+/// authorisations are signed, and its keys valid, in calendar time).
+pub const EPOCH: authority::Utc = authority::Utc(1_805_014_800_000_000);
+
+/// The case study's deployment: [`DEPLOYMENT`] with its [`EPOCH`].
+pub fn deployment() -> authority::Deployment {
+    authority::Deployment::new(DEPLOYMENT, EPOCH)
+}
+
 /// Runs the net, then the executors of every dispatched command, with `faults` injected.
 /// Authorisations are checked against the built-in registry, for [`DEPLOYMENT`].
 pub fn run_with_faults(
@@ -152,7 +161,7 @@ pub fn run_with_faults(
     config: Config,
     faults: FaultPlan,
 ) -> Result<RunOutput, NetFileError> {
-    let gate = authority::Gate::new(coastal_registry().unwrap_or_default(), DEPLOYMENT);
+    let gate = authority::Gate::new(coastal_registry().unwrap_or_default(), deployment());
     run_gated(spec, inputs, config, faults, gate)
 }
 
@@ -231,39 +240,44 @@ fn drive(engine: &mut Engine, inputs: &str, until: Option<Time>) -> Driven {
 }
 
 /// The live token `subject` once `inputs` have run on `spec` up to `at` with `gate` as the
-/// engine's authority: what an authorisation issued at `at` would be about (`gswarm auth sign`
-/// signs for it). `None` when no such token is live then.
+/// engine's authority, with the digest of its evidence tree: what an authorisation issued at
+/// `at` would be about (`gswarm auth sign` signs for it).
 pub fn subject_at(
     spec: &NetSpec,
     inputs: &str,
     gate: authority::Gate,
     at: Time,
     subject: tbcspn::TokenId,
-) -> Result<Option<Arc<Token>>, NetFileError> {
-    Ok(marking_at(spec, inputs, gate, at)?
-        .into_iter()
-        .find(|t| t.id() == subject))
+) -> Result<Option<(Arc<Token>, String)>, NetFileError> {
+    let (marking, record) = state_at(spec, inputs, gate, at)?;
+    Ok(marking.into_iter().find(|t| t.id() == subject).map(|t| {
+        let digest = authority::evidence_digest_in(&record, &t);
+        (t, digest)
+    }))
 }
 
 /// Every live token once `inputs` have run on `spec` up to `at` with `gate` as the engine's
-/// authority (with the engine's default configuration, as a recording node runs).
-pub fn marking_at(
+/// authority (with the engine's default configuration, as a recording node runs), and the
+/// record of the run so far (where a subject's evidence is found).
+pub fn state_at(
     spec: &NetSpec,
     inputs: &str,
     gate: authority::Gate,
     at: Time,
-) -> Result<Vec<Arc<Token>>, NetFileError> {
+) -> Result<(Vec<Arc<Token>>, Record), NetFileError> {
     let mut engine = Engine::new(spec.build()?, Config::default()).with_authority(Box::new(gate));
-    drive(&mut engine, inputs, Some(at));
+    let mut record = drive(&mut engine, inputs, Some(at)).record;
     // Expiries due by `at` happen first, as they would before the authorisation arrives.
     if engine.advance(at).is_err() {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), record));
     }
-    Ok(engine
+    record.extend(engine.take_events());
+    let marking = engine
         .marking()
         .into_iter()
         .flat_map(|(_, ts)| ts)
-        .collect())
+        .collect();
+    Ok((marking, record))
 }
 
 /// The labels `spec` declares missions.
@@ -351,4 +365,12 @@ pub fn to_json_lines(out: &RunOutput) -> String {
     s.push_str(&serde_json::to_string(&fin).unwrap_or_default());
     s.push('\n');
     s
+}
+
+#[cfg(test)]
+mod epoch {
+    #[test]
+    fn the_case_study_epoch_is_the_day_it_says() {
+        assert_eq!(super::EPOCH.to_string(), "2027-03-14T09:00:00Z");
+    }
 }

@@ -413,11 +413,13 @@ fn an_authorisation_signed_by_a_revoked_key_is_refused() {
         subject: 9,
         subject_digest: "unchecked: the key is refused first".into(),
         deployment: scenario::DEPLOYMENT.into(),
+        epoch: scenario::EPOCH,
         target: "trk-17".into(),
         reason: "leaked key".into(),
-        issued: t(25.0),
-        expires: t(145.0),
+        issued: scenario::deployment().utc(t(25.0)),
+        expires: scenario::deployment().utc(t(145.0)),
         nonce: "x".into(),
+        delegation: None,
     };
     let line = netspec::draft_line(t(25.0), &authority::sign(&key, &g, Vec::new()));
     let text = builtin("nominal")
@@ -433,4 +435,56 @@ fn an_authorisation_signed_by_a_revoked_key_is_refused() {
         rejections(&out)
     );
     assert_eq!(fired(&out, "t6_mission_release"), 0);
+}
+
+#[test]
+fn an_approval_is_refused_for_the_same_threat_formed_from_other_evidence() {
+    // Every sensor report replaced by a spoofed one (other sources, another RF bearing, the
+    // radar's altitude and the EO's time changed) that still forms a ConfirmedThreat #9 with
+    // the very payload, confidence and times the operator approved.
+    let nominal = builtin("nominal").expect("nominal").inputs;
+    let spoofed = nominal
+        .replace(
+            "\"source\": \"radar/coastal-1\", \"confidence\": 0.72",
+            "\"source\": \"radar/spoofed\", \"confidence\": 0.72",
+        )
+        .replace("\"altitude_m\": 120.0", "\"altitude_m\": 300.0")
+        .replace("\"source\": \"rf/passive-1\"", "\"source\": \"rf/spoofed\"")
+        .replace("\"bearing_deg\": 20.0", "\"bearing_deg\": 30.0")
+        .replace(
+            "\"source\": \"eo/uav-2-gimbal\"",
+            "\"source\": \"eo/spoofed\"",
+        );
+    assert_ne!(spoofed, nominal);
+    let threat = |out: &RunOutput| {
+        out.record
+            .tokens_labelled("ConfirmedThreat")
+            .first()
+            .map(|t| {
+                (
+                    t.id(),
+                    t.payload().clone(),
+                    t.confidence(),
+                    t.t(),
+                    t.expiry(),
+                )
+            })
+            .expect("a ConfirmedThreat")
+    };
+    let genuine = run_builtin("nominal");
+    let out = run_text(&spoofed);
+    assert_eq!(
+        threat(&out),
+        threat(&genuine),
+        "the attack rebuilds the same threat token"
+    );
+    assert!(
+        rejections(&out)
+            .iter()
+            .any(|x| x.contains("subject_mismatch") || x.contains("not the signed subject")),
+        "{:?}",
+        rejections(&out)
+    );
+    assert_eq!(fired(&out, "t6_mission_release"), 0);
+    assert_eq!(fired(&genuine, "t6_mission_release"), 1);
 }

@@ -618,9 +618,27 @@ impl Sim<'_, '_> {
                             }
                         }
                         let pos = payload_pos(tok, "pos");
+                        // The evidence as the node's record will hold it: what it already
+                        // holds, and this step's events.
+                        let lookup = |id: TokenId| {
+                            self.record.token(id).cloned().or_else(|| {
+                                events.iter().find_map(|e| match &e.body {
+                                    EventBody::TokenEntered { token, .. } if token.id() == id => {
+                                        Some(token.clone())
+                                    }
+                                    EventBody::Fired(f) => f
+                                        .produced()
+                                        .find(|(_, t)| t.id() == id)
+                                        .map(|(_, t)| t.clone()),
+                                    _ => None,
+                                })
+                            })
+                        };
+                        let evidence = authority::evidence_digest(tok, &lookup);
                         let req = ThreatRequest {
                             threat: tok.id(),
                             subject: tok.clone(),
+                            evidence,
                             target,
                             pos,
                             confidence: tok.confidence(),
@@ -1002,7 +1020,7 @@ pub fn simulate_with(
     let mut sim = Sim {
         engine: Engine::new(net, config).with_authority(Box::new(authority::Gate::new(
             authority::Registry::default(),
-            agents::supervisor::SIM_DEPLOYMENT,
+            agents::supervisor::sim_deployment(),
         ))),
         record: Record::new(),
         agents: Vec::new(),

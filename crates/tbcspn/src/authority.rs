@@ -66,6 +66,10 @@ impl fmt::Display for Refusal {
 /// what they need to refuse a replay (nonces) themselves, whatever the answer was.
 pub trait Authority: fmt::Debug + Send + Sync {
     fn admit(&mut self, p: &Petition<'_>) -> Result<(), Refusal>;
+    /// Every token that enters the net (an outside token once placed, each token a firing
+    /// produces), in order, at `now`: what an implementation needs to recognise a subject's
+    /// evidence later (a digest of its evidence tree, say). Anything it keeps it must bound.
+    fn observe(&mut self, _now: Time, _token: &Arc<Token>) {}
     /// A copy with the same memory (the verifier branches engines by cloning them).
     fn clone_box(&self) -> Box<dyn Authority>;
     /// The implementation, for its owner to reach (to update a key registry, say); it must

@@ -215,6 +215,7 @@ impl Engine {
             return Err(self.dropped(token, reason));
         }
         self.place_input(p, &token, &admitted);
+        self.observed(&token);
         let places = smallvec::smallvec![self.net.place_name(p).clone()];
         self.emit(EventBody::TokenEntered { token, places });
         Ok(id)
@@ -259,6 +260,7 @@ impl Engine {
                 reason: DropReason::NoSubscriber,
             }));
         }
+        self.observed(&token);
         self.emit(EventBody::TokenEntered {
             token,
             places: placed,
@@ -322,6 +324,13 @@ impl Engine {
                 .map(|()| found.ids().to_vec())
                 .map_err(|f| f.blocked),
         )
+    }
+
+    /// Shows the installed authority a token that entered the net.
+    fn observed(&mut self, token: &Arc<Token>) {
+        if let Some(a) = self.authority.as_mut() {
+            a.observe(self.clock, token);
+        }
     }
 
     fn emit(&mut self, body: EventBody) {
@@ -767,6 +776,11 @@ impl Engine {
         self.state[i].produced = outputs;
         for (p, token) in &firing.produced {
             self.place_token(*p, token);
+        }
+        if let Some(a) = self.authority.as_mut() {
+            for (_, token) in &firing.produced {
+                a.observe(self.clock, token);
+            }
         }
         self.mark_dirty(ti);
         self.emit(EventBody::Fired(firing));

@@ -32,9 +32,9 @@ pub struct ConsoleConfig {
     pub secure_cookies: bool,
     /// Faults injected into the simulated executors.
     pub faults: scenario::FaultPlan,
-    /// When the operators' keys are valid, in seconds of the node's engine time (from,
-    /// until): what the node's registry says of each operator's key.
-    pub key_valid_s: (f64, f64),
+    /// When the operators' keys are valid, UTC (from, until): what the node's registry says
+    /// of each operator's key.
+    pub key_valid: (authority::Utc, authority::Utc),
 }
 
 #[derive(Debug)]
@@ -70,7 +70,7 @@ pub fn serve(cfg: ConsoleConfig, ready: impl FnOnce(SocketAddr)) -> Result<(), C
             .map(|u| (u.name.clone(), u.role))
             .collect(),
         faults: cfg.faults,
-        key_valid_s: cfg.key_valid_s,
+        key_valid: cfg.key_valid,
     })
     .map_err(ConsoleError::Node)?;
     let app = Arc::new(api::App::new(shared, users, cfg.secure_cookies));

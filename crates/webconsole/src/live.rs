@@ -65,7 +65,7 @@ pub struct LiveConfig {
     /// Faults injected into the simulated executors (`scenario::COMPROMISED_UAV1`), or none.
     pub faults: scenario::FaultPlan,
     /// The operators' keys' period of validity (s of engine time: from, until).
-    pub key_valid_s: (f64, f64),
+    pub key_valid: (authority::Utc, authority::Utc),
 }
 
 const POLICY: &str = include_str!("../../../policies/coastal.toml");
@@ -182,12 +182,12 @@ impl Live {
             }
             let key = load_key(&cfg.keys_dir, name)?;
             registry.push_str(&format!(
-                "\n# Console operator {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\narea = {SEA}\nvalid_from_s = {:?}\nvalid_until_s = {:?}\n",
+                "\n# Console operator {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\narea = {SEA}\nvalid_from = \"{}\"\nvalid_until = \"{}\"\n",
                 key.id,
                 key.holder,
                 key.public_hex(),
-                cfg.key_valid_s.0,
-                cfg.key_valid_s.1,
+                cfg.key_valid.0,
+                cfg.key_valid.1,
             ));
             keys.insert(name.clone(), key);
         }
@@ -334,12 +334,13 @@ impl Live {
         // scope against the threat's own position.
         let grant = authority::grant_for(
             &tok,
+            authority::evidence_digest_in(self.node.record(), &tok),
             self.node.deployment(),
             if approve { "approve" } else { "deny" },
             "intercept",
             reason,
-            now,
-            now.plus(Span(120_000_000)),
+            self.node.deployment().utc(now),
+            self.node.deployment().utc(now.plus(Span(120_000_000))),
             &format!("{}/{}-{}", key.id, now.0, self.nonce),
         );
         let draft = authority::sign(key, &grant, vec![]);

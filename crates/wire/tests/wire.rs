@@ -23,7 +23,7 @@ fn nominal_on_the_wire_ends_as_it_does_in_process() {
         .expect("in process");
     let gate = authority::Gate::new(
         scenario::coastal_registry().expect("registry"),
-        scenario::DEPLOYMENT,
+        scenario::deployment(),
     );
     let (wired, traffic) =
         wire::run(&spec, b.inputs, Config::default(), b.faults, gate, 41).expect("on the wire");
@@ -74,7 +74,7 @@ fn a_compromised_worker_is_contained_on_the_wire_too() {
         .expect("in process");
     let gate = authority::Gate::new(
         scenario::coastal_registry().expect("registry"),
-        scenario::DEPLOYMENT,
+        scenario::deployment(),
     );
     let (wired, _) =
         wire::run(&spec, b.inputs, Config::default(), b.faults, gate, 42).expect("on the wire");

@@ -36,7 +36,7 @@ pub fn start_with(tag: &str, speed: f64, faults: scenario::FaultPlan) -> (Socket
         speed,
         secure_cookies: true,
         faults,
-        key_valid_s: (0.0, 86_400.0),
+        key_valid: (authority::Utc(0), authority::Utc(i64::MAX)),
     };
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
