@@ -280,6 +280,10 @@ struct SignArgs {
     /// A value never used before by this key (default: derived from the other fields).
     #[arg(long)]
     nonce: Option<String>,
+    /// Find the subject as a node on the wire has it (`gswarm run --wire`): the reports go
+    /// through their codecs on 127.0.0.1 first, which quantise them, so its evidence differs.
+    #[arg(long)]
+    wire: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -633,7 +637,7 @@ fn run(a: RunArgs) -> Result<()> {
             match scenario::builtin(name) {
                 Some(b) => {
                     faults = b.faults;
-                    b.inputs.to_string()
+                    if a.wire { b.wire_inputs } else { b.inputs }.to_string()
                 }
                 None => {
                     let names: Vec<&str> = scenario::BUILTINS
@@ -1052,6 +1056,7 @@ fn auth_sign(a: SignArgs) -> Result<()> {
         reason,
         ttl_s,
         nonce,
+        wire,
     } = a;
     let deployment = authority::Deployment::new(&deployment, epoch);
     let key = authority::Key::from_file(&files::read(&key, FileKind::Key)?)
@@ -1068,10 +1073,26 @@ fn auth_sign(a: SignArgs) -> Result<()> {
     };
     let gate = authority::Gate::new(load_registry(&registry)?.1, deployment.clone());
     let inputs = files::read(&events, FileKind::Events)?;
-    let Some((token, evidence)) =
+    let found = if wire {
+        // The wire loop runs the whole feed; the subject's evidence is in its record.
+        let (out, _) = wire::run(
+            &spec,
+            &inputs,
+            tbcspn::Config::default(),
+            &[],
+            gate,
+            ros_domain(),
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        out.record
+            .token(tbcspn::TokenId(subject))
+            .filter(|tok| tok.t() <= t && tok.expiry() > t)
+            .map(|t| (t.clone(), authority::evidence_digest_in(&out.record, t)))
+    } else {
         scenario::subject_at(&spec, &inputs, gate, t, tbcspn::TokenId(subject))
             .map_err(|e| anyhow::anyhow!("{e}"))?
-    else {
+    };
+    let Some((token, evidence)) = found else {
         bail!(
             "no token #{subject} is live at {at} s in {} run on net `{}`: name a live token with --subject",
             events.display(),

@@ -29,6 +29,10 @@ pub struct Builtin {
     pub name: &'static str,
     pub about: &'static str,
     pub inputs: &'static str,
+    /// The same scenario on the wire (`gswarm run --wire`): the codecs quantise the reports,
+    /// so the evidence a node has differs, and a decision is signed for the evidence as the
+    /// wire delivers it.
+    pub wire_inputs: &'static str,
     /// Faults injected into the executors that carry out the dispatched commands.
     pub faults: FaultPlan,
 }
@@ -38,30 +42,35 @@ pub const BUILTINS: &[Builtin] = &[
         name: "nominal",
         about: "radar + RF + EO in their windows, operator approves: InterceptMission and tasks",
         inputs: include_str!("../../../scenarios/coastal/nominal.jsonl"),
+        wire_inputs: include_str!("../../../scenarios/coastal/nominal.wire.jsonl"),
         faults: &[],
     },
     Builtin {
         name: "stale-eo",
         about: "EO confirmation after the CandidateTarget expired: no ConfirmedThreat",
         inputs: include_str!("../../../scenarios/coastal/stale-eo.jsonl"),
+        wire_inputs: include_str!("../../../scenarios/coastal/stale-eo.jsonl"),
         faults: &[],
     },
     Builtin {
         name: "authorisation-withheld",
         about: "ConfirmedThreat formed, operator denies: no mission, threat stays in the marking",
         inputs: include_str!("../../../scenarios/coastal/authorisation-withheld.jsonl"),
+        wire_inputs: include_str!("../../../scenarios/coastal/authorisation-withheld.wire.jsonl"),
         faults: &[],
     },
     Builtin {
         name: "conflicting",
         about: "civilian Remote ID in the window inhibits the CandidateTarget",
         inputs: include_str!("../../../scenarios/coastal/conflicting.jsonl"),
+        wire_inputs: include_str!("../../../scenarios/coastal/conflicting.jsonl"),
         faults: &[],
     },
     Builtin {
         name: "compromised-worker",
         about: "nominal mission; uav-1's controller is compromised: its board clamps, then cuts, the others fly on",
         inputs: include_str!("../../../scenarios/coastal/nominal.jsonl"),
+        wire_inputs: include_str!("../../../scenarios/coastal/nominal.wire.jsonl"),
         faults: COMPROMISED_UAV1,
     },
 ];

@@ -25,8 +25,8 @@ fn nominal_on_the_wire_ends_as_it_does_in_process() {
         scenario::coastal_registry().expect("registry"),
         scenario::deployment(),
     );
-    let (wired, traffic) =
-        wire::run(&spec, b.inputs, Config::default(), b.faults, gate, 41).expect("on the wire");
+    let (wired, traffic) = wire::run(&spec, b.wire_inputs, Config::default(), b.faults, gate, 41)
+        .expect("on the wire");
     assert_eq!(firings(&wired), firings(&local));
     assert!(firings(&wired).contains(&"t6_mission_release".to_string()));
     assert_eq!(wired.record.tokens_labelled("InterceptMission").len(), 1);
@@ -67,6 +67,32 @@ fn nominal_on_the_wire_ends_as_it_does_in_process() {
 }
 
 #[test]
+fn an_approval_signed_for_the_in_process_evidence_is_refused_on_the_wire() {
+    // The codecs quantise the reports: the ConfirmedThreat a wired node forms rests on other
+    // evidence than the one the operator approved in process, and the gate refuses to move
+    // the approval onto it.
+    let spec = scenario::coastal_net().expect("net");
+    let b = scenario::builtin("nominal").expect("nominal");
+    let gate = authority::Gate::new(
+        scenario::coastal_registry().expect("registry"),
+        scenario::deployment(),
+    );
+    let (wired, _) =
+        wire::run(&spec, b.inputs, Config::default(), b.faults, gate, 43).expect("on the wire");
+    assert!(!firings(&wired).contains(&"t6_mission_release".to_string()));
+    assert!(wired.record.events().iter().any(|e| matches!(
+        &e.body,
+        EventBody::TokenDropped {
+            reason: tbcspn::DropReason::Unauthorised {
+                kind: "subject_mismatch",
+                ..
+            },
+            ..
+        }
+    )));
+}
+
+#[test]
 fn a_compromised_worker_is_contained_on_the_wire_too() {
     let spec = scenario::coastal_net().expect("net");
     let b = scenario::builtin("compromised-worker").expect("scenario");
@@ -76,8 +102,8 @@ fn a_compromised_worker_is_contained_on_the_wire_too() {
         scenario::coastal_registry().expect("registry"),
         scenario::deployment(),
     );
-    let (wired, _) =
-        wire::run(&spec, b.inputs, Config::default(), b.faults, gate, 42).expect("on the wire");
+    let (wired, _) = wire::run(&spec, b.wire_inputs, Config::default(), b.faults, gate, 42)
+        .expect("on the wire");
     let outcome = |o: &scenario::RunOutput| {
         o.vehicles
             .iter()
