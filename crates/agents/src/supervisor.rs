@@ -70,7 +70,7 @@ impl Keyring {
         d: &crate::policy::Delegation,
         deployment: &Deployment,
     ) -> (&Key, String) {
-        let everywhere = (Utc(0), Utc(i64::MAX));
+        let everywhere = (Utc(0), Utc::END);
         let delegate = self.key(holder, &[], None, everywhere).id.clone();
         if let Some((_, r)) = self.keys.get_mut(holder) {
             r.delegated = true;
@@ -370,7 +370,7 @@ impl Supervisor {
             Verdict::Deny => "deny",
         };
         let supervisor = rules.name.clone();
-        let everywhere = (Utc(0), Utc(i64::MAX));
+        let everywhere = (Utc(0), Utc::END);
         let (key, delegation) = if let Some(d) = who
             .strip_prefix("delegation:")
             .and(self.policy.delegation.as_ref())

@@ -49,6 +49,9 @@ fn civil_from_days(z: i64) -> (i64, i64, i64) {
 const US_PER_DAY: i64 = 86_400_000_000;
 
 impl Utc {
+    /// The last instant the text form can say (9999-12-31T23:59:59Z): "no end".
+    pub const END: Utc = Utc(253_402_300_799_000_000);
+
     /// Parses `YYYY-MM-DDTHH:MM:SS[.ffffff]Z` (UTC only: an offset would make the same text
     /// mean different instants to different readers).
     pub fn parse(text: &str) -> Result<Utc, String> {
@@ -179,6 +182,7 @@ mod tests {
             assert_eq!(u, back, "{s} -> {u}");
         }
         assert_eq!(Utc::parse("1970-01-02T00:00:01Z"), Ok(Utc(86_401_000_000)));
+        assert_eq!(Utc::parse(&Utc::END.to_string()), Ok(Utc::END));
         assert_eq!(
             Utc::parse("2027-03-14T09:00:00Z").map(|u| u.0),
             Ok(1_805_014_800_000_000)

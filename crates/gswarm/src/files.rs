@@ -11,7 +11,7 @@ use anyhow::{bail, Context, Result};
 use std::path::Path;
 
 /// What a file on the command line is.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FileKind {
     Net,
     Events,
@@ -105,7 +105,14 @@ impl FileKind {
 
 /// Reads a file named on the command line.
 pub fn read(path: &Path, kind: FileKind) -> Result<String> {
-    match std::fs::read_to_string(path) {
+    let read = if kind == FileKind::Events {
+        // A feed is read line by line: one line that is not UTF-8 is that line's error (the
+        // engine records it and goes on), not the whole feed's.
+        std::fs::read(path).map(|b| netspec::text_from_bytes(&b))
+    } else {
+        std::fs::read_to_string(path)
+    };
+    match read {
         Ok(t) => Ok(t),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(kind.missing(path)),
         Err(e) => {

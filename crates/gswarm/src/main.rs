@@ -1334,8 +1334,8 @@ fn explain(
         }
         let t = &n.token;
         let f = |k: &str| match t.payload().get(k) {
-            Some(tbcspn::Value::Str(s)) => s.to_string(),
-            Some(v) => v.to_string(),
+            Some(tbcspn::Value::Str(s)) => scenario::shown(s).into_owned(),
+            Some(v) => scenario::shown(&v.to_string()).into_owned(),
             None => "-".into(),
         };
         let utc = |k: &str| match t.payload().get(k) {
@@ -1344,7 +1344,7 @@ fn explain(
         };
         outln!(
             "\nDecided by {} (key {}): {} {} for #{} (target {}, digest {}) in deployment {}, reason {}, valid {} to {}.",
-            t.source(),
+            scenario::shown(t.source()),
             f("key_id"),
             f("decision"),
             f("mission_type"),
@@ -1405,6 +1405,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
         Some(p) => files::read(p, FileKind::Registry)?,
         None => scenario::REGISTRY.to_string(),
     };
+    let feed = events.clone();
     let events = files::read(&events, FileKind::Events)?;
     let crash_dispatch = a.crash_after_dispatch;
     let mut delivered = 0u32;
@@ -1450,7 +1451,28 @@ fn run_node(a: NodeArgs) -> Result<()> {
         rec.dispatched_now,
         rec.redelivered
     );
-    for line in events.lines().skip(rec.inputs as usize) {
+    // A restarted node skips what its store recorded: only if the feed begins with exactly
+    // that (another feed, or one edited since, would be fed from the wrong place).
+    let recorded = n.recorded_inputs().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut fed = events.lines();
+    for (k, want) in recorded.iter().enumerate() {
+        match fed.next() {
+            Some(got) if got == want => {}
+            Some(_) => bail!(
+                "{}: line {} differs from the input {} this store recorded; a restarted node is fed the feed it was fed, then what follows",
+                feed.display(),
+                k + 1,
+                k + 1
+            ),
+            None => bail!(
+                "{}: {} lines, but this store recorded {} inputs: it is not the feed this node was fed",
+                feed.display(),
+                k,
+                recorded.len()
+            ),
+        }
+    }
+    for line in fed {
         n.feed(line).map_err(|e| anyhow::anyhow!("{e}"))?;
         if a.pace_ms > 0 {
             std::thread::sleep(std::time::Duration::from_millis(a.pace_ms));

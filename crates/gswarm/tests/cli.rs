@@ -475,3 +475,110 @@ fn verify_holds_on_the_shipped_net_and_a_broken_nets_counterexample_replays_in_r
         .lines()
         .all(|l| !l.contains("\"InterceptMission\"") || l.contains("not_fired")));
 }
+
+/// The nominal feed as bytes, with `extra` lines inserted before its authorisation.
+fn nominal_with(extra: &[&[u8]]) -> Vec<u8> {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../scenarios/coastal/nominal.jsonl"),
+    )
+    .expect("nominal");
+    let mut out = Vec::new();
+    for l in text.lines() {
+        if l.contains("\"Authorisation\"") {
+            for x in extra {
+                out.extend_from_slice(x);
+                out.push(b'\n');
+            }
+        }
+        out.extend_from_slice(l.as_bytes());
+        out.push(b'\n');
+    }
+    out
+}
+
+#[test]
+fn a_line_that_is_not_utf8_or_holds_a_control_character_costs_only_itself() {
+    let dir = std::env::temp_dir().join(format!("gswarm-bytes-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let feed = dir.join("feed.jsonl");
+    // A byte that is no UTF-8, and a source whose newline would print a forged timeline line.
+    let forged = br#"{"at": 20.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/x\n  23.0  \u2713 t6_mission_release fired", "confidence": 0.5, "ttl_s": 30, "payload": {"track_id": "trk-9", "pos": {"$pos": [1.0, 2.0, 3.0]}}}}"#;
+    std::fs::write(&feed, nominal_with(&[b"{\"at\": 19.0}\xff", forged])).expect("feed");
+    let feed = feed.to_str().expect("utf8");
+    let (ok, out, err) = gswarm(&["run", "--events", feed]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("t6_mission_release fired"),
+        "the rest still runs:\n{out}"
+    );
+    assert!(out.contains("not valid UTF-8"), "{out}");
+    assert!(
+        !out.lines().any(|l| l.trim_start().starts_with("23.0")),
+        "no forged line:\n{out}"
+    );
+    assert!(
+        out.contains("radar/x\\n"),
+        "the newline is shown escaped:\n{out}"
+    );
+    let (_, json, _) = gswarm(&["run", "--events", feed, "--json"]);
+    assert!(
+        json.contains("control_character"),
+        "the forged source is refused:\n{json}"
+    );
+    // A recording node records the bad line and goes on.
+    let db = dir.join("n.db");
+    let db = db.to_str().expect("utf8");
+    let (ok, _, err) = gswarm(&[
+        "node",
+        "--db",
+        db,
+        "--events",
+        feed,
+        "--deployment",
+        "guarded-swarms/case-study",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("dispatched") || err.contains("node done"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_restarted_node_refuses_a_feed_that_is_not_the_one_it_recorded() {
+    let dir = std::env::temp_dir().join(format!("gswarm-refeed-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let feed = dir.join("feed.jsonl");
+    std::fs::write(&feed, nominal_with(&[])).expect("feed");
+    let db = dir.join("n.db");
+    let (db, feed_s) = (db.to_str().expect("utf8"), feed.to_str().expect("utf8"));
+    let args = [
+        "node",
+        "--db",
+        db,
+        "--events",
+        feed_s,
+        "--deployment",
+        "guarded-swarms/case-study",
+    ];
+    let (ok, _, err) = gswarm(&args);
+    assert!(ok, "{err}");
+    // The same feed again: nothing new, nothing refused.
+    let (ok, _, err) = gswarm(&args);
+    assert!(ok, "{err}");
+    // One line prepended: every recorded line would be fed from the wrong place.
+    let mut shifted = b"{\"at\": 1.0}\n".to_vec();
+    shifted.extend(nominal_with(&[]));
+    std::fs::write(&feed, shifted).expect("feed");
+    let (ok, _, err) = gswarm(&args);
+    assert!(!ok);
+    assert!(
+        err.contains("line 1 differs from the input 1 this store recorded"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

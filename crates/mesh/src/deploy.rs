@@ -187,7 +187,7 @@ impl SectorNode {
                 }
             }
             let at = ev.at.max(self.engine.now());
-            let _ = self.engine.inject(at, d);
+            let _ = netspec::Call::Inject { at, draft: d }.feed(&mut self.engine, "bus");
             let events = self.engine.take_events();
             for x in &events {
                 if let EventBody::Fired(f) = &x.body {
@@ -381,7 +381,10 @@ impl CommandNode {
             }
             let now = ev.at.max(self.engine.now());
             // A threat the net refuses (malformed, stale) is in the record; nothing follows.
-            let Ok(id) = self.engine.inject(now, d) else {
+            let Ok(Some(id)) = netspec::Call::Inject { at: now, draft: d }
+                .feed(&mut self.engine, "bus")
+                .1
+            else {
                 continue;
             };
             // The command's supervisor: interception over the sea approaches is delegated. The
@@ -411,7 +414,8 @@ impl CommandNode {
                     grant.delegation = Some(self.delegation.clone());
                     let draft = authority::sign(&self.key, &grant, vec![]);
                     // A refusal is a `token_dropped` event in the record.
-                    let _ = self.engine.inject(now, draft);
+                    let _ = netspec::Call::Inject { at: now, draft }
+                        .feed(&mut self.engine, "delegation");
                 }
             }
             for x in self.engine.take_events() {

@@ -90,6 +90,30 @@ impl Interner {
 }
 
 /// Reads every line; good lines and bad lines come back in file order.
+/// What [`text_from_bytes`] puts in place of a line that is not UTF-8: it starts with this
+/// character, and [`parse_inputs`] reports the line as the error it names.
+const NOT_UTF8: char = '\u{FFFD}';
+
+/// The text of a feed read as bytes: each line that is UTF-8 as it is, each line that is not
+/// replaced by a note [`parse_inputs`] reports as that line's error (so one bad line costs only
+/// itself, and keeps its line number).
+pub fn text_from_bytes(bytes: &[u8]) -> String {
+    let mut out = String::with_capacity(bytes.len());
+    for (i, line) in bytes.split(|b| *b == b'\n').enumerate() {
+        if i > 0 {
+            out.push('\n');
+        }
+        match std::str::from_utf8(line) {
+            Ok(l) => out.push_str(l),
+            Err(e) => out.push_str(&format!(
+                "{NOT_UTF8} not valid UTF-8 (at byte {} of the line): the line is refused",
+                e.valid_up_to() + 1
+            )),
+        }
+    }
+    out
+}
+
 pub fn parse_inputs(text: &str) -> Vec<Result<InputEvent, InputLineError>> {
     let mut interner = Interner::default();
     text.lines()
@@ -108,6 +132,9 @@ fn parse_line(
     interner: &mut Interner,
 ) -> Result<InputEvent, InputLineError> {
     let err = |message: String| InputLineError { line, message };
+    if let Some(note) = text.strip_prefix(NOT_UTF8) {
+        return Err(err(note.trim().to_string()));
+    }
     let raw: Line = serde_json::from_str(text).map_err(|e| err(e.to_string()))?;
     let at = Time::from_secs_f64(raw.at).ok_or_else(|| err("`at` is not a valid time".into()))?;
     let token = match raw.token {
@@ -341,12 +368,13 @@ impl Call {
 
     /// Makes the call on `engine` and returns every call made, for the record: a call whose
     /// time is before the engine's clock is refused by the engine without a trace, so a
-    /// reject saying so is made too. The error is the original call's.
+    /// reject saying so is made too. The result is the original call's: the id of the token
+    /// it placed, if it placed one. Every driver reaches its engine through this function.
     pub fn feed(
         self,
         engine: &mut tbcspn::Engine,
         origin: &str,
-    ) -> (Vec<Call>, Result<(), tbcspn::Error>) {
+    ) -> (Vec<Call>, Result<Option<tbcspn::TokenId>, tbcspn::Error>) {
         let result = self.apply(engine);
         let mut made = vec![self];
         if let Err(e @ tbcspn::Error::TimeWentBackwards { .. }) = &result {
@@ -363,13 +391,18 @@ impl Call {
         (made, result)
     }
 
-    /// Makes the call on `engine`.
-    pub fn apply(&self, engine: &mut tbcspn::Engine) -> Result<(), tbcspn::Error> {
+    /// Makes the call on `engine` (replay makes recorded calls again with it).
+    pub fn apply(
+        &self,
+        engine: &mut tbcspn::Engine,
+    ) -> Result<Option<tbcspn::TokenId>, tbcspn::Error> {
         match self {
-            Call::Inject { at, draft } => engine.inject(*at, draft.clone()).map(|_| ()),
-            Call::Publish { at, draft } => engine.publish(*at, draft.clone()).map(|_| ()),
-            Call::Advance { at } => engine.advance(*at),
-            Call::Reject { at, origin, reason } => engine.reject_input(*at, origin, reason),
+            Call::Inject { at, draft } => engine.inject(*at, draft.clone()).map(Some),
+            Call::Publish { at, draft } => engine.publish(*at, draft.clone()).map(Some),
+            Call::Advance { at } => engine.advance(*at).map(|_| None),
+            Call::Reject { at, origin, reason } => {
+                engine.reject_input(*at, origin, reason).map(|_| None)
+            }
         }
     }
 }

@@ -14,7 +14,8 @@ mod inputs;
 pub use dot::to_dot;
 pub use expr::{compile, CompileError, Compiled, Ty, VarDecl, V};
 pub use inputs::{
-    advance_line, draft_line, input_line, parse_inputs, Call, InputEvent, InputLineError,
+    advance_line, draft_line, input_line, parse_inputs, text_from_bytes, Call, InputEvent,
+    InputLineError,
 };
 
 use format::{NetFile, NumOrExpr, TopicOut, TopicSpec};

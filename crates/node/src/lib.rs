@@ -553,6 +553,24 @@ impl Node {
         self.inputs
     }
 
+    /// The input lines this node's store recorded, in order: what a restarted feed must begin
+    /// with (a driver that skips what was recorded checks that it is the same feed).
+    pub fn recorded_inputs(&self) -> Result<Vec<String>, NodeError> {
+        self.store
+            .entries(Some(kind::INPUT))?
+            .into_iter()
+            .map(|e| {
+                serde_json::from_str::<serde_json::Value>(&e.body)
+                    .ok()
+                    .and_then(|v| v["text"].as_str().map(str::to_string))
+                    .ok_or(NodeError::BadEntry {
+                        seq: e.seq,
+                        why: "an input entry without its text".into(),
+                    })
+            })
+            .collect()
+    }
+
     pub fn record(&self) -> &Record {
         &self.record
     }

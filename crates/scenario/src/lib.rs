@@ -13,7 +13,7 @@ pub use executors::{
     CLASSES, COMPROMISED_UAV1, EXECUTION_S,
 };
 
-pub use timeline::{render_evidence, render_timeline, tok};
+pub use timeline::{render_evidence, render_timeline, shown, tok};
 
 use netspec::{parse_inputs, parse_net, Call, InputLineError, NetFileError, NetSpec};
 use serde::Serialize;

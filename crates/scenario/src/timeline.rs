@@ -7,7 +7,28 @@ use tbcspn::{ArcKind, Blocked, DropReason, EventBody, Evidence, Origin, Token};
 
 /// A token in one short phrase: id, label and its most telling payload fields.
 pub fn tok(t: &Token) -> String {
-    format!("{} {}", t.id(), t.label())
+    format!("{} {}", t.id(), shown(t.label()))
+}
+
+/// Text from outside as it may be printed: control characters (a newline, an escape) shown as
+/// escapes, so no source, label or reason can forge a line of a timeline or an explanation.
+/// (The engine refuses such tokens; what it records of a refusal still holds the text.)
+pub fn shown(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.chars().any(char::is_control) {
+        std::borrow::Cow::Owned(
+            s.chars()
+                .map(|c| {
+                    if c.is_control() {
+                        c.escape_default().to_string()
+                    } else {
+                        c.to_string()
+                    }
+                })
+                .collect(),
+        )
+    } else {
+        std::borrow::Cow::Borrowed(s)
+    }
 }
 
 fn conf(t: &Token) -> String {
@@ -91,7 +112,7 @@ pub fn render_timeline(out: &RunOutput) -> String {
                 format!(
                     "▶ {} from {} ({}) → {}",
                     tok(token),
-                    token.source(),
+                    shown(token.source()),
                     conf(token),
                     p.join(", ")
                 )
@@ -100,12 +121,12 @@ pub fn render_timeline(out: &RunOutput) -> String {
                 format!(
                     "⊘ {} from {} refused: {}",
                     tok(token),
-                    token.source(),
+                    shown(token.source()),
                     dropped(reason)
                 )
             }
             EventBody::InputRejected { origin, reason } => {
-                format!("⊘ input {origin} rejected: {reason}")
+                format!("⊘ input {} rejected: {}", shown(origin), shown(reason))
             }
             EventBody::Fired(f) => {
                 let list = |kind: ArcKind| {
@@ -256,7 +277,7 @@ fn walk(ev: &Evidence, depth: usize, s: &mut String) {
     let (when, how) = match &ev.origin {
         Origin::Input { .. } => (
             "stamped at source",
-            format!("input from {}", ev.token.source()),
+            format!("input from {}", shown(ev.token.source())),
         ),
         Origin::Fired { transition, firing } => ("formed", format!("by {transition} (#{firing})")),
     };

@@ -358,12 +358,11 @@ impl Sim<'_, '_> {
     }
 
     fn publish(&mut self, t: f64, draft: TokenDraft) -> Result<Option<TokenId>, SimError> {
-        self.calls.push(netspec::Call::Publish {
-            at: at(t),
-            draft: draft.clone(),
-        });
-        match self.engine.publish(at(t), draft) {
-            Ok(id) => Ok(Some(id)),
+        let call = netspec::Call::Publish { at: at(t), draft };
+        let (made, result) = call.feed(&mut self.engine, "sim");
+        self.calls.extend(made);
+        match result {
+            Ok(id) => Ok(id),
             // A refused token is already in the record as `token_dropped`; the run goes on.
             Err(e) if matches!(e.kind(), tbcspn::ErrorKind::Dropped) => Ok(None),
             Err(e) => Err(e.into()),
@@ -1175,8 +1174,9 @@ pub fn simulate_with(
             sim.register_keys();
             sim.publish(t, d)?;
         }
-        sim.engine.advance(at(t))?;
-        sim.calls.push(netspec::Call::Advance { at: at(t) });
+        let (made, advanced) = netspec::Call::Advance { at: at(t) }.feed(&mut sim.engine, "sim");
+        sim.calls.extend(made);
+        advanced?;
         let events = sim.engine.take_events();
         sim.react(t, &events)?;
         sim.record.extend(events);

@@ -312,10 +312,19 @@ pub struct TokenDraft {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "problem")]
 pub enum DraftProblem {
-    ConfidenceOutOfRange { confidence: f64 },
+    ConfidenceOutOfRange {
+        confidence: f64,
+    },
     NonPositiveTtl,
     EmptyLabel,
-    RelevanceOutOfRange { topic: String },
+    RelevanceOutOfRange {
+        topic: String,
+    },
+    /// A control character (a newline, an escape) in a label, source, topic, field name or
+    /// string value: printed in a timeline or an explanation, it could forge lines.
+    ControlCharacter {
+        field: String,
+    },
 }
 
 impl fmt::Display for DraftProblem {
@@ -329,8 +338,31 @@ impl fmt::Display for DraftProblem {
             DraftProblem::RelevanceOutOfRange { topic } => {
                 write!(f, "relevance of topic {topic:?} is outside [0, 1]")
             }
+            DraftProblem::ControlCharacter { field } => {
+                write!(f, "{field} holds a control character")
+            }
         }
     }
+}
+
+/// Whether a value holds a string with a control character, at any depth.
+fn holds_control(v: &Value) -> bool {
+    // Depth-first with an explicit stack: a deeply nested input must not overflow it.
+    let mut stack = vec![v];
+    while let Some(v) = stack.pop() {
+        match v {
+            Value::Str(s) if s.chars().any(char::is_control) => return true,
+            Value::List(l) => stack.extend(l.iter()),
+            Value::Map(m) => {
+                if m.keys().any(|k| k.chars().any(char::is_control)) {
+                    return true;
+                }
+                stack.extend(m.values());
+            }
+            _ => {}
+        }
+    }
+    false
 }
 
 impl TokenDraft {
@@ -355,6 +387,29 @@ impl TokenDraft {
             return Err(DraftProblem::RelevanceOutOfRange {
                 topic: t.name.to_string(),
             });
+        }
+        let control = |s: &str| s.chars().any(char::is_control);
+        let at = |field: &str| {
+            Err(DraftProblem::ControlCharacter {
+                field: field.into(),
+            })
+        };
+        if control(&self.head.label) {
+            return at("the label");
+        }
+        if control(&self.head.source) {
+            return at("the source");
+        }
+        if self.head.topics.iter().any(|t| control(&t.name)) {
+            return at("a topic");
+        }
+        for (name, v) in self.payload.iter() {
+            if control(name) {
+                return at("a payload field name");
+            }
+            if holds_control(v) {
+                return at(&format!("payload field {name:?}"));
+            }
         }
         Ok(())
     }

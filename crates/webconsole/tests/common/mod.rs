@@ -36,7 +36,7 @@ pub fn start_with(tag: &str, speed: f64, faults: scenario::FaultPlan) -> (Socket
         speed,
         secure_cookies: true,
         faults,
-        key_valid: (authority::Utc(0), authority::Utc(i64::MAX)),
+        key_valid: (authority::Utc(0), authority::Utc::END),
     };
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
