@@ -1238,7 +1238,7 @@ pub fn simulate_with(
             safety: Vec::new(),
             agents,
             calls,
-            missions: scenario::mission_labels(&spec),
+            missions: scenario::mission_labels(spec),
         },
         observations,
         objects: world.objects,
