@@ -659,6 +659,8 @@ pub const NONCES_MAX: usize = 100_000;
 pub const DENIALS_PER_KEY_MAX: usize = 8;
 /// The longest a denial may be valid.
 pub const DENIAL_TTL_MAX_S: f64 = 600.0;
+/// The longest an approval may be valid (1 h): a decision is about a threat as it is now.
+pub const APPROVAL_TTL_MAX_S: f64 = 3600.0;
 
 /// Checks authorisations against the registry for one deployment, and remembers the nonces of
 /// every authorisation whose signature verified, admitted or not.
@@ -666,8 +668,11 @@ pub const DENIAL_TTL_MAX_S: f64 = 600.0;
 pub struct Gate {
     pub registry: Registry,
     deployment: Deployment,
-    /// Nonce → when its token expires (engine time).
-    seen: BTreeMap<String, Time>,
+    /// (key id, nonce) → when its token expires (engine time). Scoped per key: a key can burn
+    /// only its own nonces, never another person's.
+    seen: BTreeMap<(String, String), Time>,
+    /// The same by expiry, to forget them in order without a scan.
+    seen_by_expiry: BTreeSet<(Time, (String, String))>,
     /// Key id → expiries of its live admitted denials.
     denials: BTreeMap<String, Vec<Time>>,
     /// The evidence digest of every token that entered the net and has not expired (only a
@@ -728,6 +733,7 @@ impl Gate {
             registry,
             deployment,
             seen: BTreeMap::new(),
+            seen_by_expiry: BTreeSet::new(),
             denials: BTreeMap::new(),
             evidence: HashMap::new(),
             evidence_expiry: BTreeSet::new(),
@@ -804,7 +810,7 @@ impl Gate {
         )
         .map_err(|_| Rejection::BadSignature)?;
         let expires_here = self.deployment.engine_time(g.expires);
-        self.remember(now, &g.nonce, expires_here)?;
+        self.remember(now, &c.key_id, &g.nonce, expires_here)?;
         if c.authorised_by != k.holder {
             return Err(Rejection::NotTheHolder {
                 holder: k.holder.clone(),
@@ -879,6 +885,12 @@ impl Gate {
             }
         }
         match g.decision.as_str() {
+            "approve" if (g.expires.0 - g.issued.0) as f64 / 1e6 > APPROVAL_TTL_MAX_S => {
+                Err(Rejection::Bound {
+                    bound: "approval_ttl_max_s",
+                    limit: APPROVAL_TTL_MAX_S as u64,
+                })
+            }
             "approve" => Ok(()),
             "deny" => self.deny(now, &c.key_id, g, expires_here),
             _ => Err(Rejection::Malformed {
@@ -973,9 +985,23 @@ impl Gate {
 
     /// Remembers a nonce until its token expires; refuses one seen before, and any when the
     /// memory is full.
-    fn remember(&mut self, now: Time, nonce: &str, expires: Time) -> Result<(), Rejection> {
-        self.seen.retain(|_, e| *e > now);
-        if self.seen.contains_key(nonce) {
+    fn remember(
+        &mut self,
+        now: Time,
+        key_id: &str,
+        nonce: &str,
+        expires: Time,
+    ) -> Result<(), Rejection> {
+        while let Some((e, _)) = self.seen_by_expiry.first() {
+            if *e > now {
+                break;
+            }
+            if let Some((_, k)) = self.seen_by_expiry.pop_first() {
+                self.seen.remove(&k);
+            }
+        }
+        let entry = (key_id.to_string(), nonce.to_string());
+        if self.seen.contains_key(&entry) {
             return Err(Rejection::Replayed {
                 nonce: nonce.into(),
             });
@@ -986,7 +1012,8 @@ impl Gate {
                 limit: NONCES_MAX as u64,
             });
         }
-        self.seen.insert(nonce.into(), expires);
+        self.seen_by_expiry.insert((expires, entry.clone()));
+        self.seen.insert(entry, expires);
         Ok(())
     }
 

@@ -647,3 +647,42 @@ fn a_delegated_key_may_hold_no_authority_of_its_own() {
         "{problems:?}"
     );
 }
+
+#[test]
+fn a_key_can_burn_only_its_own_nonces_and_approvals_do_not_last_for_ever() {
+    let (op, _, nobody, reg) = keys();
+    let mut e = engine(reg, HERE);
+    let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    // Another registered key presents op's next nonce first (refused: it may not decide).
+    let squat = sign(
+        &nobody,
+        &grant_for(
+            &th,
+            alone(&th),
+            &here(),
+            "deny",
+            "intercept",
+            "squat",
+            u(10.0),
+            u(100.0),
+            "op-1/0001",
+        ),
+        Vec::new(),
+    );
+    assert_eq!(present(&mut e, 11.0, squat), Err("out_of_scope"));
+    // op's own decision under that nonce is still admitted: nonces are per key.
+    assert_eq!(
+        present(&mut e, 12.0, approval(&op, &th, "op-1/0001", 12.0, 130.0)),
+        Ok(())
+    );
+    // An approval valid for longer than an hour is refused as a bound.
+    let th2 = threat(&mut e, 13.0, "R9", 1100.0, 3000.0);
+    assert_eq!(
+        present(
+            &mut e,
+            14.0,
+            approval(&op, &th2, "op-1/0002", 14.0, 14.0 + 3601.0)
+        ),
+        Err("bound_reached")
+    );
+}

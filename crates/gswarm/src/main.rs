@@ -1356,6 +1356,23 @@ fn explain(
             utc("issued_utc_us"),
             utc("expires_utc_us")
         )?;
+        // A delegated key's decision: whose authority it was.
+        if let Some(tbcspn::Value::Str(text)) = t.payload().get("delegation") {
+            match authority::Delegation::parse(text) {
+                Ok(d) => outln!(
+                    "  under the standing delegation of {} (key {}, {}): {:?} for {}, valid {} to {}, {}.",
+                    scenario::shown(&d.signed_by),
+                    scenario::shown(&d.key_id),
+                    scenario::shown(&d.nonce),
+                    d.mission_types,
+                    scenario::shown(&d.delegate),
+                    d.valid_from,
+                    d.valid_until,
+                    scenario::shown(&d.reason)
+                )?,
+                Err(e) => outln!("  under a delegation that does not read: {e}")?,
+            }
+        }
     }
     if !downstream.is_empty() {
         outln!("\nWhat it became:")?;

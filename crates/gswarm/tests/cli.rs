@@ -430,7 +430,10 @@ fn verify_holds_on_the_shipped_net_and_a_broken_nets_counterexample_replays_in_r
     assert_eq!(v["holds"], true, "{out}");
     assert!(v["stats"]["states"].as_u64().is_some_and(|s| s > 10_000));
     let dir = std::env::temp_dir().join(format!("gswarm-verify-{}", std::process::id()));
-    let broken = p("verify/broken/no-authorisation-arc.toml");
+    // A broken net's counterexample replays in `gswarm run`: transition 3 without its window
+    // fuses radar and RF reports too far apart (an authorisation counterexample would not:
+    // the verifier's model signs for the subject, `run`'s gate wants a real signature).
+    let broken = p("verify/broken/no-candidate-window.toml");
     let (ok, out, err) = gswarm(&[
         "verify",
         &broken,
@@ -441,39 +444,31 @@ fn verify_holds_on_the_shipped_net_and_a_broken_nets_counterexample_replays_in_r
     ]);
     assert!(!ok, "a violated property fails the command");
     assert!(
-        out.contains("VIOLATED  authorised") && err.contains("violated"),
+        out.contains("VIOLATED  windows") && err.contains("violated"),
         "{out}\n{err}"
     );
-    let cx = dir.join("authorised.jsonl").display().to_string();
-    // The counterexample on the broken net: a mission with no authorisation behind it.
-    let (ok, out, err) = gswarm(&["run", "--net", &broken, "--events", &cx, "--json"]);
-    assert!(ok, "{err}");
-    let mission = out
-        .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .find(|e| e["transition"] == "t6_mission_release")
-        .expect("the broken net releases a mission");
-    let bound: Vec<&str> = mission["bound"]
-        .as_array()
-        .expect("bound")
-        .iter()
-        .filter_map(|b| b["label"].as_str())
-        .collect();
-    assert_eq!(bound, ["ConfirmedThreat"], "{mission}");
-    // The same events on the shipped net release nothing.
-    let (ok, out, _) = gswarm(&[
-        "run",
-        "--net",
-        &p("nets/coastal.toml"),
-        "--events",
-        &cx,
-        "--json",
-    ]);
-    assert!(ok);
-    assert!(!out.contains("t6_mission_release\",\"firing"), "{out}");
-    assert!(out
-        .lines()
-        .all(|l| !l.contains("\"InterceptMission\"") || l.contains("not_fired")));
+    let cx = dir.join("windows.jsonl").display().to_string();
+    let fired = |net: &str| {
+        let (ok, out, err) = gswarm(&["run", "--net", net, "--events", &cx, "--json"]);
+        assert!(ok, "{err}");
+        out.lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .filter(|e| e["transition"] == "t3_candidate_target" && e["kind"] == "fired")
+            .count()
+    };
+    assert!(
+        fired(&broken) >= 1,
+        "the broken net fuses outside the window"
+    );
+    assert_eq!(
+        fired(&p("nets/coastal.toml")),
+        0,
+        "the shipped net does not"
+    );
+    // An authority counterexample: the broken net releases a mission on a denial.
+    let broken = p("verify/broken/approval-unchecked.toml");
+    let (ok, out, _) = gswarm(&["verify", &broken, "--inputs", &p("verify/coastal.toml")]);
+    assert!(!ok && out.contains("VIOLATED  authorised"), "{out}");
 }
 
 /// The nominal feed as bytes, with `extra` lines inserted before its authorisation.
@@ -505,7 +500,13 @@ fn a_line_that_is_not_utf8_or_holds_a_control_character_costs_only_itself() {
     let feed = dir.join("feed.jsonl");
     // A byte that is no UTF-8, and a source whose newline would print a forged timeline line.
     let forged = br#"{"at": 20.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/x\n  23.0  \u2713 t6_mission_release fired", "confidence": 0.5, "ttl_s": 30, "payload": {"track_id": "trk-9", "pos": {"$pos": [1.0, 2.0, 3.0]}}}}"#;
-    std::fs::write(&feed, nominal_with(&[b"{\"at\": 19.0}\xff", forged])).expect("feed");
+    // And a bidi override that would print the source reversed.
+    let reversed = "{\"at\": 21.0, \"token\": {\"label\": \"RadarTrack\", \"topics\": [\"sensor/radar\"], \"source\": \"radar/\u{202e}1-latsaoc\", \"confidence\": 0.5, \"ttl_s\": 30, \"payload\": {\"track_id\": \"trk-1\u{200b}7\", \"pos\": {\"$pos\": [1.0, 2.0, 3.0]}}}}";
+    std::fs::write(
+        &feed,
+        nominal_with(&[b"{\"at\": 19.0}\xff", forged, reversed.as_bytes()]),
+    )
+    .expect("feed");
     let feed = feed.to_str().expect("utf8");
     let (ok, out, err) = gswarm(&["run", "--events", feed]);
     assert!(ok, "{err}");
@@ -519,12 +520,12 @@ fn a_line_that_is_not_utf8_or_holds_a_control_character_costs_only_itself() {
         "no forged line:\n{out}"
     );
     assert!(
-        out.contains("radar/x\\n"),
+        out.contains("radar/x\\u{a}"),
         "the newline is shown escaped:\n{out}"
     );
     let (_, json, _) = gswarm(&["run", "--events", feed, "--json"]);
     assert!(
-        json.contains("control_character"),
+        json.matches("control_character").count() >= 2,
         "the forged source is refused:\n{json}"
     );
     // A recording node records the bad line and goes on.

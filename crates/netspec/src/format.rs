@@ -30,6 +30,9 @@ pub struct Authority {
     pub subjects: Vec<Spanned<String>>,
     /// The subjects' position field: scope is checked against it.
     pub position: Spanned<String>,
+    /// The label decisions for this place carry (what a console signs them as).
+    #[serde(default)]
+    pub label: Option<Spanned<String>>,
 }
 
 /// `[[mission]]`: a label that is a mission, and its id field.

@@ -147,7 +147,9 @@ fn parse_line(
                 None => at,
             };
             let ttl = Span::from_secs_f64(t.ttl_s)
-                .ok_or_else(|| err("`ttl_s` must be a non-negative number".into()))?;
+                .ok_or_else(|| {
+                    err("`ttl_s` must be a finite number of seconds, 0 or more, within the engine's time range (about 292,000 years)".into())
+                })?;
             let mut fields = Vec::with_capacity(t.payload.len());
             for (k, v) in &t.payload {
                 let v = Value::from_json(v).map_err(|m| err(format!("payload.{k}: {m}")))?;

@@ -25,7 +25,7 @@ use std::sync::Arc;
 use tbcspn::{
     Binding, ChoicePolicy, EvalError, EvalErrorKind, InhibitorScope, Net, NetBuilder, Payload,
     PlaceDef, Produced, Span, Subscription, TokenHead, Topic, TransitionDef, Value, ValueKind,
-    WindowRule,
+    WindowRule, SUBJECT_FIELD,
 };
 use toml::Spanned;
 
@@ -226,6 +226,8 @@ pub struct AuthorityInfo {
     pub place: String,
     pub subjects: Vec<String>,
     pub position: String,
+    /// The label its decisions carry when a tool signs them (default `Decision`).
+    pub label: String,
 }
 
 impl Roles {
@@ -607,12 +609,51 @@ impl Cx<'_> {
                 place: a.place.get_ref().clone(),
                 subjects: a.subjects.iter().map(|s| s.get_ref().clone()).collect(),
                 position: a.position.get_ref().clone(),
+                label: a
+                    .label
+                    .as_ref()
+                    .map_or_else(|| "Decision".to_string(), |l| l.get_ref().clone()),
             });
         }
         for m in &raw.missions {
             roles
                 .missions
                 .push((m.label.get_ref().clone(), m.id_field.get_ref().clone()));
+        }
+        // A mission forms only from a decision: every transition that produces a mission label
+        // consumes a token of an authority place, and its guard binds that decision to its
+        // subject (`d.payload.subject == …`). Checked here, before a net can run anywhere; what
+        // the guard then requires of the decision is the verifier's `authorised` property.
+        for t in &raw.transitions {
+            for o in &t.outputs {
+                if !roles.is_mission(o.label.get_ref()) {
+                    continue;
+                }
+                let decision = t
+                    .inputs
+                    .iter()
+                    .find(|i| roles.is_authority_place(i.place.get_ref()));
+                let guard = t.guard.as_ref().map(|g| g.get_ref().as_str()).unwrap_or("");
+                let problem = match decision {
+                    None => Some(format!(
+                        "mission `{}` is produced by `{}`, which consumes no decision from an authority place ({}): a mission forms only from a decision",
+                        o.label.get_ref(),
+                        t.name.get_ref(),
+                        roles.authority.iter().map(|a| a.place.as_str()).collect::<Vec<_>>().join(", ")
+                    )),
+                    Some(d) if !guard.contains(&format!("{}.payload.{SUBJECT_FIELD}", d.var.get_ref())) => Some(format!(
+                        "mission `{}` is produced by `{}`, whose guard does not bind the decision `{}` to its subject ({}.payload.{SUBJECT_FIELD} == …)",
+                        o.label.get_ref(),
+                        t.name.get_ref(),
+                        d.var.get_ref(),
+                        d.var.get_ref()
+                    )),
+                    Some(_) => None,
+                };
+                if let Some(msg) = problem {
+                    self.diag(o.label.span().start, Problem::BadValue, msg);
+                }
+            }
         }
         for c in &raw.commands {
             if !EXECUTORS.contains(&c.executor.get_ref().as_str()) {

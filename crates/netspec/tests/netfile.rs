@@ -406,3 +406,44 @@ fn a_conditional_inhibitor_blocks_only_the_tokens_it_matches() {
     let err = parse_net("keyed.toml", &half).expect_err("when without var");
     assert!(err.to_string().contains("needs a `var`"), "{err}");
 }
+
+#[test]
+fn a_mission_that_consumes_no_bound_decision_is_refused_before_it_can_run() {
+    let coastal = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../nets/coastal.toml"),
+    )
+    .expect("coastal");
+    let arc = r#"inputs = [{ place = "confirmed_threat", var = "th" }, { place = "authorisation", var = "a" }]"#;
+    let guard = r#"guard = "a.payload.decision == \"approve\" && a.payload.mission_type == \"intercept\" && a.payload.subject == th.id""#;
+    assert!(coastal.contains(arc) && coastal.contains(guard));
+    // No decision arc (and so no guard on one): an edited net that releases missions alone.
+    let no_arc = coastal
+        .replace(
+            arc,
+            r#"inputs = [{ place = "confirmed_threat", var = "th" }]"#,
+        )
+        .replace(guard, "");
+    let err = netspec::parse_net("edited.toml", &no_arc).expect_err("refused");
+    assert!(
+        err.to_string()
+            .contains("consumes no decision from an authority place (authorisation)"),
+        "{err}"
+    );
+    // The decision only read (one approval for every threat), or consumed but not bound to
+    // its subject (one approval moved to any threat).
+    let read_only = coastal.replace(
+        arc,
+        r#"inputs = [{ place = "confirmed_threat", var = "th" }]
+reads = [{ place = "authorisation", var = "a" }]"#,
+    );
+    let err = netspec::parse_net("edited.toml", &read_only).expect_err("refused");
+    assert!(err.to_string().contains("consumes no decision"), "{err}");
+    let unbound = coastal.replace(" && a.payload.subject == th.id\"", "\"");
+    assert_ne!(unbound, coastal);
+    let err = netspec::parse_net("edited.toml", &unbound).expect_err("refused");
+    assert!(
+        err.to_string()
+            .contains("does not bind the decision `a` to its subject"),
+        "{err}"
+    );
+}

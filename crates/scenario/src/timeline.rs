@@ -10,16 +10,17 @@ pub fn tok(t: &Token) -> String {
     format!("{} {}", t.id(), shown(t.label()))
 }
 
-/// Text from outside as it may be printed: control characters (a newline, an escape) shown as
-/// escapes, so no source, label or reason can forge a line of a timeline or an explanation.
+/// Text from outside as it may be printed: control and invisible characters
+/// ([`tbcspn::is_unprintable`]) shown as `\u{…}` escapes, so no source, label or reason can
+/// forge a line of a timeline or an explanation, or look like another.
 /// (The engine refuses such tokens; what it records of a refusal still holds the text.)
 pub fn shown(s: &str) -> std::borrow::Cow<'_, str> {
-    if s.chars().any(char::is_control) {
+    if s.chars().any(tbcspn::is_unprintable) {
         std::borrow::Cow::Owned(
             s.chars()
                 .map(|c| {
-                    if c.is_control() {
-                        c.escape_default().to_string()
+                    if tbcspn::is_unprintable(c) {
+                        c.escape_unicode().to_string()
                     } else {
                         c.to_string()
                     }

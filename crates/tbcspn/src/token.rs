@@ -320,8 +320,8 @@ pub enum DraftProblem {
     RelevanceOutOfRange {
         topic: String,
     },
-    /// A control character (a newline, an escape) in a label, source, topic, field name or
-    /// string value: printed in a timeline or an explanation, it could forge lines.
+    /// A control or invisible character ([`is_unprintable`]) in a label, source, topic, field
+    /// name or string value: printed in a timeline or an explanation, it could forge lines.
     ControlCharacter {
         field: String,
     },
@@ -339,10 +339,30 @@ impl fmt::Display for DraftProblem {
                 write!(f, "relevance of topic {topic:?} is outside [0, 1]")
             }
             DraftProblem::ControlCharacter { field } => {
-                write!(f, "{field} holds a control character")
+                write!(f, "{field} holds a control or invisible character")
             }
         }
     }
+}
+
+/// Whether `c` must not appear in text from outside: a control character (a newline, an
+/// escape), or an invisible or layout-changing one (zero-width spaces and joiners, bidi
+/// overrides and isolates, line and paragraph separators, the byte-order mark): printed, any of
+/// them could forge a line, reverse a name or make two names look alike.
+pub fn is_unprintable(c: char) -> bool {
+    c.is_control()
+        || matches!(
+            c,
+            '\u{00AD}'
+                | '\u{061C}'
+                | '\u{180E}'
+                | '\u{200B}'..='\u{200F}'
+                | '\u{2028}'..='\u{202E}'
+                | '\u{2060}'..='\u{2064}'
+                | '\u{2066}'..='\u{2069}'
+                | '\u{FEFF}'
+                | '\u{FFF9}'..='\u{FFFB}'
+        )
 }
 
 /// Whether a value holds a string with a control character, at any depth.
@@ -351,10 +371,10 @@ fn holds_control(v: &Value) -> bool {
     let mut stack = vec![v];
     while let Some(v) = stack.pop() {
         match v {
-            Value::Str(s) if s.chars().any(char::is_control) => return true,
+            Value::Str(s) if s.chars().any(is_unprintable) => return true,
             Value::List(l) => stack.extend(l.iter()),
             Value::Map(m) => {
-                if m.keys().any(|k| k.chars().any(char::is_control)) {
+                if m.keys().any(|k| k.chars().any(is_unprintable)) {
                     return true;
                 }
                 stack.extend(m.values());
@@ -388,7 +408,7 @@ impl TokenDraft {
                 topic: t.name.to_string(),
             });
         }
-        let control = |s: &str| s.chars().any(char::is_control);
+        let control = |s: &str| s.chars().any(is_unprintable);
         let at = |field: &str| {
             Err(DraftProblem::ControlCharacter {
                 field: field.into(),

@@ -87,10 +87,10 @@ fn caught(file: &str, property: &str) -> String {
 }
 
 #[test]
-fn a_mission_without_its_authorisation_arc_is_caught() {
-    let t = caught("verify/broken/no-authorisation-arc.toml", "authorised");
+fn a_mission_released_by_a_denial_is_caught() {
+    let t = caught("verify/broken/approval-unchecked.toml", "authorised");
     assert!(t.contains("t6_mission_release"), "{t}");
-    assert!(t.contains("never: ") && t.contains("approve"), "{t}");
+    assert!(t.contains("never: ") && t.contains("deny"), "{t}");
 }
 
 #[test]

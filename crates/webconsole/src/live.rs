@@ -315,16 +315,31 @@ impl Live {
             .keys
             .get(user)
             .ok_or((403, format!("{user} has no signing key")))?;
-        let tok = self
-            .node
-            .engine()
-            .tokens_in("confirmed_threat")
-            .into_iter()
-            .find(|t| t.id().0 == threat)
+        // The decision is for the authority place whose declared subjects hold the token.
+        let (place, tok) = self
+            .spec
+            .roles
+            .authority
+            .iter()
+            .find_map(|a| {
+                a.subjects
+                    .iter()
+                    .flat_map(|p| self.node.engine().tokens_in(p))
+                    .find(|t| t.id().0 == threat)
+                    .map(|t| (a.clone(), t))
+            })
             .ok_or((
                 409,
-                format!("#{threat} is not a ConfirmedThreat awaiting authorisation"),
+                format!("#{threat} is not a live token awaiting a decision"),
             ))?;
+        let topic = self
+            .spec
+            .places
+            .iter()
+            .find(|p| p.name == place.place)
+            .and_then(|p| p.topics.first())
+            .map(|(t, _)| t.clone())
+            .ok_or((500, format!("authority place {} has no topic", place.place)))?;
         let now = Time::from_secs_f64(self.now())
             .unwrap_or(Time::ZERO)
             .max(self.node.engine().now());
@@ -343,7 +358,7 @@ impl Live {
             self.node.deployment().utc(now.plus(Span(120_000_000))),
             &format!("{}/{}-{}", key.id, now.0, self.nonce),
         );
-        let draft = authority::sign(key, &grant, vec![]);
+        let draft = authority::sign_as(key, &grant, &place.label, &topic, vec![]);
         let line = netspec::draft_line(now, &draft);
         let before = self.node.record().events().len();
         let missions = self
