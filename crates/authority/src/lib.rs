@@ -239,20 +239,103 @@ fn canonical(head: &TokenHead, g: &Grant, authorised_by: &str, key_id: &str) -> 
 
 /// The digest of one token given the digests of the tokens it was formed from (in its
 /// provenance order; `None` for one not known): BLAKE3 over the token as recorded (id, label,
-/// topics, source, time, lifetime, confidence, payload, provenance ids) and then each of those
-/// digests. The signer's side ([`evidence_digest`]) and the gate's ([`Gate`]'s memory of what
-/// entered its net) compute it with this one function.
+/// topics with their relevance, source, time, lifetime, confidence, payload, provenance ids),
+/// each field length-prefixed in a fixed binary form, then each of those digests. The signer's
+/// side ([`evidence_digest`]) and the gate's ([`Gate`]'s memory of what entered its net)
+/// compute it with this one function.
 fn link_digest(token: &Token, parents: impl Iterator<Item = Option<[u8; 32]>>) -> [u8; 32] {
-    let mut h = blake3::Hasher::new();
-    h.update(b"guarded-swarms/evidence/v1\0");
-    h.update(serde_json::to_string(token).unwrap_or_default().as_bytes());
+    // Encoded into one buffer and hashed once: a token is a few hundred bytes, and one call
+    // costs less than thirty small updates (this runs for every token that enters a net).
+    thread_local! {
+        static BUF: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    BUF.with(|b| {
+        let mut b = b.borrow_mut();
+        b.clear();
+        encode(&mut b, token, parents);
+        *blake3::hash(&b).as_bytes()
+    })
+}
+
+fn encode(b: &mut Vec<u8>, token: &Token, parents: impl Iterator<Item = Option<[u8; 32]>>) {
+    b.extend_from_slice(b"guarded-swarms/evidence/v2\0");
+    b.extend_from_slice(&token.id().0.to_le_bytes());
+    text(b, token.label());
+    b.extend_from_slice(&(token.topics().len() as u64).to_le_bytes());
+    for t in token.topics() {
+        text(b, &t.name);
+        b.extend_from_slice(&t.relevance.to_bits().to_le_bytes());
+    }
+    text(b, token.source());
+    b.extend_from_slice(&token.t().0.to_le_bytes());
+    b.extend_from_slice(&token.ttl().0.to_le_bytes());
+    b.extend_from_slice(&token.confidence().to_bits().to_le_bytes());
+    let n = token.payload().iter().count();
+    b.extend_from_slice(&(n as u64).to_le_bytes());
+    for (name, v) in token.payload().iter() {
+        text(b, name);
+        value(b, v);
+    }
+    b.extend_from_slice(&(token.provenance().len() as u64).to_le_bytes());
+    for p in token.provenance() {
+        b.extend_from_slice(&p.0.to_le_bytes());
+    }
     for p in parents {
         match p {
-            Some(d) => h.update(&d),
-            None => h.update(b"\0unknown"),
-        };
+            Some(d) => {
+                b.push(1);
+                b.extend_from_slice(&d);
+            }
+            None => b.push(0),
+        }
     }
-    *h.finalize().as_bytes()
+}
+
+fn text(b: &mut Vec<u8>, s: &str) {
+    b.extend_from_slice(&(s.len() as u64).to_le_bytes());
+    b.extend_from_slice(s.as_bytes());
+}
+
+/// A value in the digest's binary form: a tag, then its content (a payload nests at most as
+/// deep as its JSON line could, which the input parser bounds).
+fn value(b: &mut Vec<u8>, v: &Value) {
+    match v {
+        Value::Null => b.push(0),
+        Value::Bool(x) => b.extend_from_slice(&[1, u8::from(*x)]),
+        Value::Int(i) => {
+            b.push(2);
+            b.extend_from_slice(&i.to_le_bytes());
+        }
+        Value::Float(f) => {
+            b.push(3);
+            b.extend_from_slice(&f.to_bits().to_le_bytes());
+        }
+        Value::Str(s) => {
+            b.push(4);
+            text(b, s);
+        }
+        Value::Pos(p) => {
+            b.push(5);
+            for x in [p.e_m, p.n_m, p.u_m] {
+                b.extend_from_slice(&x.to_bits().to_le_bytes());
+            }
+        }
+        Value::List(l) => {
+            b.push(6);
+            b.extend_from_slice(&(l.len() as u64).to_le_bytes());
+            for x in l.iter() {
+                value(b, x);
+            }
+        }
+        Value::Map(m) => {
+            b.push(7);
+            b.extend_from_slice(&(m.len() as u64).to_le_bytes());
+            for (k, x) in m.iter() {
+                text(b, k);
+                value(b, x);
+            }
+        }
+    }
 }
 
 /// The digest an authorisation binds its subject by: over the subject token and, recursively,

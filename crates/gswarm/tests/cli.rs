@@ -259,7 +259,7 @@ fn a_recorded_run_verifies_replays_explains_and_tampering_is_named() {
         "RadarTrack",
         "RfDetection",
         "EoDetection",
-        "Decided by operator/lt.rossi (key lt.rossi-2027-03): approve intercept for #9 (target trk-17",
+        "Decided by operator/lt.rossi (key lt.rossi-2027-04): approve intercept for #9 (target trk-17",
         "UAVCommand",
         "Safety interventions",
         "Cut",
