@@ -104,6 +104,7 @@ impl Keyring {
     pub fn registry(&self) -> Registry {
         Registry {
             keys: self.keys.values().map(|(_, r)| r.clone()).collect(),
+            ..Registry::default()
         }
     }
 }

@@ -566,6 +566,10 @@ pub struct Registered {
 pub struct Registry {
     #[serde(default, rename = "key")]
     pub keys: Vec<Registered>,
+    /// Standing delegations withdrawn before their end, each as "KEY_ID/NONCE" (the person's
+    /// key and the delegation's nonce): what the automaton signs under one is refused.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub revoked_delegations: Vec<String>,
 }
 
 impl Registry {
@@ -1026,6 +1030,10 @@ impl Gate {
         };
         if person.revoked {
             return not(format!("signed by revoked key {:?}", d.key_id));
+        }
+        let id = format!("{}/{}", d.key_id, d.nonce);
+        if self.registry.revoked_delegations.contains(&id) {
+            return not(format!("delegation {id:?} was revoked"));
         }
         if !person.may_delegate || person.delegated {
             return not(format!("{:?} may not delegate", d.key_id));

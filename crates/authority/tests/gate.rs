@@ -51,6 +51,7 @@ fn keys() -> (Key, Key, Key, Registry) {
             revoked,
             nobody.registration(&[], None, u(0.0), u(1000.0)),
         ],
+        ..Registry::default()
     };
     (op, old, nobody, registry)
 }
@@ -485,6 +486,7 @@ fn delegation_keys() -> (Key, Key, Key, Key, Registry) {
             o,
             op.registration(&["intercept"], Some(sea()), u(0.0), u(1000.0)),
         ],
+        ..Registry::default()
     };
     (person, auto, other, op, registry)
 }
@@ -640,7 +642,11 @@ fn a_delegated_key_may_hold_no_authority_of_its_own() {
     let (_, auto, _, _, _) = delegation_keys();
     let mut r = auto.registration(&["intercept"], None, u(0.0), u(1.0));
     r.delegated = true;
-    let text = Registry { keys: vec![r] }.to_toml();
+    let text = Registry {
+        keys: vec![r],
+        ..Registry::default()
+    }
+    .to_toml();
     let problems = Registry::parse("r.toml", &text).expect_err("refused");
     assert!(
         problems.join("\n").contains("no authority of its own"),
@@ -684,5 +690,28 @@ fn a_key_can_burn_only_its_own_nonces_and_approvals_do_not_last_for_ever() {
             approval(&op, &th2, "op-1/0002", 14.0, 14.0 + 3601.0)
         ),
         Err("bound_reached")
+    );
+}
+
+#[test]
+fn a_revoked_delegation_decides_nothing_while_its_person_still_may() {
+    let (person, auto, _, _, mut reg) = delegation_keys();
+    reg.revoked_delegations = vec!["cdr-1/standing-1".into()];
+    let text = reg.to_toml();
+    let reg = Registry::parse("r.toml", &text).expect("the registry reads back");
+    let mut e = engine(reg, HERE);
+    let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    let d = delegation(&person, "auto-1", None).to_json();
+    assert_eq!(
+        present(&mut e, 12.0, delegated(&auto, &th, Some(d), "r1")),
+        Err("not_delegated")
+    );
+    // A new delegation (another nonce) from the same person is not revoked.
+    let mut again = delegation(&person, "auto-1", None);
+    again.nonce = "standing-2".into();
+    let again = authority::Delegation::sign(&person, again).to_json();
+    assert_eq!(
+        present(&mut e, 13.0, delegated(&auto, &th, Some(again), "r2")),
+        Ok(())
     );
 }

@@ -307,6 +307,7 @@ pub fn simulated_delegation() -> (authority::Key, authority::Registry, String) {
     auto.delegated = true;
     let registry = authority::Registry {
         keys: vec![person, auto],
+        ..authority::Registry::default()
     };
     let d = authority::Delegation::sign(
         &commander,
