@@ -14,7 +14,9 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use tbcspn::{Position, Span, Time, Token, TokenDraft, TokenId, Value};
 
-pub const AUTHORISATION_TOPIC: &str = authority::AUTHORISATION_TOPIC;
+pub const AUTHORISATION_TOPIC: &str = "supervisor/authorisation";
+/// The label the coastal net's authority place takes its decisions as (its `[[authority]]`).
+pub const AUTHORISATION_LABEL: &str = "Authorisation";
 
 /// The signing keys a supervisor's decisions are signed with, one per holder, and what each
 /// may authorise: the supervisor's own key may only deny; the delegation's key approves its
@@ -395,9 +397,11 @@ impl Supervisor {
             &format!("{who}/{}", self.decided),
         );
         grant.delegation = delegation;
-        let draft = authority::sign(
+        let draft = authority::sign_as(
             key,
             &grant,
+            AUTHORISATION_LABEL,
+            AUTHORISATION_TOPIC,
             vec![
                 ("threat", Value::Int(req.threat.0 as i64)),
                 ("scope", Value::str(&scope)),

@@ -378,14 +378,6 @@ pub fn evidence_digest_in(record: &tbcspn::Record, subject: &Token) -> String {
     evidence_digest(subject, &|id| record.token(id).cloned())
 }
 
-pub const AUTHORISATION_TOPIC: &str = "supervisor/authorisation";
-
-/// Signs a grant: the Authorisation token draft on the supervisor's topic, its source the
-/// key's holder.
-pub fn sign(key: &Key, g: &Grant, extra: Vec<(&str, Value)>) -> TokenDraft {
-    sign_as(key, g, "Authorisation", AUTHORISATION_TOPIC, extra)
-}
-
 /// Signs a grant as a token labelled `label` on `topic` (a net's authority place names its
 /// own: a warrant, a dispatch order); label and topic are signed too.
 pub fn sign_as(

@@ -2,9 +2,7 @@
 //! each once, for the very subject it was signed for, and refuses every other with a
 //! recorded reason that changes nothing else (issue 16: one test per attack class).
 
-use authority::{
-    grant_for, sign, Deployment, Gate, Key, Polygon, Registry, Utc, DENIALS_PER_KEY_MAX,
-};
+use authority::{grant_for, Deployment, Gate, Key, Polygon, Registry, Utc, DENIALS_PER_KEY_MAX};
 use std::sync::Arc;
 use tbcspn::{
     Config, DropReason, Engine, Error, EventBody, NetBuilder, Payload, PlaceDef, Position, Span,
@@ -101,6 +99,11 @@ fn threat(engine: &mut Engine, at: f64, target: &str, e: f64, n: f64) -> Arc<Tok
         .into_iter()
         .find(|x| x.id() == id)
         .expect("live")
+}
+
+/// Signs a decision as the test net's authority place takes them (not a coastal label).
+fn sign(key: &Key, g: &authority::Grant, extra: Vec<(&str, Value)>) -> TokenDraft {
+    authority::sign_as(key, g, "Decision", "supervisor/authorisation", extra)
 }
 
 /// The evidence digest of a token published from outside: it has no evidence but itself.

@@ -265,12 +265,13 @@ struct SignArgs {
     /// node prints it; the case study's is 2027-03-14T09:00:00Z).
     #[arg(long, value_parser = utc_time, default_value = "2027-03-14T09:00:00Z")]
     epoch: authority::Utc,
-    /// The decision token's label (a net's authority place may take warrants, orders, …).
-    #[arg(long, default_value = "Authorisation")]
-    label: String,
-    /// The topic it is published on (one the authority place subscribes to).
-    #[arg(long, default_value = authority::AUTHORISATION_TOPIC)]
-    topic: String,
+    /// The decision token's label (default: the one the net declares for the authority place
+    /// of the subject, `[[authority]] label`).
+    #[arg(long)]
+    label: Option<String>,
+    /// The topic it is published on (default: that authority place's first subscription).
+    #[arg(long)]
+    topic: Option<String>,
     /// Why, in the signer's words; recorded with the decision and shown by `explain`.
     #[arg(long)]
     reason: String,
@@ -1111,6 +1112,21 @@ fn auth_sign(a: SignArgs) -> Result<()> {
         deployment.utc(expires),
         &nonce,
     );
+    // The net's authority place: its declared label and topic (with several, say which).
+    let place = match spec.roles.authority.as_slice() {
+        [one] => Some(one),
+        _ => None,
+    };
+    let label = label
+        .or_else(|| place.map(|a| a.label.clone()))
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "the net declares no single [[authority]] place: name the decision's --label and --topic"
+            )
+        })?;
+    let topic = topic
+        .or_else(|| place.map(|a| a.topic.clone()))
+        .ok_or_else(|| anyhow::anyhow!("name the decision's --topic"))?;
     let draft = authority::sign_as(&key, &grant, &label, &topic, Vec::new());
     eprintln!(
         "signed for {} {} (digest {}) in deployment {:?} (epoch {}), valid {} to {}",

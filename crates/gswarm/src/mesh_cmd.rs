@@ -643,7 +643,13 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
                 &format!("{}/{}-{nonce}-{}", key.id, now.0, std::process::id()),
             );
             grant.delegation = delegation.clone();
-            let auth = authority::sign(&key, &grant, vec![]);
+            let (label, topic) = node
+                .roles()
+                .authority
+                .first()
+                .map(|a| (a.label.clone(), a.topic.clone()))
+                .unwrap_or_default();
+            let auth = authority::sign_as(&key, &grant, &label, &topic, vec![]);
             if let Ok(released) = node.feed(&netspec::draft_line(now, &auth)) {
                 for id in released {
                     say(serde_json::json!({"released": id, "target": target}));

@@ -2,7 +2,12 @@
 //! through a steady input stream, it never loses a mission, never dispatches one twice, and
 //! its chain verifies after every kill.
 
-use authority::{sign, Key};
+use authority::Key;
+
+/// Signs a decision as the coastal net's authority place takes them.
+fn sign(key: &Key, g: &authority::Grant, extra: Vec<(&str, tbcspn::Value)>) -> tbcspn::TokenDraft {
+    authority::sign_as(key, g, "Authorisation", "supervisor/authorisation", extra)
+}
 use node::kind;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -264,6 +264,8 @@ pub struct CommandNode {
     key: authority::Key,
     /// That delegation, as its JSON text ([`authority::Delegation`]).
     delegation: String,
+    /// The label and topic the command net's authority place takes decisions as.
+    decisions: (String, String),
     signed: u64,
 }
 
@@ -342,9 +344,17 @@ impl CommandNode {
         delegation: String,
     ) -> Result<CommandNode, DeployError> {
         let gate = authority::Gate::new(registry, command_deployment());
+        let spec = command_spec()?;
+        let decisions = spec
+            .roles
+            .authority
+            .first()
+            .map(|a| (a.label.clone(), a.topic.clone()))
+            .unwrap_or_default();
         Ok(CommandNode {
-            engine: Engine::new(command_spec()?.build().map_err(DeployError::Net)?, config())
+            engine: Engine::new(spec.build().map_err(DeployError::Net)?, config())
                 .with_authority(Box::new(gate)),
+            decisions,
             authorised: BTreeSet::new(),
             key,
             delegation,
@@ -413,7 +423,8 @@ impl CommandNode {
                         &format!("{}/{}", self.key.id, self.signed),
                     );
                     grant.delegation = Some(self.delegation.clone());
-                    let draft = authority::sign(&self.key, &grant, vec![]);
+                    let (label, topic) = &self.decisions;
+                    let draft = authority::sign_as(&self.key, &grant, label, topic, vec![]);
                     // A refusal is a `token_dropped` event in the record.
                     let _ = netspec::Call::Inject { at: now, draft }
                         .feed(&mut self.engine, "delegation");

@@ -228,6 +228,8 @@ pub struct AuthorityInfo {
     pub position: String,
     /// The label its decisions carry when a tool signs them (default `Decision`).
     pub label: String,
+    /// The topic a tool publishes them on: the place's first subscription (empty if none).
+    pub topic: String,
 }
 
 impl Roles {
@@ -613,6 +615,12 @@ impl Cx<'_> {
                     .label
                     .as_ref()
                     .map_or_else(|| "Decision".to_string(), |l| l.get_ref().clone()),
+                topic: places
+                    .iter()
+                    .find(|p| p.name == *a.place.get_ref())
+                    .and_then(|p| p.topics.first())
+                    .map(|(t, _)| t.clone())
+                    .unwrap_or_default(),
             });
         }
         for m in &raw.missions {

@@ -286,7 +286,16 @@ fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue(
         scenario::deployment().utc(issued.plus(tbcspn::Span::from_secs_f64(120.0).expect("ttl"))),
         "late/1",
     );
-    let line = netspec::draft_line(at, &authority::sign(&key, &grant, Vec::new()));
+    let line = netspec::draft_line(
+        at,
+        &authority::sign_as(
+            &key,
+            &grant,
+            "Authorisation",
+            "supervisor/authorisation",
+            Vec::new(),
+        ),
+    );
     let (mut n, _) = start(
         &db,
         "nets/coastal.toml",

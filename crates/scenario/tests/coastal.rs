@@ -421,7 +421,16 @@ fn an_authorisation_signed_by_a_revoked_key_is_refused() {
         nonce: "x".into(),
         delegation: None,
     };
-    let line = netspec::draft_line(t(25.0), &authority::sign(&key, &g, Vec::new()));
+    let line = netspec::draft_line(
+        t(25.0),
+        &authority::sign_as(
+            &key,
+            &g,
+            "Authorisation",
+            "supervisor/authorisation",
+            Vec::new(),
+        ),
+    );
     let text = builtin("nominal")
         .expect("nominal")
         .inputs
