@@ -553,6 +553,13 @@ pub struct Registered {
     pub delegated: bool,
 }
 
+impl Registered {
+    /// The ed25519 key its `public` names, if it names one.
+    fn verifying_key(&self) -> Option<VerifyingKey> {
+        unhex::<32>(&self.public).and_then(|b| VerifyingKey::from_bytes(&b).ok())
+    }
+}
+
 #[derive(Clone, Debug, Default, PartialEq, Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Registry {
@@ -581,10 +588,7 @@ impl Registry {
         let mut problems = Vec::new();
         for (i, k) in r.keys.iter().enumerate() {
             let at = format!("{file}: key[{i}] ({})", k.id);
-            if unhex::<32>(&k.public)
-                .and_then(|b| VerifyingKey::from_bytes(&b).ok())
-                .is_none()
-            {
+            if k.verifying_key().is_none() {
                 problems.push(format!(
                     "{at}.public: not an ed25519 public key (64 hex digits)"
                 ));
@@ -878,11 +882,9 @@ impl Gate {
         if k.revoked {
             return Err(Rejection::Revoked { key_id: c.key_id });
         }
-        let vk = unhex::<32>(&k.public)
-            .and_then(|b| VerifyingKey::from_bytes(&b).ok())
-            .ok_or_else(|| Rejection::UnknownKey {
-                key_id: c.key_id.clone(),
-            })?;
+        let vk = k.verifying_key().ok_or_else(|| Rejection::UnknownKey {
+            key_id: c.key_id.clone(),
+        })?;
         vk.verify_strict(
             &canonical(token.head(), g, &c.authorised_by, &c.key_id),
             &Signature::from_bytes(&c.signature),
@@ -1036,7 +1038,7 @@ impl Gate {
                 d.signed_by, person.holder
             ));
         }
-        let vk = unhex::<32>(&person.public).and_then(|b| VerifyingKey::from_bytes(&b).ok());
+        let vk = person.verifying_key();
         let sig = unhex::<64>(&d.signature).map(|b| Signature::from_bytes(&b));
         let verified = match (vk, sig) {
             (Some(vk), Some(sig)) => vk.verify_strict(&d.canonical(), &sig).is_ok(),

@@ -104,8 +104,9 @@ impl Clone for Box<dyn Authority> {
 /// ```
 ///
 /// ```compile_fail
-/// fn bypass(e: &mut tbcspn::Engine, t: std::sync::Arc<tbcspn::Token>) {
-///     e.place_input(tbcspn::PlaceIdx(0), &t, todo!());
+/// // Nor can a driver pass anything in the witness's place.
+/// fn bypass<W>(e: &mut tbcspn::Engine, t: std::sync::Arc<tbcspn::Token>, w: &W) {
+///     e.place_input(tbcspn::PlaceIdx(0), &t, w);
 /// }
 /// ```
 #[derive(Debug)]
