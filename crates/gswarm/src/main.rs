@@ -257,14 +257,8 @@ struct SignArgs {
     /// The key registry the deployment checks against (default: keys/registry.toml).
     #[arg(long)]
     registry: Option<PathBuf>,
-    /// The deployment the decision is valid in: a recording node prints its own when it
-    /// starts; `gswarm run` runs as the built-in case study's.
-    #[arg(long, default_value = scenario::DEPLOYMENT)]
-    deployment: String,
-    /// That deployment's epoch: the UTC instant its engine time 0 stands for (a recording
-    /// node prints it; the case study's is 2027-03-14T09:00:00Z).
-    #[arg(long, value_parser = utc_time, default_value = "2027-03-14T09:00:00Z")]
-    epoch: authority::Utc,
+    #[command(flatten)]
+    deployment: DeploymentArgs,
     /// The decision token's label (default: the one the net declares for the authority place
     /// of the subject, `[[authority]] label`).
     #[arg(long)]
@@ -308,12 +302,8 @@ struct DelegateArgs {
     /// … until (UTC, after --valid-from).
     #[arg(long, value_parser = utc_time)]
     valid_until: authority::Utc,
-    /// The deployment it is valid in (a recording node prints its own).
-    #[arg(long, default_value = scenario::DEPLOYMENT)]
-    deployment: String,
-    /// That deployment's epoch (UTC).
-    #[arg(long, value_parser = utc_time, default_value = "2027-03-14T09:00:00Z")]
-    epoch: authority::Utc,
+    #[command(flatten)]
+    deployment: DeploymentArgs,
     /// Why, in your words (the rules of engagement it stands for).
     #[arg(long)]
     reason: String,
@@ -379,6 +369,34 @@ struct SimArgs {
     json: bool,
 }
 
+/// Which deployment: its id and its epoch (what decisions are signed for and checked against).
+#[derive(clap::Args, Debug, Clone)]
+struct DeploymentArgs {
+    /// The deployment (its id): a recording node prints its own when it starts; `gswarm run`
+    /// runs as the built-in case study's. Decisions signed for another are refused.
+    #[arg(long, default_value = scenario::DEPLOYMENT)]
+    deployment: String,
+    /// Its epoch: the UTC instant its engine time 0 stands for (a recording node prints it).
+    #[arg(long, value_parser = utc_time, default_value = scenario::EPOCH_TEXT)]
+    epoch: authority::Utc,
+}
+
+impl DeploymentArgs {
+    fn deployment(&self) -> authority::Deployment {
+        authority::Deployment::new(&self.deployment, self.epoch)
+    }
+}
+
+impl Default for DeploymentArgs {
+    /// The built-in case study's, as the command line's defaults say.
+    fn default() -> Self {
+        DeploymentArgs {
+            deployment: scenario::DEPLOYMENT.into(),
+            epoch: scenario::EPOCH,
+        }
+    }
+}
+
 #[derive(clap::Args, Default)]
 struct RunArgs {
     /// A built-in scenario on the coastal net (see `gswarm scenarios`).
@@ -420,12 +438,8 @@ struct RunArgs {
     /// The key registry authorisations are checked against (default: keys/registry.toml).
     #[arg(long)]
     registry: Option<PathBuf>,
-    /// The deployment this run is: authorisations signed for another are refused.
-    #[arg(long, default_value = scenario::DEPLOYMENT)]
-    deployment: String,
-    /// Its epoch: the UTC instant engine time 0 stands for.
-    #[arg(long, value_parser = utc_time, default_value = "2027-03-14T09:00:00Z")]
-    epoch: authority::Utc,
+    #[command(flatten)]
+    deployment: DeploymentArgs,
     /// The case study on the wire: every sensor report through its encoder onto 127.0.0.1
     /// and back (ASTERIX, RF and acoustic report lines, Remote ID, ONVIF); in simulator
     /// scenarios every node ↔ vehicle message too (heartbeats, tasks as mission uploads,
@@ -452,11 +466,7 @@ enum NetCommand {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => run(RunArgs {
-            deployment: scenario::DEPLOYMENT.into(),
-            epoch: scenario::EPOCH,
-            ..RunArgs::default()
-        }),
+        None => run(RunArgs::default()),
         Some(Command::Run(a)) => run(a),
         Some(Command::Net { command }) => net(command),
         Some(Command::Scenarios) => scenarios(),
@@ -655,7 +665,7 @@ fn run(a: RunArgs) -> Result<()> {
         seed: a.seed.unwrap_or(0),
         ..Config::default()
     };
-    let deployment = authority::Deployment::new(&a.deployment, a.epoch);
+    let deployment = a.deployment.deployment();
     let gate = authority::Gate::new(registry, deployment.clone());
     let (out, traffic) = if a.wire {
         let (o, t) = wire::run(&spec, &inputs, config.clone(), faults, gate, ros_domain())
@@ -995,11 +1005,11 @@ fn auth_delegate(a: DelegateArgs) -> Result<()> {
         valid_from,
         valid_until,
         deployment,
-        epoch,
         reason,
         nonce,
         out,
     } = a;
+    let deployment = deployment.deployment();
     if valid_until <= valid_from {
         bail!("--valid-until ({valid_until}) must be after --valid-from ({valid_from})");
     }
@@ -1010,8 +1020,8 @@ fn auth_delegate(a: DelegateArgs) -> Result<()> {
         authority::Delegation {
             format: String::new(),
             delegate: to,
-            deployment,
-            epoch,
+            deployment: deployment.id,
+            epoch: deployment.epoch,
             mission_types,
             area,
             valid_from,
@@ -1051,7 +1061,6 @@ fn auth_sign(a: SignArgs) -> Result<()> {
         net,
         registry,
         deployment,
-        epoch,
         label,
         topic,
         reason,
@@ -1059,7 +1068,7 @@ fn auth_sign(a: SignArgs) -> Result<()> {
         nonce,
         wire,
     } = a;
-    let deployment = authority::Deployment::new(&deployment, epoch);
+    let deployment = deployment.deployment();
     let key = authority::Key::from_file(&files::read(&key, FileKind::Key)?)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let (Some(t), Some(expires)) = (

@@ -156,6 +156,8 @@ pub const DEPLOYMENT: &str = "guarded-swarms/case-study";
 /// The UTC instant the case study's engine time 0 stands for: 2027-03-14T09:00:00Z (its
 /// authorisations are signed, and its keys valid, in calendar time).
 pub const EPOCH: authority::Utc = authority::Utc(1_805_014_800_000_000);
+/// [`EPOCH`] as text (what command lines default to).
+pub const EPOCH_TEXT: &str = "2027-03-14T09:00:00Z";
 
 /// The case study's deployment: [`DEPLOYMENT`] with its [`EPOCH`].
 pub fn deployment() -> authority::Deployment {
@@ -381,5 +383,6 @@ mod epoch {
     #[test]
     fn the_case_study_epoch_is_the_day_it_says() {
         assert_eq!(super::EPOCH.to_string(), "2027-03-14T09:00:00Z");
+        assert_eq!(super::EPOCH.to_string(), super::EPOCH_TEXT);
     }
 }
