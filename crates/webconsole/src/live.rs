@@ -332,14 +332,9 @@ impl Live {
                 409,
                 format!("#{threat} is not a live token awaiting a decision"),
             ))?;
-        let topic = self
-            .spec
-            .places
-            .iter()
-            .find(|p| p.name == place.place)
-            .and_then(|p| p.topics.first())
-            .map(|(t, _)| t.clone())
-            .ok_or((500, format!("authority place {} has no topic", place.place)))?;
+        if place.topic.is_empty() {
+            return Err((500, format!("authority place {} has no topic", place.place)));
+        }
         let now = Time::from_secs_f64(self.now())
             .unwrap_or(Time::ZERO)
             .max(self.node.engine().now());
@@ -358,7 +353,7 @@ impl Live {
             self.node.deployment().utc(now.plus(Span(120_000_000))),
             &format!("{}/{}-{}", key.id, now.0, self.nonce),
         );
-        let draft = authority::sign_as(key, &grant, &place.label, &topic, vec![]);
+        let draft = authority::sign_as(key, &grant, &place.label, &place.topic, vec![]);
         let line = netspec::draft_line(now, &draft);
         let before = self.node.record().events().len();
         let missions = self
