@@ -13,8 +13,10 @@
 //! token bound for an authority place, with the live subject the token names, and nothing
 //! else can put a token there (see `tbcspn`'s authority module).
 
+mod seal;
 mod utc;
 
+pub use seal::{seal, SealError, Unsealed, SEAL_FORMAT};
 pub use utc::{Deployment, Utc};
 
 use ed25519_dalek::{Signature, Signer, SigningKey, VerifyingKey};
@@ -172,6 +174,7 @@ impl Key {
             revoked: false,
             may_delegate: false,
             delegated: false,
+            relay: false,
         }
     }
 }
@@ -551,6 +554,10 @@ pub struct Registered {
     /// delegation a person signed for it, carried in each decision ([`Delegation`]).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub delegated: bool,
+    /// A node's key: it seals what the node forwards to another node ([`seal`]) and has no
+    /// authority at all.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub relay: bool,
 }
 
 impl Registered {
@@ -602,6 +609,16 @@ impl Registry {
             if k.delegated && (!k.mission_types.is_empty() || k.area.is_some() || k.may_delegate) {
                 problems.push(format!(
                     "{at}.delegated: a delegated key has no authority of its own (no mission_types, area or may_delegate); its scope is its delegation's"
+                ));
+            }
+            if k.relay
+                && (!k.mission_types.is_empty()
+                    || k.area.is_some()
+                    || k.may_delegate
+                    || k.delegated)
+            {
+                problems.push(format!(
+                    "{at}.relay: a relay key (a node's) has no authority (no mission_types, area, may_delegate or delegated)"
                 ));
             }
             if let Some(a) = &k.area {

@@ -1451,15 +1451,17 @@ fn run_node(a: NodeArgs) -> Result<()> {
     let events = files::read(&events, FileKind::Events)?;
     let crash_dispatch = a.crash_after_dispatch;
     let mut delivered = 0u32;
-    let deliver = Box::new(move |id: &str, _m: &tbcspn::Token| {
-        delivered += 1;
-        if crash_dispatch == Some(delivered) {
-            std::process::abort();
-        }
-        // Printing is this node's delivery: unprinted, the mission stays unacknowledged and is
-        // delivered again when the node restarts.
-        outln!("dispatched {id}").is_ok()
-    });
+    let deliver = Box::new(
+        move |id: &str, _m: &tbcspn::Token, _tasks: &[std::sync::Arc<tbcspn::Token>]| {
+            delivered += 1;
+            if crash_dispatch == Some(delivered) {
+                std::process::abort();
+            }
+            // Printing is this node's delivery: unprinted, the mission stays unacknowledged and is
+            // delivered again when the node restarts.
+            outln!("dispatched {id}").is_ok()
+        },
+    );
     let named = a
         .deployment
         .as_deref()

@@ -3,7 +3,7 @@
 //! ```toml
 //! role = "sector"              # router | sector | command | vehicle | gateway
 //! sector = "s0"                # sector, vehicle and gateway
-//! slot = 0                     # vehicle: 0, 1 UAVs; 2.. UGVs
+//! slot = 0                     # vehicle: which of the net's fleet (coastal: uav-1, uav-2, ugv-1)
 //! routing = "hierarchical"     # or "flat"
 //! endpoint = "tcp/127.0.0.1:7447"   # the router listens here, the others connect
 //! skew_bound_s = 0.5           # sector: windows shrunk by twice this (crates/mesh/src/skew.rs)
@@ -18,6 +18,11 @@
 //! bearing_deg = 117            # gateway: report a target at this bearing from the shared site
 //! track = "trk-edge"           # gateway: its track id (with bearing_deg)
 //! modalities = ["radar"]       # gateway: only these of its reports (radar, rf, eo)
+//! key = "s0.key"               # sector: the relay key it seals its forwards with (default: the
+//!                              # simulated one, which only a simulated command node accepts);
+//!                              # command with db: the automaton's key
+//! relay_key = "cmd-relay.key"  # command with db: seals its tasks (default: the simulated one)
+//! registry = "registry.toml"   # command with db: keys; vehicle: whose sealed tasks it takes
 //! ```
 //!
 //! Each node prints what it does as JSON lines on standard output (`mission`, `task`,
@@ -83,6 +88,11 @@ struct NodeConfig {
     modalities: Vec<String>,
     #[serde(default)]
     key: Option<std::path::PathBuf>,
+    /// Command with a store: the relay key its tasks are sealed with.
+    #[serde(default)]
+    relay_key: Option<std::path::PathBuf>,
+    /// Command with a store: who may decide, delegate and relay; vehicle: whose tasks it
+    /// acts on (a command node's relay key).
     #[serde(default)]
     registry: Option<std::path::PathBuf>,
     /// Command: the standing delegation a person signed for `key` (`gswarm auth delegate`),
@@ -211,11 +221,10 @@ pub fn run(path: &Path) -> Result<()> {
                 }
             }
         }
-        "command" if c.db.is_some() => return recording_command(&c, bus, deadline),
+        "command" if c.db.is_some() => return recording_command(&c, &spec, bus, deadline),
         "command" => {
-            let (key, registry, delegation) = mesh::deploy::simulated_delegation();
-            let mut node =
-                CommandNode::new(key, registry, delegation).map_err(|e| anyhow!("{e}"))?;
+            let keys = mesh::deploy::simulated_command(&c.sectors);
+            let mut node = CommandNode::new(&spec, keys).map_err(|e| anyhow!("{e}"))?;
             for e in CommandNode::subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
@@ -249,7 +258,28 @@ pub fn run(path: &Path) -> Result<()> {
             }
         }
         "vehicle" => {
-            let mut node = VehicleNode::new(&c.sector, c.slot);
+            let fleet = &spec.roles.fleet;
+            let name = fleet.get(c.slot).ok_or_else(|| {
+                anyhow!(
+                    "{}: slot {} is not in the net's fleet ({}: slots 0 to {})",
+                    path.display(),
+                    c.slot,
+                    fleet.join(", "),
+                    fleet.len().saturating_sub(1)
+                )
+            })?;
+            // Whose tasks it acts on: a command node's relay key in its registry file, or the
+            // simulated command node's.
+            let registry = match &c.registry {
+                Some(p) => {
+                    let text = crate::files::read(p, crate::files::FileKind::Registry)?;
+                    authority::Registry::parse(&p.display().to_string(), &text)
+                        .map_err(|e| anyhow!("{}", e.join("; ")))?
+                }
+                None => mesh::deploy::simulated_command(&[]).registry,
+            };
+            let mut node =
+                VehicleNode::new(&c.sector, name, &spec.roles, std::sync::Arc::new(registry));
             for e in node.subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
@@ -272,6 +302,17 @@ pub fn run(path: &Path) -> Result<()> {
                             vehicle,
                             mission_id,
                         }) => ("ignored", vehicle, mission_id),
+                        Some(mesh::deploy::Happening::Refused {
+                            target,
+                            kind,
+                            detail,
+                        }) => {
+                            // Not acknowledged: nothing the command node sent.
+                            say(
+                                serde_json::json!({"vehicle": target, "refused": kind, "detail": detail}),
+                            );
+                            continue;
+                        }
                         _ => continue,
                     };
                     let mut line = serde_json::json!({"vehicle": vehicle});
@@ -340,7 +381,14 @@ fn node_spec(c: &NodeConfig) -> Result<netspec::NetSpec> {
 }
 
 fn sector_node(c: &NodeConfig, spec: &netspec::NetSpec, path: &Path) -> Result<SectorNode> {
-    let mut node = SectorNode::new(spec, &c.sector).map_err(|e| anyhow!("{e}"))?;
+    // The relay key it seals its forwards with: its own key file, or the simulated one
+    // (whose secret is public: only the simulated command node registers it).
+    let key = match &c.key {
+        Some(p) => authority::Key::from_file(&crate::files::read(p, crate::files::FileKind::Key)?)
+            .map_err(|e| anyhow!("{}: {e:?}", p.display()))?,
+        None => mesh::deploy::simulated_sector_key(&c.sector),
+    };
+    let mut node = SectorNode::new(spec, &c.sector, key).map_err(|e| anyhow!("{e}"))?;
     if !c.wedges.is_empty() {
         let map = mesh::sectors::SectorMap::new(c.wedges.clone(), c.border_margin_deg)
             .map_err(|e| anyhow!("{}: {e}", path.display()))?;
@@ -377,8 +425,10 @@ pub fn sector_record(db: &Path) -> Result<(String, tbcspn::Record)> {
         .into_iter()
         .next()
         .ok_or_else(|| anyhow!("{}: not a sector node's store", db.display()))?;
-    let c: NodeConfig = toml::from_str(&conf.body)
+    let mut c: NodeConfig = toml::from_str(&conf.body)
         .map_err(|e| anyhow!("{}: its configuration: {e}", db.display()))?;
+    // Rebuilding the record needs no secret: seals are not part of it.
+    c.key = None;
     let mut node = sector_node(&c, &node_spec(&c)?, db)?.recording();
     replay_deliveries(&st, &mut node)?;
     let record = node
@@ -412,47 +462,26 @@ fn sectors_in_store(db: &Path) -> std::collections::BTreeMap<String, String> {
     out
 }
 
-/// The three tasks of a mission for its sector's vehicles, as input-event lines.
-fn task_lines(sector: &str, m: &tbcspn::Token) -> Vec<(String, Vec<u8>)> {
-    let mission = match m.payload().get("mission_id") {
-        Some(tbcspn::Value::Str(s)) => s.to_string(),
-        _ => return Vec::new(),
-    };
-    let pos = m
-        .payload()
-        .get("pos")
-        .cloned()
-        .unwrap_or(tbcspn::Value::Null);
-    (0..3)
-        .map(|slot| {
-            let (label, role) = match slot {
-                0 => ("UAVTask", "intercept"),
-                1 => ("UAVTask", "eo_shadow"),
-                _ => ("UGVTask", "shoreline_observe"),
+/// A mission's tasks (the net made them; the node's record holds them) for its sector's
+/// vehicles, as input-event lines on each vehicle's task key.
+fn task_lines(
+    relay: &authority::Key,
+    roles: &netspec::Roles,
+    sector: &str,
+    tasks: &[std::sync::Arc<tbcspn::Token>],
+) -> Vec<(String, Vec<u8>)> {
+    tasks
+        .iter()
+        .filter_map(|t| {
+            let field = &roles.task(t.label())?.vehicle;
+            let Some(tbcspn::Value::Str(name)) = t.payload().get(field.as_str()) else {
+                return None;
             };
-            let vehicle = mesh::deploy::vehicle_id(sector, slot);
-            let d = tbcspn::TokenDraft {
-                head: tbcspn::TokenHead::new(label, vec![], "worker/dispatch"),
-                confidence: m.confidence(),
-                t: m.t(),
-                ttl: tbcspn::Span::from_secs_f64(600.0).unwrap_or(tbcspn::Span::ZERO),
-                payload: tbcspn::Payload::new(vec![
-                    (
-                        std::sync::Arc::from("mission_id"),
-                        tbcspn::Value::str(&mission),
-                    ),
-                    (
-                        std::sync::Arc::from("vehicle"),
-                        tbcspn::Value::str(&vehicle),
-                    ),
-                    (std::sync::Arc::from("role"), tbcspn::Value::str(role)),
-                    (std::sync::Arc::from("target_pos"), pos.clone()),
-                ]),
-            };
-            (
+            let vehicle = mesh::deploy::vehicle_id(sector, name);
+            Some((
                 mesh::keys::task(sector, &vehicle),
-                netspec::draft_line(m.t(), &d).into_bytes(),
-            )
+                authority::seal(relay, &netspec::input_line(t.t(), t)).into_bytes(),
+            ))
         })
         .collect()
 }
@@ -462,7 +491,12 @@ type Unacked = std::collections::BTreeMap<(String, String), Vec<u8>>;
 
 /// The command node on a store: every threat, authorisation and event recorded; restarted
 /// on the same store it replays it, finishes any dispatch a crash interrupted, and goes on.
-fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result<()> {
+fn recording_command(
+    c: &NodeConfig,
+    spec: &netspec::NetSpec,
+    bus: ZenohBus,
+    deadline: Instant,
+) -> Result<()> {
     use std::cell::RefCell;
     use std::rc::Rc;
     let db = c.db.clone().ok_or_else(|| anyhow!("db"))?;
@@ -478,14 +512,30 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
         authority::Key::from_file(&crate::files::read(key_file, crate::files::FileKind::Key)?)
             .map_err(|e| anyhow!("{}: {e:?}", key_file.display()))?;
     let registry = crate::files::read(reg_file, crate::files::FileKind::Registry)?;
-    let delegation = match &c.delegation {
+    let reg = authority::Registry::parse(&reg_file.display().to_string(), &registry)
+        .map_err(|e| anyhow!("{}", e.join("; ")))?;
+    // What the automaton decides: the first mission type of its standing delegation, or of
+    // its own key if it has authority of its own.
+    let (delegation, terms) = match &c.delegation {
         Some(p) => {
             let text = crate::files::read(p, crate::files::FileKind::Delegation)?;
-            authority::Delegation::parse(text.trim())
+            let d = authority::Delegation::parse(text.trim())
                 .map_err(|e| anyhow!("{}: {e}", p.display()))?;
-            Some(text.trim().to_string())
+            let terms = (
+                d.mission_types.first().cloned().unwrap_or_default(),
+                format!("standing delegation: {}", d.reason),
+            );
+            (Some(text.trim().to_string()), terms)
         }
-        None => None,
+        None => {
+            let own = reg
+                .keys
+                .iter()
+                .find(|k| k.id == key.id)
+                .and_then(|k| k.mission_types.first().cloned())
+                .unwrap_or_default();
+            (None, (own, format!("decided by {}", key.id)))
+        }
     };
     let deployment = match (&c.deployment, &c.epoch) {
         (Some(id), epoch) => Some(authority::Deployment::new(
@@ -506,32 +556,46 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
     // until acknowledged (the vehicles act on a mission once).
     let bus = Rc::new(RefCell::new(bus));
     let unacked: Rc<RefCell<Unacked>> = Rc::default();
+    let net = mesh::deploy::command_net_text(spec).map_err(|e| anyhow!("{e}"))?;
+    let roles = mesh::deploy::command_spec(spec)
+        .map_err(|e| anyhow!("{e}"))?
+        .roles;
+    // The relay key its tasks are sealed with: its own key file, or the simulated one
+    // (which only vehicles without a registry of their own accept).
+    let relay = std::rc::Rc::new(match &c.relay_key {
+        Some(p) => authority::Key::from_file(&crate::files::read(p, crate::files::FileKind::Key)?)
+            .map_err(|e| anyhow!("{}: {e:?}", p.display()))?,
+        None => mesh::deploy::simulated_command_relay_key(),
+    });
     let deliver = {
         let (sectors, out, unacked) = (sectors.clone(), bus.clone(), unacked.clone());
-        Box::new(move |mission_id: &str, m: &tbcspn::Token| {
-            let target = match m.payload().get("target") {
-                Some(tbcspn::Value::Str(s)) => s.to_string(),
-                _ => return false,
-            };
-            let Some(s) = sectors.borrow().get(&target).cloned() else {
-                return false;
-            };
-            // At least once: a delivery a crash interrupted is made again on restart, and the
-            // vehicles act on a mission's task once.
-            let Ok(mut b) = out.try_borrow_mut() else {
-                return false;
-            };
-            for (k, body) in task_lines(&s, m) {
-                b.put(&k, &body);
-                unacked
-                    .borrow_mut()
-                    .insert((k, mission_id.to_string()), body);
-            }
-            say(serde_json::json!({"delivered": mission_id, "target": target}));
-            true
-        })
+        let roles = roles.clone();
+        let relay = relay.clone();
+        Box::new(
+            move |mission_id: &str, m: &tbcspn::Token, tasks: &[std::sync::Arc<tbcspn::Token>]| {
+                let target = match m.payload().get("target") {
+                    Some(tbcspn::Value::Str(s)) => s.to_string(),
+                    _ => return false,
+                };
+                let Some(s) = sectors.borrow().get(&target).cloned() else {
+                    return false;
+                };
+                // At least once: a delivery a crash interrupted is made again on restart, and the
+                // vehicles act on a mission's task once.
+                let Ok(mut b) = out.try_borrow_mut() else {
+                    return false;
+                };
+                for (k, body) in task_lines(&relay, &roles, &s, tasks) {
+                    b.put(&k, &body);
+                    unacked
+                        .borrow_mut()
+                        .insert((k, mission_id.to_string()), body);
+                }
+                say(serde_json::json!({"delivered": mission_id, "target": target}));
+                true
+            },
+        )
     };
-    let net = mesh::deploy::command_net_text();
     let (mut node, rec) = node::Node::start_as(
         &db,
         "nets/command.toml",
@@ -549,15 +613,18 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
     }
     bus.borrow_mut().subscribe(0, "gswarm/*/vehicle/*/ack");
     // Restarted: the missions already in the store go again until acknowledged.
-    for m in node.record().tokens_labelled("InterceptMission") {
-        let (Some(tbcspn::Value::Str(target)), Some(tbcspn::Value::Str(id))) =
-            (m.payload().get("target"), m.payload().get("mission_id"))
-        else {
+    let missions = roles
+        .missions
+        .iter()
+        .flat_map(|(label, _)| node.record().tokens_labelled(label));
+    for m in missions {
+        let Some(tbcspn::Value::Str(target)) = m.payload().get("target") else {
             continue;
         };
+        let id = node::mission_id(&roles, m);
         if let Some(s) = sectors.borrow().get(&**target) {
-            for (k, body) in task_lines(s, m) {
-                unacked.borrow_mut().insert((k, id.to_string()), body);
+            for (k, body) in task_lines(&relay, &roles, s, &node.tasks_of(&id)) {
+                unacked.borrow_mut().insert((k, id.clone()), body);
             }
         }
     }
@@ -589,10 +656,22 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
                 continue;
             }
             let parts: Vec<&str> = k.split('/').collect();
-            if parts.len() != 4 || parts[2] != "coord" || parts[3] != "ConfirmedThreat" {
+            if parts.len() != 4 || parts[2] != "coord" || !roles.is_subject_label(parts[3]) {
                 continue;
             }
-            let text = String::from_utf8_lossy(&p).to_string();
+            // Only what a registered sector sealed, under its own name; anything else is
+            // recorded as refused and goes no further.
+            let now_utc = node.deployment().utc(node.engine().now());
+            let text = match mesh::deploy::unseal_forward(&reg, now_utc, parts[1], &p) {
+                Ok(line) => line,
+                Err((kind, detail)) => {
+                    let why = format!("forward on {k} refused ({kind}): {detail}");
+                    node.refuse(&String::from_utf8_lossy(&p), &why)
+                        .map_err(|e| anyhow!("{}: {e}", db.display()))?;
+                    say(serde_json::json!({"refused": kind, "key": &*k, "detail": detail}));
+                    continue;
+                }
+            };
             let Some(Ok(ev)) = netspec::parse_inputs(&text).pop() else {
                 continue;
             };
@@ -609,7 +688,8 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
                     |t| matches!(t.payload().get("target"), Some(tbcspn::Value::Str(s)) if **s == *target),
                 )
             };
-            let (threat_known, authorised) = (has("ConfirmedThreat"), has("Authorisation"));
+            let decisions = roles.authority.iter().any(|a| has(&a.label));
+            let (threat_known, authorised) = (has(parts[3]), decisions);
             if threat_known && authorised {
                 continue;
             }
@@ -622,12 +702,13 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
             }
             // The supervisor's standing delegation: a decision signed for the live threat
             // token, which the node's gate checks against that threat's own position.
-            let Some(subject) = node
-                .engine()
-                .tokens_in("confirmed_threat")
-                .into_iter()
-                .find(|t| matches!(t.payload().get("target"), Some(tbcspn::Value::Str(s)) if **s == *target))
-            else {
+            let Some((subject, a)) = roles.authority.iter().find_map(|a| {
+                a.subjects
+                    .iter()
+                    .flat_map(|p| node.engine().tokens_in(p))
+                    .find(|t| matches!(t.payload().get("target"), Some(tbcspn::Value::Str(s)) if **s == *target))
+                    .map(|t| (t, a))
+            }) else {
                 continue;
             };
             nonce += 1;
@@ -636,20 +717,14 @@ fn recording_command(c: &NodeConfig, bus: ZenohBus, deadline: Instant) -> Result
                 authority::evidence_digest_in(node.record(), &subject),
                 node.deployment(),
                 "approve",
-                "intercept",
-                "standing delegation: hostile sUAS over the sea approaches",
+                &terms.0,
+                &terms.1,
                 node.deployment().utc(now),
                 node.deployment().utc(now.plus(tbcspn::Span(120_000_000))),
                 &format!("{}/{}-{nonce}-{}", key.id, now.0, std::process::id()),
             );
             grant.delegation = delegation.clone();
-            let (label, topic) = node
-                .roles()
-                .authority
-                .first()
-                .map(|a| (a.label.clone(), a.topic.clone()))
-                .unwrap_or_default();
-            let auth = authority::sign_as(&key, &grant, &label, &topic, vec![]);
+            let auth = authority::sign_as(&key, &grant, &a.label, &a.topic, vec![]);
             if let Ok(released) = node.feed(&netspec::draft_line(now, &auth)) {
                 for id in released {
                     say(serde_json::json!({"released": id, "target": target}));

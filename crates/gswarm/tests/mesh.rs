@@ -218,7 +218,7 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
     let vehicles: BTreeSet<&str> = tasks.iter().map(|(v, _)| v.as_str()).collect();
     assert_eq!(
         vehicles,
-        BTreeSet::from(["uav-s0-0", "uav-s0-1", "ugv-s0-2"]),
+        BTreeSet::from(["s0-uav-1", "s0-uav-2", "s0-ugv-1"]),
         "{tasks:?}"
     );
     assert!(
@@ -276,10 +276,27 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     let key = authority::Key::generate("command-auto-2026", "automaton/command").expect("key");
     std::fs::write(dir.join("commander.key"), commander.to_file()).expect("key file");
     std::fs::write(dir.join("command.key"), key.to_file()).expect("key file");
+    // Each sector seals what it forwards with its own relay key, and the command node the
+    // tasks it sends with its own, registered as such (the vehicles read the registry too).
+    let mut relays = String::new();
+    for (s, holder) in [
+        ("s0", "sector/s0"),
+        ("s1", "sector/s1"),
+        ("cmd-relay", "node/command"),
+    ] {
+        let k = authority::Key::generate(&format!("{s}-2026"), holder).expect("key");
+        std::fs::write(dir.join(format!("{s}.key")), k.to_file()).expect("key file");
+        relays.push_str(&format!(
+            "\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = []\nvalid_from = \"2020-01-01T00:00:00Z\"\nvalid_until = \"2100-01-01T00:00:00Z\"\nrelay = true\n",
+            k.id,
+            k.holder,
+            k.public_hex()
+        ));
+    }
     std::fs::write(
         dir.join("registry.toml"),
         format!(
-            "[[key]]\nid = \"cdr-2026\"\nholder = \"commander/cdr.neri\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2020-01-01T00:00:00Z\"\nvalid_until = \"2100-01-01T00:00:00Z\"\nmay_delegate = true\n\n[[key]]\nid = \"command-auto-2026\"\nholder = \"automaton/command\"\npublic = \"{}\"\nmission_types = []\nvalid_from = \"2020-01-01T00:00:00Z\"\nvalid_until = \"2100-01-01T00:00:00Z\"\ndelegated = true\n",
+            "[[key]]\nid = \"cdr-2026\"\nholder = \"commander/cdr.neri\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2020-01-01T00:00:00Z\"\nvalid_until = \"2100-01-01T00:00:00Z\"\nmay_delegate = true\n\n[[key]]\nid = \"command-auto-2026\"\nholder = \"automaton/command\"\npublic = \"{}\"\nmission_types = []\nvalid_from = \"2020-01-01T00:00:00Z\"\nvalid_until = \"2100-01-01T00:00:00Z\"\ndelegated = true\n{relays}",
             commander.public_hex(),
             key.public_hex()
         ),
@@ -323,9 +340,10 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     let command = base(
         "command",
         &format!(
-            "sectors = [\"s0\", \"s1\"]\nclock_s = 7\ndb = \"{}\"\nkey = \"{}\"\nregistry = \"{}\"\ndelegation = \"{}\"\ndeployment = \"mesh-test/command\"\nepoch = \"2026-01-01T00:00:00Z\"",
+            "sectors = [\"s0\", \"s1\"]\nclock_s = 7\ndb = \"{}\"\nkey = \"{}\"\nrelay_key = \"{}\"\nregistry = \"{}\"\ndelegation = \"{}\"\ndeployment = \"mesh-test/command\"\nepoch = \"2026-01-01T00:00:00Z\"",
             dir.join("command.db").display(),
             dir.join("command.key").display(),
+            dir.join("cmd-relay.key").display(),
             dir.join("registry.toml").display(),
             dir.join("delegation.json").display()
         ),
@@ -340,7 +358,11 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
             &format!("sector-{s}"),
             &base(
                 "sector",
-                &format!("sector = \"{s}\"\ndb = \"{}\"", db.display()),
+                &format!(
+                    "sector = \"{s}\"\ndb = \"{}\"\nkey = \"{}\"",
+                    db.display(),
+                    dir.join(format!("{s}.key")).display()
+                ),
             ),
             &tx,
         ));
@@ -348,7 +370,13 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
             procs.push(spawn(
                 &dir,
                 &format!("vehicle-{s}-{slot}"),
-                &base("vehicle", &format!("sector = \"{s}\"\nslot = {slot}")),
+                &base(
+                    "vehicle",
+                    &format!(
+                        "sector = \"{s}\"\nslot = {slot}\nregistry = \"{}\"",
+                        dir.join("registry.toml").display()
+                    ),
+                ),
                 &tx,
             ));
         }
@@ -873,7 +901,7 @@ fn a_window_spanning_a_sector_boundary_is_fused_across_processes_and_released_on
     let vehicles: BTreeSet<&str> = tasks.iter().map(|(v, _)| v.as_str()).collect();
     assert_eq!(
         vehicles,
-        BTreeSet::from(["uav-s0-0", "uav-s0-1", "ugv-s0-2"]),
+        BTreeSet::from(["s0-uav-1", "s0-uav-2", "s0-ugv-1"]),
         "the owner's vehicles: {tasks:?}"
     );
     let sent: BTreeSet<(&str, &str)> = borders

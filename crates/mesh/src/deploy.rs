@@ -1,13 +1,16 @@
-//! A deployment of the coastal case study across nodes: one node per sector fusing its own
-//! sensors (the coastal net, transitions 1–5), one command node releasing missions
-//! (transitions 6–9, with the supervisor's authorisation) and dispatching tasks, and one
-//! worker per vehicle. Every place is owned by exactly one node; tokens cross nodes only on
-//! the bus, as input-event lines (`netspec::inputs`).
+//! A net deployed across nodes: one node per sector fusing its own sensors, one command node
+//! releasing missions (with a delegated authorisation the gate admits) and dispatching
+//! tasks, and one worker per vehicle of the net's fleet. Every place is owned by exactly one
+//! node; tokens cross nodes only on the bus, as input-event lines (`netspec::inputs`). What
+//! crosses is read from the net's declarations (`[[authority]]` subjects go up, `[[mission]]`
+//! and `[[task]]` labels come down), never from one net's labels; the coastal case study is
+//! what the tests and `gswarm node` deploy.
 //!
 //! **Hierarchical routing** (`Routing::Hierarchical`): a sector subscribes to its own sensor
-//! keys only; it forwards upward only coordination-level tokens (CandidateTarget,
-//! ConfirmedThreat) and its availability summary; the command node subscribes to those; a
-//! vehicle subscribes to its own task key only. **Flat routing** (`Routing::Flat`, the
+//! keys only; it forwards upward only what the command node decides on (the tokens its
+//! transitions produce into an authority place's subject places) and its availability
+//! summary; the command node subscribes to those; a vehicle subscribes to its own task key
+//! only. **Flat routing** (`Routing::Flat`, the
 //! baseline): every node subscribes to `gswarm/**` and sees every token, keeping what is
 //! its own.
 
@@ -49,7 +52,9 @@ pub enum Happening {
         vehicle: String,
         mission_id: String,
     },
-    /// The command node's engine refused an authorisation (its gate's reason): no mission.
+    /// Something was refused with its reason, and nothing followed: the command node's gate
+    /// refused a decision, or a node refused an unsealed or forged message (`target` is
+    /// then the subject's target, or the refusing vehicle).
     Refused {
         target: String,
         kind: &'static str,
@@ -57,9 +62,9 @@ pub enum Happening {
     },
 }
 
-/// A vehicle's id from its sector and slot: slots 0 and 1 are UAVs, the others UGVs.
-pub fn vehicle_id(sector: &str, slot: usize) -> String {
-    format!("{}-{sector}-{slot}", if slot < 2 { "uav" } else { "ugv" })
+/// A vehicle's id from its sector and its name in the net's fleet (`s0-uav-1`).
+pub fn vehicle_id(sector: &str, name: &str) -> String {
+    format!("{sector}-{name}")
 }
 
 /// The payload fields a forwarded token carries besides its own: the sector it was fused in
@@ -89,10 +94,16 @@ pub struct SectorNode {
     /// Every event of the sector's engine, when asked for (`recording`): what explains a
     /// forwarded token down to the sector's sensor reports.
     record: Option<tbcspn::Record>,
+    /// The labels forwarded upward: what the net's authority places decide on.
+    forward: Vec<String>,
+    /// The sector's relay key: every forward is sealed with it ([`authority::seal`]).
+    key: authority::Key,
 }
 
 impl SectorNode {
-    pub fn new(spec: &NetSpec, name: &str) -> Result<SectorNode, DeployError> {
+    /// The sector `name` running `spec`, sealing its forwards with `key` (a relay key whose
+    /// holder is `sector/<name>`).
+    pub fn new(spec: &NetSpec, name: &str, key: authority::Key) -> Result<SectorNode, DeployError> {
         Ok(SectorNode {
             name: name.to_string(),
             engine: Engine::new(spec.build().map_err(DeployError::Net)?, config()),
@@ -102,6 +113,8 @@ impl SectorNode {
             borders_sent: 0,
             borders_received: 0,
             record: None,
+            forward: subject_labels(&spec.roles),
+            key,
         })
     }
 
@@ -138,7 +151,7 @@ impl SectorNode {
         }
     }
 
-    /// The ConfirmedThreats the command node has not acknowledged, sent again (after a
+    /// The forwarded tokens the command node has not acknowledged, sent again (after a
     /// partition heals, they reach it; it releases one mission per target whatever the
     /// number of copies).
     pub fn resend(&self) -> Out {
@@ -192,7 +205,7 @@ impl SectorNode {
             for x in &events {
                 if let EventBody::Fired(f) = &x.body {
                     for (_, t) in f.produced() {
-                        if matches!(t.label(), "CandidateTarget" | "ConfirmedThreat") {
+                        if self.forward.iter().any(|l| l == t.label()) {
                             let outside = self.map.as_ref().is_some_and(|m| {
                                 sectors::bearing_of(t.payload())
                                     .is_some_and(|b| !m.owns(&self.name, b))
@@ -227,11 +240,10 @@ impl SectorNode {
                                 ttl: t.ttl(),
                                 payload: tbcspn::Payload::new(payload),
                             };
-                            let line = draft_line(x.t, &d).into_bytes();
-                            if t.label() == "ConfirmedThreat" {
-                                let target = payload_str(t, "target");
-                                self.outbox.push((key.clone(), line.clone(), target, false));
-                            }
+                            let line =
+                                authority::seal(&self.key, &draft_line(x.t, &d)).into_bytes();
+                            let target = payload_str(t, "target");
+                            self.outbox.push((key.clone(), line.clone(), target, false));
                             up.push((key, line));
                         }
                     }
@@ -250,12 +262,16 @@ impl SectorNode {
     }
 }
 
-/// The command node: releases missions for the ConfirmedThreats its sectors forward (the
-/// supervisor's delegated authorisation, transitions 6–9) and sends each task to the
-/// threat's sector's vehicle for that role.
+/// The command node: releases missions for the subjects its sectors forward (under the
+/// supervisor's delegated authorisation) and sends each task to the subject's sector's
+/// vehicle of that name.
 #[derive(Debug)]
 pub struct CommandNode {
     engine: Engine,
+    roles: netspec::Roles,
+    /// The mission type and reason the standing delegation covers (its first mission type).
+    mission_type: String,
+    reason: String,
     authorised: BTreeSet<String>,
     /// The automaton's delegated key: it signs a decision for each threat, carrying the
     /// standing delegation a person signed for it, which the engine's gate checks like any
@@ -264,8 +280,10 @@ pub struct CommandNode {
     key: authority::Key,
     /// That delegation, as its JSON text ([`authority::Delegation`]).
     delegation: String,
-    /// The label and topic the command net's authority place takes decisions as.
-    decisions: (String, String),
+    /// The registry the gate checks decisions against, and seals of forwards too.
+    registry: authority::Registry,
+    /// Seals the tasks it sends.
+    relay: authority::Key,
     signed: u64,
 }
 
@@ -288,11 +306,28 @@ pub const HARBOUR: [[f64; 2]; 4] = [
     [-700.0, 150.0],
 ];
 
+/// A simulated sector's relay key (holder `sector/<name>`), from a seed derived from its
+/// name: the in-process deployment's and the default of a `gswarm node` sector without a
+/// `key` (its secret is public, so only a command node that registers it, as the simulated
+/// one does, accepts its forwards).
+pub fn simulated_sector_key(name: &str) -> authority::Key {
+    let mut seed = [43u8; 32];
+    for (i, b) in name.bytes().enumerate() {
+        seed[i % 32] ^= b.rotate_left((i / 32) as u32);
+    }
+    authority::Key::from_seed(
+        &format!("sector-{name}/sim"),
+        &format!("sector/{name}"),
+        seed,
+    )
+}
+
 /// The in-process deployment's standing delegation: a simulated commander's key (may
 /// delegate interception anywhere within 20 km of the site except over the harbour), the
-/// command automaton's delegated key, the registry of both, and the delegation the commander
-/// signed for the automaton (the sectors of an in-process site surround it).
-pub fn simulated_delegation() -> (authority::Key, authority::Registry, String) {
+/// command automaton's delegated key, the registry of both and of the `sectors`' relay keys
+/// ([`simulated_sector_key`]), and the delegation the commander signed for the automaton
+/// (the sectors of an in-process site surround it).
+pub fn simulated_command(sectors: &[String]) -> CommandKeys {
     let commander = authority::Key::from_seed("commander/sim", "commander/sim", [41; 32]);
     let key = authority::Key::from_seed("command-auto/sim", "automaton/command", [42; 32]);
     // One even-odd polygon with a hole: the square, then the harbour, joined by an edge that
@@ -307,8 +342,17 @@ pub fn simulated_delegation() -> (authority::Key, authority::Registry, String) {
     person.may_delegate = true;
     let mut auto = key.registration(&[], None, COMMAND_EPOCH, until);
     auto.delegated = true;
+    let relay_key = simulated_command_relay_key();
+    let mut relay = relay_key.registration(&[], None, COMMAND_EPOCH, until);
+    relay.relay = true;
+    let mut keys = vec![person, auto, relay];
+    for s in sectors {
+        let mut relay = simulated_sector_key(s).registration(&[], None, COMMAND_EPOCH, until);
+        relay.relay = true;
+        keys.push(relay);
+    }
     let registry = authority::Registry {
-        keys: vec![person, auto],
+        keys,
         ..authority::Registry::default()
     };
     let d = authority::Delegation::sign(
@@ -329,35 +373,101 @@ pub fn simulated_delegation() -> (authority::Key, authority::Registry, String) {
             signature: String::new(),
         },
     );
-    (key, registry, d.to_json())
+    CommandKeys {
+        automaton: key,
+        relay: relay_key,
+        registry,
+        delegation: d.to_json(),
+    }
+}
+
+/// What a command node signs and checks with.
+#[derive(Debug)]
+pub struct CommandKeys {
+    /// The automaton's delegated key: it signs a decision for each subject under `delegation`.
+    pub automaton: authority::Key,
+    /// Its relay key (holder [`COMMAND_RELAY_HOLDER`]): it seals every task it sends.
+    pub relay: authority::Key,
+    /// Who may decide, delegate and relay: the gate's registry, and the seals'.
+    pub registry: authority::Registry,
+    /// The standing delegation a person signed for `automaton`, as its JSON text.
+    pub delegation: String,
+}
+
+/// The holder of a command node's relay key: a vehicle acts only on tasks it sealed.
+pub const COMMAND_RELAY_HOLDER: &str = "node/command";
+
+/// The simulated command node's relay key (its secret is public, like the other simulated
+/// keys: only vehicles that register it, as the simulated ones do, act on its tasks).
+pub fn simulated_command_relay_key() -> authority::Key {
+    authority::Key::from_seed("command-relay/sim", COMMAND_RELAY_HOLDER, [44; 32])
+}
+
+/// The line sector `sector` forwarded in `payload` (the bus key names the sector), if its
+/// seal is valid at `now` against `registry` (a registered relay key, unrevoked, in its
+/// period) and the key's holder is that sector and the source of every token in the line.
+/// Every command node takes its sectors' forwards through this one check; a refusal is
+/// `(kind, detail)` for the record.
+pub fn unseal_forward(
+    registry: &authority::Registry,
+    now: authority::Utc,
+    sector: &str,
+    payload: &[u8],
+) -> Result<String, (&'static str, String)> {
+    let text = String::from_utf8_lossy(payload);
+    let u = registry
+        .unseal(&text, now)
+        .map_err(|e| (e.kind(), e.to_string()))?;
+    let name = format!("sector/{sector}");
+    if u.holder != name {
+        return Err((
+            "wrong_sender",
+            format!("sealed by {:?} ({}), not by {name}", u.key_id, u.holder),
+        ));
+    }
+    let foreign = parse_inputs(&u.line)
+        .into_iter()
+        .filter_map(Result::ok)
+        .filter_map(|e| e.token)
+        .find(|d| *d.head.source != *name);
+    if let Some(d) = foreign {
+        return Err((
+            "wrong_sender",
+            format!("{name} sealed a token of {:?}", d.head.source),
+        ));
+    }
+    Ok(u.line)
 }
 
 /// Seconds without a heartbeat before a tasked vehicle falls back.
 pub const LINK_TIMEOUT_S: f64 = 3.0;
 
 impl CommandNode {
-    /// A command node whose automaton signs with its delegated `key` under `delegation`
-    /// (JSON text), checked against `registry` for [`COMMAND_DEPLOYMENT`].
-    pub fn new(
-        key: authority::Key,
-        registry: authority::Registry,
-        delegation: String,
-    ) -> Result<CommandNode, DeployError> {
-        let gate = authority::Gate::new(registry, command_deployment());
-        let spec = command_spec()?;
-        let decisions = spec
-            .roles
-            .authority
-            .first()
-            .map(|a| (a.label.clone(), a.topic.clone()))
-            .unwrap_or_default();
+    /// A command node for the sectors' net `spec` whose automaton signs with its delegated
+    /// `key` under `delegation` (JSON text), checked against `registry` for
+    /// [`COMMAND_DEPLOYMENT`].
+    pub fn new(spec: &NetSpec, keys: CommandKeys) -> Result<CommandNode, DeployError> {
+        let CommandKeys {
+            automaton: key,
+            relay,
+            registry,
+            delegation,
+        } = keys;
+        let gate = authority::Gate::new(registry.clone(), command_deployment());
+        let spec = command_spec(spec)?;
+        let standing =
+            authority::Delegation::parse(&delegation).map_err(DeployError::Delegation)?;
         Ok(CommandNode {
             engine: Engine::new(spec.build().map_err(DeployError::Net)?, config())
                 .with_authority(Box::new(gate)),
-            decisions,
+            roles: spec.roles.clone(),
+            mission_type: standing.mission_types.first().cloned().unwrap_or_default(),
+            reason: format!("standing delegation: {}", standing.reason),
             authorised: BTreeSet::new(),
             key,
             delegation,
+            registry,
+            relay,
             signed: 0,
         })
     }
@@ -373,11 +483,31 @@ impl CommandNode {
         let mut out = Vec::new();
         let mut happened = Vec::new();
         let parts: Vec<&str> = key.split('/').collect();
-        if parts.len() != 4 || parts[2] != "coord" || parts[3] != "ConfirmedThreat" {
-            return (out, happened); // summaries, candidates: situational awareness only
+        if parts.len() != 4 || parts[2] != "coord" || !self.roles.is_subject_label(parts[3]) {
+            return (out, happened); // summaries: situational awareness only
         }
         let sector = parts[1].to_string();
-        let text = String::from_utf8_lossy(payload);
+        let text = match self.unseal(&sector, payload) {
+            Ok(line) => line,
+            Err((kind, detail)) => {
+                // Recorded in the engine's record, and told to the caller; nothing else.
+                let now = self.engine.now();
+                let why = format!("forward on {key} refused ({kind}): {detail}");
+                let _ = netspec::Call::Reject {
+                    at: now,
+                    origin: "bus".into(),
+                    reason: why,
+                }
+                .feed(&mut self.engine, "bus");
+                self.engine.take_events();
+                happened.push(Happening::Refused {
+                    target: String::new(),
+                    kind,
+                    detail,
+                });
+                return (out, happened);
+            }
+        };
         for ev in parse_inputs(&text).into_iter().filter_map(Result::ok) {
             let Some(d) = ev.token else { continue };
             let target = match d.payload.get("target") {
@@ -402,12 +532,15 @@ impl CommandNode {
             // decision is signed for this threat token and goes in as any input does; the
             // gate checks it against the threat's own position.
             if self.authorised.insert(target.clone()) {
-                if let Some(subject) = self
-                    .engine
-                    .tokens_in("confirmed_threat")
-                    .into_iter()
-                    .find(|t| t.id() == id)
-                {
+                // The decision goes to the authority place whose subject the token is.
+                let found = self.roles.authority.iter().find_map(|a| {
+                    a.subjects
+                        .iter()
+                        .flat_map(|p| self.engine.tokens_in(p))
+                        .find(|t| t.id() == id)
+                        .map(|t| (t, a.label.clone(), a.topic.clone()))
+                });
+                if let Some((subject, label, topic)) = found {
                     self.signed += 1;
                     // A forwarded threat is an input here: its evidence is in its sector's
                     // record, and its digest here is of the token alone.
@@ -416,15 +549,14 @@ impl CommandNode {
                         authority::evidence_digest(&subject, &|_| None),
                         &command_deployment(),
                         "approve",
-                        "intercept",
-                        "standing delegation: hostile sUAS over the sea approaches",
+                        &self.mission_type,
+                        &self.reason,
                         command_deployment().utc(now),
                         command_deployment().utc(now).plus_secs(120.0),
                         &format!("{}/{}", self.key.id, self.signed),
                     );
                     grant.delegation = Some(self.delegation.clone());
-                    let (label, topic) = &self.decisions;
-                    let draft = authority::sign_as(&self.key, &grant, label, topic, vec![]);
+                    let draft = authority::sign_as(&self.key, &grant, &label, &topic, vec![]);
                     // A refusal is a `token_dropped` event in the record.
                     let _ = netspec::Call::Inject { at: now, draft }
                         .feed(&mut self.engine, "delegation");
@@ -446,29 +578,29 @@ impl CommandNode {
                     continue;
                 };
                 for (_, t) in f.produced() {
-                    match t.label() {
-                        "InterceptMission" => happened.push(Happening::Mission {
-                            mission_id: payload_str(t, "mission_id"),
+                    if let Some(field) = self.roles.mission_id_field(t.label()) {
+                        happened.push(Happening::Mission {
+                            mission_id: payload_str(t, field),
                             target: payload_str(t, "target"),
                             at: x.t,
-                        }),
-                        "UAVTask" | "UGVTask" => {
-                            // The net names roles (uav-1 intercepts, uav-2 shadows, ugv-1
-                            // observes); the sector's own vehicles take them.
-                            let slot = match payload_str(t, "vehicle").as_str() {
-                                "uav-1" => 0,
-                                "uav-2" => 1,
-                                _ => 2,
-                            };
-                            let key = keys::task(&sector, &vehicle_id(&sector, slot));
-                            out.push((key, input_line(x.t, t).into_bytes()));
-                        }
-                        _ => {}
+                        });
+                    } else if let Some(task) = self.roles.task(t.label()) {
+                        // The net names the vehicle of its fleet; the sector's own vehicle of
+                        // that name takes it.
+                        let name = payload_str(t, &task.vehicle);
+                        let key = keys::task(&sector, &vehicle_id(&sector, &name));
+                        let sealed = authority::seal(&self.relay, &input_line(x.t, t));
+                        out.push((key, sealed.into_bytes()));
                     }
                 }
             }
         }
         (out, happened)
+    }
+
+    fn unseal(&self, sector: &str, payload: &[u8]) -> Result<String, (&'static str, String)> {
+        let now = command_deployment().utc(self.engine.now());
+        unseal_forward(&self.registry, now, sector, payload)
     }
 
     /// One heartbeat per sector.
@@ -489,6 +621,14 @@ impl CommandNode {
 #[derive(Clone, Debug)]
 pub struct VehicleNode {
     pub id: String,
+    /// The net's task labels and their fields (its `[[task]]`s).
+    declared: Vec<netspec::TaskInfo>,
+    /// Its name in the net's fleet: a task for another vehicle is not its.
+    name: String,
+    /// Whose seals it accepts: a relay key of [`COMMAND_RELAY_HOLDER`] registered here.
+    registry: Arc<authority::Registry>,
+    /// Tasks refused (unsealed, forged, another vehicle's), with why.
+    pub refused: Vec<String>,
     pub sector: String,
     pub key: Arc<str>,
     pub tasks: Vec<String>,
@@ -500,9 +640,20 @@ pub struct VehicleNode {
 }
 
 impl VehicleNode {
-    pub fn new(sector: &str, slot: usize) -> VehicleNode {
-        let id = vehicle_id(sector, slot);
+    /// The vehicle `name` of the net's fleet (whose tasks `roles` declares) in `sector`.
+    /// It acts only on tasks sealed by a command node's relay key registered in `registry`.
+    pub fn new(
+        sector: &str,
+        name: &str,
+        roles: &netspec::Roles,
+        registry: Arc<authority::Registry>,
+    ) -> VehicleNode {
+        let id = vehicle_id(sector, name);
         VehicleNode {
+            declared: roles.tasks.clone(),
+            name: name.to_string(),
+            registry,
+            refused: Vec::new(),
             key: Arc::from(keys::task(sector, &id)),
             id,
             sector: sector.to_string(),
@@ -518,6 +669,15 @@ impl VehicleNode {
         match routing {
             Routing::Hierarchical => vec![self.key.to_string(), keys::heartbeat(&self.sector)],
             Routing::Flat => vec!["gswarm/**".into()],
+        }
+    }
+
+    fn refuse(&mut self, kind: &'static str, detail: String) -> Happening {
+        self.refused.push(format!("{kind}: {detail}"));
+        Happening::Refused {
+            target: self.id.clone(),
+            kind,
+            detail,
         }
     }
 
@@ -547,12 +707,30 @@ impl VehicleNode {
         if *key != *self.key {
             return None;
         }
-        let text = String::from_utf8_lossy(payload);
+        let now = COMMAND_EPOCH.plus_secs(self.last_heard.max(0.0));
+        let text = match self.registry.unseal(&String::from_utf8_lossy(payload), now) {
+            Ok(u) if u.holder == COMMAND_RELAY_HOLDER => u.line,
+            Ok(u) => {
+                let why = format!("sealed by {} ({}), not a command node", u.key_id, u.holder);
+                return Some(self.refuse("wrong_sender", why));
+            }
+            Err(e) => return Some(self.refuse(e.kind(), e.to_string())),
+        };
         let d = parse_inputs(&text)
             .into_iter()
             .filter_map(Result::ok)
             .find_map(|e| e.token)?;
-        let mission = match d.payload.get("mission_id") {
+        let Some(task) = self.declared.iter().find(|t| *t.label == *d.head.label) else {
+            return None; // not a task of this net
+        };
+        match d.payload.get(task.vehicle.as_str()) {
+            Some(tbcspn::Value::Str(v)) if **v == *self.name => {}
+            other => {
+                let why = format!("a task for {other:?}, not for {}", self.name);
+                return Some(self.refuse("wrong_vehicle", why));
+            }
+        }
+        let mission = match d.payload.get(task.mission.as_str()) {
             Some(tbcspn::Value::Str(s)) => s.to_string(),
             _ => String::new(),
         };
@@ -598,12 +776,18 @@ impl<B: Bus> std::fmt::Debug for Deployment<B> {
 #[derive(Debug)]
 pub enum DeployError {
     Net(netspec::NetFileError),
+    /// The net's text could not be turned into the command node's.
+    Text(String),
+    /// The standing delegation is not one.
+    Delegation(String),
 }
 
 impl std::fmt::Display for DeployError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             DeployError::Net(e) => write!(f, "{e}"),
+            DeployError::Text(e) => write!(f, "the command net: {e}"),
+            DeployError::Delegation(e) => write!(f, "the standing delegation: {e}"),
         }
     }
 }
@@ -617,20 +801,69 @@ fn config() -> Config {
     }
 }
 
-/// The command node's net file: the coastal net with its ConfirmedThreat place also fed by
-/// the coordination topic its sectors forward on. One text for every command node: the
-/// recording one stores it (and replays it after a restart); the others parse it.
-pub fn command_net_text() -> String {
-    scenario::COASTAL_NET.replacen(
-        "name = \"confirmed_threat\"\n",
-        "name = \"confirmed_threat\"\ntopics = [\"coord/threat\"]\n",
-        1,
-    )
+/// The command node's net file: the sectors' net with each subject place of its authority
+/// places also fed from outside by the topics its own outputs there carry, which is how the
+/// sectors' forwarded tokens arrive. One text for every command node: the recording one
+/// stores it (and replays it after a restart); the others parse it.
+pub fn command_net_text(spec: &NetSpec) -> Result<String, DeployError> {
+    let mut net: toml::Table = spec
+        .source()
+        .parse()
+        .map_err(|e: toml::de::Error| DeployError::Text(e.message().to_string()))?;
+    let feeds: Vec<(&str, &[String])> = spec
+        .roles
+        .authority
+        .iter()
+        .flat_map(|a| a.subjects.iter().map(move |p| (p.as_str(), a)))
+        .flat_map(|(p, a)| a.subject_labels.iter().map(move |(_, t)| (p, t.as_slice())))
+        .collect();
+    let places = net
+        .get_mut("place")
+        .and_then(toml::Value::as_array_mut)
+        .ok_or_else(|| DeployError::Text("the net has no places".into()))?;
+    for place in places.iter_mut().filter_map(toml::Value::as_table_mut) {
+        let name = place
+            .get("name")
+            .and_then(toml::Value::as_str)
+            .unwrap_or("")
+            .to_string();
+        let wanted: Vec<String> = feeds
+            .iter()
+            .filter(|(p, _)| *p == name.as_str())
+            .flat_map(|(_, t)| t.iter().cloned())
+            .collect();
+        if wanted.is_empty() {
+            continue;
+        }
+        let topics = place
+            .entry("topics")
+            .or_insert_with(|| toml::Value::Array(Vec::new()));
+        let Some(list) = topics.as_array_mut() else {
+            return Err(DeployError::Text(format!(
+                "place `{name}`: topics is not a list"
+            )));
+        };
+        for t in wanted {
+            if !list.iter().any(|x| x.as_str() == Some(&t)) {
+                list.push(toml::Value::String(t));
+            }
+        }
+    }
+    toml::to_string(&net).map_err(|e| DeployError::Text(e.to_string()))
 }
 
 /// [`command_net_text`], parsed.
-pub fn command_spec() -> Result<NetSpec, DeployError> {
-    netspec::parse_net("nets/command.toml", &command_net_text()).map_err(DeployError::Net)
+pub fn command_spec(spec: &NetSpec) -> Result<NetSpec, DeployError> {
+    netspec::parse_net("nets/command.toml", &command_net_text(spec)?).map_err(DeployError::Net)
+}
+
+/// The labels a sector forwards upward: what `roles`' authority places decide on.
+fn subject_labels(roles: &netspec::Roles) -> Vec<String> {
+    roles
+        .authority
+        .iter()
+        .flat_map(|a| a.subject_labels.iter().map(|(l, _)| l.clone()))
+        .collect()
 }
 
 fn payload_str(t: &Token, k: &str) -> String {
@@ -641,7 +874,7 @@ fn payload_str(t: &Token, k: &str) -> String {
 }
 
 impl<B: Bus> Deployment<B> {
-    /// `sectors` sectors of `per_sector` vehicles each (two UAVs, then UGVs).
+    /// `sectors` sectors of `per_sector` vehicles each (the first of the net's fleet).
     pub fn new(
         bus: B,
         routing: Routing,
@@ -650,9 +883,12 @@ impl<B: Bus> Deployment<B> {
         per_sector: usize,
     ) -> Result<Deployment<B>, DeployError> {
         let s: Vec<SectorNode> = (0..sectors)
-            .map(|k| SectorNode::new(spec, &format!("s{k}")))
+            .map(|k| {
+                let name = format!("s{k}");
+                SectorNode::new(spec, &name, simulated_sector_key(&name))
+            })
             .collect::<Result<_, _>>()?;
-        Deployment::assemble(bus, routing, s, per_sector)
+        Deployment::assemble(bus, routing, spec, s, per_sector)
     }
 
     /// One site shared by the map's sectors (in its order): reports near a boundary are
@@ -668,9 +904,12 @@ impl<B: Bus> Deployment<B> {
         let s: Vec<SectorNode> = map
             .wedges()
             .iter()
-            .map(|w| SectorNode::new(spec, &w.sector).map(|n| n.with_map(map.clone())))
+            .map(|w| {
+                SectorNode::new(spec, &w.sector, simulated_sector_key(&w.sector))
+                    .map(|n| n.with_map(map.clone()))
+            })
             .collect::<Result<_, _>>()?;
-        Deployment::assemble(bus, routing, s, per_sector)
+        Deployment::assemble(bus, routing, spec, s, per_sector)
     }
 
     pub fn sector(&self, k: usize) -> &SectorNode {
@@ -680,14 +919,25 @@ impl<B: Bus> Deployment<B> {
     fn assemble(
         mut bus: B,
         routing: Routing,
+        spec: &NetSpec,
         s: Vec<SectorNode>,
         per_sector: usize,
     ) -> Result<Deployment<B>, DeployError> {
         let sectors = s.len();
-        let vehicles: Vec<VehicleNode> = s
-            .iter()
-            .flat_map(|x| (0..per_sector).map(move |j| VehicleNode::new(&x.name, j)))
-            .collect();
+        let names: Vec<String> = s.iter().map(|x| x.name.clone()).collect();
+        let keys = simulated_command(&names);
+        let registry = Arc::new(keys.registry.clone());
+        let command = CommandNode::new(spec, keys)?;
+        let fleet = &spec.roles.fleet;
+        let vehicles: Vec<VehicleNode> =
+            s.iter()
+                .flat_map(|x| {
+                    let registry = registry.clone();
+                    fleet.iter().take(per_sector).map(move |name| {
+                        VehicleNode::new(&x.name, name, &spec.roles, registry.clone())
+                    })
+                })
+                .collect();
         for (k, x) in s.iter().enumerate() {
             for e in x.subscriptions(routing) {
                 bus.subscribe(k, &e);
@@ -705,10 +955,7 @@ impl<B: Bus> Deployment<B> {
             bus,
             routing,
             sectors: s,
-            command: {
-                let (key, registry, delegation) = simulated_delegation();
-                CommandNode::new(key, registry, delegation)?
-            },
+            command,
             vehicles,
             happened: Vec::new(),
         })

@@ -315,7 +315,7 @@ fn a_window_spanning_a_sector_boundary_is_fused_and_released_once_by_its_owner()
             "s1"
         };
         assert!(
-            vehicle.contains(&format!("-{owner}-")),
+            vehicle.starts_with(&format!("{owner}-")),
             "{mission} tasked to {vehicle}, not to its owner {owner}"
         );
     }
@@ -362,40 +362,112 @@ fn reports_far_from_a_boundary_never_cross_sectors() {
 }
 
 /// Issue 16: the command node used to inject an unsigned Authorisation past any gate for
-/// whatever ConfirmedThreat came over the bus. Now its standing delegation signs a decision
-/// for the threat token, and the engine's gate checks it against that token's own position: a
-/// threat whose (forged) position is over the harbour is refused, recorded, and released
-/// nowhere; the same threat over the sea is released once.
+/// whatever ConfirmedThreat came over the bus. Now a forward is acted on only if its sector's
+/// registered relay key sealed that exact line under the sector's own name, and the standing
+/// delegation's decision is checked by the gate against the threat token's own position:
+/// an unsealed threat, one sealed by another sector, one altered after sealing, and one a
+/// (compromised) sector sealed with a position over the harbour are each refused with their
+/// reason and release nothing; the genuine one over the sea is released exactly once.
 #[test]
-fn a_confirmed_threat_with_a_forged_position_over_the_harbour_is_not_authorised() {
-    let (key, registry, delegation) = mesh::deploy::simulated_delegation();
-    let mut node = mesh::deploy::CommandNode::new(key, registry, delegation).expect("node");
+fn a_forged_or_unsealed_confirmed_threat_from_the_bus_is_refused_and_the_genuine_one_released_once()
+{
+    let sectors = vec!["s0".to_string(), "s1".to_string()];
+    let keys = mesh::deploy::simulated_command(&sectors);
+    let registry = std::sync::Arc::new(keys.registry.clone());
+    let mut node = mesh::deploy::CommandNode::new(&spec(), keys).expect("node");
     let threat = |target: &str, e: f64, n: f64| {
         format!(
             "{{\"at\": 20.0, \"token\": {{\"label\": \"ConfirmedThreat\", \"topics\": [\"coord/threat\"], \"source\": \"sector/s0\", \"confidence\": 0.97, \"ttl_s\": 300, \"payload\": {{\"target\": \"{target}\", \"pos\": {{\"$pos\": [{e}, {n}, 120.0]}}}}}}}}"
         )
     };
-    let (_, happened) = node.on(
-        "gswarm/s0/coord/ConfirmedThreat",
-        threat("trk-forged", 0.0, -300.0).as_bytes(),
-    );
-    assert!(
-        happened.iter().any(|h| matches!(h, Happening::Refused { kind: "out_of_scope", target, .. } if target == "trk-forged")),
-        "{happened:?}"
-    );
-    assert!(
-        !happened
-            .iter()
-            .any(|h| matches!(h, Happening::Mission { .. })),
-        "{happened:?}"
-    );
-    let (_, happened) = node.on(
-        "gswarm/s0/coord/ConfirmedThreat",
-        threat("trk-sea", 800.0, 2400.0).as_bytes(),
-    );
-    let missions: Vec<&Happening> = happened
+    let s0 = mesh::deploy::simulated_sector_key("s0");
+    let s1 = mesh::deploy::simulated_sector_key("s1");
+    let key = "gswarm/s0/coord/ConfirmedThreat";
+    let refused = |h: &[Happening]| -> Vec<&'static str> {
+        h.iter()
+            .filter_map(|x| match x {
+                Happening::Refused { kind, .. } => Some(*kind),
+                _ => None,
+            })
+            .collect()
+    };
+    let missions = |h: &[Happening]| {
+        h.iter()
+            .filter(|x| matches!(x, Happening::Mission { .. }))
+            .count()
+    };
+    // Unsealed: what any process on the bus could publish.
+    let (out, h) = node.on(key, threat("trk-sea", 800.0, 2400.0).as_bytes());
+    assert_eq!(refused(&h), vec!["unsealed"], "{h:?}");
+    assert_eq!((missions(&h), out.len()), (0, 0), "{h:?}");
+    // Sealed by s1 but published as s0's, and s1's forward of a token under s0's name.
+    let by_s1 = authority::seal(&s1, &threat("trk-sea", 800.0, 2400.0));
+    let (_, h) = node.on(key, by_s1.as_bytes());
+    assert_eq!(refused(&h), vec!["wrong_sender"], "{h:?}");
+    let (_, h) = node.on("gswarm/s1/coord/ConfirmedThreat", by_s1.as_bytes());
+    assert_eq!(refused(&h), vec!["wrong_sender"], "{h:?}");
+    // Sealed by s0, then its position moved after sealing.
+    let moved = authority::seal(&s0, &threat("trk-sea", 800.0, 2400.0)).replace("2400", "2500");
+    let (_, h) = node.on(key, moved.as_bytes());
+    assert_eq!(refused(&h), vec!["bad_signature"], "{h:?}");
+    // Sealed by s0 with a position over the harbour: the gate refuses the decision.
+    let harbour = authority::seal(&s0, &threat("trk-forged", 0.0, -300.0));
+    let (_, h) = node.on(key, harbour.as_bytes());
+    assert!(refused(&h).contains(&"out_of_scope"), "{h:?}");
+    assert_eq!(missions(&h), 0, "{h:?}");
+    // The genuine forward over the sea: one mission, its three tasks; again: nothing more.
+    let genuine = authority::seal(&s0, &threat("trk-sea", 800.0, 2400.0));
+    let (out, h) = node.on(key, genuine.as_bytes());
+    assert_eq!((missions(&h), refused(&h).len()), (1, 0), "{h:?}");
+    let tasks: Vec<&String> = out
         .iter()
-        .filter(|h| matches!(h, Happening::Mission { .. }))
+        .map(|(k, _)| k)
+        .filter(|k| k.ends_with("/task"))
         .collect();
-    assert_eq!(missions.len(), 1, "{happened:?}");
+    assert_eq!(tasks.len(), 3, "{out:?}");
+    assert!(
+        tasks.iter().all(|k| k.starts_with("gswarm/s0/vehicle/s0-")),
+        "{tasks:?}"
+    );
+    let (_, h) = node.on(key, genuine.as_bytes());
+    assert_eq!(missions(&h), 0, "{h:?}");
+
+    // The vehicles act only on tasks the command node sealed, and only on their own.
+    let roles = spec().roles;
+    let mut uav1 = mesh::deploy::VehicleNode::new("s0", "uav-1", &roles, registry.clone());
+    let (task_key, sealed) = out
+        .iter()
+        .find(|(k, _)| k.as_str() == "gswarm/s0/vehicle/s0-uav-1/task")
+        .expect("uav-1's task");
+    let line = String::from_utf8_lossy(sealed).to_string();
+    let bare: serde_json::Value = serde_json::from_str(&line).expect("sealed json");
+    let bare = bare["line"].as_str().expect("line").to_string();
+    // The task's line unsealed, sealed by a sector's key, or altered: refused, not acted on.
+    let kinds = [
+        (bare.clone(), "unsealed"),
+        (authority::seal(&s0, &bare), "wrong_sender"),
+        (line.replace("intercept", "eo_shadow"), "bad_signature"),
+    ];
+    for (forged, kind) in kinds {
+        match uav1.on(task_key, forged.as_bytes()) {
+            Some(Happening::Refused { kind: k, .. }) => assert_eq!(k, kind),
+            other => panic!("{kind}: {other:?}"),
+        }
+    }
+    assert!(uav1.tasks.is_empty() && !uav1.tasked, "{uav1:?}");
+    // uav-1's genuine task published on uav-2's key: not uav-2's.
+    let mut uav2 = mesh::deploy::VehicleNode::new("s0", "uav-2", &roles, registry);
+    let uav2_key = mesh::keys::task("s0", "s0-uav-2");
+    assert!(matches!(
+        uav2.on(&uav2_key, sealed),
+        Some(Happening::Refused {
+            kind: "wrong_vehicle",
+            ..
+        })
+    ));
+    // And the genuine one: acted on.
+    assert!(matches!(
+        uav1.on(task_key, sealed),
+        Some(Happening::Task { .. })
+    ));
 }

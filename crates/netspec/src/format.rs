@@ -19,6 +19,8 @@ pub struct NetFile {
     pub missions: Vec<Mission>,
     #[serde(default, rename = "command")]
     pub commands: Vec<Command>,
+    #[serde(default, rename = "task")]
+    pub tasks: Vec<Task>,
 }
 
 /// `[[authority]]`: a place only admitted, signed decisions may enter from outside.
@@ -52,6 +54,16 @@ pub struct Command {
     pub executor: Spanned<String>,
     /// The payload field with the goal position.
     pub goal: Spanned<String>,
+}
+
+/// `[[task]]`: a label that is a vehicle's task (what a worker turns into commands), which
+/// payload field names the vehicle and which the mission it serves.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Task {
+    pub label: Spanned<String>,
+    pub vehicle: Spanned<String>,
+    pub mission: Spanned<String>,
 }
 
 #[derive(Debug, Deserialize)]

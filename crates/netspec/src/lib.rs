@@ -198,6 +198,9 @@ pub struct NetSpec {
     code: Vec<TransitionCode>,
     /// Each place's schema with the net's shared field names (see `Cx::names`).
     schemas: Vec<expr::Schema>,
+    /// The text it was parsed from (a node stores it; the mesh derives its command net
+    /// from it).
+    source: Arc<str>,
 }
 
 /// The roles a net declares: code that needs to know what a mission or a command is reads
@@ -208,6 +211,18 @@ pub struct Roles {
     /// Mission labels with their id fields.
     pub missions: Vec<(String, String)>,
     pub commands: Vec<CommandInfo>,
+    pub tasks: Vec<TaskInfo>,
+    /// The vehicles the net's task outputs name (literal values of their vehicle field),
+    /// in file order, once each: the fleet a deployment gives every sector.
+    pub fleet: Vec<String>,
+}
+
+/// A vehicle task label: which payload fields name its vehicle and its mission.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TaskInfo {
+    pub label: String,
+    pub vehicle: String,
+    pub mission: String,
 }
 
 /// A vehicle command label: which executor carries it out, and where its goal is.
@@ -230,6 +245,9 @@ pub struct AuthorityInfo {
     pub label: String,
     /// The topic a tool publishes them on: the place's first subscription (empty if none).
     pub topic: String,
+    /// The labels the net's transitions produce into the subject places, with the topics
+    /// they carry: what a decision is about.
+    pub subject_labels: Vec<(String, Vec<String>)>,
 }
 
 impl Roles {
@@ -252,12 +270,34 @@ impl Roles {
     pub fn is_authority_place(&self, place: &str) -> bool {
         self.authority.iter().any(|a| a.place == place)
     }
+    /// The task declaration of `label`, if it is a vehicle task.
+    pub fn task(&self, label: &str) -> Option<&TaskInfo> {
+        self.tasks.iter().find(|t| t.label == label)
+    }
+    /// Whether `label` is what some authority place's decisions are about.
+    pub fn is_subject_label(&self, label: &str) -> bool {
+        self.authority
+            .iter()
+            .any(|a| a.subject_labels.iter().any(|(l, _)| l == label))
+    }
+    /// The label decisions carry, if the net declares exactly one authority place.
+    pub fn decision_label(&self) -> Option<&str> {
+        match self.authority.as_slice() {
+            [a] => Some(a.label.as_str()),
+            _ => None,
+        }
+    }
 }
 
 /// The executor kinds a `[[command]]` may name.
 pub const EXECUTORS: [&str; 2] = ["quadrotor", "ugv"];
 
 impl NetSpec {
+    /// The net file's text.
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+
     /// The authority place an outside token would enter (one of its topics is that place's
     /// subscription), with what the net declares about it; `None` if it is bound for none.
     pub fn authority_for(&self, topics: &[tbcspn::Topic]) -> Option<&AuthorityInfo> {
@@ -562,6 +602,7 @@ impl Cx<'_> {
             roles,
             code,
             schemas,
+            source: Arc::from(self.text),
         }
     }
 
@@ -621,6 +662,21 @@ impl Cx<'_> {
                     .and_then(|p| p.topics.first())
                     .map(|(t, _)| t.clone())
                     .unwrap_or_default(),
+                subject_labels: {
+                    let mut v: Vec<(String, Vec<String>)> = Vec::new();
+                    for o in raw.transitions.iter().flat_map(|t| &t.outputs) {
+                        if a.subjects.iter().any(|s| s.get_ref() == o.place.get_ref())
+                            && !v.iter().any(|(l, _)| l == o.label.get_ref())
+                        {
+                            let topics = o.topics.iter().map(|t| match t {
+                                format::TopicOut::Name(n) => n.clone(),
+                                format::TopicOut::Weighted { topic, .. } => topic.clone(),
+                            });
+                            v.push((o.label.get_ref().clone(), topics.collect()));
+                        }
+                    }
+                    v
+                },
             });
         }
         for m in &raw.missions {
@@ -677,6 +733,38 @@ impl Cx<'_> {
                 executor: c.executor.get_ref().clone(),
                 goal: c.goal.get_ref().clone(),
             });
+        }
+        for k in &raw.tasks {
+            roles.tasks.push(TaskInfo {
+                label: k.label.get_ref().clone(),
+                vehicle: k.vehicle.get_ref().clone(),
+                mission: k.mission.get_ref().clone(),
+            });
+        }
+        // The fleet: each task output's vehicle, when the net names it as a literal.
+        for o in raw.transitions.iter().flat_map(|t| &t.outputs) {
+            let Some(task) = roles.task(o.label.get_ref()) else {
+                continue;
+            };
+            let Some(e) = o.payload.get(&task.vehicle) else {
+                let msg = format!(
+                    "task `{}` is produced without its vehicle field `{}`",
+                    o.label.get_ref(),
+                    task.vehicle
+                );
+                self.diag(o.label.span().start, Problem::BadValue, msg);
+                continue;
+            };
+            let lit = e.get_ref().trim();
+            let name = lit
+                .strip_prefix('"')
+                .and_then(|x| x.strip_suffix('"'))
+                .filter(|x| !x.contains(['"', '\\']));
+            if let Some(n) = name {
+                if !roles.fleet.iter().any(|f| f == n) {
+                    roles.fleet.push(n.to_string());
+                }
+            }
         }
         roles
     }

@@ -447,3 +447,35 @@ reads = [{ place = "authorisation", var = "a" }]"#,
         "{err}"
     );
 }
+
+/// The roles a deployment across nodes reads (issue 16): what the authority places decide on
+/// (with the topics it is produced on), the tasks and the fleet their outputs name.
+#[test]
+fn the_coastal_net_declares_its_subjects_tasks_and_fleet() {
+    let text = include_str!("../../../nets/coastal.toml");
+    let spec = netspec::parse_net("nets/coastal.toml", text).expect("valid");
+    let r = &spec.roles;
+    assert_eq!(
+        r.authority[0].subject_labels,
+        vec![(
+            "ConfirmedThreat".to_string(),
+            vec!["coord/threat".to_string()]
+        )]
+    );
+    assert!(r.is_subject_label("ConfirmedThreat") && !r.is_subject_label("CandidateTarget"));
+    assert_eq!(r.fleet, vec!["uav-1", "uav-2", "ugv-1"]);
+    assert_eq!(
+        r.task("UGVTask").map(|k| k.mission.as_str()),
+        Some("mission_id")
+    );
+    assert_eq!(spec.source(), text);
+    // A task output that does not name its vehicle cannot be routed: an error, located.
+    let broken = text.replacen("vehicle = \"\\\"uav-2\\\"\", ", "", 1);
+    assert_ne!(broken, text, "the mutation applies");
+    let err = netspec::parse_net("nets/coastal.toml", &broken).expect_err("refused");
+    assert!(
+        err.to_string()
+            .contains("without its vehicle field `vehicle`"),
+        "{err}"
+    );
+}

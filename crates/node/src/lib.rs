@@ -367,8 +367,9 @@ pub struct Recovery {
     pub redelivered: Vec<String>,
 }
 
-/// Hands a mission (id, token) to the vehicles; true when they acknowledge it.
-pub type Deliver = Box<dyn FnMut(&str, &tbcspn::Token) -> bool>;
+/// Hands a mission (id, token, and the task tokens the net made of it, by its `[[task]]`
+/// declarations) to the vehicles; true when they acknowledge it.
+pub type Deliver = Box<dyn FnMut(&str, &tbcspn::Token, &[std::sync::Arc<tbcspn::Token>]) -> bool>;
 
 /// Called with a mission id between the two phases of its dispatch.
 pub type Hook = Box<dyn FnMut(&str)>;
@@ -656,7 +657,8 @@ impl Node {
     }
 
     fn deliver_and_ack(&mut self, id: &str, m: &tbcspn::Token) -> Result<(), NodeError> {
-        if (self.deliver)(id, m) {
+        let tasks = self.tasks_of(id);
+        if (self.deliver)(id, m, &tasks) {
             self.store.append([(
                 kind::ACK,
                 self.engine.now().0,
@@ -665,6 +667,53 @@ impl Node {
             self.acked.insert(id.to_string());
         }
         Ok(())
+    }
+}
+
+impl Node {
+    /// Records `text`, which arrived from outside, as refused for `reason` without feeding
+    /// it to the net: an input entry saying so and the engine's `input_rejected` event
+    /// (replayed as such), and nothing else changes.
+    pub fn refuse(&mut self, text: &str, reason: &str) -> Result<(), NodeError> {
+        let n = self.inputs + 1;
+        let now = self.engine.now();
+        let origin = format!("input {n}");
+        let mut batch: Vec<(&str, i64, String)> = vec![(
+            kind::INPUT,
+            now.0,
+            json!({"n": n, "text": text, "refused": reason}).to_string(),
+        )];
+        let call = Call::Reject {
+            at: now,
+            origin: origin.clone(),
+            reason: reason.to_string(),
+        };
+        let (made, _) = call.feed(&mut self.engine, &origin);
+        batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
+        let events = self.engine.take_events();
+        batch.extend(events.iter().map(|e| (kind::ENGINE, e.t.0, event_json(e))));
+        self.store.append(batch)?;
+        self.inputs = n;
+        self.record.extend(events);
+        Ok(())
+    }
+
+    /// The task tokens the record holds for mission `id` (its `[[task]]` labels whose mission
+    /// field is `id`), in the order they formed.
+    pub fn tasks_of(&self, id: &str) -> Vec<std::sync::Arc<tbcspn::Token>> {
+        let mut tasks = self
+            .roles
+            .tasks
+            .iter()
+            .flat_map(|k| {
+                self.record.tokens_labelled(&k.label).into_iter().filter(|t| {
+                    matches!(t.payload().get(k.mission.as_str()), Some(Value::Str(s)) if **s == *id)
+                })
+            })
+            .cloned()
+            .collect::<Vec<_>>();
+        tasks.sort_by_key(|t| t.id());
+        tasks
     }
 }
 

@@ -121,7 +121,7 @@ fn start(
 }
 
 fn acked() -> node::Deliver {
-    Box::new(|_, _| true)
+    Box::new(|_, _, _| true)
 }
 
 #[test]
@@ -197,7 +197,7 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
         "nets/coastal.toml",
         scenario::COASTAL_NET,
         scenario::REGISTRY,
-        Box::new(|_, _| false),
+        Box::new(|_, _, _| false),
     )
     .expect("node");
     for l in lines(nominal()) {
@@ -212,7 +212,7 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
         "nets/coastal.toml",
         scenario::COASTAL_NET,
         scenario::REGISTRY,
-        Box::new(move |id, _| {
+        Box::new(move |id, _, _| {
             seen.borrow_mut().push(id.to_string());
             true
         }),

@@ -99,6 +99,11 @@ impl Record {
         self.tokens.get(&id).map(|(t, _)| t)
     }
 
+    /// Every token the record saw, in no particular order.
+    pub fn tokens(&self) -> impl Iterator<Item = &Arc<Token>> {
+        self.tokens.values().map(|(t, _)| t)
+    }
+
     /// Tokens with this label, in id order.
     pub fn tokens_labelled(&self, label: &str) -> Vec<&Arc<Token>> {
         let mut v: Vec<_> = self

@@ -240,9 +240,10 @@ async function drawMap() {
     kids.push(el("text", { x: e + 40, y: Y(n) - 60, "font-size": "110", fill: "#733", text: z.name }));
   }
   for (const s of m.sensors) kids.push(el("polygon", { points: `${s.pos[0]},${Y(s.pos[1]) - 90} ${s.pos[0] - 70},${Y(s.pos[1]) + 50} ${s.pos[0] + 70},${Y(s.pos[1]) + 50}`, fill: "#16324f" }, el("title", { text: s.name })));
-  const colour = { InterceptMission: "#d9480f", ConfirmedThreat: "#c92a2a", CandidateTarget: "#e67700", PossibleUAV: "#1971c2", lost: "#868e96" };
+  // Coloured by what the net made of a track (its declared roles), whatever its labels.
+  const colour = { mission: "#d9480f", subject: "#c92a2a", evidence: "#e67700", observation: "#1971c2", lost: "#868e96" };
   for (const t of m.tracks) {
-    kids.push(el("g", { class: "track", "data-track": t.track }, el("circle", { cx: t.pos[0], cy: Y(t.pos[1]), r: 70, fill: colour[t.interpretation] || "#555" }),
+    kids.push(el("g", { class: "track", "data-track": t.track }, el("circle", { cx: t.pos[0], cy: Y(t.pos[1]), r: 70, fill: colour[t.stage] || "#555" }),
       el("text", { x: t.pos[0] + 100, y: Y(t.pos[1]) + 40, "font-size": "130", text: `${t.track}: ${t.interpretation}` })));
   }
   const base = {};
@@ -257,7 +258,7 @@ async function drawMap() {
       el("text", { x: v.base[0] - 120, y: Y(v.base[1]) + 220 + i * 150, "font-size": "120", text: `${v.id}${tasks.length ? " · " + (tasks[0].role || tasks[0].command) : ""}` })));
   }
   svg.replaceChildren(...kids);
-  $("#map-legend").textContent = `${m.frame}. Tracks: blue PossibleUAV, orange CandidateTarget, red ConfirmedThreat, dark orange InterceptMission. Green squares UAVs, purple UGVs; dashed lines their tasks. Shaded: no-engagement zone and civilian corridor.`;
+  $("#map-legend").textContent = `${m.frame}. Tracks: blue observed only, orange fused evidence, red awaiting a decision, dark orange a mission, grey lost. Green squares UAVs, purple UGVs; dashed lines their tasks. Shaded: no-engagement zone and civilian corridor.`;
 }
 
 async function drawQueue() {
@@ -277,7 +278,7 @@ async function drawQueue() {
     };
     const done = t.decisions.map((d) => el("p", { class: "hint", text: `${d.decision} by ${d.user} at ${d.t.toFixed(1)} s: ${d.reason}` }));
     return el("div", { class: "threat", "data-id": String(t.id) },
-      el("h4", { text: `ConfirmedThreat #${t.id} — target ${t.target} (confidence ${t.confidence.toFixed(2)}, expires at ${t.expiry.toFixed(0)} s)` }),
+      el("h4", { text: `${t.label} #${t.id} — target ${t.target} (confidence ${t.confidence.toFixed(2)}, expires at ${t.expiry.toFixed(0)} s)` }),
       el("button", { class: "evidence-toggle", onclick: () => { ev.hidden = !ev.hidden; } , text: "Evidence" }), ev, ...done,
       S.role === "operator" ? el("div", {}, reason, el("button", { class: "approve", onclick: () => decide("approve"), text: "Approve" }), el("button", { class: "deny", onclick: () => decide("deny"), text: "Deny" })) : el("p", { class: "hint", text: "viewers cannot authorise" }));
   });

@@ -114,6 +114,18 @@ fn pos(v: Option<&tbcspn::Value>) -> Option<Position> {
     }
 }
 
+/// The mission class the policy delegates (`[delegation] mission_class`): what the
+/// console's operators are registered for and decide on.
+fn policy_mission_class() -> Result<String, String> {
+    let policy: toml::Value = toml::from_str(POLICY).map_err(|e| format!("policy: {e}"))?;
+    policy
+        .get("delegation")
+        .and_then(|d| d.get("mission_class"))
+        .and_then(toml::Value::as_str)
+        .map(str::to_string)
+        .ok_or_else(|| "policy: no [delegation] mission_class".to_string())
+}
+
 fn str_of(v: Option<&tbcspn::Value>) -> String {
     match v {
         Some(tbcspn::Value::Str(s)) => s.to_string(),
@@ -138,6 +150,8 @@ struct Live {
     /// Commands already handed to the simulated executors, and what their boards did.
     executed: std::collections::BTreeSet<u64>,
     safety: Vec<Value>,
+    /// The mission type operators decide on: the policy's delegated mission class.
+    mission_type: String,
 }
 
 /// Starts the node thread. Errors (a store that cannot be opened, a key that cannot be read)
@@ -176,13 +190,14 @@ impl Live {
     fn open(cfg: LiveConfig) -> Result<Live, String> {
         let mut keys = BTreeMap::new();
         let mut registry = REGISTRY.to_string();
+        let mission_type = policy_mission_class()?;
         for (name, role) in &cfg.operators {
             if *role != Role::Operator {
                 continue;
             }
             let key = load_key(&cfg.keys_dir, name)?;
             registry.push_str(&format!(
-                "\n# Console operator {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\narea = {SEA}\nvalid_from = \"{}\"\nvalid_until = \"{}\"\n",
+                "\n# Console operator {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = [{mission_type:?}]\narea = {SEA}\nvalid_from = \"{}\"\nvalid_until = \"{}\"\n",
                 key.id,
                 key.holder,
                 key.public_hex(),
@@ -196,7 +211,7 @@ impl Live {
             "nets/coastal.toml",
             scenario::COASTAL_NET,
             &registry,
-            Box::new(|_, _| true),
+            Box::new(|_, _, _| true),
         )
         .map_err(|e| format!("{}: {e}", cfg.db.display()))?;
         let spec = scenario::coastal_net().map_err(|e| e.to_string())?;
@@ -220,6 +235,7 @@ impl Live {
             faults: cfg.faults,
             executed: std::collections::BTreeSet::new(),
             safety: Vec::new(),
+            mission_type,
         })
     }
 
@@ -347,7 +363,7 @@ impl Live {
             authority::evidence_digest_in(self.node.record(), &tok),
             self.node.deployment(),
             if approve { "approve" } else { "deny" },
-            "intercept",
+            &self.mission_type,
             reason,
             self.node.deployment().utc(now),
             self.node.deployment().utc(now.plus(Span(120_000_000))),
@@ -492,7 +508,7 @@ impl Live {
             .flat_map(|p| engine.tokens_in(p))
             .map(|t| {
                 json!({
-                    "id": t.id().0, "target": str_of(t.payload().get("target")),
+                    "id": t.id().0, "label": t.label(), "target": str_of(t.payload().get("target")),
                     "confidence": t.confidence(), "t": t.t().as_secs_f64(), "expiry": t.expiry().as_secs_f64(),
                     "evidence": record.explain(t.id()).map(|e| serde_json::to_value(e).unwrap_or(Value::Null)),
                     "decisions": decided(t.id().0),
@@ -564,71 +580,118 @@ impl Live {
             .cloned()
             .unwrap_or(toml::Value::Array(vec![]));
         let fleet: toml::Value = toml::from_str(FLEET).unwrap_or(toml::Value::Integer(0));
-        // A track's interpretation: the furthest it got (live first, then in the record).
-        let live_labels = |track: &str| -> Vec<String> {
-            let order = ["InterceptMission", "ConfirmedThreat", "CandidateTarget"];
-            let live: Vec<String> = ["intercept_mission", "confirmed_threat", "candidate_target"]
+        // A track is every token naming it (`track_id` or `target`); its interpretation is
+        // the furthest label any of them reached, "furthest" read from the net: the later
+        // its place in the net file, the further (a mission beyond its subject beyond the
+        // evidence), the track's own observations last.
+        let place_rank = |label: &str| -> usize {
+            self.spec
+                .transitions
                 .iter()
-                .flat_map(|p| engine.tokens_in(p))
-                .filter(|t| str_of(t.payload().get("target")) == track)
-                .map(|t| t.label().to_string())
-                .collect();
-            let ever: Vec<String> = order
-                .iter()
-                .filter(|l| {
-                    record
-                        .tokens_labelled(l)
-                        .iter()
-                        .any(|t| str_of(t.payload().get("target")) == track)
-                })
-                .map(|l| l.to_string())
-                .collect();
-            let mut v: Vec<String> = order
-                .iter()
-                .filter(|l| live.iter().any(|x| x == *l) || ever.iter().any(|x| x == *l))
-                .map(|l| l.to_string())
-                .collect();
-            v.dedup();
-            v
+                .flat_map(|t| &t.outputs)
+                .filter(|o| o.label == label)
+                .filter_map(|o| self.spec.places.iter().position(|p| p.name == o.place))
+                .max()
+                .unwrap_or(0)
         };
-        let mut tracks: BTreeMap<String, (f64, Position, bool)> = BTreeMap::new();
-        let live_ids: Vec<u64> = engine
-            .tokens_in("possible_uav")
+        let names = |t: &tbcspn::Token| -> Vec<String> {
+            ["track_id", "target"]
+                .iter()
+                .map(|f| str_of(t.payload().get(f)))
+                .filter(|s| !s.is_empty())
+                .collect()
+        };
+        let live_ids: std::collections::BTreeSet<u64> = self
+            .spec
+            .places
             .iter()
+            .flat_map(|p| engine.tokens_in(&p.name))
             .map(|t| t.id().0)
             .collect();
-        for t in record.tokens_labelled("PossibleUAV") {
-            let track = str_of(t.payload().get("track_id"));
-            if let Some(p) = pos(t.payload().get("pos")) {
-                let e = tracks.entry(track).or_insert((f64::MIN, p, false));
+        // Per track: latest fix (time, position, live), and the furthest label (rank, label).
+        let mut tracks: BTreeMap<String, (f64, Position, bool, usize, String)> = BTreeMap::new();
+        let mut seen: Vec<&Arc<tbcspn::Token>> = record.tokens().collect();
+        seen.sort_by_key(|t| t.id());
+        for t in seen {
+            let Some(p) = pos(t.payload().get("pos")) else {
+                continue;
+            };
+            for id in names(t) {
+                let rank = place_rank(t.label());
+                let e = tracks
+                    .entry(id)
+                    .or_insert((f64::MIN, p, false, 0, String::new()));
                 if t.t().as_secs_f64() >= e.0 {
-                    *e = (t.t().as_secs_f64(), p, live_ids.contains(&t.id().0) || e.2);
+                    (e.0, e.1) = (t.t().as_secs_f64(), p);
+                }
+                e.2 |= live_ids.contains(&t.id().0);
+                if rank >= e.3 {
+                    (e.3, e.4) = (rank, t.label().to_string());
                 }
             }
         }
+        let roles = &self.spec.roles;
+        let produced = |label: &str| {
+            self.spec
+                .transitions
+                .iter()
+                .flat_map(|t| &t.outputs)
+                .any(|o| o.label == label)
+        };
         let tracks: Vec<Value> = tracks
             .into_iter()
-            .map(|(id, (t, p, live))| {
-                let labels = live_labels(&id);
-                let interpretation = labels.first().cloned().unwrap_or_else(|| {
-                    if live { "PossibleUAV".into() } else { "lost".into() }
-                });
-                json!({"track": id, "t": t, "pos": [p.e_m, p.n_m, p.u_m], "interpretation": interpretation})
+            .map(|(id, (t, p, live, _, label))| {
+                // What the net has made of it, by its declarations: a mission, a subject of
+                // decision, fused evidence, or only observations; lost once nothing of it is
+                // live and it never became a mission.
+                let stage = if roles.is_mission(&label) {
+                    "mission"
+                } else if !live {
+                    "lost"
+                } else if roles.is_subject_label(&label) {
+                    "subject"
+                } else if produced(&label) {
+                    "evidence"
+                } else {
+                    "observation"
+                };
+                json!({"track": id, "t": t, "pos": [p.e_m, p.n_m, p.u_m], "interpretation": label, "stage": stage, "live": live})
             })
             .collect();
-        let tasks: Vec<Value> = ["uav_task", "ugv_task", "uav_command", "ugv_command"]
+        // What the vehicles are doing: live tokens of the net's declared tasks and commands,
+        // drawn to the task's first position field or the command's declared goal.
+        let vehicle_field = roles
+            .tasks
+            .first()
+            .map_or("vehicle", |k| k.vehicle.as_str());
+        let mission_of = |t: &tbcspn::Token| {
+            roles
+                .tasks
+                .iter()
+                .map(|k| str_of(t.payload().get(k.mission.as_str())))
+                .find(|m| !m.is_empty())
+                .unwrap_or_default()
+        };
+        let tasks: Vec<Value> = self
+            .spec
+            .places
             .iter()
-            .flat_map(|p| engine.tokens_in(p))
-            .map(|t| {
-                let to = pos(t.payload().get("target_pos"))
-                    .or(pos(t.payload().get("waypoint")))
-                    .or(pos(t.payload().get("goal")));
-                json!({
-                    "vehicle": str_of(t.payload().get("vehicle")), "label": t.label(),
+            .flat_map(|p| engine.tokens_in(&p.name))
+            .filter_map(|t| {
+                let (vehicle, to) = if let Some(k) = roles.task(t.label()) {
+                    let to = t.payload().iter().find_map(|(_, v)| pos(Some(v)));
+                    (k.vehicle.as_str(), to)
+                } else if let Some(c) = roles.command(t.label()) {
+                    (vehicle_field, pos(t.payload().get(c.goal.as_str())))
+                } else {
+                    return None;
+                };
+                Some(json!({
+                    "vehicle": str_of(t.payload().get(vehicle)), "label": t.label(),
                     "role": str_of(t.payload().get("role")), "command": str_of(t.payload().get("command")),
-                    "mission_id": str_of(t.payload().get("mission_id")),
+                    "mission_id": mission_of(&t),
                     "to": to.map(|p| vec![p.e_m, p.n_m, p.u_m]),
-                })
+                }))
             })
             .collect();
         json!({

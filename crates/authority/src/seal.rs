@@ -1,0 +1,146 @@
+//! Seals: a node's signature over a line it forwards to another node, so that the receiver
+//! acts only on what a registered node of the deployment sent, under that node's own name.
+//!
+//! A sector forwards the tokens its net fused (what the command node decides on); without a
+//! seal, any process that can publish on the bus could hand the command node a "fused" token
+//! that no sensor ever reported. A seal is made with a key registered `relay = true` (a
+//! node's key: no authority of its own, it can decide nothing) and checked against the
+//! registry: known, unrevoked, in its period, a relay, and its signature over this exact line.
+//! Which holder may send what is the receiver's rule (a sector's key for tokens under that
+//! sector's name): [`Registry::unseal`] returns the holder for it to compare.
+
+use crate::{hex, unhex, Key, Registry, Utc};
+use ed25519_dalek::{Signature, Signer};
+use std::fmt;
+
+/// The seal's format tag, part of what is signed.
+pub const SEAL_FORMAT: &str = "gswarm-seal/v1";
+
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Sealed {
+    format: String,
+    key_id: String,
+    line: String,
+    signature: String,
+}
+
+fn canonical(key_id: &str, line: &str) -> Vec<u8> {
+    format!("{SEAL_FORMAT}\n{key_id}\n{line}").into_bytes()
+}
+
+/// `line` sealed with `key`: the JSON text a node publishes.
+pub fn seal(key: &Key, line: &str) -> String {
+    let sig = key.signing.sign(&canonical(&key.id, line));
+    serde_json::json!({
+        "format": SEAL_FORMAT,
+        "key_id": key.id,
+        "line": line,
+        "signature": hex(&sig.to_bytes()),
+    })
+    .to_string()
+}
+
+/// Why a sealed message was refused.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SealError {
+    /// Not a seal at all (an unsealed line, or broken JSON), or not this format.
+    Malformed(String),
+    UnknownKey(String),
+    /// The key is registered, but not as a node's relay key.
+    NotARelay(String),
+    Revoked(String),
+    OutOfPeriod {
+        key_id: String,
+        now: Utc,
+    },
+    /// The signature does not verify: forged, or altered after sealing.
+    BadSignature(String),
+}
+
+impl SealError {
+    /// A short name for records and counters.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            SealError::Malformed(_) => "unsealed",
+            SealError::UnknownKey(_) => "unknown_key",
+            SealError::NotARelay(_) => "not_a_relay",
+            SealError::Revoked(_) => "revoked",
+            SealError::OutOfPeriod { .. } => "out_of_period",
+            SealError::BadSignature(_) => "bad_signature",
+        }
+    }
+}
+
+impl fmt::Display for SealError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SealError::Malformed(why) => write!(f, "not a sealed message: {why}"),
+            SealError::UnknownKey(k) => write!(f, "sealed by {k:?}, which is not registered"),
+            SealError::NotARelay(k) => write!(f, "sealed by {k:?}, which is not a relay key"),
+            SealError::Revoked(k) => write!(f, "sealed by {k:?}, which is revoked"),
+            SealError::OutOfPeriod { key_id, now } => {
+                write!(f, "sealed by {key_id:?}, which is not valid at {now}")
+            }
+            SealError::BadSignature(k) => {
+                write!(f, "the seal of {k:?} does not verify: forged or altered")
+            }
+        }
+    }
+}
+
+impl std::error::Error for SealError {}
+
+/// What a valid seal vouches for: the line, and who sealed it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Unsealed {
+    pub line: String,
+    pub key_id: String,
+    pub holder: String,
+}
+
+impl Registry {
+    /// Checks a sealed message at `now` and returns its line and sealer.
+    pub fn unseal(&self, text: &str, now: Utc) -> Result<Unsealed, SealError> {
+        let s: Sealed =
+            serde_json::from_str(text.trim()).map_err(|e| SealError::Malformed(e.to_string()))?;
+        if s.format != SEAL_FORMAT {
+            return Err(SealError::Malformed(format!(
+                "format {:?}, not {SEAL_FORMAT:?}",
+                s.format
+            )));
+        }
+        let k = self
+            .keys
+            .iter()
+            .find(|k| k.id == s.key_id)
+            .ok_or_else(|| SealError::UnknownKey(s.key_id.clone()))?;
+        if !k.relay {
+            return Err(SealError::NotARelay(s.key_id));
+        }
+        if k.revoked {
+            return Err(SealError::Revoked(s.key_id));
+        }
+        if !(k.valid_from..k.valid_until).contains(&now) {
+            return Err(SealError::OutOfPeriod {
+                key_id: s.key_id,
+                now,
+            });
+        }
+        let sig = unhex::<64>(&s.signature).map(|b| Signature::from_bytes(&b));
+        let ok = match (k.verifying_key(), sig) {
+            (Some(vk), Some(sig)) => vk
+                .verify_strict(&canonical(&s.key_id, &s.line), &sig)
+                .is_ok(),
+            _ => false,
+        };
+        if !ok {
+            return Err(SealError::BadSignature(s.key_id));
+        }
+        Ok(Unsealed {
+            line: s.line,
+            key_id: s.key_id,
+            holder: k.holder.clone(),
+        })
+    }
+}

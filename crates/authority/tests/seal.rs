@@ -1,0 +1,82 @@
+//! Seals (issue 16, the mesh): what a node forwards is acted on only if a registered relay
+//! key of the deployment sealed exactly that line.
+
+use authority::{seal, Key, Registry, SealError, Utc};
+
+const NOW: Utc = Utc(1_800_000_000_000_000);
+
+fn setup() -> (Key, Key, Registry) {
+    let sector = Key::from_seed("sector-s0", "sector/s0", [7; 32]);
+    let person = Key::from_seed("op", "operator/op", [8; 32]);
+    let mut relay = sector.registration(&[], None, Utc(0), Utc::END);
+    relay.relay = true;
+    let registry = Registry {
+        keys: vec![
+            relay,
+            person.registration(&["intercept"], None, Utc(0), Utc::END),
+        ],
+        ..Registry::default()
+    };
+    (sector, person, registry)
+}
+
+#[test]
+fn a_relay_keys_seal_vouches_for_its_exact_line_and_nothing_else() {
+    let (sector, person, registry) = setup();
+    let line = r#"{"at": 20.0, "token": {"label": "X"}}"#;
+    let sealed = seal(&sector, line);
+    let u = registry.unseal(&sealed, NOW).expect("valid seal");
+    assert_eq!((u.line.as_str(), u.holder.as_str()), (line, "sector/s0"));
+
+    // The line altered after sealing (a position moved, say).
+    let altered = sealed.replace("20.0", "21.0");
+    assert!(matches!(
+        registry.unseal(&altered, NOW),
+        Err(SealError::BadSignature(_))
+    ));
+    // No seal at all: the bare line.
+    assert!(matches!(
+        registry.unseal(line, NOW),
+        Err(SealError::Malformed(_))
+    ));
+    // Sealed by a key the registry does not know.
+    let stranger = Key::from_seed("sector-s0", "sector/s0", [9; 32]);
+    assert!(matches!(
+        registry.unseal(&seal(&stranger, line), NOW),
+        Err(SealError::BadSignature(_))
+    ));
+    let unknown = Key::from_seed("sector-s9", "sector/s9", [9; 32]);
+    assert!(matches!(
+        registry.unseal(&seal(&unknown, line), NOW),
+        Err(SealError::UnknownKey(_))
+    ));
+    // A person's key is not a node's: it may decide, but it does not relay.
+    assert!(matches!(
+        registry.unseal(&seal(&person, line), NOW),
+        Err(SealError::NotARelay(_))
+    ));
+    // Revoked, and out of its period.
+    let mut r = registry.clone();
+    r.keys[0].revoked = true;
+    assert!(matches!(r.unseal(&sealed, NOW), Err(SealError::Revoked(_))));
+    let mut r = registry.clone();
+    r.keys[0].valid_until = Utc(NOW.0 - 1);
+    assert!(matches!(
+        r.unseal(&sealed, NOW),
+        Err(SealError::OutOfPeriod { .. })
+    ));
+}
+
+#[test]
+fn a_relay_key_with_any_authority_is_refused_by_the_registry_check() {
+    let (sector, _, _) = setup();
+    let mut k = sector.registration(&["intercept"], None, Utc(0), Utc::END);
+    k.relay = true;
+    let text = Registry {
+        keys: vec![k],
+        ..Registry::default()
+    }
+    .to_toml();
+    let problems = Registry::parse("r.toml", &text).expect_err("refused");
+    assert!(problems[0].contains("relay"), "{problems:?}");
+}
