@@ -874,7 +874,7 @@ fn payload_str(t: &Token, k: &str) -> String {
 }
 
 impl<B: Bus> Deployment<B> {
-    /// `sectors` sectors of `per_sector` vehicles each (the first of the net's fleet).
+    /// `sectors` sectors of `per_sector` vehicles each (the net's fleet, then spares).
     pub fn new(
         bus: B,
         routing: Routing,
@@ -928,16 +928,26 @@ impl<B: Bus> Deployment<B> {
         let keys = simulated_command(&names);
         let registry = Arc::new(keys.registry.clone());
         let command = CommandNode::new(spec, keys)?;
+        // The net's fleet first; a sector with more vehicles than the net names has spares
+        // (`spare-3`, …), which no task names (the scale study's larger sectors).
         let fleet = &spec.roles.fleet;
-        let vehicles: Vec<VehicleNode> =
-            s.iter()
-                .flat_map(|x| {
-                    let registry = registry.clone();
-                    fleet.iter().take(per_sector).map(move |name| {
-                        VehicleNode::new(&x.name, name, &spec.roles, registry.clone())
-                    })
-                })
-                .collect();
+        let names: Vec<String> = (0..per_sector)
+            .map(|k| {
+                fleet
+                    .get(k)
+                    .cloned()
+                    .unwrap_or_else(|| format!("spare-{k}"))
+            })
+            .collect();
+        let vehicles: Vec<VehicleNode> = s
+            .iter()
+            .flat_map(|x| {
+                let registry = registry.clone();
+                names
+                    .iter()
+                    .map(move |name| VehicleNode::new(&x.name, name, &spec.roles, registry.clone()))
+            })
+            .collect();
         for (k, x) in s.iter().enumerate() {
             for e in x.subscriptions(routing) {
                 bus.subscribe(k, &e);
