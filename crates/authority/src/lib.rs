@@ -215,9 +215,49 @@ const FORMAT: &str = "guarded-swarms/authorisation/v3";
 
 /// What is signed: the format, the token's label and topics (so a decision cannot be routed to
 /// another place than the one it was signed for), then the grant, the signer and the key.
-fn canonical(head: &TokenHead, g: &Grant, authorised_by: &str, key_id: &str) -> Vec<u8> {
+/// The payload fields of the signed form; any other field of a decision is an *annotation*,
+/// signed too (in [`canonical`]'s last element, present only when there is one).
+const SIGNED_FIELDS: [&str; 15] = [
+    "decision",
+    "mission_type",
+    SUBJECT_FIELD,
+    "subject_digest",
+    "deployment",
+    "epoch_utc_us",
+    "target",
+    "reason",
+    "authorised_by",
+    "issued_utc_us",
+    "expires_utc_us",
+    "nonce",
+    "key_id",
+    "signature",
+    "delegation",
+];
+
+/// A decision's annotations: its payload fields outside the signed form, by name.
+type Annotations = serde_json::Map<String, serde_json::Value>;
+
+fn annotations(fields: &[(Arc<str>, Value)]) -> Annotations {
+    fields
+        .iter()
+        .filter(|(k, _)| !SIGNED_FIELDS.contains(&&**k))
+        .map(|(k, v)| {
+            let j = serde_json::to_value(v).unwrap_or(serde_json::Value::Null);
+            (k.to_string(), j)
+        })
+        .collect()
+}
+
+fn canonical(
+    head: &TokenHead,
+    g: &Grant,
+    authorised_by: &str,
+    key_id: &str,
+    notes: &Annotations,
+) -> Vec<u8> {
     let topics: Vec<&str> = head.topics.iter().map(|t| &*t.name).collect();
-    serde_json::json!([
+    let mut form = serde_json::json!([
         FORMAT,
         &*head.label,
         topics,
@@ -235,9 +275,14 @@ fn canonical(head: &TokenHead, g: &Grant, authorised_by: &str, key_id: &str) -> 
         g.nonce,
         key_id,
         g.delegation
-    ])
-    .to_string()
-    .into_bytes()
+    ]);
+    // Annotations (the supervisor's `scope`, say) are signed with the rest, so that a net
+    // whose guard reads one reads what the signer wrote; a decision without any signs the
+    // form it always did.
+    if let (false, Some(a)) = (notes.is_empty(), form.as_array_mut()) {
+        a.push(serde_json::Value::Object(notes.clone()));
+    }
+    form.to_string().into_bytes()
 }
 
 /// The digest of one token given the digests of the tokens it was formed from (in its
@@ -392,7 +437,14 @@ pub fn sign_as(
 ) -> TokenDraft {
     let who = key.holder.clone();
     let head = TokenHead::new(label, vec![Topic::new(topic)], &who);
-    let sig = key.signing.sign(&canonical(&head, g, &who, &key.id));
+    let extra: Vec<(Arc<str>, Value)> = extra
+        .into_iter()
+        .filter(|(k, _)| !SIGNED_FIELDS.contains(k))
+        .map(|(k, v)| (Arc::from(k), v))
+        .collect();
+    let sig = key
+        .signing
+        .sign(&canonical(&head, g, &who, &key.id, &annotations(&extra)));
     let mut fields: Vec<(Arc<str>, Value)> = vec![
         ("decision", Value::str(&g.decision)),
         ("mission_type", Value::str(&g.mission_type)),
@@ -415,7 +467,7 @@ pub fn sign_as(
     if let Some(d) = &g.delegation {
         fields.push((Arc::from("delegation"), Value::str(d)));
     }
-    fields.extend(extra.into_iter().map(|(k, v)| (Arc::from(k), v)));
+    fields.extend(extra);
     // Its engine time is its deployment's: the issue instant, mapped from UTC by the epoch.
     TokenDraft {
         head,
@@ -788,6 +840,7 @@ struct Claim {
     authorised_by: String,
     key_id: String,
     signature: [u8; 64],
+    notes: Annotations,
 }
 
 fn claim(p: &Payload) -> Result<Claim, Rejection> {
@@ -823,6 +876,7 @@ fn claim(p: &Payload) -> Result<Claim, Rejection> {
         authorised_by: s("authorised_by")?,
         key_id: s("key_id")?,
         signature: unhex::<64>(&s("signature")?).ok_or_else(|| malformed("signature"))?,
+        notes: annotations(p.iter().map(|(k, v)| (Arc::from(k), v.clone())).collect::<Vec<_>>().as_slice()),
     })
 }
 
@@ -876,8 +930,9 @@ impl Gate {
     }
 
     /// Admits or refuses the authorisation `token` about `subject`, arriving at `now`; the
-    /// subject's position is its payload field `position_field`. Once the signature verifies,
-    /// the nonce is remembered whatever the verdict: the same token is refused ever after.
+    /// subject's position is its payload field `position_field`. Once the signature verifies
+    /// on the token as signed (time, lifetime, confidence, relevance) and its issue time has
+    /// come, the nonce is remembered whatever the verdict: the same token is refused ever after.
     pub fn check(
         &mut self,
         now: Time,
@@ -903,11 +958,35 @@ impl Gate {
             key_id: c.key_id.clone(),
         })?;
         vk.verify_strict(
-            &canonical(token.head(), g, &c.authorised_by, &c.key_id),
+            &canonical(token.head(), g, &c.authorised_by, &c.key_id, &c.notes),
             &Signature::from_bytes(&c.signature),
         )
         .map_err(|_| Rejection::BadSignature)?;
+        // The token must say what was signed: its own time and lifetime too (in this
+        // deployment's engine time), full confidence and full relevance (neither is signed,
+        // so a net must never read another value).
         let expires_here = self.deployment.engine_time(g.expires);
+        if token.t() != self.deployment.engine_time(g.issued) || token.expiry() != expires_here {
+            return Err(Rejection::Malformed {
+                field: "t/ttl (not as signed)".into(),
+            });
+        }
+        if token.confidence() != 1.0 || token.head().topics.iter().any(|t| t.relevance != 1.0) {
+            return Err(Rejection::Malformed {
+                field: "confidence/relevance (a decision has 1, not as sent)".into(),
+            });
+        }
+        let now_utc = self.deployment.utc(now);
+        if g.issued > now_utc {
+            return Err(Rejection::NotYetIssued {
+                issued: g.issued,
+                now: now_utc,
+            });
+        }
+        // From here on the verdict is about the signed token itself, as signed and in its
+        // time: its nonce is spent whatever the verdict. A copy with its envelope altered,
+        // or sent before its issue, is refused above without spending it (else anyone who
+        // saw the line could burn a genuine approval before it arrived).
         self.remember(now, &c.key_id, &g.nonce, expires_here)?;
         if c.authorised_by != k.holder {
             return Err(Rejection::NotTheHolder {
@@ -927,7 +1006,6 @@ impl Gate {
                 here: format!("{} (epoch {})", self.deployment.id, self.deployment.epoch),
             });
         }
-        let now_utc = self.deployment.utc(now);
         if !(k.valid_from..k.valid_until).contains(&now_utc) {
             return Err(Rejection::KeyNotValid { at: now_utc });
         }
@@ -938,19 +1016,6 @@ impl Gate {
             return Err(Rejection::Expired {
                 expires: g.expires,
                 now: now_utc,
-            });
-        }
-        if g.issued > now_utc {
-            return Err(Rejection::NotYetIssued {
-                issued: g.issued,
-                now: now_utc,
-            });
-        }
-        // The token must say what was signed: its own time and lifetime too, in this
-        // deployment's engine time.
-        if token.t() != self.deployment.engine_time(g.issued) || token.expiry() != expires_here {
-            return Err(Rejection::Malformed {
-                field: "t/ttl (not as signed)".into(),
             });
         }
         bound_to(g, subject, self.evidence.get(&subject.id()))?;

@@ -212,8 +212,10 @@ fn forged_altered_expired_early_unknown_revoked_and_unsigned_are_refused() {
     assert_eq!(present(&mut e, 21.0, expired), Err("expired_on_arrival"));
     let early = approval(&op, &th, "n4", 40.0, 130.0);
     assert_eq!(present(&mut e, 22.0, early.clone()), Err("not_yet_issued"));
-    // Its nonce was remembered although it was refused: it never counts later either.
-    assert_eq!(present(&mut e, 41.0, early), Err("replayed"));
+    // Sent before its time it spent nothing (else whoever saw it could burn it early): at
+    // its time it is admitted, once.
+    assert_eq!(present(&mut e, 41.0, early.clone()), Ok(()));
+    assert_eq!(present(&mut e, 41.5, early), Err("replayed"));
     let stranger = approval(
         &Key::from_seed("x", "operator/x", [3; 32]),
         &th,
@@ -233,9 +235,47 @@ fn forged_altered_expired_early_unknown_revoked_and_unsigned_are_refused() {
             .collect(),
     );
     assert_eq!(present(&mut e, 43.0, unsigned), Err("malformed"));
-    assert_eq!(decisions(&e), 0);
+    assert_eq!(decisions(&e), 1);
     // The valid original still counts.
     assert_eq!(present(&mut e, 44.0, good), Ok(()));
+}
+
+/// Outsider finding (issue 16): a copy of a genuine approval with its unsigned envelope
+/// altered (lifetime, confidence, relevance) or an annotation added was refused but spent the
+/// nonce, so the genuine one, arriving next, was refused as a replay. Now such a copy spends
+/// nothing, and annotations are signed.
+#[test]
+fn an_altered_copy_cannot_burn_the_genuine_approval() {
+    let (op, _, _, reg) = keys();
+    let mut e = engine(reg, HERE);
+    let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    let good = approval(&op, &th, "n1", 10.0, 130.0);
+    let mut longer = good.clone();
+    longer.ttl = Span(longer.ttl.0 + 1_000_000);
+    assert_eq!(present(&mut e, 11.0, longer), Err("malformed"));
+    let mut doubtful = good.clone();
+    doubtful.confidence = 0.5;
+    assert_eq!(present(&mut e, 11.0, doubtful), Err("malformed"));
+    let mut weak = good.clone();
+    let mut topics = weak.head.topics.clone();
+    topics[0].relevance = 0.2;
+    weak.head = TokenHead::new(&weak.head.label, topics, &weak.head.source);
+    assert_eq!(present(&mut e, 11.0, weak), Err("malformed"));
+    let mut annotated = good.clone();
+    let mut fields: Vec<(Arc<str>, Value)> = annotated
+        .payload
+        .iter()
+        .map(|(k, v)| (Arc::from(k), v.clone()))
+        .collect();
+    fields.push((Arc::from("area"), Value::str("anywhere")));
+    annotated.payload = Payload::new(fields);
+    assert_eq!(present(&mut e, 11.0, annotated), Err("bad_signature"));
+    assert_eq!(decisions(&e), 0);
+    assert_eq!(present(&mut e, 12.0, good), Ok(()));
+    // An annotation the signer wrote is signed with the rest and passes.
+    let g = grant_for(&th, alone(&th), &here(), "approve", "intercept", "r", u(12.0), u(130.0), "n2");
+    let noted = sign(&op, &g, vec![("scope", Value::str("sea approaches"))]);
+    assert_eq!(present(&mut e, 13.0, noted), Ok(()));
 }
 
 #[test]

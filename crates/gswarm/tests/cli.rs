@@ -465,10 +465,13 @@ fn verify_holds_on_the_shipped_net_and_a_broken_nets_counterexample_replays_in_r
         0,
         "the shipped net does not"
     );
-    // An authority counterexample: the broken net releases a mission on a denial.
+    // A net that would release a mission on a denial is refused before it is explored.
     let broken = p("verify/broken/approval-unchecked.toml");
-    let (ok, out, _) = gswarm(&["verify", &broken, "--inputs", &p("verify/coastal.toml")]);
-    assert!(!ok && out.contains("VIOLATED  authorised"), "{out}");
+    let (ok, out, err) = gswarm(&["verify", &broken, "--inputs", &p("verify/coastal.toml")]);
+    assert!(
+        !ok && err.contains("approval-unchecked.toml:198:") && err.contains("to approve"),
+        "{out}{err}"
+    );
 }
 
 /// The nominal feed as bytes, with `extra` lines inserted before its authorisation.

@@ -417,6 +417,52 @@ pub fn compile(src: &str, vars: &[VarDecl]) -> Result<Compiled, Vec<CompileError
     }
 }
 
+/// One side of an equality the net loader reads in a guard.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Term {
+    /// `a.payload.subject` is `["a", "payload", "subject"]`.
+    Path(Vec<String>),
+    Str(String),
+    Other,
+}
+
+/// The equalities `x == y` that are top-level conjuncts of `src` (every one must hold for
+/// the guard to hold); nothing under `||`, `!` or a call counts. Empty if `src` does not
+/// parse (the compiler reports that).
+pub fn conjunct_equalities(src: &str) -> Vec<(Term, Term)> {
+    fn term(e: &IdedExpr) -> Term {
+        match &e.expr {
+            Expr::Ident(n) => Term::Path(vec![n.clone()]),
+            Expr::Select(s) if !s.test => match term(&s.operand) {
+                Term::Path(mut p) => {
+                    p.push(s.field.clone());
+                    Term::Path(p)
+                }
+                _ => Term::Other,
+            },
+            Expr::Literal(LiteralValue::String(s)) => Term::Str(s.to_string()),
+            _ => Term::Other,
+        }
+    }
+    fn walk(e: &IdedExpr, out: &mut Vec<(Term, Term)>) {
+        if let Expr::Call(c) = &e.expr {
+            match (c.func_name.as_str(), c.args.as_slice(), &c.target) {
+                (op::LOGICAL_AND, [a, b], None) => {
+                    walk(a, out);
+                    walk(b, out);
+                }
+                (op::EQUALS, [a, b], None) => out.push((term(a), term(b))),
+                _ => {}
+            }
+        }
+    }
+    let mut out = Vec::new();
+    if let Ok(ast) = cel::parser::Parser::new().max_recursion_depth(64).parse(src) {
+        walk(&ast, &mut out);
+    }
+    out
+}
+
 fn line_col_to_offset(src: &str, line: isize, col: isize) -> usize {
     let mut off = 0usize;
     for (i, l) in src.split_inclusive('\n').enumerate() {

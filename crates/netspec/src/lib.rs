@@ -289,6 +289,54 @@ impl Roles {
     }
 }
 
+/// Why a mission transition's guard does not bind its decision `d` (an input from an
+/// authority place) to an approval of its subject, if it does not: among the guard's
+/// top-level conjuncts there must be `d.payload.subject == s.id`, with `s` a token the
+/// transition takes from one of that place's subject places, and `d.payload.decision ==
+/// "approve"`. Read from the guard's syntax tree, so that no other form (a comparison of
+/// the field with itself, a string, anything under `||`) passes.
+fn binding_problem(
+    roles: &Roles,
+    t: &format::Transition,
+    d: &format::Arc,
+    guard: &str,
+) -> Option<String> {
+    use expr::Term;
+    let dv = d.var.get_ref().as_str();
+    let subjects: Vec<&str> = roles
+        .authority
+        .iter()
+        .find(|a| a.place == *d.place.get_ref())
+        .map(|a| a.subjects.iter().map(String::as_str).collect())
+        .unwrap_or_default();
+    let subject_vars: Vec<&str> = t
+        .inputs
+        .iter()
+        .chain(&t.reads)
+        .filter(|a| subjects.contains(&a.place.get_ref().as_str()))
+        .map(|a| a.var.get_ref().as_str())
+        .collect();
+    let path = |p: &[&str]| Term::Path(p.iter().map(|s| s.to_string()).collect());
+    let eqs = expr::conjunct_equalities(guard);
+    let holds = |a: &Term, b: &Term| eqs.iter().any(|(x, y)| (x == a && y == b) || (x == b && y == a));
+    let decision_field = path(&[dv, "payload", SUBJECT_FIELD]);
+    if !subject_vars
+        .iter()
+        .any(|s| holds(&decision_field, &path(&[s, "id"])))
+    {
+        return Some(format!(
+            "does not bind the decision `{dv}` to its subject: it needs `{dv}.payload.{SUBJECT_FIELD} == s.id` as a conjunct, `s` a token taken from {}",
+            if subjects.is_empty() { "a subject place".to_string() } else { subjects.join(" or ") }
+        ));
+    }
+    if !holds(&path(&[dv, "payload", "decision"]), &Term::Str("approve".into())) {
+        return Some(format!(
+            "does not require the decision `{dv}` to approve: it needs `{dv}.payload.decision == \"approve\"` as a conjunct"
+        ));
+    }
+    None
+}
+
 /// The executor kinds a `[[command]]` may name.
 pub const EXECUTORS: [&str; 2] = ["quadrotor", "ugv"];
 
@@ -705,17 +753,31 @@ impl Cx<'_> {
                         t.name.get_ref(),
                         roles.authority.iter().map(|a| a.place.as_str()).collect::<Vec<_>>().join(", ")
                     )),
-                    Some(d) if !guard.contains(&format!("{}.payload.{SUBJECT_FIELD}", d.var.get_ref())) => Some(format!(
-                        "mission `{}` is produced by `{}`, whose guard does not bind the decision `{}` to its subject ({}.payload.{SUBJECT_FIELD} == …)",
-                        o.label.get_ref(),
-                        t.name.get_ref(),
-                        d.var.get_ref(),
-                        d.var.get_ref()
-                    )),
-                    Some(_) => None,
+                    Some(d) => binding_problem(&roles, t, d, guard).map(|why| {
+                        format!(
+                            "mission `{}` is produced by `{}`, whose guard {why}",
+                            o.label.get_ref(),
+                            t.name.get_ref(),
+                        )
+                    }),
                 };
                 if let Some(msg) = problem {
                     self.diag(o.label.span().start, Problem::BadValue, msg);
+                }
+            }
+        }
+        // Decisions come only from outside, through the gate: a transition that produced
+        // into an authority place would mint its own (the engine checks only outside
+        // tokens), so no net may have one.
+        for t in &raw.transitions {
+            for o in &t.outputs {
+                if roles.is_authority_place(o.place.get_ref()) {
+                    let msg = format!(
+                        "`{}` produces into the authority place `{}`: decisions enter only from outside, signed and admitted by the gate",
+                        t.name.get_ref(),
+                        o.place.get_ref()
+                    );
+                    self.diag(o.place.span().start, Problem::BadValue, msg);
                 }
             }
         }

@@ -479,3 +479,29 @@ fn the_coastal_net_declares_its_subjects_tasks_and_fleet() {
         "{err}"
     );
 }
+
+/// Outsider finding (issue 16): a transition that produced a decision straight into an
+/// authority place minted its own authorisation (the gate checks only outside tokens), and
+/// the loader loaded it. Now refused, with the output's location.
+#[test]
+fn a_net_that_mints_its_own_decision_is_refused() {
+    let text = include_str!("../../../nets/wildfire.toml");
+    let forge = text.to_string()
+        + r#"
+[[transition]]
+name = "w0_forge"
+inputs = [{ place = "fire_front", var = "f0" }]
+[[transition.output]]
+place = "orders"
+label = "DispatchOrder"
+confidence = "1.0"
+ttl_s = 300.0
+payload = { decision = "\"approve\"", mission_type = "\"suppress\"", subject = "f0.id" }
+"#;
+    let err = netspec::parse_net("forge.toml", &forge).expect_err("refused");
+    assert!(
+        err.to_string()
+            .contains("`w0_forge` produces into the authority place `orders`"),
+        "{err}"
+    );
+}

@@ -86,11 +86,21 @@ fn caught(file: &str, property: &str) -> String {
     verify::timeline(&space, v)
 }
 
+/// Transition 6 without its check that the decision approves would release a mission on a
+/// denial. The net format refuses such a net before it can run or be verified (it used to
+/// load, and only the verifier's `authorised` caught it): `authorised` now holds by
+/// construction for every net that loads, and stays an independent check of the engine.
 #[test]
-fn a_mission_released_by_a_denial_is_caught() {
-    let t = caught("verify/broken/approval-unchecked.toml", "authorised");
-    assert!(t.contains("t6_mission_release"), "{t}");
-    assert!(t.contains("never: ") && t.contains("deny"), "{t}");
+fn a_mission_released_by_a_denial_is_refused_before_it_can_run() {
+    let rel = "verify/broken/approval-unchecked.toml";
+    let err = netspec::parse_net(rel, &read(rel)).expect_err("refused");
+    let d = &err.diagnostics[0];
+    assert_eq!((d.file.as_str(), d.line), (rel, 198), "{err}");
+    assert!(
+        d.message.contains("t6_mission_release")
+            && d.message.contains("a.payload.decision == \"approve\""),
+        "{err}"
+    );
 }
 
 #[test]

@@ -37,25 +37,29 @@ fn the_wildfire_net_keeps_its_authorisation_and_reaches_its_declared_mission() {
     );
 }
 
+/// The release guard weakened so that any decision releases a sortie: refused by the net
+/// format with the guard's location, as is one that compares the decision's subject with
+/// itself instead of with the fire front (outsider findings, issue 16).
 #[test]
-fn a_sortie_released_by_a_denial_is_caught_as_unauthorised() {
+fn a_sortie_released_by_any_decision_or_an_unbound_one_is_refused() {
     let net = read("nets/wildfire.toml");
     let approve = r#"o.payload.decision == \"approve\""#;
     assert!(net.contains(approve));
-    let mutant = net.replace(approve, r#"o.payload.decision != \"\""#);
-    let out = check(&mutant);
-    let v = out
-        .violations
-        .iter()
-        .find(|v| v.property == "authorised")
-        .unwrap_or_else(|| panic!("not caught: {:#?}", out.violations));
-    let space = space();
-    let lines = verify::schedule_lines(&space, &v.schedule);
-    assert!(
-        lines.contains("\"deny\""),
-        "the counterexample delivers the denial:\n{lines}"
-    );
-    assert!(!lines.contains("\"approve\""), "and no approval:\n{lines}");
+    let any = net.replace(approve, r#"o.payload.decision != \"\""#);
+    let err = netspec::parse_net("wildfire.toml", &any).expect_err("refused");
+    assert!(err.to_string().contains("to approve"), "{err}");
+    let bind = "o.payload.subject == f.id";
+    assert!(net.contains(bind), "the shipped guard binds the order");
+    for weak in [
+        "o.payload.subject == o.payload.subject",
+        "\"o.payload.subject\" != \"\"",
+        "o.payload.subject != f.id",
+        "(o.payload.subject == f.id || true)",
+    ] {
+        let mutant = net.replace(bind, weak);
+        let err = netspec::parse_net("wildfire.toml", &mutant).expect_err(weak);
+        assert!(err.to_string().contains("to its subject"), "{weak}: {err}");
+    }
 }
 
 #[test]
