@@ -748,6 +748,11 @@ pub enum Rejection {
         bound: &'static str,
         limit: u64,
     },
+    /// An approval issued before a denial of the same subject (the same evidence) that was
+    /// admitted: the later decision stands.
+    Superseded {
+        denied_at: Utc,
+    },
 }
 
 impl Rejection {
@@ -768,6 +773,7 @@ impl Rejection {
             Rejection::Replayed { .. } => "replayed",
             Rejection::NotDelegated { .. } => "not_delegated",
             Rejection::Bound { .. } => "bound_reached",
+            Rejection::Superseded { .. } => "superseded",
         }
     }
 }
@@ -798,6 +804,10 @@ impl fmt::Display for Rejection {
             Rejection::Replayed { nonce } => write!(f, "replayed: nonce {nonce:?} was used before"),
             Rejection::NotDelegated { why } => write!(f, "not under a valid delegation: {why}"),
             Rejection::Bound { bound, limit } => write!(f, "bound {bound} = {limit} reached"),
+            Rejection::Superseded { denied_at } => write!(
+                f,
+                "issued before a denial of the same subject, issued {denied_at}: the later decision stands"
+            ),
         }
     }
 }
@@ -827,6 +837,9 @@ pub struct Gate {
     seen_by_expiry: BTreeSet<(Time, (String, String))>,
     /// Key id → expiries of its live admitted denials.
     denials: BTreeMap<String, Vec<Time>>,
+    /// Subject digest → the latest issue time of an admitted denial of it, until every
+    /// approval issued before it has expired (its issue plus [`APPROVAL_TTL_MAX_S`]).
+    denied: BTreeMap<String, Utc>,
     /// The evidence digest of every token that entered the net and has not expired (only a
     /// live token can be a subject or be bound into a new one), and the same by expiry, to
     /// forget them.
@@ -876,7 +889,12 @@ fn claim(p: &Payload) -> Result<Claim, Rejection> {
         authorised_by: s("authorised_by")?,
         key_id: s("key_id")?,
         signature: unhex::<64>(&s("signature")?).ok_or_else(|| malformed("signature"))?,
-        notes: annotations(p.iter().map(|(k, v)| (Arc::from(k), v.clone())).collect::<Vec<_>>().as_slice()),
+        notes: annotations(
+            p.iter()
+                .map(|(k, v)| (Arc::from(k), v.clone()))
+                .collect::<Vec<_>>()
+                .as_slice(),
+        ),
     })
 }
 
@@ -889,6 +907,7 @@ impl Gate {
             seen: BTreeMap::new(),
             seen_by_expiry: BTreeSet::new(),
             denials: BTreeMap::new(),
+            denied: BTreeMap::new(),
             evidence: HashMap::new(),
             evidence_expiry: BTreeSet::new(),
         }
@@ -1045,6 +1064,16 @@ impl Gate {
                     subject,
                     position_field,
                 )?;
+            }
+        }
+        // A later denial stands: an approval of the same evidence issued before it (an old
+        // approval replayed after the operator said no) is refused.
+        let horizon = (APPROVAL_TTL_MAX_S * 1e6) as i64;
+        self.denied
+            .retain(|_, at| at.0.saturating_add(horizon) > now_utc.0);
+        if let Some(at) = self.denied.get(&g.subject_digest) {
+            if g.decision == "approve" && g.issued <= *at {
+                return Err(Rejection::Superseded { denied_at: *at });
             }
         }
         match g.decision.as_str() {
@@ -1207,6 +1236,11 @@ impl Gate {
             });
         }
         live.push(expires_here);
+        let at = self
+            .denied
+            .entry(g.subject_digest.clone())
+            .or_insert(g.issued);
+        *at = (*at).max(g.issued);
         Ok(())
     }
 }

@@ -1,40 +1,52 @@
-//! Seals: a node's signature over a line it forwards to another node, so that the receiver
-//! acts only on what a registered node of the deployment sent, under that node's own name.
+//! Seals: a node's signature over a line it sends to another node, so that the receiver acts
+//! only on what a registered node of the deployment sent it, under that node's own name.
 //!
 //! A sector forwards the tokens its net fused (what the command node decides on); without a
 //! seal, any process that can publish on the bus could hand the command node a "fused" token
 //! that no sensor ever reported. A seal is made with a key registered `relay = true` (a
-//! node's key: no authority of its own, it can decide nothing) and checked against the
-//! registry: known, unrevoked, in its period, a relay, and its signature over this exact line.
-//! Which holder may send what is the receiver's rule (a sector's key for tokens under that
-//! sector's name): [`Registry::unseal`] returns the holder for it to compare.
+//! node's key: no authority of its own, it can decide nothing) over the line *and where it was
+//! sent*: the deployment and the bus address. It is checked against the registry: known,
+//! unrevoked, in its period, a relay, its signature over this line, and sent in this
+//! deployment to the address it arrived on (so a genuine message copied to another address,
+//! or into another deployment, is refused). Which holder may send what is the receiver's rule
+//! (a sector's key for tokens under that sector's name): [`Registry::unseal`] returns the
+//! holder for it to compare.
 
 use crate::{hex, unhex, Key, Registry, Utc};
 use ed25519_dalek::{Signature, Signer};
 use std::fmt;
 
 /// The seal's format tag, part of what is signed.
-pub const SEAL_FORMAT: &str = "gswarm-seal/v1";
+pub const SEAL_FORMAT: &str = "gswarm-seal/v2";
 
 #[derive(serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Sealed {
     format: String,
     key_id: String,
+    deployment: String,
+    address: String,
     line: String,
     signature: String,
 }
 
-fn canonical(key_id: &str, line: &str) -> Vec<u8> {
-    format!("{SEAL_FORMAT}\n{key_id}\n{line}").into_bytes()
+fn canonical(key_id: &str, deployment: &str, address: &str, line: &str) -> Vec<u8> {
+    serde_json::json!([SEAL_FORMAT, key_id, deployment, address, line])
+        .to_string()
+        .into_bytes()
 }
 
-/// `line` sealed with `key`: the JSON text a node publishes.
-pub fn seal(key: &Key, line: &str) -> String {
-    let sig = key.signing.sign(&canonical(&key.id, line));
+/// `line` sealed with `key` for sending to `address` in `deployment`: the JSON text a node
+/// publishes there.
+pub fn seal(key: &Key, deployment: &str, address: &str, line: &str) -> String {
+    let sig = key
+        .signing
+        .sign(&canonical(&key.id, deployment, address, line));
     serde_json::json!({
         "format": SEAL_FORMAT,
         "key_id": key.id,
+        "deployment": deployment,
+        "address": address,
         "line": line,
         "signature": hex(&sig.to_bytes()),
     })
@@ -56,6 +68,11 @@ pub enum SealError {
     },
     /// The signature does not verify: forged, or altered after sealing.
     BadSignature(String),
+    /// Genuine, but sealed for another address or deployment: a copy, not sent here.
+    Misaddressed {
+        sealed_for: String,
+        here: String,
+    },
 }
 
 impl SealError {
@@ -68,6 +85,7 @@ impl SealError {
             SealError::Revoked(_) => "revoked",
             SealError::OutOfPeriod { .. } => "out_of_period",
             SealError::BadSignature(_) => "bad_signature",
+            SealError::Misaddressed { .. } => "misaddressed",
         }
     }
 }
@@ -85,6 +103,9 @@ impl fmt::Display for SealError {
             SealError::BadSignature(k) => {
                 write!(f, "the seal of {k:?} does not verify: forged or altered")
             }
+            SealError::Misaddressed { sealed_for, here } => {
+                write!(f, "sealed for {sealed_for}, received at {here}: a copy")
+            }
         }
     }
 }
@@ -100,8 +121,15 @@ pub struct Unsealed {
 }
 
 impl Registry {
-    /// Checks a sealed message at `now` and returns its line and sealer.
-    pub fn unseal(&self, text: &str, now: Utc) -> Result<Unsealed, SealError> {
+    /// Checks a sealed message that arrived at `address` in `deployment` at `now`, and
+    /// returns its line and sealer.
+    pub fn unseal(
+        &self,
+        text: &str,
+        now: Utc,
+        deployment: &str,
+        address: &str,
+    ) -> Result<Unsealed, SealError> {
         let s: Sealed =
             serde_json::from_str(text.trim()).map_err(|e| SealError::Malformed(e.to_string()))?;
         if s.format != SEAL_FORMAT {
@@ -127,15 +155,20 @@ impl Registry {
                 now,
             });
         }
+        let form = canonical(&s.key_id, &s.deployment, &s.address, &s.line);
         let sig = unhex::<64>(&s.signature).map(|b| Signature::from_bytes(&b));
         let ok = match (k.verifying_key(), sig) {
-            (Some(vk), Some(sig)) => vk
-                .verify_strict(&canonical(&s.key_id, &s.line), &sig)
-                .is_ok(),
+            (Some(vk), Some(sig)) => vk.verify_strict(&form, &sig).is_ok(),
             _ => false,
         };
         if !ok {
             return Err(SealError::BadSignature(s.key_id));
+        }
+        if s.deployment != deployment || s.address != address {
+            return Err(SealError::Misaddressed {
+                sealed_for: format!("{} in {}", s.address, s.deployment),
+                here: format!("{address} in {deployment}"),
+            });
         }
         Ok(Unsealed {
             line: s.line,

@@ -273,7 +273,17 @@ fn an_altered_copy_cannot_burn_the_genuine_approval() {
     assert_eq!(decisions(&e), 0);
     assert_eq!(present(&mut e, 12.0, good), Ok(()));
     // An annotation the signer wrote is signed with the rest and passes.
-    let g = grant_for(&th, alone(&th), &here(), "approve", "intercept", "r", u(12.0), u(130.0), "n2");
+    let g = grant_for(
+        &th,
+        alone(&th),
+        &here(),
+        "approve",
+        "intercept",
+        "r",
+        u(12.0),
+        u(130.0),
+        "n2",
+    );
     let noted = sign(&op, &g, vec![("scope", Value::str("sea approaches"))]);
     assert_eq!(present(&mut e, 13.0, noted), Ok(()));
 }
@@ -757,4 +767,35 @@ fn a_revoked_delegation_decides_nothing_while_its_person_still_may() {
         present(&mut e, 13.0, delegated(&auto, &th, Some(again), "r2")),
         Ok(())
     );
+}
+
+/// Outsider finding (issue 16): an operator's approval, replayed after the operator denied
+/// the same threat, released the mission. A later denial stands: an approval of the same
+/// evidence issued before it is refused; a new approval issued after it counts.
+#[test]
+fn a_denial_supersedes_an_earlier_approval_of_the_same_threat() {
+    let (op, _, _, reg) = keys();
+    let mut e = engine(reg, HERE);
+    let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    let early_yes = approval(&op, &th, "yes-1", 10.0, 130.0);
+    let no = sign(
+        &op,
+        &grant_for(
+            &th,
+            alone(&th),
+            &here(),
+            "deny",
+            "intercept",
+            "civilian?",
+            u(11.0),
+            u(70.0),
+            "no-1",
+        ),
+        Vec::new(),
+    );
+    assert_eq!(present(&mut e, 11.0, no), Ok(()));
+    assert_eq!(present(&mut e, 12.0, early_yes), Err("superseded"));
+    assert_eq!(decisions(&e), 1, "only the denial");
+    let new_yes = approval(&op, &th, "yes-2", 12.0, 130.0);
+    assert_eq!(present(&mut e, 12.5, new_yes), Ok(()));
 }

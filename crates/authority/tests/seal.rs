@@ -4,6 +4,8 @@
 use authority::{seal, Key, Registry, SealError, Utc};
 
 const NOW: Utc = Utc(1_800_000_000_000_000);
+const D: &str = "deployment/test";
+const A: &str = "gswarm/s0/coord/ConfirmedThreat";
 
 fn setup() -> (Key, Key, Registry) {
     let sector = Key::from_seed("sector-s0", "sector/s0", [7; 32]);
@@ -24,45 +26,57 @@ fn setup() -> (Key, Key, Registry) {
 fn a_relay_keys_seal_vouches_for_its_exact_line_and_nothing_else() {
     let (sector, person, registry) = setup();
     let line = r#"{"at": 20.0, "token": {"label": "X"}}"#;
-    let sealed = seal(&sector, line);
-    let u = registry.unseal(&sealed, NOW).expect("valid seal");
+    let sealed = seal(&sector, D, A, line);
+    let u = registry.unseal(&sealed, NOW, D, A).expect("valid seal");
     assert_eq!((u.line.as_str(), u.holder.as_str()), (line, "sector/s0"));
 
     // The line altered after sealing (a position moved, say).
     let altered = sealed.replace("20.0", "21.0");
     assert!(matches!(
-        registry.unseal(&altered, NOW),
+        registry.unseal(&altered, NOW, D, A),
         Err(SealError::BadSignature(_))
     ));
     // No seal at all: the bare line.
     assert!(matches!(
-        registry.unseal(line, NOW),
+        registry.unseal(line, NOW, D, A),
         Err(SealError::Malformed(_))
     ));
     // Sealed by a key the registry does not know.
     let stranger = Key::from_seed("sector-s0", "sector/s0", [9; 32]);
     assert!(matches!(
-        registry.unseal(&seal(&stranger, line), NOW),
+        registry.unseal(&seal(&stranger, D, A, line), NOW, D, A),
         Err(SealError::BadSignature(_))
     ));
     let unknown = Key::from_seed("sector-s9", "sector/s9", [9; 32]);
     assert!(matches!(
-        registry.unseal(&seal(&unknown, line), NOW),
+        registry.unseal(&seal(&unknown, D, A, line), NOW, D, A),
         Err(SealError::UnknownKey(_))
     ));
     // A person's key is not a node's: it may decide, but it does not relay.
     assert!(matches!(
-        registry.unseal(&seal(&person, line), NOW),
+        registry.unseal(&seal(&person, D, A, line), NOW, D, A),
         Err(SealError::NotARelay(_))
+    ));
+    // Genuine, but copied to another address, or into another deployment.
+    assert!(matches!(
+        registry.unseal(&sealed, NOW, D, "gswarm/s1/coord/ConfirmedThreat"),
+        Err(SealError::Misaddressed { .. })
+    ));
+    assert!(matches!(
+        registry.unseal(&sealed, NOW, "deployment/other", A),
+        Err(SealError::Misaddressed { .. })
     ));
     // Revoked, and out of its period.
     let mut r = registry.clone();
     r.keys[0].revoked = true;
-    assert!(matches!(r.unseal(&sealed, NOW), Err(SealError::Revoked(_))));
+    assert!(matches!(
+        r.unseal(&sealed, NOW, D, A),
+        Err(SealError::Revoked(_))
+    ));
     let mut r = registry.clone();
     r.keys[0].valid_until = Utc(NOW.0 - 1);
     assert!(matches!(
-        r.unseal(&sealed, NOW),
+        r.unseal(&sealed, NOW, D, A),
         Err(SealError::OutOfPeriod { .. })
     ));
 }

@@ -22,7 +22,9 @@
 //!                              # simulated one, which only a simulated command node accepts);
 //!                              # command with db: the automaton's key
 //! relay_key = "cmd-relay.key"  # command with db: seals its tasks (default: the simulated one)
-//! registry = "registry.toml"   # command with db: keys; vehicle: whose sealed tasks it takes
+//! registry = "registry.toml"   # command with db: keys; sector, vehicle: whose seals count
+//! deployment = "site-7"        # what seals are bound to (default: the simulated deployment's);
+//! epoch = "2027-06-01T00:00:00Z"  # with `epoch`; a recording command node needs both
 //! ```
 //!
 //! Each node prints what it does as JSON lines on standard output (`mission`, `task`,
@@ -223,6 +225,14 @@ pub fn run(path: &Path) -> Result<()> {
         }
         "command" if c.db.is_some() => return recording_command(&c, &spec, bus, deadline),
         "command" => {
+            // Without a store it is the simulated command node (public keys); real keys
+            // belong to a recording one.
+            if c.key.is_some() || c.registry.is_some() || c.relay_key.is_some() {
+                bail!(
+                    "{}: a command node with `key`, `relay_key` or `registry` needs `db` (without one it is the simulated command node)",
+                    path.display()
+                );
+            }
             let keys = mesh::deploy::simulated_command(&c.sectors);
             let mut node = CommandNode::new(&spec, keys).map_err(|e| anyhow!("{e}"))?;
             for e in CommandNode::subscriptions(routing) {
@@ -235,7 +245,7 @@ pub fn run(path: &Path) -> Result<()> {
                 if second.elapsed() >= Duration::from_secs(1) {
                     second = Instant::now();
                     let at = c.clock_s + started.elapsed().as_secs_f64();
-                    for (k, body) in CommandNode::heartbeats(&sectors, at) {
+                    for (k, body) in node.heartbeats(&sectors, at) {
                         bus.put(&k, &body);
                     }
                 }
@@ -268,18 +278,9 @@ pub fn run(path: &Path) -> Result<()> {
                     fleet.len().saturating_sub(1)
                 )
             })?;
-            // Whose tasks it acts on: a command node's relay key in its registry file, or the
-            // simulated command node's.
-            let registry = match &c.registry {
-                Some(p) => {
-                    let text = crate::files::read(p, crate::files::FileKind::Registry)?;
-                    authority::Registry::parse(&p.display().to_string(), &text)
-                        .map_err(|e| anyhow!("{}", e.join("; ")))?
-                }
-                None => mesh::deploy::simulated_command(&[]).registry,
-            };
-            let mut node =
-                VehicleNode::new(&c.sector, name, &spec.roles, std::sync::Arc::new(registry));
+            // Whose tasks and heartbeats it acts on: a command node's relay key in its
+            // registry file (in its deployment), or the simulated command node's.
+            let mut node = VehicleNode::new(&c.sector, name, &spec.roles, seals(&c, None)?);
             for e in node.subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
@@ -380,6 +381,30 @@ fn node_spec(c: &NodeConfig) -> Result<netspec::NetSpec> {
     })
 }
 
+/// What a node seals with and checks against: `key`, the configured `deployment` and
+/// `epoch` (default: the simulated deployment's), and the `registry` file's relay keys (default:
+/// the simulated deployment's, whose secrets are public).
+fn seals(c: &NodeConfig, key: Option<authority::Key>) -> Result<mesh::deploy::Seals> {
+    let mut s = mesh::deploy::Seals::simulated(
+        key,
+        std::sync::Arc::new(mesh::deploy::simulated_command(&c.sectors).registry),
+    );
+    if let Some(p) = &c.registry {
+        let text = crate::files::read(p, crate::files::FileKind::Registry)?;
+        s.registry = std::sync::Arc::new(
+            authority::Registry::parse(&p.display().to_string(), &text)
+                .map_err(|e| anyhow!("{}", e.join("; ")))?,
+        );
+    }
+    if let Some(d) = &c.deployment {
+        s.deployment = d.clone();
+    }
+    if let Some(e) = &c.epoch {
+        s.epoch = authority::Utc::parse(e).map_err(|e| anyhow!("epoch: {e}"))?;
+    }
+    Ok(s)
+}
+
 fn sector_node(c: &NodeConfig, spec: &netspec::NetSpec, path: &Path) -> Result<SectorNode> {
     // The relay key it seals its forwards with: its own key file, or the simulated one
     // (whose secret is public: only the simulated command node registers it).
@@ -388,7 +413,8 @@ fn sector_node(c: &NodeConfig, spec: &netspec::NetSpec, path: &Path) -> Result<S
             .map_err(|e| anyhow!("{}: {e:?}", p.display()))?,
         None => mesh::deploy::simulated_sector_key(&c.sector),
     };
-    let mut node = SectorNode::new(spec, &c.sector, key).map_err(|e| anyhow!("{e}"))?;
+    let mut node =
+        SectorNode::new(spec, &c.sector, seals(c, Some(key))?).map_err(|e| anyhow!("{e}"))?;
     if !c.wedges.is_empty() {
         let map = mesh::sectors::SectorMap::new(c.wedges.clone(), c.border_margin_deg)
             .map_err(|e| anyhow!("{}: {e}", path.display()))?;
@@ -465,7 +491,7 @@ fn sectors_in_store(db: &Path) -> std::collections::BTreeMap<String, String> {
 /// A mission's tasks (the net made them; the node's record holds them) for its sector's
 /// vehicles, as input-event lines on each vehicle's task key.
 fn task_lines(
-    relay: &authority::Key,
+    relay: &mesh::deploy::Seals,
     roles: &netspec::Roles,
     sector: &str,
     tasks: &[std::sync::Arc<tbcspn::Token>],
@@ -478,10 +504,9 @@ fn task_lines(
                 return None;
             };
             let vehicle = mesh::deploy::vehicle_id(sector, name);
-            Some((
-                mesh::keys::task(sector, &vehicle),
-                authority::seal(relay, &netspec::input_line(t.t(), t)).into_bytes(),
-            ))
+            let key = mesh::keys::task(sector, &vehicle);
+            let body = relay.seal(&key, &netspec::input_line(t.t(), t));
+            Some((key, body))
         })
         .collect()
 }
@@ -562,10 +587,21 @@ fn recording_command(
         .roles;
     // The relay key its tasks are sealed with: its own key file, or the simulated one
     // (which only vehicles without a registry of their own accept).
-    let relay = std::rc::Rc::new(match &c.relay_key {
+    let relay_key = match &c.relay_key {
         Some(p) => authority::Key::from_file(&crate::files::read(p, crate::files::FileKind::Key)?)
             .map_err(|e| anyhow!("{}: {e:?}", p.display()))?,
         None => mesh::deploy::simulated_command_relay_key(),
+    };
+    // Seals bound to the store's deployment (configure the same `deployment` and `epoch` on
+    // its sectors and vehicles), checked against the node's registry.
+    let Some(dep) = deployment.clone() else {
+        bail!("a recording command node needs `deployment` (and `epoch`): its sectors and vehicles seal their messages for it");
+    };
+    let relay = std::rc::Rc::new(mesh::deploy::Seals {
+        key: Some(std::sync::Arc::new(relay_key)),
+        deployment: dep.id.clone(),
+        epoch: dep.epoch,
+        registry: std::sync::Arc::new(reg.clone()),
     });
     let deliver = {
         let (sectors, out, unacked) = (sectors.clone(), bus.clone(), unacked.clone());
@@ -638,7 +674,7 @@ fn recording_command(
         if second.elapsed() >= Duration::from_secs(1) {
             second = Instant::now();
             let at = c.clock_s + started.elapsed().as_secs_f64();
-            for (k, body) in CommandNode::heartbeats(&c.sectors, at) {
+            for (k, body) in mesh::deploy::heartbeats(&relay, &c.sectors, at) {
                 bus.borrow_mut().put(&k, &body);
             }
             for ((k, _), body) in unacked.borrow().iter() {
@@ -661,8 +697,8 @@ fn recording_command(
             }
             // Only what a registered sector sealed, under its own name; anything else is
             // recorded as refused and goes no further.
-            let now_utc = node.deployment().utc(node.engine().now());
-            let text = match mesh::deploy::unseal_forward(&reg, now_utc, parts[1], &p) {
+            let at = node.engine().now().as_secs_f64();
+            let text = match mesh::deploy::unseal_forward(&relay, &k, at, parts[1], &p) {
                 Ok(line) => line,
                 Err((kind, detail)) => {
                     let why = format!("forward on {k} refused ({kind}): {detail}");
@@ -680,8 +716,8 @@ fn recording_command(
                 continue;
             };
             let target = target.to_string();
-            bus.borrow_mut()
-                .put(&mesh::keys::ack(parts[1]), target.as_bytes());
+            let ack = mesh::keys::ack(parts[1]);
+            bus.borrow_mut().put(&ack, &relay.seal(&ack, &target));
             // Already recorded (sent again after a partition or a restart): nothing twice.
             let has = |label: &str| {
                 node.record().tokens_labelled(label).iter().any(

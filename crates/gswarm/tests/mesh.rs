@@ -348,6 +348,12 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
             dir.join("delegation.json").display()
         ),
     );
+    // The sectors and vehicles check seals against the same registry, in the command node's
+    // deployment.
+    let sealing = format!(
+        "registry = \"{}\"\ndeployment = \"mesh-test/command\"\nepoch = \"2026-01-01T00:00:00Z\"",
+        dir.join("registry.toml").display()
+    );
     let mut procs = vec![spawn(&dir, "router", &base("router", ""), &tx)];
     std::thread::sleep(Duration::from_millis(500));
     for s in ["s0", "s1"] {
@@ -359,7 +365,7 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
             &base(
                 "sector",
                 &format!(
-                    "sector = \"{s}\"\ndb = \"{}\"\nkey = \"{}\"",
+                    "sector = \"{s}\"\ndb = \"{}\"\nkey = \"{}\"\n{sealing}",
                     db.display(),
                     dir.join(format!("{s}.key")).display()
                 ),
@@ -372,10 +378,7 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
                 &format!("vehicle-{s}-{slot}"),
                 &base(
                     "vehicle",
-                    &format!(
-                        "sector = \"{s}\"\nslot = {slot}\nregistry = \"{}\"",
-                        dir.join("registry.toml").display()
-                    ),
+                    &format!("sector = \"{s}\"\nslot = {slot}\n{sealing}"),
                 ),
                 &tx,
             ));

@@ -96,14 +96,17 @@ pub struct SectorNode {
     record: Option<tbcspn::Record>,
     /// The labels forwarded upward: what the net's authority places decide on.
     forward: Vec<String>,
-    /// The sector's relay key: every forward is sealed with it ([`authority::seal`]).
-    key: authority::Key,
+    /// Its relay key seals every forward; acknowledgements count only if a command node's
+    /// relay key sealed them.
+    seals: Seals,
+    /// Acknowledgements refused (unsealed, forged, copied), with why.
+    pub refused: Vec<String>,
 }
 
 impl SectorNode {
-    /// The sector `name` running `spec`, sealing its forwards with `key` (a relay key whose
-    /// holder is `sector/<name>`).
-    pub fn new(spec: &NetSpec, name: &str, key: authority::Key) -> Result<SectorNode, DeployError> {
+    /// The sector `name` running `spec`, sealing its forwards with `seals`' key (a relay key
+    /// whose holder is `sector/<name>`).
+    pub fn new(spec: &NetSpec, name: &str, seals: Seals) -> Result<SectorNode, DeployError> {
         Ok(SectorNode {
             name: name.to_string(),
             engine: Engine::new(spec.build().map_err(DeployError::Net)?, config()),
@@ -114,7 +117,8 @@ impl SectorNode {
             borders_received: 0,
             record: None,
             forward: subject_labels(&spec.roles),
-            key,
+            seals,
+            refused: Vec::new(),
         })
     }
 
@@ -164,9 +168,16 @@ impl SectorNode {
 
     pub fn on(&mut self, key: &str, payload: &[u8]) -> Out {
         if key == keys::ack(&self.name) {
-            let target = String::from_utf8_lossy(payload).to_string();
-            for o in self.outbox.iter_mut().filter(|o| o.2 == target) {
-                o.3 = true;
+            // A forged acknowledgement would stop the resending of a threat the command
+            // node never heard of: only a command node's sealed one counts.
+            let at = self.engine.now().as_secs_f64();
+            match self.seals.open(key, payload, at, COMMAND_RELAY_HOLDER) {
+                Ok(target) => {
+                    for o in self.outbox.iter_mut().filter(|o| o.2 == target) {
+                        o.3 = true;
+                    }
+                }
+                Err((kind, why)) => self.refused.push(format!("{kind}: {why}")),
             }
             return Vec::new();
         }
@@ -240,8 +251,7 @@ impl SectorNode {
                                 ttl: t.ttl(),
                                 payload: tbcspn::Payload::new(payload),
                             };
-                            let line =
-                                authority::seal(&self.key, &draft_line(x.t, &d)).into_bytes();
+                            let line = self.seals.seal(&key, &draft_line(x.t, &d));
                             let target = payload_str(t, "target");
                             self.outbox.push((key.clone(), line.clone(), target, false));
                             up.push((key, line));
@@ -280,10 +290,9 @@ pub struct CommandNode {
     key: authority::Key,
     /// That delegation, as its JSON text ([`authority::Delegation`]).
     delegation: String,
-    /// The registry the gate checks decisions against, and seals of forwards too.
-    registry: authority::Registry,
-    /// Seals the tasks it sends.
-    relay: authority::Key,
+    /// Its relay key seals the tasks, acknowledgements and heartbeats it sends; sectors'
+    /// forwards count only if their relay keys sealed them.
+    seals: Seals,
     signed: u64,
 }
 
@@ -403,29 +412,83 @@ pub fn simulated_command_relay_key() -> authority::Key {
     authority::Key::from_seed("command-relay/sim", COMMAND_RELAY_HOLDER, [44; 32])
 }
 
+/// What a node seals what it sends with and checks what it receives against: its relay key
+/// (none for a node that only receives), the deployment seals are bound to, the epoch its
+/// times are counted from (a key's period is checked at `epoch` + the node's time), and the
+/// registry of the relay keys it accepts.
+#[derive(Clone, Debug)]
+pub struct Seals {
+    pub key: Option<Arc<authority::Key>>,
+    pub deployment: String,
+    pub epoch: authority::Utc,
+    pub registry: Arc<authority::Registry>,
+}
+
+impl Seals {
+    /// The simulated deployment's: [`COMMAND_DEPLOYMENT`] from [`COMMAND_EPOCH`], checked
+    /// against `registry`, sealing with `key`.
+    pub fn simulated(key: Option<authority::Key>, registry: Arc<authority::Registry>) -> Seals {
+        Seals {
+            key: key.map(Arc::new),
+            deployment: COMMAND_DEPLOYMENT.into(),
+            epoch: COMMAND_EPOCH,
+            registry,
+        }
+    }
+
+    /// `line` sealed for `address`, as the bytes to publish there (the bare line for a node
+    /// without a key, which every receiver refuses).
+    pub fn seal(&self, address: &str, line: &str) -> Vec<u8> {
+        match &self.key {
+            Some(k) => authority::seal(k, &self.deployment, address, line).into_bytes(),
+            None => line.as_bytes().to_vec(),
+        }
+    }
+
+    /// The line `payload` carries, if it was sealed for `address` in this deployment by a
+    /// registered relay key of `holder`, valid at the node's time `at_s`.
+    pub fn open(
+        &self,
+        address: &str,
+        payload: &[u8],
+        at_s: f64,
+        holder: &str,
+    ) -> Result<String, (&'static str, String)> {
+        let now = self.epoch.plus_secs(at_s.max(0.0));
+        let u = self
+            .registry
+            .unseal(
+                &String::from_utf8_lossy(payload),
+                now,
+                &self.deployment,
+                address,
+            )
+            .map_err(|e| (e.kind(), e.to_string()))?;
+        if u.holder != holder {
+            return Err((
+                "wrong_sender",
+                format!("sealed by {:?} ({}), not by {holder}", u.key_id, u.holder),
+            ));
+        }
+        Ok(u.line)
+    }
+}
+
 /// The line sector `sector` forwarded in `payload` (the bus key names the sector), if its
 /// seal is valid at `now` against `registry` (a registered relay key, unrevoked, in its
 /// period) and the key's holder is that sector and the source of every token in the line.
 /// Every command node takes its sectors' forwards through this one check; a refusal is
 /// `(kind, detail)` for the record.
 pub fn unseal_forward(
-    registry: &authority::Registry,
-    now: authority::Utc,
+    seals: &Seals,
+    address: &str,
+    at_s: f64,
     sector: &str,
     payload: &[u8],
 ) -> Result<String, (&'static str, String)> {
-    let text = String::from_utf8_lossy(payload);
-    let u = registry
-        .unseal(&text, now)
-        .map_err(|e| (e.kind(), e.to_string()))?;
     let name = format!("sector/{sector}");
-    if u.holder != name {
-        return Err((
-            "wrong_sender",
-            format!("sealed by {:?} ({}), not by {name}", u.key_id, u.holder),
-        ));
-    }
-    let foreign = parse_inputs(&u.line)
+    let line = seals.open(address, payload, at_s, &name)?;
+    let foreign = parse_inputs(&line)
         .into_iter()
         .filter_map(Result::ok)
         .filter_map(|e| e.token)
@@ -436,7 +499,7 @@ pub fn unseal_forward(
             format!("{name} sealed a token of {:?}", d.head.source),
         ));
     }
-    Ok(u.line)
+    Ok(line)
 }
 
 /// Seconds without a heartbeat before a tasked vehicle falls back.
@@ -453,7 +516,8 @@ impl CommandNode {
             registry,
             delegation,
         } = keys;
-        let gate = authority::Gate::new(registry.clone(), command_deployment());
+        let seals = Seals::simulated(Some(relay), Arc::new(registry.clone()));
+        let gate = authority::Gate::new(registry, command_deployment());
         let spec = command_spec(spec)?;
         let standing =
             authority::Delegation::parse(&delegation).map_err(DeployError::Delegation)?;
@@ -466,8 +530,7 @@ impl CommandNode {
             authorised: BTreeSet::new(),
             key,
             delegation,
-            registry,
-            relay,
+            seals,
             signed: 0,
         })
     }
@@ -487,7 +550,7 @@ impl CommandNode {
             return (out, happened); // summaries: situational awareness only
         }
         let sector = parts[1].to_string();
-        let text = match self.unseal(&sector, payload) {
+        let text = match self.unseal(key, &sector, payload) {
             Ok(line) => line,
             Err((kind, detail)) => {
                 // Recorded in the engine's record, and told to the caller; nothing else.
@@ -514,7 +577,8 @@ impl CommandNode {
                 Some(tbcspn::Value::Str(s)) => s.to_string(),
                 _ => continue,
             };
-            out.push((keys::ack(&sector), target.clone().into_bytes()));
+            let ack = keys::ack(&sector);
+            out.push((ack.clone(), self.seals.seal(&ack, &target)));
             // A copy of a threat already handled (sent again after a partition): only the
             // acknowledgement; nothing is released twice.
             if self.authorised.contains(&target) {
@@ -589,8 +653,8 @@ impl CommandNode {
                         // that name takes it.
                         let name = payload_str(t, &task.vehicle);
                         let key = keys::task(&sector, &vehicle_id(&sector, &name));
-                        let sealed = authority::seal(&self.relay, &input_line(x.t, t));
-                        out.push((key, sealed.into_bytes()));
+                        let sealed = self.seals.seal(&key, &input_line(x.t, t));
+                        out.push((key, sealed));
                     }
                 }
             }
@@ -598,23 +662,33 @@ impl CommandNode {
         (out, happened)
     }
 
-    fn unseal(&self, sector: &str, payload: &[u8]) -> Result<String, (&'static str, String)> {
-        let now = command_deployment().utc(self.engine.now());
-        unseal_forward(&self.registry, now, sector, payload)
+    fn unseal(
+        &self,
+        address: &str,
+        sector: &str,
+        payload: &[u8],
+    ) -> Result<String, (&'static str, String)> {
+        let at = self.engine.now().as_secs_f64();
+        unseal_forward(&self.seals, address, at, sector, payload)
     }
 
-    /// One heartbeat per sector.
-    pub fn heartbeats(sectors: &[String], at: f64) -> Out {
-        sectors
-            .iter()
-            .map(|s| {
-                (
-                    keys::heartbeat(s),
-                    serde_json::json!({"at": at}).to_string().into_bytes(),
-                )
-            })
-            .collect()
+    /// One sealed heartbeat per sector, at the command node's time `at`.
+    pub fn heartbeats(&self, sectors: &[String], at: f64) -> Out {
+        heartbeats(&self.seals, sectors, at)
     }
+}
+
+/// One heartbeat per sector at `at` (the command node's time), sealed with `seals`' key:
+/// every command node sends its heartbeats through this.
+pub fn heartbeats(seals: &Seals, sectors: &[String], at: f64) -> Out {
+    sectors
+        .iter()
+        .map(|s| {
+            let k = keys::heartbeat(s);
+            let body = seals.seal(&k, &serde_json::json!({"at": at}).to_string());
+            (k, body)
+        })
+        .collect()
 }
 
 /// A vehicle's worker: acts on its own task key only.
@@ -625,8 +699,12 @@ pub struct VehicleNode {
     declared: Vec<netspec::TaskInfo>,
     /// Its name in the net's fleet: a task for another vehicle is not its.
     name: String,
-    /// Whose seals it accepts: a relay key of [`COMMAND_RELAY_HOLDER`] registered here.
-    registry: Arc<authority::Registry>,
+    /// Whose seals it accepts: a relay key of [`COMMAND_RELAY_HOLDER`] in their registry,
+    /// in their deployment.
+    seals: Seals,
+    /// Its own clock (seconds), from its watchdog: a key's period is checked against it,
+    /// never against a time another node sent.
+    clock: f64,
     /// Tasks refused (unsealed, forged, another vehicle's), with why.
     pub refused: Vec<String>,
     pub sector: String,
@@ -641,18 +719,15 @@ pub struct VehicleNode {
 
 impl VehicleNode {
     /// The vehicle `name` of the net's fleet (whose tasks `roles` declares) in `sector`.
-    /// It acts only on tasks sealed by a command node's relay key registered in `registry`.
-    pub fn new(
-        sector: &str,
-        name: &str,
-        roles: &netspec::Roles,
-        registry: Arc<authority::Registry>,
-    ) -> VehicleNode {
+    /// It acts only on tasks and heartbeats sealed by a command node's relay key that
+    /// `seals` accepts.
+    pub fn new(sector: &str, name: &str, roles: &netspec::Roles, seals: Seals) -> VehicleNode {
         let id = vehicle_id(sector, name);
         VehicleNode {
             declared: roles.tasks.clone(),
             name: name.to_string(),
-            registry,
+            seals,
+            clock: 0.0,
             refused: Vec::new(),
             key: Arc::from(keys::task(sector, &id)),
             id,
@@ -683,7 +758,13 @@ impl VehicleNode {
 
     /// The link watchdog, once a second: a tasked vehicle that has not heard the command
     /// node for `LINK_TIMEOUT_S` falls back.
+    /// Its own clock moves on to `now` (seconds; it never goes back).
+    pub fn advance_clock(&mut self, now: f64) {
+        self.clock = self.clock.max(now);
+    }
+
     pub fn tick(&mut self, now: f64) -> Option<Happening> {
+        self.advance_clock(now);
         if self.tasked && now - self.last_heard > LINK_TIMEOUT_S {
             self.tasked = false;
             self.fallbacks += 1;
@@ -698,8 +779,21 @@ impl VehicleNode {
 
     pub fn on(&mut self, key: &str, payload: &[u8]) -> Option<Happening> {
         if key == keys::heartbeat(&self.sector) {
-            let v: serde_json::Value = serde_json::from_slice(payload).unwrap_or_default();
-            if let Some(at) = v["at"].as_f64() {
+            // A forged heartbeat would keep a cut-off vehicle on its task: only a command
+            // node's sealed one counts, and never one from beyond the link timeout ahead of
+            // the vehicle's own clock.
+            let line = match self
+                .seals
+                .open(key, payload, self.clock, COMMAND_RELAY_HOLDER)
+            {
+                Ok(l) => l,
+                Err((kind, why)) => return Some(self.refuse(kind, why)),
+            };
+            let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
+            if let Some(at) = v["at"]
+                .as_f64()
+                .filter(|a| *a <= self.clock + LINK_TIMEOUT_S)
+            {
                 self.last_heard = self.last_heard.max(at);
             }
             return None;
@@ -707,14 +801,12 @@ impl VehicleNode {
         if *key != *self.key {
             return None;
         }
-        let now = COMMAND_EPOCH.plus_secs(self.last_heard.max(0.0));
-        let text = match self.registry.unseal(&String::from_utf8_lossy(payload), now) {
-            Ok(u) if u.holder == COMMAND_RELAY_HOLDER => u.line,
-            Ok(u) => {
-                let why = format!("sealed by {} ({}), not a command node", u.key_id, u.holder);
-                return Some(self.refuse("wrong_sender", why));
-            }
-            Err(e) => return Some(self.refuse(e.kind(), e.to_string())),
+        let text = match self
+            .seals
+            .open(key, payload, self.clock, COMMAND_RELAY_HOLDER)
+        {
+            Ok(l) => l,
+            Err((kind, why)) => return Some(self.refuse(kind, why)),
         };
         let d = parse_inputs(&text)
             .into_iter()
@@ -882,13 +974,8 @@ impl<B: Bus> Deployment<B> {
         sectors: usize,
         per_sector: usize,
     ) -> Result<Deployment<B>, DeployError> {
-        let s: Vec<SectorNode> = (0..sectors)
-            .map(|k| {
-                let name = format!("s{k}");
-                SectorNode::new(spec, &name, simulated_sector_key(&name))
-            })
-            .collect::<Result<_, _>>()?;
-        Deployment::assemble(bus, routing, spec, s, per_sector)
+        let names: Vec<String> = (0..sectors).map(|k| format!("s{k}")).collect();
+        Deployment::assemble(bus, routing, spec, &names, None, per_sector)
     }
 
     /// One site shared by the map's sectors (in its order): reports near a boundary are
@@ -900,38 +987,43 @@ impl<B: Bus> Deployment<B> {
         map: SectorMap,
         per_sector: usize,
     ) -> Result<Deployment<B>, DeployError> {
-        let map = Arc::new(map);
-        let s: Vec<SectorNode> = map
-            .wedges()
-            .iter()
-            .map(|w| {
-                SectorNode::new(spec, &w.sector, simulated_sector_key(&w.sector))
-                    .map(|n| n.with_map(map.clone()))
-            })
-            .collect::<Result<_, _>>()?;
-        Deployment::assemble(bus, routing, spec, s, per_sector)
+        let names: Vec<String> = map.wedges().iter().map(|w| w.sector.clone()).collect();
+        Deployment::assemble(bus, routing, spec, &names, Some(Arc::new(map)), per_sector)
     }
 
     pub fn sector(&self, k: usize) -> &SectorNode {
         &self.sectors[k]
     }
 
+    /// The simulated deployment: every node's relay key registered in one registry, which
+    /// every node checks seals against.
     fn assemble(
         mut bus: B,
         routing: Routing,
         spec: &NetSpec,
-        s: Vec<SectorNode>,
+        names: &[String],
+        map: Option<Arc<SectorMap>>,
         per_sector: usize,
     ) -> Result<Deployment<B>, DeployError> {
-        let sectors = s.len();
-        let names: Vec<String> = s.iter().map(|x| x.name.clone()).collect();
-        let keys = simulated_command(&names);
+        let sectors = names.len();
+        let keys = simulated_command(names);
         let registry = Arc::new(keys.registry.clone());
+        let s: Vec<SectorNode> = names
+            .iter()
+            .map(|name| {
+                let seals = Seals::simulated(Some(simulated_sector_key(name)), registry.clone());
+                let node = SectorNode::new(spec, name, seals)?;
+                Ok(match &map {
+                    Some(m) => node.with_map(m.clone()),
+                    None => node,
+                })
+            })
+            .collect::<Result<_, DeployError>>()?;
         let command = CommandNode::new(spec, keys)?;
         // The net's fleet first; a sector with more vehicles than the net names has spares
         // (`spare-3`, …), which no task names (the scale study's larger sectors).
         let fleet = &spec.roles.fleet;
-        let names: Vec<String> = (0..per_sector)
+        let vehicle_names: Vec<String> = (0..per_sector)
             .map(|k| {
                 fleet
                     .get(k)
@@ -939,13 +1031,14 @@ impl<B: Bus> Deployment<B> {
                     .unwrap_or_else(|| format!("spare-{k}"))
             })
             .collect();
+        let seals = Seals::simulated(None, registry);
         let vehicles: Vec<VehicleNode> = s
             .iter()
             .flat_map(|x| {
-                let registry = registry.clone();
-                names
+                vehicle_names
                     .iter()
-                    .map(move |name| VehicleNode::new(&x.name, name, &spec.roles, registry.clone()))
+                    .map(|name| VehicleNode::new(&x.name, name, &spec.roles, seals.clone()))
+                    .collect::<Vec<_>>()
             })
             .collect();
         for (k, x) in s.iter().enumerate() {
@@ -1001,7 +1094,10 @@ impl<B: Bus> Deployment<B> {
     pub fn tick(&mut self, now: f64) {
         let names: Vec<String> = self.sectors.iter().map(|s| s.name.clone()).collect();
         let command = self.sectors.len();
-        for (k, body) in CommandNode::heartbeats(&names, now) {
+        for v in &mut self.vehicles {
+            v.advance_clock(now);
+        }
+        for (k, body) in self.command.heartbeats(&names, now) {
             self.bus.put_from(command, &k, &body);
         }
         for i in 0..self.sectors.len() {

@@ -363,14 +363,19 @@ fn reports_far_from_a_boundary_never_cross_sectors() {
 
 /// Issue 16: the command node used to inject an unsigned Authorisation past any gate for
 /// whatever ConfirmedThreat came over the bus. Now a forward is acted on only if its sector's
-/// registered relay key sealed that exact line under the sector's own name, and the standing
-/// delegation's decision is checked by the gate against the threat token's own position:
-/// an unsealed threat, one sealed by another sector, one altered after sealing, and one a
-/// (compromised) sector sealed with a position over the harbour are each refused with their
-/// reason and release nothing; the genuine one over the sea is released exactly once.
+/// registered relay key sealed that exact line, for that address in this deployment, under
+/// the sector's own name, and the standing delegation's decision is checked by the gate
+/// against the threat token's own position: an unsealed threat, one sealed by another
+/// sector, one altered after sealing, a genuine one copied to another sector's address or
+/// from another deployment, and one a (compromised) sector sealed with a position over the
+/// harbour are each refused with their reason and release nothing; the genuine one over the
+/// sea is released exactly once. The vehicles likewise (outsider findings: a genuine task
+/// copied to another sector's vehicle was acted on; one forged heartbeat stopped a vehicle
+/// from ever taking a task again).
 #[test]
 fn a_forged_or_unsealed_confirmed_threat_from_the_bus_is_refused_and_the_genuine_one_released_once()
 {
+    use mesh::deploy::{Seals, COMMAND_DEPLOYMENT};
     let sectors = vec!["s0".to_string(), "s1".to_string()];
     let keys = mesh::deploy::simulated_command(&sectors);
     let registry = std::sync::Arc::new(keys.registry.clone());
@@ -383,6 +388,9 @@ fn a_forged_or_unsealed_confirmed_threat_from_the_bus_is_refused_and_the_genuine
     let s0 = mesh::deploy::simulated_sector_key("s0");
     let s1 = mesh::deploy::simulated_sector_key("s1");
     let key = "gswarm/s0/coord/ConfirmedThreat";
+    let key1 = "gswarm/s1/coord/ConfirmedThreat";
+    let seal =
+        |k: &authority::Key, at: &str, line: &str| authority::seal(k, COMMAND_DEPLOYMENT, at, line);
     let refused = |h: &[Happening]| -> Vec<&'static str> {
         h.iter()
             .filter_map(|x| match x {
@@ -396,27 +404,33 @@ fn a_forged_or_unsealed_confirmed_threat_from_the_bus_is_refused_and_the_genuine
             .filter(|x| matches!(x, Happening::Mission { .. }))
             .count()
     };
+    let sea = threat("trk-sea", 800.0, 2400.0);
     // Unsealed: what any process on the bus could publish.
-    let (out, h) = node.on(key, threat("trk-sea", 800.0, 2400.0).as_bytes());
+    let (out, h) = node.on(key, sea.as_bytes());
     assert_eq!(refused(&h), vec!["unsealed"], "{h:?}");
     assert_eq!((missions(&h), out.len()), (0, 0), "{h:?}");
-    // Sealed by s1 but published as s0's, and s1's forward of a token under s0's name.
-    let by_s1 = authority::seal(&s1, &threat("trk-sea", 800.0, 2400.0));
-    let (_, h) = node.on(key, by_s1.as_bytes());
+    // s1's key sealing a forward for s0's address, and for its own of a token under s0's name.
+    let (_, h) = node.on(key, seal(&s1, key, &sea).as_bytes());
     assert_eq!(refused(&h), vec!["wrong_sender"], "{h:?}");
-    let (_, h) = node.on("gswarm/s1/coord/ConfirmedThreat", by_s1.as_bytes());
+    let (_, h) = node.on(key1, seal(&s1, key1, &sea).as_bytes());
     assert_eq!(refused(&h), vec!["wrong_sender"], "{h:?}");
     // Sealed by s0, then its position moved after sealing.
-    let moved = authority::seal(&s0, &threat("trk-sea", 800.0, 2400.0)).replace("2400", "2500");
+    let moved = seal(&s0, key, &sea).replace("2400", "2500");
     let (_, h) = node.on(key, moved.as_bytes());
     assert_eq!(refused(&h), vec!["bad_signature"], "{h:?}");
+    // s0's genuine forward copied to s1's address, and one sealed in another deployment.
+    let (_, h) = node.on(key1, seal(&s0, key, &sea).as_bytes());
+    assert_eq!(refused(&h), vec!["misaddressed"], "{h:?}");
+    let elsewhere = authority::seal(&s0, "another/deployment", key, &sea);
+    let (_, h) = node.on(key, elsewhere.as_bytes());
+    assert_eq!(refused(&h), vec!["misaddressed"], "{h:?}");
     // Sealed by s0 with a position over the harbour: the gate refuses the decision.
-    let harbour = authority::seal(&s0, &threat("trk-forged", 0.0, -300.0));
+    let harbour = seal(&s0, key, &threat("trk-forged", 0.0, -300.0));
     let (_, h) = node.on(key, harbour.as_bytes());
     assert!(refused(&h).contains(&"out_of_scope"), "{h:?}");
     assert_eq!(missions(&h), 0, "{h:?}");
     // The genuine forward over the sea: one mission, its three tasks; again: nothing more.
-    let genuine = authority::seal(&s0, &threat("trk-sea", 800.0, 2400.0));
+    let genuine = seal(&s0, key, &sea);
     let (out, h) = node.on(key, genuine.as_bytes());
     assert_eq!((missions(&h), refused(&h).len()), (1, 0), "{h:?}");
     let tasks: Vec<&String> = out
@@ -432,9 +446,15 @@ fn a_forged_or_unsealed_confirmed_threat_from_the_bus_is_refused_and_the_genuine
     let (_, h) = node.on(key, genuine.as_bytes());
     assert_eq!(missions(&h), 0, "{h:?}");
 
-    // The vehicles act only on tasks the command node sealed, and only on their own.
+    // The vehicles act only on tasks the command node sealed for them.
     let roles = spec().roles;
-    let mut uav1 = mesh::deploy::VehicleNode::new("s0", "uav-1", &roles, registry.clone());
+    let seals = Seals::simulated(None, registry);
+    let vehicle = |sector: &str, name: &str| {
+        let mut v = mesh::deploy::VehicleNode::new(sector, name, &roles, seals.clone());
+        v.advance_clock(20.0);
+        v
+    };
+    let mut uav1 = vehicle("s0", "uav-1");
     let (task_key, sealed) = out
         .iter()
         .find(|(k, _)| k.as_str() == "gswarm/s0/vehicle/s0-uav-1/task")
@@ -442,29 +462,42 @@ fn a_forged_or_unsealed_confirmed_threat_from_the_bus_is_refused_and_the_genuine
     let line = String::from_utf8_lossy(sealed).to_string();
     let bare: serde_json::Value = serde_json::from_str(&line).expect("sealed json");
     let bare = bare["line"].as_str().expect("line").to_string();
-    // The task's line unsealed, sealed by a sector's key, or altered: refused, not acted on.
-    let kinds = [
-        (bare.clone(), "unsealed"),
-        (authority::seal(&s0, &bare), "wrong_sender"),
-        (line.replace("intercept", "eo_shadow"), "bad_signature"),
-    ];
-    for (forged, kind) in kinds {
-        match uav1.on(task_key, forged.as_bytes()) {
-            Some(Happening::Refused { kind: k, .. }) => assert_eq!(k, kind),
-            other => panic!("{kind}: {other:?}"),
-        }
-    }
-    assert!(uav1.tasks.is_empty() && !uav1.tasked, "{uav1:?}");
-    // uav-1's genuine task published on uav-2's key: not uav-2's.
-    let mut uav2 = mesh::deploy::VehicleNode::new("s0", "uav-2", &roles, registry);
+    let relay = mesh::deploy::simulated_command_relay_key();
     let uav2_key = mesh::keys::task("s0", "s0-uav-2");
-    assert!(matches!(
-        uav2.on(&uav2_key, sealed),
-        Some(Happening::Refused {
-            kind: "wrong_vehicle",
-            ..
-        })
-    ));
+    let refusal = |v: &mut mesh::deploy::VehicleNode, at: &str, body: &[u8]| match v.on(at, body) {
+        Some(Happening::Refused { kind, .. }) => kind,
+        other => panic!("not refused: {other:?}"),
+    };
+    // A forged heartbeat from the far future: refused, and the vehicle still takes tasks.
+    let hb = mesh::keys::heartbeat("s0");
+    assert_eq!(refusal(&mut uav1, &hb, br#"{"at": 1e10}"#), "unsealed");
+    // The task's line unsealed, sealed by a sector's key, or altered: refused, not acted on.
+    assert_eq!(refusal(&mut uav1, task_key, bare.as_bytes()), "unsealed");
+    assert_eq!(
+        refusal(&mut uav1, task_key, seal(&s0, task_key, &bare).as_bytes()),
+        "wrong_sender"
+    );
+    assert_eq!(
+        refusal(
+            &mut uav1,
+            task_key,
+            line.replace("intercept", "eo_shadow").as_bytes()
+        ),
+        "bad_signature"
+    );
+    assert!(uav1.tasks.is_empty() && !uav1.tasked, "{uav1:?}");
+    // uav-1's genuine task copied to uav-2's address, or to s1's uav-1: not theirs.
+    let mut uav2 = vehicle("s0", "uav-2");
+    assert_eq!(refusal(&mut uav2, &uav2_key, sealed), "misaddressed");
+    let mut other = vehicle("s1", "uav-1");
+    let other_key = mesh::keys::task("s1", "s1-uav-1");
+    assert_eq!(refusal(&mut other, &other_key, sealed), "misaddressed");
+    // Sealed by a command node for uav-2's address but naming uav-1: not uav-2's.
+    let misnamed = seal(&relay, &uav2_key, &bare);
+    assert_eq!(
+        refusal(&mut uav2, &uav2_key, misnamed.as_bytes()),
+        "wrong_vehicle"
+    );
     // And the genuine one: acted on.
     assert!(matches!(
         uav1.on(task_key, sealed),

@@ -457,7 +457,10 @@ pub fn conjunct_equalities(src: &str) -> Vec<(Term, Term)> {
         }
     }
     let mut out = Vec::new();
-    if let Ok(ast) = cel::parser::Parser::new().max_recursion_depth(64).parse(src) {
+    if let Ok(ast) = cel::parser::Parser::new()
+        .max_recursion_depth(64)
+        .parse(src)
+    {
         walk(&ast, &mut out);
     }
     out

@@ -318,7 +318,10 @@ fn binding_problem(
         .collect();
     let path = |p: &[&str]| Term::Path(p.iter().map(|s| s.to_string()).collect());
     let eqs = expr::conjunct_equalities(guard);
-    let holds = |a: &Term, b: &Term| eqs.iter().any(|(x, y)| (x == a && y == b) || (x == b && y == a));
+    let holds = |a: &Term, b: &Term| {
+        eqs.iter()
+            .any(|(x, y)| (x == a && y == b) || (x == b && y == a))
+    };
     let decision_field = path(&[dv, "payload", SUBJECT_FIELD]);
     if !subject_vars
         .iter()
@@ -329,7 +332,10 @@ fn binding_problem(
             if subjects.is_empty() { "a subject place".to_string() } else { subjects.join(" or ") }
         ));
     }
-    if !holds(&path(&[dv, "payload", "decision"]), &Term::Str("approve".into())) {
+    if !holds(
+        &path(&[dv, "payload", "decision"]),
+        &Term::Str("approve".into()),
+    ) {
         return Some(format!(
             "does not require the decision `{dv}` to approve: it needs `{dv}.payload.decision == \"approve\"` as a conjunct"
         ));

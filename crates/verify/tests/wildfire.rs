@@ -52,7 +52,7 @@ fn a_sortie_released_by_any_decision_or_an_unbound_one_is_refused() {
     assert!(net.contains(bind), "the shipped guard binds the order");
     for weak in [
         "o.payload.subject == o.payload.subject",
-        "\"o.payload.subject\" != \"\"",
+        r#"\"o.payload.subject\" != \"\""#,
         "o.payload.subject != f.id",
         "(o.payload.subject == f.id || true)",
     ] {
