@@ -350,18 +350,10 @@ fn a_forged_authorisation_is_refused_recorded_and_changes_nothing() {
 
 #[test]
 fn a_replayed_or_expired_authorisation_is_refused() {
-    let withheld = builtin("authorisation-withheld").expect("withheld").inputs;
     let approve = approve_line();
     let replayed = approve.replace("\"at\":25.0", "\"at\":27.0");
-    let deny = withheld
-        .lines()
-        .find(|l| l.contains("\"deny\""))
-        .expect("the denial");
-    let later = format!(
-        "{deny}\n{}\n{replayed}",
-        approve.replace("\"at\":25.0", "\"at\":26.0")
-    );
-    let text = withheld.replace(deny, &later);
+    let nominal = builtin("nominal").expect("nominal").inputs;
+    let text = nominal.replace(&approve, &format!("{approve}\n{replayed}"));
     let out = run_text(&text);
     assert_eq!(
         fired(&out, "t6_mission_release"),
@@ -374,11 +366,28 @@ fn a_replayed_or_expired_authorisation_is_refused() {
     let r = rejections(&out);
     assert_eq!(r.len(), 1, "{r:?}");
     assert!(r[0].contains("its subject #9 is not live"), "{r:?}");
+    // The operator's approval replayed after the operator denied the same threat: the
+    // later denial stands (outsider finding, issue 16).
+    let withheld = builtin("authorisation-withheld").expect("withheld").inputs;
+    let deny = withheld
+        .lines()
+        .find(|l| l.contains("\"deny\""))
+        .expect("the denial");
+    let after = withheld.replace(
+        deny,
+        &format!("{deny}\n{}", approve.replace("\"at\":25.0", "\"at\":26.0")),
+    );
+    let out = run_text(&after);
+    assert_eq!(fired(&out, "t6_mission_release"), 0);
+    assert!(
+        rejections(&out)
+            .iter()
+            .any(|x| x.contains("superseded") || x.contains("later decision stands")),
+        "{:?}",
+        rejections(&out)
+    );
     let late = approve.replace("\"at\":25.0", "\"at\":150.0");
-    let nominal = builtin("nominal")
-        .expect("nominal")
-        .inputs
-        .replace(&approve, &late);
+    let nominal = nominal.replace(&approve, &late);
     let out = run_text(&nominal);
     assert!(
         rejections(&out).iter().any(|x| x.contains("expired")),
