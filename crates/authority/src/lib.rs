@@ -1002,11 +1002,7 @@ impl Gate {
                 now: now_utc,
             });
         }
-        // From here on the verdict is about the signed token itself, as signed and in its
-        // time: its nonce is spent whatever the verdict. A copy with its envelope altered,
-        // or sent before its issue, is refused above without spending it (else anyone who
-        // saw the line could burn a genuine approval before it arrived).
-        self.remember(now, &c.key_id, &g.nonce, expires_here)?;
+        // The source is not signed either: a copy under another source is not the token.
         if c.authorised_by != k.holder {
             return Err(Rejection::NotTheHolder {
                 holder: k.holder.clone(),
@@ -1019,6 +1015,12 @@ impl Gate {
                 claimed: token.source().to_string(),
             });
         }
+        // From here on the verdict is about the signed token itself, as signed and in its
+        // time: its nonce is spent whatever the verdict. A copy with its envelope altered
+        // (time, lifetime, confidence, relevance, source), or sent before its issue, is
+        // refused above without spending it (else anyone who saw the line could burn a
+        // genuine decision before it arrived).
+        self.remember(now, &c.key_id, &g.nonce, expires_here)?;
         if g.deployment != self.deployment.id || g.epoch != self.deployment.epoch {
             return Err(Rejection::OtherDeployment {
                 signed_for: format!("{} (epoch {})", g.deployment, g.epoch),

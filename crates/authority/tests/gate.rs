@@ -240,8 +240,8 @@ fn forged_altered_expired_early_unknown_revoked_and_unsigned_are_refused() {
     assert_eq!(present(&mut e, 44.0, good), Ok(()));
 }
 
-/// Outsider finding (issue 16): a copy of a genuine approval with its unsigned envelope
-/// altered (lifetime, confidence, relevance) or an annotation added was refused but spent the
+/// Outsider findings (issue 16): a copy of a genuine approval with its unsigned envelope
+/// altered (lifetime, confidence, relevance, source) or an annotation added was refused but spent the
 /// nonce, so the genuine one, arriving next, was refused as a replay. Now such a copy spends
 /// nothing, and annotations are signed.
 #[test]
@@ -270,6 +270,13 @@ fn an_altered_copy_cannot_burn_the_genuine_approval() {
     fields.push((Arc::from("area"), Value::str("anywhere")));
     annotated.payload = Payload::new(fields);
     assert_eq!(present(&mut e, 11.0, annotated), Err("bad_signature"));
+    let mut elsewhere = good.clone();
+    elsewhere.head = TokenHead::new(
+        &good.head.label,
+        good.head.topics.clone(),
+        "operator/mallory",
+    );
+    assert_eq!(present(&mut e, 11.0, elsewhere), Err("not_the_holder"));
     assert_eq!(decisions(&e), 0);
     assert_eq!(present(&mut e, 12.0, good), Ok(()));
     // An annotation the signer wrote is signed with the rest and passes.

@@ -18,7 +18,7 @@
 //! bearing_deg = 117            # gateway: report a target at this bearing from the shared site
 //! track = "trk-edge"           # gateway: its track id (with bearing_deg)
 //! modalities = ["radar"]       # gateway: only these of its reports (radar, rf, eo)
-//! key = "s0.key"               # sector: the relay key it seals its forwards with (default: the
+//! key = "s0.key"               # sector, vehicle: the relay key it seals with (default: the
 //!                              # simulated one, which only a simulated command node accepts);
 //!                              # command with db: the automaton's key
 //! relay_key = "cmd-relay.key"  # command with db: seals its tasks (default: the simulated one)
@@ -280,7 +280,18 @@ pub fn run(path: &Path) -> Result<()> {
             })?;
             // Whose tasks and heartbeats it acts on: a command node's relay key in its
             // registry file (in its deployment), or the simulated command node's.
-            let mut node = VehicleNode::new(&c.sector, name, &spec.roles, seals(&c, None)?);
+            // It seals its acknowledgements with its own relay key (holder `vehicle/<id>`):
+            // its key file, or the simulated one.
+            let id = mesh::deploy::vehicle_id(&c.sector, name);
+            let key = match &c.key {
+                Some(p) => {
+                    authority::Key::from_file(&crate::files::read(p, crate::files::FileKind::Key)?)
+                        .map_err(|e| anyhow!("{}: {e:?}", p.display()))?
+                }
+                None => mesh::deploy::simulated_vehicle_key(&id),
+            };
+            let vseals = seals(&c, Some(key))?;
+            let mut node = VehicleNode::new(&c.sector, name, &spec.roles, vseals.clone());
             for e in node.subscriptions(routing) {
                 bus.subscribe(0, &e);
             }
@@ -319,10 +330,8 @@ pub fn run(path: &Path) -> Result<()> {
                     let mut line = serde_json::json!({"vehicle": vehicle});
                     line[what] = serde_json::Value::from(mission_id.as_str());
                     say(line);
-                    bus.put(
-                        &mesh::keys::task_ack(&c.sector, &vehicle),
-                        mission_id.as_bytes(),
-                    );
+                    let ack = mesh::keys::task_ack(&c.sector, &vehicle);
+                    bus.put(&ack, &vseals.seal(&ack, &mission_id));
                 }
             }
         }
@@ -685,10 +694,20 @@ fn recording_command(
         let arrived = bus.borrow_mut().take(0);
         for (k, p) in arrived {
             if let Some(task_key) = k.strip_suffix("/ack").filter(|t| t.contains("/vehicle/")) {
-                let mission = String::from_utf8_lossy(&p).to_string();
-                unacked
-                    .borrow_mut()
-                    .remove(&(format!("{task_key}/task"), mission));
+                // Only the vehicle's own sealed acknowledgement ends the resending (a forged
+                // one would keep a vehicle that missed its task from ever getting it).
+                let vehicle = task_key.rsplit('/').next().unwrap_or("");
+                let at = node.engine().now().as_secs_f64();
+                match relay.open(&k, &p, at, &mesh::deploy::vehicle_holder(vehicle)) {
+                    Ok(mission) => {
+                        unacked
+                            .borrow_mut()
+                            .remove(&(format!("{task_key}/task"), mission));
+                    }
+                    Err((kind, detail)) => {
+                        say(serde_json::json!({"refused": kind, "key": &*k, "detail": detail}));
+                    }
+                }
                 continue;
             }
             let parts: Vec<&str> = k.split('/').collect();

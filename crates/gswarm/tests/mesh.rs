@@ -268,6 +268,8 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
 /// Authorisations are signed with the supervisor's key and admitted by the node's gate.
 #[test]
 fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mission() {
+    // The coastal net's fleet, in slot order.
+    const FLEET: [&str; 3] = ["uav-1", "uav-2", "ugv-1"];
     let _one_at_a_time = serial();
     let dir = scratch("kill");
     // A commander may delegate interception; the command automaton's key has no authority
@@ -279,11 +281,18 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     // Each sector seals what it forwards with its own relay key, and the command node the
     // tasks it sends with its own, registered as such (the vehicles read the registry too).
     let mut relays = String::new();
-    for (s, holder) in [
-        ("s0", "sector/s0"),
-        ("s1", "sector/s1"),
-        ("cmd-relay", "node/command"),
-    ] {
+    let mut nodes: Vec<(String, String)> = vec![
+        ("s0".into(), "sector/s0".into()),
+        ("s1".into(), "sector/s1".into()),
+        ("cmd-relay".into(), "node/command".into()),
+    ];
+    // And each vehicle its acknowledgements with its own (holder `vehicle/<id>`).
+    for s in ["s0", "s1"] {
+        for v in FLEET {
+            nodes.push((format!("{s}-{v}"), format!("vehicle/{s}-{v}")));
+        }
+    }
+    for (s, holder) in &nodes {
         let k = authority::Key::generate(&format!("{s}-2026"), holder).expect("key");
         std::fs::write(dir.join(format!("{s}.key")), k.to_file()).expect("key file");
         relays.push_str(&format!(
@@ -378,7 +387,10 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
                 &format!("vehicle-{s}-{slot}"),
                 &base(
                     "vehicle",
-                    &format!("sector = \"{s}\"\nslot = {slot}\n{sealing}"),
+                    &format!(
+                        "sector = \"{s}\"\nslot = {slot}\nkey = \"{}\"\n{sealing}",
+                        dir.join(format!("{s}-{}.key", FLEET[slot])).display()
+                    ),
                 ),
                 &tx,
             ));
@@ -403,12 +415,16 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     let mut restarted = false;
     let mut recovered = None;
     let mut delivered = 0;
+    let mut refused: Vec<String> = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(42);
     while Instant::now() < deadline && tasks.len() < 6 {
         let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(200)) else {
             continue;
         };
         let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
+        if v.get("refused").is_some() {
+            refused.push(format!("{who}: {line}"));
+        }
         if who == "command" {
             if let (Some(t), true) = (v["target"].as_str(), v["released"].is_string()) {
                 missions.push(t.to_string());
@@ -483,6 +499,8 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
         "every vehicle of both sectors tasked: {tasks:?}"
     );
     assert_eq!(tasks.len(), 6, "and each once: {tasks:?}");
+    // With every node's real key registered, no node refused any message of another.
+    assert!(refused.is_empty(), "{refused:#?}");
     assert!(
         tasks
             .iter()

@@ -403,6 +403,22 @@ pub struct CommandKeys {
     pub delegation: String,
 }
 
+/// A simulated vehicle's relay key (holder `vehicle/<id>`), from a seed derived from its id:
+/// what a `gswarm node` vehicle without a `key` seals its acknowledgements with (its secret
+/// is public, so a recording command node with a real registry does not accept them).
+pub fn simulated_vehicle_key(id: &str) -> authority::Key {
+    let mut seed = [45u8; 32];
+    for (i, b) in id.bytes().enumerate() {
+        seed[i % 32] ^= b.rotate_left((i / 32) as u32);
+    }
+    authority::Key::from_seed(&format!("vehicle-{id}/sim"), &vehicle_holder(id), seed)
+}
+
+/// The holder a vehicle's relay key is registered under: `vehicle/<id>`.
+pub fn vehicle_holder(id: &str) -> String {
+    format!("vehicle/{id}")
+}
+
 /// The holder of a command node's relay key: a vehicle acts only on tasks it sealed.
 pub const COMMAND_RELAY_HOLDER: &str = "node/command";
 

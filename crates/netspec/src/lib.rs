@@ -19,7 +19,7 @@ pub use inputs::{
 };
 
 use format::{NetFile, NumOrExpr, TopicOut, TopicSpec};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt;
 use std::sync::Arc;
 use tbcspn::{
@@ -425,6 +425,16 @@ impl NetSpec {
         }
         for (info, code) in self.transitions.iter().zip(&self.code) {
             b.add_transition(engine_transition(info, code));
+        }
+        let r = &self.roles;
+        let own = r
+            .missions
+            .iter()
+            .map(|(l, _)| l)
+            .chain(r.tasks.iter().map(|k| &k.label))
+            .chain(r.commands.iter().map(|c| &c.label));
+        for label in own {
+            b.add_internal_label(label);
         }
         b.build().map_err(|errors| NetFileError {
             diagnostics: errors
@@ -834,7 +844,82 @@ impl Cx<'_> {
                 }
             }
         }
+        self.dispatch_descends_from_approvals(raw, places, &roles);
         roles
+    }
+
+    /// What reaches the vehicles descends from an approval: every transition producing a
+    /// declared mission, task or command label either consumes a decision bound to its
+    /// subject (the mission rule above) or consumes a token of an *approved place* — a place
+    /// nothing from outside enters (no topics) and only such transitions produce into. A net
+    /// that skips its `[[mission]]`, slips another label into a mission place or makes tasks
+    /// straight from a threat is refused here, before it can run.
+    fn dispatch_descends_from_approvals(
+        &mut self,
+        raw: &NetFile,
+        places: &[PlaceInfo],
+        roles: &Roles,
+    ) {
+        let approval: Vec<bool> = raw
+            .transitions
+            .iter()
+            .map(|t| {
+                let guard = t.guard.as_ref().map(|g| g.get_ref().as_str()).unwrap_or("");
+                t.inputs
+                    .iter()
+                    .filter(|i| roles.is_authority_place(i.place.get_ref()))
+                    .any(|d| binding_problem(roles, t, d, guard).is_none())
+            })
+            .collect();
+        let producers = |place: &str| -> Vec<usize> {
+            raw.transitions
+                .iter()
+                .enumerate()
+                .filter(|(_, t)| t.outputs.iter().any(|o| o.place.get_ref() == place))
+                .map(|(i, _)| i)
+                .collect()
+        };
+        // The greatest set of approved places: start from every place with no outside entry
+        // and some producer, and drop any with a producer that is not approved, until none
+        // is dropped.
+        let mut approved: BTreeSet<&str> = places
+            .iter()
+            .filter(|p| p.topics.is_empty() && !producers(&p.name).is_empty())
+            .map(|p| p.name.as_str())
+            .collect();
+        let approved_t = |i: usize, approved: &BTreeSet<&str>| {
+            approval[i]
+                || raw.transitions[i]
+                    .inputs
+                    .iter()
+                    .any(|a| approved.contains(a.place.get_ref().as_str()))
+        };
+        loop {
+            let keep: BTreeSet<&str> = approved
+                .iter()
+                .copied()
+                .filter(|p| producers(p).into_iter().all(|i| approved_t(i, &approved)))
+                .collect();
+            if keep.len() == approved.len() {
+                break;
+            }
+            approved = keep;
+        }
+        for (i, t) in raw.transitions.iter().enumerate() {
+            for o in &t.outputs {
+                let label = o.label.get_ref();
+                let own = roles.is_mission(label)
+                    || roles.task(label).is_some()
+                    || roles.command(label).is_some();
+                if own && !approved_t(i, &approved) {
+                    let msg = format!(
+                        "`{}` produces `{label}` (the net's mission, task or command) but descends from no approval: it consumes neither a decision bound to its subject nor a token of a place that only approved transitions feed",
+                        t.name.get_ref()
+                    );
+                    self.diag(o.label.span().start, Problem::BadValue, msg);
+                }
+            }
+        }
     }
 
     fn place(&mut self, p: &format::Place) -> PlaceInfo {

@@ -505,3 +505,46 @@ payload = { decision = "\"approve\"", mission_type = "\"suppress\"", subject = "
         "{err}"
     );
 }
+
+/// Outsider findings (issue 16, second round): the mission rule guarded a label, not the
+/// path to the vehicles. A net that drops its `[[mission]]`, slips another label into the
+/// mission place, or makes tasks straight from a threat is refused: whatever produces a
+/// mission, task or command must descend from a decision bound to its subject.
+#[test]
+fn whatever_reaches_the_vehicles_descends_from_an_approval() {
+    let text = include_str!("../../../nets/coastal.toml");
+    let refused = |name: &str, net: &str, needle: &str| {
+        let err = netspec::parse_net(name, net).expect_err(name);
+        assert!(err.to_string().contains(needle), "{name}: {err}");
+    };
+    // No [[mission]], and t6 without its decision.
+    let no_mission = text
+        .replace("[[mission]]\nlabel = \"InterceptMission\"\nid_field = \"mission_id\"\n", "")
+        .replace(
+            "inputs = [{ place = \"confirmed_threat\", var = \"th\" }, { place = \"authorisation\", var = \"a\" }]\nguard = \"a.payload.decision == \\\"approve\\\" && a.payload.mission_type == \\\"intercept\\\" && a.payload.subject == th.id\"",
+            "inputs = [{ place = \"confirmed_threat\", var = \"th\" }]",
+        );
+    assert!(!no_mission.contains("[[mission]]") && !no_mission.contains("var = \"a\" }]"));
+    refused(
+        "no-mission.toml",
+        &no_mission,
+        "`t7_dispatch` produces `UAVTask`",
+    );
+    let extra = |t: &str| format!("{text}\n{t}");
+    // Another label into the mission place, from the threat alone.
+    refused(
+        "shadow.toml",
+        &extra(
+            "[[transition]]\nname = \"t6x\"\ninputs = [{ place = \"confirmed_threat\", var = \"th\" }]\n[[transition.output]]\nplace = \"intercept_mission\"\nlabel = \"PreMission\"\nconfidence = \"th.confidence\"\nttl_s = 600.0\npayload = { mission_id = \"\\\"X\\\"\", pos = \"th.payload.pos\" }\n",
+        ),
+        "`t7_dispatch` produces `UAVTask`",
+    );
+    // A task straight from the threat.
+    refused(
+        "direct.toml",
+        &extra(
+            "[[transition]]\nname = \"t5x\"\nreads = [{ place = \"confirmed_threat\", var = \"th\" }]\n[[transition.output]]\nplace = \"uav_task\"\nlabel = \"UAVTask\"\nconfidence = \"th.confidence\"\nttl_s = 600.0\npayload = { mission_id = \"\\\"X\\\"\", vehicle = \"\\\"uav-1\\\"\", role = \"\\\"intercept\\\"\", target_pos = \"th.payload.pos\" }\n",
+        ),
+        "`t5x` produces `UAVTask`",
+    );
+}

@@ -506,3 +506,27 @@ fn an_approval_is_refused_for_the_same_threat_formed_from_other_evidence() {
     assert_eq!(fired(&out, "t6_mission_release"), 0);
     assert_eq!(fired(&genuine, "t6_mission_release"), 1);
 }
+
+/// Outsider finding (issue 16): a feed line labelled as one of the net's vehicle commands,
+/// on a sensor topic (its place's schema satisfied), sat in the radar place and the executor
+/// stage flew it. The net's own labels (missions, tasks, commands) never come from outside:
+/// refused at the engine's ingress, recorded, and no vehicle moves.
+#[test]
+fn a_command_from_the_feed_is_refused_and_no_vehicle_moves() {
+    let forged = r#"{"at": 10.0, "token": {"label": "UAVCommand", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.9, "ttl_s": 300, "payload": {"track_id": "x", "altitude_m": 1.0, "speed_mps": 1.0, "pos": {"$pos": [0.0, -300.0, 50.0]}, "vehicle": "uav-1", "command": "GUIDED_INTERCEPT", "waypoint": {"$pos": [0.0, -300.0, 50.0]}}}}
+{"at": 60.0}"#;
+    let out = run_text(forged);
+    let refused = out.record.events().iter().any(|e| {
+        matches!(&e.body, EventBody::TokenDropped {
+            reason: tbcspn::DropReason::Invalid { problem: tbcspn::DraftProblem::InternalLabel { label } },
+            ..
+        } if label == "UAVCommand")
+    });
+    assert!(refused, "{:?}", out.record.events());
+    assert!(
+        out.vehicles.is_empty(),
+        "no executor ran: {:?}",
+        out.vehicles.len()
+    );
+    assert!(out.marking.iter().all(|(_, ts)| ts.is_empty()));
+}

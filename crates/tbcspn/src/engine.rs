@@ -342,7 +342,15 @@ impl Engine {
     fn new_input(&mut self, draft: TokenDraft) -> Result<Arc<Token>, Error> {
         let id = TokenId(self.next_id);
         self.next_id += 1;
-        let problem = draft.check().err();
+        // The net's own labels never come from outside: checked here, in the one function
+        // every outside token is made by (`mark` and `publish`).
+        let problem = draft.check().err().or_else(|| {
+            self.net.is_internal_label(&draft.head.label).then(|| {
+                crate::DraftProblem::InternalLabel {
+                    label: draft.head.label.to_string(),
+                }
+            })
+        });
         let token = Arc::new(draft.into_token(id, Provenance::new()));
         if let Some(problem) = problem {
             return Err(self.dropped(token, DropReason::Invalid { problem }));

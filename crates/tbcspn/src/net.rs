@@ -468,6 +468,9 @@ pub struct Net {
     /// place → its schema, with field names prepared for look-ups (admission and produced
     /// tokens check every token against it).
     pub(crate) schemas: Vec<Vec<(FieldName, ValueKind)>>,
+    /// Labels only the net's own firings may produce (its missions, tasks and vehicle
+    /// commands): a token from outside under one is refused, whatever place it is bound for.
+    pub(crate) internal: std::collections::BTreeSet<Arc<str>>,
 }
 
 impl fmt::Debug for Net {
@@ -481,6 +484,11 @@ impl fmt::Debug for Net {
 }
 
 impl Net {
+    /// Whether outside tokens may not carry `label` (the net's own firings alone produce it).
+    pub fn is_internal_label(&self, label: &str) -> bool {
+        self.internal.contains(label)
+    }
+
     pub fn name(&self) -> &str {
         &self.name
     }
@@ -520,6 +528,7 @@ pub struct NetBuilder {
     policy: ChoicePolicy,
     places: Vec<PlaceDef>,
     transitions: Vec<TransitionDef>,
+    internal: std::collections::BTreeSet<Arc<str>>,
 }
 
 impl NetBuilder {
@@ -529,7 +538,16 @@ impl NetBuilder {
             policy: ChoicePolicy::Priority,
             places: Vec::new(),
             transitions: Vec::new(),
+            internal: std::collections::BTreeSet::new(),
         }
+    }
+    /// A label only the net's own firings may produce (see [`Net`]'s internal labels).
+    pub fn internal_label(mut self, label: &str) -> Self {
+        self.internal.insert(Arc::from(label));
+        self
+    }
+    pub fn add_internal_label(&mut self, label: &str) {
+        self.internal.insert(Arc::from(label));
     }
     pub fn policy(mut self, p: ChoicePolicy) -> Self {
         self.policy = p;
@@ -603,7 +621,9 @@ impl NetBuilder {
         if !errors.is_empty() {
             return Err(errors);
         }
-        Ok(finish(self.name, self.policy, self.places, transitions))
+        let mut net = finish(self.name, self.policy, self.places, transitions);
+        net.internal = self.internal;
+        Ok(net)
     }
 }
 
@@ -814,5 +834,6 @@ fn finish(
         producers,
         needs_created_index,
         schemas,
+        internal: std::collections::BTreeSet::new(),
     }
 }

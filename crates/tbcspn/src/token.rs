@@ -325,6 +325,11 @@ pub enum DraftProblem {
     ControlCharacter {
         field: String,
     },
+    /// A label the net's own transitions alone produce (a mission, task or vehicle command):
+    /// from outside it would reach the vehicles past every decision.
+    InternalLabel {
+        label: String,
+    },
 }
 
 impl fmt::Display for DraftProblem {
@@ -341,6 +346,10 @@ impl fmt::Display for DraftProblem {
             DraftProblem::ControlCharacter { field } => {
                 write!(f, "{field} holds a control or invisible character")
             }
+            DraftProblem::InternalLabel { label } => write!(
+                f,
+                "label {label:?} is the net's own (a mission, task or command): it never comes from outside"
+            ),
         }
     }
 }
