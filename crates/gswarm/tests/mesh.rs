@@ -381,7 +381,7 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
             ),
             &tx,
         ));
-        for slot in 0..3 {
+        for (slot, name) in FLEET.iter().enumerate() {
             procs.push(spawn(
                 &dir,
                 &format!("vehicle-{s}-{slot}"),
@@ -389,7 +389,7 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
                     "vehicle",
                     &format!(
                         "sector = \"{s}\"\nslot = {slot}\nkey = \"{}\"\n{sealing}",
-                        dir.join(format!("{s}-{}.key", FLEET[slot])).display()
+                        dir.join(format!("{s}-{name}.key")).display()
                     ),
                 ),
                 &tx,
