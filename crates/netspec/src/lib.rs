@@ -851,7 +851,9 @@ impl Cx<'_> {
     /// What reaches the vehicles descends from an approval: every transition producing a
     /// declared mission, task or command label either consumes a decision bound to its
     /// subject (the mission rule above) or consumes a token of an *approved place* — a place
-    /// nothing from outside enters (no topics) and only such transitions produce into. A net
+    /// nothing from outside enters (no topics) and only such transitions produce into, with
+    /// no cycle through it (a recycled token would turn one approval into any number of
+    /// commands). A net
     /// that skips its `[[mission]]`, slips another label into a mission place or makes tasks
     /// straight from a threat is refused here, before it can run.
     fn dispatch_descends_from_approvals(
@@ -879,14 +881,17 @@ impl Cx<'_> {
                 .map(|(i, _)| i)
                 .collect()
         };
-        // The greatest set of approved places: start from every place with no outside entry
-        // and some producer, and drop any with a producer that is not approved, until none
-        // is dropped.
-        let mut approved: BTreeSet<&str> = places
+        // The least set of approved places: a place with no outside entry joins once every
+        // transition producing into it is approved given the places already in, until none
+        // joins. Least, not greatest: a cycle (a token a transition takes and puts back)
+        // never approves itself, so one approval cannot be recycled into any number of
+        // commands for targets nobody approved.
+        let candidates: Vec<&str> = places
             .iter()
             .filter(|p| p.topics.is_empty() && !producers(&p.name).is_empty())
             .map(|p| p.name.as_str())
             .collect();
+        let mut approved: BTreeSet<&str> = BTreeSet::new();
         let approved_t = |i: usize, approved: &BTreeSet<&str>| {
             approval[i]
                 || raw.transitions[i]
@@ -895,15 +900,16 @@ impl Cx<'_> {
                     .any(|a| approved.contains(a.place.get_ref().as_str()))
         };
         loop {
-            let keep: BTreeSet<&str> = approved
+            let join: Vec<&str> = candidates
                 .iter()
                 .copied()
+                .filter(|p| !approved.contains(p))
                 .filter(|p| producers(p).into_iter().all(|i| approved_t(i, &approved)))
                 .collect();
-            if keep.len() == approved.len() {
+            if join.is_empty() {
                 break;
             }
-            approved = keep;
+            approved.extend(join);
         }
         for (i, t) in raw.transitions.iter().enumerate() {
             for o in &t.outputs {

@@ -547,4 +547,13 @@ fn whatever_reaches_the_vehicles_descends_from_an_approval() {
         ),
         "`t5x` produces `UAVTask`",
     );
+    // Third round: a token taken from an approved place and put back for ever (a cycle)
+    // turned one approval into commands for every later radar track.
+    refused(
+        "keeper.toml",
+        &extra(
+            "[[place]]\nname = \"keeper\"\n\n[[transition]]\nname = \"tk_seed\"\ninputs = [{ place = \"uav_task\", var = \"m\" }]\n[[transition.output]]\nplace = \"keeper\"\nlabel = \"Keeper\"\nconfidence = \"1.0\"\nttl_s = 100000.0\n\n[[transition]]\nname = \"tk_fire\"\ninputs = [{ place = \"keeper\", var = \"k\" }, { place = \"radar_obs\", var = \"r\" }]\n[[transition.output]]\nplace = \"keeper\"\nlabel = \"Keeper\"\nconfidence = \"1.0\"\nttl_s = 100000.0\n[[transition.output]]\nplace = \"uav_command\"\nlabel = \"UAVCommand\"\nconfidence = \"1.0\"\nttl_s = 120.0\npayload = { vehicle = \"\\\"uav-1\\\"\", command = \"\\\"GUIDED_INTERCEPT\\\"\", waypoint = \"r.payload.pos\" }\n",
+        ),
+        "`tk_fire` produces `UAVCommand`",
+    );
 }
