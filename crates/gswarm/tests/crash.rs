@@ -234,3 +234,65 @@ fn a_crash_between_the_two_phases_is_completed_on_restart_exactly_once() {
         assert_eq!(count(&db, kind::ACK), 30);
     }
 }
+
+/// Issue 17: a node killed while it creates its store used to leave a file that could never
+/// be opened again ("no such table: meta"; 109 of 120 kills 1–30 ms after the first start).
+/// Creation is now all or nothing: killed at 30 seeded points from 0 to 29 ms after start,
+/// the node started again on the same path always opens or creates its store, finishes the
+/// stream, and its chain verifies.
+#[test]
+fn a_kill_during_store_creation_never_leaves_a_store_that_cannot_be_opened() {
+    let d = dir("creation");
+    let (registry, events) = stream_files(&d);
+    let node = |db: &Path| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
+        c.args(["node", "--db"])
+            .arg(db)
+            .arg("--events")
+            .arg(&events)
+            .arg("--registry")
+            .arg(&registry)
+            .args(["--deployment", DEPLOYMENT])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        c
+    };
+    // Seeded delays: 0..29 ms, shuffled by a fixed LCG so that the order is not monotone.
+    let mut x: u64 = 17;
+    let mut delays: Vec<u64> = (0..30).collect();
+    for i in (1..delays.len()).rev() {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        delays.swap(i, (x >> 33) as usize % (i + 1));
+    }
+    let mut killed_early = 0;
+    for (k, ms) in delays.iter().enumerate() {
+        let db = d.join(format!("c{k}.db"));
+        let mut child = node(&db).spawn().expect("spawns");
+        std::thread::sleep(std::time::Duration::from_millis(*ms));
+        let _ = child.kill();
+        let _ = child.wait();
+        if !db.exists() || count_entries(&db) < 3 {
+            killed_early += 1;
+        }
+        let out = node(&db).output().expect("runs again");
+        assert!(
+            out.status.success(),
+            "killed at {ms} ms, the restart failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(store::verify(&db, None).is_ok(), "killed at {ms} ms");
+        assert_eq!(missions(&db).len(), 30, "killed at {ms} ms");
+        assert_eq!(count(&db, kind::DISPATCH), 30, "killed at {ms} ms");
+    }
+    // The kills did land while the store was being made (else the test shows nothing).
+    assert!(
+        killed_early >= 10,
+        "only {killed_early} kills came before the store was set up"
+    );
+}
+
+fn count_entries(db: &Path) -> usize {
+    Store::open(db).map_or(0, |s| s.entries(None).map_or(0, |e| e.len()))
+}

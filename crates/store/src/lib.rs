@@ -35,6 +35,8 @@ pub struct Entry {
 #[derive(Debug)]
 pub enum StoreError {
     Sqlite(rusqlite::Error),
+    /// A file operation of store creation (the staging file, its link into place).
+    Io(String),
     /// `create` on a path that exists.
     Exists(PathBuf),
     /// The file opens but is not a store of this format.
@@ -45,6 +47,7 @@ impl fmt::Display for StoreError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             StoreError::Sqlite(e) => write!(f, "store: {e}"),
+            StoreError::Io(e) => write!(f, "store: {e}"),
             StoreError::Exists(p) => write!(f, "{} exists already", p.display()),
             StoreError::NotAStore(why) => write!(f, "not a Guarded Swarms store: {why}"),
         }
@@ -96,32 +99,69 @@ fn pragmas(conn: &Connection) -> Result<(), StoreError> {
 
 impl Store {
     /// Creates a new store at `path`; refuses a path that exists.
+    ///
+    /// All or nothing, whenever the process dies: the store is built under a staging name
+    /// beside `path` (schema and head in one transaction, then closed and synced), and only
+    /// then linked to `path` (a hard link, which fails rather than replace a store that
+    /// appeared meanwhile) and the directory synced. A kill before the link leaves no store at
+    /// `path` (the next creation starts again); after it, a complete one.
     pub fn create(path: &Path) -> Result<Store, StoreError> {
         if path.exists() {
             return Err(StoreError::Exists(path.to_path_buf()));
         }
-        let conn = Connection::open(path)?;
-        pragmas(&conn)?;
-        conn.execute_batch(
-            "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-             CREATE TABLE entries (
-                 seq INTEGER PRIMARY KEY,
-                 kind TEXT NOT NULL,
-                 t_us INTEGER NOT NULL,
-                 body TEXT NOT NULL,
-                 hash BLOB NOT NULL
-             );",
-        )?;
-        let g = genesis();
-        conn.execute(
-            "INSERT INTO meta (key, value) VALUES ('format', ?1), ('head_seq', '0'), ('head_hash', ?2)",
-            params![FORMAT, hex(&g)],
-        )?;
-        Ok(Store {
-            conn,
-            seq: 0,
-            head: g,
-        })
+        let io = |what: &str, e: std::io::Error| StoreError::Io(format!("{what}: {e}"));
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_else(|| "store".into());
+        let staging = path.with_file_name(format!(".{name}.creating"));
+        let clear = |p: &Path| {
+            for suffix in ["", "-wal", "-shm", "-journal"] {
+                let f = PathBuf::from(format!("{}{suffix}", p.display()));
+                let _ = std::fs::remove_file(f);
+            }
+        };
+        // What a creation killed before its link left behind.
+        clear(&staging);
+        {
+            let mut conn = Connection::open(&staging)?;
+            pragmas(&conn)?;
+            let tx = conn.transaction()?;
+            tx.execute_batch(
+                "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+                 CREATE TABLE entries (
+                     seq INTEGER PRIMARY KEY,
+                     kind TEXT NOT NULL,
+                     t_us INTEGER NOT NULL,
+                     body TEXT NOT NULL,
+                     hash BLOB NOT NULL
+                 );",
+            )?;
+            let g = genesis();
+            tx.execute(
+                "INSERT INTO meta (key, value) VALUES ('format', ?1), ('head_seq', '0'), ('head_hash', ?2)",
+                params![FORMAT, hex(&g)],
+            )?;
+            tx.commit()?;
+            // Everything into the main file, so that it alone is the store.
+            conn.pragma_update(None, "journal_mode", "DELETE")?;
+        }
+        std::fs::File::open(&staging)
+            .and_then(|f| f.sync_all())
+            .map_err(|e| io("syncing the new store", e))?;
+        let linked = std::fs::hard_link(&staging, path);
+        clear(&staging);
+        match linked {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                return Err(StoreError::Exists(path.to_path_buf()))
+            }
+            Err(e) => return Err(io(&format!("linking {}", path.display()), e)),
+        }
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
+        }
+        Store::open(path)
     }
 
     /// Opens an existing store at its recorded head. It does not verify the chain: use
