@@ -70,6 +70,8 @@ pub enum NodeError {
     Diverged(Divergence),
     /// The node was started with a different key registry than its store was recorded with.
     RegistryChanged,
+    /// The registry text a node was given does not parse (every problem, by key and field).
+    BadRegistry(String),
     /// The node was started as another deployment than its store was created as.
     DeploymentChanged {
         stored: String,
@@ -90,6 +92,7 @@ impl fmt::Display for NodeError {
                 "the store was recorded with net `{stored}`, not this one"
             ),
             NodeError::Diverged(d) => write!(f, "{d}"),
+            NodeError::BadRegistry(why) => write!(f, "the key registry given does not parse: {why}"),
             NodeError::RegistryChanged => write!(
                 f,
                 "the store was recorded with another key registry: a node keeps the registry it was created with"
@@ -122,7 +125,10 @@ pub struct Divergence {
 impl fmt::Display for Divergence {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let cut = |s: &Option<String>| match s {
-            Some(s) if s.len() > 300 => format!("{}…", &s[..300]),
+            // Cut at a character boundary: a corrupted store may hold any text there.
+            Some(s) if s.chars().count() > 300 => {
+                format!("{}…", s.chars().take(300).collect::<String>())
+            }
             Some(s) => s.clone(),
             None => "(nothing)".into(),
         };
@@ -457,7 +463,8 @@ impl Node {
         deliver: Deliver,
     ) -> Result<(Node, Recovery), NodeError> {
         // A registry that does not parse is refused before anything is written.
-        authority_of(Some(registry_text), &Deployment::default())?;
+        Registry::parse("registry", registry_text)
+            .map_err(|p| NodeError::BadRegistry(p.join("; ")))?;
         let config = Config::default();
         let fresh = !path.exists();
         let mut store = Store::open_or_create(path)?;

@@ -341,3 +341,38 @@ fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue(
         other => panic!("expected RegistryChanged, got {other:?}"),
     }
 }
+
+/// Issue 17: one corrupted byte made `node`, `replay`, `explain` and `serve` panic: the
+/// divergence message cut a recorded body at byte 300, inside a multi-byte character. It
+/// now cuts at a character boundary.
+#[test]
+fn a_divergence_in_multi_byte_text_is_shown_without_a_panic() {
+    let d = node::Divergence {
+        seq: 7,
+        recorded: Some(format!("{}é{}", "a".repeat(299), "ü".repeat(200))),
+        replayed: Some("é".repeat(1000)),
+    };
+    let shown = d.to_string();
+    assert!(shown.contains('…') && shown.contains("aé"), "{shown}");
+}
+
+/// Issue 17: a registry file that does not parse is an error naming the problem, before
+/// anything is written (it used to read as "entry 0 cannot be read").
+#[test]
+fn a_malformed_registry_is_refused_before_the_store_is_created() {
+    let dir = std::env::temp_dir().join(format!("gs-badreg-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let db = dir.join("n.db");
+    match start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        "[[key]]\nid = \"x\"\n",
+        acked(),
+    ) {
+        Err(NodeError::BadRegistry(why)) => assert!(why.contains("holder"), "{why}"),
+        other => panic!("expected BadRegistry, got {:?}", other.map(|_| ())),
+    }
+    assert!(!db.exists(), "nothing was written");
+}
