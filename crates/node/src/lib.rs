@@ -72,6 +72,8 @@ pub enum NodeError {
     RegistryChanged,
     /// The registry text a node was given does not parse (every problem, by key and field).
     BadRegistry(String),
+    /// The store's chain does not verify (the first bad entry): the node does not resume.
+    Broken(String),
     /// The node was started as another deployment than its store was created as.
     DeploymentChanged {
         stored: String,
@@ -93,6 +95,9 @@ impl fmt::Display for NodeError {
             ),
             NodeError::Diverged(d) => write!(f, "{d}"),
             NodeError::BadRegistry(why) => write!(f, "the key registry given does not parse: {why}"),
+            NodeError::Broken(why) => {
+                write!(f, "the store does not verify, so the node does not resume: {why}")
+            }
             NodeError::RegistryChanged => write!(
                 f,
                 "the store was recorded with another key registry: a node keeps the registry it was created with"
@@ -467,6 +472,14 @@ impl Node {
             .map_err(|p| NodeError::BadRegistry(p.join("; ")))?;
         let config = Config::default();
         let fresh = !path.exists();
+        // A node resumes only on a sound store: a broken chain (an entry edited, deleted or
+        // cut off) is refused with the first bad entry named, before anything is replayed
+        // or dispatched again.
+        if !fresh {
+            if let Err(b) = store::verify(path, None) {
+                return Err(NodeError::Broken(b.to_string()));
+            }
+        }
         let mut store = Store::open_or_create(path)?;
         if fresh || store.head().0 == 0 {
             store.append([

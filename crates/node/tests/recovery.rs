@@ -376,3 +376,57 @@ fn a_malformed_registry_is_refused_before_the_store_is_created() {
     }
     assert!(!db.exists(), "nothing was written");
 }
+
+/// Issue 17: the node resumed on a broken store. With a dispatch entry deleted it
+/// re-dispatched an acknowledged mission; with the tail cut it re-fed inputs. Now it
+/// verifies the chain first and refuses, naming the first bad entry, and nothing is
+/// delivered again.
+#[test]
+fn a_node_does_not_resume_on_a_store_that_does_not_verify() {
+    let d = dir("broken");
+    let input = lines(nominal());
+    for (case, sql) in [
+        (
+            "deleted-dispatch",
+            "DELETE FROM entries WHERE kind = 'dispatch'",
+        ),
+        (
+            "cut-tail",
+            "DELETE FROM entries WHERE seq > (SELECT MAX(seq) - 3 FROM entries)",
+        ),
+    ] {
+        let db = d.join(format!("{case}.db"));
+        let (mut n, _) = start(
+            &db,
+            "nets/coastal.toml",
+            scenario::COASTAL_NET,
+            scenario::REGISTRY,
+            acked(),
+        )
+        .expect("node");
+        for l in &input {
+            n.feed(l).expect("fed");
+        }
+        drop(n);
+        rusqlite::Connection::open(&db)
+            .and_then(|c| c.execute_batch(sql))
+            .expect("tampered");
+        let delivered = std::rc::Rc::new(std::cell::Cell::new(0));
+        let seen = delivered.clone();
+        let again = start(
+            &db,
+            "nets/coastal.toml",
+            scenario::COASTAL_NET,
+            scenario::REGISTRY,
+            Box::new(move |_, _, _| {
+                seen.set(seen.get() + 1);
+                true
+            }),
+        );
+        match again {
+            Err(NodeError::Broken(why)) => assert!(why.contains("entry"), "{case}: {why}"),
+            other => panic!("{case}: expected Broken, got {:?}", other.map(|_| ())),
+        }
+        assert_eq!(delivered.get(), 0, "{case}: nothing delivered again");
+    }
+}
