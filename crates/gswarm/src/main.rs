@@ -1168,10 +1168,13 @@ fn audit(c: AuditCommand) -> Result<()> {
             files::existing(&db, FileKind::Store)?;
             match store::verify(&db, head.as_deref()) {
                 Ok(v) => outln!(
-                    "{}: ok, {} entries, head {}",
+                    "{}: ok, {} entries, head {}{}",
                     db.display(),
                     v.entries,
-                    v.head
+                    v.head,
+                    v.expected_at
+                        .map(|n| format!("; the expected head is entry {n}'s"))
+                        .unwrap_or_default()
                 ),
                 Err(b) => bail!("{}: {b}", db.display()),
             }?;
@@ -1179,6 +1182,10 @@ fn audit(c: AuditCommand) -> Result<()> {
         }
         AuditCommand::Head { db } => {
             files::existing(&db, FileKind::Store)?;
+            // A head is published only for a chain that verifies.
+            if let Err(b) = store::verify(&db, None) {
+                bail!("{}: {b}", db.display());
+            }
             let s = store::Store::open(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
             let (seq, head) = s.head();
             outln!("{head} {seq}")?;

@@ -285,6 +285,13 @@ fn a_recorded_run_verifies_replays_explains_and_tampering_is_named() {
     assert!(!ok && err.contains("entry"), "{err}");
     let (ok, _, err) = gswarm(&["replay", &d]);
     assert!(!ok && err.contains("does not match"), "{err}");
+    // Issue 17: `audit head` verifies before it prints, so a broken store has no head to
+    // publish.
+    let (ok, out, err) = gswarm(&["audit", "head", &d]);
+    assert!(
+        !ok && out.is_empty() && err.contains("does not match the chain"),
+        "{out}{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

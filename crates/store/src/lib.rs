@@ -279,6 +279,9 @@ fn unhex(s: &str) -> Option<[u8; 32]> {
 pub struct Verified {
     pub entries: u64,
     pub head: String,
+    /// The entry whose hash is the expected head, when one was given: a head published
+    /// earlier is the hash of an entry the longer store still holds, the chain sound from it.
+    pub expected_at: Option<u64>,
 }
 
 /// Why a store does not verify, and the first entry concerned.
@@ -307,13 +310,14 @@ impl fmt::Display for Broken {
             Broken::Missing { seq, found } => write!(f, "entry {seq} is missing (the next stored is {found})"),
             Broken::Truncated { last, head } => write!(f, "the entries end at {last} but the head says {head}: the tail was cut after entry {last}"),
             Broken::AfterHead { seq, head } => write!(f, "entry {seq} lies after the recorded head ({head})"),
-            Broken::NotTheExpectedHead { head } => write!(f, "the chain is sound but its head is {head}, not the one expected"),
+            Broken::NotTheExpectedHead { head } => write!(f, "the chain is sound (head {head}) but no entry of it has the expected hash: the store was rewritten since that head was published"),
         }
     }
 }
 
 /// Verifies the whole chain of the store at `path`; `expected_head` (hex), if given, must
-/// be its head.
+/// be the hash of one of its entries (its head now, or a head published earlier: the store
+/// has grown since, and the chain from that entry on is sound).
 pub fn verify(path: &Path, expected_head: Option<&str>) -> Result<Verified, Broken> {
     let unreadable = |e: &dyn fmt::Display| Broken::Unreadable { why: e.to_string() };
     if !path.exists() {
@@ -327,6 +331,8 @@ pub fn verify(path: &Path, expected_head: Option<&str>) -> Result<Verified, Brok
         .map_err(|e| unreadable(&e))?;
     let mut rows = q.query([]).map_err(|e| unreadable(&e))?;
     let (mut expect, mut prev) = (1u64, genesis());
+    let wanted = expected_head.map(|e| e.to_ascii_lowercase());
+    let mut expected_at = None;
     loop {
         let row = match rows.next() {
             Ok(Some(r)) => r,
@@ -363,6 +369,9 @@ pub fn verify(path: &Path, expected_head: Option<&str>) -> Result<Verified, Brok
         if hash != h {
             return Err(Broken::Altered { seq });
         }
+        if wanted.as_deref() == Some(hex(&h).as_str()) {
+            expected_at = Some(seq);
+        }
         prev = h;
         expect += 1;
     }
@@ -377,13 +386,12 @@ pub fn verify(path: &Path, expected_head: Option<&str>) -> Result<Verified, Brok
         return Err(Broken::Altered { seq: last });
     }
     let head = hex(&prev);
-    if let Some(e) = expected_head {
-        if !e.eq_ignore_ascii_case(&head) {
-            return Err(Broken::NotTheExpectedHead { head });
-        }
+    if wanted.is_some() && expected_at.is_none() {
+        return Err(Broken::NotTheExpectedHead { head });
     }
     Ok(Verified {
         entries: last,
         head,
+        expected_at,
     })
 }

@@ -162,3 +162,22 @@ fn not_a_store_is_a_clear_error() {
         Err(Broken::Unreadable { .. })
     ));
 }
+
+/// Issue 17: `--head` compared only with the current head, so an honest store that had
+/// grown since its head was published failed. A head published earlier is accepted when an
+/// entry still holds it and the chain is sound; a rewritten store is still caught.
+#[test]
+fn a_head_published_earlier_verifies_a_longer_honest_store() {
+    let p = fresh("grown");
+    let published = verify(&p, None).expect("verifies").head;
+    let mut s = Store::open(&p).expect("opens");
+    s.append((0..5).map(|i| ("note", i, format!("later {i}"))))
+        .expect("appends");
+    drop(s);
+    let v = verify(&p, Some(&published)).expect("the earlier head is in the chain");
+    assert_eq!((v.entries, v.expected_at), (25, Some(20)));
+    assert!(matches!(
+        verify(&p, Some(&"ab".repeat(32))),
+        Err(Broken::NotTheExpectedHead { .. })
+    ));
+}
