@@ -132,3 +132,18 @@ pub fn existing(path: &Path, kind: FileKind) -> Result<()> {
     }
     Ok(())
 }
+
+/// The signing key in the key file at `path`: every command that takes a key file reads it
+/// here.
+pub fn key(path: &Path) -> Result<authority::Key> {
+    authority::Key::from_file(&read(path, FileKind::Key)?)
+        .map_err(|e| anyhow::anyhow!("{}: {e:?}", path.display()))
+}
+
+/// The key registry file at `path`, its text and parsed, every problem named.
+pub fn registry(path: &Path) -> Result<(String, authority::Registry)> {
+    let text = read(path, FileKind::Registry)?;
+    let registry = authority::Registry::parse(&path.display().to_string(), &text)
+        .map_err(|e| anyhow::anyhow!("{}", e.join("\n")))?;
+    Ok((text, registry))
+}

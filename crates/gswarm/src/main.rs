@@ -1013,8 +1013,7 @@ fn auth_delegate(a: DelegateArgs) -> Result<()> {
     if valid_until <= valid_from {
         bail!("--valid-until ({valid_until}) must be after --valid-from ({valid_from})");
     }
-    let key = authority::Key::from_file(&files::read(&key, FileKind::Key)?)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let key = files::key(&key)?;
     let d = authority::Delegation::sign(
         &key,
         authority::Delegation {
@@ -1069,8 +1068,7 @@ fn auth_sign(a: SignArgs) -> Result<()> {
         wire,
     } = a;
     let deployment = deployment.deployment();
-    let key = authority::Key::from_file(&files::read(&key, FileKind::Key)?)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let key = files::key(&key)?;
     let (Some(t), Some(expires)) = (
         tbcspn::Time::from_secs_f64(at),
         tbcspn::Time::from_secs_f64(at + ttl_s),
@@ -1153,13 +1151,15 @@ fn auth_sign(a: SignArgs) -> Result<()> {
 
 /// The key registry named by `--registry` (its text and the parsed registry), or the built-in.
 fn load_registry(path: &Option<PathBuf>) -> Result<(String, authority::Registry)> {
-    let (name, text) = match path {
-        Some(p) => (p.display().to_string(), files::read(p, FileKind::Registry)?),
-        None => ("keys/registry.toml".into(), scenario::REGISTRY.to_string()),
-    };
-    let registry = authority::Registry::parse(&name, &text)
-        .map_err(|e| anyhow::anyhow!("{}", e.join("\n")))?;
-    Ok((text, registry))
+    match path {
+        Some(p) => files::registry(p),
+        None => {
+            let text = scenario::REGISTRY.to_string();
+            let registry = authority::Registry::parse("keys/registry.toml", &text)
+                .map_err(|e| anyhow::anyhow!("{}", e.join("\n")))?;
+            Ok((text, registry))
+        }
+    }
 }
 
 fn audit(c: AuditCommand) -> Result<()> {

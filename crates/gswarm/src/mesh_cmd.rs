@@ -284,10 +284,7 @@ pub fn run(path: &Path) -> Result<()> {
             // its key file, or the simulated one.
             let id = mesh::deploy::vehicle_id(&c.sector, name);
             let key = match &c.key {
-                Some(p) => {
-                    authority::Key::from_file(&crate::files::read(p, crate::files::FileKind::Key)?)
-                        .map_err(|e| anyhow!("{}: {e:?}", p.display()))?
-                }
+                Some(p) => crate::files::key(p)?,
                 None => mesh::deploy::simulated_vehicle_key(&id),
             };
             let vseals = seals(&c, Some(key))?;
@@ -399,11 +396,7 @@ fn seals(c: &NodeConfig, key: Option<authority::Key>) -> Result<mesh::deploy::Se
         std::sync::Arc::new(mesh::deploy::simulated_command(&c.sectors).registry),
     );
     if let Some(p) = &c.registry {
-        let text = crate::files::read(p, crate::files::FileKind::Registry)?;
-        s.registry = std::sync::Arc::new(
-            authority::Registry::parse(&p.display().to_string(), &text)
-                .map_err(|e| anyhow!("{}", e.join("; ")))?,
-        );
+        s.registry = std::sync::Arc::new(crate::files::registry(p)?.1);
     }
     if let Some(d) = &c.deployment {
         s.deployment = d.clone();
@@ -418,8 +411,7 @@ fn sector_node(c: &NodeConfig, spec: &netspec::NetSpec, path: &Path) -> Result<S
     // The relay key it seals its forwards with: its own key file, or the simulated one
     // (whose secret is public: only the simulated command node registers it).
     let key = match &c.key {
-        Some(p) => authority::Key::from_file(&crate::files::read(p, crate::files::FileKind::Key)?)
-            .map_err(|e| anyhow!("{}: {e:?}", p.display()))?,
+        Some(p) => crate::files::key(p)?,
         None => mesh::deploy::simulated_sector_key(&c.sector),
     };
     let mut node =
@@ -542,12 +534,8 @@ fn recording_command(
         .registry
         .as_ref()
         .ok_or_else(|| anyhow!("a recording command node needs `registry`"))?;
-    let key =
-        authority::Key::from_file(&crate::files::read(key_file, crate::files::FileKind::Key)?)
-            .map_err(|e| anyhow!("{}: {e:?}", key_file.display()))?;
-    let registry = crate::files::read(reg_file, crate::files::FileKind::Registry)?;
-    let reg = authority::Registry::parse(&reg_file.display().to_string(), &registry)
-        .map_err(|e| anyhow!("{}", e.join("; ")))?;
+    let key = crate::files::key(key_file)?;
+    let (registry, reg) = crate::files::registry(reg_file)?;
     // What the automaton decides: the first mission type of its standing delegation, or of
     // its own key if it has authority of its own.
     let (delegation, terms) = match &c.delegation {
@@ -597,8 +585,7 @@ fn recording_command(
     // The relay key its tasks are sealed with: its own key file, or the simulated one
     // (which only vehicles without a registry of their own accept).
     let relay_key = match &c.relay_key {
-        Some(p) => authority::Key::from_file(&crate::files::read(p, crate::files::FileKind::Key)?)
-            .map_err(|e| anyhow!("{}: {e:?}", p.display()))?,
+        Some(p) => crate::files::key(p)?,
         None => mesh::deploy::simulated_command_relay_key(),
     };
     // Seals bound to the store's deployment (configure the same `deployment` and `epoch` on

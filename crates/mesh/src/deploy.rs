@@ -320,15 +320,21 @@ pub const HARBOUR: [[f64; 2]; 4] = [
 /// `key` (its secret is public, so only a command node that registers it, as the simulated
 /// one does, accepts its forwards).
 pub fn simulated_sector_key(name: &str) -> authority::Key {
-    let mut seed = [43u8; 32];
+    simulated_key(
+        43,
+        &format!("sector-{name}/sim"),
+        &format!("sector/{name}"),
+        name,
+    )
+}
+
+/// A simulated node key whose seed is `base` mixed with `name`'s bytes (public, by design).
+fn simulated_key(base: u8, id: &str, holder: &str, name: &str) -> authority::Key {
+    let mut seed = [base; 32];
     for (i, b) in name.bytes().enumerate() {
         seed[i % 32] ^= b.rotate_left((i / 32) as u32);
     }
-    authority::Key::from_seed(
-        &format!("sector-{name}/sim"),
-        &format!("sector/{name}"),
-        seed,
-    )
+    authority::Key::from_seed(id, holder, seed)
 }
 
 /// The in-process deployment's standing delegation: a simulated commander's key (may
@@ -407,11 +413,7 @@ pub struct CommandKeys {
 /// what a `gswarm node` vehicle without a `key` seals its acknowledgements with (its secret
 /// is public, so a recording command node with a real registry does not accept them).
 pub fn simulated_vehicle_key(id: &str) -> authority::Key {
-    let mut seed = [45u8; 32];
-    for (i, b) in id.bytes().enumerate() {
-        seed[i % 32] ^= b.rotate_left((i / 32) as u32);
-    }
-    authority::Key::from_seed(&format!("vehicle-{id}/sim"), &vehicle_holder(id), seed)
+    simulated_key(45, &format!("vehicle-{id}/sim"), &vehicle_holder(id), id)
 }
 
 /// The holder a vehicle's relay key is registered under: `vehicle/<id>`.
