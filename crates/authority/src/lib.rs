@@ -856,6 +856,90 @@ struct Claim {
     notes: Annotations,
 }
 
+/// The claim an authorisation token makes and the registered key whose signature it
+/// carries, verified: the one signature check, which the gate and every audit go through.
+fn signed_by(registry: &Registry, token: &Token) -> Result<(Claim, Registered), Rejection> {
+    let c = claim(token.payload())?;
+    let k = registry
+        .keys
+        .iter()
+        .find(|k| k.id == c.key_id)
+        .cloned()
+        .ok_or_else(|| Rejection::UnknownKey {
+            key_id: c.key_id.clone(),
+        })?;
+    let vk = k.verifying_key().ok_or_else(|| Rejection::UnknownKey {
+        key_id: c.key_id.clone(),
+    })?;
+    vk.verify_strict(
+        &canonical(
+            token.head(),
+            &c.grant,
+            &c.authorised_by,
+            &c.key_id,
+            &c.notes,
+        ),
+        &Signature::from_bytes(&c.signature),
+    )
+    .map_err(|_| Rejection::BadSignature)?;
+    Ok((c, k))
+}
+
+/// What an audit finds of one recorded authorisation's signature, against one registry.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SignatureCheck {
+    /// It verifies under key `key_id` (public key `public`, hex), registered to `holder`;
+    /// `revoked` if the registry now says so (the signature still is that key's).
+    Verifies {
+        key_id: String,
+        holder: String,
+        public: String,
+        revoked: bool,
+    },
+    /// It does not verify: the key is not in this registry, or the signature is not the
+    /// registered key's over what the token says, or the token is not a signed decision.
+    Fails { why: Rejection },
+}
+
+impl SignatureCheck {
+    pub fn verifies(&self) -> bool {
+        matches!(self, SignatureCheck::Verifies { .. })
+    }
+}
+
+impl fmt::Display for SignatureCheck {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SignatureCheck::Verifies {
+                key_id,
+                holder,
+                public,
+                revoked,
+            } => write!(
+                f,
+                "signature verifies: key {key_id} ({holder}, ed25519 {}…){}",
+                public.get(..16).unwrap_or(public),
+                if *revoked { ", revoked since" } else { "" }
+            ),
+            SignatureCheck::Fails { why } => write!(f, "signature does NOT verify: {why}"),
+        }
+    }
+}
+
+/// Checks the signature of the authorisation `token` against `registry` alone (no time, no
+/// subject, no nonce: what an auditor re-checks on a record).
+pub fn check_signature(registry: &Registry, token: &Token) -> SignatureCheck {
+    match signed_by(registry, token) {
+        Ok((_, k)) => SignatureCheck::Verifies {
+            key_id: k.id,
+            holder: k.holder,
+            public: k.public,
+            revoked: k.revoked,
+        },
+        Err(why) => SignatureCheck::Fails { why },
+    }
+}
+
 fn claim(p: &Payload) -> Result<Claim, Rejection> {
     let malformed = |k: &str| Rejection::Malformed { field: k.into() };
     let s = |k: &str| match p.get(k) {
@@ -959,28 +1043,11 @@ impl Gate {
         subject: &Token,
         position_field: &str,
     ) -> Result<(), Rejection> {
-        let c = claim(token.payload())?;
-        let g = &c.grant;
-        let k = self
-            .registry
-            .keys
-            .iter()
-            .find(|k| k.id == c.key_id)
-            .cloned()
-            .ok_or_else(|| Rejection::UnknownKey {
-                key_id: c.key_id.clone(),
-            })?;
+        let (c, k) = signed_by(&self.registry, token)?;
         if k.revoked {
             return Err(Rejection::Revoked { key_id: c.key_id });
         }
-        let vk = k.verifying_key().ok_or_else(|| Rejection::UnknownKey {
-            key_id: c.key_id.clone(),
-        })?;
-        vk.verify_strict(
-            &canonical(token.head(), g, &c.authorised_by, &c.key_id, &c.notes),
-            &Signature::from_bytes(&c.signature),
-        )
-        .map_err(|_| Rejection::BadSignature)?;
+        let g = &c.grant;
         // The token must say what was signed: its own time and lifetime too (in this
         // deployment's engine time), full confidence and full relevance (neither is signed,
         // so a net must never read another value).

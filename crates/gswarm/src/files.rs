@@ -24,6 +24,7 @@ pub enum FileKind {
     Users,
     NodeConfig,
     Delegation,
+    Checkpoints,
 }
 
 impl FileKind {
@@ -40,6 +41,7 @@ impl FileKind {
             FileKind::Users => "users file",
             FileKind::NodeConfig => "node configuration",
             FileKind::Delegation => "standing delegation",
+            FileKind::Checkpoints => "checkpoint file",
         }
     }
 
@@ -88,6 +90,10 @@ impl FileKind {
                 "a person whose key may delegate signs one with `gswarm auth delegate --key ME.key \
                  --to KEY_ID --mission-type intercept --valid-from UTC --valid-until UTC \
                  --deployment ID --epoch UTC --reason WHY --nonce N --out {p}`"
+            ),
+            FileKind::Checkpoints => format!(
+                "a node writes one with `gswarm node --checkpoints {p}`; `gswarm audit checkpoint \
+                 STORE >> {p}` adds a line"
             ),
         }
     }

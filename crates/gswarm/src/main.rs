@@ -70,11 +70,21 @@ enum Command {
         /// node received from that sector is followed into it, down to the sensor reports.
         #[arg(long = "sector", value_name = "DB")]
         sectors: Vec<PathBuf>,
+        /// A key registry you trust: each authorisation's signature is checked against it
+        /// too, not only against the registry the store recorded.
+        #[arg(long)]
+        registry: Option<PathBuf>,
     },
-    /// Re-run a store's recorded calls and report any divergence from its record.
+    /// Re-run a store's record and check every entry against it: input lines against the
+    /// calls recorded, calls against the events, dispatches and acknowledgements against
+    /// the missions formed; re-check every authorisation's signature.
     Replay {
         /// The store to re-run (`gswarm run --db`, `gswarm node --db`).
         db: PathBuf,
+        /// A key registry you trust: every admitted authorisation must verify against it
+        /// too.
+        #[arg(long)]
+        registry: Option<PathBuf>,
     },
     /// A coordination node: runs a net on an input file, recording into a store; started
     /// again on the same store it recovers, resumes after the last input it recorded, and
@@ -149,17 +159,38 @@ enum UsersCommand {
 
 #[derive(Subcommand)]
 enum AuditCommand {
-    /// Verify every entry's link in the chain; name the first bad one.
+    /// Verify every entry's link in the chain and the store key's signature of its head;
+    /// name the first bad entry. Each anchor given checks what the file alone cannot show.
     Verify {
         /// The store to check.
         db: PathBuf,
-        /// The head (hex) the store must end at, as published by `audit head`.
+        /// A head (hex) published earlier by `audit head`: it must be one of the store's
+        /// entries (the store may have grown since).
         #[arg(long)]
         head: Option<String>,
+        /// The store's public key (hex) as you know it (`audit head` prints it): a store
+        /// rewritten whole under another key fails.
+        #[arg(long)]
+        store_key: Option<String>,
+        /// A checkpoint file of signed heads (`gswarm node --checkpoints`, or lines of
+        /// `audit checkpoint`): a store rolled back past one, or edited before one, fails.
+        #[arg(long)]
+        checkpoints: Option<PathBuf>,
+        /// A key registry you trust: the record is replayed and every admitted
+        /// authorisation's signature must verify against it (and against the store's own).
+        #[arg(long)]
+        registry: Option<PathBuf>,
     },
-    /// Print the store's head: publish it to detect a rewritten store later.
+    /// Print the store's head (hash, then sequence number, then the store's public key),
+    /// after verifying it: publish it to detect a rewritten store later.
     Head {
         /// The store whose head to print.
+        db: PathBuf,
+    },
+    /// Print the store's signed head as one checkpoint line (JSON), after verifying it:
+    /// append it to a checkpoint file kept elsewhere.
+    Checkpoint {
+        /// The store whose signed head to print.
         db: PathBuf,
     },
 }
@@ -193,6 +224,16 @@ struct NodeArgs {
     /// Wait this long between input lines, as a live feed would (0 to 60000 ms).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=60_000))]
     pace_ms: u64,
+    /// Append the store's signed head to this file after every commit (created if absent):
+    /// keep it, or ship it, where the store's writers cannot reach, and check the store
+    /// against it with `gswarm audit verify --checkpoints`.
+    #[arg(long)]
+    checkpoints: Option<PathBuf>,
+    /// On an existing store recorded with another registry than `--registry`: record the
+    /// change as an entry and admit under the new registry from now on (without it, the node
+    /// refuses to start).
+    #[arg(long)]
+    change_registry: bool,
     /// Testing aid: abort the process after the N-th mission formed in this process is
     /// recorded, before it is dispatched (phase one done, phase two not).
     #[arg(long, hide = true)]
@@ -479,8 +520,9 @@ fn main() -> ExitCode {
             mission,
             json,
             sectors,
-        }) => explain(&db, &mission, json, &sectors),
-        Some(Command::Replay { db }) => replay(&db),
+            registry,
+        }) => explain(&db, &mission, json, &sectors, registry.as_deref()),
+        Some(Command::Replay { db, registry }) => replay(&db, registry.as_deref()),
         Some(Command::Node(a)) => run_node(a),
         Some(Command::Verify(a)) => verify_cmd::verify(a),
         Some(Command::Serve(a)) => serve(a),
@@ -1164,53 +1206,155 @@ fn load_registry(path: &Option<PathBuf>) -> Result<(String, authority::Registry)
 
 fn audit(c: AuditCommand) -> Result<()> {
     match c {
-        AuditCommand::Verify { db, head } => {
+        AuditCommand::Verify {
+            db,
+            head,
+            store_key,
+            checkpoints,
+            registry,
+        } => {
             files::existing(&db, FileKind::Store)?;
-            match store::verify(&db, head.as_deref()) {
+            let anchors = store::Anchors {
+                head,
+                store_key,
+                checkpoints: match &checkpoints {
+                    Some(p) => {
+                        store::Anchors::checkpoints_from(&files::read(p, FileKind::Checkpoints)?)
+                            .map_err(|b| anyhow::anyhow!("{}: {b}", p.display()))?
+                    }
+                    None => Vec::new(),
+                },
+            };
+            match store::verify(&db, &anchors) {
                 Ok(v) => outln!(
-                    "{}: ok, {} entries, head {}{}",
+                    "{}: ok, {} entries, head {} signed by store key {}{}; anchored by {}",
                     db.display(),
                     v.entries,
                     v.head,
+                    v.store_key,
                     v.expected_at
                         .map(|n| format!("; the expected head is entry {n}'s"))
-                        .unwrap_or_default()
+                        .unwrap_or_default(),
+                    if v.anchored_by.is_empty() {
+                        "nothing beyond the file (give --store-key, --head or --checkpoints)"
+                            .to_string()
+                    } else {
+                        v.anchored_by.join(", ")
+                    }
                 ),
                 Err(b) => bail!("{}: {b}", db.display()),
             }?;
+            // What the entries say is checked too: a record is replayed, and every
+            // authorisation's signature re-checked. A store that is not a recorded run (a
+            // mesh sector's) has its chain only.
+            let s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
+            match node::replay(&s) {
+                Err(node::NodeError::NoNet) => outln!(
+                    "{}: not a recorded run: its chain and head only",
+                    db.display()
+                )?,
+                r => {
+                    let r = r.map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
+                    report_replay(&db, &r, registry.as_deref())?;
+                }
+            }
             Ok(())
         }
         AuditCommand::Head { db } => {
-            files::existing(&db, FileKind::Store)?;
-            // A head is published only for a chain that verifies.
-            if let Err(b) = store::verify(&db, None) {
-                bail!("{}: {b}", db.display());
-            }
-            let s = store::Store::open(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
-            let (seq, head) = s.head();
-            outln!("{head} {seq}")?;
+            let h = verified_head(&db)?;
+            outln!("{} {} {}", h.head, h.seq, h.store_key)?;
+            Ok(())
+        }
+        AuditCommand::Checkpoint { db } => {
+            let h = verified_head(&db)?;
+            outln!("{}", h.to_line())?;
             Ok(())
         }
     }
+}
+
+/// The store's signed head, once its chain and signature verify: a head is published only
+/// for a store that verifies.
+fn verified_head(db: &std::path::Path) -> Result<store::SignedHead> {
+    files::existing(db, FileKind::Store)?;
+    if let Err(b) = store::verify(db, &store::Anchors::default()) {
+        bail!("{}: {b}", db.display());
+    }
+    let s = store::Store::read(db).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(s.signed_head())
 }
 
 fn open_replayed(db: &std::path::Path) -> Result<node::Replayed> {
     files::existing(db, FileKind::Store)?;
-    if let Err(b) = store::verify(db, None) {
+    if let Err(b) = store::verify(db, &store::Anchors::default()) {
         bail!("{}: {b}", db.display());
     }
-    let s = store::Store::open(db).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let s = store::Store::read(db).map_err(|e| anyhow::anyhow!("{e}"))?;
     node::replay(&s).map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))
 }
 
-fn replay(db: &std::path::Path) -> Result<()> {
+fn replay(db: &std::path::Path, registry: Option<&std::path::Path>) -> Result<()> {
     let r = open_replayed(db)?;
+    report_replay(db, &r, registry)
+}
+
+/// What a replay checked, and every admitted authorisation's signature, against the
+/// registry the store recorded and, if given, one the auditor trusts; fails naming the
+/// first entry whose signature does not verify.
+fn report_replay(
+    db: &std::path::Path,
+    r: &node::Replayed,
+    trusted: Option<&std::path::Path>,
+) -> Result<()> {
     outln!(
-        "{}: replay identical: {} calls re-run on net `{}`, {} events, each equal to the record",
+        "{}: replay identical on net `{}`: {} input lines re-derived into their calls, {} calls re-run, {} events each equal to the record, {} dispatches and {} acknowledgements each of a mission formed, {} registry changes applied; {} agent and safety entries read (the world is not re-simulated)",
         db.display(),
-        r.calls,
         r.spec.name,
-        r.events
+        r.inputs,
+        r.calls,
+        r.events,
+        r.dispatches,
+        r.acks,
+        r.registry_changes,
+        r.world
+    )?;
+    let trusted = match trusted {
+        Some(p) => Some((p, files::registry(p)?.1)),
+        None => None,
+    };
+    let mut failed = Vec::new();
+    for a in &r.authorisations {
+        outln!(
+            "  authorisation #{} (entry {}): against the recorded registry, {}",
+            a.token.id().0,
+            a.seq,
+            a.signature
+        )?;
+        if !a.signature.verifies() {
+            failed.push(a.seq);
+        }
+        if let Some((p, reg)) = &trusted {
+            let c = authority::check_signature(reg, &a.token);
+            outln!("    against {}: {c}", p.display())?;
+            if !c.verifies() {
+                failed.push(a.seq);
+            }
+        }
+    }
+    if let Some(first) = failed.first() {
+        bail!(
+            "{}: {} authorisation signature(s) do not verify; the first at entry {first}",
+            db.display(),
+            failed.len()
+        );
+    }
+    outln!(
+        "{}: authorisations admitted: {}, every signature verifies{}",
+        db.display(),
+        r.authorisations.len(),
+        trusted
+            .map(|(p, _)| format!(" against the recorded registry and {}", p.display()))
+            .unwrap_or_default()
     )?;
     Ok(())
 }
@@ -1248,104 +1392,31 @@ fn explain(
     mission: &str,
     json: bool,
     sector_dbs: &[std::path::PathBuf],
+    trusted: Option<&std::path::Path>,
 ) -> Result<()> {
+    let trusted = match trusted {
+        Some(p) => Some(files::registry(p)?.1),
+        None => None,
+    };
     let sectors: Vec<(String, tbcspn::Record)> = sector_dbs
         .iter()
         .map(|p| mesh_cmd::sector_record(p))
         .collect::<Result<_>>()?;
     let r = open_replayed(db)?;
-    let s = store::Store::open(db).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let s = store::Store::read(db).map_err(|e| anyhow::anyhow!("{e}"))?;
     let entries = s.entries(None).map_err(|e| anyhow::anyhow!("{e}"))?;
-    // Missions are what the net declares them: any net, any label.
-    let roles = &r.spec.roles;
-    let missions: Vec<&std::sync::Arc<tbcspn::Token>> = roles
-        .missions
-        .iter()
-        .flat_map(|(label, _)| r.record.tokens_labelled(label))
-        .collect();
-    let m = missions
-        .iter()
-        .find(|t| {
-            node::mission_id(roles, t) == mission
-                || t.id().0.to_string() == mission
-                || t.id().to_string() == mission
-        })
-        .map(|t| (*t).clone());
-    let Some(m) = m else {
-        let ids: Vec<String> = missions
-            .iter()
-            .map(|t| node::mission_id(roles, t))
-            .collect();
-        bail!(
-            "no mission {mission:?} in {}; missions: {}",
-            db.display(),
-            ids.join(", ")
-        );
-    };
-    let mut ev = r
-        .record
-        .explain(m.id())
-        .context("the mission has no evidence")?;
-    let followed = graft_sectors(&mut ev, &sectors);
-    // Downstream: what the mission became (tasks, commands), and what the vehicles' safety
-    // boards did while carrying them out.
-    let downstream: Vec<std::sync::Arc<tbcspn::Token>> = r
-        .record
-        .events()
-        .iter()
-        .filter_map(|e| match &e.body {
-            tbcspn::EventBody::Fired(f) => {
-                Some(f.produced().map(|(_, t)| t.clone()).collect::<Vec<_>>())
-            }
-            _ => None,
-        })
-        .flatten()
-        .filter(|t| {
-            t.id() != m.id()
-                && r.record
-                    .explain(t.id())
-                    .is_some_and(|e| e.walk().iter().any(|n| n.token.id() == m.id()))
-        })
-        .collect();
-    let vehicles: Vec<String> = downstream
-        .iter()
-        .filter_map(|t| match t.payload().get("vehicle") {
-            Some(tbcspn::Value::Str(v)) => Some(v.to_string()),
-            _ => None,
-        })
-        .collect();
-    let safety: Vec<serde_json::Value> = entries
-        .iter()
-        .filter(|e| e.kind == node::kind::SAFETY)
-        .filter_map(|e| serde_json::from_str::<serde_json::Value>(&e.body).ok())
-        .filter(|v| {
-            v["vehicle"]
-                .as_str()
-                .is_some_and(|x| vehicles.iter().any(|y| y == x))
-        })
-        .collect();
-    let id = node::mission_id(roles, &m);
-    let dispatch: Vec<&store::Entry> = entries
-        .iter()
-        .filter(|e| {
-            (e.kind == node::kind::DISPATCH || e.kind == node::kind::ACK) && e.body.contains(&id)
-        })
-        .collect();
+    let mut x = node::explain::explain(&r, &entries, mission, trusted.as_ref())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
+    let followed = graft_sectors(&mut x.evidence, &sectors);
     if json {
-        let out = serde_json::json!({
-            "mission": &*m,
-            "evidence": ev,
-            "downstream": downstream,
-            "dispatch": dispatch.iter().map(|e| serde_json::json!({"seq": e.seq, "kind": e.kind, "t": node::secs(e.t_us)})).collect::<Vec<_>>(),
-            "safety": safety,
-        });
-        outln!("{}", serde_json::to_string_pretty(&out)?)?;
+        outln!("{}", serde_json::to_string_pretty(&x.to_json())?)?;
         return Ok(());
     }
     outln!(
-        "Mission {id} ({}) at {:.3}s, from {}:",
-        m.id(),
-        m.t().as_secs_f64(),
+        "Mission {} ({}) at {:.3}s, from {}:",
+        x.id,
+        x.mission.id(),
+        x.mission.t().as_secs_f64(),
         db.display()
     )?;
     if !sectors.is_empty() {
@@ -1354,85 +1425,7 @@ fn explain(
             sectors.len()
         )?;
     }
-    outln!("\nEvidence, down to the observations and the authorisation:")?;
-    out!("{}", scenario::render_evidence(&ev))?;
-    // The decisions in its evidence: inputs that entered the net's authority places.
-    for n in ev.walk() {
-        let tbcspn::Origin::Input { places } = &n.origin else {
-            continue;
-        };
-        if !places.iter().any(|p| roles.is_authority_place(p)) {
-            continue;
-        }
-        let t = &n.token;
-        let f = |k: &str| match t.payload().get(k) {
-            Some(tbcspn::Value::Str(s)) => scenario::shown(s).into_owned(),
-            Some(v) => scenario::shown(&v.to_string()).into_owned(),
-            None => "-".into(),
-        };
-        let utc = |k: &str| match t.payload().get(k) {
-            Some(tbcspn::Value::Int(v)) => authority::Utc(*v).to_string(),
-            _ => "-".into(),
-        };
-        outln!(
-            "\nDecided by {} (key {}): {} {} for #{} (target {}, digest {}) in deployment {}, reason {}, valid {} to {}.",
-            scenario::shown(t.source()),
-            f("key_id"),
-            f("decision"),
-            f("mission_type"),
-            f("subject"),
-            f("target"),
-            f("subject_digest"),
-            f("deployment"),
-            f("reason"),
-            utc("issued_utc_us"),
-            utc("expires_utc_us")
-        )?;
-        // A delegated key's decision: whose authority it was.
-        if let Some(tbcspn::Value::Str(text)) = t.payload().get("delegation") {
-            match authority::Delegation::parse(text) {
-                Ok(d) => outln!(
-                    "  under the standing delegation of {} (key {}, {}): {:?} for {}, valid {} to {}, {}.",
-                    scenario::shown(&d.signed_by),
-                    scenario::shown(&d.key_id),
-                    scenario::shown(&d.nonce),
-                    d.mission_types,
-                    scenario::shown(&d.delegate),
-                    d.valid_from,
-                    d.valid_until,
-                    scenario::shown(&d.reason)
-                )?,
-                Err(e) => outln!("  under a delegation that does not read: {e}")?,
-            }
-        }
-    }
-    if !downstream.is_empty() {
-        outln!("\nWhat it became:")?;
-        for t in &downstream {
-            outln!("  {:>9.3}s  {}", t.t().as_secs_f64(), scenario::tok(t))?;
-        }
-    }
-    for e in &dispatch {
-        outln!(
-            "  {:>9.3}s  {} (store entry {})",
-            node::secs(e.t_us),
-            e.kind,
-            e.seq
-        )?;
-    }
-    if !safety.is_empty() {
-        outln!("\nSafety interventions on its vehicles:")?;
-        for v in &safety {
-            outln!(
-                "  {:>9.3}s  {} {}: {} ({})",
-                v["t"].as_f64().unwrap_or_default(),
-                v["vehicle"].as_str().unwrap_or("?"),
-                v["channel"].as_str().unwrap_or("?"),
-                v["action"].as_str().unwrap_or("?"),
-                v["cause"].as_str().unwrap_or("-")
-            )?;
-        }
-    }
+    out!("{}", x.render())?;
     Ok(())
 }
 
@@ -1473,15 +1466,24 @@ fn run_node(a: NodeArgs) -> Result<()> {
         .deployment
         .as_deref()
         .map(|d| authority::Deployment::new(d, a.epoch.unwrap_or(scenario::EPOCH)));
-    let (mut n, rec) = node::Node::start_as(
+    let (mut n, rec) = node::Node::start_with(
         &db,
         &net_file,
         &net_text,
         &registry,
         named.as_ref(),
+        if a.change_registry {
+            node::OnRegistry::RecordChange
+        } else {
+            node::OnRegistry::Keep
+        },
         deliver,
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
+    if let Some(p) = &a.checkpoints {
+        n.checkpoint_to(p)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+    }
     if let Some(k) = a.crash_after_formed {
         let mut formed = 0u32;
         n.on_before_dispatch(Box::new(move |_| {

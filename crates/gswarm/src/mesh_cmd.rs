@@ -445,7 +445,7 @@ fn replay_deliveries(st: &store::Store, node: &mut SectorNode) -> Result<usize> 
 /// through the deterministic engine.
 pub fn sector_record(db: &Path) -> Result<(String, tbcspn::Record)> {
     crate::files::existing(db, crate::files::FileKind::Store)?;
-    let st = store::Store::open(db).map_err(|e| anyhow!("{}: {e:?}", db.display()))?;
+    let st = store::Store::read(db).map_err(|e| anyhow!("{}: {e:?}", db.display()))?;
     let conf = st
         .entries(Some(SECTOR_CONFIG))
         .map_err(|e| anyhow!("{e:?}"))?
@@ -467,7 +467,7 @@ pub fn sector_record(db: &Path) -> Result<(String, tbcspn::Record)> {
 /// Targets and the sectors their ConfirmedThreats came from, from what the store holds.
 fn sectors_in_store(db: &Path) -> std::collections::BTreeMap<String, String> {
     let mut out = std::collections::BTreeMap::new();
-    let Ok(store) = store::Store::open(db) else {
+    let Ok(store) = store::Store::read(db) else {
         return out;
     };
     for e in store.entries(Some(node::kind::INPUT)).unwrap_or_default() {

@@ -22,7 +22,7 @@ fn dir(name: &str) -> PathBuf {
 }
 
 fn engine_bodies(db: &Path) -> Vec<String> {
-    Store::open(db)
+    Store::read(db)
         .expect("open")
         .entries(Some(kind::ENGINE))
         .expect("entries")
@@ -32,7 +32,7 @@ fn engine_bodies(db: &Path) -> Vec<String> {
 }
 
 fn count(db: &Path, k: &str) -> usize {
-    Store::open(db)
+    Store::read(db)
         .expect("open")
         .entries(Some(k))
         .expect("entries")
@@ -150,7 +150,7 @@ fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_
         if !db.exists() {
             continue;
         }
-        let v = store::verify(&db, None);
+        let v = store::verify(&db, &store::Anchors::default());
         assert!(v.is_ok(), "round {round}: {v:?}");
         let now = missions(&db);
         for m in &seen {
@@ -166,10 +166,10 @@ fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_
         String::from_utf8_lossy(&out.stderr)
     );
     eprintln!("restarts that completed a half-dispatched mission: {recovered_phase_two}");
-    assert!(store::verify(&db, None).is_ok());
+    assert!(store::verify(&db, &store::Anchors::default()).is_ok());
     let all = missions(&db);
     assert_eq!(all.len(), 30, "every target became a mission");
-    let dispatches: Vec<String> = Store::open(&db)
+    let dispatches: Vec<String> = Store::read(&db)
         .expect("open")
         .entries(Some(kind::DISPATCH))
         .expect("d")
@@ -215,7 +215,7 @@ fn a_crash_between_the_two_phases_is_completed_on_restart_exactly_once() {
         };
         let crashed = run(&[flag, "3"]);
         assert!(!crashed.status.success(), "{flag}: the node aborted");
-        assert!(store::verify(&db, None).is_ok());
+        assert!(store::verify(&db, &store::Anchors::default()).is_ok());
         assert_eq!(
             missions(&db).len(),
             3,
@@ -282,7 +282,10 @@ fn a_kill_during_store_creation_never_leaves_a_store_that_cannot_be_opened() {
             "killed at {ms} ms, the restart failed: {}",
             String::from_utf8_lossy(&out.stderr)
         );
-        assert!(store::verify(&db, None).is_ok(), "killed at {ms} ms");
+        assert!(
+            store::verify(&db, &store::Anchors::default()).is_ok(),
+            "killed at {ms} ms"
+        );
         assert_eq!(missions(&db).len(), 30, "killed at {ms} ms");
         assert_eq!(count(&db, kind::DISPATCH), 30, "killed at {ms} ms");
     }
@@ -294,5 +297,5 @@ fn a_kill_during_store_creation_never_leaves_a_store_that_cannot_be_opened() {
 }
 
 fn count_entries(db: &Path) -> usize {
-    Store::open(db).map_or(0, |s| s.entries(None).map_or(0, |e| e.len()))
+    Store::read(db).map_or(0, |s| s.entries(None).map_or(0, |e| e.len()))
 }

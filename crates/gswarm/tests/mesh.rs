@@ -463,10 +463,10 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     std::thread::sleep(Duration::from_millis(300));
     let db = dir.join("command.db");
     assert!(
-        store::verify(&db, None).is_ok(),
+        store::verify(&db, &store::Anchors::default()).is_ok(),
         "the command's store verifies"
     );
-    let r = node::replay(&store::Store::open(&db).expect("store")).expect("replays");
+    let r = node::replay(&store::Store::read(&db).expect("store")).expect("replays");
     let mut formed: Vec<String> = r
         .record
         .tokens_labelled("InterceptMission")

@@ -38,6 +38,9 @@ use std::path::Path;
 use store::{Store, StoreError};
 use tbcspn::{Config, Engine, EventBody, Record, Time, Value};
 
+pub mod attack;
+pub mod explain;
+
 pub mod kind {
     pub const NET: &str = "net";
     pub const REGISTRY: &str = "registry";
@@ -47,6 +50,9 @@ pub mod kind {
     pub const ENGINE: &str = "engine";
     pub const AGENT: &str = "agent";
     pub const SAFETY: &str = "safety";
+    /// A sensor report consultants read outside the net (the simulator's), which tokens
+    /// cite by number.
+    pub const OBSERVATION: &str = "observation";
     pub const DISPATCH: &str = "dispatch";
     pub const ACK: &str = "ack";
 }
@@ -100,7 +106,7 @@ impl fmt::Display for NodeError {
             }
             NodeError::RegistryChanged => write!(
                 f,
-                "the store was recorded with another key registry: a node keeps the registry it was created with"
+                "the store was recorded with another key registry: a node keeps its registry unless told to record the change (gswarm node --change-registry)"
             ),
             NodeError::DeploymentChanged { stored } => {
                 write!(f, "the store was created as deployment {stored:?}, not this one")
@@ -207,24 +213,35 @@ pub fn record_run(
     if let Some(r) = registry {
         batch.push((kind::REGISTRY, 0, json!({"text": r}).to_string()));
     }
-    // One time line: at each instant, the calls made, then what the engine did, then what
-    // agents and boards did. Each kind keeps its own order (the sort is stable).
+    // One time line: at each instant, the sensor reports read, the calls made, then what the
+    // engine did, then what agents and boards did. Each kind keeps its own order (the sort is stable).
     let mut timeline: Vec<(i64, u8, (&str, i64, String))> = Vec::new();
+    timeline.extend(out.reports.iter().map(|r| {
+        (
+            r.arrived.0,
+            0,
+            (
+                kind::OBSERVATION,
+                r.arrived.0,
+                json!({"id": r.id, "report": r.report}).to_string(),
+            ),
+        )
+    }));
     timeline.extend(
         out.calls
             .iter()
-            .map(|c| (c.at().0, 0, (kind::CALL, c.at().0, c.to_json()))),
+            .map(|c| (c.at().0, 1, (kind::CALL, c.at().0, c.to_json()))),
     );
     timeline.extend(
         out.record
             .events()
             .iter()
-            .map(|e| (e.t.0, 1, (kind::ENGINE, e.t.0, event_json(e)))),
+            .map(|e| (e.t.0, 2, (kind::ENGINE, e.t.0, event_json(e)))),
     );
     timeline.extend(out.agents.iter().map(|a| {
         (
             a.t.0,
-            2,
+            3,
             (
                 kind::AGENT,
                 a.t.0,
@@ -235,7 +252,7 @@ pub fn record_run(
     timeline.extend(out.safety.iter().map(|x| {
         (
             x.t.0,
-            3,
+            4,
             (
                 kind::SAFETY,
                 x.t.0,
@@ -257,24 +274,106 @@ pub struct Replayed {
     pub record: Record,
     pub calls: u64,
     pub events: u64,
+    /// The registry in force at the end (the last `registry` entry).
     pub registry: Option<String>,
+    /// `registry` entries after the first: each a recorded change of who may authorise.
+    pub registry_changes: u64,
     pub deployment: Deployment,
     pub net_text: String,
+    /// Input lines, each re-derived into the calls recorded after it.
+    pub inputs: u64,
+    /// `dispatch` and `ack` entries, each checked against the missions the replay formed.
+    pub dispatches: u64,
+    pub acks: u64,
+    /// `agent`, `safety` and `observation` entries (what the world did and said around the
+    /// net: they are read, not re-simulated).
+    pub world: u64,
+    /// Every authorisation the net admitted, with its signature checked against the
+    /// registry in force when it arrived.
+    pub authorisations: Vec<RecordedAuthorisation>,
 }
 
-/// Re-runs every recorded call on a fresh engine of the recorded net and checks each event
-/// against the record, byte for byte.
+/// An authorisation the record says the net admitted.
+#[derive(Clone, Debug)]
+pub struct RecordedAuthorisation {
+    /// The entry that brought it (its input line, or its call).
+    pub seq: u64,
+    pub token: std::sync::Arc<tbcspn::Token>,
+    /// Against the registry in force when it arrived.
+    pub signature: authority::SignatureCheck,
+}
+
+impl Replayed {
+    /// Every admitted authorisation's signature against `registry` (one the auditor trusts,
+    /// not the store's): the entry, the token, and the verdict.
+    pub fn signatures_against(
+        &self,
+        registry: &Registry,
+    ) -> Vec<(
+        u64,
+        std::sync::Arc<tbcspn::Token>,
+        authority::SignatureCheck,
+    )> {
+        self.authorisations
+            .iter()
+            .map(|a| {
+                (
+                    a.seq,
+                    a.token.clone(),
+                    authority::check_signature(registry, &a.token),
+                )
+            })
+            .collect()
+    }
+}
+
+/// Feeds input line `n` to the engine (or records it refused for `refused`, without feeding
+/// it): the calls it became. The one way a line becomes calls, live and in replay.
+fn input_calls(engine: &mut Engine, n: u64, text: &str, refused: Option<&str>) -> Vec<Call> {
+    let now = engine.now();
+    let origin = format!("input {n}");
+    match refused {
+        // Refusals (a bad line, a token the net or its authority refused, a time that went
+        // backwards) are events in the record; the node goes on.
+        Some(reason) => {
+            Call::Reject {
+                at: now,
+                origin: origin.clone(),
+                reason: reason.to_string(),
+            }
+            .feed(engine, &origin)
+            .0
+        }
+        None => match parse_inputs(text).pop() {
+            Some(item) => Call::for_input(&item, now, &origin).feed(engine, &origin).0,
+            None => Vec::new(),
+        },
+    }
+}
+
+fn body_json(e: &store::Entry) -> Result<serde_json::Value, NodeError> {
+    serde_json::from_str(&e.body).map_err(|why| NodeError::BadEntry {
+        seq: e.seq,
+        why: why.to_string(),
+    })
+}
+
+/// Re-runs a store's run on a fresh engine of the recorded net and checks every entry
+/// against it: each input line yields exactly the calls recorded after it, each call exactly
+/// the events recorded (byte for byte), each registry change is applied where it was
+/// recorded, each dispatch names a mission the net formed (once), each acknowledgement a
+/// dispatched one (once); and each admitted authorisation's signature is re-checked.
 pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
     let entries = store.entries(None)?;
-    let net = entries
-        .iter()
-        .find(|e| e.kind == kind::NET)
-        .ok_or(NodeError::NoNet)?;
     let bad = |seq: u64, why: &dyn fmt::Display| NodeError::BadEntry {
         seq,
         why: why.to_string(),
     };
-    let v: serde_json::Value = serde_json::from_str(&net.body).map_err(|e| bad(net.seq, &e))?;
+    let net = entries
+        .iter()
+        .find(|e| e.kind == kind::NET)
+        .ok_or(NodeError::NoNet)?;
+    let v = body_json(net)?;
     let (file, text) = (
         v["file"].as_str().unwrap_or("net").to_string(),
         v["text"]
@@ -291,68 +390,195 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
     if v["without_windows"].as_bool() == Some(true) {
         spec = spec.without_windows();
     }
-    let text_of = |k: &str, field: &str| {
-        entries
-            .iter()
-            .find(|e| e.kind == k)
-            .and_then(|e| serde_json::from_str::<serde_json::Value>(&e.body).ok())
-            .and_then(|v| v[field].as_str().map(str::to_string))
-    };
-    let registry = text_of(kind::REGISTRY, "text");
-    let deployment = entries
+    let registry_entries: Vec<&store::Entry> = entries
         .iter()
-        .find(|e| e.kind == kind::DEPLOYMENT)
-        .and_then(|e| serde_json::from_str::<serde_json::Value>(&e.body).ok())
-        .map(|v| {
+        .filter(|e| e.kind == kind::REGISTRY)
+        .collect();
+    let registry_text = |e: &store::Entry| -> Result<String, NodeError> {
+        body_json(e)?["text"]
+            .as_str()
+            .map(str::to_string)
+            .ok_or_else(|| bad(e.seq, &"a registry entry without its text"))
+    };
+    let mut registry = match registry_entries.first() {
+        Some(e) => Some(registry_text(e)?),
+        None => None,
+    };
+    let deployment = match entries.iter().find(|e| e.kind == kind::DEPLOYMENT) {
+        Some(e) => {
+            let v = body_json(e)?;
             Deployment::new(
                 v["id"].as_str().unwrap_or_default(),
                 Utc(v["epoch_utc_us"].as_i64().unwrap_or(0)),
             )
-        })
-        .unwrap_or_default();
+        }
+        None => Deployment::default(),
+    };
     let gate = authority_of(registry.as_deref(), &deployment)?;
+    let mut in_force = gate.registry.clone();
     let mut engine =
         Engine::new(spec.build().map_err(NodeError::Net)?, config).with_authority(Box::new(gate));
-    let recorded: Vec<&store::Entry> = entries.iter().filter(|e| e.kind == kind::ENGINE).collect();
-    let mut replayed: Vec<tbcspn::Event> = Vec::new();
-    let mut calls = 0;
-    for e in entries.iter().filter(|e| e.kind == kind::CALL) {
-        let c = Call::from_json(&e.body).map_err(|why| bad(e.seq, &why))?;
-        // A call that failed when recorded fails the same way now; only its events count.
-        let _ = c.apply(&mut engine);
-        replayed.extend(engine.take_events());
-        calls += 1;
-    }
-    for (i, ev) in replayed.iter().enumerate() {
-        let mine = event_json(ev);
-        match recorded.get(i) {
-            Some(r) if r.body == mine => {}
-            Some(r) => {
-                return Err(NodeError::Diverged(Divergence {
-                    seq: r.seq,
-                    recorded: Some(r.body.clone()),
-                    replayed: Some(mine),
-                }))
+    let authority_places: BTreeSet<&str> = spec
+        .roles
+        .authority
+        .iter()
+        .map(|a| a.place.as_str())
+        .collect();
+    let mut record = Record::new();
+    let (mut calls, mut events, mut inputs) = (0u64, 0u64, 0u64);
+    let (mut dispatches, mut acks, mut world, mut registry_changes) = (0u64, 0u64, 0u64, 0u64);
+    let mut authorisations = Vec::new();
+    let mut recorded = entries.iter().filter(|e| e.kind == kind::ENGINE);
+    // The `call` entries after an input line, already checked against the calls it makes.
+    let mut checked = 0usize;
+    let mut formed: std::collections::BTreeMap<String, u64> = Default::default();
+    let (mut dispatched, mut acked) = (BTreeSet::new(), BTreeSet::new());
+    let mut first_registry = true;
+    for (i, e) in entries.iter().enumerate() {
+        let made: Vec<Call> = match e.kind.as_str() {
+            kind::CALL => {
+                if checked > 0 {
+                    checked -= 1;
+                    continue;
+                }
+                let c = Call::from_json(&e.body).map_err(|why| bad(e.seq, &why))?;
+                // A call that failed when recorded fails the same way now; only its events
+                // count.
+                let _ = c.apply(&mut engine);
+                vec![c]
             }
-            None => {
-                return Err(NodeError::Diverged(Divergence {
-                    seq: recorded.last().map_or(0, |r| r.seq),
-                    recorded: None,
-                    replayed: Some(mine),
-                }))
+            kind::INPUT => {
+                let v = body_json(e)?;
+                let n = inputs + 1;
+                if v["n"].as_u64() != Some(n) {
+                    return Err(bad(
+                        e.seq,
+                        &format!("input numbered {} where {n} was due", v["n"]),
+                    ));
+                }
+                let now = engine.now();
+                if e.t_us != now.0 {
+                    return Err(bad(
+                        e.seq,
+                        &format!("input at {} µs, but the engine was at {} µs", e.t_us, now.0),
+                    ));
+                }
+                let line = v["text"]
+                    .as_str()
+                    .ok_or_else(|| bad(e.seq, &"an input entry without its text"))?;
+                inputs = n;
+                let made = input_calls(&mut engine, n, line, v["refused"].as_str());
+                // The entries that follow must be exactly the calls the line makes, before
+                // any event is compared: an edited line is named where its calls differ.
+                for (k, c) in made.iter().enumerate() {
+                    let want = c.to_json();
+                    match entries.get(i + 1 + k) {
+                        Some(x) if x.kind == kind::CALL && x.body == want => {}
+                        x => {
+                            return Err(NodeError::Diverged(Divergence {
+                                seq: x.map_or(e.seq, |x| x.seq),
+                                recorded: x.map(|x| format!("{} {}", x.kind, x.body)),
+                                replayed: Some(format!("call {want}")),
+                            }))
+                        }
+                    }
+                }
+                checked = made.len();
+                made
             }
+            kind::REGISTRY => {
+                if first_registry {
+                    first_registry = false;
+                } else {
+                    let t = registry_text(e)?;
+                    let r =
+                        Registry::parse("registry", &t).map_err(|p| bad(e.seq, &p.join("; ")))?;
+                    if let Some(g) = engine
+                        .authority_mut()
+                        .and_then(|a| a.as_any_mut().downcast_mut::<Gate>())
+                    {
+                        g.registry = r.clone();
+                    }
+                    in_force = r;
+                    registry = Some(t);
+                    registry_changes += 1;
+                }
+                continue;
+            }
+            kind::DISPATCH | kind::ACK => {
+                let v = body_json(e)?;
+                let id = v["mission_id"]
+                    .as_str()
+                    .ok_or_else(|| bad(e.seq, &"no mission_id"))?
+                    .to_string();
+                if e.kind == kind::DISPATCH {
+                    if formed.get(&id) != v["token"].as_u64().as_ref() {
+                        return Err(bad(e.seq, &format!("a dispatch of mission {id:?}, which the net had not formed (as that token)")));
+                    }
+                    if !dispatched.insert(id.clone()) {
+                        return Err(bad(e.seq, &format!("mission {id:?} dispatched twice")));
+                    }
+                    dispatches += 1;
+                } else {
+                    if !dispatched.contains(&id) || !acked.insert(id.clone()) {
+                        return Err(bad(e.seq, &format!("an acknowledgement of mission {id:?}, not dispatched or acknowledged already")));
+                    }
+                    acks += 1;
+                }
+                continue;
+            }
+            kind::AGENT | kind::SAFETY | kind::OBSERVATION => {
+                body_json(e)?;
+                world += 1;
+                continue;
+            }
+            kind::ENGINE | kind::NET | kind::DEPLOYMENT => continue,
+            other => return Err(bad(e.seq, &format!("an entry of unknown kind {other:?}"))),
+        };
+        calls += made.len() as u64;
+        for ev in engine.take_events() {
+            let mine = event_json(&ev);
+            match recorded.next() {
+                Some(r) if r.body == mine => {}
+                r => {
+                    return Err(NodeError::Diverged(Divergence {
+                        seq: r.map_or(e.seq, |r| r.seq),
+                        recorded: r.map(|r| r.body.clone()),
+                        replayed: Some(mine),
+                    }))
+                }
+            }
+            match &ev.body {
+                EventBody::TokenEntered { token, places }
+                    if places.iter().any(|p| authority_places.contains(&**p)) =>
+                {
+                    authorisations.push(RecordedAuthorisation {
+                        seq: e.seq,
+                        token: token.clone(),
+                        signature: authority::check_signature(&in_force, token),
+                    });
+                }
+                EventBody::Fired(f) => {
+                    for (_, t) in f
+                        .produced()
+                        .filter(|(_, t)| spec.roles.is_mission(t.label()))
+                    {
+                        formed.insert(mission_id(&spec.roles, t), t.id().0);
+                    }
+                }
+                _ => {}
+            }
+            events += 1;
+            record.extend([ev]);
         }
     }
-    if let Some(r) = recorded.get(replayed.len()) {
+    if let Some(r) = recorded.next() {
         return Err(NodeError::Diverged(Divergence {
             seq: r.seq,
             recorded: Some(r.body.clone()),
             replayed: None,
         }));
     }
-    let mut record = Record::new();
-    let events = replayed.len() as u64;
-    record.extend(replayed);
     Ok(Replayed {
         spec,
         engine,
@@ -360,9 +586,24 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
         calls,
         events,
         registry,
+        registry_changes,
         deployment,
         net_text: text,
+        inputs,
+        dispatches,
+        acks,
+        world,
+        authorisations,
     })
+}
+
+/// What a node does when started with another registry than its store holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnRegistry {
+    /// Refuse to start ([`NodeError::RegistryChanged`]).
+    Keep,
+    /// Record the new registry as a change and admit under it from now on.
+    RecordChange,
 }
 
 /// What a node did on start.
@@ -467,6 +708,30 @@ impl Node {
         deployment: Option<&Deployment>,
         deliver: Deliver,
     ) -> Result<(Node, Recovery), NodeError> {
+        Node::start_with(
+            path,
+            net_file,
+            net_text,
+            registry_text,
+            deployment,
+            OnRegistry::Keep,
+            deliver,
+        )
+    }
+
+    /// [`Node::start_as`], saying what to do when `registry_text` is not the registry the
+    /// store holds: refuse ([`OnRegistry::Keep`]), or record the change as a `registry`
+    /// entry and admit under it from now on ([`OnRegistry::RecordChange`]); replay applies it
+    /// at the same place.
+    pub fn start_with(
+        path: &Path,
+        net_file: &str,
+        net_text: &str,
+        registry_text: &str,
+        deployment: Option<&Deployment>,
+        on_registry: OnRegistry,
+        deliver: Deliver,
+    ) -> Result<(Node, Recovery), NodeError> {
         // A registry that does not parse is refused before anything is written.
         Registry::parse("registry", registry_text)
             .map_err(|p| NodeError::BadRegistry(p.join("; ")))?;
@@ -476,7 +741,7 @@ impl Node {
         // cut off) is refused with the first bad entry named, before anything is replayed
         // or dispatched again.
         if !fresh {
-            if let Err(b) = store::verify(path, None) {
+            if let Err(b) = store::verify(path, &store::Anchors::default()) {
                 return Err(NodeError::Broken(b.to_string()));
             }
         }
@@ -507,8 +772,24 @@ impl Node {
                 stored: r.spec.name.clone(),
             });
         }
+        let mut engine = r.engine;
         if r.registry.as_deref() != Some(registry_text) {
-            return Err(NodeError::RegistryChanged);
+            if on_registry == OnRegistry::Keep {
+                return Err(NodeError::RegistryChanged);
+            }
+            let parsed = Registry::parse("registry", registry_text)
+                .map_err(|p| NodeError::BadRegistry(p.join("; ")))?;
+            store.append([(
+                kind::REGISTRY,
+                engine.now().0,
+                json!({"text": registry_text, "change": r.registry_changes + 1}).to_string(),
+            )])?;
+            if let Some(g) = engine
+                .authority_mut()
+                .and_then(|a| a.as_any_mut().downcast_mut::<Gate>())
+            {
+                g.registry = parsed;
+            }
         }
         if deployment.is_some_and(|d| *d != r.deployment) {
             return Err(NodeError::DeploymentChanged {
@@ -529,7 +810,7 @@ impl Node {
             dispatched: ids(kind::DISPATCH),
             acked: ids(kind::ACK),
             store,
-            engine: r.engine,
+            engine,
             roles: r.spec.roles.clone(),
             deployment: r.deployment.clone(),
             record: r.record,
@@ -606,6 +887,12 @@ impl Node {
         self.store.head()
     }
 
+    /// Appends the store's signed head to `path` now and after every commit
+    /// ([`Store::checkpoint_to`]).
+    pub fn checkpoint_to(&mut self, path: &Path) -> Result<(), NodeError> {
+        Ok(self.store.checkpoint_to(path)?)
+    }
+
     /// The deployment this node's store was created as: authorisations must be signed for it.
     pub fn deployment(&self) -> &Deployment {
         &self.deployment
@@ -626,15 +913,9 @@ impl Node {
             now.0,
             json!({"n": n, "text": text}).to_string(),
         )];
-        let mut events = Vec::new();
-        if let Some(item) = parse_inputs(text).pop() {
-            let origin = format!("input {n}");
-            // Refusals (a bad line, a token the net or its authority refused, a time that went
-            // backwards) are events in the record; the node goes on.
-            let (made, _) = Call::for_input(&item, now, &origin).feed(&mut self.engine, &origin);
-            batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
-            events = self.engine.take_events();
-        }
+        let made = input_calls(&mut self.engine, n, text, None);
+        batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
+        let events = self.engine.take_events();
         batch.extend(events.iter().map(|e| (kind::ENGINE, e.t.0, event_json(e))));
         self.store.append(batch)?;
         self.inputs = n;
@@ -697,18 +978,12 @@ impl Node {
     pub fn refuse(&mut self, text: &str, reason: &str) -> Result<(), NodeError> {
         let n = self.inputs + 1;
         let now = self.engine.now();
-        let origin = format!("input {n}");
         let mut batch: Vec<(&str, i64, String)> = vec![(
             kind::INPUT,
             now.0,
             json!({"n": n, "text": text, "refused": reason}).to_string(),
         )];
-        let call = Call::Reject {
-            at: now,
-            origin: origin.clone(),
-            reason: reason.to_string(),
-        };
-        let (made, _) = call.feed(&mut self.engine, &origin);
+        let made = input_calls(&mut self.engine, n, text, Some(reason));
         batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
         let events = self.engine.take_events();
         batch.extend(events.iter().map(|e| (kind::ENGINE, e.t.0, event_json(e))));
@@ -718,23 +993,27 @@ impl Node {
         Ok(())
     }
 
-    /// The task tokens the record holds for mission `id` (its `[[task]]` labels whose mission
-    /// field is `id`), in the order they formed.
+    /// The task tokens the record holds for mission `id` ([`tasks_of`]).
     pub fn tasks_of(&self, id: &str) -> Vec<std::sync::Arc<tbcspn::Token>> {
-        let mut tasks = self
-            .roles
-            .tasks
-            .iter()
-            .flat_map(|k| {
-                self.record.tokens_labelled(&k.label).into_iter().filter(|t| {
-                    matches!(t.payload().get(k.mission.as_str()), Some(Value::Str(s)) if **s == *id)
-                })
-            })
-            .cloned()
-            .collect::<Vec<_>>();
-        tasks.sort_by_key(|t| t.id());
-        tasks
+        tasks_of(&self.roles, &self.record, id)
     }
+}
+
+/// The task tokens `record` holds for mission `id` (the `[[task]]` labels whose mission
+/// field is `id`), in the order they formed.
+pub fn tasks_of(roles: &Roles, record: &Record, id: &str) -> Vec<std::sync::Arc<tbcspn::Token>> {
+    let mut tasks = roles
+        .tasks
+        .iter()
+        .flat_map(|k| {
+            record.tokens_labelled(&k.label).into_iter().filter(|t| {
+                matches!(t.payload().get(k.mission.as_str()), Some(Value::Str(s)) if **s == *id)
+            })
+        })
+        .cloned()
+        .collect::<Vec<_>>();
+    tasks.sort_by_key(|t| t.id());
+    tasks
 }
 
 /// `t` in seconds for display.

@@ -40,7 +40,7 @@ fn a_recorded_run_replays_identically_and_a_different_history_is_caught() {
         &out,
     )
     .expect("recorded");
-    let all = Store::open(&db)
+    let all = Store::read(&db)
         .expect("open")
         .entries(None)
         .expect("entries");
@@ -49,7 +49,7 @@ fn a_recorded_run_replays_identically_and_a_different_history_is_caught() {
         "the store is one time line"
     );
     assert!(all.iter().any(|e| e.kind == kind::SAFETY) || out.safety.is_empty());
-    let r = replay(&Store::open(&db).expect("open")).expect("identical");
+    let r = replay(&Store::read(&db).expect("open")).expect("identical");
     assert_eq!(r.events as usize, out.record.events().len());
     assert_eq!(r.record.tokens_labelled("InterceptMission").len(), 1);
     // A record whose firings came from another net (the civilian inhibitor removed) under
@@ -73,8 +73,8 @@ fn a_recorded_run_replays_identically_and_a_different_history_is_caught() {
         &out,
     )
     .expect("recorded");
-    assert!(store::verify(&db, None).is_ok());
-    match replay(&Store::open(&db).expect("open")) {
+    assert!(store::verify(&db, &store::Anchors::default()).is_ok());
+    match replay(&Store::read(&db).expect("open")) {
         Err(NodeError::Diverged(div)) => assert!(div.seq > 0, "{div}"),
         other => panic!("expected a divergence, got {other:?}"),
     }
@@ -85,7 +85,7 @@ fn lines(text: &str) -> Vec<String> {
 }
 
 fn engine_bodies(db: &Path) -> Vec<String> {
-    Store::open(db)
+    Store::read(db)
         .expect("open")
         .entries(Some(kind::ENGINE))
         .expect("entries")
@@ -95,7 +95,7 @@ fn engine_bodies(db: &Path) -> Vec<String> {
 }
 
 fn count(db: &Path, k: &str) -> usize {
-    Store::open(db)
+    Store::read(db)
         .expect("open")
         .entries(Some(k))
         .expect("entries")
@@ -173,7 +173,7 @@ fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
         (count(&cut, kind::DISPATCH), count(&cut, kind::ACK)),
         (1, 1)
     );
-    assert!(store::verify(&cut, None).is_ok());
+    assert!(store::verify(&cut, &store::Anchors::default()).is_ok());
     // Another net on this store is refused.
     let other = scenario::COASTAL_NET.replace("ths_s = 5.0", "ths_s = 6.0");
     assert!(matches!(
@@ -429,4 +429,173 @@ fn a_node_does_not_resume_on_a_store_that_does_not_verify() {
         }
         assert_eq!(delivered.get(), 0, "{case}: nothing delivered again");
     }
+}
+
+/// Issue 17: a forger who also recomputes the chain after deleting a dispatch or cutting the
+/// tail is refused too (the store's seals and signed head), and replay alone, which does not
+/// verify the chain, still checks every dispatch and acknowledgement against the missions
+/// the net formed.
+#[test]
+fn a_rechained_store_is_refused_and_replay_checks_dispatches() {
+    let d = dir("rechained");
+    let input = lines(nominal());
+    let fresh = |name: &str| {
+        let db = d.join(format!("{name}.db"));
+        let (mut n, _) = start(
+            &db,
+            "nets/coastal.toml",
+            scenario::COASTAL_NET,
+            scenario::REGISTRY,
+            acked(),
+        )
+        .expect("node");
+        for l in &input {
+            n.feed(l).expect("fed");
+        }
+        db
+    };
+    let seq_of = |db: &Path, k: &str| {
+        Store::read(db)
+            .expect("store")
+            .entries(Some(k))
+            .expect("entries")[0]
+            .seq
+    };
+    let db = fresh("deleted-dispatch");
+    let dispatch = seq_of(&db, kind::DISPATCH);
+    store::forgery::delete(&db, dispatch).expect("deleted");
+    // Renumber what follows so that no entry is missing, then rechain.
+    let c = rusqlite::Connection::open(&db).expect("open");
+    c.execute_batch(&format!(
+        "UPDATE entries SET seq = -(seq - 1) WHERE seq > {dispatch}; UPDATE entries SET seq = -seq WHERE seq < 0;"
+    ))
+    .expect("renumbered");
+    drop(c);
+    store::forgery::rechain(&db, dispatch).expect("rechained");
+    match start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        acked(),
+    ) {
+        Err(NodeError::Broken(why)) => {
+            assert!(
+                why.contains(&format!("entry {dispatch} was not written by this store")),
+                "{why}"
+            )
+        }
+        other => panic!("expected Broken, got {:?}", other.map(|_| ())),
+    }
+    // Replay on its own: the acknowledgement now has no dispatch before it.
+    match replay(&Store::read(&db).expect("store")) {
+        Err(NodeError::BadEntry { why, .. }) => assert!(why.contains("not dispatched"), "{why}"),
+        other => panic!("expected BadEntry, got {:?}", other.map(|_| ())),
+    }
+    let db = fresh("twice");
+    let dispatch = seq_of(&db, kind::DISPATCH);
+    let body = Store::read(&db)
+        .expect("store")
+        .entries(Some(kind::DISPATCH))
+        .expect("e")[0]
+        .body
+        .clone();
+    let last = Store::read(&db).expect("store").head().0;
+    store::forgery::insert(&db, last + 1, kind::DISPATCH, &body).expect("inserted");
+    store::forgery::rechain(&db, last + 1).expect("rechained");
+    match replay(&Store::read(&db).expect("store")) {
+        Err(NodeError::BadEntry { seq, why }) => {
+            assert_eq!(seq, last + 1);
+            assert!(
+                why.contains("dispatched twice"),
+                "{why} (first at {dispatch})"
+            );
+        }
+        other => panic!("expected BadEntry, got {:?}", other.map(|_| ())),
+    }
+}
+
+/// Issue 17: a registry change is itself a recorded entry. A node started with another
+/// registry refuses unless told to record the change; then the change is an entry, replay
+/// applies it where it stands, and admissions follow the new registry from there on.
+#[test]
+fn a_registry_change_is_recorded_and_replayed_where_it_stands() {
+    let d = dir("registry-change");
+    let db = d.join("live.db");
+    let input = lines(nominal());
+    let k = input
+        .iter()
+        .position(|l| l.contains("\"Authorisation\""))
+        .expect("a decision");
+    let (sensors, decisions) = input.split_at(k);
+    let (mut n, _) = start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        acked(),
+    )
+    .expect("node");
+    for l in sensors {
+        n.feed(l).expect("fed");
+    }
+    drop(n);
+    // The operator's key is revoked in the new registry.
+    let revoked = scenario::REGISTRY.replacen(
+        "valid_until = \"2028-01-01T00:00:00Z\"",
+        "valid_until = \"2028-01-01T00:00:00Z\"\nrevoked = true",
+        1,
+    );
+    assert_ne!(
+        revoked,
+        scenario::REGISTRY,
+        "the registry has a key to revoke"
+    );
+    assert!(matches!(
+        start(
+            &db,
+            "nets/coastal.toml",
+            scenario::COASTAL_NET,
+            &revoked,
+            acked()
+        ),
+        Err(NodeError::RegistryChanged)
+    ));
+    let (mut n, _) = Node::start_with(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        &revoked,
+        Some(&scenario::deployment()),
+        node::OnRegistry::RecordChange,
+        acked(),
+    )
+    .expect("starts, recording the change");
+    for l in decisions {
+        n.feed(l).expect("fed");
+    }
+    assert_eq!(
+        n.engine().tokens_in("authorisation").len(),
+        0,
+        "the revoked key's decision is refused"
+    );
+    let refused = engine_bodies(&db).iter().any(|b| b.contains("revoked"));
+    assert!(refused, "refused as revoked");
+    drop(n);
+    assert_eq!(count(&db, kind::REGISTRY), 2);
+    let r = replay(&Store::read(&db).expect("store")).expect("replays");
+    assert_eq!(r.registry_changes, 1);
+    assert_eq!(r.registry.as_deref(), Some(revoked.as_str()));
+    assert!(r.authorisations.is_empty());
+    // Started again with the new registry, it resumes without another change.
+    let (_, rec) = start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        &revoked,
+        acked(),
+    )
+    .expect("resumes");
+    assert_eq!(rec.inputs as usize, input.len());
+    assert_eq!(count(&db, kind::REGISTRY), 2);
 }

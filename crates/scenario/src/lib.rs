@@ -13,7 +13,7 @@ pub use executors::{
     CLASSES, COMPROMISED_UAV1, EXECUTION_S,
 };
 
-pub use timeline::{render_evidence, render_timeline, shown, tok};
+pub use timeline::{render_evidence, render_evidence_with, render_timeline, shown, tok};
 
 use netspec::{parse_inputs, parse_net, Call, InputLineError, NetFileError, NetSpec};
 use serde::Serialize;
@@ -109,7 +109,24 @@ pub struct RunOutput {
     pub calls: Vec<netspec::Call>,
     /// The labels the net declares missions (for the evidence trees of the timeline).
     pub missions: Vec<String>,
+    /// Sensor reports that consultants turned into tokens outside the net (the simulator's
+    /// observations), which those tokens cite by number: the record keeps them, so an
+    /// explanation goes down to what the sensor said.
+    pub reports: Vec<SensorReport>,
 }
+
+/// One sensor report as consultants received it: its number (what tokens cite in their
+/// [`CITES_FIELD`] payload field), when it arrived, and the report itself.
+#[derive(Clone, Debug, Serialize)]
+pub struct SensorReport {
+    pub id: u64,
+    pub arrived: Time,
+    pub report: serde_json::Value,
+}
+
+/// The payload field in which a consultant's token cites the sensor reports it was made
+/// from, by number (a list of integers).
+pub const CITES_FIELD: &str = "obs";
 
 /// Something an agent or the simulated world did, for the record and the timeline.
 #[derive(Clone, Debug, Serialize)]
@@ -122,6 +139,10 @@ pub struct AgentEvent {
     /// What kind of act: `authorisation`, `task`, `fallback`, `capture`, `leak`, …
     pub what: &'static str,
     pub text: String,
+    /// The mission it was part of, when it was (a task, a capture, a mission's end): what
+    /// `gswarm explain` lists under the mission.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mission: Option<String>,
 }
 
 impl RunOutput {
@@ -208,6 +229,7 @@ pub fn run_gated(
         agents: Vec::new(),
         calls,
         missions: mission_labels(spec),
+        reports: Vec::new(),
     })
 }
 

@@ -266,12 +266,29 @@ pub fn render_timeline(out: &RunOutput) -> String {
 
 /// An evidence tree as indented lines.
 pub fn render_evidence(ev: &Evidence) -> String {
+    render_evidence_with(ev, &|_| Vec::new())
+}
+
+/// An evidence tree as indented lines, with `more(token)`'s lines under each token (what a
+/// store knows of it beyond the net: the sensor reports a consultant's token cites, say).
+pub fn render_evidence_with(ev: &Evidence, more: &dyn Fn(&Token) -> Vec<String>) -> String {
     let mut s = String::new();
-    walk(ev, 1, &mut s);
+    walk(ev, 1, more, &mut s);
     s
 }
 
-fn walk(ev: &Evidence, depth: usize, s: &mut String) {
+fn walk(ev: &Evidence, depth: usize, more: &dyn Fn(&Token) -> Vec<String>, s: &mut String) {
+    // A token refreshed again and again (a CandidateTarget re-formed from its previous self
+    // and each new report) would nest once per refresh: the chain is one line, with its
+    // count and span, and the other evidence of every link hangs below it.
+    let mut chain = vec![ev];
+    while let Some(prev) = chain.last().and_then(|cur| {
+        cur.from.iter().find(|c| {
+            c.token.label() == cur.token.label() && matches!(c.origin, Origin::Fired { .. })
+        })
+    }) {
+        chain.push(prev);
+    }
     // An input's t is its source's own stamp (a sensor's measurement time), earlier than its
     // arrival, which is what the timeline's first column shows; a produced token's t is the
     // firing's.
@@ -282,9 +299,18 @@ fn walk(ev: &Evidence, depth: usize, s: &mut String) {
         ),
         Origin::Fired { transition, firing } => ("formed", format!("by {transition} (#{firing})")),
     };
+    let refreshed = match chain.last() {
+        Some(first) if chain.len() > 1 => format!(
+            "; refreshed {} times since {} at {:.3}s",
+            chain.len() - 1,
+            first.token.id(),
+            first.token.t().as_secs_f64()
+        ),
+        _ => String::new(),
+    };
     let _ = writeln!(
         s,
-        "{:indent$}{} {when} {:.3}s, {} — {}",
+        "{:indent$}{} {when} {:.3}s, {} — {}{refreshed}",
         "",
         tok(&ev.token),
         ev.token.t().as_secs_f64(),
@@ -309,7 +335,15 @@ fn walk(ev: &Evidence, depth: usize, s: &mut String) {
             indent = depth * 2
         );
     }
-    for c in &ev.from {
-        walk(c, depth + 1, s);
+    for link in &chain {
+        for line in more(&link.token) {
+            let _ = writeln!(s, "{:indent$}  {line}", "", indent = depth * 2);
+        }
+    }
+    for (i, link) in chain.iter().enumerate() {
+        let next = chain.get(i + 1).map(|n| n.token.id());
+        for c in link.from.iter().filter(|c| Some(c.token.id()) != next) {
+            walk(c, depth + 1, more, s);
+        }
     }
 }

@@ -80,6 +80,8 @@ pub struct Happening {
     pub vehicle: String,
     pub what: &'static str,
     pub text: String,
+    /// The mission the vehicle was on.
+    pub mission: Option<String>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -220,6 +222,7 @@ impl Vehicle {
             vehicle: self.id.clone(),
             what,
             text,
+            mission: self.task.as_ref().map(|k| k.mission_id.clone()),
         }
     }
 

@@ -318,12 +318,25 @@ struct Sim<'o, 'w> {
 
 impl Sim<'_, '_> {
     fn note(&mut self, t: f64, actor: &str, what: &'static str, text: String) {
+        self.note_on(t, actor, what, None, text);
+    }
+
+    /// A note about mission `mission`.
+    fn note_on(
+        &mut self,
+        t: f64,
+        actor: &str,
+        what: &'static str,
+        mission: Option<String>,
+        text: String,
+    ) {
         self.agents.push(AgentEvent {
             t: at(t),
             kind: "agent",
             actor: actor.to_string(),
             what,
             text,
+            mission,
         });
     }
 
@@ -378,10 +391,11 @@ impl Sim<'_, '_> {
     ) -> Result<(), SimError> {
         let id = self.publish(t, task_token(task, mission_token, at(t), 600.0))?;
         let instruction = instruct(task);
-        self.note(
+        self.note_on(
             t,
             "worker/dispatch",
             "task",
+            Some(task.mission_id.clone()),
             format!(
                 "{} → {} as {} ({})",
                 task.mission_id,
@@ -745,10 +759,11 @@ impl Sim<'_, '_> {
                         target: m.target.clone(),
                         target_pos: pos,
                     };
-                    self.note(
+                    self.note_on(
                         t,
                         "worker/dispatch",
                         "redispatch",
+                        Some(m.mission_id.clone()),
                         format!(
                             "{id} fell back and is reachable again: new task for {}",
                             m.mission_id
@@ -773,10 +788,11 @@ impl Sim<'_, '_> {
         let m = &mut self.node.missions[i];
         m.ended = Some((t, why.clone()));
         let (mission_id, vehicles) = (m.mission_id.clone(), m.vehicles.clone());
-        self.note(
+        self.note_on(
             t,
             "worker/dispatch",
             "mission_end",
+            Some(mission_id.clone()),
             format!("{mission_id} ended: {why}"),
         );
         for (v, _) in vehicles {
@@ -1055,6 +1071,7 @@ pub fn simulate_with(
     let mut panel = Panel::default();
     let mut to_node: Queue<ToNode> = Queue::new();
     let mut observations = Vec::new();
+    let mut read = Vec::new();
     let mut reports = Vec::new();
     let mut drafts = Vec::new();
     let mut happenings: Vec<Happening> = Vec::new();
@@ -1155,6 +1172,11 @@ pub fn simulate_with(
                         t: at(r.t),
                         reading: r.reading,
                     };
+                    read.push(scenario::SensorReport {
+                        id: next_obs,
+                        arrived: at(t),
+                        report: serde_json::to_value(&obs).unwrap_or_default(),
+                    });
                     drafts.clear();
                     panel.consult(&obs, &mut drafts);
                     for d in drafts.drain(..) {
@@ -1205,7 +1227,7 @@ pub fn simulate_with(
             }
         }
         for h in happenings.drain(..) {
-            sim.note(h.t, &h.vehicle, h.what, h.text);
+            sim.note_on(h.t, &h.vehicle, h.what, h.mission, h.text);
         }
         // The node's own events may be stamped slightly before the engine's latest; keep
         // the agent log in time order for the timeline.
@@ -1239,6 +1261,7 @@ pub fn simulate_with(
             agents,
             calls,
             missions: scenario::mission_labels(spec),
+            reports: read,
         },
         observations,
         objects: world.objects,

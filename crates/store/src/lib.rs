@@ -1,25 +1,38 @@
-//! The durable record: an append-only, hash-chained event store on SQLite.
+//! The durable record: an append-only, hash-chained event store on SQLite, whose head its
+//! own key signs.
 //!
-//! This crate owns the store's file format, its chain, its durability policy and its
+//! This crate owns the store's file format, its chain, its key, its durability policy and its
 //! verification. It knows nothing of nets, agents or vehicles: an entry is a kind, a time and
 //! a JSON body, and callers decide what they mean. It must not interpret bodies.
 //!
 //! **Chain.** Entry `n` (from 1) carries `hash_n = BLAKE3(hash_{n−1} ‖ n ‖ t_us ‖ kind ‖
-//! body)`, with `hash_0 = BLAKE3("guarded-swarms/store/v1")`. The head (last sequence number and
-//! hash) is kept in the `meta` table, written in the same transaction as the entries. Any
-//! altered byte of an entry, a deleted, inserted or reordered entry, or a truncated tail breaks
-//! the chain or its agreement with the head, and [`verify`] names the first bad entry. A
-//! forger who rewrites the whole file consistently is caught only against a head published
-//! elsewhere (`gswarm audit head`, then `gswarm audit verify --head`).
+//! body)`, with `hash_0 = BLAKE3("guarded-swarms/store/v2" ‖ store key)`: the genesis binds
+//! the store's public key. Any altered byte of an entry, a deleted, inserted or reordered
+//! entry breaks the chain, and [`verify`] names the first bad entry.
+//!
+//! **Signed head.** Each store has its own Ed25519 key, made with it and kept beside it in
+//! `<store>.key` (mode 0600, never printed). Every commit writes, in its own transaction, the
+//! head (last sequence number and hash) and the key's signature of it. Only the newest
+//! signature is kept: a signature per commit would hand a forger a valid head for every
+//! earlier length. So a forger with write access to the file but not the key who cuts the
+//! tail, or edits an entry and recomputes every link, is left with a head the signature does
+//! not cover, and [`verify`] says so. Each entry also carries a seal (a keyed hash under a key
+//! derived from the store's): where the key file can be read, an edited entry is named
+//! exactly even after the chain was recomputed. What the file alone cannot show (a store rolled back to
+//! a head it once had, or rewritten whole under a new key) a head kept elsewhere shows: the
+//! key file, a published head, or a checkpoint file of signed heads ([`Anchors`]).
+//! docs/store.md gives the threat model.
 //!
 //! **Durability.** WAL journal, `synchronous = FULL`: a batch ([`Store::append`]) is one
 //! transaction, and once `append` returns it has been fsynced and survives a crash or a power
 //! cut. A crash loses at most the batch being written, which then simply is not there: the
-//! chain stays valid and ends one batch earlier. Callers batch what must stand or fall
-//! together (an input and everything the engine did with it).
+//! chain stays valid, signed, and ends one batch earlier. Callers batch what must stand or
+//! fall together (an input and everything the engine did with it).
 
+use ed25519_dalek::{Signature, Signer, SigningKey, VerifyingKey};
 use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
 use std::fmt;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// One stored entry.
@@ -35,12 +48,22 @@ pub struct Entry {
 #[derive(Debug)]
 pub enum StoreError {
     Sqlite(rusqlite::Error),
-    /// A file operation of store creation (the staging file, its link into place).
+    /// A file operation of store creation (the staging file, its link into place) or of the
+    /// checkpoint file.
     Io(String),
     /// `create` on a path that exists.
     Exists(PathBuf),
     /// The file opens but is not a store of this format.
     NotAStore(String),
+    /// The store's key file is missing or unreadable: the store can be read and verified,
+    /// not written.
+    NoKey(PathBuf),
+    /// The key file can be read by others than its owner (as ssh refuses such a key).
+    KeyExposed(PathBuf),
+    /// The key file is not this store's key (its public half is not the one in the genesis).
+    ForeignKey(PathBuf),
+    /// `append` on a store opened with [`Store::read`].
+    ReadOnly,
 }
 
 impl fmt::Display for StoreError {
@@ -50,6 +73,22 @@ impl fmt::Display for StoreError {
             StoreError::Io(e) => write!(f, "store: {e}"),
             StoreError::Exists(p) => write!(f, "{} exists already", p.display()),
             StoreError::NotAStore(why) => write!(f, "not a Guarded Swarms store: {why}"),
+            StoreError::NoKey(p) => write!(
+                f,
+                "the store's key {} is missing or unreadable: the store can be read, not written",
+                p.display()
+            ),
+            StoreError::KeyExposed(p) => write!(
+                f,
+                "the store's key {} is readable by others (chmod 600 it)",
+                p.display()
+            ),
+            StoreError::ForeignKey(p) => write!(
+                f,
+                "{} is not this store's key (its public key is not the one in the store's genesis)",
+                p.display()
+            ),
+            StoreError::ReadOnly => write!(f, "the store was opened to read, not to write"),
         }
     }
 }
@@ -62,10 +101,14 @@ impl From<rusqlite::Error> for StoreError {
     }
 }
 
-const FORMAT: &str = "guarded-swarms/store/v1";
+const FORMAT: &str = "guarded-swarms/store/v2";
+const HEAD_CONTEXT: &[u8] = b"guarded-swarms/store/head/v2";
 
-fn genesis() -> [u8; 32] {
-    *blake3::hash(FORMAT.as_bytes()).as_bytes()
+fn genesis(store_key: &[u8; 32]) -> [u8; 32] {
+    let mut h = blake3::Hasher::new();
+    h.update(FORMAT.as_bytes());
+    h.update(store_key);
+    *h.finalize().as_bytes()
 }
 
 fn link(prev: &[u8; 32], seq: u64, t_us: i64, kind: &str, body: &str) -> [u8; 32] {
@@ -79,32 +122,193 @@ fn link(prev: &[u8; 32], seq: u64, t_us: i64, kind: &str, body: &str) -> [u8; 32
     *h.finalize().as_bytes()
 }
 
+/// Each entry's seal: a keyed BLAKE3 of its position and content, under a key derived from
+/// the store's. Cheap enough for every entry (a signature each would cost ~20 µs); only the
+/// key's holder can make or check one, so with the key an entry edited and the whole chain
+/// recomputed is named exactly.
+fn seal_key(key: &SigningKey) -> [u8; 32] {
+    blake3::derive_key("guarded-swarms/store/entry-seal/v2", &key.to_bytes())
+}
+
+fn seal(k: &[u8; 32], seq: u64, t_us: i64, kind: &str, body: &str) -> [u8; 32] {
+    let mut h = blake3::Hasher::new_keyed(k);
+    h.update(&seq.to_le_bytes());
+    h.update(&t_us.to_le_bytes());
+    h.update(&(kind.len() as u64).to_le_bytes());
+    h.update(kind.as_bytes());
+    h.update(body.as_bytes());
+    *h.finalize().as_bytes()
+}
+
+/// What the store's key signs at each commit: the key itself, the sequence number and the
+/// head hash, under a context no other signature of the project uses.
+fn head_message(store_key: &[u8; 32], seq: u64, head: &[u8; 32]) -> Vec<u8> {
+    let mut m = Vec::with_capacity(HEAD_CONTEXT.len() + 72);
+    m.extend_from_slice(HEAD_CONTEXT);
+    m.extend_from_slice(store_key);
+    m.extend_from_slice(&seq.to_le_bytes());
+    m.extend_from_slice(head);
+    m
+}
+
 fn hex(b: &[u8]) -> String {
     b.iter().map(|x| format!("{x:02x}")).collect()
 }
 
+fn unhex<const N: usize>(s: &str) -> Option<[u8; N]> {
+    if s.len() != 2 * N {
+        return None;
+    }
+    let mut out = [0u8; N];
+    for (i, b) in out.iter_mut().enumerate() {
+        *b = u8::from_str_radix(s.get(2 * i..2 * i + 2)?, 16).ok()?;
+    }
+    Some(out)
+}
+
+/// Where the key of the store at `path` lives.
+pub fn key_path(path: &Path) -> PathBuf {
+    PathBuf::from(format!("{}.key", path.display()))
+}
+
+/// A head and the store key's signature of it: what every commit writes, what a checkpoint
+/// file keeps (one JSON line each), what `gswarm audit checkpoint` prints.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SignedHead {
+    pub seq: u64,
+    /// Hex.
+    pub head: String,
+    /// The store's public key, hex.
+    pub store_key: String,
+    /// Hex.
+    pub signature: String,
+}
+
+impl SignedHead {
+    /// True when the signature is the store key's over this sequence number and head.
+    pub fn verifies(&self) -> bool {
+        let (Some(k), Some(h), Some(s)) = (
+            unhex::<32>(&self.store_key),
+            unhex::<32>(&self.head),
+            unhex::<64>(&self.signature),
+        ) else {
+            return false;
+        };
+        VerifyingKey::from_bytes(&k)
+            .map(|vk| {
+                vk.verify_strict(&head_message(&k, self.seq, &h), &Signature::from_bytes(&s))
+                    .is_ok()
+            })
+            .unwrap_or(false)
+    }
+
+    /// One line of a checkpoint file.
+    pub fn to_line(&self) -> String {
+        format!(
+            "{{\"seq\":{},\"head\":\"{}\",\"store_key\":\"{}\",\"signature\":\"{}\"}}",
+            self.seq, self.head, self.store_key, self.signature
+        )
+    }
+
+    /// Reads one line of a checkpoint file.
+    pub fn parse_line(line: &str) -> Option<SignedHead> {
+        let v: serde_json::Value = serde_json::from_str(line).ok()?;
+        let text = |k: &str| v.get(k)?.as_str().map(str::to_string);
+        Some(SignedHead {
+            seq: v.get("seq")?.as_u64()?,
+            head: text("head")?,
+            store_key: text("store_key")?,
+            signature: text("signature")?,
+        })
+    }
+}
+
 /// An open store, positioned at its head.
-#[derive(Debug)]
 pub struct Store {
     conn: Connection,
     seq: u64,
     head: [u8; 32],
+    store_key: [u8; 32],
+    signature: String,
+    /// The key and its seal key, when the store was opened to write.
+    key: Option<(SigningKey, [u8; 32])>,
+    checkpoints: Option<std::fs::File>,
+}
+
+impl fmt::Debug for Store {
+    // The key is never printed.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Store")
+            .field("seq", &self.seq)
+            .field("head", &hex(&self.head))
+            .field("store_key", &hex(&self.store_key))
+            .field("writable", &self.key.is_some())
+            .finish_non_exhaustive()
+    }
 }
 
 fn pragmas(conn: &Connection) -> Result<(), StoreError> {
     conn.pragma_update(None, "journal_mode", "WAL")?;
     conn.pragma_update(None, "synchronous", "FULL")?;
+    // An overwritten head signature is zeroed, not left in a free cell of the file for a
+    // forger to roll the store back to.
+    conn.pragma_update(None, "secure_delete", "ON")?;
     Ok(())
 }
 
+fn new_key() -> Result<SigningKey, StoreError> {
+    let mut seed = [0u8; 32];
+    getrandom::getrandom(&mut seed)
+        .map_err(|e| StoreError::Io(format!("no randomness for the store's key: {e}")))?;
+    Ok(SigningKey::from_bytes(&seed))
+}
+
+/// Writes a new key file at `path`, readable by its owner only, synced.
+fn write_key(path: &Path, key: &SigningKey) -> Result<(), StoreError> {
+    let io = |e: std::io::Error| StoreError::Io(format!("writing {}: {e}", path.display()));
+    let _ = std::fs::remove_file(path);
+    let mut o = std::fs::OpenOptions::new();
+    o.write(true).create_new(true);
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::mode(&mut o, 0o600);
+    let mut f = o.open(path).map_err(io)?;
+    f.write_all(format!("{}\n", hex(&key.to_bytes())).as_bytes())
+        .map_err(io)?;
+    f.sync_all().map_err(io)
+}
+
+/// Reads the key of the store at `store`, refusing one others can read or that is not the
+/// genesis's.
+fn read_key(store: &Path, store_key: &[u8; 32]) -> Result<SigningKey, StoreError> {
+    let path = key_path(store);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        if let Ok(m) = std::fs::metadata(&path) {
+            if m.permissions().mode() & 0o077 != 0 {
+                return Err(StoreError::KeyExposed(path));
+            }
+        }
+    }
+    let text = std::fs::read_to_string(&path).map_err(|_| StoreError::NoKey(path.clone()))?;
+    let seed = unhex::<32>(text.trim()).ok_or_else(|| StoreError::ForeignKey(path.clone()))?;
+    let key = SigningKey::from_bytes(&seed);
+    if key.verifying_key().to_bytes() != *store_key {
+        return Err(StoreError::ForeignKey(path));
+    }
+    Ok(key)
+}
+
 impl Store {
-    /// Creates a new store at `path`; refuses a path that exists.
+    /// Creates a new store at `path`, with its key at [`key_path`]; refuses a path that
+    /// exists.
     ///
-    /// All or nothing, whenever the process dies: the store is built under a staging name
-    /// beside `path` (schema and head in one transaction, then closed and synced), and only
-    /// then linked to `path` (a hard link, which fails rather than replace a store that
+    /// All or nothing, whenever the process dies: the key is written and synced first, the
+    /// store built under a staging name beside `path` (schema, key and signed head in one
+    /// transaction, then closed and synced), the key moved into place, and only then the
+    /// store linked to `path` (a hard link, which fails rather than replace a store that
     /// appeared meanwhile) and the directory synced. A kill before the link leaves no store at
-    /// `path` (the next creation starts again); after it, a complete one.
+    /// `path` (the next creation starts again, with a new key); after it, a complete one.
     pub fn create(path: &Path) -> Result<Store, StoreError> {
         if path.exists() {
             return Err(StoreError::Exists(path.to_path_buf()));
@@ -115,6 +319,7 @@ impl Store {
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_else(|| "store".into());
         let staging = path.with_file_name(format!(".{name}.creating"));
+        let staging_key = path.with_file_name(format!(".{name}.key.creating"));
         let clear = |p: &Path| {
             for suffix in ["", "-wal", "-shm", "-journal"] {
                 let f = PathBuf::from(format!("{}{suffix}", p.display()));
@@ -123,6 +328,9 @@ impl Store {
         };
         // What a creation killed before its link left behind.
         clear(&staging);
+        let key = new_key()?;
+        write_key(&staging_key, &key)?;
+        let store_key = key.verifying_key().to_bytes();
         {
             let mut conn = Connection::open(&staging)?;
             pragmas(&conn)?;
@@ -134,13 +342,16 @@ impl Store {
                      kind TEXT NOT NULL,
                      t_us INTEGER NOT NULL,
                      body TEXT NOT NULL,
-                     hash BLOB NOT NULL
+                     hash BLOB NOT NULL,
+                     seal BLOB NOT NULL
                  );",
             )?;
-            let g = genesis();
+            let g = genesis(&store_key);
+            let sig = key.sign(&head_message(&store_key, 0, &g));
             tx.execute(
-                "INSERT INTO meta (key, value) VALUES ('format', ?1), ('head_seq', '0'), ('head_hash', ?2)",
-                params![FORMAT, hex(&g)],
+                "INSERT INTO meta (key, value) VALUES ('format', ?1), ('store_key', ?2),
+                 ('head_seq', '0'), ('head_hash', ?3), ('head_signature', ?4)",
+                params![FORMAT, hex(&store_key), hex(&g), hex(&sig.to_bytes())],
             )?;
             tx.commit()?;
             // Everything into the main file, so that it alone is the store.
@@ -149,6 +360,10 @@ impl Store {
         std::fs::File::open(&staging)
             .and_then(|f| f.sync_all())
             .map_err(|e| io("syncing the new store", e))?;
+        // The key goes into place before the store does: a store at `path` always has it.
+        // A key left without a store (a kill between the two) is replaced by the next creation.
+        std::fs::rename(&staging_key, key_path(path))
+            .map_err(|e| io("moving the store's key into place", e))?;
         let linked = std::fs::hard_link(&staging, path);
         clear(&staging);
         match linked {
@@ -164,19 +379,43 @@ impl Store {
         Store::open(path)
     }
 
-    /// Opens an existing store at its recorded head. It does not verify the chain: use
+    /// Opens an existing store at its recorded head, to write: its key must be beside it,
+    /// readable by its owner only, and the genesis's. It does not verify the chain: use
     /// [`verify`] for that.
     pub fn open(path: &Path) -> Result<Store, StoreError> {
+        let mut s = Store::open_as(path, OpenFlags::SQLITE_OPEN_READ_WRITE)?;
+        let key = read_key(path, &s.store_key)?;
+        let sk = seal_key(&key);
+        s.key = Some((key, sk));
+        Ok(s)
+    }
+
+    /// Opens an existing store to read (no key needed; `append` is refused).
+    pub fn read(path: &Path) -> Result<Store, StoreError> {
+        Store::open_as(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
+    }
+
+    fn open_as(path: &Path, flags: OpenFlags) -> Result<Store, StoreError> {
         if !path.exists() {
             return Err(StoreError::NotAStore(format!(
                 "{} does not exist",
                 path.display()
             )));
         }
-        let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_WRITE)?;
-        pragmas(&conn)?;
-        let (seq, head) = read_head(&conn)?;
-        Ok(Store { conn, seq, head })
+        let conn = Connection::open_with_flags(path, flags)?;
+        if flags.contains(OpenFlags::SQLITE_OPEN_READ_WRITE) {
+            pragmas(&conn)?;
+        }
+        let m = read_meta(&conn)?;
+        Ok(Store {
+            conn,
+            seq: m.seq,
+            head: m.head,
+            store_key: m.store_key,
+            signature: m.signature,
+            key: None,
+            checkpoints: None,
+        })
     }
 
     /// Opens the store at `path`, creating it if there is none.
@@ -188,39 +427,88 @@ impl Store {
         }
     }
 
+    /// After every commit, appends the signed head to the file at `path` (created if need
+    /// be), which an operator can keep, or copy, elsewhere: `verify` with it as an anchor
+    /// catches a store rolled back to an earlier head, and locates an edit to a batch. A line
+    /// is written after its commit is durable, so a checkpoint never names a head the store
+    /// could lose.
+    pub fn checkpoint_to(&mut self, path: &Path) -> Result<(), StoreError> {
+        let f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| StoreError::Io(format!("opening {}: {e}", path.display())))?;
+        self.checkpoints = Some(f);
+        self.write_checkpoint()
+    }
+
+    fn write_checkpoint(&mut self) -> Result<(), StoreError> {
+        let line = self.signed_head().to_line();
+        if let Some(f) = self.checkpoints.as_mut() {
+            f.write_all(format!("{line}\n").as_bytes())
+                .map_err(|e| StoreError::Io(format!("writing a checkpoint: {e}")))?;
+        }
+        Ok(())
+    }
+
     /// The last sequence number, and the head hash in hex.
     pub fn head(&self) -> (u64, String) {
         (self.seq, hex(&self.head))
     }
 
-    /// Appends a batch in one durable transaction; returns the last sequence number.
+    /// The head with the store key's signature, as the file holds it.
+    pub fn signed_head(&self) -> SignedHead {
+        SignedHead {
+            seq: self.seq,
+            head: hex(&self.head),
+            store_key: hex(&self.store_key),
+            signature: self.signature.clone(),
+        }
+    }
+
+    /// Appends a batch in one durable transaction, the new head signed in it; returns the
+    /// last sequence number.
     pub fn append<'a>(
         &mut self,
         batch: impl IntoIterator<Item = (&'a str, i64, String)>,
     ) -> Result<u64, StoreError> {
+        let Some((key, seal_key)) = self.key.as_ref() else {
+            return Err(StoreError::ReadOnly);
+        };
         let tx = self.conn.transaction()?;
         let (mut seq, mut head) = (self.seq, self.head);
         {
             let mut ins = tx.prepare_cached(
-                "INSERT INTO entries (seq, kind, t_us, body, hash) VALUES (?1, ?2, ?3, ?4, ?5)",
+                "INSERT INTO entries (seq, kind, t_us, body, hash, seal) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
             )?;
             for (kind, t_us, body) in batch {
                 seq += 1;
                 head = link(&head, seq, t_us, kind, &body);
-                ins.execute(params![seq as i64, kind, t_us, body, &head[..]])?;
+                let sealed = seal(seal_key, seq, t_us, kind, &body);
+                ins.execute(params![
+                    seq as i64,
+                    kind,
+                    t_us,
+                    body,
+                    &head[..],
+                    &sealed[..]
+                ])?;
             }
         }
-        tx.execute(
-            "UPDATE meta SET value = ?1 WHERE key = 'head_seq'",
-            params![seq.to_string()],
-        )?;
-        tx.execute(
-            "UPDATE meta SET value = ?1 WHERE key = 'head_hash'",
-            params![hex(&head)],
-        )?;
+        let signature = hex(&key
+            .sign(&head_message(&self.store_key, seq, &head))
+            .to_bytes());
+        {
+            let mut set = tx.prepare_cached("UPDATE meta SET value = ?1 WHERE key = ?2")?;
+            set.execute(params![seq.to_string(), "head_seq"])?;
+            set.execute(params![hex(&head), "head_hash"])?;
+            set.execute(params![signature, "head_signature"])?;
+        }
         tx.commit()?;
         self.seq = seq;
         self.head = head;
+        self.signature = signature;
+        self.write_checkpoint()?;
         Ok(seq)
     }
 
@@ -241,7 +529,14 @@ impl Store {
     }
 }
 
-fn read_head(conn: &Connection) -> Result<(u64, [u8; 32]), StoreError> {
+struct Meta {
+    seq: u64,
+    head: [u8; 32],
+    store_key: [u8; 32],
+    signature: String,
+}
+
+fn read_meta(conn: &Connection) -> Result<Meta, StoreError> {
     let get = |k: &str| -> Result<Option<String>, StoreError> {
         conn.query_row("SELECT value FROM meta WHERE key = ?1", params![k], |r| {
             r.get(0)
@@ -254,34 +549,67 @@ fn read_head(conn: &Connection) -> Result<(u64, [u8; 32]), StoreError> {
             "no `format` entry of this version".into(),
         ));
     }
-    let seq = get("head_seq")?
-        .and_then(|s| s.parse().ok())
-        .ok_or_else(|| StoreError::NotAStore("unreadable head_seq".into()))?;
-    let hash = get("head_hash")?
-        .and_then(|s| unhex(&s))
-        .ok_or_else(|| StoreError::NotAStore("unreadable head_hash".into()))?;
-    Ok((seq, hash))
+    let unreadable = |k: &str| StoreError::NotAStore(format!("unreadable {k}"));
+    Ok(Meta {
+        seq: get("head_seq")?
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| unreadable("head_seq"))?,
+        head: get("head_hash")?
+            .and_then(|s| unhex(&s))
+            .ok_or_else(|| unreadable("head_hash"))?,
+        store_key: get("store_key")?
+            .and_then(|s| unhex(&s))
+            .ok_or_else(|| unreadable("store_key"))?,
+        signature: get("head_signature")?.unwrap_or_default(),
+    })
 }
 
-fn unhex(s: &str) -> Option<[u8; 32]> {
-    if s.len() != 64 {
-        return None;
-    }
-    let mut out = [0u8; 32];
-    for (i, b) in out.iter_mut().enumerate() {
-        *b = u8::from_str_radix(s.get(2 * i..2 * i + 2)?, 16).ok()?;
-    }
-    Some(out)
+/// What an auditor trusts beyond the file itself. With none, `verify` still checks the
+/// chain and that the head is signed by the key the genesis names; each anchor closes what
+/// the file alone cannot show.
+#[derive(Clone, Debug, Default)]
+pub struct Anchors {
+    /// A head published earlier (hex): it must be the hash of one of the store's entries.
+    pub head: Option<String>,
+    /// The store's public key (hex) as the auditor knows it: a store rewritten whole under
+    /// another key fails. The key file beside the store, when this process can read it,
+    /// anchors the same way without being asked.
+    pub store_key: Option<String>,
+    /// Signed heads kept elsewhere (a checkpoint file's lines): each must be signed by the
+    /// store's key and name an entry the store holds, with that hash.
+    pub checkpoints: Vec<SignedHead>,
 }
 
-/// A store that verifies: how many entries, and its head.
+impl Anchors {
+    /// Anchors from a checkpoint file's text; a line that does not parse is refused, with
+    /// its number.
+    pub fn checkpoints_from(text: &str) -> Result<Vec<SignedHead>, Broken> {
+        text.lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+            .map(|(i, l)| {
+                SignedHead::parse_line(l).ok_or(Broken::BadCheckpoint {
+                    line: i + 1,
+                    why: "not a signed head".into(),
+                })
+            })
+            .collect()
+    }
+}
+
+/// A store that verifies: how many entries, its head, and what anchored it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Verified {
     pub entries: u64,
     pub head: String,
+    /// The store's public key (hex), as its genesis names it.
+    pub store_key: String,
     /// The entry whose hash is the expected head, when one was given: a head published
     /// earlier is the hash of an entry the longer store still holds, the chain sound from it.
     pub expected_at: Option<u64>,
+    /// What beyond the file vouched for it: "key file", "store key", "published head",
+    /// "N checkpoints".
+    pub anchored_by: Vec<String>,
 }
 
 /// Why a store does not verify, and the first entry concerned.
@@ -298,8 +626,26 @@ pub enum Broken {
     Truncated { last: u64, head: u64 },
     /// Entries go on after the recorded head (`head`), from `seq`.
     AfterHead { seq: u64, head: u64 },
+    /// Entry `seq` links into the chain but its seal is not the store key's: it was edited
+    /// (or inserted) and the chain recomputed from it. Found only with the key file.
+    Forged { seq: u64 },
+    /// The chain is sound up to entry `seq`, but the store's key did not sign that head: the
+    /// tail after it was cut, or entries up to it edited and every link recomputed.
+    HeadNotSigned { seq: u64 },
+    /// The genesis names key `found`, not the one the auditor trusts (`by`): the store was
+    /// rewritten whole under another key.
+    ForeignKey { found: String, by: String },
     /// The chain is sound but its head is not the one expected (`--head`).
     NotTheExpectedHead { head: String },
+    /// A checkpoint line is not a head signed by this store's key.
+    BadCheckpoint { line: usize, why: String },
+    /// A checkpoint names entry `seq`, past the store's last (`last`): the store was rolled
+    /// back to an earlier head.
+    RolledBack { last: u64, seq: u64 },
+    /// Entry `seq`'s hash is not the one checkpointed for it: an entry after `from` (the last
+    /// checkpoint that still agrees; 0 for none), up to `seq`, was altered and the chain
+    /// recomputed.
+    CheckpointDiffers { from: u64, seq: u64 },
 }
 
 impl fmt::Display for Broken {
@@ -310,53 +656,117 @@ impl fmt::Display for Broken {
             Broken::Missing { seq, found } => write!(f, "entry {seq} is missing (the next stored is {found})"),
             Broken::Truncated { last, head } => write!(f, "the entries end at {last} but the head says {head}: the tail was cut after entry {last}"),
             Broken::AfterHead { seq, head } => write!(f, "entry {seq} lies after the recorded head ({head})"),
+            Broken::Forged { seq } => write!(f, "entry {seq} was not written by this store (its seal is not the store key's): edited or inserted, and the chain recomputed from it"),
+            Broken::HeadNotSigned { seq } => write!(f, "the head (entry {seq}) is not signed by the store's key: entries after {seq} were cut, or entries up to {seq} edited and the chain recomputed"),
+            Broken::ForeignKey { found, by } => write!(f, "the store's genesis names key {found}, not the one the {by} gives: the store was rewritten under another key"),
             Broken::NotTheExpectedHead { head } => write!(f, "the chain is sound (head {head}) but no entry of it has the expected hash: the store was rewritten since that head was published"),
+            Broken::BadCheckpoint { line, why } => write!(f, "checkpoint line {line}: {why}"),
+            Broken::RolledBack { last, seq } => write!(f, "the store ends at entry {last} but a checkpoint names entry {seq}: the store was rolled back (entries {}..={seq} at least are gone)", last + 1),
+            Broken::CheckpointDiffers { from, seq } => write!(f, "entry {seq}'s hash is not the one checkpointed: an entry in {}..={seq} was altered and the chain recomputed", from + 1),
         }
     }
 }
 
-/// Verifies the whole chain of the store at `path`; `expected_head` (hex), if given, must
-/// be the hash of one of its entries (its head now, or a head published earlier: the store
-/// has grown since, and the chain from that entry on is sound).
-pub fn verify(path: &Path, expected_head: Option<&str>) -> Result<Verified, Broken> {
+/// Verifies the store at `path`: its whole chain, its signed head, and every anchor given
+/// (and the key file beside it, when readable). Names the first bad entry it can.
+pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
     let unreadable = |e: &dyn fmt::Display| Broken::Unreadable { why: e.to_string() };
     if !path.exists() {
         return Err(unreadable(&format!("{} does not exist", path.display())));
     }
     let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
         .map_err(|e| unreadable(&e))?;
-    let (head_seq, head_hash) = read_head(&conn).map_err(|e| unreadable(&e))?;
+    let meta = read_meta(&conn).map_err(|e| unreadable(&e))?;
+    let found = hex(&meta.store_key);
+    let mut anchored_by = Vec::new();
+    // The key file, when this process may read it, is the strongest anchor of all: it
+    // names the key, and its seal key checks every entry.
+    let mut seals = None;
+    if let Ok(text) = std::fs::read_to_string(key_path(path)) {
+        let key = unhex::<32>(text.trim()).map(|s| SigningKey::from_bytes(&s));
+        match key {
+            Some(k) if k.verifying_key().to_bytes() == meta.store_key => {
+                seals = Some(seal_key(&k));
+            }
+            _ => {
+                return Err(Broken::ForeignKey {
+                    found,
+                    by: "key file".into(),
+                })
+            }
+        }
+        anchored_by.push("key file (every entry's seal)".to_string());
+    }
+    if let Some(k) = &anchors.store_key {
+        if k.to_ascii_lowercase() != found {
+            return Err(Broken::ForeignKey {
+                found,
+                by: "store key given".into(),
+            });
+        }
+        anchored_by.push("store key".to_string());
+    }
+    for (i, c) in anchors.checkpoints.iter().enumerate() {
+        if c.store_key != found {
+            return Err(Broken::ForeignKey {
+                found,
+                by: format!("checkpoint {}", i + 1),
+            });
+        }
+        if !c.verifies() {
+            return Err(Broken::BadCheckpoint {
+                line: i + 1,
+                why: "its signature is not the store key's".into(),
+            });
+        }
+    }
+    let mut checkpoints: Vec<&SignedHead> = anchors.checkpoints.iter().collect();
+    checkpoints.sort_by_key(|c| c.seq);
+    let mut pending = checkpoints.iter().peekable();
+    let mut agreed = 0u64;
     let mut q = conn
-        .prepare("SELECT seq, kind, t_us, body, hash FROM entries ORDER BY seq")
+        .prepare("SELECT seq, kind, t_us, body, hash, seal FROM entries ORDER BY seq")
         .map_err(|e| unreadable(&e))?;
     let mut rows = q.query([]).map_err(|e| unreadable(&e))?;
-    let (mut expect, mut prev) = (1u64, genesis());
-    let wanted = expected_head.map(|e| e.to_ascii_lowercase());
+    let mut prev = genesis(&meta.store_key);
+    let mut expect = 1u64;
+    let wanted = anchors.head.as_ref().map(|e| e.to_ascii_lowercase());
     let mut expected_at = None;
+    let mut check = |seq: u64, h: &[u8; 32]| -> Result<(), Broken> {
+        while let Some(c) = pending.next_if(|c| c.seq <= seq) {
+            if c.seq == seq && c.head != hex(h) {
+                return Err(Broken::CheckpointDiffers { from: agreed, seq });
+            }
+            agreed = c.seq;
+        }
+        Ok(())
+    };
+    check(0, &prev)?;
     loop {
         let row = match rows.next() {
             Ok(Some(r)) => r,
             Ok(None) => break,
             Err(e) => return Err(unreadable(&e)),
         };
-        let get =
-            |row: &rusqlite::Row<'_>| -> rusqlite::Result<(i64, String, i64, String, Vec<u8>)> {
-                Ok((
-                    row.get(0)?,
-                    row.get(1)?,
-                    row.get(2)?,
-                    row.get(3)?,
-                    row.get(4)?,
-                ))
-            };
-        let Ok((seq, kind, t_us, body, hash)) = get(row) else {
+        type Row = (i64, String, i64, String, Vec<u8>, Vec<u8>);
+        let get = |row: &rusqlite::Row<'_>| -> rusqlite::Result<Row> {
+            Ok((
+                row.get(0)?,
+                row.get(1)?,
+                row.get(2)?,
+                row.get(3)?,
+                row.get(4)?,
+                row.get(5)?,
+            ))
+        };
+        let Ok((seq, kind, t_us, body, hash, sealed)) = get(row) else {
             return Err(Broken::Altered { seq: expect });
         };
         let seq = seq as u64;
-        if seq > head_seq {
+        if seq > meta.seq {
             return Err(Broken::AfterHead {
                 seq,
-                head: head_seq,
+                head: meta.seq,
             });
         }
         if seq != expect {
@@ -369,6 +779,12 @@ pub fn verify(path: &Path, expected_head: Option<&str>) -> Result<Verified, Brok
         if hash != h {
             return Err(Broken::Altered { seq });
         }
+        if let Some(k) = &seals {
+            if sealed != seal(k, seq, t_us, &kind, &body) {
+                return Err(Broken::Forged { seq });
+            }
+        }
+        check(seq, &h)?;
         if wanted.as_deref() == Some(hex(&h).as_str()) {
             expected_at = Some(seq);
         }
@@ -376,22 +792,166 @@ pub fn verify(path: &Path, expected_head: Option<&str>) -> Result<Verified, Brok
         expect += 1;
     }
     let last = expect - 1;
-    if last < head_seq {
+    if let Some(c) = pending.last() {
+        return Err(Broken::RolledBack { last, seq: c.seq });
+    }
+    if last < meta.seq {
         return Err(Broken::Truncated {
             last,
-            head: head_seq,
+            head: meta.seq,
         });
     }
-    if prev != head_hash {
+    if prev != meta.head {
         return Err(Broken::Altered { seq: last });
     }
     let head = hex(&prev);
-    if wanted.is_some() && expected_at.is_none() {
-        return Err(Broken::NotTheExpectedHead { head });
+    let signed = SignedHead {
+        seq: last,
+        head: head.clone(),
+        store_key: found.clone(),
+        signature: meta.signature,
+    };
+    if !signed.verifies() {
+        return Err(Broken::HeadNotSigned { seq: last });
+    }
+    if wanted.is_some() {
+        if expected_at.is_none() {
+            return Err(Broken::NotTheExpectedHead { head });
+        }
+        anchored_by.push("published head".to_string());
+    }
+    if !checkpoints.is_empty() {
+        anchored_by.push(format!("{} checkpoints", checkpoints.len()));
     }
     Ok(Verified {
         entries: last,
         head,
+        store_key: found,
         expected_at,
+        anchored_by,
     })
+}
+
+/// What a forger with write access to the file, and this format's documentation, but not the
+/// key, can do to a store: the tamper tests of every crate (and the store fuzzer) attack with
+/// these, so that each is shown to be caught. Nothing here needs or touches the key.
+pub mod forgery {
+    use super::{genesis, hex, link, unhex, StoreError};
+    use rusqlite::{params, Connection};
+    use std::path::Path;
+
+    /// Recomputes every link from entry `from` on, and rewrites the head to match (its
+    /// signature, which the forger cannot make, is left as it was).
+    pub fn rechain(path: &Path, from: u64) -> Result<(), StoreError> {
+        let c = Connection::open(path)?;
+        let mut prev: [u8; 32] = if from <= 1 {
+            let key: String =
+                c.query_row("SELECT value FROM meta WHERE key = 'store_key'", [], |r| {
+                    r.get(0)
+                })?;
+            genesis(&unhex(&key).ok_or_else(|| StoreError::NotAStore("store_key".into()))?)
+        } else {
+            let h: Vec<u8> = c.query_row(
+                "SELECT hash FROM entries WHERE seq = ?1",
+                [from as i64 - 1],
+                |r| r.get(0),
+            )?;
+            h.try_into()
+                .map_err(|_| StoreError::NotAStore("a hash of another length".into()))?
+        };
+        let rows: Vec<(i64, String, i64, String)> = {
+            let mut q = c.prepare(
+                "SELECT seq, kind, t_us, body FROM entries WHERE seq >= ?1 ORDER BY seq",
+            )?;
+            let rows = q.query_map([from as i64], |r| {
+                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?))
+            })?;
+            rows.collect::<Result<_, _>>()?
+        };
+        let mut last = from.saturating_sub(1);
+        for (seq, kind, t_us, body) in rows {
+            prev = link(&prev, seq as u64, t_us, &kind, &body);
+            c.execute(
+                "UPDATE entries SET hash = ?1 WHERE seq = ?2",
+                params![&prev[..], seq],
+            )?;
+            last = seq as u64;
+        }
+        c.execute(
+            "UPDATE meta SET value = ?1 WHERE key = 'head_seq'",
+            params![last.to_string()],
+        )?;
+        c.execute(
+            "UPDATE meta SET value = ?1 WHERE key = 'head_hash'",
+            params![hex(&prev)],
+        )?;
+        Ok(())
+    }
+
+    /// Rewrites entry `seq`'s body with `edit` and recomputes the chain from it.
+    pub fn edit_and_rechain(
+        path: &Path,
+        seq: u64,
+        edit: impl FnOnce(&str) -> String,
+    ) -> Result<(), StoreError> {
+        {
+            let c = Connection::open(path)?;
+            let body: String = c.query_row(
+                "SELECT body FROM entries WHERE seq = ?1",
+                [seq as i64],
+                |r| r.get(0),
+            )?;
+            c.execute(
+                "UPDATE entries SET body = ?1 WHERE seq = ?2",
+                params![edit(&body), seq as i64],
+            )?;
+        }
+        rechain(path, seq)
+    }
+
+    /// Sets entry `seq`'s body, leaving its hash (no rechain).
+    pub fn set_body(path: &Path, seq: u64, body: &str) -> Result<(), StoreError> {
+        Connection::open(path)?.execute(
+            "UPDATE entries SET body = ?1 WHERE seq = ?2",
+            params![body, seq as i64],
+        )?;
+        Ok(())
+    }
+
+    /// Deletes entry `seq` (no rechain).
+    pub fn delete(path: &Path, seq: u64) -> Result<(), StoreError> {
+        Connection::open(path)?.execute("DELETE FROM entries WHERE seq = ?1", [seq as i64])?;
+        Ok(())
+    }
+
+    /// Inserts an entry at `seq` (which must be free) with a hash and seal of zeros.
+    pub fn insert(path: &Path, seq: u64, kind: &str, body: &str) -> Result<(), StoreError> {
+        Connection::open(path)?.execute(
+            "INSERT INTO entries (seq, kind, t_us, body, hash, seal) VALUES (?1, ?2, 0, ?3, ?4, ?4)",
+            params![seq as i64, kind, body, &[0u8; 32][..]],
+        )?;
+        Ok(())
+    }
+
+    /// Sets one `meta` value (the head, the store key, the format, the signature).
+    pub fn set_meta(path: &Path, key: &str, value: &str) -> Result<(), StoreError> {
+        Connection::open(path)?.execute(
+            "UPDATE meta SET value = ?1 WHERE key = ?2",
+            params![value, key],
+        )?;
+        Ok(())
+    }
+
+    /// Folds the WAL into the main file, so that the file alone is the store (for byte-level
+    /// tampering).
+    pub fn checkpoint_wal(path: &Path) -> Result<(), StoreError> {
+        Connection::open(path)?.execute_batch("PRAGMA wal_checkpoint(TRUNCATE)")?;
+        Ok(())
+    }
+
+    /// Cuts every entry after `keep` and rewrites the head to entry `keep`'s.
+    pub fn truncate(path: &Path, keep: u64) -> Result<(), StoreError> {
+        Connection::open(path)?.execute("DELETE FROM entries WHERE seq > ?1", [keep as i64])?;
+        rechain(path, keep + 1)
+    }
 }

@@ -1,8 +1,8 @@
 //! Every way of tampering with a store is caught by `verify`, at the right entry.
 
 use rusqlite::{params, Connection};
-use std::path::PathBuf;
-use store::{verify, Broken, Store};
+use std::path::{Path, PathBuf};
+use store::{verify, Anchors, Broken, SignedHead, Store, StoreError};
 
 fn fresh(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("gs-store-{}-{name}", std::process::id()));
@@ -10,6 +10,9 @@ fn fresh(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).expect("tmp dir");
     let path = dir.join("record.db");
     let mut s = Store::create(&path).expect("created");
+    // Kept "elsewhere": one signed head per commit, as `gswarm node --checkpoints` writes.
+    s.checkpoint_to(&dir.join("checkpoints"))
+        .expect("checkpoints");
     for batch in 0..4 {
         let entries: Vec<(&str, i64, String)> = (0..5)
             .map(|i| {
@@ -27,6 +30,33 @@ fn fresh(name: &str) -> PathBuf {
     path
 }
 
+fn none() -> Anchors {
+    Anchors::default()
+}
+
+fn at(head: &str) -> Anchors {
+    Anchors {
+        head: Some(head.to_string()),
+        ..Anchors::default()
+    }
+}
+
+fn checkpoints(p: &Path) -> Anchors {
+    let text = std::fs::read_to_string(p.with_file_name("checkpoints")).expect("checkpoints");
+    Anchors {
+        checkpoints: Anchors::checkpoints_from(&text).expect("parse"),
+        ..Anchors::default()
+    }
+}
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+fn rechain(path: &Path, from: u64) {
+    store::forgery::rechain(path, from).expect("rechained");
+}
+
 fn sql(path: &PathBuf, q: &str) {
     let c = Connection::open(path).expect("open");
     c.execute_batch(q).expect("tamper");
@@ -35,13 +65,13 @@ fn sql(path: &PathBuf, q: &str) {
 #[test]
 fn an_untouched_store_verifies_and_reopens_at_its_head() {
     let p = fresh("clean");
-    let v = verify(&p, None).expect("verifies");
+    let v = verify(&p, &none()).expect("verifies");
     assert_eq!(v.entries, 20);
     let s = Store::open(&p).expect("opens");
     assert_eq!(s.head(), (20, v.head.clone()));
-    assert!(verify(&p, Some(&v.head)).is_ok());
+    assert!(verify(&p, &at(&v.head)).is_ok());
     assert!(matches!(
-        verify(&p, Some(&"0".repeat(64))),
+        verify(&p, &at(&"0".repeat(64))),
         Err(Broken::NotTheExpectedHead { .. })
     ));
     assert!(matches!(
@@ -57,10 +87,10 @@ fn an_altered_entry_is_named() {
         &p,
         "UPDATE entries SET body = replace(body, 'marker-0007', 'marker-0070') WHERE seq = 7",
     );
-    assert_eq!(verify(&p, None), Err(Broken::Altered { seq: 7 }));
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 7 }));
     let p = fresh("time");
     sql(&p, "UPDATE entries SET t_us = t_us + 1 WHERE seq = 9");
-    assert_eq!(verify(&p, None), Err(Broken::Altered { seq: 9 }));
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 9 }));
 }
 
 #[test]
@@ -75,14 +105,17 @@ fn an_altered_byte_in_the_file_is_named() {
         .expect("marker on disk");
     bytes[at + 10] = b'9';
     std::fs::write(&p, &bytes).expect("write");
-    assert_eq!(verify(&p, None), Err(Broken::Altered { seq: 12 }));
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 12 }));
 }
 
 #[test]
 fn a_deleted_entry_is_named() {
     let p = fresh("deleted");
     sql(&p, "DELETE FROM entries WHERE seq = 5");
-    assert_eq!(verify(&p, None), Err(Broken::Missing { seq: 5, found: 6 }));
+    assert_eq!(
+        verify(&p, &none()),
+        Err(Broken::Missing { seq: 5, found: 6 })
+    );
 }
 
 #[test]
@@ -93,23 +126,23 @@ fn an_inserted_entry_is_named() {
     {
         let c = Connection::open(&p).expect("open");
         c.execute(
-            "INSERT INTO entries (seq, kind, t_us, body, hash) VALUES (8, 'engine', 7500, '{\"forged\":true}', ?1)",
+            "INSERT INTO entries (seq, kind, t_us, body, hash, seal) VALUES (8, 'engine', 7500, '{\"forged\":true}', ?1, ?1)",
             params![vec![0u8; 32]],
         )
         .expect("insert");
     }
-    assert_eq!(verify(&p, None), Err(Broken::Altered { seq: 8 }));
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 8 }));
     let p = fresh("appended");
     {
         let c = Connection::open(&p).expect("open");
         c.execute(
-            "INSERT INTO entries (seq, kind, t_us, body, hash) VALUES (21, 'engine', 1, '{}', ?1)",
+            "INSERT INTO entries (seq, kind, t_us, body, hash, seal) VALUES (21, 'engine', 1, '{}', ?1, ?1)",
             params![vec![0u8; 32]],
         )
         .expect("insert");
     }
     assert_eq!(
-        verify(&p, None),
+        verify(&p, &none()),
         Err(Broken::AfterHead { seq: 21, head: 20 })
     );
 }
@@ -121,7 +154,7 @@ fn reordered_entries_are_named() {
         &p,
         "UPDATE entries SET seq = -3 WHERE seq = 3; UPDATE entries SET seq = 3 WHERE seq = 4; UPDATE entries SET seq = 4 WHERE seq = -3;",
     );
-    assert_eq!(verify(&p, None), Err(Broken::Altered { seq: 3 }));
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 3 }));
 }
 
 #[test]
@@ -129,24 +162,186 @@ fn a_truncated_tail_is_named() {
     let p = fresh("truncated");
     sql(&p, "DELETE FROM entries WHERE seq > 15");
     assert_eq!(
-        verify(&p, None),
+        verify(&p, &none()),
         Err(Broken::Truncated { last: 15, head: 20 })
     );
-    // Cutting the tail and rewriting the head is caught against a published head.
+    // Cutting the tail and rewriting the head to match: the store's key never signed
+    // that head.
     let p = fresh("rewritten");
-    let published = verify(&p, None).expect("verifies").head;
+    let published = verify(&p, &none()).expect("verifies").head;
     let c = Connection::open(&p).expect("open");
     let h15: Vec<u8> = c
         .query_row("SELECT hash FROM entries WHERE seq = 15", [], |r| r.get(0))
         .expect("hash");
-    let hex: String = h15.iter().map(|b| format!("{b:02x}")).collect();
-    c.execute_batch(&format!("DELETE FROM entries WHERE seq > 15; UPDATE meta SET value = '15' WHERE key = 'head_seq'; UPDATE meta SET value = '{hex}' WHERE key = 'head_hash';")).expect("rewrite");
+    c.execute_batch(&format!("DELETE FROM entries WHERE seq > 15; UPDATE meta SET value = '15' WHERE key = 'head_seq'; UPDATE meta SET value = '{}' WHERE key = 'head_hash';", hex(&h15))).expect("rewrite");
     drop(c);
-    assert!(verify(&p, None).is_ok(), "consistent on its own");
+    assert_eq!(verify(&p, &none()), Err(Broken::HeadNotSigned { seq: 15 }));
+    assert_eq!(
+        verify(&p, &checkpoints(&p)),
+        Err(Broken::RolledBack { last: 15, seq: 20 })
+    );
     assert!(matches!(
-        verify(&p, Some(&published)),
-        Err(Broken::NotTheExpectedHead { .. })
+        verify(&p, &at(&published)),
+        Err(Broken::HeadNotSigned { seq: 15 })
     ));
+}
+
+/// Issue 17: editing an entry and recomputing every link passed. The head the forger ends
+/// with is one the key never signed; a checkpoint file locates the edit to its batch.
+#[test]
+fn an_edit_with_the_whole_chain_recomputed_is_caught() {
+    let p = fresh("rechained");
+    sql(
+        &p,
+        "UPDATE entries SET body = replace(body, 'marker-0007', 'marker-0070') WHERE seq = 7",
+    );
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 7 }));
+    rechain(&p, 7);
+    // Where the key file can be read, every entry's seal names the edit exactly.
+    assert_eq!(verify(&p, &none()), Err(Broken::Forged { seq: 7 }));
+    // Without it, the head the forger ends with is one the key never signed.
+    let key = store::key_path(&p);
+    std::fs::rename(&key, p.with_file_name("key.elsewhere")).expect("the key out of reach");
+    assert_eq!(verify(&p, &none()), Err(Broken::HeadNotSigned { seq: 20 }));
+    // Commits were of five entries: the checkpoint after entry 5 still agrees, the one after
+    // entry 10 does not.
+    assert_eq!(
+        verify(&p, &checkpoints(&p)),
+        Err(Broken::CheckpointDiffers { from: 5, seq: 10 })
+    );
+    // Copying the signature of another head does not help: it covers another head.
+    let other = fresh("donor");
+    let sig: String = Connection::open(&other)
+        .expect("open")
+        .query_row(
+            "SELECT value FROM meta WHERE key = 'head_signature'",
+            [],
+            |r| r.get(0),
+        )
+        .expect("sig");
+    sql(
+        &p,
+        &format!("UPDATE meta SET value = '{sig}' WHERE key = 'head_signature'"),
+    );
+    assert_eq!(verify(&p, &none()), Err(Broken::HeadNotSigned { seq: 20 }));
+}
+
+/// A store rolled back whole to a copy taken earlier is a state the store really had: the
+/// file alone cannot tell, a checkpoint file kept elsewhere can.
+#[test]
+fn a_store_rolled_back_to_an_earlier_copy_is_caught_by_its_checkpoints() {
+    let p = fresh("rolledback");
+    let early = p.with_file_name("early.db");
+    std::fs::copy(&p, &early).expect("copy");
+    let mut s = Store::open(&p).expect("opens");
+    s.checkpoint_to(&p.with_file_name("checkpoints"))
+        .expect("checkpoints");
+    s.append((0..5).map(|i| ("note", i, format!("later {i}"))))
+        .expect("appends");
+    drop(s);
+    std::fs::copy(&early, &p).expect("roll back");
+    assert!(verify(&p, &none()).is_ok(), "an earlier state, on its own");
+    assert_eq!(
+        verify(&p, &checkpoints(&p)),
+        Err(Broken::RolledBack { last: 20, seq: 25 })
+    );
+}
+
+/// A forger who rewrites the whole store under a key of their own passes the file's own
+/// checks; the key file, the store key given, or a checkpoint names the key it should be.
+#[test]
+fn a_store_rewritten_under_another_key_is_caught_by_any_anchor() {
+    let p = fresh("rekeyed");
+    let honest = verify(&p, &none()).expect("verifies").store_key;
+    let forger = p.with_file_name("forger.db");
+    let mut f = Store::create(&forger).expect("forger's store");
+    f.append((1..=20).map(|n| ("engine", n * 1000, format!("{{\"forged\":{n}}}"))))
+        .expect("forged");
+    drop(f);
+    std::fs::copy(&forger, &p).expect("swap the file, keep the honest key file beside it");
+    assert!(matches!(
+        verify(&p, &none()),
+        Err(Broken::ForeignKey { by, .. }) if by == "key file"
+    ));
+    std::fs::remove_file(store::key_path(&p)).expect("the key out of reach");
+    assert!(verify(&p, &none()).is_ok(), "the file alone cannot tell");
+    let known = Anchors {
+        store_key: Some(honest),
+        ..Anchors::default()
+    };
+    assert!(matches!(verify(&p, &known), Err(Broken::ForeignKey { .. })));
+    assert!(matches!(
+        verify(&p, &checkpoints(&p)),
+        Err(Broken::ForeignKey { .. })
+    ));
+}
+
+/// Only the newest signed head is in the file once the store is closed: an older one would
+/// let a forger cut the store back to it.
+#[test]
+fn the_file_keeps_no_earlier_signed_head() {
+    let dir = std::env::temp_dir().join(format!("gs-store-{}-oldsigs", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let p = dir.join("record.db");
+    let mut s = Store::create(&p).expect("created");
+    let mut sigs = vec![s.signed_head().signature];
+    for n in 0..50 {
+        s.append([("engine", n, format!("{{\"n\":{n}}}"))])
+            .expect("appended");
+        sigs.push(s.signed_head().signature);
+    }
+    drop(s);
+    let mut bytes = std::fs::read(&p).expect("read");
+    for suffix in ["-wal", "-journal"] {
+        bytes.extend(std::fs::read(format!("{}{suffix}", p.display())).unwrap_or_default());
+    }
+    let held: Vec<usize> = sigs
+        .iter()
+        .enumerate()
+        .filter(|(_, sig)| bytes.windows(sig.len()).any(|w| w == sig.as_bytes()))
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(held, vec![50], "only the newest signature is in the file");
+}
+
+/// The key: made with the store, owner-only, required to write, never printed; without it
+/// the store can be read and verified.
+#[test]
+fn the_store_key_is_private_and_needed_to_write() {
+    let p = fresh("key");
+    let key = store::key_path(&p);
+    let secret = std::fs::read_to_string(&key).expect("key file");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(&key).expect("meta").permissions().mode();
+        assert_eq!(mode & 0o777, 0o600);
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).expect("chmod");
+        assert!(matches!(Store::open(&p), Err(StoreError::KeyExposed(_))));
+        std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).expect("chmod");
+    }
+    let s = Store::open(&p).expect("opens with its key");
+    assert!(!format!("{s:?}").contains(secret.trim()));
+    drop(s);
+    let other = fresh("otherkey");
+    std::fs::copy(store::key_path(&other), &key).expect("another store's key");
+    assert!(matches!(Store::open(&p), Err(StoreError::ForeignKey(_))));
+    std::fs::remove_file(&key).expect("rm");
+    assert!(matches!(Store::open(&p), Err(StoreError::NoKey(_))));
+    let mut r = Store::read(&p).expect("reads without a key");
+    assert_eq!(r.entries(None).expect("entries").len(), 20);
+    assert!(matches!(
+        r.append([("x", 0, String::new())]),
+        Err(StoreError::ReadOnly)
+    ));
+    assert!(verify(&p, &none()).is_ok());
+    // A signed head from the store verifies on its own, and not once altered.
+    let h = r.signed_head();
+    assert!(h.verifies());
+    let line = h.to_line();
+    assert_eq!(SignedHead::parse_line(&line), Some(h.clone()));
+    assert!(!SignedHead { seq: 19, ..h }.verifies());
 }
 
 #[test]
@@ -155,10 +350,13 @@ fn not_a_store_is_a_clear_error() {
     std::fs::create_dir_all(&dir).expect("dir");
     let p = dir.join("junk.db");
     std::fs::write(&p, b"this is not sqlite at all, not even close.......").expect("write");
-    assert!(matches!(verify(&p, None), Err(Broken::Unreadable { .. })));
+    assert!(matches!(
+        verify(&p, &none()),
+        Err(Broken::Unreadable { .. })
+    ));
     assert!(Store::open(&p).is_err());
     assert!(matches!(
-        verify(&dir.join("absent.db"), None),
+        verify(&dir.join("absent.db"), &none()),
         Err(Broken::Unreadable { .. })
     ));
 }
@@ -169,15 +367,15 @@ fn not_a_store_is_a_clear_error() {
 #[test]
 fn a_head_published_earlier_verifies_a_longer_honest_store() {
     let p = fresh("grown");
-    let published = verify(&p, None).expect("verifies").head;
+    let published = verify(&p, &none()).expect("verifies").head;
     let mut s = Store::open(&p).expect("opens");
     s.append((0..5).map(|i| ("note", i, format!("later {i}"))))
         .expect("appends");
     drop(s);
-    let v = verify(&p, Some(&published)).expect("the earlier head is in the chain");
+    let v = verify(&p, &at(&published)).expect("the earlier head is in the chain");
     assert_eq!((v.entries, v.expected_at), (25, Some(20)));
     assert!(matches!(
-        verify(&p, Some(&"ab".repeat(32))),
+        verify(&p, &at(&"ab".repeat(32))),
         Err(Broken::NotTheExpectedHead { .. })
     ));
 }

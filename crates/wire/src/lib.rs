@@ -402,6 +402,7 @@ pub fn run(
             agents: Vec::new(),
             calls,
             missions: scenario::mission_labels(spec),
+            reports: Vec::new(),
         },
         traffic,
     ))

@@ -1,0 +1,43 @@
+#![no_main]
+//! Any bytes, read as moves on a copy of a node's store of the case study: opening,
+//! verifying, replaying and explaining it never panics, and a store that verifies holds
+//! exactly the entries it held.
+
+use libfuzzer_sys::fuzz_target;
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+struct Seed {
+    db: PathBuf,
+    work: PathBuf,
+    entries: Vec<store::Entry>,
+}
+
+fn seed() -> &'static Seed {
+    static SEED: OnceLock<Seed> = OnceLock::new();
+    SEED.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("gs-fuzz-store-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        let db = dir.join("seed.db");
+        let entries = node::attack::seed_store(&db).expect("seed store");
+        store::forgery::checkpoint_wal(&db).expect("checkpoint");
+        Seed {
+            db,
+            work: dir.join("work.db"),
+            entries,
+        }
+    })
+}
+
+fuzz_target!(|data: &[u8]| {
+    let s = seed();
+    for suffix in ["-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{suffix}", s.work.display()));
+    }
+    std::fs::copy(&s.db, &s.work).expect("copy");
+    std::fs::copy(store::key_path(&s.db), store::key_path(&s.work)).expect("copy key");
+    if let Err(f) = node::attack::attack(&s.work, &s.entries, data) {
+        panic!("{}", f.0);
+    }
+});

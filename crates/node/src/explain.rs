@@ -1,0 +1,441 @@
+//! Why a mission happened, from a replayed store: its evidence down to the sensor reports,
+//! every authorisation in it with its signature re-checked, and what it became (tasks,
+//! vehicles, commands, dispatch, what the vehicles and the world did, safety interventions).
+//!
+//! This module owns the explanation's content and its text and JSON forms. It reads only a
+//! [`Replayed`] record and the store's entries; it never writes, and it does not verify the
+//! chain (callers do that first).
+
+use crate::{kind, mission_id, tasks_of, RecordedAuthorisation, Replayed};
+use authority::{Registry, SignatureCheck};
+use scenario::{shown, tok, CITES_FIELD};
+use serde_json::{json, Value as Json};
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::sync::Arc;
+use tbcspn::{EventBody, Evidence, Token, Value};
+
+/// Why `explain` could not.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ExplainError {
+    /// No mission with that id or token id; the missions there are.
+    NoMission {
+        asked: String,
+        missions: Vec<String>,
+    },
+    /// The record holds the mission but not its evidence.
+    NoEvidence,
+}
+
+impl std::fmt::Display for ExplainError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ExplainError::NoMission { asked, missions } => write!(
+                f,
+                "no mission {asked:?}; missions: {}",
+                if missions.is_empty() {
+                    "none".to_string()
+                } else {
+                    missions.join(", ")
+                }
+            ),
+            ExplainError::NoEvidence => write!(f, "the mission has no evidence in the record"),
+        }
+    }
+}
+
+impl std::error::Error for ExplainError {}
+
+/// An authorisation in the mission's evidence and its signature, against the store's
+/// registry and the trusted one (if given).
+#[derive(Clone, Debug)]
+pub struct Decision {
+    pub recorded: RecordedAuthorisation,
+    pub against_trusted: Option<SignatureCheck>,
+}
+
+/// One recorded entry about the mission, by kind.
+#[derive(Clone, Debug)]
+pub struct Step {
+    pub seq: u64,
+    pub t_us: i64,
+    pub body: Json,
+}
+
+/// Everything the store says about one mission.
+#[derive(Clone, Debug)]
+pub struct Explanation {
+    pub id: String,
+    pub mission: Arc<Token>,
+    pub evidence: Evidence,
+    /// The sensor reports its consultants' tokens cite, by number.
+    pub reports: BTreeMap<u64, Json>,
+    pub decisions: Vec<Decision>,
+    /// Its `[[task]]` tokens, in the order they formed.
+    pub tasks: Vec<Arc<Token>>,
+    /// The vehicles its tasks name.
+    pub vehicles: Vec<String>,
+    /// Tokens the net formed from it (commands, tasks it produced), in order.
+    pub formed: Vec<Arc<Token>>,
+    /// Its `dispatch` and `ack` entries.
+    pub dispatch: Vec<(String, Step)>,
+    /// What agents, vehicles and the world did on it (`agent` entries naming it: tasks
+    /// sent, re-dispatches, captures, its end).
+    pub world: Vec<Step>,
+    /// Safety board interventions on its vehicles.
+    pub safety: Vec<Step>,
+}
+
+/// The mission ids a replayed record holds.
+pub fn missions(r: &Replayed) -> Vec<(String, Arc<Token>)> {
+    r.spec
+        .roles
+        .missions
+        .iter()
+        .flat_map(|(label, _)| r.record.tokens_labelled(label))
+        .map(|t| (mission_id(&r.spec.roles, t), t.clone()))
+        .collect()
+}
+
+/// Explains mission `asked` (its id, or its token id) from a replayed store and its entries;
+/// each authorisation is also checked against `trusted`, if given.
+pub fn explain(
+    r: &Replayed,
+    entries: &[store::Entry],
+    asked: &str,
+    trusted: Option<&Registry>,
+) -> Result<Explanation, ExplainError> {
+    let all = missions(r);
+    let Some((id, m)) = all
+        .iter()
+        .find(|(id, t)| id == asked || t.id().0.to_string() == asked || t.id().to_string() == asked)
+        .cloned()
+    else {
+        return Err(ExplainError::NoMission {
+            asked: asked.to_string(),
+            missions: all.into_iter().map(|(id, _)| id).collect(),
+        });
+    };
+    let evidence = r.record.explain(m.id()).ok_or(ExplainError::NoEvidence)?;
+    let cited: Vec<u64> = evidence
+        .walk()
+        .iter()
+        .flat_map(|n| match n.token.payload().get(CITES_FIELD) {
+            Some(Value::List(l)) => l
+                .iter()
+                .filter_map(|v| match v {
+                    Value::Int(i) => u64::try_from(*i).ok(),
+                    _ => None,
+                })
+                .collect(),
+            _ => Vec::new(),
+        })
+        .collect();
+    let json_of = |e: &store::Entry| serde_json::from_str::<Json>(&e.body).unwrap_or_default();
+    let reports: BTreeMap<u64, Json> = entries
+        .iter()
+        .filter(|e| e.kind == kind::OBSERVATION)
+        .map(json_of)
+        .filter_map(|v| {
+            let n = v["id"].as_u64()?;
+            cited.contains(&n).then(|| (n, v["report"].clone()))
+        })
+        .collect();
+    let decisions = evidence
+        .walk()
+        .iter()
+        .filter_map(|n| {
+            r.authorisations
+                .iter()
+                .find(|a| a.token.id() == n.token.id())
+        })
+        .map(|a| Decision {
+            recorded: a.clone(),
+            against_trusted: trusted.map(|reg| authority::check_signature(reg, &a.token)),
+        })
+        .collect();
+    let tasks = tasks_of(&r.spec.roles, &r.record, &id);
+    let mut vehicles: Vec<String> = Vec::new();
+    for t in &tasks {
+        let field = r
+            .spec
+            .roles
+            .tasks
+            .iter()
+            .find(|k| k.label == t.label())
+            .map(|k| k.vehicle.as_str());
+        if let Some(Value::Str(v)) = field.and_then(|f| t.payload().get(f)) {
+            if !vehicles.iter().any(|x| **x == **v) {
+                vehicles.push(v.to_string());
+            }
+        }
+    }
+    let formed: Vec<Arc<Token>> = r
+        .record
+        .events()
+        .iter()
+        .filter_map(|e| match &e.body {
+            EventBody::Fired(f) => Some(f.produced().map(|(_, t)| t.clone()).collect::<Vec<_>>()),
+            _ => None,
+        })
+        .flatten()
+        .filter(|t| {
+            t.id() != m.id()
+                && r.record
+                    .explain(t.id())
+                    .is_some_and(|e| e.walk().iter().any(|n| n.token.id() == m.id()))
+        })
+        .collect();
+    let step = |e: &store::Entry| Step {
+        seq: e.seq,
+        t_us: e.t_us,
+        body: json_of(e),
+    };
+    let dispatch = entries
+        .iter()
+        .filter(|e| e.kind == kind::DISPATCH || e.kind == kind::ACK)
+        .map(|e| (e.kind.clone(), step(e)))
+        .filter(|(_, s)| s.body["mission_id"].as_str() == Some(id.as_str()))
+        .collect();
+    let world = entries
+        .iter()
+        .filter(|e| e.kind == kind::AGENT)
+        .map(step)
+        .filter(|s| s.body["mission"].as_str() == Some(id.as_str()))
+        .collect();
+    // Interventions on its vehicles from the moment it formed (a board's trip before the
+    // mission is not the mission's).
+    let safety = entries
+        .iter()
+        .filter(|e| e.kind == kind::SAFETY && e.t_us >= m.t().0)
+        .map(step)
+        .filter(|s| {
+            s.body["vehicle"]
+                .as_str()
+                .is_some_and(|x| vehicles.iter().any(|y| y == x))
+        })
+        .collect();
+    Ok(Explanation {
+        id,
+        mission: m,
+        evidence,
+        reports,
+        decisions,
+        tasks,
+        vehicles,
+        formed,
+        dispatch,
+        world,
+        safety,
+    })
+}
+
+fn secs(t_us: i64) -> f64 {
+    crate::secs(t_us)
+}
+
+fn text(v: &Json, k: &str) -> String {
+    match &v[k] {
+        Json::String(s) => shown(s).into_owned(),
+        Json::Null => "-".into(),
+        other => shown(&other.to_string()).into_owned(),
+    }
+}
+
+/// One sensor report as a line: its number, sensor, stamp, and what it said.
+fn report_line(n: u64, r: &Json) -> String {
+    let (sensor, fields) = match r["reading"].as_object().and_then(|o| o.iter().next()) {
+        Some((sensor, f)) => (sensor.clone(), f.clone()),
+        None => ("?".into(), Json::Null),
+    };
+    let said = match fields.as_object() {
+        Some(o) => o
+            .iter()
+            .map(|(k, v)| format!("{k}={}", shown(&v.to_string())))
+            .collect::<Vec<_>>()
+            .join(", "),
+        None => shown(&fields.to_string()).into_owned(),
+    };
+    format!(
+        "↳ sensor report #{n} ({}, stamped {:.3}s): {said}",
+        shown(&sensor),
+        r["t"].as_i64().map_or(f64::NAN, secs)
+    )
+}
+
+impl Explanation {
+    /// The explanation as text: evidence (refreshes collapsed, sensor reports at the
+    /// leaves), decisions with their signatures, then what the mission became.
+    pub fn render(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "\nEvidence, down to the sensor reports and the authorisation:"
+        );
+        let cites = |t: &Token| -> Vec<String> {
+            match t.payload().get(CITES_FIELD) {
+                Some(Value::List(l)) => l
+                    .iter()
+                    .filter_map(|v| match v {
+                        Value::Int(i) => u64::try_from(*i).ok(),
+                        _ => None,
+                    })
+                    .map(|n| match self.reports.get(&n) {
+                        Some(r) => report_line(n, r),
+                        None => format!("↳ sensor report #{n}: not in this store"),
+                    })
+                    .collect(),
+                _ => Vec::new(),
+            }
+        };
+        s.push_str(&scenario::render_evidence_with(&self.evidence, &cites));
+        for d in &self.decisions {
+            render_decision(&mut s, d);
+        }
+        if !self.tasks.is_empty() {
+            let _ = writeln!(s, "\nTasks ({}):", self.vehicles.join(", "));
+            for t in &self.tasks {
+                let _ = writeln!(s, "  {:>9.3}s  {}", t.t().as_secs_f64(), describe(t));
+            }
+        }
+        let formed: Vec<&Arc<Token>> = self
+            .formed
+            .iter()
+            .filter(|t| !self.tasks.iter().any(|k| k.id() == t.id()))
+            .collect();
+        if !formed.is_empty() {
+            let _ = writeln!(s, "\nWhat the net formed from it:");
+            for t in formed {
+                let _ = writeln!(s, "  {:>9.3}s  {}", t.t().as_secs_f64(), describe(t));
+            }
+        }
+        if !self.dispatch.is_empty() {
+            let _ = writeln!(s, "\nDispatch:");
+            for (k, e) in &self.dispatch {
+                let _ = writeln!(s, "  {:>9.3}s  {k} (store entry {})", secs(e.t_us), e.seq);
+            }
+        }
+        if !self.world.is_empty() {
+            let _ = writeln!(s, "\nWhat the vehicles and the world did on it:");
+            for e in &self.world {
+                let _ = writeln!(
+                    s,
+                    "  {:>9.3}s  {} {}: {}",
+                    secs(e.t_us),
+                    text(&e.body, "actor"),
+                    text(&e.body, "what"),
+                    text(&e.body, "text")
+                );
+            }
+        }
+        if !self.safety.is_empty() {
+            let _ = writeln!(s, "\nSafety interventions on its vehicles:");
+            for e in &self.safety {
+                let v = &e.body;
+                let _ = writeln!(
+                    s,
+                    "  {:>9.3}s  {} {}: {} ({})",
+                    secs(e.t_us),
+                    text(v, "vehicle"),
+                    text(v, "channel"),
+                    text(v, "action"),
+                    text(v, "cause")
+                );
+            }
+        }
+        s
+    }
+
+    /// The explanation as one JSON object.
+    pub fn to_json(&self) -> Json {
+        let steps = |v: &[Step]| -> Vec<Json> {
+            v.iter()
+                .map(|e| json!({"seq": e.seq, "t": secs(e.t_us), "entry": e.body}))
+                .collect()
+        };
+        json!({
+            "mission_id": self.id,
+            "mission": &*self.mission,
+            "evidence": self.evidence,
+            "sensor_reports": self.reports,
+            "authorisations": self.decisions.iter().map(|d| json!({
+                "token": d.recorded.token.id().0,
+                "entry": d.recorded.seq,
+                "signature_verifies": d.recorded.signature.verifies(),
+                "signature": d.recorded.signature.to_string(),
+                "verifies_against_trusted": d.against_trusted.as_ref().map(|c| c.verifies()),
+                "against_trusted": d.against_trusted.as_ref().map(|c| c.to_string()),
+            })).collect::<Vec<_>>(),
+            "tasks": self.tasks.iter().map(|t| &**t).collect::<Vec<_>>(),
+            "vehicles": self.vehicles,
+            "formed": self.formed.iter().map(|t| &**t).collect::<Vec<_>>(),
+            "dispatch": self.dispatch.iter().map(|(k, e)| json!({"kind": k, "seq": e.seq, "t": secs(e.t_us)})).collect::<Vec<_>>(),
+            "world": steps(&self.world),
+            "safety": steps(&self.safety),
+        })
+    }
+}
+
+/// A token with its payload, as one line.
+fn describe(t: &Token) -> String {
+    let fields: Vec<String> = t
+        .payload()
+        .iter()
+        .map(|(k, v)| format!("{k}={}", shown(&v.to_string())))
+        .collect();
+    format!("{} ({})", tok(t), fields.join(", "))
+}
+
+fn render_decision(s: &mut String, d: &Decision) {
+    let t = &d.recorded.token;
+    let f = |k: &str| match t.payload().get(k) {
+        Some(Value::Str(v)) => shown(v).into_owned(),
+        Some(v) => shown(&v.to_string()).into_owned(),
+        None => "-".into(),
+    };
+    let utc = |k: &str| match t.payload().get(k) {
+        Some(Value::Int(v)) => authority::Utc(*v).to_string(),
+        _ => "-".into(),
+    };
+    let _ = writeln!(
+        s,
+        "\nDecided by {} (key {}): {} {} for #{} (target {}, digest {}) in deployment {}, reason {}, valid {} to {}.",
+        shown(t.source()),
+        f("key_id"),
+        f("decision"),
+        f("mission_type"),
+        f("subject"),
+        f("target"),
+        f("subject_digest"),
+        f("deployment"),
+        f("reason"),
+        utc("issued_utc_us"),
+        utc("expires_utc_us")
+    );
+    let _ = writeln!(
+        s,
+        "  store entry {}; against the recorded registry, {}",
+        d.recorded.seq, d.recorded.signature
+    );
+    if let Some(c) = &d.against_trusted {
+        let _ = writeln!(s, "  against the trusted registry, {c}");
+    }
+    // A delegated key's decision: whose authority it was.
+    if let Some(Value::Str(text)) = t.payload().get("delegation") {
+        let _ = match authority::Delegation::parse(text) {
+            Ok(d) => writeln!(
+                s,
+                "  under the standing delegation of {} (key {}, {}): {:?} for {}, valid {} to {}, {}.",
+                shown(&d.signed_by),
+                shown(&d.key_id),
+                shown(&d.nonce),
+                d.mission_types,
+                shown(&d.delegate),
+                d.valid_from,
+                d.valid_until,
+                shown(&d.reason)
+            ),
+            Err(e) => writeln!(s, "  under a delegation that does not read: {e}"),
+        };
+    }
+}
