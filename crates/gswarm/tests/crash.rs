@@ -44,11 +44,11 @@ const DEPLOYMENT: &str = "crash-test";
 
 /// Thirty targets, each seen by radar, RF and EO, each authorised by a test key, the
 /// authorisation signed for the ConfirmedThreat the node will have formed by then.
-fn long_stream(key: &Key, registry: &str) -> String {
+fn long_stream(key: &Key, registry: &str, targets: usize) -> String {
     let spec = scenario::coastal_net().expect("net");
     let registry = authority::Registry::parse("registry", registry).expect("registry");
     let mut out = String::new();
-    for k in 0..30 {
+    for k in 0..targets {
         let t0 = 10.0 + 40.0 * k as f64;
         let trk = format!("trk-{k}");
         out.push_str(&format!("{{\"at\": {t0}, \"token\": {{\"label\": \"RadarTrack\", \"topics\": [\"sensor/radar\"], \"source\": \"radar/coastal-1\", \"confidence\": 0.72, \"ttl_s\": 30, \"payload\": {{\"track_id\": \"{trk}\", \"altitude_m\": 120.0, \"speed_mps\": 18.0, \"pos\": {{\"$pos\": [800.0, 2400.0, 120.0]}}}}}}}}\n"));
@@ -99,12 +99,18 @@ fn missions(db: &Path) -> Vec<String> {
 
 /// A registry with the test key, and the 30-mission input stream it authorises.
 fn stream_files(d: &Path) -> (PathBuf, PathBuf) {
+    stream_files_of(d, 30)
+}
+
+/// A registry with the test key, and a stream of `targets` missions it authorises (the first
+/// thirty are those of [`stream_files`]).
+fn stream_files_of(d: &Path, targets: usize) -> (PathBuf, PathBuf) {
     let key = Key::from_seed("crash-test", "operator/test", [42; 32]);
     let registry = d.join("registry.toml");
     let text = format!("[[key]]\nid = \"crash-test\"\nholder = \"operator/test\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2027-01-01T00:00:00Z\"\nvalid_until = \"2028-01-01T00:00:00Z\"\n", key.public_hex());
     std::fs::write(&registry, &text).expect("registry");
     let events = d.join("events.jsonl");
-    std::fs::write(&events, long_stream(&key, &text)).expect("events");
+    std::fs::write(&events, long_stream(&key, &text, targets)).expect("events");
     (registry, events)
 }
 
@@ -298,4 +304,110 @@ fn a_kill_during_store_creation_never_leaves_a_store_that_cannot_be_opened() {
 
 fn count_entries(db: &Path) -> usize {
     Store::read(db).map_or(0, |s| s.entries(None).map_or(0, |e| e.len()))
+}
+
+/// Issue 17: kills during start-up, while the node verifies and replays its store. A store
+/// that recorded 30 missions is resumed on a feed of 45; each of 20 seeded kills lands
+/// between spawn and the end of start-up (measured first); after each, the chain and the
+/// signed head verify and no mission is lost. Then the node finishes: 45 missions, each
+/// dispatched once and acknowledged once.
+#[test]
+fn killed_during_start_up_replay_the_node_resumes_and_dispatches_once() {
+    let d = dir("startup");
+    let (registry, events) = stream_files_of(&d, 45);
+    let first: String = std::fs::read_to_string(&events)
+        .expect("events")
+        .lines()
+        .take(30 * 5)
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let thirty = d.join("thirty.jsonl");
+    std::fs::write(&thirty, first).expect("events");
+    let db = d.join("node.db");
+    let node = |feed: &Path| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
+        c.args(["node", "--db"])
+            .arg(&db)
+            .arg("--events")
+            .arg(feed)
+            .arg("--registry")
+            .arg(&registry)
+            .args(["--deployment", DEPLOYMENT])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        c
+    };
+    let out = node(&thirty).output().expect("runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(missions(&db).len(), 30);
+    // How long start-up takes: spawn until it says it resumed (read from its stderr).
+    let started = std::time::Instant::now();
+    let mut probe = node(&thirty).spawn().expect("spawns");
+    let mut line = String::new();
+    {
+        use std::io::BufRead;
+        let err = probe.stderr.take().expect("stderr");
+        let mut r = std::io::BufReader::new(err);
+        while r.read_line(&mut line).map_or(false, |n| n > 0) && !line.contains("node on ") {
+            line.clear();
+        }
+    }
+    let startup = started.elapsed();
+    let _ = probe.wait();
+    assert!(
+        line.contains("30 inputs") || line.contains("150 inputs"),
+        "{line}"
+    );
+    let mut x: u64 = 0x5851_F42D_4C95_7F2D;
+    let mut during = 0;
+    for round in 0..20 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        let after = startup.mul_f64((x % 1000) as f64 / 1000.0);
+        let mut child = node(&events).spawn().expect("spawns");
+        std::thread::sleep(after);
+        let _ = child.kill();
+        let out = child.wait_with_output().expect("waits");
+        during += usize::from(!String::from_utf8_lossy(&out.stderr).contains("node on "));
+        let v = store::verify(&db, &store::Anchors::default());
+        assert!(v.is_ok(), "round {round}, killed after {after:?}: {v:?}");
+        assert!(missions(&db).len() >= 30, "round {round}: a mission lost");
+    }
+    let out = node(&events).output().expect("finishes");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(store::verify(&db, &store::Anchors::default()).is_ok());
+    let all = missions(&db);
+    assert_eq!(all.len(), 45);
+    let bodies = |k: &str| -> Vec<String> {
+        Store::read(&db)
+            .expect("open")
+            .entries(Some(k))
+            .expect("entries")
+            .into_iter()
+            .map(|e| e.body)
+            .collect()
+    };
+    let (dispatches, acks) = (bodies(kind::DISPATCH), bodies(kind::ACK));
+    for m in &all {
+        let of = |v: &[String]| {
+            v.iter()
+                .filter(|b| b.contains(&format!("\"mission_id\":\"{m}\"")))
+                .count()
+        };
+        assert_eq!((of(&dispatches), of(&acks)), (1, 1), "{m}");
+    }
+    eprintln!("start-up took {startup:?}; {during} of 20 kills landed before it ended");
+    assert!(
+        during >= 10,
+        "only {during} of 20 kills landed during start-up"
+    );
 }
