@@ -1528,9 +1528,12 @@ fn run_node(a: NodeArgs) -> Result<()> {
     for line in fed {
         n.feed(line).map_err(|e| anyhow::anyhow!("{e}"))?;
         if a.pace_ms > 0 {
+            // The feed goes quiet: what is staged is committed before the wait.
+            n.flush().map_err(|e| anyhow::anyhow!("{e}"))?;
             std::thread::sleep(std::time::Duration::from_millis(a.pace_ms));
         }
     }
+    n.flush().map_err(|e| anyhow::anyhow!("{e}"))?;
     let (seq, head) = n.head();
     eprintln!(
         "node done: {} inputs, {seq} entries, head {head}",

@@ -722,8 +722,9 @@ fn recording_command(
                 continue;
             };
             let target = target.to_string();
+            // The sector stops resending once acknowledged: only what is durable here is.
             let ack = mesh::keys::ack(parts[1]);
-            bus.borrow_mut().put(&ack, &relay.seal(&ack, &target));
+            let acknowledge = || bus.borrow_mut().put(&ack, &relay.seal(&ack, &target));
             // Already recorded (sent again after a partition or a restart): nothing twice.
             let has = |label: &str| {
                 node.record().tokens_labelled(label).iter().any(
@@ -733,6 +734,7 @@ fn recording_command(
             let decisions = roles.authority.iter().any(|a| has(&a.label));
             let (threat_known, authorised) = (has(parts[3]), decisions);
             if threat_known && authorised {
+                acknowledge();
                 continue;
             }
             sectors
@@ -741,7 +743,9 @@ fn recording_command(
             let now = ev.at.max(node.engine().now());
             if !threat_known {
                 let _ = node.feed(&netspec::draft_line(now, &d));
+                node.flush().map_err(|e| anyhow!("{}: {e}", db.display()))?;
             }
+            acknowledge();
             // The supervisor's standing delegation: a decision signed for the live threat
             // token, which the node's gate checks against that threat's own position.
             let Some((subject, a)) = roles.authority.iter().find_map(|a| {
@@ -773,5 +777,7 @@ fn recording_command(
                 }
             }
         }
+        // What arrived in this round is one group commit.
+        node.flush().map_err(|e| anyhow!("{}: {e}", db.display()))?;
     }
 }

@@ -593,3 +593,55 @@ fn a_restarted_node_refuses_a_feed_that_is_not_the_one_it_recorded() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue 17: on a simulator store, explain stopped at consultant tokens citing observation
+/// numbers the store did not hold, nested one level per CandidateTarget refresh (62
+/// columns), and listed nothing downstream. Now the store keeps the sensor reports, the
+/// refreshes are one line with their count, and the mission's tasks, vehicles, capture and
+/// end are listed.
+#[test]
+fn a_simulator_mission_is_explained_down_to_the_sensor_reports() {
+    let dir = std::env::temp_dir().join(format!("gs-cli-{}-simexplain", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let db = dir.join("sim.db").display().to_string();
+    let (ok, _, err) = gswarm(&["run", "--scenario", "swarm", "--db", &db]);
+    assert!(ok, "{err}");
+    let (_, _, err) = gswarm(&["explain", &db, "none"]);
+    let first = err
+        .split("missions: ")
+        .nth(1)
+        .and_then(|m| m.split(", ").next())
+        .map(|m| m.trim().to_string())
+        .expect("a mission");
+    let (ok, out, err) = gswarm(&["explain", &db, &first]);
+    assert!(ok, "{err}");
+    assert!(out.contains("↳ sensor report #"), "{out}");
+    assert!(!out.contains("not in this store"), "{out}");
+    assert!(out.contains("(radar-1, stamped "), "{out}");
+    assert!(out.contains("refreshed "), "{out}");
+    let deepest = out
+        .lines()
+        .map(|l| l.len() - l.trim_start().len())
+        .max()
+        .unwrap_or(0);
+    assert!(deepest <= 14, "nested {deepest} columns deep");
+    assert!(
+        out.contains("Tasks and commands carrying its id (vehicles uav-"),
+        "{out}"
+    );
+    assert!(
+        out.contains("What the vehicles and the world did on it:"),
+        "{out}"
+    );
+    assert!(out.contains("mission_end"), "{out}");
+    assert!(out.contains("signature verifies"), "{out}");
+    let (ok, json, _) = gswarm(&["explain", &db, &first, "--json"]);
+    assert!(ok);
+    let v: serde_json::Value = serde_json::from_str(&json).expect("json");
+    assert!(v["sensor_reports"]
+        .as_object()
+        .is_some_and(|o| !o.is_empty()));
+    assert!(v["authorisations"][0]["signature_verifies"].as_bool() == Some(true));
+    let _ = std::fs::remove_dir_all(&dir);
+}

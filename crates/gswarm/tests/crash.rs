@@ -352,7 +352,7 @@ fn killed_during_start_up_replay_the_node_resumes_and_dispatches_once() {
         use std::io::BufRead;
         let err = probe.stderr.take().expect("stderr");
         let mut r = std::io::BufReader::new(err);
-        while r.read_line(&mut line).map_or(false, |n| n > 0) && !line.contains("node on ") {
+        while r.read_line(&mut line).is_ok_and(|n| n > 0) && !line.contains("node on ") {
             line.clear();
         }
     }

@@ -71,7 +71,8 @@ pub struct Explanation {
     /// The sensor reports its consultants' tokens cite, by number.
     pub reports: BTreeMap<u64, Json>,
     pub decisions: Vec<Decision>,
-    /// Its `[[task]]` tokens, in the order they formed.
+    /// Its tasks and commands: its `[[task]]` tokens and every token carrying its id in the
+    /// mission's id field, in order.
     pub tasks: Vec<Arc<Token>>,
     /// The vehicles its tasks name.
     pub vehicles: Vec<String>,
@@ -154,18 +155,41 @@ pub fn explain(
             against_trusted: trusted.map(|reg| authority::check_signature(reg, &a.token)),
         })
         .collect();
-    let tasks = tasks_of(&r.spec.roles, &r.record, &id);
-    let mut vehicles: Vec<String> = Vec::new();
-    for t in &tasks {
-        let field = r
-            .spec
+    // Its tasks: what the net declares tasks of it, and any token that entered or formed
+    // carrying its id in the mission's id field (a simulator's workers publish their tasks
+    // from outside).
+    let mut tasks = tasks_of(&r.spec.roles, &r.record, &id);
+    if let Some(field) = r.spec.roles.mission_id_field(m.label()) {
+        for e in r.record.events() {
+            let tokens: Vec<&Arc<Token>> = match &e.body {
+                EventBody::TokenEntered { token, .. } => vec![token],
+                EventBody::Fired(f) => f.produced().map(|(_, t)| t).collect(),
+                _ => Vec::new(),
+            };
+            for t in tokens {
+                let carries = matches!(t.payload().get(field), Some(Value::Str(s)) if **s == *id);
+                if carries && t.id() != m.id() && !tasks.iter().any(|k| k.id() == t.id()) {
+                    tasks.push(t.clone());
+                }
+            }
+        }
+    }
+    tasks.sort_by_key(|t| t.id());
+    // Its vehicles: what its tasks' declared vehicle field names.
+    let vehicle_field = |label: &str| {
+        r.spec
             .roles
             .tasks
             .iter()
-            .find(|k| k.label == t.label())
-            .map(|k| k.vehicle.as_str());
-        if let Some(Value::Str(v)) = field.and_then(|f| t.payload().get(f)) {
-            if !vehicles.iter().any(|x| **x == **v) {
+            .find(|k| k.label == label)
+            .map(|k| k.vehicle.clone())
+    };
+    let mut vehicles: Vec<String> = Vec::new();
+    for t in &tasks {
+        if let Some(Value::Str(v)) =
+            vehicle_field(t.label()).and_then(|f| t.payload().get(f.as_str()).cloned())
+        {
+            if !vehicles.iter().any(|x| **x == *v) {
                 vehicles.push(v.to_string());
             }
         }
@@ -197,12 +221,22 @@ pub fn explain(
         .map(|e| (e.kind.clone(), step(e)))
         .filter(|(_, s)| s.body["mission_id"].as_str() == Some(id.as_str()))
         .collect();
-    let world = entries
+    let world: Vec<Step> = entries
         .iter()
         .filter(|e| e.kind == kind::AGENT)
         .map(step)
         .filter(|s| s.body["mission"].as_str() == Some(id.as_str()))
         .collect();
+    // A vehicle acting on it is one of its vehicles too (an agent entry's actor is a
+    // vehicle's id, or `worker/…`, `supervisor:…`, `world`).
+    for s in &world {
+        if let Some(a) = s.body["actor"].as_str() {
+            let vehicle = !a.contains(['/', ':']) && a != "world";
+            if vehicle && !vehicles.iter().any(|v| v == a) {
+                vehicles.push(a.to_string());
+            }
+        }
+    }
     // Interventions on its vehicles from the moment it formed (a board's trip before the
     // mission is not the mission's).
     let safety = entries
@@ -244,22 +278,27 @@ fn text(v: &Json, k: &str) -> String {
 
 /// One sensor report as a line: its number, sensor, stamp, and what it said.
 fn report_line(n: u64, r: &Json) -> String {
-    let (sensor, fields) = match r["reading"].as_object().and_then(|o| o.iter().next()) {
-        Some((sensor, f)) => (sensor.clone(), f.clone()),
-        None => ("?".into(), Json::Null),
-    };
-    let said = match fields.as_object() {
+    let reading = &r["reading"];
+    let sensor = ["sensor", "modality"]
+        .iter()
+        .find_map(|k| reading[*k].as_str())
+        .unwrap_or("?");
+    let said = match reading.as_object() {
         Some(o) => o
             .iter()
-            .map(|(k, v)| format!("{k}={}", shown(&v.to_string())))
+            .filter(|(k, _)| !matches!(k.as_str(), "sensor" | "modality" | "site"))
+            .map(|(k, v)| match v.as_f64() {
+                Some(x) if v.is_f64() => format!("{k}={x:.1}"),
+                _ => format!("{k}={}", shown(&v.to_string())),
+            })
             .collect::<Vec<_>>()
             .join(", "),
-        None => shown(&fields.to_string()).into_owned(),
+        None => shown(&reading.to_string()).into_owned(),
     };
     format!(
         "↳ sensor report #{n} ({}, stamped {:.3}s): {said}",
-        shown(&sensor),
-        r["t"].as_i64().map_or(f64::NAN, secs)
+        shown(sensor),
+        r["t"].as_f64().unwrap_or(f64::NAN)
     )
 }
 
@@ -293,7 +332,15 @@ impl Explanation {
             render_decision(&mut s, d);
         }
         if !self.tasks.is_empty() {
-            let _ = writeln!(s, "\nTasks ({}):", self.vehicles.join(", "));
+            let _ = writeln!(
+                s,
+                "\nTasks and commands carrying its id{}:",
+                if self.vehicles.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (vehicles {})", self.vehicles.join(", "))
+                }
+            );
             for t in &self.tasks {
                 let _ = writeln!(s, "  {:>9.3}s  {}", t.t().as_secs_f64(), describe(t));
             }

@@ -638,6 +638,42 @@ pub struct Node {
     acked: BTreeSet<String>,
     deliver: Deliver,
     before_dispatch: Option<Hook>,
+    commit: GroupCommit,
+    /// Entries staged since the last commit, and when the first of them was.
+    pending: Vec<(&'static str, i64, String)>,
+    pending_since: Option<std::time::Instant>,
+    /// When each staged group of entries was staged, and how many.
+    staged: Vec<(std::time::Instant, usize)>,
+    /// How long entries waited from staged to durable, and how many waited that long (kept
+    /// only when asked: [`Node::measure_commit_waits`]).
+    waits: Option<Vec<(std::time::Duration, usize)>>,
+}
+
+/// How the live node groups its appends into commits: one commit (one fsync) when this many
+/// entries are staged, or when the first staged one has waited this long, whichever comes
+/// first; and always before a mission is delivered.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GroupCommit {
+    pub max_entries: usize,
+    pub max_wait: std::time::Duration,
+}
+
+impl Default for GroupCommit {
+    /// 1,000 entries or 5 ms.
+    fn default() -> Self {
+        GroupCommit {
+            max_entries: 1_000,
+            max_wait: std::time::Duration::from_millis(5),
+        }
+    }
+}
+
+impl GroupCommit {
+    /// Every input line committed on its own (the node before group commit).
+    pub const EACH_INPUT: GroupCommit = GroupCommit {
+        max_entries: 1,
+        max_wait: std::time::Duration::ZERO,
+    };
 }
 
 impl fmt::Debug for Node {
@@ -816,6 +852,11 @@ impl Node {
             record: r.record,
             deliver,
             before_dispatch: None,
+            commit: GroupCommit::default(),
+            pending: Vec::new(),
+            pending_since: None,
+            staged: Vec::new(),
+            waits: None,
         };
         let mut rec = Recovery {
             inputs: node.inputs,
@@ -917,7 +958,7 @@ impl Node {
         batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
         let events = self.engine.take_events();
         batch.extend(events.iter().map(|e| (kind::ENGINE, e.t.0, event_json(e))));
-        self.store.append(batch)?;
+        self.stage(batch)?;
         self.inputs = n;
         let formed: Vec<std::sync::Arc<tbcspn::Token>> = events
             .iter()
@@ -934,6 +975,10 @@ impl Node {
             .collect();
         self.record.extend(events);
         let mut out = Vec::new();
+        if !formed.is_empty() {
+            // Phase one is durable before anything else happens to a mission.
+            self.flush()?;
+        }
         for m in formed {
             if let Some(h) = self.before_dispatch.as_mut() {
                 h(&mission_id(&self.roles, &m));
@@ -950,8 +995,10 @@ impl Node {
             return Ok(id);
         }
         let body = json!({"mission_id": id, "token": m.id().0, "target": m.payload().get("target").map(|v| v.to_string())}).to_string();
-        self.store
-            .append([(kind::DISPATCH, self.engine.now().0, body)])?;
+        // The decision to dispatch is durable before the mission is delivered: whatever
+        // else is staged goes with it, in one commit.
+        self.stage(vec![(kind::DISPATCH, self.engine.now().0, body)])?;
+        self.flush()?;
         self.dispatched.insert(id.clone());
         self.deliver_and_ack(&id, m)?;
         Ok(id)
@@ -960,7 +1007,9 @@ impl Node {
     fn deliver_and_ack(&mut self, id: &str, m: &tbcspn::Token) -> Result<(), NodeError> {
         let tasks = self.tasks_of(id);
         if (self.deliver)(id, m, &tasks) {
-            self.store.append([(
+            // An acknowledgement may wait for the next commit: lost in a crash, the mission
+            // is delivered again under its id, which receivers deduplicate.
+            self.stage(vec![(
                 kind::ACK,
                 self.engine.now().0,
                 json!({"mission_id": id}).to_string(),
@@ -987,12 +1036,80 @@ impl Node {
         batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
         let events = self.engine.take_events();
         batch.extend(events.iter().map(|e| (kind::ENGINE, e.t.0, event_json(e))));
-        self.store.append(batch)?;
+        self.stage(batch)?;
         self.inputs = n;
         self.record.extend(events);
         Ok(())
     }
 
+    /// How this node groups its commits (default: [`GroupCommit::default`]).
+    pub fn group_commit(&mut self, commit: GroupCommit) -> Result<(), NodeError> {
+        self.flush()?;
+        self.commit = commit;
+        Ok(())
+    }
+
+    /// Stages entries for the next commit, committing when the group is full or its first
+    /// entry has waited long enough.
+    fn stage(&mut self, batch: Vec<(&'static str, i64, String)>) -> Result<(), NodeError> {
+        self.staged.push((std::time::Instant::now(), batch.len()));
+        self.pending.extend(batch);
+        let since = *self
+            .pending_since
+            .get_or_insert_with(std::time::Instant::now);
+        if self.pending.len() >= self.commit.max_entries || since.elapsed() >= self.commit.max_wait
+        {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Commits what is staged now (one transaction, one fsync). A driver calls it when its
+    /// feed goes quiet, so that nothing waits longer than the group's time bound; dropping
+    /// the node commits too.
+    pub fn flush(&mut self) -> Result<(), NodeError> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        self.store.append(self.pending.drain(..))?;
+        self.pending_since = None;
+        let durable = std::time::Instant::now();
+        let staged = self.staged.drain(..);
+        if let Some(w) = self.waits.as_mut() {
+            w.extend(staged.map(|(at, n)| (durable - at, n)));
+        }
+        Ok(())
+    }
+
+    /// True when staged entries have waited at least the group's time bound (a driver
+    /// polling between inputs flushes then).
+    pub fn flush_due(&self) -> bool {
+        self.pending_since
+            .is_some_and(|s| s.elapsed() >= self.commit.max_wait)
+    }
+
+    /// How long entries waited from being staged to being durable (with how many waited
+    /// that long): the latency durability adds to an event, group commit included (taken and
+    /// cleared).
+    pub fn take_commit_waits(&mut self) -> Vec<(std::time::Duration, usize)> {
+        self.waits.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// Starts keeping how long entries wait to be durable ([`Node::take_commit_waits`]).
+    pub fn measure_commit_waits(&mut self) {
+        self.waits.get_or_insert_with(Vec::new);
+    }
+}
+
+impl Drop for Node {
+    fn drop(&mut self) {
+        // What is staged is committed on the way out; an error here has nowhere to go, and
+        // what it loses is what a crash at this instant would (the feed is re-read).
+        let _ = self.flush();
+    }
+}
+
+impl Node {
     /// The task tokens the record holds for mission `id` ([`tasks_of`]).
     pub fn tasks_of(&self, id: &str) -> Vec<std::sync::Arc<tbcspn::Token>> {
         tasks_of(&self.roles, &self.record, id)

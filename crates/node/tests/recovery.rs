@@ -238,6 +238,7 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
         .expect("auth");
     n.feed(&auth.replace("\"at\":25.0", "\"at\":31.0"))
         .expect("fed");
+    n.flush().expect("committed");
     let last = engine_bodies(&db).last().cloned().unwrap_or_default();
     assert!(last.contains("\"why\":\"unauthorised\""), "{last}");
     assert_eq!(count(&db, kind::DISPATCH), 1);
@@ -324,6 +325,7 @@ fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue(
     .expect("restarts");
     n.feed(&line.replace("\"at\":25.0", "\"at\":26.0"))
         .expect("fed");
+    n.flush().expect("committed");
     let last = engine_bodies(&db).last().cloned().unwrap_or_default();
     assert!(last.contains("\"kind\":\"replayed\""), "{last}");
     assert_eq!(n.engine().tokens_in("authorisation").len(), 1, "not twice");
@@ -579,6 +581,7 @@ fn a_registry_change_is_recorded_and_replayed_where_it_stands() {
         0,
         "the revoked key's decision is refused"
     );
+    n.flush().expect("committed");
     let refused = engine_bodies(&db).iter().any(|b| b.contains("revoked"));
     assert!(refused, "refused as revoked");
     drop(n);

@@ -289,6 +289,8 @@ impl Live {
                 self.last_advance = now.floor();
             }
             if changed {
+                // A console's feed is slow: each round is one commit, before it is shown.
+                let _ = self.node.flush();
                 self.publish(shared);
             }
         }
@@ -376,6 +378,10 @@ impl Live {
             .node
             .feed(&line)
             .map_err(|e| (500, format!("the node refused the line: {e}")))?;
+        // A decision is recorded durably before the operator is told it was taken.
+        self.node
+            .flush()
+            .map_err(|e| (500, format!("the node could not record the decision: {e}")))?;
         let refused = self.node.record().events()[before..]
             .iter()
             .find_map(|e| match &e.body {
