@@ -2,8 +2,8 @@
 //!
 //! - `live_path`: the coastal case study's sensor reports, repeated (one target a minute),
 //!   fed line by line through the live node's path (`Node::feed`: parse, engine, encode,
-//!   chain, seal, sign, SQLite with `synchronous = FULL`) with group commit (≤1,000 entries or
-//!   ≤5 ms), with one commit per input line (the node before group commit), and through the
+//!   chain, seal, sign, SQLite with `synchronous = FULL`) with group commit (the default, ≤500
+//!   entries or ≤3 ms), with one commit per input line (the node before group commit), and through the
 //!   same engine with its in-memory record only (the baseline). Throughput in store entries
 //!   (inputs, calls and engine events).
 //! - `store_append`: `Store::append` at batch sizes 1, 100, 1,000 and 10,000, against
@@ -123,6 +123,13 @@ fn bench(c: &mut Criterion) {
     for (name, commit) in [
         (
             "group commit (1,000 entries / 5 ms)",
+            GroupCommit {
+                max_entries: 1_000,
+                max_wait: Duration::from_millis(5),
+            },
+        ),
+        (
+            "group commit (500 entries / 3 ms, the default)",
             GroupCommit::default(),
         ),
         ("one commit per input line", GroupCommit::EACH_INPUT),
@@ -207,14 +214,7 @@ fn bench(c: &mut Criterion) {
             .collect();
         g.throughput(Throughput::Elements(batch as u64));
         g.bench_with_input(BenchmarkId::new("in_memory", batch), &entries, |b, e| {
-            let mut v: Vec<(&str, i64, String)> = Vec::new();
-            b.iter(|| {
-                v.extend(e.iter().cloned());
-                black_box(v.len());
-                if v.len() > 1_000_000 {
-                    v.clear();
-                }
-            })
+            b.iter(|| black_box(e.iter().cloned().collect::<Vec<_>>()))
         });
         let path = d.join(format!("append-{batch}.db"));
         let mut s = store::Store::create(&path).expect("store");

@@ -122,21 +122,19 @@ fn link(prev: &[u8; 32], seq: u64, t_us: i64, kind: &str, body: &str) -> [u8; 32
     *h.finalize().as_bytes()
 }
 
-/// Each entry's seal: a keyed BLAKE3 of its position and content, under a key derived from
-/// the store's. Cheap enough for every entry (a signature each would cost ~20 µs); only the
-/// key's holder can make or check one, so with the key an entry edited and the whole chain
-/// recomputed is named exactly.
+/// Each entry's seal: a keyed BLAKE3 of its sequence number and its link hash (which binds
+/// its content and everything before it), under a key derived from the store's. One
+/// compression an entry, where a signature each would cost ~20 µs; only the key's holder can
+/// make or check one, so with the key an entry edited and the whole chain recomputed is named
+/// exactly.
 fn seal_key(key: &SigningKey) -> [u8; 32] {
     blake3::derive_key("guarded-swarms/store/entry-seal/v2", &key.to_bytes())
 }
 
-fn seal(k: &[u8; 32], seq: u64, t_us: i64, kind: &str, body: &str) -> [u8; 32] {
+fn seal(k: &[u8; 32], seq: u64, hash: &[u8; 32]) -> [u8; 32] {
     let mut h = blake3::Hasher::new_keyed(k);
     h.update(&seq.to_le_bytes());
-    h.update(&t_us.to_le_bytes());
-    h.update(&(kind.len() as u64).to_le_bytes());
-    h.update(kind.as_bytes());
-    h.update(body.as_bytes());
+    h.update(hash);
     *h.finalize().as_bytes()
 }
 
@@ -484,7 +482,7 @@ impl Store {
             for (kind, t_us, body) in batch {
                 seq += 1;
                 head = link(&head, seq, t_us, kind, &body);
-                let sealed = seal(seal_key, seq, t_us, kind, &body);
+                let sealed = seal(seal_key, seq, &head);
                 ins.execute(params![
                     seq as i64,
                     kind,
@@ -780,7 +778,7 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
             return Err(Broken::Altered { seq });
         }
         if let Some(k) = &seals {
-            if sealed != seal(k, seq, t_us, &kind, &body) {
+            if sealed != seal(k, seq, &h) {
                 return Err(Broken::Forged { seq });
             }
         }
