@@ -214,7 +214,7 @@ fn bench(c: &mut Criterion) {
             .collect();
         g.throughput(Throughput::Elements(batch as u64));
         g.bench_with_input(BenchmarkId::new("in_memory", batch), &entries, |b, e| {
-            b.iter(|| black_box(e.iter().cloned().collect::<Vec<_>>()))
+            b.iter(|| black_box(e.to_vec()))
         });
         let path = d.join(format!("append-{batch}.db"));
         let mut s = store::Store::create(&path).expect("store");
