@@ -1466,6 +1466,23 @@ fn run_node(a: NodeArgs) -> Result<()> {
         .deployment
         .as_deref()
         .map(|d| authority::Deployment::new(d, a.epoch.unwrap_or(scenario::EPOCH)));
+    // The checkpoints written so far anchor the store it resumes on: one rolled back (a
+    // deleted or cut WAL, an old copy) or rewritten is refused, and so is a store that is
+    // gone while its checkpoints say it had entries.
+    let mut anchors = store::Anchors::default();
+    if let Some(p) = a.checkpoints.as_ref().filter(|p| p.exists()) {
+        anchors.checkpoints =
+            store::Anchors::checkpoints_from(&files::read(p, FileKind::Checkpoints)?)
+                .map_err(|b| anyhow::anyhow!("{}: {b}", p.display()))?;
+        let recorded = anchors.checkpoints.iter().map(|c| c.seq).max().unwrap_or(0);
+        if !db.exists() && recorded > 0 {
+            bail!(
+                "{}: no store, but {} says it held {recorded} entries: it was deleted (starting afresh would dispatch its missions again)",
+                db.display(),
+                p.display()
+            );
+        }
+    }
     let (mut n, rec) = node::Node::start_with(
         &db,
         &net_file,
@@ -1477,6 +1494,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
         } else {
             node::OnRegistry::Keep
         },
+        &anchors,
         deliver,
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;

@@ -411,3 +411,61 @@ fn killed_during_start_up_replay_the_node_resumes_and_dispatches_once() {
         "only {during} of 20 kills landed during start-up"
     );
 }
+
+/// Outside testing (issue 17): after a SIGKILL the newest commits are in the WAL; deleting it
+/// (or cutting it) leaves the main file at an earlier head the store's key really signed, and a
+/// node restarted on it dispatched again what it had dispatched. With its checkpoint file
+/// (kept where the store's writers cannot reach), the node refuses such a store, and refuses
+/// to start afresh on a store that was deleted.
+#[test]
+fn a_store_rolled_back_by_deleting_its_wal_is_refused_against_its_checkpoints() {
+    let d = dir("wal");
+    let (registry, events) = stream_files(&d);
+    let db = d.join("node.db");
+    let ckpt = d.join("node.ckpt");
+    let node = |pace: &str| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
+        c.args(["node", "--db"])
+            .arg(&db)
+            .arg("--events")
+            .arg(&events)
+            .arg("--registry")
+            .arg(&registry)
+            .args(["--deployment", DEPLOYMENT, "--pace-ms", pace])
+            .arg("--checkpoints")
+            .arg(&ckpt)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        c
+    };
+    let mut child = node("3").spawn().expect("spawns");
+    // Until a few missions are out.
+    let wal = PathBuf::from(format!("{}-wal", db.display()));
+    let started = std::time::Instant::now();
+    while count_dispatches(&db) < 3 && started.elapsed() < std::time::Duration::from_secs(60) {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(wal.exists(), "the newest commits are in the WAL");
+    let _ = std::fs::remove_file(&wal);
+    let _ = std::fs::remove_file(format!("{}-shm", db.display()));
+    let out = node("0").output().expect("runs");
+    assert!(!out.status.success(), "resumed on a rolled-back store");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("the store was rolled back"), "{err}");
+    assert!(
+        String::from_utf8_lossy(&out.stdout).is_empty(),
+        "nothing dispatched again"
+    );
+    std::fs::remove_file(&db).expect("the store deleted");
+    let out = node("0").output().expect("runs");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("it was deleted"));
+}
+
+fn count_dispatches(db: &Path) -> usize {
+    Store::read(db).map_or(0, |s| {
+        s.entries(Some(kind::DISPATCH)).map_or(0, |e| e.len())
+    })
+}

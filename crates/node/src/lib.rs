@@ -129,6 +129,9 @@ impl From<StoreError> for NodeError {
 pub struct Divergence {
     /// The store entry of the recorded event (or of the last one, if the replay has more).
     pub seq: u64,
+    /// The entry (input line or call) whose events these are, when the divergence is in
+    /// events: where an edit that changed them would be.
+    pub of: Option<u64>,
     pub recorded: Option<String>,
     pub replayed: Option<String>,
 }
@@ -145,8 +148,11 @@ impl fmt::Display for Divergence {
         };
         write!(
             f,
-            "replay diverges at entry {}:\n  recorded: {}\n  replayed: {}",
+            "replay diverges at entry {}{}:\n  recorded: {}\n  replayed: {}",
             self.seq,
+            self.of
+                .map(|o| format!(" (an event of entry {o})"))
+                .unwrap_or_default(),
             cut(&self.recorded),
             cut(&self.replayed)
         )
@@ -414,7 +420,13 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
         }
         None => Deployment::default(),
     };
-    let gate = authority_of(registry.as_deref(), &deployment)?;
+    let gate = authority_of(registry.as_deref(), &deployment).map_err(|e| match e {
+        NodeError::BadEntry { why, .. } => NodeError::BadEntry {
+            seq: registry_entries.first().map_or(0, |r| r.seq),
+            why,
+        },
+        other => other,
+    })?;
     let mut in_force = gate.registry.clone();
     let mut engine =
         Engine::new(spec.build().map_err(NodeError::Net)?, config).with_authority(Box::new(gate));
@@ -477,6 +489,7 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
                         x => {
                             return Err(NodeError::Diverged(Divergence {
                                 seq: x.map_or(e.seq, |x| x.seq),
+                                of: None,
                                 recorded: x.map(|x| format!("{} {}", x.kind, x.body)),
                                 replayed: Some(format!("call {want}")),
                             }))
@@ -543,6 +556,7 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
                 r => {
                     return Err(NodeError::Diverged(Divergence {
                         seq: r.map_or(e.seq, |r| r.seq),
+                        of: Some(e.seq),
                         recorded: r.map(|r| r.body.clone()),
                         replayed: Some(mine),
                     }))
@@ -575,6 +589,7 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
     if let Some(r) = recorded.next() {
         return Err(NodeError::Diverged(Divergence {
             seq: r.seq,
+            of: None,
             recorded: Some(r.body.clone()),
             replayed: None,
         }));
@@ -752,6 +767,7 @@ impl Node {
             registry_text,
             deployment,
             OnRegistry::Keep,
+            &store::Anchors::default(),
             deliver,
         )
     }
@@ -759,7 +775,10 @@ impl Node {
     /// [`Node::start_as`], saying what to do when `registry_text` is not the registry the
     /// store holds: refuse ([`OnRegistry::Keep`]), or record the change as a `registry`
     /// entry and admit under it from now on ([`OnRegistry::RecordChange`]); replay applies it
-    /// at the same place.
+    /// at the same place. An existing store must verify against `anchors` too (a checkpoint
+    /// file kept out of a forger's reach catches a store rolled back, by a deleted or cut WAL
+    /// or an old copy, which would otherwise dispatch its missions again).
+    #[allow(clippy::too_many_arguments)]
     pub fn start_with(
         path: &Path,
         net_file: &str,
@@ -767,6 +786,7 @@ impl Node {
         registry_text: &str,
         deployment: Option<&Deployment>,
         on_registry: OnRegistry,
+        anchors: &store::Anchors,
         deliver: Deliver,
     ) -> Result<(Node, Recovery), NodeError> {
         // A registry that does not parse is refused before anything is written.
@@ -778,7 +798,7 @@ impl Node {
         // cut off) is refused with the first bad entry named, before anything is replayed
         // or dispatched again.
         if !fresh {
-            if let Err(b) = store::verify(path, &store::Anchors::default()) {
+            if let Err(b) = store::verify(path, anchors) {
                 return Err(NodeError::Broken(b.to_string()));
             }
         }

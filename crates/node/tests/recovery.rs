@@ -351,6 +351,7 @@ fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue(
 fn a_divergence_in_multi_byte_text_is_shown_without_a_panic() {
     let d = node::Divergence {
         seq: 7,
+        of: Some(6),
         recorded: Some(format!("{}é{}", "a".repeat(299), "ü".repeat(200))),
         replayed: Some("é".repeat(1000)),
     };
@@ -570,6 +571,7 @@ fn a_registry_change_is_recorded_and_replayed_where_it_stands() {
         &revoked,
         Some(&scenario::deployment()),
         node::OnRegistry::RecordChange,
+        &store::Anchors::default(),
         acked(),
     )
     .expect("starts, recording the change");

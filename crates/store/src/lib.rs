@@ -333,17 +333,7 @@ impl Store {
             let mut conn = Connection::open(&staging)?;
             pragmas(&conn)?;
             let tx = conn.transaction()?;
-            tx.execute_batch(
-                "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-                 CREATE TABLE entries (
-                     seq INTEGER PRIMARY KEY,
-                     kind TEXT NOT NULL,
-                     t_us INTEGER NOT NULL,
-                     body TEXT NOT NULL,
-                     hash BLOB NOT NULL,
-                     seal BLOB NOT NULL
-                 );",
-            )?;
+            tx.execute_batch(&format!("{META_TABLE}; {ENTRIES_TABLE};"))?;
             let g = genesis(&store_key);
             let sig = key.sign(&head_message(&store_key, 0, &g));
             tx.execute(
@@ -534,7 +524,49 @@ struct Meta {
     signature: String,
 }
 
+const META_TABLE: &str = "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)";
+const ENTRIES_TABLE: &str = "CREATE TABLE entries (seq INTEGER PRIMARY KEY, kind TEXT NOT NULL, \
+     t_us INTEGER NOT NULL, body TEXT NOT NULL, hash BLOB NOT NULL, seal BLOB NOT NULL)";
+
+/// The file holds exactly a store's schema: its two tables as created, the index SQLite makes
+/// for `meta`'s key, and nothing else. A trigger (one that copied every signed head aside, to
+/// roll the store back to later, or that dropped `dispatch` entries), a view or another table
+/// is refused.
+fn check_schema(conn: &Connection) -> Result<(), StoreError> {
+    let bad = |why: String| StoreError::NotAStore(why);
+    let mut q = conn
+        .prepare("SELECT type, name, sql FROM sqlite_master ORDER BY name")
+        .map_err(|e| bad(e.to_string()))?;
+    let rows: Vec<(String, String, Option<String>)> = q
+        .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+        .and_then(|r| r.collect())
+        .map_err(|e| bad(e.to_string()))?;
+    let squash = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
+    for (kind, name, sql) in &rows {
+        let expected = match (kind.as_str(), name.as_str()) {
+            ("table", "meta") => Some(META_TABLE),
+            ("table", "entries") => Some(ENTRIES_TABLE),
+            ("index", "sqlite_autoindex_meta_1") => None,
+            _ => {
+                return Err(bad(format!(
+                    "the file holds {kind} `{name}`, which no store has (a store holds only its tables `meta` and `entries`)"
+                )))
+            }
+        };
+        if let Some(want) = expected {
+            if sql.as_deref().map(squash) != Some(squash(want)) {
+                return Err(bad(format!("table `{name}` is not as a store creates it")));
+            }
+        }
+    }
+    if rows.len() != 3 {
+        return Err(bad("the file lacks a store's tables".into()));
+    }
+    Ok(())
+}
+
 fn read_meta(conn: &Connection) -> Result<Meta, StoreError> {
+    check_schema(conn)?;
     let get = |k: &str| -> Result<Option<String>, StoreError> {
         conn.query_row("SELECT value FROM meta WHERE key = ?1", params![k], |r| {
             r.get(0)
@@ -760,7 +792,14 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
         let Ok((seq, kind, t_us, body, hash, sealed)) = get(row) else {
             return Err(Broken::Altered { seq: expect });
         };
-        let seq = seq as u64;
+        // A number below the one due (0, negative) is an entry out of place where the
+        // entry due should be.
+        let Ok(seq) = u64::try_from(seq) else {
+            return Err(Broken::Altered { seq: expect });
+        };
+        if seq < expect {
+            return Err(Broken::Altered { seq: expect });
+        }
         if seq > meta.seq {
             return Err(Broken::AfterHead {
                 seq,

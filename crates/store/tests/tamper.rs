@@ -379,3 +379,35 @@ fn a_head_published_earlier_verifies_a_longer_honest_store() {
         Err(Broken::NotTheExpectedHead { .. })
     ));
 }
+
+/// Outside testing (issue 17): a trigger planted in the file copied every signed head aside as
+/// the node went on, so that the forger could later cut the store back to one of them; another
+/// dropped `dispatch` entries. A file with anything but a store's two tables is refused.
+#[test]
+fn a_planted_trigger_or_table_is_refused() {
+    for (name, q) in [
+        ("trigger", "CREATE TABLE h (seq TEXT); CREATE TRIGGER keep AFTER UPDATE ON meta BEGIN INSERT INTO h VALUES (NEW.value); END;"),
+        ("drop", "CREATE TRIGGER drop_dispatch BEFORE INSERT ON entries WHEN NEW.kind = 'dispatch' BEGIN SELECT RAISE(IGNORE); END;"),
+        ("view", "CREATE VIEW v AS SELECT * FROM entries"),
+        ("index", "CREATE INDEX k ON entries (kind)"),
+    ] {
+        let p = fresh(name);
+        sql(&p, q);
+        assert!(
+            matches!(verify(&p, &none()), Err(Broken::Unreadable { why }) if why.contains("which no store has")),
+            "{name}"
+        );
+        assert!(matches!(Store::open(&p), Err(StoreError::NotAStore(_))), "{name}");
+    }
+    // Entries numbered 0 or below stand where entry 1 is due.
+    for n in [0, -1] {
+        let p = fresh(&format!("seq{n}"));
+        store::forgery::insert(&p, 0, "engine", "{}").expect("insert");
+        sql(&p, &format!("UPDATE entries SET seq = {n} WHERE seq = 0"));
+        assert_eq!(
+            verify(&p, &none()),
+            Err(Broken::Altered { seq: 1 }),
+            "seq {n}"
+        );
+    }
+}
