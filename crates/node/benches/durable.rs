@@ -148,6 +148,33 @@ fn bench(c: &mut Criterion) {
             percentile(&mut w, 1.0)
         );
     }
+    // The same at a steady rate (an input line every `gap`, spun, not slept): the latency
+    // at a load below saturation, where an operator's node runs.
+    for per_s in [50_000.0, 100_000.0, 150_000.0] {
+        let mut n = node(&d, GroupCommit::default());
+        n.measure_commit_waits();
+        let per_line = in_memory(&lines) as f64 / lines.len() as f64;
+        let gap = Duration::from_secs_f64(per_line / per_s);
+        let t = Instant::now();
+        for (i, l) in lines.iter().enumerate() {
+            while t.elapsed() < gap.mul_f64(i as f64) {
+                std::hint::spin_loop();
+            }
+            n.feed(l).expect("fed");
+            if n.flush_due() {
+                // A quiet feed commits at its time bound, as `gswarm node` does.
+                n.flush().expect("flushed");
+            }
+        }
+        n.flush().expect("flushed");
+        let mut w = n.take_commit_waits();
+        eprintln!(
+            "live path at {per_s:.0} entries/s offered (default group commit): added latency p50 {:?}, p99 {:?}, max {:?}",
+            percentile(&mut w, 0.5),
+            percentile(&mut w, 0.99),
+            percentile(&mut w, 1.0)
+        );
+    }
     let entries = in_memory(&lines) as u64;
     let mut g = c.benchmark_group("live_path");
     g.throughput(Throughput::Elements(entries));

@@ -40,6 +40,7 @@ use tbcspn::{Config, Engine, EventBody, Record, Time, Value};
 
 pub mod attack;
 pub mod explain;
+mod writer;
 
 pub mod kind {
     pub const NET: &str = "net";
@@ -86,6 +87,8 @@ pub enum NodeError {
     },
     /// No randomness for a new deployment's identity.
     Random(String),
+    /// The store's writer failed (a commit that did not go through, and every one after it).
+    Writer(String),
 }
 
 impl fmt::Display for NodeError {
@@ -112,6 +115,7 @@ impl fmt::Display for NodeError {
                 write!(f, "the store was created as deployment {stored:?}, not this one")
             }
             NodeError::Random(e) => write!(f, "no randomness for a deployment id: {e}"),
+            NodeError::Writer(e) => write!(f, "the store could not be written: {e}"),
         }
     }
 }
@@ -643,7 +647,9 @@ pub type Hook = Box<dyn FnMut(&str)>;
 
 /// A coordination node recording into a store.
 pub struct Node {
-    store: Store,
+    /// The store, committed by a thread of its own ([`writer`]); read through `path`.
+    writer: writer::Writer,
+    path: std::path::PathBuf,
     engine: Engine,
     roles: Roles,
     deployment: Deployment,
@@ -659,14 +665,12 @@ pub struct Node {
     pending_since: Option<std::time::Instant>,
     /// When each staged group of entries was staged, and how many.
     staged: Vec<(std::time::Instant, usize)>,
-    /// How long entries waited from staged to durable, and how many waited that long (kept
-    /// only when asked: [`Node::measure_commit_waits`]).
-    waits: Option<Vec<(std::time::Duration, usize)>>,
 }
 
-/// How the live node groups its appends into commits: one commit (one fsync) when this many
-/// entries are staged, or when the first staged one has waited this long, whichever comes
-/// first; and always before a mission is delivered.
+/// How the live node groups its appends into commits: a group is handed to the store's
+/// writer thread (one transaction, one fsync, while the node goes on) when this many entries
+/// are staged, or when the first staged one has waited this long, whichever comes first; and
+/// the node waits for it to be durable before a mission goes further.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct GroupCommit {
     pub max_entries: usize,
@@ -866,7 +870,8 @@ impl Node {
             inputs: entries.iter().filter(|e| e.kind == kind::INPUT).count() as u64,
             dispatched: ids(kind::DISPATCH),
             acked: ids(kind::ACK),
-            store,
+            writer: writer::Writer::spawn(store).map_err(NodeError::Writer)?,
+            path: path.to_path_buf(),
             engine,
             roles: r.spec.roles.clone(),
             deployment: r.deployment.clone(),
@@ -877,7 +882,6 @@ impl Node {
             pending: Vec::new(),
             pending_since: None,
             staged: Vec::new(),
-            waits: None,
         };
         let mut rec = Recovery {
             inputs: node.inputs,
@@ -920,7 +924,8 @@ impl Node {
     /// The input lines this node's store recorded, in order: what a restarted feed must begin
     /// with (a driver that skips what was recorded checks that it is the same feed).
     pub fn recorded_inputs(&self) -> Result<Vec<String>, NodeError> {
-        self.store
+        self.writer.wait().map_err(NodeError::Writer)?;
+        Store::read(&self.path)?
             .entries(Some(kind::INPUT))?
             .into_iter()
             .map(|e| {
@@ -945,14 +950,18 @@ impl Node {
         &self.engine
     }
 
+    /// The durable head (what is staged or being committed is not in it yet).
     pub fn head(&self) -> (u64, String) {
-        self.store.head()
+        self.writer.head()
     }
 
     /// Appends the store's signed head to `path` now and after every commit
     /// ([`Store::checkpoint_to`]).
     pub fn checkpoint_to(&mut self, path: &Path) -> Result<(), NodeError> {
-        Ok(self.store.checkpoint_to(path)?)
+        self.flush()?;
+        self.writer
+            .checkpoint_to(path.to_path_buf())
+            .map_err(NodeError::Writer)
     }
 
     /// The deployment this node's store was created as: authorisations must be signed for it.
@@ -1078,28 +1087,37 @@ impl Node {
         let since = *self
             .pending_since
             .get_or_insert_with(std::time::Instant::now);
-        if self.pending.len() >= self.commit.max_entries || since.elapsed() >= self.commit.max_wait
-        {
-            self.flush()?;
+        // A group is due at its bound; it goes when the writer is free, so that while one
+        // commit runs the next group grows (fewer, larger commits under load, and no queue of
+        // groups adding to each one's wait); at four times the bound it goes regardless.
+        let due = self.pending.len() >= self.commit.max_entries
+            || since.elapsed() >= self.commit.max_wait;
+        if (due && self.writer.idle()) || self.pending.len() >= 4 * self.commit.max_entries {
+            self.hand_off()?;
         }
         Ok(())
     }
 
-    /// Commits what is staged now (one transaction, one fsync). A driver calls it when its
-    /// feed goes quiet, so that nothing waits longer than the group's time bound; dropping
-    /// the node commits too.
-    pub fn flush(&mut self) -> Result<(), NodeError> {
+    /// Hands what is staged to the writer, to be committed while the node goes on.
+    fn hand_off(&mut self) -> Result<(), NodeError> {
         if self.pending.is_empty() {
             return Ok(());
         }
-        self.store.append(self.pending.drain(..))?;
         self.pending_since = None;
-        let durable = std::time::Instant::now();
-        let staged = self.staged.drain(..);
-        if let Some(w) = self.waits.as_mut() {
-            w.extend(staged.map(|(at, n)| (durable - at, n)));
-        }
-        Ok(())
+        let entries = std::mem::take(&mut self.pending);
+        let staged = std::mem::take(&mut self.staged);
+        self.writer
+            .append(entries, staged)
+            .map(|_| ())
+            .map_err(NodeError::Writer)
+    }
+
+    /// Commits what is staged now and waits until everything handed to the writer is
+    /// durable. A driver calls it when its feed goes quiet, so that nothing waits longer than
+    /// the group's time bound; dropping the node commits too.
+    pub fn flush(&mut self) -> Result<(), NodeError> {
+        self.hand_off()?;
+        self.writer.wait().map_err(NodeError::Writer)
     }
 
     /// True when staged entries have waited at least the group's time bound (a driver
@@ -1113,12 +1131,12 @@ impl Node {
     /// that long): the latency durability adds to an event, group commit included (taken and
     /// cleared).
     pub fn take_commit_waits(&mut self) -> Vec<(std::time::Duration, usize)> {
-        self.waits.as_mut().map(std::mem::take).unwrap_or_default()
+        self.writer.take_waits()
     }
 
     /// Starts keeping how long entries wait to be durable ([`Node::take_commit_waits`]).
     pub fn measure_commit_waits(&mut self) {
-        self.waits.get_or_insert_with(Vec::new);
+        self.writer.measure();
     }
 }
 

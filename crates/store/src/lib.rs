@@ -390,8 +390,13 @@ impl Store {
                 path.display()
             )));
         }
-        let conn = Connection::open_with_flags(path, flags)?;
-        if flags.contains(OpenFlags::SQLITE_OPEN_READ_WRITE) {
+        let writer = flags.contains(OpenFlags::SQLITE_OPEN_READ_WRITE);
+        let conn = if writer {
+            Connection::open_with_flags(path, flags)?
+        } else {
+            reader(path)?
+        };
+        if writer {
             pragmas(&conn)?;
         }
         let m = read_meta(&conn)?;
@@ -514,6 +519,20 @@ impl Store {
             })
         })?;
         Ok(rows.collect::<Result<Vec<_>, _>>()?)
+    }
+}
+
+/// A connection to read the store at `path`. Read-write where this process may write the file
+/// (nothing is written through it), because a store whose writer was killed has a WAL that
+/// SQLite must recover before anything can be read, which a read-only connection cannot do
+/// ("attempt to write a readonly database"); read-only where it may not (an auditor's copy).
+fn reader(path: &Path) -> Result<Connection, rusqlite::Error> {
+    match Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_WRITE) {
+        Ok(c) => {
+            c.pragma_update(None, "query_only", "ON")?;
+            Ok(c)
+        }
+        Err(_) => Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY),
     }
 }
 
@@ -704,8 +723,7 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
     if !path.exists() {
         return Err(unreadable(&format!("{} does not exist", path.display())));
     }
-    let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
-        .map_err(|e| unreadable(&e))?;
+    let conn = reader(path).map_err(|e| unreadable(&e))?;
     let meta = read_meta(&conn).map_err(|e| unreadable(&e))?;
     let found = hex(&meta.store_key);
     let mut anchored_by = Vec::new();

@@ -411,3 +411,37 @@ fn a_planted_trigger_or_table_is_refused() {
         );
     }
 }
+
+/// CI (issue 17): a node killed while it made its store (`crates/gswarm/tests/crash.rs`) once
+/// left a WAL that a read-only connection could not recover ("attempt to write a readonly
+/// database"), and the restarted node refused its store as unreadable; readers now open
+/// read-write where they may (writing nothing). This copy of a store with its WAL and index
+/// as a running writer holds them reads either way: it guards the reader, it does not
+/// reproduce that kill.
+#[test]
+fn a_store_left_with_a_hot_wal_verifies_and_reads() {
+    let p = fresh("hotwal");
+    let s = Store::open(&p).expect("opens");
+    // A copy of the file and its WAL as a killed writer leaves them: no -shm, frames to recover.
+    let copy = p.with_file_name("copy.db");
+    std::fs::copy(&p, &copy).expect("copy");
+    for suffix in ["-wal", "-shm"] {
+        std::fs::copy(
+            format!("{}{suffix}", p.display()),
+            format!("{}{suffix}", copy.display()),
+        )
+        .expect("copy wal");
+    }
+    std::fs::copy(store::key_path(&p), store::key_path(&copy)).expect("copy key");
+    drop(s);
+    let v = verify(&copy, &none()).expect("verifies");
+    assert_eq!(v.entries, 20);
+    assert_eq!(
+        Store::read(&copy)
+            .expect("reads")
+            .entries(None)
+            .expect("entries")
+            .len(),
+        20
+    );
+}
