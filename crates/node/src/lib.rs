@@ -679,7 +679,7 @@ pub struct GroupCommit {
 
 impl Default for GroupCommit {
     /// 500 entries or 3 ms: measured against 1,000 or 5 ms (`cargo bench -p node --bench
-    /// durable`), as fast and with a third of the added latency (p99 3.6 ms, not 10.5).
+    /// durable`, docs/benchmarks.md), faster flat out and with less added latency.
     fn default() -> Self {
         GroupCommit {
             max_entries: 500,
