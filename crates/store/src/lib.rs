@@ -64,6 +64,8 @@ pub enum StoreError {
     ForeignKey(PathBuf),
     /// `append` on a store opened with [`Store::read`].
     ReadOnly,
+    /// Another process (or handle) has the store open to write.
+    InUse(PathBuf),
 }
 
 impl fmt::Display for StoreError {
@@ -89,6 +91,11 @@ impl fmt::Display for StoreError {
                 p.display()
             ),
             StoreError::ReadOnly => write!(f, "the store was opened to read, not to write"),
+            StoreError::InUse(p) => write!(
+                f,
+                "{} is open to write in another process (one writer at a time)",
+                p.display()
+            ),
         }
     }
 }
@@ -230,6 +237,8 @@ pub struct Store {
     signature: String,
     /// The key and its seal key, when the store was opened to write.
     key: Option<(SigningKey, [u8; 32])>,
+    /// The key file, held locked while the store is open to write.
+    _lock: Option<std::fs::File>,
     checkpoints: Option<std::fs::File>,
 }
 
@@ -276,8 +285,10 @@ fn write_key(path: &Path, key: &SigningKey) -> Result<(), StoreError> {
 }
 
 /// Reads the key of the store at `store`, refusing one others can read or that is not the
-/// genesis's.
-fn read_key(store: &Path, store_key: &[u8; 32]) -> Result<SigningKey, StoreError> {
+/// genesis's, and holds it locked (an exclusive advisory lock on the key file, for as long as
+/// the returned file is open): one writer at a time, so two nodes on one store cannot both
+/// dispatch its missions.
+fn read_key(store: &Path, store_key: &[u8; 32]) -> Result<(SigningKey, std::fs::File), StoreError> {
     let path = key_path(store);
     #[cfg(unix)]
     {
@@ -288,13 +299,25 @@ fn read_key(store: &Path, store_key: &[u8; 32]) -> Result<SigningKey, StoreError
             }
         }
     }
-    let text = std::fs::read_to_string(&path).map_err(|_| StoreError::NoKey(path.clone()))?;
+    let mut file = std::fs::File::open(&path).map_err(|_| StoreError::NoKey(path.clone()))?;
+    match file.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            return Err(StoreError::InUse(store.to_path_buf()))
+        }
+        Err(std::fs::TryLockError::Error(e)) => {
+            return Err(StoreError::Io(format!("locking {}: {e}", path.display())))
+        }
+    }
+    let mut text = String::new();
+    std::io::Read::read_to_string(&mut file, &mut text)
+        .map_err(|_| StoreError::NoKey(path.clone()))?;
     let seed = unhex::<32>(text.trim()).ok_or_else(|| StoreError::ForeignKey(path.clone()))?;
     let key = SigningKey::from_bytes(&seed);
     if key.verifying_key().to_bytes() != *store_key {
         return Err(StoreError::ForeignKey(path));
     }
-    Ok(key)
+    Ok((key, file))
 }
 
 impl Store {
@@ -316,6 +339,18 @@ impl Store {
             .file_name()
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_else(|| "store".into());
+        // One creator at a time (two nodes started on one new path): the second waits, then
+        // finds the store made. The lock file stays, empty.
+        let lock = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(path.with_file_name(format!(".{name}.lock")))
+            .map_err(|e| io("opening the creation lock", e))?;
+        lock.lock().map_err(|e| io("taking the creation lock", e))?;
+        if path.exists() {
+            return Err(StoreError::Exists(path.to_path_buf()));
+        }
         let staging = path.with_file_name(format!(".{name}.creating"));
         let staging_key = path.with_file_name(format!(".{name}.key.creating"));
         let clear = |p: &Path| {
@@ -372,9 +407,10 @@ impl Store {
     /// [`verify`] for that.
     pub fn open(path: &Path) -> Result<Store, StoreError> {
         let mut s = Store::open_as(path, OpenFlags::SQLITE_OPEN_READ_WRITE)?;
-        let key = read_key(path, &s.store_key)?;
+        let (key, lock) = read_key(path, &s.store_key)?;
         let sk = seal_key(&key);
         s.key = Some((key, sk));
+        s._lock = Some(lock);
         Ok(s)
     }
 
@@ -407,6 +443,7 @@ impl Store {
             store_key: m.store_key,
             signature: m.signature,
             key: None,
+            _lock: None,
             checkpoints: None,
         })
     }
@@ -414,9 +451,12 @@ impl Store {
     /// Opens the store at `path`, creating it if there is none.
     pub fn open_or_create(path: &Path) -> Result<Store, StoreError> {
         if path.exists() {
-            Store::open(path)
-        } else {
-            Store::create(path)
+            return Store::open(path);
+        }
+        match Store::create(path) {
+            // Another creator made it meanwhile.
+            Err(StoreError::Exists(_)) => Store::open(path),
+            other => other,
         }
     }
 
@@ -468,7 +508,12 @@ impl Store {
         let Some((key, seal_key)) = self.key.as_ref() else {
             return Err(StoreError::ReadOnly);
         };
-        let tx = self.conn.transaction()?;
+        // The write lock first, then the schema: nothing planted in the file since it was
+        // opened (a trigger copying each signed head aside, or dropping entries) sees a commit.
+        let tx = self
+            .conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
+        check_schema(&tx)?;
         let (mut seq, mut head) = (self.seq, self.head);
         {
             let mut ins = tx.prepare_cached(
@@ -478,7 +523,7 @@ impl Store {
                 seq += 1;
                 head = link(&head, seq, t_us, kind, &body);
                 let sealed = seal(seal_key, seq, &head);
-                ins.execute(params![
+                let written = ins.execute(params![
                     seq as i64,
                     kind,
                     t_us,
@@ -486,6 +531,11 @@ impl Store {
                     &head[..],
                     &sealed[..]
                 ])?;
+                if written != 1 {
+                    return Err(StoreError::NotAStore(format!(
+                        "entry {seq} was not written ({written} rows): something in the file intercepts writes"
+                    )));
+                }
             }
         }
         let signature = hex(&key

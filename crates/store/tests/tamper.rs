@@ -445,3 +445,73 @@ fn a_store_left_with_a_hot_wal_verifies_and_reads() {
         20
     );
 }
+
+/// One writer at a time: a second open to write is refused while the first is open (two nodes
+/// on one store would both dispatch its missions); reading goes on.
+#[test]
+fn a_store_has_one_writer_at_a_time() {
+    let p = fresh("onewriter");
+    let first = Store::open(&p).expect("opens");
+    assert!(matches!(Store::open(&p), Err(StoreError::InUse(_))));
+    assert!(Store::read(&p).is_ok());
+    drop(first);
+    assert!(
+        Store::open(&p).is_ok(),
+        "free again once the first is closed"
+    );
+}
+
+/// Outside testing (issue 17): a trigger planted while the store is open to write (a running
+/// node) was not seen, so it collected signed heads and silently dropped `dispatch` entries.
+/// Every commit checks the schema under the write lock, and an entry not written is an error.
+#[test]
+fn a_trigger_planted_while_the_store_is_open_stops_the_next_commit() {
+    let p = fresh("live-trigger");
+    let mut s = Store::open(&p).expect("opens");
+    sql(
+        &p,
+        "CREATE TRIGGER drop_d BEFORE INSERT ON entries WHEN NEW.kind = 'dispatch' BEGIN SELECT RAISE(IGNORE); END;",
+    );
+    assert!(matches!(
+        s.append([("dispatch", 1, "{}".to_string())]),
+        Err(StoreError::NotAStore(why)) if why.contains("which no store has")
+    ));
+    assert_eq!(s.head().0, 20, "nothing committed");
+}
+
+/// Outside testing (issue 17): two nodes creating one store at once both failed, and a store
+/// and a key from different creators were left that never opened again. One creator at a time.
+#[test]
+fn two_creators_at_once_leave_one_store_with_its_own_key() {
+    let dir = std::env::temp_dir().join(format!("gs-store-{}-race", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    for round in 0..10 {
+        let p = dir.join(format!("r{round}.db"));
+        let threads: Vec<_> = (0..4)
+            .map(|_| {
+                let p = p.clone();
+                std::thread::spawn(move || {
+                    // Each holds its store a moment, as a node does, then lets go.
+                    Store::open_or_create(&p)
+                        .map(drop)
+                        .map_err(|e| e.to_string())
+                })
+            })
+            .collect();
+        let results: Vec<Result<(), String>> = threads
+            .into_iter()
+            .map(|t| t.join().expect("no panic"))
+            .collect();
+        // Whoever lost the race to write may find it in use: never anything else.
+        for e in results.iter().filter_map(|r| r.as_ref().err()) {
+            assert!(
+                e.contains("open to write in another process"),
+                "round {round}: {e}"
+            );
+        }
+        assert!(results.iter().any(Result::is_ok), "round {round}");
+        assert!(verify(&p, &none()).is_ok(), "round {round}");
+        assert!(Store::open(&p).is_ok(), "round {round}: its key is its own");
+    }
+}
