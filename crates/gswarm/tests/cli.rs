@@ -2,17 +2,8 @@
 
 use std::process::Command;
 
-fn gswarm(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gswarm"))
-        .args(args)
-        .output()
-        .expect("gswarm runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod common;
+use common::gswarm;
 
 #[test]
 fn run_without_arguments_runs_nominal() {
@@ -350,7 +341,7 @@ fn keys_new_writes_an_owner_only_file_and_never_prints_the_secret() {
     let registry = dir.join("registry.toml");
     std::fs::write(
         &registry,
-        format!("[[key]]\nid = \"me-1\"\nholder = \"operator/me\"\npublic = \"{public}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2027-01-01T00:00:00Z\"\nvalid_until = \"2028-01-01T00:00:00Z\"\n"),
+        common::one_key_registry("me-1", "operator/me", public),
     )
     .expect("registry");
     let (ev, reg) = (events.display().to_string(), registry.display().to_string());

@@ -11,6 +11,8 @@ fn sign(key: &Key, g: &authority::Grant, extra: Vec<(&str, tbcspn::Value)>) -> t
 use node::kind;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+
+mod common;
 use store::Store;
 use tbcspn::Time;
 
@@ -41,6 +43,22 @@ fn count(db: &Path, k: &str) -> usize {
 
 /// The deployment the test's node is created as: its authorisations are signed for it.
 const DEPLOYMENT: &str = "crash-test";
+
+/// `gswarm node` on store `db`, fed `events`, with `registry`, as the test's deployment;
+/// stdout discarded, stderr kept (callers add the rest).
+fn node_command(db: &Path, events: &Path, registry: &Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
+    c.args(["node", "--db"])
+        .arg(db)
+        .arg("--events")
+        .arg(events)
+        .arg("--registry")
+        .arg(registry)
+        .args(["--deployment", DEPLOYMENT])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    c
+}
 
 /// Thirty targets, each seen by radar, RF and EO, each authorised by a test key, the
 /// authorisation signed for the ConfirmedThreat the node will have formed by then.
@@ -107,7 +125,7 @@ fn stream_files(d: &Path) -> (PathBuf, PathBuf) {
 fn stream_files_of(d: &Path, targets: usize) -> (PathBuf, PathBuf) {
     let key = Key::from_seed("crash-test", "operator/test", [42; 32]);
     let registry = d.join("registry.toml");
-    let text = format!("[[key]]\nid = \"crash-test\"\nholder = \"operator/test\"\npublic = \"{}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2027-01-01T00:00:00Z\"\nvalid_until = \"2028-01-01T00:00:00Z\"\n", key.public_hex());
+    let text = common::one_key_registry("crash-test", "operator/test", &key.public_hex());
     std::fs::write(&registry, &text).expect("registry");
     let events = d.join("events.jsonl");
     std::fs::write(&events, long_stream(&key, &text, targets)).expect("events");
@@ -120,17 +138,8 @@ fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_
     let (registry, events) = stream_files(&d);
     let db = d.join("node.db");
     let node = |pace: &str| {
-        Command::new(env!("CARGO_BIN_EXE_gswarm"))
-            .args(["node", "--db"])
-            .arg(&db)
-            .arg("--events")
-            .arg(&events)
-            .arg("--registry")
-            .arg(&registry)
-            .args(["--deployment", DEPLOYMENT])
+        node_command(&db, &events, &registry)
             .args(["--pace-ms", pace])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
             .spawn()
             .expect("node starts")
     };
@@ -207,14 +216,7 @@ fn a_crash_between_the_two_phases_is_completed_on_restart_exactly_once() {
     ] {
         let db = d.join(format!("{flag}.db"));
         let run = |extra: &[&str]| {
-            Command::new(env!("CARGO_BIN_EXE_gswarm"))
-                .args(["node", "--db"])
-                .arg(&db)
-                .arg("--events")
-                .arg(&events)
-                .arg("--registry")
-                .arg(&registry)
-                .args(["--deployment", DEPLOYMENT])
+            node_command(&db, &events, &registry)
                 .args(extra)
                 .output()
                 .expect("runs")
@@ -250,19 +252,7 @@ fn a_crash_between_the_two_phases_is_completed_on_restart_exactly_once() {
 fn a_kill_during_store_creation_never_leaves_a_store_that_cannot_be_opened() {
     let d = dir("creation");
     let (registry, events) = stream_files(&d);
-    let node = |db: &Path| {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
-        c.args(["node", "--db"])
-            .arg(db)
-            .arg("--events")
-            .arg(&events)
-            .arg("--registry")
-            .arg(&registry)
-            .args(["--deployment", DEPLOYMENT])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped());
-        c
-    };
+    let node = |db: &Path| node_command(db, &events, &registry);
     // Seeded delays: 0..29 ms, shuffled by a fixed LCG so that the order is not monotone.
     let mut x: u64 = 17;
     let mut delays: Vec<u64> = (0..30).collect();
@@ -324,19 +314,7 @@ fn killed_during_start_up_replay_the_node_resumes_and_dispatches_once() {
     let thirty = d.join("thirty.jsonl");
     std::fs::write(&thirty, first).expect("events");
     let db = d.join("node.db");
-    let node = |feed: &Path| {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
-        c.args(["node", "--db"])
-            .arg(&db)
-            .arg("--events")
-            .arg(feed)
-            .arg("--registry")
-            .arg(&registry)
-            .args(["--deployment", DEPLOYMENT])
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped());
-        c
-    };
+    let node = |feed: &Path| node_command(&db, feed, &registry);
     let out = node(&thirty).output().expect("runs");
     assert!(
         out.status.success(),
@@ -424,18 +402,11 @@ fn a_store_rolled_back_by_deleting_its_wal_is_refused_against_its_checkpoints() 
     let db = d.join("node.db");
     let ckpt = d.join("node.ckpt");
     let node = |pace: &str| {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
-        c.args(["node", "--db"])
-            .arg(&db)
-            .arg("--events")
-            .arg(&events)
-            .arg("--registry")
-            .arg(&registry)
-            .args(["--deployment", DEPLOYMENT, "--pace-ms", pace])
+        let mut c = node_command(&db, &events, &registry);
+        c.args(["--pace-ms", pace])
             .arg("--checkpoints")
             .arg(&ckpt)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
+            .stdout(Stdio::piped());
         c
     };
     let mut child = node("3").spawn().expect("spawns");

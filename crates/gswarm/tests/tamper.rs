@@ -5,19 +5,9 @@
 //! with an attacker's own registry is caught against the registry an auditor trusts.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn gswarm(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gswarm"))
-        .args(args)
-        .output()
-        .expect("gswarm runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+mod common;
+use common::gswarm;
 
 fn dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("gs-tamper-{}-{name}", std::process::id()));
@@ -238,7 +228,7 @@ fn an_attackers_registry_is_caught_swapped_back_or_not() {
     let registry = d.join("attacker-registry.toml");
     std::fs::write(
         &registry,
-        format!("[[key]]\nid = \"lt.rossi-2027-04\"\nholder = \"operator/lt.rossi\"\npublic = \"{public}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2027-01-01T00:00:00Z\"\nvalid_until = \"2028-01-01T00:00:00Z\"\n"),
+        common::one_key_registry("lt.rossi-2027-04", "operator/lt.rossi", public),
     )
     .expect("registry");
     let sensors: String = std::fs::read_to_string(root("scenarios/coastal/nominal.jsonl"))

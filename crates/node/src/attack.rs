@@ -214,7 +214,8 @@ fn swap(path: &Path, a: u64, b: u64) -> bool {
 }
 
 /// A node's store of the case study (inputs, calls, events, an authorisation, a dispatch
-/// and its acknowledgement) at `path`: the seed every attack starts from.
+/// and its acknowledgement) at `path`, its WAL folded in so that the file and its key are the
+/// whole store: the seed every attack starts from ([`copy_store`]).
 pub fn seed_store(path: &Path) -> Result<Vec<store::Entry>, crate::NodeError> {
     let inputs = scenario::builtin("nominal")
         .map(|b| b.inputs)
@@ -231,5 +232,16 @@ pub fn seed_store(path: &Path) -> Result<Vec<store::Entry>, crate::NodeError> {
         n.feed(line)?;
     }
     drop(n);
+    forgery::checkpoint_wal(path)?;
     Ok(Store::read(path)?.entries(None)?)
+}
+
+/// A fresh copy of the seed store at `from` (file and key) at `to`, for one attack.
+pub fn copy_store(from: &Path, to: &Path) -> std::io::Result<()> {
+    for suffix in ["-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{suffix}", to.display()));
+    }
+    std::fs::copy(from, to)?;
+    std::fs::copy(store::key_path(from), store::key_path(to))?;
+    Ok(())
 }

@@ -121,16 +121,7 @@ pub fn explain(
     let cited: Vec<u64> = evidence
         .walk()
         .iter()
-        .flat_map(|n| match n.token.payload().get(CITES_FIELD) {
-            Some(Value::List(l)) => l
-                .iter()
-                .filter_map(|v| match v {
-                    Value::Int(i) => u64::try_from(*i).ok(),
-                    _ => None,
-                })
-                .collect(),
-            _ => Vec::new(),
-        })
+        .flat_map(|n| cited(&n.token))
         .collect();
     let json_of = |e: &store::Entry| serde_json::from_str::<Json>(&e.body).unwrap_or_default();
     let reports: BTreeMap<u64, Json> = entries
@@ -264,6 +255,20 @@ pub fn explain(
     })
 }
 
+/// The sensor reports `t` cites, by number (its [`CITES_FIELD`] list).
+fn cited(t: &Token) -> Vec<u64> {
+    match t.payload().get(CITES_FIELD) {
+        Some(Value::List(l)) => l
+            .iter()
+            .filter_map(|v| match v {
+                Value::Int(i) => u64::try_from(*i).ok(),
+                _ => None,
+            })
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
 fn secs(t_us: i64) -> f64 {
     crate::secs(t_us)
 }
@@ -312,20 +317,13 @@ impl Explanation {
             "\nEvidence, down to the sensor reports and the authorisation:"
         );
         let cites = |t: &Token| -> Vec<String> {
-            match t.payload().get(CITES_FIELD) {
-                Some(Value::List(l)) => l
-                    .iter()
-                    .filter_map(|v| match v {
-                        Value::Int(i) => u64::try_from(*i).ok(),
-                        _ => None,
-                    })
-                    .map(|n| match self.reports.get(&n) {
-                        Some(r) => report_line(n, r),
-                        None => format!("↳ sensor report #{n}: not in this store"),
-                    })
-                    .collect(),
-                _ => Vec::new(),
-            }
+            cited(t)
+                .into_iter()
+                .map(|n| match self.reports.get(&n) {
+                    Some(r) => report_line(n, r),
+                    None => format!("↳ sensor report #{n}: not in this store"),
+                })
+                .collect()
         };
         s.push_str(&scenario::render_evidence_with(&self.evidence, &cites));
         for d in &self.decisions {

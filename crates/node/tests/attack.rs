@@ -4,16 +4,6 @@
 //! the case study, applies up to twelve moves a hostile local process could make, then opens,
 //! verifies, replays and explains it.
 
-use std::path::Path;
-
-fn copy_store(from: &Path, to: &Path) {
-    for suffix in ["-wal", "-shm"] {
-        let _ = std::fs::remove_file(format!("{}{suffix}", to.display()));
-    }
-    std::fs::copy(from, to).expect("copy");
-    std::fs::copy(store::key_path(from), store::key_path(to)).expect("copy key");
-}
-
 #[test]
 fn seeded_attacks_on_a_store_never_panic_and_never_pass_altered() {
     let dir = std::env::temp_dir().join(format!("gs-attack-{}", std::process::id()));
@@ -21,14 +11,12 @@ fn seeded_attacks_on_a_store_never_panic_and_never_pass_altered() {
     std::fs::create_dir_all(&dir).expect("dir");
     let seed = dir.join("seed.db");
     let entries = node::attack::seed_store(&seed).expect("seed store");
-    // Fold the WAL in, so that copying the main file copies the store.
-    store::forgery::checkpoint_wal(&seed).expect("checkpoint");
     let work = dir.join("work.db");
     let mut x = 0x9e37_79b9_7f4a_7c15u64;
     let (mut verified, mut replayed, mut explained, mut moves) = (0, 0, 0, 0);
     let cases = 400;
     for case in 0..cases {
-        copy_store(&seed, &work);
+        node::attack::copy_store(&seed, &work).expect("copy");
         let len = 4 + (case % 40);
         let data: Vec<u8> = (0..len)
             .map(|_| {

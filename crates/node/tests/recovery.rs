@@ -387,7 +387,6 @@ fn a_malformed_registry_is_refused_before_the_store_is_created() {
 #[test]
 fn a_node_does_not_resume_on_a_store_that_does_not_verify() {
     let d = dir("broken");
-    let input = lines(nominal());
     for (case, sql) in [
         (
             "deleted-dispatch",
@@ -399,18 +398,7 @@ fn a_node_does_not_resume_on_a_store_that_does_not_verify() {
         ),
     ] {
         let db = d.join(format!("{case}.db"));
-        let (mut n, _) = start(
-            &db,
-            "nets/coastal.toml",
-            scenario::COASTAL_NET,
-            scenario::REGISTRY,
-            acked(),
-        )
-        .expect("node");
-        for l in &input {
-            n.feed(l).expect("fed");
-        }
-        drop(n);
+        node::attack::seed_store(&db).expect("a node's store of the case study");
         rusqlite::Connection::open(&db)
             .and_then(|c| c.execute_batch(sql))
             .expect("tampered");
@@ -441,20 +429,9 @@ fn a_node_does_not_resume_on_a_store_that_does_not_verify() {
 #[test]
 fn a_rechained_store_is_refused_and_replay_checks_dispatches() {
     let d = dir("rechained");
-    let input = lines(nominal());
     let fresh = |name: &str| {
         let db = d.join(format!("{name}.db"));
-        let (mut n, _) = start(
-            &db,
-            "nets/coastal.toml",
-            scenario::COASTAL_NET,
-            scenario::REGISTRY,
-            acked(),
-        )
-        .expect("node");
-        for l in &input {
-            n.feed(l).expect("fed");
-        }
+        node::attack::seed_store(&db).expect("a node's store of the case study");
         db
     };
     let seq_of = |db: &Path, k: &str| {

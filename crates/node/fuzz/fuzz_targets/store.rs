@@ -21,7 +21,6 @@ fn seed() -> &'static Seed {
         std::fs::create_dir_all(&dir).expect("dir");
         let db = dir.join("seed.db");
         let entries = node::attack::seed_store(&db).expect("seed store");
-        store::forgery::checkpoint_wal(&db).expect("checkpoint");
         Seed {
             db,
             work: dir.join("work.db"),
@@ -32,11 +31,7 @@ fn seed() -> &'static Seed {
 
 fuzz_target!(|data: &[u8]| {
     let s = seed();
-    for suffix in ["-wal", "-shm"] {
-        let _ = std::fs::remove_file(format!("{}{suffix}", s.work.display()));
-    }
-    std::fs::copy(&s.db, &s.work).expect("copy");
-    std::fs::copy(store::key_path(&s.db), store::key_path(&s.work)).expect("copy key");
+    node::attack::copy_store(&s.db, &s.work).expect("copy");
     if let Err(f) = node::attack::attack(&s.work, &s.entries, data) {
         panic!("{}", f.0);
     }
