@@ -193,6 +193,19 @@ enum AuditCommand {
         /// The store whose signed head to print.
         db: PathBuf,
     },
+    /// Print the store's entries (its blocks are compressed, so the `sqlite3` shell cannot):
+    /// one line each, `seq t_us kind body`. A store that does not verify is printed as the
+    /// file holds it, and the command then fails naming its first bad entry.
+    Entries {
+        /// The store to print.
+        db: PathBuf,
+        /// Only entries of this kind (net, input, call, engine, dispatch, ack, ...).
+        #[arg(long)]
+        kind: Option<String>,
+        /// One JSON object per entry (`seq`, `kind`, `t_us`, `body` as JSON).
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(clap::Args)]
@@ -1268,6 +1281,29 @@ fn audit(c: AuditCommand) -> Result<()> {
         AuditCommand::Checkpoint { db } => {
             let h = verified_head(&db)?;
             outln!("{}", h.to_line())?;
+            Ok(())
+        }
+        AuditCommand::Entries { db, kind, json } => {
+            files::existing(&db, FileKind::Store)?;
+            let s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let entries = s
+                .entries(kind.as_deref())
+                .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
+            for e in entries {
+                if json {
+                    let body = serde_json::from_str::<serde_json::Value>(&e.body)
+                        .unwrap_or(serde_json::Value::String(e.body));
+                    outln!(
+                        "{}",
+                        serde_json::json!({"seq": e.seq, "kind": e.kind, "t_us": e.t_us, "body": body})
+                    )?;
+                } else {
+                    outln!("{} {} {} {}", e.seq, e.t_us, e.kind, e.body)?;
+                }
+            }
+            if let Err(b) = store::verify(&db, &store::Anchors::default()) {
+                bail!("{}: {b}", db.display());
+            }
             Ok(())
         }
     }

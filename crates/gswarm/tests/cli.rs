@@ -262,16 +262,48 @@ fn a_recorded_run_verifies_replays_explains_and_tampering_is_named() {
     assert!(ok && v["evidence"]["from"].is_array() && v["safety"].is_array());
     let (ok, _, err) = gswarm(&["explain", &d, "M-nope"]);
     assert!(!ok && err.contains("missions: "), "{err}");
-    // One byte changed on disk: named, with its entry.
-    let mut bytes = std::fs::read(&db).expect("read");
-    let at = bytes
-        .windows(15)
-        .position(|w| w == b"radar/coastal-1")
-        .expect("on disk");
-    bytes[at + 14] = b'2';
-    std::fs::write(&db, &bytes).expect("write");
+    // The entries, as the file holds them (its blocks are compressed).
+    let (ok, out, _) = gswarm(&["audit", "entries", &d, "--kind", "safety", "--json"]);
+    let lines: Vec<serde_json::Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json"))
+        .collect();
+    assert!(ok && !lines.is_empty(), "{out}");
+    assert!(lines
+        .iter()
+        .all(|v| v["kind"] == "safety" && v["body"].is_object()));
+    let (ok, all, _) = gswarm(&["audit", "entries", &d]);
+    assert!(
+        ok && all.lines().next().is_some_and(|l| l.starts_with("1 ")),
+        "{all}"
+    );
+    // One byte of an entry changed (the file's blocks are compressed, so the byte is changed
+    // as the file's format lays it out; crates/store/tests/tamper.rs flips bytes of the file
+    // itself): named, with its entry.
+    let radar = store::Store::read(&db)
+        .expect("reads")
+        .entries(None)
+        .expect("entries")
+        .into_iter()
+        .find(|e| e.body.contains("radar/coastal-1"))
+        .expect("a radar entry")
+        .seq;
+    store::forgery::set_body(&db, radar, &{
+        let all = store::forgery::entries(&db).expect("entries");
+        let e = all.iter().find(|e| e.seq == radar).expect("entry");
+        e.body.replacen("radar/coastal-1", "radar/coastal-2", 1)
+    })
+    .expect("tampered");
     let (ok, _, err) = gswarm(&["audit", "verify", &d]);
-    assert!(!ok && err.contains("does not match the chain"), "{err}");
+    assert!(
+        !ok && err.contains(&format!("entry {radar} does not match the chain")),
+        "{err}"
+    );
+    let (ok, out, err) = gswarm(&["audit", "entries", &d]);
+    assert!(
+        !ok && out.contains("radar/coastal-2") && err.contains("does not match the chain"),
+        "{err}"
+    );
     let (ok, _, err) = gswarm(&["audit", "verify", &d, "--head", &head]);
     assert!(!ok && err.contains("entry"), "{err}");
     let (ok, _, err) = gswarm(&["replay", &d]);

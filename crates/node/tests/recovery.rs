@@ -387,21 +387,20 @@ fn a_malformed_registry_is_refused_before_the_store_is_created() {
 #[test]
 fn a_node_does_not_resume_on_a_store_that_does_not_verify() {
     let d = dir("broken");
-    for (case, sql) in [
-        (
-            "deleted-dispatch",
-            "DELETE FROM entries WHERE kind = 'dispatch'",
-        ),
-        (
-            "cut-tail",
-            "DELETE FROM entries WHERE seq > (SELECT MAX(seq) - 3 FROM entries)",
-        ),
-    ] {
+    type Edit = fn(&mut Vec<store::Sealed>);
+    let cases: [(&str, Edit); 2] = [
+        ("deleted-dispatch", |all| {
+            all.retain(|e| e.kind != kind::DISPATCH)
+        }),
+        ("cut-tail", |all| {
+            let keep = all.len().saturating_sub(3);
+            all.truncate(keep)
+        }),
+    ];
+    for (case, edit) in cases {
         let db = d.join(format!("{case}.db"));
         node::attack::seed_store(&db).expect("a node's store of the case study");
-        rusqlite::Connection::open(&db)
-            .and_then(|c| c.execute_batch(sql))
-            .expect("tampered");
+        store::forgery::rewrite(&db, edit).expect("tampered");
         let delivered = std::rc::Rc::new(std::cell::Cell::new(0));
         let seen = delivered.clone();
         let again = start(
@@ -445,12 +444,12 @@ fn a_rechained_store_is_refused_and_replay_checks_dispatches() {
     let dispatch = seq_of(&db, kind::DISPATCH);
     store::forgery::delete(&db, dispatch).expect("deleted");
     // Renumber what follows so that no entry is missing, then rechain.
-    let c = rusqlite::Connection::open(&db).expect("open");
-    c.execute_batch(&format!(
-        "UPDATE entries SET seq = -(seq - 1) WHERE seq > {dispatch}; UPDATE entries SET seq = -seq WHERE seq < 0;"
-    ))
+    store::forgery::rewrite(&db, |all| {
+        for e in all.iter_mut().filter(|e| e.seq > dispatch) {
+            e.seq -= 1;
+        }
+    })
     .expect("renumbered");
-    drop(c);
     store::forgery::rechain(&db, dispatch).expect("rechained");
     match start(
         &db,

@@ -6,7 +6,7 @@
 //! a JSON body, and callers decide what they mean. It must not interpret bodies.
 //!
 //! **Chain.** Entry `n` (from 1) carries `hash_n = BLAKE3(hash_{n−1} ‖ n ‖ t_us ‖ kind ‖
-//! body)`, with `hash_0 = BLAKE3("guarded-swarms/store/v2" ‖ store key)`: the genesis binds
+//! body)`, with `hash_0 = BLAKE3("guarded-swarms/store/v3" ‖ store key)`: the genesis binds
 //! the store's public key. Any altered byte of an entry, a deleted, inserted or reordered
 //! entry breaks the chain, and [`verify`] names the first bad entry.
 //!
@@ -23,6 +23,10 @@
 //! key file, a published head, or a checkpoint file of signed heads ([`Anchors`]).
 //! docs/store.md gives the threat model.
 //!
+//! **Blocks.** A commit's entries are framed together, each with its sequence number, hash
+//! and seal, and compressed into one row of the `blocks` table (see `block`): a row an
+//! entry bounded the rate by SQLite's cost per row and by the bytes.
+//!
 //! **Durability.** WAL journal, `synchronous = FULL`: a batch ([`Store::append`]) is one
 //! transaction, and once `append` returns it has been fsynced and survives a crash or a power
 //! cut. A crash loses at most the batch being written, which then simply is not there: the
@@ -34,6 +38,9 @@ use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
 use std::fmt;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+
+mod block;
+pub use block::Sealed;
 
 /// One stored entry.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -66,6 +73,12 @@ pub enum StoreError {
     ReadOnly,
     /// Another process (or handle) has the store open to write.
     InUse(PathBuf),
+    /// An entry (`seq`, as it would have been) larger than a store takes
+    /// ([`MAX_BODY`](block::MAX_BODY), 16 MiB): nothing of its batch was written.
+    TooLarge {
+        seq: u64,
+        bytes: usize,
+    },
 }
 
 impl fmt::Display for StoreError {
@@ -91,6 +104,10 @@ impl fmt::Display for StoreError {
                 p.display()
             ),
             StoreError::ReadOnly => write!(f, "the store was opened to read, not to write"),
+            StoreError::TooLarge { seq, bytes } => write!(
+                f,
+                "entry {seq} holds {bytes} bytes, more than a store takes (16 MiB): its batch was not written"
+            ),
             StoreError::InUse(p) => write!(
                 f,
                 "{} is open to write in another process (one writer at a time)",
@@ -108,7 +125,7 @@ impl From<rusqlite::Error> for StoreError {
     }
 }
 
-const FORMAT: &str = "guarded-swarms/store/v2";
+const FORMAT: &str = "guarded-swarms/store/v3";
 const HEAD_CONTEXT: &[u8] = b"guarded-swarms/store/head/v2";
 
 fn genesis(store_key: &[u8; 32]) -> [u8; 32] {
@@ -240,6 +257,8 @@ pub struct Store {
     /// The key file, held locked while the store is open to write.
     _lock: Option<std::fs::File>,
     checkpoints: Option<std::fs::File>,
+    /// The frames of the block being filled, kept between commits for its capacity.
+    frames: Vec<u8>,
 }
 
 impl fmt::Debug for Store {
@@ -368,7 +387,7 @@ impl Store {
             let mut conn = Connection::open(&staging)?;
             pragmas(&conn)?;
             let tx = conn.transaction()?;
-            tx.execute_batch(&format!("{META_TABLE}; {ENTRIES_TABLE};"))?;
+            tx.execute_batch(&format!("{META_TABLE}; {BLOCKS_TABLE};"))?;
             let g = genesis(&store_key);
             let sig = key.sign(&head_message(&store_key, 0, &g));
             tx.execute(
@@ -445,6 +464,7 @@ impl Store {
             key: None,
             _lock: None,
             checkpoints: None,
+            frames: Vec::new(),
         })
     }
 
@@ -516,27 +536,39 @@ impl Store {
         check_schema(&tx)?;
         let (mut seq, mut head) = (self.seq, self.head);
         {
-            let mut ins = tx.prepare_cached(
-                "INSERT INTO entries (seq, kind, t_us, body, hash, seal) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-            )?;
+            let mut ins = tx.prepare_cached("INSERT INTO blocks (data) VALUES (?1)")?;
+            let mut put = |frames: &mut Vec<u8>, seq: u64| -> Result<(), StoreError> {
+                if frames.is_empty() {
+                    return Ok(());
+                }
+                let written = ins.execute(params![block::seal_block(frames)])?;
+                if written != 1 {
+                    return Err(StoreError::NotAStore(format!(
+                        "the block up to entry {seq} was not written ({written} rows): something in the file intercepts writes"
+                    )));
+                }
+                frames.clear();
+                Ok(())
+            };
+            let mut frames = std::mem::take(&mut self.frames);
+            frames.clear();
             for (kind, t_us, body) in batch {
+                if body.len() > block::MAX_BODY || kind.len() > block::MAX_BODY {
+                    return Err(StoreError::TooLarge {
+                        seq: seq + 1,
+                        bytes: body.len().max(kind.len()),
+                    });
+                }
                 seq += 1;
                 head = link(&head, seq, t_us, kind, &body);
                 let sealed = seal(seal_key, seq, &head);
-                let written = ins.execute(params![
-                    seq as i64,
-                    kind,
-                    t_us,
-                    body,
-                    &head[..],
-                    &sealed[..]
-                ])?;
-                if written != 1 {
-                    return Err(StoreError::NotAStore(format!(
-                        "entry {seq} was not written ({written} rows): something in the file intercepts writes"
-                    )));
+                block::frame(&mut frames, seq, t_us, kind, &body, &head, &sealed);
+                if frames.len() >= block::BLOCK_BYTES {
+                    put(&mut frames, seq)?;
                 }
             }
+            put(&mut frames, seq)?;
+            self.frames = frames;
         }
         let signature = hex(&key
             .sign(&head_message(&self.store_key, seq, &head))
@@ -555,21 +587,47 @@ impl Store {
         Ok(seq)
     }
 
-    /// Every entry, in order (optionally of one kind).
+    /// Every entry, in order (optionally of one kind). A block that cannot be read is an
+    /// error: [`verify`] names the entry where it starts.
     pub fn entries(&self, kind: Option<&str>) -> Result<Vec<Entry>, StoreError> {
-        let mut q = self.conn.prepare(
-            "SELECT seq, kind, t_us, body FROM entries WHERE ?1 IS NULL OR kind = ?1 ORDER BY seq",
-        )?;
-        let rows = q.query_map(params![kind], |r| {
-            Ok(Entry {
-                seq: r.get::<_, i64>(0)? as u64,
-                kind: r.get(1)?,
-                t_us: r.get(2)?,
-                body: r.get(3)?,
-            })
+        let mut out = Vec::new();
+        for_each_block(&self.conn, |n, row| {
+            let entries = block::open_block(row)
+                .map_err(|why| StoreError::NotAStore(format!("block {n}: {why}")))?;
+            out.extend(
+                entries
+                    .into_iter()
+                    .filter(|e| kind.is_none_or(|k| e.kind == k))
+                    .map(|e| Entry {
+                        seq: e.seq,
+                        kind: e.kind,
+                        t_us: e.t_us,
+                        body: e.body,
+                    }),
+            );
+            Ok::<_, StoreError>(())
         })?;
-        Ok(rows.collect::<Result<Vec<_>, _>>()?)
+        Ok(out)
     }
+}
+
+/// Calls `f` with each block's number and row, in order, stopping at its first error.
+fn for_each_block<E: From<rusqlite::Error>>(
+    conn: &Connection,
+    mut f: impl FnMut(i64, &[u8]) -> Result<(), E>,
+) -> Result<(), E> {
+    let mut q = conn.prepare("SELECT n, data FROM blocks ORDER BY n")?;
+    let mut rows = q.query([])?;
+    while let Some(r) = rows.next()? {
+        let n: i64 = r.get(0)?;
+        // A value of another type where a block should be reads as no block at all.
+        let data = match r.get_ref(1)? {
+            rusqlite::types::ValueRef::Blob(b) => b,
+            _ => &[],
+        };
+        f(n, data)?;
+    }
+    Ok(())
 }
 
 /// A connection to read the store at `path`. Read-write where this process may write the file
@@ -594,8 +652,7 @@ struct Meta {
 }
 
 const META_TABLE: &str = "CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)";
-const ENTRIES_TABLE: &str = "CREATE TABLE entries (seq INTEGER PRIMARY KEY, kind TEXT NOT NULL, \
-     t_us INTEGER NOT NULL, body TEXT NOT NULL, hash BLOB NOT NULL, seal BLOB NOT NULL)";
+const BLOCKS_TABLE: &str = "CREATE TABLE blocks (n INTEGER PRIMARY KEY, data BLOB NOT NULL)";
 
 /// The file holds exactly a store's schema: its two tables as created, the index SQLite makes
 /// for `meta`'s key, and nothing else. A trigger (one that copied every signed head aside, to
@@ -614,11 +671,11 @@ fn check_schema(conn: &Connection) -> Result<(), StoreError> {
     for (kind, name, sql) in &rows {
         let expected = match (kind.as_str(), name.as_str()) {
             ("table", "meta") => Some(META_TABLE),
-            ("table", "entries") => Some(ENTRIES_TABLE),
+            ("table", "blocks") => Some(BLOCKS_TABLE),
             ("index", "sqlite_autoindex_meta_1") => None,
             _ => {
                 return Err(bad(format!(
-                    "the file holds {kind} `{name}`, which no store has (a store holds only its tables `meta` and `entries`)"
+                    "the file holds {kind} `{name}`, which no store has (a store holds only its tables `meta` and `blocks`)"
                 )))
             }
         };
@@ -823,7 +880,7 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
     let mut pending = checkpoints.iter().peekable();
     let mut agreed = 0u64;
     let mut q = conn
-        .prepare("SELECT seq, kind, t_us, body, hash, seal FROM entries ORDER BY seq")
+        .prepare("SELECT data FROM blocks ORDER BY n")
         .map_err(|e| unreadable(&e))?;
     let mut rows = q.query([]).map_err(|e| unreadable(&e))?;
     let mut prev = genesis(&meta.store_key);
@@ -846,55 +903,49 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
             Ok(None) => break,
             Err(e) => return Err(unreadable(&e)),
         };
-        type Row = (i64, String, i64, String, Vec<u8>, Vec<u8>);
-        let get = |row: &rusqlite::Row<'_>| -> rusqlite::Result<Row> {
-            Ok((
-                row.get(0)?,
-                row.get(1)?,
-                row.get(2)?,
-                row.get(3)?,
-                row.get(4)?,
-                row.get(5)?,
-            ))
+        // A block that cannot be read loses every entry in it, from the one due.
+        let entries = match row.get_ref(0) {
+            Ok(rusqlite::types::ValueRef::Blob(b)) => block::open_block(b).ok(),
+            _ => None,
         };
-        let Ok((seq, kind, t_us, body, hash, sealed)) = get(row) else {
+        let Some(entries) = entries else {
             return Err(Broken::Altered { seq: expect });
         };
-        // A number below the one due (0, negative) is an entry out of place where the
-        // entry due should be.
-        let Ok(seq) = u64::try_from(seq) else {
-            return Err(Broken::Altered { seq: expect });
-        };
-        if seq < expect {
-            return Err(Broken::Altered { seq: expect });
-        }
-        if seq > meta.seq {
-            return Err(Broken::AfterHead {
-                seq,
-                head: meta.seq,
-            });
-        }
-        if seq != expect {
-            return Err(Broken::Missing {
-                seq: expect,
-                found: seq,
-            });
-        }
-        let h = link(&prev, seq, t_us, &kind, &body);
-        if hash != h {
-            return Err(Broken::Altered { seq });
-        }
-        if let Some(k) = &seals {
-            if sealed != seal(k, seq, &h) {
-                return Err(Broken::Forged { seq });
+        for e in entries {
+            let seq = e.seq;
+            // A number below the one due (0, a repeat) is an entry out of place where the
+            // entry due should be.
+            if seq < expect {
+                return Err(Broken::Altered { seq: expect });
             }
+            if seq > meta.seq {
+                return Err(Broken::AfterHead {
+                    seq,
+                    head: meta.seq,
+                });
+            }
+            if seq != expect {
+                return Err(Broken::Missing {
+                    seq: expect,
+                    found: seq,
+                });
+            }
+            let h = link(&prev, seq, e.t_us, &e.kind, &e.body);
+            if e.hash != h {
+                return Err(Broken::Altered { seq });
+            }
+            if let Some(k) = &seals {
+                if e.seal != seal(k, seq, &h) {
+                    return Err(Broken::Forged { seq });
+                }
+            }
+            check(seq, &h)?;
+            if wanted.as_deref() == Some(hex(&h).as_str()) {
+                expected_at = Some(seq);
+            }
+            prev = h;
+            expect += 1;
         }
-        check(seq, &h)?;
-        if wanted.as_deref() == Some(hex(&h).as_str()) {
-            expected_at = Some(seq);
-        }
-        prev = h;
-        expect += 1;
     }
     let last = expect - 1;
     if let Some(c) = pending.last() {
@@ -941,13 +992,65 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
 /// key, can do to a store: the tamper tests of every crate (and the store fuzzer) attack with
 /// these, so that each is shown to be caught. Nothing here needs or touches the key.
 pub mod forgery {
-    use super::{genesis, hex, link, unhex, StoreError};
+    use super::{block, for_each_block, genesis, hex, link, unhex, Sealed, StoreError};
     use rusqlite::{params, Connection};
     use std::path::Path;
+
+    /// Every entry as the file holds it (sequence number, link hash and seal included), in
+    /// the file's order.
+    pub fn entries(path: &Path) -> Result<Vec<Sealed>, StoreError> {
+        let c = Connection::open(path)?;
+        let mut out = Vec::new();
+        for_each_block(&c, |n, row| {
+            out.extend(
+                block::open_block(row)
+                    .map_err(|why| StoreError::NotAStore(format!("block {n}: {why}")))?,
+            );
+            Ok::<_, StoreError>(())
+        })?;
+        Ok(out)
+    }
+
+    /// Replaces every block with `entries`, in the order given (a block per 1,000), as a
+    /// forger who knows the format writes them; the head is left as it was.
+    pub fn write(path: &Path, entries: &[Sealed]) -> Result<(), StoreError> {
+        let mut c = Connection::open(path)?;
+        let tx = c.transaction()?;
+        tx.execute("DELETE FROM blocks", [])?;
+        for (i, chunk) in entries.chunks(1000).enumerate() {
+            let mut frames = Vec::new();
+            for e in chunk {
+                block::frame(
+                    &mut frames,
+                    e.seq,
+                    e.t_us,
+                    &e.kind,
+                    &e.body,
+                    &e.hash,
+                    &e.seal,
+                );
+            }
+            tx.execute(
+                "INSERT INTO blocks (n, data) VALUES (?1, ?2)",
+                params![i as i64 + 1, block::seal_block(&frames)],
+            )?;
+        }
+        tx.commit()?;
+        Ok(())
+    }
+
+    /// Reads every entry, lets `edit` change them (bodies, times, sequence numbers, order,
+    /// hashes, seals), and writes them back; no link is recomputed.
+    pub fn rewrite(path: &Path, edit: impl FnOnce(&mut Vec<Sealed>)) -> Result<(), StoreError> {
+        let mut all = entries(path)?;
+        edit(&mut all);
+        write(path, &all)
+    }
 
     /// Recomputes every link from entry `from` on, and rewrites the head to match (its
     /// signature, which the forger cannot make, is left as it was).
     pub fn rechain(path: &Path, from: u64) -> Result<(), StoreError> {
+        let mut all = entries(path)?;
         let c = Connection::open(path)?;
         let mut prev: [u8; 32] = if from <= 1 {
             let key: String =
@@ -956,32 +1059,18 @@ pub mod forgery {
                 })?;
             genesis(&unhex(&key).ok_or_else(|| StoreError::NotAStore("store_key".into()))?)
         } else {
-            let h: Vec<u8> = c.query_row(
-                "SELECT hash FROM entries WHERE seq = ?1",
-                [from as i64 - 1],
-                |r| r.get(0),
-            )?;
-            h.try_into()
-                .map_err(|_| StoreError::NotAStore("a hash of another length".into()))?
-        };
-        let rows: Vec<(i64, String, i64, String)> = {
-            let mut q = c.prepare(
-                "SELECT seq, kind, t_us, body FROM entries WHERE seq >= ?1 ORDER BY seq",
-            )?;
-            let rows = q.query_map([from as i64], |r| {
-                Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?))
-            })?;
-            rows.collect::<Result<_, _>>()?
+            all.iter()
+                .find(|e| e.seq == from - 1)
+                .map(|e| e.hash)
+                .ok_or_else(|| StoreError::NotAStore(format!("no entry {}", from - 1)))?
         };
         let mut last = from.saturating_sub(1);
-        for (seq, kind, t_us, body) in rows {
-            prev = link(&prev, seq as u64, t_us, &kind, &body);
-            c.execute(
-                "UPDATE entries SET hash = ?1 WHERE seq = ?2",
-                params![&prev[..], seq],
-            )?;
-            last = seq as u64;
+        for e in all.iter_mut().filter(|e| e.seq >= from) {
+            prev = link(&prev, e.seq, e.t_us, &e.kind, &e.body);
+            e.hash = prev;
+            last = e.seq;
         }
+        write(path, &all)?;
         c.execute(
             "UPDATE meta SET value = ?1 WHERE key = 'head_seq'",
             params![last.to_string()],
@@ -999,43 +1088,45 @@ pub mod forgery {
         seq: u64,
         edit: impl FnOnce(&str) -> String,
     ) -> Result<(), StoreError> {
-        {
-            let c = Connection::open(path)?;
-            let body: String = c.query_row(
-                "SELECT body FROM entries WHERE seq = ?1",
-                [seq as i64],
-                |r| r.get(0),
-            )?;
-            c.execute(
-                "UPDATE entries SET body = ?1 WHERE seq = ?2",
-                params![edit(&body), seq as i64],
-            )?;
-        }
+        rewrite(path, |all| {
+            if let Some(e) = all.iter_mut().find(|e| e.seq == seq) {
+                e.body = edit(&e.body);
+            }
+        })?;
         rechain(path, seq)
     }
 
     /// Sets entry `seq`'s body, leaving its hash (no rechain).
     pub fn set_body(path: &Path, seq: u64, body: &str) -> Result<(), StoreError> {
-        Connection::open(path)?.execute(
-            "UPDATE entries SET body = ?1 WHERE seq = ?2",
-            params![body, seq as i64],
-        )?;
-        Ok(())
+        rewrite(path, |all| {
+            if let Some(e) = all.iter_mut().find(|e| e.seq == seq) {
+                e.body = body.to_string();
+            }
+        })
     }
 
     /// Deletes entry `seq` (no rechain).
     pub fn delete(path: &Path, seq: u64) -> Result<(), StoreError> {
-        Connection::open(path)?.execute("DELETE FROM entries WHERE seq = ?1", [seq as i64])?;
-        Ok(())
+        rewrite(path, |all| all.retain(|e| e.seq != seq))
     }
 
-    /// Inserts an entry at `seq` (which must be free) with a hash and seal of zeros.
+    /// Inserts an entry at `seq` (in sequence order, before the first entry numbered above
+    /// it) with a hash and seal of zeros.
     pub fn insert(path: &Path, seq: u64, kind: &str, body: &str) -> Result<(), StoreError> {
-        Connection::open(path)?.execute(
-            "INSERT INTO entries (seq, kind, t_us, body, hash, seal) VALUES (?1, ?2, 0, ?3, ?4, ?4)",
-            params![seq as i64, kind, body, &[0u8; 32][..]],
-        )?;
-        Ok(())
+        rewrite(path, |all| {
+            let at = all.iter().position(|e| e.seq > seq).unwrap_or(all.len());
+            all.insert(
+                at,
+                Sealed {
+                    seq,
+                    kind: kind.to_string(),
+                    t_us: 0,
+                    body: body.to_string(),
+                    hash: [0; 32],
+                    seal: [0; 32],
+                },
+            );
+        })
     }
 
     /// Sets one `meta` value (the head, the store key, the format, the signature).
@@ -1056,7 +1147,7 @@ pub mod forgery {
 
     /// Cuts every entry after `keep` and rewrites the head to entry `keep`'s.
     pub fn truncate(path: &Path, keep: u64) -> Result<(), StoreError> {
-        Connection::open(path)?.execute("DELETE FROM entries WHERE seq > ?1", [keep as i64])?;
+        rewrite(path, |all| all.retain(|e| e.seq <= keep))?;
         rechain(path, keep + 1)
     }
 }

@@ -1,7 +1,8 @@
 //! Every way of tampering with a store is caught by `verify`, at the right entry.
 
-use rusqlite::{params, Connection};
+use rusqlite::Connection;
 use std::path::{Path, PathBuf};
+use store::forgery::rewrite;
 use store::{verify, Anchors, Broken, SignedHead, Store, StoreError};
 
 fn fresh(name: &str) -> PathBuf {
@@ -57,6 +58,14 @@ fn rechain(path: &Path, from: u64) {
     store::forgery::rechain(path, from).expect("rechained");
 }
 
+fn entry(all: &mut [store::Sealed], seq: u64) -> &mut store::Sealed {
+    all.iter_mut().find(|e| e.seq == seq).expect("entry")
+}
+
+fn tamper(path: &Path, edit: impl FnOnce(&mut Vec<store::Sealed>)) {
+    rewrite(path, edit).expect("tamper");
+}
+
 fn sql(path: &PathBuf, q: &str) {
     let c = Connection::open(path).expect("open");
     c.execute_batch(q).expect("tamper");
@@ -83,35 +92,66 @@ fn an_untouched_store_verifies_and_reopens_at_its_head() {
 #[test]
 fn an_altered_entry_is_named() {
     let p = fresh("altered");
-    sql(
-        &p,
-        "UPDATE entries SET body = replace(body, 'marker-0007', 'marker-0070') WHERE seq = 7",
-    );
+    tamper(&p, |all| {
+        let e = entry(all, 7);
+        e.body = e.body.replace("marker-0007", "marker-0070");
+    });
     assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 7 }));
     let p = fresh("time");
-    sql(&p, "UPDATE entries SET t_us = t_us + 1 WHERE seq = 9");
+    tamper(&p, |all| entry(all, 9).t_us += 1);
     assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 9 }));
 }
 
 #[test]
 fn an_altered_byte_in_the_file_is_named() {
     let p = fresh("byte");
-    // Fold the WAL into the file, then flip one byte of entry 12's body on disk.
+    // Fold the WAL into the file, then flip one byte of entry 11's body on disk (the first of
+    // its commit's block, so its digits are there as they are, not a back-reference).
     sql(&p, "PRAGMA wal_checkpoint(TRUNCATE)");
     let mut bytes = std::fs::read(&p).expect("read");
     let at = bytes
-        .windows(11)
-        .position(|w| w == b"marker-0012")
+        .windows(5)
+        .position(|w| w == b"-0011")
         .expect("marker on disk");
-    bytes[at + 10] = b'9';
+    bytes[at + 4] = b'9';
     std::fs::write(&p, &bytes).expect("write");
-    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 12 }));
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 11 }));
+    // Any byte of the file flipped is caught, or refused as no store: never passed, never a
+    // panic.
+    let clean = {
+        let p = fresh("bytes");
+        sql(&p, "PRAGMA wal_checkpoint(TRUNCATE)");
+        p
+    };
+    let original = std::fs::read(&clean).expect("read");
+    let block_bytes = original.len();
+    for at in (0..block_bytes).step_by(61) {
+        let mut b = original.clone();
+        b[at] ^= 0x20;
+        std::fs::write(&clean, &b).expect("write");
+        let _ = std::fs::remove_file(format!("{}-wal", clean.display()));
+        let _ = std::fs::remove_file(format!("{}-shm", clean.display()));
+        if let Ok(v) = verify(&clean, &none()) {
+            // SQLite's own free space and unused header fields may take a flip harmlessly:
+            // whatever verifies still holds every entry as written.
+            assert_eq!(v.entries, 20, "byte {at}");
+            let all = Store::read(&clean)
+                .expect("reads")
+                .entries(None)
+                .expect("entries");
+            assert!(
+                all.iter()
+                    .all(|e| e.body.contains(&format!("marker-{:04}", e.seq))),
+                "byte {at}"
+            );
+        }
+    }
 }
 
 #[test]
 fn a_deleted_entry_is_named() {
     let p = fresh("deleted");
-    sql(&p, "DELETE FROM entries WHERE seq = 5");
+    tamper(&p, |all| all.retain(|e| e.seq != 5));
     assert_eq!(
         verify(&p, &none()),
         Err(Broken::Missing { seq: 5, found: 6 })
@@ -122,25 +162,15 @@ fn a_deleted_entry_is_named() {
 fn an_inserted_entry_is_named() {
     let p = fresh("inserted");
     // Shift entries 8.. up by one and put a forged entry at 8.
-    sql(&p, "UPDATE entries SET seq = -seq WHERE seq >= 8; UPDATE entries SET seq = 1 - seq WHERE seq < 0;");
-    {
-        let c = Connection::open(&p).expect("open");
-        c.execute(
-            "INSERT INTO entries (seq, kind, t_us, body, hash, seal) VALUES (8, 'engine', 7500, '{\"forged\":true}', ?1, ?1)",
-            params![vec![0u8; 32]],
-        )
-        .expect("insert");
-    }
+    tamper(&p, |all| {
+        for e in all.iter_mut().filter(|e| e.seq >= 8) {
+            e.seq += 1;
+        }
+    });
+    store::forgery::insert(&p, 8, "engine", "{\"forged\":true}").expect("insert");
     assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 8 }));
     let p = fresh("appended");
-    {
-        let c = Connection::open(&p).expect("open");
-        c.execute(
-            "INSERT INTO entries (seq, kind, t_us, body, hash, seal) VALUES (21, 'engine', 1, '{}', ?1, ?1)",
-            params![vec![0u8; 32]],
-        )
-        .expect("insert");
-    }
+    store::forgery::insert(&p, 21, "engine", "{}").expect("insert");
     assert_eq!(
         verify(&p, &none()),
         Err(Broken::AfterHead { seq: 21, head: 20 })
@@ -150,17 +180,26 @@ fn an_inserted_entry_is_named() {
 #[test]
 fn reordered_entries_are_named() {
     let p = fresh("reordered");
-    sql(
-        &p,
-        "UPDATE entries SET seq = -3 WHERE seq = 3; UPDATE entries SET seq = 3 WHERE seq = 4; UPDATE entries SET seq = 4 WHERE seq = -3;",
+    // Entries 3 and 4 swap places in the file, each keeping its number: 3 is not where it
+    // is due.
+    tamper(&p, |all| all.swap(2, 3));
+    assert_eq!(
+        verify(&p, &none()),
+        Err(Broken::Missing { seq: 3, found: 4 })
     );
+    // Their contents swap, numbers and places kept.
+    let p = fresh("swapped");
+    tamper(&p, |all| {
+        let (a, b) = (all[2].clone(), all[3].clone());
+        (all[2].body, all[2].t_us, all[3].body, all[3].t_us) = (b.body, b.t_us, a.body, a.t_us);
+    });
     assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 3 }));
 }
 
 #[test]
 fn a_truncated_tail_is_named() {
     let p = fresh("truncated");
-    sql(&p, "DELETE FROM entries WHERE seq > 15");
+    tamper(&p, |all| all.retain(|e| e.seq <= 15));
     assert_eq!(
         verify(&p, &none()),
         Err(Broken::Truncated { last: 15, head: 20 })
@@ -169,12 +208,9 @@ fn a_truncated_tail_is_named() {
     // that head.
     let p = fresh("rewritten");
     let published = verify(&p, &none()).expect("verifies").head;
-    let c = Connection::open(&p).expect("open");
-    let h15: Vec<u8> = c
-        .query_row("SELECT hash FROM entries WHERE seq = 15", [], |r| r.get(0))
-        .expect("hash");
-    c.execute_batch(&format!("DELETE FROM entries WHERE seq > 15; UPDATE meta SET value = '15' WHERE key = 'head_seq'; UPDATE meta SET value = '{}' WHERE key = 'head_hash';", hex(&h15))).expect("rewrite");
-    drop(c);
+    let h15 = entry(&mut store::forgery::entries(&p).expect("entries"), 15).hash;
+    tamper(&p, |all| all.retain(|e| e.seq <= 15));
+    sql(&p, &format!("UPDATE meta SET value = '15' WHERE key = 'head_seq'; UPDATE meta SET value = '{}' WHERE key = 'head_hash';", hex(&h15)));
     assert_eq!(verify(&p, &none()), Err(Broken::HeadNotSigned { seq: 15 }));
     assert_eq!(
         verify(&p, &checkpoints(&p)),
@@ -191,10 +227,10 @@ fn a_truncated_tail_is_named() {
 #[test]
 fn an_edit_with_the_whole_chain_recomputed_is_caught() {
     let p = fresh("rechained");
-    sql(
-        &p,
-        "UPDATE entries SET body = replace(body, 'marker-0007', 'marker-0070') WHERE seq = 7",
-    );
+    tamper(&p, |all| {
+        let e = entry(all, 7);
+        e.body = e.body.replace("marker-0007", "marker-0070");
+    });
     assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 7 }));
     rechain(&p, 7);
     // Where the key file can be read, every entry's seal names the edit exactly.
@@ -387,9 +423,9 @@ fn a_head_published_earlier_verifies_a_longer_honest_store() {
 fn a_planted_trigger_or_table_is_refused() {
     for (name, q) in [
         ("trigger", "CREATE TABLE h (seq TEXT); CREATE TRIGGER keep AFTER UPDATE ON meta BEGIN INSERT INTO h VALUES (NEW.value); END;"),
-        ("drop", "CREATE TRIGGER drop_dispatch BEFORE INSERT ON entries WHEN NEW.kind = 'dispatch' BEGIN SELECT RAISE(IGNORE); END;"),
-        ("view", "CREATE VIEW v AS SELECT * FROM entries"),
-        ("index", "CREATE INDEX k ON entries (kind)"),
+        ("drop", "CREATE TRIGGER drop_blocks BEFORE INSERT ON blocks BEGIN SELECT RAISE(IGNORE); END;"),
+        ("view", "CREATE VIEW v AS SELECT * FROM blocks"),
+        ("index", "CREATE INDEX k ON blocks (data)"),
     ] {
         let p = fresh(name);
         sql(&p, q);
@@ -399,17 +435,32 @@ fn a_planted_trigger_or_table_is_refused() {
         );
         assert!(matches!(Store::open(&p), Err(StoreError::NotAStore(_))), "{name}");
     }
-    // Entries numbered 0 or below stand where entry 1 is due.
-    for n in [0, -1] {
-        let p = fresh(&format!("seq{n}"));
-        store::forgery::insert(&p, 0, "engine", "{}").expect("insert");
-        sql(&p, &format!("UPDATE entries SET seq = {n} WHERE seq = 0"));
-        assert_eq!(
-            verify(&p, &none()),
-            Err(Broken::Altered { seq: 1 }),
-            "seq {n}"
-        );
-    }
+    // An entry numbered 0, or a repeat of one before, stands where the entry due should be.
+    let p = fresh("seq0");
+    store::forgery::insert(&p, 0, "engine", "{}").expect("insert");
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 1 }));
+    let p = fresh("repeat");
+    tamper(&p, |all| {
+        let again = all[4].clone();
+        all.insert(5, again);
+    });
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 6 }));
+    // A block that is not a block: the entry due is where the loss starts.
+    let p = fresh("notablock");
+    sql(
+        &p,
+        "UPDATE blocks SET data = x'00ff00ff' WHERE n = (SELECT MIN(n) + 1 FROM blocks)",
+    );
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 6 }));
+    sql(
+        &p,
+        "UPDATE blocks SET data = 'text' WHERE n = (SELECT MIN(n) + 1 FROM blocks)",
+    );
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 6 }));
+    assert!(matches!(
+        Store::read(&p).expect("opens").entries(None),
+        Err(StoreError::NotAStore(_))
+    ));
 }
 
 /// CI (issue 17): a node killed while it made its store (`crates/gswarm/tests/crash.rs`) once
@@ -470,7 +521,7 @@ fn a_trigger_planted_while_the_store_is_open_stops_the_next_commit() {
     let mut s = Store::open(&p).expect("opens");
     sql(
         &p,
-        "CREATE TRIGGER drop_d BEFORE INSERT ON entries WHEN NEW.kind = 'dispatch' BEGIN SELECT RAISE(IGNORE); END;",
+        "CREATE TRIGGER drop_d BEFORE INSERT ON blocks BEGIN SELECT RAISE(IGNORE); END;",
     );
     assert!(matches!(
         s.append([("dispatch", 1, "{}".to_string())]),
@@ -514,4 +565,22 @@ fn two_creators_at_once_leave_one_store_with_its_own_key() {
         assert!(verify(&p, &none()).is_ok(), "round {round}");
         assert!(Store::open(&p).is_ok(), "round {round}: its key is its own");
     }
+}
+
+/// An entry larger than a store takes is a typed error, and its whole batch is left out: the
+/// store stays at its head and verifies.
+#[test]
+fn an_entry_too_large_is_refused_with_its_batch() {
+    let p = fresh("toolarge");
+    let mut s = Store::open(&p).expect("opens");
+    let huge = "x".repeat(17 << 20);
+    assert!(matches!(
+        s.append([("engine", 1, "{}".to_string()), ("engine", 2, huge)]),
+        Err(StoreError::TooLarge { seq: 22, .. })
+    ));
+    assert_eq!(s.head().0, 20);
+    s.append([("engine", 3, "{}".to_string())])
+        .expect("goes on");
+    drop(s);
+    assert_eq!(verify(&p, &none()).expect("verifies").entries, 21);
 }
