@@ -22,6 +22,9 @@ pub struct VerifyArgs {
     /// Stop after this many states, 1 or more (the result then says it is partial).
     #[arg(long, default_value_t = 20_000_000, value_parser = clap::value_parser!(u64).range(1..=1_000_000_000_000))]
     pub states_max: u64,
+    /// Stop after this many seconds of exploring (the result then says it is partial).
+    #[arg(long)]
+    pub time_limit: Option<f64>,
     /// Write each counterexample as an input-event file here (`gswarm run --net NET --events
     /// FILE` replays it).
     #[arg(long)]
@@ -60,7 +63,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
         .map(|p| verify::property(p, &space, &spec))
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| anyhow!("{e}"))?;
-    let grid = verify::timing::grid(&spec, &space).map_err(|e| anyhow!("{e}"))?;
+    let grid = verify::timing::grid(&spec, &space, &props).map_err(|e| anyhow!("{e}"))?;
     let reduction = if a.no_reduction {
         verify::Reduction::NONE
     } else {
@@ -78,12 +81,17 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
     let mut explorer =
         verify::Explorer::new(&spec, &space, grid.clone(), props, reduction, a.states_max);
     let b = bar.clone();
+    let limit = a
+        .time_limit
+        .filter(|s| s.is_finite() && *s >= 0.0)
+        .map(std::time::Duration::from_secs_f64);
     explorer.on_progress(move |s| {
         b.set_message(format!(
             "{} states, {} merged, {} transitions",
             s.states, s.merged, s.transitions
         ));
         b.tick();
+        limit.is_none_or(|l| started.elapsed() < l)
     });
     let out = explorer.run().map_err(|e| anyhow!("{e}"))?;
     bar.finish_and_clear();
@@ -122,6 +130,16 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                 "stats": out.stats, "seconds": secs,
                 "states_per_s": out.stats.states as f64 / secs.max(1e-9),
                 "holds": out.violations.is_empty() && !out.stats.truncated,
+                "verdicts": properties.iter().map(|p| {
+                    let verdict = if out.violations.iter().any(|v| &v.property == p) {
+                        "violated"
+                    } else if out.stats.truncated {
+                        "unknown"
+                    } else {
+                        "holds"
+                    };
+                    (p.clone(), serde_json::Value::from(verdict))
+                }).collect::<serde_json::Map<_, _>>(),
                 "violations": violations, "outcomes": out.finals, "place_max": out.place_max,
                 "structure": structure,
             })
@@ -143,10 +161,19 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
             out.stats.terminal,
             secs,
             out.stats.states as f64 / secs.max(1e-9),
-            if out.stats.truncated { " — PARTIAL: states-max reached" } else { "" }
+            match out.stats.stopped_by.as_deref() {
+                Some("states-max") => " — PARTIAL: --states-max reached",
+                Some(_) => " — PARTIAL: --time-limit reached",
+                None => "",
+            }
         )?;
         for p in &properties {
             match out.violations.iter().find(|v| &v.property == p) {
+                // A partial exploration proves nothing: no "holds" beside "PARTIAL".
+                None if out.stats.truncated => outln!(
+                    "  UNKNOWN   {p} (not violated in the {} states explored; the rest were not)",
+                    out.stats.states
+                )?,
                 None => outln!("  holds     {p}")?,
                 Some(v) => {
                     outln!("  VIOLATED  {p}")?;
@@ -247,7 +274,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
     }
     if out.stats.truncated {
         return Err(anyhow!(
-            "exploration stopped at --states-max: nothing is proven"
+            "the exploration stopped before it was complete: nothing is proven"
         ));
     }
     Ok(())

@@ -387,7 +387,83 @@ pub struct VarDecl {
 }
 
 /// Parses and compiles `src` with `vars` in scope.
+/// The longest expression a net may hold: far beyond any real guard, short enough that
+/// parsing it cannot exhaust memory (a `||` chain of 200,000 terms took 2 GB).
+pub const MAX_SOURCE: usize = 16 * 1024;
+
+/// How deeply an expression may nest (operators within operators): compiling and evaluating
+/// recurse once a level, so a guard of 3,000 chained `+` overflowed the stack.
+pub const MAX_DEPTH: usize = 128;
+
+/// The largest string an expression may build (a self-doubling output otherwise grows until
+/// memory is gone); beyond it the evaluation fails, which the engine records as
+/// `eval_failed`.
+pub const MAX_STRING: usize = 64 * 1024;
+
+/// How many operators, calls, selections and indexings an expression may hold: each can be
+/// one more level of the parse tree, which the parser builds recursively (2,000 chained `+`
+/// overflowed its stack before the compiler saw the tree).
+pub const MAX_OPERATORS: usize = 512;
+
+/// Refuses, before it is parsed, an expression too long, with too many operators or nested
+/// too deeply for the parser's recursion, with the offset where the bound is crossed.
+fn too_long(src: &str) -> Option<CompileError> {
+    if src.len() > MAX_SOURCE {
+        return Some(CompileError {
+            offset: MAX_SOURCE,
+            message: format!(
+                "an expression of {} bytes: at most {MAX_SOURCE} are allowed",
+                src.len()
+            ),
+        });
+    }
+    let (mut operators, mut depth) = (0usize, 0usize);
+    let mut quote: Option<u8> = None;
+    let mut escaped = false;
+    for (at, &c) in src.as_bytes().iter().enumerate() {
+        if let Some(q) = quote {
+            match c {
+                _ if escaped => escaped = false,
+                b'\\' => escaped = true,
+                _ if c == q => quote = None,
+                _ => {}
+            }
+            continue;
+        }
+        match c {
+            b'"' | b'\'' => quote = Some(c),
+            b'(' | b'[' | b'{' => {
+                depth += 1;
+                operators += 1;
+            }
+            b')' | b']' | b'}' => depth = depth.saturating_sub(1),
+            b'+' | b'-' | b'*' | b'/' | b'%' | b'!' | b'<' | b'>' | b'=' | b'&' | b'|' | b'?'
+            | b':' | b'.' | b',' => operators += 1,
+            _ => {}
+        }
+        if depth > MAX_DEPTH / 2 {
+            return Some(CompileError {
+                offset: at,
+                message: format!(
+                    "nested more than {} deep: split the expression",
+                    MAX_DEPTH / 2
+                ),
+            });
+        }
+        if operators > MAX_OPERATORS {
+            return Some(CompileError {
+                offset: at,
+                message: format!("an expression of more than {MAX_OPERATORS} operators: split it"),
+            });
+        }
+    }
+    None
+}
+
 pub fn compile(src: &str, vars: &[VarDecl]) -> Result<Compiled, Vec<CompileError>> {
+    if let Some(e) = too_long(src) {
+        return Err(vec![e]);
+    }
     let parsed = cel::parser::Parser::new()
         .max_recursion_depth(64)
         .parse_with_source_info(src);
@@ -408,6 +484,7 @@ pub fn compile(src: &str, vars: &[VarDecl]) -> Result<Compiled, Vec<CompileError
         vars,
         info: &info,
         errors: Vec::new(),
+        depth: 0,
     };
     let out = c.expr(&ast);
     if c.errors.is_empty() {
@@ -444,12 +521,16 @@ pub fn conjunct_equalities(src: &str) -> Vec<(Term, Term)> {
             _ => Term::Other,
         }
     }
-    fn walk(e: &IdedExpr, out: &mut Vec<(Term, Term)>) {
+    fn walk(e: &IdedExpr, out: &mut Vec<(Term, Term)>, depth: usize) {
+        // Deeper than the compiler allows is an error it reports; nothing to find here.
+        if depth > MAX_DEPTH {
+            return;
+        }
         if let Expr::Call(c) = &e.expr {
             match (c.func_name.as_str(), c.args.as_slice(), &c.target) {
                 (op::LOGICAL_AND, [a, b], None) => {
-                    walk(a, out);
-                    walk(b, out);
+                    walk(a, out, depth + 1);
+                    walk(b, out, depth + 1);
                 }
                 (op::EQUALS, [a, b], None) => out.push((term(a), term(b))),
                 _ => {}
@@ -457,13 +538,64 @@ pub fn conjunct_equalities(src: &str) -> Vec<(Term, Term)> {
         }
     }
     let mut out = Vec::new();
+    if too_long(src).is_some() {
+        return out;
+    }
     if let Ok(ast) = cel::parser::Parser::new()
         .max_recursion_depth(64)
         .parse(src)
     {
-        walk(&ast, &mut out);
+        walk(&ast, &mut out, 0);
     }
     out
+}
+
+/// True when `src` may read a token's time: its `t`, `ttl` or `expiry` (a field of that name
+/// selected from anything but a payload), or when it cannot be read at all. The verifier's
+/// abstraction of time covers only the engine's own comparisons of instants, so it refuses a
+/// net whose expressions do this; erring towards true keeps that refusal sound.
+pub fn reads_time(src: &str) -> bool {
+    fn through_payload(e: &IdedExpr) -> bool {
+        match &e.expr {
+            Expr::Select(s) => s.field == "payload" || through_payload(&s.operand),
+            Expr::Call(c) if c.func_name == op::INDEX => {
+                c.args.first().is_some_and(through_payload)
+            }
+            _ => false,
+        }
+    }
+    fn walk(e: &IdedExpr, depth: usize) -> bool {
+        if depth > MAX_DEPTH {
+            return true;
+        }
+        let d = depth + 1;
+        match &e.expr {
+            Expr::Select(s) => {
+                (matches!(s.field.as_str(), "t" | "ttl" | "expiry") && !through_payload(&s.operand))
+                    || walk(&s.operand, d)
+            }
+            Expr::Call(c) => {
+                c.target.as_deref().is_some_and(|t| walk(t, d)) || c.args.iter().any(|a| walk(a, d))
+            }
+            Expr::List(l) => l.elements.iter().any(|x| walk(x, d)),
+            Expr::Map(m) => m.entries.iter().any(|x| match &x.expr {
+                EntryExpr::MapEntry(me) => walk(&me.key, d) || walk(&me.value, d),
+                EntryExpr::StructField(f) => walk(&f.value, d),
+            }),
+            Expr::Literal(_) | Expr::Ident(_) => false,
+            Expr::Comprehension(_) | Expr::Struct(_) | Expr::Unspecified => true,
+        }
+    }
+    if too_long(src).is_some() {
+        return true;
+    }
+    match cel::parser::Parser::new()
+        .max_recursion_depth(64)
+        .parse(src)
+    {
+        Ok(ast) => walk(&ast, 0),
+        Err(_) => true,
+    }
 }
 
 fn line_col_to_offset(src: &str, line: isize, col: isize) -> usize {
@@ -481,6 +613,8 @@ struct Compiler<'v> {
     vars: &'v [VarDecl],
     info: &'v cel::common::ast::SourceInfo,
     errors: Vec<CompileError>,
+    /// How deep in the expression the compiler is.
+    depth: usize,
 }
 
 fn ok<'a>(v: V<'a>) -> Result<V<'a>, EvalError> {
@@ -554,6 +688,19 @@ impl Compiler<'_> {
     }
 
     fn expr(&mut self, e: &IdedExpr) -> Compiled {
+        if self.depth >= MAX_DEPTH {
+            return self.err(
+                e,
+                format!("nested more than {MAX_DEPTH} deep: split the expression"),
+            );
+        }
+        self.depth += 1;
+        let out = self.expr_at(e);
+        self.depth -= 1;
+        out
+    }
+
+    fn expr_at(&mut self, e: &IdedExpr) -> Compiled {
         match &e.expr {
             Expr::Literal(l) => literal(l),
             Expr::Ident(name) => self.ident(e, name),
@@ -918,11 +1065,17 @@ impl Compiler<'_> {
             }
             return make(Ty::Str, move |b| {
                 let (l, r) = (x.eval(b)?, y.eval(b)?);
-                Ok(V::String(Arc::from(format!(
-                    "{}{}",
-                    display(&l),
-                    display(&r)
-                ))))
+                let joined = format!("{}{}", display(&l), display(&r));
+                if joined.len() > MAX_STRING {
+                    return Err(EvalError::new(
+                        EvalErrorKind::OutOfRange,
+                        format!(
+                            "a string of {} bytes: at most {MAX_STRING} are allowed",
+                            joined.len()
+                        ),
+                    ));
+                }
+                Ok(V::String(Arc::from(joined)))
             });
         }
         if !x.ty.numeric() || !y.ty.numeric() {

@@ -12,7 +12,9 @@ mod format;
 mod inputs;
 
 pub use dot::to_dot;
-pub use expr::{compile, CompileError, Compiled, Ty, VarDecl, V};
+pub use expr::{
+    compile, reads_time, CompileError, Compiled, Ty, VarDecl, MAX_DEPTH, MAX_SOURCE, MAX_STRING, V,
+};
 pub use inputs::{
     advance_line, draft_line, input_line, parse_inputs, text_from_bytes, Call, InputEvent,
     InputLineError,
@@ -504,8 +506,18 @@ fn produce(o: &OutputCode, b: &Binding<'_>) -> Result<Option<Produced>, EvalErro
         }
     };
     let mut fields = Vec::with_capacity(o.payload.len());
+    let mut room = MAX_PAYLOAD;
     for (k, c) in &o.payload {
-        fields.push((k.clone(), c.eval(b)?.to_value()?));
+        let v = c.eval(b)?.to_value()?;
+        room = value_room(&v, room, 1).ok_or_else(|| {
+            EvalError::new(
+                EvalErrorKind::OutOfRange,
+                format!(
+                    "a payload larger than {MAX_PAYLOAD} bytes or nested more than {MAX_NESTING} deep (at field `{k}`)"
+                ),
+            )
+        })?;
+        fields.push((k.clone(), v));
     }
     Ok(Some(Produced {
         head: o.head.clone(),
@@ -515,6 +527,34 @@ fn produce(o: &OutputCode, b: &Binding<'_>) -> Result<Option<Produced>, EvalErro
         payload: Payload::from_sorted(fields),
     }))
 }
+
+/// The most a produced token's payload may hold, counted as its strings' bytes plus eight
+/// bytes a value (shared parts counted each time they appear, as a record writes them): a
+/// payload that grows each firing (an output nesting its own input twice) fails the firing,
+/// which the engine records as `eval_failed`, before it fills memory.
+pub const MAX_PAYLOAD: usize = 256 * 1024;
+
+/// What is left of `room` once `v` is counted, or `None` when it does not fit or nests more
+/// than [`MAX_NESTING`] deep (an output wrapping its own input once more each firing would
+/// otherwise grow a value that overflows the stack of whatever walks it). Stops as soon as
+/// either is exceeded, so a value shared exponentially often costs no more than `room`.
+fn value_room(v: &Value, room: usize, depth: usize) -> Option<usize> {
+    let room = room.checked_sub(8)?;
+    if depth > MAX_NESTING {
+        return None;
+    }
+    match v {
+        Value::Str(s) => room.checked_sub(s.len()),
+        Value::List(l) => l.iter().try_fold(room, |r, x| value_room(x, r, depth + 1)),
+        Value::Map(m) => m.iter().try_fold(room, |r, (k, x)| {
+            value_room(x, r.checked_sub(k.len())?, depth + 1)
+        }),
+        _ => Some(room),
+    }
+}
+
+/// How deeply a produced payload may nest lists and maps.
+pub const MAX_NESTING: usize = 32;
 
 /// Parses, checks and compiles a net file. `file` names it in diagnostics.
 pub fn parse_net(file: &str, text: &str) -> Result<NetSpec, NetFileError> {
@@ -1316,7 +1356,11 @@ fn classify(message: &str) -> Problem {
         || message.starts_with("a position has")
     {
         Problem::UnknownName
-    } else if message.contains("not supported") || message.starts_with("empty") {
+    } else if message.contains("not supported")
+        || message.starts_with("empty")
+        || message.starts_with("nested more than")
+        || message.starts_with("an expression of")
+    {
         Problem::BadExpression
     } else {
         Problem::TypeMismatch

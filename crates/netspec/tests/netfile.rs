@@ -557,3 +557,111 @@ fn whatever_reaches_the_vehicles_descends_from_an_approval() {
         "`tk_fire` produces `UAVCommand`",
     );
 }
+
+/// Issue 18: a guard of ~3,000 chained `+` overflowed the stack of `gswarm net check`, and
+/// a `||` chain of 200,000 terms took 2 GB. Both are located errors now; the test thread's
+/// small stack (2 MiB) shows nothing recurses without bound.
+#[test]
+fn deep_or_huge_expressions_are_located_errors_not_crashes() {
+    let net = |guard: &str| {
+        format!(
+            "{PLACES}\n[[transition]]\nname = \"t\"\ninputs = [{{ place = \"obs\", var = \"o\" }}]\nguard = \"{guard}\"\n[[transition.output]]\nplace = \"out\"\nlabel = \"Low\"\nconfidence = 1.0\nttl_s = 10\n"
+        )
+    };
+    let chained = format!("o.payload.alt_m{} > 0.0", " + 1.0".repeat(3_000));
+    let deep = format!("o.payload.alt_m{} > 0.0", "+1".repeat(2_000));
+    let nested = format!(
+        "{}o.payload.alt_m > 0.0{}",
+        "(".repeat(5_000),
+        ")".repeat(5_000)
+    );
+    let wide = vec!["o.payload.alt_m > 0.0"; 200_000].join(" || ");
+    for (case, guard, says) in [
+        ("3,000 chained +", chained, "at most 16384"),
+        ("2,000 chained +", deep, "more than 512 operators"),
+        ("5,000 parentheses", nested, "nested more than 64 deep"),
+        ("200,000 terms", wide, "at most 16384"),
+    ] {
+        let err = parse_net("deep.toml", &net(&guard)).expect_err(case);
+        assert_eq!(err.kind(), Some(Problem::BadExpression), "{case}");
+        let text = err.to_string();
+        assert!(
+            text.contains(says) && text.contains("deep.toml:"),
+            "{case}: {text}"
+        );
+    }
+    // Within the bounds still compiles and runs; a deep tree of few operators is refused by
+    // the compiler's own depth bound.
+    let fine = format!("o.payload.alt_m{} > 0.0", "+1".repeat(120));
+    assert_eq!(eval(&fine, "1", 5.0), "1");
+    let strings = format!("o.payload.id != \"{}\"", "+(".repeat(2_000));
+    assert_eq!(
+        eval(&strings, "1", 5.0),
+        "1",
+        "operators inside a string are text"
+    );
+    let deep = format!("o.payload.alt_m{} > 0.0", "+1".repeat(300));
+    let err = parse_net("deep.toml", &net(&deep)).expect_err("deep");
+    assert!(
+        err.to_string().contains("nested more than 128 deep"),
+        "{err}"
+    );
+}
+
+/// Issue 18: a self-doubling string output passed `net check` and then exhausted memory.
+/// A value past the bounds fails its firing, which the engine records as `eval_failed`, and
+/// the run goes on.
+#[test]
+fn a_self_doubling_output_fails_its_firing_instead_of_filling_memory() {
+    let text = format!(
+        r#"{PLACES}
+[[transition]]
+name = "double"
+inputs = [{{ place = "obs", var = "o" }}]
+[[transition.output]]
+place = "obs"
+label = "Obs"
+confidence = 0.5
+ttl_s = 10
+payload = {{ alt_m = "o.payload.alt_m", id = "o.payload.id + o.payload.id", pos = "o.payload.pos" }}
+"#
+    );
+    let spec = parse_net("double.toml", &text).expect("compiles");
+    let mut engine = Engine::new(spec.build().expect("builds"), Config::default());
+    let draft = TokenDraft {
+        head: TokenHead::new("Obs", vec![Topic::new("obs")], "s"),
+        confidence: 0.8,
+        t: Time::ZERO,
+        ttl: Span::from_secs_f64(10.0).expect("finite"),
+        payload: Payload::new(vec![
+            (Arc::from("alt_m"), Value::Float(1.0)),
+            (Arc::from("id"), Value::str("trk-1")),
+            (
+                Arc::from("pos"),
+                Value::Pos(tbcspn::Position {
+                    e_m: 0.0,
+                    n_m: 0.0,
+                    u_m: 0.0,
+                }),
+            ),
+        ]),
+    };
+    let _ = engine.inject(Time::ZERO, draft);
+    let events = engine.take_events();
+    let failed = events
+        .iter()
+        .filter_map(|e| match &e.body {
+            EventBody::NotFired { reason, .. } => serde_json::to_string(reason).ok(),
+            _ => None,
+        })
+        .find(|r| r.contains("eval_failed"))
+        .expect("an eval_failed firing");
+    assert!(failed.contains("at most 65536"), "{failed}");
+    let longest = engine
+        .tokens_in("obs")
+        .iter()
+        .filter_map(|t| t.payload().get("id").map(|v| v.to_string().len()))
+        .max()
+        .unwrap_or(0);
+    assert!(longest <= 65_536 + 2, "{longest}");
+}

@@ -611,7 +611,9 @@ impl Engine {
                     limit: visits,
                 });
             }
-            if record_not_fired {
+            // A firing held back by a full place is a bound being hit, like a search budget:
+            // recorded always, so that whoever checks boundedness sees it.
+            if record_not_fired || matches!(reason, Blocked::OutputPlaceFull { .. }) {
                 push(EventBody::NotFired {
                     transition: tr.name.clone(),
                     prompted_by,

@@ -102,7 +102,10 @@ struct Node {
 pub struct Track {
     seen: HashMap<TokenId, Arc<Token>>,
     digest: HashMap<TokenId, u64>,
-    live: HashMap<(TokenId, Arc<str>), Arc<Token>>,
+    /// The live tokens of each place, kept as events come (issue 18: rebuilding the whole
+    /// set for every event made a pumping move quadratic, and `--states-max` never took
+    /// effect).
+    live: HashMap<Arc<str>, BTreeMap<TokenId, Arc<Token>>>,
     pub reached: Vec<bool>,
     /// Labels produced by firings on the path so far (the path's outcome).
     pub produced: std::collections::BTreeSet<Arc<str>>,
@@ -125,26 +128,40 @@ impl Track {
         place_max: &mut BTreeMap<String, usize>,
     ) -> Vec<(usize, Time, String)> {
         let mut failures = Vec::new();
-        let mut live: HashMap<Arc<str>, Vec<Arc<Token>>> = HashMap::new();
         for e in events {
             let mut dropped_full = false;
             let mut firing = None;
+            let mut grown: Vec<Arc<str>> = Vec::new();
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     self.seen.insert(token.id(), token.clone());
                     let d = self.digest_of(token);
                     self.digest.insert(token.id(), d);
                     for p in places {
-                        self.live.insert((token.id(), p.clone()), token.clone());
+                        self.live
+                            .entry(p.clone())
+                            .or_default()
+                            .insert(token.id(), token.clone());
+                        grown.push(p.clone());
                     }
                 }
+                // Every bound the engine hits: an input dropped at a full place, a firing held
+                // back by one (issue 18: a self-loop pump under a capacity passed `bounded`),
+                // and any named bound (`steps_max`: a pump without one).
                 EventBody::TokenDropped { reason, .. } => {
                     dropped_full = matches!(reason, DropReason::PlaceFull { .. });
                 }
+                EventBody::NotFired {
+                    reason: tbcspn::Blocked::OutputPlaceFull { .. },
+                    ..
+                }
+                | EventBody::BoundReached { .. } => dropped_full = true,
                 EventBody::Fired(f) => {
                     for b in f.bound() {
                         if b.arc == tbcspn::ArcKind::Input {
-                            self.live.remove(&(b.token.id(), Arc::from(b.place)));
+                            if let Some(m) = self.live.get_mut(b.place) {
+                                m.remove(&b.token.id());
+                            }
                         }
                     }
                     for (p, t) in f.produced() {
@@ -152,28 +169,37 @@ impl Track {
                         self.seen.insert(t.id(), t.clone());
                         let d = self.digest_of(t);
                         self.digest.insert(t.id(), d);
-                        self.live.insert((t.id(), Arc::from(p)), t.clone());
+                        let p: Arc<str> = Arc::from(p);
+                        self.live
+                            .entry(p.clone())
+                            .or_default()
+                            .insert(t.id(), t.clone());
+                        grown.push(p);
                     }
                     firing = Some(f);
                 }
                 EventBody::Expired { token, place, .. } => {
-                    self.live.remove(&(*token, place.clone()));
+                    if let Some(m) = self.live.get_mut(place) {
+                        m.remove(token);
+                    }
                 }
                 _ => {}
             }
-            live.clear();
-            for ((_, p), t) in &self.live {
-                live.entry(p.clone()).or_default().push(t.clone());
+            for p in grown {
+                let n = self.live.get(&p).map_or(0, BTreeMap::len);
+                match place_max.get_mut(&*p) {
+                    Some(m) => *m = (*m).max(n),
+                    None => {
+                        place_max.insert(p.to_string(), n);
+                    }
+                }
             }
-            for (p, ts) in &live {
-                let m = place_max.entry(p.to_string()).or_insert(0);
-                *m = (*m).max(ts.len());
-            }
+            let live = &self.live;
             let moment = Moment {
                 now: e.t,
                 firing,
                 dropped_full,
-                live: &live,
+                live,
                 seen: &self.seen,
             };
             for (k, p) in props.iter().enumerate() {
@@ -225,8 +251,11 @@ pub struct Stats {
     pub transitions: u64,
     pub merged: u64,
     pub terminal: u64,
-    /// The exploration hit `states_max` and stopped: properties hold on what was explored.
+    /// The exploration stopped before it was complete (at `states_max`, or when the progress
+    /// callback said so): nothing is proven, only violations found are real.
     pub truncated: bool,
+    /// What stopped it: "states-max" or "asked" (the caller's limit, e.g. of time).
+    pub stopped_by: Option<String>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -242,8 +271,8 @@ pub struct Outcome {
     pub reduction: Reduction,
 }
 
-/// A callback shown the statistics as the exploration goes.
-type Progress<'a> = Box<dyn FnMut(&Stats) + 'a>;
+/// A callback shown the statistics as the exploration goes; it returns false to stop it.
+type Progress<'a> = Box<dyn FnMut(&Stats) -> bool + 'a>;
 
 pub struct Explorer<'a> {
     spec: &'a NetSpec,
@@ -426,8 +455,9 @@ impl<'a> Explorer<'a> {
         }
     }
 
-    /// Called every 10,000 states.
-    pub fn on_progress(&mut self, f: impl FnMut(&Stats) + 'a) {
+    /// Called every 1,000 states; returning false stops the exploration there (a time limit:
+    /// the crate reads no clock itself), which is then partial.
+    pub fn on_progress(&mut self, f: impl FnMut(&Stats) -> bool + 'a) {
         self.progress = Some(Box::new(f));
     }
 
@@ -465,6 +495,7 @@ impl<'a> Explorer<'a> {
         while let Some(node) = stack.pop() {
             if self.out.stats.states >= self.states_max {
                 self.out.stats.truncated = true;
+                self.out.stats.stopped_by = Some("states-max".into());
                 break;
             }
             if self.reduction.merge {
@@ -475,9 +506,13 @@ impl<'a> Explorer<'a> {
                 }
             }
             self.out.stats.states += 1;
-            if self.out.stats.states.is_multiple_of(10_000) {
+            if self.out.stats.states.is_multiple_of(1_000) {
                 if let Some(p) = self.progress.as_mut() {
-                    p(&self.out.stats);
+                    if !p(&self.out.stats) {
+                        self.out.stats.truncated = true;
+                        self.out.stats.stopped_by = Some("asked".into());
+                        break;
+                    }
                 }
             }
             self.expand(node, &mut stack)?;

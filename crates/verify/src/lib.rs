@@ -70,7 +70,7 @@ pub fn verify(
         .iter()
         .map(|p| property(p, space, spec))
         .collect::<Result<Vec<_>, _>>()?;
-    let grid = timing::grid(spec, space)?;
+    let grid = timing::grid(spec, space, &props)?;
     Explorer::new(spec, space, grid, props, reduction, states_max).run()
 }
 

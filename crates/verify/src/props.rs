@@ -17,7 +17,8 @@
 //!                                      it produced a LABEL token while an OTHER token was
 //!                                      live within SECONDS (expiry rule) of its evidence, or
 //!                                      with an OTHER among its ancestors
-//!           | full()                   a token was dropped because its place was full
+//!           | full()                   a bound was hit: a token dropped at a full place, a
+//!                                      firing held back by one, or an engine bound (steps_max)
 //! ```
 //!
 //! `never F`: F holds after no event. `always F`: F holds after every event.
@@ -112,15 +113,41 @@ pub struct Property {
     pub formula: Formula,
 }
 
+impl Property {
+    /// Every time constant the property compares with, in microseconds: they join the
+    /// quantum (`timing::grid`), or a bound between two grid points would be decided wrongly
+    /// (issue 18: `unsync(CandidateTarget, expiry, 3.6) && !unsync(CandidateTarget, expiry,
+    /// 3.9)` "held" on a quantum of 1 s while a spread of 3.8 s is reachable).
+    pub fn constants(&self) -> Vec<i64> {
+        fn walk(f: &Formula, out: &mut Vec<i64>) {
+            match f {
+                Formula::Atom(Atom::Unsync { rule, .. }) => out.push(rule.bound().0),
+                Formula::Atom(Atom::Conflict { ths, .. }) => out.push(ths.0),
+                Formula::Atom(_) => {}
+                Formula::Not(f) => walk(f, out),
+                Formula::And(a, b) | Formula::Or(a, b) => {
+                    walk(a, out);
+                    walk(b, out);
+                }
+            }
+        }
+        let mut out = Vec::new();
+        walk(&self.formula, &mut out);
+        out
+    }
+}
+
 /// What one event looks like to a property.
 #[derive(Debug)]
 pub struct Moment<'a> {
     pub now: Time,
     /// The firing of this event: transition, bound tokens, produced tokens, its own window.
     pub firing: Option<&'a tbcspn::Firing>,
+    /// A bound was hit: an input dropped at a full place, a firing held back by one, or a
+    /// named engine bound (`steps_max`, a search budget).
     pub dropped_full: bool,
     /// Live tokens after the event, by place.
-    pub live: &'a HashMap<Arc<str>, Vec<Arc<Token>>>,
+    pub live: &'a HashMap<Arc<str>, std::collections::BTreeMap<TokenId, Arc<Token>>>,
     /// Every token seen on the path, for provenance.
     pub seen: &'a HashMap<TokenId, Arc<Token>>,
 }
@@ -169,7 +196,7 @@ impl Atom {
         };
         match self {
             Atom::Count { place, cmp, n } => {
-                let c = m.live.get(place.as_str()).map_or(0, Vec::len);
+                let c = m.live.get(place.as_str()).map_or(0, |ts| ts.len());
                 match cmp {
                     Cmp::Lt => c < *n,
                     Cmp::Le => c <= *n,
@@ -209,7 +236,7 @@ impl Atom {
             Atom::Conflict { label, other, ths } => {
                 produced().filter(|t| t.label() == label).any(|t| {
                     let evidence = bound();
-                    let near = m.live.values().flatten().any(|o| {
+                    let near = m.live.values().flat_map(|ts| ts.values()).any(|o| {
                         o.label() == other
                             && evidence
                                 .iter()
@@ -350,12 +377,21 @@ enum Tok {
     Sym(&'static str),
 }
 
-fn lex(text: &str) -> Result<Vec<Tok>, String> {
+/// How deeply a property may nest `(` and `!`, and how many atoms it may hold: the parser
+/// and the evaluation recurse once a level, so a property of 10,000 nested parentheses
+/// overflowed the stack.
+pub const MAX_DEPTH: usize = 64;
+pub const MAX_ATOMS: usize = 512;
+
+/// The tokens of `text`, each with the character offset it starts at.
+fn lex(text: &str) -> Result<(Vec<Tok>, Vec<usize>), String> {
     let mut out = Vec::new();
+    let mut at = Vec::new();
     let c: Vec<char> = text.chars().collect();
     let mut i = 0;
     while i < c.len() {
         let ch = c[i];
+        let start = i;
         if ch.is_whitespace() {
             i += 1;
         } else if ch.is_ascii_alphabetic() || ch == '_' {
@@ -398,13 +434,18 @@ fn lex(text: &str) -> Result<Vec<Tok>, String> {
                 i += 1;
             }
         }
+        at.resize(out.len(), start);
     }
-    Ok(out)
+    Ok((out, at))
 }
 
 struct Parser {
     toks: Vec<Tok>,
+    /// The character offset of each token.
+    offsets: Vec<usize>,
     at: usize,
+    depth: usize,
+    atoms: usize,
 }
 
 impl Parser {
@@ -451,19 +492,28 @@ impl Parser {
         Ok(f)
     }
     fn unary(&mut self) -> Result<Formula, String> {
-        match self.peek() {
-            Some(Tok::Sym("!")) => {
-                self.next();
-                Ok(Formula::Not(Box::new(self.unary()?)))
+        let here = self.offsets.get(self.at).copied().unwrap_or(0);
+        if matches!(self.peek(), Some(Tok::Sym("!" | "("))) {
+            if self.depth >= MAX_DEPTH {
+                return Err(format!(
+                    "nested more than {MAX_DEPTH} deep (at character {here})"
+                ));
             }
-            Some(Tok::Sym("(")) => {
-                self.next();
-                let f = self.formula()?;
-                self.sym(")")?;
-                Ok(f)
-            }
-            _ => Ok(Formula::Atom(self.atom()?)),
+            self.depth += 1;
+            let f = match self.next() {
+                Some(Tok::Sym("!")) => self.unary().map(|f| Formula::Not(Box::new(f))),
+                _ => self.formula().and_then(|f| self.sym(")").map(|()| f)),
+            };
+            self.depth -= 1;
+            return f;
         }
+        self.atoms += 1;
+        if self.atoms > MAX_ATOMS {
+            return Err(format!(
+                "more than {MAX_ATOMS} atoms (at character {here}): split the property"
+            ));
+        }
+        Ok(Formula::Atom(self.atom()?))
     }
     fn atom(&mut self) -> Result<Atom, String> {
         let name = self.ident()?;
@@ -550,8 +600,14 @@ pub fn parse(text: &str) -> Result<Property, VerifyError> {
         text: text.to_string(),
         why,
     };
-    let toks = lex(text).map_err(bad)?;
-    let mut p = Parser { toks, at: 0 };
+    let (toks, offsets) = lex(text).map_err(bad)?;
+    let mut p = Parser {
+        toks,
+        offsets,
+        at: 0,
+        depth: 0,
+        atoms: 0,
+    };
     let mode = match p.next() {
         Some(Tok::Ident(m)) if m == "never" => Mode::Never,
         Some(Tok::Ident(m)) if m == "always" => Mode::Always,
@@ -601,5 +657,32 @@ mod tests {
                 "{bad}"
             );
         }
+    }
+
+    /// Issue 18: a property of 10,000 nested parentheses overflowed the stack of `verify`.
+    /// Depth and size are bounded, with the place of the excess named.
+    #[test]
+    fn deep_or_huge_properties_are_located_errors_not_crashes() {
+        let why = |text: &str| match parse(text) {
+            Err(VerifyError::Property { why, .. }) => why,
+            other => panic!("expected an error, got {:?}", other.map(|p| p.name)),
+        };
+        let deep = format!(
+            "never {}produced(X){}",
+            "(".repeat(10_000),
+            ")".repeat(10_000)
+        );
+        assert!(
+            why(&deep).contains("nested more than 64 deep (at character 70)"),
+            "{}",
+            why(&deep)
+        );
+        let nots = format!("never {}produced(X)", "!".repeat(10_000));
+        assert!(why(&nots).contains("nested more than 64"));
+        let wide = format!("never {}", vec!["produced(X)"; 1_000].join(" || "));
+        assert!(why(&wide).contains("more than 512 atoms"), "{}", why(&wide));
+        let fine = format!("never {}produced(X){}", "(".repeat(64), ")".repeat(64));
+        assert!(parse(&fine).is_ok());
+        assert!(parse(&format!("never {}", vec!["produced(X)"; 512].join(" && "))).is_ok());
     }
 }

@@ -10,8 +10,9 @@
 //! engine makes is between two event instants `x_i, x_j` (arrivals) of the form
 //! `x_j − x_i ⋈ c` with `⋈ ∈ {<, ≤}` and `c` a sum of TTLs, ages and window bounds.
 //!
-//! **The quantum.** Let `q` be the greatest common divisor of every such constant and of
-//! every class bound of the input space. Measured in `q`, all constants are integers.
+//! **The quantum.** Let `q` be the greatest common divisor of every such constant, of
+//! every class bound of the input space, and of every time constant of the properties checked
+//! (a property comparing a spread with `c` is one more comparison `x_j − x_i ⋈ c`). Measured in `q`, all constants are integers.
 //!
 //! **Regions.** For integer `c`, whether `x_j − x_i ≤ c` (or `< c`) holds is decided by
 //! `⌊x_j⌋ − ⌊x_i⌋` and by the order of the fractional parts `{x_i}`, `{x_j}`: with
@@ -31,9 +32,14 @@
 //! instant.
 //!
 //! **What it does not cover**, and refuses with [`crate::VerifyError::Timing`]: an
-//! expression that reads a token's `t` or `ttl` (a guard comparing a time with a literal
-//! breaks the difference form), and an output whose TTL is an expression.
+//! expression that reads a token's time in any form, its `t`, `ttl` or `expiry` (a guard
+//! comparing a time with a literal breaks the difference form: `g.expiry > 41.4 &&
+//! g.expiry < 41.45` holds on a sliver of one quantum, which no grid point need fall in), found
+//! in the parsed expression by `netspec::reads_time` (a field of those names read from a
+//! payload is data, not time; an expression that does not parse counts as reading time), and
+//! an output whose TTL is an expression.
 
+use crate::props::Property;
 use crate::space::Space;
 use crate::VerifyError;
 use netspec::NetSpec;
@@ -58,26 +64,9 @@ fn gcd(a: i64, b: i64) -> i64 {
     }
 }
 
-fn reads_time(expr: &str) -> bool {
-    let b = expr.as_bytes();
-    let mut i = 0;
-    while let Some(k) = expr[i..].find('.') {
-        let at = i + k + 1;
-        let word: String = expr[at..]
-            .chars()
-            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
-            .collect();
-        let before_ok = at >= 2 && (b[at - 2].is_ascii_alphanumeric() || b[at - 2] == b'_');
-        if before_ok && (word == "t" || word == "ttl") {
-            return true;
-        }
-        i = at;
-    }
-    false
-}
-
-/// The grid for `spec` over `space`, or why the abstraction does not cover this net.
-pub fn grid(spec: &NetSpec, space: &Space) -> Result<Grid, VerifyError> {
+/// The grid for `spec` over `space` and the properties to be checked on it (their time
+/// constants join the quantum), or why the abstraction does not cover this net.
+pub fn grid(spec: &NetSpec, space: &Space, properties: &[Property]) -> Result<Grid, VerifyError> {
     let refuse = |transition: &str, why: String| VerifyError::Timing {
         transition: transition.to_string(),
         why,
@@ -108,10 +97,10 @@ pub fn grid(spec: &NetSpec, space: &Space) -> Result<Grid, VerifyError> {
                 }
             }
         }
-        if let Some(e) = exprs.iter().find(|e| reads_time(e)) {
+        if let Some(e) = exprs.iter().find(|e| netspec::reads_time(e)) {
             return Err(refuse(
                 &t.name,
-                format!("`{e}` reads a token's time (`.t` or `.ttl`)"),
+                format!("`{e}` reads a token's time (its `t`, `ttl` or `expiry`)"),
             ));
         }
         match t.window {
@@ -120,6 +109,7 @@ pub fn grid(spec: &NetSpec, space: &Space) -> Result<Grid, VerifyError> {
             None => {}
         }
     }
+    constants.extend(properties.iter().flat_map(Property::constants));
     for i in &space.inputs {
         constants.push(i.draft.ttl.0);
         constants.push(i.age.0);
@@ -164,13 +154,23 @@ pub fn grid(spec: &NetSpec, space: &Space) -> Result<Grid, VerifyError> {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-
+    /// Issue 18: `.expiry` was not seen as a read of time, and a guard
+    /// `g.expiry > 41.4 && g.expiry < 41.45` made `never produced(X)` "hold" while a run in
+    /// the input class produced X. Reads are found in the parsed expression, in any form.
     #[test]
     fn time_reads_are_found_and_payload_fields_named_t_are_not_confused() {
+        use netspec::reads_time;
         assert!(reads_time("a.t - b.t <= 5.0"));
         assert!(reads_time("x.ttl > 3.0"));
+        assert!(reads_time("g.expiry > 41.4 && g.expiry < 41.45"));
+        assert!(reads_time("(g).expiry > 1.0"));
+        assert!(reads_time("max(a.confidence, b . t) > 1.0"));
+        assert!(reads_time("[g.expiry][0] > 1.0"));
+        assert!(reads_time("{\"k\": g.ttl}.k > 1.0"));
+        assert!(reads_time("this does not parse ((("));
         assert!(!reads_time("a.payload.track_id == b.payload.track_id"));
+        assert!(!reads_time("a.payload.t == b.payload.ttl"));
+        assert!(!reads_time("a.payload[\"t\"] > 1.0"));
         assert!(!reads_time("3.5 + 1.0 > 2.0"));
     }
 

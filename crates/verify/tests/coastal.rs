@@ -137,3 +137,69 @@ fn a_net_that_cannot_reach_its_mission_fails_the_happy_path() {
     let replayed = verify::replay(&spec, &space, &["happy-path".into()], &lines).expect("replays");
     assert_eq!(replayed.len(), 1, "{replayed:?}");
 }
+
+/// Issue 18: constants in properties were not folded into the quantum, so
+/// `unsync(CandidateTarget, expiry, 3.6) && !unsync(CandidateTarget, expiry, 3.9)` "held" on
+/// the shipped net, yet an RF report at 13.8 s gives a spread of 3.8 s. The property's
+/// constants join the quantum, the violation is found, and its schedule replays to it.
+#[test]
+fn a_property_constant_between_grid_points_is_decided_right() {
+    let space = space();
+    let spec = net("nets/coastal.toml");
+    let p = "never unsync(CandidateTarget, expiry, 3.6) && !unsync(CandidateTarget, expiry, 3.9)"
+        .to_string();
+    // The constants make the quantum 0.1 s, ten times finer: the space is far larger, and a
+    // violation found on the way is enough (only "holds" needs the whole space).
+    let out = verify::verify(
+        &spec,
+        &space,
+        std::slice::from_ref(&p),
+        Reduction::ALL,
+        300_000,
+    )
+    .expect("explores");
+    assert!((out.quantum_s - 0.1).abs() < 1e-9, "{}", out.quantum_s);
+    let v = out
+        .violations
+        .first()
+        .unwrap_or_else(|| panic!("a spread in (3.6, 3.9] is reachable: {:?}", out.stats));
+    let lines = verify::schedule_lines(&space, &v.schedule);
+    let again = verify::replay(&spec, &space, &[p], &lines).expect("replays");
+    assert!(
+        !again.is_empty(),
+        "the counterexample replays to the violation:\n{lines}"
+    );
+}
+
+/// Issue 18: the timing check refused `.t` and `.ttl` but not `.expiry`, and a guard
+/// `g.expiry > 41.4 && g.expiry < 41.45` made `never produced(X)` "hold" over 125,114 states
+/// while a run inside the input class produced X. Any read of a token's time is refused.
+#[test]
+fn a_guard_that_reads_expiry_is_refused_not_verified() {
+    let space = space();
+    for read in [
+        "r.expiry > 41.4 && r.expiry < 41.45",
+        "(r).t < 10.0",
+        "r.ttl >= 1.0",
+    ] {
+        let text = read_net_with_guard(read);
+        let spec = netspec::parse_net("expiry.toml", &text).expect("compiles");
+        match verify::verify(&spec, &space, &space.properties, Reduction::ALL, 1_000) {
+            Err(verify::VerifyError::Timing { transition, why }) => {
+                assert_eq!(transition, "t1_radar_suspicious", "{read}");
+                assert!(why.contains("reads a token's time"), "{read}: {why}");
+            }
+            other => panic!(
+                "{read}: expected a timing refusal, got {:?}",
+                other.map(|o| o.stats)
+            ),
+        }
+    }
+}
+
+fn read_net_with_guard(extra: &str) -> String {
+    let text = read("nets/coastal.toml");
+    let old = "r.payload.altitude_m >= 20.0 &&";
+    assert!(text.contains(old));
+    text.replacen(old, &format!("{extra} && {old}"), 1)
+}

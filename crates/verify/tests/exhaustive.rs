@@ -57,7 +57,7 @@ fn the_verifier_reaches_exactly_the_outcomes_of_every_engine_run() {
     let text = std::fs::read_to_string(root.join("nets/coastal.toml")).expect("net");
     let spec = netspec::parse_net("nets/coastal.toml", &text).expect("net");
     let space = verify::parse_space("small.toml", SPACE).expect("space");
-    let grid = verify::timing::grid(&spec, &space).expect("grid");
+    let grid = verify::timing::grid(&spec, &space, &[]).expect("grid");
     let end = Time(grid.instants.last().expect("instants").0 + grid.quantum);
     // Every input's choices: each grid instant it may arrive at, or never if optional.
     let choices: Vec<Vec<Option<Time>>> = space
