@@ -86,11 +86,13 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
         .filter(|s| s.is_finite() && *s >= 0.0)
         .map(std::time::Duration::from_secs_f64);
     explorer.on_progress(move |s| {
-        b.set_message(format!(
-            "{} states, {} merged, {} transitions",
-            s.states, s.merged, s.transitions
-        ));
-        b.tick();
+        if s.states.is_multiple_of(10_000) {
+            b.set_message(format!(
+                "{} states, {} merged, {} transitions",
+                s.states, s.merged, s.transitions
+            ));
+            b.tick();
+        }
         limit.is_none_or(|l| started.elapsed() < l)
     });
     let out = explorer.run().map_err(|e| anyhow!("{e}"))?;

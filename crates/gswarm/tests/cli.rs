@@ -668,3 +668,79 @@ fn a_simulator_mission_is_explained_down_to_the_sensor_reports() {
     assert!(v["authorisations"][0]["signature_verifies"].as_bool() == Some(true));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue 18: a pumping net hung `gswarm verify` (`--states-max 10` never took effect), and a
+/// partial run printed "holds" beside "PARTIAL". It stops at its bound, says UNKNOWN, and
+/// fails; and `--time-limit` stops it too.
+#[test]
+fn a_partial_verification_says_unknown_and_fails() {
+    let dir = std::env::temp_dir().join(format!("gswarm-pump-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let net = dir.join("pump.toml");
+    std::fs::write(
+        &net,
+        "[net]\nname = \"pump\"\n[[place]]\nname = \"obs\"\ntopics = [\"sensor/x\"]\n[[transition]]\nname = \"pump\"\ninputs = [{ place = \"obs\", var = \"o\" }]\n[[transition.output]]\nplace = \"obs\"\nlabel = \"X\"\nconfidence = 1.0\nttl_s = 10\n",
+    )
+    .expect("net");
+    let space = dir.join("space.toml");
+    std::fs::write(
+        &space,
+        "[space]\nname = \"two reports\"\n[[input]]\nname = \"x\"\nat = [[1, 20]]\ntoken = { label = \"X\", topics = [\"sensor/x\"], source = \"s/1\", confidence = 1.0, ttl_s = 10 }\n[[input]]\nname = \"y\"\nat = [[1, 20]]\noptional = true\ntoken = { label = \"X\", topics = [\"sensor/x\"], source = \"s/2\", confidence = 1.0, ttl_s = 10 }\n",
+    )
+    .expect("space");
+    let (n, s) = (net.display().to_string(), space.display().to_string());
+    let never = "never produced(Nothing)";
+    let (ok, out, err) = gswarm(&[
+        "verify",
+        &n,
+        "--inputs",
+        &s,
+        "--property",
+        never,
+        "--states-max",
+        "10",
+    ]);
+    assert!(!ok, "{out}{err}");
+    assert!(out.contains("PARTIAL: --states-max reached"), "{out}");
+    assert!(
+        out.contains(&format!("UNKNOWN   {never}")) && !out.contains("holds"),
+        "{out}"
+    );
+    assert!(err.contains("nothing is proven"), "{err}");
+    let (ok, out, _) = gswarm(&[
+        "verify",
+        &n,
+        "--inputs",
+        &s,
+        "--property",
+        never,
+        "--states-max",
+        "10",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
+    assert!(
+        !ok && v["holds"] == false && v["verdicts"][never] == "unknown",
+        "{out}"
+    );
+    assert!(
+        v["stats"]["states"].as_u64().is_some_and(|s| s <= 10),
+        "{out}"
+    );
+    let (ok, out, _) = gswarm(&[
+        "verify",
+        &n,
+        "--inputs",
+        &s,
+        "--property",
+        never,
+        "--time-limit",
+        "0",
+    ]);
+    assert!(
+        !ok && out.contains("PARTIAL: --time-limit reached"),
+        "{out}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -271,6 +271,11 @@ pub struct Outcome {
     pub reduction: Reduction,
 }
 
+/// The most firings one move may take (the engine's `steps_max` while exploring): a move that
+/// needs more is a pump, which `bounded` reports as soon as the engine stops it, and a
+/// pumping net's moves stay short enough for `--states-max` and a time limit to take effect.
+pub const STEPS_MAX: u64 = 10_000;
+
 /// A callback shown the statistics as the exploration goes; it returns false to stop it.
 type Progress<'a> = Box<dyn FnMut(&Stats) -> bool + 'a>;
 
@@ -455,8 +460,8 @@ impl<'a> Explorer<'a> {
         }
     }
 
-    /// Called every 1,000 states; returning false stops the exploration there (a time limit:
-    /// the crate reads no clock itself), which is then partial.
+    /// Called for every state explored; returning false stops the exploration there (a time
+    /// limit: the crate reads no clock itself), which is then partial.
     pub fn on_progress(&mut self, f: impl FnMut(&Stats) -> bool + 'a) {
         self.progress = Some(Box::new(f));
     }
@@ -467,6 +472,7 @@ impl<'a> Explorer<'a> {
             net,
             Config {
                 record_not_fired: false,
+                steps_max: STEPS_MAX,
                 ..Config::default()
             },
         )
@@ -506,13 +512,11 @@ impl<'a> Explorer<'a> {
                 }
             }
             self.out.stats.states += 1;
-            if self.out.stats.states.is_multiple_of(1_000) {
-                if let Some(p) = self.progress.as_mut() {
-                    if !p(&self.out.stats) {
-                        self.out.stats.truncated = true;
-                        self.out.stats.stopped_by = Some("asked".into());
-                        break;
-                    }
+            if let Some(p) = self.progress.as_mut() {
+                if !p(&self.out.stats) {
+                    self.out.stats.truncated = true;
+                    self.out.stats.stopped_by = Some("asked".into());
+                    break;
                 }
             }
             self.expand(node, &mut stack)?;

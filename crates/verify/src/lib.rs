@@ -152,6 +152,7 @@ pub fn replay(
         spec.build().map_err(VerifyError::Net)?,
         Config {
             record_not_fired: false,
+            steps_max: explore::STEPS_MAX,
             ..Config::default()
         },
     )
