@@ -15,7 +15,10 @@
 //!                                      the firing bound) spreads beyond that window
 //!           | conflict(LABEL, OTHER, SECONDS)
 //!                                      it produced a LABEL token while an OTHER token was
-//!                                      live within SECONDS (expiry rule) of its evidence, or
+//!                                      live in the window of the firing's binding (its key,
+//!                                      the expiry or, where the transition's window is by
+//!                                      creation, the creation time, within SECONDS of every
+//!                                      bound token's: the engine's windowed inhibitor), or
 //!                                      with an OTHER among its ancestors
 //!           | full()                   a bound was hit: a token dropped at a full place, a
 //!                                      firing held back by one, or an engine bound (steps_max)
@@ -234,14 +237,32 @@ impl Atom {
                 }
             }
             Atom::Conflict { label, other, ths } => {
+                // The engine's windowed-inhibitor rule (issue 18: the property flagged an
+                // OTHER within `ths` of *any* bound token, and so failed nets the engine ran
+                // as designed): OTHER conflicts when it lies in the window of the binding,
+                // its key within `ths` of every bound token's, the key being the creation
+                // time where the firing's window is by creation, else the expiry.
+                let by_creation = m
+                    .firing
+                    .and_then(|f| f.window())
+                    .is_some_and(|w| w.rule == "creation");
+                let key = |t: &Token| if by_creation { t.t() } else { t.expiry() };
+                let evidence = bound();
+                let lo = evidence.iter().map(|e| key(e)).max();
+                let hi = evidence.iter().map(|e| key(e)).min();
+                let in_window = |o: &Token| match (lo, hi) {
+                    (Some(lo), Some(hi)) => {
+                        key(o).0 >= lo.0.saturating_sub(ths.0)
+                            && key(o).0 <= hi.0.saturating_add(ths.0)
+                    }
+                    _ => false,
+                };
                 produced().filter(|t| t.label() == label).any(|t| {
-                    let evidence = bound();
-                    let near = m.live.values().flat_map(|ts| ts.values()).any(|o| {
-                        o.label() == other
-                            && evidence
-                                .iter()
-                                .any(|e| o.expiry().distance(e.expiry()) <= *ths)
-                    });
+                    let near = m
+                        .live
+                        .values()
+                        .flat_map(|ts| ts.values())
+                        .any(|o| o.label() == other && in_window(o));
                     near || ancestors(t, m.seen).iter().any(|a| a.label() == other)
                 })
             }

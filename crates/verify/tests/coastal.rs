@@ -203,3 +203,34 @@ fn read_net_with_guard(extra: &str) -> String {
     assert!(text.contains(old));
     text.replacen(old, &format!("{extra} && {old}"), 1)
 }
+
+/// Issue 18: `coherent` flagged a civilian token within `ths` of *any* evidence token, while
+/// the engine's windowed inhibitor blocks only a token in the window of the binding. With the
+/// civilian class moved to [5, 15] the property failed on a net the engine ran as designed;
+/// it now follows the engine's rule, and still catches a net without the inhibitor.
+#[test]
+fn coherent_follows_the_engines_inhibitor_rule() {
+    let text = read("verify/coastal.toml");
+    let old = "name = \"civilian\"\nat = [[10, 15]]";
+    assert!(text.contains(old));
+    let moved = text.replace(old, "name = \"civilian\"\nat = [[5, 15]]");
+    let space = verify::parse_space("moved.toml", &moved).expect("space");
+    let coherent = ["coherent".to_string()];
+    let out = verify::verify(
+        &net("nets/coastal.toml"),
+        &space,
+        &coherent,
+        Reduction::ALL,
+        5_000_000,
+    )
+    .expect("explores");
+    assert!(!out.stats.truncated, "{:?}", out.stats);
+    assert!(out.violations.is_empty(), "{:#?}", out.violations);
+    let broken = net("verify/broken/no-civilian-inhibitor.toml");
+    let out =
+        verify::verify(&broken, &space, &coherent, Reduction::ALL, 5_000_000).expect("explores");
+    assert!(
+        out.violations.iter().any(|v| v.property == "coherent"),
+        "the net without its inhibitor is still caught"
+    );
+}
