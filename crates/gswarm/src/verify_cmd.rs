@@ -107,9 +107,16 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                 v.property
                     .replace(|c: char| !c.is_ascii_alphanumeric() && c != '-', "_")
             ));
-            std::fs::write(&f, verify::schedule_lines(&space, &v.schedule))
-                .with_context(|| f.display().to_string())?;
-            files.push(f);
+            let (lines, registry) = counterexample(&spec, &space, v)?;
+            std::fs::write(&f, lines).with_context(|| f.display().to_string())?;
+            let r = registry
+                .map(|text| -> Result<PathBuf> {
+                    let r = f.with_extension("registry.toml");
+                    std::fs::write(&r, text).with_context(|| r.display().to_string())?;
+                    Ok(r)
+                })
+                .transpose()?;
+            files.push((f, r));
         }
     }
     if a.json {
@@ -196,12 +203,15 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                 }
             )?;
         }
-        for f in &files {
+        for (f, r) in &files {
             outln!(
-                "counterexample: {} (replay: gswarm run --net {} --events {})",
+                "counterexample: {} (replay: gswarm run --net {} --events {}{})",
                 f.display(),
                 a.net.display(),
-                f.display()
+                f.display(),
+                r.as_ref()
+                    .map(|r| format!(" --registry {}", r.display()))
+                    .unwrap_or_default()
             )?;
         }
         if a.structure {
@@ -280,4 +290,107 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// A counterexample as input lines that `gswarm run` replays through its real gate: each
+/// authorisation the explorer's model signed for a subject is signed for real, for that
+/// subject as the run will see it (its id and evidence digest), by a key made for this
+/// counterexample alone; with the registry (TOML) that trusts the key, when there was one.
+/// The key's secret is not kept: the counterexample needs no more signatures.
+fn counterexample(
+    spec: &netspec::NetSpec,
+    space: &verify::Space,
+    v: &verify::Violation,
+) -> Result<(String, Option<String>)> {
+    let deliveries = verify::deliveries(spec, space, &v.schedule).map_err(|e| anyhow!("{e}"))?;
+    let deployment = scenario::deployment();
+    let text = |d: &tbcspn::TokenDraft, k: &str| match d.payload.get(k) {
+        Some(tbcspn::Value::Str(s)) => s.to_string(),
+        _ => String::new(),
+    };
+    let authorities: Vec<&tbcspn::TokenDraft> = deliveries
+        .iter()
+        .map(|(_, d)| d)
+        .filter(|d| spec.authority_for(&d.head.topics).is_some())
+        .collect();
+    let end = v
+        .schedule
+        .iter()
+        .map(|m| match m {
+            verify::Move::Deliver { at, .. } => *at,
+            verify::Move::Tick { to } => *to,
+        })
+        .max()
+        .unwrap_or(tbcspn::Time::ZERO);
+    let signer = if authorities.is_empty() {
+        None
+    } else {
+        let key = authority::Key::generate("counterexample", "verify/counterexample")
+            .map_err(|e| anyhow!("a key for the counterexample: {e}"))?;
+        let mut types: Vec<String> = authorities
+            .iter()
+            .map(|d| text(d, "mission_type"))
+            .collect();
+        types.sort();
+        types.dedup();
+        let types: Vec<&str> = types.iter().map(String::as_str).collect();
+        let until = tbcspn::Time(end.0.saturating_add(86_400_000_000));
+        let registry = authority::Registry {
+            keys: vec![key.registration(
+                &types,
+                None,
+                deployment.utc(tbcspn::Time::ZERO),
+                deployment.utc(until),
+            )],
+            ..authority::Registry::default()
+        };
+        Some((key, registry))
+    };
+    let mut lines = String::new();
+    for (n, (at, d)) in deliveries.into_iter().enumerate() {
+        let subject = match d.payload.get(tbcspn::SUBJECT_FIELD) {
+            Some(tbcspn::Value::Int(i)) => u64::try_from(*i).ok(),
+            _ => None,
+        };
+        let signed = match (&signer, subject, spec.authority_for(&d.head.topics)) {
+            (Some((key, registry)), Some(subject), Some(_)) => {
+                let gate = authority::Gate::new(registry.clone(), deployment.clone());
+                let found = scenario::subject_at(spec, &lines, gate, at, tbcspn::TokenId(subject))
+                    .map_err(|e| anyhow!("{e}"))?;
+                match found {
+                    Some((token, evidence)) => {
+                        let expires = tbcspn::Time(at.0.saturating_add(d.ttl.0));
+                        let grant = authority::grant_for(
+                            &token,
+                            evidence,
+                            &deployment,
+                            &text(&d, "decision"),
+                            &text(&d, "mission_type"),
+                            &text(&d, "reason"),
+                            deployment.utc(at),
+                            deployment.utc(expires),
+                            &format!("counterexample/{n}"),
+                        );
+                        let topic = d.head.topics.first().map(|t| t.name.to_string());
+                        authority::sign_as(
+                            key,
+                            &grant,
+                            &d.head.label,
+                            topic.as_deref().unwrap_or_default(),
+                            Vec::new(),
+                        )
+                    }
+                    // The run does not see the subject the model signed for: left unsigned,
+                    // the gate refuses it, as the model's engine refused it.
+                    None => d,
+                }
+            }
+            _ => d,
+        };
+        lines.push_str(&netspec::draft_line(at, &signed));
+        lines.push('\n');
+    }
+    lines.push_str(&netspec::advance_line(end));
+    lines.push('\n');
+    Ok((lines, signer.map(|(_, r)| r.to_toml())))
 }

@@ -461,8 +461,8 @@ fn verify_holds_on_the_shipped_net_and_a_broken_nets_counterexample_replays_in_r
     assert!(v["stats"]["states"].as_u64().is_some_and(|s| s > 10_000));
     let dir = std::env::temp_dir().join(format!("gswarm-verify-{}", std::process::id()));
     // A broken net's counterexample replays in `gswarm run`: transition 3 without its window
-    // fuses radar and RF reports too far apart (an authorisation counterexample would not:
-    // the verifier's model signs for the subject, `run`'s gate wants a real signature).
+    // fuses radar and RF reports too far apart (one with an authorisation replays too, signed
+    // for the counterexample: the next test).
     let broken = p("verify/broken/no-candidate-window.toml");
     let (ok, out, err) = gswarm(&[
         "verify",
@@ -741,6 +741,66 @@ fn a_partial_verification_says_unknown_and_fails() {
     assert!(
         !ok && out.contains("PARTIAL: --time-limit reached"),
         "{out}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 18: a counterexample with an authorisation did not replay: the verifier explores
+/// with a model of the gate, `gswarm run` wants a real signature, and the line was refused
+/// (`input_rejected`, exit 0, no violation). Each authorisation in a counterexample is now
+/// signed for its subject by a key made for it, with the registry written beside it, and the
+/// run reaches the same violation at the same instant; without that registry it is refused.
+#[test]
+fn a_counterexample_with_an_authorisation_replays_in_run_to_the_same_violation() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let p = |rel: &str| root.join(rel).display().to_string();
+    let dir = std::env::temp_dir().join(format!("gswarm-cx-auth-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let never = "never produced(InterceptMission)";
+    let (ok, out, _) = gswarm(&[
+        "verify",
+        &p("nets/coastal.toml"),
+        "--inputs",
+        &p("verify/coastal.toml"),
+        "--property",
+        never,
+        "--counterexamples",
+        &dir.display().to_string(),
+        "--json",
+    ]);
+    assert!(!ok);
+    let v: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
+    let at = v["violations"][0]["at_s"].as_f64().expect("a violation");
+    let cx = dir.join("never_produced_InterceptMission_.jsonl");
+    let registry = cx.with_extension("registry.toml");
+    assert!(std::fs::read_to_string(&cx)
+        .expect("cx")
+        .contains("\"signature\""));
+    let net = p("nets/coastal.toml");
+    let formed = |extra: &[&str]| {
+        let mut args = vec!["run", "--net", &net];
+        let c = cx.display().to_string();
+        args.extend(["--events", &c, "--json"]);
+        args.extend(extra);
+        let (ok, out, err) = gswarm(&args);
+        assert!(ok, "{err}");
+        out.lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .filter(|e| e["kind"] == "fired" && e["transition"] == "t6_mission_release")
+            .filter_map(|e| e["t"].as_f64())
+            .collect::<Vec<f64>>()
+    };
+    let r = registry.display().to_string();
+    let times = formed(&["--registry", &r]);
+    assert_eq!(times.len(), 1, "one InterceptMission");
+    assert!(
+        (times[0] - at).abs() < 1e-9,
+        "at {} as the verifier said ({at})",
+        times[0]
+    );
+    assert!(
+        formed(&[]).is_empty(),
+        "the built-in registry does not know the counterexample's key"
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -97,6 +97,43 @@ pub fn schedule_lines(space: &Space, schedule: &[Move]) -> String {
     out
 }
 
+/// The schedule's deliveries as the explorer made them: each input as it arrived, an input
+/// bound for an authority place bound to the subject the model signed it for
+/// ([`model_authority::bind`]). Whoever writes the schedule for a real gate signs each of
+/// those for real (`gswarm verify --counterexamples` does, with a key made for it).
+pub fn deliveries(
+    spec: &NetSpec,
+    space: &Space,
+    schedule: &[Move],
+) -> Result<Vec<(Time, tbcspn::TokenDraft)>, VerifyError> {
+    let mut engine = Engine::new(
+        spec.build().map_err(VerifyError::Net)?,
+        Config {
+            record_not_fired: false,
+            steps_max: explore::STEPS_MAX,
+            ..Config::default()
+        },
+    )
+    .with_authority(Box::new(model_authority::ModelAuthority));
+    let mut out = Vec::new();
+    for m in schedule {
+        match m {
+            Move::Deliver { at, input } => {
+                let Some(i) = space.inputs.get(*input) else {
+                    continue;
+                };
+                engine.advance(*at).map_err(VerifyError::Engine)?;
+                let d = model_authority::bind(spec, &engine, i.at(*at));
+                out.push((*at, d.clone()));
+                let _ = engine.inject(*at, d);
+            }
+            Move::Tick { to } => engine.advance(*to).map_err(VerifyError::Engine)?,
+        }
+        engine.take_events();
+    }
+    Ok(out)
+}
+
 /// A schedule as a timeline a person reads.
 pub fn timeline(space: &Space, v: &Violation) -> String {
     let mut out = format!(

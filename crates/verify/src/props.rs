@@ -30,8 +30,9 @@
 //!
 //! Built in (their parameters come from the input space):
 //! - `authorised`: no token of a mission label the net declares (`[[mission]]`) forms without
-//!   an approving decision among its ancestors: an outside token on a topic of one of the
-//!   net's declared authority places (`[[authority]]`) with `decision = "approve"`;
+//!   an approving decision among its ancestors (an outside token on a topic of one of the
+//!   net's declared authority places, `[[authority]]`, with `decision = "approve"`), nor
+//!   outside the window of the transition that forms it, where it has one;
 //! - `windows`: `never unsync(L, expiry, ths)` for every required window of the space, and
 //!   every firing within its own transition's declared window;
 //! - `coherent`: `never conflict(L, OTHER, ths)` for every conflict of the space;
@@ -219,16 +220,23 @@ impl Atom {
                     a.label() == ancestor && field.as_ref().is_none_or(|(f, v)| field_is(a, f, v))
                 })
             }),
+            // A mission formed outside its transition's window is not authorised either: the
+            // approval it binds was not given for the evidence it flies on.
             Atom::Unauthorised { missions, topics } => produced()
                 .filter(|t| missions.iter().any(|m| m == t.label()))
                 .any(|t| {
-                    !ancestors(t, m.seen).iter().any(|a| {
-                        a.provenance().is_empty()
-                            && a.topics()
-                                .iter()
-                                .any(|x| topics.iter().any(|y| &*x.name == y.as_str()))
-                            && field_is(a, "decision", "approve")
-                    })
+                    let outside = m
+                        .firing
+                        .and_then(|f| f.window())
+                        .is_some_and(|w| w.spread > w.bound);
+                    outside
+                        || !ancestors(t, m.seen).iter().any(|a| {
+                            a.provenance().is_empty()
+                                && a.topics()
+                                    .iter()
+                                    .any(|x| topics.iter().any(|y| &*x.name == y.as_str()))
+                                && field_is(a, "decision", "approve")
+                        })
                 }),
             Atom::Unsync { label, rule } => {
                 produced().any(|t| t.label() == label) && {
