@@ -38,6 +38,11 @@ pub struct VerifyArgs {
     /// One JSON object: statistics, outcomes, violations with their schedules.
     #[arg(long)]
     pub json: bool,
+    /// Mutation testing: verify the net's standard mutants (each arc, window, inhibitor and
+    /// guard operator, TTLs, priorities, self-loops) with the same properties, and report
+    /// which property killed each, with its counterexample, and the kill rate.
+    #[arg(long)]
+    pub mutants: bool,
 }
 
 pub fn verify(a: VerifyArgs) -> Result<()> {
@@ -97,6 +102,9 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
     });
     let out = explorer.run().map_err(|e| anyhow!("{e}"))?;
     bar.finish_and_clear();
+    if a.mutants {
+        return mutation_report(&a, &net_text, &space, &properties, &out);
+    }
     let secs = started.elapsed().as_secs_f64();
     let mut files = Vec::new();
     if let Some(dir) = &a.counterexamples {
@@ -393,4 +401,105 @@ fn counterexample(
     lines.push_str(&netspec::advance_line(end));
     lines.push('\n');
     Ok((lines, signer.map(|(_, r)| r.to_toml())))
+}
+
+/// `gswarm verify --mutants`: every standard mutant of the net, verified as the net was.
+fn mutation_report(
+    a: &VerifyArgs,
+    net_text: &str,
+    space: &verify::Space,
+    properties: &[String],
+    original: &verify::Outcome,
+) -> Result<()> {
+    use verify::mutants::{judge, mutants, MutantResult, Verdict};
+    if !original.violations.is_empty() || original.stats.truncated {
+        return Err(anyhow!(
+            "the net itself does not verify completely: mutation testing needs a net whose properties hold"
+        ));
+    }
+    let all = mutants(net_text);
+    let bar = indicatif::ProgressBar::new(all.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} mutants {elapsed} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    if a.json {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let started = std::time::Instant::now();
+    let mut results = Vec::new();
+    for m in &all {
+        bar.set_message(m.name.clone());
+        let verdict = judge(m, space, properties, original, a.states_max);
+        results.push(MutantResult {
+            name: m.name.clone(),
+            verdict,
+        });
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let count = |f: fn(&Verdict) -> bool| results.iter().filter(|r| f(&r.verdict)).count();
+    let killed = count(|v| matches!(v, Verdict::Killed { .. }));
+    let survived = count(|v| matches!(v, Verdict::Survived { .. }));
+    let unknown = count(|v| matches!(v, Verdict::Unknown));
+    let equivalent = count(|v| matches!(v, Verdict::Equivalent));
+    let stillborn = count(|v| matches!(v, Verdict::Stillborn { .. }));
+    let judged = killed + survived + unknown;
+    let rate = if judged == 0 {
+        0.0
+    } else {
+        killed as f64 / judged as f64
+    };
+    if let Some(dir) = &a.counterexamples {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+        for (k, r) in results.iter().enumerate() {
+            if let Verdict::Killed { violation, .. } = &r.verdict {
+                let f = dir.join(format!("mutant-{:03}.jsonl", k + 1));
+                std::fs::write(&f, verify::schedule_lines(space, &violation.schedule))
+                    .with_context(|| f.display().to_string())?;
+            }
+        }
+    }
+    let secs = started.elapsed().as_secs_f64();
+    if a.json {
+        outln!(
+            "{}",
+            serde_json::json!({
+                "mutants": results, "killed": killed, "survived": survived, "unknown": unknown,
+                "equivalent": equivalent, "stillborn": stillborn, "kill_rate": rate,
+                "seconds": secs,
+            })
+        )?;
+    } else {
+        for (k, r) in results.iter().enumerate() {
+            let what = match &r.verdict {
+                Verdict::Killed {
+                    property,
+                    violation,
+                } => format!(
+                    "killed by {property} at {:.3} s",
+                    violation.at.as_secs_f64()
+                ),
+                Verdict::Equivalent => "equivalent (same reachable outcomes)".into(),
+                Verdict::Survived { .. } => "SURVIVED".into(),
+                Verdict::Unknown => "unknown (states-max reached)".into(),
+                Verdict::Stillborn { why } => {
+                    format!("stillborn: {}", why.lines().next().unwrap_or_default())
+                }
+            };
+            outln!("  {:>3}  {:<62} {what}", k + 1, r.name)?;
+        }
+        outln!(
+            "{} mutants in {secs:.1} s: {killed} killed, {survived} survived, {unknown} unknown, {equivalent} equivalent, {stillborn} stillborn; kill rate {:.1}% of the {judged} non-equivalent",
+            results.len(),
+            100.0 * rate
+        )?;
+    }
+    if survived + unknown > 0 {
+        return Err(anyhow!(
+            "{} of {judged} non-equivalent mutants not killed",
+            survived + unknown
+        ));
+    }
+    Ok(())
 }

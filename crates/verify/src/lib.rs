@@ -14,6 +14,7 @@
 
 pub mod explore;
 pub mod model_authority;
+pub mod mutants;
 pub mod props;
 pub mod space;
 pub mod structure;
