@@ -7,9 +7,13 @@
 //! unary    := "!" unary | "(" formula ")" | atom
 //! atom     := count(PLACE) CMP INT     live tokens in a place        CMP: < <= == != >= >
 //!           | produced(LABEL)          this event produced a LABEL token
-//!           | lacks(LABEL, ANCESTOR [, FIELD = "VALUE"])
+//!           | lacks(LABEL, ANCESTOR [, FIELD = VALUE])
 //!                                      it produced a LABEL token none of whose ancestors is
-//!                                      an ANCESTOR (with that payload field)
+//!                                      an ANCESTOR (with that payload field; VALUE a
+//!                                      "string", true, false or a number)
+//!           | descends(LABEL, ANCESTOR [, FIELD = VALUE])
+//!                                      it produced a LABEL token with an ANCESTOR (with that
+//!                                      payload field) among its ancestors
 //!           | unsync(LABEL, expiry|creation, SECONDS)
 //!                                      it produced a LABEL token whose evidence (the tokens
 //!                                      the firing bound) spreads beyond that window
@@ -69,6 +73,13 @@ pub enum Atom {
         label: String,
     },
     Lacks {
+        label: String,
+        ancestor: String,
+        field: Option<(String, String)>,
+    },
+    /// A LABEL token formed with an ANCESTOR (whose field has the value, if given) among its
+    /// ancestors: evidence it must never rest on.
+    Descends {
         label: String,
         ancestor: String,
         field: Option<(String, String)>,
@@ -172,8 +183,16 @@ fn ancestors<'a>(t: &Token, seen: &'a HashMap<TokenId, Arc<Token>>) -> Vec<&'a A
     out
 }
 
+/// Whether the payload field `field` of `t` is `value`: a string equal to it, or a boolean
+/// or number whose text it is (`true`, `3`).
 fn field_is(t: &Token, field: &str, value: &str) -> bool {
-    matches!(t.payload().get(field), Some(Value::Str(s)) if &**s == value)
+    match t.payload().get(field) {
+        Some(Value::Str(s)) => &**s == value,
+        Some(Value::Bool(b)) => value == if *b { "true" } else { "false" },
+        Some(Value::Int(i)) => value.parse::<i64>().is_ok_and(|v| v == *i),
+        Some(Value::Float(x)) => value.parse::<f64>().is_ok_and(|v| v == *x),
+        _ => false,
+    }
 }
 
 fn spread(rule: &WindowRule, tokens: &[&Arc<Token>]) -> (Span, Span) {
@@ -211,6 +230,15 @@ impl Atom {
                 }
             }
             Atom::Produced { label } => produced().any(|t| t.label() == label),
+            Atom::Descends {
+                label,
+                ancestor,
+                field,
+            } => produced().filter(|t| t.label() == label).any(|t| {
+                ancestors(t, m.seen).iter().any(|a| {
+                    a.label() == ancestor && field.as_ref().is_none_or(|(f, v)| field_is(a, f, v))
+                })
+            }),
             Atom::Lacks {
                 label,
                 ancestor,
@@ -573,7 +601,7 @@ impl Parser {
             "produced" => Atom::Produced {
                 label: self.ident()?,
             },
-            "lacks" => {
+            "lacks" | "descends" => {
                 let label = self.ident()?;
                 self.sym(",")?;
                 let ancestor = self.ident()?;
@@ -583,15 +611,29 @@ impl Parser {
                     self.sym("=")?;
                     match self.next() {
                         Some(Tok::Str(v)) => Some((f, v)),
-                        other => return Err(format!("expected a string, found {other:?}")),
+                        Some(Tok::Ident(v)) if v == "true" || v == "false" => Some((f, v)),
+                        Some(Tok::Num(x)) => Some((f, x.to_string())),
+                        other => {
+                            return Err(format!(
+                                "expected a string, true, false or a number, found {other:?}"
+                            ))
+                        }
                     }
                 } else {
                     None
                 };
-                Atom::Lacks {
-                    label,
-                    ancestor,
-                    field,
+                if name == "lacks" {
+                    Atom::Lacks {
+                        label,
+                        ancestor,
+                        field,
+                    }
+                } else {
+                    Atom::Descends {
+                        label,
+                        ancestor,
+                        field,
+                    }
                 }
             }
             "unsync" => {

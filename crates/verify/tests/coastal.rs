@@ -234,3 +234,47 @@ fn coherent_follows_the_engines_inhibitor_rule() {
         "the net without its inhibitor is still caught"
     );
 }
+
+/// Issue 18: mutation testing. Three of the coastal net's standard mutants, judged as
+/// `gswarm verify --mutants` judges all of them: a dropped civilian inhibitor is killed by
+/// `coherent`, a dropped RF guard by the space's own `descends` property (a target resting on
+/// a civilian's Remote ID report), and a longer-lived dispatch task changes nothing the
+/// properties or the outcomes can see.
+#[test]
+fn mutants_of_the_coastal_net_are_killed_by_the_property_that_should_kill_them() {
+    use verify::mutants::{judge, mutants, Verdict};
+    let space = space();
+    let spec = net("nets/coastal.toml");
+    let original = verify::verify(&spec, &space, &space.properties, Reduction::ALL, 5_000_000)
+        .expect("explores");
+    let all = mutants(&read("nets/coastal.toml"));
+    assert!(all.len() > 50, "{}", all.len());
+    let verdict = |name: &str| {
+        let m = all
+            .iter()
+            .find(|m| m.name == name)
+            .unwrap_or_else(|| panic!("no mutant {name}"));
+        judge(m, &space, &space.properties, &original, 5_000_000)
+    };
+    match verdict("t3_candidate_target: inhibitor on civilian_traffic dropped") {
+        Verdict::Killed {
+            property,
+            violation,
+        } => {
+            assert_eq!(property, "coherent");
+            let lines = verify::schedule_lines(&space, &violation.schedule);
+            assert!(lines.contains("remote-id"), "{lines}");
+        }
+        other => panic!("{other:?}"),
+    }
+    match verdict("t2_rf_suspicious: guard dropped") {
+        Verdict::Killed { property, .. } => {
+            assert!(property.starts_with("never descends"), "{property}")
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(matches!(
+        verdict("t7_dispatch: TTL of its ugv_task output stretched tenfold"),
+        Verdict::Equivalent
+    ));
+}
