@@ -615,7 +615,12 @@ impl Cx<'_> {
     }
 
     fn line_col(&self, offset: usize) -> (usize, usize) {
-        let offset = offset.min(self.text.len());
+        // An offset from an expression's diagnostics may fall inside a character of the file
+        // (fuzzing found one after a multi-byte character): it names the character it is in.
+        let mut offset = offset.min(self.text.len());
+        while !self.text.is_char_boundary(offset) {
+            offset -= 1;
+        }
         let before = &self.text[..offset];
         let line = before.matches('\n').count() + 1;
         let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;

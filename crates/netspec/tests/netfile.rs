@@ -665,3 +665,18 @@ payload = {{ alt_m = "o.payload.alt_m", id = "o.payload.id + o.payload.id", pos 
         .unwrap_or(0);
     assert!(longest <= 65_536 + 2, "{longest}");
 }
+
+/// Found by the net-file fuzzer (issue 18): an expression error just after a multi-byte
+/// character (`r.conf�idence`) was reported at a byte offset inside that character, and
+/// locating it in the file panicked. It is a located error.
+#[test]
+fn an_error_after_a_multibyte_character_is_located_not_a_panic() {
+    let text = include_str!("../../../nets/coastal.toml").replacen(
+        "confidence = \"r.confidence * 0.9\"",
+        "confidence = \"r.conf\u{fffd}idence * 0.9\"",
+        1,
+    );
+    assert!(text.contains('\u{fffd}'));
+    let err = parse_net("mb.toml", &text).expect_err("an unknown field");
+    assert!(err.to_string().contains("mb.toml:"), "{err}");
+}
