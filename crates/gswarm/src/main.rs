@@ -1286,21 +1286,21 @@ fn audit(c: AuditCommand) -> Result<()> {
         AuditCommand::Entries { db, kind, json } => {
             files::existing(&db, FileKind::Store)?;
             let s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
-            let entries = s
-                .entries(kind.as_deref())
-                .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
-            for e in entries {
-                if json {
+            // Printed as read, a block at a time: a store larger than memory prints too.
+            s.each_entry(kind.as_deref(), |e| {
+                let printed = if json {
                     let body = serde_json::from_str::<serde_json::Value>(&e.body)
                         .unwrap_or(serde_json::Value::String(e.body));
                     outln!(
                         "{}",
                         serde_json::json!({"seq": e.seq, "kind": e.kind, "t_us": e.t_us, "body": body})
-                    )?;
+                    )
                 } else {
-                    outln!("{} {} {} {}", e.seq, e.t_us, e.kind, e.body)?;
-                }
-            }
+                    outln!("{} {} {} {}", e.seq, e.t_us, e.kind, e.body)
+                };
+                printed.map_err(|e| store::StoreError::Io(e.to_string()))
+            })
+            .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
             if let Err(b) = store::verify(&db, &store::Anchors::default()) {
                 bail!("{}: {b}", db.display());
             }

@@ -146,6 +146,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                 "quantum_s": out.quantum_s, "grid_instants": out.grid_instants,
                 "stats": out.stats, "seconds": secs,
                 "states_per_s": out.stats.states as f64 / secs.max(1e-9),
+                "collision_bound": out.stats.collision_bound(),
                 "holds": out.violations.is_empty() && !out.stats.truncated,
                 "verdicts": properties.iter().map(|p| {
                     let verdict = if out.violations.iter().any(|v| &v.property == p) {
@@ -184,6 +185,12 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                 None => "",
             }
         )?;
+        if out.reduction.merge {
+            outln!(
+                "visited states are kept as 128-bit hashes: the chance that two were merged wrongly is at most {:.1e}",
+                out.stats.collision_bound()
+            )?;
+        }
         for p in &properties {
             match out.violations.iter().find(|v| &v.property == p) {
                 // A partial exploration proves nothing: no "holds" beside "PARTIAL".

@@ -550,6 +550,62 @@ pub fn conjunct_equalities(src: &str) -> Vec<(Term, Term)> {
     out
 }
 
+/// True when `src` reads a token's `id` other than to bind a decision to its subject (one side
+/// of an `==` whose other side is a payload field, `a.payload.subject == th.id`), or cannot be
+/// read at all. The verifier merges states that differ only in token ids, which is sound only
+/// for expressions that compare ids with each other that way; `x.id == 3` is refused.
+pub fn reads_id(src: &str) -> bool {
+    fn payload_path(e: &IdedExpr) -> bool {
+        match &e.expr {
+            Expr::Select(s) => s.field == "payload" || payload_path(&s.operand),
+            _ => false,
+        }
+    }
+    fn id_select(e: &IdedExpr) -> bool {
+        matches!(&e.expr, Expr::Select(s) if s.field == "id" && !payload_path(&s.operand))
+    }
+    fn walk(e: &IdedExpr, depth: usize) -> bool {
+        if depth > MAX_DEPTH {
+            return true;
+        }
+        let d = depth + 1;
+        match &e.expr {
+            Expr::Select(s) => {
+                (s.field == "id" && !payload_path(&s.operand)) || walk(&s.operand, d)
+            }
+            Expr::Call(c) => {
+                if c.func_name == op::EQUALS {
+                    if let [a, b] = c.args.as_slice() {
+                        let binds =
+                            (id_select(a) && payload_path(b)) || (id_select(b) && payload_path(a));
+                        if binds {
+                            return false;
+                        }
+                    }
+                }
+                c.target.as_deref().is_some_and(|t| walk(t, d)) || c.args.iter().any(|a| walk(a, d))
+            }
+            Expr::List(l) => l.elements.iter().any(|x| walk(x, d)),
+            Expr::Map(m) => m.entries.iter().any(|x| match &x.expr {
+                EntryExpr::MapEntry(me) => walk(&me.key, d) || walk(&me.value, d),
+                EntryExpr::StructField(f) => walk(&f.value, d),
+            }),
+            Expr::Literal(_) | Expr::Ident(_) => false,
+            Expr::Comprehension(_) | Expr::Struct(_) | Expr::Unspecified => true,
+        }
+    }
+    if too_long(src).is_some() {
+        return true;
+    }
+    match cel::parser::Parser::new()
+        .max_recursion_depth(64)
+        .parse(src)
+    {
+        Ok(ast) => walk(&ast, 0),
+        Err(_) => true,
+    }
+}
+
 /// True when `src` may read a token's time: its `t`, `ttl` or `expiry` (a field of that name
 /// selected from anything but a payload), or when it cannot be read at all. The verifier's
 /// abstraction of time covers only the engine's own comparisons of instants, so it refuses a

@@ -13,7 +13,8 @@ mod inputs;
 
 pub use dot::to_dot;
 pub use expr::{
-    compile, reads_time, CompileError, Compiled, Ty, VarDecl, MAX_DEPTH, MAX_SOURCE, MAX_STRING, V,
+    compile, reads_id, reads_time, CompileError, Compiled, Ty, VarDecl, MAX_DEPTH, MAX_SOURCE,
+    MAX_STRING, V,
 };
 pub use inputs::{
     advance_line, draft_line, input_line, parse_inputs, text_from_bytes, Call, InputEvent,

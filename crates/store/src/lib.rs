@@ -591,23 +591,37 @@ impl Store {
     /// error: [`verify`] names the entry where it starts.
     pub fn entries(&self, kind: Option<&str>) -> Result<Vec<Entry>, StoreError> {
         let mut out = Vec::new();
+        self.each_entry(kind, |e| {
+            out.push(e);
+            Ok(())
+        })?;
+        Ok(out)
+    }
+
+    /// Calls `f` with every entry in order (optionally of one kind), one block in memory at a
+    /// time: a store of many large blocks is read without holding them all (outside testing,
+    /// issue 17: 40 rows of 66 kB, each a valid 16 MiB frame, took `audit entries` to 680 MB).
+    pub fn each_entry(
+        &self,
+        kind: Option<&str>,
+        mut f: impl FnMut(Entry) -> Result<(), StoreError>,
+    ) -> Result<(), StoreError> {
         for_each_block(&self.conn, |n, row| {
             let entries = block::open_block(row)
                 .map_err(|why| StoreError::NotAStore(format!("block {n}: {why}")))?;
-            out.extend(
-                entries
-                    .into_iter()
-                    .filter(|e| kind.is_none_or(|k| e.kind == k))
-                    .map(|e| Entry {
-                        seq: e.seq,
-                        kind: e.kind,
-                        t_us: e.t_us,
-                        body: e.body,
-                    }),
-            );
+            for e in entries
+                .into_iter()
+                .filter(|e| kind.is_none_or(|k| e.kind == k))
+            {
+                f(Entry {
+                    seq: e.seq,
+                    kind: e.kind,
+                    t_us: e.t_us,
+                    body: e.body,
+                })?;
+            }
             Ok::<_, StoreError>(())
-        })?;
-        Ok(out)
+        })
     }
 }
 

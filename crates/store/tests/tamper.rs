@@ -584,3 +584,29 @@ fn an_entry_too_large_is_refused_with_its_batch() {
     drop(s);
     assert_eq!(verify(&p, &none()).expect("verifies").entries, 21);
 }
+
+/// Outside testing (issue 17): `audit entries` held every decoded block at once, so a small
+/// file of many rows, each a valid 16 MiB frame, took it to 680 MB and then an abort. Entries
+/// are read one block at a time, in order, and an error from the caller stops the reading.
+#[test]
+fn entries_are_read_one_block_at_a_time_and_a_callers_error_stops_them() {
+    let p = fresh("each");
+    let s = Store::read(&p).expect("reads");
+    let mut seen = Vec::new();
+    s.each_entry(None, |e| {
+        seen.push(e.seq);
+        Ok(())
+    })
+    .expect("reads");
+    assert_eq!(seen, (1..=20).collect::<Vec<u64>>());
+    let mut n = 0;
+    let stopped = s.each_entry(Some("engine"), |_| {
+        n += 1;
+        if n == 7 {
+            Err(StoreError::Io("enough".into()))
+        } else {
+            Ok(())
+        }
+    });
+    assert!(matches!(stopped, Err(StoreError::Io(_))) && n == 7);
+}

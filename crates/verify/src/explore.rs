@@ -14,7 +14,12 @@
 //!   future depends on: the instant, the inputs to come, whether the path is still nominal
 //!   and has reached the goal, and every live token (place, label, payload, confidence,
 //!   times, and a digest of its ancestry, which provenance properties read), in id order,
-//!   without the ids themselves;
+//!   without the ids themselves. The key is kept as a 128-bit hash, not the state: two
+//!   different states with one hash would be merged and the second one's future left
+//!   unexplored. With `n` states explored the chance of any such collision is at most
+//!   `n² / 2¹²⁹` (the birthday bound, for a hash that behaves as random), which
+//!   [`Stats::collision_bound`] gives and `gswarm verify` prints: 3.6 × 10⁻³⁰ for the coastal
+//!   space's 49,231 states;
 //! - *symmetry*: copies of one input template (concurrent targets) are interchangeable: the
 //!   key is taken as the least over all permutations of the copies (their `#k` tags in
 //!   strings and their pending inputs), so `k` targets cost up to `k!` times less;
@@ -62,8 +67,17 @@ impl Reduction {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(tag = "move", rename_all = "snake_case")]
 pub enum Move {
-    Deliver { at: Time, input: usize },
-    Tick { to: Time },
+    /// An input arrives; an authority input is signed for the live subject with this id (the
+    /// explorer tries each live subject: a supervisor may sign for any of them).
+    Deliver {
+        at: Time,
+        input: usize,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        subject: Option<u64>,
+    },
+    Tick {
+        to: Time,
+    },
 }
 
 #[derive(Debug)]
@@ -258,6 +272,15 @@ pub struct Stats {
     pub stopped_by: Option<String>,
 }
 
+impl Stats {
+    /// The chance that two of the states explored shared a 128-bit key and were merged
+    /// wrongly: at most `n² / 2¹²⁹` (the birthday bound).
+    pub fn collision_bound(&self) -> f64 {
+        let n = self.states as f64;
+        n * n / 2f64.powi(129)
+    }
+}
+
 #[derive(Clone, Debug, Serialize)]
 pub struct Outcome {
     pub stats: Stats,
@@ -275,6 +298,21 @@ pub struct Outcome {
 /// needs more is a pump, which `bounded` reports as soon as the engine stops it, and a
 /// pumping net's moves stay short enough for `--states-max` and a time limit to take effect.
 pub const STEPS_MAX: u64 = 10_000;
+
+/// The engine every exploration, replay and counterexample runs on: `spec` built, with the
+/// explorer's configuration and the model of the gate. One place, so that what replays a
+/// schedule is exactly what explored it.
+pub fn model_engine(spec: &NetSpec) -> Result<Engine, crate::VerifyError> {
+    Ok(Engine::new(
+        spec.build().map_err(crate::VerifyError::Net)?,
+        Config {
+            record_not_fired: false,
+            steps_max: STEPS_MAX,
+            ..Config::default()
+        },
+    )
+    .with_authority(Box::new(crate::model_authority::ModelAuthority)))
+}
 
 /// A callback shown the statistics as the exploration goes; it returns false to stop it.
 type Progress<'a> = Box<dyn FnMut(&Stats) -> bool + 'a>;
@@ -467,16 +505,7 @@ impl<'a> Explorer<'a> {
     }
 
     pub fn run(mut self) -> Result<Outcome, crate::VerifyError> {
-        let net = self.spec.build().map_err(crate::VerifyError::Net)?;
-        let engine = Engine::new(
-            net,
-            Config {
-                record_not_fired: false,
-                steps_max: STEPS_MAX,
-                ..Config::default()
-            },
-        )
-        .with_authority(Box::new(crate::model_authority::ModelAuthority));
+        let engine = model_engine(self.spec)?;
         let all = if self.space.inputs.len() == 64 {
             u64::MAX
         } else {
@@ -543,23 +572,33 @@ impl<'a> Explorer<'a> {
                 }
             }
             let input = &self.space.inputs[i];
-            let mut child = node.clone();
-            child.pending &= !(1 << i);
-            child.last_now = Some(i);
-            let first = input.classes[0];
-            if !(input.nominal && first.lo <= now && now <= first.hi) {
-                child.nominal = false;
+            // Outside testing (issue 18): the model signed only for the lowest-id live
+            // subject, so "the approval released a mission for the other threat" was never
+            // explored; every live subject is a branch.
+            for (subject, draft) in
+                crate::model_authority::bindings(self.spec, &node.engine, input.at(now))
+            {
+                let mut child = node.clone();
+                child.pending &= !(1 << i);
+                child.last_now = Some(i);
+                let first = input.classes[0];
+                if !(input.nominal && first.lo <= now && now <= first.hi) {
+                    child.nominal = false;
+                }
+                child.trail = Some(Rc::new(Trail {
+                    mv: Move::Deliver {
+                        at: now,
+                        input: i,
+                        subject,
+                    },
+                    parent: node.trail.clone(),
+                }));
+                // A refused token (stale on arrival, no subscriber) is an event like any other.
+                let _ = child.engine.inject(now, draft);
+                self.observe(&mut child);
+                self.out.stats.transitions += 1;
+                stack.push(child);
             }
-            child.trail = Some(Rc::new(Trail {
-                mv: Move::Deliver { at: now, input: i },
-                parent: node.trail.clone(),
-            }));
-            // A refused token (stale on arrival, no subscriber) is an event like any other.
-            let draft = crate::model_authority::bind(self.spec, &child.engine, input.at(now));
-            let _ = child.engine.inject(now, draft);
-            self.observe(&mut child);
-            self.out.stats.transitions += 1;
-            stack.push(child);
         }
         // Time passes.
         let mandatory_due = |to: Time| {

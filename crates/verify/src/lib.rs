@@ -26,7 +26,7 @@ pub use space::{parse_space, Space};
 
 use netspec::NetSpec;
 use std::fmt;
-use tbcspn::{Config, Engine, Time};
+use tbcspn::Time;
 
 #[derive(Debug)]
 pub enum VerifyError {
@@ -83,9 +83,13 @@ pub fn schedule_lines(space: &Space, schedule: &[Move]) -> String {
     let mut end = Time::ZERO;
     for m in schedule {
         match m {
-            Move::Deliver { at, input } => {
+            Move::Deliver { at, input, subject } => {
                 if let Some(i) = space.inputs.get(*input) {
-                    out.push_str(&netspec::draft_line(*at, &i.at(*at)));
+                    let d = match subject {
+                        Some(s) => model_authority::signed_for(i.at(*at), *s),
+                        None => i.at(*at),
+                    };
+                    out.push_str(&netspec::draft_line(*at, &d));
                     out.push('\n');
                 }
                 end = end.max(*at);
@@ -107,24 +111,19 @@ pub fn deliveries(
     space: &Space,
     schedule: &[Move],
 ) -> Result<Vec<(Time, tbcspn::TokenDraft)>, VerifyError> {
-    let mut engine = Engine::new(
-        spec.build().map_err(VerifyError::Net)?,
-        Config {
-            record_not_fired: false,
-            steps_max: explore::STEPS_MAX,
-            ..Config::default()
-        },
-    )
-    .with_authority(Box::new(model_authority::ModelAuthority));
+    let mut engine = explore::model_engine(spec)?;
     let mut out = Vec::new();
     for m in schedule {
         match m {
-            Move::Deliver { at, input } => {
+            Move::Deliver { at, input, subject } => {
                 let Some(i) = space.inputs.get(*input) else {
                     continue;
                 };
                 engine.advance(*at).map_err(VerifyError::Engine)?;
-                let d = model_authority::bind(spec, &engine, i.at(*at));
+                let d = match subject {
+                    Some(s) => model_authority::signed_for(i.at(*at), *s),
+                    None => i.at(*at),
+                };
                 out.push((*at, d.clone()));
                 let _ = engine.inject(*at, d);
             }
@@ -144,7 +143,7 @@ pub fn timeline(space: &Space, v: &Violation) -> String {
         v.what
     );
     for m in &v.schedule {
-        if let Move::Deliver { at, input } = m {
+        if let Move::Deliver { at, input, .. } = m {
             if let Some(i) = space.inputs.get(*input) {
                 out.push_str(&format!(
                     "  {:>9.3} s  {:<14} {} ({})\n",
@@ -186,15 +185,7 @@ pub fn replay(
         .iter()
         .map(|p| property(p, space, spec))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut engine = Engine::new(
-        spec.build().map_err(VerifyError::Net)?,
-        Config {
-            record_not_fired: false,
-            steps_max: explore::STEPS_MAX,
-            ..Config::default()
-        },
-    )
-    .with_authority(Box::new(model_authority::ModelAuthority));
+    let mut engine = explore::model_engine(spec)?;
     let mut track = Track::new(props.len());
     let mut max = Default::default();
     let mut out = Vec::new();

@@ -36,25 +36,60 @@ fn subjects_for<'a>(spec: &'a NetSpec, draft: &TokenDraft) -> Option<&'a [String
         .map(|a| a.subjects.as_slice())
 }
 
-/// `draft` as it arrives: an authority input is signed for the first live subject.
+/// `draft` as it arrives: an authority input is signed for the first live subject, unless it
+/// names its subject already (a schedule written by the explorer names the one it chose).
 pub fn bind(spec: &NetSpec, engine: &Engine, draft: TokenDraft) -> TokenDraft {
-    let Some(subjects) = subjects_for(spec, &draft) else {
+    if matches!(draft.payload.get(SUBJECT_FIELD), Some(Value::Int(_))) {
         return draft;
+    }
+    let first = subjects_for(spec, &draft).and_then(|subjects| {
+        subjects
+            .iter()
+            .flat_map(|p| engine.tokens_in(p))
+            .map(|t| t.id().0)
+            .min()
+    });
+    match first {
+        Some(s) => signed_for(draft, s),
+        None => draft,
+    }
+}
+
+/// Every way `draft` may arrive: an authority input signed for each live subject in turn
+/// (a supervisor may sign for any threat they see), with its id; anything else, or an
+/// authority input with no live subject (nobody can sign for what is not there), as it is.
+pub fn bindings(
+    spec: &NetSpec,
+    engine: &Engine,
+    draft: TokenDraft,
+) -> Vec<(Option<u64>, TokenDraft)> {
+    let Some(subjects) = subjects_for(spec, &draft) else {
+        return vec![(None, draft)];
     };
-    let Some(subject) = subjects
+    let mut ids: Vec<u64> = subjects
         .iter()
         .flat_map(|p| engine.tokens_in(p))
-        .min_by_key(|t| t.id())
-    else {
-        return draft;
-    };
+        .map(|t| t.id().0)
+        .collect();
+    ids.sort_unstable();
+    ids.dedup();
+    if ids.is_empty() {
+        return vec![(None, draft)];
+    }
+    ids.into_iter()
+        .map(|s| (Some(s), signed_for(draft.clone(), s)))
+        .collect()
+}
+
+/// `draft` signed for the subject with id `subject`, as the engine's gate expects.
+pub fn signed_for(draft: TokenDraft, subject: u64) -> TokenDraft {
     let mut fields: Vec<(Arc<str>, Value)> = draft
         .payload
         .iter()
         .filter(|(k, _)| *k != SUBJECT_FIELD)
         .map(|(k, v)| (Arc::from(k), v.clone()))
         .collect();
-    fields.push((Arc::from(SUBJECT_FIELD), Value::Int(subject.id().0 as i64)));
+    fields.push((Arc::from(SUBJECT_FIELD), Value::Int(subject as i64)));
     TokenDraft {
         payload: tbcspn::Payload::new(fields),
         ..draft

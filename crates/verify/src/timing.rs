@@ -71,6 +71,14 @@ pub fn grid(spec: &NetSpec, space: &Space, properties: &[Property]) -> Result<Gr
         transition: transition.to_string(),
         why,
     };
+    // Outside testing (issue 18): a net whose choice policy is `random` "held" on the one
+    // choice the explorer follows, while other seeds of `gswarm run` violated the property.
+    if spec.policy == tbcspn::ChoicePolicy::Random {
+        return Err(refuse(
+            "-",
+            "the net's choice policy is `random`: the explorer follows the priority policy's one choice in each state, not every random one".into(),
+        ));
+    }
     let mut constants: Vec<i64> = Vec::new();
     for t in &spec.transitions {
         let mut exprs: Vec<&str> = Vec::new();
@@ -82,6 +90,12 @@ pub fn grid(spec: &NetSpec, space: &Space, properties: &[Property]) -> Result<Gr
         }
         for o in &t.outputs {
             exprs.extend(o.when.as_deref());
+        }
+        // What decides whether a transition fires or an output is made: an id read here
+        // would make two merged states behave differently. (An id copied into an output's
+        // payload is part of the token, which the merge key hashes.)
+        let conditions = exprs.len();
+        for o in &t.outputs {
             exprs.extend(o.exprs.iter().map(String::as_str));
             match o.ttl_s {
                 Some(s) => constants.push(
@@ -101,6 +115,16 @@ pub fn grid(spec: &NetSpec, space: &Space, properties: &[Property]) -> Result<Gr
             return Err(refuse(
                 &t.name,
                 format!("`{e}` reads a token's time (its `t`, `ttl` or `expiry`)"),
+            ));
+        }
+        // Outside testing (issue 18): `x.id == 3` "held" with merging and failed without it,
+        // since the explorer merges states that differ only in token ids.
+        if let Some(e) = exprs[..conditions].iter().find(|e| netspec::reads_id(e)) {
+            return Err(refuse(
+                &t.name,
+                format!(
+                    "`{e}` reads a token's `id` other than to bind a decision to its subject: the explorer merges states that differ only in ids"
+                ),
             ));
         }
         match t.window {
