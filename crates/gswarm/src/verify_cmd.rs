@@ -459,11 +459,23 @@ fn mutation_report(
     };
     if let Some(dir) = &a.counterexamples {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
-        for (k, r) in results.iter().enumerate() {
+        // Each killed mutant's net beside its counterexample, signed as `--counterexamples`
+        // signs (outside testing: unsigned lines were refused by `gswarm run`'s gate, so the
+        // file did not show the violation): `gswarm run --net mutant-NNN.toml --events
+        // mutant-NNN.jsonl [--registry mutant-NNN.registry.toml]` replays it.
+        for (k, (r, m)) in results.iter().zip(&all).enumerate() {
             if let Verdict::Killed { violation, .. } = &r.verdict {
-                let f = dir.join(format!("mutant-{:03}.jsonl", k + 1));
-                std::fs::write(&f, verify::schedule_lines(space, &violation.schedule))
-                    .with_context(|| f.display().to_string())?;
+                let stem = dir.join(format!("mutant-{:03}", k + 1));
+                let net = stem.with_extension("toml");
+                std::fs::write(&net, &m.text).with_context(|| net.display().to_string())?;
+                let spec = netspec::parse_net(&m.name, &m.text).map_err(|e| anyhow!("{e}"))?;
+                let (lines, registry) = counterexample(&spec, space, violation)?;
+                let f = stem.with_extension("jsonl");
+                std::fs::write(&f, lines).with_context(|| f.display().to_string())?;
+                if let Some(text) = registry {
+                    let r = stem.with_extension("registry.toml");
+                    std::fs::write(&r, text).with_context(|| r.display().to_string())?;
+                }
             }
         }
     }
