@@ -550,45 +550,29 @@ pub fn conjunct_equalities(src: &str) -> Vec<(Term, Term)> {
     out
 }
 
-/// True when `src` reads a token's `id` other than to bind a decision to its subject (one side
-/// of an `==` whose other side is a payload field, `a.payload.subject == th.id`), or cannot be
-/// read at all. The verifier merges states that differ only in token ids, which is sound only
-/// for expressions that compare ids with each other that way; `x.id == 3` is refused.
-pub fn reads_id(src: &str) -> bool {
-    fn payload_path(e: &IdedExpr) -> bool {
-        match &e.expr {
-            Expr::Select(s) => s.field == "payload" || payload_path(&s.operand),
-            _ => false,
-        }
-    }
-    fn id_select(e: &IdedExpr) -> bool {
-        matches!(&e.expr, Expr::Select(s) if s.field == "id" && !payload_path(&s.operand))
-    }
-    fn walk(e: &IdedExpr, depth: usize) -> bool {
+/// Whether `hit` finds anything in the parsed `src`: it is shown every node, and says
+/// `Some(found)` to decide there (without looking inside) or `None` to look inside. An
+/// expression that cannot be read, or nests deeper than the compiler allows, counts as found:
+/// the callers refuse what is found, and refusing is the safe way to err.
+fn finds(src: &str, hit: &dyn Fn(&IdedExpr) -> Option<bool>) -> bool {
+    fn walk(e: &IdedExpr, depth: usize, hit: &dyn Fn(&IdedExpr) -> Option<bool>) -> bool {
         if depth > MAX_DEPTH {
             return true;
         }
+        if let Some(found) = hit(e) {
+            return found;
+        }
         let d = depth + 1;
         match &e.expr {
-            Expr::Select(s) => {
-                (s.field == "id" && !payload_path(&s.operand)) || walk(&s.operand, d)
-            }
+            Expr::Select(s) => walk(&s.operand, d, hit),
             Expr::Call(c) => {
-                if c.func_name == op::EQUALS {
-                    if let [a, b] = c.args.as_slice() {
-                        let binds =
-                            (id_select(a) && payload_path(b)) || (id_select(b) && payload_path(a));
-                        if binds {
-                            return false;
-                        }
-                    }
-                }
-                c.target.as_deref().is_some_and(|t| walk(t, d)) || c.args.iter().any(|a| walk(a, d))
+                c.target.as_deref().is_some_and(|t| walk(t, d, hit))
+                    || c.args.iter().any(|a| walk(a, d, hit))
             }
-            Expr::List(l) => l.elements.iter().any(|x| walk(x, d)),
+            Expr::List(l) => l.elements.iter().any(|x| walk(x, d, hit)),
             Expr::Map(m) => m.entries.iter().any(|x| match &x.expr {
-                EntryExpr::MapEntry(me) => walk(&me.key, d) || walk(&me.value, d),
-                EntryExpr::StructField(f) => walk(&f.value, d),
+                EntryExpr::MapEntry(me) => walk(&me.key, d, hit) || walk(&me.value, d, hit),
+                EntryExpr::StructField(f) => walk(&f.value, d, hit),
             }),
             Expr::Literal(_) | Expr::Ident(_) => false,
             Expr::Comprehension(_) | Expr::Struct(_) | Expr::Unspecified => true,
@@ -601,9 +585,44 @@ pub fn reads_id(src: &str) -> bool {
         .max_recursion_depth(64)
         .parse(src)
     {
-        Ok(ast) => walk(&ast, 0),
+        Ok(ast) => walk(&ast, 0, hit),
         Err(_) => true,
     }
+}
+
+/// True when `e` is a path through a payload (`x.payload`, `x.payload.f`, `x.payload[k]`):
+/// data, whatever its field names.
+fn through_payload(e: &IdedExpr) -> bool {
+    match &e.expr {
+        Expr::Select(s) => s.field == "payload" || through_payload(&s.operand),
+        Expr::Call(c) if c.func_name == op::INDEX => c.args.first().is_some_and(through_payload),
+        _ => false,
+    }
+}
+
+/// A token field named `field`, read from anything but a payload.
+fn token_field_read(e: &IdedExpr, field: &dyn Fn(&str) -> bool) -> bool {
+    matches!(&e.expr, Expr::Select(s) if field(&s.field) && !through_payload(&s.operand))
+}
+
+/// True when `src` reads a token's `id` other than to bind a decision to its subject (one side
+/// of an `==` whose other side is a payload field, `a.payload.subject == th.id`), or cannot be
+/// read at all. The verifier merges states that differ only in token ids, which is sound only
+/// for expressions that compare ids with each other that way; `x.id == 3` is refused.
+pub fn reads_id(src: &str) -> bool {
+    let id = |f: &str| f == "id";
+    finds(src, &|e| {
+        if let Expr::Call(c) = &e.expr {
+            if let (true, [a, b]) = (c.func_name == op::EQUALS, c.args.as_slice()) {
+                let binds = (token_field_read(a, &id) && through_payload(b))
+                    || (token_field_read(b, &id) && through_payload(a));
+                if binds {
+                    return Some(false);
+                }
+            }
+        }
+        token_field_read(e, &id).then_some(true)
+    })
 }
 
 /// True when `src` may read a token's time: its `t`, `ttl` or `expiry` (a field of that name
@@ -611,47 +630,8 @@ pub fn reads_id(src: &str) -> bool {
 /// abstraction of time covers only the engine's own comparisons of instants, so it refuses a
 /// net whose expressions do this; erring towards true keeps that refusal sound.
 pub fn reads_time(src: &str) -> bool {
-    fn through_payload(e: &IdedExpr) -> bool {
-        match &e.expr {
-            Expr::Select(s) => s.field == "payload" || through_payload(&s.operand),
-            Expr::Call(c) if c.func_name == op::INDEX => {
-                c.args.first().is_some_and(through_payload)
-            }
-            _ => false,
-        }
-    }
-    fn walk(e: &IdedExpr, depth: usize) -> bool {
-        if depth > MAX_DEPTH {
-            return true;
-        }
-        let d = depth + 1;
-        match &e.expr {
-            Expr::Select(s) => {
-                (matches!(s.field.as_str(), "t" | "ttl" | "expiry") && !through_payload(&s.operand))
-                    || walk(&s.operand, d)
-            }
-            Expr::Call(c) => {
-                c.target.as_deref().is_some_and(|t| walk(t, d)) || c.args.iter().any(|a| walk(a, d))
-            }
-            Expr::List(l) => l.elements.iter().any(|x| walk(x, d)),
-            Expr::Map(m) => m.entries.iter().any(|x| match &x.expr {
-                EntryExpr::MapEntry(me) => walk(&me.key, d) || walk(&me.value, d),
-                EntryExpr::StructField(f) => walk(&f.value, d),
-            }),
-            Expr::Literal(_) | Expr::Ident(_) => false,
-            Expr::Comprehension(_) | Expr::Struct(_) | Expr::Unspecified => true,
-        }
-    }
-    if too_long(src).is_some() {
-        return true;
-    }
-    match cel::parser::Parser::new()
-        .max_recursion_depth(64)
-        .parse(src)
-    {
-        Ok(ast) => walk(&ast, 0),
-        Err(_) => true,
-    }
+    let time = |f: &str| matches!(f, "t" | "ttl" | "expiry");
+    finds(src, &|e| token_field_read(e, &time).then_some(true))
 }
 
 fn line_col_to_offset(src: &str, line: isize, col: isize) -> usize {
