@@ -168,13 +168,9 @@ payload = {{ v = '''{payload_expr}''' }}
     )
 }
 
-/// Runs one observation through a one-transition net; returns the produced `v`, or the
-/// reason it did not fire.
-fn eval(guard: &str, payload_expr: &str, alt_m: f64) -> String {
-    let spec =
-        parse_net("e.toml", &one_transition(guard, payload_expr)).unwrap_or_else(|e| panic!("{e}"));
-    let mut engine = Engine::new(spec.build().expect("builds"), Config::default());
-    let draft = TokenDraft {
+/// An observation for the `obs` place: `alt_m`, id `trk-1`, at (`e_m`, `n_m`, 0).
+fn obs(alt_m: f64, e_m: f64, n_m: f64) -> TokenDraft {
+    TokenDraft {
         head: TokenHead::new("Obs", vec![Topic::new("obs")], "s"),
         confidence: 0.8,
         t: Time::ZERO,
@@ -184,15 +180,19 @@ fn eval(guard: &str, payload_expr: &str, alt_m: f64) -> String {
             (Arc::from("id"), Value::str("trk-1")),
             (
                 Arc::from("pos"),
-                Value::Pos(tbcspn::Position {
-                    e_m: 300.0,
-                    n_m: 400.0,
-                    u_m: 0.0,
-                }),
+                Value::Pos(tbcspn::Position { e_m, n_m, u_m: 0.0 }),
             ),
         ]),
-    };
-    let _ = engine.inject(Time::ZERO, draft);
+    }
+}
+
+/// Runs one observation through a one-transition net; returns the produced `v`, or the
+/// reason it did not fire.
+fn eval(guard: &str, payload_expr: &str, alt_m: f64) -> String {
+    let spec =
+        parse_net("e.toml", &one_transition(guard, payload_expr)).unwrap_or_else(|e| panic!("{e}"));
+    let mut engine = Engine::new(spec.build().expect("builds"), Config::default());
+    let _ = engine.inject(Time::ZERO, obs(alt_m, 300.0, 400.0));
     if let Some(t) = engine.tokens_in("out").first() {
         return t
             .payload()
@@ -628,25 +628,7 @@ payload = {{ alt_m = "o.payload.alt_m", id = "o.payload.id + o.payload.id", pos 
     );
     let spec = parse_net("double.toml", &text).expect("compiles");
     let mut engine = Engine::new(spec.build().expect("builds"), Config::default());
-    let draft = TokenDraft {
-        head: TokenHead::new("Obs", vec![Topic::new("obs")], "s"),
-        confidence: 0.8,
-        t: Time::ZERO,
-        ttl: Span::from_secs_f64(10.0).expect("finite"),
-        payload: Payload::new(vec![
-            (Arc::from("alt_m"), Value::Float(1.0)),
-            (Arc::from("id"), Value::str("trk-1")),
-            (
-                Arc::from("pos"),
-                Value::Pos(tbcspn::Position {
-                    e_m: 0.0,
-                    n_m: 0.0,
-                    u_m: 0.0,
-                }),
-            ),
-        ]),
-    };
-    let _ = engine.inject(Time::ZERO, draft);
+    let _ = engine.inject(Time::ZERO, obs(1.0, 0.0, 0.0));
     let events = engine.take_events();
     let failed = events
         .iter()
