@@ -691,16 +691,12 @@ fn a_partial_verification_says_unknown_and_fails() {
     .expect("space");
     let (n, s) = (net.display().to_string(), space.display().to_string());
     let never = "never produced(Nothing)";
-    let (ok, out, err) = gswarm(&[
-        "verify",
-        &n,
-        "--inputs",
-        &s,
-        "--property",
-        never,
-        "--states-max",
-        "10",
-    ]);
+    let verify = |limit: &[&str]| {
+        let mut args = vec!["verify", &n, "--inputs", &s, "--property", never];
+        args.extend(limit);
+        gswarm(&args)
+    };
+    let (ok, out, err) = verify(&["--states-max", "10"]);
     assert!(!ok, "{out}{err}");
     assert!(out.contains("PARTIAL: --states-max reached"), "{out}");
     assert!(
@@ -708,17 +704,7 @@ fn a_partial_verification_says_unknown_and_fails() {
         "{out}"
     );
     assert!(err.contains("nothing is proven"), "{err}");
-    let (ok, out, _) = gswarm(&[
-        "verify",
-        &n,
-        "--inputs",
-        &s,
-        "--property",
-        never,
-        "--states-max",
-        "10",
-        "--json",
-    ]);
+    let (ok, out, _) = verify(&["--states-max", "10", "--json"]);
     let v: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
     assert!(
         !ok && v["holds"] == false && v["verdicts"][never] == "unknown",
@@ -728,16 +714,7 @@ fn a_partial_verification_says_unknown_and_fails() {
         v["stats"]["states"].as_u64().is_some_and(|s| s <= 10),
         "{out}"
     );
-    let (ok, out, _) = gswarm(&[
-        "verify",
-        &n,
-        "--inputs",
-        &s,
-        "--property",
-        never,
-        "--time-limit",
-        "0",
-    ]);
+    let (ok, out, _) = verify(&["--time-limit", "0"]);
     assert!(
         !ok && out.contains("PARTIAL: --time-limit reached"),
         "{out}"
