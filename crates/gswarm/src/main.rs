@@ -140,6 +140,16 @@ struct ServeArgs {
     /// what the node's registry says of them.
     #[arg(long, value_parser = utc_time)]
     key_valid_until: Option<authority::Utc>,
+    /// Sensor reports to feed instead of the coastal case study's (an input-event file).
+    #[arg(long)]
+    inputs: Option<PathBuf>,
+    /// A `Host` name the console also answers to (e.g. `console.example:443` behind a
+    /// proxy); it always answers to the address it is bound to. Repeatable.
+    #[arg(long = "host")]
+    hosts: Vec<String>,
+    /// Connections open at once; more are closed as they arrive.
+    #[arg(long, default_value_t = 4096)]
+    max_connections: usize,
 }
 
 #[derive(Subcommand, Debug)]
@@ -635,6 +645,19 @@ fn serve(a: ServeArgs) -> Result<()> {
                 Some("compromised-worker") => scenario::COMPROMISED_UAV1,
                 Some(f) => bail!("--faults {f}: the one fault plan is compromised-worker"),
             },
+            inputs: match &a.inputs {
+                Some(p) => Some(
+                    std::fs::read_to_string(p)
+                        .map_err(|e| anyhow::anyhow!("--inputs {}: {e}", p.display()))?,
+                ),
+                None => None,
+            },
+            limits: webconsole::http::Limits {
+                connections: a.max_connections.max(1),
+                hosts: a.hosts,
+                ..webconsole::http::Limits::default()
+            },
+            logins: webconsole::throttle::Policy::default(),
         },
         |addr| {
             // The server outlives a closed standard output; the address then goes to stderr.

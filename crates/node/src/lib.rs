@@ -58,6 +58,13 @@ pub mod kind {
     pub const ACK: &str = "ack";
 }
 
+/// What [`Node::record_world`] records.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum World {
+    Agent,
+    Safety,
+}
+
 #[derive(Debug)]
 pub enum NodeError {
     Store(StoreError),
@@ -1070,6 +1077,17 @@ impl Node {
         self.inputs = n;
         self.record.extend(events);
         Ok(())
+    }
+
+    /// Records what happened outside the net, beside its events: an agent's act (e.g. a
+    /// supervisor who let a decision expire unanswered) or a safety board's intervention. It
+    /// changes nothing in the net; `explain` and the audit read it.
+    pub fn record_world(&mut self, what: World, body: &serde_json::Value) -> Result<(), NodeError> {
+        let k = match what {
+            World::Agent => kind::AGENT,
+            World::Safety => kind::SAFETY,
+        };
+        self.stage(vec![(k, self.engine.now().0, body.to_string())])
     }
 
     /// How this node groups its commits (default: [`GroupCommit::default`]).

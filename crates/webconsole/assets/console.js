@@ -1,21 +1,47 @@
 // The Guarded Swarms console: reads the live node through /api, redraws on every change the
-// server announces over /api/stream. Everything is drawn here (SVG); nothing is fetched from
-// outside this server.
+// server announces over /api/stream, and ticks its clocks and countdowns itself in between
+// (the server publishes only when something happened). Everything is drawn here (SVG);
+// nothing is fetched from outside this server, and nothing is written as inline style or
+// script (the server's Content-Security-Policy forbids both).
 "use strict";
 
-const S = { csrf: null, role: null, view: "net", net: null, place: null, transition: null, stream: null };
+const S = { csrf: null, role: null, view: "map", net: null, place: null, transition: null, stream: null, st: null, stAt: 0, confirming: null };
 const $ = (sel) => document.querySelector(sel);
+const SVG = ["svg", "g", "circle", "rect", "line", "path", "text", "polygon", "polyline", "defs", "marker", "title"];
 const el = (tag, attrs = {}, ...kids) => {
-  const svg = ["svg", "g", "circle", "rect", "line", "path", "text", "polygon", "defs", "marker", "title"].includes(tag);
-  const e = svg ? document.createElementNS("http://www.w3.org/2000/svg", tag) : document.createElement(tag);
+  const e = SVG.includes(tag) ? document.createElementNS("http://www.w3.org/2000/svg", tag) : document.createElement(tag);
   for (const [k, v] of Object.entries(attrs)) {
+    if (v === null || v === undefined) continue;
     if (k === "onclick") e.addEventListener("click", v);
     else if (k === "text") e.textContent = v;
+    else if (k === "style") e.style.cssText = v; // CSSOM, which the CSP allows
     else e.setAttribute(k, v);
   }
   for (const k of kids) if (k !== null && k !== undefined) e.append(k);
   return e;
 };
+
+// --- values for people ------------------------------------------------------------------
+
+const num = (x, d = 1) => (typeof x === "number" && isFinite(x) ? x.toFixed(d) : "–");
+const secs = (x) => (typeof x === "number" ? `${num(x, 1)} s` : "–");
+const age = (x) => {
+  if (typeof x !== "number") return "–";
+  if (x < 60) return `${x.toFixed(0)} s`;
+  return `${Math.floor(x / 60)} min ${(x % 60).toFixed(0)} s`;
+};
+const position = (p) => (Array.isArray(p) ? `${p[0].toFixed(0)} m E, ${p[1].toFixed(0)} m N${p.length > 2 ? `, ${p[2].toFixed(0)} m up` : ""}` : "–");
+function value(v) {
+  if (v && typeof v === "object" && Array.isArray(v.$pos)) return position(v.$pos);
+  if (typeof v === "number") return Number.isInteger(v) ? String(v) : v.toFixed(2);
+  if (typeof v === "string") return v.length > 40 && /^[0-9a-f]+$/.test(v) ? `${v.slice(0, 12)}…` : v;
+  if (Array.isArray(v)) return `[${v.map(value).join(", ")}]`;
+  if (v && typeof v === "object") return `{${Object.entries(v).map(([k, x]) => `${k}: ${value(x)}`).join(", ")}}`;
+  return String(v);
+}
+// Signed fields are long hex: people compare a signature's verdict and its key, not its bytes.
+const HIDDEN = new Set(["signature", "public", "evidence_digest", "nonce"]);
+const payload = (p) => Object.entries(p || {}).filter(([k]) => !HIDDEN.has(k)).map(([k, v]) => `${k} ${value(v)}`).join(" · ");
 
 async function api(path, opts = {}) {
   const headers = { "Content-Type": "application/json" };
@@ -35,6 +61,7 @@ async function loggedIn(s) {
   $("#who").textContent = `${s.user} (${s.role})`;
   $("#login").hidden = true; $("#tabs").hidden = false; document.querySelector("main").hidden = false;
   $("#logout").hidden = false;
+  $("#controls").hidden = s.role !== "operator";
   S.net = await api("/api/net");
   fillSelects();
   openStream();
@@ -55,18 +82,45 @@ $("#logout").addEventListener("click", async () => {
   location.reload();
 });
 
+for (const action of ["pause", "step", "resume"]) {
+  $(`#${action}`).addEventListener("click", async () => {
+    try { await api("/api/control", { method: "POST", body: JSON.stringify({ action }) }); refresh(); }
+    catch (e) { $("#status").textContent = e.message; }
+  });
+}
+
 function openStream() {
   if (S.stream) S.stream.close();
   S.stream = new EventSource("/api/stream");
   let pending = false;
   S.stream.addEventListener("change", () => {
-    $("#status").textContent = "live"; $("#status").className = "live";
     if (pending) return;
     pending = true;
     setTimeout(() => { pending = false; refresh(); }, 150);
   });
   S.stream.onerror = () => { $("#status").textContent = "reconnecting"; $("#status").className = ""; };
 }
+
+// The console's clock between publications: the server's, moved on at its speed.
+function clock() {
+  if (!S.st) return 0;
+  return S.st.paused ? S.st.clock : S.st.clock + ((Date.now() - S.stAt) / 1000) * S.st.speed;
+}
+
+function tick() {
+  if (!S.st) return;
+  const now = clock();
+  $("#clock").textContent = `${S.st.utc ? S.st.utc.replace("T", " ").replace(/\.\d+Z$/, "Z") : ""} · t = ${now.toFixed(0)} s`;
+  for (const c of document.querySelectorAll(".countdown[data-expiry]")) {
+    const left = Number(c.dataset.expiry) - now;
+    c.textContent = left > 0 ? `${left.toFixed(0)} s left` : "expired";
+    c.classList.toggle("urgent", left < 30);
+  }
+  for (const a of document.querySelectorAll(".evidence-age[data-seen]")) {
+    a.textContent = `${age(now - Number(a.dataset.seen))} ago (last report at ${Number(a.dataset.seen).toFixed(0)} s)`;
+  }
+}
+setInterval(tick, 1000);
 
 // --- views ------------------------------------------------------------------------------
 
@@ -82,8 +136,12 @@ function show(view) {
 async function refresh() {
   try {
     const st = await api("/api/state");
-    $("#clock").textContent = `t = ${st.now.toFixed(1)} s · store head ${st.head}`;
+    S.st = st; S.stAt = Date.now();
+    $("#status").textContent = st.paused ? "paused" : "live";
+    $("#status").className = st.paused ? "paused" : "live";
     $("#queue-count").textContent = st.awaiting ? `(${st.awaiting})` : "";
+    tick();
+    await drawNotices();
     if (S.view === "net") drawNet(st);
     if (S.view === "places") await drawPlace();
     if (S.view === "transitions") await drawTransition();
@@ -95,11 +153,21 @@ async function refresh() {
   }
 }
 
+// Alerts in the header, and every threat that expired unanswered, stay in sight.
+async function drawNotices() {
+  const r = await api("/api/events?limit=1");
+  const alarms = r.safety.filter((a) => a.level === "alarm");
+  $("#alert-badge").hidden = !alarms.length;
+  $("#alert-badge").textContent = alarms.length ? `${alarms.length} board alert${alarms.length > 1 ? "s" : ""}: ${[...new Set(alarms.map((a) => `${a.vehicle} ${a.action}`))].join(", ")}` : "";
+  const missed = r.decisions.filter((d) => d.decision === "not answered");
+  $("#notices").replaceChildren(...missed.map((d) => el("div", { class: "notice", "data-threat": String(d.threat) }, `${d.label || "threat"} #${d.threat} expired at ${secs(d.t)} with no decision: recorded as not answered.`)));
+}
+
 function fillSelects() {
   const ps = $("#place-select"), ts = $("#transition-select");
   ps.replaceChildren(...S.net.places.map((p) => el("option", { value: p.name, text: p.name })));
   ts.replaceChildren(...S.net.transitions.map((t) => el("option", { value: t.name, text: t.name })));
-  ps.onchange = () => { S.place = ps.value; drawPlace(); };
+  ps.onchange = () => { S.place = ps.value; $("#place-evidence").replaceChildren(); drawPlace(); };
   ts.onchange = () => { S.transition = ts.value; drawTransition(); };
   S.place = S.place || ps.value; S.transition = S.transition || ts.value;
 }
@@ -134,6 +202,7 @@ function drawNet(st) {
     el("marker", { id: "dot", viewBox: "0 0 10 10", refX: "5", refY: "5", markerWidth: "6", markerHeight: "6" }, el("circle", { cx: "5", cy: "5", r: "4", fill: "#c92a2a" })));
   const g = el("g");
   const last = st.last_firing && st.last_firing.transition;
+  const enabled = new Set(st.enabled || []);
   const line = (a, b, cls) => {
     if (!pos[a] || !pos[b]) return null;
     return el("line", { class: cls, x1: pos[a][0], y1: pos[a][1], x2: pos[b][0] - (b.startsWith("p:") ? 14 : 5), y2: pos[b][1] });
@@ -147,13 +216,15 @@ function drawNet(st) {
   for (const p of S.net.places) {
     const at = pos["p:" + p.name]; if (!at) continue;
     const n = st.counts[p.name] || 0;
-    g.append(el("g", { class: "place" + (n ? " marked" : ""), "data-name": p.name, transform: `translate(${at[0]},${at[1]})`, onclick: () => { S.place = p.name; $("#place-select").value = p.name; show("places"); } },
+    g.append(el("g", { class: "place" + (n ? " marked" : ""), "data-name": p.name, transform: `translate(${at[0]},${at[1]})`, onclick: () => { S.place = p.name; $("#place-select").value = p.name; $("#place-evidence").replaceChildren(); show("places"); } },
       el("title", { text: p.doc }), el("circle", { r: "14" }), el("text", { "text-anchor": "middle", y: "4", text: String(n) }),
       el("text", { "text-anchor": "middle", y: "28", text: p.name })));
   }
   for (const t of S.net.transitions) {
     const at = pos["t:" + t.name]; if (!at) continue;
-    g.append(el("g", { class: "transition" + (t.name === last ? " last-fired" : ""), "data-name": t.name, transform: `translate(${at[0]},${at[1]})`, onclick: () => { S.transition = t.name; $("#transition-select").value = t.name; show("transitions"); } },
+    const cls = "transition" + (enabled.has(t.name) ? " enabled" : "") + (t.name === last ? " last-fired" : "");
+    g.append(el("g", { class: cls, "data-name": t.name, transform: `translate(${at[0]},${at[1]})`, onclick: () => { S.transition = t.name; $("#transition-select").value = t.name; show("transitions"); } },
+      el("title", { text: enabled.has(t.name) ? "enabled now" : t.name }),
       el("rect", { x: "-5", y: "-16", width: "10", height: "32" }), el("text", { "text-anchor": "middle", y: "-20", text: t.name.split("_")[0] })));
   }
   svg.replaceChildren(defs, g);
@@ -163,9 +234,8 @@ function evidenceTree(ev) {
   if (!ev) return el("p", { text: "no evidence" });
   const t = ev.token;
   const how = ev.origin === "fired" ? `by ${ev.transition}` : `input from ${t.source}`;
-  const payload = Object.entries(t.payload || {}).map(([k, v]) => `${k}=${typeof v === "object" ? JSON.stringify(v) : v}`).join(", ");
-  return el("ul", {}, el("li", {}, el("b", { text: `${t.label} #${t.id}` }), ` ${how} at ${t.t.toFixed(2)} s (conf ${t.confidence.toFixed(2)}) `,
-    el("span", { class: "hint", text: payload }), ...(ev.from || []).map(evidenceTree)));
+  return el("ul", {}, el("li", {}, el("b", { text: `${t.label} #${t.id}` }), ` ${how} at ${secs(t.t)} (confidence ${num(t.confidence, 2)}) `,
+    el("span", { class: "hint", text: payload(t.payload) }), ...(ev.from || []).map(evidenceTree)));
 }
 
 async function showEvidence(id, into) {
@@ -173,28 +243,43 @@ async function showEvidence(id, into) {
   catch (e) { into.textContent = e.message; }
 }
 
+// A time axis: ticks every `step` seconds between t0 and t1.
+function axis(X, t0, t1, y) {
+  const span = Math.max(1, t1 - t0), step = [1, 2, 5, 10, 20, 30, 60, 120, 300, 600, 1800, 3600].find((s) => span / s <= 10) || 7200;
+  const out = [el("line", { x1: X(t0), x2: X(t1), y1: y, y2: y, stroke: "#99a" })];
+  for (let t = Math.ceil(t0 / step) * step; t <= t1; t += step) {
+    out.push(el("line", { x1: X(t), x2: X(t), y1: y, y2: y + 5, stroke: "#99a" }), el("text", { x: X(t), y: y + 16, "text-anchor": "middle", fill: "#556", text: `${t} s` }));
+  }
+  return out;
+}
+
 async function drawPlace() {
   if (!S.place) return;
-  const p = await api(`/api/places/${encodeURIComponent(S.place)}`);
-  const st = await api("/api/state");
+  const p = await api(`/api/places/${encodeURIComponent(S.place)}?limit=100`);
+  const now = clock();
   const rows = p.tokens.map((t) => {
-    const left = Math.max(0, t.expiry - st.now), frac = t.ttl > 0 ? left / t.ttl : 0;
+    const left = Math.max(0, t.expiry - now), frac = t.ttl > 0 ? left / t.ttl : 0;
     return el("tr", { class: "token", "data-id": String(t.id), onclick: () => showEvidence(t.id, $("#place-evidence")) },
-      el("td", { text: `#${t.id}` }), el("td", { text: t.label }), el("td", { text: t.source }), el("td", { text: t.confidence.toFixed(2) }),
-      el("td", {}, el("span", { class: "ttlbox" }, el("span", { class: "ttl", style: `width:${(frac * 120).toFixed(0)}px` })), ` ${left.toFixed(1)} s left`),
+      el("td", { text: `#${t.id}` }), el("td", { text: t.label }), el("td", { text: t.source }), el("td", { text: num(t.confidence, 2) }),
+      el("td", {}, el("span", { class: "ttlbox" }, el("span", { class: "ttl", style: `width:${(frac * 120).toFixed(0)}px` })), ` ${left.toFixed(0)} s left`),
+      el("td", { class: "values", text: payload(t.payload) }),
       el("td", { text: t.provenance.map((x) => "#" + x).join(" ") }));
   });
-  $("#place-tokens").replaceChildren(el("table", {}, el("tr", {}, ...["token", "label", "source", "conf", "TTL", "provenance"].map((h) => el("th", { text: h }))), ...rows),
-    rows.length ? el("p", { class: "hint", text: "Click a token for its provenance." }) : el("p", { class: "hint", text: "No live token." }));
-  // Over time: one bar per token this place ever held, from its time to its expiry.
+  $("#place-tokens").replaceChildren(el("table", {}, el("tr", {}, ...["token", "label", "source", "conf", "TTL", "values", "provenance"].map((h) => el("th", { text: h }))), ...rows),
+    el("p", { class: "hint", text: rows.length ? `${p.total} live token${p.total === 1 ? "" : "s"}${p.total > rows.length ? ` (first ${rows.length} shown)` : ""}. Click a token for its provenance.` : "No live token." }));
+  // Over time: one bar per token this place held, from its time until it left (or, while it
+  // is here, until its expiry).
   const svg = $("#place-history"), h = p.history;
-  const t1 = Math.max(st.now, ...h.map((x) => Math.min(x.expiry, st.now + 60))), t0 = Math.min(0, ...h.map((x) => x.t));
-  const X = (t) => 10 + ((t - t0) / Math.max(1, t1 - t0)) * 980;
-  svg.setAttribute("viewBox", `0 0 1000 ${Math.max(60, 20 + h.length * 14)}`);
-  svg.replaceChildren(el("line", { x1: X(st.now), x2: X(st.now), y1: 0, y2: 2000, stroke: "#d9480f" }),
-    ...h.map((x, i) => el("g", { onclick: () => showEvidence(x.id, $("#place-evidence")) },
-      el("rect", { x: X(x.t), y: 10 + i * 14, width: Math.max(2, X(Math.min(x.expiry, t1)) - X(x.t)), height: 10, fill: "#4a90d9" }),
-      el("text", { x: X(x.t) + 3, y: 19 + i * 14, text: `#${x.id} ${x.label}`, fill: "#fff" }))));
+  const ends = h.map((x) => (x.left !== null && x.left !== undefined ? x.left : Math.min(x.expiry, now)));
+  const t1 = Math.max(now, ...ends), t0 = Math.min(now, ...h.map((x) => x.t));
+  const X = (t) => 20 + ((t - t0) / Math.max(1, t1 - t0)) * 960;
+  const H = 30 + h.length * 14;
+  svg.setAttribute("viewBox", `0 0 1000 ${Math.max(80, H + 20)}`);
+  svg.replaceChildren(...axis(X, t0, t1, H), el("line", { x1: X(now), x2: X(now), y1: 0, y2: H, stroke: "#d9480f" }),
+    ...h.map((x, i) => el("g", { class: "held", onclick: () => showEvidence(x.id, $("#place-evidence")) },
+      el("title", { text: `#${x.id} ${x.label}: ${secs(x.t)} to ${x.left !== null && x.left !== undefined ? `${secs(x.left)} (${x.how})` : `expiry at ${secs(x.expiry)}`}` }),
+      el("rect", { x: X(x.t), y: 10 + i * 14, width: Math.max(2, X(ends[i]) - X(x.t)), height: 10, fill: x.how === "consumed" ? "#2d8a4e" : x.how === "expired" ? "#adb5bd" : "#4a90d9" }),
+      el("text", { x: X(x.t) + 3, y: 19 + i * 14, text: `#${x.id} ${x.label}`, fill: "#123" }))));
 }
 
 function describeBlocked(w) {
@@ -207,7 +292,7 @@ function describeBlocked(w) {
     case "inhibited": return `inhibitor present: ${b.label} #${b.token} in ${b.place} (${b.scope})`;
     case "guard_false": return `guard false for ${b.tokens.map((x) => "#" + x).join(", ")}`;
     case "output_place_full": return `output place ${b.place} is full`;
-    default: return JSON.stringify(b);
+    default: return value(b);
   }
 }
 
@@ -222,88 +307,198 @@ async function drawTransition() {
       el("tr", {}, el("th", { text: "inputs / reads / inhibitors" }), el("td", { text: `${t.inputs.join(", ")} / ${t.reads.join(", ") || "-"} / ${t.inhibitors.join(", ") || "-"}` })),
       el("tr", {}, el("th", { text: "why not enabled now" }), el("td", { id: "why-not", text: describeBlocked(t.why_not) }))),
     el("h4", { text: "Recent firings" }),
-    ...(t.recent.length ? t.recent.map((f) => el("div", { class: "event", text: `${f.t.toFixed(2)} s firing ${f.firing}: bound ${f.bound.map((b) => `${b.label} #${b.token}`).join(", ")} → ${f.produced.map((p) => `${p.token.label} #${p.token.id}`).join(", ")}` })) : [el("p", { class: "hint", text: "not fired yet" })]));
+    ...(t.recent.length ? t.recent.map((f) => el("div", { class: "event", text: `${secs(f.t)} firing ${f.firing}: bound ${f.bound.map((b) => `${b.label} #${b.token}`).join(", ")} → ${f.produced.map((p) => `${p.token.label} #${p.token.id}`).join(", ")}` })) : [el("p", { class: "hint", text: "not fired yet" })]));
 }
+
+// --- the tactical picture -----------------------------------------------------------------
+
+const COLOUR = { mission: "#d9480f", subject: "#c92a2a", evidence: "#e67700", observation: "#1971c2", lost: "#868e96" };
 
 async function drawMap() {
   const m = await api("/api/map");
+  const now = clock();
   const svg = $("#map-svg");
   const Y = (n) => -n; // north up
   const kids = [
     el("rect", { x: -8000, y: Y(9000), width: 16000, height: 9000, fill: "#cfe3f5" }),
     el("rect", { x: -8000, y: 0, width: 16000, height: 3000, fill: "#efe6cf" }),
-    el("line", { x1: -8000, y1: 0, x2: 8000, y2: 0, stroke: "#7a6a3a", "stroke-width": 12 }),
   ];
+  // A 1 km grid, labelled along the shore and the meridian through the site.
+  for (let e = -8000; e <= 8000; e += 1000) kids.push(el("line", { class: "grid", x1: e, y1: Y(9000), x2: e, y2: 3000, stroke: "#fff", "stroke-width": 6, opacity: 0.7 }));
+  for (let n = -3000; n <= 9000; n += 1000) kids.push(el("line", { class: "grid", x1: -8000, y1: Y(n), x2: 8000, y2: Y(n), stroke: "#fff", "stroke-width": 6, opacity: 0.7 }));
+  for (let n = 1000; n <= 5000; n += 1000) kids.push(el("text", { x: -2950, y: Y(n) - 20, "font-size": "90", fill: "#557", text: `${n / 1000} km N` }));
+  kids.push(el("line", { x1: -8000, y1: 0, x2: 8000, y2: 0, stroke: "#7a6a3a", "stroke-width": 12 }));
+  // Scale bar: 1 km.
+  kids.push(el("g", { class: "scale" }, el("line", { x1: 1500, y1: 900, x2: 2500, y2: 900, stroke: "#123", "stroke-width": 24 }),
+    el("text", { x: 2000, y: 850, "text-anchor": "middle", "font-size": "110", text: "1 km" })));
   for (const z of m.zones || []) {
     kids.push(el("polygon", { class: "zone", points: z.polygon.map(([e, n]) => `${e},${Y(n)}`).join(" "), fill: z.kind === "no_engagement" ? "rgba(201,42,42,.18)" : "rgba(230,180,0,.2)", stroke: "#a33" }, el("title", { text: `${z.name} (${z.kind})` })));
     const [e, n] = z.polygon[0];
     kids.push(el("text", { x: e + 40, y: Y(n) - 60, "font-size": "110", fill: "#733", text: z.name }));
   }
-  for (const s of m.sensors) kids.push(el("polygon", { points: `${s.pos[0]},${Y(s.pos[1]) - 90} ${s.pos[0] - 70},${Y(s.pos[1]) + 50} ${s.pos[0] + 70},${Y(s.pos[1]) + 50}`, fill: "#16324f" }, el("title", { text: s.name })));
-  // Coloured by what the net made of a track (its declared roles), whatever its labels.
-  const colour = { mission: "#d9480f", subject: "#c92a2a", evidence: "#e67700", observation: "#1971c2", lost: "#868e96" };
-  for (const t of m.tracks) {
-    kids.push(el("g", { class: "track", "data-track": t.track }, el("circle", { cx: t.pos[0], cy: Y(t.pos[1]), r: 70, fill: colour[t.stage] || "#555" }),
-      el("text", { x: t.pos[0] + 100, y: Y(t.pos[1]) + 40, "font-size": "130", text: `${t.track}: ${t.interpretation}` })));
+  const sensor = {};
+  for (const s of m.sensors) {
+    sensor[s.name] = s.pos;
+    kids.push(el("polygon", { points: `${s.pos[0]},${Y(s.pos[1]) - 90} ${s.pos[0] - 70},${Y(s.pos[1]) + 50} ${s.pos[0] + 70},${Y(s.pos[1]) + 50}`, fill: "#16324f" }, el("title", { text: s.name })));
   }
-  const base = {};
-  for (const v of m.vehicles) base[v.id] = v.base;
-  for (const k of m.tasks) {
-    const b = base[k.vehicle]; if (!b || !k.to) continue;
-    kids.push(el("line", { class: "task", x1: b[0], y1: Y(b[1]), x2: k.to[0], y2: Y(k.to[1]), stroke: "#2d8a4e", "stroke-width": 20, "stroke-dasharray": "60 40" }, el("title", { text: `${k.vehicle}: ${k.label} ${k.role || k.command} for ${k.mission_id}` })));
+  for (const t of m.tracks) {
+    const colour = COLOUR[t.stale ? "lost" : t.stage] || "#555";
+    if (t.pos) {
+      const [e, n] = t.pos;
+      const g = el("g", { class: "track" + (t.stale ? " stale" : ""), "data-track": t.track, opacity: t.stale ? 0.45 : 1 },
+        el("title", { text: `${t.track}: ${t.interpretation}, last seen ${age(now - t.last_seen)} ago${t.stale ? " (stale)" : ""}` }),
+        el("circle", { cx: e, cy: Y(n), r: 70, fill: colour, "stroke-dasharray": t.stale ? "30 20" : null, stroke: t.stale ? "#333" : null, "stroke-width": t.stale ? 12 : null }));
+      if (typeof t.speed_mps === "number" && typeof t.heading_deg === "number" && !t.stale) {
+        // Where it will be in 60 s at its present speed and heading.
+        const r = (t.heading_deg * Math.PI) / 180, d = t.speed_mps * 60;
+        g.append(el("line", { class: "vector", x1: e, y1: Y(n), x2: e + Math.sin(r) * d, y2: Y(n + Math.cos(r) * d), stroke: colour, "stroke-width": 18 }));
+      }
+      g.append(el("text", { x: e + 100, y: Y(n) + 40, "font-size": "120", text: `${t.track}: ${t.interpretation} · ${age(now - t.last_seen)}` }));
+      kids.push(g);
+    } else if (typeof t.bearing_deg === "number") {
+      // A bearing-only report: a line from the sensor that heard it.
+      const at = sensor[[...t.sensors][0]] || [0, 0], r = (t.bearing_deg * Math.PI) / 180;
+      kids.push(el("g", { class: "track bearing" + (t.stale ? " stale" : ""), "data-track": t.track, opacity: t.stale ? 0.35 : 0.9 },
+        el("title", { text: `${t.track}: bearing ${num(t.bearing_deg, 0)}° from ${[...t.sensors].join(", ")}` }),
+        el("line", { x1: at[0], y1: Y(at[1]), x2: at[0] + Math.sin(r) * 7000, y2: Y(at[1] + Math.cos(r) * 7000), stroke: colour, "stroke-width": 14, "stroke-dasharray": "80 50" })));
+    }
+  }
+  for (const v of m.vehicles) {
+    for (const k of v.tasks) {
+      if (!k.to || v.overridden) continue;
+      kids.push(el("line", { class: "task", x1: v.pos[0], y1: Y(v.pos[1]), x2: k.to[0], y2: Y(k.to[1]), stroke: "#2d8a4e", "stroke-width": 20, "stroke-dasharray": "60 40" }, el("title", { text: `${v.id}: ${k.label} ${k.role || k.command} for ${k.mission_id}` })));
+    }
   }
   for (const [i, v] of m.vehicles.entries()) {
-    const tasks = m.tasks.filter((k) => k.vehicle === v.id);
-    kids.push(el("g", { class: "vehicle", "data-vehicle": v.id }, el("rect", { x: v.base[0] - 60, y: Y(v.base[1]) - 60, width: 120, height: 120, fill: v.kind === "uav" ? "#2d8a4e" : "#5f3dc4" }),
-      el("text", { x: v.base[0] - 120, y: Y(v.base[1]) + 220 + i * 150, "font-size": "120", text: `${v.id}${tasks.length ? " · " + (tasks[0].role || tasks[0].command) : ""}` })));
+    const g = el("g", { class: "vehicle" + (v.overridden ? " overridden" : ""), "data-vehicle": v.id, "data-mode": v.mode },
+      el("title", { text: `${v.id} (${v.kind}): ${v.mode}. Position: ${v.position_source}` }),
+      el("rect", { x: v.pos[0] - 60, y: Y(v.pos[1]) - 60, width: 120, height: 120, fill: v.kind === "uav" ? "#2d8a4e" : "#5f3dc4" }),
+      el("text", { x: v.pos[0] - 120, y: Y(v.pos[1]) + 220 + i * 150, "font-size": "120", text: `${v.id} · ${v.mode}` }));
+    if (v.overridden) {
+      g.append(el("path", { class: "cut-mark", d: `M${v.pos[0] - 110},${Y(v.pos[1]) - 110} L${v.pos[0] + 110},${Y(v.pos[1]) + 110} M${v.pos[0] + 110},${Y(v.pos[1]) - 110} L${v.pos[0] - 110},${Y(v.pos[1]) + 110}`, stroke: "#c92a2a", "stroke-width": 30 }),
+        el("text", { class: "alert-label", x: v.pos[0] + 130, y: Y(v.pos[1]) - 70, "font-size": "150", "font-weight": "700", fill: "#c92a2a", text: v.overridden }));
+    }
+    kids.push(g);
   }
   svg.replaceChildren(...kids);
-  $("#map-legend").textContent = `${m.frame}. Tracks: blue observed only, orange fused evidence, red awaiting a decision, dark orange a mission, grey lost. Green squares UAVs, purple UGVs; dashed lines their tasks. Shaded: no-engagement zone and civilian corridor.`;
+  $("#map-legend").textContent = `${m.frame}; grid 1 km. Tracks: blue observed only, orange fused evidence, red awaiting a decision, dark orange a mission, faded and dashed stale (nothing of it live); lines from a track show where it will be in 60 s; dashed lines from the site are RF bearings. Green squares UAVs, purple UGVs, at their bases (the simulated executors report no telemetry); green dashes their tasks; a red cross a safety board's override. Shaded: no-engagement zone and civilian corridor.`;
+  drawTrackTable(m, now);
+  const alerts = await api("/api/alerts");
+  $("#alerts").replaceChildren(...(alerts.length ? alerts.slice().reverse().map((a) => el("div", { class: `alert ${a.level}`, "data-vehicle": a.vehicle, "data-action": a.action, text: `${secs(a.t)} ${a.vehicle} ${a.action} (${a.channel}${a.cause ? `: ${a.cause}` : ""})` })) : [el("p", { class: "hint", text: "no board has intervened" })]));
+  $("#vehicles").replaceChildren(...m.vehicles.map((v) => el("div", { class: "vehicle-row", "data-vehicle": v.id, text: `${v.id} (${v.kind}) · ${v.mode}${v.tasks.length && !v.overridden ? ` → ${position(v.tasks[0].to)}` : ""}` })));
+}
+
+function drawTrackTable(m, now) {
+  $("#tracks-total").textContent = m.tracks_total > m.tracks.length ? `(${m.tracks.length} of ${m.tracks_total}, most pressing first)` : `(${m.tracks_total})`;
+  const head = el("tr", {}, ...["track", "class", "state", "last seen", "age", "sensors", "position", "speed / heading"].map((h) => el("th", { text: h })));
+  const rows = m.tracks.map((t) => el("tr", { class: "track-row" + (t.stale ? " stale" : ""), "data-track": t.track, "data-stage": t.stage },
+    el("td", { text: t.track }), el("td", { text: t.interpretation }), el("td", { text: t.stale ? `${t.stage} (stale)` : t.stage }),
+    el("td", { text: secs(t.last_seen) }), el("td", { text: age(now - t.last_seen) }), el("td", { text: [...t.sensors].join(", ") }),
+    el("td", { text: t.pos ? position(t.pos) : typeof t.bearing_deg === "number" ? `bearing ${num(t.bearing_deg, 0)}°` : "–" }),
+    el("td", { text: typeof t.speed_mps === "number" ? `${num(t.speed_mps, 1)} m/s${typeof t.heading_deg === "number" ? ` · ${num(t.heading_deg, 0)}°` : ""}` : "–" })));
+  $("#track-table").replaceChildren(head, ...rows);
+}
+
+// --- decisions ----------------------------------------------------------------------------
+
+function decisionText(d) {
+  const sig = d.refused ? `REFUSED by the gate: ${d.refused}` : d.key ? `signed with ${d.key} (${d.fingerprint || "?"}), admitted` : "";
+  return `${secs(d.t)} ${d.user || "nobody"}: ${d.decision} #${d.threat}${d.target ? ` (${d.target})` : ""}: ${d.reason}${sig ? ` — ${sig}` : ""}${d.missions && d.missions.length ? ` → ${d.missions.join(", ")}` : ""}`;
+}
+
+function previewText(p) {
+  if (!Array.isArray(p)) return (p && p.error) || "no preview";
+  if (!p.length) return "nothing: the net would not release a mission now";
+  return p.map((x) => (x.refused ? `refused: ${x.refused}` : `${x.label}${x.vehicle ? ` for ${x.vehicle}` : ""}${x.role ? ` (${x.role})` : ""}${x.to ? ` to ${position(x.to)}` : ""}`)).join("; ");
 }
 
 async function drawQueue() {
   const q = await api("/api/queue");
-  const items = q.map((t) => {
+  const out = $("#decision-result");
+  const cards = q.map((t) => {
     const ev = el("div", { class: "evidence", hidden: "" }, evidenceTree(t.evidence));
     const reason = el("input", { class: "reason", placeholder: "reason (required)", size: "50" });
-    const out = $("#decision-result");
+    const confirm = el("div", { class: "confirm", hidden: "" });
     const decide = async (decision) => {
       out.className = "result"; out.textContent = "…";
       try {
         const r = await api(`/api/queue/${t.id}/decision`, { method: "POST", body: JSON.stringify({ decision, reason: reason.value }) });
         out.className = "result ok";
-        out.textContent = `${r.decision} signed by ${r.user} (${r.key})` + (r.missions.length ? `: mission ${r.missions.join(", ")} released and dispatched` : "");
+        out.textContent = `${r.decision} signed by ${r.user} (${r.key}, ${r.fingerprint})` + (r.missions.length ? `: mission ${r.missions.join(", ")} released and dispatched` : "");
+        confirm.hidden = true;
         refresh();
       } catch (e) { out.className = "result error"; out.textContent = e.message; }
     };
-    const done = t.decisions.map((d) => el("p", { class: "hint", text: `${d.decision} by ${d.user} at ${d.t.toFixed(1)} s: ${d.reason}` }));
+    // A decision is two steps: the button says what it will do, the confirmation repeats it
+    // with what will be dispatched, and only the confirmation sends.
+    const ask = (decision) => {
+      if (!reason.value.trim()) { out.className = "result error"; out.textContent = "a decision needs a reason"; return; }
+      confirm.hidden = false;
+      confirm.replaceChildren(
+        el("p", {}, el("b", { text: decision === "approve" ? `Approve interception of ${t.target} (#${t.id})?` : `Deny interception of ${t.target} (#${t.id})?` }),
+          decision === "approve" ? ` It dispatches: ${previewText(t.preview)}.` : " No mission will be released for it."),
+        el("button", { class: decision === "approve" ? "approve confirm-approve" : "deny confirm-deny", onclick: () => decide(decision), text: decision === "approve" ? "Confirm approval" : "Confirm denial" }),
+        el("button", { class: "cancel", onclick: () => { confirm.hidden = true; }, text: "Cancel" }));
+    };
+    const check = t.zone_check || {};
     return el("div", { class: "threat", "data-id": String(t.id) },
-      el("h4", { text: `${t.label} #${t.id} — target ${t.target} (confidence ${t.confidence.toFixed(2)}, expires at ${t.expiry.toFixed(0)} s)` }),
-      el("button", { class: "evidence-toggle", onclick: () => { ev.hidden = !ev.hidden; } , text: "Evidence" }), ev, ...done,
-      S.role === "operator" ? el("div", {}, reason, el("button", { class: "approve", onclick: () => decide("approve"), text: "Approve" }), el("button", { class: "deny", onclick: () => decide("deny"), text: "Deny" })) : el("p", { class: "hint", text: "viewers cannot authorise" }));
+      el("h4", { text: `${t.label} #${t.id} — target ${t.target}` }),
+      el("div", { class: "facts" },
+        el("span", { text: "Expires" }), el("span", {}, el("span", { class: "countdown", "data-expiry": String(t.expiry) }), ` (at ${secs(t.expiry)})`),
+        el("span", { text: "Evidence" }), el("span", {}, el("span", { class: "evidence-age", "data-seen": t.evidence_last_seen === null ? "" : String(t.evidence_last_seen) }), ` · ${t.sensors.join(", ")}`),
+        el("span", { text: "Confidence" }), el("span", { text: num(t.confidence, 2) }),
+        el("span", { text: "Position" }), el("span", { text: position(t.pos) }),
+        el("span", { text: "Zones / ROE" }), el("span", { class: `check ${check.ok ? "ok" : "bad"}`, text: check.text || "–" }),
+        el("span", { text: "Approval dispatches" }), el("span", { class: "preview", text: previewText(t.preview) })),
+      el("button", { class: "evidence-toggle", onclick: () => { ev.hidden = !ev.hidden; }, text: "Evidence" }), ev,
+      ...t.decisions.map((d) => el("p", { class: "hint taken", text: decisionText(d) })),
+      S.role === "operator" ? el("div", { class: "actions" }, reason, el("button", { class: "approve", onclick: () => ask("approve"), text: "Approve…" }), el("button", { class: "deny", onclick: () => ask("deny"), text: "Deny…" })) : el("p", { class: "hint", text: "viewers cannot authorise" }),
+      confirm);
   });
   // Keep what the operator is typing: redraw only when the set of threats changes.
   const ids = q.map((t) => t.id).join(",");
   if ($("#queue").dataset.ids !== ids || !q.length) {
     $("#queue").dataset.ids = ids;
-    $("#queue").replaceChildren(...(items.length ? items : [el("p", { class: "hint", text: "Nothing awaits authorisation." })]));
+    $("#queue").replaceChildren(...(cards.length ? cards : [el("p", { class: "hint", text: "Nothing awaits authorisation." })]));
   }
+  tick();
+  const r = await api("/api/events?limit=1");
+  $("#queue-decisions").replaceChildren(...(r.decisions.length ? r.decisions.slice().reverse().map((d) => el("div", { class: "event", text: decisionText(d) })) : [el("p", { class: "hint", text: "none yet" })]));
   const ms = await api("/api/missions");
-  $("#queue-missions").replaceChildren(...ms.map((m) => el("div", { class: "mission", "data-mission": m.mission_id }, el("b", { text: `${m.mission_id}` }), ` authorised by ${m.authorised_by} at ${m.t.toFixed(1)} s`)));
+  $("#queue-missions").replaceChildren(...ms.map((m) => el("div", { class: "mission", "data-mission": m.mission_id }, el("b", { text: `${m.mission_id}` }), ` authorised by ${m.authorised_by} at ${secs(m.t)}`)));
+}
+
+// --- the record ---------------------------------------------------------------------------
+
+function eventText(e) {
+  switch (e.kind) {
+    case "token_entered": return `${e.token.label} #${e.token.id} entered ${e.places.join(", ")} from ${e.token.source} · ${payload(e.token.payload)}`;
+    case "fired": return `${e.transition} fired: ${e.bound.map((b) => `${b.label} #${b.token}`).join(" + ")} → ${e.produced.map((p) => `${p.token.label} #${p.token.id}`).join(", ")}`;
+    case "expired": return `${e.label} #${e.token} expired in ${e.place}`;
+    case "token_dropped": return `${e.token.label} #${e.token.id} dropped: ${value(e.reason)}`;
+    case "input_rejected": return `input rejected (${e.origin}): ${e.reason}`;
+    case "not_fired": return `${e.transition} not fired: ${describeBlocked({ blocked: e.reason })}`;
+    default: return `${e.kind} ${value(e)}`;
+  }
 }
 
 async function drawRecord() {
-  const q = encodeURIComponent($("#search").value), k = encodeURIComponent($("#kind").value);
-  const r = await api(`/api/events?q=${q}&kind=${k}&limit=300`);
-  $("#events-total").textContent = `(${r.total})`;
-  $("#events").replaceChildren(...r.events.slice().reverse().map((e) => el("div", { class: "event", text: `${e.t.toFixed(3)} ${e.kind} ${e.transition || (e.token && e.token.label) || e.label || e.reason || ""}` })));
-  $("#decisions").replaceChildren(...(r.decisions.length ? r.decisions.map((d) => el("div", { class: "event", text: `${d.t.toFixed(1)} s ${d.user} ${d.decision} #${d.threat} (${d.target}) with key ${d.key}: ${d.reason}${d.refused ? " — REFUSED: " + d.refused : ""}` })) : [el("p", { class: "hint", text: "none" })]));
-  $("#safety").replaceChildren(...(r.safety.length ? r.safety.map((s) => el("div", { class: "event", text: JSON.stringify(s) })) : [el("p", { class: "hint", text: "none reported" })]));
+  const p = new URLSearchParams();
+  const put = (k, v) => { if (v && v.trim()) p.set(k, v.trim().replace(/^#/, "")); };
+  put("q", $("#search").value); put("kind", $("#kind").value); put("token", $("#f-token").value);
+  put("mission", $("#f-mission").value); put("from", $("#f-from").value); put("to", $("#f-to").value);
+  p.set("limit", "300");
+  const r = await api(`/api/events?${p}`);
+  $("#events-total").textContent = `(${r.total} matching${r.total > r.events.length ? `, newest ${r.events.length} shown` : ""})`;
+  $("#events").replaceChildren(...(r.events.length ? r.events.map((e) => el("div", { class: "event", "data-seq": String(e.seq), "data-kind": e.kind, text: `${num(e.t, 2)} s  ${eventText(e)}` })) : [el("p", { class: "hint", text: "no event matches" })]));
+  $("#decisions").replaceChildren(...(r.decisions.length ? r.decisions.map((d) => el("div", { class: "event", text: decisionText(d) })) : [el("p", { class: "hint", text: "none" })]));
+  $("#safety").replaceChildren(...(r.safety.length ? r.safety.map((a) => el("div", { class: `alert ${a.level}`, text: `${secs(a.t)} ${a.vehicle} ${a.action} (${a.channel}${a.cause ? `: ${a.cause}` : ""})` })) : [el("p", { class: "hint", text: "none reported" })]));
   const ms = await api("/api/missions");
   $("#missions").replaceChildren(...ms.map((m) => el("div", { class: "mission" }, el("b", { text: m.mission_id }), evidenceTree(m.evidence))));
 }
-$("#search").addEventListener("input", () => drawRecord());
-$("#kind").addEventListener("change", () => drawRecord());
+let typing = null;
+$("#record-filter").addEventListener("input", () => { clearTimeout(typing); typing = setTimeout(drawRecord, 200); });
+$("#record-filter").addEventListener("submit", (ev) => { ev.preventDefault(); drawRecord(); });
 
 // Already logged in (a reload)?
 api("/api/session").then(loggedIn).catch(() => {});

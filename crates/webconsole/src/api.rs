@@ -1,6 +1,8 @@
 //! The HTTP side: the console's page, the JSON API under `/api` (documented in
-//! `crates/console/openapi.json`, which a test checks against [`ROUTES`]), sessions, CSRF
-//! and roles, and the live stream (server-sent events).
+//! `crates/webconsole/openapi.json`, which a test checks against [`ROUTES`]), sessions, CSRF,
+//! roles and login throttling, and the live stream (server-sent events). Every answer is
+//! bounded: lists come in pages of at most [`crate::live::PAGE_MAX`] (events: 500, and under
+//! a megabyte).
 //!
 //! Sessions: `POST /api/login` checks the password against its argon2 hash and sets an
 //! `HttpOnly; Secure; SameSite=Strict` cookie holding a random 256-bit session id (the
@@ -10,10 +12,11 @@
 //! needs the operator role. Bodies are JSON, at most 16 KiB; anything else is a clear 4xx
 //! with a JSON `{"error": ...}` and changes nothing.
 
-use crate::live::{Cmd, Shared};
-use crate::users::{Role, Users};
+use crate::live::{Cmd, Control, Shared};
+use crate::throttle::{Locked, Policy, Throttle};
+use crate::users::{Role, User, Users};
 use axum::body::Bytes;
-use axum::extract::{DefaultBodyLimit, Path, Query, State};
+use axum::extract::{ConnectInfo, DefaultBodyLimit, Path, Query, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
@@ -21,6 +24,8 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde_json::{json, Value};
 use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -44,8 +49,16 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/api/missions"),
     ("GET", "/api/events"),
     ("GET", "/api/map"),
+    ("GET", "/api/tracks"),
+    ("GET", "/api/alerts"),
+    ("POST", "/api/control"),
     ("GET", "/api/stream"),
 ];
+
+/// Logins hashing or waiting to: beyond, a login is refused as busy rather than queued.
+const LOGINS_WAITING_MAX: usize = 8;
+/// The most a list of events may weigh in one answer.
+const EVENTS_BYTES_MAX: usize = 900 * 1024;
 
 pub const OPENAPI: &str = include_str!("../openapi.json");
 const INDEX: &str = include_str!("../assets/index.html");
@@ -64,9 +77,15 @@ struct Session {
 
 pub struct App {
     pub shared: Arc<Shared>,
-    pub users: Users,
+    pub users: Arc<Users>,
     sessions: Mutex<HashMap<String, Session>>,
     secure_cookies: bool,
+    throttle: Mutex<Throttle>,
+    /// One password hash at a time, on a blocking thread: argon2 is meant to be slow, and on
+    /// the async workers six guessing loops slowed every other request to hundreds of ms.
+    hashing: tokio::sync::Semaphore,
+    logins_waiting: AtomicUsize,
+    pub counters: Arc<crate::http::Counters>,
 }
 
 impl std::fmt::Debug for App {
@@ -106,12 +125,71 @@ fn cookie(headers: &HeaderMap) -> Option<String> {
 }
 
 impl App {
-    pub fn new(shared: Arc<Shared>, users: Users, secure_cookies: bool) -> App {
+    pub fn new(shared: Arc<Shared>, users: Users, secure_cookies: bool, logins: Policy) -> App {
         App {
             shared,
-            users,
+            users: Arc::new(users),
             sessions: Mutex::new(HashMap::new()),
             secure_cookies,
+            throttle: Mutex::new(Throttle::new(logins)),
+            hashing: tokio::sync::Semaphore::new(1),
+            logins_waiting: AtomicUsize::new(0),
+            counters: Arc::default(),
+        }
+    }
+
+    /// Checks a password off the async workers, one at a time, unless the account or the
+    /// address is locked (then nothing is hashed) or too many are waiting.
+    async fn check_password(
+        &self,
+        user: &str,
+        password: &str,
+        from: std::net::IpAddr,
+    ) -> Result<User, Fail> {
+        let now = Instant::now();
+        let locked = |l: Locked| {
+            let secs = l.retry_after().as_secs().max(1);
+            let who = match l {
+                Locked::Account { .. } => "this account",
+                Locked::Address { .. } => "this address",
+            };
+            fail(
+                429,
+                format!("too many wrong passwords for {who}: try again in {secs} s"),
+            )
+        };
+        self.throttle
+            .lock()
+            .map_err(|_| fail(500, "throttle"))?
+            .check(user, from, now)
+            .map_err(locked)?;
+        if self.logins_waiting.fetch_add(1, Ordering::SeqCst) >= LOGINS_WAITING_MAX {
+            self.logins_waiting.fetch_sub(1, Ordering::SeqCst);
+            return Err(fail(503, "too many log-ins at once: try again"));
+        }
+        let result = async {
+            let _permit = self
+                .hashing
+                .acquire()
+                .await
+                .map_err(|_| fail(500, "hashing"))?;
+            let (users, u, p) = (self.users.clone(), user.to_string(), password.to_string());
+            tokio::task::spawn_blocking(move || users.check(&u, &p).cloned())
+                .await
+                .map_err(|_| fail(500, "hashing"))
+        }
+        .await;
+        self.logins_waiting.fetch_sub(1, Ordering::SeqCst);
+        let mut t = self.throttle.lock().map_err(|_| fail(500, "throttle"))?;
+        match result? {
+            Some(u) => {
+                t.succeeded(user);
+                Ok(u)
+            }
+            None => {
+                t.failed(user, from, Instant::now());
+                Err(fail(401, "wrong user name or password"))
+            }
         }
     }
 
@@ -171,7 +249,12 @@ async fn openapi() -> impl IntoResponse {
     ([(header::CONTENT_TYPE, "application/json")], OPENAPI)
 }
 
-async fn login(State(app): AppState, headers: HeaderMap, body: Bytes) -> Result<Response, Fail> {
+async fn login(
+    State(app): AppState,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Response, Fail> {
     let v = body_json(&body)?;
     let (Some(user), Some(password)) = (v["user"].as_str(), v["password"].as_str()) else {
         return Err(fail(400, "needs \"user\" and \"password\" strings"));
@@ -185,9 +268,10 @@ async fn login(State(app): AppState, headers: HeaderMap, body: Bytes) -> Result<
             return Err(fail(403, "cross-origin request refused"));
         }
     }
-    let Some(u) = app.users.check(user, password) else {
-        return Err(fail(401, "wrong user name or password"));
-    };
+    if user.len() > 64 || password.len() > 1024 {
+        return Err(fail(400, "user name or password too long"));
+    }
+    let u = app.check_password(user, password, peer.ip()).await?;
     let (id, csrf) = (random_hex()?, random_hex()?);
     let s = Session {
         user: u.name.clone(),
@@ -254,15 +338,29 @@ async fn net(State(app): AppState, headers: HeaderMap) -> Result<Json<Value>, Fa
     Ok(Json(read(&app, |s| s.net.clone())?))
 }
 
+#[derive(serde::Deserialize)]
+struct Page {
+    offset: Option<usize>,
+    limit: Option<usize>,
+}
+
 async fn place(
     State(app): AppState,
     headers: HeaderMap,
     Path(name): Path<String>,
+    Query(p): Query<Page>,
 ) -> Result<Json<Value>, Fail> {
     app.session(&headers)?;
-    read(&app, |s| s.places.get(&name).cloned())?
-        .map(Json)
-        .ok_or_else(|| fail(404, format!("no place `{name}`")))
+    let (offset, limit) = (p.offset.unwrap_or(0), p.limit.unwrap_or(100));
+    Ok(Json(
+        ask(&app, |reply| Cmd::Place {
+            name,
+            offset,
+            limit,
+            reply,
+        })
+        .await?,
+    ))
 }
 
 async fn transition(
@@ -271,9 +369,9 @@ async fn transition(
     Path(name): Path<String>,
 ) -> Result<Json<Value>, Fail> {
     app.session(&headers)?;
-    read(&app, |s| s.transitions.get(&name).cloned())?
-        .map(Json)
-        .ok_or_else(|| fail(404, format!("no transition `{name}`")))
+    Ok(Json(
+        ask(&app, |reply| Cmd::Transition { name, reply }).await?,
+    ))
 }
 
 async fn ask(
@@ -361,9 +459,25 @@ async fn missions(State(app): AppState, headers: HeaderMap) -> Result<Json<Value
 
 #[derive(serde::Deserialize)]
 struct EventQuery {
+    /// Text anywhere in the event (ASCII case ignored).
     q: Option<String>,
+    /// One kind (`fired`, `expired`, ...); empty or absent: every kind.
     kind: Option<String>,
+    /// Events that name this token (entered, bound, produced, expired, dropped).
+    token: Option<u64>,
+    /// Events that name this mission id (exactly, not as a prefix).
+    mission: Option<String>,
+    /// Engine time range, seconds.
+    from: Option<f64>,
+    to: Option<f64>,
+    /// Only events before this sequence number (the next page back).
+    before: Option<u64>,
     limit: Option<usize>,
+}
+
+fn contains_ignore_case(hay: &str, needle: &str) -> bool {
+    let (h, n) = (hay.as_bytes(), needle.as_bytes());
+    n.is_empty() || h.windows(n.len()).any(|w| w.eq_ignore_ascii_case(n))
 }
 
 async fn events(
@@ -372,30 +486,91 @@ async fn events(
     Query(q): Query<EventQuery>,
 ) -> Result<Json<Value>, Fail> {
     app.session(&headers)?;
-    let limit = q.limit.unwrap_or(200).min(5000);
-    let needle = q.q.unwrap_or_default().to_lowercase();
-    read(&app, |s| {
-        let mut out: Vec<Value> = s
-            .events
-            .iter()
-            .filter(|e| q.kind.as_deref().is_none_or(|k| e["kind"] == k))
-            .filter(|e| needle.is_empty() || e.to_string().to_lowercase().contains(&needle))
-            .cloned()
-            .collect();
-        let total = out.len();
-        if out.len() > limit {
-            out.drain(..out.len() - limit);
+    let limit = q.limit.unwrap_or(200).min(500);
+    let needle = q.q.unwrap_or_default();
+    let kind = q.kind.filter(|k| !k.is_empty());
+    let mission = q
+        .mission
+        .filter(|m| !m.is_empty())
+        .map(|m| serde_json::to_string(&m).unwrap_or_default());
+    let rows = app.shared.events.read().map_err(|_| fail(500, "events"))?;
+    let matching = rows.iter().rev().filter(|r| {
+        q.before.is_none_or(|b| r.seq < b)
+            && kind.as_deref().is_none_or(|k| r.kind == k)
+            && q.token.is_none_or(|t| r.tokens.contains(&t))
+            && q.from.is_none_or(|f| r.t >= f)
+            && q.to.is_none_or(|t| r.t <= t)
+            && mission.as_deref().is_none_or(|m| r.json.contains(m))
+            && contains_ignore_case(&r.json, &needle)
+    });
+    let (mut out, mut bytes, mut total) = (Vec::new(), 0, 0usize);
+    for r in matching {
+        total += 1;
+        if out.len() < limit && bytes + r.json.len() <= EVENTS_BYTES_MAX {
+            bytes += r.json.len();
+            out.push(serde_json::from_str::<Value>(&r.json).unwrap_or(Value::Null));
         }
-        Json(
-            json!({"total": total, "events": out, "decisions": s.decisions,
-            "safety": s.safety}),
-        )
-    })
+    }
+    drop(rows);
+    let next = out
+        .last()
+        .and_then(|e| e["seq"].as_u64())
+        .filter(|_| total > out.len());
+    let (decisions, alerts) = read(&app, |s| (s.decisions.clone(), s.alerts.clone()))?;
+    Ok(Json(json!({
+        "total": total, "events": out, "before": next,
+        "decisions": decisions, "safety": alerts,
+    })))
 }
 
 async fn map(State(app): AppState, headers: HeaderMap) -> Result<Json<Value>, Fail> {
     app.session(&headers)?;
-    Ok(Json(read(&app, |s| s.map.clone())?))
+    Ok(Json(read(&app, |s| {
+        let mut m = s.map.clone();
+        m["tracks"] = s.tracks.clone();
+        m
+    })?))
+}
+
+async fn tracks(State(app): AppState, headers: HeaderMap) -> Result<Json<Value>, Fail> {
+    app.session(&headers)?;
+    Ok(Json(read(
+        &app,
+        |s| json!({"total": s.map["tracks_total"], "tracks": s.tracks}),
+    )?))
+}
+
+async fn alerts(State(app): AppState, headers: HeaderMap) -> Result<Json<Value>, Fail> {
+    app.session(&headers)?;
+    Ok(Json(read(&app, |s| json!(s.alerts))?))
+}
+
+async fn control(
+    State(app): AppState,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Json<Value>, Fail> {
+    let s = app.mutating(&headers)?;
+    if s.role != Role::Operator {
+        return Err(fail(
+            403,
+            format!("{} is a viewer: only operators control the node", s.user),
+        ));
+    }
+    let control = match body_json(&body)?["action"].as_str() {
+        Some("pause") => Control::Pause,
+        Some("step") => Control::Step,
+        Some("resume") => Control::Resume,
+        _ => {
+            return Err(fail(
+                400,
+                "\"action\" must be \"pause\", \"step\" or \"resume\"",
+            ))
+        }
+    };
+    Ok(Json(
+        ask(&app, |reply| Cmd::Control { control, reply }).await?,
+    ))
 }
 
 async fn stream(State(app): AppState, headers: HeaderMap) -> Result<Response, Fail> {
@@ -450,6 +625,9 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/missions", get(missions))
         .route("/api/events", get(events))
         .route("/api/map", get(map))
+        .route("/api/tracks", get(tracks))
+        .route("/api/alerts", get(alerts))
+        .route("/api/control", post(control))
         .route("/api/stream", get(stream))
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(BODY_MAX))

@@ -12,7 +12,10 @@
 //! default.
 
 pub mod api;
+pub mod http;
 pub mod live;
+pub mod picture;
+pub mod throttle;
 pub mod users;
 
 use std::net::SocketAddr;
@@ -35,6 +38,12 @@ pub struct ConsoleConfig {
     /// When the operators' keys are valid, UTC (from, until): what the node's registry says
     /// of each operator's key.
     pub key_valid: (authority::Utc, authority::Utc),
+    /// Sensor reports to feed instead of the case study's (the text of an input-event file).
+    pub inputs: Option<String>,
+    /// Connections, timeouts and the `Host` names answered to.
+    pub limits: http::Limits,
+    /// Login attempts before a lockout.
+    pub logins: throttle::Policy,
 }
 
 #[derive(Debug)]
@@ -71,9 +80,15 @@ pub fn serve(cfg: ConsoleConfig, ready: impl FnOnce(SocketAddr)) -> Result<(), C
             .collect(),
         faults: cfg.faults,
         key_valid: cfg.key_valid,
+        inputs: cfg.inputs.clone(),
     })
     .map_err(ConsoleError::Node)?;
-    let app = Arc::new(api::App::new(shared, users, cfg.secure_cookies));
+    let app = Arc::new(api::App::new(
+        shared,
+        users,
+        cfg.secure_cookies,
+        cfg.logins.clone(),
+    ));
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -83,8 +98,14 @@ pub fn serve(cfg: ConsoleConfig, ready: impl FnOnce(SocketAddr)) -> Result<(), C
         let listener = tokio::net::TcpListener::bind(cfg.listen)
             .await
             .map_err(ConsoleError::Io)?;
-        ready(listener.local_addr().map_err(ConsoleError::Io)?);
-        axum::serve(listener, api::router(app))
+        let bound = listener.local_addr().map_err(ConsoleError::Io)?;
+        let hosts = Arc::new(http::allowed_hosts(bound, &cfg.limits.hosts));
+        let counters = app.counters.clone();
+        let router = api::router(app).layer(axum::middleware::from_fn(move |req, next| {
+            http::guard(hosts.clone(), req, next)
+        }));
+        ready(bound);
+        http::serve(listener, router, cfg.limits.clone(), counters)
             .await
             .map_err(ConsoleError::Io)
     })

@@ -1,16 +1,25 @@
 //! The live coordination node behind the console: a `node::Node` recording into the store,
-//! fed the coastal case study's sensor reports in real time (or `speed` times faster), and
-//! the operators' signed decisions. It runs on its own thread; the web side reads the
-//! snapshot it publishes after every change and sends it commands.
+//! fed the coastal case study's sensor reports (or a feed of the operator's) in real time or
+//! `speed` times faster, and the operators' signed decisions. It runs on its own thread; the
+//! web side reads the small snapshot it publishes after every change, reads the record's
+//! events from a list it only ever appends to, and asks it everything else (a place's
+//! tokens, a transition's state, a token's evidence) as commands, answered in bounded pages.
+//!
+//! Nothing runs while nothing happens: the thread sleeps until a command, the next sensor
+//! report or the next token expiry is due, and publishes only when the record changed (issue
+//! 19: with 50,000 live tokens it used to rebuild every token's JSON each second).
 
+use crate::picture::{self, round1, str_of, Picture};
 use crate::users::Role;
 use authority::Key;
 use serde_json::{json, Value};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::path::PathBuf;
 use std::sync::{mpsc, Arc, RwLock};
 use std::time::{Duration, Instant};
-use tbcspn::{EventBody, Position, Span, Time, TokenId};
+use tbcspn::{EventBody, Span, Time, TokenId};
+
+type Reply = tokio::sync::oneshot::Sender<Result<Value, (u16, String)>>;
 
 /// What the web side asks the node.
 #[derive(Debug)]
@@ -20,32 +29,68 @@ pub enum Cmd {
         approve: bool,
         reason: String,
         user: String,
-        reply: tokio::sync::oneshot::Sender<Result<Value, (u16, String)>>,
+        reply: Reply,
     },
     Evidence {
         token: u64,
-        reply: tokio::sync::oneshot::Sender<Result<Value, (u16, String)>>,
+        reply: Reply,
+    },
+    /// A page of a place's live tokens, with its recent history.
+    Place {
+        name: String,
+        offset: usize,
+        limit: usize,
+        reply: Reply,
+    },
+    Transition {
+        name: String,
+        reply: Reply,
+    },
+    Control {
+        control: Control,
+        reply: Reply,
     },
 }
 
-/// Everything the console shows, rebuilt after every change.
+/// Pause, step and resume the live node, in the habit of CPN Tools' simulator: paused, the
+/// console's clock stands still and no sensor report is fed; a step feeds the next one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Control {
+    Pause,
+    Step,
+    Resume,
+}
+
+/// What the console shows that is small enough to rebuild at every change.
 #[derive(Clone, Debug, Default)]
 pub struct Snapshot {
     pub version: u64,
     pub state: Value,
     pub net: Value,
-    pub places: BTreeMap<String, Value>,
-    pub transitions: BTreeMap<String, Value>,
     pub queue: Value,
     pub missions: Value,
     pub map: Value,
-    pub events: Vec<Value>,
+    pub tracks: Value,
+    pub alerts: Vec<Value>,
     pub decisions: Vec<Value>,
-    pub safety: Vec<Value>,
+}
+
+/// One engine event as the record view searches it.
+#[derive(Clone, Debug)]
+pub struct Row {
+    pub seq: u64,
+    pub t: f64,
+    pub kind: &'static str,
+    /// Tokens it names (entered, bound, produced, expired, dropped).
+    pub tokens: Vec<u64>,
+    /// The event as JSON.
+    pub json: Box<str>,
 }
 
 pub struct Shared {
     pub snapshot: RwLock<Snapshot>,
+    /// Every engine event so far, appended at each change, never rebuilt.
+    pub events: RwLock<Vec<Row>>,
     pub changed: tokio::sync::broadcast::Sender<u64>,
     pub cmds: std::sync::Mutex<mpsc::Sender<Cmd>>,
 }
@@ -66,7 +111,17 @@ pub struct LiveConfig {
     pub faults: scenario::FaultPlan,
     /// The operators' keys' period of validity (s of engine time: from, until).
     pub key_valid: (authority::Utc, authority::Utc),
+    /// Sensor reports to feed instead of the case study's (input-event lines).
+    pub inputs: Option<String>,
 }
+
+/// Bounds on what one answer holds: a browser, or a script, never gets more than this.
+pub const PAGE_MAX: usize = 200;
+const TRACKS_MAX: usize = 300;
+const HISTORY_MAX: usize = 200;
+const MISSIONS_MAX: usize = 50;
+const DECISIONS_MAX: usize = 200;
+const ALERTS_MAX: usize = 200;
 
 const POLICY: &str = include_str!("../../../policies/coastal.toml");
 const FLEET: &str = include_str!("../../../vehicles/fleet.toml");
@@ -82,19 +137,14 @@ fn load_key(dir: &std::path::Path, name: &str) -> Result<Key, String> {
     std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
     let key = Key::generate(&format!("{name}-console"), &format!("operator/{name}"))
         .map_err(|e| format!("{e:?}"))?;
-    std::fs::write(&path, key.to_file()).map_err(|e| e.to_string())?;
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        let _ = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600));
-    }
+    crate::users::write_private(&path, &key.to_file()).map_err(|e| e.to_string())?;
     Ok(key)
 }
 
 /// The sensor reports of the case study, without the decisions bound for the net's authority
 /// places: the operator decides here.
-fn scenario_lines(spec: &netspec::NetSpec) -> Vec<(f64, String)> {
-    let text = scenario::builtin("nominal").map_or("", |b| b.inputs);
+fn scenario_lines(spec: &netspec::NetSpec, inputs: Option<&str>) -> Vec<(f64, String)> {
+    let text = inputs.unwrap_or_else(|| scenario::builtin("nominal").map_or("", |b| b.inputs));
     netspec::parse_inputs(text)
         .into_iter()
         .filter_map(Result::ok)
@@ -105,13 +155,6 @@ fn scenario_lines(spec: &netspec::NetSpec) -> Vec<(f64, String)> {
                 .then(|| (ev.at.as_secs_f64(), netspec::draft_line(ev.at, &d)))
         })
         .collect()
-}
-
-fn pos(v: Option<&tbcspn::Value>) -> Option<Position> {
-    match v {
-        Some(tbcspn::Value::Pos(p)) => Some(*p),
-        _ => None,
-    }
 }
 
 /// The mission class the policy delegates (`[delegation] mission_class`): what the
@@ -126,32 +169,46 @@ fn policy_mission_class() -> Result<String, String> {
         .ok_or_else(|| "policy: no [delegation] mission_class".to_string())
 }
 
-fn str_of(v: Option<&tbcspn::Value>) -> String {
-    match v {
-        Some(tbcspn::Value::Str(s)) => s.to_string(),
-        _ => String::new(),
-    }
+/// A token a place held, for its "over time" chart: from its time until it left (consumed,
+/// expired) or, while it is there, until its expiry.
+#[derive(Clone, Debug)]
+struct Held {
+    id: u64,
+    label: String,
+    t: f64,
+    expiry: f64,
+    left: Option<(f64, &'static str)>,
 }
 
 struct Live {
     node: node::Node,
     spec: netspec::NetSpec,
-    keys: BTreeMap<String, Key>,
+    keys: BTreeMap<String, Arc<Key>>,
     started: Instant,
     offset: f64,
     speed: f64,
+    /// Set while paused: the console's clock, standing still.
+    paused: Option<f64>,
     script: Vec<(f64, String)>,
     next: usize,
-    last_advance: f64,
     nonce: u64,
     decisions: Vec<Value>,
     version: u64,
     faults: scenario::FaultPlan,
     /// Commands already handed to the simulated executors, and what their boards did.
-    executed: std::collections::BTreeSet<u64>,
-    safety: Vec<Value>,
+    executed: BTreeSet<u64>,
+    alerts: Vec<Value>,
     /// The mission type operators decide on: the policy's delegated mission class.
     mission_type: String,
+    picture: Picture,
+    history: History,
+    /// Record events already turned into rows, history and notices.
+    read: usize,
+    /// The earliest expiry among the live tokens: when the clock must next move.
+    next_expiry: f64,
+    zones: Vec<(String, String, authority::Polygon)>,
+    area: authority::Polygon,
+    fleet: Vec<Value>,
 }
 
 /// Starts the node thread. Errors (a store that cannot be opened, a key that cannot be read)
@@ -161,6 +218,7 @@ pub fn start(cfg: LiveConfig) -> Result<Arc<Shared>, String> {
     let (changed, _) = tokio::sync::broadcast::channel(64);
     let shared = Arc::new(Shared {
         snapshot: RwLock::new(Snapshot::default()),
+        events: RwLock::new(Vec::new()),
         changed,
         cmds: std::sync::Mutex::new(tx),
     });
@@ -186,6 +244,36 @@ pub fn start(cfg: LiveConfig) -> Result<Arc<Shared>, String> {
     Ok(shared)
 }
 
+fn pos(v: Option<&tbcspn::Value>) -> Option<tbcspn::Position> {
+    match v {
+        Some(tbcspn::Value::Pos(p)) => Some(*p),
+        _ => None,
+    }
+}
+
+fn row(e: &tbcspn::Event) -> Row {
+    let mut tokens = Vec::new();
+    match &e.body {
+        EventBody::TokenEntered { token, .. } | EventBody::TokenDropped { token, .. } => {
+            tokens.push(token.id().0)
+        }
+        EventBody::Fired(f) => {
+            tokens.extend(f.bound().map(|b| b.token.id().0));
+            tokens.extend(f.produced().map(|(_, t)| t.id().0));
+        }
+        EventBody::Expired { token, .. } => tokens.push(token.0),
+        EventBody::NotFired { prompted_by, .. } => tokens.extend(prompted_by.map(|t| t.0)),
+        EventBody::InputRejected { .. } | EventBody::BoundReached { .. } => {}
+    }
+    Row {
+        seq: e.seq,
+        t: e.t.as_secs_f64(),
+        kind: e.body.kind(),
+        tokens,
+        json: serde_json::to_string(e).unwrap_or_default().into(),
+    }
+}
+
 impl Live {
     fn open(cfg: LiveConfig) -> Result<Live, String> {
         let mut keys = BTreeMap::new();
@@ -204,7 +292,7 @@ impl Live {
                 cfg.key_valid.0,
                 cfg.key_valid.1,
             ));
-            keys.insert(name.clone(), key);
+            keys.insert(name.clone(), Arc::new(key));
         }
         let (node, _) = node::Node::start(
             &cfg.db,
@@ -216,9 +304,37 @@ impl Live {
         .map_err(|e| format!("{}: {e}", cfg.db.display()))?;
         let spec = scenario::coastal_net().map_err(|e| e.to_string())?;
         let offset = node.engine().now().as_secs_f64();
-        let script = scenario_lines(&spec);
+        let script = scenario_lines(&spec, cfg.inputs.as_deref());
         // On a store that already holds a run, the script is not fed again.
         let next = if offset > 0.0 { script.len() } else { 0 };
+        let policy: toml::Value = toml::from_str(POLICY).map_err(|e| format!("policy: {e}"))?;
+        let zones = policy
+            .get("zone")
+            .and_then(toml::Value::as_array)
+            .map(|zs| {
+                zs.iter()
+                    .filter_map(|z| {
+                        let poly: authority::Polygon = z.get("polygon")?.clone().try_into().ok()?;
+                        Some((
+                            z.get("name")?.as_str()?.to_string(),
+                            z.get("kind")?.as_str()?.to_string(),
+                            poly,
+                        ))
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let area: authority::Polygon = toml::from_str::<toml::Value>(&format!("a = {SEA}"))
+            .ok()
+            .and_then(|v| v.get("a").cloned())
+            .and_then(|a| a.try_into().ok())
+            .ok_or("the console's area does not parse")?;
+        let fleet: toml::Value = toml::from_str(FLEET).map_err(|e| format!("fleet: {e}"))?;
+        let fleet = fleet
+            .get("vehicle")
+            .and_then(|v| serde_json::to_value(v).ok())
+            .and_then(|v| v.as_array().cloned())
+            .unwrap_or_default();
         Ok(Live {
             node,
             spec,
@@ -226,27 +342,43 @@ impl Live {
             started: Instant::now(),
             offset,
             speed: cfg.speed.max(0.01),
+            paused: None,
             script,
             next,
-            last_advance: offset,
             nonce: 0,
             decisions: Vec::new(),
             version: 0,
             faults: cfg.faults,
-            executed: std::collections::BTreeSet::new(),
-            safety: Vec::new(),
+            executed: BTreeSet::new(),
+            alerts: Vec::new(),
             mission_type,
+            picture: Picture::default(),
+            history: BTreeMap::new(),
+            read: 0,
+            next_expiry: f64::INFINITY,
+            zones,
+            area,
+            fleet,
         })
     }
 
     /// Hands new executor commands to the simulated vehicles (controller → safety board →
-    /// motors) and keeps the boards' interventions for the record view.
+    /// motors); what their boards did is recorded and shown as alerts.
     fn execute_new(&mut self) {
-        let marking = self.node.engine().marking();
-        let commands: Vec<Arc<tbcspn::Token>> = scenario::commands_in(&self.spec, &marking)
-            .into_iter()
+        let commands: Vec<Arc<tbcspn::Token>> = self
+            .spec
+            .roles
+            .commands
+            .iter()
+            .flat_map(|c| {
+                self.spec
+                    .places
+                    .iter()
+                    .flat_map(|p| self.node.engine().tokens_in(&p.name))
+                    .filter(|t| t.label() == c.label)
+                    .collect::<Vec<_>>()
+            })
             .filter(|t| !self.executed.contains(&t.id().0))
-            .cloned()
             .collect();
         if commands.is_empty() {
             return;
@@ -254,44 +386,74 @@ impl Live {
         self.executed.extend(commands.iter().map(|t| t.id().0));
         let refs: Vec<&Arc<tbcspn::Token>> = commands.iter().collect();
         let (_, safety) = scenario::execute(&self.spec, &refs, self.faults, 1);
-        self.safety.extend(
-            safety
-                .iter()
-                .map(|e| serde_json::to_value(e).unwrap_or(Value::Null)),
-        );
+        for e in &safety {
+            let _ = self.node.record_world(
+                node::World::Safety,
+                &serde_json::to_value(e).unwrap_or(Value::Null),
+            );
+            self.alerts.push(picture::alert(e));
+        }
+        let excess = self.alerts.len().saturating_sub(ALERTS_MAX);
+        self.alerts.drain(..excess);
     }
 
     fn now(&self) -> f64 {
-        self.offset + self.started.elapsed().as_secs_f64() * self.speed
+        self.paused
+            .unwrap_or_else(|| self.offset + self.started.elapsed().as_secs_f64() * self.speed)
+    }
+
+    /// How long the thread may sleep: until the next sensor report or token expiry is due
+    /// (at most a minute, at least a millisecond).
+    fn sleep(&self) -> Duration {
+        if self.paused.is_some() {
+            return Duration::from_secs(60);
+        }
+        let next_line = self.script.get(self.next).map_or(f64::INFINITY, |l| l.0);
+        let due = next_line.min(self.next_expiry);
+        let wait = (due - self.now()) / self.speed;
+        Duration::from_secs_f64(wait.clamp(0.001, 60.0))
+    }
+
+    fn feed_next(&mut self) -> bool {
+        let Some((at, line)) = self.script.get(self.next).cloned() else {
+            return false;
+        };
+        self.next += 1;
+        if let Some(p) = self.paused.as_mut() {
+            *p = p.max(at);
+        }
+        let _ = self.node.feed(&line);
+        true
     }
 
     fn run(&mut self, rx: mpsc::Receiver<Cmd>, shared: &Shared) {
         loop {
-            let mut changed = false;
-            match rx.recv_timeout(Duration::from_millis(50)) {
+            match rx.recv_timeout(self.sleep()) {
                 Ok(cmd) => self.handle(cmd, shared),
                 Err(mpsc::RecvTimeoutError::Timeout) => {}
                 Err(mpsc::RecvTimeoutError::Disconnected) => return,
             }
+            if self.paused.is_some() {
+                continue;
+            }
+            let before = self.node.record().events().len();
             let now = self.now();
-            while self.next < self.script.len() && self.script[self.next].0 <= now {
-                let line = self.script[self.next].1.clone();
-                self.next += 1;
-                let _ = self.node.feed(&line);
-                changed = true;
+            while self.script.get(self.next).is_some_and(|l| l.0 <= now) {
+                self.feed_next();
             }
-            if now - self.last_advance >= 1.0 {
-                let at = Time::from_secs_f64(now.floor()).unwrap_or(Time::ZERO);
-                if at > self.node.engine().now() {
+            if now >= self.next_expiry {
+                if let Some(at) = Time::from_secs_f64(now).filter(|t| *t > self.node.engine().now())
+                {
                     let _ = self.node.feed(&netspec::advance_line(at));
-                    changed = true;
                 }
-                self.last_advance = now.floor();
             }
-            if changed {
+            if self.node.record().events().len() > before {
                 // A console's feed is slow: each round is one commit, before it is shown.
                 let _ = self.node.flush();
                 self.publish(shared);
+            } else if now >= self.next_expiry {
+                // Nothing expired after all (the token had already left): look again.
+                self.next_expiry = self.earliest_expiry();
             }
         }
     }
@@ -319,7 +481,155 @@ impl Live {
                     .ok_or((404, format!("no token #{token}")));
                 let _ = reply.send(r);
             }
+            Cmd::Place {
+                name,
+                offset,
+                limit,
+                reply,
+            } => {
+                let _ = reply.send(self.place(&name, offset, limit.min(PAGE_MAX)));
+            }
+            Cmd::Transition { name, reply } => {
+                let _ = reply.send(self.transition(&name, shared));
+            }
+            Cmd::Control { control, reply } => {
+                let now = self.now();
+                match control {
+                    Control::Pause => self.paused = Some(now),
+                    Control::Resume => {
+                        if let Some(at) = self.paused.take() {
+                            self.offset = at;
+                            self.started = Instant::now();
+                        }
+                    }
+                    Control::Step => {
+                        self.paused.get_or_insert(now);
+                        if self.feed_next() {
+                            let _ = self.node.flush();
+                        }
+                    }
+                }
+                self.publish(shared);
+                let _ = reply.send(Ok(json!({
+                    "paused": self.paused.is_some(), "clock": self.now(),
+                    "next_report": self.script.get(self.next).map(|l| l.0),
+                })));
+            }
         }
+    }
+
+    fn place(&self, name: &str, offset: usize, limit: usize) -> Result<Value, (u16, String)> {
+        if !self.spec.places.iter().any(|p| p.name == name) {
+            return Err((404, format!("no place `{name}`")));
+        }
+        let tokens = self.node.engine().tokens_in(name);
+        let page: Vec<Value> = tokens
+            .iter()
+            .skip(offset)
+            .take(limit)
+            .map(|t| {
+                json!({
+                    "id": t.id().0, "label": t.label(), "source": t.source(),
+                    "confidence": t.confidence(), "t": t.t().as_secs_f64(),
+                    "ttl": t.ttl().as_secs_f64(), "expiry": t.expiry().as_secs_f64(),
+                    "payload": serde_json::to_value(t.payload()).unwrap_or(Value::Null),
+                    "provenance": t.provenance().iter().map(|p| p.0).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        let history: Vec<Value> = self
+            .history
+            .get(name)
+            .map(|h| {
+                h.iter()
+                    .map(|x| {
+                        json!({"id": x.id, "label": x.label, "t": x.t, "expiry": x.expiry,
+                        "left": x.left.map(|l| l.0), "how": x.left.map(|l| l.1)})
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        Ok(json!({
+            "place": name, "total": tokens.len(), "offset": offset, "tokens": page,
+            "history": history,
+        }))
+    }
+
+    fn transition(&self, name: &str, shared: &Shared) -> Result<Value, (u16, String)> {
+        let t = self
+            .spec
+            .transitions
+            .iter()
+            .find(|t| t.name == name)
+            .ok_or((404, format!("no transition `{name}`")))?;
+        let why = match self.node.engine().why_not(&t.name) {
+            Some(Ok(ids)) => {
+                json!({"enabled": true, "tokens": ids.iter().map(|i| i.0).collect::<Vec<_>>()})
+            }
+            Some(Err(b)) => json!({"enabled": false, "blocked": b}),
+            None => Value::Null,
+        };
+        let needle = format!("\"transition\":{}", json!(t.name));
+        let recent: Vec<Value> = shared
+            .events
+            .read()
+            .map(|rows| {
+                rows.iter()
+                    .rev()
+                    .filter(|r| r.kind == "fired" && r.json.contains(&needle))
+                    .take(10)
+                    .filter_map(|r| serde_json::from_str(&r.json).ok())
+                    .collect()
+            })
+            .unwrap_or_default();
+        Ok(json!({
+            "name": t.name, "doc": t.doc, "priority": t.priority, "guard": t.guard,
+            "window": t.window.map(|w| json!({"rule": w.name(), "bound_s": w.bound().as_secs_f64()})),
+            "inputs": t.inputs.iter().map(|a| &a.place).collect::<Vec<_>>(),
+            "reads": t.reads.iter().map(|a| &a.place).collect::<Vec<_>>(),
+            "inhibitors": t.inhibitors.iter().map(|i| &i.place).collect::<Vec<_>>(),
+            "outputs": t.outputs.iter().map(|o| &o.place).collect::<Vec<_>>(),
+            "why_not": why, "recent": recent,
+        }))
+    }
+
+    /// The authority place whose declared subjects hold `threat`, and the token.
+    fn subject(&self, threat: u64) -> Option<(netspec::AuthorityInfo, Arc<tbcspn::Token>)> {
+        self.spec.roles.authority.iter().find_map(|a| {
+            a.subjects
+                .iter()
+                .flat_map(|p| self.node.engine().tokens_in(p))
+                .find(|t| t.id().0 == threat)
+                .map(|t| (a.clone(), t))
+        })
+    }
+
+    /// The signed line of a decision on `tok`, as the gate will read it.
+    fn decision_line(
+        &mut self,
+        key: &Key,
+        place: &netspec::AuthorityInfo,
+        tok: &tbcspn::Token,
+        approve: bool,
+        reason: &str,
+        now: Time,
+    ) -> String {
+        self.nonce += 1;
+        // Signed for this very threat token in this node's deployment: the gate checks the
+        // scope against the threat's own position.
+        let grant = authority::grant_for(
+            tok,
+            authority::evidence_digest_in(self.node.record(), tok),
+            self.node.deployment(),
+            if approve { "approve" } else { "deny" },
+            &self.mission_type,
+            reason,
+            self.node.deployment().utc(now),
+            self.node.deployment().utc(now.plus(Span(120_000_000))),
+            &format!("{}/{}-{}", key.id, now.0, self.nonce),
+        );
+        let draft = authority::sign_as(key, &grant, &place.label, &place.topic, vec![]);
+        netspec::draft_line(now, &draft)
     }
 
     fn decide(
@@ -332,47 +642,20 @@ impl Live {
         let key = self
             .keys
             .get(user)
+            .cloned()
             .ok_or((403, format!("{user} has no signing key")))?;
-        // The decision is for the authority place whose declared subjects hold the token.
-        let (place, tok) = self
-            .spec
-            .roles
-            .authority
-            .iter()
-            .find_map(|a| {
-                a.subjects
-                    .iter()
-                    .flat_map(|p| self.node.engine().tokens_in(p))
-                    .find(|t| t.id().0 == threat)
-                    .map(|t| (a.clone(), t))
-            })
-            .ok_or((
-                409,
-                format!("#{threat} is not a live token awaiting a decision"),
-            ))?;
+        let (place, tok) = self.subject(threat).ok_or((
+            409,
+            format!("#{threat} is not a live token awaiting a decision"),
+        ))?;
         if place.topic.is_empty() {
             return Err((500, format!("authority place {} has no topic", place.place)));
         }
         let now = Time::from_secs_f64(self.now())
             .unwrap_or(Time::ZERO)
             .max(self.node.engine().now());
-        self.nonce += 1;
         let target = str_of(tok.payload().get("target"));
-        // Signed for this very threat token in this node's deployment: the gate checks the
-        // scope against the threat's own position.
-        let grant = authority::grant_for(
-            &tok,
-            authority::evidence_digest_in(self.node.record(), &tok),
-            self.node.deployment(),
-            if approve { "approve" } else { "deny" },
-            &self.mission_type,
-            reason,
-            self.node.deployment().utc(now),
-            self.node.deployment().utc(now.plus(Span(120_000_000))),
-            &format!("{}/{}-{}", key.id, now.0, self.nonce),
-        );
-        let draft = authority::sign_as(key, &grant, &place.label, &place.topic, vec![]);
-        let line = netspec::draft_line(now, &draft);
+        let line = self.decision_line(&key, &place, &tok, approve, reason, now);
         let before = self.node.record().events().len();
         let missions = self
             .node
@@ -393,19 +676,164 @@ impl Live {
                 _ => None,
             });
         let entry = json!({
-            "t": now.as_secs_f64(), "user": user, "threat": threat, "target": target,
-            "decision": grant.decision, "reason": reason, "key": key.id,
+            "t": round1(now.as_secs_f64()), "user": user, "threat": threat, "target": target,
+            "decision": if approve { "approve" } else { "deny" }, "reason": reason,
+            "key": key.id, "fingerprint": fingerprint(&key.public_hex()),
             "missions": missions, "refused": refused,
         });
-        self.decisions.push(entry.clone());
+        self.push_decision(entry.clone());
         match refused {
             Some(why) => Err((422, why)),
             None => Ok(entry),
         }
     }
 
+    fn push_decision(&mut self, d: Value) {
+        self.decisions.push(d);
+        let excess = self.decisions.len().saturating_sub(DECISIONS_MAX);
+        self.decisions.drain(..excess);
+    }
+
+    /// What approving `tok` would dispatch now: the net run on a copy of its present state
+    /// with a signed approval (never recorded, never fed to the node itself).
+    fn preview(&mut self, tok: &tbcspn::Token) -> Value {
+        let Some(key) = self.keys.values().next().cloned() else {
+            return json!({"error": "no operator key to sign a preview with"});
+        };
+        let Some((place, _)) = self.subject(tok.id().0) else {
+            return Value::Null;
+        };
+        let now = Time::from_secs_f64(self.now())
+            .unwrap_or(Time::ZERO)
+            .max(self.node.engine().now());
+        let line = self.decision_line(&key, &place, tok, true, "preview", now);
+        let mut copy = self.node.engine().clone();
+        copy.clear_events();
+        let mut out = Vec::new();
+        if let Some(Ok(ev)) = netspec::parse_inputs(&line).pop() {
+            if let Some(d) = ev.token {
+                let _ = copy.inject(ev.at, d);
+            }
+        }
+        let roles = &self.spec.roles;
+        for e in copy.take_events() {
+            if let EventBody::Fired(f) = &e.body {
+                for (_, t) in f.produced() {
+                    let (vehicle, to) = if let Some(k) = roles.task(t.label()) {
+                        (
+                            str_of(t.payload().get(k.vehicle.as_str())),
+                            t.payload().iter().find_map(|(_, v)| pos(Some(v))),
+                        )
+                    } else if roles.is_mission(t.label()) {
+                        (String::new(), pos(t.payload().get("pos")))
+                    } else {
+                        continue;
+                    };
+                    out.push(json!({
+                        "label": t.label(), "vehicle": vehicle,
+                        "role": str_of(t.payload().get("role")),
+                        "to": to.map(|p| [p.e_m.round(), p.n_m.round(), p.u_m.round()]),
+                    }));
+                }
+            }
+            if let EventBody::TokenDropped { reason, .. } = &e.body {
+                out.push(json!({"refused": format!("{reason:?}")}));
+            }
+        }
+        Value::Array(out)
+    }
+
+    /// Reads the record's new events: rows for the record view, the picture, each place's
+    /// history, and a notice for every subject that expired with no decision.
+    fn absorb(&mut self, shared: &Shared) {
+        let events = self.node.record().events();
+        let new = &events[self.read.min(events.len())..];
+        let rows: Vec<Row> = new.iter().map(row).collect();
+        let subjects: BTreeSet<&str> = self
+            .spec
+            .roles
+            .authority
+            .iter()
+            .flat_map(|a| a.subjects.iter().map(String::as_str))
+            .collect();
+        let mut unanswered = Vec::new();
+        for e in new {
+            match &e.body {
+                EventBody::TokenEntered { token, places } => {
+                    for p in places {
+                        held(&mut self.history, p, token);
+                    }
+                }
+                EventBody::Fired(f) => {
+                    for b in f.bound() {
+                        if b.arc == tbcspn::ArcKind::Input {
+                            left(
+                                &mut self.history,
+                                b.place,
+                                b.token.id().0,
+                                e.t.as_secs_f64(),
+                                "consumed",
+                            );
+                        }
+                    }
+                    for (p, t) in f.produced() {
+                        held(&mut self.history, p, t);
+                    }
+                }
+                EventBody::Expired {
+                    token,
+                    label,
+                    place,
+                } => {
+                    left(
+                        &mut self.history,
+                        place,
+                        token.0,
+                        e.t.as_secs_f64(),
+                        "expired",
+                    );
+                    let answered = self.decisions.iter().any(|d| d["threat"] == token.0);
+                    if subjects.contains(&**place) && !answered {
+                        unanswered.push(json!({
+                            "t": round1(e.t.as_secs_f64()), "user": "", "threat": token.0,
+                            "label": &**label, "decision": "not answered",
+                            "reason": "expired with no decision", "missions": [],
+                        }));
+                    }
+                }
+                _ => {}
+            }
+        }
+        let spec = &self.spec;
+        let rank = |label: &str| place_rank(spec, label);
+        self.picture.update(events, &rank);
+        self.read = events.len();
+        for d in unanswered {
+            let _ = self.node.record_world(
+                node::World::Agent,
+                &json!({"agent": "console", "act": "not_answered", "decision": d}),
+            );
+            self.push_decision(d);
+        }
+        if let Ok(mut all) = shared.events.write() {
+            all.extend(rows);
+        }
+    }
+
+    fn earliest_expiry(&self) -> f64 {
+        self.spec
+            .places
+            .iter()
+            .flat_map(|p| self.node.engine().tokens_in(&p.name))
+            .map(|t| t.expiry().as_secs_f64())
+            .fold(f64::INFINITY, f64::min)
+    }
+
     fn publish(&mut self, shared: &Shared) {
         self.execute_new();
+        let _ = self.node.flush();
+        self.absorb(shared);
+        self.next_expiry = self.earliest_expiry();
         self.version += 1;
         let snap = self.snapshot();
         if let Ok(mut s) = shared.snapshot.write() {
@@ -414,112 +842,128 @@ impl Live {
         let _ = shared.changed.send(self.version);
     }
 
-    fn snapshot(&self) -> Snapshot {
+    fn stage(&self, label: &str, live: bool) -> &'static str {
+        let roles = &self.spec.roles;
+        if roles.is_mission(label) {
+            "mission"
+        } else if !live {
+            "lost"
+        } else if roles.is_subject_label(label) {
+            "subject"
+        } else if self
+            .spec
+            .transitions
+            .iter()
+            .flat_map(|t| &t.outputs)
+            .any(|o| o.label == label)
+        {
+            "evidence"
+        } else {
+            "observation"
+        }
+    }
+
+    fn zone_check(&self, p: Option<tbcspn::Position>) -> Value {
+        let Some(p) = p else {
+            return json!({"ok": false, "text": "no position: the zones cannot be checked"});
+        };
+        let inside: Vec<Value> = self
+            .zones
+            .iter()
+            .filter(|(_, _, poly)| poly.contains(p.e_m, p.n_m))
+            .map(|(name, kind, _)| json!({"zone": name, "kind": kind}))
+            .collect();
+        let in_area = self.area.contains(p.e_m, p.n_m);
+        let ok = inside.is_empty() && in_area;
+        let text = if !inside.is_empty() {
+            format!(
+                "inside {}: engagement not permitted",
+                inside
+                    .iter()
+                    .map(|z| format!(
+                        "{} ({})",
+                        z["zone"].as_str().unwrap_or(""),
+                        z["kind"].as_str().unwrap_or("")
+                    ))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        } else if !in_area {
+            "outside the area the operators' keys are registered for: the gate will refuse".into()
+        } else {
+            "outside every restricted zone, inside the authorised area".into()
+        };
+        json!({"ok": ok, "zones": inside, "in_area": in_area, "text": text})
+    }
+
+    fn queue(&mut self) -> Vec<Value> {
+        let now = self.now();
+        let subjects: Vec<Arc<tbcspn::Token>> = self
+            .spec
+            .roles
+            .authority
+            .iter()
+            .flat_map(|a| a.subjects.clone())
+            .flat_map(|p| self.node.engine().tokens_in(&p))
+            .collect();
+        let mut out = Vec::new();
+        for t in subjects {
+            let evidence = self.node.record().explain(t.id());
+            let inputs: Vec<Arc<tbcspn::Token>> = evidence
+                .as_ref()
+                .map(|e| e.inputs().into_iter().cloned().collect())
+                .unwrap_or_default();
+            let last_seen = inputs
+                .iter()
+                .map(|i| i.t().as_secs_f64())
+                .fold(f64::NEG_INFINITY, f64::max);
+            let last_fix = inputs
+                .iter()
+                .filter_map(|i| pos(i.payload().get("pos")).map(|p| (i.t(), p)))
+                .max_by_key(|(t, _)| *t)
+                .map(|(_, p)| p);
+            let at = pos(t.payload().get("pos")).or(last_fix);
+            let preview = self.preview(&t);
+            let id = t.id().0;
+            out.push(json!({
+                "id": id, "label": t.label(), "target": str_of(t.payload().get("target")),
+                "confidence": round2(t.confidence()), "t": round1(t.t().as_secs_f64()),
+                "expiry": round1(t.expiry().as_secs_f64()),
+                "expires_in_s": round1(t.expiry().as_secs_f64() - now),
+                "evidence_last_seen": last_seen.is_finite().then(|| round1(last_seen)),
+                "evidence_age_s": last_seen.is_finite().then(|| round1(now - last_seen)),
+                "sensors": inputs.iter().map(|i| i.source().to_string()).collect::<BTreeSet<_>>(),
+                "pos": at.map(|p| [p.e_m.round(), p.n_m.round(), p.u_m.round()]),
+                "zone_check": self.zone_check(at),
+                "preview": preview,
+                "evidence": evidence.map(|e| serde_json::to_value(e).unwrap_or(Value::Null)),
+                "decisions": self.decisions.iter().filter(|d| d["threat"] == id).cloned().collect::<Vec<_>>(),
+            }));
+        }
+        out
+    }
+
+    fn snapshot(&mut self) -> Snapshot {
+        let queue = self.queue();
+        let now = self.now();
         let engine = self.node.engine();
         let record = self.node.record();
-        let events: Vec<Value> = record
-            .events()
-            .iter()
-            .map(|e| serde_json::to_value(e).unwrap_or(Value::Null))
-            .collect();
         let last_firing = record.events().iter().rev().find_map(|e| match &e.body {
             EventBody::Fired(f) => {
                 Some(json!({"transition": &**f.transition(), "seq": e.seq, "t": e.t.as_secs_f64()}))
             }
             _ => None,
         });
-        let mut places = BTreeMap::new();
         let mut counts = serde_json::Map::new();
-        for (name, tokens) in engine.marking() {
-            counts.insert(name.to_string(), json!(tokens.len()));
-            let ts: Vec<Value> = tokens
-                .iter()
-                .map(|t| {
-                    json!({
-                        "id": t.id().0, "label": t.label(), "source": t.source(),
-                        "confidence": t.confidence(), "t": t.t().as_secs_f64(),
-                        "ttl": t.ttl().as_secs_f64(), "expiry": t.expiry().as_secs_f64(),
-                        "payload": serde_json::to_value(t.payload()).unwrap_or(Value::Null),
-                        "provenance": t.provenance().iter().map(|p| p.0).collect::<Vec<_>>(),
-                    })
-                })
-                .collect();
-            // Tokens that were here and left (consumed or expired), newest last: the place
-            // over time.
-            let history: Vec<Value> = record
-                .events()
-                .iter()
-                .filter_map(|e| match &e.body {
-                    EventBody::TokenEntered { token, places } if places.iter().any(|p| **p == *name) => {
-                        Some(json!({"id": token.id().0, "label": token.label(), "t": token.t().as_secs_f64(), "expiry": token.expiry().as_secs_f64()}))
-                    }
-                    EventBody::Fired(f) => f
-                        .produced()
-                        .find(|(p, _)| **p == *name)
-                        .map(|(_, t)| json!({"id": t.id().0, "label": t.label(), "t": t.t().as_secs_f64(), "expiry": t.expiry().as_secs_f64()})),
-                    _ => None,
-                })
-                .collect();
-            places.insert(
-                name.to_string(),
-                json!({"place": &*name, "tokens": ts, "history": history}),
-            );
+        for p in &self.spec.places {
+            counts.insert(p.name.clone(), json!(engine.tokens_in(&p.name).len()));
         }
-        let mut transitions = BTreeMap::new();
-        for t in &self.spec.transitions {
-            let why = match engine.why_not(&t.name) {
-                Some(Ok(ids)) => {
-                    json!({"enabled": true, "tokens": ids.iter().map(|i| i.0).collect::<Vec<_>>()})
-                }
-                Some(Err(b)) => json!({"enabled": false, "blocked": b}),
-                None => Value::Null,
-            };
-            let recent: Vec<Value> = events
-                .iter()
-                .filter(|e| e["kind"] == "fired" && e["transition"] == t.name.as_str())
-                .rev()
-                .take(10)
-                .cloned()
-                .collect();
-            transitions.insert(
-                t.name.clone(),
-                json!({
-                    "name": t.name, "doc": t.doc, "priority": t.priority, "guard": t.guard,
-                    "window": t.window.map(|w| json!({"rule": w.name(), "bound_s": w.bound().as_secs_f64()})),
-                    "inputs": t.inputs.iter().map(|a| &a.place).collect::<Vec<_>>(),
-                    "reads": t.reads.iter().map(|a| &a.place).collect::<Vec<_>>(),
-                    "inhibitors": t.inhibitors.iter().map(|i| &i.place).collect::<Vec<_>>(),
-                    "outputs": t.outputs.iter().map(|o| &o.place).collect::<Vec<_>>(),
-                    "why_not": why, "recent": recent,
-                }),
-            );
-        }
-        let decided = |id: u64| -> Vec<Value> {
-            self.decisions
-                .iter()
-                .filter(|d| d["threat"] == id)
-                .cloned()
-                .collect()
-        };
-        // What awaits a decision: the live subjects of the net's authority places.
-        let subjects: Vec<&str> = self
+        let enabled: Vec<&str> = self
             .spec
-            .roles
-            .authority
+            .transitions
             .iter()
-            .flat_map(|a| a.subjects.iter().map(String::as_str))
-            .collect();
-        let queue: Vec<Value> = subjects
-            .iter()
-            .flat_map(|p| engine.tokens_in(p))
-            .map(|t| {
-                json!({
-                    "id": t.id().0, "label": t.label(), "target": str_of(t.payload().get("target")),
-                    "confidence": t.confidence(), "t": t.t().as_secs_f64(), "expiry": t.expiry().as_secs_f64(),
-                    "evidence": record.explain(t.id()).map(|e| serde_json::to_value(e).unwrap_or(Value::Null)),
-                    "decisions": decided(t.id().0),
-                })
-            })
+            .filter(|t| matches!(engine.why_not(&t.name), Some(Ok(_))))
+            .map(|t| t.name.as_str())
             .collect();
         let missions: Vec<Value> = self
             .spec
@@ -532,35 +976,127 @@ impl Live {
                     .into_iter()
                     .map(move |m| (m, id_field))
             })
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .take(MISSIONS_MAX)
             .map(|(m, id_field)| {
                 json!({
                     "id": m.id().0, "mission_id": str_of(m.payload().get(id_field.as_str())),
                     "target": str_of(m.payload().get("target")),
                     "authorised_by": str_of(m.payload().get("authorised_by")),
-                    "t": m.t().as_secs_f64(),
+                    "t": round1(m.t().as_secs_f64()),
                     "evidence": record.explain(m.id()).map(|e| serde_json::to_value(e).unwrap_or(Value::Null)),
                 })
             })
             .collect();
+        let stage = |label: &str| self.stage(label, true);
+        let (tracks_total, tracks) = self.picture.table(now, TRACKS_MAX, &stage);
+        let vehicles = self.vehicles();
+        let utc = Time::from_secs_f64(now)
+            .map(|t| self.node.deployment().utc(t).to_string())
+            .unwrap_or_default();
         let state = json!({
-            "now": engine.now().as_secs_f64(), "clock": self.now(), "speed": self.speed,
-            "version": self.version, "head": self.node.head().0, "head_hash": self.node.head().1,
-            "counts": counts, "last_firing": last_firing, "events": events.len(),
+            "now": engine.now().as_secs_f64(), "clock": now, "speed": self.speed,
+            "paused": self.paused.is_some(), "utc": utc,
+            "version": self.version, "head": self.node.head().0,
+            "counts": counts, "enabled": enabled, "last_firing": last_firing,
+            "events": record.events().len(),
             "awaiting": queue.len(), "missions": missions.len(),
+            "alerts": self.alerts.len(), "tracks": tracks_total,
+            "next_report": self.script.get(self.next).map(|l| l.0),
         });
         Snapshot {
             version: self.version,
             state,
             net: self.net(),
-            places,
-            transitions,
             queue: Value::Array(queue),
             missions: Value::Array(missions),
-            map: self.map(),
-            events,
+            map: json!({
+                "frame": "metres east / north of the coordination site; shoreline at n = 0, sea to the north",
+                "coastline": [[-8000, 0], [8000, 0]],
+                "sensors": [
+                    {"name": "radar/coastal-1", "kind": "radar", "pos": [0, 0]},
+                    {"name": "rf/passive-1", "kind": "rf", "pos": [0, 0]},
+                ],
+                "zones": self.zones.iter().map(|(name, kind, poly)| json!({"name": name, "kind": kind, "polygon": poly})).collect::<Vec<_>>(),
+                "vehicles": vehicles,
+                "tracks_total": tracks_total,
+            }),
+            tracks: Value::Array(tracks),
+            alerts: self.alerts.clone(),
             decisions: self.decisions.clone(),
-            safety: self.safety.clone(),
         }
+    }
+
+    /// The fleet: each vehicle at its base with what it is doing: its live task or command,
+    /// or what its board last did if that took it out of its task (CUT, LAND, FREEZE).
+    fn vehicles(&self) -> Vec<Value> {
+        let engine = self.node.engine();
+        let roles = &self.spec.roles;
+        let vehicle_field = roles
+            .tasks
+            .first()
+            .map_or("vehicle", |k| k.vehicle.as_str());
+        let mut tasks: BTreeMap<String, Vec<Value>> = BTreeMap::new();
+        for t in self
+            .spec
+            .places
+            .iter()
+            .flat_map(|p| engine.tokens_in(&p.name))
+        {
+            let (vehicle, to) = if let Some(k) = roles.task(t.label()) {
+                (
+                    str_of(t.payload().get(k.vehicle.as_str())),
+                    t.payload().iter().find_map(|(_, v)| pos(Some(v))),
+                )
+            } else if let Some(c) = roles.command(t.label()) {
+                (
+                    str_of(t.payload().get(vehicle_field)),
+                    pos(t.payload().get(c.goal.as_str())),
+                )
+            } else {
+                continue;
+            };
+            let mission = roles
+                .tasks
+                .iter()
+                .map(|k| str_of(t.payload().get(k.mission.as_str())))
+                .find(|m| !m.is_empty())
+                .unwrap_or_default();
+            tasks.entry(vehicle).or_default().push(json!({
+                "label": t.label(), "role": str_of(t.payload().get("role")),
+                "command": str_of(t.payload().get("command")), "mission_id": mission,
+                "to": to.map(|p| [p.e_m.round(), p.n_m.round(), p.u_m.round()]),
+            }));
+        }
+        self.fleet
+            .iter()
+            .map(|v| {
+                let id = v["id"].as_str().unwrap_or("").to_string();
+                let mine = || self.alerts.iter().rev().filter(|a| a["vehicle"] == id.as_str());
+                let alert = mine().next();
+                // A board that cut (landed, froze) the vehicle has taken it out of its task,
+                // whatever it clamped after: a cut motor stays cut.
+                let overridden = mine()
+                    .filter_map(|a| a["action"].as_str())
+                    .find(|a| picture::overrides(a));
+                let ts = tasks.remove(&id).unwrap_or_default();
+                let mode = match (overridden, ts.first()) {
+                    (Some(a), _) => a.to_string(),
+                    (None, Some(t)) => {
+                        let r = t["role"].as_str().unwrap_or("");
+                        if r.is_empty() { t["command"].as_str().unwrap_or("tasked").to_string() } else { r.to_string() }
+                    }
+                    (None, None) => "idle".to_string(),
+                };
+                json!({
+                    "id": id, "kind": v["kind"], "base": v["base"], "pos": v["base"],
+                    "position_source": "base (the console's simulated executors report no telemetry)",
+                    "mode": mode, "overridden": overridden, "alert": alert, "tasks": ts,
+                })
+            })
+            .collect()
     }
 
     fn net(&self) -> Value {
@@ -576,141 +1112,57 @@ impl Live {
             })).collect::<Vec<_>>(),
         })
     }
+}
 
-    fn map(&self) -> Value {
-        let engine = self.node.engine();
-        let record = self.node.record();
-        let policy: toml::Value = toml::from_str(POLICY).unwrap_or(toml::Value::Integer(0));
-        let zones = policy
-            .get("zone")
-            .cloned()
-            .unwrap_or(toml::Value::Array(vec![]));
-        let fleet: toml::Value = toml::from_str(FLEET).unwrap_or(toml::Value::Integer(0));
-        // A track is every token naming it (`track_id` or `target`); its interpretation is
-        // the furthest label any of them reached, "furthest" read from the net: the later
-        // its place in the net file, the further (a mission beyond its subject beyond the
-        // evidence), the track's own observations last.
-        let place_rank = |label: &str| -> usize {
-            self.spec
-                .transitions
-                .iter()
-                .flat_map(|t| &t.outputs)
-                .filter(|o| o.label == label)
-                .filter_map(|o| self.spec.places.iter().position(|p| p.name == o.place))
-                .max()
-                .unwrap_or(0)
-        };
-        let names = |t: &tbcspn::Token| -> Vec<String> {
-            ["track_id", "target"]
-                .iter()
-                .map(|f| str_of(t.payload().get(f)))
-                .filter(|s| !s.is_empty())
-                .collect()
-        };
-        let live_ids: std::collections::BTreeSet<u64> = self
-            .spec
-            .places
-            .iter()
-            .flat_map(|p| engine.tokens_in(&p.name))
-            .map(|t| t.id().0)
-            .collect();
-        // Per track: latest fix (time, position, live), and the furthest label (rank, label).
-        let mut tracks: BTreeMap<String, (f64, Position, bool, usize, String)> = BTreeMap::new();
-        let mut seen: Vec<&Arc<tbcspn::Token>> = record.tokens().collect();
-        seen.sort_by_key(|t| t.id());
-        for t in seen {
-            let Some(p) = pos(t.payload().get("pos")) else {
-                continue;
-            };
-            for id in names(t) {
-                let rank = place_rank(t.label());
-                let e = tracks
-                    .entry(id)
-                    .or_insert((f64::MIN, p, false, 0, String::new()));
-                if t.t().as_secs_f64() >= e.0 {
-                    (e.0, e.1) = (t.t().as_secs_f64(), p);
-                }
-                e.2 |= live_ids.contains(&t.id().0);
-                if rank >= e.3 {
-                    (e.3, e.4) = (rank, t.label().to_string());
-                }
-            }
-        }
-        let roles = &self.spec.roles;
-        let produced = |label: &str| {
-            self.spec
-                .transitions
-                .iter()
-                .flat_map(|t| &t.outputs)
-                .any(|o| o.label == label)
-        };
-        let tracks: Vec<Value> = tracks
-            .into_iter()
-            .map(|(id, (t, p, live, _, label))| {
-                // What the net has made of it, by its declarations: a mission, a subject of
-                // decision, fused evidence, or only observations; lost once nothing of it is
-                // live and it never became a mission.
-                let stage = if roles.is_mission(&label) {
-                    "mission"
-                } else if !live {
-                    "lost"
-                } else if roles.is_subject_label(&label) {
-                    "subject"
-                } else if produced(&label) {
-                    "evidence"
-                } else {
-                    "observation"
-                };
-                json!({"track": id, "t": t, "pos": [p.e_m, p.n_m, p.u_m], "interpretation": label, "stage": stage, "live": live})
-            })
-            .collect();
-        // What the vehicles are doing: live tokens of the net's declared tasks and commands,
-        // drawn to the task's first position field or the command's declared goal.
-        let vehicle_field = roles
-            .tasks
-            .first()
-            .map_or("vehicle", |k| k.vehicle.as_str());
-        let mission_of = |t: &tbcspn::Token| {
-            roles
-                .tasks
-                .iter()
-                .map(|k| str_of(t.payload().get(k.mission.as_str())))
-                .find(|m| !m.is_empty())
-                .unwrap_or_default()
-        };
-        let tasks: Vec<Value> = self
-            .spec
-            .places
-            .iter()
-            .flat_map(|p| engine.tokens_in(&p.name))
-            .filter_map(|t| {
-                let (vehicle, to) = if let Some(k) = roles.task(t.label()) {
-                    let to = t.payload().iter().find_map(|(_, v)| pos(Some(v)));
-                    (k.vehicle.as_str(), to)
-                } else if let Some(c) = roles.command(t.label()) {
-                    (vehicle_field, pos(t.payload().get(c.goal.as_str())))
-                } else {
-                    return None;
-                };
-                Some(json!({
-                    "vehicle": str_of(t.payload().get(vehicle)), "label": t.label(),
-                    "role": str_of(t.payload().get("role")), "command": str_of(t.payload().get("command")),
-                    "mission_id": mission_of(&t),
-                    "to": to.map(|p| vec![p.e_m, p.n_m, p.u_m]),
-                }))
-            })
-            .collect();
-        json!({
-            "frame": "metres east / north of the coordination site; shoreline at n = 0, sea to the north",
-            "coastline": [[-8000, 0], [8000, 0]],
-            "sensors": [
-                {"name": "radar/coastal-1", "kind": "radar", "pos": [0, 0]},
-                {"name": "rf/passive-1", "kind": "rf", "pos": [0, 0]},
-            ],
-            "zones": serde_json::to_value(zones).unwrap_or(Value::Null),
-            "vehicles": serde_json::to_value(fleet.get("vehicle").cloned().unwrap_or(toml::Value::Array(vec![]))).unwrap_or(Value::Null),
-            "tracks": tracks,
-            "tasks": tasks,
-        })
+type History = BTreeMap<String, VecDeque<Held>>;
+
+fn held(history: &mut History, place: &str, t: &tbcspn::Token) {
+    let h = history.entry(place.to_string()).or_default();
+    h.push_back(Held {
+        id: t.id().0,
+        label: t.label().to_string(),
+        t: round1(t.t().as_secs_f64()),
+        expiry: round1(t.expiry().as_secs_f64()),
+        left: None,
+    });
+    if h.len() > HISTORY_MAX {
+        h.pop_front();
     }
+}
+
+fn left(history: &mut History, place: &str, id: u64, at: f64, how: &'static str) {
+    if let Some(x) = history
+        .get_mut(place)
+        .and_then(|h| h.iter_mut().rev().find(|x| x.id == id))
+    {
+        x.left = Some((round1(at), how));
+    }
+}
+
+/// How far a label lies in the net: the later the place it is produced into in the net
+/// file, the further (a mission beyond its subject beyond the evidence).
+fn place_rank(spec: &netspec::NetSpec, label: &str) -> usize {
+    spec.transitions
+        .iter()
+        .flat_map(|t| &t.outputs)
+        .filter(|o| o.label == label)
+        .filter_map(|o| spec.places.iter().position(|p| p.name == o.place))
+        .max()
+        .unwrap_or(0)
+}
+
+fn round2(x: f64) -> f64 {
+    (x * 100.0).round() / 100.0
+}
+
+/// A key as people compare it: the first 16 hex digits of its public key, in fours.
+pub fn fingerprint(public_hex: &str) -> String {
+    public_hex
+        .chars()
+        .take(16)
+        .collect::<Vec<_>>()
+        .chunks(4)
+        .map(|c| c.iter().collect::<String>())
+        .collect::<Vec<_>>()
+        .join(":")
 }

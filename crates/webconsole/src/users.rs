@@ -38,6 +38,10 @@ pub struct User {
 pub struct Users {
     #[serde(default, rename = "user")]
     pub users: Vec<User>,
+    /// A hash of a random password, made when the file is read: what an unknown name is
+    /// checked against, so that it costs exactly what a known one does.
+    #[serde(skip)]
+    dummy: String,
 }
 
 #[derive(Debug)]
@@ -84,23 +88,70 @@ pub fn hash(password: &str) -> Result<String, UsersError> {
         .to_string())
 }
 
+/// A user name: 1 to 64 letters, digits, `.`, `-`, `_` (it names a key file and appears in
+/// the record, so nothing a shell, a path or a page would read as syntax).
+pub fn valid_name(name: &str) -> Result<(), UsersError> {
+    let ok = (1..=64).contains(&name.len())
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '.' || c == '-' || c == '_')
+        && !name.starts_with('.');
+    if ok {
+        Ok(())
+    } else {
+        Err(UsersError::Malformed(format!(
+            "user name `{name}`: 1 to 64 letters, digits, . - _ (not starting with .)"
+        )))
+    }
+}
+
+/// Writes a file only its owner can read, whole or not at all: into a new file beside it
+/// (created exclusively, mode 0600, so never through a link planted there), synced, then
+/// renamed over the path (which replaces a link rather than writing where it points).
+pub fn write_private(path: &Path, text: &str) -> Result<(), UsersError> {
+    use std::io::Write;
+    let io = |e| UsersError::Io(path.to_path_buf(), e);
+    let mut b = [0u8; 8];
+    getrandom::getrandom(&mut b).map_err(|e| UsersError::Hash(e.to_string()))?;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(
+        ".{name}.{}.tmp",
+        b.iter().map(|x| format!("{x:02x}")).collect::<String>()
+    ));
+    let mut o = std::fs::OpenOptions::new();
+    o.write(true).create_new(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        o.mode(0o600);
+    }
+    let mut f = o.open(&tmp).map_err(io)?;
+    let written = f
+        .write_all(text.as_bytes())
+        .and_then(|()| f.sync_all())
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(e));
+    }
+    Ok(())
+}
+
 impl Users {
     pub fn parse(text: &str) -> Result<Users, UsersError> {
-        let u: Users = toml::from_str(text).map_err(|e| UsersError::Malformed(e.to_string()))?;
+        let mut u: Users =
+            toml::from_str(text).map_err(|e| UsersError::Malformed(e.to_string()))?;
         for x in &u.users {
             PasswordHash::new(&x.hash)
                 .map_err(|e| UsersError::Malformed(format!("user {}: {e}", x.name)))?;
-            if !x
-                .name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '.' || c == '-' || c == '_')
-            {
-                return Err(UsersError::Malformed(format!(
-                    "user name `{}`: letters, digits, . - _ only",
-                    x.name
-                )));
-            }
+            valid_name(&x.name)?;
         }
+        let mut b = [0u8; 24];
+        getrandom::getrandom(&mut b).map_err(|e| UsersError::Hash(e.to_string()))?;
+        u.dummy = hash(&b.iter().map(|x| format!("{x:02x}")).collect::<String>())?;
         Ok(u)
     }
 
@@ -110,6 +161,9 @@ impl Users {
 
     /// Adds (or replaces) a user and writes the file.
     pub fn add(path: &Path, name: &str, role: Role, password: &str) -> Result<(), UsersError> {
+        // Everything is checked before anything is written: a refused name or password
+        // leaves the file as it was.
+        valid_name(name)?;
         let mut u = if path.exists() {
             Users::load(path)?
         } else {
@@ -127,16 +181,17 @@ impl Users {
             hash: hash(password)?,
         });
         let text = toml::to_string(&u).map_err(|e| UsersError::Malformed(e.to_string()))?;
-        std::fs::write(path, text).map_err(|e| UsersError::Io(path.to_path_buf(), e))?;
-        Users::parse(&read(path)?).map(|_| ())
+        Users::parse(&text)?;
+        write_private(path, &text)
     }
 
     /// The user, if the password is theirs. Verification takes the same time for an unknown
-    /// name (a dummy hash is checked), so names cannot be probed by timing.
+    /// name (the dummy hash made when the file was read is checked), so names cannot be
+    /// probed by timing. It costs an argon2 run: callers on an async runtime run it off
+    /// their workers.
     pub fn check(&self, name: &str, password: &str) -> Option<&User> {
-        const DUMMY: &str = "$argon2id$v=19$m=19456,t=2,p=1$c29tZXNhbHRzb21lc2FsdA$Q5tFbJ3l0VZ0w8o9b0mJkq1j6l2c5Yf0b1t6Y4m7Qk8";
         let user = self.users.iter().find(|u| u.name == name);
-        let h = user.map_or(DUMMY, |u| u.hash.as_str());
+        let h = user.map_or(self.dummy.as_str(), |u| u.hash.as_str());
         let ok = PasswordHash::new(h).is_ok_and(|p| {
             Argon2::default()
                 .verify_password(password.as_bytes(), &p)

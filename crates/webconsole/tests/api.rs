@@ -314,10 +314,19 @@ fn a_compromised_workers_safety_interventions_reach_the_record_view() {
     let safety = ev["safety"].as_array().expect("safety list");
     assert!(!safety.is_empty(), "{ev}");
     assert!(safety.iter().all(|s| s["vehicle"] == "uav-1"), "{safety:?}");
+    assert!(safety.iter().any(|s| s["action"] == "CUT"), "{safety:?}");
+    // The cut vehicle shows CUT, not the task it was given, and the alert list says so.
+    let map = http(addr, "GET", "/api/map", &[("Cookie", &op)], b"").json();
+    let uav1 = map["vehicles"]
+        .as_array()
+        .and_then(|v| v.iter().find(|v| v["id"] == "uav-1"))
+        .expect("uav-1 on the map");
+    assert_eq!(uav1["mode"], "CUT", "{uav1}");
+    let alerts = http(addr, "GET", "/api/alerts", &[("Cookie", &op)], b"").json();
     assert!(
-        safety
+        alerts.as_array().is_some_and(|a| a
             .iter()
-            .any(|s| s["action"].as_str().is_some_and(|a| a.contains("Cut"))),
-        "{safety:?}"
+            .any(|a| a["action"] == "CUT" && a["level"] == "alarm")),
+        "{alerts}"
     );
 }

@@ -1,7 +1,9 @@
 //! The console in a real browser: `scripts/browser/console_test.cjs` drives headless Chromium
-//! (installed with playwright-core by `scripts/setup-browser`) through log-in, a
-//! ConfirmedThreat and its evidence, an approval, the mission and its tasks, and the two
-//! refusals; its screenshots land in this test's output folder.
+//! (installed with playwright-core by `scripts/setup-browser`) through log-in, the track
+//! table, a ConfirmedThreat with its countdown, evidence age, zone check and preview, an
+//! approval that needs its confirmation, a board's CUT on the map and in the alerts, the
+//! record's search and filters, and the two refusals; its screenshots land in this test's
+//! output folder.
 
 mod common;
 use common::*;
@@ -24,7 +26,7 @@ fn an_operator_approves_a_threat_in_the_browser_and_a_viewer_cannot() {
             .expect("setup runs");
         assert!(ok.success(), "scripts/setup-browser failed");
     }
-    let (addr, _) = start("browser", 10.0);
+    let (addr, _) = start_with("browser", 10.0, scenario::COMPROMISED_UAV1);
     let out = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("console-screenshots");
     let _ = std::fs::remove_dir_all(&out);
     let run = Command::new("node")
@@ -43,14 +45,16 @@ fn an_operator_approves_a_threat_in_the_browser_and_a_viewer_cannot() {
     );
     for shot in [
         "01-login",
-        "02-net",
-        "03-queue-evidence",
-        "04-approved",
-        "05-place-inspector",
-        "06-transition-inspector",
-        "07-map",
-        "08-record",
-        "09-viewer",
+        "02-picture",
+        "03-net",
+        "04-queue-evidence",
+        "05-confirm",
+        "06-approved",
+        "07-place-inspector",
+        "08-transition-inspector",
+        "09-map-cut",
+        "10-record",
+        "11-viewer",
     ] {
         let f = out.join(format!("{shot}.png"));
         let len = std::fs::metadata(&f).map(|m| m.len()).unwrap_or(0);

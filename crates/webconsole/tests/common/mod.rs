@@ -37,6 +37,9 @@ pub fn start_with(tag: &str, speed: f64, faults: scenario::FaultPlan) -> (Socket
         secure_cookies: true,
         faults,
         key_valid: (authority::Utc(0), authority::Utc::END),
+        inputs: None,
+        limits: webconsole::http::Limits::default(),
+        logins: webconsole::throttle::Policy::default(),
     };
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
