@@ -130,6 +130,12 @@ const SEA: &str = "[[-8000, 150], [8000, 150], [8000, 9000], [-8000, 9000]]";
 
 fn load_key(dir: &std::path::Path, name: &str) -> Result<Key, String> {
     let path = dir.join(format!("{name}.key"));
+    if std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
+        return Err(format!(
+            "{}: is a symbolic link: refusing to follow it",
+            path.display()
+        ));
+    }
     if path.exists() {
         let text = std::fs::read_to_string(&path).map_err(|e| e.to_string())?;
         return Key::from_file(&text).map_err(|e| format!("{}: {e:?}", path.display()));

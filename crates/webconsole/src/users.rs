@@ -69,6 +69,14 @@ impl std::fmt::Display for UsersError {
 impl std::error::Error for UsersError {}
 
 fn read(path: &Path) -> Result<String, UsersError> {
+    // The file holds every operator's hash: a link planted in its place (to a file of the
+    // planter's, or to where a write would do harm) is refused, not followed.
+    if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink()) {
+        return Err(UsersError::Io(
+            path.to_path_buf(),
+            std::io::Error::other("is a symbolic link: refusing to follow it"),
+        ));
+    }
     std::fs::read_to_string(path).map_err(|e| match e.kind() {
         std::io::ErrorKind::NotFound => UsersError::Missing(path.to_path_buf()),
         _ => UsersError::Io(path.to_path_buf(), e),
@@ -164,7 +172,7 @@ impl Users {
         // Everything is checked before anything is written: a refused name or password
         // leaves the file as it was.
         valid_name(name)?;
-        let mut u = if path.exists() {
+        let mut u = if std::fs::symlink_metadata(path).is_ok() {
             Users::load(path)?
         } else {
             Users::default()

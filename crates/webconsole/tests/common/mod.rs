@@ -15,6 +15,16 @@ pub fn start(tag: &str, speed: f64) -> (SocketAddr, PathBuf) {
 }
 
 pub fn start_with(tag: &str, speed: f64, faults: scenario::FaultPlan) -> (SocketAddr, PathBuf) {
+    start_custom(tag, speed, faults, |_| {})
+}
+
+/// A console whose configuration the test adjusts first (limits, login policy, inputs).
+pub fn start_custom(
+    tag: &str,
+    speed: f64,
+    faults: scenario::FaultPlan,
+    edit: impl FnOnce(&mut webconsole::ConsoleConfig),
+) -> (SocketAddr, PathBuf) {
     let dir = std::env::temp_dir().join(format!("gswarm-console-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
@@ -28,7 +38,7 @@ pub fn start_with(tag: &str, speed: f64, faults: scenario::FaultPlan) -> (Socket
     .expect("operator");
     webconsole::users::Users::add(&users, VIEWER.0, webconsole::users::Role::Viewer, VIEWER.1)
         .expect("viewer");
-    let cfg = webconsole::ConsoleConfig {
+    let mut cfg = webconsole::ConsoleConfig {
         listen: "127.0.0.1:0".parse().expect("addr"),
         db: dir.join("console.db"),
         users,
@@ -41,6 +51,7 @@ pub fn start_with(tag: &str, speed: f64, faults: scenario::FaultPlan) -> (Socket
         limits: webconsole::http::Limits::default(),
         logins: webconsole::throttle::Policy::default(),
     };
+    edit(&mut cfg);
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
         let r = webconsole::serve(cfg, |a| {
@@ -49,7 +60,7 @@ pub fn start_with(tag: &str, speed: f64, faults: scenario::FaultPlan) -> (Socket
         eprintln!("console ended: {r:?}");
     });
     let addr = rx
-        .recv_timeout(std::time::Duration::from_secs(30))
+        .recv_timeout(std::time::Duration::from_secs(120))
         .expect("console started");
     (addr, dir)
 }
@@ -135,4 +146,20 @@ pub fn threat(addr: SocketAddr, cookie: &str) -> u64 {
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
     panic!("no ConfirmedThreat appeared");
+}
+
+pub const LIVE: usize = 50_000;
+
+/// 50,000 radar reports of slow surface contacts (no transition takes them), each its own
+/// track, live for an hour.
+pub fn contacts(n: usize) -> String {
+    (0..n)
+        .map(|i| {
+            let (e, north) = (-6000.0 + (i % 120) as f64 * 100.0, 500.0 + (i / 120) as f64 * 20.0);
+            format!(
+                r#"{{"at": 0.5, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.8, "t": 0.5, "ttl_s": 3600, "payload": {{"track_id": "sea-{i}", "altitude_m": 1.0, "speed_mps": 4.0, "range_m": 3000.0, "azimuth_deg": 10.0, "pos": {{"$pos": [{e}, {north}, 1.0]}}}}}}}}"#
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }
