@@ -150,6 +150,10 @@ struct ServeArgs {
     /// Connections open at once; more are closed as they arrive.
     #[arg(long, default_value_t = 4096)]
     max_connections: usize,
+    /// Replay the store at --db, read-only, with a time scrubber (it is verified first; no
+    /// node runs, nothing is decided).
+    #[arg(long)]
+    replay: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -658,6 +662,7 @@ fn serve(a: ServeArgs) -> Result<()> {
                 ..webconsole::http::Limits::default()
             },
             logins: webconsole::throttle::Policy::default(),
+            replay: a.replay,
         },
         |addr| {
             // The server outlives a closed standard output; the address then goes to stderr.

@@ -839,12 +839,31 @@ impl fmt::Display for Broken {
 
 /// Verifies the store at `path`: its whole chain, its signed head, and every anchor given
 /// (and the key file beside it, when readable). Names the first bad entry it can.
+/// Copies the store at `from` to a new file `to` as of one commit, even while a node is
+/// appending to it (SQLite's `VACUUM INTO`, a single read transaction): what an auditor or a
+/// replay takes away. The store's key file is not copied; the copy verifies against the
+/// public key in its genesis and its signed head.
+pub fn copy(from: &Path, to: &Path) -> Result<(), StoreError> {
+    if to.exists() {
+        return Err(StoreError::Io(format!("{} exists already", to.display())));
+    }
+    let target = to
+        .to_str()
+        .ok_or_else(|| StoreError::Io(format!("{} is not UTF-8", to.display())))?;
+    Connection::open_with_flags(from, OpenFlags::SQLITE_OPEN_READ_ONLY)?
+        .execute("VACUUM INTO ?1", params![target])?;
+    Ok(())
+}
+
 pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
     let unreadable = |e: &dyn fmt::Display| Broken::Unreadable { why: e.to_string() };
     if !path.exists() {
         return Err(unreadable(&format!("{} does not exist", path.display())));
     }
     let conn = reader(path).map_err(|e| unreadable(&e))?;
+    // One read transaction for the head and the blocks: a store a live node is appending to
+    // is verified as of one commit, never as a head from one and blocks from the next.
+    conn.execute_batch("BEGIN").map_err(|e| unreadable(&e))?;
     let meta = read_meta(&conn).map_err(|e| unreadable(&e))?;
     let found = hex(&meta.store_key);
     let mut anchored_by = Vec::new();

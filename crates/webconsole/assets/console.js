@@ -5,7 +5,7 @@
 // script (the server's Content-Security-Policy forbids both).
 "use strict";
 
-const S = { csrf: null, role: null, view: "map", net: null, place: null, transition: null, stream: null, st: null, stAt: 0, confirming: null };
+const S = { csrf: null, role: null, view: "map", net: null, place: null, transition: null, stream: null, st: null, stAt: 0, at: null };
 const $ = (sel) => document.querySelector(sel);
 const SVG = ["svg", "g", "circle", "rect", "line", "path", "text", "polygon", "polyline", "defs", "marker", "title"];
 const el = (tag, attrs = {}, ...kids) => {
@@ -109,7 +109,7 @@ function clock() {
 
 function tick() {
   if (!S.st) return;
-  const now = clock();
+  const now = S.at ? S.at.t : clock();
   $("#clock").textContent = `${S.st.utc ? S.st.utc.replace("T", " ").replace(/\.\d+Z$/, "Z") : ""} · t = ${now.toFixed(0)} s`;
   for (const c of document.querySelectorAll(".countdown[data-expiry]")) {
     const left = Number(c.dataset.expiry) - now;
@@ -137,12 +137,13 @@ async function refresh() {
   try {
     const st = await api("/api/state");
     S.st = st; S.stAt = Date.now();
-    $("#status").textContent = st.paused ? "paused" : "live";
+    $("#status").textContent = st.replay ? "replay" : st.paused ? "paused" : "live";
     $("#status").className = st.paused ? "paused" : "live";
+    if (st.replay) await replayBar(st);
     $("#queue-count").textContent = st.awaiting ? `(${st.awaiting})` : "";
     tick();
     await drawNotices();
-    if (S.view === "net") drawNet(st);
+    if (S.view === "net") drawNet(S.at ? { ...st, counts: S.at.counts, last_firing: S.at.last_firing, enabled: [] } : st);
     if (S.view === "places") await drawPlace();
     if (S.view === "transitions") await drawTransition();
     if (S.view === "map") await drawMap();
@@ -151,6 +152,26 @@ async function refresh() {
   } catch (e) {
     if (e.status === 401) location.reload();
   }
+}
+
+// A replay: the scrubber picks an engine time, the server reads the marking then from the
+// record, and the net and place views show it.
+async function replayBar(st) {
+  const bar = $("#replay-bar"), scrub = $("#scrub");
+  if (bar.hidden) {
+    bar.hidden = false; $("#controls").hidden = true;
+    scrub.max = String(st.end); scrub.value = String(st.end);
+    scrub.addEventListener("input", () => { clearTimeout(S.scrubbing); S.scrubbing = setTimeout(scrubTo, 60); });
+  }
+  if (!S.at) await scrubTo();
+}
+
+async function scrubTo() {
+  const t = Number($("#scrub").value);
+  S.at = await api(`/api/replay?t=${t}`);
+  $("#scrub-t").textContent = `t = ${t.toFixed(1)} s of ${S.at.end.toFixed(1)} s · ${S.at.events} events${S.at.last_firing ? ` · last firing ${S.at.last_firing.transition} at ${secs(S.at.last_firing.t)}` : ""}`;
+  if (S.view === "net") drawNet({ ...S.st, counts: S.at.counts, last_firing: S.at.last_firing, enabled: [] });
+  if (S.view === "places") await drawPlace();
 }
 
 // Alerts in the header, and every threat that expired unanswered, stay in sight.
@@ -255,8 +276,8 @@ function axis(X, t0, t1, y) {
 
 async function drawPlace() {
   if (!S.place) return;
-  const p = await api(`/api/places/${encodeURIComponent(S.place)}?limit=100`);
-  const now = clock();
+  const p = S.at ? { tokens: S.at.places[S.place] || [], total: S.at.counts[S.place] || 0, history: [] } : await api(`/api/places/${encodeURIComponent(S.place)}?limit=100`);
+  const now = S.at ? S.at.t : clock();
   const rows = p.tokens.map((t) => {
     const left = Math.max(0, t.expiry - now), frac = t.ttl > 0 ? left / t.ttl : 0;
     return el("tr", { class: "token", "data-id": String(t.id), onclick: () => showEvidence(t.id, $("#place-evidence")) },

@@ -69,7 +69,7 @@ fn guessing(
     let mut codes = std::collections::BTreeMap::new();
     let mut n = 0;
     while !stop.load(Ordering::Relaxed) {
-        let user = if k % 2 == 0 {
+        let user = if k.is_multiple_of(2) {
             OPERATOR.0.to_string()
         } else {
             format!("guess-{k}-{n}")

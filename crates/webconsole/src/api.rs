@@ -52,6 +52,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/api/tracks"),
     ("GET", "/api/alerts"),
     ("POST", "/api/control"),
+    ("GET", "/api/replay"),
     ("GET", "/api/stream"),
 ];
 
@@ -423,6 +424,9 @@ async fn decide(
             format!("{} is a viewer: only operators authorise", s.user),
         ));
     }
+    if app.shared.replay.is_some() {
+        return Err(fail(403, "a replay is read-only: nothing is decided here"));
+    }
     let threat: u64 = id
         .parse()
         .map_err(|_| fail(400, format!("`{id}` is not a token id")))?;
@@ -545,6 +549,38 @@ async fn alerts(State(app): AppState, headers: HeaderMap) -> Result<Json<Value>,
     Ok(Json(read(&app, |s| json!(s.alerts))?))
 }
 
+#[derive(serde::Deserialize)]
+struct At {
+    t: Option<f64>,
+}
+
+async fn replay_at(
+    State(app): AppState,
+    headers: HeaderMap,
+    Query(at): Query<At>,
+) -> Result<Json<Value>, Fail> {
+    app.session(&headers)?;
+    let r = app
+        .shared
+        .replay
+        .as_ref()
+        .ok_or_else(|| {
+            fail(
+                404,
+                "this console is live, not a replay (gswarm serve --replay DB)",
+            )
+        })?
+        .clone();
+    let t = at.t.unwrap_or(r.end);
+    if !t.is_finite() {
+        return Err(fail(400, "`t` must be a number of seconds"));
+    }
+    // Reading a long record takes a while: off the async workers.
+    tokio::task::spawn_blocking(move || Json(r.at(t)))
+        .await
+        .map_err(|_| fail(500, "replay"))
+}
+
 async fn control(
     State(app): AppState,
     headers: HeaderMap,
@@ -628,6 +664,7 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/tracks", get(tracks))
         .route("/api/alerts", get(alerts))
         .route("/api/control", post(control))
+        .route("/api/replay", get(replay_at))
         .route("/api/stream", get(stream))
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(BODY_MAX))

@@ -15,6 +15,7 @@ pub mod api;
 pub mod http;
 pub mod live;
 pub mod picture;
+pub mod replay;
 pub mod throttle;
 pub mod users;
 
@@ -44,6 +45,9 @@ pub struct ConsoleConfig {
     pub limits: http::Limits,
     /// Login attempts before a lockout.
     pub logins: throttle::Policy,
+    /// Serve the store at `db` as a read-only replay with a time scrubber, instead of
+    /// running a live node on it.
+    pub replay: bool,
 }
 
 #[derive(Debug)]
@@ -69,20 +73,24 @@ impl std::error::Error for ConsoleError {}
 /// address actually bound (for `--listen 127.0.0.1:0`).
 pub fn serve(cfg: ConsoleConfig, ready: impl FnOnce(SocketAddr)) -> Result<(), ConsoleError> {
     let users = users::Users::load(&cfg.users).map_err(ConsoleError::Users)?;
-    let shared = live::start(live::LiveConfig {
-        db: cfg.db.clone(),
-        keys_dir: cfg.keys_dir.clone(),
-        speed: cfg.speed,
-        operators: users
-            .users
-            .iter()
-            .map(|u| (u.name.clone(), u.role))
-            .collect(),
-        faults: cfg.faults,
-        key_valid: cfg.key_valid,
-        inputs: cfg.inputs.clone(),
-    })
-    .map_err(ConsoleError::Node)?;
+    let shared = if cfg.replay {
+        replay::start(&cfg.db).map_err(ConsoleError::Node)?
+    } else {
+        live::start(live::LiveConfig {
+            db: cfg.db.clone(),
+            keys_dir: cfg.keys_dir.clone(),
+            speed: cfg.speed,
+            operators: users
+                .users
+                .iter()
+                .map(|u| (u.name.clone(), u.role))
+                .collect(),
+            faults: cfg.faults,
+            key_valid: cfg.key_valid,
+            inputs: cfg.inputs.clone(),
+        })
+        .map_err(ConsoleError::Node)?
+    };
     let app = Arc::new(api::App::new(
         shared,
         users,

@@ -93,6 +93,8 @@ pub struct Shared {
     pub events: RwLock<Vec<Row>>,
     pub changed: tokio::sync::broadcast::Sender<u64>,
     pub cmds: std::sync::Mutex<mpsc::Sender<Cmd>>,
+    /// Set when the console replays a recorded store (read-only).
+    pub replay: Option<Arc<crate::replay::Replay>>,
 }
 
 impl std::fmt::Debug for Shared {
@@ -117,7 +119,7 @@ pub struct LiveConfig {
 
 /// Bounds on what one answer holds: a browser, or a script, never gets more than this.
 pub const PAGE_MAX: usize = 200;
-const TRACKS_MAX: usize = 300;
+pub(crate) const TRACKS_MAX: usize = 300;
 const HISTORY_MAX: usize = 200;
 const MISSIONS_MAX: usize = 50;
 const DECISIONS_MAX: usize = 200;
@@ -212,7 +214,7 @@ struct Live {
     read: usize,
     /// The earliest expiry among the live tokens: when the clock must next move.
     next_expiry: f64,
-    zones: Vec<(String, String, authority::Polygon)>,
+    zones: Zones,
     area: authority::Polygon,
     fleet: Vec<Value>,
 }
@@ -227,6 +229,7 @@ pub fn start(cfg: LiveConfig) -> Result<Arc<Shared>, String> {
         events: RwLock::new(Vec::new()),
         changed,
         cmds: std::sync::Mutex::new(tx),
+        replay: None,
     });
     let (up_tx, up_rx) = mpsc::channel();
     let s = shared.clone();
@@ -257,7 +260,7 @@ fn pos(v: Option<&tbcspn::Value>) -> Option<tbcspn::Position> {
     }
 }
 
-fn row(e: &tbcspn::Event) -> Row {
+pub(crate) fn row(e: &tbcspn::Event) -> Row {
     let mut tokens = Vec::new();
     match &e.body {
         EventBody::TokenEntered { token, .. } | EventBody::TokenDropped { token, .. } => {
@@ -313,23 +316,7 @@ impl Live {
         let script = scenario_lines(&spec, cfg.inputs.as_deref());
         // On a store that already holds a run, the script is not fed again.
         let next = if offset > 0.0 { script.len() } else { 0 };
-        let policy: toml::Value = toml::from_str(POLICY).map_err(|e| format!("policy: {e}"))?;
-        let zones = policy
-            .get("zone")
-            .and_then(toml::Value::as_array)
-            .map(|zs| {
-                zs.iter()
-                    .filter_map(|z| {
-                        let poly: authority::Polygon = z.get("polygon")?.clone().try_into().ok()?;
-                        Some((
-                            z.get("name")?.as_str()?.to_string(),
-                            z.get("kind")?.as_str()?.to_string(),
-                            poly,
-                        ))
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
+        let zones = policy_zones()?;
         let area: authority::Polygon = toml::from_str::<toml::Value>(&format!("a = {SEA}"))
             .ok()
             .and_then(|v| v.get("a").cloned())
@@ -533,15 +520,7 @@ impl Live {
             .iter()
             .skip(offset)
             .take(limit)
-            .map(|t| {
-                json!({
-                    "id": t.id().0, "label": t.label(), "source": t.source(),
-                    "confidence": t.confidence(), "t": t.t().as_secs_f64(),
-                    "ttl": t.ttl().as_secs_f64(), "expiry": t.expiry().as_secs_f64(),
-                    "payload": serde_json::to_value(t.payload()).unwrap_or(Value::Null),
-                    "provenance": t.provenance().iter().map(|p| p.0).collect::<Vec<_>>(),
-                })
-            })
+            .map(|t| token_json(t))
             .collect();
         let history: Vec<Value> = self
             .history
@@ -848,27 +827,6 @@ impl Live {
         let _ = shared.changed.send(self.version);
     }
 
-    fn stage(&self, label: &str, live: bool) -> &'static str {
-        let roles = &self.spec.roles;
-        if roles.is_mission(label) {
-            "mission"
-        } else if !live {
-            "lost"
-        } else if roles.is_subject_label(label) {
-            "subject"
-        } else if self
-            .spec
-            .transitions
-            .iter()
-            .flat_map(|t| &t.outputs)
-            .any(|o| o.label == label)
-        {
-            "evidence"
-        } else {
-            "observation"
-        }
-    }
-
     fn zone_check(&self, p: Option<tbcspn::Position>) -> Value {
         let Some(p) = p else {
             return json!({"ok": false, "text": "no position: the zones cannot be checked"});
@@ -996,7 +954,7 @@ impl Live {
                 })
             })
             .collect();
-        let stage = |label: &str| self.stage(label, true);
+        let stage = |label: &str| stage_of(&self.spec, label, true);
         let (tracks_total, tracks) = self.picture.table(now, TRACKS_MAX, &stage);
         let vehicles = self.vehicles();
         let utc = Time::from_secs_f64(now)
@@ -1015,20 +973,10 @@ impl Live {
         Snapshot {
             version: self.version,
             state,
-            net: self.net(),
+            net: net_json(&self.spec),
             queue: Value::Array(queue),
             missions: Value::Array(missions),
-            map: json!({
-                "frame": "metres east / north of the coordination site; shoreline at n = 0, sea to the north",
-                "coastline": [[-8000, 0], [8000, 0]],
-                "sensors": [
-                    {"name": "radar/coastal-1", "kind": "radar", "pos": [0, 0]},
-                    {"name": "rf/passive-1", "kind": "rf", "pos": [0, 0]},
-                ],
-                "zones": self.zones.iter().map(|(name, kind, poly)| json!({"name": name, "kind": kind, "polygon": poly})).collect::<Vec<_>>(),
-                "vehicles": vehicles,
-                "tracks_total": tracks_total,
-            }),
+            map: map_json(&self.zones, vehicles, tracks_total),
             tracks: Value::Array(tracks),
             alerts: self.alerts.clone(),
             decisions: self.decisions.clone(),
@@ -1104,19 +1052,88 @@ impl Live {
             })
             .collect()
     }
+}
 
-    fn net(&self) -> Value {
-        json!({
-            "name": self.spec.name,
-            "places": self.spec.places.iter().map(|p| json!({"name": p.name, "doc": p.doc, "topics": p.topics.iter().map(|t| &t.0).collect::<Vec<_>>()})).collect::<Vec<_>>(),
-            "transitions": self.spec.transitions.iter().map(|t| json!({
-                "name": t.name,
-                "inputs": t.inputs.iter().map(|a| &a.place).collect::<Vec<_>>(),
-                "reads": t.reads.iter().map(|a| &a.place).collect::<Vec<_>>(),
-                "inhibitors": t.inhibitors.iter().map(|i| &i.place).collect::<Vec<_>>(),
-                "outputs": t.outputs.iter().map(|o| &o.place).collect::<Vec<_>>(),
-            })).collect::<Vec<_>>(),
+/// A token as the place inspector shows it.
+pub(crate) fn token_json(t: &tbcspn::Token) -> Value {
+    json!({
+        "id": t.id().0, "label": t.label(), "source": t.source(),
+        "confidence": t.confidence(), "t": t.t().as_secs_f64(),
+        "ttl": t.ttl().as_secs_f64(), "expiry": t.expiry().as_secs_f64(),
+        "payload": serde_json::to_value(t.payload()).unwrap_or(Value::Null),
+        "provenance": t.provenance().iter().map(|p| p.0).collect::<Vec<_>>(),
+    })
+}
+
+pub(crate) type Zones = Vec<(String, String, authority::Polygon)>;
+
+/// The map's frame, zones and sensors, with the vehicles and the number of tracks.
+pub(crate) fn map_json(zones: &Zones, vehicles: Vec<Value>, tracks_total: usize) -> Value {
+    json!({
+        "frame": "metres east / north of the coordination site; shoreline at n = 0, sea to the north",
+        "coastline": [[-8000, 0], [8000, 0]],
+        "sensors": [
+            {"name": "radar/coastal-1", "kind": "radar", "pos": [0, 0]},
+            {"name": "rf/passive-1", "kind": "rf", "pos": [0, 0]},
+        ],
+        "zones": zones.iter().map(|(name, kind, poly)| json!({"name": name, "kind": kind, "polygon": poly})).collect::<Vec<_>>(),
+        "vehicles": vehicles,
+        "tracks_total": tracks_total,
+    })
+}
+
+/// The policy's zones: name, kind, polygon.
+pub(crate) fn policy_zones() -> Result<Zones, String> {
+    let policy: toml::Value = toml::from_str(POLICY).map_err(|e| format!("policy: {e}"))?;
+    Ok(policy
+        .get("zone")
+        .and_then(toml::Value::as_array)
+        .map(|zs| {
+            zs.iter()
+                .filter_map(|z| {
+                    let poly: authority::Polygon = z.get("polygon")?.clone().try_into().ok()?;
+                    Some((
+                        z.get("name")?.as_str()?.to_string(),
+                        z.get("kind")?.as_str()?.to_string(),
+                        poly,
+                    ))
+                })
+                .collect()
         })
+        .unwrap_or_default())
+}
+
+pub(crate) fn net_json(spec: &netspec::NetSpec) -> Value {
+    json!({
+        "name": spec.name,
+        "places": spec.places.iter().map(|p| json!({"name": p.name, "doc": p.doc, "topics": p.topics.iter().map(|t| &t.0).collect::<Vec<_>>()})).collect::<Vec<_>>(),
+        "transitions": spec.transitions.iter().map(|t| json!({
+            "name": t.name,
+            "inputs": t.inputs.iter().map(|a| &a.place).collect::<Vec<_>>(),
+            "reads": t.reads.iter().map(|a| &a.place).collect::<Vec<_>>(),
+            "inhibitors": t.inhibitors.iter().map(|i| &i.place).collect::<Vec<_>>(),
+            "outputs": t.outputs.iter().map(|o| &o.place).collect::<Vec<_>>(),
+        })).collect::<Vec<_>>(),
+    })
+}
+
+pub(crate) fn stage_of(spec: &netspec::NetSpec, label: &str, live: bool) -> &'static str {
+    let roles = &spec.roles;
+    if roles.is_mission(label) {
+        "mission"
+    } else if !live {
+        "lost"
+    } else if roles.is_subject_label(label) {
+        "subject"
+    } else if spec
+        .transitions
+        .iter()
+        .flat_map(|t| &t.outputs)
+        .any(|o| o.label == label)
+    {
+        "evidence"
+    } else {
+        "observation"
     }
 }
 
@@ -1147,7 +1164,7 @@ fn left(history: &mut History, place: &str, id: u64, at: f64, how: &'static str)
 
 /// How far a label lies in the net: the later the place it is produced into in the net
 /// file, the further (a mission beyond its subject beyond the evidence).
-fn place_rank(spec: &netspec::NetSpec, label: &str) -> usize {
+pub(crate) fn place_rank(spec: &netspec::NetSpec, label: &str) -> usize {
     spec.transitions
         .iter()
         .flat_map(|t| &t.outputs)

@@ -330,3 +330,50 @@ fn a_compromised_workers_safety_interventions_reach_the_record_view() {
         "{alerts}"
     );
 }
+
+#[test]
+fn an_operator_pauses_steps_and_resumes_the_live_node_and_a_viewer_cannot() {
+    let (addr, _) = start("control", 1.0);
+    let (op, csrf) = login(addr, OPERATOR);
+    let (viewer, vcsrf) = login(addr, VIEWER);
+    let control = |cookie: &str, csrf: &str, action: &str| {
+        http(
+            addr,
+            "POST",
+            "/api/control",
+            &[
+                ("Content-Type", "application/json"),
+                ("Cookie", cookie),
+                ("X-CSRF-Token", csrf),
+            ],
+            format!(r#"{{"action": "{action}"}}"#).as_bytes(),
+        )
+    };
+    assert_eq!(control(&viewer, &vcsrf, "pause").status, 403);
+    assert_eq!(control(&op, "wrong", "pause").status, 403);
+    assert_eq!(control(&op, &csrf, "rewind").status, 400);
+    let paused = control(&op, &csrf, "pause");
+    assert_eq!(paused.status, 200, "{paused:?}");
+    assert_eq!(paused.json()["paused"], true);
+    let state = || http(addr, "GET", "/api/state", &[("Cookie", &op)], b"").json();
+    let before = state();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let still = state();
+    assert_eq!(before["clock"], still["clock"], "the clock stands still");
+    assert_eq!(before["events"], still["events"]);
+    // A step feeds exactly the next sensor report, and the clock moves to it.
+    let next = still["next_report"].as_f64().expect("a report is due");
+    let stepped = control(&op, &csrf, "step").json();
+    assert_eq!(stepped["paused"], true);
+    let after = state();
+    assert!(
+        after["events"].as_u64() > still["events"].as_u64(),
+        "{after}"
+    );
+    assert!(after["clock"].as_f64() >= Some(next), "{after}");
+    assert_ne!(after["next_report"], still["next_report"]);
+    let resumed = control(&op, &csrf, "resume").json();
+    assert_eq!(resumed["paused"], false);
+    std::thread::sleep(std::time::Duration::from_millis(1200));
+    assert!(state()["clock"].as_f64() > after["clock"].as_f64());
+}

@@ -26,7 +26,7 @@ fn an_operator_approves_a_threat_in_the_browser_and_a_viewer_cannot() {
             .expect("setup runs");
         assert!(ok.success(), "scripts/setup-browser failed");
     }
-    let (addr, _) = start_with("browser", 10.0, scenario::COMPROMISED_UAV1);
+    let (addr, dir) = start_with("browser", 10.0, scenario::COMPROMISED_UAV1);
     let out = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("console-screenshots");
     let _ = std::fs::remove_dir_all(&out);
     let run = Command::new("node")
@@ -35,6 +35,26 @@ fn an_operator_approves_a_threat_in_the_browser_and_a_viewer_cannot() {
         .arg(&out)
         .arg(format!("{}:{}", OPERATOR.0, OPERATOR.1))
         .arg(format!("{}:{}", VIEWER.0, VIEWER.1))
+        .output()
+        .expect("node runs");
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        run.status.success() && stdout.contains("PASS"),
+        "{stdout}\n{stderr}"
+    );
+    // The same run, replayed: a consistent copy of the live store, served read-only.
+    let copy = dir.join("replay.db");
+    store::copy(&dir.join("console.db"), &copy).expect("copied");
+    let (replay, _) = start_custom("browser-replay", 1.0, &[], |c| {
+        c.db = copy.clone();
+        c.replay = true;
+    });
+    let run = Command::new("node")
+        .arg(root.join("scripts/browser/replay_test.cjs"))
+        .arg(format!("http://{replay}/"))
+        .arg(&out)
+        .arg(format!("{}:{}", OPERATOR.0, OPERATOR.1))
         .output()
         .expect("node runs");
     let stdout = String::from_utf8_lossy(&run.stdout);
@@ -55,6 +75,8 @@ fn an_operator_approves_a_threat_in_the_browser_and_a_viewer_cannot() {
         "09-map-cut",
         "10-record",
         "11-viewer",
+        "12-replay-end",
+        "13-replay-early",
     ] {
         let f = out.join(format!("{shot}.png"));
         let len = std::fs::metadata(&f).map(|m| m.len()).unwrap_or(0);

@@ -174,7 +174,7 @@ fn an_operator_is_served_and_approves_while_2000_sockets_hang_and_six_loops_gues
     }
     assert!(hung.len() >= 1900, "only {} sockets opened", hung.len());
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let guessers: Vec<_> = (0..6)
+    let guessers: Vec<_> = (0..6u32)
         .map(|k| {
             let stop = stop.clone();
             std::thread::spawn(move || {
@@ -185,7 +185,7 @@ fn an_operator_is_served_and_approves_while_2000_sockets_hang_and_six_loops_gues
                 while !stop.load(std::sync::atomic::Ordering::Relaxed)
                     || (!codes.contains_key(&429) && t.elapsed() < Duration::from_secs(120))
                 {
-                    let user = if k % 2 == 0 {
+                    let user = if k.is_multiple_of(2) {
                         OPERATOR.0.to_string()
                     } else {
                         format!("guess-{k}-{n}")

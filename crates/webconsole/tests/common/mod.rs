@@ -50,6 +50,7 @@ pub fn start_custom(
         inputs: None,
         limits: webconsole::http::Limits::default(),
         logins: webconsole::throttle::Policy::default(),
+        replay: false,
     };
     edit(&mut cfg);
     let (tx, rx) = std::sync::mpsc::channel();
