@@ -132,8 +132,15 @@ async function login(page, user, pass) {
     const label = await page.textContent('#map-svg .vehicle[data-vehicle="uav-1"]');
     if (/GUIDED|intercept/i.test(label)) throw new Error(`a cut UAV still shows as tasked: ${label}`);
     await page.waitForSelector("#map-svg .task", { timeout: 10000 });
+    // uav-2 flies its task: its square leaves its base (at least 50 m north) and its row says so.
+    await page.waitForFunction(() => {
+      const r = document.querySelector('#map-svg .vehicle[data-vehicle="uav-2"] rect');
+      return r && Number(r.getAttribute("y")) < 190; // its base is at 300 m S: 240
+    }, null, { timeout: 20000 });
+    const uav2 = await page.textContent('#vehicles .vehicle-row[data-vehicle="uav-2"]');
+    if (!/under way|on station/.test(uav2)) throw new Error(`uav-2: ${uav2}`);
     await page.screenshot({ path: path.join(out, "09-map-cut.png") });
-    step(`uav-1 shows CUT on the map and in the alerts: ${label}`);
+    step(`uav-1 shows CUT on the map and in the alerts: ${label}; uav-2 moves: ${uav2}`);
 
     await page.click("nav button[data-view=record]");
     await page.waitForFunction(() => document.querySelectorAll("#events .event").length > 0, null, { timeout: 10000 });

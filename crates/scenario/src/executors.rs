@@ -70,6 +70,13 @@ pub struct VehicleReport {
     pub covered_m: f64,
     pub max_tilt_deg: f64,
     pub interventions: usize,
+    /// Where it was sent (east, north, up), and its flight: (s since dispatch, metres along
+    /// its course, altitude), one sample a half second at most. Kept out of the JSON the
+    /// runs print: a console draws it, a report does not need it.
+    #[serde(skip)]
+    pub goal: (f64, f64, f64),
+    #[serde(skip)]
+    pub track: Vec<(f64, f64, f64)>,
 }
 
 fn pos(t: &Token, field: &str) -> Option<(f64, f64, f64)> {
@@ -157,6 +164,22 @@ pub fn execute(
 }
 
 /// Runs each received command on its vehicle, board in the loop.
+/// One sample per `every` seconds at most, and the last one always.
+fn thin(samples: &[actuation::Sample], every: f64) -> Vec<(f64, f64, f64)> {
+    let mut out: Vec<(f64, f64, f64)> = Vec::new();
+    for s in samples {
+        if out.last().is_none_or(|l| s.t_s - l.0 >= every) {
+            out.push((s.t_s, s.along_m, s.altitude_m));
+        }
+    }
+    if let (Some(s), Some(l)) = (samples.last(), out.last()) {
+        if s.t_s > l.0 {
+            out.push((s.t_s, s.along_m, s.altitude_m));
+        }
+    }
+    out
+}
+
 pub fn execute_dispatched(
     commands: &[Dispatched],
     faults: FaultPlan,
@@ -214,6 +237,8 @@ pub fn execute_dispatched(
             covered_m: covered,
             max_tilt_deg: run.max_tilt_deg,
             interventions: run.interventions.len(),
+            goal: c.goal,
+            track: thin(&run.samples, 0.5),
         });
     }
     events.sort_by_key(|e| e.t);

@@ -392,7 +392,7 @@ async function drawMap() {
   }
   for (const [i, v] of m.vehicles.entries()) {
     const g = el("g", { class: "vehicle" + (v.overridden ? " overridden" : ""), "data-vehicle": v.id, "data-mode": v.mode },
-      el("title", { text: `${v.id} (${v.kind}): ${v.mode}. Position: ${v.position_source}` }),
+      el("title", { text: `${v.id} (${v.kind}): ${v.mode}, ${v.state}. Position: ${v.position_source}. Battery: ${v.battery}. Link: ${v.link}.` }),
       el("rect", { x: v.pos[0] - 60, y: Y(v.pos[1]) - 60, width: 120, height: 120, fill: v.kind === "uav" ? "#2d8a4e" : "#5f3dc4" }),
       el("text", { x: v.pos[0] - 120, y: Y(v.pos[1]) + 220 + i * 150, "font-size": "120", text: `${v.id} · ${v.mode}` }));
     if (v.overridden) {
@@ -402,11 +402,12 @@ async function drawMap() {
     kids.push(g);
   }
   svg.replaceChildren(...kids);
-  $("#map-legend").textContent = `${m.frame}; grid 1 km. Tracks: blue observed only, orange fused evidence, red awaiting a decision, dark orange a mission, faded and dashed stale (nothing of it live); lines from a track show where it will be in 60 s; dashed lines from the site are RF bearings. Green squares UAVs, purple UGVs, at their bases (the simulated executors report no telemetry); green dashes their tasks; a red cross a safety board's override. Shaded: no-engagement zone and civilian corridor.`;
+  $("#map-legend").textContent = `${m.frame}; grid 1 km. Tracks: blue observed only, orange fused evidence, red awaiting a decision, dark orange a mission, faded and dashed stale (nothing of it live); lines from a track show where it will be in 60 s; dashed lines from the site are RF bearings. Green squares UAVs, purple UGVs, where their simulated flights have taken them (at their bases until tasked); green dashes to their tasks' goals; a red cross a safety board's override. Shaded: no-engagement zone and civilian corridor.`;
   drawTrackTable(m, now);
   const alerts = await api("/api/alerts");
   $("#alerts").replaceChildren(...(alerts.length ? alerts.slice().reverse().map((a) => el("div", { class: `alert ${a.level}`, "data-vehicle": a.vehicle, "data-action": a.action, text: `${secs(a.t)} ${a.vehicle} ${a.action} (${a.channel}${a.cause ? `: ${a.cause}` : ""})` })) : [el("p", { class: "hint", text: "no board has intervened" })]));
-  $("#vehicles").replaceChildren(...m.vehicles.map((v) => el("div", { class: "vehicle-row", "data-vehicle": v.id, text: `${v.id} (${v.kind}) · ${v.mode}${v.tasks.length && !v.overridden ? ` → ${position(v.tasks[0].to)}` : ""}` })));
+  $("#vehicles").replaceChildren(...m.vehicles.map((v) => el("div", { class: "vehicle-row", "data-vehicle": v.id, "data-state": v.state, title: `battery: ${v.battery}; link: ${v.link}` },
+    el("b", { text: `${v.id} (${v.kind}) · ${v.mode}` }), ` · ${v.state}${typeof v.speed_mps === "number" && v.speed_mps > 0 ? ` at ${num(v.speed_mps, 1)} m/s` : ""} · at ${position(v.pos)}${v.tasks.length && !v.overridden ? ` → ${position(v.tasks[0].to)}` : ""}`)));
 }
 
 function drawTrackTable(m, now) {

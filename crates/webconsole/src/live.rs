@@ -217,6 +217,13 @@ struct Live {
     zones: Zones,
     area: authority::Polygon,
     fleet: Vec<Value>,
+    /// Each vehicle's latest simulated flight: when its command was dispatched (s), and the
+    /// executor's report with its samples.
+    telemetry: BTreeMap<String, (f64, scenario::VehicleReport)>,
+    /// While a vehicle moves the picture is republished each second (of engine time) until
+    /// then; after it, nothing moves and nothing is done.
+    moving_until: f64,
+    published_at: f64,
 }
 
 /// Starts the node thread. Errors (a store that cannot be opened, a key that cannot be read)
@@ -352,6 +359,9 @@ impl Live {
             zones,
             area,
             fleet,
+            telemetry: BTreeMap::new(),
+            moving_until: f64::NEG_INFINITY,
+            published_at: f64::NEG_INFINITY,
         })
     }
 
@@ -378,7 +388,13 @@ impl Live {
         }
         self.executed.extend(commands.iter().map(|t| t.id().0));
         let refs: Vec<&Arc<tbcspn::Token>> = commands.iter().collect();
-        let (_, safety) = scenario::execute(&self.spec, &refs, self.faults, 1);
+        let (reports, safety) = scenario::execute(&self.spec, &refs, self.faults, 1);
+        for r in reports {
+            let at = r.dispatched.as_secs_f64();
+            let end = at + r.track.last().map_or(0.0, |s| s.0);
+            self.moving_until = self.moving_until.max(end);
+            self.telemetry.insert(r.vehicle.clone(), (at, r));
+        }
         for e in &safety {
             let _ = self.node.record_world(
                 node::World::Safety,
@@ -402,7 +418,10 @@ impl Live {
             return Duration::from_secs(60);
         }
         let next_line = self.script.get(self.next).map_or(f64::INFINITY, |l| l.0);
-        let due = next_line.min(self.next_expiry);
+        let mut due = next_line.min(self.next_expiry);
+        if self.now() < self.moving_until {
+            due = due.min(self.published_at + 1.0);
+        }
         let wait = (due - self.now()) / self.speed;
         Duration::from_secs_f64(wait.clamp(0.001, 60.0))
     }
@@ -443,6 +462,9 @@ impl Live {
             if self.node.record().events().len() > before {
                 // A console's feed is slow: each round is one commit, before it is shown.
                 let _ = self.node.flush();
+                self.publish(shared);
+            } else if now < self.moving_until + 1.0 && now >= self.published_at + 1.0 {
+                // Vehicles move: the picture follows them, the record does not change.
                 self.publish(shared);
             } else if now >= self.next_expiry {
                 // Nothing expired after all (the token had already left): look again.
@@ -815,6 +837,7 @@ impl Live {
     }
 
     fn publish(&mut self, shared: &Shared) {
+        self.published_at = self.now();
         self.execute_new();
         let _ = self.node.flush();
         self.absorb(shared);
@@ -986,6 +1009,7 @@ impl Live {
     /// The fleet: each vehicle at its base with what it is doing: its live task or command,
     /// or what its board last did if that took it out of its task (CUT, LAND, FREEZE).
     fn vehicles(&self) -> Vec<Value> {
+        let now = self.now();
         let engine = self.node.engine();
         let roles = &self.spec.roles;
         let vehicle_field = roles
@@ -1044,9 +1068,21 @@ impl Live {
                     }
                     (None, None) => "idle".to_string(),
                 };
+                let base = [
+                    v["base"][0].as_f64().unwrap_or(0.0),
+                    v["base"][1].as_f64().unwrap_or(0.0),
+                ];
+                let flight = self.telemetry.get(&id).map(|(at, r)| flight(*at, r, base, now));
+                let (pos, source, state) = match &flight {
+                    Some(f) => (json!(f.pos), "the simulated executor's flight (dispatched command, its board in the loop)", f.state),
+                    None => (json!([base[0], base[1], 0.0]), "its base: no command yet", "at base"),
+                };
                 json!({
-                    "id": id, "kind": v["kind"], "base": v["base"], "pos": v["base"],
-                    "position_source": "base (the console's simulated executors report no telemetry)",
+                    "id": id, "kind": v["kind"], "base": v["base"], "pos": pos,
+                    "position_source": source, "state": state,
+                    "speed_mps": flight.as_ref().map(|f| round1(f.speed_mps)),
+                    "battery": "not modelled by the simulated executors",
+                    "link": "in process (the console's executors are simulated beside the node)",
                     "mode": mode, "overridden": overridden, "alert": alert, "tasks": ts,
                 })
             })
@@ -1134,6 +1170,57 @@ pub(crate) fn stage_of(spec: &netspec::NetSpec, label: &str, live: bool) -> &'st
         "evidence"
     } else {
         "observation"
+    }
+}
+
+/// Where a vehicle is at `now` on its simulated flight: along the line from its base to its
+/// goal, as far as the executor's samples say it has gone, at the sampled altitude.
+struct Flight {
+    pos: [f64; 3],
+    speed_mps: f64,
+    state: &'static str,
+}
+
+fn flight(at: f64, r: &scenario::VehicleReport, base: [f64; 2], now: f64) -> Flight {
+    let rel = now - at;
+    let i = r.track.partition_point(|s| s.0 <= rel);
+    let here = r
+        .track
+        .get(i.saturating_sub(1))
+        .copied()
+        .unwrap_or((0.0, 0.0, 0.0));
+    let before = r.track.get(i.saturating_sub(2)).copied().unwrap_or(here);
+    let (ge, gn, _) = r.goal;
+    let frac = if r.distance_m > 0.0 {
+        (here.1 / r.distance_m).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let speed = if here.0 > before.0 {
+        (here.1 - before.1).abs() / (here.0 - before.0)
+    } else {
+        0.0
+    };
+    let ended = r.track.last().is_none_or(|l| rel >= l.0);
+    Flight {
+        pos: [
+            (base[0] + (ge - base[0]) * frac).round(),
+            (base[1] + (gn - base[1]) * frac).round(),
+            here.2.round(),
+        ],
+        speed_mps: if ended { 0.0 } else { speed },
+        state: if rel < 0.0 {
+            "at base"
+        } else if !ended {
+            "under way"
+        } else if r.outcome.starts_with("reached") {
+            "on station"
+        } else if r.outcome.starts_with("under way") {
+            // The executor simulates a command's first seconds only (scenario::EXECUTION_S).
+            "under way (simulated flight ended)"
+        } else {
+            "stopped by its board"
+        },
     }
 }
 

@@ -322,6 +322,21 @@ fn a_compromised_workers_safety_interventions_reach_the_record_view() {
         .and_then(|v| v.iter().find(|v| v["id"] == "uav-1"))
         .expect("uav-1 on the map");
     assert_eq!(uav1["mode"], "CUT", "{uav1}");
+    // uav-2 flies its shadowing task: it leaves its base as its executor's flight says.
+    let t = std::time::Instant::now();
+    loop {
+        let map = http(addr, "GET", "/api/map", &[("Cookie", &op)], b"").json();
+        let uav2 = map["vehicles"]
+            .as_array()
+            .and_then(|v| v.iter().find(|v| v["id"] == "uav-2").cloned())
+            .expect("uav-2 on the map");
+        if uav2["pos"][1].as_f64() > Some(-250.0) {
+            assert!(uav2["pos"][2].as_f64() > Some(10.0), "{uav2}");
+            break;
+        }
+        assert!(t.elapsed() < std::time::Duration::from_secs(20), "{uav2}");
+        std::thread::sleep(std::time::Duration::from_millis(300));
+    }
     let alerts = http(addr, "GET", "/api/alerts", &[("Cookie", &op)], b"").json();
     assert!(
         alerts.as_array().is_some_and(|a| a
