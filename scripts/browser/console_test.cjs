@@ -9,8 +9,7 @@
 "use strict";
 const path = require("path");
 const fs = require("fs");
-const root = path.join(__dirname, "..", "..");
-const { chromium } = require(path.join(root, ".browser", "node_modules", "playwright-core"));
+const { launch } = require("./chromium.cjs");
 
 const [url, out, op, viewer] = process.argv.slice(2);
 const [opUser, opPass] = op.split(":");
@@ -27,23 +26,7 @@ async function login(page, user, pass) {
 }
 
 (async () => {
-  // Nothing may leave the machine: every host name but the console's resolves to nothing
-  // (no DNS query is made), and Chromium's own background traffic (component updates, sign-in,
-  // metrics, safe browsing) is off. scripts/test's loopback check traces it.
-  const offline = [
-    "--no-sandbox",
-    "--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE 127.0.0.1",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--disable-domain-reliability",
-    "--disable-client-side-phishing-detection",
-    "--no-pings",
-    "--no-first-run",
-    "--disable-features=OptimizationHints,MediaRouter,DialMediaRouteProvider,AsyncDns,NetworkTimeServiceQuerying",
-    "--force-webrtc-ip-handling-policy=disable_non_proxied_udp",
-  ];
-  const browser = await chromium.launch({ executablePath: process.env.CHROMIUM || "/usr/bin/chromium", args: offline, headless: true });
+  const browser = await launch();
   try {
     const ctx = await browser.newContext({ viewport: { width: 1400, height: 900 } });
     const page = await ctx.newPage();

@@ -7,29 +7,15 @@
 "use strict";
 const path = require("path");
 const fs = require("fs");
-const root = path.join(__dirname, "..", "..");
-const { chromium } = require(path.join(root, ".browser", "node_modules", "playwright-core"));
+const { launch } = require("./chromium.cjs");
 
 const [url, out, op] = process.argv.slice(2);
 const [user, pass] = op.split(":");
 fs.mkdirSync(out, { recursive: true });
 const step = (what) => console.log(`ok ${what}`);
-const offline = [
-  "--no-sandbox",
-  "--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE 127.0.0.1",
-  "--disable-background-networking",
-  "--disable-component-update",
-  "--disable-sync",
-  "--disable-domain-reliability",
-  "--disable-client-side-phishing-detection",
-  "--no-pings",
-  "--no-first-run",
-  "--disable-features=OptimizationHints,MediaRouter,DialMediaRouteProvider,AsyncDns,NetworkTimeServiceQuerying",
-  "--force-webrtc-ip-handling-policy=disable_non_proxied_udp",
-];
 
 (async () => {
-  const browser = await chromium.launch({ executablePath: process.env.CHROMIUM || "/usr/bin/chromium", args: offline, headless: true });
+  const browser = await launch();
   try {
     const page = await (await browser.newContext({ viewport: { width: 1400, height: 900 } })).newPage();
     await page.goto(url);

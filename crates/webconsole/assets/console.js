@@ -424,7 +424,7 @@ function drawTrackTable(m, now) {
 // --- decisions ----------------------------------------------------------------------------
 
 function decisionText(d) {
-  const sig = d.refused ? `REFUSED by the gate: ${d.refused}` : d.key ? `signed with ${d.key} (${d.fingerprint || "?"}), admitted` : "";
+  const sig = d.refused ? `REFUSED by the gate: ${d.refused}` : d.key ? `signed with ${d.key} (${d.fingerprint || "?"}), admitted${d.unused ? `, but no mission was released (${d.unused})` : ""}` : "";
   return `${secs(d.t)} ${d.user || "nobody"}: ${d.decision} #${d.threat}${d.target ? ` (${d.target})` : ""}: ${d.reason}${sig ? ` — ${sig}` : ""}${d.missions && d.missions.length ? ` → ${d.missions.join(", ")}` : ""}`;
 }
 
@@ -445,8 +445,8 @@ async function drawQueue() {
       out.className = "result"; out.textContent = "…";
       try {
         const r = await api(`/api/queue/${t.id}/decision`, { method: "POST", body: JSON.stringify({ decision, reason: reason.value }) });
-        out.className = "result ok";
-        out.textContent = `${r.decision} signed by ${r.user} (${r.key}, ${r.fingerprint})` + (r.missions.length ? `: mission ${r.missions.join(", ")} released and dispatched` : "");
+        out.className = r.unused ? "result error" : "result ok";
+        out.textContent = `${r.decision} signed by ${r.user} (${r.key}, ${r.fingerprint})` + (r.missions.length ? `: mission ${r.missions.join(", ")} released and dispatched` : r.unused ? `, admitted, but the net released no mission: ${r.unused}` : "");
         confirm.hidden = true;
         refresh();
       } catch (e) { out.className = "result error"; out.textContent = e.message; }

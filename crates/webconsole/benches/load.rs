@@ -74,15 +74,9 @@ fn guessing(
         } else {
             format!("guess-{k}-{n}")
         };
-        let body = serde_json::json!({"user": user, "password": format!("try-{n}")}).to_string();
-        let r = http(
-            addr,
-            "POST",
-            "/api/login",
-            &[("Content-Type", "application/json")],
-            body.as_bytes(),
-        );
-        *codes.entry(r.status).or_insert(0) += 1;
+        *codes
+            .entry(guess(addr, &user, &format!("try-{n}")))
+            .or_insert(0) += 1;
         n += 1;
     }
     codes
@@ -114,15 +108,11 @@ fn main() {
     std::thread::sleep(Duration::from_millis(500));
     let polled = poll(addr, &op, 500);
     let t = Instant::now();
-    let r = http(
+    let r = decide(
         addr,
-        "POST",
-        &format!("/api/queue/{id}/decision"),
-        &[
-            ("Content-Type", "application/json"),
-            ("Cookie", op.as_str()),
-            ("X-CSRF-Token", csrf.as_str()),
-        ],
+        &op,
+        &csrf,
+        id,
         br#"{"decision": "approve", "reason": "ROE 3.2"}"#,
     );
     let approve = t.elapsed();

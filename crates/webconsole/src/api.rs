@@ -59,7 +59,7 @@ pub const ROUTES: &[(&str, &str)] = &[
 /// Logins hashing or waiting to: beyond, a login is refused as busy rather than queued.
 const LOGINS_WAITING_MAX: usize = 8;
 /// The most a list of events may weigh in one answer.
-const EVENTS_BYTES_MAX: usize = 900 * 1024;
+const EVENTS_BYTES_MAX: usize = 700 * 1024;
 
 pub const OPENAPI: &str = include_str!("../openapi.json");
 const INDEX: &str = include_str!("../assets/index.html");
@@ -82,6 +82,7 @@ pub struct App {
     sessions: Mutex<HashMap<String, Session>>,
     secure_cookies: bool,
     throttle: Mutex<Throttle>,
+    devices: Mutex<HashMap<String, Device>>,
     /// One password hash at a time, on a blocking thread: argon2 is meant to be slow, and on
     /// the async workers six guessing loops slowed every other request to hundreds of ms.
     hashing: tokio::sync::Semaphore,
@@ -117,13 +118,34 @@ fn random_hex() -> Result<String, Fail> {
 }
 
 fn cookie(headers: &HeaderMap) -> Option<String> {
+    cookie_named(headers, "gs_session")
+}
+
+fn cookie_named(headers: &HeaderMap, name: &str) -> Option<String> {
+    let prefix = format!("{name}=");
     headers
         .get_all(header::COOKIE)
         .iter()
         .filter_map(|v| v.to_str().ok())
         .flat_map(|v| v.split(';'))
-        .find_map(|kv| kv.trim().strip_prefix("gs_session=").map(str::to_string))
+        .find_map(|kv| kv.trim().strip_prefix(prefix.as_str()).map(str::to_string))
 }
+
+/// A browser an account has logged in from before (OWASP's "device cookie"): its log-ins
+/// for that account pass the lockouts, which otherwise a process on this machine could use
+/// to shut the real operator out (every local client shares 127.0.0.1). Five wrong
+/// passwords from it and it is forgotten.
+#[derive(Clone, Debug)]
+struct Device {
+    account: String,
+    failures: u32,
+}
+
+const DEVICES_MAX: usize = 10_000;
+const DEVICE_FAILURES_MAX: u32 = 5;
+const DEVICE_TTL: Duration = Duration::from_secs(30 * 24 * 3600);
+/// Sessions one account may hold at once; a new log-in beyond ends the oldest.
+const SESSIONS_PER_USER_MAX: usize = 16;
 
 impl App {
     pub fn new(shared: Arc<Shared>, users: Users, secure_cookies: bool, logins: Policy) -> App {
@@ -133,10 +155,31 @@ impl App {
             sessions: Mutex::new(HashMap::new()),
             secure_cookies,
             throttle: Mutex::new(Throttle::new(logins)),
+            devices: Mutex::new(HashMap::new()),
             hashing: tokio::sync::Semaphore::new(1),
             logins_waiting: AtomicUsize::new(0),
             counters: Arc::default(),
         }
+    }
+
+    /// What every act of an operator needs (a decision, a control of the node): a mutating
+    /// request's session and CSRF token, the operator role, and a live console (a replay
+    /// changes nothing). The one path every such route goes through.
+    fn operator_act(&self, headers: &HeaderMap, what: &str) -> Result<Session, Fail> {
+        let s = self.mutating(headers)?;
+        if s.role != Role::Operator {
+            return Err(fail(
+                403,
+                format!("{} is a viewer: only operators {what}", s.user),
+            ));
+        }
+        if self.shared.replay.is_some() {
+            return Err(fail(
+                403,
+                "a replay is read-only: nothing is decided or controlled here",
+            ));
+        }
+        Ok(s)
     }
 
     /// Checks a password off the async workers, one at a time, unless the account or the
@@ -146,6 +189,7 @@ impl App {
         user: &str,
         password: &str,
         from: std::net::IpAddr,
+        device: Option<&str>,
     ) -> Result<User, Fail> {
         let now = Instant::now();
         let locked = |l: Locked| {
@@ -159,13 +203,26 @@ impl App {
                 format!("too many wrong passwords for {who}: try again in {secs} s"),
             )
         };
-        self.throttle
-            .lock()
-            .map_err(|_| fail(500, "throttle"))?
-            .check(user, from, now)
-            .map_err(locked)?;
+        let trusted = device.is_some_and(|d| {
+            self.devices
+                .lock()
+                .is_ok_and(|ds| ds.get(d).is_some_and(|x| x.account == user))
+        });
+        if !trusted {
+            self.throttle
+                .lock()
+                .map_err(|_| fail(500, "throttle"))?
+                .attempt(user, from, now)
+                .map_err(locked)?;
+        }
         if self.logins_waiting.fetch_add(1, Ordering::SeqCst) >= LOGINS_WAITING_MAX {
             self.logins_waiting.fetch_sub(1, Ordering::SeqCst);
+            if !trusted {
+                self.throttle
+                    .lock()
+                    .map_err(|_| fail(500, "throttle"))?
+                    .refund(user, from);
+            }
             return Err(fail(503, "too many log-ins at once: try again"));
         }
         let result = async {
@@ -181,17 +238,48 @@ impl App {
         }
         .await;
         self.logins_waiting.fetch_sub(1, Ordering::SeqCst);
-        let mut t = self.throttle.lock().map_err(|_| fail(500, "throttle"))?;
-        match result? {
-            Some(u) => {
-                t.succeeded(user);
+        match (result?, trusted) {
+            (Some(u), false) => {
+                self.throttle
+                    .lock()
+                    .map_err(|_| fail(500, "throttle"))?
+                    .succeeded(user, from);
                 Ok(u)
             }
-            None => {
-                t.failed(user, from, Instant::now());
+            (Some(u), true) => Ok(u),
+            (None, trusted) => {
+                if let (true, Some(d)) = (trusted, device) {
+                    let mut ds = self.devices.lock().map_err(|_| fail(500, "devices"))?;
+                    let gone = ds.get_mut(d).is_some_and(|x| {
+                        x.failures += 1;
+                        x.failures >= DEVICE_FAILURES_MAX
+                    });
+                    if gone {
+                        ds.remove(d);
+                    }
+                }
                 Err(fail(401, "wrong user name or password"))
             }
         }
+    }
+
+    /// A device cookie for `user`'s browser, remembered (see [`Device`]).
+    fn remember_device(&self, user: &str) -> Result<String, Fail> {
+        let id = random_hex()?;
+        let mut ds = self.devices.lock().map_err(|_| fail(500, "devices"))?;
+        if ds.len() >= DEVICES_MAX {
+            if let Some(k) = ds.keys().next().cloned() {
+                ds.remove(&k);
+            }
+        }
+        ds.insert(
+            id.clone(),
+            Device {
+                account: user.to_string(),
+                failures: 0,
+            },
+        );
+        Ok(id)
     }
 
     fn session(&self, headers: &HeaderMap) -> Result<Session, Fail> {
@@ -206,21 +294,32 @@ impl App {
     /// A session, plus what every mutating request needs.
     fn mutating(&self, headers: &HeaderMap) -> Result<Session, Fail> {
         let s = self.session(headers)?;
-        if let Some(origin) = headers.get(header::ORIGIN).and_then(|o| o.to_str().ok()) {
-            let host = headers
-                .get(header::HOST)
-                .and_then(|h| h.to_str().ok())
-                .unwrap_or("");
-            if origin != format!("http://{host}") && origin != format!("https://{host}") {
-                return Err(fail(403, "cross-origin request refused"));
-            }
-        }
+        same_origin(headers)?;
         let token = headers.get("x-csrf-token").and_then(|v| v.to_str().ok());
         if token != Some(s.csrf.as_str()) {
             return Err(fail(403, "missing or wrong X-CSRF-Token"));
         }
         Ok(s)
     }
+}
+
+/// A request a browser sends with an `Origin` must come from this server's own page (the
+/// `Host` itself is checked by `http::guard`); an `Origin` that is not even text is refused.
+fn same_origin(headers: &HeaderMap) -> Result<(), Fail> {
+    let Some(origin) = headers.get(header::ORIGIN) else {
+        return Ok(());
+    };
+    let origin = origin
+        .to_str()
+        .map_err(|_| fail(403, "an Origin that is not text: refused"))?;
+    let host = headers
+        .get(header::HOST)
+        .and_then(|h| h.to_str().ok())
+        .unwrap_or("");
+    if origin != format!("http://{host}") && origin != format!("https://{host}") {
+        return Err(fail(403, "cross-origin request refused"));
+    }
+    Ok(())
 }
 
 fn body_json(body: &Bytes) -> Result<Value, Fail> {
@@ -260,19 +359,14 @@ async fn login(
     let (Some(user), Some(password)) = (v["user"].as_str(), v["password"].as_str()) else {
         return Err(fail(400, "needs \"user\" and \"password\" strings"));
     };
-    if let Some(origin) = headers.get(header::ORIGIN).and_then(|o| o.to_str().ok()) {
-        let host = headers
-            .get(header::HOST)
-            .and_then(|h| h.to_str().ok())
-            .unwrap_or("");
-        if origin != format!("http://{host}") {
-            return Err(fail(403, "cross-origin request refused"));
-        }
-    }
+    same_origin(&headers)?;
     if user.len() > 64 || password.len() > 1024 {
         return Err(fail(400, "user name or password too long"));
     }
-    let u = app.check_password(user, password, peer.ip()).await?;
+    let device = cookie_named(&headers, "gs_device");
+    let u = app
+        .check_password(user, password, peer.ip(), device.as_deref())
+        .await?;
     let (id, csrf) = (random_hex()?, random_hex()?);
     let s = Session {
         user: u.name.clone(),
@@ -280,10 +374,22 @@ async fn login(
         csrf: csrf.clone(),
         expires: Instant::now() + SESSION_TTL,
     };
-    app.sessions
-        .lock()
-        .map_err(|_| fail(500, "sessions"))?
-        .insert(id.clone(), s);
+    {
+        let mut all = app.sessions.lock().map_err(|_| fail(500, "sessions"))?;
+        let mut mine: Vec<(Instant, String)> = all
+            .iter()
+            .filter(|(_, v)| v.user == s.user)
+            .map(|(k, v)| (v.expires, k.clone()))
+            .collect();
+        mine.sort();
+        for (_, k) in mine
+            .iter()
+            .take((mine.len() + 1).saturating_sub(SESSIONS_PER_USER_MAX))
+        {
+            all.remove(k);
+        }
+        all.insert(id.clone(), s);
+    }
     let c = format!(
         "gs_session={id}; HttpOnly; SameSite=Strict; Path=/; Max-Age={}{}",
         SESSION_TTL.as_secs(),
@@ -294,6 +400,23 @@ async fn login(
         header::SET_COOKIE,
         HeaderValue::from_str(&c).map_err(|_| fail(500, "cookie"))?,
     );
+    let known = device.is_some_and(|d| {
+        app.devices
+            .lock()
+            .is_ok_and(|ds| ds.get(&d).is_some_and(|x| x.account == u.name))
+    });
+    if !known {
+        let d = format!(
+            "gs_device={}; HttpOnly; SameSite=Strict; Path=/api/login; Max-Age={}{}",
+            app.remember_device(&u.name)?,
+            DEVICE_TTL.as_secs(),
+            if app.secure_cookies { "; Secure" } else { "" }
+        );
+        r.headers_mut().append(
+            header::SET_COOKIE,
+            HeaderValue::from_str(&d).map_err(|_| fail(500, "cookie"))?,
+        );
+    }
     Ok(r)
 }
 
@@ -417,16 +540,7 @@ async fn decide(
     Path(id): Path<String>,
     body: Bytes,
 ) -> Result<Json<Value>, Fail> {
-    let s = app.mutating(&headers)?;
-    if s.role != Role::Operator {
-        return Err(fail(
-            403,
-            format!("{} is a viewer: only operators authorise", s.user),
-        ));
-    }
-    if app.shared.replay.is_some() {
-        return Err(fail(403, "a replay is read-only: nothing is decided here"));
-    }
+    let s = app.operator_act(&headers, "authorise")?;
     let threat: u64 = id
         .parse()
         .map_err(|_| fail(400, format!("`{id}` is not a token id")))?;
@@ -437,7 +551,7 @@ async fn decide(
         _ => return Err(fail(400, "\"decision\" must be \"approve\" or \"deny\"")),
     };
     let reason = v["reason"].as_str().unwrap_or("").trim().to_string();
-    if reason.is_empty() || reason.len() > 500 {
+    if reason.is_empty() || reason.chars().count() > 500 {
         return Err(fail(
             400,
             "a decision needs a \"reason\" (1 to 500 characters)",
@@ -586,13 +700,7 @@ async fn control(
     headers: HeaderMap,
     body: Bytes,
 ) -> Result<Json<Value>, Fail> {
-    let s = app.mutating(&headers)?;
-    if s.role != Role::Operator {
-        return Err(fail(
-            403,
-            format!("{} is a viewer: only operators control the node", s.user),
-        ));
-    }
+    app.operator_act(&headers, "control the node")?;
     let control = match body_json(&body)?["action"].as_str() {
         Some("pause") => Control::Pause,
         Some("step") => Control::Step,

@@ -121,7 +121,7 @@ pub struct LiveConfig {
 pub const PAGE_MAX: usize = 200;
 pub(crate) const TRACKS_MAX: usize = 300;
 const HISTORY_MAX: usize = 200;
-const MISSIONS_MAX: usize = 50;
+pub(crate) const MISSIONS_MAX: usize = 50;
 const DECISIONS_MAX: usize = 200;
 const ALERTS_MAX: usize = 200;
 
@@ -130,19 +130,67 @@ const FLEET: &str = include_str!("../../../vehicles/fleet.toml");
 const REGISTRY: &str = include_str!("../../../keys/registry.toml");
 const SEA: &str = "[[-8000, 150], [8000, 150], [8000, 9000], [-8000, 9000]]";
 
-fn load_key(dir: &std::path::Path, name: &str) -> Result<Key, String> {
-    let path = dir.join(format!("{name}.key"));
-    if std::fs::symlink_metadata(&path).is_ok_and(|m| m.file_type().is_symlink()) {
+/// Whether a file or directory may hold an operator's key: not a link, owned by this
+/// process's user, and nobody else may write it (a directory) or read or write it (a key).
+/// A key file planted by someone else, or left readable, is a key someone else may hold.
+#[cfg(unix)]
+fn private(path: &std::path::Path, dir: bool) -> Result<(), String> {
+    use std::os::unix::fs::MetadataExt;
+    let m = std::fs::symlink_metadata(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    if m.file_type().is_symlink() {
         return Err(format!(
             "{}: is a symbolic link: refusing to follow it",
             path.display()
         ));
     }
-    if path.exists() {
+    let me = std::fs::metadata("/proc/self").map(|p| p.uid()).ok();
+    if me.is_some_and(|uid| uid != m.uid()) {
+        return Err(format!(
+            "{}: not owned by this user: refusing it",
+            path.display()
+        ));
+    }
+    let others = if dir { 0o022 } else { 0o077 };
+    if m.mode() & others != 0 {
+        return Err(format!(
+            "{}: mode {:o} lets others {}: refusing it (chmod {} it)",
+            path.display(),
+            m.mode() & 0o777,
+            if dir {
+                "write in it"
+            } else {
+                "read or write it"
+            },
+            if dir { "700" } else { "600" },
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(not(unix))]
+fn private(_: &std::path::Path, _: bool) -> Result<(), String> {
+    Ok(())
+}
+
+fn load_key(dir: &std::path::Path, name: &str) -> Result<Key, String> {
+    if std::fs::symlink_metadata(dir).is_err() {
+        let mut b = std::fs::DirBuilder::new();
+        b.recursive(true);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::DirBuilderExt;
+            b.mode(0o700);
+        }
+        b.create(dir)
+            .map_err(|e| format!("{}: {e}", dir.display()))?;
+    }
+    private(dir, true)?;
+    let path = dir.join(format!("{name}.key"));
+    if std::fs::symlink_metadata(&path).is_ok() {
+        private(&path, false)?;
         let text = std::fs::read_to_string(&path).map_err(|e| e.to_string())?;
         return Key::from_file(&text).map_err(|e| format!("{}: {e:?}", path.display()));
     }
-    std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
     let key = Key::generate(&format!("{name}-console"), &format!("operator/{name}"))
         .map_err(|e| format!("{e:?}"))?;
     crate::users::write_private(&path, &key.to_file()).map_err(|e| e.to_string())?;
@@ -655,6 +703,21 @@ impl Live {
             409,
             format!("#{threat} is not a live token awaiting a decision"),
         ))?;
+        if let Some(d) = self
+            .decisions
+            .iter()
+            .find(|d| d["threat"] == threat && d["refused"].is_null())
+        {
+            return Err((
+                409,
+                format!(
+                    "#{threat} was decided already: {} by {} at {} s",
+                    d["decision"].as_str().unwrap_or("?"),
+                    d["user"].as_str().unwrap_or("?"),
+                    d["t"]
+                ),
+            ));
+        }
         if place.topic.is_empty() {
             return Err((500, format!("authority place {} has no topic", place.place)));
         }
@@ -682,7 +745,33 @@ impl Live {
                 } => Some(format!("authorisation refused: {detail}")),
                 _ => None,
             });
+        // Admitted is not released: an approval the net cannot use (outside a transition's
+        // window, say) is said so, with the engine's reason, not shown as a success.
+        let unused = (approve && refused.is_none() && missions.is_empty()).then(|| {
+            let engine = self.node.engine();
+            self.spec
+                .transitions
+                .iter()
+                .filter(|t| {
+                    t.inputs
+                        .iter()
+                        .chain(&t.reads)
+                        .any(|a| a.place == place.place)
+                })
+                .map(|t| match engine.why_not(&t.name) {
+                    Some(Err(b)) => format!(
+                        "{}: {}",
+                        t.name,
+                        serde_json::to_string(&b).unwrap_or_default()
+                    ),
+                    Some(Ok(_)) => format!("{}: enabled, not yet fired", t.name),
+                    None => t.name.clone(),
+                })
+                .collect::<Vec<_>>()
+                .join("; ")
+        });
         let entry = json!({
+            "unused": unused,
             "t": round1(now.as_secs_f64()), "user": user, "threat": threat, "target": target,
             "decision": if approve { "approve" } else { "deny" }, "reason": reason,
             "key": key.id, "fingerprint": fingerprint(&key.public_hex()),
@@ -839,8 +928,10 @@ impl Live {
     fn publish(&mut self, shared: &Shared) {
         self.published_at = self.now();
         self.execute_new();
-        let _ = self.node.flush();
         self.absorb(shared);
+        // What the console recorded beside the net (board interventions, unanswered
+        // decisions) is durable before it is shown.
+        let _ = self.node.flush();
         self.next_expiry = self.earliest_expiry();
         self.version += 1;
         let snap = self.snapshot();
@@ -952,31 +1043,7 @@ impl Live {
             .filter(|t| matches!(engine.why_not(&t.name), Some(Ok(_))))
             .map(|t| t.name.as_str())
             .collect();
-        let missions: Vec<Value> = self
-            .spec
-            .roles
-            .missions
-            .iter()
-            .flat_map(|(label, id_field)| {
-                record
-                    .tokens_labelled(label)
-                    .into_iter()
-                    .map(move |m| (m, id_field))
-            })
-            .collect::<Vec<_>>()
-            .into_iter()
-            .rev()
-            .take(MISSIONS_MAX)
-            .map(|(m, id_field)| {
-                json!({
-                    "id": m.id().0, "mission_id": str_of(m.payload().get(id_field.as_str())),
-                    "target": str_of(m.payload().get("target")),
-                    "authorised_by": str_of(m.payload().get("authorised_by")),
-                    "t": round1(m.t().as_secs_f64()),
-                    "evidence": record.explain(m.id()).map(|e| serde_json::to_value(e).unwrap_or(Value::Null)),
-                })
-            })
-            .collect();
+        let missions = missions_json(&self.spec, record, MISSIONS_MAX);
         let stage = |label: &str| stage_of(&self.spec, label, true);
         let (tracks_total, tracks) = self.picture.table(now, TRACKS_MAX, &stage);
         let vehicles = self.vehicles();
@@ -1088,6 +1155,38 @@ impl Live {
             })
             .collect()
     }
+}
+
+/// The newest `limit` missions of the record, each with who authorised it and its evidence.
+pub(crate) fn missions_json(
+    spec: &netspec::NetSpec,
+    record: &tbcspn::Record,
+    limit: usize,
+) -> Vec<Value> {
+    let mut all: Vec<(&Arc<tbcspn::Token>, &String)> = spec
+        .roles
+        .missions
+        .iter()
+        .flat_map(|(label, id_field)| {
+            record
+                .tokens_labelled(label)
+                .into_iter()
+                .map(move |m| (m, id_field))
+        })
+        .collect();
+    all.sort_by_key(|(m, _)| std::cmp::Reverse(m.id()));
+    all.into_iter()
+        .take(limit)
+        .map(|(m, id_field)| {
+            json!({
+                "id": m.id().0, "mission_id": str_of(m.payload().get(id_field.as_str())),
+                "target": str_of(m.payload().get("target")),
+                "authorised_by": str_of(m.payload().get("authorised_by")),
+                "t": round1(m.t().as_secs_f64()),
+                "evidence": record.explain(m.id()).map(|e| serde_json::to_value(e).unwrap_or(Value::Null)),
+            })
+        })
+        .collect()
 }
 
 /// A token as the place inspector shows it.

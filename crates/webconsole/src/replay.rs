@@ -8,7 +8,7 @@
 //! read-only) and never accepts a decision or a control.
 
 use crate::live::{self, Cmd, Shared, Snapshot};
-use crate::picture::{round1, str_of, Picture};
+use crate::picture::Picture;
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -111,21 +111,7 @@ pub fn start(db: &Path) -> Result<Arc<Shared>, String> {
     picture.update(record.events(), &rank);
     let stage = |label: &str| live::stage_of(spec, label, true);
     let (tracks_total, tracks) = picture.table(end, live::TRACKS_MAX, &stage);
-    let missions: Vec<Value> = spec
-        .roles
-        .missions
-        .iter()
-        .flat_map(|(label, id_field)| record.tokens_labelled(label).into_iter().map(move |m| (m, id_field)))
-        .map(|(m, id_field)| {
-            json!({
-                "id": m.id().0, "mission_id": str_of(m.payload().get(id_field.as_str())),
-                "target": str_of(m.payload().get("target")),
-                "authorised_by": str_of(m.payload().get("authorised_by")),
-                "t": round1(m.t().as_secs_f64()),
-                "evidence": record.explain(m.id()).map(|e| serde_json::to_value(e).unwrap_or(Value::Null)),
-            })
-        })
-        .collect();
+    let missions = live::missions_json(spec, record, live::MISSIONS_MAX);
     let at_end = replay.at(end);
     let state = json!({
         "replay": true, "end": end, "now": end, "clock": end, "speed": 1.0, "paused": true,

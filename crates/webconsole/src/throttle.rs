@@ -5,7 +5,9 @@
 //! one address guessing at many accounts locks. A name that is not an account is counted
 //! exactly as one that is, so a lockout (or its absence) says nothing about which names
 //! exist. A lock lasts [`Policy::lock`], doubled at each further lock of the same key up to
-//! [`Policy::lock_max`]; a right password clears its account's count, not its address's.
+//! [`Policy::lock_max`]. Every attempt is counted as a failure *before* its password is
+//! checked, and refunded if it was right: guesses sent in parallel cannot all be hashed
+//! before the count catches up (the outsider of issue 19 got 8 hashed per lock that way).
 //! While a key is locked nothing is hashed for it: the guess is refused before argon2 runs,
 //! so a guessing loop costs the server a map lookup.
 //!
@@ -81,6 +83,24 @@ impl Throttle {
         }
     }
 
+    /// Takes an attempt for `account` from `from`: refused if either is locked, else counted
+    /// as a failure until [`Throttle::succeeded`] refunds it.
+    pub fn attempt(&mut self, account: &str, from: IpAddr, now: Instant) -> Result<(), Locked> {
+        self.check(account, from, now)?;
+        self.failed(account, from, now);
+        Ok(())
+    }
+
+    /// Gives back an attempt's charge that was never checked (the server was too busy).
+    pub fn refund(&mut self, account: &str, from: IpAddr) {
+        if let Some(c) = self.accounts.get_mut(account) {
+            c.failures.pop();
+        }
+        if let Some(c) = self.addresses.get_mut(&from) {
+            c.failures.pop();
+        }
+    }
+
     /// Whether an attempt for `account` from `from` may be tried now.
     pub fn check(&self, account: &str, from: IpAddr, now: Instant) -> Result<(), Locked> {
         let left = |c: Option<&Count>| {
@@ -120,9 +140,13 @@ impl Throttle {
         );
     }
 
-    /// Records a right password: the account's failures are forgotten.
-    pub fn succeeded(&mut self, account: &str) {
+    /// Records a right password: the account's failures are forgotten, and the address's
+    /// charge for this attempt is refunded (unless the attempt locked it).
+    pub fn succeeded(&mut self, account: &str, from: IpAddr) {
         self.accounts.remove(account);
+        if let Some(c) = self.addresses.get_mut(&from) {
+            c.failures.pop();
+        }
     }
 }
 
@@ -183,6 +207,17 @@ mod tests {
     }
 
     #[test]
+    fn attempts_in_flight_are_counted_before_their_passwords_are_checked() {
+        let mut t = Throttle::new(Policy::default());
+        let t0 = Instant::now();
+        // Eight guesses at once: five are taken, the rest refused before any hashing.
+        let taken = (0..8)
+            .filter(|_| t.attempt("lt.rossi", HERE, t0).is_ok())
+            .count();
+        assert_eq!(taken, 5);
+    }
+
+    #[test]
     fn an_address_guessing_many_names_locks_and_unknown_names_count_the_same() {
         let mut t = Throttle::new(Policy::default());
         let t0 = Instant::now();
@@ -204,7 +239,8 @@ mod tests {
         for _ in 0..4 {
             t.failed("lt.rossi", HERE, t0);
         }
-        t.succeeded("lt.rossi");
+        t.attempt("lt.rossi", HERE, t0).expect("a fifth try");
+        t.succeeded("lt.rossi", HERE);
         t.failed("lt.rossi", HERE, t0);
         assert!(t.check("lt.rossi", HERE, t0).is_ok());
         let mut u = Throttle::new(Policy::default());

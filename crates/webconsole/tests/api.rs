@@ -297,16 +297,11 @@ fn a_compromised_workers_safety_interventions_reach_the_record_view() {
     let (addr, _) = start_with("safety", 20.0, scenario::COMPROMISED_UAV1);
     let (op, csrf) = login(addr, OPERATOR);
     let id = threat(addr, &op);
-    let auth = [
-        ("Content-Type", "application/json"),
-        ("Cookie", op.as_str()),
-        ("X-CSRF-Token", csrf.as_str()),
-    ];
-    let r = http(
+    let r = decide(
         addr,
-        "POST",
-        &format!("/api/queue/{id}/decision"),
-        &auth,
+        &op,
+        &csrf,
+        id,
         br#"{"decision": "approve", "reason": "ROE 3.2"}"#,
     );
     assert_eq!(r.status, 200, "{r:?}");
@@ -391,4 +386,148 @@ fn an_operator_pauses_steps_and_resumes_the_live_node_and_a_viewer_cannot() {
     assert_eq!(resumed["paused"], false);
     std::thread::sleep(std::time::Duration::from_millis(1200));
     assert!(state()["clock"].as_f64() > after["clock"].as_f64());
+}
+
+#[test]
+fn an_unanswered_threat_expires_as_a_visible_recorded_not_answered_decision() {
+    // ConfirmedThreats live 300 s: at 100 simulated seconds a second, three.
+    let (addr, dir) = start("unanswered", 100.0);
+    let (op, _) = login(addr, OPERATOR);
+    let id = threat(addr, &op);
+    let t = std::time::Instant::now();
+    let missed = loop {
+        let ev = http(addr, "GET", "/api/events?limit=1", &[("Cookie", &op)], b"").json();
+        if let Some(d) = ev["decisions"]
+            .as_array()
+            .and_then(|ds| ds.iter().find(|d| d["threat"] == id).cloned())
+        {
+            break d;
+        }
+        assert!(t.elapsed() < std::time::Duration::from_secs(30), "{ev}");
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    };
+    assert_eq!(missed["decision"], "not answered", "{missed}");
+    assert!(http(addr, "GET", "/api/queue", &[("Cookie", &op)], b"")
+        .json()
+        .as_array()
+        .is_some_and(Vec::is_empty));
+    // In the store too, as the console's act: a consistent copy read back.
+    let copy = dir.join("copy.db");
+    store::copy(&dir.join("console.db"), &copy).expect("copied");
+    let agents = store::Store::read(&copy)
+        .expect("reads")
+        .entries(Some("agent"))
+        .expect("entries");
+    assert!(
+        agents.iter().any(
+            |e| e.body.contains("not_answered") && e.body.contains(&format!("\"threat\":{id}"))
+        ),
+        "{agents:?}"
+    );
+}
+
+#[test]
+fn the_record_filters_by_token_mission_time_and_kind_and_pages_back() {
+    let (addr, _) = start("filters", 10.0);
+    let (op, csrf) = login(addr, OPERATOR);
+    let id = threat(addr, &op);
+    let r = decide(
+        addr,
+        &op,
+        &csrf,
+        id,
+        br#"{"decision": "approve", "reason": "ROE 3.2"}"#,
+    );
+    assert_eq!(r.status, 200, "{r:?}");
+    let mission = r.json()["missions"][0]
+        .as_str()
+        .expect("a mission")
+        .to_string();
+    let get = |q: &str| {
+        http(
+            addr,
+            "GET",
+            &format!("/api/events?{q}"),
+            &[("Cookie", &op)],
+            b"",
+        )
+        .json()
+    };
+    let all = get("limit=500");
+    let total = all["total"].as_u64().expect("total");
+    // The page's own request: an empty kind and an empty search mean everything.
+    assert_eq!(get("q=&kind=&limit=500")["total"], total);
+    let by_token = get(&format!("token={id}&limit=500"));
+    let evs = by_token["events"].as_array().expect("events");
+    assert!(!evs.is_empty() && (evs.len() as u64) < total);
+    assert!(
+        evs.iter().all(|e| e.to_string().contains(&format!("{id}"))),
+        "{by_token}"
+    );
+    let by_mission = get(&format!("mission={mission}"));
+    assert!(by_mission["total"].as_u64() > Some(0), "{by_mission}");
+    // Exact, never a prefix: one digit more matches nothing.
+    assert_eq!(get(&format!("mission={mission}0"))["total"], 0);
+    let window = get("from=10&to=12&limit=500");
+    assert!(window["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .all(|e| (10.0..=12.0).contains(&e["t"].as_f64().unwrap_or(-1.0))));
+    let fired = get("kind=fired&limit=500");
+    assert!(fired["events"]
+        .as_array()
+        .expect("events")
+        .iter()
+        .all(|e| e["kind"] == "fired"));
+    // Pages: newest first, `before` continues where the last page ended, no overlap.
+    let p1 = get("limit=5");
+    let before = p1["before"].as_u64().expect("more pages");
+    let p2 = get(&format!("limit=5&before={before}"));
+    let seqs = |p: &serde_json::Value| -> Vec<u64> {
+        p["events"]
+            .as_array()
+            .expect("events")
+            .iter()
+            .filter_map(|e| e["seq"].as_u64())
+            .collect()
+    };
+    let (a, b) = (seqs(&p1), seqs(&p2));
+    assert_eq!((a.len(), b.len()), (5, 5));
+    assert!(
+        a.windows(2).all(|w| w[0] > w[1]) && a[4] > b[0],
+        "{a:?} {b:?}"
+    );
+}
+
+#[test]
+fn a_threat_is_decided_once_and_an_approval_the_net_cannot_use_says_so() {
+    // At 100 simulated seconds a second, the threat outlives t6's 120-s window.
+    let (addr, _) = start("late", 100.0);
+    let (op, csrf) = login(addr, OPERATOR);
+    let id = threat(addr, &op);
+    std::thread::sleep(std::time::Duration::from_millis(1600));
+    let r = decide(
+        addr,
+        &op,
+        &csrf,
+        id,
+        br#"{"decision": "approve", "reason": "late"}"#,
+    );
+    assert_eq!(r.status, 200, "{r:?}");
+    let d = r.json();
+    assert!(d["missions"].as_array().is_some_and(Vec::is_empty), "{d}");
+    assert!(
+        d["unused"].as_str().is_some_and(|u| u.contains("t6")),
+        "{d}"
+    );
+    let again = decide(
+        addr,
+        &op,
+        &csrf,
+        id,
+        br#"{"decision": "deny", "reason": "changed my mind"}"#,
+    );
+    assert_eq!(again.status, 409, "{again:?}");
+    assert!(again.body.contains("decided already"), "{}", again.body);
 }

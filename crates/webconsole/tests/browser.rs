@@ -29,19 +29,30 @@ fn an_operator_approves_a_threat_in_the_browser_and_a_viewer_cannot() {
     let (addr, dir) = start_with("browser", 10.0, scenario::COMPROMISED_UAV1);
     let out = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("console-screenshots");
     let _ = std::fs::remove_dir_all(&out);
-    let run = Command::new("node")
-        .arg(root.join("scripts/browser/console_test.cjs"))
-        .arg(format!("http://{addr}/"))
-        .arg(&out)
-        .arg(format!("{}:{}", OPERATOR.0, OPERATOR.1))
-        .arg(format!("{}:{}", VIEWER.0, VIEWER.1))
-        .output()
-        .expect("node runs");
-    let stdout = String::from_utf8_lossy(&run.stdout);
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(
-        run.status.success() && stdout.contains("PASS"),
-        "{stdout}\n{stderr}"
+    // Runs one of the browser scripts against a console; it must end with PASS.
+    let script = |name: &str, args: &[String]| {
+        let run = Command::new("node")
+            .arg(root.join("scripts/browser").join(name))
+            .args(args)
+            .output()
+            .expect("node runs");
+        let stdout = String::from_utf8_lossy(&run.stdout);
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(
+            run.status.success() && stdout.contains("PASS"),
+            "{name}: {stdout}\n{stderr}"
+        );
+    };
+    let operator = format!("{}:{}", OPERATOR.0, OPERATOR.1);
+    let shots = out.display().to_string();
+    script(
+        "console_test.cjs",
+        &[
+            format!("http://{addr}/"),
+            shots.clone(),
+            operator.clone(),
+            format!("{}:{}", VIEWER.0, VIEWER.1),
+        ],
     );
     // The same run, replayed: a consistent copy of the live store, served read-only.
     let copy = dir.join("replay.db");
@@ -50,18 +61,9 @@ fn an_operator_approves_a_threat_in_the_browser_and_a_viewer_cannot() {
         c.db = copy.clone();
         c.replay = true;
     });
-    let run = Command::new("node")
-        .arg(root.join("scripts/browser/replay_test.cjs"))
-        .arg(format!("http://{replay}/"))
-        .arg(&out)
-        .arg(format!("{}:{}", OPERATOR.0, OPERATOR.1))
-        .output()
-        .expect("node runs");
-    let stdout = String::from_utf8_lossy(&run.stdout);
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(
-        run.status.success() && stdout.contains("PASS"),
-        "{stdout}\n{stderr}"
+    script(
+        "replay_test.cjs",
+        &[format!("http://{replay}/"), shots, operator],
     );
     for shot in [
         "01-login",

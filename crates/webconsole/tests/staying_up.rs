@@ -22,18 +22,6 @@ fn raw(addr: std::net::SocketAddr, request: &str) -> String {
     String::from_utf8_lossy(&out).into_owned()
 }
 
-fn guess(addr: std::net::SocketAddr, user: &str, password: &str) -> u16 {
-    let body = serde_json::json!({"user": user, "password": password}).to_string();
-    http(
-        addr,
-        "POST",
-        "/api/login",
-        &[("Content-Type", "application/json")],
-        body.as_bytes(),
-    )
-    .status
-}
-
 #[test]
 fn every_answer_carries_its_security_headers_and_a_foreign_host_is_refused() {
     let (addr, _) = start("headers", 1.0);
@@ -109,12 +97,39 @@ fn half_open_and_idle_connections_are_closed_and_capped() {
         "idle for {:?}",
         t.elapsed()
     );
-    // Over the cap: the extra connections are closed at once, and once the held ones are
-    // gone the console answers again.
+    // A body that stalls: headers complete, then one byte of 16,000. Closed with a 408 once
+    // the deadline passes, like a header that stalls.
+    let mut body = TcpStream::connect(addr).expect("connect");
+    body.write_all(
+        format!("POST /api/login HTTP/1.1\r\nHost: {addr}\r\nContent-Type: application/json\r\nContent-Length: 16000\r\n\r\n{{").as_bytes(),
+    )
+    .expect("write");
+    body.set_read_timeout(Some(Duration::from_secs(15)))
+        .expect("timeout");
+    let t = Instant::now();
+    let mut got = Vec::new();
+    let _ = body.read_to_end(&mut got);
+    assert!(
+        t.elapsed() < Duration::from_secs(10),
+        "a stalled body held {:?}",
+        t.elapsed()
+    );
+    assert!(
+        String::from_utf8_lossy(&got).starts_with("HTTP/1.1 408"),
+        "{}",
+        String::from_utf8_lossy(&got)
+    );
+    // At the cap, sockets that never sent a request are shed for new ones, oldest first: an
+    // operator gets in at once while they hold every slot, and keeps getting in.
     let held: Vec<TcpStream> = (0..80)
         .filter_map(|_| TcpStream::connect(addr).ok())
         .collect();
     std::thread::sleep(Duration::from_millis(300));
+    for _ in 0..5 {
+        let t = Instant::now();
+        assert_eq!(http(addr, "GET", "/", &[], b"").status, 200);
+        assert!(t.elapsed() < Duration::from_secs(5), "{:?}", t.elapsed());
+    }
     let mut closed = 0;
     for s in &held {
         s.set_read_timeout(Some(Duration::from_millis(50)))
@@ -125,9 +140,6 @@ fn half_open_and_idle_connections_are_closed_and_capped() {
         }
     }
     assert!(closed >= 16, "only {closed} of 80 closed over a cap of 64");
-    drop(held);
-    std::thread::sleep(Duration::from_millis(300));
-    assert_eq!(http(addr, "GET", "/", &[], b"").status, 200);
 }
 
 #[test]
@@ -148,17 +160,105 @@ fn password_guessing_locks_the_account_and_the_address_alike_for_unknown_names()
     for i in 0..10 {
         assert_eq!(guess(addr, &format!("n{i}"), "wrong-password"), 401);
     }
+    let r = login_attempt(addr, VIEWER.0, VIEWER.1);
+    assert_eq!(r.status, 429, "{r:?}");
+    assert!(r.body.contains("this address"), "{}", r.body);
+}
+
+#[test]
+fn a_browser_that_logged_in_before_is_not_shut_out_by_a_guessing_neighbour() {
+    let (addr, _) = start("device", 1.0);
+    // The operator's browser logged in once: it holds a device cookie.
+    let first = login_attempt(addr, VIEWER.0, VIEWER.1);
+    assert_eq!(first.status, 200);
+    let device = first
+        .headers
+        .lines()
+        .filter_map(|l| {
+            l.strip_prefix("set-cookie: ")
+                .or_else(|| l.strip_prefix("Set-Cookie: "))
+        })
+        .find(|c| c.starts_with("gs_device="))
+        .and_then(|c| c.split(';').next())
+        .expect("a device cookie")
+        .to_string();
+    // A process on this machine (the same address) locks 127.0.0.1 guessing at names.
+    for i in 0..20 {
+        guess(addr, &format!("nobody-{i}"), "wrong-password");
+    }
+    assert_eq!(guess(addr, VIEWER.0, VIEWER.1), 429);
+    let with = |cookie: &str, password: &str| {
+        let body = serde_json::json!({"user": VIEWER.0, "password": password}).to_string();
+        http(
+            addr,
+            "POST",
+            "/api/login",
+            &[("Content-Type", "application/json"), ("Cookie", cookie)],
+            body.as_bytes(),
+        )
+        .status
+    };
+    assert_eq!(with(&device, VIEWER.1), 200, "the known browser gets in");
+    // For its own account only, and five wrong passwords from it end its trust.
+    let other = serde_json::json!({"user": OPERATOR.0, "password": OPERATOR.1}).to_string();
     let r = http(
         addr,
         "POST",
         "/api/login",
-        &[("Content-Type", "application/json")],
-        serde_json::json!({"user": VIEWER.0, "password": VIEWER.1})
-            .to_string()
-            .as_bytes(),
+        &[("Content-Type", "application/json"), ("Cookie", &device)],
+        other.as_bytes(),
     );
     assert_eq!(r.status, 429, "{r:?}");
-    assert!(r.body.contains("this address"), "{}", r.body);
+    for _ in 0..5 {
+        assert_eq!(with(&device, "wrong-password"), 401);
+    }
+    assert_eq!(with(&device, VIEWER.1), 429);
+}
+
+#[test]
+fn refusals_are_json_with_their_headers_and_an_origin_must_be_text() {
+    let (addr, _) = start("refusals", 1.0);
+    let (op, csrf) = login(addr, OPERATOR);
+    for (method, path, body) in [
+        ("GET", "/api/events?limit=abc", &b""[..]),
+        ("GET", "/api/places/radar_obs?offset=-1", b""),
+        ("PUT", "/api/state", b""),
+        ("POST", "/api/control", &[b'x'; 20_000][..]),
+    ] {
+        let r = http(
+            addr,
+            method,
+            path,
+            &[("Cookie", &op), ("X-CSRF-Token", &csrf)],
+            body,
+        );
+        assert!(r.status >= 400, "{path}: {r:?}");
+        assert!(r.json()["error"].is_string(), "{method} {path}: {}", r.body);
+        assert!(
+            r.headers
+                .to_ascii_lowercase()
+                .contains("x-content-type-options: nosniff"),
+            "{path}"
+        );
+    }
+    let mut s = TcpStream::connect(addr).expect("connect");
+    let body = br#"{"action": "pause"}"#;
+    let mut req = format!(
+        "POST /api/control HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nCookie: {op}\r\nX-CSRF-Token: {csrf}\r\nContent-Length: {}\r\nOrigin: http://",
+        body.len()
+    )
+    .into_bytes();
+    req.extend_from_slice(&[0xe9, 0x76, 0x69, 0x6c]);
+    req.extend_from_slice(b"\r\n\r\n");
+    req.extend_from_slice(body);
+    s.write_all(&req).expect("write");
+    let mut out = Vec::new();
+    let _ = s.read_to_end(&mut out);
+    assert!(
+        String::from_utf8_lossy(&out).starts_with("HTTP/1.1 403"),
+        "{}",
+        String::from_utf8_lossy(&out)
+    );
 }
 
 #[test]
@@ -207,15 +307,11 @@ fn an_operator_is_served_and_approves_while_2000_sockets_hang_and_six_loops_gues
             200
         );
     }
-    let r = http(
+    let r = decide(
         addr,
-        "POST",
-        &format!("/api/queue/{id}/decision"),
-        &[
-            ("Content-Type", "application/json"),
-            ("Cookie", op.as_str()),
-            ("X-CSRF-Token", csrf.as_str()),
-        ],
+        &op,
+        &csrf,
+        id,
         br#"{"decision": "approve", "reason": "ROE 3.2 under siege"}"#,
     );
     assert_eq!(r.status, 200, "{r:?}");
@@ -264,9 +360,49 @@ fn users_and_keys_are_written_for_their_owner_only_and_a_bad_name_writes_nothing
     assert!(e.to_string().contains("symbolic link"), "{e}");
     assert!(Users::load(&linked).is_err());
     assert_eq!(std::fs::read_to_string(&target).expect("read"), "");
-    // The console's operator keys too.
+    // The console's operator keys too, in a directory only their owner may write.
     let (_, dir) = start("keys", 1.0);
     let key = dir.join("keys").join(format!("{}.key", OPERATOR.0));
     assert_eq!(mode(&key), 0o600);
+    assert_eq!(mode(&dir.join("keys")), 0o700);
     assert_eq!(mode(&dir.join("users.toml")), 0o600);
+    // A key someone else could have planted or read, or a keys directory that is a link, is
+    // refused: the console does not start with it.
+    let serve = |keys: std::path::PathBuf, tag: &str| {
+        let d = std::env::temp_dir().join(format!("gswarm-planted-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("dir");
+        let users = d.join("users.toml");
+        Users::add(&users, OPERATOR.0, Role::Operator, OPERATOR.1).expect("added");
+        webconsole::serve(
+            webconsole::ConsoleConfig {
+                listen: "127.0.0.1:0".parse().expect("addr"),
+                db: d.join("c.db"),
+                users,
+                keys_dir: keys,
+                speed: 1.0,
+                secure_cookies: true,
+                faults: &[],
+                key_valid: (authority::Utc(0), authority::Utc::END),
+                inputs: None,
+                limits: webconsole::http::Limits::default(),
+                logins: webconsole::throttle::Policy::default(),
+                replay: false,
+            },
+            |_| panic!("served with a planted key"),
+        )
+        .expect_err("refused")
+        .to_string()
+    };
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o666)).expect("chmod");
+    let e = serve(dir.join("keys"), "mode");
+    assert!(e.contains("lets others read or write it"), "{e}");
+    let elsewhere =
+        std::env::temp_dir().join(format!("gswarm-keys-elsewhere-{}", std::process::id()));
+    std::fs::create_dir_all(&elsewhere).expect("dir");
+    let link = std::env::temp_dir().join(format!("gswarm-keys-link-{}", std::process::id()));
+    let _ = std::fs::remove_file(&link);
+    std::os::unix::fs::symlink(&elsewhere, &link).expect("symlink");
+    let e = serve(link, "link");
+    assert!(e.contains("symbolic link"), "{e}");
 }

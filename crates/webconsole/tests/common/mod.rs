@@ -113,16 +113,41 @@ pub fn http(
     }
 }
 
-/// Logs in; returns the cookie header value and the CSRF token.
-pub fn login(addr: SocketAddr, who: (&str, &str)) -> (String, String) {
-    let body = serde_json::json!({"user": who.0, "password": who.1}).to_string();
-    let r = http(
+/// One log-in attempt, as the page sends it.
+pub fn login_attempt(addr: SocketAddr, user: &str, password: &str) -> Reply {
+    let body = serde_json::json!({"user": user, "password": password}).to_string();
+    http(
         addr,
         "POST",
         "/api/login",
         &[("Content-Type", "application/json")],
         body.as_bytes(),
-    );
+    )
+}
+
+/// One log-in attempt; its status.
+pub fn guess(addr: SocketAddr, user: &str, password: &str) -> u16 {
+    login_attempt(addr, user, password).status
+}
+
+/// An operator's decision on threat `id`, as the page sends it.
+pub fn decide(addr: SocketAddr, cookie: &str, csrf: &str, id: u64, body: &[u8]) -> Reply {
+    http(
+        addr,
+        "POST",
+        &format!("/api/queue/{id}/decision"),
+        &[
+            ("Content-Type", "application/json"),
+            ("Cookie", cookie),
+            ("X-CSRF-Token", csrf),
+        ],
+        body,
+    )
+}
+
+/// Logs in; returns the cookie header value and the CSRF token.
+pub fn login(addr: SocketAddr, who: (&str, &str)) -> (String, String) {
+    let r = login_attempt(addr, who.0, who.1);
     assert_eq!(r.status, 200, "{r:?}");
     let cookie = r
         .headers
