@@ -108,13 +108,7 @@ fn main() {
     std::thread::sleep(Duration::from_millis(500));
     let polled = poll(addr, &op, 500);
     let t = Instant::now();
-    let r = decide(
-        addr,
-        &op,
-        &csrf,
-        id,
-        br#"{"decision": "approve", "reason": "ROE 3.2"}"#,
-    );
+    let r = approve(addr, &op, &csrf, id);
     let approve = t.elapsed();
     stop.store(true, Ordering::Relaxed);
     eprintln!(

@@ -297,13 +297,7 @@ fn a_compromised_workers_safety_interventions_reach_the_record_view() {
     let (addr, _) = start_with("safety", 20.0, scenario::COMPROMISED_UAV1);
     let (op, csrf) = login(addr, OPERATOR);
     let id = threat(addr, &op);
-    let r = decide(
-        addr,
-        &op,
-        &csrf,
-        id,
-        br#"{"decision": "approve", "reason": "ROE 3.2"}"#,
-    );
+    let r = approve(addr, &op, &csrf, id);
     assert_eq!(r.status, 200, "{r:?}");
     let ev = http(addr, "GET", "/api/events?limit=1", &[("Cookie", &op)], b"").json();
     let safety = ev["safety"].as_array().expect("safety list");
@@ -431,13 +425,7 @@ fn the_record_filters_by_token_mission_time_and_kind_and_pages_back() {
     let (addr, _) = start("filters", 10.0);
     let (op, csrf) = login(addr, OPERATOR);
     let id = threat(addr, &op);
-    let r = decide(
-        addr,
-        &op,
-        &csrf,
-        id,
-        br#"{"decision": "approve", "reason": "ROE 3.2"}"#,
-    );
+    let r = approve(addr, &op, &csrf, id);
     assert_eq!(r.status, 200, "{r:?}");
     let mission = r.json()["missions"][0]
         .as_str()

@@ -171,17 +171,7 @@ fn a_browser_that_logged_in_before_is_not_shut_out_by_a_guessing_neighbour() {
     // The operator's browser logged in once: it holds a device cookie.
     let first = login_attempt(addr, VIEWER.0, VIEWER.1);
     assert_eq!(first.status, 200);
-    let device = first
-        .headers
-        .lines()
-        .filter_map(|l| {
-            l.strip_prefix("set-cookie: ")
-                .or_else(|| l.strip_prefix("Set-Cookie: "))
-        })
-        .find(|c| c.starts_with("gs_device="))
-        .and_then(|c| c.split(';').next())
-        .expect("a device cookie")
-        .to_string();
+    let device = first.cookie("gs_device=").expect("a device cookie");
     // A process on this machine (the same address) locks 127.0.0.1 guessing at names.
     for i in 0..20 {
         guess(addr, &format!("nobody-{i}"), "wrong-password");

@@ -77,6 +77,19 @@ impl Reply {
     pub fn json(&self) -> serde_json::Value {
         serde_json::from_str(&self.body).unwrap_or(serde_json::Value::Null)
     }
+
+    /// The first cookie this reply sets whose `name=value` starts with `prefix`.
+    pub fn cookie(&self, prefix: &str) -> Option<String> {
+        self.headers
+            .lines()
+            .filter_map(|l| {
+                l.strip_prefix("set-cookie: ")
+                    .or_else(|| l.strip_prefix("Set-Cookie: "))
+            })
+            .find(|c| c.starts_with(prefix))
+            .and_then(|c| c.split(';').next())
+            .map(str::to_string)
+    }
 }
 
 pub fn http(
@@ -145,20 +158,22 @@ pub fn decide(addr: SocketAddr, cookie: &str, csrf: &str, id: u64, body: &[u8]) 
     )
 }
 
+/// The approval every test gives ("ROE 3.2"); the status is the caller's to check.
+pub fn approve(addr: SocketAddr, cookie: &str, csrf: &str, id: u64) -> Reply {
+    decide(
+        addr,
+        cookie,
+        csrf,
+        id,
+        br#"{"decision": "approve", "reason": "ROE 3.2"}"#,
+    )
+}
+
 /// Logs in; returns the cookie header value and the CSRF token.
 pub fn login(addr: SocketAddr, who: (&str, &str)) -> (String, String) {
     let r = login_attempt(addr, who.0, who.1);
     assert_eq!(r.status, 200, "{r:?}");
-    let cookie = r
-        .headers
-        .lines()
-        .find_map(|l| {
-            l.strip_prefix("set-cookie: ")
-                .or_else(|| l.strip_prefix("Set-Cookie: "))
-        })
-        .and_then(|c| c.split(';').next())
-        .expect("a session cookie")
-        .to_string();
+    let cookie = r.cookie("").expect("a session cookie");
     (cookie, r.json()["csrf"].as_str().expect("csrf").to_string())
 }
 
