@@ -22,6 +22,10 @@ pub struct VerifyArgs {
     /// Stop after this many states, 1 or more (the result then says it is partial).
     #[arg(long, default_value_t = 20_000_000, value_parser = clap::value_parser!(u64).range(1..=1_000_000_000_000))]
     pub states_max: u64,
+    /// Threads exploring at once (default: every core). The verdicts and counts do not depend
+    /// on it; a counterexample is the shortest found, and with `--threads 1` always the same.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
+    pub threads: Option<u64>,
     /// Stop after this many seconds of exploring (the result then says it is partial).
     #[arg(long)]
     pub time_limit: Option<f64>,
@@ -83,15 +87,23 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     let started = std::time::Instant::now();
+    let threads = a.threads.map_or_else(
+        || std::thread::available_parallelism().map_or(1, usize::from),
+        |n| n as usize,
+    );
     let mut explorer =
-        verify::Explorer::new(&spec, &space, grid.clone(), props, reduction, a.states_max);
+        verify::Explorer::new(&spec, &space, grid.clone(), props, reduction, a.states_max)
+            .threads(threads);
+    let mut shown = 0u64;
     let b = bar.clone();
     let limit = a
         .time_limit
         .filter(|s| s.is_finite() && *s >= 0.0)
         .map(std::time::Duration::from_secs_f64);
     explorer.on_progress(move |s| {
-        if s.states.is_multiple_of(10_000) {
+        // Other threads count too: the figure crosses a multiple, it may not land on one.
+        if s.states >= shown + 10_000 {
+            shown = s.states - s.states % 10_000;
             b.set_message(format!(
                 "{} states, {} merged, {} transitions",
                 s.states, s.merged, s.transitions
@@ -103,7 +115,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
     let out = explorer.run().map_err(|e| anyhow!("{e}"))?;
     bar.finish_and_clear();
     if a.mutants {
-        return mutation_report(&a, &net_text, &space, &properties, &out);
+        return mutation_report(&a, threads, &net_text, &space, &properties, &out);
     }
     let secs = started.elapsed().as_secs_f64();
     let mut files = Vec::new();
@@ -144,7 +156,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
             serde_json::json!({
                 "net": spec.name, "space": space.name, "properties": properties,
                 "quantum_s": out.quantum_s, "grid_instants": out.grid_instants,
-                "stats": out.stats, "seconds": secs,
+                "stats": out.stats, "seconds": secs, "threads": threads,
                 "states_per_s": out.stats.states as f64 / secs.max(1e-9),
                 "collision_bound": out.stats.collision_bound(),
                 "holds": out.violations.is_empty() && !out.stats.truncated,
@@ -172,12 +184,14 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
             out.grid_instants
         )?;
         outln!(
-            "explored {} states ({} merged), {} transitions, {} terminal, in {:.2} s ({:.0} states/s){}",
+            "explored {} states ({} merged), {} transitions, {} terminal, in {:.2} s on {} thread{} ({:.0} states/s){}",
             out.stats.states,
             out.stats.merged,
             out.stats.transitions,
             out.stats.terminal,
             secs,
+            threads,
+            if threads == 1 { "" } else { "s" },
             out.stats.states as f64 / secs.max(1e-9),
             match out.stats.stopped_by.as_deref() {
                 Some("states-max") => " — PARTIAL: --states-max reached",
@@ -413,6 +427,7 @@ fn counterexample(
 /// `gswarm verify --mutants`: every standard mutant of the net, verified as the net was.
 fn mutation_report(
     a: &VerifyArgs,
+    threads: usize,
     net_text: &str,
     space: &verify::Space,
     properties: &[String],
@@ -437,7 +452,7 @@ fn mutation_report(
     let mut results = Vec::new();
     for m in &all {
         bar.set_message(m.name.clone());
-        let verdict = judge(m, space, properties, original, a.states_max);
+        let verdict = judge(m, space, properties, original, a.states_max, threads);
         results.push(MutantResult {
             name: m.name.clone(),
             verdict,

@@ -287,6 +287,16 @@ impl Engine {
         Ok(())
     }
 
+    /// Every live token with its place, in place order, each place's tokens by expiry:
+    /// [`Engine::marking`] without copying it (the verifier keys every state by it).
+    pub fn live(&self) -> impl Iterator<Item = (&Arc<str>, &Arc<Token>)> + '_ {
+        self.net
+            .places
+            .iter()
+            .zip(&self.places)
+            .flat_map(|(d, s)| s.iter().map(move |t| (&d.name, t)))
+    }
+
     /// The live tokens of every place, in place order, each place's tokens by expiry.
     pub fn marking(&self) -> Vec<(Arc<str>, Vec<Arc<Token>>)> {
         self.net

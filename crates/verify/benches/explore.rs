@@ -1,7 +1,8 @@
-//! The verifier at scale: the coastal net with 1, 2 and 4 concurrent targets (a tight
-//! formation: the copies are interchangeable), explored with every reduction and with none.
-//! Prints the table of states explored, then times explorations with criterion (the
-//! unreduced run is the baseline of the reduced one, in the same process).
+//! The verifier at scale: the coastal net on the shipped space (verify/coastal.toml) and with
+//! 1, 2 and 4 concurrent targets (a tight formation: the copies are interchangeable),
+//! explored with every reduction and with none, on one thread and on two. Prints the table of
+//! states explored, then times explorations with criterion (the unreduced run is the
+//! baseline of the reduced one, one thread the baseline of two, in the same process).
 //!
 //!   cargo bench -p verify --bench explore
 
@@ -55,31 +56,54 @@ fn net() -> netspec::NetSpec {
     netspec::parse_net("nets/coastal.toml", text).unwrap_or_else(|e| panic!("{e}"))
 }
 
+fn shipped() -> verify::Space {
+    let text = include_str!("../../../verify/coastal.toml");
+    verify::parse_space("verify/coastal.toml", text).unwrap_or_else(|e| panic!("{e}"))
+}
+
 fn explore(spec: &netspec::NetSpec, space: &verify::Space, r: Reduction) -> verify::Outcome {
-    verify::verify(spec, space, &space.properties, r, STATES_MAX).unwrap_or_else(|e| panic!("{e}"))
+    explore_on(spec, space, r, 1)
+}
+
+fn explore_on(
+    spec: &netspec::NetSpec,
+    space: &verify::Space,
+    r: Reduction,
+    threads: usize,
+) -> verify::Outcome {
+    verify::verify_on(spec, space, &space.properties, r, STATES_MAX, threads)
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn table() {
     let spec = net();
-    println!("targets  reduction  states      merged      transitions  seconds   states/s   violations  complete");
-    for k in [1, 2, 4] {
-        let s = space(k);
-        for (name, r) in [
-            ("all", Reduction::ALL),
+    println!("space        threads  reduction  states      merged      transitions  seconds   states/s   violations  complete");
+    let spaces = [
+        ("shipped", shipped()),
+        ("1 target", space(1)),
+        ("2 targets", space(2)),
+        ("4 targets", space(4)),
+    ];
+    for (label, s) in &spaces {
+        for (threads, name, r) in [
+            (1, "all", Reduction::ALL),
+            (2, "all", Reduction::ALL),
             (
+                2,
                 "merge",
                 Reduction {
                     symmetry: false,
                     ..Reduction::ALL
                 },
             ),
-            ("none", Reduction::NONE),
+            (1, "none", Reduction::NONE),
+            (2, "none", Reduction::NONE),
         ] {
             let t = Instant::now();
-            let out = explore(&spec, &s, r);
+            let out = explore_on(&spec, s, r, threads);
             let secs = t.elapsed().as_secs_f64();
             println!(
-                "{k:<8} {name:<10} {:<11} {:<11} {:<12} {:<9.2} {:<10.0} {:<11} {}",
+                "{label:<12} {threads:<8} {name:<10} {:<11} {:<11} {:<12} {:<9.2} {:<10.0} {:<11} {}",
                 out.stats.states,
                 out.stats.merged,
                 out.stats.transitions,
@@ -110,6 +134,13 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("2 targets, all reductions", |b| {
         b.iter(|| explore(&spec, &two, Reduction::ALL))
+    });
+    let coastal = shipped();
+    g.bench_function("shipped space, all reductions, 1 thread (baseline)", |b| {
+        b.iter(|| explore_on(&spec, &coastal, Reduction::ALL, 1))
+    });
+    g.bench_function("shipped space, all reductions, 2 threads", |b| {
+        b.iter(|| explore_on(&spec, &coastal, Reduction::ALL, 2))
     });
     g.finish();
 }

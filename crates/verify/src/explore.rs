@@ -39,8 +39,8 @@ use serde::Serialize;
 use std::collections::hash_map::DefaultHasher;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::hash::{Hash, Hasher};
-use std::rc::Rc;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use tbcspn::{Config, DropReason, Engine, EventBody, Time, Token, TokenId, Value};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -83,10 +83,12 @@ pub enum Move {
 #[derive(Debug)]
 struct Trail {
     mv: Move,
-    parent: Option<Rc<Trail>>,
+    parent: Option<Arc<Trail>>,
+    /// Moves from the root: the shorter of two counterexamples is reported.
+    depth: usize,
 }
 
-fn moves(t: &Option<Rc<Trail>>) -> Vec<Move> {
+fn moves(t: &Option<Arc<Trail>>) -> Vec<Move> {
     let mut out = Vec::new();
     let mut cur = t.clone();
     while let Some(n) = cur {
@@ -95,6 +97,14 @@ fn moves(t: &Option<Rc<Trail>>) -> Vec<Move> {
     }
     out.reverse();
     out
+}
+
+fn step(mv: Move, parent: &Option<Arc<Trail>>) -> Option<Arc<Trail>> {
+    Some(Arc::new(Trail {
+        mv,
+        depth: parent.as_ref().map_or(0, |p| p.depth) + 1,
+        parent: parent.clone(),
+    }))
 }
 
 #[derive(Clone)]
@@ -106,7 +116,7 @@ struct Node {
     /// Inputs delivered at the current instant, in order (partial order reduction).
     last_now: Option<usize>,
     nominal: bool,
-    trail: Option<Rc<Trail>>,
+    trail: Option<Arc<Trail>>,
 }
 
 /// What the properties need to know of a path beyond the engine: every token seen (for
@@ -318,28 +328,108 @@ pub fn model_engine(spec: &NetSpec) -> Result<Engine, crate::VerifyError> {
 type Progress<'a> = Box<dyn FnMut(&Stats) -> bool + 'a>;
 
 pub struct Explorer<'a> {
+    ctx: Ctx<'a>,
+    progress: Option<Progress<'a>>,
+}
+
+/// Everything a worker reads: shared by every thread, changed by none.
+struct Ctx<'a> {
     spec: &'a NetSpec,
     space: &'a Space,
     grid: Grid,
     props: Vec<Property>,
     reduction: Reduction,
     states_max: u64,
-    visited: HashSet<u128>,
+    threads: usize,
     independent: Vec<Vec<bool>>,
     perms: Vec<Vec<u32>>,
     end: Time,
-    out: Outcome,
-    finals: HashSet<Vec<String>>,
-    failed: HashSet<usize>,
-    progress: Option<Progress<'a>>,
+    quantum_s: f64,
 }
 
 impl std::fmt::Debug for Explorer<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Explorer")
-            .field("stats", &self.out.stats)
+            .field("threads", &self.ctx.threads)
+            .field("states_max", &self.ctx.states_max)
             .finish()
     }
+}
+
+/// The visited set is split into shards, each behind its own lock, so that workers rarely
+/// wait for one another.
+const SHARDS: usize = 64;
+
+/// What the workers share: the visited states, the pool of states waiting to be explored,
+/// and the counts `states_max` and the progress callback read.
+struct Shared {
+    visited: Vec<Mutex<HashSet<u128>>>,
+    pool: Mutex<Pool>,
+    ready: Condvar,
+    /// Workers waiting for work (a busy worker gives half its stack to the pool then).
+    hungry: AtomicUsize,
+    stop: AtomicBool,
+    states: AtomicU64,
+    merged: AtomicU64,
+    transitions: AtomicU64,
+    terminal: AtomicU64,
+    threads: usize,
+}
+
+#[derive(Default)]
+struct Pool {
+    nodes: Vec<Node>,
+    waiting: usize,
+    done: bool,
+}
+
+/// A poisoned lock means a worker panicked; the data it guards (a set of keys, a stack) is
+/// still whole, and the panic itself is propagated by the scope.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+impl Shared {
+    fn stats(&self) -> Stats {
+        Stats {
+            states: self.states.load(Ordering::Relaxed),
+            merged: self.merged.load(Ordering::Relaxed),
+            transitions: self.transitions.load(Ordering::Relaxed),
+            terminal: self.terminal.load(Ordering::Relaxed),
+            truncated: false,
+            stopped_by: None,
+        }
+    }
+
+    fn halt(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+        let mut pool = lock(&self.pool);
+        pool.done = true;
+        self.ready.notify_all();
+    }
+}
+
+/// Stops every worker if the one holding it panics, so that the others do not wait forever
+/// for its work; the panic itself reaches the caller through the scope.
+struct HaltOnPanic<'s>(&'s Shared);
+
+impl Drop for HaltOnPanic<'_> {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            self.0.halt();
+        }
+    }
+}
+
+/// What one worker found: merged into the outcome when all are done.
+#[derive(Default)]
+struct Found {
+    /// The shortest counterexample of each failed property: its length and the violation.
+    violations: BTreeMap<usize, (usize, Violation)>,
+    place_max: BTreeMap<String, usize>,
+    finals: HashSet<Vec<String>>,
+    stopped_by: Option<String>,
+    error: Option<crate::VerifyError>,
 }
 
 /// The places and transitions an input's token can reach.
@@ -471,47 +561,55 @@ impl<'a> Explorer<'a> {
         };
         let end = Time(grid.instants.last().map_or(0, |t| t.0) + grid.quantum);
         let quantum_s = grid.quantum as f64 / 1e6;
-        let grid_instants = grid.instants.len();
         Explorer {
-            spec,
-            space,
-            grid,
-            props,
-            reduction,
-            states_max,
-            visited: HashSet::new(),
-            independent,
-            perms,
-            end,
-            out: Outcome {
-                stats: Stats::default(),
-                violations: Vec::new(),
-                place_max: BTreeMap::new(),
-                finals: Vec::new(),
-                quantum_s,
-                grid_instants,
+            ctx: Ctx {
+                spec,
+                space,
+                grid,
+                props,
                 reduction,
+                states_max,
+                threads: 1,
+                independent,
+                perms,
+                end,
+                quantum_s,
             },
-            finals: HashSet::new(),
-            failed: HashSet::new(),
             progress: None,
         }
     }
 
-    /// Called for every state explored; returning false stops the exploration there (a time
-    /// limit: the crate reads no clock itself), which is then partial.
+    /// Called for every state the calling thread explores, and at least every 10 ms while it
+    /// waits for work; returning false stops the exploration there (a time limit: the crate
+    /// reads no clock itself), which is then partial.
     pub fn on_progress(&mut self, f: impl FnMut(&Stats) -> bool + 'a) {
         self.progress = Some(Box::new(f));
     }
 
+    /// Explores on `n` threads (the calling one and `n - 1` more; at least one). The states,
+    /// merges, outcomes and verdicts do not depend on `n` once the exploration is complete;
+    /// a property that fails is reported with its shortest counterexample found, and with
+    /// merging, which of two equally short ones may depend on which thread got there first.
+    pub fn threads(mut self, n: usize) -> Explorer<'a> {
+        self.ctx.threads = n.max(1);
+        self
+    }
+
     pub fn run(mut self) -> Result<Outcome, crate::VerifyError> {
+        let mut progress = self.progress.take();
+        self.ctx.run(progress.as_mut())
+    }
+}
+
+impl<'a> Ctx<'a> {
+    fn run(&self, progress: Option<&mut Progress<'a>>) -> Result<Outcome, crate::VerifyError> {
         let engine = model_engine(self.spec)?;
         let all = if self.space.inputs.len() == 64 {
             u64::MAX
         } else {
             (1u64 << self.space.inputs.len()) - 1
         };
-        let root = Node {
+        let mut root = Node {
             engine,
             track: Track::new(self.props.len()),
             at: 0,
@@ -520,45 +618,205 @@ impl<'a> Explorer<'a> {
             nominal: true,
             trail: None,
         };
-        let mut root = root;
         if let Some(first) = self.grid.instants.first().copied() {
-            let mut e = root.engine.clone();
-            e.advance(first).map_err(crate::VerifyError::Engine)?;
-            root.engine = e;
+            root.engine
+                .advance(first)
+                .map_err(crate::VerifyError::Engine)?;
         }
-        let mut stack = vec![root];
-        while let Some(node) = stack.pop() {
-            if self.out.stats.states >= self.states_max {
-                self.out.stats.truncated = true;
-                self.out.stats.stopped_by = Some("states-max".into());
-                break;
+        let shared = Shared {
+            visited: (0..SHARDS).map(|_| Mutex::new(HashSet::new())).collect(),
+            pool: Mutex::new(Pool {
+                nodes: vec![root],
+                ..Pool::default()
+            }),
+            ready: Condvar::new(),
+            hungry: AtomicUsize::new(0),
+            stop: AtomicBool::new(false),
+            states: AtomicU64::new(0),
+            merged: AtomicU64::new(0),
+            transitions: AtomicU64::new(0),
+            terminal: AtomicU64::new(0),
+            threads: self.threads,
+        };
+        let this = self;
+        let mut found = Vec::new();
+        std::thread::scope(|scope| {
+            let others: Vec<_> = (1..this.threads)
+                .map(|_| {
+                    scope.spawn(|| {
+                        let mut f = Found::default();
+                        this.work(&shared, None, &mut f);
+                        f
+                    })
+                })
+                .collect();
+            let mut mine = Found::default();
+            this.work(&shared, progress, &mut mine);
+            found.push(mine);
+            for h in others {
+                match h.join() {
+                    Ok(f) => found.push(f),
+                    Err(panic) => std::panic::resume_unwind(panic),
+                }
+            }
+        });
+        self.outcome(&shared, found)
+    }
+
+    /// All workers' findings as one outcome: the shortest counterexample of each property, in
+    /// the order of the properties.
+    fn outcome(&self, shared: &Shared, found: Vec<Found>) -> Result<Outcome, crate::VerifyError> {
+        let mut stats = shared.stats();
+        let mut best: BTreeMap<usize, (usize, Violation)> = BTreeMap::new();
+        let mut place_max: BTreeMap<String, usize> = BTreeMap::new();
+        let mut finals: HashSet<Vec<String>> = HashSet::new();
+        for f in found {
+            if let Some(e) = f.error {
+                return Err(e);
+            }
+            if stats.stopped_by.is_none() {
+                stats.stopped_by = f.stopped_by;
+            }
+            for (k, v) in f.violations {
+                match best.get(&k) {
+                    Some(b) if b.0 <= v.0 => {}
+                    _ => {
+                        best.insert(k, v);
+                    }
+                }
+            }
+            for (p, n) in f.place_max {
+                let m = place_max.entry(p).or_insert(0);
+                *m = (*m).max(n);
+            }
+            finals.extend(f.finals);
+        }
+        stats.truncated = stats.stopped_by.is_some();
+        let mut finals: Vec<Vec<String>> = finals.into_iter().collect();
+        finals.sort();
+        Ok(Outcome {
+            stats,
+            violations: best.into_values().map(|(_, v)| v).collect(),
+            place_max,
+            finals,
+            quantum_s: self.quantum_s,
+            grid_instants: self.grid.instants.len(),
+            reduction: self.reduction,
+        })
+    }
+
+    /// One worker: explores depth first from its own stack, takes from the pool when the
+    /// stack is empty, and gives the bottom half of its stack (the states nearest the root,
+    /// with the largest futures) to the pool when another worker waits.
+    fn work(&self, shared: &Shared, mut progress: Option<&mut Progress<'a>>, found: &mut Found) {
+        let _halt = HaltOnPanic(shared);
+        let mut stack: Vec<Node> = Vec::new();
+        loop {
+            let node = match stack.pop() {
+                Some(n) => n,
+                None => match self.take(shared, &mut progress, found) {
+                    Some(n) => n,
+                    None => return,
+                },
+            };
+            if shared.stop.load(Ordering::Relaxed) {
+                return;
             }
             if self.reduction.merge {
                 let k = self.key(&node);
-                if !self.visited.insert(k) {
-                    self.out.stats.merged += 1;
+                let shard = &shared.visited[(k as usize) % SHARDS];
+                if !lock(shard).insert(k) {
+                    shared.merged.fetch_add(1, Ordering::Relaxed);
                     continue;
                 }
             }
-            self.out.stats.states += 1;
-            if let Some(p) = self.progress.as_mut() {
-                if !p(&self.out.stats) {
-                    self.out.stats.truncated = true;
-                    self.out.stats.stopped_by = Some("asked".into());
-                    break;
+            if shared.states.fetch_add(1, Ordering::Relaxed) >= self.states_max {
+                shared.states.fetch_sub(1, Ordering::Relaxed);
+                found.stopped_by = Some("states-max".into());
+                shared.halt();
+                return;
+            }
+            if let Some(p) = progress.as_mut() {
+                if !p(&shared.stats()) {
+                    found.stopped_by = Some("asked".into());
+                    shared.halt();
+                    return;
                 }
             }
-            self.expand(node, &mut stack)?;
+            if let Err(e) = self.expand(node, &mut stack, found, shared) {
+                found.error = Some(e);
+                shared.halt();
+                return;
+            }
+            if shared.hungry.load(Ordering::Relaxed) > 0 && stack.len() > 1 {
+                let give: Vec<Node> = stack.drain(..stack.len() / 2).collect();
+                let mut pool = lock(&shared.pool);
+                pool.nodes.extend(give);
+                shared.ready.notify_all();
+            }
         }
-        let mut finals: Vec<Vec<String>> = self.finals.into_iter().collect();
-        finals.sort();
-        self.out.finals = finals;
-        Ok(self.out)
     }
 
-    fn expand(&mut self, node: Node, stack: &mut Vec<Node>) -> Result<(), crate::VerifyError> {
+    /// The next state from the pool, waiting while other workers may still give some; `None`
+    /// when every worker waits (the exploration is complete) or it was stopped.
+    fn take(
+        &self,
+        shared: &Shared,
+        progress: &mut Option<&mut Progress<'a>>,
+        found: &mut Found,
+    ) -> Option<Node> {
+        let mut pool = lock(&shared.pool);
+        loop {
+            if pool.done {
+                return None;
+            }
+            if let Some(n) = pool.nodes.pop() {
+                return Some(n);
+            }
+            pool.waiting += 1;
+            if pool.waiting == shared.threads {
+                pool.done = true;
+                shared.ready.notify_all();
+                return None;
+            }
+            shared.hungry.fetch_add(1, Ordering::Relaxed);
+            pool = match shared
+                .ready
+                .wait_timeout(pool, std::time::Duration::from_millis(10))
+            {
+                Ok((g, _)) => g,
+                Err(poisoned) => poisoned.into_inner().0,
+            };
+            shared.hungry.fetch_sub(1, Ordering::Relaxed);
+            pool.waiting -= 1;
+            if let Some(p) = progress.as_mut() {
+                if !pool.done && !p(&shared.stats()) {
+                    found.stopped_by = Some("asked".into());
+                    pool.done = true;
+                    shared.stop.store(true, Ordering::Relaxed);
+                    shared.ready.notify_all();
+                    return None;
+                }
+            }
+        }
+    }
+
+    fn expand(
+        &self,
+        node: Node,
+        stack: &mut Vec<Node>,
+        found: &mut Found,
+        shared: &Shared,
+    ) -> Result<(), crate::VerifyError> {
         let now = self.grid.instants[node.at];
         let next = self.grid.instants.get(node.at + 1).copied();
+        let to = next.unwrap_or(self.end);
+        // Time may pass unless a mandatory input would miss its classes.
+        let tick = !(0..self.space.inputs.len()).any(|i| {
+            node.pending & (1 << i) != 0
+                && !self.space.inputs[i].optional
+                && self.space.inputs[i].over_by(to)
+        });
         // Deliveries now.
         for i in (0..self.space.inputs.len()).rev() {
             if node.pending & (1 << i) == 0 || !self.space.inputs[i].may_arrive(now) {
@@ -585,34 +843,26 @@ impl<'a> Explorer<'a> {
                 if !(input.nominal && first.lo <= now && now <= first.hi) {
                     child.nominal = false;
                 }
-                child.trail = Some(Rc::new(Trail {
-                    mv: Move::Deliver {
+                child.trail = step(
+                    Move::Deliver {
                         at: now,
                         input: i,
                         subject,
                     },
-                    parent: node.trail.clone(),
-                }));
+                    &node.trail,
+                );
                 // A refused token (stale on arrival, no subscriber) is an event like any other.
                 let _ = child.engine.inject(now, draft);
-                self.observe(&mut child);
-                self.out.stats.transitions += 1;
+                self.observe(&mut child, found);
+                shared.transitions.fetch_add(1, Ordering::Relaxed);
                 stack.push(child);
             }
         }
-        // Time passes.
-        let mandatory_due = |to: Time| {
-            (0..self.space.inputs.len()).any(|i| {
-                node.pending & (1 << i) != 0
-                    && !self.space.inputs[i].optional
-                    && self.space.inputs[i].over_by(to)
-            })
-        };
-        let to = next.unwrap_or(self.end);
-        if mandatory_due(to) {
+        if !tick {
             return Ok(());
         }
-        let mut child = node.clone();
+        // Time passes: the state itself becomes the child (one clone less a state).
+        let mut child = node;
         child.last_now = None;
         for i in 0..self.space.inputs.len() {
             let input = &self.space.inputs[i];
@@ -627,76 +877,69 @@ impl<'a> Explorer<'a> {
                 child.pending &= !(1 << i);
             }
         }
-        child.trail = Some(Rc::new(Trail {
-            mv: Move::Tick { to },
-            parent: node.trail.clone(),
-        }));
+        child.trail = step(Move::Tick { to }, &child.trail);
         child
             .engine
             .advance(to)
             .map_err(crate::VerifyError::Engine)?;
-        self.observe(&mut child);
-        self.out.stats.transitions += 1;
+        self.observe(&mut child, found);
+        shared.transitions.fetch_add(1, Ordering::Relaxed);
         match next {
             Some(_) => {
                 child.at += 1;
                 stack.push(child);
             }
-            None => self.terminal(&child),
+            None => {
+                shared.terminal.fetch_add(1, Ordering::Relaxed);
+                self.terminal(&child, found);
+            }
         }
         Ok(())
     }
 
-    fn terminal(&mut self, node: &Node) {
-        self.out.stats.terminal += 1;
+    fn terminal(&self, node: &Node, found: &mut Found) {
         let labels: Vec<String> = node.track.produced.iter().map(|l| l.to_string()).collect();
-        self.finals.insert(labels);
-        let unmet: Vec<(usize, String)> = self
-            .props
-            .iter()
-            .enumerate()
-            .filter(|(k, p)| {
-                p.mode == Mode::NominalEventually && node.nominal && !node.track.reached[*k]
-            })
-            .map(|(k, p)| (k, p.name.clone()))
-            .collect();
-        for (k, name) in unmet {
-            self.fail(
-                k,
-                node,
-                self.end,
-                format!("the nominal evidence set ended without meeting `{name}`"),
-            );
+        found.finals.insert(labels);
+        for (k, p) in self.props.iter().enumerate() {
+            if p.mode == Mode::NominalEventually && node.nominal && !node.track.reached[k] {
+                let what = format!(
+                    "the nominal evidence set ended without meeting `{}`",
+                    p.name
+                );
+                self.fail(k, node, self.end, what, found);
+            }
         }
     }
 
-    fn fail(&mut self, k: usize, node: &Node, at: Time, what: String) {
-        if self.failed.insert(k) {
-            self.out.violations.push(Violation {
-                property: self.props[k].name.clone(),
-                schedule: moves(&node.trail),
-                at,
-                what,
-            });
+    fn fail(&self, k: usize, node: &Node, at: Time, what: String, found: &mut Found) {
+        let depth = node.trail.as_ref().map_or(0, |t| t.depth);
+        if found.violations.get(&k).is_some_and(|(d, _)| *d <= depth) {
+            return;
         }
+        found.violations.insert(
+            k,
+            (
+                depth,
+                Violation {
+                    property: self.props[k].name.clone(),
+                    schedule: moves(&node.trail),
+                    at,
+                    what,
+                },
+            ),
+        );
     }
 
-    fn observe(&mut self, node: &mut Node) {
+    fn observe(&self, node: &mut Node, found: &mut Found) {
         let events = node.engine.take_events();
-        for (k, at, what) in node
-            .track
-            .feed(&self.props, &events, &mut self.out.place_max)
-        {
-            self.fail(k, node, at, what);
+        for (k, at, what) in node.track.feed(&self.props, &events, &mut found.place_max) {
+            self.fail(k, node, at, what, found);
         }
     }
 
     fn key(&self, node: &Node) -> u128 {
-        let marking = node.engine.marking();
-        let mut tokens: Vec<(TokenId, &str, &Arc<Token>)> = marking
-            .iter()
-            .flat_map(|(p, ts)| ts.iter().map(move |t| (t.id(), &**p, t)))
-            .collect();
+        let mut tokens: Vec<(TokenId, &str, &Arc<Token>)> =
+            node.engine.live().map(|(p, t)| (t.id(), &**p, t)).collect();
         tokens.sort_by_key(|t| t.0);
         // Each token once: a hash of everything but its copy tags, and the tags in order;
         // a permutation then only renames the tags.

@@ -59,7 +59,8 @@ impl fmt::Display for VerifyError {
 
 impl std::error::Error for VerifyError {}
 
-/// Explores `space` on `spec` and checks `properties` (built-in names or the language).
+/// Explores `space` on `spec` and checks `properties` (built-in names or the language), on
+/// the calling thread.
 pub fn verify(
     spec: &NetSpec,
     space: &Space,
@@ -67,12 +68,26 @@ pub fn verify(
     reduction: Reduction,
     states_max: u64,
 ) -> Result<Outcome, VerifyError> {
+    verify_on(spec, space, properties, reduction, states_max, 1)
+}
+
+/// [`verify`] on `threads` threads (see [`Explorer::threads`]).
+pub fn verify_on(
+    spec: &NetSpec,
+    space: &Space,
+    properties: &[String],
+    reduction: Reduction,
+    states_max: u64,
+    threads: usize,
+) -> Result<Outcome, VerifyError> {
     let props = properties
         .iter()
         .map(|p| property(p, space, spec))
         .collect::<Result<Vec<_>, _>>()?;
     let grid = timing::grid(spec, space, &props)?;
-    Explorer::new(spec, space, grid, props, reduction, states_max).run()
+    Explorer::new(spec, space, grid, props, reduction, states_max)
+        .threads(threads)
+        .run()
 }
 
 /// A schedule as the input-event format (`netspec::inputs`): one line per delivery, and a

@@ -273,13 +273,15 @@ pub fn mutants(text: &str) -> Vec<Mutant> {
     out
 }
 
-/// Verifies `mutant` as the original was: the first property it fails kills it.
+/// Verifies `mutant` as the original was, on `threads` threads: the first property it fails
+/// (in the order given) kills it.
 pub fn judge(
     mutant: &Mutant,
     space: &Space,
     properties: &[String],
     original: &Outcome,
     states_max: u64,
+    threads: usize,
 ) -> Verdict {
     let spec = match netspec::parse_net(&mutant.name, &mutant.text) {
         Ok(s) => s,
@@ -291,7 +293,9 @@ pub fn judge(
             .map(|p| crate::property(p, space, &spec))
             .collect::<Result<Vec<_>, _>>()?;
         let grid = crate::timing::grid(&spec, space, &props)?;
-        Explorer::new(&spec, space, grid, props, Reduction::ALL, states_max).run()
+        Explorer::new(&spec, space, grid, props, Reduction::ALL, states_max)
+            .threads(threads)
+            .run()
     };
     match run() {
         Err(e) => Verdict::Stillborn { why: e.to_string() },

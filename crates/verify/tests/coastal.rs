@@ -254,7 +254,7 @@ fn mutants_of_the_coastal_net_are_killed_by_the_property_that_should_kill_them()
             .iter()
             .find(|m| m.name == name)
             .unwrap_or_else(|| panic!("no mutant {name}"));
-        judge(m, &space, &space.properties, &original, 5_000_000)
+        judge(m, &space, &space.properties, &original, 5_000_000, 2)
     };
     match verdict("t3_candidate_target: inhibitor on civilian_traffic dropped") {
         Verdict::Killed {
@@ -277,4 +277,64 @@ fn mutants_of_the_coastal_net_are_killed_by_the_property_that_should_kill_them()
         verdict("t7_dispatch: TTL of its ugv_task output stretched tenfold"),
         Verdict::Equivalent
     ));
+}
+
+/// Issue 18 (scale): the explorer uses every core it is given. Two threads must find exactly
+/// what one finds: the same states, merges, outcomes and place bounds on the shipped net, the
+/// same violated properties on each broken net, each with a counterexample that replays on a
+/// fresh engine to its violation, and a bound on states that still holds.
+#[test]
+fn two_threads_find_what_one_finds() {
+    let space = space();
+    let run = |rel: &str, threads: usize, max: u64| {
+        verify::verify_on(
+            &net(rel),
+            &space,
+            &space.properties,
+            Reduction::ALL,
+            max,
+            threads,
+        )
+        .expect("explores")
+    };
+    let one = run("nets/coastal.toml", 1, 5_000_000);
+    let two = run("nets/coastal.toml", 2, 5_000_000);
+    assert!(!two.stats.truncated, "{:?}", two.stats);
+    assert!(two.violations.is_empty(), "{:#?}", two.violations);
+    let counts = |o: &verify::Outcome| {
+        let s = &o.stats;
+        (s.states, s.merged, s.transitions, s.terminal)
+    };
+    assert_eq!(counts(&one), counts(&two));
+    assert_eq!(one.finals, two.finals);
+    assert_eq!(one.place_max, two.place_max);
+    for broken in [
+        "verify/broken/no-candidate-window.toml",
+        "verify/broken/no-civilian-inhibitor.toml",
+    ] {
+        let (a, b) = (run(broken, 1, 5_000_000), run(broken, 2, 5_000_000));
+        let names = |o: &verify::Outcome| -> Vec<String> {
+            o.violations.iter().map(|v| v.property.clone()).collect()
+        };
+        assert!(!a.violations.is_empty(), "{broken}");
+        assert_eq!(names(&a), names(&b), "{broken}");
+        assert_eq!(counts(&a), counts(&b), "{broken}");
+        for v in &b.violations {
+            let lines = verify::schedule_lines(&space, &v.schedule);
+            let replayed = verify::replay(
+                &net(broken),
+                &space,
+                std::slice::from_ref(&v.property),
+                &lines,
+            )
+            .expect("replays");
+            assert!(
+                replayed.iter().any(|(p, _, _)| *p == v.property),
+                "{broken}: {v:?} did not replay\n{lines}"
+            );
+        }
+    }
+    let capped = run("nets/coastal.toml", 2, 100);
+    assert!(capped.stats.truncated, "{:?}", capped.stats);
+    assert!(capped.stats.states <= 100, "{:?}", capped.stats);
 }
