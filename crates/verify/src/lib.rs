@@ -9,7 +9,8 @@
 //!
 //! It must not reimplement the engine: every state is reached by the engine itself
 //! (`tbcspn::Engine`, cloned to branch), so what is verified is what runs. Like the engine
-//! it is pure: no I/O, no clock. It does not know the coastal net: labels and windows come
+//! it is pure: no I/O, no clock. It may explore on several threads, all joined before
+//! `Explorer::run` returns; the verdicts do not depend on how many. It does not know the coastal net: labels and windows come
 //! from the input space.
 
 pub mod explore;
