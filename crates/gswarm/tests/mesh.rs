@@ -584,13 +584,13 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
     let clock = || 8.0 + t0.elapsed().as_secs_f64();
     let conf = |role: &str, ep: &str, extra: &str| {
         format!(
-            "role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 60\nclock_s = {:.3}\n{extra}",
+            "role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 100\nclock_s = {:.3}\n{extra}",
             clock()
         )
     };
     let mut procs = vec![spawn(&dir, "router-main", &conf("router", &main, ""), &tx)];
     let linked = |c: f64| {
-        format!("role = \"router\"\nendpoint = \"{island}\"\nrouter_connect = \"{main}\"\nrun_s = 60\nclock_s = {c:.3}\n")
+        format!("role = \"router\"\nendpoint = \"{island}\"\nrouter_connect = \"{main}\"\nrun_s = 100\nclock_s = {c:.3}\n")
     };
     let mut r1 = spawn(&dir, "router-s1", &linked(clock()), &tx);
     std::thread::sleep(Duration::from_millis(500));
@@ -633,7 +633,9 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
     let mut fallbacks: Vec<String> = Vec::new();
     let mut phase = 0; // 0: before the cut, 1: cut, 2: B reported inside the island, 3: healed
     let mut threats_fused = 0;
-    let deadline = Instant::now() + Duration::from_secs(55);
+    // Generous: the loop ends as soon as every task has come. Under CI's load (every process
+    // traced, two cores) the healed island's second round once took longer than 55 s.
+    let deadline = Instant::now() + Duration::from_secs(95);
     while Instant::now() < deadline && !(phase == 3 && tasks.len() >= 6) {
         if let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(200)) {
             let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
