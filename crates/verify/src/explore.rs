@@ -402,8 +402,12 @@ impl Shared {
     }
 
     fn halt(&self) {
+        self.halt_locked(&mut lock(&self.pool));
+    }
+
+    /// [`Shared::halt`] for a caller already holding the pool's lock.
+    fn halt_locked(&self, pool: &mut Pool) {
         self.stop.store(true, Ordering::Relaxed);
-        let mut pool = lock(&self.pool);
         pool.done = true;
         self.ready.notify_all();
     }
@@ -792,9 +796,7 @@ impl<'a> Ctx<'a> {
             if let Some(p) = progress.as_mut() {
                 if !pool.done && !p(&shared.stats()) {
                     found.stopped_by = Some("asked".into());
-                    pool.done = true;
-                    shared.stop.store(true, Ordering::Relaxed);
-                    shared.ready.notify_all();
+                    shared.halt_locked(&mut pool);
                     return None;
                 }
             }
