@@ -178,24 +178,6 @@ fn parse_line(
     Ok(InputEvent { line, at, token })
 }
 
-fn value_json(v: &Value) -> serde_json::Value {
-    use serde_json::json;
-    match v {
-        Value::Null => serde_json::Value::Null,
-        Value::Bool(b) => json!(b),
-        Value::Int(i) => json!(i),
-        Value::Float(x) => json!(x),
-        Value::Str(s) => json!(&**s),
-        Value::Pos(p) => json!({"$pos": [p.e_m, p.n_m, p.u_m]}),
-        Value::List(l) => serde_json::Value::Array(l.iter().map(value_json).collect()),
-        Value::Map(m) => serde_json::Value::Object(
-            m.iter()
-                .map(|(k, v)| (k.to_string(), value_json(v)))
-                .collect(),
-        ),
-    }
-}
-
 /// One line of the input-event format that publishes `token` at `at`: what a store keeps of
 /// every input so that a run can be replayed. [`parse_inputs`] reads it back to the same draft.
 pub fn input_line(at: Time, token: &tbcspn::Token) -> String {
@@ -212,38 +194,69 @@ pub fn input_line(at: Time, token: &tbcspn::Token) -> String {
 }
 
 /// One line of the input-event format that publishes `draft` at `at`.
+///
+/// The line is canonical: keys in byte order at every level, so that it is the line a
+/// `serde_json::Value` would print (stores compare recorded lines byte for byte). It is
+/// written straight from the draft: building a `Value` first cost a fifth of the live
+/// node's time.
 pub fn draft_line(at: Time, draft: &TokenDraft) -> String {
-    use serde_json::json;
-    let topics: Vec<serde_json::Value> = draft
-        .head
-        .topics
-        .iter()
-        .map(|t| {
-            if t.relevance == 1.0 {
-                json!(&*t.name)
-            } else {
-                json!({"topic": &*t.name, "relevance": t.relevance})
-            }
-        })
-        .collect();
-    let payload: serde_json::Map<String, serde_json::Value> = draft
-        .payload
-        .iter()
-        .map(|(k, v)| (k.to_string(), value_json(v)))
-        .collect();
-    json!({
-        "at": at.as_secs_f64(),
-        "token": {
-            "label": &*draft.head.label,
-            "topics": topics,
-            "source": &*draft.head.source,
-            "confidence": draft.confidence,
-            "t": draft.t.as_secs_f64(),
-            "ttl_s": draft.ttl.as_secs_f64(),
-            "payload": payload,
-        }
+    serde_json::to_string(&DraftLine {
+        at: at.as_secs_f64(),
+        token: LineToken {
+            confidence: draft.confidence,
+            label: &draft.head.label,
+            payload: &draft.payload,
+            source: &draft.head.source,
+            t: draft.t.as_secs_f64(),
+            topics: LineTopics(&draft.head.topics),
+            ttl_s: draft.ttl.as_secs_f64(),
+        },
     })
-    .to_string()
+    .unwrap_or_default()
+}
+
+// Fields in byte order: see `draft_line`.
+#[derive(serde::Serialize)]
+struct DraftLine<'a> {
+    at: f64,
+    token: LineToken<'a>,
+}
+
+#[derive(serde::Serialize)]
+struct LineToken<'a> {
+    confidence: f64,
+    label: &'a str,
+    payload: &'a Payload,
+    source: &'a str,
+    t: f64,
+    topics: LineTopics<'a>,
+    ttl_s: f64,
+}
+
+/// A topic of full relevance as its name alone; any other as `{relevance, topic}`.
+struct LineTopics<'a>(&'a [Topic]);
+
+impl serde::Serialize for LineTopics<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::{SerializeMap, SerializeSeq};
+        struct Weighted<'a>(&'a Topic);
+        impl serde::Serialize for Weighted<'_> {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                if self.0.relevance == 1.0 {
+                    return s.serialize_str(&self.0.name);
+                }
+                let mut m = s.serialize_map(Some(2))?;
+                m.serialize_entry("relevance", &self.0.relevance)?;
+                m.serialize_entry("topic", &*self.0.name)?;
+                m.end()
+            }
+        }
+        let mut q = s.serialize_seq(Some(self.0.len()))?;
+        for t in self.0 {
+            q.serialize_element(&Weighted(t))?;
+        }
+        q.end()
+    }
 }
 
 /// A line that only advances the clock to `at`.
@@ -286,19 +299,45 @@ impl Call {
         }
     }
 
+    /// The call as a store keeps it; canonical like [`draft_line`].
     pub fn to_json(&self) -> String {
-        use serde_json::json;
-        match self {
-            Call::Inject { at, draft } => json!({"call": "inject", "line": draft_line(*at, draft)}),
-            Call::Publish { at, draft } => {
-                json!({"call": "publish", "line": draft_line(*at, draft)})
-            }
-            Call::Advance { at } => json!({"call": "advance", "at": at.0}),
-            Call::Reject { at, origin, reason } => {
-                json!({"call": "reject", "at": at.0, "origin": origin, "reason": reason})
-            }
+        #[derive(serde::Serialize)]
+        struct Line<'a> {
+            call: &'a str,
+            line: String,
         }
-        .to_string()
+        #[derive(serde::Serialize)]
+        struct At<'a> {
+            at: i64,
+            call: &'a str,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            origin: Option<&'a str>,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            reason: Option<&'a str>,
+        }
+        let text = match self {
+            Call::Inject { at, draft } => serde_json::to_string(&Line {
+                call: "inject",
+                line: draft_line(*at, draft),
+            }),
+            Call::Publish { at, draft } => serde_json::to_string(&Line {
+                call: "publish",
+                line: draft_line(*at, draft),
+            }),
+            Call::Advance { at } => serde_json::to_string(&At {
+                at: at.0,
+                call: "advance",
+                origin: None,
+                reason: None,
+            }),
+            Call::Reject { at, origin, reason } => serde_json::to_string(&At {
+                at: at.0,
+                call: "reject",
+                origin: Some(origin),
+                reason: Some(reason),
+            }),
+        };
+        text.unwrap_or_default()
     }
 
     pub fn from_json(text: &str) -> Result<Call, String> {

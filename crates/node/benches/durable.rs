@@ -9,8 +9,9 @@
 //! - `store_append`: `Store::append` at batch sizes 1, 100, 1,000 and 10,000, against
 //!   pushing the same entries into a vector in memory.
 //!
-//! Before the timed runs, one pass of each live variant prints the latency durability adds
-//! to an event (from staged to durable: p50, p99, max), which criterion does not report.
+//! Before the timed runs, ten passes of each live variant print their pooled throughput and
+//! the latency durability adds to an event (from staged to durable: p50, p99, max), which
+//! criterion does not report.
 //!
 //!   cargo bench -p node --bench durable
 
@@ -19,6 +20,9 @@ use node::{GroupCommit, Node};
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+/// Passes pooled for the latency figures.
+const PASSES: usize = 10;
 
 const NOMINAL: &str = include_str!("../../../scenarios/coastal/nominal.jsonl");
 
@@ -134,14 +138,18 @@ fn bench(c: &mut Criterion) {
         ),
         ("one commit per input line", GroupCommit::EACH_INPUT),
     ] {
-        let mut n = node(&d, commit);
-        n.measure_commit_waits();
-        let t = Instant::now();
-        let entries = live(&mut n, &lines);
-        let took = t.elapsed();
-        let mut w = n.take_commit_waits();
+        // Ten passes, each on a fresh node, pooled: one pass is ~20 ms, too short to judge.
+        let (mut entries, mut took, mut w) = (0, Duration::ZERO, Vec::new());
+        for _ in 0..PASSES {
+            let mut n = node(&d, commit);
+            n.measure_commit_waits();
+            let t = Instant::now();
+            entries += live(&mut n, &lines);
+            took += t.elapsed();
+            w.extend(n.take_commit_waits());
+        }
         eprintln!(
-            "live path, {name}: {entries} entries in {took:?} ({:.0} entries/s); added latency p50 {:?}, p99 {:?}, max {:?}",
+            "live path, {name}: {entries} entries in {took:?} over {PASSES} passes ({:.0} entries/s); added latency p50 {:?}, p99 {:?}, max {:?}",
             entries as f64 / took.as_secs_f64(),
             percentile(&mut w, 0.5),
             percentile(&mut w, 0.99),
@@ -150,13 +158,15 @@ fn bench(c: &mut Criterion) {
     }
     // The same at a steady rate (an input line every `gap`, spun, not slept): the latency
     // at a load below saturation, where an operator's node runs.
-    for per_s in [50_000.0, 100_000.0, 150_000.0] {
+    // Ten times the feed, so that each rate runs for a quarter of a second or more.
+    let long = feed(2_000);
+    for per_s in [50_000.0, 100_000.0, 150_000.0, 200_000.0, 250_000.0] {
         let mut n = node(&d, GroupCommit::default());
         n.measure_commit_waits();
-        let per_line = in_memory(&lines) as f64 / lines.len() as f64;
+        let per_line = in_memory(&long) as f64 / long.len() as f64;
         let gap = Duration::from_secs_f64(per_line / per_s);
         let t = Instant::now();
-        for (i, l) in lines.iter().enumerate() {
+        for (i, l) in long.iter().enumerate() {
             while t.elapsed() < gap.mul_f64(i as f64) {
                 std::hint::spin_loop();
             }
@@ -167,9 +177,12 @@ fn bench(c: &mut Criterion) {
             }
         }
         n.flush().expect("flushed");
+        let took = t.elapsed();
         let mut w = n.take_commit_waits();
+        let entries: usize = w.iter().map(|x| x.1).sum();
         eprintln!(
-            "live path at {per_s:.0} entries/s offered (default group commit): added latency p50 {:?}, p99 {:?}, max {:?}",
+            "live path at {per_s:.0} entries/s offered (default group commit): {:.0} entries/s durable; added latency p50 {:?}, p99 {:?}, max {:?}",
+            entries as f64 / took.as_secs_f64(),
             percentile(&mut w, 0.5),
             percentile(&mut w, 0.99),
             percentile(&mut w, 1.0)
@@ -245,8 +258,14 @@ fn bench(c: &mut Criterion) {
         });
         let path = d.join(format!("append-{batch}.db"));
         let mut s = store::Store::create(&path).expect("store");
+        // The store takes borrowed bodies: nothing is cloned for it.
         g.bench_with_input(BenchmarkId::new("store", batch), &entries, |b, e| {
-            b.iter(|| black_box(s.append(e.iter().cloned()).expect("appended")))
+            b.iter(|| {
+                black_box(
+                    s.append(e.iter().map(|(k, t, body)| (*k, *t, body.as_str())))
+                        .expect("appended"),
+                )
+            })
         });
     }
     g.finish();

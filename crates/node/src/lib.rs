@@ -170,6 +170,19 @@ impl fmt::Display for Divergence {
     }
 }
 
+/// An input entry's body: `{"n", "refused"?, "text"}`, keys in byte order as a
+/// `serde_json::Value` would print them, written without building one (the live path's cost).
+fn input_entry(n: u64, text: &str, refused: Option<&str>) -> String {
+    #[derive(serde::Serialize)]
+    struct Input<'a> {
+        n: u64,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        refused: Option<&'a str>,
+        text: &'a str,
+    }
+    serde_json::to_string(&Input { n, refused, text }).unwrap_or_default()
+}
+
 fn event_json(e: &tbcspn::Event) -> String {
     serde_json::to_string(e).unwrap_or_default()
 }
@@ -986,11 +999,8 @@ impl Node {
     pub fn feed(&mut self, text: &str) -> Result<Vec<String>, NodeError> {
         let n = self.inputs + 1;
         let now = self.engine.now();
-        let mut batch: Vec<(&str, i64, String)> = vec![(
-            kind::INPUT,
-            now.0,
-            json!({"n": n, "text": text}).to_string(),
-        )];
+        let mut batch: Vec<(&str, i64, String)> =
+            vec![(kind::INPUT, now.0, input_entry(n, text, None))];
         let made = input_calls(&mut self.engine, n, text, None);
         batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
         let events = self.engine.take_events();
@@ -1064,11 +1074,8 @@ impl Node {
     pub fn refuse(&mut self, text: &str, reason: &str) -> Result<(), NodeError> {
         let n = self.inputs + 1;
         let now = self.engine.now();
-        let mut batch: Vec<(&str, i64, String)> = vec![(
-            kind::INPUT,
-            now.0,
-            json!({"n": n, "text": text, "refused": reason}).to_string(),
-        )];
+        let mut batch: Vec<(&str, i64, String)> =
+            vec![(kind::INPUT, now.0, input_entry(n, text, Some(reason)))];
         let made = input_calls(&mut self.engine, n, text, Some(reason));
         batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
         let events = self.engine.take_events();

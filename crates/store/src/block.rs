@@ -25,9 +25,10 @@ pub struct Sealed {
     pub seal: [u8; 32],
 }
 
-/// A commit starts a new block once the one it fills holds this many bytes: small enough to
-/// decompress in a few milliseconds, large enough for LZ4 to find the repetition.
-pub const BLOCK_BYTES: usize = 1 << 20;
+/// A commit's entries go into blocks of about this many bytes. LZ4 looks back at most 64 KiB,
+/// so larger blocks would compress hardly better; at this size a commit of a few hundred
+/// entries spans several blocks, which a second thread compresses beside the chain.
+pub const BLOCK_BYTES: usize = 64 << 10;
 
 /// The largest entry body `append` takes.
 pub const MAX_BODY: usize = 16 << 20;
@@ -56,12 +57,66 @@ pub fn frame(
 }
 
 /// The row a block of frames is stored as: its uncompressed length, then the LZ4 block.
-pub fn seal_block(frames: &[u8]) -> Vec<u8> {
-    let packed = lz4_flex::block::compress(frames);
-    let mut row = Vec::with_capacity(4 + packed.len());
-    row.extend_from_slice(&(frames.len() as u32).to_le_bytes());
-    row.extend_from_slice(&packed);
+pub fn pack_block(frames: &[u8]) -> Vec<u8> {
+    let mut row = vec![0u8; 4 + lz4_flex::block::get_maximum_output_size(frames.len())];
+    row[..4].copy_from_slice(&(frames.len() as u32).to_le_bytes());
+    // The bound above is LZ4's own worst case, so this cannot fail; were it to, the row holds
+    // the frames' length and nothing after it, which reading refuses.
+    let n = lz4_flex::block::compress_into(frames, &mut row[4..]).unwrap_or(0);
+    row.truncate(4 + n);
     row
+}
+
+/// Compresses a commit's full blocks on a thread of its own while the commit goes on hashing
+/// and framing the next: the chain is sequential, compression is not, and LZ4 costs about
+/// as much as the hashing. Blocks come back in the order they were sent, with their buffer
+/// for reuse.
+pub(crate) struct Packer {
+    to: std::sync::mpsc::Sender<Vec<u8>>,
+    from: std::sync::mpsc::Receiver<(Vec<u8>, Vec<u8>)>,
+    /// Blocks sent and not yet taken back.
+    pub(crate) out: usize,
+}
+
+impl Packer {
+    /// None when no thread can be had.
+    pub(crate) fn spawn() -> Option<Packer> {
+        let (to, jobs) = std::sync::mpsc::channel::<Vec<u8>>();
+        let (done, from) = std::sync::mpsc::channel();
+        std::thread::Builder::new()
+            .name("store-packer".into())
+            .spawn(move || {
+                for frames in jobs {
+                    if done.send((pack_block(&frames), frames)).is_err() {
+                        break;
+                    }
+                }
+            })
+            .ok()?;
+        Some(Packer { to, from, out: 0 })
+    }
+
+    /// Hands a full block over; false if the thread is gone.
+    pub(crate) fn send(&mut self, frames: Vec<u8>) -> bool {
+        let sent = self.to.send(frames).is_ok();
+        self.out += usize::from(sent);
+        sent
+    }
+
+    /// The oldest block packed, waiting for it if `wait`; None if there is none ready (or
+    /// the thread is gone, which the caller sees as blocks still out).
+    pub(crate) fn take(&mut self, wait: bool) -> Option<(Vec<u8>, Vec<u8>)> {
+        if self.out == 0 {
+            return None;
+        }
+        let got = if wait {
+            self.from.recv().ok()
+        } else {
+            self.from.try_recv().ok()
+        };
+        self.out -= usize::from(got.is_some());
+        got
+    }
 }
 
 /// Reads a stored block back into its entries; says why when it cannot.
@@ -132,7 +187,7 @@ mod tests {
         let mut buf = Vec::new();
         frame(&mut buf, 7, -3, "engine", "{\"a\":1}", &[1; 32], &[2; 32]);
         frame(&mut buf, 8, 4, "input", "é", &[3; 32], &[4; 32]);
-        let got = open_block(&seal_block(&buf)).expect("reads");
+        let got = open_block(&pack_block(&buf)).expect("reads");
         assert_eq!(got.len(), 2);
         assert_eq!(
             (got[0].seq, got[0].t_us, got[0].kind.as_str()),
@@ -148,7 +203,7 @@ mod tests {
     fn a_block_that_lies_about_itself_is_refused_not_believed() {
         let mut buf = Vec::new();
         frame(&mut buf, 1, 0, "k", "body", &[0; 32], &[0; 32]);
-        let row = seal_block(&buf);
+        let row = pack_block(&buf);
         let mut huge = row.clone();
         huge[..4].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(open_block(&huge).expect_err("refused").contains("claims"));
@@ -161,7 +216,7 @@ mod tests {
         let mut bad = Vec::new();
         frame(&mut bad, 1, 0, "k", "body", &[0; 32], &[0; 32]);
         bad[16..20].copy_from_slice(&1000u32.to_le_bytes());
-        assert!(open_block(&seal_block(&bad))
+        assert!(open_block(&pack_block(&bad))
             .expect_err("refused")
             .contains("past the end"));
     }

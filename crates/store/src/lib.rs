@@ -126,6 +126,9 @@ impl From<rusqlite::Error> for StoreError {
 }
 
 const FORMAT: &str = "guarded-swarms/store/v3";
+
+/// The file's page size.
+const PAGE_BYTES: i64 = 16 << 10;
 const HEAD_CONTEXT: &[u8] = b"guarded-swarms/store/head/v2";
 
 fn genesis(store_key: &[u8; 32]) -> [u8; 32] {
@@ -136,14 +139,86 @@ fn genesis(store_key: &[u8; 32]) -> [u8; 32] {
 }
 
 fn link(prev: &[u8; 32], seq: u64, t_us: i64, kind: &str, body: &str) -> [u8; 32] {
+    // The fixed-size part in one piece: the hasher's cost per call shows at a million entries.
+    let mut fixed = [0u8; 56];
+    fixed[..32].copy_from_slice(prev);
+    fixed[32..40].copy_from_slice(&seq.to_le_bytes());
+    fixed[40..48].copy_from_slice(&t_us.to_le_bytes());
+    fixed[48..].copy_from_slice(&(kind.len() as u64).to_le_bytes());
     let mut h = blake3::Hasher::new();
-    h.update(prev);
-    h.update(&seq.to_le_bytes());
-    h.update(&t_us.to_le_bytes());
-    h.update(&(kind.len() as u64).to_le_bytes());
+    h.update(&fixed);
     h.update(kind.as_bytes());
     h.update(body.as_bytes());
     *h.finalize().as_bytes()
+}
+
+/// Chains, seals and frames a commit's entries (numbered from `seq + 1`) into blocks of
+/// about [`block::BLOCK_BYTES`], handing each block's row to `put` in order; returns the new
+/// head. Full blocks are compressed by the packer while the chain goes on (the chain is
+/// sequential, compression is not, and it costs about as much); the last is compressed here
+/// while the packer finishes the others. (Digesting the bodies on that thread as well was
+/// tried and was slower: the chain then waits on it once a block, and on the machines we
+/// measure on a woken thread costs more than a block's digests.)
+fn chain<B: AsRef<str>>(
+    batch: &[(&str, i64, B)],
+    seq: u64,
+    mut head: [u8; 32],
+    seal_key: &[u8; 32],
+    buffers: &mut Buffers,
+    mut put: impl FnMut(Vec<u8>) -> Result<(), StoreError>,
+) -> Result<[u8; 32], StoreError> {
+    let stopped = || StoreError::Io("the store's packer stopped".into());
+    let mut frames = std::mem::take(&mut buffers.frames);
+    frames.clear();
+    for (i, (kind, t_us, body)) in batch.iter().enumerate() {
+        let (n, body) = (seq + 1 + i as u64, body.as_ref());
+        head = link(&head, n, *t_us, kind, body);
+        let sealed = seal(seal_key, n, &head);
+        block::frame(&mut frames, n, *t_us, kind, body, &head, &sealed);
+        if frames.len() < block::BLOCK_BYTES {
+            continue;
+        }
+        let p = match buffers.packer.as_mut() {
+            Some(p) => p,
+            None => buffers.packer.insert(block::Packer::spawn().ok_or_else(|| {
+                StoreError::Io("no thread to compress the store's blocks".into())
+            })?),
+        };
+        let spare = buffers.spare.pop().unwrap_or_default();
+        if !p.send(std::mem::replace(&mut frames, spare)) {
+            return Err(stopped());
+        }
+        while let Some((row, mut f)) = p.take(false) {
+            put(row)?;
+            f.clear();
+            buffers.spare.push(f);
+        }
+    }
+    let last = (!frames.is_empty()).then(|| block::pack_block(&frames));
+    if let Some(p) = buffers.packer.as_mut() {
+        while p.out > 0 {
+            let (row, mut f) = p.take(true).ok_or_else(stopped)?;
+            put(row)?;
+            f.clear();
+            buffers.spare.push(f);
+        }
+    }
+    if let Some(row) = last {
+        put(row)?;
+    }
+    frames.clear();
+    buffers.frames = frames;
+    buffers.spare.truncate(4);
+    Ok(head)
+}
+
+/// What commits reuse: the block being framed, full blocks' buffers back from the packer, and
+/// the packer itself (made by the first commit that fills a block).
+#[derive(Default)]
+struct Buffers {
+    frames: Vec<u8>,
+    spare: Vec<Vec<u8>>,
+    packer: Option<block::Packer>,
 }
 
 /// Each entry's seal: a keyed BLAKE3 of its sequence number and its link hash (which binds
@@ -156,10 +231,10 @@ fn seal_key(key: &SigningKey) -> [u8; 32] {
 }
 
 fn seal(k: &[u8; 32], seq: u64, hash: &[u8; 32]) -> [u8; 32] {
-    let mut h = blake3::Hasher::new_keyed(k);
-    h.update(&seq.to_le_bytes());
-    h.update(hash);
-    *h.finalize().as_bytes()
+    let mut m = [0u8; 40];
+    m[..8].copy_from_slice(&seq.to_le_bytes());
+    m[8..].copy_from_slice(hash);
+    *blake3::keyed_hash(k, &m).as_bytes()
 }
 
 /// What the store's key signs at each commit: the key itself, the sequence number and the
@@ -257,8 +332,8 @@ pub struct Store {
     /// The key file, held locked while the store is open to write.
     _lock: Option<std::fs::File>,
     checkpoints: Option<std::fs::File>,
-    /// The frames of the block being filled, kept between commits for its capacity.
-    frames: Vec<u8>,
+    /// Kept between commits (see `chain`).
+    buffers: Buffers,
 }
 
 impl fmt::Debug for Store {
@@ -385,6 +460,9 @@ impl Store {
         let store_key = key.verifying_key().to_bytes();
         {
             let mut conn = Connection::open(&staging)?;
+            // Set before the first table, for good: a commit writes its blocks as pages of the
+            // WAL, one write each, and at 4 KiB those writes were a fifth of a commit's time.
+            conn.pragma_update(None, "page_size", PAGE_BYTES)?;
             pragmas(&conn)?;
             let tx = conn.transaction()?;
             tx.execute_batch(&format!("{META_TABLE}; {BLOCKS_TABLE};"))?;
@@ -464,7 +542,7 @@ impl Store {
             key: None,
             _lock: None,
             checkpoints: None,
-            frames: Vec::new(),
+            buffers: Buffers::default(),
         })
     }
 
@@ -521,9 +599,10 @@ impl Store {
 
     /// Appends a batch in one durable transaction, the new head signed in it; returns the
     /// last sequence number.
-    pub fn append<'a>(
+    /// Bodies may be borrowed: the store copies each into its block and keeps nothing else.
+    pub fn append<'a, B: AsRef<str>>(
         &mut self,
-        batch: impl IntoIterator<Item = (&'a str, i64, String)>,
+        batch: impl IntoIterator<Item = (&'a str, i64, B)>,
     ) -> Result<u64, StoreError> {
         let Some((key, seal_key)) = self.key.as_ref() else {
             return Err(StoreError::ReadOnly);
@@ -534,42 +613,32 @@ impl Store {
             .conn
             .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
         check_schema(&tx)?;
-        let (mut seq, mut head) = (self.seq, self.head);
-        {
+        let batch: Vec<(&str, i64, B)> = batch.into_iter().collect();
+        let mut seq = self.seq;
+        for (kind, _, body) in &batch {
+            seq += 1;
+            let bytes = body.as_ref().len().max(kind.len());
+            if bytes > block::MAX_BODY {
+                return Err(StoreError::TooLarge { seq, bytes });
+            }
+        }
+        let head = {
             let mut ins = tx.prepare_cached("INSERT INTO blocks (data) VALUES (?1)")?;
-            let mut put = |frames: &mut Vec<u8>, seq: u64| -> Result<(), StoreError> {
-                if frames.is_empty() {
-                    return Ok(());
-                }
-                let written = ins.execute(params![block::seal_block(frames)])?;
+            let put = |row: Vec<u8>| -> Result<(), StoreError> {
+                let written = ins.execute(params![row])?;
                 if written != 1 {
                     return Err(StoreError::NotAStore(format!(
-                        "the block up to entry {seq} was not written ({written} rows): something in the file intercepts writes"
+                        "a block of the commit up to entry {seq} was not written ({written} rows): something in the file intercepts writes"
                     )));
                 }
-                frames.clear();
                 Ok(())
             };
-            let mut frames = std::mem::take(&mut self.frames);
-            frames.clear();
-            for (kind, t_us, body) in batch {
-                if body.len() > block::MAX_BODY || kind.len() > block::MAX_BODY {
-                    return Err(StoreError::TooLarge {
-                        seq: seq + 1,
-                        bytes: body.len().max(kind.len()),
-                    });
-                }
-                seq += 1;
-                head = link(&head, seq, t_us, kind, &body);
-                let sealed = seal(seal_key, seq, &head);
-                block::frame(&mut frames, seq, t_us, kind, &body, &head, &sealed);
-                if frames.len() >= block::BLOCK_BYTES {
-                    put(&mut frames, seq)?;
-                }
-            }
-            put(&mut frames, seq)?;
-            self.frames = frames;
-        }
+            // A commit that fails may leave blocks with the packer: its buffers go with it.
+            let mut buffers = std::mem::take(&mut self.buffers);
+            let head = chain(&batch, self.seq, self.head, seal_key, &mut buffers, put)?;
+            self.buffers = buffers;
+            head
+        };
         let signature = hex(&key
             .sign(&head_message(&self.store_key, seq, &head))
             .to_bytes());
@@ -1065,7 +1134,7 @@ pub mod forgery {
             }
             tx.execute(
                 "INSERT INTO blocks (n, data) VALUES (?1, ?2)",
-                params![i as i64 + 1, block::seal_block(&frames)],
+                params![i as i64 + 1, block::pack_block(&frames)],
             )?;
         }
         tx.commit()?;

@@ -610,3 +610,47 @@ fn entries_are_read_one_block_at_a_time_and_a_callers_error_stops_them() {
     });
     assert!(matches!(stopped, Err(StoreError::Io(_))) && n == 7);
 }
+
+/// A commit larger than a block spans several, compressed beside the chain: they are written
+/// in order, read back as appended, and an edit in a middle block is named at its entry; the
+/// next commits (which reuse the packer and its buffers) are sound too.
+#[test]
+fn a_commit_of_many_blocks_reads_back_in_order_and_names_an_edit() {
+    let dir = std::env::temp_dir().join(format!("gs-store-{}-many", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("tmp dir");
+    let p = dir.join("record.db");
+    let mut s = Store::create(&p).expect("created");
+    let body = |n: u64| {
+        format!(
+            "{{\"n\":{n},\"pad\":\"{}\"}}",
+            "x".repeat((n % 700) as usize)
+        )
+    };
+    let mut next = 1u64;
+    for size in [6_000u64, 1, 2_500, 6_000] {
+        let batch: Vec<(&str, i64, String)> = (next..next + size)
+            .map(|n| ("engine", n as i64, body(n)))
+            .collect();
+        s.append(batch).expect("appended");
+        next += size;
+    }
+    drop(s);
+    let blocks: i64 = Connection::open(&p)
+        .expect("sqlite")
+        .query_row("SELECT count(*) FROM blocks", [], |r| r.get(0))
+        .expect("count");
+    assert!(blocks > 20, "{blocks} blocks");
+    let v = verify(&p, &none()).expect("verifies");
+    assert_eq!(v.entries, next - 1);
+    let all = Store::read(&p)
+        .expect("reads")
+        .entries(None)
+        .expect("entries");
+    assert!(all
+        .iter()
+        .enumerate()
+        .all(|(i, e)| e.seq == i as u64 + 1 && e.body == body(e.seq)));
+    tamper(&p, |all| entry(all, 3_333).body = body(3_334));
+    assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 3_333 }));
+}
