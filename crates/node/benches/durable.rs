@@ -267,6 +267,18 @@ fn bench(c: &mut Criterion) {
                 )
             })
         });
+        // What the file costs: closing the store folds its WAL into the file.
+        let appended = s.head().0;
+        drop(s);
+        if appended > 0 {
+            let bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
+            let body: usize = entries.iter().map(|e| e.2.len()).sum();
+            eprintln!(
+                "store file at batch {batch}: {:.0} bytes an entry ({:.0} bytes of body)",
+                bytes as f64 / appended as f64,
+                body as f64 / batch as f64
+            );
+        }
     }
     g.finish();
     let _ = std::fs::remove_dir_all(&d);

@@ -24,7 +24,8 @@
 //! docs/store.md gives the threat model.
 //!
 //! **Blocks.** A commit's entries are framed together, each with its sequence number, hash
-//! and seal, and compressed into one row of the `blocks` table (see `block`): a row an
+//! and seal, and compressed into rows of the `blocks` table of about 64 KiB each (see
+//! `block`; a second thread compresses the full ones while the chain goes on): a row an
 //! entry bounded the rate by SQLite's cost per row and by the bytes.
 //!
 //! **Durability.** WAL journal, `synchronous = FULL`: a batch ([`Store::append`]) is one
