@@ -13,7 +13,9 @@
 //! received, numbered), `call` (the engine call it became: inject, publish, advance, reject),
 //! `engine` (every engine event, as `gswarm run --json` prints it), `agent` and `safety` (what
 //! agents, vehicles and safety boards did), `dispatch` and `ack` (the two phases of handing a
-//! mission to the vehicles).
+//! mission to the vehicles), `start` (each start of a node on the store, with a random nonce:
+//! a store rolled back and grown again by a restarted node never re-creates the heads it had,
+//! so checkpoints kept elsewhere show the rollback).
 //!
 //! **Authority.** The engine of a run, of its replay and of a node is built with the store's
 //! registry and deployment as its authority ([`authority_of`]), so replay checks every
@@ -56,6 +58,25 @@ pub mod kind {
     pub const OBSERVATION: &str = "observation";
     pub const DISPATCH: &str = "dispatch";
     pub const ACK: &str = "ack";
+    /// A node started on the store: a fresh random nonce and the inputs it resumed after.
+    pub const START: &str = "start";
+}
+
+/// The longest input line a node takes. Its entries (the line escaped, the call escaping it
+/// again, the token in an event) stay well under the store's largest entry (16 MiB); a longer
+/// line is refused before the engine sees it, recorded by its length and opening only, so
+/// that one line can never stop a commit (and with it a mission's acknowledgement) for good.
+pub const MAX_INPUT_BYTES: usize = 1 << 20;
+
+/// Why `text` is too long to take, if it is.
+fn oversized(text: &str) -> Option<String> {
+    (text.len() > MAX_INPUT_BYTES).then(|| {
+        format!(
+            "an input line of {} bytes, more than a node takes ({MAX_INPUT_BYTES}); it began {:?}",
+            text.len(),
+            text.chars().take(80).collect::<String>()
+        )
+    })
 }
 
 /// What [`Node::record_world`] records.
@@ -569,6 +590,16 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
                 world += 1;
                 continue;
             }
+            kind::START => {
+                let v = body_json(e)?;
+                if v["nonce"].as_str().is_none() || v["after_input"].as_u64() != Some(inputs) {
+                    return Err(bad(
+                        e.seq,
+                        &format!("a start entry that does not follow input {inputs}"),
+                    ));
+                }
+                continue;
+            }
             kind::ENGINE | kind::NET | kind::DEPLOYMENT => continue,
             other => return Err(bad(e.seq, &format!("an entry of unknown kind {other:?}"))),
         };
@@ -878,6 +909,18 @@ impl Node {
             });
         }
         let entries = store.entries(None)?;
+        let resumed = entries.iter().filter(|e| e.kind == kind::INPUT).count() as u64;
+        let mut nonce = [0u8; 16];
+        getrandom::getrandom(&mut nonce).map_err(|e| NodeError::Random(e.to_string()))?;
+        store.append([(
+            kind::START,
+            engine.now().0,
+            json!({
+                "nonce": nonce.iter().map(|x| format!("{x:02x}")).collect::<String>(),
+                "after_input": resumed,
+            })
+            .to_string(),
+        )])?;
         let ids = |k: &str| -> BTreeSet<String> {
             entries
                 .iter()
@@ -887,7 +930,7 @@ impl Node {
                 .collect()
         };
         let mut node = Node {
-            inputs: entries.iter().filter(|e| e.kind == kind::INPUT).count() as u64,
+            inputs: resumed,
             dispatched: ids(kind::DISPATCH),
             acked: ids(kind::ACK),
             writer: writer::Writer::spawn(store).map_err(NodeError::Writer)?,
@@ -997,6 +1040,10 @@ impl Node {
     /// Feeds one input line. The line, the call it becomes and every event are committed
     /// together; then any mission it formed is dispatched. Returns the dispatched mission ids.
     pub fn feed(&mut self, text: &str) -> Result<Vec<String>, NodeError> {
+        if let Some(why) = oversized(text) {
+            self.refuse(text, &why)?;
+            return Ok(Vec::new());
+        }
         let n = self.inputs + 1;
         let now = self.engine.now();
         let mut batch: Vec<(&str, i64, String)> =
@@ -1072,6 +1119,16 @@ impl Node {
     /// it to the net: an input entry saying so and the engine's `input_rejected` event
     /// (replayed as such), and nothing else changes.
     pub fn refuse(&mut self, text: &str, reason: &str) -> Result<(), NodeError> {
+        let long;
+        let (text, reason) = match oversized(text) {
+            // The feed's own refusal already says so.
+            Some(why) if why == reason => ("", reason),
+            Some(why) => {
+                long = format!("{reason}; {why}");
+                ("", long.as_str())
+            }
+            None => (text, reason),
+        };
         let n = self.inputs + 1;
         let now = self.engine.now();
         let mut batch: Vec<(&str, i64, String)> =

@@ -580,3 +580,109 @@ fn a_registry_change_is_recorded_and_replayed_where_it_stands() {
     assert_eq!(rec.inputs as usize, input.len());
     assert_eq!(count(&db, kind::REGISTRY), 2);
 }
+
+/// Outside testing (issue 17): one input line of 9 MiB of quotes escaped to a 37 MB entry,
+/// larger than a store takes. The commit holding it (and a dispatched mission's
+/// acknowledgement staged with it) failed, and on every restart the same line failed again:
+/// the mission was never acknowledged and the node never got past it. Now a line over
+/// `MAX_INPUT_BYTES` is refused before the engine sees it, recorded by its length and opening.
+#[test]
+fn an_oversized_input_line_is_refused_and_the_node_goes_on() {
+    let d = dir("oversized");
+    let db = d.join("run.db");
+    let input = lines(nominal());
+    let (mut n, _) = start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        acked(),
+    )
+    .expect("node");
+    let huge = format!(
+        "{{\"at\":40.0,\"token\":{{\"label\":\"RadarTrack\",\"topics\":[\"sensor/radar\"],\"payload\":{{\"track_id\":\"{}\"}}}}}}",
+        "\\\"".repeat(9 << 19)
+    );
+    let mut dispatched = Vec::new();
+    for (i, l) in input.iter().enumerate() {
+        dispatched.extend(n.feed(l).expect("fed"));
+        if i == 3 {
+            assert!(n.feed(&huge).expect("refused, not an error").is_empty());
+        }
+    }
+    drop(n);
+    assert_eq!(dispatched.len(), 1);
+    assert_eq!((count(&db, kind::DISPATCH), count(&db, kind::ACK)), (1, 1));
+    let refused: Vec<String> = Store::read(&db)
+        .expect("open")
+        .entries(Some(kind::INPUT))
+        .expect("entries")
+        .into_iter()
+        .map(|e| e.body)
+        .filter(|b| b.contains("more than a node takes"))
+        .collect();
+    assert_eq!(refused.len(), 1);
+    assert!(refused[0].len() < 1_000, "the line itself is not kept");
+    replay(&Store::read(&db).expect("open")).expect("replays");
+    // And a restart goes on from after it.
+    let (_, rec) = start(
+        &db,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        acked(),
+    )
+    .expect("restarts");
+    assert_eq!(rec.inputs as usize, input.len() + 1);
+}
+
+/// Outside testing (issue 17): a store rolled back (its WAL deleted while the node was
+/// stopped) and grown again by a restarted node came back to exactly the heads it had had,
+/// since the chain is deterministic, so the checkpoints kept elsewhere passed it. Each start
+/// records a fresh nonce: the regrown chain differs from every head published after the
+/// rollback point.
+#[test]
+fn a_store_rolled_back_and_grown_again_does_not_match_its_checkpoints() {
+    let d = dir("regrown");
+    let db = d.join("run.db");
+    let input = lines(nominal());
+    let node = |db: &Path| {
+        start(
+            db,
+            "nets/coastal.toml",
+            scenario::COASTAL_NET,
+            scenario::REGISTRY,
+            acked(),
+        )
+        .expect("node")
+        .0
+    };
+    let mut n = node(&db);
+    for l in &input[..3] {
+        n.feed(l).expect("fed");
+    }
+    drop(n);
+    let early = d.join("early.db");
+    std::fs::copy(&db, &early).expect("copied");
+    let ck = d.join("checkpoints");
+    let mut n = node(&db);
+    n.checkpoint_to(&ck).expect("checkpoints");
+    for l in &input[3..] {
+        n.feed(l).expect("fed");
+    }
+    drop(n);
+    // The rollback, then a node that grows the store again from where it was.
+    std::fs::copy(&early, &db).expect("rolled back");
+    let mut n = node(&db);
+    for l in &input[3..] {
+        n.feed(l).expect("fed");
+    }
+    drop(n);
+    let anchors = store::Anchors {
+        checkpoints: store::Anchors::checkpoints_from(&std::fs::read_to_string(&ck).expect("read"))
+            .expect("parse"),
+        ..store::Anchors::default()
+    };
+    assert!(store::verify(&db, &store::Anchors::default()).is_ok());
+    assert!(store::verify(&db, &anchors).is_err(), "the rollback shows");
+}

@@ -61,6 +61,11 @@ pub enum StoreError {
     Io(String),
     /// `create` on a path that exists.
     Exists(PathBuf),
+    /// `create` on a path where a store's own files lie without the store (its WAL or
+    /// journal, which SQLite would replay into the new file, or its key with no creation
+    /// under way): a store deleted, not one never made. Creating over them would bring the
+    /// old entries back under a new key, or destroy the old key.
+    Leftovers(Vec<PathBuf>),
     /// The file opens but is not a store of this format.
     NotAStore(String),
     /// The store's key file is missing or unreadable: the store can be read and verified,
@@ -88,6 +93,14 @@ impl fmt::Display for StoreError {
             StoreError::Sqlite(e) => write!(f, "store: {e}"),
             StoreError::Io(e) => write!(f, "store: {e}"),
             StoreError::Exists(p) => write!(f, "{} exists already", p.display()),
+            StoreError::Leftovers(ps) => write!(
+                f,
+                "a deleted store's files are still there ({}): move them aside, or restore the store",
+                ps.iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
             StoreError::NotAStore(why) => write!(f, "not a Guarded Swarms store: {why}"),
             StoreError::NoKey(p) => write!(
                 f,
@@ -448,6 +461,20 @@ impl Store {
         }
         let staging = path.with_file_name(format!(".{name}.creating"));
         let staging_key = path.with_file_name(format!(".{name}.key.creating"));
+        // A key beside no store is what a creation killed between moving the key into place
+        // and linking the store leaves, with its staging file still there; without that file,
+        // the store was deleted and the key is its only way back.
+        let mut leftovers: Vec<PathBuf> = ["-wal", "-journal"]
+            .iter()
+            .map(|x| PathBuf::from(format!("{}{x}", path.display())))
+            .filter(|p| p.exists())
+            .collect();
+        if key_path(path).exists() && !staging.exists() {
+            leftovers.push(key_path(path));
+        }
+        if !leftovers.is_empty() {
+            return Err(StoreError::Leftovers(leftovers));
+        }
         let clear = |p: &Path| {
             for suffix in ["", "-wal", "-shm", "-journal"] {
                 let f = PathBuf::from(format!("{}{suffix}", p.display()));
@@ -618,7 +645,8 @@ impl Store {
         let mut seq = self.seq;
         for (kind, _, body) in &batch {
             seq += 1;
-            let bytes = body.as_ref().len().max(kind.len());
+            // Kind and body together: a frame must fit the largest block a reader accepts.
+            let bytes = body.as_ref().len() + kind.len();
             if bytes > block::MAX_BODY {
                 return Err(StoreError::TooLarge { seq, bytes });
             }
@@ -722,6 +750,13 @@ fn reader(path: &Path) -> Result<Connection, rusqlite::Error> {
     match Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_WRITE) {
         Ok(c) => {
             c.pragma_update(None, "query_only", "ON")?;
+            // Reading must leave the file as it found it: the last connection to close
+            // would otherwise fold the WAL into the file (found by outside testing: `audit
+            // verify` rewrote the store it checked).
+            c.set_db_config(
+                rusqlite::config::DbConfig::SQLITE_DBCONFIG_NO_CKPT_ON_CLOSE,
+                true,
+            )?;
             Ok(c)
         }
         Err(_) => Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY),
@@ -1021,7 +1056,9 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
             if seq < expect {
                 return Err(Broken::Altered { seq: expect });
             }
-            if seq > meta.seq {
+            // Past the signed head only when the entry due is: an entry renumbered far ahead
+            // is named where it should have been.
+            if expect > meta.seq {
                 return Err(Broken::AfterHead {
                     seq,
                     head: meta.seq,

@@ -654,3 +654,113 @@ fn a_commit_of_many_blocks_reads_back_in_order_and_names_an_edit() {
     tamper(&p, |all| entry(all, 3_333).body = body(3_334));
     assert_eq!(verify(&p, &none()), Err(Broken::Altered { seq: 3_333 }));
 }
+
+/// Outside testing (issue 17): a store deleted with its WAL left behind came back when a new
+/// store was created on its path (SQLite replayed the old WAL into the new file), and its key
+/// was overwritten by the new one, so neither could be written again. Creation refuses while a
+/// deleted store's WAL, journal or key (with no creation under way) is there.
+#[test]
+fn creating_over_a_deleted_stores_files_is_refused_and_keeps_its_key() {
+    let dir = std::env::temp_dir().join(format!("gs-store-{}-leftovers", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("tmp dir");
+    let p = dir.join("record.db");
+    let mut s = Store::create(&p).expect("created");
+    s.append([("engine", 1, "{\"n\":1}")]).expect("appended");
+    // Killed with its last commit only in the WAL: the handle is leaked, not closed.
+    std::mem::forget(s);
+    let wal = PathBuf::from(format!("{}-wal", p.display()));
+    assert!(wal.exists());
+    let key = std::fs::read(store::key_path(&p)).expect("key");
+    std::fs::remove_file(&p).expect("deleted");
+    match Store::create(&p) {
+        Err(StoreError::Leftovers(ps)) => assert!(ps.contains(&wal), "{ps:?}"),
+        other => panic!("created over a WAL: {other:?}"),
+    }
+    std::fs::remove_file(&wal).expect("wal aside");
+    let _ = std::fs::remove_file(format!("{}-shm", p.display()));
+    match Store::create(&p) {
+        Err(StoreError::Leftovers(ps)) => assert_eq!(ps, vec![store::key_path(&p)]),
+        other => panic!("created over a key: {other:?}"),
+    }
+    assert_eq!(std::fs::read(store::key_path(&p)).expect("key"), key);
+    std::fs::remove_file(store::key_path(&p)).expect("key aside");
+    Store::create(&p).expect("a clean path creates");
+}
+
+/// A frame is its kind and its body: together they must fit what a reader accepts, or a
+/// commit would write a block no reader can open.
+#[test]
+fn an_entry_whose_kind_and_body_together_are_too_large_is_refused() {
+    let dir = std::env::temp_dir().join(format!("gs-store-{}-kindbody", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("tmp dir");
+    let p = dir.join("record.db");
+    let mut s = Store::create(&p).expect("created");
+    let kind = "k".repeat(70_000);
+    let body = "b".repeat((16 << 20) - 10);
+    assert!(matches!(
+        s.append([(kind.as_str(), 0, body.as_str())]),
+        Err(StoreError::TooLarge { seq: 1, .. })
+    ));
+    drop(s);
+    verify(&p, &none()).expect("still sound");
+}
+
+/// An entry renumbered far past the head is named where it should have been.
+#[test]
+fn an_entry_renumbered_past_the_head_is_named_at_its_place() {
+    let p = fresh("renumbered");
+    tamper(&p, |all| entry(all, 6).seq = 999_999);
+    assert!(matches!(
+        verify(&p, &none()),
+        Err(Broken::Missing {
+            seq: 6,
+            found: 999_999
+        })
+    ));
+}
+
+/// Verifying and reading a store leave its file and its WAL as they were: evidence is not
+/// rewritten by the act of checking it.
+#[test]
+fn verifying_a_store_does_not_write_it() {
+    let dir = std::env::temp_dir().join(format!("gs-store-{}-readonly", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("tmp dir");
+    let p = dir.join("record.db");
+    let mut s = Store::create(&p).expect("created");
+    s.append((1..=50).map(|n| ("engine", n, format!("{{\"n\":{n}}}"))))
+        .expect("appended");
+    // The node killed: its last commits only in the WAL. (A copy, so that no connection of
+    // this process is open on it: SQLite folds the WAL in when the last one closes.)
+    std::mem::forget(s);
+    let copy = dir.join("killed.db");
+    std::fs::copy(&p, &copy).expect("copy");
+    std::fs::copy(
+        format!("{}-wal", p.display()),
+        format!("{}-wal", copy.display()),
+    )
+    .expect("copy wal");
+    std::fs::copy(store::key_path(&p), store::key_path(&copy)).expect("copy key");
+    let (p, wal) = (
+        copy.clone(),
+        PathBuf::from(format!("{}-wal", copy.display())),
+    );
+    let before = (
+        std::fs::read(&p).expect("db"),
+        std::fs::read(&wal).expect("wal"),
+    );
+    assert!(!before.1.is_empty());
+    assert_eq!(verify(&p, &none()).expect("verifies").entries, 50);
+    let all = Store::read(&p)
+        .expect("reads")
+        .entries(None)
+        .expect("entries");
+    assert_eq!(all.len(), 50);
+    let after = (
+        std::fs::read(&p).expect("db"),
+        std::fs::read(&wal).expect("wal"),
+    );
+    assert!(before == after, "the store was written by reading it");
+}
