@@ -17,6 +17,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use tbcspn::Config;
 
+/// mimalloc, chosen by measurement: the verifier on two threads went from 0.81 to 1.27–1.37 M
+/// states/s with it (glibc's arenas contend when both threads clone states; docs/verify.md),
+/// and one thread from 0.59 to 0.71–0.77 M.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "gswarm",

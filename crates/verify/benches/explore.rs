@@ -2,13 +2,19 @@
 //! 1, 2 and 4 concurrent targets (a tight formation: the copies are interchangeable),
 //! explored with every reduction and with none, on one thread and on two. Prints the table of
 //! states explored, then times explorations with criterion (the unreduced run is the
-//! baseline of the reduced one, one thread the baseline of two, in the same process).
+//! baseline of the reduced one, one thread the baseline of two, in the same process), and the
+//! unreduced shipped space as states per second.
 //!
 //!   cargo bench -p verify --bench explore
 
 use criterion::{criterion_group, Criterion};
 use std::time::Instant;
 use verify::Reduction;
+
+/// The allocator `gswarm` runs with (see crates/gswarm/src/main.rs), so that the figures are
+/// the binary's.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 const STATES_MAX: u64 = 3_000_000;
 
@@ -142,6 +148,19 @@ fn bench(c: &mut Criterion) {
     g.bench_function("shipped space, all reductions, 2 threads", |b| {
         b.iter(|| explore_on(&spec, &coastal, Reduction::ALL, 2))
     });
+    g.finish();
+    // States per second on the coastal space as criterion counts them (issue 18's goal): the
+    // unreduced exploration, whose every state is explored, on one thread and on two.
+    let states = explore_on(&spec, &coastal, Reduction::NONE, 1).stats.states;
+    let mut g = c.benchmark_group("states_per_s");
+    g.sample_size(10);
+    g.throughput(criterion::Throughput::Elements(states));
+    for threads in [1, 2] {
+        g.bench_function(
+            format!("shipped space, no reduction, {threads} thread(s)"),
+            |b| b.iter(|| explore_on(&spec, &coastal, Reduction::NONE, threads)),
+        );
+    }
     g.finish();
 }
 

@@ -31,13 +31,14 @@
 //! that differ only in token ids: both are sound for the properties of `props`, which read
 //! labels, payload fields and times, never ids or tags.
 
+use crate::fxmap::FxMap;
 use crate::props::{Mode, Moment, Property};
 use crate::space::Space;
 use crate::timing::Grid;
 use netspec::NetSpec;
 use serde::Serialize;
 use std::collections::hash_map::DefaultHasher;
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::{BTreeMap, HashSet};
 use std::hash::{Hash, Hasher};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -124,12 +125,12 @@ struct Node {
 /// properties have been met.
 #[derive(Clone, Debug, Default)]
 pub struct Track {
-    seen: HashMap<TokenId, Arc<Token>>,
-    digest: HashMap<TokenId, u64>,
+    seen: FxMap<TokenId, Arc<Token>>,
+    digest: FxMap<TokenId, u64>,
     /// The live tokens of each place, kept as events come (issue 18: rebuilding the whole
     /// set for every event made a pumping move quadratic, and `--states-max` never took
     /// effect).
-    live: HashMap<Arc<str>, BTreeMap<TokenId, Arc<Token>>>,
+    live: FxMap<Arc<str>, BTreeMap<TokenId, Arc<Token>>>,
     pub reached: Vec<bool>,
     /// Labels produced by firings on the path so far (the path's outcome).
     pub produced: std::collections::BTreeSet<Arc<str>>,

@@ -14,6 +14,7 @@
 //! from the input space.
 
 pub mod explore;
+mod fxmap;
 pub mod model_authority;
 pub mod mutants;
 pub mod props;

@@ -46,7 +46,6 @@
 use crate::space::Space;
 use crate::VerifyError;
 use netspec::NetSpec;
-use std::collections::HashMap;
 use std::sync::Arc;
 use tbcspn::{Span, Time, Token, TokenId, Value, WindowRule};
 
@@ -162,12 +161,15 @@ pub struct Moment<'a> {
     /// named engine bound (`steps_max`, a search budget).
     pub dropped_full: bool,
     /// Live tokens after the event, by place.
-    pub live: &'a HashMap<Arc<str>, std::collections::BTreeMap<TokenId, Arc<Token>>>,
+    pub live: &'a crate::fxmap::FxMap<Arc<str>, std::collections::BTreeMap<TokenId, Arc<Token>>>,
     /// Every token seen on the path, for provenance.
-    pub seen: &'a HashMap<TokenId, Arc<Token>>,
+    pub seen: &'a crate::fxmap::FxMap<TokenId, Arc<Token>>,
 }
 
-fn ancestors<'a>(t: &Token, seen: &'a HashMap<TokenId, Arc<Token>>) -> Vec<&'a Arc<Token>> {
+fn ancestors<'a>(
+    t: &Token,
+    seen: &'a crate::fxmap::FxMap<TokenId, Arc<Token>>,
+) -> Vec<&'a Arc<Token>> {
     let mut out = Vec::new();
     let mut stack: Vec<TokenId> = t.provenance().to_vec();
     let mut visited = std::collections::HashSet::new();
