@@ -124,45 +124,35 @@ fn acked() -> node::Deliver {
     Box::new(|_, _, _| true)
 }
 
+/// A node of the case study's net and registry whose deliveries all succeed.
+fn coastal_node(path: &Path) -> Result<(Node, node::Recovery), NodeError> {
+    start(
+        path,
+        "nets/coastal.toml",
+        scenario::COASTAL_NET,
+        scenario::REGISTRY,
+        acked(),
+    )
+}
+
 #[test]
 fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
     let d = dir("resume");
     let input = lines(nominal());
     let whole = d.join("whole.db");
-    let (mut n, _) = start(
-        &whole,
-        "nets/coastal.toml",
-        scenario::COASTAL_NET,
-        scenario::REGISTRY,
-        acked(),
-    )
-    .expect("node");
+    let (mut n, _) = coastal_node(&whole).expect("node");
     for l in &input {
         n.feed(l).expect("fed");
     }
     drop(n);
     let cut = d.join("cut.db");
-    let (mut n, rec) = start(
-        &cut,
-        "nets/coastal.toml",
-        scenario::COASTAL_NET,
-        scenario::REGISTRY,
-        acked(),
-    )
-    .expect("node");
+    let (mut n, rec) = coastal_node(&cut).expect("node");
     assert_eq!(rec.inputs, 0);
     for l in &input[..3] {
         n.feed(l).expect("fed");
     }
     drop(n);
-    let (mut n, rec) = start(
-        &cut,
-        "nets/coastal.toml",
-        scenario::COASTAL_NET,
-        scenario::REGISTRY,
-        acked(),
-    )
-    .expect("restarts");
+    let (mut n, rec) = coastal_node(&cut).expect("restarts");
     assert_eq!(rec.inputs, 3);
     for l in &input[rec.inputs as usize..] {
         n.feed(l).expect("fed");
@@ -224,14 +214,7 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
     assert_eq!((count(&db, kind::DISPATCH), count(&db, kind::ACK)), (1, 1));
     // The authorisation presented again after the restart: refused (its threat went into the
     // mission it released), recorded, and no second mission.
-    let (mut n, _) = start(
-        &db,
-        "nets/coastal.toml",
-        scenario::COASTAL_NET,
-        scenario::REGISTRY,
-        acked(),
-    )
-    .expect("restarts");
+    let (mut n, _) = coastal_node(&db).expect("restarts");
     let auth = lines(nominal())
         .into_iter()
         .find(|l| l.contains("\"Authorisation\""))
@@ -451,13 +434,7 @@ fn a_rechained_store_is_refused_and_replay_checks_dispatches() {
     })
     .expect("renumbered");
     store::forgery::rechain(&db, dispatch).expect("rechained");
-    match start(
-        &db,
-        "nets/coastal.toml",
-        scenario::COASTAL_NET,
-        scenario::REGISTRY,
-        acked(),
-    ) {
+    match coastal_node(&db) {
         Err(NodeError::Broken(why)) => {
             assert!(
                 why.contains(&format!("entry {dispatch} was not written by this store")),
@@ -507,14 +484,7 @@ fn a_registry_change_is_recorded_and_replayed_where_it_stands() {
         .position(|l| l.contains("\"Authorisation\""))
         .expect("a decision");
     let (sensors, decisions) = input.split_at(k);
-    let (mut n, _) = start(
-        &db,
-        "nets/coastal.toml",
-        scenario::COASTAL_NET,
-        scenario::REGISTRY,
-        acked(),
-    )
-    .expect("node");
+    let (mut n, _) = coastal_node(&db).expect("node");
     for l in sensors {
         n.feed(l).expect("fed");
     }
@@ -591,14 +561,7 @@ fn an_oversized_input_line_is_refused_and_the_node_goes_on() {
     let d = dir("oversized");
     let db = d.join("run.db");
     let input = lines(nominal());
-    let (mut n, _) = start(
-        &db,
-        "nets/coastal.toml",
-        scenario::COASTAL_NET,
-        scenario::REGISTRY,
-        acked(),
-    )
-    .expect("node");
+    let (mut n, _) = coastal_node(&db).expect("node");
     let huge = format!(
         "{{\"at\":40.0,\"token\":{{\"label\":\"RadarTrack\",\"topics\":[\"sensor/radar\"],\"payload\":{{\"track_id\":\"{}\"}}}}}}",
         "\\\"".repeat(9 << 19)
@@ -625,14 +588,7 @@ fn an_oversized_input_line_is_refused_and_the_node_goes_on() {
     assert!(refused[0].len() < 1_000, "the line itself is not kept");
     replay(&Store::read(&db).expect("open")).expect("replays");
     // And a restart goes on from after it.
-    let (_, rec) = start(
-        &db,
-        "nets/coastal.toml",
-        scenario::COASTAL_NET,
-        scenario::REGISTRY,
-        acked(),
-    )
-    .expect("restarts");
+    let (_, rec) = coastal_node(&db).expect("restarts");
     assert_eq!(rec.inputs as usize, input.len() + 1);
 }
 
@@ -646,17 +602,7 @@ fn a_store_rolled_back_and_grown_again_does_not_match_its_checkpoints() {
     let d = dir("regrown");
     let db = d.join("run.db");
     let input = lines(nominal());
-    let node = |db: &Path| {
-        start(
-            db,
-            "nets/coastal.toml",
-            scenario::COASTAL_NET,
-            scenario::REGISTRY,
-            acked(),
-        )
-        .expect("node")
-        .0
-    };
+    let node = |db: &Path| coastal_node(db).expect("node").0;
     let mut n = node(&db);
     for l in &input[..3] {
         n.feed(l).expect("fed");

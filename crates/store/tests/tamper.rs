@@ -6,13 +6,10 @@ use store::forgery::rewrite;
 use store::{verify, Anchors, Broken, SignedHead, Store, StoreError};
 
 fn fresh(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("gs-store-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("tmp dir");
-    let path = dir.join("record.db");
+    let path = blank(name);
     let mut s = Store::create(&path).expect("created");
     // Kept "elsewhere": one signed head per commit, as `gswarm node --checkpoints` writes.
-    s.checkpoint_to(&dir.join("checkpoints"))
+    s.checkpoint_to(&path.with_file_name("checkpoints"))
         .expect("checkpoints");
     for batch in 0..4 {
         let entries: Vec<(&str, i64, String)> = (0..5)
@@ -29,6 +26,14 @@ fn fresh(name: &str) -> PathBuf {
     }
     assert_eq!(s.head().0, 20);
     path
+}
+
+/// Where a store can be made: `record.db` in a new, empty directory.
+fn blank(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gs-store-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("tmp dir");
+    dir.join("record.db")
 }
 
 fn none() -> Anchors {
@@ -616,10 +621,7 @@ fn entries_are_read_one_block_at_a_time_and_a_callers_error_stops_them() {
 /// next commits (which reuse the packer and its buffers) are sound too.
 #[test]
 fn a_commit_of_many_blocks_reads_back_in_order_and_names_an_edit() {
-    let dir = std::env::temp_dir().join(format!("gs-store-{}-many", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("tmp dir");
-    let p = dir.join("record.db");
+    let p = blank("many");
     let mut s = Store::create(&p).expect("created");
     let body = |n: u64| {
         format!(
@@ -661,10 +663,7 @@ fn a_commit_of_many_blocks_reads_back_in_order_and_names_an_edit() {
 /// deleted store's WAL, journal or key (with no creation under way) is there.
 #[test]
 fn creating_over_a_deleted_stores_files_is_refused_and_keeps_its_key() {
-    let dir = std::env::temp_dir().join(format!("gs-store-{}-leftovers", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("tmp dir");
-    let p = dir.join("record.db");
+    let p = blank("leftovers");
     let mut s = Store::create(&p).expect("created");
     s.append([("engine", 1, "{\"n\":1}")]).expect("appended");
     // Killed with its last commit only in the WAL: the handle is leaked, not closed.
@@ -692,10 +691,7 @@ fn creating_over_a_deleted_stores_files_is_refused_and_keeps_its_key() {
 /// commit would write a block no reader can open.
 #[test]
 fn an_entry_whose_kind_and_body_together_are_too_large_is_refused() {
-    let dir = std::env::temp_dir().join(format!("gs-store-{}-kindbody", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("tmp dir");
-    let p = dir.join("record.db");
+    let p = blank("kindbody");
     let mut s = Store::create(&p).expect("created");
     let kind = "k".repeat(70_000);
     let body = "b".repeat((16 << 20) - 10);
@@ -725,17 +721,14 @@ fn an_entry_renumbered_past_the_head_is_named_at_its_place() {
 /// rewritten by the act of checking it.
 #[test]
 fn verifying_a_store_does_not_write_it() {
-    let dir = std::env::temp_dir().join(format!("gs-store-{}-readonly", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("tmp dir");
-    let p = dir.join("record.db");
+    let p = blank("readonly");
     let mut s = Store::create(&p).expect("created");
     s.append((1..=50).map(|n| ("engine", n, format!("{{\"n\":{n}}}"))))
         .expect("appended");
     // The node killed: its last commits only in the WAL. (A copy, so that no connection of
     // this process is open on it: SQLite folds the WAL in when the last one closes.)
     std::mem::forget(s);
-    let copy = dir.join("killed.db");
+    let copy = p.with_file_name("killed.db");
     std::fs::copy(&p, &copy).expect("copy");
     std::fs::copy(
         format!("{}-wal", p.display()),
