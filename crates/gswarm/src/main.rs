@@ -1598,7 +1598,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
     let mut fed = events.lines();
     for (k, want) in recorded.iter().enumerate() {
         match fed.next() {
-            Some(got) if got == want => {}
+            Some(got) if want.is(got) => {}
             Some(_) => bail!(
                 "{}: line {} differs from the input {} this store recorded; a restarted node is fed the feed it was fed, then what follows",
                 feed.display(),

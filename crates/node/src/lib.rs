@@ -68,15 +68,40 @@ pub mod kind {
 /// that one line can never stop a commit (and with it a mission's acknowledgement) for good.
 pub const MAX_INPUT_BYTES: usize = 1 << 20;
 
-/// Why `text` is too long to take, if it is.
+/// Why `text` is too long to take, if it is: its length, digest and opening, which is all a
+/// store keeps of it (and all a restarted node needs to know the feed's line again).
 fn oversized(text: &str) -> Option<String> {
     (text.len() > MAX_INPUT_BYTES).then(|| {
+        let digest: String = blake3::hash(text.as_bytes()).as_bytes()[..16]
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
         format!(
-            "an input line of {} bytes, more than a node takes ({MAX_INPUT_BYTES}); it began {:?}",
+            "an input line of {} bytes (BLAKE3 {digest}…), more than a node takes ({MAX_INPUT_BYTES}); it began {:?}",
             text.len(),
             text.chars().take(80).collect::<String>()
         )
     })
+}
+
+/// An input line as its store recorded it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Recorded {
+    /// The line itself.
+    Text(String),
+    /// A line too long to keep, by the reason it was refused for (its length and digest).
+    Oversized(String),
+}
+
+impl Recorded {
+    /// Whether `line` is the line recorded (a restarted node checks that its feed begins with
+    /// what it was fed).
+    pub fn is(&self, line: &str) -> bool {
+        match self {
+            Recorded::Text(t) => t == line,
+            Recorded::Oversized(why) => oversized(line).is_some_and(|w| why.ends_with(&w)),
+        }
+    }
 }
 
 /// What [`Node::record_world`] records.
@@ -592,7 +617,10 @@ pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
             }
             kind::START => {
                 let v = body_json(e)?;
-                if v["nonce"].as_str().is_none() || v["after_input"].as_u64() != Some(inputs) {
+                if v["nonce"].as_str().is_none() {
+                    return Err(bad(e.seq, &"a start entry without its nonce"));
+                }
+                if v["after_input"].as_u64() != Some(inputs) {
                     return Err(bad(
                         e.seq,
                         &format!("a start entry that does not follow input {inputs}"),
@@ -986,19 +1014,25 @@ impl Node {
 
     /// The input lines this node's store recorded, in order: what a restarted feed must begin
     /// with (a driver that skips what was recorded checks that it is the same feed).
-    pub fn recorded_inputs(&self) -> Result<Vec<String>, NodeError> {
+    pub fn recorded_inputs(&self) -> Result<Vec<Recorded>, NodeError> {
         self.writer.wait().map_err(NodeError::Writer)?;
         Store::read(&self.path)?
             .entries(Some(kind::INPUT))?
             .into_iter()
             .map(|e| {
-                serde_json::from_str::<serde_json::Value>(&e.body)
-                    .ok()
-                    .and_then(|v| v["text"].as_str().map(str::to_string))
-                    .ok_or(NodeError::BadEntry {
+                let v = serde_json::from_str::<serde_json::Value>(&e.body).ok();
+                let text = v.as_ref().and_then(|v| v["text"].as_str());
+                let refused = v.as_ref().and_then(|v| v["refused"].as_str());
+                match (text, refused) {
+                    (Some(""), Some(why)) if why.contains("more than a node takes") => {
+                        Ok(Recorded::Oversized(why.to_string()))
+                    }
+                    (Some(t), _) => Ok(Recorded::Text(t.to_string())),
+                    _ => Err(NodeError::BadEntry {
                         seq: e.seq,
                         why: "an input entry without its text".into(),
-                    })
+                    }),
+                }
             })
             .collect()
     }

@@ -587,9 +587,15 @@ fn an_oversized_input_line_is_refused_and_the_node_goes_on() {
     assert_eq!(refused.len(), 1);
     assert!(refused[0].len() < 1_000, "the line itself is not kept");
     replay(&Store::read(&db).expect("open")).expect("replays");
-    // And a restart goes on from after it.
-    let (_, rec) = coastal_node(&db).expect("restarts");
+    // And a restart goes on from after it, knowing the feed's line again by its length and
+    // digest (outside testing: the feed's check compared it with the empty text recorded, and
+    // refused every restart).
+    let (n, rec) = coastal_node(&db).expect("restarts");
     assert_eq!(rec.inputs as usize, input.len() + 1);
+    let recorded = n.recorded_inputs().expect("recorded");
+    assert!(recorded[4].is(&huge));
+    assert!(!recorded[4].is(&huge.replacen("40.0", "41.0", 1)));
+    assert!(recorded[3].is(&input[3]) && !recorded[3].is(&input[4]));
 }
 
 /// Outside testing (issue 17): a store rolled back (its WAL deleted while the node was

@@ -461,27 +461,41 @@ impl Store {
         }
         let staging = path.with_file_name(format!(".{name}.creating"));
         let staging_key = path.with_file_name(format!(".{name}.key.creating"));
-        // A key beside no store is what a creation killed between moving the key into place
-        // and linking the store leaves, with its staging file still there; without that file,
-        // the store was deleted and the key is its only way back.
-        let mut leftovers: Vec<PathBuf> = ["-wal", "-journal"]
-            .iter()
-            .map(|x| PathBuf::from(format!("{}{x}", path.display())))
-            .filter(|p| p.exists())
-            .collect();
-        if key_path(path).exists() && !staging.exists() {
-            leftovers.push(key_path(path));
-        }
-        if !leftovers.is_empty() {
-            return Err(StoreError::Leftovers(leftovers));
-        }
         let clear = |p: &Path| {
             for suffix in ["", "-wal", "-shm", "-journal"] {
                 let f = PathBuf::from(format!("{}{suffix}", p.display()));
                 let _ = std::fs::remove_file(f);
             }
         };
-        // What a creation killed before its link left behind.
+        // A deleted store's WAL or journal (SQLite would replay it into the new file). An
+        // empty WAL, which any reader leaves, holds nothing.
+        let mut leftovers: Vec<PathBuf> = ["-wal", "-journal"]
+            .iter()
+            .map(|x| PathBuf::from(format!("{}{x}", path.display())))
+            .filter(|p| std::fs::symlink_metadata(p).is_ok_and(|m| !m.is_file() || m.len() > 0))
+            .collect();
+        // A key beside no store: either a creation killed between moving its key into place
+        // and linking its store, which left its staging store (complete, at its genesis, and
+        // made for that very key), and is finished now; or a store deleted, whose key is its
+        // only way back and is never replaced (outside testing: a planted staging file
+        // made creation overwrite it).
+        let key_at = key_path(path);
+        if std::fs::symlink_metadata(&key_at).is_ok() {
+            if leftovers.is_empty() && Store::unfinished(&staging, path) {
+                std::fs::hard_link(&staging, path)
+                    .map_err(|e| io(&format!("linking {}", path.display()), e))?;
+                clear(&staging);
+                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
+                }
+                return Store::open(path);
+            }
+            leftovers.push(key_at.clone());
+        }
+        if !leftovers.is_empty() {
+            return Err(StoreError::Leftovers(leftovers));
+        }
+        // What a creation killed before its key moved left behind.
         clear(&staging);
         let key = new_key()?;
         write_key(&staging_key, &key)?;
@@ -508,11 +522,18 @@ impl Store {
         std::fs::File::open(&staging)
             .and_then(|f| f.sync_all())
             .map_err(|e| io("syncing the new store", e))?;
-        // The key goes into place before the store does: a store at `path` always has it.
-        // A key left without a store (a kill between the two) is replaced by the next creation.
-        std::fs::rename(&staging_key, key_path(path))
+        // The key goes into place before the store does: a store at `path` always has it. A
+        // link, not a rename: it never replaces a key that appeared meanwhile. A kill between
+        // the two leaves the key and the staging store, which the next creation finishes.
+        std::fs::hard_link(&staging_key, &key_at)
             .map_err(|e| io("moving the store's key into place", e))?;
+        let _ = std::fs::remove_file(&staging_key);
         let linked = std::fs::hard_link(&staging, path);
+        if linked.is_err() {
+            // Something took the path meanwhile: the key just placed is this creation's own,
+            // for a store that never came to be, and goes with it.
+            let _ = std::fs::remove_file(&key_at);
+        }
         clear(&staging);
         match linked {
             Ok(()) => {}
@@ -525,6 +546,21 @@ impl Store {
             let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
         }
         Store::open(path)
+    }
+
+    /// Whether `staging` is the store a creation of `path` made and was killed before linking:
+    /// a complete store, at its genesis, whose key is the one now beside `path`.
+    fn unfinished(staging: &Path, path: &Path) -> bool {
+        let Ok(m) = std::fs::symlink_metadata(staging) else {
+            return false;
+        };
+        if !m.is_file() {
+            return false;
+        }
+        match Store::read(staging) {
+            Ok(s) => s.seq == 0 && read_key(path, &s.store_key).is_ok(),
+            Err(_) => false,
+        }
     }
 
     /// Opens an existing store at its recorded head, to write: its key must be beside it,
@@ -551,6 +587,7 @@ impl Store {
                 path.display()
             )));
         }
+        no_journal(path).map_err(StoreError::NotAStore)?;
         let writer = flags.contains(OpenFlags::SQLITE_OPEN_READ_WRITE);
         let conn = if writer {
             Connection::open_with_flags(path, flags)?
@@ -746,6 +783,21 @@ fn for_each_block<E: From<rusqlite::Error>>(
 /// (nothing is written through it), because a store whose writer was killed has a WAL that
 /// SQLite must recover before anything can be read, which a read-only connection cannot do
 /// ("attempt to write a readonly database"); read-only where it may not (an auditor's copy).
+/// A store is a WAL database: a rollback journal beside it is none of its own, and SQLite
+/// would play it back into the file on open (outside testing: a planted journal made
+/// `audit verify` rewrite the store it checked, and delete the journal). It is refused, by
+/// every open, before SQLite sees the file.
+fn no_journal(path: &Path) -> Result<(), String> {
+    let j = PathBuf::from(format!("{}-journal", path.display()));
+    match std::fs::symlink_metadata(&j) {
+        Ok(m) if !m.is_file() || m.len() > 0 => Err(format!(
+            "a rollback journal lies beside the store ({}), which no store writes: refused rather than played back into it",
+            j.display()
+        )),
+        _ => Ok(()),
+    }
+}
+
 fn reader(path: &Path) -> Result<Connection, rusqlite::Error> {
     match Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_WRITE) {
         Ok(c) => {
@@ -965,6 +1017,7 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
     if !path.exists() {
         return Err(unreadable(&format!("{} does not exist", path.display())));
     }
+    no_journal(path).map_err(|e| unreadable(&e))?;
     let conn = reader(path).map_err(|e| unreadable(&e))?;
     // One read transaction for the head and the blocks: a store a live node is appending to
     // is verified as of one commit, never as a head from one and blocks from the next.

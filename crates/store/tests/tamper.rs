@@ -757,3 +757,53 @@ fn verifying_a_store_does_not_write_it() {
     );
     assert!(before == after, "the store was written by reading it");
 }
+
+/// Outside testing, second round (issue 17): a planted (empty) staging file beside a deleted
+/// store's key made creation take the key for one it could replace; a path taken between the
+/// check and the link left the new key behind, refused ever after. Neither happens now.
+#[test]
+fn a_planted_staging_file_or_a_taken_path_never_costs_a_key() {
+    let p = blank("staging");
+    let mut s = Store::create(&p).expect("created");
+    s.append([("engine", 1, "{\"n\":1}")]).expect("appended");
+    drop(s);
+    let key = std::fs::read(store::key_path(&p)).expect("key");
+    std::fs::remove_file(&p).expect("store deleted");
+    let _ = std::fs::remove_file(format!("{}-wal", p.display()));
+    let _ = std::fs::remove_file(format!("{}-shm", p.display()));
+    std::fs::write(p.with_file_name(".record.db.creating"), b"").expect("planted");
+    assert!(matches!(Store::create(&p), Err(StoreError::Leftovers(_))));
+    assert_eq!(
+        std::fs::read(store::key_path(&p)).expect("key"),
+        key,
+        "the key is kept"
+    );
+    // A path taken after the check (a dangling symlink: `exists` says no, the link fails).
+    let q = blank("taken");
+    std::os::unix::fs::symlink(q.with_file_name("nowhere.db"), &q).expect("symlink");
+    assert!(Store::create(&q).is_err());
+    assert!(
+        !store::key_path(&q).exists(),
+        "no key left for a store never made"
+    );
+    std::fs::remove_file(&q).expect("symlink removed");
+    Store::create(&q).expect("then it creates");
+}
+
+/// A rollback journal beside a store is none of its own: every open refuses it before
+/// SQLite would play it back into the file.
+#[test]
+fn a_planted_rollback_journal_is_refused_and_not_played_back() {
+    let p = fresh("journal");
+    sql(&p, "PRAGMA wal_checkpoint(TRUNCATE)");
+    let journal = PathBuf::from(format!("{}-journal", p.display()));
+    std::fs::write(&journal, vec![0xd9u8; 4096]).expect("planted");
+    let before = std::fs::read(&p).expect("db");
+    assert!(verify(&p, &none()).is_err());
+    assert!(Store::read(&p).is_err());
+    assert!(Store::open(&p).is_err());
+    assert_eq!(std::fs::read(&p).expect("db"), before);
+    assert!(journal.exists(), "the evidence stays");
+    std::fs::remove_file(&journal).expect("removed");
+    assert_eq!(verify(&p, &none()).expect("verifies").entries, 20);
+}
