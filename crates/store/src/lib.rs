@@ -516,8 +516,11 @@ impl Store {
                 params![FORMAT, hex(&store_key), hex(&g), hex(&sig.to_bytes())],
             )?;
             tx.commit()?;
-            // Everything into the main file, so that it alone is the store.
-            conn.pragma_update(None, "journal_mode", "DELETE")?;
+            // Everything into the main file, so that it alone is the store. It stays a WAL
+            // database: switching it to a rollback journal here made the first open switch it
+            // back, through a journal that a kill at that moment left beside the store (and
+            // every open refuses a journal: see `no_journal`).
+            conn.query_row("PRAGMA wal_checkpoint(TRUNCATE)", [], |_| Ok(()))?;
         }
         std::fs::File::open(&staging)
             .and_then(|f| f.sync_all())
@@ -783,8 +786,9 @@ fn for_each_block<E: From<rusqlite::Error>>(
 /// (nothing is written through it), because a store whose writer was killed has a WAL that
 /// SQLite must recover before anything can be read, which a read-only connection cannot do
 /// ("attempt to write a readonly database"); read-only where it may not (an auditor's copy).
-/// A store is a WAL database: a rollback journal beside it is none of its own, and SQLite
-/// would play it back into the file on open (outside testing: a planted journal made
+/// A store is a WAL database from its creation on: a rollback journal beside it is none of
+/// its own (stores made before 2026-12-22 were switched to WAL by their first open, through
+/// one), and SQLite would play it back into the file on open (outside testing: a planted journal made
 /// `audit verify` rewrite the store it checked, and delete the journal). It is refused, by
 /// every open, before SQLite sees the file.
 fn no_journal(path: &Path) -> Result<(), String> {

@@ -109,7 +109,10 @@ impl Value {
     /// Builds a value from JSON. Numbers without a fraction become `Int`; an object with the
     /// single key `"$pos"` holding `[e_m, n_m, u_m]` becomes a `Pos`. Errors name the path.
     pub fn from_json(j: &serde_json::Value) -> Result<Value, String> {
-        from_json_at(j, "$")
+        from_json_in(j).map_err(|(mut path, why)| {
+            path.reverse();
+            format!("${}: {why}", path.concat())
+        })
     }
 
     /// Whether this value fits a schema kind; an `Int` fits a `double` field.
@@ -118,7 +121,12 @@ impl Value {
     }
 }
 
-fn from_json_at(j: &serde_json::Value, path: &str) -> Result<Value, String> {
+/// Where a value failed (innermost segment first) and why. The path is built only on the way
+/// out of a failure: built for every element (outside testing), a 1 MiB line of one long key
+/// over a long array copied the key once an element, about 8 s of CPU.
+type Failed = (Vec<String>, String);
+
+fn from_json_in(j: &serde_json::Value) -> Result<Value, Failed> {
     use serde_json::Value as J;
     Ok(match j {
         J::Null => Value::Null,
@@ -129,7 +137,7 @@ fn from_json_at(j: &serde_json::Value, path: &str) -> Result<Value, String> {
             } else {
                 match n.as_f64() {
                     Some(f) if f.is_finite() => Value::Float(f),
-                    _ => return Err(format!("{path}: number out of range")),
+                    _ => return Err((Vec::new(), "number out of range".into())),
                 }
             }
         }
@@ -137,22 +145,29 @@ fn from_json_at(j: &serde_json::Value, path: &str) -> Result<Value, String> {
         J::Array(a) => {
             let mut out = Vec::with_capacity(a.len());
             for (i, v) in a.iter().enumerate() {
-                out.push(from_json_at(v, &format!("{path}[{i}]"))?);
+                out.push(from_json_in(v).map_err(|(mut p, why)| {
+                    p.push(format!("[{i}]"));
+                    (p, why)
+                })?);
             }
             Value::List(out.into())
         }
         J::Object(o) => {
             if let (1, Some(p)) = (o.len(), o.get("$pos")) {
                 return pos_from_json(p).ok_or_else(|| {
-                    format!("{path}: \"$pos\" must be [e_m, n_m, u_m] of finite numbers")
+                    (
+                        Vec::new(),
+                        "\"$pos\" must be [e_m, n_m, u_m] of finite numbers".into(),
+                    )
                 });
             }
             let mut m = BTreeMap::new();
             for (k, v) in o {
-                m.insert(
-                    Arc::from(k.as_str()),
-                    from_json_at(v, &format!("{path}.{k}"))?,
-                );
+                let v = from_json_in(v).map_err(|(mut p, why)| {
+                    p.push(format!(".{k}"));
+                    (p, why)
+                })?;
+                m.insert(Arc::from(k.as_str()), v);
             }
             Value::Map(Arc::new(m))
         }
@@ -233,5 +248,26 @@ impl fmt::Display for Value {
                 write!(f, "}}")
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failure_is_located_and_a_long_key_over_a_long_array_is_read_once() {
+        let j: serde_json::Value =
+            serde_json::from_str(r#"{"a":[1,{"b":{"$pos":[1,2]}}]}"#).expect("json");
+        assert_eq!(
+            Value::from_json(&j).expect_err("bad pos"),
+            "$.a[1].b: \"$pos\" must be [e_m, n_m, u_m] of finite numbers"
+        );
+        // Outside testing: a path built for every element copied this key once an element
+        // (seconds of CPU for one input line); it is built only on a failure now.
+        let key = "k".repeat(500_000);
+        let j = serde_json::json!({ key.clone(): vec![0; 200_000] });
+        let v = Value::from_json(&j).expect("reads");
+        assert!(matches!(v, Value::Map(ref m) if m.get(key.as_str()).is_some()));
     }
 }
