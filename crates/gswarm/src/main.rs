@@ -1478,9 +1478,18 @@ fn explain(
     let mut x = node::explain::explain(&r, &entries, mission, trusted.as_ref())
         .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
     let followed = graft_sectors(&mut x.evidence, &sectors);
+    // An authorisation that does not verify is printed as such, and the command fails, as
+    // `audit verify` does: a script reading the exit code learns it too.
+    let unverified = || match x.unverified() {
+        0 => Ok(()),
+        n => Err(anyhow::anyhow!(
+            "{n} of the mission's {} authorisation(s) do not verify (see above)",
+            x.decisions.len()
+        )),
+    };
     if json {
         outln!("{}", serde_json::to_string_pretty(&x.to_json())?)?;
-        return Ok(());
+        return unverified();
     }
     outln!(
         "Mission {} ({}) at {:.3}s, from {}:",
@@ -1496,7 +1505,7 @@ fn explain(
         )?;
     }
     out!("{}", x.render())?;
-    Ok(())
+    unverified()
 }
 
 fn run_node(a: NodeArgs) -> Result<()> {

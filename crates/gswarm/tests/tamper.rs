@@ -286,7 +286,13 @@ fn an_attackers_registry_is_caught_swapped_back_or_not() {
         "{out}"
     );
     let (ok, out, err) = gswarm(&["explain", &dbs, "M-trk-17-9", "--registry", &trusted]);
-    assert!(ok, "{err}");
+    // The tree is printed, and the command fails: the authorisation does not verify against
+    // the registry the auditor trusts.
+    assert!(!ok, "{out}");
+    assert!(
+        err.contains("1 of the mission's 1 authorisation(s) do not verify"),
+        "{err}"
+    );
     assert!(
         out.contains("against the recorded registry, signature verifies"),
         "{out}"

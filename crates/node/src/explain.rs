@@ -392,6 +392,18 @@ impl Explanation {
     }
 
     /// The explanation as one JSON object.
+    /// The authorisations of the mission whose signature does not verify, against the
+    /// recorded registry or against the one the auditor trusts.
+    pub fn unverified(&self) -> usize {
+        self.decisions
+            .iter()
+            .filter(|d| {
+                !d.recorded.signature.verifies()
+                    || d.against_trusted.as_ref().is_some_and(|c| !c.verifies())
+            })
+            .count()
+    }
+
     pub fn to_json(&self) -> Json {
         let steps = |v: &[Step]| -> Vec<Json> {
             v.iter()
