@@ -391,7 +391,6 @@ impl Explanation {
         s
     }
 
-    /// The explanation as one JSON object.
     /// The authorisations of the mission whose signature does not verify, against the
     /// recorded registry or against the one the auditor trusts.
     pub fn unverified(&self) -> usize {
@@ -404,6 +403,7 @@ impl Explanation {
             .count()
     }
 
+    /// The explanation as one JSON object.
     pub fn to_json(&self) -> Json {
         let steps = |v: &[Step]| -> Vec<Json> {
             v.iter()

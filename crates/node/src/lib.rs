@@ -72,16 +72,20 @@ pub const MAX_INPUT_BYTES: usize = 1 << 20;
 /// store keeps of it (and all a restarted node needs to know the feed's line again).
 fn oversized(text: &str) -> Option<String> {
     (text.len() > MAX_INPUT_BYTES).then(|| {
-        let digest: String = blake3::hash(text.as_bytes()).as_bytes()[..16]
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect();
         format!(
-            "an input line of {} bytes (BLAKE3 {digest}…), more than a node takes ({MAX_INPUT_BYTES}); it began {:?}",
+            "an input line of {} bytes (BLAKE3 {}…), {OVERSIZED} ({MAX_INPUT_BYTES}); it began {:?}",
             text.len(),
+            hex(&blake3::hash(text.as_bytes()).as_bytes()[..16]),
             text.chars().take(80).collect::<String>()
         )
     })
+}
+
+/// What every oversized line's refusal says, by which a restarted node knows it.
+const OVERSIZED: &str = "more than a node takes";
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
 }
 
 /// An input line as its store recorded it.
@@ -805,10 +809,7 @@ fn new_deployment() -> Result<Deployment, NodeError> {
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_micros() as i64);
     Ok(Deployment::new(
-        &format!(
-            "deployment/{}",
-            b.iter().map(|x| format!("{x:02x}")).collect::<String>()
-        ),
+        &format!("deployment/{}", hex(&b)),
         Utc(now),
     ))
 }
@@ -944,7 +945,7 @@ impl Node {
             kind::START,
             engine.now().0,
             json!({
-                "nonce": nonce.iter().map(|x| format!("{x:02x}")).collect::<String>(),
+                "nonce": hex(&nonce),
                 "after_input": resumed,
             })
             .to_string(),
@@ -1024,7 +1025,7 @@ impl Node {
                 let text = v.as_ref().and_then(|v| v["text"].as_str());
                 let refused = v.as_ref().and_then(|v| v["refused"].as_str());
                 match (text, refused) {
-                    (Some(""), Some(why)) if why.contains("more than a node takes") => {
+                    (Some(""), Some(why)) if why.contains(OVERSIZED) => {
                         Ok(Recorded::Oversized(why.to_string()))
                     }
                     (Some(t), _) => Ok(Recorded::Text(t.to_string())),
@@ -1075,7 +1076,7 @@ impl Node {
     /// together; then any mission it formed is dispatched. Returns the dispatched mission ids.
     pub fn feed(&mut self, text: &str) -> Result<Vec<String>, NodeError> {
         if let Some(why) = oversized(text) {
-            self.refuse(text, &why)?;
+            self.record_refused("", &why)?;
             return Ok(Vec::new());
         }
         let n = self.inputs + 1;
@@ -1153,16 +1154,15 @@ impl Node {
     /// it to the net: an input entry saying so and the engine's `input_rejected` event
     /// (replayed as such), and nothing else changes.
     pub fn refuse(&mut self, text: &str, reason: &str) -> Result<(), NodeError> {
-        let long;
-        let (text, reason) = match oversized(text) {
-            // The feed's own refusal already says so.
-            Some(why) if why == reason => ("", reason),
-            Some(why) => {
-                long = format!("{reason}; {why}");
-                ("", long.as_str())
-            }
-            None => (text, reason),
-        };
+        match oversized(text) {
+            // Kept by its length and digest only, as the feed keeps such a line.
+            Some(why) => self.record_refused("", &format!("{reason}; {why}")),
+            None => self.record_refused(text, reason),
+        }
+    }
+
+    /// Records `text` (what is kept of the line) as refused for `reason`.
+    fn record_refused(&mut self, text: &str, reason: &str) -> Result<(), NodeError> {
         let n = self.inputs + 1;
         let now = self.engine.now();
         let mut batch: Vec<(&str, i64, String)> =

@@ -181,7 +181,6 @@ fn chain<B: AsRef<str>>(
     buffers: &mut Buffers,
     mut put: impl FnMut(Vec<u8>) -> Result<(), StoreError>,
 ) -> Result<[u8; 32], StoreError> {
-    let stopped = || StoreError::Io("the store's packer stopped".into());
     let mut frames = std::mem::take(&mut buffers.frames);
     frames.clear();
     for (i, (kind, t_us, body)) in batch.iter().enumerate() {
@@ -200,22 +199,13 @@ fn chain<B: AsRef<str>>(
         };
         let spare = buffers.spare.pop().unwrap_or_default();
         if !p.send(std::mem::replace(&mut frames, spare)) {
-            return Err(stopped());
+            return Err(packer_stopped());
         }
-        while let Some((row, mut f)) = p.take(false) {
-            put(row)?;
-            f.clear();
-            buffers.spare.push(f);
-        }
+        drain(p, false, &mut buffers.spare, &mut put)?;
     }
     let last = (!frames.is_empty()).then(|| block::pack_block(&frames));
     if let Some(p) = buffers.packer.as_mut() {
-        while p.out > 0 {
-            let (row, mut f) = p.take(true).ok_or_else(stopped)?;
-            put(row)?;
-            f.clear();
-            buffers.spare.push(f);
-        }
+        drain(p, true, &mut buffers.spare, &mut put)?;
     }
     if let Some(row) = last {
         put(row)?;
@@ -224,6 +214,39 @@ fn chain<B: AsRef<str>>(
     buffers.frames = frames;
     buffers.spare.truncate(4);
     Ok(head)
+}
+
+/// Writes the blocks the packer has finished, in order, keeping their buffers for the next;
+/// with `all`, waits until it has finished every block it was given.
+fn drain(
+    p: &mut block::Packer,
+    all: bool,
+    spare: &mut Vec<Vec<u8>>,
+    put: &mut impl FnMut(Vec<u8>) -> Result<(), StoreError>,
+) -> Result<(), StoreError> {
+    while p.out > 0 {
+        match p.take(all) {
+            Some((row, mut f)) => {
+                put(row)?;
+                f.clear();
+                spare.push(f);
+            }
+            None if all => return Err(packer_stopped()),
+            None => break,
+        }
+    }
+    Ok(())
+}
+
+fn packer_stopped() -> StoreError {
+    StoreError::Io("the store's packer stopped".into())
+}
+
+/// Syncs the directory holding `path`, so that a link made in it survives a power cut.
+fn sync_dir(path: &Path) {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
+    }
 }
 
 /// What commits reuse: the block being framed, full blocks' buffers back from the packer, and
@@ -485,9 +508,7 @@ impl Store {
                 std::fs::hard_link(&staging, path)
                     .map_err(|e| io(&format!("linking {}", path.display()), e))?;
                 clear(&staging);
-                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                    let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
-                }
+                sync_dir(path);
                 return Store::open(path);
             }
             leftovers.push(key_at.clone());
@@ -545,9 +566,7 @@ impl Store {
             }
             Err(e) => return Err(io(&format!("linking {}", path.display()), e)),
         }
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
-        }
+        sync_dir(path);
         Store::open(path)
     }
 
