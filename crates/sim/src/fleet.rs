@@ -5,6 +5,13 @@
 //! task, loiters where it is for `LOITER_S`, then returns to base. When the link comes back it
 //! does not pick the old task up again: it only acts on instructions issued after it fell
 //! back — new task tokens.
+//!
+//! An interceptor's terminal phase is governed here, on the vehicle, because it is the last
+//! point where what is captured can differ from what was authorised: the seeker locks only a
+//! drone consistent with the authorised track (inside a gate around its predicted position,
+//! and alone there), and the capture is held while a cooperative Remote ID broadcaster is
+//! close to the locked object; a hold that does not clear aborts the task. Every lock, hold
+//! and abort is a [`Happening`], so the record says why a capture did or did not happen.
 
 use crate::condition::VehicleSpec;
 use crate::world::{Fate, Kind, World};
@@ -17,6 +24,21 @@ pub const LOITER_S: f64 = 30.0;
 pub const CAPTURE_RADIUS_M: f64 = 10.0;
 const SEEKER_RANGE_M: f64 = 300.0;
 const TASK_MAX_S: f64 = 400.0;
+/// The lock gate around the authorised track's predicted position: this much, plus
+/// `LOCK_GATE_GROWTH_MPS` for every second since the track was last measured (radar position
+/// error plus a manoeuvring target's drift), at most the seeker's range.
+pub const LOCK_GATE_M: f64 = 100.0;
+const LOCK_GATE_GROWTH_MPS: f64 = 10.0;
+/// A Remote ID broadcaster this close to the locked object holds the capture: the
+/// interceptor's receiver cannot tell which of two sources this close is broadcasting, so
+/// either could be the cooperative one.
+pub const RID_GUARD_M: f64 = 150.0;
+/// The interceptor's broadcast Remote ID receiver hears sources this far away.
+pub const RID_RX_RANGE_M: f64 = 1000.0;
+/// A hold that has not cleared after this long aborts the task.
+pub const HOLD_ABORT_S: f64 = 20.0;
+/// While held, the interceptor keeps this far from the locked object.
+const HOLD_STANDOFF_M: f64 = 60.0;
 
 /// A message from the coordination node to a vehicle.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -59,6 +81,11 @@ pub struct TaskState {
     pub cue_s: f64,
     pub goal: Option<Position>,
     pub started_s: f64,
+    /// The object the seeker has locked, if any (the simulator's id for it; the vehicle
+    /// knows it only as the object its seeker follows).
+    pub lock: Option<u32>,
+    /// Why the capture is held, and since when.
+    pub hold: Option<(f64, String)>,
 }
 
 /// A vehicle's report to the node, once a second.
@@ -71,6 +98,8 @@ pub struct Report {
     pub fallbacks: u32,
     /// The name of what it captured on its current or last task, once.
     pub captured: Option<(String, String)>,
+    /// The target of a task it aborted in its terminal phase, and why, once.
+    pub aborted: Option<(String, String)>,
 }
 
 /// Something a vehicle did that the record should show.
@@ -99,6 +128,7 @@ pub struct Vehicle {
     fell_back_at: Option<f64>,
     pub fallbacks: u32,
     captured: Option<(String, String)>,
+    aborted: Option<(String, String)>,
 }
 
 impl Vehicle {
@@ -117,6 +147,7 @@ impl Vehicle {
             fell_back_at: None,
             fallbacks: 0,
             captured: None,
+            aborted: None,
         }
     }
 
@@ -176,10 +207,13 @@ impl Vehicle {
                     cue_s: issued,
                     goal,
                     started_s: now,
+                    lock: None,
+                    hold: None,
                 });
                 self.mode = Mode::Tasked;
                 self.fell_back_at = None;
                 self.captured = None;
+                self.aborted = None;
                 out.push(self.happening(
                     now,
                     "task",
@@ -323,67 +357,7 @@ impl Vehicle {
             u_m: task.cue.u_m,
         };
         match task.role {
-            Role::Intercept => {
-                // Terminal guidance by the vehicle's own seeker: the nearest small UAV near
-                // the predicted target position, once it is within seeker range. At that
-                // range its classifier tells a drone from a bird, but not a hostile drone
-                // from a civilian one.
-                let drone = |k: Kind| matches!(k, Kind::Hostile | Kind::CivilianDrone);
-                let locked = world
-                    .active()
-                    .filter(|o| drone(o.kind))
-                    .filter(|o| o.pos.distance_m(&self.pos) <= SEEKER_RANGE_M)
-                    .filter(|o| o.pos.distance_m(&cue_now) <= SEEKER_RANGE_M)
-                    .min_by(|a, b| {
-                        a.pos
-                            .distance_m(&self.pos)
-                            .total_cmp(&b.pos.distance_m(&self.pos))
-                    })
-                    .map(|o| (o.id, o.pos, o.vel));
-                let aim = match locked {
-                    Some((_, p, v)) => {
-                        let tgo = p.distance_m(&self.pos) / self.speed_max();
-                        Position {
-                            e_m: p.e_m + v.0 * tgo,
-                            n_m: p.n_m + v.1 * tgo,
-                            u_m: p.u_m,
-                        }
-                    }
-                    None => {
-                        let tgo = (cue_now.distance_m(&self.pos) / self.speed_max()).min(30.0);
-                        Position {
-                            e_m: cue_now.e_m + task.cue_vel.0 * tgo,
-                            n_m: cue_now.n_m + task.cue_vel.1 * tgo,
-                            u_m: cue_now.u_m,
-                        }
-                    }
-                };
-                self.fly(aim, self.speed_max(), dt);
-                let hit = world
-                    .active()
-                    .filter(|o| drone(o.kind))
-                    .find(|o| o.pos.distance_m(&self.pos) <= CAPTURE_RADIUS_M)
-                    .map(|o| o.id);
-                if let Some(id) = hit {
-                    if let Some(o) = world.object_mut(id) {
-                        o.fate = Fate::Intercepted { t: now };
-                        let what = match o.kind {
-                            Kind::Hostile => "a hostile UAV",
-                            Kind::CivilianDrone => "a CIVILIAN drone",
-                            _ => "a non-drone object",
-                        };
-                        let name = o.name.clone();
-                        self.captured = Some((task.target.clone(), name.clone()));
-                        out.push(self.happening(
-                            now,
-                            "capture",
-                            format!("captured {what} ({name}) on {}", task.mission_id),
-                        ));
-                    }
-                    self.task = None;
-                    self.mode = Mode::Return;
-                }
-            }
+            Role::Intercept => self.terminal(now, dt, &task, cue_now, world, out),
             Role::EoShadow => {
                 let back = self.offset_towards(&cue_now, 150.0);
                 self.fly(
@@ -413,6 +387,174 @@ impl Vehicle {
         }
     }
 
+    /// An interceptor's pursuit and terminal phase. The seeker sees every small UAV within
+    /// its range (its classifier tells a drone from a bird, not a hostile drone from a
+    /// civilian one); it locks one only if it is the only drone inside the gate around the
+    /// authorised track's predicted position, keeps the lock only while the object stays in
+    /// that gate, and captures only the locked object, only while no cooperative Remote ID
+    /// broadcaster is within [`RID_GUARD_M`] of it.
+    fn terminal(
+        &mut self,
+        now: f64,
+        dt: f64,
+        task: &TaskState,
+        cue_now: Position,
+        world: &mut World,
+        out: &mut Vec<Happening>,
+    ) {
+        let track_age = (now - task.cue_s).max(0.0);
+        let gate = (LOCK_GATE_M + LOCK_GATE_GROWTH_MPS * track_age).min(SEEKER_RANGE_M);
+        let drone = |k: Kind| matches!(k, Kind::Hostile | Kind::CivilianDrone);
+        let seen: Vec<(u32, Position, (f64, f64))> = world
+            .active()
+            .filter(|o| drone(o.kind) && o.pos.distance_m(&self.pos) <= SEEKER_RANGE_M)
+            .map(|o| (o.id, o.pos, o.vel))
+            .collect();
+        let in_gate: Vec<&(u32, Position, (f64, f64))> = seen
+            .iter()
+            .filter(|o| o.1.distance_m(&cue_now) <= gate)
+            .collect();
+        let mut lock = task
+            .lock
+            .and_then(|id| in_gate.iter().find(|o| o.0 == id).copied());
+        if task.lock.is_some() && lock.is_none() {
+            self.set_lock(None);
+            out.push(self.happening(now, "lock_lost", format!("seeker lock dropped: the locked object left the {gate:.0} m gate of the authorised track")));
+        }
+        if lock.is_none() {
+            match in_gate.as_slice() {
+                [one] => {
+                    lock = Some(*one);
+                    self.set_lock(Some(one.0));
+                    self.set_hold(None);
+                    out.push(self.happening(now, "lock", format!("seeker locked a small UAV {:.0} m from the authorised track's predicted position (gate {gate:.0} m)", one.1.distance_m(&cue_now))));
+                }
+                [] => {}
+                many => {
+                    let why = format!("{} small UAVs inside the {gate:.0} m gate of the authorised track: no lock until one remains", many.len());
+                    self.hold(now, why, out);
+                }
+            }
+        }
+        let Some(&(id, p, v)) = lock else {
+            // No lock: fly the lead pursuit on the authorised track (or stand off, held).
+            let tgo = (cue_now.distance_m(&self.pos) / self.speed_max()).min(30.0);
+            let aim = Position {
+                e_m: cue_now.e_m + task.cue_vel.0 * tgo,
+                n_m: cue_now.n_m + task.cue_vel.1 * tgo,
+                u_m: cue_now.u_m,
+            };
+            let aim = if self.held().is_some() {
+                self.offset_towards(&aim, HOLD_STANDOFF_M)
+            } else {
+                aim
+            };
+            self.fly(aim, self.speed_max(), dt);
+            self.abort_if_held_too_long(now, task, out);
+            return;
+        };
+        let cooperative = world
+            .active()
+            .filter(|o| o.emissions.remote_id.is_some())
+            .filter(|o| o.pos.distance_m(&self.pos) <= RID_RX_RANGE_M)
+            .find(|o| o.pos.distance_m(&p) <= RID_GUARD_M)
+            .and_then(|o| o.emissions.remote_id.as_ref().map(|r| r.uas_id.clone()));
+        match &cooperative {
+            Some(uas_id) => self.hold(now, format!("a cooperative Remote ID broadcaster ({uas_id}) within {RID_GUARD_M} m of the locked object"), out),
+            None => {
+                if self.held().is_some() {
+                    out.push(self.happening(now, "capture_clear", "hold cleared: the locked object is alone and no Remote ID broadcaster is near it".into()));
+                }
+                self.set_hold(None);
+            }
+        }
+        let tgo = p.distance_m(&self.pos) / self.speed_max();
+        let lead = Position {
+            e_m: p.e_m + v.0 * tgo,
+            n_m: p.n_m + v.1 * tgo,
+            u_m: p.u_m,
+        };
+        if cooperative.is_some() {
+            self.fly(
+                self.offset_towards(&lead, HOLD_STANDOFF_M),
+                self.speed_max(),
+                dt,
+            );
+            self.abort_if_held_too_long(now, task, out);
+            return;
+        }
+        self.fly(lead, self.speed_max(), dt);
+        if world
+            .object_mut(id)
+            .is_none_or(|o| o.pos.distance_m(&self.pos) > CAPTURE_RADIUS_M)
+        {
+            return;
+        }
+        if let Some(o) = world.object_mut(id) {
+            o.fate = Fate::Intercepted { t: now };
+            let what = match o.kind {
+                Kind::Hostile => "a hostile UAV",
+                Kind::CivilianDrone => "a CIVILIAN drone",
+                _ => "a non-drone object",
+            };
+            let name = o.name.clone();
+            self.captured = Some((task.target.clone(), name.clone()));
+            out.push(self.happening(
+                now,
+                "capture",
+                format!("captured {what} ({name}) on {}", task.mission_id),
+            ));
+        }
+        self.task = None;
+        self.mode = Mode::Return;
+    }
+
+    fn set_lock(&mut self, lock: Option<u32>) {
+        if let Some(t) = self.task.as_mut() {
+            t.lock = lock;
+        }
+    }
+
+    fn held(&self) -> Option<&(f64, String)> {
+        self.task.as_ref().and_then(|t| t.hold.as_ref())
+    }
+
+    fn set_hold(&mut self, hold: Option<(f64, String)>) {
+        if let Some(t) = self.task.as_mut() {
+            t.hold = hold;
+        }
+    }
+
+    /// Holds the capture for `why`; a new reason is recorded, an unchanged one is not.
+    fn hold(&mut self, now: f64, why: String, out: &mut Vec<Happening>) {
+        match self.held() {
+            Some((_, w)) if *w == why => {}
+            Some((since, _)) => {
+                let since = *since;
+                out.push(self.happening(now, "capture_hold", format!("capture held: {why}")));
+                self.set_hold(Some((since, why)));
+            }
+            None => {
+                out.push(self.happening(now, "capture_hold", format!("capture held: {why}")));
+                self.set_hold(Some((now, why)));
+            }
+        }
+    }
+
+    fn abort_if_held_too_long(&mut self, now: f64, task: &TaskState, out: &mut Vec<Happening>) {
+        let Some((since, why)) = self.held().cloned() else {
+            return;
+        };
+        if now - since < HOLD_ABORT_S {
+            return;
+        }
+        let text = format!("capture aborted after {HOLD_ABORT_S} s held ({why}); returning");
+        out.push(self.happening(now, "capture_abort", text));
+        self.aborted = Some((task.target.clone(), format!("held {HOLD_ABORT_S} s: {why}")));
+        self.task = None;
+        self.mode = Mode::Return;
+    }
+
     /// The point `d` metres from `p` towards this vehicle.
     fn offset_towards(&self, p: &Position, d: f64) -> Position {
         let (de, dn) = (self.pos.e_m - p.e_m, self.pos.n_m - p.n_m);
@@ -428,7 +570,9 @@ impl Vehicle {
     }
 
     pub fn report(&mut self) -> Report {
-        let available = self.mode == Mode::Idle && self.link_up;
+        // A vehicle flying home can be tasked again from where it is: waiting until it has
+        // landed at base would waste the flight back out.
+        let available = matches!(self.mode, Mode::Idle | Mode::Return) && self.link_up;
         Report {
             status: VehicleStatus {
                 id: self.id.clone(),
@@ -451,6 +595,7 @@ impl Vehicle {
             mission_id: self.task.as_ref().map(|t| t.mission_id.clone()),
             fallbacks: self.fallbacks,
             captured: self.captured.take(),
+            aborted: self.aborted.take(),
         }
     }
 }

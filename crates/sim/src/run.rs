@@ -211,6 +211,7 @@ enum Booking {
     Mission {
         mission_id: String,
         fallbacks_seen: u32,
+        role: Role,
     },
 }
 
@@ -246,8 +247,11 @@ struct Node {
 
 impl Node {
     /// The fleet as the workers may assign it. Observers released by a confirmed threat
-    /// count as free for missions: they are already on the spot.
-    fn fleet(&self, t: f64, for_mission: bool) -> Vec<VehicleStatus> {
+    /// count as free for missions: they are already on the spot. With `preempt`, a UAV
+    /// shadowing another mission counts as free too: a shadow's camera is the least of the
+    /// roles, and a target that nobody looks at or intercepts is worse than one intercepted
+    /// unwatched.
+    fn fleet(&self, t: f64, for_mission: bool, preempt: bool) -> Vec<VehicleStatus> {
         self.view
             .iter()
             .map(|(id, (rep, heard))| {
@@ -255,7 +259,7 @@ impl Node {
                 let free = match self.booked.get(id) {
                     None => rep.status.available,
                     Some(Booking::Observe { released, .. }) => for_mission && *released,
-                    Some(Booking::Mission { .. }) => false,
+                    Some(Booking::Mission { role, .. }) => preempt && *role == Role::EoShadow,
                 };
                 VehicleStatus {
                     available: fresh && free,
@@ -263,6 +267,17 @@ impl Node {
                 }
             })
             .collect()
+    }
+    /// Whether `vehicle` is booked as another mission's shadow.
+    fn shadowing(&self, vehicle: &str) -> Option<String> {
+        match self.booked.get(vehicle) {
+            Some(Booking::Mission {
+                mission_id,
+                role: Role::EoShadow,
+                ..
+            }) => Some(mission_id.clone()),
+            _ => None,
+        }
     }
     fn missions_active(&self) -> u32 {
         self.missions.iter().filter(|m| m.ended.is_none()).count() as u32
@@ -423,10 +438,15 @@ impl Sim<'_, '_> {
             if o.assigned.is_some() || o.expires <= t {
                 continue;
             }
-            let fleet = self.node.fleet(t, false);
             let pos = self.node.track_seen.get(&o.target).map_or(o.pos, |s| s.1);
             let id = format!("OBS-{}-{}", o.target, o.token.0);
-            if let Some(task) = assign_observe(&id, &o.target, pos, &fleet, self.node.battery_min) {
+            let min = self.node.battery_min;
+            let task = assign_observe(&id, &o.target, pos, &self.node.fleet(t, false, false), min)
+                .or_else(|| {
+                    assign_observe(&id, &o.target, pos, &self.node.fleet(t, false, true), min)
+                });
+            if let Some(task) = task {
+                self.preempt(t, &task.vehicle, &id);
                 self.node.booked.insert(
                     task.vehicle.clone(),
                     Booking::Observe {
@@ -450,9 +470,31 @@ impl Sim<'_, '_> {
     fn try_missions(&mut self, t: f64) -> Result<(), SimError> {
         let waiting = std::mem::take(&mut self.node.undispatched);
         for (mission_id, token, target, pos) in waiting {
-            let fleet = self.node.fleet(t, true);
             let pos = self.node.track_seen.get(&target).map_or(pos, |s| s.1);
-            let tasks = assign_mission(&mission_id, &target, pos, &fleet, self.node.battery_min);
+            let min = self.node.battery_min;
+            let mut tasks = assign_mission(
+                &mission_id,
+                &target,
+                pos,
+                &self.node.fleet(t, true, false),
+                min,
+            );
+            if tasks.is_empty() {
+                // No free interceptor: take one from shadowing, but not another shadow.
+                tasks = assign_mission(
+                    &mission_id,
+                    &target,
+                    pos,
+                    &self.node.fleet(t, true, true),
+                    min,
+                );
+                tasks.retain(|k| {
+                    k.role != Role::EoShadow || self.node.shadowing(&k.vehicle).is_none()
+                });
+            }
+            for k in &tasks {
+                self.preempt(t, &k.vehicle, &mission_id);
+            }
             if tasks.is_empty() {
                 self.node
                     .undispatched
@@ -483,6 +525,7 @@ impl Sim<'_, '_> {
                             .view
                             .get(&task.vehicle)
                             .map_or(0, |r| r.0.fallbacks),
+                        role: task.role,
                     },
                 );
                 self.dispatch(t, task, token.0)?;
@@ -497,6 +540,24 @@ impl Sim<'_, '_> {
             }
         }
         Ok(())
+    }
+
+    /// Takes `vehicle` off the mission it shadows, if it shadows one, for `to`.
+    fn preempt(&mut self, t: f64, vehicle: &str, to: &str) {
+        let Some(from) = self.node.shadowing(vehicle) else {
+            return;
+        };
+        self.node.booked.remove(vehicle);
+        if let Some(m) = self.node.missions.iter_mut().find(|m| m.mission_id == from) {
+            m.vehicles.retain(|(v, _)| v != vehicle);
+        }
+        self.note_on(
+            t,
+            "worker/dispatch",
+            "preempt",
+            Some(from.clone()),
+            format!("{vehicle} leaves its shadow of {from} for {to}: nobody else is free"),
+        );
     }
 
     /// Evidence near `pos` that contests a threat's identity, if any.
@@ -530,7 +591,7 @@ impl Sim<'_, '_> {
     }
 
     fn review(&mut self, t: f64, req: ThreatRequest, last: Option<String>) {
-        let fleet = self.node.fleet(t, true);
+        let fleet = self.node.fleet(t, true, true);
         let min = self.node.battery_min;
         let res = Resources {
             missions_active: self.node.missions_active(),
@@ -700,6 +761,18 @@ impl Sim<'_, '_> {
                 self.end_mission(t, i, format!("{id} reports the capture"));
             }
         }
+        if let Some((target, why)) = &rep.aborted {
+            // The interceptor's terminal-phase governance refused the capture: the mission
+            // ends, and its token goes on blocking another mission on the same track.
+            let ended: Vec<usize> = (0..self.node.missions.len())
+                .filter(|&i| {
+                    self.node.missions[i].ended.is_none() && self.node.missions[i].target == *target
+                })
+                .collect();
+            for i in ended {
+                self.end_mission(t, i, format!("{id} aborted the capture: {why}"));
+            }
+        }
         if let Some(Booking::Observe {
             target,
             fallbacks_seen,
@@ -726,6 +799,7 @@ impl Sim<'_, '_> {
         if let Some(Booking::Mission {
             mission_id,
             fallbacks_seen,
+            ..
         }) = self.node.booked.get(&id).cloned()
         {
             if rep.fallbacks > fallbacks_seen && rep.mode != "tasked" {
@@ -774,6 +848,7 @@ impl Sim<'_, '_> {
                         Booking::Mission {
                             mission_id,
                             fallbacks_seen: rep.fallbacks,
+                            role,
                         },
                     );
                     self.dispatch(t, &task, m.token.0)?;
