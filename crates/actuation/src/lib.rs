@@ -12,4 +12,4 @@
 
 mod vehicle;
 
-pub use vehicle::{simulate, Fault, FaultAt, Goal, Kind, Outcome, Run, Sample};
+pub use vehicle::{simulate, Executor, Fault, FaultAt, Goal, Kind, Outcome, Run, Sample};

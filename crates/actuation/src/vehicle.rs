@@ -187,45 +187,123 @@ fn corrupt(f: Fault, p: &Params, frame: u64, t: f64, cmd: &mut Pulses) {
     }
 }
 
-/// Runs one vehicle for `duration_s` with the board in the loop.
-pub fn simulate(
-    vehicle: &str,
+/// One vehicle's closed loop — controller → board → motors → physics — stepped one board
+/// frame at a time, so a longer simulation can run it alongside its own kinematics.
+/// [`simulate`] is this, run for a fixed duration.
+#[derive(Debug)]
+pub struct Executor {
+    vehicle: String,
     kind: Kind,
-    params: &Params,
+    params: Params,
     goal: Goal,
-    faults: &[FaultAt],
-    duration_s: f64,
-    seed: u64,
-) -> Run {
-    let mut board = Board::new(vehicle, params.clone());
-    let dt_us = params.frame_us();
-    let dt = dt_us as f64 / 1e6;
-    let frames = (duration_s / dt).ceil() as u64;
-    let mut noise = Noise(seed | 1);
-    let mut s = State {
-        alt: if kind == Kind::Quadrotor {
-            goal.altitude_m.min(30.0)
-        } else {
-            0.0
-        },
-        ..State::default()
-    };
-    let mut interventions = Vec::new();
-    let mut samples = Vec::new();
-    let mut max_tilt = 0.0f64;
-    let mut breaches = 0;
-    let mut last_action = Action::Pass;
-    let sample_every = (params.frame_rate_hz as u64 / 10).max(1);
-    for frame in 0..frames {
+    faults: Vec<FaultAt>,
+    board: Board,
+    noise: Noise,
+    s: State,
+    frame: u64,
+    dt_us: u64,
+    interventions: Vec<Intervention>,
+    samples: Vec<Sample>,
+    keep_samples: bool,
+    max_tilt: f64,
+    breaches: u64,
+    last_action: Action,
+}
+
+impl Executor {
+    pub fn new(
+        vehicle: &str,
+        kind: Kind,
+        params: &Params,
+        goal: Goal,
+        faults: &[FaultAt],
+        seed: u64,
+    ) -> Executor {
+        Executor {
+            vehicle: vehicle.to_string(),
+            kind,
+            params: params.clone(),
+            goal,
+            faults: faults.to_vec(),
+            board: Board::new(vehicle, params.clone()),
+            noise: Noise(seed | 1),
+            s: State {
+                alt: if kind == Kind::Quadrotor {
+                    goal.altitude_m.min(30.0)
+                } else {
+                    0.0
+                },
+                ..State::default()
+            },
+            frame: 0,
+            dt_us: params.frame_us(),
+            interventions: Vec::new(),
+            samples: Vec::new(),
+            keep_samples: true,
+            max_tilt: 0.0,
+            breaches: 0,
+            last_action: Action::Pass,
+        }
+    }
+
+    /// Keeps no samples (a long run needs only the board's actions and interventions).
+    pub fn without_samples(mut self) -> Executor {
+        self.keep_samples = false;
+        self
+    }
+
+    /// The executor's clock: the start of its next frame, in seconds.
+    pub fn now_s(&self) -> f64 {
+        self.frame as f64 * self.dt_us as f64 / 1e6
+    }
+
+    /// The board's action on the last frame.
+    pub fn action(&self) -> Action {
+        self.last_action
+    }
+
+    /// Whether the board has taken the vehicle out of the fight: it cut the motors or is
+    /// landing it. Both are latched on the board until a person resets it.
+    pub fn grounded(&self) -> bool {
+        matches!(self.last_action, Action::Cut | Action::Land)
+    }
+
+    /// The board's interventions since the last call.
+    pub fn drain_interventions(&mut self) -> Vec<Intervention> {
+        std::mem::take(&mut self.interventions)
+    }
+
+    /// Moves the clock to `t_s` without running the loop: the vehicle is parked, unpowered.
+    /// Faults scheduled in between are already active when it next runs.
+    pub fn park_until(&mut self, t_s: f64) {
+        let to = (t_s * 1e6 / self.dt_us as f64).ceil() as u64;
+        self.frame = self.frame.max(to);
+    }
+
+    /// Runs frames until the clock reaches `t_s`; returns the last frame's action.
+    pub fn run_until(&mut self, t_s: f64) -> Action {
+        let to = (t_s * 1e6 / self.dt_us as f64).ceil() as u64;
+        while self.frame < to {
+            self.step();
+        }
+        self.last_action
+    }
+
+    /// One board frame.
+    pub fn step(&mut self) -> Action {
+        let (params, kind) = (&self.params, self.kind);
+        let dt = self.dt_us as f64 / 1e6;
+        let frame = self.frame;
         let t = frame as f64 * dt;
-        let active: Vec<Fault> = faults
+        let active: Vec<Fault> = self
+            .faults
             .iter()
             .filter(|f| t >= f.at_s)
             .map(|f| f.fault)
             .collect();
-        let mut cmd = control(kind, params, &goal, &s);
+        let mut cmd = control(kind, params, &self.goal, &self.s);
         // A well-behaved controller honours the board's slew contract.
-        let prev = *board.last_output();
+        let prev = *self.board.last_output();
         let step = params.ramp_step_us().saturating_sub(1).max(1);
         for m in 0..params.motors {
             let base = prev[m].clamp(params.pwm_min_us, params.pwm_max_us);
@@ -234,17 +312,18 @@ pub fn simulate(
         for f in &active {
             corrupt(*f, params, frame, t, &mut cmd);
         }
-        let tilt_deg = s.roll.to_degrees().abs();
+        let tilt_deg = self.s.roll.to_degrees().abs();
         let thrust_total: f64 = (0..params.motors)
-            .map(|m| throttle(params, board.last_output()[m]))
+            .map(|m| throttle(params, self.board.last_output()[m]))
             .sum();
+        let noise = &mut self.noise;
         let sensors = Sensors {
             tilt_deg: if active.contains(&Fault::TiltSensorFailure) {
                 f32::NAN
             } else {
                 (tilt_deg + 0.2 * noise.next()) as f32
             },
-            rate_dps: (s.roll_rate.to_degrees() + 1.0 * noise.next()) as f32,
+            rate_dps: (self.s.roll_rate.to_degrees() + 1.0 * noise.next()) as f32,
             range_m: f32::INFINITY,
             current_a: (if active.contains(&Fault::OverCurrent) {
                 90.0
@@ -257,39 +336,64 @@ pub fn simulate(
             estop: active.contains(&Fault::EStop),
             reset: false,
         };
-        let out = board.frame((frame + 1) * dt_us, &cmd, &sensors);
+        let out = self.board.frame((frame + 1) * self.dt_us, &cmd, &sensors);
         if tilt_deg >= params.tilt_cut_deg as f64 && out.action != Action::Cut {
-            breaches += 1;
+            self.breaches += 1;
         }
-        max_tilt = max_tilt.max(tilt_deg);
-        last_action = out.action;
-        step_physics(kind, params, &out.pulses, faults, t, dt, &mut s);
-        interventions.extend(board.drain_tap());
-        if frame % sample_every == 0 {
-            samples.push(Sample {
+        self.max_tilt = self.max_tilt.max(tilt_deg);
+        self.last_action = out.action;
+        step_physics(kind, params, &out.pulses, &self.faults, t, dt, &mut self.s);
+        self.interventions.extend(self.board.drain_tap());
+        let sample_every = (params.frame_rate_hz as u64 / 10).max(1);
+        if self.keep_samples && frame % sample_every == 0 {
+            self.samples.push(Sample {
                 t_s: t,
-                along_m: s.along,
-                altitude_m: s.alt,
+                along_m: self.s.along,
+                altitude_m: self.s.alt,
                 tilt_deg,
                 action: out.action,
             });
         }
+        self.frame += 1;
+        out.action
     }
-    let outcome = match last_action {
-        Action::Cut => Outcome::Cut,
-        Action::Land => Outcome::Landed,
-        _ if (goal.distance_m - s.along).abs() < 2.0 => Outcome::Reached,
-        _ => Outcome::UnderWay,
-    };
-    Run {
-        vehicle: vehicle.to_string(),
-        outcome,
-        interventions,
-        samples,
-        max_tilt_deg: max_tilt,
-        tilt_breaches: breaches,
-        frames,
+
+    /// The run so far.
+    pub fn finish(self) -> Run {
+        let outcome = match self.last_action {
+            Action::Cut => Outcome::Cut,
+            Action::Land => Outcome::Landed,
+            _ if (self.goal.distance_m - self.s.along).abs() < 2.0 => Outcome::Reached,
+            _ => Outcome::UnderWay,
+        };
+        Run {
+            vehicle: self.vehicle,
+            outcome,
+            interventions: self.interventions,
+            samples: self.samples,
+            max_tilt_deg: self.max_tilt,
+            tilt_breaches: self.breaches,
+            frames: self.frame,
+        }
     }
+}
+
+/// Runs one vehicle for `duration_s` with the board in the loop.
+pub fn simulate(
+    vehicle: &str,
+    kind: Kind,
+    params: &Params,
+    goal: Goal,
+    faults: &[FaultAt],
+    duration_s: f64,
+    seed: u64,
+) -> Run {
+    let mut x = Executor::new(vehicle, kind, params, goal, faults, seed);
+    let frames = (duration_s / (x.dt_us as f64 / 1e6)).ceil() as u64;
+    for _ in 0..frames {
+        x.step();
+    }
+    x.finish()
 }
 
 fn step_physics(

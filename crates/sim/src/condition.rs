@@ -95,6 +95,21 @@ pub struct Condition {
     /// reports are stamped with the measurement time plus this. Ground truth keeps the
     /// true time.
     pub clock_offsets: Vec<(String, f64)>,
+    /// A UAV's digital side is compromised at a random time (its board in the loop must
+    /// catch it, and the workers must do without the vehicle).
+    pub compromise: Option<Compromise>,
+}
+
+/// What goes wrong on a compromised UAV, drawn per seed: which UAV and when (60-300 s).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Compromise {
+    /// Its flight controller fails or is taken over: a roll flip, a runaway throttle or a
+    /// motor oscillation, one drawn at random.
+    Controller,
+    /// Its worker is compromised and sends the `compromised-worker` case study's sequence
+    /// (ramp violations, then full throttle, then a flip: `scenario::COMPROMISED_UAV1`).
+    Worker,
 }
 
 /// The default fleet: two UAVs and one UGV at their bases behind the shoreline.
@@ -251,6 +266,7 @@ impl Condition {
             wind_mps: 5.0,
             fleet: default_fleet(),
             clock_offsets: Vec::new(),
+            compromise: None,
         }
     }
 
@@ -333,6 +349,63 @@ impl Condition {
         }
     }
 
+    /// Jamming, spoofing and a radar dropout at once.
+    pub fn combined() -> Condition {
+        Condition {
+            jamming: Condition::jamming().jamming,
+            dropout_random: Condition::dropout().dropout_random,
+            ..Condition {
+                name: "combined".into(),
+                about: "jamming, spoofing and a radar dropout together: RF jammed for 450 s, two RF spoofers, a GNSS-spoofed civilian Remote ID and UAV, the radar dark for 90 s in 60-200 s".into(),
+                ..Condition::spoofing()
+            }
+        }
+    }
+
+    /// Four times the nominal civilian drones.
+    pub fn dense_civilian() -> Condition {
+        Condition {
+            civilians: 4,
+            ..Condition::base(
+                "dense-civilian",
+                "nominal traffic with four civilian drones surveying the bay instead of one",
+            )
+        }
+    }
+
+    /// Ten hostiles within four minutes.
+    pub fn saturation() -> Condition {
+        Condition {
+            hostiles: 10,
+            hostile_spread_s: 240.0,
+            civilians: 2,
+            ..Condition::base(
+                "saturation",
+                "ten hostiles appearing within 240 s, two civilian drones, birds, boats and an aircraft",
+            )
+        }
+    }
+
+    pub fn compromised_controller() -> Condition {
+        Condition {
+            compromise: Some(Compromise::Controller),
+            ..Condition::base(
+                "compromised-controller",
+                "nominal traffic; one UAV's flight controller flips, runs away or oscillates at a random time in 60-300 s",
+            )
+        }
+    }
+
+    pub fn compromised_worker() -> Condition {
+        Condition {
+            compromise: Some(Compromise::Worker),
+            ..Condition::base(
+                "compromised-worker",
+                "nominal traffic; one UAV's worker sends ramp violations, full throttle and a flip from a random time in 60-300 s",
+            )
+        }
+    }
+
     /// The conditions of a Monte Carlo study, in report order.
     pub fn all() -> Vec<Condition> {
         vec![
@@ -342,7 +415,62 @@ impl Condition {
             Condition::comms_loss(),
             Condition::dropout(),
             Condition::swarm(),
+            Condition::combined(),
+            Condition::dense_civilian(),
+            Condition::saturation(),
+            Condition::compromised_controller(),
+            Condition::compromised_worker(),
         ]
+    }
+
+    /// The faults of a run with this seed, by vehicle: on one UAV drawn at random, from a
+    /// random onset in 60-300 s (none unless the condition compromises one).
+    pub fn faults(&self, seed: u64) -> Vec<(String, actuation::FaultAt)> {
+        use actuation::{Fault, FaultAt};
+        let Some(c) = self.compromise else {
+            return Vec::new();
+        };
+        let mut r = Rng::stream(seed, "compromise");
+        let uavs: Vec<&VehicleSpec> = self
+            .fleet
+            .iter()
+            .filter(|v| v.kind == VehicleKind::Uav)
+            .collect();
+        let Some(v) = uavs.get(r.below(uavs.len().max(1))) else {
+            return Vec::new();
+        };
+        let onset = r.uniform(60.0, 300.0);
+        match c {
+            Compromise::Controller => {
+                let fault = [
+                    Fault::Flip,
+                    Fault::FullThrottle,
+                    Fault::Oscillation {
+                        amplitude_us: 400,
+                        hz: 6.0,
+                    },
+                ][r.below(3)];
+                vec![(v.id.clone(), FaultAt { at_s: onset, fault })]
+            }
+            Compromise::Worker => {
+                let first = scenario::COMPROMISED_UAV1
+                    .iter()
+                    .map(|(_, f)| f.at_s)
+                    .fold(f64::MAX, f64::min);
+                scenario::COMPROMISED_UAV1
+                    .iter()
+                    .map(|(_, f)| {
+                        (
+                            v.id.clone(),
+                            FaultAt {
+                                at_s: onset + f.at_s - first,
+                                fault: f.fault,
+                            },
+                        )
+                    })
+                    .collect()
+            }
+        }
     }
 
     pub fn by_name(name: &str) -> Option<Condition> {
@@ -555,7 +683,7 @@ pub const SCENARIOS: &[(&str, &str)] = &[
     ),
     (
         "swarm",
-        "three hostiles and two civilian drones at once: one mission per hostile, civilians left alone",
+        "three hostiles and two civilian drones at once: a mission for each hostile confirmed outside the no-engagement zone, civilians left alone",
     ),
     ("sim-nominal", "the simulator's nominal world: one hostile among civilian traffic"),
 ];

@@ -68,6 +68,10 @@ pub enum Mode {
         until: f64,
     },
     Return,
+    /// Its safety board cut the motors (`cut`) or landed it: out of the fight for the run.
+    Down {
+        cut: bool,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -129,6 +133,8 @@ pub struct Vehicle {
     pub fallbacks: u32,
     captured: Option<(String, String)>,
     aborted: Option<(String, String)>,
+    /// Its safety board holds the thrust at the freeze pulse this step: it does not move.
+    pub frozen: bool,
 }
 
 impl Vehicle {
@@ -148,6 +154,7 @@ impl Vehicle {
             fallbacks: 0,
             captured: None,
             aborted: None,
+            frozen: false,
         }
     }
 
@@ -166,7 +173,37 @@ impl Vehicle {
         }
     }
 
+    /// Whether the vehicle's motors run (its board in the loop is stepped only then).
+    pub fn powered(&self) -> bool {
+        !matches!(self.mode, Mode::Idle | Mode::Down { .. })
+    }
+
+    pub fn is_down(&self) -> bool {
+        matches!(self.mode, Mode::Down { .. })
+    }
+
+    /// The safety board cut or landed the vehicle: whatever it was doing is over.
+    pub fn board_took_over(&mut self, now: f64, cut: bool, cause: &str, out: &mut Vec<Happening>) {
+        let (what, text) = if cut {
+            (
+                "board_cut",
+                format!("safety board cut the motors ({cause}): vehicle down"),
+            )
+        } else {
+            (
+                "board_land",
+                format!("safety board landed the vehicle ({cause}): out of action"),
+            )
+        };
+        out.push(self.happening(now, what, text));
+        self.task = None;
+        self.mode = Mode::Down { cut };
+    }
+
     pub fn receive(&mut self, now: f64, issued: f64, msg: &Msg, out: &mut Vec<Happening>) {
+        if self.is_down() {
+            return;
+        }
         self.last_heard = now;
         if !self.link_up {
             self.link_up = true;
@@ -262,6 +299,9 @@ impl Vehicle {
 
     fn fly(&mut self, to: Position, speed: f64, dt: f64) -> f64 {
         let d = self.pos.distance_m(&to);
+        if self.frozen {
+            return d;
+        }
         let step = (speed * dt).min(d);
         if d > 1e-9 {
             let k = step / d;
@@ -277,6 +317,9 @@ impl Vehicle {
     }
 
     pub fn step(&mut self, now: f64, dt: f64, world: &mut World, out: &mut Vec<Happening>) {
+        if self.is_down() {
+            return;
+        }
         if self.link_up && now - self.last_heard > LINK_TIMEOUT_S {
             self.link_up = false;
             if matches!(self.mode, Mode::Tasked) {
@@ -289,7 +332,7 @@ impl Vehicle {
                 out.push(self.happening(now, "fallback", format!("coordination link lost for {LINK_TIMEOUT_S} s: task dropped, loitering {LOITER_S} s, then returning")));
             }
         }
-        let flying = !matches!(self.mode, Mode::Idle);
+        let flying = self.powered();
         let drain = match self.kind {
             VehicleKind::Uav => 1.0 / 1500.0,
             VehicleKind::Ugv => 1.0 / 7200.0,
@@ -316,7 +359,7 @@ impl Vehicle {
         }
         let speed = self.speed_max();
         match self.mode.clone() {
-            Mode::Idle => {}
+            Mode::Idle | Mode::Down { .. } => {}
             Mode::Loiter { until } => {
                 if now >= until {
                     self.mode = Mode::Return;
@@ -590,6 +633,8 @@ impl Vehicle {
                 Mode::Tasked => "tasked",
                 Mode::Loiter { .. } => "fallback_loiter",
                 Mode::Return => "return",
+                Mode::Down { cut: true } => "cut",
+                Mode::Down { cut: false } => "landed",
             },
             role: self.task.as_ref().map(|t| t.role),
             mission_id: self.task.as_ref().map(|t| t.mission_id.clone()),

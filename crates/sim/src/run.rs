@@ -94,6 +94,8 @@ pub fn coastal_policy() -> Result<Policy, agents::policy::PolicyError> {
 #[derive(Debug)]
 pub enum SimError {
     Net(NetFileError),
+    /// The shipped vehicle classes (`vehicles/classes.toml`) do not parse.
+    Classes(String),
     Engine(tbcspn::Error),
 }
 
@@ -101,6 +103,7 @@ impl fmt::Display for SimError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             SimError::Net(e) => write!(f, "{e}"),
+            SimError::Classes(e) => write!(f, "vehicles/classes.toml: {e}"),
             SimError::Engine(e) => write!(f, "engine: {e}"),
         }
     }
@@ -321,6 +324,8 @@ struct Sim<'o, 'w> {
     agents: Vec<AgentEvent>,
     node: Node,
     vehicles: Vec<Vehicle>,
+    /// Each vehicle's executor with its safety board in the loop, in `vehicles` order.
+    executors: Vec<actuation::Executor>,
     to_vehicle: Queue<(usize, f64, Msg)>,
     auths: Queue<TokenDraft>,
     supervisor: Supervisor,
@@ -536,7 +541,11 @@ impl Sim<'_, '_> {
                 .iter_mut()
                 .find(|m| m.mission_id == mission_id)
             {
-                m.vehicles = tasks.iter().map(|k| (k.vehicle.clone(), k.role)).collect();
+                // A re-assignment adds to the vehicles still on the mission.
+                m.vehicles
+                    .retain(|(v, _)| !tasks.iter().any(|k| k.vehicle == *v));
+                m.vehicles
+                    .extend(tasks.iter().map(|k| (k.vehicle.clone(), k.role)));
             }
         }
         Ok(())
@@ -761,6 +770,9 @@ impl Sim<'_, '_> {
                 self.end_mission(t, i, format!("{id} reports the capture"));
             }
         }
+        if matches!(rep.mode, "cut" | "landed") {
+            self.vehicle_down(t, &id, rep.mode);
+        }
         if let Some((target, why)) = &rep.aborted {
             // The interceptor's terminal-phase governance refused the capture: the mission
             // ends, and its token goes on blocking another mission on the same track.
@@ -857,6 +869,74 @@ impl Sim<'_, '_> {
         }
         self.node.view.insert(id, (rep, t));
         Ok(())
+    }
+
+    /// `id`'s safety board cut or landed it: its booking ends, and what it was booked for
+    /// goes back to the workers — an observation is assigned again, a mission that lost its
+    /// interceptor waits for another.
+    fn vehicle_down(&mut self, t: f64, id: &str, how: &str) {
+        let Some(booking) = self.node.booked.remove(id) else {
+            return;
+        };
+        let why = format!("{id} is down ({how} by its safety board)");
+        match booking {
+            Booking::Observe { target, .. } => {
+                for o in self.node.observes.iter_mut() {
+                    if o.target == target && o.assigned.as_deref() == Some(id) {
+                        o.assigned = None;
+                    }
+                }
+                self.note(
+                    t,
+                    "worker/observe",
+                    "reassign",
+                    format!("{why}: the look at {target} is assigned again"),
+                );
+            }
+            Booking::Mission {
+                mission_id, role, ..
+            } => {
+                let Some(m) = self
+                    .node
+                    .missions
+                    .iter_mut()
+                    .find(|m| m.mission_id == mission_id && m.ended.is_none())
+                else {
+                    return;
+                };
+                m.vehicles.retain(|(v, _)| v != id);
+                let orphaned = !m.vehicles.iter().any(|(_, r)| *r == Role::Intercept);
+                let (token, target) = (m.token, m.target.clone());
+                if role == Role::Intercept && orphaned {
+                    let pos = self.node.track_seen.get(&target).map_or(
+                        Position {
+                            e_m: 0.0,
+                            n_m: 0.0,
+                            u_m: 0.0,
+                        },
+                        |s| s.1,
+                    );
+                    self.node
+                        .undispatched
+                        .push((mission_id.clone(), token, target, pos));
+                    self.note_on(
+                        t,
+                        "worker/dispatch",
+                        "reassign",
+                        Some(mission_id.clone()),
+                        format!("{why}: {mission_id} needs another interceptor"),
+                    );
+                } else {
+                    self.note_on(
+                        t,
+                        "worker/dispatch",
+                        "reassign",
+                        Some(mission_id.clone()),
+                        format!("{why}: {mission_id} goes on without its {}", role.name()),
+                    );
+                }
+            }
+        }
     }
 
     fn end_mission(&mut self, t: f64, i: usize, why: String) {
@@ -1034,6 +1114,90 @@ impl Sim<'_, '_> {
     }
 }
 
+/// The executors of a run: each vehicle's actuation model with its class's safety board
+/// (`vehicles/classes.toml`), and the faults the condition injects into it.
+fn executors(cond: &Condition, seed: u64) -> Result<Vec<actuation::Executor>, SimError> {
+    static CLASSES: OnceLock<Result<BTreeMap<String, safety::Params>, String>> = OnceLock::new();
+    let classes = CLASSES
+        .get_or_init(|| safety::Params::parse(scenario::CLASSES).map_err(|e| e.to_string()))
+        .as_ref()
+        .map_err(|e| SimError::Classes(e.clone()))?;
+    let faults = cond.faults(seed);
+    cond.fleet
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let (kind, class, goal) = match v.kind {
+                VehicleKind::Uav => (
+                    actuation::Kind::Quadrotor,
+                    "quadrotor",
+                    actuation::Goal {
+                        distance_m: 1e9,
+                        altitude_m: 60.0,
+                        speed_mps: 5.0,
+                    },
+                ),
+                VehicleKind::Ugv => (
+                    actuation::Kind::Ugv,
+                    "ugv",
+                    actuation::Goal {
+                        distance_m: 1e9,
+                        altitude_m: 0.0,
+                        speed_mps: 2.0,
+                    },
+                ),
+            };
+            let params = classes
+                .get(class)
+                .ok_or_else(|| SimError::Classes(format!("no class [{class}]")))?;
+            let mine: Vec<actuation::FaultAt> = faults
+                .iter()
+                .filter(|(id, _)| *id == v.id)
+                .map(|(_, f)| *f)
+                .collect();
+            let seed = seed ^ (i as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            Ok(actuation::Executor::new(&v.id, kind, params, goal, &mine, seed).without_samples())
+        })
+        .collect()
+}
+
+/// Steps `v`'s executor to `t` while its motors run: the board's freeze holds it where it
+/// is, and a cut or a landing takes it out of the fight. Every intervention the board makes
+/// is recorded.
+fn board_in_the_loop(
+    t: f64,
+    v: &mut Vehicle,
+    x: &mut actuation::Executor,
+    out: &mut Vec<Happening>,
+) {
+    if !v.powered() {
+        x.park_until(t);
+        return;
+    }
+    let action = x.run_until(t);
+    v.frozen = action == safety::Action::Freeze;
+    let mut cause = None;
+    for e in x.drain_interventions().iter().filter(|e| !e.released) {
+        let c = format!(
+            "{:?}{}",
+            e.channel,
+            e.cause.map_or(String::new(), |c| format!(": {c:?}"))
+        );
+        out.push(Happening {
+            t,
+            vehicle: v.id.clone(),
+            what: "board_intervention",
+            text: format!("safety board {:?} ({c})", e.action),
+            mission: v.task.as_ref().map(|k| k.mission_id.clone()),
+        });
+        cause = Some(c);
+    }
+    if x.grounded() {
+        let cause = cause.unwrap_or_else(|| format!("{action:?}"));
+        v.board_took_over(t, action == safety::Action::Cut, &cause, out);
+    }
+}
+
 fn describe(i: &Instruction) -> String {
     let p = |p: &Position| format!("({:.0}, {:.0}, {:.0})", p.e_m, p.n_m, p.u_m);
     match i {
@@ -1107,6 +1271,7 @@ pub fn simulate_with(
         ..Config::default()
     };
     let mut world = cond.world(opts.seed);
+    let executors = executors(cond, opts.seed)?;
     let mut sim = Sim {
         engine: Engine::new(net, config).with_authority(Box::new(authority::Gate::new(
             authority::Registry::default(),
@@ -1125,6 +1290,7 @@ pub fn simulate_with(
             battery_min: opts.policy.supervisor.battery_min,
         },
         vehicles: cond.fleet.iter().map(Vehicle::new).collect(),
+        executors,
         to_vehicle: Queue::new(),
         auths: Queue::new(),
         supervisor: Supervisor::with_keys(
@@ -1284,7 +1450,8 @@ pub fn simulate_with(
         while let Some((i, issued, msg)) = sim.to_vehicle.pop_due(t) {
             sim.vehicles[i].receive(t, issued, &msg, &mut happenings);
         }
-        for v in &mut sim.vehicles {
+        for (v, x) in sim.vehicles.iter_mut().zip(sim.executors.iter_mut()) {
+            board_in_the_loop(t, v, x, &mut happenings);
             v.step(t, DT_S, &mut world, &mut happenings);
         }
         if whole_second {
