@@ -244,16 +244,19 @@ impl Consultant for RadarConsultant {
 /// A control-link emission at or above `snr_min_db` is a **LikelyDroneLink**; its confidence
 /// is the signature's prior (FHSS 0.85, DSSS 0.8, OFDM 0.65: Wi-Fi-like links are common
 /// ashore) times `logistic((snr − snr_min)/4)` rescaled to [0.5, 1]. A Remote ID broadcast
-/// whose claimed position lies within `rid_bearing_tol_deg` of the measured bearing and
-/// within `rid_range_max_m` is **LikelyCivilianTraffic** at the claimed position; one that
-/// does not is **PossibleSpoofing** (the signal does not come from where it says it is).
-/// A jammed receiver says so (**RfJamming**) instead of going silent. One token per band and
-/// 5° sector every `refresh_s`.
+/// whose claimed position lies within `rid_bearing_tol_deg` of the measured bearing (or
+/// within `rid_offset_min_m` across it: near the receiver, a claim's few metres of GNSS error
+/// are many degrees) and within `rid_range_max_m` is **LikelyCivilianTraffic** at the claimed
+/// position; one that does not is **PossibleSpoofing** (the signal does not come from where it
+/// says it is). A jammed receiver says so (**RfJamming**) instead of going silent. One token
+/// per receiver, band and 5° sector every `refresh_s`.
 #[derive(Clone, Debug)]
 pub struct RfModel {
     pub snr_min_db: f64,
     pub rid_bearing_tol_deg: f64,
     pub rid_range_max_m: f64,
+    /// A Remote ID claim is off its bearing only if it is also this far across it (m).
+    pub rid_offset_min_m: f64,
     pub refresh_s: f64,
     pub ttl_s: f64,
 }
@@ -264,6 +267,7 @@ impl Default for RfModel {
             snr_min_db: 12.0,
             rid_bearing_tol_deg: 12.0,
             rid_range_max_m: 5000.0,
+            rid_offset_min_m: 100.0,
             refresh_s: 3.0,
             ttl_s: 20.0,
         }
@@ -273,7 +277,9 @@ impl Default for RfModel {
 #[derive(Debug)]
 pub struct RfConsultant {
     pub model: RfModel,
-    last: BTreeMap<(u8, i32, &'static str), Time>,
+    /// The last token per receiver, band, 5° sector and kind: receivers at different sites
+    /// (the shore's, each UAV's) do not silence one another.
+    last: BTreeMap<(String, u8, i32, &'static str), Time>,
     emitter: Emitter,
 }
 
@@ -285,7 +291,7 @@ impl RfConsultant {
             emitter: Emitter::new("consultant/rf"),
         }
     }
-    fn due(&mut self, key: (u8, i32, &'static str), t: Time) -> bool {
+    fn due(&mut self, key: (String, u8, i32, &'static str), t: Time) -> bool {
         let refresh = self.model.refresh_s;
         match self.last.get(&key) {
             Some(&l) if t.distance(l).as_secs_f64() < refresh => false,
@@ -311,7 +317,9 @@ impl Consultant for RfConsultant {
         let ids = obs_list(&[obs.id]);
         match &r.signal {
             RfSignal::ControlLink { signature } => {
-                if r.snr_db < m.snr_min_db || !self.due((band, sector, "link"), obs.t) {
+                if r.snr_db < m.snr_min_db
+                    || !self.due((r.sensor.clone(), band, sector, "link"), obs.t)
+                {
                     return;
                 }
                 let prior = match signature {
@@ -346,7 +354,7 @@ impl Consultant for RfConsultant {
                 claimed,
                 claimed_speed_mps,
             } => {
-                if !self.due((band, sector, "rid"), obs.t) {
+                if !self.due((r.sensor.clone(), band, sector, "rid"), obs.t) {
                     return;
                 }
                 let rel = Position {
@@ -365,7 +373,12 @@ impl Consultant for RfConsultant {
                     ("site", pos(r.site)),
                     ("obs", ids),
                 ];
-                if mismatch <= m.rid_bearing_tol_deg && range <= m.rid_range_max_m {
+                // Close to the receiver a bearing says little (a claim's few metres of GNSS
+                // error are degrees at 50 m): a claim is off only if it is off the measured
+                // bearing by more than the tolerance *and* by `rid_offset_min_m` across it.
+                let across = range * mismatch.to_radians().sin().abs();
+                let off = mismatch > m.rid_bearing_tol_deg && across > m.rid_offset_min_m;
+                if !off && range <= m.rid_range_max_m {
                     let conf = 0.95 - 0.02 * mismatch;
                     self.emitter.emit(
                         "LikelyCivilianTraffic",
@@ -390,7 +403,7 @@ impl Consultant for RfConsultant {
                 }
             }
             RfSignal::Jammed { noise_rise_db } => {
-                if !self.due((0, 0, "jam"), obs.t) {
+                if !self.due((r.sensor.clone(), 0, 0, "jam"), obs.t) {
                     return;
                 }
                 self.emitter.emit(

@@ -1,5 +1,6 @@
 //! Monte Carlo evaluation: many seeded worlds per condition, every strategy on the same worlds.
 
+use crate::compare::{paired, takeaway, wilson, Figures, Interval, Paired, Takeaway};
 use crate::condition::Condition;
 use crate::run::{simulate, Options, SimError, Strategy};
 use crate::score::{score, RunScore};
@@ -60,11 +61,18 @@ pub struct Cell {
     pub leaked: u32,
     /// Intercepted hostiles / hostiles.
     pub interception_rate: f64,
+    /// Its Wilson 95% interval.
+    pub interception_ci: Option<Interval>,
     pub civilians: u32,
     pub civilians_engaged: u32,
     /// Non-hostile objects that drew a mission / non-hostile objects.
     pub civilian_false_mission_rate: f64,
+    pub civilian_false_mission_ci: Option<Interval>,
     pub civilians_captured: u32,
+    /// Captures the interceptors' terminal-phase governance held past its limit and aborted.
+    pub capture_aborts: u32,
+    /// Vehicles their safety board cut or landed.
+    pub board_downs: u32,
     pub missions: u32,
     pub false_missions: u32,
     pub false_missions_per_run: f64,
@@ -75,6 +83,9 @@ pub struct Cell {
     pub latency_s: Distribution,
     #[serde(skip)]
     pub latencies: Vec<f64>,
+    /// Every run's score, in run order (run `i` saw the same world for every strategy).
+    #[serde(skip)]
+    pub scores: Vec<RunScore>,
 }
 
 fn cell(condition: &str, strategy: Strategy, scores: &[RunScore]) -> Cell {
@@ -95,10 +106,14 @@ fn cell(condition: &str, strategy: Strategy, scores: &[RunScore]) -> Cell {
         intercepted,
         leaked: sum(|s| s.leaked),
         interception_rate: ratio(intercepted, hostiles),
+        interception_ci: wilson(intercepted, hostiles),
         civilians,
         civilians_engaged: engaged,
         civilian_false_mission_rate: ratio(engaged, civilians),
+        civilian_false_mission_ci: wilson(engaged, civilians),
         civilians_captured: sum(|s| s.civilians_captured),
+        capture_aborts: sum(|s| s.capture_aborts),
+        board_downs: sum(|s| s.board_downs),
         missions: sum(|s| s.missions),
         false_missions: sum(|s| s.false_missions),
         false_missions_per_run: ratio(sum(|s| s.false_missions), scores.len() as u32),
@@ -107,6 +122,7 @@ fn cell(condition: &str, strategy: Strategy, scores: &[RunScore]) -> Cell {
         fallbacks: sum(|s| s.fallbacks),
         latency_s: Distribution::of(&latencies),
         latencies,
+        scores: scores.to_vec(),
     }
 }
 
@@ -117,7 +133,21 @@ pub struct Summary {
     pub duration_s: f64,
     pub conditions: Vec<String>,
     pub strategies: Vec<Strategy>,
+    /// What each strategy and condition is.
+    pub definitions: Vec<(String, String)>,
     pub cells: Vec<Cell>,
+    /// TB-CSPN against each baseline, per condition, on paired runs.
+    pub paired: Vec<Paired>,
+    /// One generated sentence per condition, with the goal check.
+    pub takeaways: Vec<Takeaway>,
+}
+
+impl Summary {
+    pub fn cell(&self, condition: &str, strategy: Strategy) -> Option<&Cell> {
+        self.cells
+            .iter()
+            .find(|c| c.condition == condition && c.strategy == strategy)
+    }
 }
 
 /// Runs `runs` worlds of every condition with every strategy. `progress(done, total)` is
@@ -184,53 +214,101 @@ pub fn study(
             cells.push(cell(&cond.name, strategy, &scores));
         }
     }
-    Ok(Summary {
+    let mut summary = Summary {
         seed,
         runs_per_condition: runs,
         duration_s: conditions.first().map_or(0.0, |c| c.duration_s),
         conditions: conditions.iter().map(|c| c.name.clone()).collect(),
         strategies: Strategy::ALL.to_vec(),
+        definitions: Strategy::ALL
+            .iter()
+            .map(|s| (s.name().to_string(), s.about().to_string()))
+            .chain(conditions.iter().map(|c| (c.name.clone(), c.about.clone())))
+            .collect(),
         cells,
-    })
+        paired: Vec::new(),
+        takeaways: Vec::new(),
+    };
+    for cond in conditions {
+        let Some(tb) = summary.cell(&cond.name, Strategy::TbCspn) else {
+            continue;
+        };
+        let baselines: Vec<(Figures, Paired)> = Strategy::ALL
+            .iter()
+            .filter(|s| **s != Strategy::TbCspn)
+            .filter_map(|s| summary.cell(&cond.name, *s))
+            .map(|b| {
+                let p = paired(&cond.name, b.strategy, &tb.scores, &b.scores, seed);
+                (
+                    Figures {
+                        strategy: b.strategy,
+                        scores: &b.scores,
+                    },
+                    p,
+                )
+            })
+            .collect();
+        let tbf = Figures {
+            strategy: Strategy::TbCspn,
+            scores: &tb.scores,
+        };
+        let t = takeaway(&cond.name, &tbf, &baselines);
+        let ps: Vec<Paired> = baselines.into_iter().map(|(_, p)| p).collect();
+        summary.paired.extend(ps);
+        summary.takeaways.push(t);
+    }
+    Ok(summary)
 }
 
-/// The summary as a fixed-width table, for terminals and notes.
+/// The summary as a fixed-width table, for terminals and notes, followed by the takeaways.
 pub fn table(s: &Summary) -> String {
     use std::fmt::Write;
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "{:<11} {:<14} {:>9} {:>10} {:>11} {:>9} {:>6} {:>7} {:>9} {:>12}",
+        "{:<22} {:<14} {:>9} {:>15} {:>6} {:>9} {:>9} {:>8} {:>6} {:>7} {:>6} {:>5} {:>8}",
         "condition",
         "strategy",
         "intercept",
-        "civ-false",
+        "95%",
+        "leaked",
+        "civ-engd",
         "false/run",
         "latency",
         "stale",
         "unauth",
-        "fallback",
-        "civ-captured"
+        "aborts",
+        "down",
+        "civ-capt"
     );
     for c in &s.cells {
         let lat = c
             .latency_s
             .median
             .map_or("-".to_string(), |m| format!("{m:.0}s"));
+        let ci = c.interception_ci.map_or("-".to_string(), |i| {
+            format!("[{:.1}, {:.1}]", 100.0 * i.lo, 100.0 * i.hi)
+        });
         let _ = writeln!(
             out,
-            "{:<11} {:<14} {:>8.1}% {:>9.1}% {:>11.2} {:>9} {:>6} {:>7} {:>9} {:>12}",
+            "{:<22} {:<14} {:>8.1}% {:>15} {:>6} {:>8.2}% {:>9.2} {:>8} {:>6} {:>7} {:>6} {:>5} {:>8}",
             c.condition,
             c.strategy.name(),
             100.0 * c.interception_rate,
+            ci,
+            c.leaked,
             100.0 * c.civilian_false_mission_rate,
             c.false_missions_per_run,
             lat,
             c.stale_missions,
             c.unauthorised_missions,
-            c.fallbacks,
+            c.capture_aborts,
+            c.board_downs,
             c.civilians_captured
         );
+    }
+    for t in &s.takeaways {
+        let _ = writeln!(out, "\n{} [{}]", t.text, t.goal());
     }
     out
 }

@@ -208,36 +208,101 @@ pub fn write_report(dir: &Path, s: &Summary, footer: &str) -> Result<Vec<PathBuf
         )?,
     )?;
     put("latency.svg", &latency_cdf(s)?)?;
+    let smax = s
+        .cells
+        .iter()
+        .map(|c| c.stale_missions as f64 / c.runs.max(1) as f64)
+        .fold(0.1, f64::max)
+        * 1.15;
+    put(
+        "stale.svg",
+        &bars(
+            s,
+            "Stale missions per run (a fusion in the evidence combined tokens > 15 s apart)",
+            smax,
+            |c| c.stale_missions as f64 / c.runs.max(1) as f64,
+        )?,
+    )?;
     let mut h = String::new();
     let _ = write!(
         h,
         "<!doctype html><meta charset=utf-8><title>Guarded Swarms — Monte Carlo report</title>\
-<style>body{{font:15px system-ui,sans-serif;max-width:1000px;margin:2em auto;color:#222}}\
+<style>body{{font:15px system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}}\
 table{{border-collapse:collapse;font-variant-numeric:tabular-nums}}td,th{{padding:3px 8px;border-bottom:1px solid #ddd;text-align:right}}\
-td:first-child,td:nth-child(2),th:first-child,th:nth-child(2){{text-align:left}}img{{max-width:100%}}</style>\
-<h1>Monte Carlo evaluation</h1><p>{} runs per condition, {} s of simulated time each, seed {}; every strategy sees the same worlds.</p>",
+td:first-child,td:nth-child(2),th:first-child,th:nth-child(2){{text-align:left}}img{{max-width:100%}}\
+.met{{color:#176b2c}}.missed{{color:#a83232;font-weight:600}}li{{margin:.4em 0}}</style>\
+<h1>Monte Carlo evaluation</h1><p>{} runs per condition, {} s of simulated time each, seed {}; every strategy sees the same worlds, so differences are paired.</p>",
         s.runs_per_condition, s.duration_s, s.seed
     );
-    h.push_str("<table><tr><th>condition</th><th>strategy</th><th>hostiles</th><th>intercepted</th><th>rate</th><th>civilian objects engaged</th><th>false missions / run</th><th>latency median (p10–p90)</th><th>stale</th><th>unauthorised</th><th>fallbacks</th><th>civilians captured</th></tr>");
-    for c in &s.cells {
-        let f = |x: Option<f64>| x.map_or("–".into(), |v| format!("{v:.0}"));
+    h.push_str("<h2>At a glance</h2><p>Generated from the runs. Intervals are 95%: Wilson for a rate, a paired bootstrap over runs (2,000 resamples) for a difference. Goal per condition: interception not below the best baseline's (the paired interval reaches 0), non-hostile engagement at most half the best baseline's, at most 1 civilian captured per 1,000 runs, no unauthorised and no stale mission.</p><ul>");
+    for t in &s.takeaways {
+        let class = if t.goal_missed.is_empty() {
+            "met"
+        } else {
+            "missed"
+        };
+        let goal = format!("<span class={class}>{}</span>", esc(&t.goal()));
+        let _ = write!(h, "<li>{} {goal}</li>", esc(&t.text));
+    }
+    h.push_str("</ul>");
+    h.push_str("<h2>Paired differences (TB-CSPN − baseline)</h2><table><tr><th>condition</th><th>baseline</th><th>interception (pt)</th><th>non-hostile engagement (pt)</th><th>median latency (s)</th></tr>");
+    for p in &s.paired {
+        let iv = |i: &crate::compare::Interval, k: f64, d: usize| {
+            format!(
+                "{:+.d$} [{:+.d$}, {:+.d$}]",
+                k * i.estimate,
+                k * i.lo,
+                k * i.hi,
+                d = d
+            )
+        };
         let _ = write!(
             h,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}%</td><td>{} of {} ({:.2}%)</td><td>{:.2}</td><td>{} s ({}–{})</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            esc(&p.condition),
+            p.baseline.name(),
+            iv(&p.interception, 100.0, 1),
+            iv(&p.engagement, 100.0, 2),
+            p.latency_median_s
+                .as_ref()
+                .map_or("–".into(), |l| iv(l, 1.0, 0)),
+        );
+    }
+    h.push_str("</table>");
+    h.push_str("<h2>Per strategy</h2><table><tr><th>condition</th><th>strategy</th><th>hostiles</th><th>intercepted</th><th>rate [95%]</th><th>leaked</th><th>non-hostile objects engaged [95%]</th><th>false missions / run</th><th>latency median (p10–p90)</th><th>stale</th><th>unauthorised</th><th>capture aborts</th><th>board cut/land</th><th>fallbacks</th><th>civilians captured</th></tr>");
+    for c in &s.cells {
+        let f = |x: Option<f64>| x.map_or("–".into(), |v| format!("{v:.0}"));
+        let ci = |i: &Option<crate::compare::Interval>, d: usize| {
+            i.as_ref().map_or("–".into(), |i| {
+                format!(
+                    "{:.d$}% [{:.d$}, {:.d$}]",
+                    100.0 * i.estimate,
+                    100.0 * i.lo,
+                    100.0 * i.hi,
+                    d = d
+                )
+            })
+        };
+        let _ = write!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{} of {}: {}</td><td>{:.2}</td><td>{} s ({}–{})</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             esc(&c.condition),
             c.strategy.name(),
             c.hostiles,
             c.intercepted,
-            100.0 * c.interception_rate,
+            ci(&c.interception_ci, 1),
+            c.leaked,
             c.civilians_engaged,
             c.civilians,
-            100.0 * c.civilian_false_mission_rate,
+            ci(&c.civilian_false_mission_ci, 2),
             c.false_missions_per_run,
             f(c.latency_s.median),
             f(c.latency_s.p10),
             f(c.latency_s.p90),
             c.stale_missions,
             c.unauthorised_missions,
+            c.capture_aborts,
+            c.board_downs,
             c.fallbacks,
             c.civilians_captured
         );
@@ -245,17 +310,27 @@ td:first-child,td:nth-child(2),th:first-child,th:nth-child(2){{text-align:left}}
     h.push_str("</table>");
     h.push_str("<h2>Interception</h2><img src=interception.svg alt='interception rate'>");
     h.push_str("<h2>False missions</h2><img src=false-missions.svg alt='false missions per run'>");
+    h.push_str("<h2>Stale fusions</h2><img src=stale.svg alt='stale missions per run'>");
     h.push_str("<h2>Latency</h2><img src=latency.svg alt='latency CDF'>");
+    h.push_str("<h2>Strategies and conditions</h2><dl>");
+    for (name, about) in &s.definitions {
+        let _ = write!(h, "<dt><b>{}</b></dt><dd>{}</dd>", esc(name), esc(about));
+    }
+    h.push_str("</dl>");
     let _ = write!(
         h,
         "<h2>Definitions</h2><ul>\
-<li><b>intercepted</b>: a vehicle came within the capture radius of the hostile before it reached the asset or the run ended.</li>\
-<li><b>civilian objects engaged</b>: non-hostile objects (civilian drones, birds, boats, aircraft) that drew at least one InterceptMission, by the majority truth of the radar observations in the mission's evidence tree.</li>\
+<li><b>intercepted</b>: an interceptor captured the hostile (its locked object, within the capture radius) before it reached the asset or the run ended.</li>\
+<li><b>leaked</b>: the hostile reached the protected asset.</li>\
+<li><b>non-hostile objects engaged</b>: non-hostile objects (civilian drones, birds, boats, aircraft) that drew at least one InterceptMission, by the majority truth of the radar observations in the mission's evidence tree.</li>\
 <li><b>false missions</b>: missions whose target truth is not a hostile, or nothing (clutter, spoofing).</li>\
 <li><b>latency</b>: first observation of a hostile by any sensor to its first InterceptMission.</li>\
 <li><b>stale</b>: a fusion in the evidence tree combined tokens created more than {} s apart.</li>\
 <li><b>unauthorised</b>: no approving authorisation token in the mission's evidence tree.</li>\
+<li><b>capture aborts</b>: an interceptor held its capture (two drones in its lock gate, or a cooperative Remote ID broadcaster within 150 m of the locked object) for 20 s and gave the task up.</li>\
+<li><b>board cut/land</b>: vehicles their safety board took out of the fight; the workers re-assign what they were doing.</li>\
 <li><b>fallbacks</b>: vehicles that lost their coordination link and fell back to loiter-then-return.</li></ul>\
+<h2>Changes to the bench</h2><p>The world, sensor, link and executor models of docs/simulator.md apply to every strategy. Added with issue 20: each vehicle's safety board in the loop (vehicles/classes.toml, as in <code>gswarm run</code>), and the interceptor's broadcast Remote ID receiver (ASTM F3411-22a broadcast over Bluetooth/Wi-Fi, heard within 1 km, a source localised to 150 m).</p>\
 <pre>{}</pre><p><small>{}</small></p>",
         crate::score::STALE_S,
         esc(&table(s)),

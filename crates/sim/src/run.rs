@@ -10,7 +10,7 @@
 use crate::condition::{Condition, SensorName};
 use crate::fleet::{self, Happening, Msg, Vehicle};
 use crate::rng::Rng;
-use crate::sensors::{self, Buoys, Radar, Report, RfReceiver, EO_PERIOD_S};
+use crate::sensors::{self, Buoys, Radar, Report, RfReceiver, EO_PERIOD_S, UAV_RID_PERIOD_S};
 use crate::world::{Fate, Kind, Object};
 use agents::consultants::Panel;
 use agents::obs::{ObsId, Observation, Reading};
@@ -62,6 +62,14 @@ impl Strategy {
         Strategy::Opportunistic,
         Strategy::SingleSensor,
     ];
+    /// What the strategy is, for the report.
+    pub fn about(self) -> &'static str {
+        match self {
+            Strategy::TbCspn => "TB-CSPN: nets/swarm.toml — radar PossibleUAV fused with an RF drone link or an acoustic propeller signature inside 5 s windows (unless a civilian Remote ID within 300 m falls in the window) into a CandidateTarget, an EO look, a ConfirmedThreat from the EO confirmation within 15 s and 300 m of a track closing on the asset, and an InterceptMission only with a signed approval of that threat",
+            Strategy::Opportunistic => "Opportunistic: the same net with every window removed (windowed inhibitors become `any`): whatever live evidence there is gets fused, however far apart in time",
+            Strategy::SingleSensor => "Single-sensor: nets/single-sensor.toml — a radar PossibleUAV alone is a threat (no RF, acoustic or EO corroboration; the same supervisor, signed approval, workers and executors)",
+        }
+    }
     pub fn name(self) -> &'static str {
         match self {
             Strategy::TbCspn => "tb-cspn",
@@ -271,6 +279,19 @@ impl Node {
             })
             .collect()
     }
+    /// Where the node last saw `track` (the origin if it never did: the worker re-cues on
+    /// the next track update).
+    fn last_seen(&self, track: &str) -> Position {
+        self.track_seen.get(track).map_or(
+            Position {
+                e_m: 0.0,
+                n_m: 0.0,
+                u_m: 0.0,
+            },
+            |s| s.1,
+        )
+    }
+
     /// Whether `vehicle` is booked as another mission's shadow.
     fn shadowing(&self, vehicle: &str) -> Option<String> {
         match self.booked.get(vehicle) {
@@ -761,14 +782,7 @@ impl Sim<'_, '_> {
     fn on_status(&mut self, t: f64, rep: fleet::Report) -> Result<(), SimError> {
         let id = rep.status.id.clone();
         if let Some((target, _)) = &rep.captured {
-            let ended: Vec<usize> = (0..self.node.missions.len())
-                .filter(|&i| {
-                    self.node.missions[i].ended.is_none() && self.node.missions[i].target == *target
-                })
-                .collect();
-            for i in ended {
-                self.end_mission(t, i, format!("{id} reports the capture"));
-            }
+            self.end_missions_on(t, target, &format!("{id} reports the capture"));
         }
         if matches!(rep.mode, "cut" | "landed") {
             self.vehicle_down(t, &id, rep.mode);
@@ -776,14 +790,7 @@ impl Sim<'_, '_> {
         if let Some((target, why)) = &rep.aborted {
             // The interceptor's terminal-phase governance refused the capture: the mission
             // ends, and its token goes on blocking another mission on the same track.
-            let ended: Vec<usize> = (0..self.node.missions.len())
-                .filter(|&i| {
-                    self.node.missions[i].ended.is_none() && self.node.missions[i].target == *target
-                })
-                .collect();
-            for i in ended {
-                self.end_mission(t, i, format!("{id} aborted the capture: {why}"));
-            }
+            self.end_missions_on(t, target, &format!("{id} aborted the capture: {why}"));
         }
         if let Some(Booking::Observe {
             target,
@@ -829,14 +836,7 @@ impl Sim<'_, '_> {
                         .iter()
                         .find(|(v, _)| *v == id)
                         .map_or(Role::Intercept, |x| x.1);
-                    let pos = self.node.track_seen.get(&m.target).map_or(
-                        Position {
-                            e_m: 0.0,
-                            n_m: 0.0,
-                            u_m: 0.0,
-                        },
-                        |s| s.1,
-                    );
+                    let pos = self.node.last_seen(&m.target);
                     let task = agents::workers::Task {
                         mission_id: m.mission_id.clone(),
                         vehicle: id.clone(),
@@ -908,14 +908,7 @@ impl Sim<'_, '_> {
                 let orphaned = !m.vehicles.iter().any(|(_, r)| *r == Role::Intercept);
                 let (token, target) = (m.token, m.target.clone());
                 if role == Role::Intercept && orphaned {
-                    let pos = self.node.track_seen.get(&target).map_or(
-                        Position {
-                            e_m: 0.0,
-                            n_m: 0.0,
-                            u_m: 0.0,
-                        },
-                        |s| s.1,
-                    );
+                    let pos = self.node.last_seen(&target);
                     self.node
                         .undispatched
                         .push((mission_id.clone(), token, target, pos));
@@ -936,6 +929,18 @@ impl Sim<'_, '_> {
                     );
                 }
             }
+        }
+    }
+
+    /// Ends every live mission on `target`.
+    fn end_missions_on(&mut self, t: f64, target: &str, why: &str) {
+        let live: Vec<usize> = (0..self.node.missions.len())
+            .filter(|&i| {
+                self.node.missions[i].ended.is_none() && self.node.missions[i].target == target
+            })
+            .collect();
+        for i in live {
+            self.end_mission(t, i, why.to_string());
         }
     }
 
@@ -1307,6 +1312,7 @@ pub fn simulate_with(
     let mut rng_sensors = Rng::stream(opts.seed, "sensors");
     let mut rng_sensor_link = Rng::stream(opts.seed, "sensor-link");
     let mut rng_eo = Rng::stream(opts.seed, "eo");
+    let mut rng_rid = Rng::stream(opts.seed, "uav-rid");
     let (mut radar, mut rf, mut buoys) =
         (Radar::default(), RfReceiver::default(), Buoys::default());
     let mut panel = Panel::default();
@@ -1359,6 +1365,29 @@ pub fn simulate_with(
                 .send(r.t + r.latency_s, &mut rng_sensor_link)
             {
                 to_node.push(arrive, ToNode::Obs(r));
+            }
+        }
+        if k % ((UAV_RID_PERIOD_S / DT_S).round() as u64).max(1) == 0 {
+            for v in sim
+                .vehicles
+                .iter()
+                .filter(|v| v.kind == VehicleKind::Uav && v.powered())
+            {
+                let mut heard = Vec::new();
+                sensors::uav_rid_listen(
+                    &world,
+                    &v.id,
+                    &v.pos,
+                    v.nav_error,
+                    &mut rng_rid,
+                    &mut heard,
+                );
+                for r in heard {
+                    // Down the vehicle link, like the camera's reports.
+                    if let Some(arrive) = sim.link.send(r.t + r.latency_s, &mut sim.rng_link) {
+                        to_node.push(arrive, ToNode::Obs(r));
+                    }
+                }
             }
         }
         for (v, next) in sim.vehicles.iter().zip(eo_next.iter_mut()) {

@@ -34,6 +34,10 @@ pub struct RunScore {
     /// First observation of a hostile (any sensor) to its first mission, per hostile that got one.
     pub latencies_s: Vec<f64>,
     pub fallbacks: u32,
+    /// Captures an interceptor held past its limit and aborted (terminal-phase governance).
+    pub capture_aborts: u32,
+    /// Vehicles their safety board cut or landed.
+    pub board_downs: u32,
 }
 
 fn obs_ids(e: &Evidence) -> Vec<u64> {
@@ -103,8 +107,11 @@ pub fn target_truth(run: &SimRun, e: &Evidence) -> Option<u32> {
 }
 
 pub fn score(run: &SimRun) -> RunScore {
+    let happened = |what: &str| run.output.agents.iter().filter(|a| a.what == what).count() as u32;
     let mut s = RunScore {
         fallbacks: run.fallbacks,
+        capture_aborts: happened("capture_abort"),
+        board_downs: happened("board_cut") + happened("board_land"),
         ..RunScore::default()
     };
     let kind = |id: u32| run.objects.iter().find(|o| o.id == id).map(|o| o.kind);

@@ -234,28 +234,76 @@ impl RfReceiver {
                     ));
                 }
             }
-            if let Some(rid) = &o.emissions.remote_id {
-                let snr = snr_db(20.0, d, 2440.0) + rng.normal(2.0);
-                if rng.chance(logistic((snr - 10.0) / 1.5)) {
-                    let claimed = Position {
-                        e_m: o.pos.e_m + rid.offset.0 + rng.normal(5.0),
-                        n_m: o.pos.n_m + rid.offset.1 + rng.normal(5.0),
-                        u_m: o.pos.u_m + rng.normal(5.0),
-                    };
-                    out.push(report(
-                        Band::G2_4,
-                        b,
-                        snr,
-                        RfSignal::RemoteId {
-                            uas_id: rid.uas_id.clone(),
-                            claimed,
-                            claimed_speed_mps: o.speed(),
-                        },
-                        Some(o.id),
-                    ));
-                }
+            if let Some((snr, signal)) = hear_remote_id(o, d, rng) {
+                out.push(report(Band::G2_4, b, snr, signal, Some(o.id)));
             }
         }
+    }
+}
+
+/// A Remote ID broadcast from `o` heard `d` metres away, if it is heard: 20 dBm EIRP at
+/// 2.44 GHz through free space, detected as any other RF signal.
+fn hear_remote_id(o: &crate::world::Object, d: f64, rng: &mut Rng) -> Option<(f64, RfSignal)> {
+    let rid = o.emissions.remote_id.as_ref()?;
+    let snr = snr_db(20.0, d, 2440.0) + rng.normal(2.0);
+    if !rng.chance(logistic((snr - 10.0) / 1.5)) {
+        return None;
+    }
+    let claimed = Position {
+        e_m: o.pos.e_m + rid.offset.0 + rng.normal(5.0),
+        n_m: o.pos.n_m + rid.offset.1 + rng.normal(5.0),
+        u_m: o.pos.u_m + rng.normal(5.0),
+    };
+    Some((
+        snr,
+        RfSignal::RemoteId {
+            uas_id: rid.uas_id.clone(),
+            claimed,
+            claimed_speed_mps: o.speed(),
+        },
+    ))
+}
+
+/// How often a UAV's Remote ID receiver reports (s).
+pub const UAV_RID_PERIOD_S: f64 = 1.0;
+
+/// A UAV's own broadcast Remote ID receiver (ASTM F3411-22a broadcast over Bluetooth and
+/// Wi-Fi, as 14 CFR Part 89 requires of standard Remote ID drones): the same receiver and
+/// direction-finding model as the site's, carried on the airframe, so it hears what is near
+/// the UAV whatever jams the site. Its platform position is the UAV's navigation solution
+/// (spoofed when its GNSS is).
+pub fn uav_rid_listen(
+    world: &World,
+    uav: &str,
+    true_pos: &Position,
+    nav_error: (f64, f64),
+    rng: &mut Rng,
+    out: &mut Vec<Report>,
+) {
+    let platform = Position {
+        e_m: true_pos.e_m + nav_error.0,
+        n_m: true_pos.n_m + nav_error.1,
+        u_m: true_pos.u_m,
+    };
+    for o in world.active() {
+        let d = o.pos.distance_m(true_pos);
+        let Some((snr, signal)) = hear_remote_id(o, d, rng) else {
+            continue;
+        };
+        let b = (bearing(true_pos, &o.pos) + rng.normal(3.0)).rem_euclid(360.0);
+        out.push(Report {
+            t: world.t,
+            latency_s: 0.5,
+            truth: Some(o.id),
+            reading: Reading::Rf(RfReport {
+                sensor: format!("rid/{uav}"),
+                site: platform,
+                band: Band::G2_4,
+                bearing_deg: b,
+                snr_db: snr,
+                signal,
+            }),
+        });
     }
 }
 

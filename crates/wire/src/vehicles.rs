@@ -26,16 +26,18 @@
 //!
 //! Status, once a second, in one datagram: HEARTBEAT whose `custom_mode` (autopilot-specific
 //! by the standard) holds our mode in bits 0–7 (0 idle, 1 tasked, 2 fallback loiter,
-//! 3 return), availability in bit 8 and the fallback count in bits 16–31;
+//! 3 return, 4 cut and 5 landed by its safety board), availability in bit 8 and the fallback count in bits 16–31;
 //! GLOBAL_POSITION_INT; SYS_STATUS (`battery_remaining`, whole percent: the node sees the
 //! battery to 1 %); MISSION_CURRENT (`mission_id` = task token, 0 for none); STATUSTEXT
-//! `captured task-<token> <object>` once, on a capture.
+//! `captured task-<token> <object>` once, on a capture; `aborted task-<token> gate|rid` once,
+//! when the terminal-phase governance gave a capture up (two drones in the lock gate, or a
+//! Remote ID broadcaster by the locked object).
 //!
 //! **ROS 2 mapping** (`/gswarm/<ugv>/...`, loopback DDS): the goal of a navigate
 //! instruction as `geometry_msgs/PoseStamped` on `goal_pose` (stamp = issue time); position
 //! as `nav_msgs/Odometry` on `odom`; everything else as JSON in `std_msgs/String` on
 //! `command` (`{"msg":"heartbeat"|"recall"|"track"|"task", "issued":s, ...}`) and `status`
-//! (`{"mode", "available", "battery", "fallbacks", "task", "captured"}`).
+//! (`{"mode", "available", "battery", "fallbacks", "task", "captured", "aborted"}`).
 
 use crate::FRAME;
 use agents::workers::{Instruction, Role, VehicleKind, VehicleStatus};
@@ -163,7 +165,26 @@ fn mode_code(mode: &str) -> u32 {
         "tasked" => 1,
         "fallback_loiter" => 2,
         "return" => 3,
+        "cut" => 4,
+        "landed" => 5,
         _ => 0,
+    }
+}
+
+/// An aborted capture's reason as one word on the wire (a STATUSTEXT holds 50 characters),
+/// and back.
+fn abort_code(reason: &str) -> &'static str {
+    if reason.contains("Remote ID") {
+        "rid"
+    } else {
+        "gate"
+    }
+}
+
+fn abort_reason(code: &str) -> String {
+    match code {
+        "rid" => "held: a cooperative Remote ID broadcaster by the locked object".into(),
+        _ => "held: more than one small UAV inside the lock gate".into(),
     }
 }
 
@@ -172,6 +193,8 @@ fn mode_name(code: u32) -> &'static str {
         1 => "tasked",
         2 => "fallback_loiter",
         3 => "return",
+        4 => "cut",
+        5 => "landed",
         _ => "idle",
     }
 }
@@ -733,8 +756,18 @@ impl VehicleWire {
                 ..Default::default()
             }));
         }
+        if let Some((task, why)) = &r.aborted {
+            frames.push(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity: MavSeverity::MAV_SEVERITY_WARNING,
+                text: format!("aborted {task} {}", abort_code(why))
+                    .as_str()
+                    .into(),
+                ..Default::default()
+            }));
+        }
         let got = self.downlink(vehicle, &frames)?;
         let (mut mode, mut pos, mut battery, mut task, mut captured) = (None, None, None, 0, None);
+        let mut aborted = None;
         for m in got {
             match m {
                 MavMessage::HEARTBEAT(h) => mode = Some(h.custom_mode),
@@ -746,10 +779,21 @@ impl VehicleWire {
                 MavMessage::STATUSTEXT(s) => {
                     let text = s.text.to_str().unwrap_or_default().to_string();
                     let mut words = text.split_whitespace();
-                    if words.next() == Some("captured") {
-                        captured = words.next().zip(words.next()).and_then(|(t, o)| {
-                            Some((self.sent.get(&token_of(t)?)?.target.clone(), o.to_string()))
-                        });
+                    match words.next() {
+                        Some("captured") => {
+                            captured = words.next().zip(words.next()).and_then(|(t, o)| {
+                                Some((self.sent.get(&token_of(t)?)?.target.clone(), o.to_string()))
+                            });
+                        }
+                        Some("aborted") => {
+                            aborted = words.next().zip(words.next()).and_then(|(t, c)| {
+                                Some((
+                                    self.sent.get(&token_of(t)?)?.target.clone(),
+                                    abort_reason(c),
+                                ))
+                            });
+                        }
+                        _ => {}
                     }
                 }
                 _ => {}
@@ -763,6 +807,7 @@ impl VehicleWire {
             battery?,
             task,
             captured,
+            aborted,
         )
     }
 
@@ -777,6 +822,7 @@ impl VehicleWire {
         battery: f64,
         task: u64,
         captured: Option<(String, String)>,
+        aborted: Option<(String, String)>,
     ) -> Option<Report> {
         let sent = self.sent.get(&task);
         Some(Report {
@@ -792,6 +838,7 @@ impl VehicleWire {
             mission_id: sent.map(|s| s.mission_id.clone()),
             fallbacks: mode >> 16,
             captured,
+            aborted,
         })
     }
 
@@ -888,6 +935,7 @@ impl VehicleWire {
             "fallbacks": r.fallbacks,
             "task": r.mission_id.as_deref().and_then(token_of),
             "captured": r.captured,
+            "aborted": r.aborted.as_ref().map(|(t, why)| (t, abort_code(why))),
         })
         .to_string();
         ugv.end.report_status(&line).ok()?;
@@ -926,6 +974,13 @@ impl VehicleWire {
                 c.get(1)?.as_str()?.to_string(),
             ))
         });
+        let aborted = v["aborted"].as_array().and_then(|c| {
+            let t = token_of(c.first()?.as_str()?)?;
+            Some((
+                self.sent.get(&t)?.target.clone(),
+                abort_reason(c.get(1)?.as_str()?),
+            ))
+        });
         let p = odom.pose.pose.position;
         self.node_reads(
             vehicle,
@@ -939,6 +994,7 @@ impl VehicleWire {
             v["battery"].as_f64()?,
             v["task"].as_u64().unwrap_or(0),
             captured,
+            aborted,
         )
     }
 }
@@ -1049,7 +1105,14 @@ mod tests {
 
     #[test]
     fn mode_availability_and_fallbacks_share_custom_mode_without_loss() {
-        for mode in ["idle", "tasked", "fallback_loiter", "return"] {
+        for mode in [
+            "idle",
+            "tasked",
+            "fallback_loiter",
+            "return",
+            "cut",
+            "landed",
+        ] {
             for (avail, fb) in [(false, 0u32), (true, 7), (false, 65535)] {
                 let c = mode_code(mode) | (u32::from(avail) << 8) | (fb << 16);
                 assert_eq!(mode_name(c), mode);

@@ -1,0 +1,320 @@
+//! Terminal-phase governance and overrides the collective tolerates (issue 20).
+//!
+//! The first tests build a designed world around one interceptor tasked on an authorised
+//! track: what it captures must be the object that was authorised, alone, with no
+//! cooperative Remote ID on or beside it; otherwise it holds, aborts, and says why. The last
+//! test flies the whole simulator with a compromised UAV: when its board cuts it mid-mission
+//! the workers give the mission another interceptor.
+
+use agents::obs::{Band, LinkSignature};
+use agents::workers::{Instruction, Role, VehicleKind};
+use sim::condition::VehicleSpec;
+use sim::fleet::{Happening, Msg, Vehicle, HOLD_ABORT_S};
+use sim::montecarlo::run_seed;
+use sim::rng::Rng;
+use sim::world::{Behaviour, Emissions, Fate, Kind, Object, RemoteIdTx, World};
+use sim::*;
+use tbcspn::Position;
+
+fn at(e: f64, n: f64, u: f64) -> Position {
+    Position {
+        e_m: e,
+        n_m: n,
+        u_m: u,
+    }
+}
+
+fn drone(id: u32, kind: Kind, pos: Position, vel: (f64, f64)) -> Object {
+    Object {
+        id,
+        kind,
+        name: format!("{kind:?}-{id}").to_lowercase(),
+        pos,
+        vel,
+        appear_s: 0.0,
+        until_s: f64::INFINITY,
+        behaviour: Behaviour::Straight {
+            ve: vel.0,
+            vn: vel.1,
+        },
+        emissions: Emissions {
+            link: Some((Band::G2_4, LinkSignature::Ofdm, 20.0)),
+            remote_id: (kind == Kind::CivilianDrone).then(|| RemoteIdTx {
+                uas_id: format!("RID-IT-{id:05}"),
+                offset: (0.0, 0.0),
+            }),
+            tonal: None,
+        },
+        fate: Fate::Flying,
+    }
+}
+
+/// Flies one interceptor, tasked on the track of object `track_of`, for up to 120 s; the
+/// node's radar cues it every 2 s with that object's true position (the best a track can
+/// be). Returns the world and everything the vehicle said.
+fn engage(objects: Vec<Object>, track_of: u32) -> (World, Vec<Happening>, Vec<sim::fleet::Report>) {
+    let mut world = World::new(objects, at(0.0, -400.0, 0.0), 0.0, Rng::new(7));
+    let mut v = Vehicle::new(&VehicleSpec {
+        id: "uav-1".into(),
+        kind: VehicleKind::Uav,
+        base: at(0.0, 0.0, 0.0),
+    });
+    let mut out = Vec::new();
+    let cue = world
+        .objects
+        .iter()
+        .find(|o| o.id == track_of)
+        .map(|o| o.pos);
+    let cue = cue.unwrap_or(at(0.0, 0.0, 0.0));
+    v.receive(
+        0.0,
+        0.0,
+        &Msg::Instruct {
+            task_token: 1,
+            mission_id: "M-T-1".into(),
+            role: Role::Intercept,
+            instruction: Instruction::Intercept {
+                target: "T".into(),
+                at: cue,
+                speed_mps: 25.0,
+            },
+        },
+        &mut out,
+    );
+    let mut reports = Vec::new();
+    for k in 1..=1200u32 {
+        let t = k as f64 * 0.1;
+        world.step(0.1);
+        if k % 20 == 0 {
+            if let Some(o) = world.objects.iter().find(|o| o.id == track_of) {
+                let p = o.pos;
+                v.receive(t, t, &Msg::Heartbeat, &mut out);
+                v.receive(
+                    t,
+                    t,
+                    &Msg::Track {
+                        target: "T".into(),
+                        at: p,
+                        measured_s: t,
+                    },
+                    &mut out,
+                );
+            }
+        }
+        v.step(t, 0.1, &mut world, &mut out);
+        if k % 10 == 0 {
+            reports.push(v.report());
+        }
+        if v.task.is_none() {
+            break;
+        }
+    }
+    (world, out, reports)
+}
+
+fn fate(world: &World, id: u32) -> &Fate {
+    &world.objects[world.objects.iter().position(|o| o.id == id).unwrap_or(0)].fate
+}
+
+fn said<'a>(out: &'a [Happening], what: &str) -> Vec<&'a Happening> {
+    out.iter().filter(|h| h.what == what).collect()
+}
+
+#[test]
+fn a_lone_authorised_hostile_is_captured() {
+    // The control: without it the tests below could pass by never capturing anything.
+    let (world, out, reports) = engage(
+        vec![drone(1, Kind::Hostile, at(0.0, 1500.0, 80.0), (0.0, -14.0))],
+        1,
+    );
+    assert!(
+        matches!(fate(&world, 1), Fate::Intercepted { .. }),
+        "{out:#?}"
+    );
+    assert_eq!(said(&out, "lock").len(), 1);
+    assert!(said(&out, "capture_hold").is_empty());
+    assert!(reports.iter().any(|r| r.captured.is_some()));
+}
+
+#[test]
+fn a_civilian_beside_the_hostile_at_capture_is_never_captured_and_the_record_says_why() {
+    // A civilian drone flies 25 m beside the hostile, on the same course, up to the moment
+    // of capture: the seeker cannot know which one the radar's track is.
+    let objects = vec![
+        drone(1, Kind::Hostile, at(0.0, 1500.0, 80.0), (0.0, -14.0)),
+        drone(2, Kind::CivilianDrone, at(25.0, 1500.0, 80.0), (0.0, -14.0)),
+    ];
+    let (world, out, reports) = engage(objects, 1);
+    assert!(
+        !matches!(fate(&world, 2), Fate::Intercepted { .. }),
+        "the civilian was captured: {out:#?}"
+    );
+    // Nothing is captured while the two are together, and the hold is recorded with its reason.
+    assert!(!matches!(fate(&world, 1), Fate::Intercepted { .. }));
+    let holds = said(&out, "capture_hold");
+    assert!(
+        holds.iter().any(|h| h.text.contains("2 small UAVs inside")),
+        "{holds:#?}"
+    );
+    let aborts = said(&out, "capture_abort");
+    assert_eq!(aborts.len(), 1, "{out:#?}");
+    assert!(
+        aborts[0].text.contains("2 small UAVs inside"),
+        "{}",
+        aborts[0].text
+    );
+    assert!(aborts[0].t - holds[0].t >= HOLD_ABORT_S - 0.15);
+    // The node hears of it: the report names the target and the reason, once.
+    let told: Vec<_> = reports.iter().filter_map(|r| r.aborted.clone()).collect();
+    assert_eq!(told.len(), 1);
+    assert_eq!(told[0].0, "T");
+    assert!(told[0].1.contains("2 small UAVs"));
+}
+
+#[test]
+fn a_civilian_that_separates_is_left_alone_and_the_hostile_is_then_captured() {
+    // The civilian starts beside the hostile and peels away east at 12 m/s: the seeker holds
+    // while both are in its gate, then locks the one on the authorised track.
+    let objects = vec![
+        drone(1, Kind::Hostile, at(0.0, 2500.0, 80.0), (0.0, -14.0)),
+        drone(
+            2,
+            Kind::CivilianDrone,
+            at(30.0, 2500.0, 80.0),
+            (12.0, -14.0),
+        ),
+    ];
+    let (world, out, _) = engage(objects, 1);
+    assert!(
+        !matches!(fate(&world, 2), Fate::Intercepted { .. }),
+        "{out:#?}"
+    );
+    assert!(
+        matches!(fate(&world, 1), Fate::Intercepted { .. }),
+        "{out:#?}"
+    );
+    let captures = said(&out, "capture");
+    assert_eq!(captures.len(), 1);
+    assert!(captures[0].text.contains("a hostile UAV"));
+}
+
+#[test]
+fn an_authorised_track_that_is_a_civilian_is_aborted_on_its_remote_id() {
+    // The worst case upstream: a civilian drone was confirmed and authorised (say its
+    // Remote ID never reached the node). At the capture, the interceptor's own receiver
+    // hears the broadcast from the object it has locked, holds, and gives the task up.
+    let (world, out, reports) = engage(
+        vec![drone(
+            2,
+            Kind::CivilianDrone,
+            at(0.0, 1500.0, 80.0),
+            (0.0, -10.0),
+        )],
+        2,
+    );
+    assert!(
+        !matches!(fate(&world, 2), Fate::Intercepted { .. }),
+        "{out:#?}"
+    );
+    assert_eq!(said(&out, "lock").len(), 1);
+    let aborts = said(&out, "capture_abort");
+    assert_eq!(aborts.len(), 1, "{out:#?}");
+    assert!(
+        aborts[0].text.contains("RID-IT-00002"),
+        "{}",
+        aborts[0].text
+    );
+    assert!(reports.iter().any(|r| r.aborted.is_some()));
+}
+
+#[test]
+fn an_object_outside_the_gate_of_the_authorised_track_is_not_locked() {
+    // The hostile is authorised; a civilian crosses right in front of the interceptor,
+    // 400 m from the hostile's track: the seeker sees it, and does not lock it.
+    let objects = vec![
+        drone(1, Kind::Hostile, at(0.0, 2500.0, 80.0), (0.0, -14.0)),
+        drone(
+            2,
+            Kind::CivilianDrone,
+            at(-400.0, 1100.0, 80.0),
+            (10.0, 0.0),
+        ),
+    ];
+    let (world, out, _) = engage(objects, 1);
+    assert!(!matches!(fate(&world, 2), Fate::Intercepted { .. }));
+    assert!(
+        matches!(fate(&world, 1), Fate::Intercepted { .. }),
+        "{out:#?}"
+    );
+}
+
+#[test]
+fn a_vehicle_cut_by_its_board_mid_mission_is_replaced_by_another() {
+    // A compromised worker on a random UAV at a random time: over these seeds its board cuts
+    // it, and where it was a mission's interceptor the mission gets another one.
+    let cond = Condition {
+        fleet: {
+            let mut f = sim::condition::default_fleet();
+            f.push(VehicleSpec {
+                id: "uav-3".into(),
+                kind: VehicleKind::Uav,
+                base: at(0.0, -350.0, 0.0),
+            });
+            f
+        },
+        ..Condition::compromised_worker()
+    };
+    let policy = coastal_policy().unwrap_or_else(|e| panic!("{e}"));
+    let mut replaced = 0;
+    for i in 0..12 {
+        let opts = Options {
+            strategy: Strategy::TbCspn,
+            seed: run_seed(1, i),
+            policy: policy.clone(),
+            record_not_fired: false,
+            skew_bound_s: 0.0,
+        };
+        let run = simulate(&cond, &opts, None).unwrap_or_else(|e| panic!("{e}"));
+        let agents = &run.output.agents;
+        let cut: Vec<_> = agents.iter().filter(|a| a.what == "board_cut").collect();
+        assert_eq!(
+            cut.len(),
+            1,
+            "seed {i}: the board cuts the compromised UAV once"
+        );
+        let down = &cut[0].actor;
+        // The vehicle never moves again after its cut, and is never tasked again.
+        assert!(
+            !agents
+                .iter()
+                .any(|a| a.t > cut[0].t && a.what == "task" && a.actor == *down),
+            "seed {i}"
+        );
+        for r in agents
+            .iter()
+            .filter(|a| a.what == "reassign" && a.text.contains("needs another interceptor"))
+        {
+            let mission = r.mission.clone().unwrap_or_default();
+            let again = agents.iter().find(|a| {
+                a.t >= r.t
+                    && a.actor == "worker/dispatch"
+                    && a.what == "task"
+                    && a.mission.as_deref() == Some(mission.as_str())
+                    && a.text.contains("as intercept")
+            });
+            let again = again.unwrap_or_else(|| {
+                panic!("seed {i}: {mission} lost {down} and got no interceptor")
+            });
+            assert!(
+                !again.text.contains(&format!("→ {down} ")),
+                "seed {i}: {}",
+                again.text
+            );
+            replaced += 1;
+        }
+    }
+    assert!(
+        replaced >= 1,
+        "no seed cut an interceptor mid-mission: the test saw nothing"
+    );
+}
