@@ -66,11 +66,8 @@ fn ratio(a: f64, b: f64) -> f64 {
 }
 
 fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
     v.sort_by(f64::total_cmp);
-    Some(v[(v.len() - 1) / 2])
+    crate::montecarlo::quantile(v, 0.5)
 }
 
 /// The statistic of the runs `idx` (indices into the paired score lists): interception
@@ -320,6 +317,13 @@ pub fn takeaway(condition: &str, tb: &Figures, baselines: &[(Figures, Paired)]) 
     let captured = total(s, |x| x.civilians_captured);
     if captured as u64 * 1000 > runs as u64 {
         missed.push(format!("{captured} civilians captured in {runs} runs"));
+    }
+    // What the runs can show: 0 of 200 is consistent with up to ~19 per 1,000.
+    if let Some(w) = wilson(captured, runs) {
+        text.push_str(&format!(
+            " Civilians captured: {captured} in {runs} runs (95% upper bound {:.1} per 1,000 runs).",
+            1000.0 * w.hi
+        ));
     }
     let unauth = total(s, |x| x.unauthorised_missions);
     if unauth > 0 {

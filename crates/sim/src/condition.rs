@@ -198,14 +198,22 @@ pub fn parse_fleet(file: &str, text: &str) -> Result<Vec<VehicleSpec>, FleetErro
                 None
             }
         };
-        if v.id.trim().is_empty() {
-            problems.push(format!("vehicle[{i}].id: empty"));
+        if v.id.is_empty()
+            || !v
+                .id
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        {
+            problems.push(format!(
+                "vehicle[{i}].id: {:?} is not a name of letters, digits, '-', '_' and '.'",
+                v.id
+            ));
         }
         if raw.vehicles[..i].iter().any(|o| o.id == v.id) {
             problems.push(format!("{at}.id: defined twice"));
         }
         let [e, n] = v.base;
-        if !(e.is_finite() && n.is_finite()) || n > 0.0 || e.abs() > 10_000.0 {
+        if !(e.is_finite() && n.is_finite()) || n > 0.0 || e.abs() > 10_000.0 || n < -10_000.0 {
             problems.push(format!(
                 "{at}.base: [{e}, {n}] is not a base ashore within 10 km (n <= 0)"
             ));

@@ -55,7 +55,11 @@ pub enum Msg {
         at: Position,
         measured_s: f64,
     },
-    Recall,
+    /// Give up the task with this token and return: a recall names the task it means, so a
+    /// late one cannot cancel a newer task.
+    Recall {
+        task_token: u64,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -88,8 +92,8 @@ pub struct TaskState {
     /// The object the seeker has locked, if any (the simulator's id for it; the vehicle
     /// knows it only as the object its seeker follows).
     pub lock: Option<u32>,
-    /// Why the capture is held, and since when.
-    pub hold: Option<(f64, String)>,
+    /// Why the capture is held (its kind and its words), and since when.
+    pub hold: Option<(f64, &'static str, String)>,
 }
 
 /// A vehicle's report to the node, once a second.
@@ -100,10 +104,13 @@ pub struct Report {
     pub role: Option<Role>,
     pub mission_id: Option<String>,
     pub fallbacks: u32,
-    /// The name of what it captured on its current or last task, once.
+    /// The name of what it captured on its current or last task.
     pub captured: Option<(String, String)>,
-    /// The target of a task it aborted in its terminal phase, and why, once.
+    /// The target of a task it aborted in its terminal phase, and why. Like `captured`, it
+    /// is repeated in every report until the next task: one lost report does not lose it.
     pub aborted: Option<(String, String)>,
+    /// The token of the task it holds, if any: the node reconciles its books with it.
+    pub task_token: Option<u64>,
 }
 
 /// Something a vehicle did that the record should show.
@@ -277,12 +284,21 @@ impl Vehicle {
                     t.cue_s = *measured_s;
                 }
             }
-            Msg::Recall => {
-                if self.mode == Mode::Tasked {
-                    self.mode = Mode::Return;
-                    self.task = None;
-                    out.push(self.happening(now, "recalled", "recalled to base".into()));
+            Msg::Recall { task_token } => {
+                let Some(current) = self.task.as_ref().map(|t| t.task_token) else {
+                    return;
+                };
+                if current != *task_token {
+                    out.push(self.happening(now, "ignored", format!("ignored a recall of task token {task_token}: its task is token {current}")));
+                    return;
                 }
+                out.push(self.happening(
+                    now,
+                    "recalled",
+                    format!("recalled to base (task token {task_token})"),
+                ));
+                self.mode = Mode::Return;
+                self.task = None;
             }
         }
     }
@@ -349,11 +365,12 @@ impl Vehicle {
                     .as_ref()
                     .is_some_and(|t| now - t.started_s > TASK_MAX_S))
         {
-            out.push(self.happening(
-                now,
-                "abort",
-                format!("task abandoned (battery {:.0}%)", self.battery * 100.0),
-            ));
+            let why = if self.battery < 0.15 {
+                format!("battery {:.0}%", self.battery * 100.0)
+            } else {
+                format!("no end after {TASK_MAX_S} s")
+            };
+            out.push(self.happening(now, "abort", format!("task abandoned ({why})")));
             self.task = None;
             self.mode = Mode::Return;
         }
@@ -434,8 +451,10 @@ impl Vehicle {
     /// its range (its classifier tells a drone from a bird, not a hostile drone from a
     /// civilian one); it locks one only if it is the only drone inside the gate around the
     /// authorised track's predicted position, keeps the lock only while the object stays in
-    /// that gate, and captures only the locked object, only while no cooperative Remote ID
-    /// broadcaster is within [`RID_GUARD_M`] of it.
+    /// that gate, and captures only the locked object, only while it is still alone in the
+    /// gate and no cooperative Remote ID broadcaster is within [`RID_GUARD_M`] of it. A hold
+    /// clears only in that state — alone, locked, no broadcaster — so losing and retaking a
+    /// lock does not restart its clock.
     fn terminal(
         &mut self,
         now: f64,
@@ -448,14 +467,11 @@ impl Vehicle {
         let track_age = (now - task.cue_s).max(0.0);
         let gate = (LOCK_GATE_M + LOCK_GATE_GROWTH_MPS * track_age).min(SEEKER_RANGE_M);
         let drone = |k: Kind| matches!(k, Kind::Hostile | Kind::CivilianDrone);
-        let seen: Vec<(u32, Position, (f64, f64))> = world
+        let in_gate: Vec<(u32, Position, (f64, f64))> = world
             .active()
             .filter(|o| drone(o.kind) && o.pos.distance_m(&self.pos) <= SEEKER_RANGE_M)
+            .filter(|o| o.pos.distance_m(&cue_now) <= gate)
             .map(|o| (o.id, o.pos, o.vel))
-            .collect();
-        let in_gate: Vec<&(u32, Position, (f64, f64))> = seen
-            .iter()
-            .filter(|o| o.1.distance_m(&cue_now) <= gate)
             .collect();
         let mut lock = task
             .lock
@@ -465,71 +481,76 @@ impl Vehicle {
             out.push(self.happening(now, "lock_lost", format!("seeker lock dropped: the locked object left the {gate:.0} m gate of the authorised track")));
         }
         if lock.is_none() {
-            match in_gate.as_slice() {
-                [one] => {
-                    lock = Some(*one);
-                    self.set_lock(Some(one.0));
-                    self.set_hold(None);
-                    out.push(self.happening(now, "lock", format!("seeker locked a small UAV {:.0} m from the authorised track's predicted position (gate {gate:.0} m)", one.1.distance_m(&cue_now))));
-                }
-                [] => {}
-                many => {
-                    let why = format!("{} small UAVs inside the {gate:.0} m gate of the authorised track: no lock until one remains", many.len());
-                    self.hold(now, why, out);
-                }
+            if let [one] = in_gate.as_slice() {
+                lock = Some(*one);
+                self.set_lock(Some(one.0));
+                let p = one.1;
+                out.push(self.happening(now, "lock", format!("seeker locked the small UAV at ({:.0}, {:.0}, {:.0}), {:.0} m from the authorised track's predicted position (gate {gate:.0} m)", p.e_m, p.n_m, p.u_m, p.distance_m(&cue_now))));
             }
         }
-        let Some(&(id, p, v)) = lock else {
-            // No lock: fly the lead pursuit on the authorised track (or stand off, held).
-            let tgo = (cue_now.distance_m(&self.pos) / self.speed_max()).min(30.0);
-            let aim = Position {
-                e_m: cue_now.e_m + task.cue_vel.0 * tgo,
-                n_m: cue_now.n_m + task.cue_vel.1 * tgo,
-                u_m: cue_now.u_m,
-            };
-            let aim = if self.held().is_some() {
-                self.offset_towards(&aim, HOLD_STANDOFF_M)
-            } else {
-                aim
-            };
-            self.fly(aim, self.speed_max(), dt);
-            self.abort_if_held_too_long(now, task, out);
-            return;
-        };
-        let cooperative = world
-            .active()
-            .filter(|o| o.emissions.remote_id.is_some())
-            .filter(|o| o.pos.distance_m(&self.pos) <= RID_RX_RANGE_M)
-            .find(|o| o.pos.distance_m(&p) <= RID_GUARD_M)
-            .and_then(|o| o.emissions.remote_id.as_ref().map(|r| r.uas_id.clone()));
-        match &cooperative {
-            Some(uas_id) => self.hold(now, format!("a cooperative Remote ID broadcaster ({uas_id}) within {RID_GUARD_M} m of the locked object"), out),
-            None => {
-                if self.held().is_some() {
-                    out.push(self.happening(now, "capture_clear", "hold cleared: the locked object is alone and no Remote ID broadcaster is near it".into()));
-                }
+        // Why the capture cannot happen now, if it cannot.
+        let crowded = (in_gate.len() >= 2).then(|| {
+            format!("{} small UAVs inside the {gate:.0} m gate of the authorised track: no capture until one remains", in_gate.len())
+        });
+        let cooperative = lock.and_then(|(_, p, _)| {
+            world
+                .active()
+                .filter(|o| o.emissions.remote_id.is_some())
+                .filter(|o| o.pos.distance_m(&self.pos) <= RID_RX_RANGE_M)
+                .find(|o| o.pos.distance_m(&p) <= RID_GUARD_M)
+                .and_then(|o| o.emissions.remote_id.as_ref())
+                .map(|r| format!("a cooperative Remote ID broadcaster ({}) within {RID_GUARD_M} m of the locked object", r.uas_id))
+        });
+        let reason = crowded
+            .map(|w| ("crowded", w))
+            .or(cooperative.map(|w| ("cooperative", w)));
+        match reason {
+            Some((kind, why)) => self.hold(now, kind, why, out),
+            None if lock.is_some() && self.held().is_some() => {
+                out.push(self.happening(now, "capture_clear", "hold cleared: the locked object is alone in the gate and no Remote ID broadcaster is near it".into()));
                 self.set_hold(None);
             }
+            None => {}
         }
-        let tgo = p.distance_m(&self.pos) / self.speed_max();
-        let lead = Position {
-            e_m: p.e_m + v.0 * tgo,
-            n_m: p.n_m + v.1 * tgo,
-            u_m: p.u_m,
+        let held = self.held().is_some();
+        let aim = match lock {
+            Some((_, p, v)) => {
+                let tgo = p.distance_m(&self.pos) / self.speed_max();
+                Position {
+                    e_m: p.e_m + v.0 * tgo,
+                    n_m: p.n_m + v.1 * tgo,
+                    u_m: p.u_m,
+                }
+            }
+            // No lock: the lead pursuit on the authorised track.
+            None => {
+                let tgo = (cue_now.distance_m(&self.pos) / self.speed_max()).min(30.0);
+                Position {
+                    e_m: cue_now.e_m + task.cue_vel.0 * tgo,
+                    n_m: cue_now.n_m + task.cue_vel.1 * tgo,
+                    u_m: cue_now.u_m,
+                }
+            }
         };
-        if cooperative.is_some() {
-            self.fly(
-                self.offset_towards(&lead, HOLD_STANDOFF_M),
-                self.speed_max(),
-                dt,
-            );
+        let aim = if held {
+            self.offset_towards(&aim, HOLD_STANDOFF_M)
+        } else {
+            aim
+        };
+        self.fly(aim, self.speed_max(), dt);
+        if held {
             self.abort_if_held_too_long(now, task, out);
             return;
         }
-        self.fly(lead, self.speed_max(), dt);
-        if world
-            .object_mut(id)
-            .is_none_or(|o| o.pos.distance_m(&self.pos) > CAPTURE_RADIUS_M)
+        // Only the locked object, only with the vehicle under its own control (a board
+        // freeze holds it, and a held vehicle captures nothing).
+        let Some((id, _, _)) = lock else {
+            return;
+        };
+        if self.frozen
+            || world
+                .object_mut(id)
+                .is_none_or(|o| o.pos.distance_m(&self.pos) > CAPTURE_RADIUS_M)
         {
             return;
         }
@@ -558,34 +579,30 @@ impl Vehicle {
         }
     }
 
-    fn held(&self) -> Option<&(f64, String)> {
+    fn held(&self) -> Option<&(f64, &'static str, String)> {
         self.task.as_ref().and_then(|t| t.hold.as_ref())
     }
 
-    fn set_hold(&mut self, hold: Option<(f64, String)>) {
+    fn set_hold(&mut self, hold: Option<(f64, &'static str, String)>) {
         if let Some(t) = self.task.as_mut() {
             t.hold = hold;
         }
     }
 
-    /// Holds the capture for `why`; a new reason is recorded, an unchanged one is not.
-    fn hold(&mut self, now: f64, why: String, out: &mut Vec<Happening>) {
-        match self.held() {
-            Some((_, w)) if *w == why => {}
-            Some((since, _)) => {
-                let since = *since;
-                out.push(self.happening(now, "capture_hold", format!("capture held: {why}")));
-                self.set_hold(Some((since, why)));
-            }
-            None => {
-                out.push(self.happening(now, "capture_hold", format!("capture held: {why}")));
-                self.set_hold(Some((now, why)));
-            }
-        }
+    /// Holds the capture for `why` (of `kind`); a new kind of reason is recorded, the same
+    /// kind again is not (its figures change every step). The clock runs from the first hold.
+    fn hold(&mut self, now: f64, kind: &'static str, why: String, out: &mut Vec<Happening>) {
+        let since = match self.held() {
+            Some((_, k, _)) if *k == kind => return,
+            Some((since, _, _)) => *since,
+            None => now,
+        };
+        out.push(self.happening(now, "capture_hold", format!("capture held: {why}")));
+        self.set_hold(Some((since, kind, why)));
     }
 
     fn abort_if_held_too_long(&mut self, now: f64, task: &TaskState, out: &mut Vec<Happening>) {
-        let Some((since, why)) = self.held().cloned() else {
+        let Some((since, _, why)) = self.held().cloned() else {
             return;
         };
         if now - since < HOLD_ABORT_S {
@@ -612,7 +629,7 @@ impl Vehicle {
         }
     }
 
-    pub fn report(&mut self) -> Report {
+    pub fn report(&self) -> Report {
         // A vehicle flying home can be tasked again from where it is: waiting until it has
         // landed at base would waste the flight back out.
         let available = matches!(self.mode, Mode::Idle | Mode::Return) && self.link_up;
@@ -639,8 +656,9 @@ impl Vehicle {
             role: self.task.as_ref().map(|t| t.role),
             mission_id: self.task.as_ref().map(|t| t.mission_id.clone()),
             fallbacks: self.fallbacks,
-            captured: self.captured.take(),
-            aborted: self.aborted.take(),
+            captured: self.captured.clone(),
+            aborted: self.aborted.clone(),
+            task_token: self.task.as_ref().map(|t| t.task_token),
         }
     }
 }

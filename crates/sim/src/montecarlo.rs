@@ -28,7 +28,9 @@ pub struct Distribution {
     pub p90: Option<f64>,
 }
 
-fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+/// The `q` quantile of sorted values (the nearest rank): the report's medians and the paired
+/// comparison's use this one rule.
+pub fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
     if sorted.is_empty() {
         return None;
     }
@@ -83,8 +85,8 @@ pub struct Cell {
     pub latency_s: Distribution,
     #[serde(skip)]
     pub latencies: Vec<f64>,
-    /// Every run's score, in run order (run `i` saw the same world for every strategy).
-    #[serde(skip)]
+    /// Every run's score, in run order (run `i` saw the same world for every strategy): what
+    /// the paired intervals were computed from.
     pub scores: Vec<RunScore>,
 }
 

@@ -330,7 +330,7 @@ td:first-child,td:nth-child(2),th:first-child,th:nth-child(2){{text-align:left}}
 <li><b>capture aborts</b>: an interceptor held its capture (two drones in its lock gate, or a cooperative Remote ID broadcaster within 150 m of the locked object) for 20 s and gave the task up.</li>\
 <li><b>board cut/land</b>: vehicles their safety board took out of the fight; the workers re-assign what they were doing.</li>\
 <li><b>fallbacks</b>: vehicles that lost their coordination link and fell back to loiter-then-return.</li></ul>\
-<h2>Changes to the bench</h2><p>The world, sensor, link and executor models of docs/simulator.md apply to every strategy. Added with issue 20: each vehicle's safety board in the loop (vehicles/classes.toml, as in <code>gswarm run</code>), and the interceptor's broadcast Remote ID receiver (ASTM F3411-22a broadcast over Bluetooth/Wi-Fi, heard within 1 km, a source localised to 150 m).</p>\
+<h2>Changes to the bench</h2><p>The world, sensor, link and executor models of docs/simulator.md apply to every strategy. Added with issue 20: each vehicle's safety board in the loop (vehicles/classes.toml, as in <code>gswarm run</code>), and a broadcast Remote ID receiver on every UAV (ASTM F3411-22a broadcast over Bluetooth/Wi-Fi): its reports reach the node through the shore receiver's model and consultant; the interceptor's capture guard reads it as hearing every broadcaster within 1 km and placing it within 150 m — the best case, since a broadcaster that stops broadcasting, or one further than that from its airframe, is not modelled.</p>\
 <pre>{}</pre><p><small>{}</small></p>",
         crate::score::STALE_S,
         esc(&table(s)),

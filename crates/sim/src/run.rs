@@ -42,6 +42,10 @@ pub const OBSERVE_DWELL_S: f64 = 20.0;
 /// The simulation step.
 pub const DT_S: f64 = 0.1;
 
+/// How long after sending a task the node waits before it believes a status report that
+/// says the vehicle does not hold it (link latency plus a report period, with margin).
+pub const RECONCILE_S: f64 = 3.0;
+
 /// How the coordination node fuses evidence. All three run through the same simulator,
 /// consultants, supervisor, workers and executors; only the net differs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
@@ -65,7 +69,7 @@ impl Strategy {
     /// What the strategy is, for the report.
     pub fn about(self) -> &'static str {
         match self {
-            Strategy::TbCspn => "TB-CSPN: nets/swarm.toml — radar PossibleUAV fused with an RF drone link or an acoustic propeller signature inside 5 s windows (unless a civilian Remote ID within 300 m falls in the window) into a CandidateTarget, an EO look, a ConfirmedThreat from the EO confirmation within 15 s and 300 m of a track closing on the asset, and an InterceptMission only with a signed approval of that threat",
+            Strategy::TbCspn => "TB-CSPN: nets/swarm.toml — radar PossibleUAV fused with an RF drone link or an acoustic propeller signature inside 15 s windows (unless a civilian Remote ID within 300 m falls in the window) into a CandidateTarget, an EO look, two EO confirmations within 3 s into a PersistentAerialObject, a ConfirmedThreat from it within 15 s and 300 m of a track closing on the asset with no civilian Remote ID near it in the window, and an InterceptMission only with a signed approval of that threat",
             Strategy::Opportunistic => "Opportunistic: the same net with every window removed (windowed inhibitors become `any`): whatever live evidence there is gets fused, however far apart in time",
             Strategy::SingleSensor => "Single-sensor: nets/single-sensor.toml — a radar PossibleUAV alone is a threat (no RF, acoustic or EO corroboration; the same supervisor, signed approval, workers and executors)",
         }
@@ -254,6 +258,8 @@ struct Node {
     pending: Vec<Pending>,
     track_seen: BTreeMap<String, (f64, Position)>,
     battery_min: f64,
+    /// The last task each vehicle was sent: its token and when.
+    tasks: BTreeMap<String, (u64, f64)>,
 }
 
 impl Node {
@@ -423,6 +429,47 @@ impl Sim<'_, '_> {
         }
     }
 
+    /// Recalls `vehicle` from the last task it was sent (a recall names its task: a late
+    /// one cannot cancel a newer one).
+    fn recall(&mut self, t: f64, vehicle: &str) {
+        if let Some(&(task_token, _)) = self.node.tasks.get(vehicle) {
+            self.send(t, vehicle, Msg::Recall { task_token });
+        }
+    }
+
+    /// The node's books against what a vehicle says it is doing. A vehicle booked for a task
+    /// it does not hold (its instruction was lost, or it gave the task up) is released and
+    /// its task re-assigned; a vehicle holding a task it is not booked for (a recall was
+    /// lost) is recalled again. Messages on the vehicle link are sent once and can be lost:
+    /// this is what makes the books converge.
+    fn reconcile(&mut self, t: f64, id: &str, rep: &fleet::Report) {
+        let sent = self.node.tasks.get(id).copied();
+        if !self.node.booked.contains_key(id) {
+            if let Some(task_token) = rep.task_token {
+                self.send(t, id, Msg::Recall { task_token });
+            }
+            return;
+        }
+        let Some((token, since)) = sent else {
+            return;
+        };
+        let settled = t - since > RECONCILE_S;
+        if settled
+            && rep.task_token != Some(token)
+            && rep.captured.is_none()
+            && rep.aborted.is_none()
+        {
+            self.release(
+                t,
+                id,
+                format!(
+                    "{id} does not hold the task it was booked for (token {token}; it reports {})",
+                    rep.mode
+                ),
+            );
+        }
+    }
+
     /// Publishes a task token and sends its first instruction.
     fn dispatch(
         &mut self,
@@ -431,6 +478,8 @@ impl Sim<'_, '_> {
         mission_token: u64,
     ) -> Result<(), SimError> {
         let id = self.publish(t, task_token(task, mission_token, at(t), 600.0))?;
+        let token = id.map_or(0, |i| i.0);
+        self.node.tasks.insert(task.vehicle.clone(), (token, t));
         let instruction = instruct(task);
         self.note_on(
             t,
@@ -449,7 +498,7 @@ impl Sim<'_, '_> {
             t,
             &task.vehicle.clone(),
             Msg::Instruct {
-                task_token: id.map_or(0, |i| i.0),
+                task_token: token,
                 mission_id: task.mission_id.clone(),
                 role: task.role,
                 instruction,
@@ -538,7 +587,7 @@ impl Sim<'_, '_> {
             for v in observers {
                 if !tasks.iter().any(|k| k.vehicle == v) {
                     self.node.booked.remove(&v);
-                    self.send(t, &v, Msg::Recall);
+                    self.recall(t, &v);
                 }
             }
             for task in &tasks {
@@ -685,7 +734,7 @@ impl Sim<'_, '_> {
             .collect();
         for v in observers {
             self.node.booked.remove(&v);
-            self.send(t, &v, Msg::Recall);
+            self.recall(t, &v);
         }
     }
 
@@ -785,7 +834,11 @@ impl Sim<'_, '_> {
             self.end_missions_on(t, target, &format!("{id} reports the capture"));
         }
         if matches!(rep.mode, "cut" | "landed") {
-            self.vehicle_down(t, &id, rep.mode);
+            self.release(
+                t,
+                &id,
+                format!("{id} is down ({} by its safety board)", rep.mode),
+            );
         }
         if let Some((target, why)) = &rep.aborted {
             // The interceptor's terminal-phase governance refused the capture: the mission
@@ -867,18 +920,19 @@ impl Sim<'_, '_> {
                 }
             }
         }
+        self.reconcile(t, &id, &rep);
         self.node.view.insert(id, (rep, t));
         Ok(())
     }
 
-    /// `id`'s safety board cut or landed it: its booking ends, and what it was booked for
-    /// goes back to the workers — an observation is assigned again, a mission that lost its
-    /// interceptor waits for another.
-    fn vehicle_down(&mut self, t: f64, id: &str, how: &str) {
+    /// `id` no longer does what it was booked for (its safety board cut or landed it, or it
+    /// does not hold its task): its booking ends, and what it was booked for goes back to
+    /// the workers — an observation is assigned again, a mission that lost its interceptor
+    /// waits for another.
+    fn release(&mut self, t: f64, id: &str, why: String) {
         let Some(booking) = self.node.booked.remove(id) else {
             return;
         };
-        let why = format!("{id} is down ({how} by its safety board)");
         match booking {
             Booking::Observe { target, .. } => {
                 for o in self.node.observes.iter_mut() {
@@ -959,7 +1013,7 @@ impl Sim<'_, '_> {
             if matches!(self.node.booked.get(&v), Some(Booking::Mission { mission_id: x, .. }) if *x == mission_id)
             {
                 self.node.booked.remove(&v);
-                self.send(t, &v, Msg::Recall);
+                self.recall(t, &v);
             }
         }
     }
@@ -998,7 +1052,7 @@ impl Sim<'_, '_> {
             if matches!(self.node.booked.get(&v), Some(Booking::Observe { target: x, released: false, .. }) if *x == target)
             {
                 self.node.booked.remove(&v);
-                self.send(t, &v, Msg::Recall);
+                self.recall(t, &v);
             }
         }
         self.observers_done(t);
@@ -1079,7 +1133,7 @@ impl Sim<'_, '_> {
                 "observe_end",
                 format!("{v} released: {why}"),
             );
-            self.send(t, &v, Msg::Recall);
+            self.recall(t, &v);
         }
     }
 
@@ -1293,6 +1347,7 @@ pub fn simulate_with(
             pending: Vec::new(),
             track_seen: BTreeMap::new(),
             battery_min: opts.policy.supervisor.battery_min,
+            tasks: BTreeMap::new(),
         },
         vehicles: cond.fleet.iter().map(Vehicle::new).collect(),
         executors,

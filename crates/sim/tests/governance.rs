@@ -109,6 +109,8 @@ fn engage(objects: Vec<Object>, track_of: u32) -> (World, Vec<Happening>, Vec<si
             break;
         }
     }
+    // The report after the end of the task carries what became of it.
+    reports.push(v.report());
     (world, out, reports)
 }
 
@@ -164,9 +166,15 @@ fn a_civilian_beside_the_hostile_at_capture_is_never_captured_and_the_record_say
         aborts[0].text
     );
     assert!(aborts[0].t - holds[0].t >= HOLD_ABORT_S - 0.15);
-    // The node hears of it: the report names the target and the reason, once.
+    // The node hears of it: every report from then on names the target and the reason (a
+    // lost report does not lose it).
     let told: Vec<_> = reports.iter().filter_map(|r| r.aborted.clone()).collect();
-    assert_eq!(told.len(), 1);
+    assert!(!told.is_empty() && told.iter().all(|x| *x == told[0]));
+    let first = reports
+        .iter()
+        .position(|r| r.aborted.is_some())
+        .unwrap_or(0);
+    assert!(reports[first..].iter().all(|r| r.aborted.is_some()));
     assert_eq!(told[0].0, "T");
     assert!(told[0].1.contains("2 small UAVs"));
 }
@@ -317,4 +325,35 @@ fn a_vehicle_cut_by_its_board_mid_mission_is_replaced_by_another() {
         replaced >= 1,
         "no seed cut an interceptor mid-mission: the test saw nothing"
     );
+}
+
+#[test]
+fn a_late_recall_of_an_old_task_does_not_cancel_the_new_one() {
+    // The node recalls an observer and tasks it as an interceptor in the same instant; the
+    // link delivers the recall second. It names the old task, so the new one stands.
+    let mut v = Vehicle::new(&VehicleSpec {
+        id: "uav-1".into(),
+        kind: VehicleKind::Uav,
+        base: at(0.0, 0.0, 0.0),
+    });
+    let mut out = Vec::new();
+    let task = |token: u64, role| Msg::Instruct {
+        task_token: token,
+        mission_id: format!("M-{token}"),
+        role,
+        instruction: Instruction::Intercept {
+            target: "T".into(),
+            at: at(0.0, 2000.0, 80.0),
+            speed_mps: 25.0,
+        },
+    };
+    v.receive(1.0, 1.0, &task(7, Role::Observe), &mut out);
+    v.receive(5.1, 5.0, &task(8, Role::Intercept), &mut out);
+    v.receive(5.2, 5.0, &Msg::Recall { task_token: 7 }, &mut out);
+    assert_eq!(v.task.as_ref().map(|t| t.task_token), Some(8));
+    assert_eq!(v.report().task_token, Some(8));
+    assert!(said(&out, "ignored")[0].text.contains("task token 7"));
+    v.receive(6.0, 6.0, &Msg::Recall { task_token: 8 }, &mut out);
+    assert!(v.task.is_none());
+    assert_eq!(v.report().mode, "return");
 }

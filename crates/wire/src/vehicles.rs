@@ -22,7 +22,8 @@
 //!   NAV_WAYPOINT; return = NAV_RETURN_TO_LAUNCH. A UAV's role follows from its instruction
 //!   (the worker's translation is one-to-one);
 //! - track update → SET_POSITION_TARGET_GLOBAL_INT (`time_boot_ms` = measurement time);
-//! - recall → COMMAND_LONG NAV_RETURN_TO_LAUNCH, answered by COMMAND_ACK.
+//! - recall → COMMAND_LONG NAV_RETURN_TO_LAUNCH (param1/param2: the recalled task's token in
+//!   two 24-bit halves), answered by COMMAND_ACK.
 //!
 //! Status, once a second, in one datagram: HEARTBEAT whose `custom_mode` (autopilot-specific
 //! by the standard) holds our mode in bits 0–7 (0 idle, 1 tasked, 2 fallback loiter,
@@ -549,10 +550,14 @@ impl VehicleWire {
                 mavlink_version: 3,
                 ..Default::default()
             }),
-            Msg::Recall => MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            Msg::Recall { task_token } => MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
                 command: MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
                 target_system: sys,
                 target_component: AUTOPILOT_COMPONENT,
+                // The standard's parameters are empty for RTL; ours name the task recalled,
+                // in two 24-bit halves (an f32 holds 24 bits exactly).
+                param1: (*task_token & 0xff_ffff) as f32,
+                param2: ((*task_token >> 24) & 0xff_ffff) as f32,
                 ..Default::default()
             }),
             Msg::Track { at, measured_s, .. } => {
@@ -611,7 +616,9 @@ impl VehicleWire {
                         return None;
                     }
                     self.traffic.recalls += 1;
-                    out = Some(Msg::Recall);
+                    out = Some(Msg::Recall {
+                        task_token: (c.param1 as u64) | ((c.param2 as u64) << 24),
+                    });
                 }
                 MavMessage::SET_POSITION_TARGET_GLOBAL_INT(p) => {
                     let token = *self.current.get(vehicle)?;
@@ -839,13 +846,16 @@ impl VehicleWire {
             fallbacks: mode >> 16,
             captured,
             aborted,
+            task_token: (task != 0).then_some(task),
         })
     }
 
     fn ugv_command(&mut self, vehicle: &str, issued: f64, msg: &Msg) -> Option<(f64, Msg)> {
         let line = match msg {
             Msg::Heartbeat => json!({"msg": "heartbeat", "issued": issued}),
-            Msg::Recall => json!({"msg": "recall", "issued": issued}),
+            Msg::Recall { task_token } => {
+                json!({"msg": "recall", "issued": issued, "task": task_token})
+            }
             Msg::Track { at, measured_s, .. } => json!({
                 "msg": "track", "issued": issued,
                 "task": self.current.get(vehicle),
@@ -887,7 +897,9 @@ impl VehicleWire {
         let issued = v["issued"].as_f64()?;
         let out = match v["msg"].as_str()? {
             "heartbeat" => Msg::Heartbeat,
-            "recall" => Msg::Recall,
+            "recall" => Msg::Recall {
+                task_token: v["task"].as_u64()?,
+            },
             "track" => {
                 let a = v["at"].as_array()?;
                 let c = |k: usize| a.get(k).and_then(|x| x.as_f64());
