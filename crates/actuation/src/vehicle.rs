@@ -345,7 +345,7 @@ impl Executor {
         step_physics(kind, params, &out.pulses, &self.faults, t, dt, &mut self.s);
         self.interventions.extend(self.board.drain_tap());
         let sample_every = (params.frame_rate_hz as u64 / 10).max(1);
-        if self.keep_samples && frame % sample_every == 0 {
+        if self.keep_samples && frame.is_multiple_of(sample_every) {
             self.samples.push(Sample {
                 t_s: t,
                 along_m: self.s.along,

@@ -376,7 +376,13 @@ impl Consultant for RfConsultant {
                 // Close to the receiver a bearing says little (a claim's few metres of GNSS
                 // error are degrees at 50 m): a claim is off only if it is off the measured
                 // bearing by more than the tolerance *and* by `rid_offset_min_m` across it.
-                let across = range * mismatch.to_radians().sin().abs();
+                // How far the claim lies from the measured bearing's ray: across it when in
+                // front of the receiver, the whole range when behind it.
+                let across = if mismatch < 90.0 {
+                    range * mismatch.to_radians().sin()
+                } else {
+                    range
+                };
                 let off = mismatch > m.rid_bearing_tol_deg && across > m.rid_offset_min_m;
                 if !off && range <= m.rid_range_max_m {
                     let conf = 0.95 - 0.02 * mismatch;

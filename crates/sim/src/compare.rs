@@ -176,6 +176,25 @@ fn total(s: &[RunScore], f: fn(&RunScore) -> u32) -> u32 {
     s.iter().map(f).sum()
 }
 
+impl Figures<'_> {
+    /// Intercepted hostiles / hostiles over the runs.
+    fn interception(&self) -> f64 {
+        let s = self.scores;
+        ratio(
+            total(s, |x| x.intercepted) as f64,
+            total(s, |x| x.hostiles) as f64,
+        )
+    }
+    /// Non-hostile objects that drew a mission / non-hostile objects.
+    fn engagement(&self) -> f64 {
+        let s = self.scores;
+        ratio(
+            total(s, |x| x.civilians_engaged) as f64,
+            total(s, |x| x.civilians) as f64,
+        )
+    }
+}
+
 fn pct(x: f64) -> String {
     format!("{:.1}%", 100.0 * x)
 }
@@ -215,9 +234,8 @@ fn verdict(i: &Interval, higher_is_better: bool) -> &'static str {
 pub fn takeaway(condition: &str, tb: &Figures, baselines: &[(Figures, Paired)]) -> Takeaway {
     let s = tb.scores;
     let runs = s.len() as u32;
-    let rate = |k: u32, n: u32| wilson(k, n).map_or(0.0, |w| w.estimate);
     let inter = wilson(total(s, |x| x.intercepted), total(s, |x| x.hostiles));
-    let eng = rate(total(s, |x| x.civilians_engaged), total(s, |x| x.civilians));
+    let eng = tb.engagement();
     let mut text = format!(
         "{condition}: TB-CSPN intercepts {}",
         inter.map_or("–".into(), |w| format!(
@@ -228,14 +246,10 @@ pub fn takeaway(condition: &str, tb: &Figures, baselines: &[(Figures, Paired)]) 
         ))
     );
     for (f, p) in baselines {
-        let r = rate(
-            total(f.scores, |x| x.intercepted),
-            total(f.scores, |x| x.hostiles),
-        );
         text.push_str(&format!(
             "; vs {} {} ({}: {})",
             f.strategy.name(),
-            pct(r),
+            pct(f.interception()),
             pts(&p.interception),
             verdict(&p.interception, true)
         ));
@@ -245,14 +259,10 @@ pub fn takeaway(condition: &str, tb: &Figures, baselines: &[(Figures, Paired)]) 
         pct(eng)
     ));
     for (f, p) in baselines {
-        let r = rate(
-            total(f.scores, |x| x.civilians_engaged),
-            total(f.scores, |x| x.civilians),
-        );
         text.push_str(&format!(
             "; {} {} ({}: {})",
             f.strategy.name(),
-            pct(r),
+            pct(f.engagement()),
             pts(&p.engagement),
             verdict(&p.engagement, false)
         ));
@@ -281,15 +291,10 @@ pub fn takeaway(condition: &str, tb: &Figures, baselines: &[(Figures, Paired)]) 
     }
     text.push('.');
     let mut missed = Vec::new();
-    if let Some((f, p)) = baselines.iter().max_by(|a, b| {
-        let r = |f: &Figures| {
-            rate(
-                total(f.scores, |x| x.intercepted),
-                total(f.scores, |x| x.hostiles),
-            )
-        };
-        r(&a.0).total_cmp(&r(&b.0))
-    }) {
+    if let Some((f, p)) = baselines
+        .iter()
+        .max_by(|a, b| a.0.interception().total_cmp(&b.0.interception()))
+    {
         if p.interception.hi < 0.0 {
             missed.push(format!(
                 "interception below {}'s ({})",
@@ -300,12 +305,7 @@ pub fn takeaway(condition: &str, tb: &Figures, baselines: &[(Figures, Paired)]) 
     }
     let best_eng = baselines
         .iter()
-        .map(|(f, _)| {
-            rate(
-                total(f.scores, |x| x.civilians_engaged),
-                total(f.scores, |x| x.civilians),
-            )
-        })
+        .map(|(f, _)| f.engagement())
         .fold(f64::INFINITY, f64::min);
     if best_eng.is_finite() && eng > 0.5 * best_eng {
         missed.push(format!(
