@@ -42,6 +42,14 @@ pub const OBSERVE_DWELL_S: f64 = 20.0;
 /// The simulation step.
 pub const DT_S: f64 = 0.1;
 
+/// Where a task points when the node never saw its track: the worker re-cues on the next
+/// track update.
+const ORIGIN: Position = Position {
+    e_m: 0.0,
+    n_m: 0.0,
+    u_m: 0.0,
+};
+
 /// How long after sending a task the node waits before it believes a status report that
 /// says the vehicle does not hold it (link latency plus a report period, with margin).
 pub const RECONCILE_S: f64 = 3.0;
@@ -285,17 +293,18 @@ impl Node {
             })
             .collect()
     }
-    /// Where the node last saw `track` (the origin if it never did: the worker re-cues on
-    /// the next track update).
-    fn last_seen(&self, track: &str) -> Position {
-        self.track_seen.get(track).map_or(
-            Position {
-                e_m: 0.0,
-                n_m: 0.0,
-                u_m: 0.0,
-            },
-            |s| s.1,
-        )
+    /// Where the node last saw `track`, or `or` if it never did.
+    fn last_seen(&self, track: &str, or: Position) -> Position {
+        self.track_seen.get(track).map_or(or, |s| s.1)
+    }
+
+    /// The look at `target` that `vehicle` was assigned goes back to the observe worker.
+    fn unassign_look(&mut self, vehicle: &str, target: &str) {
+        for o in self.observes.iter_mut() {
+            if o.target == target && o.assigned.as_deref() == Some(vehicle) {
+                o.assigned = None;
+            }
+        }
     }
 
     /// Whether `vehicle` is booked as another mission's shadow.
@@ -324,11 +333,7 @@ fn payload_str(tok: &tbcspn::Token, k: &str) -> String {
 fn payload_pos(tok: &tbcspn::Token, k: &str) -> Position {
     match tok.payload().get(k) {
         Some(Value::Pos(p)) => *p,
-        _ => Position {
-            e_m: 0.0,
-            n_m: 0.0,
-            u_m: 0.0,
-        },
+        _ => ORIGIN,
     }
 }
 
@@ -443,14 +448,13 @@ impl Sim<'_, '_> {
     /// lost) is recalled again. Messages on the vehicle link are sent once and can be lost:
     /// this is what makes the books converge.
     fn reconcile(&mut self, t: f64, id: &str, rep: &fleet::Report) {
-        let sent = self.node.tasks.get(id).copied();
         if !self.node.booked.contains_key(id) {
             if let Some(task_token) = rep.task_token {
                 self.send(t, id, Msg::Recall { task_token });
             }
             return;
         }
-        let Some((token, since)) = sent else {
+        let Some(&(token, since)) = self.node.tasks.get(id) else {
             return;
         };
         let settled = t - since > RECONCILE_S;
@@ -513,7 +517,7 @@ impl Sim<'_, '_> {
             if o.assigned.is_some() || o.expires <= t {
                 continue;
             }
-            let pos = self.node.track_seen.get(&o.target).map_or(o.pos, |s| s.1);
+            let pos = self.node.last_seen(&o.target, o.pos);
             let id = format!("OBS-{}-{}", o.target, o.token.0);
             let min = self.node.battery_min;
             let task = assign_observe(&id, &o.target, pos, &self.node.fleet(t, false, false), min)
@@ -545,7 +549,7 @@ impl Sim<'_, '_> {
     fn try_missions(&mut self, t: f64) -> Result<(), SimError> {
         let waiting = std::mem::take(&mut self.node.undispatched);
         for (mission_id, token, target, pos) in waiting {
-            let pos = self.node.track_seen.get(&target).map_or(pos, |s| s.1);
+            let pos = self.node.last_seen(&target, pos);
             let min = self.node.battery_min;
             let mut tasks = assign_mission(
                 &mission_id,
@@ -855,11 +859,7 @@ impl Sim<'_, '_> {
                 // An observer that fell back lost its task; the look is still wanted, so the
                 // request goes back to the worker as a new task.
                 self.node.booked.remove(&id);
-                for o in self.node.observes.iter_mut() {
-                    if o.target == target && o.assigned.as_deref() == Some(id.as_str()) {
-                        o.assigned = None;
-                    }
-                }
+                self.node.unassign_look(&id, &target);
                 self.note(
                     t,
                     "worker/observe",
@@ -889,7 +889,7 @@ impl Sim<'_, '_> {
                         .iter()
                         .find(|(v, _)| *v == id)
                         .map_or(Role::Intercept, |x| x.1);
-                    let pos = self.node.last_seen(&m.target);
+                    let pos = self.node.last_seen(&m.target, ORIGIN);
                     let task = agents::workers::Task {
                         mission_id: m.mission_id.clone(),
                         vehicle: id.clone(),
@@ -935,11 +935,7 @@ impl Sim<'_, '_> {
         };
         match booking {
             Booking::Observe { target, .. } => {
-                for o in self.node.observes.iter_mut() {
-                    if o.target == target && o.assigned.as_deref() == Some(id) {
-                        o.assigned = None;
-                    }
-                }
+                self.node.unassign_look(id, &target);
                 self.note(
                     t,
                     "worker/observe",
@@ -961,27 +957,16 @@ impl Sim<'_, '_> {
                 m.vehicles.retain(|(v, _)| v != id);
                 let orphaned = !m.vehicles.iter().any(|(_, r)| *r == Role::Intercept);
                 let (token, target) = (m.token, m.target.clone());
-                if role == Role::Intercept && orphaned {
-                    let pos = self.node.last_seen(&target);
+                let text = if role == Role::Intercept && orphaned {
+                    let pos = self.node.last_seen(&target, ORIGIN);
                     self.node
                         .undispatched
                         .push((mission_id.clone(), token, target, pos));
-                    self.note_on(
-                        t,
-                        "worker/dispatch",
-                        "reassign",
-                        Some(mission_id.clone()),
-                        format!("{why}: {mission_id} needs another interceptor"),
-                    );
+                    format!("{why}: {mission_id} needs another interceptor")
                 } else {
-                    self.note_on(
-                        t,
-                        "worker/dispatch",
-                        "reassign",
-                        Some(mission_id.clone()),
-                        format!("{why}: {mission_id} goes on without its {}", role.name()),
-                    );
-                }
+                    format!("{why}: {mission_id} goes on without its {}", role.name())
+                };
+                self.note_on(t, "worker/dispatch", "reassign", Some(mission_id), text);
             }
         }
     }
