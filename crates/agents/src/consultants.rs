@@ -527,13 +527,23 @@ impl Consultant for AcousticConsultant {
 // ---------------------------------------------------------------------------------------------
 
 /// The EO consultant's model: a `small_uav` detection with likelihood ≥ `likelihood_min` is a
-/// **ConfirmedAerialObject** at the geolocated position, confidence = the likelihood. Other
+/// **ConfirmedAerialObject** at the geolocated position, confidence = the likelihood, unless a
+/// look of any camera in the last `contradict_s` classed something within `contradict_m` of it
+/// as another definite class (bird, boat, aircraft; `unknown` contradicts nothing). Other
 /// classes confirm nothing. At most one token per camera every `refresh_s`.
+///
+/// Why the contradiction rule: a classifier errs frame by frame, so a "small UAV" between two
+/// "bird"s at the same spot is the bird misread once, not a drone (frame-to-frame consistency,
+/// the confirmation logic of track-before-confirm: Blackman & Popoli 1999, ch. 7). A drone
+/// seen as a drone on consecutive frames is confirmed as before; a single look with no history
+/// is confirmed as before.
 #[derive(Clone, Debug)]
 pub struct EoModel {
     pub likelihood_min: f64,
     pub refresh_s: f64,
     pub ttl_s: f64,
+    pub contradict_s: f64,
+    pub contradict_m: f64,
 }
 
 impl Default for EoModel {
@@ -542,6 +552,8 @@ impl Default for EoModel {
             likelihood_min: 0.7,
             refresh_s: 2.0,
             ttl_s: 20.0,
+            contradict_s: 1.5,
+            contradict_m: 100.0,
         }
     }
 }
@@ -550,6 +562,8 @@ impl Default for EoModel {
 pub struct EoConsultant {
     pub model: EoModel,
     last: BTreeMap<String, Time>,
+    /// Recent looks that classed something as another definite class: when and where.
+    others: std::collections::VecDeque<(Time, Position)>,
     emitter: Emitter,
 }
 
@@ -558,8 +572,17 @@ impl EoConsultant {
         EoConsultant {
             model,
             last: BTreeMap::new(),
+            others: Default::default(),
             emitter: Emitter::new("consultant/eo"),
         }
+    }
+
+    /// Whether a look at `at` moments ago saw something other than a small UAV there.
+    fn contradicted(&self, t: Time, at: &Position) -> bool {
+        self.others.iter().any(|(seen, p)| {
+            t.distance(*seen).as_secs_f64() <= self.model.contradict_s
+                && p.distance_m(at) <= self.model.contradict_m
+        })
     }
 }
 
@@ -571,8 +594,21 @@ impl Consultant for EoConsultant {
         let Reading::Eo(e) = &obs.reading else {
             return;
         };
+        let horizon = self.model.contradict_s;
+        // Reports arrive in time order per camera, not across cameras: the window is pruned
+        // by age, not by position in the queue alone.
+        self.others
+            .retain(|(seen, _)| obs.t.distance(*seen).as_secs_f64() <= horizon);
+        match e.class {
+            EoClass::SmallUav => {}
+            EoClass::Unknown => return,
+            EoClass::Bird | EoClass::Boat | EoClass::Aircraft => {
+                self.others.push_back((obs.t, e.geolocated));
+                return;
+            }
+        }
         let m = &self.model;
-        if e.class != EoClass::SmallUav || e.likelihood < m.likelihood_min {
+        if e.likelihood < m.likelihood_min || self.contradicted(obs.t, &e.geolocated) {
             return;
         }
         if let Some(&l) = self.last.get(&e.sensor) {

@@ -262,6 +262,51 @@ fn acoustic_and_eo_consultants_apply_their_thresholds() {
     assert_eq!(out[0].confidence, 0.9);
 }
 
+#[test]
+fn a_small_uav_between_birds_at_the_same_spot_is_not_confirmed() {
+    let look = |camera: &str, class: EoClass, e_m: f64| {
+        Reading::Eo(EoReport {
+            sensor: camera.into(),
+            platform: SITE,
+            class,
+            likelihood: 0.8,
+            geolocated: Position {
+                e_m,
+                n_m: 500.0,
+                u_m: 40.0,
+            },
+        })
+    };
+    let mut p = Panel::default();
+    let out = feed(
+        &mut p,
+        vec![
+            // A bird, then the same spot (30 m off: geolocation noise) read once as a drone,
+            // by the same camera and by another: both withheld.
+            (10.0, look("eo/uav-1", EoClass::Bird, 0.0)),
+            (10.5, look("eo/uav-1", EoClass::SmallUav, 30.0)),
+            (11.0, look("eo/uav-2", EoClass::SmallUav, 30.0)),
+            // 300 m away, the bird says nothing about it: confirmed.
+            (11.0, look("eo/uav-3", EoClass::SmallUav, 300.0)),
+            // An `unknown` look contradicts nothing; the bird is 2 s old by now: confirmed.
+            (12.0, look("eo/uav-4", EoClass::Unknown, 0.0)),
+            (12.5, look("eo/uav-4", EoClass::SmallUav, 0.0)),
+        ],
+    );
+    let cameras: Vec<String> = out
+        .iter()
+        .map(|d| match d.payload.get("camera") {
+            Some(Value::Str(s)) => s.to_string(),
+            _ => String::new(),
+        })
+        .collect();
+    assert_eq!(
+        labels(&out),
+        ["ConfirmedAerialObject", "ConfirmedAerialObject"]
+    );
+    assert_eq!(cameras, ["eo/uav-3", "eo/uav-4"]);
+}
+
 fn vehicle(id: &str, kind: VehicleKind, e: f64, battery: f64, available: bool) -> VehicleStatus {
     VehicleStatus {
         id: id.into(),

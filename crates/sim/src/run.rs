@@ -15,7 +15,7 @@ use crate::world::{Fate, Kind, Object};
 use agents::consultants::Panel;
 use agents::obs::{ObsId, Observation, Reading};
 use agents::policy::Policy;
-use agents::supervisor::{Operator, Resources, Supervisor, ThreatRequest, Verdict};
+use agents::supervisor::{Operator, Refusal, Resources, Supervisor, ThreatRequest, Verdict};
 use agents::workers::{
     assign_mission, assign_observe, instruct, task_token, Instruction, Role, VehicleKind,
     VehicleStatus,
@@ -24,7 +24,7 @@ use netspec::{parse_net, NetFileError, NetSpec};
 use scenario::{AgentEvent, RunOutput};
 use serde::Serialize;
 use std::cmp::Reverse;
-use std::collections::{BTreeMap, BinaryHeap};
+use std::collections::{BTreeMap, BTreeSet, BinaryHeap};
 use std::fmt;
 use std::sync::OnceLock;
 use tbcspn::{Config, Engine, EventBody, Position, Record, Time, TokenDraft, TokenId, Value};
@@ -251,8 +251,24 @@ struct ObserveRequest {
 struct Pending {
     req: ThreatRequest,
     next_s: f64,
-    /// The reason of the last denial: an unchanged denial is not issued again.
-    last: String,
+    /// The denials issued for this threat: one already issued is not issued again (a
+    /// review that alternates between two reasons records each once).
+    said: BTreeSet<String>,
+    /// The contest a denial stands on, if it was denied for a contested identity.
+    held: Option<Contest>,
+}
+
+/// What contests a threat's identity, and the broadcasts (Remote ID serials) behind it.
+///
+/// A contest is lifted only by evidence: every broadcaster behind it heard again after
+/// `since`, and none of them contesting the track where it now is. A broadcaster that fell
+/// silent keeps the contest standing — silence is not a clearance (a jammed receiver, a
+/// civilian that switched its transmitter off, the threat itself having gone quiet).
+#[derive(Clone, Debug)]
+struct Contest {
+    reason: String,
+    by: BTreeSet<String>,
+    since: f64,
 }
 
 /// The coordination node's books: what it last heard of each vehicle, who is booked for
@@ -643,37 +659,103 @@ impl Sim<'_, '_> {
         );
     }
 
-    /// Evidence near `pos` that contests a threat's identity, if any.
-    fn contested(&self, pos: &Position) -> Option<String> {
+    /// Evidence that contests the identity of the track now at `pos`, if any: a civilian
+    /// broadcast within 500 m of it, a Remote ID on its bearing that does not come from where
+    /// it claims, or an earlier contest (`held`) not yet lifted by evidence.
+    fn contest(&self, t: f64, pos: &Position, held: Option<&Contest>) -> Option<Contest> {
+        let serial = |k: &tbcspn::Token| payload_str(k, "uas_id");
         // A civilian broadcast contests what is near where it claims to be; a spoofed one
         // contests what lies on the bearing it really comes from.
-        let civilian = self.engine.tokens_in("civilian_traffic").iter().any(
-            |k| matches!(k.payload().get("pos"), Some(Value::Pos(p)) if p.distance_m(pos) <= 500.0),
-        );
-        if civilian {
-            return Some("a cooperative Remote ID broadcast within 500 m".into());
-        }
-        let spoofed = self.engine.tokens_in("possible_spoofing").iter().any(|k| {
-            match (k.payload().get("site"), k.payload().get("bearing_deg")) {
-                (Some(Value::Pos(site)), Some(Value::Float(b))) => {
-                    let toward = Position {
-                        e_m: pos.e_m - site.e_m,
-                        n_m: pos.n_m - site.n_m,
-                        u_m: 0.0,
+        let civilians: BTreeSet<String> = self
+            .engine
+            .tokens_in("civilian_traffic")
+            .iter()
+            .filter(|k| matches!(k.payload().get("pos"), Some(Value::Pos(p)) if p.distance_m(pos) <= 500.0))
+            .map(|k| serial(k))
+            .collect();
+        let spoofed: BTreeSet<String> = self
+            .engine
+            .tokens_in("possible_spoofing")
+            .iter()
+            .filter(
+                |k| match (k.payload().get("site"), k.payload().get("bearing_deg")) {
+                    (Some(Value::Pos(site)), Some(Value::Float(b))) => {
+                        let toward = Position {
+                            e_m: pos.e_m - site.e_m,
+                            n_m: pos.n_m - site.n_m,
+                            u_m: 0.0,
+                        }
+                        .bearing_deg();
+                        let d = (toward - b).rem_euclid(360.0);
+                        d.min(360.0 - d) <= 10.0
                     }
-                    .bearing_deg();
-                    let d = (toward - b).rem_euclid(360.0);
-                    d.min(360.0 - d) <= 10.0
-                }
-                _ => false,
-            }
-        });
-        spoofed.then(|| {
-            "a Remote ID on the target's bearing that does not come from where it claims".into()
+                    _ => false,
+                },
+            )
+            .map(|k| serial(k))
+            .collect();
+        if !civilians.is_empty() {
+            return Some(Contest {
+                reason: format!(
+                    "a cooperative Remote ID broadcast within 500 m: {}",
+                    civilians.iter().cloned().collect::<Vec<_>>().join(", ")
+                ),
+                by: civilians,
+                since: t,
+            });
+        }
+        if !spoofed.is_empty() {
+            // A disguised identity on the target's bearing is not lifted by later claims
+            // from the same transmitter: `by` is empty, so the denial stands.
+            return Some(Contest {
+                reason:
+                    "a Remote ID on the target's bearing that does not come from where it claims"
+                        .into(),
+                by: BTreeSet::new(),
+                since: t,
+            });
+        }
+        let h = held?;
+        // Cleared by a broadcaster only if it has been heard since, consistent (a civilian
+        // claim, not a spoofing one), and — as checked above — away from the track.
+        let cleared = |id: &String| {
+            let since = |place: &str| {
+                self.engine
+                    .tokens_in(place)
+                    .iter()
+                    .any(|k| k.t().as_secs_f64() > h.since && serial(k) == *id)
+            };
+            since("civilian_traffic") && !since("possible_spoofing")
+        };
+        let standing: Vec<&str> =
+            h.by.iter()
+                .filter(|id| !cleared(id))
+                .map(|s| s.as_str())
+                .collect();
+        (!standing.is_empty()).then(|| Contest {
+            reason: format!(
+                "contested at {:.0} s and not cleared since: {} not heard away from the track",
+                h.since,
+                standing.join(", ")
+            ),
+            by: h.by.clone(),
+            since: h.since,
         })
     }
 
-    fn review(&mut self, t: f64, req: ThreatRequest, last: Option<String>) {
+    /// The supervisor's review of a threat, with its identity contest judged where the track
+    /// is now. A denial for capacity is reviewed again in 5 s; so is one for a contested
+    /// identity, which the supervisor lifts once the evidence clears it (`contest`).
+    fn review(
+        &mut self,
+        t: f64,
+        mut req: ThreatRequest,
+        mut said: BTreeSet<String>,
+        held: Option<Contest>,
+    ) {
+        let now = self.node.last_seen(&req.target, req.pos);
+        let contest = self.contest(t, &now, held.as_ref());
+        req.contested = contest.as_ref().map(|c| c.reason.clone());
         let fleet = self.node.fleet(t, true, true);
         let min = self.node.battery_min;
         let res = Resources {
@@ -688,11 +770,17 @@ impl Sim<'_, '_> {
             None => None,
         };
         let a = self.supervisor.review(&req, res, op);
-        if a.verdict == Verdict::Deny && last.as_deref() == Some(a.reason.as_str()) {
+        // Only a contest some broadcaster could lift is reviewed again.
+        let held = match a.refusal {
+            Some(Refusal::ContestedIdentity) => contest.filter(|c| !c.by.is_empty()),
+            _ => None,
+        };
+        if a.verdict == Verdict::Deny && !said.insert(a.reason.clone()) {
             self.node.pending.push(Pending {
                 req,
                 next_s: t + 5.0,
-                last: a.reason,
+                said,
+                held,
             });
             return;
         }
@@ -718,10 +806,11 @@ impl Sim<'_, '_> {
         let effective = a.effective.as_secs_f64();
         self.auths.push(effective, a.draft);
         match &a.refusal {
-            Some(r) if r.is_temporary() => self.node.pending.push(Pending {
+            Some(r) if r.is_temporary() || held.is_some() => self.node.pending.push(Pending {
                 req,
                 next_s: t + 5.0,
-                last: a.reason.clone(),
+                said,
+                held,
             }),
             Some(_) => self.release_observers(t, &req.target),
             None => {}
@@ -800,9 +889,9 @@ impl Sim<'_, '_> {
                             pos,
                             confidence: tok.confidence(),
                             at: at(t),
-                            contested: self.contested(&pos),
+                            contested: None,
                         };
-                        self.review(t, req, None);
+                        self.review(t, req, BTreeSet::new(), None);
                     }
                     "InterceptMission" => {
                         asked = true;
@@ -1063,7 +1152,7 @@ impl Sim<'_, '_> {
                 self.note(t, "supervisor", "authorisation", format!("threat {} on {} not reviewed again: its track has been silent for {TRACK_SILENT_S} s", p.req.threat, p.req.target));
             } else if alive {
                 let req = ThreatRequest { at: at(t), ..p.req };
-                self.review(t, req, Some(p.last));
+                self.review(t, req, p.said, p.held);
             }
         }
         self.try_observes(t)?;

@@ -357,3 +357,118 @@ fn a_late_recall_of_an_old_task_does_not_cancel_the_new_one() {
     assert!(v.task.is_none());
     assert_eq!(v.report().mode, "return");
 }
+
+fn options(seed: u64) -> Options {
+    Options {
+        strategy: Strategy::TbCspn,
+        seed,
+        policy: coastal_policy().unwrap_or_else(|e| panic!("{e}")),
+        record_not_fired: false,
+        skew_bound_s: 0.0,
+    }
+}
+
+/// The threat id and the contesting serials of a denial for a civilian broadcast nearby.
+fn contest_denial(text: &str) -> Option<(String, Vec<String>)> {
+    if !text.starts_with("denied") {
+        return None;
+    }
+    let threat = text
+        .split("(threat ")
+        .nth(1)?
+        .split(')')
+        .next()?
+        .to_string();
+    let serials = text.split("within 500 m: ").nth(1)?.split(')').next()?;
+    Some((threat, serials.split(", ").map(String::from).collect()))
+}
+
+#[test]
+fn a_threat_denied_beside_a_civilian_is_approved_once_the_civilian_is_heard_away_from_it() {
+    // Seed 7's jamming worlds 111 and 174, from issue 20's diagnosis: the lone hostile is
+    // confirmed while the survey drone's Remote ID is within 500 m of it, and the delegation
+    // may not decide a contested identity. The denial used to be final and the hostile leaked
+    // (the baseline, without windows, intercepted it). Now the contest is held and reviewed:
+    // approved once the civilian has been heard again, consistently, away from the track.
+    for i in [111, 174] {
+        let run = simulate(&Condition::jamming(), &options(run_seed(7, i)), None)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let auths: Vec<_> = run
+            .output
+            .agents
+            .iter()
+            .filter(|a| a.what == "authorisation")
+            .collect();
+        let (denial, (threat, serials)) = auths
+            .iter()
+            .find_map(|a| contest_denial(&a.text).map(|c| (a, c)))
+            .unwrap_or_else(|| panic!("world {i}: no contested denial"));
+        let approval = auths
+            .iter()
+            .find(|a| {
+                a.t > denial.t
+                    && a.text.starts_with("approved")
+                    && a.text.contains(&format!("(threat {threat})"))
+            })
+            .unwrap_or_else(|| panic!("world {i}: {threat} never approved after {}", denial.text));
+        for serial in &serials {
+            let heard = run
+                .output
+                .record
+                .tokens_labelled("LikelyCivilianTraffic")
+                .into_iter()
+                .any(|k| {
+                    k.t() > denial.t
+                        && k.t() <= approval.t
+                        && k.payload().get("uas_id").map(|v| v.to_string())
+                            == Some(format!("{serial:?}"))
+                });
+            assert!(
+                heard,
+                "world {i}: approved with {serial} not heard since the denial"
+            );
+        }
+        let s = sim::score::score(&run);
+        assert_eq!((s.intercepted, s.civilians_captured), (1, 0), "world {i}");
+    }
+}
+
+#[test]
+fn a_held_contest_never_turns_into_a_mission_on_a_civilian() {
+    // Four times the civilian drones: many threats are denied beside a broadcaster. Every
+    // mission on a threat that was once denied for a contest is on a hostile.
+    let cond = Condition::by_name("dense-civilian").unwrap_or_else(|| panic!("no condition"));
+    let mut held = 0;
+    for i in 0..10 {
+        let run = simulate(&cond, &options(run_seed(3, i)), None).unwrap_or_else(|e| panic!("{e}"));
+        let contested: Vec<String> = run
+            .output
+            .agents
+            .iter()
+            .filter(|a| a.what == "authorisation")
+            .filter_map(|a| contest_denial(&a.text).map(|(threat, _)| threat))
+            .collect();
+        for m in run.output.record.tokens_labelled("InterceptMission") {
+            let Some(ev) = run.output.record.explain(m.id()) else {
+                continue;
+            };
+            let threat = ev
+                .walk()
+                .into_iter()
+                .find(|n| n.token.label() == "ConfirmedThreat")
+                .map(|n| n.token.id().to_string());
+            if !threat.is_some_and(|t| contested.contains(&t)) {
+                continue;
+            }
+            held += 1;
+            let truth = sim::score::target_truth(&run, &ev)
+                .and_then(|t| run.objects.iter().find(|o| o.id == t))
+                .map(|o| o.kind);
+            assert_eq!(truth, Some(Kind::Hostile), "run {i}: mission {}", m.id());
+        }
+    }
+    assert!(
+        held >= 1,
+        "no mission followed a held contest: the test saw nothing"
+    );
+}
