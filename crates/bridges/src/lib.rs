@@ -6,9 +6,12 @@
 //! checked against the bytes actually there, and every error is a typed value naming what
 //! was wrong and where.
 //!
-//! Today: ASTERIX categories 048 and 062 ([`asterix`]). No Rust crate covers them well (the
-//! `asterix` crate is CAT048/034 only and unmaintained), so the codec is ours; it is
-//! cross-checked against CroatiaControl's independent `asterix-decoder` (`tests/interop.rs`).
+//! The bridges: ASTERIX CAT034/048/062/065 and whole radar datagrams ([`asterix`]; no Rust
+//! crate covers them well, so the codec is ours, cross-checked against CroatiaControl's
+//! independent `asterix-decoder` in `tests/interop.rs`), MAVLink messages over `mavlink`
+//! ([`mavlink`]), ONVIF analytics metadata ([`onvif`]), ASTM F3411 Remote ID ([`remoteid`]),
+//! the RF and acoustic sensors' report lines ([`reports`]), and the site's local frame
+//! ([`geo`]).
 
 pub mod asterix;
 pub mod geo;

@@ -45,6 +45,19 @@ struct RfLine {
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
+struct RemoteIdLine {
+    t: f64,
+    receiver: String,
+    site: [f64; 3],
+    band: String,
+    bearing_deg: f64,
+    snr_db: f64,
+    /// The received ASTM F3411 message or message pack, as hex.
+    frame: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct AcousticLine {
     t: f64,
     array: String,
@@ -90,6 +103,75 @@ fn finite(line: usize, xs: &[(&str, f64)]) -> Result<(), ReportError> {
     }
 }
 
+fn band(line: usize, name: &str) -> Result<Band, ReportError> {
+    match name {
+        "433MHz" => Ok(Band::M433),
+        "868MHz" => Ok(Band::M868),
+        "2.4GHz" => Ok(Band::G2_4),
+        "5.8GHz" => Ok(Band::G5_8),
+        other => Err(ReportError {
+            line,
+            message: format!("unknown band {other:?}"),
+        }),
+    }
+}
+
+/// Parses a Remote ID receiver's reports: one JSON object per received frame, its envelope
+/// the receiver's own (name, site, band, its bearing to the emitter and the SNR) around the
+/// frame as hex (a message or a message pack, [`crate::remoteid`]):
+///
+/// ```text
+/// {"t": 12.0, "receiver": "rf-1", "site": [0, 0, 30], "band": "2.4GHz", "bearing_deg": 41.5,
+///  "snr_db": 22.0, "frame": "f219..."}
+/// ```
+///
+/// A frame without a Basic ID and a Location says nothing the consultants use, and is
+/// refused; so is a frame that is not hex (any non-hex character, odd length) or not F3411.
+pub fn remote_id_lines(
+    text: &str,
+    frame: &crate::geo::LocalFrame,
+) -> Vec<Result<(f64, Reading), ReportError>> {
+    lines(text, |line, s| {
+        let bad = |message: String| ReportError { line, message };
+        let r: RemoteIdLine = serde_json::from_str(s).map_err(|e| bad(e.to_string()))?;
+        finite(
+            line,
+            &[
+                ("t", r.t),
+                ("snr_db", r.snr_db),
+                ("bearing_deg", r.bearing_deg),
+            ],
+        )?;
+        let band = band(line, &r.band)?;
+        let bytes = hex::decode(&r.frame).map_err(|e| bad(format!("`frame`: {e}")))?;
+        let msgs = crate::remoteid::decode(&bytes).map_err(|e| bad(format!("`frame`: {e}")))?;
+        let rx = crate::remoteid::Reception {
+            receiver: r.receiver,
+            site: pos(r.site),
+            bearing_deg: r.bearing_deg.rem_euclid(360.0),
+            snr_db: r.snr_db,
+        };
+        let mut rf = crate::remoteid::observation(&msgs, &rx, frame)
+            .ok_or_else(|| bad("`frame` holds no Basic ID and Location".into()))?;
+        rf.band = band;
+        Ok((r.t, Reading::Rf(rf)))
+    })
+}
+
+/// The report line of one received Remote ID frame ([`remote_id_lines`] reads it back).
+pub fn remote_id_line(t: f64, rx: &crate::remoteid::Reception, band: Band, frame: &[u8]) -> String {
+    serde_json::json!({
+        "t": t,
+        "receiver": rx.receiver,
+        "site": [rx.site.e_m, rx.site.n_m, rx.site.u_m],
+        "band": band.name(),
+        "bearing_deg": rx.bearing_deg,
+        "snr_db": rx.snr_db,
+        "frame": hex::encode(frame),
+    })
+    .to_string()
+}
+
 /// Parses passive-RF link detections: `(t, reading)` per good line, an error per bad one.
 pub fn rf_lines(text: &str) -> Vec<Result<(f64, Reading), ReportError>> {
     lines(text, |line, s| {
@@ -106,18 +188,7 @@ pub fn rf_lines(text: &str) -> Vec<Result<(f64, Reading), ReportError>> {
                 ("rssi_dbm", r.rssi_dbm.unwrap_or(0.0)),
             ],
         )?;
-        let band = match r.band.as_str() {
-            "433MHz" => Band::M433,
-            "868MHz" => Band::M868,
-            "2.4GHz" => Band::G2_4,
-            "5.8GHz" => Band::G5_8,
-            other => {
-                return Err(ReportError {
-                    line,
-                    message: format!("unknown band {other:?}"),
-                })
-            }
-        };
+        let band = band(line, &r.band)?;
         let signature = match r.signature.as_str() {
             "fhss" => LinkSignature::Fhss,
             "dsss" => LinkSignature::Dsss,

@@ -100,3 +100,95 @@ mod round_trip {
         }
     }
 }
+
+const SITE_FRAME: bridges::geo::LocalFrame = bridges::geo::LocalFrame {
+    lat0_deg: 43.70,
+    lon0_deg: 10.30,
+    alt0_m: 0.0,
+};
+
+/// A Remote ID receiver's report reads back what was sent; a `frame` that is not hex (a
+/// non-ASCII character where a digit should be, an odd length), not F3411, or says nothing
+/// the consultants use is a line error naming it, never a panic.
+#[test]
+fn remote_id_reports_read_back_and_bad_frames_are_line_errors() {
+    use agents::obs::{Band, Reading, RfSignal};
+    use bridges::remoteid::{encode_pack, Location, Message, Reception};
+    let claimed = (43.71, 10.31);
+    let pack = encode_pack(&[
+        Message::BasicId {
+            id_type: 1,
+            ua_type: 2,
+            uas_id: "CIV-0042".into(),
+        },
+        Message::Location(Location {
+            status: 2,
+            direction_deg: None,
+            speed_h_mps: Some(12.0),
+            speed_v_mps: None,
+            lat_deg: claimed.0,
+            lon_deg: claimed.1,
+            alt_baro_m: None,
+            alt_geo_m: Some(80.0),
+            height_m: None,
+            height_agl: false,
+            h_accuracy: 10,
+            v_accuracy: 4,
+            baro_accuracy: 0,
+            speed_accuracy: 2,
+            tenths_since_hour: None,
+            ts_accuracy: 0,
+        }),
+    ])
+    .expect("pack");
+    let rx = Reception {
+        receiver: "rf-1".into(),
+        site: tbcspn::Position {
+            e_m: 0.0,
+            n_m: -200.0,
+            u_m: 30.0,
+        },
+        bearing_deg: 41.5,
+        snr_db: 22.0,
+    };
+    let line = bridges::reports::remote_id_line(12.0, &rx, Band::G2_4, &pack);
+    let got = bridges::reports::remote_id_lines(&line, &SITE_FRAME);
+    let (t, reading) = got[0].clone().expect("reads");
+    assert_eq!(t, 12.0);
+    let Reading::Rf(r) = reading else {
+        panic!("an RF reading")
+    };
+    assert_eq!(
+        (r.sensor.as_str(), r.bearing_deg, r.snr_db),
+        ("rf-1", 41.5, 22.0)
+    );
+    let RfSignal::RemoteId {
+        uas_id,
+        claimed_speed_mps,
+        ..
+    } = r.signal
+    else {
+        panic!("a Remote ID signal")
+    };
+    assert_eq!((uas_id.as_str(), claimed_speed_mps), ("CIV-0042", 12.0));
+    let v: serde_json::Value = serde_json::from_str(&line).expect("json");
+    let frame = v["frame"].as_str().expect("hex").to_string();
+    let with = |f: &str| line.replace(&frame, f);
+    let cases = [
+        with(&format!("é{}", &frame[2..])),
+        with(&format!("{}€", &frame[..frame.len() - 3])),
+        with(&frame[..frame.len() - 1]),
+        with("zz"),
+        with(&"00".repeat(25)),
+        with(&"ab".repeat(100_000)),
+        with(""),
+    ];
+    let text = cases.join("\n");
+    let out = bridges::reports::remote_id_lines(&text, &SITE_FRAME);
+    assert_eq!(out.len(), cases.len());
+    for (i, r) in out.iter().enumerate() {
+        let e = r.as_ref().expect_err("refused");
+        assert_eq!(e.line, i + 1);
+        assert!(e.message.contains("frame"), "{e}");
+    }
+}

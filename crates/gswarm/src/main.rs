@@ -932,14 +932,14 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
         if let Some(s) = &w.sensors {
             let t = &s.traffic;
             eprintln!(
-                "sensors on the wire (127.0.0.1): {} ASTERIX, {} RF-report, {} Remote ID, {} acoustic and {} ONVIF datagrams, {} bytes; {} lost",
-                t.asterix, t.rf_reports, t.remote_id, t.acoustic, t.onvif, t.bytes, t.lost
+                "sensors on the wire (127.0.0.1): {} ASTERIX plot and {} CAT034 north-marker, {} RF-report, {} Remote ID, {} acoustic and {} ONVIF datagrams, {} bytes; {} lost; {} refused for their sender, {} ASTERIX parts refused",
+                t.asterix, t.north_markers, t.rf_reports, t.remote_id, t.acoustic, t.onvif, t.bytes, t.lost, t.refused, t.asterix_refused
             );
         }
         let v = &w.vehicles.traffic;
         eprintln!(
-            "vehicles on the wire: MAVLink {} frames out, {} in ({} mission uploads, {} items, {} track updates, {} recalls); ROS 2 {} samples out, {} in; {} bytes; {} refused, {} lost",
-            v.mavlink_out, v.mavlink_in, v.mission_uploads, v.mission_items, v.position_targets, v.recalls, v.ros2_out, v.ros2_in, v.bytes, v.refused, v.lost
+            "vehicles on the wire: MAVLink {} frames out, {} in ({} mission uploads, {} items, {} track updates, {} recalls); ROS 2 {} samples out, {} in; {} bytes; {} refused, {} refused for their sender, {} lost",
+            v.mavlink_out, v.mavlink_in, v.mission_uploads, v.mission_items, v.position_targets, v.recalls, v.ros2_out, v.ros2_in, v.bytes, v.refused, v.refused_senders, v.lost
         );
     }
     if let Some(db) = &a.db {

@@ -1383,6 +1383,17 @@ pub trait Transport {
         let _ = t;
         Some(report)
     }
+    /// The radar's antenna passed north at `t` (a scan began): a wire sends the radar's
+    /// service message.
+    fn radar_turn(&mut self, t: f64) {
+        let _ = t;
+    }
+    /// What the transport noticed up to `t` (a refused sender, a silent radar): `(what,
+    /// text)`, recorded by the simulation as the `ingress` agent's events.
+    fn notices(&mut self, t: f64) -> Vec<(&'static str, String)> {
+        let _ = t;
+        Vec::new()
+    }
 }
 
 /// [`simulate`], with every sensor report and vehicle message carried by `transport`.
@@ -1478,8 +1489,12 @@ pub fn simulate_with(
             };
         }
         reports.clear();
-        if !sensors::dropped(&dropouts, SensorName::Radar, t) {
-            radar.sample(&world, &mut rng_sensors, &mut reports);
+        if !sensors::dropped(&dropouts, SensorName::Radar, t)
+            && radar.sample(&world, &mut rng_sensors, &mut reports)
+        {
+            if let Some(tr) = sim.transport.as_deref_mut() {
+                tr.radar_turn(t);
+            }
         }
         if !sensors::dropped(&dropouts, SensorName::Rf, t) {
             let jammed = cond.jamming.is_some_and(|(a, b)| t >= a && t < b);
@@ -1604,6 +1619,13 @@ pub fn simulate_with(
         let whole_second = k % 10 == 0;
         if whole_second {
             sim.housekeeping(t)?;
+            let noticed = match sim.transport.as_deref_mut() {
+                Some(tr) => tr.notices(t),
+                None => Vec::new(),
+            };
+            for (what, text) in noticed {
+                sim.note(t, "ingress", what, text);
+            }
         }
         while let Some((i, issued, msg)) = sim.to_vehicle.pop_due(t) {
             sim.vehicles[i].receive(t, issued, &msg, &mut happenings);

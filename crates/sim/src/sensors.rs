@@ -79,10 +79,12 @@ impl Default for Radar {
 }
 
 impl Radar {
-    pub fn sample(&mut self, world: &World, rng: &mut Rng, out: &mut Vec<Report>) {
+    /// One step: at a scan's time, the plots of the scan into `out`; whether the antenna
+    /// passed north (a scan began) in this step.
+    pub fn sample(&mut self, world: &World, rng: &mut Rng, out: &mut Vec<Report>) -> bool {
         let t = world.t;
         if t < self.next_scan {
-            return;
+            return false;
         }
         self.next_scan += RADAR_REVISIT_S;
         let mut seen = Vec::new();
@@ -149,6 +151,7 @@ impl Radar {
                 }),
             });
         }
+        true
     }
 }
 

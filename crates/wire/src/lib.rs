@@ -11,7 +11,8 @@
 //! SET_POSITION_TARGET_GLOBAL_INT, signed, to each UAV's autopilot endpoint, which answers
 //! COMMAND_ACK; `UGVCommand` → `geometry_msgs/PoseStamped` on `/gswarm/<ugv>/goal_pose`.
 
-use bridges::asterix::{block, cat048};
+use bridges::asterix::feed::{self, RadarEvent, RadarWatch, Record};
+use bridges::asterix::{block, cat034, cat048};
 use bridges::geo::LocalFrame;
 use bridges::mavlink::{guided, Geo, Link};
 use bridges::onvif::{self, CameraPose};
@@ -21,12 +22,15 @@ use scenario::{execute_dispatched, Dispatched, FaultPlan, RunOutput};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt;
-use std::net::UdpSocket;
+use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tbcspn::{Config, Engine, Payload, Position, Time, TokenDraft, Value};
 
+pub mod ingress;
 pub mod vehicles;
+
+use ingress::Ingress;
 
 /// The case study's frame: the coordination site (radar, RF receiver) at the origin.
 pub const FRAME: LocalFrame = LocalFrame {
@@ -54,6 +58,8 @@ pub struct Traffic {
     pub mavlink_frames_out: u32,
     pub mavlink_acks_in: u32,
     pub ros2_goals: u32,
+    /// Datagrams refused for their sender (not the far end of the exchange).
+    pub refused_datagrams: u32,
     /// What the vehicles received, as they received it.
     pub received: Vec<Dispatched>,
 }
@@ -114,49 +120,82 @@ fn p(d: &TokenDraft, k: &str) -> Option<Position> {
     }
 }
 
-/// Loopback sockets: one per sensor feed, one for the sensors' side.
-struct Feeds {
-    tx: UdpSocket,
-    radar: UdpSocket,
-    rf: UdpSocket,
-    eo: UdpSocket,
+/// Which sensor feed a datagram goes to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Feed {
+    Radar,
+    Rf,
+    Eo,
 }
 
-fn bind() -> std::io::Result<UdpSocket> {
-    let s = UdpSocket::bind("127.0.0.1:0")?;
-    s.set_read_timeout(Some(Duration::from_secs(2)))?;
-    Ok(s)
+/// Loopback sockets: one ingress per sensor feed, each accepting the sensors' side only.
+struct Feeds {
+    tx: UdpSocket,
+    radar: Ingress,
+    rf: Ingress,
+    eo: Ingress,
 }
 
 impl Feeds {
     fn new() -> std::io::Result<Feeds> {
+        let tx = ingress::bind()?;
+        let ours = vec![tx.local_addr()?];
         Ok(Feeds {
-            tx: bind()?,
-            radar: bind()?,
-            rf: bind()?,
-            eo: bind()?,
+            radar: Ingress::new(ours.clone())?,
+            rf: Ingress::new(ours.clone())?,
+            eo: Ingress::new(ours)?,
+            tx,
         })
     }
-    /// Sends one datagram to `to` and reads it there: the report really crosses the socket.
+    fn ingress(&mut self, feed: Feed) -> &mut Ingress {
+        match feed {
+            Feed::Radar => &mut self.radar,
+            Feed::Rf => &mut self.rf,
+            Feed::Eo => &mut self.eo,
+        }
+    }
+    /// Sends one datagram to `feed` and reads it there: the report really crosses the
+    /// socket, and only ours is read back (anyone else's is refused and counted).
     fn cross(
-        &self,
-        to: &UdpSocket,
+        &mut self,
+        feed: Feed,
         bytes: &[u8],
         traffic: &mut Traffic,
     ) -> Result<Vec<u8>, WireError> {
-        self.tx.send_to(bytes, to.local_addr()?)?;
-        let mut buf = vec![0u8; 65_536];
-        let n = to.recv(&mut buf)?;
-        buf.truncate(n);
-        traffic.bytes_in += n;
-        Ok(buf)
+        let from = self.tx.local_addr()?;
+        self.ingress(feed).drain()?;
+        let to = self.ingress(feed).local_addr()?;
+        self.tx.send_to(bytes, to)?;
+        let got = self.ingress(feed).next_from(from)?;
+        traffic.bytes_in += got.len();
+        Ok(got)
+    }
+    /// The ingress addresses, as a sender on this machine would aim at them.
+    fn addrs(&self) -> std::io::Result<Vec<SocketAddr>> {
+        Ok(vec![
+            self.radar.local_addr()?,
+            self.rf.local_addr()?,
+            self.eo.local_addr()?,
+        ])
+    }
+    fn refused(&self) -> u32 {
+        [&self.radar, &self.rf, &self.eo]
+            .iter()
+            .map(|i| i.refused.datagrams)
+            .sum()
+    }
+    fn take_refusals(&mut self) -> Vec<String> {
+        let mut out = self.radar.refused.take_new("radar feed (ASTERIX)");
+        out.extend(self.rf.refused.take_new("RF feed"));
+        out.extend(self.eo.refused.take_new("EO feed (ONVIF)"));
+        out
     }
 }
 
 /// A sensor token through its wire format and back.
 fn over_the_wire(
     d: &TokenDraft,
-    feeds: &Feeds,
+    feeds: &mut Feeds,
     traffic: &mut Traffic,
 ) -> Result<Option<TokenDraft>, WireError> {
     let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
@@ -183,14 +222,13 @@ fn over_the_wire(
             };
             let datagram =
                 block(48, &[cat048::encode(&r).map_err(|e| codec(&e))?]).map_err(|e| codec(&e))?;
-            let got = feeds.cross(&feeds.radar, &datagram, traffic)?;
+            let got = feeds.cross(Feed::Radar, &datagram, traffic)?;
             traffic.asterix_datagrams += 1;
-            let back = cat048::decode_block(&got)
-                .map_err(|e| codec(&e))?
-                .into_iter()
+            let back = feed::datagram(&got)
+                .plots()
                 .next()
-                .ok_or_else(|| codec(&"empty block"))?
-                .map_err(|e| codec(&e))?;
+                .cloned()
+                .ok_or_else(|| codec(&"no target report"))?;
             let mut tok = cat048::observation(
                 &back,
                 Position {
@@ -238,7 +276,7 @@ fn over_the_wire(
                 "remote_id": matches!(d.payload.get("remote_id"), Some(Value::Bool(true))),
             })
             .to_string();
-            let got = feeds.cross(&feeds.rf, line.as_bytes(), traffic)?;
+            let got = feeds.cross(Feed::Rf, line.as_bytes(), traffic)?;
             traffic.rf_report_datagrams += 1;
             let text = String::from_utf8(got).map_err(|e| codec(&e))?;
             let mut tok = bridges::reports::rf_detection(&text, 0.0).map_err(|e| codec(&e))?;
@@ -264,7 +302,7 @@ fn over_the_wire(
                 class,
             );
 
-            let got = feeds.cross(&feeds.eo, xml.as_bytes(), traffic)?;
+            let got = feeds.cross(Feed::Eo, xml.as_bytes(), traffic)?;
             traffic.onvif_datagrams += 1;
             let frames = onvif::parse(&String::from_utf8(got).map_err(|e| codec(&e))?)
                 .map_err(|e| codec(&e))?;
@@ -333,7 +371,7 @@ pub fn run(
     let seed = config.seed;
     let mut engine =
         Engine::new(spec.build().map_err(WireError::Net)?, config).with_authority(Box::new(gate));
-    let feeds = Feeds::new()?;
+    let mut feeds = Feeds::new()?;
     let mut traffic = Traffic::default();
     let mut record = tbcspn::Record::new();
     let mut calls = Vec::new();
@@ -349,10 +387,22 @@ pub fn run(
         let item = match item {
             Ok(mut ev) => {
                 if let Some(d) = &ev.token {
-                    if let Some(w) = over_the_wire(d, &feeds, &mut traffic)? {
+                    if let Some(w) = over_the_wire(d, &mut feeds, &mut traffic)? {
                         ev.token = Some(w);
                     }
                 }
+                // A datagram from a sender the feed does not know is refused, and the
+                // refusal is an event in the record.
+                for why in feeds.take_refusals() {
+                    let c = Call::Reject {
+                        at: engine.now(),
+                        origin: "ingress".into(),
+                        reason: why,
+                    };
+                    let _ = c.apply(&mut engine);
+                    calls.push(c);
+                }
+                traffic.refused_datagrams = feeds.refused();
                 Ok(ev)
             }
             Err(e) => {
@@ -417,15 +467,17 @@ fn deliver(
     let mut received = Vec::new();
     let mut refused = Vec::new();
     let mut node = Link::new(255, 190, Some(MAV_KEY), 0);
-    let gcs = bind()?;
-    let mut autopilots: BTreeMap<String, (UdpSocket, Link)> = BTreeMap::new();
+    let mut gcs = Ingress::new(Vec::new())?;
+    let mut autopilots: BTreeMap<String, (Ingress, Link)> = BTreeMap::new();
     for (i, c) in sent.iter().enumerate() {
         if c.executor == "quadrotor" {
             let sys = 1 + i as u8;
             let (sock, link) = match autopilots.entry(c.vehicle.clone()) {
                 std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
                 std::collections::btree_map::Entry::Vacant(v) => {
-                    v.insert((bind()?, Link::new(sys, 1, Some(MAV_KEY), 0)))
+                    let sock = Ingress::new(vec![gcs.local_addr()?])?;
+                    gcs.accept(sock.local_addr()?);
+                    v.insert((sock, Link::new(sys, 1, Some(MAV_KEY), 0)))
                 }
             };
             let (lat, lon, alt) = FRAME.to_geo(&Position {
@@ -441,12 +493,12 @@ fn deliver(
                     alt_m: alt,
                 },
             ));
+            sock.drain()?;
             gcs.send_to(&frame, sock.local_addr()?)?;
             traffic.mavlink_frames_out += 1;
-            let mut buf = [0u8; 512];
-            let n = sock.recv(&mut buf)?;
+            let got = sock.next_from(gcs.local_addr()?)?;
             let target = link
-                .decode(&buf[..n])
+                .decode(&got)
                 .into_iter()
                 .flatten()
                 .find_map(|(_, m)| match m {
@@ -466,9 +518,10 @@ fn deliver(
                 result: MavResult::MAV_RESULT_ACCEPTED,
                 ..Default::default()
             }));
+            gcs.drain()?;
             sock.send_to(&ack, gcs.local_addr()?)?;
-            let n = gcs.recv(&mut buf)?;
-            for r in node.decode(&buf[..n]) {
+            let got = gcs.next_from(sock.local_addr()?)?;
+            for r in node.decode(&got) {
                 match r {
                     Ok((_, MavMessage::COMMAND_ACK(_))) => traffic.mavlink_acks_in += 1,
                     Ok(_) => {}
@@ -515,6 +568,12 @@ fn deliver(
             });
         }
     }
+    refused.extend(gcs.refused.take_new("node's MAVLink link"));
+    traffic.refused_datagrams += gcs.refused.datagrams;
+    for (vehicle, (sock, _)) in autopilots.iter_mut() {
+        refused.extend(sock.refused.take_new(&format!("{vehicle}'s MAVLink link")));
+        traffic.refused_datagrams += sock.refused.datagrams;
+    }
     Ok((received, refused))
 }
 
@@ -529,6 +588,13 @@ pub struct SensorTraffic {
     pub bytes: usize,
     /// Reports that did not come back from their format (counted, then dropped).
     pub lost: u32,
+    /// CAT034 north markers sent, one per antenna turn.
+    pub north_markers: u32,
+    /// Datagrams refused for their sender.
+    pub refused: u32,
+    /// Parts of radar datagrams the ASTERIX feed refused (a block or record it could not
+    /// read).
+    pub asterix_refused: u32,
 }
 
 /// Carries each of the simulator's sensor reports through its wire format over 127.0.0.1:
@@ -539,6 +605,10 @@ pub struct SensorWire {
     feeds: Feeds,
     /// Plots received per radar track number: CAT048 carries no plot count.
     plots: BTreeMap<u16, u32>,
+    /// The radar's north markers, followed: it is noticed when they stop.
+    watch: RadarWatch,
+    /// What the ingress noticed since the simulation last asked.
+    notices: Vec<(&'static str, String)>,
     pub traffic: SensorTraffic,
     scratch: Traffic,
 }
@@ -556,6 +626,8 @@ impl SensorWire {
         Ok(SensorWire {
             feeds: Feeds::new()?,
             plots: BTreeMap::new(),
+            watch: RadarWatch::default(),
+            notices: Vec::new(),
             traffic: SensorTraffic::default(),
             scratch: Traffic::default(),
         })
@@ -586,14 +658,13 @@ impl SensorWire {
                     .map_err(|e| codec(&e))?;
                 let got = self
                     .feeds
-                    .cross(&self.feeds.radar, &datagram, &mut self.scratch)?;
+                    .cross(Feed::Radar, &datagram, &mut self.scratch)?;
                 self.traffic.asterix += 1;
-                let b = cat048::decode_block(&got)
-                    .map_err(|e| codec(&e))?
+                let b = self
+                    .radar_datagram(&got)
                     .into_iter()
                     .next()
-                    .ok_or_else(|| codec(&"empty"))?
-                    .map_err(|e| codec(&e))?;
+                    .ok_or_else(|| codec(&"no target report"))?;
                 let (rho, az) = b.polar.ok_or_else(|| codec(&"no position"))?;
                 let (gs, hdg) = b.velocity.unwrap_or((0.0, 0.0));
                 let tn = b.track_number.unwrap_or(0);
@@ -652,42 +723,31 @@ impl SensorWire {
                     }),
                 ])
                 .map_err(|e| codec(&e))?;
-                let hex: String = pack.iter().map(|b| format!("{b:02x}")).collect();
-                let envelope = serde_json::json!({"receiver": sensor, "site": [site.e_m, site.n_m, site.u_m], "band": band.name(), "bearing_deg": bearing_deg, "snr_db": snr_db, "frame": hex}).to_string();
-                let got =
-                    self.feeds
-                        .cross(&self.feeds.rf, envelope.as_bytes(), &mut self.scratch)?;
-                self.traffic.remote_id += 1;
-                let v: serde_json::Value = serde_json::from_slice(&got).map_err(|e| codec(&e))?;
-                let frame_hex = v["frame"].as_str().unwrap_or_default();
-                let bytes: Vec<u8> = (0..frame_hex.len() / 2)
-                    .filter_map(|i| u8::from_str_radix(&frame_hex[2 * i..2 * i + 2], 16).ok())
-                    .collect();
-                let msgs = bridges::remoteid::decode(&bytes).map_err(|e| codec(&e))?;
                 let rx = bridges::remoteid::Reception {
-                    receiver: v["receiver"].as_str().unwrap_or_default().to_string(),
+                    receiver: sensor,
                     site,
-                    bearing_deg: v["bearing_deg"].as_f64().unwrap_or(bearing_deg),
-                    snr_db: v["snr_db"].as_f64().unwrap_or(snr_db),
+                    bearing_deg,
+                    snr_db,
                 };
-                let mut r = bridges::remoteid::observation(&msgs, &rx, &FRAME)
-                    .ok_or_else(|| codec(&"no id or location"))?;
-                r.band = band;
-                Reading::Rf(r)
-            }
-            Reading::Rf(r) => {
-                let sig = match &r.signal {
-                    RfSignal::ControlLink { signature } => format!("{signature:?}").to_lowercase(),
-                    _ => "fhss".to_string(),
-                };
-                let noise = match &r.signal {
-                    RfSignal::Jammed { noise_rise_db } => Some(*noise_rise_db),
-                    _ => None,
-                };
-                let line = serde_json::json!({"t": t, "receiver": r.sensor, "site": [r.site.e_m, r.site.n_m, r.site.u_m], "band": r.band.name(), "signature": sig, "snr_db": r.snr_db, "bearing_deg": r.bearing_deg, "noise_rise_db": noise}).to_string();
+                let line = bridges::reports::remote_id_line(t, &rx, band, &pack);
                 let got = self
                     .feeds
-                    .cross(&self.feeds.rf, line.as_bytes(), &mut self.scratch)?;
+                    .cross(Feed::Rf, line.as_bytes(), &mut self.scratch)?;
+                self.traffic.remote_id += 1;
+                let text = String::from_utf8(got).map_err(|e| codec(&e))?;
+                bridges::reports::remote_id_lines(&text, &FRAME)
+                    .into_iter()
+                    .next()
+                    .ok_or_else(|| codec(&"no line"))?
+                    .map_err(|e| codec(&e))?
+                    .1
+            }
+            Reading::Rf(r) => {
+                let line = bridges::reports::rf_line(t, &r)
+                    .ok_or_else(|| codec(&"not an RF link report"))?;
+                let got = self
+                    .feeds
+                    .cross(Feed::Rf, line.as_bytes(), &mut self.scratch)?;
                 self.traffic.rf_reports += 1;
                 let text = String::from_utf8(got).map_err(|e| codec(&e))?;
                 bridges::reports::rf_lines(&text)
@@ -698,10 +758,10 @@ impl SensorWire {
                     .1
             }
             Reading::Acoustic(a) => {
-                let line = serde_json::json!({"t": t, "array": a.sensor, "site": [a.site.e_m, a.site.n_m, a.site.u_m], "bearing_deg": a.bearing_deg, "snr_db": a.snr_db, "fundamental_hz": a.fundamental_hz, "harmonics": a.harmonics}).to_string();
+                let line = bridges::reports::acoustic_line(t, &a);
                 let got = self
                     .feeds
-                    .cross(&self.feeds.rf, line.as_bytes(), &mut self.scratch)?;
+                    .cross(Feed::Rf, line.as_bytes(), &mut self.scratch)?;
                 self.traffic.acoustic += 1;
                 let text = String::from_utf8(got).map_err(|e| codec(&e))?;
                 bridges::reports::acoustic_lines(&text)
@@ -723,7 +783,7 @@ impl SensorWire {
 
                 let got = self
                     .feeds
-                    .cross(&self.feeds.eo, xml.as_bytes(), &mut self.scratch)?;
+                    .cross(Feed::Eo, xml.as_bytes(), &mut self.scratch)?;
                 self.traffic.onvif += 1;
                 let frames = onvif::parse(&String::from_utf8(got).map_err(|e| codec(&e))?)
                     .map_err(|e| codec(&e))?;
@@ -747,6 +807,105 @@ impl SensorWire {
         self.traffic.bytes += self.scratch.bytes_in - before;
         Ok(out)
     }
+
+    /// Reads a radar datagram through the ASTERIX feed: its service messages go to the
+    /// radar watch, what it refused becomes notices, and its target reports come back.
+    fn radar_datagram(&mut self, got: &[u8]) -> Vec<cat048::TargetReport> {
+        let d = feed::datagram(got);
+        for r in &d.refused {
+            self.traffic.asterix_refused += 1;
+            self.notices.push((
+                "ingress",
+                format!(
+                    "radar feed (ASTERIX): block {} refused: {}",
+                    r.block, r.error
+                ),
+            ));
+        }
+        let mut plots = Vec::new();
+        for r in d.records {
+            match r {
+                Record::Plot(p) => plots.push(p),
+                Record::RadarService(m) => {
+                    if let Some(e) = self.watch.service(&m) {
+                        self.notices.push(("radar-status", radar_event(&e)));
+                    }
+                }
+                Record::Track(_) | Record::TrackerService(_) => {}
+            }
+        }
+        plots
+    }
+
+    /// The radar's antenna passed north at `t`: its CAT034 north marker crosses the feed.
+    fn north_marker(&mut self, t: f64) -> Result<(), WireError> {
+        let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
+        let m = cat034::ServiceMessage::north_marker(
+            25,
+            201,
+            EPOCH_TOD_S + t,
+            sim::sensors::RADAR_REVISIT_S,
+        );
+        let datagram = block(cat034::CAT, &[cat034::encode(&m).map_err(|e| codec(&e))?])
+            .map_err(|e| codec(&e))?;
+        let got = self
+            .feeds
+            .cross(Feed::Radar, &datagram, &mut self.scratch)?;
+        self.traffic.north_markers += 1;
+        let plots = self.radar_datagram(&got);
+        if !plots.is_empty() {
+            return Err(codec(&"a north marker came back with target reports"));
+        }
+        Ok(())
+    }
+
+    /// What the ingress noticed up to `t`: refused senders and datagram parts, the radar
+    /// falling silent or coming back.
+    fn take_notices(&mut self, t: f64) -> Vec<(&'static str, String)> {
+        if let Some(e) = self.watch.tick(EPOCH_TOD_S + t) {
+            self.notices.push(("radar-status", radar_event(&e)));
+        }
+        for why in self.feeds.take_refusals() {
+            self.notices.push(("ingress", why));
+        }
+        self.traffic.refused = self.feeds.refused();
+        std::mem::take(&mut self.notices)
+    }
+
+    /// The sensor feeds' addresses (radar, RF, EO), as a process on this machine would aim
+    /// at them.
+    pub fn feed_addrs(&self) -> std::io::Result<Vec<SocketAddr>> {
+        self.feeds.addrs()
+    }
+}
+
+fn radar_event(e: &RadarEvent) -> String {
+    let tod = |s: f64| s - EPOCH_TOD_S;
+    match e {
+        RadarEvent::Up { radar, tod_s } => format!(
+            "radar {}/{}: north marker at {:.1} s, the radar is up",
+            radar.0,
+            radar.1,
+            tod(*tod_s)
+        ),
+        RadarEvent::Silent {
+            radar,
+            last_north_s,
+            noticed_s,
+        } => format!(
+            "radar {}/{}: silent, no north marker since {:.1} s (noticed at {:.1} s)",
+            radar.0,
+            radar.1,
+            tod(*last_north_s),
+            tod(*noticed_s)
+        ),
+        RadarEvent::NoGo { radar, tod_s } => format!(
+            "radar {}/{}: NOGO at {:.1} s, its data are not for operational use",
+            radar.0,
+            radar.1,
+            tod(*tod_s)
+        ),
+    }
 }
 
 impl sim::Transport for SensorWire {
@@ -758,6 +917,14 @@ impl sim::Transport for SensorWire {
                 None
             }
         }
+    }
+    fn radar_turn(&mut self, t: f64) {
+        if self.north_marker(t).is_err() {
+            self.traffic.lost += 1;
+        }
+    }
+    fn notices(&mut self, t: f64) -> Vec<(&'static str, String)> {
+        self.take_notices(t)
     }
 }
 
@@ -812,5 +979,18 @@ impl sim::Transport for SimWire {
     }
     fn status(&mut self, _t: f64, report: sim::fleet::Report) -> Option<sim::fleet::Report> {
         self.vehicles.status(report)
+    }
+    fn radar_turn(&mut self, t: f64) {
+        if let Some(s) = self.sensors.as_mut() {
+            s.radar_turn(t);
+        }
+    }
+    fn notices(&mut self, t: f64) -> Vec<(&'static str, String)> {
+        let mut out = match self.sensors.as_mut() {
+            Some(s) => s.notices(t),
+            None => Vec::new(),
+        };
+        out.extend(self.vehicles.notices());
+        out
     }
 }

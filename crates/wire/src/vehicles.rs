@@ -40,6 +40,7 @@
 //! `command` (`{"msg":"heartbeat"|"recall"|"track"|"task", "issued":s, ...}`) and `status`
 //! (`{"mode", "available", "battery", "fallbacks", "task", "captured", "aborted"}`).
 
+use crate::ingress::Ingress;
 use crate::FRAME;
 use agents::workers::{Instruction, Role, VehicleKind, VehicleStatus};
 use bridges::mavlink::{Link, MissionUpload, UploadState};
@@ -54,7 +55,7 @@ use serde::Serialize;
 use serde_json::json;
 use sim::fleet::{Msg, Report};
 use std::collections::BTreeMap;
-use std::net::UdpSocket;
+use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 use tbcspn::Position;
 
@@ -80,6 +81,8 @@ pub struct VehicleTraffic {
     pub bytes: usize,
     /// Frames refused by a signature check or malformed (counted: the crate drops them).
     pub refused: u32,
+    /// Datagrams refused for their sender (not the link's far end).
+    pub refused_senders: u32,
     /// Messages that did not arrive or did not decode into what was sent.
     pub lost: u32,
 }
@@ -95,7 +98,7 @@ struct Sent {
 /// A UAV's autopilot end: its socket, its signed MAVLink endpoint, and what it has read.
 struct Autopilot {
     sys: u8,
-    sock: UdpSocket,
+    sock: Ingress,
     link: Link,
     /// The issue time of the node's latest message (its SYSTEM_TIME).
     issued_ms: u32,
@@ -112,7 +115,7 @@ struct Ugv {
 /// The node's ends of all vehicle links and the vehicles' ends, on loopback.
 pub struct VehicleWire {
     domain: u16,
-    gcs: UdpSocket,
+    gcs: Ingress,
     node: Link,
     uavs: BTreeMap<String, Autopilot>,
     ugvs: BTreeMap<String, Ugv>,
@@ -128,12 +131,6 @@ impl std::fmt::Debug for VehicleWire {
             .field("traffic", &self.traffic)
             .finish()
     }
-}
-
-fn bind() -> std::io::Result<UdpSocket> {
-    let s = UdpSocket::bind("127.0.0.1:0")?;
-    s.set_read_timeout(Some(Duration::from_secs(2)))?;
-    Ok(s)
 }
 
 fn e7(x: f64) -> i32 {
@@ -332,7 +329,7 @@ impl VehicleWire {
     ) -> Result<VehicleWire, crate::WireError> {
         let mut w = VehicleWire {
             domain,
-            gcs: bind()?,
+            gcs: Ingress::new(Vec::new())?,
             node: Link::new(NODE.0, NODE.1, Some(key), 0),
             uavs: BTreeMap::new(),
             ugvs: BTreeMap::new(),
@@ -347,11 +344,13 @@ impl VehicleWire {
                         .ok()
                         .filter(|s| *s < NODE.0)
                         .ok_or_else(|| crate::WireError::Codec("more than 254 UAVs".into()))?;
+                    let sock = Ingress::new(vec![w.gcs.local_addr()?])?;
+                    w.gcs.accept(sock.local_addr()?);
                     w.uavs.insert(
                         id.clone(),
                         Autopilot {
                             sys,
-                            sock: bind()?,
+                            sock,
                             link: Link::new(sys, AUTOPILOT_COMPONENT, Some(key), 0),
                             issued_ms: 0,
                             upload: None,
@@ -492,16 +491,49 @@ impl VehicleWire {
         got
     }
 
+    /// Datagrams refused for their sender since the last call, one line each.
+    pub fn notices(&mut self) -> Vec<(&'static str, String)> {
+        let mut out: Vec<(&'static str, String)> = self
+            .gcs
+            .refused
+            .take_new("node's MAVLink link")
+            .into_iter()
+            .map(|l| ("ingress", l))
+            .collect();
+        let mut refused = self.gcs.refused.datagrams;
+        for (id, ap) in self.uavs.iter_mut() {
+            out.extend(
+                ap.sock
+                    .refused
+                    .take_new(&format!("{id}'s MAVLink link"))
+                    .into_iter()
+                    .map(|l| ("ingress", l)),
+            );
+            refused += ap.sock.refused.datagrams;
+        }
+        self.traffic.refused_senders = refused;
+        out
+    }
+
+    /// The MAVLink ends' addresses: the node's, then each UAV's autopilot's.
+    pub fn link_addrs(&self) -> std::io::Result<Vec<SocketAddr>> {
+        let mut out = vec![self.gcs.local_addr()?];
+        for ap in self.uavs.values() {
+            out.push(ap.sock.local_addr()?);
+        }
+        Ok(out)
+    }
+
     /// Node → autopilot: one datagram, read and decoded on the autopilot's socket.
     fn uplink(&mut self, vehicle: &str, msgs: &[MavMessage]) -> Option<Vec<MavMessage>> {
         let ap = self.uavs.get_mut(vehicle)?;
         let bytes: Vec<u8> = msgs.iter().flat_map(|m| self.node.encode(m)).collect();
+        ap.sock.drain().ok()?;
         self.gcs.send_to(&bytes, ap.sock.local_addr().ok()?).ok()?;
-        let mut buf = [0u8; 2048];
-        let n = ap.sock.recv(&mut buf).ok()?;
-        self.traffic.bytes += n;
+        let got = ap.sock.next_from(self.gcs.local_addr().ok()?).ok()?;
+        self.traffic.bytes += got.len();
         let mut out = Vec::new();
-        for r in ap.link.decode(&buf[..n]) {
+        for r in ap.link.decode(&got) {
             match r {
                 Ok((h, m)) if h.system_id == NODE.0 as u32 => {
                     self.traffic.mavlink_out += 1;
@@ -518,12 +550,12 @@ impl VehicleWire {
     fn downlink(&mut self, vehicle: &str, msgs: &[MavMessage]) -> Option<Vec<MavMessage>> {
         let ap = self.uavs.get_mut(vehicle)?;
         let bytes: Vec<u8> = msgs.iter().flat_map(|m| ap.link.encode(m)).collect();
+        self.gcs.drain().ok()?;
         ap.sock.send_to(&bytes, self.gcs.local_addr().ok()?).ok()?;
-        let mut buf = [0u8; 2048];
-        let n = self.gcs.recv(&mut buf).ok()?;
-        self.traffic.bytes += n;
+        let got = self.gcs.next_from(ap.sock.local_addr().ok()?).ok()?;
+        self.traffic.bytes += got.len();
         let mut out = Vec::new();
-        for r in self.node.decode(&buf[..n]) {
+        for r in self.node.decode(&got) {
             match r {
                 Ok((h, m)) if h.system_id == ap.sys as u32 => {
                     self.traffic.mavlink_in += 1;

@@ -229,3 +229,184 @@ fn over_mavlink_and_ros2_the_vehicles_act_as_in_process() {
         }
     }
 }
+
+/// What a hostile local process writes to every ingress port: ASTERIX plots of a drone that
+/// is not there, an RF control-link line, an ONVIF "UAV" frame, and MAVLink heartbeats and
+/// position targets signed with the links' own key (the worst case: the key leaked).
+fn injections() -> Vec<(usize, Vec<u8>)> {
+    use bridges::asterix::{block, cat048};
+    let plot = |i: u32| cat048::TargetReport {
+        sac: 25,
+        sic: 201,
+        tod_s: 36000.0 + i as f64,
+        typ: 1,
+        polar: Some((1.0 + i as f64 / 100.0, 10.0)),
+        flight_level: Some(1.0),
+        track_number: Some(77),
+        velocity: Some((30.0, 190.0)),
+        ..Default::default()
+    };
+    let mut out = Vec::new();
+    for i in 0..40 {
+        let b = block(48, &[cat048::encode(&plot(i)).expect("encodes")]).expect("block");
+        out.push((0, b));
+    }
+    let rf = r#"{"t":5.0,"receiver":"rf-1","site":[0,0,0],"band":"2.4GHz","signature":"fhss","snr_db":30,"bearing_deg":10}"#;
+    out.push((1, rf.as_bytes().to_vec()));
+    out.push((2, b"<tt:MetadataStream/>".to_vec()));
+    use mavlink::dialects::common::{MavMessage, HEARTBEAT_DATA};
+    let mut as_node = bridges::mavlink::Link::new(255, 190, Some([0x5a; 32]), 0);
+    let mut as_uav = bridges::mavlink::Link::new(1, 1, Some([0x5a; 32]), 0);
+    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA::default());
+    out.push((3, as_uav.encode(&hb)));
+    out.push((4, as_node.encode(&hb)));
+    out
+}
+
+/// A local process writing to every ingress port before and during a run is refused and
+/// counted, each refusal an `ingress` event, and the run is the run without it: the same
+/// engine record, the same vehicle acts, the same score.
+#[test]
+fn injected_datagrams_are_refused_and_counted_and_the_run_is_unchanged() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let cond = sim::condition::scenario("sim-nominal").expect("scenario");
+    let mut clean = wire::SimWire::new(&cond.fleet, 45).expect("sockets and DDS");
+    let a = sim::simulate_with(&cond, &opts(), None, Some(&mut clean)).expect("clean run");
+    let mut w = wire::SimWire::new(&cond.fleet, 46).expect("sockets and DDS");
+    let mut ports = w
+        .sensors
+        .as_ref()
+        .expect("sensors")
+        .feed_addrs()
+        .expect("addrs");
+    ports.extend(w.vehicles.link_addrs().expect("addrs"));
+    let hostile = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let payloads = injections();
+    let mut sent = 0u32;
+    // Queued before the run starts: waiting in the sockets when the first exchange reads.
+    for (to, bytes) in &payloads {
+        let to = ports[(*to).min(ports.len() - 1)];
+        hostile.send_to(bytes, to).expect("send");
+        sent += 1;
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let during = {
+        let stop = stop.clone();
+        let ports = ports.clone();
+        std::thread::spawn(move || {
+            let mut n = 0u32;
+            while !stop.load(Ordering::Relaxed) {
+                for (i, (_, bytes)) in payloads.iter().enumerate().step_by(7) {
+                    let _ = hostile.send_to(bytes, ports[i % ports.len()]);
+                    n += 1;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            n
+        })
+    };
+    let b = sim::simulate_with(&cond, &opts(), None, Some(&mut w)).expect("run under injection");
+    stop.store(true, Ordering::Relaxed);
+    let during = during.join().expect("injector");
+    assert!(during > 0, "the injector ran during the run");
+    let s = &w.sensors.as_ref().expect("sensors").traffic;
+    let v = &w.vehicles.traffic;
+    assert!(
+        s.refused >= 42,
+        "every datagram queued at a sensor feed was refused: {s:?}"
+    );
+    assert!(v.refused_senders >= 2, "{v:?}");
+    assert_eq!((s.lost, v.lost, v.refused), (0, 0, 0), "{s:?} {v:?}");
+    let noticed: Vec<&scenario::AgentEvent> = b
+        .output
+        .agents
+        .iter()
+        .filter(|e| e.actor == "ingress" && e.what == "ingress")
+        .collect();
+    assert!(
+        noticed.len() >= sent as usize
+            && noticed
+                .iter()
+                .all(|e| e.text.contains("refused: not a configured sender")),
+        "{} notices for {sent} queued datagrams",
+        noticed.len()
+    );
+    let without_ingress = |r: &sim::SimRun| -> Vec<String> {
+        r.output
+            .agents
+            .iter()
+            .filter(|e| e.what != "ingress")
+            .map(|e| format!("{:?}", e))
+            .collect()
+    };
+    assert_eq!(without_ingress(&a), without_ingress(&b));
+    assert_eq!(
+        serde_json::to_string(&a.output.record.events()).expect("json"),
+        serde_json::to_string(&b.output.record.events()).expect("json"),
+        "the engine's record is the same event for event"
+    );
+    assert_eq!(
+        format!("{:?}", sim::score::score(&a)),
+        format!("{:?}", sim::score::score(&b))
+    );
+    // The radar's north markers crossed the feed, one per antenna turn, and the watch saw
+    // the radar come up once and never fall silent.
+    assert!(s.north_markers > 100 && s.asterix_refused == 0, "{s:?}");
+    let status: Vec<&str> = b
+        .output
+        .agents
+        .iter()
+        .filter(|e| e.what == "radar-status")
+        .map(|e| e.text.as_str())
+        .collect();
+    assert!(
+        status.len() == 1 && status[0].contains("the radar is up"),
+        "{status:?}"
+    );
+}
+
+/// A radar dropout on the wire: its north markers stop, the ingress says the radar is silent
+/// within three turns of the last one, and says it is up again at the first marker after.
+#[test]
+fn a_silent_radar_is_noticed_from_its_missing_north_markers() {
+    let cond = sim::condition::Condition::dropout();
+    let seed = 2;
+    let (_, from, until) = cond.dropouts(seed)[0];
+    let opts = sim::Options { seed, ..opts() };
+    let mut w = wire::SimWire::new(&cond.fleet, 47).expect("sockets and DDS");
+    let r = sim::simulate_with(&cond, &opts, None, Some(&mut w)).expect("runs");
+    let status: Vec<(f64, &str)> = r
+        .output
+        .agents
+        .iter()
+        .filter(|e| e.what == "radar-status")
+        .map(|e| (e.t.as_secs_f64(), e.text.as_str()))
+        .collect();
+    let turn = sim::sensors::RADAR_REVISIT_S;
+    let silent: Vec<&(f64, &str)> = status
+        .iter()
+        .filter(|(_, s)| s.contains("silent"))
+        .collect();
+    assert_eq!(silent.len(), 1, "{status:?}");
+    let (t, _) = silent[0];
+    assert!(
+        *t > from && *t <= from + 3.0 * turn + 1.0,
+        "noticed at {t} s for a dropout from {from} s: {status:?}"
+    );
+    let ups: Vec<f64> = status
+        .iter()
+        .filter(|(_, s)| s.contains("is up"))
+        .map(|(t, _)| *t)
+        .collect();
+    assert_eq!(
+        ups.len(),
+        2,
+        "up at the start and after the gap: {status:?}"
+    );
+    assert!(
+        ups[1] >= until && ups[1] <= until + turn + 1.0,
+        "back at {} s for a gap to {until} s",
+        ups[1]
+    );
+}

@@ -1,31 +1,33 @@
 #![no_main]
-//! Any bytes: the ASTERIX decoders return records or typed errors, never panic, never loop.
+//! Any bytes as a radar datagram: the feed reads records or refuses them typed, never
+//! panics, never loops; every record it reads re-encodes and reads back the same.
 
-use bridges::asterix::{blocks, cat048, cat062};
+use bridges::asterix::feed::{self, Record};
+use bridges::asterix::{block, cat034, cat048, cat062, cat065};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = cat048::decode_block(data);
-    let _ = cat062::decode_block(data);
-    for (cat, block) in blocks(data).into_iter().flatten() {
-        match cat {
-            48 => {
-                if let Ok(recs) = cat048::decode_block(block) {
-                    // What decodes re-encodes, and decodes again to the same report.
-                    for r in recs.into_iter().flatten() {
-                        if let Ok(bytes) = cat048::encode(&r) {
-                            if let Ok(b) = bridges::asterix::block(48, &[bytes]) {
-                                let again = cat048::decode_block(&b);
-                                assert!(again.is_ok());
-                            }
-                        }
-                    }
-                }
+    let d = feed::datagram(data);
+    for r in &d.records {
+        let again = match r {
+            Record::Plot(p) => cat048::encode(p).and_then(|b| block(48, &[b])),
+            Record::Track(t) => cat062::encode(t).and_then(|b| block(62, &[b])),
+            Record::RadarService(m) => cat034::encode(m).and_then(|b| block(34, &[b])),
+            Record::TrackerService(m) => cat065::encode(m).and_then(|b| block(65, &[b])),
+        };
+        if let Ok(bytes) = again {
+            let back = feed::datagram(&bytes);
+            assert!(back.refused.is_empty(), "{:?}", back.refused);
+            assert_eq!(back.records.len(), 1);
+        }
+    }
+    let mut watch = feed::RadarWatch::default();
+    for r in &d.records {
+        if let Record::RadarService(m) = r {
+            let _ = watch.service(m);
+            if let Some(t) = m.tod_s {
+                let _ = watch.tick(t + 100.0);
             }
-            62 => {
-                let _ = cat062::decode_block(block);
-            }
-            _ => {}
         }
     }
 });

@@ -66,6 +66,37 @@ pub struct TrackStatus {
     pub cdm: u8,
 }
 
+/// The validity bits of a code item (I048/070's V, G, L; I048/090's V, G): a garbled or
+/// unvalidated code is still reported, and must not be used as if it were sound.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Validity {
+    /// V: the code has not been validated.
+    pub not_validated: bool,
+    /// G: the code is garbled.
+    pub garbled: bool,
+    /// L (I048/070 only): the code was not extracted in this scan but derived from the last.
+    pub from_last_scan: bool,
+}
+
+impl Validity {
+    /// Sound: validated, not garbled, extracted in this scan.
+    pub fn sound(self) -> bool {
+        !(self.not_validated || self.garbled || self.from_last_scan)
+    }
+    fn bits(self) -> u16 {
+        (self.not_validated as u16) << 15
+            | (self.garbled as u16) << 14
+            | (self.from_last_scan as u16) << 13
+    }
+    fn of(v: u32) -> Validity {
+        Validity {
+            not_validated: v & 0x8000 != 0,
+            garbled: v & 0x4000 != 0,
+            from_last_scan: v & 0x2000 != 0,
+        }
+    }
+}
+
 /// One monoradar target report.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct TargetReport {
@@ -86,8 +117,12 @@ pub struct TargetReport {
     pub polar: Option<(f64, f64)>,
     /// I048/070, Mode-3/A code (12 bits; print with `{:04o}`).
     pub mode3a: Option<u16>,
+    /// I048/070's validity bits.
+    pub mode3a_validity: Validity,
     /// I048/090, flight level (LSB 1/4 FL).
     pub flight_level: Option<f64>,
+    /// I048/090's validity bits (V and G; I048/090 has no L).
+    pub flight_level_validity: Validity,
     /// I048/130.
     pub plot: Option<Plot>,
     /// I048/220, 24-bit ICAO aircraft address.
@@ -145,8 +180,17 @@ fn decode(r: &RawRecord) -> Result<TargetReport, AsterixError> {
         match *name {
             "010" | "140" | "020" => {}
             "040" => t.polar = Some((be(&b[0..2]) as f64 / 256.0, be(&b[2..4]) as f64 * ANGLE)),
-            "070" => t.mode3a = Some((be(b) & 0x0fff) as u16),
-            "090" => t.flight_level = Some(signed(be(b) & 0x3fff, 14) as f64 / 4.0),
+            "070" => {
+                t.mode3a = Some((be(b) & 0x0fff) as u16);
+                t.mode3a_validity = Validity::of(be(b));
+            }
+            "090" => {
+                t.flight_level = Some(signed(be(b) & 0x3fff, 14) as f64 / 4.0);
+                t.flight_level_validity = Validity {
+                    from_last_scan: false,
+                    ..Validity::of(be(b))
+                };
+            }
             "130" => {
                 let primary = item_len("130", Fmt::Variable(1), b, 0)?;
                 let mut p = primary;
@@ -230,11 +274,20 @@ pub fn encode(t: &TargetReport) -> Result<Vec<u8>, AsterixError> {
         items.push(("040", [r.to_be_bytes(), a.to_be_bytes()].concat()));
     }
     if let Some(c) = t.mode3a {
-        items.push(("070", (c & 0x0fff).to_be_bytes().to_vec()));
+        items.push((
+            "070",
+            ((c & 0x0fff) | t.mode3a_validity.bits())
+                .to_be_bytes()
+                .to_vec(),
+        ));
     }
     if let Some(fl) = t.flight_level {
         let v = q(fl, 0.25, -8192.0, 8191.0, "090")? as i32 as u32 & 0x3fff;
-        items.push(("090", (v as u16).to_be_bytes().to_vec()));
+        let flags = Validity {
+            from_last_scan: false,
+            ..t.flight_level_validity
+        };
+        items.push(("090", (v as u16 | flags.bits()).to_be_bytes().to_vec()));
     }
     if let Some(p) = &t.plot {
         let mut primary = 0u8;
@@ -292,10 +345,35 @@ pub fn encode(t: &TargetReport) -> Result<Vec<u8>, AsterixError> {
     Ok(out)
 }
 
+/// The confidence [`observation`] gives a report.
+pub fn confidence(r: &TargetReport) -> f64 {
+    let base = if r.track_status.is_some_and(|s| s.tentative) {
+        0.6
+    } else {
+        0.8
+    };
+    let fl = if r.flight_level.is_some() && !r.flight_level_validity.sound() {
+        0.5
+    } else {
+        1.0
+    };
+    let code = if r.mode3a.is_some() && !r.mode3a_validity.sound() {
+        0.75
+    } else {
+        1.0
+    };
+    base * fl * code
+}
+
 /// The observation token of a target report, for a radar at `site` (local frame, metres):
 /// a `RadarTrack` on `sensor/radar` as the coastal net's `radar_obs` place expects it.
 /// Altitude comes from the flight level (standard atmosphere, FL × 100 ft); `t` is the
 /// report's time of day relative to `epoch_s`, so sensor time and ingest time stay apart.
+///
+/// Confidence: 0.8 for a confirmed track, 0.6 for a tentative one; halved when the radar
+/// marks the flight level garbled or not validated (the height, and so the plot's position,
+/// is one nobody vouches for), and × 0.75 when the Mode-3/A code is (the identity behind the
+/// plot is in doubt). The report is still used: dropping it would hide an object.
 pub fn observation(
     r: &TargetReport,
     site: tbcspn::Position,
@@ -331,11 +409,7 @@ pub fn observation(
     ];
     Some(tbcspn::TokenDraft {
         head: head.clone(),
-        confidence: if r.track_status.is_some_and(|s| s.tentative) {
-            0.6
-        } else {
-            0.8
-        },
+        confidence: confidence(r),
         t: Time::from_secs_f64(r.tod_s - epoch_s)?,
         ttl: Span::from_secs_f64(30.0)?,
         payload: Payload::new(fields),

@@ -1,6 +1,8 @@
 //! ASTERIX (EUROCONTROL All-purpose Structured Radar Information Exchange): data blocks,
 //! records, FSPEC and UAP, handled generally; categories 048 (monoradar target reports,
-//! edition 1.21) and 062 (system track data, edition 1.18) typed on top.
+//! edition 1.21), 034 (monoradar service messages, 1.27), 062 (system track data, 1.18) and
+//! 065 (SDPS service messages, 1.3) typed on top; [`feed`] reads whole datagrams as radars
+//! send them.
 //!
 //! A data block is `CAT` (1 octet), `LEN` (2 octets, the whole block) and records. A record
 //! is an FSPEC — one bit per field reference number (FRN), seven per octet, the eighth bit
@@ -9,8 +11,11 @@
 //! interpret is skipped and listed; an FRN the UAP leaves undefined cannot be skipped and is
 //! an error for the record (the block's other records are still decoded).
 
+pub mod cat034;
 pub mod cat048;
 pub mod cat062;
+pub mod cat065;
+pub mod feed;
 
 use std::fmt;
 
