@@ -83,22 +83,29 @@ impl Link {
         out
     }
 
-    /// Every frame in a datagram: accepted messages, and typed refusals (counted).
+    /// Every frame in a datagram: accepted messages, and typed refusals (counted). The
+    /// framing is checked here first ([`frames`]): `mavlink`'s reader skips a frame with a
+    /// bad CRC or length without a word, so such a frame would be neither counted nor
+    /// returned.
     pub fn decode(&mut self, datagram: &[u8]) -> Vec<Result<(MavHeader, MavMessage), Rejection>> {
-        let mut reader = MavlinkReader::new(datagram);
         let mut out = Vec::new();
-        // Each read consumes input, so this ends; the bound is a belt for the braces.
-        for _ in 0..=datagram.len() {
-            let raw = match reader.read_any_raw_message_signed::<MavMessage>(None) {
-                Ok(raw) => raw,
-                Err(mavlink::error::MessageReadError::Io(_)) => break,
+        for frame in frames(datagram) {
+            let frame = match frame {
+                Ok(f) => f,
                 Err(e) => {
                     self.stats.malformed += 1;
-                    out.push(Err(Rejection::Malformed { why: e.to_string() }));
+                    out.push(Err(e));
                     continue;
                 }
             };
-            out.push(self.accept(&raw));
+            let mut reader = MavlinkReader::new(frame);
+            match reader.read_any_raw_message_signed::<MavMessage>(None) {
+                Ok(raw) => out.push(self.accept(&raw)),
+                Err(e) => {
+                    self.stats.malformed += 1;
+                    out.push(Err(Rejection::Malformed { why: e.to_string() }));
+                }
+            }
         }
         out
     }
@@ -145,6 +152,82 @@ impl Link {
             }
         }
     }
+}
+
+const STX_V1: u8 = 0xFE;
+const STX_V2: u8 = 0xFD;
+
+/// Splits a datagram into MAVLink frames by their own framing: each whole frame whose CRC
+/// (with its message's CRC_EXTRA) matches, or a refusal — bytes outside any frame, a frame
+/// cut short by the end of the datagram, a message id the dialect does not define, a CRC
+/// that does not match. After a refusal the split resumes at the next start byte, as a
+/// MAVLink parser does, so one bad frame does not hide the good ones after it.
+pub fn frames(datagram: &[u8]) -> Vec<Result<&[u8], Rejection>> {
+    let bad = |why: String| Err(Rejection::Malformed { why });
+    let mut out = Vec::new();
+    let mut p = 0;
+    while p < datagram.len() {
+        let stx = datagram[p];
+        if stx != STX_V1 && stx != STX_V2 {
+            let skip = datagram[p..]
+                .iter()
+                .position(|b| *b == STX_V1 || *b == STX_V2)
+                .unwrap_or(datagram.len() - p);
+            out.push(bad(format!("{skip} bytes outside any frame at byte {p}")));
+            p += skip;
+            continue;
+        }
+        let (header, msgid, signed) = if stx == STX_V2 {
+            let Some(h) = datagram.get(p..p + 10) else {
+                out.push(bad(format!("a MAVLink 2 header cut short at byte {p}")));
+                break;
+            };
+            (
+                10,
+                u32::from_le_bytes([h[7], h[8], h[9], 0]),
+                h[2] & 0x01 != 0,
+            )
+        } else {
+            let Some(h) = datagram.get(p..p + 6) else {
+                out.push(bad(format!("a MAVLink 1 header cut short at byte {p}")));
+                break;
+            };
+            (6, u32::from(h[5]), false)
+        };
+        let len = datagram[p + 1] as usize;
+        let total = header + len + 2 + if signed { 13 } else { 0 };
+        let Some(frame) = datagram.get(p..p + total) else {
+            out.push(bad(format!(
+                "a frame of {total} bytes cut short at byte {p} ({} left)",
+                datagram.len() - p
+            )));
+            break;
+        };
+        if MavMessage::default_message_from_id(msgid).is_none() {
+            out.push(bad(format!(
+                "message id {msgid} is not in the dialect (byte {p})"
+            )));
+            p += total;
+            continue;
+        }
+        let crc = mavlink::calculate_crc(&frame[1..header + len], MavMessage::extra_crc(msgid));
+        let sent = u16::from_le_bytes([frame[header + len], frame[header + len + 1]]);
+        if crc != sent {
+            out.push(bad(format!(
+                "bad CRC on message id {msgid} at byte {p}: {sent:#06x}, not {crc:#06x}"
+            )));
+            // The length may be the corrupted part: resume at the next start byte, the
+            // bytes before it belonging to this refused frame.
+            p += 1 + datagram[p + 1..]
+                .iter()
+                .position(|b| *b == STX_V1 || *b == STX_V2)
+                .unwrap_or(datagram.len() - p - 1);
+            continue;
+        }
+        out.push(Ok(frame));
+        p += total;
+    }
+    out
 }
 
 /// A point in WGS-84: degrees, metres above home.

@@ -99,3 +99,53 @@ fn the_fuzz_seed_is_a_signed_command() {
     assert_eq!(got.len(), 1);
     assert!(matches!(&got[0], Ok((_, m)) if *m == command((7, 1), Command::Arm)));
 }
+
+/// Every frame a datagram holds is accepted or refused, counted either way: a bad CRC, a
+/// length that runs past the datagram, bytes between frames and an unknown message id are
+/// each a `Malformed` refusal, and the good frames around them are still read.
+#[test]
+fn bad_crc_bad_length_and_stray_bytes_are_counted_and_the_good_frames_kept() {
+    let mut tx = Link::new(255, 190, Some([5; 32]), 0);
+    let good = |tx: &mut Link| tx.encode(&command((7, 1), Command::Arm));
+    let first = good(&mut tx);
+    let mut bad_crc = good(&mut tx);
+    let n = bad_crc.len();
+    // The CRC sits just before the 13-byte signature.
+    bad_crc[n - 14] ^= 0xff;
+    let third = good(&mut tx);
+    let mut unknown = good(&mut tx);
+    // Message id 0xfffffe is not in the common dialect.
+    unknown[7..10].copy_from_slice(&[0xfe, 0xff, 0xff]);
+    let fifth = good(&mut tx);
+    let mut cut = good(&mut tx);
+    cut.truncate(cut.len() - 5);
+    let datagram = [
+        first,
+        bad_crc,
+        third,
+        vec![0x00, 0x11, 0x22],
+        unknown,
+        fifth,
+        cut,
+    ]
+    .concat();
+    let mut rx = Link::new(7, 1, Some([5; 32]), 0);
+    let got = rx.decode(&datagram);
+    let why: Vec<String> = got
+        .iter()
+        .map(|r| match r {
+            Ok(_) => "ok".to_string(),
+            Err(Rejection::Malformed { why }) => why.clone(),
+            Err(other) => format!("{other:?}"),
+        })
+        .collect();
+    assert_eq!(why.len(), 7, "{why:?}");
+    assert_eq!(why[0], "ok");
+    assert!(why[1].contains("bad CRC"), "{why:?}");
+    assert_eq!(why[2], "ok");
+    assert!(why[3].contains("3 bytes outside any frame"), "{why:?}");
+    assert!(why[4].contains("not in the dialect"), "{why:?}");
+    assert_eq!(why[5], "ok");
+    assert!(why[6].contains("cut short"), "{why:?}");
+    assert_eq!((rx.stats.accepted, rx.stats.malformed), (3, 4));
+}

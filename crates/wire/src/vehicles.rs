@@ -46,10 +46,10 @@ use agents::workers::{Instruction, Role, VehicleKind, VehicleStatus};
 use bridges::mavlink::{Link, MissionUpload, UploadState};
 use mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavModeFlag,
-    MavResult, MavSeverity, MavState, MavType, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
-    GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA, MISSION_ACK_DATA, MISSION_CURRENT_DATA,
-    MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA, STATUSTEXT_DATA, SYSTEM_TIME_DATA,
-    SYS_STATUS_DATA,
+    MavResult, MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType,
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA,
+    MISSION_ACK_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
+    STATUSTEXT_DATA, SYSTEM_TIME_DATA, SYS_STATUS_DATA,
 };
 use serde::Serialize;
 use serde_json::json;
@@ -319,6 +319,67 @@ fn instruction(target: &str, items: &[MISSION_ITEM_INT_DATA]) -> Option<(Role, I
     }
 }
 
+/// The node's heartbeat as a ground control station sends it: MAV_TYPE_GCS, no autopilot,
+/// and no mode flags (a GCS is not armed and has no custom mode; the `mavlink` crate's
+/// default for `base_mode` is SAFETY_ARMED, so it is set here).
+fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// A UAV's once-a-second telemetry: HEARTBEAT, GLOBAL_POSITION_INT, SYS_STATUS and
+/// MISSION_CURRENT. What the simulated vehicle does not know is sent as the common dialect's
+/// "unknown": heading UINT16_MAX, battery voltage UINT16_MAX and current −1, no onboard
+/// sensors claimed (the `mavlink` crate's default for a bitmask is its first flag, not
+/// none, so every mask is set here).
+fn telemetry(r: &Report) -> Option<Vec<MavMessage>> {
+    let token = r.mission_id.as_deref().and_then(token_of).unwrap_or(0);
+    let custom_mode =
+        mode_code(r.mode) | (u32::from(r.status.available) << 8) | (r.fallbacks.min(0xffff) << 16);
+    let (lat, lon, alt) = geo(&r.status.pos);
+    Some(vec![
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode,
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        }),
+        MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            lat,
+            lon,
+            alt: (alt * 1000.0) as i32,
+            relative_alt: (alt * 1000.0) as i32,
+            hdg: u16::MAX,
+            ..Default::default()
+        }),
+        MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+            battery_remaining: (r.status.battery * 100.0).round().clamp(0.0, 100.0) as i8,
+            voltage_battery: u16::MAX,
+            current_battery: -1,
+            onboard_control_sensors_present: MavSysStatusSensor::empty(),
+            onboard_control_sensors_enabled: MavSysStatusSensor::empty(),
+            onboard_control_sensors_health: MavSysStatusSensor::empty(),
+            onboard_control_sensors_present_extended: MavSysStatusSensorExtended::empty(),
+            onboard_control_sensors_enabled_extended: MavSysStatusSensorExtended::empty(),
+            onboard_control_sensors_health_extended: MavSysStatusSensorExtended::empty(),
+            ..Default::default()
+        }),
+        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+            mission_id: u32::try_from(token).ok()?,
+            ..Default::default()
+        }),
+    ])
+}
+
 impl VehicleWire {
     /// Links for a fleet: UAVs on MAVLink signed with `key`, UGVs on ROS 2 in DDS domain
     /// `domain` (tests use distinct domains so that runs do not meet).
@@ -575,13 +636,7 @@ impl VehicleWire {
             time_boot_ms: ms(issued),
         });
         let body = match msg {
-            Msg::Heartbeat => MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-                mavtype: MavType::MAV_TYPE_GCS,
-                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-                system_status: MavState::MAV_STATE_ACTIVE,
-                mavlink_version: 3,
-                ..Default::default()
-            }),
+            Msg::Heartbeat => gcs_heartbeat(),
             Msg::Recall { task_token } => MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
                 command: MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
                 target_system: sys,
@@ -757,37 +812,7 @@ impl VehicleWire {
     }
 
     fn uav_status(&mut self, vehicle: &str, r: &Report) -> Option<Report> {
-        let token = r.mission_id.as_deref().and_then(token_of).unwrap_or(0);
-        let custom_mode = mode_code(r.mode)
-            | (u32::from(r.status.available) << 8)
-            | (r.fallbacks.min(0xffff) << 16);
-        let (lat, lon, alt) = geo(&r.status.pos);
-        let mut frames = vec![
-            MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-                custom_mode,
-                mavtype: MavType::MAV_TYPE_QUADROTOR,
-                autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
-                base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                    | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-                system_status: MavState::MAV_STATE_ACTIVE,
-                mavlink_version: 3,
-            }),
-            MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
-                lat,
-                lon,
-                alt: (alt * 1000.0) as i32,
-                relative_alt: (alt * 1000.0) as i32,
-                ..Default::default()
-            }),
-            MavMessage::SYS_STATUS(SYS_STATUS_DATA {
-                battery_remaining: (r.status.battery * 100.0).round().clamp(0.0, 100.0) as i8,
-                ..Default::default()
-            }),
-            MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
-                mission_id: u32::try_from(token).ok()?,
-                ..Default::default()
-            }),
-        ];
+        let mut frames = telemetry(r)?;
         if let Some((task, object)) = &r.captured {
             frames.push(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
                 severity: MavSeverity::MAV_SEVERITY_NOTICE,
@@ -1060,6 +1085,58 @@ fn await_one<T>(mut poll: impl FnMut() -> Vec<T>) -> Option<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The common dialect's "unknown" where the node cannot know, and a GCS heartbeat that
+    /// claims no mode: what a MAVLink peer reads off our frames is true.
+    #[test]
+    fn telemetry_says_unknown_where_it_does_not_know_and_the_gcs_claims_no_mode() {
+        let MavMessage::HEARTBEAT(h) = gcs_heartbeat() else {
+            panic!("a heartbeat")
+        };
+        assert!(h.base_mode.is_empty(), "{:?}", h.base_mode);
+        assert_eq!((h.custom_mode, h.mavtype), (0, MavType::MAV_TYPE_GCS));
+        let r = Report {
+            status: VehicleStatus {
+                id: "uav-1".into(),
+                kind: VehicleKind::Uav,
+                pos: Position {
+                    e_m: 10.0,
+                    n_m: 20.0,
+                    u_m: 60.0,
+                },
+                battery: 0.8,
+                available: true,
+            },
+            mode: "idle",
+            role: None,
+            mission_id: None,
+            fallbacks: 0,
+            captured: None,
+            aborted: None,
+            task_token: None,
+        };
+        let frames = telemetry(&r).expect("frames");
+        let mut seen = 0;
+        for f in &frames {
+            match f {
+                MavMessage::SYS_STATUS(s) => {
+                    seen += 1;
+                    assert_eq!((s.voltage_battery, s.current_battery), (u16::MAX, -1));
+                    assert_eq!(s.battery_remaining, 80);
+                    assert!(s.onboard_control_sensors_present.is_empty());
+                    assert!(s.onboard_control_sensors_enabled.is_empty());
+                    assert!(s.onboard_control_sensors_health.is_empty());
+                    assert!(s.onboard_control_sensors_present_extended.is_empty());
+                }
+                MavMessage::GLOBAL_POSITION_INT(g) => {
+                    seen += 1;
+                    assert_eq!(g.hdg, u16::MAX);
+                }
+                _ => {}
+            }
+        }
+        assert_eq!(seen, 2);
+    }
 
     #[test]
     fn every_instruction_reads_back_as_it_was_sent() {
