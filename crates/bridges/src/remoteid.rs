@@ -18,11 +18,11 @@ pub const PROTOCOL_VERSION: u8 = 2;
 pub struct Location {
     /// 0 undeclared, 1 ground, 2 airborne, 3 emergency, 4 remote ID failure.
     pub status: u8,
-    /// Track direction over ground, degrees (0–359); `None`: unknown.
+    /// Track direction over ground, degrees (0–359); `None`: unknown (sent as 361°).
     pub direction_deg: Option<u16>,
     /// Horizontal speed, m/s (0.25 m/s steps up to 63.75, then 0.75 m/s steps).
     pub speed_h_mps: Option<f64>,
-    /// Vertical speed, m/s (0.5 m/s steps, up positive).
+    /// Vertical speed, m/s (0.5 m/s steps, up positive, ±62); `None`: unknown (sent as 63).
     pub speed_v_mps: Option<f64>,
     pub lat_deg: f64,
     pub lon_deg: f64,
@@ -143,6 +143,11 @@ fn le32(b: &[u8]) -> u32 {
     u32::from_le_bytes([b[0], b[1], b[2], b[3]])
 }
 
+/// The horizontal speed that means unknown (m/s), as the OpenDroneID reference has it.
+const SPEED_H_UNKNOWN: f64 = 255.0;
+/// The vertical speed that means unknown (m/s).
+const SPEED_V_UNKNOWN: f64 = 63.0;
+
 /// Altitudes: 0.5 m steps with a −1000 m offset; 0 means unknown.
 fn alt(raw: u16) -> Option<f64> {
     (raw != 0).then_some(raw as f64 * 0.5 - 1000.0)
@@ -181,17 +186,20 @@ fn decode_one(m: &[u8]) -> Result<Message, RidError> {
             let flags = p[0];
             let ew = flags & 0x02 != 0;
             let mult = flags & 0x01 != 0;
-            let direction_deg = (p[1] <= 180)
-                .then(|| p[1] as u16 + if ew { 180 } else { 0 })
-                .filter(|d| *d < 360);
-            let speed_h_mps = (p[2] != 255).then(|| {
-                if mult {
-                    p[2] as f64 * 0.75 + 255.0 * 0.25
-                } else {
-                    p[2] as f64 * 0.25
-                }
-            });
-            let speed_v_mps = (p[3] as i8 != 63).then(|| p[3] as i8 as f64 * 0.5);
+            // As the OpenDroneID reference decodes them: direction = raw + 180 × E/W, unknown
+            // above 360 (it encodes unknown as 361: 181 with E/W set); horizontal speed
+            // unknown only as 255 m/s (raw 255 with the multiplier: raw 255 without it is
+            // 63.75 m/s); vertical speed unknown as 63 m/s (raw 126).
+            let direction_deg = Some(p[1] as u16 + if ew { 180 } else { 0 })
+                .filter(|d| *d <= 360)
+                .map(|d| d % 360);
+            let speed_h_mps = Some(if mult {
+                p[2] as f64 * 0.75 + 255.0 * 0.25
+            } else {
+                p[2] as f64 * 0.25
+            })
+            .filter(|v| *v != SPEED_H_UNKNOWN);
+            let speed_v_mps = Some(p[3] as i8 as f64 * 0.5).filter(|v| *v != SPEED_V_UNKNOWN);
             Message::Location(Location {
                 status: flags >> 4,
                 direction_deg,
@@ -292,7 +300,8 @@ pub fn encode(m: &Message) -> Result<[u8; MESSAGE_LEN], RidError> {
         }
         Message::Location(l) => {
             let (dir, ew) = match l.direction_deg {
-                None => (181u8, false),
+                // 361°, the reference's unknown: 181 with E/W set.
+                None => (181u8, true),
                 Some(d) if d >= 360 => {
                     return Err(RidError::Range {
                         field: "direction_deg",
@@ -302,7 +311,8 @@ pub fn encode(m: &Message) -> Result<[u8; MESSAGE_LEN], RidError> {
                 Some(d) => (d as u8, false),
             };
             let (spd, mult) = match l.speed_h_mps {
-                None => (255u8, false),
+                // 255 m/s, the reference's unknown: raw 255 with the multiplier.
+                None => (255u8, true),
                 Some(s) if s < 0.0 => {
                     return Err(RidError::Range {
                         field: "speed_h_mps",
@@ -320,10 +330,12 @@ pub fn encode(m: &Message) -> Result<[u8; MESSAGE_LEN], RidError> {
                 }
             };
             let vs = match l.speed_v_mps {
-                None => 63i8,
+                // 63 m/s, the reference's unknown, in 0.5 m/s steps.
+                None => (SPEED_V_UNKNOWN / 0.5) as i8,
                 Some(v) => {
+                    // The standard's range is ±62 m/s.
                     let r = (v / 0.5).round();
-                    if !(-62.0..=62.0).contains(&r) {
+                    if !(-124.0..=124.0).contains(&r) {
                         return Err(RidError::Range {
                             field: "speed_v_mps",
                         });

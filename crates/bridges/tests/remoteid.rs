@@ -228,3 +228,74 @@ fn a_received_pack_reaches_the_rf_consultant() {
     let back = frame.to_local(lat, lon, 100.0);
     assert!((back.e_m - at.e_m).abs() < 1e-6 && (back.n_m - at.n_m).abs() < 1e-6);
 }
+
+/// The unknown values and the ranges as the OpenDroneID reference (opendroneid-core-c)
+/// encodes them, at the bytes of the documented Location layout (byte 1 status and flags:
+/// bit 1 E/W direction segment, bit 0 speed multiplier; byte 2 direction; byte 3 speed;
+/// byte 4 vertical speed, int8 × 0.5 m/s): unknown direction is 361° (181 with E/W set),
+/// unknown horizontal speed 255 m/s (raw 255 with the multiplier), unknown vertical speed
+/// 63 m/s (raw 126); vertical speeds run to ±62 m/s.
+#[test]
+fn unknown_values_and_ranges_are_the_reference_encodings() {
+    let unknown = Location {
+        direction_deg: None,
+        speed_h_mps: None,
+        speed_v_mps: None,
+        ..location(43.77, 10.34)
+    };
+    let l = encode(&Message::Location(unknown.clone())).expect("encodes");
+    assert_eq!(l[1] & 0x03, 0x03, "E/W set, multiplier set");
+    assert_eq!((l[2], l[3], l[4]), (181, 255, 126));
+    // The reference's bytes read back as unknown.
+    let Message::Location(back) = decode(&l).expect("decodes")[0].clone() else {
+        panic!("a location")
+    };
+    assert_eq!(
+        (back.direction_deg, back.speed_h_mps, back.speed_v_mps),
+        (None, None, None)
+    );
+    // Raw values that are not the unknowns read as the speeds they are.
+    let mut m = l;
+    m[1] &= !0x03;
+    m[3] = 255;
+    m[4] = 63;
+    m[2] = 181;
+    let Message::Location(v) = decode(&m).expect("decodes")[0].clone() else {
+        panic!("a location")
+    };
+    assert_eq!(v.speed_h_mps, Some(63.75), "raw 255 without the multiplier");
+    assert_eq!(v.speed_v_mps, Some(31.5), "raw 63 is 31.5 m/s, not unknown");
+    assert_eq!(v.direction_deg, Some(181));
+    // The standard's vertical range, ±62 m/s, encodes; beyond it is refused.
+    for (vs, raw) in [(62.0, 124i8), (-62.0, -124), (40.0, 80), (-31.5, -63)] {
+        let e = encode(&Message::Location(Location {
+            speed_v_mps: Some(vs),
+            ..unknown.clone()
+        }))
+        .expect("in range");
+        assert_eq!(e[4] as i8, raw, "{vs} m/s");
+    }
+    assert_eq!(
+        encode(&Message::Location(Location {
+            speed_v_mps: Some(62.5),
+            ..unknown.clone()
+        })),
+        Err(RidError::Range {
+            field: "speed_v_mps"
+        })
+    );
+    // Directions at the segment edges.
+    for (d, raw, ew) in [
+        (0u16, 0u8, false),
+        (179, 179, false),
+        (180, 0, true),
+        (359, 179, true),
+    ] {
+        let e = encode(&Message::Location(Location {
+            direction_deg: Some(d),
+            ..unknown.clone()
+        }))
+        .expect("in range");
+        assert_eq!((e[2], e[1] & 0x02 != 0), (raw, ew), "{d}°");
+    }
+}
