@@ -790,8 +790,8 @@ fn run(a: RunArgs) -> Result<()> {
     }
     if let Some(t) = traffic {
         eprintln!(
-            "on the wire (127.0.0.1): {} ASTERIX, {} RF-report and {} ONVIF datagrams ({} bytes) in; {} signed MAVLink guided targets out, {} acknowledged; {} ROS 2 goals out",
-            t.asterix_datagrams, t.rf_report_datagrams, t.onvif_datagrams, t.bytes_in, t.mavlink_frames_out, t.mavlink_acks_in, t.ros2_goals
+            "on the wire (127.0.0.1): {} ASTERIX, {} RF-report and {} ONVIF datagrams ({} bytes) in; {} signed MAVLink guided targets out, {} acknowledged; {} ROS 2 goals out; {} refused for their sender, {} lost",
+            t.asterix_datagrams, t.rf_report_datagrams, t.onvif_datagrams, t.bytes_in, t.mavlink_frames_out, t.mavlink_acks_in, t.ros2_goals, t.refused_datagrams, t.lost
         );
     }
     Ok(())

@@ -12,6 +12,8 @@ use std::time::{Duration, Instant};
 
 /// The largest UDP payload: a datagram is never cut short by our buffer.
 const MAX_DATAGRAM: usize = 65_536;
+/// Datagrams a drain takes at most (a full default socket buffer of small datagrams).
+const DRAIN_MAX: usize = 4096;
 /// Distinct refused senders listed by address; beyond this they are only counted (a flood
 /// from many ports must not grow memory without bound).
 const LISTED_SENDERS: usize = 64;
@@ -33,9 +35,10 @@ pub struct Refusals {
     pub bytes: usize,
     /// Refused datagrams per sender (the first [`LISTED_SENDERS`] senders).
     pub senders: BTreeMap<String, u32>,
-    /// Refusals not yet reported as notices (drained by [`Refusals::take_new`]).
+    /// Refusals not yet reported, per sender: `(datagrams, bytes)` (drained by
+    /// [`Refusals::take_new`]); senders beyond [`LISTED_SENDERS`] are summed under `None`.
     #[serde(skip)]
-    fresh: Vec<(SocketAddr, usize)>,
+    fresh: BTreeMap<Option<SocketAddr>, (u32, usize)>,
 }
 
 impl Refusals {
@@ -48,18 +51,29 @@ impl Refusals {
         } else if self.senders.len() < LISTED_SENDERS {
             self.senders.insert(key, 1);
         }
-        if self.fresh.len() < LISTED_SENDERS {
-            self.fresh.push((from, n));
-        }
+        let slot = if self.fresh.contains_key(&Some(from)) || self.fresh.len() < LISTED_SENDERS {
+            Some(from)
+        } else {
+            None
+        };
+        let e = self.fresh.entry(slot).or_default();
+        e.0 = e.0.saturating_add(1);
+        e.1 = e.1.saturating_add(n);
     }
 
-    /// The refusals since the last call, as one line each (at most [`LISTED_SENDERS`] per
-    /// call; the rest are in the counts).
+    /// The refusals since the last call, one line per sender: a flood is a count in one
+    /// line, not a line per datagram (a stranger cannot fill the record at will).
     pub fn take_new(&mut self, feed: &str) -> Vec<String> {
-        self.fresh
-            .drain(..)
-            .map(|(from, n)| {
-                format!("{feed}: a {n}-byte datagram from {from} refused: not a configured sender")
+        std::mem::take(&mut self.fresh)
+            .into_iter()
+            .map(|(from, (k, n))| {
+                let who = from.map_or_else(|| "other senders".to_string(), |a| a.to_string());
+                let what = if k == 1 {
+                    format!("a {n}-byte datagram")
+                } else {
+                    format!("{k} datagrams ({n} bytes)")
+                };
+                format!("{feed}: {what} from {who} refused: not a configured sender")
             })
             .collect()
     }
@@ -103,16 +117,23 @@ impl Ingress {
     /// Refuses everything already waiting on the socket, before an exchange: nothing sent
     /// before we asked is an answer, and a buffer a stranger has filled has room again for
     /// the datagram we wait for.
+    /// At most [`DRAIN_MAX`] datagrams are taken: a flood faster than we read cannot hold
+    /// the exchange here (what is left is refused by [`Ingress::next_from`], whose wait is
+    /// bounded).
     pub fn drain(&mut self) -> std::io::Result<()> {
         self.sock.set_nonblocking(true)?;
         let mut buf = vec![0u8; MAX_DATAGRAM];
-        let drained = loop {
+        let mut drained = Ok(());
+        for _ in 0..DRAIN_MAX {
             match self.sock.recv_from(&mut buf) {
                 Ok((n, from)) => self.refused.refuse(from, n),
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break Ok(()),
-                Err(e) => break Err(e),
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                Err(e) => {
+                    drained = Err(e);
+                    break;
+                }
             }
-        };
+        }
         self.sock.set_nonblocking(false)?;
         drained
     }
@@ -140,5 +161,43 @@ impl Ingress {
             }
             self.refused.refuse(from, n);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A flood from one sender between two reports is one line with its count; senders past
+    /// the listed ones are summed, so the lines per report stay bounded.
+    #[test]
+    fn refusals_are_reported_one_line_per_sender_with_their_count() {
+        let mut r = Refusals::default();
+        let a: SocketAddr = "127.0.0.1:4000".parse().expect("addr");
+        for _ in 0..100 {
+            r.refuse(a, 10);
+        }
+        let b: SocketAddr = "127.0.0.1:4001".parse().expect("addr");
+        r.refuse(b, 7);
+        let lines = r.take_new("radar feed");
+        assert_eq!(
+            lines,
+            vec![
+                "radar feed: 100 datagrams (1000 bytes) from 127.0.0.1:4000 refused: not a configured sender",
+                "radar feed: a 7-byte datagram from 127.0.0.1:4001 refused: not a configured sender",
+            ]
+        );
+        assert!(r.take_new("radar feed").is_empty(), "said once");
+        for port in 0..1000u16 {
+            r.refuse(SocketAddr::from(([127, 0, 0, 1], 5000 + port)), 1);
+        }
+        let lines = r.take_new("radar feed");
+        assert_eq!(lines.len(), LISTED_SENDERS + 1);
+        assert!(
+            lines[0].contains("936 datagrams (936 bytes) from other senders"),
+            "{}",
+            lines[0]
+        );
+        assert_eq!((r.datagrams, r.senders.len()), (1101, LISTED_SENDERS));
     }
 }

@@ -60,6 +60,8 @@ pub struct Traffic {
     pub ros2_goals: u32,
     /// Datagrams refused for their sender (not the far end of the exchange).
     pub refused_datagrams: u32,
+    /// Reports that did not come back from the wire (counted, recorded, dropped).
+    pub lost: u32,
     /// What the vehicles received, as they received it.
     pub received: Vec<Dispatched>,
 }
@@ -387,8 +389,23 @@ pub fn run(
         let item = match item {
             Ok(mut ev) => {
                 if let Some(d) = &ev.token {
-                    if let Some(w) = over_the_wire(d, &mut feeds, &mut traffic)? {
-                        ev.token = Some(w);
+                    match over_the_wire(d, &mut feeds, &mut traffic) {
+                        Ok(Some(w)) => ev.token = Some(w),
+                        Ok(None) => {}
+                        // A report that did not come back (a flood filled the socket, a
+                        // timeout) is lost, as it would be on a real link: counted and
+                        // recorded, and the run goes on without it.
+                        Err(e) => {
+                            traffic.lost += 1;
+                            ev.token = None;
+                            let c = Call::Reject {
+                                at: engine.now(),
+                                origin: "wire".into(),
+                                reason: format!("report lost on the wire: {e}"),
+                            };
+                            let _ = c.apply(&mut engine);
+                            calls.push(c);
+                        }
                     }
                 }
                 // A datagram from a sender the feed does not know is refused, and the

@@ -282,6 +282,7 @@ fn injected_datagrams_are_refused_and_counted_and_the_run_is_unchanged() {
         .expect("addrs");
     ports.extend(w.vehicles.link_addrs().expect("addrs"));
     let hostile = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let stranger = hostile.local_addr().expect("addr").to_string();
     let payloads = injections();
     let mut sent = 0u32;
     // Queued before the run starts: waiting in the sockets when the first exchange reads.
@@ -324,13 +325,35 @@ fn injected_datagrams_are_refused_and_counted_and_the_run_is_unchanged() {
         .iter()
         .filter(|e| e.actor == "ingress" && e.what == "ingress")
         .collect();
+    // Each notice names the sender and counts what it refused since the last one.
+    let counted: u32 = noticed
+        .iter()
+        .map(|e| {
+            assert!(
+                e.text.contains(&stranger) && e.text.contains("refused: not a configured sender"),
+                "{}",
+                e.text
+            );
+            match e.text.split_once(": a ") {
+                Some((_, rest)) if rest.contains("-byte datagram from") => 1,
+                _ => e
+                    .text
+                    .split(": ")
+                    .nth(1)
+                    .and_then(|w| w.split(' ').next())
+                    .and_then(|n| n.parse().ok())
+                    .unwrap_or(0),
+            }
+        })
+        .sum();
+    assert_eq!(
+        counted,
+        s.refused + v.refused_senders,
+        "the notices count every refusal"
+    );
     assert!(
-        noticed.len() >= sent as usize
-            && noticed
-                .iter()
-                .all(|e| e.text.contains("refused: not a configured sender")),
-        "{} notices for {sent} queued datagrams",
-        noticed.len()
+        counted >= sent,
+        "{counted} refusals for {sent} queued datagrams"
     );
     let without_ingress = |r: &sim::SimRun| -> Vec<String> {
         r.output

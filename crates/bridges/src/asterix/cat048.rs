@@ -1,9 +1,7 @@
 //! Category 048, monoradar target reports (edition 1.21): the items a coastal radar uses
 //! typed, the rest of the UAP skipped by format.
 
-use super::{
-    be, item, item_len, join_record, signed, split_block, AsterixError, Fmt, RawRecord, UapItem,
-};
+use super::{be, item, join_record, read_block, signed, walk_record, AsterixError, Fmt, UapItem};
 use serde::Serialize;
 
 pub const CAT: u8 = 48;
@@ -160,93 +158,119 @@ fn to_icao6(c: char) -> u8 {
     }
 }
 
-fn decode(r: &RawRecord) -> Result<TargetReport, AsterixError> {
-    let need = |n: &'static str| r.get(n).ok_or(AsterixError::Missing { item: n });
-    let i010 = need("010")?;
-    let tod_s = be(need("140")?) as f64 / 128.0;
-    let i020 = need("020")?;
-    let mut t = TargetReport {
-        sac: i010[0],
-        sic: i010[1],
-        tod_s,
-        typ: i020[0] >> 5,
-        sim: i020[0] & 0x10 != 0,
-        rdp: i020[0] & 0x08 != 0,
-        spi: i020[0] & 0x04 != 0,
-        rab: i020[0] & 0x02 != 0,
-        ..TargetReport::default()
-    };
-    for (_, name, b) in &r.items {
-        match *name {
-            "010" | "140" | "020" => {}
-            "040" => t.polar = Some((be(&b[0..2]) as f64 / 256.0, be(&b[2..4]) as f64 * ANGLE)),
-            "070" => {
-                t.mode3a = Some((be(b) & 0x0fff) as u16);
-                t.mode3a_validity = Validity::of(be(b));
-            }
-            "090" => {
-                t.flight_level = Some(signed(be(b) & 0x3fff, 14) as f64 / 4.0);
-                t.flight_level_validity = Validity {
-                    from_last_scan: false,
-                    ..Validity::of(be(b))
-                };
-            }
-            "130" => {
-                let primary = item_len("130", Fmt::Variable(1), b, 0)?;
-                let mut p = primary;
-                let mut plot = Plot::default();
-                for k in 0..7 {
-                    if b[0] & (0x80 >> k) != 0 {
-                        let v = b[p];
-                        match k {
-                            0 => plot.srl_deg = Some(v as f64 * 360.0 / 8192.0),
-                            1 => plot.srr = Some(v),
-                            2 => plot.sam_dbm = Some(v as i8),
-                            _ => {}
-                        }
-                        p += 1;
-                    }
-                }
-                t.plot = Some(plot);
-            }
-            "220" => t.aircraft_address = Some(be(b)),
-            "240" => {
-                let bits = b.iter().fold(0u64, |a, x| (a << 8) | *x as u64);
-                t.callsign = Some(
-                    (0..8)
-                        .map(|i| icao6(((bits >> (42 - 6 * i)) & 0x3f) as u8))
-                        .collect(),
-                );
-            }
-            "161" => t.track_number = Some((be(b) & 0x0fff) as u16),
-            "042" => {
-                t.xy_nm = Some((
-                    signed(be(&b[0..2]), 16) as f64 / 128.0,
-                    signed(be(&b[2..4]), 16) as f64 / 128.0,
-                ))
-            }
-            "200" => t.velocity = Some((be(&b[0..2]) as f64 * GS_KT, be(&b[2..4]) as f64 * ANGLE)),
-            "170" => {
-                t.track_status = Some(TrackStatus {
-                    tentative: b[0] & 0x80 != 0,
-                    rad: (b[0] >> 5) & 3,
-                    doubtful: b[0] & 0x10 != 0,
-                    manoeuvring: b[0] & 0x08 != 0,
-                    cdm: (b[0] >> 1) & 3,
-                })
-            }
-            other => t.skipped.push(other),
+/// One item of a record into the report, by its FRN (the UAP's order).
+fn field(t: &mut TargetReport, frn: usize, name: &'static str, b: &[u8]) {
+    match frn {
+        1 => {
+            t.sac = b[0];
+            t.sic = b[1];
         }
+        2 => t.tod_s = be(b) as f64 / 128.0,
+        3 => {
+            t.typ = b[0] >> 5;
+            t.sim = b[0] & 0x10 != 0;
+            t.rdp = b[0] & 0x08 != 0;
+            t.spi = b[0] & 0x04 != 0;
+            t.rab = b[0] & 0x02 != 0;
+        }
+        4 => t.polar = Some((be(&b[0..2]) as f64 / 256.0, be(&b[2..4]) as f64 * ANGLE)),
+        5 => {
+            t.mode3a = Some((be(b) & 0x0fff) as u16);
+            t.mode3a_validity = Validity::of(be(b));
+        }
+        6 => {
+            t.flight_level = Some(signed(be(b) & 0x3fff, 14) as f64 / 4.0);
+            t.flight_level_validity = Validity {
+                from_last_scan: false,
+                ..Validity::of(be(b))
+            };
+        }
+        7 => {
+            // The walk has checked the primary subfield and every subfield it announces.
+            let mut p = b.iter().position(|o| o & 1 == 0).map_or(b.len(), |i| i + 1);
+            let mut plot = Plot::default();
+            for k in 0..7 {
+                if b[0] & (0x80 >> k) != 0 {
+                    let v = b[p];
+                    match k {
+                        0 => plot.srl_deg = Some(v as f64 * 360.0 / 8192.0),
+                        1 => plot.srr = Some(v),
+                        2 => plot.sam_dbm = Some(v as i8),
+                        _ => {}
+                    }
+                    p += 1;
+                }
+            }
+            t.plot = Some(plot);
+        }
+        8 => t.aircraft_address = Some(be(b)),
+        9 => {
+            let bits = b.iter().fold(0u64, |a, x| (a << 8) | *x as u64);
+            t.callsign = Some(
+                (0..8)
+                    .map(|i| icao6(((bits >> (42 - 6 * i)) & 0x3f) as u8))
+                    .collect(),
+            );
+        }
+        11 => t.track_number = Some((be(b) & 0x0fff) as u16),
+        12 => {
+            t.xy_nm = Some((
+                signed(be(&b[0..2]), 16) as f64 / 128.0,
+                signed(be(&b[2..4]), 16) as f64 / 128.0,
+            ))
+        }
+        13 => t.velocity = Some((be(&b[0..2]) as f64 * GS_KT, be(&b[2..4]) as f64 * ANGLE)),
+        14 => {
+            t.track_status = Some(TrackStatus {
+                tentative: b[0] & 0x80 != 0,
+                rad: (b[0] >> 5) & 3,
+                doubtful: b[0] & 0x10 != 0,
+                manoeuvring: b[0] & 0x08 != 0,
+                cdm: (b[0] >> 1) & 3,
+            })
+        }
+        _ => t.skipped.push(name),
     }
-    Ok(t)
 }
 
-/// Decodes a CAT048 data block.
+/// Decodes a CAT048 data block. Each record is read straight from the block's octets into
+/// its report: nothing is copied or allocated per record (but a callsign's text and the
+/// list of skipped items, when there are any).
 pub fn decode_block(data: &[u8]) -> Result<Vec<Result<TargetReport, AsterixError>>, AsterixError> {
-    Ok(split_block(CAT, UAP, data)?
-        .into_iter()
-        .map(|r| r.and_then(|r| decode(&r)))
-        .collect())
+    read_block(CAT, data, |at, out| {
+        // Built where it stays: a report is ~250 bytes, and moving it into the vector cost
+        // a fifth of the decode (107 → 87 ns a record).
+        out.push(Ok(TargetReport::default()));
+        let Some(Ok(t)) = out.last_mut() else {
+            // Not reachable (pushed just above); ending the block is the safe answer.
+            return Err(AsterixError::Truncated { at, needed: 0 });
+        };
+        // Which of the mandatory I048/010, 140 and 020 were there.
+        let mut present = [false; 3];
+        let walked = walk_record(UAP, data, at, |frn, name, b| {
+            if frn <= 3 {
+                present[frn - 1] = true;
+            }
+            field(t, frn, name, b);
+        });
+        let len = match walked {
+            Ok(len) => len,
+            Err(e) => {
+                out.pop();
+                return Err(e);
+            }
+        };
+        if let Some((item, _)) = ["010", "140", "020"]
+            .into_iter()
+            .zip(present)
+            .find(|(_, here)| !here)
+        {
+            if let Some(last) = out.last_mut() {
+                *last = Err(AsterixError::Missing { item });
+            }
+        }
+        Ok(len)
+    })
 }
 
 fn q(v: f64, lsb: f64, min: f64, max: f64, item: &'static str) -> Result<i64, AsterixError> {

@@ -178,45 +178,68 @@ impl RawRecord {
     }
 }
 
+/// Walks one record at `data[at..]` by the UAP, handing each item present to `item` as
+/// `(FRN, name, octets)` in FRN order, without copying; returns the record's length. Every
+/// record of every category is split here (the typed decoders and [`split_record`] alike).
+pub fn walk_record<'a>(
+    uap: &[UapItem],
+    data: &'a [u8],
+    at: usize,
+    mut item: impl FnMut(usize, &'static str, &'a [u8]),
+) -> Result<usize, AsterixError> {
+    // No UAP here needs more than 6 FSPEC octets (42 FRNs); one more is allowed, as the
+    // length check below does, and anything longer is refused.
+    let mut fspec = [0u8; 8];
+    let mut octets = 0;
+    let mut p = at;
+    loop {
+        need(data, p, 1)?;
+        let o = data[p];
+        p += 1;
+        if octets == fspec.len() {
+            return Err(AsterixError::FspecTooLong { at: p });
+        }
+        fspec[octets] = o;
+        octets += 1;
+        if o & 1 == 0 {
+            break;
+        }
+        if octets * 7 > uap.len() + 7 {
+            return Err(AsterixError::FspecTooLong { at: p });
+        }
+    }
+    for (i, octet) in fspec[..octets].iter().enumerate() {
+        for bit in 0..7 {
+            if octet & (0x80 >> bit) == 0 {
+                continue;
+            }
+            let frn = i * 7 + bit + 1;
+            let it = uap.get(frn - 1).copied().unwrap_or(UapItem {
+                name: "-",
+                fmt: Fmt::Undefined,
+            });
+            if it.fmt == Fmt::Undefined {
+                return Err(AsterixError::UndefinedFrn { frn, at: p });
+            }
+            let len = item_len(it.name, it.fmt, data, p)?;
+            item(frn, it.name, &data[p..p + len]);
+            p += len;
+        }
+    }
+    Ok(p - at)
+}
+
 /// Splits one record at `data[at..]` by the UAP; returns it and its length.
 pub fn split_record(
     uap: &[UapItem],
     data: &[u8],
     at: usize,
 ) -> Result<(RawRecord, usize), AsterixError> {
-    let mut fspec = Vec::new();
-    let mut p = at;
-    loop {
-        need(data, p, 1)?;
-        fspec.push(data[p]);
-        p += 1;
-        if data[p - 1] & 1 == 0 {
-            break;
-        }
-        if fspec.len() * 7 > uap.len() + 7 {
-            return Err(AsterixError::FspecTooLong { at: p });
-        }
-    }
     let mut items = Vec::new();
-    for (i, octet) in fspec.iter().enumerate() {
-        for bit in 0..7 {
-            if octet & (0x80 >> bit) == 0 {
-                continue;
-            }
-            let frn = i * 7 + bit + 1;
-            let it = uap
-                .get(frn - 1)
-                .copied()
-                .unwrap_or(item("-", Fmt::Undefined));
-            if it.fmt == Fmt::Undefined {
-                return Err(AsterixError::UndefinedFrn { frn, at: p });
-            }
-            let len = item_len(it.name, it.fmt, data, p)?;
-            items.push((frn, it.name, data[p..p + len].to_vec()));
-            p += len;
-        }
-    }
-    Ok((RawRecord { items }, p - at))
+    let len = walk_record(uap, data, at, |frn, name, b| {
+        items.push((frn, name, b.to_vec()))
+    })?;
+    Ok((RawRecord { items }, len))
 }
 
 /// Joins items into a record: FSPEC, then the items in FRN order.
@@ -255,6 +278,22 @@ pub fn split_block(
     uap: &[UapItem],
     data: &[u8],
 ) -> Result<Vec<Result<RawRecord, AsterixError>>, AsterixError> {
+    read_block(cat, data, |at, out| {
+        let (r, len) = split_record(uap, data, at)?;
+        out.push(Ok(r));
+        Ok(len)
+    })
+}
+
+/// Reads a data block of category `cat` record by record: `read(at, out)` pushes the
+/// decoding of the record at `at` onto `out` (in place: a report is not moved once built)
+/// and gives its length, or an error, pushing nothing, when the record cannot be split (its
+/// length is unknowable, so the block ends there).
+pub(crate) fn read_block<R>(
+    cat: u8,
+    data: &[u8],
+    mut read: impl FnMut(usize, &mut Vec<Result<R, AsterixError>>) -> Result<usize, AsterixError>,
+) -> Result<Vec<Result<R, AsterixError>>, AsterixError> {
     need(data, 0, 3)?;
     if data[0] != cat {
         return Err(AsterixError::Category { cat: data[0] });
@@ -269,11 +308,8 @@ pub fn split_block(
     let mut out = Vec::new();
     let mut p = 3;
     while p < data.len() {
-        match split_record(uap, data, p) {
-            Ok((r, len)) => {
-                out.push(Ok(r));
-                p += len;
-            }
+        match read(p, &mut out) {
+            Ok(len) => p += len,
             Err(e) => {
                 out.push(Err(e));
                 break;
