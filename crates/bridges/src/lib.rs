@@ -10,8 +10,8 @@
 //! crate covers them well, so the codec is ours, cross-checked against CroatiaControl's
 //! independent `asterix-decoder` in `tests/interop.rs`), MAVLink messages over `mavlink`
 //! ([`mavlink`]), ONVIF analytics metadata ([`onvif`]), ASTM F3411 Remote ID ([`remoteid`]),
-//! the RF and acoustic sensors' report lines ([`reports`]), and the site's local frame
-//! ([`geo`]).
+//! the RF and acoustic sensors' report lines ([`reports`]), the vehicle links' application
+//! layer on MAVLink ([`vehicle`]), and the site's local frame ([`geo`]).
 
 pub mod asterix;
 pub mod geo;
@@ -19,3 +19,4 @@ pub mod mavlink;
 pub mod onvif;
 pub mod remoteid;
 pub mod reports;
+pub mod vehicle;

@@ -11,7 +11,9 @@
 //! other target (which the vehicle would ignore) goes out as a heartbeat, which is what it
 //! amounts to.
 //!
-//! **MAVLink mapping** (node: system 255, component 190; UAV *i*: system *i*+1, component 1).
+//! **MAVLink mapping** (`bridges::vehicle` holds it, with its property tests; this module
+//! only moves the messages. Node: system 255, component 190; UAV *i*: system *i*+1,
+//! component 1).
 //! Each node message leads with SYSTEM_TIME (`time_boot_ms` = issue time), so the vehicle
 //! reads the issue time it uses to ignore pre-fallback instructions off the wire.
 //! - heartbeat → HEARTBEAT (MAV_TYPE_GCS);
@@ -44,9 +46,13 @@ use crate::ingress::Ingress;
 use crate::FRAME;
 use agents::workers::{Instruction, Role, VehicleKind, VehicleStatus};
 use bridges::mavlink::{Link, MissionUpload, UploadState};
+use bridges::vehicle::{
+    abort_code, abort_reason, gcs_heartbeat, geo, instruction, items, local, ms, pack_custom_mode,
+    role_of, task_name, token_of, unpack_custom_mode, AUTOPILOT_COMPONENT,
+};
 use mavlink::dialects::common::{
-    MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType, MavModeFlag,
-    MavResult, MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType,
+    MavAutopilot, MavCmd, MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavResult,
+    MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType,
     COMMAND_ACK_DATA, COMMAND_LONG_DATA, GLOBAL_POSITION_INT_DATA, HEARTBEAT_DATA,
     MISSION_ACK_DATA, MISSION_CURRENT_DATA, MISSION_ITEM_INT_DATA, MISSION_REQUEST_INT_DATA,
     STATUSTEXT_DATA, SYSTEM_TIME_DATA, SYS_STATUS_DATA,
@@ -60,7 +66,6 @@ use std::time::{Duration, Instant};
 use tbcspn::Position;
 
 const NODE: (u8, u8) = (255, 190);
-const AUTOPILOT_COMPONENT: u8 = 1;
 /// How long a DDS sample may take to arrive before the message counts as lost.
 const DDS_TIMEOUT: Duration = Duration::from_secs(10);
 
@@ -133,206 +138,6 @@ impl std::fmt::Debug for VehicleWire {
     }
 }
 
-fn e7(x: f64) -> i32 {
-    (x * 1e7).round().clamp(i32::MIN as f64, i32::MAX as f64) as i32
-}
-
-fn ms(t: f64) -> u32 {
-    (t * 1000.0).round().clamp(0.0, u32::MAX as f64) as u32
-}
-
-fn geo(p: &Position) -> (i32, i32, f32) {
-    let (lat, lon, alt) = FRAME.to_geo(p);
-    (e7(lat), e7(lon), alt as f32)
-}
-
-fn local(lat: i32, lon: i32, alt: f32) -> Position {
-    FRAME.to_local(lat as f64 / 1e7, lon as f64 / 1e7, alt as f64)
-}
-
-fn task_name(token: u64) -> String {
-    format!("task-{token}")
-}
-
-fn token_of(name: &str) -> Option<u64> {
-    name.strip_prefix("task-")?.parse().ok()
-}
-
-fn mode_code(mode: &str) -> u32 {
-    match mode {
-        "tasked" => 1,
-        "fallback_loiter" => 2,
-        "return" => 3,
-        "cut" => 4,
-        "landed" => 5,
-        _ => 0,
-    }
-}
-
-/// An aborted capture's reason as one word on the wire (a STATUSTEXT holds 50 characters),
-/// and back.
-fn abort_code(reason: &str) -> &'static str {
-    if reason.contains("Remote ID") {
-        "rid"
-    } else {
-        "gate"
-    }
-}
-
-fn abort_reason(code: &str) -> String {
-    match code {
-        "rid" => "held: a cooperative Remote ID broadcaster by the locked object".into(),
-        _ => "held: more than one small UAV inside the lock gate".into(),
-    }
-}
-
-fn mode_name(code: u32) -> &'static str {
-    match code & 0xff {
-        1 => "tasked",
-        2 => "fallback_loiter",
-        3 => "return",
-        4 => "cut",
-        5 => "landed",
-        _ => "idle",
-    }
-}
-
-fn role_of(name: &str) -> Option<Role> {
-    [
-        Role::Intercept,
-        Role::EoShadow,
-        Role::Observe,
-        Role::ShorelineObserve,
-    ]
-    .into_iter()
-    .find(|r| r.name() == name)
-}
-
-/// An instruction as mission items for system `sys`.
-fn items(sys: u8, i: &Instruction) -> Vec<MISSION_ITEM_INT_DATA> {
-    let item = |command, p: Option<&Position>, params: [f32; 4]| {
-        let (x, y, z) = p.map_or((0, 0, 0.0), geo);
-        MISSION_ITEM_INT_DATA {
-            command,
-            frame: MavFrame::MAV_FRAME_GLOBAL,
-            x,
-            y,
-            z,
-            param1: params[0],
-            param2: params[1],
-            param3: params[2],
-            param4: params[3],
-            target_system: sys,
-            target_component: AUTOPILOT_COMPONENT,
-            autocontinue: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
-            ..Default::default()
-        }
-    };
-    let mut v = match i {
-        Instruction::Intercept { at, speed_mps, .. } => vec![
-            item(
-                MavCmd::MAV_CMD_DO_CHANGE_SPEED,
-                None,
-                [1.0, *speed_mps as f32, -1.0, 0.0],
-            ),
-            item(MavCmd::MAV_CMD_NAV_WAYPOINT, Some(at), [0.0; 4]),
-        ],
-        Instruction::Shadow {
-            at,
-            standoff_m,
-            offset_m,
-            ..
-        } => vec![
-            item(MavCmd::MAV_CMD_DO_SET_ROI_LOCATION, Some(at), [0.0; 4]),
-            item(
-                MavCmd::MAV_CMD_NAV_WAYPOINT,
-                Some(at),
-                [0.0, *standoff_m as f32, *offset_m as f32, 0.0],
-            ),
-        ],
-        Instruction::Observe { at, standoff_m, .. } => vec![
-            item(MavCmd::MAV_CMD_DO_SET_ROI_LOCATION, Some(at), [0.0; 4]),
-            item(
-                MavCmd::MAV_CMD_NAV_LOITER_UNLIM,
-                Some(at),
-                [0.0, 0.0, *standoff_m as f32, 0.0],
-            ),
-        ],
-        Instruction::Navigate { goal } => {
-            vec![item(MavCmd::MAV_CMD_NAV_WAYPOINT, Some(goal), [0.0; 4])]
-        }
-        Instruction::TrackUpdate { at, .. } => {
-            vec![item(MavCmd::MAV_CMD_NAV_WAYPOINT, Some(at), [0.0; 4])]
-        }
-        Instruction::ReturnToBase => {
-            vec![item(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, None, [0.0; 4])]
-        }
-    };
-    for (k, it) in v.iter_mut().enumerate() {
-        it.seq = k as u16;
-        it.current = u8::from(k == 0);
-    }
-    v
-}
-
-/// The vehicle's reading of a received mission: its role and instruction.
-fn instruction(target: &str, items: &[MISSION_ITEM_INT_DATA]) -> Option<(Role, Instruction)> {
-    let at = |i: &MISSION_ITEM_INT_DATA| local(i.x, i.y, i.z);
-    let target = target.to_string();
-    let cmds: Vec<MavCmd> = items.iter().map(|i| i.command).collect();
-    use MavCmd::*;
-    match cmds.as_slice() {
-        [MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT] => Some((
-            Role::Intercept,
-            Instruction::Intercept {
-                target,
-                at: at(&items[1]),
-                speed_mps: items[0].param2 as f64,
-            },
-        )),
-        [MAV_CMD_DO_SET_ROI_LOCATION, MAV_CMD_NAV_WAYPOINT] => Some((
-            Role::EoShadow,
-            Instruction::Shadow {
-                target,
-                at: at(&items[1]),
-                standoff_m: items[1].param2 as f64,
-                offset_m: items[1].param3 as f64,
-            },
-        )),
-        [MAV_CMD_DO_SET_ROI_LOCATION, MAV_CMD_NAV_LOITER_UNLIM] => Some((
-            Role::Observe,
-            Instruction::Observe {
-                target,
-                at: at(&items[1]),
-                standoff_m: items[1].param3 as f64,
-            },
-        )),
-        [MAV_CMD_NAV_WAYPOINT] => Some((
-            Role::ShorelineObserve,
-            Instruction::Navigate {
-                goal: at(&items[0]),
-            },
-        )),
-        [MAV_CMD_NAV_RETURN_TO_LAUNCH] => Some((Role::Intercept, Instruction::ReturnToBase)),
-        _ => None,
-    }
-}
-
-/// The node's heartbeat as a ground control station sends it: MAV_TYPE_GCS, no autopilot,
-/// and no mode flags (a GCS is not armed and has no custom mode; the `mavlink` crate's
-/// default for `base_mode` is SAFETY_ARMED, so it is set here).
-fn gcs_heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_GCS,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    })
-}
-
 /// A UAV's once-a-second telemetry: HEARTBEAT, GLOBAL_POSITION_INT, SYS_STATUS and
 /// MISSION_CURRENT. What the simulated vehicle does not know is sent as the common dialect's
 /// "unknown": heading UINT16_MAX, battery voltage UINT16_MAX and current −1, no onboard
@@ -340,9 +145,8 @@ fn gcs_heartbeat() -> MavMessage {
 /// none, so every mask is set here).
 fn telemetry(r: &Report) -> Option<Vec<MavMessage>> {
     let token = r.mission_id.as_deref().and_then(token_of).unwrap_or(0);
-    let custom_mode =
-        mode_code(r.mode) | (u32::from(r.status.available) << 8) | (r.fallbacks.min(0xffff) << 16);
-    let (lat, lon, alt) = geo(&r.status.pos);
+    let custom_mode = pack_custom_mode(r.mode, r.status.available, r.fallbacks);
+    let (lat, lon, alt) = geo(&FRAME, &r.status.pos);
     Some(vec![
         MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode,
@@ -669,7 +473,7 @@ impl VehicleWire {
                 ..
             } => {
                 let upload =
-                    MissionUpload::new((sys, AUTOPILOT_COMPONENT), items(sys, instruction));
+                    MissionUpload::new((sys, AUTOPILOT_COMPONENT), items(&FRAME, sys, instruction));
                 return self.upload(vehicle, *task_token, upload, time);
             }
         };
@@ -712,7 +516,7 @@ impl VehicleWire {
                     self.traffic.position_targets += 1;
                     out = Some(Msg::Track {
                         target: task_name(token),
-                        at: local(p.lat_int, p.lon_int, p.alt),
+                        at: local(&FRAME, p.lat_int, p.lon_int, p.alt),
                         measured_s: p.time_boot_ms as f64 / 1000.0,
                     });
                 }
@@ -757,7 +561,7 @@ impl VehicleWire {
                 let ap = self.uavs.get_mut(vehicle)?;
                 let (opaque, _, items) = ap.upload.take()?;
                 let name = task_name(opaque as u64);
-                let (role, instruction) = instruction(&name, &items)?;
+                let (role, instruction) = instruction(&FRAME, &name, &items)?;
                 return Some((
                     ap.issued_ms as f64 / 1000.0,
                     Msg::Instruct {
@@ -836,7 +640,7 @@ impl VehicleWire {
             match m {
                 MavMessage::HEARTBEAT(h) => mode = Some(h.custom_mode),
                 MavMessage::GLOBAL_POSITION_INT(p) => {
-                    pos = Some(local(p.lat, p.lon, p.relative_alt as f32 / 1000.0))
+                    pos = Some(local(&FRAME, p.lat, p.lon, p.relative_alt as f32 / 1000.0))
                 }
                 MavMessage::SYS_STATUS(s) => battery = Some(s.battery_remaining as f64 / 100.0),
                 MavMessage::MISSION_CURRENT(c) => task = c.mission_id as u64,
@@ -889,18 +693,19 @@ impl VehicleWire {
         aborted: Option<(String, String)>,
     ) -> Option<Report> {
         let sent = self.sent.get(&task);
+        let (mode, available, fallbacks) = unpack_custom_mode(mode);
         Some(Report {
             status: VehicleStatus {
                 id: vehicle.to_string(),
                 kind,
                 pos,
                 battery,
-                available: mode & 0x100 != 0,
+                available,
             },
-            mode: mode_name(mode),
+            mode,
             role: sent.map(|s| s.role),
             mission_id: sent.map(|s| s.mission_id.clone()),
-            fallbacks: mode >> 16,
+            fallbacks,
             captured,
             aborted,
             task_token: (task != 0).then_some(task),
@@ -1033,9 +838,11 @@ impl VehicleWire {
         let odom = await_one(|| ugv.bridge.odometry())?;
         self.traffic.ros2_in += 2;
         let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-        let mode = mode_code(v["mode"].as_str()?)
-            | (u32::from(v["available"].as_bool()?) << 8)
-            | ((v["fallbacks"].as_u64()? as u32).min(0xffff) << 16);
+        let mode = pack_custom_mode(
+            v["mode"].as_str()?,
+            v["available"].as_bool()?,
+            u32::try_from(v["fallbacks"].as_u64()?).unwrap_or(u32::MAX),
+        );
         let captured = v["captured"].as_array().and_then(|c| {
             let t = token_of(c.first()?.as_str()?)?;
             Some((
@@ -1136,110 +943,5 @@ mod tests {
             }
         }
         assert_eq!(seen, 2);
-    }
-
-    #[test]
-    fn every_instruction_reads_back_as_it_was_sent() {
-        let at = Position {
-            e_m: 1200.0,
-            n_m: 3400.0,
-            u_m: 120.0,
-        };
-        let t = "task-9".to_string();
-        for (role, i) in [
-            (
-                Role::Intercept,
-                Instruction::Intercept {
-                    target: t.clone(),
-                    at,
-                    speed_mps: 25.0,
-                },
-            ),
-            (
-                Role::EoShadow,
-                Instruction::Shadow {
-                    target: t.clone(),
-                    at,
-                    standoff_m: 150.0,
-                    offset_m: 40.0,
-                },
-            ),
-            (
-                Role::Observe,
-                Instruction::Observe {
-                    target: t.clone(),
-                    at,
-                    standoff_m: 300.0,
-                },
-            ),
-            (Role::ShorelineObserve, Instruction::Navigate { goal: at }),
-        ] {
-            let (r, back) = instruction(&t, &items(3, &i)).expect("decodes");
-            assert_eq!(r, role);
-            let close = |a: &Position, b: &Position| a.distance_m(b) < 0.05;
-            match (&i, &back) {
-                (
-                    Instruction::Intercept {
-                        at: a,
-                        speed_mps: s,
-                        ..
-                    },
-                    Instruction::Intercept {
-                        at: b,
-                        speed_mps: s2,
-                        ..
-                    },
-                ) => assert!(close(a, b) && s == s2),
-                (
-                    Instruction::Shadow {
-                        at: a,
-                        standoff_m: s,
-                        offset_m: o,
-                        ..
-                    },
-                    Instruction::Shadow {
-                        at: b,
-                        standoff_m: s2,
-                        offset_m: o2,
-                        ..
-                    },
-                ) => assert!(close(a, b) && s == s2 && o == o2),
-                (
-                    Instruction::Observe {
-                        at: a,
-                        standoff_m: s,
-                        ..
-                    },
-                    Instruction::Observe {
-                        at: b,
-                        standoff_m: s2,
-                        ..
-                    },
-                ) => assert!(close(a, b) && s == s2),
-                (Instruction::Navigate { goal: a }, Instruction::Navigate { goal: b }) => {
-                    assert!(close(a, b))
-                }
-                other => panic!("read back differently: {other:?}"),
-            }
-        }
-    }
-
-    #[test]
-    fn mode_availability_and_fallbacks_share_custom_mode_without_loss() {
-        for mode in [
-            "idle",
-            "tasked",
-            "fallback_loiter",
-            "return",
-            "cut",
-            "landed",
-        ] {
-            for (avail, fb) in [(false, 0u32), (true, 7), (false, 65535)] {
-                let c = mode_code(mode) | (u32::from(avail) << 8) | (fb << 16);
-                assert_eq!(mode_name(c), mode);
-                assert_eq!(c & 0x100 != 0, avail);
-                assert_eq!(c >> 16, fb);
-            }
-        }
     }
 }

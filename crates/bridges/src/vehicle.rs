@@ -1,0 +1,249 @@
+//! The vehicle links' application layer: how a worker's instructions, recalls and track
+//! updates ride on MAVLink mission items and commands, and how a vehicle's mode, availability
+//! and fallbacks share HEARTBEAT's `custom_mode`; the names a task and an aborted capture
+//! carry on the wire. Sans-IO like every bridge: messages in, typed values out, and back;
+//! the sockets are `crates/wire`'s.
+//!
+//! An autopilot knows mission plans, not mission names, so on the wire a task is identified
+//! by its task token alone; the vehicle's end names its task `task-<token>`.
+
+use crate::geo::LocalFrame;
+use agents::workers::{Instruction, Role};
+use mavlink::dialects::common::{
+    MavAutopilot, MavCmd, MavFrame, MavMessage, MavMissionType, MavModeFlag, MavState, MavType,
+    HEARTBEAT_DATA, MISSION_ITEM_INT_DATA,
+};
+use tbcspn::Position;
+
+/// The autopilot's component id on every UAV.
+pub const AUTOPILOT_COMPONENT: u8 = 1;
+
+/// Degrees as MAVLink's 1e-7 degree integers, saturating.
+pub fn e7(x: f64) -> i32 {
+    (x * 1e7).round().clamp(i32::MIN as f64, i32::MAX as f64) as i32
+}
+
+/// Seconds as whole milliseconds (`time_boot_ms`), saturating.
+pub fn ms(t: f64) -> u32 {
+    (t * 1000.0).round().clamp(0.0, u32::MAX as f64) as u32
+}
+
+/// A local position as MAVLink's integer latitude and longitude and float altitude.
+pub fn geo(frame: &LocalFrame, p: &Position) -> (i32, i32, f32) {
+    let (lat, lon, alt) = frame.to_geo(p);
+    (e7(lat), e7(lon), alt as f32)
+}
+
+/// MAVLink's integer latitude and longitude and float altitude in the local frame.
+pub fn local(frame: &LocalFrame, lat: i32, lon: i32, alt: f32) -> Position {
+    frame.to_local(lat as f64 / 1e7, lon as f64 / 1e7, alt as f64)
+}
+
+/// The name a vehicle gives the task of a token.
+pub fn task_name(token: u64) -> String {
+    format!("task-{token}")
+}
+
+/// The token of a task name, if it is one.
+pub fn token_of(name: &str) -> Option<u64> {
+    name.strip_prefix("task-")?.parse().ok()
+}
+
+/// A vehicle mode's code in `custom_mode` bits 0–7.
+pub fn mode_code(mode: &str) -> u32 {
+    match mode {
+        "tasked" => 1,
+        "fallback_loiter" => 2,
+        "return" => 3,
+        "cut" => 4,
+        "landed" => 5,
+        _ => 0,
+    }
+}
+
+/// An aborted capture's reason as one word on the wire (a STATUSTEXT holds 50 characters),
+/// and back.
+pub fn abort_code(reason: &str) -> &'static str {
+    if reason.contains("Remote ID") {
+        "rid"
+    } else {
+        "gate"
+    }
+}
+
+/// The reason an abort code stands for.
+pub fn abort_reason(code: &str) -> String {
+    match code {
+        "rid" => "held: a cooperative Remote ID broadcaster by the locked object".into(),
+        _ => "held: more than one small UAV inside the lock gate".into(),
+    }
+}
+
+/// The mode in `custom_mode` bits 0–7 (unknown codes read as idle).
+pub fn mode_name(code: u32) -> &'static str {
+    match code & 0xff {
+        1 => "tasked",
+        2 => "fallback_loiter",
+        3 => "return",
+        4 => "cut",
+        5 => "landed",
+        _ => "idle",
+    }
+}
+
+/// A role by its name.
+pub fn role_of(name: &str) -> Option<Role> {
+    [
+        Role::Intercept,
+        Role::EoShadow,
+        Role::Observe,
+        Role::ShorelineObserve,
+    ]
+    .into_iter()
+    .find(|r| r.name() == name)
+}
+
+/// An instruction as mission items for system `sys`: intercept = DO_CHANGE_SPEED +
+/// NAV_WAYPOINT; shadow = DO_SET_ROI_LOCATION + NAV_WAYPOINT (param2 standoff, param3 height
+/// offset); observe = DO_SET_ROI_LOCATION + NAV_LOITER_UNLIM (param3 radius = standoff);
+/// navigate and track update = NAV_WAYPOINT; return = NAV_RETURN_TO_LAUNCH.
+pub fn items(frame: &LocalFrame, sys: u8, i: &Instruction) -> Vec<MISSION_ITEM_INT_DATA> {
+    let item = |command, p: Option<&Position>, params: [f32; 4]| {
+        let (x, y, z) = p.map_or((0, 0, 0.0), |p| geo(frame, p));
+        MISSION_ITEM_INT_DATA {
+            command,
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+            x,
+            y,
+            z,
+            param1: params[0],
+            param2: params[1],
+            param3: params[2],
+            param4: params[3],
+            target_system: sys,
+            target_component: AUTOPILOT_COMPONENT,
+            autocontinue: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            ..Default::default()
+        }
+    };
+    let mut v = match i {
+        Instruction::Intercept { at, speed_mps, .. } => vec![
+            item(
+                MavCmd::MAV_CMD_DO_CHANGE_SPEED,
+                None,
+                [1.0, *speed_mps as f32, -1.0, 0.0],
+            ),
+            item(MavCmd::MAV_CMD_NAV_WAYPOINT, Some(at), [0.0; 4]),
+        ],
+        Instruction::Shadow {
+            at,
+            standoff_m,
+            offset_m,
+            ..
+        } => vec![
+            item(MavCmd::MAV_CMD_DO_SET_ROI_LOCATION, Some(at), [0.0; 4]),
+            item(
+                MavCmd::MAV_CMD_NAV_WAYPOINT,
+                Some(at),
+                [0.0, *standoff_m as f32, *offset_m as f32, 0.0],
+            ),
+        ],
+        Instruction::Observe { at, standoff_m, .. } => vec![
+            item(MavCmd::MAV_CMD_DO_SET_ROI_LOCATION, Some(at), [0.0; 4]),
+            item(
+                MavCmd::MAV_CMD_NAV_LOITER_UNLIM,
+                Some(at),
+                [0.0, 0.0, *standoff_m as f32, 0.0],
+            ),
+        ],
+        Instruction::Navigate { goal } => {
+            vec![item(MavCmd::MAV_CMD_NAV_WAYPOINT, Some(goal), [0.0; 4])]
+        }
+        Instruction::TrackUpdate { at, .. } => {
+            vec![item(MavCmd::MAV_CMD_NAV_WAYPOINT, Some(at), [0.0; 4])]
+        }
+        Instruction::ReturnToBase => {
+            vec![item(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, None, [0.0; 4])]
+        }
+    };
+    for (k, it) in v.iter_mut().enumerate() {
+        it.seq = k as u16;
+        it.current = u8::from(k == 0);
+    }
+    v
+}
+
+/// The vehicle's reading of a received mission: its role and instruction (the worker's
+/// translation is one-to-one, so the items say which). `None` for a plan that is not one of
+/// [`items`]'s.
+pub fn instruction(
+    frame: &LocalFrame,
+    target: &str,
+    items: &[MISSION_ITEM_INT_DATA],
+) -> Option<(Role, Instruction)> {
+    let at = |i: &MISSION_ITEM_INT_DATA| local(frame, i.x, i.y, i.z);
+    let target = target.to_string();
+    let cmds: Vec<MavCmd> = items.iter().map(|i| i.command).collect();
+    use MavCmd::*;
+    match cmds.as_slice() {
+        [MAV_CMD_DO_CHANGE_SPEED, MAV_CMD_NAV_WAYPOINT] => Some((
+            Role::Intercept,
+            Instruction::Intercept {
+                target,
+                at: at(&items[1]),
+                speed_mps: items[0].param2 as f64,
+            },
+        )),
+        [MAV_CMD_DO_SET_ROI_LOCATION, MAV_CMD_NAV_WAYPOINT] => Some((
+            Role::EoShadow,
+            Instruction::Shadow {
+                target,
+                at: at(&items[1]),
+                standoff_m: items[1].param2 as f64,
+                offset_m: items[1].param3 as f64,
+            },
+        )),
+        [MAV_CMD_DO_SET_ROI_LOCATION, MAV_CMD_NAV_LOITER_UNLIM] => Some((
+            Role::Observe,
+            Instruction::Observe {
+                target,
+                at: at(&items[1]),
+                standoff_m: items[1].param3 as f64,
+            },
+        )),
+        [MAV_CMD_NAV_WAYPOINT] => Some((
+            Role::ShorelineObserve,
+            Instruction::Navigate {
+                goal: at(&items[0]),
+            },
+        )),
+        [MAV_CMD_NAV_RETURN_TO_LAUNCH] => Some((Role::Intercept, Instruction::ReturnToBase)),
+        _ => None,
+    }
+}
+
+/// HEARTBEAT's `custom_mode` (autopilot-specific by the standard): the mode in bits 0–7,
+/// availability in bit 8, the fallback count in bits 16–31 (saturating at 65,535).
+pub fn pack_custom_mode(mode: &str, available: bool, fallbacks: u32) -> u32 {
+    mode_code(mode) | (u32::from(available) << 8) | (fallbacks.min(0xffff) << 16)
+}
+
+/// [`pack_custom_mode`] read back: mode, availability, fallbacks.
+pub fn unpack_custom_mode(c: u32) -> (&'static str, bool, u32) {
+    (mode_name(c), c & 0x100 != 0, c >> 16)
+}
+
+/// The node's heartbeat as a ground control station sends it: MAV_TYPE_GCS, no autopilot,
+/// and no mode flags (a GCS is not armed and has no custom mode; the `mavlink` crate's
+/// default for `base_mode` is SAFETY_ARMED, so it is set here).
+pub fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}

@@ -1,0 +1,115 @@
+//! The vehicle links' application layer: every instruction reads back off its mission items
+//! as it was sent, the mode, availability and fallbacks share `custom_mode` without loss, and
+//! no mission plan a vehicle receives panics its reading.
+
+use agents::workers::{Instruction, Role};
+use bridges::geo::LocalFrame;
+use bridges::vehicle::{instruction, items, pack_custom_mode, unpack_custom_mode};
+use mavlink::dialects::common::{MavCmd, MISSION_ITEM_INT_DATA};
+use proptest::prelude::*;
+use tbcspn::Position;
+
+const FRAME: LocalFrame = LocalFrame {
+    lat0_deg: 43.70,
+    lon0_deg: 10.30,
+    alt0_m: 0.0,
+};
+
+fn close(a: &Position, b: &Position) -> bool {
+    a.distance_m(b) < 0.05
+}
+
+fn same(sent: &Instruction, back: &Instruction) -> bool {
+    match (sent, back) {
+        (
+            Instruction::Intercept {
+                at: a,
+                speed_mps: s,
+                ..
+            },
+            Instruction::Intercept {
+                at: b,
+                speed_mps: s2,
+                ..
+            },
+        ) => close(a, b) && (*s as f32) == (*s2 as f32),
+        (
+            Instruction::Shadow {
+                at: a,
+                standoff_m: s,
+                offset_m: o,
+                ..
+            },
+            Instruction::Shadow {
+                at: b,
+                standoff_m: s2,
+                offset_m: o2,
+                ..
+            },
+        ) => close(a, b) && (*s as f32) == (*s2 as f32) && (*o as f32) == (*o2 as f32),
+        (
+            Instruction::Observe {
+                at: a,
+                standoff_m: s,
+                ..
+            },
+            Instruction::Observe {
+                at: b,
+                standoff_m: s2,
+                ..
+            },
+        ) => close(a, b) && (*s as f32) == (*s2 as f32),
+        (Instruction::Navigate { goal: a }, Instruction::Navigate { goal: b }) => close(a, b),
+        (Instruction::ReturnToBase, Instruction::ReturnToBase) => true,
+        _ => false,
+    }
+}
+
+const MODES: [&str; 6] = [
+    "idle",
+    "tasked",
+    "fallback_loiter",
+    "return",
+    "cut",
+    "landed",
+];
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+
+    /// Within 20 km of the site and below 2 km: every instruction, read back by the vehicle,
+    /// is the one sent (positions to MAVLink's 1e-7°, parameters to f32) in the role it implies.
+    #[test]
+    fn every_instruction_reads_back_as_it_was_sent(e in -20_000.0f64..20_000.0, n in -20_000.0f64..20_000.0, u in 0.0f64..2_000.0, speed in 0.0f64..60.0, standoff in 0.0f64..1_000.0, offset in -200.0f64..200.0, which in 0usize..5, sys in 1u8..255) {
+        let at = Position { e_m: e, n_m: n, u_m: u };
+        let t = "task-9".to_string();
+        let (role, i) = match which {
+            0 => (Role::Intercept, Instruction::Intercept { target: t.clone(), at, speed_mps: speed }),
+            1 => (Role::EoShadow, Instruction::Shadow { target: t.clone(), at, standoff_m: standoff, offset_m: offset }),
+            2 => (Role::Observe, Instruction::Observe { target: t.clone(), at, standoff_m: standoff }),
+            3 => (Role::ShorelineObserve, Instruction::Navigate { goal: at }),
+            _ => (Role::Intercept, Instruction::ReturnToBase),
+        };
+        let sent = items(&FRAME, sys, &i);
+        prop_assert!(sent.iter().all(|m| m.target_system == sys));
+        let (r, back) = instruction(&FRAME, &t, &sent).expect("reads");
+        prop_assert_eq!(r, role);
+        prop_assert!(same(&i, &back), "{:?} read back as {:?}", i, back);
+    }
+
+    #[test]
+    fn mode_availability_and_fallbacks_share_custom_mode_without_loss(mode in 0usize..6, available in any::<bool>(), fallbacks in any::<u32>()) {
+        let c = pack_custom_mode(MODES[mode], available, fallbacks);
+        prop_assert_eq!(unpack_custom_mode(c), (MODES[mode], available, fallbacks.min(0xffff)));
+    }
+
+    /// Any plan a vehicle could receive (any commands, any values): read as an instruction
+    /// or refused, never a panic; only the five plans `items` makes are read.
+    #[test]
+    fn any_received_plan_is_read_or_refused(cmds in prop::collection::vec(prop_oneof![Just(MavCmd::MAV_CMD_NAV_WAYPOINT), Just(MavCmd::MAV_CMD_DO_CHANGE_SPEED), Just(MavCmd::MAV_CMD_DO_SET_ROI_LOCATION), Just(MavCmd::MAV_CMD_NAV_LOITER_UNLIM), Just(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH), Just(MavCmd::MAV_CMD_NAV_LAND)], 0..5), x in any::<i32>(), y in any::<i32>(), z in any::<f32>(), p in any::<f32>()) {
+        let plan: Vec<MISSION_ITEM_INT_DATA> = cmds.iter().map(|c| MISSION_ITEM_INT_DATA { command: *c, x, y, z, param2: p, param3: p, ..Default::default() }).collect();
+        let read = instruction(&FRAME, "task-1", &plan);
+        let known = matches!(cmds.as_slice(), [MavCmd::MAV_CMD_DO_CHANGE_SPEED, MavCmd::MAV_CMD_NAV_WAYPOINT] | [MavCmd::MAV_CMD_DO_SET_ROI_LOCATION, MavCmd::MAV_CMD_NAV_WAYPOINT] | [MavCmd::MAV_CMD_DO_SET_ROI_LOCATION, MavCmd::MAV_CMD_NAV_LOITER_UNLIM] | [MavCmd::MAV_CMD_NAV_WAYPOINT] | [MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH]);
+        prop_assert_eq!(read.is_some(), known);
+    }
+}
