@@ -247,3 +247,68 @@ pub fn gcs_heartbeat() -> MavMessage {
         mavlink_version: 3,
     })
 }
+
+/// What the node says to a UGV on its ROS 2 `command` topic (`std_msgs/String`, one JSON
+/// object): `{"msg": "heartbeat" | "recall" | "track" | "task", "issued": s, ...}`. A
+/// navigate task's goal goes separately as `geometry_msgs/PoseStamped` on `goal_pose`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "msg", rename_all = "snake_case", deny_unknown_fields)]
+pub enum UgvCommand {
+    Heartbeat {
+        issued: f64,
+    },
+    Recall {
+        issued: f64,
+        task: u64,
+    },
+    /// A track update for the UGV's current task (`task`, when it has one).
+    Track {
+        issued: f64,
+        task: Option<u64>,
+        at: [f64; 3],
+        measured: f64,
+    },
+    /// A task: its token, the role's name, and `navigate` (the goal follows on `goal_pose`)
+    /// or `return`.
+    Task {
+        issued: f64,
+        task: u64,
+        role: String,
+        instruction: String,
+    },
+}
+
+/// What a UGV reports on its ROS 2 `status` topic, once a second (its position goes as
+/// `nav_msgs/Odometry` on `odom`): mode, availability, battery (0–1), fallbacks, the task it
+/// holds, and `[task, object]` once it captured, `[task, reason code]` once it aborted.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UgvStatus {
+    pub mode: String,
+    pub available: bool,
+    pub battery: f64,
+    pub fallbacks: u32,
+    pub task: Option<u64>,
+    pub captured: Option<(String, String)>,
+    pub aborted: Option<(String, String)>,
+}
+
+impl UgvCommand {
+    pub fn line(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+    /// A command line read back; a line that is not one is an error naming why.
+    pub fn read(text: &str) -> Result<UgvCommand, String> {
+        serde_json::from_str(text).map_err(|e| e.to_string())
+    }
+}
+
+impl UgvStatus {
+    pub fn line(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+    /// A status line read back; a line that is not one is an error naming why.
+    pub fn read(text: &str) -> Result<UgvStatus, String> {
+        serde_json::from_str(text).map_err(|e| e.to_string())
+    }
+}

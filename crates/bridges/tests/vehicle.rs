@@ -113,3 +113,32 @@ proptest! {
         prop_assert_eq!(read.is_some(), known);
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    /// The UGV's command and status lines read back as they were written; any other text is
+    /// an error, never a panic.
+    #[test]
+    fn ugv_lines_read_back_and_anything_else_is_refused(issued in 0.0f64..1e6, task in any::<u64>(), at in any::<[i32; 3]>(), battery in 0.0f64..1.0, fallbacks in any::<u32>(), junk in ".{0,200}") {
+        use bridges::vehicle::{UgvCommand, UgvStatus};
+        let at = at.map(f64::from);
+        for c in [
+            UgvCommand::Heartbeat { issued },
+            UgvCommand::Recall { issued, task },
+            UgvCommand::Track { issued, task: Some(task), at, measured: issued },
+            UgvCommand::Track { issued, task: None, at, measured: issued },
+            UgvCommand::Task { issued, task, role: "observe".into(), instruction: "navigate".into() },
+        ] {
+            prop_assert_eq!(UgvCommand::read(&c.line()), Ok(c));
+        }
+        let s = UgvStatus { mode: "tasked".into(), available: false, battery, fallbacks, task: Some(task), captured: Some((format!("task-{task}"), "hostile-1".into())), aborted: None };
+        prop_assert_eq!(UgvStatus::read(&s.line()), Ok(s));
+        let _ = UgvCommand::read(&junk);
+        let _ = UgvStatus::read(&junk);
+        let launch = r#"{"msg":"launch","issued":1}"#;
+        let partial = r#"{"mode":"tasked"}"#;
+        prop_assert!(UgvCommand::read(launch).is_err(), "an unknown command");
+        prop_assert!(UgvStatus::read(partial).is_err(), "a status without its fields");
+    }
+}

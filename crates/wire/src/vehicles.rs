@@ -48,7 +48,7 @@ use agents::workers::{Instruction, Role, VehicleKind, VehicleStatus};
 use bridges::mavlink::{Link, MissionUpload, UploadState};
 use bridges::vehicle::{
     abort_code, abort_reason, gcs_heartbeat, geo, instruction, items, local, ms, pack_custom_mode,
-    role_of, task_name, token_of, unpack_custom_mode, AUTOPILOT_COMPONENT,
+    role_of, task_name, token_of, unpack_custom_mode, UgvCommand, UgvStatus, AUTOPILOT_COMPONENT,
 };
 use mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavResult,
@@ -58,7 +58,6 @@ use mavlink::dialects::common::{
     STATUSTEXT_DATA, SYSTEM_TIME_DATA, SYS_STATUS_DATA,
 };
 use serde::Serialize;
-use serde_json::json;
 use sim::fleet::{Msg, Report};
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
@@ -714,29 +713,34 @@ impl VehicleWire {
 
     fn ugv_command(&mut self, vehicle: &str, issued: f64, msg: &Msg) -> Option<(f64, Msg)> {
         let line = match msg {
-            Msg::Heartbeat => json!({"msg": "heartbeat", "issued": issued}),
-            Msg::Recall { task_token } => {
-                json!({"msg": "recall", "issued": issued, "task": task_token})
-            }
-            Msg::Track { at, measured_s, .. } => json!({
-                "msg": "track", "issued": issued,
-                "task": self.current.get(vehicle),
-                "at": [at.e_m, at.n_m, at.u_m], "measured": measured_s,
-            }),
+            Msg::Heartbeat => UgvCommand::Heartbeat { issued },
+            Msg::Recall { task_token } => UgvCommand::Recall {
+                issued,
+                task: *task_token,
+            },
+            Msg::Track { at, measured_s, .. } => UgvCommand::Track {
+                issued,
+                task: self.current.get(vehicle).copied(),
+                at: [at.e_m, at.n_m, at.u_m],
+                measured: *measured_s,
+            },
             Msg::Instruct {
                 task_token,
                 role,
                 instruction,
                 ..
-            } => json!({
-                "msg": "task", "issued": issued, "task": task_token, "role": role.name(),
-                "instruction": match instruction {
+            } => UgvCommand::Task {
+                issued,
+                task: *task_token,
+                role: role.name().to_string(),
+                instruction: match instruction {
                     Instruction::Navigate { .. } => "navigate",
                     _ => "return",
-                },
-            }),
+                }
+                .to_string(),
+            },
         }
-        .to_string();
+        .line();
         let ugv = self.ugvs.get(vehicle)?;
         ugv.bridge.send_command(&line).ok()?;
         if let Msg::Instruct {
@@ -755,29 +759,33 @@ impl VehicleWire {
         self.traffic.ros2_out += 1;
         // The vehicle's end.
         let text = await_one(|| ugv.end.commands())?;
-        let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-        let issued = v["issued"].as_f64()?;
-        let out = match v["msg"].as_str()? {
-            "heartbeat" => Msg::Heartbeat,
-            "recall" => Msg::Recall {
-                task_token: v["task"].as_u64()?,
-            },
-            "track" => {
-                let a = v["at"].as_array()?;
-                let c = |k: usize| a.get(k).and_then(|x| x.as_f64());
+        let out = match UgvCommand::read(&text).ok()? {
+            UgvCommand::Heartbeat { issued } => (issued, Msg::Heartbeat),
+            UgvCommand::Recall { issued, task } => (issued, Msg::Recall { task_token: task }),
+            UgvCommand::Track {
+                issued,
+                task,
+                at,
+                measured,
+            } => (
+                issued,
                 Msg::Track {
-                    target: task_name(v["task"].as_u64()?),
+                    target: task_name(task?),
                     at: Position {
-                        e_m: c(0)?,
-                        n_m: c(1)?,
-                        u_m: c(2)?,
+                        e_m: at[0],
+                        n_m: at[1],
+                        u_m: at[2],
                     },
-                    measured_s: v["measured"].as_f64()?,
-                }
-            }
-            "task" => {
-                let token = v["task"].as_u64()?;
-                let instruction = if v["instruction"].as_str()? == "navigate" {
+                    measured_s: measured,
+                },
+            ),
+            UgvCommand::Task {
+                issued,
+                task,
+                role,
+                instruction,
+            } => {
+                let instruction = if instruction == "navigate" {
                     let g = await_one(|| ugv.end.goals())?;
                     self.traffic.ros2_out += 1;
                     Instruction::Navigate {
@@ -790,28 +798,35 @@ impl VehicleWire {
                 } else {
                     Instruction::ReturnToBase
                 };
-                Msg::Instruct {
-                    task_token: token,
-                    mission_id: task_name(token),
-                    role: role_of(v["role"].as_str()?)?,
-                    instruction,
-                }
+                (
+                    issued,
+                    Msg::Instruct {
+                        task_token: task,
+                        mission_id: task_name(task),
+                        role: role_of(&role)?,
+                        instruction,
+                    },
+                )
             }
-            _ => return None,
         };
-        Some((issued, out))
+        Some(out)
     }
 
     fn ugv_status(&mut self, vehicle: &str, r: &Report) -> Option<Report> {
         let ugv = self.ugvs.get(vehicle)?;
-        let line = json!({
-            "mode": r.mode, "available": r.status.available, "battery": r.status.battery,
-            "fallbacks": r.fallbacks,
-            "task": r.mission_id.as_deref().and_then(token_of),
-            "captured": r.captured,
-            "aborted": r.aborted.as_ref().map(|(t, why)| (t, abort_code(why))),
-        })
-        .to_string();
+        let line = UgvStatus {
+            mode: r.mode.to_string(),
+            available: r.status.available,
+            battery: r.status.battery,
+            fallbacks: r.fallbacks,
+            task: r.mission_id.as_deref().and_then(token_of),
+            captured: r.captured.clone(),
+            aborted: r
+                .aborted
+                .as_ref()
+                .map(|(t, why)| (t.clone(), abort_code(why).to_string())),
+        }
+        .line();
         ugv.end.report_status(&line).ok()?;
         ugv.end
             .report(ugvlink::Odometry {
@@ -837,26 +852,17 @@ impl VehicleWire {
         let text = await_one(|| ugv.bridge.statuses())?;
         let odom = await_one(|| ugv.bridge.odometry())?;
         self.traffic.ros2_in += 2;
-        let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-        let mode = pack_custom_mode(
-            v["mode"].as_str()?,
-            v["available"].as_bool()?,
-            u32::try_from(v["fallbacks"].as_u64()?).unwrap_or(u32::MAX),
-        );
-        let captured = v["captured"].as_array().and_then(|c| {
-            let t = token_of(c.first()?.as_str()?)?;
-            Some((
-                self.sent.get(&t)?.target.clone(),
-                c.get(1)?.as_str()?.to_string(),
-            ))
-        });
-        let aborted = v["aborted"].as_array().and_then(|c| {
-            let t = token_of(c.first()?.as_str()?)?;
-            Some((
-                self.sent.get(&t)?.target.clone(),
-                abort_reason(c.get(1)?.as_str()?),
-            ))
-        });
+        let v = UgvStatus::read(&text).ok()?;
+        let mode = pack_custom_mode(&v.mode, v.available, v.fallbacks);
+        let target = |t: &str| Some(self.sent.get(&token_of(t)?)?.target.clone());
+        let captured = v
+            .captured
+            .as_ref()
+            .and_then(|(t, o)| Some((target(t)?, o.clone())));
+        let aborted = v
+            .aborted
+            .as_ref()
+            .and_then(|(t, c)| Some((target(t)?, abort_reason(c))));
         let p = odom.pose.pose.position;
         self.node_reads(
             vehicle,
@@ -867,8 +873,8 @@ impl VehicleWire {
                 n_m: p.y,
                 u_m: p.z,
             },
-            v["battery"].as_f64()?,
-            v["task"].as_u64().unwrap_or(0),
+            v.battery,
+            v.task.unwrap_or(0),
             captured,
             aborted,
         )
