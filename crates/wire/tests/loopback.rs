@@ -1,15 +1,8 @@
 //! What this crate binds: 127.0.0.1 only. In a test binary of its own, so that no other
 //! test's sockets (the UGV's DDS participant among them) are in the process while it looks.
 
-fn opts() -> sim::Options {
-    sim::Options {
-        strategy: sim::Strategy::TbCspn,
-        seed: 1,
-        policy: sim::coastal_policy().expect("policy"),
-        record_not_fired: false,
-        skew_bound_s: 0.0,
-    }
-}
+mod common;
+use common::opts;
 
 /// The local addresses of this process's UDP sockets, from /proc (Linux): every socket our
 /// file descriptors hold, matched by inode against /proc/net/udp and udp6.

@@ -120,15 +120,8 @@ fn a_compromised_worker_is_contained_on_the_wire_too() {
     );
 }
 
-fn opts() -> sim::Options {
-    sim::Options {
-        strategy: sim::Strategy::TbCspn,
-        seed: 1,
-        policy: sim::coastal_policy().expect("policy"),
-        record_not_fired: false,
-        skew_bound_s: 0.0,
-    }
-}
+mod common;
+use common::opts;
 
 /// What the vehicles did, in order: tasks, fallbacks, returns, recalls, captures.
 fn vehicle_acts(r: &sim::SimRun) -> Vec<(String, String, String)> {

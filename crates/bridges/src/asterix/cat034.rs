@@ -3,7 +3,10 @@
 //! rest of the UAP skipped by format. A radar interleaves these with its CAT048 plots; the
 //! north markers are its heartbeat ([`super::feed::RadarWatch`] notices when they stop).
 
-use super::{be, item, item_len, join_record, split_block, AsterixError, Fmt, RawRecord, UapItem};
+use super::{
+    be, decode_split, item, item_len, join_record, time_octets, AsterixError, Fmt, RawRecord,
+    UapItem,
+};
 use serde::Serialize;
 
 pub const CAT: u8 = 34;
@@ -168,10 +171,7 @@ fn decode(r: &RawRecord) -> Result<ServiceMessage, AsterixError> {
 pub fn decode_block(
     data: &[u8],
 ) -> Result<Vec<Result<ServiceMessage, AsterixError>>, AsterixError> {
-    Ok(split_block(CAT, UAP, data)?
-        .into_iter()
-        .map(|r| r.and_then(|r| decode(&r)))
-        .collect())
+    decode_split(CAT, UAP, data, decode)
 }
 
 /// Encodes one message as a record.
@@ -179,22 +179,14 @@ pub fn encode(m: &ServiceMessage) -> Result<Vec<u8>, AsterixError> {
     let mut items: Vec<(&'static str, Vec<u8>)> =
         vec![("010", vec![m.sac, m.sic]), ("000", vec![m.kind.code()])];
     if let Some(t) = m.tod_s {
-        let v = (t * 128.0).round();
-        if !(0.0..=16_777_215.0).contains(&v) {
-            return Err(AsterixError::Range { item: "030" });
-        }
-        items.push(("030", (v as u32).to_be_bytes()[1..].to_vec()));
+        items.push(("030", time_octets(t, 3, "030")?));
     }
     if let Some(s) = m.sector_deg {
         let v = (s.rem_euclid(360.0) / SECTOR).round() as u32 % 256;
         items.push(("020", vec![v as u8]));
     }
     if let Some(r) = m.rotation_s {
-        let v = (r * 128.0).round();
-        if !(0.0..=65535.0).contains(&v) {
-            return Err(AsterixError::Range { item: "041" });
-        }
-        items.push(("041", (v as u16).to_be_bytes().to_vec()));
+        items.push(("041", time_octets(r, 2, "041")?));
     }
     if let Some(c) = m.com {
         let o = (c.nogo as u8) << 7

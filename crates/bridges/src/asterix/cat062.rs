@@ -2,7 +2,7 @@
 //! the rest of the UAP skipped by format.
 
 use super::{
-    be, item, item_len, join_record, signed, split_block, AsterixError, Fmt, RawRecord, UapItem,
+    be, decode_split, item, item_len, join_record, signed, AsterixError, Fmt, RawRecord, UapItem,
 };
 use serde::Serialize;
 
@@ -278,10 +278,7 @@ fn decode(r: &RawRecord) -> Result<SystemTrack, AsterixError> {
 
 /// Decodes a CAT062 data block.
 pub fn decode_block(data: &[u8]) -> Result<Vec<Result<SystemTrack, AsterixError>>, AsterixError> {
-    Ok(split_block(CAT, UAP, data)?
-        .into_iter()
-        .map(|r| r.and_then(|r| decode(&r)))
-        .collect())
+    decode_split(CAT, UAP, data, decode)
 }
 
 fn q(v: f64, lsb: f64, bits: u32, signed: bool, item: &'static str) -> Result<i64, AsterixError> {

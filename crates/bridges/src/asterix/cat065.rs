@@ -1,7 +1,9 @@
 //! Category 065, SDPS service status messages (edition 1.3): the tracker's heartbeat beside
 //! its CAT062 tracks — its status, end of each batch of tracks, and service status reports.
 
-use super::{be, item, join_record, split_block, AsterixError, Fmt, RawRecord, UapItem};
+use super::{
+    be, decode_split, item, join_record, time_octets, AsterixError, Fmt, RawRecord, UapItem,
+};
 use serde::Serialize;
 
 pub const CAT: u8 = 65;
@@ -96,10 +98,7 @@ fn decode(r: &RawRecord) -> Result<SdpsMessage, AsterixError> {
 
 /// Decodes a CAT065 data block.
 pub fn decode_block(data: &[u8]) -> Result<Vec<Result<SdpsMessage, AsterixError>>, AsterixError> {
-    Ok(split_block(CAT, UAP, data)?
-        .into_iter()
-        .map(|r| r.and_then(|r| decode(&r)))
-        .collect())
+    decode_split(CAT, UAP, data, decode)
 }
 
 /// Encodes one message as a record.
@@ -110,11 +109,7 @@ pub fn encode(m: &SdpsMessage) -> Result<Vec<u8>, AsterixError> {
         items.push(("015", vec![s]));
     }
     if let Some(t) = m.tod_s {
-        let v = (t * 128.0).round();
-        if !(0.0..=16_777_215.0).contains(&v) {
-            return Err(AsterixError::Range { item: "030" });
-        }
-        items.push(("030", (v as u32).to_be_bytes()[1..].to_vec()));
+        items.push(("030", time_octets(t, 3, "030")?));
     }
     if let Some(b) = m.batch {
         items.push(("020", vec![b]));

@@ -319,6 +319,35 @@ pub(crate) fn read_block<R>(
     Ok(out)
 }
 
+/// Decodes a block of category `cat` by splitting each record by `uap` and typing it with
+/// `decode` (the categories without a walker of their own).
+pub(crate) fn decode_split<R>(
+    cat: u8,
+    uap: &[UapItem],
+    data: &[u8],
+    decode: fn(&RawRecord) -> Result<R, AsterixError>,
+) -> Result<Vec<Result<R, AsterixError>>, AsterixError> {
+    Ok(split_block(cat, uap, data)?
+        .into_iter()
+        .map(|r| r.and_then(|r| decode(&r)))
+        .collect())
+}
+
+/// A time in 1/128 s units as `octets` big-endian octets (ToD, rotation periods), refused
+/// when it does not fit.
+pub(crate) fn time_octets(
+    t_s: f64,
+    octets: usize,
+    item: &'static str,
+) -> Result<Vec<u8>, AsterixError> {
+    let v = (t_s * 128.0).round();
+    let max = ((1u64 << (8 * octets)) - 1) as f64;
+    if !(0.0..=max).contains(&v) {
+        return Err(AsterixError::Range { item });
+    }
+    Ok((v as u64).to_be_bytes()[8 - octets..].to_vec())
+}
+
 /// Wraps encoded records into a data block.
 pub fn block(cat: u8, records: &[Vec<u8>]) -> Result<Vec<u8>, AsterixError> {
     let len = 3 + records.iter().map(Vec::len).sum::<usize>();
