@@ -221,6 +221,41 @@ pub fn rf_lines(text: &str) -> Vec<Result<(f64, Reading), ReportError>> {
 /// One RF report line as the coastal case study's `RfDetection` token (`sensor/rf`): band,
 /// signature, bearing, RSSI and the Remote ID flag, at the receiver's confidence (0.5 when
 /// it gives none). `t` is relative to `epoch_s`.
+/// The report line of an `RfDetection` token ([`rf_detection`] reads it back): what the
+/// receiver named in its source (`rf/<receiver>`) would send, its signature reduced to the
+/// class the format carries, and an SNR over a −100 dBm noise floor when the token has an
+/// RSSI.
+pub fn rf_detection_line(d: &tbcspn::TokenDraft) -> String {
+    use tbcspn::Value;
+    let text = |k: &str| match d.payload.get(k) {
+        Some(Value::Str(s)) => s.to_string(),
+        _ => String::new(),
+    };
+    let num = |k: &str| match d.payload.get(k) {
+        Some(Value::Float(x)) => Some(*x),
+        Some(Value::Int(i)) => Some(*i as f64),
+        _ => None,
+    };
+    let sig = text("signature");
+    let class = ["fhss", "dsss"]
+        .into_iter()
+        .find(|c| sig.contains(c))
+        .unwrap_or("ofdm");
+    serde_json::json!({
+        "t": d.t.as_secs_f64(),
+        "receiver": d.head.source.trim_start_matches("rf/"),
+        "site": [0.0, 0.0, 0.0],
+        "band": text("band"),
+        "signature": class,
+        "rssi_dbm": num("rssi_dbm"),
+        "snr_db": num("rssi_dbm").map_or(10.0, |r| r + 100.0),
+        "bearing_deg": num("bearing_deg"),
+        "confidence": d.confidence,
+        "remote_id": matches!(d.payload.get("remote_id"), Some(Value::Bool(true))),
+    })
+    .to_string()
+}
+
 pub fn rf_detection(line: &str, epoch_s: f64) -> Result<tbcspn::TokenDraft, ReportError> {
     use std::sync::Arc;
     use tbcspn::{Payload, Span, Time, TokenDraft, TokenHead, Topic, Value};

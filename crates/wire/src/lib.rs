@@ -264,20 +264,7 @@ fn over_the_wire(
             Ok(Some(tok))
         }
         "RfDetection" => {
-            let sig = s(d, "signature");
-            let line = serde_json::json!({
-                "t": d.t.as_secs_f64(),
-                "receiver": d.head.source.trim_start_matches("rf/"),
-                "site": [0.0, 0.0, 0.0],
-                "band": s(d, "band"),
-                "signature": if sig.contains("fhss") { "fhss" } else if sig.contains("dsss") { "dsss" } else { "ofdm" },
-                "rssi_dbm": f(d, "rssi_dbm"),
-                "snr_db": f(d, "rssi_dbm").map_or(10.0, |r| r + 100.0),
-                "bearing_deg": f(d, "bearing_deg"),
-                "confidence": d.confidence,
-                "remote_id": matches!(d.payload.get("remote_id"), Some(Value::Bool(true))),
-            })
-            .to_string();
+            let line = bridges::reports::rf_detection_line(d);
             let got = feeds.cross(Feed::Rf, line.as_bytes(), traffic)?;
             traffic.rf_report_datagrams += 1;
             let text = String::from_utf8(got).map_err(|e| codec(&e))?;
