@@ -275,6 +275,9 @@ pub enum UgvCommand {
         task: u64,
         role: String,
         instruction: String,
+        /// A navigate task's goal, the same as the `goal_pose` sent with it (which a stock
+        /// ROS 2 navigation stack reads; the UGV takes only a goal_pose equal to this one).
+        goal: Option<[f64; 3]>,
     },
 }
 
@@ -284,6 +287,9 @@ pub enum UgvCommand {
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UgvStatus {
+    /// Its position, the same as the `odom` sample sent with it (the node takes only an
+    /// odometry sample equal to this one).
+    pub pos: [f64; 3],
     pub mode: String,
     pub available: bool,
     pub battery: f64,
@@ -310,5 +316,108 @@ impl UgvStatus {
     /// A status line read back; a line that is not one is an error naming why.
     pub fn read(text: &str) -> Result<UgvStatus, String> {
         serde_json::from_str(text).map_err(|e| e.to_string())
+    }
+}
+
+/// Why a sealed line was refused.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SealError {
+    /// Not a sealed line at all (any other text on the topic).
+    NotSealed(String),
+    /// Sealed, but not with this link's key, or not in this direction.
+    BadMac,
+    /// A sequence number at or below one already accepted: a replay.
+    Replayed { seq: u64, last: u64 },
+}
+
+impl std::fmt::Display for SealError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SealError::NotSealed(why) => write!(f, "not a sealed line: {why}"),
+            SealError::BadMac => write!(f, "its MAC does not verify under the link's key"),
+            SealError::Replayed { seq, last } => {
+                write!(f, "sequence {seq} replayed (already at {last})")
+            }
+        }
+    }
+}
+
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Sealed {
+    seq: u64,
+    body: String,
+    mac: String,
+}
+
+/// One end of a UGV link's JSON topics, sealed as MAVLink signing seals the UAVs' frames:
+/// every line goes out as `{"seq", "body", "mac"}` with a keyed BLAKE3 MAC (the link's
+/// 32-byte key) over its direction, sequence number and body, and a line is read only when
+/// its MAC verifies and its sequence number is above the last one accepted. DDS lets any
+/// process on the domain publish on the topic; this is what tells the link's far end from
+/// such a process.
+#[derive(Clone, Debug)]
+pub struct LinkSeal {
+    key: [u8; 32],
+    /// What this end sends as (`"node"` or `"ugv"`); it reads the other direction.
+    side: &'static str,
+    sent: u64,
+    seen: u64,
+}
+
+impl LinkSeal {
+    pub fn new(key: [u8; 32], side: &'static str) -> LinkSeal {
+        LinkSeal {
+            key,
+            side,
+            sent: 0,
+            seen: 0,
+        }
+    }
+
+    fn mac(&self, from: &str, seq: u64, body: &str) -> String {
+        let mut h = blake3::Hasher::new_keyed(&self.key);
+        h.update(from.as_bytes());
+        h.update(&[0]);
+        h.update(&seq.to_be_bytes());
+        h.update(body.as_bytes());
+        hex::encode(h.finalize().as_bytes())
+    }
+
+    /// `line` sealed for the far end.
+    pub fn seal(&mut self, line: &str) -> String {
+        self.sent += 1;
+        let s = Sealed {
+            seq: self.sent,
+            body: line.to_string(),
+            mac: self.mac(self.side, self.sent, line),
+        };
+        serde_json::to_string(&s).unwrap_or_default()
+    }
+
+    /// The body of a line the far end sealed; anything else refused, typed.
+    pub fn open(&mut self, text: &str) -> Result<String, SealError> {
+        let s: Sealed =
+            serde_json::from_str(text).map_err(|e| SealError::NotSealed(e.to_string()))?;
+        let from = if self.side == "node" { "ugv" } else { "node" };
+        let want = self.mac(from, s.seq, &s.body);
+        // Both are lowercase hex of the same length when genuine; compare every byte.
+        let same = want.len() == s.mac.len()
+            && want
+                .bytes()
+                .zip(s.mac.bytes())
+                .fold(0u8, |acc, (a, b)| acc | (a ^ b))
+                == 0;
+        if !same {
+            return Err(SealError::BadMac);
+        }
+        if s.seq <= self.seen {
+            return Err(SealError::Replayed {
+                seq: s.seq,
+                last: self.seen,
+            });
+        }
+        self.seen = s.seq;
+        Ok(s.body)
     }
 }

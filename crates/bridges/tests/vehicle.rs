@@ -128,11 +128,11 @@ proptest! {
             UgvCommand::Recall { issued, task },
             UgvCommand::Track { issued, task: Some(task), at, measured: issued },
             UgvCommand::Track { issued, task: None, at, measured: issued },
-            UgvCommand::Task { issued, task, role: "observe".into(), instruction: "navigate".into() },
+            UgvCommand::Task { issued, task, role: "observe".into(), instruction: "navigate".into(), goal: Some(at) },
         ] {
             prop_assert_eq!(UgvCommand::read(&c.line()), Ok(c));
         }
-        let s = UgvStatus { mode: "tasked".into(), available: false, battery, fallbacks, task: Some(task), captured: Some((format!("task-{task}"), "hostile-1".into())), aborted: None };
+        let s = UgvStatus { pos: at, mode: "tasked".into(), available: false, battery, fallbacks, task: Some(task), captured: Some((format!("task-{task}"), "hostile-1".into())), aborted: None };
         prop_assert_eq!(UgvStatus::read(&s.line()), Ok(s));
         let _ = UgvCommand::read(&junk);
         let _ = UgvStatus::read(&junk);
@@ -141,4 +141,48 @@ proptest! {
         prop_assert!(UgvCommand::read(launch).is_err(), "an unknown command");
         prop_assert!(UgvStatus::read(partial).is_err(), "a status without its fields");
     }
+}
+
+/// A sealed line opens at the far end once, in sequence; a line sealed with another key, in
+/// the other direction, replayed, or not sealed at all is refused, typed.
+#[test]
+fn the_ugv_topics_seal_refuses_strangers_replays_and_reflections() {
+    use bridges::vehicle::{LinkSeal, SealError};
+    let mut node = LinkSeal::new([7; 32], "node");
+    let mut ugv = LinkSeal::new([7; 32], "ugv");
+    let a = node.seal(r#"{"msg":"heartbeat","issued":1.0}"#);
+    let b = node.seal(r#"{"msg":"heartbeat","issued":2.0}"#);
+    assert_eq!(
+        ugv.open(&a).as_deref(),
+        Ok(r#"{"msg":"heartbeat","issued":1.0}"#)
+    );
+    assert_eq!(
+        ugv.open(&b).as_deref(),
+        Ok(r#"{"msg":"heartbeat","issued":2.0}"#)
+    );
+    assert_eq!(ugv.open(&a), Err(SealError::Replayed { seq: 1, last: 2 }));
+    let mut stranger = LinkSeal::new([8; 32], "node");
+    for _ in 0..5 {
+        stranger.seal("x");
+    }
+    assert_eq!(
+        ugv.open(&stranger.seal(r#"{"msg":"recall"}"#)),
+        Err(SealError::BadMac)
+    );
+    // A status the UGV sealed is not a command to the UGV.
+    let mut other_ugv = LinkSeal::new([7; 32], "ugv");
+    for _ in 0..5 {
+        other_ugv.seal("x");
+    }
+    assert_eq!(ugv.open(&other_ugv.seal("{}")), Err(SealError::BadMac));
+    assert!(matches!(
+        ugv.open(r#"{"msg":"task"}"#),
+        Err(SealError::NotSealed(_))
+    ));
+    // Tampering with the body breaks the MAC.
+    let c = node.seal(r#"{"msg":"recall","issued":3.0,"task":1}"#);
+    let forged = c.replace(r#"\"task\":1"#, r#"\"task\":2"#);
+    assert_ne!(forged, c);
+    assert_eq!(ugv.open(&forged), Err(SealError::BadMac));
+    assert!(ugv.open(&c).is_ok());
 }

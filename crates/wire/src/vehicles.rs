@@ -48,7 +48,8 @@ use agents::workers::{Instruction, Role, VehicleKind, VehicleStatus};
 use bridges::mavlink::{Link, MissionUpload, UploadState};
 use bridges::vehicle::{
     abort_code, abort_reason, gcs_heartbeat, geo, instruction, items, local, ms, pack_custom_mode,
-    role_of, task_name, token_of, unpack_custom_mode, UgvCommand, UgvStatus, AUTOPILOT_COMPONENT,
+    role_of, task_name, token_of, unpack_custom_mode, LinkSeal, UgvCommand, UgvStatus,
+    AUTOPILOT_COMPONENT,
 };
 use mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavResult,
@@ -87,6 +88,9 @@ pub struct VehicleTraffic {
     pub refused: u32,
     /// Datagrams refused for their sender (not the link's far end).
     pub refused_senders: u32,
+    /// DDS samples refused on the UGVs' topics: unsealed, wrongly sealed, replayed, or not
+    /// the goal or odometry a sealed line names.
+    pub refused_samples: u32,
     /// Messages that did not arrive or did not decode into what was sent.
     pub lost: u32,
 }
@@ -114,6 +118,10 @@ struct Ugv {
     id: String,
     bridge: ugvlink::UgvLink,
     end: ugvlink::UgvEndpoint,
+    /// The node's end of the JSON topics' seal (seals commands, opens statuses) and the
+    /// UGV's (seals statuses, opens commands).
+    node_seal: LinkSeal,
+    ugv_seal: LinkSeal,
 }
 
 /// The node's ends of all vehicle links and the vehicles' ends, on loopback.
@@ -126,6 +134,10 @@ pub struct VehicleWire {
     sent: BTreeMap<u64, Sent>,
     /// The latest task token the node sent each vehicle.
     current: BTreeMap<String, u64>,
+    /// The links' shared key: MAVLink signing, and the UGV topics' seal.
+    key: [u8; 32],
+    /// DDS refusals not yet reported.
+    dds_notices: Vec<String>,
     pub traffic: VehicleTraffic,
 }
 
@@ -199,6 +211,8 @@ impl VehicleWire {
             ugvs: BTreeMap::new(),
             sent: BTreeMap::new(),
             current: BTreeMap::new(),
+            key,
+            dds_notices: Vec::new(),
             traffic: VehicleTraffic::default(),
         };
         for (id, kind) in fleet {
@@ -239,6 +253,8 @@ impl VehicleWire {
             id: id.to_string(),
             bridge: ugvlink::UgvLink::loopback(self.domain, &name).map_err(dds)?,
             end: ugvlink::UgvEndpoint::loopback(self.domain, &name).map_err(dds)?,
+            node_seal: LinkSeal::new(self.key, "node"),
+            ugv_seal: LinkSeal::new(self.key, "ugv"),
         };
         let deadline = Instant::now() + DDS_TIMEOUT * 3;
         let (mut command, mut goal, mut status, mut odom) = (false, false, false, false);
@@ -357,13 +373,17 @@ impl VehicleWire {
 
     /// Datagrams refused for their sender since the last call, one line each.
     pub fn notices(&mut self) -> Vec<(&'static str, String)> {
-        let mut out: Vec<(&'static str, String)> = self
-            .gcs
-            .refused
-            .take_new("node's MAVLink link")
+        let mut out: Vec<(&'static str, String)> = std::mem::take(&mut self.dds_notices)
             .into_iter()
             .map(|l| ("ingress", l))
             .collect();
+        out.extend(
+            self.gcs
+                .refused
+                .take_new("node's MAVLink link")
+                .into_iter()
+                .map(|l| ("ingress", l)),
+        );
         let mut refused = self.gcs.refused.datagrams;
         for (id, ap) in self.uavs.iter_mut() {
             out.extend(
@@ -738,11 +758,15 @@ impl VehicleWire {
                     _ => "return",
                 }
                 .to_string(),
+                goal: match instruction {
+                    Instruction::Navigate { goal } => Some([goal.e_m, goal.n_m, goal.u_m]),
+                    _ => None,
+                },
             },
         }
         .line();
-        let ugv = self.ugvs.get(vehicle)?;
-        ugv.bridge.send_command(&line).ok()?;
+        let ugv = self.ugvs.get_mut(vehicle)?;
+        ugv.bridge.send_command(&ugv.node_seal.seal(&line)).ok()?;
         if let Msg::Instruct {
             instruction: Instruction::Navigate { goal },
             ..
@@ -757,9 +781,18 @@ impl VehicleWire {
                 .ok()?;
         }
         self.traffic.ros2_out += 1;
-        // The vehicle's end.
-        let text = await_one(|| ugv.end.commands())?;
-        let out = match UgvCommand::read(&text).ok()? {
+        // The vehicle's end: only a line the node sealed, in sequence, is read.
+        let mut refused = Vec::new();
+        let (end, seal) = (&ugv.end, &mut ugv.ugv_seal);
+        let body = await_accepted(
+            || end.commands(),
+            |text| match seal.open(text).map_err(|e| e.to_string()) {
+                Ok(b) => UgvCommand::read(&b).map_err(|e| format!("sealed, but {e}")),
+                Err(e) => Err(e),
+            },
+            &mut refused,
+        );
+        let out = match body? {
             UgvCommand::Heartbeat { issued } => (issued, Msg::Heartbeat),
             UgvCommand::Recall { issued, task } => (issued, Msg::Recall { task_token: task }),
             UgvCommand::Track {
@@ -784,9 +817,24 @@ impl VehicleWire {
                 task,
                 role,
                 instruction,
+                goal,
             } => {
                 let instruction = if instruction == "navigate" {
-                    let g = await_one(|| ugv.end.goals())?;
+                    // Only the goal_pose the sealed task names: any other sample on the
+                    // topic is someone else's.
+                    let [e, n, _] = goal?;
+                    let g = await_accepted(
+                        || end.goals(),
+                        |g| {
+                            let p = &g.pose.position;
+                            if (p.x - e).abs() < 1e-6 && (p.y - n).abs() < 1e-6 {
+                                Ok(g.clone())
+                            } else {
+                                Err("a goal_pose the sealed task does not name".to_string())
+                            }
+                        },
+                        &mut refused,
+                    )?;
                     self.traffic.ros2_out += 1;
                     Instruction::Navigate {
                         goal: Position {
@@ -809,12 +857,29 @@ impl VehicleWire {
                 )
             }
         };
+        self.refuse_samples(vehicle, "command", refused);
         Some(out)
     }
 
+    /// DDS samples refused on a UGV's topics (unsealed, wrongly sealed, replayed, or not the
+    /// one a sealed line names): counted, and reported as notices, one per topic and batch.
+    fn refuse_samples(&mut self, vehicle: &str, topic: &str, why: Vec<String>) {
+        if let Some(last) = why.last() {
+            self.traffic.refused_samples = self
+                .traffic
+                .refused_samples
+                .saturating_add(why.len() as u32);
+            self.dds_notices.push(format!(
+                "{vehicle}'s ROS 2 {topic} topic: {} sample(s) refused: {last}",
+                why.len()
+            ));
+        }
+    }
+
     fn ugv_status(&mut self, vehicle: &str, r: &Report) -> Option<Report> {
-        let ugv = self.ugvs.get(vehicle)?;
+        let ugv = self.ugvs.get_mut(vehicle)?;
         let line = UgvStatus {
+            pos: [r.status.pos.e_m, r.status.pos.n_m, r.status.pos.u_m],
             mode: r.mode.to_string(),
             available: r.status.available,
             battery: r.status.battery,
@@ -827,7 +892,7 @@ impl VehicleWire {
                 .map(|(t, why)| (t.clone(), abort_code(why).to_string())),
         }
         .line();
-        ugv.end.report_status(&line).ok()?;
+        ugv.end.report_status(&ugv.ugv_seal.seal(&line)).ok()?;
         ugv.end
             .report(ugvlink::Odometry {
                 header: ugvlink::Header {
@@ -849,10 +914,36 @@ impl VehicleWire {
                 ..Default::default()
             })
             .ok()?;
-        let text = await_one(|| ugv.bridge.statuses())?;
-        let odom = await_one(|| ugv.bridge.odometry())?;
+        // The node's end: only a status the UGV sealed, in sequence, and the odometry
+        // sample it names.
+        let mut refused = Vec::new();
+        let (bridge, seal) = (&ugv.bridge, &mut ugv.node_seal);
+        let v = await_accepted(
+            || bridge.statuses(),
+            |text| match seal.open(text).map_err(|e| e.to_string()) {
+                Ok(b) => UgvStatus::read(&b).map_err(|e| format!("sealed, but {e}")),
+                Err(e) => Err(e),
+            },
+            &mut refused,
+        );
+        let odom = v.as_ref().and_then(|v| {
+            let [e, n, u] = v.pos;
+            await_accepted(
+                || bridge.odometry(),
+                |o| {
+                    let p = &o.pose.pose.position;
+                    if (p.x - e).abs() < 1e-6 && (p.y - n).abs() < 1e-6 && (p.z - u).abs() < 1e-6 {
+                        Ok(o.clone())
+                    } else {
+                        Err("an odometry sample the sealed status does not name".to_string())
+                    }
+                },
+                &mut refused,
+            )
+        });
+        self.refuse_samples(vehicle, "status", refused);
+        let (v, odom) = (v?, odom?);
         self.traffic.ros2_in += 2;
-        let v = UgvStatus::read(&text).ok()?;
         let mode = pack_custom_mode(&v.mode, v.available, v.fallbacks);
         let target = |t: &str| Some(self.sent.get(&token_of(t)?)?.target.clone());
         let captured = v
@@ -881,12 +972,20 @@ impl VehicleWire {
     }
 }
 
-/// Waits for the first sample a DDS reader yields.
-fn await_one<T>(mut poll: impl FnMut() -> Vec<T>) -> Option<T> {
+/// Waits for the first sample `accept` takes; every sample it refuses before that is noted
+/// in `refused` with why. Gives up after [`DDS_TIMEOUT`], however many samples arrive.
+fn await_accepted<T, R>(
+    mut poll: impl FnMut() -> Vec<T>,
+    mut accept: impl FnMut(&T) -> Result<R, String>,
+    refused: &mut Vec<String>,
+) -> Option<R> {
     let deadline = Instant::now() + DDS_TIMEOUT;
     loop {
-        if let Some(x) = poll().into_iter().next() {
-            return Some(x);
+        for x in poll() {
+            match accept(&x) {
+                Ok(r) => return Some(r),
+                Err(why) => refused.push(why),
+            }
         }
         if Instant::now() > deadline {
             return None;

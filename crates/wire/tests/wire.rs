@@ -426,3 +426,69 @@ fn a_silent_radar_is_noticed_from_its_missing_north_markers() {
         ups[1]
     );
 }
+
+/// Another process on the UGV's DDS domain publishing on its topics — an unsealed task, a
+/// task sealed with another key, goals, a status saying the UGV was cut, odometry far away —
+/// changes nothing: every such sample is refused and counted, and the run's engine record,
+/// vehicle acts and score are those of the run without it.
+#[test]
+fn a_stranger_on_the_ugvs_dds_topics_is_refused_and_the_run_is_unchanged() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let cond = sim::condition::scenario("sim-nominal").expect("scenario");
+    let mut clean = wire::SimWire::vehicles_only(&cond.fleet, 50).expect("links");
+    let a = sim::simulate_with(&cond, &opts(), None, Some(&mut clean)).expect("clean run");
+    let mut w = wire::SimWire::vehicles_only(&cond.fleet, 51).expect("links");
+    let stop = Arc::new(AtomicBool::new(false));
+    let attacker = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let node_side = ugvlink::UgvLink::loopback(51, "ugv_1").expect("dds");
+            let ugv_side = ugvlink::UgvEndpoint::loopback(51, "ugv_1").expect("dds");
+            let mut wrong = bridges::vehicle::LinkSeal::new([0x11; 32], "node");
+            let mut wrong_ugv = bridges::vehicle::LinkSeal::new([0x11; 32], "ugv");
+            let task = r#"{"msg":"task","issued":1.0,"task":999,"role":"shoreline_observe","instruction":"navigate","goal":[900.0,900.0,0.0]}"#;
+            let cut = r#"{"pos":[5000.0,5000.0,0.0],"mode":"cut","available":false,"battery":0.0,"fallbacks":9,"task":null,"captured":null,"aborted":null}"#;
+            let mut n = 0u32;
+            while !stop.load(Ordering::Relaxed) {
+                let _ = node_side.send_command(task);
+                let _ = node_side.send_command(&wrong.seal(task));
+                let _ = node_side.send_goal("site", 900.0, 900.0, ugvlink::Time::default());
+                let _ = ugv_side.report_status(cut);
+                let _ = ugv_side.report_status(&wrong_ugv.seal(cut));
+                n += 1;
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            n
+        })
+    };
+    // Let the stranger's participant be discovered before the run starts.
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let b = sim::simulate_with(&cond, &opts(), None, Some(&mut w)).expect("run with a stranger");
+    stop.store(true, Ordering::Relaxed);
+    assert!(
+        attacker.join().expect("attacker") > 10,
+        "the stranger published during the run"
+    );
+    let v = &w.vehicles.traffic;
+    assert!(v.refused_samples > 0, "{v:?}");
+    assert_eq!(v.lost, 0, "{v:?}");
+    let without_ingress = |r: &sim::SimRun| -> Vec<String> {
+        r.output
+            .agents
+            .iter()
+            .filter(|e| e.what != "ingress")
+            .map(|e| format!("{:?}", e))
+            .collect()
+    };
+    assert_eq!(without_ingress(&a), without_ingress(&b));
+    assert_eq!(
+        serde_json::to_string(&a.output.record.events()).expect("json"),
+        serde_json::to_string(&b.output.record.events()).expect("json")
+    );
+    assert!(b
+        .output
+        .agents
+        .iter()
+        .any(|e| e.what == "ingress" && e.text.contains("ROS 2") && e.text.contains("refused")));
+}
