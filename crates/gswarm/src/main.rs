@@ -938,8 +938,8 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
         }
         let v = &w.vehicles.traffic;
         eprintln!(
-            "vehicles on the wire: MAVLink {} frames out, {} in ({} mission uploads, {} items, {} track updates, {} recalls); ROS 2 {} samples out, {} in; {} bytes; {} refused, {} refused for their sender, {} lost",
-            v.mavlink_out, v.mavlink_in, v.mission_uploads, v.mission_items, v.position_targets, v.recalls, v.ros2_out, v.ros2_in, v.bytes, v.refused, v.refused_senders, v.lost
+            "vehicles on the wire: MAVLink {} frames out, {} in ({} mission uploads, {} items, {} track updates, {} recalls); ROS 2 {} samples out, {} in; {} bytes; {} refused, {} refused for their sender, {} ROS 2 samples refused, {} lost",
+            v.mavlink_out, v.mavlink_in, v.mission_uploads, v.mission_items, v.position_targets, v.recalls, v.ros2_out, v.ros2_in, v.bytes, v.refused, v.refused_senders, v.refused_samples, v.lost
         );
     }
     if let Some(db) = &a.db {
