@@ -121,7 +121,7 @@ fn a_compromised_worker_is_contained_on_the_wire_too() {
 }
 
 mod common;
-use common::opts;
+use common::{opts, same_run};
 
 /// What the vehicles did, in order: tasks, fallbacks, returns, recalls, captures.
 fn vehicle_acts(r: &sim::SimRun) -> Vec<(String, String, String)> {
@@ -348,20 +348,7 @@ fn injected_datagrams_are_refused_and_counted_and_the_run_is_unchanged() {
         counted >= sent,
         "{counted} refusals for {sent} queued datagrams"
     );
-    let without_ingress = |r: &sim::SimRun| -> Vec<String> {
-        r.output
-            .agents
-            .iter()
-            .filter(|e| e.what != "ingress")
-            .map(|e| format!("{:?}", e))
-            .collect()
-    };
-    assert_eq!(without_ingress(&a), without_ingress(&b));
-    assert_eq!(
-        serde_json::to_string(&a.output.record.events()).expect("json"),
-        serde_json::to_string(&b.output.record.events()).expect("json"),
-        "the engine's record is the same event for event"
-    );
+    same_run(&a, &b);
     assert_eq!(
         format!("{:?}", sim::score::score(&a)),
         format!("{:?}", sim::score::score(&b))
@@ -473,19 +460,7 @@ fn a_stranger_on_the_ugvs_dds_topics_is_refused_and_the_run_is_unchanged() {
     let v = &w.vehicles.traffic;
     assert!(v.refused_samples > 0, "{v:?}");
     assert_eq!(v.lost, 0, "{v:?}");
-    let without_ingress = |r: &sim::SimRun| -> Vec<String> {
-        r.output
-            .agents
-            .iter()
-            .filter(|e| e.what != "ingress")
-            .map(|e| format!("{:?}", e))
-            .collect()
-    };
-    assert_eq!(without_ingress(&a), without_ingress(&b));
-    assert_eq!(
-        serde_json::to_string(&a.output.record.events()).expect("json"),
-        serde_json::to_string(&b.output.record.events()).expect("json")
-    );
+    same_run(&a, &b);
     assert!(b
         .output
         .agents
