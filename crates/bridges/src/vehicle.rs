@@ -352,13 +352,16 @@ struct Sealed {
 
 /// One end of a UGV link's JSON topics, sealed as MAVLink signing seals the UAVs' frames:
 /// every line goes out as `{"seq", "body", "mac"}` with a keyed BLAKE3 MAC (the link's
-/// 32-byte key) over its direction, sequence number and body, and a line is read only when
-/// its MAC verifies and its sequence number is above the last one accepted. DDS lets any
-/// process on the domain publish on the topic; this is what tells the link's far end from
-/// such a process.
+/// 32-byte key) over the link's session, its direction, sequence number and body, and a line
+/// is read only when its MAC verifies and its sequence number is above the last one
+/// accepted. DDS lets any process on the domain publish on the topic; this is what tells the
+/// link's far end from such a process. The session (agreed by both ends when the link is
+/// opened) keeps another link under the same key — another run, a recording of an earlier
+/// one — from being read here: its sequence numbers start again at 1.
 #[derive(Clone, Debug)]
 pub struct LinkSeal {
     key: [u8; 32],
+    session: [u8; 16],
     /// What this end sends as (`"node"` or `"ugv"`); it reads the other direction.
     side: &'static str,
     sent: u64,
@@ -366,9 +369,10 @@ pub struct LinkSeal {
 }
 
 impl LinkSeal {
-    pub fn new(key: [u8; 32], side: &'static str) -> LinkSeal {
+    pub fn new(key: [u8; 32], session: [u8; 16], side: &'static str) -> LinkSeal {
         LinkSeal {
             key,
+            session,
             side,
             sent: 0,
             seen: 0,
@@ -377,6 +381,7 @@ impl LinkSeal {
 
     fn mac(&self, from: &str, seq: u64, body: &str) -> String {
         let mut h = blake3::Hasher::new_keyed(&self.key);
+        h.update(&self.session);
         h.update(from.as_bytes());
         h.update(&[0]);
         h.update(&seq.to_be_bytes());

@@ -148,8 +148,8 @@ proptest! {
 #[test]
 fn the_ugv_topics_seal_refuses_strangers_replays_and_reflections() {
     use bridges::vehicle::{LinkSeal, SealError};
-    let mut node = LinkSeal::new([7; 32], "node");
-    let mut ugv = LinkSeal::new([7; 32], "ugv");
+    let mut node = LinkSeal::new([7; 32], [1; 16], "node");
+    let mut ugv = LinkSeal::new([7; 32], [1; 16], "ugv");
     let a = node.seal(r#"{"msg":"heartbeat","issued":1.0}"#);
     let b = node.seal(r#"{"msg":"heartbeat","issued":2.0}"#);
     assert_eq!(
@@ -161,7 +161,7 @@ fn the_ugv_topics_seal_refuses_strangers_replays_and_reflections() {
         Ok(r#"{"msg":"heartbeat","issued":2.0}"#)
     );
     assert_eq!(ugv.open(&a), Err(SealError::Replayed { seq: 1, last: 2 }));
-    let mut stranger = LinkSeal::new([8; 32], "node");
+    let mut stranger = LinkSeal::new([8; 32], [1; 16], "node");
     for _ in 0..5 {
         stranger.seal("x");
     }
@@ -170,7 +170,7 @@ fn the_ugv_topics_seal_refuses_strangers_replays_and_reflections() {
         Err(SealError::BadMac)
     );
     // A status the UGV sealed is not a command to the UGV.
-    let mut other_ugv = LinkSeal::new([7; 32], "ugv");
+    let mut other_ugv = LinkSeal::new([7; 32], [1; 16], "ugv");
     for _ in 0..5 {
         other_ugv.seal("x");
     }

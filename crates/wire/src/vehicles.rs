@@ -248,13 +248,14 @@ impl VehicleWire {
     /// that no real message is published into an unmatched writer and lost.
     fn open_ugv(&self, id: &str) -> Result<Ugv, crate::WireError> {
         let name = id.replace('-', "_");
+        let session = session_id(id);
         let dds = |e: ugvlink::LinkError| crate::WireError::Codec(e.to_string());
         let ugv = Ugv {
             id: id.to_string(),
             bridge: ugvlink::UgvLink::loopback(self.domain, &name).map_err(dds)?,
             end: ugvlink::UgvEndpoint::loopback(self.domain, &name).map_err(dds)?,
-            node_seal: LinkSeal::new(self.key, "node"),
-            ugv_seal: LinkSeal::new(self.key, "ugv"),
+            node_seal: LinkSeal::new(self.key, session, "node"),
+            ugv_seal: LinkSeal::new(self.key, session, "ugv"),
         };
         let deadline = Instant::now() + DDS_TIMEOUT * 3;
         let (mut command, mut goal, mut status, mut odom) = (false, false, false, false);
@@ -970,6 +971,22 @@ impl VehicleWire {
             aborted,
         )
     }
+}
+
+/// A session id for a link being opened: unique to this process, this link and this moment,
+/// so that no other link under the same key (another run, a recording) reads as this one.
+/// It decides nothing, so runs stay a function of their seed.
+fn session_id(link: &str) -> [u8; 16] {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let mut h = blake3::Hasher::new();
+    h.update(&now.to_be_bytes());
+    h.update(&std::process::id().to_be_bytes());
+    h.update(link.as_bytes());
+    let mut out = [0u8; 16];
+    out.copy_from_slice(&h.finalize().as_bytes()[..16]);
+    out
 }
 
 /// Waits for the first sample `accept` takes; every sample it refuses before that is noted

@@ -432,14 +432,25 @@ fn a_stranger_on_the_ugvs_dds_topics_is_refused_and_the_run_is_unchanged() {
         std::thread::spawn(move || {
             let node_side = ugvlink::UgvLink::loopback(51, "ugv_1").expect("dds");
             let ugv_side = ugvlink::UgvEndpoint::loopback(51, "ugv_1").expect("dds");
-            let mut wrong = bridges::vehicle::LinkSeal::new([0x11; 32], "node");
-            let mut wrong_ugv = bridges::vehicle::LinkSeal::new([0x11; 32], "ugv");
+            // A wrong key, and the links' own demo key in another session (what a second
+            // gswarm on the domain would seal with).
+            let mut wrong = bridges::vehicle::LinkSeal::new([0x11; 32], [0; 16], "node");
+            let mut wrong_ugv = bridges::vehicle::LinkSeal::new([0x11; 32], [0; 16], "ugv");
+            let mut same_key = bridges::vehicle::LinkSeal::new([0x5a; 32], [9; 16], "node");
+            let mut same_key_ugv = bridges::vehicle::LinkSeal::new([0x5a; 32], [9; 16], "ugv");
             let task = r#"{"msg":"task","issued":1.0,"task":999,"role":"shoreline_observe","instruction":"navigate","goal":[900.0,900.0,0.0]}"#;
             let cut = r#"{"pos":[5000.0,5000.0,0.0],"mode":"cut","available":false,"battery":0.0,"fallbacks":9,"task":null,"captured":null,"aborted":null}"#;
             let mut n = 0u32;
             while !stop.load(Ordering::Relaxed) {
                 let _ = node_side.send_command(task);
                 let _ = node_side.send_command(&wrong.seal(task));
+                for _ in 0..50 {
+                    // Sequence numbers far ahead of the real link's.
+                    same_key.seal(task);
+                    same_key_ugv.seal(cut);
+                }
+                let _ = node_side.send_command(&same_key.seal(task));
+                let _ = ugv_side.report_status(&same_key_ugv.seal(cut));
                 let _ = node_side.send_goal("site", 900.0, 900.0, ugvlink::Time::default());
                 let _ = ugv_side.report_status(cut);
                 let _ = ugv_side.report_status(&wrong_ugv.seal(cut));
