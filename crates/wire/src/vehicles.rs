@@ -823,8 +823,8 @@ impl VehicleWire {
                 let instruction = if instruction == "navigate" {
                     // Only the goal_pose the sealed task names: any other sample on the
                     // topic is someone else's.
-                    let [e, n, _] = goal?;
-                    let g = await_accepted(
+                    let [e, n, u] = goal?;
+                    let _pose = await_accepted(
                         || end.goals(),
                         |g| {
                             let p = &g.pose.position;
@@ -837,11 +837,13 @@ impl VehicleWire {
                         &mut refused,
                     )?;
                     self.traffic.ros2_out += 1;
+                    // The goal is the sealed one; the goal_pose (which carries no height) only
+                    // had to agree with it.
                     Instruction::Navigate {
                         goal: Position {
-                            e_m: g.pose.position.x,
-                            n_m: g.pose.position.y,
-                            u_m: g.pose.position.z,
+                            e_m: e,
+                            n_m: n,
+                            u_m: u,
                         },
                     }
                 } else {
@@ -998,11 +1000,20 @@ fn await_accepted<T, R>(
 ) -> Option<R> {
     let deadline = Instant::now() + DDS_TIMEOUT;
     loop {
+        let mut taken = None;
         for x in poll() {
+            if taken.is_some() {
+                // Taken off the reader with the accepted one: not read, but counted.
+                refused.push("a sample after the one accepted in its batch".to_string());
+                continue;
+            }
             match accept(&x) {
-                Ok(r) => return Some(r),
+                Ok(r) => taken = Some(r),
                 Err(why) => refused.push(why),
             }
+        }
+        if taken.is_some() {
+            return taken;
         }
         if Instant::now() > deadline {
             return None;
