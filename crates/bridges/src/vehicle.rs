@@ -400,6 +400,17 @@ impl LinkSeal {
         serde_json::to_string(&s).unwrap_or_default()
     }
 
+    /// A sealed line opened and read as `T` by `read` (a command or a status line), the
+    /// refusal said in words either way.
+    pub fn open_as<T>(
+        &mut self,
+        text: &str,
+        read: fn(&str) -> Result<T, String>,
+    ) -> Result<T, String> {
+        let body = self.open(text).map_err(|e| e.to_string())?;
+        read(&body).map_err(|e| format!("sealed, but {e}"))
+    }
+
     /// The body of a line the far end sealed; anything else refused, typed.
     pub fn open(&mut self, text: &str) -> Result<String, SealError> {
         let s: Sealed =

@@ -787,10 +787,7 @@ impl VehicleWire {
         let (end, seal) = (&ugv.end, &mut ugv.ugv_seal);
         let body = await_accepted(
             || end.commands(),
-            |text| match seal.open(text).map_err(|e| e.to_string()) {
-                Ok(b) => UgvCommand::read(&b).map_err(|e| format!("sealed, but {e}")),
-                Err(e) => Err(e),
-            },
+            |text| seal.open_as(text, UgvCommand::read),
             &mut refused,
         );
         let out = match body? {
@@ -923,10 +920,7 @@ impl VehicleWire {
         let (bridge, seal) = (&ugv.bridge, &mut ugv.node_seal);
         let v = await_accepted(
             || bridge.statuses(),
-            |text| match seal.open(text).map_err(|e| e.to_string()) {
-                Ok(b) => UgvStatus::read(&b).map_err(|e| format!("sealed, but {e}")),
-                Err(e) => Err(e),
-            },
+            |text| seal.open_as(text, UgvStatus::read),
             &mut refused,
         );
         let odom = v.as_ref().and_then(|v| {
