@@ -49,6 +49,18 @@ impl Role {
             Role::ShorelineObserve => "shoreline_observe",
         }
     }
+
+    /// A role by its [`Role::name`].
+    pub fn by_name(name: &str) -> Option<Role> {
+        [
+            Role::Intercept,
+            Role::EoShadow,
+            Role::Observe,
+            Role::ShorelineObserve,
+        ]
+        .into_iter()
+        .find(|r| r.name() == name)
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -139,6 +151,36 @@ pub fn assign_observe(
             target: target.to_string(),
             target_pos,
         })
+}
+
+impl Task {
+    /// A UAVTask or UGVTask token read back as the task it carries: the inverse of
+    /// [`task_token`], and what a net's dispatch transition writes (`mission_id`, `vehicle`,
+    /// `role`, `target_pos`, and `target` where the net names it; else the mission stands for
+    /// its target). `None` for any other token or one missing a field.
+    pub fn from_token(t: &tbcspn::Token) -> Option<Task> {
+        let kind = match t.label() {
+            "UAVTask" => VehicleKind::Uav,
+            "UGVTask" => VehicleKind::Ugv,
+            _ => return None,
+        };
+        let s = |k: &str| match t.payload().get(k) {
+            Some(Value::Str(s)) => Some(s.to_string()),
+            _ => None,
+        };
+        let Some(Value::Pos(target_pos)) = t.payload().get("target_pos") else {
+            return None;
+        };
+        let mission_id = s("mission_id")?;
+        Some(Task {
+            target: s("target").unwrap_or_else(|| mission_id.clone()),
+            mission_id,
+            vehicle: s("vehicle")?,
+            kind,
+            role: Role::by_name(&s("role")?)?,
+            target_pos: *target_pos,
+        })
+    }
 }
 
 /// What an executor is told to do.

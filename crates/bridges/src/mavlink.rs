@@ -449,6 +449,13 @@ impl VehicleState {
                 self.voltage_v =
                     (s.voltage_battery != u16::MAX).then(|| s.voltage_battery as f64 / 1000.0);
             }
+            // Autopilots that keep SYS_STATUS for sensors report the battery here (MAVSDK's
+            // telemetry server does): remaining −1 and a first cell of UINT16_MAX are
+            // "unknown", as in SYS_STATUS.
+            MavMessage::BATTERY_STATUS(b) => {
+                self.battery_pct = (b.battery_remaining >= 0).then_some(b.battery_remaining);
+                self.voltage_v = (b.voltages[0] != u16::MAX).then(|| b.voltages[0] as f64 / 1000.0);
+            }
             MavMessage::HEARTBEAT(hb) => {
                 self.armed = Some(
                     hb.base_mode

@@ -91,18 +91,6 @@ pub fn mode_name(code: u32) -> &'static str {
     }
 }
 
-/// A role by its name.
-pub fn role_of(name: &str) -> Option<Role> {
-    [
-        Role::Intercept,
-        Role::EoShadow,
-        Role::Observe,
-        Role::ShorelineObserve,
-    ]
-    .into_iter()
-    .find(|r| r.name() == name)
-}
-
 /// An instruction as mission items for system `sys`: intercept = DO_CHANGE_SPEED +
 /// NAV_WAYPOINT; shadow = DO_SET_ROI_LOCATION + NAV_WAYPOINT (param2 standoff, param3 height
 /// offset); observe = DO_SET_ROI_LOCATION + NAV_LOITER_UNLIM (param3 radius = standoff);
@@ -224,14 +212,39 @@ pub fn instruction(
 }
 
 /// HEARTBEAT's `custom_mode` (autopilot-specific by the standard): the mode in bits 0–7,
-/// availability in bit 8, the fallback count in bits 16–31 (saturating at 65,535).
+/// availability in bit 8, the fallback count in bits 9–15 (saturating at 127), and in bits
+/// 16–31 the mode again in PX4's layout (main mode, sub mode), because ground software reads
+/// it there: MAVSDK decodes `custom_mode` as PX4's for every autopilot but ArduPilot, so a
+/// stock ground station shows our UAVs' flight modes only if the upper half is PX4's. Our own
+/// fields sit in the half PX4 leaves reserved.
 pub fn pack_custom_mode(mode: &str, available: bool, fallbacks: u32) -> u32 {
-    mode_code(mode) | (u32::from(available) << 8) | (fallbacks.min(0xffff) << 16)
+    let (main, sub) = px4_mode(mode);
+    mode_code(mode)
+        | (u32::from(available) << 8)
+        | (fallbacks.min(0x7f) << 9)
+        | (main << 16)
+        | (sub << 24)
 }
 
-/// [`pack_custom_mode`] read back: mode, availability, fallbacks.
+/// A mode as PX4's (main, sub) mode: idle = AUTO.READY, tasked = AUTO.MISSION, fallback
+/// loiter = AUTO.LOITER, return = AUTO.RTL, landed by the board = AUTO.LAND. A cut has no
+/// flight mode (0, 0: ground software shows "unknown"); the heartbeat's `system_status`
+/// says FLIGHT_TERMINATION instead.
+pub fn px4_mode(mode: &str) -> (u32, u32) {
+    const AUTO: u32 = 4;
+    match mode {
+        "tasked" => (AUTO, 4),
+        "fallback_loiter" => (AUTO, 3),
+        "return" => (AUTO, 5),
+        "landed" => (AUTO, 6),
+        "cut" => (0, 0),
+        _ => (AUTO, 1),
+    }
+}
+
+/// [`pack_custom_mode`] read back: mode, availability, fallbacks (our half only).
 pub fn unpack_custom_mode(c: u32) -> (&'static str, bool, u32) {
-    (mode_name(c), c & 0x100 != 0, c >> 16)
+    (mode_name(c), c & 0x100 != 0, (c >> 9) & 0x7f)
 }
 
 /// The node's heartbeat as a ground control station sends it: MAV_TYPE_GCS, no autopilot,

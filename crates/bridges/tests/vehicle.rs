@@ -100,7 +100,9 @@ proptest! {
     #[test]
     fn mode_availability_and_fallbacks_share_custom_mode_without_loss(mode in 0usize..6, available in any::<bool>(), fallbacks in any::<u32>()) {
         let c = pack_custom_mode(MODES[mode], available, fallbacks);
-        prop_assert_eq!(unpack_custom_mode(c), (MODES[mode], available, fallbacks.min(0xffff)));
+        prop_assert_eq!(unpack_custom_mode(c), (MODES[mode], available, fallbacks.min(0x7f)));
+        // The upper half is PX4's layout of the same mode.
+        prop_assert_eq!(((c >> 16) & 0xff, c >> 24), bridges::vehicle::px4_mode(MODES[mode]));
     }
 
     /// Any plan a vehicle could receive (any commands, any values): read as an instruction

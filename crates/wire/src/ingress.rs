@@ -162,6 +162,36 @@ impl Ingress {
             self.refused.refuse(from, n);
         }
     }
+
+    /// The next datagram from any expected sender within `wait`, or `None` (a link served
+    /// continuously rather than in lockstep); strangers meanwhile are refused and counted.
+    pub fn poll(&mut self, wait: Duration) -> std::io::Result<Option<(Vec<u8>, SocketAddr)>> {
+        let deadline = Instant::now() + wait;
+        let mut buf = vec![0u8; MAX_DATAGRAM];
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            self.sock.set_read_timeout(Some(left))?;
+            match self.sock.recv_from(&mut buf) {
+                Ok((n, from)) if self.senders.contains(&from) => {
+                    buf.truncate(n);
+                    return Ok(Some((buf, from)));
+                }
+                Ok((n, from)) => self.refused.refuse(from, n),
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    return Ok(None)
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -27,6 +27,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tbcspn::{Config, Engine, Payload, Position, Time, TokenDraft, Value};
 
+pub mod autopilot;
+pub mod ground;
 pub mod ingress;
 pub mod vehicles;
 
@@ -77,6 +79,8 @@ pub enum WireError {
         vehicle: String,
         over: &'static str,
     },
+    /// A peer address off the machine: every link here stays on loopback.
+    NotLoopback(SocketAddr),
 }
 
 impl fmt::Display for WireError {
@@ -87,6 +91,12 @@ impl fmt::Display for WireError {
             WireError::Codec(e) => write!(f, "codec: {e}"),
             WireError::Undelivered { vehicle, over } => {
                 write!(f, "{vehicle}: nothing arrived over {over}")
+            }
+            WireError::NotLoopback(a) => {
+                write!(
+                    f,
+                    "{a} is not a loopback address: links stay on this machine"
+                )
             }
         }
     }

@@ -29,7 +29,8 @@
 //!
 //! Status, once a second, in one datagram: HEARTBEAT whose `custom_mode` (autopilot-specific
 //! by the standard) holds our mode in bits 0–7 (0 idle, 1 tasked, 2 fallback loiter,
-//! 3 return, 4 cut and 5 landed by its safety board), availability in bit 8 and the fallback count in bits 16–31;
+//! 3 return, 4 cut and 5 landed by its safety board), availability in bit 8, the fallback count in
+//! bits 9–15, and the mode in PX4's layout in bits 16–31 (what ground software reads);
 //! GLOBAL_POSITION_INT; SYS_STATUS (`battery_remaining`, whole percent: the node sees the
 //! battery to 1 %); MISSION_CURRENT (`mission_id` = task token, 0 for none); STATUSTEXT
 //! `captured task-<token> <object>` once, on a capture; `aborted task-<token> gate|rid` once,
@@ -42,14 +43,14 @@
 //! `command` (`{"msg":"heartbeat"|"recall"|"track"|"task", "issued":s, ...}`) and `status`
 //! (`{"mode", "available", "battery", "fallbacks", "task", "captured", "aborted"}`).
 
+use crate::ground::{GroundTraffic, GroundView};
 use crate::ingress::Ingress;
 use crate::FRAME;
 use agents::workers::{Instruction, Role, VehicleKind, VehicleStatus};
 use bridges::mavlink::{Link, MissionUpload, UploadState};
 use bridges::vehicle::{
     abort_code, abort_reason, gcs_heartbeat, geo, instruction, items, local, ms, pack_custom_mode,
-    role_of, task_name, token_of, unpack_custom_mode, LinkSeal, UgvCommand, UgvStatus,
-    AUTOPILOT_COMPONENT,
+    task_name, token_of, unpack_custom_mode, LinkSeal, UgvCommand, UgvStatus, AUTOPILOT_COMPONENT,
 };
 use mavlink::dialects::common::{
     MavAutopilot, MavCmd, MavMessage, MavMissionResult, MavMissionType, MavModeFlag, MavResult,
@@ -138,6 +139,8 @@ pub struct VehicleWire {
     key: [u8; 32],
     /// DDS refusals not yet reported.
     dds_notices: Vec<String>,
+    /// The UAVs' read-only channels to a ground station, once [`VehicleWire::show_to`].
+    ground: Option<GroundView>,
     pub traffic: VehicleTraffic,
 }
 
@@ -163,9 +166,18 @@ fn telemetry(r: &Report) -> Option<Vec<MavMessage>> {
             custom_mode,
             mavtype: MavType::MAV_TYPE_QUADROTOR,
             autopilot: MavAutopilot::MAV_AUTOPILOT_GENERIC,
-            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-            system_status: MavState::MAV_STATE_ACTIVE,
+            // A vehicle its board cut or landed is disarmed; a cut is a flight termination.
+            base_mode: if matches!(r.mode, "cut" | "landed") {
+                MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            } else {
+                MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                    | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+            },
+            system_status: if r.mode == "cut" {
+                MavState::MAV_STATE_FLIGHT_TERMINATION
+            } else {
+                MavState::MAV_STATE_ACTIVE
+            },
             mavlink_version: 3,
         }),
         MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
@@ -213,6 +225,7 @@ impl VehicleWire {
             current: BTreeMap::new(),
             key,
             dds_notices: Vec::new(),
+            ground: None,
             traffic: VehicleTraffic::default(),
         };
         for (id, kind) in fleet {
@@ -242,6 +255,29 @@ impl VehicleWire {
             }
         }
         Ok(w)
+    }
+
+    /// Shows every UAV to the ground station at `gcs` (loopback) on a second, read-only
+    /// MAVLink channel per autopilot ([`GroundView`]): telemetry, and the accepted plan for
+    /// download. Returns each UAV's channel address.
+    pub fn show_to(
+        &mut self,
+        gcs: SocketAddr,
+    ) -> Result<BTreeMap<String, SocketAddr>, crate::WireError> {
+        let uavs: Vec<(String, u8)> = self
+            .uavs
+            .iter()
+            .map(|(id, ap)| (id.clone(), ap.sys))
+            .collect();
+        let view = GroundView::open(&uavs, gcs)?;
+        let addrs = view.addrs().clone();
+        self.ground = Some(view);
+        Ok(addrs)
+    }
+
+    /// What the ground channels carried, if they are open.
+    pub fn ground_traffic(&self) -> Option<GroundTraffic> {
+        self.ground.as_ref().map(GroundView::traffic)
     }
 
     /// Opens a UGV's two ends and waits until DDS has matched every topic both ways, so
@@ -580,6 +616,9 @@ impl VehicleWire {
                 }
                 let ap = self.uavs.get_mut(vehicle)?;
                 let (opaque, _, items) = ap.upload.take()?;
+                if let Some(g) = &self.ground {
+                    g.mission(vehicle, opaque, items.clone());
+                }
                 let name = task_name(opaque as u64);
                 let (role, instruction) = instruction(&FRAME, &name, &items)?;
                 return Some((
@@ -637,6 +676,7 @@ impl VehicleWire {
 
     fn uav_status(&mut self, vehicle: &str, r: &Report) -> Option<Report> {
         let mut frames = telemetry(r)?;
+        let streamed = frames.len();
         if let Some((task, object)) = &r.captured {
             frames.push(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
                 severity: MavSeverity::MAV_SEVERITY_NOTICE,
@@ -652,6 +692,12 @@ impl VehicleWire {
                     .into(),
                 ..Default::default()
             }));
+        }
+        if let Some(g) = &self.ground {
+            g.telemetry(vehicle, frames[..streamed].to_vec());
+            for e in &frames[streamed..] {
+                g.event(vehicle, e.clone());
+            }
         }
         let got = self.downlink(vehicle, &frames)?;
         let (mut mode, mut pos, mut battery, mut task, mut captured) = (None, None, None, 0, None);
@@ -851,7 +897,7 @@ impl VehicleWire {
                     Msg::Instruct {
                         task_token: task,
                         mission_id: task_name(task),
-                        role: role_of(&role)?,
+                        role: Role::by_name(&role)?,
                         instruction,
                     },
                 )
