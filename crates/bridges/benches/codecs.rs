@@ -54,6 +54,26 @@ fn codecs(c: &mut Criterion) {
     g.bench_function("decode", |bench| {
         bench.iter(|| black_box(cat048::decode_block(black_box(&b))))
     });
+    // Mode S plots: Mode-3/A, aircraft address and callsign too (the callsign is held inline,
+    // so these decode without an allocation as well).
+    let mode_s: Vec<Vec<u8>> = rs
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let r = cat048::TargetReport {
+                typ: 5,
+                mode3a: Some((i % 4096) as u16),
+                aircraft_address: Some(0x3c_0000 + i as u32),
+                callsign: Some(["DLH65A", "UAV17", "X1Y2Z3W4"][i % 3].into()),
+                ..r.clone()
+            };
+            cat048::encode(&r).expect("encodes")
+        })
+        .collect();
+    let bs = block(48, &mode_s).expect("block");
+    g.bench_function("decode_mode_s", |bench| {
+        bench.iter(|| black_box(cat048::decode_block(black_box(&bs))))
+    });
     g.bench_function("encode", |bench| {
         bench.iter(|| {
             let recs: Vec<Vec<u8>> = rs

@@ -79,7 +79,7 @@ fn report() -> impl Strategy<Value = cat048::TargetReport> {
                         sam_dbm: Some(sam),
                     }),
                     aircraft_address: present[4].then_some(addr),
-                    callsign: present[4].then_some(cs),
+                    callsign: present[4].then(|| cs.as_str().into()),
                     track_number: present[5].then_some(tn),
                     xy_nm: present[5].then(|| (x as f64 / 128.0, y as f64 / 128.0)),
                     velocity: present[5]
@@ -91,7 +91,7 @@ fn report() -> impl Strategy<Value = cat048::TargetReport> {
                         manoeuvring: s[2],
                         cdm,
                     }),
-                    skipped: Vec::new(),
+                    skipped: Default::default(),
                 }
             },
         )
@@ -157,7 +157,7 @@ fn track() -> impl Strategy<Value = cat062::SystemTrack> {
                         height_ft: None,
                         typ: Some(msac),
                     }),
-                    skipped: Vec::new(),
+                    skipped: Default::default(),
                 }
             },
         )
@@ -403,7 +403,7 @@ fn every_refusal_is_typed_and_the_rest_of_the_block_survives() {
         .expect("block")
         .remove(0)
         .expect("record");
-    assert_eq!(t.skipped, vec!["250", "030", "SP"]);
+    assert_eq!(t.skipped.names(), vec!["250", "030", "SP"]);
     assert_eq!(t.tod_s, 1.0);
     // Out of range values are refused, not wrapped.
     let bad = cat048::TargetReport {

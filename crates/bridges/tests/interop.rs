@@ -85,7 +85,7 @@ fn report(x: &mut Xs) -> cat048::TargetReport {
         }),
         aircraft_address: Some(x.below(1 << 24) as u32),
         callsign: Some(
-            ["DLH65A  ", "UAV 17  ", "X1Y2Z3W4", "        "][x.below(4) as usize].to_string(),
+            ["DLH65A  ", "UAV 17  ", "X1Y2Z3W4", "        "][x.below(4) as usize].into(),
         ),
         track_number: Some(x.below(4096) as u16),
         xy_nm: Some((
@@ -103,7 +103,7 @@ fn report(x: &mut Xs) -> cat048::TargetReport {
             manoeuvring: x.below(2) == 1,
             cdm: x.below(4) as u8,
         }),
-        skipped: Vec::new(),
+        skipped: Default::default(),
     }
 }
 
@@ -202,7 +202,7 @@ fn same_048(r: &Value, t: &cat048::TargetReport) {
     }
     if let Some(cs) = &t.callsign {
         typed.push("240");
-        assert_eq!(val(r, &["I240", "TId"]), cs.clone());
+        assert_eq!(val(r, &["I240", "TId"]), cs.as_str());
     }
     if let Some(tn) = t.track_number {
         typed.push("161");
@@ -228,7 +228,7 @@ fn same_048(r: &Value, t: &cat048::TargetReport) {
         assert_eq!(val(r, &["I170", "MAH"]), s.manoeuvring as u64);
         assert_eq!(val(r, &["I170", "CDM"]), s.cdm as u64);
     }
-    same_items(r, &typed, &t.skipped);
+    same_items(r, &typed, &t.skipped.names());
 }
 
 /// A CAT034 service message as asterix-decoder reads it.
@@ -436,7 +436,7 @@ fn asterix_decoder_reads_our_cat062_as_we_wrote_it() {
                 height_ft: None,
                 typ: None,
             }),
-            skipped: Vec::new(),
+            skipped: Default::default(),
         })
         .collect();
     let recs: Vec<Vec<u8>> = ours
@@ -514,7 +514,7 @@ fn asterix_decoder_reads_our_cat034_and_cat065_as_we_wrote_them() {
                 monitoring_disconnected: x.below(2) == 1,
                 time_source_invalid: x.below(2) == 1,
             }),
-            skipped: Vec::new(),
+            skipped: Default::default(),
         })
         .collect();
     let sdps: Vec<cat065::SdpsMessage> = (0..10)
@@ -532,7 +532,7 @@ fn asterix_decoder_reads_our_cat034_and_cat065_as_we_wrote_them() {
                 pss: x.below(4) as u8,
             }),
             report: Some(1 + x.below(16) as u8),
-            skipped: Vec::new(),
+            skipped: Default::default(),
         })
         .collect();
     let enc34: Vec<Vec<u8>> = services

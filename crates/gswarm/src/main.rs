@@ -521,6 +521,16 @@ struct RunArgs {
     /// (domain `ROS_DOMAIN_ID`, default 0, loopback only).
     #[arg(long)]
     wire: bool,
+    /// With --wire on a simulator scenario: show the UAVs to a ground station (MAVSDK,
+    /// QGroundControl, pymavlink) listening at this loopback address, e.g. 127.0.0.1:14550,
+    /// on a second, read-only MAVLink channel per autopilot (telemetry and the accepted plan;
+    /// every upload, command or mode change from the station is refused).
+    #[arg(long, requires = "wire")]
+    gcs: Option<std::net::SocketAddr>,
+    /// How long the ground channel keeps showing the UAVs' final state after the run, in
+    /// seconds (the simulator runs faster than real time).
+    #[arg(long, default_value_t = 0, requires = "gcs", value_parser = clap::value_parser!(u64).range(0..=3600))]
+    gcs_hold: u64,
 }
 
 #[derive(Subcommand)]
@@ -719,6 +729,9 @@ fn load_net(path: &std::path::Path) -> Result<netspec::NetSpec> {
 fn run(a: RunArgs) -> Result<()> {
     if let Some(cond) = a.scenario.as_deref().and_then(sim::condition::scenario) {
         return run_sim(&a, &cond);
+    }
+    if a.gcs.is_some() {
+        bail!("--gcs shows a simulator scenario's UAVs (e.g. --scenario sim-nominal); the case study's vehicles are not simulated autopilots");
     }
     let (net_file, net_text) = match &a.net {
         Some(p) => (p.display().to_string(), files::read(p, FileKind::Net)?),
@@ -922,6 +935,15 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
     } else {
         None
     };
+    if let (Some(gcs), Some(w)) = (a.gcs, carrier.as_mut()) {
+        let channels = w
+            .vehicles
+            .show_to(gcs)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        for (id, addr) in &channels {
+            eprintln!("{id}: ground channel {addr} → {gcs} (read-only MAVLink)");
+        }
+    }
     let transport: Option<&mut dyn sim::Transport> = match carrier.as_mut() {
         Some(w) => Some(w),
         None => None,
@@ -941,6 +963,19 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
             "vehicles on the wire: MAVLink {} frames out, {} in ({} mission uploads, {} items, {} track updates, {} recalls); ROS 2 {} samples out, {} in; {} bytes; {} refused, {} refused for their sender, {} ROS 2 samples refused, {} lost",
             v.mavlink_out, v.mavlink_in, v.mission_uploads, v.mission_items, v.position_targets, v.recalls, v.ros2_out, v.ros2_in, v.bytes, v.refused, v.refused_senders, v.refused_samples, v.lost
         );
+        if a.gcs_hold > 0 {
+            eprintln!(
+                "showing the final state to the ground station for {} s",
+                a.gcs_hold
+            );
+            std::thread::sleep(std::time::Duration::from_secs(a.gcs_hold));
+        }
+        if let Some(g) = w.vehicles.ground_traffic() {
+            eprintln!(
+                "ground channel: {} frames out, {} download requests answered, {} writes refused, {} refused for their sender, {} malformed",
+                g.frames_out, g.downloads, g.refused_writes, g.refused_senders, g.malformed
+            );
+        }
     }
     if let Some(db) = &a.db {
         let (file, text) = match opts.strategy {

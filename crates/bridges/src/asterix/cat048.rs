@@ -126,7 +126,7 @@ pub struct TargetReport {
     /// I048/220, 24-bit ICAO aircraft address.
     pub aircraft_address: Option<u32>,
     /// I048/240, aircraft identification (8 characters).
-    pub callsign: Option<String>,
+    pub callsign: Option<Callsign>,
     /// I048/161, track number (12 bits).
     pub track_number: Option<u16>,
     /// I048/042, calculated position in Cartesian coordinates (LSB 1/128 NM).
@@ -136,7 +136,89 @@ pub struct TargetReport {
     /// I048/170.
     pub track_status: Option<TrackStatus>,
     /// Items present that this codec does not interpret (skipped by their format).
-    pub skipped: Vec<&'static str>,
+    pub skipped: Skipped,
+}
+
+/// I048/240's eight characters (the IA-5 subset it carries: A–Z, 0–9, space), held inline
+/// so that a Mode S report costs no allocation.
+#[derive(Clone, Copy, Default, PartialEq, Eq)]
+pub struct Callsign([u8; 8]);
+
+impl Callsign {
+    pub fn as_str(&self) -> &str {
+        // Only ASCII is ever stored (see `From<&str>` and the decoder).
+        std::str::from_utf8(&self.0).unwrap_or_default()
+    }
+}
+
+/// The first eight characters, padded with spaces; a character I048/240 cannot carry
+/// becomes a space, as the encoder sends it.
+impl From<&str> for Callsign {
+    fn from(s: &str) -> Callsign {
+        let mut b = [b' '; 8];
+        for (slot, c) in b.iter_mut().zip(s.chars()) {
+            if c.is_ascii_uppercase() || c.is_ascii_digit() {
+                *slot = c as u8;
+            }
+        }
+        Callsign(b)
+    }
+}
+
+impl std::fmt::Debug for Callsign {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+impl std::fmt::Display for Callsign {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl Serialize for Callsign {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
+}
+
+/// The items of a record this codec skipped, by FRN (a bit each: the UAP has 28), so that a
+/// record with an item we do not type costs no allocation either.
+#[derive(Clone, Copy, Default, PartialEq, Eq)]
+pub struct Skipped(u32);
+
+impl Skipped {
+    fn add(&mut self, frn: usize) {
+        if (1..=32).contains(&frn) {
+            self.0 |= 1 << (frn - 1);
+        }
+    }
+
+    /// The skipped items' names, in FRN order.
+    pub fn names(&self) -> Vec<&'static str> {
+        UAP.iter()
+            .enumerate()
+            .filter(|(i, _)| self.0 & (1 << i) != 0)
+            .map(|(_, it)| it.name)
+            .collect()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0 == 0
+    }
+}
+
+impl std::fmt::Debug for Skipped {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.names()).finish()
+    }
+}
+
+impl Serialize for Skipped {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.names())
+    }
 }
 
 const ANGLE: f64 = 360.0 / 65536.0;
@@ -159,7 +241,7 @@ fn to_icao6(c: char) -> u8 {
 }
 
 /// One item of a record into the report, by its FRN (the UAP's order).
-fn field(t: &mut TargetReport, frn: usize, name: &'static str, b: &[u8]) {
+fn field(t: &mut TargetReport, frn: usize, b: &[u8]) {
     match frn {
         1 => {
             t.sac = b[0];
@@ -206,11 +288,11 @@ fn field(t: &mut TargetReport, frn: usize, name: &'static str, b: &[u8]) {
         8 => t.aircraft_address = Some(be(b)),
         9 => {
             let bits = b.iter().fold(0u64, |a, x| (a << 8) | *x as u64);
-            t.callsign = Some(
-                (0..8)
-                    .map(|i| icao6(((bits >> (42 - 6 * i)) & 0x3f) as u8))
-                    .collect(),
-            );
+            let mut cs = [b' '; 8];
+            for (i, c) in cs.iter_mut().enumerate() {
+                *c = icao6(((bits >> (42 - 6 * i)) & 0x3f) as u8) as u8;
+            }
+            t.callsign = Some(Callsign(cs));
         }
         11 => t.track_number = Some((be(b) & 0x0fff) as u16),
         12 => {
@@ -229,13 +311,12 @@ fn field(t: &mut TargetReport, frn: usize, name: &'static str, b: &[u8]) {
                 cdm: (b[0] >> 1) & 3,
             })
         }
-        _ => t.skipped.push(name),
+        _ => t.skipped.add(frn),
     }
 }
 
 /// Decodes a CAT048 data block. Each record is read straight from the block's octets into
-/// its report: nothing is copied or allocated per record (but a callsign's text and the
-/// list of skipped items, when there are any).
+/// its report: nothing is copied or allocated per record.
 pub fn decode_block(data: &[u8]) -> Result<Vec<Result<TargetReport, AsterixError>>, AsterixError> {
     read_block(CAT, data, |at, out| {
         // Built where it stays: a report is ~250 bytes, and moving it into the vector cost
@@ -247,11 +328,11 @@ pub fn decode_block(data: &[u8]) -> Result<Vec<Result<TargetReport, AsterixError
         };
         // Which of the mandatory I048/010, 140 and 020 were there.
         let mut present = [false; 3];
-        let walked = walk_record(UAP, data, at, |frn, name, b| {
+        let walked = walk_record(UAP, data, at, |frn, _, b| {
             if frn <= 3 {
                 present[frn - 1] = true;
             }
-            field(t, frn, name, b);
+            field(t, frn, b);
         });
         let len = match walked {
             Ok(len) => len,
@@ -337,10 +418,9 @@ pub fn encode(t: &TargetReport) -> Result<Vec<u8>, AsterixError> {
         items.push(("220", a.to_be_bytes()[1..].to_vec()));
     }
     if let Some(cs) = &t.callsign {
-        let chars: Vec<char> = cs.chars().chain(std::iter::repeat(' ')).take(8).collect();
-        let bits = chars
-            .iter()
-            .fold(0u64, |a, c| (a << 6) | to_icao6(*c) as u64);
+        let bits =
+            cs.0.iter()
+                .fold(0u64, |a, c| (a << 6) | to_icao6(*c as char) as u64);
         items.push(("240", bits.to_be_bytes()[2..].to_vec()));
     }
     if let Some(n) = t.track_number {

@@ -111,7 +111,10 @@ fn need(data: &[u8], at: usize, n: usize) -> Result<(), AsterixError> {
     }
 }
 
-/// The length of an item of format `fmt` starting at `data[at]`.
+/// The length of an item of format `fmt` starting at `data[at]`. The fixed and variable
+/// formats (nearly every item of every UAP) are measured inline; the rest is a call
+/// ([`item_len_nested`]: a compound item measures its subfields by this function).
+#[inline]
 pub fn item_len(
     name: &'static str,
     fmt: Fmt,
@@ -130,6 +133,19 @@ pub fn item_len(
                 }
             }
         }
+        other => item_len_nested(name, other, data, at),
+    }
+}
+
+#[inline(never)]
+fn item_len_nested(
+    name: &'static str,
+    fmt: Fmt,
+    data: &[u8],
+    at: usize,
+) -> Result<usize, AsterixError> {
+    match fmt {
+        Fmt::Fixed(_) | Fmt::Variable(_) => item_len(name, fmt, data, at),
         Fmt::Repetitive(n) => {
             need(data, at, 1)?;
             let total = 1 + data[at] as usize * n;
@@ -305,7 +321,10 @@ pub(crate) fn read_block<R>(
             actual: data.len(),
         });
     }
-    let mut out = Vec::new();
+    // Sized ahead for records of 16 octets (a plot with position, level, track number and
+    // velocity is about 21): growing by doubling copied each ~250-byte report up to six
+    // times, a fifth of the decode.
+    let mut out = Vec::with_capacity((data.len() - 3) / 16 + 1);
     let mut p = 3;
     while p < data.len() {
         match read(p, &mut out) {
