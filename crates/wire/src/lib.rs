@@ -9,7 +9,10 @@
 //! target, so the camera pose's aim point is the detection's position); authorisations stay
 //! on the supervisor's channel (signed tokens, checked by the gate). `UAVCommand` → MAVLink
 //! SET_POSITION_TARGET_GLOBAL_INT, signed, to each UAV's autopilot endpoint, which answers
-//! COMMAND_ACK; `UGVCommand` → `geometry_msgs/PoseStamped` on `/gswarm/<ugv>/goal_pose`.
+//! COMMAND_ACK; `UGVCommand` → a sealed navigate task on `/gswarm/<ugv>/command` with its
+//! `geometry_msgs/PoseStamped` on `/gswarm/<ugv>/goal_pose`, accepted only if the two agree
+//! (the simulator's UGV link, `vehicles::VehicleWire`). A command that does not arrive is
+//! lost: counted, said in the record, not executed, and the run goes on.
 
 use bridges::asterix::feed::{self, RadarEvent, RadarWatch, Record};
 use bridges::asterix::{block, cat034, cat048};
@@ -24,7 +27,6 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
 use tbcspn::{Config, Engine, Payload, Position, Time, TokenDraft, Value};
 
 pub mod autopilot;
@@ -472,7 +474,12 @@ pub fn run(
     ))
 }
 
-/// Sends each command over its vehicle's link and returns what each vehicle received.
+/// Sends each command over its vehicle's link and returns what each vehicle received, and
+/// the lines the record should show: frames refused, strangers refused, and commands lost.
+/// A command that does not arrive (a timeout, a frame that does not decode) is lost —
+/// counted, said in the record, and not executed — and the run goes on: a vehicle link
+/// failing is something the record must show, not a reason to lose the run. Only a socket
+/// that cannot be opened at all ends it.
 fn deliver(
     sent: &[Dispatched],
     domain: u16,
@@ -483,8 +490,23 @@ fn deliver(
     let mut node = Link::new(255, 190, Some(MAV_KEY), 0);
     let mut gcs = Ingress::new(Vec::new())?;
     let mut autopilots: BTreeMap<String, (Ingress, Link)> = BTreeMap::new();
+    // The UGVs' ROS 2 links, with their topics' seal: the navigate goal a UGV executes is
+    // the one the node sealed (the same path as the simulator's vehicle links).
+    let ugvs: Vec<(String, agents::workers::VehicleKind)> = sent
+        .iter()
+        .filter(|c| c.executor != "quadrotor")
+        .map(|c| c.vehicle.clone())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .map(|v| (v, agents::workers::VehicleKind::Ugv))
+        .collect();
+    let mut ros = if ugvs.is_empty() {
+        None
+    } else {
+        Some(vehicles::VehicleWire::new(&ugvs, domain, MAV_KEY)?)
+    };
     for (i, c) in sent.iter().enumerate() {
-        if c.executor == "quadrotor" {
+        let got = if c.executor == "quadrotor" {
             let sys = 1 + i as u8;
             let (sock, link) = match autopilots.entry(c.vehicle.clone()) {
                 std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
@@ -494,92 +516,31 @@ fn deliver(
                     v.insert((sock, Link::new(sys, 1, Some(MAV_KEY), 0)))
                 }
             };
-            let (lat, lon, alt) = FRAME.to_geo(&Position {
-                e_m: c.goal.0,
-                n_m: c.goal.1,
-                u_m: c.goal.2,
-            });
-            let frame = node.encode(&guided(
-                (sys, 1),
-                Geo {
-                    lat_deg: lat,
-                    lon_deg: lon,
-                    alt_m: alt,
-                },
-            ));
-            sock.drain()?;
-            gcs.send_to(&frame, sock.local_addr()?)?;
-            traffic.mavlink_frames_out += 1;
-            let got = sock.next_from(gcs.local_addr()?)?;
-            let target = link
-                .decode(&got)
-                .into_iter()
-                .flatten()
-                .find_map(|(_, m)| match m {
-                    MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => Some(t),
-                    _ => None,
-                });
-            let Some(t) = target else {
-                return Err(WireError::Undelivered {
-                    vehicle: c.vehicle.clone(),
-                    over: "MAVLink",
-                });
-            };
-            let local =
-                FRAME.to_local(t.lat_int as f64 / 1e7, t.lon_int as f64 / 1e7, t.alt as f64);
-            let ack = link.encode(&MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
-                command: MavCmd::MAV_CMD_DO_REPOSITION,
-                result: MavResult::MAV_RESULT_ACCEPTED,
-                ..Default::default()
-            }));
-            gcs.drain()?;
-            sock.send_to(&ack, gcs.local_addr()?)?;
-            let got = gcs.next_from(sock.local_addr()?)?;
-            for r in node.decode(&got) {
-                match r {
-                    Ok((_, MavMessage::COMMAND_ACK(_))) => traffic.mavlink_acks_in += 1,
-                    Ok(_) => {}
-                    Err(why) => refused.push(format!("MAVLink frame refused: {why:?}")),
-                }
-            }
-            received.push(Dispatched {
-                goal: (local.e_m, local.n_m, local.u_m),
-                ..c.clone()
-            });
+            guided_exchange(
+                c,
+                sys,
+                &mut node,
+                &mut gcs,
+                sock,
+                link,
+                traffic,
+                &mut refused,
+            )
         } else {
-            let name = c.vehicle.replace('-', "_");
-            let bridge = ugvlink::UgvLink::loopback(domain, &name)
-                .map_err(|e| WireError::Codec(e.to_string()))?;
-            let ugv = ugvlink::UgvEndpoint::loopback(domain, &name)
-                .map_err(|e| WireError::Codec(e.to_string()))?;
-            let deadline = Instant::now() + Duration::from_secs(20);
-            let mut goal = None;
-            while goal.is_none() && Instant::now() < deadline {
-                bridge
-                    .send_goal(
-                        "site",
-                        c.goal.0,
-                        c.goal.1,
-                        ugvlink::Time {
-                            sec: c.at.as_secs_f64() as i32,
-                            nanosec: 0,
-                        },
-                    )
-                    .map_err(|e| WireError::Codec(e.to_string()))?;
-                std::thread::sleep(Duration::from_millis(100));
-                goal = ugv.goals().into_iter().next();
+            ros.as_mut()
+                .ok_or_else(|| "no ROS 2 link".to_string())
+                .and_then(|w| ugv_goal(w, i, c))
+                .inspect(|_| traffic.ros2_goals += 1)
+        };
+        match got {
+            Ok(d) => received.push(d),
+            Err(why) => {
+                traffic.lost += 1;
+                refused.push(format!(
+                    "{} {}: lost on the wire: {why}",
+                    c.vehicle, c.label
+                ));
             }
-            let Some(g) = goal else {
-                return Err(WireError::Undelivered {
-                    vehicle: c.vehicle.clone(),
-                    over: "ROS 2",
-                });
-            };
-            traffic.ros2_goals += 1;
-            received.push(Dispatched {
-                goal: (g.pose.position.x, g.pose.position.y, g.pose.position.z),
-                ..c.clone()
-            });
         }
     }
     refused.extend(gcs.refused.take_new("node's MAVLink link"));
@@ -588,7 +549,109 @@ fn deliver(
         refused.extend(sock.refused.take_new(&format!("{vehicle}'s MAVLink link")));
         traffic.refused_datagrams += sock.refused.datagrams;
     }
+    if let Some(w) = ros.as_mut() {
+        refused.extend(w.notices().into_iter().map(|(_, l)| l));
+        traffic.refused_datagrams += w.traffic.refused_samples;
+    }
     Ok((received, refused))
+}
+
+/// One guided target to a UAV's autopilot, signed, and its COMMAND_ACK back: the command as
+/// the autopilot read it, or why it did not arrive.
+#[allow(clippy::too_many_arguments)]
+fn guided_exchange(
+    c: &Dispatched,
+    sys: u8,
+    node: &mut Link,
+    gcs: &mut Ingress,
+    sock: &mut Ingress,
+    link: &mut Link,
+    traffic: &mut Traffic,
+    refused: &mut Vec<String>,
+) -> Result<Dispatched, String> {
+    let io = |e: std::io::Error| e.to_string();
+    let (lat, lon, alt) = FRAME.to_geo(&Position {
+        e_m: c.goal.0,
+        n_m: c.goal.1,
+        u_m: c.goal.2,
+    });
+    let frame = node.encode(&guided(
+        (sys, 1),
+        Geo {
+            lat_deg: lat,
+            lon_deg: lon,
+            alt_m: alt,
+        },
+    ));
+    sock.drain().map_err(io)?;
+    gcs.send_to(&frame, sock.local_addr().map_err(io)?)
+        .map_err(io)?;
+    traffic.mavlink_frames_out += 1;
+    let got = sock.next_from(gcs.local_addr().map_err(io)?).map_err(io)?;
+    let target = link
+        .decode(&got)
+        .into_iter()
+        .flatten()
+        .find_map(|(_, m)| match m {
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => Some(t),
+            _ => None,
+        })
+        .ok_or("no guided target in the autopilot's datagram")?;
+    let local = FRAME.to_local(
+        target.lat_int as f64 / 1e7,
+        target.lon_int as f64 / 1e7,
+        target.alt as f64,
+    );
+    let ack = link.encode(&MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        command: MavCmd::MAV_CMD_DO_REPOSITION,
+        result: MavResult::MAV_RESULT_ACCEPTED,
+        ..Default::default()
+    }));
+    gcs.drain().map_err(io)?;
+    sock.send_to(&ack, gcs.local_addr().map_err(io)?)
+        .map_err(io)?;
+    // A lost acknowledgement does not undo the command: the autopilot has it.
+    if let Ok(got) = gcs.next_from(sock.local_addr().map_err(io)?) {
+        for r in node.decode(&got) {
+            match r {
+                Ok((_, MavMessage::COMMAND_ACK(_))) => traffic.mavlink_acks_in += 1,
+                Ok(_) => {}
+                Err(why) => refused.push(format!("MAVLink frame refused: {why:?}")),
+            }
+        }
+    }
+    Ok(Dispatched {
+        goal: (local.e_m, local.n_m, local.u_m),
+        ..c.clone()
+    })
+}
+
+/// A UGV's goal over its sealed ROS 2 link: the goal as the UGV accepted it.
+fn ugv_goal(w: &mut vehicles::VehicleWire, i: usize, c: &Dispatched) -> Result<Dispatched, String> {
+    let goal = Position {
+        e_m: c.goal.0,
+        n_m: c.goal.1,
+        u_m: c.goal.2,
+    };
+    let msg = sim::fleet::Msg::Instruct {
+        task_token: 1 + i as u64,
+        mission_id: c.label.clone(),
+        role: agents::workers::Role::ShorelineObserve,
+        instruction: agents::workers::Instruction::Navigate { goal },
+    };
+    match w.command(&c.vehicle, c.at.as_secs_f64(), msg) {
+        Some((
+            _,
+            sim::fleet::Msg::Instruct {
+                instruction: agents::workers::Instruction::Navigate { goal: g },
+                ..
+            },
+        )) => Ok(Dispatched {
+            goal: (g.e_m, g.n_m, g.u_m),
+            ..c.clone()
+        }),
+        _ => Err("no sealed goal arrived over ROS 2".into()),
+    }
 }
 
 /// What the simulator's sensors put on the wire.
