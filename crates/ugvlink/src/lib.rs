@@ -11,9 +11,12 @@
 //! odometry. Kept apart from `bridges` because a DDS stack is heavy to build.
 //!
 //! **Network rule.** DDS discovers peers by multicast on every interface unless told not
-//! to. The participant here is restricted to 127.0.0.1 by default
-//! (`DomainParticipantBuilder::with_only_networks`), with same-host discovery over
-//! loopback unicast; a wider network is an explicit choice of the caller.
+//! to. The participant here announces and sends on 127.0.0.1 only by default
+//! (`DomainParticipantBuilder::with_only_networks`: its locators are loopback, discovery is
+//! same-host unicast on loopback); a wider network is an explicit choice of the caller.
+//! What it cannot do: RustDDS 0.15 binds its sockets on 0.0.0.0 whatever the configuration
+//! (`dds/participant.rs`), so they *receive* from any interface; nothing is sent off the
+//! machine, but the ports listen beyond loopback (issue 21, blocked on the library).
 
 use ros2_client::{
     Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,

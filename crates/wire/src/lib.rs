@@ -97,7 +97,7 @@ impl fmt::Display for WireError {
             WireError::NotLoopback(a) => {
                 write!(
                     f,
-                    "{a} is not a loopback address: links stay on this machine"
+                    "{a} is not an IPv4 loopback address with a port: links stay on this machine, on 127.0.0.1"
                 )
             }
         }

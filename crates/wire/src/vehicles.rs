@@ -33,9 +33,10 @@
 //! bits 9–15, and the mode in PX4's layout in bits 16–31 (what ground software reads);
 //! GLOBAL_POSITION_INT; SYS_STATUS (`battery_remaining`, whole percent: the node sees the
 //! battery to 1 %); MISSION_CURRENT (`mission_id` = task token, 0 for none); STATUSTEXT
-//! `captured task-<token> <object>` once, on a capture; `aborted task-<token> gate|rid` once,
-//! when the terminal-phase governance gave a capture up (two drones in the lock gate, or a
-//! Remote ID broadcaster by the locked object).
+//! `captured task-<token> <object>` after a capture, and `aborted task-<token> gate|rid` after
+//! the terminal-phase governance gave one up (two drones in the lock gate, or a Remote ID
+//! broadcaster by the locked object), in every status until the next task, as the vehicle's
+//! report repeats them (one lost report does not lose them).
 //!
 //! **ROS 2 mapping** (`/gswarm/<ugv>/...`, loopback DDS): the goal of a navigate
 //! instruction as `geometry_msgs/PoseStamped` on `goal_pose` (stamp = issue time); position
