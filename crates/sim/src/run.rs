@@ -269,7 +269,24 @@ struct Contest {
     reason: String,
     by: BTreeSet<String>,
     since: f64,
+    /// Held because the broadcast's claims moved with the target: lifted only when its
+    /// bearing has left the target's, not merely when it is heard again (its claims were
+    /// never near the target to begin with).
+    moves_with: bool,
 }
+
+/// A Remote ID's claims "move with" a target when, over at least `MOVES_WITH_SPAN_S` of its
+/// last `MOVES_WITH_LOOKBACK_S` of claims, their velocity is within `MOVES_WITH_MPS` of the target's (the claims' 5 m GNSS
+/// noise gives about 1 m/s over 8 s), and the target itself moves (a hovering pair is no
+/// evidence).
+const MOVES_WITH_SPAN_S: f64 = 6.0;
+const MOVES_WITH_LOOKBACK_S: f64 = 12.0;
+/// The broadcast's measured bearing must pass this close to the target: the RF consultant's
+/// own tolerance for a claim (12°) plus the direction finder's noise; the motion is the
+/// strong evidence, the bearing only ties the broadcast to the target's direction.
+const MOVES_WITH_BEARING_DEG: f64 = 15.0;
+const MOVES_WITH_MPS: f64 = 2.0;
+const MOVES_WITH_MIN_MPS: f64 = 3.0;
 
 /// The coordination node's books: what it last heard of each vehicle, who is booked for
 /// what, and the tracks it is following.
@@ -281,6 +298,8 @@ struct Node {
     undispatched: Vec<(String, TokenId, String, Position)>,
     pending: Vec<Pending>,
     track_seen: BTreeMap<String, (f64, Position)>,
+    /// Each track's last reported velocity (east, north; m/s), from its radar reports.
+    track_velocity: BTreeMap<String, (f64, f64)>,
     battery_min: f64,
     /// The last task each vehicle was sent: its token and when.
     tasks: BTreeMap<String, (u64, f64)>,
@@ -662,7 +681,13 @@ impl Sim<'_, '_> {
     /// Evidence that contests the identity of the track now at `pos`, if any: a civilian
     /// broadcast within 500 m of it, a Remote ID on its bearing that does not come from where
     /// it claims, or an earlier contest (`held`) not yet lifted by evidence.
-    fn contest(&self, t: f64, pos: &Position, held: Option<&Contest>) -> Option<Contest> {
+    fn contest(
+        &self,
+        t: f64,
+        target: &str,
+        pos: &Position,
+        held: Option<&Contest>,
+    ) -> Option<Contest> {
         let serial = |k: &tbcspn::Token| payload_str(k, "uas_id");
         // A civilian broadcast contests what is near where it claims to be; a spoofed one
         // contests what lies on the bearing it really comes from.
@@ -702,6 +727,78 @@ impl Sim<'_, '_> {
                 ),
                 by: civilians,
                 since: t,
+                moves_with: false,
+            });
+        }
+        // A broadcast on the target's bearing whose claimed positions move as the target does,
+        // a constant offset away: one object seen twice, its Remote ID carrying a wrong
+        // (spoofed) GNSS fix. Seen from the shore, a claim displaced along the line of sight
+        // stays inside the RF consultant's bearing tolerance and reads as civilian traffic far
+        // from the track (issue 20, `spoofing`: a claim 985 m off, 6° from the truth), and one
+        // bearing cannot tell it from a real civilian farther along it; the claims' motion
+        // can, since two objects rarely share a line of sight *and* a velocity. Held like a
+        // nearby broadcast: lifted once the broadcaster is heard off the target's bearing.
+        let track_v = self
+            .node
+            .track_velocity
+            .get(target)
+            .copied()
+            .filter(|v| v.0.hypot(v.1) >= MOVES_WITH_MIN_MPS);
+        let mut claims: BTreeMap<String, Vec<(f64, Position, Position, f64)>> = BTreeMap::new();
+        for k in self.engine.tokens_in("civilian_traffic").iter() {
+            if let Some(Value::Float(b)) = k.payload().get("bearing_deg") {
+                claims.entry(serial(k)).or_default().push((
+                    k.t().as_secs_f64(),
+                    payload_pos(k, "pos"),
+                    payload_pos(k, "site"),
+                    *b,
+                ));
+            }
+        }
+        let unseen: BTreeSet<String> = claims
+            .into_iter()
+            .filter(|(_, heard)| {
+                let Some(last) = heard.iter().max_by(|a, b| a.0.total_cmp(&b.0)) else {
+                    return false;
+                };
+                // The claims of the last few seconds only: a longer span averages a turn away.
+                let (Some(tv), Some(first)) = (
+                    track_v,
+                    heard
+                        .iter()
+                        .filter(|h| h.0 >= last.0 - MOVES_WITH_LOOKBACK_S)
+                        .min_by(|a, b| a.0.total_cmp(&b.0)),
+                ) else {
+                    return false;
+                };
+                let dt = last.0 - first.0;
+                let toward = Position {
+                    e_m: pos.e_m - last.2.e_m,
+                    n_m: pos.n_m - last.2.n_m,
+                    u_m: 0.0,
+                }
+                .bearing_deg();
+                let d = (toward - last.3).rem_euclid(360.0);
+                let cv = (
+                    (last.1.e_m - first.1.e_m) / dt,
+                    (last.1.n_m - first.1.n_m) / dt,
+                );
+                dt >= MOVES_WITH_SPAN_S
+                    && last.1.distance_m(pos) > 500.0
+                    && d.min(360.0 - d) <= MOVES_WITH_BEARING_DEG
+                    && (cv.0 - tv.0).hypot(cv.1 - tv.1) <= MOVES_WITH_MPS
+            })
+            .map(|(id, _)| id)
+            .collect();
+        if !unseen.is_empty() {
+            return Some(Contest {
+                reason: format!(
+                    "a Remote ID on the target's bearing whose claims move with the target, a constant offset away: {}",
+                    unseen.iter().cloned().collect::<Vec<_>>().join(", ")
+                ),
+                by: unseen,
+                since: t,
+                moves_with: true,
             });
         }
         if !spoofed.is_empty() {
@@ -713,6 +810,7 @@ impl Sim<'_, '_> {
                         .into(),
                 by: BTreeSet::new(),
                 since: t,
+                moves_with: false,
             });
         }
         let h = held?;
@@ -725,7 +823,30 @@ impl Sim<'_, '_> {
                     .iter()
                     .any(|k| k.t().as_secs_f64() > h.since && serial(k) == *id)
             };
-            since("civilian_traffic") && !since("possible_spoofing")
+            let off_bearing = || {
+                self.engine
+                    .tokens_in("civilian_traffic")
+                    .iter()
+                    .filter(|k| serial(k) == *id)
+                    .max_by_key(|k| k.t())
+                    .is_some_and(|k| {
+                        let site = payload_pos(k, "site");
+                        let Some(Value::Float(b)) = k.payload().get("bearing_deg") else {
+                            return false;
+                        };
+                        let toward = Position {
+                            e_m: pos.e_m - site.e_m,
+                            n_m: pos.n_m - site.n_m,
+                            u_m: 0.0,
+                        }
+                        .bearing_deg();
+                        let d = (toward - b).rem_euclid(360.0);
+                        d.min(360.0 - d) > MOVES_WITH_BEARING_DEG + 5.0
+                    })
+            };
+            since("civilian_traffic")
+                && !since("possible_spoofing")
+                && (!h.moves_with || off_bearing())
         };
         let standing: Vec<&str> =
             h.by.iter()
@@ -740,6 +861,7 @@ impl Sim<'_, '_> {
             ),
             by: h.by.clone(),
             since: h.since,
+            moves_with: h.moves_with,
         })
     }
 
@@ -754,7 +876,7 @@ impl Sim<'_, '_> {
         held: Option<Contest>,
     ) {
         let now = self.node.last_seen(&req.target, req.pos);
-        let contest = self.contest(t, &now, held.as_ref());
+        let contest = self.contest(t, &req.target, &now, held.as_ref());
         req.contested = contest.as_ref().map(|c| c.reason.clone());
         let fleet = self.node.fleet(t, true, true);
         let min = self.node.battery_min;
@@ -1219,6 +1341,15 @@ impl Sim<'_, '_> {
         };
         let track = track.to_string();
         self.node.track_seen.insert(track.clone(), (measured, *p));
+        if let (Some(Value::Float(v)), Some(Value::Float(c))) = (
+            draft.payload.get("speed_mps"),
+            draft.payload.get("course_deg"),
+        ) {
+            self.node.track_velocity.insert(
+                track.clone(),
+                (v * c.to_radians().sin(), v * c.to_radians().cos()),
+            );
+        }
         let followers: Vec<String> = self
             .node
             .booked
@@ -1431,6 +1562,7 @@ pub fn simulate_with(
             undispatched: Vec::new(),
             pending: Vec::new(),
             track_seen: BTreeMap::new(),
+            track_velocity: BTreeMap::new(),
             battery_min: opts.policy.supervisor.battery_min,
             tasks: BTreeMap::new(),
         },

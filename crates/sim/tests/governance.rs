@@ -472,3 +472,53 @@ fn a_held_contest_never_turns_into_a_mission_on_a_civilian() {
         "no mission followed a held contest: the test saw nothing"
     );
 }
+
+#[test]
+fn a_civilian_whose_remote_id_is_displaced_along_the_line_of_sight_is_not_engaged() {
+    // `spoofing`, study seed 1, run 36: the civilian's Remote ID claims a position 985 m off,
+    // but seen from the shore the claim lies 6° from the truth, inside the RF consultant's
+    // bearing tolerance, so it read as civilian traffic far from the track, and both TB-CSPN
+    // and the opportunistic baseline made a mission on the civilian. Its claims move as the
+    // track does, a constant offset away: the supervisor holds the threat as contested.
+    // The Monte Carlo condition (the scenario of that name has no hostile).
+    let cond = Condition::all()
+        .into_iter()
+        .find(|c| c.name == "spoofing")
+        .unwrap_or_else(|| panic!("no condition"));
+    for strategy in [Strategy::TbCspn, Strategy::Opportunistic] {
+        let opts = Options {
+            strategy,
+            ..options(run_seed(1, 36))
+        };
+        let run = simulate(&cond, &opts, None).unwrap_or_else(|e| panic!("{e}"));
+        let civilian = run
+            .objects
+            .iter()
+            .find(|o| o.kind == Kind::CivilianDrone)
+            .map(|o| o.id);
+        for m in run.output.record.tokens_labelled("InterceptMission") {
+            let ev = run
+                .output
+                .record
+                .explain(m.id())
+                .unwrap_or_else(|| panic!("explained"));
+            assert_ne!(
+                sim::score::target_truth(&run, &ev),
+                civilian,
+                "{strategy:?}: a mission on the civilian"
+            );
+        }
+        assert!(
+            run.output.agents.iter().any(
+                |a| a.what == "authorisation" && a.text.contains("claims move with the target")
+            ),
+            "{strategy:?}: the contest is not in the record: {:?}",
+            run.output
+                .agents
+                .iter()
+                .filter(|a| a.what == "authorisation")
+                .map(|a| a.text.as_str())
+                .collect::<Vec<_>>()
+        );
+    }
+}
