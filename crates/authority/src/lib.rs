@@ -63,17 +63,14 @@ impl Polygon {
 }
 
 fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
+    hex::encode(b)
 }
 
+/// Exactly `2 N` hex digits (the `hex` crate: `u8::from_str_radix`, used here before,
+/// also took a sign, so "+f" read as 0x0f and one key had several spellings).
 fn unhex<const N: usize>(s: &str) -> Option<[u8; N]> {
-    if s.len() != 2 * N {
-        return None;
-    }
     let mut out = [0u8; N];
-    for (i, b) in out.iter_mut().enumerate() {
-        *b = u8::from_str_radix(s.get(2 * i..2 * i + 2)?, 16).ok()?;
-    }
+    hex::decode_to_slice(s, &mut out).ok()?;
     Some(out)
 }
 
@@ -1401,5 +1398,19 @@ impl tbcspn::Authority for Gate {
     }
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
         self
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// One key, one spelling: a sign or a short field is not hex (the hand-rolled reader
+    /// this replaced took "+f" for 0x0f).
+    #[test]
+    fn hex_has_one_spelling() {
+        assert_eq!(super::unhex::<2>("0f0a"), Some([0x0f, 0x0a]));
+        assert_eq!(super::unhex::<2>("0F0A"), Some([0x0f, 0x0a]));
+        for bad in ["+f0a", "0f+a", "f0a", "0f0a0", "0g0a", " f0a"] {
+            assert_eq!(super::unhex::<2>(bad), None, "{bad:?}");
+        }
     }
 }

@@ -76,7 +76,9 @@ fn zenoh_point(
         mesh::scale::nodes_for(n),
     )
     .map_err(|e| anyhow::anyhow!("{e}"))?;
-    mesh::scale::run_on(fabric, spec, n, routing, targets, &process_cpu_s)
+    let started = std::time::Instant::now();
+    let wall = move || started.elapsed().as_secs_f64();
+    mesh::scale::run_on(fabric, spec, n, routing, targets, &process_cpu_s, &wall)
         .map_err(|e| anyhow::anyhow!("{e}"))
 }
 
@@ -95,11 +97,13 @@ pub fn bench(c: BenchCommand) -> Result<()> {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     let mut points: Vec<ScalePoint> = Vec::new();
+    let started = std::time::Instant::now();
+    let clock = move || started.elapsed().as_secs_f64();
     for n in &sizes {
         for routing in [Routing::Hierarchical, Routing::Flat] {
             bar.set_message(format!("{n} vehicles, {routing:?}"));
             points.push(match a.bus.as_str() {
-                "local" => run(&spec, *n, routing, usize::from(a.targets))
+                "local" => run(&spec, *n, routing, usize::from(a.targets), &clock)
                     .map_err(|e| anyhow::anyhow!("{e}"))?,
                 "zenoh" => zenoh_point(&spec, *n, routing, usize::from(a.targets))?,
                 b => anyhow::bail!("--bus {b}: local or zenoh"),

@@ -9,7 +9,6 @@ use crate::bus::{Bus, LocalBus};
 use crate::deploy::{Deployment, Happening, Routing};
 use netspec::{draft_line, NetSpec};
 use serde::Serialize;
-use std::time::Instant;
 use tbcspn::{Payload, Position, Span, Time, TokenDraft, TokenHead, Topic, Value};
 
 pub const PER_SECTOR: usize = 10;
@@ -144,21 +143,24 @@ fn reports(
 }
 
 /// Runs `bursts_per_sector` targets in every sector, one after another in time, on the
-/// in-process bus (single-threaded: its wall time is its CPU time).
+/// in-process bus. `clock` reads seconds from any fixed origin; the bus is single-threaded,
+/// so its wall time is its CPU time and one clock serves both. The crate reads no clock of
+/// its own: the caller passes one.
 pub fn run(
     spec: &NetSpec,
     vehicles: usize,
     routing: Routing,
     bursts_per_sector: usize,
+    clock: &dyn Fn() -> f64,
 ) -> Result<ScalePoint, crate::deploy::DeployError> {
-    let started = Instant::now();
     run_on(
         LocalBus::new(),
         spec,
         vehicles,
         routing,
         bursts_per_sector,
-        &move || started.elapsed().as_secs_f64(),
+        clock,
+        clock,
     )
 }
 
@@ -169,7 +171,8 @@ pub fn nodes_for(vehicles: usize) -> usize {
 }
 
 /// [`run`] on any bus; `cpu_s` reads the CPU seconds the whole deployment has used (on a
-/// middleware with threads of its own, the process's CPU time, not the wall clock).
+/// middleware with threads of its own, the process's CPU time, not the wall clock), and
+/// `wall_s` the wall clock the latencies are measured on.
 pub fn run_on<B: Bus>(
     bus: B,
     spec: &NetSpec,
@@ -177,6 +180,7 @@ pub fn run_on<B: Bus>(
     routing: Routing,
     bursts_per_sector: usize,
     cpu_s: &dyn Fn() -> f64,
+    wall_s: &dyn Fn() -> f64,
 ) -> Result<ScalePoint, crate::deploy::DeployError> {
     let sectors = vehicles.div_ceil(PER_SECTOR).max(1);
     let mut d = Deployment::new(bus, routing, spec, sectors, PER_SECTOR.min(vehicles))?;
@@ -194,7 +198,7 @@ pub fn run_on<B: Bus>(
                 let b = burst(k, j, t0);
                 let (_, modality, line) = &b[step];
                 let before = d.happened.len();
-                let t = Instant::now();
+                let t = wall_s();
                 d.sense(k, modality, line);
                 d.pump();
                 events += 1;
@@ -203,7 +207,7 @@ pub fn run_on<B: Bus>(
                         .iter()
                         .any(|h| matches!(h, Happening::Task { .. }))
                 {
-                    latency += t.elapsed().as_secs_f64();
+                    latency += wall_s() - t;
                     completions += 1;
                 }
             }

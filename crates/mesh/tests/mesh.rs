@@ -141,8 +141,10 @@ fn the_scale_study_measures_a_flat_per_event_cost_for_hierarchical_routing() {
     let mut h = Vec::new();
     let mut f = Vec::new();
     for n in [10, 100, 300] {
-        let a = mesh::scale::run(&spec, n, Routing::Hierarchical, 1).expect("runs");
-        let b = mesh::scale::run(&spec, n, Routing::Flat, 1).expect("runs");
+        let started = std::time::Instant::now();
+        let clock = move || started.elapsed().as_secs_f64();
+        let a = mesh::scale::run(&spec, n, Routing::Hierarchical, 1, &clock).expect("runs");
+        let b = mesh::scale::run(&spec, n, Routing::Flat, 1, &clock).expect("runs");
         assert_eq!(a.missions, a.sectors, "{a:?}");
         assert_eq!(b.missions, b.sectors, "{b:?}");
         h.push((n as f64, a.messages_per_event));

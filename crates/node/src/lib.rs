@@ -85,7 +85,7 @@ fn oversized(text: &str) -> Option<String> {
 const OVERSIZED: &str = "more than a node takes";
 
 fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
+    hex::encode(b)
 }
 
 /// An input line as its store recorded it.

@@ -286,17 +286,14 @@ fn head_message(store_key: &[u8; 32], seq: u64, head: &[u8; 32]) -> Vec<u8> {
 }
 
 fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
+    hex::encode(b)
 }
 
+/// Exactly `2 N` hex digits (the `hex` crate: `u8::from_str_radix`, used here before,
+/// also took a sign, so "+f" read as 0x0f and one key had several spellings).
 fn unhex<const N: usize>(s: &str) -> Option<[u8; N]> {
-    if s.len() != 2 * N {
-        return None;
-    }
     let mut out = [0u8; N];
-    for (i, b) in out.iter_mut().enumerate() {
-        *b = u8::from_str_radix(s.get(2 * i..2 * i + 2)?, 16).ok()?;
-    }
+    hex::decode_to_slice(s, &mut out).ok()?;
     Some(out)
 }
 

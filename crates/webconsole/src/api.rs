@@ -114,7 +114,7 @@ fn fail(code: u16, why: impl Into<String>) -> Fail {
 fn random_hex() -> Result<String, Fail> {
     let mut b = [0u8; 32];
     getrandom::getrandom(&mut b).map_err(|_| fail(500, "no randomness"))?;
-    Ok(b.iter().map(|x| format!("{x:02x}")).collect())
+    Ok(hex::encode(b))
 }
 
 fn cookie(headers: &HeaderMap) -> Option<String> {

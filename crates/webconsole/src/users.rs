@@ -125,10 +125,7 @@ pub fn write_private(path: &Path, text: &str) -> Result<(), UsersError> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = path.with_file_name(format!(
-        ".{name}.{}.tmp",
-        b.iter().map(|x| format!("{x:02x}")).collect::<String>()
-    ));
+    let tmp = path.with_file_name(format!(".{name}.{}.tmp", hex::encode(b)));
     let mut o = std::fs::OpenOptions::new();
     o.write(true).create_new(true);
     #[cfg(unix)]
@@ -159,7 +156,7 @@ impl Users {
         }
         let mut b = [0u8; 24];
         getrandom::getrandom(&mut b).map_err(|e| UsersError::Hash(e.to_string()))?;
-        u.dummy = hash(&b.iter().map(|x| format!("{x:02x}")).collect::<String>())?;
+        u.dummy = hash(&hex::encode(b))?;
         Ok(u)
     }
 

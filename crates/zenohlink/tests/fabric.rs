@@ -13,8 +13,9 @@ fn on_zenoh_the_deployment_forms_the_same_missions_with_the_same_messages_per_ev
         let ep = zenohlink::loopback_endpoint().expect("a free port");
         let fabric =
             Fabric::open(&ep, mesh::scale::nodes_for(vehicles)).expect("router and sessions");
-        let z = mesh::scale::run_on(fabric, &spec, vehicles, routing, 2, &|| 0.0).expect("runs");
-        let local = mesh::scale::run(&spec, vehicles, routing, 2).expect("runs");
+        let z = mesh::scale::run_on(fabric, &spec, vehicles, routing, 2, &|| 0.0, &|| 0.0)
+            .expect("runs");
+        let local = mesh::scale::run(&spec, vehicles, routing, 2, &|| 0.0).expect("runs");
         assert_eq!((z.missions, z.tasks), (6, 18), "{routing:?}: {z:?}");
         assert_eq!((z.missions, z.tasks), (local.missions, local.tasks));
         assert!(
