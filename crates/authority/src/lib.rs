@@ -1413,4 +1413,38 @@ mod tests {
             assert_eq!(super::unhex::<2>(bad), None, "{bad:?}");
         }
     }
+
+    /// The calendar is the `time` crate's: impossible dates, offsets, leap seconds and more
+    /// than microseconds are refused; what is read prints back as it was written.
+    #[test]
+    fn utc_text_is_read_by_the_calendar_and_prints_back() {
+        use super::Utc;
+        for good in [
+            "2027-03-14T09:00:00Z",
+            "2028-02-29T23:59:59.5Z",
+            "1970-01-01T00:00:00Z",
+            "9999-12-31T23:59:59Z",
+            "2026-12-24T01:02:03.000001Z",
+        ] {
+            let t = Utc::parse(good).unwrap_or_else(|e| panic!("{e}"));
+            let back = t.to_string();
+            let again = Utc::parse(&back).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(again, t, "{good} → {back}");
+        }
+        assert_eq!(Utc::parse("2028-02-29T23:59:59.5Z").map(|t| t.to_string()), Ok("2028-02-29T23:59:59.500000Z".into()));
+        assert_eq!(Utc::END.to_string(), "9999-12-31T23:59:59Z");
+        for bad in [
+            "2027-02-31T09:00:00Z",
+            "2027-02-29T09:00:00Z",
+            "2027-03-14T09:00:00+01:00",
+            "2027-03-14T09:00:00z",
+            "2027-03-14T23:59:60Z",
+            "2027-03-14T09:00:00.1234567Z",
+            "1969-12-31T23:59:59Z",
+            "27-03-14T09:00:00Z",
+            "2027-03-14 09:00:00Z",
+        ] {
+            assert!(Utc::parse(bad).is_err(), "{bad}");
+        }
+    }
 }

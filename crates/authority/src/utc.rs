@@ -14,91 +14,31 @@ use tbcspn::Time;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
 pub struct Utc(pub i64);
 
-/// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's `days_from_civil`).
-fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
-}
-
-/// The date of a day count since 1970-01-01 (`civil_from_days`).
-fn civil_from_days(z: i64) -> (i64, i64, i64) {
-    let z = z + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    (
-        if m <= 2 {
-            yoe + era * 400 + 1
-        } else {
-            yoe + era * 400
-        },
-        m,
-        d,
-    )
-}
-
-const US_PER_DAY: i64 = 86_400_000_000;
 
 impl Utc {
     /// The last instant the text form can say (9999-12-31T23:59:59Z): "no end".
     pub const END: Utc = Utc(253_402_300_799_000_000);
 
     /// Parses `YYYY-MM-DDTHH:MM:SS[.ffffff]Z` (UTC only: an offset would make the same text
-    /// mean different instants to different readers).
+    /// mean different instants to different readers). The calendar is the `time` crate's
+    /// RFC 3339 reader, so 2027-02-31 is refused rather than read as March 3; on top of it, a
+    /// year from 1970, at most microseconds, and no leap second (the engine's clock has none).
     pub fn parse(text: &str) -> Result<Utc, String> {
         let bad = || format!("{text:?} is not a UTC time like 2027-03-14T09:00:00Z");
-        let s = text.strip_suffix('Z').ok_or_else(bad)?;
-        let (date, time) = s.split_once('T').ok_or_else(bad)?;
-        let num = |p: &str, lo: i64, hi: i64| -> Result<i64, String> {
-            if p.is_empty() || !p.bytes().all(|b| b.is_ascii_digit()) {
-                return Err(bad());
-            }
-            let v: i64 = p.parse().map_err(|_| bad())?;
-            if (lo..=hi).contains(&v) {
-                Ok(v)
-            } else {
-                Err(bad())
-            }
-        };
-        let mut d = date.split('-');
-        let (y, m, day) = match (d.next(), d.next(), d.next(), d.next()) {
-            (Some(y), Some(m), Some(dd), None) if y.len() == 4 && m.len() == 2 && dd.len() == 2 => {
-                (num(y, 1970, 9999)?, num(m, 1, 12)?, num(dd, 1, 31)?)
-            }
-            _ => return Err(bad()),
-        };
-        let (hms, frac) = time.split_once('.').unwrap_or((time, ""));
-        let mut t = hms.split(':');
-        let (hh, mm, ss) = match (t.next(), t.next(), t.next(), t.next()) {
-            (Some(h), Some(m), Some(s), None) if h.len() == 2 && m.len() == 2 && s.len() == 2 => {
-                (num(h, 0, 23)?, num(m, 0, 59)?, num(s, 0, 59)?)
-            }
-            _ => return Err(bad()),
-        };
-        let us = if frac.is_empty() {
-            0
-        } else if frac.len() <= 6 {
-            num(frac, 0, 999_999)? * 10_i64.pow(6 - frac.len() as u32)
-        } else {
-            return Err(bad());
-        };
-        let days = days_from_civil(y, m, day);
-        // 2027-02-31 would silently become March 3: refuse a date that does not round-trip.
-        if civil_from_days(days) != (y, m, day) {
+        let body = text.strip_suffix('Z').ok_or_else(bad)?;
+        let (date, clock) = body.split_once('T').ok_or_else(bad)?;
+        let frac = clock.split_once('.').map_or("", |(_, f)| f);
+        if date.len() != 10 || frac.len() > 6 || clock.get(6..8) == Some("60") {
             return Err(bad());
         }
-        Ok(Utc(days * US_PER_DAY
-            + ((hh * 60 + mm) * 60 + ss) * 1_000_000
-            + us))
+        let t = time::OffsetDateTime::parse(text, &time::format_description::well_known::Rfc3339)
+            .map_err(|_| bad())?;
+        if t.year() < 1970 {
+            return Err(bad());
+        }
+        i64::try_from(t.unix_timestamp_nanos() / 1000)
+            .map(Utc)
+            .map_err(|_| bad())
     }
 
     pub fn plus_secs(self, s: f64) -> Utc {
@@ -108,20 +48,20 @@ impl Utc {
 
 impl fmt::Display for Utc {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let days = self.0.div_euclid(US_PER_DAY);
-        let rem = self.0.rem_euclid(US_PER_DAY);
-        let (y, m, d) = civil_from_days(days);
-        let secs = rem / 1_000_000;
-        let us = rem % 1_000_000;
+        let t = time::OffsetDateTime::from_unix_timestamp_nanos(i128::from(self.0) * 1000)
+            .map_err(|_| fmt::Error)?;
         write!(
             f,
-            "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}",
-            secs / 3600,
-            secs / 60 % 60,
-            secs % 60
+            "{:04}-{:02}-{:02}T{:02}:{:02}:{:02}",
+            t.year(),
+            u8::from(t.month()),
+            t.day(),
+            t.hour(),
+            t.minute(),
+            t.second()
         )?;
-        if us != 0 {
-            write!(f, ".{us:06}")?;
+        if t.microsecond() != 0 {
+            write!(f, ".{:06}", t.microsecond())?;
         }
         f.write_str("Z")
     }

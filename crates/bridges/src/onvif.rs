@@ -64,36 +64,16 @@ impl fmt::Display for OnvifError {
 
 impl std::error::Error for OnvifError {}
 
-/// `YYYY-MM-DDThh:mm:ss[.fff]Z` to seconds since the Unix epoch.
+/// `YYYY-MM-DDThh:mm:ss[.fff]Z` (or `+00:00`) to seconds since the Unix epoch. The calendar
+/// is the `time` crate's RFC 3339 reader: 2024-02-31 is refused, not read as March 2.
 pub fn utc_seconds(s: &str) -> Option<f64> {
-    let s = s.strip_suffix('Z').or_else(|| s.strip_suffix("+00:00"))?;
-    let (date, time) = s.split_once('T')?;
-    let mut d = date.splitn(3, '-').map(|x| x.parse::<i64>().ok());
-    let (y, m, day) = (d.next()??, d.next()??, d.next()??);
-    let mut t = time.splitn(3, ':');
-    let (hh, mm) = (
-        t.next()?.parse::<i64>().ok()?,
-        t.next()?.parse::<i64>().ok()?,
-    );
-    let ss: f64 = t.next()?.parse().ok()?;
+    s.strip_suffix('Z').or_else(|| s.strip_suffix("+00:00"))?;
+    let t = time::OffsetDateTime::parse(s, &time::format_description::well_known::Rfc3339).ok()?;
     // xs:dateTime allows any year; a camera's clock does not: four digits, or it is wrong.
-    if !(1..=9999).contains(&y)
-        || !(1..=12).contains(&m)
-        || !(1..=31).contains(&day)
-        || !(0..=23).contains(&hh)
-        || !(0..=59).contains(&mm)
-        || !(0.0..61.0).contains(&ss)
-    {
+    if !(1..=9999).contains(&t.year()) {
         return None;
     }
-    // Days from the civil date (Howard Hinnant's algorithm).
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + day - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    let days = era * 146_097 + doe - 719_468;
-    Some((days * 86_400 + hh * 3600 + mm * 60) as f64 + ss)
+    Some(t.unix_timestamp_nanos() as f64 / 1e9)
 }
 
 fn attr(e: &BytesStart<'_>, name: &str) -> Option<String> {
@@ -289,23 +269,19 @@ pub fn observation(d: &Detection, pose: &CameraPose, camera: &str) -> EoReport {
 /// Seconds since the Unix epoch as `YYYY-MM-DDThh:mm:ss.fffZ` (milliseconds, as cameras send).
 pub fn utc_string(t: f64) -> String {
     let ms = (t * 1000.0).round() as i64;
-    let (secs, ms) = (ms.div_euclid(1000), ms.rem_euclid(1000));
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    // Civil from days (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
+    let Ok(d) = time::OffsetDateTime::from_unix_timestamp_nanos(i128::from(ms) * 1_000_000) else {
+        // Beyond the calendar (±9999 years): no camera says that; the epoch stands in.
+        return "1970-01-01T00:00:00.000Z".into();
+    };
     format!(
-        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{ms:03}Z",
-        rem / 3600,
-        (rem % 3600) / 60,
-        rem % 60
+        "{:04}-{:02}-{:02}T{:02}:{:02}:{:02}.{:03}Z",
+        d.year(),
+        u8::from(d.month()),
+        d.day(),
+        d.hour(),
+        d.minute(),
+        d.second(),
+        d.millisecond()
     )
 }
 

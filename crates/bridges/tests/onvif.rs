@@ -86,6 +86,16 @@ fn prefixes_do_not_matter_namespaces_do_and_bad_documents_are_typed() {
     // Found by the fuzzer: an absurd year overflowed the day count. It is refused now.
     assert_eq!(utc_seconds("20244444444444446-12-13T02:30:00.250Z"), None);
     assert_eq!(utc_seconds("2026-12-13T-1:30:00Z"), None);
+    // The calendar is the `time` crate's: a date that does not exist is refused (the
+    // hand-rolled reader before it read 2024-02-31 as March 2).
+    assert_eq!(utc_seconds("2024-02-31T00:00:00Z"), None);
+    assert_eq!(utc_seconds("2023-02-29T00:00:00Z"), None);
+    assert_eq!(utc_seconds("2024-02-29T00:00:00+00:00"), Some(1_709_164_800.0));
+    assert_eq!(utc_seconds("2024-02-29T00:00:00+01:00"), None, "UTC only");
+    assert_eq!(
+        bridges::onvif::utc_string(1_709_164_800.25),
+        "2024-02-29T00:00:00.250Z"
+    );
     assert!(matches!(
         parse("<tt:MetadataStream xmlns:tt=\"http://www.onvif.org/ver10/schema\"><tt:Frame"),
         Err(OnvifError::Xml { .. })
