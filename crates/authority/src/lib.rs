@@ -1431,7 +1431,10 @@ mod tests {
             let again = Utc::parse(&back).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(again, t, "{good} → {back}");
         }
-        assert_eq!(Utc::parse("2028-02-29T23:59:59.5Z").map(|t| t.to_string()), Ok("2028-02-29T23:59:59.500000Z".into()));
+        assert_eq!(
+            Utc::parse("2028-02-29T23:59:59.5Z").map(|t| t.to_string()),
+            Ok("2028-02-29T23:59:59.500000Z".into())
+        );
         assert_eq!(Utc::END.to_string(), "9999-12-31T23:59:59Z");
         for bad in [
             "2027-02-31T09:00:00Z",

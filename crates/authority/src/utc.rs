@@ -14,7 +14,6 @@ use tbcspn::Time;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
 pub struct Utc(pub i64);
 
-
 impl Utc {
     /// The last instant the text form can say (9999-12-31T23:59:59Z): "no end".
     pub const END: Utc = Utc(253_402_300_799_000_000);

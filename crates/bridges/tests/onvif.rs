@@ -90,7 +90,10 @@ fn prefixes_do_not_matter_namespaces_do_and_bad_documents_are_typed() {
     // hand-rolled reader before it read 2024-02-31 as March 2).
     assert_eq!(utc_seconds("2024-02-31T00:00:00Z"), None);
     assert_eq!(utc_seconds("2023-02-29T00:00:00Z"), None);
-    assert_eq!(utc_seconds("2024-02-29T00:00:00+00:00"), Some(1_709_164_800.0));
+    assert_eq!(
+        utc_seconds("2024-02-29T00:00:00+00:00"),
+        Some(1_709_164_800.0)
+    );
     assert_eq!(utc_seconds("2024-02-29T00:00:00+01:00"), None, "UTC only");
     assert_eq!(
         bridges::onvif::utc_string(1_709_164_800.25),

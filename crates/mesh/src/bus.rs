@@ -22,6 +22,8 @@ pub struct BusStats {
     pub messages: u64,
     /// Bytes delivered (payload and key).
     pub bytes: u64,
+    /// Deliveries a full queue refused (a middleware's bounded queue): counted, never silent.
+    pub dropped: u64,
 }
 
 pub trait Bus {

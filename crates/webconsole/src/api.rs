@@ -507,8 +507,11 @@ async fn ask(
         .cmds
         .lock()
         .map_err(|_| fail(500, "node"))?
-        .send(cmd(tx))
-        .map_err(|_| fail(503, "the node has stopped"))?;
+        .try_send(cmd(tx))
+        .map_err(|e| match e {
+            std::sync::mpsc::TrySendError::Full(_) => fail(503, "the node is busy: try again"),
+            std::sync::mpsc::TrySendError::Disconnected(_) => fail(503, "the node has stopped"),
+        })?;
     rx.await
         .map_err(|_| fail(503, "the node has stopped"))?
         .map_err(|(c, w)| fail(c, w))

@@ -92,7 +92,9 @@ pub struct Shared {
     /// Every engine event so far, appended at each change, never rebuilt.
     pub events: RwLock<Vec<Row>>,
     pub changed: tokio::sync::broadcast::Sender<u64>,
-    pub cmds: std::sync::Mutex<mpsc::Sender<Cmd>>,
+    /// Requests to the node thread, bounded ([`CMDS_MAX`]): a flood of requests is refused
+    /// with 503, never queued without end.
+    pub cmds: std::sync::Mutex<mpsc::SyncSender<Cmd>>,
     /// Set when the console replays a recorded store (read-only).
     pub replay: Option<Arc<crate::replay::Replay>>,
 }
@@ -124,6 +126,10 @@ const HISTORY_MAX: usize = 200;
 pub(crate) const MISSIONS_MAX: usize = 50;
 const DECISIONS_MAX: usize = 200;
 const ALERTS_MAX: usize = 200;
+/// Requests waiting for the node thread at most (each HTTP request holds at most one).
+pub const CMDS_MAX: usize = 256;
+/// The node's own failures kept for the console (the latest; each is also on stderr).
+const STORE_FAULTS_MAX: usize = 50;
 
 const POLICY: &str = include_str!("../../../policies/coastal.toml");
 const FLEET: &str = include_str!("../../../vehicles/fleet.toml");
@@ -254,6 +260,8 @@ struct Live {
     /// Commands already handed to the simulated executors, and what their boards did.
     executed: BTreeSet<u64>,
     alerts: Vec<Value>,
+    /// What the node could not do (a store that refused a write): shown, never swallowed.
+    store_faults: Vec<String>,
     /// The mission type operators decide on: the policy's delegated mission class.
     mission_type: String,
     picture: Picture,
@@ -277,7 +285,7 @@ struct Live {
 /// Starts the node thread. Errors (a store that cannot be opened, a key that cannot be read)
 /// are returned before anything is served.
 pub fn start(cfg: LiveConfig) -> Result<Arc<Shared>, String> {
-    let (tx, rx) = mpsc::channel();
+    let (tx, rx) = mpsc::sync_channel(CMDS_MAX);
     let (changed, _) = tokio::sync::broadcast::channel(64);
     let shared = Arc::new(Shared {
         snapshot: RwLock::new(Snapshot::default()),
@@ -399,6 +407,7 @@ impl Live {
             faults: cfg.faults,
             executed: BTreeSet::new(),
             alerts: Vec::new(),
+            store_faults: Vec::new(),
             mission_type,
             picture: Picture::default(),
             history: BTreeMap::new(),
@@ -444,10 +453,11 @@ impl Live {
             self.telemetry.insert(r.vehicle.clone(), (at, r));
         }
         for e in &safety {
-            let _ = self.node.record_world(
+            let recorded = self.node.record_world(
                 node::World::Safety,
                 &serde_json::to_value(e).unwrap_or(Value::Null),
             );
+            self.say(recorded, "record a safety board's intervention");
             self.alerts.push(picture::alert(e));
         }
         let excess = self.alerts.len().saturating_sub(ALERTS_MAX);
@@ -482,8 +492,21 @@ impl Live {
         if let Some(p) = self.paused.as_mut() {
             *p = p.max(at);
         }
-        let _ = self.node.feed(&line);
+        let fed = self.node.feed(&line).map(|_| ());
+        self.say(fed, "feed a report");
         true
+    }
+
+    /// A failure of the node itself (its store refused a write, a recovery failed): on stderr
+    /// and in the console's state, so an operator sees that the record is not being kept.
+    fn say(&mut self, r: Result<(), node::NodeError>, doing: &str) {
+        if let Err(e) = r {
+            let line = format!("{:.1} s: could not {doing}: {e}", self.now());
+            eprintln!("gswarm serve: {line}");
+            self.store_faults.push(line);
+            let excess = self.store_faults.len().saturating_sub(STORE_FAULTS_MAX);
+            self.store_faults.drain(..excess);
+        }
     }
 
     fn run(&mut self, rx: mpsc::Receiver<Cmd>, shared: &Shared) {
@@ -504,12 +527,14 @@ impl Live {
             if now >= self.next_expiry {
                 if let Some(at) = Time::from_secs_f64(now).filter(|t| *t > self.node.engine().now())
                 {
-                    let _ = self.node.feed(&netspec::advance_line(at));
+                    let fed = self.node.feed(&netspec::advance_line(at)).map(|_| ());
+                    self.say(fed, "advance the engine");
                 }
             }
             if self.node.record().events().len() > before {
                 // A console's feed is slow: each round is one commit, before it is shown.
-                let _ = self.node.flush();
+                let flushed = self.node.flush();
+                self.say(flushed, "commit to the store");
                 self.publish(shared);
             } else if now < self.moving_until + 1.0 && now >= self.published_at + 1.0 {
                 // Vehicles move: the picture follows them, the record does not change.
@@ -568,7 +593,8 @@ impl Live {
                     Control::Step => {
                         self.paused.get_or_insert(now);
                         if self.feed_next() {
-                            let _ = self.node.flush();
+                            let flushed = self.node.flush();
+                            self.say(flushed, "commit to the store");
                         }
                     }
                 }
@@ -905,10 +931,11 @@ impl Live {
         self.picture.update(events, &rank);
         self.read = events.len();
         for d in unanswered {
-            let _ = self.node.record_world(
+            let recorded = self.node.record_world(
                 node::World::Agent,
                 &json!({"agent": "console", "act": "not_answered", "decision": d}),
             );
+            self.say(recorded, "record an unanswered decision");
             self.push_decision(d);
         }
         if let Ok(mut all) = shared.events.write() {
@@ -931,7 +958,8 @@ impl Live {
         self.absorb(shared);
         // What the console recorded beside the net (board interventions, unanswered
         // decisions) is durable before it is shown.
-        let _ = self.node.flush();
+        let flushed = self.node.flush();
+        self.say(flushed, "commit to the store");
         self.next_expiry = self.earliest_expiry();
         self.version += 1;
         let snap = self.snapshot();
@@ -1058,6 +1086,7 @@ impl Live {
             "events": record.events().len(),
             "awaiting": queue.len(), "missions": missions.len(),
             "alerts": self.alerts.len(), "tracks": tracks_total,
+            "store_faults": self.store_faults,
             "next_report": self.script.get(self.next).map(|l| l.0),
         });
         Snapshot {

@@ -132,7 +132,7 @@ pub fn start(db: &Path) -> Result<Arc<Shared>, String> {
         alerts: Vec::new(),
         decisions: Vec::new(),
     };
-    let (tx, rx) = mpsc::channel::<Cmd>();
+    let (tx, rx) = mpsc::sync_channel::<Cmd>(live::CMDS_MAX);
     let (changed, _) = tokio::sync::broadcast::channel(4);
     let shared = Arc::new(Shared {
         snapshot: RwLock::new(snapshot),

@@ -16,6 +16,9 @@ use std::collections::VecDeque;
 use std::sync::mpsc;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+/// Probe arrivals queued at most while the fabric settles.
+const PROBES_MAX: usize = 4096;
 use zenoh::Wait;
 
 pub struct Fabric {
@@ -23,7 +26,7 @@ pub struct Fabric {
     sessions: Vec<zenoh::Session>,
     subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     subscriptions: Vec<(NodeId, String)>,
-    tx: mpsc::Sender<(NodeId, Delivery)>,
+    tx: mpsc::SyncSender<(NodeId, Delivery)>,
     rx: mpsc::Receiver<(NodeId, Delivery)>,
     inbox: Vec<VecDeque<Delivery>>,
     woken: Vec<NodeId>,
@@ -74,7 +77,8 @@ impl Fabric {
                     .map_err(|e| LinkError::Open(format!("node {i} of {nodes}: {e}")))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let (tx, rx) = mpsc::channel();
+        // Bounded: a copy the full queue refuses never arrives, and the fabric counts it lost.
+        let (tx, rx) = mpsc::sync_channel(crate::DELIVERIES_MAX);
         Ok(Fabric {
             _router: router,
             sessions,
@@ -98,14 +102,15 @@ impl Fabric {
     /// probe subscription last and the fabric publishes to it until it arrives (a session's
     /// declarations reach the router in order).
     pub fn settle_subscriptions(&mut self, timeout: Duration) -> Result<(), LinkError> {
-        let (ptx, prx) = mpsc::channel::<NodeId>();
+        // Probes repeat until heard: one that a full queue refuses is sent again.
+        let (ptx, prx) = mpsc::sync_channel::<NodeId>(PROBES_MAX);
         let mut probes = Vec::new();
         for (n, s) in self.sessions.iter().enumerate() {
             let ptx = ptx.clone();
             let sub = s
                 .declare_subscriber(format!("gswarm-probe/{n}"))
                 .callback(move |_| {
-                    let _ = ptx.send(n);
+                    let _ = ptx.try_send(n);
                 })
                 .wait()
                 .map_err(|e| LinkError::Open(e.to_string()))?;
@@ -167,7 +172,7 @@ impl Bus for Fabric {
             .callback(move |sample| {
                 let key: Arc<str> = Arc::from(sample.key_expr().as_str());
                 let bytes: Arc<[u8]> = Arc::from(sample.payload().to_bytes().as_ref());
-                let _ = tx.send((node, (key, bytes)));
+                let _ = tx.try_send((node, (key, bytes)));
             })
             .wait();
         if let Ok(sub) = sub {

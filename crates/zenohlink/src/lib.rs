@@ -11,8 +11,13 @@
 pub mod fabric;
 
 use mesh::bus::{Bus, BusStats, Delivery, NodeId};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::sync::Arc;
+
+/// Deliveries a bus holds for its node at most before it drops (and counts) them: far above
+/// what a node's loop leaves unread between two waits.
+pub const DELIVERIES_MAX: usize = 65_536;
 use zenoh::Wait;
 
 #[derive(Debug)]
@@ -87,7 +92,9 @@ pub struct ZenohBus {
     session: zenoh::Session,
     node: NodeId,
     rx: mpsc::Receiver<Delivery>,
-    tx: mpsc::Sender<Delivery>,
+    tx: mpsc::SyncSender<Delivery>,
+    /// Deliveries the full queue refused, counted by the middleware's callback threads.
+    dropped: Arc<AtomicU64>,
     pending: Vec<Delivery>,
     subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     stats: BusStats,
@@ -106,12 +113,13 @@ impl ZenohBus {
         let session = zenoh::open(config(join)?)
             .wait()
             .map_err(|e| LinkError::Open(e.to_string()))?;
-        let (tx, rx) = mpsc::channel();
+        let (tx, rx) = mpsc::sync_channel(DELIVERIES_MAX);
         Ok(ZenohBus {
             session,
             node,
             rx,
             tx,
+            dropped: Arc::new(AtomicU64::new(0)),
             pending: Vec::new(),
             subscribers: Vec::new(),
             stats: BusStats::default(),
@@ -135,14 +143,17 @@ impl ZenohBus {
 
 impl Bus for ZenohBus {
     fn subscribe(&mut self, _node: NodeId, expr: &str) {
-        let tx = self.tx.clone();
+        let (tx, dropped) = (self.tx.clone(), self.dropped.clone());
         let sub = self
             .session
             .declare_subscriber(expr.to_string())
             .callback(move |sample| {
                 let key: Arc<str> = Arc::from(sample.key_expr().as_str());
                 let bytes: Arc<[u8]> = Arc::from(sample.payload().to_bytes().as_ref());
-                let _ = tx.send((key, bytes));
+                // Never block the middleware's thread: a full queue drops, and says so.
+                if tx.try_send((key, bytes)).is_err() {
+                    dropped.fetch_add(1, Ordering::Relaxed);
+                }
             })
             .wait();
         if let Ok(s) = sub {
@@ -169,6 +180,7 @@ impl Bus for ZenohBus {
         let mut out = std::mem::take(&mut self.pending);
         out.extend(self.rx.try_iter());
         self.stats.messages += out.len() as u64;
+        self.stats.dropped = self.dropped.load(Ordering::Relaxed);
         out
     }
 
