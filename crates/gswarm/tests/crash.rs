@@ -144,16 +144,13 @@ fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_
             .expect("node starts")
     };
     // A seeded sequence of kill delays.
-    let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+    let mut rng = testkit::XorShift::new(0x2545_F491_4F6C_DD1D);
     let mut seen: Vec<String> = Vec::new();
     // Restarts that found a mission between its two phases (formed, or dispatched but not
     // acknowledged) and completed it.
     let mut recovered_phase_two = 0;
     for round in 0..20 {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        let after = std::time::Duration::from_millis(15 + x % 60);
+        let after = std::time::Duration::from_millis(15 + rng.below(60));
         let mut child = node("1");
         std::thread::sleep(after);
         let _ = child.kill();
@@ -340,13 +337,10 @@ fn killed_during_start_up_replay_the_node_resumes_and_dispatches_once() {
         line.contains("30 inputs") || line.contains("150 inputs"),
         "{line}"
     );
-    let mut x: u64 = 0x5851_F42D_4C95_7F2D;
+    let mut rng = testkit::XorShift::new(0x5851_F42D_4C95_7F2D);
     let mut during = 0;
     for round in 0..20 {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        let after = startup.mul_f64((x % 1000) as f64 / 1000.0);
+        let after = startup.mul_f64(rng.below(1000) as f64 / 1000.0);
         let mut child = node(&events).spawn().expect("spawns");
         std::thread::sleep(after);
         let _ = child.kill();

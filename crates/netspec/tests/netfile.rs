@@ -120,29 +120,13 @@ fn the_shipped_coastal_net_is_valid() {
 fn mutated_net_files_never_panic() {
     let base = include_str!("../../../nets/coastal.toml");
     let bytes = base.as_bytes();
-    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
-    let mut next = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x
-    };
+    let mut rng = testkit::XorShift::new(0x9E37_79B9_7F4A_7C15);
     let junk = [
         b'"', b'[', b']', b'{', b'=', b'(', b')', b'.', b'\n', b'&', b'!', b'x', b'0',
     ];
     let mut errors = 0;
     for _ in 0..300 {
-        let mut m = bytes.to_vec();
-        for _ in 0..1 + next() % 4 {
-            let at = (next() as usize) % m.len();
-            match next() % 3 {
-                0 => {
-                    m.remove(at);
-                }
-                1 => m.insert(at, junk[(next() as usize) % junk.len()]),
-                _ => m[at] = junk[(next() as usize) % junk.len()],
-            }
-        }
+        let m = testkit::mutate(bytes, &junk, 4, &mut rng);
         let text = String::from_utf8_lossy(&m);
         if parse_net("fuzz.toml", &text).is_err() {
             errors += 1;

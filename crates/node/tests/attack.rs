@@ -12,20 +12,13 @@ fn seeded_attacks_on_a_store_never_panic_and_never_pass_altered() {
     let seed = dir.join("seed.db");
     let entries = node::attack::seed_store(&seed).expect("seed store");
     let work = dir.join("work.db");
-    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    let mut rng = testkit::XorShift::new(0x9e37_79b9_7f4a_7c15);
     let (mut verified, mut replayed, mut explained, mut moves) = (0, 0, 0, 0);
     let cases = 400;
     for case in 0..cases {
         node::attack::copy_store(&seed, &work).expect("copy");
         let len = 4 + (case % 40);
-        let data: Vec<u8> = (0..len)
-            .map(|_| {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                x as u8
-            })
-            .collect();
+        let data: Vec<u8> = (0..len).map(|_| rng.next_u64() as u8).collect();
         let out = node::attack::attack(&work, &entries, &data)
             .unwrap_or_else(|f| panic!("case {case} ({data:?}): {}", f.0));
         verified += usize::from(out.verified);

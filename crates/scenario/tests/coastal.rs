@@ -255,28 +255,12 @@ fn mutated_input_files_never_panic_and_every_bad_line_is_reported() {
         .inputs
         .as_bytes()
         .to_vec();
-    let mut x: u64 = 0x2545_F491_4F6C_DD1D;
-    let mut next = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x
-    };
+    let mut rng = testkit::XorShift::new(0x2545_F491_4F6C_DD1D);
     let junk = [
         b'"', b'{', b'}', b'[', b':', b',', b'-', b'9', b'e', b'\n', b'x', 0xff,
     ];
     for _ in 0..150 {
-        let mut m = base.clone();
-        for _ in 0..1 + next() % 6 {
-            let at = (next() as usize) % m.len();
-            match next() % 3 {
-                0 => {
-                    m.remove(at);
-                }
-                1 => m.insert(at, junk[(next() as usize) % junk.len()]),
-                _ => m[at] = junk[(next() as usize) % junk.len()],
-            }
-        }
+        let m = testkit::mutate(&base, &junk, 6, &mut rng);
         let text = String::from_utf8_lossy(&m);
         let out = run(&spec, &text, Config::default()).expect("the net itself is fine");
         let rejected = out

@@ -185,13 +185,8 @@ proptest! {
 fn the_random_net_really_fires_both_transitions_and_meets_its_inhibitor() {
     // A guard for the property above: its net and inputs do exercise joins, pairs and the
     // windowed inhibitor, so the checks are not vacuous.
-    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
-    let mut next = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        x
-    };
+    let mut rng = testkit::XorShift::new(0x9E37_79B9_7F4A_7C15);
+    let mut next = move || rng.next_u64();
     let seq: Vec<Input> = (0..2000)
         .map(|_| Input {
             dt_ms: (next() % 400) as u32,

@@ -9,25 +9,10 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 use ugvlink::{Time, UgvLink};
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use testkit::root;
 
 fn python() -> PathBuf {
-    let py = root().join(".interop/venv/bin/python");
-    let ok = py.exists()
-        && Command::new(&py)
-            .args(["-c", "import cyclonedds"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if !ok {
-        assert!(Command::new("bash")
-            .arg(root().join("scripts/setup-interop"))
-            .status()
-            .expect("setup")
-            .success());
-    }
-    py
+    testkit::python("import cyclonedds")
 }
 
 #[test]

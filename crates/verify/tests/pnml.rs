@@ -5,27 +5,10 @@ use std::collections::BTreeSet;
 use std::path::PathBuf;
 use std::process::Command;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use testkit::root;
 
 fn python() -> PathBuf {
-    let py = root().join(".interop/venv/bin/python");
-    // Output captured: pm4py prints a 13-line licence banner on stderr when imported from
-    // `python -c`, which would land in every test run's output (issue 24).
-    let ready = py.exists()
-        && Command::new(&py)
-            .args(["-c", "import pm4py"])
-            .output()
-            .is_ok_and(|o| o.status.success());
-    if !ready {
-        let ok = Command::new("bash")
-            .arg(root().join("scripts/setup-interop"))
-            .status()
-            .expect("setup runs");
-        assert!(ok.success(), "scripts/setup-interop failed");
-    }
-    py
+    testkit::python("import pm4py")
 }
 
 #[test]

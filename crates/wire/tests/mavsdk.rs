@@ -15,18 +15,11 @@ use std::path::PathBuf;
 use std::process::{Child, ChildStdout, Command, Stdio};
 use tbcspn::Position;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use testkit::root;
 
-/// The interop venv's Python, with MAVSDK installed (the setup is idempotent).
+/// The interop venv's Python, with MAVSDK installed.
 fn python() -> PathBuf {
-    let ok = Command::new("bash")
-        .arg(root().join("scripts/setup-interop"))
-        .status()
-        .expect("setup runs");
-    assert!(ok.success(), "scripts/setup-interop failed");
-    root().join(".interop/venv/bin/python")
+    testkit::python("import mavsdk")
 }
 
 fn free_port() -> u16 {

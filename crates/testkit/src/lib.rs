@@ -1,0 +1,103 @@
+//! What the workspace's tests share, once: the workspace root, the interop venv's Python
+//! (installed by `scripts/setup-interop` on first use), a script runner whose failure shows
+//! the peer's own stderr, and the seeded xorshift stream and byte mutator of the small
+//! fuzz-style tests. It owns no behaviour of the system and must not depend on any crate of
+//! ours, so that any crate's tests, the engine's included, may use it.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The interop venv's Python, once `imports` (e.g. `"import asterix, pymavlink"`) succeed in
+/// it; runs `scripts/setup-interop` (idempotent, serialised by its own lock) when they do not.
+/// The probe's output is captured: pm4py prints a licence banner when imported from `-c`.
+pub fn python(imports: &str) -> PathBuf {
+    let py = root().join(".interop/venv/bin/python");
+    let ready = py.exists()
+        && Command::new(&py)
+            .args(["-c", imports])
+            .output()
+            .is_ok_and(|o| o.status.success());
+    if !ready {
+        let ok = Command::new("bash")
+            .arg(root().join("scripts/setup-interop"))
+            .status()
+            .expect("setup runs");
+        assert!(
+            ok.success(),
+            "scripts/setup-interop failed: the interop peers are not installed"
+        );
+    }
+    py
+}
+
+/// Runs `scripts/interop/<script>` with `args` under the interop Python (with `imports`
+/// ready) and returns its stdout; a failing peer fails the test with its own stderr.
+pub fn run_script(imports: &str, script: &str, args: &[&str]) -> Vec<u8> {
+    let out = Command::new(python(imports))
+        .arg(root().join("scripts/interop").join(script))
+        .args(args)
+        .output()
+        .expect("python runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+}
+
+/// A seeded xorshift64 stream (Marsaglia 2003): the same seed, the same sequence, so a
+/// failing case is found again by its round.
+#[derive(Clone, Debug)]
+pub struct XorShift(u64);
+
+impl XorShift {
+    /// A stream from `seed` (0 would stay 0, so it is replaced).
+    pub fn new(seed: u64) -> XorShift {
+        XorShift(if seed == 0 {
+            0x9E37_79B9_7F4A_7C15
+        } else {
+            seed
+        })
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        let mut x = self.0;
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        self.0 = x;
+        x
+    }
+
+    /// A number in `0..n` (`n` > 0).
+    pub fn below(&mut self, n: u64) -> u64 {
+        self.next_u64() % n.max(1)
+    }
+}
+
+/// `base` with 1 to `max_edits` random edits: a byte removed, a byte of `junk` inserted, or
+/// a byte replaced by one of `junk`.
+pub fn mutate(base: &[u8], junk: &[u8], max_edits: u64, rng: &mut XorShift) -> Vec<u8> {
+    let mut m = base.to_vec();
+    for _ in 0..1 + rng.below(max_edits) {
+        if m.is_empty() || junk.is_empty() {
+            break;
+        }
+        let at = rng.below(m.len() as u64) as usize;
+        let byte = junk[rng.below(junk.len() as u64) as usize];
+        match rng.below(3) {
+            0 => {
+                m.remove(at);
+            }
+            1 => m.insert(at, byte),
+            _ => m[at] = byte,
+        }
+    }
+    m
+}
