@@ -30,8 +30,8 @@ pub struct ScaleArgs {
     pub json: bool,
     /// `local`: the in-process router (to 10,000 vehicles); `zenoh`: every node its own
     /// Zenoh session, all clients of one Zenoh router on 127.0.0.1 (to 1,000 vehicles here).
-    #[arg(long, default_value = "local", value_parser = ["local", "zenoh"])]
-    pub bus: String,
+    #[arg(long, value_enum, default_value_t = crate::choices::BusArg::Local)]
+    pub bus: crate::choices::BusArg,
 }
 
 /// A swarm size the study has a point for.
@@ -102,11 +102,14 @@ pub fn bench(c: BenchCommand) -> Result<()> {
     for n in &sizes {
         for routing in [Routing::Hierarchical, Routing::Flat] {
             bar.set_message(format!("{n} vehicles, {routing:?}"));
-            points.push(match a.bus.as_str() {
-                "local" => run(&spec, *n, routing, usize::from(a.targets), &clock)
-                    .map_err(|e| anyhow::anyhow!("{e}"))?,
-                "zenoh" => zenoh_point(&spec, *n, routing, usize::from(a.targets))?,
-                b => anyhow::bail!("--bus {b}: local or zenoh"),
+            points.push(match a.bus {
+                crate::choices::BusArg::Local => {
+                    run(&spec, *n, routing, usize::from(a.targets), &clock)
+                        .map_err(|e| anyhow::anyhow!("{e}"))?
+                }
+                crate::choices::BusArg::Zenoh => {
+                    zenoh_point(&spec, *n, routing, usize::from(a.targets))?
+                }
             });
             bar.inc(1);
         }

@@ -6,6 +6,7 @@
 #[macro_use]
 mod out;
 mod bench_cmd;
+mod choices;
 mod files;
 mod mesh_cmd;
 mod verify_cmd;
@@ -136,8 +137,8 @@ struct ServeArgs {
     insecure_cookies: bool,
     /// `compromised-worker`: uav-1's controller attacks its motors once tasked (its safety
     /// board clamps, then cuts; the record view shows it).
-    #[arg(long, value_parser = ["compromised-worker"])]
-    faults: Option<String>,
+    #[arg(long, value_enum)]
+    faults: Option<choices::FaultsArg>,
     /// The operators' keys are valid from this UTC time (e.g. 2027-03-14T08:00:00Z; default:
     /// 24 h before the console starts) …
     #[arg(long, value_parser = utc_time)]
@@ -169,8 +170,8 @@ enum UsersCommand {
         /// The account's name (letters, digits, `.`, `-`, `_`).
         name: String,
         /// operator (may authorise) or viewer.
-        #[arg(long, default_value = "viewer", value_parser = ["operator", "viewer"])]
-        role: String,
+        #[arg(long, value_enum, default_value_t = choices::RoleArg::Viewer)]
+        role: choices::RoleArg,
         /// The users file to add to (created if absent; `gswarm serve --users` reads it).
         #[arg(long, default_value = "console-users.toml")]
         users: PathBuf,
@@ -312,8 +313,8 @@ struct SignArgs {
     #[arg(long, value_parser = secs_at, allow_hyphen_values = true)]
     at: f64,
     /// approve, or deny (a denial needs no mission scope).
-    #[arg(long, default_value = "approve", value_parser = ["approve", "deny"])]
-    decision: String,
+    #[arg(long, value_enum, default_value_t = choices::DecisionArg::Approve)]
+    decision: choices::DecisionArg,
     /// The mission type decided on; the key's registry entry must list it.
     #[arg(long, default_value = "intercept")]
     mission_type: String,
@@ -490,15 +491,15 @@ struct RunArgs {
     #[arg(long)]
     seed: Option<u64>,
     /// Simulator scenarios: the fusion strategy.
-    #[arg(long, default_value = "tb-cspn", value_parser = ["tb-cspn", "opportunistic", "single-sensor"])]
-    strategy: String,
+    #[arg(long, value_enum, default_value_t = choices::StrategyArg::TbCspn)]
+    strategy: choices::StrategyArg,
     /// Simulator scenarios: a supervisor policy file (default: policies/coastal.toml).
     #[arg(long)]
     policy: Option<PathBuf>,
     /// Simulator scenarios: `human` makes every ConfirmedThreat wait for an operator's
     /// answer on the terminal; `delegated` uses the policy's delegation.
-    #[arg(long, value_parser = ["human", "delegated"])]
-    supervisor: Option<String>,
+    #[arg(long, value_enum)]
+    supervisor: Option<choices::SupervisorArg>,
     /// Simulator scenarios: the operator's name, recorded on human authorisations.
     #[arg(long, default_value = "operator")]
     operator: String,
@@ -660,11 +661,7 @@ fn serve(a: ServeArgs) -> Result<()> {
             speed: a.speed,
             secure_cookies: !a.insecure_cookies,
             key_valid: (from, until),
-            faults: match a.faults.as_deref() {
-                None => &[],
-                Some("compromised-worker") => scenario::COMPROMISED_UAV1,
-                Some(f) => bail!("--faults {f}: the one fault plan is compromised-worker"),
-            },
+            faults: a.faults.map_or(&[], choices::FaultsArg::plan),
             inputs: match &a.inputs {
                 Some(p) => Some(
                     std::fs::read_to_string(p)
@@ -698,11 +695,7 @@ fn serve(a: ServeArgs) -> Result<()> {
 fn users(c: UsersCommand) -> Result<()> {
     match c {
         UsersCommand::Add { name, role, users } => {
-            let role = match role.as_str() {
-                "operator" => webconsole::users::Role::Operator,
-                "viewer" => webconsole::users::Role::Viewer,
-                r => bail!("role `{r}`: operator or viewer"),
-            };
+            let role = role.role();
             let mut pw = String::new();
             std::io::stdin().read_line(&mut pw)?;
             webconsole::users::Users::add(&users, &name, role, pw.trim_end_matches(['\n', '\r']))
@@ -842,15 +835,6 @@ fn load_policy(path: &Option<PathBuf>) -> Result<agents::policy::Policy> {
     }
 }
 
-fn strategy(name: &str) -> Result<sim::Strategy> {
-    sim::Strategy::ALL
-        .into_iter()
-        .find(|s| s.name() == name)
-        .with_context(|| {
-            format!("unknown strategy {name:?} (tb-cspn, opportunistic, single-sensor)")
-        })
-}
-
 /// The operator on the terminal: each ConfirmedThreat is put to them, and the simulation
 /// waits for the answer. End of input, or anything but `a`/`approve`, is a denial.
 struct Terminal {
@@ -911,14 +895,11 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
     }
     let cond = &cond;
     let mut policy = load_policy(&a.policy)?;
-    match a.supervisor.as_deref() {
-        None => {}
-        Some("human") => policy.supervisor.mode = agents::policy::Mode::Human,
-        Some("delegated") => policy.supervisor.mode = agents::policy::Mode::Delegated,
-        Some(other) => bail!("--supervisor must be human or delegated, not {other:?}"),
+    if let Some(s) = a.supervisor {
+        policy.supervisor.mode = s.mode();
     }
     let opts = sim::Options {
-        strategy: strategy(&a.strategy)?,
+        strategy: a.strategy.strategy(),
         seed: a.seed.unwrap_or(1),
         policy,
         record_not_fired: true,
@@ -1236,7 +1217,7 @@ fn auth_sign(a: SignArgs) -> Result<()> {
         &token,
         evidence,
         &deployment,
-        &decision,
+        decision.as_str(),
         &mission_type,
         &reason,
         deployment.utc(t),

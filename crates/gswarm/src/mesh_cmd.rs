@@ -33,22 +33,51 @@
 use anyhow::{anyhow, bail, Result};
 use mesh::bus::Bus;
 use mesh::deploy::{CommandNode, Routing, SectorNode, VehicleNode};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
 use zenohlink::{Join, ZenohBus};
 
+/// What a node of a deployment is (`role = "..."`): serde refuses anything else, naming
+/// the choices.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+enum Role {
+    Router,
+    Sector,
+    Command,
+    Vehicle,
+    Gateway,
+}
+
+/// `routing = "..."`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+enum RoutingName {
+    Hierarchical,
+    Flat,
+}
+
+impl RoutingName {
+    fn routing(self) -> Routing {
+        match self {
+            RoutingName::Hierarchical => Routing::Hierarchical,
+            RoutingName::Flat => Routing::Flat,
+        }
+    }
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct NodeConfig {
-    role: String,
+    role: Role,
     #[serde(default)]
     sector: String,
     #[serde(default)]
     slot: usize,
     #[serde(default = "hierarchical")]
-    routing: String,
+    routing: RoutingName,
     #[serde(default = "endpoint")]
     endpoint: String,
     #[serde(default)]
@@ -117,8 +146,8 @@ fn margin() -> f64 {
     15.0
 }
 
-fn hierarchical() -> String {
-    "hierarchical".into()
+fn hierarchical() -> RoutingName {
+    RoutingName::Hierarchical
 }
 fn endpoint() -> String {
     "tcp/127.0.0.1:7447".into()
@@ -145,12 +174,8 @@ pub fn run(path: &Path) -> Result<()> {
             c.endpoint
         );
     }
-    let routing = match c.routing.as_str() {
-        "hierarchical" => Routing::Hierarchical,
-        "flat" => Routing::Flat,
-        r => bail!("{}: routing `{r}`: hierarchical or flat", path.display()),
-    };
-    let join = if c.role == "router" {
+    let routing = c.routing.routing();
+    let join = if c.role == Role::Router {
         Join::Router {
             listen: c.endpoint.clone(),
             connect: c.router_connect.clone(),
@@ -166,13 +191,13 @@ pub fn run(path: &Path) -> Result<()> {
     say(
         serde_json::json!({"node": c.role, "sector": c.sector, "slot": c.slot, "routing": c.routing, "up": true}),
     );
-    match c.role.as_str() {
-        "router" => {
+    match c.role {
+        Role::Router => {
             while Instant::now() < deadline {
                 std::thread::sleep(Duration::from_millis(100));
             }
         }
-        "sector" => {
+        Role::Sector => {
             let mut node = sector_node(&c, &spec, path)?;
             // With a store, every delivery is committed before the sector acts on it; started
             // again on the same store, the sector replays them (the engine is deterministic, so
@@ -223,8 +248,8 @@ pub fn run(path: &Path) -> Result<()> {
                 }
             }
         }
-        "command" if c.db.is_some() => return recording_command(&c, &spec, bus, deadline),
-        "command" => {
+        Role::Command if c.db.is_some() => return recording_command(&c, &spec, bus, deadline),
+        Role::Command => {
             // Without a store it is the simulated command node (public keys); real keys
             // belong to a recording one.
             if c.key.is_some() || c.registry.is_some() || c.relay_key.is_some() {
@@ -267,7 +292,7 @@ pub fn run(path: &Path) -> Result<()> {
                 }
             }
         }
-        "vehicle" => {
+        Role::Vehicle => {
             let fleet = &spec.roles.fleet;
             let name = fleet.get(c.slot).ok_or_else(|| {
                 anyhow!(
@@ -332,7 +357,7 @@ pub fn run(path: &Path) -> Result<()> {
                 }
             }
         }
-        "gateway" => {
+        Role::Gateway => {
             // The sector's sensors: one target's radar, RF and EO reports, in real time
             // from `start_s` (the coastal nominal geometry, its times kept relative).
             let k: usize = c.sector.trim_start_matches('s').parse().unwrap_or(0);
@@ -363,10 +388,6 @@ pub fn run(path: &Path) -> Result<()> {
                 std::thread::sleep(Duration::from_millis(100));
             }
         }
-        r => bail!(
-            "{}: role `{r}`: router, sector, command, vehicle or gateway",
-            path.display()
-        ),
     }
     Ok(())
 }
