@@ -1445,34 +1445,6 @@ fn report_replay(
     Ok(())
 }
 
-/// Follows forwarded tokens into their sectors' records: each node of `ev` that a sector
-/// forwarded (source `sector/<name>`, with its token id there) gets that token's evidence in
-/// the sector as its own. Returns how many were followed.
-fn graft_sectors(ev: &mut tbcspn::Evidence, sectors: &[(String, tbcspn::Record)]) -> usize {
-    let mut n = 0;
-    for child in &mut ev.from {
-        n += graft_sectors(child, sectors);
-    }
-    let from = ev
-        .token
-        .source()
-        .strip_prefix("sector/")
-        .map(str::to_string);
-    let id = match ev.token.payload().get(mesh::deploy::SECTOR_TOKEN_FIELD) {
-        Some(tbcspn::Value::Int(i)) => Some(tbcspn::TokenId(*i as u64)),
-        _ => None,
-    };
-    if let (Some(name), Some(id)) = (from, id) {
-        if let Some((_, rec)) = sectors.iter().find(|(s, _)| *s == name) {
-            if let Some(there) = rec.explain(id) {
-                ev.from.push(there);
-                n += 1;
-            }
-        }
-    }
-    n
-}
-
 fn explain(
     db: &std::path::Path,
     mission: &str,
@@ -1493,7 +1465,7 @@ fn explain(
     let entries = s.entries(None).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut x = node::explain::explain(&r, &entries, mission, trusted.as_ref())
         .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
-    let followed = graft_sectors(&mut x.evidence, &sectors);
+    let followed = mesh::deploy::graft_sectors(&mut x.evidence, &sectors);
     // An authorisation that does not verify is printed as such, and the command fails, as
     // `audit verify` does: a script reading the exit code learns it too.
     let unverified = || match x.unverified() {

@@ -72,6 +72,35 @@ pub fn vehicle_id(sector: &str, name: &str) -> String {
 pub const SECTOR_FIELD: &str = "sector";
 pub const SECTOR_TOKEN_FIELD: &str = "sector_token";
 
+/// Follows forwarded tokens into their sectors' records: each node of `ev` that a sector
+/// forwarded (source `sector/<name>`, with its token id there in [`SECTOR_TOKEN_FIELD`]) gets
+/// that token's evidence in the sector as its own. Returns how many were followed. (`gswarm
+/// explain --sector` prints the result; the reading of a forward is this crate's.)
+pub fn graft_sectors(ev: &mut tbcspn::Evidence, sectors: &[(String, tbcspn::Record)]) -> usize {
+    let mut n = 0;
+    for child in &mut ev.from {
+        n += graft_sectors(child, sectors);
+    }
+    let from = ev
+        .token
+        .source()
+        .strip_prefix("sector/")
+        .map(str::to_string);
+    let id = match ev.token.payload().get(SECTOR_TOKEN_FIELD) {
+        Some(tbcspn::Value::Int(i)) => u64::try_from(*i).ok().map(tbcspn::TokenId),
+        _ => None,
+    };
+    if let (Some(name), Some(id)) = (from, id) {
+        if let Some((_, rec)) = sectors.iter().find(|(s, _)| *s == name) {
+            if let Some(there) = rec.explain(id) {
+                ev.from.push(there);
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
 /// What a node publishes: key and payload.
 pub type Out = Vec<(String, Vec<u8>)>;
 
