@@ -288,6 +288,18 @@ const MOVES_WITH_BEARING_DEG: f64 = 15.0;
 const MOVES_WITH_MPS: f64 = 2.0;
 const MOVES_WITH_MIN_MPS: f64 = 3.0;
 
+/// How far (degrees) a bearing `b` measured at `site` passes from `pos`.
+fn off_bearing_deg(site: &Position, b: f64, pos: &Position) -> f64 {
+    let toward = Position {
+        e_m: pos.e_m - site.e_m,
+        n_m: pos.n_m - site.n_m,
+        u_m: 0.0,
+    }
+    .bearing_deg();
+    let d = (toward - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}
+
 /// The coordination node's books: what it last heard of each vehicle, who is booked for
 /// what, and the tracks it is following.
 struct Node {
@@ -688,120 +700,32 @@ impl Sim<'_, '_> {
         pos: &Position,
         held: Option<&Contest>,
     ) -> Option<Contest> {
-        let serial = |k: &tbcspn::Token| payload_str(k, "uas_id");
-        // A civilian broadcast contests what is near where it claims to be; a spoofed one
-        // contests what lies on the bearing it really comes from.
-        let civilians: BTreeSet<String> = self
-            .engine
-            .tokens_in("civilian_traffic")
-            .iter()
-            .filter(|k| matches!(k.payload().get("pos"), Some(Value::Pos(p)) if p.distance_m(pos) <= 500.0))
-            .map(|k| serial(k))
-            .collect();
-        let spoofed: BTreeSet<String> = self
-            .engine
-            .tokens_in("possible_spoofing")
-            .iter()
-            .filter(
-                |k| match (k.payload().get("site"), k.payload().get("bearing_deg")) {
-                    (Some(Value::Pos(site)), Some(Value::Float(b))) => {
-                        let toward = Position {
-                            e_m: pos.e_m - site.e_m,
-                            n_m: pos.n_m - site.n_m,
-                            u_m: 0.0,
-                        }
-                        .bearing_deg();
-                        let d = (toward - b).rem_euclid(360.0);
-                        d.min(360.0 - d) <= 10.0
-                    }
-                    _ => false,
-                },
-            )
-            .map(|k| serial(k))
-            .collect();
-        if !civilians.is_empty() {
+        let list = |ids: &BTreeSet<String>| ids.iter().cloned().collect::<Vec<_>>().join(", ");
+        let nearby = self.broadcasts_near(pos);
+        if !nearby.is_empty() {
             return Some(Contest {
                 reason: format!(
                     "a cooperative Remote ID broadcast within 500 m: {}",
-                    civilians.iter().cloned().collect::<Vec<_>>().join(", ")
+                    list(&nearby)
                 ),
-                by: civilians,
+                by: nearby,
                 since: t,
                 moves_with: false,
             });
         }
-        // A broadcast on the target's bearing whose claimed positions move as the target does,
-        // a constant offset away: one object seen twice, its Remote ID carrying a wrong
-        // (spoofed) GNSS fix. Seen from the shore, a claim displaced along the line of sight
-        // stays inside the RF consultant's bearing tolerance and reads as civilian traffic far
-        // from the track (issue 20, `spoofing`: a claim 985 m off, 6° from the truth), and one
-        // bearing cannot tell it from a real civilian farther along it; the claims' motion
-        // can, since two objects rarely share a line of sight *and* a velocity. Held like a
-        // nearby broadcast: lifted once the broadcaster is heard off the target's bearing.
-        let track_v = self
-            .node
-            .track_velocity
-            .get(target)
-            .copied()
-            .filter(|v| v.0.hypot(v.1) >= MOVES_WITH_MIN_MPS);
-        let mut claims: BTreeMap<String, Vec<(f64, Position, Position, f64)>> = BTreeMap::new();
-        for k in self.engine.tokens_in("civilian_traffic").iter() {
-            if let Some(Value::Float(b)) = k.payload().get("bearing_deg") {
-                claims.entry(serial(k)).or_default().push((
-                    k.t().as_secs_f64(),
-                    payload_pos(k, "pos"),
-                    payload_pos(k, "site"),
-                    *b,
-                ));
-            }
-        }
-        let unseen: BTreeSet<String> = claims
-            .into_iter()
-            .filter(|(_, heard)| {
-                let Some(last) = heard.iter().max_by(|a, b| a.0.total_cmp(&b.0)) else {
-                    return false;
-                };
-                // The claims of the last few seconds only: a longer span averages a turn away.
-                let (Some(tv), Some(first)) = (
-                    track_v,
-                    heard
-                        .iter()
-                        .filter(|h| h.0 >= last.0 - MOVES_WITH_LOOKBACK_S)
-                        .min_by(|a, b| a.0.total_cmp(&b.0)),
-                ) else {
-                    return false;
-                };
-                let dt = last.0 - first.0;
-                let toward = Position {
-                    e_m: pos.e_m - last.2.e_m,
-                    n_m: pos.n_m - last.2.n_m,
-                    u_m: 0.0,
-                }
-                .bearing_deg();
-                let d = (toward - last.3).rem_euclid(360.0);
-                let cv = (
-                    (last.1.e_m - first.1.e_m) / dt,
-                    (last.1.n_m - first.1.n_m) / dt,
-                );
-                dt >= MOVES_WITH_SPAN_S
-                    && last.1.distance_m(pos) > 500.0
-                    && d.min(360.0 - d) <= MOVES_WITH_BEARING_DEG
-                    && (cv.0 - tv.0).hypot(cv.1 - tv.1) <= MOVES_WITH_MPS
-            })
-            .map(|(id, _)| id)
-            .collect();
-        if !unseen.is_empty() {
+        let moving = self.broadcasts_moving_with(target, pos);
+        if !moving.is_empty() {
             return Some(Contest {
                 reason: format!(
                     "a Remote ID on the target's bearing whose claims move with the target, a constant offset away: {}",
-                    unseen.iter().cloned().collect::<Vec<_>>().join(", ")
+                    list(&moving)
                 ),
-                by: unseen,
+                by: moving,
                 since: t,
                 moves_with: true,
             });
         }
-        if !spoofed.is_empty() {
+        if self.spoofing_on_bearing(pos) {
             // A disguised identity on the target's bearing is not lifted by later claims
             // from the same transmitter: `by` is empty, so the denial stands.
             return Some(Contest {
@@ -813,40 +737,117 @@ impl Sim<'_, '_> {
                 moves_with: false,
             });
         }
-        let h = held?;
-        // Cleared by a broadcaster only if it has been heard since, consistent (a civilian
-        // claim, not a spoofing one), and — as checked above — away from the track.
+        self.still_contested(pos, held?)
+    }
+
+    /// Civilian broadcasts that claim to be within 500 m of `pos`.
+    fn broadcasts_near(&self, pos: &Position) -> BTreeSet<String> {
+        self.engine
+            .tokens_in("civilian_traffic")
+            .iter()
+            .filter(|k| matches!(k.payload().get("pos"), Some(Value::Pos(p)) if p.distance_m(pos) <= 500.0))
+            .map(|k| payload_str(k, "uas_id"))
+            .collect()
+    }
+
+    /// Whether a Remote ID that does not come from where it claims was heard on the bearing
+    /// of `pos`: a spoofed one contests what lies on the bearing it really comes from.
+    fn spoofing_on_bearing(&self, pos: &Position) -> bool {
+        self.engine.tokens_in("possible_spoofing").iter().any(|k| {
+            match k.payload().get("bearing_deg") {
+                Some(Value::Float(b)) => off_bearing_deg(&payload_pos(k, "site"), *b, pos) <= 10.0,
+                _ => false,
+            }
+        })
+    }
+
+    /// Broadcasts on the target's bearing whose claimed positions move as the target does, a
+    /// constant offset away: one object seen twice, its Remote ID carrying a wrong (spoofed)
+    /// GNSS fix. Seen from the shore, a claim displaced along the line of sight stays inside
+    /// the RF consultant's bearing tolerance and reads as civilian traffic far from the track
+    /// (issue 20, `spoofing`: a claim 985 m off, 6° from the truth), and one bearing cannot
+    /// tell it from a real civilian farther along it; the claims' motion can, since two
+    /// objects rarely share a line of sight *and* a velocity. Held like a nearby broadcast:
+    /// lifted once the broadcaster is heard off the target's bearing.
+    fn broadcasts_moving_with(&self, target: &str, pos: &Position) -> BTreeSet<String> {
+        let Some(tv) = self
+            .node
+            .track_velocity
+            .get(target)
+            .copied()
+            .filter(|v| v.0.hypot(v.1) >= MOVES_WITH_MIN_MPS)
+        else {
+            return BTreeSet::new();
+        };
+        // Per serial: (time, claimed position, receiver site, measured bearing).
+        let mut claims: BTreeMap<String, Vec<(f64, Position, Position, f64)>> = BTreeMap::new();
+        for k in self.engine.tokens_in("civilian_traffic").iter() {
+            if let Some(Value::Float(b)) = k.payload().get("bearing_deg") {
+                claims.entry(payload_str(k, "uas_id")).or_default().push((
+                    k.t().as_secs_f64(),
+                    payload_pos(k, "pos"),
+                    payload_pos(k, "site"),
+                    *b,
+                ));
+            }
+        }
+        claims
+            .into_iter()
+            .filter(|(_, heard)| {
+                let Some(last) = heard.iter().max_by(|a, b| a.0.total_cmp(&b.0)) else {
+                    return false;
+                };
+                // The claims of the last few seconds only: a longer span averages a turn away.
+                let Some(first) = heard
+                    .iter()
+                    .filter(|h| h.0 >= last.0 - MOVES_WITH_LOOKBACK_S)
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                else {
+                    return false;
+                };
+                let dt = last.0 - first.0;
+                let cv = (
+                    (last.1.e_m - first.1.e_m) / dt,
+                    (last.1.n_m - first.1.n_m) / dt,
+                );
+                dt >= MOVES_WITH_SPAN_S
+                    && last.1.distance_m(pos) > 500.0
+                    && off_bearing_deg(&last.2, last.3, pos) <= MOVES_WITH_BEARING_DEG
+                    && (cv.0 - tv.0).hypot(cv.1 - tv.1) <= MOVES_WITH_MPS
+            })
+            .map(|(id, _)| id)
+            .collect()
+    }
+
+    /// A held contest that the evidence since has not lifted: a broadcaster clears it only if
+    /// it has been heard since, consistent (a civilian claim, not a spoofing one), away from
+    /// the track (as the fresh checks found), and — if its claims moved with the target — off
+    /// the target's bearing.
+    fn still_contested(&self, pos: &Position, h: &Contest) -> Option<Contest> {
+        let heard = |place: &str, id: &String| {
+            self.engine
+                .tokens_in(place)
+                .iter()
+                .any(|k| k.t().as_secs_f64() > h.since && payload_str(k, "uas_id") == *id)
+        };
+        let off_the_bearing = |id: &String| {
+            self.engine
+                .tokens_in("civilian_traffic")
+                .iter()
+                .filter(|k| payload_str(k, "uas_id") == *id)
+                .max_by_key(|k| k.t())
+                .is_some_and(|k| match k.payload().get("bearing_deg") {
+                    Some(Value::Float(b)) => {
+                        off_bearing_deg(&payload_pos(k, "site"), *b, pos)
+                            > MOVES_WITH_BEARING_DEG + 5.0
+                    }
+                    _ => false,
+                })
+        };
         let cleared = |id: &String| {
-            let since = |place: &str| {
-                self.engine
-                    .tokens_in(place)
-                    .iter()
-                    .any(|k| k.t().as_secs_f64() > h.since && serial(k) == *id)
-            };
-            let off_bearing = || {
-                self.engine
-                    .tokens_in("civilian_traffic")
-                    .iter()
-                    .filter(|k| serial(k) == *id)
-                    .max_by_key(|k| k.t())
-                    .is_some_and(|k| {
-                        let site = payload_pos(k, "site");
-                        let Some(Value::Float(b)) = k.payload().get("bearing_deg") else {
-                            return false;
-                        };
-                        let toward = Position {
-                            e_m: pos.e_m - site.e_m,
-                            n_m: pos.n_m - site.n_m,
-                            u_m: 0.0,
-                        }
-                        .bearing_deg();
-                        let d = (toward - b).rem_euclid(360.0);
-                        d.min(360.0 - d) > MOVES_WITH_BEARING_DEG + 5.0
-                    })
-            };
-            since("civilian_traffic")
-                && !since("possible_spoofing")
-                && (!h.moves_with || off_bearing())
+            heard("civilian_traffic", id)
+                && !heard("possible_spoofing", id)
+                && (!h.moves_with || off_the_bearing(id))
         };
         let standing: Vec<&str> =
             h.by.iter()
