@@ -267,6 +267,28 @@ pub fn takeaway(condition: &str, tb: &Figures, baselines: &[(Figures, Paired)]) 
             verdict(&p.engagement, false)
         ));
     }
+    if let Some(lat) = latency_text(baselines) {
+        text.push_str(&format!(". Median latency difference: {lat}"));
+    }
+    text.push('.');
+    let captured = total(s, |x| x.civilians_captured);
+    // What the runs can show: 0 of 200 is consistent with up to ~19 per 1,000.
+    if let Some(w) = wilson(captured, runs) {
+        text.push_str(&format!(
+            " Civilians captured: {captured} in {runs} runs (95% upper bound {:.1} per 1,000 runs).",
+            1000.0 * w.hi
+        ));
+    }
+    let missed = goal_misses(s, eng, baselines);
+    Takeaway {
+        condition: condition.to_string(),
+        text,
+        goal_missed: missed,
+    }
+}
+
+/// Each baseline's median latency difference with its interval and verdict, if any.
+fn latency_text(baselines: &[(Figures, Paired)]) -> Option<String> {
     let lat: Vec<String> = baselines
         .iter()
         .filter_map(|(f, p)| {
@@ -286,10 +308,12 @@ pub fn takeaway(condition: &str, tb: &Figures, baselines: &[(Figures, Paired)]) 
             })
         })
         .collect();
-    if !lat.is_empty() {
-        text.push_str(&format!(". Median latency difference: {}", lat.join("; ")));
-    }
-    text.push('.');
+    (!lat.is_empty()).then(|| lat.join("; "))
+}
+
+/// What of issue 20's goal a condition misses, one line each (empty: met).
+fn goal_misses(s: &[RunScore], eng: f64, baselines: &[(Figures, Paired)]) -> Vec<String> {
+    let runs = s.len() as u32;
     let mut missed = Vec::new();
     if let Some((f, p)) = baselines
         .iter()
@@ -318,13 +342,6 @@ pub fn takeaway(condition: &str, tb: &Figures, baselines: &[(Figures, Paired)]) 
     if captured as u64 * 1000 > runs as u64 {
         missed.push(format!("{captured} civilians captured in {runs} runs"));
     }
-    // What the runs can show: 0 of 200 is consistent with up to ~19 per 1,000.
-    if let Some(w) = wilson(captured, runs) {
-        text.push_str(&format!(
-            " Civilians captured: {captured} in {runs} runs (95% upper bound {:.1} per 1,000 runs).",
-            1000.0 * w.hi
-        ));
-    }
     let unauth = total(s, |x| x.unauthorised_missions);
     if unauth > 0 {
         missed.push(format!("{unauth} unauthorised missions"));
@@ -333,11 +350,7 @@ pub fn takeaway(condition: &str, tb: &Figures, baselines: &[(Figures, Paired)]) 
     if stale > 0 {
         missed.push(format!("{stale} stale missions"));
     }
-    Takeaway {
-        condition: condition.to_string(),
-        text,
-        goal_missed: missed,
-    }
+    missed
 }
 
 #[cfg(test)]
