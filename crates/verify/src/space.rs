@@ -129,6 +129,32 @@ fn time(file: &str, input: &str, s: f64) -> Result<Time, VerifyError> {
         })
 }
 
+/// An input's arrival classes (`at`): each an instant or a non-empty range, at least one.
+fn classes_of(file: &str, input: &str, at: &[RawAt]) -> Result<Vec<Class>, VerifyError> {
+    let bad = |problem: String| VerifyError::Space {
+        file: file.into(),
+        problem,
+    };
+    if at.is_empty() {
+        return Err(bad(format!("input `{input}`: `at` needs a class")));
+    }
+    at.iter()
+        .map(|a| {
+            let (lo, hi) = match a {
+                RawAt::Instant(x) => (*x, *x),
+                RawAt::Range([lo, hi]) => (*lo, *hi),
+            };
+            if hi < lo {
+                return Err(bad(format!("input `{input}`: class [{lo}, {hi}] is empty")));
+            }
+            Ok(Class {
+                lo: time(file, input, lo)?,
+                hi: time(file, input, hi)?,
+            })
+        })
+        .collect()
+}
+
 /// Reads an input space. Every problem is an error naming the file and the input.
 pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
     let bad = |problem: String| VerifyError::Space {
@@ -157,26 +183,7 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
     }
     let mut inputs = Vec::new();
     for (template, r) in raw.inputs.iter().enumerate() {
-        if r.at.is_empty() {
-            return Err(bad(format!("input `{}`: `at` needs a class", r.name)));
-        }
-        let mut classes = Vec::new();
-        for a in &r.at {
-            let (lo, hi) = match a {
-                RawAt::Instant(x) => (*x, *x),
-                RawAt::Range([lo, hi]) => (*lo, *hi),
-            };
-            if hi < lo {
-                return Err(bad(format!(
-                    "input `{}`: class [{lo}, {hi}] is empty",
-                    r.name
-                )));
-            }
-            classes.push(Class {
-                lo: time(file, &r.name, lo)?,
-                hi: time(file, &r.name, hi)?,
-            });
-        }
+        let classes = classes_of(file, &r.name, &r.at)?;
         let age = Span::from_secs_f64(r.age_s)
             .filter(|_| r.age_s >= 0.0)
             .ok_or_else(|| bad(format!("input `{}`: bad age_s", r.name)))?;
