@@ -276,9 +276,9 @@ struct Contest {
 }
 
 /// A Remote ID's claims "move with" a target when, over at least `MOVES_WITH_SPAN_S` of its
-/// last `MOVES_WITH_LOOKBACK_S` of claims, their velocity is within `MOVES_WITH_MPS` of the target's (the claims' 5 m GNSS
-/// noise gives about 1 m/s over 8 s), and the target itself moves (a hovering pair is no
-/// evidence).
+/// last `MOVES_WITH_LOOKBACK_S` of claims, their velocity is within `MOVES_WITH_MPS` of the
+/// target's (the claims' 5 m GNSS noise gives about 1 m/s over 8 s), and the target itself
+/// moves at `MOVES_WITH_MIN_MPS` or more (a hovering pair is no evidence).
 const MOVES_WITH_SPAN_S: f64 = 6.0;
 const MOVES_WITH_LOOKBACK_S: f64 = 12.0;
 /// The broadcast's measured bearing must pass this close to the target: the RF consultant's

@@ -2,14 +2,8 @@
 //! the coastal net we export and sees the same places, transitions and weighted arcs.
 
 use std::collections::BTreeSet;
-use std::path::PathBuf;
-use std::process::Command;
 
 use testkit::root;
-
-fn python() -> PathBuf {
-    testkit::python("import pm4py")
-}
 
 #[test]
 fn pm4py_reads_our_pnml_as_the_same_net() {
@@ -19,17 +13,12 @@ fn pm4py_reads_our_pnml_as_the_same_net() {
     std::fs::create_dir_all(&dir).expect("dir");
     let file = dir.join("coastal.pnml");
     std::fs::write(&file, verify::structure::to_pnml(&spec)).expect("write");
-    let out = Command::new(python())
-        .arg(root().join("scripts/interop/pnml_tool.py"))
-        .arg(&file)
-        .output()
-        .expect("python runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = testkit::run_script(
+        "import pm4py",
+        "pnml_tool.py",
+        &[&file.display().to_string()],
     );
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stdout = String::from_utf8_lossy(&out);
     let line = stdout
         .lines()
         .find_map(|l| l.strip_prefix("PNML-JSON "))

@@ -47,11 +47,16 @@ fn every_socket_of_the_sensor_feeds_and_mavlink_links_binds_loopback_only() {
     let before = udp_binds();
     let mut w = wire::SimWire::vehicles_only(&uavs, 48).expect("sockets");
     w.sensors = Some(wire::SensorWire::new().expect("sockets"));
+    // The UAVs' ground channels and a node's link to an autopilot it does not simulate.
+    let station = std::net::UdpSocket::bind("127.0.0.1:0").expect("station");
+    let gcs = station.local_addr().expect("addr");
+    w.vehicles.show_to(gcs).expect("ground channels");
+    let _autopilot = wire::autopilot::AutopilotLink::open(gcs, 9, None).expect("autopilot link");
     let during = udp_binds();
     let ours: Vec<&String> = during.iter().filter(|a| !before.contains(a)).collect();
     assert!(
-        ours.len() >= 4 + uavs.len(),
-        "the feeds, the sensors' side, the node's link and each UAV's: {ours:?}"
+        ours.len() >= 5 + 2 * uavs.len(),
+        "the feeds, the sensors' side, the node's link, each UAV's, their ground channels and the autopilot link: {ours:?}"
     );
     for a in &ours {
         assert!(
