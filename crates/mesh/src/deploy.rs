@@ -62,6 +62,19 @@ pub enum Happening {
     },
 }
 
+/// A message's input lines: the events that parse, and a line for each that does not (the
+/// node records it; a malformed line on the bus is never dropped in silence).
+fn bus_lines(text: &str) -> (Vec<netspec::InputEvent>, Vec<String>) {
+    let (mut ok, mut bad) = (Vec::new(), Vec::new());
+    for r in parse_inputs(text) {
+        match r {
+            Ok(ev) => ok.push(ev),
+            Err(e) => bad.push(format!("malformed line {}: {}", e.line, e.message)),
+        }
+    }
+    (ok, bad)
+}
+
 /// A vehicle's id from its sector and its name in the net's fleet (`s0-uav-1`).
 pub fn vehicle_id(sector: &str, name: &str) -> String {
     format!("{sector}-{name}")
@@ -224,7 +237,13 @@ impl SectorNode {
         };
         let text = String::from_utf8_lossy(payload);
         let mut up = Vec::new();
-        for ev in parse_inputs(&text).into_iter().filter_map(Result::ok) {
+        let (events, malformed) = bus_lines(&text);
+        self.refused.extend(
+            malformed
+                .into_iter()
+                .map(|m| format!("malformed: {m} on {key}")),
+        );
+        for ev in events {
             let Some(d) = ev.token else { continue };
             // A report of its own near a boundary goes to the neighbour too (one hop: a
             // forwarded report is never forwarded again).
@@ -618,7 +637,23 @@ impl CommandNode {
                 return (out, happened);
             }
         };
-        for ev in parse_inputs(&text).into_iter().filter_map(Result::ok) {
+        let (events, malformed) = bus_lines(&text);
+        for detail in malformed {
+            // A sealed forward that does not parse: its sector sent it, so it is recorded.
+            let _ = netspec::Call::Reject {
+                at: self.engine.now(),
+                origin: "bus".into(),
+                reason: format!("forward on {key} refused (malformed): {detail}"),
+            }
+            .feed(&mut self.engine, "bus");
+            self.engine.take_events();
+            happened.push(Happening::Refused {
+                target: String::new(),
+                kind: "malformed",
+                detail,
+            });
+        }
+        for ev in events {
             let Some(d) = ev.token else { continue };
             let target = match d.payload.get("target") {
                 Some(tbcspn::Value::Str(s)) => s.to_string(),
@@ -855,10 +890,11 @@ impl VehicleNode {
             Ok(l) => l,
             Err((kind, why)) => return Some(self.refuse(kind, why)),
         };
-        let d = parse_inputs(&text)
-            .into_iter()
-            .filter_map(Result::ok)
-            .find_map(|e| e.token)?;
+        let (events, malformed) = bus_lines(&text);
+        if let Some(m) = malformed.into_iter().next() {
+            return Some(self.refuse("malformed", m));
+        }
+        let d = events.into_iter().find_map(|e| e.token)?;
         let Some(task) = self.declared.iter().find(|t| *t.label == *d.head.label) else {
             return None; // not a task of this net
         };

@@ -426,6 +426,10 @@ fn a_forged_or_unsealed_confirmed_threat_from_the_bus_is_refused_and_the_genuine
     let elsewhere = authority::seal(&s0, "another/deployment", key, &sea);
     let (_, h) = node.on(key, elsewhere.as_bytes());
     assert_eq!(refused(&h), vec!["misaddressed"], "{h:?}");
+    // Sealed by s0 but not an input line: refused and recorded as malformed, not dropped.
+    let (out, h) = node.on(key, seal(&s0, key, "{\"at\": 20.0, \"token\": ").as_bytes());
+    assert_eq!(refused(&h), vec!["malformed"], "{h:?}");
+    assert_eq!((missions(&h), out.len()), (0, 0), "{h:?}");
     // Sealed by s0 with a position over the harbour: the gate refuses the decision.
     let harbour = seal(&s0, key, &threat("trk-forged", 0.0, -300.0));
     let (_, h) = node.on(key, harbour.as_bytes());
