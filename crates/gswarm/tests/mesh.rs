@@ -31,6 +31,28 @@ fn endpoint() -> String {
     zenohlink::loopback_endpoint().expect("a free port")
 }
 
+/// Spawns a router on `ep` and waits until it listens: readiness by probing its TCP port,
+/// not by a guessed sleep.
+fn router(
+    dir: &Path,
+    name: &str,
+    config: &str,
+    ep: &str,
+    tx: &mpsc::Sender<(String, String)>,
+) -> Proc {
+    let p = spawn(dir, name, config, tx);
+    let addr: std::net::SocketAddr = ep
+        .strip_prefix("tcp/")
+        .and_then(|a| a.parse().ok())
+        .expect("a tcp/127.0.0.1:PORT endpoint");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect_timeout(&addr, Duration::from_millis(100)).is_err() {
+        assert!(Instant::now() < deadline, "{name} never listened on {ep}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    p
+}
+
 struct Proc {
     name: String,
     child: Child,
@@ -136,8 +158,7 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
     let base = |role: &str, extra: &str| {
         format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 40\nskew_bound_s = 0.5\n{extra}")
     };
-    let mut procs = vec![spawn(&dir, "router", &base("router", ""), &tx)];
-    std::thread::sleep(Duration::from_millis(500));
+    let mut procs = vec![router(&dir, "router", &base("router", ""), &ep, &tx)];
     for s in ["s0", "s1", "s2"] {
         procs.push(spawn(
             &dir,
@@ -363,8 +384,7 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
         "registry = \"{}\"\ndeployment = \"mesh-test/command\"\nepoch = \"2026-01-01T00:00:00Z\"",
         dir.join("registry.toml").display()
     );
-    let mut procs = vec![spawn(&dir, "router", &base("router", ""), &tx)];
-    std::thread::sleep(Duration::from_millis(500));
+    let mut procs = vec![router(&dir, "router", &base("router", ""), &ep, &tx)];
     for s in ["s0", "s1"] {
         // The sectors record too: the mission is then explained across nodes.
         let db = dir.join(format!("sector-{s}.db"));
@@ -459,8 +479,8 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
         "the restarted node resumed from its store: {recovered:?}"
     );
     // The store is the authority: its chain verifies, and replayed it holds exactly one
-    // mission per target, each behind a signed authorisation the gate admitted.
-    std::thread::sleep(Duration::from_millis(300));
+    // mission per target, each behind a signed authorisation the gate admitted. (Dropping
+    // the command's process waited for it to exit: its store is closed.)
     let db = dir.join("command.db");
     assert!(
         store::verify(&db, &store::Anchors::default()).is_ok(),
@@ -588,12 +608,17 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
             clock()
         )
     };
-    let mut procs = vec![spawn(&dir, "router-main", &conf("router", &main, ""), &tx)];
+    let mut procs = vec![router(
+        &dir,
+        "router-main",
+        &conf("router", &main, ""),
+        &main,
+        &tx,
+    )];
     let linked = |c: f64| {
         format!("role = \"router\"\nendpoint = \"{island}\"\nrouter_connect = \"{main}\"\nrun_s = 100\nclock_s = {c:.3}\n")
     };
-    let mut r1 = spawn(&dir, "router-s1", &linked(clock()), &tx);
-    std::thread::sleep(Duration::from_millis(500));
+    let mut r1 = router(&dir, "router-s1", &linked(clock()), &island, &tx);
     procs.push(spawn(
         &dir,
         "command",
@@ -742,8 +767,7 @@ fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
         "sector = \"s0\"\ndb = \"{}\"",
         dir.join("sector-s0.db").display()
     );
-    let mut procs = vec![spawn(&dir, "router", &conf("router", ""), &tx)];
-    std::thread::sleep(Duration::from_millis(500));
+    let mut procs = vec![router(&dir, "router", &conf("router", ""), &ep, &tx)];
     procs.push(spawn(
         &dir,
         "command",
@@ -843,8 +867,7 @@ fn a_window_spanning_a_sector_boundary_is_fused_across_processes_and_released_on
         format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 30\nskew_bound_s = 0.5\n{extra}")
     };
     let wedges = "border_margin_deg = 15\nwedges = [{ sector = \"s0\", from_deg = 0.0, to_deg = 120.0 }, { sector = \"s1\", from_deg = 120.0, to_deg = 240.0 }, { sector = \"s2\", from_deg = 240.0, to_deg = 360.0 }]";
-    let mut procs = vec![spawn(&dir, "router", &base("router", ""), &tx)];
-    std::thread::sleep(Duration::from_millis(500));
+    let mut procs = vec![router(&dir, "router", &base("router", ""), &ep, &tx)];
     for s in ["s0", "s1", "s2"] {
         procs.push(spawn(
             &dir,
