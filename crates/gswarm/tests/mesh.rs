@@ -619,6 +619,9 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
         format!("role = \"router\"\nendpoint = \"{island}\"\nrouter_connect = \"{main}\"\nrun_s = 100\nclock_s = {c:.3}\n")
     };
     let mut r1 = router(&dir, "router-s1", &linked(clock()), &island, &tx);
+    // Listening is not linked: nothing reports when the island's router has reached the main
+    // one, so this one readiness is still a wait.
+    std::thread::sleep(Duration::from_millis(500));
     procs.push(spawn(
         &dir,
         "command",
