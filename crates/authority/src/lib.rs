@@ -855,6 +855,43 @@ struct Claim {
 
 /// The claim an authorisation token makes and the registered key whose signature it
 /// carries, verified: the one signature check, which the gate and every audit go through.
+/// Whose authority a decision is exercised under, and that the decision lies within it: the
+/// key's own, or, for a delegated key, the delegating person's *and* the delegation's scope.
+fn within_authority(
+    k: &Registered,
+    delegation: Option<&(Registered, Delegation)>,
+    g: &Grant,
+    subject: &Token,
+    position_field: &str,
+) -> Result<(), Rejection> {
+    let Some((person, d)) = delegation else {
+        return in_scope(
+            &k.holder,
+            &k.mission_types,
+            k.area.as_ref(),
+            g,
+            subject,
+            position_field,
+        );
+    };
+    in_scope(
+        &person.holder,
+        &person.mission_types,
+        person.area.as_ref(),
+        g,
+        subject,
+        position_field,
+    )?;
+    in_scope(
+        &format!("{}'s delegation {:?}", person.holder, d.nonce),
+        &d.mission_types,
+        d.area.as_ref(),
+        g,
+        subject,
+        position_field,
+    )
+}
+
 fn signed_by(registry: &Registry, token: &Token) -> Result<(Claim, Registered), Rejection> {
     let c = claim(token.payload())?;
     let k = registry
@@ -1041,44 +1078,8 @@ impl Gate {
         position_field: &str,
     ) -> Result<(), Rejection> {
         let (c, k) = signed_by(&self.registry, token)?;
-        if k.revoked {
-            return Err(Rejection::Revoked { key_id: c.key_id });
-        }
         let g = &c.grant;
-        // The token must say what was signed: its own time and lifetime too (in this
-        // deployment's engine time), full confidence and full relevance (neither is signed,
-        // so a net must never read another value).
-        let expires_here = self.deployment.engine_time(g.expires);
-        if token.t() != self.deployment.engine_time(g.issued) || token.expiry() != expires_here {
-            return Err(Rejection::Malformed {
-                field: "t/ttl (not as signed)".into(),
-            });
-        }
-        if token.confidence() != 1.0 || token.head().topics.iter().any(|t| t.relevance != 1.0) {
-            return Err(Rejection::Malformed {
-                field: "confidence/relevance (a decision has 1, not as sent)".into(),
-            });
-        }
-        let now_utc = self.deployment.utc(now);
-        if g.issued > now_utc {
-            return Err(Rejection::NotYetIssued {
-                issued: g.issued,
-                now: now_utc,
-            });
-        }
-        // The source is not signed either: a copy under another source is not the token.
-        if c.authorised_by != k.holder {
-            return Err(Rejection::NotTheHolder {
-                holder: k.holder.clone(),
-                claimed: c.authorised_by,
-            });
-        }
-        if token.source() != k.holder.as_str() {
-            return Err(Rejection::NotTheHolder {
-                holder: k.holder.clone(),
-                claimed: token.source().to_string(),
-            });
-        }
+        let (expires_here, now_utc) = self.as_signed(now, token, &c, &k)?;
         // From here on the verdict is about the signed token itself, as signed and in its
         // time: its nonce is spent whatever the verdict. A copy with its envelope altered
         // (time, lifetime, confidence, relevance, source), or sent before its issue, is
@@ -1104,34 +1105,7 @@ impl Gate {
             });
         }
         bound_to(g, subject, self.evidence.get(&subject.id()))?;
-        match &delegation {
-            None => in_scope(
-                &k.holder,
-                &k.mission_types,
-                k.area.as_ref(),
-                g,
-                subject,
-                position_field,
-            )?,
-            Some((person, d)) => {
-                in_scope(
-                    &person.holder,
-                    &person.mission_types,
-                    person.area.as_ref(),
-                    g,
-                    subject,
-                    position_field,
-                )?;
-                in_scope(
-                    &format!("{}'s delegation {:?}", person.holder, d.nonce),
-                    &d.mission_types,
-                    d.area.as_ref(),
-                    g,
-                    subject,
-                    position_field,
-                )?;
-            }
-        }
+        within_authority(&k, delegation.as_ref(), g, subject, position_field)?;
         // A later denial stands: an approval of the same evidence issued before it (an old
         // approval replayed after the operator said no) is refused.
         let horizon = (APPROVAL_TTL_MAX_S * 1e6) as i64;
@@ -1155,6 +1129,54 @@ impl Gate {
                 field: "decision (approve or deny)".into(),
             }),
         }
+    }
+
+    /// The checks that spend nothing, so that a copy of a genuine decision with its envelope
+    /// altered, or sent before its issue, cannot burn its nonce: the key is not revoked; the
+    /// token says what was signed — its own time and lifetime (in this deployment's engine
+    /// time), full confidence and full relevance (neither is signed, so a net must never read
+    /// another value); it has been issued; and its claimed signer and its source (not signed
+    /// either) are the key's holder. Returns the expiry in engine time and `now` in UTC.
+    fn as_signed(
+        &self,
+        now: Time,
+        token: &Token,
+        c: &Claim,
+        k: &Registered,
+    ) -> Result<(Time, Utc), Rejection> {
+        if k.revoked {
+            return Err(Rejection::Revoked {
+                key_id: c.key_id.clone(),
+            });
+        }
+        let g = &c.grant;
+        let expires_here = self.deployment.engine_time(g.expires);
+        if token.t() != self.deployment.engine_time(g.issued) || token.expiry() != expires_here {
+            return Err(Rejection::Malformed {
+                field: "t/ttl (not as signed)".into(),
+            });
+        }
+        if token.confidence() != 1.0 || token.head().topics.iter().any(|t| t.relevance != 1.0) {
+            return Err(Rejection::Malformed {
+                field: "confidence/relevance (a decision has 1, not as sent)".into(),
+            });
+        }
+        let now_utc = self.deployment.utc(now);
+        if g.issued > now_utc {
+            return Err(Rejection::NotYetIssued {
+                issued: g.issued,
+                now: now_utc,
+            });
+        }
+        for claimed in [c.authorised_by.as_str(), token.source()] {
+            if claimed != k.holder.as_str() {
+                return Err(Rejection::NotTheHolder {
+                    holder: k.holder.clone(),
+                    claimed: claimed.to_string(),
+                });
+            }
+        }
+        Ok((expires_here, now_utc))
     }
 
     /// For a delegated key's decision, the delegation it carries, checked: signed by a
