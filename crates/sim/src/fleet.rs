@@ -455,6 +455,29 @@ impl Vehicle {
     /// gate and no cooperative Remote ID broadcaster is within [`RID_GUARD_M`] of it. A hold
     /// clears only in that state — alone, locked, no broadcaster — so losing and retaking a
     /// lock does not restart its clock.
+    /// Where to fly: lead pursuit of the locked object, or with no lock of the authorised
+    /// track (its lead bounded to 30 s).
+    fn lead(
+        &self,
+        locked: Option<(Position, (f64, f64))>,
+        cue_now: Position,
+        cue_vel: (f64, f64),
+    ) -> Position {
+        let (p, v, tgo) = match locked {
+            Some((p, v)) => (p, v, p.distance_m(&self.pos) / self.speed_max()),
+            None => (
+                cue_now,
+                cue_vel,
+                (cue_now.distance_m(&self.pos) / self.speed_max()).min(30.0),
+            ),
+        };
+        Position {
+            e_m: p.e_m + v.0 * tgo,
+            n_m: p.n_m + v.1 * tgo,
+            u_m: p.u_m,
+        }
+    }
+
     fn terminal(
         &mut self,
         now: f64,
@@ -513,25 +536,7 @@ impl Vehicle {
             None => {}
         }
         let held = self.held().is_some();
-        let aim = match lock {
-            Some((_, p, v)) => {
-                let tgo = p.distance_m(&self.pos) / self.speed_max();
-                Position {
-                    e_m: p.e_m + v.0 * tgo,
-                    n_m: p.n_m + v.1 * tgo,
-                    u_m: p.u_m,
-                }
-            }
-            // No lock: the lead pursuit on the authorised track.
-            None => {
-                let tgo = (cue_now.distance_m(&self.pos) / self.speed_max()).min(30.0);
-                Position {
-                    e_m: cue_now.e_m + task.cue_vel.0 * tgo,
-                    n_m: cue_now.n_m + task.cue_vel.1 * tgo,
-                    u_m: cue_now.u_m,
-                }
-            }
-        };
+        let aim = self.lead(lock.map(|(_, p, v)| (p, v)), cue_now, task.cue_vel);
         let aim = if held {
             self.offset_towards(&aim, HOLD_STANDOFF_M)
         } else {
