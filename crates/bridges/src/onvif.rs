@@ -93,6 +93,39 @@ fn num(e: &BytesStart<'_>, name: &str) -> Option<f64> {
         .filter(|x: &f64| x.is_finite())
 }
 
+/// An object's bounding box or centre of gravity, when the element has all its numbers.
+fn shape(o: &mut Detection, e: &BytesStart<'_>) {
+    if e.local_name().as_ref() == "BoundingBox" {
+        if let (Some(l), Some(t), Some(r), Some(b)) = (
+            num(e, "left"),
+            num(e, "top"),
+            num(e, "right"),
+            num(e, "bottom"),
+        ) {
+            o.bbox = Some([l, t, r, b]);
+        }
+    } else if let (Some(x), Some(y)) = (num(e, "x"), num(e, "y")) {
+        o.center = Some((x, y));
+    }
+}
+
+/// A character or one of XML's five named entities, onto `text` (an unknown name adds
+/// nothing).
+fn entity(r: &quick_xml::events::BytesRef<'_>, text: &mut String) {
+    if let Ok(Some(c)) = r.resolve_char_ref() {
+        text.push(c);
+        return;
+    }
+    text.push_str(match r.as_ref() {
+        "amp" => "&",
+        "lt" => "<",
+        "gt" => ">",
+        "quot" => "\"",
+        "apos" => "'",
+        _ => "",
+    });
+}
+
 /// Parses one metadata document into its frames.
 pub fn parse(xml: &str) -> Result<Vec<Frame>, OnvifError> {
     let mut r = NsReader::from_str(xml);
@@ -133,22 +166,9 @@ pub fn parse(xml: &str) -> Result<Vec<Frame>, OnvifError> {
                             classes: Vec::new(),
                         })
                     }
-                    "BoundingBox" => {
-                        if let (Some(o), Some(l), Some(t), Some(rt), Some(b)) = (
-                            object.as_mut(),
-                            num(e, "left"),
-                            num(e, "top"),
-                            num(e, "right"),
-                            num(e, "bottom"),
-                        ) {
-                            o.bbox = Some([l, t, rt, b]);
-                        }
-                    }
-                    "CenterOfGravity" => {
-                        if let (Some(o), Some(x), Some(y)) =
-                            (object.as_mut(), num(e, "x"), num(e, "y"))
-                        {
-                            o.center = Some((x, y));
+                    "BoundingBox" | "CenterOfGravity" => {
+                        if let Some(o) = object.as_mut() {
+                            shape(o, e);
                         }
                     }
                     "Type" => {
@@ -165,21 +185,7 @@ pub fn parse(xml: &str) -> Result<Vec<Frame>, OnvifError> {
                 type_text.push_str(&t.xml_content(XmlVersion::Implicit1_0));
             }
             // Entity and character references arrive apart from the text around them.
-            Event::GeneralRef(r) if in_type => {
-                if let Ok(Some(c)) = r.resolve_char_ref() {
-                    type_text.push(c);
-                } else {
-                    let name = r.into_inner();
-                    type_text.push_str(match &*name {
-                        "amp" => "&",
-                        "lt" => "<",
-                        "gt" => ">",
-                        "quot" => "\"",
-                        "apos" => "'",
-                        _ => "",
-                    });
-                }
-            }
+            Event::GeneralRef(r) if in_type => entity(&r, &mut type_text),
             Event::End(ref e) if tt => match e.local_name().as_ref() {
                 "Type" => {
                     in_type = false;
