@@ -284,6 +284,79 @@ pub fn decode(frame: &[u8]) -> Result<Vec<Message>, RidError> {
         .collect()
 }
 
+/// A Location/Vector message's 24 octets after its header, with the reference's "unknown"
+/// encodings (direction 361° as 181 with E/W set, horizontal speed 255 m/s, vertical 63 m/s,
+/// no timestamp 0xFFFF).
+fn put_location(p: &mut [u8], l: &Location) -> Result<(), RidError> {
+    let (dir, ew) = match l.direction_deg {
+        // 361°, the reference's unknown: 181 with E/W set.
+        None => (181u8, true),
+        Some(d) if d >= 360 => {
+            return Err(RidError::Range {
+                field: "direction_deg",
+            })
+        }
+        Some(d) if d >= 180 => ((d - 180) as u8, true),
+        Some(d) => (d as u8, false),
+    };
+    let (spd, mult) = match l.speed_h_mps {
+        // 255 m/s, the reference's unknown: raw 255 with the multiplier.
+        None => (255u8, true),
+        Some(s) if s < 0.0 => {
+            return Err(RidError::Range {
+                field: "speed_h_mps",
+            })
+        }
+        Some(s) if (s / 0.25).round() <= 254.0 => ((s / 0.25).round() as u8, false),
+        Some(s) => {
+            let r = ((s - 63.75) / 0.75).round();
+            if r > 254.0 {
+                return Err(RidError::Range {
+                    field: "speed_h_mps",
+                });
+            }
+            (r as u8, true)
+        }
+    };
+    let vs = match l.speed_v_mps {
+        // 63 m/s, the reference's unknown, in 0.5 m/s steps.
+        None => (SPEED_V_UNKNOWN / 0.5) as i8,
+        Some(v) => {
+            // The standard's range is ±62 m/s.
+            let r = (v / 0.5).round();
+            if !(-124.0..=124.0).contains(&r) {
+                return Err(RidError::Range {
+                    field: "speed_v_mps",
+                });
+            }
+            r as i8
+        }
+    };
+    p[0] = (l.status & 0x0f) << 4 | (l.height_agl as u8) << 2 | (ew as u8) << 1 | mult as u8;
+    p[1] = dir;
+    p[2] = spd;
+    p[3] = vs as u8;
+    p[4..8].copy_from_slice(&put_coord(l.lat_deg, 90.0, "lat_deg")?);
+    p[8..12].copy_from_slice(&put_coord(l.lon_deg, 180.0, "lon_deg")?);
+    p[12..14].copy_from_slice(&put_alt(l.alt_baro_m, "alt_baro_m")?.to_le_bytes());
+    p[14..16].copy_from_slice(&put_alt(l.alt_geo_m, "alt_geo_m")?.to_le_bytes());
+    p[16..18].copy_from_slice(&put_alt(l.height_m, "height_m")?.to_le_bytes());
+    p[18] = (l.v_accuracy & 0x0f) << 4 | (l.h_accuracy & 0x0f);
+    p[19] = (l.baro_accuracy & 0x0f) << 4 | (l.speed_accuracy & 0x0f);
+    let ts = match l.tenths_since_hour {
+        None => 0xffff,
+        Some(x) if x > 36000 => {
+            return Err(RidError::Range {
+                field: "tenths_since_hour",
+            })
+        }
+        Some(x) => x,
+    };
+    p[20..22].copy_from_slice(&ts.to_le_bytes());
+    p[22] = l.ts_accuracy & 0x0f;
+    Ok(())
+}
+
 /// Encodes one message (25 octets).
 pub fn encode(m: &Message) -> Result<[u8; MESSAGE_LEN], RidError> {
     let mut o = [0u8; MESSAGE_LEN];
@@ -299,73 +372,7 @@ pub fn encode(m: &Message) -> Result<[u8; MESSAGE_LEN], RidError> {
             0x0
         }
         Message::Location(l) => {
-            let (dir, ew) = match l.direction_deg {
-                // 361°, the reference's unknown: 181 with E/W set.
-                None => (181u8, true),
-                Some(d) if d >= 360 => {
-                    return Err(RidError::Range {
-                        field: "direction_deg",
-                    })
-                }
-                Some(d) if d >= 180 => ((d - 180) as u8, true),
-                Some(d) => (d as u8, false),
-            };
-            let (spd, mult) = match l.speed_h_mps {
-                // 255 m/s, the reference's unknown: raw 255 with the multiplier.
-                None => (255u8, true),
-                Some(s) if s < 0.0 => {
-                    return Err(RidError::Range {
-                        field: "speed_h_mps",
-                    })
-                }
-                Some(s) if (s / 0.25).round() <= 254.0 => ((s / 0.25).round() as u8, false),
-                Some(s) => {
-                    let r = ((s - 63.75) / 0.75).round();
-                    if r > 254.0 {
-                        return Err(RidError::Range {
-                            field: "speed_h_mps",
-                        });
-                    }
-                    (r as u8, true)
-                }
-            };
-            let vs = match l.speed_v_mps {
-                // 63 m/s, the reference's unknown, in 0.5 m/s steps.
-                None => (SPEED_V_UNKNOWN / 0.5) as i8,
-                Some(v) => {
-                    // The standard's range is ±62 m/s.
-                    let r = (v / 0.5).round();
-                    if !(-124.0..=124.0).contains(&r) {
-                        return Err(RidError::Range {
-                            field: "speed_v_mps",
-                        });
-                    }
-                    r as i8
-                }
-            };
-            p[0] =
-                (l.status & 0x0f) << 4 | (l.height_agl as u8) << 2 | (ew as u8) << 1 | mult as u8;
-            p[1] = dir;
-            p[2] = spd;
-            p[3] = vs as u8;
-            p[4..8].copy_from_slice(&put_coord(l.lat_deg, 90.0, "lat_deg")?);
-            p[8..12].copy_from_slice(&put_coord(l.lon_deg, 180.0, "lon_deg")?);
-            p[12..14].copy_from_slice(&put_alt(l.alt_baro_m, "alt_baro_m")?.to_le_bytes());
-            p[14..16].copy_from_slice(&put_alt(l.alt_geo_m, "alt_geo_m")?.to_le_bytes());
-            p[16..18].copy_from_slice(&put_alt(l.height_m, "height_m")?.to_le_bytes());
-            p[18] = (l.v_accuracy & 0x0f) << 4 | (l.h_accuracy & 0x0f);
-            p[19] = (l.baro_accuracy & 0x0f) << 4 | (l.speed_accuracy & 0x0f);
-            let ts = match l.tenths_since_hour {
-                None => 0xffff,
-                Some(x) if x > 36000 => {
-                    return Err(RidError::Range {
-                        field: "tenths_since_hour",
-                    })
-                }
-                Some(x) => x,
-            };
-            p[20..22].copy_from_slice(&ts.to_le_bytes());
-            p[22] = l.ts_accuracy & 0x0f;
+            put_location(p, l)?;
             0x1
         }
         Message::Authentication { page } => {
