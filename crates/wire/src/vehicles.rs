@@ -779,8 +779,9 @@ impl VehicleWire {
         })
     }
 
-    fn ugv_command(&mut self, vehicle: &str, issued: f64, msg: &Msg) -> Option<(f64, Msg)> {
-        let line = match msg {
+    /// A node → UGV message as the JSON command it travels as (sealed by the caller).
+    fn ugv_line(&self, vehicle: &str, issued: f64, msg: &Msg) -> UgvCommand {
+        match msg {
             Msg::Heartbeat => UgvCommand::Heartbeat { issued },
             Msg::Recall { task_token } => UgvCommand::Recall {
                 issued,
@@ -812,7 +813,10 @@ impl VehicleWire {
                 },
             },
         }
-        .line();
+    }
+
+    fn ugv_command(&mut self, vehicle: &str, issued: f64, msg: &Msg) -> Option<(f64, Msg)> {
+        let line = self.ugv_line(vehicle, issued, msg).line();
         let ugv = self.ugvs.get_mut(vehicle)?;
         ugv.bridge.send_command(&ugv.node_seal.seal(&line)).ok()?;
         if let Msg::Instruct {
