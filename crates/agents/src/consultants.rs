@@ -303,6 +303,79 @@ impl RfConsultant {
     }
 }
 
+impl RfConsultant {
+    /// A Remote ID broadcast: civilian traffic at its claim when the claim lies on the
+    /// measured bearing (or near the receiver), possible spoofing when it does not.
+    #[allow(clippy::too_many_arguments)]
+    fn remote_id(
+        &mut self,
+        obs: &Observation,
+        r: &crate::obs::RfReport,
+        uas_id: &str,
+        claimed: &Position,
+        claimed_speed_mps: f64,
+        out: &mut Vec<TokenDraft>,
+    ) {
+        let m = self.model.clone();
+        let sector = (r.bearing_deg / 5.0).floor() as i32;
+        let band = r.band as u8;
+        let ids = obs_list(&[obs.id]);
+        if !self.due((r.sensor.clone(), band, sector, "rid"), obs.t) {
+            return;
+        }
+        let rel = Position {
+            e_m: claimed.e_m - r.site.e_m,
+            n_m: claimed.n_m - r.site.n_m,
+            u_m: 0.0,
+        };
+        let mismatch = angle_diff(rel.bearing_deg(), r.bearing_deg);
+        let range = (rel.e_m * rel.e_m + rel.n_m * rel.n_m).sqrt();
+        let fields = vec![
+            ("uas_id", Value::str(uas_id)),
+            ("pos", pos(*claimed)),
+            ("bearing_deg", Value::Float(r.bearing_deg)),
+            ("speed_mps", Value::Float(claimed_speed_mps)),
+            ("mismatch_deg", Value::Float(mismatch)),
+            ("site", pos(r.site)),
+            ("obs", ids),
+        ];
+        // Close to the receiver a bearing says little (a claim's few metres of GNSS
+        // error are degrees at 50 m): a claim is off only if it is off the measured
+        // bearing by more than the tolerance *and* by `rid_offset_min_m` across it.
+        // How far the claim lies from the measured bearing's ray: across it when in
+        // front of the receiver, the whole range when behind it.
+        let across = if mismatch < 90.0 {
+            range * mismatch.to_radians().sin()
+        } else {
+            range
+        };
+        let off = mismatch > m.rid_bearing_tol_deg && across > m.rid_offset_min_m;
+        if !off && range <= m.rid_range_max_m {
+            let conf = 0.95 - 0.02 * mismatch;
+            self.emitter.emit(
+                "LikelyCivilianTraffic",
+                topics::CIVILIAN,
+                conf,
+                obs.t,
+                m.ttl_s,
+                fields,
+                out,
+            );
+        } else {
+            let conf = (0.5 + mismatch / 90.0).min(0.95);
+            self.emitter.emit(
+                "PossibleSpoofing",
+                topics::SPOOFING,
+                conf,
+                obs.t,
+                m.ttl_s,
+                fields,
+                out,
+            );
+        }
+    }
+}
+
 impl Consultant for RfConsultant {
     fn name(&self) -> &'static str {
         "rf"
@@ -353,61 +426,7 @@ impl Consultant for RfConsultant {
                 uas_id,
                 claimed,
                 claimed_speed_mps,
-            } => {
-                if !self.due((r.sensor.clone(), band, sector, "rid"), obs.t) {
-                    return;
-                }
-                let rel = Position {
-                    e_m: claimed.e_m - r.site.e_m,
-                    n_m: claimed.n_m - r.site.n_m,
-                    u_m: 0.0,
-                };
-                let mismatch = angle_diff(rel.bearing_deg(), r.bearing_deg);
-                let range = (rel.e_m * rel.e_m + rel.n_m * rel.n_m).sqrt();
-                let fields = vec![
-                    ("uas_id", Value::str(uas_id)),
-                    ("pos", pos(*claimed)),
-                    ("bearing_deg", Value::Float(r.bearing_deg)),
-                    ("speed_mps", Value::Float(*claimed_speed_mps)),
-                    ("mismatch_deg", Value::Float(mismatch)),
-                    ("site", pos(r.site)),
-                    ("obs", ids),
-                ];
-                // Close to the receiver a bearing says little (a claim's few metres of GNSS
-                // error are degrees at 50 m): a claim is off only if it is off the measured
-                // bearing by more than the tolerance *and* by `rid_offset_min_m` across it.
-                // How far the claim lies from the measured bearing's ray: across it when in
-                // front of the receiver, the whole range when behind it.
-                let across = if mismatch < 90.0 {
-                    range * mismatch.to_radians().sin()
-                } else {
-                    range
-                };
-                let off = mismatch > m.rid_bearing_tol_deg && across > m.rid_offset_min_m;
-                if !off && range <= m.rid_range_max_m {
-                    let conf = 0.95 - 0.02 * mismatch;
-                    self.emitter.emit(
-                        "LikelyCivilianTraffic",
-                        topics::CIVILIAN,
-                        conf,
-                        obs.t,
-                        m.ttl_s,
-                        fields,
-                        out,
-                    );
-                } else {
-                    let conf = (0.5 + mismatch / 90.0).min(0.95);
-                    self.emitter.emit(
-                        "PossibleSpoofing",
-                        topics::SPOOFING,
-                        conf,
-                        obs.t,
-                        m.ttl_s,
-                        fields,
-                        out,
-                    );
-                }
-            }
+            } => self.remote_id(obs, r, uas_id, claimed, *claimed_speed_mps, out),
             RfSignal::Jammed { noise_rise_db } => {
                 if !self.due((r.sensor.clone(), 0, 0, "jam"), obs.t) {
                     return;
