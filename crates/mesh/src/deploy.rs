@@ -608,6 +608,23 @@ impl CommandNode {
         }
     }
 
+    /// A forward refused: recorded in the engine's record, and told to the caller; nothing
+    /// else follows.
+    fn refuse_forward(&mut self, key: &str, kind: &'static str, detail: String) -> Happening {
+        let _ = netspec::Call::Reject {
+            at: self.engine.now(),
+            origin: "bus".into(),
+            reason: format!("forward on {key} refused ({kind}): {detail}"),
+        }
+        .feed(&mut self.engine, "bus");
+        self.engine.take_events();
+        Happening::Refused {
+            target: String::new(),
+            kind,
+            detail,
+        }
+    }
+
     pub fn on(&mut self, key: &str, payload: &[u8]) -> (Out, Vec<Happening>) {
         let mut out = Vec::new();
         let mut happened = Vec::new();
@@ -619,39 +636,14 @@ impl CommandNode {
         let text = match self.unseal(key, &sector, payload) {
             Ok(line) => line,
             Err((kind, detail)) => {
-                // Recorded in the engine's record, and told to the caller; nothing else.
-                let now = self.engine.now();
-                let why = format!("forward on {key} refused ({kind}): {detail}");
-                let _ = netspec::Call::Reject {
-                    at: now,
-                    origin: "bus".into(),
-                    reason: why,
-                }
-                .feed(&mut self.engine, "bus");
-                self.engine.take_events();
-                happened.push(Happening::Refused {
-                    target: String::new(),
-                    kind,
-                    detail,
-                });
+                happened.push(self.refuse_forward(key, kind, detail));
                 return (out, happened);
             }
         };
         let (events, malformed) = bus_lines(&text);
         for detail in malformed {
             // A sealed forward that does not parse: its sector sent it, so it is recorded.
-            let _ = netspec::Call::Reject {
-                at: self.engine.now(),
-                origin: "bus".into(),
-                reason: format!("forward on {key} refused (malformed): {detail}"),
-            }
-            .feed(&mut self.engine, "bus");
-            self.engine.take_events();
-            happened.push(Happening::Refused {
-                target: String::new(),
-                kind: "malformed",
-                detail,
-            });
+            happened.push(self.refuse_forward(key, "malformed", detail));
         }
         for ev in events {
             let Some(d) = ev.token else { continue };
