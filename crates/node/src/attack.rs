@@ -99,25 +99,7 @@ pub fn attack(path: &Path, seed_entries: &[store::Entry], data: &[u8]) -> Result
                 let body = BODIES[usize::from(b.u8()) % BODIES.len()];
                 forgery::insert(path, n + 1 + u64::from(b.u8() % 3), kind, body).is_ok()
             }
-            6 => {
-                let key = [
-                    "head_seq",
-                    "head_hash",
-                    "store_key",
-                    "head_signature",
-                    "format",
-                ][usize::from(b.u8()) % 5];
-                let value = [
-                    "0".to_string(),
-                    "18446744073709551615".into(),
-                    "-1".into(),
-                    "0".repeat(64),
-                    "ab".repeat(64),
-                    String::new(),
-                ][usize::from(b.u8()) % 6]
-                    .clone();
-                forgery::set_meta(path, key, &value).is_ok()
-            }
+            6 => set_meta(path, &mut b),
             7 => {
                 key_touched = true;
                 let key = store::key_path(path);
@@ -136,23 +118,7 @@ pub fn attack(path: &Path, seed_entries: &[store::Entry], data: &[u8]) -> Result
                 swap(path, seq, other)
             }
             10 => forgery::truncate(path, seq).is_ok(),
-            _ => {
-                // A byte inside an entry's body, at a character boundary or not.
-                let at = usize::from(b.u16());
-                let c = char::from(b.u8());
-                seed_entries
-                    .get(usize::try_from(seq).unwrap_or(0).saturating_sub(1))
-                    .is_some_and(|e| {
-                        let mut body: Vec<char> = e.body.chars().collect();
-                        if body.is_empty() {
-                            return false;
-                        }
-                        let i = at % body.len();
-                        body[i] = c;
-                        forgery::set_body(path, e.seq, &body.into_iter().collect::<String>())
-                            .is_ok()
-                    })
-            }
+            _ => body_char(path, &mut b, seq, seed_entries),
         };
         out.moves += usize::from(applied);
     }
@@ -183,6 +149,44 @@ pub fn attack(path: &Path, seed_entries: &[store::Entry], data: &[u8]) -> Result
         }
     }
     Ok(out)
+}
+
+/// One of the store's meta fields set to an edge value.
+fn set_meta(path: &Path, b: &mut Bytes<'_>) -> bool {
+    let key = [
+        "head_seq",
+        "head_hash",
+        "store_key",
+        "head_signature",
+        "format",
+    ][usize::from(b.u8()) % 5];
+    let value = [
+        "0".to_string(),
+        "18446744073709551615".into(),
+        "-1".into(),
+        "0".repeat(64),
+        "ab".repeat(64),
+        String::new(),
+    ][usize::from(b.u8()) % 6]
+        .clone();
+    forgery::set_meta(path, key, &value).is_ok()
+}
+
+/// A character inside entry `seq`'s body replaced, at a character boundary or not.
+fn body_char(path: &Path, b: &mut Bytes<'_>, seq: u64, seed_entries: &[store::Entry]) -> bool {
+    let at = usize::from(b.u16());
+    let c = char::from(b.u8());
+    seed_entries
+        .get(usize::try_from(seq).unwrap_or(0).saturating_sub(1))
+        .is_some_and(|e| {
+            let mut body: Vec<char> = e.body.chars().collect();
+            if body.is_empty() {
+                return false;
+            }
+            let i = at % body.len();
+            body[i] = c;
+            forgery::set_body(path, e.seq, &body.into_iter().collect::<String>()).is_ok()
+        })
 }
 
 fn flip(path: &Path, at: u32, xor: u8) -> bool {
