@@ -627,6 +627,36 @@ impl NetBuilder {
     }
 }
 
+/// An inhibitor's checks and its `when` variable: a windowed inhibitor needs a window; its
+/// variable is one binding slot past the arcs' (`bound`) and must not shadow another.
+fn inhibitor_var(
+    name: &str,
+    inh: &InhibitorDef,
+    windowed: bool,
+    bound: u32,
+    vars: &mut Vec<(u32, u32)>,
+    var_names: &mut Vec<Arc<str>>,
+    errors: &mut Vec<NetError>,
+) {
+    if inh.scope == InhibitorScope::Window && !windowed {
+        errors.push(NetError::WindowedInhibitorWithoutWindow {
+            transition: name.to_string(),
+            place: inh.place.clone(),
+        });
+    }
+    let Some((var, _)) = &inh.when else {
+        return;
+    };
+    if var_names.iter().any(|v| **v == **var) {
+        errors.push(NetError::DuplicateVariable {
+            transition: name.to_string(),
+            var: var.clone(),
+        });
+    }
+    vars.push((bound, bound + 1));
+    var_names.push(Arc::from(var.as_str()));
+}
+
 fn resolve(
     t: TransitionDef,
     index: &BTreeMap<Arc<str>, PlaceIdx>,
@@ -683,37 +713,28 @@ fn resolve(
         vars.push((start, slots.len() as u32));
         var_names.push(Arc::from(var.as_str()));
     }
-    let mut inhibitors = Vec::new();
     let bound = slots.len() as u32;
-    for inh in t.inhibitors {
-        if inh.scope == InhibitorScope::Window && t.window.is_none() {
-            errors.push(NetError::WindowedInhibitorWithoutWindow {
-                transition: name.clone(),
-                place: inh.place.clone(),
-            });
-        }
-        let when = match inh.when {
-            Some((var, g)) => {
-                if var_names.iter().any(|v| **v == *var) {
-                    errors.push(NetError::DuplicateVariable {
-                        transition: name.clone(),
-                        var: var.clone(),
-                    });
-                }
-                vars.push((bound, bound + 1));
-                var_names.push(Arc::from(var.as_str()));
-                Some(g)
-            }
-            None => None,
-        };
-        if let Some(p) = look(&inh.place, errors) {
-            inhibitors.push(Inhibitor {
-                place: p,
+    let inhibitors: Vec<Inhibitor> = t
+        .inhibitors
+        .into_iter()
+        .filter_map(|inh| {
+            inhibitor_var(
+                &name,
+                &inh,
+                t.window.is_some(),
+                bound,
+                &mut vars,
+                &mut var_names,
+                errors,
+            );
+            let place = look(&inh.place, errors)?;
+            Some(Inhibitor {
+                place,
                 scope: inh.scope,
-                when,
-            });
-        }
-    }
+                when: inh.when.map(|(_, g)| g),
+            })
+        })
+        .collect();
     let mut outputs = Vec::new();
     for (place, produce) in t.outputs {
         if let Some(p) = look(&place, errors) {
