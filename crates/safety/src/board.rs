@@ -257,41 +257,7 @@ impl Board {
                 .filter(|since| t_us.saturating_sub(*since) >= self.tone_timeout_us)
                 .map(|_| (Action::Land, Cause::ToneLost))
         };
-        // Attitude / rate: window comparators with hysteresis.
-        let h = p.hysteresis_deg;
-        let tilt = s.tilt_deg.abs();
-        let rate = s.rate_dps.abs();
-        // An attitude cut latches: a vehicle that tripped at the cut angle or rate is falling
-        // or tumbling, and restarting its motors on the way down is worse than staying off.
-        // It releases on a manual reset once tilt and rate are back under their limits
-        // (less the hysteresis).
-        let tilt_cut = above(false, tilt, p.tilt_cut_deg, p.tilt_cut_deg);
-        let rate_cut = above(false, rate, p.rate_cut_dps, p.rate_cut_dps);
-        if tilt_cut || rate_cut {
-            l.attitude_cut = true;
-        } else if s.reset && tilt < p.tilt_cut_deg - h && rate < p.rate_cut_dps * 0.9 {
-            l.attitude_cut = false;
-        }
-        l.attitude_clamp = above(
-            l.attitude_clamp,
-            tilt,
-            p.tilt_clamp_deg,
-            p.tilt_clamp_deg - h,
-        );
-        let attitude = if l.attitude_cut {
-            Some((
-                Action::Cut,
-                if rate_cut && !tilt_cut {
-                    Cause::AngularRate
-                } else {
-                    Cause::Tilt
-                },
-            ))
-        } else if l.attitude_clamp {
-            Some((Action::Clamp, Cause::Tilt))
-        } else {
-            None
-        };
+        let attitude = attitude_channel(p, l, s);
         // Proximity bumper: range comparators with hysteresis.
         let rh = p.range_hysteresis_m;
         l.prox_freeze = below(
@@ -308,25 +274,7 @@ impl Board {
         } else {
             None
         };
-        // Thrust clamp: window comparator on each pulse, and the slew limiter.
-        let mut thrust = None;
-        for (&c, &prev) in cmd[..p.motors].iter().zip(&self.prev[..p.motors]) {
-            let cause = if c > p.pwm_max_us {
-                Some(Cause::AboveWindow)
-            } else if c < p.pwm_min_us && c != p.cut_us {
-                Some(Cause::BelowWindow)
-            } else if c != p.cut_us
-                && c.abs_diff(prev.clamp(p.pwm_min_us, p.pwm_max_us)) > self.step
-            {
-                Some(Cause::RampRate)
-            } else {
-                None
-            };
-            if let Some(cause) = cause {
-                thrust = Some((Action::Clamp, cause));
-                break;
-            }
-        }
+        let thrust = thrust_channel(p, self.step, cmd, &self.prev);
         [thrust, attitude, proximity, power, tone, estop]
     }
 
@@ -415,4 +363,61 @@ impl Board {
             }
         }
     }
+}
+
+/// The attitude / rate channel: window comparators with hysteresis, the cut latching.
+fn attitude_channel(p: &Params, l: &mut Latches, s: &Sensors) -> Option<(Action, Cause)> {
+    let h = p.hysteresis_deg;
+    let tilt = s.tilt_deg.abs();
+    let rate = s.rate_dps.abs();
+    // An attitude cut latches: a vehicle that tripped at the cut angle or rate is falling
+    // or tumbling, and restarting its motors on the way down is worse than staying off.
+    // It releases on a manual reset once tilt and rate are back under their limits
+    // (less the hysteresis).
+    let tilt_cut = above(false, tilt, p.tilt_cut_deg, p.tilt_cut_deg);
+    let rate_cut = above(false, rate, p.rate_cut_dps, p.rate_cut_dps);
+    if tilt_cut || rate_cut {
+        l.attitude_cut = true;
+    } else if s.reset && tilt < p.tilt_cut_deg - h && rate < p.rate_cut_dps * 0.9 {
+        l.attitude_cut = false;
+    }
+    l.attitude_clamp = above(
+        l.attitude_clamp,
+        tilt,
+        p.tilt_clamp_deg,
+        p.tilt_clamp_deg - h,
+    );
+    if l.attitude_cut {
+        Some((
+            Action::Cut,
+            if rate_cut && !tilt_cut {
+                Cause::AngularRate
+            } else {
+                Cause::Tilt
+            },
+        ))
+    } else if l.attitude_clamp {
+        Some((Action::Clamp, Cause::Tilt))
+    } else {
+        None
+    }
+}
+
+/// The thrust channel: a window comparator on each pulse, and the slew limiter.
+fn thrust_channel(p: &Params, step: u16, cmd: &Pulses, prev: &Pulses) -> Option<(Action, Cause)> {
+    for (&c, &prev) in cmd[..p.motors].iter().zip(&prev[..p.motors]) {
+        let cause = if c > p.pwm_max_us {
+            Some(Cause::AboveWindow)
+        } else if c < p.pwm_min_us && c != p.cut_us {
+            Some(Cause::BelowWindow)
+        } else if c != p.cut_us && c.abs_diff(prev.clamp(p.pwm_min_us, p.pwm_max_us)) > step {
+            Some(Cause::RampRate)
+        } else {
+            None
+        };
+        if let Some(cause) = cause {
+            return Some((Action::Clamp, cause));
+        }
+    }
+    None
 }
