@@ -1235,6 +1235,9 @@ impl Compiler<'_> {
     }
 
     fn function(&mut self, e: &IdedExpr, name: &str, args: Vec<Compiled>) -> Compiled {
+        if let Some(c) = geometry(name, &args) {
+            return c;
+        }
         let n = args.len();
         let num = |c: &Compiled| c.ty.numeric();
         match (name, n) {
@@ -1266,39 +1269,6 @@ impl Compiler<'_> {
                 make_num(move |b| {
                     let d = (x.eval_f64(b)? - y.eval_f64(b)?).rem_euclid(360.0);
                     finite_f64(d.min(360.0 - d))
-                })
-            }
-            ("distance", 2) if args[0].ty.is(&Ty::Pos) && args[1].ty.is(&Ty::Pos) => {
-                let (x, y) = (args[0].clone(), args[1].clone());
-                make_num(move |b| finite_f64(pos_of(&x, b)?.distance_m(&pos_of(&y, b)?)))
-            }
-            ("bearing_deg", 1) if args[0].ty.is(&Ty::Pos) => {
-                let x = args[0].clone();
-                make_num(move |b| finite_f64(pos_of(&x, b)?.bearing_deg()))
-            }
-            ("bearing_from", 2) if args[0].ty.is(&Ty::Pos) && args[1].ty.is(&Ty::Pos) => {
-                // The bearing of the second position seen from the first: what a sensor
-                // standing somewhere other than the origin measures.
-                let (x, y) = (args[0].clone(), args[1].clone());
-                make_num(move |b| {
-                    let (o, p) = (pos_of(&x, b)?, pos_of(&y, b)?);
-                    let seen = Position {
-                        e_m: p.e_m - o.e_m,
-                        n_m: p.n_m - o.n_m,
-                        u_m: 0.0,
-                    };
-                    finite_f64(seen.bearing_deg())
-                })
-            }
-            ("pos", 3) if args.iter().all(num) => {
-                let a = args.clone();
-                make(Ty::Pos, move |b| {
-                    let p = Position {
-                        e_m: a[0].eval_f64(b)?,
-                        n_m: a[1].eval_f64(b)?,
-                        u_m: a[2].eval_f64(b)?,
-                    };
-                    Ok(V::Pos(p))
                 })
             }
             ("size", 1)
@@ -1646,4 +1616,46 @@ impl Compiled {
     pub(crate) fn null() -> Compiled {
         make(Ty::Dyn, |_| ok(V::Null))
     }
+}
+
+/// The geometric functions (`distance`, `bearing_deg`, `bearing_from`, `pos`), if `name` with
+/// these arguments is one of them.
+fn geometry(name: &str, args: &[Compiled]) -> Option<Compiled> {
+    let num = |c: &Compiled| c.ty.numeric();
+    Some(match (name, args.len()) {
+        ("distance", 2) if args[0].ty.is(&Ty::Pos) && args[1].ty.is(&Ty::Pos) => {
+            let (x, y) = (args[0].clone(), args[1].clone());
+            make_num(move |b| finite_f64(pos_of(&x, b)?.distance_m(&pos_of(&y, b)?)))
+        }
+        ("bearing_deg", 1) if args[0].ty.is(&Ty::Pos) => {
+            let x = args[0].clone();
+            make_num(move |b| finite_f64(pos_of(&x, b)?.bearing_deg()))
+        }
+        ("bearing_from", 2) if args[0].ty.is(&Ty::Pos) && args[1].ty.is(&Ty::Pos) => {
+            // The bearing of the second position seen from the first: what a sensor
+            // standing somewhere other than the origin measures.
+            let (x, y) = (args[0].clone(), args[1].clone());
+            make_num(move |b| {
+                let (o, p) = (pos_of(&x, b)?, pos_of(&y, b)?);
+                let seen = Position {
+                    e_m: p.e_m - o.e_m,
+                    n_m: p.n_m - o.n_m,
+                    u_m: 0.0,
+                };
+                finite_f64(seen.bearing_deg())
+            })
+        }
+        ("pos", 3) if args.iter().all(num) => {
+            let a = args.to_vec();
+            make(Ty::Pos, move |b| {
+                let p = Position {
+                    e_m: a[0].eval_f64(b)?,
+                    n_m: a[1].eval_f64(b)?,
+                    u_m: a[2].eval_f64(b)?,
+                };
+                Ok(V::Pos(p))
+            })
+        }
+        _ => return None,
+    })
 }
