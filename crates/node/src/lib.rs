@@ -819,6 +819,30 @@ fn deployment_entry(d: &Deployment) -> String {
     json!({"id": d.id, "epoch_utc_us": d.epoch.0, "epoch": d.epoch.to_string()}).to_string()
 }
 
+/// A registry change, recorded where it stands (`change`: its number) and put in force in
+/// the engine's gate; replay applies it at the same place.
+fn change_registry(
+    store: &mut Store,
+    engine: &mut Engine,
+    registry_text: &str,
+    change: u64,
+) -> Result<(), NodeError> {
+    let parsed = Registry::parse("registry", registry_text)
+        .map_err(|p| NodeError::BadRegistry(p.join("; ")))?;
+    store.append([(
+        kind::REGISTRY,
+        engine.now().0,
+        json!({"text": registry_text, "change": change}).to_string(),
+    )])?;
+    if let Some(g) = engine
+        .authority_mut()
+        .and_then(|a| a.as_any_mut().downcast_mut::<Gate>())
+    {
+        g.registry = parsed;
+    }
+    Ok(())
+}
+
 impl Node {
     /// Starts a node on the store at `path`: a new store records this net; an existing one is
     /// replayed (it must hold the same net), its gate's memory rebuilt, and any mission
@@ -918,19 +942,12 @@ impl Node {
             if on_registry == OnRegistry::Keep {
                 return Err(NodeError::RegistryChanged);
             }
-            let parsed = Registry::parse("registry", registry_text)
-                .map_err(|p| NodeError::BadRegistry(p.join("; ")))?;
-            store.append([(
-                kind::REGISTRY,
-                engine.now().0,
-                json!({"text": registry_text, "change": r.registry_changes + 1}).to_string(),
-            )])?;
-            if let Some(g) = engine
-                .authority_mut()
-                .and_then(|a| a.as_any_mut().downcast_mut::<Gate>())
-            {
-                g.registry = parsed;
-            }
+            change_registry(
+                &mut store,
+                &mut engine,
+                registry_text,
+                r.registry_changes + 1,
+            )?;
         }
         if deployment.is_some_and(|d| *d != r.deployment) {
             return Err(NodeError::DeploymentChanged {
@@ -981,24 +998,32 @@ impl Node {
             events: r.events,
             ..Recovery::default()
         };
-        let missions: Vec<std::sync::Arc<tbcspn::Token>> = node
+        node.finish_missions(&mut rec)?;
+        Ok((node, rec))
+    }
+
+    /// Phase two of every mission the record holds but a crash interrupted: one formed and
+    /// never dispatched is dispatched now; one dispatched and never acknowledged is delivered
+    /// again under the same id.
+    fn finish_missions(&mut self, rec: &mut Recovery) -> Result<(), NodeError> {
+        let missions: Vec<std::sync::Arc<tbcspn::Token>> = self
             .roles
             .missions
             .iter()
-            .flat_map(|(label, _)| node.record.tokens_labelled(label))
+            .flat_map(|(label, _)| self.record.tokens_labelled(label))
             .cloned()
             .collect();
         for m in missions {
-            let id = mission_id(&node.roles, &m);
-            if !node.dispatched.contains(&id) {
-                node.dispatch(&m)?;
+            let id = mission_id(&self.roles, &m);
+            if !self.dispatched.contains(&id) {
+                self.dispatch(&m)?;
                 rec.dispatched_now.push(id);
-            } else if !node.acked.contains(&id) {
-                node.deliver_and_ack(&id, &m)?;
+            } else if !self.acked.contains(&id) {
+                self.deliver_and_ack(&id, &m)?;
                 rec.redelivered.push(id);
             }
         }
-        Ok((node, rec))
+        Ok(())
     }
 
     /// Called between the two phases, with the mission id: after the firing that formed the
