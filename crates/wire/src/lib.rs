@@ -715,50 +715,11 @@ impl SensorWire {
         t: f64,
         reading: agents::obs::Reading,
     ) -> Result<agents::obs::Reading, WireError> {
-        use agents::obs::{EoClass, RadarPlot, Reading, RfReport, RfSignal};
+        use agents::obs::{Reading, RfReport, RfSignal};
         let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
         let before = self.scratch.bytes_in;
         let out = match reading {
-            Reading::Radar(p) => {
-                let r = cat048::TargetReport {
-                    sac: 25,
-                    sic: 201,
-                    tod_s: EPOCH_TOD_S + t,
-                    typ: 1,
-                    polar: Some((p.range_m / 1852.0, p.azimuth_deg)),
-                    flight_level: Some((p.altitude_m / 0.3048 / 100.0).clamp(-2048.0, 2047.0)),
-                    track_number: Some((p.track % 4096) as u16),
-                    velocity: Some((p.speed_mps * 3600.0 / 1852.0, p.course_deg)),
-                    ..Default::default()
-                };
-                let datagram = block(48, &[cat048::encode(&r).map_err(|e| codec(&e))?])
-                    .map_err(|e| codec(&e))?;
-                let got = self
-                    .feeds
-                    .cross(Feed::Radar, &datagram, &mut self.scratch)?;
-                self.traffic.asterix += 1;
-                let b = self
-                    .radar_datagram(&got)
-                    .into_iter()
-                    .next()
-                    .ok_or_else(|| codec(&"no target report"))?;
-                let (rho, az) = b.polar.ok_or_else(|| codec(&"no position"))?;
-                let (gs, hdg) = b.velocity.unwrap_or((0.0, 0.0));
-                let tn = b.track_number.unwrap_or(0);
-                let plots = self.plots.entry(tn).or_insert(0);
-                *plots += 1;
-                Reading::Radar(RadarPlot {
-                    sensor: p.sensor,
-                    site: p.site,
-                    track: tn as u32,
-                    range_m: rho * 1852.0,
-                    azimuth_deg: az,
-                    altitude_m: b.flight_level.unwrap_or(0.0) * 100.0 * 0.3048,
-                    speed_mps: gs * 1852.0 / 3600.0,
-                    course_deg: hdg,
-                    track_plots: *plots,
-                })
-            }
+            Reading::Radar(p) => self.carry_radar(t, p)?,
             Reading::Rf(RfReport {
                 sensor,
                 site,
@@ -772,52 +733,13 @@ impl SensorWire {
                         claimed_speed_mps,
                     },
             }) => {
-                use bridges::remoteid::{encode_pack, Location, Message};
-                let (lat, lon, alt) = FRAME.to_geo(&claimed);
-                let pack = encode_pack(&[
-                    Message::BasicId {
-                        id_type: 1,
-                        ua_type: 2,
-                        uas_id,
-                    },
-                    Message::Location(Location {
-                        status: 2,
-                        direction_deg: None,
-                        speed_h_mps: Some(claimed_speed_mps.clamp(0.0, 250.0)),
-                        speed_v_mps: None,
-                        lat_deg: lat,
-                        lon_deg: lon,
-                        alt_baro_m: None,
-                        alt_geo_m: Some(alt.clamp(-999.0, 31000.0)),
-                        height_m: None,
-                        height_agl: false,
-                        h_accuracy: 10,
-                        v_accuracy: 4,
-                        baro_accuracy: 0,
-                        speed_accuracy: 2,
-                        tenths_since_hour: None,
-                        ts_accuracy: 0,
-                    }),
-                ])
-                .map_err(|e| codec(&e))?;
                 let rx = bridges::remoteid::Reception {
                     receiver: sensor,
                     site,
                     bearing_deg,
                     snr_db,
                 };
-                let line = bridges::reports::remote_id_line(t, &rx, band, &pack);
-                let got = self
-                    .feeds
-                    .cross(Feed::Rf, line.as_bytes(), &mut self.scratch)?;
-                self.traffic.remote_id += 1;
-                let text = String::from_utf8(got).map_err(|e| codec(&e))?;
-                bridges::reports::remote_id_lines(&text, &FRAME)
-                    .into_iter()
-                    .next()
-                    .ok_or_else(|| codec(&"no line"))?
-                    .map_err(|e| codec(&e))?
-                    .1
+                self.carry_remote_id(t, rx, band, uas_id, claimed, claimed_speed_mps)?
             }
             Reading::Rf(r) => {
                 let line = bridges::reports::rf_line(t, &r)
@@ -848,41 +770,152 @@ impl SensorWire {
                     .map_err(|e| codec(&e))?
                     .1
             }
-            Reading::Eo(e) => {
-                let class = match e.class {
-                    EoClass::SmallUav => "UAV",
-                    EoClass::Bird => "Animal",
-                    EoClass::Aircraft => "Aircraft",
-                    EoClass::Boat => "Boat",
-                    EoClass::Unknown => "Other",
-                };
-                let xml = onvif_frame(t, &e.sensor, 0.02, e.likelihood, class);
-
-                let got = self
-                    .feeds
-                    .cross(Feed::Eo, xml.as_bytes(), &mut self.scratch)?;
-                self.traffic.onvif += 1;
-                let frames = onvif::parse(&String::from_utf8(got).map_err(|e| codec(&e))?)
-                    .map_err(|e| codec(&e))?;
-                let det = frames
-                    .first()
-                    .and_then(|f| f.objects.first())
-                    .ok_or_else(|| codec(&"no object"))?;
-                let pose = CameraPose {
-                    platform: e.platform,
-                    aim: e.geolocated,
-                    hfov_deg: 30.0,
-                    vfov_deg: 20.0,
-                };
-                let mut eo = onvif::observation(det, &pose, &e.sensor);
-                if det.classes.iter().all(|(c, _)| c == "Boat") {
-                    eo.class = EoClass::Boat;
-                }
-                Reading::Eo(eo)
-            }
+            Reading::Eo(e) => self.carry_eo(t, e)?,
         };
         self.traffic.bytes += self.scratch.bytes_in - before;
         Ok(out)
+    }
+
+    /// A radar plot as CAT048 and back (the plot count per track is kept here: CAT048 does
+    /// not carry it).
+    fn carry_radar(
+        &mut self,
+        t: f64,
+        p: agents::obs::RadarPlot,
+    ) -> Result<agents::obs::Reading, WireError> {
+        use agents::obs::{RadarPlot, Reading};
+        let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
+        let r = cat048::TargetReport {
+            sac: 25,
+            sic: 201,
+            tod_s: EPOCH_TOD_S + t,
+            typ: 1,
+            polar: Some((p.range_m / 1852.0, p.azimuth_deg)),
+            flight_level: Some((p.altitude_m / 0.3048 / 100.0).clamp(-2048.0, 2047.0)),
+            track_number: Some((p.track % 4096) as u16),
+            velocity: Some((p.speed_mps * 3600.0 / 1852.0, p.course_deg)),
+            ..Default::default()
+        };
+        let datagram =
+            block(48, &[cat048::encode(&r).map_err(|e| codec(&e))?]).map_err(|e| codec(&e))?;
+        let got = self
+            .feeds
+            .cross(Feed::Radar, &datagram, &mut self.scratch)?;
+        self.traffic.asterix += 1;
+        let b = self
+            .radar_datagram(&got)
+            .into_iter()
+            .next()
+            .ok_or_else(|| codec(&"no target report"))?;
+        let (rho, az) = b.polar.ok_or_else(|| codec(&"no position"))?;
+        let (gs, hdg) = b.velocity.unwrap_or((0.0, 0.0));
+        let tn = b.track_number.unwrap_or(0);
+        let plots = self.plots.entry(tn).or_insert(0);
+        *plots += 1;
+        Ok(Reading::Radar(RadarPlot {
+            sensor: p.sensor,
+            site: p.site,
+            track: tn as u32,
+            range_m: rho * 1852.0,
+            azimuth_deg: az,
+            altitude_m: b.flight_level.unwrap_or(0.0) * 100.0 * 0.3048,
+            speed_mps: gs * 1852.0 / 3600.0,
+            course_deg: hdg,
+            track_plots: *plots,
+        }))
+    }
+
+    /// A Remote ID broadcast as F3411 packs inside the receiver's envelope, and back.
+    fn carry_remote_id(
+        &mut self,
+        t: f64,
+        rx: bridges::remoteid::Reception,
+        band: agents::obs::Band,
+        uas_id: String,
+        claimed: Position,
+        claimed_speed_mps: f64,
+    ) -> Result<agents::obs::Reading, WireError> {
+        let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
+        use bridges::remoteid::{encode_pack, Location, Message};
+        let (lat, lon, alt) = FRAME.to_geo(&claimed);
+        let pack = encode_pack(&[
+            Message::BasicId {
+                id_type: 1,
+                ua_type: 2,
+                uas_id,
+            },
+            Message::Location(Location {
+                status: 2,
+                direction_deg: None,
+                speed_h_mps: Some(claimed_speed_mps.clamp(0.0, 250.0)),
+                speed_v_mps: None,
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_baro_m: None,
+                alt_geo_m: Some(alt.clamp(-999.0, 31000.0)),
+                height_m: None,
+                height_agl: false,
+                h_accuracy: 10,
+                v_accuracy: 4,
+                baro_accuracy: 0,
+                speed_accuracy: 2,
+                tenths_since_hour: None,
+                ts_accuracy: 0,
+            }),
+        ])
+        .map_err(|e| codec(&e))?;
+        let line = bridges::reports::remote_id_line(t, &rx, band, &pack);
+        let got = self
+            .feeds
+            .cross(Feed::Rf, line.as_bytes(), &mut self.scratch)?;
+        self.traffic.remote_id += 1;
+        let text = String::from_utf8(got).map_err(|e| codec(&e))?;
+        Ok(bridges::reports::remote_id_lines(&text, &FRAME)
+            .into_iter()
+            .next()
+            .ok_or_else(|| codec(&"no line"))?
+            .map_err(|e| codec(&e))?
+            .1)
+    }
+
+    /// An EO detection as ONVIF analytics metadata, and back.
+    fn carry_eo(
+        &mut self,
+        t: f64,
+        e: agents::obs::EoReport,
+    ) -> Result<agents::obs::Reading, WireError> {
+        use agents::obs::{EoClass, Reading};
+        let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
+        let class = match e.class {
+            EoClass::SmallUav => "UAV",
+            EoClass::Bird => "Animal",
+            EoClass::Aircraft => "Aircraft",
+            EoClass::Boat => "Boat",
+            EoClass::Unknown => "Other",
+        };
+        let xml = onvif_frame(t, &e.sensor, 0.02, e.likelihood, class);
+
+        let got = self
+            .feeds
+            .cross(Feed::Eo, xml.as_bytes(), &mut self.scratch)?;
+        self.traffic.onvif += 1;
+        let frames =
+            onvif::parse(&String::from_utf8(got).map_err(|e| codec(&e))?).map_err(|e| codec(&e))?;
+        let det = frames
+            .first()
+            .and_then(|f| f.objects.first())
+            .ok_or_else(|| codec(&"no object"))?;
+        let pose = CameraPose {
+            platform: e.platform,
+            aim: e.geolocated,
+            hfov_deg: 30.0,
+            vfov_deg: 20.0,
+        };
+        let mut eo = onvif::observation(det, &pose, &e.sensor);
+        if det.classes.iter().all(|(c, _)| c == "Boat") {
+            eo.class = EoClass::Boat;
+        }
+        Ok(Reading::Eo(eo))
     }
 
     /// Reads a radar datagram through the ASTERIX feed: its service messages go to the
