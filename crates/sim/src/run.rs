@@ -290,13 +290,7 @@ const MOVES_WITH_MIN_MPS: f64 = 3.0;
 
 /// How far (degrees) a bearing `b` measured at `site` passes from `pos`.
 fn off_bearing_deg(site: &Position, b: f64, pos: &Position) -> f64 {
-    let toward = Position {
-        e_m: pos.e_m - site.e_m,
-        n_m: pos.n_m - site.n_m,
-        u_m: 0.0,
-    }
-    .bearing_deg();
-    let d = (toward - b).rem_euclid(360.0);
+    let d = (crate::sensors::bearing(site, pos) - b).rem_euclid(360.0);
     d.min(360.0 - d)
 }
 

@@ -30,7 +30,8 @@ fn logistic(x: f64) -> f64 {
     1.0 / (1.0 + (-x).exp())
 }
 
-fn bearing(from: &Position, to: &Position) -> f64 {
+/// The bearing (degrees, clockwise from north) of `to` seen from `from`.
+pub(crate) fn bearing(from: &Position, to: &Position) -> f64 {
     (to.e_m - from.e_m)
         .atan2(to.n_m - from.n_m)
         .to_degrees()

@@ -106,6 +106,12 @@ impl fmt::Display for WireError {
 
 impl std::error::Error for WireError {}
 
+/// A datagram that did not decode back into what was encoded (it always should: we encoded
+/// it), as the error it is.
+fn codec(e: &dyn fmt::Display) -> WireError {
+    WireError::Codec(e.to_string())
+}
+
 impl From<std::io::Error> for WireError {
     fn from(e: std::io::Error) -> Self {
         WireError::Io(e)
@@ -212,7 +218,6 @@ fn over_the_wire(
     feeds: &mut Feeds,
     traffic: &mut Traffic,
 ) -> Result<Option<TokenDraft>, WireError> {
-    let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
     match &*d.head.label {
         "RadarTrack" => {
             let pos = p(d, "pos").unwrap_or(Position {
@@ -716,7 +721,6 @@ impl SensorWire {
         reading: agents::obs::Reading,
     ) -> Result<agents::obs::Reading, WireError> {
         use agents::obs::{Reading, RfReport, RfSignal};
-        let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
         let before = self.scratch.bytes_in;
         let out = match reading {
             Reading::Radar(p) => self.carry_radar(t, p)?,
@@ -784,7 +788,6 @@ impl SensorWire {
         p: agents::obs::RadarPlot,
     ) -> Result<agents::obs::Reading, WireError> {
         use agents::obs::{RadarPlot, Reading};
-        let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
         let r = cat048::TargetReport {
             sac: 25,
             sic: 201,
@@ -835,7 +838,6 @@ impl SensorWire {
         claimed: Position,
         claimed_speed_mps: f64,
     ) -> Result<agents::obs::Reading, WireError> {
-        let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
         use bridges::remoteid::{encode_pack, Location, Message};
         let (lat, lon, alt) = FRAME.to_geo(&claimed);
         let pack = encode_pack(&[
@@ -885,7 +887,6 @@ impl SensorWire {
         e: agents::obs::EoReport,
     ) -> Result<agents::obs::Reading, WireError> {
         use agents::obs::{EoClass, Reading};
-        let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
         let class = match e.class {
             EoClass::SmallUav => "UAV",
             EoClass::Bird => "Animal",
@@ -949,7 +950,6 @@ impl SensorWire {
 
     /// The radar's antenna passed north at `t`: its CAT034 north marker crosses the feed.
     fn north_marker(&mut self, t: f64) -> Result<(), WireError> {
-        let codec = |e: &dyn fmt::Display| WireError::Codec(e.to_string());
         let m = cat034::ServiceMessage::north_marker(
             25,
             201,
