@@ -220,20 +220,21 @@ fn serve(mut ends: Vec<End>, gcs: SocketAddr, shared: &Mutex<Shared>, stop: &Ato
                     break;
                 };
                 let mut answers = Vec::new();
-                for r in e.link.decode(&datagram) {
-                    let mut s = lock(shared);
-                    match r {
-                        Ok((h, m)) => {
-                            let mirror = s.uavs.get(e.id.as_str()).cloned().unwrap_or_default();
-                            answers.extend(answer(
-                                &mirror,
-                                &mut e.downloads,
-                                &h,
-                                &m,
-                                &mut s.traffic,
-                            ));
+                {
+                    // One lock per datagram, and the mirror read in place (a flood of
+                    // many-frame datagrams must not copy the plan for every frame).
+                    let mut guard = lock(shared);
+                    let Shared { uavs, traffic, .. } = &mut *guard;
+                    let Some(mirror) = uavs.get(e.id.as_str()) else {
+                        continue;
+                    };
+                    for r in e.link.decode(&datagram) {
+                        match r {
+                            Ok((h, m)) => {
+                                answers.extend(answer(mirror, &mut e.downloads, &h, &m, traffic))
+                            }
+                            Err(_) => traffic.malformed += 1,
                         }
-                        Err(_) => s.traffic.malformed += 1,
                     }
                 }
                 send(&e.sock, &mut e.link, &answers, from, shared);
