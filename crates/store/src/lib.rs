@@ -1014,8 +1014,6 @@ impl fmt::Display for Broken {
     }
 }
 
-/// Verifies the store at `path`: its whole chain, its signed head, and every anchor given
-/// (and the key file beside it, when readable). Names the first bad entry it can.
 /// Copies the store at `from` to a new file `to` as of one commit, even while a node is
 /// appending to it (SQLite's `VACUUM INTO`, a single read transaction): what an auditor or a
 /// replay takes away. The store's key file is not copied; the copy verifies against the
@@ -1032,8 +1030,9 @@ pub fn copy(from: &Path, to: &Path) -> Result<(), StoreError> {
     Ok(())
 }
 
+/// Verifies the store at `path`: its whole chain, its signed head, and every anchor given
+/// (and the key file beside it, when readable). Names the first bad entry it can.
 pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
-    let unreadable = |e: &dyn fmt::Display| Broken::Unreadable { why: e.to_string() };
     if !path.exists() {
         return Err(unreadable(&format!("{} does not exist", path.display())));
     }
@@ -1044,136 +1043,22 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
     conn.execute_batch("BEGIN").map_err(|e| unreadable(&e))?;
     let meta = read_meta(&conn).map_err(|e| unreadable(&e))?;
     let found = hex(&meta.store_key);
-    let mut anchored_by = Vec::new();
-    // The key file, when this process may read it, is the strongest anchor of all: it
-    // names the key, and its seal key checks every entry.
-    let mut seals = None;
-    if let Ok(text) = std::fs::read_to_string(key_path(path)) {
-        let key = unhex::<32>(text.trim()).map(|s| SigningKey::from_bytes(&s));
-        match key {
-            Some(k) if k.verifying_key().to_bytes() == meta.store_key => {
-                seals = Some(seal_key(&k));
-            }
-            _ => {
-                return Err(Broken::ForeignKey {
-                    found,
-                    by: "key file".into(),
-                })
-            }
-        }
-        anchored_by.push("key file (every entry's seal)".to_string());
-    }
-    if let Some(k) = &anchors.store_key {
-        if k.to_ascii_lowercase() != found {
-            return Err(Broken::ForeignKey {
-                found,
-                by: "store key given".into(),
-            });
-        }
-        anchored_by.push("store key".to_string());
-    }
-    for (i, c) in anchors.checkpoints.iter().enumerate() {
-        if c.store_key != found {
-            return Err(Broken::ForeignKey {
-                found,
-                by: format!("checkpoint {}", i + 1),
-            });
-        }
-        if !c.verifies() {
-            return Err(Broken::BadCheckpoint {
-                line: i + 1,
-                why: "its signature is not the store key's".into(),
-            });
-        }
-    }
-    let mut checkpoints: Vec<&SignedHead> = anchors.checkpoints.iter().collect();
-    checkpoints.sort_by_key(|c| c.seq);
-    let mut pending = checkpoints.iter().peekable();
-    let mut agreed = 0u64;
-    let mut q = conn
-        .prepare("SELECT data FROM blocks ORDER BY n")
-        .map_err(|e| unreadable(&e))?;
-    let mut rows = q.query([]).map_err(|e| unreadable(&e))?;
-    let mut prev = genesis(&meta.store_key);
-    let mut expect = 1u64;
-    let wanted = anchors.head.as_ref().map(|e| e.to_ascii_lowercase());
-    let mut expected_at = None;
-    let mut check = |seq: u64, h: &[u8; 32]| -> Result<(), Broken> {
-        while let Some(c) = pending.next_if(|c| c.seq <= seq) {
-            if c.seq == seq && c.head != hex(h) {
-                return Err(Broken::CheckpointDiffers { from: agreed, seq });
-            }
-            agreed = c.seq;
-        }
-        Ok(())
+    let (seals, mut anchored_by) = key_anchors(path, &found, anchors)?;
+    let checkpoints = signed_checkpoints(&found, &anchors.checkpoints)?;
+    let mut walk = Walk {
+        store_head_seq: meta.seq,
+        seals,
+        pending: checkpoints.iter().copied().peekable(),
+        agreed: 0,
+        prev: genesis(&meta.store_key),
+        expect: 1,
+        wanted: anchors.head.as_ref().map(|e| e.to_ascii_lowercase()),
+        expected_at: None,
     };
-    check(0, &prev)?;
-    loop {
-        let row = match rows.next() {
-            Ok(Some(r)) => r,
-            Ok(None) => break,
-            Err(e) => return Err(unreadable(&e)),
-        };
-        // A block that cannot be read loses every entry in it, from the one due.
-        let entries = match row.get_ref(0) {
-            Ok(rusqlite::types::ValueRef::Blob(b)) => block::open_block(b).ok(),
-            _ => None,
-        };
-        let Some(entries) = entries else {
-            return Err(Broken::Altered { seq: expect });
-        };
-        for e in entries {
-            let seq = e.seq;
-            // A number below the one due (0, a repeat) is an entry out of place where the
-            // entry due should be.
-            if seq < expect {
-                return Err(Broken::Altered { seq: expect });
-            }
-            // Past the signed head only when the entry due is: an entry renumbered far ahead
-            // is named where it should have been.
-            if expect > meta.seq {
-                return Err(Broken::AfterHead {
-                    seq,
-                    head: meta.seq,
-                });
-            }
-            if seq != expect {
-                return Err(Broken::Missing {
-                    seq: expect,
-                    found: seq,
-                });
-            }
-            let h = link(&prev, seq, e.t_us, &e.kind, &e.body);
-            if e.hash != h {
-                return Err(Broken::Altered { seq });
-            }
-            if let Some(k) = &seals {
-                if e.seal != seal(k, seq, &h) {
-                    return Err(Broken::Forged { seq });
-                }
-            }
-            check(seq, &h)?;
-            if wanted.as_deref() == Some(hex(&h).as_str()) {
-                expected_at = Some(seq);
-            }
-            prev = h;
-            expect += 1;
-        }
-    }
-    let last = expect - 1;
-    if let Some(c) = pending.last() {
-        return Err(Broken::RolledBack { last, seq: c.seq });
-    }
-    if last < meta.seq {
-        return Err(Broken::Truncated {
-            last,
-            head: meta.seq,
-        });
-    }
-    if prev != meta.head {
-        return Err(Broken::Altered { seq: last });
-    }
-    let head = hex(&prev);
+    let genesis_hash = walk.prev;
+    walk.checkpoint(0, &genesis_hash)?;
+    walk.blocks(&conn)?;
+    let (last, head, expected_at) = walk.finish(&meta)?;
     let signed = SignedHead {
         seq: last,
         head: head.clone(),
@@ -1183,7 +1068,7 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
     if !signed.verifies() {
         return Err(Broken::HeadNotSigned { seq: last });
     }
-    if wanted.is_some() {
+    if anchors.head.is_some() {
         if expected_at.is_none() {
             return Err(Broken::NotTheExpectedHead { head });
         }
@@ -1199,6 +1084,180 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
         expected_at,
         anchored_by,
     })
+}
+
+fn unreadable(e: &dyn fmt::Display) -> Broken {
+    Broken::Unreadable { why: e.to_string() }
+}
+
+/// The anchors that name the store's key: the key file beside it (when this process may read
+/// it, the strongest of all: it names the key, and its seal key checks every entry) and the
+/// key the auditor gives. Returns the seal key, when the key file was read, and what anchored.
+fn key_anchors(
+    path: &Path,
+    found: &str,
+    anchors: &Anchors,
+) -> Result<(Option<[u8; 32]>, Vec<String>), Broken> {
+    let mut anchored_by = Vec::new();
+    let mut seals = None;
+    if let Ok(text) = std::fs::read_to_string(key_path(path)) {
+        let key = unhex::<32>(text.trim()).map(|s| SigningKey::from_bytes(&s));
+        match key {
+            Some(k) if hex(&k.verifying_key().to_bytes()) == found => {
+                seals = Some(seal_key(&k));
+            }
+            _ => {
+                return Err(Broken::ForeignKey {
+                    found: found.to_string(),
+                    by: "key file".into(),
+                })
+            }
+        }
+        anchored_by.push("key file (every entry's seal)".to_string());
+    }
+    if let Some(k) = &anchors.store_key {
+        if k.to_ascii_lowercase() != found {
+            return Err(Broken::ForeignKey {
+                found: found.to_string(),
+                by: "store key given".into(),
+            });
+        }
+        anchored_by.push("store key".to_string());
+    }
+    Ok((seals, anchored_by))
+}
+
+/// The checkpoints, each checked to be signed by the store's key, in entry order.
+fn signed_checkpoints<'a>(
+    found: &str,
+    given: &'a [SignedHead],
+) -> Result<Vec<&'a SignedHead>, Broken> {
+    for (i, c) in given.iter().enumerate() {
+        if c.store_key != found {
+            return Err(Broken::ForeignKey {
+                found: found.to_string(),
+                by: format!("checkpoint {}", i + 1),
+            });
+        }
+        if !c.verifies() {
+            return Err(Broken::BadCheckpoint {
+                line: i + 1,
+                why: "its signature is not the store key's".into(),
+            });
+        }
+    }
+    let mut sorted: Vec<&SignedHead> = given.iter().collect();
+    sorted.sort_by_key(|c| c.seq);
+    Ok(sorted)
+}
+
+/// The walk down the chain: the entry due next, the link it must extend, the checkpoints not
+/// yet reached.
+struct Walk<'a, I: Iterator<Item = &'a SignedHead>> {
+    store_head_seq: u64,
+    seals: Option<[u8; 32]>,
+    pending: std::iter::Peekable<I>,
+    /// The last checkpoint that agreed (0 for none).
+    agreed: u64,
+    prev: [u8; 32],
+    expect: u64,
+    wanted: Option<String>,
+    expected_at: Option<u64>,
+}
+
+impl<'a, I: Iterator<Item = &'a SignedHead>> Walk<'a, I> {
+    /// Every checkpoint up to `seq` passed; the one at `seq`, if any, must name hash `h`.
+    fn checkpoint(&mut self, seq: u64, h: &[u8; 32]) -> Result<(), Broken> {
+        while let Some(c) = self.pending.next_if(|c| c.seq <= seq) {
+            if c.seq == seq && c.head != hex(h) {
+                return Err(Broken::CheckpointDiffers {
+                    from: self.agreed,
+                    seq,
+                });
+            }
+            self.agreed = c.seq;
+        }
+        Ok(())
+    }
+
+    fn blocks(&mut self, conn: &Connection) -> Result<(), Broken> {
+        let mut q = conn
+            .prepare("SELECT data FROM blocks ORDER BY n")
+            .map_err(|e| unreadable(&e))?;
+        let mut rows = q.query([]).map_err(|e| unreadable(&e))?;
+        while let Some(row) = rows.next().map_err(|e| unreadable(&e))? {
+            // A block that cannot be read loses every entry in it, from the one due.
+            let entries = match row.get_ref(0) {
+                Ok(rusqlite::types::ValueRef::Blob(b)) => block::open_block(b).ok(),
+                _ => None,
+            };
+            let Some(entries) = entries else {
+                return Err(Broken::Altered { seq: self.expect });
+            };
+            for e in entries {
+                self.entry(&e)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn entry(&mut self, e: &Sealed) -> Result<(), Broken> {
+        let seq = e.seq;
+        // A number below the one due (0, a repeat) is an entry out of place where the entry
+        // due should be.
+        if seq < self.expect {
+            return Err(Broken::Altered { seq: self.expect });
+        }
+        // Past the signed head only when the entry due is: an entry renumbered far ahead is
+        // named where it should have been.
+        if self.expect > self.store_head_seq {
+            return Err(Broken::AfterHead {
+                seq,
+                head: self.store_head_seq,
+            });
+        }
+        if seq != self.expect {
+            return Err(Broken::Missing {
+                seq: self.expect,
+                found: seq,
+            });
+        }
+        let h = link(&self.prev, seq, e.t_us, &e.kind, &e.body);
+        if e.hash != h {
+            return Err(Broken::Altered { seq });
+        }
+        if let Some(k) = &self.seals {
+            if e.seal != seal(k, seq, &h) {
+                return Err(Broken::Forged { seq });
+            }
+        }
+        self.checkpoint(seq, &h)?;
+        if self.wanted.as_deref() == Some(hex(&h).as_str()) {
+            self.expected_at = Some(seq);
+        }
+        self.prev = h;
+        self.expect += 1;
+        Ok(())
+    }
+
+    /// The chain's end against the head the file records: returns the last entry, its hash
+    /// (hex) and the entry the expected head named.
+    fn finish(mut self, meta: &Meta) -> Result<(u64, String, Option<u64>), Broken> {
+        let last = self.expect - 1;
+        if let Some(c) = self.pending.by_ref().last() {
+            return Err(Broken::RolledBack { last, seq: c.seq });
+        }
+        if last < meta.seq {
+            return Err(Broken::Truncated {
+                last,
+                head: meta.seq,
+            });
+        }
+        if self.prev != meta.head {
+            return Err(Broken::Altered { seq: last });
+        }
+        Ok((last, hex(&self.prev), self.expected_at))
+    }
 }
 
 /// What a forger with write access to the file, and this format's documentation, but not the
