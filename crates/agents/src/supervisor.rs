@@ -207,6 +207,16 @@ pub struct Authorisation {
     pub draft: TokenDraft,
 }
 
+/// A decision before it is signed.
+struct Outcome {
+    verdict: Verdict,
+    refusal: Option<Refusal>,
+    who: String,
+    reason: String,
+    scope: String,
+    effective: Time,
+}
+
 #[derive(Debug)]
 pub struct Supervisor {
     pub policy: Policy,
@@ -253,137 +263,162 @@ impl Supervisor {
         operator: Option<&mut dyn Operator>,
     ) -> Authorisation {
         self.decided += 1;
-        let rules = &self.policy.supervisor;
-        let me = format!("supervisor:{}", rules.name);
-        let deny = |why: Refusal, reason: String, scope: &str| {
-            (
-                Verdict::Deny,
-                Some(why),
-                me.clone(),
-                reason,
-                scope.to_string(),
-                req.at,
-            )
+        let outcome = match self.rule_refusal(req, res) {
+            Some((why, reason, scope)) => self.deny(req, why, reason, scope),
+            None => self.decide(req, operator),
         };
+        self.sign(req, outcome)
+    }
+
+    fn deny(&self, req: &ThreatRequest, why: Refusal, reason: String, scope: &str) -> Outcome {
+        Outcome {
+            verdict: Verdict::Deny,
+            refusal: Some(why),
+            who: format!("supervisor:{}", self.policy.supervisor.name),
+            reason,
+            scope: scope.to_string(),
+            effective: req.at,
+        }
+    }
+
+    /// The rules no one may waive, in order: the mission type, the zones, the mission
+    /// limit, a vehicle to fly it. Returns the refusal, its reason and its scope.
+    fn rule_refusal<'p>(
+        &'p self,
+        req: &ThreatRequest,
+        res: Resources,
+    ) -> Option<(Refusal, String, &'p str)> {
+        let rules = &self.policy.supervisor;
         let (e, n) = (req.pos.e_m, req.pos.n_m);
-        let zone = self.policy.zones.iter().find(|z| z.polygon.contains(e, n));
-        let outcome = if !rules.mission_types.iter().any(|m| m == "intercept") {
-            deny(
+        if !rules.mission_types.iter().any(|m| m == "intercept") {
+            return Some((
                 Refusal::MissionTypeNotAllowed,
                 "interception is not an allowed mission type".into(),
                 "rules",
-            )
-        } else if let Some(z) = zone {
+            ));
+        }
+        if let Some(z) = self.policy.zones.iter().find(|z| z.polygon.contains(e, n)) {
+            let zone = z.name.clone();
             let (why, what) = match z.kind {
-                ZoneKind::NoEngagement => (
-                    Refusal::NoEngagementZone {
-                        zone: z.name.clone(),
-                    },
-                    "no-engagement zone",
-                ),
-                ZoneKind::CivilianCorridor => (
-                    Refusal::CivilianCorridor {
-                        zone: z.name.clone(),
-                    },
-                    "civilian corridor",
-                ),
-            };
-            deny(
-                why,
-                format!("target is inside the {what} {:?}", z.name),
-                &z.name,
-            )
-        } else if res.missions_active >= rules.missions_max {
-            deny(
-                Refusal::MissionsMax {
-                    max: rules.missions_max,
-                },
-                format!(
-                    "{} missions already active (max {})",
-                    res.missions_active, rules.missions_max
-                ),
-                "rules",
-            )
-        } else if res.vehicles_available == 0 {
-            deny(
-                Refusal::NoVehicle,
-                format!(
-                    "no vehicle free with battery >= {:.0}%",
-                    rules.battery_min * 100.0
-                ),
-                "resources",
-            )
-        } else {
-            let t = req.at.as_secs_f64();
-            let delegated = match (&self.policy.delegation, rules.mode) {
-                (Some(d), Mode::Delegated)
-                    if d.mission_class == "intercept"
-                        && d.area.contains(e, n)
-                        && (d.from_s..=d.until_s).contains(&t)
-                        && req.contested.is_none() =>
-                {
-                    Some(d)
+                ZoneKind::NoEngagement => {
+                    (Refusal::NoEngagementZone { zone }, "no-engagement zone")
                 }
-                _ => None,
-            };
-            match (delegated, operator) {
-                (Some(d), _) => (
-                    Verdict::Approve,
-                    None,
-                    format!("delegation:{}", d.granted_by),
-                    format!("{} (delegated to {})", d.reason, rules.name),
-                    "delegation.area".to_string(),
-                    req.at,
-                ),
-                (None, Some(op)) => {
-                    let a = op.decide(req);
-                    let at = req.at.plus(Span::from_secs_f64(rules.operator_delay_s).unwrap_or(Span(0)));
-                    (
-                        if a.approve { Verdict::Approve } else { Verdict::Deny },
-                        (!a.approve).then_some(Refusal::Operator),
-                        format!("operator:{}", a.who),
-                        a.reason,
-                        "target".to_string(),
-                        at,
-                    )
+                ZoneKind::CivilianCorridor => {
+                    (Refusal::CivilianCorridor { zone }, "civilian corridor")
                 }
-                (None, None) => match rules.mode {
-                    Mode::Delegated if req.contested.is_some() => deny(
-                        Refusal::ContestedIdentity,
-                        format!(
-                            "identity contested ({}): delegation does not cover it and no operator is on watch",
-                            req.contested.as_deref().unwrap_or("")
-                        ),
-                        "target",
-                    ),
-                    Mode::Delegated => deny(
-                        Refusal::OutsideDelegation,
-                        "outside the delegated envelope and no operator on watch".into(),
-                        "delegation.area",
-                    ),
-                    Mode::Human => deny(Refusal::NoOperator, "no operator on watch".into(), "target"),
-                },
+            };
+            let reason = format!("target is inside the {what} {:?}", z.name);
+            return Some((why, reason, &z.name));
+        }
+        if res.missions_active >= rules.missions_max {
+            let reason = format!(
+                "{} missions already active (max {})",
+                res.missions_active, rules.missions_max
+            );
+            let why = Refusal::MissionsMax {
+                max: rules.missions_max,
+            };
+            return Some((why, reason, "rules"));
+        }
+        if res.vehicles_available == 0 {
+            let reason = format!(
+                "no vehicle free with battery >= {:.0}%",
+                rules.battery_min * 100.0
+            );
+            return Some((Refusal::NoVehicle, reason, "resources"));
+        }
+        None
+    }
+
+    /// Who decides a request the rules allow: the delegation when it covers it, else the
+    /// operator on watch, else nobody (a denial naming why a person was needed).
+    fn decide(&self, req: &ThreatRequest, operator: Option<&mut dyn Operator>) -> Outcome {
+        let rules = &self.policy.supervisor;
+        let (e, n) = (req.pos.e_m, req.pos.n_m);
+        let t = req.at.as_secs_f64();
+        let delegated = match (&self.policy.delegation, rules.mode) {
+            (Some(d), Mode::Delegated)
+                if d.mission_class == "intercept"
+                    && d.area.contains(e, n)
+                    && (d.from_s..=d.until_s).contains(&t)
+                    && req.contested.is_none() =>
+            {
+                Some(d)
             }
+            _ => None,
         };
-        let (verdict, refusal, who, reason, scope, effective) = outcome;
-        let ttl = rules.authorisation_ttl_s;
-        let expires = effective.plus(Span::from_secs_f64(ttl).unwrap_or(Span(0)));
-        let decision = match verdict {
+        match (delegated, operator) {
+            (Some(d), _) => Outcome {
+                verdict: Verdict::Approve,
+                refusal: None,
+                who: format!("delegation:{}", d.granted_by),
+                reason: format!("{} (delegated to {})", d.reason, rules.name),
+                scope: "delegation.area".to_string(),
+                effective: req.at,
+            },
+            (None, Some(op)) => {
+                let a = op.decide(req);
+                let delay = Span::from_secs_f64(rules.operator_delay_s).unwrap_or(Span(0));
+                Outcome {
+                    verdict: if a.approve { Verdict::Approve } else { Verdict::Deny },
+                    refusal: (!a.approve).then_some(Refusal::Operator),
+                    who: format!("operator:{}", a.who),
+                    reason: a.reason,
+                    scope: "target".to_string(),
+                    effective: req.at.plus(delay),
+                }
+            }
+            (None, None) => match rules.mode {
+                Mode::Delegated if req.contested.is_some() => self.deny(
+                    req,
+                    Refusal::ContestedIdentity,
+                    format!(
+                        "identity contested ({}): delegation does not cover it and no operator is on watch",
+                        req.contested.as_deref().unwrap_or("")
+                    ),
+                    "target",
+                ),
+                Mode::Delegated => self.deny(
+                    req,
+                    Refusal::OutsideDelegation,
+                    "outside the delegated envelope and no operator on watch".into(),
+                    "delegation.area",
+                ),
+                Mode::Human => self.deny(
+                    req,
+                    Refusal::NoOperator,
+                    "no operator on watch".into(),
+                    "target",
+                ),
+            },
+        }
+    }
+
+    /// The decision signed by the key of whoever made it, as the token that carries it.
+    fn sign(&mut self, req: &ThreatRequest, o: Outcome) -> Authorisation {
+        let rules = &self.policy.supervisor;
+        let expires = o
+            .effective
+            .plus(Span::from_secs_f64(rules.authorisation_ttl_s).unwrap_or(Span(0)));
+        let decision = match o.verdict {
             Verdict::Approve => "approve",
             Verdict::Deny => "deny",
         };
-        let supervisor = rules.name.clone();
         let everywhere = (Utc(0), Utc::END);
-        let (key, delegation) = if let Some(d) = who
+        let (key, delegation) = if let Some(d) = o
+            .who
             .strip_prefix("delegation:")
             .and(self.policy.delegation.as_ref())
         {
-            let (k, text) = self.keys.delegated(&who, d, &self.deployment);
+            let (k, text) = self.keys.delegated(&o.who, d, &self.deployment);
             (k, Some(text))
-        } else if who.starts_with("operator:") {
-            (self.keys.key(&who, &["intercept"], None, everywhere), None)
+        } else if o.who.starts_with("operator:") {
+            (
+                self.keys.key(&o.who, &["intercept"], None, everywhere),
+                None,
+            )
         } else {
-            (self.keys.key(&who, &[], None, everywhere), None)
+            (self.keys.key(&o.who, &[], None, everywhere), None)
         };
         let mut grant = authority::grant_for(
             &req.subject,
@@ -391,10 +426,10 @@ impl Supervisor {
             &self.deployment,
             decision,
             "intercept",
-            &reason,
-            self.deployment.utc(effective),
+            &o.reason,
+            self.deployment.utc(o.effective),
             self.deployment.utc(expires),
-            &format!("{who}/{}", self.decided),
+            &format!("{}/{}", o.who, self.decided),
         );
         grant.delegation = delegation;
         let draft = authority::sign_as(
@@ -404,17 +439,17 @@ impl Supervisor {
             AUTHORISATION_TOPIC,
             vec![
                 ("threat", Value::Int(req.threat.0 as i64)),
-                ("scope", Value::str(&scope)),
-                ("supervisor", Value::str(&supervisor)),
+                ("scope", Value::str(&o.scope)),
+                ("supervisor", Value::str(&rules.name)),
             ],
         );
         Authorisation {
-            verdict,
-            refusal,
-            who,
-            reason,
-            scope,
-            effective,
+            verdict: o.verdict,
+            refusal: o.refusal,
+            who: o.who,
+            reason: o.reason,
+            scope: o.scope,
+            effective: o.effective,
             expires,
             draft,
         }
