@@ -719,6 +719,22 @@ impl Cx<'_> {
     /// The `[[authority]]`, `[[mission]]` and `[[command]]` declarations, checked.
     fn roles(&mut self, raw: &NetFile, places: &[PlaceInfo]) -> Roles {
         let mut roles = Roles::default();
+        self.authority_roles(raw, places, &mut roles);
+        for m in &raw.missions {
+            roles
+                .missions
+                .push((m.label.get_ref().clone(), m.id_field.get_ref().clone()));
+        }
+        self.missions_form_from_decisions(raw, &roles);
+        self.no_transition_mints_decisions(raw, &roles);
+        self.commands_tasks_and_fleet(raw, &mut roles);
+        self.dispatch_descends_from_approvals(raw, places, &roles);
+        roles
+    }
+
+    /// The `[[authority]]` places, each a place of this net with subject places whose
+    /// position field is a position.
+    fn authority_roles(&mut self, raw: &NetFile, places: &[PlaceInfo], roles: &mut Roles) {
         let known = |cx: &mut Self, name: &toml::Spanned<String>, what: &str| {
             let found = places.iter().any(|p| p.name == *name.get_ref());
             if !found {
@@ -789,11 +805,9 @@ impl Cx<'_> {
                 },
             });
         }
-        for m in &raw.missions {
-            roles
-                .missions
-                .push((m.label.get_ref().clone(), m.id_field.get_ref().clone()));
-        }
+    }
+
+    fn missions_form_from_decisions(&mut self, raw: &NetFile, roles: &Roles) {
         // A mission forms only from a decision: every transition that produces a mission label
         // consumes a token of an authority place, and its guard binds that decision to its
         // subject (`d.payload.subject == …`). Checked here, before a net can run anywhere; what
@@ -815,7 +829,7 @@ impl Cx<'_> {
                         t.name.get_ref(),
                         roles.authority.iter().map(|a| a.place.as_str()).collect::<Vec<_>>().join(", ")
                     )),
-                    Some(d) => binding_problem(&roles, t, d, guard).map(|why| {
+                    Some(d) => binding_problem(roles, t, d, guard).map(|why| {
                         format!(
                             "mission `{}` is produced by `{}`, whose guard {why}",
                             o.label.get_ref(),
@@ -828,6 +842,9 @@ impl Cx<'_> {
                 }
             }
         }
+    }
+
+    fn no_transition_mints_decisions(&mut self, raw: &NetFile, roles: &Roles) {
         // Decisions come only from outside, through the gate: a transition that produced
         // into an authority place would mint its own (the engine checks only outside
         // tokens), so no net may have one.
@@ -843,6 +860,10 @@ impl Cx<'_> {
                 }
             }
         }
+    }
+
+    /// The `[[command]]` and `[[task]]` declarations, and the fleet the tasks name.
+    fn commands_tasks_and_fleet(&mut self, raw: &NetFile, roles: &mut Roles) {
         for c in &raw.commands {
             if !EXECUTORS.contains(&c.executor.get_ref().as_str()) {
                 let msg = format!(
@@ -890,8 +911,6 @@ impl Cx<'_> {
                 }
             }
         }
-        self.dispatch_descends_from_approvals(raw, places, &roles);
-        roles
     }
 
     /// What reaches the vehicles descends from an approval: every transition producing a
@@ -1052,44 +1071,8 @@ impl Cx<'_> {
     ) -> (TransitionInfo, TransitionCode) {
         let tr = t.name.get_ref().clone();
         let mut vars = Vec::new();
-        let arcs = |cx: &mut Self, list: &[format::Arc], consume: bool, vars: &mut Vec<VarDecl>| {
-            let mut out = Vec::new();
-            for a in list {
-                let p = cx.place_ref(&a.place, places, &tr);
-                let m = a.multiplicity.as_ref().map_or(1, |m| *m.get_ref());
-                if !(1..=64).contains(&m) || (!consume && m != 1) {
-                    let at = a
-                        .multiplicity
-                        .as_ref()
-                        .map_or(a.var.span().start, |m| m.span().start);
-                    let msg = if consume {
-                        "multiplicity must be between 1 and 64"
-                    } else {
-                        "read arcs have multiplicity 1"
-                    };
-                    cx.diag(at, Problem::BadValue, msg.into());
-                }
-                if vars.iter().any(|v: &VarDecl| v.name == *a.var.get_ref()) {
-                    let msg = format!("variable `{}` is bound twice", a.var.get_ref());
-                    cx.diag(a.var.span().start, Problem::Duplicate, msg);
-                }
-                let schema = p.and_then(|i| cx.schema_of(&places[i]));
-                vars.push(VarDecl {
-                    name: a.var.get_ref().clone(),
-                    index: vars.len(),
-                    many: m > 1,
-                    schema,
-                });
-                out.push(ArcInfo {
-                    place: a.place.get_ref().clone(),
-                    var: a.var.get_ref().clone(),
-                    multiplicity: m.clamp(1, 64) as u32,
-                });
-            }
-            out
-        };
-        let inputs = arcs(self, &t.inputs, true, &mut vars);
-        let reads = arcs(self, &t.reads, false, &mut vars);
+        let inputs = self.arcs(&t.inputs, true, &mut vars, places, &tr);
+        let reads = self.arcs(&t.reads, false, &mut vars, places, &tr);
         if inputs.is_empty() && reads.is_empty() {
             let msg = format!("transition `{tr}` has no inputs or reads");
             self.diag(t.name.span().start, Problem::BadValue, msg);
@@ -1098,137 +1081,20 @@ impl Cx<'_> {
         let mut inhibitors = Vec::new();
         let mut inhibitor_code = Vec::new();
         for i in &t.inhibitors {
-            self.place_ref(&i.place, places, &tr);
-            let scope = match i.scope.as_ref().map(|s| s.get_ref().as_str()) {
-                None | Some("any") => InhibitorScope::Any,
-                Some("window") => InhibitorScope::Window,
-                Some(other) => {
-                    let at = i.scope.as_ref().map_or(0, |s| s.span().start);
-                    self.diag(
-                        at,
-                        Problem::BadValue,
-                        format!("inhibitor scope must be \"any\" or \"window\", not {other:?}"),
-                    );
-                    InhibitorScope::Any
-                }
-            };
-            if scope == InhibitorScope::Window && window.is_none() {
-                let msg = "a windowed inhibitor needs the transition to have a window".to_string();
-                self.diag(i.place.span().start, Problem::BadValue, msg);
-            }
-            let when = match (&i.var, &i.when) {
-                (Some(var), Some(when)) => {
-                    if vars.iter().any(|v| v.name == *var.get_ref()) {
-                        let msg = format!("variable `{}` is bound twice", var.get_ref());
-                        self.diag(var.span().start, Problem::Duplicate, msg);
-                    }
-                    let p = self.place_ref(&i.place, places, &tr);
-                    let schema = p.and_then(|i| self.schema_of(&places[i]));
-                    let mut scope_vars = vars.clone();
-                    scope_vars.push(VarDecl {
-                        name: var.get_ref().clone(),
-                        index: vars.len() + inhibitor_code.len(),
-                        many: false,
-                        schema,
-                    });
-                    let c =
-                        self.expr_of(when, &scope_vars, Some(&Ty::Bool), "an inhibitor's `when`");
-                    inhibitor_code.push(c);
-                    Some((var.get_ref().clone(), when.get_ref().clone()))
-                }
-                (None, None) => None,
-                (Some(v), None) => {
-                    let msg = "an inhibitor with `var` needs a `when` condition".to_string();
-                    self.diag(v.span().start, Problem::BadValue, msg);
-                    None
-                }
-                (None, Some(w)) => {
-                    let msg =
-                        "an inhibitor with `when` needs a `var` to bind its token to".to_string();
-                    self.diag(w.span().start, Problem::BadValue, msg);
-                    None
-                }
-            };
-            inhibitors.push(InhibitorInfo {
-                place: i.place.get_ref().clone(),
-                scope,
-                when,
-            });
+            let bound = inhibitor_code.len();
+            let (info, code) = self.inhibitor(i, window.is_some(), &vars, bound, places, &tr);
+            inhibitors.push(info);
+            inhibitor_code.extend(code);
         }
         let guard = t
             .guard
             .as_ref()
             .map(|g| self.expr_of(g, &vars, Some(&Ty::Bool), "a guard"));
-        let mut outputs = Vec::new();
-        let mut out_code = Vec::new();
-        for o in &t.outputs {
-            self.place_ref(&o.place, places, &tr);
-            let when = o
-                .when
-                .as_ref()
-                .map(|w| self.expr_of(w, &vars, Some(&Ty::Bool), "`when`"));
-            let confidence = self.num(&o.confidence, &vars, "confidence");
-            let ttl_s = self.num(&o.ttl_s, &vars, "ttl_s");
-            let mut payload: Vec<(Arc<str>, Compiled)> = o
-                .payload
-                .iter()
-                .map(|(k, v)| {
-                    (
-                        self.name(k),
-                        self.expr_of(v, &vars, None, "a payload field"),
-                    )
-                })
-                .collect();
-            // In a payload's order (by name) once here, so that producing a token does not
-            // sort its fields every time.
-            payload.sort_by(|a, b| a.0.cmp(&b.0));
-            let topics = o
-                .topics
-                .iter()
-                .map(|t| match t {
-                    TopicOut::Name(n) => Topic {
-                        name: Arc::from(n.as_str()),
-                        relevance: 1.0,
-                    },
-                    TopicOut::Weighted { topic, relevance } => Topic {
-                        name: Arc::from(topic.as_str()),
-                        relevance: *relevance,
-                    },
-                })
-                .collect();
-            let mut exprs: Vec<String> = o.payload.values().map(|v| v.get_ref().clone()).collect();
-            for n in [o.confidence.get_ref(), o.ttl_s.get_ref()] {
-                if let format::NumOrExpr::Expr(e) = n {
-                    exprs.push(e.clone());
-                }
-            }
-            outputs.push(OutputInfo {
-                place: o.place.get_ref().clone(),
-                label: o.label.get_ref().clone(),
-                when: o.when.as_ref().map(|w| w.get_ref().clone()),
-                ttl_s: match o.ttl_s.get_ref() {
-                    format::NumOrExpr::Num(x) => Some(*x),
-                    format::NumOrExpr::Expr(_) => None,
-                },
-                exprs,
-            });
-            out_code.push(OutputCode {
-                place: o.place.get_ref().clone(),
-                head: TokenHead::new(
-                    o.label.get_ref(),
-                    topics,
-                    o.source.as_deref().unwrap_or(&tr),
-                ),
-                when,
-                confidence,
-                ttl: match ttl_s {
-                    Num::Const(x) => Span::from_secs_f64(x),
-                    Num::Expr(_) => None,
-                },
-                ttl_s,
-                payload,
-            });
-        }
+        let (outputs, out_code) = t
+            .outputs
+            .iter()
+            .map(|o| self.output(o, &vars, places, &tr))
+            .unzip();
         let info = TransitionInfo {
             name: tr.clone(),
             doc: t.doc.clone(),
@@ -1248,6 +1114,193 @@ impl Cx<'_> {
                 outputs: out_code,
             },
         )
+    }
+
+    /// A transition's input (`consume`) or read arcs, each binding a variable.
+    fn arcs(
+        &mut self,
+        list: &[format::Arc],
+        consume: bool,
+        vars: &mut Vec<VarDecl>,
+        places: &[PlaceInfo],
+        tr: &str,
+    ) -> Vec<ArcInfo> {
+        let mut out = Vec::new();
+        for a in list {
+            let p = self.place_ref(&a.place, places, tr);
+            let m = a.multiplicity.as_ref().map_or(1, |m| *m.get_ref());
+            if !(1..=64).contains(&m) || (!consume && m != 1) {
+                let at = a
+                    .multiplicity
+                    .as_ref()
+                    .map_or(a.var.span().start, |m| m.span().start);
+                let msg = if consume {
+                    "multiplicity must be between 1 and 64"
+                } else {
+                    "read arcs have multiplicity 1"
+                };
+                self.diag(at, Problem::BadValue, msg.into());
+            }
+            if vars.iter().any(|v: &VarDecl| v.name == *a.var.get_ref()) {
+                let msg = format!("variable `{}` is bound twice", a.var.get_ref());
+                self.diag(a.var.span().start, Problem::Duplicate, msg);
+            }
+            let schema = p.and_then(|i| self.schema_of(&places[i]));
+            vars.push(VarDecl {
+                name: a.var.get_ref().clone(),
+                index: vars.len(),
+                many: m > 1,
+                schema,
+            });
+            out.push(ArcInfo {
+                place: a.place.get_ref().clone(),
+                var: a.var.get_ref().clone(),
+                multiplicity: m.clamp(1, 64) as u32,
+            });
+        }
+        out
+    }
+
+    /// One inhibitor: its scope, and the `when` condition on the token it binds (compiled
+    /// with that token as variable `vars.len() + bound`, after the inhibitors before it).
+    fn inhibitor(
+        &mut self,
+        i: &format::Inhibitor,
+        windowed: bool,
+        vars: &[VarDecl],
+        bound: usize,
+        places: &[PlaceInfo],
+        tr: &str,
+    ) -> (InhibitorInfo, Option<Compiled>) {
+        let mut code = None;
+        self.place_ref(&i.place, places, tr);
+        let scope = match i.scope.as_ref().map(|s| s.get_ref().as_str()) {
+            None | Some("any") => InhibitorScope::Any,
+            Some("window") => InhibitorScope::Window,
+            Some(other) => {
+                let at = i.scope.as_ref().map_or(0, |s| s.span().start);
+                self.diag(
+                    at,
+                    Problem::BadValue,
+                    format!("inhibitor scope must be \"any\" or \"window\", not {other:?}"),
+                );
+                InhibitorScope::Any
+            }
+        };
+        if scope == InhibitorScope::Window && !windowed {
+            let msg = "a windowed inhibitor needs the transition to have a window".to_string();
+            self.diag(i.place.span().start, Problem::BadValue, msg);
+        }
+        let when = match (&i.var, &i.when) {
+            (Some(var), Some(when)) => {
+                if vars.iter().any(|v| v.name == *var.get_ref()) {
+                    let msg = format!("variable `{}` is bound twice", var.get_ref());
+                    self.diag(var.span().start, Problem::Duplicate, msg);
+                }
+                let p = self.place_ref(&i.place, places, tr);
+                let schema = p.and_then(|i| self.schema_of(&places[i]));
+                let mut scope_vars = vars.to_vec();
+                scope_vars.push(VarDecl {
+                    name: var.get_ref().clone(),
+                    index: vars.len() + bound,
+                    many: false,
+                    schema,
+                });
+                let c = self.expr_of(when, &scope_vars, Some(&Ty::Bool), "an inhibitor's `when`");
+                code = Some(c);
+                Some((var.get_ref().clone(), when.get_ref().clone()))
+            }
+            (None, None) => None,
+            (Some(v), None) => {
+                let msg = "an inhibitor with `var` needs a `when` condition".to_string();
+                self.diag(v.span().start, Problem::BadValue, msg);
+                None
+            }
+            (None, Some(w)) => {
+                let msg = "an inhibitor with `when` needs a `var` to bind its token to".to_string();
+                self.diag(w.span().start, Problem::BadValue, msg);
+                None
+            }
+        };
+        let info = InhibitorInfo {
+            place: i.place.get_ref().clone(),
+            scope,
+            when,
+        };
+        (info, code)
+    }
+
+    /// One output arc: its description and the code that produces its token.
+    fn output(
+        &mut self,
+        o: &format::Output,
+        vars: &[VarDecl],
+        places: &[PlaceInfo],
+        tr: &str,
+    ) -> (OutputInfo, OutputCode) {
+        self.place_ref(&o.place, places, tr);
+        let when = o
+            .when
+            .as_ref()
+            .map(|w| self.expr_of(w, vars, Some(&Ty::Bool), "`when`"));
+        let confidence = self.num(&o.confidence, vars, "confidence");
+        let ttl_s = self.num(&o.ttl_s, vars, "ttl_s");
+        let mut payload: Vec<(Arc<str>, Compiled)> = o
+            .payload
+            .iter()
+            .map(|(k, v)| {
+                (
+                    self.name(k),
+                    self.expr_of(v, vars, None, "a payload field"),
+                )
+            })
+            .collect();
+        // In a payload's order (by name) once here, so that producing a token does not
+        // sort its fields every time.
+        payload.sort_by(|a, b| a.0.cmp(&b.0));
+        let topics = o
+            .topics
+            .iter()
+            .map(|t| match t {
+                TopicOut::Name(n) => Topic {
+                    name: Arc::from(n.as_str()),
+                    relevance: 1.0,
+                },
+                TopicOut::Weighted { topic, relevance } => Topic {
+                    name: Arc::from(topic.as_str()),
+                    relevance: *relevance,
+                },
+            })
+            .collect();
+        let mut exprs: Vec<String> = o.payload.values().map(|v| v.get_ref().clone()).collect();
+        for n in [o.confidence.get_ref(), o.ttl_s.get_ref()] {
+            if let format::NumOrExpr::Expr(e) = n {
+                exprs.push(e.clone());
+            }
+        }
+        let info = OutputInfo {
+            place: o.place.get_ref().clone(),
+            label: o.label.get_ref().clone(),
+            when: o.when.as_ref().map(|w| w.get_ref().clone()),
+            ttl_s: match o.ttl_s.get_ref() {
+                format::NumOrExpr::Num(x) => Some(*x),
+                format::NumOrExpr::Expr(_) => None,
+            },
+            exprs,
+        };
+        let code = OutputCode {
+            place: o.place.get_ref().clone(),
+            head: TokenHead::new(o.label.get_ref(), topics, o.source.as_deref().unwrap_or(tr)),
+            when,
+            confidence,
+            ttl: match ttl_s {
+                Num::Const(x) => Span::from_secs_f64(x),
+                Num::Expr(_) => None,
+            },
+            ttl_s,
+            payload,
+        };
+        (info, code)
     }
 
     fn window(&mut self, w: &Spanned<format::Window>) -> Option<WindowRule> {
