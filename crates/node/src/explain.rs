@@ -106,33 +106,9 @@ pub fn explain(
     asked: &str,
     trusted: Option<&Registry>,
 ) -> Result<Explanation, ExplainError> {
-    let all = missions(r);
-    let Some((id, m)) = all
-        .iter()
-        .find(|(id, t)| id == asked || t.id().0.to_string() == asked || t.id().to_string() == asked)
-        .cloned()
-    else {
-        return Err(ExplainError::NoMission {
-            asked: asked.to_string(),
-            missions: all.into_iter().map(|(id, _)| id).collect(),
-        });
-    };
+    let (id, m) = find_mission(r, asked)?;
     let evidence = r.record.explain(m.id()).ok_or(ExplainError::NoEvidence)?;
-    let cited: Vec<u64> = evidence
-        .walk()
-        .iter()
-        .flat_map(|n| cited(&n.token))
-        .collect();
-    let json_of = |e: &store::Entry| serde_json::from_str::<Json>(&e.body).unwrap_or_default();
-    let reports: BTreeMap<u64, Json> = entries
-        .iter()
-        .filter(|e| e.kind == kind::OBSERVATION)
-        .map(json_of)
-        .filter_map(|v| {
-            let n = v["id"].as_u64()?;
-            cited.contains(&n).then(|| (n, v["report"].clone()))
-        })
-        .collect();
+    let reports = cited_reports(entries, &evidence);
     let decisions = evidence
         .walk()
         .iter()
@@ -146,66 +122,9 @@ pub fn explain(
             against_trusted: trusted.map(|reg| authority::check_signature(reg, &a.token)),
         })
         .collect();
-    // Its tasks: what the net declares tasks of it, and any token that entered or formed
-    // carrying its id in the mission's id field (a simulator's workers publish their tasks
-    // from outside).
-    let mut tasks = tasks_of(&r.spec.roles, &r.record, &id);
-    if let Some(field) = r.spec.roles.mission_id_field(m.label()) {
-        for e in r.record.events() {
-            let tokens: Vec<&Arc<Token>> = match &e.body {
-                EventBody::TokenEntered { token, .. } => vec![token],
-                EventBody::Fired(f) => f.produced().map(|(_, t)| t).collect(),
-                _ => Vec::new(),
-            };
-            for t in tokens {
-                let carries = matches!(t.payload().get(field), Some(Value::Str(s)) if **s == *id);
-                if carries && t.id() != m.id() && !tasks.iter().any(|k| k.id() == t.id()) {
-                    tasks.push(t.clone());
-                }
-            }
-        }
-    }
-    tasks.sort_by_key(|t| t.id());
-    // Its vehicles: what its tasks' declared vehicle field names.
-    let vehicle_field = |label: &str| {
-        r.spec
-            .roles
-            .tasks
-            .iter()
-            .find(|k| k.label == label)
-            .map(|k| k.vehicle.clone())
-    };
-    let mut vehicles: Vec<String> = Vec::new();
-    for t in &tasks {
-        if let Some(Value::Str(v)) =
-            vehicle_field(t.label()).and_then(|f| t.payload().get(f.as_str()).cloned())
-        {
-            if !vehicles.iter().any(|x| **x == *v) {
-                vehicles.push(v.to_string());
-            }
-        }
-    }
-    let formed: Vec<Arc<Token>> = r
-        .record
-        .events()
-        .iter()
-        .filter_map(|e| match &e.body {
-            EventBody::Fired(f) => Some(f.produced().map(|(_, t)| t.clone()).collect::<Vec<_>>()),
-            _ => None,
-        })
-        .flatten()
-        .filter(|t| {
-            t.id() != m.id()
-                && r.record
-                    .explain(t.id())
-                    .is_some_and(|e| e.walk().iter().any(|n| n.token.id() == m.id()))
-        })
-        .collect();
-    let step = |e: &store::Entry| Step {
-        seq: e.seq,
-        t_us: e.t_us,
-        body: json_of(e),
-    };
+    let tasks = mission_tasks(r, &id, &m);
+    let mut vehicles = task_vehicles(r, &tasks);
+    let formed = formed_from(r, &m);
     let dispatch = entries
         .iter()
         .filter(|e| e.kind == kind::DISPATCH || e.kind == kind::ACK)
@@ -253,6 +172,115 @@ pub fn explain(
         world,
         safety,
     })
+}
+
+/// The mission asked for, by its mission id or its token id (whole ids only: `M-trk-17-9`
+/// is not `M-trk-17-90`).
+fn find_mission(r: &Replayed, asked: &str) -> Result<(String, Arc<Token>), ExplainError> {
+    let all = missions(r);
+    all.iter()
+        .find(|(id, t)| id == asked || t.id().0.to_string() == asked || t.id().to_string() == asked)
+        .cloned()
+        .ok_or_else(|| ExplainError::NoMission {
+            asked: asked.to_string(),
+            missions: all.into_iter().map(|(id, _)| id).collect(),
+        })
+}
+
+fn json_of(e: &store::Entry) -> Json {
+    serde_json::from_str::<Json>(&e.body).unwrap_or_default()
+}
+
+fn step(e: &store::Entry) -> Step {
+    Step {
+        seq: e.seq,
+        t_us: e.t_us,
+        body: json_of(e),
+    }
+}
+
+/// The sensor reports the evidence tree's tokens cite, by number, as the store recorded them.
+fn cited_reports(entries: &[store::Entry], evidence: &Evidence) -> BTreeMap<u64, Json> {
+    let cited: Vec<u64> = evidence
+        .walk()
+        .iter()
+        .flat_map(|n| cited(&n.token))
+        .collect();
+    entries
+        .iter()
+        .filter(|e| e.kind == kind::OBSERVATION)
+        .map(json_of)
+        .filter_map(|v| {
+            let n = v["id"].as_u64()?;
+            cited.contains(&n).then(|| (n, v["report"].clone()))
+        })
+        .collect()
+}
+
+/// Its tasks: what the net declares tasks of it, and any token that entered or formed
+/// carrying its id in the mission's id field (a simulator's workers publish their tasks from
+/// outside).
+fn mission_tasks(r: &Replayed, id: &str, m: &Arc<Token>) -> Vec<Arc<Token>> {
+    let mut tasks = tasks_of(&r.spec.roles, &r.record, id);
+    if let Some(field) = r.spec.roles.mission_id_field(m.label()) {
+        for e in r.record.events() {
+            let tokens: Vec<&Arc<Token>> = match &e.body {
+                EventBody::TokenEntered { token, .. } => vec![token],
+                EventBody::Fired(f) => f.produced().map(|(_, t)| t).collect(),
+                _ => Vec::new(),
+            };
+            for t in tokens {
+                let carries = matches!(t.payload().get(field), Some(Value::Str(s)) if **s == *id);
+                if carries && t.id() != m.id() && !tasks.iter().any(|k| k.id() == t.id()) {
+                    tasks.push(t.clone());
+                }
+            }
+        }
+    }
+    tasks.sort_by_key(|t| t.id());
+    tasks
+}
+
+/// Its vehicles: what its tasks' declared vehicle field names.
+fn task_vehicles(r: &Replayed, tasks: &[Arc<Token>]) -> Vec<String> {
+    let vehicle_field = |label: &str| {
+        r.spec
+            .roles
+            .tasks
+            .iter()
+            .find(|k| k.label == label)
+            .map(|k| k.vehicle.clone())
+    };
+    let mut vehicles: Vec<String> = Vec::new();
+    for t in tasks {
+        if let Some(Value::Str(v)) =
+            vehicle_field(t.label()).and_then(|f| t.payload().get(f.as_str()).cloned())
+        {
+            if !vehicles.iter().any(|x| **x == *v) {
+                vehicles.push(v.to_string());
+            }
+        }
+    }
+    vehicles
+}
+
+/// Every token a firing produced whose evidence tree holds the mission.
+fn formed_from(r: &Replayed, m: &Arc<Token>) -> Vec<Arc<Token>> {
+    r.record
+        .events()
+        .iter()
+        .filter_map(|e| match &e.body {
+            EventBody::Fired(f) => Some(f.produced().map(|(_, t)| t.clone()).collect::<Vec<_>>()),
+            _ => None,
+        })
+        .flatten()
+        .filter(|t| {
+            t.id() != m.id()
+                && r.record
+                    .explain(t.id())
+                    .is_some_and(|e| e.walk().iter().any(|n| n.token.id() == m.id()))
+        })
+        .collect()
 }
 
 /// The sensor reports `t` cites, by number (its [`CITES_FIELD`] list).

@@ -3,7 +3,7 @@
 
 use crate::RunOutput;
 use std::fmt::Write;
-use tbcspn::{ArcKind, Blocked, DropReason, EventBody, Evidence, Origin, Token};
+use tbcspn::{ArcKind, Blocked, DropReason, Event, EventBody, Evidence, Firing, Origin, Token};
 
 /// A token in one short phrase: id, label and its most telling payload fields.
 pub fn tok(t: &Token) -> String {
@@ -107,89 +107,115 @@ pub fn render_timeline(out: &RunOutput) -> String {
             let _ = writeln!(s, "{:>9.3}  ◆ {}: {}", a.t.as_secs_f64(), a.actor, a.text);
         }
         let t = format!("{:>9.3}", e.t.as_secs_f64());
-        let line = match &e.body {
-            EventBody::TokenEntered { token, places } => {
-                let p: Vec<&str> = places.iter().map(|p| &**p).collect();
-                format!(
-                    "▶ {} from {} ({}) → {}",
-                    tok(token),
-                    shown(token.source()),
-                    conf(token),
-                    p.join(", ")
-                )
-            }
-            EventBody::TokenDropped { token, reason } => {
-                format!(
-                    "⊘ {} from {} refused: {}",
-                    tok(token),
-                    shown(token.source()),
-                    dropped(reason)
-                )
-            }
-            EventBody::InputRejected { origin, reason } => {
-                format!("⊘ input {} rejected: {}", shown(origin), shown(reason))
-            }
-            EventBody::Fired(f) => {
-                let list = |kind: ArcKind| {
-                    let v: Vec<String> = f
-                        .bound()
-                        .filter(|b| b.arc == kind)
-                        .map(|b| tok(b.token))
-                        .collect();
-                    v.join(", ")
-                };
-                let mut l = format!(
-                    "✓ {} fired (#{}): consumed [{}]",
-                    f.transition(),
-                    f.firing,
-                    list(ArcKind::Input)
-                );
-                if f.bound().any(|b| b.arc == ArcKind::Read) {
-                    let _ = write!(l, ", read [{}]", list(ArcKind::Read));
-                }
-                if let Some(w) = f.window() {
-                    let _ = write!(l, ", window {} spread {} ≤ {}", w.rule, w.spread, w.bound);
-                }
-                for (place, token) in f.produced() {
-                    let _ = write!(
-                        l,
-                        "\n{:>9}   → {} ({}) in {}",
-                        "",
-                        tok(token),
-                        conf(token),
-                        place
-                    );
-                }
-                let a: Vec<&str> = f.alternatives().map(|a| &**a).collect();
-                if !a.is_empty() {
-                    let _ = write!(l, "\n{:>9}   also enabled, not taken: {}", "", a.join(", "));
-                }
-                l
-            }
-            EventBody::Expired {
-                token,
-                label,
-                place,
-            } => format!("✗ {token} {label} expired in {place}"),
-            EventBody::NotFired {
-                transition,
-                prompted_by,
-                reason,
-            } => {
-                let by = prompted_by
-                    .map(|p| format!(" (on {p})"))
-                    .unwrap_or_default();
-                format!("· {transition} not fired{by}: {}", blocked(reason))
-            }
-            EventBody::BoundReached { bound, limit } => {
-                format!("! bound {bound} = {limit} reached")
-            }
-        };
-        let _ = writeln!(s, "{t}  {line}");
+        let _ = writeln!(s, "{t}  {}", event_line(e));
     }
     for a in agents {
         let _ = writeln!(s, "{:>9.3}  ◆ {}: {}", a.t.as_secs_f64(), a.actor, a.text);
     }
+    final_marking(out, &mut s);
+    if !out.waiting.is_empty() {
+        let _ = writeln!(s, "\nWaiting, and why:");
+        for w in &out.waiting {
+            let _ = writeln!(s, "  {}: {}", w.transition, blocked(&w.reason));
+        }
+    }
+    executors(out, &mut s);
+    for label in &out.missions {
+        for m in out.record.tokens_labelled(label) {
+            if let Some(ev) = out.record.explain(m.id()) {
+                let _ = writeln!(s, "\nEvidence for {}:", tok(m));
+                s.push_str(&render_evidence(&ev));
+            }
+        }
+    }
+    s
+}
+
+/// One event of the record as the timeline's line (a firing takes several).
+fn event_line(e: &Event) -> String {
+    match &e.body {
+        EventBody::TokenEntered { token, places } => {
+            let p: Vec<&str> = places.iter().map(|p| &**p).collect();
+            format!(
+                "▶ {} from {} ({}) → {}",
+                tok(token),
+                shown(token.source()),
+                conf(token),
+                p.join(", ")
+            )
+        }
+        EventBody::TokenDropped { token, reason } => {
+            format!(
+                "⊘ {} from {} refused: {}",
+                tok(token),
+                shown(token.source()),
+                dropped(reason)
+            )
+        }
+        EventBody::InputRejected { origin, reason } => {
+            format!("⊘ input {} rejected: {}", shown(origin), shown(reason))
+        }
+        EventBody::Fired(f) => fired_line(f),
+        EventBody::Expired {
+            token,
+            label,
+            place,
+        } => format!("✗ {token} {label} expired in {place}"),
+        EventBody::NotFired {
+            transition,
+            prompted_by,
+            reason,
+        } => {
+            let by = prompted_by
+                .map(|p| format!(" (on {p})"))
+                .unwrap_or_default();
+            format!("· {transition} not fired{by}: {}", blocked(reason))
+        }
+        EventBody::BoundReached { bound, limit } => {
+            format!("! bound {bound} = {limit} reached")
+        }
+    }
+}
+
+fn fired_line(f: &Firing) -> String {
+    let list = |kind: ArcKind| {
+        let v: Vec<String> = f
+            .bound()
+            .filter(|b| b.arc == kind)
+            .map(|b| tok(b.token))
+            .collect();
+        v.join(", ")
+    };
+    let mut l = format!(
+        "✓ {} fired (#{}): consumed [{}]",
+        f.transition(),
+        f.firing,
+        list(ArcKind::Input)
+    );
+    if f.bound().any(|b| b.arc == ArcKind::Read) {
+        let _ = write!(l, ", read [{}]", list(ArcKind::Read));
+    }
+    if let Some(w) = f.window() {
+        let _ = write!(l, ", window {} spread {} ≤ {}", w.rule, w.spread, w.bound);
+    }
+    for (place, token) in f.produced() {
+        let _ = write!(
+            l,
+            "\n{:>9}   → {} ({}) in {}",
+            "",
+            tok(token),
+            conf(token),
+            place
+        );
+    }
+    let a: Vec<&str> = f.alternatives().map(|a| &**a).collect();
+    if !a.is_empty() {
+        let _ = write!(l, "\n{:>9}   also enabled, not taken: {}", "", a.join(", "));
+    }
+    l
+}
+
+fn final_marking(out: &RunOutput, s: &mut String) {
     let _ = writeln!(s, "\nFinal marking at {:.3}s:", out.end.as_secs_f64());
     let mut any = false;
     for (place, tokens) in &out.marking {
@@ -206,12 +232,10 @@ pub fn render_timeline(out: &RunOutput) -> String {
     if !any {
         let _ = writeln!(s, "  (empty)");
     }
-    if !out.waiting.is_empty() {
-        let _ = writeln!(s, "\nWaiting, and why:");
-        for w in &out.waiting {
-            let _ = writeln!(s, "  {}: {}", w.transition, blocked(&w.reason));
-        }
-    }
+}
+
+/// What the executors did with the commands, and what the safety boards changed.
+fn executors(out: &RunOutput, s: &mut String) {
     if !out.vehicles.is_empty() {
         let _ = writeln!(
             s,
@@ -253,15 +277,6 @@ pub fn render_timeline(out: &RunOutput) -> String {
             }
         }
     }
-    for label in &out.missions {
-        for m in out.record.tokens_labelled(label) {
-            if let Some(ev) = out.record.explain(m.id()) {
-                let _ = writeln!(s, "\nEvidence for {}:", tok(m));
-                s.push_str(&render_evidence(&ev));
-            }
-        }
-    }
-    s
 }
 
 /// An evidence tree as indented lines.
