@@ -511,166 +511,198 @@ impl Condition {
     pub fn world(&self, seed: u64) -> World {
         let mut r = Rng::stream(seed, "traffic");
         let mut objects = Vec::new();
-        let mut next = 0u32;
-        let mut add = |kind: Kind,
-                       name: String,
-                       pos: Position,
-                       appear_s: f64,
-                       behaviour: Behaviour,
-                       emissions: Emissions| {
-            next += 1;
+        let mut add = |s: Spawn| {
             objects.push(Object {
-                id: next,
-                kind,
-                name,
-                pos,
+                id: objects.len() as u32 + 1,
+                kind: s.kind,
+                name: s.name,
+                pos: s.pos,
                 vel: (0.0, 0.0),
-                appear_s,
+                appear_s: s.appear_s,
                 until_s: f64::INFINITY,
-                behaviour,
-                emissions,
+                behaviour: s.behaviour,
+                emissions: s.emissions,
                 fate: Fate::Flying,
             });
         };
-        let at = |e, n, u| Position {
-            e_m: e,
-            n_m: n,
-            u_m: u,
-        };
+        // One kind after another, each object's draws in the order written: the same seed
+        // gives the same world.
         for i in 0..self.hostiles {
-            let b = r.uniform(-60.0, 60.0).to_radians();
-            let range = r.uniform(5500.0, 7000.0);
-            let alt = r.uniform(40.0, 150.0);
-            let band = [Band::G2_4, Band::G5_8, Band::M868][r.below(3)];
-            let sig = [LinkSignature::Fhss, LinkSignature::Dsss][r.below(2)];
-            add(
-                Kind::Hostile,
-                format!("hostile-{}", i + 1),
-                at(
-                    ASSET.e_m + range * b.sin(),
-                    ASSET.n_m + range * b.cos(),
-                    alt,
-                ),
-                r.uniform(0.0, self.hostile_spread_s),
-                Behaviour::Direct {
-                    goal: at(ASSET.e_m, ASSET.n_m, alt),
-                    speed: r.uniform(12.0, 18.0),
-                    weave_deg: r.uniform(0.0, 8.0),
-                    weave_s: r.uniform(15.0, 30.0),
-                },
-                Emissions {
-                    link: Some((band, sig, 27.0)),
-                    remote_id: None,
-                    tonal: Some((r.uniform(140.0, 260.0), 5, 90.0)),
-                },
-            );
+            add(self.hostile(&mut r, i));
         }
         for i in 0..self.civilians {
-            let (ce, cn) = (r.uniform(-3000.0, 3000.0), r.uniform(400.0, 2200.0));
-            let h = r.uniform(250.0, 400.0);
-            let alt = r.uniform(60.0, 120.0);
-            let waypoints = vec![
-                at(ce - h, cn - h, alt),
-                at(ce + h, cn - h, alt),
-                at(ce + h, cn + h, alt),
-                at(ce - h, cn + h, alt),
-            ];
-            add(
-                Kind::CivilianDrone,
-                format!("civilian-{}", i + 1),
-                waypoints[0],
-                0.0,
-                Behaviour::Survey {
-                    waypoints,
-                    next: 1,
-                    speed: r.uniform(8.0, 12.0),
-                },
-                Emissions {
-                    link: Some((Band::G2_4, LinkSignature::Ofdm, 20.0)),
-                    remote_id: Some(RemoteIdTx {
-                        uas_id: format!("RID-IT-{:05}", 10_000 + r.below(90_000)),
-                        offset: self.civilian_rid_offset.unwrap_or((0.0, 0.0)),
-                    }),
-                    tonal: Some((r.uniform(150.0, 250.0), 4, 85.0)),
-                },
-            );
+            add(self.civilian(&mut r, i));
         }
         for i in 0..self.birds {
-            add(
-                Kind::Bird,
-                format!("bird-{}", i + 1),
-                at(
-                    r.uniform(-4000.0, 4000.0),
-                    r.uniform(100.0, 4000.0),
-                    r.uniform(20.0, 100.0),
-                ),
-                0.0,
-                Behaviour::Wander {
-                    speed: r.uniform(8.0, 14.0),
-                    heading: r.uniform(0.0, std::f64::consts::TAU),
-                    turn_at: 0.0,
-                },
-                Emissions {
-                    link: None,
-                    remote_id: None,
-                    tonal: None,
-                },
-            );
+            add(bird(&mut r, i));
         }
         for i in 0..self.boats {
-            let dir = if r.chance(0.5) { 1.0 } else { -1.0 };
-            add(
-                Kind::Boat,
-                format!("boat-{}", i + 1),
-                at(
-                    -dir * r.uniform(2000.0, 6000.0),
-                    r.uniform(500.0, 5000.0),
-                    1.0,
-                ),
-                0.0,
-                Behaviour::Straight {
-                    ve: dir * r.uniform(4.0, 10.0),
-                    vn: r.normal(0.5),
-                },
-                Emissions {
-                    link: None,
-                    remote_id: None,
-                    tonal: Some((r.uniform(15.0, 40.0), 6, 140.0)),
-                },
-            );
+            add(boat(&mut r, i));
         }
         for i in 0..self.manned {
-            add(
-                Kind::Manned,
-                format!("aircraft-{}", i + 1),
-                at(4000.0 + r.normal(100.0), 9000.0, r.uniform(350.0, 500.0)),
-                r.uniform(0.0, 300.0),
-                Behaviour::Straight {
-                    ve: 0.0,
-                    vn: -r.uniform(50.0, 60.0),
-                },
-                Emissions {
-                    link: None,
-                    remote_id: None,
-                    tonal: Some((r.uniform(80.0, 95.0), 6, 125.0)),
-                },
-            );
+            add(manned(&mut r, i));
         }
         for i in 0..self.spoofers {
-            add(
-                Kind::Spoofer,
-                format!("spoofer-{}", i + 1),
-                at(r.uniform(-4000.0, 4000.0), r.uniform(1500.0, 4000.0), 2.0),
-                0.0,
-                Behaviour::Fixed,
-                Emissions {
-                    link: Some((Band::G2_4, LinkSignature::Fhss, 30.0)),
-                    remote_id: None,
-                    tonal: None,
-                },
-            );
+            add(spoofer(&mut r, i));
         }
         World::new(objects, ASSET, self.wind_mps, Rng::stream(seed, "world"))
+    }
+
+    fn hostile(&self, r: &mut Rng, i: u32) -> Spawn {
+        let b = r.uniform(-60.0, 60.0).to_radians();
+        let range = r.uniform(5500.0, 7000.0);
+        let alt = r.uniform(40.0, 150.0);
+        let band = [Band::G2_4, Band::G5_8, Band::M868][r.below(3)];
+        let sig = [LinkSignature::Fhss, LinkSignature::Dsss][r.below(2)];
+        Spawn {
+            kind: Kind::Hostile,
+            name: format!("hostile-{}", i + 1),
+            pos: at(
+                ASSET.e_m + range * b.sin(),
+                ASSET.n_m + range * b.cos(),
+                alt,
+            ),
+            appear_s: r.uniform(0.0, self.hostile_spread_s),
+            behaviour: Behaviour::Direct {
+                goal: at(ASSET.e_m, ASSET.n_m, alt),
+                speed: r.uniform(12.0, 18.0),
+                weave_deg: r.uniform(0.0, 8.0),
+                weave_s: r.uniform(15.0, 30.0),
+            },
+            emissions: Emissions {
+                link: Some((band, sig, 27.0)),
+                remote_id: None,
+                tonal: Some((r.uniform(140.0, 260.0), 5, 90.0)),
+            },
+        }
+    }
+
+    fn civilian(&self, r: &mut Rng, i: u32) -> Spawn {
+        let (ce, cn) = (r.uniform(-3000.0, 3000.0), r.uniform(400.0, 2200.0));
+        let h = r.uniform(250.0, 400.0);
+        let alt = r.uniform(60.0, 120.0);
+        let waypoints = vec![
+            at(ce - h, cn - h, alt),
+            at(ce + h, cn - h, alt),
+            at(ce + h, cn + h, alt),
+            at(ce - h, cn + h, alt),
+        ];
+        Spawn {
+            kind: Kind::CivilianDrone,
+            name: format!("civilian-{}", i + 1),
+            pos: waypoints[0],
+            appear_s: 0.0,
+            behaviour: Behaviour::Survey {
+                waypoints,
+                next: 1,
+                speed: r.uniform(8.0, 12.0),
+            },
+            emissions: Emissions {
+                link: Some((Band::G2_4, LinkSignature::Ofdm, 20.0)),
+                remote_id: Some(RemoteIdTx {
+                    uas_id: format!("RID-IT-{:05}", 10_000 + r.below(90_000)),
+                    offset: self.civilian_rid_offset.unwrap_or((0.0, 0.0)),
+                }),
+                tonal: Some((r.uniform(150.0, 250.0), 4, 85.0)),
+            },
+        }
+    }
+}
+
+/// An object of the world before it is numbered.
+struct Spawn {
+    kind: Kind,
+    name: String,
+    pos: Position,
+    appear_s: f64,
+    behaviour: Behaviour,
+    emissions: Emissions,
+}
+
+fn at(e: f64, n: f64, u: f64) -> Position {
+    Position {
+        e_m: e,
+        n_m: n,
+        u_m: u,
+    }
+}
+
+fn bird(r: &mut Rng, i: u32) -> Spawn {
+    Spawn {
+        kind: Kind::Bird,
+        name: format!("bird-{}", i + 1),
+        pos: at(
+            r.uniform(-4000.0, 4000.0),
+            r.uniform(100.0, 4000.0),
+            r.uniform(20.0, 100.0),
+        ),
+        appear_s: 0.0,
+        behaviour: Behaviour::Wander {
+            speed: r.uniform(8.0, 14.0),
+            heading: r.uniform(0.0, std::f64::consts::TAU),
+            turn_at: 0.0,
+        },
+        emissions: Emissions {
+            link: None,
+            remote_id: None,
+            tonal: None,
+        },
+    }
+}
+
+fn boat(r: &mut Rng, i: u32) -> Spawn {
+    let dir = if r.chance(0.5) { 1.0 } else { -1.0 };
+    Spawn {
+        kind: Kind::Boat,
+        name: format!("boat-{}", i + 1),
+        pos: at(
+            -dir * r.uniform(2000.0, 6000.0),
+            r.uniform(500.0, 5000.0),
+            1.0,
+        ),
+        appear_s: 0.0,
+        behaviour: Behaviour::Straight {
+            ve: dir * r.uniform(4.0, 10.0),
+            vn: r.normal(0.5),
+        },
+        emissions: Emissions {
+            link: None,
+            remote_id: None,
+            tonal: Some((r.uniform(15.0, 40.0), 6, 140.0)),
+        },
+    }
+}
+
+fn manned(r: &mut Rng, i: u32) -> Spawn {
+    Spawn {
+        kind: Kind::Manned,
+        name: format!("aircraft-{}", i + 1),
+        pos: at(4000.0 + r.normal(100.0), 9000.0, r.uniform(350.0, 500.0)),
+        appear_s: r.uniform(0.0, 300.0),
+        behaviour: Behaviour::Straight {
+            ve: 0.0,
+            vn: -r.uniform(50.0, 60.0),
+        },
+        emissions: Emissions {
+            link: None,
+            remote_id: None,
+            tonal: Some((r.uniform(80.0, 95.0), 6, 125.0)),
+        },
+    }
+}
+
+fn spoofer(r: &mut Rng, i: u32) -> Spawn {
+    Spawn {
+        kind: Kind::Spoofer,
+        name: format!("spoofer-{}", i + 1),
+        pos: at(r.uniform(-4000.0, 4000.0), r.uniform(1500.0, 4000.0), 2.0),
+        appear_s: 0.0,
+        behaviour: Behaviour::Fixed,
+        emissions: Emissions {
+            link: Some((Band::G2_4, LinkSignature::Fhss, 30.0)),
+            remote_id: None,
+            tonal: None,
+        },
     }
 }
 
