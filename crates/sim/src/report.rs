@@ -223,6 +223,17 @@ pub fn write_report(dir: &Path, s: &Summary, footer: &str) -> Result<Vec<PathBuf
             |c| c.stale_missions as f64 / c.runs.max(1) as f64,
         )?,
     )?;
+    let mut h = page_head(s);
+    at_a_glance(s, &mut h);
+    paired_table(s, &mut h);
+    per_strategy_table(s, &mut h);
+    definitions(s, footer, &mut h);
+    put("report.html", &h)?;
+    Ok(written)
+}
+
+/// The page's head, style and opening paragraph.
+fn page_head(s: &Summary) -> String {
     let mut h = String::new();
     let _ = write!(
         h,
@@ -234,6 +245,11 @@ td:first-child,td:nth-child(2),th:first-child,th:nth-child(2){{text-align:left}}
 <h1>Monte Carlo evaluation</h1><p>{} runs per condition, {} s of simulated time each, seed {}; every strategy sees the same worlds, so differences are paired.</p>",
         s.runs_per_condition, s.duration_s, s.seed
     );
+    h
+}
+
+/// The generated takeaway per condition, with its goal check.
+fn at_a_glance(s: &Summary, h: &mut String) {
     h.push_str("<h2>At a glance</h2><p>Generated from the runs. Intervals are 95%: Wilson for a rate, a paired bootstrap over runs (2,000 resamples) for a difference. Goal per condition: interception not below the best baseline's (the paired interval reaches 0), non-hostile engagement at most half the best baseline's, at most 1 civilian captured per 1,000 runs, no unauthorised and no stale mission.</p><ul>");
     for t in &s.takeaways {
         let class = if t.goal_missed.is_empty() {
@@ -245,6 +261,9 @@ td:first-child,td:nth-child(2),th:first-child,th:nth-child(2){{text-align:left}}
         let _ = write!(h, "<li>{} {goal}</li>", esc(&t.text));
     }
     h.push_str("</ul>");
+}
+
+fn paired_table(s: &Summary, h: &mut String) {
     h.push_str("<h2>Paired differences (TB-CSPN − baseline)</h2><table><tr><th>condition</th><th>baseline</th><th>interception (pt)</th><th>non-hostile engagement (pt)</th><th>median latency (s)</th></tr>");
     for p in &s.paired {
         let iv = |i: &crate::compare::Interval, k: f64, d: usize| {
@@ -269,6 +288,9 @@ td:first-child,td:nth-child(2),th:first-child,th:nth-child(2){{text-align:left}}
         );
     }
     h.push_str("</table>");
+}
+
+fn per_strategy_table(s: &Summary, h: &mut String) {
     h.push_str("<h2>Per strategy</h2><table><tr><th>condition</th><th>strategy</th><th>hostiles</th><th>intercepted</th><th>rate [95%]</th><th>leaked</th><th>non-hostile objects engaged [95%]</th><th>false missions / run</th><th>latency median (p10–p90)</th><th>stale</th><th>unauthorised</th><th>capture aborts</th><th>board cut/land</th><th>fallbacks</th><th>civilians captured</th></tr>");
     for c in &s.cells {
         let f = |x: Option<f64>| x.map_or("–".into(), |v| format!("{v:.0}"));
@@ -308,6 +330,10 @@ td:first-child,td:nth-child(2),th:first-child,th:nth-child(2){{text-align:left}}
         );
     }
     h.push_str("</table>");
+}
+
+/// The plots, the strategies, conditions and metrics defined, the bench's changes, the table.
+fn definitions(s: &Summary, footer: &str, h: &mut String) {
     h.push_str("<h2>Interception</h2><img src=interception.svg alt='interception rate'>");
     h.push_str("<h2>False missions</h2><img src=false-missions.svg alt='false missions per run'>");
     h.push_str("<h2>Stale fusions</h2><img src=stale.svg alt='stale missions per run'>");
@@ -336,6 +362,4 @@ td:first-child,td:nth-child(2),th:first-child,th:nth-child(2){{text-align:left}}
         esc(&table(s)),
         esc(footer)
     );
-    put("report.html", &h)?;
-    Ok(written)
 }
