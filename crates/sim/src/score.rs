@@ -183,7 +183,6 @@ pub fn score(run: &SimRun) -> RunScore {
 /// vehicle events are listed in time order.
 pub fn render(run: &SimRun) -> String {
     use std::fmt::Write;
-    use tbcspn::EventBody;
     let mut s = String::new();
     let out = &run.output;
     let _ = writeln!(
@@ -194,9 +193,33 @@ pub fn render(run: &SimRun) -> String {
         run.seed,
         out.end.as_secs_f64()
     );
-    let mut entered: BTreeMap<String, u32> = BTreeMap::new();
-    let mut expired: BTreeMap<String, u32> = BTreeMap::new();
-    let mut dropped: BTreeMap<(String, String), u32> = BTreeMap::new();
+    let tally = events_in_order(run, &mut s);
+    tally.write(&mut s);
+    coordination_marking(run, &mut s);
+    truth_and_score(run, &mut s);
+    s
+}
+
+/// What the timeline summarises by label instead of listing.
+#[derive(Default)]
+struct Tally {
+    entered: BTreeMap<String, u32>,
+    expired: BTreeMap<String, u32>,
+    dropped: BTreeMap<(String, String), u32>,
+}
+
+/// The run in time order: agents' acts, authorisations, firings (refreshes aside), bounds;
+/// every other event tallied.
+fn events_in_order(run: &SimRun, s: &mut String) -> Tally {
+    use std::fmt::Write;
+    use tbcspn::EventBody;
+    let out = &run.output;
+    let mut tally = Tally::default();
+    let Tally {
+        entered,
+        expired,
+        dropped,
+    } = &mut tally;
     let mut agents = out.agents.iter().peekable();
     for e in out.record.events() {
         while let Some(a) = agents.next_if(|a| a.t <= e.t) {
@@ -251,26 +274,43 @@ pub fn render(run: &SimRun) -> String {
     for a in agents {
         let _ = writeln!(s, "{:>8.1}  ◆ {}: {}", a.t.as_secs_f64(), a.actor, a.text);
     }
-    let _ = writeln!(
-        s,
-        "\nTokens published, by label (and how many expired unused):"
-    );
-    for (label, n) in &entered {
+    tally
+}
+
+impl Tally {
+    fn write(&self, s: &mut String) {
+        use std::fmt::Write;
+        let Tally {
+            entered,
+            expired,
+            dropped,
+        } = self;
         let _ = writeln!(
             s,
-            "  {label:<24} {n:>6}   expired {:>6}",
-            expired.get(label).copied().unwrap_or(0)
+            "\nTokens published, by label (and how many expired unused):"
         );
-    }
-    if !dropped.is_empty() {
-        let _ = writeln!(
-            s,
-            "\nTokens refused by the engine (each a token_dropped event in the record):"
-        );
-        for ((label, why), n) in &dropped {
-            let _ = writeln!(s, "  {label:<24} {n:>6}   {why}");
+        for (label, n) in entered {
+            let _ = writeln!(
+                s,
+                "  {label:<24} {n:>6}   expired {:>6}",
+                expired.get(label).copied().unwrap_or(0)
+            );
+        }
+        if !dropped.is_empty() {
+            let _ = writeln!(
+                s,
+                "\nTokens refused by the engine (each a token_dropped event in the record):"
+            );
+            for ((label, why), n) in dropped {
+                let _ = writeln!(s, "  {label:<24} {n:>6}   {why}");
+            }
         }
     }
+}
+
+fn coordination_marking(run: &SimRun, s: &mut String) {
+    use std::fmt::Write;
+    let out = &run.output;
     let _ = writeln!(s, "\nFinal marking (coordination places):");
     for (place, tokens) in &out.marking {
         if tokens.is_empty()
@@ -303,6 +343,10 @@ pub fn render(run: &SimRun) -> String {
             s.push_str(&evidence_summary(run, &ev));
         }
     }
+}
+
+fn truth_and_score(run: &SimRun, s: &mut String) {
+    use std::fmt::Write;
     let _ = writeln!(s, "\nGround truth:");
     for o in &run.objects {
         let first = run.observations.iter().find(|x| x.truth == Some(o.id));
@@ -333,7 +377,6 @@ pub fn render(run: &SimRun) -> String {
         sc.fallbacks,
         sc.latencies_s.iter().map(|l| (l * 10.0).round() / 10.0).collect::<Vec<_>>()
     );
-    s
 }
 
 fn dropped_reason(r: &tbcspn::DropReason) -> String {
