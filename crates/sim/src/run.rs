@@ -11,7 +11,7 @@ use crate::condition::{Condition, SensorName};
 use crate::fleet::{self, Happening, Msg, Vehicle};
 use crate::rng::Rng;
 use crate::sensors::{self, Buoys, Radar, Report, RfReceiver, EO_PERIOD_S, UAV_RID_PERIOD_S};
-use crate::world::{Fate, Kind, Object};
+use crate::world::{Fate, Object, World};
 use agents::consultants::Panel;
 use agents::obs::{ObsId, Observation, Reading};
 use agents::policy::Policy;
@@ -1530,206 +1530,24 @@ pub fn simulate_with(
     transport: Option<&mut dyn Transport>,
 ) -> Result<SimRun, SimError> {
     let spec = opts.strategy.spec().map_err(SimError::Net)?;
-    let net = match tbcspn::Span::from_secs_f64(2.0 * opts.skew_bound_s) {
-        Some(by) if by.0 > 0 => spec.clone().with_windows_shrunk(by).build(),
-        _ => spec.build(),
-    }
-    .map_err(SimError::Net)?;
-    let config = Config {
-        seed: opts.seed,
-        record_not_fired: opts.record_not_fired,
-        ..Config::default()
-    };
+    let mut sim = Sim::new(cond, opts, spec, operator, transport)?;
     let mut world = cond.world(opts.seed);
-    let executors = executors(cond, opts.seed)?;
-    let mut sim = Sim {
-        engine: Engine::new(net, config).with_authority(Box::new(authority::Gate::new(
-            authority::Registry::default(),
-            agents::supervisor::sim_deployment(),
-        ))),
-        record: Record::new(),
-        agents: Vec::new(),
-        node: Node {
-            view: BTreeMap::new(),
-            booked: BTreeMap::new(),
-            observes: Vec::new(),
-            missions: Vec::new(),
-            undispatched: Vec::new(),
-            pending: Vec::new(),
-            track_seen: BTreeMap::new(),
-            track_velocity: BTreeMap::new(),
-            battery_min: opts.policy.supervisor.battery_min,
-            tasks: BTreeMap::new(),
-        },
-        vehicles: cond.fleet.iter().map(Vehicle::new).collect(),
-        executors,
-        to_vehicle: Queue::new(),
-        auths: Queue::new(),
-        supervisor: Supervisor::with_keys(
-            opts.policy.clone(),
-            agents::supervisor::Keyring::simulated(opts.seed),
-        ),
-        calls: Vec::new(),
-        operator,
-        transport,
-        link: cond.vehicle_link(opts.seed),
-        rng_link: Rng::stream(opts.seed, "vehicle-link"),
-    };
-    let dropouts = cond.dropouts(opts.seed);
-    let mut rng_sensors = Rng::stream(opts.seed, "sensors");
-    let mut rng_sensor_link = Rng::stream(opts.seed, "sensor-link");
-    let mut rng_eo = Rng::stream(opts.seed, "eo");
-    let mut rng_rid = Rng::stream(opts.seed, "uav-rid");
-    let (mut radar, mut rf, mut buoys) =
-        (Radar::default(), RfReceiver::default(), Buoys::default());
-    let mut panel = Panel::default();
-    let mut to_node: Queue<ToNode> = Queue::new();
-    let mut observations = Vec::new();
-    let mut read = Vec::new();
-    let mut reports = Vec::new();
-    let mut drafts = Vec::new();
+    let mut sensing = Sensing::new(cond, opts.seed, sim.vehicles.len());
     let mut happenings: Vec<Happening> = Vec::new();
-    let mut eo_next = vec![0.0; sim.vehicles.len()];
-    let mut next_obs = 0u64;
     let mut leaked = Vec::new();
     let steps = (cond.duration_s / DT_S).round() as u64;
     for k in 1..=steps {
         let t = k as f64 * DT_S;
         world.step(DT_S);
-        for o in &world.objects {
-            if let Fate::Leaked { t: lt } = o.fate {
-                if !leaked.contains(&o.id) {
-                    leaked.push(o.id);
-                    sim.note(
-                        lt,
-                        "world",
-                        "leak",
-                        format!("{} reached the protected asset", o.name),
-                    );
-                }
-            }
-        }
+        sim.note_leaks(&world, &mut leaked);
         for v in &mut sim.vehicles {
             v.nav_error = match &cond.gps_spoof {
                 Some(g) if g.vehicle == v.id && t >= g.from_s && t < g.until_s => g.offset,
                 _ => (0.0, 0.0),
             };
         }
-        reports.clear();
-        if !sensors::dropped(&dropouts, SensorName::Radar, t)
-            && radar.sample(&world, &mut rng_sensors, &mut reports)
-        {
-            if let Some(tr) = sim.transport.as_deref_mut() {
-                tr.radar_turn(t);
-            }
-        }
-        if !sensors::dropped(&dropouts, SensorName::Rf, t) {
-            let jammed = cond.jamming.is_some_and(|(a, b)| t >= a && t < b);
-            rf.sample(&world, jammed, &mut rng_sensors, &mut reports);
-        }
-        if !sensors::dropped(&dropouts, SensorName::Acoustic, t) {
-            buoys.sample(&world, &mut rng_sensors, &mut reports);
-        }
-        for r in reports.drain(..) {
-            if let Some(arrive) = cond
-                .sensor_link
-                .send(r.t + r.latency_s, &mut rng_sensor_link)
-            {
-                to_node.push(arrive, ToNode::Obs(r));
-            }
-        }
-        if k % ((UAV_RID_PERIOD_S / DT_S).round() as u64).max(1) == 0 {
-            for v in sim
-                .vehicles
-                .iter()
-                .filter(|v| v.kind == VehicleKind::Uav && v.powered())
-            {
-                let mut heard = Vec::new();
-                sensors::uav_rid_listen(
-                    &world,
-                    &v.id,
-                    &v.pos,
-                    v.nav_error,
-                    &mut rng_rid,
-                    &mut heard,
-                );
-                for r in heard {
-                    // Down the vehicle link, like the camera's reports.
-                    if let Some(arrive) = sim.link.send(r.t + r.latency_s, &mut sim.rng_link) {
-                        to_node.push(arrive, ToNode::Obs(r));
-                    }
-                }
-            }
-        }
-        for (v, next) in sim.vehicles.iter().zip(eo_next.iter_mut()) {
-            let Some(cue) = v.camera_cue() else {
-                continue;
-            };
-            if t < *next {
-                continue;
-            }
-            *next = t + EO_PERIOD_S;
-            let mut seen = Vec::new();
-            sensors::eo_look(
-                &world,
-                &v.id,
-                &v.pos,
-                v.nav_error,
-                &cue,
-                &mut rng_eo,
-                &mut seen,
-            );
-            for r in seen {
-                // EO reports come down the vehicle link: a partition blinds the node to them.
-                if let Some(arrive) = sim.link.send(r.t + r.latency_s, &mut sim.rng_link) {
-                    to_node.push(arrive, ToNode::Obs(r));
-                }
-            }
-        }
-        while let Some(m) = to_node.pop_due(t) {
-            match m {
-                ToNode::Obs(mut r) => {
-                    // From here on the report carries its sensor's clock, as a real one does.
-                    let truth_t = r.t;
-                    r.t += cond.clock_offset(modality(&r.reading));
-                    if let Some(tr) = sim.transport.as_deref_mut() {
-                        match tr.carry(r.t, r.reading) {
-                            Some(reading) => r.reading = reading,
-                            None => continue,
-                        }
-                    }
-                    next_obs += 1;
-                    let id = ObsId(next_obs);
-                    observations.push(ObsLog {
-                        id,
-                        t: truth_t,
-                        arrived: t,
-                        modality: modality(&r.reading),
-                        truth: r.truth,
-                        stamped: r.t,
-                    });
-                    let obs = Observation {
-                        id,
-                        t: at(r.t),
-                        reading: r.reading,
-                    };
-                    read.push(scenario::SensorReport {
-                        id: next_obs,
-                        arrived: at(t),
-                        report: serde_json::to_value(&obs).unwrap_or_default(),
-                    });
-                    drafts.clear();
-                    panel.consult(&obs, &mut drafts);
-                    for d in drafts.drain(..) {
-                        if &*d.head.label == "PossibleUAV" {
-                            sim.track_update(t, &d, r.t);
-                        }
-                        sim.publish(t, d)?;
-                    }
-                }
-                ToNode::Status(rep) => sim.on_status(t, rep)?,
-            }
-        }
+        sensing.sense(k, t, cond, &world, &mut sim);
+        sensing.deliver(t, cond, &mut sim)?;
         while let Some(d) = sim.auths.pop_due(t) {
             // The node's engine checks every authorisation as any other would (signature,
             // key, subject, scope, expiry, replay); the simulated keyring registers a key
@@ -1762,18 +1580,7 @@ pub fn simulate_with(
             v.step(t, DT_S, &mut world, &mut happenings);
         }
         if whole_second {
-            for i in 0..sim.vehicles.len() {
-                let rep = sim.vehicles[i].report();
-                if let Some(arrive) = sim.link.send(t, &mut sim.rng_link) {
-                    let carried = match sim.transport.as_deref_mut() {
-                        Some(tr) => tr.status(t, rep),
-                        None => Some(rep),
-                    };
-                    if let Some(rep) = carried {
-                        to_node.push(arrive, ToNode::Status(rep));
-                    }
-                }
-            }
+            sensing.status_reports(t, &mut sim);
         }
         for h in happenings.drain(..) {
             sim.note_on(h.t, &h.vehicle, h.what, h.mission, h.text);
@@ -1782,40 +1589,323 @@ pub fn simulate_with(
         // the agent log in time order for the timeline.
         sim.record.extend(sim.engine.take_events());
     }
-    sim.agents.sort_by_key(|a| a.t);
-    let fallbacks = sim.vehicles.iter().map(|v| v.fallbacks).sum();
-    let end = sim.engine.now();
-    let marking = sim.engine.marking();
-    let keys = sim.supervisor.keys.registry();
-    let Sim {
-        record,
-        agents,
-        node,
-        calls,
-        ..
-    } = sim;
-    let _ = Kind::Hostile;
-    Ok(SimRun {
-        condition: cond.name.clone(),
-        strategy: opts.strategy,
-        seed: opts.seed,
-        output: RunOutput {
-            record,
-            end,
-            marking,
-            waiting: Vec::new(),
-            input_errors: Vec::new(),
-            vehicles: Vec::new(),
-            safety: Vec::new(),
-            agents,
-            calls,
-            missions: scenario::mission_labels(spec),
-            reports: read,
-        },
-        observations,
-        objects: world.objects,
-        missions: node.missions,
-        fallbacks,
-        registry: keys,
-    })
+    Ok(sim.finish(cond, opts, spec, world, sensing))
+}
+
+impl<'o, 'w> Sim<'o, 'w> {
+    /// The coordination node of one run: the strategy's net (its windows shrunk by twice the
+    /// clock skew the node allows) behind the authority gate, the fleet and its executors.
+    fn new(
+        cond: &Condition,
+        opts: &Options,
+        spec: &netspec::NetSpec,
+        operator: Option<&'o mut dyn Operator>,
+        transport: Option<&'w mut dyn Transport>,
+    ) -> Result<Sim<'o, 'w>, SimError> {
+        let net = match tbcspn::Span::from_secs_f64(2.0 * opts.skew_bound_s) {
+            Some(by) if by.0 > 0 => spec.clone().with_windows_shrunk(by).build(),
+            _ => spec.build(),
+        }
+        .map_err(SimError::Net)?;
+        let config = Config {
+            seed: opts.seed,
+            record_not_fired: opts.record_not_fired,
+            ..Config::default()
+        };
+        let executors = executors(cond, opts.seed)?;
+        Ok(Sim {
+            engine: Engine::new(net, config).with_authority(Box::new(authority::Gate::new(
+                authority::Registry::default(),
+                agents::supervisor::sim_deployment(),
+            ))),
+            record: Record::new(),
+            agents: Vec::new(),
+            node: Node {
+                view: BTreeMap::new(),
+                booked: BTreeMap::new(),
+                observes: Vec::new(),
+                missions: Vec::new(),
+                undispatched: Vec::new(),
+                pending: Vec::new(),
+                track_seen: BTreeMap::new(),
+                track_velocity: BTreeMap::new(),
+                battery_min: opts.policy.supervisor.battery_min,
+                tasks: BTreeMap::new(),
+            },
+            vehicles: cond.fleet.iter().map(Vehicle::new).collect(),
+            executors,
+            to_vehicle: Queue::new(),
+            auths: Queue::new(),
+            supervisor: Supervisor::with_keys(
+                opts.policy.clone(),
+                agents::supervisor::Keyring::simulated(opts.seed),
+            ),
+            calls: Vec::new(),
+            operator,
+            transport,
+            link: cond.vehicle_link(opts.seed),
+            rng_link: Rng::stream(opts.seed, "vehicle-link"),
+        })
+    }
+
+    /// Each hostile that reached the asset, noted once.
+    fn note_leaks(&mut self, world: &World, leaked: &mut Vec<u32>) {
+        for o in &world.objects {
+            if let Fate::Leaked { t: lt } = o.fate {
+                if !leaked.contains(&o.id) {
+                    leaked.push(o.id);
+                    let text = format!("{} reached the protected asset", o.name);
+                    self.note(lt, "world", "leak", text);
+                }
+            }
+        }
+    }
+
+    /// The run as scored: the record, the agents' log, the missions, the world's truth.
+    fn finish(
+        mut self,
+        cond: &Condition,
+        opts: &Options,
+        spec: &netspec::NetSpec,
+        world: World,
+        sensing: Sensing,
+    ) -> SimRun {
+        self.agents.sort_by_key(|a| a.t);
+        let fallbacks = self.vehicles.iter().map(|v| v.fallbacks).sum();
+        let end = self.engine.now();
+        let marking = self.engine.marking();
+        let keys = self.supervisor.keys.registry();
+        SimRun {
+            condition: cond.name.clone(),
+            strategy: opts.strategy,
+            seed: opts.seed,
+            output: RunOutput {
+                record: self.record,
+                end,
+                marking,
+                waiting: Vec::new(),
+                input_errors: Vec::new(),
+                vehicles: Vec::new(),
+                safety: Vec::new(),
+                agents: self.agents,
+                calls: self.calls,
+                missions: scenario::mission_labels(spec),
+                reports: sensing.read,
+            },
+            observations: sensing.observations,
+            objects: world.objects,
+            missions: self.node.missions,
+            fallbacks,
+            registry: keys,
+        }
+    }
+}
+
+/// The sensors of a run and the road from them to the node: each sensor's random stream,
+/// the links' queues, the consultants, and the log of every observation.
+struct Sensing {
+    dropouts: Vec<(SensorName, f64, f64)>,
+    rng_sensors: Rng,
+    rng_sensor_link: Rng,
+    rng_eo: Rng,
+    rng_rid: Rng,
+    radar: Radar,
+    rf: RfReceiver,
+    buoys: Buoys,
+    panel: Panel,
+    to_node: Queue<ToNode>,
+    observations: Vec<ObsLog>,
+    read: Vec<scenario::SensorReport>,
+    reports: Vec<Report>,
+    drafts: Vec<TokenDraft>,
+    /// When each vehicle's camera looks next.
+    eo_next: Vec<f64>,
+    next_obs: u64,
+}
+
+impl Sensing {
+    fn new(cond: &Condition, seed: u64, vehicles: usize) -> Sensing {
+        Sensing {
+            dropouts: cond.dropouts(seed),
+            rng_sensors: Rng::stream(seed, "sensors"),
+            rng_sensor_link: Rng::stream(seed, "sensor-link"),
+            rng_eo: Rng::stream(seed, "eo"),
+            rng_rid: Rng::stream(seed, "uav-rid"),
+            radar: Radar::default(),
+            rf: RfReceiver::default(),
+            buoys: Buoys::default(),
+            panel: Panel::default(),
+            to_node: Queue::new(),
+            observations: Vec::new(),
+            read: Vec::new(),
+            reports: Vec::new(),
+            drafts: Vec::new(),
+            eo_next: vec![0.0; vehicles],
+            next_obs: 0,
+        }
+    }
+
+    /// Step `k` (time `t`) of every sensor, in a fixed order (the random streams are drawn
+    /// in it): radar, passive RF, acoustic buoys, onto the sensor link; the UAVs' Remote ID
+    /// receivers and cameras, down the vehicle link.
+    fn sense(&mut self, k: u64, t: f64, cond: &Condition, world: &World, sim: &mut Sim) {
+        self.reports.clear();
+        if !sensors::dropped(&self.dropouts, SensorName::Radar, t)
+            && self
+                .radar
+                .sample(world, &mut self.rng_sensors, &mut self.reports)
+        {
+            if let Some(tr) = sim.transport.as_deref_mut() {
+                tr.radar_turn(t);
+            }
+        }
+        if !sensors::dropped(&self.dropouts, SensorName::Rf, t) {
+            let jammed = cond.jamming.is_some_and(|(a, b)| t >= a && t < b);
+            self.rf
+                .sample(world, jammed, &mut self.rng_sensors, &mut self.reports);
+        }
+        if !sensors::dropped(&self.dropouts, SensorName::Acoustic, t) {
+            self.buoys
+                .sample(world, &mut self.rng_sensors, &mut self.reports);
+        }
+        for r in self.reports.drain(..) {
+            if let Some(arrive) = cond
+                .sensor_link
+                .send(r.t + r.latency_s, &mut self.rng_sensor_link)
+            {
+                self.to_node.push(arrive, ToNode::Obs(r));
+            }
+        }
+        if k.is_multiple_of(((UAV_RID_PERIOD_S / DT_S).round() as u64).max(1)) {
+            self.uav_remote_id(world, sim);
+        }
+        self.uav_cameras(t, world, sim);
+    }
+
+    fn uav_remote_id(&mut self, world: &World, sim: &mut Sim) {
+        for v in sim
+            .vehicles
+            .iter()
+            .filter(|v| v.kind == VehicleKind::Uav && v.powered())
+        {
+            let mut heard = Vec::new();
+            sensors::uav_rid_listen(
+                world,
+                &v.id,
+                &v.pos,
+                v.nav_error,
+                &mut self.rng_rid,
+                &mut heard,
+            );
+            for r in heard {
+                // Down the vehicle link, like the camera's reports.
+                if let Some(arrive) = sim.link.send(r.t + r.latency_s, &mut sim.rng_link) {
+                    self.to_node.push(arrive, ToNode::Obs(r));
+                }
+            }
+        }
+    }
+
+    fn uav_cameras(&mut self, t: f64, world: &World, sim: &mut Sim) {
+        for (v, next) in sim.vehicles.iter().zip(self.eo_next.iter_mut()) {
+            let Some(cue) = v.camera_cue() else {
+                continue;
+            };
+            if t < *next {
+                continue;
+            }
+            *next = t + EO_PERIOD_S;
+            let mut seen = Vec::new();
+            sensors::eo_look(
+                world,
+                &v.id,
+                &v.pos,
+                v.nav_error,
+                &cue,
+                &mut self.rng_eo,
+                &mut seen,
+            );
+            for r in seen {
+                // EO reports come down the vehicle link: a partition blinds the node to them.
+                if let Some(arrive) = sim.link.send(r.t + r.latency_s, &mut sim.rng_link) {
+                    self.to_node.push(arrive, ToNode::Obs(r));
+                }
+            }
+        }
+    }
+
+    /// Everything due at the node by `t`: each sensor report (through the transport, if
+    /// any) logged, consulted and its interpretations published; each vehicle status heard.
+    fn deliver(&mut self, t: f64, cond: &Condition, sim: &mut Sim) -> Result<(), SimError> {
+        while let Some(m) = self.to_node.pop_due(t) {
+            match m {
+                ToNode::Obs(r) => self.observe(t, cond, r, sim)?,
+                ToNode::Status(rep) => sim.on_status(t, rep)?,
+            }
+        }
+        Ok(())
+    }
+
+    fn observe(
+        &mut self,
+        t: f64,
+        cond: &Condition,
+        mut r: Report,
+        sim: &mut Sim,
+    ) -> Result<(), SimError> {
+        // From here on the report carries its sensor's clock, as a real one does.
+        let truth_t = r.t;
+        r.t += cond.clock_offset(modality(&r.reading));
+        if let Some(tr) = sim.transport.as_deref_mut() {
+            match tr.carry(r.t, r.reading) {
+                Some(reading) => r.reading = reading,
+                None => return Ok(()),
+            }
+        }
+        self.next_obs += 1;
+        let id = ObsId(self.next_obs);
+        self.observations.push(ObsLog {
+            id,
+            t: truth_t,
+            arrived: t,
+            modality: modality(&r.reading),
+            truth: r.truth,
+            stamped: r.t,
+        });
+        let obs = Observation {
+            id,
+            t: at(r.t),
+            reading: r.reading,
+        };
+        self.read.push(scenario::SensorReport {
+            id: self.next_obs,
+            arrived: at(t),
+            report: serde_json::to_value(&obs).unwrap_or_default(),
+        });
+        self.drafts.clear();
+        self.panel.consult(&obs, &mut self.drafts);
+        for d in self.drafts.drain(..) {
+            if &*d.head.label == "PossibleUAV" {
+                sim.track_update(t, &d, r.t);
+            }
+            sim.publish(t, d)?;
+        }
+        Ok(())
+    }
+
+    /// Every vehicle's status report of the whole second, up the vehicle link.
+    fn status_reports(&mut self, t: f64, sim: &mut Sim) {
+        for i in 0..sim.vehicles.len() {
+            let rep = sim.vehicles[i].report();
+            if let Some(arrive) = sim.link.send(t, &mut sim.rng_link) {
+                let carried = match sim.transport.as_deref_mut() {
+                    Some(tr) => tr.status(t, rep),
+                    None => Some(rep),
+                };
+                if let Some(rep) = carried {
+                    self.to_node.push(arrive, ToNode::Status(rep));
+                }
+            }
+        }
+    }
 }
