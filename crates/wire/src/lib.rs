@@ -219,135 +219,155 @@ fn over_the_wire(
     traffic: &mut Traffic,
 ) -> Result<Option<TokenDraft>, WireError> {
     match &*d.head.label {
-        "RadarTrack" => {
-            let pos = p(d, "pos").unwrap_or(Position {
-                e_m: 0.0,
-                n_m: 0.0,
-                u_m: 0.0,
-            });
-            let range_m = f(d, "range_m").unwrap_or(pos.e_m.hypot(pos.n_m));
-            let azimuth = f(d, "azimuth_deg").unwrap_or(pos.bearing_deg());
-            let track = s(d, "track_id").trim_start_matches("trk-").parse().ok();
-            let r = cat048::TargetReport {
-                sac: 25,
-                sic: 201,
-                tod_s: EPOCH_TOD_S + d.t.as_secs_f64(),
-                typ: 1,
-                polar: Some((range_m / 1852.0, azimuth)),
-                flight_level: f(d, "altitude_m").map(|a| a / 0.3048 / 100.0),
-                track_number: track,
-                velocity: f(d, "speed_mps").map(|v| (v * 3600.0 / 1852.0, 0.0)),
-                ..Default::default()
-            };
-            let datagram =
-                block(48, &[cat048::encode(&r).map_err(|e| codec(&e))?]).map_err(|e| codec(&e))?;
-            let got = feeds.cross(Feed::Radar, &datagram, traffic)?;
-            traffic.asterix_datagrams += 1;
-            let back = feed::datagram(&got)
-                .plots()
-                .next()
-                .cloned()
-                .ok_or_else(|| codec(&"no target report"))?;
-            let mut tok = cat048::observation(
-                &back,
-                Position {
-                    e_m: 0.0,
-                    n_m: 0.0,
-                    u_m: 0.0,
-                },
-                EPOCH_TOD_S,
-                &d.head,
-            )
-            .ok_or_else(|| codec(&"no position"))?;
-            if track.is_none() {
-                // Plot reports without a track number keep the sender's label for the track.
-                tok.payload = Payload::new(
-                    tok.payload
-                        .iter()
-                        .map(|(k, v)| {
-                            (
-                                Arc::from(k),
-                                if k == "track_id" {
-                                    Value::str(&s(d, "track_id"))
-                                } else {
-                                    v.clone()
-                                },
-                            )
-                        })
-                        .collect(),
-                );
-            }
-            tok.confidence = d.confidence;
-            Ok(Some(tok))
-        }
-        "RfDetection" => {
-            let line = bridges::reports::rf_detection_line(d);
-            let got = feeds.cross(Feed::Rf, line.as_bytes(), traffic)?;
-            traffic.rf_report_datagrams += 1;
-            let text = String::from_utf8(got).map_err(|e| codec(&e))?;
-            let mut tok = bridges::reports::rf_detection(&text, 0.0).map_err(|e| codec(&e))?;
-            tok.head = d.head.clone();
-            Ok(Some(tok))
-        }
-        "EoDetection" => {
-            let at = p(d, "pos").unwrap_or(Position {
-                e_m: 0.0,
-                n_m: 0.0,
-                u_m: 0.0,
-            });
-            let class = if s(d, "class") == "small_uav" {
-                "UAV"
-            } else {
-                "Other"
-            };
-            let xml = onvif_frame(
-                d.t.as_secs_f64(),
-                &d.head.source,
-                0.05,
-                f(d, "class_likelihood").unwrap_or(0.0),
-                class,
-            );
-
-            let got = feeds.cross(Feed::Eo, xml.as_bytes(), traffic)?;
-            traffic.onvif_datagrams += 1;
-            let frames = onvif::parse(&String::from_utf8(got).map_err(|e| codec(&e))?)
-                .map_err(|e| codec(&e))?;
-            let frame = frames.first().ok_or_else(|| codec(&"no frame"))?;
-            let det = frame.objects.first().ok_or_else(|| codec(&"no object"))?;
-            let pose = CameraPose {
-                platform: Position {
-                    u_m: at.u_m + 40.0,
-                    n_m: at.n_m - 800.0,
-                    ..at
-                },
-                aim: at,
-                hfov_deg: 30.0,
-                vfov_deg: 20.0,
-            };
-            let eo = onvif::observation(det, &pose, &d.head.source);
-            let fields: Vec<(Arc<str>, Value)> = vec![
-                (
-                    Arc::from("class"),
-                    Value::str(if eo.class == agents::obs::EoClass::SmallUav {
-                        "small_uav"
-                    } else {
-                        "unknown"
-                    }),
-                ),
-                (Arc::from("class_likelihood"), Value::Float(eo.likelihood)),
-                (Arc::from("pos"), Value::Pos(eo.geolocated)),
-            ];
-            Ok(Some(TokenDraft {
-                head: d.head.clone(),
-                confidence: EO_CONFIDENCE,
-                t: Time::from_secs_f64(frame.camera_time_s - EPOCH_UNIX_S)
-                    .ok_or_else(|| codec(&"time"))?,
-                ttl: d.ttl,
-                payload: Payload::new(fields),
-            }))
-        }
+        "RadarTrack" => radar_over_the_wire(d, feeds, traffic),
+        "RfDetection" => rf_over_the_wire(d, feeds, traffic),
+        "EoDetection" => eo_over_the_wire(d, feeds, traffic),
         _ => Ok(None),
     }
+}
+
+/// A radar track as an ASTERIX CAT048 target report and back.
+fn radar_over_the_wire(
+    d: &TokenDraft,
+    feeds: &mut Feeds,
+    traffic: &mut Traffic,
+) -> Result<Option<TokenDraft>, WireError> {
+    let pos = p(d, "pos").unwrap_or(Position {
+        e_m: 0.0,
+        n_m: 0.0,
+        u_m: 0.0,
+    });
+    let range_m = f(d, "range_m").unwrap_or(pos.e_m.hypot(pos.n_m));
+    let azimuth = f(d, "azimuth_deg").unwrap_or(pos.bearing_deg());
+    let track = s(d, "track_id").trim_start_matches("trk-").parse().ok();
+    let r = cat048::TargetReport {
+        sac: 25,
+        sic: 201,
+        tod_s: EPOCH_TOD_S + d.t.as_secs_f64(),
+        typ: 1,
+        polar: Some((range_m / 1852.0, azimuth)),
+        flight_level: f(d, "altitude_m").map(|a| a / 0.3048 / 100.0),
+        track_number: track,
+        velocity: f(d, "speed_mps").map(|v| (v * 3600.0 / 1852.0, 0.0)),
+        ..Default::default()
+    };
+    let datagram =
+        block(48, &[cat048::encode(&r).map_err(|e| codec(&e))?]).map_err(|e| codec(&e))?;
+    let got = feeds.cross(Feed::Radar, &datagram, traffic)?;
+    traffic.asterix_datagrams += 1;
+    let back = feed::datagram(&got)
+        .plots()
+        .next()
+        .cloned()
+        .ok_or_else(|| codec(&"no target report"))?;
+    let mut tok = cat048::observation(
+        &back,
+        Position {
+            e_m: 0.0,
+            n_m: 0.0,
+            u_m: 0.0,
+        },
+        EPOCH_TOD_S,
+        &d.head,
+    )
+    .ok_or_else(|| codec(&"no position"))?;
+    if track.is_none() {
+        // Plot reports without a track number keep the sender's label for the track.
+        tok.payload = Payload::new(
+            tok.payload
+                .iter()
+                .map(|(k, v)| {
+                    (
+                        Arc::from(k),
+                        if k == "track_id" {
+                            Value::str(&s(d, "track_id"))
+                        } else {
+                            v.clone()
+                        },
+                    )
+                })
+                .collect(),
+        );
+    }
+    tok.confidence = d.confidence;
+    Ok(Some(tok))
+}
+
+/// An RF detection as the receiver's report line and back.
+fn rf_over_the_wire(
+    d: &TokenDraft,
+    feeds: &mut Feeds,
+    traffic: &mut Traffic,
+) -> Result<Option<TokenDraft>, WireError> {
+    let line = bridges::reports::rf_detection_line(d);
+    let got = feeds.cross(Feed::Rf, line.as_bytes(), traffic)?;
+    traffic.rf_report_datagrams += 1;
+    let text = String::from_utf8(got).map_err(|e| codec(&e))?;
+    let mut tok = bridges::reports::rf_detection(&text, 0.0).map_err(|e| codec(&e))?;
+    tok.head = d.head.clone();
+    Ok(Some(tok))
+}
+
+/// An EO detection as an ONVIF analytics frame and back, geolocated again from the pose.
+fn eo_over_the_wire(
+    d: &TokenDraft,
+    feeds: &mut Feeds,
+    traffic: &mut Traffic,
+) -> Result<Option<TokenDraft>, WireError> {
+    let at = p(d, "pos").unwrap_or(Position {
+        e_m: 0.0,
+        n_m: 0.0,
+        u_m: 0.0,
+    });
+    let class = if s(d, "class") == "small_uav" {
+        "UAV"
+    } else {
+        "Other"
+    };
+    let xml = onvif_frame(
+        d.t.as_secs_f64(),
+        &d.head.source,
+        0.05,
+        f(d, "class_likelihood").unwrap_or(0.0),
+        class,
+    );
+
+    let got = feeds.cross(Feed::Eo, xml.as_bytes(), traffic)?;
+    traffic.onvif_datagrams += 1;
+    let frames =
+        onvif::parse(&String::from_utf8(got).map_err(|e| codec(&e))?).map_err(|e| codec(&e))?;
+    let frame = frames.first().ok_or_else(|| codec(&"no frame"))?;
+    let det = frame.objects.first().ok_or_else(|| codec(&"no object"))?;
+    let pose = CameraPose {
+        platform: Position {
+            u_m: at.u_m + 40.0,
+            n_m: at.n_m - 800.0,
+            ..at
+        },
+        aim: at,
+        hfov_deg: 30.0,
+        vfov_deg: 20.0,
+    };
+    let eo = onvif::observation(det, &pose, &d.head.source);
+    let fields: Vec<(Arc<str>, Value)> = vec![
+        (
+            Arc::from("class"),
+            Value::str(if eo.class == agents::obs::EoClass::SmallUav {
+                "small_uav"
+            } else {
+                "unknown"
+            }),
+        ),
+        (Arc::from("class_likelihood"), Value::Float(eo.likelihood)),
+        (Arc::from("pos"), Value::Pos(eo.geolocated)),
+    ];
+    Ok(Some(TokenDraft {
+        head: d.head.clone(),
+        confidence: EO_CONFIDENCE,
+        t: Time::from_secs_f64(frame.camera_time_s - EPOCH_UNIX_S).ok_or_else(|| codec(&"time"))?,
+        ttl: d.ttl,
+        payload: Payload::new(fields),
+    }))
 }
 
 /// One analysed frame with one centred object, as a camera's analytics would send it.
