@@ -128,8 +128,7 @@ pub fn mutants(text: &str) -> Vec<Mutant> {
         return Vec::new();
     };
     let ts = transitions(&net);
-    let mut out = Vec::new();
-    let mut emit = |name: String, i: usize, t: Table| {
+    let with = |i: usize, t: Table| {
         let mut ts = ts.clone();
         ts[i] = t;
         let mut m = net.clone();
@@ -137,101 +136,121 @@ pub fn mutants(text: &str) -> Vec<Mutant> {
             "transition".into(),
             Value::Array(ts.into_iter().map(Value::Table).collect()),
         );
-        if let Ok(text) = toml::to_string(&m) {
-            out.push(Mutant { name, text });
-        }
+        toml::to_string(&m).ok()
     };
+    let mut out = Vec::new();
     for (i, t) in ts.iter().enumerate() {
-        let tn = name_of(t);
-        if let Some(Value::Array(inputs)) = t.get("inputs") {
-            if inputs.len() > 1 {
-                for k in 0..inputs.len() {
-                    let mut m = t.clone();
-                    let mut a = inputs.clone();
-                    let dropped = a.remove(k);
-                    m.insert("inputs".into(), Value::Array(a));
-                    let place = dropped.get("place").and_then(Value::as_str).unwrap_or("?");
-                    emit(format!("{tn}: input arc from {place} dropped"), i, m);
-                }
-            }
-        }
-        if let Some(Value::Table(w)) = t.get("window") {
-            let mut m = t.clone();
-            m.remove("window");
-            emit(format!("{tn}: window dropped"), i, m);
-            let mut wide = w.clone();
-            for k in ["ths_s", "w_s"] {
-                if let Some(x) = wide.get(k).and_then(Value::as_float) {
-                    wide.insert(k.into(), Value::Float(x * 4.0));
-                }
-            }
-            let mut m = t.clone();
-            m.insert("window".into(), Value::Table(wide));
-            emit(format!("{tn}: window widened fourfold"), i, m);
-        }
-        if let Some(Value::Array(inh)) = t.get("inhibitors") {
-            for k in 0..inh.len() {
-                let mut a = inh.clone();
-                let dropped = a.remove(k);
-                let mut m = t.clone();
-                m.insert("inhibitors".into(), Value::Array(a));
-                let place = dropped.get("place").and_then(Value::as_str).unwrap_or("?");
-                emit(format!("{tn}: inhibitor on {place} dropped"), i, m);
-            }
-        }
-        if let Some(g) = t.get("guard").and_then(Value::as_str) {
-            let mut m = t.clone();
-            m.remove("guard");
-            emit(format!("{tn}: guard dropped"), i, m);
-            for (at, len, to) in flips(g) {
-                let flipped = format!("{}{to}{}", &g[..at], &g[at + len..]);
-                let mut m = t.clone();
-                m.insert("guard".into(), Value::String(flipped));
-                emit(
-                    format!(
-                        "{tn}: guard's `{}` at {at} flipped to `{to}`",
-                        &g[at..at + len]
-                    ),
-                    i,
-                    m,
-                );
-            }
-        }
-        if let Some(Value::Array(outs)) = t.get("output") {
-            for (k, o) in outs.iter().enumerate() {
-                let Some(ttl) = o
-                    .get("ttl_s")
-                    .and_then(|v| v.as_float().or(v.as_integer().map(|x| x as f64)))
-                else {
-                    continue;
-                };
-                let mut a = outs.clone();
-                if let Some(Value::Table(ot)) = a.get_mut(k) {
-                    ot.insert("ttl_s".into(), Value::Float(ttl * 10.0));
-                }
-                let mut m = t.clone();
-                m.insert("output".into(), Value::Array(a));
-                let place = o.get("place").and_then(Value::as_str).unwrap_or("?");
-                emit(
-                    format!("{tn}: TTL of its {place} output stretched tenfold"),
-                    i,
-                    m,
-                );
-            }
-            if let (Some(first), Some(back)) = (outs.first(), first_input_place(t)) {
-                let mut loop_out = first.clone();
-                if let Value::Table(lt) = &mut loop_out {
-                    lt.insert("place".into(), Value::String(back.clone()));
-                }
-                let mut a = outs.clone();
-                a.push(loop_out);
-                let mut m = t.clone();
-                m.insert("output".into(), Value::Array(a));
-                emit(format!("{tn}: self-loop into {back} added"), i, m);
+        for (name, m) in transition_mutants(t) {
+            if let Some(text) = with(i, m) {
+                out.push(Mutant { name, text });
             }
         }
     }
-    // Priorities swapped between transitions that compete for a place.
+    out.extend(priority_swaps(&net, &ts));
+    out
+}
+
+/// The mutants of one transition, in a fixed order: its input arcs, window, inhibitors,
+/// guard, outputs.
+fn transition_mutants(t: &Table) -> Vec<(String, Table)> {
+    let tn = name_of(t);
+    let mut out = Vec::new();
+    let mut emit = |name: String, m: Table| out.push((name, m));
+    if let Some(Value::Array(inputs)) = t.get("inputs") {
+        if inputs.len() > 1 {
+            for k in 0..inputs.len() {
+                let mut m = t.clone();
+                let mut a = inputs.clone();
+                let dropped = a.remove(k);
+                m.insert("inputs".into(), Value::Array(a));
+                let place = dropped.get("place").and_then(Value::as_str).unwrap_or("?");
+                emit(format!("{tn}: input arc from {place} dropped"), m);
+            }
+        }
+    }
+
+    if let Some(Value::Table(w)) = t.get("window") {
+        let mut m = t.clone();
+        m.remove("window");
+        emit(format!("{tn}: window dropped"), m);
+        let mut wide = w.clone();
+        for k in ["ths_s", "w_s"] {
+            if let Some(x) = wide.get(k).and_then(Value::as_float) {
+                wide.insert(k.into(), Value::Float(x * 4.0));
+            }
+        }
+        let mut m = t.clone();
+        m.insert("window".into(), Value::Table(wide));
+        emit(format!("{tn}: window widened fourfold"), m);
+    }
+
+    if let Some(Value::Array(inh)) = t.get("inhibitors") {
+        for k in 0..inh.len() {
+            let mut a = inh.clone();
+            let dropped = a.remove(k);
+            let mut m = t.clone();
+            m.insert("inhibitors".into(), Value::Array(a));
+            let place = dropped.get("place").and_then(Value::as_str).unwrap_or("?");
+            emit(format!("{tn}: inhibitor on {place} dropped"), m);
+        }
+    }
+
+    if let Some(g) = t.get("guard").and_then(Value::as_str) {
+        let mut m = t.clone();
+        m.remove("guard");
+        emit(format!("{tn}: guard dropped"), m);
+        for (at, len, to) in flips(g) {
+            let flipped = format!("{}{to}{}", &g[..at], &g[at + len..]);
+            let mut m = t.clone();
+            m.insert("guard".into(), Value::String(flipped));
+            emit(
+                format!(
+                    "{tn}: guard's `{}` at {at} flipped to `{to}`",
+                    &g[at..at + len]
+                ),
+                m,
+            );
+        }
+    }
+
+    if let Some(Value::Array(outs)) = t.get("output") {
+        for (k, o) in outs.iter().enumerate() {
+            let Some(ttl) = o
+                .get("ttl_s")
+                .and_then(|v| v.as_float().or(v.as_integer().map(|x| x as f64)))
+            else {
+                continue;
+            };
+            let mut a = outs.clone();
+            if let Some(Value::Table(ot)) = a.get_mut(k) {
+                ot.insert("ttl_s".into(), Value::Float(ttl * 10.0));
+            }
+            let mut m = t.clone();
+            m.insert("output".into(), Value::Array(a));
+            let place = o.get("place").and_then(Value::as_str).unwrap_or("?");
+            emit(
+                format!("{tn}: TTL of its {place} output stretched tenfold"),
+                m,
+            );
+        }
+        if let (Some(first), Some(back)) = (outs.first(), first_input_place(t)) {
+            let mut loop_out = first.clone();
+            if let Value::Table(lt) = &mut loop_out {
+                lt.insert("place".into(), Value::String(back.clone()));
+            }
+            let mut a = outs.clone();
+            a.push(loop_out);
+            let mut m = t.clone();
+            m.insert("output".into(), Value::Array(a));
+            emit(format!("{tn}: self-loop into {back} added"), m);
+        }
+    }
+    out
+}
+
+/// Priorities swapped between transitions that compete for a place.
+fn priority_swaps(net: &Table, ts: &[Table]) -> Vec<Mutant> {
+    let mut out = Vec::new();
     let prio = |t: &Table| t.get("priority").and_then(Value::as_integer).unwrap_or(0);
     let places = |t: &Table| -> Vec<String> {
         t.get("inputs")
@@ -250,7 +269,7 @@ pub fn mutants(text: &str) -> Vec<Mutant> {
                 continue;
             }
             let mut m = net.clone();
-            let mut all = ts.clone();
+            let mut all = ts.to_vec();
             let (pi, pj) = (prio(&ts[i]), prio(&ts[j]));
             all[i].insert("priority".into(), Value::Integer(pj));
             all[j].insert("priority".into(), Value::Integer(pi));
