@@ -10,6 +10,9 @@
 //! Time is simulated and passed in steps of one board frame; runs are reproducible from
 //! their seed.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 mod vehicle;
 
 pub use vehicle::{simulate, Executor, Fault, FaultAt, Goal, Kind, Outcome, Run, Sample};

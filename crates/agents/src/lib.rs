@@ -9,6 +9,9 @@
 //! they cannot read ground truth even by mistake (`tests/independence.rs` checks the
 //! dependency graph). It does no I/O and reads no clock; time is passed in.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 pub mod consultants;
 pub mod obs;
 pub mod policy;

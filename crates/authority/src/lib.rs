@@ -13,6 +13,9 @@
 //! token bound for an authority place, with the live subject the token names, and nothing
 //! else can put a token there (see `tbcspn`'s authority module).
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 mod seal;
 mod utc;
 

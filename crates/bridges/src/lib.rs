@@ -13,6 +13,9 @@
 //! the RF and acoustic sensors' report lines ([`reports`]), the vehicle links' application
 //! layer on MAVLink ([`vehicle`]), and the site's local frame ([`geo`]).
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 pub mod asterix;
 pub mod geo;
 pub mod mavlink;

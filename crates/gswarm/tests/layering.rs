@@ -178,3 +178,34 @@ fn an_edge_the_table_does_not_allow_is_named() {
     }
     assert_eq!(v.len(), 4, "{v:?}");
 }
+
+/// No library function over 100 lines: each library crate's root warns on
+/// `clippy::too_many_lines` (the threshold is `clippy.toml`'s), and CI's clippy denies
+/// warnings. A crate added without the line, or the threshold raised, fails here.
+#[test]
+fn every_library_crate_root_holds_its_functions_to_a_hundred_lines() {
+    let config = std::fs::read_to_string(root().join("clippy.toml")).expect("clippy.toml");
+    assert!(
+        config
+            .lines()
+            .any(|l| l.replace(' ', "") == "too-many-lines-threshold=100"),
+        "clippy.toml must set too-many-lines-threshold = 100"
+    );
+    let mut missing = Vec::new();
+    let mut libs = 0;
+    for dir in std::fs::read_dir(root().join("crates")).expect("crates/") {
+        let lib = dir.expect("entry").path().join("src/lib.rs");
+        let Ok(text) = std::fs::read_to_string(&lib) else {
+            continue;
+        };
+        libs += 1;
+        if !text
+            .lines()
+            .any(|l| l.trim() == "#![warn(clippy::too_many_lines)]")
+        {
+            missing.push(lib.display().to_string());
+        }
+    }
+    assert!(libs >= 17, "found only {libs} library crates");
+    assert!(missing.is_empty(), "without the line: {missing:?}");
+}

@@ -12,6 +12,9 @@
 //! and only by the stated skew bound. It does no I/O of its own: a middleware (Zenoh) is a
 //! `Bus` implementation at the edge.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 pub mod bus;
 pub mod deploy;
 pub mod keys;

@@ -6,6 +6,9 @@
 //! rendering of a net. It must not run nets or touch the network; it reads only the text it
 //! is handed (the caller opens files).
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 mod dot;
 mod expr;
 mod format;
@@ -1248,12 +1251,7 @@ impl Cx<'_> {
         let mut payload: Vec<(Arc<str>, Compiled)> = o
             .payload
             .iter()
-            .map(|(k, v)| {
-                (
-                    self.name(k),
-                    self.expr_of(v, vars, None, "a payload field"),
-                )
-            })
+            .map(|(k, v)| (self.name(k), self.expr_of(v, vars, None, "a payload field")))
             .collect();
         // In a payload's order (by name) once here, so that producing a token does not
         // sort its fields every time.

@@ -30,6 +30,9 @@
 //! mission id (receivers deduplicate by it); none is dispatched twice, since the decision to
 //! dispatch is itself a durable entry.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 use authority::{Deployment, Gate, Registry, Utc};
 use netspec::{parse_inputs, Call, NetFileError, NetSpec, Roles};
 use scenario::RunOutput;

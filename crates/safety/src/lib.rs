@@ -10,6 +10,9 @@
 //! Failure policy: the board fails stop. A reading it cannot interpret (NaN) trips its
 //! comparator; the board has no error path at run time.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 mod board;
 mod params;
 mod tap;

@@ -5,6 +5,9 @@
 //! record, and the human-readable timeline. It must not parse command lines or open sockets;
 //! it takes text and returns data, so tests drive it exactly as the binary does.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 mod executors;
 mod timeline;
 

@@ -8,6 +8,9 @@
 //! `agents::obs` readings, and the cause of each reading stays in this crate's side table.
 //! Time is simulated; nothing reads the wall clock, so a seed fixes a run exactly.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 pub mod compare;
 pub mod condition;
 pub mod fleet;

@@ -34,6 +34,9 @@
 //! chain stays valid, signed, and ends one batch earlier. Callers batch what must stand or
 //! fall together (an input and everything the engine did with it).
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 use ed25519_dalek::{Signature, Signer, SigningKey, VerifyingKey};
 use rusqlite::{params, Connection, OpenFlags, OptionalExtension};
 use std::fmt;

@@ -11,6 +11,9 @@
 //!
 //! Architecture invariant: nothing here reads the wall clock or touches the outside world.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 mod authority;
 mod engine;
 mod error;

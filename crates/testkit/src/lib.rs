@@ -4,6 +4,9 @@
 //! fuzz-style tests. It owns no behaviour of the system and must not depend on any crate of
 //! ours, so that any crate's tests, the engine's included, may use it.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 use std::path::PathBuf;
 use std::process::Command;
 

@@ -18,6 +18,9 @@
 //! (`dds/participant.rs`), so they *receive* from any interface; nothing is sent off the
 //! machine, but the ports listen beyond loopback (issue 21, blocked on the library).
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 use ros2_client::{
     Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
     Subscription,

@@ -13,6 +13,9 @@
 //! `Explorer::run` returns; the verdicts do not depend on how many. It does not know the coastal net: labels and windows come
 //! from the input space.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 pub mod explore;
 mod fxmap;
 pub mod model_authority;

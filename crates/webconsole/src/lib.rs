@@ -11,6 +11,9 @@
 //! console only reads the engine through the node. It binds where it is told, 127.0.0.1 by
 //! default.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 pub mod api;
 pub mod http;
 pub mod live;

@@ -14,6 +14,9 @@
 //! (the simulator's UGV link, `vehicles::VehicleWire`). A command that does not arrive is
 //! lost: counted, said in the record, not executed, and the run goes on.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 use bridges::asterix::feed::{self, RadarEvent, RadarWatch, Record};
 use bridges::asterix::{block, cat034, cat048};
 use bridges::geo::LocalFrame;

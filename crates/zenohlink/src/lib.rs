@@ -8,6 +8,9 @@
 //! other node is a client connecting to it), so no packet leaves the machine; a wider
 //! deployment passes its own endpoints explicitly.
 
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
 pub mod fabric;
 
 use mesh::bus::{Bus, BusStats, Delivery, NodeId};
