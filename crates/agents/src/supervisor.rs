@@ -50,13 +50,11 @@ impl Keyring {
             .keys
             .entry(holder.to_string())
             .or_insert_with(|| {
-                let mut s = [0u8; 32];
-                let h = holder.bytes().fold(seed ^ 0xcbf2_9ce4_8422_2325, |h, b| {
-                    (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-                });
-                for (i, b) in s.iter_mut().enumerate() {
-                    *b = (h.rotate_left(i as u32 * 7) >> (i % 8)) as u8 ^ i as u8;
-                }
+                // A key per (seed, holder), by BLAKE3's key derivation: repeatable, and no
+                // two holders' keys related.
+                let mut material = seed.to_le_bytes().to_vec();
+                material.extend_from_slice(holder.as_bytes());
+                let s = blake3::derive_key("guarded-swarms/agents/simulated-key/v1", &material);
                 let k = Key::from_seed(&format!("{holder}/sim"), holder, s);
                 let r = k.registration(types, area, period.0, period.1);
                 (k, r)

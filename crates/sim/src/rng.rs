@@ -1,30 +1,28 @@
-//! The simulator's seeded random source: SplitMix64 with the few distributions a sensor model
-//! needs. Every stream is derived from the run's seed and a purpose, so adding draws to one
-//! model does not shift the numbers another sees.
+//! The simulator's seeded random source: SplitMix64 (from `rand_xoshiro`) with the few
+//! distributions a sensor model needs. Every stream is derived from the run's seed and a
+//! purpose (its name's FNV-1a hash, from `fnv`), so adding draws to one model does not shift
+//! the numbers another sees.
+
+use rand_xoshiro::rand_core::{Rng as _, SeedableRng};
+use std::hash::Hasher;
 
 #[derive(Clone, Debug)]
-pub struct Rng(u64);
+pub struct Rng(rand_xoshiro::SplitMix64);
 
 impl Rng {
     pub fn new(seed: u64) -> Rng {
-        Rng(seed)
+        Rng(rand_xoshiro::SplitMix64::seed_from_u64(seed))
     }
     /// An independent stream for `purpose`, derived from `seed`.
     pub fn stream(seed: u64, purpose: &str) -> Rng {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in purpose.bytes() {
-            h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
-        }
-        let mut r = Rng(seed ^ h);
+        let mut h = fnv::FnvHasher::default();
+        h.write(purpose.as_bytes());
+        let mut r = Rng::new(seed ^ h.finish());
         r.next_u64();
         r
     }
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
     /// Uniform in [0, 1).
     pub fn unit(&mut self) -> f64 {
