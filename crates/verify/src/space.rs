@@ -191,8 +191,9 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
         let n = r.copies.unwrap_or(1);
         for k in 1..=n {
             let copy = if r.copies.is_some() { k } else { 0 };
-            let text = json.to_string().replace("#k", &format!("#{k}"));
-            let line = format!("{{\"at\": 0, \"token\": {text}}}");
+            let mut token = json.clone();
+            number_copy(&mut token, k);
+            let line = serde_json::json!({ "at": 0, "token": token }).to_string();
             let draft = netspec::parse_inputs(&line)
                 .into_iter()
                 .next()
@@ -256,5 +257,16 @@ impl Input {
     /// No class of this input reaches `at` or later.
     pub fn over_by(&self, at: Time) -> bool {
         self.classes.iter().all(|c| c.hi < at)
+    }
+}
+
+/// Copy `k` of a template token: every `#k` in its string values becomes `#<k>` (keys are
+/// left alone).
+fn number_copy(v: &mut serde_json::Value, k: u32) {
+    match v {
+        serde_json::Value::String(s) if s.contains("#k") => *s = s.replace("#k", &format!("#{k}")),
+        serde_json::Value::Array(a) => a.iter_mut().for_each(|x| number_copy(x, k)),
+        serde_json::Value::Object(o) => o.values_mut().for_each(|x| number_copy(x, k)),
+        _ => {}
     }
 }

@@ -122,13 +122,34 @@ fn cookie(headers: &HeaderMap) -> Option<String> {
 }
 
 fn cookie_named(headers: &HeaderMap, name: &str) -> Option<String> {
-    let prefix = format!("{name}=");
     headers
         .get_all(header::COOKIE)
         .iter()
         .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(';'))
-        .find_map(|kv| kv.trim().strip_prefix(prefix.as_str()).map(str::to_string))
+        .flat_map(cookie::Cookie::split_parse)
+        .filter_map(Result::ok)
+        .find(|c| c.name() == name)
+        .map(|c| c.value().to_string())
+}
+
+/// A `Set-Cookie` value: HttpOnly, SameSite=Strict, scoped to `path`, for `ttl`, and Secure
+/// when the console is told so.
+fn set_cookie(
+    name: &'static str,
+    value: String,
+    path: &'static str,
+    ttl: std::time::Duration,
+    secure: bool,
+) -> Result<HeaderValue, Fail> {
+    let max_age = cookie::time::Duration::seconds(i64::try_from(ttl.as_secs()).unwrap_or(i64::MAX));
+    let c = cookie::Cookie::build((name, value))
+        .http_only(true)
+        .same_site(cookie::SameSite::Strict)
+        .path(path)
+        .max_age(max_age)
+        .secure(secure)
+        .build();
+    HeaderValue::from_str(&c.to_string()).map_err(|_| fail(500, "cookie"))
 }
 
 /// A browser an account has logged in from before (OWASP's "device cookie"): its log-ins
@@ -390,32 +411,24 @@ async fn login(
         }
         all.insert(id.clone(), s);
     }
-    let c = format!(
-        "gs_session={id}; HttpOnly; SameSite=Strict; Path=/; Max-Age={}{}",
-        SESSION_TTL.as_secs(),
-        if app.secure_cookies { "; Secure" } else { "" }
-    );
+    let c = set_cookie("gs_session", id, "/", SESSION_TTL, app.secure_cookies)?;
     let mut r = Json(json!({"user": u.name, "role": u.role, "csrf": csrf})).into_response();
-    r.headers_mut().insert(
-        header::SET_COOKIE,
-        HeaderValue::from_str(&c).map_err(|_| fail(500, "cookie"))?,
-    );
+    r.headers_mut().insert(header::SET_COOKIE, c);
     let known = device.is_some_and(|d| {
         app.devices
             .lock()
             .is_ok_and(|ds| ds.get(&d).is_some_and(|x| x.account == u.name))
     });
     if !known {
-        let d = format!(
-            "gs_device={}; HttpOnly; SameSite=Strict; Path=/api/login; Max-Age={}{}",
-            app.remember_device(&u.name)?,
-            DEVICE_TTL.as_secs(),
-            if app.secure_cookies { "; Secure" } else { "" }
-        );
-        r.headers_mut().append(
-            header::SET_COOKIE,
-            HeaderValue::from_str(&d).map_err(|_| fail(500, "cookie"))?,
-        );
+        let device = app.remember_device(&u.name)?;
+        let d = set_cookie(
+            "gs_device",
+            device,
+            "/api/login",
+            DEVICE_TTL,
+            app.secure_cookies,
+        )?;
+        r.headers_mut().append(header::SET_COOKIE, d);
     }
     Ok(r)
 }
