@@ -8,9 +8,10 @@
 //! the camera's pose; [`observation`] geolocates to first order from where the gimbal points.
 
 use agents::obs::{EoClass, EoReport};
-use quick_xml::events::{BytesStart, Event};
+use quick_xml::events::{BytesStart, BytesText, Event};
 use quick_xml::name::ResolveResult;
 use quick_xml::reader::NsReader;
+use quick_xml::writer::Writer;
 use quick_xml::XmlVersion;
 use serde::Serialize;
 use std::fmt;
@@ -291,53 +292,79 @@ pub fn utc_string(t: f64) -> String {
     )
 }
 
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
+/// Frames as a `tt:MetadataStream` document ([`parse`] reads it back), written by
+/// quick-xml's writer (which escapes text and attribute values).
+pub fn to_xml(frames: &[Frame]) -> String {
+    let mut w = Writer::new(Vec::new());
+    // Writing into a Vec cannot fail; an error here would be quick-xml's own.
+    let _ = write_stream(&mut w, frames);
+    String::from_utf8(w.into_inner()).unwrap_or_default()
 }
 
-/// Frames as a `tt:MetadataStream` document ([`parse`] reads it back).
-pub fn to_xml(frames: &[Frame]) -> String {
-    use std::fmt::Write;
-    let mut x = format!("<tt:MetadataStream xmlns:tt=\"{TT}\"><tt:VideoAnalytics>");
-    for f in frames {
-        let _ = write!(x, "<tt:Frame UtcTime=\"{}\"", utc_string(f.camera_time_s));
-        if let Some(s) = &f.source {
-            let _ = write!(x, " Source=\"{}\"", esc(s));
-        }
-        x.push('>');
-        for o in &f.objects {
-            let _ = write!(
-                x,
-                "<tt:Object ObjectId=\"{}\"><tt:Appearance>",
-                esc(&o.object_id)
-            );
-            if o.bbox.is_some() || o.center.is_some() {
-                x.push_str("<tt:Shape>");
-                if let Some([l, t, r, b]) = o.bbox {
-                    let _ = write!(
-                        x,
-                        "<tt:BoundingBox left=\"{l}\" top=\"{t}\" right=\"{r}\" bottom=\"{b}\"/>"
-                    );
-                }
-                if let Some((cx, cy)) = o.center {
-                    let _ = write!(x, "<tt:CenterOfGravity x=\"{cx}\" y=\"{cy}\"/>");
-                }
-                x.push_str("</tt:Shape>");
-            }
-            if !o.classes.is_empty() {
-                x.push_str("<tt:Class>");
-                for (c, l) in &o.classes {
-                    let _ = write!(x, "<tt:Type Likelihood=\"{l}\">{}</tt:Type>", esc(c));
-                }
-                x.push_str("</tt:Class>");
-            }
-            x.push_str("</tt:Appearance></tt:Object>");
-        }
-        x.push_str("</tt:Frame>");
+fn write_stream(w: &mut Writer<Vec<u8>>, frames: &[Frame]) -> std::io::Result<()> {
+    w.create_element("tt:MetadataStream")
+        .with_attribute(("xmlns:tt", TT))
+        .write_inner_content(|w| {
+            w.create_element("tt:VideoAnalytics")
+                .write_inner_content(|w| frames.iter().try_for_each(|f| write_frame(w, f)))?;
+            Ok(())
+        })?;
+    Ok(())
+}
+
+fn write_frame(w: &mut Writer<Vec<u8>>, f: &Frame) -> std::io::Result<()> {
+    let utc = utc_string(f.camera_time_s);
+    let mut frame = w
+        .create_element("tt:Frame")
+        .with_attribute(("UtcTime", utc.as_str()));
+    if let Some(source) = &f.source {
+        frame = frame.with_attribute(("Source", source.as_str()));
     }
-    x.push_str("</tt:VideoAnalytics></tt:MetadataStream>");
-    x
+    frame.write_inner_content(|w| f.objects.iter().try_for_each(|o| write_object(w, o)))?;
+    Ok(())
+}
+
+fn write_object(w: &mut Writer<Vec<u8>>, o: &Detection) -> std::io::Result<()> {
+    w.create_element("tt:Object")
+        .with_attribute(("ObjectId", o.object_id.as_str()))
+        .write_inner_content(|w| {
+            w.create_element("tt:Appearance").write_inner_content(|w| {
+                if o.bbox.is_some() || o.center.is_some() {
+                    w.create_element("tt:Shape").write_inner_content(|w| {
+                        if let Some([l, t, r, b]) = o.bbox {
+                            let [l, t, r, b] = [l, t, r, b].map(|x| x.to_string());
+                            w.create_element("tt:BoundingBox")
+                                .with_attributes([
+                                    ("left", l.as_str()),
+                                    ("top", t.as_str()),
+                                    ("right", r.as_str()),
+                                    ("bottom", b.as_str()),
+                                ])
+                                .write_empty()?;
+                        }
+                        if let Some((cx, cy)) = o.center {
+                            let (cx, cy) = (cx.to_string(), cy.to_string());
+                            w.create_element("tt:CenterOfGravity")
+                                .with_attributes([("x", cx.as_str()), ("y", cy.as_str())])
+                                .write_empty()?;
+                        }
+                        Ok(())
+                    })?;
+                }
+                if !o.classes.is_empty() {
+                    w.create_element("tt:Class").write_inner_content(|w| {
+                        for (c, l) in &o.classes {
+                            let l = l.to_string();
+                            w.create_element("tt:Type")
+                                .with_attribute(("Likelihood", l.as_str()))
+                                .write_text_content(BytesText::new(c))?;
+                        }
+                        Ok(())
+                    })?;
+                }
+                Ok(())
+            })?;
+            Ok(())
+        })?;
+    Ok(())
 }
