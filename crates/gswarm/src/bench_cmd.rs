@@ -146,7 +146,7 @@ pub fn bench(c: BenchCommand) -> Result<()> {
     for (name, f) in metrics {
         std::fs::write(
             a.out.join(format!("scale-{name}.svg")),
-            plot(&points, name, f),
+            plot(&points, name, f).map_err(|e| anyhow::anyhow!("plotting {name}: {e}"))?,
         )?;
     }
     if a.json {

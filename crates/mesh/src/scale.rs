@@ -264,76 +264,78 @@ pub fn loglog_slope(points: &[(f64, f64)]) -> f64 {
     sxy / sxx
 }
 
-/// A log-log plot of one metric against vehicles, one line per routing, as SVG.
-pub fn plot(points: &[ScalePoint], metric: &str, value: impl Fn(&ScalePoint) -> f64) -> String {
-    let (w, h, m) = (640.0, 420.0, 60.0);
-    let xs: Vec<f64> = points.iter().map(|p| (p.vehicles as f64).log10()).collect();
-    let ys: Vec<f64> = points.iter().map(|p| value(p).max(1e-9).log10()).collect();
-    let (x0, x1) = (
-        xs.iter().cloned().fold(f64::MAX, f64::min),
-        xs.iter().cloned().fold(f64::MIN, f64::max),
-    );
+/// A log-log plot of one metric against vehicles, one line per routing, as SVG (drawn by
+/// plotters, as the simulator's report is).
+pub fn plot(
+    points: &[ScalePoint],
+    metric: &str,
+    value: impl Fn(&ScalePoint) -> f64,
+) -> Result<String, String> {
+    use plotters::prelude::*;
+    let err = |e: &dyn std::fmt::Display| e.to_string();
+    let xs = points.iter().map(|p| p.vehicles.max(1) as f64);
+    let ys = points.iter().map(|p| value(p).max(1e-9));
+    let (x0, x1) = xs.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
+    let (y0, y1) = ys.fold((f64::MAX, f64::MIN), |(a, b), y| (a.min(y), b.max(y)));
+    if points.is_empty() {
+        return Err("no points to plot".into());
+    }
+    // Whole decades on the value axis, so the grid reads as powers of ten.
     let (y0, y1) = (
-        ys.iter().cloned().fold(f64::MAX, f64::min).floor(),
-        ys.iter().cloned().fold(f64::MIN, f64::max).ceil(),
+        10f64.powf(y0.log10().floor()),
+        10f64
+            .powf(y1.log10().ceil())
+            .max(10f64.powf(y0.log10().floor() + 1.0)),
     );
-    let px = |x: f64| m + (x - x0) / (x1 - x0).max(1e-9) * (w - 2.0 * m);
-    let py = |y: f64| h - m - (y - y0) / (y1 - y0).max(1e-9) * (h - 2.0 * m);
-    let mut s = format!(
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12"><rect width="100%" height="100%" fill="white"/><text x="{}" y="20" text-anchor="middle">{metric} per sensor event (log-log)</text>"#,
-        w / 2.0
-    );
-    s.push_str(&format!(r##"<line x1="{m}" y1="{}" x2="{}" y2="{}" stroke="#333"/><line x1="{m}" y1="{m}" x2="{m}" y2="{}" stroke="#333"/>"##, h - m, w - m, h - m, h - m));
-    for p in points.iter().filter(|p| p.routing == Routing::Hierarchical) {
-        let x = px((p.vehicles as f64).log10());
-        s.push_str(&format!(
-            r#"<text x="{x}" y="{}" text-anchor="middle">{}</text>"#,
-            h - m + 18.0,
-            p.vehicles
-        ));
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (640, 420)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(&e))?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!("{metric} per sensor event (log-log)"),
+                ("sans-serif", 16),
+            )
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(60)
+            .build_cartesian_2d((x0..x1.max(x0 * 1.01)).log_scale(), (y0..y1).log_scale())
+            .map_err(|e| err(&e))?;
+        chart
+            .configure_mesh()
+            .x_desc("vehicles")
+            .y_desc(metric)
+            .draw()
+            .map_err(|e| err(&e))?;
+        for (routing, name, colour) in [
+            (
+                Routing::Hierarchical,
+                "hierarchical",
+                RGBColor(0x19, 0x71, 0xc2),
+            ),
+            (Routing::Flat, "flat", RGBColor(0xd9, 0x48, 0x0f)),
+        ] {
+            let line: Vec<(f64, f64)> = points
+                .iter()
+                .filter(|p| p.routing == routing)
+                .map(|p| (p.vehicles.max(1) as f64, value(p).max(1e-9)))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(line, colour.stroke_width(2)))
+                .map_err(|e| err(&e))?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 14, y)], colour.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(|e| err(&e))?;
+        root.present().map_err(|e| err(&e))?;
     }
-    let mut y = y0;
-    while y <= y1 {
-        s.push_str(&format!(
-            r#"<text x="{}" y="{}" text-anchor="end">1e{y}</text>"#,
-            m - 6.0,
-            py(y) + 4.0
-        ));
-        y += 1.0;
-    }
-    s.push_str(&format!(
-        r#"<text x="{}" y="{}" text-anchor="middle">vehicles</text>"#,
-        w / 2.0,
-        h - 12.0
-    ));
-    for (routing, colour) in [
-        (Routing::Hierarchical, "#1971c2"),
-        (Routing::Flat, "#d9480f"),
-    ] {
-        let pts: Vec<String> = points
-            .iter()
-            .zip(xs.iter().zip(&ys))
-            .filter(|(p, _)| p.routing == routing)
-            .map(|(_, (x, y))| format!("{:.1},{:.1}", px(*x), py(*y)))
-            .collect();
-        s.push_str(&format!(
-            r#"<polyline fill="none" stroke="{colour}" stroke-width="2" points="{}"/>"#,
-            pts.join(" ")
-        ));
-        let name = match routing {
-            Routing::Hierarchical => "hierarchical",
-            Routing::Flat => "flat",
-        };
-        let ly = if routing == Routing::Hierarchical {
-            40.0
-        } else {
-            56.0
-        };
-        s.push_str(&format!(
-            r#"<text x="{}" y="{ly}" fill="{colour}">{name}</text>"#,
-            w - m - 80.0
-        ));
-    }
-    s.push_str("</svg>\n");
-    s
+    Ok(svg)
 }
