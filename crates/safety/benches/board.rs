@@ -31,6 +31,11 @@ fn frames(c: &mut Criterion) {
             b.frame(t, black_box(&hover), black_box(&Sensors::NOMINAL))
         })
     });
+    // The output invariant the board checks on every frame, alone: its share of a frame.
+    let (prev, out) = (*b.last_output(), hover);
+    g.bench_function("output_invariant_check", |bch| {
+        bch.iter(|| p.admits(black_box(&prev), black_box(&out)))
+    });
     let mut over = hover;
     over[..4].fill(2100);
     let tilted_near = Sensors {

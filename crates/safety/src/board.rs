@@ -62,6 +62,9 @@ pub enum Cause {
     ToneLost,
     KillCode,
     EStopPressed,
+    /// The board's own output check failed (a pulse outside the window or past the ramp
+    /// step): it cut instead. Never expected; the property tests hunt for it.
+    OutputInvariant,
 }
 
 /// The board's own sensors and inputs for one frame (not the digital layer's sensors).
@@ -206,7 +209,19 @@ impl Board {
             .map(|v| v.map_or(Action::Pass, |(a, _)| a))
             .max()
             .unwrap_or(Action::Pass);
-        let pulses = self.shape(action, t_us, cmd, &verdicts);
+        let mut pulses = self.shape(action, t_us, cmd, &verdicts);
+        let mut action = action;
+        let mut verdicts = verdicts;
+        // The output invariant, checked on every frame in every build: each motor gets the
+        // cut pulse or a pulse inside the window within one ramp step of the last. `shape`
+        // guarantees it; should it ever not, the board fails stop to its failsafe (cut),
+        // reported on the tap like any other intervention, instead of passing the pulse.
+        if !self.p.admits(&self.prev, &pulses) {
+            pulses = [0; MOTORS_MAX];
+            pulses[..self.p.motors].fill(self.p.cut_us);
+            action = Action::Cut;
+            verdicts[0] = Some((Action::Cut, Cause::OutputInvariant));
+        }
         self.report(t_us, cmd, &pulses, &verdicts);
         self.prev = pulses;
         Output { pulses, action }

@@ -9,6 +9,9 @@
 //!   precompiled executor, both without a record (`NoopEventStore`, libpetri's fastest) and
 //!   recording its events in memory (`InMemoryEventStore`: like this engine, which always
 //!   records every firing).
+//! - `invariants`: the firing invariants the engine checks on every firing, in every build
+//!   (`Firing::invariant_broken`), over all the firings of the coastal stream, beside
+//!   `coastal/observations` (the whole run, checks included): their share of a run.
 //! - `fork_join/paired`: the same two engines run alternately, one of ours then one of
 //!   libpetri's (no record, then recording), each run timed on its own. A shared VM's speed
 //!   drifts by tens of percent within a minute, which separate benchmarks taken one after the
@@ -39,6 +42,32 @@ fn coastal(c: &mut Criterion) {
             },
             BatchSize::LargeInput,
         )
+    });
+    g.finish();
+}
+
+fn invariants(c: &mut Criterion) {
+    let spec = coastal_spec();
+    let stream = coastal_stream(2_000);
+    let mut engine = Engine::new(spec.build().expect("builds"), Config::default());
+    let mut firings = Vec::new();
+    for (at, d) in stream.iter().cloned() {
+        let _ = engine.inject(at, d);
+        firings.extend(engine.take_events().into_iter().filter_map(|e| match e.body {
+            EventBody::Fired(f) => Some((e.t, f)),
+            _ => None,
+        }));
+    }
+    assert_eq!(firings.len(), 2_000 * 5);
+    let mut g = c.benchmark_group("invariants");
+    g.throughput(Throughput::Elements(stream.len() as u64));
+    g.bench_function("coastal_checks", |b| {
+        b.iter(|| {
+            firings
+                .iter()
+                .filter(|(t, f)| f.invariant_broken(*t).is_some())
+                .count()
+        })
     });
     g.finish();
 }
@@ -174,5 +203,5 @@ fn config() -> Criterion {
         .measurement_time(Duration::from_secs(3))
 }
 
-criterion_group! { name = benches; config = config(); targets = coastal, window_join, fork_join }
+criterion_group! { name = benches; config = config(); targets = coastal, window_join, fork_join, invariants }
 criterion_main!(benches);

@@ -784,6 +784,13 @@ impl Engine {
                 st.anchors.pop_front();
             }
         }
+        // The firing invariants, checked on every firing in every build (STYLE.md). The
+        // search guarantees them; a broken one means the engine's own bookkeeping is wrong,
+        // and the engine fails stop (the node's supervisor restarts it from the store)
+        // rather than record a firing the net's semantics forbid.
+        if let Some(why) = firing.invariant_broken(self.clock) {
+            panic!("firing invariant broken: {why}");
+        }
         self.firings += 1;
         // Every produced token is made, then every one is placed (in the same order).
         let mut outputs = std::mem::take(&mut self.state[i].produced);

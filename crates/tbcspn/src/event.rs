@@ -215,6 +215,32 @@ impl Firing {
             .iter()
             .map(|(p, t)| (&*self.meta.places[p.0 as usize], t))
     }
+    /// The firing invariants at instant `now`, or the first one broken: each bound token
+    /// alive, none bound twice, the window's spread within its bound. The engine checks
+    /// them on every firing, in every build.
+    pub fn invariant_broken(&self, now: Time) -> Option<String> {
+        for (k, t) in self.tokens.iter().enumerate() {
+            if !t.is_alive_at(now) {
+                return Some(format!(
+                    "{} bound token {} expired at {} (now {now})",
+                    self.meta.name,
+                    t.id(),
+                    t.expiry()
+                ));
+            }
+            if self.tokens[..k].iter().any(|u| u.id() == t.id()) {
+                return Some(format!("{} bound token {} twice", self.meta.name, t.id()));
+            }
+        }
+        match self.window() {
+            Some(w) if w.spread > w.bound => Some(format!(
+                "{} window {} spread {} beyond its bound {}",
+                self.meta.name, w.rule, w.spread, w.bound
+            )),
+            _ => None,
+        }
+    }
+
     pub fn window(&self) -> Option<WindowCheck> {
         self.meta.window.map(|w| {
             let keys = self.tokens.iter().map(|t| window_key(Some(&w), t));

@@ -157,6 +157,12 @@ proptest! {
                     let spread = keys.iter().max().expect("bound").distance(*keys.iter().min().expect("bound"));
                     prop_assert_eq!(spread, w.spread);
                     prop_assert!(spread <= w.bound, "window violated: {} > {}", spread, w.bound);
+                    // The engine's own release-mode check agrees at the firing instant, and
+                    // names the expired token once a bound token is past its expiry.
+                    prop_assert_eq!(f.invariant_broken(ev.t), None);
+                    let first_expiry = bound.iter().map(|t| t.expiry()).min().expect("bound");
+                    let late = f.invariant_broken(first_expiry).unwrap_or_default();
+                    prop_assert!(late.contains("expired"), "at {}: {:?}", first_expiry, late);
                     if &**f.transition() == "join" {
                         // No live inhibitor inside the window at the firing instant.
                         let (lo, hi) = (keys.iter().max().expect("k").minus(w.bound), keys.iter().min().expect("k").plus(w.bound));
