@@ -32,9 +32,9 @@ fn frames(c: &mut Criterion) {
         })
     });
     // The output invariant the board checks on every frame, alone: its share of a frame.
-    let (prev, out) = (*b.last_output(), hover);
+    let (prev, out, step) = (*b.last_output(), hover, p.ramp_step_us());
     g.bench_function("output_invariant_check", |bch| {
-        bch.iter(|| p.admits(black_box(&prev), black_box(&out)))
+        bch.iter(|| p.admits_with_step(black_box(&prev), black_box(&out), step))
     });
     let mut over = hover;
     over[..4].fill(2100);

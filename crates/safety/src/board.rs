@@ -216,7 +216,7 @@ impl Board {
         // cut pulse or a pulse inside the window within one ramp step of the last. `shape`
         // guarantees it; should it ever not, the board fails stop to its failsafe (cut),
         // reported on the tap like any other intervention, instead of passing the pulse.
-        if !self.p.admits(&self.prev, &pulses) {
+        if !self.p.admits_with_step(&self.prev, &pulses, self.step) {
             pulses = [0; MOTORS_MAX];
             pulses[..self.p.motors].fill(self.p.cut_us);
             action = Action::Cut;

@@ -215,14 +215,25 @@ impl Params {
     /// motor is cut, or inside the window and within one ramp step of the previous output
     /// (clamped into the window).
     pub fn admits(&self, prev: &[u16; MOTORS_MAX], out: &[u16; MOTORS_MAX]) -> bool {
-        let step = self.ramp_step_us();
-        (0..self.motors).all(|m| {
-            let o = out[m];
-            if o == self.cut_us {
-                return true;
-            }
-            let p = prev[m].clamp(self.pwm_min_us, self.pwm_max_us);
-            (self.pwm_min_us..=self.pwm_max_us).contains(&o) && o.abs_diff(p) <= step
-        })
+        self.admits_with_step(prev, out, self.ramp_step_us())
+    }
+
+    /// [`Params::admits`] with the ramp step already computed (a board keeps it, and checks
+    /// every frame).
+    pub fn admits_with_step(
+        &self,
+        prev: &[u16; MOTORS_MAX],
+        out: &[u16; MOTORS_MAX],
+        step: u16,
+    ) -> bool {
+        // Lanes past the class's motors count as admitted.
+        let (lo, hi, cut) = (self.pwm_min_us, self.pwm_max_us, self.cut_us);
+        let mut ok = true;
+        for m in 0..MOTORS_MAX {
+            let (o, p) = (out[m], prev[m].clamp(lo, hi));
+            let inside = (o >= lo) & (o <= hi) & (o.abs_diff(p) <= step);
+            ok &= (o == cut) | inside | (m >= self.motors);
+        }
+        ok
     }
 }
