@@ -822,6 +822,13 @@ impl Node {
         self.writer.head()
     }
 
+    /// Commits the writer tried again because another process held the store's write lock,
+    /// and the refusal holding the record back now (`None` once a commit went through): the
+    /// record is delayed, never cut.
+    pub fn store_blocked(&self) -> (u64, Option<String>) {
+        self.writer.blocked()
+    }
+
     /// Appends the store's signed head to `path` now and after every commit
     /// ([`Store::checkpoint_to`]).
     pub fn checkpoint_to(&mut self, path: &Path) -> Result<(), NodeError> {

@@ -28,6 +28,10 @@ struct Written {
     error: Option<String>,
     /// How long staged entries waited to be durable, when measured.
     waits: Option<Vec<(Duration, usize)>>,
+    /// Commits tried again because another process held the store's write lock, and the
+    /// last such refusal (cleared once a commit goes through).
+    retries: u64,
+    blocked: Option<String>,
 }
 
 type Shared = Arc<(Mutex<Written>, Condvar)>;
@@ -118,6 +122,13 @@ impl Writer {
         self.lock().head.clone()
     }
 
+    /// Commits tried again because the store's write lock was held by another process, and
+    /// the refusal that is holding the record back now, if any.
+    pub(crate) fn blocked(&self) -> (u64, Option<String>) {
+        let w = self.lock();
+        (w.retries, w.blocked.clone())
+    }
+
     pub(crate) fn measure(&self) {
         self.lock().waits.get_or_insert_with(Vec::new);
     }
@@ -141,6 +152,45 @@ impl Drop for Writer {
     }
 }
 
+/// The longest pause between two tries of a commit another process's lock refused.
+const RETRY_PAUSE_MAX: Duration = Duration::from_secs(1);
+
+/// Commits one group, trying again for as long as another process holds the store's write
+/// lock (each try waits SQLite's busy timeout, then pauses up to [`RETRY_PAUSE_MAX`]): a
+/// hostile or careless process on the machine can delay the record, never cut it. The node
+/// waits at its durability points meanwhile, and every refusal is counted and shown
+/// ([`Writer::blocked`]). Any other failure is final.
+fn append_until_written(
+    store: &mut Store,
+    entries: &Entries,
+    shared: &Shared,
+) -> Result<(), String> {
+    let mut pause = Duration::from_millis(50);
+    loop {
+        let batch = entries.iter().map(|(k, t, b)| (*k, *t, b.as_str()));
+        match store.append(batch) {
+            Ok(_) => {
+                shared
+                    .0
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .blocked = None;
+                return Ok(());
+            }
+            Err(e) if e.is_transient() => {
+                {
+                    let mut w = shared.0.lock().unwrap_or_else(PoisonError::into_inner);
+                    w.retries += 1;
+                    w.blocked = Some(e.to_string());
+                }
+                std::thread::sleep(pause);
+                pause = (pause * 2).min(RETRY_PAUSE_MAX);
+            }
+            Err(e) => return Err(e.to_string()),
+        }
+    }
+}
+
 fn write(mut store: Store, from: &Receiver<Job>, shared: &Shared) {
     for job in from {
         let failed = shared
@@ -153,10 +203,9 @@ fn write(mut store: Store, from: &Receiver<Job>, shared: &Shared) {
             Ok(None)
         } else {
             match job {
-                Job::Append(entries, staged) => store
-                    .append(entries)
-                    .map(|_| Some(staged))
-                    .map_err(|e| e.to_string()),
+                Job::Append(entries, staged) => {
+                    append_until_written(&mut store, &entries, shared).map(|()| Some(staged))
+                }
                 Job::Checkpoint(p) => store
                     .checkpoint_to(&p)
                     .map(|()| None)

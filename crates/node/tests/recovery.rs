@@ -638,3 +638,47 @@ fn a_store_rolled_back_and_grown_again_does_not_match_its_checkpoints() {
     assert!(store::verify(&db, &store::Anchors::default()).is_ok());
     assert!(store::verify(&db, &anchors).is_err(), "the rollback shows");
 }
+
+/// A process on this machine that takes the store's write lock and sits on it (as any local
+/// process with access to the file can) delays the record but cuts nothing from it: the
+/// node's writer tries the commit again until the lock is released, and the store then holds
+/// every input, verifies, and replays to the events of an undisturbed run.
+#[test]
+fn a_process_holding_the_stores_write_lock_delays_the_record_and_cuts_nothing() {
+    let d = dir("locked");
+    let input = lines(nominal());
+    let calm = d.join("calm.db");
+    let (mut n, _) = coastal_node(&calm).expect("node");
+    for l in &input {
+        n.feed(l).expect("fed");
+    }
+    drop(n);
+    let db = d.join("held.db");
+    let (mut n, _) = coastal_node(&db).expect("node");
+    n.flush().expect("the start is durable");
+    let hostile = rusqlite::Connection::open(&db).expect("a second connection");
+    hostile
+        .execute_batch("BEGIN IMMEDIATE")
+        .expect("the write lock");
+    let (locked, release) = std::sync::mpsc::channel::<()>();
+    let holder = std::thread::spawn(move || {
+        // Longer than SQLite's own five-second busy wait, so the writer sees BUSY.
+        let _ = release.recv_timeout(std::time::Duration::from_secs(7));
+        hostile.execute_batch("ROLLBACK").expect("released");
+    });
+    for l in &input {
+        n.feed(l).expect("fed while the lock is held");
+    }
+    n.flush().expect("durable once the lock is released");
+    drop(locked);
+    holder.join().expect("holder");
+    let (retries, now) = n.store_blocked();
+    assert!(retries >= 1, "the writer met the lock: {retries} retries");
+    assert_eq!(now, None, "and is no longer held back");
+    drop(n);
+    assert!(store::verify(&db, &store::Anchors::default()).is_ok());
+    assert_eq!(count(&db, kind::INPUT), input.len());
+    assert_eq!(engine_bodies(&db), engine_bodies(&calm));
+    let r = replay(&Store::read(&db).expect("open")).expect("replays");
+    assert_eq!(r.inputs as usize, input.len());
+}

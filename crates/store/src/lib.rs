@@ -90,6 +90,19 @@ pub enum StoreError {
     },
 }
 
+impl StoreError {
+    /// A failure that may pass if the same commit is tried again: another process holds the
+    /// file's write lock (SQLite's BUSY or LOCKED, after its own wait). Nothing of the commit
+    /// was kept, and the store's head is unchanged.
+    pub fn is_transient(&self) -> bool {
+        matches!(
+            self,
+            StoreError::Sqlite(rusqlite::Error::SqliteFailure(e, _))
+                if matches!(e.code, rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked)
+        )
+    }
+}
+
 impl fmt::Display for StoreError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {

@@ -1087,6 +1087,10 @@ impl Live {
             "awaiting": queue.len(), "missions": missions.len(),
             "alerts": self.alerts.len(), "tracks": tracks_total,
             "store_faults": self.store_faults,
+            "store_blocked": {
+                "retries": self.node.store_blocked().0,
+                "now": self.node.store_blocked().1,
+            },
             "next_report": self.script.get(self.next).map(|l| l.0),
         });
         Snapshot {
