@@ -3,6 +3,7 @@
 //! its chain verifies after every kill.
 
 use authority::Key;
+use testkit::records;
 
 /// Signs a decision as the coastal net's authority place takes them.
 fn sign(key: &Key, g: &authority::Grant, extra: Vec<(&str, tbcspn::Value)>) -> tbcspn::TokenDraft {
@@ -15,31 +16,6 @@ use std::process::{Command, Stdio};
 mod common;
 use store::Store;
 use tbcspn::Time;
-
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gs-crash-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("dir");
-    d
-}
-
-fn engine_bodies(db: &Path) -> Vec<String> {
-    Store::read(db)
-        .expect("open")
-        .entries(Some(kind::ENGINE))
-        .expect("entries")
-        .into_iter()
-        .map(|e| e.body)
-        .collect()
-}
-
-fn count(db: &Path, k: &str) -> usize {
-    Store::read(db)
-        .expect("open")
-        .entries(Some(k))
-        .expect("entries")
-        .len()
-}
 
 /// The deployment the test's node is created as: its authorisations are signed for it.
 const DEPLOYMENT: &str = "crash-test";
@@ -99,7 +75,7 @@ fn long_stream(key: &Key, registry: &str, targets: usize) -> String {
 }
 
 fn missions(db: &Path) -> Vec<String> {
-    let mut v: Vec<String> = engine_bodies(db)
+    let mut v: Vec<String> = records::bodies(db, kind::ENGINE)
         .iter()
         .filter(|b| {
             b.contains("\"kind\":\"fired\"") && b.contains("\"transition\":\"t6_mission_release\"")
@@ -134,7 +110,7 @@ fn stream_files_of(d: &Path, targets: usize) -> (PathBuf, PathBuf) {
 
 #[test]
 fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_twice() {
-    let d = dir("crash");
+    let d = testkit::scratch("gs-crash", "crash");
     let (registry, events) = stream_files(&d);
     let db = d.join("node.db");
     let node = |pace: &str| {
@@ -195,7 +171,7 @@ fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_
             .count();
         assert_eq!(n, 1, "{m} dispatched {n} times");
     }
-    assert_eq!(count(&db, kind::ACK), 30);
+    assert_eq!(records::count(&db, Some(kind::ACK)), 30);
     assert!(
         seen.len() < 30,
         "the kills really interrupted the run ({} missions before the end)",
@@ -205,7 +181,7 @@ fn killed_at_twenty_random_points_the_node_loses_nothing_and_dispatches_nothing_
 
 #[test]
 fn a_crash_between_the_two_phases_is_completed_on_restart_exactly_once() {
-    let d = dir("phases");
+    let d = testkit::scratch("gs-crash", "phases");
     let (registry, events) = stream_files(&d);
     for (flag, expect) in [
         ("--crash-after-formed", "dispatched now [\""),
@@ -232,11 +208,11 @@ fn a_crash_between_the_two_phases_is_completed_on_restart_exactly_once() {
         assert!(log.contains(expect), "{flag}: {log}");
         assert_eq!(missions(&db).len(), 30);
         assert_eq!(
-            count(&db, kind::DISPATCH),
+            records::count(&db, Some(kind::DISPATCH)),
             30,
             "{flag}: one dispatch per mission"
         );
-        assert_eq!(count(&db, kind::ACK), 30);
+        assert_eq!(records::count(&db, Some(kind::ACK)), 30);
     }
 }
 
@@ -247,7 +223,7 @@ fn a_crash_between_the_two_phases_is_completed_on_restart_exactly_once() {
 /// stream, and its chain verifies.
 #[test]
 fn a_kill_during_store_creation_never_leaves_a_store_that_cannot_be_opened() {
-    let d = dir("creation");
+    let d = testkit::scratch("gs-crash", "creation");
     let (registry, events) = stream_files(&d);
     let node = |db: &Path| node_command(db, &events, &registry);
     // Seeded delays: 0..29 ms, shuffled by a fixed LCG so that the order is not monotone.
@@ -266,7 +242,7 @@ fn a_kill_during_store_creation_never_leaves_a_store_that_cannot_be_opened() {
         std::thread::sleep(std::time::Duration::from_millis(*ms));
         let _ = child.kill();
         let _ = child.wait();
-        if !db.exists() || count_entries(&db) < 3 {
+        if !db.exists() || records::count_or_zero(&db, None) < 3 {
             killed_early += 1;
         }
         let out = node(&db).output().expect("runs again");
@@ -280,17 +256,17 @@ fn a_kill_during_store_creation_never_leaves_a_store_that_cannot_be_opened() {
             "killed at {ms} ms"
         );
         assert_eq!(missions(&db).len(), 30, "killed at {ms} ms");
-        assert_eq!(count(&db, kind::DISPATCH), 30, "killed at {ms} ms");
+        assert_eq!(
+            records::count(&db, Some(kind::DISPATCH)),
+            30,
+            "killed at {ms} ms"
+        );
     }
     // The kills did land while the store was being made (else the test shows nothing).
     assert!(
         killed_early >= 10,
         "only {killed_early} kills came before the store was set up"
     );
-}
-
-fn count_entries(db: &Path) -> usize {
-    Store::read(db).map_or(0, |s| s.entries(None).map_or(0, |e| e.len()))
 }
 
 /// Issue 17: kills during start-up, while the node verifies and replays its store. A store
@@ -300,7 +276,7 @@ fn count_entries(db: &Path) -> usize {
 /// dispatched once and acknowledged once.
 #[test]
 fn killed_during_start_up_replay_the_node_resumes_and_dispatches_once() {
-    let d = dir("startup");
+    let d = testkit::scratch("gs-crash", "startup");
     let (registry, events) = stream_files_of(&d, 45);
     let first: String = std::fs::read_to_string(&events)
         .expect("events")
@@ -391,7 +367,7 @@ fn killed_during_start_up_replay_the_node_resumes_and_dispatches_once() {
 /// to start afresh on a store that was deleted.
 #[test]
 fn a_store_rolled_back_by_deleting_its_wal_is_refused_against_its_checkpoints() {
-    let d = dir("wal");
+    let d = testkit::scratch("gs-crash", "wal");
     let (registry, events) = stream_files(&d);
     let db = d.join("node.db");
     let ckpt = d.join("node.ckpt");
@@ -407,7 +383,9 @@ fn a_store_rolled_back_by_deleting_its_wal_is_refused_against_its_checkpoints() 
     // Until a few missions are out.
     let wal = PathBuf::from(format!("{}-wal", db.display()));
     let started = std::time::Instant::now();
-    while count_dispatches(&db) < 3 && started.elapsed() < std::time::Duration::from_secs(60) {
+    while records::count_or_zero(&db, Some(kind::DISPATCH)) < 3
+        && started.elapsed() < std::time::Duration::from_secs(60)
+    {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     let _ = child.kill();
@@ -427,10 +405,4 @@ fn a_store_rolled_back_by_deleting_its_wal_is_refused_against_its_checkpoints() 
     let out = node("0").output().expect("runs");
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("it was deleted"));
-}
-
-fn count_dispatches(db: &Path) -> usize {
-    Store::read(db).map_or(0, |s| {
-        s.entries(Some(kind::DISPATCH)).map_or(0, |e| e.len())
-    })
 }

@@ -2,16 +2,10 @@
 //! exactly once (the kill test is `crates/gswarm/tests/crash.rs`).
 
 use node::{kind, record_run, replay, NetSource, Node, NodeError};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use store::Store;
 use tbcspn::Config;
-
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gs-node-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("dir");
-    d
-}
+use testkit::records;
 
 fn coastal() -> NetSource<'static> {
     NetSource {
@@ -27,7 +21,7 @@ fn nominal() -> &'static str {
 
 #[test]
 fn a_recorded_run_replays_identically_and_a_different_history_is_caught() {
-    let d = dir("replay");
+    let d = testkit::scratch("gs-node", "replay");
     let spec = scenario::coastal_net().expect("net");
     let out = scenario::run(&spec, nominal(), Config::default()).expect("runs");
     let db = d.join("run.db");
@@ -84,24 +78,6 @@ fn lines(text: &str) -> Vec<String> {
     text.lines().map(str::to_string).collect()
 }
 
-fn engine_bodies(db: &Path) -> Vec<String> {
-    Store::read(db)
-        .expect("open")
-        .entries(Some(kind::ENGINE))
-        .expect("entries")
-        .into_iter()
-        .map(|e| e.body)
-        .collect()
-}
-
-fn count(db: &Path, k: &str) -> usize {
-    Store::read(db)
-        .expect("open")
-        .entries(Some(k))
-        .expect("entries")
-        .len()
-}
-
 /// A node created as the case study's deployment, which its signed authorisations are for.
 fn start(
     path: &Path,
@@ -137,7 +113,7 @@ fn coastal_node(path: &Path) -> Result<(Node, node::Recovery), NodeError> {
 
 #[test]
 fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
-    let d = dir("resume");
+    let d = testkit::scratch("gs-node", "resume");
     let input = lines(nominal());
     let whole = d.join("whole.db");
     let (mut n, _) = coastal_node(&whole).expect("node");
@@ -158,9 +134,15 @@ fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
         n.feed(l).expect("fed");
     }
     drop(n);
-    assert_eq!(engine_bodies(&cut), engine_bodies(&whole));
     assert_eq!(
-        (count(&cut, kind::DISPATCH), count(&cut, kind::ACK)),
+        records::bodies(&cut, kind::ENGINE),
+        records::bodies(&whole, kind::ENGINE)
+    );
+    assert_eq!(
+        (
+            records::count(&cut, Some(kind::DISPATCH)),
+            records::count(&cut, Some(kind::ACK))
+        ),
         (1, 1)
     );
     assert!(store::verify(&cut, &store::Anchors::default()).is_ok());
@@ -180,7 +162,7 @@ fn a_restarted_node_resumes_and_ends_as_an_uninterrupted_one() {
 
 #[test]
 fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
-    let d = dir("ack");
+    let d = testkit::scratch("gs-node", "ack");
     let db = d.join("n.db");
     let (mut n, _) = start(
         &db,
@@ -194,7 +176,13 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
         n.feed(&l).expect("fed");
     }
     drop(n);
-    assert_eq!((count(&db, kind::DISPATCH), count(&db, kind::ACK)), (1, 0));
+    assert_eq!(
+        (
+            records::count(&db, Some(kind::DISPATCH)),
+            records::count(&db, Some(kind::ACK))
+        ),
+        (1, 0)
+    );
     let delivered = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
     let seen = delivered.clone();
     let (_, rec) = start(
@@ -211,7 +199,13 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
     assert_eq!(rec.redelivered.len(), 1);
     assert!(rec.dispatched_now.is_empty());
     assert_eq!(delivered.borrow().len(), 1);
-    assert_eq!((count(&db, kind::DISPATCH), count(&db, kind::ACK)), (1, 1));
+    assert_eq!(
+        (
+            records::count(&db, Some(kind::DISPATCH)),
+            records::count(&db, Some(kind::ACK))
+        ),
+        (1, 1)
+    );
     // The authorisation presented again after the restart: refused (its threat went into the
     // mission it released), recorded, and no second mission.
     let (mut n, _) = coastal_node(&db).expect("restarts");
@@ -222,9 +216,12 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
     n.feed(&auth.replace("\"at\":25.0", "\"at\":31.0"))
         .expect("fed");
     n.flush().expect("committed");
-    let last = engine_bodies(&db).last().cloned().unwrap_or_default();
+    let last = records::bodies(&db, kind::ENGINE)
+        .last()
+        .cloned()
+        .unwrap_or_default();
     assert!(last.contains("\"why\":\"unauthorised\""), "{last}");
-    assert_eq!(count(&db, kind::DISPATCH), 1);
+    assert_eq!(records::count(&db, Some(kind::DISPATCH)), 1);
 }
 
 /// Issue 16: a node restarted used to re-admit its recorded authorisations at their issue
@@ -234,7 +231,7 @@ fn an_unacknowledged_dispatch_is_delivered_again_never_dispatched_twice() {
 /// through the engine's one authority path: the nonce is remembered whatever the verdict.
 #[test]
 fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue() {
-    let d = dir("late-key");
+    let d = testkit::scratch("gs-node", "late-key");
     let db = d.join("node.db");
     let key = authority::Key::from_seed("late-2026", "operator/late", [5; 32]);
     let registry = format!(
@@ -309,7 +306,10 @@ fn a_replay_after_restart_is_refused_even_when_the_key_became_valid_after_issue(
     n.feed(&line.replace("\"at\":25.0", "\"at\":26.0"))
         .expect("fed");
     n.flush().expect("committed");
-    let last = engine_bodies(&db).last().cloned().unwrap_or_default();
+    let last = records::bodies(&db, kind::ENGINE)
+        .last()
+        .cloned()
+        .unwrap_or_default();
     assert!(last.contains("\"kind\":\"replayed\""), "{last}");
     assert_eq!(n.engine().tokens_in("authorisation").len(), 1, "not twice");
     drop(n);
@@ -369,7 +369,7 @@ fn a_malformed_registry_is_refused_before_the_store_is_created() {
 /// delivered again.
 #[test]
 fn a_node_does_not_resume_on_a_store_that_does_not_verify() {
-    let d = dir("broken");
+    let d = testkit::scratch("gs-node", "broken");
     type Edit = fn(&mut Vec<store::Sealed>);
     let cases: [(&str, Edit); 2] = [
         ("deleted-dispatch", |all| {
@@ -410,7 +410,7 @@ fn a_node_does_not_resume_on_a_store_that_does_not_verify() {
 /// the net formed.
 #[test]
 fn a_rechained_store_is_refused_and_replay_checks_dispatches() {
-    let d = dir("rechained");
+    let d = testkit::scratch("gs-node", "rechained");
     let fresh = |name: &str| {
         let db = d.join(format!("{name}.db"));
         node::attack::seed_store(&db).expect("a node's store of the case study");
@@ -476,7 +476,7 @@ fn a_rechained_store_is_refused_and_replay_checks_dispatches() {
 /// applies it where it stands, and admissions follow the new registry from there on.
 #[test]
 fn a_registry_change_is_recorded_and_replayed_where_it_stands() {
-    let d = dir("registry-change");
+    let d = testkit::scratch("gs-node", "registry-change");
     let db = d.join("live.db");
     let input = lines(nominal());
     let k = input
@@ -530,10 +530,12 @@ fn a_registry_change_is_recorded_and_replayed_where_it_stands() {
         "the revoked key's decision is refused"
     );
     n.flush().expect("committed");
-    let refused = engine_bodies(&db).iter().any(|b| b.contains("revoked"));
+    let refused = records::bodies(&db, kind::ENGINE)
+        .iter()
+        .any(|b| b.contains("revoked"));
     assert!(refused, "refused as revoked");
     drop(n);
-    assert_eq!(count(&db, kind::REGISTRY), 2);
+    assert_eq!(records::count(&db, Some(kind::REGISTRY)), 2);
     let r = replay(&Store::read(&db).expect("store")).expect("replays");
     assert_eq!(r.registry_changes, 1);
     assert_eq!(r.registry.as_deref(), Some(revoked.as_str()));
@@ -548,7 +550,7 @@ fn a_registry_change_is_recorded_and_replayed_where_it_stands() {
     )
     .expect("resumes");
     assert_eq!(rec.inputs as usize, input.len());
-    assert_eq!(count(&db, kind::REGISTRY), 2);
+    assert_eq!(records::count(&db, Some(kind::REGISTRY)), 2);
 }
 
 /// Outside testing (issue 17): one input line of 9 MiB of quotes escaped to a 37 MB entry,
@@ -558,7 +560,7 @@ fn a_registry_change_is_recorded_and_replayed_where_it_stands() {
 /// `MAX_INPUT_BYTES` is refused before the engine sees it, recorded by its length and opening.
 #[test]
 fn an_oversized_input_line_is_refused_and_the_node_goes_on() {
-    let d = dir("oversized");
+    let d = testkit::scratch("gs-node", "oversized");
     let db = d.join("run.db");
     let input = lines(nominal());
     let (mut n, _) = coastal_node(&db).expect("node");
@@ -575,7 +577,13 @@ fn an_oversized_input_line_is_refused_and_the_node_goes_on() {
     }
     drop(n);
     assert_eq!(dispatched.len(), 1);
-    assert_eq!((count(&db, kind::DISPATCH), count(&db, kind::ACK)), (1, 1));
+    assert_eq!(
+        (
+            records::count(&db, Some(kind::DISPATCH)),
+            records::count(&db, Some(kind::ACK))
+        ),
+        (1, 1)
+    );
     let refused: Vec<String> = Store::read(&db)
         .expect("open")
         .entries(Some(kind::INPUT))
@@ -605,7 +613,7 @@ fn an_oversized_input_line_is_refused_and_the_node_goes_on() {
 /// rollback point.
 #[test]
 fn a_store_rolled_back_and_grown_again_does_not_match_its_checkpoints() {
-    let d = dir("regrown");
+    let d = testkit::scratch("gs-node", "regrown");
     let db = d.join("run.db");
     let input = lines(nominal());
     let node = |db: &Path| coastal_node(db).expect("node").0;
@@ -645,7 +653,7 @@ fn a_store_rolled_back_and_grown_again_does_not_match_its_checkpoints() {
 /// every input, verifies, and replays to the events of an undisturbed run.
 #[test]
 fn a_process_holding_the_stores_write_lock_delays_the_record_and_cuts_nothing() {
-    let d = dir("locked");
+    let d = testkit::scratch("gs-node", "locked");
     let input = lines(nominal());
     let calm = d.join("calm.db");
     let (mut n, _) = coastal_node(&calm).expect("node");
@@ -677,8 +685,11 @@ fn a_process_holding_the_stores_write_lock_delays_the_record_and_cuts_nothing() 
     assert_eq!(now, None, "and is no longer held back");
     drop(n);
     assert!(store::verify(&db, &store::Anchors::default()).is_ok());
-    assert_eq!(count(&db, kind::INPUT), input.len());
-    assert_eq!(engine_bodies(&db), engine_bodies(&calm));
+    assert_eq!(records::count(&db, Some(kind::INPUT)), input.len());
+    assert_eq!(
+        records::bodies(&db, kind::ENGINE),
+        records::bodies(&calm, kind::ENGINE)
+    );
     let r = replay(&Store::read(&db).expect("open")).expect("replays");
     assert_eq!(r.inputs as usize, input.len());
 }

@@ -53,10 +53,15 @@ fn invariants(c: &mut Criterion) {
     let mut firings = Vec::new();
     for (at, d) in stream.iter().cloned() {
         let _ = engine.inject(at, d);
-        firings.extend(engine.take_events().into_iter().filter_map(|e| match e.body {
-            EventBody::Fired(f) => Some((e.t, f)),
-            _ => None,
-        }));
+        firings.extend(
+            engine
+                .take_events()
+                .into_iter()
+                .filter_map(|e| match e.body {
+                    EventBody::Fired(f) => Some((e.t, f)),
+                    _ => None,
+                }),
+        );
     }
     assert_eq!(firings.len(), 2_000 * 5);
     let mut g = c.benchmark_group("invariants");

@@ -1,8 +1,10 @@
 //! What the workspace's tests share, once: the workspace root, the interop venv's Python
 //! (installed by `scripts/setup-interop` on first use), a script runner whose failure shows
 //! the peer's own stderr, and the seeded xorshift stream and byte mutator of the small
-//! fuzz-style tests. It owns no behaviour of the system and must not depend on any crate of
-//! ours, so that any crate's tests, the engine's included, may use it.
+//! fuzz-style tests, a scratch directory per test, and the readers of a recorded store the
+//! recovery and crash tests share. It owns no behaviour of the system; of ours it depends on
+//! `store` alone (which depends on nothing of ours), so that any crate's tests but the
+//! store's, the engine's included, may use it.
 
 // A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
 #![warn(clippy::too_many_lines)]
@@ -103,4 +105,45 @@ pub fn mutate(base: &[u8], junk: &[u8], max_edits: u64, rng: &mut XorShift) -> V
         }
     }
     m
+}
+
+/// A fresh, empty directory for test `name` of this process, under the system's temp dir.
+pub fn scratch(prefix: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("{prefix}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("a scratch directory");
+    d
+}
+
+/// A recorded store read as the recovery and crash tests compare them.
+pub mod records {
+    use std::path::Path;
+    use store::Store;
+
+    /// The bodies of the store's entries of `kind`, in order; panics if it cannot be read.
+    pub fn bodies(db: &Path, kind: &str) -> Vec<String> {
+        Store::read(db)
+            .expect("the store opens")
+            .entries(Some(kind))
+            .expect("its entries read")
+            .into_iter()
+            .map(|e| e.body)
+            .collect()
+    }
+
+    /// How many entries of `kind` (all, for `None`) the store holds; panics if it cannot be
+    /// read.
+    pub fn count(db: &Path, kind: Option<&str>) -> usize {
+        Store::read(db)
+            .expect("the store opens")
+            .entries(kind)
+            .expect("its entries read")
+            .len()
+    }
+
+    /// [`count`], or 0 when there is no readable store (yet): a process killed before it made
+    /// one.
+    pub fn count_or_zero(db: &Path, kind: Option<&str>) -> usize {
+        Store::read(db).map_or(0, |s| s.entries(kind).map_or(0, |e| e.len()))
+    }
 }
