@@ -217,19 +217,28 @@ fn swap(path: &Path, a: u64, b: u64) -> bool {
     }
 }
 
-/// A node's store of the case study (inputs, calls, events, an authorisation, a dispatch
-/// and its acknowledgement) at `path`, its WAL folded in so that the file and its key are the
-/// whole store: the seed every attack starts from ([`copy_store`]).
-pub fn seed_store(path: &Path) -> Result<Vec<store::Entry>, crate::NodeError> {
-    let inputs = scenario::builtin("nominal")
-        .map(|b| b.inputs)
-        .unwrap_or_default();
+/// The run an attack's seed store records: a net, its registry and deployment, and the
+/// input lines (the case study's, in the tests and the fuzzer).
+#[derive(Clone, Copy, Debug)]
+pub struct SeedRun<'a> {
+    pub net_file: &'a str,
+    pub net: &'a str,
+    pub registry: &'a str,
+    pub deployment: &'a authority::Deployment,
+    pub inputs: &'a str,
+}
+
+/// A node's store of `run` (inputs, calls, events, an authorisation, a dispatch and its
+/// acknowledgement, for the case study) at `path`, its WAL folded in so that the file and its
+/// key are the whole store: the seed every attack starts from ([`copy_store`]).
+pub fn seed_store(path: &Path, run: &SeedRun) -> Result<Vec<store::Entry>, crate::NodeError> {
+    let inputs = run.inputs;
     let (mut n, _) = crate::Node::start_as(
         path,
-        "nets/coastal.toml",
-        scenario::COASTAL_NET,
-        scenario::REGISTRY,
-        Some(&scenario::deployment()),
+        run.net_file,
+        run.net,
+        run.registry,
+        Some(run.deployment),
         Box::new(|_, _, _| true),
     )?;
     for line in inputs.lines() {

@@ -7,8 +7,8 @@
 //! chain (callers do that first).
 
 use crate::{kind, mission_id, tasks_of, RecordedAuthorisation, Replayed};
+use account::{shown, tok, CITES_FIELD};
 use authority::{Registry, SignatureCheck};
-use scenario::{shown, tok, CITES_FIELD};
 use serde_json::{json, Value as Json};
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -353,7 +353,7 @@ impl Explanation {
                 })
                 .collect()
         };
-        s.push_str(&scenario::render_evidence_with(&self.evidence, &cites));
+        s.push_str(&account::render_evidence_with(&self.evidence, &cites));
         for d in &self.decisions {
             render_decision(&mut s, d);
         }

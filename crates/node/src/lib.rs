@@ -33,9 +33,9 @@
 // A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
 #![warn(clippy::too_many_lines)]
 
+use account::RunOutput;
 use authority::{Deployment, Gate, Registry, Utc};
 use netspec::{parse_inputs, Call, NetFileError, NetSpec, Roles};
-use scenario::RunOutput;
 use serde_json::json;
 use std::collections::BTreeSet;
 use std::fmt;

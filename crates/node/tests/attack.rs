@@ -10,7 +10,7 @@ fn seeded_attacks_on_a_store_never_panic_and_never_pass_altered() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
     let seed = dir.join("seed.db");
-    let entries = node::attack::seed_store(&seed).expect("seed store");
+    let entries = case_study_seed(&seed);
     let work = dir.join("work.db");
     let mut rng = testkit::XorShift::new(0x9e37_79b9_7f4a_7c15);
     let (mut verified, mut replayed, mut explained, mut moves) = (0, 0, 0, 0);
@@ -33,4 +33,17 @@ fn seeded_attacks_on_a_store_never_panic_and_never_pass_altered() {
     assert!(moves > cases, "{moves} moves");
     assert!(verified < cases / 2, "{verified} of {cases} verified");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The case study's run, as the seed of the store attacks.
+fn case_study_seed(path: &std::path::Path) -> Vec<store::Entry> {
+    let deployment = scenario::deployment();
+    let run = node::attack::SeedRun {
+        net_file: "nets/coastal.toml",
+        net: scenario::COASTAL_NET,
+        registry: scenario::REGISTRY,
+        deployment: &deployment,
+        inputs: scenario::builtin("nominal").map_or("", |b| b.inputs),
+    };
+    node::attack::seed_store(path, &run).expect("a node's store of the case study")
 }

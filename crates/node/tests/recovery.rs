@@ -382,7 +382,7 @@ fn a_node_does_not_resume_on_a_store_that_does_not_verify() {
     ];
     for (case, edit) in cases {
         let db = d.join(format!("{case}.db"));
-        node::attack::seed_store(&db).expect("a node's store of the case study");
+        case_study_seed(&db);
         store::forgery::rewrite(&db, edit).expect("tampered");
         let delivered = std::rc::Rc::new(std::cell::Cell::new(0));
         let seen = delivered.clone();
@@ -413,7 +413,7 @@ fn a_rechained_store_is_refused_and_replay_checks_dispatches() {
     let d = testkit::scratch("gs-node", "rechained");
     let fresh = |name: &str| {
         let db = d.join(format!("{name}.db"));
-        node::attack::seed_store(&db).expect("a node's store of the case study");
+        case_study_seed(&db);
         db
     };
     let seq_of = |db: &Path, k: &str| {
@@ -692,4 +692,17 @@ fn a_process_holding_the_stores_write_lock_delays_the_record_and_cuts_nothing() 
     );
     let r = replay(&Store::read(&db).expect("open")).expect("replays");
     assert_eq!(r.inputs as usize, input.len());
+}
+
+/// The case study's run, as the seed of the store attacks.
+fn case_study_seed(path: &std::path::Path) -> Vec<store::Entry> {
+    let deployment = scenario::deployment();
+    let run = node::attack::SeedRun {
+        net_file: "nets/coastal.toml",
+        net: scenario::COASTAL_NET,
+        registry: scenario::REGISTRY,
+        deployment: &deployment,
+        inputs: scenario::builtin("nominal").map_or("", |b| b.inputs),
+    };
+    node::attack::seed_store(path, &run).expect("a node's store of the case study")
 }

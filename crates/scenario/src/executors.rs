@@ -9,13 +9,11 @@ use actuation::{simulate, Fault, FaultAt, Goal, Kind, Outcome};
 use safety::{Intervention, Params};
 use serde::Serialize;
 use std::collections::BTreeMap;
+use account::{SafetyEvent, VehicleReport, EXECUTION_S};
 use tbcspn::{Time, Token, Value};
 
 /// The vehicle classes shipped with the project.
 pub const CLASSES: &str = include_str!("../../../vehicles/classes.toml");
-
-/// How long each executor is simulated after its command arrives.
-pub const EXECUTION_S: f64 = 30.0;
 
 /// Faults to inject into named vehicles (for the compromised-worker scenario).
 pub type FaultPlan = &'static [(&'static str, FaultAt)];
@@ -43,41 +41,6 @@ pub const COMPROMISED_UAV1: FaultPlan = &[
         },
     ),
 ];
-
-/// A board intervention, placed in run time.
-#[derive(Clone, Debug, Serialize)]
-pub struct SafetyEvent {
-    pub t: Time,
-    pub kind: &'static str,
-    pub vehicle: String,
-    pub channel: String,
-    pub cause: Option<String>,
-    pub action: String,
-    pub released: bool,
-    pub frames: u64,
-    pub before_us: Vec<u16>,
-    pub after_us: Vec<u16>,
-}
-
-/// What happened to one vehicle.
-#[derive(Clone, Debug, Serialize)]
-pub struct VehicleReport {
-    pub vehicle: String,
-    pub command: String,
-    pub dispatched: Time,
-    pub outcome: String,
-    pub distance_m: f64,
-    pub covered_m: f64,
-    pub max_tilt_deg: f64,
-    pub interventions: usize,
-    /// Where it was sent (east, north, up), and its flight: (s since dispatch, metres along
-    /// its course, altitude), one sample a half second at most. Kept out of the JSON the
-    /// runs print: a console draws it, a report does not need it.
-    #[serde(skip)]
-    pub goal: (f64, f64, f64),
-    #[serde(skip)]
-    pub track: Vec<(f64, f64, f64)>,
-}
 
 fn pos(t: &Token, field: &str) -> Option<(f64, f64, f64)> {
     match t.payload().get(field)? {

@@ -20,7 +20,15 @@ fn seed() -> &'static Seed {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("dir");
         let db = dir.join("seed.db");
-        let entries = node::attack::seed_store(&db).expect("seed store");
+        let deployment = scenario::deployment();
+        let run = node::attack::SeedRun {
+            net_file: "nets/coastal.toml",
+            net: scenario::COASTAL_NET,
+            registry: scenario::REGISTRY,
+            deployment: &deployment,
+            inputs: scenario::builtin("nominal").map_or("", |b| b.inputs),
+        };
+        let entries = node::attack::seed_store(&db, &run).expect("seed store");
         Seed {
             db,
             work: dir.join("work.db"),
