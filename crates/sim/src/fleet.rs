@@ -116,7 +116,8 @@ pub struct Report {
 /// Something a vehicle did that the record should show.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Happening {
-    pub t: f64,
+    /// When it happened, in simulated time (s).
+    pub t_s: f64,
     pub vehicle: String,
     pub what: &'static str,
     pub text: String,
@@ -305,7 +306,7 @@ impl Vehicle {
 
     fn happening(&self, t: f64, what: &'static str, text: String) -> Happening {
         Happening {
-            t,
+            t_s: t,
             vehicle: self.id.clone(),
             what,
             text,

@@ -141,12 +141,17 @@ impl From<tbcspn::Error> for SimError {
 #[derive(Clone, Debug, Serialize)]
 pub struct ObsLog {
     pub id: ObsId,
-    pub t: f64,
-    pub arrived: f64,
+    /// When the sensor observed, in true simulated time (s).
+    #[serde(rename = "t")]
+    pub t_s: f64,
+    /// When the report reached the node (s).
+    #[serde(rename = "arrived")]
+    pub arrived_s: f64,
     pub modality: &'static str,
     pub truth: Option<u32>,
-    /// The sensor's stamp: `t` plus its clock's error.
-    pub stamped: f64,
+    /// The sensor's stamp: `t_s` plus its clock's error (s).
+    #[serde(rename = "stamped")]
+    pub stamped_s: f64,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -154,8 +159,11 @@ pub struct MissionLog {
     pub mission_id: String,
     pub token: TokenId,
     pub target: String,
-    pub formed: f64,
+    /// When the mission formed (s).
+    #[serde(rename = "formed")]
+    pub formed_s: f64,
     pub vehicles: Vec<(String, Role)>,
+    /// When it ended (s), and how.
     pub ended: Option<(f64, String)>,
 }
 
@@ -1019,7 +1027,7 @@ impl Sim<'_, '_> {
                             mission_id: mission_id.clone(),
                             token: tok.id(),
                             target: target.clone(),
-                            formed: t,
+                            formed_s: t,
                             vehicles: Vec::new(),
                             ended: None,
                         });
@@ -1224,10 +1232,10 @@ impl Sim<'_, '_> {
                 .node
                 .track_seen
                 .get(&m.target)
-                .map_or(m.formed, |s| s.0);
+                .map_or(m.formed_s, |s| s.0);
             if t - seen > 60.0 {
                 self.end_mission(t, i, "track lost for 60 s".into());
-            } else if t - m.formed > 420.0 {
+            } else if t - m.formed_s > 420.0 {
                 self.end_mission(t, i, "timed out after 420 s".into());
             }
         }
@@ -1443,7 +1451,7 @@ fn board_in_the_loop(
             e.cause.map_or(String::new(), |c| format!(": {c:?}"))
         );
         out.push(Happening {
-            t,
+            t_s: t,
             vehicle: v.id.clone(),
             what: "board_intervention",
             text: format!("safety board {:?} ({c})", e.action),
@@ -1583,7 +1591,7 @@ pub fn simulate_with(
             sensing.status_reports(t, &mut sim);
         }
         for h in happenings.drain(..) {
-            sim.note_on(h.t, &h.vehicle, h.what, h.mission, h.text);
+            sim.note_on(h.t_s, &h.vehicle, h.what, h.mission, h.text);
         }
         // The node's own events may be stamped slightly before the engine's latest; keep
         // the agent log in time order for the timeline.
@@ -1866,11 +1874,11 @@ impl Sensing {
         let id = ObsId(self.next_obs);
         self.observations.push(ObsLog {
             id,
-            t: truth_t,
-            arrived: t,
+            t_s: truth_t,
+            arrived_s: t,
             modality: modality(&r.reading),
             truth: r.truth,
-            stamped: r.t,
+            stamped_s: r.t,
         });
         let obs = Observation {
             id,

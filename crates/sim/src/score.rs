@@ -168,7 +168,7 @@ pub fn score(run: &SimRun) -> RunScore {
             .observations
             .iter()
             .filter(|o| o.truth == Some(h))
-            .map(|o| o.t)
+            .map(|o| o.t_s)
             .fold(f64::MAX, f64::min);
         if first < f64::MAX {
             s.latencies_s.push(formed - first);
@@ -351,7 +351,7 @@ fn truth_and_score(run: &SimRun, s: &mut String) {
     for o in &run.objects {
         let first = run.observations.iter().find(|x| x.truth == Some(o.id));
         let seen = first.map_or("never observed".to_string(), |x| {
-            format!("first observed at {:.1}s by {}", x.t, x.modality)
+            format!("first observed at {:.1}s by {}", x.t_s, x.modality)
         });
         let _ = writeln!(
             s,

@@ -165,7 +165,7 @@ fn a_civilian_beside_the_hostile_at_capture_is_never_captured_and_the_record_say
         "{}",
         aborts[0].text
     );
-    assert!(aborts[0].t - holds[0].t >= HOLD_ABORT_S - 0.15);
+    assert!(aborts[0].t_s - holds[0].t_s >= HOLD_ABORT_S - 0.15);
     // The node hears of it: every report from then on names the target and the reason (a
     // lost report does not lose it).
     let told: Vec<_> = reports.iter().filter_map(|r| r.aborted.clone()).collect();

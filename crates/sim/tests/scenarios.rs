@@ -352,13 +352,13 @@ fn a_radar_dropout_silences_the_radar_and_rf_alone_forms_nothing() {
     let radar_in_gap = r
         .observations
         .iter()
-        .filter(|o| o.modality == "radar" && o.t >= from && o.t < until)
+        .filter(|o| o.modality == "radar" && o.t_s >= from && o.t_s < until)
         .count();
     assert_eq!(radar_in_gap, 0);
     assert!(
         r.observations
             .iter()
-            .any(|o| o.modality == "radar" && o.t >= until),
+            .any(|o| o.modality == "radar" && o.t_s >= until),
         "the radar comes back"
     );
     // RF links kept arriving, yet no candidate formed without a radar track.

@@ -33,7 +33,7 @@ fn true_t(run: &SimRun, tok: &Token) -> f64 {
                 Value::Int(i) => run.observations.get((*i as usize).wrapping_sub(1)),
                 _ => None,
             })
-            .map(|o| o.stamped - o.t)
+            .map(|o| o.stamped_s - o.t_s)
             .next()
             .unwrap_or(0.0),
         _ => 0.0,
@@ -90,11 +90,11 @@ fn with_skewed_sensor_clocks_the_conservative_windows_never_fuse_out_of_window_e
         assert!(safe
             .observations
             .iter()
-            .all(|o| (o.stamped - o.t).abs() <= SKEW_S + 1e-9));
+            .all(|o| (o.stamped_s - o.t_s).abs() <= SKEW_S + 1e-9));
         assert!(safe
             .observations
             .iter()
-            .any(|o| o.modality == "radar" && o.stamped < o.t));
+            .any(|o| o.modality == "radar" && o.stamped_s < o.t_s));
         for (_, spread, bound) in fusions(&plain) {
             plain_fusions += 1;
             plain_worst = plain_worst.max(spread - bound);
