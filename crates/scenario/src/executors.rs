@@ -5,11 +5,11 @@
 //! Vehicles start at their base (the frame origin) when their command is dispatched; a UAV
 //! is assumed airborne at its cruise altitude (launch is not modelled).
 
+use account::{SafetyEvent, VehicleReport, EXECUTION_S};
 use actuation::{simulate, Fault, FaultAt, Goal, Kind, Outcome};
 use safety::{Intervention, Params};
 use serde::Serialize;
 use std::collections::BTreeMap;
-use account::{SafetyEvent, VehicleReport, EXECUTION_S};
 use tbcspn::{Time, Token, Value};
 
 /// The vehicle classes shipped with the project.
