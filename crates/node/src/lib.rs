@@ -558,6 +558,23 @@ fn new_deployment() -> Result<Deployment, NodeError> {
     ))
 }
 
+/// Verifies the store before resuming on it, waiting (pauses doubling to a second) while
+/// another process's lock keeps it from being read: a lock is no verdict on the store, and
+/// must neither pass it nor refuse it.
+fn verify_patiently(path: &Path, anchors: &store::Anchors) -> Result<(), NodeError> {
+    let mut pause = std::time::Duration::from_millis(50);
+    loop {
+        match store::verify(path, anchors) {
+            Ok(_) => return Ok(()),
+            Err(store::Broken::Locked { .. }) => {
+                std::thread::sleep(pause);
+                pause = (pause * 2).min(std::time::Duration::from_secs(1));
+            }
+            Err(b) => return Err(NodeError::Broken(b.to_string())),
+        }
+    }
+}
+
 /// The `deployment` entry's body.
 fn deployment_entry(d: &Deployment) -> String {
     json!({"id": d.id, "epoch_utc_us": d.epoch.0, "epoch": d.epoch.to_string()}).to_string()
@@ -650,11 +667,10 @@ impl Node {
         // cut off) is refused with the first bad entry named, before anything is replayed
         // or dispatched again.
         if !fresh {
-            if let Err(b) = store::verify(path, anchors) {
-                return Err(NodeError::Broken(b.to_string()));
-            }
+            verify_patiently(path, anchors)?;
         }
-        let mut store = Store::open_or_create(path)?;
+        // Another process holding the store's lock delays the start; it cannot stop it.
+        let mut store = store::patiently(|| Store::open_or_create(path), &mut |_| {})?;
         if fresh || store.head().0 == 0 {
             store.append([
                 (kind::NET, 0, net_entry(net_file, net_text, &config, false)),

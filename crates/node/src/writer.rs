@@ -152,43 +152,27 @@ impl Drop for Writer {
     }
 }
 
-/// The longest pause between two tries of a commit another process's lock refused.
-const RETRY_PAUSE_MAX: Duration = Duration::from_secs(1);
-
-/// Commits one group, trying again for as long as another process holds the store's write
-/// lock (each try waits SQLite's busy timeout, then pauses up to [`RETRY_PAUSE_MAX`]): a
-/// hostile or careless process on the machine can delay the record, never cut it. The node
-/// waits at its durability points meanwhile, and every refusal is counted and shown
-/// ([`Writer::blocked`]). Any other failure is final.
+/// Commits one group. Another process holding the store's write lock delays it, never cuts
+/// it: the store tries again until the lock is released ([`store::patiently`]), and every
+/// refusal is counted and shown meanwhile ([`Writer::blocked`]). Any other failure is final.
 fn append_until_written(
     store: &mut Store,
     entries: &Entries,
     shared: &Shared,
 ) -> Result<(), String> {
-    let mut pause = Duration::from_millis(50);
-    loop {
-        let batch = entries.iter().map(|(k, t, b)| (*k, *t, b.as_str()));
-        match store.append(batch) {
-            Ok(_) => {
-                shared
-                    .0
-                    .lock()
-                    .unwrap_or_else(PoisonError::into_inner)
-                    .blocked = None;
-                return Ok(());
-            }
-            Err(e) if e.is_transient() => {
-                {
-                    let mut w = shared.0.lock().unwrap_or_else(PoisonError::into_inner);
-                    w.retries += 1;
-                    w.blocked = Some(e.to_string());
-                }
-                std::thread::sleep(pause);
-                pause = (pause * 2).min(RETRY_PAUSE_MAX);
-            }
-            Err(e) => return Err(e.to_string()),
-        }
-    }
+    let batch = entries.iter().map(|(k, t, b)| (*k, *t, b.as_str()));
+    let mut on_wait = |e: &store::StoreError| {
+        let mut w = shared.0.lock().unwrap_or_else(PoisonError::into_inner);
+        w.retries += 1;
+        w.blocked = Some(e.to_string());
+    };
+    let r = store.append_with(batch, &mut on_wait);
+    shared
+        .0
+        .lock()
+        .unwrap_or_else(PoisonError::into_inner)
+        .blocked = None;
+    r.map(|_| ()).map_err(|e| e.to_string())
 }
 
 fn write(mut store: Store, from: &Receiver<Job>, shared: &Shared) {

@@ -692,6 +692,21 @@ fn a_process_holding_the_stores_write_lock_delays_the_record_and_cuts_nothing() 
     );
     let r = replay(&Store::read(&db).expect("open")).expect("replays");
     assert_eq!(r.inputs as usize, input.len());
+    // Restarted while the lock is held (outside review: it used to exit after SQLite's five
+    // seconds): it waits, then resumes on every input.
+    let hostile = rusqlite::Connection::open(&db).expect("a second connection");
+    hostile
+        .execute_batch("BEGIN IMMEDIATE")
+        .expect("the write lock");
+    let holder = std::thread::spawn(move || {
+        std::thread::sleep(std::time::Duration::from_secs(6));
+        hostile.execute_batch("ROLLBACK").expect("released");
+    });
+    let (n, rec) = coastal_node(&db).expect("starts once the lock is released");
+    holder.join().expect("holder");
+    assert_eq!(rec.inputs as usize, input.len());
+    drop(n);
+    assert!(store::verify(&db, &store::Anchors::default()).is_ok());
 }
 
 /// The case study's run, as the seed of the store attacks.

@@ -704,6 +704,21 @@ impl Store {
         &mut self,
         batch: impl IntoIterator<Item = (&'a str, i64, B)>,
     ) -> Result<u64, StoreError> {
+        self.append_with(batch, &mut |_| {})
+    }
+
+    /// [`Store::append`], telling `on_wait` each time another process's lock refused the
+    /// commit: it is tried again until it goes through ([`patiently`]).
+    pub fn append_with<'a, B: AsRef<str>>(
+        &mut self,
+        batch: impl IntoIterator<Item = (&'a str, i64, B)>,
+        on_wait: &mut dyn FnMut(&StoreError),
+    ) -> Result<u64, StoreError> {
+        let batch: Vec<(&str, i64, B)> = batch.into_iter().collect();
+        patiently(|| self.commit(&batch), on_wait)
+    }
+
+    fn commit<B: AsRef<str>>(&mut self, batch: &[(&str, i64, B)]) -> Result<u64, StoreError> {
         let Some((key, seal_key)) = self.key.as_ref() else {
             return Err(StoreError::ReadOnly);
         };
@@ -713,9 +728,8 @@ impl Store {
             .conn
             .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
         check_schema(&tx)?;
-        let batch: Vec<(&str, i64, B)> = batch.into_iter().collect();
         let mut seq = self.seq;
-        for (kind, _, body) in &batch {
+        for (kind, _, body) in batch {
             seq += 1;
             // Kind and body together: a frame must fit the largest block a reader accepts.
             let bytes = body.as_ref().len() + kind.len();
@@ -736,7 +750,7 @@ impl Store {
             };
             // A commit that fails may leave blocks with the packer: its buffers go with it.
             let mut buffers = std::mem::take(&mut self.buffers);
-            let head = chain(&batch, self.seq, self.head, seal_key, &mut buffers, put)?;
+            let head = chain(batch, self.seq, self.head, seal_key, &mut buffers, put)?;
             self.buffers = buffers;
             head
         };
@@ -865,15 +879,52 @@ const BLOCKS_TABLE: &str = "CREATE TABLE blocks (n INTEGER PRIMARY KEY, data BLO
 /// for `meta`'s key, and nothing else. A trigger (one that copied every signed head aside, to
 /// roll the store back to later, or that dropped `dispatch` entries), a view or another table
 /// is refused.
+/// A read that failed: the file is not a store, unless another process's lock refused the
+/// read, which is no verdict on the file (kept as the SQLite error, [`StoreError::is_transient`]).
+fn not_a_store(e: rusqlite::Error) -> StoreError {
+    let locked = StoreError::Sqlite(e);
+    if locked.is_transient() {
+        return locked;
+    }
+    StoreError::NotAStore(match locked {
+        StoreError::Sqlite(e) => e.to_string(),
+        other => other.to_string(),
+    })
+}
+
+/// The longest pause between two tries of an operation another process's lock refused.
+const LOCK_PAUSE_MAX: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Runs `op` until it succeeds or fails for a reason other than another process holding
+/// the store's lock ([`StoreError::is_transient`]); each refusal is told to `on_wait`, and
+/// the next try comes after a pause that doubles up to a second. A process on the machine can
+/// delay the store this way, never cut it.
+pub fn patiently<T>(
+    mut op: impl FnMut() -> Result<T, StoreError>,
+    on_wait: &mut dyn FnMut(&StoreError),
+) -> Result<T, StoreError> {
+    let mut pause = std::time::Duration::from_millis(50);
+    loop {
+        match op() {
+            Err(e) if e.is_transient() => {
+                on_wait(&e);
+                std::thread::sleep(pause);
+                pause = (pause * 2).min(LOCK_PAUSE_MAX);
+            }
+            other => return other,
+        }
+    }
+}
+
 fn check_schema(conn: &Connection) -> Result<(), StoreError> {
     let bad = |why: String| StoreError::NotAStore(why);
     let mut q = conn
         .prepare("SELECT type, name, sql FROM sqlite_master ORDER BY name")
-        .map_err(|e| bad(e.to_string()))?;
+        .map_err(not_a_store)?;
     let rows: Vec<(String, String, Option<String>)> = q
         .query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
         .and_then(|r| r.collect())
-        .map_err(|e| bad(e.to_string()))?;
+        .map_err(not_a_store)?;
     let squash = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
     for (kind, name, sql) in &rows {
         let expected = match (kind.as_str(), name.as_str()) {
@@ -905,7 +956,7 @@ fn read_meta(conn: &Connection) -> Result<Meta, StoreError> {
             r.get(0)
         })
         .optional()
-        .map_err(|e| StoreError::NotAStore(e.to_string()))
+        .map_err(not_a_store)
     };
     if get("format")?.as_deref() != Some(FORMAT) {
         return Err(StoreError::NotAStore(
@@ -980,6 +1031,9 @@ pub struct Verified {
 pub enum Broken {
     /// The file cannot be read as a store at all.
     Unreadable { why: String },
+    /// Another process holds a lock that keeps the store from being read now: no verdict on
+    /// the store (try again once it lets go).
+    Locked { why: String },
     /// Entry `seq`'s content or position does not match the chain (altered, reordered, or a
     /// forged insertion).
     Altered { seq: u64 },
@@ -1015,6 +1069,7 @@ impl fmt::Display for Broken {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Broken::Unreadable { why } => write!(f, "unreadable: {why}"),
+            Broken::Locked { why } => write!(f, "locked by another process, so not read ({why}): no verdict on the store; try again once the lock is released"),
             Broken::Altered { seq } => write!(f, "entry {seq} does not match the chain: altered, reordered or inserted"),
             Broken::Missing { seq, found } => write!(f, "entry {seq} is missing (the next stored is {found})"),
             Broken::Truncated { last, head } => write!(f, "the entries end at {last} but the head says {head}: the tail was cut after entry {last}"),
@@ -1053,11 +1108,12 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
         return Err(unreadable(&format!("{} does not exist", path.display())));
     }
     no_journal(path).map_err(|e| unreadable(&e))?;
-    let conn = reader(path).map_err(|e| unreadable(&e))?;
+    let conn = reader(path).map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
     // One read transaction for the head and the blocks: a store a live node is appending to
     // is verified as of one commit, never as a head from one and blocks from the next.
-    conn.execute_batch("BEGIN").map_err(|e| unreadable(&e))?;
-    let meta = read_meta(&conn).map_err(|e| unreadable(&e))?;
+    conn.execute_batch("BEGIN")
+        .map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
+    let meta = read_meta(&conn).map_err(locked_or_unreadable)?;
     let found = hex(&meta.store_key);
     let (seals, mut anchored_by) = key_anchors(path, &found, anchors)?;
     let checkpoints = signed_checkpoints(&found, &anchors.checkpoints)?;
@@ -1104,6 +1160,15 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
 
 fn unreadable(e: &dyn fmt::Display) -> Broken {
     Broken::Unreadable { why: e.to_string() }
+}
+
+/// Another process's lock is no verdict on the file: [`Broken::Locked`], not unreadable.
+fn locked_or_unreadable(e: StoreError) -> Broken {
+    if e.is_transient() {
+        Broken::Locked { why: e.to_string() }
+    } else {
+        unreadable(&e)
+    }
 }
 
 /// The anchors that name the store's key: the key file beside it (when this process may read
