@@ -64,6 +64,10 @@ fn gcd(a: i64, b: i64) -> i64 {
     }
 }
 
+/// The most grid instants an input space may make (each a candidate arrival time the explorer
+/// tries): a bound checked before any is made.
+pub const GRID_INSTANTS_MAX: usize = 1_000_000;
+
 /// The grid for `spec` over `space` and the properties to be checked on it (their time
 /// constants join the quantum), or why the abstraction does not cover this net.
 pub fn grid(spec: &NetSpec, space: &Space, properties: &[Property]) -> Result<Grid, VerifyError> {
@@ -152,6 +156,39 @@ pub fn grid(spec: &NetSpec, space: &Space, properties: &[Property]) -> Result<Gr
             format!("the quantum ({quantum} µs) is finer than its {per_quantum} grid points"),
         ));
     }
+    let instants = instants(space, quantum, per_quantum, step)?;
+    Ok(Grid {
+        quantum,
+        per_quantum,
+        instants,
+    })
+}
+
+/// Every grid instant of the space's arrival classes: `per_quantum` points `step` apart in
+/// each quantum a class covers, sorted, once each; refused when there would be more than
+/// [`GRID_INSTANTS_MAX`].
+fn instants(
+    space: &Space,
+    quantum: i64,
+    per_quantum: i64,
+    step: i64,
+) -> Result<Vec<Time>, VerifyError> {
+    // Counted before any is made (outside review: `at = [[0, 1e9]]` filled memory until the
+    // process aborted, before the state and time limits could apply).
+    let wanted: i128 = space
+        .inputs
+        .iter()
+        .flat_map(|i| &i.classes)
+        .map(|c| ((c.hi.0 as i128 - c.lo.0 as i128) / quantum as i128 + 2) * per_quantum as i128)
+        .sum();
+    if wanted > GRID_INSTANTS_MAX as i128 {
+        return Err(VerifyError::Timing {
+            transition: "-".into(),
+            why: format!(
+                "the arrival ranges make about {wanted} grid instants (quantum {quantum} µs, {per_quantum} points each), more than {GRID_INSTANTS_MAX}: narrow the `at` ranges, or make the net's and space's time constants share a coarser quantum"
+            ),
+        });
+    }
     let mut instants = Vec::new();
     for i in &space.inputs {
         for c in &i.classes {
@@ -169,11 +206,7 @@ pub fn grid(spec: &NetSpec, space: &Space, properties: &[Property]) -> Result<Gr
     }
     instants.sort();
     instants.dedup();
-    Ok(Grid {
-        quantum,
-        per_quantum,
-        instants,
-    })
+    Ok(instants)
 }
 
 #[cfg(test)]

@@ -117,19 +117,24 @@ fn random_hex() -> Result<String, Fail> {
     Ok(hex::encode(b))
 }
 
-fn cookie(headers: &HeaderMap) -> Option<String> {
-    cookie_named(headers, "gs_session")
-}
-
-fn cookie_named(headers: &HeaderMap, name: &str) -> Option<String> {
+/// Every value of the cookies named `name`, in the order sent. The header's bytes are read
+/// lossily (outside review: one non-ASCII byte anywhere dropped the whole header, and with it
+/// the operator's session), and every same-named cookie is kept: a browser sends cookies set
+/// by other servers on 127.0.0.1 (any port) too, a longer path first, so a planted
+/// `gs_session` may come before the real one.
+fn cookies_named(headers: &HeaderMap, name: &str) -> Vec<String> {
     headers
         .get_all(header::COOKIE)
         .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(cookie::Cookie::split_parse)
-        .filter_map(Result::ok)
-        .find(|c| c.name() == name)
-        .map(|c| c.value().to_string())
+        .map(|v| String::from_utf8_lossy(v.as_bytes()).into_owned())
+        .flat_map(|text| {
+            cookie::Cookie::split_parse(text)
+                .filter_map(Result::ok)
+                .filter(|c| c.name() == name)
+                .map(|c| c.value().to_string())
+                .collect::<Vec<_>>()
+        })
+        .collect()
 }
 
 /// A `Set-Cookie` value: HttpOnly, SameSite=Strict, scoped to `path`, for `ttl`, and Secure
@@ -304,11 +309,20 @@ impl App {
     }
 
     fn session(&self, headers: &HeaderMap) -> Result<Session, Fail> {
-        let id = cookie(headers).ok_or_else(|| fail(401, "log in first"))?;
+        self.session_with_id(headers).map(|(_, s)| s)
+    }
+
+    /// The live session a `gs_session` cookie of the request names (the first that does), and
+    /// its id.
+    fn session_with_id(&self, headers: &HeaderMap) -> Result<(String, Session), Fail> {
+        let ids = cookies_named(headers, "gs_session");
+        if ids.is_empty() {
+            return Err(fail(401, "log in first"));
+        }
         let mut s = self.sessions.lock().map_err(|_| fail(500, "sessions"))?;
         s.retain(|_, v| v.expires > Instant::now());
-        s.get(&id)
-            .cloned()
+        ids.into_iter()
+            .find_map(|id| s.get(&id).cloned().map(|v| (id, v)))
             .ok_or_else(|| fail(401, "session expired or unknown: log in again"))
     }
 
@@ -384,7 +398,10 @@ async fn login(
     if user.len() > 64 || password.len() > 1024 {
         return Err(fail(400, "user name or password too long"));
     }
-    let device = cookie_named(&headers, "gs_device");
+    // The first device cookie this console remembered (others on 127.0.0.1 may be planted).
+    let device = cookies_named(&headers, "gs_device")
+        .into_iter()
+        .find(|d| app.devices.lock().is_ok_and(|ds| ds.get(d).is_some()));
     let u = app
         .check_password(user, password, peer.ip(), device.as_deref())
         .await?;
@@ -435,12 +452,11 @@ async fn login(
 
 async fn logout(State(app): AppState, headers: HeaderMap) -> Result<Response, Fail> {
     app.mutating(&headers)?;
-    if let Some(id) = cookie(&headers) {
-        app.sessions
-            .lock()
-            .map_err(|_| fail(500, "sessions"))?
-            .remove(&id);
-    }
+    let (id, _) = app.session_with_id(&headers)?;
+    app.sessions
+        .lock()
+        .map_err(|_| fail(500, "sessions"))?
+        .remove(&id);
     let mut r = StatusCode::NO_CONTENT.into_response();
     r.headers_mut().insert(
         header::SET_COOKIE,

@@ -519,3 +519,32 @@ fn a_threat_is_decided_once_and_an_approval_the_net_cannot_use_says_so() {
     assert_eq!(again.status, 409, "{again:?}");
     assert!(again.body.contains("decided already"), "{}", again.body);
 }
+
+/// Outside review: a cookie header with one non-ASCII byte, or a `gs_session` planted ahead
+/// of the real one (a browser sends every server's cookies on 127.0.0.1, whatever the port),
+/// locked the operator out. The real session is found among them; none of them alone logs
+/// anyone in.
+#[test]
+fn a_planted_or_non_ascii_cookie_neither_locks_the_operator_out_nor_logs_anyone_in() {
+    let (addr, _) = start("cookies", 20.0);
+    let (cookie, _) = login(addr, OPERATOR);
+    let status =
+        |header: &str| http(addr, "GET", "/api/session", &[("Cookie", header)], b"").status;
+    assert_eq!(status(&cookie), 200);
+    assert_eq!(
+        status(&format!("a=é; {cookie}")),
+        200,
+        "a non-ASCII neighbour"
+    );
+    assert_eq!(
+        status(&format!("gs_session=0000; {cookie}")),
+        200,
+        "a planted session first"
+    );
+    assert_eq!(status(&format!("{cookie}; gs_session=0000")), 200);
+    assert_eq!(status("gs_session=0000; a=é"), 401);
+    assert_eq!(status("gs_session=; gs_session=\"\""), 401);
+    assert_eq!(status("x=\"gs_session=0000\""), 401);
+    let bare = cookie.trim_start_matches("gs_session=");
+    assert_eq!(status(bare), 401, "the id without its name is no session");
+}
