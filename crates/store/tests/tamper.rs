@@ -807,3 +807,34 @@ fn a_planted_rollback_journal_is_refused_and_not_played_back() {
     std::fs::remove_file(&journal).expect("removed");
     assert_eq!(verify(&p, &none()).expect("verifies").entries, 20);
 }
+
+/// Outside review: a process holding the file in SQLite's exclusive locking mode made
+/// `verify` call the store "not a Guarded Swarms store". A lock is no verdict: it is reported
+/// as such, and once released the store verifies; a commit meanwhile waits for it.
+#[test]
+fn a_lock_held_by_another_process_is_reported_as_a_lock_not_as_a_broken_store() {
+    let p = fresh("locked");
+    let hostile = Connection::open(&p).expect("a second connection");
+    hostile
+        .execute_batch("PRAGMA locking_mode = EXCLUSIVE; BEGIN EXCLUSIVE; SELECT count(*) FROM meta;")
+        .expect("the exclusive lock");
+    match verify(&p, &none()) {
+        Err(Broken::Locked { why }) => assert!(why.contains("locked"), "{why}"),
+        other => panic!("expected the lock reported, got {other:?}"),
+    }
+    let writer = {
+        let p = p.clone();
+        std::thread::spawn(move || {
+            let mut s = Store::open(&p).expect("opens once the lock is released");
+            let mut waits = 0;
+            s.append_with([("note", 1, "after the lock")], &mut |_| waits += 1)
+                .expect("commits once the lock is released");
+            waits
+        })
+    };
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    hostile.execute_batch("COMMIT; PRAGMA locking_mode = NORMAL;").expect("released");
+    drop(hostile);
+    writer.join().expect("writer");
+    assert!(verify(&p, &none()).is_ok());
+}

@@ -338,3 +338,21 @@ fn two_threads_find_what_one_finds() {
     assert!(capped.stats.truncated, "{:?}", capped.stats);
     assert!(capped.stats.states <= 100, "{:?}", capped.stats);
 }
+
+/// Outside review: an arrival range of a billion seconds filled memory making grid instants,
+/// before the state and time limits applied, and the process aborted. The instants are
+/// counted first and such a space is refused, with why.
+#[test]
+fn an_arrival_range_too_wide_for_the_grid_is_refused_before_memory_is_spent() {
+    let text = read("verify/coastal.toml");
+    let wide = text.replacen("at = [", "at = [[0, 1.0e9], ", 1);
+    assert_ne!(wide, text, "the space has an `at` to widen");
+    let space = verify::parse_space("wide.toml", &wide).expect("space");
+    let props = space.properties.clone();
+    match verify::verify(&net("nets/coastal.toml"), &space, &props, Reduction::ALL, 1) {
+        Err(verify::VerifyError::Timing { why, .. }) => {
+            assert!(why.contains("grid instants"), "{why}")
+        }
+        other => panic!("expected the space refused, got {other:?}"),
+    }
+}
