@@ -816,7 +816,9 @@ fn a_lock_held_by_another_process_is_reported_as_a_lock_not_as_a_broken_store() 
     let p = fresh("locked");
     let hostile = Connection::open(&p).expect("a second connection");
     hostile
-        .execute_batch("PRAGMA locking_mode = EXCLUSIVE; BEGIN EXCLUSIVE; SELECT count(*) FROM meta;")
+        .execute_batch(
+            "PRAGMA locking_mode = EXCLUSIVE; BEGIN EXCLUSIVE; SELECT count(*) FROM meta;",
+        )
         .expect("the exclusive lock");
     match verify(&p, &none()) {
         Err(Broken::Locked { why }) => assert!(why.contains("locked"), "{why}"),
@@ -833,7 +835,9 @@ fn a_lock_held_by_another_process_is_reported_as_a_lock_not_as_a_broken_store() 
         })
     };
     std::thread::sleep(std::time::Duration::from_millis(300));
-    hostile.execute_batch("COMMIT; PRAGMA locking_mode = NORMAL;").expect("released");
+    hostile
+        .execute_batch("COMMIT; PRAGMA locking_mode = NORMAL;")
+        .expect("released");
     drop(hostile);
     writer.join().expect("writer");
     assert!(verify(&p, &none()).is_ok());
