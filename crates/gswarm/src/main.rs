@@ -140,11 +140,12 @@ struct ServeArgs {
     #[arg(long, value_enum)]
     faults: Option<choices::FaultsArg>,
     /// The operators' keys are valid from this UTC time (e.g. 2027-03-14T08:00:00Z; default:
-    /// 24 h before the console starts) …
+    /// the window the key directory kept from an earlier start, else 24 h before the console
+    /// first starts) …
     #[arg(long, value_parser = utc_time)]
     key_valid_from: Option<authority::Utc>,
-    /// … until this one (after --key-valid-from; default: 12 h after the console starts):
-    /// what the node's registry says of them.
+    /// … until this one (after --key-valid-from; default: kept, else 12 h after the console
+    /// first starts): what the node's registry says of them.
     #[arg(long, value_parser = utc_time)]
     key_valid_until: Option<authority::Utc>,
     /// Sensor reports to feed instead of the coastal case study's (an input-event file).
@@ -632,15 +633,47 @@ fn scenarios() -> Result<()> {
     Ok(())
 }
 
-fn serve(a: ServeArgs) -> Result<()> {
+/// The file in a console's key directory that keeps the operators' key window it chose when
+/// neither `--key-valid-from` nor `--key-valid-until` was given: a console restarted on its own
+/// store gets the same registry back (outside review: a window moved with every start, so
+/// the node refused the store as a registry change).
+const KEY_WINDOW_FILE: &str = "key-window";
+
+/// The operators' key window: as given, else the one this key directory kept, else 24 h
+/// before to 12 h after now (then kept).
+fn key_window(a: &ServeArgs, keys: &Path) -> Result<(authority::Utc, authority::Utc)> {
+    let kept = keys.join(KEY_WINDOW_FILE);
+    let saved = std::fs::read_to_string(&kept).ok().and_then(|t| {
+        let mut l = t.lines().map(|x| authority::Utc::parse(x.trim()));
+        Some((l.next()?.ok()?, l.next()?.ok()?))
+    });
     let now = wall_clock();
-    let (from, until) = (
-        a.key_valid_from.unwrap_or(now.plus_secs(-86_400.0)),
-        a.key_valid_until.unwrap_or(now.plus_secs(12.0 * 3600.0)),
-    );
+    let (from, until) = match (a.key_valid_from, a.key_valid_until, saved) {
+        (None, None, Some(w)) => w,
+        (from, until, _) => (
+            from.unwrap_or(now.plus_secs(-86_400.0)),
+            until.unwrap_or(now.plus_secs(12.0 * 3600.0)),
+        ),
+    };
     if until <= from {
         bail!("--key-valid-until ({until}) must be after --key-valid-from ({from})");
     }
+    if a.key_valid_from.is_none() && a.key_valid_until.is_none() {
+        if std::fs::symlink_metadata(keys).is_err() {
+            // As the console makes it: its owner's only (the operators' keys go in it).
+            let mut b = std::fs::DirBuilder::new();
+            b.recursive(true);
+            #[cfg(unix)]
+            std::os::unix::fs::DirBuilderExt::mode(&mut b, 0o700);
+            b.create(keys).with_context(|| keys.display().to_string())?;
+        }
+        std::fs::write(&kept, format!("{from}\n{until}\n"))
+            .with_context(|| kept.display().to_string())?;
+    }
+    Ok((from, until))
+}
+
+fn serve(a: ServeArgs) -> Result<()> {
     if !a.listen.ip().is_loopback() {
         eprintln!(
             "gswarm serve: listening on {}, beyond this machine",
@@ -652,6 +685,7 @@ fn serve(a: ServeArgs) -> Result<()> {
         p.push(".keys");
         PathBuf::from(p)
     });
+    let (from, until) = key_window(&a, &keys)?;
     webconsole::serve(
         webconsole::ConsoleConfig {
             listen: a.listen,

@@ -237,3 +237,46 @@ fn nonsensical_arguments_are_refused_with_the_valid_range() {
     }
     assert!(!dir.join("sim-report").exists(), "--runs 0 wrote a report");
 }
+
+/// Outside review: `gswarm serve` with its default key window could not be started again on
+/// its own store (the window moved with the start time, so the registry "changed"). The key
+/// directory keeps the window it chose; the second start resumes.
+#[test]
+fn a_console_started_again_on_its_own_store_resumes() {
+    let dir = scratch("serve-again");
+    let mut add = Command::new(env!("CARGO_BIN_EXE_gswarm"))
+        .args(["users", "add", "op", "--role", "operator", "--users", "u.toml"])
+        .current_dir(&dir)
+        .stdin(Stdio::piped())
+        .spawn()
+        .expect("gswarm users add");
+    {
+        use std::io::Write;
+        let mut stdin = add.stdin.take().expect("stdin");
+        stdin
+            .write_all(b"correct horse battery staple 42\n")
+            .expect("password");
+    }
+    assert!(add.wait().expect("ends").success());
+    for start in 1..=2 {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_gswarm"))
+            .args(["serve", "--db", "c.db", "--users", "u.toml", "--listen", "127.0.0.1:0"])
+            .current_dir(&dir)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("gswarm serve");
+        let mut line = String::new();
+        std::io::BufReader::new(child.stdout.take().expect("stdout"))
+            .read_line(&mut line)
+            .expect("a line");
+        let _ = child.kill();
+        let out = child.wait_with_output().expect("ends");
+        assert!(
+            line.starts_with("console on http://127.0.0.1:"),
+            "start {start}: {line:?}, stderr {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert!(dir.join("c.db.keys/key-window").exists());
+}

@@ -4,6 +4,9 @@
 //! the case study, applies up to twelve moves a hostile local process could make, then opens,
 //! verifies, replays and explains it.
 
+mod common;
+use common::case_study_seed;
+
 #[test]
 fn seeded_attacks_on_a_store_never_panic_and_never_pass_altered() {
     let dir = std::env::temp_dir().join(format!("gs-attack-{}", std::process::id()));
@@ -33,17 +36,4 @@ fn seeded_attacks_on_a_store_never_panic_and_never_pass_altered() {
     assert!(moves > cases, "{moves} moves");
     assert!(verified < cases / 2, "{verified} of {cases} verified");
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// The case study's run, as the seed of the store attacks.
-fn case_study_seed(path: &std::path::Path) -> Vec<store::Entry> {
-    let deployment = scenario::deployment();
-    let run = node::attack::SeedRun {
-        net_file: "nets/coastal.toml",
-        net: scenario::COASTAL_NET,
-        registry: scenario::REGISTRY,
-        deployment: &deployment,
-        inputs: scenario::builtin("nominal").map_or("", |b| b.inputs),
-    };
-    node::attack::seed_store(path, &run).expect("a node's store of the case study")
 }

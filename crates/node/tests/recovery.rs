@@ -1,6 +1,9 @@
 //! Recorded runs replay exactly; a node recovers from its store and dispatches each mission
 //! exactly once (the kill test is `crates/gswarm/tests/crash.rs`).
 
+mod common;
+use common::case_study_seed;
+
 use node::{kind, record_run, replay, NetSource, Node, NodeError};
 use std::path::Path;
 use store::Store;
@@ -707,17 +710,4 @@ fn a_process_holding_the_stores_write_lock_delays_the_record_and_cuts_nothing() 
     assert_eq!(rec.inputs as usize, input.len());
     drop(n);
     assert!(store::verify(&db, &store::Anchors::default()).is_ok());
-}
-
-/// The case study's run, as the seed of the store attacks.
-fn case_study_seed(path: &std::path::Path) -> Vec<store::Entry> {
-    let deployment = scenario::deployment();
-    let run = node::attack::SeedRun {
-        net_file: "nets/coastal.toml",
-        net: scenario::COASTAL_NET,
-        registry: scenario::REGISTRY,
-        deployment: &deployment,
-        inputs: scenario::builtin("nominal").map_or("", |b| b.inputs),
-    };
-    node::attack::seed_store(path, &run).expect("a node's store of the case study")
 }
