@@ -641,7 +641,7 @@ const KEY_WINDOW_FILE: &str = "key-window";
 
 /// The operators' key window: as given, else the one this key directory kept, else 24 h
 /// before to 12 h after now (then kept).
-fn key_window(a: &ServeArgs, keys: &Path) -> Result<(authority::Utc, authority::Utc)> {
+fn key_window(a: &ServeArgs, keys: &std::path::Path) -> Result<(authority::Utc, authority::Utc)> {
     let kept = keys.join(KEY_WINDOW_FILE);
     let saved = std::fs::read_to_string(&kept).ok().and_then(|t| {
         let mut l = t.lines().map(|x| authority::Utc::parse(x.trim()));

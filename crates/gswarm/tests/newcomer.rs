@@ -245,7 +245,9 @@ fn nonsensical_arguments_are_refused_with_the_valid_range() {
 fn a_console_started_again_on_its_own_store_resumes() {
     let dir = scratch("serve-again");
     let mut add = Command::new(env!("CARGO_BIN_EXE_gswarm"))
-        .args(["users", "add", "op", "--role", "operator", "--users", "u.toml"])
+        .args([
+            "users", "add", "op", "--role", "operator", "--users", "u.toml",
+        ])
         .current_dir(&dir)
         .stdin(Stdio::piped())
         .spawn()
@@ -260,7 +262,15 @@ fn a_console_started_again_on_its_own_store_resumes() {
     assert!(add.wait().expect("ends").success());
     for start in 1..=2 {
         let mut child = Command::new(env!("CARGO_BIN_EXE_gswarm"))
-            .args(["serve", "--db", "c.db", "--users", "u.toml", "--listen", "127.0.0.1:0"])
+            .args([
+                "serve",
+                "--db",
+                "c.db",
+                "--users",
+                "u.toml",
+                "--listen",
+                "127.0.0.1:0",
+            ])
             .current_dir(&dir)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
