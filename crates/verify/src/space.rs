@@ -188,6 +188,19 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
             .filter(|_| r.age_s >= 0.0)
             .ok_or_else(|| bad(format!("input `{}`: bad age_s", r.name)))?;
         let json = serde_json::to_value(&r.token).map_err(|e| bad(e.to_string()))?;
+        // Copies are interchangeable (the explorer's symmetry rests on it): only their payload
+        // may tell them apart. Outside review: `#k` in a label made labels the net lacks, and a
+        // property held vacuously.
+        if let Some((field, _)) = json.as_object().and_then(|o| {
+            o.iter()
+                .filter(|(f, _)| f.as_str() != "payload")
+                .find(|(_, v)| mentions_copy(v))
+        }) {
+            return Err(bad(format!(
+                "input `{}`: `#k` in the token's `{field}`: only payload values may number copies (copies are interchangeable: one label, topics and source)",
+                r.name
+            )));
+        }
         let n = r.copies.unwrap_or(1);
         for k in 1..=n {
             let copy = if r.copies.is_some() { k } else { 0 };
@@ -260,8 +273,18 @@ impl Input {
     }
 }
 
+/// Whether `#k` appears in any string value of `v`.
+fn mentions_copy(v: &serde_json::Value) -> bool {
+    match v {
+        serde_json::Value::String(s) => s.contains("#k"),
+        serde_json::Value::Array(a) => a.iter().any(mentions_copy),
+        serde_json::Value::Object(o) => o.values().any(mentions_copy),
+        _ => false,
+    }
+}
+
 /// Copy `k` of a template token: every `#k` in its string values becomes `#<k>` (keys are
-/// left alone).
+/// left alone; only the payload may hold one).
 fn number_copy(v: &mut serde_json::Value, k: u32) {
     match v {
         serde_json::Value::String(s) if s.contains("#k") => *s = s.replace("#k", &format!("#{k}")),

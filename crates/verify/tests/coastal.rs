@@ -356,3 +356,37 @@ fn an_arrival_range_too_wide_for_the_grid_is_refused_before_memory_is_spent() {
         other => panic!("expected the space refused, got {other:?}"),
     }
 }
+
+/// Outside review: `#k` in a copied token's label made labels the net does not have, and a
+/// property then held vacuously. Only payload values may number copies; anywhere else it is
+/// refused, naming the field; in the payload each copy gets its number.
+#[test]
+fn copies_are_numbered_in_their_payload_only() {
+    let text = read("verify/coastal.toml");
+    let copied = text.replacen(
+        "name = \"radar\"\nat = [10]\n",
+        "name = \"radar\"\nat = [10]\ncopies = 2\n",
+        1,
+    );
+    assert_ne!(copied, text);
+    let labelled = copied.replacen("label = \"RadarTrack\"", "label = \"RadarTrack#k\"", 1);
+    match verify::parse_space("labelled.toml", &labelled) {
+        Err(verify::VerifyError::Space { problem, .. }) => {
+            assert!(problem.contains("`label`"), "{problem}")
+        }
+        other => panic!("expected `#k` in a label refused, got {other:?}"),
+    }
+    let numbered = copied.replacen("track_id = \"trk-17\"", "track_id = \"trk-17#k\"", 1);
+    let space = verify::parse_space("numbered.toml", &numbered).expect("space");
+    let ids: Vec<String> = space
+        .inputs
+        .iter()
+        .filter(|i| i.name.starts_with("radar"))
+        .map(|i| format!("{:?}", i.draft.payload.get("track_id")))
+        .collect();
+    assert_eq!(ids.len(), 2, "{ids:?}");
+    assert!(
+        ids[0].contains("trk-17#1") && ids[1].contains("trk-17#2"),
+        "{ids:?}"
+    );
+}
