@@ -19,14 +19,6 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// A fresh scratch directory for one test's configurations and stores.
-fn scratch(tag: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("gswarm-mesh-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    dir
-}
-
 fn endpoint() -> String {
     zenohlink::loopback_endpoint().expect("a free port")
 }
@@ -85,6 +77,52 @@ fn spawn(dir: &Path, name: &str, config: &str, tx: &mpsc::Sender<(String, String
     Proc {
         name: name.to_string(),
         child,
+    }
+}
+
+/// One test's deployment: its scratch directory, every line its nodes print (by name), and
+/// its nodes, each killed when the fixture goes. Tests hold it one at a time.
+struct Mesh {
+    _one_at_a_time: std::sync::MutexGuard<'static, ()>,
+    dir: std::path::PathBuf,
+    tx: mpsc::Sender<(String, String)>,
+    rx: mpsc::Receiver<(String, String)>,
+    procs: Vec<Proc>,
+}
+
+impl Mesh {
+    fn new(tag: &str) -> Mesh {
+        let one_at_a_time = serial();
+        let (tx, rx) = mpsc::channel();
+        Mesh {
+            _one_at_a_time: one_at_a_time,
+            dir: testkit::scratch("gswarm-mesh", tag),
+            tx,
+            rx,
+            procs: Vec::new(),
+        }
+    }
+
+    /// A node of the deployment, run until the fixture goes.
+    fn node(&mut self, name: &str, config: &str) {
+        let p = self.kept(name, config);
+        self.procs.push(p);
+    }
+
+    /// A router of the deployment on `ep`, listening before this returns.
+    fn router(&mut self, name: &str, config: &str, ep: &str) {
+        let p = self.kept_router(name, config, ep);
+        self.procs.push(p);
+    }
+
+    /// A node the test keeps, to kill or restart it.
+    fn kept(&self, name: &str, config: &str) -> Proc {
+        spawn(&self.dir, name, config, &self.tx)
+    }
+
+    /// A router the test keeps, listening before this returns.
+    fn kept_router(&self, name: &str, config: &str, ep: &str) -> Proc {
+        router(&self.dir, name, config, ep, &self.tx)
     }
 }
 
@@ -151,44 +189,34 @@ fn zero(hex_addr: &str) -> bool {
 
 #[test]
 fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback() {
-    let _one_at_a_time = serial();
-    let dir = scratch("case");
+    let mut m = Mesh::new("case");
     let ep = endpoint();
-    let (tx, rx) = mpsc::channel();
     let base = |role: &str, extra: &str| {
         format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 40\nskew_bound_s = 0.5\n{extra}")
     };
-    let mut procs = vec![router(&dir, "router", &base("router", ""), &ep, &tx)];
+    m.router("router", &base("router", ""), &ep);
     for s in ["s0", "s1", "s2"] {
-        procs.push(spawn(
-            &dir,
+        m.node(
             &format!("sector-{s}"),
             &base("sector", &format!("sector = \"{s}\"")),
-            &tx,
-        ));
+        );
     }
-    procs.push(spawn(
-        &dir,
+    m.node(
         "command",
         &base("command", "sectors = [\"s0\", \"s1\", \"s2\"]\nclock_s = 7"),
-        &tx,
-    ));
+    );
     for slot in 0..3 {
-        procs.push(spawn(
-            &dir,
+        m.node(
             &format!("vehicle-{slot}"),
             &base("vehicle", &format!("sector = \"s0\"\nslot = {slot}")),
-            &tx,
-        ));
+        );
     }
     // Gateways last, with a head start for the subscriptions to reach the router.
     for s in ["s0", "s1", "s2"] {
-        procs.push(spawn(
-            &dir,
+        m.node(
             &format!("gateway-{s}"),
             &base("gateway", &format!("sector = \"{s}\"\nstart_s = 3")),
-            &tx,
-        ));
+        );
     }
     let mut missions = Vec::new();
     let mut tasks = Vec::new();
@@ -196,7 +224,7 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
     let mut seen_sockets = 0;
     let deadline = Instant::now() + Duration::from_secs(35);
     while Instant::now() < deadline && !(missions.len() >= 3 && tasks.len() >= 3) {
-        if let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(200)) {
+        if let Ok((who, line)) = m.rx.recv_timeout(Duration::from_millis(200)) {
             let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
             if let Some(m) = v["target"].as_str() {
                 missions.push((who.clone(), m.to_string()));
@@ -211,7 +239,7 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
         // While they talk: every socket of every node is on loopback.
         if checked_sockets < 3 && missions.len() > checked_sockets {
             let table = ip_sockets();
-            for p in &procs {
+            for p in &m.procs {
                 for inode in sockets(p.child.id()) {
                     for (kind, local, remote, _) in table.iter().filter(|s| s.3 == inode) {
                         seen_sockets += 1;
@@ -249,9 +277,9 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
     assert!(checked_sockets >= 1);
     // Every node has its TCP connection to the router (and the router its listener).
     assert!(
-        seen_sockets >= procs.len(),
+        seen_sockets >= m.procs.len(),
         "{seen_sockets} sockets seen for {} processes",
-        procs.len()
+        m.procs.len()
     );
     // The same reports in one process give the same missions.
     let spec = scenario::coastal_net().expect("net");
@@ -291,8 +319,8 @@ fn the_distributed_case_study_releases_each_mission_once_and_stays_on_loopback()
 fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mission() {
     // The coastal net's fleet, in slot order.
     const FLEET: [&str; 3] = ["uav-1", "uav-2", "ugv-1"];
-    let _one_at_a_time = serial();
-    let dir = scratch("kill");
+    let mut m = Mesh::new("kill");
+    let dir = m.dir.clone();
     // A commander may delegate interception; the command automaton's key has no authority
     // of its own, only the standing delegation the commander signs for it with `gswarm`.
     let commander = authority::Key::generate("cdr-2026", "commander/cdr.neri").expect("key");
@@ -363,7 +391,6 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
         String::from_utf8_lossy(&delegated.stderr)
     );
     let ep = endpoint();
-    let (tx, rx) = mpsc::channel();
     let base = |role: &str, extra: &str| {
         format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 45\n{extra}")
     };
@@ -384,12 +411,11 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
         "registry = \"{}\"\ndeployment = \"mesh-test/command\"\nepoch = \"2026-01-01T00:00:00Z\"",
         dir.join("registry.toml").display()
     );
-    let mut procs = vec![router(&dir, "router", &base("router", ""), &ep, &tx)];
+    m.router("router", &base("router", ""), &ep);
     for s in ["s0", "s1"] {
         // The sectors record too: the mission is then explained across nodes.
         let db = dir.join(format!("sector-{s}.db"));
-        procs.push(spawn(
-            &dir,
+        m.node(
             &format!("sector-{s}"),
             &base(
                 "sector",
@@ -399,11 +425,9 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
                     dir.join(format!("{s}.key")).display()
                 ),
             ),
-            &tx,
-        ));
+        );
         for (slot, name) in FLEET.iter().enumerate() {
-            procs.push(spawn(
-                &dir,
+            m.node(
                 &format!("vehicle-{s}-{slot}"),
                 &base(
                     "vehicle",
@@ -412,23 +436,18 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
                         dir.join(format!("{s}-{name}.key")).display()
                     ),
                 ),
-                &tx,
-            ));
+            );
         }
     }
-    let mut cmd = spawn(&dir, "command", &command, &tx);
-    procs.push(spawn(
-        &dir,
+    let mut cmd = m.kept("command", &command);
+    m.node(
         "gateway-s0",
         &base("gateway", "sector = \"s0\"\nstart_s = 3"),
-        &tx,
-    ));
-    procs.push(spawn(
-        &dir,
+    );
+    m.node(
         "gateway-s1",
         &base("gateway", "sector = \"s1\"\nstart_s = 16"),
-        &tx,
-    ));
+    );
     let mut missions: Vec<String> = Vec::new();
     let mut tasks: Vec<(String, String)> = Vec::new();
     let mut ignored = 0;
@@ -438,7 +457,7 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     let mut refused: Vec<String> = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(42);
     while Instant::now() < deadline && tasks.len() < 6 {
-        let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(200)) else {
+        let Ok((who, line)) = m.rx.recv_timeout(Duration::from_millis(200)) else {
             continue;
         };
         let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
@@ -468,7 +487,7 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
         if !restarted && delivered == 1 {
             let _ = cmd.child.kill();
             let _ = cmd.child.wait();
-            cmd = spawn(&dir, "command", &command, &tx);
+            cmd = m.kept("command", &command);
             restarted = true;
         }
     }
@@ -530,7 +549,7 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     // A delivery the kill interrupted is made again; the vehicles ignore what they have.
     assert!(delivered >= 2, "{delivered}");
     let _ = ignored;
-    drop(procs);
+    m.procs.clear();
     // Explained across nodes: the command's store holds the mission down to the forwarded
     // ConfirmedThreat and the signed authorisation; the sector's store, replayed, holds the
     // rest, down to the radar, RF and EO reports.
@@ -595,10 +614,8 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
 /// the vehicles take it (issued after their fallback).
 #[test]
 fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission() {
-    let _one_at_a_time = serial();
-    let dir = scratch("cut");
+    let mut m = Mesh::new("cut");
     let (main, island) = (endpoint(), endpoint());
-    let (tx, rx) = mpsc::channel();
     let t0 = Instant::now();
     // Scenario time = 8 s at the test's start, for every process.
     let clock = || 8.0 + t0.elapsed().as_secs_f64();
@@ -608,54 +625,34 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
             clock()
         )
     };
-    let mut procs = vec![router(
-        &dir,
-        "router-main",
-        &conf("router", &main, ""),
-        &main,
-        &tx,
-    )];
+    m.router("router-main", &conf("router", &main, ""), &main);
     let linked = |c: f64| {
         format!("role = \"router\"\nendpoint = \"{island}\"\nrouter_connect = \"{main}\"\nrun_s = 100\nclock_s = {c:.3}\n")
     };
-    let mut r1 = router(&dir, "router-s1", &linked(clock()), &island, &tx);
+    let mut r1 = m.kept_router("router-s1", &linked(clock()), &island);
     // Listening is not linked: nothing reports when the island's router has reached the main
     // one, so this one readiness is still a wait.
     std::thread::sleep(Duration::from_millis(500));
-    procs.push(spawn(
-        &dir,
-        "command",
-        &conf("command", &main, "sectors = [\"s1\"]"),
-        &tx,
-    ));
-    procs.push(spawn(
-        &dir,
-        "sector-s1",
-        &conf("sector", &island, "sector = \"s1\""),
-        &tx,
-    ));
+    m.node("command", &conf("command", &main, "sectors = [\"s1\"]"));
+    m.node("sector-s1", &conf("sector", &island, "sector = \"s1\""));
     for slot in 0..3 {
-        procs.push(spawn(
-            &dir,
+        m.node(
             &format!("vehicle-{slot}"),
             &conf(
                 "vehicle",
                 &island,
                 &format!("sector = \"s1\"\nslot = {slot}"),
             ),
-            &tx,
-        ));
+        );
     }
-    procs.push(spawn(
-        &dir,
+    m.node(
         "gateway-a",
         &conf(
             "gateway",
             &island,
             "sector = \"s1\"\ntarget = 0\nstart_s = 3",
         ),
-        &tx,
-    ));
+    );
     let mut released: Vec<String> = Vec::new();
     let mut tasks: Vec<(String, String)> = Vec::new();
     let mut fallbacks: Vec<String> = Vec::new();
@@ -665,7 +662,7 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
     // traced, two cores) the healed island's second round once took longer than 55 s.
     let deadline = Instant::now() + Duration::from_secs(95);
     while Instant::now() < deadline && !(phase == 3 && tasks.len() >= 6) {
-        if let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(200)) {
+        if let Ok((who, line)) = m.rx.recv_timeout(Duration::from_millis(200)) {
             let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
             if let Some(t) = v["target"].as_str() {
                 released.push(t.to_string());
@@ -688,21 +685,19 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
             // Cut: s1's router again, without its link.
             let _ = r1.child.kill();
             let _ = r1.child.wait();
-            r1 = spawn(&dir, "router-s1", &conf("router", &island, ""), &tx);
+            r1 = m.kept("router-s1", &conf("router", &island, ""));
             phase = 1;
         }
         if phase == 1 && fallbacks.len() >= 3 {
             // The island is up again (its vehicles' watchdogs fired): target B appears in it.
-            procs.push(spawn(
-                &dir,
+            m.node(
                 "gateway-b",
                 &conf(
                     "gateway",
                     &island,
                     "sector = \"s1\"\ntarget = 1\nstart_s = 2",
                 ),
-                &tx,
-            ));
+            );
             phase = 2;
         }
         if phase == 2 && threats_fused >= 2 {
@@ -711,7 +706,7 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
             assert_eq!(released.len(), 1, "nothing crossed the cut: {released:?}");
             let _ = r1.child.kill();
             let _ = r1.child.wait();
-            r1 = spawn(&dir, "router-s1", &linked(clock()), &tx);
+            r1 = m.kept("router-s1", &linked(clock()));
             phase = 3;
         }
     }
@@ -745,7 +740,7 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
             "{mine:?}"
         );
     }
-    drop(procs);
+    m.procs.clear();
 }
 
 /// A sector node records every delivery into its store; killed (SIGKILL) between target B's
@@ -754,10 +749,9 @@ fn a_sector_cut_off_on_zenoh_falls_back_and_recovers_without_repeating_a_mission
 /// A's ConfirmedThreat, formed before the kill, is not released twice.
 #[test]
 fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
-    let _one_at_a_time = serial();
-    let dir = scratch("sector");
+    let mut m = Mesh::new("sector");
+    let dir = m.dir.clone();
     let ep = endpoint();
-    let (tx, rx) = mpsc::channel();
     let t0 = Instant::now();
     let clock = || 8.0 + t0.elapsed().as_secs_f64();
     let conf = |role: &str, extra: &str| {
@@ -770,35 +764,24 @@ fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
         "sector = \"s0\"\ndb = \"{}\"",
         dir.join("sector-s0.db").display()
     );
-    let mut procs = vec![router(&dir, "router", &conf("router", ""), &ep, &tx)];
-    procs.push(spawn(
-        &dir,
-        "command",
-        &conf("command", "sectors = [\"s0\"]"),
-        &tx,
-    ));
-    let mut s0 = spawn(&dir, "sector-s0", &conf("sector", &sector), &tx);
+    m.router("router", &conf("router", ""), &ep);
+    m.node("command", &conf("command", "sectors = [\"s0\"]"));
+    let mut s0 = m.kept("sector-s0", &conf("sector", &sector));
     for slot in 0..3 {
-        procs.push(spawn(
-            &dir,
+        m.node(
             &format!("vehicle-{slot}"),
             &conf("vehicle", &format!("sector = \"s0\"\nslot = {slot}")),
-            &tx,
-        ));
+        );
     }
     // A: radar at 3 s, RF at 4.5 s, EO at 11 s. B: radar at 8 s, RF at 9.5 s, EO at 16 s.
-    procs.push(spawn(
-        &dir,
+    m.node(
         "gateway-a",
         &conf("gateway", "sector = \"s0\"\ntarget = 0\nstart_s = 3"),
-        &tx,
-    ));
-    procs.push(spawn(
-        &dir,
+    );
+    m.node(
         "gateway-b",
         &conf("gateway", "sector = \"s0\"\ntarget = 1\nstart_s = 8"),
-        &tx,
-    ));
+    );
     let mut released: Vec<String> = Vec::new();
     let mut tasks = 0;
     let mut forwarded_threats = 0;
@@ -806,7 +789,7 @@ fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
     let mut killed = false;
     let deadline = Instant::now() + Duration::from_secs(35);
     while Instant::now() < deadline && !(released.len() >= 2 && tasks >= 6) {
-        if let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(100)) {
+        if let Ok((who, line)) = m.rx.recv_timeout(Duration::from_millis(100)) {
             let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
             if who == "command" {
                 if let Some(t) = v["target"].as_str() {
@@ -836,7 +819,7 @@ fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
             );
             let _ = s0.child.kill();
             let _ = s0.child.wait();
-            s0 = spawn(&dir, "sector-s0", &conf("sector", &sector), &tx);
+            s0 = m.kept("sector-s0", &conf("sector", &sector));
             killed = true;
         }
     }
@@ -853,7 +836,7 @@ fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
         "each mission once, B's evidence not lost"
     );
     assert_eq!(tasks, 6, "two tasks per vehicle");
-    drop(procs);
+    m.procs.clear();
 }
 
 /// One site split into three wedges, across processes: a target at 117° is tracked by s0's
@@ -862,64 +845,52 @@ fn a_killed_sector_node_resumes_from_its_store_without_losing_evidence() {
 /// is fused in both, released once, from its owner s0, and s0's vehicles take its tasks.
 #[test]
 fn a_window_spanning_a_sector_boundary_is_fused_across_processes_and_released_once() {
-    let _one_at_a_time = serial();
-    let dir = scratch("edge");
+    let mut m = Mesh::new("edge");
     let ep = endpoint();
-    let (tx, rx) = mpsc::channel();
     let base = |role: &str, extra: &str| {
         format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 30\nskew_bound_s = 0.5\n{extra}")
     };
     let wedges = "border_margin_deg = 15\nwedges = [{ sector = \"s0\", from_deg = 0.0, to_deg = 120.0 }, { sector = \"s1\", from_deg = 120.0, to_deg = 240.0 }, { sector = \"s2\", from_deg = 240.0, to_deg = 360.0 }]";
-    let mut procs = vec![router(&dir, "router", &base("router", ""), &ep, &tx)];
+    m.router("router", &base("router", ""), &ep);
     for s in ["s0", "s1", "s2"] {
-        procs.push(spawn(
-            &dir,
+        m.node(
             &format!("sector-{s}"),
             &base("sector", &format!("sector = \"{s}\"\n{wedges}")),
-            &tx,
-        ));
+        );
     }
-    procs.push(spawn(
-        &dir,
+    m.node(
         "command",
         &base("command", "sectors = [\"s0\", \"s1\", \"s2\"]\nclock_s = 7"),
-        &tx,
-    ));
+    );
     for s in ["s0", "s1"] {
         for slot in 0..3 {
-            procs.push(spawn(
-                &dir,
+            m.node(
                 &format!("vehicle-{s}-{slot}"),
                 &base("vehicle", &format!("sector = \"{s}\"\nslot = {slot}")),
-                &tx,
-            ));
+            );
         }
     }
     let edge = "bearing_deg = 117.0\ntrack = \"trk-edge\"\nstart_s = 3";
-    procs.push(spawn(
-        &dir,
+    m.node(
         "gateway-s0",
         &base(
             "gateway",
             &format!("sector = \"s0\"\n{edge}\nmodalities = [\"radar\"]"),
         ),
-        &tx,
-    ));
-    procs.push(spawn(
-        &dir,
+    );
+    m.node(
         "gateway-s1",
         &base(
             "gateway",
             &format!("sector = \"s1\"\n{edge}\nmodalities = [\"rf\", \"eo\"]"),
         ),
-        &tx,
-    ));
+    );
     let mut missions = Vec::new();
     let mut tasks = Vec::new();
     let mut borders = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(28);
     while Instant::now() < deadline && tasks.len() < 3 {
-        if let Ok((who, line)) = rx.recv_timeout(Duration::from_millis(200)) {
+        if let Ok((who, line)) = m.rx.recv_timeout(Duration::from_millis(200)) {
             let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
             if let Some(m) = v["mission"].as_str() {
                 missions.push(m.to_string());
@@ -938,7 +909,7 @@ fn a_window_spanning_a_sector_boundary_is_fused_across_processes_and_released_on
     // Let any second release (there must be none) arrive.
     let settle = Instant::now() + Duration::from_secs(2);
     while Instant::now() < settle {
-        if let Ok((_, line)) = rx.recv_timeout(Duration::from_millis(200)) {
+        if let Ok((_, line)) = m.rx.recv_timeout(Duration::from_millis(200)) {
             let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_default();
             if let Some(m) = v["mission"].as_str() {
                 missions.push(m.to_string());
