@@ -3,6 +3,9 @@
 //! It owns argument parsing, file and terminal I/O and exit codes, and nothing else: every
 //! piece of behaviour lives in a library crate, so what the binary does, tests can do.
 
+// The binary's functions are held to 100 lines too, as the library crates' are (issue 23).
+#![warn(clippy::too_many_lines)]
+
 #[macro_use]
 mod out;
 mod bench_cmd;
@@ -966,63 +969,74 @@ fn run_sim(a: &RunArgs, cond: &sim::Condition) -> Result<()> {
     let run =
         sim::simulate_with(cond, &opts, operator, transport).map_err(|e| anyhow::anyhow!("{e}"))?;
     if let Some(w) = &carrier {
-        if let Some(s) = &w.sensors {
-            let t = &s.traffic;
-            eprintln!(
-                "sensors on the wire (127.0.0.1): {} ASTERIX plot and {} CAT034 north-marker, {} RF-report, {} Remote ID, {} acoustic and {} ONVIF datagrams, {} bytes; {} lost; {} refused for their sender, {} ASTERIX parts refused",
-                t.asterix, t.north_markers, t.rf_reports, t.remote_id, t.acoustic, t.onvif, t.bytes, t.lost, t.refused, t.asterix_refused
-            );
-        }
-        let v = &w.vehicles.traffic;
-        eprintln!(
-            "vehicles on the wire: MAVLink {} frames out, {} in ({} mission uploads, {} items, {} track updates, {} recalls); ROS 2 {} samples out, {} in; {} bytes; {} refused, {} refused for their sender, {} ROS 2 samples refused, {} lost",
-            v.mavlink_out, v.mavlink_in, v.mission_uploads, v.mission_items, v.position_targets, v.recalls, v.ros2_out, v.ros2_in, v.bytes, v.refused, v.refused_senders, v.refused_samples, v.lost
-        );
-        if a.gcs_hold > 0 {
-            eprintln!(
-                "showing the final state to the ground station for {} s",
-                a.gcs_hold
-            );
-            std::thread::sleep(std::time::Duration::from_secs(a.gcs_hold));
-        }
-        if let Some(g) = w.vehicles.ground_traffic() {
-            eprintln!(
-                "ground channel: {} frames out, {} download requests answered, {} writes refused, {} refused for their sender, {} malformed",
-                g.frames_out, g.downloads, g.refused_writes, g.refused_senders, g.malformed
-            );
-        }
+        wire_traffic(a, w);
     }
     if let Some(db) = &a.db {
-        let (file, text) = match opts.strategy {
-            sim::Strategy::SingleSensor => ("nets/single-sensor.toml", sim::run::SINGLE_SENSOR_NET),
-            _ => ("nets/swarm.toml", sim::run::SWARM_NET),
-        };
-        let net = node::NetSource {
-            file,
-            text,
-            without_windows: opts.strategy == sim::Strategy::Opportunistic,
-        };
-        let config = Config {
-            seed: opts.seed,
-            record_not_fired: opts.record_not_fired,
-            ..Config::default()
-        };
-        let registry = run.registry.to_toml();
-        let deployment = agents::supervisor::sim_deployment();
-        let head = node::record_run(db, net, Some(&registry), &deployment, &config, &run.output)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        eprintln!(
-            "recorded into {}: {} entries, head {}",
-            db.display(),
-            head.0,
-            head.1
-        );
+        record_sim(db, &opts, &run)?;
     }
     if a.json {
         out!("{}", scenario::to_json_lines(&run.output))?;
     } else {
         out!("{}", sim::score::render(&run))?;
     }
+    Ok(())
+}
+
+/// What crossed the wire in a simulated run, on stderr; then the ground station's view held.
+fn wire_traffic(a: &RunArgs, w: &wire::SimWire) {
+    if let Some(s) = &w.sensors {
+        let t = &s.traffic;
+        eprintln!(
+            "sensors on the wire (127.0.0.1): {} ASTERIX plot and {} CAT034 north-marker, {} RF-report, {} Remote ID, {} acoustic and {} ONVIF datagrams, {} bytes; {} lost; {} refused for their sender, {} ASTERIX parts refused",
+            t.asterix, t.north_markers, t.rf_reports, t.remote_id, t.acoustic, t.onvif, t.bytes, t.lost, t.refused, t.asterix_refused
+        );
+    }
+    let v = &w.vehicles.traffic;
+    eprintln!(
+        "vehicles on the wire: MAVLink {} frames out, {} in ({} mission uploads, {} items, {} track updates, {} recalls); ROS 2 {} samples out, {} in; {} bytes; {} refused, {} refused for their sender, {} ROS 2 samples refused, {} lost",
+        v.mavlink_out, v.mavlink_in, v.mission_uploads, v.mission_items, v.position_targets, v.recalls, v.ros2_out, v.ros2_in, v.bytes, v.refused, v.refused_senders, v.refused_samples, v.lost
+    );
+    if a.gcs_hold > 0 {
+        eprintln!(
+            "showing the final state to the ground station for {} s",
+            a.gcs_hold
+        );
+        std::thread::sleep(std::time::Duration::from_secs(a.gcs_hold));
+    }
+    if let Some(g) = w.vehicles.ground_traffic() {
+        eprintln!(
+            "ground channel: {} frames out, {} download requests answered, {} writes refused, {} refused for their sender, {} malformed",
+            g.frames_out, g.downloads, g.refused_writes, g.refused_senders, g.malformed
+        );
+    }
+}
+
+/// A simulated run recorded into store `db`, as a node would have recorded it.
+fn record_sim(db: &std::path::Path, opts: &sim::Options, run: &sim::SimRun) -> Result<()> {
+    let (file, text) = match opts.strategy {
+        sim::Strategy::SingleSensor => ("nets/single-sensor.toml", sim::run::SINGLE_SENSOR_NET),
+        _ => ("nets/swarm.toml", sim::run::SWARM_NET),
+    };
+    let net = node::NetSource {
+        file,
+        text,
+        without_windows: opts.strategy == sim::Strategy::Opportunistic,
+    };
+    let config = Config {
+        seed: opts.seed,
+        record_not_fired: opts.record_not_fired,
+        ..Config::default()
+    };
+    let registry = run.registry.to_toml();
+    let deployment = agents::supervisor::sim_deployment();
+    let head = node::record_run(db, net, Some(&registry), &deployment, &config, &run.output)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    eprintln!(
+        "recorded into {}: {} entries, head {}",
+        db.display(),
+        head.0,
+        head.1
+    );
     Ok(())
 }
 
@@ -1530,6 +1544,59 @@ fn explain(
     unverified()
 }
 
+/// The anchors a node's store is checked against before it resumes: the checkpoints written
+/// so far.
+fn checkpoint_anchors(a: &NodeArgs, db: &std::path::Path) -> Result<store::Anchors> {
+    // The checkpoints written so far anchor the store it resumes on: one rolled back (a
+    // deleted or cut WAL, an old copy) or rewritten is refused, and so is a store that is
+    // gone while its checkpoints say it had entries.
+    let mut anchors = store::Anchors::default();
+    if let Some(p) = a.checkpoints.as_ref().filter(|p| p.exists()) {
+        anchors.checkpoints =
+            store::Anchors::checkpoints_from(&files::read(p, FileKind::Checkpoints)?)
+                .map_err(|b| anyhow::anyhow!("{}: {b}", p.display()))?;
+        let recorded = anchors.checkpoints.iter().map(|c| c.seq).max().unwrap_or(0);
+        if !db.exists() && recorded > 0 {
+            bail!(
+                "{}: no store, but {} says it held {recorded} entries: it was deleted (starting afresh would dispatch its missions again)",
+                db.display(),
+                p.display()
+            );
+        }
+    }
+    Ok(anchors)
+}
+
+/// The lines of the feed a restarted node has not recorded yet.
+fn unrecorded_lines<'f>(
+    n: &node::Node,
+    events: &'f str,
+    feed: &std::path::Path,
+) -> Result<std::str::Lines<'f>> {
+    // A restarted node skips what its store recorded: only if the feed begins with exactly
+    // that (another feed, or one edited since, would be fed from the wrong place).
+    let recorded = n.recorded_inputs().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut fed = events.lines();
+    for (k, want) in recorded.iter().enumerate() {
+        match fed.next() {
+            Some(got) if want.is(got) => {}
+            Some(_) => bail!(
+                "{}: line {} differs from the input {} this store recorded; a restarted node is fed the feed it was fed, then what follows",
+                feed.display(),
+                k + 1,
+                k + 1
+            ),
+            None => bail!(
+                "{}: {} lines, but this store recorded {} inputs: it is not the feed this node was fed",
+                feed.display(),
+                k,
+                recorded.len()
+            ),
+        }
+    }
+    Ok(fed)
+}
+
 fn run_node(a: NodeArgs) -> Result<()> {
     if let Some(c) = &a.config {
         return mesh_cmd::run(c);
@@ -1567,23 +1634,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
         .deployment
         .as_deref()
         .map(|d| authority::Deployment::new(d, a.epoch.unwrap_or(scenario::EPOCH)));
-    // The checkpoints written so far anchor the store it resumes on: one rolled back (a
-    // deleted or cut WAL, an old copy) or rewritten is refused, and so is a store that is
-    // gone while its checkpoints say it had entries.
-    let mut anchors = store::Anchors::default();
-    if let Some(p) = a.checkpoints.as_ref().filter(|p| p.exists()) {
-        anchors.checkpoints =
-            store::Anchors::checkpoints_from(&files::read(p, FileKind::Checkpoints)?)
-                .map_err(|b| anyhow::anyhow!("{}: {b}", p.display()))?;
-        let recorded = anchors.checkpoints.iter().map(|c| c.seq).max().unwrap_or(0);
-        if !db.exists() && recorded > 0 {
-            bail!(
-                "{}: no store, but {} says it held {recorded} entries: it was deleted (starting afresh would dispatch its missions again)",
-                db.display(),
-                p.display()
-            );
-        }
-    }
+    let anchors = checkpoint_anchors(&a, &db)?;
     let (mut n, rec) = node::Node::start_with(
         &db,
         &net_file,
@@ -1623,27 +1674,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
         rec.dispatched_now,
         rec.redelivered
     );
-    // A restarted node skips what its store recorded: only if the feed begins with exactly
-    // that (another feed, or one edited since, would be fed from the wrong place).
-    let recorded = n.recorded_inputs().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut fed = events.lines();
-    for (k, want) in recorded.iter().enumerate() {
-        match fed.next() {
-            Some(got) if want.is(got) => {}
-            Some(_) => bail!(
-                "{}: line {} differs from the input {} this store recorded; a restarted node is fed the feed it was fed, then what follows",
-                feed.display(),
-                k + 1,
-                k + 1
-            ),
-            None => bail!(
-                "{}: {} lines, but this store recorded {} inputs: it is not the feed this node was fed",
-                feed.display(),
-                k,
-                recorded.len()
-            ),
-        }
-    }
+    let fed = unrecorded_lines(&n, &events, &feed)?;
     for line in fed {
         n.feed(line).map_err(|e| anyhow::anyhow!("{e}"))?;
         if a.pace_ms > 0 {

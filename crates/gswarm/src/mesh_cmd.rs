@@ -165,6 +165,9 @@ fn say(v: serde_json::Value) {
     let _ = o.flush();
 }
 
+// The node roles' loops: they move into `mesh`, generic over its bus and a clock, and are
+// cut into steps there (issue 23, item 2, open); until then, the one exception.
+#[allow(clippy::too_many_lines)]
 pub fn run(path: &Path) -> Result<()> {
     let text = crate::files::read(path, crate::files::FileKind::NodeConfig)?;
     let c: NodeConfig = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
@@ -538,6 +541,9 @@ type Unacked = std::collections::BTreeMap<(String, String), Vec<u8>>;
 
 /// The command node on a store: every threat, authorisation and event recorded; restarted
 /// on the same store it replays it, finishes any dispatch a crash interrupted, and goes on.
+// The node roles' loops: they move into `mesh`, generic over its bus and a clock, and are
+// cut into steps there (issue 23, item 2, open); until then, the one exception.
+#[allow(clippy::too_many_lines)]
 fn recording_command(
     c: &NodeConfig,
     spec: &netspec::NetSpec,

@@ -78,6 +78,53 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
     } else {
         verify::Reduction::ALL
     };
+    let (out, threads, started) = explore(&a, &spec, &space, grid, props, reduction)?;
+    if a.mutants {
+        return mutation_report(&a, threads, &net_text, &space, &properties, &out);
+    }
+    let secs = started.elapsed().as_secs_f64();
+    let files = write_counterexamples(&a, &spec, &space, &out)?;
+    let run = Run {
+        spec: &spec,
+        space: &space,
+        properties: &properties,
+        out: &out,
+        secs,
+        threads,
+    };
+    if a.json {
+        print_json(&run, &structure)?;
+    } else {
+        print_text(&run, &a, &files)?;
+        if a.structure {
+            print_structure(&structure)?;
+        }
+    }
+    if !out.violations.is_empty() {
+        return Err(anyhow!(
+            "{} of {} properties violated",
+            out.violations.len(),
+            properties.len()
+        ));
+    }
+    if out.stats.truncated {
+        return Err(anyhow!(
+            "the exploration stopped before it was complete: nothing is proven"
+        ));
+    }
+    Ok(())
+}
+
+/// The exploration, with a spinner on stderr (hidden for `--json`): the outcome, the
+/// threads it ran on, and when it started.
+fn explore(
+    a: &VerifyArgs,
+    spec: &netspec::NetSpec,
+    space: &verify::Space,
+    grid: verify::timing::Grid,
+    props: Vec<verify::Property>,
+    reduction: verify::Reduction,
+) -> Result<(verify::Outcome, usize, std::time::Instant)> {
     let bar = indicatif::ProgressBar::new_spinner();
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} {elapsed} {msg}")
@@ -92,8 +139,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
         |n| n as usize,
     );
     let mut explorer =
-        verify::Explorer::new(&spec, &space, grid.clone(), props, reduction, a.states_max)
-            .threads(threads);
+        verify::Explorer::new(spec, space, grid, props, reduction, a.states_max).threads(threads);
     let mut shown = 0u64;
     let b = bar.clone();
     let limit = a
@@ -114,10 +160,17 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
     });
     let out = explorer.run().map_err(|e| anyhow!("{e}"))?;
     bar.finish_and_clear();
-    if a.mutants {
-        return mutation_report(&a, threads, &net_text, &space, &properties, &out);
-    }
-    let secs = started.elapsed().as_secs_f64();
+    Ok((out, threads, started))
+}
+
+/// Each violation's counterexample written to `--counterexamples DIR`: its input lines, and
+/// the registry that trusts its key when it signs.
+fn write_counterexamples(
+    a: &VerifyArgs,
+    spec: &netspec::NetSpec,
+    space: &verify::Space,
+    out: &verify::Outcome,
+) -> Result<Vec<(PathBuf, Option<PathBuf>)>> {
     let mut files = Vec::new();
     if let Some(dir) = &a.counterexamples {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
@@ -127,7 +180,7 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
                 v.property
                     .replace(|c: char| !c.is_ascii_alphanumeric() && c != '-', "_")
             ));
-            let (lines, registry) = counterexample(&spec, &space, v)?;
+            let (lines, registry) = counterexample(spec, space, v)?;
             std::fs::write(&f, lines).with_context(|| f.display().to_string())?;
             let r = registry
                 .map(|text| -> Result<PathBuf> {
@@ -139,185 +192,209 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
             files.push((f, r));
         }
     }
-    if a.json {
-        let violations: Vec<serde_json::Value> = out
-            .violations
-            .iter()
-            .map(|v| {
-                serde_json::json!({
-                    "property": v.property, "at_s": v.at.as_secs_f64(), "what": v.what,
-                    "schedule": v.schedule,
-                    "events": verify::schedule_lines(&space, &v.schedule),
-                })
-            })
-            .collect();
-        outln!(
-            "{}",
+    Ok(files)
+}
+
+/// What one exploration found, for the reports.
+struct Run<'a> {
+    spec: &'a netspec::NetSpec,
+    space: &'a verify::Space,
+    properties: &'a [String],
+    out: &'a verify::Outcome,
+    secs: f64,
+    threads: usize,
+}
+
+fn print_json(r: &Run, structure: &verify::structure::Structure) -> Result<()> {
+    let Run {
+        spec,
+        space,
+        properties,
+        out,
+        secs,
+        threads,
+    } = r;
+    let (secs, threads) = (*secs, *threads);
+    let violations: Vec<serde_json::Value> = out
+        .violations
+        .iter()
+        .map(|v| {
             serde_json::json!({
-                "net": spec.name, "space": space.name, "properties": properties,
-                "quantum_s": out.quantum_s, "grid_instants": out.grid_instants,
-                "stats": out.stats, "seconds": secs, "threads": threads,
-                "states_per_s": out.stats.states as f64 / secs.max(1e-9),
-                "collision_bound": out.stats.collision_bound(),
-                "holds": out.violations.is_empty() && !out.stats.truncated,
-                "verdicts": properties.iter().map(|p| {
-                    let verdict = if out.violations.iter().any(|v| &v.property == p) {
-                        "violated"
-                    } else if out.stats.truncated {
-                        "unknown"
-                    } else {
-                        "holds"
-                    };
-                    (p.clone(), serde_json::Value::from(verdict))
-                }).collect::<serde_json::Map<_, _>>(),
-                "violations": violations, "outcomes": out.finals, "place_max": out.place_max,
-                "structure": structure,
+                "property": v.property, "at_s": v.at.as_secs_f64(), "what": v.what,
+                "schedule": v.schedule,
+                "events": verify::schedule_lines(space, &v.schedule),
             })
-        )?;
-    } else {
+        })
+        .collect();
+    outln!(
+        "{}",
+        serde_json::json!({
+            "net": spec.name, "space": space.name, "properties": properties,
+            "quantum_s": out.quantum_s, "grid_instants": out.grid_instants,
+            "stats": out.stats, "seconds": secs, "threads": threads,
+            "states_per_s": out.stats.states as f64 / secs.max(1e-9),
+            "collision_bound": out.stats.collision_bound(),
+            "holds": out.violations.is_empty() && !out.stats.truncated,
+            "verdicts": properties.iter().map(|p| {
+                let verdict = if out.violations.iter().any(|v| &v.property == p) {
+                    "violated"
+                } else if out.stats.truncated {
+                    "unknown"
+                } else {
+                    "holds"
+                };
+                (p.clone(), serde_json::Value::from(verdict))
+            }).collect::<serde_json::Map<_, _>>(),
+            "violations": violations, "outcomes": out.finals, "place_max": out.place_max,
+            "structure": structure,
+        })
+    )?;
+    Ok(())
+}
+
+fn print_text(r: &Run, a: &VerifyArgs, files: &[(PathBuf, Option<PathBuf>)]) -> Result<()> {
+    let Run {
+        spec,
+        space,
+        properties,
+        out,
+        secs,
+        threads,
+    } = r;
+    let (secs, threads) = (*secs, *threads);
+    outln!(
+        "{} on {} ({} inputs): quantum {} s, {} grid instants",
+        spec.name,
+        space.name,
+        space.inputs.len(),
+        out.quantum_s,
+        out.grid_instants
+    )?;
+    outln!(
+        "explored {} states ({} merged), {} transitions, {} terminal, in {:.2} s on {} thread{} ({:.0} states/s){}",
+        out.stats.states,
+        out.stats.merged,
+        out.stats.transitions,
+        out.stats.terminal,
+        secs,
+        threads,
+        if threads == 1 { "" } else { "s" },
+        out.stats.states as f64 / secs.max(1e-9),
+        match out.stats.stopped_by.as_deref() {
+            Some("states-max") => " — PARTIAL: --states-max reached",
+            Some(_) => " — PARTIAL: --time-limit reached",
+            None => "",
+        }
+    )?;
+    if out.reduction.merge {
         outln!(
-            "{} on {} ({} inputs): quantum {} s, {} grid instants",
-            spec.name,
-            space.name,
-            space.inputs.len(),
-            out.quantum_s,
-            out.grid_instants
+            "visited states are kept as 128-bit hashes: the chance that two were merged wrongly is at most {:.1e}",
+            out.stats.collision_bound()
         )?;
+    }
+    for p in properties.iter() {
+        match out.violations.iter().find(|v| &v.property == p) {
+            // A partial exploration proves nothing: no "holds" beside "PARTIAL".
+            None if out.stats.truncated => outln!(
+                "  UNKNOWN   {p} (not violated in the {} states explored; the rest were not)",
+                out.stats.states
+            )?,
+            None => outln!("  holds     {p}")?,
+            Some(v) => {
+                outln!("  VIOLATED  {p}")?;
+                for l in verify::timeline(space, v).lines() {
+                    outln!("      {l}")?;
+                }
+            }
+        }
+    }
+    outln!("outcomes (labels produced on a path):")?;
+    for f in &out.finals {
         outln!(
-            "explored {} states ({} merged), {} transitions, {} terminal, in {:.2} s on {} thread{} ({:.0} states/s){}",
-            out.stats.states,
-            out.stats.merged,
-            out.stats.transitions,
-            out.stats.terminal,
-            secs,
-            threads,
-            if threads == 1 { "" } else { "s" },
-            out.stats.states as f64 / secs.max(1e-9),
-            match out.stats.stopped_by.as_deref() {
-                Some("states-max") => " — PARTIAL: --states-max reached",
-                Some(_) => " — PARTIAL: --time-limit reached",
-                None => "",
+            "  {}",
+            if f.is_empty() {
+                "(nothing)".to_string()
+            } else {
+                f.join(", ")
             }
         )?;
-        if out.reduction.merge {
-            outln!(
-                "visited states are kept as 128-bit hashes: the chance that two were merged wrongly is at most {:.1e}",
-                out.stats.collision_bound()
-            )?;
-        }
-        for p in &properties {
-            match out.violations.iter().find(|v| &v.property == p) {
-                // A partial exploration proves nothing: no "holds" beside "PARTIAL".
-                None if out.stats.truncated => outln!(
-                    "  UNKNOWN   {p} (not violated in the {} states explored; the rest were not)",
-                    out.stats.states
-                )?,
-                None => outln!("  holds     {p}")?,
-                Some(v) => {
-                    outln!("  VIOLATED  {p}")?;
-                    for l in verify::timeline(&space, v).lines() {
-                        outln!("      {l}")?;
-                    }
-                }
-            }
-        }
-        outln!("outcomes (labels produced on a path):")?;
-        for f in &out.finals {
-            outln!(
-                "  {}",
-                if f.is_empty() {
-                    "(nothing)".to_string()
-                } else {
-                    f.join(", ")
-                }
-            )?;
-        }
-        for (f, r) in &files {
-            outln!(
-                "counterexample: {} (replay: gswarm run --net {} --events {}{})",
-                f.display(),
-                a.net.display(),
-                f.display(),
-                r.as_ref()
-                    .map(|r| format!(" --registry {}", r.display()))
-                    .unwrap_or_default()
-            )?;
-        }
-        if a.structure {
-            outln!("incidence (places × transitions):")?;
-            outln!(
-                "  {:<20} {}",
-                "",
-                structure
-                    .transitions
-                    .iter()
-                    .enumerate()
-                    .map(|(i, _)| format!("{i:>3}"))
-                    .collect::<String>()
-            )?;
-            for (p, row) in structure.places.iter().zip(&structure.incidence) {
-                outln!(
-                    "  {p:<20} {}",
-                    row.iter().map(|x| format!("{x:>3}")).collect::<String>()
-                )?;
-            }
-            for (i, t) in structure.transitions.iter().enumerate() {
-                outln!("  {i:>3} = {t}")?;
-            }
-            let named = |v: &Vec<i64>, names: &[String]| {
-                v.iter()
-                    .zip(names)
-                    .filter(|(x, _)| **x != 0)
-                    .map(|(x, n)| {
-                        if *x == 1 {
-                            n.clone()
-                        } else {
-                            format!("{x}·{n}")
-                        }
-                    })
-                    .collect::<Vec<_>>()
-                    .join(" + ")
-            };
-            outln!(
-                "P-invariants: {}",
-                if structure.p_invariants.is_empty() {
-                    "none (topic-fed places are sources: nothing is conserved)".into()
-                } else {
-                    structure
-                        .p_invariants
-                        .iter()
-                        .map(|v| named(v, &structure.places))
-                        .collect::<Vec<_>>()
-                        .join("; ")
-                }
-            )?;
-            outln!(
-                "T-invariants: {}",
-                if structure.t_invariants.is_empty() {
-                    "none (no firing sequence reproduces a marking)".into()
-                } else {
-                    structure
-                        .t_invariants
-                        .iter()
-                        .map(|v| named(v, &structure.transitions))
-                        .collect::<Vec<_>>()
-                        .join("; ")
-                }
-            )?;
-        }
     }
-    if !out.violations.is_empty() {
-        return Err(anyhow!(
-            "{} of {} properties violated",
-            out.violations.len(),
-            properties.len()
-        ));
+    for (f, r) in files {
+        outln!(
+            "counterexample: {} (replay: gswarm run --net {} --events {}{})",
+            f.display(),
+            a.net.display(),
+            f.display(),
+            r.as_ref()
+                .map(|r| format!(" --registry {}", r.display()))
+                .unwrap_or_default()
+        )?;
     }
-    if out.stats.truncated {
-        return Err(anyhow!(
-            "the exploration stopped before it was complete: nothing is proven"
-        ));
+    Ok(())
+}
+
+/// The net's incidence matrix and its P- and T-invariants (`--structure`).
+fn print_structure(structure: &verify::structure::Structure) -> Result<()> {
+    outln!("incidence (places × transitions):")?;
+    outln!(
+        "  {:<20} {}",
+        "",
+        structure
+            .transitions
+            .iter()
+            .enumerate()
+            .map(|(i, _)| format!("{i:>3}"))
+            .collect::<String>()
+    )?;
+    for (p, row) in structure.places.iter().zip(&structure.incidence) {
+        outln!(
+            "  {p:<20} {}",
+            row.iter().map(|x| format!("{x:>3}")).collect::<String>()
+        )?;
     }
+    for (i, t) in structure.transitions.iter().enumerate() {
+        outln!("  {i:>3} = {t}")?;
+    }
+    let named = |v: &Vec<i64>, names: &[String]| {
+        v.iter()
+            .zip(names)
+            .filter(|(x, _)| **x != 0)
+            .map(|(x, n)| {
+                if *x == 1 {
+                    n.clone()
+                } else {
+                    format!("{x}·{n}")
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(" + ")
+    };
+    outln!(
+        "P-invariants: {}",
+        if structure.p_invariants.is_empty() {
+            "none (topic-fed places are sources: nothing is conserved)".into()
+        } else {
+            structure
+                .p_invariants
+                .iter()
+                .map(|v| named(v, &structure.places))
+                .collect::<Vec<_>>()
+                .join("; ")
+        }
+    )?;
+    outln!(
+        "T-invariants: {}",
+        if structure.t_invariants.is_empty() {
+            "none (no firing sequence reproduces a marking)".into()
+        } else {
+            structure
+                .t_invariants
+                .iter()
+                .map(|v| named(v, &structure.transitions))
+                .collect::<Vec<_>>()
+                .join("; ")
+        }
+    )?;
     Ok(())
 }
 
