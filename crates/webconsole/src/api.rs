@@ -541,10 +541,19 @@ async fn ask(
             std::sync::mpsc::TrySendError::Full(_) => fail(503, "the node is busy: try again"),
             std::sync::mpsc::TrySendError::Disconnected(_) => fail(503, "the node has stopped"),
         })?;
-    rx.await
-        .map_err(|_| fail(503, "the node has stopped"))?
-        .map_err(|(c, w)| fail(c, w))
+    // Within the request's own deadline (the transport's, answered 408 as a request that
+    // did not arrive): a node that cannot answer now (waiting on its store, say) is said so.
+    match tokio::time::timeout(NODE_ANSWER_MAX, rx).await {
+        Err(_) => Err(fail(503, "the node did not answer in time: try again")),
+        Ok(r) => r
+            .map_err(|_| fail(503, "the node has stopped"))?
+            .map_err(|(c, w)| fail(c, w)),
+    }
 }
+
+/// How long a request waits for the node thread's answer; shorter than the transport's
+/// whole-request deadline (`http::Limits::header_read`, 10 s by default).
+pub const NODE_ANSWER_MAX: std::time::Duration = std::time::Duration::from_secs(5);
 
 async fn evidence(
     State(app): AppState,

@@ -60,3 +60,66 @@ fn with_50000_live_tokens_every_answer_is_under_a_megabyte_and_idle_is_idle() {
     assert_eq!(before["version"], after["version"]);
     assert_eq!(before["head"], after["head"]);
 }
+
+/// The node thread's request queue is bounded (`CMDS_MAX`): while the node cannot take
+/// requests (here it waits on its store, whose write lock another process sits on), the
+/// requests beyond the queue are refused at once with 503 "the node is busy", none is queued
+/// without end, and once the node goes on every queued one is answered.
+#[test]
+fn a_flood_of_requests_while_the_node_waits_is_refused_with_503_and_the_queued_are_answered() {
+    let (addr, dir) = start_custom("busy", 1.0, &[], |c| c.inputs = Some(contacts(5_000)));
+    let (cookie, _) = login(addr, OPERATOR);
+    let hostile = rusqlite::Connection::open(dir.join("console.db")).expect("a second connection");
+    hostile
+        .execute_batch("BEGIN IMMEDIATE")
+        .expect("the store's write lock");
+    // The contacts arrive at 0.5 s: the node feeds them, and waits on its store.
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let flood: Vec<_> = (0..webconsole::live::CMDS_MAX + 100)
+        .map(|_| {
+            let cookie = cookie.clone();
+            std::thread::spawn(move || {
+                let r = http(
+                    addr,
+                    "GET",
+                    "/api/transitions/t6_mission_release",
+                    &[("Cookie", &cookie)],
+                    b"",
+                );
+                (r.status, r.body)
+            })
+        })
+        .collect();
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    hostile.execute_batch("ROLLBACK").expect("released");
+    let answers: Vec<(u16, String)> = flood
+        .into_iter()
+        .map(|h| h.join().expect("request"))
+        .collect();
+    let busy = answers
+        .iter()
+        .filter(|(s, b)| *s == 503 && b.contains("busy"))
+        .count();
+    let served = answers.iter().filter(|(s, _)| *s == 200).count();
+    assert!(busy >= 1, "no request refused as busy: {:?}", &answers[..3]);
+    let other: Vec<&(u16, String)> = answers
+        .iter()
+        .filter(|(s, b)| *s != 200 && !(*s == 503 && (b.contains("busy") || b.contains("in time"))))
+        .collect();
+    assert!(
+        other.is_empty(),
+        "every request answered: 200, busy, or not answered in time: {} others, {:?}",
+        other.len(),
+        &other[..other.len().min(3)]
+    );
+    let late = answers.len() - busy - served;
+    eprintln!("{busy} refused busy, {late} not answered in time, {served} served");
+    assert!(
+        served >= 1,
+        "the queued requests are answered once the node goes on"
+    );
+    assert!(
+        busy + late + served == answers.len() && busy >= answers.len() - webconsole::live::CMDS_MAX,
+        "{busy} busy, {late} late, {served} served"
+    );
+}
