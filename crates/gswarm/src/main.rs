@@ -814,14 +814,7 @@ fn run(a: RunArgs) -> Result<()> {
             text: &net_text,
             without_windows: false,
         };
-        let head = node::record_run(db, net, Some(&registry_text), &deployment, &config, &out)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        eprintln!(
-            "recorded into {}: {} entries, head {}",
-            db.display(),
-            head.0,
-            head.1
-        );
+        record_into(db, net, &registry_text, &deployment, &config, &out)?;
     }
     if a.json {
         out!("{}", scenario::to_json_lines(&out))?;
@@ -1029,7 +1022,19 @@ fn record_sim(db: &std::path::Path, opts: &sim::Options, run: &sim::SimRun) -> R
     };
     let registry = run.registry.to_toml();
     let deployment = agents::supervisor::sim_deployment();
-    let head = node::record_run(db, net, Some(&registry), &deployment, &config, &run.output)
+    record_into(db, net, &registry, &deployment, &config, &run.output)
+}
+
+/// A run recorded into store `db` as a node records it, said on stderr.
+fn record_into(
+    db: &std::path::Path,
+    net: node::NetSource,
+    registry: &str,
+    deployment: &authority::Deployment,
+    config: &Config,
+    out: &scenario::RunOutput,
+) -> Result<()> {
+    let head = node::record_run(db, net, Some(registry), deployment, config, out)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     eprintln!(
         "recorded into {}: {} entries, head {}",

@@ -369,31 +369,28 @@ fn print_structure(structure: &verify::structure::Structure) -> Result<()> {
             .collect::<Vec<_>>()
             .join(" + ")
     };
-    outln!(
-        "P-invariants: {}",
-        if structure.p_invariants.is_empty() {
-            "none (topic-fed places are sources: nothing is conserved)".into()
+    let invariants = |what: &str, list: &[Vec<i64>], names: &[String], none: &str| {
+        let text = if list.is_empty() {
+            none.to_string()
         } else {
-            structure
-                .p_invariants
-                .iter()
-                .map(|v| named(v, &structure.places))
+            list.iter()
+                .map(|v| named(v, names))
                 .collect::<Vec<_>>()
                 .join("; ")
-        }
+        };
+        outln!("{what}-invariants: {text}")
+    };
+    invariants(
+        "P",
+        &structure.p_invariants,
+        &structure.places,
+        "none (topic-fed places are sources: nothing is conserved)",
     )?;
-    outln!(
-        "T-invariants: {}",
-        if structure.t_invariants.is_empty() {
-            "none (no firing sequence reproduces a marking)".into()
-        } else {
-            structure
-                .t_invariants
-                .iter()
-                .map(|v| named(v, &structure.transitions))
-                .collect::<Vec<_>>()
-                .join("; ")
-        }
+    invariants(
+        "T",
+        &structure.t_invariants,
+        &structure.transitions,
+        "none (no firing sequence reproduces a marking)",
     )?;
     Ok(())
 }
