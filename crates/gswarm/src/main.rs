@@ -636,46 +636,6 @@ fn scenarios() -> Result<()> {
     Ok(())
 }
 
-/// The file in a console's key directory that keeps the operators' key window it chose when
-/// neither `--key-valid-from` nor `--key-valid-until` was given: a console restarted on its own
-/// store gets the same registry back (outside review: a window moved with every start, so
-/// the node refused the store as a registry change).
-const KEY_WINDOW_FILE: &str = "key-window";
-
-/// The operators' key window: as given, else the one this key directory kept, else 24 h
-/// before to 12 h after now (then kept).
-fn key_window(a: &ServeArgs, keys: &std::path::Path) -> Result<(authority::Utc, authority::Utc)> {
-    let kept = keys.join(KEY_WINDOW_FILE);
-    let saved = std::fs::read_to_string(&kept).ok().and_then(|t| {
-        let mut l = t.lines().map(|x| authority::Utc::parse(x.trim()));
-        Some((l.next()?.ok()?, l.next()?.ok()?))
-    });
-    let now = wall_clock();
-    let (from, until) = match (a.key_valid_from, a.key_valid_until, saved) {
-        (None, None, Some(w)) => w,
-        (from, until, _) => (
-            from.unwrap_or(now.plus_secs(-86_400.0)),
-            until.unwrap_or(now.plus_secs(12.0 * 3600.0)),
-        ),
-    };
-    if until <= from {
-        bail!("--key-valid-until ({until}) must be after --key-valid-from ({from})");
-    }
-    if a.key_valid_from.is_none() && a.key_valid_until.is_none() {
-        if std::fs::symlink_metadata(keys).is_err() {
-            // As the console makes it: its owner's only (the operators' keys go in it).
-            let mut b = std::fs::DirBuilder::new();
-            b.recursive(true);
-            #[cfg(unix)]
-            std::os::unix::fs::DirBuilderExt::mode(&mut b, 0o700);
-            b.create(keys).with_context(|| keys.display().to_string())?;
-        }
-        std::fs::write(&kept, format!("{from}\n{until}\n"))
-            .with_context(|| kept.display().to_string())?;
-    }
-    Ok((from, until))
-}
-
 fn serve(a: ServeArgs) -> Result<()> {
     if !a.listen.ip().is_loopback() {
         eprintln!(
@@ -688,7 +648,12 @@ fn serve(a: ServeArgs) -> Result<()> {
         p.push(".keys");
         PathBuf::from(p)
     });
-    let (from, until) = key_window(&a, &keys)?;
+    let (from, until) =
+        webconsole::live::key_window(&keys, (a.key_valid_from, a.key_valid_until), wall_clock())
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    if until <= from {
+        bail!("--key-valid-until ({until}) must be after --key-valid-from ({from})");
+    }
     webconsole::serve(
         webconsole::ConsoleConfig {
             listen: a.listen,

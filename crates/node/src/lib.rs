@@ -558,23 +558,6 @@ fn new_deployment() -> Result<Deployment, NodeError> {
     ))
 }
 
-/// Verifies the store before resuming on it, waiting (pauses doubling to a second) while
-/// another process's lock keeps it from being read: a lock is no verdict on the store, and
-/// must neither pass it nor refuse it.
-fn verify_patiently(path: &Path, anchors: &store::Anchors) -> Result<(), NodeError> {
-    let mut pause = std::time::Duration::from_millis(50);
-    loop {
-        match store::verify(path, anchors) {
-            Ok(_) => return Ok(()),
-            Err(store::Broken::Locked { .. }) => {
-                std::thread::sleep(pause);
-                pause = (pause * 2).min(std::time::Duration::from_secs(1));
-            }
-            Err(b) => return Err(NodeError::Broken(b.to_string())),
-        }
-    }
-}
-
 /// The `deployment` entry's body.
 fn deployment_entry(d: &Deployment) -> String {
     json!({"id": d.id, "epoch_utc_us": d.epoch.0, "epoch": d.epoch.to_string()}).to_string()
@@ -667,7 +650,8 @@ impl Node {
         // cut off) is refused with the first bad entry named, before anything is replayed
         // or dispatched again.
         if !fresh {
-            verify_patiently(path, anchors)?;
+            // Another process's lock on the store delays the check; it decides nothing.
+            store::verify_patiently(path, anchors).map_err(|b| NodeError::Broken(b.to_string()))?;
         }
         // Another process holding the store's lock delays the start; it cannot stop it.
         let mut store = store::patiently(|| Store::open_or_create(path), &mut |_| {})?;

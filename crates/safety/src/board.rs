@@ -203,15 +203,13 @@ impl Board {
 
     /// Evaluates every channel on one frame and returns what reaches the motors.
     pub fn frame(&mut self, t_us: u64, cmd: &Pulses, s: &Sensors) -> Output {
-        let verdicts = self.channels(t_us, cmd, s);
-        let action = verdicts
+        let mut verdicts = self.channels(t_us, cmd, s);
+        let mut action = verdicts
             .iter()
             .map(|v| v.map_or(Action::Pass, |(a, _)| a))
             .max()
             .unwrap_or(Action::Pass);
         let mut pulses = self.shape(action, t_us, cmd, &verdicts);
-        let mut action = action;
-        let mut verdicts = verdicts;
         // The output invariant, checked on every frame in every build: each motor gets the
         // cut pulse or a pulse inside the window within one ramp step of the last. `shape`
         // guarantees it; should it ever not, the board fails stop to its failsafe (cut),

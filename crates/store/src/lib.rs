@@ -95,12 +95,17 @@ impl StoreError {
     /// file's write lock (SQLite's BUSY or LOCKED, after its own wait). Nothing of the commit
     /// was kept, and the store's head is unchanged.
     pub fn is_transient(&self) -> bool {
-        matches!(
-            self,
-            StoreError::Sqlite(rusqlite::Error::SqliteFailure(e, _))
-                if matches!(e.code, rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked)
-        )
+        matches!(self, StoreError::Sqlite(e) if is_lock(e))
     }
+}
+
+/// SQLite's refusal because another connection holds a lock (BUSY or LOCKED).
+fn is_lock(e: &rusqlite::Error) -> bool {
+    matches!(
+        e,
+        rusqlite::Error::SqliteFailure(f, _)
+            if matches!(f.code, rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked)
+    )
 }
 
 impl fmt::Display for StoreError {
@@ -882,14 +887,11 @@ const BLOCKS_TABLE: &str = "CREATE TABLE blocks (n INTEGER PRIMARY KEY, data BLO
 /// A read that failed: the file is not a store, unless another process's lock refused the
 /// read, which is no verdict on the file (kept as the SQLite error, [`StoreError::is_transient`]).
 fn not_a_store(e: rusqlite::Error) -> StoreError {
-    let locked = StoreError::Sqlite(e);
-    if locked.is_transient() {
-        return locked;
+    if is_lock(&e) {
+        StoreError::Sqlite(e)
+    } else {
+        StoreError::NotAStore(e.to_string())
     }
-    StoreError::NotAStore(match locked {
-        StoreError::Sqlite(e) => e.to_string(),
-        other => other.to_string(),
-    })
 }
 
 /// The longest pause between two tries of an operation another process's lock refused.
@@ -900,13 +902,32 @@ const LOCK_PAUSE_MAX: std::time::Duration = std::time::Duration::from_secs(1);
 /// the next try comes after a pause that doubles up to a second. A process on the machine can
 /// delay the store this way, never cut it.
 pub fn patiently<T>(
-    mut op: impl FnMut() -> Result<T, StoreError>,
+    op: impl FnMut() -> Result<T, StoreError>,
     on_wait: &mut dyn FnMut(&StoreError),
 ) -> Result<T, StoreError> {
+    wait_out_locks(op, StoreError::is_transient, on_wait)
+}
+
+/// [`verify`], waiting while another process's lock keeps the store from being read
+/// ([`Broken::Locked`]): a lock is no verdict, so it neither passes the store nor refuses it.
+pub fn verify_patiently(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
+    wait_out_locks(
+        || verify(path, anchors),
+        |b| matches!(b, Broken::Locked { .. }),
+        &mut |_| {},
+    )
+}
+
+/// The one retry loop behind [`patiently`] and [`verify_patiently`].
+fn wait_out_locks<T, E>(
+    mut op: impl FnMut() -> Result<T, E>,
+    locked: impl Fn(&E) -> bool,
+    on_wait: &mut dyn FnMut(&E),
+) -> Result<T, E> {
     let mut pause = std::time::Duration::from_millis(50);
     loop {
         match op() {
-            Err(e) if e.is_transient() => {
+            Err(e) if locked(&e) => {
                 on_wait(&e);
                 std::thread::sleep(pause);
                 pause = (pause * 2).min(LOCK_PAUSE_MAX);

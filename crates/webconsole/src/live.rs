@@ -178,7 +178,9 @@ fn private(_: &std::path::Path, _: bool) -> Result<(), String> {
     Ok(())
 }
 
-fn load_key(dir: &std::path::Path, name: &str) -> Result<Key, String> {
+/// The console's key directory, made (its owner's only) if it is not there, and checked
+/// private.
+fn key_dir(dir: &std::path::Path) -> Result<(), String> {
     if std::fs::symlink_metadata(dir).is_err() {
         let mut b = std::fs::DirBuilder::new();
         b.recursive(true);
@@ -190,7 +192,45 @@ fn load_key(dir: &std::path::Path, name: &str) -> Result<Key, String> {
         b.create(dir)
             .map_err(|e| format!("{}: {e}", dir.display()))?;
     }
-    private(dir, true)?;
+    private(dir, true)
+}
+
+/// The file in a console's key directory that keeps the operators' key window it chose when
+/// none was given: a console started again on its own store gets the same registry back
+/// (outside review: a window that moved with every start made the node refuse the store as a
+/// registry change).
+const KEY_WINDOW_FILE: &str = "key-window";
+
+/// The operators' key window: `given` when either end is (the other defaulting from `now`),
+/// else the one this key directory kept, else 24 h before to 12 h after `now`, then kept.
+pub fn key_window(
+    dir: &std::path::Path,
+    given: (Option<authority::Utc>, Option<authority::Utc>),
+    now: authority::Utc,
+) -> Result<(authority::Utc, authority::Utc), String> {
+    let kept = dir.join(KEY_WINDOW_FILE);
+    let defaults = |(from, until): (Option<authority::Utc>, Option<authority::Utc>)| {
+        (
+            from.unwrap_or(now.plus_secs(-86_400.0)),
+            until.unwrap_or(now.plus_secs(12.0 * 3600.0)),
+        )
+    };
+    if given.0.is_some() || given.1.is_some() {
+        return Ok(defaults(given));
+    }
+    let saved = std::fs::read_to_string(&kept).ok().and_then(|t| {
+        let mut l = t.lines().map(|x| authority::Utc::parse(x.trim()));
+        Some((l.next()?.ok()?, l.next()?.ok()?))
+    });
+    let (from, until) = saved.unwrap_or_else(|| defaults((None, None)));
+    key_dir(dir)?;
+    std::fs::write(&kept, format!("{from}\n{until}\n"))
+        .map_err(|e| format!("{}: {e}", kept.display()))?;
+    Ok((from, until))
+}
+
+fn load_key(dir: &std::path::Path, name: &str) -> Result<Key, String> {
+    key_dir(dir)?;
     let path = dir.join(format!("{name}.key"));
     if std::fs::symlink_metadata(&path).is_ok() {
         private(&path, false)?;
@@ -1078,6 +1118,7 @@ impl Live {
         let utc = Time::from_secs_f64(now)
             .map(|t| self.node.deployment().utc(t).to_string())
             .unwrap_or_default();
+        let blocked = self.node.store_blocked();
         let state = json!({
             "now": engine.now().as_secs_f64(), "clock": now, "speed": self.speed,
             "paused": self.paused.is_some(), "utc": utc,
@@ -1087,10 +1128,7 @@ impl Live {
             "awaiting": queue.len(), "missions": missions.len(),
             "alerts": self.alerts.len(), "tracks": tracks_total,
             "store_faults": self.store_faults,
-            "store_blocked": {
-                "retries": self.node.store_blocked().0,
-                "now": self.node.store_blocked().1,
-            },
+            "store_blocked": {"retries": blocked.0, "now": blocked.1},
             "next_report": self.script.get(self.next).map(|l| l.0),
         });
         Snapshot {
