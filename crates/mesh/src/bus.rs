@@ -37,6 +37,13 @@ pub trait Bus {
     }
     /// What arrived for `node` since the last call, in order.
     fn take(&mut self, node: NodeId) -> Vec<Delivery>;
+    /// Blocks up to `timeout` for a delivery and says whether one waits (a node's event loop
+    /// rests here). A fabric whose nodes are stepped by their caller (the in-process bus)
+    /// does not block: it returns at once.
+    fn wait(&mut self, timeout: std::time::Duration) -> bool {
+        let _ = timeout;
+        false
+    }
     /// The nodes with something waiting, in the order they first received it (nodes are
     /// woken by their deliveries, not polled).
     fn ready(&mut self) -> Vec<NodeId>;

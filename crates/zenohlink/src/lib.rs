@@ -128,9 +128,11 @@ impl ZenohBus {
             stats: BusStats::default(),
         })
     }
+}
 
+impl Bus for ZenohBus {
     /// Waits up to `timeout` for a delivery (a node's event loop blocks here).
-    pub fn wait(&mut self, timeout: std::time::Duration) -> bool {
+    fn wait(&mut self, timeout: std::time::Duration) -> bool {
         if !self.pending.is_empty() {
             return true;
         }
@@ -142,9 +144,7 @@ impl ZenohBus {
             Err(_) => false,
         }
     }
-}
 
-impl Bus for ZenohBus {
     fn subscribe(&mut self, _node: NodeId, expr: &str) {
         let (tx, dropped) = (self.tx.clone(), self.dropped.clone());
         let sub = self

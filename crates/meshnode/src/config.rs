@@ -1,0 +1,209 @@
+//! A node's configuration file (TOML), as `gswarm node --config FILE` reads it:
+//!
+//! ```toml
+//! role = "sector"              # router | sector | command | vehicle | gateway
+//! sector = "s0"                # sector, vehicle and gateway
+//! slot = 0                     # vehicle: which of the net's fleet (coastal: uav-1, uav-2, ugv-1)
+//! routing = "hierarchical"     # or "flat"
+//! endpoint = "tcp/127.0.0.1:7447"   # the router listens here, the others connect
+//! skew_bound_s = 0.5           # sector: windows shrunk by twice this (crates/mesh/src/skew.rs)
+//! run_s = 30                   # then exit
+//! start_s = 2                  # gateway: first report this long after start
+//! target = 0                   # gateway: which target of its sector (trk-<sector>-<target>)
+//! router_connect = "tcp/127.0.0.1:7447"   # router: link to another router
+//! sectors = ["s0", "s1"]       # command: whom to send heartbeats
+//! clock_s = 8                  # scenario time at start (heartbeats, watchdogs)
+//! border_margin_deg = 15       # sector, on a shared site: forward reports this near a neighbour
+//! wedges = [{ sector = "s0", from_deg = 0, to_deg = 120 }, ...]   # sector: the site's split
+//! bearing_deg = 117            # gateway: report a target at this bearing from the shared site
+//! track = "trk-edge"           # gateway: its track id (with bearing_deg)
+//! modalities = ["radar"]       # gateway: only these of its reports (radar, rf, eo)
+//! key = "s0.key"               # sector, vehicle: the relay key it seals with (default: the
+//!                              # simulated one, which only a simulated command node accepts);
+//!                              # command with db: the automaton's key
+//! relay_key = "cmd-relay.key"  # command with db: seals its tasks (default: the simulated one)
+//! registry = "registry.toml"   # command with db: keys; sector, vehicle: whose seals count
+//! deployment = "site-7"        # what seals are bound to (default: the simulated deployment's);
+//! epoch = "2027-06-01T00:00:00Z"  # with `epoch`; a recording command node needs both
+//! ```
+
+use crate::RoleError;
+use mesh::deploy::{Routing, Seals};
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// What a node of a deployment is (`role = "..."`): serde refuses anything else, naming
+/// the choices.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    Router,
+    Sector,
+    Command,
+    Vehicle,
+    Gateway,
+}
+
+/// `routing = "..."`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RoutingName {
+    Hierarchical,
+    Flat,
+}
+
+impl RoutingName {
+    pub fn routing(self) -> Routing {
+        match self {
+            RoutingName::Hierarchical => Routing::Hierarchical,
+            RoutingName::Flat => Routing::Flat,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub role: Role,
+    #[serde(default)]
+    pub sector: String,
+    #[serde(default)]
+    pub slot: usize,
+    #[serde(default = "hierarchical")]
+    pub routing: RoutingName,
+    #[serde(default = "endpoint")]
+    pub endpoint: String,
+    #[serde(default)]
+    pub skew_bound_s: f64,
+    #[serde(default = "run_s")]
+    pub run_s: f64,
+    #[serde(default = "start_s")]
+    pub start_s: f64,
+    /// Command: the sectors it sends heartbeats to.
+    #[serde(default)]
+    pub sectors: Vec<String>,
+    /// The scenario time at this process's start (command heartbeats and vehicle
+    /// watchdogs count from it; the gateways' reports start at 10 s).
+    #[serde(default = "clock_s")]
+    pub clock_s: f64,
+    /// Router: another router to link to (a sector's router to the command's).
+    #[serde(default)]
+    pub router_connect: Option<String>,
+    /// Gateway: which of its sector's targets it reports (track `trk-<sector>-<target>`).
+    #[serde(default)]
+    pub target: usize,
+    /// Sector: record every delivery into this store and replay it after a restart.
+    /// Command: record into this store and resume from it after a restart (missions are
+    /// dispatched exactly once across crashes); authorisations are then signed with `key`
+    /// and admitted by the gate against `registry`.
+    #[serde(default)]
+    pub db: Option<PathBuf>,
+    /// Sector: the shared site's wedges (crates/mesh/src/sectors.rs) and the border margin.
+    #[serde(default)]
+    pub wedges: Vec<mesh::sectors::Wedge>,
+    #[serde(default = "margin")]
+    pub border_margin_deg: f64,
+    /// Gateway: a target at this bearing from the shared site, with this track id, and
+    /// only these modalities of its reports (all three if empty).
+    #[serde(default)]
+    pub bearing_deg: Option<f64>,
+    #[serde(default)]
+    pub track: Option<String>,
+    #[serde(default)]
+    pub modalities: Vec<String>,
+    #[serde(default)]
+    pub key: Option<PathBuf>,
+    /// Command with a store: the relay key its tasks are sealed with.
+    #[serde(default)]
+    pub relay_key: Option<PathBuf>,
+    /// Command with a store: who may decide, delegate and relay; vehicle: whose tasks it
+    /// acts on (a command node's relay key).
+    #[serde(default)]
+    pub registry: Option<PathBuf>,
+    /// Command: the standing delegation a person signed for `key` (`gswarm auth delegate`),
+    /// carried in every decision it signs; without one, `key` must have authority of its own.
+    #[serde(default)]
+    pub delegation: Option<PathBuf>,
+    /// Command: the deployment a new store is created as, and its epoch (UTC), so that a
+    /// delegation can be signed for it before the node first starts (default: random, now).
+    #[serde(default)]
+    pub deployment: Option<String>,
+    #[serde(default)]
+    pub epoch: Option<String>,
+}
+
+fn clock_s() -> f64 {
+    10.0 - start_s()
+}
+fn margin() -> f64 {
+    15.0
+}
+fn hierarchical() -> RoutingName {
+    RoutingName::Hierarchical
+}
+fn endpoint() -> String {
+    "tcp/127.0.0.1:7447".into()
+}
+fn run_s() -> f64 {
+    30.0
+}
+fn start_s() -> f64 {
+    2.0
+}
+
+impl Config {
+    /// Parses a configuration file's text; serde names the field or value it refuses.
+    pub fn parse(text: &str) -> Result<Config, RoleError> {
+        toml::from_str(text).map_err(|e| RoleError::Config(e.to_string()))
+    }
+
+    /// Whether `endpoint` is on this machine.
+    pub fn on_loopback(&self) -> bool {
+        self.endpoint.starts_with("tcp/127.") || self.endpoint.starts_with("tcp/localhost:")
+    }
+
+    /// The net a node runs: `net`, its windows narrowed under the skew bound.
+    pub fn spec(&self, net: &netspec::NetSpec) -> Result<netspec::NetSpec, RoleError> {
+        if self.skew_bound_s > 0.0 {
+            let skew = tbcspn::Span::from_secs_f64(self.skew_bound_s).ok_or_else(|| {
+                RoleError::Config(format!("skew_bound_s {} is not a span", self.skew_bound_s))
+            })?;
+            Ok(mesh::skew::conservative(net, skew))
+        } else {
+            Ok(net.clone())
+        }
+    }
+
+    /// The configured epoch, if any.
+    pub fn epoch(&self) -> Result<Option<authority::Utc>, RoleError> {
+        self.epoch
+            .as_deref()
+            .map(|e| authority::Utc::parse(e).map_err(|e| RoleError::Config(format!("epoch: {e}"))))
+            .transpose()
+    }
+
+    /// What a node seals with and checks against: `key`, the configured `deployment` and
+    /// `epoch` (default: the simulated deployment's), and the registry's relay keys (default:
+    /// the simulated deployment's, whose secrets are public).
+    pub fn seals(
+        &self,
+        key: Option<authority::Key>,
+        registry: Option<&authority::Registry>,
+    ) -> Result<Seals, RoleError> {
+        let mut s = Seals::simulated(
+            key,
+            Arc::new(mesh::deploy::simulated_command(&self.sectors).registry),
+        );
+        if let Some(r) = registry {
+            s.registry = Arc::new(r.clone());
+        }
+        if let Some(d) = &self.deployment {
+            s.deployment = d.clone();
+        }
+        if let Some(e) = self.epoch()? {
+            s.epoch = e;
+        }
+        Ok(s)
+    }
+}
