@@ -40,3 +40,40 @@ impl LocalFrame {
         )
     }
 }
+
+/// WGS84's semi-major axis (m) and first eccentricity squared.
+const WGS84_A: f64 = 6_378_137.0;
+const WGS84_E2: f64 = 6.694_379_990_141_317e-3;
+
+fn ecef(lat_deg: f64, lon_deg: f64, h: f64) -> [f64; 3] {
+    let (p, l) = (lat_deg.to_radians(), lon_deg.to_radians());
+    let n = WGS84_A / (1.0 - WGS84_E2 * p.sin().powi(2)).sqrt();
+    [
+        (n + h) * p.cos() * l.cos(),
+        (n + h) * p.cos() * l.sin(),
+        (n * (1.0 - WGS84_E2) + h) * p.sin(),
+    ]
+}
+
+/// A position east, north, up of `frame`'s origin (metres, on the origin's tangent plane)
+/// as WGS84 latitude, longitude (degrees) and height above the ellipsoid (metres), exactly:
+/// through Earth-centred coordinates, latitude found by iteration to below a micrometre.
+pub fn enu_to_geodetic(frame: &LocalFrame, p: &Position) -> (f64, f64, f64) {
+    let o = ecef(frame.lat0_deg, frame.lon0_deg, frame.alt0_m);
+    let (sp, cp) = frame.lat0_deg.to_radians().sin_cos();
+    let (sl, cl) = frame.lon0_deg.to_radians().sin_cos();
+    let (e, n, u) = (p.e_m, p.n_m, p.u_m);
+    let x = o[0] - sl * e - sp * cl * n + cp * cl * u;
+    let y = o[1] + cl * e - sp * sl * n + cp * sl * u;
+    let z = o[2] + cp * n + sp * u;
+    let lon = y.atan2(x);
+    let r = x.hypot(y);
+    let mut lat = z.atan2(r * (1.0 - WGS84_E2));
+    let mut h = 0.0;
+    for _ in 0..8 {
+        let nn = WGS84_A / (1.0 - WGS84_E2 * lat.sin().powi(2)).sqrt();
+        h = r / lat.cos() - nn;
+        lat = z.atan2(r * (1.0 - WGS84_E2 * nn / (nn + h)));
+    }
+    (lat.to_degrees(), lon.to_degrees(), h)
+}

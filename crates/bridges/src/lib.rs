@@ -11,12 +11,14 @@
 //! independent `asterix-decoder` in `tests/interop.rs`), MAVLink messages over `mavlink`
 //! ([`mavlink`]), ONVIF analytics metadata ([`onvif`]), ASTM F3411 Remote ID ([`remoteid`]),
 //! the RF and acoustic sensors' report lines ([`reports`]), the vehicle links' application
-//! layer on MAVLink ([`vehicle`]), and the site's local frame ([`geo`]).
+//! layer on MAVLink ([`vehicle`]), Cursor on Target for TAK ([`cot`]), and the site's local
+//! frame ([`geo`]).
 
 // A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
 #![warn(clippy::too_many_lines)]
 
 pub mod asterix;
+pub mod cot;
 pub mod geo;
 pub mod mavlink;
 pub mod onvif;

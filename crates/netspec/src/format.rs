@@ -99,6 +99,10 @@ pub struct Place {
     pub capacity: Option<Spanned<i64>>,
     #[serde(default)]
     pub schema: BTreeMap<String, Spanned<String>>,
+    /// What a token here says of the object it names, for a common operational picture
+    /// (Cursor on Target's affiliation): pending, unknown, friend, neutral, suspect, hostile.
+    #[serde(default)]
+    pub affiliation: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -113,6 +113,48 @@ pub struct PlaceInfo {
     pub topics: Vec<(String, f64)>,
     pub capacity: usize,
     pub schema: Vec<(String, ValueKind)>,
+    /// What the net declares a token here says of the object it names, if it does.
+    pub affiliation: Option<Affiliation>,
+}
+
+/// What the net has decided an object is, as a common operational picture shows it (the
+/// affiliations of Cursor on Target and MIL-STD-2525).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Affiliation {
+    /// Reported, not yet interpreted.
+    Pending,
+    Unknown,
+    Friend,
+    Neutral,
+    Suspect,
+    Hostile,
+}
+
+impl Affiliation {
+    pub const ALL: [Affiliation; 6] = [
+        Affiliation::Pending,
+        Affiliation::Unknown,
+        Affiliation::Friend,
+        Affiliation::Neutral,
+        Affiliation::Suspect,
+        Affiliation::Hostile,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Affiliation::Pending => "pending",
+            Affiliation::Unknown => "unknown",
+            Affiliation::Friend => "friend",
+            Affiliation::Neutral => "neutral",
+            Affiliation::Suspect => "suspect",
+            Affiliation::Hostile => "hostile",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Affiliation> {
+        Affiliation::ALL.into_iter().find(|a| a.name() == s)
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -1039,12 +1081,26 @@ impl Cx<'_> {
                 }
             }
         }
+        let affiliation = p.affiliation.as_ref().and_then(|a| {
+            let found = Affiliation::parse(a.get_ref());
+            if found.is_none() {
+                let names: Vec<&str> = Affiliation::ALL.iter().map(|a| a.name()).collect();
+                let msg = format!(
+                    "unknown affiliation {:?} ({})",
+                    a.get_ref(),
+                    names.join(", ")
+                );
+                self.diag(a.span().start, Problem::BadValue, msg);
+            }
+            found
+        });
         PlaceInfo {
             name: p.name.get_ref().clone(),
             doc: p.doc.clone(),
             topics,
             capacity,
             schema,
+            affiliation,
         }
     }
 
