@@ -448,10 +448,7 @@ fn element(ev: &mut CotEvent, e: &BytesStart<'_>) -> Result<(), CotError> {
         }
         "contact" => ev.callsign = attr(e, "callsign")?,
         "track" => {
-            ev.track = Some((
-                opt_number(e, "course", 0.0)?,
-                opt_number(e, "speed", 0.0)?,
-            ));
+            ev.track = Some((opt_number(e, "course", 0.0)?, opt_number(e, "speed", 0.0)?));
         }
         "link" => {
             if ev.links.len() >= LINKS_MAX {
@@ -571,7 +568,8 @@ pub struct Site {
 
 impl Site {
     pub fn utc_us(&self, engine_s: f64) -> i64 {
-        self.epoch_us.saturating_add((engine_s * 1e6).round() as i64)
+        self.epoch_us
+            .saturating_add((engine_s * 1e6).round() as i64)
     }
 
     /// A position of the local frame (east, north, up of the origin, metres) in WGS84:
@@ -662,23 +660,34 @@ fn point(site: &Site, p: &Position, ce: f64) -> Point {
     }
 }
 
-/// The CoT event of an entity: its uid, its type, its times in UTC, its point in WGS84.
-pub fn event_of(e: &Entity, site: &Site) -> CotEvent {
-    let uid = uid_of(e);
-    let head = |kind: String, how: &str, t_s: f64, stale_s: f64, pt: Point| CotEvent {
-        uid: uid.clone(),
+/// An event with the entity's uid, type and times, and nothing in its detail yet.
+fn head(
+    uid: String,
+    kind: String,
+    how: &str,
+    (t_s, stale_s): (f64, f64),
+    site: &Site,
+    point: Point,
+) -> CotEvent {
+    CotEvent {
+        uid,
         kind,
         how: how.into(),
         time_us: site.utc_us(t_s),
         start_us: site.utc_us(t_s),
         stale_us: site.utc_us(stale_s),
-        point: pt,
+        point,
         callsign: None,
         remarks: None,
         track: None,
         links: Vec::new(),
         account: None,
-    };
+    }
+}
+
+/// The CoT event of an entity: its uid, its type, its times in UTC, its point in WGS84.
+pub fn event_of(e: &Entity, site: &Site) -> CotEvent {
+    let uid = uid_of(e);
     match e {
         Entity::Track {
             track,
@@ -694,10 +703,11 @@ pub fn event_of(e: &Entity, site: &Site) -> CotEvent {
             account: Some(account.clone()),
             // Fused from machine sensors.
             ..head(
+                uid,
                 format!("a-{}-A", letter(*affiliation)),
                 "m-f",
-                *t_s,
-                *expiry_s,
+                (*t_s, *expiry_s),
+                site,
                 point(site, pos, 50.0),
             )
         },
@@ -714,10 +724,11 @@ pub fn event_of(e: &Entity, site: &Site) -> CotEvent {
             track: *motion,
             account: Some(account.clone()),
             ..head(
+                uid,
                 if *ground { "a-f-G" } else { "a-f-A" }.into(),
                 "m-g",
-                *t_s,
-                *stale_s,
+                (*t_s, *stale_s),
+                site,
                 point(site, pos, 5.0),
             )
         },
@@ -747,12 +758,22 @@ pub fn event_of(e: &Entity, site: &Site) -> CotEvent {
                 callsign: Some(mission_id.clone()),
                 remarks: Some(format!(
                     "{mission_id}: intercept {target}, authorised by {}",
-                    account.authorised_by.as_deref().unwrap_or("nobody on record")
+                    account
+                        .authorised_by
+                        .as_deref()
+                        .unwrap_or("nobody on record")
                 )),
                 links,
                 account: Some(account.clone()),
                 // A tasking, at its target.
-                ..head("t-s".into(), "h-e", *t_s, *expiry_s, point(site, pos, 50.0))
+                ..head(
+                    uid,
+                    "t-s".into(),
+                    "h-e",
+                    (*t_s, *expiry_s),
+                    site,
+                    point(site, pos, 50.0),
+                )
             }
         }
         Entity::Zone {
@@ -761,38 +782,48 @@ pub fn event_of(e: &Entity, site: &Site) -> CotEvent {
             polygon,
             t_s,
             stale_s,
-        } => {
-            let links: Vec<Link> = polygon
-                .iter()
-                .take(LINKS_MAX)
-                .map(|[e_m, n_m]| {
-                    let (lat, lon, _) = site.wgs84(&Position {
-                        e_m: *e_m,
-                        n_m: *n_m,
-                        u_m: 0.0,
-                    });
-                    Link::Point { lat, lon }
-                })
-                .collect();
-            let n = polygon.len().max(1) as f64;
-            let centre = Position {
-                e_m: polygon.iter().map(|p| p[0]).sum::<f64>() / n,
-                n_m: polygon.iter().map(|p| p[1]).sum::<f64>() / n,
+        } => zone_event(uid, name, kind, polygon, (*t_s, *stale_s), site),
+    }
+}
+
+/// A zone as a drawn polygon (`u-d-f`): its vertices as links, its point at their centre.
+fn zone_event(
+    uid: String,
+    name: &str,
+    kind: &str,
+    polygon: &[[f64; 2]],
+    times: (f64, f64),
+    site: &Site,
+) -> CotEvent {
+    let links: Vec<Link> = polygon
+        .iter()
+        .take(LINKS_MAX)
+        .map(|[e_m, n_m]| {
+            let (lat, lon, _) = site.wgs84(&Position {
+                e_m: *e_m,
+                n_m: *n_m,
                 u_m: 0.0,
-            };
-            CotEvent {
-                callsign: Some(name.clone()),
-                remarks: Some(kind.clone()),
-                links,
-                // A drawn polygon.
-                ..head(
-                    "u-d-f".into(),
-                    "h-e",
-                    *t_s,
-                    *stale_s,
-                    point(site, &centre, ERROR_UNKNOWN),
-                )
-            }
-        }
+            });
+            Link::Point { lat, lon }
+        })
+        .collect();
+    let n = polygon.len().max(1) as f64;
+    let centre = Position {
+        e_m: polygon.iter().map(|p| p[0]).sum::<f64>() / n,
+        n_m: polygon.iter().map(|p| p[1]).sum::<f64>() / n,
+        u_m: 0.0,
+    };
+    CotEvent {
+        callsign: Some(name.to_string()),
+        remarks: Some(kind.to_string()),
+        links,
+        ..head(
+            uid,
+            "u-d-f".into(),
+            "h-e",
+            times,
+            site,
+            point(site, &centre, ERROR_UNKNOWN),
+        )
     }
 }

@@ -66,7 +66,13 @@ fn link() -> impl Strategy<Value = Link> {
 fn event() -> impl Strategy<Value = CotEvent> {
     (
         (text(), text(), text(), instant(), instant(), instant()),
-        (-90.0..=90.0f64, -180.0..=180.0f64, finite(), finite(), finite()),
+        (
+            -90.0..=90.0f64,
+            -180.0..=180.0f64,
+            finite(),
+            finite(),
+            finite(),
+        ),
         proptest::option::of(text()),
         proptest::option::of(text()),
         proptest::option::of((finite(), finite())),
@@ -74,7 +80,15 @@ fn event() -> impl Strategy<Value = CotEvent> {
         proptest::option::of(account()),
     )
         .prop_map(
-            |((uid, kind, how, t, s, st), (lat, lon, hae, ce, le), callsign, remarks, track, links, account)| {
+            |(
+                (uid, kind, how, t, s, st),
+                (lat, lon, hae, ce, le),
+                callsign,
+                remarks,
+                track,
+                links,
+                account,
+            )| {
                 CotEvent {
                     uid,
                     kind,
@@ -82,7 +96,13 @@ fn event() -> impl Strategy<Value = CotEvent> {
                     time_us: t,
                     start_us: s,
                     stale_us: st,
-                    point: Point { lat, lon, hae, ce, le },
+                    point: Point {
+                        lat,
+                        lon,
+                        hae,
+                        ce,
+                        le,
+                    },
                     callsign,
                     remarks,
                     track,
@@ -94,7 +114,11 @@ fn event() -> impl Strategy<Value = CotEvent> {
 }
 
 fn position() -> impl Strategy<Value = Position> {
-    (-20_000.0..20_000.0f64, -20_000.0..20_000.0f64, -100.0..3_000.0f64)
+    (
+        -20_000.0..20_000.0f64,
+        -20_000.0..20_000.0f64,
+        -100.0..3_000.0f64,
+    )
         .prop_map(|(e_m, n_m, u_m)| Position { e_m, n_m, u_m })
 }
 
@@ -105,21 +129,78 @@ fn affiliation() -> impl Strategy<Value = Affiliation> {
 fn entity() -> impl Strategy<Value = Entity> {
     let times = (0.0..1.0e6f64, 0.0..1.0e3f64);
     prop_oneof![
-        (word(), affiliation(), position(), proptest::option::of((0.0..360.0f64, 0.0..80.0f64)), times.clone(), account())
-            .prop_map(|(track, affiliation, pos, motion, (t, ttl), account)| Entity::Track {
-                track, affiliation, pos, motion, t_s: t, expiry_s: t + ttl, account,
+        (
+            word(),
+            affiliation(),
+            position(),
+            proptest::option::of((0.0..360.0f64, 0.0..80.0f64)),
+            times.clone(),
+            account()
+        )
+            .prop_map(|(track, affiliation, pos, motion, (t, ttl), account)| {
+                Entity::Track {
+                    track,
+                    affiliation,
+                    pos,
+                    motion,
+                    t_s: t,
+                    expiry_s: t + ttl,
+                    account,
+                }
             }),
-        (word(), any::<bool>(), position(), proptest::option::of((0.0..360.0f64, 0.0..30.0f64)), times.clone(), account())
-            .prop_map(|(id, ground, pos, motion, (t, ttl), account)| Entity::Vehicle {
-                id, ground, pos, motion, t_s: t, stale_s: t + ttl, account,
+        (
+            word(),
+            any::<bool>(),
+            position(),
+            proptest::option::of((0.0..360.0f64, 0.0..30.0f64)),
+            times.clone(),
+            account()
+        )
+            .prop_map(
+                |(id, ground, pos, motion, (t, ttl), account)| Entity::Vehicle {
+                    id,
+                    ground,
+                    pos,
+                    motion,
+                    t_s: t,
+                    stale_s: t + ttl,
+                    account,
+                }
+            ),
+        (
+            word(),
+            word(),
+            position(),
+            proptest::collection::vec(word(), 0..4),
+            times.clone(),
+            account()
+        )
+            .prop_map(|(mission_id, target, pos, vehicles, (t, ttl), account)| {
+                Entity::Mission {
+                    mission_id,
+                    target,
+                    pos,
+                    vehicles,
+                    t_s: t,
+                    expiry_s: t + ttl,
+                    account,
+                }
             }),
-        (word(), word(), position(), proptest::collection::vec(word(), 0..4), times.clone(), account())
-            .prop_map(|(mission_id, target, pos, vehicles, (t, ttl), account)| Entity::Mission {
-                mission_id, target, pos, vehicles, t_s: t, expiry_s: t + ttl, account,
-            }),
-        (word(), text(), proptest::collection::vec((-9_000.0..9_000.0f64, -9_000.0..9_000.0f64).prop_map(|(e, n)| [e, n]), 3..12), times)
+        (
+            word(),
+            text(),
+            proptest::collection::vec(
+                (-9_000.0..9_000.0f64, -9_000.0..9_000.0f64).prop_map(|(e, n)| [e, n]),
+                3..12
+            ),
+            times
+        )
             .prop_map(|(name, kind, polygon, (t, ttl))| Entity::Zone {
-                name, kind, polygon, t_s: t, stale_s: t + ttl,
+                name,
+                kind,
+                polygon,
+                t_s: t,
+                stale_s: t + ttl,
             }),
     ]
 }
@@ -178,7 +259,11 @@ fn an_entity_keeps_its_uid_and_says_what_the_net_decided() {
     let track = |affiliation| Entity::Track {
         track: "trk-17".into(),
         affiliation,
-        pos: Position { e_m: 800.0, n_m: 2400.0, u_m: 120.0 },
+        pos: Position {
+            e_m: 800.0,
+            n_m: 2400.0,
+            u_m: 120.0,
+        },
         motion: Some((171.0, 18.0)),
         t_s: 31.0,
         expiry_s: 61.0,
@@ -187,23 +272,43 @@ fn an_entity_keeps_its_uid_and_says_what_the_net_decided() {
     let seen = cot::event_of(&track(Affiliation::Pending), &site());
     let hostile = cot::event_of(&track(Affiliation::Hostile), &site());
     assert_eq!(seen.uid, hostile.uid);
-    assert_eq!((seen.kind.as_str(), hostile.kind.as_str()), ("a-p-A", "a-h-A"));
+    assert_eq!(
+        (seen.kind.as_str(), hostile.kind.as_str()),
+        ("a-p-A", "a-h-A")
+    );
     assert_eq!(hostile.stale_us - hostile.time_us, 30_000_000);
-    assert_eq!(cot::utc_text(hostile.stale_us), "2027-03-14T09:01:01.000000Z");
+    assert_eq!(
+        cot::utc_text(hostile.stale_us),
+        "2027-03-14T09:01:01.000000Z"
+    );
 }
 
 #[test]
 fn wgs84_positions_are_exact_where_the_tangent_plane_is_not() {
     let f = site().frame;
     // At the origin, the origin.
-    let (lat, lon, h) = bridges::geo::enu_to_geodetic(&f, &Position { e_m: 0.0, n_m: 0.0, u_m: 0.0 });
+    let (lat, lon, h) = bridges::geo::enu_to_geodetic(
+        &f,
+        &Position {
+            e_m: 0.0,
+            n_m: 0.0,
+            u_m: 0.0,
+        },
+    );
     assert!((lat - 43.7).abs() < 1e-12 && (lon - 7.4).abs() < 1e-12 && (h - 50.0).abs() < 1e-6);
     // 1 km north, the tangent plane and the exact answer agree to centimetres; 20 km out, the
     // plane's point sits metres off the ellipsoid while the exact one is on it (the height
     // above the ellipsoid of a point on the tangent plane rises as d²/2R).
-    let p = Position { e_m: 0.0, n_m: 20_000.0, u_m: 0.0 };
+    let p = Position {
+        e_m: 0.0,
+        n_m: 20_000.0,
+        u_m: 0.0,
+    };
     let (_, _, h) = bridges::geo::enu_to_geodetic(&f, &p);
-    assert!((h - 50.0 - 20_000f64.powi(2) / (2.0 * 6_367_000.0)).abs() < 0.5, "{h}");
+    assert!(
+        (h - 50.0 - 20_000f64.powi(2) / (2.0 * 6_367_000.0)).abs() < 0.5,
+        "{h}"
+    );
 }
 
 #[test]
@@ -218,19 +323,38 @@ fn bad_documents_are_refused_typed() {
         },
         &site(),
     ));
-    let cases: Vec<(String, fn(&CotError) -> bool)> = vec![
-        ("<event".into(), |e| matches!(e, CotError::Xml { .. } | CotError::Missing(_))),
+    type Want = fn(&CotError) -> bool;
+    let cases: Vec<(String, Want)> = vec![
+        ("<event".into(), |e| {
+            matches!(e, CotError::Xml { .. } | CotError::Missing(_))
+        }),
         ("<chat/>".into(), |e| *e == CotError::Missing("event")),
-        (ok.replace("uid=", "xid="), |e| *e == CotError::Missing("uid")),
-        (ok.replace("2027-03-14T", "2027-02-31T"), |e| matches!(e, CotError::Value { field: "time", .. })),
-        (ok.replace("lat=\"", "lat=\"9"), |e| matches!(e, CotError::Value { .. })),
-        (ok.replace("<point", "<nopoint"), |e| *e == CotError::Missing("point")),
-        (ok.replace("lon=\"", "lon=\"NaN"), |e| matches!(e, CotError::Value { .. })),
-        (format!("{ok}{}", " ".repeat(cot::EVENT_MAX)), |e| matches!(e, CotError::TooLarge { .. })),
+        (ok.replace("uid=", "xid="), |e| {
+            *e == CotError::Missing("uid")
+        }),
+        (ok.replace("2027-03-14T", "2027-02-31T"), |e| {
+            matches!(e, CotError::Value { field: "time", .. })
+        }),
+        (ok.replace("lat=\"", "lat=\"9"), |e| {
+            matches!(e, CotError::Value { .. })
+        }),
+        (ok.replace("<point", "<nopoint"), |e| {
+            *e == CotError::Missing("point")
+        }),
+        (ok.replace("lon=\"", "lon=\"NaN"), |e| {
+            matches!(e, CotError::Value { .. })
+        }),
+        (format!("{ok}{}", " ".repeat(cot::EVENT_MAX)), |e| {
+            matches!(e, CotError::TooLarge { .. })
+        }),
     ];
     for (doc, want) in cases {
         let got = cot::decode(doc.as_bytes());
-        assert!(matches!(&got, Err(e) if want(e)), "{got:?} for {}", &doc[..doc.len().min(200)]);
+        assert!(
+            matches!(&got, Err(e) if want(e)),
+            "{got:?} for {}",
+            &doc[..doc.len().min(200)]
+        );
     }
     // A stream that never closes its event is cut at the bound, and the next event still reads.
     let mut framer = Framer::default();

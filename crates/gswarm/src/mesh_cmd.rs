@@ -23,7 +23,11 @@ fn files(c: &Config) -> Result<Files> {
     Ok(Files {
         key: c.key.as_deref().map(crate::files::key).transpose()?,
         relay_key: c.relay_key.as_deref().map(crate::files::key).transpose()?,
-        registry: c.registry.as_deref().map(crate::files::registry).transpose()?,
+        registry: c
+            .registry
+            .as_deref()
+            .map(crate::files::registry)
+            .transpose()?,
         delegation: c
             .delegation
             .as_deref()
@@ -36,7 +40,10 @@ pub fn run(path: &Path) -> Result<()> {
     let text = crate::files::read(path, crate::files::FileKind::NodeConfig)?;
     let c = Config::parse(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     if !c.on_loopback() {
-        eprintln!("gswarm node: endpoint {} is beyond this machine", c.endpoint);
+        eprintln!(
+            "gswarm node: endpoint {} is beyond this machine",
+            c.endpoint
+        );
     }
     let join = if c.role == Role::Router {
         Join::Router {

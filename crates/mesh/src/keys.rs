@@ -42,6 +42,15 @@ pub fn task_ack(sector: &str, vehicle: &str) -> String {
 }
 
 /// Whether `key` (no wildcards) is in the set `expr` denotes.
+/// Whether `name` can stand as one chunk of a key (a sector's or a vehicle's name): not empty,
+/// and only letters, digits, `-`, `_` and `.` (no `/`, no wildcard).
+pub fn is_chunk(name: &str) -> bool {
+    !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+}
+
 pub fn matches(expr: &str, key: &str) -> bool {
     fn go(e: &[&str], k: &[&str]) -> bool {
         match (e.first(), k.first()) {

@@ -222,10 +222,9 @@ impl RecordingCommand {
         said: &mut Vec<Said>,
     ) -> Result<RecordingCommand, RoleError> {
         let c = s.config;
-        let db = c
-            .db
-            .clone()
-            .ok_or_else(|| RoleError::Config("a recording command node needs `db`".into()))?;
+        let db =
+            c.db.clone()
+                .ok_or_else(|| RoleError::Config("a recording command node needs `db`".into()))?;
         let (mut signer, registry_text, registry) = signer(s)?;
         let dep = deployment(s)?;
         let shared = Rc::new(RefCell::new(Shared {
@@ -408,9 +407,7 @@ impl RecordingCommand {
         };
         let draft = match netspec::parse_inputs(&text).pop() {
             Some(Ok(netspec::InputEvent {
-                token: Some(d),
-                at,
-                ..
+                token: Some(d), at, ..
             })) => (at, d),
             _ => {
                 let detail = "not one token line".to_string();
@@ -422,7 +419,11 @@ impl RecordingCommand {
         };
         let target = target.to_string();
         let threat_known = self.has(label, &target);
-        let authorised = self.roles.authority.iter().any(|a| self.has(&a.label, &target));
+        let authorised = self
+            .roles
+            .authority
+            .iter()
+            .any(|a| self.has(&a.label, &target));
         // The sector stops resending once acknowledged: only what is durable here is.
         let ack = mesh::keys::ack(sector);
         let ack_body = self.relay.seal(&ack, &target);
@@ -466,7 +467,9 @@ impl RecordingCommand {
             a.subjects
                 .iter()
                 .flat_map(|p| self.node.engine().tokens_in(p))
-                .find(|t| matches!(t.payload().get("target"), Some(Value::Str(s)) if **s == *target))
+                .find(
+                    |t| matches!(t.payload().get("target"), Some(Value::Str(s)) if **s == *target),
+                )
                 .map(|t| (t, a.clone()))
         }) else {
             return Ok(());
@@ -520,11 +523,15 @@ fn sectors_in_store(db: &std::path::Path) -> Result<BTreeMap<String, String>, Ro
         let v: serde_json::Value = serde_json::from_str(&e.body)
             .map_err(|err| RoleError::Store(format!("input entry {}: {err}", e.seq)))?;
         // An input line the engine refused is in the store too: it names no sector.
-        for ev in netspec::parse_inputs(v["text"].as_str().unwrap_or("")).into_iter().flatten() {
+        for ev in netspec::parse_inputs(v["text"].as_str().unwrap_or(""))
+            .into_iter()
+            .flatten()
+        {
             if let Some(d) = ev.token {
-                if let (Some(s), Some(Value::Str(t))) =
-                    (d.head.source.strip_prefix("sector/"), d.payload.get("target"))
-                {
+                if let (Some(s), Some(Value::Str(t))) = (
+                    d.head.source.strip_prefix("sector/"),
+                    d.payload.get("target"),
+                ) {
                     out.insert(t.to_string(), s.to_string());
                 }
             }

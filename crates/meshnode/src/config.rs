@@ -133,6 +133,9 @@ pub struct Config {
     pub epoch: Option<String>,
 }
 
+/// The largest clock-skew bound a node accepts: windows shrink by twice it.
+pub const SKEW_BOUND_MAX_S: f64 = 60.0;
+
 fn clock_s() -> f64 {
     10.0 - start_s()
 }
@@ -153,9 +156,70 @@ fn start_s() -> f64 {
 }
 
 impl Config {
-    /// Parses a configuration file's text; serde names the field or value it refuses.
+    /// Parses a configuration file's text; serde names the field or value it refuses, and
+    /// [`Config::check`] what serde cannot see.
     pub fn parse(text: &str) -> Result<Config, RoleError> {
-        toml::from_str(text).map_err(|e| RoleError::Config(e.to_string()))
+        let c: Config = toml::from_str(text).map_err(|e| RoleError::Config(e.to_string()))?;
+        c.check()?;
+        Ok(c)
+    }
+
+    /// Times that are numbers, names that are one chunk of a key expression, modalities a
+    /// gateway has: a NaN run time would never end, a sector named `**` would subscribe to
+    /// every sector's sensors.
+    fn check(&self) -> Result<(), RoleError> {
+        let bad = |what: &str, why: &str| Err(RoleError::Config(format!("{what} {why}")));
+        for (name, v, min) in [
+            ("run_s", self.run_s, 0.0),
+            ("start_s", self.start_s, 0.0),
+            ("skew_bound_s", self.skew_bound_s, 0.0),
+            ("clock_s", self.clock_s, f64::MIN),
+            ("border_margin_deg", self.border_margin_deg, 0.0),
+        ] {
+            if !v.is_finite() || v < min {
+                return bad(
+                    name,
+                    &format!("= {v} is not a finite number at least {min}"),
+                );
+            }
+        }
+        if self.skew_bound_s > SKEW_BOUND_MAX_S {
+            return bad(
+                "skew_bound_s",
+                &format!("beyond {SKEW_BOUND_MAX_S} s would close every window"),
+            );
+        }
+        if let Some(b) = self.bearing_deg.filter(|b| !b.is_finite()) {
+            return bad("bearing_deg", &format!("= {b} is not a finite number"));
+        }
+        let named = matches!(self.role, Role::Sector | Role::Vehicle | Role::Gateway);
+        if named && !mesh::keys::is_chunk(&self.sector) {
+            return bad(
+                "sector",
+                &format!(
+                    "{:?} is not a name (letters, digits, `-`, `_`, `.`)",
+                    self.sector
+                ),
+            );
+        }
+        if let Some(m) = self
+            .modalities
+            .iter()
+            .find(|m| !["radar", "rf", "eo"].contains(&m.as_str()))
+        {
+            return bad("modalities", &format!("{m:?} is not one of radar, rf, eo"));
+        }
+        match self
+            .endpoint
+            .strip_prefix("tcp/")
+            .and_then(|a| a.rsplit_once(':'))
+        {
+            Some((host, port)) if !host.is_empty() && port.parse::<u16>().is_ok() => Ok(()),
+            _ => bad(
+                "endpoint",
+                &format!("{:?} is not tcp/HOST:PORT", self.endpoint),
+            ),
+        }
     }
 
     /// Whether `endpoint` is on this machine.

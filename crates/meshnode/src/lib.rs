@@ -85,21 +85,45 @@ pub enum Said {
         up: bool,
     },
     /// A sector replayed this many stored deliveries.
-    Recovered { recovered_inputs: usize },
+    Recovered {
+        recovered_inputs: usize,
+    },
     /// A recording command node resumed on its store.
     Resumed {
         recovered_inputs: u64,
         dispatched_now: Vec<String>,
         redelivered: Vec<String>,
     },
-    Forwarded { forwarded: String },
-    Mission { mission: String, target: String },
-    TaskSent { task_sent: String },
-    Delivered { delivered: String, target: String },
-    Released { released: String, target: String },
-    Fallback { fallback: String, at: f64 },
-    VehicleTask { vehicle: String, task: String },
-    VehicleIgnored { vehicle: String, ignored: String },
+    Forwarded {
+        forwarded: String,
+    },
+    Mission {
+        mission: String,
+        target: String,
+    },
+    TaskSent {
+        task_sent: String,
+    },
+    Delivered {
+        delivered: String,
+        target: String,
+    },
+    Released {
+        released: String,
+        target: String,
+    },
+    Fallback {
+        fallback: String,
+        at: f64,
+    },
+    VehicleTask {
+        vehicle: String,
+        task: String,
+    },
+    VehicleIgnored {
+        vehicle: String,
+        ignored: String,
+    },
     VehicleRefused {
         vehicle: String,
         refused: &'static str,
@@ -111,7 +135,9 @@ pub enum Said {
         key: String,
         detail: String,
     },
-    Report { report: String },
+    Report {
+        report: String,
+    },
 }
 
 /// Why a node could not start or go on. Input a node receives is never one of these: a
@@ -150,7 +176,7 @@ impl From<node::NodeError> for RoleError {
 
 impl From<store::StoreError> for RoleError {
     fn from(e: store::StoreError) -> RoleError {
-        RoleError::Store(format!("{e:?}"))
+        RoleError::Store(e.to_string())
     }
 }
 
@@ -202,7 +228,9 @@ impl Running {
         let spec = c.spec(s.net)?;
         let running = match c.role {
             Role::Router => Running::Router,
-            Role::Sector => Running::Sector(Box::new(Sector::start(&mut s, &spec, bus, &mut said)?)),
+            Role::Sector => {
+                Running::Sector(Box::new(Sector::start(&mut s, &spec, bus, &mut said)?))
+            }
             Role::Command if c.db.is_some() => Running::Recording(Box::new(
                 RecordingCommand::start(&mut s, &spec, bus, &mut said)?,
             )),
@@ -252,9 +280,11 @@ pub fn run<B: Bus, C: Clock>(
         if now >= until_s {
             return Ok(());
         }
-        let rest = role
-            .next_due()
-            .map_or(ROUND, |due| Duration::from_secs_f64((due - now).clamp(0.0, ROUND.as_secs_f64())));
+        // A due time the configuration made absurd waits a round, never panics.
+        let rest = role.next_due().map_or(ROUND, |due| {
+            Duration::try_from_secs_f64((due - now).clamp(0.0, ROUND.as_secs_f64()))
+                .unwrap_or(ROUND)
+        });
         bus.wait(rest);
         for s in role.step(bus, clock.now_s())? {
             say(&s);

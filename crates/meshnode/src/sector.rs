@@ -38,6 +38,11 @@ impl Sector {
         // elsewhere (`gswarm explain --sector`).
         let log = match &c.db {
             Some(db) => {
+                // What it replays is evidence: a store whose chain, head or seals do not
+                // hold (an entry edited, deleted or cut off) is refused, not replayed.
+                if db.exists() {
+                    checked(db)?;
+                }
                 let mut st = store::Store::open_or_create(db)?;
                 if st.entries(Some(SECTOR_CONFIG))?.is_empty() {
                     st.append([(SECTOR_CONFIG, 0, s.config_text.to_string())])?;
@@ -72,7 +77,9 @@ impl Sector {
                 st.append([(DELIVERY, 0, delivery_entry(&key, &p))])?;
             }
             for (k, body) in self.node.on(&key, &p) {
-                said.push(Said::Forwarded { forwarded: k.clone() });
+                said.push(Said::Forwarded {
+                    forwarded: k.clone(),
+                });
                 bus.put_from(self.id, &k, &body);
             }
         }
@@ -107,11 +114,22 @@ fn sector_node(
         let map = mesh::sectors::SectorMap::new(c.wedges.clone(), c.border_margin_deg)
             .map_err(|e| RoleError::Config(e.to_string()))?;
         if !map.wedges().iter().any(|w| w.sector == c.sector) {
-            return Err(RoleError::Config(format!("no wedge for sector {}", c.sector)));
+            return Err(RoleError::Config(format!(
+                "no wedge for sector {}",
+                c.sector
+            )));
         }
         node = node.with_map(Arc::new(map));
     }
     Ok(node)
+}
+
+/// The store verified against its chain, its signed head and its own key (the key file
+/// beside it), as `gswarm audit verify` checks it.
+fn checked(db: &Path) -> Result<(), RoleError> {
+    store::verify_patiently(db, &store::Anchors::default())
+        .map(|_| ())
+        .map_err(|b| RoleError::Store(format!("{}: does not verify: {b}", db.display())))
 }
 
 /// A delivery as the store keeps it: its key and its payload exactly (as text when it is
@@ -127,7 +145,10 @@ fn delivery_entry(key: &str, payload: &[u8]) -> String {
 fn delivery_of(seq: u64, body: &str) -> Result<(String, Vec<u8>), RoleError> {
     let broken = |why: &str| RoleError::Store(format!("delivery entry {seq}: {why}"));
     let v: serde_json::Value = serde_json::from_str(body).map_err(|e| broken(&e.to_string()))?;
-    let key = v["key"].as_str().ok_or_else(|| broken("no key"))?.to_string();
+    let key = v["key"]
+        .as_str()
+        .ok_or_else(|| broken("no key"))?
+        .to_string();
     let payload = match (v["payload"].as_str(), v["payload_hex"].as_str()) {
         (Some(text), None) => text.as_bytes().to_vec(),
         (None, Some(h)) => hex::decode(h).map_err(|e| broken(&e.to_string()))?,
@@ -155,6 +176,7 @@ pub fn sector_record(
     net: &netspec::NetSpec,
     files: impl Fn(&Config) -> Result<Files, RoleError>,
 ) -> Result<(String, tbcspn::Record), RoleError> {
+    checked(db)?;
     let st = store::Store::read(db)?;
     let conf = st
         .entries(Some(SECTOR_CONFIG))?

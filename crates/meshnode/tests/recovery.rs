@@ -180,7 +180,10 @@ fn a_command_node_killed_before_its_tasks_arrive_sends_them_again_from_its_store
     let mut site = Site::new("command");
     site.start_all();
     site.run_until(10.5);
-    assert!(site.released().is_empty(), "no mission before the EO report");
+    assert!(
+        site.released().is_empty(),
+        "no mission before the EO report"
+    );
     // The EO report at 11 s completes the threat: the gateway, the sector and the command
     // node run until the command node releases the mission and hands its tasks to the bus.
     site.run_nodes_until(20.0, GATEWAY..COMMAND + 1, |s| !s.released().is_empty());
@@ -195,7 +198,12 @@ fn a_command_node_killed_before_its_tasks_arrive_sends_them_again_from_its_store
     site.kill(COMMAND);
     site.start(COMMAND);
     let resumed = site.said.iter().rev().find_map(|(id, _, s)| match (id, s) {
-        (&COMMAND, Said::Resumed { recovered_inputs, .. }) => Some(*recovered_inputs),
+        (
+            &COMMAND,
+            Said::Resumed {
+                recovered_inputs, ..
+            },
+        ) => Some(*recovered_inputs),
         _ => None,
     });
     assert!(
@@ -212,7 +220,11 @@ fn a_command_node_killed_before_its_tasks_arrive_sends_them_again_from_its_store
     assert_eq!(acted.len(), tasks.len(), "{acted:?}");
     assert!(acted.iter().all(|(_, m)| *m == released[0]), "{acted:?}");
     let vehicles: std::collections::BTreeSet<_> = acted.iter().map(|(v, _)| v).collect();
-    assert_eq!(vehicles.len(), acted.len(), "one task per vehicle: {acted:?}");
+    assert_eq!(
+        vehicles.len(),
+        acted.len(),
+        "one task per vehicle: {acted:?}"
+    );
     assert_eq!(site.recording().unacked(), 0, "every task acknowledged");
 }
 
@@ -242,6 +254,146 @@ fn a_sector_node_killed_between_reports_keeps_its_evidence_only_with_its_store()
             // and the EO report alone is not a threat.
             assert_eq!(recovered, None);
             assert!(site.released().is_empty(), "{:?}", site.released());
+        }
+    }
+}
+
+/// The sector's store files, copied aside or back.
+fn copy_store(from_dir: &std::path::Path, from: &str, to: &str) {
+    for e in std::fs::read_dir(from_dir).expect("dir").flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if let Some(rest) = name.strip_prefix(from) {
+            std::fs::copy(e.path(), from_dir.join(format!("{to}{rest}"))).expect("copy");
+        }
+    }
+}
+
+#[test]
+fn a_sector_store_edited_deleted_or_rechained_is_refused_not_replayed() {
+    let mut site = Site::new("tampered");
+    site.start_all();
+    site.run_until(5.0);
+    site.kill(SECTOR);
+    let dir = site.dir.clone();
+    let db = dir.join("sector.db");
+    copy_store(&dir, "sector.db", "pristine.db");
+    // The radar report, entry 2 (entry 1 is the configuration): a hostile process with write
+    // access to the file renames its track, deletes it, or renames it and recomputes the chain
+    // (it has no key to sign the head with).
+    let radar = store::forgery::entries(&db)
+        .expect("entries")
+        .into_iter()
+        .find(|e| e.body.contains("RadarTrack"))
+        .expect("the radar report is stored");
+    type Tamper = Box<dyn Fn(&std::path::Path, u64)>;
+    let tampers: Vec<(&str, Tamper)> = vec![
+        (
+            "edited",
+            Box::new(|db, seq| {
+                let body = store::forgery::entries(db)
+                    .expect("entries")
+                    .into_iter()
+                    .find(|e| e.seq == seq)
+                    .expect("entry")
+                    .body;
+                store::forgery::set_body(db, seq, &body.replace("trk-s0-0", "trk-evil"))
+                    .expect("set");
+            }),
+        ),
+        (
+            "deleted",
+            Box::new(|db, seq| store::forgery::delete(db, seq).expect("delete")),
+        ),
+        (
+            "rechained",
+            Box::new(|db, seq| {
+                store::forgery::edit_and_rechain(db, seq, |b| b.replace("trk-s0-0", "trk-evil"))
+                    .expect("rechain")
+            }),
+        ),
+    ];
+    for (what, tamper) in &tampers {
+        copy_store(&dir, "pristine.db", "sector.db");
+        tamper(&db, radar.seq);
+        let text = site.config(SECTOR);
+        let config = Config::parse(&text).expect("config");
+        let start = Start {
+            config: &config,
+            config_text: &text,
+            files: Files {
+                registry: Some(site.registry.clone()),
+                ..Files::default()
+            },
+            net: &site.net,
+            default_epoch: mesh::deploy::COMMAND_EPOCH,
+            id: SECTOR,
+        };
+        match Running::start(start, &mut site.bus) {
+            Err(meshnode::RoleError::Store(why)) => {
+                assert!(why.contains("does not verify"), "{what}: {why}")
+            }
+            other => panic!("a store {what} was accepted: {other:?}"),
+        }
+        // Nor does the record rebuilt from it for `explain --sector`.
+        let rebuilt = meshnode::sector_record(&db, &site.net, |_| Ok(Files::default()));
+        assert!(
+            matches!(rebuilt, Err(meshnode::RoleError::Store(_))),
+            "{what}: {rebuilt:?}"
+        );
+    }
+    // The control: the untouched store starts, and replays what it holds.
+    copy_store(&dir, "pristine.db", "sector.db");
+    site.start(SECTOR);
+    assert!(matches!(
+        site.said.last(),
+        Some((SECTOR, _, Said::Recovered { recovered_inputs })) if *recovered_inputs >= 2
+    ));
+}
+
+#[test]
+fn a_configuration_a_node_cannot_run_is_refused_naming_the_field() {
+    let cases = [
+        (
+            "role = \"gateway\"\nsector = \"s0\"\nstart_s = nan",
+            "start_s",
+        ),
+        (
+            "role = \"gateway\"\nsector = \"s0\"\nclock_s = inf",
+            "clock_s",
+        ),
+        ("role = \"sector\"\nsector = \"s0\"\nrun_s = nan", "run_s"),
+        ("role = \"sector\"\nsector = \"s0\"\nrun_s = -5", "run_s"),
+        (
+            "role = \"sector\"\nsector = \"s0\"\nskew_bound_s = -1.0",
+            "skew_bound_s",
+        ),
+        (
+            "role = \"sector\"\nsector = \"s0\"\nskew_bound_s = 100000",
+            "skew_bound_s",
+        ),
+        ("role = \"sector\"\nsector = \"**\"", "sector"),
+        ("role = \"vehicle\"\nsector = \"a/b\"", "sector"),
+        ("role = \"vehicle\"", "sector"),
+        (
+            "role = \"gateway\"\nsector = \"s0\"\nmodalities = [\"sonar\"]",
+            "modalities",
+        ),
+        (
+            "role = \"gateway\"\nsector = \"s0\"\nbearing_deg = nan",
+            "bearing_deg",
+        ),
+        ("role = \"router\"\nendpoint = \"udp/[::]:1\"", "endpoint"),
+        (
+            "role = \"router\"\nendpoint = \"tcp/127.0.0.1:99999\"",
+            "endpoint",
+        ),
+        ("role = \"pilot\"", "role"),
+        ("role = \"sector\"\nsector = \"s0\"\nspeed = 3", "speed"),
+    ];
+    for (text, field) in cases {
+        match Config::parse(text) {
+            Err(meshnode::RoleError::Config(why)) => assert!(why.contains(field), "{text}: {why}"),
+            other => panic!("{text} was accepted: {other:?}"),
         }
     }
 }

@@ -119,7 +119,9 @@ pub struct PlaceInfo {
 
 /// What the net has decided an object is, as a common operational picture shows it (the
 /// affiliations of Cursor on Target and MIL-STD-2525).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Affiliation {
     /// Reported, not yet interpreted.
