@@ -9,6 +9,13 @@
 use serde::Serialize;
 use tbcspn::Position;
 
+/// The coastal case study's frame: the coordination site (radar, RF receiver) at the origin.
+pub const COASTAL: LocalFrame = LocalFrame {
+    lat0_deg: 43.70,
+    lon0_deg: 10.30,
+    alt0_m: 0.0,
+};
+
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct LocalFrame {
     pub lat0_deg: f64,

@@ -165,6 +165,108 @@ struct ServeArgs {
     /// node runs, nothing is decided).
     #[arg(long)]
     replay: bool,
+    #[command(flatten)]
+    tak: TakArgs,
+}
+
+/// A live node's feed to a TAK server (`gswarm serve`, `gswarm node`).
+#[derive(clap::Args, Debug, Clone)]
+struct TakArgs {
+    /// Stream the picture (tracks, threats, missions, vehicles, zones) to a TAK server as
+    /// Cursor on Target: `tcp://127.0.0.1:8087`, or `ssl://HOST:8089` with --tak-ca,
+    /// --tak-cert and --tak-key. Nothing the server sends is read.
+    #[arg(long)]
+    tak: Option<String>,
+    /// The CA that signed the TAK server's certificate (PEM).
+    #[arg(long, requires = "tak")]
+    tak_ca: Option<PathBuf>,
+    /// This node's client certificate (PEM), as the TAK server requires.
+    #[arg(long, requires = "tak")]
+    tak_cert: Option<PathBuf>,
+    /// Its private key (PEM).
+    #[arg(long, requires = "tak")]
+    tak_key: Option<PathBuf>,
+    /// At most one event per object per this many milliseconds (10 to 60000).
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(10..=60_000))]
+    tak_interval_ms: u64,
+    /// The site's origin in WGS84 as LAT,LON,ALT (degrees, degrees, metres): the net's
+    /// positions are metres east and north of it (default: the coastal case study's,
+    /// 43.70,10.30,0).
+    #[arg(long, requires = "tak", value_parser = site_origin)]
+    site: Option<tak::LocalFrame>,
+}
+
+fn site_origin(s: &str) -> Result<tak::LocalFrame, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [lat, lon, alt]
+            if (-90.0..=90.0).contains(&lat)
+                && (-180.0..=180.0).contains(&lon)
+                && alt.is_finite() =>
+        {
+            Ok(tak::LocalFrame {
+                lat0_deg: lat,
+                lon0_deg: lon,
+                alt0_m: alt,
+            })
+        }
+        _ => Err(format!("{s:?} is not LAT,LON,ALT")),
+    }
+}
+
+/// The interval between two events of one object when none is configured.
+const TAK_INTERVAL_MS: u64 = 500;
+
+impl TakArgs {
+    fn config(&self) -> Result<Option<tak::Config>> {
+        let site = self.site.map(|f| [f.lat0_deg, f.lon0_deg, f.alt0_m]);
+        tak_config(
+            &self.tak,
+            [&self.tak_ca, &self.tak_cert, &self.tak_key],
+            self.tak_interval_ms,
+            site,
+        )
+    }
+}
+
+/// A TAK feed's configuration from its URL, its TLS files (CA, certificate, key: all three
+/// or none), its interval and the site's origin (`[lat, lon, alt]`).
+fn tak_config(
+    url: &Option<String>,
+    [ca, cert, key]: [&Option<PathBuf>; 3],
+    interval_ms: u64,
+    site: Option<[f64; 3]>,
+) -> Result<Option<tak::Config>> {
+    let Some(url) = url else {
+        return Ok(None);
+    };
+    let tls = match (ca, cert, key) {
+        (None, None, None) => None,
+        (Some(ca), Some(cert), Some(key)) => Some(tak::target::TlsFiles {
+            ca: ca.clone(),
+            cert: cert.clone(),
+            key: key.clone(),
+        }),
+        _ => bail!("--tak-ca, --tak-cert and --tak-key go together"),
+    };
+    let target =
+        tak::Target::parse(url, tls.as_ref()).map_err(|e| anyhow::anyhow!("--tak: {e}"))?;
+    if !target.on_loopback() {
+        eprintln!("gswarm: the TAK server {url} is beyond this machine");
+    }
+    let frame = match site {
+        Some(s) => site_origin(&format!("{},{},{}", s[0], s[1], s[2]))
+            .map_err(|e| anyhow::anyhow!("site: {e}"))?,
+        None => tak::COASTAL,
+    };
+    Ok(Some(tak::Config {
+        target,
+        interval: std::time::Duration::from_millis(interval_ms),
+        frame,
+    }))
 }
 
 #[derive(Subcommand, Debug)]
@@ -272,6 +374,8 @@ struct NodeArgs {
     /// refuses to start).
     #[arg(long)]
     change_registry: bool,
+    #[command(flatten)]
+    tak: TakArgs,
     /// Testing aid: abort the process after the N-th mission formed in this process is
     /// recorded, before it is dispatched (phase one done, phase two not).
     #[arg(long, hide = true)]
@@ -678,6 +782,7 @@ fn serve(a: ServeArgs) -> Result<()> {
             },
             logins: webconsole::throttle::Policy::default(),
             replay: a.replay,
+            tak: a.tak.config()?,
         },
         |addr| {
             // The server outlives a closed standard output; the address then goes to stderr.
@@ -1645,8 +1750,16 @@ fn run_node(a: NodeArgs) -> Result<()> {
         rec.redelivered
     );
     let fed = unrecorded_lines(&n, &events, &feed)?;
+    let spec = netspec::parse_net(&net_file, &net_text).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut tak = match a.tak.config()? {
+        Some(c) => Some(tak::Live::start(&c, &spec, n.deployment().epoch.0)?),
+        None => None,
+    };
     for line in fed {
         n.feed(line).map_err(|e| anyhow::anyhow!("{e}"))?;
+        if let Some(t) = tak.as_mut() {
+            t.publish(n.record(), Vec::new(), n.engine().now().as_secs_f64());
+        }
         if a.pace_ms > 0 {
             // The feed goes quiet: what is staged is committed before the wait.
             n.flush().map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -1654,6 +1767,15 @@ fn run_node(a: NodeArgs) -> Result<()> {
         }
     }
     n.flush().map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(t) = &tak {
+        // The input ends here: the picture's last state reaches the server before exit.
+        if !t.feed.wait_sent(std::time::Duration::from_secs(5)) {
+            eprintln!(
+                "node: the TAK server did not take the picture: {:?}",
+                t.feed.stats()
+            );
+        }
+    }
     let (seq, head) = n.head();
     eprintln!(
         "node done: {} inputs, {seq} entries, head {head}",

@@ -69,7 +69,24 @@ pub fn run(path: &Path) -> Result<()> {
     let (mut role, said) =
         Running::start(start, &mut bus).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     said.iter().for_each(say);
-    meshnode::run(&mut role, &mut bus, &clock, c.run_s, &mut say)
+    let mut tak = match (
+        crate::tak_config(
+            &c.tak,
+            [&c.tak_ca, &c.tak_cert, &c.tak_key],
+            crate::TAK_INTERVAL_MS,
+            c.site,
+        )?,
+        role.record(),
+    ) {
+        (Some(t), Some((_, _, epoch))) => Some(tak::Live::start(&t, &net, epoch)?),
+        _ => None,
+    };
+    let mut after = |r: &Running| {
+        if let (Some(t), Some((record, now, _))) = (tak.as_mut(), r.record()) {
+            t.publish(record, Vec::new(), now);
+        }
+    };
+    meshnode::run(&mut role, &mut bus, &clock, c.run_s, &mut say, &mut after)
         .map_err(|e| anyhow!("{}: {e}", path.display()))
 }
 

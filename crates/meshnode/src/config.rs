@@ -25,6 +25,8 @@
 //! registry = "registry.toml"   # command with db: keys; sector, vehicle: whose seals count
 //! deployment = "site-7"        # what seals are bound to (default: the simulated deployment's);
 //! epoch = "2027-06-01T00:00:00Z"  # with `epoch`; a recording command node needs both
+//! tak = "tcp://127.0.0.1:8087" # command with db: its picture to a TAK server (also ssl://
+//!                              # with tak_ca, tak_cert, tak_key; site = [lat, lon, alt])
 //! ```
 
 use crate::RoleError;
@@ -131,6 +133,19 @@ pub struct Config {
     pub deployment: Option<String>,
     #[serde(default)]
     pub epoch: Option<String>,
+    /// Command with a store: stream its picture to this TAK server (`tcp://HOST:PORT`, or
+    /// `ssl://HOST:PORT` with `tak_ca`, `tak_cert`, `tak_key`), the site's origin at `site`
+    /// (`[lat, lon, alt]`, default the coastal case study's).
+    #[serde(default)]
+    pub tak: Option<String>,
+    #[serde(default)]
+    pub tak_ca: Option<PathBuf>,
+    #[serde(default)]
+    pub tak_cert: Option<PathBuf>,
+    #[serde(default)]
+    pub tak_key: Option<PathBuf>,
+    #[serde(default)]
+    pub site: Option<[f64; 3]>,
 }
 
 /// The largest clock-skew bound a node accepts: windows shrink by twice it.

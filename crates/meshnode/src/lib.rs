@@ -256,6 +256,22 @@ impl Running {
         Ok(said)
     }
 
+    /// A recording node's record, its engine's now (s) and its epoch (UTC, µs): what a TAK
+    /// feed reads.
+    pub fn record(&self) -> Option<(&tbcspn::Record, f64, i64)> {
+        match self {
+            Running::Recording(r) => {
+                let n = r.node();
+                Some((
+                    n.record(),
+                    n.engine().now().as_secs_f64(),
+                    n.deployment().epoch.0,
+                ))
+            }
+            _ => None,
+        }
+    }
+
     /// When something of its own is next due (a gateway's next report), if sooner than a
     /// round.
     pub fn next_due(&self) -> Option<f64> {
@@ -267,13 +283,15 @@ impl Running {
 }
 
 /// Runs `role` until `clock` reads `until_s`, each round resting on the bus until a delivery
-/// arrives, a round passes or the role's next duty is due; every line said goes to `say`.
+/// arrives, a round passes or the role's next duty is due; every line said goes to `say`,
+/// and `after` sees the role after every round (a TAK feed reads its record there).
 pub fn run<B: Bus, C: Clock>(
     role: &mut Running,
     bus: &mut B,
     clock: &C,
     until_s: f64,
     say: &mut dyn FnMut(&Said),
+    after: &mut dyn FnMut(&Running),
 ) -> Result<(), RoleError> {
     loop {
         let now = clock.now_s();
@@ -289,6 +307,7 @@ pub fn run<B: Bus, C: Clock>(
         for s in role.step(bus, clock.now_s())? {
             say(&s);
         }
+        after(role);
     }
 }
 

@@ -9,6 +9,8 @@
 // A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
 #![warn(clippy::too_many_lines)]
 
+pub mod taky;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -35,6 +37,28 @@ pub fn python(imports: &str) -> PathBuf {
         assert!(
             ok.success(),
             "scripts/setup-interop failed: the interop peers are not installed"
+        );
+    }
+    py
+}
+
+/// The TAK venv's Python (taky, pytak, pymap3d, cryptography), installed by
+/// `scripts/setup-tak` on first use.
+pub fn tak_python() -> PathBuf {
+    let py = root().join(".interop/tak-venv/bin/python");
+    let ready = py.exists()
+        && Command::new(&py)
+            .args(["-c", "import taky, pytak, pymap3d, cryptography"])
+            .output()
+            .is_ok_and(|o| o.status.success());
+    if !ready {
+        let ok = Command::new("bash")
+            .arg(root().join("scripts/setup-tak"))
+            .status()
+            .expect("setup runs");
+        assert!(
+            ok.success(),
+            "scripts/setup-tak failed: taky and pytak are not installed"
         );
     }
     py

@@ -51,6 +51,8 @@ pub struct ConsoleConfig {
     /// Serve the store at `db` as a read-only replay with a time scrubber, instead of
     /// running a live node on it.
     pub replay: bool,
+    /// Stream the picture to a TAK server as Cursor on Target (`--tak`).
+    pub tak: Option<tak::Config>,
 }
 
 #[derive(Debug)]
@@ -91,6 +93,7 @@ pub fn serve(cfg: ConsoleConfig, ready: impl FnOnce(SocketAddr)) -> Result<(), C
             faults: cfg.faults,
             key_valid: cfg.key_valid,
             inputs: cfg.inputs.clone(),
+            tak: cfg.tak.clone(),
         })
         .map_err(ConsoleError::Node)?
     };

@@ -117,7 +117,21 @@ pub struct LiveConfig {
     pub key_valid: (authority::Utc, authority::Utc),
     /// Sensor reports to feed instead of the case study's (input-event lines).
     pub inputs: Option<String>,
+    /// Stream the picture to a TAK server.
+    pub tak: Option<tak::Config>,
 }
+
+/// The console's TAK feed, and when each vehicle's state last changed (its event's time:
+/// a vehicle standing still is not sent again until the keep-alive).
+struct TakSide {
+    live: tak::Live,
+    vehicles: BTreeMap<String, (String, f64)>,
+}
+
+/// How long a zone stays drawn: the policy's zones hold for the console's life.
+const ZONE_STALE_S: f64 = 365.0 * 86_400.0;
+/// A vehicle not heard of for this long is drawn stale.
+const VEHICLE_STALE_S: f64 = 2.0 * tak::KEEP_ALIVE_S;
 
 /// Bounds on what one answer holds: a browser, or a script, never gets more than this.
 pub const PAGE_MAX: usize = 200;
@@ -320,6 +334,7 @@ struct Live {
     /// then; after it, nothing moves and nothing is done.
     moving_until: f64,
     published_at: f64,
+    tak: Option<TakSide>,
 }
 
 /// Starts the node thread. Errors (a store that cannot be opened, a key that cannot be read)
@@ -425,6 +440,14 @@ impl Live {
             .and_then(|v| v.get("a").cloned())
             .and_then(|a| a.try_into().ok())
             .ok_or("the console's area does not parse")?;
+        let tak = match &cfg.tak {
+            Some(c) => Some(TakSide {
+                live: tak::Live::start(c, &spec, node.deployment().epoch.0)
+                    .map_err(|e| format!("the TAK feed: {e}"))?,
+                vehicles: BTreeMap::new(),
+            }),
+            None => None,
+        };
         let fleet: toml::Value = toml::from_str(FLEET).map_err(|e| format!("fleet: {e}"))?;
         let fleet = fleet
             .get("vehicle")
@@ -459,6 +482,7 @@ impl Live {
             telemetry: BTreeMap::new(),
             moving_until: f64::NEG_INFINITY,
             published_at: f64::NEG_INFINITY,
+            tak,
         })
     }
 
@@ -1001,12 +1025,40 @@ impl Live {
         let flushed = self.node.flush();
         self.say(flushed, "commit to the store");
         self.next_expiry = self.earliest_expiry();
+        self.feed_tak();
         self.version += 1;
         let snap = self.snapshot();
         if let Ok(mut s) = shared.snapshot.write() {
             *s = snap;
         }
         let _ = shared.changed.send(self.version);
+    }
+
+    /// The picture to the TAK server: tracks and missions from the record, the vehicles as
+    /// the console shows them, the policy's zones.
+    fn feed_tak(&mut self) {
+        if self.tak.is_none() {
+            return;
+        }
+        let now = self.now();
+        let vehicles = self.vehicles();
+        let Some(t) = self.tak.as_mut() else { return };
+        let mut more: Vec<bridges::cot::Entity> = vehicles
+            .iter()
+            .filter_map(|v| vehicle_entity(v, now, &mut t.vehicles))
+            .collect();
+        more.extend(
+            self.zones
+                .iter()
+                .map(|(name, kind, poly)| bridges::cot::Entity::Zone {
+                    name: name.clone(),
+                    kind: kind.clone(),
+                    polygon: poly.0.clone(),
+                    t_s: 0.0,
+                    stale_s: ZONE_STALE_S,
+                }),
+        );
+        t.live.publish(self.node.record(), more, now);
     }
 
     fn zone_check(&self, p: Option<tbcspn::Position>) -> Value {
@@ -1226,6 +1278,61 @@ impl Live {
             })
             .collect()
     }
+}
+
+/// A vehicle as the console shows it, as a picture entity: its time is when its state
+/// (position, mode, board) last changed, moved on by the keep-alive.
+fn vehicle_entity(
+    v: &Value,
+    now: f64,
+    since: &mut BTreeMap<String, (String, f64)>,
+) -> Option<bridges::cot::Entity> {
+    let id = v["id"].as_str()?.to_string();
+    let p = |i: usize| v["pos"][i].as_f64().unwrap_or(0.0);
+    let pos = tbcspn::Position {
+        e_m: p(0),
+        n_m: p(1),
+        u_m: p(2),
+    };
+    let board = v["alert"]["action"]
+        .as_str()
+        .unwrap_or("nominal")
+        .to_string();
+    let mode = v["mode"].as_str().unwrap_or("").to_string();
+    let state = format!(
+        "{:?} {mode} {board} {}",
+        [pos.e_m, pos.n_m, pos.u_m],
+        v["state"]
+    );
+    let t_s = match since.get(&id) {
+        Some((s, t)) if *s == state && now - t < tak::KEEP_ALIVE_S => *t,
+        _ => now,
+    };
+    since.insert(id.clone(), (state, t_s));
+    let speed = v["speed_mps"].as_f64().unwrap_or(0.0);
+    let base = [
+        v["base"][0].as_f64().unwrap_or(0.0),
+        v["base"][1].as_f64().unwrap_or(0.0),
+    ];
+    let course = (pos.e_m - base[0])
+        .atan2(pos.n_m - base[1])
+        .to_degrees()
+        .rem_euclid(360.0);
+    Some(bridges::cot::Entity::Vehicle {
+        ground: v["kind"] == "ugv",
+        pos,
+        motion: (speed > 0.0).then_some((course, speed)),
+        t_s,
+        stale_s: t_s + VEHICLE_STALE_S,
+        account: bridges::cot::Account {
+            label: v["state"].as_str().unwrap_or("").to_string(),
+            mode: Some(mode),
+            battery: v["battery"].as_str().map(str::to_string),
+            board: Some(board),
+            ..bridges::cot::Account::default()
+        },
+        id,
+    })
 }
 
 /// The newest `limit` missions of the record, each with who authorised it and its evidence.

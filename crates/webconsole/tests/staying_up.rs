@@ -378,6 +378,7 @@ fn users_and_keys_are_written_for_their_owner_only_and_a_bad_name_writes_nothing
                 limits: webconsole::http::Limits::default(),
                 logins: webconsole::throttle::Policy::default(),
                 replay: false,
+                tak: None,
             },
             |_| panic!("served with a planted key"),
         )

@@ -40,11 +40,7 @@ pub mod vehicles;
 use ingress::Ingress;
 
 /// The case study's frame: the coordination site (radar, RF receiver) at the origin.
-pub const FRAME: LocalFrame = LocalFrame {
-    lat0_deg: 43.70,
-    lon0_deg: 10.30,
-    alt0_m: 0.0,
-};
+pub const FRAME: LocalFrame = bridges::geo::COASTAL;
 /// ToD of the run's time zero (ASTERIX carries time of day).
 const EPOCH_TOD_S: f64 = 36000.0;
 /// Unix time of the run's time zero (ONVIF carries UTC).

@@ -51,6 +51,7 @@ pub fn start_custom(
         limits: webconsole::http::Limits::default(),
         logins: webconsole::throttle::Policy::default(),
         replay: false,
+        tak: None,
     };
     edit(&mut cfg);
     let (tx, rx) = std::sync::mpsc::channel();

@@ -1,0 +1,380 @@
+//! The feed: a node offers its picture's events whenever it likes; one thread keeps each
+//! object's latest event and sends it to the TAK server.
+//!
+//! - Nothing is sent while nothing changes: an event identical to the one last offered for
+//!   its uid is counted and dropped.
+//! - Rate-limited per object: at most one event per uid per `interval`; a change inside the
+//!   interval waits, and only the latest version of it goes.
+//! - A server that goes away (restarted, unreachable) is reconnected to every
+//!   [`RECONNECT`]; on every connection every live object (stale after the node's now) is
+//!   sent again at once, so a client sees the whole picture within a reconnect of the
+//!   server's return. The latest state of every object is kept meanwhile (bounded by
+//!   [`OBJECTS_MAX`]), never a queue of old ones.
+//! - The node never waits for the network: `offer` takes a lock for a map update only.
+
+use crate::target::Target;
+use bridges::cot::{self, CotEvent};
+use std::collections::BTreeMap;
+use std::io::{Read, Write};
+use std::net::{TcpStream, ToSocketAddrs};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+/// How long between connection attempts while the server is away.
+pub const RECONNECT: Duration = Duration::from_millis(200);
+/// How long a connection attempt, or one write, may take.
+pub const IO_TIMEOUT: Duration = Duration::from_secs(2);
+/// How often an idle connection is looked at (a server that closed it is noticed by then).
+pub const LOOK: Duration = Duration::from_millis(100);
+/// Objects kept at most; beyond it the stale ones go first, then new objects are refused
+/// (counted in [`FeedStats::refused`]).
+pub const OBJECTS_MAX: usize = 20_000;
+/// Bytes read and dropped from the server per round at most (its pings, other clients'
+/// events: nothing from it is used).
+const DRAIN_MAX: usize = 1 << 20;
+
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct FeedStats {
+    pub connected: bool,
+    /// Connections made.
+    pub connects: u64,
+    /// Attempts that failed, and connections that broke.
+    pub failures: u64,
+    /// Events written to the connection. Under TLS 1.3 a server that refuses our
+    /// certificate says so only after the handshake, so a refused node counts its first
+    /// writes here too, then a failure (`last_error` names the server's alert).
+    pub sent: u64,
+    /// Offers identical to the object's last one: nothing to send.
+    pub unchanged: u64,
+    /// Objects refused because [`OBJECTS_MAX`] were live.
+    pub refused: u64,
+    /// Bytes the server sent us, dropped unread.
+    pub ignored_bytes: u64,
+    pub last_error: Option<String>,
+}
+
+struct Object {
+    xml: Arc<str>,
+    stale_us: i64,
+    /// Bumped on every change; `sent` is the version last written on this connection.
+    version: u64,
+    sent: u64,
+    last_sent: Option<Instant>,
+}
+
+#[derive(Default)]
+struct State {
+    objects: BTreeMap<String, Object>,
+    /// The node's now (UTC, µs): an object stale before it is not sent.
+    now_us: i64,
+    stop: bool,
+    stats: FeedStats,
+}
+
+struct Inner {
+    state: Mutex<State>,
+    wake: Condvar,
+}
+
+impl Inner {
+    fn lock(&self) -> MutexGuard<'_, State> {
+        // A panic on the feed's thread poisons nothing the node relies on: go on with it.
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// A running feed; dropping it stops its thread.
+pub struct Feed {
+    inner: Arc<Inner>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    target: String,
+}
+
+impl std::fmt::Debug for Feed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Feed")
+            .field("target", &self.target)
+            .field("stats", &self.stats())
+            .finish()
+    }
+}
+
+impl Feed {
+    /// Starts the feed's thread; it connects in the background (an absent server is not an
+    /// error: it is tried again until it answers).
+    pub fn start(target: Target, interval: Duration) -> Result<Feed, std::io::Error> {
+        let inner = Arc::new(Inner {
+            state: Mutex::new(State::default()),
+            wake: Condvar::new(),
+        });
+        let name = format!("{target:?}");
+        let i = inner.clone();
+        let thread = std::thread::Builder::new()
+            .name("tak-feed".into())
+            .spawn(move || run(&i, &target, interval))?;
+        Ok(Feed {
+            inner,
+            thread: Some(thread),
+            target: name,
+        })
+    }
+
+    /// The picture's events at the node's `now_us`: the changed ones become the objects'
+    /// latest state.
+    pub fn offer(&self, events: &[CotEvent], now_us: i64) {
+        let mut st = self.inner.lock();
+        st.now_us = st.now_us.max(now_us);
+        for e in events {
+            let xml = cot::encode(e);
+            let now = st.now_us;
+            if !st.objects.contains_key(&e.uid) && st.objects.len() >= OBJECTS_MAX {
+                st.objects.retain(|_, o| o.stale_us > now);
+                if st.objects.len() >= OBJECTS_MAX {
+                    st.stats.refused += 1;
+                    continue;
+                }
+            }
+            match st.objects.get_mut(&e.uid) {
+                Some(o) if *o.xml == *xml => st.stats.unchanged += 1,
+                Some(o) => {
+                    o.xml = xml.into();
+                    o.stale_us = e.stale_us;
+                    o.version += 1;
+                }
+                None => {
+                    st.objects.insert(
+                        e.uid.clone(),
+                        Object {
+                            xml: xml.into(),
+                            stale_us: e.stale_us,
+                            version: 1,
+                            sent: 0,
+                            last_sent: None,
+                        },
+                    );
+                }
+            }
+        }
+        drop(st);
+        self.inner.wake.notify_all();
+    }
+
+    /// Waits until every live object's latest state is on the server (or `timeout`): a node
+    /// that ends with its input calls this before it exits. Says whether it got there.
+    pub fn wait_sent(&self, timeout: Duration) -> bool {
+        let until = Instant::now() + timeout;
+        loop {
+            {
+                let st = self.inner.lock();
+                let now = st.now_us;
+                let done = st.stats.connected
+                    && st
+                        .objects
+                        .values()
+                        .all(|o| o.version == o.sent || o.stale_us <= now);
+                if done {
+                    return true;
+                }
+            }
+            if Instant::now() >= until {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    pub fn stats(&self) -> FeedStats {
+        self.inner.lock().stats.clone()
+    }
+}
+
+impl Drop for Feed {
+    fn drop(&mut self) {
+        self.inner.lock().stop = true;
+        self.inner.wake.notify_all();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+enum Conn {
+    Plain(TcpStream),
+    Tls(Box<rustls::StreamOwned<rustls::ClientConnection, TcpStream>>),
+}
+
+impl Conn {
+    fn stream(&self) -> &TcpStream {
+        match self {
+            Conn::Plain(s) => s,
+            Conn::Tls(s) => s.get_ref(),
+        }
+    }
+
+    fn write_all(&mut self, b: &[u8]) -> std::io::Result<()> {
+        match self {
+            Conn::Plain(s) => s.write_all(b),
+            Conn::Tls(s) => s.write_all(b).and_then(|()| s.flush()),
+        }
+    }
+
+    /// Reads and drops what the server sent; an error (or the server's close) ends the
+    /// connection.
+    fn drain(&mut self) -> std::io::Result<u64> {
+        self.stream().set_nonblocking(true)?;
+        let mut buf = [0u8; 8192];
+        let mut total = 0u64;
+        let r = loop {
+            let n = match self {
+                Conn::Plain(s) => s.read(&mut buf),
+                Conn::Tls(s) => s.read(&mut buf),
+            };
+            match n {
+                Ok(0) => {
+                    break Err(std::io::Error::new(
+                        std::io::ErrorKind::ConnectionAborted,
+                        "the server closed the connection",
+                    ))
+                }
+                Ok(n) => {
+                    total += n as u64;
+                    if total as usize >= DRAIN_MAX {
+                        break Ok(total);
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break Ok(total),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => break Err(e),
+            }
+        };
+        self.stream().set_nonblocking(false)?;
+        r
+    }
+}
+
+fn connect(target: &Target) -> std::io::Result<Conn> {
+    let addr = (target.host.as_str(), target.port)
+        .to_socket_addrs()?
+        .next()
+        .ok_or_else(|| std::io::Error::other(format!("{} resolves to nothing", target.host)))?;
+    let s = TcpStream::connect_timeout(&addr, IO_TIMEOUT)?;
+    s.set_write_timeout(Some(IO_TIMEOUT))?;
+    s.set_read_timeout(Some(IO_TIMEOUT))?;
+    s.set_nodelay(true)?;
+    match &target.tls {
+        None => Ok(Conn::Plain(s)),
+        Some(cfg) => {
+            let name = rustls::pki_types::ServerName::try_from(target.host.clone())
+                .map_err(std::io::Error::other)?;
+            let c =
+                rustls::ClientConnection::new(cfg.clone(), name).map_err(std::io::Error::other)?;
+            let mut t = rustls::StreamOwned::new(c, s);
+            // The handshake now, so a refused certificate is this attempt's error.
+            while t.conn.is_handshaking() {
+                t.conn.complete_io(&mut t.sock)?;
+            }
+            Ok(Conn::Tls(Box::new(t)))
+        }
+    }
+}
+
+/// What is due on this connection now, and when the next deferred object comes due.
+fn due(st: &mut State, interval: Duration) -> (Vec<(String, Arc<str>, u64)>, Option<Instant>) {
+    let now = Instant::now();
+    let node_now = st.now_us;
+    let mut out = Vec::new();
+    let mut next: Option<Instant> = None;
+    for (uid, o) in st.objects.iter_mut() {
+        if o.version == o.sent {
+            continue;
+        }
+        if o.stale_us <= node_now {
+            // Gone stale before it could be sent: clients would draw it stale anyway.
+            o.sent = o.version;
+            continue;
+        }
+        match o.last_sent.map(|t| t + interval) {
+            Some(at) if at > now => next = Some(next.map_or(at, |n| n.min(at))),
+            _ => out.push((uid.clone(), o.xml.clone(), o.version)),
+        }
+    }
+    (out, next)
+}
+
+fn fail(inner: &Inner, why: String) {
+    let mut st = inner.lock();
+    st.stats.connected = false;
+    st.stats.failures += 1;
+    st.stats.last_error = Some(why);
+}
+
+fn run(inner: &Inner, target: &Target, interval: Duration) {
+    loop {
+        if inner.lock().stop {
+            return;
+        }
+        match connect(target) {
+            Ok(conn) => {
+                {
+                    let mut st = inner.lock();
+                    st.stats.connected = true;
+                    st.stats.connects += 1;
+                    // A new connection knows nothing: every live object goes again, now.
+                    for o in st.objects.values_mut() {
+                        o.sent = 0;
+                        o.last_sent = None;
+                    }
+                }
+                if let Err(e) = serve(inner, conn, interval) {
+                    fail(inner, e.to_string());
+                }
+            }
+            Err(e) => fail(inner, e.to_string()),
+        }
+        let st = inner.lock();
+        if st.stop {
+            return;
+        }
+        // Woken early only to stop.
+        let _ = inner.wake.wait_timeout(st, RECONNECT);
+    }
+}
+
+/// Sends on one connection until it breaks (an error) or the feed stops (`Ok`).
+fn serve(inner: &Inner, mut conn: Conn, interval: Duration) -> std::io::Result<()> {
+    loop {
+        let (batch, next) = {
+            let mut st = inner.lock();
+            if st.stop {
+                return Ok(());
+            }
+            due(&mut st, interval)
+        };
+        for (uid, xml, version) in &batch {
+            conn.write_all(xml.as_bytes())?;
+            let mut st = inner.lock();
+            st.stats.sent += 1;
+            if let Some(o) = st.objects.get_mut(uid) {
+                o.sent = o.sent.max(*version);
+                o.last_sent = Some(Instant::now());
+            }
+        }
+        let ignored = conn.drain()?;
+        let mut st = inner.lock();
+        st.stats.ignored_bytes += ignored;
+        if st.stop {
+            return Ok(());
+        }
+        // Until something is offered, a deferred object comes due, or a look passes (to
+        // notice soon a server that went away while nothing changed).
+        let wait = next
+            .map_or(LOOK, |n| n.saturating_duration_since(Instant::now()))
+            .min(LOOK);
+        let pending = st.objects.values().any(|o| o.version != o.sent);
+        if !pending || next.is_some() {
+            let _ = inner
+                .wake
+                .wait_timeout(st, wait.max(Duration::from_millis(1)));
+        }
+    }
+}

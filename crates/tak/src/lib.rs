@@ -1,0 +1,88 @@
+//! The picture where operators already look: what a live node knows, streamed to a TAK
+//! server as Cursor on Target.
+//!
+//! This crate owns the reading of a node's record as the objects of a common operational
+//! picture ([`picture`]: sensor tracks with the affiliation the net has decided, missions
+//! linked to their vehicles and target, each with the tokens and evidence it rests on and who
+//! authorised it), the TAK server address and its TLS client identity ([`target`]), and the
+//! feed ([`feed`]): one thread that keeps each object's latest event, sends only what changed,
+//! at most one event per object per interval, and, after a server restart, reconnects and
+//! sends every live object again. The events themselves are `bridges::cot`'s.
+//!
+//! It must not decide or authorise anything, and nothing it reads from a TAK server reaches
+//! a node: the feed drains what the server sends it (other clients' markers, chat, pings)
+//! and drops it unread. A CoT event carries no signature a node's gate could check, so a
+//! marker is never an authorisation; a node that wanted operators' markers would have to take
+//! them as ordinary, unsigned observation tokens, and none does.
+
+// A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
+#![warn(clippy::too_many_lines)]
+
+pub mod feed;
+pub mod picture;
+pub mod target;
+
+pub use bridges::cot::Site;
+pub use bridges::geo::{LocalFrame, COASTAL};
+pub use feed::{Feed, FeedStats};
+
+/// What a live node needs to feed a TAK server: where, how often per object at most, and
+/// where its site is on the Earth.
+#[derive(Clone, Debug)]
+pub struct Config {
+    pub target: Target,
+    /// At most one event per object per this interval.
+    pub interval: std::time::Duration,
+    /// The site's local frame (its origin in WGS84): the net's positions are metres from it.
+    pub frame: LocalFrame,
+}
+
+/// The default interval between two events of one object.
+pub const INTERVAL: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// A keep-alive: an object that has not changed for this long is sent again (with its time
+/// moved on), so that a client does not draw it stale while it is not.
+pub const KEEP_ALIVE_S: f64 = 300.0;
+
+/// A live node's feed: the picture read from its record, the site, and the feed's thread.
+#[derive(Debug)]
+pub struct Live {
+    pub picture: Picture,
+    pub site: Site,
+    pub feed: Feed,
+}
+
+impl Live {
+    /// Starts the feed for a node running `spec` whose engine time 0 is `epoch_us` (UTC).
+    pub fn start(c: &Config, spec: &netspec::NetSpec, epoch_us: i64) -> std::io::Result<Live> {
+        Ok(Live {
+            picture: Picture::new(spec),
+            site: Site {
+                frame: c.frame,
+                epoch_us,
+            },
+            feed: Feed::start(c.target.clone(), c.interval)?,
+        })
+    }
+
+    /// Reads the record's new events and offers the picture, with `more` (the node's
+    /// vehicles and zones, if it has any), at engine time `now_s`.
+    pub fn publish(
+        &mut self,
+        record: &tbcspn::Record,
+        more: Vec<bridges::cot::Entity>,
+        now_s: f64,
+    ) {
+        self.picture.update(record.events());
+        let events: Vec<_> = self
+            .picture
+            .entities()
+            .into_iter()
+            .chain(more)
+            .map(|e| bridges::cot::event_of(&e, &self.site))
+            .collect();
+        self.feed.offer(&events, self.site.utc_us(now_s));
+    }
+}
+pub use picture::Picture;
+pub use target::{Target, TargetError};

@@ -1,0 +1,264 @@
+//! A node's record read as the objects of a common operational picture, from its new events
+//! only.
+//!
+//! A token names a track by its `track_id` or `target` field; a track's affiliation is the
+//! one the net declares for the place of its furthest token (`affiliation = "..."` on the
+//! place; undeclared, a subject of decision is hostile, a sensor place's report pending, any
+//! other interpretation unknown), its position and motion its latest fixes, its stale time the
+//! latest expiry of its tokens. A mission is its token (id, target, who authorised it) with
+//! the vehicles its tasks name. Tokens without a position are not drawn (an RF bearing alone
+//! places nothing on a map).
+
+use bridges::cot::{Account, Affiliation, Entity};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::sync::Arc;
+use tbcspn::{EventBody, Position, Token, Value};
+
+/// Token ids and evidence sources kept per object at most (the newest).
+pub const CITED_MAX: usize = 32;
+
+#[derive(Debug, Clone)]
+struct TrackState {
+    pos: Option<Position>,
+    fix_t: f64,
+    motion: Option<(f64, f64)>,
+    t_s: f64,
+    expiry_s: f64,
+    rank: usize,
+    affiliation: Affiliation,
+    label: String,
+    tokens: VecDeque<u64>,
+    evidence: BTreeSet<String>,
+    remote_id: Option<String>,
+}
+
+#[derive(Debug, Clone)]
+struct MissionState {
+    target: String,
+    pos: Option<Position>,
+    vehicles: BTreeSet<String>,
+    t_s: f64,
+    expiry_s: f64,
+    account: Account,
+}
+
+#[derive(Debug)]
+pub struct Picture {
+    roles: netspec::Roles,
+    /// Each place's rank (its order in the net) and affiliation.
+    places: BTreeMap<String, (usize, Affiliation)>,
+    tracks: BTreeMap<String, TrackState>,
+    missions: BTreeMap<String, MissionState>,
+    read: usize,
+}
+
+fn text(v: Option<&Value>) -> Option<String> {
+    match v {
+        Some(Value::Str(s)) if !s.is_empty() => Some(s.to_string()),
+        _ => None,
+    }
+}
+
+fn position(t: &Token) -> Option<Position> {
+    t.payload().iter().find_map(|(_, v)| match v {
+        Value::Pos(p) => Some(*p),
+        _ => None,
+    })
+}
+
+fn cite<T: Ord>(q: &mut VecDeque<T>, x: T) {
+    if q.len() >= CITED_MAX {
+        q.pop_front();
+    }
+    q.push_back(x);
+}
+
+impl Picture {
+    pub fn new(spec: &netspec::NetSpec) -> Picture {
+        let subjects: BTreeSet<&str> = spec
+            .roles
+            .authority
+            .iter()
+            .flat_map(|a| a.subjects.iter().map(String::as_str))
+            .collect();
+        let places = spec
+            .places
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let a = p
+                    .affiliation
+                    .unwrap_or(if subjects.contains(p.name.as_str()) {
+                        Affiliation::Hostile
+                    } else if !p.topics.is_empty() {
+                        Affiliation::Pending
+                    } else {
+                        Affiliation::Unknown
+                    });
+                (p.name.clone(), (i, a))
+            })
+            .collect();
+        Picture {
+            roles: spec.roles.clone(),
+            places,
+            tracks: BTreeMap::new(),
+            missions: BTreeMap::new(),
+            read: 0,
+        }
+    }
+
+    /// Reads the events the record gained since the last call.
+    pub fn update(&mut self, events: &[tbcspn::Event]) {
+        let new = events.get(self.read..).unwrap_or(&[]);
+        self.read = events.len();
+        for e in new {
+            match &e.body {
+                EventBody::TokenEntered { token, places } => {
+                    for p in places {
+                        self.token(p, token, true);
+                    }
+                }
+                EventBody::Fired(f) => {
+                    for (p, t) in f.produced() {
+                        self.token(p, t, false);
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn token(&mut self, place: &str, t: &Arc<Token>, input: bool) {
+        let label = t.label();
+        if self.roles.is_mission(label) {
+            return self.mission(t);
+        }
+        if let Some(task) = self.roles.task(label) {
+            if let (Some(m), Some(v)) = (
+                text(t.payload().get(task.mission.as_str())),
+                text(t.payload().get(task.vehicle.as_str())),
+            ) {
+                if let Some(ms) = self.missions.get_mut(&m) {
+                    ms.vehicles.insert(v);
+                }
+            }
+            return;
+        }
+        let Some(&(rank, affiliation)) = self.places.get(place) else {
+            return;
+        };
+        let mut names: Vec<String> = ["track_id", "target"]
+            .iter()
+            .filter_map(|f| text(t.payload().get(*f)))
+            .collect();
+        names.dedup();
+        let (at, fix) = (t.t().as_secs_f64(), position(t));
+        for name in names {
+            let k = self.tracks.entry(name).or_insert_with(|| TrackState {
+                pos: None,
+                fix_t: f64::NEG_INFINITY,
+                motion: None,
+                t_s: at,
+                expiry_s: 0.0,
+                rank,
+                affiliation,
+                label: label.to_string(),
+                tokens: VecDeque::new(),
+                evidence: BTreeSet::new(),
+                remote_id: None,
+            });
+            k.t_s = k.t_s.max(at);
+            k.expiry_s = k.expiry_s.max(t.expiry().as_secs_f64());
+            cite(&mut k.tokens, t.id().0);
+            if input && k.evidence.len() < CITED_MAX {
+                k.evidence.insert(t.source().to_string());
+            }
+            if rank >= k.rank {
+                (k.rank, k.affiliation, k.label) = (rank, affiliation, label.to_string());
+            }
+            if let Some(r) = ["remote_id_serial", "serial"]
+                .iter()
+                .find_map(|f| text(t.payload().get(*f)))
+            {
+                k.remote_id = Some(r);
+            }
+            if let Some(p) = fix.filter(|_| at >= k.fix_t) {
+                if let Some(p0) = k.pos.filter(|_| at > k.fix_t) {
+                    let (de, dn) = (p.e_m - p0.e_m, p.n_m - p0.n_m);
+                    let speed = de.hypot(dn) / (at - k.fix_t);
+                    k.motion = Some((de.atan2(dn).to_degrees().rem_euclid(360.0), speed));
+                }
+                (k.pos, k.fix_t) = (Some(p), at);
+            }
+        }
+    }
+
+    fn mission(&mut self, m: &Arc<Token>) {
+        let Some(id) = self
+            .roles
+            .mission_id_field(m.label())
+            .and_then(|f| text(m.payload().get(f)))
+        else {
+            return;
+        };
+        let target = text(m.payload().get("target")).unwrap_or_default();
+        let pos = position(m).or_else(|| self.tracks.get(&target).and_then(|t| t.pos));
+        let evidence = self
+            .tracks
+            .get(&target)
+            .map(|t| t.evidence.iter().cloned().collect())
+            .unwrap_or_default();
+        self.missions.insert(
+            id,
+            MissionState {
+                target,
+                pos,
+                vehicles: BTreeSet::new(),
+                t_s: m.t().as_secs_f64(),
+                expiry_s: m.expiry().as_secs_f64(),
+                account: Account {
+                    label: m.label().to_string(),
+                    tokens: std::iter::once(m.id().0)
+                        .chain(m.provenance().iter().map(|p| p.0))
+                        .collect(),
+                    evidence,
+                    authorised_by: text(m.payload().get("authorised_by")),
+                    ..Account::default()
+                },
+            },
+        );
+    }
+
+    /// Every track with a position and every mission, as entities of the site's frame.
+    pub fn entities(&self) -> Vec<Entity> {
+        let tracks = self.tracks.iter().filter_map(|(name, k)| {
+            Some(Entity::Track {
+                track: name.clone(),
+                affiliation: k.affiliation,
+                pos: k.pos?,
+                motion: k.motion,
+                t_s: k.t_s,
+                expiry_s: k.expiry_s,
+                account: Account {
+                    label: k.label.clone(),
+                    tokens: k.tokens.iter().copied().collect(),
+                    evidence: k.evidence.iter().cloned().collect(),
+                    remote_id: k.remote_id.clone(),
+                    ..Account::default()
+                },
+            })
+        });
+        let missions = self.missions.iter().filter_map(|(id, m)| {
+            Some(Entity::Mission {
+                mission_id: id.clone(),
+                target: m.target.clone(),
+                pos: m.pos?,
+                vehicles: m.vehicles.iter().cloned().collect(),
+                t_s: m.t_s,
+                expiry_s: m.expiry_s,
+                account: m.account.clone(),
+            })
+        });
+        tracks.chain(missions).collect()
+    }
+}

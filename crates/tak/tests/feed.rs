@@ -1,0 +1,169 @@
+//! The feed's promises, against a plain TCP sink on 127.0.0.1 that reads what arrives: nothing
+//! sent while nothing changes; at most one event per object per interval, and the latest; every
+//! live object sent again on a new connection, none that is stale.
+
+use bridges::cot::{self, CotEvent, Frame, Framer, Point};
+use std::io::Read;
+use std::net::{TcpListener, TcpStream};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+use tak::{Feed, Target};
+
+fn event(uid: &str, remark: &str, stale_us: i64) -> CotEvent {
+    CotEvent {
+        uid: uid.into(),
+        kind: "a-h-A".into(),
+        how: "m-f".into(),
+        time_us: 1_000_000,
+        start_us: 1_000_000,
+        stale_us,
+        point: Point {
+            lat: 43.7,
+            lon: 10.3,
+            hae: 120.0,
+            ce: 50.0,
+            le: 50.0,
+        },
+        callsign: None,
+        remarks: Some(remark.into()),
+        track: None,
+        links: Vec::new(),
+        account: None,
+    }
+}
+
+/// What one accepted connection delivers, event by event, until it closes.
+fn reader(mut s: TcpStream) -> mpsc::Receiver<CotEvent> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut framer = Framer::default();
+        let mut buf = [0u8; 4096];
+        while let Ok(n) = s.read(&mut buf) {
+            if n == 0 {
+                return;
+            }
+            for f in framer.push(&buf[..n]) {
+                if let Frame::Event(b) = f {
+                    if tx
+                        .send(cot::decode(&b).expect("the feed's own events decode"))
+                        .is_err()
+                    {
+                        return;
+                    }
+                }
+            }
+        }
+    });
+    rx
+}
+
+fn within(rx: &mpsc::Receiver<CotEvent>, d: Duration) -> Vec<CotEvent> {
+    let until = Instant::now() + d;
+    let mut out = Vec::new();
+    while let Some(left) = until.checked_duration_since(Instant::now()) {
+        match rx.recv_timeout(left) {
+            Ok(e) => out.push(e),
+            Err(_) => break,
+        }
+    }
+    out
+}
+
+fn sink() -> (TcpListener, Target) {
+    let l = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let url = format!("tcp://{}", l.local_addr().expect("addr"));
+    (l, Target::parse(&url, None).expect("target"))
+}
+
+const FAR: i64 = 4_000_000_000_000_000;
+
+#[test]
+fn nothing_is_sent_while_nothing_changes_and_an_object_goes_at_most_once_per_interval() {
+    let (l, target) = sink();
+    let feed = Feed::start(target, Duration::from_millis(300)).expect("feed");
+    feed.offer(&[event("a", "v1", FAR), event("b", "v1", FAR)], 0);
+    let rx = reader(l.accept().expect("the feed connects").0);
+    let first = within(&rx, Duration::from_millis(400));
+    assert_eq!(first.len(), 2, "{first:?}");
+    for _ in 0..5 {
+        feed.offer(&[event("a", "v1", FAR), event("b", "v1", FAR)], 0);
+    }
+    assert!(within(&rx, Duration::from_millis(400)).is_empty());
+    assert_eq!(feed.stats().unchanged, 10);
+    // Nine changes of one object at once: at most the first and then, an interval later,
+    // the last; never the ones between.
+    for v in 2..=10 {
+        feed.offer(&[event("a", &format!("v{v}"), FAR)], 0);
+    }
+    let burst = within(&rx, Duration::from_millis(800));
+    let remarks: Vec<_> = burst
+        .iter()
+        .map(|e| e.remarks.clone().unwrap_or_default())
+        .collect();
+    assert!(!remarks.is_empty() && remarks.len() <= 2, "{remarks:?}");
+    assert_eq!(
+        remarks.last().map(String::as_str),
+        Some("v10"),
+        "{remarks:?}"
+    );
+    assert_eq!(feed.stats().sent, 2 + remarks.len() as u64);
+}
+
+#[test]
+fn a_new_connection_gets_every_live_object_again_and_no_stale_one() {
+    let (l, target) = sink();
+    let feed = Feed::start(target, Duration::from_millis(200)).expect("feed");
+    // At the node's now of 5 s, `b` went stale at 2 s.
+    feed.offer(
+        &[event("a", "live", FAR), event("b", "stale", 2_000_000)],
+        5_000_000,
+    );
+    let (first, _) = l.accept().expect("connects");
+    let rx = reader(first.try_clone().expect("clone"));
+    let got = within(&rx, Duration::from_millis(400));
+    assert_eq!(
+        got.iter().map(|e| e.uid.as_str()).collect::<Vec<_>>(),
+        ["a"]
+    );
+    // The server goes away; the feed connects again and sends the live object at once.
+    first.shutdown(std::net::Shutdown::Both).expect("shutdown");
+    drop(first);
+    let t = Instant::now();
+    let (second, _) = l.accept().expect("connects again");
+    let again = within(&reader(second), Duration::from_millis(400));
+    assert_eq!(
+        again.iter().map(|e| e.uid.as_str()).collect::<Vec<_>>(),
+        ["a"]
+    );
+    assert!(t.elapsed() < Duration::from_secs(1), "{:?}", t.elapsed());
+    assert_eq!(feed.stats().connects, 2);
+}
+
+#[test]
+fn an_address_that_is_not_a_tak_server_is_refused_before_anything_runs() {
+    for bad in [
+        "127.0.0.1:8087",
+        "udp://127.0.0.1:8087",
+        "tcp://:8087",
+        "tcp://127.0.0.1:99999",
+        "tcp://127.0.0.1",
+    ] {
+        assert!(
+            matches!(Target::parse(bad, None), Err(tak::TargetError::Url(_))),
+            "{bad}"
+        );
+    }
+    assert!(matches!(
+        Target::parse("ssl://127.0.0.1:8089", None),
+        Err(tak::TargetError::Tls(_))
+    ));
+    let missing = tak::target::TlsFiles {
+        ca: "/nonexistent/ca.crt".into(),
+        cert: "/nonexistent/node.crt".into(),
+        key: "/nonexistent/node.key".into(),
+    };
+    assert!(matches!(
+        Target::parse("ssl://127.0.0.1:8089", Some(&missing)),
+        Err(tak::TargetError::File { .. })
+    ));
+}
