@@ -765,10 +765,11 @@ pub fn event_of(e: &Entity, site: &Site) -> CotEvent {
                 )),
                 links,
                 account: Some(account.clone()),
-                // A tasking, at its target.
+                // A "go to" waypoint at its target: a point TAK servers keep for clients that
+                // connect later (a tasking, `t-s`, they forward once and forget).
                 ..head(
                     uid,
-                    "t-s".into(),
+                    "b-m-p-w-GOTO".into(),
                     "h-e",
                     (*t_s, *expiry_s),
                     site,

@@ -1672,6 +1672,30 @@ fn unrecorded_lines<'f>(
     Ok(fed)
 }
 
+/// A single node's TAK feed, if `--tak` asks for one.
+fn node_tak(
+    a: &TakArgs,
+    n: &node::Node,
+    net_file: &str,
+    net_text: &str,
+) -> Result<Option<tak::Live>> {
+    let Some(c) = a.config()? else {
+        return Ok(None);
+    };
+    let spec = netspec::parse_net(net_file, net_text).map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(Some(tak::Live::start(&c, &spec, n.deployment().epoch.0)?))
+}
+
+/// The input ends here: the picture's last state reaches the server before the node exits.
+fn tak_done(t: &tak::Live) {
+    if !t.feed.wait_sent(std::time::Duration::from_secs(5)) {
+        eprintln!(
+            "node: the TAK server did not take the picture: {:?}",
+            t.feed.stats()
+        );
+    }
+}
+
 fn run_node(a: NodeArgs) -> Result<()> {
     if let Some(c) = &a.config {
         return mesh_cmd::run(c);
@@ -1750,11 +1774,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
         rec.redelivered
     );
     let fed = unrecorded_lines(&n, &events, &feed)?;
-    let spec = netspec::parse_net(&net_file, &net_text).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut tak = match a.tak.config()? {
-        Some(c) => Some(tak::Live::start(&c, &spec, n.deployment().epoch.0)?),
-        None => None,
-    };
+    let mut tak = node_tak(&a.tak, &n, &net_file, &net_text)?;
     for line in fed {
         n.feed(line).map_err(|e| anyhow::anyhow!("{e}"))?;
         if let Some(t) = tak.as_mut() {
@@ -1768,13 +1788,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
     }
     n.flush().map_err(|e| anyhow::anyhow!("{e}"))?;
     if let Some(t) = &tak {
-        // The input ends here: the picture's last state reaches the server before exit.
-        if !t.feed.wait_sent(std::time::Duration::from_secs(5)) {
-            eprintln!(
-                "node: the TAK server did not take the picture: {:?}",
-                t.feed.stats()
-            );
-        }
+        tak_done(t);
     }
     let (seq, head) = n.head();
     eprintln!(

@@ -279,7 +279,10 @@ fn connect(target: &Target) -> std::io::Result<Conn> {
 }
 
 /// What is due on this connection now, and when the next deferred object comes due.
-fn due(st: &mut State, interval: Duration) -> (Vec<(String, Arc<str>, u64)>, Option<Instant>) {
+/// An object to write: its uid, its event and the version it is.
+type Due = (String, Arc<str>, u64);
+
+fn due(st: &mut State, interval: Duration) -> (Vec<Due>, Option<Instant>) {
     let now = Instant::now();
     let node_now = st.now_us;
     let mut out = Vec::new();

@@ -73,7 +73,7 @@ impl Live {
         more: Vec<bridges::cot::Entity>,
         now_s: f64,
     ) {
-        self.picture.update(record.events());
+        self.picture.update(record);
         let events: Vec<_> = self
             .picture
             .entities()

@@ -108,19 +108,27 @@ impl Picture {
     }
 
     /// Reads the events the record gained since the last call.
-    pub fn update(&mut self, events: &[tbcspn::Event]) {
+    pub fn update(&mut self, record: &tbcspn::Record) {
+        let events = record.events();
         let new = events.get(self.read..).unwrap_or(&[]);
         self.read = events.len();
         for e in new {
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
-                        self.token(p, token, true);
+                        self.token(p, token, &[token.source().to_string()]);
                     }
                 }
                 EventBody::Fired(f) => {
                     for (p, t) in f.produced() {
-                        self.token(p, t, false);
+                        // What a fused token rests on: the sources of the sensor reports at
+                        // the leaves of its evidence tree (a few per token, read once).
+                        let sources: BTreeSet<String> = record
+                            .explain(t.id())
+                            .map(|ev| ev.inputs().iter().map(|i| i.source().to_string()).collect())
+                            .unwrap_or_default();
+                        let sources: Vec<String> = sources.into_iter().collect();
+                        self.token(p, t, &sources);
                     }
                 }
                 _ => {}
@@ -128,7 +136,7 @@ impl Picture {
         }
     }
 
-    fn token(&mut self, place: &str, t: &Arc<Token>, input: bool) {
+    fn token(&mut self, place: &str, t: &Arc<Token>, sources: &[String]) {
         let label = t.label();
         if self.roles.is_mission(label) {
             return self.mission(t);
@@ -144,12 +152,17 @@ impl Picture {
             }
             return;
         }
+        // A decision and a vehicle's command name a target too, but say nothing of what it is.
+        let decision = self.roles.authority.iter().any(|a| a.label == label);
+        if decision || self.roles.command(label).is_some() {
+            return;
+        }
         let Some(&(rank, affiliation)) = self.places.get(place) else {
             return;
         };
         let mut names: Vec<String> = ["track_id", "target"]
             .iter()
-            .filter_map(|f| text(t.payload().get(*f)))
+            .filter_map(|f| text(t.payload().get(f)))
             .collect();
         names.dedup();
         let (at, fix) = (t.t().as_secs_f64(), position(t));
@@ -170,15 +183,17 @@ impl Picture {
             k.t_s = k.t_s.max(at);
             k.expiry_s = k.expiry_s.max(t.expiry().as_secs_f64());
             cite(&mut k.tokens, t.id().0);
-            if input && k.evidence.len() < CITED_MAX {
-                k.evidence.insert(t.source().to_string());
+            for s in sources {
+                if k.evidence.len() < CITED_MAX {
+                    k.evidence.insert(s.clone());
+                }
             }
             if rank >= k.rank {
                 (k.rank, k.affiliation, k.label) = (rank, affiliation, label.to_string());
             }
             if let Some(r) = ["remote_id_serial", "serial"]
                 .iter()
-                .find_map(|f| text(t.payload().get(*f)))
+                .find_map(|f| text(t.payload().get(f)))
             {
                 k.remote_id = Some(r);
             }

@@ -167,3 +167,27 @@ fn an_address_that_is_not_a_tak_server_is_refused_before_anything_runs() {
         Err(tak::TargetError::File { .. })
     ));
 }
+
+#[test]
+fn what_the_server_sends_is_drained_and_never_read_as_anything() {
+    let (l, target) = sink();
+    let feed = Feed::start(target, Duration::from_millis(100)).expect("feed");
+    feed.offer(&[event("a", "v1", FAR)], 0);
+    let (mut s, _) = l.accept().expect("connects");
+    // A marker and a chat line that claims to authorise: bytes to the feed, nothing more
+    // (the feed has no way to hand anything it receives to a node).
+    let marker = cot::encode(&CotEvent {
+        uid: "marker-1".into(),
+        kind: "a-h-G".into(),
+        remarks: Some("AUTHORISE INTERCEPT trk-17".into()),
+        ..event("marker-1", "", FAR)
+    });
+    std::io::Write::write_all(&mut s, marker.as_bytes()).expect("write");
+    let until = Instant::now() + Duration::from_secs(2);
+    while feed.stats().ignored_bytes < marker.len() as u64 {
+        assert!(Instant::now() < until, "{:?}", feed.stats());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(feed.stats().ignored_bytes, marker.len() as u64);
+    assert!(feed.stats().connected);
+}

@@ -1174,6 +1174,7 @@ impl Live {
         let state = json!({
             "now": engine.now().as_secs_f64(), "clock": now, "speed": self.speed,
             "paused": self.paused.is_some(), "utc": utc,
+            "epoch_us": self.node.deployment().epoch.0,
             "version": self.version, "head": self.node.head().0,
             "counts": counts, "enabled": enabled, "last_firing": last_firing,
             "events": record.events().len(),
