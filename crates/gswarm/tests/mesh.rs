@@ -390,6 +390,16 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
         "{}",
         String::from_utf8_lossy(&delegated.stderr)
     );
+    // The command node streams its picture to a TAK server too: a client there sees each
+    // mission once, under one uid across the restart.
+    let tak_server = testkit::taky::Server::start(&dir.join("taky"), None);
+    let tak_url = format!("tcp://127.0.0.1:{}", tak_server.port);
+    let tak_client = testkit::taky::Client::start(&tak_url, None);
+    let first = tak_client
+        .lines
+        .recv_timeout(Duration::from_secs(30))
+        .expect("a line");
+    assert!(first.contains("connected"), "{first}");
     let ep = endpoint();
     let base = |role: &str, extra: &str| {
         format!("role = \"{role}\"\nendpoint = \"{ep}\"\nrun_s = 45\n{extra}")
@@ -397,7 +407,7 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     let command = base(
         "command",
         &format!(
-            "sectors = [\"s0\", \"s1\"]\nclock_s = 7\ndb = \"{}\"\nkey = \"{}\"\nrelay_key = \"{}\"\nregistry = \"{}\"\ndelegation = \"{}\"\ndeployment = \"mesh-test/command\"\nepoch = \"2026-01-01T00:00:00Z\"",
+            "sectors = [\"s0\", \"s1\"]\nclock_s = 7\ndb = \"{}\"\nkey = \"{}\"\nrelay_key = \"{}\"\nregistry = \"{}\"\ndelegation = \"{}\"\ndeployment = \"mesh-test/command\"\nepoch = \"2026-01-01T00:00:00Z\"\ntak = \"{tak_url}\"",
             dir.join("command.db").display(),
             dir.join("command.key").display(),
             dir.join("cmd-relay.key").display(),
@@ -550,6 +560,29 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     assert!(delivered >= 2, "{delivered}");
     let _ = ignored;
     m.procs.clear();
+    // On the TAK client: both missions, each under one uid whatever process sent it, and
+    // both threats as hostile tracks.
+    let mut cot: Vec<serde_json::Value> = Vec::new();
+    while let Ok(l) = tak_client.lines.recv_timeout(Duration::from_millis(300)) {
+        cot.extend(serde_json::from_str::<serde_json::Value>(&l));
+    }
+    let uids = |prefix: &str, kind: &str| -> BTreeSet<String> {
+        cot.iter()
+            .filter(|e| e["type"] == kind)
+            .filter_map(|e| e["uid"].as_str())
+            .filter(|u| u.starts_with(prefix))
+            .map(str::to_string)
+            .collect()
+    };
+    assert_eq!(uids("gswarm.mission.", "b-m-p-w-GOTO").len(), 2, "{cot:#?}");
+    assert_eq!(
+        uids("gswarm.track.", "a-h-A"),
+        BTreeSet::from([
+            "gswarm.track.trk-s0-0".to_string(),
+            "gswarm.track.trk-s1-0".to_string()
+        ])
+    );
+    drop(tak_server);
     // Explained across nodes: the command's store holds the mission down to the forwarded
     // ConfirmedThreat and the signed authorisation; the sector's store, replayed, holds the
     // rest, down to the radar, RF and EO reports.

@@ -1,0 +1,63 @@
+//! `gswarm node --tak`: a recording node on the case study's input file streams its picture
+//! to the `taky` TAK server, and a `pytak` client connected there sees the threat as hostile
+//! (stale at its token's expiry) and its mission with who authorised it, before the node
+//! exits.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+use testkit::taky::{Client, Server};
+
+#[test]
+fn a_recording_nodes_picture_reaches_a_tak_client_before_it_exits() {
+    let dir = testkit::scratch("gswarm-tak", "node");
+    let server = Server::start(&dir, None);
+    let url = format!("tcp://127.0.0.1:{}", server.port);
+    let client = Client::start(&url, None);
+    let first = client
+        .lines
+        .recv_timeout(Duration::from_secs(30))
+        .expect("a line");
+    assert!(first.contains("connected"), "{first}");
+    let out = Command::new(env!("CARGO_BIN_EXE_gswarm"))
+        .args(["node", "--db"])
+        .arg(dir.join("n.db"))
+        .arg("--events")
+        .arg(testkit::root().join("scenarios/coastal/nominal.jsonl"))
+        .args(["--deployment", scenario::DEPLOYMENT, "--tak", &url])
+        .output()
+        .expect("gswarm node");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut seen: Vec<serde_json::Value> = Vec::new();
+    let until = Instant::now() + Duration::from_secs(10);
+    let has = |seen: &[serde_json::Value], uid: &str, kind: &str| {
+        seen.iter()
+            .rev()
+            .find(|e| e["uid"] == uid && e["type"] == kind)
+            .cloned()
+    };
+    while has(&seen, "gswarm.mission.M-trk-17-9", "b-m-p-w-GOTO").is_none() {
+        let left = until.saturating_duration_since(Instant::now());
+        let line = client
+            .lines
+            .recv_timeout(left)
+            .unwrap_or_else(|_| panic!("{seen:#?}"));
+        seen.extend(serde_json::from_str::<serde_json::Value>(&line));
+    }
+    while let Ok(line) = client.lines.recv_timeout(Duration::from_millis(500)) {
+        seen.extend(serde_json::from_str::<serde_json::Value>(&line));
+    }
+    let threat = has(&seen, "gswarm.track.trk-17", "a-h-A").expect("the hostile track");
+    // The ConfirmedThreat: t = 18 s, ttl = 300 s, on the case study's epoch.
+    assert_eq!(threat["stale"], "2027-03-14T09:05:18.000Z", "{threat}");
+    assert_eq!(threat["gswarm"]["label"], "ConfirmedThreat");
+    let mission = has(&seen, "gswarm.mission.M-trk-17-9", "b-m-p-w-GOTO").expect("mission");
+    assert_eq!(
+        mission["gswarm"]["authorised_by"], "operator/lt.rossi",
+        "{mission}"
+    );
+    drop(server);
+}
