@@ -362,7 +362,7 @@ pub fn decode(bytes: &[u8]) -> Result<CotEvent, CotError> {
             }
             Event::GeneralRef(g) if in_remarks => {
                 if let Some(r) = ev.as_mut().and_then(|e| e.remarks.as_mut()) {
-                    general_ref(&g, r);
+                    crate::xml::push_reference(&g, r);
                 }
             }
             Event::End(e) => {
@@ -381,22 +381,6 @@ pub fn decode(bytes: &[u8]) -> Result<CotEvent, CotError> {
         return Err(CotError::Missing("point"));
     }
     Ok(ev)
-}
-
-/// A character or one of XML's five named entities, onto `text`.
-fn general_ref(r: &quick_xml::events::BytesRef<'_>, text: &mut String) {
-    if let Ok(Some(c)) = r.resolve_char_ref() {
-        text.push(c);
-        return;
-    }
-    text.push_str(match r.as_ref() {
-        "amp" => "&",
-        "lt" => "<",
-        "gt" => ">",
-        "quot" => "\"",
-        "apos" => "'",
-        _ => "",
-    });
 }
 
 fn event_head(e: &BytesStart<'_>) -> Result<CotEvent, CotError> {

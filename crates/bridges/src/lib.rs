@@ -25,3 +25,4 @@ pub mod onvif;
 pub mod remoteid;
 pub mod reports;
 pub mod vehicle;
+mod xml;

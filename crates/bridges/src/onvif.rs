@@ -110,23 +110,6 @@ fn shape(o: &mut Detection, e: &BytesStart<'_>) {
     }
 }
 
-/// A character or one of XML's five named entities, onto `text` (an unknown name adds
-/// nothing).
-fn entity(r: &quick_xml::events::BytesRef<'_>, text: &mut String) {
-    if let Ok(Some(c)) = r.resolve_char_ref() {
-        text.push(c);
-        return;
-    }
-    text.push_str(match r.as_ref() {
-        "amp" => "&",
-        "lt" => "<",
-        "gt" => ">",
-        "quot" => "\"",
-        "apos" => "'",
-        _ => "",
-    });
-}
-
 /// Parses one metadata document into its frames.
 pub fn parse(xml: &str) -> Result<Vec<Frame>, OnvifError> {
     let mut r = NsReader::from_str(xml);
@@ -186,7 +169,7 @@ pub fn parse(xml: &str) -> Result<Vec<Frame>, OnvifError> {
                 type_text.push_str(&t.xml_content(XmlVersion::Implicit1_0));
             }
             // Entity and character references arrive apart from the text around them.
-            Event::GeneralRef(r) if in_type => entity(&r, &mut type_text),
+            Event::GeneralRef(r) if in_type => crate::xml::push_reference(&r, &mut type_text),
             Event::End(ref e) if tt => match e.local_name().as_ref() {
                 "Type" => {
                     in_type = false;

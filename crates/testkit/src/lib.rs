@@ -23,7 +23,23 @@ pub fn root() -> PathBuf {
 /// it; runs `scripts/setup-interop` (idempotent, serialised by its own lock) when they do not.
 /// The probe's output is captured: pm4py prints a licence banner when imported from `-c`.
 pub fn python(imports: &str) -> PathBuf {
-    let py = root().join(".interop/venv/bin/python");
+    venv_python(".interop/venv", imports, "scripts/setup-interop")
+}
+
+/// The TAK venv's Python (taky, pytak, pymap3d, cryptography), installed by
+/// `scripts/setup-tak` on first use.
+pub fn tak_python() -> PathBuf {
+    venv_python(
+        ".interop/tak-venv",
+        "import taky, pytak, pymap3d, cryptography",
+        "scripts/setup-tak",
+    )
+}
+
+/// The Python of the venv at `venv`, once `imports` succeed in it; `setup` (idempotent,
+/// serialised by its own lock) runs first when they do not.
+fn venv_python(venv: &str, imports: &str, setup: &str) -> PathBuf {
+    let py = root().join(venv).join("bin/python");
     let ready = py.exists()
         && Command::new(&py)
             .args(["-c", imports])
@@ -31,35 +47,10 @@ pub fn python(imports: &str) -> PathBuf {
             .is_ok_and(|o| o.status.success());
     if !ready {
         let ok = Command::new("bash")
-            .arg(root().join("scripts/setup-interop"))
+            .arg(root().join(setup))
             .status()
             .expect("setup runs");
-        assert!(
-            ok.success(),
-            "scripts/setup-interop failed: the interop peers are not installed"
-        );
-    }
-    py
-}
-
-/// The TAK venv's Python (taky, pytak, pymap3d, cryptography), installed by
-/// `scripts/setup-tak` on first use.
-pub fn tak_python() -> PathBuf {
-    let py = root().join(".interop/tak-venv/bin/python");
-    let ready = py.exists()
-        && Command::new(&py)
-            .args(["-c", "import taky, pytak, pymap3d, cryptography"])
-            .output()
-            .is_ok_and(|o| o.status.success());
-    if !ready {
-        let ok = Command::new("bash")
-            .arg(root().join("scripts/setup-tak"))
-            .status()
-            .expect("setup runs");
-        assert!(
-            ok.success(),
-            "scripts/setup-tak failed: taky and pytak are not installed"
-        );
+        assert!(ok.success(), "{setup} failed: the interop peers are not installed");
     }
     py
 }
