@@ -50,7 +50,10 @@ fn venv_python(venv: &str, imports: &str, setup: &str) -> PathBuf {
             .arg(root().join(setup))
             .status()
             .expect("setup runs");
-        assert!(ok.success(), "{setup} failed: the interop peers are not installed");
+        assert!(
+            ok.success(),
+            "{setup} failed: the interop peers are not installed"
+        );
     }
     py
 }

@@ -1,0 +1,150 @@
+//! The record read as the picture: the coastal case study's track goes unknown → suspect →
+//! hostile under one name, its mission carries who authorised it and its vehicles, decisions
+//! and commands are not drawn; a net that declares a place neutral draws civilian traffic with
+//! its Remote ID serial.
+
+use bridges::cot::{Affiliation, Entity};
+use tak::Picture;
+
+fn tracks(p: &Picture) -> Vec<(String, Affiliation)> {
+    p.entities()
+        .into_iter()
+        .filter_map(|e| match e {
+            Entity::Track {
+                track, affiliation, ..
+            } => Some((track, affiliation)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn the_case_study_reads_as_a_track_promoted_to_hostile_and_its_mission() {
+    let spec = scenario::coastal_net().expect("net");
+    let inputs = std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
+        .expect("inputs");
+    let text: Vec<&str> = inputs.lines().collect();
+    let mut picture = Picture::new(&spec);
+    let mut seen: Vec<Affiliation> = Vec::new();
+    // Line by line, as a live node reads its record.
+    for n in 1..=text.len() {
+        let run =
+            scenario::run(&spec, &text[..n].join("\n"), tbcspn::Config::default()).expect("run");
+        let mut p = Picture::new(&spec);
+        p.update(&run.record);
+        if let Some((_, a)) = tracks(&p).into_iter().find(|(t, _)| t == "trk-17") {
+            if seen.last() != Some(&a) {
+                seen.push(a);
+            }
+        }
+        picture = p;
+    }
+    // The radar report is a PossibleUAV at once (unknown), then a CandidateTarget with the RF
+    // link (suspect), then a ConfirmedThreat with the EO confirmation (hostile).
+    assert_eq!(
+        seen,
+        [
+            Affiliation::Unknown,
+            Affiliation::Suspect,
+            Affiliation::Hostile
+        ]
+    );
+    let all = picture.entities();
+    let mission = all
+        .iter()
+        .find_map(|e| match e {
+            Entity::Mission {
+                mission_id,
+                target,
+                vehicles,
+                account,
+                ..
+            } => Some((mission_id, target, vehicles, account)),
+            _ => None,
+        })
+        .expect("a mission");
+    assert_eq!(
+        (mission.0.as_str(), mission.1.as_str()),
+        ("M-trk-17-9", "trk-17")
+    );
+    assert_eq!(
+        mission.2,
+        &["ugv-1".to_string(), "uav-1".into(), "uav-2".into()]
+            .into_iter()
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect::<Vec<_>>()
+    );
+    assert_eq!(
+        mission.3.authorised_by.as_deref(),
+        Some("operator/lt.rossi")
+    );
+    for s in ["radar/coastal-1", "rf/passive-1"] {
+        assert!(
+            mission.3.evidence.iter().any(|e| e == s),
+            "{:?}",
+            mission.3.evidence
+        );
+    }
+    // trk-18 (a boat the radar saw) is drawn pending; nothing is drawn for the decision or
+    // the commands, though they name the target.
+    let drawn = tracks(&picture);
+    assert_eq!(
+        drawn,
+        [
+            ("trk-17".to_string(), Affiliation::Hostile),
+            ("trk-18".to_string(), Affiliation::Pending)
+        ]
+    );
+}
+
+#[test]
+fn civilian_traffic_is_neutral_with_its_remote_id_serial() {
+    let net = r#"
+[net]
+name = "remote-id"
+
+[[place]]
+name = "rid_obs"
+topics = ["sensor/remote-id"]
+schema = { serial = "string", pos = "position", track_id = "string" }
+
+[[place]]
+name = "civilian"
+affiliation = "neutral"
+schema = { serial = "string", pos = "position", track_id = "string" }
+
+[[transition]]
+name = "t_civilian"
+inputs = [{ place = "rid_obs", var = "r" }]
+[[transition.output]]
+place = "civilian"
+label = "LikelyCivilianTraffic"
+source = "consultant/rf"
+confidence = "r.confidence"
+ttl_s = 30.0
+payload = { serial = "r.payload.serial", pos = "r.payload.pos", track_id = "r.payload.track_id" }
+"#;
+    let spec = netspec::parse_net("remote-id.toml", net).expect("net");
+    let line = r#"{"at": 1.0, "token": {"label": "RemoteId", "topics": ["sensor/remote-id"], "source": "rid/1", "confidence": 0.9, "t": 1.0, "ttl_s": 10, "payload": {"serial": "1596F3B2C0A8", "track_id": "rid-1", "pos": {"$pos": [100.0, 200.0, 60.0]}}}}"#;
+    let run = scenario::run(&spec, line, tbcspn::Config::default()).expect("run");
+    let mut p = Picture::new(&spec);
+    p.update(&run.record);
+    match p.entities().as_slice() {
+        [Entity::Track {
+            track,
+            affiliation,
+            account,
+            expiry_s,
+            ..
+        }] => {
+            assert_eq!(
+                (track.as_str(), *affiliation),
+                ("rid-1", Affiliation::Neutral)
+            );
+            assert_eq!(account.remote_id.as_deref(), Some("1596F3B2C0A8"));
+            assert_eq!(*expiry_s, 31.0);
+        }
+        other => panic!("{other:#?}"),
+    }
+}
