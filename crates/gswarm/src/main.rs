@@ -192,9 +192,14 @@ struct TakArgs {
     /// The site's origin in WGS84 as LAT,LON,ALT (degrees, degrees, metres): the net's
     /// positions are metres east and north of it (default: the coastal case study's,
     /// 43.70,10.30,0).
-    #[arg(long, requires = "tak", value_parser = site_origin)]
+    // A southern or western site starts with a minus: taken as a value, not an option.
+    #[arg(long, requires = "tak", value_parser = site_origin, allow_hyphen_values = true)]
     site: Option<tak::LocalFrame>,
 }
+
+/// A site's altitude above the ellipsoid, metres: from the Dead Sea shore to above any
+/// mountain a site stands on.
+const SITE_ALT_M: (f64, f64) = (-500.0, 9_000.0);
 
 fn site_origin(s: &str) -> Result<tak::LocalFrame, String> {
     let v: Vec<f64> = s
@@ -205,7 +210,7 @@ fn site_origin(s: &str) -> Result<tak::LocalFrame, String> {
         [lat, lon, alt]
             if (-90.0..=90.0).contains(&lat)
                 && (-180.0..=180.0).contains(&lon)
-                && alt.is_finite() =>
+                && (SITE_ALT_M.0..=SITE_ALT_M.1).contains(&alt) =>
         {
             Ok(tak::LocalFrame {
                 lat0_deg: lat,
@@ -213,7 +218,10 @@ fn site_origin(s: &str) -> Result<tak::LocalFrame, String> {
                 alt0_m: alt,
             })
         }
-        _ => Err(format!("{s:?} is not LAT,LON,ALT")),
+        _ => Err(format!(
+            "{s:?} is not LAT,LON,ALT (latitude -90 to 90, longitude -180 to 180, altitude {} to {} m)",
+            SITE_ALT_M.0, SITE_ALT_M.1
+        )),
     }
 }
 

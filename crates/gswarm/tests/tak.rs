@@ -61,3 +61,43 @@ fn a_recording_nodes_picture_reaches_a_tak_client_before_it_exits() {
     );
     drop(server);
 }
+
+#[test]
+fn a_tak_address_or_site_that_cannot_be_right_is_refused_before_the_node_starts() {
+    let dir = testkit::scratch("gswarm-tak", "refused");
+    for (args, says) in [
+        (vec!["--tak", "tcp://127.0.0.1:0"], "is not tcp://HOST:PORT"),
+        (
+            vec!["--tak", "tcp://user@127.0.0.1:8087"],
+            "is not tcp://HOST:PORT",
+        ),
+        (
+            vec!["--tak", "tcp://256.256.256.256:8087"],
+            "is not tcp://HOST:PORT",
+        ),
+        (vec!["--tak", "ssl://127.0.0.1:8089"], "TLS needs the CA"),
+        (
+            vec!["--tak", "tcp://127.0.0.1:8087", "--site", "0,0,1e308"],
+            "altitude -500 to 9000 m",
+        ),
+        (
+            vec!["--tak", "tcp://127.0.0.1:8087", "--site", "-91,0,0"],
+            "is not LAT,LON,ALT",
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_gswarm"))
+            .args(["node", "--db"])
+            .arg(dir.join("n.db"))
+            .arg("--events")
+            .arg(testkit::root().join("scenarios/coastal/nominal.jsonl"))
+            .args(&args)
+            .output()
+            .expect("gswarm node");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(says),
+            "{args:?}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}

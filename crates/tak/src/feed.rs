@@ -7,8 +7,9 @@
 //!   interval waits, and only the latest version of it goes.
 //! - A server that goes away (restarted, unreachable) is reconnected to every
 //!   [`RECONNECT`]; on every connection every live object (stale after the node's now) is
-//!   sent again at once, so a client sees the whole picture within a reconnect of the
-//!   server's return. The latest state of every object is kept meanwhile (bounded by
+//!   sent again as soon as its interval allows, so a client sees the whole picture within a
+//!   reconnect and an interval of the server's return. A server that keeps accepting and
+//!   dropping us is tried less often (up to [`RECONNECT_MAX`] apart). The latest state of every object is kept meanwhile (bounded by
 //!   [`OBJECTS_MAX`]), never a queue of old ones.
 //! - The node never waits for the network: `offer` takes a lock for a map update only.
 
@@ -22,7 +23,12 @@ use std::time::{Duration, Instant};
 
 /// How long between connection attempts while the server is away.
 pub const RECONNECT: Duration = Duration::from_millis(200);
-/// How long a connection attempt, or one write, may take.
+/// A connection that lasted less than this was dropped by a flapping server: the pause
+/// before the next doubles, up to [`RECONNECT_MAX`] (a refused connection does not count:
+/// a restarting server is found again within [`RECONNECT`]).
+pub const STABLE: Duration = Duration::from_secs(2);
+pub const RECONNECT_MAX: Duration = Duration::from_secs(5);
+/// How long a connection attempt, one write, or a whole TLS handshake may take.
 pub const IO_TIMEOUT: Duration = Duration::from_secs(2);
 /// How often an idle connection is looked at (a server that closed it is noticed by then).
 pub const LOOK: Duration = Duration::from_millis(100);
@@ -269,10 +275,41 @@ fn connect(target: &Target) -> std::io::Result<Conn> {
             let c =
                 rustls::ClientConnection::new(cfg.clone(), name).map_err(std::io::Error::other)?;
             let mut t = rustls::StreamOwned::new(c, s);
-            // The handshake now, so a refused certificate is this attempt's error.
+            // The handshake now, so a refused certificate is this attempt's error, and within
+            // one deadline in all: a server that dribbles a byte a second never trips a
+            // per-read timeout, and would hold the feed (and a node's exit) forever.
+            let until = Instant::now() + IO_TIMEOUT;
             while t.conn.is_handshaking() {
-                t.conn.complete_io(&mut t.sock)?;
+                let left = until.saturating_duration_since(Instant::now());
+                if left.is_zero() {
+                    return Err(std::io::Error::new(
+                        std::io::ErrorKind::TimedOut,
+                        "the TLS handshake did not finish in time",
+                    ));
+                }
+                t.sock.set_read_timeout(Some(left))?;
+                t.sock.set_write_timeout(Some(left))?;
+                // One record at a time (rustls's `complete_io` would loop inside until the
+                // handshake ends, past any deadline of ours).
+                if t.conn.wants_write() {
+                    t.conn.write_tls(&mut t.sock)?;
+                } else if t.conn.wants_read() {
+                    if t.conn.read_tls(&mut t.sock)? == 0 {
+                        return Err(std::io::Error::new(
+                            std::io::ErrorKind::UnexpectedEof,
+                            "the server closed the connection during the TLS handshake",
+                        ));
+                    }
+                    t.conn
+                        .process_new_packets()
+                        .map_err(std::io::Error::other)?;
+                }
             }
+            while t.conn.wants_write() {
+                t.conn.write_tls(&mut t.sock)?;
+            }
+            t.sock.set_read_timeout(Some(IO_TIMEOUT))?;
+            t.sock.set_write_timeout(Some(IO_TIMEOUT))?;
             Ok(Conn::Tls(Box::new(t)))
         }
     }
@@ -312,25 +349,35 @@ fn fail(inner: &Inner, why: String) {
 }
 
 fn run(inner: &Inner, target: &Target, interval: Duration) {
+    let mut pause = RECONNECT;
     loop {
         if inner.lock().stop {
             return;
         }
         match connect(target) {
             Ok(conn) => {
+                let opened = Instant::now();
                 {
                     let mut st = inner.lock();
                     st.stats.connected = true;
                     st.stats.connects += 1;
-                    // A new connection knows nothing: every live object goes again, now.
+                    // A new connection knows nothing: every live object goes again, as soon
+                    // as its interval allows (an object sent just before on the last
+                    // connection waits out its interval).
                     for o in st.objects.values_mut() {
                         o.sent = 0;
-                        o.last_sent = None;
                     }
                 }
                 if let Err(e) = serve(inner, conn, interval) {
                     fail(inner, e.to_string());
                 }
+                // A server that accepts and soon drops us again (flapping) is tried less and
+                // less often, so it cannot make the feed resend the picture at its own pace.
+                pause = if opened.elapsed() < STABLE {
+                    (pause * 2).min(RECONNECT_MAX)
+                } else {
+                    RECONNECT
+                };
             }
             Err(e) => fail(inner, e.to_string()),
         }
@@ -339,7 +386,7 @@ fn run(inner: &Inner, target: &Target, interval: Duration) {
             return;
         }
         // Woken early only to stop.
-        let _ = inner.wake.wait_timeout(st, RECONNECT);
+        let _ = inner.wake.wait_timeout(st, pause);
     }
 }
 

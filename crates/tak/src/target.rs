@@ -99,14 +99,40 @@ fn tls_config(files: &TlsFiles) -> Result<rustls::ClientConfig, TargetError> {
         .map_err(|e| TargetError::Tls(format!("{}: {e}", files.key.display())))
 }
 
+/// An IP address, or a DNS name (labels of letters, digits and `-`) that does not look like
+/// a broken IPv4 address: nothing with a user, a space or a path.
+fn is_host(h: &str) -> bool {
+    if h.parse::<std::net::IpAddr>().is_ok() {
+        return true;
+    }
+    let labels: Vec<&str> = h.split('.').collect();
+    let numeric = labels.iter().all(|l| l.chars().all(|c| c.is_ascii_digit()));
+    !h.is_empty()
+        && h.len() <= 253
+        && !numeric
+        && labels.iter().all(|l| {
+            !l.is_empty()
+                && l.len() <= 63
+                && l.chars().all(|c| c.is_ascii_alphanumeric() || c == '-')
+                && !l.starts_with('-')
+                && !l.ends_with('-')
+        })
+}
+
 impl Target {
     pub fn parse(url: &str, tls: Option<&TlsFiles>) -> Result<Target, TargetError> {
         let bad = || TargetError::Url(url.to_string());
         let (scheme, rest) = url.split_once("://").ok_or_else(bad)?;
         let (host, port) = rest.rsplit_once(':').ok_or_else(bad)?;
-        let host = host.trim_start_matches('[').trim_end_matches(']');
-        let port: u16 = port.parse().map_err(|_| bad())?;
-        if host.is_empty() || host.contains('/') {
+        let host = match host.strip_prefix('[') {
+            Some(v6) => v6
+                .strip_suffix(']')
+                .filter(|h| h.parse::<std::net::Ipv6Addr>().is_ok())
+                .ok_or_else(bad)?,
+            None => host,
+        };
+        let port: u16 = port.parse().ok().filter(|p| *p != 0).ok_or_else(bad)?;
+        if !is_host(host) {
             return Err(bad());
         }
         let tls = match (scheme, tls) {

@@ -191,3 +191,30 @@ fn what_the_server_sends_is_drained_and_never_read_as_anything() {
     assert_eq!(feed.stats().ignored_bytes, marker.len() as u64);
     assert!(feed.stats().connected);
 }
+
+#[test]
+fn a_server_that_keeps_dropping_the_feed_is_tried_less_and_less_often() {
+    let (l, target) = sink();
+    let feed = Feed::start(target, Duration::from_millis(100)).expect("feed");
+    feed.offer(&[event("a", "v1", FAR), event("b", "v1", FAR)], 0);
+    // Accept, let the feed write, drop it 100 ms later; for six seconds.
+    l.set_nonblocking(true).expect("nonblocking");
+    let until = Instant::now() + Duration::from_secs(6);
+    let mut accepted = 0;
+    while Instant::now() < until {
+        if let Ok((s, _)) = l.accept() {
+            accepted += 1;
+            std::thread::sleep(Duration::from_millis(100));
+            drop(s);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // Without the backoff a connection every ~0.3 s: twenty; with it, 0.2, 0.4, 0.8, 1.6,
+    // 3.2 s apart.
+    assert!(accepted <= 7, "{accepted} connections in 6 s");
+    assert!(
+        feed.stats().sent <= 2 * accepted as u64,
+        "{:?}",
+        feed.stats()
+    );
+}

@@ -124,3 +124,43 @@ fn the_feed_reaches_a_tls_tak_server_with_its_client_certificate_and_a_stranger_
         "{s:?}"
     );
 }
+
+#[test]
+fn a_server_that_dribbles_its_handshake_cannot_hold_the_feed_or_the_node() {
+    let dir = testkit::scratch("tak", "dribble");
+    certificates(&dir);
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let url = format!("ssl://{}", l.local_addr().expect("addr"));
+    std::thread::spawn(move || {
+        // Reads the ClientHello, announces a 16 KiB handshake record, then a byte a second.
+        while let Ok((mut s, _)) = l.accept() {
+            std::thread::spawn(move || {
+                let mut hello = [0u8; 512];
+                let _ = std::io::Read::read(&mut s, &mut hello);
+                let _ = std::io::Write::write_all(&mut s, &[0x16, 0x03, 0x03, 0x40, 0x00]);
+                for _ in 0..30 {
+                    std::thread::sleep(Duration::from_millis(500));
+                    if std::io::Write::write_all(&mut s, &[0]).is_err() {
+                        return;
+                    }
+                }
+            });
+        }
+    });
+    let feed = Feed::start(
+        Target::parse(&url, Some(&files(&dir, "node"))).expect("target"),
+        Duration::from_millis(100),
+    )
+    .expect("feed");
+    let t = Instant::now();
+    while feed.stats().failures == 0 {
+        assert!(t.elapsed() < Duration::from_secs(5), "{:?}", feed.stats());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let why = feed.stats().last_error.unwrap_or_default();
+    assert!(why.contains("did not finish in time"), "{why}");
+    // And a node that ends lets its feed go at once (within a handshake's deadline).
+    let t = Instant::now();
+    drop(feed);
+    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+}

@@ -210,6 +210,7 @@ fn a_tak_client_sees_the_picture_field_by_field_and_all_of_it_again_after_the_se
         );
         std::thread::sleep(Duration::from_millis(50));
     }
+    let mut slowest = 0.0f64;
     for uid in live.keys() {
         let first = events(&seen, uid)
             .iter()
@@ -221,7 +222,12 @@ fn a_tak_client_sees_the_picture_field_by_field_and_all_of_it_again_after_the_se
             "{uid} came back {:.3} s after the server",
             first - back
         );
+        slowest = slowest.max(first - back);
     }
+    eprintln!(
+        "every one of {} live objects back within {slowest:.3} s of the server",
+        live.len()
+    );
 
     // Field by field, once the track's token has expired (the console's clock runs at 20
     // simulated seconds a second; its snapshot moves only when something happens).
