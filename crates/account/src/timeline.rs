@@ -174,6 +174,22 @@ fn event_line(e: &Event) -> String {
         EventBody::BoundReached { bound, limit } => {
             format!("! bound {bound} = {limit} reached")
         }
+        EventBody::NetChanged {
+            net,
+            version,
+            carried,
+            left,
+        } => {
+            let gone: Vec<String> = left.iter().map(|(t, p)| format!("{t} from {p}")).collect();
+            format!(
+                "⇄ net {net} changed to version {version}: {carried} tokens carried over{}",
+                if gone.is_empty() {
+                    String::new()
+                } else {
+                    format!(", left: {}", gone.join(", "))
+                }
+            )
+        }
     }
 }
 

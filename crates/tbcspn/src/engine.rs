@@ -123,6 +123,8 @@ pub struct Engine {
     events: Vec<Event>,
     /// Decides what enters authority places from outside; none admits nothing there.
     authority: Option<Box<dyn Authority>>,
+    /// Changes of net applied so far (`change_net`): the version of the net now running.
+    version: u32,
 }
 
 impl Engine {
@@ -150,7 +152,57 @@ impl Engine {
             seq: 0,
             events: Vec::new(),
             authority: None,
+            version: 0,
         }
+    }
+
+    /// Runs `net` from now on, at the engine's clock: every live token of a place the new
+    /// net still has (by name) is carried over as it is (same id, provenance, expiry) and
+    /// searched again under the new net's guards and windows, as if it had just arrived;
+    /// the tokens of places it no longer has leave, named in the [`EventBody::NetChanged`]
+    /// event that marks the change in the record. The clock, the token counter, the choice
+    /// policy's stream and the authority stay. Returns the new version.
+    pub fn change_net(&mut self, net: Net) -> u32 {
+        let live: Vec<(Arc<str>, Arc<Token>)> =
+            self.live().map(|(p, t)| (p.clone(), t.clone())).collect();
+        let places = net
+            .needs_created_index
+            .iter()
+            .map(|c| PlaceStore::new(*c))
+            .collect();
+        self.state = (0..net.transitions.len())
+            .map(|_| TransitionState::default())
+            .collect();
+        self.places = places;
+        self.net = Arc::new(net);
+        self.dirty.clear();
+        self.enabled.clear();
+        self.expiry_floor = Time::MAX;
+        self.version += 1;
+        let mut left = Vec::new();
+        let mut carried = 0u64;
+        for (place, token) in live {
+            match self.net.place_index(&place) {
+                Some(p) => {
+                    self.place_token(p, &token);
+                    carried += 1;
+                }
+                None => left.push((token.id(), place)),
+            }
+        }
+        self.emit(EventBody::NetChanged {
+            net: self.net.name.clone(),
+            version: self.version,
+            carried,
+            left,
+        });
+        self.run_to_quiescence();
+        self.version
+    }
+
+    /// How many times the net was changed (0: the net the engine started with).
+    pub fn net_version(&self) -> u32 {
+        self.version
     }
 
     /// Installs the authority that decides which outside tokens enter the net's authority

@@ -343,6 +343,15 @@ pub enum EventBody {
     },
     /// A named bound was reached; the engine stopped that piece of work and carries on.
     BoundReached { bound: &'static str, limit: u64 },
+    /// The engine now runs another version of its net (`Engine::change_net`): the live
+    /// tokens of every place the new net still has were carried over, identity, provenance
+    /// and expiry kept; those of places it no longer has left with this event.
+    NetChanged {
+        net: Arc<str>,
+        version: u32,
+        carried: u64,
+        left: Vec<(TokenId, Arc<str>)>,
+    },
 }
 
 impl EventBody {
@@ -355,6 +364,7 @@ impl EventBody {
             EventBody::Expired { .. } => "expired",
             EventBody::NotFired { .. } => "not_fired",
             EventBody::BoundReached { .. } => "bound_reached",
+            EventBody::NetChanged { .. } => "net_changed",
         }
     }
 }

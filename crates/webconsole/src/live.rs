@@ -390,6 +390,7 @@ pub(crate) fn row(e: &tbcspn::Event) -> Row {
         }
         EventBody::Expired { token, .. } => tokens.push(token.0),
         EventBody::NotFired { prompted_by, .. } => tokens.extend(prompted_by.map(|t| t.0)),
+        EventBody::NetChanged { left, .. } => tokens.extend(left.iter().map(|(t, _)| t.0)),
         EventBody::InputRejected { .. } | EventBody::BoundReached { .. } => {}
     }
     Row {

@@ -1,0 +1,131 @@
+//! A net changed mid-run (issue 26, the engine's part): the coastal net's t3 window narrowed
+//! between the radar report and the RF report. The PossibleUAV alive across the change keeps
+//! its identity and expiry and is searched again under the new window: narrowed to 2 s it
+//! still fires with the RF link (spread 1.5 s), narrowed to 1 s it does not; the change is an
+//! event of the record between the events before and after it, and the same inputs with the
+//! same change at the same instant give the same event stream.
+
+use tbcspn::{Config, Engine, EventBody, Time};
+
+const COASTAL: &str = include_str!("../../../nets/coastal.toml");
+const NOMINAL: &str = include_str!("../../../scenarios/coastal/nominal.jsonl");
+
+/// The coastal net with t3's expiry window at `ths_s`.
+fn narrowed(ths_s: f64) -> netspec::NetSpec {
+    let text = COASTAL.replacen(
+        "window = { rule = \"expiry\", ths_s = 5.0 }",
+        &format!("window = {{ rule = \"expiry\", ths_s = {ths_s:?} }}"),
+        1,
+    );
+    assert_ne!(text, COASTAL, "t3's window is where the test expects it");
+    netspec::parse_net("nets/coastal.toml", &text).expect("the changed net")
+}
+
+/// The case study's inputs, with the net changed to `change` just before the first input
+/// at or after `at_s`; the record's events as JSON lines.
+fn run(change: Option<(f64, &netspec::NetSpec)>) -> (Engine, Vec<String>) {
+    let spec = netspec::parse_net("nets/coastal.toml", COASTAL).expect("coastal");
+    let mut e = Engine::new(spec.build().expect("net"), Config::default());
+    let mut changed = false;
+    let mut out = Vec::new();
+    for item in netspec::parse_inputs(NOMINAL) {
+        if let (Some((at_s, new)), Ok(ev)) = (change, &item) {
+            if !changed && ev.at >= Time::from_secs_f64(at_s).expect("time") {
+                e.advance(Time::from_secs_f64(at_s).expect("time"))
+                    .expect("advance");
+                e.change_net(new.build().expect("net"));
+                changed = true;
+            }
+        }
+        let now = e.now();
+        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
+        out.extend(
+            e.take_events()
+                .iter()
+                .map(|ev| serde_json::to_string(ev).expect("json")),
+        );
+    }
+    (e, out)
+}
+
+fn firings_of(events: &[String], transition: &str) -> usize {
+    events
+        .iter()
+        .filter(|e| {
+            e.contains(&format!("\"transition\":\"{transition}\""))
+                && e.contains("\"kind\":\"fired\"")
+        })
+        .count()
+}
+
+#[test]
+fn a_window_narrowed_mid_run_rules_the_tokens_alive_across_it_and_replays_identically() {
+    let (_, before) = run(None);
+    assert_eq!(
+        firings_of(&before, "t3_candidate_target"),
+        1,
+        "the unchanged net forms it"
+    );
+    for (ths, forms) in [(2.0, 1), (1.0, 0)] {
+        let new = narrowed(ths);
+        let (e, events) = run(Some((11.0, &new)));
+        assert_eq!(e.net_version(), 1);
+        let at = events
+            .iter()
+            .position(|l| l.contains("\"kind\":\"net_changed\""))
+            .expect("the change is in the record");
+        // The PossibleUAV of the 10 s radar report came across with its identity.
+        assert!(events[at].contains("\"carried\":"), "{}", events[at]);
+        assert!(events[..at].iter().any(|l| l.contains("\"PossibleUAV\"")));
+        let fired_after: Vec<&String> = events[at..]
+            .iter()
+            .filter(|l| {
+                l.contains("\"transition\":\"t3_candidate_target\"")
+                    && l.contains("\"kind\":\"fired\"")
+            })
+            .collect();
+        assert_eq!(fired_after.len(), forms, "t3 under a {ths} s window");
+        if let Some(f) = fired_after.first() {
+            // It bound the token made before the change: #2, the PossibleUAV.
+            assert!(f.contains("\"token\":2,\"label\":\"PossibleUAV\""), "{f}");
+            assert!(f.contains("\"bound\":2.0"), "under the new window: {f}");
+        }
+        let (_, again) = run(Some((11.0, &new)));
+        assert_eq!(again, events, "the same inputs and change, the same record");
+    }
+}
+
+#[test]
+fn tokens_of_a_place_the_new_net_lacks_leave_named_in_the_change() {
+    let spec = netspec::parse_net("nets/coastal.toml", COASTAL).expect("coastal");
+    let mut e = Engine::new(spec.build().expect("net"), Config::default());
+    for item in netspec::parse_inputs(NOMINAL).into_iter().take(2) {
+        let now = e.now();
+        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
+    }
+    e.take_events();
+    let live_before: Vec<u64> = e.live().map(|(_, t)| t.id().0).collect();
+    assert!(!live_before.is_empty());
+    // Rename the radar place (and every reference to it): its tokens have nowhere to go.
+    let text = COASTAL.replace("radar_obs", "radar_reports");
+    let new = netspec::parse_net("nets/coastal.toml", &text).expect("renamed");
+    e.change_net(new.build().expect("net"));
+    let events = e.take_events();
+    let Some(EventBody::NetChanged {
+        left,
+        carried,
+        version,
+        ..
+    }) = events.first().map(|e| &e.body)
+    else {
+        panic!("{events:?}");
+    };
+    assert_eq!(*version, 1);
+    assert!(
+        left.iter().all(|(_, p)| &**p == "radar_obs") && !left.is_empty(),
+        "{left:?}"
+    );
+    assert_eq!(*carried as usize + left.len(), live_before.len());
+    let live_after: Vec<u64> = e.live().map(|(_, t)| t.id().0).collect();
+    assert!(live_after.iter().all(|id| live_before.contains(id)));
+}
