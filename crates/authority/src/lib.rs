@@ -16,7 +16,9 @@
 // A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
 #![warn(clippy::too_many_lines)]
 
+mod change;
 mod seal;
+pub use change::{net_digest, NetChange};
 mod utc;
 
 pub use seal::{seal, SealError, Unsealed, SEAL_FORMAT};
@@ -175,6 +177,7 @@ impl Key {
             may_delegate: false,
             delegated: false,
             relay: false,
+            net_changes: false,
         }
     }
 }
@@ -610,6 +613,10 @@ pub struct Registered {
     /// authority at all.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub relay: bool,
+    /// An engineer's key: it may sign changes of a live net ([`NetChange`]), and nothing
+    /// else (no mission types, area or delegation: a role apart from operators').
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub net_changes: bool,
 }
 
 impl Registered {
@@ -671,6 +678,17 @@ impl Registry {
             {
                 problems.push(format!(
                     "{at}.relay: a relay key (a node's) has no authority (no mission_types, area, may_delegate or delegated)"
+                ));
+            }
+            if k.net_changes
+                && (!k.mission_types.is_empty()
+                    || k.area.is_some()
+                    || k.may_delegate
+                    || k.delegated
+                    || k.relay)
+            {
+                problems.push(format!(
+                    "{at}.net_changes: an engineer's key changes nets and decides nothing (no mission_types, area, may_delegate, delegated or relay)"
                 ));
             }
             if let Some(a) = &k.area {

@@ -65,7 +65,15 @@ pub mod kind {
     pub const ACK: &str = "ack";
     /// A node started on the store: a fresh random nonce and the inputs it resumed after.
     pub const START: &str = "start";
+    /// A change of the net, applied here: the engineer's signed request (old digest, new
+    /// text) and the version it made; the engine's `net_changed` event follows.
+    pub const NET_CHANGE: &str = "net_change";
+    /// A change of the net refused, with why (and the counterexample of a property it breaks).
+    pub const NET_CHANGE_REFUSED: &str = "net_change_refused";
 }
+
+/// States a change's verification may explore before it is refused as unfinished.
+pub const CHANGE_STATES_MAX: u64 = 2_000_000;
 
 /// The longest input line a node takes. Its entries (the line escaped, the call escaping it
 /// again, the token in an event) stay well under the store's largest entry (16 MiB); a longer
@@ -364,7 +372,14 @@ pub struct Replayed {
     /// `registry` entries after the first: each a recorded change of who may authorise.
     pub registry_changes: u64,
     pub deployment: Deployment,
+    /// The net the store was created with.
     pub net_text: String,
+    /// The net in force at the end: the last applied change's, or the first.
+    pub net_in_force: String,
+    /// Changes of the net applied (`net_change` entries), each re-checked and re-applied.
+    pub net_changes: u32,
+    /// Their nonces: a request is applied once.
+    pub change_nonces: BTreeSet<String>,
     /// Input lines, each re-derived into the calls recorded after it.
     pub inputs: u64,
     /// `dispatch` and `ack` entries, each checked against the missions the replay formed.
@@ -486,6 +501,10 @@ pub struct Node {
     acked: BTreeSet<String>,
     deliver: Deliver,
     before_dispatch: Option<Hook>,
+    /// The net in force (its text: a change names it by digest) and the nonces of the
+    /// changes applied.
+    net_text: String,
+    change_nonces: BTreeSet<String>,
     commit: GroupCommit,
     /// Entries staged since the last commit, and when the first of them was.
     pending: Vec<(&'static str, i64, String)>,
@@ -731,6 +750,8 @@ impl Node {
             record: r.record,
             deliver,
             before_dispatch: None,
+            net_text: r.net_in_force.clone(),
+            change_nonces: r.change_nonces.clone(),
             commit: GroupCommit::default(),
             pending: Vec::new(),
             pending_since: None,
@@ -925,7 +946,117 @@ impl Node {
     }
 }
 
+/// What became of a change of the net.
+#[derive(Clone, Debug, PartialEq)]
+pub enum NetChangeOutcome {
+    /// Applied at the engine's clock: the net now runs at this version.
+    Applied { version: u32 },
+    /// Refused, and recorded so, with why; a change that breaks a property carries that
+    /// property's counterexample (input lines that replay it).
+    Refused {
+        why: String,
+        counterexample: Option<String>,
+    },
+}
+
 impl Node {
+    /// Changes the running net, under governance: `request` is an engineer's signed
+    /// [`authority::NetChange`]; it is admitted by the registry in force (an engineer's key,
+    /// this deployment, the net now running), compiled, and verified over `space` with the
+    /// space's properties; only then is it applied, at the engine's clock, with the marking
+    /// carried over (`tbcspn::Engine::change_net`). There is no way to skip a check. Every
+    /// request is recorded, applied or refused, before the node goes on.
+    pub fn change_net(
+        &mut self,
+        request: &str,
+        space: &verify::Space,
+    ) -> Result<NetChangeOutcome, NodeError> {
+        let now = self.engine.now();
+        let refused = |node: &mut Node, why: String, counterexample: Option<String>| {
+            let kept = if request.len() > MAX_INPUT_BYTES {
+                format!("({} bytes, not kept)", request.len())
+            } else {
+                request.to_string()
+            };
+            let body = json!({"request": kept, "why": why, "counterexample": counterexample});
+            node.stage(vec![(kind::NET_CHANGE_REFUSED, now.0, body.to_string())])?;
+            node.flush()?;
+            Ok(NetChangeOutcome::Refused {
+                why,
+                counterexample,
+            })
+        };
+        if request.len() > MAX_INPUT_BYTES {
+            return refused(self, format!("a request of {} bytes", request.len()), None);
+        }
+        let c = match authority::NetChange::parse(request) {
+            Ok(c) => c,
+            Err(why) => return refused(self, format!("not a net change: {why}"), None),
+        };
+        let registry = self
+            .engine
+            .authority_mut()
+            .and_then(|a| a.as_any_mut().downcast_mut::<Gate>())
+            .map(|g| g.registry.clone())
+            .unwrap_or_default();
+        let at = self.deployment.utc(now);
+        if let Err(why) = registry.admit_change(&c, &self.deployment, &self.net_text, at) {
+            return refused(self, why, None);
+        }
+        if self.change_nonces.contains(&c.nonce) {
+            return refused(
+                self,
+                format!("nonce {:?} was applied before", c.nonce),
+                None,
+            );
+        }
+        let spec = match netspec::parse_net("net", &c.net_after) {
+            Ok(s) => s,
+            Err(e) => return refused(self, format!("the new net does not compile:\n{e}"), None),
+        };
+        match verify::verify(
+            &spec,
+            space,
+            &space.properties,
+            verify::Reduction::ALL,
+            CHANGE_STATES_MAX,
+        ) {
+            Err(e) => return refused(self, format!("the new net cannot be verified: {e}"), None),
+            Ok(out) if out.stats.truncated => {
+                return refused(
+                    self,
+                    "the verification of the new net did not finish".into(),
+                    None,
+                )
+            }
+            Ok(out) => {
+                if let Some(v) = out.violations.first() {
+                    let why = format!("the new net breaks {}", v.property);
+                    return refused(self, why, Some(verify::schedule_lines(space, &v.schedule)));
+                }
+            }
+        }
+        let net = spec.build().map_err(NodeError::Net)?;
+        let version = self.engine.net_version() + 1;
+        let body = json!({"request": request, "version": version}).to_string();
+        self.engine.change_net(net);
+        let events = self.engine.take_events();
+        let mut batch = vec![(kind::NET_CHANGE, now.0, body)];
+        batch.extend(events.iter().map(|e| (kind::ENGINE, e.t.0, event_json(e))));
+        self.stage(batch)?;
+        self.record.extend(events);
+        self.roles = spec.roles.clone();
+        self.net_text = c.net_after.clone();
+        self.change_nonces.insert(c.nonce.clone());
+        self.flush()?;
+        Ok(NetChangeOutcome::Applied { version })
+    }
+
+    /// The net text in force.
+    pub fn net_text(&self) -> &str {
+        &self.net_text
+    }
+
     /// Records `text`, which arrived from outside, as refused for `reason` without feeding
     /// it to the net: an input entry saying so and the engine's `input_rejected` event
     /// (replayed as such), and nothing else changes.

@@ -123,7 +123,10 @@ impl<'a> Replay<'a> {
                 registry,
                 registry_changes: 0,
                 deployment,
+                net_in_force: text.clone(),
                 net_text: text,
+                net_changes: 0,
+                change_nonces: BTreeSet::new(),
                 inputs: 0,
                 dispatches: 0,
                 acks: 0,
@@ -179,6 +182,8 @@ impl<'a> Replay<'a> {
                 }
                 Ok(None)
             }
+            kind::NET_CHANGE => self.net_change(e).map(|()| None),
+            kind::NET_CHANGE_REFUSED => body_json(e).map(|_| None),
             kind::ENGINE | kind::NET | kind::DEPLOYMENT => Ok(None),
             other => Err(bad(e.seq, &format!("an entry of unknown kind {other:?}"))),
         }
@@ -220,6 +225,37 @@ impl<'a> Replay<'a> {
         }
         self.checked = made.len();
         Ok(made)
+    }
+
+    /// A change of the net, re-checked against the registry in force and the net it names,
+    /// and applied where it was recorded: the engine's events after it must match.
+    fn net_change(&mut self, e: &store::Entry) -> Result<(), NodeError> {
+        let v = body_json(e)?;
+        let request = v["request"]
+            .as_str()
+            .ok_or_else(|| bad(e.seq, &"a net change without its request"))?;
+        let c = authority::NetChange::parse(request).map_err(|why| bad(e.seq, &why))?;
+        let at = self.out.deployment.utc(self.out.engine.now());
+        self.in_force
+            .admit_change(&c, &self.out.deployment, &self.out.net_in_force, at)
+            .map_err(|why| bad(e.seq, &format!("a net change the registry refuses: {why}")))?;
+        if !self.out.change_nonces.insert(c.nonce.clone()) {
+            return Err(bad(e.seq, &format!("nonce {:?} applied twice", c.nonce)));
+        }
+        let spec = parse_net("net", &c.net_after).map_err(NodeError::Net)?;
+        self.out
+            .engine
+            .change_net(spec.build().map_err(NodeError::Net)?);
+        self.authority_places = spec
+            .roles
+            .authority
+            .iter()
+            .map(|a| a.place.clone())
+            .collect();
+        self.out.spec = spec;
+        self.out.net_in_force = c.net_after;
+        self.out.net_changes += 1;
+        Ok(())
     }
 
     /// A registry change after the first, put in force where it was recorded.

@@ -1,0 +1,218 @@
+//! A live net changed under governance (issue 26): an engineer's signed request, admitted by
+//! the registry in force, compiled and verified over the deployment's input space, applied at
+//! the engine's clock with the marking carried over, recorded, and replayed. A change that
+//! removes t6's authorisation arc is refused with its counterexample; one signed by an
+//! operator's key is refused; both are recorded as refused and change nothing.
+
+use authority::{Key, NetChange, Utc};
+use node::{NetChangeOutcome, Node};
+
+const COASTAL: &str = include_str!("../../../nets/coastal.toml");
+const NOMINAL: &str = include_str!("../../../scenarios/coastal/nominal.jsonl");
+/// The deployment's input space: the case study's own schedule.
+const SPACE: &str = include_str!("../../../verify/coastal-schedule.toml");
+
+fn engineer() -> Key {
+    Key::from_seed("eng.bianchi-2027", "engineer/eng.bianchi", [7; 32])
+}
+
+fn operator() -> Key {
+    Key::from_seed("op.verdi-2027", "operator/op.verdi", [8; 32])
+}
+
+/// The case study's registry, with an engineer (who may change the net and decide nothing)
+/// and a second operator (who may decide and not change the net).
+fn registry() -> String {
+    let from = Utc::parse("2020-01-01T00:00:00Z").expect("utc");
+    let until = Utc::parse("2100-01-01T00:00:00Z").expect("utc");
+    let mut eng = engineer().registration(&[], None, from, until);
+    eng.net_changes = true;
+    let op = operator().registration(&["intercept"], None, from, until);
+    let extra = authority::Registry {
+        keys: vec![eng, op],
+        ..authority::Registry::default()
+    }
+    .to_toml();
+    format!("{}\n{extra}", scenario::REGISTRY)
+}
+
+fn start(name: &str) -> (std::path::PathBuf, Node) {
+    let dir = testkit::scratch("node-change", name);
+    let db = dir.join("n.db");
+    let (n, _) = Node::start_as(
+        &db,
+        "nets/coastal.toml",
+        COASTAL,
+        &registry(),
+        Some(&scenario::deployment()),
+        Box::new(|_, _, _| true),
+    )
+    .expect("node");
+    (db, n)
+}
+
+fn space() -> verify::Space {
+    verify::parse_space("verify/coastal-schedule.toml", SPACE).expect("space")
+}
+
+fn request(n: &Node, key: &Key, after: &str, nonce: &str) -> String {
+    NetChange::sign(
+        key,
+        n.deployment(),
+        n.net_text(),
+        after,
+        "narrow t3 after the 24 Dec review",
+        nonce,
+        n.deployment().utc(n.engine().now()),
+    )
+    .to_json()
+}
+
+fn t3_window(ths_s: f64) -> String {
+    let t = COASTAL.replacen(
+        "window = { rule = \"expiry\", ths_s = 5.0 }",
+        &format!("window = {{ rule = \"expiry\", ths_s = {ths_s:?} }}"),
+        1,
+    );
+    assert_ne!(t, COASTAL);
+    t
+}
+
+#[test]
+fn a_narrowed_window_applied_mid_run_rules_the_live_tokens_and_the_store_replays() {
+    let (db, mut n) = start("narrow");
+    let lines: Vec<&str> = NOMINAL.lines().filter(|l| l.starts_with('{')).collect();
+    // The two radar reports (10 s, 10.4 s): a PossibleUAV is live.
+    for l in &lines[..2] {
+        n.feed(l).expect("feed");
+    }
+    let out = n
+        .change_net(
+            &request(&n, &engineer(), &t3_window(2.0), "change-1"),
+            &space(),
+        )
+        .expect("change");
+    assert_eq!(out, NetChangeOutcome::Applied { version: 1 });
+    let mut released = Vec::new();
+    for l in &lines[2..] {
+        released.extend(n.feed(l).expect("feed"));
+    }
+    assert_eq!(
+        released,
+        ["M-trk-17-9"],
+        "the mission forms under the new net"
+    );
+    n.flush().expect("flush");
+    let t3 = n
+        .record()
+        .events()
+        .iter()
+        .find_map(|e| match &e.body {
+            tbcspn::EventBody::Fired(f) if &**f.transition() == "t3_candidate_target" => {
+                Some(serde_json::to_string(e).expect("json"))
+            }
+            _ => None,
+        })
+        .expect("t3 fired");
+    assert!(
+        t3.contains("\"bound\":2.0") && t3.contains("\"token\":2,"),
+        "{t3}"
+    );
+    drop(n);
+    // Started again on its store (with the net file it was created with), the node runs the
+    // changed net.
+    let (again, _) = Node::start_as(
+        &db,
+        "nets/coastal.toml",
+        COASTAL,
+        &registry(),
+        Some(&scenario::deployment()),
+        Box::new(|_, _, _| true),
+    )
+    .expect("restarts");
+    assert_eq!(again.net_text(), t3_window(2.0));
+    assert_eq!(again.engine().net_version(), 1);
+    drop(again);
+    // The store replays: the change re-checked and re-applied where it was recorded, every
+    // event after it the same.
+    let r = node::replay(&store::Store::read(&db).expect("store")).expect("replays");
+    assert_eq!(r.net_changes, 1);
+    assert_eq!(r.net_in_force, t3_window(2.0));
+    assert!(store::verify(&db, &store::Anchors::default()).is_ok());
+}
+
+#[test]
+fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_recorded() {
+    let (db, mut n) = start("refused");
+    // t6 without its authorisation arc (and the guard that reads it): the net compiler
+    // itself refuses a mission that consumes no decision, where t6 stands.
+    let t6 = "inputs = [{ place = \"confirmed_threat\", var = \"th\" }, { place = \"authorisation\", var = \"a\" }]\nguard = \"a.payload.decision == \\\"approve\\\" && a.payload.mission_type == \\\"intercept\\\" && a.payload.subject == th.id\"";
+    assert!(COASTAL.contains(t6), "t6 is where the test expects it");
+    let no_arc = COASTAL.replacen(
+        t6,
+        "inputs = [{ place = \"confirmed_threat\", var = \"th\" }]",
+        1,
+    );
+    match n
+        .change_net(&request(&n, &engineer(), &no_arc, "change-2"), &space())
+        .expect("change")
+    {
+        NetChangeOutcome::Refused { why, .. } => {
+            assert!(
+                why.contains("does not compile") && why.contains("consumes no decision"),
+                "{why}"
+            );
+            assert!(why.contains("net:201:"), "located: {why}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // Loosening the authority is caught by the compiler too; what compiles and breaks a
+    // property is caught by the verifier: t3 without its civilian inhibitor forms a
+    // CandidateTarget while a cooperative Remote ID broadcast is in its window.
+    let inhibitor = "inhibitors = [{ place = \"civilian_traffic\", scope = \"window\" }]\n";
+    assert!(COASTAL.contains(inhibitor));
+    let no_inhibitor = COASTAL.replacen(inhibitor, "", 1);
+    match n
+        .change_net(
+            &request(&n, &engineer(), &no_inhibitor, "change-6"),
+            &space(),
+        )
+        .expect("change")
+    {
+        NetChangeOutcome::Refused {
+            why,
+            counterexample: Some(cx),
+        } => {
+            assert!(why.contains("breaks"), "{why}");
+            assert!(
+                cx.contains("remote-id-wifi-beacon"),
+                "the counterexample's civilian: {cx}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    // The operator's key may decide, not change the net; an edited request does not verify;
+    // a request against another version of the net is stale.
+    let by_operator = request(&n, &operator(), &t3_window(2.0), "change-3");
+    let edited =
+        request(&n, &engineer(), &t3_window(2.0), "change-4").replace("ths_s = 2.0", "ths_s = 9.0");
+    let broken = request(&n, &engineer(), "[net]\nname = 1", "change-5");
+    for (req, says) in [
+        (by_operator.as_str(), "may not change the net"),
+        (edited.as_str(), "does not verify"),
+        (broken.as_str(), "does not compile"),
+        ("{\"format\": \"x\"}", "not a net change"),
+    ] {
+        match n.change_net(req, &space()).expect("change") {
+            NetChangeOutcome::Refused { why, .. } => assert!(why.contains(says), "{why}"),
+            other => panic!("{other:?}"),
+        }
+    }
+    assert_eq!(n.engine().net_version(), 0);
+    assert_eq!(n.net_text(), COASTAL);
+    drop(n);
+    let refused = testkit::records::count(&db, Some(node::kind::NET_CHANGE_REFUSED));
+    assert_eq!(refused, 6);
+    let r = node::replay(&store::Store::read(&db).expect("store")).expect("replays");
+    assert_eq!(r.net_changes, 0);
+}
