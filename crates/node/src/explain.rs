@@ -85,6 +85,57 @@ pub struct Explanation {
     pub world: Vec<Step>,
     /// Safety board interventions on its vehicles.
     pub safety: Vec<Step>,
+    /// Every change of the net the record holds, in order (empty: it ran one net).
+    pub net_changes: Vec<NetVersion>,
+    /// Each token of its evidence a firing made: the transition and the net version it
+    /// fired under (0: the net the store was created with).
+    pub fired_under: Vec<(u64, String, u32)>,
+}
+
+/// A change of the net, as the record has it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NetVersion {
+    pub version: u32,
+    pub seq: u64,
+    pub t_us: i64,
+    pub signed_by: String,
+    pub reason: String,
+}
+
+/// The net changes of `entries`, and which version each produced token was made under.
+fn versions(
+    r: &Replayed,
+    entries: &[store::Entry],
+) -> (Vec<NetVersion>, BTreeMap<u64, (String, u32)>) {
+    let changes = entries
+        .iter()
+        .filter(|e| e.kind == kind::NET_CHANGE)
+        .filter_map(|e| {
+            let v = json_of(e);
+            let c = authority::NetChange::parse(v["request"].as_str()?).ok()?;
+            Some(NetVersion {
+                version: u32::try_from(v["version"].as_u64()?).ok()?,
+                seq: e.seq,
+                t_us: e.t_us,
+                signed_by: c.signed_by,
+                reason: c.reason,
+            })
+        })
+        .collect();
+    let mut made = BTreeMap::new();
+    let mut version = 0u32;
+    for e in r.record.events() {
+        match &e.body {
+            EventBody::NetChanged { version: v, .. } => version = *v,
+            EventBody::Fired(f) => {
+                for (_, t) in f.produced() {
+                    made.insert(t.id().0, (f.transition().to_string(), version));
+                }
+            }
+            _ => {}
+        }
+    }
+    (changes, made)
 }
 
 /// The mission ids a replayed record holds.
@@ -159,6 +210,19 @@ pub fn explain(
                 .is_some_and(|x| vehicles.iter().any(|y| y == x))
         })
         .collect();
+    let (net_changes, made) = versions(r, entries);
+    let fired_under = if net_changes.is_empty() {
+        Vec::new()
+    } else {
+        evidence
+            .walk()
+            .iter()
+            .filter_map(|n| {
+                let (tr, v) = made.get(&n.token.id().0)?;
+                Some((n.token.id().0, tr.clone(), *v))
+            })
+            .collect()
+    };
     Ok(Explanation {
         id,
         mission: m,
@@ -171,6 +235,8 @@ pub fn explain(
         dispatch,
         world,
         safety,
+        net_changes,
+        fired_under,
     })
 }
 
@@ -401,6 +467,27 @@ impl Explanation {
                 );
             }
         }
+        if !self.net_changes.is_empty() {
+            let _ = writeln!(s, "\nThe net changed while the record ran:");
+            for c in &self.net_changes {
+                let _ = writeln!(
+                    s,
+                    "  {:>9.3}s  version {} signed by {}: {} (store entry {})",
+                    secs(c.t_us),
+                    c.version,
+                    shown(&c.signed_by),
+                    shown(&c.reason),
+                    c.seq
+                );
+            }
+            let _ = writeln!(
+                s,
+                "Its evidence, firing by firing, with the net version each fired under:"
+            );
+            for (id, tr, v) in &self.fired_under {
+                let _ = writeln!(s, "  #{id} by {tr} under version {v}");
+            }
+        }
         if !self.safety.is_empty() {
             let _ = writeln!(s, "\nSafety interventions on its vehicles:");
             for e in &self.safety {
@@ -457,6 +544,13 @@ impl Explanation {
             "dispatch": self.dispatch.iter().map(|(k, e)| json!({"kind": k, "seq": e.seq, "t": secs(e.t_us)})).collect::<Vec<_>>(),
             "world": steps(&self.world),
             "safety": steps(&self.safety),
+            "net_changes": self.net_changes.iter().map(|c| json!({
+                "version": c.version, "seq": c.seq, "t": secs(c.t_us),
+                "signed_by": c.signed_by, "reason": c.reason,
+            })).collect::<Vec<_>>(),
+            "fired_under": self.fired_under.iter().map(|(id, tr, v)| json!({
+                "token": id, "transition": tr, "net_version": v,
+            })).collect::<Vec<_>>(),
         })
     }
 }

@@ -139,6 +139,33 @@ fn a_narrowed_window_applied_mid_run_rules_the_live_tokens_and_the_store_replays
     assert_eq!(r.net_changes, 1);
     assert_eq!(r.net_in_force, t3_window(2.0));
     assert!(store::verify(&db, &store::Anchors::default()).is_ok());
+    // Explained: who changed the net, when and why, and which version each firing of the
+    // mission's evidence ran under (t1 before the change, t3 and after under version 1).
+    let entries = store::Store::read(&db)
+        .expect("store")
+        .entries(None)
+        .expect("entries");
+    let x = node::explain::explain(&r, &entries, "M-trk-17-9", None).expect("explained");
+    assert_eq!(x.net_changes.len(), 1);
+    assert_eq!(x.net_changes[0].signed_by, "engineer/eng.bianchi");
+    let under = |tr: &str| {
+        x.fired_under
+            .iter()
+            .find(|(_, t, _)| t == tr)
+            .map(|(_, _, v)| *v)
+    };
+    assert_eq!(under("t1_radar_suspicious"), Some(0));
+    assert_eq!(under("t3_candidate_target"), Some(1));
+    assert_eq!(under("t6_mission_release"), Some(1));
+    let text = x.render();
+    assert!(
+        text.contains("version 1 signed by engineer/eng.bianchi: narrow t3"),
+        "{text}"
+    );
+    assert!(
+        text.contains("by t3_candidate_target under version 1"),
+        "{text}"
+    );
 }
 
 #[test]
