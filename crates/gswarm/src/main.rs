@@ -12,6 +12,7 @@ mod bench_cmd;
 mod choices;
 mod files;
 mod mesh_cmd;
+mod net_cmd;
 mod verify_cmd;
 
 use anyhow::{bail, Context, Result};
@@ -662,6 +663,8 @@ enum NetCommand {
         /// The net file (TOML, docs/net-format.md), e.g. nets/coastal.toml.
         file: PathBuf,
     },
+    #[command(flatten)]
+    Change(net_cmd::ChangeCommand),
 }
 
 fn main() -> ExitCode {
@@ -929,6 +932,7 @@ fn net(c: NetCommand) -> Result<()> {
             out!("{}", netspec::to_dot(&spec))?;
             Ok(())
         }
+        NetCommand::Change(c) => net_cmd::run(c),
     }
 }
 

@@ -182,7 +182,8 @@ impl<'a> Replay<'a> {
                 }
                 Ok(None)
             }
-            kind::NET_CHANGE => self.net_change(e).map(|()| None),
+            // No call, but events: compared right after it.
+            kind::NET_CHANGE => self.net_change(e).map(|()| Some(Vec::new())),
             kind::NET_CHANGE_REFUSED => body_json(e).map(|_| None),
             kind::ENGINE | kind::NET | kind::DEPLOYMENT => Ok(None),
             other => Err(bad(e.seq, &format!("an entry of unknown kind {other:?}"))),

@@ -1,0 +1,225 @@
+//! `gswarm net propose | apply | diff`: changing a recorded node's net under governance.
+//! The checks are `node::Node::change_net`'s; this reads files, signs, and prints.
+
+use crate::files::{self, FileKind};
+use anyhow::{anyhow, bail, Result};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Subcommand, Debug)]
+pub enum ChangeCommand {
+    /// Sign a change of a store's net with an engineer's key (registry: `net_changes =
+    /// true`): the request names the net now in force by its digest and the new net whole.
+    Propose {
+        /// The engineer's key file.
+        #[arg(long)]
+        key: PathBuf,
+        /// The node's store: its deployment and the net in force are read from it.
+        #[arg(long)]
+        db: PathBuf,
+        /// The new net file.
+        #[arg(long)]
+        net: PathBuf,
+        /// Why (recorded with the change).
+        #[arg(long)]
+        reason: String,
+        /// A value never used before for a change of this store.
+        #[arg(long)]
+        nonce: String,
+        /// Where to write the request (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Apply a signed change to a store's node: admitted by its registry, compiled, verified
+    /// over the deployment's input space, applied at the node's clock with its marking carried
+    /// over, and recorded; refused (and recorded so) otherwise, with the counterexample of a
+    /// property it breaks. There is no way to skip a check.
+    Apply {
+        #[arg(long)]
+        db: PathBuf,
+        /// The signed request (`gswarm net propose`).
+        #[arg(long)]
+        change: PathBuf,
+        /// The deployment's input space (e.g. verify/coastal-schedule.toml).
+        #[arg(long)]
+        space: PathBuf,
+    },
+    /// Each change of a store's net, applied or refused, as a unified diff against the net
+    /// it replaced, with who signed it and why; or the diff of two net files.
+    Diff {
+        /// The store whose changes to show.
+        #[arg(long, conflicts_with_all = ["before", "after"])]
+        db: Option<PathBuf>,
+        /// A net file …
+        #[arg(requires = "after")]
+        before: Option<PathBuf>,
+        /// … and another.
+        after: Option<PathBuf>,
+    },
+}
+
+fn replayed(db: &Path) -> Result<(store::Store, node::Replayed)> {
+    files::existing(db, FileKind::Store)?;
+    store::verify(db, &store::Anchors::default())
+        .map_err(|b| anyhow!("{}: does not verify: {b}", db.display()))?;
+    let s = store::Store::read(db).map_err(|e| anyhow!("{}: {e}", db.display()))?;
+    let r = node::replay(&s).map_err(|e| anyhow!("{}: {e}", db.display()))?;
+    Ok((s, r))
+}
+
+fn unified(before: &str, after: &str, a: &str, b: &str) -> String {
+    similar::TextDiff::from_lines(before, after)
+        .unified_diff()
+        .context_radius(2)
+        .header(a, b)
+        .to_string()
+}
+
+pub fn run(c: ChangeCommand) -> Result<()> {
+    match c {
+        ChangeCommand::Propose {
+            key,
+            db,
+            net,
+            reason,
+            nonce,
+            out,
+        } => {
+            let key = files::key(&key)?;
+            let after = files::read(&net, FileKind::Net)?;
+            netspec::parse_net(&net.display().to_string(), &after).map_err(|e| anyhow!("{e}"))?;
+            let (_, r) = replayed(&db)?;
+            let issued = r.deployment.utc(r.engine.now());
+            let c = authority::NetChange::sign(
+                &key,
+                &r.deployment,
+                &r.net_in_force,
+                &after,
+                &reason,
+                &nonce,
+                issued,
+            );
+            match out {
+                Some(p) => std::fs::write(&p, c.to_json() + "\n")
+                    .map_err(|e| anyhow!("{}: {e}", p.display()))?,
+                None => outln!("{}", c.to_json())?,
+            }
+            Ok(())
+        }
+        ChangeCommand::Apply { db, change, space } => apply(&db, &change, &space),
+        ChangeCommand::Diff { db, before, after } => match (db, before, after) {
+            (Some(db), _, _) => diff_store(&db),
+            (None, Some(a), Some(b)) => {
+                let (ta, tb) = (
+                    files::read(&a, FileKind::Net)?,
+                    files::read(&b, FileKind::Net)?,
+                );
+                out!(
+                    "{}",
+                    unified(&ta, &tb, &a.display().to_string(), &b.display().to_string())
+                )?;
+                Ok(())
+            }
+            _ => bail!("gswarm net diff needs --db DB, or two net files"),
+        },
+    }
+}
+
+fn apply(db: &Path, change: &Path, space: &Path) -> Result<()> {
+    let request =
+        std::fs::read_to_string(change).map_err(|e| anyhow!("{}: {e}", change.display()))?;
+    let space_text = files::read(space, FileKind::Space)?;
+    let space = verify::parse_space(&space.display().to_string(), &space_text)
+        .map_err(|e| anyhow!("{e}"))?;
+    let (_, r) = replayed(db)?;
+    let registry = r
+        .registry
+        .clone()
+        .ok_or_else(|| anyhow!("{}: no registry recorded", db.display()))?;
+    // Nothing is delivered from here: a mission the store holds undelivered stays so, for
+    // the node itself to deliver when it next runs.
+    let (mut n, _) = node::Node::start_as(
+        db,
+        "net",
+        &r.net_text,
+        &registry,
+        Some(&r.deployment),
+        Box::new(|_, _, _| false),
+    )
+    .map_err(|e| anyhow!("{}: {e}", db.display()))?;
+    let outcome = n
+        .change_net(request.trim(), &space)
+        .map_err(|e| anyhow!("{}: {e}", db.display()))?;
+    n.flush().map_err(|e| anyhow!("{e}"))?;
+    match outcome {
+        node::NetChangeOutcome::Applied { version } => {
+            outln!(
+                "applied: the net of {} is now version {version}, from {:.3} s",
+                db.display(),
+                n.engine().now().as_secs_f64()
+            )?;
+            Ok(())
+        }
+        node::NetChangeOutcome::Refused {
+            why,
+            counterexample,
+        } => {
+            if let Some(cx) = counterexample {
+                outln!("counterexample (input lines; `gswarm run --net NEW --events FILE` replays it):\n{cx}")?;
+            }
+            bail!("refused (recorded in {}): {why}", db.display())
+        }
+    }
+}
+
+fn diff_store(db: &Path) -> Result<()> {
+    let (s, r) = replayed(db)?;
+    let entries = s.entries(None).map_err(|e| anyhow!("{e}"))?;
+    let mut in_force = r.net_text.clone();
+    let mut shown = 0;
+    for e in &entries {
+        let applied = e.kind == node::kind::NET_CHANGE;
+        if !applied && e.kind != node::kind::NET_CHANGE_REFUSED {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_str(&e.body).unwrap_or_default();
+        let request = v["request"].as_str().unwrap_or("");
+        let head = match authority::NetChange::parse(request) {
+            Ok(c) => {
+                let verdict = if applied {
+                    format!("applied as version {}", v["version"])
+                } else {
+                    format!("refused: {}", v["why"].as_str().unwrap_or(""))
+                };
+                outln!(
+                    "== store entry {} at {:.3} s: {verdict}\n   signed by {} ({}): {}",
+                    e.seq,
+                    e.t_us as f64 / 1e6,
+                    c.signed_by,
+                    c.key_id,
+                    c.reason
+                )?;
+                Some(c.net_after)
+            }
+            Err(_) => {
+                outln!(
+                    "== store entry {} at {:.3} s: refused: {}",
+                    e.seq,
+                    e.t_us as f64 / 1e6,
+                    v["why"].as_str().unwrap_or("")
+                )?;
+                None
+            }
+        };
+        if let Some(after) = head {
+            out!("{}", unified(&in_force, &after, "in force", "proposed"))?;
+            if applied {
+                in_force = after;
+            }
+        }
+        shown += 1;
+    }
+    if shown == 0 {
+        outln!("{}: the net was never changed", db.display())?;
+    }
+    Ok(())
+}
