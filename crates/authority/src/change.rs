@@ -19,6 +19,9 @@ pub struct NetChange {
     pub net_before: String,
     /// The whole new net text.
     pub net_after: String,
+    /// The BLAKE3 digest (hex) of the input space the new net must be verified over: the
+    /// engineer commits to it, so that whoever applies the change cannot pick a weaker one.
+    pub space: String,
     pub reason: String,
     pub nonce: String,
     pub issued: Utc,
@@ -41,6 +44,7 @@ impl NetChange {
             self.epoch.0,
             self.net_before,
             self.net_after,
+            self.space,
             self.reason,
             self.nonce,
             self.issued.0,
@@ -51,12 +55,15 @@ impl NetChange {
         .into_bytes()
     }
 
-    /// The request to replace `before` by `after` in `deployment`, signed with `key`.
+    /// The request to replace `before` by `after` in `deployment`, verified over the input
+    /// space `space` (its text), signed with `key`.
+    #[allow(clippy::too_many_arguments)] // each is a field of what is signed
     pub fn sign(
         key: &Key,
         deployment: &Deployment,
         before: &str,
         after: &str,
+        space: &str,
         reason: &str,
         nonce: &str,
         issued: Utc,
@@ -67,6 +74,7 @@ impl NetChange {
             epoch: deployment.epoch,
             net_before: net_digest(before),
             net_after: after.into(),
+            space: net_digest(space),
             reason: reason.into(),
             nonce: nonce.into(),
             issued,
@@ -113,6 +121,15 @@ impl Registry {
         if at < key.valid_from || at >= key.valid_until {
             return Err(format!("key {:?} is not valid at {at}", key.id));
         }
+        if c.issued < key.valid_from || c.issued >= key.valid_until || c.issued > at {
+            return Err(format!(
+                "issued at {}: outside its key's period, or after now ({at})",
+                c.issued
+            ));
+        }
+        if c.nonce.trim().is_empty() {
+            return Err("its nonce is empty".into());
+        }
         if !key.net_changes {
             return Err(format!(
                 "key {:?} ({}) may not change the net: only an engineer's key (net_changes = true) may",
@@ -125,7 +142,10 @@ impl Registry {
                 c.signed_by, key.holder
             ));
         }
-        let sig = unhex::<64>(&c.signature).map(|b| Signature::from_bytes(&b));
+        // One spelling of a signature: lowercase hex, as `sign` writes it.
+        let sig = unhex::<64>(&c.signature)
+            .filter(|_| !c.signature.bytes().any(|b| b.is_ascii_uppercase()))
+            .map(|b| Signature::from_bytes(&b));
         let verified = match (key.verifying_key(), sig) {
             (Some(vk), Some(sig)) => vk.verify_strict(&c.canonical(), &sig).is_ok(),
             _ => false,
@@ -135,8 +155,8 @@ impl Registry {
         }
         if c.deployment != deployment.id || c.epoch != deployment.epoch {
             return Err(format!(
-                "signed for deployment {:?}, this is {:?}",
-                c.deployment, deployment.id
+                "signed for deployment {:?} (epoch {}), this is {:?} (epoch {})",
+                c.deployment, c.epoch, deployment.id, deployment.epoch
             ));
         }
         if c.net_before != net_digest(current) {

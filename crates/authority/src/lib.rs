@@ -662,6 +662,14 @@ impl Registry {
             if r.keys[..i].iter().any(|o| o.id == k.id) {
                 problems.push(format!("{at}.id: registered twice"));
             }
+            // One key pair, one role: the same public key under a second id would let an
+            // engineer's key decide, or an operator's change the net.
+            if r.keys[..i]
+                .iter()
+                .any(|o| o.public.eq_ignore_ascii_case(&k.public))
+            {
+                problems.push(format!("{at}.public: registered twice (under another id)"));
+            }
             if k.valid_until <= k.valid_from {
                 problems.push(format!("{at}.valid_until: the period is empty"));
             }

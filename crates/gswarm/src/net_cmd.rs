@@ -19,6 +19,10 @@ pub enum ChangeCommand {
         /// The new net file.
         #[arg(long)]
         net: PathBuf,
+        /// The deployment's input space the new net is to be verified over (signed with it:
+        /// whoever applies the change cannot pick another).
+        #[arg(long)]
+        space: PathBuf,
         /// Why (recorded with the change).
         #[arg(long)]
         reason: String,
@@ -80,11 +84,13 @@ pub fn run(c: ChangeCommand) -> Result<()> {
             key,
             db,
             net,
+            space,
             reason,
             nonce,
             out,
         } => {
             let key = files::key(&key)?;
+            let space = files::read(&space, FileKind::Space)?;
             let after = files::read(&net, FileKind::Net)?;
             netspec::parse_net(&net.display().to_string(), &after).map_err(|e| anyhow!("{e}"))?;
             let (_, r) = replayed(&db)?;
@@ -94,6 +100,7 @@ pub fn run(c: ChangeCommand) -> Result<()> {
                 &r.deployment,
                 &r.net_in_force,
                 &after,
+                &space,
                 &reason,
                 &nonce,
                 issued,
@@ -125,11 +132,16 @@ pub fn run(c: ChangeCommand) -> Result<()> {
 }
 
 fn apply(db: &Path, change: &Path, space: &Path) -> Result<()> {
-    let request =
-        std::fs::read_to_string(change).map_err(|e| anyhow!("{}: {e}", change.display()))?;
+    // Read no more than a request may hold (a larger one is refused, and recorded so).
+    let mut request = String::new();
+    let file = std::fs::File::open(change).map_err(|e| anyhow!("{}: {e}", change.display()))?;
+    std::io::Read::read_to_string(
+        &mut std::io::Read::take(file, node::MAX_INPUT_BYTES as u64 + 1),
+        &mut request,
+    )
+    .map_err(|e| anyhow!("{}: {e}", change.display()))?;
     let space_text = files::read(space, FileKind::Space)?;
-    let space = verify::parse_space(&space.display().to_string(), &space_text)
-        .map_err(|e| anyhow!("{e}"))?;
+    verify::parse_space(&space.display().to_string(), &space_text).map_err(|e| anyhow!("{e}"))?;
     let (_, r) = replayed(db)?;
     let registry = r
         .registry
@@ -147,7 +159,7 @@ fn apply(db: &Path, change: &Path, space: &Path) -> Result<()> {
     )
     .map_err(|e| anyhow!("{}: {e}", db.display()))?;
     let outcome = n
-        .change_net(request.trim(), &space)
+        .change_net(request.trim(), &space_text)
         .map_err(|e| anyhow!("{}: {e}", db.display()))?;
     n.flush().map_err(|e| anyhow!("{e}"))?;
     match outcome {

@@ -119,6 +119,8 @@ fn an_engineers_change_applies_to_a_stored_node_and_an_operators_is_refused() {
             &db,
             "--net",
             &narrowed.display().to_string(),
+            "--space",
+            &space,
             "--reason",
             "narrow t3 after the 24 Dec review",
             "--nonce",

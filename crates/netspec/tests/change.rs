@@ -129,3 +129,37 @@ fn tokens_of_a_place_the_new_net_lacks_leave_named_in_the_change() {
     let live_after: Vec<u64> = e.live().map(|(_, t)| t.id().0).collect();
     assert!(live_after.iter().all(|id| live_before.contains(id)));
 }
+
+#[test]
+fn a_token_never_admitted_by_the_gate_does_not_stay_in_a_place_a_change_makes_an_authority_place() {
+    let spec = netspec::parse_net("nets/coastal.toml", COASTAL).expect("coastal");
+    let mut e = Engine::new(spec.build().expect("net"), Config::default());
+    for item in netspec::parse_inputs(NOMINAL).into_iter().take(3) {
+        let now = e.now();
+        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
+    }
+    e.take_events();
+    let radar: Vec<u64> = e.tokens_in("radar_obs").iter().map(|t| t.id().0).collect();
+    assert!(
+        !radar.is_empty(),
+        "the boat's radar report waits in radar_obs"
+    );
+    // The new net declares radar_obs an authority place: what is in it entered without the
+    // gate, and leaves rather than become a decision.
+    let text = format!(
+        "{COASTAL}\n[[authority]]\nplace = \"radar_obs\"\nsubjects = [\"confirmed_threat\"]\nposition = \"pos\"\nlabel = \"RadarTrack\"\n"
+    );
+    let new = netspec::parse_net("nets/coastal.toml", &text).expect("the changed net");
+    e.change_net(new.build().expect("net"));
+    let events = e.take_events();
+    let Some(EventBody::NetChanged { left, .. }) = events.first().map(|e| &e.body) else {
+        panic!("{events:?}");
+    };
+    let gone: Vec<u64> = left
+        .iter()
+        .filter(|(_, p)| &**p == "radar_obs")
+        .map(|(t, _)| t.0)
+        .collect();
+    assert_eq!(gone, radar);
+    assert!(e.tokens_in("radar_obs").is_empty());
+}

@@ -380,6 +380,8 @@ pub struct Replayed {
     pub net_changes: u32,
     /// Their nonces: a request is applied once.
     pub change_nonces: BTreeSet<String>,
+    /// The input space (digest) they were verified over: the first change's.
+    pub change_space: Option<String>,
     /// Input lines, each re-derived into the calls recorded after it.
     pub inputs: u64,
     /// `dispatch` and `ack` entries, each checked against the missions the replay formed.
@@ -505,6 +507,8 @@ pub struct Node {
     /// changes applied.
     net_text: String,
     change_nonces: BTreeSet<String>,
+    /// The input space changes are verified over (its digest), once the first is applied.
+    change_space: Option<String>,
     commit: GroupCommit,
     /// Entries staged since the last commit, and when the first of them was.
     pending: Vec<(&'static str, i64, String)>,
@@ -752,6 +756,7 @@ impl Node {
             before_dispatch: None,
             net_text: r.net_in_force.clone(),
             change_nonces: r.change_nonces.clone(),
+            change_space: r.change_space.clone(),
             commit: GroupCommit::default(),
             pending: Vec::new(),
             pending_since: None,
@@ -969,7 +974,7 @@ impl Node {
     pub fn change_net(
         &mut self,
         request: &str,
-        space: &verify::Space,
+        space_text: &str,
     ) -> Result<NetChangeOutcome, NodeError> {
         let now = self.engine.now();
         let refused = |node: &mut Node, why: String, counterexample: Option<String>| {
@@ -1010,6 +1015,24 @@ impl Node {
                 None,
             );
         }
+        // The space the engineer signed for, and the deployment's: the first change applied
+        // fixes it, and a change cannot pick a weaker one after.
+        if authority::net_digest(space_text) != c.space {
+            let why = "the input space given is not the one the request was signed for";
+            return refused(self, why.into(), None);
+        }
+        if let Some(fixed) = self.change_space.clone().filter(|f| *f != c.space) {
+            let why = format!(
+                "the deployment verifies changes over the input space {fixed}, not {}",
+                c.space
+            );
+            return refused(self, why, None);
+        }
+        let space = match verify::parse_space("space", space_text) {
+            Ok(s) => s,
+            Err(e) => return refused(self, format!("the input space does not parse: {e}"), None),
+        };
+        let space = &space;
         let spec = match netspec::parse_net("net", &c.net_after) {
             Ok(s) => s,
             Err(e) => return refused(self, format!("the new net does not compile:\n{e}"), None),
@@ -1038,7 +1061,7 @@ impl Node {
         }
         let net = spec.build().map_err(NodeError::Net)?;
         let version = self.engine.net_version() + 1;
-        let body = json!({"request": request, "version": version}).to_string();
+        let body = json!({"request": request, "version": version, "space": space_text}).to_string();
         self.engine.change_net(net);
         let events = self.engine.take_events();
         let mut batch = vec![(kind::NET_CHANGE, now.0, body)];
@@ -1048,6 +1071,7 @@ impl Node {
         self.roles = spec.roles.clone();
         self.net_text = c.net_after.clone();
         self.change_nonces.insert(c.nonce.clone());
+        self.change_space = Some(c.space.clone());
         self.flush()?;
         Ok(NetChangeOutcome::Applied { version })
     }

@@ -127,6 +127,7 @@ impl<'a> Replay<'a> {
                 net_text: text,
                 net_changes: 0,
                 change_nonces: BTreeSet::new(),
+                change_space: None,
                 inputs: 0,
                 dispatches: 0,
                 acks: 0,
@@ -243,7 +244,48 @@ impl<'a> Replay<'a> {
         if !self.out.change_nonces.insert(c.nonce.clone()) {
             return Err(bad(e.seq, &format!("nonce {:?} applied twice", c.nonce)));
         }
+        if v["version"].as_u64() != Some(u64::from(self.out.net_changes) + 1) {
+            let why = format!(
+                "a net change numbered {} where {} was due",
+                v["version"],
+                self.out.net_changes + 1
+            );
+            return Err(bad(e.seq, &why));
+        }
+        // Verified again over the space it was signed for, which is the deployment's.
+        let space_text = v["space"].as_str().unwrap_or("");
+        if authority::net_digest(space_text) != c.space
+            || self
+                .out
+                .change_space
+                .as_ref()
+                .is_some_and(|f| *f != c.space)
+        {
+            let why = "a net change verified over another input space than it was signed for";
+            return Err(bad(e.seq, &why));
+        }
         let spec = parse_net("net", &c.net_after).map_err(NodeError::Net)?;
+        let space = verify::parse_space("space", space_text).map_err(|err| bad(e.seq, &err))?;
+        let checked = verify::verify(
+            &spec,
+            &space,
+            &space.properties,
+            verify::Reduction::ALL,
+            crate::CHANGE_STATES_MAX,
+        )
+        .map_err(|err| {
+            bad(
+                e.seq,
+                &format!("a net change that cannot be verified: {err}"),
+            )
+        })?;
+        if checked.stats.truncated || !checked.violations.is_empty() {
+            return Err(bad(
+                e.seq,
+                &"a net change whose net does not verify over its space",
+            ));
+        }
+        self.out.change_space = Some(c.space.clone());
         self.out
             .engine
             .change_net(spec.build().map_err(NodeError::Net)?);

@@ -36,23 +36,24 @@ fn registry() -> String {
     format!("{}\n{extra}", scenario::REGISTRY)
 }
 
-fn start(name: &str) -> (std::path::PathBuf, Node) {
-    let dir = testkit::scratch("node-change", name);
-    let db = dir.join("n.db");
-    let (n, _) = Node::start_as(
-        &db,
+/// The node on `db` (created, or started again on it), with the coastal net file.
+fn open(db: &std::path::Path) -> Node {
+    Node::start_as(
+        db,
         "nets/coastal.toml",
         COASTAL,
         &registry(),
         Some(&scenario::deployment()),
         Box::new(|_, _, _| true),
     )
-    .expect("node");
-    (db, n)
+    .expect("node")
+    .0
 }
 
-fn space() -> verify::Space {
-    verify::parse_space("verify/coastal-schedule.toml", SPACE).expect("space")
+fn start(name: &str) -> (std::path::PathBuf, Node) {
+    let db = testkit::scratch("node-change", name).join("n.db");
+    let n = open(&db);
+    (db, n)
 }
 
 fn request(n: &Node, key: &Key, after: &str, nonce: &str) -> String {
@@ -61,6 +62,7 @@ fn request(n: &Node, key: &Key, after: &str, nonce: &str) -> String {
         n.deployment(),
         n.net_text(),
         after,
+        SPACE,
         "narrow t3 after the 24 Dec review",
         nonce,
         n.deployment().utc(n.engine().now()),
@@ -89,7 +91,7 @@ fn a_narrowed_window_applied_mid_run_rules_the_live_tokens_and_the_store_replays
     let out = n
         .change_net(
             &request(&n, &engineer(), &t3_window(2.0), "change-1"),
-            &space(),
+            SPACE,
         )
         .expect("change");
     assert_eq!(out, NetChangeOutcome::Applied { version: 1 });
@@ -121,15 +123,7 @@ fn a_narrowed_window_applied_mid_run_rules_the_live_tokens_and_the_store_replays
     drop(n);
     // Started again on its store (with the net file it was created with), the node runs the
     // changed net.
-    let (again, _) = Node::start_as(
-        &db,
-        "nets/coastal.toml",
-        COASTAL,
-        &registry(),
-        Some(&scenario::deployment()),
-        Box::new(|_, _, _| true),
-    )
-    .expect("restarts");
+    let again = open(&db);
     assert_eq!(again.net_text(), t3_window(2.0));
     assert_eq!(again.engine().net_version(), 1);
     drop(again);
@@ -181,7 +175,7 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
         1,
     );
     match n
-        .change_net(&request(&n, &engineer(), &no_arc, "change-2"), &space())
+        .change_net(&request(&n, &engineer(), &no_arc, "change-2"), SPACE)
         .expect("change")
     {
         NetChangeOutcome::Refused { why, .. } => {
@@ -200,10 +194,7 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
     assert!(COASTAL.contains(inhibitor));
     let no_inhibitor = COASTAL.replacen(inhibitor, "", 1);
     match n
-        .change_net(
-            &request(&n, &engineer(), &no_inhibitor, "change-6"),
-            &space(),
-        )
+        .change_net(&request(&n, &engineer(), &no_inhibitor, "change-6"), SPACE)
         .expect("change")
     {
         NetChangeOutcome::Refused {
@@ -218,6 +209,19 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
         }
         other => panic!("{other:?}"),
     }
+    // Applied with another input space than the one it was signed for (an empty one, that
+    // nothing could fail): refused.
+    let weak = "[space]\nname = \"nothing\"\nproperties = []\n";
+    match n
+        .change_net(&request(&n, &engineer(), &no_inhibitor, "change-7"), weak)
+        .expect("change")
+    {
+        NetChangeOutcome::Refused { why, .. } => assert!(
+            why.contains("not the one the request was signed for"),
+            "{why}"
+        ),
+        other => panic!("{other:?}"),
+    }
     // The operator's key may decide, not change the net; an edited request does not verify;
     // a request against another version of the net is stale.
     let by_operator = request(&n, &operator(), &t3_window(2.0), "change-3");
@@ -230,7 +234,7 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
         (broken.as_str(), "does not compile"),
         ("{\"format\": \"x\"}", "not a net change"),
     ] {
-        match n.change_net(req, &space()).expect("change") {
+        match n.change_net(req, SPACE).expect("change") {
             NetChangeOutcome::Refused { why, .. } => assert!(why.contains(says), "{why}"),
             other => panic!("{other:?}"),
         }
@@ -239,7 +243,31 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
     assert_eq!(n.net_text(), COASTAL);
     drop(n);
     let refused = testkit::records::count(&db, Some(node::kind::NET_CHANGE_REFUSED));
-    assert_eq!(refused, 6);
+    assert_eq!(refused, 7);
     let r = node::replay(&store::Store::read(&db).expect("store")).expect("replays");
     assert_eq!(r.net_changes, 0);
+}
+
+#[test]
+fn one_key_pair_is_one_role() {
+    // The engineer's public key registered again under another id, as an operator: refused,
+    // or an engineer's key could decide (and an operator's change the net).
+    let from = Utc::parse("2020-01-01T00:00:00Z").expect("utc");
+    let until = Utc::parse("2100-01-01T00:00:00Z").expect("utc");
+    let mut eng = engineer().registration(&[], None, from, until);
+    eng.net_changes = true;
+    let mut twin = engineer().registration(&["intercept"], None, from, until);
+    twin.id = "eng-as-operator".into();
+    let text = authority::Registry {
+        keys: vec![eng, twin],
+        ..authority::Registry::default()
+    }
+    .to_toml();
+    let problems = authority::Registry::parse("registry.toml", &text).expect_err("refused");
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.contains("registered twice (under another id)")),
+        "{problems:?}"
+    );
 }

@@ -112,6 +112,14 @@ impl Clone for Box<dyn Authority> {
 #[derive(Debug)]
 pub(crate) struct Admitted(());
 
+/// A token carried across a change of net (`Engine::change_net`) keeps the admission it had:
+/// into a place that is an authority place of the new net only if the place it held was one
+/// of the old net too (the gate admitted it there, once: it is not asked again, or its nonce
+/// would be refused as replayed); into any other place, as any token may.
+pub(crate) fn carried(was_authority: bool, is_authority: bool) -> Option<Admitted> {
+    (was_authority || !is_authority).then_some(Admitted(()))
+}
+
 /// The one check: `token` may go to `targets` (the places it would enter) if none of them is
 /// an authority place, or if `authority` admits it for the first authority place among them,
 /// naming a subject that `live` finds in one of that place's subject places.

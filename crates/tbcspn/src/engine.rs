@@ -160,11 +160,21 @@ impl Engine {
     /// net still has (by name) is carried over as it is (same id, provenance, expiry) and
     /// searched again under the new net's guards and windows, as if it had just arrived;
     /// the tokens of places it no longer has leave, named in the [`EventBody::NetChanged`]
-    /// event that marks the change in the record. The clock, the token counter, the choice
+    /// event that marks the change in the record, and so do those of a place the new net
+    /// makes an authority place that the old did not (nothing enters an authority place but
+    /// through the gate). The clock, the token counter, the choice
     /// policy's stream and the authority stay. Returns the new version.
     pub fn change_net(&mut self, net: Net) -> u32 {
-        let live: Vec<(Arc<str>, Arc<Token>)> =
-            self.live().map(|(p, t)| (p.clone(), t.clone())).collect();
+        let live: Vec<(Arc<str>, Arc<Token>, bool)> = self
+            .net
+            .places
+            .iter()
+            .zip(&self.places)
+            .flat_map(|(d, s)| {
+                s.iter()
+                    .map(move |t| (d.name.clone(), t.clone(), d.authority.is_some()))
+            })
+            .collect();
         let places = net
             .needs_created_index
             .iter()
@@ -181,12 +191,18 @@ impl Engine {
         self.version += 1;
         let mut left = Vec::new();
         let mut carried = 0u64;
-        for (place, token) in live {
-            match self.net.place_index(&place) {
-                Some(p) => {
-                    self.place_token(p, &token);
+        for (place, token, was_authority) in live {
+            let to = self.net.place_index(&place).and_then(|p| {
+                let is_authority = self.net.places[p.0 as usize].authority.is_some();
+                crate::authority::carried(was_authority, is_authority).map(|a| (p, a))
+            });
+            match to {
+                Some((p, admitted)) => {
+                    self.place_input(p, &token, &admitted);
                     carried += 1;
                 }
+                // Gone from the new net, or an authority place of it the token was never
+                // admitted to.
                 None => left.push((token.id(), place)),
             }
         }
