@@ -72,8 +72,11 @@ pub mod kind {
     pub const NET_CHANGE_REFUSED: &str = "net_change_refused";
 }
 
-/// States a change's verification may explore before it is refused as unfinished.
-pub const CHANGE_STATES_MAX: u64 = 2_000_000;
+/// States a change's verification may explore before it is refused as unfinished: five
+/// times the shipped wide coastal space (49,231 states), and a bound on the memory a net that
+/// pumps ever larger tokens can take while it is judged (an outsider's took 2.9 GB at
+/// 2,000,000).
+pub const CHANGE_STATES_MAX: u64 = 250_000;
 
 /// The longest input line a node takes. Its entries (the line escaped, the call escaping it
 /// again, the token in an event) stay well under the store's largest entry (16 MiB); a longer
