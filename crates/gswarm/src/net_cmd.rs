@@ -38,6 +38,7 @@ pub enum ChangeCommand {
     /// over, and recorded; refused (and recorded so) otherwise, with the counterexample of a
     /// property it breaks. There is no way to skip a check.
     Apply {
+        /// The node's store (verified first; the change, applied or refused, is recorded in it).
         #[arg(long)]
         db: PathBuf,
         /// The signed request (`gswarm net propose`).
@@ -176,7 +177,9 @@ fn apply(db: &Path, change: &Path, space: &Path) -> Result<()> {
             counterexample,
         } => {
             if let Some(cx) = counterexample {
-                outln!("counterexample (input lines; `gswarm run --net NEW --events FILE` replays it):\n{cx}")?;
+                // A closed standard output must not turn the refusal into a success (the
+                // binary takes a broken pipe as a reader that had enough).
+                let _ = outln!("counterexample (input lines; `gswarm run --net NEW --events FILE` replays it):\n{cx}");
             }
             bail!("refused (recorded in {}): {why}", db.display())
         }
