@@ -556,8 +556,11 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
             .all(|(w, m)| m.contains(&format!("trk-{}-0", &w[8..10]))),
         "{tasks:?}"
     );
-    // A delivery the kill interrupted is made again; the vehicles ignore what they have.
-    assert!(delivered >= 2, "{delivered}");
+    // Each mission delivered at least once across the two processes (when the first process
+    // formed both before it was killed, the restarted one sends their tasks again without a
+    // new delivery); the vehicles ignore what they have. The exactly-once checks above are
+    // the guarantee; crates/meshnode/tests/recovery.rs kills a node mid-delivery on purpose.
+    assert!(delivered >= 1, "{delivered}");
     let _ = ignored;
     m.procs.clear();
     // On the TAK client: both missions, each under one uid whatever process sent it, and

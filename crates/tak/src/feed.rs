@@ -23,11 +23,13 @@ use std::time::{Duration, Instant};
 
 /// How long between connection attempts while the server is away.
 pub const RECONNECT: Duration = Duration::from_millis(200);
-/// A connection that lasted less than this was dropped by a flapping server: the pause
-/// before the next doubles, up to [`RECONNECT_MAX`] (a refused connection does not count:
+/// A connection that lasted less than this was dropped by a flapping server: after
+/// [`FLAPS_FREE`] of them in a row the pause before the next doubles, up to [`RECONNECT_MAX`] (a refused connection does not count:
 /// a restarting server is found again within [`RECONNECT`]).
 pub const STABLE: Duration = Duration::from_secs(2);
 pub const RECONNECT_MAX: Duration = Duration::from_secs(5);
+/// Short connections in a row before the pause grows.
+pub const FLAPS_FREE: u32 = 2;
 /// How long a connection attempt, one write, or a whole TLS handshake may take.
 pub const IO_TIMEOUT: Duration = Duration::from_secs(2);
 /// How often an idle connection is looked at (a server that closed it is noticed by then).
@@ -350,6 +352,8 @@ fn fail(inner: &Inner, why: String) {
 
 fn run(inner: &Inner, target: &Target, interval: Duration) {
     let mut pause = RECONNECT;
+    // Connections in a row that the server dropped within STABLE.
+    let mut flaps = 0u32;
     loop {
         if inner.lock().stop {
             return;
@@ -371,10 +375,17 @@ fn run(inner: &Inner, target: &Target, interval: Duration) {
                 if let Err(e) = serve(inner, conn, interval) {
                     fail(inner, e.to_string());
                 }
-                // A server that accepts and soon drops us again (flapping) is tried less and
-                // less often, so it cannot make the feed resend the picture at its own pace.
-                pause = if opened.elapsed() < STABLE {
-                    (pause * 2).min(RECONNECT_MAX)
+                // A server that keeps accepting and soon dropping us (flapping) is tried less
+                // and less often, so it cannot make the feed resend the picture at its own
+                // pace; a restarting server may drop a first connection or two, which costs
+                // nothing.
+                flaps = if opened.elapsed() < STABLE {
+                    flaps + 1
+                } else {
+                    0
+                };
+                pause = if flaps > FLAPS_FREE {
+                    (RECONNECT * 2u32.saturating_pow(flaps - FLAPS_FREE)).min(RECONNECT_MAX)
                 } else {
                     RECONNECT
                 };

@@ -209,9 +209,9 @@ fn a_server_that_keeps_dropping_the_feed_is_tried_less_and_less_often() {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    // Without the backoff a connection every ~0.3 s: twenty; with it, 0.2, 0.4, 0.8, 1.6,
-    // 3.2 s apart.
-    assert!(accepted <= 7, "{accepted} connections in 6 s");
+    // Without the backoff a connection every ~0.3 s: twenty; with it, two free, then 0.4,
+    // 0.8, 1.6, 3.2 s apart.
+    assert!(accepted <= 8, "{accepted} connections in 6 s");
     assert!(
         feed.stats().sent <= 2 * accepted as u64,
         "{:?}",
