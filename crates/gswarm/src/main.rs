@@ -1539,6 +1539,12 @@ fn report_replay(
         r.registry_changes,
         r.world
     )?;
+    if r.net_changes > 0 {
+        outln!(
+            "  {} changes of the net re-checked against the registry, verified again over the deployment's input space and re-applied where they were recorded (`gswarm net diff` shows them)",
+            r.net_changes
+        )?;
+    }
     let trusted = match trusted {
         Some(p) => Some((p, files::registry(p)?.1)),
         None => None,

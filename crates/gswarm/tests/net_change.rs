@@ -172,4 +172,5 @@ fn an_engineers_change_applies_to_a_stored_node_and_an_operators_is_refused() {
     );
     let (ok, out, err) = gswarm(&["replay", &db]);
     assert!(ok, "{out}{err}");
+    assert!(out.contains("1 changes of the net re-checked"), "{out}");
 }
