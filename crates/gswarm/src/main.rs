@@ -202,12 +202,19 @@ struct TakArgs {
 /// mountain a site stands on.
 const SITE_ALT_M: (f64, f64) = (-500.0, 9_000.0);
 
+/// `--site LAT,LON,ALT`.
 fn site_origin(s: &str) -> Result<tak::LocalFrame, String> {
     let v: Vec<f64> = s
         .split(',')
         .map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}")))
         .collect::<Result<_, _>>()?;
-    match v[..] {
+    site_frame(&v).map_err(|why| format!("{s:?} is not LAT,LON,ALT ({why})"))
+}
+
+/// A site's origin from latitude, longitude and altitude (`--site`, a mesh node's `site`),
+/// each within its range.
+fn site_frame(v: &[f64]) -> Result<tak::LocalFrame, String> {
+    match *v {
         [lat, lon, alt]
             if (-90.0..=90.0).contains(&lat)
                 && (-180.0..=180.0).contains(&lon)
@@ -220,7 +227,7 @@ fn site_origin(s: &str) -> Result<tak::LocalFrame, String> {
             })
         }
         _ => Err(format!(
-            "{s:?} is not LAT,LON,ALT (latitude -90 to 90, longitude -180 to 180, altitude {} to {} m)",
+            "latitude -90 to 90, longitude -180 to 180, altitude {} to {} m",
             SITE_ALT_M.0, SITE_ALT_M.1
         )),
     }
@@ -231,23 +238,22 @@ const TAK_INTERVAL_MS: u64 = 500;
 
 impl TakArgs {
     fn config(&self) -> Result<Option<tak::Config>> {
-        let site = self.site.map(|f| [f.lat0_deg, f.lon0_deg, f.alt0_m]);
         tak_config(
             &self.tak,
             [&self.tak_ca, &self.tak_cert, &self.tak_key],
             self.tak_interval_ms,
-            site,
+            self.site,
         )
     }
 }
 
 /// A TAK feed's configuration from its URL, its TLS files (CA, certificate, key: all three
-/// or none), its interval and the site's origin (`[lat, lon, alt]`).
+/// or none), its interval and the site's origin (default: the coastal case study's).
 fn tak_config(
     url: &Option<String>,
     [ca, cert, key]: [&Option<PathBuf>; 3],
     interval_ms: u64,
-    site: Option<[f64; 3]>,
+    site: Option<tak::LocalFrame>,
 ) -> Result<Option<tak::Config>> {
     let Some(url) = url else {
         return Ok(None);
@@ -266,11 +272,7 @@ fn tak_config(
     if !target.on_loopback() {
         eprintln!("gswarm: the TAK server {url} is beyond this machine");
     }
-    let frame = match site {
-        Some(s) => site_origin(&format!("{},{},{}", s[0], s[1], s[2]))
-            .map_err(|e| anyhow::anyhow!("site: {e}"))?,
-        None => tak::COASTAL,
-    };
+    let frame = site.unwrap_or(tak::COASTAL);
     Ok(Some(tak::Config {
         target,
         interval: std::time::Duration::from_millis(interval_ms),
@@ -1506,12 +1508,18 @@ fn verified_head(db: &std::path::Path) -> Result<store::SignedHead> {
 }
 
 fn open_replayed(db: &std::path::Path) -> Result<node::Replayed> {
+    open_verified(db).map(|(_, r)| r)
+}
+
+/// A store verified against its chain, signed head and key, read, and replayed.
+fn open_verified(db: &std::path::Path) -> Result<(store::Store, node::Replayed)> {
     files::existing(db, FileKind::Store)?;
     if let Err(b) = store::verify(db, &store::Anchors::default()) {
         bail!("{}: {b}", db.display());
     }
     let s = store::Store::read(db).map_err(|e| anyhow::anyhow!("{e}"))?;
-    node::replay(&s).map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))
+    let r = node::replay(&s).map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
+    Ok((s, r))
 }
 
 fn replay(db: &std::path::Path, registry: Option<&std::path::Path>) -> Result<()> {

@@ -74,7 +74,10 @@ pub fn run(path: &Path) -> Result<()> {
             &c.tak,
             [&c.tak_ca, &c.tak_cert, &c.tak_key],
             crate::TAK_INTERVAL_MS,
-            c.site,
+            c.site
+                .map(|s| crate::site_frame(&s))
+                .transpose()
+                .map_err(|why| anyhow!("{}: site: {why}", path.display()))?,
         )?,
         role.record(),
     ) {

@@ -62,15 +62,6 @@ pub enum ChangeCommand {
     },
 }
 
-fn replayed(db: &Path) -> Result<(store::Store, node::Replayed)> {
-    files::existing(db, FileKind::Store)?;
-    store::verify(db, &store::Anchors::default())
-        .map_err(|b| anyhow!("{}: does not verify: {b}", db.display()))?;
-    let s = store::Store::read(db).map_err(|e| anyhow!("{}: {e}", db.display()))?;
-    let r = node::replay(&s).map_err(|e| anyhow!("{}: {e}", db.display()))?;
-    Ok((s, r))
-}
-
 fn unified(before: &str, after: &str, a: &str, b: &str) -> String {
     similar::TextDiff::from_lines(before, after)
         .unified_diff()
@@ -94,7 +85,7 @@ pub fn run(c: ChangeCommand) -> Result<()> {
             let space = files::read(&space, FileKind::Space)?;
             let after = files::read(&net, FileKind::Net)?;
             netspec::parse_net(&net.display().to_string(), &after).map_err(|e| anyhow!("{e}"))?;
-            let (_, r) = replayed(&db)?;
+            let (_, r) = crate::open_verified(&db)?;
             let issued = r.deployment.utc(r.engine.now());
             let c = authority::NetChange::sign(
                 &key,
@@ -143,7 +134,7 @@ fn apply(db: &Path, change: &Path, space: &Path) -> Result<()> {
     .map_err(|e| anyhow!("{}: {e}", change.display()))?;
     let space_text = files::read(space, FileKind::Space)?;
     verify::parse_space(&space.display().to_string(), &space_text).map_err(|e| anyhow!("{e}"))?;
-    let (_, r) = replayed(db)?;
+    let (_, r) = crate::open_verified(db)?;
     let registry = r
         .registry
         .clone()
@@ -187,7 +178,7 @@ fn apply(db: &Path, change: &Path, space: &Path) -> Result<()> {
 }
 
 fn diff_store(db: &Path) -> Result<()> {
-    let (s, r) = replayed(db)?;
+    let (s, r) = crate::open_verified(db)?;
     let entries = s.entries(None).map_err(|e| anyhow!("{e}"))?;
     let mut in_force = r.net_text.clone();
     let mut shown = 0;

@@ -48,6 +48,18 @@ fn run(change: Option<(f64, &netspec::NetSpec)>) -> (Engine, Vec<String>) {
     (e, out)
 }
 
+/// The coastal net after the case study's first `n` input lines (their events taken).
+fn after_inputs(n: usize) -> Engine {
+    let spec = netspec::parse_net("nets/coastal.toml", COASTAL).expect("coastal");
+    let mut e = Engine::new(spec.build().expect("net"), Config::default());
+    for item in netspec::parse_inputs(NOMINAL).into_iter().take(n) {
+        let now = e.now();
+        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
+    }
+    e.take_events();
+    e
+}
+
 fn firings_of(events: &[String], transition: &str) -> usize {
     events
         .iter()
@@ -97,13 +109,7 @@ fn a_window_narrowed_mid_run_rules_the_tokens_alive_across_it_and_replays_identi
 
 #[test]
 fn tokens_of_a_place_the_new_net_lacks_leave_named_in_the_change() {
-    let spec = netspec::parse_net("nets/coastal.toml", COASTAL).expect("coastal");
-    let mut e = Engine::new(spec.build().expect("net"), Config::default());
-    for item in netspec::parse_inputs(NOMINAL).into_iter().take(2) {
-        let now = e.now();
-        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
-    }
-    e.take_events();
+    let mut e = after_inputs(2);
     let live_before: Vec<u64> = e.live().map(|(_, t)| t.id().0).collect();
     assert!(!live_before.is_empty());
     // Rename the radar place (and every reference to it): its tokens have nowhere to go.
@@ -132,13 +138,7 @@ fn tokens_of_a_place_the_new_net_lacks_leave_named_in_the_change() {
 
 #[test]
 fn a_token_never_admitted_by_the_gate_does_not_stay_in_a_place_a_change_makes_an_authority_place() {
-    let spec = netspec::parse_net("nets/coastal.toml", COASTAL).expect("coastal");
-    let mut e = Engine::new(spec.build().expect("net"), Config::default());
-    for item in netspec::parse_inputs(NOMINAL).into_iter().take(3) {
-        let now = e.now();
-        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
-    }
-    e.take_events();
+    let mut e = after_inputs(3);
     let radar: Vec<u64> = e.tokens_in("radar_obs").iter().map(|t| t.id().0).collect();
     assert!(
         !radar.is_empty(),

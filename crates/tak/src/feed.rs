@@ -62,6 +62,9 @@ pub struct FeedStats {
 }
 
 struct Object {
+    /// The event last offered, and its encoding: an unchanged offer is found without
+    /// encoding it again.
+    event: CotEvent,
     xml: Arc<str>,
     stale_us: i64,
     /// Bumped on every change; `sent` is the version last written on this connection.
@@ -133,6 +136,10 @@ impl Feed {
         let mut st = self.inner.lock();
         st.now_us = st.now_us.max(now_us);
         for e in events {
+            if st.objects.get(&e.uid).is_some_and(|o| o.event == *e) {
+                st.stats.unchanged += 1;
+                continue;
+            }
             let xml = cot::encode(e);
             let now = st.now_us;
             if !st.objects.contains_key(&e.uid) && st.objects.len() >= OBJECTS_MAX {
@@ -143,8 +150,12 @@ impl Feed {
                 }
             }
             match st.objects.get_mut(&e.uid) {
-                Some(o) if *o.xml == *xml => st.stats.unchanged += 1,
+                Some(o) if *o.xml == *xml => {
+                    o.event = e.clone();
+                    st.stats.unchanged += 1;
+                }
                 Some(o) => {
+                    o.event = e.clone();
                     o.xml = xml.into();
                     o.stale_us = e.stale_us;
                     o.version += 1;
@@ -153,6 +164,7 @@ impl Feed {
                     st.objects.insert(
                         e.uid.clone(),
                         Object {
+                            event: e.clone(),
                             xml: xml.into(),
                             stale_us: e.stale_us,
                             version: 1,
