@@ -194,12 +194,16 @@ fn a_tak_client_sees_the_picture_field_by_field_and_all_of_it_again_after_the_se
         "{live:?}"
     );
     server.kill();
+    // What arrives after the kill came from the new server; the feed and the client may
+    // both be back on it before this thread (slowed under strace) sees it listen, so "again"
+    // counts from the kill, and the second is counted from when it was seen listening.
+    let killed = wall_s();
     server.up();
     let back = wall_s();
     let again = |uid: &String| {
         events(&seen, uid)
             .iter()
-            .any(|e| e["rx"].as_f64().is_some_and(|rx| rx > back))
+            .any(|e| e["rx"].as_f64().is_some_and(|rx| rx > killed))
     };
     let until = Instant::now() + Duration::from_secs(5);
     while !live.keys().all(again) {
@@ -215,7 +219,7 @@ fn a_tak_client_sees_the_picture_field_by_field_and_all_of_it_again_after_the_se
         let first = events(&seen, uid)
             .iter()
             .filter_map(|e| e["rx"].as_f64())
-            .find(|rx| *rx > back)
+            .find(|rx| *rx > killed)
             .unwrap_or(f64::INFINITY);
         assert!(
             first - back < 1.0,
