@@ -501,6 +501,28 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
             restarted = true;
         }
     }
+    // The vehicles may have their tasks before the command's TAK feed has published the
+    // second mission (the feed runs after the node's step, rate-limited per entity): read the
+    // TAK client until both missions and both threats are there, or for at most 20 s, before
+    // the command node is stopped.
+    let mut cot: Vec<serde_json::Value> = Vec::new();
+    let wanted = |cot: &[serde_json::Value]| {
+        let seen: BTreeSet<&str> = cot.iter().filter_map(|e| e["uid"].as_str()).collect();
+        ["gswarm.track.trk-s0-0", "gswarm.track.trk-s1-0"]
+            .iter()
+            .all(|u| seen.contains(u))
+            && seen
+                .iter()
+                .filter(|u| u.starts_with("gswarm.mission."))
+                .count()
+                >= 2
+    };
+    let tak_deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < tak_deadline && !wanted(&cot) {
+        if let Ok(l) = tak_client.lines.recv_timeout(Duration::from_millis(200)) {
+            cot.extend(serde_json::from_str::<serde_json::Value>(&l));
+        }
+    }
     drop(cmd);
     assert!(restarted, "the command node was never killed: {missions:?}");
     assert!(
@@ -565,7 +587,6 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     m.procs.clear();
     // On the TAK client: both missions, each under one uid whatever process sent it, and
     // both threats as hostile tracks.
-    let mut cot: Vec<serde_json::Value> = Vec::new();
     while let Ok(l) = tak_client.lines.recv_timeout(Duration::from_millis(300)) {
         cot.extend(serde_json::from_str::<serde_json::Value>(&l));
     }
