@@ -434,9 +434,11 @@ struct SignArgs {
     /// approve, or deny (a denial needs no mission scope).
     #[arg(long, value_enum, default_value_t = choices::DecisionArg::Approve)]
     decision: choices::DecisionArg,
-    /// The mission type decided on; the key's registry entry must list it.
-    #[arg(long, default_value = "intercept")]
-    mission_type: String,
+    /// The mission type decided on; the key's registry entry must list it (default: the
+    /// one the net decides the subject under, e.g. `intercept` for a ConfirmedThreat,
+    /// `conflict_resolution` for a HeldConflict).
+    #[arg(long)]
+    mission_type: Option<String>,
     /// The token id of what is decided on (e.g. 9 for the ConfirmedThreat #9): the
     /// decision is signed for that very token and its evidence.
     #[arg(long)]
@@ -1350,6 +1352,19 @@ fn auth_sign(a: SignArgs) -> Result<()> {
         );
     };
     let nonce = nonce.unwrap_or_else(|| format!("{}/{subject}-{decision}-{}", key.id, t.0));
+    // The net's authority place for this subject: its declared label, topic and the mission
+    // type the net decides it under.
+    let place = spec.decision_for(token.label());
+    let mission_type = match (mission_type, place.map(|(_, _, m)| m)) {
+        (Some(m), _) => m,
+        (None, Some([one])) => one.clone(),
+        (None, Some([])) | (None, None) => "intercept".to_string(),
+        (None, Some(many)) => bail!(
+            "the net decides a {} under {}: name one with --mission-type",
+            token.label(),
+            many.join(" or ")
+        ),
+    };
     let grant = authority::grant_for(
         &token,
         evidence,
@@ -1361,16 +1376,13 @@ fn auth_sign(a: SignArgs) -> Result<()> {
         deployment.utc(expires),
         &nonce,
     );
-    // The net's authority place: its declared label and topic (with several, say which).
-    let place = match spec.roles.authority.as_slice() {
-        [one] => Some(one),
-        _ => None,
-    };
+    let place = place.map(|(a, _, _)| a);
     let label = label
         .or_else(|| place.map(|a| a.label.clone()))
         .ok_or_else(|| {
             anyhow::anyhow!(
-                "the net declares no single [[authority]] place: name the decision's --label and --topic"
+                "the net declares no [[authority]] place deciding a {}: name the decision's --label and --topic",
+                token.label()
             )
         })?;
     let topic = topic

@@ -10,6 +10,7 @@
 #![warn(clippy::too_many_lines)]
 
 mod dot;
+pub mod edit;
 mod expr;
 mod format;
 mod inputs;
@@ -298,6 +299,77 @@ pub struct AuthorityInfo {
     /// The labels the net's transitions produce into the subject places, with the topics
     /// they carry: what a decision is about.
     pub subject_labels: Vec<(String, Vec<String>)>,
+    /// For each subject place, the mission types the net's transitions decide it under:
+    /// read from every guard that binds a decision of this place to a token of that place
+    /// (`d.payload.subject == s.id`) and requires `d.payload.mission_type == "…"`. What a
+    /// tool signs for a subject there (an interception of a threat, the resolution of a
+    /// held conflict), never a claim of the signer.
+    pub decided_as: Vec<(String, Vec<String>)>,
+}
+
+impl AuthorityInfo {
+    /// The mission types decisions about a token of `subject_place` are taken under.
+    pub fn mission_types_for(&self, subject_place: &str) -> &[String] {
+        self.decided_as
+            .iter()
+            .find(|(p, _)| p == subject_place)
+            .map_or(&[], |(_, m)| m.as_slice())
+    }
+}
+
+/// What the net's transitions decide tokens of each subject place of `place` under: the
+/// literal `d.payload.mission_type` each guard that binds a decision `d` from `place` to a
+/// subject `s` of a subject place requires, by subject place.
+fn decided_as(
+    raw: &NetFile,
+    place: &str,
+    subjects: &[toml::Spanned<String>],
+) -> Vec<(String, Vec<String>)> {
+    use expr::Term;
+    let path = |p: &[&str]| Term::Path(p.iter().map(|s| s.to_string()).collect());
+    let mut out: Vec<(String, Vec<String>)> = subjects
+        .iter()
+        .map(|s| (s.get_ref().clone(), Vec::new()))
+        .collect();
+    for t in &raw.transitions {
+        let guard = t.guard.as_ref().map(|g| g.get_ref().as_str()).unwrap_or("");
+        let eqs = expr::conjunct_equalities(guard);
+        let holds = |a: &Term, b: &Term| {
+            eqs.iter()
+                .any(|(x, y)| (x == a && y == b) || (x == b && y == a))
+        };
+        for d in t.inputs.iter().filter(|i| i.place.get_ref() == place) {
+            let dv = d.var.get_ref().as_str();
+            let types: Vec<String> = eqs
+                .iter()
+                .filter_map(|(x, y)| match (x, y) {
+                    (m, Term::Str(v)) | (Term::Str(v), m)
+                        if *m == path(&[dv, "payload", "mission_type"]) =>
+                    {
+                        Some(v.clone())
+                    }
+                    _ => None,
+                })
+                .collect();
+            for s in t.inputs.iter().chain(&t.reads) {
+                let bound = holds(
+                    &path(&[dv, "payload", SUBJECT_FIELD]),
+                    &path(&[s.var.get_ref(), "id"]),
+                );
+                let Some((_, v)) = out.iter_mut().find(|(p, _)| p == s.place.get_ref()) else {
+                    continue;
+                };
+                if bound {
+                    for m in &types {
+                        if !v.contains(m) {
+                            v.push(m.clone());
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
 }
 
 impl Roles {
@@ -397,6 +469,23 @@ fn binding_problem(
 pub const EXECUTORS: [&str; 2] = ["quadrotor", "ugv"];
 
 impl NetSpec {
+    /// Where a decision about a token labelled `label` goes: the authority place one of whose
+    /// subject places the net produces `label` into, that subject place, and the mission
+    /// types the net decides it under (see [`AuthorityInfo::decided_as`]).
+    pub fn decision_for(&self, label: &str) -> Option<(&AuthorityInfo, &str, &[String])> {
+        self.roles.authority.iter().find_map(|a| {
+            a.subjects
+                .iter()
+                .find(|sp| {
+                    self.transitions
+                        .iter()
+                        .flat_map(|t| &t.outputs)
+                        .any(|o| o.place == **sp && o.label == label)
+                })
+                .map(|sp| (a, sp.as_str(), a.mission_types_for(sp)))
+        })
+    }
+
     /// The net file's text.
     pub fn source(&self) -> &str {
         &self.source
@@ -835,6 +924,7 @@ impl Cx<'_> {
                     .and_then(|p| p.topics.first())
                     .map(|(t, _)| t.clone())
                     .unwrap_or_default(),
+                decided_as: decided_as(raw, a.place.get_ref(), &a.subjects),
                 subject_labels: {
                     let mut v: Vec<(String, Vec<String>)> = Vec::new();
                     for o in raw.transitions.iter().flat_map(|t| &t.outputs) {

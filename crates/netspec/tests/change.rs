@@ -163,3 +163,69 @@ fn a_token_never_admitted_by_the_gate_does_not_stay_in_a_place_a_change_makes_an
     assert_eq!(gone, radar);
     assert!(e.tokens_in("radar_obs").is_empty());
 }
+
+/// The inspector's edits rewrite only what they name: the guard of t3 narrowed, the
+/// CandidateTarget's lifetime and a payload expression changed, every other line of the
+/// file (comments included) as it was; an unknown transition or output is a typed error.
+#[test]
+fn an_inspector_edit_changes_only_the_lines_it_names() {
+    use netspec::edit::{apply, EditError, OutputEdit, TransitionEdit};
+    let text = include_str!("../../../nets/coastal.toml");
+    let t3 = "angle_diff(bearing_deg(u.payload.pos), l.payload.bearing_deg) <= 10.0 && noisy_or(u.confidence, l.confidence) >= 0.8";
+    let edit = TransitionEdit {
+        transition: "t3_candidate_target".into(),
+        guard: Some(t3.into()),
+        outputs: vec![OutputEdit {
+            ttl_s: Some(15.0),
+            payload: [(
+                "target".to_string(),
+                "\"C-\" + u.payload.track_id".to_string(),
+            )]
+            .into(),
+            ..OutputEdit::default()
+        }],
+    };
+    let after = apply(text, &edit).expect("applies");
+    let changed: Vec<(&str, &str)> = text
+        .lines()
+        .zip(after.lines())
+        .filter(|(a, b)| a != b)
+        .collect();
+    assert_eq!(text.lines().count(), after.lines().count());
+    assert_eq!(changed.len(), 3, "{changed:#?}");
+    assert!(changed[0].1.contains("<= 10.0"), "{changed:?}");
+    assert_eq!(changed[1].1, "ttl_s = 15.0");
+    assert!(
+        changed[2].1.contains(r#""C-" + u.payload.track_id"#),
+        "{changed:?}"
+    );
+    let spec = netspec::parse_net("edited.toml", &after).expect("compiles");
+    let t = spec
+        .transitions
+        .iter()
+        .find(|t| t.name == "t3_candidate_target")
+        .expect("t3");
+    assert_eq!(t.guard.as_deref(), Some(t3));
+    assert_eq!(
+        apply(
+            text,
+            &TransitionEdit {
+                transition: "t99".into(),
+                ..TransitionEdit::default()
+            }
+        ),
+        Err(EditError::NoTransition("t99".into()))
+    );
+    let too_far = TransitionEdit {
+        transition: "t3_candidate_target".into(),
+        outputs: vec![OutputEdit::default(), OutputEdit::default()],
+        ..TransitionEdit::default()
+    };
+    assert_eq!(
+        apply(text, &too_far),
+        Err(EditError::NoOutput {
+            index: 1,
+            outputs: 1
+        })
+    );
+}

@@ -111,7 +111,7 @@ fn unsupported_cel_is_a_compile_error_not_a_runtime_surprise() {
 fn the_shipped_coastal_net_is_valid() {
     let text = include_str!("../../../nets/coastal.toml");
     let spec = parse_net("nets/coastal.toml", text).expect("coastal net compiles");
-    assert_eq!(spec.transitions.len(), 10);
+    assert_eq!(spec.transitions.len(), 13);
     spec.build().expect("builds an engine net");
 }
 
@@ -441,12 +441,27 @@ fn the_coastal_net_declares_its_subjects_tasks_and_fleet() {
     let r = &spec.roles;
     assert_eq!(
         r.authority[0].subject_labels,
-        vec![(
-            "ConfirmedThreat".to_string(),
-            vec!["coord/threat".to_string()]
-        )]
+        vec![
+            (
+                "HeldConflict".to_string(),
+                vec!["coord/conflict".to_string()]
+            ),
+            (
+                "ConfirmedThreat".to_string(),
+                vec!["coord/threat".to_string()]
+            )
+        ]
     );
     assert!(r.is_subject_label("ConfirmedThreat") && !r.is_subject_label("CandidateTarget"));
+    // What each subject is decided under, read from the guards that bind decisions to it.
+    assert_eq!(
+        r.authority[0].mission_types_for("confirmed_threat"),
+        ["intercept"]
+    );
+    assert_eq!(
+        r.authority[0].mission_types_for("held_conflict"),
+        ["conflict_resolution"]
+    );
     assert_eq!(r.fleet, vec!["uav-1", "uav-2", "ugv-1"]);
     assert_eq!(
         r.task("UGVTask").map(|k| k.mission.as_str()),

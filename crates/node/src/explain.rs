@@ -52,6 +52,11 @@ impl std::error::Error for ExplainError {}
 pub struct Decision {
     pub recorded: RecordedAuthorisation,
     pub against_trusted: Option<SignatureCheck>,
+    /// The label of the token it was signed for (a ConfirmedThreat to intercept, a
+    /// HeldConflict to resolve), as the record has it.
+    pub subject_label: Option<String>,
+    /// The transition that took it, and what that firing produced: what the decision did.
+    pub taken_by: Option<(String, Vec<String>)>,
 }
 
 /// One recorded entry about the mission, by kind.
@@ -171,6 +176,14 @@ pub fn explain(
         .map(|a| Decision {
             recorded: a.clone(),
             against_trusted: trusted.map(|reg| authority::check_signature(reg, &a.token)),
+            subject_label: match a.token.payload().get(tbcspn::SUBJECT_FIELD) {
+                Some(Value::Int(id)) => u64::try_from(*id)
+                    .ok()
+                    .and_then(|id| r.record.token(tbcspn::TokenId(id)))
+                    .map(|t| t.label().to_string()),
+                _ => None,
+            },
+            taken_by: taken_by(r, a.token.id()),
         })
         .collect();
     let tasks = mission_tasks(r, &id, &m);
@@ -533,6 +546,11 @@ impl Explanation {
             "authorisations": self.decisions.iter().map(|d| json!({
                 "token": d.recorded.token.id().0,
                 "entry": d.recorded.seq,
+                "decision": d.recorded.token.payload().get("decision").map(|v| v.to_string()),
+                "mission_type": d.recorded.token.payload().get("mission_type").map(|v| v.to_string()),
+                "decided_by": d.recorded.token.source(),
+                "subject_label": d.subject_label,
+                "taken_by": d.taken_by.as_ref().map(|(t, p)| json!({"transition": t, "produced": p})),
                 "signature_verifies": d.recorded.signature.verifies(),
                 "signature": d.recorded.signature.to_string(),
                 "verifies_against_trusted": d.against_trusted.as_ref().map(|c| c.verifies()),
@@ -565,6 +583,24 @@ fn describe(t: &Token) -> String {
     format!("{} ({})", tok(t), fields.join(", "))
 }
 
+/// The firing that consumed `decision`: its transition and the labels it produced.
+fn taken_by(r: &Replayed, decision: tbcspn::TokenId) -> Option<(String, Vec<String>)> {
+    r.record.events().iter().find_map(|e| match &e.body {
+        tbcspn::EventBody::Fired(f)
+            if f.bound()
+                .any(|b| b.arc == tbcspn::ArcKind::Input && b.token.id() == decision) =>
+        {
+            Some((
+                f.transition().to_string(),
+                f.produced()
+                    .map(|(_, t)| format!("{} {}", t.id(), t.label()))
+                    .collect(),
+            ))
+        }
+        _ => None,
+    })
+}
+
 fn render_decision(s: &mut String, d: &Decision) {
     let t = &d.recorded.token;
     let f = |k: &str| match t.payload().get(k) {
@@ -578,12 +614,16 @@ fn render_decision(s: &mut String, d: &Decision) {
     };
     let _ = writeln!(
         s,
-        "\nDecided by {} (key {}): {} {} for #{} (target {}, digest {}) in deployment {}, reason {}, valid {} to {}.",
+        "\nDecided by {} (key {}): {} {} for #{}{} (target {}, digest {}) in deployment {}, reason {}, valid {} to {}.",
         shown(t.source()),
         f("key_id"),
         f("decision"),
         f("mission_type"),
         f("subject"),
+        d.subject_label
+            .as_deref()
+            .map(|l| format!(" {}", shown(l)))
+            .unwrap_or_default(),
         f("target"),
         f("subject_digest"),
         f("deployment"),
@@ -591,6 +631,18 @@ fn render_decision(s: &mut String, d: &Decision) {
         utc("issued_utc_us"),
         utc("expires_utc_us")
     );
+    if let Some((transition, produced)) = &d.taken_by {
+        let _ = writeln!(
+            s,
+            "  taken by {} into {}",
+            shown(transition),
+            if produced.is_empty() {
+                "nothing".to_string()
+            } else {
+                produced.join(", ")
+            }
+        );
+    }
     let _ = writeln!(
         s,
         "  store entry {}; against the recorded registry, {}",

@@ -954,6 +954,50 @@ impl Node {
     }
 }
 
+/// Why a net would not be applied, with the counterexample of the property it breaks.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NetRefused {
+    pub why: String,
+    pub counterexample: Option<String>,
+}
+
+/// The check every change of a net passes before it applies, and what a console shows
+/// before an engineer signs one: `net` compiles (located errors) and every property of the
+/// input space `space_text` holds on it, explored to the end within [`CHANGE_STATES_MAX`]
+/// states. [`Node::change_net`] applies nothing this refuses.
+pub fn check_net(net: &str, space_text: &str) -> Result<netspec::NetSpec, NetRefused> {
+    let refuse = |why: String, counterexample: Option<String>| NetRefused {
+        why,
+        counterexample,
+    };
+    let space = verify::parse_space("space", space_text)
+        .map_err(|e| refuse(format!("the input space does not parse: {e}"), None))?;
+    let spec = netspec::parse_net("net", net)
+        .map_err(|e| refuse(format!("the new net does not compile:\n{e}"), None))?;
+    let out = verify::verify(
+        &spec,
+        &space,
+        &space.properties,
+        verify::Reduction::ALL,
+        CHANGE_STATES_MAX,
+    )
+    .map_err(|e| refuse(format!("the new net cannot be verified: {e}"), None))?;
+    if out.stats.truncated {
+        return Err(refuse(
+            "the verification of the new net did not finish".into(),
+            None,
+        ));
+    }
+    if let Some(v) = out.violations.first() {
+        let why = format!("the new net breaks {}", v.property);
+        return Err(refuse(
+            why,
+            Some(verify::schedule_lines(&space, &v.schedule)),
+        ));
+    }
+    Ok(spec)
+}
+
 /// What became of a change of the net.
 #[derive(Clone, Debug, PartialEq)]
 pub enum NetChangeOutcome {
@@ -1031,37 +1075,13 @@ impl Node {
             );
             return refused(self, why, None);
         }
-        let space = match verify::parse_space("space", space_text) {
-            Ok(s) => s,
-            Err(e) => return refused(self, format!("the input space does not parse: {e}"), None),
+        let spec = match check_net(&c.net_after, space_text) {
+            Ok(spec) => spec,
+            Err(NetRefused {
+                why,
+                counterexample,
+            }) => return refused(self, why, counterexample),
         };
-        let space = &space;
-        let spec = match netspec::parse_net("net", &c.net_after) {
-            Ok(s) => s,
-            Err(e) => return refused(self, format!("the new net does not compile:\n{e}"), None),
-        };
-        match verify::verify(
-            &spec,
-            space,
-            &space.properties,
-            verify::Reduction::ALL,
-            CHANGE_STATES_MAX,
-        ) {
-            Err(e) => return refused(self, format!("the new net cannot be verified: {e}"), None),
-            Ok(out) if out.stats.truncated => {
-                return refused(
-                    self,
-                    "the verification of the new net did not finish".into(),
-                    None,
-                )
-            }
-            Ok(out) => {
-                if let Some(v) = out.violations.first() {
-                    let why = format!("the new net breaks {}", v.property);
-                    return refused(self, why, Some(verify::schedule_lines(space, &v.schedule)));
-                }
-            }
-        }
         let net = spec.build().map_err(NodeError::Net)?;
         let version = self.engine.net_version() + 1;
         let body = json!({"request": request, "version": version, "space": space_text}).to_string();

@@ -1,6 +1,6 @@
 //! Runs a net over a stream of timestamped input tokens and renders what happened.
 //!
-//! This crate owns the built-in scenarios (the coastal net and its four input files, embedded
+//! This crate owns the built-in scenarios (the coastal net and its input files, embedded
 //! at build time), the run loop that feeds an input stream to an engine and collects its
 //! record, and the human-readable timeline. It must not parse command lines or open sockets;
 //! it takes text and returns data, so tests drive it exactly as the binary does.
@@ -66,9 +66,16 @@ pub const BUILTINS: &[Builtin] = &[
     },
     Builtin {
         name: "conflicting",
-        about: "civilian Remote ID in the window inhibits the CandidateTarget",
+        about: "civilian Remote ID in the window inhibits the CandidateTarget: the conflict is held, nothing forms",
         inputs: include_str!("../../../scenarios/coastal/conflicting.jsonl"),
         wire_inputs: include_str!("../../../scenarios/coastal/conflicting.jsonl"),
+        faults: &[],
+    },
+    Builtin {
+        name: "conflict-resolved",
+        about: "the conflict held, then resolved: the operator declares the Remote ID spoofed, the mission forms",
+        inputs: include_str!("../../../scenarios/coastal/conflict-resolved.jsonl"),
+        wire_inputs: include_str!("../../../scenarios/coastal/conflict-resolved.wire.jsonl"),
         faults: &[],
     },
     Builtin {

@@ -122,7 +122,9 @@ fn authorisation_withheld_keeps_the_threat_and_forms_no_mission() {
 fn conflicting_interpretations_form_no_candidate_and_stay_visible() {
     let out = run_builtin("conflicting");
     assert!(out.record.tokens_labelled("CandidateTarget").is_empty());
-    assert_eq!(out.live("PossibleUAV").len(), 1);
+    // The evidence t3 would have fused is held, with the civilian token it conflicts with
+    // (crates/scenario/tests/resolution.rs resolves it).
+    assert_eq!(out.live("HeldConflict").len(), 1);
     assert_eq!(out.live("LikelyCivilianTraffic").len(), 1);
     let inhibited = out.record.events().iter().any(|e| {
         matches!(&e.body,

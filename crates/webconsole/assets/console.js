@@ -446,35 +446,49 @@ async function drawQueue() {
       try {
         const r = await api(`/api/queue/${t.id}/decision`, { method: "POST", body: JSON.stringify({ decision, reason: reason.value }) });
         out.className = r.unused ? "result error" : "result ok";
-        out.textContent = `${r.decision} signed by ${r.user} (${r.key}, ${r.fingerprint})` + (r.missions.length ? `: mission ${r.missions.join(", ")} released and dispatched` : r.unused ? `, admitted, but the net released no mission: ${r.unused}` : "");
+        out.textContent = `${r.decision} ${r.mission_type || ""} signed by ${r.user} (${r.key}, ${r.fingerprint})` + (r.missions.length ? `: mission ${r.missions.join(", ")} released and dispatched` : r.produced && r.produced.length ? `: the net formed ${r.produced.join(", ")}` : r.unused ? `, admitted, but the net formed nothing from it: ${r.unused}` : "");
         confirm.hidden = true;
         refresh();
       } catch (e) { out.className = "result error"; out.textContent = e.message; }
     };
     // A decision is two steps: the button says what it will do, the confirmation repeats it
-    // with what will be dispatched, and only the confirmation sends.
+    // with what will be dispatched, and only the confirmation sends. A held conflict is
+    // resolved: its Remote ID declared spoofed (approve) or its traffic confirmed civilian.
+    const conflict = t.mission_type === "conflict_resolution";
+    const words = conflict
+      ? { approve: `Declare the Remote ID on ${t.target}'s bearing spoofed (#${t.id})?`, deny: `Confirm ${t.target} (#${t.id}) civilian traffic?`,
+          approved: ` It forms: ${previewText(t.preview)}.`, denied: " Its hostile reading is discarded as ConfirmedCivilian; nothing forms from it.",
+          yes: "Declare spoofed…", no: "Confirm civilian…", confirmYes: "Confirm: spoofed", confirmNo: "Confirm: civilian" }
+      : { approve: `Approve interception of ${t.target} (#${t.id})?`, deny: `Deny interception of ${t.target} (#${t.id})?`,
+          approved: ` It dispatches: ${previewText(t.preview)}.`, denied: " No mission will be released for it.",
+          yes: "Approve…", no: "Deny…", confirmYes: "Confirm approval", confirmNo: "Confirm denial" };
     const ask = (decision) => {
       if (!reason.value.trim()) { out.className = "result error"; out.textContent = "a decision needs a reason"; return; }
       confirm.hidden = false;
       confirm.replaceChildren(
-        el("p", {}, el("b", { text: decision === "approve" ? `Approve interception of ${t.target} (#${t.id})?` : `Deny interception of ${t.target} (#${t.id})?` }),
-          decision === "approve" ? ` It dispatches: ${previewText(t.preview)}.` : " No mission will be released for it."),
-        el("button", { class: decision === "approve" ? "approve confirm-approve" : "deny confirm-deny", onclick: () => decide(decision), text: decision === "approve" ? "Confirm approval" : "Confirm denial" }),
+        el("p", {}, el("b", { text: decision === "approve" ? words.approve : words.deny }),
+          decision === "approve" ? words.approved : words.denied),
+        el("button", { class: decision === "approve" ? "approve confirm-approve" : "deny confirm-deny", onclick: () => decide(decision), text: decision === "approve" ? words.confirmYes : words.confirmNo }),
         el("button", { class: "cancel", onclick: () => { confirm.hidden = true; }, text: "Cancel" }));
     };
     const check = t.zone_check || {};
-    return el("div", { class: "threat", "data-id": String(t.id) },
-      el("h4", { text: `${t.label} #${t.id} — target ${t.target}` }),
+    const against = (t.held_against || []).map((a) => {
+      const r = (a.reports || []).map((x) => `${x.label} from ${x.source}${x.payload.uas_id ? `, Remote ID ${x.payload.uas_id}` : ""}${x.payload.signature ? `, ${x.payload.signature}` : ""}`).join("; ");
+      return `${a.label} #${a.id}${typeof a.payload.bearing_deg === "number" ? ` (bearing ${num(a.payload.bearing_deg, 0)}°)` : ""}, live until ${secs(a.expiry)}${r ? ` — ${r}` : ""}`;
+    });
+    return el("div", { class: conflict ? "threat conflict" : "threat", "data-id": String(t.id), "data-label": t.label },
+      el("h4", { text: conflict ? `${t.label} #${t.id} — target ${t.target}: hostile reading held against civilian traffic` : `${t.label} #${t.id} — target ${t.target}` }),
       el("div", { class: "facts" },
         el("span", { text: "Expires" }), el("span", {}, el("span", { class: "countdown", "data-expiry": String(t.expiry) }), ` (at ${secs(t.expiry)})`),
         el("span", { text: "Evidence" }), el("span", {}, el("span", { class: "evidence-age", "data-seen": t.evidence_last_seen === null ? "" : String(t.evidence_last_seen) }), ` · ${t.sensors.join(", ")}`),
         el("span", { text: "Confidence" }), el("span", { text: num(t.confidence, 2) }),
         el("span", { text: "Position" }), el("span", { text: position(t.pos) }),
         el("span", { text: "Zones / ROE" }), el("span", { class: `check ${check.ok ? "ok" : "bad"}`, text: check.text || "–" }),
-        el("span", { text: "Approval dispatches" }), el("span", { class: "preview", text: previewText(t.preview) })),
+        ...(against.length ? [el("span", { text: "Held against" }), el("span", { class: "held-against", text: against.join("; ") })] : []),
+        el("span", { text: conflict ? "Declaring it spoofed forms" : "Approval dispatches" }), el("span", { class: "preview", text: previewText(t.preview) })),
       el("button", { class: "evidence-toggle", onclick: () => { ev.hidden = !ev.hidden; }, text: "Evidence" }), ev,
       ...t.decisions.map((d) => el("p", { class: "hint taken", text: decisionText(d) })),
-      S.role === "operator" ? el("div", { class: "actions" }, reason, el("button", { class: "approve", onclick: () => ask("approve"), text: "Approve…" }), el("button", { class: "deny", onclick: () => ask("deny"), text: "Deny…" })) : el("p", { class: "hint", text: "viewers cannot authorise" }),
+      S.role === "operator" ? el("div", { class: "actions" }, reason, el("button", { class: "approve", onclick: () => ask("approve"), text: words.yes }), el("button", { class: "deny", onclick: () => ask("deny"), text: words.no })) : el("p", { class: "hint", text: "viewers cannot authorise" }),
       confirm);
   });
   // Keep what the operator is typing: redraw only when the set of threats changes.

@@ -407,13 +407,27 @@ impl Live {
         let mut keys = BTreeMap::new();
         let mut registry = REGISTRY.to_string();
         let mission_type = policy_mission_class()?;
+        // A console operator takes every decision the net declares (an interception, the
+        // resolution of a held conflict), in the console's area.
+        let mut decided: Vec<String> = vec![mission_type.clone()];
+        let net = scenario::coastal_net().map_err(|e| e.to_string())?;
+        for m in net
+            .roles
+            .authority
+            .iter()
+            .flat_map(|a| a.decided_as.iter().flat_map(|(_, m)| m))
+        {
+            if !decided.contains(m) {
+                decided.push(m.clone());
+            }
+        }
         for (name, role) in &cfg.operators {
             if *role != Role::Operator {
                 continue;
             }
             let key = load_key(&cfg.keys_dir, name)?;
             registry.push_str(&format!(
-                "\n# Console operator {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = [{mission_type:?}]\narea = {SEA}\nvalid_from = \"{}\"\nvalid_until = \"{}\"\n",
+                "\n# Console operator {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = {decided:?}\narea = {SEA}\nvalid_from = \"{}\"\nvalid_until = \"{}\"\n",
                 key.id,
                 key.holder,
                 key.public_hex(),
@@ -430,7 +444,7 @@ impl Live {
             Box::new(|_, _, _| true),
         )
         .map_err(|e| format!("{}: {e}", cfg.db.display()))?;
-        let spec = scenario::coastal_net().map_err(|e| e.to_string())?;
+        let spec = net;
         let offset = node.engine().now().as_secs_f64();
         let script = scenario_lines(&spec, cfg.inputs.as_deref());
         // On a store that already holds a run, the script is not fed again.
@@ -750,6 +764,15 @@ impl Live {
         })
     }
 
+    /// The mission type a decision on `tok` is taken under: the one the net decides its
+    /// subject place under, else the console's policy class.
+    fn mission_type_for(&self, tok: &tbcspn::Token) -> &str {
+        match self.spec.decision_for(tok.label()) {
+            Some((_, _, [first, ..])) => first,
+            _ => &self.mission_type,
+        }
+    }
+
     /// The signed line of a decision on `tok`, as the gate will read it.
     fn decision_line(
         &mut self,
@@ -768,7 +791,7 @@ impl Live {
             authority::evidence_digest_in(self.node.record(), tok),
             self.node.deployment(),
             if approve { "approve" } else { "deny" },
-            &self.mission_type,
+            self.mission_type_for(tok),
             reason,
             self.node.deployment().utc(now),
             self.node.deployment().utc(now.plus(Span(120_000_000))),
@@ -836,9 +859,27 @@ impl Live {
                 } => Some(format!("authorisation refused: {detail}")),
                 _ => None,
             });
-        // Admitted is not released: an approval the net cannot use (outside a transition's
+        // What the decision's own firing produced (a mission; for a resolved conflict, its
+        // CandidateTarget or ConfirmedCivilian).
+        let produced: Vec<String> = self.node.record().events()[before..]
+            .iter()
+            .filter_map(|e| match &e.body {
+                EventBody::Fired(f)
+                    if f.bound()
+                        .any(|b| b.arc == tbcspn::ArcKind::Input && b.place == place.place) =>
+                {
+                    Some(
+                        f.produced()
+                            .map(|(_, t)| format!("{} #{}", t.label(), t.id().0)),
+                    )
+                }
+                _ => None,
+            })
+            .flatten()
+            .collect();
+        // Admitted is not used: a decision the net cannot use (outside a transition's
         // window, say) is said so, with the engine's reason, not shown as a success.
-        let unused = (approve && refused.is_none() && missions.is_empty()).then(|| {
+        let unused = (approve && refused.is_none() && produced.is_empty()).then(|| {
             let engine = self.node.engine();
             self.spec
                 .transitions
@@ -866,7 +907,8 @@ impl Live {
             "t": round1(now.as_secs_f64()), "user": user, "threat": threat, "target": target,
             "decision": if approve { "approve" } else { "deny" }, "reason": reason,
             "key": key.id, "fingerprint": fingerprint(&key.public_hex()),
-            "missions": missions, "refused": refused,
+            "missions": missions, "refused": refused, "produced": produced,
+            "mission_type": self.mission_type_for(&tok),
         });
         self.push_decision(entry.clone());
         match refused {
@@ -905,13 +947,16 @@ impl Live {
         let roles = &self.spec.roles;
         for e in copy.take_events() {
             if let EventBody::Fired(f) = &e.body {
+                let decided = f
+                    .bound()
+                    .any(|b| b.arc == tbcspn::ArcKind::Input && b.place == place.place);
                 for (_, t) in f.produced() {
                     let (vehicle, to) = if let Some(k) = roles.task(t.label()) {
                         (
                             str_of(t.payload().get(k.vehicle.as_str())),
                             t.payload().iter().find_map(|(_, v)| pos(Some(v))),
                         )
-                    } else if roles.is_mission(t.label()) {
+                    } else if roles.is_mission(t.label()) || decided {
                         (String::new(), pos(t.payload().get("pos")))
                     } else {
                         continue;
@@ -1095,6 +1140,38 @@ impl Live {
         json!({"ok": ok, "zones": inside, "in_area": in_area, "text": text})
     }
 
+    /// The tokens the firing that formed `t` read without taking (for a HeldConflict, the
+    /// civilian traffic it conflicts with), each with the sensor reports it rests on.
+    fn held_against(&self, t: &tbcspn::Token) -> Vec<Value> {
+        let record = self.node.record();
+        let Some(firing) = record.events().iter().find_map(|e| match &e.body {
+            EventBody::Fired(f) if f.produced().any(|(_, p)| p.id() == t.id()) => Some(f),
+            _ => None,
+        }) else {
+            return Vec::new();
+        };
+        firing
+            .bound()
+            .filter(|b| b.arc == tbcspn::ArcKind::Read)
+            .map(|b| {
+                let reports: Vec<Value> = record
+                    .explain(b.token.id())
+                    .map(|e| {
+                        e.inputs()
+                            .iter()
+                            .map(|i| json!({"label": i.label(), "source": i.source(), "payload": i.payload()}))
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                json!({
+                    "id": b.token.id().0, "label": b.token.label(), "place": b.place,
+                    "expiry": round1(b.token.expiry().as_secs_f64()),
+                    "payload": b.token.payload(), "reports": reports,
+                })
+            })
+            .collect()
+    }
+
     fn queue(&mut self) -> Vec<Value> {
         let now = self.now();
         let subjects: Vec<Arc<tbcspn::Token>> = self
@@ -1135,6 +1212,8 @@ impl Live {
                 "pos": at.map(|p| [p.e_m.round(), p.n_m.round(), p.u_m.round()]),
                 "zone_check": self.zone_check(at),
                 "preview": preview,
+                "mission_type": self.mission_type_for(&t),
+                "held_against": self.held_against(&t),
                 "evidence": evidence.map(|e| serde_json::to_value(e).unwrap_or(Value::Null)),
                 "decisions": self.decisions.iter().filter(|d| d["threat"] == id).cloned().collect::<Vec<_>>(),
             }));
