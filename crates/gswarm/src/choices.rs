@@ -63,6 +63,8 @@ pub enum RoleArg {
     Operator,
     /// May look.
     Viewer,
+    /// May change the net (signed, verified before it applies); decides nothing.
+    Engineer,
 }
 
 impl RoleArg {
@@ -70,6 +72,7 @@ impl RoleArg {
         match self {
             RoleArg::Operator => webconsole::users::Role::Operator,
             RoleArg::Viewer => webconsole::users::Role::Viewer,
+            RoleArg::Engineer => webconsole::users::Role::Engineer,
         }
     }
 }

@@ -62,13 +62,7 @@ pub enum ChangeCommand {
     },
 }
 
-fn unified(before: &str, after: &str, a: &str, b: &str) -> String {
-    similar::TextDiff::from_lines(before, after)
-        .unified_diff()
-        .context_radius(2)
-        .header(a, b)
-        .to_string()
-}
+use netspec::edit::unified;
 
 pub fn run(c: ChangeCommand) -> Result<()> {
     match c {

@@ -129,3 +129,13 @@ pub fn apply(text: &str, edit: &TransitionEdit) -> Result<String, EditError> {
     }
     Ok(doc.to_string())
 }
+
+/// The unified diff of two net texts (two lines of context), headed `a` and `b`: how a
+/// change is shown, by `gswarm net diff` and the console alike.
+pub fn unified(before: &str, after: &str, a: &str, b: &str) -> String {
+    similar::TextDiff::from_lines(before, after)
+        .unified_diff()
+        .context_radius(2)
+        .header(a, b)
+        .to_string()
+}

@@ -329,6 +329,97 @@ async function drawTransition() {
       el("tr", {}, el("th", { text: "why not enabled now" }), el("td", { id: "why-not", text: describeBlocked(t.why_not) }))),
     el("h4", { text: "Recent firings" }),
     ...(t.recent.length ? t.recent.map((f) => el("div", { class: "event", text: `${secs(f.t)} firing ${f.firing}: bound ${f.bound.map((b) => `${b.label} #${b.token}`).join(", ")} → ${f.produced.map((p) => `${p.token.label} #${p.token.id}`).join(", ")}` })) : [el("p", { class: "hint", text: "not fired yet" })]));
+  drawEditor(t);
+  drawChanges();
+}
+
+// Traced editing: the guard and each output's confidence, lifetime and payload expressions.
+// Check shows the diff and whether the net still compiles and keeps every property of the
+// deployment's input space; only an engineer may then sign and apply that very edit.
+function drawEditor(t) {
+  const box = $("#transition-edit");
+  const key = `${t.name}@${t.net_version}`;
+  if (box.dataset.key === key) return; // keep what the engineer is typing
+  box.dataset.key = key;
+  const guard = el("textarea", { id: "edit-guard", rows: "3", cols: "100" });
+  guard.value = t.guard || "";
+  const outs = (Array.isArray(t.output_text) ? t.output_text : []).map((o, i) => {
+    const conf = el("input", { class: "edit-confidence", size: "60", "data-output": String(i) });
+    conf.value = o.confidence || "";
+    const ttl = el("input", { class: "edit-ttl", size: "8", inputmode: "decimal", "data-output": String(i) });
+    ttl.value = o.ttl_s === undefined ? "" : String(o.ttl_s);
+    const fields = Object.entries(o.payload || {}).map(([f, x]) => {
+      const inp = el("input", { class: "edit-field", size: "60", "data-output": String(i), "data-field": f });
+      inp.value = x;
+      return el("div", {}, el("label", { text: `${f} = ` }), inp);
+    });
+    return el("fieldset", {}, el("legend", { text: `output ${i}: ${o.label} → ${o.place}` }),
+      el("div", {}, el("label", { text: "confidence = " }), conf), el("div", {}, el("label", { text: "ttl_s = " }), ttl), ...fields);
+  });
+  const result = el("div", { id: "edit-result", class: "result" });
+  const diff = el("pre", { id: "edit-diff", class: "diff" });
+  const reason = el("input", { id: "edit-reason", size: "60", placeholder: "why (required to apply)" });
+  const apply = el("button", { id: "edit-apply", disabled: "", text: "Sign and apply" });
+  let checked = null;
+  const edit = () => {
+    const outputs = (Array.isArray(t.output_text) ? t.output_text : []).map((o, i) => {
+      const e = { payload: {} };
+      const c = box.querySelector(`.edit-confidence[data-output="${i}"]`).value.trim();
+      if (c !== (o.confidence || "")) e.confidence = c;
+      const ttl = box.querySelector(`.edit-ttl[data-output="${i}"]`).value.trim();
+      if (ttl !== "" && Number(ttl) !== o.ttl_s) e.ttl_s = Number(ttl);
+      box.querySelectorAll(`.edit-field[data-output="${i}"]`).forEach((f) => { if (f.value.trim() !== o.payload[f.dataset.field]) e.payload[f.dataset.field] = f.value.trim(); });
+      return e;
+    });
+    const g = guard.value.trim();
+    return { transition: t.name, ...(g !== (t.guard || "") ? { guard: g } : {}), ...(outputs.some((o) => o.confidence !== undefined || o.ttl_s !== undefined || Object.keys(o.payload).length) ? { outputs } : {}) };
+  };
+  const show = (r) => {
+    result.className = r.ok || r.applied ? "result ok" : "result error";
+    result.textContent = r.applied ? `applied: the net is at version ${r.version}` : r.applied === false ? `refused by the node: ${r.why}` : r.ok ? `checked: ${r.why}` : `would be refused: ${r.why}`;
+    if (r.counterexample) result.append(el("pre", { class: "counterexample", text: `counterexample (input lines that replay it):\n${r.counterexample}` }));
+    diff.textContent = r.diff || "";
+  };
+  // An applied change redraws the editor for the new version: what the node said stays.
+  if (S.applied) { show(S.applied); S.applied = null; }
+  const check = el("button", { id: "edit-check", onclick: async () => {
+    result.className = "result"; result.textContent = "checking…"; apply.disabled = true;
+    try {
+      const e = edit();
+      const r = await api("/api/net/check", { method: "POST", body: JSON.stringify({ edit: e }) });
+      show(r);
+      checked = r.ok ? JSON.stringify(e) : null;
+      apply.disabled = !(r.ok && S.role === "engineer");
+    } catch (err) { result.className = "result error"; result.textContent = err.message; }
+  }, text: "Check" });
+  apply.onclick = async () => {
+    const e = edit();
+    if (JSON.stringify(e) !== checked) { result.className = "result error"; result.textContent = "the edit changed since it was checked: check it again"; apply.disabled = true; return; }
+    if (!reason.value.trim()) { result.className = "result error"; result.textContent = "a change needs a reason"; return; }
+    try {
+      const r = await api("/api/net/change", { method: "POST", body: JSON.stringify({ edit: e, reason: reason.value }) });
+      show(r);
+      apply.disabled = true;
+      if (r.applied) {
+        // Redrawn for the new version (the stream may have done so already, before this
+        // answer came): the node's answer is shown in the editor as it now stands.
+        S.applied = r;
+        box.dataset.key = "";
+        await drawTransition();
+      }
+    } catch (err) { result.className = "result error"; result.textContent = err.message; }
+  };
+  box.replaceChildren(el("h4", { text: `Edit ${t.name} (net version ${t.net_version})` }),
+    el("div", {}, el("label", { text: "guard" })), guard, ...outs,
+    el("div", { class: "actions" }, check, ...(S.role === "engineer" ? [reason, apply] : [el("span", { class: "hint", text: " only engineers may sign and apply a change" })])),
+    result, diff);
+}
+
+async function drawChanges() {
+  const cs = await api("/api/net/changes");
+  $("#net-changes").replaceChildren(...(cs.length ? cs.slice().reverse().map((c) => el("div", { class: "change", "data-version": String(c.version) },
+    el("b", { text: `version ${c.version} at ${secs(c.t)}: ${c.transition}, by ${c.by} (${c.key}): ${c.reason}` }),
+    el("pre", { class: "diff", text: c.diff }))) : [el("p", { class: "hint", text: "none yet" })]));
 }
 
 // --- the tactical picture -----------------------------------------------------------------
@@ -488,7 +579,7 @@ async function drawQueue() {
         el("span", { text: conflict ? "Declaring it spoofed forms" : "Approval dispatches" }), el("span", { class: "preview", text: previewText(t.preview) })),
       el("button", { class: "evidence-toggle", onclick: () => { ev.hidden = !ev.hidden; }, text: "Evidence" }), ev,
       ...t.decisions.map((d) => el("p", { class: "hint taken", text: decisionText(d) })),
-      S.role === "operator" ? el("div", { class: "actions" }, reason, el("button", { class: "approve", onclick: () => ask("approve"), text: words.yes }), el("button", { class: "deny", onclick: () => ask("deny"), text: words.no })) : el("p", { class: "hint", text: "viewers cannot authorise" }),
+      S.role === "operator" ? el("div", { class: "actions" }, reason, el("button", { class: "approve", onclick: () => ask("approve"), text: words.yes }), el("button", { class: "deny", onclick: () => ask("deny"), text: words.no })) : el("p", { class: "hint", text: S.role === "engineer" ? "engineers change nets; they cannot authorise" : "viewers cannot authorise" }),
       confirm);
   });
   // Keep what the operator is typing: redraw only when the set of threats changes.

@@ -52,6 +52,9 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/api/tracks"),
     ("GET", "/api/alerts"),
     ("POST", "/api/control"),
+    ("POST", "/api/net/check"),
+    ("POST", "/api/net/change"),
+    ("GET", "/api/net/changes"),
     ("GET", "/api/replay"),
     ("GET", "/api/stream"),
 ];
@@ -192,11 +195,18 @@ impl App {
     /// request's session and CSRF token, the operator role, and a live console (a replay
     /// changes nothing). The one path every such route goes through.
     fn operator_act(&self, headers: &HeaderMap, what: &str) -> Result<Session, Fail> {
+        self.act_as(headers, Role::Operator, what)
+    }
+
+    /// [`App::operator_act`] for `role`: a mutating request by a user of that role, on a live
+    /// console. An engineer changes nets and decides nothing; an operator the reverse.
+    fn act_as(&self, headers: &HeaderMap, role: Role, what: &str) -> Result<Session, Fail> {
         let s = self.mutating(headers)?;
-        if s.role != Role::Operator {
+        if s.role != role {
+            let (is, only) = (role_name(s.role), role_name(role));
             return Err(fail(
                 403,
-                format!("{} is a viewer: only operators {what}", s.user),
+                format!("{} is {is}: only {only}s {what}", s.user),
             ));
         }
         if self.shared.replay.is_some() {
@@ -355,6 +365,66 @@ fn same_origin(headers: &HeaderMap) -> Result<(), Fail> {
         return Err(fail(403, "cross-origin request refused"));
     }
     Ok(())
+}
+
+fn role_name(r: Role) -> &'static str {
+    match r {
+        Role::Operator => "an operator",
+        Role::Viewer => "a viewer",
+        Role::Engineer => "an engineer",
+    }
+}
+
+/// An inspector's edit from a request body's `edit` member.
+fn edit_of(v: &Value) -> Result<netspec::edit::TransitionEdit, Fail> {
+    serde_json::from_value(v["edit"].clone())
+        .map_err(|e| fail(400, format!("\"edit\" is not an edit of a transition: {e}")))
+}
+
+async fn net_check(
+    State(app): AppState,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Json<Value>, Fail> {
+    // Checking changes nothing, but it runs the verifier: only for a signed-in user, with
+    // the CSRF token of a mutating request.
+    app.mutating(&headers)?;
+    let edit = edit_of(&body_json(&body)?)?;
+    Ok(Json(
+        ask(&app, |reply| Cmd::NetCheck { edit, reply }).await?,
+    ))
+}
+
+async fn net_change(
+    State(app): AppState,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Json<Value>, Fail> {
+    let s = app.act_as(&headers, Role::Engineer, "change the net")?;
+    let v = body_json(&body)?;
+    let edit = edit_of(&v)?;
+    let reason = v["reason"].as_str().unwrap_or("").trim().to_string();
+    if reason.is_empty() || reason.chars().count() > 500 {
+        return Err(fail(
+            400,
+            "a change needs a \"reason\" (1 to 500 characters)",
+        ));
+    }
+    let user = s.user.clone();
+    Ok(Json(
+        ask(&app, |reply| Cmd::NetChange {
+            edit,
+            reason,
+            user,
+            reply,
+        })
+        .await?,
+    ))
+}
+
+async fn net_changes(State(app): AppState, headers: HeaderMap) -> Result<Json<Value>, Fail> {
+    app.session(&headers)?;
+    Ok(Json(ask(&app, |reply| Cmd::NetChanges { reply }).await?))
 }
 
 fn body_json(body: &Bytes) -> Result<Value, Fail> {
@@ -813,6 +883,9 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/api/tracks", get(tracks))
         .route("/api/alerts", get(alerts))
         .route("/api/control", post(control))
+        .route("/api/net/check", post(net_check))
+        .route("/api/net/change", post(net_change))
+        .route("/api/net/changes", get(net_changes))
         .route("/api/replay", get(replay_at))
         .route("/api/stream", get(stream))
         .fallback(not_found)

@@ -50,7 +50,29 @@ pub enum Cmd {
         control: Control,
         reply: Reply,
     },
+    /// What an inspector's edit would make of the net: its diff, and whether it compiles
+    /// and keeps every property of the deployment's input space (nothing is signed).
+    NetCheck {
+        edit: netspec::edit::TransitionEdit,
+        reply: Reply,
+    },
+    /// An engineer's edit, signed with their key as a change request and put to the node,
+    /// which admits, checks and applies it or records why not.
+    NetChange {
+        edit: netspec::edit::TransitionEdit,
+        reason: String,
+        user: String,
+        reply: Reply,
+    },
+    /// The changes of the net applied while this console ran, each with its diff.
+    NetChanges {
+        reply: Reply,
+    },
 }
+
+/// The input space a console's net changes are verified over: the case study's own schedule
+/// (`verify/coastal-schedule.toml`), fixed by the first change applied.
+pub const CHANGE_SPACE: &str = include_str!("../../../verify/coastal-schedule.toml");
 
 /// Pause, step and resume the live node, in the habit of CPN Tools' simulator: paused, the
 /// console's clock stands still and no sensor report is fed; a step feeds the next one.
@@ -243,7 +265,7 @@ pub fn key_window(
     Ok((from, until))
 }
 
-fn load_key(dir: &std::path::Path, name: &str) -> Result<Key, String> {
+fn load_key(dir: &std::path::Path, name: &str, role: &str) -> Result<Key, String> {
     key_dir(dir)?;
     let path = dir.join(format!("{name}.key"));
     if std::fs::symlink_metadata(&path).is_ok() {
@@ -251,7 +273,7 @@ fn load_key(dir: &std::path::Path, name: &str) -> Result<Key, String> {
         let text = std::fs::read_to_string(&path).map_err(|e| e.to_string())?;
         return Key::from_file(&text).map_err(|e| format!("{}: {e:?}", path.display()));
     }
-    let key = Key::generate(&format!("{name}-console"), &format!("operator/{name}"))
+    let key = Key::generate(&format!("{name}-console"), &format!("{role}/{name}"))
         .map_err(|e| format!("{e:?}"))?;
     crate::users::write_private(&path, &key.to_file()).map_err(|e| e.to_string())?;
     Ok(key)
@@ -318,6 +340,10 @@ struct Live {
     store_faults: Vec<String>,
     /// The mission type operators decide on: the policy's delegated mission class.
     mission_type: String,
+    /// Engineers' keys: registered to change nets, and nothing else.
+    engineer_keys: BTreeMap<String, Arc<Key>>,
+    /// The changes of the net applied here, with their diffs, in order.
+    changes: Vec<Value>,
     picture: Picture,
     history: History,
     /// Record events already turned into rows, history and notices.
@@ -421,11 +447,25 @@ impl Live {
                 decided.push(m.clone());
             }
         }
+        let mut engineer_keys = BTreeMap::new();
         for (name, role) in &cfg.operators {
+            if *role == Role::Engineer {
+                let key = load_key(&cfg.keys_dir, name, "engineer")?;
+                registry.push_str(&format!(
+                    "\n# Console engineer {name}: changes nets, decides nothing.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = []\nnet_changes = true\nvalid_from = \"{}\"\nvalid_until = \"{}\"\n",
+                    key.id,
+                    key.holder,
+                    key.public_hex(),
+                    cfg.key_valid.0,
+                    cfg.key_valid.1,
+                ));
+                engineer_keys.insert(name.clone(), Arc::new(key));
+                continue;
+            }
             if *role != Role::Operator {
                 continue;
             }
-            let key = load_key(&cfg.keys_dir, name)?;
+            let key = load_key(&cfg.keys_dir, name, "operator")?;
             registry.push_str(&format!(
                 "\n# Console operator {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = {decided:?}\narea = {SEA}\nvalid_from = \"{}\"\nvalid_until = \"{}\"\n",
                 key.id,
@@ -487,6 +527,8 @@ impl Live {
             alerts: Vec::new(),
             store_faults: Vec::new(),
             mission_type,
+            engineer_keys,
+            changes: Vec::new(),
             picture: Picture::default(),
             history: BTreeMap::new(),
             read: 0,
@@ -659,6 +701,22 @@ impl Live {
             Cmd::Transition { name, reply } => {
                 let _ = reply.send(self.transition(&name, shared));
             }
+            Cmd::NetCheck { edit, reply } => {
+                let _ = reply.send(self.net_check(&edit));
+            }
+            Cmd::NetChange {
+                edit,
+                reason,
+                user,
+                reply,
+            } => {
+                let r = self.net_change(&edit, &reason, &user);
+                self.publish(shared);
+                let _ = reply.send(r);
+            }
+            Cmd::NetChanges { reply } => {
+                let _ = reply.send(Ok(json!(self.changes)));
+            }
             Cmd::Control { control, reply } => {
                 let now = self.now();
                 match control {
@@ -749,8 +807,111 @@ impl Live {
             "reads": t.reads.iter().map(|a| &a.place).collect::<Vec<_>>(),
             "inhibitors": t.inhibitors.iter().map(|i| &i.place).collect::<Vec<_>>(),
             "outputs": t.outputs.iter().map(|o| &o.place).collect::<Vec<_>>(),
+            "output_text": self.output_text(&t.name),
+            "net_version": self.node.engine().net_version(),
             "why_not": why, "recent": recent,
         }))
+    }
+
+    /// The transition's outputs as the net file in force writes them (place, label,
+    /// confidence, ttl_s and payload expressions): what the inspector edits.
+    fn output_text(&self, transition: &str) -> Value {
+        let Ok(file) = toml::from_str::<toml::Value>(self.node.net_text()) else {
+            return Value::Null;
+        };
+        file.get("transition")
+            .and_then(toml::Value::as_array)
+            .into_iter()
+            .flatten()
+            .find(|t| t.get("name").and_then(toml::Value::as_str) == Some(transition))
+            .and_then(|t| t.get("output"))
+            .and_then(|o| serde_json::to_value(o).ok())
+            .unwrap_or(Value::Null)
+    }
+
+    /// The net the edit would make, with its diff against the net in force.
+    fn edited(
+        &self,
+        edit: &netspec::edit::TransitionEdit,
+    ) -> Result<(String, String), (u16, String)> {
+        let before = self.node.net_text();
+        let after = netspec::edit::apply(before, edit).map_err(|e| (422, e.to_string()))?;
+        let version = self.node.engine().net_version();
+        let diff = netspec::edit::unified(
+            before,
+            &after,
+            &format!("net v{version}"),
+            &format!("net v{} (proposed)", version + 1),
+        );
+        Ok((after, diff))
+    }
+
+    fn net_check(&self, edit: &netspec::edit::TransitionEdit) -> Result<Value, (u16, String)> {
+        let (after, diff) = self.edited(edit)?;
+        if after == self.node.net_text() {
+            return Ok(json!({"ok": false, "why": "the edit changes nothing", "diff": ""}));
+        }
+        Ok(match node::check_net(&after, CHANGE_SPACE) {
+            Ok(_) => json!({"ok": true, "diff": diff,
+                "why": "compiles, and every property of the deployment's input space holds"}),
+            Err(r) => json!({"ok": false, "diff": diff, "why": r.why,
+                "counterexample": r.counterexample}),
+        })
+    }
+
+    fn net_change(
+        &mut self,
+        edit: &netspec::edit::TransitionEdit,
+        reason: &str,
+        user: &str,
+    ) -> Result<Value, (u16, String)> {
+        let key = self
+            .engineer_keys
+            .get(user)
+            .cloned()
+            .ok_or((403, format!("{user} has no engineer's key")))?;
+        let (after, diff) = self.edited(edit)?;
+        // Issued at the node's clock, where the change applies (the console's may run ahead
+        // of it between sensor reports).
+        let now = self.node.engine().now();
+        self.nonce += 1;
+        let dep = self.node.deployment().clone();
+        let change = authority::NetChange::sign(
+            &key,
+            &dep,
+            self.node.net_text(),
+            &after,
+            CHANGE_SPACE,
+            reason,
+            &format!("{}/net-{}-{}", key.id, now.0, self.nonce),
+            dep.utc(now),
+        );
+        let outcome = self
+            .node
+            .change_net(&change.to_json(), CHANGE_SPACE)
+            .map_err(|e| (500, format!("the node could not record the change: {e}")))?;
+        match outcome {
+            node::NetChangeOutcome::Applied { version } => {
+                // The console shows the net in force: it compiled in the node already.
+                if let Ok(spec) = netspec::parse_net("net", &after) {
+                    self.spec = spec;
+                }
+                let entry = json!({
+                    "applied": true, "version": version, "t": round1(now.as_secs_f64()),
+                    "by": key.holder, "key": key.id, "reason": reason,
+                    "transition": edit.transition, "diff": diff,
+                });
+                self.changes.push(entry.clone());
+                Ok(entry)
+            }
+            node::NetChangeOutcome::Refused {
+                why,
+                counterexample,
+            } => Ok(
+                json!({"applied": false, "why": why, "counterexample": counterexample,
+                "diff": diff}),
+            ),
+        }
     }
 
     /// The authority place whose declared subjects hold `threat`, and the token.

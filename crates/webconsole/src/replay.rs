@@ -177,7 +177,13 @@ fn answer(r: &Replay, cmd: Cmd) {
                 "a replay shows the marking, not the transitions' state".into(),
             )));
         }
-        Cmd::Decide { reply, .. } | Cmd::Control { reply, .. } => {
+        Cmd::NetChanges { reply } => {
+            let _ = reply.send(Ok(json!([])));
+        }
+        Cmd::Decide { reply, .. }
+        | Cmd::Control { reply, .. }
+        | Cmd::NetCheck { reply, .. }
+        | Cmd::NetChange { reply, .. } => {
             let _ = reply.send(read_only());
         }
     }

@@ -25,6 +25,8 @@ use std::path::{Path, PathBuf};
 pub enum Role {
     Operator,
     Viewer,
+    /// Changes the net (a signed, verified change), decides nothing.
+    Engineer,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -71,7 +71,7 @@ fn reading_needs_a_session_and_a_session_reads_everything() {
     let s = http(addr, "GET", "/api/state", &c, b"").json();
     assert!(s["counts"]["confirmed_threat"] == 1, "{s}");
     let net = http(addr, "GET", "/api/net", &c, b"").json();
-    assert_eq!(net["transitions"].as_array().map(Vec::len), Some(10));
+    assert_eq!(net["transitions"].as_array().map(Vec::len), Some(13));
     let p = http(addr, "GET", "/api/places/confirmed_threat", &c, b"").json();
     assert_eq!(p["tokens"][0]["label"], "ConfirmedThreat");
     assert!(p["tokens"][0]["provenance"]

@@ -86,3 +86,56 @@ fn an_operator_approves_a_threat_in_the_browser_and_a_viewer_cannot() {
     }
     eprintln!("screenshots in {}", out.display());
 }
+
+/// Issue 26 in the browser: the held conflict resolved from its card, and the edit → verify
+/// → apply flow of the transition inspector (`scripts/browser/governance_test.cjs`).
+#[test]
+fn an_operator_resolves_a_conflict_and_an_engineer_edits_the_net_in_the_browser() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    if !root
+        .join(".browser/node_modules/playwright-core/package.json")
+        .exists()
+    {
+        let ok = Command::new("bash")
+            .arg(root.join("scripts/setup-browser"))
+            .status()
+            .expect("setup runs");
+        assert!(ok.success(), "scripts/setup-browser failed");
+    }
+    let conflicting: String = scenario::builtin("conflicting")
+        .expect("built-in")
+        .inputs
+        .lines()
+        .filter(|l| l.contains("\"token\""))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let (addr, _) = start_custom("governance", 4.0, &[], |c| c.inputs = Some(conflicting));
+    let out = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("governance-screenshots");
+    let _ = std::fs::remove_dir_all(&out);
+    let run = Command::new("node")
+        .arg(root.join("scripts/browser/governance_test.cjs"))
+        .arg(format!("http://{addr}/"))
+        .arg(&out)
+        .arg(format!("{}:{}", OPERATOR.0, OPERATOR.1))
+        .arg(format!("{}:{}", ENGINEER.0, ENGINEER.1))
+        .output()
+        .expect("node runs");
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success() && stdout.contains("PASS"),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for shot in [
+        "g1-conflict-confirm",
+        "g2-conflict-resolved",
+        "g3-edit-checked",
+        "g4-edit-applied",
+        "g5-edit-refused",
+    ] {
+        let len = std::fs::metadata(out.join(format!("{shot}.png")))
+            .map(|m| m.len())
+            .unwrap_or(0);
+        assert!(len > 5_000, "{shot}.png is missing or empty");
+    }
+}

@@ -9,6 +9,7 @@ use std::path::PathBuf;
 
 pub const OPERATOR: (&str, &str) = ("lt.rossi", "rossi-pass-1");
 pub const VIEWER: (&str, &str) = ("watch", "watch-pass-1");
+pub const ENGINEER: (&str, &str) = ("eng.bruni", "bruni-pass-1");
 
 pub fn start(tag: &str, speed: f64) -> (SocketAddr, PathBuf) {
     start_with(tag, speed, &[])
@@ -38,6 +39,13 @@ pub fn start_custom(
     .expect("operator");
     webconsole::users::Users::add(&users, VIEWER.0, webconsole::users::Role::Viewer, VIEWER.1)
         .expect("viewer");
+    webconsole::users::Users::add(
+        &users,
+        ENGINEER.0,
+        webconsole::users::Role::Engineer,
+        ENGINEER.1,
+    )
+    .expect("engineer");
     let mut cfg = webconsole::ConsoleConfig {
         listen: "127.0.0.1:0".parse().expect("addr"),
         db: dir.join("console.db"),

@@ -1,0 +1,143 @@
+//! Traced editing of the live net from the console (issue 26): an inspector's edit is checked
+//! before anything is signed — its diff, whether it compiles (with the error's place) and
+//! whether every property of the deployment's input space holds (with the counterexample of
+//! the one it breaks) — and only an engineer's signed change applies, recorded with its diff.
+
+mod common;
+use common::*;
+use serde_json::json;
+
+const T3_NARROWED: &str = "angle_diff(bearing_deg(u.payload.pos), l.payload.bearing_deg) <= 10.0 && noisy_or(u.confidence, l.confidence) >= 0.8";
+
+#[test]
+fn an_engineers_checked_edit_applies_and_a_breaking_one_is_refused_with_its_counterexample() {
+    let (addr, _) = start("net-edit", 1.0);
+    let (eng, ecsrf) = login(addr, ENGINEER);
+    let (op, ocsrf) = login(addr, OPERATOR);
+    let ctype = ("Content-Type", "application/json");
+    let as_eng = [
+        ctype,
+        ("Cookie", eng.as_str()),
+        ("X-CSRF-Token", ecsrf.as_str()),
+    ];
+    let as_op = [
+        ctype,
+        ("Cookie", op.as_str()),
+        ("X-CSRF-Token", ocsrf.as_str()),
+    ];
+    let post = |path: &str, who: &[(&str, &str)], body: serde_json::Value| {
+        http(addr, "POST", path, who, body.to_string().as_bytes())
+    };
+    let narrow = json!({"transition": "t3_candidate_target", "guard": T3_NARROWED});
+    // 1. Checked: the diff, and every property holds.
+    let r = post("/api/net/check", &as_eng, json!({"edit": narrow}));
+    assert_eq!(r.status, 200, "{r:?}");
+    let c = r.json();
+    assert_eq!(c["ok"], true, "{c}");
+    let diff = c["diff"].as_str().expect("diff");
+    assert!(
+        diff.contains(
+            "-guard = \"angle_diff(bearing_deg(u.payload.pos), l.payload.bearing_deg) <= 15.0"
+        ),
+        "{diff}"
+    );
+    assert!(
+        diff.contains(
+            "+guard = \"angle_diff(bearing_deg(u.payload.pos), l.payload.bearing_deg) <= 10.0"
+        ),
+        "{diff}"
+    );
+    // 2. An edit that does not compile: refused with the place of the error.
+    let broken =
+        json!({"edit": {"transition": "t3_candidate_target", "guard": "u.payload.nope >"}});
+    let c = post("/api/net/check", &as_eng, broken).json();
+    assert_eq!(c["ok"], false, "{c}");
+    assert!(
+        c["why"]
+            .as_str()
+            .is_some_and(|w| w.contains("does not compile") && w.contains("net:")),
+        "{c}"
+    );
+    // 3. An edit that breaks a property: t2 no longer tells a Remote ID broadcast from a
+    // drone link, so a CandidateTarget could rest on a civilian's report. The counterexample
+    // is the input schedule that shows it.
+    let t2 = json!({"edit": {"transition": "t2_rf_suspicious",
+        "guard": "f.payload.signature != \"none\" && f.confidence >= 0.4"}});
+    let c = post("/api/net/check", &as_eng, t2.clone()).json();
+    assert_eq!(c["ok"], false, "{c}");
+    assert!(
+        c["why"]
+            .as_str()
+            .is_some_and(|w| w.contains("never descends")),
+        "{c}"
+    );
+    assert!(
+        c["counterexample"]
+            .as_str()
+            .is_some_and(|x| x.contains("remote_id")),
+        "{c}"
+    );
+    // ... and the engineer who signs it anyway is refused by the node, recorded.
+    let mut signed = t2.clone();
+    signed["reason"] = json!("merge the RF consultants");
+    let r = post("/api/net/change", &as_eng, signed).json();
+    assert_eq!(r["applied"], false, "{r}");
+    assert!(r["counterexample"].is_string(), "{r}");
+    // 4. An operator cannot change the net; a bad body is a typed error.
+    let mut body = json!({"edit": narrow, "reason": "tighter bearings"});
+    assert_eq!(post("/api/net/change", &as_op, body.clone()).status, 403);
+    assert_eq!(
+        post(
+            "/api/net/change",
+            &as_eng,
+            json!({"edit": {"transition": "t3_candidate_target", "colour": "red"}, "reason": "x"})
+        )
+        .status,
+        400
+    );
+    assert_eq!(
+        post(
+            "/api/net/change",
+            &as_eng,
+            json!({"edit": {"transition": "t99"}, "reason": "x"})
+        )
+        .status,
+        422
+    );
+    // ... and an engineer cannot decide.
+    assert_eq!(
+        post(
+            "/api/queue/1/decision",
+            &as_eng,
+            json!({"decision": "approve", "reason": "x"})
+        )
+        .status,
+        403
+    );
+    // 5. The engineer's change applies: the net is at version 1, the inspector shows the new
+    // guard, and the change is listed with its diff, who signed it and why.
+    let r = post("/api/net/change", &as_eng, body.take()).json();
+    assert_eq!(r["applied"], true, "{r}");
+    assert_eq!(r["version"], 1, "{r}");
+    let t = http(
+        addr,
+        "GET",
+        "/api/transitions/t3_candidate_target",
+        &[("Cookie", &op)],
+        b"",
+    )
+    .json();
+    assert_eq!(t["guard"], T3_NARROWED, "{t}");
+    let changes = http(addr, "GET", "/api/net/changes", &[("Cookie", &op)], b"").json();
+    assert_eq!(changes.as_array().map(Vec::len), Some(1), "{changes}");
+    assert_eq!(changes[0]["by"], "engineer/eng.bruni");
+    assert!(
+        changes[0]["diff"]
+            .as_str()
+            .is_some_and(|d| d.contains("+guard")),
+        "{changes}"
+    );
+    // The same edit again changes nothing.
+    let c = post("/api/net/check", &as_eng, json!({"edit": narrow})).json();
+    assert_eq!(c["ok"], false, "{c}");
+}
