@@ -174,51 +174,24 @@ fn apply(db: &Path, change: &Path, space: &Path) -> Result<()> {
 fn diff_store(db: &Path) -> Result<()> {
     let (s, r) = crate::open_verified(db)?;
     let entries = s.entries(None).map_err(|e| anyhow!("{e}"))?;
-    let mut in_force = r.net_text.clone();
-    let mut shown = 0;
-    for e in &entries {
-        let applied = e.kind == node::kind::NET_CHANGE;
-        if !applied && e.kind != node::kind::NET_CHANGE_REFUSED {
-            continue;
-        }
-        let v: serde_json::Value = serde_json::from_str(&e.body).unwrap_or_default();
-        let request = v["request"].as_str().unwrap_or("");
-        let head = match authority::NetChange::parse(request) {
-            Ok(c) => {
-                let verdict = if applied {
-                    format!("applied as version {}", v["version"])
-                } else {
-                    format!("refused: {}", v["why"].as_str().unwrap_or(""))
-                };
-                outln!(
-                    "== store entry {} at {:.3} s: {verdict}\n   signed by {} ({}): {}",
-                    e.seq,
-                    e.t_us as f64 / 1e6,
-                    c.signed_by,
-                    c.key_id,
-                    c.reason
-                )?;
-                Some(c.net_after)
-            }
-            Err(_) => {
-                outln!(
-                    "== store entry {} at {:.3} s: refused: {}",
-                    e.seq,
-                    e.t_us as f64 / 1e6,
-                    v["why"].as_str().unwrap_or("")
-                )?;
-                None
-            }
+    let history = node::explain::net_history(&r.net_text, &entries);
+    for h in &history {
+        let verdict = match (&h.applied, &h.refused) {
+            (Some(v), _) => format!("applied as version {v}"),
+            (None, Some(why)) => format!("refused: {why}"),
+            (None, None) => "refused".to_string(),
         };
-        if let Some(after) = head {
-            out!("{}", unified(&in_force, &after, "in force", "proposed"))?;
-            if applied {
-                in_force = after;
-            }
+        outln!(
+            "== store entry {} at {:.3} s: {verdict}",
+            h.seq,
+            h.t_us as f64 / 1e6
+        )?;
+        if let Some(c) = &h.change {
+            outln!("   signed by {} ({}): {}", c.signed_by, c.key_id, c.reason)?;
         }
-        shown += 1;
+        out!("{}", h.diff)?;
     }
-    if shown == 0 {
+    if history.is_empty() {
         outln!("{}: the net was never changed", db.display())?;
     }
     Ok(())

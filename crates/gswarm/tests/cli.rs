@@ -250,10 +250,12 @@ fn a_recorded_run_verifies_replays_explains_and_tampering_is_named() {
         "RadarTrack",
         "RfDetection",
         "EoDetection",
-        "Decided by operator/lt.rossi (key lt.rossi-2027-04): approve intercept for #9 (target trk-17",
+        "Decided by operator/lt.rossi (key lt.rossi-2027-04): approve intercept for #9 ConfirmedThreat (target trk-17",
         "UAVCommand",
         "Safety interventions",
         "Cut",
+        // What the decision did: the firing that took it.
+        "taken by t6_mission_release into #11 InterceptMission",
     ] {
         assert!(out.contains(needle), "{needle} missing:\n{out}");
     }
@@ -780,4 +782,42 @@ fn a_counterexample_with_an_authorisation_replays_in_run_to_the_same_violation()
         "the built-in registry does not know the counterexample's key"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 26: the conflicting scenario resolved, from the record. `explain` names who resolved
+/// what (the decision on HeldConflict #8 and the CandidateTarget it became) beside the
+/// interception; the unresolved scenario releases nothing.
+#[test]
+fn a_resolved_conflict_is_explained_with_who_resolved_it() {
+    let dir = std::env::temp_dir().join(format!("gswarm-conflict-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let d = dir.join("resolved.db").display().to_string();
+    let (ok, _, err) = gswarm(&["run", "--scenario", "conflict-resolved", "--db", &d]);
+    assert!(ok, "{err}");
+    let (ok, out, err) = gswarm(&["explain", &d, "M-trk-17-13"]);
+    assert!(ok, "{err}");
+    for needle in [
+        "approve conflict_resolution for #8 HeldConflict (target trk-17",
+        "Remote ID FIN87astrdge12k8 declared spoofed",
+        "taken by t3s_resolved_spoofed into #10 CandidateTarget",
+        "approve intercept for #13 ConfirmedThreat",
+        "LikelyCivilianTraffic",
+    ] {
+        assert!(out.contains(needle), "{needle} missing:\n{out}");
+    }
+    let (ok, out, _) = gswarm(&["explain", &d, "M-trk-17-13", "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    assert!(ok);
+    assert_eq!(v["authorisations"][0]["subject_label"], "HeldConflict");
+    assert_eq!(
+        v["authorisations"][0]["taken_by"]["transition"],
+        "t3s_resolved_spoofed"
+    );
+    let (ok, out, _) = gswarm(&["replay", &d]);
+    assert!(ok && out.contains("replay identical"), "{out}");
+    // Without the resolution: nothing is released.
+    let (ok, out, err) = gswarm(&["run", "--scenario", "conflicting", "--json"]);
+    assert!(ok, "{err}");
+    assert!(!out.contains("InterceptMission") && out.contains("HeldConflict"));
 }

@@ -670,3 +670,62 @@ fn render_decision(s: &mut String, d: &Decision) {
         };
     }
 }
+
+/// One change request the record holds, applied or refused, with the diff it proposed
+/// against the net then in force.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NetHistoryEntry {
+    pub seq: u64,
+    pub t_us: i64,
+    /// The version it made, if it was applied.
+    pub applied: Option<u32>,
+    /// Why it was refused, if it was.
+    pub refused: Option<String>,
+    /// The request as signed, when it parses.
+    pub change: Option<authority::NetChange>,
+    /// Its unified diff against the net in force when it arrived (empty if it did not parse).
+    pub diff: String,
+}
+
+/// Every change request of `entries` in order, from the net the store was created with,
+/// `created_with`: what `gswarm net diff` prints and the console lists.
+pub fn net_history(created_with: &str, entries: &[store::Entry]) -> Vec<NetHistoryEntry> {
+    let mut in_force = created_with.to_string();
+    let mut out = Vec::new();
+    for e in entries {
+        let applied = e.kind == kind::NET_CHANGE;
+        if !applied && e.kind != kind::NET_CHANGE_REFUSED {
+            continue;
+        }
+        let v = json_of(e);
+        let change = authority::NetChange::parse(v["request"].as_str().unwrap_or("")).ok();
+        let version = if applied {
+            v["version"].as_u64().and_then(|n| u32::try_from(n).ok())
+        } else {
+            None
+        };
+        let diff = change.as_ref().map_or_else(String::new, |c| {
+            netspec::edit::unified(
+                &in_force,
+                &c.net_after,
+                "in force",
+                &match version {
+                    Some(n) => format!("version {n}"),
+                    None => "proposed (refused)".to_string(),
+                },
+            )
+        });
+        if let (true, Some(c)) = (applied, &change) {
+            in_force = c.net_after.clone();
+        }
+        out.push(NetHistoryEntry {
+            seq: e.seq,
+            t_us: e.t_us,
+            applied: version,
+            refused: (!applied).then(|| v["why"].as_str().unwrap_or("").to_string()),
+            change,
+            diff,
+        });
+    }
+    out
+}

@@ -484,7 +484,20 @@ impl Live {
             Box::new(|_, _, _| true),
         )
         .map_err(|e| format!("{}: {e}", cfg.db.display()))?;
-        let spec = net;
+        // The net in force: the store's last applied change, if it has one.
+        let (spec, changes) = if node.engine().net_version() == 0 {
+            (net, Vec::new())
+        } else {
+            let spec = netspec::parse_net("net", node.net_text()).map_err(|e| e.to_string())?;
+            let entries = store::Store::read(&cfg.db)
+                .and_then(|s| s.entries(None))
+                .map_err(|e| format!("{}: {e}", cfg.db.display()))?;
+            let changes = node::explain::net_history(scenario::COASTAL_NET, &entries)
+                .iter()
+                .map(change_json)
+                .collect();
+            (spec, changes)
+        };
         let offset = node.engine().now().as_secs_f64();
         let script = scenario_lines(&spec, cfg.inputs.as_deref());
         // On a store that already holds a run, the script is not fed again.
@@ -528,7 +541,7 @@ impl Live {
             store_faults: Vec::new(),
             mission_type,
             engineer_keys,
-            changes: Vec::new(),
+            changes,
             picture: Picture::default(),
             history: BTreeMap::new(),
             read: 0,
@@ -890,28 +903,31 @@ impl Live {
             .node
             .change_net(&change.to_json(), CHANGE_SPACE)
             .map_err(|e| (500, format!("the node could not record the change: {e}")))?;
-        match outcome {
+        let (version, refused, counterexample) = match outcome {
             node::NetChangeOutcome::Applied { version } => {
                 // The console shows the net in force: it compiled in the node already.
                 if let Ok(spec) = netspec::parse_net("net", &after) {
                     self.spec = spec;
                 }
-                let entry = json!({
-                    "applied": true, "version": version, "t": round1(now.as_secs_f64()),
-                    "by": key.holder, "key": key.id, "reason": reason,
-                    "transition": edit.transition, "diff": diff,
-                });
-                self.changes.push(entry.clone());
-                Ok(entry)
+                (Some(version), None, None)
             }
             node::NetChangeOutcome::Refused {
                 why,
                 counterexample,
-            } => Ok(
-                json!({"applied": false, "why": why, "counterexample": counterexample,
-                "diff": diff}),
-            ),
-        }
+            } => (None, Some(why), counterexample),
+        };
+        let mut entry = change_json(&node::explain::NetHistoryEntry {
+            seq: 0,
+            t_us: now.0,
+            applied: version,
+            refused,
+            change: Some(change),
+            diff,
+        });
+        entry["transition"] = json!(edit.transition);
+        entry["counterexample"] = json!(counterexample);
+        self.changes.push(entry.clone());
+        Ok(entry)
     }
 
     /// The authority place whose declared subjects hold `threat`, and the token.
@@ -1690,6 +1706,18 @@ pub(crate) fn stage_of(spec: &netspec::NetSpec, label: &str, live: bool) -> &'st
     } else {
         "observation"
     }
+}
+
+/// A change request of the record as the console lists it.
+fn change_json(h: &node::explain::NetHistoryEntry) -> Value {
+    json!({
+        "applied": h.applied.is_some(), "version": h.applied, "why": h.refused,
+        "t": round1(h.t_us as f64 / 1e6),
+        "by": h.change.as_ref().map(|c| c.signed_by.clone()),
+        "key": h.change.as_ref().map(|c| c.key_id.clone()),
+        "reason": h.change.as_ref().map(|c| c.reason.clone()),
+        "diff": h.diff,
+    })
 }
 
 /// Where a vehicle is at `now` on its simulated flight: along the line from its base to its

@@ -11,7 +11,7 @@ const T3_NARROWED: &str = "angle_diff(bearing_deg(u.payload.pos), l.payload.bear
 
 #[test]
 fn an_engineers_checked_edit_applies_and_a_breaking_one_is_refused_with_its_counterexample() {
-    let (addr, _) = start("net-edit", 1.0);
+    let (addr, dir) = start("net-edit", 1.0);
     let (eng, ecsrf) = login(addr, ENGINEER);
     let (op, ocsrf) = login(addr, OPERATOR);
     let ctype = ("Content-Type", "application/json");
@@ -128,16 +128,55 @@ fn an_engineers_checked_edit_applies_and_a_breaking_one_is_refused_with_its_coun
     )
     .json();
     assert_eq!(t["guard"], T3_NARROWED, "{t}");
-    let changes = http(addr, "GET", "/api/net/changes", &[("Cookie", &op)], b"").json();
-    assert_eq!(changes.as_array().map(Vec::len), Some(1), "{changes}");
-    assert_eq!(changes[0]["by"], "engineer/eng.bruni");
-    assert!(
-        changes[0]["diff"]
-            .as_str()
-            .is_some_and(|d| d.contains("+guard")),
-        "{changes}"
-    );
+    // Both requests are in the list: the refused one with why, the applied one as version 1.
+    let listed = |addr, cookie: &str| {
+        let changes = http(addr, "GET", "/api/net/changes", &[("Cookie", cookie)], b"").json();
+        assert!(
+            changes[1]["diff"]
+                .as_str()
+                .is_some_and(|d| d.contains("+guard") && d.contains("<= 10.0")),
+            "{changes}"
+        );
+        assert!(
+            changes[0]["why"]
+                .as_str()
+                .is_some_and(|w| w.contains("never descends")),
+            "{changes}"
+        );
+        changes
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(|c| (c["applied"] == true, c["version"].clone(), c["by"].clone()))
+            .collect::<Vec<_>>()
+    };
+    let by = json!("engineer/eng.bruni");
+    let expected = vec![(false, json!(null), by.clone()), (true, json!(1), by)];
+    assert_eq!(listed(addr, &op), expected);
     // The same edit again changes nothing.
     let c = post("/api/net/check", &as_eng, json!({"edit": narrow})).json();
     assert_eq!(c["ok"], false, "{c}");
+    // A console started again on this record (a copy of its store, with the same keys)
+    // runs the net in force and lists the same changes, read from the store.
+    let copy = dir.join("again.db");
+    store::copy(&dir.join("console.db"), &copy).expect("copied");
+    // The store's own signing key goes with it, as it stays with a store that is restarted.
+    std::fs::copy(dir.join("console.db.key"), dir.join("again.db.key")).expect("store key");
+    let keys = dir.join("keys");
+    let (again, _) = start_custom("net-edit-again", 1.0, &[], |c| {
+        c.db = copy.clone();
+        c.keys_dir = keys.clone();
+    });
+    let (op2, _) = login(again, OPERATOR);
+    let t = http(
+        again,
+        "GET",
+        "/api/transitions/t3_candidate_target",
+        &[("Cookie", &op2)],
+        b"",
+    )
+    .json();
+    assert_eq!(t["guard"], T3_NARROWED, "{t}");
+    assert_eq!(t["net_version"], 1, "{t}");
+    assert_eq!(listed(again, &op2), expected);
 }
