@@ -62,7 +62,7 @@ fn the_wildfire_net_runs_records_and_explains_its_sortie_down_to_the_sensors() {
         "#2 HeatAnomaly stamped at source 128.000s",
         "input from satellite/pass-0412",
         "#4 DispatchOrder stamped at source 200.000s",
-        "Decided by dispatcher/ops.lee (key ops.lee-2027-04): approve suppress for #3 (target G-14",
+        "Decided by dispatcher/ops.lee (key ops.lee-2027-04): approve suppress for #3 FireFront (target G-14",
         "TankerWaypoint",
         "EngineGoal",
     ] {
