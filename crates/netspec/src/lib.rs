@@ -462,6 +462,18 @@ fn binding_problem(
             "does not require the decision `{dv}` to approve: it needs `{dv}.payload.decision == \"approve\"` as a conjunct"
         ));
     }
+    // And what kind of decision: without it, an approval given for anything else about the
+    // subject (the resolution of a conflict) would release the mission, and the engine could
+    // not refuse a decision of the wrong kind at the door.
+    let kind = path(&[dv, "payload", tbcspn::MISSION_TYPE_FIELD]);
+    if !eqs
+        .iter()
+        .any(|(x, y)| matches!((x, y), (m, Term::Str(_)) | (Term::Str(_), m) if *m == kind))
+    {
+        return Some(format!(
+            "does not say what kind of decision `{dv}` must be: it needs `{dv}.payload.mission_type == \"…\"` as a conjunct"
+        ));
+    }
     None
 }
 
@@ -559,6 +571,16 @@ impl NetSpec {
                     .map(|a| tbcspn::AuthorityRole {
                         subjects: a.subjects.iter().map(|s| Arc::from(s.as_str())).collect(),
                         position_field: Arc::from(a.position.as_str()),
+                        decided_as: a
+                            .decided_as
+                            .iter()
+                            .map(|(p, k)| {
+                                (
+                                    Arc::from(p.as_str()),
+                                    k.iter().map(|k| Arc::from(k.as_str())).collect(),
+                                )
+                            })
+                            .collect(),
                     }),
             });
         }

@@ -430,6 +430,22 @@ reads = [{ place = "authorisation", var = "a" }]"#,
             .contains("does not bind the decision `a` to its subject"),
         "{err}"
     );
+    // Nor may it take an approval of any kind: an approval to resolve a conflict is no
+    // approval to intercept.
+    let any_kind = coastal.replace(
+        r#"a.payload.decision == \"approve\" && a.payload.mission_type == \"intercept\" && "#,
+        r#"a.payload.decision == \"approve\" && "#,
+    );
+    assert!(
+        any_kind != coastal,
+        "t6's guard is where the test expects it"
+    );
+    let err = netspec::parse_net("edited.toml", &any_kind).expect_err("refused");
+    assert!(
+        err.to_string()
+            .contains("does not say what kind of decision `a` must be"),
+        "{err}"
+    );
 }
 
 /// The roles a deployment across nodes reads (issue 16): what the authority places decide on

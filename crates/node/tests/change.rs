@@ -183,7 +183,8 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
                 why.contains("does not compile") && why.contains("consumes no decision"),
                 "{why}"
             );
-            assert!(why.contains("net:201:"), "located: {why}");
+            // At the mission output of t6 (the line of its `label`).
+            assert!(why.contains("net:254:"), "located: {why}");
         }
         other => panic!("{other:?}"),
     }

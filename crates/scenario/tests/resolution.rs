@@ -231,17 +231,52 @@ fn a_decision_of_the_wrong_kind_scope_or_subject_resolves_nothing() {
         "{:#?}",
         out.record.events()
     );
-    // 2. The same key's interception approval of the conflict: admitted (it names a live
-    // subject within the key's scope), but it is no resolution, and no mission either.
+    // 2. A decision of the wrong kind about its subject is refused at the door, before the
+    // gate is asked: an interception approval of the conflict (by a key that may intercept),
+    // and a resolution "approving" a ConfirmedThreat (by a key that may resolve conflicts), so
+    // that a resolver cannot release a mission with a net that forgot to check the kind.
     let line = decision(&key, &held, "approve", "intercept", 14.0);
     let out = run_with(
         &intercept_only,
         &format!("{sensors}\n{line}\n{{\"at\": 60.0}}"),
     );
-    assert_eq!(out.live("Authorisation").len(), 1, "admitted");
-    for label in ["CandidateTarget", "InterceptMission"] {
-        assert!(out.record.tokens_labelled(label).is_empty(), "{label}");
-    }
+    assert!(out.live("Authorisation").is_empty());
+    assert!(out.record.events().iter().any(|e| matches!(&e.body,
+        EventBody::TokenDropped { reason: DropReason::Unauthorised { kind: "wrong_decision", detail, .. }, .. }
+            if detail.contains("it decides those as conflict_resolution"))),
+        "{:#?}", out.record.events());
+    let both = registry(&key, "[\"intercept\", \"conflict_resolution\"]", AREA);
+    let nominal_sensors: String = builtin("nominal")
+        .expect("built-in")
+        .inputs
+        .lines()
+        .filter(|l| l.contains("\"token\"") && !l.contains("Authorisation"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    let threat = live_at(&nominal_sensors, &both, 25.0, "ConfirmedThreat");
+    let line = decision(&key, &threat, "approve", "conflict_resolution", 25.0);
+    let out = run_with(
+        &both,
+        &format!("{nominal_sensors}\n{line}\n{{\"at\": 60.0}}"),
+    );
+    assert!(out.record.tokens_labelled("InterceptMission").is_empty());
+    assert!(out.record.events().iter().any(|e| matches!(
+        &e.body,
+        EventBody::TokenDropped {
+            reason: DropReason::Unauthorised {
+                kind: "wrong_decision",
+                ..
+            },
+            ..
+        }
+    )));
+    // (the control: the same key's interception approval of that threat releases it)
+    let line = decision(&key, &threat, "approve", "intercept", 25.0);
+    let out = run_with(
+        &both,
+        &format!("{nominal_sensors}\n{line}\n{{\"at\": 60.0}}"),
+    );
+    assert_eq!(out.record.tokens_labelled("InterceptMission").len(), 1);
     // 3. A resolver whose area does not cover the track (at 800 E, 2400 N).
     let elsewhere = "area = [[-8000, -9000], [-5000, -9000], [-5000, -6000], [-8000, -6000]]\n";
     let far = registry(&key, "[\"conflict_resolution\"]", elsewhere);

@@ -22,6 +22,10 @@ use std::sync::Arc;
 /// The payload field in which an authority token names its subject: the subject token's id.
 pub const SUBJECT_FIELD: &str = "subject";
 
+/// The payload field in which an authority token says what kind of decision it is (an
+/// interception, the resolution of a conflict, ...).
+pub const MISSION_TYPE_FIELD: &str = "mission_type";
+
 /// What makes a place an authority place.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AuthorityRole {
@@ -30,6 +34,11 @@ pub struct AuthorityRole {
     /// The subject's payload field holding its position: scope (an area) is checked against
     /// it, never against anything the signer claims.
     pub position_field: Arc<str>,
+    /// Per subject place, the kinds of decision ([`MISSION_TYPE_FIELD`]) the net takes about
+    /// its tokens; a token of another kind about such a subject is refused before any
+    /// authority is asked (an approval to resolve a conflict is no approval to intercept). A
+    /// subject place not listed, or listed with none, takes any kind.
+    pub decided_as: Vec<(Arc<str>, Vec<Arc<str>>)>,
 }
 
 /// What an [`Authority`] is asked about one token.
@@ -150,7 +159,11 @@ pub(crate) fn gate(
             )
         }
     };
-    let Some(subject) = role.subjects.iter().find_map(|s| live(s, id)) else {
+    let Some((subject_place, subject)) = role
+        .subjects
+        .iter()
+        .find_map(|s| live(s, id).map(|t| (s.clone(), t)))
+    else {
         return refuse(
             "no_subject",
             format!(
@@ -163,6 +176,29 @@ pub(crate) fn gate(
             ),
         );
     };
+    let kinds = role
+        .decided_as
+        .iter()
+        .find(|(p, _)| *p == subject_place)
+        .map_or(&[][..], |(_, k)| k.as_slice());
+    if !kinds.is_empty() {
+        let kind = match token.payload().get(MISSION_TYPE_FIELD) {
+            Some(Value::Str(k)) => Some(k.clone()),
+            _ => None,
+        };
+        if !kind.as_ref().is_some_and(|k| kinds.contains(k)) {
+            return refuse(
+                "wrong_decision",
+                format!(
+                    "a {} decision is not one this net takes about {} {} in {subject_place} (it decides those as {})",
+                    kind.as_deref().unwrap_or("(no kind)"),
+                    subject.label(),
+                    subject.id(),
+                    kinds.iter().map(|k| &**k).collect::<Vec<_>>().join(" or ")
+                ),
+            );
+        }
+    }
     let petition = Petition {
         now,
         place: &place,

@@ -27,7 +27,9 @@ mod time;
 mod token;
 mod value;
 
-pub use authority::{Authority, AuthorityRole, Petition, Refusal, SUBJECT_FIELD};
+pub use authority::{
+    Authority, AuthorityRole, Petition, Refusal, MISSION_TYPE_FIELD, SUBJECT_FIELD,
+};
 pub use engine::{Config, Engine};
 pub use error::{Error, ErrorKind};
 pub use event::{

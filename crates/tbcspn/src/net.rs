@@ -228,6 +228,7 @@ impl PlaceDef {
         self.authority = Some(AuthorityRole {
             subjects: subjects.iter().map(|s| Arc::from(*s)).collect(),
             position_field: Arc::from(position_field),
+            decided_as: Vec::new(),
         });
         self
     }
