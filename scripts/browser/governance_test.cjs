@@ -60,7 +60,10 @@ async function login(page, who) {
     const guard = await ep.inputValue("#edit-guard");
     await ep.fill("#edit-guard", guard.replace("<= 15.0", "<= 10.0"));
     await ep.click("#edit-check");
-    await ep.waitForSelector("#edit-result.ok", { timeout: 20000 });
+    // The check runs the verifier on the node's thread: wait for its answer, whichever it is.
+    await ep.waitForSelector("#edit-result.ok, #edit-result.error", { timeout: 30000 });
+    const checked = await ep.textContent("#edit-result");
+    if (!(await ep.isVisible("#edit-result.ok"))) throw new Error(`the narrowed guard did not check: ${checked}`);
     const diff = await ep.textContent("#edit-diff");
     if (!/\+guard = .*<= 10\.0/.test(diff)) throw new Error(`diff: ${diff}`);
     if (await ep.isDisabled("#edit-apply")) throw new Error("apply stays disabled after a passing check");

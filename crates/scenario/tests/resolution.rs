@@ -15,13 +15,14 @@ fn fired(out: &RunOutput, transition: &str) -> usize {
         .count()
 }
 
-/// The conflicting scenario's sensor reports: the conflict holds at 11.5 s.
+/// The conflicting scenario's radar and RF reports: the conflict holds at 11.5 s (its EO
+/// report, at 18 s, is left out, so that decisions at 14 s come in order).
 fn conflicting() -> String {
     builtin("conflicting")
         .expect("built-in")
         .inputs
         .lines()
-        .filter(|l| l.contains("\"token\""))
+        .filter(|l| l.contains("\"token\"") && !l.contains("EoDetection"))
         .collect::<Vec<_>>()
         .join("\n")
 }
@@ -92,7 +93,14 @@ fn decision(
 fn run_with(registry: &str, inputs: &str) -> RunOutput {
     let spec = coastal_net().expect("net");
     let out = run_gated(&spec, inputs, Config::default(), &[], gate(registry)).expect("runs");
-    assert!(out.input_errors.is_empty(), "{:?}", out.input_errors);
+    // Refused decisions are reported too (and recorded as events); nothing else may be.
+    assert!(
+        out.input_errors
+            .iter()
+            .all(|e| e.message.contains("was dropped")),
+        "{:?}",
+        out.input_errors
+    );
     out
 }
 
