@@ -23,3 +23,13 @@ const OFFLINE = [
 ];
 
 exports.launch = () => chromium.launch({ executablePath: process.env.CHROMIUM || "/usr/bin/chromium", args: OFFLINE, headless: true });
+
+// Signs in at the console at `url` as `user` and waits for its tabs: the one log-in every
+// browser test goes through.
+exports.login = async (page, url, user, pass) => {
+  await page.goto(url);
+  await page.fill("#user", user);
+  await page.fill("#password", pass);
+  await page.click("#login-button");
+  await page.waitForSelector("#tabs:not([hidden])", { timeout: 10000 });
+};

@@ -9,7 +9,7 @@
 "use strict";
 const path = require("path");
 const fs = require("fs");
-const { launch } = require("./chromium.cjs");
+const { launch, login: signIn } = require("./chromium.cjs");
 
 const [url, out, op, viewer] = process.argv.slice(2);
 const [opUser, opPass] = op.split(":");
@@ -17,13 +17,7 @@ const [vUser, vPass] = viewer.split(":");
 fs.mkdirSync(out, { recursive: true });
 const step = (what) => console.log(`ok ${what}`);
 
-async function login(page, user, pass) {
-  await page.goto(url);
-  await page.fill("#user", user);
-  await page.fill("#password", pass);
-  await page.click("#login-button");
-  await page.waitForSelector("#tabs:not([hidden])", { timeout: 10000 });
-}
+const login = (page, user, pass) => signIn(page, url, user, pass);
 
 (async () => {
   const browser = await launch();

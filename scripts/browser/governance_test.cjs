@@ -8,20 +8,13 @@
 "use strict";
 const path = require("path");
 const fs = require("fs");
-const { launch } = require("./chromium.cjs");
+const { launch, login: signIn } = require("./chromium.cjs");
 
 const [url, out, op, eng] = process.argv.slice(2);
 fs.mkdirSync(out, { recursive: true });
 const step = (what) => console.log(`ok ${what}`);
 
-async function login(page, who) {
-  const [user, pass] = who.split(":");
-  await page.goto(url);
-  await page.fill("#user", user);
-  await page.fill("#password", pass);
-  await page.click("#login-button");
-  await page.waitForSelector("#tabs:not([hidden])", { timeout: 10000 });
-}
+const login = (page, who) => signIn(page, url, ...who.split(":"));
 
 (async () => {
   const browser = await launch();

@@ -1,6 +1,8 @@
 //! The paper's case study and its three counterfactual trajectories, end to end through the
 //! shipped net file and input files.
 
+mod common;
+use common::fired;
 use scenario::{builtin, coastal_net, run, to_json_lines, RunOutput};
 use tbcspn::{Blocked, Config, EventBody};
 
@@ -10,14 +12,6 @@ fn run_builtin(name: &str) -> RunOutput {
     let out = run(&spec, b.inputs, Config::default()).expect("runs");
     assert!(out.input_errors.is_empty(), "{:?}", out.input_errors);
     out
-}
-
-fn fired(out: &RunOutput, transition: &str) -> usize {
-    out.record
-        .events()
-        .iter()
-        .filter(|e| matches!(&e.body, EventBody::Fired(f) if &**f.transition() == transition))
-        .count()
 }
 
 #[test]

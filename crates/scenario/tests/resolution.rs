@@ -3,17 +3,11 @@
 //! authorisation; without one nothing forms, and a decision of the wrong kind, scope or
 //! subject resolves nothing.
 
+mod common;
+use common::fired;
 use scenario::{builtin, coastal_net, run, run_gated, RunOutput};
 use std::sync::Arc;
 use tbcspn::{Config, DropReason, EventBody, Time, Token};
-
-fn fired(out: &RunOutput, transition: &str) -> usize {
-    out.record
-        .events()
-        .iter()
-        .filter(|e| matches!(&e.body, EventBody::Fired(f) if &**f.transition() == transition))
-        .count()
-}
 
 /// The conflicting scenario's radar and RF reports: the conflict holds at 11.5 s (its EO
 /// report, at 18 s, is left out, so that decisions at 14 s come in order).
