@@ -1292,6 +1292,37 @@ fn auth_delegate(a: DelegateArgs) -> Result<()> {
     Ok(())
 }
 
+/// Token `subject` as it is live at `t` after `inputs` (on the wire, as a node there has it),
+/// with the digest of its evidence: what a decision about it is signed for.
+fn subject_as_signed(
+    spec: &netspec::NetSpec,
+    inputs: &str,
+    gate: authority::Gate,
+    wire: bool,
+    t: tbcspn::Time,
+    subject: u64,
+) -> Result<Option<(std::sync::Arc<tbcspn::Token>, String)>> {
+    Ok(if wire {
+        // The wire loop runs the whole feed; the subject's evidence is in its record.
+        let (out, _) = wire::run(
+            spec,
+            inputs,
+            tbcspn::Config::default(),
+            &[],
+            gate,
+            ros_domain(),
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        out.record
+            .token(tbcspn::TokenId(subject))
+            .filter(|tok| tok.t() <= t && tok.expiry() > t)
+            .map(|tok| (tok.clone(), authority::evidence_digest_in(&out.record, tok)))
+    } else {
+        scenario::subject_at(spec, inputs, gate, t, tbcspn::TokenId(subject))
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+    })
+}
+
 /// `gswarm auth sign`: a signed decision about one live token, as an input line.
 fn auth_sign(a: SignArgs) -> Result<()> {
     let SignArgs {
@@ -1325,25 +1356,7 @@ fn auth_sign(a: SignArgs) -> Result<()> {
     };
     let gate = authority::Gate::new(load_registry(&registry)?.1, deployment.clone());
     let inputs = files::read(&events, FileKind::Events)?;
-    let found = if wire {
-        // The wire loop runs the whole feed; the subject's evidence is in its record.
-        let (out, _) = wire::run(
-            &spec,
-            &inputs,
-            tbcspn::Config::default(),
-            &[],
-            gate,
-            ros_domain(),
-        )
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-        out.record
-            .token(tbcspn::TokenId(subject))
-            .filter(|tok| tok.t() <= t && tok.expiry() > t)
-            .map(|t| (t.clone(), authority::evidence_digest_in(&out.record, t)))
-    } else {
-        scenario::subject_at(&spec, &inputs, gate, t, tbcspn::TokenId(subject))
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-    };
+    let found = subject_as_signed(&spec, &inputs, gate, wire, t, subject)?;
     let Some((token, evidence)) = found else {
         bail!(
             "no token #{subject} is live at {at} s in {} run on net `{}`: name a live token with --subject",

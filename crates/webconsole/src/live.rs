@@ -430,52 +430,13 @@ pub(crate) fn row(e: &tbcspn::Event) -> Row {
 
 impl Live {
     fn open(cfg: LiveConfig) -> Result<Live, String> {
-        let mut keys = BTreeMap::new();
-        let mut registry = REGISTRY.to_string();
         let mission_type = policy_mission_class()?;
-        // A console operator takes every decision the net declares (an interception, the
-        // resolution of a held conflict), in the console's area.
-        let mut decided: Vec<String> = vec![mission_type.clone()];
         let net = scenario::coastal_net().map_err(|e| e.to_string())?;
-        for m in net
-            .roles
-            .authority
-            .iter()
-            .flat_map(|a| a.decided_as.iter().flat_map(|(_, m)| m))
-        {
-            if !decided.contains(m) {
-                decided.push(m.clone());
-            }
-        }
-        let mut engineer_keys = BTreeMap::new();
-        for (name, role) in &cfg.operators {
-            if *role == Role::Engineer {
-                let key = load_key(&cfg.keys_dir, name, "engineer")?;
-                registry.push_str(&format!(
-                    "\n# Console engineer {name}: changes nets, decides nothing.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = []\nnet_changes = true\nvalid_from = \"{}\"\nvalid_until = \"{}\"\n",
-                    key.id,
-                    key.holder,
-                    key.public_hex(),
-                    cfg.key_valid.0,
-                    cfg.key_valid.1,
-                ));
-                engineer_keys.insert(name.clone(), Arc::new(key));
-                continue;
-            }
-            if *role != Role::Operator {
-                continue;
-            }
-            let key = load_key(&cfg.keys_dir, name, "operator")?;
-            registry.push_str(&format!(
-                "\n# Console operator {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\nmission_types = {decided:?}\narea = {SEA}\nvalid_from = \"{}\"\nvalid_until = \"{}\"\n",
-                key.id,
-                key.holder,
-                key.public_hex(),
-                cfg.key_valid.0,
-                cfg.key_valid.1,
-            ));
-            keys.insert(name.clone(), Arc::new(key));
-        }
+        let ConsoleKeys {
+            registry,
+            operators: keys,
+            engineers: engineer_keys,
+        } = console_keys(&cfg, &mission_type, &net)?;
         let (node, _) = node::Node::start(
             &cfg.db,
             "nets/coastal.toml",
@@ -484,20 +445,7 @@ impl Live {
             Box::new(|_, _, _| true),
         )
         .map_err(|e| format!("{}: {e}", cfg.db.display()))?;
-        // The net in force: the store's last applied change, if it has one.
-        let (spec, changes) = if node.engine().net_version() == 0 {
-            (net, Vec::new())
-        } else {
-            let spec = netspec::parse_net("net", node.net_text()).map_err(|e| e.to_string())?;
-            let entries = store::Store::read(&cfg.db)
-                .and_then(|s| s.entries(None))
-                .map_err(|e| format!("{}: {e}", cfg.db.display()))?;
-            let changes = node::explain::net_history(scenario::COASTAL_NET, &entries)
-                .iter()
-                .map(change_json)
-                .collect();
-            (spec, changes)
-        };
+        let (spec, changes) = net_in_force(&node, &cfg.db, net)?;
         let offset = node.engine().now().as_secs_f64();
         let script = scenario_lines(&spec, cfg.inputs.as_deref());
         // On a store that already holds a run, the script is not fed again.
@@ -941,6 +889,28 @@ impl Live {
         })
     }
 
+    /// What the firings since record event `before` that took a token of `place` produced
+    /// (a decision's own firing: a mission; for a resolved conflict, its CandidateTarget or
+    /// ConfirmedCivilian).
+    fn produced_since(&self, before: usize, place: &str) -> Vec<String> {
+        self.node.record().events()[before..]
+            .iter()
+            .filter_map(|e| match &e.body {
+                EventBody::Fired(f)
+                    if f.bound()
+                        .any(|b| b.arc == tbcspn::ArcKind::Input && b.place == place) =>
+                {
+                    Some(
+                        f.produced()
+                            .map(|(_, t)| format!("{} #{}", t.label(), t.id().0)),
+                    )
+                }
+                _ => None,
+            })
+            .flatten()
+            .collect()
+    }
+
     /// The mission type a decision on `tok` is taken under: the one the net decides its
     /// subject place under, else the console's policy class.
     fn mission_type_for(&self, tok: &tbcspn::Token) -> &str {
@@ -1036,24 +1006,7 @@ impl Live {
                 } => Some(format!("authorisation refused: {detail}")),
                 _ => None,
             });
-        // What the decision's own firing produced (a mission; for a resolved conflict, its
-        // CandidateTarget or ConfirmedCivilian).
-        let produced: Vec<String> = self.node.record().events()[before..]
-            .iter()
-            .filter_map(|e| match &e.body {
-                EventBody::Fired(f)
-                    if f.bound()
-                        .any(|b| b.arc == tbcspn::ArcKind::Input && b.place == place.place) =>
-                {
-                    Some(
-                        f.produced()
-                            .map(|(_, t)| format!("{} #{}", t.label(), t.id().0)),
-                    )
-                }
-                _ => None,
-            })
-            .flatten()
-            .collect();
+        let produced = self.produced_since(before, &place.place);
         // Admitted is not used: a decision the net cannot use (outside a transition's
         // window, say) is said so, with the engine's reason, not shown as a success.
         let unused = (approve && refused.is_none() && produced.is_empty()).then(|| {
@@ -1706,6 +1659,88 @@ pub(crate) fn stage_of(spec: &netspec::NetSpec, label: &str, live: bool) -> &'st
     } else {
         "observation"
     }
+}
+
+/// The console's signing keys and the registry its node admits them under.
+struct ConsoleKeys {
+    registry: String,
+    operators: BTreeMap<String, Arc<Key>>,
+    engineers: BTreeMap<String, Arc<Key>>,
+}
+
+/// Each operator's key, registered for every kind of decision the net takes (an
+/// interception, the resolution of a held conflict) in the console's area, and each
+/// engineer's, registered to change nets and decide nothing; viewers have none.
+fn console_keys(
+    cfg: &LiveConfig,
+    mission_type: &str,
+    net: &netspec::NetSpec,
+) -> Result<ConsoleKeys, String> {
+    let mut decided: Vec<String> = vec![mission_type.to_string()];
+    for m in net
+        .roles
+        .authority
+        .iter()
+        .flat_map(|a| a.decided_as.iter().flat_map(|(_, m)| m))
+    {
+        if !decided.contains(m) {
+            decided.push(m.clone());
+        }
+    }
+    let mut out = ConsoleKeys {
+        registry: REGISTRY.to_string(),
+        operators: BTreeMap::new(),
+        engineers: BTreeMap::new(),
+    };
+    let (from, until) = cfg.key_valid;
+    for (name, role) in &cfg.operators {
+        let (holder, scope) = match role {
+            Role::Engineer => (
+                "engineer",
+                "mission_types = []\nnet_changes = true".to_string(),
+            ),
+            Role::Operator => (
+                "operator",
+                format!("mission_types = {decided:?}\narea = {SEA}"),
+            ),
+            Role::Viewer => continue,
+        };
+        let key = load_key(&cfg.keys_dir, name, holder)?;
+        out.registry.push_str(&format!(
+            "\n# Console {holder} {name}.\n[[key]]\nid = \"{}\"\nholder = \"{}\"\npublic = \"{}\"\n{scope}\nvalid_from = \"{from}\"\nvalid_until = \"{until}\"\n",
+            key.id,
+            key.holder,
+            key.public_hex(),
+        ));
+        let keys = if *role == Role::Engineer {
+            &mut out.engineers
+        } else {
+            &mut out.operators
+        };
+        keys.insert(name.clone(), Arc::new(key));
+    }
+    Ok(out)
+}
+
+/// The net in force on the node's store (its last applied change, if it has one) and the
+/// change requests the store holds, as the console lists them.
+fn net_in_force(
+    node: &node::Node,
+    db: &std::path::Path,
+    created_with: netspec::NetSpec,
+) -> Result<(netspec::NetSpec, Vec<Value>), String> {
+    if node.engine().net_version() == 0 {
+        return Ok((created_with, Vec::new()));
+    }
+    let spec = netspec::parse_net("net", node.net_text()).map_err(|e| e.to_string())?;
+    let entries = store::Store::read(db)
+        .and_then(|s| s.entries(None))
+        .map_err(|e| format!("{}: {e}", db.display()))?;
+    let changes = node::explain::net_history(scenario::COASTAL_NET, &entries)
+        .iter()
+        .map(change_json)
+        .collect();
+    Ok((spec, changes))
 }
 
 /// A change request of the record as the console lists it.
