@@ -463,9 +463,16 @@ impl RecordingCommand {
         now: tbcspn::Time,
         said: &mut Vec<Said>,
     ) -> Result<(), RoleError> {
+        let kind = &self.signer.mission_type;
         let Some((subject, a)) = self.roles.authority.iter().find_map(|a| {
+            // Only what the net decides under the delegation's kind: a held conflict waits
+            // for a person (the engine would refuse an interception approval of it).
             a.subjects
                 .iter()
+                .filter(|p| {
+                    let kinds = a.mission_types_for(p);
+                    kinds.is_empty() || kinds.contains(kind)
+                })
                 .flat_map(|p| self.node.engine().tokens_in(p))
                 .find(
                     |t| matches!(t.payload().get("target"), Some(Value::Str(s)) if **s == *target),
