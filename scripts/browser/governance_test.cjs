@@ -79,7 +79,7 @@ const login = (page, who) => signIn(page, url, ...who.split(":"));
     await ep.click("#edit-check");
     await ep.waitForSelector("#edit-result.error", { timeout: 20000 });
     const refused = await ep.textContent("#edit-result");
-    if (!/never descends/.test(refused) || !/counterexample/.test(refused)) throw new Error(`refusal: ${refused}`);
+    if (!/descends\(CandidateTarget, RfDetection, remote_id = true\)/.test(refused) || !/counterexample/.test(refused)) throw new Error(`refusal: ${refused}`);
     if (!(await ep.isDisabled("#edit-apply"))) throw new Error("a refused edit can be applied");
     await ep.screenshot({ path: path.join(out, "g5-edit-refused.png") });
     step("a breaking edit shows its counterexample and cannot be applied");

@@ -162,6 +162,16 @@ impl Registry {
         if c.net_before != net_digest(current) {
             return Err("written against another version of the net than the one running".into());
         }
-        Ok(())
+        match &self.change_space {
+            None => Err(
+                "the registry fixes no input space for changes of the net (`change_space`): none applies"
+                    .into(),
+            ),
+            Some(space) if *space != c.space => Err(format!(
+                "verified over the input space {}, but the registry fixes {space} for changes of the net",
+                c.space
+            )),
+            Some(_) => Ok(()),
+        }
     }
 }

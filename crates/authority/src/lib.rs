@@ -635,6 +635,11 @@ pub struct Registry {
     /// key and the delegation's nonce): what the automaton signs under one is refused.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub revoked_delegations: Vec<String>,
+    /// The input space every change of the net is verified over (the BLAKE3 of its text, as
+    /// [`net_digest`] gives it): fixed by whoever keeps the registry, the deployment's trust
+    /// root, never by the engineer who signs a change. Absent, no change of the net applies.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub change_space: Option<String>,
 }
 
 impl Registry {

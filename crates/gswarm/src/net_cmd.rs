@@ -1,4 +1,4 @@
-//! `gswarm net propose | apply | diff`: changing a recorded node's net under governance.
+//! `gswarm net propose | apply | space | diff`: changing a recorded node's net under governance.
 //! The checks are `node::Node::change_net`'s; this reads files, signs, and prints.
 
 use crate::files::{self, FileKind};
@@ -46,6 +46,13 @@ pub enum ChangeCommand {
         change: PathBuf,
         /// The deployment's input space (e.g. verify/coastal-schedule.toml).
         #[arg(long)]
+        space: PathBuf,
+    },
+    /// The registry line that fixes `space` as the input space every change of the net is
+    /// verified over (`change_space`, the BLAKE3 of its text): the registry's keeper sets it,
+    /// not the engineer who signs a change.
+    Space {
+        /// The input space file (e.g. verify/coastal-schedule.toml).
         space: PathBuf,
     },
     /// Each change of a store's net, applied or refused, as a unified diff against the net
@@ -99,6 +106,12 @@ pub fn run(c: ChangeCommand) -> Result<()> {
             Ok(())
         }
         ChangeCommand::Apply { db, change, space } => apply(&db, &change, &space),
+        ChangeCommand::Space { space } => {
+            let text = files::read(&space, FileKind::Space)?;
+            verify::parse_space(&space.display().to_string(), &text).map_err(|e| anyhow!("{e}"))?;
+            outln!("change_space = \"{}\"", authority::net_digest(&text))?;
+            Ok(())
+        }
         ChangeCommand::Diff { db, before, after } => match (db, before, after) {
             (Some(db), _, _) => diff_store(&db),
             (None, Some(a), Some(b)) => {

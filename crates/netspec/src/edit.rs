@@ -64,8 +64,35 @@ impl std::fmt::Display for EditError {
 
 impl std::error::Error for EditError {}
 
+/// Expression text as an inspector may write it: no control character but a newline or a tab
+/// (a NUL or an escape in a guard is no expression anyone meant).
+fn plain(what: &str, text: &str) -> Result<(), EditError> {
+    match text
+        .chars()
+        .find(|c| c.is_control() && !matches!(c, '\n' | '\t'))
+    {
+        Some(c) => Err(EditError::BadValue(format!(
+            "{what} holds the control character {c:?}"
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// `text` with `edit` applied.
 pub fn apply(text: &str, edit: &TransitionEdit) -> Result<String, EditError> {
+    plain("the transition's name", &edit.transition)?;
+    if let Some(g) = &edit.guard {
+        plain("the guard", g)?;
+    }
+    for (i, o) in edit.outputs.iter().enumerate() {
+        if let Some(c) = &o.confidence {
+            plain(&format!("output {i}'s confidence"), c)?;
+        }
+        for (f, e) in &o.payload {
+            plain(&format!("output {i}'s field name"), f)?;
+            plain(&format!("output {i}'s `{f}`"), e)?;
+        }
+    }
     let mut doc: toml_edit::DocumentMut = text
         .parse()
         .map_err(|e: toml_edit::TomlError| EditError::NotToml(e.to_string()))?;

@@ -423,6 +423,19 @@ fn binding_problem(
     d: &format::Arc,
     guard: &str,
 ) -> Option<String> {
+    decision_problem(roles, t, d, guard, true)
+}
+
+/// [`binding_problem`] for any transition taking a decision: bound to its subject, of a named
+/// kind, and — `approving` — an approval, else a decision named by a literal (`"approve"`
+/// or `"deny"`: a transition that takes a denial says so).
+fn decision_problem(
+    roles: &Roles,
+    t: &format::Transition,
+    d: &format::Arc,
+    guard: &str,
+    approving: bool,
+) -> Option<String> {
     use expr::Term;
     let dv = d.var.get_ref().as_str();
     let subjects: Vec<&str> = roles
@@ -454,12 +467,19 @@ fn binding_problem(
             if subjects.is_empty() { "a subject place".to_string() } else { subjects.join(" or ") }
         ));
     }
-    if !holds(
-        &path(&[dv, "payload", "decision"]),
-        &Term::Str("approve".into()),
-    ) {
+    let decision = path(&[dv, "payload", "decision"]);
+    if approving && !holds(&decision, &Term::Str("approve".into())) {
         return Some(format!(
             "does not require the decision `{dv}` to approve: it needs `{dv}.payload.decision == \"approve\"` as a conjunct"
+        ));
+    }
+    if !approving
+        && !["approve", "deny"]
+            .iter()
+            .any(|v| holds(&decision, &Term::Str((*v).into())))
+    {
+        return Some(format!(
+            "does not say which decision `{dv}` must be: it needs `{dv}.payload.decision == \"approve\"` (or `\"deny\"`) as a conjunct"
         ));
     }
     // And what kind of decision: without it, an approval given for anything else about the
@@ -884,6 +904,8 @@ impl Cx<'_> {
                 .push((m.label.get_ref().clone(), m.id_field.get_ref().clone()));
         }
         self.missions_form_from_decisions(raw, &roles);
+        self.decisions_bind_their_subjects(raw, &roles);
+        self.one_label_per_place(raw);
         self.no_transition_mints_decisions(raw, &roles);
         self.commands_tasks_and_fleet(raw, &mut roles);
         self.dispatch_descends_from_approvals(raw, places, &roles);
@@ -999,6 +1021,103 @@ impl Cx<'_> {
                 if let Some(msg) = problem {
                     self.diag(o.label.span().start, Problem::BadValue, msg);
                 }
+            }
+        }
+    }
+
+    /// Every transition that takes a decision names which (`decision`), of what kind
+    /// (`mission_type`) and about which of the tokens it takes (`subject`); a token of a
+    /// subject place (a threat awaiting authorisation, a held conflict) is taken only together
+    /// with a decision bound to it, so that nothing resolves a conflict or consumes a threat
+    /// but a decision; and a mission that says who authorised it says the decision's signer.
+    fn decisions_bind_their_subjects(&mut self, raw: &NetFile, roles: &Roles) {
+        use expr::Term;
+        for t in &raw.transitions {
+            let guard = t.guard.as_ref().map(|g| g.get_ref().as_str()).unwrap_or("");
+            let decisions: Vec<&format::Arc> = t
+                .inputs
+                .iter()
+                .filter(|i| roles.is_authority_place(i.place.get_ref()))
+                .collect();
+            for d in &decisions {
+                if let Some(why) = decision_problem(roles, t, d, guard, false) {
+                    let msg = format!(
+                        "`{}` takes a decision but its guard {why}",
+                        t.name.get_ref()
+                    );
+                    self.diag(d.place.span().start, Problem::BadValue, msg);
+                }
+            }
+            let eqs = expr::conjunct_equalities(guard);
+            let path = |p: &[&str]| Term::Path(p.iter().map(|s| s.to_string()).collect());
+            for s in &t.inputs {
+                let Some(a) = roles
+                    .authority
+                    .iter()
+                    .find(|a| a.subjects.iter().any(|p| p == s.place.get_ref()))
+                else {
+                    continue;
+                };
+                let subject = path(&[s.var.get_ref(), "id"]);
+                let bound = decisions.iter().any(|d| {
+                    let field = path(&[d.var.get_ref(), "payload", SUBJECT_FIELD]);
+                    d.place.get_ref() == &a.place
+                        && eqs.iter().any(|(x, y)| {
+                            (*x == field && *y == subject) || (*y == field && *x == subject)
+                        })
+                });
+                if !bound {
+                    let msg = format!(
+                        "`{}` takes `{}` from the subject place `{}` without a decision from `{}` bound to it (`d.payload.{SUBJECT_FIELD} == {}.id`): what awaits a decision is taken only by one",
+                        t.name.get_ref(),
+                        s.var.get_ref(),
+                        s.place.get_ref(),
+                        a.place,
+                        s.var.get_ref()
+                    );
+                    self.diag(s.place.span().start, Problem::BadValue, msg);
+                }
+            }
+            for o in t
+                .outputs
+                .iter()
+                .filter(|o| roles.is_mission(o.label.get_ref()))
+            {
+                let Some(e) = o.payload.get("authorised_by") else {
+                    continue;
+                };
+                let said = e.get_ref().trim();
+                // The decision's source or its signed `authorised_by`: the gate admits a
+                // decision only when both are its key's holder.
+                if !decisions.iter().any(|d| {
+                    let v = d.var.get_ref();
+                    said == format!("{v}.source") || said == format!("{v}.payload.authorised_by")
+                }) {
+                    let msg = format!(
+                        "mission `{}`'s `authorised_by` must be the signer of the decision it is released by (`d.source` or `d.payload.authorised_by`), not `{said}`",
+                        o.label.get_ref()
+                    );
+                    self.diag(e.span().start, Problem::BadValue, msg);
+                }
+            }
+        }
+    }
+
+    /// A place holds tokens of one label (its colour): every output into it carries the same
+    /// label, so that what a property or a tool says of a label it says of the place.
+    fn one_label_per_place(&mut self, raw: &NetFile) {
+        let mut first: Vec<(&str, &str)> = Vec::new();
+        for o in raw.transitions.iter().flat_map(|t| &t.outputs) {
+            let (place, label) = (o.place.get_ref().as_str(), o.label.get_ref().as_str());
+            match first.iter().find(|(p, _)| *p == place) {
+                Some((_, l)) if *l != label => {
+                    let msg = format!(
+                        "`{label}` produced into `{place}`, which holds `{l}`: a place holds tokens of one label"
+                    );
+                    self.diag(o.label.span().start, Problem::BadValue, msg);
+                }
+                Some(_) => {}
+                None => first.push((place, label)),
             }
         }
     }

@@ -144,10 +144,19 @@ fn a_token_never_admitted_by_the_gate_does_not_stay_in_a_place_a_change_makes_an
         !radar.is_empty(),
         "the boat's radar report waits in radar_obs"
     );
-    // The new net declares radar_obs an authority place: what is in it entered without the
-    // gate, and leaves rather than become a decision.
+    // The new net declares radar_obs an authority place (and drops t1, which took radar
+    // reports without binding them as decisions, which the net format refuses): what is in
+    // it entered without the gate, and leaves rather than become a decision.
+    let t1 = COASTAL
+        .find("[[transition]]\nname = \"t1_radar_suspicious\"")
+        .expect("t1");
+    let t2 = COASTAL
+        .find("[[transition]]\nname = \"t2_rf_suspicious\"")
+        .expect("t2");
     let text = format!(
-        "{COASTAL}\n[[authority]]\nplace = \"radar_obs\"\nsubjects = [\"confirmed_threat\"]\nposition = \"pos\"\nlabel = \"RadarTrack\"\n"
+        "{}{}\n[[authority]]\nplace = \"radar_obs\"\nsubjects = [\"confirmed_threat\"]\nposition = \"pos\"\nlabel = \"RadarTrack\"\n",
+        &COASTAL[..t1],
+        &COASTAL[t2..]
     );
     let new = netspec::parse_net("nets/coastal.toml", &text).expect("the changed net");
     e.change_net(new.build().expect("net"));

@@ -677,3 +677,58 @@ fn an_error_after_a_multibyte_character_is_located_not_a_panic() {
     let err = parse_net("mb.toml", &text).expect_err("an unknown field");
     assert!(err.to_string().contains("mb.toml:"), "{err}");
 }
+
+/// What an outsider's changes tried (issue 26), each refused where the net is compiled: a held
+/// conflict taken with no decision, a resolution whose guard names no decision, a token of
+/// another label slipped into a place, and a mission naming someone else as its authoriser.
+#[test]
+fn what_awaits_a_decision_is_taken_only_by_one_and_a_place_holds_one_label() {
+    let coastal = include_str!("../../../nets/coastal.toml");
+    let refused = |text: &str, says: &str| {
+        assert!(
+            text != coastal,
+            "the edit is where the test expects it ({says})"
+        );
+        let err = netspec::parse_net("edited.toml", text).expect_err(says);
+        assert!(err.to_string().contains(says), "{says}:\n{err}");
+    };
+    let t3s_inputs = r#"inputs = [{ place = "held_conflict", var = "k" }, { place = "authorisation", var = "r" }]
+guard = "r.payload.decision == \"approve\" && r.payload.mission_type == \"conflict_resolution\" && r.payload.subject == k.id""#;
+    // Resolving itself: t3s takes the conflict alone.
+    refused(
+        &coastal.replacen(
+            t3s_inputs,
+            r#"inputs = [{ place = "held_conflict", var = "k" }]"#,
+            1,
+        ),
+        "takes `k` from the subject place `held_conflict` without a decision",
+    );
+    // Any decision resolves: the guard no longer says which.
+    refused(
+        &coastal.replacen(
+            t3s_inputs,
+            r#"inputs = [{ place = "held_conflict", var = "k" }, { place = "authorisation", var = "r" }]
+guard = "r.payload.mission_type == \"conflict_resolution\" && r.payload.subject == k.id""#,
+            1,
+        ),
+        "does not say which decision `r` must be",
+    );
+    // Another label into candidate_target.
+    refused(
+        &coastal.replacen(
+            "place = \"candidate_target\"\nlabel = \"CandidateTarget\"\ntopics = [\"coord/candidate\"]\nconfidence = \"k.confidence\"",
+            "place = \"candidate_target\"\nlabel = \"ResolvedTarget\"\ntopics = [\"coord/candidate\"]\nconfidence = \"k.confidence\"",
+            1,
+        ),
+        "which holds `CandidateTarget`: a place holds tokens of one label",
+    );
+    // A mission that names lt.rossi whoever signed.
+    refused(
+        &coastal.replacen(
+            "authorised_by = \"a.source\"",
+            "authorised_by = \"\\\"operator/lt.rossi\\\"\"",
+            1,
+        ),
+        "`authorised_by` must be the signer of the decision",
+    );
+}

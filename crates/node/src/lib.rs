@@ -383,7 +383,7 @@ pub struct Replayed {
     pub net_changes: u32,
     /// Their nonces: a request is applied once.
     pub change_nonces: BTreeSet<String>,
-    /// The input space (digest) they were verified over: the first change's.
+    /// The input space (digest) they were verified over (the registry's `change_space`).
     pub change_space: Option<String>,
     /// Input lines, each re-derived into the calls recorded after it.
     pub inputs: u64,
@@ -1062,8 +1062,9 @@ impl Node {
                 None,
             );
         }
-        // The space the engineer signed for, and the deployment's: the first change applied
-        // fixes it, and a change cannot pick a weaker one after.
+        // The space given is the one signed for (the registry, admitting the change above,
+        // checked that it is the one it fixes); and the one every earlier change of this
+        // store was verified over, should the registry's keeper have changed it since.
         if authority::net_digest(space_text) != c.space {
             let why = "the input space given is not the one the request was signed for";
             return refused(self, why.into(), None);

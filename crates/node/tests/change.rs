@@ -80,6 +80,18 @@ fn t3_window(ths_s: f64) -> String {
     t
 }
 
+/// The shipped registry fixes the case study's schedule as the space changes are verified
+/// over, by the digest of that very file.
+#[test]
+fn the_registry_fixes_the_change_space_by_its_digest() {
+    let registry =
+        authority::Registry::parse("keys/registry.toml", scenario::REGISTRY).expect("registry");
+    assert_eq!(
+        registry.change_space.as_deref(),
+        Some(authority::net_digest(SPACE).as_str())
+    );
+}
+
 #[test]
 fn a_narrowed_window_applied_mid_run_rules_the_live_tokens_and_the_store_replays() {
     let (db, mut n) = start("narrow");
@@ -223,6 +235,47 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
         ),
         other => panic!("{other:?}"),
     }
+    // What compiles and bypasses the conflict: t3x taking the civilian token instead of
+    // reading it, so that the next radar/RF pair forms a CandidateTarget unresolved. The
+    // deployment's space has that pair; its property names the bypass.
+    let consuming = COASTAL.replacen(
+        "inputs = [{ place = \"possible_uav\", var = \"u\" }, { place = \"drone_link\", var = \"l\" }]\nreads = [{ place = \"civilian_traffic\", var = \"c\" }]",
+        "inputs = [{ place = \"possible_uav\", var = \"u\" }, { place = \"drone_link\", var = \"l\" }, { place = \"civilian_traffic\", var = \"c\" }]",
+        1,
+    );
+    assert_ne!(consuming, COASTAL);
+    match n
+        .change_net(&request(&n, &engineer(), &consuming, "change-9"), SPACE)
+        .expect("change")
+    {
+        NetChangeOutcome::Refused {
+            why,
+            counterexample,
+        } => {
+            assert!(why.contains("count(held_conflict) > 0"), "{why}");
+            assert!(counterexample.is_some_and(|c| c.contains("remote-id-wifi-beacon")));
+        }
+        other => panic!("{other:?}"),
+    }
+    // Signed over a weak space and applied with it (an engineer picking what their change is
+    // judged on): refused, for the registry fixes the space, not the engineer.
+    let weak_signed = NetChange::sign(
+        &engineer(),
+        n.deployment(),
+        n.net_text(),
+        &no_inhibitor,
+        weak,
+        "judged on nothing",
+        "change-8",
+        n.deployment().utc(n.engine().now()),
+    )
+    .to_json();
+    match n.change_net(&weak_signed, weak).expect("change") {
+        NetChangeOutcome::Refused { why, .. } => {
+            assert!(why.contains("the registry fixes"), "{why}")
+        }
+        other => panic!("{other:?}"),
+    }
     // The operator's key may decide, not change the net; an edited request does not verify;
     // a request against another version of the net is stale.
     let by_operator = request(&n, &operator(), &t3_window(2.0), "change-3");
@@ -244,7 +297,7 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
     assert_eq!(n.net_text(), COASTAL);
     drop(n);
     let refused = testkit::records::count(&db, Some(node::kind::NET_CHANGE_REFUSED));
-    assert_eq!(refused, 7);
+    assert_eq!(refused, 9);
     let r = node::replay(&store::Store::read(&db).expect("store")).expect("replays");
     assert_eq!(r.net_changes, 0);
 }

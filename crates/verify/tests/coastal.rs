@@ -94,13 +94,18 @@ fn caught(file: &str, property: &str) -> String {
 fn a_mission_released_by_a_denial_is_refused_before_it_can_run() {
     let rel = "verify/broken/approval-unchecked.toml";
     let err = netspec::parse_net(rel, &read(rel)).expect_err("refused");
-    let d = &err.diagnostics[0];
-    assert_eq!((d.file.as_str(), d.line), (rel, 198), "{err}");
-    assert!(
-        d.message.contains("t6_mission_release")
-            && d.message.contains("a.payload.decision == \"approve\""),
-        "{err}"
-    );
+    // At the mission's output (line 198), and at the decision it takes (194): the guard
+    // names no decision at all.
+    let at = |line: usize, says: &str| {
+        err.diagnostics.iter().any(|d| {
+            d.file == rel
+                && d.line == line
+                && d.message.contains("t6_mission_release")
+                && d.message.contains(says)
+        })
+    };
+    assert!(at(198, "a.payload.decision == \"approve\""), "{err}");
+    assert!(at(194, "does not say which decision `a` must be"), "{err}");
 }
 
 #[test]

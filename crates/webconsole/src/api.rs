@@ -375,10 +375,18 @@ fn role_name(r: Role) -> &'static str {
     }
 }
 
-/// An inspector's edit from a request body's `edit` member.
-fn edit_of(v: &Value) -> Result<netspec::edit::TransitionEdit, Fail> {
-    serde_json::from_value(v["edit"].clone())
-        .map_err(|e| fail(400, format!("\"edit\" is not an edit of a transition: {e}")))
+/// A net edit's request body: the edit and, to apply it, why. Read strictly (no member
+/// unknown, none twice), as the node reads the signed request it becomes.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EditBody {
+    edit: netspec::edit::TransitionEdit,
+    #[serde(default)]
+    reason: Option<String>,
+}
+
+fn edit_body(body: &Bytes) -> Result<EditBody, Fail> {
+    serde_json::from_slice(body).map_err(|e| fail(400, format!("not an edit of a transition: {e}")))
 }
 
 async fn net_check(
@@ -389,7 +397,10 @@ async fn net_check(
     // Checking changes nothing, but it runs the verifier: only for a signed-in user, with
     // the CSRF token of a mutating request.
     app.mutating(&headers)?;
-    let edit = edit_of(&body_json(&body)?)?;
+    let EditBody { edit, reason } = edit_body(&body)?;
+    if reason.is_some() {
+        return Err(fail(400, "a check signs nothing: it takes no \"reason\""));
+    }
     Ok(Json(
         ask(&app, |reply| Cmd::NetCheck { edit, reply }).await?,
     ))
@@ -401,9 +412,8 @@ async fn net_change(
     body: Bytes,
 ) -> Result<Json<Value>, Fail> {
     let s = app.act_as(&headers, Role::Engineer, "change the net")?;
-    let v = body_json(&body)?;
-    let edit = edit_of(&v)?;
-    let reason = v["reason"].as_str().unwrap_or("").trim().to_string();
+    let EditBody { edit, reason } = edit_body(&body)?;
+    let reason = reason.unwrap_or_default().trim().to_string();
     if reason.is_empty() || reason.chars().count() > 500 {
         return Err(fail(
             400,

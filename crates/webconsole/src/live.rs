@@ -71,7 +71,7 @@ pub enum Cmd {
 }
 
 /// The input space a console's net changes are verified over: the case study's own schedule
-/// (`verify/coastal-schedule.toml`), fixed by the first change applied.
+/// (`verify/coastal-schedule.toml`), the one the shipped registry fixes (`change_space`).
 pub const CHANGE_SPACE: &str = include_str!("../../../verify/coastal-schedule.toml");
 
 /// Pause, step and resume the live node, in the habit of CPN Tools' simulator: paused, the

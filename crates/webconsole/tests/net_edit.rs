@@ -68,7 +68,7 @@ fn an_engineers_checked_edit_applies_and_a_breaking_one_is_refused_with_its_coun
     assert!(
         c["why"]
             .as_str()
-            .is_some_and(|w| w.contains("never descends")),
+            .is_some_and(|w| w.contains("descends(CandidateTarget, RfDetection, remote_id = true)")),
         "{c}"
     );
     assert!(
@@ -104,6 +104,28 @@ fn an_engineers_checked_edit_applies_and_a_breaking_one_is_refused_with_its_coun
         .status,
         422
     );
+    // Read strictly: an unknown member, a member twice, a control character in a guard.
+    let strict = [
+        (
+            r#"{"edit": {"transition": "t3_candidate_target"}, "reason": "x", "force": true}"#,
+            400,
+        ),
+        (
+            r#"{"edit": {"transition": "t3_candidate_target", "transition": "t6_mission_release"}, "reason": "x"}"#,
+            400,
+        ),
+        (
+            r#"{"edit": {"transition": "t3_candidate_target", "guard": "true\u0000"}, "reason": "x"}"#,
+            422,
+        ),
+    ];
+    for (body, code) in strict {
+        assert_eq!(
+            http(addr, "POST", "/api/net/change", &as_eng, body.as_bytes()).status,
+            code,
+            "{body}"
+        );
+    }
     // ... and an engineer cannot decide.
     assert_eq!(
         post(
@@ -138,9 +160,9 @@ fn an_engineers_checked_edit_applies_and_a_breaking_one_is_refused_with_its_coun
             "{changes}"
         );
         assert!(
-            changes[0]["why"]
-                .as_str()
-                .is_some_and(|w| w.contains("never descends")),
+            changes[0]["why"].as_str().is_some_and(
+                |w| w.contains("descends(CandidateTarget, RfDetection, remote_id = true)")
+            ),
             "{changes}"
         );
         changes
