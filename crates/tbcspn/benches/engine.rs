@@ -17,6 +17,8 @@
 //!   drifts by tens of percent within a minute, which separate benchmarks taken one after the
 //!   other turn into a drifting ratio; paired runs see the same machine, so the ratio of each
 //!   pair is written to `target/criterion/fork_join_paired.json` for `scripts/bench-report`.
+//! - `sharded/paired`: two independent sectors' coastal streams, on one core in turn and on
+//!   two cores at once, paired the same way (`sharded_paired.json`).
 
 mod workloads;
 
@@ -179,11 +181,63 @@ fn fork_join(c: &mut Criterion) {
         })
     });
     g.finish();
-    write_rounds("fork_join_paired.json", &rounds.borrow());
+    write_rounds(
+        "fork_join_paired.json",
+        ["tbcspn_s", "libpetri_s", "libpetri_recording_s"],
+        &rounds.borrow(),
+    );
+}
+
+/// Two independent sectors, each its own engine on its own coastal stream (a node sharding
+/// its sectors: the engine stays single-threaded per sector). One core runs both in turn;
+/// two cores run one each, on scoped threads. Paired like fork/join, each round timing both
+/// ways, so the ratio of each round is read off the same machine state
+/// (`sharded_paired.json`: one core's seconds, two cores').
+fn sharded(c: &mut Criterion) {
+    let spec = coastal_spec();
+    let sectors = [coastal_stream(2_000), coastal_stream(2_000)];
+    let mut g = c.benchmark_group("sharded");
+    g.throughput(Throughput::Elements(
+        (sectors[0].len() + sectors[1].len()) as u64,
+    ));
+    let rounds: RefCell<Vec<[f64; 3]>> = RefCell::new(Vec::new());
+    g.bench_function("paired", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let (a, z) = (sectors[0].clone(), sectors[1].clone());
+                let t = Instant::now();
+                let ea = run_coastal(&spec, a);
+                let ez = run_coastal(&spec, z);
+                let one = t.elapsed();
+                drop((ea, ez));
+                let (a, z) = (sectors[0].clone(), sectors[1].clone());
+                let t = Instant::now();
+                let (ea, ez) = std::thread::scope(|s| {
+                    let h = s.spawn(|| run_coastal(&spec, a));
+                    let ez = run_coastal(&spec, z);
+                    (h.join().expect("sector thread"), ez)
+                });
+                let two = t.elapsed();
+                drop((ea, ez));
+                rounds
+                    .borrow_mut()
+                    .push([one.as_secs_f64(), two.as_secs_f64(), 0.0]);
+                total += one + two;
+            }
+            total
+        })
+    });
+    g.finish();
+    write_rounds(
+        "sharded_paired.json",
+        ["one_core_s", "two_cores_s", "unused"],
+        &rounds.borrow(),
+    );
 }
 
 /// Writes the paired rounds next to criterion's own results (`target/criterion`).
-fn write_rounds(name: &str, rounds: &[[f64; 3]]) {
+fn write_rounds(name: &str, columns: [&str; 3], rounds: &[[f64; 3]]) {
     let Ok(exe) = std::env::current_exe() else {
         return;
     };
@@ -193,7 +247,7 @@ fn write_rounds(name: &str, rounds: &[[f64; 3]]) {
     };
     let dir = target.join("criterion");
     let json = serde_json::json!({
-        "columns": ["tbcspn_s", "libpetri_s", "libpetri_recording_s"],
+        "columns": columns,
         "rounds": rounds,
     });
     let _ = std::fs::create_dir_all(&dir);
@@ -208,5 +262,5 @@ fn config() -> Criterion {
         .measurement_time(Duration::from_secs(3))
 }
 
-criterion_group! { name = benches; config = config(); targets = coastal, window_join, fork_join, invariants }
+criterion_group! { name = benches; config = config(); targets = coastal, window_join, fork_join, invariants, sharded }
 criterion_main!(benches);
