@@ -1025,7 +1025,7 @@ impl Cx<'_> {
         }
     }
 
-    /// Every transition that takes a decision names which (`decision`), of what kind
+    /// No transition reads a decision. Every transition that takes one names which (`decision`), of what kind
     /// (`mission_type`) and about which of the tokens it takes (`subject`); a token of a
     /// subject place (a threat awaiting authorisation, a held conflict) is taken only together
     /// with a decision bound to it, so that nothing resolves a conflict or consumes a threat
@@ -1039,6 +1039,21 @@ impl Cx<'_> {
                 .iter()
                 .filter(|i| roles.is_authority_place(i.place.get_ref()))
                 .collect();
+            // A decision read, not taken, could be used any number of times (one approval,
+            // or one denial left in its place, lifting every later conflict).
+            for r in t
+                .reads
+                .iter()
+                .filter(|r| roles.is_authority_place(r.place.get_ref()))
+            {
+                let msg = format!(
+                    "`{}` reads `{}` from the authority place `{}`: a decision is taken by the one transition it decides, never read",
+                    t.name.get_ref(),
+                    r.var.get_ref(),
+                    r.place.get_ref()
+                );
+                self.diag(r.place.span().start, Problem::BadValue, msg);
+            }
             for d in &decisions {
                 if let Some(why) = decision_problem(roles, t, d, guard, false) {
                     let msg = format!(

@@ -722,6 +722,16 @@ guard = "r.payload.mission_type == \"conflict_resolution\" && r.payload.subject 
         ),
         "which holds `CandidateTarget`: a place holds tokens of one label",
     );
+    // A decision read, not taken: a denial left in its place would lift every later
+    // conflict.
+    refused(
+        &coastal.replacen(
+            "reads = [{ place = \"civilian_traffic\", var = \"c\" }]",
+            "reads = [{ place = \"civilian_traffic\", var = \"c\" }, { place = \"authorisation\", var = \"d\" }]",
+            1,
+        ),
+        "a decision is taken by the one transition it decides, never read",
+    );
     // A mission that names lt.rossi whoever signed.
     refused(
         &coastal.replacen(
