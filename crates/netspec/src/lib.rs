@@ -266,6 +266,34 @@ pub struct Roles {
     /// The vehicles the net's task outputs name (literal values of their vehicle field),
     /// in file order, once each: the fleet a deployment gives every sector.
     pub fleet: Vec<String>,
+    /// What each decision the net takes yields, sorted (see [`DecisionRule`]).
+    pub decisions: Vec<DecisionRule>,
+}
+
+/// One way the net takes a decision: from which authority place, about a token of which
+/// subject place, which decision of which kind, and what the firing yields (places and
+/// labels, sorted). Read from the transitions' arcs and guards, names aside.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct DecisionRule {
+    pub place: String,
+    pub subject_place: String,
+    pub decision: String,
+    pub kind: String,
+    pub yields: Vec<(String, String)>,
+}
+
+impl Roles {
+    /// Who decides what: the authority places and their subjects, the missions, tasks and
+    /// commands, and what each decision yields. A change of a live net must leave it as it
+    /// is (`node::check_change`): changing who may release what is a new deployment, not an
+    /// edit.
+    pub fn same_authority_as(&self, other: &Roles) -> bool {
+        self.authority == other.authority
+            && self.missions == other.missions
+            && self.tasks == other.tasks
+            && self.commands == other.commands
+            && self.decisions == other.decisions
+    }
 }
 
 /// A vehicle task label: which payload fields name its vehicle and its mission.
@@ -315,6 +343,59 @@ impl AuthorityInfo {
             .find(|(p, _)| p == subject_place)
             .map_or(&[], |(_, m)| m.as_slice())
     }
+}
+
+/// Every way the net takes a decision (see [`DecisionRule`]), sorted.
+fn decision_rules(raw: &NetFile, roles: &Roles) -> Vec<DecisionRule> {
+    use expr::Term;
+    let mut out = Vec::new();
+    for t in &raw.transitions {
+        let guard = t.guard.as_ref().map(|g| g.get_ref().as_str()).unwrap_or("");
+        let eqs = expr::conjunct_equalities(guard);
+        let path = |p: &[&str]| Term::Path(p.iter().map(|s| s.to_string()).collect());
+        let literal = |of: &Term| {
+            eqs.iter().find_map(|(x, y)| match (x, y) {
+                (m, Term::Str(v)) | (Term::Str(v), m) if m == of => Some(v.clone()),
+                _ => None,
+            })
+        };
+        let mut yields: Vec<(String, String)> = t
+            .outputs
+            .iter()
+            .map(|o| (o.place.get_ref().clone(), o.label.get_ref().clone()))
+            .collect();
+        yields.sort();
+        for d in t
+            .inputs
+            .iter()
+            .filter(|i| roles.is_authority_place(i.place.get_ref()))
+        {
+            let dv = d.var.get_ref().as_str();
+            let field = path(&[dv, "payload", SUBJECT_FIELD]);
+            let subject_place = t
+                .inputs
+                .iter()
+                .chain(&t.reads)
+                .find(|s| {
+                    let id = path(&[s.var.get_ref(), "id"]);
+                    eqs.iter()
+                        .any(|(x, y)| (*x == field && *y == id) || (*y == field && *x == id))
+                })
+                .map(|s| s.place.get_ref().clone())
+                .unwrap_or_default();
+            out.push(DecisionRule {
+                place: d.place.get_ref().clone(),
+                subject_place,
+                decision: literal(&path(&[dv, "payload", "decision"])).unwrap_or_default(),
+                kind: literal(&path(&[dv, "payload", tbcspn::MISSION_TYPE_FIELD]))
+                    .unwrap_or_default(),
+                yields: yields.clone(),
+            });
+        }
+    }
+    out.sort();
+    out.dedup();
+    out
 }
 
 /// What the net's transitions decide tokens of each subject place of `place` under: the
@@ -904,7 +985,8 @@ impl Cx<'_> {
                 .push((m.label.get_ref().clone(), m.id_field.get_ref().clone()));
         }
         self.missions_form_from_decisions(raw, &roles);
-        self.decisions_bind_their_subjects(raw, &roles);
+        self.decisions_bind_their_subjects(raw, places, &roles);
+        roles.decisions = decision_rules(raw, &roles);
         self.one_label_per_place(raw);
         self.no_transition_mints_decisions(raw, &roles);
         self.commands_tasks_and_fleet(raw, &mut roles);
@@ -1030,7 +1112,12 @@ impl Cx<'_> {
     /// subject place (a threat awaiting authorisation, a held conflict) is taken only together
     /// with a decision bound to it, so that nothing resolves a conflict or consumes a threat
     /// but a decision; and a mission that says who authorised it says the decision's signer.
-    fn decisions_bind_their_subjects(&mut self, raw: &NetFile, roles: &Roles) {
+    fn decisions_bind_their_subjects(
+        &mut self,
+        raw: &NetFile,
+        places: &[PlaceInfo],
+        roles: &Roles,
+    ) {
         use expr::Term;
         for t in &raw.transitions {
             let guard = t.guard.as_ref().map(|g| g.get_ref().as_str()).unwrap_or("");
@@ -1054,6 +1141,7 @@ impl Cx<'_> {
                 );
                 self.diag(r.place.span().start, Problem::BadValue, msg);
             }
+            self.denials_yield_nothing_hostile(t, &decisions, guard, places, roles);
             for d in &decisions {
                 if let Some(why) = decision_problem(roles, t, d, guard, false) {
                     let msg = format!(
@@ -1114,6 +1202,52 @@ impl Cx<'_> {
                     );
                     self.diag(e.span().start, Problem::BadValue, msg);
                 }
+            }
+        }
+    }
+
+    /// A transition taking a denial yields nothing hostile: no suspect or hostile token, no
+    /// subject awaiting a decision, no mission.
+    fn denials_yield_nothing_hostile(
+        &mut self,
+        t: &format::Transition,
+        decisions: &[&format::Arc],
+        guard: &str,
+        places: &[PlaceInfo],
+        roles: &Roles,
+    ) {
+        use expr::Term;
+        let denies = decisions.iter().any(|d| {
+            let field = Term::Path(vec![
+                d.var.get_ref().clone(),
+                "payload".into(),
+                "decision".into(),
+            ]);
+            expr::conjunct_equalities(guard).iter().any(|(x, y)| {
+                (*x == field && *y == Term::Str("deny".into()))
+                    || (*y == field && *x == Term::Str("deny".into()))
+            })
+        });
+        for o in t.outputs.iter().filter(|_| denies) {
+            let place = places.iter().find(|p| p.name == *o.place.get_ref());
+            let hostile = place.is_some_and(|p| {
+                matches!(
+                    p.affiliation,
+                    Some(Affiliation::Suspect | Affiliation::Hostile)
+                )
+            });
+            let subject = roles
+                .authority
+                .iter()
+                .any(|a| a.subjects.iter().any(|sp| sp == o.place.get_ref()));
+            if hostile || subject || roles.is_mission(o.label.get_ref()) {
+                let msg = format!(
+                    "`{}` takes a denial and produces `{}` into `{}`: a denial yields nothing suspect, hostile, awaiting a decision or a mission",
+                    t.name.get_ref(),
+                    o.label.get_ref(),
+                    o.place.get_ref()
+                );
+                self.diag(o.place.span().start, Problem::BadValue, msg);
             }
         }
     }

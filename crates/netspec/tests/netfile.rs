@@ -722,6 +722,15 @@ guard = "r.payload.mission_type == \"conflict_resolution\" && r.payload.subject 
         ),
         "which holds `CandidateTarget`: a place holds tokens of one label",
     );
+    // A denial that forms a CandidateTarget (a second t3d, taking a "deny" with a chosen
+    // reason into candidate_target).
+    let t3d = "[[transition]]\nname = \"t3d_resolved_civilian\"";
+    let at = coastal.find(t3d).expect("t3d");
+    let override_ = "[[transition]]\nname = \"t3z_deny_override\"\ninputs = [{ place = \"held_conflict\", var = \"k\" }, { place = \"authorisation\", var = \"r\" }]\nguard = \"r.payload.decision == \\\"deny\\\" && r.payload.mission_type == \\\"conflict_resolution\\\" && r.payload.subject == k.id && r.payload.reason == \\\"override\\\"\"\n[[transition.output]]\nplace = \"candidate_target\"\nlabel = \"CandidateTarget\"\nconfidence = \"k.confidence\"\nttl_s = 20.0\npayload = { target = \"k.payload.target\", pos = \"k.payload.pos\" }\n\n";
+    refused(
+        &format!("{}{override_}{}", &coastal[..at], &coastal[at..]),
+        "a denial yields nothing suspect, hostile",
+    );
     // A decision read, not taken: a denial left in its place would lift every later
     // conflict.
     refused(

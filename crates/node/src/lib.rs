@@ -998,6 +998,66 @@ pub fn check_net(net: &str, space_text: &str) -> Result<netspec::NetSpec, NetRef
     Ok(spec)
 }
 
+/// [`check_net`] for a change of the net now in force, whose roles are `in_force`: the new
+/// net must also leave who decides what as it is (the authority places and their subjects,
+/// the missions, tasks and commands, and what each decision of each kind yields: see
+/// `netspec::Roles::same_authority_as`). A change that would let a conflict's resolution
+/// release a mission, or make a new kind of decision admissible about a threat, is refused
+/// here however the space judges it; changing who may release what is a new deployment. The
+/// one check `Node::change_net`, its replay and the console's preview all go through.
+pub fn check_change(
+    in_force: &netspec::Roles,
+    net: &str,
+    space_text: &str,
+) -> Result<netspec::NetSpec, NetRefused> {
+    let spec = check_net(net, space_text)?;
+    if !spec.roles.same_authority_as(in_force) {
+        let (before, after) = (&in_force.decisions, &spec.roles.decisions);
+        let gained: Vec<String> = after
+            .iter()
+            .filter(|d| !before.contains(d))
+            .map(describe_rule)
+            .collect();
+        let lost: Vec<String> = before
+            .iter()
+            .filter(|d| !after.contains(d))
+            .map(describe_rule)
+            .collect();
+        let mut why = "the change alters who decides what (authority places, subjects, missions, tasks, commands, or what a decision yields): that is a new deployment, not a change of its net".to_string();
+        if !gained.is_empty() {
+            why.push_str(&format!("; it would add: {}", gained.join("; ")));
+        }
+        if !lost.is_empty() {
+            why.push_str(&format!("; it would remove: {}", lost.join("; ")));
+        }
+        return Err(NetRefused {
+            why,
+            counterexample: None,
+        });
+    }
+    Ok(spec)
+}
+
+fn describe_rule(d: &netspec::DecisionRule) -> String {
+    let yields: Vec<String> = d
+        .yields
+        .iter()
+        .map(|(p, l)| format!("{l} in {p}"))
+        .collect();
+    format!(
+        "{:?} {:?} about {} (from {}) yields {}",
+        d.decision,
+        d.kind,
+        d.subject_place,
+        d.place,
+        if yields.is_empty() {
+            "nothing".to_string()
+        } else {
+            yields.join(", ")
+        }
+    )
+}
+
 /// What became of a change of the net.
 #[derive(Clone, Debug, PartialEq)]
 pub enum NetChangeOutcome {
@@ -1076,7 +1136,7 @@ impl Node {
             );
             return refused(self, why, None);
         }
-        let spec = match check_net(&c.net_after, space_text) {
+        let spec = match check_change(&self.roles, &c.net_after, space_text) {
             Ok(spec) => spec,
             Err(NetRefused {
                 why,

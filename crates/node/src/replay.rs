@@ -264,27 +264,14 @@ impl<'a> Replay<'a> {
             let why = "a net change verified over another input space than it was signed for";
             return Err(bad(e.seq, &why));
         }
-        let spec = parse_net("net", &c.net_after).map_err(NodeError::Net)?;
-        let space = verify::parse_space("space", space_text).map_err(|err| bad(e.seq, &err))?;
-        let checked = verify::verify(
-            &spec,
-            &space,
-            &space.properties,
-            verify::Reduction::ALL,
-            crate::CHANGE_STATES_MAX,
-        )
-        .map_err(|err| {
-            bad(
-                e.seq,
-                &format!("a net change that cannot be verified: {err}"),
-            )
-        })?;
-        if checked.stats.truncated || !checked.violations.is_empty() {
-            return Err(bad(
-                e.seq,
-                &"a net change whose net does not verify over its space",
-            ));
-        }
+        // The very check the node made before it applied the change.
+        let spec =
+            crate::check_change(&self.out.spec.roles, &c.net_after, space_text).map_err(|r| {
+                bad(
+                    e.seq,
+                    &format!("a net change the node should have refused: {}", r.why),
+                )
+            })?;
         self.out.change_space = Some(c.space.clone());
         self.out
             .engine

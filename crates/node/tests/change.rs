@@ -257,6 +257,49 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
         }
         other => panic!("{other:?}"),
     }
+    // Who decides what cannot change (helper-21): a conflict's resolution releasing a mission
+    // of its own, and a copy of t6 that takes a "conflict_resolution" decision about a
+    // threat. Both compile and hold every property of the space; both are refused.
+    let t6_at = COASTAL
+        .find("[[transition]]\nname = \"t6_mission_release\"")
+        .expect("t6");
+    let t7_at = COASTAL
+        .find("[[transition]]\nname = \"t7_dispatch\"")
+        .expect("t7");
+    let t6 = &COASTAL[t6_at..t7_at];
+    let crossed = t6.replace("t6_mission_release", "t6c_cross").replace(
+        "\\\"intercept\\\" && a.payload.subject",
+        "\\\"conflict_resolution\\\" && a.payload.subject",
+    );
+    assert_ne!(crossed, t6.replace("t6_mission_release", "t6c_cross"));
+    let resolution_mission = "[[transition]]\nname = \"t3m_resolution_mission\"\ninputs = [{ place = \"held_conflict\", var = \"k\" }, { place = \"authorisation\", var = \"r\" }]\nguard = \"r.payload.decision == \\\"approve\\\" && r.payload.mission_type == \\\"conflict_resolution\\\" && r.payload.subject == k.id\"\n[[transition.output]]\nplace = \"intercept_mission\"\nlabel = \"InterceptMission\"\nconfidence = \"k.confidence\"\nttl_s = 600.0\npayload = { mission_id = \"\\\"M-\\\" + k.payload.target\", target = \"k.payload.target\", pos = \"k.payload.pos\", authorised_by = \"r.source\" }\n\n";
+    for (what, net, nonce) in [
+        (
+            "a resolution releasing a mission",
+            format!(
+                "{}{resolution_mission}{}",
+                &COASTAL[..t7_at],
+                &COASTAL[t7_at..]
+            ),
+            "change-10",
+        ),
+        (
+            "a resolution of a threat releasing a mission",
+            format!("{}{crossed}{}", &COASTAL[..t7_at], &COASTAL[t7_at..]),
+            "change-11",
+        ),
+    ] {
+        match n
+            .change_net(&request(&n, &engineer(), &net, nonce), SPACE)
+            .expect("change")
+        {
+            NetChangeOutcome::Refused { why, .. } => {
+                assert!(why.contains("alters who decides what"), "{what}: {why}");
+                assert!(why.contains("\"conflict_resolution\""), "{what}: {why}");
+            }
+            other => panic!("{what}: {other:?}"),
+        }
+    }
     // Signed over a weak space and applied with it (an engineer picking what their change is
     // judged on): refused, for the registry fixes the space, not the engineer.
     let weak_signed = NetChange::sign(
@@ -297,7 +340,7 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
     assert_eq!(n.net_text(), COASTAL);
     drop(n);
     let refused = testkit::records::count(&db, Some(node::kind::NET_CHANGE_REFUSED));
-    assert_eq!(refused, 9);
+    assert_eq!(refused, 11);
     let r = node::replay(&store::Store::read(&db).expect("store")).expect("replays");
     assert_eq!(r.net_changes, 0);
 }

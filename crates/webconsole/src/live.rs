@@ -812,12 +812,14 @@ impl Live {
         if after == self.node.net_text() {
             return Ok(json!({"ok": false, "why": "the edit changes nothing", "diff": ""}));
         }
-        Ok(match node::check_net(&after, CHANGE_SPACE) {
-            Ok(_) => json!({"ok": true, "diff": diff,
+        Ok(
+            match node::check_change(&self.spec.roles, &after, CHANGE_SPACE) {
+                Ok(_) => json!({"ok": true, "diff": diff,
                 "why": "compiles, and every property of the deployment's input space holds"}),
-            Err(r) => json!({"ok": false, "diff": diff, "why": r.why,
+                Err(r) => json!({"ok": false, "diff": diff, "why": r.why,
                 "counterexample": r.counterexample}),
-        })
+            },
+        )
     }
 
     fn net_change(
