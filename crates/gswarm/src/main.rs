@@ -286,7 +286,7 @@ enum UsersCommand {
     Add {
         /// The account's name (letters, digits, `.`, `-`, `_`).
         name: String,
-        /// operator (may authorise) or viewer.
+        /// operator (may authorise), viewer (may look) or engineer (may change the net, decides nothing).
         #[arg(long, value_enum, default_value_t = choices::RoleArg::Viewer)]
         role: choices::RoleArg,
         /// The users file to add to (created if absent; `gswarm serve --users` reads it).
