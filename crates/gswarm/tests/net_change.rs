@@ -4,20 +4,9 @@
 //! ran under, `replay` re-checks it; a change proposed with an operator's key is refused and
 //! recorded so.
 
+mod common;
+use common::gswarm;
 use std::path::Path;
-use std::process::Command;
-
-fn gswarm(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gswarm"))
-        .args(args)
-        .output()
-        .expect("gswarm");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 fn key(dir: &Path, id: &str, holder: &str) -> (String, String) {
     let path = dir.join(format!("{id}.key")).display().to_string();
