@@ -398,59 +398,30 @@ fn decision_rules(raw: &NetFile, roles: &Roles) -> Vec<DecisionRule> {
     out
 }
 
-/// What the net's transitions decide tokens of each subject place of `place` under: the
-/// literal `d.payload.mission_type` each guard that binds a decision `d` from `place` to a
-/// subject `s` of a subject place requires, by subject place.
+/// What the net's transitions decide tokens of each subject place of `place` under, read
+/// off the net's decision rules: the kinds of every rule taking a decision from `place`
+/// about a token of that subject place.
 fn decided_as(
-    raw: &NetFile,
+    rules: &[DecisionRule],
     place: &str,
-    subjects: &[toml::Spanned<String>],
+    subjects: &[String],
 ) -> Vec<(String, Vec<String>)> {
-    use expr::Term;
-    let path = |p: &[&str]| Term::Path(p.iter().map(|s| s.to_string()).collect());
-    let mut out: Vec<(String, Vec<String>)> = subjects
+    subjects
         .iter()
-        .map(|s| (s.get_ref().clone(), Vec::new()))
-        .collect();
-    for t in &raw.transitions {
-        let guard = t.guard.as_ref().map(|g| g.get_ref().as_str()).unwrap_or("");
-        let eqs = expr::conjunct_equalities(guard);
-        let holds = |a: &Term, b: &Term| {
-            eqs.iter()
-                .any(|(x, y)| (x == a && y == b) || (x == b && y == a))
-        };
-        for d in t.inputs.iter().filter(|i| i.place.get_ref() == place) {
-            let dv = d.var.get_ref().as_str();
-            let types: Vec<String> = eqs
-                .iter()
-                .filter_map(|(x, y)| match (x, y) {
-                    (m, Term::Str(v)) | (Term::Str(v), m)
-                        if *m == path(&[dv, "payload", "mission_type"]) =>
-                    {
-                        Some(v.clone())
-                    }
-                    _ => None,
-                })
-                .collect();
-            for s in t.inputs.iter().chain(&t.reads) {
-                let bound = holds(
-                    &path(&[dv, "payload", SUBJECT_FIELD]),
-                    &path(&[s.var.get_ref(), "id"]),
-                );
-                let Some((_, v)) = out.iter_mut().find(|(p, _)| p == s.place.get_ref()) else {
-                    continue;
-                };
-                if bound {
-                    for m in &types {
-                        if !v.contains(m) {
-                            v.push(m.clone());
-                        }
-                    }
+        .map(|sp| {
+            let mut kinds: Vec<String> = Vec::new();
+            for r in rules {
+                if r.place == place
+                    && r.subject_place == *sp
+                    && !r.kind.is_empty()
+                    && !kinds.contains(&r.kind)
+                {
+                    kinds.push(r.kind.clone());
                 }
             }
-        }
-    }
-    out
+            (sp.clone(), kinds)
+        })
+        .collect()
 }
 
 impl Roles {
@@ -987,6 +958,9 @@ impl Cx<'_> {
         self.missions_form_from_decisions(raw, &roles);
         self.decisions_bind_their_subjects(raw, places, &roles);
         roles.decisions = decision_rules(raw, &roles);
+        for a in &mut roles.authority {
+            a.decided_as = decided_as(&roles.decisions, &a.place, &a.subjects);
+        }
         self.one_label_per_place(raw);
         self.no_transition_mints_decisions(raw, &roles);
         self.commands_tasks_and_fleet(raw, &mut roles);
@@ -1050,7 +1024,8 @@ impl Cx<'_> {
                     .and_then(|p| p.topics.first())
                     .map(|(t, _)| t.clone())
                     .unwrap_or_default(),
-                decided_as: decided_as(raw, a.place.get_ref(), &a.subjects),
+                // Filled in from the decision rules once every authority place is known.
+                decided_as: Vec::new(),
                 subject_labels: {
                     let mut v: Vec<(String, Vec<String>)> = Vec::new();
                     for o in raw.transitions.iter().flat_map(|t| &t.outputs) {
