@@ -52,6 +52,8 @@ impl Evidence {
 pub struct Record {
     events: Vec<Event>,
     tokens: HashMap<TokenId, (Arc<Token>, Origin)>,
+    /// Each produced token's firing event, by index into `events`.
+    produced_by: HashMap<TokenId, usize>,
 }
 
 /// Deepest evidence tree `explain` builds; provenance is acyclic, so this only guards
@@ -79,6 +81,7 @@ impl Record {
             }
             EventBody::Fired(f) => {
                 for (_, token) in f.produced() {
+                    self.produced_by.insert(token.id(), self.events.len());
                     let origin = Origin::Fired {
                         transition: f.transition().clone(),
                         firing: f.firing,
@@ -93,6 +96,15 @@ impl Record {
 
     pub fn events(&self) -> &[Event] {
         &self.events
+    }
+
+    /// The firing that produced token `id` (what it bound, read and took), if one did.
+    pub fn firing_of(&self, id: TokenId) -> Option<&crate::Firing> {
+        let i = *self.produced_by.get(&id)?;
+        match &self.events.get(i)?.body {
+            EventBody::Fired(f) => Some(f),
+            _ => None,
+        }
     }
 
     pub fn token(&self, id: TokenId) -> Option<&Arc<Token>> {

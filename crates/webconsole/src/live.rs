@@ -1276,10 +1276,7 @@ impl Live {
     /// civilian traffic it conflicts with), each with the sensor reports it rests on.
     fn held_against(&self, t: &tbcspn::Token) -> Vec<Value> {
         let record = self.node.record();
-        let Some(firing) = record.events().iter().find_map(|e| match &e.body {
-            EventBody::Fired(f) if f.produced().any(|(_, p)| p.id() == t.id()) => Some(f),
-            _ => None,
-        }) else {
+        let Some(firing) = record.firing_of(t.id()) else {
             return Vec::new();
         };
         firing
