@@ -367,6 +367,22 @@ fn same_origin(headers: &HeaderMap) -> Result<(), Fail> {
     Ok(())
 }
 
+/// The reason an act states, trimmed: 1 to [`REASON_CHARS_MAX`] characters, or `what` is
+/// refused for the want of one.
+fn reason_of(given: Option<&str>, what: &str) -> Result<String, Fail> {
+    let reason = given.unwrap_or("").trim().to_string();
+    if reason.is_empty() || reason.chars().count() > REASON_CHARS_MAX {
+        return Err(fail(
+            400,
+            format!("{what} needs a \"reason\" (1 to {REASON_CHARS_MAX} characters)"),
+        ));
+    }
+    Ok(reason)
+}
+
+/// The longest reason a decision or a change of the net may give.
+const REASON_CHARS_MAX: usize = 500;
+
 fn role_name(r: Role) -> &'static str {
     match r {
         Role::Operator => "an operator",
@@ -413,13 +429,7 @@ async fn net_change(
 ) -> Result<Json<Value>, Fail> {
     let s = app.act_as(&headers, Role::Engineer, "change the net")?;
     let EditBody { edit, reason } = edit_body(&body)?;
-    let reason = reason.unwrap_or_default().trim().to_string();
-    if reason.is_empty() || reason.chars().count() > 500 {
-        return Err(fail(
-            400,
-            "a change needs a \"reason\" (1 to 500 characters)",
-        ));
-    }
+    let reason = reason_of(reason.as_deref(), "a change")?;
     let user = s.user.clone();
     Ok(Json(
         ask(&app, |reply| Cmd::NetChange {
@@ -671,13 +681,7 @@ async fn decide(
         Some("deny") => false,
         _ => return Err(fail(400, "\"decision\" must be \"approve\" or \"deny\"")),
     };
-    let reason = v["reason"].as_str().unwrap_or("").trim().to_string();
-    if reason.is_empty() || reason.chars().count() > 500 {
-        return Err(fail(
-            400,
-            "a decision needs a \"reason\" (1 to 500 characters)",
-        ));
-    }
+    let reason = reason_of(v["reason"].as_str(), "a decision")?;
     let user = s.user.clone();
     Ok(Json(
         ask(&app, |reply| Cmd::Decide {
