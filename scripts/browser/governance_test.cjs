@@ -49,7 +49,9 @@ const login = (page, who) => signIn(page, url, ...who.split(":"));
     await login(ep, eng);
     await ep.click("nav button[data-view=transitions]");
     await ep.selectOption("#transition-select", "t3_candidate_target");
-    await ep.waitForSelector("#edit-guard", { timeout: 10000 });
+    // The first transition's editor is drawn when the view opens: wait for t3's own, or the
+    // edit lands in the editor the answer for t3 is about to replace.
+    await ep.waitForSelector('#transition-edit[data-key^="t3_candidate_target@"] #edit-guard', { timeout: 10000 });
     const guard = await ep.inputValue("#edit-guard");
     await ep.fill("#edit-guard", guard.replace("<= 15.0", "<= 10.0"));
     await ep.click("#edit-check");
@@ -73,7 +75,7 @@ const login = (page, who) => signIn(page, url, ...who.split(":"));
 
     // An edit that breaks a property: t2 no longer tells Remote ID from a drone link.
     await ep.selectOption("#transition-select", "t2_rf_suspicious");
-    await ep.waitForFunction(() => /Edit t2_rf_suspicious/.test(document.querySelector("#transition-edit").textContent), null, { timeout: 10000 });
+    await ep.waitForSelector('#transition-edit[data-key^="t2_rf_suspicious@"] #edit-guard', { timeout: 10000 });
     const g2 = await ep.inputValue("#edit-guard");
     await ep.fill("#edit-guard", g2.replace("!f.payload.remote_id && ", ""));
     await ep.click("#edit-check");

@@ -319,7 +319,11 @@ function describeBlocked(w) {
 
 async function drawTransition() {
   if (!S.transition) return;
-  const t = await api(`/api/transitions/${encodeURIComponent(S.transition)}`);
+  const asked = S.transition;
+  const t = await api(`/api/transitions/${encodeURIComponent(asked)}`);
+  // An answer for a transition no longer selected arrives late: drawing it would put the
+  // wrong editor under the selection.
+  if (S.transition !== asked) return;
   $("#transition-detail").replaceChildren(
     el("p", { text: t.doc }),
     el("table", {},
