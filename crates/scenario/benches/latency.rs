@@ -91,7 +91,7 @@ impl Pipeline {
         for (at, d) in before {
             self.engine.inject(at, d).expect("report");
         }
-        self.record.extend(self.engine.take_events());
+        self.record.extend(self.engine.drain_events());
         eo
     }
 
@@ -100,7 +100,7 @@ impl Pipeline {
     fn release(&mut self, eo: (Time, TokenDraft)) -> (Duration, Duration) {
         let (at, draft) = eo;
         self.engine.inject(at, draft).expect("eo");
-        self.record.extend(self.engine.take_events());
+        self.record.extend(self.engine.drain_events());
         let threat = self
             .engine
             .tokens_in("confirmed_threat")

@@ -207,7 +207,7 @@ fn drive(engine: &mut Engine, inputs: &str, until: Option<Time>) -> Driven {
                 message: e.to_string(),
             });
         }
-        d.record.extend(engine.take_events());
+        d.record.extend(engine.drain_events());
     }
     d
 }
@@ -244,7 +244,7 @@ pub fn state_at(
     if engine.advance(at).is_err() {
         return Ok((Vec::new(), record));
     }
-    record.extend(engine.take_events());
+    record.extend(engine.drain_events());
     let marking = engine
         .marking()
         .into_iter()

@@ -1595,7 +1595,7 @@ pub fn simulate_with(
         }
         // The node's own events may be stamped slightly before the engine's latest; keep
         // the agent log in time order for the timeline.
-        sim.record.extend(sim.engine.take_events());
+        sim.record.extend(sim.engine.drain_events());
     }
     Ok(sim.finish(cond, opts, spec, world, sensing))
 }

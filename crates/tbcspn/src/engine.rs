@@ -244,9 +244,23 @@ impl Engine {
         self.firings
     }
 
-    /// Takes the events recorded since the last call.
+    /// Takes the events recorded since the last call, as a vector of their own: the engine's
+    /// buffer goes with them and the next event starts a new one. On a path taken per input,
+    /// [`Engine::drain_events`] keeps the buffer.
     pub fn take_events(&mut self) -> Vec<Event> {
         std::mem::take(&mut self.events)
+    }
+    /// The events recorded since the last call, moved out one by one; the engine keeps its
+    /// buffer's capacity, so an engine that runs for long stops allocating for its record once
+    /// it has seen its largest step (a vector taken whole regrows from nothing each time).
+    pub fn drain_events(&mut self) -> std::vec::Drain<'_, Event> {
+        self.events.drain(..)
+    }
+    /// Room for `n` more events ahead of a step known to be large (a bulk marking resolved
+    /// in one advance, a replay): the record's vector then neither grows nor copies itself
+    /// during the step.
+    pub fn reserve_events(&mut self, n: usize) {
+        self.events.reserve(n);
     }
     /// Discards the pending events (for callers that only count, such as benchmarks).
     pub fn clear_events(&mut self) -> usize {

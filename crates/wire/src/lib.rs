@@ -459,7 +459,7 @@ pub fn run(
                 message: e.to_string(),
             });
         }
-        record.extend(engine.take_events());
+        record.extend(engine.drain_events());
     }
     let marking = engine.marking();
     let waiting = scenario::waiting(&engine, spec, &marking);
@@ -477,7 +477,7 @@ pub fn run(
         };
         let _ = c.apply(&mut engine);
         calls.push(c);
-        record.extend(engine.take_events());
+        record.extend(engine.drain_events());
     }
     let (vehicles, safety) = execute_dispatched(&traffic.received, faults, seed);
     Ok((

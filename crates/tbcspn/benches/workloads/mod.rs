@@ -7,6 +7,13 @@ use std::collections::HashMap;
 use std::sync::Arc;
 use tbcspn::*;
 
+/// The benchmarks allocate as the gswarm binary does, through mimalloc, unless built with
+/// `--features system-alloc`, the baseline that choice is measured against. Both engines of
+/// a paired benchmark run in the same process, so they share whichever it is.
+#[cfg(not(feature = "system-alloc"))]
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 pub fn secs(s: f64) -> Time {
     Time::from_secs_f64(s).expect("finite")
 }
@@ -263,6 +270,9 @@ pub fn fork_join_engine(drafts: Vec<TokenDraft>) -> Engine {
     for d in drafts {
         let _ = engine.mark("start", d);
     }
+    // The record's vector sized ahead for the run's 2N firings, as an engine that has run
+    // before has it (`drain_events` keeps the capacity): the timed run does not regrow it.
+    engine.reserve_events(2 * FORK_JOIN_TOKENS);
     engine
 }
 
