@@ -2,9 +2,10 @@
 //! in-process bus (the scale study, tests) or a middleware. The in-process bus routes like
 //! a Zenoh router: subscriptions are indexed by their literal prefix (`gswarm/<sector>`),
 //! wildcard subscriptions are kept apart, and a publication is copied to every matching
-//! subscriber, each copy counted with its bytes.
+//! subscriber, each copy counted with its bytes. Subscriptions are parsed once, when they are
+//! declared ([`KeyExpr`]); a publication's key is split once and matched against each.
 
-use crate::keys::matches;
+use crate::keys::{chunks, KeyExpr};
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
@@ -52,10 +53,10 @@ pub trait Bus {
 
 #[derive(Debug, Default)]
 pub struct LocalBus {
-    /// Subscriptions whose first two chunks are literal, by those chunks.
-    by_prefix: BTreeMap<String, Vec<(NodeId, String)>>,
+    /// Subscriptions whose first two chunks are literal, by those chunks (`a/b`).
+    by_prefix: BTreeMap<String, Vec<(NodeId, KeyExpr)>>,
     /// The others.
-    wild: Vec<(NodeId, String)>,
+    wild: Vec<(NodeId, KeyExpr)>,
     inbox: Vec<VecDeque<Delivery>>,
     woken: Vec<NodeId>,
     /// Nodes cut off from the rest: nothing crosses between them and the others.
@@ -64,10 +65,13 @@ pub struct LocalBus {
     stats: BusStats,
 }
 
-fn prefix(s: &str) -> Option<String> {
-    let mut it = s.split('/');
-    let (a, b) = (it.next()?, it.next()?);
-    (!a.contains('*') && !b.contains('*')).then(|| format!("{a}/{b}"))
+/// A key's first two chunks (`a/b` of `a/b/c`), as a slice of it: what subscriptions are
+/// indexed by.
+fn key_prefix(key: &str) -> &str {
+    match key.match_indices('/').nth(1) {
+        Some((i, _)) => &key[..i],
+        None => key,
+    }
 }
 
 impl LocalBus {
@@ -88,12 +92,13 @@ impl LocalBus {
         self.stats.puts += 1;
         let k: Arc<str> = Arc::from(key);
         let p: Arc<[u8]> = Arc::from(payload);
-        let exact = prefix(key).and_then(|x| self.by_prefix.get(&x));
+        let split = chunks(key);
+        let exact = self.by_prefix.get(key_prefix(key));
         let mut to: Vec<NodeId> = exact
             .into_iter()
             .flatten()
             .chain(self.wild.iter())
-            .filter(|(_, e)| matches(e, key))
+            .filter(|(_, e)| e.matches_chunks(&split))
             .map(|(n, _)| *n)
             .collect();
         // One copy per node, however many of its subscriptions match.
@@ -121,13 +126,10 @@ impl Bus for LocalBus {
         if self.inbox.len() <= node {
             self.inbox.resize_with(node + 1, VecDeque::new);
         }
-        match prefix(expr) {
-            Some(p) => self
-                .by_prefix
-                .entry(p)
-                .or_default()
-                .push((node, expr.to_string())),
-            None => self.wild.push((node, expr.to_string())),
+        let e = KeyExpr::new(expr);
+        match e.literal_prefix(2).map(|p| p.join("/")) {
+            Some(p) => self.by_prefix.entry(p).or_default().push((node, e)),
+            None => self.wild.push((node, e)),
         }
     }
 

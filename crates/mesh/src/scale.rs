@@ -244,6 +244,96 @@ pub fn run_on<B: Bus>(
     })
 }
 
+/// One target's passage through the mesh: what the report completing its evidence cost, from
+/// its publication until nothing it caused is in flight (its ConfirmedThreat forwarded and
+/// acknowledged, the mission released, every task delivered).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Passage {
+    pub latency_s: f64,
+    /// Publications on the way, the report's own included; each but the report is sealed
+    /// by its sender.
+    pub puts: u64,
+    /// Copies delivered; each is opened (its seal checked) by its receiver.
+    pub messages: u64,
+    /// Their bytes, keys included.
+    pub bytes: u64,
+}
+
+#[derive(Debug)]
+pub enum PassageError {
+    Deploy(crate::deploy::DeployError),
+    /// The report that should have completed target `target`'s evidence tasked no vehicle:
+    /// the latency of nothing is not a latency.
+    NoTask {
+        target: usize,
+    },
+}
+
+impl std::fmt::Display for PassageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PassageError::Deploy(e) => write!(f, "{e}"),
+            PassageError::NoTask { target } => {
+                write!(f, "target {target}: its EO report tasked no vehicle")
+            }
+        }
+    }
+}
+
+impl std::error::Error for PassageError {}
+
+/// Observation → released mission through one sector, its command node and the net's fleet on
+/// `bus`, target after target (60 s apart in the nodes' time, so each target's tokens have
+/// expired before the next): each target's radar and RF reports go first, untimed, then its
+/// EO report is timed on `clock` (seconds from any origin) from its publication until the
+/// deployment is quiet again. `warmup` targets run first and are not returned. The mission
+/// is released by the command node's standing authority, as in every simulated deployment:
+/// no human wait.
+pub fn passages<B: Bus>(
+    bus: B,
+    spec: &NetSpec,
+    routing: Routing,
+    warmup: usize,
+    targets: usize,
+    clock: &dyn Fn() -> f64,
+) -> Result<Vec<Passage>, PassageError> {
+    let fleet = spec.roles.fleet.len().max(1);
+    let mut d = Deployment::new(bus, routing, spec, 1, fleet).map_err(PassageError::Deploy)?;
+    let mut out = Vec::with_capacity(targets);
+    for j in 0..warmup + targets {
+        let t0 = 10.0 + 60.0 * j as f64;
+        d.summaries(Time::from_secs_f64(t0).unwrap_or(Time::ZERO));
+        d.pump();
+        let [radar, rf, (_, eo_modality, eo_line)] = burst(0, j, t0);
+        for (_, modality, line) in [radar, rf] {
+            d.sense(0, modality, &line);
+            d.pump();
+        }
+        let before = d.happened.len();
+        let st = d.bus.stats();
+        let t = clock();
+        d.sense(0, eo_modality, &eo_line);
+        d.pump();
+        let latency_s = clock() - t;
+        let after = d.bus.stats();
+        if !d.happened[before..]
+            .iter()
+            .any(|h| matches!(h, Happening::Task { .. }))
+        {
+            return Err(PassageError::NoTask { target: j });
+        }
+        if j >= warmup {
+            out.push(Passage {
+                latency_s,
+                puts: after.puts - st.puts,
+                messages: after.messages - st.messages,
+                bytes: after.bytes - st.bytes,
+            });
+        }
+    }
+    Ok(out)
+}
+
 /// The least-squares slope of log10(y) against log10(x).
 pub fn loglog_slope(points: &[(f64, f64)]) -> f64 {
     let v: Vec<(f64, f64)> = points

@@ -510,3 +510,38 @@ fn a_forged_or_unsealed_confirmed_threat_from_the_bus_is_refused_and_the_genuine
         Some(Happening::Task { .. })
     ));
 }
+
+/// The latency benchmark's passages (issue 22): every target's EO report, and only it, is
+/// timed, and each passage carries the same messages: the report, the sealed forward of its
+/// ConfirmedThreat, the command node's acknowledgement, a sealed task per vehicle.
+#[test]
+fn each_passage_of_the_latency_benchmark_releases_its_mission_with_the_same_messages() {
+    let ticks = std::cell::Cell::new(0.0);
+    let clock = || {
+        ticks.set(ticks.get() + 1.0);
+        ticks.get()
+    };
+    let ps = mesh::scale::passages(
+        LocalBus::new(),
+        &spec(),
+        Routing::Hierarchical,
+        2,
+        5,
+        &clock,
+    )
+    .expect("every target tasks its vehicles");
+    assert_eq!(ps.len(), 5, "warm-up targets are not returned");
+    // Two clock readings per target, one before and one after its EO report.
+    assert!(ps.iter().all(|p| p.latency_s == 1.0), "{ps:?}");
+    assert_eq!(ticks.get(), 14.0);
+    let first = ps[0];
+    assert!(
+        first.puts >= 4 && first.messages >= first.puts - 1,
+        "{first:?}"
+    );
+    assert!(
+        ps.iter()
+            .all(|p| (p.puts, p.messages) == (first.puts, first.messages)),
+        "{ps:?}"
+    );
+}

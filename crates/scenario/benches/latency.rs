@@ -142,11 +142,6 @@ impl Pipeline {
     }
 }
 
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
-    sorted[i.min(sorted.len() - 1)]
-}
-
 fn latency(c: &mut Criterion) {
     // The percentiles: 3,000 targets, each timed on its own.
     let mut p = Pipeline::new();
@@ -168,13 +163,7 @@ fn latency(c: &mut Criterion) {
         .zip(digest.iter().zip(&sign))
         .map(|(t, (d, s))| t - d - s)
         .collect();
-    let summary = |v: &mut Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        serde_json::json!({
-            "p50_us": percentile(v, 0.5), "p99_us": percentile(v, 0.99),
-            "p999_us": percentile(v, 0.999), "samples": v.len(),
-        })
-    };
+    let summary = testkit::bench::summary;
     let mut engine = engine;
     let json = serde_json::json!({
         "observation_to_mission": summary(&mut total),
@@ -183,7 +172,7 @@ fn latency(c: &mut Criterion) {
         "engine_and_gate": summary(&mut engine),
     });
     eprintln!("latency (µs): {json}");
-    write_json("latency.json", &json);
+    testkit::bench::write_json("latency.json", &json);
     // Criterion's own estimate of the same step.
     let mut g = c.benchmark_group("latency");
     g.sample_size(50);
@@ -200,22 +189,6 @@ fn latency(c: &mut Criterion) {
         })
     });
     g.finish();
-}
-
-/// Next to criterion's results, in the target directory the bench runs from.
-fn write_json(name: &str, v: &serde_json::Value) {
-    let Ok(exe) = std::env::current_exe() else {
-        return;
-    };
-    // target/<profile>/deps/latency-<hash>
-    let Some(target) = exe.ancestors().nth(3) else {
-        return;
-    };
-    let dir = target.join("criterion");
-    let _ = std::fs::create_dir_all(&dir);
-    if let Err(e) = std::fs::write(dir.join(name), v.to_string()) {
-        eprintln!("could not write {name}: {e}");
-    }
 }
 
 criterion_group!(benches, latency);

@@ -165,3 +165,42 @@ pub mod records {
         Store::read(db).map_or(0, |s| s.entries(kind).map_or(0, |e| e.len()))
     }
 }
+
+/// What the latency benchmarks share: percentiles of per-sample timings and the JSON file
+/// `scripts/bench-report` reads them from.
+pub mod bench {
+    /// p50, p99 and p99.9 of `samples` (µs) and their count, as the report reads them.
+    pub fn summary(samples: &mut [f64]) -> serde_json::Value {
+        samples.sort_by(f64::total_cmp);
+        serde_json::json!({
+            "p50_us": percentile(samples, 0.5), "p99_us": percentile(samples, 0.99),
+            "p999_us": percentile(samples, 0.999), "samples": samples.len(),
+        })
+    }
+
+    /// The `q` quantile of `sorted` (nearest rank); NaN when there is none.
+    pub fn percentile(sorted: &[f64], q: f64) -> f64 {
+        if sorted.is_empty() {
+            return f64::NAN;
+        }
+        let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
+        sorted[i.min(sorted.len() - 1)]
+    }
+
+    /// Writes `v` as `name` next to criterion's results, in the target directory the
+    /// running benchmark was built into (`<target>/<profile>/deps/<bench>-<hash>`), so that
+    /// `CARGO_TARGET_DIR` is honoured.
+    pub fn write_json(name: &str, v: &serde_json::Value) {
+        let Ok(exe) = std::env::current_exe() else {
+            return;
+        };
+        let Some(target) = exe.ancestors().nth(3) else {
+            return;
+        };
+        let dir = target.join("criterion");
+        let _ = std::fs::create_dir_all(&dir);
+        if let Err(e) = std::fs::write(dir.join(name), v.to_string()) {
+            eprintln!("could not write {name}: {e}");
+        }
+    }
+}

@@ -6,7 +6,7 @@
 //!
 //! Delivery is asynchronous, and a deployment's event loop (`Deployment::pump`) runs until
 //! nothing is in flight. So the fabric knows how many copies each publication should make
-//! (it declared every subscription, and matches keys as Zenoh does, `mesh::keys::matches`)
+//! (it declared every subscription, and matches keys as Zenoh does, `mesh::keys::KeyExpr`)
 //! and `ready` waits until that many have arrived, or until `settle` passes without one
 //! (then the missing copies are counted as lost).
 
@@ -25,7 +25,7 @@ pub struct Fabric {
     _router: zenoh::Session,
     sessions: Vec<zenoh::Session>,
     subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
-    subscriptions: Vec<(NodeId, String)>,
+    subscriptions: Vec<(NodeId, mesh::keys::KeyExpr)>,
     tx: mpsc::SyncSender<(NodeId, Delivery)>,
     rx: mpsc::Receiver<(NodeId, Delivery)>,
     inbox: Vec<VecDeque<Delivery>>,
@@ -177,7 +177,8 @@ impl Bus for Fabric {
             .wait();
         if let Ok(sub) = sub {
             self.subscribers.push(sub);
-            self.subscriptions.push((node, expr.to_string()));
+            self.subscriptions
+                .push((node, mesh::keys::KeyExpr::new(expr)));
             self.settled = false;
         }
     }
@@ -197,10 +198,11 @@ impl Bus for Fabric {
             self.settled = true;
         }
         self.stats.puts += 1;
+        let split = mesh::keys::chunks(key);
         let copies = self
             .subscriptions
             .iter()
-            .filter(|(_, e)| mesh::keys::matches(e, key))
+            .filter(|(_, e)| e.matches_chunks(&split))
             .count() as u64;
         let s = &self.sessions[from.min(self.sessions.len().saturating_sub(1))];
         if s.put(key.to_string(), payload.to_vec()).wait().is_ok() {
