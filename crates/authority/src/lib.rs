@@ -178,6 +178,7 @@ impl Key {
             delegated: false,
             relay: false,
             net_changes: false,
+            decoded: Decoded::default(),
         }
     }
 }
@@ -617,12 +618,47 @@ pub struct Registered {
     /// else (no mission types, area or delegation: a role apart from operators').
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub net_changes: bool,
+    /// `public`, decoded at its first use and kept: decoding a point costs a tenth of a
+    /// signature check, paid by every check (`cargo bench -p authority --bench crypto`).
+    #[serde(skip)]
+    decoded: Decoded,
+}
+
+/// A public key's text and the point it decodes to, if it does. Not part of what a
+/// registration is: two registrations are equal whatever either has decoded so far.
+#[derive(Clone, Default)]
+struct Decoded(std::sync::OnceLock<(String, Option<VerifyingKey>)>);
+
+impl PartialEq for Decoded {
+    fn eq(&self, _: &Decoded) -> bool {
+        true
+    }
+}
+
+impl fmt::Debug for Decoded {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(if self.0.get().is_some() {
+            "decoded"
+        } else {
+            "not yet decoded"
+        })
+    }
 }
 
 impl Registered {
-    /// The ed25519 key its `public` names, if it names one.
+    /// The ed25519 key its `public` names, if it names one. The kept decoding is used only
+    /// while `public` is still the text it was decoded from (the field is public, and a key
+    /// checked against a stale point would be a forgery's way in).
     fn verifying_key(&self) -> Option<VerifyingKey> {
-        unhex::<32>(&self.public).and_then(|b| VerifyingKey::from_bytes(&b).ok())
+        let decode = || unhex::<32>(&self.public).and_then(|b| VerifyingKey::from_bytes(&b).ok());
+        match self
+            .decoded
+            .0
+            .get_or_init(|| (self.public.clone(), decode()))
+        {
+            (text, key) if *text == self.public => *key,
+            _ => decode(),
+        }
     }
 }
 

@@ -94,3 +94,25 @@ fn a_relay_key_with_any_authority_is_refused_by_the_registry_check() {
     let problems = Registry::parse("r.toml", &text).expect_err("refused");
     assert!(problems[0].contains("relay"), "{problems:?}");
 }
+
+/// The registry keeps each public key decoded after its first check (issue 22); a
+/// registration whose public key is replaced afterwards is checked against the new key, never
+/// the point kept from the old one.
+#[test]
+fn a_public_key_replaced_after_a_check_is_the_one_checked_next() {
+    let (sector, _, mut registry) = setup();
+    let line = r#"{"at": 20.0, "token": {"label": "X"}}"#;
+    let sealed = seal(&sector, D, A, line);
+    assert!(registry.unseal(&sealed, NOW, D, A).is_ok());
+    let other = Key::from_seed("other", "sector/s0", [9; 32]);
+    registry.keys[0].public = other.public_hex();
+    assert!(matches!(
+        registry.unseal(&sealed, NOW, D, A),
+        Err(SealError::BadSignature(_))
+    ));
+    // And the clone of a registry that has decoded keys checks as the original does.
+    registry.keys[0].public = sector.public_hex();
+    let copy = registry.clone();
+    assert!(copy.unseal(&sealed, NOW, D, A).is_ok());
+    assert_eq!(copy, registry);
+}
