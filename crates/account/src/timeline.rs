@@ -15,7 +15,7 @@ pub fn tok(t: &Token) -> String {
 /// forge a line of a timeline or an explanation, or look like another.
 /// (The engine refuses such tokens; what it records of a refusal still holds the text.)
 pub fn shown(s: &str) -> std::borrow::Cow<'_, str> {
-    if s.chars().any(tbcspn::is_unprintable) {
+    if tbcspn::has_unprintable(s) {
         std::borrow::Cow::Owned(
             s.chars()
                 .map(|c| {

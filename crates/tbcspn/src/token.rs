@@ -374,16 +374,59 @@ pub fn is_unprintable(c: char) -> bool {
         )
 }
 
+/// Whether `s` holds a character [`is_unprintable`] refuses. Every name and value of every
+/// input token is checked, and nearly all are ASCII: those are read a byte at a time (the
+/// only unprintable ASCII is C0 and DEL), the rest decoded char by char (measured: the
+/// char-by-char check was a sixth of the coastal net's instructions per observation).
+pub fn has_unprintable(s: &str) -> bool {
+    // Eight bytes at a time, flagging C0, DEL and every non-ASCII byte; only a string with a
+    // flagged byte is decoded and checked by the rule itself. (Names are short: a byte loop
+    // over them was most of the check's cost.)
+    const ONES: u64 = u64::from_le_bytes([0x01; 8]);
+    const HIGH: u64 = u64::from_le_bytes([0x80; 8]);
+    let flagged = |x: u64| {
+        // A byte below 0x20 (exact for "any", as the classic has-less test is), a byte
+        // with its high bit set, a byte equal to 0x7f.
+        let below = x.wrapping_sub(ONES * 0x20) & !x & HIGH;
+        let del = x ^ (ONES * 0x7f);
+        let is_del = del.wrapping_sub(ONES) & !del & HIGH;
+        (below | (x & HIGH) | is_del) != 0
+    };
+    let mut chunks = s.as_bytes().chunks_exact(8);
+    let mut any = chunks.any(|c| {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(c);
+        flagged(u64::from_le_bytes(w))
+    });
+    if !any {
+        // The tail, padded with a printable byte.
+        let mut w = [b'A'; 8];
+        let r = chunks.remainder();
+        w[..r.len()].copy_from_slice(r);
+        any = flagged(u64::from_le_bytes(w));
+    }
+    any && s.chars().any(is_unprintable)
+}
+
 /// Whether a value holds a string with a control character, at any depth.
 fn holds_control(v: &Value) -> bool {
-    // Depth-first with an explicit stack: a deeply nested input must not overflow it.
+    match v {
+        Value::Str(s) => has_unprintable(s),
+        Value::List(_) | Value::Map(_) => nested_holds_control(v),
+        _ => false,
+    }
+}
+
+/// [`holds_control`] of a list or a map: depth-first with an explicit stack, so that a
+/// deeply nested input cannot overflow the call stack.
+fn nested_holds_control(v: &Value) -> bool {
     let mut stack = vec![v];
     while let Some(v) = stack.pop() {
         match v {
-            Value::Str(s) if s.chars().any(is_unprintable) => return true,
+            Value::Str(s) if has_unprintable(s) => return true,
             Value::List(l) => stack.extend(l.iter()),
             Value::Map(m) => {
-                if m.keys().any(|k| k.chars().any(is_unprintable)) {
+                if m.keys().any(|k| has_unprintable(k)) {
                     return true;
                 }
                 stack.extend(m.values());
@@ -417,7 +460,7 @@ impl TokenDraft {
                 topic: t.name.to_string(),
             });
         }
-        let control = |s: &str| s.chars().any(is_unprintable);
+        let control = has_unprintable;
         let at = |field: &str| {
             Err(DraftProblem::ControlCharacter {
                 field: field.into(),
