@@ -190,7 +190,7 @@ fn fork_join(c: &mut Criterion) {
 
 /// Two independent sectors, each its own engine on its own coastal stream (a node sharding
 /// its sectors: the engine stays single-threaded per sector). One core runs both in turn;
-/// two cores run one each, on scoped threads. Paired like fork/join, each round timing both
+/// two cores run one each, the second on a sector thread started once. Paired like fork/join, each round timing both
 /// ways, so the ratio of each round is read off the same machine state
 /// (`sharded_paired.json`: one core's seconds, two cores').
 fn sharded(c: &mut Criterion) {
@@ -201,32 +201,56 @@ fn sharded(c: &mut Criterion) {
         (sectors[0].len() + sectors[1].len()) as u64,
     ));
     let rounds: RefCell<Vec<[f64; 3]>> = RefCell::new(Vec::new());
-    g.bench_function("paired", |b| {
-        b.iter_custom(|iters| {
-            let mut total = Duration::ZERO;
-            for _ in 0..iters {
-                let (a, z) = (sectors[0].clone(), sectors[1].clone());
-                let t = Instant::now();
-                let ea = run_coastal(&spec, a);
-                let ez = run_coastal(&spec, z);
-                let one = t.elapsed();
-                drop((ea, ez));
-                let (a, z) = (sectors[0].clone(), sectors[1].clone());
-                let t = Instant::now();
-                let (ea, ez) = std::thread::scope(|s| {
-                    let h = s.spawn(|| run_coastal(&spec, a));
-                    let ez = run_coastal(&spec, z);
-                    (h.join().expect("sector thread"), ez)
-                });
-                let two = t.elapsed();
-                drop((ea, ez));
-                rounds
-                    .borrow_mut()
-                    .push([one.as_secs_f64(), two.as_secs_f64(), 0.0]);
-                total += one + two;
+    // The second core is a sector thread started once, as a node's would be, not a thread
+    // spawned per round: a fresh thread starts on a cold heap and stack, which a node pays
+    // once, not per input. It is handed a stream, runs it, says so, then drops its engine on
+    // its own heap and says that too (outside the timing, as in the one-core run).
+    let (work_tx, work_rx) = std::sync::mpsc::sync_channel::<Vec<(Time, TokenDraft)>>(1);
+    let (done_tx, done_rx) = std::sync::mpsc::sync_channel::<()>(2);
+    std::thread::scope(|scope| {
+        let spec = &spec;
+        scope.spawn(move || {
+            for stream in work_rx {
+                let engine = run_coastal(spec, stream);
+                if done_tx.send(()).is_err() {
+                    return;
+                }
+                drop(engine);
+                if done_tx.send(()).is_err() {
+                    return;
+                }
             }
-            total
-        })
+        });
+        g.bench_function("paired", |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                for _ in 0..iters {
+                    let (a, z) = (sectors[0].clone(), sectors[1].clone());
+                    let t = Instant::now();
+                    let ea = run_coastal(spec, a);
+                    let ez = run_coastal(spec, z);
+                    let one = t.elapsed();
+                    drop((ea, ez));
+                    let (a, z) = (sectors[0].clone(), sectors[1].clone());
+                    let t = Instant::now();
+                    work_tx.send(a).expect("the sector thread runs");
+                    let ez = run_coastal(spec, z);
+                    done_rx.recv().expect("the sector thread ran its stream");
+                    let two = t.elapsed();
+                    drop(ez);
+                    done_rx
+                        .recv()
+                        .expect("the sector thread dropped its engine");
+                    rounds
+                        .borrow_mut()
+                        .push([one.as_secs_f64(), two.as_secs_f64(), 0.0]);
+                    total += one + two;
+                }
+                total
+            })
+        });
+        // Closing the work channel ends the sector thread, so the scope can end.
+        drop(work_tx);
     });
     g.finish();
     write_rounds(
