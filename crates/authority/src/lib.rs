@@ -912,7 +912,16 @@ pub struct Gate {
     /// forget them.
     evidence: HashMap<TokenId, [u8; 32]>,
     evidence_expiry: BTreeSet<(Time, TokenId)>,
+    /// Standing delegations whose signature verified, each as the digest of the signer's
+    /// public key, the signed form and the signature, the last [`DELEGATIONS_KEPT`] of them:
+    /// an automaton decides every threat under the same delegation, and its signature check
+    /// was one of the two on every decision. Only the signature is remembered; revocation,
+    /// deployment and periods are checked at every decision.
+    delegations_verified: std::collections::VecDeque<[u8; 32]>,
 }
+
+/// How many verified delegation signatures a gate remembers.
+pub const DELEGATIONS_KEPT: usize = 64;
 
 /// The fields of an authorisation token, read but not yet trusted.
 struct Claim {
@@ -1098,6 +1107,7 @@ impl Gate {
             denied: BTreeMap::new(),
             evidence: HashMap::new(),
             evidence_expiry: BTreeSet::new(),
+            delegations_verified: std::collections::VecDeque::new(),
         }
     }
 
@@ -1253,7 +1263,7 @@ impl Gate {
     /// registered, unrevoked person's key that may delegate and is valid now, for this key,
     /// this deployment, and now. A key with authority of its own decides under none.
     fn delegation_for(
-        &self,
+        &mut self,
         k: &Registered,
         g: &Grant,
         now: Utc,
@@ -1307,13 +1317,7 @@ impl Gate {
                 d.signed_by, person.holder
             ));
         }
-        let vk = person.verifying_key();
-        let sig = unhex::<64>(&d.signature).map(|b| Signature::from_bytes(&b));
-        let verified = match (vk, sig) {
-            (Some(vk), Some(sig)) => vk.verify_strict(&d.canonical(), &sig).is_ok(),
-            _ => false,
-        };
-        if !verified {
+        if !self.delegation_signature_holds(&person, &d) {
             return not("its signature does not verify: forged or altered".into());
         }
         if d.deployment != self.deployment.id || d.epoch != self.deployment.epoch {
@@ -1335,6 +1339,34 @@ impl Gate {
             ));
         }
         Ok(Some((person, d)))
+    }
+
+    /// Whether `d`'s signature verifies under `person`'s key: checked once per (key, signed
+    /// form, signature), then remembered (a different key, text or signature is a different
+    /// entry, so nothing is ever taken on trust that was not verified as it stands).
+    fn delegation_signature_holds(&mut self, person: &Registered, d: &Delegation) -> bool {
+        let form = d.canonical();
+        let mut h = blake3::Hasher::new();
+        for part in [person.public.as_bytes(), &form, d.signature.as_bytes()] {
+            h.update(&(part.len() as u64).to_le_bytes());
+            h.update(part);
+        }
+        let entry: [u8; 32] = h.finalize().into();
+        if self.delegations_verified.contains(&entry) {
+            return true;
+        }
+        let sig = unhex::<64>(&d.signature).map(|b| Signature::from_bytes(&b));
+        let verified = match (person.verifying_key(), sig) {
+            (Some(vk), Some(sig)) => vk.verify_strict(&form, &sig).is_ok(),
+            _ => false,
+        };
+        if verified {
+            if self.delegations_verified.len() == DELEGATIONS_KEPT {
+                self.delegations_verified.pop_front();
+            }
+            self.delegations_verified.push_back(entry);
+        }
+        verified
     }
 
     /// Remembers a nonce until its token expires; refuses one seen before, and any when the

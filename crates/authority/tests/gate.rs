@@ -806,3 +806,47 @@ fn a_denial_supersedes_an_earlier_approval_of_the_same_threat() {
     let new_yes = approval(&op, &th, "yes-2", 12.0, 130.0);
     assert_eq!(present(&mut e, 12.5, new_yes), Ok(()));
 }
+
+/// The gate remembers a standing delegation whose signature verified (issue 22: it was one
+/// of the two signature checks on every decision an automaton takes). What it remembers is
+/// that signature over that text under that key, nothing wider: the same delegation with
+/// another signature, or re-signed by a key that may not delegate, is refused after the
+/// genuine one was admitted; the genuine one goes on being admitted for other threats.
+#[test]
+fn a_remembered_delegation_vouches_for_its_own_signature_and_text_only() {
+    let (person, auto, _, op, reg) = delegation_keys();
+    let mut e = engine(reg, HERE);
+    let d = delegation(&person, "auto-1", None);
+    let text = d.to_json();
+    let t1 = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
+    assert_eq!(
+        present(
+            &mut e,
+            12.0,
+            delegated(&auto, &t1, Some(text.clone()), "b1")
+        ),
+        Ok(())
+    );
+    // Another delegation's signature on this text.
+    let mut other = delegation(&person, "auto-1", None);
+    other.nonce = "standing-2".into();
+    let other = authority::Delegation::sign(&person, other);
+    assert_ne!(other.signature, d.signature);
+    let swapped = text.replace(&d.signature, &other.signature);
+    let t2 = threat(&mut e, 12.0, "R8", 1100.0, 3000.0);
+    assert_eq!(
+        present(&mut e, 13.0, delegated(&auto, &t2, Some(swapped), "b2")),
+        Err("not_delegated")
+    );
+    // The same text signed by an operator who may not delegate, named as the person.
+    let by_op = authority::Delegation::sign(&op, d.clone()).to_json();
+    assert_eq!(
+        present(&mut e, 13.0, delegated(&auto, &t2, Some(by_op), "b3")),
+        Err("not_delegated")
+    );
+    // The genuine delegation, remembered, still decides the next threat.
+    assert_eq!(
+        present(&mut e, 14.0, delegated(&auto, &t2, Some(text), "b4")),
+        Ok(())
+    );
+}

@@ -783,7 +783,10 @@ pub struct VehicleNode {
     pub refused: Vec<String>,
     pub sector: String,
     pub key: Arc<str>,
+    /// Every mission it was tasked with, in order.
     pub tasks: Vec<String>,
+    /// The same, for the duplicate check (a vehicle that runs for long holds many).
+    held: std::collections::HashSet<String>,
     /// Tasked and not fallen back.
     pub tasked: bool,
     pub fallbacks: u32,
@@ -807,6 +810,7 @@ impl VehicleNode {
             id,
             sector: sector.to_string(),
             tasks: Vec::new(),
+            held: std::collections::HashSet::new(),
             tasked: false,
             fallbacks: 0,
             last_heard: 0.0,
@@ -903,12 +907,13 @@ impl VehicleNode {
         };
         let issued = d.t.as_secs_f64();
         // A task issued before the fallback is stale; one already held is a duplicate.
-        if self.fell_back_at.is_some_and(|f| issued < f) || self.tasks.contains(&mission) {
+        if self.fell_back_at.is_some_and(|f| issued < f) || self.held.contains(&mission) {
             return Some(Happening::Ignored {
                 vehicle: self.id.clone(),
                 mission_id: mission,
             });
         }
+        self.held.insert(mission.clone());
         self.tasks.push(mission.clone());
         self.tasked = true;
         self.fell_back_at = None;
