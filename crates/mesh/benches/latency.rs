@@ -16,7 +16,7 @@
 //!
 //!   cargo bench -p mesh --bench latency
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use mesh::bus::{Bus, BusStats, Delivery, LocalBus, NodeId};
 use mesh::deploy::{simulated_command, simulated_sector_key, Routing, COMMAND_DEPLOYMENT};
 use mesh::keys::{chunks, matches, KeyExpr};
@@ -210,4 +210,22 @@ fn latency(c: &mut Criterion) {
 }
 
 criterion_group!(benches, latency);
-criterion_main!(benches);
+
+fn main() {
+    // `scripts/profile mesh`: this many targets and nothing else (no criterion), so that
+    // callgrind counts the instructions of each EO report's passage
+    // (`mesh::scale::complete_evidence`).
+    if let Some(n) = std::env::var("GS_PROFILE_TARGETS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        let spec = scenario::coastal_net().expect("net");
+        let ps =
+            mesh::scale::passages(LocalBus::new(), &spec, Routing::Hierarchical, 0, n, &|| 0.0)
+                .expect("passages");
+        println!("passages {}", ps.len());
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

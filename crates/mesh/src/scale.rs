@@ -312,8 +312,7 @@ pub fn passages<B: Bus>(
         let before = d.happened.len();
         let st = d.bus.stats();
         let t = clock();
-        d.sense(0, eo_modality, &eo_line);
-        d.pump();
+        complete_evidence(&mut d, eo_modality, &eo_line);
         let latency_s = clock() - t;
         let after = d.bus.stats();
         if !d.happened[before..]
@@ -332,6 +331,15 @@ pub fn passages<B: Bus>(
         }
     }
     Ok(out)
+}
+
+/// The report that completes a target's evidence, published by sector 0's gateway and
+/// carried until nothing it caused is in flight. (Never inlined: `scripts/profile mesh`
+/// counts the instructions inside it.)
+#[inline(never)]
+fn complete_evidence<B: Bus>(d: &mut Deployment<B>, modality: &str, line: &str) {
+    d.sense(0, modality, line);
+    d.pump();
 }
 
 /// The least-squares slope of log10(y) against log10(x).

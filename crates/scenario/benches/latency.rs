@@ -16,7 +16,7 @@
 //!
 //!   cargo bench -p scenario --bench latency
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, Criterion};
 use std::time::{Duration, Instant};
 use tbcspn::{Config, Engine, Record, Time, TokenDraft};
 
@@ -96,7 +96,9 @@ impl Pipeline {
     }
 
     /// From the EO report's arrival to the mission's release: returns the time the signer's
-    /// digest of the threat's evidence took, and the signature's.
+    /// digest of the threat's evidence took, and the signature's. (Never inlined:
+    /// `scripts/profile latency` counts the instructions inside it.)
+    #[inline(never)]
     fn release(&mut self, eo: (Time, TokenDraft)) -> (Duration, Duration) {
         let (at, draft) = eo;
         self.engine.inject(at, draft).expect("eo");
@@ -191,5 +193,24 @@ fn latency(c: &mut Criterion) {
     g.finish();
 }
 
+/// `scripts/profile latency`: this many targets and nothing else (no criterion), so that
+/// callgrind counts the instructions of `Pipeline::release` per mission.
+fn profile_targets() -> Option<u64> {
+    std::env::var("GS_PROFILE_TARGETS").ok()?.parse().ok()
+}
+
 criterion_group!(benches, latency);
-criterion_main!(benches);
+
+fn main() {
+    if let Some(n) = profile_targets() {
+        let mut p = Pipeline::new();
+        for _ in 0..n {
+            let eo = p.prepare();
+            p.release(eo);
+        }
+        println!("missions {n}");
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}
