@@ -70,7 +70,10 @@ struct RawToken {
 #[derive(Default)]
 struct Interner {
     keys: HashMap<String, Arc<str>>,
-    heads: HashMap<String, Arc<TokenHead>>,
+    /// By label, source and topics kept apart (a joined text would let a label holding the
+    /// separator pass for another label and source: a refused line then recorded under
+    /// the head of another).
+    heads: HashMap<(String, String, String), Arc<TokenHead>>,
 }
 
 impl Interner {
@@ -81,7 +84,8 @@ impl Interner {
             .clone()
     }
     fn head(&mut self, label: &str, source: &str, topics: Vec<Topic>) -> Arc<TokenHead> {
-        let id = format!("{label}\u{1f}{source}\u{1f}{:?}", topics);
+        // Topics by their debug form, which quotes and escapes every name.
+        let id = (label.to_string(), source.to_string(), format!("{topics:?}"));
         self.heads
             .entry(id)
             .or_insert_with(|| TokenHead::new(label, topics, source))

@@ -128,3 +128,29 @@ fn every_call_is_canonical_and_reads_back() {
         assert_eq!(Call::from_json(&text).expect("reads"), c);
     }
 }
+
+/// Lines share token heads by label, source and topics. Kept apart, not joined by a
+/// separator: a label holding the separator does not pass for another label and source, so a
+/// refused line is recorded under its own head (found by an outside reviewer).
+#[test]
+fn a_label_holding_a_separator_keeps_its_own_head() {
+    let text = concat!(
+        r#"{"at":1.0,"token":{"label":"A\u001fB","topics":["sensor/radar"],"source":"C","confidence":0.7,"ttl_s":30,"payload":{}}}"#,
+        "\n",
+        r#"{"at":1.0,"token":{"label":"A","topics":["sensor/radar"],"source":"B\u001fC","confidence":0.7,"ttl_s":30,"payload":{}}}"#,
+    );
+    let heads: Vec<(String, String)> = netspec::parse_inputs(text)
+        .into_iter()
+        .map(|e| {
+            let d = e.expect("parses").token.expect("a token");
+            (d.head.label.to_string(), d.head.source.to_string())
+        })
+        .collect();
+    assert_eq!(
+        heads,
+        vec![
+            ("A\u{1f}B".to_string(), "C".to_string()),
+            ("A".to_string(), "B\u{1f}C".to_string())
+        ]
+    );
+}

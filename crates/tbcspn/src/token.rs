@@ -355,22 +355,35 @@ impl fmt::Display for DraftProblem {
 }
 
 /// Whether `c` must not appear in text from outside: a control character (a newline, an
-/// escape), or an invisible or layout-changing one (zero-width spaces and joiners, bidi
-/// overrides and isolates, line and paragraph separators, the byte-order mark): printed, any of
-/// them could forge a line, reverse a name or make two names look alike.
+/// escape), a line or paragraph separator, an interlinear annotation mark, or one of
+/// Unicode's default-ignorable code points, which render as nothing (zero-width spaces and
+/// joiners, bidi marks, overrides and isolates, the byte-order mark, variation selectors,
+/// Hangul fillers, tags, …): printed, any of them could forge a line, reverse a name or make
+/// two names look alike. (An emoji written with a variation selector or a joiner is refused
+/// with them: no label, source or value of a sensor report needs one.)
 pub fn is_unprintable(c: char) -> bool {
     c.is_control()
         || matches!(
             c,
-            '\u{00AD}'
+            '\u{2028}' | '\u{2029}' | '\u{FFF9}'..='\u{FFFB}'
+                // Default_Ignorable_Code_Point (Unicode 15, DerivedCoreProperties.txt).
+                | '\u{00AD}'
+                | '\u{034F}'
                 | '\u{061C}'
-                | '\u{180E}'
+                | '\u{115F}'..='\u{1160}'
+                | '\u{17B4}'..='\u{17B5}'
+                | '\u{180B}'..='\u{180F}'
                 | '\u{200B}'..='\u{200F}'
-                | '\u{2028}'..='\u{202E}'
-                | '\u{2060}'..='\u{2064}'
-                | '\u{2066}'..='\u{2069}'
+                | '\u{202A}'..='\u{202E}'
+                | '\u{2060}'..='\u{206F}'
+                | '\u{3164}'
+                | '\u{FE00}'..='\u{FE0F}'
                 | '\u{FEFF}'
-                | '\u{FFF9}'..='\u{FFFB}'
+                | '\u{FFA0}'
+                | '\u{FFF0}'..='\u{FFF8}'
+                | '\u{1BCA0}'..='\u{1BCA3}'
+                | '\u{1D173}'..='\u{1D17A}'
+                | '\u{E0000}'..='\u{E0FFF}'
         )
 }
 

@@ -29,5 +29,20 @@ fn every_ascii_byte_and_the_invisible_ones() {
     ] {
         assert!(has_unprintable(&format!("radar{c}1")), "{c:?}");
     }
+    // Default-ignorable ones an outside reviewer got through the earlier list: a tag, a
+    // variation selector, the combining grapheme joiner, the Hangul fillers.
+    for c in [
+        '\u{E0001}',
+        '\u{E007F}',
+        '\u{FE0F}',
+        '\u{E0100}',
+        '\u{034F}',
+        '\u{115F}',
+        '\u{3164}',
+        '\u{FFA0}',
+        '\u{180B}',
+    ] {
+        assert!(has_unprintable(&format!("radar{c}1")), "{c:?}");
+    }
     assert!(!has_unprintable("Zürich ✈ radar/1"));
 }
