@@ -22,7 +22,7 @@ use mesh::deploy::{simulated_command, simulated_sector_key, Routing, COMMAND_DEP
 use mesh::keys::{chunks, matches, KeyExpr};
 use std::cell::RefCell;
 use std::rc::Rc;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// What one passage put on the bus: key, payload, copies delivered.
 type Captured = Rc<RefCell<Vec<(String, Vec<u8>, u64)>>>;
@@ -192,18 +192,7 @@ fn latency(c: &mut Criterion) {
     g.sample_size(20);
     g.bench_function("observation_to_mission", |b| {
         b.iter_custom(|n| {
-            let ps = mesh::scale::passages(
-                LocalBus::new(),
-                &spec,
-                Routing::Hierarchical,
-                0,
-                n as usize,
-                &now,
-            )
-            .expect("passages");
-            ps.iter()
-                .map(|p| Duration::from_secs_f64(p.latency_s))
-                .sum()
+            mesh::scale::passages_time(LocalBus::new(), &spec, n as usize, &now).expect("passages")
         })
     });
     g.finish();

@@ -333,6 +333,21 @@ pub fn passages<B: Bus>(
     Ok(out)
 }
 
+/// The summed latency of `targets` [`passages`] (no warm-up): what a benchmark's timer
+/// reads for that many iterations.
+pub fn passages_time<B: Bus>(
+    bus: B,
+    spec: &NetSpec,
+    targets: usize,
+    clock: &dyn Fn() -> f64,
+) -> Result<std::time::Duration, PassageError> {
+    let ps = passages(bus, spec, Routing::Hierarchical, 0, targets, clock)?;
+    Ok(ps
+        .iter()
+        .map(|p| std::time::Duration::from_secs_f64(p.latency_s.max(0.0)))
+        .sum())
+}
+
 /// The report that completes a target's evidence, published by sector 0's gateway and
 /// carried until nothing it caused is in flight. (Never inlined: `scripts/profile mesh`
 /// counts the instructions inside it.)

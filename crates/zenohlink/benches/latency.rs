@@ -10,7 +10,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use mesh::deploy::Routing;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 use zenohlink::fabric::Fabric;
 
 fn fabric(spec: &netspec::NetSpec) -> Fabric {
@@ -38,18 +38,7 @@ fn latency(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("observation_to_mission", |b| {
         b.iter_custom(|n| {
-            let ps = mesh::scale::passages(
-                fabric(&spec),
-                &spec,
-                Routing::Hierarchical,
-                0,
-                n as usize,
-                &now,
-            )
-            .expect("passages");
-            ps.iter()
-                .map(|p| Duration::from_secs_f64(p.latency_s))
-                .sum()
+            mesh::scale::passages_time(fabric(&spec), &spec, n as usize, &now).expect("passages")
         })
     });
     g.finish();
