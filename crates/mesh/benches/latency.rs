@@ -187,6 +187,15 @@ fn latency(c: &mut Criterion) {
     });
     eprintln!("mesh latency (µs): {json}");
     testkit::bench::write_json("mesh_latency.json", &json);
+    // `summary` sorted the samples: their distribution, for a look.
+    match testkit::bench::latency_svg(
+        "observation → released mission through the mesh, in-process bus",
+        &[("observation → mission", &lat)],
+        Some(25.0),
+    ) {
+        Ok(svg) => testkit::bench::write_text("mesh_latency.svg", &svg),
+        Err(e) => eprintln!("no plot: {e}"),
+    }
 
     let mut g = c.benchmark_group("mesh_latency");
     g.sample_size(20);

@@ -175,6 +175,18 @@ fn latency(c: &mut Criterion) {
     });
     eprintln!("latency (µs): {json}");
     testkit::bench::write_json("latency.json", &json);
+    // `summary` sorted each series: the distributions, for a look.
+    match testkit::bench::latency_svg(
+        "observation → released mission, in process",
+        &[
+            ("observation → mission", &total),
+            ("engine and gate", &engine),
+        ],
+        Some(10.0),
+    ) {
+        Ok(svg) => testkit::bench::write_text("latency.svg", &svg),
+        Err(e) => eprintln!("no plot: {e}"),
+    }
     // Criterion's own estimate of the same step.
     let mut g = c.benchmark_group("latency");
     g.sample_size(50);

@@ -187,20 +187,111 @@ pub mod bench {
         sorted[i.min(sorted.len() - 1)]
     }
 
+    /// The distribution of `sorted` latencies (µs) as SVG: the share of samples at or below
+    /// each latency, on a log axis, with p50, p99 and p99.9 marked and a goal line, so a
+    /// tail reads at a glance (drawn by plotters, as the other reports are).
+    pub fn latency_svg(
+        title: &str,
+        series: &[(&str, &[f64])],
+        goal_us: Option<f64>,
+    ) -> Result<String, String> {
+        use plotters::prelude::*;
+        let err = |e: &dyn std::fmt::Display| e.to_string();
+        let all = series.iter().flat_map(|(_, v)| v.iter().copied());
+        let (lo, hi) = all.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
+        if lo > hi {
+            return Err("no samples to plot".into());
+        }
+        let lo = goal_us.map_or(lo, |g| lo.min(g)).max(0.1) * 0.8;
+        let hi = hi * 1.25;
+        let mut svg = String::new();
+        {
+            let root = SVGBackend::with_string(&mut svg, (720, 420)).into_drawing_area();
+            root.fill(&WHITE).map_err(|e| err(&e))?;
+            let mut chart = ChartBuilder::on(&root)
+                .caption(title, ("sans-serif", 16))
+                .margin(12)
+                .x_label_area_size(36)
+                .y_label_area_size(50)
+                .build_cartesian_2d((lo..hi).log_scale(), 0.0..1.0)
+                .map_err(|e| err(&e))?;
+            chart
+                .configure_mesh()
+                .x_desc("latency (µs, log)")
+                .y_desc("share of samples at or below")
+                .x_labels(8)
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .light_line_style(WHITE)
+                .draw()
+                .map_err(|e| err(&e))?;
+            let colours = [
+                RGBColor(0x19, 0x71, 0xc2),
+                RGBColor(0xd9, 0x48, 0x0f),
+                RGBColor(0x2b, 0x8a, 0x3e),
+            ];
+            for (k, (name, v)) in series.iter().enumerate() {
+                let colour = colours[k % colours.len()];
+                let n = v.len().max(1) as f64;
+                let line = v.iter().enumerate().map(|(i, x)| (*x, (i + 1) as f64 / n));
+                let q = |p: f64| percentile(v, p);
+                let label = format!(
+                    "{name}: p50 {:.0}, p99 {:.0}, p99.9 {:.0} µs",
+                    q(0.5),
+                    q(0.99),
+                    q(0.999)
+                );
+                chart
+                    .draw_series(LineSeries::new(line, colour.stroke_width(2)))
+                    .map_err(|e| err(&e))?
+                    .label(label)
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 14, y)], colour.stroke_width(2))
+                    });
+            }
+            if let Some(g) = goal_us {
+                chart
+                    .draw_series(LineSeries::new(
+                        vec![(g, 0.0), (g, 1.0)],
+                        BLACK.mix(0.6).stroke_width(1),
+                    ))
+                    .map_err(|e| err(&e))?
+                    .label(format!("goal: p99 ≤ {g} µs"))
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], BLACK));
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .position(SeriesLabelPosition::UpperLeft)
+                .draw()
+                .map_err(|e| err(&e))?;
+            root.present().map_err(|e| err(&e))?;
+        }
+        Ok(svg)
+    }
+
+    /// Writes `text` as `name` next to criterion's results (see [`write_json`]).
+    pub fn write_text(name: &str, text: &str) {
+        let Some(dir) = results_dir() else {
+            return;
+        };
+        if let Err(e) = std::fs::write(dir.join(name), text) {
+            eprintln!("could not write {name}: {e}");
+        }
+    }
+
+    /// `<target>/criterion` of the running benchmark, created.
+    fn results_dir() -> Option<std::path::PathBuf> {
+        let exe = std::env::current_exe().ok()?;
+        let dir = exe.ancestors().nth(3)?.join("criterion");
+        let _ = std::fs::create_dir_all(&dir);
+        Some(dir)
+    }
+
     /// Writes `v` as `name` next to criterion's results, in the target directory the
     /// running benchmark was built into (`<target>/<profile>/deps/<bench>-<hash>`), so that
     /// `CARGO_TARGET_DIR` is honoured.
     pub fn write_json(name: &str, v: &serde_json::Value) {
-        let Ok(exe) = std::env::current_exe() else {
-            return;
-        };
-        let Some(target) = exe.ancestors().nth(3) else {
-            return;
-        };
-        let dir = target.join("criterion");
-        let _ = std::fs::create_dir_all(&dir);
-        if let Err(e) = std::fs::write(dir.join(name), v.to_string()) {
-            eprintln!("could not write {name}: {e}");
-        }
+        write_text(name, &v.to_string());
     }
 }

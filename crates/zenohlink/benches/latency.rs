@@ -33,6 +33,15 @@ fn latency(c: &mut Criterion) {
     });
     eprintln!("mesh latency on Zenoh (µs): {json}");
     testkit::bench::write_json("mesh_latency_zenoh.json", &json);
+    // `summary` sorted the samples: their distribution, for a look.
+    match testkit::bench::latency_svg(
+        "observation → released mission through the mesh, on Zenoh (127.0.0.1)",
+        &[("observation → mission", &lat)],
+        None,
+    ) {
+        Ok(svg) => testkit::bench::write_text("mesh_latency_zenoh.svg", &svg),
+        Err(e) => eprintln!("no plot: {e}"),
+    }
 
     let mut g = c.benchmark_group("mesh_latency_zenoh");
     g.sample_size(10);
