@@ -1,8 +1,9 @@
 //! What the workspace's tests share, once: the workspace root, the interop venv's Python
 //! (installed by `scripts/setup-interop` on first use), a script runner whose failure shows
 //! the peer's own stderr, and the seeded xorshift stream and byte mutator of the small
-//! fuzz-style tests, a scratch directory per test, and the readers of a recorded store the
-//! recovery and crash tests share. It owns no behaviour of the system; of ours it depends on
+//! fuzz-style tests, a scratch directory per test, the readers of a recorded store the
+//! recovery and crash tests share, and the latency benchmarks' percentiles, result files and
+//! plots ([`bench`]). It owns no behaviour of the system; of ours it depends on
 //! `store` alone (which depends on nothing of ours), so that any crate's tests but the
 //! store's, the engine's included, may use it.
 
