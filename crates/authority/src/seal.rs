@@ -30,10 +30,25 @@ struct Sealed {
     signature: String,
 }
 
+/// What is signed: the five strings as a JSON array. Written straight from the strings
+/// (building a `serde_json::Value` first copied the line twice), byte for byte what the
+/// value would print.
 fn canonical(key_id: &str, deployment: &str, address: &str, line: &str) -> Vec<u8> {
-    serde_json::json!([SEAL_FORMAT, key_id, deployment, address, line])
-        .to_string()
-        .into_bytes()
+    // Serialising strings cannot fail.
+    serde_json::to_vec(&[SEAL_FORMAT, key_id, deployment, address, line]).unwrap_or_default()
+}
+
+/// The sealed message as it is written: the fields in byte order of their names, as a
+/// `serde_json::Value` object prints them, so the text is what it was when it was built from
+/// one (stores and peers compare it byte for byte).
+#[derive(serde::Serialize)]
+struct SealedOut<'a> {
+    address: &'a str,
+    deployment: &'a str,
+    format: &'a str,
+    key_id: &'a str,
+    line: &'a str,
+    signature: &'a str,
 }
 
 /// `line` sealed with `key` for sending to `address` in `deployment`: the JSON text a node
@@ -42,15 +57,16 @@ pub fn seal(key: &Key, deployment: &str, address: &str, line: &str) -> String {
     let sig = key
         .signing
         .sign(&canonical(&key.id, deployment, address, line));
-    serde_json::json!({
-        "format": SEAL_FORMAT,
-        "key_id": key.id,
-        "deployment": deployment,
-        "address": address,
-        "line": line,
-        "signature": hex(&sig.to_bytes()),
+    let signature = hex(&sig.to_bytes());
+    serde_json::to_string(&SealedOut {
+        address,
+        deployment,
+        format: SEAL_FORMAT,
+        key_id: &key.id,
+        line,
+        signature: &signature,
     })
-    .to_string()
+    .unwrap_or_default()
 }
 
 /// Why a sealed message was refused.
@@ -175,5 +191,38 @@ impl Registry {
             key_id: s.key_id,
             holder: k.holder.clone(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The forms written straight from the strings are byte for byte those a
+    /// `serde_json::Value` printed (what stores and peers hold), quotes, escapes and
+    /// non-ASCII text included.
+    #[test]
+    fn the_signed_form_and_the_envelope_are_what_a_json_value_printed() {
+        let key = Key::from_seed("s0/relay", "sector/s0", [7; 32]);
+        for line in [
+            r#"{"at": 18.0, "token": {"label": "ConfirmedThreat", "payload": {"q": "a\"b\\c"}}}"#,
+            "Zürich ✈ \u{1f} tab\t end",
+            "",
+        ] {
+            let form = canonical(&key.id, "dep/ü", "gswarm/s0/coord/X", line);
+            let old = serde_json::json!([SEAL_FORMAT, key.id, "dep/ü", "gswarm/s0/coord/X", line]);
+            assert_eq!(form, old.to_string().into_bytes());
+            let sealed = seal(&key, "dep/ü", "gswarm/s0/coord/X", line);
+            let v: serde_json::Value = serde_json::from_str(&sealed).expect("json");
+            let old = serde_json::json!({
+                "format": SEAL_FORMAT,
+                "key_id": key.id,
+                "deployment": "dep/ü",
+                "address": "gswarm/s0/coord/X",
+                "line": line,
+                "signature": v["signature"],
+            });
+            assert_eq!(sealed, old.to_string());
+        }
     }
 }
