@@ -205,7 +205,7 @@ mod tests {
     fn the_signed_form_and_the_envelope_are_what_a_json_value_printed() {
         let key = Key::from_seed("s0/relay", "sector/s0", [7; 32]);
         for line in [
-            r#"{"at": 18.0, "token": {"label": "ConfirmedThreat", "payload": {"q": "a\"b\\c"}}}"#,
+            r#"{"at": 18.0, "token": {"label": "Forwarded", "payload": {"q": "a\"b\\c"}}}"#,
             "Zürich ✈ \u{1f} tab\t end",
             "",
         ] {
