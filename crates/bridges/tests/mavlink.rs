@@ -108,10 +108,20 @@ fn bad_crc_bad_length_and_stray_bytes_are_counted_and_the_good_frames_kept() {
     let mut tx = Link::new(255, 190, Some([5; 32]), 0);
     let good = |tx: &mut Link| tx.encode(&command((7, 1), Command::Arm));
     let first = good(&mut tx);
-    let mut bad_crc = good(&mut tx);
-    let n = bad_crc.len();
-    // The CRC sits just before the 13-byte signature.
-    bad_crc[n - 14] ^= 0xff;
+    // After a bad CRC the split resumes at the next start byte (the length may be what was
+    // corrupted), so a start byte inside the refused frame would begin a false frame there.
+    // The signature's timestamp comes from the clock, so its bytes differ from run to run
+    // (about one run in eleven held one): the frame is taken among those with none.
+    let bad_crc = (0..1000)
+        .map(|_| {
+            let mut f = good(&mut tx);
+            let n = f.len();
+            // The CRC sits just before the 13-byte signature.
+            f[n - 14] ^= 0xff;
+            f
+        })
+        .find(|f| !f[1..].iter().any(|b| *b == 0xfd || *b == 0xfe))
+        .expect("a frame with no start byte after its first");
     let third = good(&mut tx);
     let mut unknown = good(&mut tx);
     // Message id 0xfffffe is not in the common dialect.
