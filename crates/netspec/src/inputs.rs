@@ -62,7 +62,88 @@ struct RawToken {
     t: Option<f64>,
     ttl_s: f64,
     #[serde(default)]
-    payload: serde_json::Map<String, serde_json::Value>,
+    payload: Distinct,
+}
+
+/// A JSON object whose keys are distinct at every depth. A key written twice is read as its
+/// first value by some parsers and its last by others (serde_json keeps the last), so such a
+/// line says two things, and the record would keep a line that reads otherwise than the
+/// token made of it: it is refused.
+#[derive(Default)]
+struct Distinct(serde_json::Map<String, serde_json::Value>);
+
+/// A JSON value whose objects are [`Distinct`].
+struct DistinctValue(serde_json::Value);
+
+impl<'de> Deserialize<'de> for Distinct {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Distinct, D::Error> {
+        d.deserialize_map(DistinctVisitor).map(|v| match v {
+            serde_json::Value::Object(m) => Distinct(m),
+            _ => Distinct::default(),
+        })
+    }
+}
+
+impl<'de> Deserialize<'de> for DistinctValue {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<DistinctValue, D::Error> {
+        d.deserialize_any(DistinctVisitor).map(DistinctValue)
+    }
+}
+
+struct DistinctVisitor;
+
+impl<'de> serde::de::Visitor<'de> for DistinctVisitor {
+    type Value = serde_json::Value;
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a JSON value whose objects name each key once")
+    }
+    fn visit_bool<E>(self, v: bool) -> Result<serde_json::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_i64<E>(self, v: i64) -> Result<serde_json::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_u64<E>(self, v: u64) -> Result<serde_json::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_f64<E>(self, v: f64) -> Result<serde_json::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_str<E>(self, v: &str) -> Result<serde_json::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_string<E>(self, v: String) -> Result<serde_json::Value, E> {
+        Ok(v.into())
+    }
+    fn visit_unit<E>(self) -> Result<serde_json::Value, E> {
+        Ok(serde_json::Value::Null)
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(
+        self,
+        mut seq: A,
+    ) -> Result<serde_json::Value, A::Error> {
+        let mut v = Vec::new();
+        while let Some(DistinctValue(x)) = seq.next_element()? {
+            v.push(x);
+        }
+        Ok(serde_json::Value::Array(v))
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(
+        self,
+        mut map: A,
+    ) -> Result<serde_json::Value, A::Error> {
+        let mut m = serde_json::Map::new();
+        while let Some(k) = map.next_key::<String>()? {
+            let DistinctValue(v) = map.next_value()?;
+            if m.contains_key(&k) {
+                return Err(serde::de::Error::custom(format!(
+                    "the key {k:?} is written twice in one object (parsers differ on which counts)"
+                )));
+            }
+            m.insert(k, v);
+        }
+        Ok(serde_json::Value::Object(m))
+    }
 }
 
 /// Field names and token heads seen so far in one file: repeated ones are shared, as a
@@ -154,8 +235,8 @@ fn parse_line(
                 .ok_or_else(|| {
                     err("`ttl_s` must be a finite number of seconds, 0 or more, within the engine's time range (about 292,000 years)".into())
                 })?;
-            let mut fields = Vec::with_capacity(t.payload.len());
-            for (k, v) in &t.payload {
+            let mut fields = Vec::with_capacity(t.payload.0.len());
+            for (k, v) in &t.payload.0 {
                 let v = Value::from_json(v).map_err(|m| err(format!("payload.{k}: {m}")))?;
                 fields.push((interner.key(k), v));
             }

@@ -154,3 +154,36 @@ fn a_label_holding_a_separator_keeps_its_own_head() {
         ]
     );
 }
+
+/// A key written twice in one object is read as its first value by some parsers and its last
+/// by others, so the line says two things: refused with a reason, at any depth, and the
+/// field names of the line itself too (found by an outside reviewer: `{"x":"\u202e","x":"ok"}`
+/// made a clean token of a line that kept the bidi override).
+#[test]
+fn a_key_written_twice_makes_a_line_refused() {
+    let token = |payload: &str| {
+        format!(
+            r#"{{"at":1.0,"token":{{"label":"R","topics":["sensor/radar"],"source":"r","confidence":0.7,"ttl_s":30,"payload":{payload}}}}}"#
+        )
+    };
+    for (line, why) in [
+        (token(r#"{"x":"\u202e","x":"ok"}"#), "written twice"),
+        (token(r#"{"a":{"b":1,"b":2}}"#), "written twice"),
+        (token(r#"{"a":[{"c":1},{"c":2,"c":3}]}"#), "written twice"),
+        (r#"{"at":1.0,"at":2.0}"#.to_string(), "duplicate field"),
+        (
+            r#"{"at":1.0,"token":{"label":"R","label":"S","topics":[],"source":"r","confidence":0.7,"ttl_s":30}}"#.to_string(),
+            "duplicate field",
+        ),
+    ] {
+        let got = netspec::parse_inputs(&line);
+        match &got[..] {
+            [Err(e)] => assert!(e.message.contains(why), "{line}: {}", e.message),
+            other => panic!("{line}: {other:?}"),
+        }
+    }
+    // Distinct keys, at every depth, are read as before.
+    let ok = token(r#"{"a":{"b":1,"c":[{"b":2}]},"pos":{"$pos":[1,2,3]},"n":null,"f":1.5}"#);
+    let got = netspec::parse_inputs(&ok);
+    assert!(matches!(&got[..], [Ok(e)] if e.token.is_some()), "{got:?}");
+}
