@@ -71,7 +71,6 @@ enum Chunk {
 /// Every matcher of the crate, [`matches`] included, is this one.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct KeyExpr {
-    text: Box<str>,
     chunks: Box<[Chunk]>,
 }
 
@@ -94,14 +93,7 @@ impl KeyExpr {
                 lit => Chunk::Literal(lit.into()),
             })
             .collect();
-        KeyExpr {
-            text: text.into(),
-            chunks,
-        }
-    }
-
-    pub fn as_str(&self) -> &str {
-        &self.text
+        KeyExpr { chunks }
     }
 
     /// The literal chunks it starts with, up to `n` of them (a router indexes its

@@ -256,12 +256,6 @@ impl Engine {
     pub fn drain_events(&mut self) -> std::vec::Drain<'_, Event> {
         self.events.drain(..)
     }
-    /// Room for `n` more events ahead of a step known to be large (a bulk marking resolved
-    /// in one advance, a replay): the record's vector then neither grows nor copies itself
-    /// during the step.
-    pub fn reserve_events(&mut self, n: usize) {
-        self.events.reserve(n);
-    }
     /// Discards the pending events (for callers that only count, such as benchmarks).
     pub fn clear_events(&mut self) -> usize {
         let n = self.events.len();

@@ -388,9 +388,10 @@ pub fn is_unprintable(c: char) -> bool {
 }
 
 /// Whether `s` holds a character [`is_unprintable`] refuses. Every name and value of every
-/// input token is checked, and nearly all are ASCII: those are read a byte at a time (the
-/// only unprintable ASCII is C0 and DEL), the rest decoded char by char (measured: the
-/// char-by-char check was a sixth of the coastal net's instructions per observation).
+/// input token is checked, and nearly all are ASCII: they are read eight bytes at a time
+/// (the only unprintable ASCII is C0 and DEL), and only a string holding a flagged byte is
+/// decoded char by char (measured: the char-by-char check was a sixth of the coastal net's
+/// instructions per observation).
 pub fn has_unprintable(s: &str) -> bool {
     // Eight bytes at a time, flagging C0, DEL and every non-ASCII byte; only a string with a
     // flagged byte is decoded and checked by the rule itself. (Names are short: a byte loop

@@ -270,9 +270,6 @@ pub fn fork_join_engine(drafts: Vec<TokenDraft>) -> Engine {
     for d in drafts {
         let _ = engine.mark("start", d);
     }
-    // The record's vector sized ahead for the run's 2N firings, as an engine that has run
-    // before has it (`drain_events` keeps the capacity): the timed run does not regrow it.
-    engine.reserve_events(2 * FORK_JOIN_TOKENS);
     engine
 }
 
