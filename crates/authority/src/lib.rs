@@ -625,9 +625,11 @@ pub struct Registered {
 }
 
 /// A public key's text and the point it decodes to, if it does. Not part of what a
-/// registration is: two registrations are equal whatever either has decoded so far.
+/// registration is: two registrations are equal whatever either has decoded so far. Copies
+/// of a registration share it (the gate works on copies of the registry's entries, and a
+/// decoding kept by a copy alone was lost with it: every check decoded the key again).
 #[derive(Clone, Default)]
-struct Decoded(std::sync::OnceLock<(String, Option<VerifyingKey>)>);
+struct Decoded(std::sync::Arc<std::sync::OnceLock<(String, Option<VerifyingKey>)>>);
 
 impl PartialEq for Decoded {
     fn eq(&self, _: &Decoded) -> bool {
@@ -977,7 +979,6 @@ fn signed_by(registry: &Registry, token: &Token) -> Result<(Claim, Registered), 
         .keys
         .iter()
         .find(|k| k.id == c.key_id)
-        .cloned()
         .ok_or_else(|| Rejection::UnknownKey {
             key_id: c.key_id.clone(),
         })?;
@@ -995,7 +996,7 @@ fn signed_by(registry: &Registry, token: &Token) -> Result<(Claim, Registered), 
         &Signature::from_bytes(&c.signature),
     )
     .map_err(|_| Rejection::BadSignature)?;
-    Ok((c, k))
+    Ok((c, k.clone()))
 }
 
 /// What an audit finds of one recorded authorisation's signature, against one registry.

@@ -115,4 +115,22 @@ fn a_public_key_replaced_after_a_check_is_the_one_checked_next() {
     let copy = registry.clone();
     assert!(copy.unseal(&sealed, NOW, D, A).is_ok());
     assert_eq!(copy, registry);
+    // Copies share what was decoded, never what a copy's key was replaced by: the copy
+    // checks its own key, the original its own, in either order.
+    let mut copy = registry.clone();
+    copy.keys[0].public = other.public_hex();
+    assert!(matches!(
+        copy.unseal(&sealed, NOW, D, A),
+        Err(SealError::BadSignature(_))
+    ));
+    assert!(registry.unseal(&sealed, NOW, D, A).is_ok());
+    // The same from a registry nothing has decoded yet, the replaced copy decoding first.
+    let (_, _, untouched) = setup();
+    let mut copy = untouched.clone();
+    copy.keys[0].public = other.public_hex();
+    assert!(copy.unseal(&sealed, NOW, D, A).is_err());
+    assert!(untouched.unseal(&sealed, NOW, D, A).is_ok());
+    assert!(copy.unseal(&sealed, NOW, D, A).is_err());
+    let parsed = Registry::parse("r.toml", &untouched.to_toml()).expect("parses");
+    assert!(parsed.unseal(&sealed, NOW, D, A).is_ok());
 }
