@@ -200,23 +200,31 @@ fn sharded(c: &mut Criterion) {
     g.throughput(Throughput::Elements(
         (sectors[0].len() + sectors[1].len()) as u64,
     ));
-    let rounds: RefCell<Vec<[f64; 3]>> = RefCell::new(Vec::new());
+    let rounds: RefCell<Vec<[f64; SHARDED_COLUMNS]>> = RefCell::new(Vec::new());
     // The second core is a sector thread started once, as a node's would be, not a thread
     // spawned per round: a fresh thread starts on a cold heap and stack, which a node pays
-    // once, not per input. It is handed a stream, runs it, says so, then drops its engine on
-    // its own heap and says that too (outside the timing, as in the one-core run).
-    let (work_tx, work_rx) = std::sync::mpsc::sync_channel::<Vec<(Time, TokenDraft)>>(1);
-    let (done_tx, done_rx) = std::sync::mpsc::sync_channel::<()>(2);
+    // once, not per input. Like a node's sector, it has its own net and its own bridge's
+    // interned token heads and names (shared ones would have both cores count references on
+    // the same cache lines). Told to go, it runs a copy of its stream, says so with its time
+    // on a core, then drops its engine on its own heap and says that too (outside the
+    // timing, as in the one-core run).
+    let (work_tx, work_rx) = std::sync::mpsc::sync_channel::<()>(1);
+    let (done_tx, done_rx) = std::sync::mpsc::sync_channel::<Option<f64>>(2);
     std::thread::scope(|scope| {
         let spec = &spec;
         scope.spawn(move || {
-            for stream in work_rx {
-                let engine = run_coastal(spec, stream);
-                if done_tx.send(()).is_err() {
+            let own_spec = coastal_spec();
+            let own_stream = coastal_stream(2_000);
+            for () in work_rx {
+                let stream = own_stream.clone();
+                let before = on_core_s();
+                let engine = run_coastal(&own_spec, stream);
+                let spent = on_core_s() - before;
+                if done_tx.send(Some(spent)).is_err() {
                     return;
                 }
                 drop(engine);
-                if done_tx.send(()).is_err() {
+                if done_tx.send(None).is_err() {
                     return;
                 }
             }
@@ -226,24 +234,38 @@ fn sharded(c: &mut Criterion) {
                 let mut total = Duration::ZERO;
                 for _ in 0..iters {
                     let (a, z) = (sectors[0].clone(), sectors[1].clone());
-                    let t = Instant::now();
+                    let (steal0, s0, t) = (steal_s(), on_core_s(), Instant::now());
                     let ea = run_coastal(spec, a);
                     let ez = run_coastal(spec, z);
                     let one = t.elapsed();
+                    let one_core = on_core_s() - s0;
+                    let steal_one = steal_s() - steal0;
                     drop((ea, ez));
-                    let (a, z) = (sectors[0].clone(), sectors[1].clone());
-                    let t = Instant::now();
-                    work_tx.send(a).expect("the sector thread runs");
+                    let z = sectors[1].clone();
+                    let (steal0, s0, t) = (steal_s(), on_core_s(), Instant::now());
+                    work_tx.send(()).expect("the sector thread runs");
                     let ez = run_coastal(spec, z);
-                    done_rx.recv().expect("the sector thread ran its stream");
+                    let main_core = on_core_s() - s0;
+                    let other = done_rx
+                        .recv()
+                        .ok()
+                        .flatten()
+                        .expect("the sector thread ran its stream");
                     let two = t.elapsed();
+                    let steal_two = steal_s() - steal0;
                     drop(ez);
                     done_rx
                         .recv()
                         .expect("the sector thread dropped its engine");
-                    rounds
-                        .borrow_mut()
-                        .push([one.as_secs_f64(), two.as_secs_f64(), 0.0]);
+                    rounds.borrow_mut().push([
+                        one.as_secs_f64(),
+                        two.as_secs_f64(),
+                        one_core,
+                        main_core,
+                        other,
+                        steal_one,
+                        steal_two,
+                    ]);
                     total += one + two;
                 }
                 total
@@ -255,13 +277,46 @@ fn sharded(c: &mut Criterion) {
     g.finish();
     write_rounds(
         "sharded_paired.json",
-        ["one_core_s", "two_cores_s", "unused"],
+        [
+            "one_core_s",
+            "two_cores_s",
+            "one_core_on_core_s",
+            "two_cores_main_on_core_s",
+            "two_cores_sector_thread_on_core_s",
+            "one_core_stolen_s",
+            "two_cores_stolen_s",
+        ],
         &rounds.borrow(),
     );
 }
 
+const SHARDED_COLUMNS: usize = 7;
+
+/// The calling thread's time on a core so far, in seconds (`CLOCK_THREAD_CPUTIME_ID`, to
+/// the nanosecond; the scheduler's own per-thread account, `/proc/thread-self/schedstat`,
+/// moves in 4 ms ticks on this VM, too coarse for a 20 ms round). A thread slowed by what it
+/// shares with the other core (memory, the allocator, the kernel's locks) spends more time on
+/// its core for the same work; one waiting for the other spends less than the round.
+fn on_core_s() -> f64 {
+    use nix::time::{clock_gettime, ClockId};
+    clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID)
+        .map_or(0.0, |t| t.tv_sec() as f64 + t.tv_nsec() as f64 / 1e9)
+}
+
+/// Seconds of every vCPU's time the hypervisor has stolen since boot (`/proc/stat`, the
+/// `steal` column, in clock ticks of 1/100 s): time the guest wanted to run and the host ran
+/// something else.
+fn steal_s() -> f64 {
+    let text = std::fs::read_to_string("/proc/stat").unwrap_or_default();
+    text.lines()
+        .next()
+        .and_then(|cpu| cpu.split_whitespace().nth(8))
+        .and_then(|v| v.parse::<f64>().ok())
+        .map_or(0.0, |ticks| ticks / 100.0)
+}
+
 /// Writes the paired rounds next to criterion's own results (`target/criterion`).
-fn write_rounds(name: &str, columns: [&str; 3], rounds: &[[f64; 3]]) {
+fn write_rounds<const N: usize>(name: &str, columns: [&str; N], rounds: &[[f64; N]]) {
     let Ok(exe) = std::env::current_exe() else {
         return;
     };
@@ -271,8 +326,8 @@ fn write_rounds(name: &str, columns: [&str; 3], rounds: &[[f64; 3]]) {
     };
     let dir = target.join("criterion");
     let json = serde_json::json!({
-        "columns": columns,
-        "rounds": rounds,
+        "columns": columns.to_vec(),
+        "rounds": rounds.iter().map(|r| r.to_vec()).collect::<Vec<_>>(),
     });
     let _ = std::fs::create_dir_all(&dir);
     if let Err(e) = std::fs::write(dir.join(name), json.to_string()) {
