@@ -19,9 +19,7 @@ pub const CITED_MAX: usize = 32;
 
 #[derive(Debug, Clone)]
 struct TrackState {
-    pos: Option<Position>,
-    fix_t: f64,
-    motion: Option<(f64, f64)>,
+    fixes: Fixes,
     t_s: f64,
     expiry_s: f64,
     rank: usize,
@@ -59,11 +57,63 @@ fn text(v: Option<&Value>) -> Option<String> {
     }
 }
 
-fn position(t: &Token) -> Option<Position> {
-    t.payload().iter().find_map(|(_, v)| match v {
-        Value::Pos(p) => Some(*p),
+/// The tracks a token names, each once: its `track_id` and its `target`. The one reading of
+/// tokens as tracks, the operator console's and the TAK feed's, so that both pictures hold
+/// the same tracks.
+pub fn track_names(t: &Token) -> Vec<String> {
+    let mut names: Vec<String> = ["track_id", "target"]
+        .iter()
+        .filter_map(|f| text(t.payload().get(f)))
+        .collect();
+    names.dedup();
+    names
+}
+
+/// Where a token puts the tracks it names: its `pos` field. A report's other positions (a
+/// receiver's `site`, a buoy's) are where the sensor is, never the track.
+pub fn fix(t: &Token) -> Option<Position> {
+    match t.payload().get("pos") {
+        Some(Value::Pos(p)) => Some(*p),
         _ => None,
-    })
+    }
+}
+
+/// A track's latest fix and its motion, from its last two fixes in time order: the one
+/// reckoning of position, heading and speed that the console and the TAK feed both show.
+#[derive(Clone, Copy, Debug)]
+pub struct Fixes {
+    pub pos: Option<Position>,
+    /// When the latest fix was taken (s of engine time).
+    pub at: f64,
+    /// Heading (degrees from north, clockwise) and speed (m/s) between the last two fixes.
+    pub motion: Option<(f64, f64)>,
+}
+
+impl Default for Fixes {
+    fn default() -> Fixes {
+        Fixes {
+            pos: None,
+            at: f64::NEG_INFINITY,
+            motion: None,
+        }
+    }
+}
+
+impl Fixes {
+    /// Takes a fix made at `at`; one older than the latest changes nothing (reports arrive
+    /// out of order), one at the same time replaces it and leaves the motion as
+    /// it was (no time lies between the two).
+    pub fn add(&mut self, at: f64, p: Position) {
+        if at < self.at {
+            return;
+        }
+        if let Some(p0) = self.pos.filter(|_| at > self.at) {
+            let (de, dn) = (p.e_m - p0.e_m, p.n_m - p0.n_m);
+            let speed = de.hypot(dn) / (at - self.at);
+            self.motion = Some((de.atan2(dn).to_degrees().rem_euclid(360.0), speed));
+        }
+        (self.pos, self.at) = (Some(p), at);
+    }
 }
 
 fn cite<T: Ord>(q: &mut VecDeque<T>, x: T) {
@@ -160,17 +210,10 @@ impl Picture {
         let Some(&(rank, affiliation)) = self.places.get(place) else {
             return;
         };
-        let mut names: Vec<String> = ["track_id", "target"]
-            .iter()
-            .filter_map(|f| text(t.payload().get(f)))
-            .collect();
-        names.dedup();
-        let (at, fix) = (t.t().as_secs_f64(), position(t));
-        for name in names {
+        let (at, fix) = (t.t().as_secs_f64(), fix(t));
+        for name in track_names(t) {
             let k = self.tracks.entry(name).or_insert_with(|| TrackState {
-                pos: None,
-                fix_t: f64::NEG_INFINITY,
-                motion: None,
+                fixes: Fixes::default(),
                 t_s: at,
                 expiry_s: 0.0,
                 rank,
@@ -197,13 +240,8 @@ impl Picture {
             {
                 k.remote_id = Some(r);
             }
-            if let Some(p) = fix.filter(|_| at >= k.fix_t) {
-                if let Some(p0) = k.pos.filter(|_| at > k.fix_t) {
-                    let (de, dn) = (p.e_m - p0.e_m, p.n_m - p0.n_m);
-                    let speed = de.hypot(dn) / (at - k.fix_t);
-                    k.motion = Some((de.atan2(dn).to_degrees().rem_euclid(360.0), speed));
-                }
-                (k.pos, k.fix_t) = (Some(p), at);
+            if let Some(p) = fix {
+                k.fixes.add(at, p);
             }
         }
     }
@@ -217,7 +255,7 @@ impl Picture {
             return;
         };
         let target = text(m.payload().get("target")).unwrap_or_default();
-        let pos = position(m).or_else(|| self.tracks.get(&target).and_then(|t| t.pos));
+        let pos = fix(m).or_else(|| self.tracks.get(&target).and_then(|t| t.fixes.pos));
         let evidence = self
             .tracks
             .get(&target)
@@ -250,8 +288,8 @@ impl Picture {
             Some(Entity::Track {
                 track: name.clone(),
                 affiliation: k.affiliation,
-                pos: k.pos?,
-                motion: k.motion,
+                pos: k.fixes.pos?,
+                motion: k.fixes.motion,
                 t_s: k.t_s,
                 expiry_s: k.expiry_s,
                 account: Account {

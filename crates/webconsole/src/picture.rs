@@ -11,7 +11,8 @@ use serde::Serialize;
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
-use tbcspn::{EventBody, Position, Token};
+use tak::picture::{fix, track_names, Fixes};
+use tbcspn::{EventBody, Token};
 
 /// A track as the table and the map show it.
 #[derive(Clone, Debug, Serialize)]
@@ -34,8 +35,9 @@ pub struct Track {
     rank: usize,
     /// When the last of its tokens expires (s of engine time): after it, the track is stale.
     pub expiry: f64,
+    /// Its fixes, reckoned as the TAK feed reckons them (`tak::picture::Fixes`).
     #[serde(skip)]
-    prev_fix: Option<(f64, [f64; 3])>,
+    fixes: Fixes,
 }
 
 #[derive(Debug, Default)]
@@ -43,13 +45,6 @@ pub struct Picture {
     pub tracks: BTreeMap<String, Track>,
     /// Events of the record already read.
     read: usize,
-}
-
-fn pos(v: Option<&tbcspn::Value>) -> Option<Position> {
-    match v {
-        Some(tbcspn::Value::Pos(p)) => Some(*p),
-        _ => None,
-    }
 }
 
 fn num(v: Option<&tbcspn::Value>) -> Option<f64> {
@@ -87,11 +82,7 @@ impl Picture {
     }
 
     fn token(&mut self, t: &Arc<Token>, input: bool, rank: &dyn Fn(&str) -> usize) {
-        let mut names: Vec<String> = ["track_id", "target"]
-            .iter()
-            .map(|f| str_of(t.payload().get(f)))
-            .filter(|s| !s.is_empty())
-            .collect();
+        let mut names = track_names(t);
         if names.is_empty() {
             if !input {
                 return;
@@ -99,9 +90,7 @@ impl Picture {
             // A report that names no track is a track of its own.
             names.push(format!("{} #{}", t.label(), t.id().0));
         }
-        names.dedup();
-        let at = t.t().as_secs_f64();
-        let fix = pos(t.payload().get("pos")).map(|p| [p.e_m, p.n_m, p.u_m]);
+        let (at, fix) = (t.t().as_secs_f64(), fix(t));
         let r = rank(t.label());
         for name in names {
             let k = self.tracks.entry(name.clone()).or_insert_with(|| Track {
@@ -116,7 +105,7 @@ impl Picture {
                 interpretation: t.label().to_string(),
                 rank: r,
                 expiry: 0.0,
-                prev_fix: None,
+                fixes: Fixes::default(),
             });
             if input {
                 k.sensors.insert(t.source().to_string());
@@ -132,16 +121,17 @@ impl Picture {
                 k.bearing_deg = Some(b);
             }
             if let Some(p) = fix {
-                if let Some((t0, p0)) = k.prev_fix.filter(|(t0, _)| at > *t0) {
-                    let (de, dn) = (p[0] - p0[0], p[1] - p0[1]);
-                    k.speed_mps = Some((de * de + dn * dn).sqrt() / (at - t0));
-                    k.heading_deg = Some(de.atan2(dn).to_degrees().rem_euclid(360.0));
-                } else if k.speed_mps.is_none() {
-                    k.speed_mps = num(t.payload().get("speed_mps"));
-                }
-                if k.prev_fix.is_none_or(|(t0, _)| at >= t0) {
-                    k.prev_fix = Some((at, p));
-                    k.pos = Some(p);
+                k.fixes.add(at, p);
+                k.pos = k.fixes.pos.map(|p| [p.e_m, p.n_m, p.u_m]);
+                match k.fixes.motion {
+                    Some((heading, speed)) => {
+                        (k.heading_deg, k.speed_mps) = (Some(heading), Some(speed));
+                    }
+                    // Until two fixes give a motion, the speed a report states.
+                    None if k.speed_mps.is_none() => {
+                        k.speed_mps = num(t.payload().get("speed_mps"));
+                    }
+                    None => {}
                 }
             }
         }
@@ -207,4 +197,80 @@ pub fn alert(e: &scenario::SafetyEvent) -> Value {
 /// Whether a board action takes the vehicle out of what it was commanded to do.
 pub fn overrides(action: &str) -> bool {
     matches!(action, "CUT" | "LAND" | "FREEZE")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bridges::cot::Entity;
+
+    /// One radar report of track `trk-1`, made at `t` at (e, n), arriving at `at`.
+    fn report(at: f64, t: f64, e: f64, n: f64) -> String {
+        format!(
+            r#"{{"at": {at}, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.7, "t": {t}, "ttl_s": 30, "payload": {{"track_id": "trk-1", "altitude_m": 120.0, "speed_mps": 3.0, "pos": {{"$pos": [{e}, {n}, 120.0]}}}}}}}}"#
+        )
+    }
+
+    /// The console's table and the TAK feed read one record into the same track: the same
+    /// position, heading and speed, whatever order its reports arrive in.
+    #[test]
+    fn the_console_and_the_tak_feed_reckon_a_track_alike() {
+        let spec = scenario::coastal_net().expect("the coastal net");
+        // East at 10 m/s, then north at 20 m/s; a late report of an older fix, and a second
+        // report of the latest fix's time, change neither position nor motion.
+        let lines = [
+            report(1.0, 1.0, 0.0, 0.0),
+            report(2.0, 2.0, 10.0, 0.0),
+            report(3.0, 3.0, 10.0, 20.0),
+            report(3.5, 1.5, 500.0, 500.0),
+            report(4.0, 3.0, 10.0, 20.0),
+        ]
+        .join("\n");
+        let out = scenario::run(&spec, &lines, tbcspn::Config::default()).expect("runs");
+        let rank = |label: &str| crate::live::place_rank(&spec, label);
+        let mut console = Picture::default();
+        console.update(out.record.events(), &rank);
+        let mut tak = tak::Picture::new(&spec);
+        tak.update(&out.record);
+        let row = &console.tracks["trk-1"];
+        let Some(Entity::Track { pos, motion, .. }) = tak
+            .entities()
+            .into_iter()
+            .find(|e| matches!(e, Entity::Track { track, .. } if track == "trk-1"))
+        else {
+            panic!("the TAK picture has no trk-1");
+        };
+        assert_eq!(row.pos, Some([10.0, 20.0, 120.0]));
+        assert_eq!(row.pos, Some([pos.e_m, pos.n_m, pos.u_m]));
+        let (heading, speed) = motion.expect("two fixes give a motion");
+        assert!((heading - 0.0).abs() < 1e-9 && (speed - 20.0).abs() < 1e-9);
+        assert_eq!(
+            (row.heading_deg, row.speed_mps),
+            (Some(heading), Some(speed))
+        );
+    }
+
+    /// With one fix, no motion is reckoned: the console shows the speed the report states,
+    /// and the TAK feed sends none.
+    #[test]
+    fn one_fix_gives_the_reported_speed_and_no_heading() {
+        let spec = scenario::coastal_net().expect("the coastal net");
+        let out = scenario::run(
+            &spec,
+            &report(1.0, 1.0, 0.0, 0.0),
+            tbcspn::Config::default(),
+        )
+        .expect("runs");
+        let rank = |label: &str| crate::live::place_rank(&spec, label);
+        let mut console = Picture::default();
+        console.update(out.record.events(), &rank);
+        let row = &console.tracks["trk-1"];
+        assert_eq!((row.heading_deg, row.speed_mps), (None, Some(3.0)));
+        let mut tak = tak::Picture::new(&spec);
+        tak.update(&out.record);
+        assert!(tak
+            .entities()
+            .iter()
+            .any(|e| matches!(e, Entity::Track { track, motion: None, .. } if track == "trk-1")));
+    }
 }
