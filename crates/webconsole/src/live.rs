@@ -1203,9 +1203,11 @@ impl Live {
         let flushed = self.node.flush();
         self.say(flushed, "commit to the store");
         self.next_expiry = self.earliest_expiry();
-        self.feed_tak();
+        // Read once for both: finding the fleet reads every live token.
+        let vehicles = self.vehicles();
+        self.feed_tak(&vehicles);
         self.version += 1;
-        let snap = self.snapshot();
+        let snap = self.snapshot(vehicles);
         if let Ok(mut s) = shared.snapshot.write() {
             *s = snap;
         }
@@ -1214,12 +1216,8 @@ impl Live {
 
     /// The picture to the TAK server: tracks and missions from the record, the vehicles as
     /// the console shows them, the policy's zones.
-    fn feed_tak(&mut self) {
-        if self.tak.is_none() {
-            return;
-        }
+    fn feed_tak(&mut self, vehicles: &[Value]) {
         let now = self.now();
-        let vehicles = self.vehicles();
         let Some(t) = self.tak.as_mut() else { return };
         let mut more: Vec<bridges::cot::Entity> = vehicles
             .iter()
@@ -1350,7 +1348,7 @@ impl Live {
         out
     }
 
-    fn snapshot(&mut self) -> Snapshot {
+    fn snapshot(&mut self, vehicles: Vec<Value>) -> Snapshot {
         let queue = self.queue();
         let now = self.now();
         let engine = self.node.engine();
@@ -1375,7 +1373,6 @@ impl Live {
         let missions = missions_json(&self.spec, record, MISSIONS_MAX);
         let stage = |label: &str| stage_of(&self.spec, label, true);
         let (tracks_total, tracks) = self.picture.table(now, TRACKS_MAX, &stage);
-        let vehicles = self.vehicles();
         let utc = Time::from_secs_f64(now)
             .map(|t| self.node.deployment().utc(t).to_string())
             .unwrap_or_default();
