@@ -206,24 +206,40 @@ fn sharded(c: &mut Criterion) {
     // once, not per input. Like a node's sector, it has its own net and its own bridge's
     // interned token heads and names (shared ones would have both cores count references on
     // the same cache lines). Told to go, it runs a copy of its stream, says so with its time
-    // on a core, then drops its engine on its own heap and says that too (outside the
-    // timing, as in the one-core run).
-    let (work_tx, work_rx) = std::sync::mpsc::sync_channel::<()>(1);
-    let (done_tx, done_rx) = std::sync::mpsc::sync_channel::<Option<f64>>(2);
+    // on a core, then drops its engine on its own heap, copies its next stream and says
+    // that too (outside the timing, as in the one-core run).
+    // The machine's own ratio, in the same rounds: a pointer chase over a random cycle of
+    // 4 MB per core (memory-bound, as the engine's sector is, but touching nothing shared).
+    // Register-only work scales ×2 on this VM; work that goes to the caches does not
+    // always, and each round reads the engine's ratio beside the chase's.
+    let chases = [chase_cycle(1), chase_cycle(2)];
+    let (work_tx, work_rx) = std::sync::mpsc::sync_channel::<Work>(1);
+    let (done_tx, done_rx) = std::sync::mpsc::sync_channel::<Option<(f64, f64)>>(2);
     std::thread::scope(|scope| {
         let spec = &spec;
         scope.spawn(move || {
             let own_spec = coastal_spec();
             let own_stream = coastal_stream(2_000);
-            for () in work_rx {
-                let stream = own_stream.clone();
-                let before = on_core_s();
+            let own_chase = chase_cycle(3);
+            // The next stream is copied before the word to go, as the main thread copies its
+            // own before the clock starts: the copy is not the sector's work.
+            let mut next = own_stream.clone();
+            for work in work_rx {
+                if work == Work::Chase {
+                    let t = Instant::now();
+                    std::hint::black_box(chase(&own_chase));
+                    let _ = done_tx.send(Some((t.elapsed().as_secs_f64(), 0.0)));
+                    continue;
+                }
+                let stream = std::mem::take(&mut next);
+                let (before, faults0) = (on_core_s(), faults());
                 let engine = run_coastal(&own_spec, stream);
-                let spent = on_core_s() - before;
+                let spent = (on_core_s() - before, faults() - faults0);
                 if done_tx.send(Some(spent)).is_err() {
                     return;
                 }
                 drop(engine);
+                next = own_stream.clone();
                 if done_tx.send(None).is_err() {
                     return;
                 }
@@ -234,19 +250,21 @@ fn sharded(c: &mut Criterion) {
                 let mut total = Duration::ZERO;
                 for _ in 0..iters {
                     let (a, z) = (sectors[0].clone(), sectors[1].clone());
-                    let (steal0, s0, t) = (steal_s(), on_core_s(), Instant::now());
+                    let (steal0, s0, f0) = (steal_s(), on_core_s(), faults());
+                    let t = Instant::now();
                     let ea = run_coastal(spec, a);
                     let ez = run_coastal(spec, z);
                     let one = t.elapsed();
-                    let one_core = on_core_s() - s0;
+                    let (one_core, one_faults) = (on_core_s() - s0, faults() - f0);
                     let steal_one = steal_s() - steal0;
                     drop((ea, ez));
                     let z = sectors[1].clone();
-                    let (steal0, s0, t) = (steal_s(), on_core_s(), Instant::now());
-                    work_tx.send(()).expect("the sector thread runs");
+                    let (steal0, s0, f0) = (steal_s(), on_core_s(), faults());
+                    let t = Instant::now();
+                    work_tx.send(Work::Sector).expect("the sector thread runs");
                     let ez = run_coastal(spec, z);
-                    let main_core = on_core_s() - s0;
-                    let other = done_rx
+                    let (main_core, main_faults) = (on_core_s() - s0, faults() - f0);
+                    let (other, other_faults) = done_rx
                         .recv()
                         .ok()
                         .flatten()
@@ -257,6 +275,15 @@ fn sharded(c: &mut Criterion) {
                     done_rx
                         .recv()
                         .expect("the sector thread dropped its engine");
+                    // The control: the same pairing, on the pointer chase.
+                    let t = Instant::now();
+                    std::hint::black_box((chase(&chases[0]), chase(&chases[1])));
+                    let chase_one = t.elapsed();
+                    let t = Instant::now();
+                    work_tx.send(Work::Chase).expect("the sector thread runs");
+                    std::hint::black_box(chase(&chases[1]));
+                    done_rx.recv().expect("the sector thread ran its chase");
+                    let chase_two = t.elapsed();
                     rounds.borrow_mut().push([
                         one.as_secs_f64(),
                         two.as_secs_f64(),
@@ -265,6 +292,11 @@ fn sharded(c: &mut Criterion) {
                         other,
                         steal_one,
                         steal_two,
+                        one_faults,
+                        main_faults,
+                        other_faults,
+                        chase_one.as_secs_f64(),
+                        chase_two.as_secs_f64(),
                     ]);
                     total += one + two;
                 }
@@ -285,12 +317,53 @@ fn sharded(c: &mut Criterion) {
             "two_cores_sector_thread_on_core_s",
             "one_core_stolen_s",
             "two_cores_stolen_s",
+            "one_core_page_faults",
+            "two_cores_main_page_faults",
+            "two_cores_sector_thread_page_faults",
+            "chase_one_core_s",
+            "chase_two_cores_s",
         ],
         &rounds.borrow(),
     );
 }
 
-const SHARDED_COLUMNS: usize = 7;
+const SHARDED_COLUMNS: usize = 12;
+
+/// What the sector thread is told to do.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Work {
+    Sector,
+    Chase,
+}
+
+/// Steps of one chase: about as long as one sector's stream on this VM.
+const CHASE_STEPS: usize = 250_000;
+
+/// A random cyclic permutation of 4 MB of indices (Sattolo's algorithm, a fixed seed).
+fn chase_cycle(seed: u64) -> Vec<u32> {
+    let n = (4 << 20) / 4;
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    for i in (1..n).rev() {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        order.swap(i, (x % i as u64) as usize);
+    }
+    let mut next = vec![0u32; n];
+    for i in 0..n {
+        next[order[i] as usize] = order[(i + 1) % n];
+    }
+    next
+}
+
+fn chase(next: &[u32]) -> u32 {
+    let mut at = 0u32;
+    for _ in 0..CHASE_STEPS {
+        at = next.get(at as usize).copied().unwrap_or(0);
+    }
+    at
+}
 
 /// The calling thread's time on a core so far, in seconds (`CLOCK_THREAD_CPUTIME_ID`, to
 /// the nanosecond; the scheduler's own per-thread account, `/proc/thread-self/schedstat`,
@@ -301,6 +374,13 @@ fn on_core_s() -> f64 {
     use nix::time::{clock_gettime, ClockId};
     clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID)
         .map_or(0.0, |t| t.tv_sec() as f64 + t.tv_nsec() as f64 / 1e9)
+}
+
+/// The calling thread's minor page faults so far: memory the allocator took from the
+/// kernel (again) and touched for the first time.
+fn faults() -> f64 {
+    use nix::sys::resource::{getrusage, UsageWho};
+    getrusage(UsageWho::RUSAGE_THREAD).map_or(0.0, |u| u.minor_page_faults() as f64)
 }
 
 /// Seconds of every vCPU's time the hypervisor has stolen since boot (`/proc/stat`, the
