@@ -206,15 +206,8 @@ struct Run<'a> {
 }
 
 fn print_json(r: &Run, structure: &verify::structure::Structure) -> Result<()> {
-    let Run {
-        spec,
-        space,
-        properties,
-        out,
-        secs,
-        threads,
-    } = r;
-    let (secs, threads) = (*secs, *threads);
+    let (spec, space, properties, out) = (r.spec, r.space, r.properties, r.out);
+    let (secs, threads) = (r.secs, r.threads);
     let violations: Vec<serde_json::Value> = out
         .violations
         .iter()
@@ -234,14 +227,12 @@ fn print_json(r: &Run, structure: &verify::structure::Structure) -> Result<()> {
             "stats": out.stats, "seconds": secs, "threads": threads,
             "states_per_s": out.stats.states as f64 / secs.max(1e-9),
             "collision_bound": out.stats.collision_bound(),
-            "holds": out.violations.is_empty() && !out.stats.truncated,
+            "holds": out.proves_all(),
             "verdicts": properties.iter().map(|p| {
-                let verdict = if out.violations.iter().any(|v| &v.property == p) {
-                    "violated"
-                } else if out.stats.truncated {
-                    "unknown"
-                } else {
-                    "holds"
+                let verdict = match out.finding(p) {
+                    verify::Finding::Violated(_) => "violated",
+                    verify::Finding::Unknown => "unknown",
+                    verify::Finding::Holds => "holds",
                 };
                 (p.clone(), serde_json::Value::from(verdict))
             }).collect::<serde_json::Map<_, _>>(),
@@ -253,15 +244,8 @@ fn print_json(r: &Run, structure: &verify::structure::Structure) -> Result<()> {
 }
 
 fn print_text(r: &Run, a: &VerifyArgs, files: &[(PathBuf, Option<PathBuf>)]) -> Result<()> {
-    let Run {
-        spec,
-        space,
-        properties,
-        out,
-        secs,
-        threads,
-    } = r;
-    let (secs, threads) = (*secs, *threads);
+    let (spec, space, properties, out) = (r.spec, r.space, r.properties, r.out);
+    let (secs, threads) = (r.secs, r.threads);
     outln!(
         "{} on {} ({} inputs): quantum {} s, {} grid instants",
         spec.name,
@@ -293,14 +277,13 @@ fn print_text(r: &Run, a: &VerifyArgs, files: &[(PathBuf, Option<PathBuf>)]) -> 
         )?;
     }
     for p in properties.iter() {
-        match out.violations.iter().find(|v| &v.property == p) {
-            // A partial exploration proves nothing: no "holds" beside "PARTIAL".
-            None if out.stats.truncated => outln!(
+        match out.finding(p) {
+            verify::Finding::Unknown => outln!(
                 "  UNKNOWN   {p} (not violated in the {} states explored; the rest were not)",
                 out.stats.states
             )?,
-            None => outln!("  holds     {p}")?,
-            Some(v) => {
+            verify::Finding::Holds => outln!("  holds     {p}")?,
+            verify::Finding::Violated(v) => {
                 outln!("  VIOLATED  {p}")?;
                 for l in verify::timeline(space, v).lines() {
                     outln!("      {l}")?;
@@ -508,7 +491,7 @@ fn mutation_report(
     original: &verify::Outcome,
 ) -> Result<()> {
     use verify::mutants::{judge, mutants, MutantResult, Verdict};
-    if !original.violations.is_empty() || original.stats.truncated {
+    if !original.proves_all() {
         return Err(anyhow!(
             "the net itself does not verify completely: mutation testing needs a net whose properties hold"
         ));

@@ -305,6 +305,33 @@ pub struct Outcome {
     pub reduction: Reduction,
 }
 
+/// What an exploration proves of one property. The one reading of an outcome, so that no
+/// report says "holds" of an exploration that stopped before it was complete (a partial
+/// exploration proves nothing of a property it did not find violated).
+#[derive(Clone, Copy, Debug)]
+pub enum Finding<'a> {
+    Holds,
+    Violated(&'a Violation),
+    /// Not violated in the states explored; the rest were not explored.
+    Unknown,
+}
+
+impl Outcome {
+    pub fn finding(&self, property: &str) -> Finding<'_> {
+        match self.violations.iter().find(|v| v.property == property) {
+            Some(v) => Finding::Violated(v),
+            None if self.stats.truncated => Finding::Unknown,
+            None => Finding::Holds,
+        }
+    }
+
+    /// Whether the exploration proves every property it checked: it was complete and found
+    /// nothing violated.
+    pub fn proves_all(&self) -> bool {
+        self.violations.is_empty() && !self.stats.truncated
+    }
+}
+
 /// The most firings one move may take (the engine's `steps_max` while exploring): a move that
 /// needs more is a pump, which `bounded` reports as soon as the engine stops it, and a
 /// pumping net's moves stay short enough for `--states-max` and a time limit to take effect.

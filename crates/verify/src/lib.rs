@@ -25,7 +25,7 @@ pub mod space;
 pub mod structure;
 pub mod timing;
 
-pub use explore::{Explorer, Move, Outcome, Reduction, Stats, Track, Violation};
+pub use explore::{Explorer, Finding, Move, Outcome, Reduction, Stats, Track, Violation};
 pub use props::{parse, property, Property};
 pub use space::{parse_space, Space};
 
