@@ -185,6 +185,26 @@ fn list<T: ToString>(xs: &[T]) -> String {
     xs.iter().map(T::to_string).collect::<Vec<_>>().join(",")
 }
 
+impl CotEvent {
+    /// Whether a client can draw it: its point on the Earth (latitude within ±90°,
+    /// longitude within ±180°) and every number of it finite (a non-finite one is not even
+    /// an XML Schema double that every client reads).
+    pub fn is_placeable(&self) -> bool {
+        let p = &self.point;
+        let on_earth = |lat: f64, lon: f64| lat.abs() <= 90.0 && lon.abs() <= 180.0;
+        let finite = [p.lat, p.lon, p.hae, p.ce, p.le]
+            .iter()
+            .chain(self.track.iter().flat_map(|(c, s)| [c, s]))
+            .all(|x| x.is_finite());
+        finite
+            && on_earth(p.lat, p.lon)
+            && self.links.iter().all(|l| match l {
+                Link::Point { lat, lon } => on_earth(*lat, *lon),
+                Link::Object { .. } => true,
+            })
+    }
+}
+
 /// The event as one XML document (declaration, then `<event>`).
 pub fn encode(e: &CotEvent) -> String {
     let mut w = Writer::new(Vec::new());

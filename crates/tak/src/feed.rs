@@ -56,6 +56,9 @@ pub struct FeedStats {
     pub unchanged: u64,
     /// Objects refused because [`OBJECTS_MAX`] were live.
     pub refused: u64,
+    /// Events refused because their point is not on the Earth or a number in them is not
+    /// finite (`CotEvent::is_placeable`): a client would misdraw or reject them.
+    pub unplaceable: u64,
     /// Bytes the server sent us, dropped unread.
     pub ignored_bytes: u64,
     pub last_error: Option<String>,
@@ -136,6 +139,10 @@ impl Feed {
         let mut st = self.inner.lock();
         st.now_us = st.now_us.max(now_us);
         for e in events {
+            if !e.is_placeable() {
+                st.stats.unplaceable += 1;
+                continue;
+            }
             if st.objects.get(&e.uid).is_some_and(|o| o.event == *e) {
                 st.stats.unchanged += 1;
                 continue;

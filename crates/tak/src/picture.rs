@@ -70,7 +70,10 @@ pub fn track_names(t: &Token) -> Vec<String> {
 }
 
 /// Where a token puts the tracks it names: its `pos` field. A report's other positions (a
-/// receiver's `site`, a buoy's) are where the sensor is, never the track.
+/// receiver's `site`, a buoy's) are where the sensor is, never the track. Only a token that
+/// entered the net is a fix: one a firing formed carries its evidence's position but the
+/// time of its forming, and taken as a fix it would move a track back to a late report's
+/// old position, or stop it (the same position, a moment later: speed 0).
 pub fn fix(t: &Token) -> Option<Position> {
     match t.payload().get("pos") {
         Some(Value::Pos(p)) => Some(*p),
@@ -166,7 +169,7 @@ impl Picture {
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
-                        self.token(p, token, &[token.source().to_string()]);
+                        self.token(p, token, &[token.source().to_string()], true);
                     }
                 }
                 EventBody::Fired(f) => {
@@ -178,7 +181,7 @@ impl Picture {
                             .map(|ev| ev.inputs().iter().map(|i| i.source().to_string()).collect())
                             .unwrap_or_default();
                         let sources: Vec<String> = sources.into_iter().collect();
-                        self.token(p, t, &sources);
+                        self.token(p, t, &sources, false);
                     }
                 }
                 _ => {}
@@ -186,7 +189,9 @@ impl Picture {
         }
     }
 
-    fn token(&mut self, place: &str, t: &Arc<Token>, sources: &[String]) {
+    /// `entered`: the token came from outside (a report, a consultant's reading, a token
+    /// forwarded by another node), rather than being formed by a firing here.
+    fn token(&mut self, place: &str, t: &Arc<Token>, sources: &[String], entered: bool) {
         let label = t.label();
         if self.roles.is_mission(label) {
             return self.mission(t);
@@ -240,7 +245,7 @@ impl Picture {
             {
                 k.remote_id = Some(r);
             }
-            if let Some(p) = fix {
+            if let Some(p) = fix.filter(|_| entered) {
                 k.fixes.add(at, p);
             }
         }

@@ -218,3 +218,28 @@ fn a_server_that_keeps_dropping_the_feed_is_tried_less_and_less_often() {
         feed.stats()
     );
 }
+
+/// An event a client could not draw (a point off the Earth, a number that is not finite) is
+/// counted and never sent; the others go on as before.
+#[test]
+fn an_event_with_no_point_on_the_earth_is_counted_and_not_sent() {
+    let (l, target) = sink();
+    let feed = Feed::start(target, Duration::from_millis(100)).expect("feed");
+    let mut off = event("off", "v1", FAR);
+    off.point.lat = 91.0;
+    let mut nan = event("nan", "v1", FAR);
+    nan.point.hae = f64::NAN;
+    let mut fast = event("fast", "v1", FAR);
+    fast.track = Some((10.0, f64::INFINITY));
+    let mut route = event("route", "v1", FAR);
+    route.links.push(cot::Link::Point {
+        lat: 43.0,
+        lon: 181.0,
+    });
+    feed.offer(&[off, nan, fast, route, event("good", "v1", FAR)], 0);
+    let rx = reader(l.accept().expect("the feed connects").0);
+    let got = within(&rx, Duration::from_millis(500));
+    let uids: Vec<_> = got.iter().map(|e| e.uid.as_str()).collect();
+    assert_eq!(uids, ["good"]);
+    assert_eq!(feed.stats().unplaceable, 4);
+}

@@ -190,9 +190,9 @@ fn fork_join(c: &mut Criterion) {
 
 /// Two independent sectors, each its own engine on its own coastal stream (a node sharding
 /// its sectors: the engine stays single-threaded per sector). One core runs both in turn;
-/// two cores run one each, the second on a sector thread started once. Paired like fork/join, each round timing both
-/// ways, so the ratio of each round is read off the same machine state
-/// (`sharded_paired.json`: one core's seconds, two cores').
+/// two cores run one each, the second on a sector thread started once. Paired like
+/// fork/join, each round timing both ways, so the ratio of each round is read off the same
+/// machine state (`sharded_paired.json`: its columns name what each round holds).
 fn sharded(c: &mut Criterion) {
     let spec = coastal_spec();
     let sectors = [coastal_stream(2_000), coastal_stream(2_000)];
@@ -206,8 +206,8 @@ fn sharded(c: &mut Criterion) {
     // once, not per input. Like a node's sector, it has its own net and its own bridge's
     // interned token heads and names (shared ones would have both cores count references on
     // the same cache lines). Told to go, it runs a copy of its stream, says so with its time
-    // on a core, then drops its engine on its own heap, copies its next stream and says
-    // that too (outside the timing, as in the one-core run).
+    // on a core, then drops its engine on its own heap and says that too (outside the
+    // timing, as in the one-core run).
     // The machine's own ratio, in the same rounds: a pointer chase over a random cycle of
     // 4 MB per core (memory-bound, as the engine's sector is, but touching nothing shared).
     // Register-only work scales ×2 on this VM; work that goes to the caches does not
@@ -221,15 +221,25 @@ fn sharded(c: &mut Criterion) {
             let own_spec = coastal_spec();
             let own_stream = coastal_stream(2_000);
             let own_chase = chase_cycle(3);
-            // The next stream is copied before the word to go, as the main thread copies its
-            // own before the clock starts: the copy is not the sector's work.
-            let mut next = own_stream.clone();
+            // The stream is copied when the main thread copies its own, before the clock
+            // starts: the copy is not the sector's work, and both start as warm.
+            let mut next = Vec::new();
             for work in work_rx {
-                if work == Work::Chase {
-                    let t = Instant::now();
-                    std::hint::black_box(chase(&own_chase));
-                    let _ = done_tx.send(Some((t.elapsed().as_secs_f64(), 0.0)));
-                    continue;
+                match work {
+                    Work::Prepare => {
+                        next = own_stream.clone();
+                        if done_tx.send(None).is_err() {
+                            return;
+                        }
+                        continue;
+                    }
+                    Work::Chase => {
+                        let t = Instant::now();
+                        std::hint::black_box(chase(&own_chase));
+                        let _ = done_tx.send(Some((t.elapsed().as_secs_f64(), 0.0)));
+                        continue;
+                    }
+                    Work::Sector => {}
                 }
                 let stream = std::mem::take(&mut next);
                 let (before, faults0) = (on_core_s(), faults());
@@ -239,7 +249,6 @@ fn sharded(c: &mut Criterion) {
                     return;
                 }
                 drop(engine);
-                next = own_stream.clone();
                 if done_tx.send(None).is_err() {
                     return;
                 }
@@ -258,6 +267,8 @@ fn sharded(c: &mut Criterion) {
                     let (one_core, one_faults) = (on_core_s() - s0, faults() - f0);
                     let steal_one = steal_s() - steal0;
                     drop((ea, ez));
+                    work_tx.send(Work::Prepare).expect("the sector thread runs");
+                    done_rx.recv().expect("the sector thread copied its stream");
                     let z = sectors[1].clone();
                     let (steal0, s0, f0) = (steal_s(), on_core_s(), faults());
                     let t = Instant::now();
@@ -332,6 +343,8 @@ const SHARDED_COLUMNS: usize = 12;
 /// What the sector thread is told to do.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Work {
+    /// Copy the next stream (untimed).
+    Prepare,
     Sector,
     Chase,
 }

@@ -14,7 +14,7 @@ use crate::net::{
 };
 use crate::place::{window_key, PlaceStore};
 use crate::time::Time;
-use crate::token::{Provenance, Token, TokenId};
+use crate::token::{value_fault, Provenance, Token, TokenId, ValueFault};
 use smallvec::SmallVec;
 use std::sync::Arc;
 
@@ -407,6 +407,17 @@ impl<'a, 'b> Search<'a, 'b> {
         if pr.ttl.0 <= 0 {
             let detail = "produced ttl must be greater than zero";
             return Err(EvalError::new(EvalErrorKind::OutOfRange, detail));
+        }
+        // A number no worker or picture can use (a division by zero in an expression, a
+        // position beyond the frame) is refused as it would be from outside.
+        for (name, v) in pr.payload.iter() {
+            if value_fault(v) == Some(ValueFault::Number) {
+                let detail = format!(
+                    "produced payload field `{name}` holds a number that is not finite, or a position beyond {} km of the frame's origin",
+                    crate::Position::LIMIT_M / 1e3
+                );
+                return Err(EvalError::new(EvalErrorKind::OutOfRange, detail));
+            }
         }
         let def = &self.net.places[p.0 as usize];
         for (field, kind) in &self.net.schemas[p.0 as usize] {

@@ -6,7 +6,7 @@
 //! shared behind an `Arc`; nothing can change it afterwards.
 
 use crate::time::{Span, Time};
-use crate::value::Value;
+use crate::value::{Position, Value};
 use serde::Serialize;
 use smallvec::SmallVec;
 use std::fmt;
@@ -325,6 +325,11 @@ pub enum DraftProblem {
     ControlCharacter {
         field: String,
     },
+    /// A number that is not finite, or a position beyond [`Position::LIMIT_M`] of the
+    /// frame's origin, in payload field `field` (at any depth).
+    NumberOutOfRange {
+        field: String,
+    },
     /// A label the net's own transitions alone produce (a mission, task or vehicle command):
     /// from outside it would reach the vehicles past every decision.
     InternalLabel {
@@ -346,6 +351,11 @@ impl fmt::Display for DraftProblem {
             DraftProblem::ControlCharacter { field } => {
                 write!(f, "{field} holds a control or invisible character")
             }
+            DraftProblem::NumberOutOfRange { field } => write!(
+                f,
+                "payload field {field:?} holds a number that is not finite, or a position beyond {} km of the frame's origin",
+                Position::LIMIT_M / 1e3
+            ),
             DraftProblem::InternalLabel { label } => write!(
                 f,
                 "label {label:?} is the net's own (a mission, task or command): it never comes from outside"
@@ -422,33 +432,49 @@ pub fn has_unprintable(s: &str) -> bool {
     any && s.chars().any(is_unprintable)
 }
 
-/// Whether a value holds a string with a control character, at any depth.
-fn holds_control(v: &Value) -> bool {
+/// What makes a payload value unfit to enter the net, at any depth.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum ValueFault {
+    /// A string holding a character [`is_unprintable`] refuses.
+    Unprintable,
+    /// A number that is not finite, or a position beyond [`Position::LIMIT_M`]: nothing a
+    /// guard, a worker or the picture can compute with (an outsider's 1e308 reached the TAK
+    /// feed as `speed="inf"`).
+    Number,
+}
+
+/// The first fault of a value, depth-first.
+pub(crate) fn value_fault(v: &Value) -> Option<ValueFault> {
     match v {
-        Value::Str(s) => has_unprintable(s),
-        Value::List(_) | Value::Map(_) => nested_holds_control(v),
-        _ => false,
+        Value::Str(s) => has_unprintable(s).then_some(ValueFault::Unprintable),
+        Value::Float(f) => (!f.is_finite()).then_some(ValueFault::Number),
+        Value::Pos(p) => (!p.is_plausible()).then_some(ValueFault::Number),
+        Value::List(_) | Value::Map(_) => nested_value_fault(v),
+        Value::Null | Value::Bool(_) | Value::Int(_) => None,
     }
 }
 
-/// [`holds_control`] of a list or a map: depth-first with an explicit stack, so that a
-/// deeply nested input cannot overflow the call stack.
-fn nested_holds_control(v: &Value) -> bool {
+/// [`value_fault`] of a list or a map: depth-first with an explicit stack, so that a deeply
+/// nested input cannot overflow the call stack.
+fn nested_value_fault(v: &Value) -> Option<ValueFault> {
     let mut stack = vec![v];
     while let Some(v) = stack.pop() {
         match v {
-            Value::Str(s) if has_unprintable(s) => return true,
             Value::List(l) => stack.extend(l.iter()),
             Value::Map(m) => {
                 if m.keys().any(|k| has_unprintable(k)) {
-                    return true;
+                    return Some(ValueFault::Unprintable);
                 }
                 stack.extend(m.values());
             }
-            _ => {}
+            leaf => {
+                if let Some(f) = value_fault(leaf) {
+                    return Some(f);
+                }
+            }
         }
     }
-    false
+    None
 }
 
 impl TokenDraft {
@@ -493,8 +519,14 @@ impl TokenDraft {
             if control(name) {
                 return at("a payload field name");
             }
-            if holds_control(v) {
-                return at(&format!("payload field {name:?}"));
+            match value_fault(v) {
+                Some(ValueFault::Unprintable) => return at(&format!("payload field {name:?}")),
+                Some(ValueFault::Number) => {
+                    return Err(DraftProblem::NumberOutOfRange {
+                        field: name.to_string(),
+                    })
+                }
+                None => {}
             }
         }
         Ok(())

@@ -19,6 +19,18 @@ pub struct Position {
 }
 
 impl Position {
+    /// How far from the frame's origin a coordinate may lie, in metres: a quarter of the
+    /// Earth's circumference. Beyond it a local east-north-up frame means nothing, and the
+    /// picture's conversion to latitude and longitude gives no point on the Earth.
+    pub const LIMIT_M: f64 = 1.0e7;
+
+    /// Whether every coordinate is a finite number within [`Position::LIMIT_M`].
+    pub fn is_plausible(&self) -> bool {
+        [self.e_m, self.n_m, self.u_m]
+            .iter()
+            .all(|c| c.is_finite() && c.abs() <= Position::LIMIT_M)
+    }
+
     pub fn distance_m(&self, o: &Position) -> f64 {
         let (de, dn, du) = (self.e_m - o.e_m, self.n_m - o.n_m, self.u_m - o.u_m);
         (de * de + dn * dn + du * du).sqrt()

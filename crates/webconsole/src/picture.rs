@@ -120,7 +120,8 @@ impl Picture {
             if let Some(b) = num(t.payload().get("bearing_deg")) {
                 k.bearing_deg = Some(b);
             }
-            if let Some(p) = fix {
+            // Only a token that entered is a fix (`tak::picture::fix`).
+            if let Some(p) = fix.filter(|_| input) {
                 k.fixes.add(at, p);
                 k.pos = k.fixes.pos.map(|p| [p.e_m, p.n_m, p.u_m]);
                 match k.fixes.motion {
@@ -204,15 +205,20 @@ mod tests {
     use super::*;
     use bridges::cot::Entity;
 
-    /// One radar report of track `trk-1`, made at `t` at (e, n), arriving at `at`.
+    /// One radar report of track `trk-1`, made at `t` at (e, n), arriving at `at`: low and
+    /// fast, so that the net forms a PossibleUAV from each (with the report's position and
+    /// the time of its forming).
     fn report(at: f64, t: f64, e: f64, n: f64) -> String {
         format!(
-            r#"{{"at": {at}, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.7, "t": {t}, "ttl_s": 30, "payload": {{"track_id": "trk-1", "altitude_m": 120.0, "speed_mps": 3.0, "pos": {{"$pos": [{e}, {n}, 120.0]}}}}}}}}"#
+            r#"{{"at": {at}, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.7, "t": {t}, "ttl_s": 30, "payload": {{"track_id": "trk-1", "altitude_m": 120.0, "speed_mps": 18.0, "pos": {{"$pos": [{e}, {n}, 120.0]}}}}}}}}"#
         )
     }
 
     /// The console's table and the TAK feed read one record into the same track: the same
-    /// position, heading and speed, whatever order its reports arrive in.
+    /// position, heading and speed, whatever order its reports arrive in, and neither takes
+    /// the tokens the net formed from them for fixes of their own (an outsider's break: the
+    /// PossibleUAV formed from a late report moved the track back to its old position, and
+    /// one formed from a fresh report stopped it).
     #[test]
     fn the_console_and_the_tak_feed_reckon_a_track_alike() {
         let spec = scenario::coastal_net().expect("the coastal net");
@@ -227,6 +233,13 @@ mod tests {
         ]
         .join("\n");
         let out = scenario::run(&spec, &lines, tbcspn::Config::default()).expect("runs");
+        let formed = out
+            .record
+            .events()
+            .iter()
+            .filter(|e| matches!(&e.body, EventBody::Fired(f) if f.produced().count() == 1))
+            .count();
+        assert_eq!(formed, 5, "a token formed from every report");
         let rank = |label: &str| crate::live::place_rank(&spec, label);
         let mut console = Picture::default();
         console.update(out.record.events(), &rank);
@@ -265,7 +278,7 @@ mod tests {
         let mut console = Picture::default();
         console.update(out.record.events(), &rank);
         let row = &console.tracks["trk-1"];
-        assert_eq!((row.heading_deg, row.speed_mps), (None, Some(3.0)));
+        assert_eq!((row.heading_deg, row.speed_mps), (None, Some(18.0)));
         let mut tak = tak::Picture::new(&spec);
         tak.update(&out.record);
         assert!(tak
