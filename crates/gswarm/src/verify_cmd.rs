@@ -22,8 +22,9 @@ pub struct VerifyArgs {
     /// Stop after this many states, 1 or more (the result then says it is partial).
     #[arg(long, default_value_t = 20_000_000, value_parser = clap::value_parser!(u64).range(1..=1_000_000_000_000))]
     pub states_max: u64,
-    /// Threads exploring at once (default: every core). The verdicts and counts do not depend
-    /// on it; a counterexample is the shortest found, and with `--threads 1` always the same.
+    /// Threads exploring at once (default: every core). The verdicts and outcomes do not
+    /// depend on it; the state counts can, by states numbered differently (docs/verify.md); a
+    /// counterexample is the shortest found, and with `--threads 1` always the same.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
     pub threads: Option<u64>,
     /// Stop after this many seconds of exploring (the result then says it is partial).

@@ -22,6 +22,7 @@ use crate::time::Time;
 use crate::token::{same_text, Provenance, Token, TokenDraft, TokenId};
 use crate::Error;
 use std::collections::VecDeque;
+use std::hash::Hasher;
 use std::sync::Arc;
 
 /// Bounds and the seed. Every bound that is reached is recorded as a `bound_reached` event.
@@ -389,6 +390,48 @@ impl Engine {
             Some(p) => self.places[p.0 as usize].iter().cloned().collect(),
             None => Vec::new(),
         }
+    }
+
+    /// Feeds `h` what, beyond the marking, decides what the engine does next: each
+    /// transition's candidate binding, whether it must search afresh, the new tokens it has
+    /// yet to search from, the searches parked on inhibiting tokens, and the random choice's
+    /// state. A transition keeps its candidate while new tokens queue behind it, so two
+    /// engines with one marking reached in different orders can fire differently: an
+    /// explorer that merged states by their marking alone merged states that differ in what
+    /// they do next (an outsider saw the verifier's counts change with its thread count).
+    /// Tokens are given by `name`, the caller's canonical naming of live tokens; one no
+    /// longer live is left out, as the engine itself skips it.
+    pub fn hash_schedule(&self, name: &dyn Fn(TokenId) -> Option<u64>, h: &mut dyn Hasher) {
+        for (i, st) in self.state.iter().enumerate() {
+            h.write_usize(i);
+            h.write_u8(u8::from(st.has_candidate) | u8::from(st.full_search) << 1);
+            if st.has_candidate {
+                for k in &st.found.keys {
+                    h.write_u64(name(k.1).unwrap_or(u64::MAX));
+                }
+            }
+            h.write_u8(0xA0);
+            for &(p, _, id) in &st.anchors {
+                if let Some(n) = name(id) {
+                    h.write_u32(p.0);
+                    h.write_u64(n);
+                }
+            }
+            h.write_u8(0xA1);
+            for (anchor, inhibitors) in &st.parked {
+                match anchor.and_then(|(_, _, id)| name(id)) {
+                    Some(n) => h.write_u64(n),
+                    None if anchor.is_none() => h.write_u64(u64::MAX - 1),
+                    // A parked anchor whose token has gone wakes to nothing.
+                    None => continue,
+                }
+                for &id in inhibitors {
+                    h.write_u64(name(id).unwrap_or(u64::MAX));
+                }
+                h.write_u8(0xA2);
+            }
+        }
+        h.write_u64(self.rng.peek());
     }
 
     /// Why `transition` cannot fire now (`Err`), or the tokens it would bind (`Ok`). Used to

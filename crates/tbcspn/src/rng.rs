@@ -13,6 +13,11 @@ impl SplitMix64 {
     pub fn new(seed: u64) -> Self {
         SplitMix64(rand_xoshiro::SplitMix64::seed_from_u64(seed))
     }
+    /// The next number it would draw, drawing nothing: its state, for a caller that tells
+    /// engines apart by what they would do next.
+    pub fn peek(&self) -> u64 {
+        self.0.clone().next_u64()
+    }
     /// A number in `0..n` (`n > 0`), by rejection so that every value is equally likely.
     pub fn below(&mut self, n: u64) -> u64 {
         let zone = u64::MAX - (u64::MAX % n);

@@ -618,10 +618,12 @@ impl<'a> Explorer<'a> {
         self.progress = Some(Box::new(f));
     }
 
-    /// Explores on `n` threads (the calling one and `n - 1` more; at least one). The states,
-    /// merges, outcomes and verdicts do not depend on `n` once the exploration is complete;
-    /// a property that fails is reported with its shortest counterexample found, and with
-    /// merging, which of two equally short ones may depend on which thread got there first.
+    /// Explores on `n` threads (the calling one and `n - 1` more; at least one). The outcomes,
+    /// place bounds and verdicts do not depend on `n` once the exploration is complete. The
+    /// counts of states and merges can, by states that differ only in how their tokens are
+    /// numbered (docs/verify.md), and a property that fails is reported with the shortest
+    /// counterexample found, which of two equally short ones depending on which thread got
+    /// there first.
     pub fn threads(mut self, n: usize) -> Explorer<'a> {
         self.ctx.threads = n.max(1);
         self
@@ -971,6 +973,12 @@ impl<'a> Ctx<'a> {
         let mut tokens: Vec<(TokenId, &str, &Arc<Token>)> =
             node.engine.live().map(|(p, t)| (t.id(), &**p, t)).collect();
         tokens.sort_by_key(|t| t.0);
+        let ids: Vec<TokenId> = tokens.iter().map(|t| t.0).collect();
+        // A token in two places is listed twice: named by its first listing.
+        let name = |id: TokenId| {
+            let i = ids.partition_point(|x| *x < id);
+            (ids.get(i) == Some(&id)).then_some(i as u64)
+        };
         // Each token once: a hash of everything but its copy tags, and the tags in order;
         // a permutation then only renames the tags.
         let sigs: Vec<(u64, Vec<u32>)> = tokens
@@ -991,6 +999,17 @@ impl<'a> Ctx<'a> {
                 (h.finish(), tags)
             })
             .collect();
+        // What the engine would do next beyond its marking (the candidates its transitions
+        // keep, the tokens they have yet to search from, the searches parked on inhibiting
+        // tokens), each token named by its place in id order: the same for every
+        // permutation, which renames copies and not tokens. Without it two states with one
+        // marking and different parked searches were one state, though they can fire
+        // differently once the inhibitor leaves.
+        let schedule = {
+            let mut h = DefaultHasher::new();
+            node.engine.hash_schedule(&name, &mut h);
+            h.finish()
+        };
         let mut best: Option<u128> = None;
         for perm in &self.perms {
             let mut h1 = DefaultHasher::new();
@@ -1002,6 +1021,7 @@ impl<'a> Ctx<'a> {
             };
             both(node.at as u64);
             both(u64::from(node.nominal));
+            both(schedule);
             let pending = (0..self.space.inputs.len())
                 .filter(|i| node.pending & (1 << i) != 0)
                 .fold(0u64, |m, i| m | 1 << self.permuted(i, perm));

@@ -395,3 +395,41 @@ fn copies_are_numbered_in_their_payload_only() {
         "{ids:?}"
     );
 }
+
+/// An outsider saw the shipped schedule space give 1,998 states instead of 1,995 about once in
+/// ten runs on 64 threads: states that differ only in how their tokens are numbered (the
+/// coastal net writes a threat's id into its mission's id), split or merged by which path got
+/// there first (docs/verify.md). What must not move is what the exploration finds: over twenty
+/// runs on 64 threads, the outcomes, place bounds and verdicts are one thread's, and no run
+/// stops early.
+#[test]
+fn many_threads_find_the_outcomes_and_verdicts_one_finds() {
+    let space = verify::parse_space(
+        "verify/coastal-schedule.toml",
+        &read("verify/coastal-schedule.toml"),
+    )
+    .expect("space");
+    let spec = net("nets/coastal.toml");
+    let run = |threads: usize| {
+        verify::verify_on(
+            &spec,
+            &space,
+            &space.properties,
+            Reduction::ALL,
+            5_000_000,
+            threads,
+        )
+        .expect("explores")
+    };
+    let one = run(1);
+    assert!(one.proves_all(), "{:?}", one.stats);
+    for _ in 0..20 {
+        let many = run(64);
+        assert!(many.proves_all(), "{:?}", many.stats);
+        assert_eq!(many.finals, one.finals);
+        assert_eq!(many.place_max, one.place_max);
+        // The numbering splits a handful of states, never a whole branch.
+        let (a, b) = (one.stats.states as f64, many.stats.states as f64);
+        assert!((a - b).abs() <= 0.01 * a, "{a} against {b} states");
+    }
+}
