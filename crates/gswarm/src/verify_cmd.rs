@@ -28,7 +28,7 @@ pub struct VerifyArgs {
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
     pub threads: Option<u64>,
     /// Stop after this many seconds of exploring (the result then says it is partial).
-    #[arg(long)]
+    #[arg(long, value_parser = limit_secs)]
     pub time_limit: Option<f64>,
     /// Write each counterexample as an input-event file here (`gswarm run --net NET --events
     /// FILE` replays it).
@@ -145,8 +145,7 @@ fn explore(
     let b = bar.clone();
     let limit = a
         .time_limit
-        .filter(|s| s.is_finite() && *s >= 0.0)
-        .map(std::time::Duration::from_secs_f64);
+        .and_then(|s| std::time::Duration::try_from_secs_f64(s).ok());
     explorer.on_progress(move |s| {
         // Other threads count too: the figure crosses a multiple, it may not land on one.
         if s.states >= shown + 10_000 {
@@ -594,4 +593,14 @@ fn mutation_report(
         ));
     }
     Ok(())
+}
+
+/// A time limit in seconds: a finite number from 0 to a billion (an outsider's `1e308` was
+/// past what a duration holds and stopped the command with a panic; `inf` and `NaN` were
+/// taken silently as no limit at all).
+fn limit_secs(s: &str) -> std::result::Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && (0.0..=1e9).contains(&x) => Ok(x),
+        _ => Err("seconds: a finite number from 0 to 1000000000".into()),
+    }
 }

@@ -721,6 +721,15 @@ fn a_partial_verification_says_unknown_and_fails() {
         !ok && out.contains("PARTIAL: --time-limit reached"),
         "{out}"
     );
+    // A limit no duration holds, or none at all, is refused as a usage error, not a panic
+    // (an outsider's `1e308`) nor a silent "no limit" (`inf`, `NaN`).
+    for bad in ["1e308", "inf", "NaN", "1e10"] {
+        let (ok, out, err) = verify(&["--time-limit", bad]);
+        assert!(
+            !ok && err.contains("a finite number from 0") && !err.contains("panicked"),
+            "{bad}: {out}{err}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

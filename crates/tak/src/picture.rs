@@ -69,20 +69,48 @@ pub fn track_names(t: &Token) -> Vec<String> {
     names
 }
 
+/// Whether a token labelled `label` says something of the tracks it names. A decision about
+/// a target, a task and a vehicle's command name it too, but say nothing of what it is: they
+/// are never a track's fix nor its interpretation, in the console or the TAK feed (an
+/// outsider's report labelled as a decision moved the console's track and not TAK's).
+pub fn speaks_of_track(roles: &netspec::Roles, label: &str) -> bool {
+    roles.task(label).is_none()
+        && roles.command(label).is_none()
+        && !roles.authority.iter().any(|a| a.label == label)
+}
+
 /// Where a token puts the tracks it names: its `pos` field. A report's other positions (a
-/// receiver's `site`, a buoy's) are where the sensor is, never the track. Only a token that
-/// entered the net is a fix: one a firing formed carries its evidence's position but the
-/// time of its forming, and taken as a fix it would move a track back to a late report's
-/// old position, or stop it (the same position, a moment later: speed 0).
-pub fn fix(t: &Token) -> Option<Position> {
+/// receiver's `site`, a buoy's) are where the sensor is, never the track.
+fn position_of(t: &Token) -> Option<Position> {
     match t.payload().get("pos") {
         Some(Value::Pos(p)) => Some(*p),
         _ => None,
     }
 }
 
+/// A token's fix of the tracks it names: its position, and the time it holds for. For a
+/// token that entered the net (a report, a consultant's reading, a token another node
+/// forwarded) that is its own time. A token a firing formed carries its evidence's position
+/// but the time of its forming: it holds for the time of the newest report beneath it in
+/// `record` (taken at its forming time, it moved a track back to a late report's old
+/// position, and stopped it with the same position a moment later: an outsider's break).
+pub fn fix(record: &tbcspn::Record, t: &Token, entered: bool) -> Option<(f64, Position)> {
+    let p = position_of(t)?;
+    if entered {
+        return Some((t.t().as_secs_f64(), p));
+    }
+    let newest = record
+        .explain(t.id())?
+        .inputs()
+        .iter()
+        .map(|i| i.t().as_secs_f64())
+        .fold(f64::NEG_INFINITY, f64::max);
+    newest.is_finite().then_some((newest, p))
+}
+
 /// A track's latest fix and its motion, from its last two fixes in time order: the one
 /// reckoning of position, heading and speed that the console and the TAK feed both show.
+/// Until there are two, there is no motion (a report's own `speed_mps` is not reckoned).
 #[derive(Clone, Copy, Debug)]
 pub struct Fixes {
     pub pos: Option<Position>,
@@ -90,6 +118,8 @@ pub struct Fixes {
     pub at: f64,
     /// Heading (degrees from north, clockwise) and speed (m/s) between the last two fixes.
     pub motion: Option<(f64, f64)>,
+    /// The fix before the latest, taken earlier.
+    before: Option<(Position, f64)>,
 }
 
 impl Default for Fixes {
@@ -98,24 +128,28 @@ impl Default for Fixes {
             pos: None,
             at: f64::NEG_INFINITY,
             motion: None,
+            before: None,
         }
     }
 }
 
 impl Fixes {
-    /// Takes a fix made at `at`; one older than the latest changes nothing (reports arrive
-    /// out of order), one at the same time replaces it and leaves the motion as
-    /// it was (no time lies between the two).
+    /// Takes a fix made at `at`. One older than the latest changes nothing (reports arrive
+    /// out of order); one of the same moment replaces the latest, and the motion is reckoned
+    /// again from the fix before it, so that position and motion always go together.
     pub fn add(&mut self, at: f64, p: Position) {
         if at < self.at {
             return;
         }
-        if let Some(p0) = self.pos.filter(|_| at > self.at) {
-            let (de, dn) = (p.e_m - p0.e_m, p.n_m - p0.n_m);
-            let speed = de.hypot(dn) / (at - self.at);
-            self.motion = Some((de.atan2(dn).to_degrees().rem_euclid(360.0), speed));
+        if at > self.at {
+            self.before = self.pos.map(|p0| (p0, self.at));
         }
         (self.pos, self.at) = (Some(p), at);
+        self.motion = self.before.map(|(p0, t0)| {
+            let (de, dn) = (p.e_m - p0.e_m, p.n_m - p0.n_m);
+            let speed = de.hypot(dn) / (at - t0);
+            (de.atan2(dn).to_degrees().rem_euclid(360.0), speed)
+        });
     }
 }
 
@@ -169,7 +203,7 @@ impl Picture {
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
-                        self.token(p, token, &[token.source().to_string()], true);
+                        self.token(record, p, token, (&[token.source().to_string()], true));
                     }
                 }
                 EventBody::Fired(f) => {
@@ -181,7 +215,7 @@ impl Picture {
                             .map(|ev| ev.inputs().iter().map(|i| i.source().to_string()).collect())
                             .unwrap_or_default();
                         let sources: Vec<String> = sources.into_iter().collect();
-                        self.token(p, t, &sources, false);
+                        self.token(record, p, t, (&sources, false));
                     }
                 }
                 _ => {}
@@ -191,7 +225,13 @@ impl Picture {
 
     /// `entered`: the token came from outside (a report, a consultant's reading, a token
     /// forwarded by another node), rather than being formed by a firing here.
-    fn token(&mut self, place: &str, t: &Arc<Token>, sources: &[String], entered: bool) {
+    fn token(
+        &mut self,
+        record: &tbcspn::Record,
+        place: &str,
+        t: &Arc<Token>,
+        (sources, entered): (&[String], bool),
+    ) {
         let label = t.label();
         if self.roles.is_mission(label) {
             return self.mission(t);
@@ -207,15 +247,14 @@ impl Picture {
             }
             return;
         }
-        // A decision and a vehicle's command name a target too, but say nothing of what it is.
-        let decision = self.roles.authority.iter().any(|a| a.label == label);
-        if decision || self.roles.command(label).is_some() {
+        if !speaks_of_track(&self.roles, label) {
             return;
         }
         let Some(&(rank, affiliation)) = self.places.get(place) else {
             return;
         };
-        let (at, fix) = (t.t().as_secs_f64(), fix(t));
+        let at = t.t().as_secs_f64();
+        let fix = fix(record, t, entered);
         for name in track_names(t) {
             let k = self.tracks.entry(name).or_insert_with(|| TrackState {
                 fixes: Fixes::default(),
@@ -245,8 +284,8 @@ impl Picture {
             {
                 k.remote_id = Some(r);
             }
-            if let Some(p) = fix.filter(|_| entered) {
-                k.fixes.add(at, p);
+            if let Some((held_at, p)) = fix {
+                k.fixes.add(held_at, p);
             }
         }
     }
@@ -260,7 +299,7 @@ impl Picture {
             return;
         };
         let target = text(m.payload().get("target")).unwrap_or_default();
-        let pos = fix(m).or_else(|| self.tracks.get(&target).and_then(|t| t.fixes.pos));
+        let pos = position_of(m).or_else(|| self.tracks.get(&target).and_then(|t| t.fixes.pos));
         let evidence = self
             .tracks
             .get(&target)

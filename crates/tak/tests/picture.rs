@@ -148,3 +148,25 @@ payload = { serial = "r.payload.serial", pos = "r.payload.pos", track_id = "r.pa
         other => panic!("{other:#?}"),
     }
 }
+
+/// A track's fixes in report-time order: an older report changes nothing; a second report
+/// of the latest moment replaces it, and the motion is reckoned again from the fix before,
+/// so that position and motion never disagree (an outsider's two reports of one moment left
+/// the second's position beside the first's motion).
+#[test]
+fn fixes_keep_position_and_motion_together() {
+    use tak::picture::Fixes;
+    use tbcspn::Position;
+    let at = |e_m: f64, n_m: f64| Position { e_m, n_m, u_m: 0.0 };
+    let mut f = Fixes::default();
+    f.add(1.0, at(0.0, 0.0));
+    assert!(f.motion.is_none(), "one fix, no motion");
+    f.add(2.0, at(10.0, 0.0));
+    assert_eq!(f.motion, Some((90.0, 10.0)));
+    f.add(1.5, at(900.0, 900.0));
+    assert_eq!((f.pos, f.motion), (Some(at(10.0, 0.0)), Some((90.0, 10.0))));
+    f.add(2.0, at(0.0, 20.0));
+    assert_eq!(f.pos, Some(at(0.0, 20.0)));
+    let (heading, speed) = f.motion.expect("motion");
+    assert!((heading - 0.0).abs() < 1e-9 && (speed - 20.0).abs() < 1e-9);
+}

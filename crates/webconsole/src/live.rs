@@ -1168,9 +1168,7 @@ impl Live {
                 _ => {}
             }
         }
-        let spec = &self.spec;
-        let rank = |label: &str| place_rank(spec, label);
-        self.picture.update(events, &rank);
+        self.picture.update(self.node.record(), &self.spec);
         self.read = events.len();
         for d in unanswered {
             let recorded = self.node.record_world(
@@ -1371,7 +1369,7 @@ impl Live {
             .map(|t| t.name.as_str())
             .collect();
         let missions = missions_json(&self.spec, record, MISSIONS_MAX);
-        let stage = |label: &str| stage_of(&self.spec, label, true);
+        let stage = |place: &str| stage_of_place(&self.spec, place);
         let (tracks_total, tracks) = self.picture.table(now, TRACKS_MAX, &stage);
         let utc = Time::from_secs_f64(now)
             .map(|t| self.node.deployment().utc(t).to_string())
@@ -1637,20 +1635,25 @@ pub(crate) fn net_json(spec: &netspec::NetSpec) -> Value {
     })
 }
 
-pub(crate) fn stage_of(spec: &netspec::NetSpec, label: &str, live: bool) -> &'static str {
+/// The stage of a track whose furthest token is in `place`: read, as the TAK feed reads a
+/// track's affiliation, from where the net put it and never from the label a report claims.
+pub(crate) fn stage_of_place(spec: &netspec::NetSpec, place: &str) -> &'static str {
     let roles = &spec.roles;
-    if roles.is_mission(label) {
-        "mission"
-    } else if !live {
-        "lost"
-    } else if roles.is_subject_label(label) {
-        "subject"
-    } else if spec
+    let mut into = spec
         .transitions
         .iter()
         .flat_map(|t| &t.outputs)
-        .any(|o| o.label == label)
+        .filter(|o| o.place == place)
+        .peekable();
+    if into.clone().any(|o| roles.is_mission(&o.label)) {
+        "mission"
+    } else if roles
+        .authority
+        .iter()
+        .any(|a| a.subjects.iter().any(|s| s == place))
     {
+        "subject"
+    } else if into.peek().is_some() {
         "evidence"
     } else {
         "observation"
@@ -1825,18 +1828,6 @@ fn left(history: &mut History, place: &str, id: u64, at: f64, how: &'static str)
     {
         x.left = Some((round1(at), how));
     }
-}
-
-/// How far a label lies in the net: the later the place it is produced into in the net
-/// file, the further (a mission beyond its subject beyond the evidence).
-pub(crate) fn place_rank(spec: &netspec::NetSpec, label: &str) -> usize {
-    spec.transitions
-        .iter()
-        .flat_map(|t| &t.outputs)
-        .filter(|o| o.label == label)
-        .filter_map(|o| spec.places.iter().position(|p| p.name == o.place))
-        .max()
-        .unwrap_or(0)
 }
 
 fn round2(x: f64) -> f64 {

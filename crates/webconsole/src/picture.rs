@@ -11,7 +11,7 @@ use serde::Serialize;
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
-use tak::picture::{fix, track_names, Fixes};
+use tak::picture::{fix, speaks_of_track, track_names, Fixes};
 use tbcspn::{EventBody, Token};
 
 /// A track as the table and the map show it.
@@ -29,8 +29,13 @@ pub struct Track {
     pub heading_deg: Option<f64>,
     /// A bearing-only report (passive RF): degrees from north, from the sensor.
     pub bearing_deg: Option<f64>,
-    /// The furthest label any of its tokens reached.
+    /// The label of its token furthest in the net.
     pub interpretation: String,
+    /// The place that token is in: what its stage is read from (where the net put it, never
+    /// the label a report claims: an outsider's report labelled as a threat showed as a
+    /// subject awaiting decision).
+    pub place: String,
+    /// That place's order in the net.
     #[serde(skip)]
     rank: usize,
     /// When the last of its tokens expires (s of engine time): after it, the track is stale.
@@ -63,17 +68,23 @@ pub fn str_of(v: Option<&tbcspn::Value>) -> String {
 }
 
 impl Picture {
-    /// Reads the events the record gained since the last call. `rank` says how far a label
-    /// lies in the net (a mission beyond its subject beyond the evidence).
-    pub fn update(&mut self, events: &[tbcspn::Event], rank: &dyn Fn(&str) -> usize) {
+    /// Reads the events the record gained since the last call, as the TAK feed reads them
+    /// (`tak::picture`): which tokens speak of a track, which are its fixes, how far each
+    /// lies in the net (its place's order: a mission beyond its subject beyond the evidence).
+    pub fn update(&mut self, record: &tbcspn::Record, spec: &netspec::NetSpec) {
+        let events = record.events();
         let new = events.get(self.read..).unwrap_or(&[]);
         self.read = events.len();
         for e in new {
             match &e.body {
-                EventBody::TokenEntered { token, .. } => self.token(token, true, rank),
+                EventBody::TokenEntered { token, places } => {
+                    for p in places {
+                        self.token((record, spec), p, token, true);
+                    }
+                }
                 EventBody::Fired(f) => {
-                    for (_, t) in f.produced() {
-                        self.token(t, false, rank);
+                    for (p, t) in f.produced() {
+                        self.token((record, spec), p, t, false);
                     }
                 }
                 _ => {}
@@ -81,7 +92,16 @@ impl Picture {
         }
     }
 
-    fn token(&mut self, t: &Arc<Token>, input: bool, rank: &dyn Fn(&str) -> usize) {
+    fn token(
+        &mut self,
+        (record, spec): (&tbcspn::Record, &netspec::NetSpec),
+        place: &str,
+        t: &Arc<Token>,
+        input: bool,
+    ) {
+        if !speaks_of_track(&spec.roles, t.label()) {
+            return;
+        }
         let mut names = track_names(t);
         if names.is_empty() {
             if !input {
@@ -90,8 +110,12 @@ impl Picture {
             // A report that names no track is a track of its own.
             names.push(format!("{} #{}", t.label(), t.id().0));
         }
-        let (at, fix) = (t.t().as_secs_f64(), fix(t));
-        let r = rank(t.label());
+        let (at, fix) = (t.t().as_secs_f64(), fix(record, t, input));
+        let r = spec
+            .places
+            .iter()
+            .position(|p| p.name == place)
+            .unwrap_or(0);
         for name in names {
             let k = self.tracks.entry(name.clone()).or_insert_with(|| Track {
                 track: name,
@@ -103,6 +127,7 @@ impl Picture {
                 heading_deg: None,
                 bearing_deg: None,
                 interpretation: t.label().to_string(),
+                place: place.to_string(),
                 rank: r,
                 expiry: 0.0,
                 fixes: Fixes::default(),
@@ -116,31 +141,23 @@ impl Picture {
             if r >= k.rank {
                 k.rank = r;
                 k.interpretation = t.label().to_string();
+                k.place = place.to_string();
             }
             if let Some(b) = num(t.payload().get("bearing_deg")) {
                 k.bearing_deg = Some(b);
             }
-            // Only a token that entered is a fix (`tak::picture::fix`).
-            if let Some(p) = fix.filter(|_| input) {
-                k.fixes.add(at, p);
+            if let Some((held_at, p)) = fix {
+                k.fixes.add(held_at, p);
                 k.pos = k.fixes.pos.map(|p| [p.e_m, p.n_m, p.u_m]);
-                match k.fixes.motion {
-                    Some((heading, speed)) => {
-                        (k.heading_deg, k.speed_mps) = (Some(heading), Some(speed));
-                    }
-                    // Until two fixes give a motion, the speed a report states.
-                    None if k.speed_mps.is_none() => {
-                        k.speed_mps = num(t.payload().get("speed_mps"));
-                    }
-                    None => {}
-                }
+                (k.heading_deg, k.speed_mps) = k.fixes.motion.unzip();
             }
         }
     }
 
     /// The tracks as the table shows them, most pressing first (a mission, a subject of
     /// decision, fused evidence, a live observation, then stale ones by recency), at most
-    /// `limit`, with the stage and age each has at `now`.
+    /// `limit`, with the stage and age each has at `now` (`stage` reads the place of a
+    /// track's furthest token).
     pub fn table(
         &self,
         now: f64,
@@ -157,7 +174,7 @@ impl Picture {
         let mut rows: Vec<(&Track, &'static str, bool)> = self
             .tracks
             .values()
-            .map(|t| (t, stage(&t.interpretation), now > t.expiry))
+            .map(|t| (t, stage(&t.place), now > t.expiry))
             .collect();
         rows.sort_by(|a, b| {
             (a.2, order(a.1))
@@ -205,6 +222,75 @@ mod tests {
     use super::*;
     use bridges::cot::Entity;
 
+    /// A radar report of `trk-1` under `label`, made at `t` at (e, n), arriving at `at`.
+    fn labelled(label: &str, at: f64, t: f64, e: f64, n: f64) -> String {
+        report(at, t, e, n).replace("\"RadarTrack\"", &format!("{label:?}"))
+    }
+
+    /// The track as each view has it: the console's row, the TAK feed's entity.
+    fn both(spec: &netspec::NetSpec, lines: &str) -> (Track, Entity) {
+        let out = scenario::run(spec, lines, tbcspn::Config::default()).expect("runs");
+        let mut console = Picture::default();
+        console.update(&out.record, spec);
+        let mut tak = tak::Picture::new(spec);
+        tak.update(&out.record);
+        let entity = tak
+            .entities()
+            .into_iter()
+            .find(|e| matches!(e, Entity::Track { track, .. } if track == "trk-1"))
+            .expect("the TAK picture has trk-1");
+        (console.tracks["trk-1"].clone(), entity)
+    }
+
+    /// An outsider's break: a report sent under a decision's label (the engine takes it in
+    /// as the sensor place's token) moved the console's track, and the TAK feed skipped it.
+    /// Neither takes the report itself for a fix now; the token the net formed from it is
+    /// the net's reading, and both views show it alike.
+    #[test]
+    fn a_report_under_a_decisions_label_reads_alike_in_both_views() {
+        let spec = scenario::coastal_net().expect("the coastal net");
+        let decision = spec.roles.authority[0].label.clone();
+        let lines = [
+            report(1.0, 1.0, 0.0, 0.0),
+            report(2.0, 2.0, 10.0, 0.0),
+            labelled(&decision, 3.0, 3.0, 5000.0, 5000.0),
+        ]
+        .join("\n");
+        let (row, entity) = both(&spec, &lines);
+        let Entity::Track { pos, motion, .. } = entity else {
+            unreachable!()
+        };
+        assert_eq!(row.pos, Some([pos.e_m, pos.n_m, pos.u_m]));
+        assert_eq!((row.heading_deg, row.speed_mps), motion.unzip());
+        // The net formed a token from the third report: the track is where the net reads it.
+        assert_eq!(row.pos, Some([5000.0, 5000.0, 120.0]));
+        let (heading, speed) = motion.expect("two fixes");
+        assert!((heading - 44.943).abs() < 0.01 && (speed - 7063.99).abs() < 0.1);
+    }
+
+    /// An outsider's break: a report under the label of a subject of decision showed in the
+    /// console as a subject awaiting decision, and in TAK as the pending report it is. Both
+    /// read a track by the place its token is in.
+    #[test]
+    fn a_report_under_a_threats_label_is_read_by_its_place() {
+        let spec = scenario::coastal_net().expect("the coastal net");
+        let subjects = &spec.roles.authority[0].subjects;
+        let threat = spec
+            .transitions
+            .iter()
+            .flat_map(|t| &t.outputs)
+            .find(|o| subjects.contains(&o.place))
+            .map(|o| o.label.clone())
+            .expect("a label produced into a subject place");
+        let (row, entity) = both(&spec, &labelled(&threat, 1.0, 1.0, 0.0, 0.0));
+        assert!(!subjects.contains(&row.place), "{}", row.place);
+        assert_ne!(crate::live::stage_of_place(&spec, &row.place), "subject");
+        let Entity::Track { affiliation, .. } = entity else {
+            unreachable!()
+        };
+        assert_ne!(affiliation, netspec::Affiliation::Hostile);
+    }
+
     /// One radar report of track `trk-1`, made at `t` at (e, n), arriving at `at`: low and
     /// fast, so that the net forms a PossibleUAV from each (with the report's position and
     /// the time of its forming).
@@ -215,10 +301,10 @@ mod tests {
     }
 
     /// The console's table and the TAK feed read one record into the same track: the same
-    /// position, heading and speed, whatever order its reports arrive in, and neither takes
-    /// the tokens the net formed from them for fixes of their own (an outsider's break: the
-    /// PossibleUAV formed from a late report moved the track back to its old position, and
-    /// one formed from a fresh report stopped it).
+    /// position, heading and speed, whatever order its reports arrive in, and both take a
+    /// token the net formed from a report as a fix of that report's time, not of its own
+    /// forming (an outsider's break: the PossibleUAV formed from a late report moved the
+    /// track back to its old position, and one formed from a fresh report stopped it).
     #[test]
     fn the_console_and_the_tak_feed_reckon_a_track_alike() {
         let spec = scenario::coastal_net().expect("the coastal net");
@@ -240,9 +326,8 @@ mod tests {
             .filter(|e| matches!(&e.body, EventBody::Fired(f) if f.produced().count() == 1))
             .count();
         assert_eq!(formed, 5, "a token formed from every report");
-        let rank = |label: &str| crate::live::place_rank(&spec, label);
         let mut console = Picture::default();
-        console.update(out.record.events(), &rank);
+        console.update(&out.record, &spec);
         let mut tak = tak::Picture::new(&spec);
         tak.update(&out.record);
         let row = &console.tracks["trk-1"];
@@ -263,10 +348,10 @@ mod tests {
         );
     }
 
-    /// With one fix, no motion is reckoned: the console shows the speed the report states,
-    /// and the TAK feed sends none.
+    /// With one fix, no motion is reckoned, in either view: a report's own `speed_mps` is
+    /// not a reckoning (an outsider's 1.7e308 showed in the console, and TAK had none).
     #[test]
-    fn one_fix_gives_the_reported_speed_and_no_heading() {
+    fn one_fix_gives_no_motion_in_either_view() {
         let spec = scenario::coastal_net().expect("the coastal net");
         let out = scenario::run(
             &spec,
@@ -274,11 +359,10 @@ mod tests {
             tbcspn::Config::default(),
         )
         .expect("runs");
-        let rank = |label: &str| crate::live::place_rank(&spec, label);
         let mut console = Picture::default();
-        console.update(out.record.events(), &rank);
+        console.update(&out.record, &spec);
         let row = &console.tracks["trk-1"];
-        assert_eq!((row.heading_deg, row.speed_mps), (None, Some(18.0)));
+        assert_eq!((row.heading_deg, row.speed_mps), (None, None));
         let mut tak = tak::Picture::new(&spec);
         tak.update(&out.record);
         assert!(tak

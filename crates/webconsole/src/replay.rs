@@ -106,10 +106,9 @@ pub fn start(db: &Path) -> Result<Arc<Shared>, String> {
     });
     let spec = &replay.spec;
     let record = &replay.record;
-    let rank = |label: &str| live::place_rank(spec, label);
     let mut picture = Picture::default();
-    picture.update(record.events(), &rank);
-    let stage = |label: &str| live::stage_of(spec, label, true);
+    picture.update(record, spec);
+    let stage = |place: &str| live::stage_of_place(spec, place);
     let (tracks_total, tracks) = picture.table(end, live::TRACKS_MAX, &stage);
     let missions = live::missions_json(spec, record, live::MISSIONS_MAX);
     let at_end = replay.at(end);
