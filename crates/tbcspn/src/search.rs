@@ -14,7 +14,7 @@ use crate::net::{
 };
 use crate::place::{window_key, PlaceStore};
 use crate::time::Time;
-use crate::token::{value_fault, Provenance, Token, TokenId, ValueFault};
+use crate::token::{holds_bad_number, Provenance, Token, TokenId};
 use smallvec::SmallVec;
 use std::sync::Arc;
 
@@ -411,7 +411,7 @@ impl<'a, 'b> Search<'a, 'b> {
         // A number no worker or picture can use (a division by zero in an expression, a
         // position beyond the frame) is refused as it would be from outside.
         for (name, v) in pr.payload.iter() {
-            if value_fault(v) == Some(ValueFault::Number) {
+            if holds_bad_number(v) {
                 let detail = format!(
                     "produced payload field `{name}` holds a number that is not finite, or a position beyond {} km of the frame's origin",
                     crate::Position::LIMIT_M / 1e3

@@ -444,31 +444,46 @@ pub(crate) enum ValueFault {
 }
 
 /// The first fault of a value, depth-first.
+#[inline]
 pub(crate) fn value_fault(v: &Value) -> Option<ValueFault> {
+    fault(v, true)
+}
+
+/// Whether a value holds a number [`ValueFault::Number`] names, at any depth: the check of
+/// what a firing produces, whose strings come from checked inputs and the net's own text
+/// (not read again: that was most of the check's cost on the coastal net).
+pub(crate) fn holds_bad_number(v: &Value) -> bool {
+    fault(v, false).is_some()
+}
+
+/// The first fault of a value, strings included or not (inlined: nearly every value is a
+/// leaf, and the call cost more than its check).
+#[inline(always)]
+fn fault(v: &Value, strings: bool) -> Option<ValueFault> {
     match v {
-        Value::Str(s) => has_unprintable(s).then_some(ValueFault::Unprintable),
+        Value::Str(s) => (strings && has_unprintable(s)).then_some(ValueFault::Unprintable),
         Value::Float(f) => (!f.is_finite()).then_some(ValueFault::Number),
         Value::Pos(p) => (!p.is_plausible()).then_some(ValueFault::Number),
-        Value::List(_) | Value::Map(_) => nested_value_fault(v),
+        Value::List(_) | Value::Map(_) => nested_fault(v, strings),
         Value::Null | Value::Bool(_) | Value::Int(_) => None,
     }
 }
 
-/// [`value_fault`] of a list or a map: depth-first with an explicit stack, so that a deeply
+/// [`fault`] of a list or a map: depth-first with an explicit stack, so that a deeply
 /// nested input cannot overflow the call stack.
-fn nested_value_fault(v: &Value) -> Option<ValueFault> {
+fn nested_fault(v: &Value, strings: bool) -> Option<ValueFault> {
     let mut stack = vec![v];
     while let Some(v) = stack.pop() {
         match v {
             Value::List(l) => stack.extend(l.iter()),
             Value::Map(m) => {
-                if m.keys().any(|k| has_unprintable(k)) {
+                if strings && m.keys().any(|k| has_unprintable(k)) {
                     return Some(ValueFault::Unprintable);
                 }
                 stack.extend(m.values());
             }
             leaf => {
-                if let Some(f) = value_fault(leaf) {
+                if let Some(f) = fault(leaf, strings) {
                     return Some(f);
                 }
             }
