@@ -77,6 +77,9 @@ fn dropped(r: &DropReason) -> String {
         DropReason::ExpiredOnArrival { expiry } => {
             format!("stale on arrival (expired at {expiry})")
         }
+        DropReason::DatedAhead { t, now } => {
+            format!("dated {t}, more than a minute after the clock ({now})")
+        }
         DropReason::NoSubscriber => "no place subscribes to its topics".into(),
         DropReason::PlaceFull { place, capacity } => format!("{place} is full ({capacity})"),
         DropReason::SchemaMismatch {

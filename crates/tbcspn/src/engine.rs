@@ -18,7 +18,7 @@ use crate::net::{ChoicePolicy, Net, PlaceIdx, TransitionIdx};
 use crate::place::PlaceStore;
 use crate::rng::SplitMix64;
 use crate::search::{Candidate, Outputs, Search};
-use crate::time::Time;
+use crate::time::{Span, Time};
 use crate::token::{same_text, Provenance, Token, TokenDraft, TokenId};
 use crate::Error;
 use std::collections::VecDeque;
@@ -54,6 +54,12 @@ impl Default for Config {
         }
     }
 }
+
+/// How far ahead of the engine's clock an input's own time `t` may lie: a sensor's clock
+/// or another node's may run a little ahead of this one, never a minute. Without a bound one
+/// report dated far ahead pinned its track (every real report was older) and wrote its CoT
+/// times out of range (an outsider's find).
+pub const AHEAD_MAX: Span = Span(60_000_000);
 
 /// A search blocked by inhibiting tokens: its anchor (`None`: a full search) and the tokens.
 type Parked = (
@@ -487,6 +493,13 @@ impl Engine {
         if token.expiry() <= self.clock {
             let reason = DropReason::ExpiredOnArrival {
                 expiry: token.expiry(),
+            };
+            return Err(self.dropped(token, reason));
+        }
+        if token.t() > self.clock.plus(AHEAD_MAX) {
+            let reason = DropReason::DatedAhead {
+                t: token.t(),
+                now: self.clock,
             };
             return Err(self.dropped(token, reason));
         }

@@ -90,6 +90,8 @@ impl Blocked {
 pub enum DropReason {
     /// Its `t + ttl` is at or before the current time: stale on arrival.
     ExpiredOnArrival { expiry: Time },
+    /// Its own time `t` lies more than [`crate::AHEAD_MAX`] after the current time.
+    DatedAhead { t: Time, now: Time },
     /// No place subscribes to any of its topics with enough relevance.
     NoSubscriber,
     /// The place is at its `tokens_per_place_max`.

@@ -30,7 +30,7 @@ mod value;
 pub use authority::{
     Authority, AuthorityRole, Petition, Refusal, MISSION_TYPE_FIELD, SUBJECT_FIELD,
 };
-pub use engine::{Config, Engine};
+pub use engine::{Config, Engine, AHEAD_MAX};
 pub use error::{Error, ErrorKind};
 pub use event::{
     ArcKind, Blocked, Bound, DropReason, Event, EventBody, Firing, TransitionMeta, WindowCheck,

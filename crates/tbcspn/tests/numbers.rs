@@ -139,3 +139,39 @@ fn a_firing_that_would_make_a_number_nothing_can_use_does_not_fire() {
         assert_eq!(engine.tokens_in("reports").len(), 1, "the report stays");
     }
 }
+
+/// An input dated more than `AHEAD_MAX` after the clock is refused and recorded: one report
+/// dated far ahead had pinned its track (every real report was older) and written its CoT
+/// times out of range (an outsider's find). A minute ahead, a sensor's clock running fast,
+/// goes in.
+#[test]
+fn an_input_dated_more_than_a_minute_ahead_is_refused() {
+    let mut engine = Engine::new(net(fine), Config::default());
+    engine.advance(secs(100.0)).expect("advances");
+    let at = |t: f64| {
+        let mut d = report("x", Value::Int(1));
+        d.t = secs(t);
+        d
+    };
+    let ahead = engine.inject(secs(100.0), at(100.0 + 60.0 + 1e-6));
+    assert!(
+        matches!(
+            ahead,
+            Err(Error::Dropped {
+                reason: DropReason::DatedAhead { .. },
+                ..
+            })
+        ),
+        "{ahead:?}"
+    );
+    assert!(engine.inject(secs(100.0), at(1e9)).is_err());
+    assert!(engine.inject(secs(100.0), at(160.0)).is_ok());
+    assert!(engine.inject(secs(100.0), at(99.0)).is_ok());
+    let dropped = engine
+        .take_events()
+        .iter()
+        .filter(|e| matches!(e.body, EventBody::TokenDropped { .. }))
+        .count();
+    assert_eq!(dropped, 2);
+    assert_eq!(AHEAD_MAX, Span::from_secs_f64(60.0).expect("finite"));
+}
