@@ -88,24 +88,24 @@ fn position_of(t: &Token) -> Option<Position> {
     }
 }
 
-/// A token's fix of the tracks it names: its position, and the time it holds for. For a
-/// token that entered the net (a report, a consultant's reading, a token another node
-/// forwarded) that is its own time. A token a firing formed carries its evidence's position
-/// but the time of its forming: it holds for the time of the newest report beneath it in
-/// `record` (taken at its forming time, it moved a track back to a late report's old
-/// position, and stopped it with the same position a moment later: an outsider's break).
-pub fn fix(record: &tbcspn::Record, t: &Token, entered: bool) -> Option<(f64, Position)> {
+/// A token's fix of the tracks it names: its position, and the time it holds for.
+/// `formed_from` is `None` for a token that entered the net (a report, a consultant's
+/// reading, a token another node forwarded): its own time. For a token a firing formed it is
+/// the token's evidence (`Record::explain`): such a token carries its evidence's position but
+/// the time of its forming, and holds for the time of the newest report beneath it (taken at
+/// its forming time, it moved a track back to a late report's old position, and stopped it
+/// with the same position a moment later: an outsider's break).
+pub fn fix(t: &Token, formed_from: Option<&tbcspn::Evidence>) -> Option<(f64, Position)> {
     let p = position_of(t)?;
-    if entered {
-        return Some((t.t().as_secs_f64(), p));
-    }
-    let newest = record
-        .explain(t.id())?
-        .inputs()
-        .iter()
-        .map(|i| i.t().as_secs_f64())
-        .fold(f64::NEG_INFINITY, f64::max);
-    newest.is_finite().then_some((newest, p))
+    let at = match formed_from {
+        None => t.t().as_secs_f64(),
+        Some(ev) => ev
+            .inputs()
+            .iter()
+            .map(|i| i.t().as_secs_f64())
+            .fold(f64::NEG_INFINITY, f64::max),
+    };
+    at.is_finite().then_some((at, p))
 }
 
 /// A track's latest fix and its motion, from its last two fixes in time order: the one
@@ -203,19 +203,23 @@ impl Picture {
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
-                        self.token(record, p, token, (&[token.source().to_string()], true));
+                        let sources = [token.source().to_string()];
+                        self.token(p, token, &sources, fix(token, None));
                     }
                 }
                 EventBody::Fired(f) => {
                     for (p, t) in f.produced() {
                         // What a fused token rests on: the sources of the sensor reports at
-                        // the leaves of its evidence tree (a few per token, read once).
-                        let sources: BTreeSet<String> = record
-                            .explain(t.id())
+                        // the leaves of its evidence tree (a few per token, read once, for its
+                        // sources and its fix).
+                        let evidence = record.explain(t.id());
+                        let sources: BTreeSet<String> = evidence
+                            .as_ref()
                             .map(|ev| ev.inputs().iter().map(|i| i.source().to_string()).collect())
                             .unwrap_or_default();
                         let sources: Vec<String> = sources.into_iter().collect();
-                        self.token(record, p, t, (&sources, false));
+                        let held = evidence.as_ref().and_then(|ev| fix(t, Some(ev)));
+                        self.token(p, t, &sources, held);
                     }
                 }
                 _ => {}
@@ -223,14 +227,13 @@ impl Picture {
         }
     }
 
-    /// `entered`: the token came from outside (a report, a consultant's reading, a token
-    /// forwarded by another node), rather than being formed by a firing here.
+    /// `held`: the token's fix of its tracks ([`fix`]), if it has one.
     fn token(
         &mut self,
-        record: &tbcspn::Record,
         place: &str,
         t: &Arc<Token>,
-        (sources, entered): (&[String], bool),
+        sources: &[String],
+        held: Option<(f64, Position)>,
     ) {
         let label = t.label();
         if self.roles.is_mission(label) {
@@ -254,7 +257,6 @@ impl Picture {
             return;
         };
         let at = t.t().as_secs_f64();
-        let fix = fix(record, t, entered);
         for name in track_names(t) {
             let k = self.tracks.entry(name).or_insert_with(|| TrackState {
                 fixes: Fixes::default(),
@@ -284,7 +286,7 @@ impl Picture {
             {
                 k.remote_id = Some(r);
             }
-            if let Some((held_at, p)) = fix {
+            if let Some((held_at, p)) = held {
                 k.fixes.add(held_at, p);
             }
         }

@@ -341,7 +341,7 @@ fn sharded(c: &mut Criterion) {
 const SHARDED_COLUMNS: usize = 12;
 
 /// What the sector thread is told to do.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug)]
 enum Work {
     /// Copy the next stream (untimed).
     Prepare,

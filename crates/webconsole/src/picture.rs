@@ -79,12 +79,12 @@ impl Picture {
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
-                        self.token((record, spec), p, token, true);
+                        self.token(record, spec, p, token, true);
                     }
                 }
                 EventBody::Fired(f) => {
                     for (p, t) in f.produced() {
-                        self.token((record, spec), p, t, false);
+                        self.token(record, spec, p, t, false);
                     }
                 }
                 _ => {}
@@ -94,7 +94,8 @@ impl Picture {
 
     fn token(
         &mut self,
-        (record, spec): (&tbcspn::Record, &netspec::NetSpec),
+        record: &tbcspn::Record,
+        spec: &netspec::NetSpec,
         place: &str,
         t: &Arc<Token>,
         input: bool,
@@ -110,7 +111,12 @@ impl Picture {
             // A report that names no track is a track of its own.
             names.push(format!("{} #{}", t.label(), t.id().0));
         }
-        let (at, fix) = (t.t().as_secs_f64(), fix(record, t, input));
+        let at = t.t().as_secs_f64();
+        let held = if input {
+            fix(t, None)
+        } else {
+            record.explain(t.id()).and_then(|ev| fix(t, Some(&ev)))
+        };
         let r = spec
             .places
             .iter()
@@ -146,7 +152,7 @@ impl Picture {
             if let Some(b) = num(t.payload().get("bearing_deg")) {
                 k.bearing_deg = Some(b);
             }
-            if let Some((held_at, p)) = fix {
+            if let Some((held_at, p)) = held {
                 k.fixes.add(held_at, p);
                 k.pos = k.fixes.pos.map(|p| [p.e_m, p.n_m, p.u_m]);
                 (k.heading_deg, k.speed_mps) = k.fixes.motion.unzip();
