@@ -1,6 +1,6 @@
 //! What the workspace's tests share, once: the workspace root, the interop venv's Python
 //! (installed by `scripts/setup-interop` on first use), a script runner whose failure shows
-//! the peer's own stderr, and the seeded xorshift stream and byte mutator of the small
+//! the peer's own stderr, peers run under a time limit ([`bounded`]), and the seeded xorshift stream and byte mutator of the small
 //! fuzz-style tests, a scratch directory per test, the readers of a recorded store the
 //! recovery and crash tests share, and the latency benchmarks' percentiles, result files and
 //! plots ([`bench`]). It owns no behaviour of the system; of ours it depends on
@@ -10,6 +10,7 @@
 // A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
 #![warn(clippy::too_many_lines)]
 
+pub mod bounded;
 pub mod taky;
 
 use std::path::PathBuf;
@@ -60,13 +61,14 @@ fn venv_python(venv: &str, imports: &str, setup: &str) -> PathBuf {
 }
 
 /// Runs `scripts/interop/<script>` with `args` under the interop Python (with `imports`
-/// ready) and returns its stdout; a failing peer fails the test with its own stderr.
+/// ready) and returns its stdout; a failing peer fails the test with its own stderr, and a
+/// peer still running after five minutes (seconds is the norm) is killed and fails it.
 pub fn run_script(imports: &str, script: &str, args: &[&str]) -> Vec<u8> {
-    let out = Command::new(python(imports))
-        .arg(root().join("scripts/interop").join(script))
-        .args(args)
-        .output()
-        .expect("python runs");
+    let mut cmd = Command::new(python(imports));
+    cmd.arg(root().join("scripts/interop").join(script))
+        .args(args);
+    let out = bounded::output(cmd, std::time::Duration::from_secs(300))
+        .unwrap_or_else(|stuck| panic!("{script}: {stuck}"));
     assert!(
         out.status.success(),
         "{}",
