@@ -35,8 +35,14 @@ fn a_peer_past_its_limit_is_killed_with_its_children_and_described() {
     for pid in &pids {
         assert!(stuck.processes.contains(&format!("  {pid} ")), "{stuck}");
     }
+    // T: stopped; t: stopped under a tracer (scripts/test runs every test under strace).
+    let shown = |s: &str| {
+        stuck
+            .processes
+            .contains(&format!("  {} state {s}", pids[1]))
+    };
     assert!(
-        stuck.processes.contains(&format!("  {} state T", pids[1])),
+        shown("T") || shown("t"),
         "the stopped one is shown stopped: {stuck}"
     );
     let gone = Instant::now() + Duration::from_secs(10);
