@@ -145,12 +145,20 @@ impl Fixes {
             self.before = self.pos.map(|p0| (p0, self.at));
         }
         (self.pos, self.at) = (Some(p), at);
-        self.motion = self.before.map(|(p0, t0)| {
+        self.motion = self.before.and_then(|(p0, t0)| {
             let (de, dn) = (p.e_m - p0.e_m, p.n_m - p0.n_m);
             let speed = de.hypot(dn) / (at - t0);
-            (de.atan2(dn).to_degrees().rem_euclid(360.0), speed)
+            (speed <= Fixes::SPEED_MAX_MPS)
+                .then(|| (de.atan2(dn).to_degrees().rem_euclid(360.0), speed))
         });
     }
+
+    /// The fastest motion reckoned between two fixes, m/s (about Mach 9). Two fixes further
+    /// apart than this allows, for the time between them, are not one object's motion (a
+    /// bad report, or two objects under one name): the course and speed are then unknown
+    /// and not shown, rather than a speed no aerial object has (an outsider's two fixes
+    /// 20,000 km and 1 µs apart were sent to TAK at 2.8e13 m/s).
+    pub const SPEED_MAX_MPS: f64 = 3_000.0;
 }
 
 fn cite<T: Ord>(q: &mut VecDeque<T>, x: T) {

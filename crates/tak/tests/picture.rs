@@ -170,3 +170,27 @@ fn fixes_keep_position_and_motion_together() {
     let (heading, speed) = f.motion.expect("motion");
     assert!((heading - 0.0).abs() < 1e-9 && (speed - 20.0).abs() < 1e-9);
 }
+
+/// Two fixes too far apart for the time between them (an outsider's: 20,000 km in 1 µs) are
+/// not a motion: the track keeps its newest position and has no course or speed (the
+/// console's track table and the CoT event both read them from here); a fast but possible
+/// motion is kept.
+#[test]
+fn a_motion_no_aerial_object_has_is_not_shown() {
+    use tak::picture::Fixes;
+    use tbcspn::Position;
+    let at = |e_m: f64| Position {
+        e_m,
+        n_m: 0.0,
+        u_m: 0.0,
+    };
+    let mut f = Fixes::default();
+    f.add(1.0, at(-1e7));
+    f.add(1.000_001, at(1e7));
+    assert_eq!((f.pos, f.motion), (Some(at(1e7)), None));
+    // The next fix is reckoned from the one before it, as ever.
+    f.add(2.0, at(1e7 + 2_999.0));
+    let (heading, speed) = f.motion.expect("a possible motion");
+    assert!((heading - 90.0).abs() < 1e-9 && (speed - 2_999.0 / 0.999_999).abs() < 1e-6);
+    assert!(Fixes::SPEED_MAX_MPS >= 2_999.0 / 0.999_999);
+}

@@ -259,7 +259,7 @@ mod tests {
         let lines = [
             report(1.0, 1.0, 0.0, 0.0),
             report(2.0, 2.0, 10.0, 0.0),
-            labelled(&decision, 3.0, 3.0, 5000.0, 5000.0),
+            labelled(&decision, 3.0, 3.0, 1000.0, 1000.0),
         ]
         .join("\n");
         let (row, entity) = both(&spec, &lines);
@@ -269,9 +269,9 @@ mod tests {
         assert_eq!(row.pos, Some([pos.e_m, pos.n_m, pos.u_m]));
         assert_eq!((row.heading_deg, row.speed_mps), motion.unzip());
         // The net formed a token from the third report: the track is where the net reads it.
-        assert_eq!(row.pos, Some([5000.0, 5000.0, 120.0]));
+        assert_eq!(row.pos, Some([1000.0, 1000.0, 120.0]));
         let (heading, speed) = motion.expect("two fixes");
-        assert!((heading - 44.943).abs() < 0.01 && (speed - 7063.99).abs() < 0.1);
+        assert!((heading - 44.712).abs() < 0.01 && (speed - 1407.16).abs() < 0.01);
     }
 
     /// An outsider's break: a report under the label of a subject of decision showed in the
