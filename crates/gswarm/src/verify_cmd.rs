@@ -51,35 +51,23 @@ pub struct VerifyArgs {
 }
 
 pub fn verify(a: VerifyArgs) -> Result<()> {
-    let net_text = crate::files::read(&a.net, crate::files::FileKind::Net)?;
-    let spec =
-        netspec::parse_net(&a.net.display().to_string(), &net_text).map_err(|e| anyhow!("{e}"))?;
-    let space_text = crate::files::read(&a.inputs, crate::files::FileKind::Space)?;
-    let space = verify::parse_space(&a.inputs.display().to_string(), &space_text)
-        .map_err(|e| anyhow!("{e}"))?;
-    if let Some(p) = &a.pnml {
-        std::fs::write(p, verify::structure::to_pnml(&spec))
-            .with_context(|| p.display().to_string())?;
-        eprintln!("PNML written to {}", p.display());
-    }
+    let loaded = load(&a).map_err(|(stage, e)| refused(&a, stage, e))?;
+    let Loaded {
+        net_text,
+        spec,
+        space,
+        properties,
+        props,
+        grid,
+    } = loaded;
     let structure = verify::structure::structure(&spec);
-    let properties = if a.properties.is_empty() {
-        space.properties.clone()
-    } else {
-        a.properties.clone()
-    };
-    let props = properties
-        .iter()
-        .map(|p| verify::property(p, &space, &spec))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| anyhow!("{e}"))?;
-    let grid = verify::timing::grid(&spec, &space, &props).map_err(|e| anyhow!("{e}"))?;
     let reduction = if a.no_reduction {
         verify::Reduction::NONE
     } else {
         verify::Reduction::ALL
     };
-    let (out, threads, started) = explore(&a, &spec, &space, grid, props, reduction)?;
+    let (out, threads, started) = explore(&a, &spec, &space, grid, props, reduction)
+        .map_err(|e| refused(&a, "explore", e))?;
     if a.mutants {
         return mutation_report(&a, threads, &net_text, &space, &properties, &out);
     }
@@ -114,6 +102,76 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// A verification refused before any verdict, returned as the error it is. A program
+/// reading `--json` gets an answer it can parse for it too: no verdict, the stage that
+/// refused, and the error as stderr prints it, whole and as one problem per line.
+fn refused(a: &VerifyArgs, stage: &str, e: anyhow::Error) -> anyhow::Error {
+    if a.json {
+        let error = format!("{e:#}");
+        let printed = outln!(
+            "{}",
+            serde_json::json!({
+                "holds": false, "verdicts": {},
+                "refused": {"stage": stage, "problems": error.lines().collect::<Vec<_>>(),
+                            "error": error},
+            })
+        );
+        if let Err(p) = printed {
+            return p.into();
+        }
+    }
+    e
+}
+
+/// What a verification starts from, once every file has been read and checked.
+struct Loaded {
+    net_text: String,
+    spec: netspec::NetSpec,
+    space: verify::Space,
+    properties: Vec<String>,
+    props: Vec<verify::Property>,
+    grid: verify::timing::Grid,
+}
+
+/// Reads and checks the net, the input space and the properties, and lays the time grid;
+/// a refusal names its stage (`net`, `inputs`, `pnml`, `properties`, `grid`; `explore` is the
+/// exploration's own).
+fn load(a: &VerifyArgs) -> Result<Loaded, (&'static str, anyhow::Error)> {
+    let at = |stage| move |e: anyhow::Error| (stage, e);
+    let net_text = crate::files::read(&a.net, crate::files::FileKind::Net).map_err(at("net"))?;
+    let spec = netspec::parse_net(&a.net.display().to_string(), &net_text)
+        .map_err(|e| ("net", anyhow!("{e}")))?;
+    let space_text =
+        crate::files::read(&a.inputs, crate::files::FileKind::Space).map_err(at("inputs"))?;
+    let space = verify::parse_space(&a.inputs.display().to_string(), &space_text)
+        .map_err(|e| ("inputs", anyhow!("{e}")))?;
+    if let Some(p) = &a.pnml {
+        std::fs::write(p, verify::structure::to_pnml(&spec))
+            .with_context(|| p.display().to_string())
+            .map_err(at("pnml"))?;
+        eprintln!("PNML written to {}", p.display());
+    }
+    let properties = if a.properties.is_empty() {
+        space.properties.clone()
+    } else {
+        a.properties.clone()
+    };
+    let props = properties
+        .iter()
+        .map(|p| verify::property(p, &space, &spec))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| ("properties", anyhow!("{e}")))?;
+    let grid = verify::timing::grid(&spec, &space, &props).map_err(|e| ("grid", anyhow!("{e}")))?;
+    Ok(Loaded {
+        net_text,
+        spec,
+        space,
+        properties,
+        props,
+        grid,
+    })
 }
 
 /// The exploration, with a spinner on stderr (hidden for `--json`): the outcome, the

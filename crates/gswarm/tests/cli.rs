@@ -504,6 +504,35 @@ fn verify_holds_on_the_shipped_net_and_a_broken_nets_counterexample_replays_in_r
         !ok && err.contains("approval-unchecked.toml:198:") && err.contains("to approve"),
         "{out}{err}"
     );
+    // Under --json a refusal is an answer a program can read: no verdict, the stage that
+    // refused, the problems one by one (it printed nothing on stdout before).
+    let (ok, out, _) = gswarm(&[
+        "verify",
+        &broken,
+        "--inputs",
+        &p("verify/coastal.toml"),
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(out.trim()).expect("one JSON object");
+    let problems = v["refused"]["problems"].as_array().expect("problems");
+    assert!(
+        !ok && v["holds"] == false
+            && v["refused"]["stage"] == "net"
+            && problems.len() >= 2
+            && problems.iter().any(|l| l
+                .as_str()
+                .is_some_and(|l| l.contains("approval-unchecked.toml:198:"))),
+        "{out}"
+    );
+    let (ok, out, _) = gswarm(&[
+        "verify",
+        &p("nets/coastal.toml"),
+        "--inputs",
+        &p("nets/coastal.toml"),
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(out.trim()).expect("one JSON object");
+    assert!(!ok && v["refused"]["stage"] == "inputs", "{out}");
 }
 
 /// The nominal feed as bytes, with `extra` lines inserted before its authorisation.
