@@ -444,6 +444,17 @@ impl Roles {
     pub fn is_authority_place(&self, place: &str) -> bool {
         self.authority.iter().any(|a| a.place == place)
     }
+    /// The places whose tokens some authority place's decisions are about (a place may be
+    /// listed by more than one).
+    pub fn subject_places(&self) -> impl Iterator<Item = &str> {
+        self.authority
+            .iter()
+            .flat_map(|a| a.subjects.iter().map(String::as_str))
+    }
+    /// Whether `place` holds subjects of decision.
+    pub fn is_subject_place(&self, place: &str) -> bool {
+        self.subject_places().any(|s| s == place)
+    }
     /// The task declaration of `label`, if it is a vehicle task.
     pub fn task(&self, label: &str) -> Option<&TaskInfo> {
         self.tasks.iter().find(|t| t.label == label)

@@ -170,12 +170,6 @@ fn cite<T: Ord>(q: &mut VecDeque<T>, x: T) {
 
 impl Picture {
     pub fn new(spec: &netspec::NetSpec) -> Picture {
-        let subjects: BTreeSet<&str> = spec
-            .roles
-            .authority
-            .iter()
-            .flat_map(|a| a.subjects.iter().map(String::as_str))
-            .collect();
         let places = spec
             .places
             .iter()
@@ -183,7 +177,7 @@ impl Picture {
             .map(|(i, p)| {
                 let a = p
                     .affiliation
-                    .unwrap_or(if subjects.contains(p.name.as_str()) {
+                    .unwrap_or(if spec.roles.is_subject_place(&p.name) {
                         Affiliation::Hostile
                     } else if !p.topics.is_empty() {
                         Affiliation::Pending

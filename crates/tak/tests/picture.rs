@@ -192,5 +192,10 @@ fn a_motion_no_aerial_object_has_is_not_shown() {
     f.add(2.0, at(1e7 + 2_999.0));
     let (heading, speed) = f.motion.expect("a possible motion");
     assert!((heading - 90.0).abs() < 1e-9 && (speed - 2_999.0 / 0.999_999).abs() < 1e-6);
-    assert!(Fixes::SPEED_MAX_MPS >= 2_999.0 / 0.999_999);
+    // Just past the limit, none again; the position still moves.
+    f.add(3.0, at(1e7 + 2_999.0 + Fixes::SPEED_MAX_MPS + 1.0));
+    assert_eq!(
+        (f.pos, f.motion),
+        (Some(at(1e7 + 2_999.0 + Fixes::SPEED_MAX_MPS + 1.0)), None)
+    );
 }

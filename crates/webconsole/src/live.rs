@@ -1113,13 +1113,7 @@ impl Live {
         let events = self.node.record().events();
         let new = &events[self.read.min(events.len())..];
         let rows: Vec<Row> = new.iter().map(row).collect();
-        let subjects: BTreeSet<&str> = self
-            .spec
-            .roles
-            .authority
-            .iter()
-            .flat_map(|a| a.subjects.iter().map(String::as_str))
-            .collect();
+        let subjects: BTreeSet<&str> = self.spec.roles.subject_places().collect();
         let mut unanswered = Vec::new();
         for e in new {
             match &e.body {
@@ -1647,11 +1641,7 @@ pub(crate) fn stage_of_place(spec: &netspec::NetSpec, place: &str) -> &'static s
         .peekable();
     if into.clone().any(|o| roles.is_mission(&o.label)) {
         "mission"
-    } else if roles
-        .authority
-        .iter()
-        .any(|a| a.subjects.iter().any(|s| s == place))
-    {
+    } else if roles.is_subject_place(place) {
         "subject"
     } else if into.peek().is_some() {
         "evidence"
