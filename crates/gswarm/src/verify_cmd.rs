@@ -51,32 +51,25 @@ pub struct VerifyArgs {
 }
 
 pub fn verify(a: VerifyArgs) -> Result<()> {
-    let loaded = load(&a).map_err(|(stage, e)| refused(&a, stage, e))?;
-    let Loaded {
-        net_text,
-        spec,
-        space,
-        properties,
-        props,
-        grid,
-    } = loaded;
-    let structure = verify::structure::structure(&spec);
+    let l = load(&a).map_err(|(stage, e)| refused(&a, stage, e))?;
+    let (spec, space, properties) = (&l.spec, &l.space, &l.properties);
+    let structure = verify::structure::structure(spec);
     let reduction = if a.no_reduction {
         verify::Reduction::NONE
     } else {
         verify::Reduction::ALL
     };
-    let (out, threads, started) = explore(&a, &spec, &space, grid, props, reduction)
+    let (out, threads, started) = explore(&a, spec, space, l.grid, l.props, reduction)
         .map_err(|e| refused(&a, "explore", e))?;
     if a.mutants {
-        return mutation_report(&a, threads, &net_text, &space, &properties, &out);
+        return mutation_report(&a, threads, &l.net_text, space, properties, &out);
     }
     let secs = started.elapsed().as_secs_f64();
-    let files = write_counterexamples(&a, &spec, &space, &out)?;
+    let files = write_counterexamples(&a, spec, space, &out)?;
     let run = Run {
-        spec: &spec,
-        space: &space,
-        properties: &properties,
+        spec,
+        space,
+        properties,
         out: &out,
         secs,
         threads,
