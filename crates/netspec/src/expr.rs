@@ -503,10 +503,42 @@ pub enum Term {
     Other,
 }
 
-/// The equalities `x == y` that are top-level conjuncts of `src` (every one must hold for
-/// the guard to hold); nothing under `||`, `!` or a call counts. Empty if `src` does not
-/// parse (the compiler reports that).
-pub fn conjunct_equalities(src: &str) -> Vec<(Term, Term)> {
+impl Term {
+    /// The path `p[0].p[1]...`.
+    pub fn path(p: &[&str]) -> Term {
+        Term::Path(p.iter().map(|s| s.to_string()).collect())
+    }
+}
+
+/// The equalities `x == y` that are top-level conjuncts of a guard (every one must hold for
+/// the guard to hold), asked as the loader's authority rules ask them: read once per guard.
+pub struct Conjuncts(Vec<(Term, Term)>);
+
+impl Conjuncts {
+    /// Those of `src`; none if it does not parse (the compiler reports that).
+    pub fn of(src: &str) -> Conjuncts {
+        Conjuncts(conjunct_equalities(src))
+    }
+
+    /// Whether `a == b`, either way round, is one of them.
+    pub fn equates(&self, a: &Term, b: &Term) -> bool {
+        self.0
+            .iter()
+            .any(|(x, y)| (x == a && y == b) || (x == b && y == a))
+    }
+
+    /// The string `of` is equated with, if one is.
+    pub fn literal(&self, of: &Term) -> Option<&str> {
+        self.0.iter().find_map(|(x, y)| match (x, y) {
+            (m, Term::Str(v)) | (Term::Str(v), m) if m == of => Some(v.as_str()),
+            _ => None,
+        })
+    }
+}
+
+/// The equalities `x == y` that are top-level conjuncts of `src`; nothing under `||`, `!` or
+/// a call counts. Empty if `src` does not parse.
+fn conjunct_equalities(src: &str) -> Vec<(Term, Term)> {
     fn term(e: &IdedExpr) -> Term {
         match &e.expr {
             Expr::Ident(n) => Term::Path(vec![n.clone()]),

@@ -351,14 +351,9 @@ fn decision_rules(raw: &NetFile, roles: &Roles) -> Vec<DecisionRule> {
     let mut out = Vec::new();
     for t in &raw.transitions {
         let guard = t.guard.as_ref().map(|g| g.get_ref().as_str()).unwrap_or("");
-        let eqs = expr::conjunct_equalities(guard);
-        let path = |p: &[&str]| Term::Path(p.iter().map(|s| s.to_string()).collect());
-        let literal = |of: &Term| {
-            eqs.iter().find_map(|(x, y)| match (x, y) {
-                (m, Term::Str(v)) | (Term::Str(v), m) if m == of => Some(v.clone()),
-                _ => None,
-            })
-        };
+        let eqs = expr::Conjuncts::of(guard);
+        let path = Term::path;
+        let literal = |of: &Term| eqs.literal(of).map(str::to_string);
         let mut yields: Vec<(String, String)> = t
             .outputs
             .iter()
@@ -376,11 +371,7 @@ fn decision_rules(raw: &NetFile, roles: &Roles) -> Vec<DecisionRule> {
                 .inputs
                 .iter()
                 .chain(&t.reads)
-                .find(|s| {
-                    let id = path(&[s.var.get_ref(), "id"]);
-                    eqs.iter()
-                        .any(|(x, y)| (*x == field && *y == id) || (*y == field && *x == id))
-                })
+                .find(|s| eqs.equates(&field, &path(&[s.var.get_ref(), "id"])))
                 .map(|s| s.place.get_ref().clone())
                 .unwrap_or_default();
             out.push(DecisionRule {
@@ -514,16 +505,12 @@ fn decision_problem(
         .filter(|a| subjects.contains(&a.place.get_ref().as_str()))
         .map(|a| a.var.get_ref().as_str())
         .collect();
-    let path = |p: &[&str]| Term::Path(p.iter().map(|s| s.to_string()).collect());
-    let eqs = expr::conjunct_equalities(guard);
-    let holds = |a: &Term, b: &Term| {
-        eqs.iter()
-            .any(|(x, y)| (x == a && y == b) || (x == b && y == a))
-    };
+    let path = Term::path;
+    let eqs = expr::Conjuncts::of(guard);
     let decision_field = path(&[dv, "payload", SUBJECT_FIELD]);
     if !subject_vars
         .iter()
-        .any(|s| holds(&decision_field, &path(&[s, "id"])))
+        .any(|s| eqs.equates(&decision_field, &path(&[s, "id"])))
     {
         return Some(format!(
             "does not bind the decision `{dv}` to its subject: it needs `{dv}.payload.{SUBJECT_FIELD} == s.id` as a conjunct, `s` a token taken from {}",
@@ -531,7 +518,7 @@ fn decision_problem(
         ));
     }
     let decision = path(&[dv, "payload", "decision"]);
-    if approving && !holds(&decision, &Term::Str("approve".into())) {
+    if approving && !eqs.equates(&decision, &Term::Str("approve".into())) {
         return Some(format!(
             "does not require the decision `{dv}` to approve: it needs `{dv}.payload.decision == \"approve\"` as a conjunct"
         ));
@@ -539,7 +526,7 @@ fn decision_problem(
     if !approving
         && !["approve", "deny"]
             .iter()
-            .any(|v| holds(&decision, &Term::Str((*v).into())))
+            .any(|v| eqs.equates(&decision, &Term::Str((*v).into())))
     {
         return Some(format!(
             "does not say which decision `{dv}` must be: it needs `{dv}.payload.decision == \"approve\"` (or `\"deny\"`) as a conjunct"
@@ -549,10 +536,7 @@ fn decision_problem(
     // subject (the resolution of a conflict) would release the mission, and the engine could
     // not refuse a decision of the wrong kind at the door.
     let kind = path(&[dv, "payload", tbcspn::MISSION_TYPE_FIELD]);
-    if !eqs
-        .iter()
-        .any(|(x, y)| matches!((x, y), (m, Term::Str(_)) | (Term::Str(_), m) if *m == kind))
-    {
+    if eqs.literal(&kind).is_none() {
         return Some(format!(
             "does not say what kind of decision `{dv}` must be: it needs `{dv}.payload.mission_type == \"…\"` as a conjunct"
         ));
@@ -1137,8 +1121,8 @@ impl Cx<'_> {
                     self.diag(d.place.span().start, Problem::BadValue, msg);
                 }
             }
-            let eqs = expr::conjunct_equalities(guard);
-            let path = |p: &[&str]| Term::Path(p.iter().map(|s| s.to_string()).collect());
+            let eqs = expr::Conjuncts::of(guard);
+            let path = Term::path;
             for s in &t.inputs {
                 let Some(a) = roles
                     .authority
@@ -1150,10 +1134,7 @@ impl Cx<'_> {
                 let subject = path(&[s.var.get_ref(), "id"]);
                 let bound = decisions.iter().any(|d| {
                     let field = path(&[d.var.get_ref(), "payload", SUBJECT_FIELD]);
-                    d.place.get_ref() == &a.place
-                        && eqs.iter().any(|(x, y)| {
-                            (*x == field && *y == subject) || (*y == field && *x == subject)
-                        })
+                    d.place.get_ref() == &a.place && eqs.equates(&field, &subject)
                 });
                 if !bound {
                     let msg = format!(
@@ -1209,10 +1190,7 @@ impl Cx<'_> {
                 "payload".into(),
                 "decision".into(),
             ]);
-            expr::conjunct_equalities(guard).iter().any(|(x, y)| {
-                (*x == field && *y == Term::Str("deny".into()))
-                    || (*y == field && *x == Term::Str("deny".into()))
-            })
+            expr::Conjuncts::of(guard).equates(&field, &Term::Str("deny".into()))
         });
         for o in t.outputs.iter().filter(|_| denies) {
             let place = places.iter().find(|p| p.name == *o.place.get_ref());
