@@ -352,8 +352,80 @@ pub fn goal(space: &Space, spec: &NetSpec) -> Result<String, VerifyError> {
         })
 }
 
-/// A property by built-in name or as text; built-ins read the net's declared roles.
+/// A property by built-in name or as text; built-ins read the net's declared roles. Every
+/// place and label it names must be one the net or the space can hold ([`named`]).
 pub fn property(text: &str, space: &Space, spec: &NetSpec) -> Result<Property, VerifyError> {
+    let p = unchecked_property(text, space, spec)?;
+    named(&p.formula, space, spec).map_err(|why| VerifyError::Property {
+        text: text.into(),
+        why,
+    })?;
+    Ok(p)
+}
+
+/// Whether every place `f` counts is a place of the net, and every label it names is one a
+/// token can carry: a transition's output or an input of the space. A name nothing can hold
+/// makes a property hold without saying anything (an outsider's `never
+/// produced(InterceptMision)` "held", and so did `coherent` over a space whose conflict
+/// misspelt its label); it is refused, with what the net has.
+fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
+    let label_known = |l: &str| {
+        spec.transitions
+            .iter()
+            .flat_map(|t| &t.outputs)
+            .any(|o| o.label == l)
+            || space.inputs.iter().any(|i| *i.draft.head.label == *l)
+    };
+    let label = |l: &str| {
+        if label_known(l) {
+            return Ok(());
+        }
+        let mut known: Vec<&str> = spec
+            .transitions
+            .iter()
+            .flat_map(|t| &t.outputs)
+            .map(|o| o.label.as_str())
+            .chain(space.inputs.iter().map(|i| &*i.draft.head.label))
+            .collect();
+        known.sort_unstable();
+        known.dedup();
+        Err(format!(
+            "no token is ever labelled `{l}`: the net produces, and the space gives, only {}",
+            known.join(", ")
+        ))
+    };
+    match f {
+        Formula::Not(a) => named(a, space, spec),
+        Formula::And(a, b) | Formula::Or(a, b) => {
+            named(a, space, spec)?;
+            named(b, space, spec)
+        }
+        Formula::Atom(a) => match a {
+            Atom::Count { place, .. } => {
+                if spec.places.iter().any(|p| p.name == *place) {
+                    Ok(())
+                } else {
+                    Err(format!("the net has no place `{place}`"))
+                }
+            }
+            Atom::Produced { label: l } | Atom::Unsync { label: l, .. } => label(l),
+            Atom::Lacks {
+                label: l, ancestor, ..
+            }
+            | Atom::Descends {
+                label: l, ancestor, ..
+            }
+            | Atom::Conflict {
+                label: l,
+                other: ancestor,
+                ..
+            } => label(l).and_then(|()| label(ancestor)),
+            Atom::Unauthorised { .. } | Atom::Full | Atom::OwnWindow => Ok(()),
+        },
+    }
+}
+
+fn unchecked_property(text: &str, space: &Space, spec: &NetSpec) -> Result<Property, VerifyError> {
     let secs = |s: f64| Span::from_secs_f64(s).unwrap_or(Span::ZERO);
     let built = |mode, formula| {
         Ok(Property {

@@ -187,6 +187,13 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
         let age = Span::from_secs_f64(r.age_s)
             .filter(|_| r.age_s >= 0.0)
             .ok_or_else(|| bad(format!("input `{}`: bad age_s", r.name)))?;
+        // JSON has no infinity or NaN: turned into JSON, they would become `null` unseen.
+        if let Some(x) = non_finite(&r.token) {
+            return Err(bad(format!(
+                "input `{}`: the token holds {x:?}, not a finite number",
+                r.name
+            )));
+        }
         let json = serde_json::to_value(&r.token).map_err(|e| bad(e.to_string()))?;
         // Copies are interchangeable (the explorer's symmetry rests on it): only their payload
         // may tell them apart. Outside review: `#k` in a label made labels the net lacks, and a
@@ -214,6 +221,12 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
                 .map_err(|e| bad(format!("input `{}`: {}", r.name, e.message)))?
                 .token
                 .ok_or_else(|| bad(format!("input `{}`: no token", r.name)))?;
+            // The engine's own input check: a token it would refuse at the door (a
+            // confidence of 2, a TTL of 0, a NUL in a label, an infinite payload number)
+            // would only be explored as a drop (an outsider's spaces were accepted so).
+            draft
+                .check()
+                .map_err(|e| bad(format!("input `{}`: {e}", r.name)))?;
             inputs.push(Input {
                 name: if copy > 0 {
                     format!("{}#{k}", r.name)
@@ -235,6 +248,26 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
             "{} inputs: at most 63 (a bounded space is the point)",
             inputs.len()
         )));
+    }
+    // A window or a conflict's threshold is a length of time: NaN, an infinity or a negative
+    // one was read as none at all (a property then held that said nothing).
+    let span = |what: String, x: f64| {
+        if x.is_finite() && x >= 0.0 && Span::from_secs_f64(x).is_some() {
+            Ok(())
+        } else {
+            Err(bad(format!(
+                "{what}: {x:?} is not a length of time (seconds ≥ 0)"
+            )))
+        }
+    };
+    for (label, x) in &raw.space.windows {
+        span(format!("window of `{label}`"), *x)?;
+    }
+    for c in &raw.space.conflicts {
+        span(
+            format!("conflict of `{}` with `{}`", c.label, c.with),
+            c.ths_s,
+        )?;
     }
     let properties = if raw.space.properties.is_empty() {
         crate::props::BUILT_IN
@@ -270,6 +303,16 @@ impl Input {
     /// No class of this input reaches `at` or later.
     pub fn over_by(&self, at: Time) -> bool {
         self.classes.iter().all(|c| c.hi < at)
+    }
+}
+
+/// The first float of `v`, at any depth, that is not finite.
+fn non_finite(v: &toml::Value) -> Option<f64> {
+    match v {
+        toml::Value::Float(x) if !x.is_finite() => Some(*x),
+        toml::Value::Array(a) => a.iter().find_map(non_finite),
+        toml::Value::Table(t) => t.values().find_map(non_finite),
+        _ => None,
     }
 }
 

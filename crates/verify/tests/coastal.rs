@@ -433,3 +433,92 @@ fn many_threads_find_the_outcomes_and_verdicts_one_finds() {
         assert!((a - b).abs() <= 0.01 * a, "{a} against {b} states");
     }
 }
+
+/// A property naming a place or label nothing can hold held without saying anything (an
+/// outsider's `never produced(InterceptMision)`, and `coherent` or `windows` over a space
+/// whose conflict or window misspelt its label): each is refused, naming what is unknown.
+#[test]
+fn a_property_naming_what_nothing_can_hold_is_refused_not_held() {
+    let spec = net("nets/coastal.toml");
+    let space = space();
+    let refused = |text: &str, space: &Space, name: &str| match verify::property(text, space, &spec)
+    {
+        Err(verify::VerifyError::Property { why, .. }) => {
+            assert!(why.contains(&format!("`{name}`")), "{text}: {why}")
+        }
+        other => panic!("{text}: {other:?}"),
+    };
+    refused("never produced(InterceptMision)", &space, "InterceptMision");
+    refused("never count(nope) > 1", &space, "nope");
+    refused(
+        "never descends(CandidateTarget, RfDetecton)",
+        &space,
+        "RfDetecton",
+    );
+    let text = read("verify/coastal.toml");
+    let misspelt = |from: &str, to: &str| {
+        assert!(text.contains(from));
+        verify::parse_space("misspelt.toml", &text.replacen(from, to, 1)).expect("space")
+    };
+    refused(
+        "coherent",
+        &misspelt(
+            "label = \"CandidateTarget\", with",
+            "label = \"CandidateTraget\", with",
+        ),
+        "CandidateTraget",
+    );
+    refused(
+        "windows",
+        &misspelt("{ CandidateTarget = 5.0", "{ Nope = 5.0"),
+        "Nope",
+    );
+    // The names the space gives count as well as those the net produces.
+    for ok in [
+        "never produced(RadarTrack) && produced(Authorisation)",
+        "never count(candidate_target) > 1",
+    ] {
+        verify::property(ok, &space, &spec).unwrap_or_else(|e| panic!("{ok}: {e}"));
+    }
+}
+
+/// A space value the engine would refuse at the door, or a time that is no length of time,
+/// was accepted and explored as a drop or read as none: each is refused with the input or
+/// rule it is in.
+#[test]
+fn a_space_value_the_engine_or_the_rules_cannot_use_is_refused() {
+    let text = read("verify/coastal.toml");
+    for (from, to, says) in [
+        ("confidence = 0.72", "confidence = 2.0", "confidence"),
+        (
+            "ttl_s = 30, payload = { track_id",
+            "ttl_s = 0, payload = { track_id",
+            "ttl",
+        ),
+        (
+            "label = \"RadarTrack\"",
+            "label = \"Radar\\u0000Track\"",
+            "control",
+        ),
+        ("altitude_m = 120.0", "altitude_m = inf", "finite"),
+        ("800.0, 2400.0", "nan, 2400.0", "finite"),
+        ("ths_s = 5.0", "ths_s = nan", "length of time"),
+        ("ths_s = 5.0", "ths_s = -1.0", "length of time"),
+        (
+            "{ CandidateTarget = 5.0",
+            "{ CandidateTarget = inf",
+            "length of time",
+        ),
+        (
+            "{ CandidateTarget = 5.0",
+            "{ CandidateTarget = 1e300",
+            "length of time",
+        ),
+    ] {
+        assert!(text.contains(from), "{from}");
+        match verify::parse_space("bad.toml", &text.replacen(from, to, 1)) {
+            Err(e) => assert!(e.to_string().contains(says), "{to}: {e}"),
+            Ok(_) => panic!("{to} was accepted"),
+        }
+    }
+}
