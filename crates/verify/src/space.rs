@@ -183,65 +183,7 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
     }
     let mut inputs = Vec::new();
     for (template, r) in raw.inputs.iter().enumerate() {
-        let classes = classes_of(file, &r.name, &r.at)?;
-        let age = Span::from_secs_f64(r.age_s)
-            .filter(|_| r.age_s >= 0.0)
-            .ok_or_else(|| bad(format!("input `{}`: bad age_s", r.name)))?;
-        // JSON has no infinity or NaN: turned into JSON, they would become `null` unseen.
-        if let Some(x) = non_finite(&r.token) {
-            return Err(bad(format!(
-                "input `{}`: the token holds {x:?}, not a finite number",
-                r.name
-            )));
-        }
-        let json = serde_json::to_value(&r.token).map_err(|e| bad(e.to_string()))?;
-        // Copies are interchangeable (the explorer's symmetry rests on it): only their payload
-        // may tell them apart. Outside review: `#k` in a label made labels the net lacks, and a
-        // property held vacuously.
-        if let Some((field, _)) = json.as_object().and_then(|o| {
-            o.iter()
-                .filter(|(f, _)| f.as_str() != "payload")
-                .find(|(_, v)| mentions_copy(v))
-        }) {
-            return Err(bad(format!(
-                "input `{}`: `#k` in the token's `{field}`: only payload values may number copies (copies are interchangeable: one label, topics and source)",
-                r.name
-            )));
-        }
-        let n = r.copies.unwrap_or(1);
-        for k in 1..=n {
-            let copy = if r.copies.is_some() { k } else { 0 };
-            let mut token = json.clone();
-            number_copy(&mut token, k);
-            let line = serde_json::json!({ "at": 0, "token": token }).to_string();
-            let draft = netspec::parse_inputs(&line)
-                .into_iter()
-                .next()
-                .ok_or_else(|| bad(format!("input `{}`: no token", r.name)))?
-                .map_err(|e| bad(format!("input `{}`: {}", r.name, e.message)))?
-                .token
-                .ok_or_else(|| bad(format!("input `{}`: no token", r.name)))?;
-            // The engine's own input check: a token it would refuse at the door (a
-            // confidence of 2, a TTL of 0, a NUL in a label, an infinite payload number)
-            // would only be explored as a drop (an outsider's spaces were accepted so).
-            draft
-                .check()
-                .map_err(|e| bad(format!("input `{}`: {e}", r.name)))?;
-            inputs.push(Input {
-                name: if copy > 0 {
-                    format!("{}#{k}", r.name)
-                } else {
-                    r.name.clone()
-                },
-                draft,
-                age,
-                classes: classes.clone(),
-                optional: r.optional,
-                nominal: r.nominal,
-                copy,
-                template,
-            });
-        }
+        inputs.extend(copies_of(file, template, r)?);
     }
     if inputs.len() > 63 {
         return Err(bad(format!(
@@ -304,6 +246,76 @@ impl Input {
     pub fn over_by(&self, at: Time) -> bool {
         self.classes.iter().all(|c| c.hi < at)
     }
+}
+
+/// The input `r` (template `template`) as the explorer takes it: one input per copy, each
+/// token read as an input line is and checked as the engine checks its inputs.
+fn copies_of(file: &str, template: usize, r: &RawInput) -> Result<Vec<Input>, VerifyError> {
+    let bad = |problem: String| VerifyError::Space {
+        file: file.into(),
+        problem,
+    };
+    let mut out = Vec::new();
+    let classes = classes_of(file, &r.name, &r.at)?;
+    let age = Span::from_secs_f64(r.age_s)
+        .filter(|_| r.age_s >= 0.0)
+        .ok_or_else(|| bad(format!("input `{}`: bad age_s", r.name)))?;
+    // JSON has no infinity or NaN: turned into JSON, they would become `null` unseen.
+    if let Some(x) = non_finite(&r.token) {
+        return Err(bad(format!(
+            "input `{}`: the token holds {x:?}, not a finite number",
+            r.name
+        )));
+    }
+    let json = serde_json::to_value(&r.token).map_err(|e| bad(e.to_string()))?;
+    // Copies are interchangeable (the explorer's symmetry rests on it): only their payload
+    // may tell them apart. Outside review: `#k` in a label made labels the net lacks, and a
+    // property held vacuously.
+    if let Some((field, _)) = json.as_object().and_then(|o| {
+        o.iter()
+            .filter(|(f, _)| f.as_str() != "payload")
+            .find(|(_, v)| mentions_copy(v))
+    }) {
+        return Err(bad(format!(
+            "input `{}`: `#k` in the token's `{field}`: only payload values may number copies (copies are interchangeable: one label, topics and source)",
+            r.name
+        )));
+    }
+    let n = r.copies.unwrap_or(1);
+    for k in 1..=n {
+        let copy = if r.copies.is_some() { k } else { 0 };
+        let mut token = json.clone();
+        number_copy(&mut token, k);
+        let line = serde_json::json!({ "at": 0, "token": token }).to_string();
+        let draft = netspec::parse_inputs(&line)
+            .into_iter()
+            .next()
+            .ok_or_else(|| bad(format!("input `{}`: no token", r.name)))?
+            .map_err(|e| bad(format!("input `{}`: {}", r.name, e.message)))?
+            .token
+            .ok_or_else(|| bad(format!("input `{}`: no token", r.name)))?;
+        // The engine's own input check: a token it would refuse at the door (a
+        // confidence of 2, a TTL of 0, a NUL in a label, an infinite payload number)
+        // would only be explored as a drop (an outsider's spaces were accepted so).
+        draft
+            .check()
+            .map_err(|e| bad(format!("input `{}`: {e}", r.name)))?;
+        out.push(Input {
+            name: if copy > 0 {
+                format!("{}#{k}", r.name)
+            } else {
+                r.name.clone()
+            },
+            draft,
+            age,
+            classes: classes.clone(),
+            optional: r.optional,
+            nominal: r.nominal,
+            copy,
+            template,
+        });
+    }
+    Ok(out)
 }
 
 /// The first float of `v`, at any depth, that is not finite.
