@@ -65,8 +65,10 @@ impl Live {
         })
     }
 
-    /// Reads the record's new events and offers the picture, with `more` (the node's
-    /// vehicles and zones, if it has any), at engine time `now_s`.
+    /// Reads the record's new events and offers what they changed in the picture, with
+    /// `more` (the node's vehicles and zones, if it has any), at engine time `now_s`. The
+    /// feed keeps every object's latest event, so what did not change is not built again:
+    /// a publish costs what changed, not the whole picture.
     pub fn publish(
         &mut self,
         record: &tbcspn::Record,
@@ -76,7 +78,7 @@ impl Live {
         self.picture.update(record);
         let events: Vec<_> = self
             .picture
-            .entities()
+            .changed()
             .into_iter()
             .chain(more)
             .map(|e| bridges::cot::event_of(&e, &self.site))

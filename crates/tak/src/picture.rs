@@ -48,6 +48,17 @@ pub struct Picture {
     tracks: BTreeMap<String, TrackState>,
     missions: BTreeMap<String, MissionState>,
     read: usize,
+    /// The tracks and missions changed since [`Picture::changed`] last read them: a feed
+    /// rebuilt every object's event on every input (an outsider's 8,000 one-report tracks
+    /// took 92 s to feed, 0.2 s without TAK).
+    dirty: BTreeSet<Key>,
+}
+
+/// An object of the picture, as the change set names it.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+enum Key {
+    Track(String),
+    Mission(String),
 }
 
 fn text(v: Option<&Value>) -> Option<String> {
@@ -88,22 +99,47 @@ fn position_of(t: &Token) -> Option<Position> {
     }
 }
 
-/// A token's fix of the tracks it names: its position, and the time it holds for.
+/// A token's fix of the tracks it names: its position, and the time it holds for; the one
+/// reading of fixes, the console's and the TAK feed's.
+///
 /// `formed_from` is `None` for a token that entered the net (a report, a consultant's
 /// reading, a token another node forwarded): its own time. For a token a firing formed it is
-/// the token's evidence (`Record::explain`): such a token carries its evidence's position but
-/// the time of its forming, and holds for the time of the newest report beneath it (taken at
-/// its forming time, it moved a track back to a late report's old position, and stopped it
-/// with the same position a moment later: an outsider's break).
-pub fn fix(t: &Token, formed_from: Option<&tbcspn::Evidence>) -> Option<(f64, Position)> {
+/// the token's evidence (`Record::explain`): such a token carries a position from its
+/// evidence but the time of its forming, and holds for the time of the report its position
+/// came from: the newest report beneath it with that very position, else (a position the net
+/// computed) the newest report beneath it with any position. Taken at its forming time, it
+/// moved a track back to a late report's old position; taken at the newest report's, an RF
+/// bearing's (which places nothing), it moved a track back to an older radar fix and
+/// stopped it a moment later (outsiders' breaks).
+///
+/// A mission is never a fix: its position is its target's, copied when it was authorised
+/// (taken as a fix, the console held an old position at the approval's time).
+pub fn fix(
+    roles: &netspec::Roles,
+    t: &Token,
+    formed_from: Option<&tbcspn::Evidence>,
+) -> Option<(f64, Position)> {
+    if roles.is_mission(t.label()) || !speaks_of_track(roles, t.label()) {
+        return None;
+    }
     let p = position_of(t)?;
     let at = match formed_from {
         None => t.t().as_secs_f64(),
-        Some(ev) => ev
-            .inputs()
-            .iter()
-            .map(|i| i.t().as_secs_f64())
-            .fold(f64::NEG_INFINITY, f64::max),
+        Some(ev) => {
+            let newest = |same: bool| {
+                ev.inputs()
+                    .iter()
+                    .filter(|i| position_of(i).is_some_and(|q| !same || q == p))
+                    .map(|i| i.t().as_secs_f64())
+                    .fold(f64::NEG_INFINITY, f64::max)
+            };
+            let at = newest(true);
+            if at.is_finite() {
+                at
+            } else {
+                newest(false)
+            }
+        }
     };
     at.is_finite().then_some((at, p))
 }
@@ -146,18 +182,25 @@ impl Fixes {
         }
         (self.pos, self.at) = (Some(p), at);
         self.motion = self.before.and_then(|(p0, t0)| {
-            let (de, dn) = (p.e_m - p0.e_m, p.n_m - p0.n_m);
-            let speed = de.hypot(dn) / (at - t0);
-            (speed <= Fixes::SPEED_MAX_MPS)
-                .then(|| (de.atan2(dn).to_degrees().rem_euclid(360.0), speed))
+            let (de, dn, du) = (p.e_m - p0.e_m, p.n_m - p0.n_m, p.u_m - p0.u_m);
+            let dt = at - t0;
+            // The limit is on the motion in space; what is shown is over the ground (a
+            // climb of 5,000 km in a second was shown as a stop).
+            (de.hypot(dn).hypot(du) / dt <= Fixes::SPEED_MAX_MPS).then(|| {
+                (
+                    de.atan2(dn).to_degrees().rem_euclid(360.0),
+                    de.hypot(dn) / dt,
+                )
+            })
         });
     }
 
-    /// The fastest motion reckoned between two fixes, m/s (about Mach 9). Two fixes further
-    /// apart than this allows, for the time between them, are not one object's motion (a
-    /// bad report, or two objects under one name): the course and speed are then unknown
-    /// and not shown, rather than a speed no aerial object has (an outsider's two fixes
-    /// 20,000 km and 1 µs apart were sent to TAK at 2.8e13 m/s).
+    /// The fastest motion reckoned between two fixes, m/s (about Mach 9), over the ground
+    /// and in height together. Two fixes further apart than this allows, for the time
+    /// between them, are not one object's motion (a bad report, or two objects under one
+    /// name): the course and speed are then unknown and not shown, rather than a speed no
+    /// aerial object has (an outsider's two fixes 20,000 km and 1 µs apart were sent to TAK
+    /// at 2.8e13 m/s).
     pub const SPEED_MAX_MPS: f64 = 3_000.0;
 }
 
@@ -193,6 +236,7 @@ impl Picture {
             tracks: BTreeMap::new(),
             missions: BTreeMap::new(),
             read: 0,
+            dirty: BTreeSet::new(),
         }
     }
 
@@ -206,7 +250,8 @@ impl Picture {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
                         let sources = [token.source().to_string()];
-                        self.token(p, token, &sources, fix(token, None));
+                        let held = fix(&self.roles, token, None);
+                        self.token(p, token, &sources, held);
                     }
                 }
                 EventBody::Fired(f) => {
@@ -220,7 +265,9 @@ impl Picture {
                             .map(|ev| ev.inputs().iter().map(|i| i.source().to_string()).collect())
                             .unwrap_or_default();
                         let sources: Vec<String> = sources.into_iter().collect();
-                        let held = evidence.as_ref().and_then(|ev| fix(t, Some(ev)));
+                        let held = evidence
+                            .as_ref()
+                            .and_then(|ev| fix(&self.roles, t, Some(ev)));
                         self.token(p, t, &sources, held);
                     }
                 }
@@ -247,7 +294,9 @@ impl Picture {
                 text(t.payload().get(task.vehicle.as_str())),
             ) {
                 if let Some(ms) = self.missions.get_mut(&m) {
-                    ms.vehicles.insert(v);
+                    if ms.vehicles.insert(v) {
+                        self.dirty.insert(Key::Mission(m));
+                    }
                 }
             }
             return;
@@ -260,6 +309,7 @@ impl Picture {
         };
         let at = t.t().as_secs_f64();
         for name in track_names(t) {
+            self.dirty.insert(Key::Track(name.clone()));
             let k = self.tracks.entry(name).or_insert_with(|| TrackState {
                 fixes: Fixes::default(),
                 t_s: at,
@@ -309,6 +359,7 @@ impl Picture {
             .get(&target)
             .map(|t| t.evidence.iter().cloned().collect())
             .unwrap_or_default();
+        self.dirty.insert(Key::Mission(id.clone()));
         self.missions.insert(
             id,
             MissionState {
@@ -332,34 +383,56 @@ impl Picture {
 
     /// Every track with a position and every mission, as entities of the site's frame.
     pub fn entities(&self) -> Vec<Entity> {
-        let tracks = self.tracks.iter().filter_map(|(name, k)| {
-            Some(Entity::Track {
-                track: name.clone(),
-                affiliation: k.affiliation,
-                pos: k.fixes.pos?,
-                motion: k.fixes.motion,
-                t_s: k.t_s,
-                expiry_s: k.expiry_s,
-                account: Account {
-                    label: k.label.clone(),
-                    tokens: k.tokens.iter().copied().collect(),
-                    evidence: k.evidence.iter().cloned().collect(),
-                    remote_id: k.remote_id.clone(),
-                    ..Account::default()
-                },
-            })
-        });
-        let missions = self.missions.iter().filter_map(|(id, m)| {
-            Some(Entity::Mission {
-                mission_id: id.clone(),
-                target: m.target.clone(),
-                pos: m.pos?,
-                vehicles: m.vehicles.iter().cloned().collect(),
-                t_s: m.t_s,
-                expiry_s: m.expiry_s,
-                account: m.account.clone(),
-            })
-        });
-        tracks.chain(missions).collect()
+        let tracks = self.tracks.keys().map(|n| Key::Track(n.clone()));
+        let missions = self.missions.keys().map(|m| Key::Mission(m.clone()));
+        tracks
+            .chain(missions)
+            .filter_map(|k| self.entity(&k))
+            .collect()
+    }
+
+    /// The entities of the tracks and missions changed since the last call (or since the
+    /// picture began): what a feed that keeps every object's last event must be offered.
+    pub fn changed(&mut self) -> Vec<Entity> {
+        std::mem::take(&mut self.dirty)
+            .iter()
+            .filter_map(|k| self.entity(k))
+            .collect()
+    }
+
+    /// The object `k` as an entity, if it has a position.
+    fn entity(&self, k: &Key) -> Option<Entity> {
+        match k {
+            Key::Track(name) => {
+                let k = self.tracks.get(name)?;
+                Some(Entity::Track {
+                    track: name.clone(),
+                    affiliation: k.affiliation,
+                    pos: k.fixes.pos?,
+                    motion: k.fixes.motion,
+                    t_s: k.t_s,
+                    expiry_s: k.expiry_s,
+                    account: Account {
+                        label: k.label.clone(),
+                        tokens: k.tokens.iter().copied().collect(),
+                        evidence: k.evidence.iter().cloned().collect(),
+                        remote_id: k.remote_id.clone(),
+                        ..Account::default()
+                    },
+                })
+            }
+            Key::Mission(id) => {
+                let m = self.missions.get(id)?;
+                Some(Entity::Mission {
+                    mission_id: id.clone(),
+                    target: m.target.clone(),
+                    pos: m.pos?,
+                    vehicles: m.vehicles.iter().cloned().collect(),
+                    t_s: m.t_s,
+                    expiry_s: m.expiry_s,
+                    account: m.account.clone(),
+                })
+            }
+        }
     }
 }

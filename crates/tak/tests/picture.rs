@@ -199,3 +199,83 @@ fn a_motion_no_aerial_object_has_is_not_shown() {
         (Some(at(1e7 + 2_999.0 + Fixes::SPEED_MAX_MPS + 1.0)), None)
     );
 }
+
+/// The limit is on the motion in space: a climb of 5,000 km in a second (an outsider's) was
+/// shown as a stop, its course and ground speed 0.
+#[test]
+fn a_climb_no_aerial_object_makes_is_not_a_motion() {
+    use tak::picture::Fixes;
+    use tbcspn::Position;
+    let mut f = Fixes::default();
+    f.add(
+        10.0,
+        Position {
+            e_m: 0.0,
+            n_m: 0.0,
+            u_m: 120.0,
+        },
+    );
+    f.add(
+        11.0,
+        Position {
+            e_m: 0.0,
+            n_m: 0.0,
+            u_m: 5e6,
+        },
+    );
+    assert_eq!(f.motion, None);
+    // A steep but possible climb keeps its ground motion.
+    f.add(
+        12.0,
+        Position {
+            e_m: 30.0,
+            n_m: 40.0,
+            u_m: 5e6 + 1_000.0,
+        },
+    );
+    assert_eq!(f.motion, Some((36.86989764584402, 50.0)));
+}
+
+/// A publish offers what changed, not the whole picture (an outsider's 8,000 one-report
+/// tracks made every input rebuild every track's event: 92 s to feed what took 0.2 s): the
+/// changes since the last read, each once, and nothing when nothing changed.
+#[test]
+fn the_picture_offers_what_changed_since_it_was_last_read() {
+    let spec = scenario::coastal_net().expect("net");
+    let line = |at: f64, track: &str, e: f64| {
+        format!(
+            r#"{{"at": {at}, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.7, "ttl_s": 30, "payload": {{"track_id": "{track}", "altitude_m": 100.0, "speed_mps": 10.0, "pos": {{"$pos": [{e}, 0.0, 100.0]}}}}}}}}"#
+        )
+    };
+    let names = |es: Vec<Entity>| -> Vec<String> {
+        es.into_iter()
+            .filter_map(|e| match e {
+                Entity::Track { track, .. } => Some(track),
+                _ => None,
+            })
+            .collect()
+    };
+    let mut lines: Vec<String> = (0..50)
+        .map(|i| line(1.0, &format!("trk-{i:02}"), 10.0))
+        .collect();
+    let run = |lines: &[String]| {
+        scenario::run(&spec, &lines.join("\n"), tbcspn::Config::default())
+            .expect("runs")
+            .record
+    };
+    let mut picture = Picture::new(&spec);
+    let record = run(&lines);
+    picture.update(&record);
+    assert_eq!(names(picture.changed()).len(), 50, "all are new");
+    assert!(picture.changed().is_empty(), "nothing changed since");
+    // One more report, of one track: the same run with it, read from where it stopped.
+    lines.push(line(2.0, "trk-07", 20.0));
+    let record = run(&lines);
+    picture.update(&record);
+    assert_eq!(names(picture.changed()), vec!["trk-07".to_string()]);
+    assert_eq!(
+        names(picture.entities()).len(),
+        50,
+        "the whole picture is still there"
+    );
+}

@@ -113,9 +113,11 @@ impl Picture {
         }
         let at = t.t().as_secs_f64();
         let held = if input {
-            fix(t, None)
+            fix(&spec.roles, t, None)
         } else {
-            record.explain(t.id()).and_then(|ev| fix(t, Some(&ev)))
+            record
+                .explain(t.id())
+                .and_then(|ev| fix(&spec.roles, t, Some(&ev)))
         };
         let r = spec
             .places
@@ -295,6 +297,85 @@ mod tests {
             unreachable!()
         };
         assert_ne!(affiliation, netspec::Affiliation::Hostile);
+    }
+
+    /// The track `name` as each view has it after `lines`, the two compared field by field.
+    fn alike(spec: &netspec::NetSpec, lines: &str, name: &str) -> (Track, Entity) {
+        let out = scenario::run(spec, lines, tbcspn::Config::default()).expect("runs");
+        let mut console = Picture::default();
+        console.update(&out.record, spec);
+        let mut tak = tak::Picture::new(spec);
+        tak.update(&out.record);
+        let entity = tak
+            .entities()
+            .into_iter()
+            .find(|e| matches!(e, Entity::Track { track, .. } if track == name))
+            .expect("the TAK picture has the track");
+        let row = console.tracks[name].clone();
+        let Entity::Track { pos, motion, .. } = &entity else {
+            unreachable!()
+        };
+        assert_eq!(row.pos, Some([pos.e_m, pos.n_m, pos.u_m]));
+        assert_eq!((row.heading_deg, row.speed_mps), motion.unzip());
+        (row, entity)
+    }
+
+    /// An outsider's break: the net fused a candidate from the first radar report and an RF
+    /// bearing made after the second; the candidate holds the first report's position, and
+    /// stamped with the bearing's time (the newest report beneath it) it moved the track
+    /// back and reckoned 141 m/s. A formed token holds for the report its position came from.
+    #[test]
+    fn a_fused_token_holds_for_the_report_its_position_came_from() {
+        let spec = scenario::coastal_net().expect("the coastal net");
+        let rf = r#"{"at": 11.5, "token": {"label": "RfDetection", "topics": ["sensor/rf"], "source": "rf/passive-1", "confidence": 0.65, "ttl_s": 30, "payload": {"band": "2.4GHz", "signature": "ocusync-like-fhss", "bearing_deg": 20.0, "rssi_dbm": -71.0, "remote_id": false}}}"#;
+        let lines = [
+            report(10.0, 9.8, 800.0, 2400.0),
+            report(11.0, 11.0, 850.0, 2450.0),
+            rf.to_string(),
+            r#"{"at": 13.0}"#.to_string(),
+        ]
+        .join("\n");
+        let out = scenario::run(&spec, &lines, tbcspn::Config::default()).expect("runs");
+        assert!(
+            out.record.events().iter().any(|e| matches!(&e.body,
+                EventBody::Fired(f) if f.produced().any(|(_, t)| t.label() == "CandidateTarget"))),
+            "a candidate formed"
+        );
+        let (row, _) = alike(&spec, &lines, "trk-1");
+        assert_eq!(row.pos, Some([850.0, 2450.0, 120.0]));
+        let (heading, speed) = (row.heading_deg.expect("h"), row.speed_mps.expect("s"));
+        assert!((heading - 45.0).abs() < 1e-9, "{heading}");
+        assert!((speed - 50f64.hypot(50.0) / 1.2).abs() < 1e-9, "{speed}");
+    }
+
+    /// An outsider's break: after the operator approved, the console took the mission for a
+    /// fix of its target (the threat's old position, at the approval's time) and showed the
+    /// track stopped or moved back; TAK did not. A mission is never a fix, in either view.
+    #[test]
+    fn a_mission_is_never_a_fix_of_its_target() {
+        let spec = scenario::coastal_net().expect("the coastal net");
+        let nominal = scenario::builtin("nominal").expect("built-in").inputs;
+        let out = scenario::run(&spec, nominal, tbcspn::Config::default()).expect("runs");
+        let mission = out
+            .record
+            .events()
+            .iter()
+            .find_map(|e| match &e.body {
+                EventBody::Fired(f) => f
+                    .produced()
+                    .find(|(_, t)| spec.roles.is_mission(t.label()))
+                    .map(|(_, t)| t.clone()),
+                _ => None,
+            })
+            .expect("the nominal run releases a mission");
+        let target = tak::picture::track_names(&mission)
+            .into_iter()
+            .next()
+            .expect("its target");
+        let (row, _) = alike(&spec, nominal, &target);
+        // The position is the newest report's, and the track is not stopped by the mission.
+        assert!(row.speed_mps.is_some_and(|v| v > 1.0), "{row:?}");
+        assert!(tak::picture::fix(&spec.roles, &mission, None).is_none());
     }
 
     /// One radar report of track `trk-1`, made at `t` at (e, n), arriving at `at`: low and
