@@ -61,11 +61,15 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
     };
     let (out, threads, started) = explore(&a, spec, space, l.grid, l.props, reduction)
         .map_err(|e| refused(&a, "explore", e))?;
-    if a.mutants {
+    // Mutants are judged against a net whose properties all hold; one that does not gets
+    // its own report (and its JSON) first, then the refusal.
+    if a.mutants && out.proves_all() {
         return mutation_report(&a, threads, &l.net_text, space, properties, &out);
     }
     let secs = started.elapsed().as_secs_f64();
-    let files = write_counterexamples(&a, spec, space, &out)?;
+    // Counterexamples that cannot be written do not take the report with them: it is
+    // printed (under --json, saying why they are missing), then the run fails.
+    let files = write_counterexamples(&a, spec, space, &out);
     let run = Run {
         spec,
         space,
@@ -75,12 +79,19 @@ pub fn verify(a: VerifyArgs) -> Result<()> {
         threads,
     };
     if a.json {
-        print_json(&run, &structure)?;
+        let unwritten = files.as_ref().err().map(|e| format!("{e:#}"));
+        print_json(&run, &structure, unwritten)?;
     } else {
-        print_text(&run, &a, &files)?;
+        print_text(&run, &a, files.as_deref().unwrap_or_default())?;
         if a.structure {
             print_structure(&structure)?;
         }
+    }
+    files?;
+    if a.mutants {
+        return Err(anyhow!(
+            "the net itself does not verify completely: mutation testing needs a net whose properties hold"
+        ));
     }
     if !out.violations.is_empty() {
         return Err(anyhow!(
@@ -225,12 +236,25 @@ fn write_counterexamples(
     let mut files = Vec::new();
     if let Some(dir) = &a.counterexamples {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+        let mut taken = std::collections::BTreeSet::new();
         for v in &out.violations {
-            let f = dir.join(format!(
-                "{}.jsonl",
-                v.property
-                    .replace(|c: char| !c.is_ascii_alphanumeric() && c != '-', "_")
-            ));
+            // Named after its property; two properties that differ only where a name cannot
+            // (`&&` and `||` both read `__`) are told apart by a number, or the second
+            // overwrote the first (an outsider's).
+            let stem = v
+                .property
+                .replace(|c: char| !c.is_ascii_alphanumeric() && c != '-', "_");
+            let stem = (1..)
+                .map(|n| {
+                    if n == 1 {
+                        stem.clone()
+                    } else {
+                        format!("{stem}-{n}")
+                    }
+                })
+                .find(|s| taken.insert(s.clone()))
+                .unwrap_or(stem);
+            let f = dir.join(format!("{stem}.jsonl"));
             let (lines, registry) = counterexample(spec, space, v)?;
             std::fs::write(&f, lines).with_context(|| f.display().to_string())?;
             let r = registry
@@ -256,7 +280,12 @@ struct Run<'a> {
     threads: usize,
 }
 
-fn print_json(r: &Run, structure: &verify::structure::Structure) -> Result<()> {
+/// `unwritten`: why `--counterexamples` could not be written, if it could not.
+fn print_json(
+    r: &Run,
+    structure: &verify::structure::Structure,
+    unwritten: Option<String>,
+) -> Result<()> {
     let (spec, space, properties, out) = (r.spec, r.space, r.properties, r.out);
     let (secs, threads) = (r.secs, r.threads);
     let violations: Vec<serde_json::Value> = out
@@ -289,6 +318,7 @@ fn print_json(r: &Run, structure: &verify::structure::Structure) -> Result<()> {
             }).collect::<serde_json::Map<_, _>>(),
             "violations": violations, "outcomes": out.finals, "place_max": out.place_max,
             "structure": structure,
+            "counterexamples_unwritten": unwritten,
         })
     )?;
     Ok(())
@@ -532,7 +562,8 @@ fn counterexample(
     Ok((lines, signer.map(|(_, r)| r.to_toml())))
 }
 
-/// `gswarm verify --mutants`: every standard mutant of the net, verified as the net was.
+/// `gswarm verify --mutants`: every standard mutant of the net, verified as the net was;
+/// `original` is the net's own outcome, in which every property holds.
 fn mutation_report(
     a: &VerifyArgs,
     threads: usize,
@@ -542,11 +573,6 @@ fn mutation_report(
     original: &verify::Outcome,
 ) -> Result<()> {
     use verify::mutants::{judge, mutants, MutantResult, Verdict};
-    if !original.proves_all() {
-        return Err(anyhow!(
-            "the net itself does not verify completely: mutation testing needs a net whose properties hold"
-        ));
-    }
     let all = mutants(net_text);
     let bar = indicatif::ProgressBar::new(all.len() as u64);
     bar.set_style(

@@ -859,3 +859,78 @@ fn a_resolved_conflict_is_explained_with_who_resolved_it() {
     assert!(ok, "{err}");
     assert!(!out.contains("InterceptMission") && out.contains("HeldConflict"));
 }
+
+/// `verify --json` answered with nothing on stdout when its counterexamples could not be
+/// written, or when `--mutants` was asked of a net that does not verify; and two properties
+/// that differ only in `&&` and `||` wrote one file, the second over the first (an
+/// outsider's). The report is printed whole in each case, and each counterexample kept.
+#[test]
+fn verify_reports_whatever_its_counterexamples_and_keeps_each_of_them() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let p = |rel: &str| root.join(rel).display().to_string();
+    let dir = std::env::temp_dir().join(format!("gswarm-cx-apart-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let file = dir.join("a-file");
+    std::fs::write(&file, "").expect("file");
+    let broken = p("verify/broken/no-candidate-window.toml");
+    let space = p("verify/coastal.toml");
+    let under_a_file = file.join("sub").display().to_string();
+    for extra in [
+        vec!["--counterexamples", under_a_file.as_str()],
+        vec!["--mutants"],
+    ] {
+        let mut args = vec![
+            "verify",
+            broken.as_str(),
+            "--inputs",
+            space.as_str(),
+            "--json",
+        ];
+        args.extend(&extra);
+        let (ok, out, err) = gswarm(&args);
+        let v: serde_json::Value = serde_json::from_str(out.trim())
+            .unwrap_or_else(|e| panic!("{extra:?}: no JSON ({e}): {out}{err}"));
+        assert!(
+            !ok && v["verdicts"]["windows"] == "violated",
+            "{extra:?}: {out}"
+        );
+    }
+    let (_, out, _) = gswarm(&[
+        "verify",
+        &broken,
+        "--inputs",
+        &space,
+        "--json",
+        "--counterexamples",
+        &under_a_file,
+    ]);
+    let v: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
+    assert!(
+        v["counterexamples_unwritten"]
+            .as_str()
+            .is_some_and(|e| e.contains("a-file")),
+        "{out}"
+    );
+    let cx = dir.join("cx");
+    let (ok, _, _) = gswarm(&[
+        "verify",
+        &p("nets/coastal.toml"),
+        "--inputs",
+        &space,
+        "--property",
+        "never produced(PossibleUAV) && !produced(InterceptMission)",
+        "--property",
+        "never produced(PossibleUAV) || !produced(InterceptMission)",
+        "--counterexamples",
+        &cx.display().to_string(),
+        "--threads",
+        "1",
+    ]);
+    let files: Vec<_> = std::fs::read_dir(&cx)
+        .expect("written")
+        .flatten()
+        .map(|e| std::fs::read_to_string(e.path()).expect("text"))
+        .collect();
+    assert!(!ok && files.len() == 2 && files[0] != files[1], "{files:?}");
+}
