@@ -721,7 +721,8 @@ fn a_partial_verification_says_unknown_and_fails() {
     )
     .expect("space");
     let (n, s) = (net.display().to_string(), space.display().to_string());
-    let never = "never produced(Nothing)";
+    // (A label nothing carries would be refused: the property must name what the net has.)
+    let never = "never count(obs) > 1000";
     let verify = |limit: &[&str]| {
         let mut args = vec!["verify", &n, "--inputs", &s, "--property", never];
         args.extend(limit);

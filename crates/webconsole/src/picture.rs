@@ -336,11 +336,17 @@ mod tests {
         ]
         .join("\n");
         let out = scenario::run(&spec, &lines, tbcspn::Config::default()).expect("runs");
-        assert!(
-            out.record.events().iter().any(|e| matches!(&e.body,
-                EventBody::Fired(f) if f.produced().any(|(_, t)| t.label() == "CandidateTarget"))),
-            "a candidate formed"
-        );
+        // The net fused a report with the bearing: a token formed from both.
+        let fused = out.record.events().iter().any(|e| match &e.body {
+            EventBody::Fired(f) => f.produced().any(|(_, t)| {
+                out.record.explain(t.id()).is_some_and(|ev| {
+                    let sources: BTreeSet<&str> = ev.inputs().iter().map(|i| i.source()).collect();
+                    sources.len() == 2
+                })
+            }),
+            _ => false,
+        });
+        assert!(fused, "a token fused from the radar report and the bearing");
         let (row, _) = alike(&spec, &lines, "trk-1");
         assert_eq!(row.pos, Some([850.0, 2450.0, 120.0]));
         let (heading, speed) = (row.heading_deg.expect("h"), row.speed_mps.expect("s"));
