@@ -410,6 +410,11 @@ fn steal_s() -> f64 {
 
 /// Writes the paired rounds next to criterion's own results (`target/criterion`).
 fn write_rounds<const N: usize>(name: &str, columns: [&str; N], rounds: &[[f64; N]]) {
+    // A run filtered to other benchmarks times no rounds here: it must not erase the
+    // rounds of the last run that did (`-- sharded` emptied fork_join_paired.json).
+    if rounds.is_empty() {
+        return;
+    }
     let Ok(exe) = std::env::current_exe() else {
         return;
     };
