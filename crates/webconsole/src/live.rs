@@ -1470,6 +1470,7 @@ impl Live {
                     "id": id, "kind": v["kind"], "base": v["base"], "pos": pos,
                     "position_source": source, "state": state,
                     "speed_mps": flight.as_ref().map(|f| round1(f.speed_mps)),
+                    "course_deg": flight.as_ref().and_then(|f| f.course_deg).map(round1),
                     "battery": "not modelled by the simulated executors",
                     "link": "in process (the console's executors are simulated beside the node)",
                     "mode": mode, "overridden": overridden, "alert": alert, "tasks": ts,
@@ -1509,18 +1510,11 @@ fn vehicle_entity(
     };
     since.insert(id.clone(), (state, t_s));
     let speed = v["speed_mps"].as_f64().unwrap_or(0.0);
-    let base = [
-        v["base"][0].as_f64().unwrap_or(0.0),
-        v["base"][1].as_f64().unwrap_or(0.0),
-    ];
-    let course = (pos.e_m - base[0])
-        .atan2(pos.n_m - base[1])
-        .to_degrees()
-        .rem_euclid(360.0);
+    let course = v["course_deg"].as_f64();
     Some(bridges::cot::Entity::Vehicle {
         ground: v["kind"] == "ugv",
         pos,
-        motion: (speed > 0.0).then_some((course, speed)),
+        motion: course.filter(|_| speed > 0.0).map(|c| (c, speed)),
         t_s,
         stale_s: t_s + VEHICLE_STALE_S,
         account: bridges::cot::Account {
@@ -1749,6 +1743,10 @@ fn change_json(h: &node::explain::NetHistoryEntry) -> Value {
 struct Flight {
     pos: [f64; 3],
     speed_mps: f64,
+    /// Its direction of travel along its path (degrees from north), while it moves: toward
+    /// its goal, or back toward its base (TAK was sent the bearing from base, which points
+    /// the wrong way for a vehicle coming back).
+    course_deg: Option<f64>,
     state: &'static str,
 }
 
@@ -1773,7 +1771,15 @@ fn flight(at: f64, r: &scenario::VehicleReport, base: [f64; 2], now: f64) -> Fli
         0.0
     };
     let ended = r.track.last().is_none_or(|l| rel >= l.0);
+    let sign = if here.1 >= before.1 { 1.0 } else { -1.0 };
+    let course_deg = (!ended && speed > 0.0).then(|| {
+        (sign * (ge - base[0]))
+            .atan2(sign * (gn - base[1]))
+            .to_degrees()
+            .rem_euclid(360.0)
+    });
     Flight {
+        course_deg,
         pos: [
             (base[0] + (ge - base[0]) * frac).round(),
             (base[1] + (gn - base[1]) * frac).round(),
@@ -1834,4 +1840,39 @@ pub fn fingerprint(public_hex: &str) -> String {
         .map(|c| c.iter().collect::<String>())
         .collect::<Vec<_>>()
         .join(":")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A vehicle's course is its direction of travel along its path: toward its goal on the
+    /// way out, toward its base on the way back (it was the bearing from base either way, so
+    /// TAK showed a returning vehicle heading out), and none once it stops.
+    #[test]
+    fn a_vehicle_coming_back_heads_for_its_base() {
+        let r = scenario::VehicleReport {
+            vehicle: "uav-1".into(),
+            command: "goto".into(),
+            dispatched: tbcspn::Time::ZERO,
+            outcome: "reached".into(),
+            distance_m: 100.0,
+            covered_m: 100.0,
+            max_tilt_deg: 0.0,
+            interventions: 0,
+            // Due east of its base at (0, 0): out 50 m, then back 20 m.
+            goal: (100.0, 0.0, 50.0),
+            track: vec![
+                (0.0, 0.0, 50.0),
+                (1.0, 25.0, 50.0),
+                (2.0, 50.0, 50.0),
+                (3.0, 30.0, 50.0),
+                (4.0, 30.0, 50.0),
+            ],
+        };
+        let at = |now: f64| flight(0.0, &r, [0.0, 0.0], now);
+        assert_eq!(at(1.5).course_deg, Some(90.0));
+        assert_eq!(at(3.5).course_deg, Some(270.0));
+        assert_eq!(at(9.0).course_deg, None, "ended");
+    }
 }
