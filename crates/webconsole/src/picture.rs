@@ -235,21 +235,6 @@ mod tests {
         report(at, t, e, n).replace("\"RadarTrack\"", &format!("{label:?}"))
     }
 
-    /// The track as each view has it: the console's row, the TAK feed's entity.
-    fn both(spec: &netspec::NetSpec, lines: &str) -> (Track, Entity) {
-        let out = scenario::run(spec, lines, tbcspn::Config::default()).expect("runs");
-        let mut console = Picture::default();
-        console.update(&out.record, spec);
-        let mut tak = tak::Picture::new(spec);
-        tak.update(&out.record);
-        let entity = tak
-            .entities()
-            .into_iter()
-            .find(|e| matches!(e, Entity::Track { track, .. } if track == "trk-1"))
-            .expect("the TAK picture has trk-1");
-        (console.tracks["trk-1"].clone(), entity)
-    }
-
     /// An outsider's break: a report sent under a decision's label (the engine takes it in
     /// as the sensor place's token) moved the console's track, and the TAK feed skipped it.
     /// Neither takes the report itself for a fix now; the token the net formed from it is
@@ -264,7 +249,7 @@ mod tests {
             labelled(&decision, 3.0, 3.0, 1000.0, 1000.0),
         ]
         .join("\n");
-        let (row, entity) = both(&spec, &lines);
+        let (row, entity) = alike(&spec, &lines, "trk-1");
         let Entity::Track { pos, motion, .. } = entity else {
             unreachable!()
         };
@@ -290,7 +275,7 @@ mod tests {
             .find(|o| subjects.contains(&o.place))
             .map(|o| o.label.clone())
             .expect("a label produced into a subject place");
-        let (row, entity) = both(&spec, &labelled(&threat, 1.0, 1.0, 0.0, 0.0));
+        let (row, entity) = alike(&spec, &labelled(&threat, 1.0, 1.0, 0.0, 0.0), "trk-1");
         assert!(!subjects.contains(&row.place), "{}", row.place);
         assert_ne!(crate::live::stage_of_place(&spec, &row.place), "subject");
         let Entity::Track { affiliation, .. } = entity else {
@@ -299,7 +284,8 @@ mod tests {
         assert_ne!(affiliation, netspec::Affiliation::Hostile);
     }
 
-    /// The track `name` as each view has it after `lines`, the two compared field by field.
+    /// The track `name` as each view has it after `lines` (the console's row, the TAK feed's
+    /// entity), with position and motion checked alike.
     fn alike(spec: &netspec::NetSpec, lines: &str, name: &str) -> (Track, Entity) {
         let out = scenario::run(spec, lines, tbcspn::Config::default()).expect("runs");
         let mut console = Picture::default();
