@@ -45,9 +45,18 @@ pub struct Track {
     fixes: Fixes,
 }
 
+/// A track's key: a name its tokens give (`track_id`, `target`), or a report that names
+/// none, by its token. Kept apart, so that a report whose `track_id` spells another's shown
+/// name ("EoDetection #6") never merges with it (an outsider's).
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub enum TrackKey {
+    Named(String),
+    Report(u64),
+}
+
 #[derive(Debug, Default)]
 pub struct Picture {
-    pub tracks: BTreeMap<String, Track>,
+    pub tracks: BTreeMap<TrackKey, Track>,
     /// Events of the record already read.
     read: usize,
 }
@@ -103,13 +112,17 @@ impl Picture {
         if !speaks_of_track(&spec.roles, t.label()) {
             return;
         }
-        let mut names = track_names(t);
-        if names.is_empty() {
+        let mut keys: Vec<(TrackKey, String)> = track_names(t)
+            .into_iter()
+            .map(|n| (TrackKey::Named(n.clone()), n))
+            .collect();
+        if keys.is_empty() {
             if !input {
                 return;
             }
             // A report that names no track is a track of its own.
-            names.push(format!("{} #{}", t.label(), t.id().0));
+            let shown = format!("{} #{}", t.label(), t.id().0);
+            keys.push((TrackKey::Report(t.id().0), shown));
         }
         let at = t.t().as_secs_f64();
         let held = if input {
@@ -124,8 +137,8 @@ impl Picture {
             .iter()
             .position(|p| p.name == place)
             .unwrap_or(0);
-        for name in names {
-            let k = self.tracks.entry(name.clone()).or_insert_with(|| Track {
+        for (key, name) in keys {
+            let k = self.tracks.entry(key).or_insert_with(|| Track {
                 track: name,
                 sensors: BTreeSet::new(),
                 first_seen: at,
@@ -160,6 +173,11 @@ impl Picture {
                 (k.heading_deg, k.speed_mps) = k.fixes.motion.unzip();
             }
         }
+    }
+
+    /// The track a token names `name`.
+    pub fn track(&self, name: &str) -> Option<&Track> {
+        self.tracks.get(&TrackKey::Named(name.to_string()))
     }
 
     /// The tracks as the table shows them, most pressing first (a mission, a subject of
@@ -297,7 +315,10 @@ mod tests {
             .into_iter()
             .find(|e| matches!(e, Entity::Track { track, .. } if track == name))
             .expect("the TAK picture has the track");
-        let row = console.tracks[name].clone();
+        let row = console
+            .track(name)
+            .expect("the console has the track")
+            .clone();
         let Entity::Track { pos, motion, .. } = &entity else {
             unreachable!()
         };
@@ -370,6 +391,35 @@ mod tests {
         assert!(tak::picture::fix(&spec.roles, &mission, None).is_none());
     }
 
+    /// A report that names no track is a row of its own, shown as "LABEL #id"; a report whose
+    /// `track_id` spells that text is another track (an outsider's: the two merged).
+    #[test]
+    fn a_report_naming_no_track_is_its_own_and_no_name_can_join_it() {
+        let spec = scenario::coastal_net().expect("the coastal net");
+        let unnamed = r#"{"at": 1.0, "token": {"label": "EoDetection", "topics": ["sensor/eo"], "source": "eo/uav-2-gimbal", "confidence": 0.9, "ttl_s": 20, "payload": {"class": "small_uav", "class_likelihood": 0.86, "pos": {"$pos": [820.0, 2380.0, 118.0]}}}}"#.to_string();
+        let out = scenario::run(&spec, &unnamed, tbcspn::Config::default()).expect("runs");
+        let mut console = Picture::default();
+        console.update(&out.record, &spec);
+        let (key, row) = console.tracks.iter().next().expect("a row");
+        assert!(matches!(key, TrackKey::Report(_)), "{key:?}");
+        let shown = row.track.clone();
+        let named = report(2.0, 2.0, 900.0, 900.0).replace("trk-1", &shown);
+        let lines = [unnamed, named].join("\n");
+        let out = scenario::run(&spec, &lines, tbcspn::Config::default()).expect("runs");
+        let mut console = Picture::default();
+        console.update(&out.record, &spec);
+        let rows: Vec<&Track> = console
+            .tracks
+            .values()
+            .filter(|t| t.track == shown)
+            .collect();
+        assert_eq!(rows.len(), 2, "two tracks under one shown name, apart");
+        assert_eq!(
+            console.track(&shown).and_then(|t| t.pos),
+            Some([900.0, 900.0, 120.0])
+        );
+    }
+
     /// One radar report of track `trk-1`, made at `t` at (e, n), arriving at `at`: low and
     /// fast, so that the net forms a PossibleUAV from each (with the report's position and
     /// the time of its forming).
@@ -409,7 +459,7 @@ mod tests {
         console.update(&out.record, &spec);
         let mut tak = tak::Picture::new(&spec);
         tak.update(&out.record);
-        let row = &console.tracks["trk-1"];
+        let row = console.track("trk-1").expect("the console has trk-1");
         let Some(Entity::Track { pos, motion, .. }) = tak
             .entities()
             .into_iter()
@@ -440,7 +490,7 @@ mod tests {
         .expect("runs");
         let mut console = Picture::default();
         console.update(&out.record, &spec);
-        let row = &console.tracks["trk-1"];
+        let row = console.track("trk-1").expect("the console has trk-1");
         assert_eq!((row.heading_deg, row.speed_mps), (None, None));
         let mut tak = tak::Picture::new(&spec);
         tak.update(&out.record);
