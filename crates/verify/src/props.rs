@@ -364,35 +364,48 @@ pub fn property(text: &str, space: &Space, spec: &NetSpec) -> Result<Property, V
 }
 
 /// Whether every place `f` counts is a place of the net, and every label it names is one a
-/// token can carry: a transition's output or an input of the space. A name nothing can hold
-/// makes a property hold without saying anything (an outsider's `never
-/// produced(InterceptMision)` "held", and so did `coherent` over a space whose conflict
-/// misspelt its label); it is refused, with what the net has.
+/// token can carry there: one a transition produces where the atom reads what firings
+/// formed, else that or an input of the space. A name nothing can hold makes a property hold
+/// without saying anything (an outsider's `never produced(InterceptMision)` "held", and so
+/// did `coherent` over a space whose conflict misspelt its label); it is refused, with what
+/// the net has.
 fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
-    let label_known = |l: &str| {
+    let outputs = || {
         spec.transitions
             .iter()
             .flat_map(|t| &t.outputs)
-            .any(|o| o.label == l)
-            || space.inputs.iter().any(|i| *i.draft.head.label == *l)
-    };
-    let label = |l: &str| {
-        if label_known(l) {
-            return Ok(());
-        }
-        let mut known: Vec<&str> = spec
-            .transitions
-            .iter()
-            .flat_map(|t| &t.outputs)
             .map(|o| o.label.as_str())
-            .chain(space.inputs.iter().map(|i| &*i.draft.head.label))
-            .collect();
-        known.sort_unstable();
-        known.dedup();
-        Err(format!(
-            "no token is ever labelled `{l}`: the net produces, and the space gives, only {}",
-            known.join(", ")
-        ))
+    };
+    let inputs = || space.inputs.iter().map(|i| &*i.draft.head.label);
+    let list = |it: &mut dyn Iterator<Item = &str>| {
+        let mut v: Vec<&str> = it.collect();
+        v.sort_unstable();
+        v.dedup();
+        v.join(", ")
+    };
+    // What a firing formed: `produced`, `unsync`, the first label of `lacks`, `descends` and
+    // `conflict` read only the tokens firings produce, so an input's label there held too
+    // (an outsider's `never produced(RadarTrack)`).
+    let formed = |l: &str| {
+        if outputs().any(|o| o == l) {
+            Ok(())
+        } else {
+            Err(format!(
+                "no firing ever forms a `{l}` token: the net produces only {}",
+                list(&mut outputs())
+            ))
+        }
+    };
+    // What a token may carry, formed or given: an ancestor, a conflicting interpretation.
+    let carried = |l: &str| {
+        if outputs().chain(inputs()).any(|o| o == l) {
+            Ok(())
+        } else {
+            Err(format!(
+                "no token is ever labelled `{l}`: the net produces, and the space gives, only {}",
+                list(&mut outputs().chain(inputs()))
+            ))
+        }
     };
     match f {
         Formula::Not(a) => named(a, space, spec),
@@ -408,7 +421,7 @@ fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
                     Err(format!("the net has no place `{place}`"))
                 }
             }
-            Atom::Produced { label: l } | Atom::Unsync { label: l, .. } => label(l),
+            Atom::Produced { label: l } | Atom::Unsync { label: l, .. } => formed(l),
             Atom::Lacks {
                 label: l, ancestor, ..
             }
@@ -419,7 +432,7 @@ fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
                 label: l,
                 other: ancestor,
                 ..
-            } => label(l).and_then(|()| label(ancestor)),
+            } => formed(l).and_then(|()| carried(ancestor)),
             Atom::Unauthorised { .. } | Atom::Full | Atom::OwnWindow => Ok(()),
         },
     }

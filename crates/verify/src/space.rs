@@ -162,6 +162,11 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
         problem,
     };
     let raw: RawFile = toml::from_str(text).map_err(|e| bad(e.to_string()))?;
+    // With no input there is no instant to explore from (an outsider's empty space
+    // panicked the explorer on its empty grid).
+    if raw.inputs.is_empty() {
+        return Err(bad("a space needs at least one [[input]]".into()));
+    }
     let _ = raw.space.doc;
     let copies = raw
         .inputs
@@ -230,6 +235,34 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
     })
 }
 
+/// Whether every input of `space` is taken by some place of `spec`: on a topic a place
+/// subscribes to, at a relevance its floor admits (the engine's routing). One no place takes
+/// is dropped at the door, and a property about it held without saying anything (an
+/// outsider's `sensor/radr`). Checked on the way to every exploration (`timing::grid`).
+pub(crate) fn taken(space: &Space, spec: &netspec::NetSpec) -> Result<(), VerifyError> {
+    for i in &space.inputs {
+        let takes = i.draft.head.topics.iter().any(|t| {
+            spec.places.iter().any(|p| {
+                p.topics
+                    .iter()
+                    .any(|(name, floor)| **name == *t.name && t.relevance >= *floor)
+            })
+        });
+        if !takes {
+            let topics: Vec<&str> = i.draft.head.topics.iter().map(|t| &*t.name).collect();
+            return Err(VerifyError::Space {
+                file: space.name.clone(),
+                problem: format!(
+                    "input `{}`: no place of the net takes its topics ({}): it would be dropped at the door",
+                    i.name,
+                    topics.join(", ")
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 impl Input {
     /// The token as it arrives at `at`.
     pub fn at(&self, at: Time) -> TokenDraft {
@@ -260,6 +293,15 @@ fn copies_of(file: &str, template: usize, r: &RawInput) -> Result<Vec<Input>, Ve
     let age = Span::from_secs_f64(r.age_s)
         .filter(|_| r.age_s >= 0.0)
         .ok_or_else(|| bad(format!("input `{}`: bad age_s", r.name)))?;
+    // A sensor time before engine time 0 would be dated 0: not the input the space says.
+    if let Some(c) = classes.iter().find(|c| c.lo.0 < age.0) {
+        return Err(bad(format!(
+            "input `{}`: age_s {} is more than its earliest arrival, {} s: its sensor time would be before 0",
+            r.name,
+            r.age_s,
+            c.lo.as_secs_f64()
+        )));
+    }
     // JSON has no infinity or NaN: turned into JSON, they would become `null` unseen.
     if let Some(x) = non_finite(&r.token) {
         return Err(bad(format!(
@@ -300,6 +342,13 @@ fn copies_of(file: &str, template: usize, r: &RawInput) -> Result<Vec<Input>, Ve
         draft
             .check()
             .map_err(|e| bad(format!("input `{}`: {e}", r.name)))?;
+        // The engine drops a token that arrives expired: it would be explored as a drop.
+        if draft.ttl.0 <= age.0 {
+            return Err(bad(format!(
+                "input `{}`: age_s {} is not less than its ttl_s: it would arrive expired and be dropped",
+                r.name, r.age_s
+            )));
+        }
         out.push(Input {
             name: if copy > 0 {
                 format!("{}#{k}", r.name)

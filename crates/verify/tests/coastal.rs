@@ -473,9 +473,17 @@ fn a_property_naming_what_nothing_can_hold_is_refused_not_held() {
         &misspelt("{ CandidateTarget = 5.0", "{ Nope = 5.0"),
         "Nope",
     );
-    // The names the space gives count as well as those the net produces.
+    // An input's label is no firing's: what reads formed tokens refuses it too.
+    refused("never produced(RadarTrack)", &space, "RadarTrack");
+    refused("never unsync(RadarTrack, expiry, 0)", &space, "RadarTrack");
+    refused(
+        "never lacks(RadarTrack, Authorisation)",
+        &space,
+        "RadarTrack",
+    );
+    // An ancestor may be an input's label, as a conflicting interpretation may.
     for ok in [
-        "never produced(RadarTrack) && produced(Authorisation)",
+        "never descends(CandidateTarget, RadarTrack) && !lacks(InterceptMission, Authorisation)",
         "never count(candidate_target) > 1",
     ] {
         verify::property(ok, &space, &spec).unwrap_or_else(|e| panic!("{ok}: {e}"));
@@ -503,6 +511,11 @@ fn a_space_value_the_engine_or_the_rules_cannot_use_is_refused() {
         ("altitude_m = 120.0", "altitude_m = inf", "finite"),
         ("800.0, 2400.0", "nan, 2400.0", "finite"),
         ("ths_s = 5.0", "ths_s = nan", "length of time"),
+        (
+            "at = [10]\nnominal",
+            "at = [10]\nage_s = 11\nnominal",
+            "before 0",
+        ),
         ("ths_s = 5.0", "ths_s = -1.0", "length of time"),
         (
             "{ CandidateTarget = 5.0",
@@ -520,5 +533,40 @@ fn a_space_value_the_engine_or_the_rules_cannot_use_is_refused() {
             Err(e) => assert!(e.to_string().contains(says), "{to}: {e}"),
             Ok(_) => panic!("{to} was accepted"),
         }
+    }
+    // Seen 12 s before it arrives with a TTL of 10 s: it arrives expired, and the engine
+    // drops it at the door.
+    let expired = text
+        .replacen(
+            "name = \"eo\"\nat = [[15, 20], 50]",
+            "name = \"eo\"\nat = [[15, 20], 50]\nage_s = 12",
+            1,
+        )
+        .replacen(
+            "confidence = 0.9, ttl_s = 20",
+            "confidence = 0.9, ttl_s = 10",
+            1,
+        );
+    assert_ne!(expired, text);
+    match verify::parse_space("bad.toml", &expired) {
+        Err(e) => assert!(e.to_string().contains("arrive expired"), "{e}"),
+        Ok(_) => panic!("an input arriving expired was accepted"),
+    }
+    // A space with no input at all (an outsider's panicked the explorer on an empty grid).
+    match verify::parse_space("none.toml", "input = []\n[space]\nname = \"none\"\n") {
+        Err(e) => assert!(e.to_string().contains("at least one"), "{e}"),
+        Ok(_) => panic!("a space with no input was accepted"),
+    }
+    // And an input no place takes, on a topic misspelt.
+    let spec = net("nets/coastal.toml");
+    let space = verify::parse_space(
+        "bad.toml",
+        &text.replacen("\"sensor/radar\"", "\"sensor/radr\"", 1),
+    )
+    .expect("a space");
+    let props: Vec<verify::Property> = Vec::new();
+    match verify::timing::grid(&spec, &space, &props) {
+        Err(e) => assert!(e.to_string().contains("no place of the net takes"), "{e}"),
+        Ok(_) => panic!("an input no place takes was accepted"),
     }
 }

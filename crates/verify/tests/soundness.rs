@@ -72,10 +72,20 @@ fn a_pump_is_not_bounded_with_or_without_a_capacity() {
             .unwrap_or_else(|| panic!("{case}: bounded must fail, got {:?}", out.stats));
         assert!(!v.schedule.is_empty(), "{case}");
     }
-    // The same net with the pump's second output gone is bounded.
-    let text = include_str!("../../../nets/coastal.toml");
-    let coastal = netspec::parse_net("nets/coastal.toml", text).expect("net");
-    assert!(bounded(&coastal, 1_000).violations.is_empty());
+    // A net that moves the report on once, rather than pumping it, is bounded. (This took
+    // the coastal net, which no place of takes this space's report: such a space is refused
+    // now, as one that would prove nothing about its input.)
+    let once = netspec::parse_net(
+        "once.toml",
+        "[net]\nname = \"once\"\n[[place]]\nname = \"obs\"\ntopics = [\"sensor/x\"]\n[[place]]\nname = \"out\"\n[[transition]]\nname = \"move\"\ninputs = [{ place = \"obs\", var = \"o\" }]\n[[transition.output]]\nplace = \"out\"\nlabel = \"Y\"\nconfidence = 1.0\nttl_s = 10\n",
+    )
+    .expect("net");
+    let out = bounded(&once, 1_000);
+    assert!(
+        out.violations.is_empty() && !out.stats.truncated,
+        "{:?}",
+        out.stats
+    );
 }
 
 /// Issue 18: a pumping net hung the verifier (the property feed rebuilt every live token for
