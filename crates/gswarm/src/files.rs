@@ -28,6 +28,15 @@ pub enum FileKind {
 }
 
 impl FileKind {
+    /// The largest file of this kind read: a feed may be long (a recorded day of reports),
+    /// every other kind is a few kilobytes written by hand.
+    fn size_max(self) -> u64 {
+        match self {
+            FileKind::Events => 4 << 30,
+            _ => 64 << 20,
+        }
+    }
+
     fn what(self) -> &'static str {
         match self {
             FileKind::Net => "net file",
@@ -111,12 +120,23 @@ impl FileKind {
 
 /// Reads a file named on the command line.
 pub fn read(path: &Path, kind: FileKind) -> Result<String> {
-    let read = if kind == FileKind::Events {
+    let limit = kind.size_max();
+    let bytes = bounded(path, limit);
+    let read = match bytes {
+        Ok(b) if b.len() as u64 > limit => {
+            bail!(
+                "the {} {} is larger than {} MiB: not one (a file without an end, like /dev/zero, took the machine's memory)",
+                kind.what(),
+                path.display(),
+                limit >> 20
+            )
+        }
         // A feed is read line by line: one line that is not UTF-8 is that line's error (the
         // engine records it and goes on), not the whole feed's.
-        std::fs::read(path).map(|b| netspec::text_from_bytes(&b))
-    } else {
-        std::fs::read_to_string(path)
+        Ok(b) if kind == FileKind::Events => Ok(netspec::text_from_bytes(&b)),
+        Ok(b) => String::from_utf8(b)
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e)),
+        Err(e) => Err(e),
     };
     match read {
         Ok(t) => Ok(t),
@@ -125,6 +145,17 @@ pub fn read(path: &Path, kind: FileKind) -> Result<String> {
             Err(e).with_context(|| format!("cannot read the {} {}", kind.what(), path.display()))
         }
     }
+}
+
+/// At most `limit + 1` bytes of the file at `path` (a pipe is read as it comes: a net may be
+/// given as `<(command)`); one byte more than the limit says the file is too large.
+fn bounded(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut b = Vec::new();
+    std::fs::File::open(path)?
+        .take(limit + 1)
+        .read_to_end(&mut b)?;
+    Ok(b)
 }
 
 /// Refuses a path that does not exist, naming how to make it. For files a library opens

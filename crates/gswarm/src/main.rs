@@ -1826,6 +1826,12 @@ fn run_node(a: NodeArgs) -> Result<()> {
     );
     let fed = unrecorded_lines(&n, &events, &feed)?;
     let mut tak = node_tak(&a.tak, &n, &net_file, &net_text)?;
+    // What the record holds already (a node started again on its store) is the picture
+    // before any new line: a new TAK connection gets it even when nothing new comes (an
+    // outsider's restarted node sent its server nothing, a live track notwithstanding).
+    if let Some(t) = tak.as_mut() {
+        t.publish(n.record(), Vec::new(), n.engine().now().as_secs_f64());
+    }
     for line in fed {
         n.feed(line).map_err(|e| anyhow::anyhow!("{e}"))?;
         if let Some(t) = tak.as_mut() {

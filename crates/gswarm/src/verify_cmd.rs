@@ -606,28 +606,11 @@ fn mutation_report(
     } else {
         killed as f64 / judged as f64
     };
-    if let Some(dir) = &a.counterexamples {
-        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
-        // Each killed mutant's net beside its counterexample, signed as `--counterexamples`
-        // signs (outside testing: unsigned lines were refused by `gswarm run`'s gate, so the
-        // file did not show the violation): `gswarm run --net mutant-NNN.toml --events
-        // mutant-NNN.jsonl [--registry mutant-NNN.registry.toml]` replays it.
-        for (k, (r, m)) in results.iter().zip(&all).enumerate() {
-            if let Verdict::Killed { violation, .. } = &r.verdict {
-                let stem = dir.join(format!("mutant-{:03}", k + 1));
-                let net = stem.with_extension("toml");
-                std::fs::write(&net, &m.text).with_context(|| net.display().to_string())?;
-                let spec = netspec::parse_net(&m.name, &m.text).map_err(|e| anyhow!("{e}"))?;
-                let (lines, registry) = counterexample(&spec, space, violation)?;
-                let f = stem.with_extension("jsonl");
-                std::fs::write(&f, lines).with_context(|| f.display().to_string())?;
-                if let Some(text) = registry {
-                    let r = stem.with_extension("registry.toml");
-                    std::fs::write(&r, text).with_context(|| r.display().to_string())?;
-                }
-            }
-        }
-    }
+    // The files are written after the report is printed, so that one that cannot be
+    // written does not take the report with it (an outsider's: stdout was empty).
+    let unwritten = write_mutant_counterexamples(a, space, &results, &all)
+        .err()
+        .map(|e| format!("{e:#}"));
     let secs = started.elapsed().as_secs_f64();
     if a.json {
         outln!(
@@ -635,7 +618,7 @@ fn mutation_report(
             serde_json::json!({
                 "mutants": results, "killed": killed, "survived": survived, "unknown": unknown,
                 "equivalent": equivalent, "stillborn": stillborn, "kill_rate": rate,
-                "seconds": secs,
+                "seconds": secs, "counterexamples_unwritten": unwritten,
             })
         )?;
     } else {
@@ -663,11 +646,47 @@ fn mutation_report(
             100.0 * rate
         )?;
     }
+    if let Some(e) = unwritten {
+        return Err(anyhow!("{e}"));
+    }
     if survived + unknown > 0 {
         return Err(anyhow!(
             "{} of {judged} non-equivalent mutants not killed",
             survived + unknown
         ));
+    }
+    Ok(())
+}
+
+/// Each killed mutant's net beside its counterexample in `--counterexamples DIR`, signed as
+/// `--counterexamples` signs (outside testing: unsigned lines were refused by `gswarm run`'s
+/// gate, so the file did not show the violation): `gswarm run --net mutant-NNN.toml --events
+/// mutant-NNN.jsonl [--registry mutant-NNN.registry.toml]` replays it.
+fn write_mutant_counterexamples(
+    a: &VerifyArgs,
+    space: &verify::Space,
+    results: &[verify::mutants::MutantResult],
+    all: &[verify::mutants::Mutant],
+) -> Result<()> {
+    use verify::mutants::Verdict;
+    let Some(dir) = &a.counterexamples else {
+        return Ok(());
+    };
+    std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+    for (k, (r, m)) in results.iter().zip(all).enumerate() {
+        if let Verdict::Killed { violation, .. } = &r.verdict {
+            let stem = dir.join(format!("mutant-{:03}", k + 1));
+            let net = stem.with_extension("toml");
+            std::fs::write(&net, &m.text).with_context(|| net.display().to_string())?;
+            let spec = netspec::parse_net(&m.name, &m.text).map_err(|e| anyhow!("{e}"))?;
+            let (lines, registry) = counterexample(&spec, space, violation)?;
+            let f = stem.with_extension("jsonl");
+            std::fs::write(&f, lines).with_context(|| f.display().to_string())?;
+            if let Some(text) = registry {
+                let r = stem.with_extension("registry.toml");
+                std::fs::write(&r, text).with_context(|| r.display().to_string())?;
+            }
+        }
     }
     Ok(())
 }

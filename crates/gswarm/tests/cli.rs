@@ -913,6 +913,34 @@ fn verify_reports_whatever_its_counterexamples_and_keeps_each_of_them() {
             .is_some_and(|e| e.contains("a-file")),
         "{out}"
     );
+    // Mutants whose counterexamples cannot be written: the mutation report still comes.
+    let (ok, out, _) = gswarm(&[
+        "verify",
+        &p("nets/wildfire.toml"),
+        "--inputs",
+        &p("verify/wildfire.toml"),
+        "--mutants",
+        "--counterexamples",
+        &under_a_file,
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
+    assert!(
+        !ok && v["killed"].as_u64().is_some_and(|k| k > 0)
+            && v["counterexamples_unwritten"].is_string(),
+        "{out}"
+    );
+    // A file without an end is refused at its size, not read until memory runs out (an
+    // outsider's /dev/zero got the process killed by the kernel at 24 GB).
+    let (ok, out, _) = gswarm(&["verify", "/dev/zero", "--inputs", &space, "--json"]);
+    let v: serde_json::Value = serde_json::from_str(out.trim()).expect("json");
+    assert!(
+        !ok && v["refused"]["stage"] == "net"
+            && v["refused"]["error"]
+                .as_str()
+                .is_some_and(|e| e.contains("larger than")),
+        "{out}"
+    );
     let cx = dir.join("cx");
     let (ok, _, _) = gswarm(&[
         "verify",

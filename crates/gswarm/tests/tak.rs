@@ -59,6 +59,31 @@ fn a_recording_nodes_picture_reaches_a_tak_client_before_it_exits() {
         mission["gswarm"]["authorised_by"], "operator/lt.rossi",
         "{mission}"
     );
+    // Started again on its store with nothing new to read, the node still sends the picture
+    // its record holds (an outsider's restarted node sent nothing to its new connection).
+    let again = Command::new(env!("CARGO_BIN_EXE_gswarm"))
+        .args(["node", "--db"])
+        .arg(dir.join("n.db"))
+        .arg("--events")
+        .arg(testkit::root().join("scenarios/coastal/nominal.jsonl"))
+        .args(["--deployment", scenario::DEPLOYMENT, "--tak", &url])
+        .output()
+        .expect("gswarm node, again");
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    let mut after: Vec<serde_json::Value> = Vec::new();
+    let until = Instant::now() + Duration::from_secs(10);
+    while has(&after, "gswarm.track.trk-17", "a-h-A").is_none() {
+        let left = until.saturating_duration_since(Instant::now());
+        let line = client
+            .lines
+            .recv_timeout(left)
+            .unwrap_or_else(|_| panic!("nothing after the restart: {after:#?}"));
+        after.extend(serde_json::from_str::<serde_json::Value>(&line));
+    }
     drop(server);
 }
 
