@@ -18,35 +18,44 @@ fn a_recording_nodes_picture_reaches_a_tak_client_before_it_exits() {
         .recv_timeout(Duration::from_secs(30))
         .expect("a line");
     assert!(first.contains("connected"), "{first}");
-    let out = Command::new(env!("CARGO_BIN_EXE_gswarm"))
-        .args(["node", "--db"])
-        .arg(dir.join("n.db"))
-        .arg("--events")
-        .arg(testkit::root().join("scenarios/coastal/nominal.jsonl"))
-        .args(["--deployment", scenario::DEPLOYMENT, "--tak", &url])
-        .output()
-        .expect("gswarm node");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let mut seen: Vec<serde_json::Value> = Vec::new();
-    let until = Instant::now() + Duration::from_secs(10);
+    // The node on the case study's feed, recording into the one store.
+    let node = || {
+        let out = Command::new(env!("CARGO_BIN_EXE_gswarm"))
+            .args(["node", "--db"])
+            .arg(dir.join("n.db"))
+            .arg("--events")
+            .arg(testkit::root().join("scenarios/coastal/nominal.jsonl"))
+            .args(["--deployment", scenario::DEPLOYMENT, "--tak", &url])
+            .output()
+            .expect("gswarm node");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
     let has = |seen: &[serde_json::Value], uid: &str, kind: &str| {
         seen.iter()
             .rev()
             .find(|e| e["uid"] == uid && e["type"] == kind)
             .cloned()
     };
-    while has(&seen, "gswarm.mission.M-trk-17-9", "b-m-p-w-GOTO").is_none() {
-        let left = until.saturating_duration_since(Instant::now());
-        let line = client
-            .lines
-            .recv_timeout(left)
-            .unwrap_or_else(|_| panic!("{seen:#?}"));
-        seen.extend(serde_json::from_str::<serde_json::Value>(&line));
-    }
+    // What the client sees until `uid` of `kind` comes (within 10 s).
+    let until_seen = |uid: &str, kind: &str| {
+        let mut seen: Vec<serde_json::Value> = Vec::new();
+        let until = Instant::now() + Duration::from_secs(10);
+        while has(&seen, uid, kind).is_none() {
+            let left = until.saturating_duration_since(Instant::now());
+            let line = client
+                .lines
+                .recv_timeout(left)
+                .unwrap_or_else(|_| panic!("no {uid} ({kind}) in {seen:#?}"));
+            seen.extend(serde_json::from_str::<serde_json::Value>(&line));
+        }
+        seen
+    };
+    node();
+    let mut seen = until_seen("gswarm.mission.M-trk-17-9", "b-m-p-w-GOTO");
     while let Ok(line) = client.lines.recv_timeout(Duration::from_millis(500)) {
         seen.extend(serde_json::from_str::<serde_json::Value>(&line));
     }
@@ -61,29 +70,8 @@ fn a_recording_nodes_picture_reaches_a_tak_client_before_it_exits() {
     );
     // Started again on its store with nothing new to read, the node still sends the picture
     // its record holds (an outsider's restarted node sent nothing to its new connection).
-    let again = Command::new(env!("CARGO_BIN_EXE_gswarm"))
-        .args(["node", "--db"])
-        .arg(dir.join("n.db"))
-        .arg("--events")
-        .arg(testkit::root().join("scenarios/coastal/nominal.jsonl"))
-        .args(["--deployment", scenario::DEPLOYMENT, "--tak", &url])
-        .output()
-        .expect("gswarm node, again");
-    assert!(
-        again.status.success(),
-        "{}",
-        String::from_utf8_lossy(&again.stderr)
-    );
-    let mut after: Vec<serde_json::Value> = Vec::new();
-    let until = Instant::now() + Duration::from_secs(10);
-    while has(&after, "gswarm.track.trk-17", "a-h-A").is_none() {
-        let left = until.saturating_duration_since(Instant::now());
-        let line = client
-            .lines
-            .recv_timeout(left)
-            .unwrap_or_else(|_| panic!("nothing after the restart: {after:#?}"));
-        after.extend(serde_json::from_str::<serde_json::Value>(&line));
-    }
+    node();
+    until_seen("gswarm.track.trk-17", "a-h-A");
     drop(server);
 }
 
