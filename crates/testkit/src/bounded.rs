@@ -75,8 +75,10 @@ pub fn output(mut cmd: Command, limit: Duration) -> Result<Output, Stuck> {
         let tree = tree(child.id());
         let processes = tree.iter().map(describe).collect::<Vec<_>>().join("\n");
         // Killed leaves first would let a parent start another; all at once, with SIGKILL.
-        let _ = Command::new("kill")
-            .arg("-KILL")
+        // The shell's own `kill`: a machine may have no kill program (procps is not in a
+        // minimal Debian).
+        let _ = Command::new("sh")
+            .args(["-c", "kill -KILL \"$@\" 2>/dev/null", "sh"])
             .args(tree.iter().map(u32::to_string))
             .status();
         let _ = child.wait();
