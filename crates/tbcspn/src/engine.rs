@@ -19,7 +19,7 @@ use crate::place::PlaceStore;
 use crate::rng::SplitMix64;
 use crate::search::{Candidate, Outputs, Search};
 use crate::time::{Span, Time};
-use crate::token::{same_text, Provenance, Token, TokenDraft, TokenId};
+use crate::token::{Provenance, Token, TokenDraft, TokenId};
 use crate::Error;
 use std::collections::VecDeque;
 use std::hash::Hasher;
@@ -516,29 +516,7 @@ impl Engine {
     }
 
     fn subscribers(&self, token: &Token) -> smallvec::SmallVec<[PlaceIdx; 4]> {
-        let mut out: smallvec::SmallVec<[PlaceIdx; 4]> = smallvec::SmallVec::new();
-        let topics = &self.net.topics;
-        for topic in token.topics() {
-            // A net has a handful of topics: a scan with a cheap comparison beats the tree's
-            // ordered string comparisons.
-            let subs = if topics.len() <= 16 {
-                topics
-                    .iter()
-                    .find(|(k, _)| Arc::ptr_eq(k, &topic.name) || same_text(k, &topic.name))
-                    .map(|(_, v)| v)
-            } else {
-                topics.get(&topic.name)
-            };
-            if let Some(subs) = subs {
-                for &(p, floor) in subs {
-                    if topic.relevance >= floor && !out.contains(&p) {
-                        out.push(p);
-                    }
-                }
-            }
-        }
-        out.sort();
-        out
+        self.net.subscribers(token.topics())
     }
 
     /// The authority check of an outside token bound for `targets`: the one path by which

@@ -485,6 +485,37 @@ impl fmt::Debug for Net {
 }
 
 impl Net {
+    /// The places a token on `topics` enters, in place order: each place subscribed to one
+    /// of them at a relevance its floor admits. The one routing rule: the engine's delivery
+    /// and the verifier's check that a space's inputs enter the net both ask it.
+    #[inline]
+    pub fn subscribers(&self, topics: &[crate::token::Topic]) -> smallvec::SmallVec<[PlaceIdx; 4]> {
+        let mut out: smallvec::SmallVec<[PlaceIdx; 4]> = smallvec::SmallVec::new();
+        for topic in topics {
+            // A net has a handful of topics: a scan with a cheap comparison beats the tree's
+            // ordered string comparisons.
+            let subs = if self.topics.len() <= 16 {
+                self.topics
+                    .iter()
+                    .find(|(k, _)| {
+                        Arc::ptr_eq(k, &topic.name) || crate::token::same_text(k, &topic.name)
+                    })
+                    .map(|(_, v)| v)
+            } else {
+                self.topics.get(&topic.name)
+            };
+            if let Some(subs) = subs {
+                for &(p, floor) in subs {
+                    if topic.relevance >= floor && !out.contains(&p) {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+        out.sort();
+        out
+    }
+
     /// Whether outside tokens may not carry `label` (the net's own firings alone produce it).
     pub fn is_internal_label(&self, label: &str) -> bool {
         self.internal.contains(label)

@@ -235,20 +235,13 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
     })
 }
 
-/// Whether every input of `space` is taken by some place of `spec`: on a topic a place
-/// subscribes to, at a relevance its floor admits (the engine's routing). One no place takes
-/// is dropped at the door, and a property about it held without saying anything (an
-/// outsider's `sensor/radr`). Checked on the way to every exploration (`timing::grid`).
-pub(crate) fn taken(space: &Space, spec: &netspec::NetSpec) -> Result<(), VerifyError> {
+/// Whether every input of `space` enters `net`: by the engine's own routing
+/// (`Net::subscribers`). One no place takes is dropped at the door, and a property about it
+/// held without saying anything (an outsider's `sensor/radr`). Checked on the way to every
+/// exploration (`timing::grid`).
+pub(crate) fn taken(space: &Space, net: &tbcspn::Net) -> Result<(), VerifyError> {
     for i in &space.inputs {
-        let takes = i.draft.head.topics.iter().any(|t| {
-            spec.places.iter().any(|p| {
-                p.topics
-                    .iter()
-                    .any(|(name, floor)| **name == *t.name && t.relevance >= *floor)
-            })
-        });
-        if !takes {
+        if net.subscribers(&i.draft.head.topics).is_empty() {
             let topics: Vec<&str> = i.draft.head.topics.iter().map(|t| &*t.name).collect();
             return Err(VerifyError::Space {
                 file: space.name.clone(),
