@@ -9,13 +9,18 @@
 //!   [`RECONNECT`]; on every connection every live object (stale after the node's now) is
 //!   sent again as soon as its interval allows, so a client sees the whole picture within a
 //!   reconnect and an interval of the server's return. A server that keeps accepting and
-//!   dropping us is tried less often (up to [`RECONNECT_MAX`] apart). The latest state of every object is kept meanwhile (bounded by
-//!   [`OBJECTS_MAX`]), never a queue of old ones.
+//!   dropping us is tried less often (up to [`RECONNECT_MAX`] apart). The latest state of
+//!   every object is kept meanwhile, never a queue of old ones.
+//! - Bounded: at most [`OBJECTS_MAX`] objects are kept. Past it the stale ones go first; a
+//!   new object that still finds no room *waits* (at most [`OBJECTS_MAX`] more, its latest
+//!   state only) and is taken in as soon as an object goes stale, so an object is never
+//!   lost because the picture was full for a while: its offer was the only one the node
+//!   would make until it changed again.
 //! - The node never waits for the network: `offer` takes a lock for a map update only.
 
 use crate::target::Target;
 use bridges::cot::{self, CotEvent};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::{Read, Write};
 use std::net::{TcpStream, ToSocketAddrs};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -34,8 +39,9 @@ pub const FLAPS_FREE: u32 = 2;
 pub const IO_TIMEOUT: Duration = Duration::from_secs(2);
 /// How often an idle connection is looked at (a server that closed it is noticed by then).
 pub const LOOK: Duration = Duration::from_millis(100);
-/// Objects kept at most; beyond it the stale ones go first, then new objects are refused
-/// (counted in [`FeedStats::refused`]).
+/// Objects kept at most; beyond it the stale ones go first, then new objects wait for room
+/// (counted in [`FeedStats::refused`]; at most as many wait, beyond that the one soonest
+/// stale is dropped, counted in [`FeedStats::lost`]).
 pub const OBJECTS_MAX: usize = 20_000;
 /// Bytes read and dropped from the server per round at most (its pings, other clients'
 /// events: nothing from it is used).
@@ -54,8 +60,12 @@ pub struct FeedStats {
     pub sent: u64,
     /// Offers identical to the object's last one: nothing to send.
     pub unchanged: u64,
-    /// Objects refused because [`OBJECTS_MAX`] were live.
+    /// Offers of a new object that found [`OBJECTS_MAX`] live and none stale: it waits.
     pub refused: u64,
+    /// Objects waiting now for room (their latest state, taken in as objects go stale).
+    pub waiting: u64,
+    /// Waiting objects dropped live because as many were waiting already.
+    pub lost: u64,
     /// Events refused because their point is not on the Earth or a number in them is not
     /// finite (`CotEvent::is_placeable`): a client would misdraw or reject them.
     pub unplaceable: u64,
@@ -76,13 +86,145 @@ struct Object {
     last_sent: Option<Instant>,
 }
 
-#[derive(Default)]
 struct State {
     objects: BTreeMap<String, Object>,
+    /// The objects by stale time, soonest first: room is made from the front, without a
+    /// scan of every object for each new one (with a full picture that was quadratic).
+    by_stale: BTreeSet<(i64, String)>,
+    /// Objects offered while the picture was full: their latest event, and the same by
+    /// stale time (the latest go in first; the soonest are dropped if too many wait).
+    waiting: BTreeMap<String, CotEvent>,
+    waiting_by_stale: BTreeSet<(i64, String)>,
+    /// Objects kept at most ([`OBJECTS_MAX`]; smaller in tests).
+    cap: usize,
     /// The node's now (UTC, µs): an object stale before it is not sent.
     now_us: i64,
     stop: bool,
     stats: FeedStats,
+}
+
+impl State {
+    fn new(cap: usize) -> State {
+        State {
+            objects: BTreeMap::new(),
+            by_stale: BTreeSet::new(),
+            waiting: BTreeMap::new(),
+            waiting_by_stale: BTreeSet::new(),
+            cap,
+            now_us: 0,
+            stop: false,
+            stats: FeedStats::default(),
+        }
+    }
+
+    /// Takes an offer at the node's `now_us` (its events in order).
+    fn offer(&mut self, events: &[CotEvent], now_us: i64) {
+        self.now_us = self.now_us.max(now_us);
+        self.take_waiting();
+        for e in events {
+            if !e.is_placeable() {
+                self.stats.unplaceable += 1;
+                continue;
+            }
+            self.take(e);
+        }
+        self.stats.waiting = self.waiting.len() as u64;
+    }
+
+    fn take(&mut self, e: &CotEvent) {
+        if self.objects.get(&e.uid).is_some_and(|o| o.event == *e) {
+            self.stats.unchanged += 1;
+            return;
+        }
+        if !self.objects.contains_key(&e.uid) && !self.make_room() {
+            self.stats.refused += 1;
+            self.wait(e);
+            return;
+        }
+        let xml = cot::encode(e);
+        match self.objects.get_mut(&e.uid) {
+            Some(o) if *o.xml == *xml => {
+                o.event = e.clone();
+                self.stats.unchanged += 1;
+            }
+            Some(o) => {
+                if o.stale_us != e.stale_us {
+                    self.by_stale.remove(&(o.stale_us, e.uid.clone()));
+                    self.by_stale.insert((e.stale_us, e.uid.clone()));
+                }
+                o.event = e.clone();
+                o.xml = xml.into();
+                o.stale_us = e.stale_us;
+                o.version += 1;
+            }
+            None => {
+                // A newer offer of an object that was waiting supersedes it.
+                if let Some(w) = self.waiting.remove(&e.uid) {
+                    self.waiting_by_stale.remove(&(w.stale_us, e.uid.clone()));
+                }
+                self.by_stale.insert((e.stale_us, e.uid.clone()));
+                self.objects.insert(
+                    e.uid.clone(),
+                    Object {
+                        event: e.clone(),
+                        xml: xml.into(),
+                        stale_us: e.stale_us,
+                        version: 1,
+                        sent: 0,
+                        last_sent: None,
+                    },
+                );
+            }
+        }
+    }
+
+    /// Whether there is room for one more object, after dropping the stale ones if not.
+    fn make_room(&mut self) -> bool {
+        while self.objects.len() >= self.cap {
+            match self.by_stale.first() {
+                Some((stale, _)) if *stale <= self.now_us => {
+                    if let Some((_, uid)) = self.by_stale.pop_first() {
+                        self.objects.remove(&uid);
+                    }
+                }
+                _ => return false,
+            }
+        }
+        true
+    }
+
+    /// Keeps a new object's latest event until there is room for it.
+    fn wait(&mut self, e: &CotEvent) {
+        if let Some(old) = self.waiting.insert(e.uid.clone(), e.clone()) {
+            self.waiting_by_stale.remove(&(old.stale_us, e.uid.clone()));
+        }
+        self.waiting_by_stale.insert((e.stale_us, e.uid.clone()));
+        while self.waiting.len() > self.cap {
+            let Some((stale, uid)) = self.waiting_by_stale.pop_first() else {
+                break;
+            };
+            self.waiting.remove(&uid);
+            if stale > self.now_us {
+                self.stats.lost += 1;
+            }
+        }
+    }
+
+    /// Takes in the waiting objects there is room for now, the latest stale first; the ones
+    /// gone stale meanwhile are dropped (a client would draw them stale).
+    fn take_waiting(&mut self) {
+        while !self.waiting.is_empty() && self.make_room() {
+            let Some((stale, uid)) = self.waiting_by_stale.pop_last() else {
+                break;
+            };
+            let Some(e) = self.waiting.remove(&uid) else {
+                continue;
+            };
+            if stale > self.now_us {
+                self.take(&e);
+            }
+        }
+    }
 }
 
 struct Inner {
@@ -118,7 +260,7 @@ impl Feed {
     /// error: it is tried again until it answers).
     pub fn start(target: Target, interval: Duration) -> Result<Feed, std::io::Error> {
         let inner = Arc::new(Inner {
-            state: Mutex::new(State::default()),
+            state: Mutex::new(State::new(OBJECTS_MAX)),
             wake: Condvar::new(),
         });
         let name = format!("{target:?}");
@@ -136,53 +278,7 @@ impl Feed {
     /// The picture's events at the node's `now_us`: the changed ones become the objects'
     /// latest state.
     pub fn offer(&self, events: &[CotEvent], now_us: i64) {
-        let mut st = self.inner.lock();
-        st.now_us = st.now_us.max(now_us);
-        for e in events {
-            if !e.is_placeable() {
-                st.stats.unplaceable += 1;
-                continue;
-            }
-            if st.objects.get(&e.uid).is_some_and(|o| o.event == *e) {
-                st.stats.unchanged += 1;
-                continue;
-            }
-            let xml = cot::encode(e);
-            let now = st.now_us;
-            if !st.objects.contains_key(&e.uid) && st.objects.len() >= OBJECTS_MAX {
-                st.objects.retain(|_, o| o.stale_us > now);
-                if st.objects.len() >= OBJECTS_MAX {
-                    st.stats.refused += 1;
-                    continue;
-                }
-            }
-            match st.objects.get_mut(&e.uid) {
-                Some(o) if *o.xml == *xml => {
-                    o.event = e.clone();
-                    st.stats.unchanged += 1;
-                }
-                Some(o) => {
-                    o.event = e.clone();
-                    o.xml = xml.into();
-                    o.stale_us = e.stale_us;
-                    o.version += 1;
-                }
-                None => {
-                    st.objects.insert(
-                        e.uid.clone(),
-                        Object {
-                            event: e.clone(),
-                            xml: xml.into(),
-                            stale_us: e.stale_us,
-                            version: 1,
-                            sent: 0,
-                            last_sent: None,
-                        },
-                    );
-                }
-            }
-        }
-        drop(st);
+        self.inner.lock().offer(events, now_us);
         self.inner.wake.notify_all();
     }
 
@@ -198,7 +294,8 @@ impl Feed {
                     && st
                         .objects
                         .values()
-                        .all(|o| o.version == o.sent || o.stale_us <= now);
+                        .all(|o| o.version == o.sent || o.stale_us <= now)
+                    && st.waiting.values().all(|e| e.stale_us <= now);
                 if done {
                     return true;
                 }
@@ -411,12 +508,24 @@ fn run(inner: &Inner, target: &Target, interval: Duration) {
             }
             Err(e) => fail(inner, e.to_string()),
         }
-        let st = inner.lock();
-        if st.stop {
-            return;
+        // The whole pause, woken early only to stop: every offer notifies, and a busy node
+        // with its server away made the feed try to connect on each (an outsider's 60,000
+        // offers drew 3,290 refused connections in 0.26 s).
+        let until = Instant::now() + pause;
+        let mut st = inner.lock();
+        loop {
+            if st.stop {
+                return;
+            }
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            st = match inner.wake.wait_timeout(st, left) {
+                Ok((st, _)) => st,
+                Err(p) => p.into_inner().0,
+            };
         }
-        // Woken early only to stop.
-        let _ = inner.wake.wait_timeout(st, pause);
     }
 }
 
@@ -456,5 +565,86 @@ fn serve(inner: &Inner, mut conn: Conn, interval: Duration) -> std::io::Result<(
                 .wake
                 .wait_timeout(st, wait.max(Duration::from_millis(1)));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bridges::cot::Point;
+
+    fn event(uid: &str, remark: &str, stale_us: i64) -> CotEvent {
+        CotEvent {
+            uid: uid.into(),
+            kind: "a-h-A".into(),
+            how: "m-f".into(),
+            time_us: 0,
+            start_us: 0,
+            stale_us,
+            point: Point {
+                lat: 43.7,
+                lon: 10.3,
+                hae: 120.0,
+                ce: 50.0,
+                le: 50.0,
+            },
+            callsign: None,
+            remarks: Some(remark.into()),
+            track: None,
+            links: Vec::new(),
+            account: None,
+        }
+    }
+
+    fn uids(st: &State) -> Vec<&str> {
+        st.objects.keys().map(String::as_str).collect()
+    }
+
+    #[test]
+    fn a_full_picture_keeps_the_latest_of_what_waits_and_drops_the_soonest_stale_beyond_its_bound()
+    {
+        let mut st = State::new(2);
+        st.offer(&[event("a", "1", 10), event("b", "1", 20)], 0);
+        // No room: c, d and e wait; only two may, so the one soonest stale (d, at 15) goes.
+        st.offer(&[event("c", "1", 30), event("d", "1", 15)], 1);
+        st.offer(&[event("e", "1", 40)], 1);
+        assert_eq!(
+            (st.stats.refused, st.stats.waiting, st.stats.lost),
+            (3, 2, 1)
+        );
+        // A newer offer of a waiting object replaces what waits, and counts as one wait more.
+        st.offer(&[event("c", "2", 30)], 1);
+        assert_eq!(st.waiting.len(), 2);
+        assert_eq!(st.waiting["c"].remarks.as_deref(), Some("2"));
+        // At 10 `a` is stale: one room, taken by the waiting object stale latest (e).
+        st.offer(&[], 10);
+        assert_eq!(uids(&st), ["b", "e"]);
+        assert_eq!(st.stats.waiting, 1);
+        // At 31 `b` is stale (and made room), and so is `c`, which waited too long: it is
+        // dropped, not sent (a client would draw it stale) and not counted lost.
+        st.offer(&[], 31);
+        assert_eq!(uids(&st), ["e"]);
+        assert_eq!((st.stats.waiting, st.stats.lost), (0, 1));
+        // A new object now takes b's room.
+        st.offer(&[event("f", "1", 50)], 31);
+        assert_eq!(uids(&st), ["e", "f"]);
+        assert_eq!(st.by_stale.len(), 2);
+    }
+
+    #[test]
+    fn an_object_whose_stale_time_moves_is_found_by_its_new_one() {
+        let mut st = State::new(1);
+        st.offer(&[event("a", "1", 10)], 0);
+        // Refreshed: stale at 100 now, so at 50 it is live and `b` must wait.
+        st.offer(&[event("a", "2", 100)], 5);
+        st.offer(&[event("b", "1", 200)], 50);
+        assert_eq!(uids(&st), ["a"]);
+        assert_eq!(st.stats.waiting, 1);
+        st.offer(&[], 100);
+        assert_eq!(uids(&st), ["b"]);
+        assert_eq!(
+            st.by_stale.iter().cloned().collect::<Vec<_>>(),
+            [(200, "b".to_string())]
+        );
     }
 }

@@ -243,3 +243,89 @@ fn an_event_with_no_point_on_the_earth_is_counted_and_not_sent() {
     assert_eq!(uids, ["good"]);
     assert_eq!(feed.stats().unplaceable, 4);
 }
+
+/// Reads until an event for `uid` arrives (or `d` passes): every event read on the way.
+fn until_uid(rx: &mpsc::Receiver<CotEvent>, uid: &str, d: Duration) -> Vec<CotEvent> {
+    let until = Instant::now() + d;
+    let mut out = Vec::new();
+    while let Some(left) = until.checked_duration_since(Instant::now()) {
+        match rx.recv_timeout(left) {
+            Ok(e) => {
+                let done = e.uid == uid;
+                out.push(e);
+                if done {
+                    break;
+                }
+            }
+            Err(_) => break,
+        }
+    }
+    out
+}
+
+#[test]
+fn an_object_offered_while_the_picture_is_full_waits_and_is_sent_once_room_appears() {
+    use tak::feed::OBJECTS_MAX;
+    let (l, target) = sink();
+    let feed = Feed::start(target, Duration::from_millis(50)).expect("feed");
+    // A full picture: half of it stale at 5 s, half at 50 s.
+    let full: Vec<CotEvent> = (0..OBJECTS_MAX)
+        .map(|i| {
+            let stale = if i % 2 == 0 { 5_000_000 } else { 50_000_000 };
+            event(&format!("t{i}"), "full", stale)
+        })
+        .collect();
+    feed.offer(&full, 1_000_000);
+    let rx = reader(l.accept().expect("the feed connects").0);
+    // At 2 s nothing is stale: the new object finds no room, and waits. The picture offers
+    // it once (it does not change again).
+    feed.offer(&[event("late", "waits", 100_000_000)], 2_000_000);
+    let st = feed.stats();
+    assert_eq!((st.refused, st.waiting, st.lost), (1, 1, 0), "{st:?}");
+    let before = until_uid(&rx, "late", Duration::from_secs(3));
+    assert!(before.iter().all(|e| e.uid != "late"), "sent with no room");
+    // At 6 s half the picture is stale: room, and the waiting object goes in and is sent,
+    // with no new offer of it.
+    feed.offer(&[], 6_000_000);
+    let st = feed.stats();
+    assert_eq!((st.refused, st.waiting, st.lost), (1, 0, 0), "{st:?}");
+    let after = until_uid(&rx, "late", Duration::from_secs(20));
+    let late = after.iter().find(|e| e.uid == "late");
+    assert_eq!(
+        late.and_then(|e| e.remarks.as_deref()),
+        Some("waits"),
+        "{} events read, none for `late`",
+        after.len()
+    );
+    assert!(
+        feed.wait_sent(Duration::from_secs(20)),
+        "{:?}",
+        feed.stats()
+    );
+}
+
+#[test]
+fn a_busy_node_with_its_server_away_tries_to_connect_once_a_pause_not_once_an_offer() {
+    // A port nothing listens on: every attempt is refused at once.
+    let addr = TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port");
+    let target = Target::parse(&format!("tcp://{addr}"), None).expect("target");
+    let feed = Feed::start(target, Duration::from_millis(500)).expect("feed");
+    let t = Instant::now();
+    let mut offers = 0u64;
+    while t.elapsed() < Duration::from_secs(1) {
+        feed.offer(&[event(&format!("t{}", offers % 50), "busy", FAR)], 0);
+        offers += 1;
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    let elapsed = t.elapsed();
+    let failures = feed.stats().failures;
+    // One attempt at the start, then one a pause (200 ms): six in a second, with slack for
+    // a slow machine's scheduling; one an offer would be thousands.
+    let most = 2 + (elapsed.as_millis() / 200) as u64;
+    assert!(
+        failures >= 1 && failures <= most,
+        "{failures} attempts in {elapsed:?} for {offers} offers"
+    );
+}
