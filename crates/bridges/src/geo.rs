@@ -65,6 +65,10 @@ fn ecef(lat_deg: f64, lon_deg: f64, h: f64) -> [f64; 3] {
 /// A position east, north, up of `frame`'s origin (metres, on the origin's tangent plane)
 /// as WGS84 latitude, longitude (degrees) and height above the ellipsoid (metres), exactly:
 /// through Earth-centred coordinates, latitude found by iteration to below a micrometre.
+/// Finite for every finite position, over a pole and at the Earth's centre too: the latitude
+/// step is `atan2(z + e²N sin φ, r)` and the height `r cos φ + z sin φ − a²/N`, which divide
+/// by nothing that can vanish (the earlier `r / cos φ − N` and `N / (N + h)` gave NaN at the
+/// centre, and over a pole).
 pub fn enu_to_geodetic(frame: &LocalFrame, p: &Position) -> (f64, f64, f64) {
     let o = ecef(frame.lat0_deg, frame.lon0_deg, frame.alt0_m);
     let (sp, cp) = frame.lat0_deg.to_radians().sin_cos();
@@ -75,12 +79,15 @@ pub fn enu_to_geodetic(frame: &LocalFrame, p: &Position) -> (f64, f64, f64) {
     let z = o[2] + cp * n + sp * u;
     let lon = y.atan2(x);
     let r = x.hypot(y);
+    let radius = |lat: f64| WGS84_A / (1.0 - WGS84_E2 * lat.sin().powi(2)).sqrt();
+    // Each step shrinks the error by about e²·a/(distance from the centre): at the surface
+    // by 0.0067, so twelve take it far below a micrometre. Deep inside the Earth (which the
+    // engine refuses: `Position::DEPTH_MAX_M`) it may not converge, and stays finite.
     let mut lat = z.atan2(r * (1.0 - WGS84_E2));
-    let mut h = 0.0;
-    for _ in 0..8 {
-        let nn = WGS84_A / (1.0 - WGS84_E2 * lat.sin().powi(2)).sqrt();
-        h = r / lat.cos() - nn;
-        lat = z.atan2(r * (1.0 - WGS84_E2 * nn / (nn + h)));
+    for _ in 0..12 {
+        lat = (z + WGS84_E2 * radius(lat) * lat.sin()).atan2(r);
     }
+    let (s, c) = lat.sin_cos();
+    let h = r * c + z * s - WGS84_A * WGS84_A / radius(lat);
     (lat.to_degrees(), lon.to_degrees(), h)
 }

@@ -363,3 +363,36 @@ fn bad_documents_are_refused_typed() {
     assert!(matches!(frames[0], Frame::TooLong { .. }), "{frames:?}");
     assert!(matches!(&frames[1], Frame::Event(b) if cot::decode(b).is_ok()));
 }
+
+#[test]
+fn every_finite_position_has_a_latitude_over_the_poles_and_at_the_earths_centre_too() {
+    let equator = bridges::geo::LocalFrame {
+        lat0_deg: 0.0,
+        lon0_deg: 0.0,
+        alt0_m: 0.0,
+    };
+    let at = |e_m: f64, n_m: f64, u_m: f64| {
+        bridges::geo::enu_to_geodetic(&equator, &Position { e_m, n_m, u_m })
+    };
+    // The Earth's centre, under a site on the equator (an outsider's point: NaN before).
+    let (lat, lon, h) = at(0.0, 0.0, -6_378_137.0);
+    assert!(lat.abs() < 1e-9 && lon.abs() < 1e-9, "{lat} {lon}");
+    assert!((h + 6_378_137.0).abs() < 1e-3, "{h}");
+    // On the polar axis, 7,000 km north of the centre: over the north pole, 7,000 km less
+    // the polar radius above it.
+    let (lat, _, h) = at(0.0, 7_000_000.0, -6_378_137.0);
+    assert!((lat - 90.0).abs() < 1e-9, "{lat}");
+    assert!((h - (7_000_000.0 - 6_356_752.314_245)).abs() < 1e-3, "{h}");
+    // And around them, nothing that is not a number.
+    for e in [-1e7, -1.0, 0.0, 1e-9, 3.0e6] {
+        for n in [-1e7, -6.0e6, 0.0, 1e-9, 6.0e6, 1e7] {
+            for u in [-1e7, -6_378_137.0, -1.0, 0.0, 1e7] {
+                let (lat, lon, h) = at(e, n, u);
+                assert!(
+                    lat.is_finite() && lon.is_finite() && h.is_finite() && lat.abs() <= 90.0,
+                    "({e}, {n}, {u}) -> {lat} {lon} {h}"
+                );
+            }
+        }
+    }
+}

@@ -413,8 +413,8 @@ impl<'a, 'b> Search<'a, 'b> {
         for (name, v) in pr.payload.iter() {
             if holds_bad_number(v) {
                 let detail = format!(
-                    "produced payload field `{name}` holds a number that is not finite, or a position beyond {} km of the frame's origin",
-                    crate::Position::LIMIT_M / 1e3
+                    "produced payload field `{name}` holds a number that is not finite, or {}",
+                    crate::Position::plausible_rule()
                 );
                 return Err(EvalError::new(EvalErrorKind::OutOfRange, detail));
             }

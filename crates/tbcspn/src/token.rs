@@ -325,8 +325,8 @@ pub enum DraftProblem {
     ControlCharacter {
         field: String,
     },
-    /// A number that is not finite, or a position beyond [`Position::LIMIT_M`] of the
-    /// frame's origin, in payload field `field` (at any depth).
+    /// A number that is not finite, or a position [`Position::is_plausible`] refuses, in
+    /// payload field `field` (at any depth).
     NumberOutOfRange {
         field: String,
     },
@@ -353,8 +353,8 @@ impl fmt::Display for DraftProblem {
             }
             DraftProblem::NumberOutOfRange { field } => write!(
                 f,
-                "payload field {field:?} holds a number that is not finite, or a position beyond {} km of the frame's origin",
-                Position::LIMIT_M / 1e3
+                "payload field {field:?} holds a number that is not finite, or {}",
+                Position::plausible_rule()
             ),
             DraftProblem::InternalLabel { label } => write!(
                 f,
@@ -437,7 +437,7 @@ pub fn has_unprintable(s: &str) -> bool {
 pub(crate) enum ValueFault {
     /// A string holding a character [`is_unprintable`] refuses.
     Unprintable,
-    /// A number that is not finite, or a position beyond [`Position::LIMIT_M`]: nothing a
+    /// A number that is not finite, or a position [`Position::is_plausible`] refuses: nothing a
     /// guard, a worker or the picture can compute with (an outsider's 1e308 reached the TAK
     /// feed as `speed="inf"`).
     Number,

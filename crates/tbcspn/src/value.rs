@@ -23,12 +23,29 @@ impl Position {
     /// Earth's circumference. Beyond it a local east-north-up frame means nothing, and the
     /// picture's conversion to latitude and longitude gives no point on the Earth.
     pub const LIMIT_M: f64 = 1.0e7;
+    /// How far below the frame's origin a position may lie, in metres. Nothing a sensor
+    /// tracks or a worker drives is 100 km under the site; a position deeper is a broken
+    /// report, and at the Earth's centre (an outsider's `(0, 0, -6378137)`) the picture's
+    /// conversion to latitude and longitude had no answer: TAK dropped the track while the
+    /// console drew it.
+    pub const DEPTH_MAX_M: f64 = 1.0e5;
 
-    /// Whether every coordinate is a finite number within [`Position::LIMIT_M`].
+    /// Whether every coordinate is a finite number within [`Position::LIMIT_M`], and the
+    /// position no deeper than [`Position::DEPTH_MAX_M`] below the origin.
     pub fn is_plausible(&self) -> bool {
         [self.e_m, self.n_m, self.u_m]
             .iter()
             .all(|c| c.is_finite() && c.abs() <= Position::LIMIT_M)
+            && self.u_m >= -Position::DEPTH_MAX_M
+    }
+
+    /// What [`Position::is_plausible`] asks, in words (for an error that names it).
+    pub fn plausible_rule() -> String {
+        format!(
+            "a position beyond {} km of the frame's origin or more than {} km below it",
+            Position::LIMIT_M / 1e3,
+            Position::DEPTH_MAX_M / 1e3
+        )
     }
 
     pub fn distance_m(&self, o: &Position) -> f64 {

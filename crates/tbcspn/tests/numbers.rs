@@ -1,6 +1,6 @@
 //! Numbers nothing downstream can use are refused where tokens are made: an input's payload
 //! (at any depth) and a firing's output alike. A float must be finite and a position within
-//! `Position::LIMIT_M` of the frame's origin; an outsider's `pos` of 1e308 had reached the
+//! `Position::LIMIT_M` of the frame's origin and no more than `Position::DEPTH_MAX_M` below it; an outsider's `pos` of 1e308 had reached the
 //! TAK feed as `speed="inf"`.
 
 mod common;
@@ -68,6 +68,9 @@ fn an_input_holding_a_number_nothing_can_use_is_refused_and_recorded() {
         ("pos", pos(0.0, 0.0, 1e300)),
         ("pos", pos(f64::NAN, 0.0, 0.0)),
         ("pos", pos(limit * 1.000001, 0.0, 0.0)),
+        // The Earth's centre under a site at the origin: the picture has no latitude for it.
+        ("pos", pos(0.0, 0.0, -6_378_137.0)),
+        ("pos", pos(0.0, 0.0, -Position::DEPTH_MAX_M * 1.000001)),
         (
             "track",
             Value::List(Arc::from(vec![Value::Int(1), pos(0.0, 0.0, f64::INFINITY)])),
@@ -95,17 +98,18 @@ fn an_input_holding_a_number_nothing_can_use_is_refused_and_recorded() {
         .iter()
         .filter(|e| matches!(e.body, EventBody::TokenDropped { .. }))
         .count();
-    assert_eq!(dropped, 9, "each refusal is recorded");
+    assert_eq!(dropped, 11, "each refusal is recorded");
     assert_eq!(engine.firings(), 0);
     // At the limit, and ordinary numbers, go in; the engine went on through it all.
     for v in [
         pos(limit, -limit, limit),
+        pos(0.0, 0.0, -Position::DEPTH_MAX_M),
         pos(2500.0, -130.5, 120.0),
         Value::Float(-0.0),
     ] {
         assert!(engine.inject(secs(2.0), report("pos", v)).is_ok());
     }
-    assert_eq!(engine.firings(), 3);
+    assert_eq!(engine.firings(), 4);
 }
 
 #[test]
