@@ -176,6 +176,8 @@ pub struct OutputInfo {
     pub ttl_s: Option<f64>,
     /// The source of every expression of this output (confidence, ttl, payload fields).
     pub exprs: Vec<String>,
+    /// The payload fields the produced token carries (exactly these), sorted.
+    pub fields: Vec<String>,
 }
 
 /// An inhibitor arc as written. `when` is `(var, condition)` for a conditional one.
@@ -1687,6 +1689,7 @@ impl Cx<'_> {
                 format::NumOrExpr::Expr(_) => None,
             },
             exprs,
+            fields: o.payload.keys().cloned().collect(),
         };
         let code = OutputCode {
             place: o.place.get_ref().clone(),

@@ -407,6 +407,38 @@ fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
             ))
         }
     };
+    // The field an ancestor is asked for must be one a token of its label carries: a
+    // misspelt one makes `descends` never hold, so `never descends(...)` held whatever the
+    // net did.
+    let carries_field = |l: &str, field: &str| {
+        let mut fields: Vec<&str> = spec
+            .transitions
+            .iter()
+            .flat_map(|t| &t.outputs)
+            .filter(|o| o.label == l)
+            .flat_map(|o| o.fields.iter().map(String::as_str))
+            .chain(
+                space
+                    .inputs
+                    .iter()
+                    .filter(|i| &*i.draft.head.label == l)
+                    .flat_map(|i| i.draft.payload.iter().map(|(k, _)| k)),
+            )
+            .collect();
+        if fields.contains(&field) {
+            return Ok(());
+        }
+        fields.sort_unstable();
+        fields.dedup();
+        Err(format!(
+            "no `{l}` token carries a field `{field}`: they carry only {}",
+            if fields.is_empty() {
+                "no field".to_string()
+            } else {
+                fields.join(", ")
+            }
+        ))
+    };
     match f {
         Formula::Not(a) => named(a, space, spec),
         Formula::And(a, b) | Formula::Or(a, b) => {
@@ -423,16 +455,25 @@ fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
             }
             Atom::Produced { label: l } | Atom::Unsync { label: l, .. } => formed(l),
             Atom::Lacks {
-                label: l, ancestor, ..
+                label: l,
+                ancestor,
+                field,
             }
             | Atom::Descends {
-                label: l, ancestor, ..
-            }
-            | Atom::Conflict {
                 label: l,
-                other: ancestor,
-                ..
-            } => formed(l).and_then(|()| carried(ancestor)),
+                ancestor,
+                field,
+            } => {
+                formed(l)?;
+                carried(ancestor)?;
+                match field {
+                    Some((f, _)) => carries_field(ancestor, f),
+                    None => Ok(()),
+                }
+            }
+            Atom::Conflict {
+                label: l, other, ..
+            } => formed(l).and_then(|()| carried(other)),
             Atom::Unauthorised { .. } | Atom::Full | Atom::OwnWindow => Ok(()),
         },
     }

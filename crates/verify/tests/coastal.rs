@@ -481,9 +481,23 @@ fn a_property_naming_what_nothing_can_hold_is_refused_not_held() {
         &space,
         "RadarTrack",
     );
+    // A field no token of the ancestor's label carries: `descends` never held, so this
+    // `never` held whatever the net did. Refused, for an input's label and a formed one.
+    refused(
+        "never descends(InterceptMission, Authorisation, decisoin = \"deny\")",
+        &space,
+        "decisoin",
+    );
+    refused(
+        "never lacks(InterceptMission, ConfirmedThreat, position = 1)",
+        &space,
+        "position",
+    );
     // An ancestor may be an input's label, as a conflicting interpretation may.
     for ok in [
         "never descends(CandidateTarget, RadarTrack) && !lacks(InterceptMission, Authorisation)",
+        "never descends(InterceptMission, Authorisation, decision = \"deny\")",
+        "never lacks(InterceptMission, ConfirmedThreat, target = \"trk-17\")",
         "never count(candidate_target) > 1",
     ] {
         verify::property(ok, &space, &spec).unwrap_or_else(|e| panic!("{ok}: {e}"));
