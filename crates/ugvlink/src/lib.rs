@@ -17,6 +17,17 @@
 //! What it cannot do: RustDDS 0.15 binds its sockets on 0.0.0.0 whatever the configuration
 //! (`dds/participant.rs`), so they *receive* from any interface; nothing is sent off the
 //! machine, but the ports listen beyond loopback (issue 21, blocked on the library).
+//!
+//! **Opening is bounded.** RustDDS 0.15.1 can deadlock while endpoints are created: its
+//! discovery thread holds the discovery database's read lock while it sends to the
+//! participant's event loop on a 32-slot channel, the event loop waits for a read lock
+//! queued behind the creating thread's write lock, and the creating thread waits for the
+//! discovery thread (seen once in CI: the wire test's stranger never got its link, and the
+//! run hung until it was killed; fixed upstream in Atostek/RustDDS#440, not released). A
+//! link is therefore opened on a thread of its own and waited for at most
+//! [`OPEN_WAIT`]; a stuck attempt is left behind (its participant's threads stay parked,
+//! holding nothing of ours) and a fresh participant tried, [`OPEN_ATTEMPTS`] times, before
+//! [`LinkError::Stuck`] says so. [`abandoned_opens`] counts what was left behind.
 
 // A function longer than this is cut into named steps (issue 23; threshold in clippy.toml).
 #![warn(clippy::too_many_lines)]
@@ -31,6 +42,9 @@ use serde::ser::SerializeTuple;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::fmt;
 use std::net::{IpAddr, Ipv4Addr};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Time {
@@ -168,12 +182,22 @@ pub struct Odometry {
 #[derive(Debug)]
 pub enum LinkError {
     Dds(String),
+    /// Every attempt to open the link outlasted its wait (the module's "Opening is bounded").
+    Stuck {
+        attempts: u32,
+        wait: Duration,
+    },
 }
 
 impl fmt::Display for LinkError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             LinkError::Dds(e) => write!(f, "ROS 2 / DDS: {e}"),
+            LinkError::Stuck { attempts, wait } => write!(
+                f,
+                "ROS 2 / DDS: {attempts} attempts to open a participant and its endpoints each \
+                 outlasted {wait:?} (RustDDS 0.15.1's creation deadlock, Atostek/RustDDS#440)"
+            ),
         }
     }
 }
@@ -250,6 +274,57 @@ fn ugv_topics(
     ))
 }
 
+/// How long one attempt at opening a link may take. Opening takes well under a second here,
+/// several under strace in CI; a deadlocked attempt never ends.
+pub const OPEN_WAIT: Duration = Duration::from_secs(20);
+/// Attempts at opening a link before [`LinkError::Stuck`].
+pub const OPEN_ATTEMPTS: u32 = 3;
+
+static ABANDONED: AtomicU64 = AtomicU64::new(0);
+
+/// How many attempts at opening a link this process has left behind, stuck.
+pub fn abandoned_opens() -> u64 {
+    ABANDONED.load(Ordering::Relaxed)
+}
+
+/// `open`, run on a thread of its own and waited for at most `wait`, tried afresh up to
+/// `attempts` times while it outlasts its wait: the one way every link of this crate is
+/// opened.
+fn open_bounded<T, F>(wait: Duration, attempts: u32, open: F) -> Result<T, LinkError>
+where
+    T: Send + 'static,
+    F: Fn() -> Result<T, LinkError> + Clone + Send + 'static,
+{
+    for _ in 0..attempts {
+        let (tx, rx) = mpsc::sync_channel(1);
+        let open = open.clone();
+        let spawned = std::thread::Builder::new()
+            .name("ugvlink-open".into())
+            .spawn(move || {
+                // The receiver is gone only when this attempt was given up on: what it made
+                // is dropped here.
+                let _ = tx.send(open());
+            });
+        if let Err(e) = spawned {
+            return Err(LinkError::Dds(format!(
+                "cannot start the opening thread: {e}"
+            )));
+        }
+        match rx.recv_timeout(wait) {
+            Ok(r) => return r,
+            Err(mpsc::RecvTimeoutError::Timeout) => {
+                ABANDONED.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(LinkError::Dds(
+                    "the opening thread ended without a link".into(),
+                ))
+            }
+        }
+    }
+    Err(LinkError::Stuck { attempts, wait })
+}
+
 fn drain<T>(s: &Subscription<T>) -> Vec<T>
 where
     T: 'static + for<'de> Deserialize<'de>,
@@ -284,6 +359,13 @@ impl UgvLink {
 
     /// A link restricted to these local interface addresses.
     pub fn on(domain: u16, ugv: &str, networks: &[IpAddr]) -> Result<UgvLink, LinkError> {
+        let (ugv, networks) = (ugv.to_string(), networks.to_vec());
+        open_bounded(OPEN_WAIT, OPEN_ATTEMPTS, move || {
+            UgvLink::open(domain, &ugv, &networks)
+        })
+    }
+
+    fn open(domain: u16, ugv: &str, networks: &[IpAddr]) -> Result<UgvLink, LinkError> {
         let (mut node, t) = ugv_topics(domain, ugv, networks, "bridge")?;
         let goals = node
             .create_publisher::<PoseStamped>(&t.goal, None)
@@ -357,6 +439,13 @@ impl fmt::Debug for UgvEndpoint {
 
 impl UgvEndpoint {
     pub fn loopback(domain: u16, ugv: &str) -> Result<UgvEndpoint, LinkError> {
+        let ugv = ugv.to_string();
+        open_bounded(OPEN_WAIT, OPEN_ATTEMPTS, move || {
+            UgvEndpoint::open(domain, &ugv)
+        })
+    }
+
+    fn open(domain: u16, ugv: &str) -> Result<UgvEndpoint, LinkError> {
         let (mut node, t) = ugv_topics(domain, ugv, &[IpAddr::V4(Ipv4Addr::LOCALHOST)], "vehicle")?;
         let goals = node
             .create_subscription::<PoseStamped>(&t.goal, None)
@@ -396,5 +485,51 @@ impl UgvEndpoint {
     /// Publishes a line on `/gswarm/<ugv>/status`.
     pub fn report_status(&self, text: &str) -> Result<(), LinkError> {
         self.status.publish(Text { data: text.into() }).map_err(dds)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::AtomicU32;
+    use std::sync::Arc;
+
+    #[test]
+    fn an_open_that_never_ends_is_left_behind_and_tried_afresh_then_refused() {
+        let wait = Duration::from_millis(50);
+        // The first attempt hangs (as RustDDS's deadlock does), the second opens.
+        let tries = Arc::new(AtomicU32::new(0));
+        let t = tries.clone();
+        let before = abandoned_opens();
+        let opened = open_bounded(wait, 3, move || {
+            if t.fetch_add(1, Ordering::SeqCst) == 0 {
+                std::thread::sleep(Duration::from_secs(3600));
+            }
+            Ok(7)
+        });
+        assert_eq!(opened.ok(), Some(7));
+        assert_eq!(tries.load(Ordering::SeqCst), 2);
+        assert!(abandoned_opens() > before);
+        // Every attempt hangs: a typed refusal after three waits, not a hang.
+        let stuck = open_bounded(wait, 3, || -> Result<(), LinkError> {
+            std::thread::sleep(Duration::from_secs(3600));
+            Ok(())
+        });
+        match stuck {
+            Err(LinkError::Stuck {
+                attempts: 3,
+                wait: w,
+            }) => assert_eq!(w, wait),
+            other => panic!("expected Stuck, got {other:?}"),
+        }
+        // An error from the opening itself is the caller's at once, not retried.
+        let tries = Arc::new(AtomicU32::new(0));
+        let t = tries.clone();
+        let failed = open_bounded(wait, 3, move || -> Result<(), LinkError> {
+            t.fetch_add(1, Ordering::SeqCst);
+            Err(LinkError::Dds("no".into()))
+        });
+        assert!(matches!(failed, Err(LinkError::Dds(_))));
+        assert_eq!(tries.load(Ordering::SeqCst), 1);
     }
 }
