@@ -48,7 +48,7 @@ fn feed(p: &mut Panel, readings: Vec<(f64, Reading)>) -> Vec<TokenDraft> {
 }
 
 fn labels(v: &[TokenDraft]) -> Vec<String> {
-    v.iter().map(|d| d.head.label.to_string()).collect()
+    v.iter().map(|d| d.head.label().to_string()).collect()
 }
 
 #[test]

@@ -260,10 +260,10 @@ fn canonical(
     key_id: &str,
     notes: &Annotations,
 ) -> Vec<u8> {
-    let topics: Vec<&str> = head.topics.iter().map(|t| &*t.name).collect();
+    let topics: Vec<&str> = head.topics().iter().map(|t| &*t.name).collect();
     let mut form = serde_json::json!([
         FORMAT,
-        &*head.label,
+        head.label(),
         topics,
         g.decision,
         g.mission_type,
@@ -1237,7 +1237,7 @@ impl Gate {
                 field: "t/ttl (not as signed)".into(),
             });
         }
-        if token.confidence() != 1.0 || token.head().topics.iter().any(|t| t.relevance != 1.0) {
+        if token.confidence() != 1.0 || token.head().topics().iter().any(|t| t.relevance != 1.0) {
             return Err(Rejection::Malformed {
                 field: "confidence/relevance (a decision has 1, not as sent)".into(),
             });

@@ -176,7 +176,7 @@ fn a_valid_approval_is_admitted_once() {
     let mut e = engine(reg, HERE);
     let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
     let d = approval(&op, &th, "n1", 10.0, 130.0);
-    assert_eq!(&*d.head.source, "operator/lt.bianchi");
+    assert_eq!(d.head.source(), "operator/lt.bianchi");
     assert_eq!(present(&mut e, 11.0, d.clone()), Ok(()));
     assert_eq!(present(&mut e, 12.0, d), Err("replayed"));
     assert_eq!(decisions(&e), 1);
@@ -257,9 +257,9 @@ fn an_altered_copy_cannot_burn_the_genuine_approval() {
     doubtful.confidence = 0.5;
     assert_eq!(present(&mut e, 11.0, doubtful), Err("malformed"));
     let mut weak = good.clone();
-    let mut topics = weak.head.topics.clone();
+    let mut topics = weak.head.topics().to_vec();
     topics[0].relevance = 0.2;
-    weak.head = TokenHead::new(&weak.head.label, topics, &weak.head.source);
+    weak.head = TokenHead::new(weak.head.label(), topics, weak.head.source());
     assert_eq!(present(&mut e, 11.0, weak), Err("malformed"));
     let mut annotated = good.clone();
     let mut fields: Vec<(Arc<str>, Value)> = annotated
@@ -272,8 +272,8 @@ fn an_altered_copy_cannot_burn_the_genuine_approval() {
     assert_eq!(present(&mut e, 11.0, annotated), Err("bad_signature"));
     let mut elsewhere = good.clone();
     elsewhere.head = TokenHead::new(
-        &good.head.label,
-        good.head.topics.clone(),
+        good.head.label(),
+        good.head.topics().to_vec(),
         "operator/mallory",
     );
     assert_eq!(present(&mut e, 11.0, elsewhere), Err("not_the_holder"));

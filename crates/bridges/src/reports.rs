@@ -243,7 +243,7 @@ pub fn rf_detection_line(d: &tbcspn::TokenDraft) -> String {
         .unwrap_or("ofdm");
     serde_json::json!({
         "t": d.t.as_secs_f64(),
-        "receiver": d.head.source.trim_start_matches("rf/"),
+        "receiver": d.head.source().trim_start_matches("rf/"),
         "site": [0.0, 0.0, 0.0],
         "band": text("band"),
         "signature": class,

@@ -154,7 +154,7 @@ fn a_detection_becomes_an_eo_observation_the_consultant_confirms() {
             &mut out,
         );
     }
-    let labels: Vec<&str> = out.iter().map(|d| &*d.head.label).collect();
+    let labels: Vec<&str> = out.iter().map(|d| d.head.label()).collect();
     assert_eq!(labels, ["ConfirmedAerialObject"]);
 }
 

@@ -206,7 +206,7 @@ fn a_received_pack_reaches_the_rf_consultant() {
         },
         &mut out,
     );
-    assert_eq!(&*out[0].head.label, "LikelyCivilianTraffic");
+    assert_eq!(out[0].head.label(), "LikelyCivilianTraffic");
     // The same broadcast heard from the south-west: it does not come from where it claims.
     let liar = Reception {
         bearing_deg: 225.0,
@@ -223,7 +223,7 @@ fn a_received_pack_reaches_the_rf_consultant() {
         },
         &mut out,
     );
-    assert_eq!(&*out[0].head.label, "PossibleSpoofing");
+    assert_eq!(out[0].head.label(), "PossibleSpoofing");
     // The local frame round-trips to well under a metre.
     let back = frame.to_local(lat, lon, 100.0);
     assert!((back.e_m - at.e_m).abs() < 1e-6 && (back.n_m - at.n_m).abs() < 1e-6);

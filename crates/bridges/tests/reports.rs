@@ -52,7 +52,7 @@ fn reports_are_read_bad_lines_named_and_consultants_judge_them() {
             &mut out,
         );
     }
-    let labels: Vec<&str> = out.iter().map(|d| &*d.head.label).collect();
+    let labels: Vec<&str> = out.iter().map(|d| d.head.label()).collect();
     assert_eq!(
         labels,
         ["LikelyDroneLink", "LikelyDroneLink", "PropellerSignature"]

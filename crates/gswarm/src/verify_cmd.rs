@@ -478,7 +478,7 @@ fn counterexample(
     let authorities: Vec<&tbcspn::TokenDraft> = deliveries
         .iter()
         .map(|(_, d)| d)
-        .filter(|d| spec.authority_for(&d.head.topics).is_some())
+        .filter(|d| spec.authority_for(d.head.topics()).is_some())
         .collect();
     let end = v
         .schedule
@@ -519,7 +519,7 @@ fn counterexample(
             Some(tbcspn::Value::Int(i)) => u64::try_from(*i).ok(),
             _ => None,
         };
-        let signed = match (&signer, subject, spec.authority_for(&d.head.topics)) {
+        let signed = match (&signer, subject, spec.authority_for(d.head.topics())) {
             (Some((key, registry)), Some(subject), Some(_)) => {
                 let gate = authority::Gate::new(registry.clone(), deployment.clone());
                 let found = scenario::subject_at(spec, &lines, gate, at, tbcspn::TokenId(subject))
@@ -538,11 +538,11 @@ fn counterexample(
                             deployment.utc(expires),
                             &format!("counterexample/{n}"),
                         );
-                        let topic = d.head.topics.first().map(|t| t.name.to_string());
+                        let topic = d.head.topics().first().map(|t| t.name.to_string());
                         authority::sign_as(
                             key,
                             &grant,
-                            &d.head.label,
+                            d.head.label(),
                             topic.as_deref().unwrap_or_default(),
                             Vec::new(),
                         )

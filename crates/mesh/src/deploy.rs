@@ -291,7 +291,7 @@ impl SectorNode {
                             let d = TokenDraft {
                                 head: tbcspn::TokenHead::new(
                                     t.label(),
-                                    t.head().topics.clone(),
+                                    t.head().topics().to_vec(),
                                     &format!("sector/{}", self.name),
                                 ),
                                 confidence: t.confidence(),
@@ -558,11 +558,11 @@ pub fn unseal_forward(
         .into_iter()
         .filter_map(Result::ok)
         .filter_map(|e| e.token)
-        .find(|d| *d.head.source != *name);
+        .find(|d| *d.head.source() != *name);
     if let Some(d) = foreign {
         return Err((
             "wrong_sender",
-            format!("{name} sealed a token of {:?}", d.head.source),
+            format!("{name} sealed a token of {:?}", d.head.source()),
         ));
     }
     Ok(line)
@@ -891,7 +891,7 @@ impl VehicleNode {
             return Some(self.refuse("malformed", m));
         }
         let d = events.into_iter().find_map(|e| e.token)?;
-        let Some(task) = self.declared.iter().find(|t| *t.label == *d.head.label) else {
+        let Some(task) = self.declared.iter().find(|t| *t.label == *d.head.label()) else {
             return None; // not a task of this net
         };
         match d.payload.get(task.vehicle.as_str()) {

@@ -536,7 +536,7 @@ fn sectors_in_store(db: &std::path::Path) -> Result<BTreeMap<String, String>, Ro
         {
             if let Some(d) = ev.token {
                 if let (Some(s), Some(Value::Str(t))) = (
-                    d.head.source.strip_prefix("sector/"),
+                    d.head.source().strip_prefix("sector/"),
                     d.payload.get("target"),
                 ) {
                     out.insert(t.to_string(), s.to_string());

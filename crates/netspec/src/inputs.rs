@@ -289,11 +289,11 @@ pub fn draft_line(at: Time, draft: &TokenDraft) -> String {
         at: at.as_secs_f64(),
         token: LineToken {
             confidence: draft.confidence,
-            label: &draft.head.label,
+            label: draft.head.label(),
             payload: &draft.payload,
-            source: &draft.head.source,
+            source: draft.head.source(),
             t: draft.t.as_secs_f64(),
-            topics: LineTopics(&draft.head.topics),
+            topics: LineTopics(draft.head.topics()),
             ttl_s: draft.ttl.as_secs_f64(),
         },
     })

@@ -143,7 +143,7 @@ fn a_label_holding_a_separator_keeps_its_own_head() {
         .into_iter()
         .map(|e| {
             let d = e.expect("parses").token.expect("a token");
-            (d.head.label.to_string(), d.head.source.to_string())
+            (d.head.label().to_string(), d.head.source().to_string())
         })
         .collect();
     assert_eq!(

@@ -1893,7 +1893,7 @@ impl Sensing {
         self.drafts.clear();
         self.panel.consult(&obs, &mut self.drafts);
         for d in self.drafts.drain(..) {
-            if &*d.head.label == "PossibleUAV" {
+            if d.head.label() == "PossibleUAV" {
                 sim.track_update(t, &d, r.t);
             }
             sim.publish(t, d)?;

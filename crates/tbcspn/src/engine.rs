@@ -480,9 +480,9 @@ impl Engine {
         // The net's own labels never come from outside: checked here, in the one function
         // every outside token is made by (`mark` and `publish`).
         let problem = draft.check().err().or_else(|| {
-            self.net.is_internal_label(&draft.head.label).then(|| {
+            self.net.is_internal_label(draft.head.label()).then(|| {
                 crate::DraftProblem::InternalLabel {
-                    label: draft.head.label.to_string(),
+                    label: draft.head.label().to_string(),
                 }
             })
         });

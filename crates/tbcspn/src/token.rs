@@ -202,21 +202,74 @@ impl Topic {
 }
 
 /// What a source repeats on every token it makes — label, topics, source — kept once and
-/// shared, so that making a token copies one pointer instead of three.
+/// shared, so that making a token copies one pointer instead of three. Its check (a label,
+/// relevances in [0, 1], nothing unprintable) is made once, when it is made, and kept beside
+/// it: a source's thousandth token costs no second look at the same text. Its fields are read
+/// through accessors, so that nothing can change what was checked.
 #[derive(Debug, PartialEq, Serialize)]
 pub struct TokenHead {
-    pub label: Arc<str>,
-    pub topics: Vec<Topic>,
-    pub source: Arc<str>,
+    label: Arc<str>,
+    topics: Vec<Topic>,
+    source: Arc<str>,
+    /// The verdict of [`TokenHead::fault_of`] on the fields above, made in [`TokenHead::new`],
+    /// the one way to make a head.
+    #[serde(skip)]
+    fault: Option<DraftProblem>,
 }
 
 impl TokenHead {
     pub fn new(label: &str, topics: Vec<Topic>, source: &str) -> Arc<TokenHead> {
+        let fault = TokenHead::fault_of(label, &topics, source);
         Arc::new(TokenHead {
             label: Arc::from(label),
             topics,
             source: Arc::from(source),
+            fault,
         })
+    }
+    /// The semantic type, e.g. `PossibleUAV`.
+    pub fn label(&self) -> &str {
+        &self.label
+    }
+    pub fn label_arc(&self) -> &Arc<str> {
+        &self.label
+    }
+    pub fn topics(&self) -> &[Topic] {
+        &self.topics
+    }
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+    /// Why a token with this head may not enter the net, whatever its payload; `None` when
+    /// it may.
+    pub fn fault(&self) -> Option<&DraftProblem> {
+        self.fault.as_ref()
+    }
+
+    fn fault_of(label: &str, topics: &[Topic], source: &str) -> Option<DraftProblem> {
+        if label.is_empty() {
+            return Some(DraftProblem::EmptyLabel);
+        }
+        if let Some(t) = topics.iter().find(|t| !(0.0..=1.0).contains(&t.relevance)) {
+            return Some(DraftProblem::RelevanceOutOfRange {
+                topic: t.name.to_string(),
+            });
+        }
+        let at = |field: &str| {
+            Some(DraftProblem::ControlCharacter {
+                field: field.into(),
+            })
+        };
+        if has_unprintable(label) {
+            return at("the label");
+        }
+        if has_unprintable(source) {
+            return at("the source");
+        }
+        if topics.iter().any(|t| has_unprintable(&t.name)) {
+            return at("a topic");
+        }
+        None
     }
 }
 
@@ -502,36 +555,16 @@ impl TokenDraft {
         if self.ttl.0 <= 0 {
             return Err(DraftProblem::NonPositiveTtl);
         }
-        if self.head.label.is_empty() {
-            return Err(DraftProblem::EmptyLabel);
+        if let Some(problem) = self.head.fault() {
+            return Err(problem.clone());
         }
-        if let Some(t) = self
-            .head
-            .topics
-            .iter()
-            .find(|t| !(0.0..=1.0).contains(&t.relevance))
-        {
-            return Err(DraftProblem::RelevanceOutOfRange {
-                topic: t.name.to_string(),
-            });
-        }
-        let control = has_unprintable;
         let at = |field: &str| {
             Err(DraftProblem::ControlCharacter {
                 field: field.into(),
             })
         };
-        if control(&self.head.label) {
-            return at("the label");
-        }
-        if control(&self.head.source) {
-            return at("the source");
-        }
-        if self.head.topics.iter().any(|t| control(&t.name)) {
-            return at("a topic");
-        }
         for (name, v) in self.payload.iter() {
-            if control(name) {
+            if has_unprintable(name) {
                 return at("a payload field name");
             }
             match value_fault(v) {

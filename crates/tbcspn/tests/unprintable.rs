@@ -46,3 +46,71 @@ fn every_ascii_byte_and_the_invisible_ones() {
     }
     assert!(!has_unprintable("Zürich ✈ radar/1"));
 }
+
+/// A head's check is made once, when it is made, and every draft that shares it is refused
+/// for what its head holds, before and after a good draft with another head.
+#[test]
+fn a_heads_verdict_is_kept_with_it_and_every_draft_sharing_it_is_refused() {
+    use std::sync::Arc;
+    use tbcspn::{DraftProblem, Payload, Span, Time, TokenDraft, TokenHead, Topic};
+    let draft = |head: &Arc<TokenHead>| TokenDraft {
+        head: head.clone(),
+        confidence: 0.5,
+        t: Time::ZERO,
+        ttl: Span::from_secs_f64(1.0).expect("finite"),
+        payload: Payload::new(Vec::new()),
+    };
+    let weighted = |r: f64| {
+        vec![Topic {
+            name: Arc::from("radar"),
+            relevance: r,
+        }]
+    };
+    let field = |f: &str| DraftProblem::ControlCharacter { field: f.into() };
+    let cases = [
+        (
+            TokenHead::new("", weighted(1.0), "s"),
+            DraftProblem::EmptyLabel,
+        ),
+        (
+            TokenHead::new("L", weighted(1.5), "s"),
+            DraftProblem::RelevanceOutOfRange {
+                topic: "radar".into(),
+            },
+        ),
+        (
+            TokenHead::new("L", weighted(f64::NAN), "s"),
+            DraftProblem::RelevanceOutOfRange {
+                topic: "radar".into(),
+            },
+        ),
+        (
+            TokenHead::new("L\u{202E}", weighted(1.0), "s"),
+            field("the label"),
+        ),
+        (
+            TokenHead::new("L", weighted(1.0), "s\n"),
+            field("the source"),
+        ),
+        (
+            TokenHead::new("L", vec![Topic::new("ra\u{200B}dar")], "s"),
+            field("a topic"),
+        ),
+    ];
+    let good = TokenHead::new("L", weighted(1.0), "s");
+    assert_eq!(good.fault(), None);
+    for (head, problem) in &cases {
+        assert_eq!(head.fault(), Some(problem));
+        for _ in 0..3 {
+            assert_eq!(draft(head).check(), Err(problem.clone()));
+            assert_eq!(draft(&good).check(), Ok(()));
+        }
+    }
+    // A draft's own faults still come first, as before the head's verdict was kept.
+    let mut d = draft(&cases[0].0);
+    d.confidence = 2.0;
+    assert_eq!(
+        d.check(),
+        Err(DraftProblem::ConfidenceOutOfRange { confidence: 2.0 })
+    );
+}

@@ -572,8 +572,13 @@ impl<'a> Explorer<'a> {
             .inputs
             .iter()
             .map(|i| {
-                let topics: Vec<Arc<str>> =
-                    i.draft.head.topics.iter().map(|t| t.name.clone()).collect();
+                let topics: Vec<Arc<str>> = i
+                    .draft
+                    .head
+                    .topics()
+                    .iter()
+                    .map(|t| t.name.clone())
+                    .collect();
                 cone(spec, &topics)
             })
             .collect();

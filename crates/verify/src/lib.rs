@@ -169,8 +169,8 @@ pub fn timeline(space: &Space, v: &Violation) -> String {
                     "  {:>9.3} s  {:<14} {} ({})\n",
                     at.as_secs_f64(),
                     i.name,
-                    i.draft.head.label,
-                    i.draft.head.source
+                    i.draft.head.label(),
+                    i.draft.head.source()
                 ));
             }
         }

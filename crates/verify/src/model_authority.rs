@@ -32,7 +32,7 @@ impl Authority for ModelAuthority {
 
 /// The subject places of the authority place `draft` is bound for, if it is bound for one.
 fn subjects_for<'a>(spec: &'a NetSpec, draft: &TokenDraft) -> Option<&'a [String]> {
-    spec.authority_for(&draft.head.topics)
+    spec.authority_for(draft.head.topics())
         .map(|a| a.subjects.as_slice())
 }
 

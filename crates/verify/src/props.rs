@@ -376,7 +376,7 @@ fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
             .flat_map(|t| &t.outputs)
             .map(|o| o.label.as_str())
     };
-    let inputs = || space.inputs.iter().map(|i| &*i.draft.head.label);
+    let inputs = || space.inputs.iter().map(|i| i.draft.head.label());
     let list = |it: &mut dyn Iterator<Item = &str>| {
         let mut v: Vec<&str> = it.collect();
         v.sort_unstable();
@@ -421,7 +421,7 @@ fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
                 space
                     .inputs
                     .iter()
-                    .filter(|i| &*i.draft.head.label == l)
+                    .filter(|i| i.draft.head.label() == l)
                     .flat_map(|i| i.draft.payload.iter().map(|(k, _)| k)),
             )
             .collect();

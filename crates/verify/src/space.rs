@@ -241,8 +241,8 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
 /// exploration (`timing::grid`).
 pub(crate) fn taken(space: &Space, net: &tbcspn::Net) -> Result<(), VerifyError> {
     for i in &space.inputs {
-        if net.subscribers(&i.draft.head.topics).is_empty() {
-            let topics: Vec<&str> = i.draft.head.topics.iter().map(|t| &*t.name).collect();
+        if net.subscribers(i.draft.head.topics()).is_empty() {
+            let topics: Vec<&str> = i.draft.head.topics().iter().map(|t| &*t.name).collect();
             return Err(VerifyError::Space {
                 file: space.name.clone(),
                 problem: format!(

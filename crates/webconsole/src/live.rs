@@ -288,7 +288,7 @@ fn scenario_lines(spec: &netspec::NetSpec, inputs: Option<&str>) -> Vec<(f64, St
         .filter_map(Result::ok)
         .filter_map(|ev| {
             let d = ev.token?;
-            spec.authority_for(&d.head.topics)
+            spec.authority_for(d.head.topics())
                 .is_none()
                 .then(|| (ev.at.as_secs_f64(), netspec::draft_line(ev.at, &d)))
         })

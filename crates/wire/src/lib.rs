@@ -217,7 +217,7 @@ fn over_the_wire(
     feeds: &mut Feeds,
     traffic: &mut Traffic,
 ) -> Result<Option<TokenDraft>, WireError> {
-    match &*d.head.label {
+    match d.head.label() {
         "RadarTrack" => radar_over_the_wire(d, feeds, traffic),
         "RfDetection" => rf_over_the_wire(d, feeds, traffic),
         "EoDetection" => eo_over_the_wire(d, feeds, traffic),
@@ -325,7 +325,7 @@ fn eo_over_the_wire(
     };
     let xml = onvif_frame(
         d.t.as_secs_f64(),
-        &d.head.source,
+        d.head.source(),
         0.05,
         f(d, "class_likelihood").unwrap_or(0.0),
         class,
@@ -347,7 +347,7 @@ fn eo_over_the_wire(
         hfov_deg: 30.0,
         vfov_deg: 20.0,
     };
-    let eo = onvif::observation(det, &pose, &d.head.source);
+    let eo = onvif::observation(det, &pose, d.head.source());
     let fields: Vec<(Arc<str>, Value)> = vec![
         (
             Arc::from("class"),
