@@ -69,6 +69,27 @@ pub struct Diagnostic {
     pub message: String,
 }
 
+/// `message` with every character [`tbcspn::is_unprintable`] refuses written as its escape
+/// (`\u{202e}`): a diagnostic quotes the file's own names, and one holding a control or
+/// bidirectional character would garble or forge the lines it is printed on. The TOML
+/// parser's own messages (`Problem::Syntax`) keep their line breaks.
+fn printable(message: String, problem: Problem) -> String {
+    if !tbcspn::has_unprintable(&message) {
+        return message;
+    }
+    let keep = |c: char| c == '\n' && problem == Problem::Syntax;
+    message
+        .chars()
+        .map(|c| {
+            if tbcspn::is_unprintable(c) && !keep(c) {
+                c.escape_unicode().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
 impl fmt::Display for Diagnostic {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
@@ -674,7 +695,7 @@ impl NetSpec {
                     line: 1,
                     col: 1,
                     problem: Problem::BadValue,
-                    message: e.to_string(),
+                    message: printable(e.to_string(), Problem::BadValue),
                 })
                 .collect(),
         })
@@ -862,7 +883,7 @@ impl Cx<'_> {
             line,
             col,
             problem,
-            message,
+            message: printable(message, problem),
         });
     }
 
@@ -901,6 +922,29 @@ impl Cx<'_> {
                 ChoicePolicy::Priority
             }
         };
+        if raw.net.name.is_empty() || tbcspn::has_unprintable(&raw.net.name) {
+            let msg = format!(
+                "the net's name {:?} must be a name: not empty, and no control or invisible \
+                 character (it is printed in every timeline and report)",
+                raw.net.name
+            );
+            self.diag(0, Problem::BadValue, msg);
+        }
+        let names = raw
+            .places
+            .iter()
+            .map(|p| ("place", &p.name))
+            .chain(raw.transitions.iter().map(|t| ("transition", &t.name)));
+        for (what, n) in names {
+            if n.get_ref().is_empty() || tbcspn::has_unprintable(n.get_ref()) {
+                let msg = format!(
+                    "{what} name {:?} must be a name: not empty, and no control or invisible \
+                     character (it is printed in every timeline and explanation)",
+                    n.get_ref()
+                );
+                self.diag(n.span().start, Problem::BadValue, msg);
+            }
+        }
         let places: Vec<PlaceInfo> = raw.places.iter().map(|p| self.place(p)).collect();
         for (i, p) in raw.places.iter().enumerate() {
             if raw.places[..i]
@@ -1691,9 +1735,43 @@ impl Cx<'_> {
             exprs,
             fields: o.payload.keys().cloned().collect(),
         };
+        let head = TokenHead::new(o.label.get_ref(), topics, o.source.as_deref().unwrap_or(tr));
+        // What a firing produces is not read for unprintable text again (the engine checks
+        // its inputs, and trusts the net's own text): the net's text is checked here, once.
+        if let Some(problem) = head.fault() {
+            let msg = format!("an output of transition {tr:?}: {problem}");
+            self.diag(o.label.span().start, Problem::BadValue, msg);
+        }
+        if let Some(k) = o
+            .payload
+            .keys()
+            .find(|k| k.is_empty() || tbcspn::has_unprintable(k))
+        {
+            let msg = format!(
+                "an output of transition {tr:?} names a payload field {k:?}: a field name is \
+                 not empty and holds no control or invisible character"
+            );
+            self.diag(o.label.span().start, Problem::BadValue, msg);
+        }
+        if let Num::Const(x) = &confidence {
+            if !(0.0..=1.0).contains(x) {
+                let msg = format!("confidence {x} is outside [0, 1]");
+                self.diag(o.confidence.span().start, Problem::BadValue, msg);
+            }
+        }
+        if let Num::Const(x) = &ttl_s {
+            let x = *x;
+            if !x.is_finite() || x <= 0.0 || Span::from_secs_f64(x).is_none_or(|d| d.0 <= 0) {
+                let msg = format!(
+                    "ttl_s {x} is not a length of time a token can live: more than 0 seconds \
+                     and finite"
+                );
+                self.diag(o.ttl_s.span().start, Problem::BadValue, msg);
+            }
+        }
         let code = OutputCode {
             place: o.place.get_ref().clone(),
-            head: TokenHead::new(o.label.get_ref(), topics, o.source.as_deref().unwrap_or(tr)),
+            head,
             when,
             confidence,
             ttl: match ttl_s {

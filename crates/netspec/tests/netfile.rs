@@ -751,3 +751,52 @@ guard = "r.payload.mission_type == \"conflict_resolution\" && r.payload.subject 
         "`authorised_by` must be the signer of the decision",
     );
 }
+
+/// An outside review's net edits that `gswarm net check` passed: a token lifetime that is no
+/// length of time (every firing then failed at run time), a confidence outside [0, 1], and
+/// names that cannot be printed safely (a firing's output is not read again for unprintable
+/// text: the net's own text is checked once, here).
+#[test]
+fn a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused() {
+    let coastal = include_str!("../../../nets/coastal.toml");
+    let refused = |from: &str, to: &str, says: &str| {
+        let text = coastal.replacen(from, to, 1);
+        assert!(text != coastal, "{from} is in the net");
+        let err = netspec::parse_net("edited.toml", &text).expect_err(says);
+        assert!(err.to_string().contains(says), "{to}: {err}");
+        assert!(
+            !err.to_string().contains('\u{202E}') && !err.to_string().contains('\0'),
+            "the error prints the name escaped: {err}"
+        );
+    };
+    for ttl in ["nan", "inf", "-inf", "-0.0", "0.0", "1e300", "-5.0"] {
+        refused(
+            "ttl_s = 30.0",
+            &format!("ttl_s = {ttl}"),
+            "is not a length of time",
+        );
+    }
+    refused(
+        "confidence = \"r.confidence * 0.9\"",
+        "confidence = 1.5",
+        "outside [0, 1]",
+    );
+    refused("name = \"coastal\"", "name = \"\"", "the net's name");
+    refused(
+        "name = \"coastal\"",
+        "name = \"coa\\u0000stal\"",
+        "the net's name",
+    );
+    refused(
+        "name = \"radar_obs\"",
+        "name = \"radar\\u202Eobs\"",
+        "place name",
+    );
+    refused(
+        "label = \"CandidateTarget\"",
+        "label = \"Candidate\\u200BTarget\"",
+        "control or invisible",
+    );
+    // The shipped net passes, as before.
+    netspec::parse_net("coastal.toml", coastal).expect("valid");
+}

@@ -11,11 +11,13 @@
 //!   reconnect and an interval of the server's return. A server that keeps accepting and
 //!   dropping us is tried less often (up to [`RECONNECT_MAX`] apart). The latest state of
 //!   every object is kept meanwhile, never a queue of old ones.
-//! - Bounded: at most [`OBJECTS_MAX`] objects are kept. Past it the stale ones go first; a
-//!   new object that still finds no room *waits* (at most [`OBJECTS_MAX`] more, its latest
-//!   state only) and is taken in as soon as an object goes stale, so an object is never
-//!   lost because the picture was full for a while: its offer was the only one the node
-//!   would make until it changed again.
+//! - Bounded: at most [`OBJECTS_MAX`] objects are kept. Past it the stale ones go first;
+//!   then a new object moves one of lower [`precedence`] (a pending sensor track before a
+//!   threat, anything before a mission) out to wait; one that still finds no room *waits*
+//!   (at most [`OBJECTS_MAX`] more, its latest state only) and is taken in, highest first,
+//!   as soon as room appears, so an object is not lost because the picture was full for a
+//!   while (its offer was the only one the node would make until it changed again), and no
+//!   flood of lower objects keeps a higher one out.
 //! - The node never waits for the network: `offer` takes a lock for a map update only.
 
 use crate::target::Target;
@@ -39,9 +41,10 @@ pub const FLAPS_FREE: u32 = 2;
 pub const IO_TIMEOUT: Duration = Duration::from_secs(2);
 /// How often an idle connection is looked at (a server that closed it is noticed by then).
 pub const LOOK: Duration = Duration::from_millis(100);
-/// Objects kept at most; beyond it the stale ones go first, then new objects wait for room
-/// (counted in [`FeedStats::refused`]; at most as many wait, beyond that the one soonest
-/// stale is dropped, counted in [`FeedStats::lost`]).
+/// Objects kept at most; beyond it the stale ones go first, then lower ones make way for
+/// higher (counted in [`FeedStats::displaced`]), then new objects wait for room (counted in
+/// [`FeedStats::refused`]; at most as many wait, beyond that the lowest, soonest stale is
+/// dropped, counted in [`FeedStats::lost`]).
 pub const OBJECTS_MAX: usize = 20_000;
 /// Bytes read and dropped from the server per round at most (its pings, other clients'
 /// events: nothing from it is used).
@@ -64,7 +67,10 @@ pub struct FeedStats {
     pub refused: u64,
     /// Objects waiting now for room (their latest state, taken in as objects go stale).
     pub waiting: u64,
-    /// Waiting objects dropped live because as many were waiting already.
+    /// Objects moved out of a full picture to wait, for a new one of higher [`precedence`].
+    pub displaced: u64,
+    /// Waiting objects' states dropped live because as many were waiting already (an object
+    /// dropped, offered again and dropped again counts twice).
     pub lost: u64,
     /// Events refused because their point is not on the Earth or a number in them is not
     /// finite (`CotEvent::is_placeable`): a client would misdraw or reject them.
@@ -80,21 +86,51 @@ struct Object {
     event: CotEvent,
     xml: Arc<str>,
     stale_us: i64,
+    /// Its [`precedence`] now (a pending track that the net comes to hold hostile rises).
+    rank: u8,
     /// Bumped on every change; `sent` is the version last written on this connection.
     version: u64,
     sent: u64,
     last_sent: Option<Instant>,
 }
 
+/// Which objects keep their place in a full picture, highest first: a mission; what the net
+/// holds hostile or suspect, our own vehicles and the node's zones; then every other track
+/// (pending, unknown, neutral: what anyone who can write to a sensor feed can make, by the
+/// thousand and with any lifetime). A full picture makes room for a new object by moving
+/// the lowest of lower precedence, soonest stale, out to wait; so no flood of sensor tracks,
+/// however long they live, keeps a threat or a mission off the server (an outsider's
+/// 20,000 tracks with a ttl of 30 years did, while the mission's vehicles were dispatched).
+pub fn precedence(e: &CotEvent) -> u8 {
+    let k = e.kind.as_str();
+    if k.starts_with("b-m-p") {
+        3
+    } else if ["a-h", "a-s", "a-f", "u-d"]
+        .iter()
+        .any(|p| k.starts_with(p))
+    {
+        2
+    } else {
+        1
+    }
+}
+
+/// An object's place in an order of precedence, then stale time: lowest and soonest first.
+type Ranked = (u8, i64, String);
+
 struct State {
     objects: BTreeMap<String, Object>,
     /// The objects by stale time, soonest first: room is made from the front, without a
     /// scan of every object for each new one (with a full picture that was quadratic).
     by_stale: BTreeSet<(i64, String)>,
-    /// Objects offered while the picture was full: their latest event, and the same by
-    /// stale time (the latest go in first; the soonest are dropped if too many wait).
+    /// The objects by precedence, then stale time: the first is the one a higher object
+    /// moves out when nothing is stale.
+    by_rank: BTreeSet<Ranked>,
+    /// Objects offered while the picture was full, and those moved out for a higher one:
+    /// their latest event, and the same by precedence and stale time (the highest, latest
+    /// stale go in first; the lowest, soonest stale are dropped if too many wait).
     waiting: BTreeMap<String, CotEvent>,
-    waiting_by_stale: BTreeSet<(i64, String)>,
+    waiting_order: BTreeSet<Ranked>,
     /// Objects kept at most ([`OBJECTS_MAX`]; smaller in tests).
     cap: usize,
     /// The node's now (UTC, µs): an object stale before it is not sent.
@@ -103,13 +139,18 @@ struct State {
     stats: FeedStats,
 }
 
+fn ranked(e: &CotEvent) -> Ranked {
+    (precedence(e), e.stale_us, e.uid.clone())
+}
+
 impl State {
     fn new(cap: usize) -> State {
         State {
             objects: BTreeMap::new(),
             by_stale: BTreeSet::new(),
+            by_rank: BTreeSet::new(),
             waiting: BTreeMap::new(),
-            waiting_by_stale: BTreeSet::new(),
+            waiting_order: BTreeSet::new(),
             cap,
             now_us: 0,
             stop: false,
@@ -136,12 +177,13 @@ impl State {
             self.stats.unchanged += 1;
             return;
         }
-        if !self.objects.contains_key(&e.uid) && !self.make_room() {
+        if !self.objects.contains_key(&e.uid) && !self.make_room(precedence(e)) {
             self.stats.refused += 1;
-            self.wait(e);
+            self.wait(e.clone());
             return;
         }
         let xml = cot::encode(e);
+        let rank = precedence(e);
         match self.objects.get_mut(&e.uid) {
             Some(o) if *o.xml == *xml => {
                 o.event = e.clone();
@@ -152,23 +194,30 @@ impl State {
                     self.by_stale.remove(&(o.stale_us, e.uid.clone()));
                     self.by_stale.insert((e.stale_us, e.uid.clone()));
                 }
+                if (o.rank, o.stale_us) != (rank, e.stale_us) {
+                    self.by_rank.remove(&(o.rank, o.stale_us, e.uid.clone()));
+                    self.by_rank.insert((rank, e.stale_us, e.uid.clone()));
+                }
                 o.event = e.clone();
                 o.xml = xml.into();
                 o.stale_us = e.stale_us;
+                o.rank = rank;
                 o.version += 1;
             }
             None => {
                 // A newer offer of an object that was waiting supersedes it.
                 if let Some(w) = self.waiting.remove(&e.uid) {
-                    self.waiting_by_stale.remove(&(w.stale_us, e.uid.clone()));
+                    self.waiting_order.remove(&ranked(&w));
                 }
                 self.by_stale.insert((e.stale_us, e.uid.clone()));
+                self.by_rank.insert((rank, e.stale_us, e.uid.clone()));
                 self.objects.insert(
                     e.uid.clone(),
                     Object {
                         event: e.clone(),
                         xml: xml.into(),
                         stale_us: e.stale_us,
+                        rank,
                         version: 1,
                         sent: 0,
                         last_sent: None,
@@ -178,13 +227,28 @@ impl State {
         }
     }
 
-    /// Whether there is room for one more object, after dropping the stale ones if not.
-    fn make_room(&mut self) -> bool {
+    fn remove(&mut self, uid: &str) -> Option<Object> {
+        let o = self.objects.remove(uid)?;
+        self.by_stale.remove(&(o.stale_us, uid.to_string()));
+        self.by_rank.remove(&(o.rank, o.stale_us, uid.to_string()));
+        Some(o)
+    }
+
+    /// Whether there is room for one more object of precedence `rank`: stale objects are
+    /// dropped first, then one of lower precedence is moved out to wait.
+    fn make_room(&mut self, rank: u8) -> bool {
         while self.objects.len() >= self.cap {
-            match self.by_stale.first() {
-                Some((stale, _)) if *stale <= self.now_us => {
-                    if let Some((_, uid)) = self.by_stale.pop_first() {
-                        self.objects.remove(&uid);
+            if let Some((_, uid)) = self.by_stale.first().filter(|(s, _)| *s <= self.now_us) {
+                let uid = uid.clone();
+                self.remove(&uid);
+                continue;
+            }
+            match self.by_rank.first() {
+                Some((lower, _, uid)) if *lower < rank => {
+                    let uid = uid.clone();
+                    if let Some(o) = self.remove(&uid) {
+                        self.stats.displaced += 1;
+                        self.wait(o.event);
                     }
                 }
                 _ => return false,
@@ -193,14 +257,15 @@ impl State {
         true
     }
 
-    /// Keeps a new object's latest event until there is room for it.
-    fn wait(&mut self, e: &CotEvent) {
-        if let Some(old) = self.waiting.insert(e.uid.clone(), e.clone()) {
-            self.waiting_by_stale.remove(&(old.stale_us, e.uid.clone()));
+    /// Keeps an object's latest event until there is room for it.
+    fn wait(&mut self, e: CotEvent) {
+        if let Some(old) = self.waiting.remove(&e.uid) {
+            self.waiting_order.remove(&ranked(&old));
         }
-        self.waiting_by_stale.insert((e.stale_us, e.uid.clone()));
+        self.waiting_order.insert(ranked(&e));
+        self.waiting.insert(e.uid.clone(), e);
         while self.waiting.len() > self.cap {
-            let Some((stale, uid)) = self.waiting_by_stale.pop_first() else {
+            let Some((_, stale, uid)) = self.waiting_order.pop_first() else {
                 break;
             };
             self.waiting.remove(&uid);
@@ -210,13 +275,14 @@ impl State {
         }
     }
 
-    /// Takes in the waiting objects there is room for now, the latest stale first; the ones
-    /// gone stale meanwhile are dropped (a client would draw them stale).
+    /// Takes in the waiting objects there is room for now, the highest and latest stale
+    /// first; the ones gone stale meanwhile are dropped (a client would draw them stale).
     fn take_waiting(&mut self) {
-        while !self.waiting.is_empty() && self.make_room() {
-            let Some((stale, uid)) = self.waiting_by_stale.pop_last() else {
+        while let Some((rank, stale, uid)) = self.waiting_order.last().cloned() {
+            if stale > self.now_us && !self.make_room(rank) {
                 break;
-            };
+            }
+            self.waiting_order.remove(&(rank, stale, uid.clone()));
             let Some(e) = self.waiting.remove(&uid) else {
                 continue;
             };
@@ -620,10 +686,11 @@ mod tests {
         st.offer(&[], 10);
         assert_eq!(uids(&st), ["b", "e"]);
         assert_eq!(st.stats.waiting, 1);
-        // At 31 `b` is stale (and made room), and so is `c`, which waited too long: it is
-        // dropped, not sent (a client would draw it stale) and not counted lost.
+        // At 31 `c`, which waited too long, is stale: it is dropped, not sent (a client would
+        // draw it stale) and not counted lost. `b` is stale too, kept (never sent) until its
+        // room is needed.
         st.offer(&[], 31);
-        assert_eq!(uids(&st), ["e"]);
+        assert_eq!(uids(&st), ["b", "e"]);
         assert_eq!((st.stats.waiting, st.stats.lost), (0, 1));
         // A new object now takes b's room.
         st.offer(&[event("f", "1", 50)], 31);
@@ -646,5 +713,47 @@ mod tests {
             st.by_stale.iter().cloned().collect::<Vec<_>>(),
             [(200, "b".to_string())]
         );
+    }
+
+    #[test]
+    fn a_full_picture_makes_way_for_what_ranks_higher_and_takes_it_back_highest_first() {
+        let of = |uid: &str, kind: &str, stale_us: i64| CotEvent {
+            kind: kind.into(),
+            ..event(uid, "1", stale_us)
+        };
+        let mut st = State::new(2);
+        st.offer(&[of("p1", "a-p-A", 1000), of("p2", "a-u-A", 900)], 0);
+        // A hostile track moves out the pending one soonest stale (p2); a mission then the
+        // other; a second mission the hostile track; a third finds only missions, and waits.
+        st.offer(&[of("h", "a-h-A", 100)], 1);
+        assert_eq!(uids(&st), ["h", "p1"]);
+        st.offer(&[of("m1", "b-m-p-w-GOTO", 200)], 1);
+        st.offer(&[of("m2", "b-m-p-w-GOTO", 300)], 1);
+        assert_eq!(uids(&st), ["m1", "m2"]);
+        st.offer(&[of("m3", "b-m-p-w-GOTO", 400)], 1);
+        assert_eq!(
+            (st.stats.displaced, st.stats.refused, st.stats.waiting),
+            (3, 1, 2)
+        );
+        // Beyond two waiting, the lowest, soonest stale went: p2, then p1.
+        assert_eq!(st.waiting.keys().collect::<Vec<_>>(), ["h", "m3"]);
+        assert_eq!(st.stats.lost, 2);
+        // At 200 m1 is stale: room, and the highest waiting (m3) goes in; h, stale since
+        // 100, is dropped when its turn comes, not sent.
+        st.offer(&[], 200);
+        assert_eq!(uids(&st), ["m2", "m3"]);
+        assert!(st.waiting.is_empty());
+        // A pending track the net comes to hold hostile ranks higher in its place: a new
+        // hostile one moves out the other pending track, not it.
+        let mut up = State::new(2);
+        up.offer(&[of("x", "a-p-A", 50), of("y", "a-p-A", 60)], 0);
+        up.offer(&[of("x", "a-h-A", 50)], 1);
+        up.offer(&[of("z", "a-h-A", 70)], 1);
+        assert_eq!(uids(&up), ["x", "z"]);
+        assert_eq!(up.waiting.keys().collect::<Vec<_>>(), ["y"]);
+        // The indices hold what the picture holds.
+        assert_eq!(st.by_rank.len(), st.objects.len());
+        assert_eq!(st.by_stale.len(), st.objects.len());
+        assert_eq!(st.waiting_order.len(), st.waiting.len());
     }
 }

@@ -329,3 +329,54 @@ fn a_busy_node_with_its_server_away_tries_to_connect_once_a_pause_not_once_an_of
         "{failures} attempts in {elapsed:?} for {offers} offers"
     );
 }
+
+#[test]
+fn a_flood_of_long_lived_sensor_tracks_keeps_no_threat_or_mission_off_the_server() {
+    use tak::feed::OBJECTS_MAX;
+    let (l, target) = sink();
+    let feed = Feed::start(target, Duration::from_millis(50)).expect("feed");
+    // What an outsider who can write a sensor feed made: a full picture of pending tracks
+    // that stay live for ever.
+    let flood: Vec<CotEvent> = (0..OBJECTS_MAX)
+        .map(|i| CotEvent {
+            kind: "a-p-A".into(),
+            ..event(&format!("gswarm.track.flood-{i}"), "flood", FAR)
+        })
+        .collect();
+    feed.offer(&flood, 1_000_000);
+    let rx = reader(l.accept().expect("the feed connects").0);
+    // The threat and its mission, stale in minutes, offered to the full picture.
+    let threat = event("gswarm.track.trk-17", "threat", 300_000_000);
+    let mission = CotEvent {
+        kind: "b-m-p-w-GOTO".into(),
+        ..event("gswarm.mission.M-trk-17", "mission", 600_000_000)
+    };
+    feed.offer(&[threat, mission], 2_000_000);
+    let st = feed.stats();
+    assert_eq!((st.displaced, st.refused, st.lost), (2, 0, 0), "{st:?}");
+    // Two of the flood wait now, and a further pending track waits with them.
+    feed.offer(
+        &[CotEvent {
+            kind: "a-p-A".into(),
+            ..event("gswarm.track.late", "pending", FAR)
+        }],
+        2_000_000,
+    );
+    let st = feed.stats();
+    assert_eq!((st.displaced, st.refused, st.waiting), (2, 1, 3), "{st:?}");
+    let mut got = until_uid(&rx, "gswarm.mission.M-trk-17", Duration::from_secs(30));
+    if got.iter().all(|e| e.uid != "gswarm.track.trk-17") {
+        got.extend(until_uid(
+            &rx,
+            "gswarm.track.trk-17",
+            Duration::from_secs(30),
+        ));
+    }
+    for uid in ["gswarm.track.trk-17", "gswarm.mission.M-trk-17"] {
+        assert!(
+            got.iter().any(|e| e.uid == uid),
+            "{uid} never reached the server ({} events read)",
+            got.len()
+        );
+    }
+}

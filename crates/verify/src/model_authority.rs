@@ -36,6 +36,16 @@ fn subjects_for<'a>(spec: &'a NetSpec, draft: &TokenDraft) -> Option<&'a [String
         .map(|a| a.subjects.as_slice())
 }
 
+/// The fields `draft` carries as it arrives: its own, and the subject an authority input is
+/// signed for ([`signed_for`]).
+pub fn fields_on_arrival<'a>(spec: &NetSpec, draft: &'a TokenDraft) -> Vec<&'a str> {
+    let mut v: Vec<&str> = draft.payload.iter().map(|(k, _)| k).collect();
+    if subjects_for(spec, draft).is_some() && !v.contains(&SUBJECT_FIELD) {
+        v.push(SUBJECT_FIELD);
+    }
+    v
+}
+
 /// `draft` as it arrives: an authority input is signed for the first live subject, unless it
 /// names its subject already (a schedule written by the explorer names the one it chose).
 pub fn bind(spec: &NetSpec, engine: &Engine, draft: TokenDraft) -> TokenDraft {

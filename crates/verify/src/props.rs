@@ -47,7 +47,7 @@ use crate::space::Space;
 use crate::VerifyError;
 use netspec::NetSpec;
 use std::sync::Arc;
-use tbcspn::{Span, Time, Token, TokenId, Value, WindowRule};
+use tbcspn::{Span, Time, Token, TokenId, Value, ValueKind, WindowRule};
 
 pub const BUILT_IN: &[&str] = &["authorised", "windows", "coherent", "bounded", "happy-path"];
 
@@ -188,11 +188,35 @@ fn ancestors<'a>(
 /// Whether the payload field `field` of `t` is `value`: a string equal to it, or a boolean
 /// or number whose text it is (`true`, `3`).
 fn field_is(t: &Token, field: &str, value: &str) -> bool {
-    match t.payload().get(field) {
-        Some(Value::Str(s)) => &**s == value,
-        Some(Value::Bool(b)) => value == if *b { "true" } else { "false" },
-        Some(Value::Int(i)) => value.parse::<i64>().is_ok_and(|v| v == *i),
-        Some(Value::Float(x)) => value.parse::<f64>().is_ok_and(|v| v == *x),
+    t.payload().get(field).is_some_and(|v| value_is(v, value))
+}
+
+/// Whether `v` is the value written `value` ([`field_is`]).
+fn value_is(v: &Value, value: &str) -> bool {
+    match v {
+        Value::Str(s) => &**s == value,
+        Value::Bool(b) => value == if *b { "true" } else { "false" },
+        Value::Int(i) => value.parse::<i64>().is_ok_and(|v| v == *i),
+        Value::Float(x) => value.parse::<f64>().is_ok_and(|v| v == *x),
+        _ => false,
+    }
+}
+
+/// Whether a value of this kind can be written after `=` in a property at all.
+fn comparable(k: ValueKind) -> bool {
+    matches!(
+        k,
+        ValueKind::Str | ValueKind::Bool | ValueKind::Int | ValueKind::Float
+    )
+}
+
+/// Whether `value` is written as a value of kind `k` could be.
+fn written_as(k: ValueKind, value: &str) -> bool {
+    match k {
+        ValueKind::Str => true,
+        ValueKind::Bool => value == "true" || value == "false",
+        ValueKind::Int => value.parse::<i64>().is_ok(),
+        ValueKind::Float => value.parse::<f64>().is_ok_and(f64::is_finite),
         _ => false,
     }
 }
@@ -407,38 +431,6 @@ fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
             ))
         }
     };
-    // The field an ancestor is asked for must be one a token of its label carries: a
-    // misspelt one makes `descends` never hold, so `never descends(...)` held whatever the
-    // net did.
-    let carries_field = |l: &str, field: &str| {
-        let mut fields: Vec<&str> = spec
-            .transitions
-            .iter()
-            .flat_map(|t| &t.outputs)
-            .filter(|o| o.label == l)
-            .flat_map(|o| o.fields.iter().map(String::as_str))
-            .chain(
-                space
-                    .inputs
-                    .iter()
-                    .filter(|i| i.draft.head.label() == l)
-                    .flat_map(|i| i.draft.payload.iter().map(|(k, _)| k)),
-            )
-            .collect();
-        if fields.contains(&field) {
-            return Ok(());
-        }
-        fields.sort_unstable();
-        fields.dedup();
-        Err(format!(
-            "no `{l}` token carries a field `{field}`: they carry only {}",
-            if fields.is_empty() {
-                "no field".to_string()
-            } else {
-                fields.join(", ")
-            }
-        ))
-    };
     match f {
         Formula::Not(a) => named(a, space, spec),
         Formula::And(a, b) | Formula::Or(a, b) => {
@@ -467,7 +459,8 @@ fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
                 formed(l)?;
                 carried(ancestor)?;
                 match field {
-                    Some((f, _)) => carries_field(ancestor, f),
+                    Some((f, v)) => carries_field(ancestor, f, space, spec)
+                        .and_then(|()| comparable_value(ancestor, f, v, space, spec)),
                     None => Ok(()),
                 }
             }
@@ -477,6 +470,113 @@ fn named(f: &Formula, space: &Space, spec: &NetSpec) -> Result<(), String> {
             Atom::Unauthorised { .. } | Atom::Full | Atom::OwnWindow => Ok(()),
         },
     }
+}
+
+/// The field an ancestor is asked for must be one a token of its label carries: a misspelt
+/// one makes `descends` never hold, so `never descends(...)` held whatever the net did.
+fn carries_field(l: &str, field: &str, space: &Space, spec: &NetSpec) -> Result<(), String> {
+    let mut fields: Vec<&str> = spec
+        .transitions
+        .iter()
+        .flat_map(|t| &t.outputs)
+        .filter(|o| o.label == l)
+        .flat_map(|o| o.fields.iter().map(String::as_str))
+        .chain(
+            space
+                .inputs
+                .iter()
+                .filter(|i| i.draft.head.label() == l)
+                .flat_map(|i| crate::model_authority::fields_on_arrival(spec, &i.draft)),
+        )
+        .collect();
+    if fields.contains(&field) {
+        return Ok(());
+    }
+    fields.sort_unstable();
+    fields.dedup();
+    Err(format!(
+        "no `{l}` token carries a field `{field}`: they carry only {}",
+        if fields.is_empty() {
+            "no field".to_string()
+        } else {
+            fields.join(", ")
+        }
+    ))
+}
+
+/// The value an ancestor's field is asked to have must be one it can have: `=` reads only
+/// text, booleans and numbers, so a position, list or map field never equalled anything (an
+/// outsider's `never descends(InterceptMission, RadarTrack, pos = "...")` held); a value
+/// written as no kind the field has never matched (`remote_id = 1` of a boolean); and where
+/// every token of the label is an input of the space, whose values are all known, a value
+/// none of them has (`decision = "dney"`) never matched either. Each made a `never` hold
+/// without saying anything, and is refused. (The subject an authority input is signed for
+/// is chosen as it arrives: any whole number is taken.)
+fn comparable_value(
+    label: &str,
+    field: &str,
+    value: &str,
+    space: &Space,
+    spec: &NetSpec,
+) -> Result<(), String> {
+    let given: Vec<&Value> = space
+        .inputs
+        .iter()
+        .filter(|i| i.draft.head.label() == label)
+        .filter_map(|i| i.draft.payload.get(field))
+        .collect();
+    // Kinds the field has: those of the values given, and of the schemas of the places
+    // where a firing puts a token of the label.
+    let mut kinds: Vec<ValueKind> = given.iter().map(|v| v.kind()).collect();
+    for o in spec.transitions.iter().flat_map(|t| &t.outputs) {
+        if o.label != label {
+            continue;
+        }
+        let schema = spec.places.iter().find(|p| p.name == o.place);
+        if let Some((_, k)) = schema.and_then(|p| p.schema.iter().find(|(f, _)| f == field)) {
+            kinds.push(*k);
+        }
+    }
+    if field == tbcspn::SUBJECT_FIELD && given.is_empty() {
+        kinds.push(ValueKind::Int);
+    }
+    kinds.sort_unstable_by_key(|k| k.name());
+    kinds.dedup();
+    let names = || {
+        kinds
+            .iter()
+            .map(|k| k.name())
+            .collect::<Vec<_>>()
+            .join(" or ")
+    };
+    if !kinds.is_empty() && !kinds.iter().any(|k| comparable(*k)) {
+        return Err(format!(
+            "field `{field}` of a `{label}` token holds a {}, which `=` cannot compare: it \
+             compares text, booleans and numbers",
+            names()
+        ));
+    }
+    if !kinds.is_empty() && !kinds.iter().any(|k| written_as(*k, value)) {
+        return Err(format!(
+            "field `{field}` of a `{label}` token is a {}: `{value}` is never one",
+            names()
+        ));
+    }
+    let formed = spec
+        .transitions
+        .iter()
+        .flat_map(|t| &t.outputs)
+        .any(|o| o.label == label);
+    if !formed && !given.is_empty() && !given.iter().any(|v| value_is(v, value)) {
+        let mut seen: Vec<String> = given.iter().map(|v| v.to_string()).collect();
+        seen.sort_unstable();
+        seen.dedup();
+        return Err(format!(
+            "no `{label}` token of the space has {field} = {value:?}: it gives only {}",
+            seen.join(", ")
+        ));
+    }
+    Ok(())
 }
 
 fn unchecked_property(text: &str, space: &Space, spec: &NetSpec) -> Result<Property, VerifyError> {

@@ -493,8 +493,40 @@ fn a_property_naming_what_nothing_can_hold_is_refused_not_held() {
         &space,
         "position",
     );
-    // An ancestor may be an input's label, as a conflicting interpretation may.
+    // A value the field can never have: `descends` never held, so `never` held again
+    // (an outside review's four). A position is not compared by `=`; a boolean is never 1;
+    // the space gives every `Authorisation`, and none decides "dney" or "".
+    for (text, says) in [
+        (
+            "never descends(InterceptMission, RadarTrack, pos = \"(800E, 2400N, 120U)\")",
+            "cannot compare",
+        ),
+        (
+            "never descends(CandidateTarget, RfDetection, remote_id = 1)",
+            "is never one",
+        ),
+        (
+            "never descends(InterceptMission, Authorisation, decision = \"dney\")",
+            "it gives only \"approve\", \"deny\"",
+        ),
+        (
+            "never descends(InterceptMission, Authorisation, decision = \"\")",
+            "it gives only",
+        ),
+    ] {
+        match verify::property(text, &space, &spec) {
+            Err(verify::VerifyError::Property { why, .. }) => {
+                assert!(why.contains(says), "{text}: {why}")
+            }
+            other => panic!("{text}: {other:?}"),
+        }
+    }
+    // An ancestor may be an input's label, as a conflicting interpretation may; the subject
+    // an authorisation is signed for is a field it carries once it arrives.
     for ok in [
+        "nominal eventually descends(InterceptMission, Authorisation, subject = 8)",
+        "never descends(CandidateTarget, RfDetection, remote_id = true)",
+        "never descends(InterceptMission, Authorisation, decision = \"approve\")",
         "never descends(CandidateTarget, RadarTrack) && !lacks(InterceptMission, Authorisation)",
         "never descends(InterceptMission, Authorisation, decision = \"deny\")",
         "never lacks(InterceptMission, ConfirmedThreat, target = \"trk-17\")",

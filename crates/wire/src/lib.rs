@@ -217,6 +217,13 @@ fn over_the_wire(
     feeds: &mut Feeds,
     traffic: &mut Traffic,
 ) -> Result<Option<TokenDraft>, WireError> {
+    // A report no sensor could send (one the engine refuses: a position inside the Earth, a
+    // number that is not finite) is not encoded: re-read from its wire format it came back
+    // as a plausible report (a radar plot keeps only range, azimuth and altitude). It goes
+    // to the engine as it is and is refused there, as without the wire.
+    if d.check().is_err() {
+        return Ok(None);
+    }
     match d.head.label() {
         "RadarTrack" => radar_over_the_wire(d, feeds, traffic),
         "RfDetection" => rf_over_the_wire(d, feeds, traffic),

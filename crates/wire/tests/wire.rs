@@ -478,3 +478,64 @@ fn a_stranger_on_the_ugvs_dds_topics_is_refused_and_the_run_is_unchanged() {
         .iter()
         .any(|e| e.what == "ingress" && e.text.contains("ROS 2") && e.text.contains("refused")));
 }
+
+/// A report no sensor could send is refused as it is without the wire: a radar plot keeps
+/// only range, azimuth and altitude, so a position inside the Earth, encoded and read back,
+/// came back as a plausible report and entered the net (an outside review's six lines).
+#[test]
+fn a_report_the_engine_refuses_is_refused_on_the_wire_too_not_made_plausible() {
+    let spec = scenario::coastal_net().expect("net");
+    let b = scenario::builtin("nominal").expect("nominal");
+    let line = |at: f64, id: &str, pos: &str| {
+        format!(
+            r#"{{"at": {at}, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.72, "t": {at}, "ttl_s": 30, "payload": {{"track_id": "{id}", "altitude_m": 120.0, "speed_mps": 18.0, "pos": {{"$pos": {pos}}}}}}}}}"#
+        )
+    };
+    let bad = [
+        "[0.0, 0.0, -6378137.0]",
+        "[0.0, 0.0, -200000.0]",
+        "[100.0, 100.0, -100000.5]",
+    ];
+    let mut inputs: Vec<String> = bad
+        .iter()
+        .enumerate()
+        .map(|(i, p)| line(1.0 + i as f64, &format!("trk-{}", 90 + i), p))
+        .collect();
+    inputs.push(line(5.0, "trk-99", "[800.0, 2400.0, 120.0]"));
+    let gate = authority::Gate::new(
+        scenario::coastal_registry().expect("registry"),
+        scenario::deployment(),
+    );
+    let (wired, traffic) = wire::run(
+        &spec,
+        &inputs.join("\n"),
+        Config::default(),
+        b.faults,
+        gate,
+        47,
+    )
+    .expect("on the wire");
+    let dropped: Vec<String> = wired
+        .record
+        .events()
+        .iter()
+        .filter_map(|e| match &e.body {
+            EventBody::TokenDropped { reason, .. } => Some(format!("{reason:?}")),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(dropped.len(), bad.len(), "{dropped:?}");
+    assert!(
+        dropped.iter().all(|d| d.contains("NumberOutOfRange")),
+        "{dropped:?}"
+    );
+    // Only the plausible report crossed the wire, and only it entered the net.
+    assert_eq!(traffic.asterix_datagrams, 1);
+    let entered = wired
+        .record
+        .events()
+        .iter()
+        .filter(|e| matches!(e.body, EventBody::TokenEntered { .. }))
+        .count();
+    assert_eq!(entered, 1);
+}
