@@ -1737,6 +1737,16 @@ fn node_tak(
     Ok(Some(tak::Live::start(&c, &spec, n.deployment().epoch.0)?))
 }
 
+/// What the node's record gained, offered to its TAK feed; a full picture is said on stderr.
+fn tak_publish(t: Option<&mut tak::Live>, n: &node::Node) {
+    if let Some(t) = t {
+        t.publish(n.record(), Vec::new(), n.engine().now().as_secs_f64());
+        if let Some(line) = t.notice() {
+            eprintln!("node: {line}");
+        }
+    }
+}
+
 /// The input ends here: the picture's last state reaches the server before the node exits.
 fn tak_done(t: &tak::Live) {
     if !t.feed.wait_sent(std::time::Duration::from_secs(5)) {
@@ -1829,14 +1839,10 @@ fn run_node(a: NodeArgs) -> Result<()> {
     // What the record holds already (a node started again on its store) is the picture
     // before any new line: a new TAK connection gets it even when nothing new comes (an
     // outsider's restarted node sent its server nothing, a live track notwithstanding).
-    if let Some(t) = tak.as_mut() {
-        t.publish(n.record(), Vec::new(), n.engine().now().as_secs_f64());
-    }
+    tak_publish(tak.as_mut(), &n);
     for line in fed {
         n.feed(line).map_err(|e| anyhow::anyhow!("{e}"))?;
-        if let Some(t) = tak.as_mut() {
-            t.publish(n.record(), Vec::new(), n.engine().now().as_secs_f64());
-        }
+        tak_publish(tak.as_mut(), &n);
         if a.pace_ms > 0 {
             // The feed goes quiet: what is staged is committed before the wait.
             n.flush().map_err(|e| anyhow::anyhow!("{e}"))?;

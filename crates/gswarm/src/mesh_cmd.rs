@@ -87,6 +87,9 @@ pub fn run(path: &Path) -> Result<()> {
     let mut after = |r: &Running| {
         if let (Some(t), Some((record, now, _))) = (tak.as_mut(), r.record()) {
             t.publish(record, Vec::new(), now);
+            if let Some(line) = t.notice() {
+                eprintln!("{line}");
+            }
         }
     };
     meshnode::run(&mut role, &mut bus, &clock, c.run_s, &mut say, &mut after)

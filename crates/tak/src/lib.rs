@@ -50,7 +50,21 @@ pub struct Live {
     pub picture: Picture,
     pub site: Site,
     pub feed: Feed,
+    /// The feed's counts of a full picture last told the operator, and when.
+    told: (Fullness, Option<std::time::Instant>),
 }
+
+/// How a full picture has shown so far: offers that waited, objects moved out for higher
+/// ones, states dropped.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Fullness {
+    refused: u64,
+    displaced: u64,
+    lost: u64,
+}
+
+/// A full picture is told the operator at most this often while it stays full.
+pub const NOTICE_EVERY: std::time::Duration = std::time::Duration::from_secs(10);
 
 impl Live {
     /// Starts the feed for a node running `spec` whose engine time 0 is `epoch_us` (UTC).
@@ -62,6 +76,7 @@ impl Live {
                 epoch_us,
             },
             feed: Feed::start(c.target.clone(), c.interval)?,
+            told: (Fullness::default(), None),
         })
     }
 
@@ -86,5 +101,33 @@ impl Live {
         self.feed.offer(&events, self.site.utc_us(now_s));
     }
 }
+impl Live {
+    /// A line for the operator when the picture has been full since the last one (objects
+    /// waiting for room, moved out for higher ones, lost), at most one a [`NOTICE_EVERY`]:
+    /// what TAK shows is then not all the node knows, and an operator must not learn that
+    /// only when the node exits (an outside review's flood said so on stderr at the end only).
+    pub fn notice(&mut self) -> Option<String> {
+        let st = self.feed.stats();
+        let now = Fullness {
+            refused: st.refused,
+            displaced: st.displaced,
+            lost: st.lost,
+        };
+        let (was, at) = self.told;
+        if now == was || at.is_some_and(|t| t.elapsed() < NOTICE_EVERY) {
+            return None;
+        }
+        self.told = (now, Some(std::time::Instant::now()));
+        Some(format!(
+            "TAK picture full ({} objects): {} wait for room, {} moved out for higher ones \
+             (missions, threats), {} dropped; what TAK shows is not all the node knows",
+            feed::OBJECTS_MAX,
+            st.waiting,
+            now.displaced,
+            now.lost
+        ))
+    }
+}
+
 pub use picture::Picture;
 pub use target::{Target, TargetError};

@@ -380,3 +380,36 @@ fn a_flood_of_long_lived_sensor_tracks_keeps_no_threat_or_mission_off_the_server
         );
     }
 }
+
+#[test]
+fn a_full_picture_is_told_the_operator_while_the_node_runs_not_only_at_exit() {
+    use tak::feed::OBJECTS_MAX;
+    let (_l, target) = sink();
+    let spec = netspec::parse_net("coastal.toml", include_str!("../../../nets/coastal.toml"))
+        .expect("net");
+    let config = tak::Config {
+        target,
+        interval: Duration::from_millis(50),
+        frame: tak::COASTAL,
+    };
+    let mut live = tak::Live::start(&config, &spec, 0).expect("live");
+    let pending = |uid: String| CotEvent {
+        kind: "a-p-A".into(),
+        ..event(&uid, "flood", FAR)
+    };
+    let flood: Vec<CotEvent> = (0..OBJECTS_MAX)
+        .map(|i| pending(format!("flood-{i}")))
+        .collect();
+    live.feed.offer(&flood, 1_000_000);
+    assert_eq!(
+        live.notice(),
+        None,
+        "a picture just full has refused nothing"
+    );
+    live.feed.offer(&[pending("one-more".into())], 1_000_000);
+    let told = live.notice().expect("a refusal is told");
+    assert!(told.contains("1 wait for room"), "{told}");
+    // Not again within NOTICE_EVERY, however often it refuses.
+    live.feed.offer(&[pending("two-more".into())], 1_000_000);
+    assert_eq!(live.notice(), None);
+}

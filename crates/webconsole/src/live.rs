@@ -1227,6 +1227,9 @@ impl Live {
                 }),
         );
         t.live.publish(self.node.record(), more, now);
+        if let Some(line) = t.live.notice() {
+            eprintln!("gswarm serve: {line}");
+        }
     }
 
     fn zone_check(&self, p: Option<tbcspn::Position>) -> Value {
