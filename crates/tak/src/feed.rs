@@ -94,21 +94,24 @@ struct Object {
     last_sent: Option<Instant>,
 }
 
-/// Which objects keep their place in a full picture, highest first: a mission; what the net
-/// holds hostile or suspect, our own vehicles and the node's zones; then every other track
-/// (pending, unknown, neutral: what anyone who can write to a sensor feed can make, by the
-/// thousand and with any lifetime). A full picture makes room for a new object by moving
-/// the lowest of lower precedence, soonest stale, out to wait; so no flood of sensor tracks,
-/// however long they live, keeps a threat or a mission off the server (an outsider's
-/// 20,000 tracks with a ttl of 30 years did, while the mission's vehicles were dispatched).
+/// Which objects keep their place in a full picture, highest first: a mission, our own
+/// vehicles and the node's zones (few, and the node's own); a track the net holds hostile;
+/// one it holds suspect; then every other track (pending, unknown, neutral). A full picture
+/// makes room for a new object by moving the lowest of lower precedence, soonest stale, out
+/// to wait; so no flood of sensor tracks, however long they live, keeps a mission off the
+/// server (an outsider's 20,000 tracks with a ttl of 30 years did, while the mission's
+/// vehicles were dispatched), and no flood of suspect ones (radar and RF lines alone make a
+/// candidate target) keeps a confirmed threat off (a second outsider's did, while suspect and
+/// hostile ranked alike). Tracks that anyone who can write to every sensor feed has made
+/// hostile rank with real threats: the picture then shows 20,000 threats, which an operator
+/// sees.
 pub fn precedence(e: &CotEvent) -> u8 {
     let k = e.kind.as_str();
-    if k.starts_with("b-m-p") {
+    if ["b-m-p", "a-f", "u-d"].iter().any(|p| k.starts_with(p)) {
+        4
+    } else if k.starts_with("a-h") {
         3
-    } else if ["a-h", "a-s", "a-f", "u-d"]
-        .iter()
-        .any(|p| k.starts_with(p))
-    {
+    } else if k.starts_with("a-s") {
         2
     } else {
         1
@@ -751,6 +754,16 @@ mod tests {
         up.offer(&[of("z", "a-h-A", 70)], 1);
         assert_eq!(uids(&up), ["x", "z"]);
         assert_eq!(up.waiting.keys().collect::<Vec<_>>(), ["y"]);
+        // A confirmed threat moves out a suspect track; a suspect one, a pending one; and a
+        // vehicle of ours (or a zone), ranked with missions, a threat.
+        let mut up = State::new(2);
+        up.offer(&[of("s1", "a-s-A", 900), of("s2", "a-s-A", 800)], 0);
+        up.offer(&[of("h", "a-h-A", 10)], 1);
+        assert_eq!(uids(&up), ["h", "s1"]);
+        up.offer(&[of("p", "a-p-A", 5000)], 1);
+        assert_eq!(uids(&up), ["h", "s1"], "a pending track moves nothing out");
+        up.offer(&[of("uav-1", "a-f-A", 20), of("zone", "u-d-f", 30)], 1);
+        assert_eq!(uids(&up), ["uav-1", "zone"]);
         // The indices hold what the picture holds.
         assert_eq!(st.by_rank.len(), st.objects.len());
         assert_eq!(st.by_stale.len(), st.objects.len());

@@ -561,16 +561,14 @@ impl Engine {
                 capacity: def.capacity,
             });
         }
-        for (field, kind) in &self.net.schemas[p.0 as usize] {
-            if !field.get(token.payload()).is_some_and(|v| v.fits(*kind)) {
-                return Err(DropReason::SchemaMismatch {
-                    place: def.name.clone(),
-                    field: field.name().clone(),
-                    expected: kind.name(),
-                });
-            }
+        match self.net.schema_fault(p, token.payload()) {
+            Some((field, kind)) => Err(DropReason::SchemaMismatch {
+                place: def.name.clone(),
+                field: field.clone(),
+                expected: kind.name(),
+            }),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     fn mark_dirty(&mut self, t: TransitionIdx) {

@@ -485,6 +485,27 @@ impl fmt::Debug for Net {
 }
 
 impl Net {
+    /// The first field of place `p`'s schema that `payload` lacks or holds a value of
+    /// another kind in, with the kind it needs: the one schema rule, asked by the engine at
+    /// the door and by the wire before it encodes a report (a report its places refuse was
+    /// made plausible by its codec's defaults).
+    #[inline]
+    pub fn schema_fault(&self, p: PlaceIdx, payload: &Payload) -> Option<(&Arc<str>, ValueKind)> {
+        self.schemas
+            .get(p.0 as usize)?
+            .iter()
+            .find(|(field, kind)| !field.get(payload).is_some_and(|v| v.fits(*kind)))
+            .map(|(field, kind)| (field.name(), *kind))
+    }
+
+    /// Whether a token on `topics` with `payload` would enter some place at all: a place
+    /// subscribes to it and its schema takes the payload (room aside).
+    pub fn takes(&self, topics: &[crate::token::Topic], payload: &Payload) -> bool {
+        self.subscribers(topics)
+            .iter()
+            .any(|p| self.schema_fault(*p, payload).is_none())
+    }
+
     /// The places a token on `topics` enters, in place order: each place subscribed to one
     /// of them at a relevance its floor admits. The one routing rule: the engine's delivery
     /// and the verifier's check that a space's inputs enter the net both ask it.

@@ -214,14 +214,17 @@ impl Feeds {
 /// A sensor token through its wire format and back.
 fn over_the_wire(
     d: &TokenDraft,
+    net: &tbcspn::Net,
     feeds: &mut Feeds,
     traffic: &mut Traffic,
 ) -> Result<Option<TokenDraft>, WireError> {
     // A report no sensor could send (one the engine refuses: a position inside the Earth, a
-    // number that is not finite) is not encoded: re-read from its wire format it came back
-    // as a plausible report (a radar plot keeps only range, azimuth and altitude). It goes
-    // to the engine as it is and is refused there, as without the wire.
-    if d.check().is_err() {
+    // number that is not finite, a field missing or of another kind than its places take) is
+    // not encoded: re-read from its wire format it came back as a plausible report (a radar
+    // plot keeps only range, azimuth and altitude; a missing position became the site's
+    // origin, a string `remote_id` a false one). It goes to the engine as it is and is
+    // refused there, as without the wire.
+    if d.check().is_err() || !net.takes(d.head.topics(), &d.payload) {
         return Ok(None);
     }
     match d.head.label() {
@@ -419,7 +422,7 @@ pub fn run(
         let item = match item {
             Ok(mut ev) => {
                 if let Some(d) = &ev.token {
-                    match over_the_wire(d, &mut feeds, &mut traffic) {
+                    match over_the_wire(d, engine.net(), &mut feeds, &mut traffic) {
                         Ok(Some(w)) => ev.token = Some(w),
                         Ok(None) => {}
                         // A report that did not come back (a flood filled the socket, a

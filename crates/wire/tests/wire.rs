@@ -481,7 +481,8 @@ fn a_stranger_on_the_ugvs_dds_topics_is_refused_and_the_run_is_unchanged() {
 
 /// A report no sensor could send is refused as it is without the wire: a radar plot keeps
 /// only range, azimuth and altitude, so a position inside the Earth, encoded and read back,
-/// came back as a plausible report and entered the net (an outside review's six lines).
+/// came back as a plausible report and entered the net (an outside review's six lines), and
+/// a report missing a field its place needs came back with the codec's default in it.
 #[test]
 fn a_report_the_engine_refuses_is_refused_on_the_wire_too_not_made_plausible() {
     let spec = scenario::coastal_net().expect("net");
@@ -501,6 +502,14 @@ fn a_report_the_engine_refuses_is_refused_on_the_wire_too_not_made_plausible() {
         .enumerate()
         .map(|(i, p)| line(1.0 + i as f64, &format!("trk-{}", 90 + i), p))
         .collect();
+    // Reports their places refuse (a missing position, a string where a boolean goes): the
+    // codecs filled in the site's origin and a `false`.
+    inputs.push(
+        r#"{"at": 4.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.72, "t": 4.0, "ttl_s": 30, "payload": {"track_id": "trk-95", "altitude_m": 120.0, "speed_mps": 18.0}}}"#.to_string(),
+    );
+    inputs.push(
+        r#"{"at": 4.5, "token": {"label": "RfDetection", "topics": ["sensor/rf"], "source": "rf/passive-1", "confidence": 0.65, "ttl_s": 30, "payload": {"band": "2.4GHz", "signature": "ocusync-like-fhss", "bearing_deg": 20.0, "rssi_dbm": -71.0, "remote_id": "true"}}}"#.to_string(),
+    );
     inputs.push(line(5.0, "trk-99", "[800.0, 2400.0, 120.0]"));
     let gate = authority::Gate::new(
         scenario::coastal_registry().expect("registry"),
@@ -524,11 +533,10 @@ fn a_report_the_engine_refuses_is_refused_on_the_wire_too_not_made_plausible() {
             _ => None,
         })
         .collect();
-    assert_eq!(dropped.len(), bad.len(), "{dropped:?}");
-    assert!(
-        dropped.iter().all(|d| d.contains("NumberOutOfRange")),
-        "{dropped:?}"
-    );
+    assert_eq!(dropped.len(), bad.len() + 2, "{dropped:?}");
+    let count = |what: &str| dropped.iter().filter(|d| d.contains(what)).count();
+    assert_eq!(count("NumberOutOfRange"), bad.len(), "{dropped:?}");
+    assert_eq!(count("SchemaMismatch"), 2, "{dropped:?}");
     // Only the plausible report crossed the wire, and only it entered the net.
     assert_eq!(traffic.asterix_datagrams, 1);
     let entered = wired
