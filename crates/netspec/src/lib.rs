@@ -992,9 +992,35 @@ impl Cx<'_> {
         let mut roles = Roles::default();
         self.authority_roles(raw, places, &mut roles);
         for m in &raw.missions {
+            let label = m.label.get_ref();
+            let produced = raw
+                .transitions
+                .iter()
+                .flat_map(|t| &t.outputs)
+                .any(|o| o.label.get_ref() == label);
+            if !produced {
+                // A misspelt mission label made the real missions no mission: the check that a
+                // mission forms only from a decision, and the engine's refusal of missions
+                // from outside, then applied to nothing (an outside review's net passed).
+                let mut labels: Vec<&str> = raw
+                    .transitions
+                    .iter()
+                    .flat_map(|t| &t.outputs)
+                    .map(|o| o.label.get_ref().as_str())
+                    .collect();
+                labels.sort_unstable();
+                labels.dedup();
+                let msg = format!(
+                    "mission `{label}` is declared, but no transition produces a `{label}` \
+                     token (they produce {}): the checks that a mission forms only from a \
+                     decision would apply to nothing",
+                    labels.join(", ")
+                );
+                self.diag(m.label.span().start, Problem::BadValue, msg);
+            }
             roles
                 .missions
-                .push((m.label.get_ref().clone(), m.id_field.get_ref().clone()));
+                .push((label.clone(), m.id_field.get_ref().clone()));
         }
         self.missions_form_from_decisions(raw, &roles);
         self.decisions_bind_their_subjects(raw, places, &roles);

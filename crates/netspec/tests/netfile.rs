@@ -797,6 +797,13 @@ fn a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused() {
         "label = \"Candidate\\u200BTarget\"",
         "control or invisible",
     );
+    // A misspelt mission declaration: the real missions were then no mission, and formed
+    // from no decision unchecked (a second outside review).
+    refused(
+        "[[mission]]\nlabel = \"InterceptMission\"",
+        "[[mission]]\nlabel = \"InterceptMision\"",
+        "no transition produces a `InterceptMision` token",
+    );
     // The shipped net passes, as before.
     netspec::parse_net("coastal.toml", coastal).expect("valid");
 }
