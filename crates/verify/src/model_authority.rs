@@ -46,6 +46,24 @@ pub fn fields_on_arrival<'a>(spec: &NetSpec, draft: &'a TokenDraft) -> Vec<&'a s
     v
 }
 
+/// What field `field` of `draft` is as it arrives.
+#[derive(Debug)]
+pub enum OnArrival<'a> {
+    /// The value the draft holds.
+    Given(&'a Value),
+    /// A value chosen then, of this kind: the subject an authority input is signed for (any
+    /// live subject's id, whatever the draft wrote; [`bindings`]).
+    Chosen(tbcspn::ValueKind),
+}
+
+/// [`OnArrival`] of `field` on `draft`, if the token it arrives as carries that field.
+pub fn on_arrival<'a>(spec: &NetSpec, draft: &'a TokenDraft, field: &str) -> Option<OnArrival<'a>> {
+    if field == SUBJECT_FIELD && subjects_for(spec, draft).is_some() {
+        return Some(OnArrival::Chosen(tbcspn::ValueKind::Int));
+    }
+    draft.payload.get(field).map(OnArrival::Given)
+}
+
 /// `draft` as it arrives: an authority input is signed for the first live subject, unless it
 /// names its subject already (a schedule written by the explorer names the one it chose).
 pub fn bind(spec: &NetSpec, engine: &Engine, draft: TokenDraft) -> TokenDraft {

@@ -511,7 +511,8 @@ fn carries_field(l: &str, field: &str, space: &Space, spec: &NetSpec) -> Result<
 /// every token of the label is an input of the space, whose values are all known, a value
 /// none of them has (`decision = "dney"`) never matched either. Each made a `never` hold
 /// without saying anything, and is refused. (The subject an authority input is signed for
-/// is chosen as it arrives: any whole number is taken.)
+/// is chosen as it arrives, [`crate::model_authority::on_arrival`]: any whole number is
+/// taken.)
 fn comparable_value(
     label: &str,
     field: &str,
@@ -519,15 +520,30 @@ fn comparable_value(
     space: &Space,
     spec: &NetSpec,
 ) -> Result<(), String> {
-    let given: Vec<&Value> = space
+    use crate::model_authority::{on_arrival, OnArrival};
+    let arriving: Vec<OnArrival<'_>> = space
         .inputs
         .iter()
         .filter(|i| i.draft.head.label() == label)
-        .filter_map(|i| i.draft.payload.get(field))
+        .filter_map(|i| on_arrival(spec, &i.draft, field))
         .collect();
-    // Kinds the field has: those of the values given, and of the schemas of the places
-    // where a firing puts a token of the label.
-    let mut kinds: Vec<ValueKind> = given.iter().map(|v| v.kind()).collect();
+    let given: Vec<&Value> = arriving
+        .iter()
+        .filter_map(|a| match a {
+            OnArrival::Given(v) => Some(*v),
+            OnArrival::Chosen(_) => None,
+        })
+        .collect();
+    let chosen = given.len() < arriving.len();
+    // Kinds the field has: those of the inputs as they arrive, and of the schemas of the
+    // places where a firing puts a token of the label.
+    let mut kinds: Vec<ValueKind> = arriving
+        .iter()
+        .map(|a| match a {
+            OnArrival::Given(v) => v.kind(),
+            OnArrival::Chosen(k) => *k,
+        })
+        .collect();
     for o in spec.transitions.iter().flat_map(|t| &t.outputs) {
         if o.label != label {
             continue;
@@ -536,9 +552,6 @@ fn comparable_value(
         if let Some((_, k)) = schema.and_then(|p| p.schema.iter().find(|(f, _)| f == field)) {
             kinds.push(*k);
         }
-    }
-    if field == tbcspn::SUBJECT_FIELD && given.is_empty() {
-        kinds.push(ValueKind::Int);
     }
     kinds.sort_unstable_by_key(|k| k.name());
     kinds.dedup();
@@ -567,7 +580,7 @@ fn comparable_value(
         .iter()
         .flat_map(|t| &t.outputs)
         .any(|o| o.label == label);
-    if !formed && !given.is_empty() && !given.iter().any(|v| value_is(v, value)) {
+    if !formed && !chosen && !given.is_empty() && !given.iter().any(|v| value_is(v, value)) {
         let mut seen: Vec<String> = given.iter().map(|v| v.to_string()).collect();
         seen.sort_unstable();
         seen.dedup();
