@@ -180,25 +180,23 @@ impl State {
             self.stats.unchanged += 1;
             return;
         }
-        if !self.objects.contains_key(&e.uid) && !self.make_room(precedence(e)) {
+        let rank = precedence(e);
+        if !self.objects.contains_key(&e.uid) && !self.make_room(rank) {
             self.stats.refused += 1;
             self.wait(e.clone());
             return;
         }
         let xml = cot::encode(e);
-        let rank = precedence(e);
         match self.objects.get_mut(&e.uid) {
             Some(o) if *o.xml == *xml => {
                 o.event = e.clone();
                 self.stats.unchanged += 1;
             }
             Some(o) => {
-                if o.stale_us != e.stale_us {
-                    self.by_stale.remove(&(o.stale_us, e.uid.clone()));
-                    self.by_stale.insert((e.stale_us, e.uid.clone()));
-                }
                 if (o.rank, o.stale_us) != (rank, e.stale_us) {
+                    self.by_stale.remove(&(o.stale_us, e.uid.clone()));
                     self.by_rank.remove(&(o.rank, o.stale_us, e.uid.clone()));
+                    self.by_stale.insert((e.stale_us, e.uid.clone()));
                     self.by_rank.insert((rank, e.stale_us, e.uid.clone()));
                 }
                 o.event = e.clone();
