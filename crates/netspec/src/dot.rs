@@ -5,10 +5,23 @@ use crate::NetSpec;
 use std::fmt::Write;
 use tbcspn::{InhibitorScope, WindowRule};
 
+/// Text as a DOT string holds it; a control or invisible character (a guard's string
+/// literal may hold one) is written as its code, `\u{202e}`, so that neither a terminal nor
+/// a renderer shows something other than the net says.
 fn esc(s: &str) -> String {
-    s.replace('\\', "\\\\")
-        .replace('"', "\\\"")
-        .replace('\n', "\\n")
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '\\' => out.push_str("\\\\"),
+            '"' => out.push_str("\\\""),
+            '\n' => out.push_str("\\n"),
+            c if tbcspn::is_unprintable(c) => {
+                let _ = write!(out, "\\\\u{{{:x}}}", c as u32);
+            }
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 pub fn to_dot(spec: &NetSpec) -> String {

@@ -70,6 +70,21 @@ impl Ty {
     fn numeric(&self) -> bool {
         matches!(self, Ty::Int | Ty::Double | Ty::Dyn)
     }
+    /// The kind of payload value an expression of this type becomes (a token becomes its
+    /// id); `None` for `Dyn`, which only the tokens bound decide.
+    pub fn kind(&self) -> Option<ValueKind> {
+        Some(match self {
+            Ty::Null => ValueKind::Null,
+            Ty::Bool => ValueKind::Bool,
+            Ty::Int | Ty::Token(_) => ValueKind::Int,
+            Ty::Double => ValueKind::Float,
+            Ty::Str => ValueKind::Str,
+            Ty::Pos => ValueKind::Pos,
+            Ty::List | Ty::Tokens(_) => ValueKind::List,
+            Ty::Map | Ty::Payload(_) => ValueKind::Map,
+            Ty::Dyn => return None,
+        })
+    }
     fn is(&self, other: &Ty) -> bool {
         self == other || *self == Ty::Dyn
     }
@@ -217,6 +232,9 @@ pub struct Compiled {
     operand: Operand,
     /// The terms of a chain of `&&` (true) or `||` (false), flattened: evaluated in one loop.
     chain: Option<(bool, Arc<[Arc<BoolFn>]>)>,
+    /// Whether the whole expression reads no variable, so that every firing gives it the
+    /// same value (set by [`compile`] on what it returns).
+    reads_nothing: bool,
 }
 
 /// An operand a comparison can read in place, without calling the expression's closures:
@@ -308,6 +326,13 @@ impl std::fmt::Debug for Compiled {
 impl Compiled {
     pub fn eval<'a>(&self, b: &Binding<'a>) -> Result<V<'a>, EvalError> {
         (self.f)(b)
+    }
+    /// The value every firing gives this expression, when it reads no variable (`"intercept"`,
+    /// `0.0 / 0.0`, `1 > 2 ? "a" : "b"`): evaluated once, here, so that the net's loader can
+    /// check it and the verifier knows it. `None` when it depends on the tokens bound.
+    pub fn constant(&self) -> Option<Result<Value, EvalError>> {
+        self.reads_nothing
+            .then(|| self.eval(&Binding::empty()).and_then(|v| v.to_value()))
     }
     pub fn eval_bool(&self, b: &Binding<'_>) -> Result<bool, EvalError> {
         if let Some(f) = &self.boolf {
@@ -485,8 +510,10 @@ pub fn compile(src: &str, vars: &[VarDecl]) -> Result<Compiled, Vec<CompileError
         info: &info,
         errors: Vec::new(),
         depth: 0,
+        reads_var: false,
     };
-    let out = c.expr(&ast);
+    let mut out = c.expr(&ast);
+    out.reads_nothing = !c.reads_var;
     if c.errors.is_empty() {
         Ok(out)
     } else {
@@ -683,6 +710,8 @@ struct Compiler<'v> {
     errors: Vec<CompileError>,
     /// How deep in the expression the compiler is.
     depth: usize,
+    /// Whether a variable has been named so far.
+    reads_var: bool,
 }
 
 fn ok<'a>(v: V<'a>) -> Result<V<'a>, EvalError> {
@@ -701,6 +730,7 @@ fn make(
         path: Path::Other,
         operand: Operand::Other,
         chain: None,
+        reads_nothing: false,
     }
 }
 
@@ -832,6 +862,9 @@ impl Compiler<'_> {
     }
 
     fn ident(&mut self, e: &IdedExpr, name: &str) -> Compiled {
+        // Every read of a bound token starts at a variable: an expression that names none
+        // is a constant.
+        self.reads_var = true;
         let Some(var) = self.vars.iter().find(|v| v.name == name).cloned() else {
             let known: Vec<&str> = self.vars.iter().map(|v| v.name.as_str()).collect();
             return self.err(

@@ -199,6 +199,18 @@ pub struct OutputInfo {
     pub exprs: Vec<String>,
     /// The payload fields the produced token carries (exactly these), sorted.
     pub fields: Vec<String>,
+    /// What each of those fields can be, in the same order.
+    pub payload: Vec<FieldInfo>,
+}
+
+/// What a payload field of a produced token can be, as far as the net file says.
+#[derive(Clone, Debug)]
+pub struct FieldInfo {
+    /// Its kind, where the expression's type says it; `None` where only the tokens bound
+    /// decide (a field read from a place with no schema).
+    pub kind: Option<ValueKind>,
+    /// Its value, where the expression reads no token (the same on every firing).
+    pub constant: Option<Value>,
 }
 
 /// An inhibitor arc as written. `when` is `(var, condition)` for a conditional one.
@@ -933,16 +945,41 @@ impl Cx<'_> {
         let names = raw
             .places
             .iter()
-            .map(|p| ("place", &p.name))
-            .chain(raw.transitions.iter().map(|t| ("transition", &t.name)));
-        for (what, n) in names {
-            if n.get_ref().is_empty() || tbcspn::has_unprintable(n.get_ref()) {
+            .map(|p| ("place name", &p.name))
+            .chain(raw.transitions.iter().map(|t| ("transition name", &t.name)))
+            .chain(
+                raw.authority
+                    .iter()
+                    .filter_map(|a| a.label.as_ref())
+                    .map(|l| ("authority label", l)),
+            )
+            .chain(raw.commands.iter().map(|c| ("command label", &c.label)))
+            .chain(raw.tasks.iter().map(|t| ("task label", &t.label)))
+            .map(|(what, n)| (what, n.get_ref().as_str(), n.span().start));
+        // What no token can carry (an input's topic, field name or label with such a
+        // character is refused at the door): a topic or schema field written so is one no
+        // input ever matches, and a label so one no decision or vehicle could be sent.
+        let parts = raw.places.iter().flat_map(|p| {
+            let at = p.name.span().start;
+            let topics = p.topics.iter().map(move |t| match t {
+                TopicSpec::Name(n) | TopicSpec::Weighted { topic: n, .. } => {
+                    ("topic", n.as_str(), at)
+                }
+            });
+            let fields = p
+                .schema
+                .iter()
+                .map(|(f, k)| ("schema field", f.as_str(), k.span().start));
+            topics.chain(fields)
+        });
+        for (what, n, at) in names.chain(parts) {
+            if n.is_empty() || tbcspn::has_unprintable(n) {
                 let msg = format!(
-                    "{what} name {:?} must be a name: not empty, and no control or invisible \
-                     character (it is printed in every timeline and explanation)",
-                    n.get_ref()
+                    "{what} {n:?} must be a name: not empty, and no control or invisible \
+                     character (it is printed in every timeline and explanation, and no \
+                     token can carry it)"
                 );
-                self.diag(n.span().start, Problem::BadValue, msg);
+                self.diag(at, Problem::BadValue, msg);
             }
         }
         let places: Vec<PlaceInfo> = raw.places.iter().map(|p| self.place(p)).collect();
@@ -1722,11 +1759,18 @@ impl Cx<'_> {
             .map(|w| self.expr_of(w, vars, Some(&Ty::Bool), "`when`"));
         let confidence = self.num(&o.confidence, vars, "confidence");
         let ttl_s = self.num(&o.ttl_s, vars, "ttl_s");
-        let mut payload: Vec<(Arc<str>, Compiled)> = o
-            .payload
-            .iter()
-            .map(|(k, v)| (self.name(k), self.expr_of(v, vars, None, "a payload field")))
-            .collect();
+        let mut payload: Vec<(Arc<str>, Compiled)> = Vec::new();
+        let mut facts: Vec<FieldInfo> = Vec::new();
+        // `o.payload` is a sorted map: `facts` is in the order of `fields` below.
+        for (k, v) in &o.payload {
+            let code = self.expr_of(v, vars, None, "a payload field");
+            let constant = self.fixed(&code, self.string_start(v), &format!("payload field `{k}`"));
+            facts.push(FieldInfo {
+                kind: code.ty.kind(),
+                constant,
+            });
+            payload.push((self.name(k), code));
+        }
         // In a payload's order (by name) once here, so that producing a token does not
         // sort its fields every time.
         payload.sort_by(|a, b| a.0.cmp(&b.0));
@@ -1760,6 +1804,7 @@ impl Cx<'_> {
             },
             exprs,
             fields: o.payload.keys().cloned().collect(),
+            payload: facts,
         };
         let head = TokenHead::new(o.label.get_ref(), topics, o.source.as_deref().unwrap_or(tr));
         // What a firing produces is not read for unprintable text again (the engine checks
@@ -1779,14 +1824,15 @@ impl Cx<'_> {
             );
             self.diag(o.label.span().start, Problem::BadValue, msg);
         }
-        if let Num::Const(x) = &confidence {
-            if !(0.0..=1.0).contains(x) {
-                let msg = format!("confidence {x} is outside [0, 1]");
+        // A constant, written as a number or as an expression that reads no token
+        // (`"0.0 / 0.0"`), is checked here: otherwise every firing fails on it.
+        if let Some(x) = self.fixed_num(&confidence, o.confidence.span().start, "confidence") {
+            if !(0.0..=1.0).contains(&x) || x.is_sign_negative() {
+                let msg = format!("confidence {x:?} is outside [0, 1]");
                 self.diag(o.confidence.span().start, Problem::BadValue, msg);
             }
         }
-        if let Num::Const(x) = &ttl_s {
-            let x = *x;
+        if let Some(x) = self.fixed_num(&ttl_s, o.ttl_s.span().start, "ttl_s") {
             if !x.is_finite() || x <= 0.0 || Span::from_secs_f64(x).is_none_or(|d| d.0 <= 0) {
                 let msg = format!(
                     "ttl_s {x} is not a length of time a token can live: more than 0 seconds \
@@ -1843,6 +1889,45 @@ impl Cx<'_> {
             "expiry" => WindowRule::Expiry { ths: span },
             _ => WindowRule::Creation { w: span },
         })
+    }
+
+    /// The value of an expression that reads no token; one that fails to evaluate fails on
+    /// every firing, and is refused here, at `at`.
+    fn fixed(&mut self, code: &Compiled, at: usize, what: &str) -> Option<Value> {
+        match code.constant()? {
+            // What a firing produces is not read again for text or numbers (see below): a
+            // constant the net writes into every token is checked here, once.
+            Ok(v) => match tbcspn::value_fault(&v) {
+                None => Some(v),
+                Some(fault) => {
+                    let why = match fault {
+                        tbcspn::ValueFault::Unprintable => "a control or invisible character",
+                        tbcspn::ValueFault::Number => "a number no token may carry",
+                    };
+                    let msg = format!("{what} is always {v}, which holds {why}");
+                    self.diag(at, Problem::BadValue, msg);
+                    None
+                }
+            },
+            Err(e) => {
+                let msg = format!("{what} fails on every firing: {}", e.detail);
+                self.diag(at, Problem::BadValue, msg);
+                None
+            }
+        }
+    }
+
+    /// A number that is the same on every firing: written as one, or an expression that
+    /// reads no token ([`Self::fixed`]).
+    fn fixed_num(&mut self, n: &Num, at: usize, what: &str) -> Option<f64> {
+        match n {
+            Num::Const(x) => Some(*x),
+            Num::Expr(c) => match self.fixed(c, at, what)? {
+                Value::Float(x) => Some(x),
+                Value::Int(i) => Some(i as f64),
+                _ => None,
+            },
+        }
     }
 
     fn num(&mut self, n: &Spanned<NumOrExpr>, vars: &[VarDecl], what: &str) -> Num {

@@ -243,14 +243,16 @@ fn expressions_evaluate_as_documented() {
             "1",
             r#"{"why":"guard_false","tokens":[1]}"#,
         ),
+        // (An expression that reads no token and fails is refused when the net loads:
+        // `a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused`.)
         (
             "true",
-            "9223372036854775807 + 1",
+            "9223372036854775807 + (o.payload.id == \"trk-1\" ? 1 : 0)",
             r#"{"why":"eval_failed","tokens":[1],"error":{"kind":"overflow","detail":"integer overflow"}}"#,
         ),
         (
             "true",
-            "1 / 0",
+            "1 / (o.payload.id == \"trk-1\" ? 0 : 1)",
             r#"{"why":"eval_failed","tokens":[1],"error":{"kind":"division_by_zero","detail":"integer division by zero"}}"#,
         ),
         (
@@ -797,6 +799,55 @@ fn a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused() {
         "label = \"Candidate\\u200BTarget\"",
         "control or invisible",
     );
+    // A topic, a schema field or a declared label no token can carry (a second review).
+    for (from, to, says) in [
+        (
+            "topics = [\"sensor/radar\"]",
+            "topics = [\"sensor/\\u200Bradar\"]",
+            "topic",
+        ),
+        (
+            "schema = { track_id = \"string\"",
+            "schema = { \"track\\u0007id\" = \"string\"",
+            "schema field",
+        ),
+        (
+            "label = \"Authorisation\"",
+            "label = \"Author\\u202Eisation\"",
+            "authority label",
+        ),
+    ] {
+        refused(from, to, says);
+    }
+    // A constant written as an expression is a constant too (a second outside review):
+    // these failed on every firing, or made tokens the engine refuses from outside.
+    for (to, says) in [
+        ("ttl_s = \"0.0 / 0.0\"", "fails on every firing"),
+        ("ttl_s = \"-5.0\"", "is not a length of time"),
+        (
+            "ttl_s = \"1.0 > 2.0 ? 3.0 : -1.0\"",
+            "is not a length of time",
+        ),
+    ] {
+        refused("ttl_s = 30.0", to, says);
+    }
+    for conf in ["-0.0", "\"1.0 + 1.0\"", "\"-0.0\""] {
+        refused(
+            "confidence = \"r.confidence * 0.9\"",
+            &format!("confidence = {conf}"),
+            "outside [0, 1]",
+        );
+    }
+    refused(
+        "role = \"\\\"intercept\\\"\"",
+        "role = \"\\\"inter\\u202Ecept\\\"\"",
+        "control or invisible",
+    );
+    refused(
+        "role = \"\\\"intercept\\\"\"",
+        "role = \"1 / 0\"",
+        "fails on every firing",
+    );
     // A misspelt mission declaration: the real missions were then no mission, and formed
     // from no decision unchecked (a second outside review).
     refused(
@@ -806,4 +857,25 @@ fn a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused() {
     );
     // The shipped net passes, as before.
     netspec::parse_net("coastal.toml", coastal).expect("valid");
+}
+
+/// `gswarm net dot` wrote a guard's string literal as it was, so a control or bidi character
+/// in it reached the terminal or the renderer (a second outside review): it is written as
+/// its code.
+#[test]
+fn a_drawing_of_the_net_shows_no_control_or_invisible_character_raw() {
+    let coastal = include_str!("../../../nets/coastal.toml");
+    let text = coastal.replacen(
+        "f.payload.signature != \\\"none\\\"",
+        "f.payload.signature != \\\"no\\u202Ene\\u001B[2J\\\"",
+        1,
+    );
+    assert!(text != coastal);
+    let spec = netspec::parse_net("edited.toml", &text).expect("a guard may compare any text");
+    let dot = netspec::to_dot(&spec);
+    assert!(
+        !dot.chars().any(|c| c != '\n' && tbcspn::is_unprintable(c)),
+        "the drawing holds a raw control or invisible character"
+    );
+    assert!(dot.contains("no\\\\u{202e}ne\\\\u{1b}[2J"), "{dot}");
 }

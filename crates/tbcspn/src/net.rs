@@ -30,6 +30,13 @@ pub struct Binding<'a> {
 }
 
 impl<'a> Binding<'a> {
+    /// A binding of no token: what an expression that reads no variable is evaluated with.
+    pub fn empty() -> Binding<'static> {
+        Binding {
+            tokens: &[],
+            vars: &[],
+        }
+    }
     /// The tokens bound to variable `var` (one per unit of arc multiplicity).
     pub fn var(&self, var: usize) -> &'a [&'a Token] {
         // A conditional inhibitor's variable is only bound while its condition is checked;

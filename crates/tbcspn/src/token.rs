@@ -487,7 +487,7 @@ pub fn has_unprintable(s: &str) -> bool {
 
 /// What makes a payload value unfit to enter the net, at any depth.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum ValueFault {
+pub enum ValueFault {
     /// A string holding a character [`is_unprintable`] refuses.
     Unprintable,
     /// A number that is not finite, or a position [`Position::is_plausible`] refuses: nothing a
@@ -498,7 +498,7 @@ pub(crate) enum ValueFault {
 
 /// The first fault of a value, depth-first.
 #[inline]
-pub(crate) fn value_fault(v: &Value) -> Option<ValueFault> {
+pub fn value_fault(v: &Value) -> Option<ValueFault> {
     fault(v, true)
 }
 

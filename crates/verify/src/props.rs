@@ -74,14 +74,14 @@ pub enum Atom {
     Lacks {
         label: String,
         ancestor: String,
-        field: Option<(String, String)>,
+        field: Option<(String, Literal)>,
     },
     /// A LABEL token formed with an ANCESTOR (whose field has the value, if given) among its
     /// ancestors: evidence it must never rest on.
     Descends {
         label: String,
         ancestor: String,
-        field: Option<(String, String)>,
+        field: Option<(String, Literal)>,
     },
     /// It produced a token of one of `missions` with no approving authority token among its
     /// ancestors: an outside token on one of `topics` (the authority places' subscriptions)
@@ -185,21 +185,63 @@ fn ancestors<'a>(
     out
 }
 
-/// Whether the payload field `field` of `t` is `value`: a string equal to it, or a boolean
-/// or number whose text it is (`true`, `3`).
-fn field_is(t: &Token, field: &str, value: &str) -> bool {
-    t.payload().get(field).is_some_and(|v| value_is(v, value))
+/// A value a property compares a field with, as it was written: text equals only text, a
+/// boolean only a boolean, a number only a number (a whole one exactly, however large: it is
+/// kept as written, not as an f64 that rounds past 2^53).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Literal {
+    Text(String),
+    Bool(bool),
+    Number(String),
 }
 
-/// Whether `v` is the value written `value` ([`field_is`]).
-fn value_is(v: &Value, value: &str) -> bool {
-    match v {
-        Value::Str(s) => &**s == value,
-        Value::Bool(b) => value == if *b { "true" } else { "false" },
-        Value::Int(i) => value.parse::<i64>().is_ok_and(|v| v == *i),
-        Value::Float(x) => value.parse::<f64>().is_ok_and(|v| v == *x),
-        _ => false,
+impl Literal {
+    /// Whether `v` is this value.
+    pub fn is(&self, v: &Value) -> bool {
+        match (self, v) {
+            (Literal::Text(s), Value::Str(x)) => **x == **s,
+            (Literal::Bool(b), Value::Bool(x)) => b == x,
+            (Literal::Number(n), Value::Int(i)) => match n.parse::<i64>() {
+                Ok(w) => w == *i,
+                // `8.0` is the whole number 8; a float stands for a whole number exactly
+                // only up to 2^53.
+                Err(_) => n
+                    .parse::<f64>()
+                    .is_ok_and(|f| i.unsigned_abs() <= 1 << 53 && f == *i as f64),
+            },
+            (Literal::Number(n), Value::Float(x)) => n.parse::<f64>().is_ok_and(|f| f == *x),
+            _ => false,
+        }
     }
+
+    /// Whether a value of kind `k` could be this one.
+    fn fits(&self, k: ValueKind) -> bool {
+        match (self, k) {
+            (Literal::Text(_), ValueKind::Str) | (Literal::Bool(_), ValueKind::Bool) => true,
+            (Literal::Number(n), ValueKind::Int) => {
+                n.parse::<i64>().is_ok()
+                    || n.parse::<f64>()
+                        .is_ok_and(|f| f.fract() == 0.0 && f.abs() <= (1u64 << 53) as f64)
+            }
+            (Literal::Number(n), ValueKind::Float) => n.parse::<f64>().is_ok_and(f64::is_finite),
+            _ => false,
+        }
+    }
+}
+
+impl std::fmt::Display for Literal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Literal::Text(s) => write!(f, "{s:?}"),
+            Literal::Bool(b) => write!(f, "{b}"),
+            Literal::Number(n) => f.write_str(n),
+        }
+    }
+}
+
+/// Whether the payload field `field` of `t` is `value`.
+fn field_is(t: &Token, field: &str, value: &Literal) -> bool {
+    t.payload().get(field).is_some_and(|v| value.is(v))
 }
 
 /// Whether a value of this kind can be written after `=` in a property at all.
@@ -208,17 +250,6 @@ fn comparable(k: ValueKind) -> bool {
         k,
         ValueKind::Str | ValueKind::Bool | ValueKind::Int | ValueKind::Float
     )
-}
-
-/// Whether `value` is written as a value of kind `k` could be.
-fn written_as(k: ValueKind, value: &str) -> bool {
-    match k {
-        ValueKind::Str => true,
-        ValueKind::Bool => value == "true" || value == "false",
-        ValueKind::Int => value.parse::<i64>().is_ok(),
-        ValueKind::Float => value.parse::<f64>().is_ok_and(f64::is_finite),
-        _ => false,
-    }
 }
 
 fn spread(rule: &WindowRule, tokens: &[&Arc<Token>]) -> (Span, Span) {
@@ -289,7 +320,9 @@ impl Atom {
                                 && a.topics()
                                     .iter()
                                     .any(|x| topics.iter().any(|y| &*x.name == y.as_str()))
-                                && field_is(a, "decision", "approve")
+                                && a.payload().get("decision").is_some_and(
+                                    |v| matches!(v, Value::Str(s) if &**s == "approve"),
+                                )
                         })
                 }),
             Atom::Unsync { label, rule } => {
@@ -507,52 +540,51 @@ fn carries_field(l: &str, field: &str, space: &Space, spec: &NetSpec) -> Result<
 /// The value an ancestor's field is asked to have must be one it can have: `=` reads only
 /// text, booleans and numbers, so a position, list or map field never equalled anything (an
 /// outsider's `never descends(InterceptMission, RadarTrack, pos = "...")` held); a value
-/// written as no kind the field has never matched (`remote_id = 1` of a boolean); and where
-/// every token of the label is an input of the space, whose values are all known, a value
-/// none of them has (`decision = "dney"`) never matched either. Each made a `never` hold
-/// without saying anything, and is refused. (The subject an authority input is signed for
-/// is chosen as it arrives, [`crate::model_authority::on_arrival`]: any whole number is
-/// taken.)
+/// written as no kind the field has never matched (`remote_id = 1` of a boolean, `type = 3`
+/// of a string); and where every token that carries the field has a value known before the
+/// run (an input of the space, or an output whose expression reads no token, `role =
+/// "intercept"`), a value none of them has (`decision = "dney"`, `role = "intercpet"`) never
+/// matched either. Each made a `never` hold without saying anything, and is refused. (The
+/// subject an authority input is signed for is chosen as it arrives,
+/// [`crate::model_authority::on_arrival`]: any whole number is taken.)
 fn comparable_value(
     label: &str,
     field: &str,
-    value: &str,
+    value: &Literal,
     space: &Space,
     spec: &NetSpec,
 ) -> Result<(), String> {
     use crate::model_authority::{on_arrival, OnArrival};
-    let arriving: Vec<OnArrival<'_>> = space
+    // Every way a `label` token comes to carry `field`: its kind where known, and its value
+    // where known before the run.
+    let mut sources: Vec<(Option<ValueKind>, Option<Value>)> = space
         .inputs
         .iter()
         .filter(|i| i.draft.head.label() == label)
         .filter_map(|i| on_arrival(spec, &i.draft, field))
-        .collect();
-    let given: Vec<&Value> = arriving
-        .iter()
-        .filter_map(|a| match a {
-            OnArrival::Given(v) => Some(*v),
-            OnArrival::Chosen(_) => None,
-        })
-        .collect();
-    let chosen = given.len() < arriving.len();
-    // Kinds the field has: those of the inputs as they arrive, and of the schemas of the
-    // places where a firing puts a token of the label.
-    let mut kinds: Vec<ValueKind> = arriving
-        .iter()
         .map(|a| match a {
-            OnArrival::Given(v) => v.kind(),
-            OnArrival::Chosen(k) => *k,
+            OnArrival::Given(v) => (Some(v.kind()), Some(v.clone())),
+            OnArrival::Chosen(k) => (Some(k), None),
         })
         .collect();
     for o in spec.transitions.iter().flat_map(|t| &t.outputs) {
+        let Some(at) = o.fields.iter().position(|f| f == field) else {
+            continue;
+        };
         if o.label != label {
             continue;
         }
-        let schema = spec.places.iter().find(|p| p.name == o.place);
-        if let Some((_, k)) = schema.and_then(|p| p.schema.iter().find(|(f, _)| f == field)) {
-            kinds.push(*k);
-        }
+        let fact = &o.payload[at];
+        // A place's schema is what the engine holds a produced token to.
+        let schema = spec
+            .places
+            .iter()
+            .find(|p| p.name == o.place)
+            .and_then(|p| p.schema.iter().find(|(f, _)| f == field))
+            .map(|(_, k)| *k);
+        sources.push((schema.or(fact.kind), fact.constant.clone()));
     }
+    let mut kinds: Vec<ValueKind> = sources.iter().filter_map(|s| s.0).collect();
     kinds.sort_unstable_by_key(|k| k.name());
     kinds.dedup();
     let names = || {
@@ -562,32 +594,32 @@ fn comparable_value(
             .collect::<Vec<_>>()
             .join(" or ")
     };
-    if !kinds.is_empty() && !kinds.iter().any(|k| comparable(*k)) {
+    // Only where every source's kind is known can a kind be ruled out.
+    let kinds_known = !sources.is_empty() && sources.iter().all(|s| s.0.is_some());
+    if kinds_known && !kinds.iter().any(|k| comparable(*k)) {
         return Err(format!(
             "field `{field}` of a `{label}` token holds a {}, which `=` cannot compare: it \
              compares text, booleans and numbers",
             names()
         ));
     }
-    if !kinds.is_empty() && !kinds.iter().any(|k| written_as(*k, value)) {
+    if kinds_known && !kinds.iter().any(|k| value.fits(*k)) {
         return Err(format!(
-            "field `{field}` of a `{label}` token is a {}: `{value}` is never one",
+            "field `{field}` of a `{label}` token is a {}: {value} is never one",
             names()
         ));
     }
-    let formed = spec
-        .transitions
-        .iter()
-        .flat_map(|t| &t.outputs)
-        .any(|o| o.label == label);
-    if !formed && !chosen && !given.is_empty() && !given.iter().any(|v| value_is(v, value)) {
-        let mut seen: Vec<String> = given.iter().map(|v| v.to_string()).collect();
-        seen.sort_unstable();
-        seen.dedup();
-        return Err(format!(
-            "no `{label}` token of the space has {field} = {value:?}: it gives only {}",
-            seen.join(", ")
-        ));
+    let known: Option<Vec<&Value>> = sources.iter().map(|s| s.1.as_ref()).collect();
+    if let Some(known) = known.filter(|k| !k.is_empty()) {
+        if !known.iter().any(|v| value.is(v)) {
+            let mut seen: Vec<String> = known.iter().map(|v| v.to_string()).collect();
+            seen.sort_unstable();
+            seen.dedup();
+            return Err(format!(
+                "no `{label}` token has {field} = {value}: the space and the net give it only {}",
+                seen.join(", ")
+            ));
+        }
     }
     Ok(())
 }
@@ -671,7 +703,8 @@ fn unchecked_property(text: &str, space: &Space, spec: &NetSpec) -> Result<Prope
 enum Tok {
     Ident(String),
     Str(String),
-    Num(f64),
+    /// As written; it parses as a finite f64.
+    Num(String),
     Sym(&'static str),
 }
 
@@ -699,15 +732,30 @@ fn lex(text: &str) -> Result<(Vec<Tok>, Vec<usize>), String> {
                 .collect();
             i += s.chars().count();
             out.push(Tok::Ident(s));
-        } else if ch.is_ascii_digit() || ch == '.' {
-            let s: String = c[i..]
-                .iter()
-                .take_while(|c| c.is_ascii_digit() || **c == '.')
-                .collect();
-            i += s.len();
-            out.push(Tok::Num(
-                s.parse().map_err(|_| format!("`{s}` is not a number"))?,
-            ));
+        } else if ch.is_ascii_digit()
+            || ch == '.'
+            || (ch == '-'
+                && c.get(i + 1)
+                    .is_some_and(|d| d.is_ascii_digit() || *d == '.'))
+        {
+            // A number as written (sign, digits, point, exponent), kept as text so that a
+            // whole number compares exactly however large it is.
+            let mut j = i + 1;
+            while j < c.len() {
+                let d = c[j];
+                let exponent_sign = (d == '-' || d == '+') && matches!(c[j - 1], 'e' | 'E');
+                if d.is_ascii_digit() || d == '.' || d == 'e' || d == 'E' || exponent_sign {
+                    j += 1;
+                } else {
+                    break;
+                }
+            }
+            let s: String = c[i..j].iter().collect();
+            i = j;
+            match s.parse::<f64>() {
+                Ok(x) if x.is_finite() => out.push(Tok::Num(s)),
+                _ => return Err(format!("`{s}` is not a number")),
+            }
         } else if ch == '"' {
             let s: String = c[i + 1..].iter().take_while(|c| **c != '"').collect();
             if i + 1 + s.chars().count() >= c.len() {
@@ -769,7 +817,7 @@ impl Parser {
     }
     fn num(&mut self) -> Result<f64, String> {
         match self.next() {
-            Some(Tok::Num(x)) => Ok(x),
+            Some(Tok::Num(x)) => x.parse().map_err(|_| format!("`{x}` is not a number")),
             other => Err(format!("expected a number, found {other:?}")),
         }
     }
@@ -851,9 +899,11 @@ impl Parser {
                     let f = self.ident()?;
                     self.sym("=")?;
                     match self.next() {
-                        Some(Tok::Str(v)) => Some((f, v)),
-                        Some(Tok::Ident(v)) if v == "true" || v == "false" => Some((f, v)),
-                        Some(Tok::Num(x)) => Some((f, x.to_string())),
+                        Some(Tok::Str(v)) => Some((f, Literal::Text(v))),
+                        Some(Tok::Ident(v)) if v == "true" || v == "false" => {
+                            Some((f, Literal::Bool(v == "true")))
+                        }
+                        Some(Tok::Num(x)) => Some((f, Literal::Number(x))),
                         other => {
                             return Err(format!(
                                 "expected a string, true, false or a number, found {other:?}"
@@ -948,6 +998,26 @@ pub fn parse(text: &str) -> Result<Property, VerifyError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A number is compared as written: a whole one exactly past 2^53 (it went through an
+    /// f64, so 2^53 + 1 equalled 2^53), and text never equals a number.
+    #[test]
+    fn a_literal_equals_only_a_value_of_its_own_kind_exactly() {
+        let big = Literal::Number("9007199254740993".into());
+        assert!(big.is(&Value::Int(9_007_199_254_740_993)));
+        assert!(!big.is(&Value::Int(9_007_199_254_740_992)));
+        assert!(Literal::Number("8.0".into()).is(&Value::Int(8)));
+        assert!(Literal::Number("-2.5e1".into()).is(&Value::Float(-25.0)));
+        assert!(!Literal::Text("8".into()).is(&Value::Int(8)));
+        assert!(!Literal::Number("1".into()).is(&Value::Bool(true)));
+        assert!(!Literal::Text("1".into()).fits(ValueKind::Int));
+        assert!(!Literal::Number("1".into()).fits(ValueKind::Str));
+        assert!(!Literal::Number("0.5".into()).fits(ValueKind::Int));
+        let (toks, _) = lex("x = -5 y = 1e3 z = 2.5E-2").expect("lexes");
+        let nums: Vec<&Tok> = toks.iter().filter(|t| matches!(t, Tok::Num(_))).collect();
+        assert_eq!(nums.len(), 3, "{toks:?}");
+        assert!(lex("x = 1e999").is_err(), "an infinite number is refused");
+    }
 
     #[test]
     fn the_language_parses_and_rejects_with_reasons() {

@@ -507,11 +507,38 @@ fn a_property_naming_what_nothing_can_hold_is_refused_not_held() {
         ),
         (
             "never descends(InterceptMission, Authorisation, decision = \"dney\")",
-            "it gives only \"approve\", \"deny\"",
+            "give it only \"approve\", \"deny\"",
         ),
         (
             "never descends(InterceptMission, Authorisation, decision = \"\")",
-            "it gives only",
+            "give it only",
+        ),
+        // A second review's: a formed token's field whose every output writes a constant
+        // (`role = "\"intercept\""`), misspelt, never matched; nor did a number for text.
+        (
+            "never descends(UAVCommand, UAVTask, role = \"intercpet\")",
+            "give it only \"eo_shadow\", \"intercept\"",
+        ),
+        (
+            "never descends(UAVTask, InterceptMission, type = \"intrecept\")",
+            "give it only \"intercept\"",
+        ),
+        (
+            "never descends(UAVTask, InterceptMission, type = 1)",
+            "is never one",
+        ),
+        (
+            "never descends(UAVCommand, UAVTask, mission_id = true)",
+            "is never one",
+        ),
+        (
+            "never descends(InterceptMission, Authorisation, decision = 0)",
+            "is never one",
+        ),
+        // A signed number is read as one (it needed quotes, which made it text).
+        (
+            "never descends(CandidateTarget, RfDetection, bearing_deg = -5)",
+            "give it only 19, 20",
         ),
     ] {
         match verify::property(text, &space, &spec) {
@@ -530,6 +557,10 @@ fn a_property_naming_what_nothing_can_hold_is_refused_not_held() {
         "never descends(CandidateTarget, RadarTrack) && !lacks(InterceptMission, Authorisation)",
         "never descends(InterceptMission, Authorisation, decision = \"deny\")",
         "never lacks(InterceptMission, ConfirmedThreat, target = \"trk-17\")",
+        "never descends(UAVCommand, UAVTask, role = \"eo_shadow\")",
+        "never descends(UAVTask, InterceptMission, type = \"intercept\")",
+        // A number as it is written, with an exponent too.
+        "never descends(CandidateTarget, RfDetection, bearing_deg = 2.0e1)",
         "never count(candidate_target) > 1",
     ] {
         verify::property(ok, &space, &spec).unwrap_or_else(|e| panic!("{ok}: {e}"));
