@@ -4,8 +4,10 @@
 //! A token names a track by its `track_id` or `target` field; a track's affiliation is the
 //! one the net declares for the place of its furthest token (`affiliation = "..."` on the
 //! place; undeclared, a subject of decision is hostile, a sensor place's report pending, any
-//! other interpretation unknown), its position and motion its latest fixes, its stale time the
-//! latest expiry of its tokens. A mission is its token (id, target, who authorised it) with
+//! other interpretation unknown) while a token there lives, its position and motion its latest
+//! fixes, its stale time the latest expiry of its tokens. When the token that earned a track its
+//! affiliation expires, the track falls back to the furthest place where one of its tokens
+//! still lives: evidence that lapsed no longer marks a track hostile. A mission is its token (id, target, who authorised it) with
 //! the vehicles its tasks name. Tokens without a position are not drawn (an RF bearing alone
 //! places nothing on a map).
 
@@ -48,6 +50,8 @@ pub struct Picture {
     tracks: BTreeMap<String, TrackState>,
     missions: BTreeMap<String, MissionState>,
     read: usize,
+    /// What each track is, by the furthest place where a token of it still lives.
+    standings: Standings<String, (Affiliation, String)>,
     /// The tracks and missions changed since [`Picture::changed`] last read them: a feed
     /// rebuilt every object's event on every input (an outsider's 8,000 one-report tracks
     /// took 92 s to feed, 0.2 s without TAK).
@@ -204,6 +208,83 @@ impl Fixes {
     pub const SPEED_MAX_MPS: f64 = 3_000.0;
 }
 
+/// What each object is, by the furthest place where a token of it still lives: a token
+/// at a place of rank `r` (its order in the net) *claims* the object for that place's
+/// reading (`T`: an affiliation, a stage) until it expires. The furthest live claim is what
+/// the object is; when it lapses, the object falls back to the next. Without this, a track
+/// kept the highest reading any token ever gave it, and a candidate long expired still
+/// showed a long-lived radar report as suspect (a second outside review). The TAK feed and
+/// the console read their tracks through this one type.
+#[derive(Debug, Clone)]
+pub struct Standings<K, T> {
+    /// Per object and rank, the latest expiry of its tokens there (engine time, µs) and the
+    /// reading: at most one entry per place of the net.
+    claims: BTreeMap<K, BTreeMap<usize, (i64, T)>>,
+    /// Every claim by expiry, so that those lapsing are found without looking at every
+    /// object.
+    lapses: BTreeSet<(i64, K, usize)>,
+}
+
+impl<K, T> Default for Standings<K, T> {
+    fn default() -> Self {
+        Standings {
+            claims: BTreeMap::new(),
+            lapses: BTreeSet::new(),
+        }
+    }
+}
+
+impl<K: Ord + Clone, T> Standings<K, T> {
+    /// A token of `key` at rank `rank` that expires at `expiry`: the object's standing now,
+    /// its furthest live claim.
+    pub fn claim(&mut self, key: &K, rank: usize, expiry: i64, what: T) -> (usize, &T) {
+        let claims = self.claims.entry(key.clone()).or_default();
+        match claims.get_mut(&rank) {
+            Some(c) if c.0 >= expiry => {}
+            Some(c) => {
+                self.lapses.remove(&(c.0, key.clone(), rank));
+                self.lapses.insert((expiry, key.clone(), rank));
+                *c = (expiry, what);
+            }
+            None => {
+                self.lapses.insert((expiry, key.clone(), rank));
+                claims.insert(rank, (expiry, what));
+            }
+        }
+        match claims.last_key_value() {
+            Some((&r, (_, w))) => (r, w),
+            // Unreachable: the claim was just made. Said as a value, not a panic.
+            None => (rank, &claims[&rank].1),
+        }
+    }
+
+    /// Drops the claims that have expired at engine time `now` (a token has expired once its
+    /// expiry is not ahead, as in the engine); `fell_back` is told each object whose standing
+    /// changed, with its new one. An object with no claim left keeps what it was: its stale
+    /// time has passed.
+    pub fn lapse(&mut self, now: i64, mut fell_back: impl FnMut(&K, usize, &T)) {
+        while self.lapses.first().is_some_and(|l| l.0 <= now) {
+            let Some((expiry, key, rank)) = self.lapses.pop_first() else {
+                break;
+            };
+            let Some(claims) = self.claims.get_mut(&key) else {
+                continue;
+            };
+            let top = claims.last_key_value().map(|(r, _)| *r);
+            if claims.get(&rank).is_some_and(|c| c.0 == expiry) {
+                claims.remove(&rank);
+            }
+            match claims.last_key_value() {
+                Some((&r, (_, w))) if top == Some(rank) && r != rank => fell_back(&key, r, w),
+                Some(_) => {}
+                None => {
+                    self.claims.remove(&key);
+                }
+            }
+        }
+    }
+}
+
 fn cite<T: Ord>(q: &mut VecDeque<T>, x: T) {
     if q.len() >= CITED_MAX {
         q.pop_front();
@@ -236,8 +317,22 @@ impl Picture {
             tracks: BTreeMap::new(),
             missions: BTreeMap::new(),
             read: 0,
+            standings: Standings::default(),
             dirty: BTreeSet::new(),
         }
+    }
+
+    /// A track whose affiliation came from a token that has expired at engine time `now`
+    /// falls back ([`Standings::lapse`]), and is offered again.
+    fn lapse(&mut self, now: i64) {
+        let tracks = &mut self.tracks;
+        let dirty = &mut self.dirty;
+        self.standings.lapse(now, |name, rank, (a, l)| {
+            if let Some(k) = tracks.get_mut(name) {
+                (k.rank, k.affiliation, k.label) = (rank, *a, l.clone());
+                dirty.insert(Key::Track(name.clone()));
+            }
+        });
     }
 
     /// Reads the events the record gained since the last call.
@@ -246,6 +341,7 @@ impl Picture {
         let new = events.get(self.read..).unwrap_or(&[]);
         self.read = events.len();
         for e in new {
+            self.lapse(e.t.0);
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
@@ -310,17 +406,20 @@ impl Picture {
         let at = t.t().as_secs_f64();
         for name in track_names(t) {
             self.dirty.insert(Key::Track(name.clone()));
-            let k = self.tracks.entry(name).or_insert_with(|| TrackState {
-                fixes: Fixes::default(),
-                t_s: at,
-                expiry_s: 0.0,
-                rank,
-                affiliation,
-                label: label.to_string(),
-                tokens: VecDeque::new(),
-                evidence: BTreeSet::new(),
-                remote_id: None,
-            });
+            let k = self
+                .tracks
+                .entry(name.clone())
+                .or_insert_with(|| TrackState {
+                    fixes: Fixes::default(),
+                    t_s: at,
+                    expiry_s: 0.0,
+                    rank,
+                    affiliation,
+                    label: label.to_string(),
+                    tokens: VecDeque::new(),
+                    evidence: BTreeSet::new(),
+                    remote_id: None,
+                });
             k.t_s = k.t_s.max(at);
             k.expiry_s = k.expiry_s.max(t.expiry().as_secs_f64());
             cite(&mut k.tokens, t.id().0);
@@ -329,9 +428,10 @@ impl Picture {
                     k.evidence.insert(s.clone());
                 }
             }
-            if rank >= k.rank {
-                (k.rank, k.affiliation, k.label) = (rank, affiliation, label.to_string());
-            }
+            let (r, (a, l)) =
+                self.standings
+                    .claim(&name, rank, t.expiry().0, (affiliation, label.to_string()));
+            (k.rank, k.affiliation, k.label) = (r, *a, l.clone());
             if let Some(r) = ["remote_id_serial", "serial"]
                 .iter()
                 .find_map(|f| text(t.payload().get(f)))
@@ -434,5 +534,38 @@ impl Picture {
                 })
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Standings;
+
+    /// The furthest live claim is the standing; a claim renewed by a later token lasts to the
+    /// later expiry; only the lapse of the standing claim is told, with the one before it.
+    #[test]
+    fn an_object_stands_where_its_furthest_live_token_is() {
+        let mut s: Standings<&str, &str> = Standings::default();
+        assert_eq!(s.claim(&"a", 0, 100, "report"), (0, &"report"));
+        assert_eq!(s.claim(&"a", 2, 30, "candidate"), (2, &"candidate"));
+        assert_eq!(s.claim(&"a", 1, 20, "possible"), (2, &"candidate"));
+        // A second candidate token, living longer, renews the claim.
+        assert_eq!(s.claim(&"a", 2, 50, "candidate"), (2, &"candidate"));
+        let mut told = Vec::new();
+        s.lapse(30, |k, r, w| told.push((*k, r, *w)));
+        assert!(
+            told.is_empty(),
+            "the claim at rank 2 was renewed to 50; rank 1 lapsing is not the standing"
+        );
+        s.lapse(50, |k, r, w| told.push((*k, r, *w)));
+        assert_eq!(told, [("a", 0, "report")]);
+        s.lapse(100, |k, r, w| told.push((*k, r, *w)));
+        assert_eq!(
+            told.len(),
+            1,
+            "the last claim lapsing leaves the object as it was"
+        );
+        // Claimed afresh after all lapsed.
+        assert_eq!(s.claim(&"a", 1, 200, "possible"), (1, &"possible"));
     }
 }

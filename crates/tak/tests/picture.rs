@@ -279,3 +279,50 @@ fn the_picture_offers_what_changed_since_it_was_last_read() {
         "the whole picture is still there"
     );
 }
+
+/// A track kept the highest affiliation any of its tokens ever earned: once the candidate
+/// token that made it suspect expired, a long-lived radar report still showed it suspect
+/// (a second outside review). Now the track falls back to where a token of it still lives,
+/// and is offered again so that the server hears it.
+#[test]
+fn a_track_whose_evidence_lapsed_falls_back_and_is_offered_again() {
+    let spec = scenario::coastal_net().expect("net");
+    let nominal = std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
+        .expect("inputs");
+    // trk-17's radar report and its RF link, both living ten minutes; the candidate they
+    // form lives 20 s (the net's ttl).
+    let long = |l: &str| l.replace("\"ttl_s\": 30", "\"ttl_s\": 600");
+    let radar = long(nominal.lines().nth(1).expect("radar line"));
+    let rf = long(nominal.lines().nth(3).expect("rf line"));
+    // A report of another track much later, which moves the engine's clock past the
+    // candidate's expiry.
+    let later = r#"{"at": 100.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.7, "ttl_s": 30, "payload": {"track_id": "trk-99", "altitude_m": 100.0, "speed_mps": 10.0, "pos": {"$pos": [10.0, 0.0, 100.0]}}}}"#;
+    let run = |lines: &[&str]| {
+        scenario::run(&spec, &lines.join("\n"), tbcspn::Config::default())
+            .expect("runs")
+            .record
+    };
+    let trk17 = |es: Vec<Entity>| {
+        es.into_iter().find_map(|e| match e {
+            Entity::Track {
+                track,
+                affiliation,
+                expiry_s,
+                ..
+            } if track == "trk-17" => Some((affiliation, expiry_s)),
+            _ => None,
+        })
+    };
+    let mut picture = Picture::new(&spec);
+    picture.update(&run(&[&radar, &rf]));
+    let (before, stale) = trk17(picture.changed()).expect("trk-17 drawn");
+    assert_eq!(before, Affiliation::Suspect);
+    picture.update(&run(&[&radar, &rf, later]));
+    let (after, stale_after) = trk17(picture.changed()).expect("trk-17 offered again");
+    // The candidate expired at 31.5 s, the PossibleUAV at 40 s: what is left is a sensor
+    // report, pending.
+    assert_eq!(after, Affiliation::Pending);
+    // Its radar report still lives: it is drawn until that report's expiry.
+    assert_eq!(stale_after, stale);
+    assert!(stale > 600.0, "{stale}");
+}

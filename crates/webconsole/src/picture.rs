@@ -11,7 +11,7 @@ use serde::Serialize;
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
-use tak::picture::{fix, speaks_of_track, track_names, Fixes};
+use tak::picture::{fix, speaks_of_track, track_names, Fixes, Standings};
 use tbcspn::{EventBody, Token};
 
 /// A track as the table and the map show it.
@@ -29,7 +29,8 @@ pub struct Track {
     pub heading_deg: Option<f64>,
     /// A bearing-only report (passive RF): degrees from north, from the sensor.
     pub bearing_deg: Option<f64>,
-    /// The label of its token furthest in the net.
+    /// The label of its live token furthest in the net (`tak::picture::Standings`: once that
+    /// token expires, the one before it).
     pub interpretation: String,
     /// The place that token is in: what its stage is read from (where the net put it, never
     /// the label a report claims: an outsider's report labelled as a threat showed as a
@@ -57,6 +58,8 @@ pub enum TrackKey {
 #[derive(Debug, Default)]
 pub struct Picture {
     pub tracks: BTreeMap<TrackKey, Track>,
+    /// Each track's furthest live token: its label and place.
+    standings: Standings<TrackKey, (String, String)>,
     /// Events of the record already read.
     read: usize,
 }
@@ -85,6 +88,12 @@ impl Picture {
         let new = events.get(self.read..).unwrap_or(&[]);
         self.read = events.len();
         for e in new {
+            let tracks = &mut self.tracks;
+            self.standings.lapse(e.t.0, |key, rank, (label, place)| {
+                if let Some(k) = tracks.get_mut(key) {
+                    (k.rank, k.interpretation, k.place) = (rank, label.clone(), place.clone());
+                }
+            });
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
@@ -138,6 +147,12 @@ impl Picture {
             .position(|p| p.name == place)
             .unwrap_or(0);
         for (key, name) in keys {
+            let (rank, (label, at_place)) = self.standings.claim(
+                &key,
+                r,
+                t.expiry().0,
+                (t.label().to_string(), place.to_string()),
+            );
             let k = self.tracks.entry(key).or_insert_with(|| Track {
                 track: name,
                 sensors: BTreeSet::new(),
@@ -159,11 +174,7 @@ impl Picture {
             k.first_seen = k.first_seen.min(at);
             k.last_seen = k.last_seen.max(at);
             k.expiry = k.expiry.max(t.expiry().as_secs_f64());
-            if r >= k.rank {
-                k.rank = r;
-                k.interpretation = t.label().to_string();
-                k.place = place.to_string();
-            }
+            (k.rank, k.interpretation, k.place) = (rank, label.clone(), at_place.clone());
             if let Some(b) = num(t.payload().get("bearing_deg")) {
                 k.bearing_deg = Some(b);
             }
@@ -300,6 +311,35 @@ mod tests {
             unreachable!()
         };
         assert_ne!(affiliation, netspec::Affiliation::Hostile);
+    }
+
+    /// The console kept a track at the stage of the furthest token it ever had: a candidate
+    /// long expired still showed its long-lived radar report as fused evidence. Both views
+    /// now fall back alike once the token that placed the track lapses.
+    #[test]
+    fn a_track_whose_furthest_token_expired_falls_back_in_both_views() {
+        let spec = scenario::coastal_net().expect("the coastal net");
+        let nominal =
+            std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
+                .expect("inputs");
+        let long = |l: &str| l.replace("\"ttl_s\": 30", "\"ttl_s\": 600");
+        let radar = long(nominal.lines().nth(1).expect("radar"));
+        let rf = long(nominal.lines().nth(3).expect("rf"));
+        let (row, _) = alike(&spec, &[radar.as_str(), &rf].join("\n"), "trk-17");
+        assert_eq!(row.interpretation, "CandidateTarget");
+        // Later, past the candidate's 20 s and the PossibleUAV's 30 s: a report of another
+        // track moves the clock.
+        let later = report(100.0, 100.0, 0.0, 0.0).replace("trk-1", "trk-99");
+        let (row, entity) = alike(&spec, &[radar.as_str(), &rf, &later].join("\n"), "trk-17");
+        assert_eq!(row.interpretation, "RadarTrack");
+        assert_eq!(
+            crate::live::stage_of_place(&spec, &row.place),
+            "observation"
+        );
+        let Entity::Track { affiliation, .. } = entity else {
+            unreachable!()
+        };
+        assert_eq!(affiliation, netspec::Affiliation::Pending);
     }
 
     /// The track `name` as each view has it after `lines` (the console's row, the TAK feed's
