@@ -89,6 +89,9 @@ fn dropped(r: &DropReason) -> String {
         } => {
             format!("{place} needs payload field `{field}` of type {expected}")
         }
+        DropReason::TtlTooLong { place, ttl, max } => {
+            format!("would live {ttl}, longer than {place} allows ({max})")
+        }
         DropReason::Invalid { problem } => problem.to_string(),
         DropReason::Unauthorised {
             place,

@@ -99,6 +99,9 @@ pub struct Place {
     pub capacity: Option<Spanned<i64>>,
     #[serde(default)]
     pub schema: BTreeMap<String, Spanned<String>>,
+    /// The longest a token from outside may live here, in seconds (`ttl_max_s`).
+    #[serde(default)]
+    pub ttl_max_s: Option<Spanned<f64>>,
     /// What a token here says of the object it names, for a common operational picture
     /// (Cursor on Target's affiliation): pending, unknown, friend, neutral, suspect, hostile.
     #[serde(default)]

@@ -137,6 +137,8 @@ pub struct PlaceInfo {
     pub schema: Vec<(String, ValueKind)>,
     /// What the net declares a token here says of the object it names, if it does.
     pub affiliation: Option<Affiliation>,
+    /// The longest a token from outside may live here (`ttl_max_s`), if the net says.
+    pub ttl_max: Option<Span>,
 }
 
 /// What the net has decided an object is, as a common operational picture shows it (the
@@ -664,6 +666,7 @@ impl NetSpec {
                     })
                     .collect(),
                 capacity: p.capacity,
+                ttl_max: p.ttl_max,
                 schema: self.schemas.get(i).cloned().unwrap_or_default(),
                 authority: self
                     .roles
@@ -1549,6 +1552,18 @@ impl Cx<'_> {
             }
             found
         });
+        let ttl_max = p.ttl_max_s.as_ref().and_then(|m| {
+            let x = *m.get_ref();
+            let span = Span::from_secs_f64(x).filter(|s| s.0 > 0 && x.is_finite());
+            if span.is_none() {
+                let msg = format!(
+                    "ttl_max_s {x} is not a length of time a token can live: more than 0 \
+                     seconds and finite"
+                );
+                self.diag(m.span().start, Problem::BadValue, msg);
+            }
+            span
+        });
         PlaceInfo {
             name: p.name.get_ref().clone(),
             doc: p.doc.clone(),
@@ -1556,6 +1571,7 @@ impl Cx<'_> {
             capacity,
             schema,
             affiliation,
+            ttl_max,
         }
     }
 

@@ -819,6 +819,14 @@ fn a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused() {
     ] {
         refused(from, to, says);
     }
+    // A place's ceiling on what lives there from outside must be a length of time.
+    for bad in ["0.0", "-1.0", "nan", "inf"] {
+        refused(
+            "ttl_max_s = 600.0",
+            &format!("ttl_max_s = {bad}"),
+            "is not a length of time",
+        );
+    }
     // A constant written as an expression is a constant too (a second outside review):
     // these failed on every firing, or made tokens the engine refuses from outside.
     for (to, says) in [

@@ -196,6 +196,56 @@ fn bad_input_lines_are_recorded_and_the_run_goes_on() {
     );
 }
 
+/// An outside review's flood: radar reports living thirty years each held a track on every
+/// picture. The coastal net's sensor places take reports of at most ten minutes; a longer one
+/// is refused at the door with its reason, and the case study runs as before around it.
+#[test]
+fn a_sensor_report_that_would_live_for_years_is_refused_at_the_door() {
+    let spec = coastal_net().expect("compiles");
+    let nominal = builtin("nominal").expect("built-in").inputs;
+    let mut lines: Vec<String> = nominal.lines().map(str::to_string).collect();
+    let flood = |i: usize| {
+        format!(
+            r#"{{"at": 26.{i}, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.8, "ttl_s": 946080000, "payload": {{"track_id": "flood-{i}", "altitude_m": 100.0, "speed_mps": 15.0, "pos": {{"$pos": [100.0, 100.0, 100.0]}}}}}}}}"#
+        )
+    };
+    // After the authorisation (a token before it would take the id it is signed for), before
+    // the last line (the clock moved to 30 s).
+    for i in 1..4 {
+        let at = lines.len() - 1;
+        lines.insert(at, flood(i));
+    }
+    let out = run(&spec, &lines.join("\n"), Config::default()).expect("runs");
+    let too_long = out
+        .record
+        .events()
+        .iter()
+        .filter(|e| {
+            matches!(
+                &e.body,
+                EventBody::TokenDropped {
+                    reason: tbcspn::DropReason::TtlTooLong { place, .. },
+                    ..
+                } if &**place == "radar_obs"
+            )
+        })
+        .count();
+    assert_eq!(too_long, 3);
+    assert_eq!(
+        out.input_errors.len(),
+        3,
+        "each is told as an input error too"
+    );
+    assert!(
+        out.record.tokens_labelled("PossibleUAV").iter().all(|t| t
+            .payload()
+            .get("track_id")
+            .is_some_and(|v| !v.to_string().contains("flood"))),
+        "no flood report formed anything"
+    );
+    assert_eq!(out.record.tokens_labelled("InterceptMission").len(), 1);
+}
+
 #[test]
 fn compromised_worker_is_contained_by_its_board_while_the_others_carry_on() {
     // Issue 4: the compromised controller of uav-1 is clamped, then cut, by its board; uav-2

@@ -552,13 +552,22 @@ impl Engine {
         self.place_token(p, token);
     }
 
-    /// Whether place `p` accepts `token`: room left and the schema satisfied.
+    /// Whether place `p` accepts `token` from outside: room left, a life no longer than the
+    /// place allows (a sensor report that lived for years held its track on every picture:
+    /// an outsider's flood), and the schema satisfied.
     fn admit(&self, p: PlaceIdx, token: &Token) -> Result<(), DropReason> {
         let def = &self.net.places[p.0 as usize];
         if self.places[p.0 as usize].len() >= def.capacity {
             return Err(DropReason::PlaceFull {
                 place: def.name.clone(),
                 capacity: def.capacity,
+            });
+        }
+        if let Some(max) = def.ttl_max.filter(|m| token.ttl() > *m) {
+            return Err(DropReason::TtlTooLong {
+                place: def.name.clone(),
+                ttl: token.ttl(),
+                max,
             });
         }
         match self.net.schema_fault(p, token.payload()) {

@@ -102,6 +102,13 @@ pub enum DropReason {
         field: Arc<str>,
         expected: &'static str,
     },
+    /// It would live longer than the place lets a token from outside live
+    /// ([`crate::PlaceDef::ttl_max`]).
+    TtlTooLong {
+        place: Arc<str>,
+        ttl: Span,
+        max: Span,
+    },
     /// The draft itself is invalid.
     Invalid { problem: DraftProblem },
     /// It was for an authority place and the engine's authority refused it (or none is

@@ -217,6 +217,9 @@ pub struct PlaceDef {
     /// Set for an authority place: outside tokens enter it only through the engine's
     /// [`Authority`](crate::Authority), naming a live subject.
     pub authority: Option<AuthorityRole>,
+    /// The longest a token from outside may live here (its `ttl`); a longer one is refused
+    /// at the door. `None`: any.
+    pub ttl_max: Option<Span>,
 }
 
 impl PlaceDef {
@@ -227,7 +230,13 @@ impl PlaceDef {
             capacity: 1_000_000,
             schema: Vec::new(),
             authority: None,
+            ttl_max: None,
         }
+    }
+    /// The longest an outside token may live in this place ([`PlaceDef::ttl_max`]).
+    pub fn ttl_max(mut self, max: Span) -> PlaceDef {
+        self.ttl_max = Some(max);
+        self
     }
     /// Makes this an authority place whose tokens' subjects live in `subjects`, with their
     /// position in `position_field`.

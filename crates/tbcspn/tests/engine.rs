@@ -476,6 +476,72 @@ fn place_capacity_is_a_reported_bound() {
     assert_eq!(e.tokens_in("a").len(), 2);
 }
 
+/// An outsider's flood sent sensor reports that lived for thirty years, and each held its
+/// track on the picture. A place's `ttl_max` refuses a longer-lived input at the door, with
+/// the reason recorded; another place that takes the token without a bound still gets it,
+/// and a token produced by a firing is never held to it (the net's own ttl is checked when
+/// the net is loaded).
+#[test]
+fn a_place_refuses_an_outside_token_that_would_live_longer_than_it_allows() {
+    let net = NetBuilder::new("ttl")
+        .place(PlaceDef::new("a").subscribe("s").ttl_max(span(60.0)))
+        .place(PlaceDef::new("b").subscribe("s"))
+        .place(PlaceDef::new("c").ttl_max(span(1.0)))
+        .transition(
+            TransitionDef::new("t")
+                .input("b", "x", 1)
+                .output("c", out("C", 100.0)),
+        )
+        .build()
+        .expect("valid");
+    let mut e = Engine::new(net, Config::default());
+    e.inject(secs(0.0), draft("s", "S", 0.0, 60.0))
+        .expect("placed");
+    assert_eq!(e.tokens_in("a").len(), 1, "60 s is allowed");
+    let _ = e.take_events();
+    let id = e
+        .inject(secs(0.0), draft("s", "S", 0.0, 1e9))
+        .expect("b takes it");
+    assert_eq!(e.tokens_in("a").len(), 1, "a refused the second");
+    assert_eq!(
+        e.tokens_in("c").len(),
+        2,
+        "a firing's token is not held to c's bound"
+    );
+    let refused: Vec<DropReason> = e
+        .take_events()
+        .into_iter()
+        .filter_map(|ev| match ev.body {
+            EventBody::TokenDropped { token, reason } if token.id() == id => Some(reason),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        matches!(refused.as_slice(), [DropReason::TtlTooLong { place, max, .. }] if &**place == "a" && *max == span(60.0)),
+        "{refused:?}"
+    );
+    // The only place it was for: refused, and said so to the caller.
+    let net = NetBuilder::new("ttl")
+        .place(PlaceDef::new("a").subscribe("s").ttl_max(span(60.0)))
+        .build()
+        .expect("valid");
+    let mut e = Engine::new(net, Config::default());
+    assert!(matches!(
+        e.inject(secs(0.0), draft("s", "S", 0.0, 61.0)),
+        Err(Error::Dropped {
+            reason: DropReason::TtlTooLong { .. },
+            ..
+        })
+    ));
+    assert!(matches!(
+        e.mark("a", draft("s", "S", 0.0, 61.0)),
+        Err(Error::Dropped {
+            reason: DropReason::TtlTooLong { .. },
+            ..
+        })
+    ));
+}
+
 #[test]
 fn steps_max_stops_a_net_that_never_quiesces() {
     // t moves a token from p back to p forever.

@@ -326,7 +326,7 @@ mod tests {
         let radar = long(nominal.lines().nth(1).expect("radar"));
         let rf = long(nominal.lines().nth(3).expect("rf"));
         let (row, _) = alike(&spec, &[radar.as_str(), &rf].join("\n"), "trk-17");
-        assert_eq!(row.interpretation, "CandidateTarget");
+        assert_eq!(crate::live::stage_of_place(&spec, &row.place), "evidence");
         // Later, past the candidate's 20 s and the PossibleUAV's 30 s: a report of another
         // track moves the clock.
         let later = report(100.0, 100.0, 0.0, 0.0).replace("trk-1", "trk-99");

@@ -201,13 +201,13 @@ pub fn threat(addr: SocketAddr, cookie: &str) -> u64 {
 pub const LIVE: usize = 50_000;
 
 /// 50,000 radar reports of slow surface contacts (no transition takes them), each its own
-/// track, live for an hour.
+/// track, live for ten minutes (the longest a radar report may live in the coastal net).
 pub fn contacts(n: usize) -> String {
     (0..n)
         .map(|i| {
             let (e, north) = (-6000.0 + (i % 120) as f64 * 100.0, 500.0 + (i / 120) as f64 * 20.0);
             format!(
-                r#"{{"at": 0.5, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.8, "t": 0.5, "ttl_s": 3600, "payload": {{"track_id": "sea-{i}", "altitude_m": 1.0, "speed_mps": 4.0, "range_m": 3000.0, "azimuth_deg": 10.0, "pos": {{"$pos": [{e}, {north}, 1.0]}}}}}}}}"#
+                r#"{{"at": 0.5, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.8, "t": 0.5, "ttl_s": 600, "payload": {{"track_id": "sea-{i}", "altitude_m": 1.0, "speed_mps": 4.0, "range_m": 3000.0, "azimuth_deg": 10.0, "pos": {{"$pos": [{e}, {north}, 1.0]}}}}}}}}"#
             )
         })
         .collect::<Vec<_>>()
