@@ -196,7 +196,12 @@ fn a_change_that_breaks_a_property_or_comes_from_an_operator_is_refused_and_reco
                 "{why}"
             );
             // At the mission output of t6 (the line of its `label`).
-            assert!(why.contains("net:254:"), "located: {why}");
+            let line = no_arc
+                .lines()
+                .position(|l| l == "label = \"InterceptMission\"")
+                .map(|i| i + 1)
+                .expect("t6's mission output");
+            assert!(why.contains(&format!("net:{line}:")), "located: {why}");
         }
         other => panic!("{other:?}"),
     }
