@@ -118,15 +118,27 @@ impl Live {
             return None;
         }
         self.told = (now, Some(std::time::Instant::now()));
-        Some(format!(
-            "TAK picture full ({} objects): {} wait for room, {} moved out for higher ones \
-             (missions, threats), {} dropped; what TAK shows is not all the node knows",
-            feed::OBJECTS_MAX,
-            st.waiting,
-            now.displaced,
-            now.lost
-        ))
+        Some(fullness(&st))
     }
+
+    /// While the picture is full (objects wait for room) or has dropped objects, what it
+    /// lacks, in the words of [`Live::notice`]; `None` while TAK shows all the node knows.
+    /// The console shows it on its page for as long as it holds.
+    pub fn full_picture(&self) -> Option<String> {
+        let st = self.feed.stats();
+        (st.waiting > 0 || st.lost > 0).then(|| fullness(&st))
+    }
+}
+
+fn fullness(st: &feed::FeedStats) -> String {
+    format!(
+        "TAK picture full ({} objects): {} wait for room, {} moved out for higher ones \
+         (missions, threats), {} dropped; what TAK shows is not all the node knows",
+        feed::OBJECTS_MAX,
+        st.waiting,
+        st.displaced,
+        st.lost
+    )
 }
 
 pub use picture::Picture;

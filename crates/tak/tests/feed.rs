@@ -406,9 +406,12 @@ fn a_full_picture_is_told_the_operator_while_the_node_runs_not_only_at_exit() {
         None,
         "a picture just full has refused nothing"
     );
+    assert_eq!(live.full_picture(), None, "TAK shows all the node knows");
     live.feed.offer(&[pending("one-more".into())], 1_000_000);
     let told = live.notice().expect("a refusal is told");
     assert!(told.contains("1 wait for room"), "{told}");
+    // What the console's page shows for as long as it holds, in the same words.
+    assert_eq!(live.full_picture().as_deref(), Some(told.as_str()));
     // Not again within NOTICE_EVERY, however often it refuses.
     live.feed.offer(&[pending("two-more".into())], 1_000_000);
     assert_eq!(live.notice(), None);

@@ -263,6 +263,13 @@ impl Engine {
     pub fn drain_events(&mut self) -> std::vec::Drain<'_, Event> {
         self.events.drain(..)
     }
+    /// Makes room in the record for `additional` more events before a step that will record
+    /// them (a replay, a run to quiescence from a large marking): the buffer then grows once,
+    /// not by doubling and copying everything recorded so far on the way (issue 22: the
+    /// growth was a tenth of a fork/join run's instructions).
+    pub fn reserve_record(&mut self, additional: usize) {
+        self.events.reserve(additional);
+    }
     /// Discards the pending events (for callers that only count, such as benchmarks).
     pub fn clear_events(&mut self) -> usize {
         let n = self.events.len();

@@ -181,7 +181,8 @@ async function drawNotices() {
   $("#alert-badge").hidden = !alarms.length;
   $("#alert-badge").textContent = alarms.length ? `${alarms.length} board alert${alarms.length > 1 ? "s" : ""}: ${[...new Set(alarms.map((a) => `${a.vehicle} ${a.action}`))].join(", ")}` : "";
   const missed = r.decisions.filter((d) => d.decision === "not answered");
-  $("#notices").replaceChildren(...missed.map((d) => el("div", { class: "notice", "data-threat": String(d.threat) }, `${d.label || "threat"} #${d.threat} expired at ${secs(d.t)} with no decision: recorded as not answered.`)));
+  const full = S.st && S.st.tak_full ? [el("div", { class: "notice", "data-notice": "tak-full" }, S.st.tak_full)] : [];
+  $("#notices").replaceChildren(...full, ...missed.map((d) => el("div", { class: "notice", "data-threat": String(d.threat) }, `${d.label || "threat"} #${d.threat} expired at ${secs(d.t)} with no decision: recorded as not answered.`)));
 }
 
 function fillSelects() {

@@ -1383,6 +1383,9 @@ impl Live {
             "alerts": self.alerts.len(), "tracks": tracks_total,
             "store_faults": self.store_faults,
             "store_blocked": {"retries": blocked.0, "now": blocked.1},
+            // What the TAK picture lacks while it is full (`tak::Live::full_picture`): shown
+            // on the page, not only on the server's stderr.
+            "tak_full": self.tak.as_ref().and_then(|t| t.live.full_picture()),
             "next_report": self.script.get(self.next).map(|l| l.0),
         });
         Snapshot {

@@ -135,9 +135,10 @@ fn a_tak_client_sees_the_picture_field_by_field_and_all_of_it_again_after_the_se
         .as_str()
         .expect("target")
         .to_string();
-    let epoch_us = get(addr, &cookie, "/api/state")["epoch_us"]
-        .as_i64()
-        .expect("epoch");
+    let state = get(addr, &cookie, "/api/state");
+    let epoch_us = state["epoch_us"].as_i64().expect("epoch");
+    // A picture far from full: the page has no full-picture notice to show.
+    assert!(state.get("tak_full").is_some_and(Value::is_null), "{state}");
     assert_eq!(approve(addr, &cookie, &csrf, id).status, 200);
     wait_for("a mission", Duration::from_secs(30), || {
         get(addr, &cookie, "/api/missions")

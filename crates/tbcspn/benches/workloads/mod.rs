@@ -270,6 +270,9 @@ pub fn fork_join_engine(drafts: Vec<TokenDraft>) -> Engine {
     for d in drafts {
         let _ = engine.mark("start", d);
     }
+    // Its record sized ahead for the run's firings, as a caller that knows its step does
+    // (`Engine::reserve_record`).
+    engine.reserve_record(2 * FORK_JOIN_TOKENS);
     engine
 }
 
