@@ -1773,6 +1773,20 @@ impl Cx<'_> {
             .when
             .as_ref()
             .map(|w| self.expr_of(w, vars, Some(&Ty::Bool), "`when`"));
+        // A `when` that reads no token decides every firing alike: always false, the output
+        // never produces, and its label looks formed to every tool that reads the net (a
+        // property about it held without saying anything).
+        if let (Some(code), Some(w)) = (&when, &o.when) {
+            let at = self.string_start(w);
+            if let Some(Value::Bool(false)) = self.fixed(code, at, "`when`") {
+                let msg = format!(
+                    "an output of transition {tr:?} has a `when` that is always false: it \
+                     never produces a `{}` token",
+                    o.label.get_ref()
+                );
+                self.diag(at, Problem::BadValue, msg);
+            }
+        }
         let confidence = self.num(&o.confidence, vars, "confidence");
         let ttl_s = self.num(&o.ttl_s, vars, "ttl_s");
         let mut payload: Vec<(Arc<str>, Compiled)> = Vec::new();

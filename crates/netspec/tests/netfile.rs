@@ -856,6 +856,13 @@ fn a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused() {
         "role = \"1 / 0\"",
         "fails on every firing",
     );
+    // An output whose `when` reads no token and is false never produces: refused, so that
+    // no tool takes its label for one the net forms.
+    refused(
+        "label = \"UAVTask\"\nconfidence = \"m.confidence\"",
+        "label = \"UAVTask\"\nwhen = \"1 > 2\"\nconfidence = \"m.confidence\"",
+        "always false",
+    );
     // A misspelt mission declaration: the real missions were then no mission, and formed
     // from no decision unchecked (a second outside review).
     refused(
