@@ -800,6 +800,24 @@ impl Compiler<'_> {
 
     fn expr_at(&mut self, e: &IdedExpr) -> Compiled {
         match &e.expr {
+            // A firing's output is not read again for text (the engine checks what comes from
+            // outside, and the net's text here): a literal that holds such a character would
+            // reach the record, `explain`, the node's output and TAK unchecked (an outside
+            // review's `"M-" + target + "\u202e\x1b[2J"`). No token from outside can hold one
+            // either, so no guard needs one.
+            Expr::Literal(LiteralValue::String(s)) if tbcspn::has_unprintable(s.inner()) => {
+                self.err(e, format!(
+                    "the string {:?} holds a control or invisible character: no token may carry one",
+                    s.inner()
+                ))
+            }
+            Expr::Literal(LiteralValue::UInt(u)) if i64::try_from(*u.inner()).is_err() => self.err(
+                e,
+                format!(
+                    "{}u is beyond the largest integer a payload holds (2^63 - 1)",
+                    u.inner()
+                ),
+            ),
             Expr::Literal(l) => literal(l),
             Expr::Ident(name) => self.ident(e, name),
             Expr::Select(s) => {
@@ -839,6 +857,18 @@ impl Compiler<'_> {
         for en in entries {
             match &en.expr {
                 EntryExpr::MapEntry(me) => match &me.key.expr {
+                    Expr::Literal(LiteralValue::String(s))
+                        if s.inner().is_empty() || tbcspn::has_unprintable(s.inner()) =>
+                    {
+                        self.err(
+                            &me.key,
+                            format!(
+                                "the map key {:?} must be a name: not empty, and no control or \
+                                 invisible character",
+                                s.inner()
+                            ),
+                        );
+                    }
                     Expr::Literal(LiteralValue::String(s)) => {
                         let v = self.expr(&me.value);
                         fields.push((Arc::from(s.inner()), v));
@@ -1429,10 +1459,18 @@ fn literal(l: &LiteralValue) -> Compiled {
                 .with_num(move |_| Ok(i as f64))
                 .with_operand(Operand::Const(i as f64))
         }
-        LiteralValue::UInt(u) => {
-            let i = i64::try_from(*u.inner()).unwrap_or(i64::MAX);
-            make(Ty::Int, move |_| ok(V::Int(i)))
-        }
+        LiteralValue::UInt(u) => match i64::try_from(*u.inner()) {
+            Ok(i) => make(Ty::Int, move |_| ok(V::Int(i))),
+            // Not silently made i64::MAX (an outsider's 18446744073709551615u): payload
+            // integers are i64, and a larger one fails its evaluation, which a constant
+            // does when the net loads.
+            Err(_) => make(Ty::Int, |_| {
+                Err(EvalError::new(
+                    EvalErrorKind::Overflow,
+                    "an unsigned literal beyond the largest integer a payload holds (2^63 - 1)",
+                ))
+            }),
+        },
         LiteralValue::Double(d) => {
             let d = *d.inner();
             make(Ty::Double, move |_| ok(V::Double(d)))

@@ -603,6 +603,87 @@ impl NetSpec {
     }
 
     /// The net file's text.
+    /// What a token in each place (by index) says of the object it names: the place's
+    /// declared affiliation; undeclared, a subject of decision is hostile, a place fed from
+    /// outside pending (a report), any other interpretation unknown.
+    pub fn affiliations(&self) -> Vec<Affiliation> {
+        self.places
+            .iter()
+            .map(|p| {
+                p.affiliation
+                    .unwrap_or(if self.roles.is_subject_place(&p.name) {
+                        Affiliation::Hostile
+                    } else if !p.topics.is_empty() {
+                        Affiliation::Pending
+                    } else {
+                        Affiliation::Unknown
+                    })
+            })
+            .collect()
+    }
+
+    /// Each place's rank along the net's flow (by index; ranks are 0..n, all distinct): what
+    /// the picture and the console call a track's *furthest* token. First the firings that at
+    /// least separate the place from what comes from outside (a place fed from outside, or
+    /// that nothing produces, is 0; a transition's outputs lie one past the furthest of its
+    /// inputs and reads); then, at the same depth, the graver reading
+    /// ([`NetSpec::affiliations`]: hostile over suspect over ... over pending); then the
+    /// file's order. Read from the file's order alone, a net that declared its radar place
+    /// last showed every threat as a pending report (an outside review).
+    pub fn flow_ranks(&self) -> Vec<usize> {
+        let n = self.places.len();
+        let index = |name: &str| self.places.iter().position(|p| p.name == name);
+        let mut depth: Vec<usize> = self
+            .places
+            .iter()
+            .map(|p| {
+                let produced = self
+                    .transitions
+                    .iter()
+                    .flat_map(|t| &t.outputs)
+                    .any(|o| o.place == p.name);
+                if p.topics.is_empty() && produced {
+                    usize::MAX
+                } else {
+                    0
+                }
+            })
+            .collect();
+        // Shortest depths only fall, one step of the flow a round: n rounds reach them all.
+        for _ in 0..=n {
+            let mut changed = false;
+            for t in &self.transitions {
+                let from = t
+                    .inputs
+                    .iter()
+                    .chain(&t.reads)
+                    .map(|a| index(&a.place).map_or(usize::MAX, |i| depth[i]))
+                    .max()
+                    .unwrap_or(0);
+                let d = from.saturating_add(1);
+                for o in &t.outputs {
+                    if let Some(i) = index(&o.place) {
+                        if d < depth[i] {
+                            depth[i] = d;
+                            changed = true;
+                        }
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        let gravity = self.affiliations();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by_key(|&i| (depth[i], gravity[i], i));
+        let mut rank = vec![0; n];
+        for (r, i) in order.into_iter().enumerate() {
+            rank[i] = r;
+        }
+        rank
+    }
+
     pub fn source(&self) -> &str {
         &self.source
     }
@@ -1778,13 +1859,20 @@ impl Cx<'_> {
         // property about it held without saying anything).
         if let (Some(code), Some(w)) = (&when, &o.when) {
             let at = self.string_start(w);
-            if let Some(Value::Bool(false)) = self.fixed(code, at, "`when`") {
-                let msg = format!(
-                    "an output of transition {tr:?} has a `when` that is always false: it \
-                     never produces a `{}` token",
-                    o.label.get_ref()
-                );
-                self.diag(at, Problem::BadValue, msg);
+            match self.fixed(code, at, "`when`") {
+                Some(Value::Bool(false)) => {
+                    let msg = format!(
+                        "an output of transition {tr:?} has a `when` that is always false: it \
+                         never produces a `{}` token",
+                        o.label.get_ref()
+                    );
+                    self.diag(at, Problem::BadValue, msg);
+                }
+                Some(Value::Bool(true)) | None => {}
+                Some(other) => {
+                    let msg = format!("`when` is always {other}, which is not true or false");
+                    self.diag(at, Problem::BadValue, msg);
+                }
             }
         }
         let confidence = self.num(&o.confidence, vars, "confidence");
@@ -1836,6 +1924,17 @@ impl Cx<'_> {
             fields: o.payload.keys().cloned().collect(),
             payload: facts,
         };
+        // An empty topic names nothing a place can subscribe to, and an empty source no one
+        // that formed the token: the record would show a token from nowhere.
+        if o.topics.iter().any(|t| match t {
+            TopicOut::Name(n) | TopicOut::Weighted { topic: n, .. } => n.is_empty(),
+        }) || o.source.as_deref() == Some("")
+        {
+            let msg = format!(
+                "an output of transition {tr:?} has an empty topic or source: each names something"
+            );
+            self.diag(o.label.span().start, Problem::BadValue, msg);
+        }
         let head = TokenHead::new(o.label.get_ref(), topics, o.source.as_deref().unwrap_or(tr));
         // What a firing produces is not read for unprintable text again (the engine checks
         // its inputs, and trusts the net's own text): the net's text is checked here, once.
@@ -1955,7 +2054,13 @@ impl Cx<'_> {
             Num::Expr(c) => match self.fixed(c, at, what)? {
                 Value::Float(x) => Some(x),
                 Value::Int(i) => Some(i as f64),
-                _ => None,
+                // A constant of no number kind (`'["x"][0]'`, typed only at run time) fails
+                // every firing as surely as one that does not evaluate.
+                other => {
+                    let msg = format!("{what} is always {other}, which is not a number");
+                    self.diag(at, Problem::BadValue, msg);
+                    None
+                }
             },
         }
     }

@@ -856,6 +856,49 @@ fn a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused() {
         "role = \"1 / 0\"",
         "fails on every firing",
     );
+    // A second outside review's: text the engine would check from outside reached the
+    // record, `explain` and TAK through a literal inside an expression that reads a token;
+    // constants of no number kind, `when` constants that fail, empty topics and sources, and
+    // an unsigned literal past i64 (made i64::MAX) all passed.
+    for (from, to, says) in [
+        (
+            "mission_id = \"\\\"M-\\\" + th.payload.target",
+            "mission_id = \"\\\"M-\\u202e\\\" + th.payload.target",
+            "control or invisible",
+        ),
+        (
+            "mission_id = \"\\\"M-\\\" + th.payload.target",
+            "mission_id = \"\\\"M-\\\\x1b[2J\\\" + th.payload.target",
+            "control or invisible",
+        ),
+        (
+            "target_pos = \"m.payload.pos\" }",
+            "target_pos = \"m.payload.pos\", extra = \"{'\\u202e': m.confidence}\" }",
+            "map key",
+        ),
+        (
+            "confidence = \"m.confidence\"",
+            "confidence = '[\"x\"][0]'",
+            "not a number",
+        ),
+        (
+            "confidence = \"m.confidence\"",
+            "confidence = \"m.confidence\"\nwhen = '1 / 0 == 1'",
+            "fails on every firing",
+        ),
+        (
+            "confidence = \"m.confidence\"",
+            "confidence = \"m.confidence\"\nsource = \"\"",
+            "empty topic or source",
+        ),
+        (
+            "target_pos = \"m.payload.pos\" }",
+            "target_pos = \"m.payload.pos\", n = \"18446744073709551615u\" }",
+            "beyond the largest integer",
+        ),
+    ] {
+        refused(from, to, says);
+    }
     // An output whose `when` reads no token and is false never produces: refused, so that
     // no tool takes its label for one the net forms.
     refused(
@@ -893,4 +936,55 @@ fn a_drawing_of_the_net_shows_no_control_or_invisible_character_raw() {
         "the drawing holds a raw control or invisible character"
     );
     assert!(dot.contains("no\\\\u{202e}ne\\\\u{1b}[2J"), "{dot}");
+}
+
+/// A track's furthest token was read by the order places are written in: a net that wrote
+/// its radar place last showed every threat as a pending report (an outside review). The
+/// rank is the net's flow, whatever the file's order; at one depth the graver reading
+/// (a candidate, suspect, over a held conflict) ranks higher.
+#[test]
+fn places_rank_along_the_nets_flow_not_the_files_order() {
+    let coastal = include_str!("../../../nets/coastal.toml");
+    let ranks = |text: &str| -> Vec<(usize, String)> {
+        let spec = netspec::parse_net("n.toml", text).expect("valid");
+        let mut v: Vec<(usize, String)> = spec
+            .flow_ranks()
+            .into_iter()
+            .zip(spec.places.iter().map(|p| p.name.clone()))
+            .collect();
+        v.sort();
+        v
+    };
+    let check = |order: &[(usize, String)]| {
+        let at = |name: &str| order.iter().position(|(_, n)| n == name).expect(name);
+        for pair in [
+            ["radar_obs", "possible_uav"],
+            ["possible_uav", "candidate_target"],
+            ["held_conflict", "candidate_target"],
+            ["candidate_target", "confirmed_threat"],
+            ["confirmed_threat", "intercept_mission"],
+            ["intercept_mission", "uav_task"],
+        ] {
+            assert!(at(pair[0]) < at(pair[1]), "{pair:?} in {order:?}");
+        }
+    };
+    let order = ranks(coastal);
+    check(&order);
+    // The radar place's block moved to the end of the file: it is still where reports
+    // enter, and everything the net forms still ranks as before (only places fed from
+    // outside, all at depth 0, keep the file's order among themselves).
+    let start = coastal
+        .find("[[place]]\nname = \"radar_obs\"")
+        .expect("radar place");
+    let end = start + coastal[start + 1..].find("[[place]]").expect("next place") + 1;
+    let reordered = format!(
+        "{}{}\n{}",
+        &coastal[..start],
+        &coastal[end..],
+        &coastal[start..end]
+    );
+    let again = ranks(&reordered);
+    check(&again);
+    let formed = |v: &[(usize, String)]| v[4..].iter().map(|(_, n)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(formed(&again), formed(&order));
 }

@@ -45,7 +45,8 @@ struct MissionState {
 #[derive(Debug)]
 pub struct Picture {
     roles: netspec::Roles,
-    /// Each place's rank (its order in the net) and affiliation.
+    /// Each place's rank along the net's flow ([`netspec::NetSpec::flow_ranks`]) and
+    /// affiliation.
     places: BTreeMap<String, (usize, Affiliation)>,
     tracks: BTreeMap<String, TrackState>,
     missions: BTreeMap<String, MissionState>,
@@ -294,22 +295,12 @@ fn cite<T: Ord>(q: &mut VecDeque<T>, x: T) {
 
 impl Picture {
     pub fn new(spec: &netspec::NetSpec) -> Picture {
+        let (ranks, affiliations) = (spec.flow_ranks(), spec.affiliations());
         let places = spec
             .places
             .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                let a = p
-                    .affiliation
-                    .unwrap_or(if spec.roles.is_subject_place(&p.name) {
-                        Affiliation::Hostile
-                    } else if !p.topics.is_empty() {
-                        Affiliation::Pending
-                    } else {
-                        Affiliation::Unknown
-                    });
-                (p.name.clone(), (i, a))
-            })
+            .zip(ranks.into_iter().zip(affiliations))
+            .map(|(p, ra)| (p.name.clone(), ra))
             .collect();
         Picture {
             roles: spec.roles.clone(),

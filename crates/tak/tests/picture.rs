@@ -326,3 +326,58 @@ fn a_track_whose_evidence_lapsed_falls_back_and_is_offered_again() {
     assert_eq!(stale_after, stale);
     assert!(stale > 600.0, "{stale}");
 }
+
+/// Two outside findings on how far along the net a track's token lies. Read from the file's
+/// order, a net that wrote its radar place last showed the threat as a pending report; and a
+/// held conflict (unknown), written after the candidate, hid a live candidate (suspect) of
+/// the same track. Ranked along the net's flow, the reordered net reads as the shipped one,
+/// and the graver of two readings at one depth is shown while both live.
+#[test]
+fn a_tracks_standing_follows_the_nets_flow_not_the_files_order() {
+    let coastal = include_str!("../../../nets/coastal.toml");
+    let start = coastal
+        .find("[[place]]\nname = \"radar_obs\"")
+        .expect("radar place");
+    let end = start + coastal[start + 1..].find("[[place]]").expect("next") + 1;
+    let reordered = format!(
+        "{}{}\n{}",
+        &coastal[..start],
+        &coastal[end..],
+        &coastal[start..end]
+    );
+    let nominal = std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
+        .expect("inputs");
+    let final_affiliation = |net: &str, inputs: &str| {
+        let spec = netspec::parse_net("n.toml", net).expect("valid");
+        let out = scenario::run(&spec, inputs, tbcspn::Config::default()).expect("runs");
+        let mut p = Picture::new(&spec);
+        p.update(&out.record);
+        tracks(&p)
+            .into_iter()
+            .find(|(t, _)| t == "trk-17")
+            .map(|(_, a)| a)
+    };
+    assert_eq!(
+        final_affiliation(&reordered, &nominal),
+        Some(Affiliation::Hostile)
+    );
+    // A candidate formed at 11.5 s (it lives to 31.5 s), then a held conflict of the same
+    // track at 13.5 s: suspect while the candidate lives.
+    let held = include_str!("held-conflict.jsonl");
+    let upto = |n: usize| held.lines().take(n).collect::<Vec<_>>().join("\n");
+    let spec = scenario::coastal_net().expect("net");
+    let out = scenario::run(&spec, &upto(7), tbcspn::Config::default()).expect("runs");
+    assert_eq!(
+        out.record.tokens_labelled("HeldConflict").len(),
+        1,
+        "the conflict is held"
+    );
+    assert_eq!(
+        final_affiliation(coastal, &upto(2)),
+        Some(Affiliation::Suspect)
+    );
+    assert_eq!(
+        final_affiliation(coastal, &upto(7)),
+        Some(Affiliation::Suspect)
+    );
+}

@@ -36,7 +36,7 @@ pub struct Track {
     /// the label a report claims: an outsider's report labelled as a threat showed as a
     /// subject awaiting decision).
     pub place: String,
-    /// That place's order in the net.
+    /// That place's rank along the net's flow (`netspec::NetSpec::flow_ranks`).
     #[serde(skip)]
     rank: usize,
     /// When the last of its tokens expires (s of engine time): after it, the track is stale.
@@ -87,6 +87,11 @@ impl Picture {
         let events = record.events();
         let new = events.get(self.read..).unwrap_or(&[]);
         self.read = events.len();
+        if new.is_empty() {
+            return;
+        }
+        // Along the net's flow, as the TAK picture ranks places (`NetSpec::flow_ranks`).
+        let ranks = spec.flow_ranks();
         for e in new {
             let tracks = &mut self.tracks;
             self.standings.lapse(e.t.0, |key, rank, (label, place)| {
@@ -97,12 +102,12 @@ impl Picture {
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
-                        self.token(record, spec, p, token, true);
+                        self.token(record, spec, &ranks, p, token, true);
                     }
                 }
                 EventBody::Fired(f) => {
                     for (p, t) in f.produced() {
-                        self.token(record, spec, p, t, false);
+                        self.token(record, spec, &ranks, p, t, false);
                     }
                 }
                 _ => {}
@@ -114,6 +119,7 @@ impl Picture {
         &mut self,
         record: &tbcspn::Record,
         spec: &netspec::NetSpec,
+        ranks: &[usize],
         place: &str,
         t: &Arc<Token>,
         input: bool,
@@ -145,6 +151,7 @@ impl Picture {
             .places
             .iter()
             .position(|p| p.name == place)
+            .and_then(|i| ranks.get(i).copied())
             .unwrap_or(0);
         for (key, name) in keys {
             let (rank, (label, at_place)) = self.standings.claim(
