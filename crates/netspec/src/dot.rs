@@ -122,3 +122,16 @@ pub fn to_dot(spec: &NetSpec) -> String {
     o.push_str("}\n");
     o
 }
+
+#[cfg(test)]
+mod tests {
+    /// What the loader lets through is printable; the drawing escapes anything that is not
+    /// all the same, as its code.
+    #[test]
+    fn dot_text_escapes_quotes_newlines_and_unprintable_characters() {
+        assert_eq!(
+            super::esc("a\u{202e}b\"c\nd\u{1b}"),
+            "a\\\\u{202e}b\\\"c\\nd\\\\u{1b}"
+        );
+    }
+}

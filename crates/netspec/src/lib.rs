@@ -1854,26 +1854,8 @@ impl Cx<'_> {
             .when
             .as_ref()
             .map(|w| self.expr_of(w, vars, Some(&Ty::Bool), "`when`"));
-        // A `when` that reads no token decides every firing alike: always false, the output
-        // never produces, and its label looks formed to every tool that reads the net (a
-        // property about it held without saying anything).
         if let (Some(code), Some(w)) = (&when, &o.when) {
-            let at = self.string_start(w);
-            match self.fixed(code, at, "`when`") {
-                Some(Value::Bool(false)) => {
-                    let msg = format!(
-                        "an output of transition {tr:?} has a `when` that is always false: it \
-                         never produces a `{}` token",
-                        o.label.get_ref()
-                    );
-                    self.diag(at, Problem::BadValue, msg);
-                }
-                Some(Value::Bool(true)) | None => {}
-                Some(other) => {
-                    let msg = format!("`when` is always {other}, which is not true or false");
-                    self.diag(at, Problem::BadValue, msg);
-                }
-            }
+            self.when_constant(code, w, o.label.get_ref(), tr);
         }
         let confidence = self.num(&o.confidence, vars, "confidence");
         let ttl_s = self.num(&o.ttl_s, vars, "ttl_s");
@@ -1924,35 +1906,8 @@ impl Cx<'_> {
             fields: o.payload.keys().cloned().collect(),
             payload: facts,
         };
-        // An empty topic names nothing a place can subscribe to, and an empty source no one
-        // that formed the token: the record would show a token from nowhere.
-        if o.topics.iter().any(|t| match t {
-            TopicOut::Name(n) | TopicOut::Weighted { topic: n, .. } => n.is_empty(),
-        }) || o.source.as_deref() == Some("")
-        {
-            let msg = format!(
-                "an output of transition {tr:?} has an empty topic or source: each names something"
-            );
-            self.diag(o.label.span().start, Problem::BadValue, msg);
-        }
         let head = TokenHead::new(o.label.get_ref(), topics, o.source.as_deref().unwrap_or(tr));
-        // What a firing produces is not read for unprintable text again (the engine checks
-        // its inputs, and trusts the net's own text): the net's text is checked here, once.
-        if let Some(problem) = head.fault() {
-            let msg = format!("an output of transition {tr:?}: {problem}");
-            self.diag(o.label.span().start, Problem::BadValue, msg);
-        }
-        if let Some(k) = o
-            .payload
-            .keys()
-            .find(|k| k.is_empty() || tbcspn::has_unprintable(k))
-        {
-            let msg = format!(
-                "an output of transition {tr:?} names a payload field {k:?}: a field name is \
-                 not empty and holds no control or invisible character"
-            );
-            self.diag(o.label.span().start, Problem::BadValue, msg);
-        }
+        self.output_text(o, &head, tr);
         // A constant, written as a number or as an expression that reads no token
         // (`"0.0 / 0.0"`), is checked here: otherwise every firing fails on it.
         if let Some(x) = self.fixed_num(&confidence, o.confidence.span().start, "confidence") {
@@ -2018,6 +1973,60 @@ impl Cx<'_> {
             "expiry" => WindowRule::Expiry { ths: span },
             _ => WindowRule::Creation { w: span },
         })
+    }
+
+    /// A `when` that reads no token decides every firing alike: always false, the output
+    /// never produces, and its label looks formed to every tool that reads the net (a
+    /// property about it held without saying anything); of no boolean kind, or failing, it
+    /// fails every firing.
+    fn when_constant(&mut self, code: &Compiled, w: &Spanned<String>, label: &str, tr: &str) {
+        let at = self.string_start(w);
+        match self.fixed(code, at, "`when`") {
+            Some(Value::Bool(false)) => {
+                let msg = format!(
+                    "an output of transition {tr:?} has a `when` that is always false: it \
+                     never produces a `{label}` token"
+                );
+                self.diag(at, Problem::BadValue, msg);
+            }
+            Some(Value::Bool(true)) | None => {}
+            Some(other) => {
+                let msg = format!("`when` is always {other}, which is not true or false");
+                self.diag(at, Problem::BadValue, msg);
+            }
+        }
+    }
+
+    /// The text an output writes into every token it produces: what a firing produces is
+    /// not read for unprintable text again (the engine checks its inputs, and the net's own
+    /// text is checked here, once). An empty topic names nothing a place can subscribe to,
+    /// and an empty source no one that formed the token.
+    fn output_text(&mut self, o: &format::Output, head: &TokenHead, tr: &str) {
+        let at = o.label.span().start;
+        if o.topics.iter().any(|t| match t {
+            TopicOut::Name(n) | TopicOut::Weighted { topic: n, .. } => n.is_empty(),
+        }) || o.source.as_deref() == Some("")
+        {
+            let msg = format!(
+                "an output of transition {tr:?} has an empty topic or source: each names something"
+            );
+            self.diag(at, Problem::BadValue, msg);
+        }
+        if let Some(problem) = head.fault() {
+            let msg = format!("an output of transition {tr:?}: {problem}");
+            self.diag(at, Problem::BadValue, msg);
+        }
+        if let Some(k) = o
+            .payload
+            .keys()
+            .find(|k| k.is_empty() || tbcspn::has_unprintable(k))
+        {
+            let msg = format!(
+                "an output of transition {tr:?} names a payload field {k:?}: a field name is \
+                 not empty and holds no control or invisible character"
+            );
+            self.diag(at, Problem::BadValue, msg);
+        }
     }
 
     /// The value of an expression that reads no token; one that fails to evaluate fails on

@@ -918,8 +918,9 @@ fn a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused() {
 }
 
 /// `gswarm net dot` wrote a guard's string literal as it was, so a control or bidi character
-/// in it reached the terminal or the renderer (a second outside review): it is written as
-/// its code.
+/// in it reached the terminal or the renderer (a second outside review). Such a literal is
+/// now refused where the net loads, in a guard as in an output (no token may carry one, so
+/// no guard can need one); the drawing escapes any that would reach it all the same.
 #[test]
 fn a_drawing_of_the_net_shows_no_control_or_invisible_character_raw() {
     let coastal = include_str!("../../../nets/coastal.toml");
@@ -929,13 +930,18 @@ fn a_drawing_of_the_net_shows_no_control_or_invisible_character_raw() {
         1,
     );
     assert!(text != coastal);
-    let spec = netspec::parse_net("edited.toml", &text).expect("a guard may compare any text");
-    let dot = netspec::to_dot(&spec);
+    let err = netspec::parse_net("edited.toml", &text).expect_err("refused");
     assert!(
-        !dot.chars().any(|c| c != '\n' && tbcspn::is_unprintable(c)),
-        "the drawing holds a raw control or invisible character"
+        err.to_string().contains("control or invisible character"),
+        "{err}"
     );
-    assert!(dot.contains("no\\\\u{202e}ne\\\\u{1b}[2J"), "{dot}");
+    assert!(
+        !err.to_string().contains('\u{202E}'),
+        "the error escapes it: {err}"
+    );
+    let spec = netspec::parse_net("coastal.toml", coastal).expect("valid");
+    let dot = netspec::to_dot(&spec);
+    assert!(!dot.chars().any(|c| c != '\n' && tbcspn::is_unprintable(c)));
 }
 
 /// A track's furthest token was read by the order places are written in: a net that wrote
