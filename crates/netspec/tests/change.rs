@@ -238,3 +238,39 @@ fn an_inspector_edit_changes_only_the_lines_it_names() {
         })
     );
 }
+
+/// An outside review carried a radar token of 10^9 s through a change to a net whose radar
+/// place lives 600 s at most: it stayed on TAK for decades. A carried token passes the new
+/// place's door as if it had just arrived; one it refuses leaves, named in the change.
+#[test]
+fn a_token_the_new_place_would_refuse_at_its_door_leaves_named_in_the_change() {
+    let uncapped = COASTAL.replace("ttl_max_s = 600.0\n", "");
+    assert_ne!(uncapped, COASTAL);
+    let old = netspec::parse_net("old.toml", &uncapped).expect("uncapped");
+    let mut e = Engine::new(old.build().expect("net"), Config::default());
+    let line = |id: &str, ttl: f64| {
+        format!(
+            r#"{{"at": 1.0, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.3, "ttl_s": {ttl}, "payload": {{"track_id": "{id}", "altitude_m": 1.0, "speed_mps": 1.0, "pos": {{"$pos": [1.0, 1.0, 1.0]}}}}}}}}"#
+        )
+    };
+    for item in netspec::parse_inputs(&[line("flood", 1e9), line("ok", 30.0)].join("\n")) {
+        let now = e.now();
+        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
+    }
+    assert_eq!(e.tokens_in("radar_obs").len(), 2, "the old net takes both");
+    let long = e
+        .tokens_in("radar_obs")
+        .into_iter()
+        .find(|t| t.ttl().as_secs_f64() > 600.0)
+        .expect("the long one");
+    e.take_events();
+    let capped = netspec::parse_net("nets/coastal.toml", COASTAL).expect("capped");
+    e.change_net(capped.build().expect("net"));
+    let events = e.take_events();
+    let Some(EventBody::NetChanged { left, carried, .. }) = events.first().map(|e| &e.body) else {
+        panic!("{events:?}");
+    };
+    assert_eq!(left.as_slice(), [(long.id(), "radar_obs".into())]);
+    assert_eq!(*carried, 1);
+    assert_eq!(e.tokens_in("radar_obs").len(), 1);
+}

@@ -169,7 +169,8 @@ impl Engine {
     /// the tokens of places it no longer has leave, named in the [`EventBody::NetChanged`]
     /// event that marks the change in the record, and so do those of a place the new net
     /// makes an authority place that the old did not (nothing enters an authority place but
-    /// through the gate). The clock, the token counter, the choice
+    /// through the gate), and those the new place's door refuses (its schema, its bound on a
+    /// token's life, its room). The clock, the token counter, the choice
     /// policy's stream and the authority stay. Returns the new version.
     pub fn change_net(&mut self, net: Net) -> u32 {
         let live: Vec<(Arc<str>, Arc<Token>, bool)> = self
@@ -203,13 +204,17 @@ impl Engine {
                 let is_authority = self.net.places[p.0 as usize].authority.is_some();
                 crate::authority::carried(was_authority, is_authority).map(|a| (p, a))
             });
-            match to {
+            // Carried through the new place's door as if it had just arrived: a net change
+            // that bounds a place's tokens' life, schema or room holds those already there
+            // to it (an outside review's radar token of 10^9 s stayed on TAK through a change
+            // that capped the place at 600 s).
+            match to.filter(|(p, _)| self.admit(*p, &token).is_ok()) {
                 Some((p, admitted)) => {
                     self.place_input(p, &token, &admitted);
                     carried += 1;
                 }
-                // Gone from the new net, or an authority place of it the token was never
-                // admitted to.
+                // Gone from the new net, an authority place of it the token was never
+                // admitted to, or refused at the new place's door.
                 None => left.push((token.id(), place)),
             }
         }
@@ -486,13 +491,7 @@ impl Engine {
         self.next_id += 1;
         // The net's own labels never come from outside: checked here, in the one function
         // every outside token is made by (`mark` and `publish`).
-        let problem = draft.check().err().or_else(|| {
-            self.net.is_internal_label(draft.head.label()).then(|| {
-                crate::DraftProblem::InternalLabel {
-                    label: draft.head.label().to_string(),
-                }
-            })
-        });
+        let problem = self.net.draft_problem(&draft);
         let token = Arc::new(draft.into_token(id, Provenance::new()));
         if let Some(problem) = problem {
             return Err(self.dropped(token, DropReason::Invalid { problem }));
@@ -570,19 +569,8 @@ impl Engine {
                 capacity: def.capacity,
             });
         }
-        if let Some(max) = def.ttl_max.filter(|m| token.ttl() > *m) {
-            return Err(DropReason::TtlTooLong {
-                place: def.name.clone(),
-                ttl: token.ttl(),
-                max,
-            });
-        }
-        match self.net.schema_fault(p, token.payload()) {
-            Some((field, kind)) => Err(DropReason::SchemaMismatch {
-                place: def.name.clone(),
-                field: field.clone(),
-                expected: kind.name(),
-            }),
+        match self.net.place_refuses(p, token.ttl(), token.payload()) {
+            Some(reason) => Err(reason),
             None => Ok(()),
         }
     }

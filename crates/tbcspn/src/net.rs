@@ -6,8 +6,9 @@
 //! objects, so the engine stays free of parsers.
 
 use crate::authority::AuthorityRole;
+use crate::event::DropReason;
 use crate::time::Span;
-use crate::token::{FieldName, Payload, Token, TokenHead};
+use crate::token::{DraftProblem, FieldName, Payload, Token, TokenDraft, TokenHead};
 use crate::value::ValueKind;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -512,6 +513,59 @@ impl Net {
             .iter()
             .find(|(field, kind)| !field.get(payload).is_some_and(|v| v.fits(*kind)))
             .map(|(field, kind)| (field.name(), *kind))
+    }
+
+    /// Why place `p` refuses a token from outside that lives `ttl` with `payload`, whatever
+    /// the marking (room is the engine's to say): a life longer than the place allows, or a
+    /// payload its schema does not take. The engine's door asks it of every place a token is
+    /// for, and [`Net::refuses`] of every place a verifier's input would be for.
+    #[inline]
+    pub fn place_refuses(&self, p: PlaceIdx, ttl: Span, payload: &Payload) -> Option<DropReason> {
+        let def = &self.places[p.0 as usize];
+        if let Some(max) = def.ttl_max.filter(|m| ttl > *m) {
+            return Some(DropReason::TtlTooLong {
+                place: def.name.clone(),
+                ttl,
+                max,
+            });
+        }
+        self.schema_fault(p, payload)
+            .map(|(field, kind)| DropReason::SchemaMismatch {
+                place: def.name.clone(),
+                field: field.clone(),
+                expected: kind.name(),
+            })
+    }
+
+    /// What is wrong with a draft from outside whatever the net's state: the draft's own
+    /// check, or a label only the net's firings make. The engine makes every outside token
+    /// through it.
+    pub fn draft_problem(&self, draft: &TokenDraft) -> Option<DraftProblem> {
+        draft.check().err().or_else(|| {
+            self.is_internal_label(draft.head.label())
+                .then(|| DraftProblem::InternalLabel {
+                    label: draft.head.label().to_string(),
+                })
+        })
+    }
+
+    /// Why the engine refuses `draft` at its door whatever its marking, clock and authority:
+    /// an invalid draft or one of the net's own labels ([`Net::draft_problem`]), no place
+    /// subscribed to its topics, or every such place refusing it ([`Net::place_refuses`];
+    /// the last place's reason). `None`: some place takes it. A verifier's space is held to
+    /// it: an input the engine drops at the door made a property about it hold vacuously.
+    pub fn refuses(&self, draft: &TokenDraft) -> Option<DropReason> {
+        if let Some(problem) = self.draft_problem(draft) {
+            return Some(DropReason::Invalid { problem });
+        }
+        let mut last = Some(DropReason::NoSubscriber);
+        for p in self.subscribers(draft.head.topics()) {
+            match self.place_refuses(p, draft.ttl, &draft.payload) {
+                None => return None,
+                refused => last = refused,
+            }
+        }
+        last
     }
 
     /// Whether a token on `topics` with `payload` would enter some place at all: a place

@@ -195,17 +195,28 @@ pub enum Literal {
     Number(String),
 }
 
+/// A number written as a whole one, exactly: `8`, `-3`, `9007199254740993.0` (a fraction of
+/// zeros only), read without going through an f64.
+fn whole(n: &str) -> Option<i64> {
+    let digits = match n.split_once('.') {
+        Some((w, f)) if f.bytes().all(|b| b == b'0') => w,
+        Some(_) => return None,
+        None => n,
+    };
+    digits.parse().ok()
+}
+
 impl Literal {
     /// Whether `v` is this value.
     pub fn is(&self, v: &Value) -> bool {
         match (self, v) {
             (Literal::Text(s), Value::Str(x)) => **x == **s,
             (Literal::Bool(b), Value::Bool(x)) => b == x,
-            (Literal::Number(n), Value::Int(i)) => match n.parse::<i64>() {
-                Ok(w) => w == *i,
+            (Literal::Number(n), Value::Int(i)) => match whole(n) {
+                Some(w) => w == *i,
                 // `8.0` is the whole number 8; a float stands for a whole number exactly
                 // only up to 2^53.
-                Err(_) => n
+                None => n
                     .parse::<f64>()
                     .is_ok_and(|f| i.unsigned_abs() <= 1 << 53 && f == *i as f64),
             },
@@ -219,7 +230,7 @@ impl Literal {
         match (self, k) {
             (Literal::Text(_), ValueKind::Str) | (Literal::Bool(_), ValueKind::Bool) => true,
             (Literal::Number(n), ValueKind::Int) => {
-                n.parse::<i64>().is_ok()
+                whole(n).is_some()
                     || n.parse::<f64>()
                         .is_ok_and(|f| f.fract() == 0.0 && f.abs() <= (1u64 << 53) as f64)
             }
@@ -1007,6 +1018,10 @@ mod tests {
         assert!(big.is(&Value::Int(9_007_199_254_740_993)));
         assert!(!big.is(&Value::Int(9_007_199_254_740_992)));
         assert!(Literal::Number("8.0".into()).is(&Value::Int(8)));
+        assert!(Literal::Number("9007199254740993.0".into()).is(&Value::Int(9_007_199_254_740_993)));
+        assert!(
+            !Literal::Number("9007199254740993.0".into()).is(&Value::Int(9_007_199_254_740_992))
+        );
         assert!(Literal::Number("-2.5e1".into()).is(&Value::Float(-25.0)));
         assert!(!Literal::Text("8".into()).is(&Value::Int(8)));
         assert!(!Literal::Number("1".into()).is(&Value::Bool(true)));

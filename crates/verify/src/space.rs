@@ -235,18 +235,21 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
     })
 }
 
-/// Whether every input of `space` enters `net`: by the engine's own routing
-/// (`Net::subscribers`). One no place takes is dropped at the door, and a property about it
-/// held without saying anything (an outsider's `sensor/radr`). Checked on the way to every
-/// exploration (`timing::grid`).
+/// Whether every input of `space` enters `net`, by the engine's own door (`Net::refuses`:
+/// the draft's checks, the net's own labels, routing, each place's schema and life bound).
+/// One the engine drops at the door made a property about it hold without saying anything
+/// (an outsider's `sensor/radr`; then an RF input living past its place's 600 s, one whose
+/// bearing was text, one under the net's own mission label), and the values it gave counted
+/// as values the field can have. Checked on the way to every exploration (`timing::grid`).
 pub(crate) fn taken(space: &Space, net: &tbcspn::Net) -> Result<(), VerifyError> {
     for i in &space.inputs {
-        if net.subscribers(i.draft.head.topics()).is_empty() {
+        if let Some(reason) = net.refuses(&i.draft) {
             let topics: Vec<&str> = i.draft.head.topics().iter().map(|t| &*t.name).collect();
+            let why = serde_json::to_string(&reason).unwrap_or_else(|_| format!("{reason:?}"));
             return Err(VerifyError::Space {
                 file: space.name.clone(),
                 problem: format!(
-                    "input `{}`: no place of the net takes its topics ({}): it would be dropped at the door",
+                    "input `{}` (topics {}): the engine would drop it at the door: {why}",
                     i.name,
                     topics.join(", ")
                 ),

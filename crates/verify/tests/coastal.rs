@@ -643,7 +643,39 @@ fn a_space_value_the_engine_or_the_rules_cannot_use_is_refused() {
     .expect("a space");
     let props: Vec<verify::Property> = Vec::new();
     match verify::timing::grid(&spec, &space, &props) {
-        Err(e) => assert!(e.to_string().contains("no place of the net takes"), "{e}"),
+        Err(e) => assert!(e.to_string().contains("no_subscriber"), "{e}"),
         Ok(_) => panic!("an input no place takes was accepted"),
+    }
+    // A second outside review's: inputs the engine drops at the door for what they are,
+    // not for where they go, were explored as dropped while their values still counted as
+    // values a field can have, so `never descends(..., band = "5.8GHz")` held vacuously.
+    let rf =
+        "source = \"rf/passive-1\", confidence = 0.65, ttl_s = 30, payload = { band = \"2.4GHz\"";
+    assert!(text.contains(rf));
+    for (to, says) in [
+        (rf.replace("ttl_s = 30", "ttl_s = 700"), "ttl_too_long"),
+        (format!("{rf}, bearing_deg = \"twenty\""), "schema_mismatch"),
+    ] {
+        let edited = text.replacen(rf, &to, 1).replacen(
+            ", bearing_deg = 20.0",
+            "",
+            usize::from(to.contains("twenty")),
+        );
+        let space = verify::parse_space("bad.toml", &edited).expect("a space");
+        match verify::timing::grid(&spec, &space, &props) {
+            Err(e) => assert!(e.to_string().contains(says), "{to}: {e}"),
+            Ok(_) => panic!("{to} was accepted"),
+        }
+    }
+    let internal = text.replacen(
+        "label = \"RfDetection\", topics = [\"sensor/rf\"]",
+        "label = \"InterceptMission\", topics = [\"sensor/rf\"]",
+        1,
+    );
+    assert_ne!(internal, text);
+    let space = verify::parse_space("bad.toml", &internal).expect("a space");
+    match verify::timing::grid(&spec, &space, &props) {
+        Err(e) => assert!(e.to_string().contains("internal_label"), "{e}"),
+        Ok(_) => panic!("an input under the net's own label was accepted"),
     }
 }
