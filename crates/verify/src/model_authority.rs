@@ -109,6 +109,16 @@ pub fn bindings(
         .collect()
 }
 
+/// `draft` as the engine's door sees it, whatever subject is live then: an authority input
+/// carries the subject it is signed for (one stands in here: its kind is what the door
+/// reads), any other input is as written.
+pub fn at_the_door(spec: &NetSpec, draft: &TokenDraft) -> TokenDraft {
+    match subjects_for(spec, draft) {
+        Some(_) => signed_for(draft.clone(), 1),
+        None => draft.clone(),
+    }
+}
+
 /// `draft` signed for the subject with id `subject`, as the engine's gate expects.
 pub fn signed_for(draft: TokenDraft, subject: u64) -> TokenDraft {
     let mut fields: Vec<(Arc<str>, Value)> = draft

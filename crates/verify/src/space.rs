@@ -241,9 +241,14 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
 /// (an outsider's `sensor/radr`; then an RF input living past its place's 600 s, one whose
 /// bearing was text, one under the net's own mission label), and the values it gave counted
 /// as values the field can have. Checked on the way to every exploration (`timing::grid`).
-pub(crate) fn taken(space: &Space, net: &tbcspn::Net) -> Result<(), VerifyError> {
+pub(crate) fn taken(
+    space: &Space,
+    spec: &netspec::NetSpec,
+    net: &tbcspn::Net,
+) -> Result<(), VerifyError> {
     for i in &space.inputs {
-        if let Some(reason) = net.refuses(&i.draft) {
+        let arriving = crate::model_authority::at_the_door(spec, &i.draft);
+        if let Some(reason) = net.refuses(&arriving) {
             let topics: Vec<&str> = i.draft.head.topics().iter().map(|t| &*t.name).collect();
             let why = serde_json::to_string(&reason).unwrap_or_else(|_| format!("{reason:?}"));
             return Err(VerifyError::Space {

@@ -71,7 +71,7 @@ pub const GRID_INSTANTS_MAX: usize = 1_000_000;
 /// The grid for `spec` over `space` and the properties to be checked on it (their time
 /// constants join the quantum), or why the abstraction does not cover this net.
 pub fn grid(spec: &NetSpec, space: &Space, properties: &[Property]) -> Result<Grid, VerifyError> {
-    crate::space::taken(space, &spec.build().map_err(VerifyError::Net)?)?;
+    crate::space::taken(space, spec, &spec.build().map_err(VerifyError::Net)?)?;
     let refuse = |transition: &str, why: String| VerifyError::Timing {
         transition: transition.to_string(),
         why,
