@@ -620,6 +620,29 @@ fn comparable_value(
             names()
         ));
     }
+    // The subject chosen on arrival is a token's id: a whole number from 1 up. Where every
+    // other source's value is known, a value no id can be and no source gives never matched
+    // (an outside review's `subject = -3`).
+    let chosen = sources
+        .iter()
+        .any(|s| s.1.is_none() && s.0 == Some(ValueKind::Int));
+    let an_id = matches!(value, Literal::Number(n) if whole(n).is_some_and(|w| w >= 1));
+    let others: Option<Vec<&Value>> = sources
+        .iter()
+        .filter(|s| !(chosen && s.1.is_none() && s.0 == Some(ValueKind::Int)))
+        .map(|s| s.1.as_ref())
+        .collect();
+    if chosen
+        && !an_id
+        && others
+            .as_ref()
+            .is_some_and(|o| !o.iter().any(|v| value.is(v)))
+    {
+        return Err(format!(
+            "field `{field}` of a `{label}` token is the id of the subject it is signed for, a \
+             whole number from 1: {value} is never one"
+        ));
+    }
     let known: Option<Vec<&Value>> = sources.iter().map(|s| s.1.as_ref()).collect();
     if let Some(known) = known.filter(|k| !k.is_empty()) {
         if !known.iter().any(|v| value.is(v)) {
@@ -636,7 +659,6 @@ fn comparable_value(
 }
 
 fn unchecked_property(text: &str, space: &Space, spec: &NetSpec) -> Result<Property, VerifyError> {
-    let secs = |s: f64| Span::from_secs_f64(s).unwrap_or(Span::ZERO);
     let built = |mode, formula| {
         Ok(Property {
             name: text.to_string(),
@@ -674,7 +696,7 @@ fn unchecked_property(text: &str, space: &Space, spec: &NetSpec) -> Result<Prope
                 .map(|(l, s)| {
                     Formula::Atom(Atom::Unsync {
                         label: l.clone(),
-                        rule: WindowRule::Expiry { ths: secs(*s) },
+                        rule: WindowRule::Expiry { ths: *s },
                     })
                 })
                 .collect();
@@ -691,7 +713,7 @@ fn unchecked_property(text: &str, space: &Space, spec: &NetSpec) -> Result<Prope
                         Formula::Atom(Atom::Conflict {
                             label: c.label.clone(),
                             other: c.with.clone(),
-                            ths: secs(c.ths_s),
+                            ths: c.ths,
                         })
                     })
                     .collect(),

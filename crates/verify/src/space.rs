@@ -55,7 +55,9 @@ pub struct Space {
     pub properties: Vec<String>,
     /// What the happy path must reach; `None`: the net's first declared mission.
     pub goal: Option<String>,
-    pub windows: Vec<(String, f64)>,
+    /// Required synchronisation windows (expiry rule) per produced label, checked lengths of
+    /// time (a value that was none was read as zero where it was used).
+    pub windows: Vec<(String, Span)>,
     pub conflicts: Vec<Conflict>,
     pub inputs: Vec<Input>,
     /// Copies per template (1 without `copies`): the symmetric groups.
@@ -84,17 +86,24 @@ struct RawSpace {
     #[serde(default)]
     windows: std::collections::BTreeMap<String, f64>,
     #[serde(default)]
-    conflicts: Vec<Conflict>,
+    conflicts: Vec<RawConflict>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawConflict {
+    label: String,
+    with: String,
+    ths_s: f64,
 }
 
 /// A coordination token that must never form while a conflicting interpretation is live
-/// within `ths_s` (expiry rule) of its evidence, nor with one among its ancestors.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
+/// within `ths` (expiry rule) of its evidence, nor with one among its ancestors.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Conflict {
     pub label: String,
     pub with: String,
-    pub ths_s: f64,
+    pub ths: Span,
 }
 
 #[derive(Deserialize)]
@@ -198,23 +207,28 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
     }
     // A window or a conflict's threshold is a length of time: NaN, an infinity or a negative
     // one was read as none at all (a property then held that said nothing).
-    let span = |what: String, x: f64| {
-        if x.is_finite() && x >= 0.0 && Span::from_secs_f64(x).is_some() {
-            Ok(())
-        } else {
-            Err(bad(format!(
-                "{what}: {x:?} is not a length of time (seconds ≥ 0)"
-            )))
-        }
+    let span = |what: String, x: f64| match Span::from_secs_f64(x) {
+        Some(s) if x.is_finite() && x >= 0.0 => Ok(s),
+        _ => Err(bad(format!(
+            "{what}: {x:?} is not a length of time (seconds ≥ 0)"
+        ))),
     };
-    for (label, x) in &raw.space.windows {
-        span(format!("window of `{label}`"), *x)?;
+    let mut windows = Vec::new();
+    for (label, x) in raw.space.windows {
+        let s = span(format!("window of `{label}`"), x)?;
+        windows.push((label, s));
     }
-    for c in &raw.space.conflicts {
-        span(
+    let mut conflicts = Vec::new();
+    for c in raw.space.conflicts {
+        let ths = span(
             format!("conflict of `{}` with `{}`", c.label, c.with),
             c.ths_s,
         )?;
+        conflicts.push(Conflict {
+            label: c.label,
+            with: c.with,
+            ths,
+        });
     }
     let properties = if raw.space.properties.is_empty() {
         crate::props::BUILT_IN
@@ -228,8 +242,8 @@ pub fn parse_space(file: &str, text: &str) -> Result<Space, VerifyError> {
         name: raw.space.name,
         properties,
         goal: raw.space.goal,
-        windows: raw.space.windows.into_iter().collect(),
-        conflicts: raw.space.conflicts,
+        windows,
+        conflicts,
         inputs,
         copies,
     })

@@ -535,6 +535,15 @@ fn a_property_naming_what_nothing_can_hold_is_refused_not_held() {
             "never descends(InterceptMission, Authorisation, decision = 0)",
             "is never one",
         ),
+        // The subject an approval is signed for is a token's id, never below 1.
+        (
+            "never descends(InterceptMission, Authorisation, subject = -3)",
+            "whole number from 1",
+        ),
+        (
+            "never descends(InterceptMission, Authorisation, subject = 0)",
+            "whole number from 1",
+        ),
         // A signed number is read as one (it needed quotes, which made it text).
         (
             "never descends(CandidateTarget, RfDetection, bearing_deg = -5)",
