@@ -979,16 +979,7 @@ fn places_rank_along_the_nets_flow_not_the_files_order() {
     // The radar place's block moved to the end of the file: it is still where reports
     // enter, and everything the net forms still ranks as before (only places fed from
     // outside, all at depth 0, keep the file's order among themselves).
-    let start = coastal
-        .find("[[place]]\nname = \"radar_obs\"")
-        .expect("radar place");
-    let end = start + coastal[start + 1..].find("[[place]]").expect("next place") + 1;
-    let reordered = format!(
-        "{}{}\n{}",
-        &coastal[..start],
-        &coastal[end..],
-        &coastal[start..end]
-    );
+    let reordered = testkit::place_moved_last(coastal, "radar_obs").expect("radar place");
     let again = ranks(&reordered);
     check(&again);
     let formed = |v: &[(usize, String)]| v[4..].iter().map(|(_, n)| n.clone()).collect::<Vec<_>>();

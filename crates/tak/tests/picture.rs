@@ -335,16 +335,7 @@ fn a_track_whose_evidence_lapsed_falls_back_and_is_offered_again() {
 #[test]
 fn a_tracks_standing_follows_the_nets_flow_not_the_files_order() {
     let coastal = include_str!("../../../nets/coastal.toml");
-    let start = coastal
-        .find("[[place]]\nname = \"radar_obs\"")
-        .expect("radar place");
-    let end = start + coastal[start + 1..].find("[[place]]").expect("next") + 1;
-    let reordered = format!(
-        "{}{}\n{}",
-        &coastal[..start],
-        &coastal[end..],
-        &coastal[start..end]
-    );
+    let reordered = testkit::place_moved_last(coastal, "radar_obs").expect("radar place");
     let nominal = std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
         .expect("inputs");
     let final_affiliation = |net: &str, inputs: &str| {

@@ -24,6 +24,20 @@ pub fn root() -> PathBuf {
 /// The interop venv's Python, once `imports` (e.g. `"import asterix, pymavlink"`) succeed in
 /// it; runs `scripts/setup-interop` (idempotent, serialised by its own lock) when they do not.
 /// The probe's output is captured: pm4py prints a licence banner when imported from `-c`.
+/// A net file with the `[[place]]` block named `place` moved to the end: the same net,
+/// written in another order (what a net's meaning must not depend on). `None` if the file
+/// has no such block followed by another place.
+pub fn place_moved_last(net: &str, place: &str) -> Option<String> {
+    let start = net.find(&format!("[[place]]\nname = \"{place}\""))?;
+    let end = start + net.get(start + 1..)?.find("[[place]]")? + 1;
+    Some(format!(
+        "{}{}\n{}",
+        &net[..start],
+        &net[end..],
+        &net[start..end]
+    ))
+}
+
 pub fn python(imports: &str) -> PathBuf {
     venv_python(".interop/venv", imports, "scripts/setup-interop")
 }
