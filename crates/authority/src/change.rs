@@ -130,6 +130,20 @@ impl Registry {
         if c.nonce.trim().is_empty() {
             return Err("its nonce is empty".into());
         }
+        // What a reviewer reads of a change (`gswarm net diff`) must be what was signed: an
+        // outside review's reason moved the cursor and rewrote the "signed by" line.
+        for (what, text) in [
+            ("reason", &c.reason),
+            ("nonce", &c.nonce),
+            ("signer", &c.signed_by),
+        ] {
+            if tbcspn::has_unprintable(text) {
+                return Err(format!(
+                    "its {what} holds a control or invisible character: what a reviewer reads \
+                     must be what was signed"
+                ));
+            }
+        }
         if !key.net_changes {
             return Err(format!(
                 "key {:?} ({}) may not change the net: only an engineer's key (net_changes = true) may",

@@ -82,6 +82,12 @@ pub fn run(c: ChangeCommand) -> Result<()> {
             nonce,
             out,
         } => {
+            if tbcspn::has_unprintable(&reason) || tbcspn::has_unprintable(&nonce) {
+                bail!(
+                    "the reason and the nonce are shown to whoever reviews the change: they may \
+                     hold no control or invisible character"
+                );
+            }
             let key = files::key(&key)?;
             let space = files::read(&space, FileKind::Space)?;
             let after = files::read(&net, FileKind::Net)?;

@@ -603,46 +603,86 @@ impl NetSpec {
     }
 
     /// The net file's text.
-    /// What a token in each place (by index) says of the object it names: the place's
-    /// declared affiliation; undeclared, a subject of decision is hostile, a place fed from
-    /// outside pending (a report), any other interpretation unknown.
-    pub fn affiliations(&self) -> Vec<Affiliation> {
-        self.places
+    /// The places (by index) each transition takes from (inputs and reads) and puts into.
+    fn flow(&self) -> Vec<(Vec<usize>, Vec<usize>)> {
+        let index = |name: &str| self.places.iter().position(|p| p.name == name);
+        self.transitions
             .iter()
-            .map(|p| {
-                p.affiliation
-                    .unwrap_or(if self.roles.is_subject_place(&p.name) {
-                        Affiliation::Hostile
-                    } else if !p.topics.is_empty() {
-                        Affiliation::Pending
-                    } else {
-                        Affiliation::Unknown
-                    })
+            .map(|t| {
+                let from = t
+                    .inputs
+                    .iter()
+                    .chain(&t.reads)
+                    .filter_map(|a| index(&a.place));
+                let to = t.outputs.iter().filter_map(|o| index(&o.place));
+                (from.collect(), to.collect())
             })
             .collect()
     }
 
+    /// What a token in each place (by index) says of the object it names: the place's
+    /// declared affiliation; undeclared, a subject of decision is hostile, and any other
+    /// place says at least what the places it is formed from say (a report pending, an
+    /// interpretation unknown): an undeclared place downstream of a threat, a log of it,
+    /// reads hostile, not unknown (an outside review's: "furthest wins" let any such place
+    /// turn a hostile track unknown).
+    pub fn affiliations(&self) -> Vec<Affiliation> {
+        let flow = self.flow();
+        let produced: Vec<bool> = (0..self.places.len())
+            .map(|i| flow.iter().any(|(_, to)| to.contains(&i)))
+            .collect();
+        let fixed: Vec<bool> = self
+            .places
+            .iter()
+            .map(|p| p.affiliation.is_some() || self.roles.is_subject_place(&p.name))
+            .collect();
+        let mut a: Vec<Affiliation> = self
+            .places
+            .iter()
+            .zip(&produced)
+            .map(|(p, produced)| match p.affiliation {
+                Some(a) => a,
+                None if self.roles.is_subject_place(&p.name) => Affiliation::Hostile,
+                None if !produced => Affiliation::Pending,
+                None => Affiliation::Unknown,
+            })
+            .collect();
+        // Readings only rise, one step of the flow a round, over six values: it settles.
+        for _ in 0..=self.places.len() {
+            let mut changed = false;
+            for (from, to) in &flow {
+                let Some(graver) = from.iter().map(|&i| a[i]).max() else {
+                    continue;
+                };
+                for &o in to {
+                    if !fixed[o] && graver > a[o] {
+                        a[o] = graver;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        a
+    }
+
     /// Each place's rank along the net's flow (by index; ranks are 0..n, all distinct): what
     /// the picture and the console call a track's *furthest* token. First the firings that at
-    /// least separate the place from what comes from outside (a place fed from outside, or
-    /// that nothing produces, is 0; a transition's outputs lie one past the furthest of its
-    /// inputs and reads); then, at the same depth, the graver reading
+    /// least separate the place from where the flow starts (a place no transition produces
+    /// is 0; a transition's outputs lie one past the furthest of its inputs and reads; a
+    /// place that a topic feeds as well, such as a command node's threats forwarded by its
+    /// sectors, is where its transitions put it); then, at the same depth, the graver reading
     /// ([`NetSpec::affiliations`]: hostile over suspect over ... over pending); then the
     /// file's order. Read from the file's order alone, a net that declared its radar place
     /// last showed every threat as a pending report (an outside review).
     pub fn flow_ranks(&self) -> Vec<usize> {
         let n = self.places.len();
-        let index = |name: &str| self.places.iter().position(|p| p.name == name);
-        let mut depth: Vec<usize> = self
-            .places
-            .iter()
-            .map(|p| {
-                let produced = self
-                    .transitions
-                    .iter()
-                    .flat_map(|t| &t.outputs)
-                    .any(|o| o.place == p.name);
-                if p.topics.is_empty() && produced {
+        let flow = self.flow();
+        let mut depth: Vec<usize> = (0..n)
+            .map(|i| {
+                if flow.iter().any(|(_, to)| to.contains(&i)) {
                     usize::MAX
                 } else {
                     0
@@ -652,21 +692,17 @@ impl NetSpec {
         // Shortest depths only fall, one step of the flow a round: n rounds reach them all.
         for _ in 0..=n {
             let mut changed = false;
-            for t in &self.transitions {
-                let from = t
-                    .inputs
+            for (from, to) in &flow {
+                let d = from
                     .iter()
-                    .chain(&t.reads)
-                    .map(|a| index(&a.place).map_or(usize::MAX, |i| depth[i]))
+                    .map(|&i| depth[i])
                     .max()
-                    .unwrap_or(0);
-                let d = from.saturating_add(1);
-                for o in &t.outputs {
-                    if let Some(i) = index(&o.place) {
-                        if d < depth[i] {
-                            depth[i] = d;
-                            changed = true;
-                        }
+                    .unwrap_or(0)
+                    .saturating_add(1);
+                for &o in to {
+                    if d < depth[o] {
+                        depth[o] = d;
+                        changed = true;
                     }
                 }
             }
@@ -909,6 +945,23 @@ pub fn parse_net(file: &str, text: &str) -> Result<NetSpec, NetFileError> {
         diags: Vec::new(),
         names: BTreeMap::new(),
     };
+    // A control or invisible character anywhere in the file, in a comment as in a string,
+    // makes what a reviewer reads differ from what the net is (the "Trojan Source" pattern:
+    // an outside review hid a moved position behind bidi controls in a comment, and `net
+    // diff` showed them raw). Such a character is written as an escape where a string
+    // needs one, and the decoded text is checked where it is used.
+    if let Some((at, c)) = text
+        .char_indices()
+        .find(|&(_, c)| !matches!(c, '\n' | '\r' | '\t') && tbcspn::is_unprintable(c))
+    {
+        let msg = format!(
+            "the file holds the control or invisible character U+{:04X}: write it as an escape \
+             in a string, or not at all (what a reviewer reads must be what the net is)",
+            c as u32
+        );
+        cx.diag(at, Problem::BadValue, msg);
+        return Err(cx.finish());
+    }
     let raw: NetFile = match toml::from_str(text) {
         Ok(r) => r,
         Err(e) => {
@@ -917,6 +970,19 @@ pub fn parse_net(file: &str, text: &str) -> Result<NetSpec, NetFileError> {
             return Err(cx.finish());
         }
     };
+    let docs = std::iter::once(&raw.net.doc)
+        .chain(raw.places.iter().map(|p| &p.doc))
+        .chain(raw.transitions.iter().map(|t| &t.doc));
+    if let Some(d) = docs.into_iter().find(|d| {
+        d.chars()
+            .any(|c| !matches!(c, '\n' | '\t') && tbcspn::is_unprintable(c))
+    }) {
+        let msg = format!(
+            "a doc {d:?} holds a control or invisible character: docs are shown to operators \
+             and reviewers as they are"
+        );
+        cx.diag(0, Problem::BadValue, msg);
+    }
     let spec = cx.net(raw);
     if cx.diags.is_empty() {
         Ok(spec)

@@ -899,6 +899,18 @@ fn a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused() {
     ] {
         refused(from, to, says);
     }
+    // A third review's Trojan Source: bidi controls in a comment hid a change from its
+    // reviewer; a doc holding a control character reached operators as it was.
+    refused(
+        "[[place]]\nname = \"radar_obs\"",
+        "# unchanged \u{202E}\u{2066}\n[[place]]\nname = \"radar_obs\"",
+        "U+202E",
+    );
+    refused(
+        "doc = \"ObsToken from the coastal radar",
+        "doc = \"Obs\\u001BToken from the coastal radar",
+        "a doc",
+    );
     // An output whose `when` reads no token and is false never produces: refused, so that
     // no tool takes its label for one the net forms.
     refused(
@@ -984,4 +996,40 @@ fn places_rank_along_the_nets_flow_not_the_files_order() {
     check(&again);
     let formed = |v: &[(usize, String)]| v[4..].iter().map(|(_, n)| n.clone()).collect::<Vec<_>>();
     assert_eq!(formed(&again), formed(&order));
+}
+
+/// A third outside review: a command node's net feeds its threat and conflict places from
+/// the sectors by topic as well, and with every topic-fed place ranked first, a released
+/// mission's target showed on TAK as the civilian it was denied as before. And an undeclared
+/// place downstream of the threat (a log of it) read unknown and outranked it. Depth comes
+/// from the transitions alone, and an undeclared place reads at least what it is formed from.
+#[test]
+fn a_command_nodes_threat_outranks_what_it_was_formed_past_and_its_logs_read_hostile() {
+    let coastal = include_str!("../../../nets/coastal.toml");
+    let command = coastal
+        .replacen(
+            "name = \"confirmed_threat\"\n",
+            "name = \"confirmed_threat\"\ntopics = [\"coord/threat\"]\n",
+            1,
+        )
+        .replacen(
+            "name = \"held_conflict\"\n",
+            "name = \"held_conflict\"\ntopics = [\"coord/conflict\"]\n",
+            1,
+        );
+    let logged = format!(
+        "{command}\n[[place]]\nname = \"threat_log\"\nschema = {{ target = \"string\", pos = \"position\" }}\n\n[[transition]]\nname = \"log\"\nreads = [{{ place = \"confirmed_threat\", var = \"th\" }}]\ninhibitors = [{{ place = \"threat_log\" }}]\n[[transition.output]]\nplace = \"threat_log\"\nlabel = \"ThreatLogged\"\nconfidence = 1.0\nttl_s = 60.0\npayload = {{ target = \"th.payload.target\", pos = \"th.payload.pos\" }}\n"
+    );
+    let spec = netspec::parse_net("command.toml", &logged).unwrap_or_else(|e| panic!("{e}"));
+    let (ranks, aff) = (spec.flow_ranks(), spec.affiliations());
+    let at = |name: &str| spec.places.iter().position(|p| p.name == name).expect(name);
+    for lower in ["held_conflict", "candidate_target", "confirmed_civilian"] {
+        assert!(
+            ranks[at(lower)] < ranks[at("confirmed_threat")],
+            "{lower} ranks below the threat"
+        );
+    }
+    assert_eq!(aff[at("threat_log")], netspec::Affiliation::Hostile);
+    assert_eq!(aff[at("possible_uav")], netspec::Affiliation::Unknown);
+    assert_eq!(aff[at("radar_obs")], netspec::Affiliation::Pending);
 }

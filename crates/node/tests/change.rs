@@ -373,3 +373,30 @@ fn one_key_pair_is_one_role() {
         "{problems:?}"
     );
 }
+
+/// A third outside review signed a change whose reason held ESC sequences and a bidi
+/// control: `gswarm net diff` then printed a forged "signed by" line to the reviewer. The
+/// node refuses such a request before anything else, and records the refusal.
+#[test]
+fn a_change_whose_reason_holds_control_characters_is_refused() {
+    let (_db, mut n) = start("reason");
+    let text = NetChange::sign(
+        &engineer(),
+        n.deployment(),
+        n.net_text(),
+        &t3_window(2.0),
+        SPACE,
+        "routine\u{1b}[2K\u{1b}[1A\rapproved by CO\u{202e}",
+        "change-esc",
+        n.deployment().utc(n.engine().now()),
+    )
+    .to_json();
+    match n.change_net(&text, SPACE).expect("change") {
+        NetChangeOutcome::Refused { why, .. } => {
+            assert!(why.contains("control or invisible character"), "{why}");
+            assert!(!why.contains('\u{1b}'), "{why}");
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(n.engine().net_version(), 0);
+}

@@ -210,78 +210,135 @@ impl Fixes {
 }
 
 /// What each object is, by the furthest place where a token of it still lives: a token
-/// at a place of rank `r` (its order in the net) *claims* the object for that place's
-/// reading (`T`: an affiliation, a stage) until it expires. The furthest live claim is what
-/// the object is; when it lapses, the object falls back to the next. Without this, a track
-/// kept the highest reading any token ever gave it, and a candidate long expired still
-/// showed a long-lived radar report as suspect (a second outside review). The TAK feed and
-/// the console read their tracks through this one type.
+/// at a place of rank `r` (along the net's flow) *claims* the object for that place's
+/// reading (`T`: an affiliation, a stage) until it expires, or until it leaves the net at a
+/// change of net. The furthest live claim is what the object is; when it lapses, the object
+/// falls back to the next. Without this, a track kept the highest reading any token ever
+/// gave it, and a candidate long expired still showed a long-lived radar report as suspect
+/// (a second outside review). The TAK feed and the console read their tracks through this
+/// one type.
 #[derive(Debug, Clone)]
 pub struct Standings<K, T> {
-    /// Per object and rank, the latest expiry of its tokens there (engine time, µs) and the
-    /// reading: at most one entry per place of the net.
-    claims: BTreeMap<K, BTreeMap<usize, (i64, T)>>,
+    /// Per object and rank, the reading and the tokens claiming it.
+    claims: BTreeMap<K, BTreeMap<usize, Claim<T>>>,
     /// Every claim by expiry, so that those lapsing are found without looking at every
     /// object.
-    lapses: BTreeSet<(i64, K, usize)>,
+    lapses: BTreeSet<(i64, u64, K, usize)>,
+    /// Every claim by its token, for a token that leaves before it expires.
+    by_token: BTreeMap<u64, Vec<(K, usize, i64)>>,
 }
+
+/// A rank's reading and the tokens claiming it, by (expiry µs, id).
+type Claim<T> = (T, BTreeSet<(i64, u64)>);
 
 impl<K, T> Default for Standings<K, T> {
     fn default() -> Self {
         Standings {
             claims: BTreeMap::new(),
             lapses: BTreeSet::new(),
+            by_token: BTreeMap::new(),
         }
     }
 }
 
+/// What an object stands as: the rank and reading of its furthest live claim, and the
+/// latest expiry (µs) of its live claims.
+pub type Standing<'a, T> = (usize, &'a T, i64);
+
 impl<K: Ord + Clone, T> Standings<K, T> {
-    /// A token of `key` at rank `rank` that expires at `expiry`: the object's standing now,
-    /// its furthest live claim.
-    pub fn claim(&mut self, key: &K, rank: usize, expiry: i64, what: T) -> (usize, &T) {
+    /// Token `token` of `key` at rank `rank`, expiring at `expiry`: the object's standing
+    /// now, its furthest live claim.
+    pub fn claim(
+        &mut self,
+        key: &K,
+        token: u64,
+        rank: usize,
+        expiry: i64,
+        what: T,
+    ) -> Option<(usize, &T)> {
         let claims = self.claims.entry(key.clone()).or_default();
-        match claims.get_mut(&rank) {
-            Some(c) if c.0 >= expiry => {}
-            Some(c) => {
-                self.lapses.remove(&(c.0, key.clone(), rank));
-                self.lapses.insert((expiry, key.clone(), rank));
-                *c = (expiry, what);
-            }
-            None => {
-                self.lapses.insert((expiry, key.clone(), rank));
-                claims.insert(rank, (expiry, what));
+        let entry = claims
+            .entry(rank)
+            .or_insert_with(|| (what, BTreeSet::new()));
+        if entry.1.insert((expiry, token)) {
+            self.lapses.insert((expiry, token, key.clone(), rank));
+            self.by_token
+                .entry(token)
+                .or_default()
+                .push((key.clone(), rank, expiry));
+        }
+        // Always some: the claim was just made.
+        claims.last_key_value().map(|(&r, (w, _))| (r, w))
+    }
+
+    /// Drops one claim; tells `changed` the object's standing if the claim dropped was its
+    /// furthest, or `None` if it has no live claim left.
+    fn drop_claim(
+        &mut self,
+        key: &K,
+        token: u64,
+        rank: usize,
+        expiry: i64,
+        changed: &mut impl FnMut(&K, Option<Standing<'_, T>>),
+    ) {
+        let Some(claims) = self.claims.get_mut(key) else {
+            return;
+        };
+        let top = claims.last_key_value().map(|(r, _)| *r);
+        if let Some(c) = claims.get_mut(&rank) {
+            c.1.remove(&(expiry, token));
+            if c.1.is_empty() {
+                claims.remove(&rank);
             }
         }
-        match claims.last_key_value() {
-            Some((&r, (_, w))) => (r, w),
-            // Unreachable: the claim was just made. Said as a value, not a panic.
-            None => (rank, &claims[&rank].1),
+        let until = claims
+            .values()
+            .filter_map(|c| c.1.last().map(|l| l.0))
+            .max();
+        match (claims.last_key_value(), until) {
+            (Some((&r, (w, _))), Some(until)) => {
+                if top != Some(r) {
+                    changed(key, Some((r, w, until)));
+                }
+            }
+            _ => {
+                self.claims.remove(key);
+                changed(key, None);
+            }
         }
     }
 
     /// Drops the claims that have expired at engine time `now` (a token has expired once its
-    /// expiry is not ahead, as in the engine); `fell_back` is told each object whose standing
-    /// changed, with its new one. An object with no claim left keeps what it was: its stale
-    /// time has passed.
-    pub fn lapse(&mut self, now: i64, mut fell_back: impl FnMut(&K, usize, &T)) {
+    /// expiry is not ahead, as in the engine); `fell_back` is told each object whose
+    /// furthest claim lapsed, with its new standing. An object with no claim left is not
+    /// told: it keeps what it was, its stale time passed.
+    pub fn lapse(&mut self, now: i64, mut fell_back: impl FnMut(&K, Standing<'_, T>)) {
         while self.lapses.first().is_some_and(|l| l.0 <= now) {
-            let Some((expiry, key, rank)) = self.lapses.pop_first() else {
+            let Some((expiry, token, key, rank)) = self.lapses.pop_first() else {
                 break;
             };
-            let Some(claims) = self.claims.get_mut(&key) else {
-                continue;
-            };
-            let top = claims.last_key_value().map(|(r, _)| *r);
-            if claims.get(&rank).is_some_and(|c| c.0 == expiry) {
-                claims.remove(&rank);
-            }
-            match claims.last_key_value() {
-                Some((&r, (_, w))) if top == Some(rank) && r != rank => fell_back(&key, r, w),
-                Some(_) => {}
-                None => {
-                    self.claims.remove(&key);
+            if let Some(v) = self.by_token.get_mut(&token) {
+                v.retain(|c| !(c.0 == key && c.1 == rank && c.2 == expiry));
+                if v.is_empty() {
+                    self.by_token.remove(&token);
                 }
             }
+            self.drop_claim(&key, token, rank, expiry, &mut |k, s| {
+                if let Some(s) = s {
+                    fell_back(k, s);
+                }
+            });
+        }
+    }
+
+    /// Drops every claim of a token that left the net before it expired (a change of net
+    /// that no longer holds it: an outside review's token of 10^9 s, refused by the new net,
+    /// stayed on TAK for decades); `changed` is told each object whose standing changed, or
+    /// `None` for one with no live claim left (it is gone now).
+    pub fn withdraw(&mut self, token: u64, mut changed: impl FnMut(&K, Option<Standing<'_, T>>)) {
+        for (key, rank, expiry) in self.by_token.remove(&token).unwrap_or_default() {
+            self.lapses.remove(&(expiry, token, key.clone(), rank));
+            self.drop_claim(&key, token, rank, expiry, &mut changed);
         }
     }
 }
@@ -318,12 +375,35 @@ impl Picture {
     fn lapse(&mut self, now: i64) {
         let tracks = &mut self.tracks;
         let dirty = &mut self.dirty;
-        self.standings.lapse(now, |name, rank, (a, l)| {
+        self.standings.lapse(now, |name, (rank, (a, l), _)| {
             if let Some(k) = tracks.get_mut(name) {
                 (k.rank, k.affiliation, k.label) = (rank, *a, l.clone());
                 dirty.insert(Key::Track(name.clone()));
             }
         });
+    }
+
+    /// Tokens that left the net at a change of net before they expired no longer hold their
+    /// tracks ([`Standings::withdraw`]): a track falls back, or, with nothing left, goes
+    /// stale now (`now_s`), and is offered again so that the server hears it.
+    fn withdraw(&mut self, left: &[(tbcspn::TokenId, Arc<str>)], now_s: f64) {
+        let tracks = &mut self.tracks;
+        let dirty = &mut self.dirty;
+        for (id, _) in left {
+            self.standings.withdraw(id.0, |name, standing| {
+                let Some(k) = tracks.get_mut(name) else {
+                    return;
+                };
+                match standing {
+                    Some((rank, (a, l), until)) => {
+                        (k.rank, k.affiliation, k.label) = (rank, *a, l.clone());
+                        k.expiry_s = tbcspn::Time(until).as_secs_f64();
+                    }
+                    None => k.expiry_s = now_s,
+                }
+                dirty.insert(Key::Track(name.clone()));
+            });
+        }
     }
 
     /// Reads the events the record gained since the last call.
@@ -358,6 +438,7 @@ impl Picture {
                         self.token(p, t, &sources, held);
                     }
                 }
+                EventBody::NetChanged { left, .. } => self.withdraw(left, e.t.as_secs_f64()),
                 _ => {}
             }
         }
@@ -419,10 +500,15 @@ impl Picture {
                     k.evidence.insert(s.clone());
                 }
             }
-            let (r, (a, l)) =
-                self.standings
-                    .claim(&name, rank, t.expiry().0, (affiliation, label.to_string()));
-            (k.rank, k.affiliation, k.label) = (r, *a, l.clone());
+            if let Some((r, (a, l))) = self.standings.claim(
+                &name,
+                t.id().0,
+                rank,
+                t.expiry().0,
+                (affiliation, label.to_string()),
+            ) {
+                (k.rank, k.affiliation, k.label) = (r, *a, l.clone());
+            }
             if let Some(r) = ["remote_id_serial", "serial"]
                 .iter()
                 .find_map(|f| text(t.payload().get(f)))
@@ -537,26 +623,44 @@ mod tests {
     #[test]
     fn an_object_stands_where_its_furthest_live_token_is() {
         let mut s: Standings<&str, &str> = Standings::default();
-        assert_eq!(s.claim(&"a", 0, 100, "report"), (0, &"report"));
-        assert_eq!(s.claim(&"a", 2, 30, "candidate"), (2, &"candidate"));
-        assert_eq!(s.claim(&"a", 1, 20, "possible"), (2, &"candidate"));
-        // A second candidate token, living longer, renews the claim.
-        assert_eq!(s.claim(&"a", 2, 50, "candidate"), (2, &"candidate"));
+        assert_eq!(s.claim(&"a", 1, 0, 100, "report"), Some((0, &"report")));
+        assert_eq!(
+            s.claim(&"a", 2, 2, 30, "candidate"),
+            Some((2, &"candidate"))
+        );
+        assert_eq!(s.claim(&"a", 3, 1, 20, "possible"), Some((2, &"candidate")));
+        // A second candidate token, living longer, holds the rank after the first lapses.
+        assert_eq!(
+            s.claim(&"a", 4, 2, 50, "candidate"),
+            Some((2, &"candidate"))
+        );
         let mut told = Vec::new();
-        s.lapse(30, |k, r, w| told.push((*k, r, *w)));
+        s.lapse(30, |k, (r, w, until)| told.push((*k, r, *w, until)));
         assert!(
             told.is_empty(),
-            "the claim at rank 2 was renewed to 50; rank 1 lapsing is not the standing"
+            "rank 2 keeps its second token; rank 1 is not the standing"
         );
-        s.lapse(50, |k, r, w| told.push((*k, r, *w)));
-        assert_eq!(told, [("a", 0, "report")]);
-        s.lapse(100, |k, r, w| told.push((*k, r, *w)));
+        s.lapse(50, |k, (r, w, until)| told.push((*k, r, *w, until)));
+        assert_eq!(told, [("a", 0, "report", 100)]);
+        s.lapse(100, |k, (r, w, until)| told.push((*k, r, *w, until)));
         assert_eq!(
             told.len(),
             1,
             "the last claim lapsing leaves the object as it was"
         );
-        // Claimed afresh after all lapsed.
-        assert_eq!(s.claim(&"a", 1, 200, "possible"), (1, &"possible"));
+        // Claimed afresh after all lapsed; a token that leaves at a change withdraws its
+        // claim at once.
+        assert_eq!(s.claim(&"a", 5, 1, 200, "possible"), Some((1, &"possible")));
+        assert_eq!(s.claim(&"a", 6, 3, 900, "threat"), Some((3, &"threat")));
+        let mut changed = Vec::new();
+        s.withdraw(6, |k, st| {
+            changed.push((*k, st.map(|(r, w, u)| (r, *w, u))))
+        });
+        assert_eq!(changed, [("a", Some((1, "possible", 200)))]);
+        s.withdraw(5, |k, st| {
+            changed.push((*k, st.map(|(r, w, u)| (r, *w, u))))
+        });
+        assert_eq!(changed[1], ("a", None), "nothing left: gone");
+        s.lapse(1000, |_, _| panic!("no claim is left to lapse"));
     }
 }

@@ -372,3 +372,40 @@ fn a_tracks_standing_follows_the_nets_flow_not_the_files_order() {
         Some(Affiliation::Suspect)
     );
 }
+
+/// A third outside review: a radar token of 10^9 s that a change of net refused (the new
+/// radar place lives 600 s at most) left the engine, named in the change, but the picture
+/// never read that and kept the track on TAK until 2058. A token that leaves at a change
+/// withdraws its claim: with nothing else holding it, the track goes stale at the change.
+#[test]
+fn a_track_held_only_by_a_token_that_left_at_a_change_of_net_goes_stale_then() {
+    let coastal = include_str!("../../../nets/coastal.toml");
+    let uncapped = coastal.replace("ttl_max_s = 600.0\n", "");
+    let old = netspec::parse_net("old.toml", &uncapped).expect("uncapped");
+    let new = netspec::parse_net("coastal.toml", coastal).expect("capped");
+    let mut e = tbcspn::Engine::new(old.build().expect("net"), tbcspn::Config::default());
+    let line = r#"{"at": 1.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.3, "ttl_s": 1e9, "payload": {"track_id": "flood-1", "altitude_m": 1.0, "speed_mps": 1.0, "pos": {"$pos": [1.0, 1.0, 1.0]}}}}"#;
+    for item in netspec::parse_inputs(line) {
+        let now = e.now();
+        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
+    }
+    let mut record = tbcspn::Record::new();
+    record.extend(e.take_events());
+    let mut picture = Picture::new(&new);
+    picture.update(&record);
+    let stale = |es: Vec<Entity>| {
+        es.into_iter().find_map(|e| match e {
+            Entity::Track {
+                track, expiry_s, ..
+            } if track == "flood-1" => Some(expiry_s),
+            _ => None,
+        })
+    };
+    assert!(stale(picture.changed()).expect("drawn") > 1e8);
+    e.advance(tbcspn::Time::from_secs_f64(5.0).expect("time"))
+        .expect("advance");
+    e.change_net(new.build().expect("net"));
+    record.extend(e.take_events());
+    picture.update(&record);
+    assert_eq!(stale(picture.changed()), Some(5.0), "stale at the change");
+}

@@ -220,7 +220,12 @@ impl Literal {
                     .parse::<f64>()
                     .is_ok_and(|f| i.unsigned_abs() <= 1 << 53 && f == *i as f64),
             },
-            (Literal::Number(n), Value::Float(x)) => n.parse::<f64>().is_ok_and(|f| f == *x),
+            // A whole number as written equals a float only if the float is that very whole
+            // number (9007199254740993 is no f64: through one it equalled 2^53).
+            (Literal::Number(n), Value::Float(x)) => match whole(n) {
+                Some(w) => x.fract() == 0.0 && x.abs() < 9.2e18 && *x as i64 == w,
+                None => n.parse::<f64>().is_ok_and(|f| f == *x),
+            },
             _ => false,
         }
     }
@@ -1045,6 +1050,8 @@ mod tests {
             !Literal::Number("9007199254740993.0".into()).is(&Value::Int(9_007_199_254_740_992))
         );
         assert!(Literal::Number("-2.5e1".into()).is(&Value::Float(-25.0)));
+        assert!(!Literal::Number("9007199254740993".into()).is(&Value::Float(9007199254740992.0)));
+        assert!(Literal::Number("20".into()).is(&Value::Float(20.0)));
         assert!(!Literal::Text("8".into()).is(&Value::Int(8)));
         assert!(!Literal::Number("1".into()).is(&Value::Bool(true)));
         assert!(!Literal::Text("1".into()).fits(ValueKind::Int));

@@ -94,11 +94,31 @@ impl Picture {
         let ranks = spec.flow_ranks();
         for e in new {
             let tracks = &mut self.tracks;
-            self.standings.lapse(e.t.0, |key, rank, (label, place)| {
-                if let Some(k) = tracks.get_mut(key) {
-                    (k.rank, k.interpretation, k.place) = (rank, label.clone(), place.clone());
+            self.standings
+                .lapse(e.t.0, |key, (rank, (label, place), _)| {
+                    if let Some(k) = tracks.get_mut(key) {
+                        (k.rank, k.interpretation, k.place) = (rank, label.clone(), place.clone());
+                    }
+                });
+            // Tokens that left at a change of net no longer hold their tracks: a track falls
+            // back, or with nothing left is stale now (as the TAK picture reads it).
+            if let EventBody::NetChanged { left, .. } = &e.body {
+                for (id, _) in left {
+                    self.standings.withdraw(id.0, |key, standing| {
+                        let Some(k) = tracks.get_mut(key) else {
+                            return;
+                        };
+                        match standing {
+                            Some((rank, (label, place), until)) => {
+                                (k.rank, k.interpretation, k.place) =
+                                    (rank, label.clone(), place.clone());
+                                k.expiry = tbcspn::Time(until).as_secs_f64();
+                            }
+                            None => k.expiry = e.t.as_secs_f64(),
+                        }
+                    });
                 }
-            });
+            }
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
@@ -154,12 +174,16 @@ impl Picture {
             .and_then(|i| ranks.get(i).copied())
             .unwrap_or(0);
         for (key, name) in keys {
-            let (rank, (label, at_place)) = self.standings.claim(
-                &key,
-                r,
-                t.expiry().0,
-                (t.label().to_string(), place.to_string()),
-            );
+            let standing = self
+                .standings
+                .claim(
+                    &key,
+                    t.id().0,
+                    r,
+                    t.expiry().0,
+                    (t.label().to_string(), place.to_string()),
+                )
+                .map(|(rank, (label, at_place))| (rank, label.clone(), at_place.clone()));
             let k = self.tracks.entry(key).or_insert_with(|| Track {
                 track: name,
                 sensors: BTreeSet::new(),
@@ -181,7 +205,9 @@ impl Picture {
             k.first_seen = k.first_seen.min(at);
             k.last_seen = k.last_seen.max(at);
             k.expiry = k.expiry.max(t.expiry().as_secs_f64());
-            (k.rank, k.interpretation, k.place) = (rank, label.clone(), at_place.clone());
+            if let Some(s) = standing {
+                (k.rank, k.interpretation, k.place) = s;
+            }
             if let Some(b) = num(t.payload().get("bearing_deg")) {
                 k.bearing_deg = Some(b);
             }
