@@ -2107,6 +2107,7 @@ impl Cx<'_> {
                     let why = match fault {
                         tbcspn::ValueFault::Unprintable => "a control or invisible character",
                         tbcspn::ValueFault::Number => "a number no token may carry",
+                        tbcspn::ValueFault::TooLong => "text longer than a token may carry",
                     };
                     let msg = format!("{what} is always {v}, which holds {why}");
                     self.diag(at, Problem::BadValue, msg);

@@ -260,6 +260,20 @@ impl TokenHead {
                 field: field.into(),
             })
         };
+        let long = |field: &str| {
+            Some(DraftProblem::TextTooLong {
+                field: field.into(),
+            })
+        };
+        if label.len() > TEXT_MAX {
+            return long("the label");
+        }
+        if source.len() > TEXT_MAX {
+            return long("the source");
+        }
+        if topics.iter().any(|t| t.name.len() > TEXT_MAX) {
+            return long("a topic");
+        }
         if has_unprintable(label) {
             return at("the label");
         }
@@ -383,6 +397,12 @@ pub enum DraftProblem {
     NumberOutOfRange {
         field: String,
     },
+    /// Text from outside longer than [`TEXT_MAX`] bytes in `field` (a label, source, topic,
+    /// field name or string value, at any depth): no report needs it, and a 200,000-byte
+    /// track id became a 400 KB event on every TAK client (an outside review).
+    TextTooLong {
+        field: String,
+    },
     /// A label the net's own transitions alone produce (a mission, task or vehicle command):
     /// from outside it would reach the vehicles past every decision.
     InternalLabel {
@@ -409,6 +429,9 @@ impl fmt::Display for DraftProblem {
                 "payload field {field:?} holds a number that is not finite, or {}",
                 Position::plausible_rule()
             ),
+            DraftProblem::TextTooLong { field } => {
+                write!(f, "{field} is longer than {TEXT_MAX} bytes")
+            }
             DraftProblem::InternalLabel { label } => write!(
                 f,
                 "label {label:?} is the net's own (a mission, task or command): it never comes from outside"
@@ -416,6 +439,10 @@ impl fmt::Display for DraftProblem {
         }
     }
 }
+
+/// The longest text a token from outside may carry in one place (a label, a source, a
+/// topic, a field name, a string value), in bytes.
+pub const TEXT_MAX: usize = 4096;
 
 /// Whether `c` must not appear in text from outside: a control character (a newline, an
 /// escape), a line or paragraph separator, an interlinear annotation mark, or one of
@@ -494,6 +521,8 @@ pub enum ValueFault {
     /// guard, a worker or the picture can compute with (an outsider's 1e308 reached the TAK
     /// feed as `speed="inf"`).
     Number,
+    /// A string or map key longer than [`TEXT_MAX`] bytes.
+    TooLong,
 }
 
 /// The first fault of a value, depth-first.
@@ -514,11 +543,24 @@ pub(crate) fn holds_bad_number(v: &Value) -> bool {
 #[inline(always)]
 fn fault(v: &Value, strings: bool) -> Option<ValueFault> {
     match v {
-        Value::Str(s) => (strings && has_unprintable(s)).then_some(ValueFault::Unprintable),
+        Value::Str(s) => strings.then(|| text_fault(s)).flatten(),
         Value::Float(f) => (!f.is_finite()).then_some(ValueFault::Number),
         Value::Pos(p) => (!p.is_plausible()).then_some(ValueFault::Number),
         Value::List(_) | Value::Map(_) => nested_fault(v, strings),
         Value::Null | Value::Bool(_) | Value::Int(_) => None,
+    }
+}
+
+/// What is wrong with a string from outside, if anything: too long, or a character no
+/// text may hold.
+#[inline(always)]
+fn text_fault(s: &str) -> Option<ValueFault> {
+    if s.len() > TEXT_MAX {
+        Some(ValueFault::TooLong)
+    } else if has_unprintable(s) {
+        Some(ValueFault::Unprintable)
+    } else {
+        None
     }
 }
 
@@ -530,8 +572,11 @@ fn nested_fault(v: &Value, strings: bool) -> Option<ValueFault> {
         match v {
             Value::List(l) => stack.extend(l.iter()),
             Value::Map(m) => {
-                if strings && m.keys().any(|k| has_unprintable(k)) {
-                    return Some(ValueFault::Unprintable);
+                if let Some(f) = m
+                    .keys()
+                    .find_map(|k| strings.then(|| text_fault(k)).flatten())
+                {
+                    return Some(f);
                 }
                 stack.extend(m.values());
             }
@@ -567,8 +612,18 @@ impl TokenDraft {
             if has_unprintable(name) {
                 return at("a payload field name");
             }
+            if name.len() > TEXT_MAX {
+                return Err(DraftProblem::TextTooLong {
+                    field: "a payload field name".into(),
+                });
+            }
             match value_fault(v) {
                 Some(ValueFault::Unprintable) => return at(&format!("payload field {name:?}")),
+                Some(ValueFault::TooLong) => {
+                    return Err(DraftProblem::TextTooLong {
+                        field: format!("payload field {name:?}"),
+                    })
+                }
                 Some(ValueFault::Number) => {
                     return Err(DraftProblem::NumberOutOfRange {
                         field: name.to_string(),

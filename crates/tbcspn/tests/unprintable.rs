@@ -114,3 +114,51 @@ fn a_heads_verdict_is_kept_with_it_and_every_draft_sharing_it_is_refused() {
         Err(DraftProblem::ConfidenceOutOfRange { confidence: 2.0 })
     );
 }
+
+/// A third outside review: a 200,000-byte track id was taken in and became a 400 KB event
+/// on every TAK client, and a 20 MB string entered a sensor place. Text from outside is
+/// bounded where every draft is checked: 4096 bytes in one label, source, topic, field name
+/// or string value, at any depth.
+#[test]
+fn text_from_outside_longer_than_the_bound_is_refused_wherever_it_is() {
+    use std::sync::Arc;
+    use tbcspn::{
+        DraftProblem, Payload, Span, Time, TokenDraft, TokenHead, Topic, Value, TEXT_MAX,
+    };
+    let draft = |label: &str, topic: &str, payload: Vec<(&str, Value)>| TokenDraft {
+        head: TokenHead::new(label, vec![Topic::new(topic)], "radar/coastal-1"),
+        confidence: 0.5,
+        t: Time::ZERO,
+        ttl: Span::from_secs_f64(30.0).expect("finite"),
+        payload: Payload::new(
+            payload
+                .into_iter()
+                .map(|(k, v)| (Arc::from(k), v))
+                .collect(),
+        ),
+    };
+    let at_bound = "x".repeat(TEXT_MAX);
+    let over = "x".repeat(TEXT_MAX + 1);
+    let too_long = |d: TokenDraft| matches!(d.check(), Err(DraftProblem::TextTooLong { .. }));
+    assert!(draft(
+        "R",
+        "sensor/radar",
+        vec![("track_id", Value::str(&at_bound))]
+    )
+    .check()
+    .is_ok());
+    assert!(too_long(draft(
+        "R",
+        "sensor/radar",
+        vec![("track_id", Value::str(&over))]
+    )));
+    assert!(too_long(draft(&over, "sensor/radar", vec![])));
+    assert!(too_long(draft("R", &over, vec![])));
+    assert!(too_long(draft(
+        "R",
+        "sensor/radar",
+        vec![(over.as_str(), Value::Int(1))]
+    )));
+    let nested = Value::List(vec![Value::Int(1), Value::str(&over)].into());
+    assert!(too_long(draft("R", "sensor/radar", vec![("ids", nested)])));
+}
