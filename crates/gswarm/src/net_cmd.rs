@@ -190,6 +190,22 @@ fn apply(db: &Path, change: &Path, space: &Path) -> Result<()> {
     }
 }
 
+/// `s` with every control or invisible character but the newline written as its code.
+fn shown(s: &str) -> String {
+    if !tbcspn::has_unprintable(s) {
+        return s.to_string();
+    }
+    s.chars()
+        .map(|c| {
+            if c != '\n' && tbcspn::is_unprintable(c) {
+                format!("\\u{{{:x}}}", c as u32)
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
 fn diff_store(db: &Path) -> Result<()> {
     let (s, r) = crate::open_verified(db)?;
     let entries = s.entries(None).map_err(|e| anyhow!("{e}"))?;
@@ -200,18 +216,41 @@ fn diff_store(db: &Path) -> Result<()> {
             (None, Some(why)) => format!("refused: {why}"),
             (None, None) => "refused".to_string(),
         };
+        // A refused request is recorded as it came, whatever it holds: its text is shown
+        // with control and invisible characters as their codes, so that no request can
+        // write on the reviewer's terminal (an outside review's cleared it and forged a
+        // "signed by" line).
         outln!(
-            "== store entry {} at {:.3} s: {verdict}",
+            "== store entry {} at {:.3} s: {}",
             h.seq,
-            h.t_us as f64 / 1e6
+            h.t_us as f64 / 1e6,
+            shown(&verdict)
         )?;
         if let Some(c) = &h.change {
-            outln!("   signed by {} ({}): {}", c.signed_by, c.key_id, c.reason)?;
+            outln!(
+                "   signed by {} ({}): {}",
+                shown(&c.signed_by),
+                shown(&c.key_id),
+                shown(&c.reason)
+            )?;
         }
-        out!("{}", h.diff)?;
+        out!("{}", shown(&h.diff))?;
     }
     if history.is_empty() {
         outln!("{}: the net was never changed", db.display())?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    /// What `net diff` prints of a stored request holds no raw control character.
+    #[test]
+    fn a_stored_requests_text_is_shown_with_its_control_characters_as_codes() {
+        assert_eq!(
+            super::shown("ok\u{202e}evil\u{1b}[2J\nnext"),
+            "ok\\u{202e}evil\\u{1b}[2J\nnext"
+        );
+        assert_eq!(super::shown("plain"), "plain");
+    }
 }

@@ -91,6 +91,7 @@ impl Live {
         now_s: f64,
     ) {
         self.picture.update(record);
+        self.picture.at(now_s);
         let events: Vec<_> = self
             .picture
             .changed()

@@ -30,7 +30,15 @@ struct TrackState {
     tokens: VecDeque<u64>,
     evidence: BTreeSet<String>,
     remote_id: Option<String>,
+    /// Nothing holds it any more: its tokens left at a change of net. It is sent once more,
+    /// going stale [`RETRACT_S`] after the node's now, so that a server that has it (from
+    /// this run, or from before a restart) drops it.
+    withdrawn: bool,
 }
+
+/// How soon after the node's now a withdrawn track is sent going stale: a retraction must be
+/// ahead of the node's clock to be sent at all (the feed sends nothing already stale).
+pub const RETRACT_S: f64 = 1.0;
 
 #[derive(Debug, Clone)]
 struct MissionState {
@@ -53,6 +61,8 @@ pub struct Picture {
     read: usize,
     /// What each track is, by the furthest place where a token of it still lives.
     standings: Standings<String, (Affiliation, String)>,
+    /// The node's engine time at the last [`Picture::at`] (s).
+    now_s: f64,
     /// The tracks and missions changed since [`Picture::changed`] last read them: a feed
     /// rebuilt every object's event on every input (an outsider's 8,000 one-report tracks
     /// took 92 s to feed, 0.2 s without TAK).
@@ -366,6 +376,7 @@ impl Picture {
             missions: BTreeMap::new(),
             read: 0,
             standings: Standings::default(),
+            now_s: 0.0,
             dirty: BTreeSet::new(),
         }
     }
@@ -399,7 +410,10 @@ impl Picture {
                         (k.rank, k.affiliation, k.label) = (rank, *a, l.clone());
                         k.expiry_s = tbcspn::Time(until).as_secs_f64();
                     }
-                    None => k.expiry_s = now_s,
+                    None => {
+                        k.expiry_s = now_s;
+                        k.withdrawn = true;
+                    }
                 }
                 dirty.insert(Key::Track(name.clone()));
             });
@@ -491,7 +505,9 @@ impl Picture {
                     tokens: VecDeque::new(),
                     evidence: BTreeSet::new(),
                     remote_id: None,
+                    withdrawn: false,
                 });
+            k.withdrawn = false;
             k.t_s = k.t_s.max(at);
             k.expiry_s = k.expiry_s.max(t.expiry().as_secs_f64());
             cite(&mut k.tokens, t.id().0);
@@ -577,18 +593,29 @@ impl Picture {
             .collect()
     }
 
+    /// The node's engine time now (s), before reading what changed: a withdrawn track goes
+    /// stale just after it ([`RETRACT_S`]).
+    pub fn at(&mut self, now_s: f64) {
+        self.now_s = now_s;
+    }
+
     /// The object `k` as an entity, if it has a position.
     fn entity(&self, k: &Key) -> Option<Entity> {
         match k {
             Key::Track(name) => {
                 let k = self.tracks.get(name)?;
+                let expiry_s = if k.withdrawn {
+                    k.expiry_s.max(self.now_s + RETRACT_S)
+                } else {
+                    k.expiry_s
+                };
                 Some(Entity::Track {
                     track: name.clone(),
                     affiliation: k.affiliation,
                     pos: k.fixes.pos?,
                     motion: k.fixes.motion,
                     t_s: k.t_s,
-                    expiry_s: k.expiry_s,
+                    expiry_s,
                     account: Account {
                         label: k.label.clone(),
                         tokens: k.tokens.iter().copied().collect(),

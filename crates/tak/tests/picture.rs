@@ -408,4 +408,12 @@ fn a_track_held_only_by_a_token_that_left_at_a_change_of_net_goes_stale_then() {
     record.extend(e.take_events());
     picture.update(&record);
     assert_eq!(stale(picture.changed()), Some(5.0), "stale at the change");
+    // Read again later (a node restarted after the change was applied to its store): the
+    // track is sent once more, going stale just after the node's now, so that a server that
+    // still has it from before drops it (a fourth outside review: it stayed hostile there).
+    picture.at(100.0);
+    assert_eq!(
+        stale(picture.entities()),
+        Some(100.0 + tak::picture::RETRACT_S)
+    );
 }
