@@ -15,21 +15,7 @@ pub fn tok(t: &Token) -> String {
 /// forge a line of a timeline or an explanation, or look like another.
 /// (The engine refuses such tokens; what it records of a refusal still holds the text.)
 pub fn shown(s: &str) -> std::borrow::Cow<'_, str> {
-    if tbcspn::has_unprintable(s) {
-        std::borrow::Cow::Owned(
-            s.chars()
-                .map(|c| {
-                    if tbcspn::is_unprintable(c) {
-                        c.escape_unicode().to_string()
-                    } else {
-                        c.to_string()
-                    }
-                })
-                .collect(),
-        )
-    } else {
-        std::borrow::Cow::Borrowed(s)
-    }
+    tbcspn::escape_unprintable(s, false)
 }
 
 fn conf(t: &Token) -> String {

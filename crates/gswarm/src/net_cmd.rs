@@ -191,19 +191,8 @@ fn apply(db: &Path, change: &Path, space: &Path) -> Result<()> {
 }
 
 /// `s` with every control or invisible character but the newline written as its code.
-fn shown(s: &str) -> String {
-    if !tbcspn::has_unprintable(s) {
-        return s.to_string();
-    }
-    s.chars()
-        .map(|c| {
-            if c != '\n' && tbcspn::is_unprintable(c) {
-                format!("\\u{{{:x}}}", c as u32)
-            } else {
-                c.to_string()
-            }
-        })
-        .collect()
+fn shown(s: &str) -> std::borrow::Cow<'_, str> {
+    tbcspn::escape_unprintable(s, true)
 }
 
 fn diff_store(db: &Path) -> Result<()> {

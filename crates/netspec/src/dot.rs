@@ -9,15 +9,14 @@ use tbcspn::{InhibitorScope, WindowRule};
 /// literal may hold one) is written as its code, `\u{202e}`, so that neither a terminal nor
 /// a renderer shows something other than the net says.
 fn esc(s: &str) -> String {
+    // The escape of an unprintable character (`\u{202e}`) is then itself escaped for DOT.
+    let s = tbcspn::escape_unprintable(s, true);
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
         match c {
             '\\' => out.push_str("\\\\"),
             '"' => out.push_str("\\\""),
             '\n' => out.push_str("\\n"),
-            c if tbcspn::is_unprintable(c) => {
-                let _ = write!(out, "\\\\u{{{:x}}}", c as u32);
-            }
             c => out.push(c),
         }
     }

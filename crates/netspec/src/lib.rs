@@ -74,20 +74,10 @@ pub struct Diagnostic {
 /// bidirectional character would garble or forge the lines it is printed on. The TOML
 /// parser's own messages (`Problem::Syntax`) keep their line breaks.
 fn printable(message: String, problem: Problem) -> String {
-    if !tbcspn::has_unprintable(&message) {
-        return message;
+    match tbcspn::escape_unprintable(&message, problem == Problem::Syntax) {
+        std::borrow::Cow::Borrowed(_) => message,
+        std::borrow::Cow::Owned(escaped) => escaped,
     }
-    let keep = |c: char| c == '\n' && problem == Problem::Syntax;
-    message
-        .chars()
-        .map(|c| {
-            if tbcspn::is_unprintable(c) && !keep(c) {
-                c.escape_unicode().to_string()
-            } else {
-                c.to_string()
-            }
-        })
-        .collect()
 }
 
 impl fmt::Display for Diagnostic {

@@ -43,8 +43,9 @@ pub use net::{
 pub use record::{Evidence, Origin, Record};
 pub use time::{Span, Time};
 pub use token::{
-    has_unprintable, is_unprintable, same_text, value_fault, DraftProblem, FieldName, Payload,
-    Provenance, Token, TokenDraft, TokenHead, TokenId, Topic, ValueFault, TEXT_MAX,
+    escape_unprintable, has_unprintable, is_unprintable, same_text, value_fault, DraftProblem,
+    FieldName, Payload, Provenance, Token, TokenDraft, TokenHead, TokenId, Topic, ValueFault,
+    TEXT_MAX,
 };
 pub use value::{Position, Value, ValueKind};
 

@@ -440,6 +440,25 @@ impl fmt::Display for DraftProblem {
     }
 }
 
+/// `s` as it may be printed: every character [`is_unprintable`] refuses written as its
+/// escape (`\u{202e}`), newlines kept where `keep_newlines` (multi-line text such as a diff);
+/// borrowed when there is nothing to escape. The one rule every printer of text from
+/// outside or from a file uses (timelines, explanations, net diagnostics, drawings, diffs).
+pub fn escape_unprintable(s: &str, keep_newlines: bool) -> std::borrow::Cow<'_, str> {
+    if !has_unprintable(s) {
+        return std::borrow::Cow::Borrowed(s);
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        if is_unprintable(c) && !(keep_newlines && c == '\n') {
+            out.extend(c.escape_unicode());
+        } else {
+            out.push(c);
+        }
+    }
+    std::borrow::Cow::Owned(out)
+}
+
 /// The longest text a token from outside may carry in one place (a label, a source, a
 /// topic, a field name, a string value), in bytes.
 pub const TEXT_MAX: usize = 4096;
