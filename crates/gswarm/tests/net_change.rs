@@ -2,7 +2,8 @@
 //! narrows t3's window between the radar and RF reports; the node resumes on the changed net
 //! and dispatches the mission; `net diff` shows the change, `explain` the version each firing
 //! ran under, `replay` re-checks it; a change proposed with an operator's key is refused and
-//! recorded so.
+//! recorded so; a track whose only token left at the change is retracted on TAK when the
+//! node restarts, however fast its input runs.
 
 mod common;
 use common::gswarm;
@@ -162,4 +163,160 @@ fn an_engineers_change_applies_to_a_stored_node_and_an_operators_is_refused() {
     let (ok, out, err) = gswarm(&["replay", &db]);
     assert!(ok, "{out}{err}");
     assert!(out.contains("1 changes of the net re-checked"), "{out}");
+}
+
+/// The CoT events a plain TCP sink on 127.0.0.1 receives, as text, until the test drops it.
+struct Sink {
+    url: String,
+    events: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
+}
+
+fn sink() -> Sink {
+    use std::io::Read;
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let url = format!("tcp://{}", l.local_addr().expect("addr"));
+    let events = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let seen = events.clone();
+    std::thread::spawn(move || {
+        for conn in l.incoming() {
+            let Ok(mut c) = conn else { return };
+            let seen = seen.clone();
+            std::thread::spawn(move || {
+                let (mut buf, mut chunk) = (String::new(), [0u8; 8192]);
+                while let Ok(n) = c.read(&mut chunk) {
+                    if n == 0 {
+                        return;
+                    }
+                    buf.push_str(&String::from_utf8_lossy(&chunk[..n]));
+                    while let Some(i) = buf.find("</event>") {
+                        let rest = buf.split_off(i + "</event>".len());
+                        seen.lock()
+                            .expect("sink")
+                            .push(std::mem::replace(&mut buf, rest));
+                    }
+                }
+            });
+        }
+    });
+    Sink { url, events }
+}
+
+impl Sink {
+    /// The attribute `name` of each event received for `uid`, in order.
+    fn of(&self, uid: &str, name: &str) -> Vec<String> {
+        let uid = format!("uid=\"{uid}\"");
+        let name = format!(" {name}=\"");
+        self.events
+            .lock()
+            .expect("sink")
+            .iter()
+            .filter(|e| e.contains(&uid))
+            .filter_map(|e| {
+                let at = e.find(&name)? + name.len();
+                Some(e[at..].split('"').next()?.to_string())
+            })
+            .collect()
+    }
+}
+
+/// An outside review's case: a track held only by a place that a change of net removes. The
+/// change is applied to the stopped node's store with `net apply`; the node is started again
+/// on a feed that runs unpaced, so its clock is past the retraction's stale time before its
+/// TAK connection is up. The server must still hear the track go stale (it kept it hostile
+/// until its old stale time, eight minutes on).
+#[test]
+fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node_restarts() {
+    let dir = testkit::scratch("gswarm-net-change", "retract");
+    let root = testkit::root();
+    let (eng, eng_pub) = key(&dir, "eng-1", "engineer/eng.bianchi");
+    let registry = dir.join("registry.toml");
+    std::fs::write(
+        &registry,
+        std::fs::read_to_string(root.join("keys/registry.toml")).expect("registry")
+            + &entry(
+                "eng-1",
+                "engineer/eng.bianchi",
+                &eng_pub,
+                "mission_types = []\nnet_changes = true",
+            ),
+    )
+    .expect("registry");
+    let coastal = std::fs::read_to_string(root.join("nets/coastal.toml")).expect("net");
+    let legacy = "[[place]]\nname = \"legacy_obs\"\ndoc = \"a legacy feed the net reads as hostile\"\ntopics = [\"sensor/legacy\"]\ncapacity = 1000\nttl_max_s = 600.0\nschema = { track_id = \"string\", pos = \"position\" }\naffiliation = \"hostile\"\n\n[[place]]";
+    let (old, new) = (dir.join("old.toml"), dir.join("new.toml"));
+    std::fs::write(&old, coastal.replacen("[[place]]", legacy, 1)).expect("net");
+    std::fs::write(&new, &coastal).expect("net");
+    let first = dir.join("first.jsonl");
+    let feed = r#"{"at": 10.0, "token": {"label": "Legacy", "topics": ["sensor/legacy"], "source": "legacy/1", "confidence": 0.9, "ttl_s": 500, "payload": {"track_id": "lone-1", "pos": {"$pos": [820.0, 2380.0, 50.0]}}}}
+{"at": 20.0}
+"#;
+    std::fs::write(&first, feed).expect("events");
+    // A restarted node is fed its feed again, then what follows.
+    let then = dir.join("then.jsonl");
+    std::fs::write(&then, format!("{feed}{{\"at\": 30.0}}\n{{\"at\": 45.0}}\n")).expect("events");
+    let db = dir.join("n.db").display().to_string();
+    let node = |events: &Path, tak: &Sink| {
+        let (ok, _, err) = gswarm(&[
+            "node",
+            "--db",
+            &db,
+            "--net",
+            &old.display().to_string(),
+            "--events",
+            &events.display().to_string(),
+            "--registry",
+            &registry.display().to_string(),
+            "--tak",
+            &tak.url,
+        ]);
+        assert!(ok, "{err}");
+    };
+    let before = sink();
+    node(&first, &before);
+    let uid = "gswarm.track.lone-1";
+    assert_eq!(before.of(uid, "type"), ["a-h-A"], "hostile on TAK first");
+    let hostile_until = before.of(uid, "stale");
+    let space = root
+        .join("verify/coastal-schedule.toml")
+        .display()
+        .to_string();
+    let change = dir.join("change.json").display().to_string();
+    let (ok, _, err) = gswarm(&[
+        "net",
+        "propose",
+        "--key",
+        &eng,
+        "--db",
+        &db,
+        "--net",
+        &new.display().to_string(),
+        "--space",
+        &space,
+        "--reason",
+        "the legacy feed is retired",
+        "--nonce",
+        "retire-legacy",
+        "--out",
+        &change,
+    ]);
+    assert!(ok, "{err}");
+    let (ok, out, err) = gswarm(&[
+        "net", "apply", "--db", &db, "--change", &change, "--space", &space,
+    ]);
+    assert!(ok && out.contains("is now version 1"), "{out}{err}");
+    let after = sink();
+    node(&then, &after);
+    let stale = after.of(uid, "stale");
+    assert_eq!(stale.len(), 1, "retracted once: {stale:?}");
+    // Stale well before its old stale time: at the change's second plus RETRACT_S at most
+    // (engine times 20 s then 21 s on the store's epoch, against 510 s before).
+    assert!(
+        stale[0] < hostile_until[0],
+        "{stale:?} against {hostile_until:?}"
+    );
+    let time = after.of(uid, "time");
+    assert!(
+        stale[0] > time[0],
+        "an event stale after its own time: {time:?} {stale:?}"
+    );
 }

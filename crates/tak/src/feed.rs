@@ -18,6 +18,13 @@
 //!   as soon as room appears, so an object is not lost because the picture was full for a
 //!   while (its offer was the only one the node would make until it changed again), and no
 //!   flood of lower objects keeps a higher one out.
+//! - A retraction ([`Feed::retract`]: a track nothing holds any more, sent going stale) is
+//!   sent whatever its stale time and whenever a connection first comes up, once: it exists
+//!   to make a server drop what it has, and the server may have it from before this process
+//!   (a node restarted on a store whose net was changed meanwhile). Were it kept as an
+//!   ordinary object it would be dropped as stale before it was ever sent, whenever the
+//!   node's clock ran ahead of the connection (an unpaced replay does: an outside review's
+//!   server kept a withdrawn track hostile until its old stale time).
 //! - The node never waits for the network: `offer` takes a lock for a map update only.
 
 use crate::target::Target;
@@ -75,6 +82,10 @@ pub struct FeedStats {
     /// Events refused because their point is not on the Earth or a number in them is not
     /// finite (`CotEvent::is_placeable`): a client would misdraw or reject them.
     pub unplaceable: u64,
+    /// Retractions written to a connection.
+    pub retracted: u64,
+    /// Retractions waiting for a connection.
+    pub retracting: u64,
     /// Bytes the server sent us, dropped unread.
     pub ignored_bytes: u64,
     pub last_error: Option<String>,
@@ -134,12 +145,25 @@ struct State {
     /// stale go in first; the lowest, soonest stale are dropped if too many wait).
     waiting: BTreeMap<String, CotEvent>,
     waiting_order: BTreeSet<Ranked>,
+    /// Retractions not yet written, each with when its object was last written (the
+    /// interval holds for it too). At most `cap`; beyond it the oldest goes (counted lost).
+    retractions: BTreeMap<String, Retraction>,
+    /// The same by the order they were offered in, and the last number given.
+    retract_order: BTreeMap<u64, String>,
+    retract_seq: u64,
     /// Objects kept at most ([`OBJECTS_MAX`]; smaller in tests).
     cap: usize,
     /// The node's now (UTC, µs): an object stale before it is not sent.
     now_us: i64,
     stop: bool,
     stats: FeedStats,
+}
+
+struct Retraction {
+    xml: Arc<str>,
+    /// Offered in this order: the oldest goes first if too many wait.
+    seq: u64,
+    last_sent: Option<Instant>,
 }
 
 fn ranked(e: &CotEvent) -> Ranked {
@@ -154,6 +178,9 @@ impl State {
             by_rank: BTreeSet::new(),
             waiting: BTreeMap::new(),
             waiting_order: BTreeSet::new(),
+            retractions: BTreeMap::new(),
+            retract_order: BTreeMap::new(),
+            retract_seq: 0,
             cap,
             now_us: 0,
             stop: false,
@@ -175,7 +202,53 @@ impl State {
         self.stats.waiting = self.waiting.len() as u64;
     }
 
+    /// Takes retractions at the node's `now_us`: each replaces its object, live or waiting.
+    fn retract(&mut self, events: &[CotEvent], now_us: i64) {
+        self.now_us = self.now_us.max(now_us);
+        for e in events {
+            if !e.is_placeable() {
+                self.stats.unplaceable += 1;
+                continue;
+            }
+            let again = self.unretract(&e.uid).and_then(|r| r.last_sent);
+            let last_sent = self.remove(&e.uid).and_then(|o| o.last_sent).or(again);
+            if let Some(w) = self.waiting.remove(&e.uid) {
+                self.waiting_order.remove(&ranked(&w));
+            }
+            self.retract_seq += 1;
+            let seq = self.retract_seq;
+            self.retractions.insert(
+                e.uid.clone(),
+                Retraction {
+                    xml: cot::encode(e).into(),
+                    seq,
+                    last_sent,
+                },
+            );
+            self.retract_order.insert(seq, e.uid.clone());
+            while self.retractions.len() > self.cap {
+                let Some((_, uid)) = self.retract_order.pop_first() else {
+                    break;
+                };
+                self.retractions.remove(&uid);
+                self.stats.lost += 1;
+            }
+        }
+        self.take_waiting();
+        self.stats.waiting = self.waiting.len() as u64;
+        self.stats.retracting = self.retractions.len() as u64;
+    }
+
+    fn unretract(&mut self, uid: &str) -> Option<Retraction> {
+        let r = self.retractions.remove(uid)?;
+        self.retract_order.remove(&r.seq);
+        self.stats.retracting = self.retractions.len() as u64;
+        Some(r)
+    }
+
     fn take(&mut self, e: &CotEvent) {
+        // The object stands again: what was to retract it is void.
+        self.unretract(&e.uid);
         if self.objects.get(&e.uid).is_some_and(|o| o.event == *e) {
             self.stats.unchanged += 1;
             return;
@@ -349,6 +422,14 @@ impl Feed {
         self.inner.wake.notify_all();
     }
 
+    /// Retractions at the node's `now_us`: events of objects nothing holds any more, each
+    /// sent once, on the first connection up, whatever its stale time (see the module's
+    /// words); an object offered again afterwards stands again.
+    pub fn retract(&self, events: &[CotEvent], now_us: i64) {
+        self.inner.lock().retract(events, now_us);
+        self.inner.wake.notify_all();
+    }
+
     /// Waits until every live object's latest state is on the server (or `timeout`): a node
     /// that ends with its input calls this before it exits. Says whether it got there.
     pub fn wait_sent(&self, timeout: Duration) -> bool {
@@ -362,7 +443,8 @@ impl Feed {
                         .objects
                         .values()
                         .all(|o| o.version == o.sent || o.stale_us <= now)
-                    && st.waiting.values().all(|e| e.stale_us <= now);
+                    && st.waiting.values().all(|e| e.stale_us <= now)
+                    && st.retractions.is_empty();
                 if done {
                     return true;
                 }
@@ -503,12 +585,20 @@ fn connect(target: &Target) -> std::io::Result<Conn> {
 /// What is due on this connection now, and when the next deferred object comes due.
 /// An object to write: its uid, its event and the version it is.
 type Due = (String, Arc<str>, u64);
+/// The version a retraction is written as (objects' versions start at 1).
+const RETRACTION: u64 = 0;
 
 fn due(st: &mut State, interval: Duration) -> (Vec<Due>, Option<Instant>) {
     let now = Instant::now();
     let node_now = st.now_us;
     let mut out = Vec::new();
     let mut next: Option<Instant> = None;
+    for (uid, r) in &st.retractions {
+        match r.last_sent.map(|t| t + interval) {
+            Some(at) if at > now => next = Some(next.map_or(at, |n| n.min(at))),
+            _ => out.push((uid.clone(), r.xml.clone(), RETRACTION)),
+        }
+    }
     for (uid, o) in st.objects.iter_mut() {
         if o.version == o.sent {
             continue;
@@ -610,7 +700,17 @@ fn serve(inner: &Inner, mut conn: Conn, interval: Duration) -> std::io::Result<(
             conn.write_all(xml.as_bytes())?;
             let mut st = inner.lock();
             st.stats.sent += 1;
-            if let Some(o) = st.objects.get_mut(uid) {
+            if *version == RETRACTION {
+                // Written: gone, unless a newer retraction of it came meanwhile.
+                if st
+                    .retractions
+                    .get(uid)
+                    .is_some_and(|r| Arc::ptr_eq(&r.xml, xml))
+                {
+                    st.unretract(uid);
+                    st.stats.retracted += 1;
+                }
+            } else if let Some(o) = st.objects.get_mut(uid) {
                 o.sent = o.sent.max(*version);
                 o.last_sent = Some(Instant::now());
             }
@@ -626,7 +726,8 @@ fn serve(inner: &Inner, mut conn: Conn, interval: Duration) -> std::io::Result<(
         let wait = next
             .map_or(LOOK, |n| n.saturating_duration_since(Instant::now()))
             .min(LOOK);
-        let pending = st.objects.values().any(|o| o.version != o.sent);
+        let pending =
+            !st.retractions.is_empty() || st.objects.values().any(|o| o.version != o.sent);
         if !pending || next.is_some() {
             let _ = inner
                 .wake
@@ -766,5 +867,30 @@ mod tests {
         assert_eq!(st.by_rank.len(), st.objects.len());
         assert_eq!(st.by_stale.len(), st.objects.len());
         assert_eq!(st.waiting_order.len(), st.waiting.len());
+    }
+
+    #[test]
+    fn retractions_are_bounded_the_oldest_going_first_and_replace_their_objects() {
+        let mut st = State::new(2);
+        st.offer(&[event("a", "1", 100), event("b", "1", 100)], 0);
+        st.offer(&[event("c", "1", 100)], 0);
+        assert_eq!(st.waiting.len(), 1, "c waits for room");
+        // Retracting a makes room: c goes in; a retraction of b replaces it.
+        st.retract(&[event("a", "r", 1)], 5);
+        assert_eq!(uids(&st), ["b", "c"]);
+        st.retract(
+            &[event("b", "r", 1), event("x", "r", 1), event("y", "r", 1)],
+            5,
+        );
+        assert_eq!(uids(&st), ["c"]);
+        // Four retractions offered, two kept: the oldest two (a, then b) went.
+        let kept: Vec<_> = st.retractions.keys().map(String::as_str).collect();
+        assert_eq!(kept, ["x", "y"]);
+        assert_eq!((st.stats.lost, st.stats.retracting), (2, 2));
+        assert_eq!(st.retract_order.len(), 2);
+        // Offered again, y stands: its retraction is void.
+        st.offer(&[event("y", "2", 100)], 6);
+        assert_eq!(st.retractions.keys().collect::<Vec<_>>(), ["x"]);
+        assert_eq!(uids(&st), ["c", "y"]);
     }
 }

@@ -92,14 +92,17 @@ impl Live {
     ) {
         self.picture.update(record);
         self.picture.at(now_s);
-        let events: Vec<_> = self
-            .picture
-            .changed()
-            .into_iter()
-            .chain(more)
-            .map(|e| bridges::cot::event_of(&e, &self.site))
-            .collect();
-        self.feed.offer(&events, self.site.utc_us(now_s));
+        let (standing, retracted) = self.picture.changes();
+        let cot = |es: Vec<bridges::cot::Entity>| -> Vec<_> {
+            es.iter()
+                .map(|e| bridges::cot::event_of(e, &self.site))
+                .collect()
+        };
+        let now_us = self.site.utc_us(now_s);
+        // Retractions first: an object retracted and standing again in one publish stands.
+        self.feed.retract(&cot(retracted), now_us);
+        self.feed
+            .offer(&cot(standing.into_iter().chain(more).collect()), now_us);
     }
 }
 impl Live {

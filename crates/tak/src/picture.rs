@@ -36,8 +36,9 @@ struct TrackState {
     withdrawn: bool,
 }
 
-/// How soon after the node's now a withdrawn track is sent going stale: a retraction must be
-/// ahead of the node's clock to be sent at all (the feed sends nothing already stale).
+/// How soon after the node's now a withdrawn track is drawn going stale: read on a restart,
+/// long after the change, it is stale after its own time, not before it. A feed sends it as a
+/// retraction ([`Picture::changes`], [`crate::Feed::retract`]) whatever its stale time.
 pub const RETRACT_S: f64 = 1.0;
 
 #[derive(Debug, Clone)]
@@ -587,10 +588,20 @@ impl Picture {
     /// The entities of the tracks and missions changed since the last call (or since the
     /// picture began): what a feed that keeps every object's last event must be offered.
     pub fn changed(&mut self) -> Vec<Entity> {
-        std::mem::take(&mut self.dirty)
-            .iter()
-            .filter_map(|k| self.entity(k))
-            .collect()
+        let (standing, retracted) = self.changes();
+        standing.into_iter().chain(retracted).collect()
+    }
+
+    /// What [`Picture::changed`] gives, parted: the objects that stand, and the tracks that
+    /// nothing holds any more (withdrawn at a change of net), which a feed must send as
+    /// retractions whatever their stale time ([`crate::Feed::retract`]).
+    pub fn changes(&mut self) -> (Vec<Entity>, Vec<Entity>) {
+        let (withdrawn, standing): (Vec<Key>, Vec<Key>) =
+            std::mem::take(&mut self.dirty).into_iter().partition(
+                |k| matches!(k, Key::Track(n) if self.tracks.get(n).is_some_and(|t| t.withdrawn)),
+            );
+        let of = |ks: Vec<Key>| ks.iter().filter_map(|k| self.entity(k)).collect();
+        (of(standing), of(withdrawn))
     }
 
     /// The node's engine time now (s), before reading what changed: a withdrawn track goes

@@ -416,3 +416,73 @@ fn a_full_picture_is_told_the_operator_while_the_node_runs_not_only_at_exit() {
     live.feed.offer(&[pending("two-more".into())], 1_000_000);
     assert_eq!(live.notice(), None);
 }
+
+/// A retraction goes whatever its stale time (the node's clock may be far past it before the
+/// connection is up: a restarted node on an unpaced replay), once: not again on the next
+/// connection. An object offered again after its retraction stands, and nothing retracts it.
+#[test]
+fn a_retraction_is_sent_once_whatever_its_stale_time_and_an_object_offered_again_stands() {
+    let (l, target) = sink();
+    let feed = Feed::start(target, Duration::from_millis(100)).expect("feed");
+    // At the node's now of 50 s: `gone` was retracted going stale at 2 s, `back` was
+    // retracted and then offered again, and `old` is an ordinary object stale at 3 s.
+    feed.retract(
+        &[
+            event("gone", "retract", 2_000_000),
+            event("back", "retract", 2_000_000),
+        ],
+        50_000_000,
+    );
+    feed.offer(
+        &[
+            event("back", "stands", FAR),
+            event("old", "stale", 3_000_000),
+        ],
+        50_000_000,
+    );
+    let (first, _) = l.accept().expect("connects");
+    let rx = reader(first.try_clone().expect("clone"));
+    let mut got: Vec<_> = within(&rx, Duration::from_millis(500))
+        .into_iter()
+        .map(|e| (e.uid, e.remarks.unwrap_or_default(), e.stale_us))
+        .collect();
+    got.sort();
+    assert_eq!(
+        got,
+        [
+            ("back".to_string(), "stands".to_string(), FAR),
+            ("gone".to_string(), "retract".to_string(), 2_000_000),
+        ]
+    );
+    assert!(feed.wait_sent(Duration::from_secs(1)), "{:?}", feed.stats());
+    let st = feed.stats();
+    assert_eq!((st.retracted, st.retracting), (1, 0), "{st:?}");
+    // The server goes away and comes back: the live object goes again, the retraction not.
+    first.shutdown(std::net::Shutdown::Both).expect("shutdown");
+    drop(first);
+    let (second, _) = l.accept().expect("connects again");
+    let again = within(&reader(second), Duration::from_millis(500));
+    assert_eq!(
+        again.iter().map(|e| e.uid.as_str()).collect::<Vec<_>>(),
+        ["back"]
+    );
+}
+
+/// With no server, retractions wait (their latest each), and `wait_sent` says the picture is
+/// not on the server while one does.
+#[test]
+fn a_retraction_waits_for_a_server_and_keeps_a_node_from_calling_its_picture_sent() {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let url = format!("tcp://{}", l.local_addr().expect("addr"));
+    drop(l);
+    let feed = Feed::start(
+        Target::parse(&url, None).expect("target"),
+        Duration::from_millis(100),
+    )
+    .expect("feed");
+    feed.retract(&[event("gone", "1", 2_000_000)], 50_000_000);
+    feed.retract(&[event("gone", "2", 2_000_000)], 60_000_000);
+    assert!(!feed.wait_sent(Duration::from_millis(300)));
+    let st = feed.stats();
+    assert_eq!((st.retracting, st.retracted, st.sent), (1, 0, 0), "{st:?}");
+}
