@@ -245,7 +245,11 @@ fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node
     let legacy = "[[place]]\nname = \"legacy_obs\"\ndoc = \"a legacy feed the net reads as hostile\"\ntopics = [\"sensor/legacy\"]\ncapacity = 1000\nttl_max_s = 600.0\nschema = { track_id = \"string\", pos = \"position\" }\naffiliation = \"hostile\"\n\n[[place]]";
     let (old, new) = (dir.join("old.toml"), dir.join("new.toml"));
     std::fs::write(&old, coastal.replacen("[[place]]", legacy, 1)).expect("net");
-    std::fs::write(&new, &coastal).expect("net");
+    // The change retires the legacy feed and adds a place for its successor.
+    let successor = legacy
+        .replace("legacy_obs", "successor_obs")
+        .replace("sensor/legacy", "sensor/successor");
+    std::fs::write(&new, coastal.replacen("[[place]]", &successor, 1)).expect("net");
     let first = dir.join("first.jsonl");
     let feed = r#"{"at": 10.0, "token": {"label": "Legacy", "topics": ["sensor/legacy"], "source": "legacy/1", "confidence": 0.9, "ttl_s": 500, "payload": {"track_id": "lone-1", "pos": {"$pos": [820.0, 2380.0, 50.0]}}}}
 {"at": 20.0}
@@ -253,7 +257,8 @@ fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node
     std::fs::write(&first, feed).expect("events");
     // A restarted node is fed its feed again, then what follows.
     let then = dir.join("then.jsonl");
-    std::fs::write(&then, format!("{feed}{{\"at\": 30.0}}\n{{\"at\": 45.0}}\n")).expect("events");
+    let successor_line = r#"{"at": 30.0, "token": {"label": "Successor", "topics": ["sensor/successor"], "source": "successor/1", "confidence": 0.9, "ttl_s": 500, "payload": {"track_id": "next-1", "pos": {"$pos": [700.0, 2300.0, 50.0]}}}}"#;
+    std::fs::write(&then, format!("{feed}{successor_line}\n{{\"at\": 45.0}}\n")).expect("events");
     let db = dir.join("n.db").display().to_string();
     let node = |events: &Path, tak: &Sink| {
         let (ok, _, err) = gswarm(&[
@@ -319,4 +324,7 @@ fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node
         stale[0] > time[0],
         "an event stale after its own time: {time:?} {stale:?}"
     );
+    // The TAK picture reads by the net in force: a place the change added is drawn, with
+    // the reading the new net gives it.
+    assert_eq!(after.of("gswarm.track.next-1", "type"), ["a-h-A"]);
 }

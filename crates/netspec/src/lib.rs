@@ -714,6 +714,13 @@ impl NetSpec {
         &self.source
     }
 
+    /// The same text, shared: a reader that derives something from the net once keeps this
+    /// to know the net it derived it from (`Arc::ptr_eq`; the clone it keeps stops the
+    /// address from being reused by another net's text).
+    pub fn source_shared(&self) -> &Arc<str> {
+        &self.source
+    }
+
     /// The authority place an outside token would enter (one of its topics is that place's
     /// subscription), with what the net declares about it; `None` if it is bound for none.
     pub fn authority_for(&self, topics: &[tbcspn::Topic]) -> Option<&AuthorityInfo> {

@@ -52,6 +52,8 @@ pub struct Live {
     pub feed: Feed,
     /// The feed's counts of a full picture last told the operator, and when.
     told: (Fullness, Option<std::time::Instant>),
+    /// The text of the net the picture reads by ([`Live::follow`]).
+    net: String,
 }
 
 /// How a full picture has shown so far: offers that waited, objects moved out for higher
@@ -77,7 +79,22 @@ impl Live {
             },
             feed: Feed::start(c.target.clone(), c.interval)?,
             told: (Fullness::default(), None),
+            net: spec.source().to_string(),
         })
+    }
+
+    /// The node's net now in force, as text: if a change of net has replaced the one the
+    /// picture reads by, it reads by the new one from here on ([`Picture::follow`]). A text
+    /// that does not parse (it was checked when it was applied, so it should) changes nothing
+    /// and is said.
+    pub fn follow(&mut self, net_text: &str) -> Result<(), netspec::NetFileError> {
+        if net_text == self.net {
+            return Ok(());
+        }
+        let spec = netspec::parse_net("net in force", net_text)?;
+        self.picture.follow(&spec);
+        self.net = net_text.to_string();
+        Ok(())
     }
 
     /// Reads the record's new events and offers what they changed in the picture, with

@@ -363,23 +363,31 @@ fn cite<T: Ord>(q: &mut VecDeque<T>, x: T) {
 
 impl Picture {
     pub fn new(spec: &netspec::NetSpec) -> Picture {
-        let (ranks, affiliations) = (spec.flow_ranks(), spec.affiliations());
-        let places = spec
-            .places
-            .iter()
-            .zip(ranks.into_iter().zip(affiliations))
-            .map(|(p, ra)| (p.name.clone(), ra))
-            .collect();
-        Picture {
+        let mut p = Picture {
             roles: spec.roles.clone(),
-            places,
+            places: BTreeMap::new(),
             tracks: BTreeMap::new(),
             missions: BTreeMap::new(),
             read: 0,
             standings: Standings::default(),
             now_s: 0.0,
             dirty: BTreeSet::new(),
+        };
+        p.follow(spec);
+        p
+    }
+
+    /// Reads what follows by `spec`, the net now in force (a change of net applied): its
+    /// places' ranks and affiliations, and its roles. A place the new net no longer has keeps
+    /// its old reading, so that a record read whole after the change (a node restarted on its
+    /// store) still knows the tokens that were there before it, and withdraws them at the
+    /// change; without it a place the change added was never drawn at all.
+    pub fn follow(&mut self, spec: &netspec::NetSpec) {
+        let (ranks, affiliations) = (spec.flow_ranks(), spec.affiliations());
+        for (p, ra) in spec.places.iter().zip(ranks.into_iter().zip(affiliations)) {
+            self.places.insert(p.name.clone(), ra);
         }
+        self.roles = spec.roles.clone();
     }
 
     /// A track whose affiliation came from a token that has expired at engine time `now`

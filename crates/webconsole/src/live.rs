@@ -1226,6 +1226,9 @@ impl Live {
                     stale_s: ZONE_STALE_S,
                 }),
         );
+        if let Err(e) = t.live.follow(self.node.net_text()) {
+            eprintln!("gswarm serve: the TAK picture reads by the net before the change: {e}");
+        }
         t.live.publish(self.node.record(), more, now);
         if let Some(line) = t.live.notice() {
             eprintln!("gswarm serve: {line}");

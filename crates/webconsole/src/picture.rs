@@ -62,6 +62,9 @@ pub struct Picture {
     standings: Standings<TrackKey, (String, String)>,
     /// Events of the record already read.
     read: usize,
+    /// Each place's rank along the flow of the net last read with, by name, and that net's
+    /// text: worked out once a net, not on every update that brings events.
+    ranks: Option<(Arc<str>, BTreeMap<String, usize>)>,
 }
 
 fn num(v: Option<&tbcspn::Value>) -> Option<f64> {
@@ -91,7 +94,15 @@ impl Picture {
             return;
         }
         // Along the net's flow, as the TAK picture ranks places (`NetSpec::flow_ranks`).
-        let ranks = spec.flow_ranks();
+        let ranks = match self.ranks.take() {
+            Some((net, ranks)) if Arc::ptr_eq(&net, spec.source_shared()) => ranks,
+            _ => spec
+                .places
+                .iter()
+                .map(|p| p.name.clone())
+                .zip(spec.flow_ranks())
+                .collect(),
+        };
         for e in new {
             let tracks = &mut self.tracks;
             self.standings
@@ -133,13 +144,14 @@ impl Picture {
                 _ => {}
             }
         }
+        self.ranks = Some((spec.source_shared().clone(), ranks));
     }
 
     fn token(
         &mut self,
         record: &tbcspn::Record,
         spec: &netspec::NetSpec,
-        ranks: &[usize],
+        ranks: &BTreeMap<String, usize>,
         place: &str,
         t: &Arc<Token>,
         input: bool,
@@ -167,12 +179,7 @@ impl Picture {
                 .explain(t.id())
                 .and_then(|ev| fix(&spec.roles, t, Some(&ev)))
         };
-        let r = spec
-            .places
-            .iter()
-            .position(|p| p.name == place)
-            .and_then(|i| ranks.get(i).copied())
-            .unwrap_or(0);
+        let r = ranks.get(place).copied().unwrap_or(0);
         for (key, name) in keys {
             let standing = self
                 .standings
