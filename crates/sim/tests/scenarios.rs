@@ -446,3 +446,51 @@ fn a_monte_carlo_study_is_a_function_of_its_seed() {
     let c = study(2, 12, &conds, &policy, 2, &|_, _| {}).expect("runs");
     assert_ne!(json(&a), json(&c));
 }
+
+/// The swarm net refuses a token from outside that would live longer than ten minutes
+/// (`ttl_max_s`); what its own consultants, supervisor and workers send lives less, so no
+/// scenario loses a token to that bound.
+#[test]
+fn no_scenario_loses_an_agents_token_to_the_swarm_nets_bound_on_life() {
+    for (name, _) in sim::condition::SCENARIOS {
+        let r = run(name, 1);
+        let refused: Vec<_> = r
+            .output
+            .record
+            .events()
+            .iter()
+            .filter_map(|e| match &e.body {
+                tbcspn::EventBody::TokenDropped {
+                    token,
+                    reason: tbcspn::DropReason::TtlTooLong { .. },
+                } => Some(token.label().to_string()),
+                _ => None,
+            })
+            .collect();
+        assert!(
+            refused.is_empty(),
+            "{name}: {} refused, first {:?}",
+            refused.len(),
+            &refused[..refused.len().min(5)]
+        );
+        assert!(r.output.record.events().len() > 100, "{name}: a real run");
+    }
+    // A forged interpretation that would stand for a year is refused at the door.
+    let net = netspec::parse_net("nets/swarm.toml", sim::run::SWARM_NET).expect("net");
+    let mut e = tbcspn::Engine::new(net.build().expect("builds"), tbcspn::Config::default());
+    let line = r#"{"at": 1.0, "token": {"label": "PossibleUAV", "topics": ["interp/possible-uav"], "source": "radar/forged", "confidence": 0.9, "ttl_s": 31536000, "payload": {"track_id": "f-1", "pos": {"$pos": [1.0, 1.0, 1.0]}, "speed_mps": 10.0, "course_deg": 90.0}}}"#;
+    for item in netspec::parse_inputs(line) {
+        let now = e.now();
+        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
+    }
+    assert!(
+        e.take_events().iter().any(|ev| matches!(
+            &ev.body,
+            tbcspn::EventBody::TokenDropped {
+                reason: tbcspn::DropReason::TtlTooLong { .. },
+                ..
+            }
+        )),
+        "a year-long PossibleUAV is refused"
+    );
+}
