@@ -86,6 +86,9 @@ pub fn run(path: &Path) -> Result<()> {
     };
     let mut after = |r: &Running| {
         if let (Some(t), Some((record, now, _))) = (tak.as_mut(), r.record()) {
+            if let Some(Err(e)) = r.net_text().map(|n| t.follow(n)) {
+                eprintln!("the TAK picture reads by the net before the change: {e}");
+            }
             t.publish(record, Vec::new(), now);
             if let Some(line) = t.notice() {
                 eprintln!("{line}");

@@ -272,6 +272,15 @@ impl Running {
         }
     }
 
+    /// A recording node's net in force, as text (a change of net applied to its store
+    /// replaces the one it was configured with): what its TAK picture reads by.
+    pub fn net_text(&self) -> Option<&str> {
+        match self {
+            Running::Recording(r) => Some(r.node().net_text()),
+            _ => None,
+        }
+    }
+
     /// When something of its own is next due (a gateway's next report), if sooner than a
     /// round.
     pub fn next_due(&self) -> Option<f64> {
