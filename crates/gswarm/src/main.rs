@@ -1740,7 +1740,7 @@ fn node_tak(
 /// What the node's record gained, offered to its TAK feed; a full picture is said on stderr.
 fn tak_publish(t: Option<&mut tak::Live>, n: &node::Node) {
     if let Some(t) = t {
-        if let Err(e) = t.follow(n.net_text()) {
+        if let Err(e) = t.follow(n.net_versions()) {
             eprintln!("node: the TAK picture reads by the net before the change: {e}");
         }
         t.publish(n.record(), Vec::new(), n.engine().now().as_secs_f64());

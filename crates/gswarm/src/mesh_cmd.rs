@@ -86,7 +86,7 @@ pub fn run(path: &Path) -> Result<()> {
     };
     let mut after = |r: &Running| {
         if let (Some(t), Some((record, now, _))) = (tak.as_mut(), r.record()) {
-            if let Some(Err(e)) = r.net_text().map(|n| t.follow(n)) {
+            if let Some(Err(e)) = r.net_versions().map(|vs| t.follow(vs)) {
                 eprintln!("the TAK picture reads by the net before the change: {e}");
             }
             t.publish(record, Vec::new(), now);

@@ -219,11 +219,49 @@ impl Sink {
     }
 }
 
-/// An outside review's case: a track held only by a place that a change of net removes. The
-/// change is applied to the stopped node's store with `net apply`; the node is started again
-/// on a feed that runs unpaced, so its clock is past the retraction's stale time before its
-/// TAK connection is up. The server must still hear the track go stale (it kept it hostile
-/// until its old stale time, eight minutes on).
+/// Proposes `net` for the store `db` with the engineer's key `eng` and applies it: its
+/// version.
+fn change(dir: &Path, eng: &str, db: &str, net: &Path, nonce: &str) -> String {
+    let space = testkit::root()
+        .join("verify/coastal-schedule.toml")
+        .display()
+        .to_string();
+    let request = dir.join(format!("{nonce}.json")).display().to_string();
+    let net = net.display().to_string();
+    let (ok, _, err) = gswarm(&[
+        "net",
+        "propose",
+        "--key",
+        eng,
+        "--db",
+        db,
+        "--net",
+        &net,
+        "--space",
+        &space,
+        "--reason",
+        "a change of feeds",
+        "--nonce",
+        nonce,
+        "--out",
+        &request,
+    ]);
+    assert!(ok, "{err}");
+    let (ok, out, err) = gswarm(&[
+        "net", "apply", "--db", db, "--change", &request, "--space", &space,
+    ]);
+    assert!(ok, "{out}{err}");
+    out
+}
+
+/// Outside reviews' cases: a track held only by a place that a change of net removes. The
+/// store starts on the coastal net; a first change adds a hostile legacy feed, on which the
+/// node draws a track hostile on TAK; with the node stopped, a second change retires that
+/// feed (and adds a successor's place). The node is started again on a feed that runs
+/// unpaced, its clock past the retraction's stale time before its TAK connection is up. The
+/// server must hear the track go stale, by the wall clock: it kept it hostile until its old
+/// stale time (a first review, one change); a restart knew no place of a net that was
+/// neither the first nor the last (a second review, two changes).
 #[test]
 fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node_restarts() {
     let dir = testkit::scratch("gswarm-net-change", "retract");
@@ -241,83 +279,81 @@ fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node
             ),
     )
     .expect("registry");
-    let coastal = std::fs::read_to_string(root.join("nets/coastal.toml")).expect("net");
+    let coastal_path = root.join("nets/coastal.toml");
+    let coastal = std::fs::read_to_string(&coastal_path).expect("net");
     let legacy = "[[place]]\nname = \"legacy_obs\"\ndoc = \"a legacy feed the net reads as hostile\"\ntopics = [\"sensor/legacy\"]\ncapacity = 1000\nttl_max_s = 600.0\nschema = { track_id = \"string\", pos = \"position\" }\naffiliation = \"hostile\"\n\n[[place]]";
-    let (old, new) = (dir.join("old.toml"), dir.join("new.toml"));
-    std::fs::write(&old, coastal.replacen("[[place]]", legacy, 1)).expect("net");
-    // The change retires the legacy feed and adds a place for its successor.
+    let (with_legacy, with_successor) = (dir.join("legacy.toml"), dir.join("successor.toml"));
+    std::fs::write(&with_legacy, coastal.replacen("[[place]]", legacy, 1)).expect("net");
     let successor = legacy
         .replace("legacy_obs", "successor_obs")
         .replace("sensor/legacy", "sensor/successor");
-    std::fs::write(&new, coastal.replacen("[[place]]", &successor, 1)).expect("net");
-    let first = dir.join("first.jsonl");
-    let feed = r#"{"at": 10.0, "token": {"label": "Legacy", "topics": ["sensor/legacy"], "source": "legacy/1", "confidence": 0.9, "ttl_s": 500, "payload": {"track_id": "lone-1", "pos": {"$pos": [820.0, 2380.0, 50.0]}}}}
+    std::fs::write(
+        &with_successor,
+        coastal.replacen("[[place]]", &successor, 1),
+    )
+    .expect("net");
+    // Each run is fed the feed before it again (a restarted node is), then what follows.
+    let lines = [
+        "{\"at\": 5.0}\n".to_string(),
+        r#"{"at": 10.0, "token": {"label": "Legacy", "topics": ["sensor/legacy"], "source": "legacy/1", "confidence": 0.9, "ttl_s": 500, "payload": {"track_id": "lone-1", "pos": {"$pos": [820.0, 2380.0, 50.0]}}}}
 {"at": 20.0}
-"#;
-    std::fs::write(&first, feed).expect("events");
-    // A restarted node is fed its feed again, then what follows.
-    let then = dir.join("then.jsonl");
-    let successor_line = r#"{"at": 30.0, "token": {"label": "Successor", "topics": ["sensor/successor"], "source": "successor/1", "confidence": 0.9, "ttl_s": 500, "payload": {"track_id": "next-1", "pos": {"$pos": [700.0, 2300.0, 50.0]}}}}"#;
-    std::fs::write(&then, format!("{feed}{successor_line}\n{{\"at\": 45.0}}\n")).expect("events");
+"#
+        .to_string(),
+        r#"{"at": 30.0, "token": {"label": "Successor", "topics": ["sensor/successor"], "source": "successor/1", "confidence": 0.9, "ttl_s": 500, "payload": {"track_id": "next-1", "pos": {"$pos": [700.0, 2300.0, 50.0]}}}}
+{"at": 45.0}
+"#
+        .to_string(),
+    ];
     let db = dir.join("n.db").display().to_string();
-    let node = |events: &Path, tak: &Sink| {
-        let (ok, _, err) = gswarm(&[
+    let node = |upto: usize, tak: Option<&Sink>| {
+        let events = dir.join(format!("feed-{upto}.jsonl"));
+        std::fs::write(&events, lines[..=upto].concat()).expect("events");
+        let events = events.display().to_string();
+        let mut args = vec![
             "node",
             "--db",
             &db,
             "--net",
-            &old.display().to_string(),
+            coastal_path.to_str().expect("path"),
             "--events",
-            &events.display().to_string(),
+            &events,
             "--registry",
-            &registry.display().to_string(),
-            "--tak",
-            &tak.url,
-        ]);
+            registry.to_str().expect("path"),
+        ];
+        if let Some(t) = tak {
+            args.extend(["--tak", &t.url]);
+        }
+        let (ok, _, err) = gswarm(&args);
         assert!(ok, "{err}");
     };
+    node(0, None);
+    assert!(change(&dir, &eng, &db, &with_legacy, "add-legacy").contains("version 1"));
     let before = sink();
-    node(&first, &before);
+    node(1, Some(&before));
     let uid = "gswarm.track.lone-1";
     assert_eq!(before.of(uid, "type"), ["a-h-A"], "hostile on TAK first");
     let hostile_until = before.of(uid, "stale");
-    let space = root
-        .join("verify/coastal-schedule.toml")
-        .display()
-        .to_string();
-    let change = dir.join("change.json").display().to_string();
-    let (ok, _, err) = gswarm(&[
-        "net",
-        "propose",
-        "--key",
-        &eng,
-        "--db",
-        &db,
-        "--net",
-        &new.display().to_string(),
-        "--space",
-        &space,
-        "--reason",
-        "the legacy feed is retired",
-        "--nonce",
-        "retire-legacy",
-        "--out",
-        &change,
-    ]);
-    assert!(ok, "{err}");
-    let (ok, out, err) = gswarm(&[
-        "net", "apply", "--db", &db, "--change", &change, "--space", &space,
-    ]);
-    assert!(ok && out.contains("is now version 1"), "{out}{err}");
+    assert!(change(&dir, &eng, &db, &with_successor, "retire-legacy").contains("version 2"));
     let after = sink();
-    node(&then, &after);
+    let started = std::time::SystemTime::now();
+    node(2, Some(&after));
     let stale = after.of(uid, "stale");
     assert_eq!(stale.len(), 1, "retracted once: {stale:?}");
-    // Stale well before its old stale time: at the change's second plus RETRACT_S at most
-    // (engine times 20 s then 21 s on the store's epoch, against 510 s before).
     assert!(
         stale[0] < hostile_until[0],
         "{stale:?} against {hostile_until:?}"
+    );
+    // Stale by the wall clock: within a second or so of the run (the node's own clock is
+    // its epoch plus 45 s, ahead of the wall's).
+    let by_wall = chrono_like(&stale[0]);
+    let run_s = started
+        .duration_since(std::time::UNIX_EPOCH)
+        .expect("clock")
+        .as_secs_f64();
+    assert!(
+        by_wall > run_s - 1.0 && by_wall < run_s + 10.0,
+        "stale {} against the run's start {run_s}",
+        stale[0]
     );
     let time = after.of(uid, "time");
     assert!(
@@ -327,4 +363,16 @@ fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node
     // The TAK picture reads by the net in force: a place the change added is drawn, with
     // the reading the new net gives it.
     assert_eq!(after.of("gswarm.track.next-1", "type"), ["a-h-A"]);
+}
+
+/// A CoT time (`2026-12-25T05:51:28.971059Z`) as seconds since 1970 (UTC; the days from the
+/// civil date by the usual algorithm).
+fn chrono_like(t: &str) -> f64 {
+    let num = |a: usize, b: usize| t.get(a..b).and_then(|x| x.parse::<i64>().ok()).expect(t);
+    let (y, m, d) = (num(0, 4), num(5, 7), num(8, 10));
+    let (hh, mm) = (num(11, 13), num(14, 16));
+    let ss: f64 = t[17..t.len() - 1].parse().expect(t);
+    let (y, m) = if m <= 2 { (y - 1, m + 12) } else { (y, m) };
+    let days = 365 * y + y / 4 - y / 100 + y / 400 + (153 * (m - 3) + 2) / 5 + d - 719_469;
+    (days * 86_400 + hh * 3600 + mm * 60) as f64 + ss
 }

@@ -272,11 +272,11 @@ impl Running {
         }
     }
 
-    /// A recording node's net in force, as text (a change of net applied to its store
-    /// replaces the one it was configured with): what its TAK picture reads by.
-    pub fn net_text(&self) -> Option<&str> {
+    /// Every net a recording node ran, by version (a change of net applied to its store
+    /// replaces the one it was configured with): what its TAK picture reads its record by.
+    pub fn net_versions(&self) -> Option<&[String]> {
         match self {
-            Running::Recording(r) => Some(r.node().net_text()),
+            Running::Recording(r) => Some(r.node().net_versions()),
             _ => None,
         }
     }

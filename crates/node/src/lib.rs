@@ -379,6 +379,8 @@ pub struct Replayed {
     pub net_text: String,
     /// The net in force at the end: the last applied change's, or the first.
     pub net_in_force: String,
+    /// Every net the store ran, by version (0: the first; then each applied change's).
+    pub net_versions: Vec<String>,
     /// Changes of the net applied (`net_change` entries), each re-checked and re-applied.
     pub net_changes: u32,
     /// Their nonces: a request is applied once.
@@ -509,6 +511,9 @@ pub struct Node {
     /// The net in force (its text: a change names it by digest) and the nonces of the
     /// changes applied.
     net_text: String,
+    /// Every net this node ran, by version (the engine's `net_version`): a reader of its
+    /// record reads each firing by the net it ran under.
+    net_versions: Vec<String>,
     change_nonces: BTreeSet<String>,
     /// The input space changes are verified over (its digest), once the first is applied.
     change_space: Option<String>,
@@ -758,6 +763,7 @@ impl Node {
             deliver,
             before_dispatch: None,
             net_text: r.net_in_force.clone(),
+            net_versions: r.net_versions.clone(),
             change_nonces: r.change_nonces.clone(),
             change_space: r.change_space.clone(),
             commit: GroupCommit::default(),
@@ -1154,6 +1160,7 @@ impl Node {
         self.record.extend(events);
         self.roles = spec.roles.clone();
         self.net_text = c.net_after.clone();
+        self.net_versions.push(c.net_after.clone());
         self.change_nonces.insert(c.nonce.clone());
         self.change_space = Some(c.space.clone());
         self.flush()?;
@@ -1163,6 +1170,12 @@ impl Node {
     /// The net text in force.
     pub fn net_text(&self) -> &str {
         &self.net_text
+    }
+
+    /// Every net this node ran, by version (0: the first; then each change's): the net in
+    /// force is the last.
+    pub fn net_versions(&self) -> &[String] {
+        &self.net_versions
     }
 
     /// Records `text`, which arrived from outside, as refused for `reason` without feeding

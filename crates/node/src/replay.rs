@@ -124,6 +124,7 @@ impl<'a> Replay<'a> {
                 registry_changes: 0,
                 deployment,
                 net_in_force: text.clone(),
+                net_versions: vec![text.clone()],
                 net_text: text,
                 net_changes: 0,
                 change_nonces: BTreeSet::new(),
@@ -283,6 +284,7 @@ impl<'a> Replay<'a> {
             .map(|a| a.place.clone())
             .collect();
         self.out.spec = spec;
+        self.out.net_versions.push(c.net_after.clone());
         self.out.net_in_force = c.net_after;
         self.out.net_changes += 1;
         Ok(())

@@ -146,10 +146,12 @@ struct State {
     waiting: BTreeMap<String, CotEvent>,
     waiting_order: BTreeSet<Ranked>,
     /// Retractions not yet written, each with when its object was last written (the
-    /// interval holds for it too). At most `cap`; beyond it the oldest goes (counted lost).
+    /// interval holds for it too). At most `cap`; beyond it the one that matters least
+    /// goes (counted lost): of the lowest precedence, then whose object a server would
+    /// drop soonest unaided.
     retractions: BTreeMap<String, Retraction>,
-    /// The same by the order they were offered in, and the last number given.
-    retract_order: BTreeMap<u64, String>,
+    /// The same in that order, and the last number given (a retraction's identity).
+    retract_order: BTreeMap<(u8, i64, u64), String>,
     retract_seq: u64,
     /// Objects kept at most ([`OBJECTS_MAX`]; smaller in tests).
     cap: usize,
@@ -160,10 +162,33 @@ struct State {
 }
 
 struct Retraction {
-    xml: Arc<str>,
-    /// Offered in this order: the oldest goes first if too many wait.
-    seq: u64,
+    event: CotEvent,
+    /// Its place in `retract_order`: precedence, until when a server that has the object
+    /// keeps it unaided (UTC, µs), and its number.
+    key: (u8, i64, u64),
     last_sent: Option<Instant>,
+}
+
+/// How long after the wall clock's now a retraction is sent going stale, when its own stale
+/// time is later (`picture::RETRACT_S` after the node's now, and a node's clock may run
+/// ahead of the wall's: an unpaced replay's does).
+pub const RETRACT_AHEAD: Duration = Duration::from_secs(1);
+
+/// A retraction as it is written at the wall clock's `wall_us`: going stale at the latest
+/// [`RETRACT_AHEAD`] from then, so that a server drops the object now, whatever the node's
+/// clock says (an outside review's node, two hours ahead, told the server a withdrawn
+/// hostile track was live for two hours more).
+fn retraction_at(e: &CotEvent, wall_us: i64) -> CotEvent {
+    let latest = wall_us.saturating_add(RETRACT_AHEAD.as_micros() as i64);
+    if e.stale_us <= latest {
+        return e.clone();
+    }
+    CotEvent {
+        time_us: e.time_us.min(wall_us),
+        start_us: e.start_us.min(wall_us),
+        stale_us: latest,
+        ..e.clone()
+    }
 }
 
 fn ranked(e: &CotEvent) -> Ranked {
@@ -202,10 +227,11 @@ impl State {
         self.stats.waiting = self.waiting.len() as u64;
     }
 
-    /// Takes retractions at the node's `now_us`: each replaces its object, live or waiting.
-    fn retract(&mut self, events: &[CotEvent], now_us: i64) {
+    /// Takes retractions at the node's `now_us`, each with until when a server that has its
+    /// object keeps it unaided (UTC, µs): each replaces its object, live or waiting.
+    fn retract(&mut self, events: &[(CotEvent, i64)], now_us: i64) {
         self.now_us = self.now_us.max(now_us);
-        for e in events {
+        for (e, until_us) in events {
             if !e.is_placeable() {
                 self.stats.unplaceable += 1;
                 continue;
@@ -216,16 +242,16 @@ impl State {
                 self.waiting_order.remove(&ranked(&w));
             }
             self.retract_seq += 1;
-            let seq = self.retract_seq;
+            let key = (precedence(e), *until_us, self.retract_seq);
             self.retractions.insert(
                 e.uid.clone(),
                 Retraction {
-                    xml: cot::encode(e).into(),
-                    seq,
+                    event: e.clone(),
+                    key,
                     last_sent,
                 },
             );
-            self.retract_order.insert(seq, e.uid.clone());
+            self.retract_order.insert(key, e.uid.clone());
             while self.retractions.len() > self.cap {
                 let Some((_, uid)) = self.retract_order.pop_first() else {
                     break;
@@ -241,7 +267,7 @@ impl State {
 
     fn unretract(&mut self, uid: &str) -> Option<Retraction> {
         let r = self.retractions.remove(uid)?;
-        self.retract_order.remove(&r.seq);
+        self.retract_order.remove(&r.key);
         self.stats.retracting = self.retractions.len() as u64;
         Some(r)
     }
@@ -423,9 +449,11 @@ impl Feed {
     }
 
     /// Retractions at the node's `now_us`: events of objects nothing holds any more, each
-    /// sent once, on the first connection up, whatever its stale time (see the module's
-    /// words); an object offered again afterwards stands again.
-    pub fn retract(&self, events: &[CotEvent], now_us: i64) {
+    /// with until when a server that has the object would keep it unaided (UTC, µs: its
+    /// stale time before it was withdrawn). Each is sent once, on the first connection up,
+    /// whatever its stale time, going stale at the latest [`RETRACT_AHEAD`] after the wall
+    /// clock's now (see the module's words); an object offered again afterwards stands again.
+    pub fn retract(&self, events: &[(CotEvent, i64)], now_us: i64) {
         self.inner.lock().retract(events, now_us);
         self.inner.wake.notify_all();
     }
@@ -583,20 +611,37 @@ fn connect(target: &Target) -> std::io::Result<Conn> {
 }
 
 /// What is due on this connection now, and when the next deferred object comes due.
-/// An object to write: its uid, its event and the version it is.
-type Due = (String, Arc<str>, u64);
-/// The version a retraction is written as (objects' versions start at 1).
-const RETRACTION: u64 = 0;
+/// An event to write: its uid, its encoding and what it is.
+type Due = (String, Arc<str>, Written);
+
+/// What a written event was: a version of an object, or a retraction (by its number).
+#[derive(Clone, Copy)]
+enum Written {
+    Version(u64),
+    Retraction(u64),
+}
+
+/// The wall clock's now, UTC µs (a retraction is timed by it, see [`retraction_at`]).
+fn wall_us() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX))
+}
 
 fn due(st: &mut State, interval: Duration) -> (Vec<Due>, Option<Instant>) {
     let now = Instant::now();
     let node_now = st.now_us;
     let mut out = Vec::new();
     let mut next: Option<Instant> = None;
+    let wall = wall_us();
     for (uid, r) in &st.retractions {
         match r.last_sent.map(|t| t + interval) {
             Some(at) if at > now => next = Some(next.map_or(at, |n| n.min(at))),
-            _ => out.push((uid.clone(), r.xml.clone(), RETRACTION)),
+            _ => out.push((
+                uid.clone(),
+                cot::encode(&retraction_at(&r.event, wall)).into(),
+                Written::Retraction(r.key.2),
+            )),
         }
     }
     for (uid, o) in st.objects.iter_mut() {
@@ -610,7 +655,7 @@ fn due(st: &mut State, interval: Duration) -> (Vec<Due>, Option<Instant>) {
         }
         match o.last_sent.map(|t| t + interval) {
             Some(at) if at > now => next = Some(next.map_or(at, |n| n.min(at))),
-            _ => out.push((uid.clone(), o.xml.clone(), o.version)),
+            _ => out.push((uid.clone(), o.xml.clone(), Written::Version(o.version))),
         }
     }
     (out, next)
@@ -696,23 +741,24 @@ fn serve(inner: &Inner, mut conn: Conn, interval: Duration) -> std::io::Result<(
             }
             due(&mut st, interval)
         };
-        for (uid, xml, version) in &batch {
+        for (uid, xml, written) in &batch {
             conn.write_all(xml.as_bytes())?;
             let mut st = inner.lock();
             st.stats.sent += 1;
-            if *version == RETRACTION {
+            match *written {
                 // Written: gone, unless a newer retraction of it came meanwhile.
-                if st
-                    .retractions
-                    .get(uid)
-                    .is_some_and(|r| Arc::ptr_eq(&r.xml, xml))
-                {
-                    st.unretract(uid);
-                    st.stats.retracted += 1;
+                Written::Retraction(n) => {
+                    if st.retractions.get(uid).is_some_and(|r| r.key.2 == n) {
+                        st.unretract(uid);
+                        st.stats.retracted += 1;
+                    }
                 }
-            } else if let Some(o) = st.objects.get_mut(uid) {
-                o.sent = o.sent.max(*version);
-                o.last_sent = Some(Instant::now());
+                Written::Version(v) => {
+                    if let Some(o) = st.objects.get_mut(uid) {
+                        o.sent = o.sent.max(v);
+                        o.last_sent = Some(Instant::now());
+                    }
+                }
             }
         }
         let ignored = conn.drain()?;
@@ -870,27 +916,61 @@ mod tests {
     }
 
     #[test]
-    fn retractions_are_bounded_the_oldest_going_first_and_replace_their_objects() {
+    fn retractions_are_bounded_dropping_what_matters_least_and_replace_their_objects() {
+        let pending = |uid: &str| CotEvent {
+            kind: "a-p-A".into(),
+            ..event(uid, "r", 1)
+        };
         let mut st = State::new(2);
         st.offer(&[event("a", "1", 100), event("b", "1", 100)], 0);
         st.offer(&[event("c", "1", 100)], 0);
         assert_eq!(st.waiting.len(), 1, "c waits for room");
         // Retracting a makes room: c goes in; a retraction of b replaces it.
-        st.retract(&[event("a", "r", 1)], 5);
+        st.retract(&[(event("a", "r", 1), 900)], 5);
         assert_eq!(uids(&st), ["b", "c"]);
+        // Four retractions, two kept: a pending track's goes first, then of the hostile
+        // ones the one a server would drop soonest unaided (b, kept until 50); never by
+        // name or by order offered (an outside review's flood dropped a real threat's,
+        // the first by name).
         st.retract(
-            &[event("b", "r", 1), event("x", "r", 1), event("y", "r", 1)],
+            &[
+                (event("b", "r", 1), 50),
+                (pending("p"), 5_000),
+                (event("y", "r", 1), 700),
+            ],
             5,
         );
         assert_eq!(uids(&st), ["c"]);
-        // Four retractions offered, two kept: the oldest two (a, then b) went.
         let kept: Vec<_> = st.retractions.keys().map(String::as_str).collect();
-        assert_eq!(kept, ["x", "y"]);
+        assert_eq!(kept, ["a", "y"]);
         assert_eq!((st.stats.lost, st.stats.retracting), (2, 2));
         assert_eq!(st.retract_order.len(), 2);
         // Offered again, y stands: its retraction is void.
         st.offer(&[event("y", "2", 100)], 6);
-        assert_eq!(st.retractions.keys().collect::<Vec<_>>(), ["x"]);
+        assert_eq!(st.retractions.keys().collect::<Vec<_>>(), ["a"]);
         assert_eq!(uids(&st), ["c", "y"]);
+    }
+
+    /// A retraction goes stale by the wall clock, not the node's: a node whose clock runs
+    /// ahead (an unpaced replay) would otherwise tell the server the object lives on.
+    #[test]
+    fn a_retraction_goes_stale_by_the_wall_clock_when_the_nodes_runs_ahead() {
+        let wall = 1_000_000_000;
+        let ahead = CotEvent {
+            time_us: wall + 7_200_000_000,
+            start_us: wall + 7_200_000_000,
+            ..event("a", "r", wall + 7_201_000_000)
+        };
+        let r = retraction_at(&ahead, wall);
+        assert_eq!(
+            (r.time_us, r.start_us, r.stale_us),
+            (wall, wall, wall + 1_000_000)
+        );
+        // One already stale by then is sent as it is.
+        let behind = CotEvent {
+            time_us: wall - 10_000_000,
+            ..event("b", "r", wall - 9_000_000)
+        };
+        assert_eq!(retraction_at(&behind, wall), behind);
     }
 }

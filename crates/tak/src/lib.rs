@@ -52,8 +52,9 @@ pub struct Live {
     pub feed: Feed,
     /// The feed's counts of a full picture last told the operator, and when.
     told: (Fullness, Option<std::time::Instant>),
-    /// The text of the net the picture reads by ([`Live::follow`]).
-    net: String,
+    /// How many of the node's versions of its net the picture has been told
+    /// ([`Live::follow`]); the first is the one it started with.
+    versions_told: usize,
 }
 
 /// How a full picture has shown so far: offers that waited, objects moved out for higher
@@ -79,22 +80,26 @@ impl Live {
             },
             feed: Feed::start(c.target.clone(), c.interval)?,
             told: (Fullness::default(), None),
-            net: spec.source().to_string(),
+            versions_told: 1,
         })
     }
 
-    /// The node's net now in force, as text: if a change of net has replaced the one the
-    /// picture reads by, it reads by the new one from here on ([`Picture::follow`]). A text
-    /// that does not parse (it was checked when it was applied, so it should) changes nothing
-    /// and is said.
-    pub fn follow(&mut self, net_text: &str) -> Result<(), netspec::NetFileError> {
-        if net_text == self.net {
-            return Ok(());
+    /// Every net the node ran, by version (`node::Node::net_versions`: 0 its first, the
+    /// last the one in force): the picture reads each part of the record by the net it ran
+    /// under ([`Picture::know`]); a version is parsed once, when it is first told. A text
+    /// that does not parse (each was checked when it was applied, so it should) is skipped
+    /// and said; what follows its change is read by the net before it.
+    pub fn follow(&mut self, versions: &[String]) -> Result<(), netspec::NetFileError> {
+        let mut failed = None;
+        for (v, text) in versions.iter().enumerate().skip(self.versions_told.max(1)) {
+            let Ok(v) = u32::try_from(v) else { break };
+            match netspec::parse_net(&format!("net version {v}"), text) {
+                Ok(spec) => self.picture.know(v, &spec),
+                Err(e) => failed = Some(e),
+            }
         }
-        let spec = netspec::parse_net("net in force", net_text)?;
-        self.picture.follow(&spec);
-        self.net = net_text.to_string();
-        Ok(())
+        self.versions_told = self.versions_told.max(versions.len());
+        failed.map_or(Ok(()), Err)
     }
 
     /// Reads the record's new events and offers what they changed in the picture, with
@@ -116,8 +121,17 @@ impl Live {
                 .collect()
         };
         let now_us = self.site.utc_us(now_s);
+        let retracted: Vec<_> = retracted
+            .iter()
+            .map(|(e, until_s)| {
+                (
+                    bridges::cot::event_of(e, &self.site),
+                    self.site.utc_us(*until_s),
+                )
+            })
+            .collect();
         // Retractions first: an object retracted and standing again in one publish stands.
-        self.feed.retract(&cot(retracted), now_us);
+        self.feed.retract(&retracted, now_us);
         self.feed
             .offer(&cot(standing.into_iter().chain(more).collect()), now_us);
     }

@@ -30,10 +30,11 @@ struct TrackState {
     tokens: VecDeque<u64>,
     evidence: BTreeSet<String>,
     remote_id: Option<String>,
-    /// Nothing holds it any more: its tokens left at a change of net. It is sent once more,
-    /// going stale [`RETRACT_S`] after the node's now, so that a server that has it (from
-    /// this run, or from before a restart) drops it.
-    withdrawn: bool,
+    /// Nothing holds it any more: its tokens left at a change of net; with the stale time it
+    /// had before (s), until when a server that has it would keep it unaided. It is sent
+    /// once more, going stale [`RETRACT_S`] after the node's now, so that a server that has
+    /// it (from this run, or from before a restart) drops it.
+    withdrawn: Option<f64>,
 }
 
 /// How soon after the node's now a withdrawn track is drawn going stale: read on a restart,
@@ -51,12 +52,37 @@ struct MissionState {
     account: Account,
 }
 
+/// What the picture reads a net by: its roles, and each place's rank along its flow
+/// ([`netspec::NetSpec::flow_ranks`]) and affiliation.
+#[derive(Debug, Clone)]
+struct Reading {
+    roles: netspec::Roles,
+    places: BTreeMap<String, (usize, Affiliation)>,
+}
+
+impl Reading {
+    fn of(spec: &netspec::NetSpec) -> Reading {
+        let (ranks, affiliations) = (spec.flow_ranks(), spec.affiliations());
+        Reading {
+            roles: spec.roles.clone(),
+            places: spec
+                .places
+                .iter()
+                .zip(ranks.into_iter().zip(affiliations))
+                .map(|(p, ra)| (p.name.clone(), ra))
+                .collect(),
+        }
+    }
+}
+
 #[derive(Debug)]
 pub struct Picture {
+    /// The net the record is being read by: the one its events ran under.
     roles: netspec::Roles,
-    /// Each place's rank along the net's flow ([`netspec::NetSpec::flow_ranks`]) and
-    /// affiliation.
     places: BTreeMap<String, (usize, Affiliation)>,
+    /// Every version of the net known ([`Picture::know`]), and the one read by now.
+    versions: BTreeMap<u32, Reading>,
+    version: u32,
     tracks: BTreeMap<String, TrackState>,
     missions: BTreeMap<String, MissionState>,
     read: usize,
@@ -362,32 +388,44 @@ fn cite<T: Ord>(q: &mut VecDeque<T>, x: T) {
 }
 
 impl Picture {
+    /// A picture of a record whose net is `spec` (version 0; a node's later versions are
+    /// told with [`Picture::know`]).
     pub fn new(spec: &netspec::NetSpec) -> Picture {
-        let mut p = Picture {
-            roles: spec.roles.clone(),
-            places: BTreeMap::new(),
+        let first = Reading::of(spec);
+        Picture {
+            roles: first.roles.clone(),
+            places: first.places.clone(),
+            versions: BTreeMap::from([(0, first)]),
+            version: 0,
             tracks: BTreeMap::new(),
             missions: BTreeMap::new(),
             read: 0,
             standings: Standings::default(),
             now_s: 0.0,
             dirty: BTreeSet::new(),
-        };
-        p.follow(spec);
-        p
+        }
     }
 
-    /// Reads what follows by `spec`, the net now in force (a change of net applied): its
-    /// places' ranks and affiliations, and its roles. A place the new net no longer has keeps
-    /// its old reading, so that a record read whole after the change (a node restarted on its
-    /// store) still knows the tokens that were there before it, and withdraws them at the
-    /// change; without it a place the change added was never drawn at all.
-    pub fn follow(&mut self, spec: &netspec::NetSpec) {
-        let (ranks, affiliations) = (spec.flow_ranks(), spec.affiliations());
-        for (p, ra) in spec.places.iter().zip(ranks.into_iter().zip(affiliations)) {
-            self.places.insert(p.name.clone(), ra);
+    /// The net of `version` (the engine's count of changes of net): the record's events
+    /// after its change of net (`net_changed` of that version) are read by it, those before
+    /// by the one before, so a record read whole (a node restarted on its store, after any
+    /// number of changes) reads every token by the net it entered under and withdraws it at
+    /// the change that removed its place. Told before the record's change is read (a node
+    /// tells its versions before each publish); a version told late is read from there on.
+    pub fn know(&mut self, version: u32, spec: &netspec::NetSpec) {
+        let r = Reading::of(spec);
+        if version == self.version {
+            (self.roles, self.places) = (r.roles.clone(), r.places.clone());
         }
-        self.roles = spec.roles.clone();
+        self.versions.insert(version, r);
+    }
+
+    /// The record's change of net to `version` has been read: what follows is read by it.
+    fn changed_to(&mut self, version: u32) {
+        self.version = version;
+        if let Some(r) = self.versions.get(&version) {
+            (self.roles, self.places) = (r.roles.clone(), r.places.clone());
+        }
     }
 
     /// A track whose affiliation came from a token that has expired at engine time `now`
@@ -420,8 +458,8 @@ impl Picture {
                         k.expiry_s = tbcspn::Time(until).as_secs_f64();
                     }
                     None => {
+                        k.withdrawn = Some(k.expiry_s);
                         k.expiry_s = now_s;
-                        k.withdrawn = true;
                     }
                 }
                 dirty.insert(Key::Track(name.clone()));
@@ -461,7 +499,10 @@ impl Picture {
                         self.token(p, t, &sources, held);
                     }
                 }
-                EventBody::NetChanged { left, .. } => self.withdraw(left, e.t.as_secs_f64()),
+                EventBody::NetChanged { left, version, .. } => {
+                    self.withdraw(left, e.t.as_secs_f64());
+                    self.changed_to(*version);
+                }
                 _ => {}
             }
         }
@@ -514,9 +555,9 @@ impl Picture {
                     tokens: VecDeque::new(),
                     evidence: BTreeSet::new(),
                     remote_id: None,
-                    withdrawn: false,
+                    withdrawn: None,
                 });
-            k.withdrawn = false;
+            k.withdrawn = None;
             k.t_s = k.t_s.max(at);
             k.expiry_s = k.expiry_s.max(t.expiry().as_secs_f64());
             cite(&mut k.tokens, t.id().0);
@@ -597,19 +638,32 @@ impl Picture {
     /// picture began): what a feed that keeps every object's last event must be offered.
     pub fn changed(&mut self) -> Vec<Entity> {
         let (standing, retracted) = self.changes();
-        standing.into_iter().chain(retracted).collect()
+        standing
+            .into_iter()
+            .chain(retracted.into_iter().map(|(e, _)| e))
+            .collect()
     }
 
     /// What [`Picture::changed`] gives, parted: the objects that stand, and the tracks that
     /// nothing holds any more (withdrawn at a change of net), which a feed must send as
-    /// retractions whatever their stale time ([`crate::Feed::retract`]).
-    pub fn changes(&mut self) -> (Vec<Entity>, Vec<Entity>) {
-        let (withdrawn, standing): (Vec<Key>, Vec<Key>) =
-            std::mem::take(&mut self.dirty).into_iter().partition(
-                |k| matches!(k, Key::Track(n) if self.tracks.get(n).is_some_and(|t| t.withdrawn)),
-            );
-        let of = |ks: Vec<Key>| ks.iter().filter_map(|k| self.entity(k)).collect();
-        (of(standing), of(withdrawn))
+    /// retractions whatever their stale time ([`crate::Feed::retract`]), each with the stale
+    /// time it had before (engine s): until when a server that has it would keep it unaided.
+    pub fn changes(&mut self) -> (Vec<Entity>, Vec<(Entity, f64)>) {
+        let mut standing = Vec::new();
+        let mut retracted = Vec::new();
+        for k in std::mem::take(&mut self.dirty) {
+            let was = match &k {
+                Key::Track(n) => self.tracks.get(n).and_then(|t| t.withdrawn),
+                Key::Mission(_) => None,
+            };
+            if let Some(e) = self.entity(&k) {
+                match was {
+                    Some(until) => retracted.push((e, until)),
+                    None => standing.push(e),
+                }
+            }
+        }
+        (standing, retracted)
     }
 
     /// The node's engine time now (s), before reading what changed: a withdrawn track goes
@@ -623,7 +677,7 @@ impl Picture {
         match k {
             Key::Track(name) => {
                 let k = self.tracks.get(name)?;
-                let expiry_s = if k.withdrawn {
+                let expiry_s = if k.withdrawn.is_some() {
                     k.expiry_s.max(self.now_s + RETRACT_S)
                 } else {
                     k.expiry_s

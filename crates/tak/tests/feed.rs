@@ -428,8 +428,8 @@ fn a_retraction_is_sent_once_whatever_its_stale_time_and_an_object_offered_again
     // retracted and then offered again, and `old` is an ordinary object stale at 3 s.
     feed.retract(
         &[
-            event("gone", "retract", 2_000_000),
-            event("back", "retract", 2_000_000),
+            (event("gone", "retract", 2_000_000), FAR),
+            (event("back", "retract", 2_000_000), FAR),
         ],
         50_000_000,
     );
@@ -480,8 +480,8 @@ fn a_retraction_waits_for_a_server_and_keeps_a_node_from_calling_its_picture_sen
         Duration::from_millis(100),
     )
     .expect("feed");
-    feed.retract(&[event("gone", "1", 2_000_000)], 50_000_000);
-    feed.retract(&[event("gone", "2", 2_000_000)], 60_000_000);
+    feed.retract(&[(event("gone", "1", 2_000_000), FAR)], 50_000_000);
+    feed.retract(&[(event("gone", "2", 2_000_000), FAR)], 60_000_000);
     assert!(!feed.wait_sent(Duration::from_millis(300)));
     let st = feed.stats();
     assert_eq!((st.retracting, st.retracted, st.sent), (1, 0, 0), "{st:?}");

@@ -1226,7 +1226,7 @@ impl Live {
                     stale_s: ZONE_STALE_S,
                 }),
         );
-        if let Err(e) = t.live.follow(self.node.net_text()) {
+        if let Err(e) = t.live.follow(self.node.net_versions()) {
             eprintln!("gswarm serve: the TAK picture reads by the net before the change: {e}");
         }
         t.live.publish(self.node.record(), more, now);
