@@ -83,6 +83,9 @@ pub struct Picture {
     /// Every version of the net known ([`Picture::know`]), and the one read by now.
     versions: BTreeMap<u32, Reading>,
     version: u32,
+    /// The place and label of each token that claims a track: at a change of net, the
+    /// tokens carried over are read again by the new net's reading of their place.
+    claimed: BTreeMap<u64, (String, String)>,
     tracks: BTreeMap<String, TrackState>,
     missions: BTreeMap<String, MissionState>,
     read: usize,
@@ -368,6 +371,44 @@ impl<K: Ord + Clone, T> Standings<K, T> {
         }
     }
 
+    /// Whether `token` has a live claim.
+    pub fn holds(&self, token: u64) -> bool {
+        self.by_token.contains_key(&token)
+    }
+
+    /// How many tokens have a live claim.
+    pub fn tokens(&self) -> usize {
+        self.by_token.len()
+    }
+
+    /// Moves every claim of `token` to `rank`, reading `what` (a change of net reads the
+    /// place it is in anew); `changed` is told each of its objects' standing after.
+    pub fn reclaim(
+        &mut self,
+        token: u64,
+        rank: usize,
+        what: &T,
+        mut changed: impl FnMut(&K, Standing<'_, T>),
+    ) where
+        T: Clone,
+    {
+        for (key, old, expiry) in self.by_token.remove(&token).unwrap_or_default() {
+            self.lapses.remove(&(expiry, token, key.clone(), old));
+            self.drop_claim(&key, token, old, expiry, &mut |_, _| {});
+            self.claim(&key, token, rank, expiry, what.clone());
+            let standing = self.claims.get(&key).and_then(|claims| {
+                let until = claims
+                    .values()
+                    .filter_map(|c| c.1.last().map(|l| l.0))
+                    .max()?;
+                claims.last_key_value().map(|(&r, (w, _))| (r, w, until))
+            });
+            if let Some(s) = standing {
+                changed(&key, s);
+            }
+        }
+    }
+
     /// Drops every claim of a token that left the net before it expired (a change of net
     /// that no longer holds it: an outside review's token of 10^9 s, refused by the new net,
     /// stayed on TAK for decades); `changed` is told each object whose standing changed, or
@@ -397,6 +438,7 @@ impl Picture {
             places: first.places.clone(),
             versions: BTreeMap::from([(0, first)]),
             version: 0,
+            claimed: BTreeMap::new(),
             tracks: BTreeMap::new(),
             missions: BTreeMap::new(),
             read: 0,
@@ -420,11 +462,32 @@ impl Picture {
         self.versions.insert(version, r);
     }
 
-    /// The record's change of net to `version` has been read: what follows is read by it.
+    /// The record's change of net to `version` has been read: what follows is read by it,
+    /// and so are the tokens carried over, in the places they are in (a change that made a
+    /// place neutral showed its tokens hostile until they expired).
     fn changed_to(&mut self, version: u32) {
         self.version = version;
-        if let Some(r) = self.versions.get(&version) {
-            (self.roles, self.places) = (r.roles.clone(), r.places.clone());
+        let Some(r) = self.versions.get(&version) else {
+            return;
+        };
+        (self.roles, self.places) = (r.roles.clone(), r.places.clone());
+        let standings = &mut self.standings;
+        self.claimed.retain(|token, _| standings.holds(*token));
+        for (token, (place, label)) in &self.claimed {
+            let Some(&(rank, affiliation)) = self.places.get(place) else {
+                continue;
+            };
+            let tracks = &mut self.tracks;
+            let dirty = &mut self.dirty;
+            let what = (affiliation, label.clone());
+            standings.reclaim(*token, rank, &what, |name, (rank, (a, l), _)| {
+                if let Some(k) = tracks.get_mut(name) {
+                    if (k.rank, k.affiliation, &k.label) != (rank, *a, l) {
+                        (k.rank, k.affiliation, k.label) = (rank, *a, l.clone());
+                        dirty.insert(Key::Track(name.clone()));
+                    }
+                }
+            });
         }
     }
 
@@ -574,6 +637,13 @@ impl Picture {
                 (affiliation, label.to_string()),
             ) {
                 (k.rank, k.affiliation, k.label) = (r, *a, l.clone());
+            }
+            self.claimed
+                .insert(t.id().0, (place.to_string(), label.to_string()));
+            // Kept to about what still claims: pruned whenever it has doubled.
+            if self.claimed.len() > 2 * self.standings.tokens() + 1024 {
+                let standings = &self.standings;
+                self.claimed.retain(|token, _| standings.holds(*token));
             }
             if let Some(r) = ["remote_id_serial", "serial"]
                 .iter()
