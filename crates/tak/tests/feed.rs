@@ -469,12 +469,13 @@ fn a_retraction_is_sent_once_whatever_its_stale_time_and_an_object_offered_again
 }
 
 /// With no server, retractions wait (their latest each), and `wait_sent` says the picture is
-/// not on the server while one does.
+/// not on the server while one does; a server that comes up later gets each once.
 #[test]
 fn a_retraction_waits_for_a_server_and_keeps_a_node_from_calling_its_picture_sent() {
     let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
-    let url = format!("tcp://{}", l.local_addr().expect("addr"));
+    let addr = l.local_addr().expect("addr");
     drop(l);
+    let url = format!("tcp://{addr}");
     let feed = Feed::start(
         Target::parse(&url, None).expect("target"),
         Duration::from_millis(100),
@@ -485,4 +486,17 @@ fn a_retraction_waits_for_a_server_and_keeps_a_node_from_calling_its_picture_sen
     assert!(!feed.wait_sent(Duration::from_millis(300)));
     let st = feed.stats();
     assert_eq!((st.retracting, st.retracted, st.sent), (1, 0, 0), "{st:?}");
+    // The server comes up on that address.
+    let l = TcpListener::bind(addr).expect("the address again");
+    let (s, _) = l.accept().expect("the feed connects");
+    let got = within(&reader(s), Duration::from_millis(500));
+    assert_eq!(
+        got.iter()
+            .map(|e| (e.uid.as_str(), e.remarks.as_deref()))
+            .collect::<Vec<_>>(),
+        [("gone", Some("2"))],
+        "the latest retraction, once"
+    );
+    assert!(feed.wait_sent(Duration::from_secs(1)));
+    assert_eq!(feed.stats().retracted, 1);
 }
