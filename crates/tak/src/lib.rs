@@ -53,7 +53,8 @@ pub struct Live {
     /// The feed's counts of a full picture last told the operator, and when.
     told: (Fullness, Option<std::time::Instant>),
     /// How many of the node's versions of its net the picture has been told
-    /// ([`Live::follow`]); the first is the one it started with.
+    /// ([`Live::follow`]). The first is told too: a caller may start the feed with the net
+    /// in force (the console does), which is not the one the record began under.
     versions_told: usize,
 }
 
@@ -80,7 +81,7 @@ impl Live {
             },
             feed: Feed::start(c.target.clone(), c.interval)?,
             told: (Fullness::default(), None),
-            versions_told: 1,
+            versions_told: 0,
         })
     }
 
@@ -91,7 +92,7 @@ impl Live {
     /// and said; what follows its change is read by the net before it.
     pub fn follow(&mut self, versions: &[String]) -> Result<(), netspec::NetFileError> {
         let mut failed = None;
-        for (v, text) in versions.iter().enumerate().skip(self.versions_told.max(1)) {
+        for (v, text) in versions.iter().enumerate().skip(self.versions_told) {
             let Ok(v) = u32::try_from(v) else { break };
             match netspec::parse_net(&format!("net version {v}"), text) {
                 Ok(spec) => self.picture.know(v, &spec),
