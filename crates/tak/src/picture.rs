@@ -285,7 +285,7 @@ impl<K, T> Default for Standings<K, T> {
 /// latest expiry (µs) of its live claims.
 pub type Standing<'a, T> = (usize, &'a T, i64);
 
-impl<K: Ord + Clone, T> Standings<K, T> {
+impl<K: Ord + Clone, T: Clone> Standings<K, T> {
     /// Token `token` of `key` at rank `rank`, expiring at `expiry`: the object's standing
     /// now, its furthest live claim.
     pub fn claim(
@@ -299,7 +299,11 @@ impl<K: Ord + Clone, T> Standings<K, T> {
         let claims = self.claims.entry(key.clone()).or_default();
         let entry = claims
             .entry(rank)
-            .or_insert_with(|| (what, BTreeSet::new()));
+            .or_insert_with(|| (what.clone(), BTreeSet::new()));
+        // The rank's reading is its newest claim's: a change of net that reads a place anew
+        // re-claims its tokens one by one, and a reading kept from the first claim held a
+        // track with two tokens to the old net's (an outside review's stayed hostile).
+        entry.0 = what;
         if entry.1.insert((expiry, token)) {
             self.lapses.insert((expiry, token, key.clone(), rank));
             self.by_token
@@ -389,9 +393,7 @@ impl<K: Ord + Clone, T> Standings<K, T> {
         rank: usize,
         what: &T,
         mut changed: impl FnMut(&K, Standing<'_, T>),
-    ) where
-        T: Clone,
-    {
+    ) {
         for (key, old, expiry) in self.by_token.remove(&token).unwrap_or_default() {
             self.lapses.remove(&(expiry, token, key.clone(), old));
             self.drop_claim(&key, token, old, expiry, &mut |_, _| {});

@@ -418,39 +418,60 @@ fn a_track_held_only_by_a_token_that_left_at_a_change_of_net_goes_stale_then() {
     );
 }
 
-/// A change of net that reads a place anew (here, the radar place declared neutral) reads
-/// the tokens it carries over anew at once: the track was drawn by the old reading until its
-/// report expired. A record read after two changes reads each part by its own version.
+/// A change of net that reads a place anew (here, the radar place, declared neutral, made
+/// hostile: its rank along the flow stays) reads the tokens it carries over anew at once: the
+/// track was drawn by the old reading until its reports expired, and a reading kept per rank
+/// from the first claim held a track of two tokens to the old net's (outside reviews). A
+/// record read after the change reads each part by its own version.
 #[test]
 fn a_change_of_net_reads_the_tokens_it_carries_by_the_new_nets_reading_of_their_place() {
     let coastal = include_str!("../../../nets/coastal.toml");
-    let old = netspec::parse_net("coastal.toml", coastal).expect("net");
-    let neutral_text = coastal.replacen(
-        "name = \"radar_obs\"\n",
-        "name = \"radar_obs\"\naffiliation = \"neutral\"\n",
-        1,
+    let declared = |affiliation: &str| {
+        let text = coastal.replacen(
+            "name = \"radar_obs\"\n",
+            &format!("name = \"radar_obs\"\naffiliation = \"{affiliation}\"\n"),
+            1,
+        );
+        netspec::parse_net(&format!("{affiliation}.toml"), &text).expect("net")
+    };
+    let (old, new) = (declared("neutral"), declared("hostile"));
+    let radar = old
+        .places
+        .iter()
+        .position(|p| p.name == "radar_obs")
+        .expect("radar");
+    assert_eq!(
+        old.flow_ranks()[radar],
+        new.flow_ranks()[radar],
+        "the same rank"
     );
-    let neutral = netspec::parse_net("neutral.toml", &neutral_text).expect("net");
+    let report = |at: f64| {
+        format!(
+            r#"{{"at": {at}, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.3, "ttl_s": 300, "payload": {{"track_id": "boat-1", "altitude_m": 1.0, "speed_mps": 1.0, "pos": {{"$pos": [{at}, 1.0, 1.0]}}}}}}}}"#
+        )
+    };
+    let feed = |e: &mut tbcspn::Engine, text: &str| {
+        for item in netspec::parse_inputs(text) {
+            let now = e.now();
+            let _ = netspec::Call::for_input(&item, now, "test").feed(e, "test");
+        }
+    };
     let mut e = tbcspn::Engine::new(old.build().expect("net"), tbcspn::Config::default());
-    let line = r#"{"at": 1.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.3, "ttl_s": 300, "payload": {"track_id": "boat-1", "altitude_m": 1.0, "speed_mps": 1.0, "pos": {"$pos": [1.0, 1.0, 1.0]}}}}"#;
-    for item in netspec::parse_inputs(line) {
-        let now = e.now();
-        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
-    }
+    feed(&mut e, &format!("{}\n{}\n", report(1.0), report(2.0)));
     let mut record = tbcspn::Record::new();
     record.extend(e.take_events());
     let mut live = Picture::new(&old);
     live.update(&record);
     assert_eq!(
         tracks(&live),
-        [("boat-1".to_string(), Affiliation::Pending)]
+        [("boat-1".to_string(), Affiliation::Neutral)]
     );
     let _ = live.changed();
     e.advance(tbcspn::Time::from_secs_f64(5.0).expect("time"))
         .expect("advance");
-    e.change_net(neutral.build().expect("net"));
+    e.change_net(new.build().expect("net"));
     record.extend(e.take_events());
-    live.know(1, &neutral);
+    live.know(1, &new);
     live.update(&record);
     let again: Vec<_> = live
         .changed()
@@ -464,15 +485,23 @@ fn a_change_of_net_reads_the_tokens_it_carries_by_the_new_nets_reading_of_their_
         .collect();
     assert_eq!(
         again,
-        [("boat-1".to_string(), Affiliation::Neutral)],
-        "offered again, neutral"
+        [("boat-1".to_string(), Affiliation::Hostile)],
+        "offered again, hostile"
+    );
+    // A report under the new net reads hostile too.
+    feed(&mut e, &report(6.0));
+    record.extend(e.take_events());
+    live.update(&record);
+    assert_eq!(
+        tracks(&live),
+        [("boat-1".to_string(), Affiliation::Hostile)]
     );
     // Read whole afterwards (a restarted node), with both versions told first: the same.
     let mut restarted = Picture::new(&old);
-    restarted.know(1, &neutral);
+    restarted.know(1, &new);
     restarted.update(&record);
     assert_eq!(
         tracks(&restarted),
-        [("boat-1".to_string(), Affiliation::Neutral)]
+        [("boat-1".to_string(), Affiliation::Hostile)]
     );
 }
