@@ -82,9 +82,10 @@ pub struct FeedStats {
     /// Events refused because their point is not on the Earth or a number in them is not
     /// finite (`CotEvent::is_placeable`): a client would misdraw or reject them.
     pub unplaceable: u64,
-    /// Retractions written to a connection.
+    /// Retractions written to a connection (each is written once per connection while a
+    /// server could still hold its object).
     pub retracted: u64,
-    /// Retractions waiting for a connection.
+    /// Retractions not yet written on the connection up (or waiting for one).
     pub retracting: u64,
     /// Bytes the server sent us, dropped unread.
     pub ignored_bytes: u64,
@@ -118,7 +119,12 @@ struct Object {
 /// sees.
 pub fn precedence(e: &CotEvent) -> u8 {
     let k = e.kind.as_str();
-    if ["b-m-p", "a-f", "u-d"].iter().any(|p| k.starts_with(p)) {
+    // Our vehicles by their uid as well as their type: a net may declare a sensor place
+    // friend, and its tracks are then `a-f-A` too, made by whoever writes to that feed (an
+    // outside review's 20,000 moved a real threat out). A track is never a mission's or a
+    // zone's type.
+    let vehicle = k.starts_with("a-f") && e.uid.starts_with(VEHICLE_UID);
+    if vehicle || k.starts_with("b-m-p") || k.starts_with("u-d") {
         4
     } else if k.starts_with("a-h") {
         3
@@ -128,6 +134,9 @@ pub fn precedence(e: &CotEvent) -> u8 {
         1
     }
 }
+
+/// The uid prefix of our own vehicles (`bridges::cot::uid_of`).
+const VEHICLE_UID: &str = "gswarm.vehicle.";
 
 /// An object's place in an order of precedence, then stale time: lowest and soonest first.
 type Ranked = (u8, i64, String);
@@ -145,10 +154,10 @@ struct State {
     /// stale go in first; the lowest, soonest stale are dropped if too many wait).
     waiting: BTreeMap<String, CotEvent>,
     waiting_order: BTreeSet<Ranked>,
-    /// Retractions not yet written, each with when its object was last written (the
-    /// interval holds for it too). At most `cap`; beyond it the one that matters least
-    /// goes (counted lost): of the lowest precedence, then whose object a server would
-    /// drop soonest unaided.
+    /// Retractions, each with when its object was last written (the interval holds for it
+    /// too), kept until a server would have dropped its object unaided. At most `cap` times
+    /// [`RETRACTIONS_PER_OBJECT`]; beyond it the one that matters least goes (counted lost):
+    /// of the lowest precedence, then whose object a server would drop soonest unaided.
     retractions: BTreeMap<String, Retraction>,
     /// The same in that order, and the last number given (a retraction's identity).
     retract_order: BTreeMap<(u8, i64, u64), String>,
@@ -167,7 +176,14 @@ struct Retraction {
     /// keeps it unaided (UTC, µs), and its number.
     key: (u8, i64, u64),
     last_sent: Option<Instant>,
+    /// The connection (`FeedStats::connects`) it was last written on; 0: none yet.
+    sent_on: u64,
 }
+
+/// Retractions kept at most, per object the picture keeps ([`OBJECTS_MAX`]): a retraction is
+/// a few hundred bytes, and each one dropped leaves a server holding an object the node no
+/// longer holds (an outside review's flood of 20,000 pushed a real threat's out).
+pub const RETRACTIONS_PER_OBJECT: usize = 4;
 
 /// How long after the wall clock's now a retraction is sent going stale, when its own stale
 /// time is later (`picture::RETRACT_S` after the node's now, and a node's clock may run
@@ -249,10 +265,11 @@ impl State {
                     event: e.clone(),
                     key,
                     last_sent,
+                    sent_on: 0,
                 },
             );
             self.retract_order.insert(key, e.uid.clone());
-            while self.retractions.len() > self.cap {
+            while self.retractions.len() > self.cap * RETRACTIONS_PER_OBJECT {
                 let Some((_, uid)) = self.retract_order.pop_first() else {
                     break;
                 };
@@ -262,13 +279,37 @@ impl State {
         }
         self.take_waiting();
         self.stats.waiting = self.waiting.len() as u64;
-        self.stats.retracting = self.retractions.len() as u64;
+        self.count_retracting();
+    }
+
+    /// Retractions not yet written on the connection up.
+    fn count_retracting(&mut self) {
+        let on = self.stats.connects;
+        let connected = self.stats.connected;
+        self.stats.retracting = self
+            .retractions
+            .values()
+            .filter(|r| !connected || r.sent_on != on)
+            .count() as u64;
+    }
+
+    /// Forgets the retractions whose objects a server would have dropped by the wall clock's
+    /// `wall_us` unaided: there is nothing left for them to undo.
+    fn lapse_retractions(&mut self, wall_us: i64) {
+        let order = &mut self.retract_order;
+        self.retractions.retain(|_, r| {
+            let live = r.key.1 > wall_us;
+            if !live {
+                order.remove(&r.key);
+            }
+            live
+        });
     }
 
     fn unretract(&mut self, uid: &str) -> Option<Retraction> {
         let r = self.retractions.remove(uid)?;
         self.retract_order.remove(&r.key);
-        self.stats.retracting = self.retractions.len() as u64;
+        self.count_retracting();
         Some(r)
     }
 
@@ -472,7 +513,10 @@ impl Feed {
                         .values()
                         .all(|o| o.version == o.sent || o.stale_us <= now)
                     && st.waiting.values().all(|e| e.stale_us <= now)
-                    && st.retractions.is_empty();
+                    && st
+                        .retractions
+                        .values()
+                        .all(|r| r.sent_on == st.stats.connects);
                 if done {
                     return true;
                 }
@@ -634,7 +678,12 @@ fn due(st: &mut State, interval: Duration) -> (Vec<Due>, Option<Instant>) {
     let mut out = Vec::new();
     let mut next: Option<Instant> = None;
     let wall = wall_us();
+    st.lapse_retractions(wall);
+    let on = st.stats.connects;
     for (uid, r) in &st.retractions {
+        if r.sent_on == on {
+            continue;
+        }
         match r.last_sent.map(|t| t + interval) {
             Some(at) if at > now => next = Some(next.map_or(at, |n| n.min(at))),
             _ => out.push((
@@ -665,6 +714,7 @@ fn fail(inner: &Inner, why: String) {
     let mut st = inner.lock();
     st.stats.connected = false;
     st.stats.failures += 1;
+    st.count_retracting();
     st.stats.last_error = Some(why);
 }
 
@@ -683,6 +733,7 @@ fn run(inner: &Inner, target: &Target, interval: Duration) {
                     let mut st = inner.lock();
                     st.stats.connected = true;
                     st.stats.connects += 1;
+                    st.count_retracting();
                     // A new connection knows nothing: every live object goes again, as soon
                     // as its interval allows (an object sent just before on the last
                     // connection waits out its interval).
@@ -748,9 +799,15 @@ fn serve(inner: &Inner, mut conn: Conn, interval: Duration) -> std::io::Result<(
             match *written {
                 // Written: gone, unless a newer retraction of it came meanwhile.
                 Written::Retraction(n) => {
-                    if st.retractions.get(uid).is_some_and(|r| r.key.2 == n) {
-                        st.unretract(uid);
+                    let on = st.stats.connects;
+                    if let Some(r) = st.retractions.get_mut(uid).filter(|r| r.key.2 == n) {
+                        // Kept, and written again on the next connection, until its object
+                        // would have lapsed on the server anyway: a server that dropped a
+                        // connection unread (a restarting one does) never had it.
+                        r.sent_on = on;
+                        r.last_sent = Some(Instant::now());
                         st.stats.retracted += 1;
+                        st.count_retracting();
                     }
                 }
                 Written::Version(v) => {
@@ -772,8 +829,9 @@ fn serve(inner: &Inner, mut conn: Conn, interval: Duration) -> std::io::Result<(
         let wait = next
             .map_or(LOOK, |n| n.saturating_duration_since(Instant::now()))
             .min(LOOK);
-        let pending =
-            !st.retractions.is_empty() || st.objects.values().any(|o| o.version != o.sent);
+        let on = st.stats.connects;
+        let pending = st.retractions.values().any(|r| r.sent_on != on)
+            || st.objects.values().any(|o| o.version != o.sent);
         if !pending || next.is_some() {
             let _ = inner
                 .wake
@@ -907,8 +965,20 @@ mod tests {
         assert_eq!(uids(&up), ["h", "s1"]);
         up.offer(&[of("p", "a-p-A", 5000)], 1);
         assert_eq!(uids(&up), ["h", "s1"], "a pending track moves nothing out");
-        up.offer(&[of("uav-1", "a-f-A", 20), of("zone", "u-d-f", 30)], 1);
-        assert_eq!(uids(&up), ["uav-1", "zone"]);
+        up.offer(
+            &[
+                of("gswarm.vehicle.uav-1", "a-f-A", 20),
+                of("zone", "u-d-f", 30),
+            ],
+            1,
+        );
+        assert_eq!(uids(&up), ["gswarm.vehicle.uav-1", "zone"]);
+        // A track the net reads friend is a track: it moves out nothing of ours or hostile.
+        let mut blue = State::new(1);
+        blue.offer(&[of("gswarm.track.t", "a-h-A", 10)], 0);
+        blue.offer(&[of("gswarm.track.f", "a-f-A", 900)], 1);
+        assert_eq!(uids(&blue), ["gswarm.track.t"]);
+        assert_eq!(blue.waiting.keys().collect::<Vec<_>>(), ["gswarm.track.f"]);
         // The indices hold what the picture holds.
         assert_eq!(st.by_rank.len(), st.objects.len());
         assert_eq!(st.by_stale.len(), st.objects.len());
@@ -921,34 +991,35 @@ mod tests {
             kind: "a-p-A".into(),
             ..event(uid, "r", 1)
         };
+        let far = i64::MAX / 2;
         let mut st = State::new(2);
         st.offer(&[event("a", "1", 100), event("b", "1", 100)], 0);
         st.offer(&[event("c", "1", 100)], 0);
         assert_eq!(st.waiting.len(), 1, "c waits for room");
         // Retracting a makes room: c goes in; a retraction of b replaces it.
-        st.retract(&[(event("a", "r", 1), 900)], 5);
+        st.retract(&[(event("a", "r", 1), far)], 5);
         assert_eq!(uids(&st), ["b", "c"]);
-        // Four retractions, two kept: a pending track's goes first, then of the hostile
-        // ones the one a server would drop soonest unaided (b, kept until 50); never by
-        // name or by order offered (an outside review's flood dropped a real threat's,
-        // the first by name).
-        st.retract(
-            &[
-                (event("b", "r", 1), 50),
-                (pending("p"), 5_000),
-                (event("y", "r", 1), 700),
-            ],
-            5,
-        );
+        // Ten retractions, eight kept (two objects' worth each four): a pending track's goes
+        // first, then of the hostile ones the one a server would drop soonest unaided (b,
+        // kept until far - 1); never by name or by order offered (an outside review's flood
+        // dropped a real threat's, the first by name).
+        let mut more = vec![(event("b", "r", 1), far - 1), (pending("p"), far)];
+        more.extend((0..7).map(|i| (event(&format!("x{i}"), "r", 1), far)));
+        st.retract(&more, 5);
         assert_eq!(uids(&st), ["c"]);
         let kept: Vec<_> = st.retractions.keys().map(String::as_str).collect();
-        assert_eq!(kept, ["a", "y"]);
-        assert_eq!((st.stats.lost, st.stats.retracting), (2, 2));
-        assert_eq!(st.retract_order.len(), 2);
-        // Offered again, y stands: its retraction is void.
-        st.offer(&[event("y", "2", 100)], 6);
-        assert_eq!(st.retractions.keys().collect::<Vec<_>>(), ["a"]);
-        assert_eq!(uids(&st), ["c", "y"]);
+        assert_eq!(kept, ["a", "x0", "x1", "x2", "x3", "x4", "x5", "x6"]);
+        assert_eq!((st.stats.lost, st.stats.retracting), (2, 8));
+        assert_eq!(st.retract_order.len(), 8);
+        // Offered again, x6 stands: its retraction is void.
+        st.offer(&[event("x6", "2", 100)], 6);
+        assert_eq!(st.retractions.len(), 7);
+        assert_eq!(uids(&st), ["c", "x6"]);
+        // A retraction whose object a server would have dropped by now is forgotten.
+        st.retract(&[(event("old", "r", 1), 10)], 6);
+        st.lapse_retractions(11);
+        assert!(!st.retractions.contains_key("old"));
+        assert_eq!(st.retract_order.len(), st.retractions.len());
     }
 
     /// A retraction goes stale by the wall clock, not the node's: a node whose clock runs

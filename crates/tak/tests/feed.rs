@@ -418,17 +418,22 @@ fn a_full_picture_is_told_the_operator_while_the_node_runs_not_only_at_exit() {
 }
 
 /// A retraction goes whatever its stale time (the node's clock may be far past it before the
-/// connection is up: a restarted node on an unpaced replay), once: not again on the next
-/// connection. An object offered again after its retraction stands, and nothing retracts it.
+/// connection is up: a restarted node on an unpaced replay), once a connection, for as long
+/// as a server could still hold its object: a server that dropped a connection unread (a
+/// restarting one) had lost it (an outside review's kept the track hostile). One whose object
+/// a server would have dropped by now goes nowhere. An object offered again after its
+/// retraction stands, and nothing retracts it.
 #[test]
-fn a_retraction_is_sent_once_whatever_its_stale_time_and_an_object_offered_again_stands() {
+fn a_retraction_goes_on_every_connection_while_its_object_could_be_held_and_not_after() {
     let (l, target) = sink();
     let feed = Feed::start(target, Duration::from_millis(100)).expect("feed");
-    // At the node's now of 50 s: `gone` was retracted going stale at 2 s, `back` was
-    // retracted and then offered again, and `old` is an ordinary object stale at 3 s.
+    // At the node's now of 50 s: `gone` was retracted going stale at 2 s, its object held
+    // by a server until far ahead; `lapsed`'s object went stale on the server in 1970;
+    // `back` was retracted and then offered again; `old` is an ordinary object stale at 3 s.
     feed.retract(
         &[
             (event("gone", "retract", 2_000_000), FAR),
+            (event("lapsed", "retract", 2_000_000), 3_000_000),
             (event("back", "retract", 2_000_000), FAR),
         ],
         50_000_000,
@@ -440,32 +445,30 @@ fn a_retraction_is_sent_once_whatever_its_stale_time_and_an_object_offered_again
         ],
         50_000_000,
     );
+    let expected = [
+        ("back".to_string(), "stands".to_string(), FAR),
+        ("gone".to_string(), "retract".to_string(), 2_000_000),
+    ];
+    let seen = |rx: &mpsc::Receiver<CotEvent>| {
+        let mut got: Vec<_> = within(rx, Duration::from_millis(500))
+            .into_iter()
+            .map(|e| (e.uid, e.remarks.unwrap_or_default(), e.stale_us))
+            .collect();
+        got.sort();
+        got
+    };
     let (first, _) = l.accept().expect("connects");
-    let rx = reader(first.try_clone().expect("clone"));
-    let mut got: Vec<_> = within(&rx, Duration::from_millis(500))
-        .into_iter()
-        .map(|e| (e.uid, e.remarks.unwrap_or_default(), e.stale_us))
-        .collect();
-    got.sort();
-    assert_eq!(
-        got,
-        [
-            ("back".to_string(), "stands".to_string(), FAR),
-            ("gone".to_string(), "retract".to_string(), 2_000_000),
-        ]
-    );
+    assert_eq!(seen(&reader(first.try_clone().expect("clone"))), expected);
     assert!(feed.wait_sent(Duration::from_secs(1)), "{:?}", feed.stats());
     let st = feed.stats();
     assert_eq!((st.retracted, st.retracting), (1, 0), "{st:?}");
-    // The server goes away and comes back: the live object goes again, the retraction not.
+    // The server goes away and comes back: the live object and the retraction go again,
+    // once each.
     first.shutdown(std::net::Shutdown::Both).expect("shutdown");
     drop(first);
     let (second, _) = l.accept().expect("connects again");
-    let again = within(&reader(second), Duration::from_millis(500));
-    assert_eq!(
-        again.iter().map(|e| e.uid.as_str()).collect::<Vec<_>>(),
-        ["back"]
-    );
+    assert_eq!(seen(&reader(second)), expected);
+    assert_eq!(feed.stats().retracted, 2);
 }
 
 /// With no server, retractions wait (their latest each), and `wait_sent` says the picture is
