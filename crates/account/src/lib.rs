@@ -11,7 +11,9 @@
 
 mod timeline;
 
-pub use timeline::{render_evidence, render_evidence_with, render_timeline, shown, tok, LEGEND};
+pub use timeline::{
+    refusal_line, render_evidence, render_evidence_with, render_timeline, shown, tok, LEGEND,
+};
 
 use netspec::InputLineError;
 use serde::Serialize;

@@ -123,6 +123,17 @@ pub fn render_timeline(out: &RunOutput) -> String {
     s
 }
 
+/// An event that says the engine refused something from outside (an input line it could not
+/// read, a token no place took), as the timeline's line: what a node without a timeline tells
+/// its operator.
+pub fn refusal_line(e: &Event) -> Option<String> {
+    matches!(
+        e.body,
+        EventBody::InputRejected { .. } | EventBody::TokenDropped { .. }
+    )
+    .then(|| event_line(e))
+}
+
 /// One event of the record as the timeline's line (a firing takes several).
 fn event_line(e: &Event) -> String {
     match &e.body {
@@ -145,7 +156,13 @@ fn event_line(e: &Event) -> String {
             )
         }
         EventBody::InputRejected { origin, reason } => {
-            format!("⊘ input {} rejected: {}", shown(origin), shown(reason))
+            // A node's origins say "input 3" themselves, a run's "inputs:3".
+            let input = if origin.starts_with("input") {
+                ""
+            } else {
+                "input "
+            };
+            format!("⊘ {input}{} rejected: {}", shown(origin), shown(reason))
         }
         EventBody::Fired(f) => fired_line(f),
         EventBody::Expired {

@@ -1843,8 +1843,10 @@ fn run_node(a: NodeArgs) -> Result<()> {
     // before any new line: a new TAK connection gets it even when nothing new comes (an
     // outsider's restarted node sent its server nothing, a live track notwithstanding).
     tak_publish(tak.as_mut(), &n);
+    let mut refused = Refused::after(&n);
     for line in fed {
         n.feed(line).map_err(|e| anyhow::anyhow!("{e}"))?;
+        refused.tell(&n);
         tak_publish(tak.as_mut(), &n);
         if a.pace_ms > 0 {
             // The feed goes quiet: what is staged is committed before the wait.
@@ -1858,10 +1860,52 @@ fn run_node(a: NodeArgs) -> Result<()> {
     }
     let (seq, head) = n.head();
     eprintln!(
-        "node done: {} inputs, {seq} entries, head {head}",
-        n.inputs()
+        "node done: {} inputs, {seq} entries, head {head}{}",
+        n.inputs(),
+        refused.summary()
     );
     Ok(())
+}
+
+/// What the node refused of its input this run, told on stderr as it comes (the first
+/// [`Refused::TOLD`]; the rest counted at the end): a node that exits 0 on a feed it dropped
+/// lines of must say so (an outside review's bad lines went unsaid; `gswarm run` shows them
+/// in its timeline). Each is in the record too.
+struct Refused {
+    read: usize,
+    total: usize,
+}
+
+impl Refused {
+    const TOLD: usize = 20;
+
+    /// Counting from what the record holds now (refusals of an earlier run are not told).
+    fn after(n: &node::Node) -> Refused {
+        Refused {
+            read: n.record().events().len(),
+            total: 0,
+        }
+    }
+
+    fn tell(&mut self, n: &node::Node) {
+        let events = n.record().events();
+        for e in events.get(self.read..).unwrap_or(&[]) {
+            if let Some(line) = scenario::refusal_line(e) {
+                self.total += 1;
+                if self.total <= Self::TOLD {
+                    eprintln!("node: {line}");
+                }
+            }
+        }
+        self.read = events.len();
+    }
+
+    fn summary(&self) -> String {
+        match self.total {
+            0 => String::new(),
+            n => format!("; {n} inputs or tokens refused (recorded; `gswarm explain` and `gswarm replay` read them)"),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -963,3 +963,39 @@ fn verify_reports_whatever_its_counterexamples_and_keeps_each_of_them() {
         .collect();
     assert!(!ok && files.len() == 2 && files[0] != files[1], "{files:?}");
 }
+
+/// A node tells its operator what it refused of its feed, on stderr, as it goes and counted
+/// at the end; it goes on and exits 0, every refusal recorded (an outside review's bad lines
+/// went unsaid: `gswarm run` shows them in its timeline, `gswarm node` printed nothing).
+#[test]
+fn a_node_says_what_it_refused_of_its_feed_and_goes_on() {
+    let dir = testkit::scratch("gswarm-cli", "refused");
+    let events = dir.join("feed.jsonl");
+    std::fs::write(
+        &events,
+        "{\"at\": NaN}\n{\"at\": 1.0, \"token\": {\"label\": \"RadarTrack\", \"topics\": [\"sensor/radar\"], \"source\": \"radar/1\", \"confidence\": 0.5, \"ttl_s\": 1e9, \"payload\": {\"track_id\": \"t\", \"altitude_m\": 1.0, \"speed_mps\": 1.0, \"pos\": {\"$pos\": [1.0, 1.0, 1.0]}}}}\n{\"at\": 20.0}\n",
+    )
+    .expect("feed");
+    let db = dir.join("n.db").display().to_string();
+    let (ok, _, err) = gswarm(&[
+        "node",
+        "--db",
+        &db,
+        "--events",
+        &events.display().to_string(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(err.contains("⊘ input 1 rejected: expected value"), "{err}");
+    assert!(err.contains("longer than radar_obs allows"), "{err}");
+    assert!(err.contains("; 2 inputs or tokens refused"), "{err}");
+    // Started again on its store and feed, it does not tell the first run's refusals again.
+    let (ok, _, err) = gswarm(&[
+        "node",
+        "--db",
+        &db,
+        "--events",
+        &events.display().to_string(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(!err.contains("⊘"), "{err}");
+}

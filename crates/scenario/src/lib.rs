@@ -16,9 +16,9 @@ pub use executors::{
 
 // The account of a run is its own crate; it is re-exported here, where runs are made.
 pub use account::{
-    mission_labels, render_evidence, render_evidence_with, render_timeline, shown, to_json_lines,
-    tok, AgentEvent, RunOutput, SafetyEvent, SensorReport, VehicleReport, Waiting, CITES_FIELD,
-    EXECUTION_S,
+    mission_labels, refusal_line, render_evidence, render_evidence_with, render_timeline, shown,
+    to_json_lines, tok, AgentEvent, RunOutput, SafetyEvent, SensorReport, VehicleReport, Waiting,
+    CITES_FIELD, EXECUTION_S,
 };
 
 use netspec::{parse_inputs, parse_net, Call, InputLineError, NetFileError, NetSpec};
