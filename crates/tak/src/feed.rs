@@ -162,6 +162,10 @@ struct State {
     /// The same in that order, and the last number given (a retraction's identity).
     retract_order: BTreeMap<(u8, i64, u64), String>,
     retract_seq: u64,
+    /// How many retractions are not yet written on the connection up (all, before the
+    /// first), and when lapsed ones were last looked for.
+    unsent: usize,
+    lapsed_at: Option<Instant>,
     /// Objects kept at most ([`OBJECTS_MAX`]; smaller in tests).
     cap: usize,
     /// The node's now (UTC, µs): an object stale before it is not sent.
@@ -176,8 +180,8 @@ struct Retraction {
     /// keeps it unaided (UTC, µs), and its number.
     key: (u8, i64, u64),
     last_sent: Option<Instant>,
-    /// The connection (`FeedStats::connects`) it was last written on; 0: none yet.
-    sent_on: u64,
+    /// The connection (`FeedStats::connects`) it was last written on, if any.
+    sent_on: Option<u64>,
 }
 
 /// Retractions kept at most, per object the picture keeps ([`OBJECTS_MAX`]): a retraction is
@@ -222,6 +226,8 @@ impl State {
             retractions: BTreeMap::new(),
             retract_order: BTreeMap::new(),
             retract_seq: 0,
+            unsent: 0,
+            lapsed_at: None,
             cap,
             now_us: 0,
             stop: false,
@@ -265,51 +271,97 @@ impl State {
                     event: e.clone(),
                     key,
                     last_sent,
-                    sent_on: 0,
+                    sent_on: None,
                 },
             );
             self.retract_order.insert(key, e.uid.clone());
+            self.unsent += 1;
             while self.retractions.len() > self.cap * RETRACTIONS_PER_OBJECT {
                 let Some((_, uid)) = self.retract_order.pop_first() else {
                     break;
                 };
-                self.retractions.remove(&uid);
+                self.forget(&uid);
                 self.stats.lost += 1;
             }
         }
         self.take_waiting();
         self.stats.waiting = self.waiting.len() as u64;
-        self.count_retracting();
+        self.note_retracting();
     }
 
-    /// Retractions not yet written on the connection up.
-    fn count_retracting(&mut self) {
-        let on = self.stats.connects;
-        let connected = self.stats.connected;
-        self.stats.retracting = self
-            .retractions
-            .values()
-            .filter(|r| !connected || r.sent_on != on)
-            .count() as u64;
+    /// Retractions not yet written on the connection up, or all of them while there is
+    /// none (each goes on the next).
+    fn note_retracting(&mut self) {
+        self.stats.retracting = if self.stats.connected {
+            self.unsent
+        } else {
+            self.retractions.len()
+        } as u64;
+    }
+
+    /// A retraction gone (its order entry is the caller's).
+    fn forget(&mut self, uid: &str) -> Option<Retraction> {
+        let r = self.retractions.remove(uid)?;
+        if r.sent_on != Some(self.stats.connects) {
+            self.unsent = self.unsent.saturating_sub(1);
+        }
+        Some(r)
     }
 
     /// Forgets the retractions whose objects a server would have dropped by the wall clock's
-    /// `wall_us` unaided: there is nothing left for them to undo.
+    /// `wall_us` unaided: there is nothing left for them to undo. At most once a second (a
+    /// look at every retraction; the feed looks for what is due far more often).
     fn lapse_retractions(&mut self, wall_us: i64) {
-        let order = &mut self.retract_order;
-        self.retractions.retain(|_, r| {
-            let live = r.key.1 > wall_us;
-            if !live {
-                order.remove(&r.key);
-            }
-            live
-        });
+        if self
+            .lapsed_at
+            .is_some_and(|t| t.elapsed() < Duration::from_secs(1))
+        {
+            return;
+        }
+        self.lapsed_at = Some(Instant::now());
+        let lapsed: Vec<_> = self
+            .retract_order
+            .iter()
+            .filter(|(k, _)| k.1 <= wall_us)
+            .map(|(k, u)| (*k, u.clone()))
+            .collect();
+        for (k, uid) in lapsed {
+            self.retract_order.remove(&k);
+            self.forget(&uid);
+        }
+        self.note_retracting();
+    }
+
+    /// A retraction written on the connection up.
+    fn written(&mut self, uid: &str, n: u64) {
+        let on = self.stats.connects;
+        let Some(r) = self.retractions.get_mut(uid).filter(|r| r.key.2 == n) else {
+            return;
+        };
+        // Kept, and written again on the next connection, until its object would have
+        // lapsed on the server anyway: a server that dropped a connection unread (a
+        // restarting one does) never had it.
+        if r.sent_on != Some(on) {
+            self.unsent = self.unsent.saturating_sub(1);
+        }
+        r.sent_on = Some(on);
+        r.last_sent = Some(Instant::now());
+        self.stats.retracted += 1;
+        self.note_retracting();
+    }
+
+    /// A new connection: every retraction is to be written on it.
+    fn connected(&mut self) {
+        self.stats.connected = true;
+        self.stats.connects += 1;
+        self.unsent = self.retractions.len();
+        self.note_retracting();
     }
 
     fn unretract(&mut self, uid: &str) -> Option<Retraction> {
-        let r = self.retractions.remove(uid)?;
+        let r = self.forget(uid)?;
         self.retract_order.remove(&r.key);
-        self.count_retracting();
+        self.note_retracting();
         Some(r)
     }
 
@@ -513,10 +565,7 @@ impl Feed {
                         .values()
                         .all(|o| o.version == o.sent || o.stale_us <= now)
                     && st.waiting.values().all(|e| e.stale_us <= now)
-                    && st
-                        .retractions
-                        .values()
-                        .all(|r| r.sent_on == st.stats.connects);
+                    && st.unsent == 0;
                 if done {
                     return true;
                 }
@@ -681,7 +730,7 @@ fn due(st: &mut State, interval: Duration) -> (Vec<Due>, Option<Instant>) {
     st.lapse_retractions(wall);
     let on = st.stats.connects;
     for (uid, r) in &st.retractions {
-        if r.sent_on == on {
+        if r.sent_on == Some(on) {
             continue;
         }
         match r.last_sent.map(|t| t + interval) {
@@ -714,7 +763,7 @@ fn fail(inner: &Inner, why: String) {
     let mut st = inner.lock();
     st.stats.connected = false;
     st.stats.failures += 1;
-    st.count_retracting();
+    st.note_retracting();
     st.stats.last_error = Some(why);
 }
 
@@ -731,9 +780,7 @@ fn run(inner: &Inner, target: &Target, interval: Duration) {
                 let opened = Instant::now();
                 {
                     let mut st = inner.lock();
-                    st.stats.connected = true;
-                    st.stats.connects += 1;
-                    st.count_retracting();
+                    st.connected();
                     // A new connection knows nothing: every live object goes again, as soon
                     // as its interval allows (an object sent just before on the last
                     // connection waits out its interval).
@@ -797,19 +844,8 @@ fn serve(inner: &Inner, mut conn: Conn, interval: Duration) -> std::io::Result<(
             let mut st = inner.lock();
             st.stats.sent += 1;
             match *written {
-                // Written: gone, unless a newer retraction of it came meanwhile.
-                Written::Retraction(n) => {
-                    let on = st.stats.connects;
-                    if let Some(r) = st.retractions.get_mut(uid).filter(|r| r.key.2 == n) {
-                        // Kept, and written again on the next connection, until its object
-                        // would have lapsed on the server anyway: a server that dropped a
-                        // connection unread (a restarting one does) never had it.
-                        r.sent_on = on;
-                        r.last_sent = Some(Instant::now());
-                        st.stats.retracted += 1;
-                        st.count_retracting();
-                    }
-                }
+                // Written on this connection, unless a newer retraction of it came since.
+                Written::Retraction(n) => st.written(uid, n),
                 Written::Version(v) => {
                     if let Some(o) = st.objects.get_mut(uid) {
                         o.sent = o.sent.max(v);
@@ -829,9 +865,7 @@ fn serve(inner: &Inner, mut conn: Conn, interval: Duration) -> std::io::Result<(
         let wait = next
             .map_or(LOOK, |n| n.saturating_duration_since(Instant::now()))
             .min(LOOK);
-        let on = st.stats.connects;
-        let pending = st.retractions.values().any(|r| r.sent_on != on)
-            || st.objects.values().any(|o| o.version != o.sent);
+        let pending = st.unsent > 0 || st.objects.values().any(|o| o.version != o.sent);
         if !pending || next.is_some() {
             let _ = inner
                 .wake
@@ -1020,6 +1054,25 @@ mod tests {
         st.lapse_retractions(11);
         assert!(!st.retractions.contains_key("old"));
         assert_eq!(st.retract_order.len(), st.retractions.len());
+        // The count of unwritten ones is kept step by step, not by a look at each: written
+        // on a connection, then a new connection, each step checked against a count.
+        let counted = |st: &State| {
+            st.retractions
+                .values()
+                .filter(|r| r.sent_on != Some(st.stats.connects))
+                .count()
+        };
+        assert_eq!(st.unsent, counted(&st));
+        st.connected();
+        let n = st.retractions["x0"].key.2;
+        st.written("x0", n);
+        st.written("x0", n);
+        assert_eq!((st.unsent, counted(&st)), (6, 6), "seven kept, one written");
+        st.unretract("x0");
+        st.unretract("x1");
+        assert_eq!((st.unsent, counted(&st)), (5, 5));
+        st.connected();
+        assert_eq!((st.unsent, counted(&st), st.stats.retracting), (5, 5, 5));
     }
 
     /// A retraction goes stale by the wall clock, not the node's: a node whose clock runs
