@@ -172,8 +172,13 @@ struct Sink {
 }
 
 fn sink() -> Sink {
+    sink_on("127.0.0.1:0")
+}
+
+/// A sink listening on `addr`.
+fn sink_on(addr: &str) -> Sink {
     use std::io::Read;
-    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let l = std::net::TcpListener::bind(addr).expect("bind");
     let url = format!("tcp://{}", l.local_addr().expect("addr"));
     let events = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
     let seen = events.clone();
@@ -296,6 +301,8 @@ fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node
     let lines = [
         "{\"at\": 5.0}\n".to_string(),
         r#"{"at": 10.0, "token": {"label": "Legacy", "topics": ["sensor/legacy"], "source": "legacy/1", "confidence": 0.9, "ttl_s": 500, "payload": {"track_id": "lone-1", "pos": {"$pos": [820.0, 2380.0, 50.0]}}}}
+{"at": 11.0, "token": {"label": "Legacy", "topics": ["sensor/legacy"], "source": "legacy/1", "confidence": 0.9, "ttl_s": 500, "payload": {"track_id": "both-1", "pos": {"$pos": [900.0, 2380.0, 50.0]}}}}
+{"at": 12.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.72, "ttl_s": 20, "payload": {"track_id": "both-1", "altitude_m": 2.0, "speed_mps": 10.0, "pos": {"$pos": [900.0, 2380.0, 50.0]}}}}
 {"at": 20.0}
 "#
         .to_string(),
@@ -305,7 +312,7 @@ fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node
         .to_string(),
     ];
     let db = dir.join("n.db").display().to_string();
-    let node = |upto: usize, tak: Option<&Sink>| {
+    let node = |upto: usize, tak: Option<&str>| {
         let events = dir.join(format!("feed-{upto}.jsonl"));
         std::fs::write(&events, lines[..=upto].concat()).expect("events");
         let events = events.display().to_string();
@@ -320,8 +327,8 @@ fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node
             "--registry",
             registry.to_str().expect("path"),
         ];
-        if let Some(t) = tak {
-            args.extend(["--tak", &t.url]);
+        if let Some(url) = tak {
+            args.extend(["--tak", url]);
         }
         let (ok, _, err) = gswarm(&args);
         assert!(ok, "{err}");
@@ -329,14 +336,25 @@ fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node
     node(0, None);
     assert!(change(&dir, &eng, &db, &with_legacy, "add-legacy").contains("version 1"));
     let before = sink();
-    node(1, Some(&before));
+    node(1, Some(&before.url));
     let uid = "gswarm.track.lone-1";
     assert_eq!(before.of(uid, "type"), ["a-h-A"], "hostile on TAK first");
     let hostile_until = before.of(uid, "stale");
     assert!(change(&dir, &eng, &db, &with_successor, "retire-legacy").contains("version 2"));
-    let after = sink();
+    // The server comes up a second after the node starts (the node waits for it before it
+    // exits), so that the unpaced replay's clock is past what it offers first.
+    let addr = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .to_string();
     let started = std::time::SystemTime::now();
-    node(2, Some(&after));
+    let after = std::thread::scope(|s| {
+        let run = s.spawn(|| node(2, Some(&format!("tcp://{addr}"))));
+        std::thread::sleep(std::time::Duration::from_millis(1000));
+        let after = sink_on(&addr);
+        run.join().expect("the node ran");
+        after
+    });
     let stale = after.of(uid, "stale");
     assert_eq!(stale.len(), 1, "retracted once: {stale:?}");
     assert!(
@@ -360,6 +378,18 @@ fn a_track_whose_only_token_left_at_an_applied_change_is_retracted_when_the_node
         stale[0] > time[0],
         "an event stale after its own time: {time:?} {stale:?}"
     );
+    // A track that kept a report falls back to it, pending, its stale time shortened to
+    // the report's (engine 32 s), which the unpaced restart's clock passes before the
+    // connection is up: it is still sent, so that the server drops the hostile version it
+    // holds until 511 s (a third review).
+    assert_eq!(
+        before
+            .of("gswarm.track.both-1", "type")
+            .last()
+            .map(String::as_str),
+        Some("a-h-A")
+    );
+    assert_eq!(after.of("gswarm.track.both-1", "type"), ["a-p-A"]);
     // The TAK picture reads by the net in force: a place the change added is drawn, with
     // the reading the new net gives it.
     assert_eq!(after.of("gswarm.track.next-1", "type"), ["a-h-A"]);

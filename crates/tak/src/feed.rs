@@ -104,6 +104,12 @@ struct Object {
     version: u64,
     sent: u64,
     last_sent: Option<Instant>,
+    /// Until when a server may hold some version of it (UTC, µs: the latest stale time it
+    /// was ever offered with, or told it had before this run). A version stale by the node's
+    /// clock before then is still sent, going stale by the wall clock: a track that fell
+    /// back at a change of net, its stale time shortened, was skipped as stale, and a server
+    /// kept its hostile version for eight minutes (an outside review).
+    held_until: i64,
 }
 
 /// Which objects keep their place in a full picture, highest first: a mission, our own
@@ -236,15 +242,23 @@ impl State {
     }
 
     /// Takes an offer at the node's `now_us` (its events in order).
+    #[cfg(test)]
     fn offer(&mut self, events: &[CotEvent], now_us: i64) {
+        let held: Vec<_> = events.iter().map(|e| (e.clone(), e.stale_us)).collect();
+        self.offer_held(&held, now_us);
+    }
+
+    /// Takes an offer at the node's `now_us`, each event with until when a server may hold
+    /// some version of its object ([`Object::held_until`]).
+    fn offer_held(&mut self, events: &[(CotEvent, i64)], now_us: i64) {
         self.now_us = self.now_us.max(now_us);
         self.take_waiting();
-        for e in events {
+        for (e, held) in events {
             if !e.is_placeable() {
                 self.stats.unplaceable += 1;
                 continue;
             }
-            self.take(e);
+            self.take(e, *held);
         }
         self.stats.waiting = self.waiting.len() as u64;
     }
@@ -365,12 +379,16 @@ impl State {
         Some(r)
     }
 
-    fn take(&mut self, e: &CotEvent) {
+    fn take(&mut self, e: &CotEvent, held: i64) {
         // The object stands again: what was to retract it is void.
-        self.unretract(&e.uid);
-        if self.objects.get(&e.uid).is_some_and(|o| o.event == *e) {
-            self.stats.unchanged += 1;
-            return;
+        let retracted = self.unretract(&e.uid).map_or(i64::MIN, |r| r.key.1);
+        let held = held.max(e.stale_us).max(retracted);
+        if let Some(o) = self.objects.get_mut(&e.uid) {
+            o.held_until = o.held_until.max(held);
+            if o.event == *e {
+                self.stats.unchanged += 1;
+                return;
+            }
         }
         let rank = precedence(e);
         if !self.objects.contains_key(&e.uid) && !self.make_room(rank) {
@@ -414,6 +432,7 @@ impl State {
                         version: 1,
                         sent: 0,
                         last_sent: None,
+                        held_until: held,
                     },
                 );
             }
@@ -480,7 +499,8 @@ impl State {
                 continue;
             };
             if stale > self.now_us {
-                self.take(&e);
+                let held = e.stale_us;
+                self.take(&e, held);
             }
         }
     }
@@ -537,7 +557,17 @@ impl Feed {
     /// The picture's events at the node's `now_us`: the changed ones become the objects'
     /// latest state.
     pub fn offer(&self, events: &[CotEvent], now_us: i64) {
-        self.inner.lock().offer(events, now_us);
+        let held: Vec<_> = events.iter().map(|e| (e.clone(), e.stale_us)).collect();
+        self.offer_held(&held, now_us);
+    }
+
+    /// The same, each event with until when a server may hold some version of its object
+    /// (UTC, µs; the picture's `Picture::changes` says it: a track whose stale time a change
+    /// of net shortened may be held by a server, from this run or an earlier one, until its
+    /// old stale time). Such a version is sent even when stale by the node's clock, on every
+    /// connection until then, going stale by the wall clock.
+    pub fn offer_held(&self, events: &[(CotEvent, i64)], now_us: i64) {
+        self.inner.lock().offer_held(events, now_us);
         self.inner.wake.notify_all();
     }
 
@@ -558,12 +588,11 @@ impl Feed {
         loop {
             {
                 let st = self.inner.lock();
-                let now = st.now_us;
+                let (now, wall) = (st.now_us, wall_us());
                 let done = st.stats.connected
-                    && st
-                        .objects
-                        .values()
-                        .all(|o| o.version == o.sent || o.stale_us <= now)
+                    && st.objects.values().all(|o| {
+                        o.version == o.sent || (o.stale_us <= now && o.held_until <= wall)
+                    })
                     && st.waiting.values().all(|e| e.stale_us <= now)
                     && st.unsent == 0;
                 if done {
@@ -746,13 +775,21 @@ fn due(st: &mut State, interval: Duration) -> (Vec<Due>, Option<Instant>) {
         if o.version == o.sent {
             continue;
         }
-        if o.stale_us <= node_now {
-            // Gone stale before it could be sent: clients would draw it stale anyway.
+        // Stale by the node's clock: gone stale before it could be sent, clients would draw
+        // it stale anyway; unless a server may still hold a longer-lived version of it, which
+        // this one, going stale by the wall clock, replaces.
+        let replaces = o.stale_us <= node_now;
+        if replaces && o.held_until <= wall {
             o.sent = o.version;
             continue;
         }
         match o.last_sent.map(|t| t + interval) {
             Some(at) if at > now => next = Some(next.map_or(at, |n| n.min(at))),
+            _ if replaces => out.push((
+                uid.clone(),
+                cot::encode(&retraction_at(&o.event, wall)).into(),
+                Written::Version(o.version),
+            )),
             _ => out.push((uid.clone(), o.xml.clone(), Written::Version(o.version))),
         }
     }
@@ -1096,5 +1133,44 @@ mod tests {
             ..event("b", "r", wall - 9_000_000)
         };
         assert_eq!(retraction_at(&behind, wall), behind);
+    }
+
+    /// An object whose stale time a change of net shortened is still sent when stale by the
+    /// node's clock, while a server may hold a longer-lived version of it, and again on the
+    /// next connection; one no server can hold any more is not (an outside review's track
+    /// fell back from hostile and the server kept the hostile version eight minutes).
+    #[test]
+    fn a_version_stale_by_the_nodes_clock_goes_while_a_server_may_hold_an_older_one() {
+        let mut st = State::new(10);
+        let far = i64::MAX / 2;
+        st.offer_held(
+            &[
+                (event("fell-back", "pending", 100), far),
+                (event("done", "x", 100), 100),
+            ],
+            200,
+        );
+        let (due_now, _) = due(&mut st, Duration::from_millis(1));
+        let names: Vec<_> = due_now.iter().map(|(u, _, _)| u.as_str()).collect();
+        assert_eq!(names, ["fell-back"]);
+        assert!(
+            due_now[0].1.contains("remarks>pending<"),
+            "{}",
+            due_now[0].1
+        );
+        // Written; a new connection wants it again.
+        st.objects.get_mut("fell-back").expect("kept").sent = 1;
+        assert!(due(&mut st, Duration::from_millis(1)).0.is_empty());
+        st.connected();
+        for o in st.objects.values_mut() {
+            o.sent = 0;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+        let again: Vec<_> = due(&mut st, Duration::from_millis(1))
+            .0
+            .into_iter()
+            .map(|(u, _, _)| u)
+            .collect();
+        assert_eq!(again, ["fell-back"]);
     }
 }

@@ -116,25 +116,23 @@ impl Live {
         self.picture.update(record);
         self.picture.at(now_s);
         let (standing, retracted) = self.picture.changes();
-        let cot = |es: Vec<bridges::cot::Entity>| -> Vec<_> {
+        let site = &self.site;
+        // Each with until when a server may hold some version of it (UTC, µs).
+        let held = |es: Vec<(bridges::cot::Entity, f64)>| -> Vec<_> {
             es.iter()
-                .map(|e| bridges::cot::event_of(e, &self.site))
+                .map(|(e, until_s)| (bridges::cot::event_of(e, site), site.utc_us(*until_s)))
                 .collect()
         };
-        let now_us = self.site.utc_us(now_s);
-        let retracted: Vec<_> = retracted
-            .iter()
-            .map(|(e, until_s)| {
-                (
-                    bridges::cot::event_of(e, &self.site),
-                    self.site.utc_us(*until_s),
-                )
-            })
-            .collect();
+        let now_us = site.utc_us(now_s);
         // Retractions first: an object retracted and standing again in one publish stands.
-        self.feed.retract(&retracted, now_us);
-        self.feed
-            .offer(&cot(standing.into_iter().chain(more).collect()), now_us);
+        self.feed.retract(&held(retracted), now_us);
+        let mut offers = held(standing);
+        offers.extend(more.iter().map(|e| {
+            let ev = bridges::cot::event_of(e, site);
+            let stale = ev.stale_us;
+            (ev, stale)
+        }));
+        self.feed.offer_held(&offers, now_us);
     }
 }
 impl Live {

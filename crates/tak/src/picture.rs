@@ -35,6 +35,9 @@ struct TrackState {
     /// once more, going stale [`RETRACT_S`] after the node's now, so that a server that has
     /// it (from this run, or from before a restart) drops it.
     withdrawn: Option<f64>,
+    /// The latest expiry any of its tokens ever had (s): until then a server may hold a
+    /// version of it, though a change of net has since shortened its stale time.
+    held_s: f64,
 }
 
 /// How soon after the node's now a withdrawn track is drawn going stale: read on a restart,
@@ -621,10 +624,12 @@ impl Picture {
                     evidence: BTreeSet::new(),
                     remote_id: None,
                     withdrawn: None,
+                    held_s: 0.0,
                 });
             k.withdrawn = None;
             k.t_s = k.t_s.max(at);
             k.expiry_s = k.expiry_s.max(t.expiry().as_secs_f64());
+            k.held_s = k.held_s.max(k.expiry_s);
             cite(&mut k.tokens, t.id().0);
             for s in sources {
                 if k.evidence.len() < CITED_MAX {
@@ -712,26 +717,31 @@ impl Picture {
         let (standing, retracted) = self.changes();
         standing
             .into_iter()
-            .chain(retracted.into_iter().map(|(e, _)| e))
+            .chain(retracted)
+            .map(|(e, _)| e)
             .collect()
     }
 
     /// What [`Picture::changed`] gives, parted: the objects that stand, and the tracks that
     /// nothing holds any more (withdrawn at a change of net), which a feed must send as
-    /// retractions whatever their stale time ([`crate::Feed::retract`]), each with the stale
-    /// time it had before (engine s): until when a server that has it would keep it unaided.
-    pub fn changes(&mut self) -> (Vec<Entity>, Vec<(Entity, f64)>) {
+    /// retractions whatever their stale time ([`crate::Feed::retract`]); each with the latest
+    /// stale time it ever had (engine s): until when a server that has some version of it
+    /// would keep it unaided ([`crate::Feed::offer_held`]).
+    pub fn changes(&mut self) -> (Vec<(Entity, f64)>, Vec<(Entity, f64)>) {
         let mut standing = Vec::new();
         let mut retracted = Vec::new();
         for k in std::mem::take(&mut self.dirty) {
-            let was = match &k {
-                Key::Track(n) => self.tracks.get(n).and_then(|t| t.withdrawn),
-                Key::Mission(_) => None,
+            let (was, held) = match &k {
+                Key::Track(n) => self
+                    .tracks
+                    .get(n)
+                    .map_or((None, 0.0), |t| (t.withdrawn, t.held_s)),
+                Key::Mission(m) => (None, self.missions.get(m).map_or(0.0, |m| m.expiry_s)),
             };
             if let Some(e) = self.entity(&k) {
                 match was {
-                    Some(until) => retracted.push((e, until)),
-                    None => standing.push(e),
+                    Some(until) => retracted.push((e, until.max(held))),
+                    None => standing.push((e, held)),
                 }
             }
         }
