@@ -55,6 +55,10 @@ struct MissionState {
     account: Account,
 }
 
+/// An object of the picture, with the latest stale time (engine s) it ever had: until then
+/// a server may hold some version of it.
+pub type Held = (Entity, f64);
+
 /// What the picture reads a net by: its roles, and each place's rank along its flow
 /// ([`netspec::NetSpec::flow_ranks`]) and affiliation.
 #[derive(Debug, Clone)]
@@ -727,7 +731,7 @@ impl Picture {
     /// retractions whatever their stale time ([`crate::Feed::retract`]); each with the latest
     /// stale time it ever had (engine s): until when a server that has some version of it
     /// would keep it unaided ([`crate::Feed::offer_held`]).
-    pub fn changes(&mut self) -> (Vec<(Entity, f64)>, Vec<(Entity, f64)>) {
+    pub fn changes(&mut self) -> (Vec<Held>, Vec<Held>) {
         let mut standing = Vec::new();
         let mut retracted = Vec::new();
         for k in std::mem::take(&mut self.dirty) {
