@@ -48,6 +48,9 @@ pub const FLAPS_FREE: u32 = 2;
 pub const IO_TIMEOUT: Duration = Duration::from_secs(2);
 /// How often an idle connection is looked at (a server that closed it is noticed by then).
 pub const LOOK: Duration = Duration::from_millis(100);
+/// How long a connection must stay up after the last write before a node that exits calls
+/// its picture sent ([`Feed::wait_sent`]): several looks, so a close is seen first.
+pub const SETTLE: Duration = Duration::from_millis(500);
 /// Objects kept at most; beyond it the stale ones go first, then lower ones make way for
 /// higher (counted in [`FeedStats::displaced`]), then new objects wait for room (counted in
 /// [`FeedStats::refused`]; at most as many wait, beyond that the lowest, soonest stale is
@@ -172,6 +175,8 @@ struct State {
     /// first), and when lapsed ones were last looked for.
     unsent: usize,
     lapsed_at: Option<Instant>,
+    /// When the connection up was last written to (none before a first write on it).
+    last_write: Option<Instant>,
     /// Objects kept at most ([`OBJECTS_MAX`]; smaller in tests).
     cap: usize,
     /// The node's now (UTC, µs): an object stale before it is not sent.
@@ -234,6 +239,7 @@ impl State {
             retract_seq: 0,
             unsent: 0,
             lapsed_at: None,
+            last_write: None,
             cap,
             now_us: 0,
             stop: false,
@@ -583,6 +589,10 @@ impl Feed {
 
     /// Waits until every live object's latest state is on the server (or `timeout`): a node
     /// that ends with its input calls this before it exits. Says whether it got there.
+    /// Written is not enough: the connection must have stayed up [`SETTLE`] since the last
+    /// write, so that a server that closed it unread (a restarting one does) is noticed and
+    /// the picture written again on the next (an outside review's node exited "done" into
+    /// a dropped connection, and the server kept a withdrawn threat).
     pub fn wait_sent(&self, timeout: Duration) -> bool {
         let until = Instant::now() + timeout;
         loop {
@@ -594,7 +604,8 @@ impl Feed {
                         o.version == o.sent || (o.stale_us <= now && o.held_until <= wall)
                     })
                     && st.waiting.values().all(|e| e.stale_us <= now)
-                    && st.unsent == 0;
+                    && st.unsent == 0
+                    && st.last_write.is_none_or(|t| t.elapsed() >= SETTLE);
                 if done {
                     return true;
                 }
@@ -880,6 +891,7 @@ fn serve(inner: &Inner, mut conn: Conn, interval: Duration) -> std::io::Result<(
             conn.write_all(xml.as_bytes())?;
             let mut st = inner.lock();
             st.stats.sent += 1;
+            st.last_write = Some(Instant::now());
             match *written {
                 // Written on this connection, unless a newer retraction of it came since.
                 Written::Retraction(n) => st.written(uid, n),

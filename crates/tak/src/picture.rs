@@ -335,20 +335,27 @@ impl<K: Ord + Clone, T: Clone> Standings<K, T> {
         let Some(claims) = self.claims.get_mut(key) else {
             return;
         };
-        let top = claims.last_key_value().map(|(r, _)| *r);
+        let latest = |claims: &BTreeMap<usize, Claim<T>>| {
+            claims
+                .values()
+                .filter_map(|c| c.1.last().map(|l| l.0))
+                .max()
+        };
+        let (top, was) = (claims.last_key_value().map(|(r, _)| *r), latest(claims));
         if let Some(c) = claims.get_mut(&rank) {
             c.1.remove(&(expiry, token));
             if c.1.is_empty() {
                 claims.remove(&rank);
             }
         }
-        let until = claims
-            .values()
-            .filter_map(|c| c.1.last().map(|l| l.0))
-            .max();
+        let until = latest(claims);
         match (claims.last_key_value(), until) {
             (Some((&r, (w, _))), Some(until)) => {
-                if top != Some(r) {
+                // Told when the standing changes, or only how long it lasts: a long-lived
+                // report below a threat, withdrawn, left the track's stale time at the
+                // report's, and a server showed the threat five minutes past its own expiry
+                // (an outside review).
+                if top != Some(r) || was != Some(until) {
                     changed(key, Some((r, w, until)));
                 }
             }
@@ -848,5 +855,13 @@ mod tests {
         });
         assert_eq!(changed[1], ("a", None), "nothing left: gone");
         s.lapse(1000, |_, _| panic!("no claim is left to lapse"));
+        // A long-lived claim below the standing one, withdrawn: the standing stays, but it
+        // lasts only as long as what is left, and that is told (an outside review's track
+        // kept the withdrawn report's stale time, five minutes past its threat's).
+        s.claim(&"b", 7, 0, 600, "report");
+        s.claim(&"b", 8, 3, 300, "threat");
+        let mut told = Vec::new();
+        s.withdraw(7, |k, st| told.push((*k, st.map(|(r, w, u)| (r, *w, u)))));
+        assert_eq!(told, [("b", Some((3, "threat", 300)))]);
     }
 }

@@ -503,3 +503,34 @@ fn a_retraction_waits_for_a_server_and_keeps_a_node_from_calling_its_picture_sen
     assert!(feed.wait_sent(Duration::from_secs(1)));
     assert_eq!(feed.stats().retracted, 1);
 }
+
+/// A node that exits calls its picture sent only once the connection has stayed up a while
+/// after the last write: a server that closes its first connection unread (a restarting one
+/// does) is noticed, and the picture written again on the next (an outside review's node
+/// exited "done" into a dropped connection).
+#[test]
+fn a_picture_written_into_a_connection_the_server_drops_unread_is_not_called_sent() {
+    let (l, target) = sink();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let (first, _) = l.accept().expect("first");
+        std::thread::sleep(Duration::from_millis(50));
+        drop(first);
+        let (second, _) = l.accept().expect("second");
+        for e in reader(second) {
+            if tx.send(e).is_err() {
+                return;
+            }
+        }
+    });
+    let feed = Feed::start(target, Duration::from_millis(100)).expect("feed");
+    feed.offer(&[event("a", "v1", FAR)], 0);
+    assert!(feed.wait_sent(Duration::from_secs(5)), "{:?}", feed.stats());
+    let got = rx.try_recv().map(|e| e.uid);
+    assert_eq!(
+        got.as_deref(),
+        Ok("a"),
+        "on the second connection before it was called sent"
+    );
+    assert!(feed.stats().connects >= 2);
+}
