@@ -52,10 +52,6 @@ pub struct Live {
     pub feed: Feed,
     /// The feed's counts of a full picture last told the operator, and when.
     told: (Fullness, Option<std::time::Instant>),
-    /// How many of the node's versions of its net the picture has been told
-    /// ([`Live::follow`]). The first is told too: a caller may start the feed with the net
-    /// in force (the console does), which is not the one the record began under.
-    versions_told: usize,
 }
 
 /// How a full picture has shown so far: offers that waited, objects moved out for higher
@@ -81,7 +77,6 @@ impl Live {
             },
             feed: Feed::start(c.target.clone(), c.interval)?,
             told: (Fullness::default(), None),
-            versions_told: 0,
         })
     }
 
@@ -91,16 +86,7 @@ impl Live {
     /// that does not parse (each was checked when it was applied, so it should) is skipped
     /// and said; what follows its change is read by the net before it.
     pub fn follow(&mut self, versions: &[String]) -> Result<(), netspec::NetFileError> {
-        let mut failed = None;
-        for (v, text) in versions.iter().enumerate().skip(self.versions_told) {
-            let Ok(v) = u32::try_from(v) else { break };
-            match netspec::parse_net(&format!("net version {v}"), text) {
-                Ok(spec) => self.picture.know(v, &spec),
-                Err(e) => failed = Some(e),
-            }
-        }
-        self.versions_told = self.versions_told.max(versions.len());
-        failed.map_or(Ok(()), Err)
+        self.picture.reader.follow(versions)
     }
 
     /// Reads the record's new events and offers what they changed in the picture, with

@@ -59,18 +59,18 @@ struct MissionState {
 /// a server may hold some version of it.
 pub type Held = (Entity, f64);
 
-/// What the picture reads a net by: its roles, and each place's rank along its flow
+/// What a net reads its places as: its roles, and each place's rank along its flow
 /// ([`netspec::NetSpec::flow_ranks`]) and affiliation.
 #[derive(Debug, Clone)]
-struct Reading {
+struct NetReading {
     roles: netspec::Roles,
     places: BTreeMap<String, (usize, Affiliation)>,
 }
 
-impl Reading {
-    fn of(spec: &netspec::NetSpec) -> Reading {
+impl NetReading {
+    fn of(spec: &netspec::NetSpec) -> NetReading {
         let (ranks, affiliations) = (spec.flow_ranks(), spec.affiliations());
-        Reading {
+        NetReading {
             roles: spec.roles.clone(),
             places: spec
                 .places
@@ -82,22 +82,176 @@ impl Reading {
     }
 }
 
+/// How a track reads, by the token that holds it furthest along the net's flow: that
+/// place's affiliation, the token's label, and the place.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Stand {
+    pub affiliation: Affiliation,
+    pub label: String,
+    pub place: String,
+}
+
+/// What an event did to a track's standing before its own tokens are read
+/// ([`Reader::before`]), with the rank of the place it stands at now.
 #[derive(Debug)]
-pub struct Picture {
+pub enum Shift<'a> {
+    /// The token that held it furthest expired: it falls back to this.
+    Lapsed(usize, &'a Stand),
+    /// A change of net read its tokens anew, by the new net's reading of their places.
+    Reread(usize, &'a Stand),
+    /// A token of it left at a change of net: it stands as this, until the latest expiry of
+    /// what still holds it (µs).
+    Withdrawn(usize, &'a Stand, i64),
+    /// Its tokens left at a change of net and nothing holds it any more.
+    Gone,
+}
+
+/// The one reading of a record's tokens as tracks, shared by the TAK picture and the console:
+/// every version of the net the record ran under ([`Reader::know`], [`Reader::follow`]), the
+/// one its events are read by now (switched at each `net_changed`), and what each track
+/// stands as ([`Standings`]). Two readings of their own let the console show a track hostile
+/// that TAK showed neutral after a change of net (the console neither read by the net each
+/// event ran under nor read carried tokens anew).
+#[derive(Debug)]
+pub struct Reader<K> {
     /// The net the record is being read by: the one its events ran under.
-    roles: netspec::Roles,
-    places: BTreeMap<String, (usize, Affiliation)>,
-    /// Every version of the net known ([`Picture::know`]), and the one read by now.
-    versions: BTreeMap<u32, Reading>,
+    now: NetReading,
+    /// Every version of the net known, and the one read by now.
+    versions: BTreeMap<u32, NetReading>,
     version: u32,
+    /// Versions told by [`Reader::follow`] so far. The first is told too: a caller may
+    /// start with the net in force (the console does), which is not the one the record
+    /// began under.
+    versions_told: usize,
     /// The place and label of each token that claims a track: at a change of net, the
     /// tokens carried over are read again by the new net's reading of their place.
     claimed: BTreeMap<u64, (String, String)>,
+    standings: Standings<K, Stand>,
+}
+
+impl<K: Ord + Clone> Reader<K> {
+    /// A reading of a record whose net is `spec` (version 0; later versions are told with
+    /// [`Reader::know`] or [`Reader::follow`]).
+    pub fn new(spec: &netspec::NetSpec) -> Reader<K> {
+        let first = NetReading::of(spec);
+        Reader {
+            now: first.clone(),
+            versions: BTreeMap::from([(0, first)]),
+            version: 0,
+            versions_told: 0,
+            claimed: BTreeMap::new(),
+            standings: Standings::default(),
+        }
+    }
+
+    /// The net of `version` (the engine's count of changes of net): the record's events
+    /// after its change of net (`net_changed` of that version) are read by it, those before
+    /// by the one before, so a record read whole (a node restarted on its store, after any
+    /// number of changes) reads every token by the net it entered under and withdraws it at
+    /// the change that removed its place. Told before the record's change is read (a node
+    /// tells its versions before each publish); a version told late is read from there on.
+    pub fn know(&mut self, version: u32, spec: &netspec::NetSpec) {
+        let r = NetReading::of(spec);
+        if version == self.version {
+            self.now = r.clone();
+        }
+        self.versions.insert(version, r);
+    }
+
+    /// Tells the texts of the node's nets, version by version (`Node::net_versions`); a
+    /// version is parsed once, when it is first told. A text that does not parse (each was
+    /// checked when it was applied, so it should) is skipped and said; what follows its
+    /// change is read by the net before it.
+    pub fn follow(&mut self, versions: &[String]) -> Result<(), netspec::NetFileError> {
+        let mut failed = None;
+        for (v, text) in versions.iter().enumerate().skip(self.versions_told) {
+            let Ok(v) = u32::try_from(v) else { break };
+            match netspec::parse_net(&format!("net version {v}"), text) {
+                Ok(spec) => self.know(v, &spec),
+                Err(e) => failed = Some(e),
+            }
+        }
+        self.versions_told = self.versions_told.max(versions.len());
+        failed.map_or(Ok(()), Err)
+    }
+
+    /// The roles of the net the record is being read by.
+    pub fn roles(&self) -> &netspec::Roles {
+        &self.now.roles
+    }
+
+    /// A place's rank along the flow and affiliation, by the net being read by.
+    pub fn place(&self, place: &str) -> Option<(usize, Affiliation)> {
+        self.now.places.get(place).copied()
+    }
+
+    /// Reads what event `e` changes before its own tokens are read: claims that have lapsed
+    /// by its time and, at a change of net, the tokens that left (withdrawn) and those
+    /// carried over (read anew by the new net); `shift` is told each track it moved.
+    pub fn before(&mut self, e: &tbcspn::Event, mut shift: impl FnMut(&K, Shift<'_>)) {
+        self.standings.lapse(e.t.0, |key, (rank, s, _)| {
+            shift(key, Shift::Lapsed(rank, s))
+        });
+        let EventBody::NetChanged { left, version, .. } = &e.body else {
+            return;
+        };
+        for (id, _) in left {
+            self.standings
+                .withdraw(id.0, |key, standing| match standing {
+                    Some((rank, s, until)) => shift(key, Shift::Withdrawn(rank, s, until)),
+                    None => shift(key, Shift::Gone),
+                });
+        }
+        self.version = *version;
+        let Some(r) = self.versions.get(version) else {
+            return;
+        };
+        self.now = r.clone();
+        let standings = &mut self.standings;
+        self.claimed.retain(|token, _| standings.holds(*token));
+        for (token, (place, label)) in &self.claimed {
+            let Some(&(rank, affiliation)) = self.now.places.get(place) else {
+                continue;
+            };
+            let what = Stand {
+                affiliation,
+                label: label.clone(),
+                place: place.clone(),
+            };
+            standings.reclaim(*token, rank, &what, |key, (rank, s, _)| {
+                shift(key, Shift::Reread(rank, s));
+            });
+        }
+    }
+
+    /// Token `t` in `place` speaks of track `key`: the track's standing after, or `None`
+    /// (and no claim) if the net being read by has no such place.
+    pub fn claim(&mut self, key: &K, t: &Token, place: &str) -> Option<(usize, &Stand)> {
+        let (rank, affiliation) = self.place(place)?;
+        let id = t.id().0;
+        // Kept to about what still claims: pruned whenever it has doubled.
+        if self.claimed.len() > 2 * self.standings.tokens() + 1024 {
+            let standings = &self.standings;
+            self.claimed.retain(|token, _| standings.holds(*token));
+        }
+        self.claimed
+            .insert(id, (place.to_string(), t.label().to_string()));
+        let what = Stand {
+            affiliation,
+            label: t.label().to_string(),
+            place: place.to_string(),
+        };
+        self.standings.claim(key, id, rank, t.expiry().0, what)
+    }
+}
+
+#[derive(Debug)]
+pub struct Picture {
+    /// How the record's tokens read as tracks, by the net each ran under.
+    pub(crate) reader: Reader<String>,
     tracks: BTreeMap<String, TrackState>,
     missions: BTreeMap<String, MissionState>,
     read: usize,
-    /// What each track is, by the furthest place where a token of it still lives.
-    standings: Standings<String, (Affiliation, String)>,
     /// The node's engine time at the last [`Picture::at`] (s).
     now_s: f64,
     /// The tracks and missions changed since [`Picture::changed`] last read them: a feed
@@ -448,102 +602,52 @@ impl Picture {
     /// A picture of a record whose net is `spec` (version 0; a node's later versions are
     /// told with [`Picture::know`]).
     pub fn new(spec: &netspec::NetSpec) -> Picture {
-        let first = Reading::of(spec);
         Picture {
-            roles: first.roles.clone(),
-            places: first.places.clone(),
-            versions: BTreeMap::from([(0, first)]),
-            version: 0,
-            claimed: BTreeMap::new(),
+            reader: Reader::new(spec),
             tracks: BTreeMap::new(),
             missions: BTreeMap::new(),
             read: 0,
-            standings: Standings::default(),
             now_s: 0.0,
             dirty: BTreeSet::new(),
         }
     }
 
-    /// The net of `version` (the engine's count of changes of net): the record's events
-    /// after its change of net (`net_changed` of that version) are read by it, those before
-    /// by the one before, so a record read whole (a node restarted on its store, after any
-    /// number of changes) reads every token by the net it entered under and withdraws it at
-    /// the change that removed its place. Told before the record's change is read (a node
-    /// tells its versions before each publish); a version told late is read from there on.
+    /// The net of `version` ([`Reader::know`]).
     pub fn know(&mut self, version: u32, spec: &netspec::NetSpec) {
-        let r = Reading::of(spec);
-        if version == self.version {
-            (self.roles, self.places) = (r.roles.clone(), r.places.clone());
-        }
-        self.versions.insert(version, r);
+        self.reader.know(version, spec);
     }
 
-    /// The record's change of net to `version` has been read: what follows is read by it,
-    /// and so are the tokens carried over, in the places they are in (a change that made a
-    /// place neutral showed its tokens hostile until they expired).
-    fn changed_to(&mut self, version: u32) {
-        self.version = version;
-        let Some(r) = self.versions.get(&version) else {
-            return;
-        };
-        (self.roles, self.places) = (r.roles.clone(), r.places.clone());
-        let standings = &mut self.standings;
-        self.claimed.retain(|token, _| standings.holds(*token));
-        for (token, (place, label)) in &self.claimed {
-            let Some(&(rank, affiliation)) = self.places.get(place) else {
-                continue;
+    /// What event `e` changed in the tracks' standings before its tokens are read
+    /// ([`Reader::before`]): a track that fell back, was read anew or lost a token at a
+    /// change of net is offered again; one that nothing holds any more goes stale now.
+    fn before(&mut self, e: &tbcspn::Event) {
+        let now_s = e.t.as_secs_f64();
+        let (tracks, dirty) = (&mut self.tracks, &mut self.dirty);
+        self.reader.before(e, |name, shift| {
+            let Some(k) = tracks.get_mut(name) else {
+                return;
             };
-            let tracks = &mut self.tracks;
-            let dirty = &mut self.dirty;
-            let what = (affiliation, label.clone());
-            standings.reclaim(*token, rank, &what, |name, (rank, (a, l), _)| {
-                if let Some(k) = tracks.get_mut(name) {
-                    if (k.rank, k.affiliation, &k.label) != (rank, *a, l) {
-                        (k.rank, k.affiliation, k.label) = (rank, *a, l.clone());
-                        dirty.insert(Key::Track(name.clone()));
-                    }
+            let was = (k.rank, k.affiliation, k.label.clone());
+            match shift {
+                Shift::Lapsed(rank, s) | Shift::Reread(rank, s) => {
+                    (k.rank, k.affiliation, k.label) = (rank, s.affiliation, s.label.clone());
                 }
-            });
-        }
-    }
-
-    /// A track whose affiliation came from a token that has expired at engine time `now`
-    /// falls back ([`Standings::lapse`]), and is offered again.
-    fn lapse(&mut self, now: i64) {
-        let tracks = &mut self.tracks;
-        let dirty = &mut self.dirty;
-        self.standings.lapse(now, |name, (rank, (a, l), _)| {
-            if let Some(k) = tracks.get_mut(name) {
-                (k.rank, k.affiliation, k.label) = (rank, *a, l.clone());
+                Shift::Withdrawn(rank, s, until) => {
+                    (k.rank, k.affiliation, k.label) = (rank, s.affiliation, s.label.clone());
+                    k.expiry_s = tbcspn::Time(until).as_secs_f64();
+                }
+                Shift::Gone => {
+                    k.withdrawn = Some(k.expiry_s);
+                    k.expiry_s = now_s;
+                }
+            }
+            // Read anew to what it already was, it is not sent again.
+            if !matches!(shift, Shift::Reread(..))
+                || was != (k.rank, k.affiliation, k.label.clone())
+            {
                 dirty.insert(Key::Track(name.clone()));
             }
         });
-    }
-
-    /// Tokens that left the net at a change of net before they expired no longer hold their
-    /// tracks ([`Standings::withdraw`]): a track falls back, or, with nothing left, goes
-    /// stale now (`now_s`), and is offered again so that the server hears it.
-    fn withdraw(&mut self, left: &[(tbcspn::TokenId, Arc<str>)], now_s: f64) {
-        let tracks = &mut self.tracks;
-        let dirty = &mut self.dirty;
-        for (id, _) in left {
-            self.standings.withdraw(id.0, |name, standing| {
-                let Some(k) = tracks.get_mut(name) else {
-                    return;
-                };
-                match standing {
-                    Some((rank, (a, l), until)) => {
-                        (k.rank, k.affiliation, k.label) = (rank, *a, l.clone());
-                        k.expiry_s = tbcspn::Time(until).as_secs_f64();
-                    }
-                    None => {
-                        k.withdrawn = Some(k.expiry_s);
-                        k.expiry_s = now_s;
-                    }
-                }
-                dirty.insert(Key::Track(name.clone()));
-            });
-        }
     }
 
     /// Reads the events the record gained since the last call.
@@ -552,12 +656,12 @@ impl Picture {
         let new = events.get(self.read..).unwrap_or(&[]);
         self.read = events.len();
         for e in new {
-            self.lapse(e.t.0);
+            self.before(e);
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
                         let sources = [token.source().to_string()];
-                        let held = fix(&self.roles, token, None);
+                        let held = fix(self.reader.roles(), token, None);
                         self.token(p, token, &sources, held);
                     }
                 }
@@ -574,13 +678,9 @@ impl Picture {
                         let sources: Vec<String> = sources.into_iter().collect();
                         let held = evidence
                             .as_ref()
-                            .and_then(|ev| fix(&self.roles, t, Some(ev)));
+                            .and_then(|ev| fix(self.reader.roles(), t, Some(ev)));
                         self.token(p, t, &sources, held);
                     }
-                }
-                EventBody::NetChanged { left, version, .. } => {
-                    self.withdraw(left, e.t.as_secs_f64());
-                    self.changed_to(*version);
                 }
                 _ => {}
             }
@@ -596,10 +696,10 @@ impl Picture {
         held: Option<(f64, Position)>,
     ) {
         let label = t.label();
-        if self.roles.is_mission(label) {
+        if self.reader.roles().is_mission(label) {
             return self.mission(t);
         }
-        if let Some(task) = self.roles.task(label) {
+        if let Some(task) = self.reader.roles().task(label) {
             if let (Some(m), Some(v)) = (
                 text(t.payload().get(task.mission.as_str())),
                 text(t.payload().get(task.vehicle.as_str())),
@@ -612,10 +712,10 @@ impl Picture {
             }
             return;
         }
-        if !speaks_of_track(&self.roles, label) {
+        if !speaks_of_track(self.reader.roles(), label) {
             return;
         }
-        let Some(&(rank, affiliation)) = self.places.get(place) else {
+        let Some((rank, affiliation)) = self.reader.place(place) else {
             return;
         };
         let at = t.t().as_secs_f64();
@@ -647,21 +747,8 @@ impl Picture {
                     k.evidence.insert(s.clone());
                 }
             }
-            if let Some((r, (a, l))) = self.standings.claim(
-                &name,
-                t.id().0,
-                rank,
-                t.expiry().0,
-                (affiliation, label.to_string()),
-            ) {
-                (k.rank, k.affiliation, k.label) = (r, *a, l.clone());
-            }
-            self.claimed
-                .insert(t.id().0, (place.to_string(), label.to_string()));
-            // Kept to about what still claims: pruned whenever it has doubled.
-            if self.claimed.len() > 2 * self.standings.tokens() + 1024 {
-                let standings = &self.standings;
-                self.claimed.retain(|token, _| standings.holds(*token));
+            if let Some((r, st)) = self.reader.claim(&name, t, place) {
+                (k.rank, k.affiliation, k.label) = (r, st.affiliation, st.label.clone());
             }
             if let Some(r) = ["remote_id_serial", "serial"]
                 .iter()
@@ -677,7 +764,8 @@ impl Picture {
 
     fn mission(&mut self, m: &Arc<Token>) {
         let Some(id) = self
-            .roles
+            .reader
+            .roles()
             .mission_id_field(m.label())
             .and_then(|f| text(m.payload().get(f)))
         else {

@@ -1162,6 +1162,11 @@ impl Live {
                 _ => {}
             }
         }
+        if let Err(e) = self.picture.follow(&self.spec, self.node.net_versions()) {
+            eprintln!(
+                "gswarm serve: the console's picture reads by the net before the change: {e}"
+            );
+        }
         self.picture.update(self.node.record(), &self.spec);
         self.read = events.len();
         for d in unanswered {

@@ -11,7 +11,7 @@ use serde::Serialize;
 use serde_json::{json, Value};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
-use tak::picture::{fix, speaks_of_track, track_names, Fixes, Standings};
+use tak::picture::{fix, speaks_of_track, track_names, Fixes, Reader, Shift, Stand};
 use tbcspn::{EventBody, Token};
 
 /// A track as the table and the map show it.
@@ -58,13 +58,11 @@ pub enum TrackKey {
 #[derive(Debug, Default)]
 pub struct Picture {
     pub tracks: BTreeMap<TrackKey, Track>,
-    /// Each track's furthest live token: its label and place.
-    standings: Standings<TrackKey, (String, String)>,
+    /// How the record's tokens read as tracks, by the net each ran under: the TAK picture's
+    /// reading (`tak::picture::Reader`), made from the net first read with.
+    reader: Option<Reader<TrackKey>>,
     /// Events of the record already read.
     read: usize,
-    /// Each place's rank along the flow of the net last read with, by name, and that net's
-    /// text: worked out once a net, not on every update that brings events.
-    ranks: Option<(Arc<str>, BTreeMap<String, usize>)>,
 }
 
 fn num(v: Option<&tbcspn::Value>) -> Option<f64> {
@@ -83,145 +81,60 @@ pub fn str_of(v: Option<&tbcspn::Value>) -> String {
 }
 
 impl Picture {
+    /// The node's nets by version (`node::Node::net_versions`), told before each
+    /// [`Picture::update`]: each part of the record is read by the net it ran under
+    /// (`tak::picture::Reader::follow`).
+    pub fn follow(
+        &mut self,
+        spec: &netspec::NetSpec,
+        versions: &[String],
+    ) -> Result<(), netspec::NetFileError> {
+        self.reader
+            .get_or_insert_with(|| Reader::new(spec))
+            .follow(versions)
+    }
+
     /// Reads the events the record gained since the last call, as the TAK feed reads them
     /// (`tak::picture`): which tokens speak of a track, which are its fixes, how far each
-    /// lies in the net (its place's order: a mission beyond its subject beyond the evidence).
+    /// lies in the net (its place's rank along the flow of the net it ran under). `spec` is
+    /// the net read by until [`Picture::follow`] tells the node's versions.
     pub fn update(&mut self, record: &tbcspn::Record, spec: &netspec::NetSpec) {
         let events = record.events();
         let new = events.get(self.read..).unwrap_or(&[]);
         self.read = events.len();
-        if new.is_empty() {
-            return;
-        }
-        // Along the net's flow, as the TAK picture ranks places (`NetSpec::flow_ranks`).
-        let ranks = match self.ranks.take() {
-            Some((net, ranks)) if Arc::ptr_eq(&net, spec.source_shared()) => ranks,
-            _ => spec
-                .places
-                .iter()
-                .map(|p| p.name.clone())
-                .zip(spec.flow_ranks())
-                .collect(),
-        };
+        let reader = self.reader.get_or_insert_with(|| Reader::new(spec));
         for e in new {
             let tracks = &mut self.tracks;
-            self.standings
-                .lapse(e.t.0, |key, (rank, (label, place), _)| {
-                    if let Some(k) = tracks.get_mut(key) {
-                        (k.rank, k.interpretation, k.place) = (rank, label.clone(), place.clone());
+            // Claims that lapsed, and at a change of net the tokens that left and those read
+            // anew: a track falls back, or with nothing left is stale now.
+            reader.before(e, |key, shift| {
+                let Some(k) = tracks.get_mut(key) else {
+                    return;
+                };
+                let stands = |k: &mut Track, rank: usize, s: &Stand| {
+                    (k.rank, k.interpretation, k.place) = (rank, s.label.clone(), s.place.clone());
+                };
+                match shift {
+                    Shift::Lapsed(rank, s) | Shift::Reread(rank, s) => stands(k, rank, s),
+                    Shift::Withdrawn(rank, s, until) => {
+                        stands(k, rank, s);
+                        k.expiry = tbcspn::Time(until).as_secs_f64();
                     }
-                });
-            // Tokens that left at a change of net no longer hold their tracks: a track falls
-            // back, or with nothing left is stale now (as the TAK picture reads it).
-            if let EventBody::NetChanged { left, .. } = &e.body {
-                for (id, _) in left {
-                    self.standings.withdraw(id.0, |key, standing| {
-                        let Some(k) = tracks.get_mut(key) else {
-                            return;
-                        };
-                        match standing {
-                            Some((rank, (label, place), until)) => {
-                                (k.rank, k.interpretation, k.place) =
-                                    (rank, label.clone(), place.clone());
-                                k.expiry = tbcspn::Time(until).as_secs_f64();
-                            }
-                            None => k.expiry = e.t.as_secs_f64(),
-                        }
-                    });
+                    Shift::Gone => k.expiry = e.t.as_secs_f64(),
                 }
-            }
+            });
             match &e.body {
                 EventBody::TokenEntered { token, places } => {
                     for p in places {
-                        self.token(record, spec, &ranks, p, token, true);
+                        token_of(reader, tracks, record, p, token, true);
                     }
                 }
                 EventBody::Fired(f) => {
                     for (p, t) in f.produced() {
-                        self.token(record, spec, &ranks, p, t, false);
+                        token_of(reader, tracks, record, p, t, false);
                     }
                 }
                 _ => {}
-            }
-        }
-        self.ranks = Some((spec.source_shared().clone(), ranks));
-    }
-
-    fn token(
-        &mut self,
-        record: &tbcspn::Record,
-        spec: &netspec::NetSpec,
-        ranks: &BTreeMap<String, usize>,
-        place: &str,
-        t: &Arc<Token>,
-        input: bool,
-    ) {
-        if !speaks_of_track(&spec.roles, t.label()) {
-            return;
-        }
-        let mut keys: Vec<(TrackKey, String)> = track_names(t)
-            .into_iter()
-            .map(|n| (TrackKey::Named(n.clone()), n))
-            .collect();
-        if keys.is_empty() {
-            if !input {
-                return;
-            }
-            // A report that names no track is a track of its own.
-            let shown = format!("{} #{}", t.label(), t.id().0);
-            keys.push((TrackKey::Report(t.id().0), shown));
-        }
-        let at = t.t().as_secs_f64();
-        let held = if input {
-            fix(&spec.roles, t, None)
-        } else {
-            record
-                .explain(t.id())
-                .and_then(|ev| fix(&spec.roles, t, Some(&ev)))
-        };
-        let r = ranks.get(place).copied().unwrap_or(0);
-        for (key, name) in keys {
-            let standing = self
-                .standings
-                .claim(
-                    &key,
-                    t.id().0,
-                    r,
-                    t.expiry().0,
-                    (t.label().to_string(), place.to_string()),
-                )
-                .map(|(rank, (label, at_place))| (rank, label.clone(), at_place.clone()));
-            let k = self.tracks.entry(key).or_insert_with(|| Track {
-                track: name,
-                sensors: BTreeSet::new(),
-                first_seen: at,
-                last_seen: at,
-                pos: None,
-                speed_mps: None,
-                heading_deg: None,
-                bearing_deg: None,
-                interpretation: t.label().to_string(),
-                place: place.to_string(),
-                rank: r,
-                expiry: 0.0,
-                fixes: Fixes::default(),
-            });
-            if input {
-                k.sensors.insert(t.source().to_string());
-            }
-            k.first_seen = k.first_seen.min(at);
-            k.last_seen = k.last_seen.max(at);
-            k.expiry = k.expiry.max(t.expiry().as_secs_f64());
-            if let Some(s) = standing {
-                (k.rank, k.interpretation, k.place) = s;
-            }
-            if let Some(b) = num(t.payload().get("bearing_deg")) {
-                k.bearing_deg = Some(b);
-            }
-            if let Some((held_at, p)) = held {
-                k.fixes.add(held_at, p);
-                k.pos = k.fixes.pos.map(|p| [p.e_m, p.n_m, p.u_m]);
-                (k.heading_deg, k.speed_mps) = k.fixes.motion.unzip();
             }
         }
     }
@@ -271,6 +184,78 @@ impl Picture {
             })
             .collect();
         (total, out)
+    }
+}
+
+/// Token `t`, in `place`, read into the tracks it speaks of (`input`: it came from outside,
+/// and a report that names no track is a track of its own).
+fn token_of(
+    reader: &mut Reader<TrackKey>,
+    tracks: &mut BTreeMap<TrackKey, Track>,
+    record: &tbcspn::Record,
+    place: &str,
+    t: &Arc<Token>,
+    input: bool,
+) {
+    if !speaks_of_track(reader.roles(), t.label()) {
+        return;
+    }
+    let mut keys: Vec<(TrackKey, String)> = track_names(t)
+        .into_iter()
+        .map(|n| (TrackKey::Named(n.clone()), n))
+        .collect();
+    if keys.is_empty() {
+        if !input {
+            return;
+        }
+        let shown = format!("{} #{}", t.label(), t.id().0);
+        keys.push((TrackKey::Report(t.id().0), shown));
+    }
+    let at = t.t().as_secs_f64();
+    let held = if input {
+        fix(reader.roles(), t, None)
+    } else {
+        record
+            .explain(t.id())
+            .and_then(|ev| fix(reader.roles(), t, Some(&ev)))
+    };
+    let r = reader.place(place).map_or(0, |p| p.0);
+    for (key, name) in keys {
+        let standing = reader
+            .claim(&key, t, place)
+            .map(|(rank, s)| (rank, s.label.clone(), s.place.clone()));
+        let k = tracks.entry(key).or_insert_with(|| Track {
+            track: name,
+            sensors: BTreeSet::new(),
+            first_seen: at,
+            last_seen: at,
+            pos: None,
+            speed_mps: None,
+            heading_deg: None,
+            bearing_deg: None,
+            interpretation: t.label().to_string(),
+            place: place.to_string(),
+            rank: r,
+            expiry: 0.0,
+            fixes: Fixes::default(),
+        });
+        if input {
+            k.sensors.insert(t.source().to_string());
+        }
+        k.first_seen = k.first_seen.min(at);
+        k.last_seen = k.last_seen.max(at);
+        k.expiry = k.expiry.max(t.expiry().as_secs_f64());
+        if let Some(s) = standing {
+            (k.rank, k.interpretation, k.place) = s;
+        }
+        if let Some(b) = num(t.payload().get("bearing_deg")) {
+            k.bearing_deg = Some(b);
+        }
+        if let Some((held_at, p)) = held {
+            k.fixes.add(held_at, p);
+            k.pos = k.fixes.pos.map(|p| [p.e_m, p.n_m, p.u_m]);
+            (k.heading_deg, k.speed_mps) = k.fixes.motion.unzip();
+        }
     }
 }
 
@@ -503,6 +488,105 @@ mod tests {
     /// One radar report of track `trk-1`, made at `t` at (e, n), arriving at `at`: low and
     /// fast, so that the net forms a PossibleUAV from each (with the report's position and
     /// the time of its forming).
+    /// The console read every event by the net in force and never read carried tokens
+    /// anew, so after a change of net it showed a track by the old net's reading while the
+    /// TAK feed showed the new one's. Both read through one `tak::picture::Reader` now: a
+    /// change that makes the radar place the graver of two sensor places at one depth moves
+    /// the track's standing to its radar report at the change, in both, and a store read
+    /// whole afterwards (the console's replay) reads the same.
+    #[test]
+    fn after_a_change_of_net_the_console_reads_a_track_as_the_tak_feed_does() {
+        let coastal = include_str!("../../../nets/coastal.toml");
+        let declared = |radar: &str, eo: &str| {
+            let text = coastal
+                .replacen(
+                    "name = \"radar_obs\"\n",
+                    &format!("name = \"radar_obs\"\naffiliation = \"{radar}\"\n"),
+                    1,
+                )
+                .replacen(
+                    "name = \"eo_obs\"\n",
+                    &format!("name = \"eo_obs\"\naffiliation = \"{eo}\"\n"),
+                    1,
+                );
+            netspec::parse_net(&format!("{radar}.toml"), &text).expect("net")
+        };
+        let (old, new) = (
+            declared("neutral", "hostile"),
+            declared("hostile", "neutral"),
+        );
+        let versions = [old.source().to_string(), new.source().to_string()];
+        let lines = [
+            r#"{"at": 1.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.3, "ttl_s": 300, "payload": {"track_id": "boat-1", "altitude_m": 1.0, "speed_mps": 1.0, "pos": {"$pos": [1.0, 1.0, 1.0]}}}}"#,
+            r#"{"at": 2.0, "token": {"label": "EoDetection", "topics": ["sensor/eo"], "source": "eo/uav-1", "confidence": 0.3, "ttl_s": 300, "payload": {"track_id": "boat-1", "class": "boat", "class_likelihood": 0.1, "pos": {"$pos": [2.0, 1.0, 1.0]}}}}"#,
+        ];
+        let feed = |e: &mut tbcspn::Engine, text: &str| {
+            for item in netspec::parse_inputs(text) {
+                let now = e.now();
+                let _ = netspec::Call::for_input(&item, now, "test").feed(e, "test");
+            }
+        };
+        let read = |console: &Picture, tak: &tak::Picture| {
+            let row = console.track("boat-1").expect("the console has it");
+            let (label, affiliation) = tak
+                .entities()
+                .into_iter()
+                .find_map(|e| match e {
+                    Entity::Track {
+                        track,
+                        affiliation,
+                        account,
+                        ..
+                    } if track == "boat-1" => Some((account.label, affiliation)),
+                    _ => None,
+                })
+                .expect("TAK has it");
+            assert_eq!(row.interpretation, label, "both views read it alike");
+            (row.place.clone(), affiliation)
+        };
+        let mut e = tbcspn::Engine::new(old.build().expect("net"), tbcspn::Config::default());
+        feed(&mut e, &lines.join("\n"));
+        let mut record = tbcspn::Record::new();
+        record.extend(e.take_events());
+        let (mut console, mut tak) = (Picture::default(), tak::Picture::new(&old));
+        let follow = |console: &mut Picture, tak: &mut tak::Picture, n: usize| {
+            console.follow(&new, &versions[..n]).expect("parses");
+            tak.know(n as u32 - 1, if n == 1 { &old } else { &new });
+        };
+        follow(&mut console, &mut tak, 1);
+        console.update(&record, &old);
+        tak.update(&record);
+        assert_eq!(
+            read(&console, &tak),
+            ("eo_obs".to_string(), bridges::cot::Affiliation::Hostile)
+        );
+        e.advance(tbcspn::Time::from_secs_f64(5.0).expect("time"))
+            .expect("advance");
+        e.change_net(new.build().expect("net"));
+        record.extend(e.take_events());
+        follow(&mut console, &mut tak, 2);
+        console.update(&record, &new);
+        tak.update(&record);
+        assert_eq!(
+            read(&console, &tak),
+            ("radar_obs".to_string(), bridges::cot::Affiliation::Hostile),
+            "read anew at the change"
+        );
+        // Read whole afterwards, given the net in force first (as the console's replay is).
+        let mut replayed = Picture::default();
+        replayed.follow(&new, &versions).expect("parses");
+        replayed.update(&record, &new);
+        assert_eq!(replayed.track("boat-1").expect("it").place, "radar_obs");
+        let mut before = Picture::default();
+        before.follow(&new, &versions[..1]).expect("parses");
+        before.update(&record, &new);
+        assert_eq!(
+            before.track("boat-1").expect("it").place,
+            "eo_obs",
+            "a version not told is not read by"
+        );
+    }
+
     fn report(at: f64, t: f64, e: f64, n: f64) -> String {
         format!(
             r#"{{"at": {at}, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.7, "t": {t}, "ttl_s": 30, "payload": {{"track_id": "trk-1", "altitude_m": 120.0, "speed_mps": 18.0, "pos": {{"$pos": [{e}, {n}, 120.0]}}}}}}}}"#

@@ -107,6 +107,11 @@ pub fn start(db: &Path) -> Result<Arc<Shared>, String> {
     let spec = &replay.spec;
     let record = &replay.record;
     let mut picture = Picture::default();
+    // Each part of the record read by the net it ran under (every version was checked when
+    // it was applied; one that no longer parses leaves its part read by the net before).
+    if let Err(e) = picture.follow(spec, &r.net_versions) {
+        eprintln!("gswarm console: the picture reads by the net before the change: {e}");
+    }
     picture.update(record, spec);
     let stage = |place: &str| live::stage_of_place(spec, place);
     let (tracks_total, tracks) = picture.table(end, live::TRACKS_MAX, &stage);
