@@ -977,25 +977,15 @@ fn a_node_says_what_it_refused_of_its_feed_and_goes_on() {
     )
     .expect("feed");
     let db = dir.join("n.db").display().to_string();
-    let (ok, _, err) = gswarm(&[
-        "node",
-        "--db",
-        &db,
-        "--events",
-        &events.display().to_string(),
-    ]);
+    let feed = events.display().to_string();
+    let node = || gswarm(&["node", "--db", &db, "--events", &feed]);
+    let (ok, _, err) = node();
     assert!(ok, "{err}");
     assert!(err.contains("⊘ input 1 rejected: expected value"), "{err}");
     assert!(err.contains("longer than radar_obs allows"), "{err}");
     assert!(err.contains("; 2 inputs or tokens refused"), "{err}");
     // Started again on its store and feed, it does not tell the first run's refusals again.
-    let (ok, _, err) = gswarm(&[
-        "node",
-        "--db",
-        &db,
-        "--events",
-        &events.display().to_string(),
-    ]);
+    let (ok, _, err) = node();
     assert!(ok, "{err}");
     assert!(!err.contains("⊘"), "{err}");
 }

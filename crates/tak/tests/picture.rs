@@ -7,7 +7,12 @@ use bridges::cot::{Affiliation, Entity};
 use tak::Picture;
 
 fn tracks(p: &Picture) -> Vec<(String, Affiliation)> {
-    p.entities()
+    affiliations(p.entities())
+}
+
+/// Each track's name and affiliation, of the entities given.
+fn affiliations(entities: Vec<Entity>) -> Vec<(String, Affiliation)> {
+    entities
         .into_iter()
         .filter_map(|e| match e {
             Entity::Track {
@@ -473,16 +478,7 @@ fn a_change_of_net_reads_the_tokens_it_carries_by_the_new_nets_reading_of_their_
     record.extend(e.take_events());
     live.know(1, &new);
     live.update(&record);
-    let again: Vec<_> = live
-        .changed()
-        .into_iter()
-        .filter_map(|e| match e {
-            Entity::Track {
-                track, affiliation, ..
-            } => Some((track, affiliation)),
-            _ => None,
-        })
-        .collect();
+    let again = affiliations(live.changed());
     assert_eq!(
         again,
         [("boat-1".to_string(), Affiliation::Hostile)],
