@@ -123,9 +123,19 @@ pub struct Reader<K> {
     /// start with the net in force (the console does), which is not the one the record
     /// began under.
     versions_told: usize,
-    /// The place and label of each token that claims a track: at a change of net, the
-    /// tokens carried over are read again by the new net's reading of their place.
+    /// A token claims its tracks once per place it is in (a topic two places subscribe to
+    /// puts one token in both): each (token, place) is a claim of its own, by this id. One
+    /// claim per token let a change that removed one of its places withdraw it from all
+    /// (its track retracted on TAK while the token still lived in the other place), and
+    /// re-read it by the last place it was seen in (a doc-only change demoted a track
+    /// whose token sat in a suspect place): an outside review's.
+    claims: BTreeMap<(u64, String), u64>,
+    /// The place and label of each claim: at a change of net, the tokens carried over are
+    /// read again by the new net's reading of their place.
     claimed: BTreeMap<u64, (String, String)>,
+    /// The id the next new claim takes.
+    next_claim: u64,
+    /// What each track stands as, by claim (not by token) id.
     standings: Standings<K, Stand>,
 }
 
@@ -139,7 +149,9 @@ impl<K: Ord + Clone> Reader<K> {
             versions: BTreeMap::from([(0, first)]),
             version: 0,
             versions_told: 0,
+            claims: BTreeMap::new(),
             claimed: BTreeMap::new(),
+            next_claim: 0,
             standings: Standings::default(),
         }
     }
@@ -195,9 +207,13 @@ impl<K: Ord + Clone> Reader<K> {
         let EventBody::NetChanged { left, version, .. } = &e.body else {
             return;
         };
-        for (id, _) in left {
+        for (id, place) in left {
+            // Only the claim of the place it left: it may still live in another.
+            let Some(&claim) = self.claims.get(&(id.0, place.to_string())) else {
+                continue;
+            };
             self.standings
-                .withdraw(id.0, |key, standing| match standing {
+                .withdraw(claim, |key, standing| match standing {
                     Some((rank, s, until)) => shift(key, Shift::Withdrawn(rank, s, until)),
                     None => shift(key, Shift::Gone),
                 });
@@ -207,9 +223,9 @@ impl<K: Ord + Clone> Reader<K> {
             return;
         };
         self.now = r.clone();
+        self.prune();
         let standings = &mut self.standings;
-        self.claimed.retain(|token, _| standings.holds(*token));
-        for (token, (place, label)) in &self.claimed {
+        for (claim, (place, label)) in &self.claimed {
             let Some(&(rank, affiliation)) = self.now.places.get(place) else {
                 continue;
             };
@@ -218,22 +234,36 @@ impl<K: Ord + Clone> Reader<K> {
                 label: label.clone(),
                 place: place.clone(),
             };
-            standings.reclaim(*token, rank, &what, |key, (rank, s, _)| {
+            standings.reclaim(*claim, rank, &what, |key, (rank, s, _)| {
                 shift(key, Shift::Reread(rank, s));
             });
         }
+    }
+
+    /// Forgets the claims that no longer hold anything (lapsed or withdrawn).
+    fn prune(&mut self) {
+        let standings = &self.standings;
+        self.claimed.retain(|claim, _| standings.holds(*claim));
+        let claimed = &self.claimed;
+        self.claims.retain(|_, claim| claimed.contains_key(claim));
     }
 
     /// Token `t` in `place` speaks of track `key`: the track's standing after, or `None`
     /// (and no claim) if the net being read by has no such place.
     pub fn claim(&mut self, key: &K, t: &Token, place: &str) -> Option<(usize, &Stand)> {
         let (rank, affiliation) = self.place(place)?;
-        let id = t.id().0;
         // Kept to about what still claims: pruned whenever it has doubled.
         if self.claimed.len() > 2 * self.standings.tokens() + 1024 {
-            let standings = &self.standings;
-            self.claimed.retain(|token, _| standings.holds(*token));
+            self.prune();
         }
+        let next = &mut self.next_claim;
+        let id = *self
+            .claims
+            .entry((t.id().0, place.to_string()))
+            .or_insert_with(|| {
+                *next += 1;
+                *next
+            });
         self.claimed
             .insert(id, (place.to_string(), t.label().to_string()));
         let what = Stand {

@@ -501,3 +501,77 @@ fn a_change_of_net_reads_the_tokens_it_carries_by_the_new_nets_reading_of_their_
         [("boat-1".to_string(), Affiliation::Hostile)]
     );
 }
+
+/// The coastal net with a second radar place, `name`, written before `radar_obs` and fed by
+/// the same topic (every radar report is a token of both).
+fn with_second_radar_place(name: &str, extra: &str) -> String {
+    let coastal = include_str!("../../../nets/coastal.toml");
+    let place = format!(
+        "[[place]]\nname = \"{name}\"\n{extra}topics = [\"sensor/radar\"]\ncapacity = 100000\nttl_max_s = 600.0\nschema = {{ track_id = \"string\", altitude_m = \"double\", speed_mps = \"double\", pos = \"position\" }}\n\n[[place]]\nname = \"radar_obs\"\n"
+    );
+    coastal.replacen("[[place]]\nname = \"radar_obs\"\n", &place, 1)
+}
+
+/// What a picture makes of `boat-1` (one radar report at 1 s, living 600 s) when its node
+/// changes from `old` to `new` at 5 s: the tracks that stand and those retracted, and the
+/// track's affiliation and stale time afterwards.
+fn across_a_change(old: &str, new: &str) -> (Vec<(String, Affiliation)>, usize, f64) {
+    let (old, new) = (
+        netspec::parse_net("old.toml", old).expect("old net"),
+        netspec::parse_net("new.toml", new).expect("new net"),
+    );
+    let line = r#"{"at": 1.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.8, "ttl_s": 600, "payload": {"track_id": "boat-1", "altitude_m": 2.0, "speed_mps": 8.0, "pos": {"$pos": [-1330.0, 3660.0, 2.0]}}}}"#;
+    let mut e = tbcspn::Engine::new(old.build().expect("net"), tbcspn::Config::default());
+    for item in netspec::parse_inputs(line) {
+        let now = e.now();
+        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
+    }
+    e.advance(tbcspn::Time::from_secs_f64(5.0).expect("time"))
+        .expect("advance");
+    e.change_net(new.build().expect("net"));
+    let mut record = tbcspn::Record::new();
+    record.extend(e.take_events());
+    let mut p = Picture::new(&old);
+    p.know(1, &new);
+    p.update(&record);
+    let (standing, retracted) = p.changes();
+    let stale = standing
+        .iter()
+        .find_map(|(e, _)| match e {
+            Entity::Track { expiry_s, .. } => Some(*expiry_s),
+            _ => None,
+        })
+        .unwrap_or(f64::NAN);
+    (
+        affiliations(standing.into_iter().map(|(e, _)| e).collect()),
+        retracted.len(),
+        stale,
+    )
+}
+
+/// An outside review's two breaks of a token that one topic put in two places. A change
+/// that removed one of the places withdrew the token's claim from both: its track was
+/// retracted on TAK while the token still lived in `radar_obs`. And a change that only
+/// reworded a doc read the carried token by the last place it was seen in: a track held
+/// suspect by a watch place fell to pending. Each place's claim is its own now.
+#[test]
+fn a_token_in_two_places_claims_its_track_in_each_across_a_change_of_net() {
+    let coastal = include_str!("../../../nets/coastal.toml");
+    let copy = with_second_radar_place("radar_copy", "");
+    assert_eq!(
+        across_a_change(&copy, coastal),
+        (vec![("boat-1".to_string(), Affiliation::Pending)], 0, 601.0),
+        "still held by its report in radar_obs, not retracted"
+    );
+    let watch = |doc: &str| {
+        with_second_radar_place(
+            "radar_watch",
+            &format!("doc = \"{doc}\"\naffiliation = \"suspect\"\n"),
+        )
+    };
+    assert_eq!(
+        across_a_change(&watch("every report suspect"), &watch("reworded")),
+        (vec![("boat-1".to_string(), Affiliation::Suspect)], 0, 601.0),
+        "a doc-only change changes nothing"
+    );
+}
