@@ -563,17 +563,59 @@ impl Framer {
     }
 }
 
-/// The site: its local frame's origin in WGS84, and the UTC instant engine time 0 stands for.
+/// The site: its local frame's origin in WGS84, and how engine time maps to UTC: engine
+/// time 0 stands for `epoch_us`, and `rate` engine seconds pass a second (1 for a node on
+/// real time).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Site {
     pub frame: LocalFrame,
     pub epoch_us: i64,
+    pub rate: f64,
 }
 
+/// How far (µs) a site's mapping of engine time may drift from the wall clock before
+/// [`Site::keep_to_wall`] moves it.
+pub const DRIFT_MAX_US: i64 = 1_000_000;
+
 impl Site {
+    /// A site whose engine runs on real time from `epoch_us`.
+    pub fn new(frame: LocalFrame, epoch_us: i64) -> Site {
+        Site {
+            frame,
+            epoch_us,
+            rate: 1.0,
+        }
+    }
+
     pub fn utc_us(&self, engine_s: f64) -> i64 {
         self.epoch_us
-            .saturating_add((engine_s * 1e6).round() as i64)
+            .saturating_add((engine_s * 1e6 / self.rate).round() as i64)
+    }
+
+    /// Keeps the mapping on the wall clock for an engine that does not run one second a
+    /// second from a fixed epoch (a console running its scenario `rate` times faster,
+    /// paused, or restarted on its store after a while): engine time `now_s` is
+    /// `wall_now_us`. A TAK server judges staleness by the wall clock: mapped from the epoch
+    /// alone, a console at ten times kept a threat live there minutes after it had expired,
+    /// and after a pause sent tracks already stale (an outside review's). Moves the mapping
+    /// only when the rate changed or it drifted more than [`DRIFT_MAX_US`], and says so:
+    /// what was written by the old mapping is then off.
+    pub fn keep_to_wall(&mut self, now_s: f64, wall_now_us: i64, rate: f64) -> bool {
+        let rate = if rate.is_finite() && rate > 0.0 {
+            rate
+        } else {
+            1.0
+        };
+        let drift = self
+            .utc_us(now_s)
+            .saturating_sub(wall_now_us)
+            .saturating_abs();
+        if rate == self.rate && drift <= DRIFT_MAX_US {
+            return false;
+        }
+        self.rate = rate;
+        self.epoch_us = wall_now_us.saturating_sub((now_s * 1e6 / rate).round() as i64);
+        true
     }
 
     /// A position of the local frame (east, north, up of the origin, metres) in WGS84:

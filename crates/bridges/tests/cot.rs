@@ -213,6 +213,7 @@ fn site() -> Site {
             alt0_m: 50.0,
         },
         epoch_us: 1_805_014_800_000_000,
+        rate: 1.0,
     }
 }
 
@@ -395,4 +396,29 @@ fn every_finite_position_has_a_latitude_over_the_poles_and_at_the_earths_centre_
             }
         }
     }
+}
+
+/// A console at ten times, paused, or restarted after a while keeps its CoT times on the
+/// wall clock: engine time now is the wall's now, and ten engine seconds pass a second; the
+/// mapping moves only when the rate changes or it drifts more than a second.
+#[test]
+fn a_sites_mapping_kept_to_the_wall_clock_follows_the_engines_rate() {
+    let mut s = site();
+    let wall = 1_900_000_000_000_000;
+    assert!(s.keep_to_wall(100.0, wall, 10.0), "the rate changed");
+    assert_eq!(s.utc_us(100.0), wall);
+    assert_eq!(
+        s.utc_us(130.0),
+        wall + 3_000_000,
+        "30 engine s are 3 s of wall"
+    );
+    // Steady: no move; half a second of jitter is not a move either.
+    assert!(!s.keep_to_wall(110.0, wall + 1_000_000, 10.0));
+    assert!(!s.keep_to_wall(110.0, wall + 1_500_000, 10.0));
+    // Paused for a minute: the engine stood still while the wall went on.
+    assert!(s.keep_to_wall(110.0, wall + 61_000_000, 10.0));
+    assert_eq!(s.utc_us(110.0), wall + 61_000_000);
+    // Nonsense rates are taken as real time.
+    assert!(s.keep_to_wall(110.0, wall + 61_000_000, f64::NAN));
+    assert_eq!(s.rate, 1.0);
 }

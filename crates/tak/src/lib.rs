@@ -71,13 +71,25 @@ impl Live {
     pub fn start(c: &Config, spec: &netspec::NetSpec, epoch_us: i64) -> std::io::Result<Live> {
         Ok(Live {
             picture: Picture::new(spec),
-            site: Site {
-                frame: c.frame,
-                epoch_us,
-            },
+            site: Site::new(c.frame, epoch_us),
             feed: Feed::start(c.target.clone(), c.interval)?,
             told: (Fullness::default(), None),
         })
+    }
+
+    /// Keeps the feed's UTC on the wall clock for a node whose engine time `now_s` does not
+    /// run one second a second from its epoch (a console at `rate` times, paused, or
+    /// restarted on its store: [`Site::keep_to_wall`]). When the mapping moves, every object
+    /// is offered again by the new one: what a server holds was written by the old.
+    pub fn keep_to_wall(&mut self, now_s: f64, rate: f64) -> bool {
+        let wall_us = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| i64::try_from(d.as_micros()).unwrap_or(i64::MAX));
+        let moved = self.site.keep_to_wall(now_s, wall_us, rate);
+        if moved {
+            self.picture.touch_all();
+        }
+        moved
     }
 
     /// Every net the node ran, by version (`node::Node::net_versions`: 0 its first, the

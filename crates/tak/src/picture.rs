@@ -877,6 +877,14 @@ impl Picture {
         (standing, retracted)
     }
 
+    /// Every track and mission is offered again at the next [`Picture::changes`]: the feed's
+    /// mapping of engine time to UTC moved, so what a server holds is off.
+    pub fn touch_all(&mut self) {
+        let tracks = self.tracks.keys().map(|n| Key::Track(n.clone()));
+        let missions = self.missions.keys().map(|m| Key::Mission(m.clone()));
+        self.dirty.extend(tracks.chain(missions));
+    }
+
     /// The node's engine time now (s), before reading what changed: a withdrawn track goes
     /// stale just after it ([`RETRACT_S`]).
     pub fn at(&mut self, now_s: f64) {

@@ -575,3 +575,22 @@ fn a_token_in_two_places_claims_its_track_in_each_across_a_change_of_net() {
         "a doc-only change changes nothing"
     );
 }
+
+/// When the feed's mapping of engine time to UTC moves (a console paused, or restarted on
+/// its store a while later: `Site::keep_to_wall`), every object is offered again, by the
+/// new mapping: one the server held by the old would go stale there while it still lives.
+#[test]
+fn every_object_is_offered_again_when_the_mapping_to_the_wall_clock_moves() {
+    let spec = scenario::coastal_net().expect("net");
+    let nominal = std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
+        .expect("inputs");
+    let out = scenario::run(&spec, &nominal, tbcspn::Config::default()).expect("runs");
+    let mut p = Picture::new(&spec);
+    p.update(&out.record);
+    let all = p.entities().len();
+    assert!(all >= 2, "a track and its mission");
+    assert_eq!(p.changed().len(), all);
+    assert!(p.changed().is_empty(), "nothing changed since");
+    p.touch_all();
+    assert_eq!(p.changed().len(), all, "all of it again");
+}

@@ -58,10 +58,7 @@ fn the_feed_reaches_a_tls_tak_server_with_its_client_certificate_and_a_stranger_
         .recv_timeout(Duration::from_secs(20))
         .expect("a line");
     assert!(connected.contains("connected"), "{connected}");
-    let site = Site {
-        frame: tak::COASTAL,
-        epoch_us: 1_800_000_000_000_000,
-    };
+    let site = Site::new(tak::COASTAL, 1_800_000_000_000_000);
     let track = Entity::Track {
         track: "trk-tls".into(),
         affiliation: netspec::Affiliation::Hostile,

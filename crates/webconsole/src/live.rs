@@ -1234,6 +1234,9 @@ impl Live {
         if let Err(e) = t.live.follow(self.node.net_versions()) {
             eprintln!("gswarm serve: the TAK picture reads by the net before the change: {e}");
         }
+        // The console's clock runs `speed` times, stands still while paused, and resumes a
+        // store where it stopped: a TAK server judges staleness by the wall clock.
+        t.live.keep_to_wall(now, self.speed);
         t.live.publish(self.node.record(), more, now);
         if let Some(line) = t.live.notice() {
             eprintln!("gswarm serve: {line}");
@@ -1394,6 +1397,10 @@ impl Live {
             // What the TAK picture lacks while it is full (`tak::Live::full_picture`): shown
             // on the page, not only on the server's stderr.
             "tak_full": self.tak.as_ref().and_then(|t| t.live.full_picture()),
+            // How the TAK feed maps engine time to UTC now (`Site::keep_to_wall`).
+            "tak_clock": self.tak.as_ref().map(|t| json!({
+                "epoch_us": t.live.site.epoch_us, "rate": t.live.site.rate,
+            })),
             "next_report": self.script.get(self.next).map(|l| l.0),
         });
         Snapshot {

@@ -136,7 +136,14 @@ fn a_tak_client_sees_the_picture_field_by_field_and_all_of_it_again_after_the_se
         .expect("target")
         .to_string();
     let state = get(addr, &cookie, "/api/state");
-    let epoch_us = state["epoch_us"].as_i64().expect("epoch");
+    // The feed's mapping of engine time to UTC: on the wall clock, at the console's 20
+    // simulated seconds a second (`Site::keep_to_wall`).
+    let (epoch_us, rate) = (
+        state["tak_clock"]["epoch_us"].as_i64().expect("epoch"),
+        state["tak_clock"]["rate"].as_f64().expect("rate"),
+    );
+    assert_eq!(rate, 20.0);
+    let utc_us = |engine_s: f64| epoch_us + (engine_s * 1e6 / rate).round() as i64;
     // A picture far from full: the page has no full-picture notice to show.
     assert!(state.get("tak_full").is_some_and(Value::is_null), "{state}");
     assert_eq!(approve(addr, &cookie, &csrf, id).status, 200);
@@ -176,7 +183,7 @@ fn a_tak_client_sees_the_picture_field_by_field_and_all_of_it_again_after_the_se
         clock < expiry,
         "the track is live at the restart ({clock} < {expiry})"
     );
-    let now_us = epoch_us + (clock * 1e6) as i64;
+    let now_us = utc_us(clock);
     let mut live: BTreeMap<String, String> = BTreeMap::new();
     for e in seen
         .lock()
@@ -253,10 +260,14 @@ fn a_tak_client_sees_the_picture_field_by_field_and_all_of_it_again_after_the_se
     );
     let last = track.last().expect("a track event");
     assert_eq!(last["type"], "a-h-A");
-    assert_eq!(
-        last["stale"],
-        cot_ms(epoch_us + (expiry * 1e6).round() as i64),
-        "{last}"
+    assert_eq!(last["stale"], cot_ms(utc_us(expiry)), "{last}");
+    // Stale on TAK when the console's clock reaches its expiry, by the wall clock: mapped
+    // from the epoch alone, a console at 20 times kept it live there 19 times too long.
+    let stale_wall_s = utc_us(expiry) as f64 / 1e6;
+    let console_expiry_wall_s = wall_s() - seen_at.elapsed().as_secs_f64() + (expiry - t) / 20.0;
+    assert!(
+        (stale_wall_s - console_expiry_wall_s).abs() < 3.0,
+        "TAK stale {stale_wall_s} vs the console's {console_expiry_wall_s}"
     );
     assert_eq!(last["callsign"], target.as_str());
     let origin = [
