@@ -1748,7 +1748,7 @@ fn net_in_force(
 }
 
 /// A change request of the record as the console lists it.
-fn change_json(h: &node::explain::NetHistoryEntry) -> Value {
+pub(crate) fn change_json(h: &node::explain::NetHistoryEntry) -> Value {
     json!({
         "applied": h.applied.is_some(), "version": h.applied, "why": h.refused,
         "t": round1(h.t_us as f64 / 1e6),

@@ -22,6 +22,9 @@ pub struct Replay {
     pub record: tbcspn::Record,
     /// The time of the last recorded event, s.
     pub end: f64,
+    /// The change requests of the net the store holds, applied or refused, as the live
+    /// console lists them (a replay listed none: an outside review's).
+    pub changes: Vec<Value>,
 }
 
 /// A place's tokens shown per place at a time, at most.
@@ -99,10 +102,19 @@ pub fn start(db: &Path) -> Result<Arc<Shared>, String> {
     let s = store::Store::read(db).map_err(|e| format!("{}: {e}", db.display()))?;
     let r = node::replay(&s).map_err(|e| format!("{}: {e}", db.display()))?;
     let end = r.record.events().last().map_or(0.0, |e| e.t.as_secs_f64());
+    let entries = s
+        .entries(None)
+        .map_err(|e| format!("{}: {e}", db.display()))?;
+    let created_with = r.net_versions.first().unwrap_or(&r.net_text);
+    let changes = node::explain::net_history(created_with, &entries)
+        .iter()
+        .map(live::change_json)
+        .collect();
     let replay = Arc::new(Replay {
         spec: r.spec,
         record: r.record,
         end,
+        changes,
     });
     let spec = &replay.spec;
     let record = &replay.record;
@@ -182,7 +194,7 @@ fn answer(r: &Replay, cmd: Cmd) {
             )));
         }
         Cmd::NetChanges { reply } => {
-            let _ = reply.send(Ok(json!([])));
+            let _ = reply.send(Ok(json!(r.changes)));
         }
         Cmd::Decide { reply, .. }
         | Cmd::Control { reply, .. }

@@ -201,4 +201,13 @@ fn an_engineers_checked_edit_applies_and_a_breaking_one_is_refused_with_its_coun
     assert_eq!(t["guard"], T3_NARROWED, "{t}");
     assert_eq!(t["net_version"], 1, "{t}");
     assert_eq!(listed(again, &op2), expected);
+    // A replay of the store lists them too (it listed none: an outside review's).
+    let replayed = dir.join("replayed.db");
+    store::copy(&copy, &replayed).expect("copied");
+    let (replay, _) = start_custom("net-edit-replay", 1.0, &[], |c| {
+        c.db = replayed.clone();
+        c.replay = true;
+    });
+    let (op3, _) = login(replay, OPERATOR);
+    assert_eq!(listed(replay, &op3), expected);
 }
