@@ -61,7 +61,7 @@ impl Ty {
             ValueKind::Bool => Ty::Bool,
             ValueKind::Int => Ty::Int,
             ValueKind::Float => Ty::Double,
-            ValueKind::Str => Ty::Str,
+            ValueKind::Str | ValueKind::Id => Ty::Str,
             ValueKind::Pos => Ty::Pos,
             ValueKind::List => Ty::List,
             ValueKind::Map => Ty::Map,

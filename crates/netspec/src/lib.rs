@@ -1676,7 +1676,7 @@ impl Cx<'_> {
                 Some(k) => schema.push((field.clone(), k)),
                 None => {
                     let msg = format!(
-                        "unknown type {:?} for field `{field}` (bool, int, double, string, position, list, map)",
+                        "unknown type {:?} for field `{field}` (bool, int, double, string, id, position, list, map)",
                         kind.get_ref()
                     );
                     self.diag(kind.span().start, Problem::BadValue, msg);

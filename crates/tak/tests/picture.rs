@@ -594,3 +594,35 @@ fn every_object_is_offered_again_when_the_mapping_to_the_wall_clock_moves() {
     p.touch_all();
     assert_eq!(p.changed().len(), all, "all of it again");
 }
+
+/// An outside review's threat that neither picture drew: built on radar reports whose
+/// `track_id` was blank, which the net joined by that blank name and the pictures took for
+/// no name. The shipped nets type every name `id`: a blank one is refused at the door and
+/// recorded, and nothing forms on it.
+#[test]
+fn a_report_with_a_blank_track_name_is_refused_at_the_door() {
+    let spec = scenario::coastal_net().expect("net");
+    let report = |id: &str| {
+        format!(
+            r#"{{"at": 1.0, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.8, "ttl_s": 30, "payload": {{"track_id": {id:?}, "altitude_m": 120.0, "speed_mps": 18.0, "pos": {{"$pos": [100.0, 2000.0, 120.0]}}}}}}}}"#
+        )
+    };
+    for blank in ["", " ", "\t"] {
+        let out = scenario::run(&spec, &report(blank), tbcspn::Config::default()).expect("runs");
+        let refused = out.record.events().iter().any(|e| {
+            matches!(&e.body, tbcspn::EventBody::TokenDropped { reason, .. }
+                if format!("{reason:?}").contains("track_id"))
+        });
+        assert!(refused, "{blank:?} refused, naming the field");
+        assert!(
+            out.record.tokens_labelled("PossibleUAV").is_empty(),
+            "{blank:?}"
+        );
+    }
+    let out = scenario::run(&spec, &report("trk-1"), tbcspn::Config::default()).expect("runs");
+    assert_eq!(
+        out.record.tokens_labelled("PossibleUAV").len(),
+        1,
+        "a name is taken"
+    );
+}

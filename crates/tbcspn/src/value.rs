@@ -85,6 +85,9 @@ pub enum ValueKind {
     Int,
     Float,
     Str,
+    /// A schema's kind for a name (`track_id`, `target`): a string that is not blank. No
+    /// value is of this kind itself; a string fits it.
+    Id,
     Pos,
     List,
     Map,
@@ -97,6 +100,7 @@ impl ValueKind {
             "int" => ValueKind::Int,
             "double" | "float" => ValueKind::Float,
             "string" => ValueKind::Str,
+            "id" => ValueKind::Id,
             "position" => ValueKind::Pos,
             "list" => ValueKind::List,
             "map" => ValueKind::Map,
@@ -110,6 +114,7 @@ impl ValueKind {
             ValueKind::Int => "int",
             ValueKind::Float => "double",
             ValueKind::Str => "string",
+            ValueKind::Id => "id",
             ValueKind::Pos => "position",
             ValueKind::List => "list",
             ValueKind::Map => "map",
@@ -146,7 +151,14 @@ impl Value {
 
     /// Whether this value fits a schema kind; an `Int` fits a `double` field.
     pub fn fits(&self, k: ValueKind) -> bool {
-        self.kind() == k || (k == ValueKind::Float && matches!(self, Value::Int(_)))
+        match (self, k) {
+            // A name (a track's, a target's) is never blank: the net joins tokens by it, and
+            // the pictures draw what it names, so a blank one fused every blank report into
+            // one track that neither picture drew, threat and all (an outside review's).
+            (Value::Str(s), ValueKind::Id) => !s.trim().is_empty(),
+            (Value::Int(_), ValueKind::Float) => true,
+            _ => self.kind() == k,
+        }
     }
 }
 

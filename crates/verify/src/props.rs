@@ -234,6 +234,7 @@ impl Literal {
     fn fits(&self, k: ValueKind) -> bool {
         match (self, k) {
             (Literal::Text(_), ValueKind::Str) | (Literal::Bool(_), ValueKind::Bool) => true,
+            (Literal::Text(t), ValueKind::Id) => !t.trim().is_empty(),
             (Literal::Number(n), ValueKind::Int) => {
                 whole(n).is_some()
                     || n.parse::<f64>()
@@ -264,7 +265,7 @@ fn field_is(t: &Token, field: &str, value: &Literal) -> bool {
 fn comparable(k: ValueKind) -> bool {
     matches!(
         k,
-        ValueKind::Str | ValueKind::Bool | ValueKind::Int | ValueKind::Float
+        ValueKind::Str | ValueKind::Id | ValueKind::Bool | ValueKind::Int | ValueKind::Float
     )
 }
 
