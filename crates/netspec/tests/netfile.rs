@@ -807,8 +807,8 @@ fn a_net_whose_own_numbers_or_names_no_token_could_carry_is_refused() {
             "topic",
         ),
         (
-            "schema = { track_id = \"string\"",
-            "schema = { \"track\\u0007id\" = \"string\"",
+            "schema = { track_id = \"id\"",
+            "schema = { \"track\\u0007id\" = \"id\"",
             "schema field",
         ),
         (
