@@ -604,10 +604,22 @@ fn a_report_with_a_blank_track_name_is_refused_at_the_door() {
     let spec = scenario::coastal_net().expect("net");
     let report = |id: &str| {
         format!(
-            r#"{{"at": 1.0, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.8, "ttl_s": 30, "payload": {{"track_id": {id:?}, "altitude_m": 120.0, "speed_mps": 18.0, "pos": {{"$pos": [100.0, 2000.0, 120.0]}}}}}}}}"#
+            r#"{{"at": 1.0, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.8, "ttl_s": 30, "payload": {{"track_id": {}, "altitude_m": 120.0, "speed_mps": 18.0, "pos": {{"$pos": [100.0, 2000.0, 120.0]}}}}}}}}"#,
+            serde_json::Value::from(id)
         )
     };
-    for blank in ["", " ", "\t"] {
+    // Blank, or only what prints as nothing: a braille blank, lone combining marks, a
+    // replacement and a private-use character (a second outside review's).
+    for blank in [
+        "",
+        " ",
+        "\t",
+        "\u{2800}",
+        "\u{301}",
+        " \u{301}\u{308}",
+        "\u{FFFD}",
+        "\u{E000}",
+    ] {
         let out = scenario::run(&spec, &report(blank), tbcspn::Config::default()).expect("runs");
         let refused = out.record.events().iter().any(|e| {
             matches!(&e.body, tbcspn::EventBody::TokenDropped { reason, .. }

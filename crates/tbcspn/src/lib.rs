@@ -47,7 +47,7 @@ pub use token::{
     FieldName, Payload, Provenance, Token, TokenDraft, TokenHead, TokenId, Topic, ValueFault,
     TEXT_MAX,
 };
-pub use value::{Position, Value, ValueKind};
+pub use value::{is_name, Position, Value, ValueKind};
 
 #[cfg(all(test, target_pointer_width = "64"))]
 mod sizes {

@@ -85,8 +85,8 @@ pub enum ValueKind {
     Int,
     Float,
     Str,
-    /// A schema's kind for a name (`track_id`, `target`): a string that is not blank. No
-    /// value is of this kind itself; a string fits it.
+    /// A schema's kind for a name (`track_id`, `target`): a string with a letter or a digit
+    /// in it ([`is_name`]). No value is of this kind itself; a string fits it.
     Id,
     Pos,
     List,
@@ -152,14 +152,21 @@ impl Value {
     /// Whether this value fits a schema kind; an `Int` fits a `double` field.
     pub fn fits(&self, k: ValueKind) -> bool {
         match (self, k) {
-            // A name (a track's, a target's) is never blank: the net joins tokens by it, and
-            // the pictures draw what it names, so a blank one fused every blank report into
-            // one track that neither picture drew, threat and all (an outside review's).
-            (Value::Str(s), ValueKind::Id) => !s.trim().is_empty(),
+            (Value::Str(s), ValueKind::Id) => is_name(s),
             (Value::Int(_), ValueKind::Float) => true,
             _ => self.kind() == k,
         }
     }
+}
+
+/// Whether `s` can name something an operator must tell apart: it holds a letter or a
+/// digit. The net joins tokens by a name and the pictures draw what it names, so a blank
+/// one fused every blank report into one track that neither picture drew, threat and all;
+/// and a name of only what prints as nothing (a braille blank, a lone combining mark, a
+/// replacement or private-use character) drew a threat with no name to read (outside
+/// reviews).
+pub fn is_name(s: &str) -> bool {
+    s.chars().any(char::is_alphanumeric)
 }
 
 /// Where a value failed (innermost segment first) and why. The path is built only on the way

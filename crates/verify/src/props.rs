@@ -234,7 +234,7 @@ impl Literal {
     fn fits(&self, k: ValueKind) -> bool {
         match (self, k) {
             (Literal::Text(_), ValueKind::Str) | (Literal::Bool(_), ValueKind::Bool) => true,
-            (Literal::Text(t), ValueKind::Id) => !t.trim().is_empty(),
+            (Literal::Text(t), ValueKind::Id) => tbcspn::is_name(t),
             (Literal::Number(n), ValueKind::Int) => {
                 whole(n).is_some()
                     || n.parse::<f64>()
