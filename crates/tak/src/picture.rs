@@ -129,10 +129,9 @@ pub struct Reader<K> {
     /// (its track retracted on TAK while the token still lived in the other place), and
     /// re-read it by the last place it was seen in (a doc-only change demoted a track
     /// whose token sat in a suspect place): an outside review's.
-    claims: BTreeMap<(u64, String), u64>,
-    /// The place and label of each claim: at a change of net, the tokens carried over are
-    /// read again by the new net's reading of their place.
-    claimed: BTreeMap<u64, (String, String)>,
+    /// With each claim's id its token's label, read again at a change of net by the new
+    /// net's reading of the place.
+    claims: BTreeMap<(u64, String), (u64, String)>,
     /// The id the next new claim takes.
     next_claim: u64,
     /// What each track stands as, by claim (not by token) id.
@@ -150,7 +149,6 @@ impl<K: Ord + Clone> Reader<K> {
             version: 0,
             versions_told: 0,
             claims: BTreeMap::new(),
-            claimed: BTreeMap::new(),
             next_claim: 0,
             standings: Standings::default(),
         }
@@ -209,7 +207,7 @@ impl<K: Ord + Clone> Reader<K> {
         };
         for (id, place) in left {
             // Only the claim of the place it left: it may still live in another.
-            let Some(&claim) = self.claims.get(&(id.0, place.to_string())) else {
+            let Some(&(claim, _)) = self.claims.get(&(id.0, place.to_string())) else {
                 continue;
             };
             self.standings
@@ -225,7 +223,7 @@ impl<K: Ord + Clone> Reader<K> {
         self.now = r.clone();
         self.prune();
         let standings = &mut self.standings;
-        for (claim, (place, label)) in &self.claimed {
+        for ((_, place), (claim, label)) in &self.claims {
             let Some(&(rank, affiliation)) = self.now.places.get(place) else {
                 continue;
             };
@@ -243,9 +241,7 @@ impl<K: Ord + Clone> Reader<K> {
     /// Forgets the claims that no longer hold anything (lapsed or withdrawn).
     fn prune(&mut self) {
         let standings = &self.standings;
-        self.claimed.retain(|claim, _| standings.holds(*claim));
-        let claimed = &self.claimed;
-        self.claims.retain(|_, claim| claimed.contains_key(claim));
+        self.claims.retain(|_, (claim, _)| standings.holds(*claim));
     }
 
     /// Token `t` in `place` speaks of track `key`: the track's standing after, or `None`
@@ -253,19 +249,17 @@ impl<K: Ord + Clone> Reader<K> {
     pub fn claim(&mut self, key: &K, t: &Token, place: &str) -> Option<(usize, &Stand)> {
         let (rank, affiliation) = self.place(place)?;
         // Kept to about what still claims: pruned whenever it has doubled.
-        if self.claimed.len() > 2 * self.standings.tokens() + 1024 {
+        if self.claims.len() > 2 * self.standings.tokens() + 1024 {
             self.prune();
         }
         let next = &mut self.next_claim;
-        let id = *self
+        let (id, _) = *self
             .claims
             .entry((t.id().0, place.to_string()))
             .or_insert_with(|| {
                 *next += 1;
-                *next
+                (*next, t.label().to_string())
             });
-        self.claimed
-            .insert(id, (place.to_string(), t.label().to_string()));
         let what = Stand {
             affiliation,
             label: t.label().to_string(),
