@@ -23,11 +23,24 @@ fn affiliations(entities: Vec<Entity>) -> Vec<(String, Affiliation)> {
         .collect()
 }
 
+/// The case study's inputs (`scenarios/coastal/nominal.jsonl`).
+fn nominal() -> String {
+    std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
+        .expect("inputs")
+}
+
+/// Feeds input lines to `e` as a node does, each at the engine's own time.
+fn feed(e: &mut tbcspn::Engine, text: &str) {
+    for item in netspec::parse_inputs(text) {
+        let now = e.now();
+        let _ = netspec::Call::for_input(&item, now, "test").feed(e, "test");
+    }
+}
+
 #[test]
 fn the_case_study_reads_as_a_track_promoted_to_hostile_and_its_mission() {
     let spec = scenario::coastal_net().expect("net");
-    let inputs = std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
-        .expect("inputs");
+    let inputs = nominal();
     let text: Vec<&str> = inputs.lines().collect();
     let mut picture = Picture::new(&spec);
     let mut seen: Vec<Affiliation> = Vec::new();
@@ -292,8 +305,7 @@ fn the_picture_offers_what_changed_since_it_was_last_read() {
 #[test]
 fn a_track_whose_evidence_lapsed_falls_back_and_is_offered_again() {
     let spec = scenario::coastal_net().expect("net");
-    let nominal = std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
-        .expect("inputs");
+    let nominal = nominal();
     // trk-17's radar report and its RF link, both living ten minutes; the candidate they
     // form lives 20 s (the net's ttl).
     let long = |l: &str| l.replace("\"ttl_s\": 30", "\"ttl_s\": 600");
@@ -341,8 +353,7 @@ fn a_track_whose_evidence_lapsed_falls_back_and_is_offered_again() {
 fn a_tracks_standing_follows_the_nets_flow_not_the_files_order() {
     let coastal = include_str!("../../../nets/coastal.toml");
     let reordered = testkit::place_moved_last(coastal, "radar_obs").expect("radar place");
-    let nominal = std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
-        .expect("inputs");
+    let nominal = nominal();
     let final_affiliation = |net: &str, inputs: &str| {
         let spec = netspec::parse_net("n.toml", net).expect("valid");
         let out = scenario::run(&spec, inputs, tbcspn::Config::default()).expect("runs");
@@ -390,10 +401,7 @@ fn a_track_held_only_by_a_token_that_left_at_a_change_of_net_goes_stale_then() {
     let new = netspec::parse_net("coastal.toml", coastal).expect("capped");
     let mut e = tbcspn::Engine::new(old.build().expect("net"), tbcspn::Config::default());
     let line = r#"{"at": 1.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.3, "ttl_s": 1e9, "payload": {"track_id": "flood-1", "altitude_m": 1.0, "speed_mps": 1.0, "pos": {"$pos": [1.0, 1.0, 1.0]}}}}"#;
-    for item in netspec::parse_inputs(line) {
-        let now = e.now();
-        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
-    }
+    feed(&mut e, line);
     let mut record = tbcspn::Record::new();
     record.extend(e.take_events());
     let mut picture = Picture::new(&new);
@@ -454,12 +462,6 @@ fn a_change_of_net_reads_the_tokens_it_carries_by_the_new_nets_reading_of_their_
         format!(
             r#"{{"at": {at}, "token": {{"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.3, "ttl_s": 300, "payload": {{"track_id": "boat-1", "altitude_m": 1.0, "speed_mps": 1.0, "pos": {{"$pos": [{at}, 1.0, 1.0]}}}}}}}}"#
         )
-    };
-    let feed = |e: &mut tbcspn::Engine, text: &str| {
-        for item in netspec::parse_inputs(text) {
-            let now = e.now();
-            let _ = netspec::Call::for_input(&item, now, "test").feed(e, "test");
-        }
     };
     let mut e = tbcspn::Engine::new(old.build().expect("net"), tbcspn::Config::default());
     feed(&mut e, &format!("{}\n{}\n", report(1.0), report(2.0)));
@@ -522,10 +524,7 @@ fn across_a_change(old: &str, new: &str) -> (Vec<(String, Affiliation)>, usize, 
     );
     let line = r#"{"at": 1.0, "token": {"label": "RadarTrack", "topics": ["sensor/radar"], "source": "radar/coastal-1", "confidence": 0.8, "ttl_s": 600, "payload": {"track_id": "boat-1", "altitude_m": 2.0, "speed_mps": 8.0, "pos": {"$pos": [-1330.0, 3660.0, 2.0]}}}}"#;
     let mut e = tbcspn::Engine::new(old.build().expect("net"), tbcspn::Config::default());
-    for item in netspec::parse_inputs(line) {
-        let now = e.now();
-        let _ = netspec::Call::for_input(&item, now, "test").feed(&mut e, "test");
-    }
+    feed(&mut e, line);
     e.advance(tbcspn::Time::from_secs_f64(5.0).expect("time"))
         .expect("advance");
     e.change_net(new.build().expect("net"));
@@ -582,8 +581,7 @@ fn a_token_in_two_places_claims_its_track_in_each_across_a_change_of_net() {
 #[test]
 fn every_object_is_offered_again_when_the_mapping_to_the_wall_clock_moves() {
     let spec = scenario::coastal_net().expect("net");
-    let nominal = std::fs::read_to_string(testkit::root().join("scenarios/coastal/nominal.jsonl"))
-        .expect("inputs");
+    let nominal = nominal();
     let out = scenario::run(&spec, &nominal, tbcspn::Config::default()).expect("runs");
     let mut p = Picture::new(&spec);
     p.update(&out.record);
