@@ -398,6 +398,10 @@ pub(crate) struct Transition {
     pub outputs: Vec<(PlaceIdx, Box<dyn Produce>)>,
     /// Names for the record, shared by every firing.
     pub meta: Arc<crate::event::TransitionMeta>,
+    /// No window, guard or inhibitor, and one token from each of pairwise distinct places:
+    /// the first binding in search order is each place's first token, which the search
+    /// takes without walking (`Search::first_binding`).
+    pub plain: bool,
 }
 
 /// A validated inhibitor arc. A conditional one binds its token to variable `var`, whose
@@ -873,8 +877,15 @@ fn resolve(
         places: Arc::from([]),
         transitions: Arc::from([]),
     });
+    let plain = t.window.is_none()
+        && t.guard.is_none()
+        && inhibitors.is_empty()
+        && slots.iter().enumerate().all(|(i, s)| {
+            s.prev_same_arc.is_none() && slots[..i].iter().all(|o| o.place != s.place)
+        });
     (errors.len() == before).then_some(Transition {
         meta: placeholder,
+        plain,
         name: t.name,
         priority: t.priority,
         slots,

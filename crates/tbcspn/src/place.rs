@@ -229,6 +229,14 @@ impl PlaceStore {
         self.by_expiry.get(&(expiry, id))
     }
 
+    /// The token that expires first (of those expiring first, the lowest id).
+    pub fn first(&self) -> Option<&Arc<Token>> {
+        match &self.by_expiry {
+            Index::Deque(v) => v.front().map(|(_, t)| t),
+            Index::Tree(m) => m.values().next(),
+        }
+    }
+
     pub fn first_expiry(&self) -> Option<Time> {
         self.by_expiry.first_key().map(|k| k.0)
     }

@@ -104,6 +104,15 @@ impl<'a, 'b> Search<'a, 'b> {
     /// The first binding in search order (written to the candidate given), or the deepest
     /// reason there is none.
     pub fn run(mut self, anchor: Option<(PlaceIdx, &'a Arc<Token>)>) -> Result<(), Failed> {
+        if self.tr.plain {
+            if self.first_binding(anchor) && self.complete() {
+                return Ok(());
+            }
+            // Not the first binding: the walk below looks further, from a clean slate.
+            self.assigned.iter_mut().for_each(|a| *a = None);
+            self.visits = 0;
+            self.best = None;
+        }
         match anchor {
             None => {
                 if self.dfs(0) {
@@ -139,6 +148,38 @@ impl<'a, 'b> Search<'a, 'b> {
             blocked,
             inhibited_by: self.inhibited_by,
         })
+    }
+
+    /// Binds the first binding the walk would try on a plain transition (`Transition::plain`):
+    /// the anchor in its slot, and each other slot's place's first token by expiry, the order
+    /// the walk visits them in without a window. False, with nothing noted, when that is not
+    /// a binding (a place is empty, one token is in two places) or the walk's budget would
+    /// stop it first: the walk then finds what it finds, as it would have anyway.
+    fn first_binding(&mut self, anchor: Option<(PlaceIdx, &'a Arc<Token>)>) -> bool {
+        let slots = &self.tr.slots;
+        // An anchor no slot takes binds nothing; the walk says why.
+        let taken = anchor.is_none_or(|(place, _)| slots.iter().any(|s| s.place == place));
+        if !taken || self.visits_max < slots.len() as u64 {
+            return false;
+        }
+        for (s, slot) in slots.iter().enumerate() {
+            let tok = match anchor {
+                Some((place, tok)) if place == slot.place => tok,
+                _ => match self.places[slot.place.0 as usize].first() {
+                    Some(t) => t,
+                    None => return false,
+                },
+            };
+            if self.assigned[..s]
+                .iter()
+                .flatten()
+                .any(|a| a.id() == tok.id())
+            {
+                return false;
+            }
+            self.assigned[s] = Some(tok);
+        }
+        true
     }
 
     fn note(&mut self, b: Blocked) {
@@ -495,4 +536,109 @@ fn first_inhibiting<'t>(
         }
     }
     Ok((None, visits))
+}
+
+#[cfg(test)]
+mod tests {
+    //! The plain transitions' shortcut (`Search::first_binding`) against the walk alone: the
+    //! same event stream, firing by firing, over seeded random traffic that reaches each way
+    //! the first binding is not one (an empty place, one token in two places, an output that
+    //! yields nothing or fails, a full output place, a budget of one visit).
+    use crate::engine::{Config, Engine};
+    use crate::net::{Binding, Net, NetBuilder, PlaceDef, Produced, TransitionDef};
+    use crate::time::{Span, Time};
+    use crate::token::{Payload, TokenDraft, TokenHead, Topic};
+    use crate::value::Value;
+
+    fn net() -> Net {
+        let out = |label: &'static str| {
+            let head = TokenHead::new(label, Vec::new(), "t");
+            move |b: &Binding<'_>| {
+                // The first bound token's `n` decides: 0 yields nothing, 1 an invalid token.
+                let n = match b.tokens[0].payload().get("n") {
+                    Some(Value::Int(n)) => *n,
+                    _ => -1,
+                };
+                Ok((n != 0).then(|| Produced {
+                    head: head.clone(),
+                    confidence: if n == 1 { 2.0 } else { 1.0 },
+                    ttl: Span(5_000_000),
+                    payload: Payload::default(),
+                }))
+            }
+        };
+        NetBuilder::new("plain")
+            // One topic puts a token in both `a` and `b`.
+            .place(PlaceDef::new("a").subscribe("x").subscribe("a"))
+            .place(PlaceDef::new("b").subscribe("x").subscribe("b"))
+            .place(PlaceDef::new("c").subscribe("c"))
+            .place(PlaceDef::new("ab").capacity(3))
+            .place(PlaceDef::new("done"))
+            .transition(
+                TransitionDef::new("join")
+                    .input("a", "p", 1)
+                    .input("b", "q", 1)
+                    .output("ab", out("AB")),
+            )
+            .transition(
+                TransitionDef::new("use")
+                    .input("ab", "r", 1)
+                    .read("c", "s")
+                    .output("done", out("D")),
+            )
+            .build()
+            .expect("valid")
+    }
+
+    fn run(plain: bool, seed: u64, visits: u64) -> Vec<crate::event::Event> {
+        let mut net = net();
+        for t in &mut net.transitions {
+            t.plain &= plain;
+        }
+        let config = Config {
+            search_visits_max: visits,
+            ..Config::default()
+        };
+        let mut engine = Engine::new(net, config);
+        let mut x = seed | 1;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let mut now = 0i64;
+        let mut events = Vec::new();
+        for _ in 0..400 {
+            now += (next() % 700_000) as i64;
+            let topic = ["x", "a", "b", "c"][(next() % 4) as usize];
+            let n = (next() % 4) as i64;
+            let draft = TokenDraft {
+                head: TokenHead::new("In", vec![Topic::new(topic)], "s"),
+                confidence: 1.0,
+                t: Time(now),
+                ttl: Span(1_000_000 + (next() % 4_000_000) as i64),
+                payload: Payload::new(vec![("n".into(), Value::Int(n))]),
+            };
+            let _ = engine.inject(Time(now), draft);
+            events.extend(engine.take_events());
+        }
+        events
+    }
+
+    #[test]
+    fn the_shortcut_gives_the_walks_event_stream() {
+        let mut fired = 0;
+        for seed in 1..=20 {
+            for visits in [1, 2, 1_000_000] {
+                let (ours, walk) = (run(true, seed, visits), run(false, seed, visits));
+                assert_eq!(ours, walk, "seed {seed}, visits {visits}");
+                fired += ours
+                    .iter()
+                    .filter(|e| matches!(e.body, crate::event::EventBody::Fired(_)))
+                    .count();
+            }
+        }
+        assert!(fired > 1_000, "the traffic fires the transitions ({fired})");
+    }
 }
