@@ -877,12 +877,7 @@ fn resolve(
         places: Arc::from([]),
         transitions: Arc::from([]),
     });
-    let plain = t.window.is_none()
-        && t.guard.is_none()
-        && inhibitors.is_empty()
-        && slots.iter().enumerate().all(|(i, s)| {
-            s.prev_same_arc.is_none() && slots[..i].iter().all(|o| o.place != s.place)
-        });
+    let plain = is_plain(t.window.is_none() && t.guard.is_none(), &inhibitors, &slots);
     (errors.len() == before).then_some(Transition {
         meta: placeholder,
         plain,
@@ -896,6 +891,15 @@ fn resolve(
         window: t.window,
         outputs,
     })
+}
+
+/// Whether a transition is plain (`Transition::plain`).
+fn is_plain(unwindowed_unguarded: bool, inhibitors: &[Inhibitor], slots: &[Slot]) -> bool {
+    unwindowed_unguarded
+        && inhibitors.is_empty()
+        && slots.iter().enumerate().all(|(i, s)| {
+            s.prev_same_arc.is_none() && slots[..i].iter().all(|o| o.place != s.place)
+        })
 }
 
 fn finish(
