@@ -404,6 +404,18 @@ pub(crate) struct Transition {
     pub plain: bool,
 }
 
+impl Transition {
+    fn is_plain(&self) -> bool {
+        let slots = &self.slots;
+        self.window.is_none()
+            && self.guard.is_none()
+            && self.inhibitors.is_empty()
+            && slots.iter().enumerate().all(|(i, s)| {
+                s.prev_same_arc.is_none() && slots[..i].iter().all(|o| o.place != s.place)
+            })
+    }
+}
+
 /// A validated inhibitor arc. A conditional one binds its token to variable `var`, whose
 /// range in `Transition::vars` is the one slot just past the binding's tokens.
 pub(crate) struct Inhibitor {
@@ -862,12 +874,9 @@ fn resolve(
             })
         })
         .collect();
-    let mut outputs = Vec::new();
-    for (place, produce) in t.outputs {
-        if let Some(p) = look(&place, errors) {
-            outputs.push((p, produce));
-        }
-    }
+    let outputs = (t.outputs.into_iter())
+        .filter_map(|(place, produce)| Some((look(&place, errors)?, produce)))
+        .collect();
     let placeholder = Arc::new(crate::event::TransitionMeta {
         name: t.name.clone(),
         priority: t.priority,
@@ -877,10 +886,9 @@ fn resolve(
         places: Arc::from([]),
         transitions: Arc::from([]),
     });
-    let plain = is_plain(t.window.is_none() && t.guard.is_none(), &inhibitors, &slots);
     (errors.len() == before).then_some(Transition {
         meta: placeholder,
-        plain,
+        plain: false,
         name: t.name,
         priority: t.priority,
         slots,
@@ -893,15 +901,6 @@ fn resolve(
     })
 }
 
-/// Whether a transition is plain (`Transition::plain`).
-fn is_plain(unwindowed_unguarded: bool, inhibitors: &[Inhibitor], slots: &[Slot]) -> bool {
-    unwindowed_unguarded
-        && inhibitors.is_empty()
-        && slots.iter().enumerate().all(|(i, s)| {
-            s.prev_same_arc.is_none() && slots[..i].iter().all(|o| o.place != s.place)
-        })
-}
-
 fn finish(
     name: Arc<str>,
     policy: ChoicePolicy,
@@ -911,6 +910,7 @@ fn finish(
     let names: Arc<[Arc<str>]> = places.iter().map(|p| p.name.clone()).collect();
     let tnames: Arc<[Arc<str>]> = transitions.iter().map(|t| t.name.clone()).collect();
     for t in &mut transitions {
+        t.plain = t.is_plain();
         let slots = t
             .slots
             .iter()
