@@ -85,6 +85,8 @@ enum Command {
         /// too, not only against the registry the store recorded.
         #[arg(long)]
         registry: Option<PathBuf>,
+        #[command(flatten)]
+        anchors: AnchorArgs,
     },
     /// Re-run a store's record and check every entry against it: input lines against the
     /// calls recorded, calls against the events, dispatches and acknowledgements against
@@ -96,6 +98,8 @@ enum Command {
         /// too.
         #[arg(long)]
         registry: Option<PathBuf>,
+        #[command(flatten)]
+        anchors: AnchorArgs,
     },
     /// A coordination node: runs a net on an input file, recording into a store; started
     /// again on the same store it recovers, resumes after the last input it recorded, and
@@ -302,18 +306,8 @@ enum AuditCommand {
     Verify {
         /// The store to check.
         db: PathBuf,
-        /// A head (hex) published earlier by `audit head`: it must be one of the store's
-        /// entries (the store may have grown since).
-        #[arg(long)]
-        head: Option<String>,
-        /// The store's public key (hex) as you know it (`audit head` prints it): a store
-        /// rewritten whole under another key fails.
-        #[arg(long)]
-        store_key: Option<String>,
-        /// A checkpoint file of signed heads (`gswarm node --checkpoints`, or lines of
-        /// `audit checkpoint`): a store rolled back past one, or edited before one, fails.
-        #[arg(long)]
-        checkpoints: Option<PathBuf>,
+        #[command(flatten)]
+        anchors: AnchorArgs,
         /// A key registry you trust: the record is replayed and every admitted
         /// authorisation's signature must verify against it (and against the store's own).
         #[arg(long)]
@@ -344,6 +338,39 @@ enum AuditCommand {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// What an auditor trusts beyond a store's file: every command that reads a store verifies
+/// it against these first, on the connection it then reads (`open_verified`).
+#[derive(clap::Args, Debug, Default)]
+struct AnchorArgs {
+    /// A head (hex) published earlier by `audit head`: it must be one of the store's
+    /// entries (the store may have grown since).
+    #[arg(long)]
+    head: Option<String>,
+    /// The store's public key (hex) as you know it (`audit head` prints it): a store
+    /// rewritten whole under another key fails.
+    #[arg(long)]
+    store_key: Option<String>,
+    /// A checkpoint file of signed heads (`gswarm node --checkpoints`, or lines of
+    /// `audit checkpoint`): a store rolled back past one, or edited before one, fails.
+    #[arg(long)]
+    checkpoints: Option<PathBuf>,
+}
+
+impl AnchorArgs {
+    fn anchors(&self) -> Result<store::Anchors> {
+        let checkpoints = match &self.checkpoints {
+            Some(p) => store::Anchors::checkpoints_from(&files::read(p, FileKind::Checkpoints)?)
+                .map_err(|b| anyhow::anyhow!("{}: {b}", p.display()))?,
+            None => Vec::new(),
+        };
+        Ok(store::Anchors {
+            head: self.head.clone(),
+            store_key: self.store_key.clone(),
+            checkpoints,
+        })
+    }
 }
 
 #[derive(clap::Args)]
@@ -688,8 +715,13 @@ fn main() -> ExitCode {
             json,
             sectors,
             registry,
-        }) => explain(&db, &mission, json, &sectors, registry.as_deref()),
-        Some(Command::Replay { db, registry }) => replay(&db, registry.as_deref()),
+            anchors,
+        }) => explain(&db, &anchors, &mission, json, &sectors, registry.as_deref()),
+        Some(Command::Replay {
+            db,
+            registry,
+            anchors,
+        }) => replay(&db, &anchors, registry.as_deref()),
         Some(Command::Node(a)) => run_node(a),
         Some(Command::Verify(a)) => verify_cmd::verify(a),
         Some(Command::Serve(a)) => serve(a),
@@ -1433,46 +1465,27 @@ fn audit(c: AuditCommand) -> Result<()> {
     match c {
         AuditCommand::Verify {
             db,
-            head,
-            store_key,
-            checkpoints,
+            anchors,
             registry,
         } => {
             files::existing(&db, FileKind::Store)?;
-            let anchors = store::Anchors {
-                head,
-                store_key,
-                checkpoints: match &checkpoints {
-                    Some(p) => {
-                        store::Anchors::checkpoints_from(&files::read(p, FileKind::Checkpoints)?)
-                            .map_err(|b| anyhow::anyhow!("{}: {b}", p.display()))?
-                    }
-                    None => Vec::new(),
-                },
-            };
-            match store::verify(&db, &anchors) {
-                Ok(v) => outln!(
-                    "{}: ok, {} entries, head {} signed by store key {}{}; anchored by {}",
-                    db.display(),
-                    v.entries,
-                    v.head,
-                    v.store_key,
-                    v.expected_at
-                        .map(|n| format!("; the expected head is entry {n}'s"))
-                        .unwrap_or_default(),
-                    if v.anchored_by.is_empty() {
-                        "nothing beyond the file (give --store-key, --head or --checkpoints)"
-                            .to_string()
-                    } else {
-                        v.anchored_by.join(", ")
-                    }
-                ),
-                Err(b) => bail!("{}: {b}", db.display()),
-            }?;
+            // Verified and then read through one connection, held at the commit verified.
+            let (s, v) = store::Store::read_verified(&db, &anchors.anchors()?)
+                .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
+            outln!(
+                "{}: ok, {} entries, head {} signed by store key {}{}; anchored by {}",
+                db.display(),
+                v.entries,
+                v.head,
+                v.store_key,
+                v.expected_at
+                    .map(|n| format!("; the expected head is entry {n}'s"))
+                    .unwrap_or_default(),
+                anchored_by(&v)
+            )?;
             // What the entries say is checked too: a record is replayed, and every
             // authorisation's signature re-checked. A store that is not a recorded run (a
             // mesh sector's) has its chain only.
-            let s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
             match node::replay(&s) {
                 Err(node::NodeError::NoNet) => outln!(
                     "{}: not a recorded run: its chain and head only",
@@ -1497,7 +1510,8 @@ fn audit(c: AuditCommand) -> Result<()> {
         }
         AuditCommand::Entries { db, kind, json } => {
             files::existing(&db, FileKind::Store)?;
-            let s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let (s, _) = store::Store::read_verified(&db, &store::Anchors::default())
+                .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
             // Printed as read, a block at a time: a store larger than memory prints too.
             s.each_entry(kind.as_deref(), |e| {
                 let printed = if json {
@@ -1513,11 +1527,17 @@ fn audit(c: AuditCommand) -> Result<()> {
                 printed.map_err(|e| store::StoreError::Io(e.to_string()))
             })
             .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
-            if let Err(b) = store::verify(&db, &store::Anchors::default()) {
-                bail!("{}: {b}", db.display());
-            }
             Ok(())
         }
+    }
+}
+
+/// What anchored a verified store, as the audit prints it.
+fn anchored_by(v: &store::Verified) -> String {
+    if v.anchored_by.is_empty() {
+        "nothing beyond the file (give --store-key, --head or --checkpoints)".to_string()
+    } else {
+        v.anchored_by.join(", ")
     }
 }
 
@@ -1525,30 +1545,35 @@ fn audit(c: AuditCommand) -> Result<()> {
 /// for a store that verifies.
 fn verified_head(db: &std::path::Path) -> Result<store::SignedHead> {
     files::existing(db, FileKind::Store)?;
-    if let Err(b) = store::verify(db, &store::Anchors::default()) {
-        bail!("{}: {b}", db.display());
-    }
-    let s = store::Store::read(db).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (s, _) = store::Store::read_verified(db, &store::Anchors::default())
+        .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
     Ok(s.signed_head())
 }
 
-fn open_replayed(db: &std::path::Path) -> Result<node::Replayed> {
-    open_verified(db).map(|(_, r)| r)
-}
-
-/// A store verified against its chain, signed head and key, read, and replayed.
-fn open_verified(db: &std::path::Path) -> Result<(store::Store, node::Replayed)> {
+/// A store verified against its chain, signed head, key and the anchors given, and
+/// replayed: both through one connection held at the commit verified (`Store::read_verified`),
+/// so what is replayed and explained is the file that verified, whatever is put at its path
+/// meanwhile. A store nothing beyond its file anchors is said so, on standard error.
+fn open_verified(
+    db: &std::path::Path,
+    anchors: &AnchorArgs,
+) -> Result<(store::Store, node::Replayed)> {
     files::existing(db, FileKind::Store)?;
-    if let Err(b) = store::verify(db, &store::Anchors::default()) {
-        bail!("{}: {b}", db.display());
+    let (s, v) = store::Store::read_verified(db, &anchors.anchors()?)
+        .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
+    if v.anchored_by.is_empty() {
+        eprintln!("gswarm: {}: anchored by {}", db.display(), anchored_by(&v));
     }
-    let s = store::Store::read(db).map_err(|e| anyhow::anyhow!("{e}"))?;
     let r = node::replay(&s).map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
     Ok((s, r))
 }
 
-fn replay(db: &std::path::Path, registry: Option<&std::path::Path>) -> Result<()> {
-    let r = open_replayed(db)?;
+fn replay(
+    db: &std::path::Path,
+    anchors: &AnchorArgs,
+    registry: Option<&std::path::Path>,
+) -> Result<()> {
+    let (_, r) = open_verified(db, anchors)?;
     report_replay(db, &r, registry)
 }
 
@@ -1621,6 +1646,7 @@ fn report_replay(
 
 fn explain(
     db: &std::path::Path,
+    anchors: &AnchorArgs,
     mission: &str,
     json: bool,
     sector_dbs: &[std::path::PathBuf],
@@ -1634,8 +1660,7 @@ fn explain(
         .iter()
         .map(|p| mesh_cmd::sector_record(p))
         .collect::<Result<_>>()?;
-    let r = open_replayed(db)?;
-    let s = store::Store::read(db).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (s, r) = open_verified(db, anchors)?;
     let entries = s.entries(None).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut x = node::explain::explain(&r, &entries, mission, trusted.as_ref())
         .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;

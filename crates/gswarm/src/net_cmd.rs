@@ -92,7 +92,7 @@ pub fn run(c: ChangeCommand) -> Result<()> {
             let space = files::read(&space, FileKind::Space)?;
             let after = files::read(&net, FileKind::Net)?;
             netspec::parse_net(&net.display().to_string(), &after).map_err(|e| anyhow!("{e}"))?;
-            let (_, r) = crate::open_verified(&db)?;
+            let (_, r) = crate::open_verified(&db, &crate::AnchorArgs::default())?;
             let issued = r.deployment.utc(r.engine.now());
             let c = authority::NetChange::sign(
                 &key,
@@ -147,7 +147,7 @@ fn apply(db: &Path, change: &Path, space: &Path) -> Result<()> {
     .map_err(|e| anyhow!("{}: {e}", change.display()))?;
     let space_text = files::read(space, FileKind::Space)?;
     verify::parse_space(&space.display().to_string(), &space_text).map_err(|e| anyhow!("{e}"))?;
-    let (_, r) = crate::open_verified(db)?;
+    let (_, r) = crate::open_verified(db, &crate::AnchorArgs::default())?;
     let registry = r
         .registry
         .clone()
@@ -196,7 +196,7 @@ fn shown(s: &str) -> std::borrow::Cow<'_, str> {
 }
 
 fn diff_store(db: &Path) -> Result<()> {
-    let (s, r) = crate::open_verified(db)?;
+    let (s, r) = crate::open_verified(db, &crate::AnchorArgs::default())?;
     let entries = s.entries(None).map_err(|e| anyhow!("{e}"))?;
     let history = node::explain::net_history(&r.net_text, &entries);
     for h in &history {

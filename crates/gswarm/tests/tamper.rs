@@ -319,3 +319,50 @@ fn an_attackers_registry_is_caught_swapped_back_or_not() {
     ));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// Replay and explain take the anchors audit verify takes, and check them before they read:
+/// a store key the auditor knows refuses a store another key signed (found by outside
+/// testing: with the key file gone, a store rewritten whole under another key explained
+/// with exit 0, and nothing said it was anchored by nothing beyond the file).
+#[test]
+fn replay_and_explain_check_the_anchors_an_auditor_gives_and_say_when_there_are_none() {
+    let d = dir("anchors");
+    let db = case_store(&d);
+    let dbs = db.display().to_string();
+    let (ok, head, err) = gswarm(&["audit", "head", &dbs]);
+    assert!(ok, "{err}");
+    let key = head
+        .split_whitespace()
+        .nth(2)
+        .expect("store key")
+        .to_string();
+    let other = "ab".repeat(32);
+    for cmd in [vec!["replay", &dbs], vec!["explain", &dbs, "M-trk-17-9"]] {
+        let with = |k: &str| {
+            let mut args = cmd.clone();
+            args.extend(["--store-key", k]);
+            gswarm(&args)
+        };
+        let (ok, _, err) = with(&key);
+        assert!(ok, "{cmd:?} with the store's own key: {err}");
+        assert!(!err.contains("anchored by"), "{err}");
+        let (ok, _, err) = with(&other);
+        assert!(!ok, "{cmd:?} passed with another store key");
+        assert!(
+            err.contains("not the one the store key given gives"),
+            "{err}"
+        );
+    }
+    std::fs::rename(store::key_path(&db), d.join("key.elsewhere")).expect("move key");
+    for cmd in [vec!["replay", &dbs], vec!["explain", &dbs, "M-trk-17-9"]] {
+        let (ok, _, err) = gswarm(&cmd);
+        assert!(ok, "{cmd:?}: {err}");
+        assert!(
+            err.contains(
+                "anchored by nothing beyond the file (give --store-key, --head or --checkpoints)"
+            ),
+            "{cmd:?}: {err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -39,11 +39,11 @@ impl Sector {
         let log = match &c.db {
             Some(db) => {
                 // What it replays is evidence: a store whose chain, head or seals do not
-                // hold (an entry edited, deleted or cut off) is refused, not replayed.
-                if db.exists() {
-                    checked(db)?;
-                }
-                let mut st = store::Store::open_or_create(db)?;
+                // hold (an entry edited, deleted or cut off) is refused, not replayed. The
+                // store checked is the one open here, not whatever is at the path.
+                let mut st = store::patiently(|| store::Store::open_or_create(db), &mut |_| {})?;
+                st.verify_patiently(&store::Anchors::default())
+                    .map_err(|b| does_not_verify(db, b))?;
                 if st.entries(Some(SECTOR_CONFIG))?.is_empty() {
                     st.append([(SECTOR_CONFIG, 0, s.config_text.to_string())])?;
                 }
@@ -126,10 +126,15 @@ fn sector_node(
 
 /// The store verified against its chain, its signed head and its own key (the key file
 /// beside it), as `gswarm audit verify` checks it.
-fn checked(db: &Path) -> Result<(), RoleError> {
-    store::verify_patiently(db, &store::Anchors::default())
-        .map(|_| ())
-        .map_err(|b| RoleError::Store(format!("{}: does not verify: {b}", db.display())))
+/// Returned open at the commit verified, to be read through the connection that verified it.
+fn checked(db: &Path) -> Result<store::Store, RoleError> {
+    store::read_verified_patiently(db, &store::Anchors::default())
+        .map(|(s, _)| s)
+        .map_err(|b| does_not_verify(db, b))
+}
+
+fn does_not_verify(db: &Path, b: store::Broken) -> RoleError {
+    RoleError::Store(format!("{}: does not verify: {b}", db.display()))
 }
 
 /// A delivery as the store keeps it: its key and its payload exactly (as text when it is
@@ -176,8 +181,7 @@ pub fn sector_record(
     net: &netspec::NetSpec,
     files: impl Fn(&Config) -> Result<Files, RoleError>,
 ) -> Result<(String, tbcspn::Record), RoleError> {
-    checked(db)?;
-    let st = store::Store::read(db)?;
+    let st = checked(db)?;
     let conf = st
         .entries(Some(SECTOR_CONFIG))?
         .into_iter()

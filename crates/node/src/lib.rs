@@ -676,17 +676,19 @@ impl Node {
         Registry::parse("registry", registry_text)
             .map_err(|p| NodeError::BadRegistry(p.join("; ")))?;
         let config = Config::default();
-        let fresh = !path.exists();
-        // A node resumes only on a sound store: a broken chain (an entry edited, deleted or
-        // cut off) is refused with the first bad entry named, before anything is replayed
-        // or dispatched again.
-        if !fresh {
-            // Another process's lock on the store delays the check; it decides nothing.
-            store::verify_patiently(path, anchors).map_err(|b| NodeError::Broken(b.to_string()))?;
-        }
         // Another process holding the store's lock delays the start; it cannot stop it.
         let mut store = store::patiently(|| Store::open_or_create(path), &mut |_| {})?;
-        if fresh || store.head().0 == 0 {
+        // A node resumes only on a sound store: a broken chain (an entry edited, deleted or
+        // cut off), or one its anchors refuse (rolled back, or new while its checkpoints
+        // name entries), is refused with the first bad entry named, before anything is
+        // replayed or dispatched again. The store checked is the one open here, not the
+        // path: a file swapped in between a check by path and the open was resumed on,
+        // checkpoints and all, and dispatched its missions again (found by outside testing).
+        // Another process's lock on the store delays the check; it decides nothing.
+        store
+            .verify_patiently(anchors)
+            .map_err(|b| NodeError::Broken(b.to_string()))?;
+        if store.head().0 == 0 {
             store.append([
                 (kind::NET, 0, net_entry(net_file, net_text, &config, false)),
                 (

@@ -378,6 +378,8 @@ impl SignedHead {
 /// An open store, positioned at its head.
 pub struct Store {
     conn: Connection,
+    /// Where it was opened: its key file is beside it.
+    path: PathBuf,
     seq: u64,
     head: [u8; 32],
     store_key: [u8; 32],
@@ -620,6 +622,60 @@ impl Store {
         Store::open_as(path, OpenFlags::SQLITE_OPEN_READ_ONLY)
     }
 
+    /// Opens an existing store to read, verified ([`verify`]'s checks) on the connection it is
+    /// then read through, and held at the commit verified for as long as it is open: what
+    /// is read from it is what was verified, whatever is put at the path meanwhile and
+    /// whatever a node appends.
+    pub fn read_verified(path: &Path, anchors: &Anchors) -> Result<(Store, Verified), Broken> {
+        if !path.exists() {
+            return Err(unreadable(&format!("{} does not exist", path.display())));
+        }
+        no_journal(path).map_err(|e| unreadable(&e))?;
+        let conn = reader(path).map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
+        // Never ended: every later read is of this transaction's commit.
+        conn.execute_batch("BEGIN")
+            .map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
+        let (m, verified) = verify_conn(&conn, path, None, anchors)?;
+        let store = Store {
+            conn,
+            path: path.to_path_buf(),
+            seq: m.seq,
+            head: m.head,
+            store_key: m.store_key,
+            signature: m.signature,
+            key: None,
+            _lock: None,
+            checkpoints: None,
+            buffers: Buffers::default(),
+        };
+        Ok((store, verified))
+    }
+
+    /// [`Store::verify`], waiting while another process's lock keeps the store from being
+    /// read, as [`verify_patiently`] does.
+    pub fn verify_patiently(&mut self, anchors: &Anchors) -> Result<Verified, Broken> {
+        wait_out_locks(
+            || self.verify(anchors),
+            |b| matches!(b, Broken::Locked { .. }),
+            &mut |_| {},
+        )
+    }
+
+    /// Verifies this open store as [`verify`] does the file at a path, through its own
+    /// connection: the file verified is the one this store reads and writes, not whatever
+    /// is at its path now. A store open to write is checked with the key it holds locked,
+    /// and goes on from the head verified.
+    pub fn verify(&mut self, anchors: &Anchors) -> Result<Verified, Broken> {
+        let sql = |e: rusqlite::Error| locked_or_unreadable(StoreError::Sqlite(e));
+        self.conn.execute_batch("BEGIN").map_err(sql)?;
+        let held = self.key.as_ref().map(|(k, seal)| (k, *seal));
+        let checked = verify_conn(&self.conn, &self.path, held, anchors);
+        self.conn.execute_batch("COMMIT").map_err(sql)?;
+        let (m, verified) = checked?;
+        (self.seq, self.head, self.signature) = (m.seq, m.head, m.signature);
+        Ok(verified)
+    }
+
     fn open_as(path: &Path, flags: OpenFlags) -> Result<Store, StoreError> {
         if !path.exists() {
             return Err(StoreError::NotAStore(format!(
@@ -640,6 +696,7 @@ impl Store {
         let m = read_meta(&conn)?;
         Ok(Store {
             conn,
+            path: path.to_path_buf(),
             seq: m.seq,
             head: m.head,
             store_key: m.store_key,
@@ -911,8 +968,17 @@ pub fn patiently<T>(
 /// [`verify`], waiting while another process's lock keeps the store from being read
 /// ([`Broken::Locked`]): a lock is no verdict, so it neither passes the store nor refuses it.
 pub fn verify_patiently(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
+    read_verified_patiently(path, anchors).map(|(_, v)| v)
+}
+
+/// [`Store::read_verified`], waiting while another process's lock keeps the store from being
+/// read ([`Broken::Locked`]).
+pub fn read_verified_patiently(
+    path: &Path,
+    anchors: &Anchors,
+) -> Result<(Store, Verified), Broken> {
     wait_out_locks(
-        || verify(path, anchors),
+        || Store::read_verified(path, anchors),
         |b| matches!(b, Broken::Locked { .. }),
         &mut |_| {},
     )
@@ -1124,19 +1190,41 @@ pub fn copy(from: &Path, to: &Path) -> Result<(), StoreError> {
 
 /// Verifies the store at `path`: its whole chain, its signed head, and every anchor given
 /// (and the key file beside it, when readable). Names the first bad entry it can.
+///
+/// What is verified is only what this call read: to go on and read or write the store, use
+/// [`Store::read_verified`] or [`Store::verify`], which verify the very file they then hold
+/// open (a file swapped in at the path between a check by path and an open by path was
+/// read instead of the one verified: found by outside testing).
 pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
-    if !path.exists() {
-        return Err(unreadable(&format!("{} does not exist", path.display())));
-    }
-    no_journal(path).map_err(|e| unreadable(&e))?;
-    let conn = reader(path).map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
-    // One read transaction for the head and the blocks: a store a live node is appending to
-    // is verified as of one commit, never as a head from one and blocks from the next.
-    conn.execute_batch("BEGIN")
-        .map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
-    let meta = read_meta(&conn).map_err(locked_or_unreadable)?;
+    Store::read_verified(path, anchors).map(|(_, v)| v)
+}
+
+/// Verifies the store open on `conn`, inside a read transaction the caller began (so the
+/// head and the blocks are of one commit, even while a node appends): its chain, its signed
+/// head and every anchor. `held` is the seal key of a store open to write (its key file held
+/// locked since it was opened); without it the key file beside `path` is read, when it can be.
+fn verify_conn(
+    conn: &Connection,
+    path: &Path,
+    held: Option<(&SigningKey, [u8; 32])>,
+    anchors: &Anchors,
+) -> Result<(Meta, Verified), Broken> {
+    let meta = read_meta(conn).map_err(locked_or_unreadable)?;
     let found = hex(&meta.store_key);
-    let (seals, mut anchored_by) = key_anchors(path, &found, anchors)?;
+    let (seals, mut anchored_by) = match held {
+        Some((key, seal)) => {
+            if hex(&key.verifying_key().to_bytes()) != found {
+                return Err(Broken::ForeignKey {
+                    found,
+                    by: "key file".into(),
+                });
+            }
+            let (_, mut by) = key_anchors(None, &found, anchors)?;
+            by.insert(0, "key file (every entry's seal)".to_string());
+            (Some(seal), by)
+        }
+        None => key_anchors(Some(path), &found, anchors)?,
+    };
     let checkpoints = signed_checkpoints(&found, &anchors.checkpoints)?;
     let mut walk = Walk {
         store_head_seq: meta.seq,
@@ -1150,13 +1238,13 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
     };
     let genesis_hash = walk.prev;
     walk.checkpoint(0, &genesis_hash)?;
-    walk.blocks(&conn)?;
+    walk.blocks(conn)?;
     let (last, head, expected_at) = walk.finish(&meta)?;
     let signed = SignedHead {
         seq: last,
         head: head.clone(),
         store_key: found.clone(),
-        signature: meta.signature,
+        signature: meta.signature.clone(),
     };
     if !signed.verifies() {
         return Err(Broken::HeadNotSigned { seq: last });
@@ -1170,13 +1258,14 @@ pub fn verify(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
     if !checkpoints.is_empty() {
         anchored_by.push(format!("{} checkpoints", checkpoints.len()));
     }
-    Ok(Verified {
+    let verified = Verified {
         entries: last,
         head,
         store_key: found,
         expected_at,
         anchored_by,
-    })
+    };
+    Ok((meta, verified))
 }
 
 fn unreadable(e: &dyn fmt::Display) -> Broken {
@@ -1196,13 +1285,13 @@ fn locked_or_unreadable(e: StoreError) -> Broken {
 /// it, the strongest of all: it names the key, and its seal key checks every entry) and the
 /// key the auditor gives. Returns the seal key, when the key file was read, and what anchored.
 fn key_anchors(
-    path: &Path,
+    path: Option<&Path>,
     found: &str,
     anchors: &Anchors,
 ) -> Result<(Option<[u8; 32]>, Vec<String>), Broken> {
     let mut anchored_by = Vec::new();
     let mut seals = None;
-    if let Ok(text) = std::fs::read_to_string(key_path(path)) {
+    if let Some(Ok(text)) = path.map(|p| std::fs::read_to_string(key_path(p))) {
         let key = unhex::<32>(text.trim()).map(|s| SigningKey::from_bytes(&s));
         match key {
             Some(k) if hex(&k.verifying_key().to_bytes()) == found => {

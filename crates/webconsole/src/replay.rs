@@ -97,9 +97,9 @@ impl Replay {
 
 /// Opens `db` read-only, verifies it and replays it; the console then serves it.
 pub fn start(db: &Path) -> Result<Arc<Shared>, String> {
-    store::verify(db, &store::Anchors::default())
+    // Served from the connection that verified it, held at the commit verified.
+    let (s, _) = store::Store::read_verified(db, &store::Anchors::default())
         .map_err(|b| format!("{}: the store does not verify: {b}", db.display()))?;
-    let s = store::Store::read(db).map_err(|e| format!("{}: {e}", db.display()))?;
     let r = node::replay(&s).map_err(|e| format!("{}: {e}", db.display()))?;
     let end = r.record.events().last().map_or(0.0, |e| e.t.as_secs_f64());
     let entries = s

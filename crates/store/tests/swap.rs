@@ -1,0 +1,111 @@
+//! A store is verified through the connection it is then read or written through: a file
+//! put at its path after it was opened (an atomic rename, as a hostile local process would
+//! do it) is neither what is verified nor what is read. Checking the path and then opening
+//! the path again let an outside reviewer resume a node on a rolled-back copy its
+//! checkpoints refuse (and dispatch its missions again), and have `audit verify`, `replay`
+//! and `explain` report another store than the one they verified.
+
+use std::path::{Path, PathBuf};
+use store::{verify, Anchors, Broken, Store};
+
+/// A new, empty directory for one test.
+fn dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("gs-swap-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("tmp dir");
+    dir
+}
+
+/// Appends `n` entries marked `tag`.
+fn grow(s: &mut Store, tag: &str, n: usize) {
+    let entries: Vec<(&str, i64, String)> = (0..n)
+        .map(|i| ("engine", i as i64, format!("{{\"marker\":\"{tag}-{i}\"}}")))
+        .collect();
+    s.append(entries).expect("appended");
+}
+
+fn markers(s: &Store) -> Vec<String> {
+    s.entries(None)
+        .expect("entries")
+        .into_iter()
+        .map(|e| e.body)
+        .collect()
+}
+
+fn checkpoints(file: &Path) -> Anchors {
+    let text = std::fs::read_to_string(file).expect("checkpoints");
+    Anchors {
+        checkpoints: Anchors::checkpoints_from(&text).expect("parse"),
+        ..Anchors::default()
+    }
+}
+
+#[test]
+fn a_store_read_verified_is_read_as_verified_whatever_is_put_at_its_path() {
+    let d = dir("read");
+    let (genuine, other) = (d.join("record.db"), d.join("other.db"));
+    grow(&mut Store::create(&genuine).expect("created"), "genuine", 6);
+    grow(&mut Store::create(&other).expect("created"), "other", 9);
+    let want = markers(&Store::read(&genuine).expect("read"));
+
+    let (s, v) = Store::read_verified(&genuine, &Anchors::default()).expect("verifies");
+    // Another store is put at the path once it has been verified.
+    std::fs::rename(&other, &genuine).expect("swapped");
+    assert_eq!(markers(&s), want, "what is read is the store verified");
+    assert_eq!((s.head().0, s.head().1), (v.entries, v.head.clone()));
+    assert_eq!(v.entries, 6);
+    // What is at the path now is another store, refused by the key file beside it.
+    assert!(matches!(
+        verify(&genuine, &Anchors::default()),
+        Err(Broken::ForeignKey { .. })
+    ));
+}
+
+#[test]
+fn a_store_open_to_write_verifies_the_file_it_holds_not_the_one_at_its_path() {
+    let d = dir("write");
+    let (path, cp) = (d.join("record.db"), d.join("checkpoints"));
+    let mut s = Store::create(&path).expect("created");
+    s.checkpoint_to(&cp).expect("checkpoints");
+    grow(&mut s, "first", 5);
+    // An earlier copy, as a forger keeps one; then the store goes on.
+    let old = d.join("old.db");
+    store::copy(&path, &old).expect("copied");
+    grow(&mut s, "later", 5);
+    drop(s);
+    let anchors = checkpoints(&cp);
+
+    // The node opens its path while the rolled-back copy is there, and the genuine store is
+    // put back at the path straight after: a check of the path would pass it.
+    let genuine = d.join("genuine.db");
+    std::fs::rename(&path, &genuine).expect("moved aside");
+    std::fs::rename(&old, &path).expect("rolled back");
+    let mut opened = Store::open(&path).expect("opens: its key is beside it");
+    std::fs::rename(&genuine, &path).expect("put back");
+    assert!(
+        verify(&path, &anchors).is_ok(),
+        "the path holds the genuine store"
+    );
+    assert!(
+        matches!(
+            opened.verify(&anchors),
+            Err(Broken::RolledBack { last: 5, seq: 10 })
+        ),
+        "the store it holds is the rolled-back copy"
+    );
+
+    // The genuine store, opened, verifies through its own connection and goes on from the
+    // head it verified.
+    drop(opened);
+    let mut s = Store::open(&path).expect("opens");
+    let v = s.verify(&anchors).expect("verifies");
+    assert_eq!(v.entries, 10);
+    assert_eq!(v.anchored_by[0], "key file (every entry's seal)");
+    grow(&mut s, "after", 1);
+    assert_eq!(s.head().0, 11);
+    drop(s);
+    assert_eq!(
+        verify(&path, &checkpoints(&cp)).expect("verifies").entries,
+        11
+    );
+}
