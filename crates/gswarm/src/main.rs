@@ -340,6 +340,17 @@ enum AuditCommand {
     },
 }
 
+impl NodeArgs {
+    /// Whose clock places a new store's input lines: `--clock`, else the node's for the
+    /// deployment a node makes and the feed's for one named (a rehearsal on its epoch).
+    fn input_clock(&self) -> node::InputClock {
+        match (self.clock.as_deref(), &self.deployment) {
+            (Some("node"), _) | (None, None) => node::InputClock::Node,
+            _ => node::InputClock::Feed,
+        }
+    }
+}
+
 /// What an auditor trusts beyond a store's file: every command that reads a store verifies
 /// it against these first, on the connection it then reads (`open_verified`).
 #[derive(clap::Args, Debug, Default)]
@@ -399,6 +410,14 @@ struct NodeArgs {
     /// study's, 2027-03-14T09:00:00Z). A random deployment's epoch is when its store is made.
     #[arg(long, value_parser = utc_time, requires = "deployment")]
     epoch: Option<authority::Utc>,
+    /// Whose clock places the input lines of a new store: `node` (a line no earlier than
+    /// this node received it by its own UTC clock, less 2 s, so a line held back cannot be
+    /// placed in the past, nor an authorisation used after it really expired) or `feed` (each
+    /// line at its own `at`: a rehearsal on the deployment's epoch). Default: `node` for the
+    /// deployment a node makes, `feed` with --deployment. A store keeps the clock it was
+    /// made with.
+    #[arg(long, value_parser = ["node", "feed"])]
+    clock: Option<String>,
     /// Wait this long between input lines, as a live feed would (0 to 60000 ms).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=60_000))]
     pace_ms: u64,
@@ -1510,8 +1529,10 @@ fn audit(c: AuditCommand) -> Result<()> {
         }
         AuditCommand::Entries { db, kind, json } => {
             files::existing(&db, FileKind::Store)?;
-            let (s, _) = store::Store::read_verified(&db, &store::Anchors::default())
-                .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
+            // Printed whether or not the store verifies (an auditor looks at a broken one
+            // too), then verified through the same connection: the verdict is on the file
+            // printed.
+            let mut s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
             // Printed as read, a block at a time: a store larger than memory prints too.
             s.each_entry(kind.as_deref(), |e| {
                 let printed = if json {
@@ -1527,6 +1548,8 @@ fn audit(c: AuditCommand) -> Result<()> {
                 printed.map_err(|e| store::StoreError::Io(e.to_string()))
             })
             .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
+            s.verify(&store::Anchors::default())
+                .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
             Ok(())
         }
     }
@@ -1835,6 +1858,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
             node::OnRegistry::Keep
         },
         &anchors,
+        a.input_clock(),
         deliver,
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
@@ -1852,10 +1876,11 @@ fn run_node(a: NodeArgs) -> Result<()> {
         }));
     }
     eprintln!(
-        "node on {} (deployment {}, epoch {}): {} inputs recorded before ({} calls, {} events replayed and checked); dispatched now {:?}, redelivered {:?}",
+        "node on {} (deployment {}, epoch {}, inputs by the {}'s clock): {} inputs recorded before ({} calls, {} events replayed and checked); dispatched now {:?}, redelivered {:?}",
         db.display(),
         n.deployment().id,
         n.deployment().epoch,
+        n.clock().name(),
         rec.inputs,
         rec.calls,
         rec.events,

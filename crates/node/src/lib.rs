@@ -238,15 +238,82 @@ impl fmt::Display for Divergence {
 
 /// An input entry's body: `{"n", "refused"?, "text"}`, keys in byte order as a
 /// `serde_json::Value` would print them, written without building one (the live path's cost).
-fn input_entry(n: u64, text: &str, refused: Option<&str>) -> String {
+/// Whose clock places an input line in engine time. Recorded in the store's `deployment`
+/// entry when the store is made (absent: the feed's), and kept for the store's life.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum InputClock {
+    /// The feed's: each line at its own `at`. A rehearsal of a scenario on its own epoch, a
+    /// recorded feed played again, a console that keeps (and pauses) its own clock.
+    #[default]
+    Feed,
+    /// The node's: a line is placed no earlier than the node's own UTC clock said when it
+    /// received the line (recorded with it), less [`LATE_MAX_US`], mapped through the
+    /// deployment's epoch. The feed's `at` can only be later: a feed that holds a line back
+    /// (an authorisation past its real expiry, stamped with an earlier `at`) cannot place it
+    /// in the past, and the gate judges it at the time it really arrived (found by outside
+    /// testing: an approval delivered six seconds after it expired, stamped within its
+    /// validity, released a mission).
+    Node,
+}
+
+/// How far behind the node's own clock a line's `at` may lie under [`InputClock::Node`]:
+/// the feed's clock and the node's may differ this much, no more.
+pub const LATE_MAX_US: i64 = 2_000_000;
+
+impl InputClock {
+    pub fn name(self) -> &'static str {
+        match self {
+            InputClock::Feed => "feed",
+            InputClock::Node => "node",
+        }
+    }
+
+    fn of(entry: &serde_json::Value) -> InputClock {
+        match entry["clock"].as_str() {
+            Some("node") => InputClock::Node,
+            _ => InputClock::Feed,
+        }
+    }
+
+    /// The node's UTC clock now, when it is the one lines are placed by.
+    fn received(self) -> Option<i64> {
+        (self == InputClock::Node).then(|| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_micros() as i64)
+        })
+    }
+
+    /// The engine time a line received at `received` (UTC µs) is placed no earlier than.
+    /// The one rule, for the node as it feeds and for its replay.
+    fn floor(self, epoch: Utc, received: Option<i64>) -> Option<Time> {
+        match (self, received) {
+            (InputClock::Node, Some(r)) => {
+                Some(Time(r.saturating_sub(epoch.0).saturating_sub(LATE_MAX_US)))
+            }
+            _ => None,
+        }
+    }
+}
+
+fn input_entry(n: u64, text: &str, refused: Option<&str>, received: Option<i64>) -> String {
     #[derive(serde::Serialize)]
     struct Input<'a> {
         n: u64,
         #[serde(skip_serializing_if = "Option::is_none")]
         refused: Option<&'a str>,
+        /// The node's UTC clock when it received the line, under [`InputClock::Node`].
+        #[serde(skip_serializing_if = "Option::is_none")]
+        received_utc_us: Option<i64>,
         text: &'a str,
     }
-    serde_json::to_string(&Input { n, refused, text }).unwrap_or_default()
+    serde_json::to_string(&Input {
+        n,
+        refused,
+        received_utc_us: received,
+        text,
+    })
+    .unwrap_or_default()
 }
 
 fn event_json(e: &tbcspn::Event) -> String {
@@ -304,7 +371,11 @@ pub fn record_run(
             0,
             net_entry(net.file, net.text, config, net.without_windows),
         ),
-        (kind::DEPLOYMENT, 0, deployment_entry(deployment)),
+        (
+            kind::DEPLOYMENT,
+            0,
+            deployment_entry(deployment, InputClock::Feed),
+        ),
     ];
     if let Some(r) = registry {
         batch.push((kind::REGISTRY, 0, json!({"text": r}).to_string()));
@@ -375,6 +446,8 @@ pub struct Replayed {
     /// `registry` entries after the first: each a recorded change of who may authorise.
     pub registry_changes: u64,
     pub deployment: Deployment,
+    /// Whose clock placed the input lines.
+    pub clock: InputClock,
     /// The net the store was created with.
     pub net_text: String,
     /// The net in force at the end: the last applied change's, or the first.
@@ -436,8 +509,21 @@ impl Replayed {
 
 /// Feeds input line `n` to the engine (or records it refused for `refused`, without feeding
 /// it): the calls it became. The one way a line becomes calls, live and in replay.
-fn input_calls(engine: &mut Engine, n: u64, text: &str, refused: Option<&str>) -> Vec<Call> {
+/// The calls an input line makes, made on `engine`. A line whose `at` lies before `floor`
+/// (the node's clock, [`InputClock::floor`]) is placed at the floor, or at the engine's now if
+/// that is later: it arrived late, and is taken as it arrived.
+fn input_calls(
+    engine: &mut Engine,
+    n: u64,
+    text: &str,
+    refused: Option<&str>,
+    floor: Option<Time>,
+) -> Vec<Call> {
     let now = engine.now();
+    let late = |at: Time| match floor {
+        Some(f) if at < f => f.max(now),
+        _ => at,
+    };
     let origin = format!("input {n}");
     match refused {
         // Refusals (a bad line, a token the net or its authority refused, a time that went
@@ -452,7 +538,17 @@ fn input_calls(engine: &mut Engine, n: u64, text: &str, refused: Option<&str>) -
             .0
         }
         None => match parse_inputs(text).pop() {
-            Some(item) => Call::for_input(&item, now, &origin).feed(engine, &origin).0,
+            Some(item) => {
+                let call = match Call::for_input(&item, now, &origin) {
+                    Call::Inject { at, draft } => Call::Inject {
+                        at: late(at),
+                        draft,
+                    },
+                    Call::Advance { at } => Call::Advance { at: late(at) },
+                    other => other,
+                };
+                call.feed(engine, &origin).0
+            }
             None => Vec::new(),
         },
     }
@@ -502,6 +598,8 @@ pub struct Node {
     engine: Engine,
     roles: Roles,
     deployment: Deployment,
+    /// Whose clock places its input lines (the store's, as recorded when it was made).
+    clock: InputClock,
     record: Record,
     inputs: u64,
     dispatched: BTreeSet<String>,
@@ -590,8 +688,13 @@ fn new_deployment() -> Result<Deployment, NodeError> {
 }
 
 /// The `deployment` entry's body.
-fn deployment_entry(d: &Deployment) -> String {
-    json!({"id": d.id, "epoch_utc_us": d.epoch.0, "epoch": d.epoch.to_string()}).to_string()
+fn deployment_entry(d: &Deployment, clock: InputClock) -> String {
+    let mut v = json!({"id": d.id, "epoch_utc_us": d.epoch.0, "epoch": d.epoch.to_string()});
+    // Absent is the feed's clock, as every store made before the choice was.
+    if clock == InputClock::Node {
+        v["clock"] = json!(clock.name());
+    }
+    v.to_string()
 }
 
 /// A registry change, recorded where it stands (`change`: its number) and put in force in
@@ -651,6 +754,7 @@ impl Node {
             deployment,
             OnRegistry::Keep,
             &store::Anchors::default(),
+            InputClock::Feed,
             deliver,
         )
     }
@@ -670,6 +774,7 @@ impl Node {
         deployment: Option<&Deployment>,
         on_registry: OnRegistry,
         anchors: &store::Anchors,
+        clock: InputClock,
         deliver: Deliver,
     ) -> Result<(Node, Recovery), NodeError> {
         // A registry that does not parse is refused before anything is written.
@@ -689,6 +794,10 @@ impl Node {
             .verify_patiently(anchors)
             .map_err(|b| NodeError::Broken(b.to_string()))?;
         if store.head().0 == 0 {
+            let deployment = match deployment {
+                Some(d) => d.clone(),
+                None => new_deployment()?,
+            };
             store.append([
                 (kind::NET, 0, net_entry(net_file, net_text, &config, false)),
                 (
@@ -696,14 +805,7 @@ impl Node {
                     0,
                     json!({"text": registry_text}).to_string(),
                 ),
-                (
-                    kind::DEPLOYMENT,
-                    0,
-                    deployment_entry(&match deployment {
-                        Some(d) => d.clone(),
-                        None => new_deployment()?,
-                    }),
-                ),
+                (kind::DEPLOYMENT, 0, deployment_entry(&deployment, clock)),
             ])?;
         }
         // Replay rebuilds the engine with the store's own registry and deployment as its
@@ -761,6 +863,7 @@ impl Node {
             engine,
             roles: r.spec.roles.clone(),
             deployment: r.deployment.clone(),
+            clock: r.clock,
             record: r.record,
             deliver,
             before_dispatch: None,
@@ -876,6 +979,11 @@ impl Node {
     }
 
     /// The deployment this node's store was created as: authorisations must be signed for it.
+    /// Whose clock places this node's input lines.
+    pub fn clock(&self) -> InputClock {
+        self.clock
+    }
+
     pub fn deployment(&self) -> &Deployment {
         &self.deployment
     }
@@ -894,9 +1002,11 @@ impl Node {
         }
         let n = self.inputs + 1;
         let now = self.engine.now();
+        let received = self.clock.received();
         let mut batch: Vec<(&str, i64, String)> =
-            vec![(kind::INPUT, now.0, input_entry(n, text, None))];
-        let made = input_calls(&mut self.engine, n, text, None);
+            vec![(kind::INPUT, now.0, input_entry(n, text, None, received))];
+        let floor = self.clock.floor(self.deployment.epoch, received);
+        let made = input_calls(&mut self.engine, n, text, None, floor);
         batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
         let events = self.engine.take_events();
         batch.extend(events.iter().map(|e| (kind::ENGINE, e.t.0, event_json(e))));
@@ -1196,8 +1306,8 @@ impl Node {
         let n = self.inputs + 1;
         let now = self.engine.now();
         let mut batch: Vec<(&str, i64, String)> =
-            vec![(kind::INPUT, now.0, input_entry(n, text, Some(reason)))];
-        let made = input_calls(&mut self.engine, n, text, Some(reason));
+            vec![(kind::INPUT, now.0, input_entry(n, text, Some(reason), None))];
+        let made = input_calls(&mut self.engine, n, text, Some(reason), None);
         batch.extend(made.iter().map(|c| (kind::CALL, c.at().0, c.to_json())));
         let events = self.engine.take_events();
         batch.extend(events.iter().map(|e| (kind::ENGINE, e.t.0, event_json(e))));

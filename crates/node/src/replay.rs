@@ -6,6 +6,7 @@ use super::{
     authority_of, body_json, event_json, input_calls, kind, mission_id, Divergence, NodeError,
     RecordedAuthorisation, Replayed,
 };
+use crate::InputClock;
 use authority::{Deployment, Gate, Registry, Utc};
 use netspec::{parse_net, Call};
 use std::collections::{BTreeMap, BTreeSet};
@@ -86,15 +87,16 @@ impl<'a> Replay<'a> {
         }
         let first_registry = entries.iter().find(|e| e.kind == kind::REGISTRY);
         let registry = first_registry.map(registry_text).transpose()?;
-        let deployment = match entries.iter().find(|e| e.kind == kind::DEPLOYMENT) {
+        let (deployment, clock) = match entries.iter().find(|e| e.kind == kind::DEPLOYMENT) {
             Some(e) => {
                 let v = body_json(e)?;
-                Deployment::new(
+                let d = Deployment::new(
                     v["id"].as_str().unwrap_or_default(),
                     Utc(v["epoch_utc_us"].as_i64().unwrap_or(0)),
-                )
+                );
+                (d, InputClock::of(&v))
             }
-            None => Deployment::default(),
+            None => (Deployment::default(), InputClock::Feed),
         };
         let gate = authority_of(registry.as_deref(), &deployment).map_err(|e| match e {
             NodeError::BadEntry { why, .. } => NodeError::BadEntry {
@@ -123,6 +125,7 @@ impl<'a> Replay<'a> {
                 registry,
                 registry_changes: 0,
                 deployment,
+                clock,
                 net_in_force: text.clone(),
                 net_versions: vec![text.clone()],
                 net_text: text,
@@ -211,7 +214,9 @@ impl<'a> Replay<'a> {
             .as_str()
             .ok_or_else(|| bad(e.seq, &"an input entry without its text"))?;
         self.out.inputs = n;
-        let made = input_calls(&mut self.out.engine, n, line, v["refused"].as_str());
+        let received = v["received_utc_us"].as_i64();
+        let floor = self.out.clock.floor(self.out.deployment.epoch, received);
+        let made = input_calls(&mut self.out.engine, n, line, v["refused"].as_str(), floor);
         for (k, c) in made.iter().enumerate() {
             let want = c.to_json();
             match self.entries.get(i + 1 + k) {
