@@ -3,7 +3,7 @@
 //! replaces (its BLAKE3 digest), to one deployment, and to a nonce. The node checks it here
 //! (who, when, where, what it replaces) before it compiles and verifies the new net.
 
-use crate::{hex, unhex, Deployment, Key, Registry, Utc};
+use crate::{hex, signature_hex, Deployment, Key, Registry, Utc};
 use ed25519_dalek::{Signature, Signer};
 use serde::{Deserialize, Serialize};
 
@@ -157,7 +157,7 @@ impl Registry {
             ));
         }
         // One spelling of a signature: lowercase hex, as `sign` writes it.
-        let sig = unhex::<64>(&c.signature)
+        let sig = signature_hex(&c.signature)
             .filter(|_| !c.signature.bytes().any(|b| b.is_ascii_uppercase()))
             .map(|b| Signature::from_bytes(&b));
         let verified = match (key.verifying_key(), sig) {

@@ -79,6 +79,16 @@ fn unhex<const N: usize>(s: &str) -> Option<[u8; N]> {
     Some(out)
 }
 
+/// A signature as signers write it: 128 lower-case hex digits. A signed decision has one
+/// spelling (an upper-case copy read as the same signature: found by outside testing; the
+/// nonce kept it from being used twice, but the record held two spellings of one decision).
+fn signature_hex(s: &str) -> Option<[u8; 64]> {
+    if s.bytes().any(|b| b.is_ascii_uppercase()) {
+        return None;
+    }
+    unhex::<64>(s)
+}
+
 /// A signing key and whose it is.
 pub struct Key {
     pub id: String,
@@ -1086,7 +1096,7 @@ fn claim(p: &Payload) -> Result<Claim, Rejection> {
         },
         authorised_by: s("authorised_by")?,
         key_id: s("key_id")?,
-        signature: unhex::<64>(&s("signature")?).ok_or_else(|| malformed("signature"))?,
+        signature: signature_hex(&s("signature")?).ok_or_else(|| malformed("signature"))?,
         notes: annotations(
             p.iter()
                 .map(|(k, v)| (Arc::from(k), v.clone()))
@@ -1356,7 +1366,7 @@ impl Gate {
         if self.delegations_verified.contains(&entry) {
             return true;
         }
-        let sig = unhex::<64>(&d.signature).map(|b| Signature::from_bytes(&b));
+        let sig = signature_hex(&d.signature).map(|b| Signature::from_bytes(&b));
         let verified = match (person.verifying_key(), sig) {
             (Some(vk), Some(sig)) => vk.verify_strict(&form, &sig).is_ok(),
             _ => false,

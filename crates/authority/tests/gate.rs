@@ -177,6 +177,20 @@ fn a_valid_approval_is_admitted_once() {
     let th = threat(&mut e, 10.0, "R7", 1000.0, 3000.0);
     let d = approval(&op, &th, "n1", 10.0, 130.0);
     assert_eq!(d.head.source(), "operator/lt.bianchi");
+    // One spelling: the same signature in upper case is no signature.
+    let mut upper = d.clone();
+    upper.payload = Payload::new(
+        d.payload
+            .iter()
+            .map(|(k, v)| match (k, v) {
+                ("signature", Value::Str(sig)) => {
+                    (Arc::from(k), Value::str(&sig.to_ascii_uppercase()))
+                }
+                _ => (Arc::from(k), v.clone()),
+            })
+            .collect(),
+    );
+    assert_eq!(present(&mut e, 11.0, upper), Err("malformed"));
     assert_eq!(present(&mut e, 11.0, d.clone()), Ok(()));
     assert_eq!(present(&mut e, 12.0, d), Err("replayed"));
     assert_eq!(decisions(&e), 1);
