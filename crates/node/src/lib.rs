@@ -926,8 +926,20 @@ impl Node {
     /// with (a driver that skips what was recorded checks that it is the same feed).
     pub fn recorded_inputs(&self) -> Result<Vec<Recorded>, NodeError> {
         self.writer.wait().map_err(NodeError::Writer)?;
-        Store::read(&self.path)?
-            .entries(Some(kind::INPUT))?
+        // Read beside the writer's own connection, from the path: only if what is there is
+        // the store this node holds open (its chain, verified, ends at this node's head),
+        // not a file put at the path since.
+        let (seq, head) = self.head();
+        let (s, v) = Store::read_verified(&self.path, &store::Anchors::default())
+            .map_err(|b| NodeError::Broken(b.to_string()))?;
+        if (v.entries, v.head.as_str()) != (seq, head.as_str()) {
+            return Err(NodeError::Broken(format!(
+                "the store at {} is not the one this node holds open: it ends at entry {} where the node's ends at {seq} (another file was put at its path)",
+                self.path.display(),
+                v.entries
+            )));
+        }
+        s.entries(Some(kind::INPUT))?
             .into_iter()
             .map(|e| {
                 let v = serde_json::from_str::<serde_json::Value>(&e.body).ok();

@@ -712,3 +712,36 @@ fn a_process_holding_the_stores_write_lock_delays_the_record_and_cuts_nothing() 
     drop(n);
     assert!(store::verify(&db, &store::Anchors::default()).is_ok());
 }
+
+/// What a restarted node skips of its feed is read from its path beside the connection it
+/// writes through: only while the file there is the store it holds open (found by outside
+/// testing, where a file put at the path misled what the node read).
+#[test]
+fn a_node_reads_its_recorded_inputs_only_from_the_store_it_holds_open() {
+    let d = testkit::scratch("gs-node", "held");
+    let input = lines(nominal());
+    let path = d.join("live.db");
+    let (mut n, _) = coastal_node(&path).expect("node");
+    for l in &input[..3] {
+        n.feed(l).expect("fed");
+    }
+    n.flush().expect("flushed");
+    assert_eq!(n.recorded_inputs().expect("its own").len(), 3);
+    let earlier = d.join("earlier.db");
+    store::copy(&path, &earlier).expect("copied");
+    n.feed(&input[3]).expect("fed");
+    n.flush().expect("flushed");
+    // The earlier copy is put at the node's path, the node's write-ahead log moved out of
+    // the way (it would otherwise be read into the copy): three inputs where it has four.
+    for side in ["-wal", "-shm"] {
+        let f = format!("{}{side}", path.display());
+        std::fs::rename(&f, format!("{f}.aside")).expect("moved");
+    }
+    std::fs::rename(&earlier, &path).expect("swapped");
+    match n.recorded_inputs() {
+        Err(NodeError::Broken(why)) => {
+            assert!(why.contains("is not the one this node holds open"), "{why}")
+        }
+        other => panic!("read a store it does not hold: {other:?}"),
+    }
+}
