@@ -33,32 +33,9 @@ fn feeds(key: &Key, registry: &str, dep: &Deployment) -> (String, String) {
     ]
     .map(|l| format!("{l}\n"))
     .concat();
-    let spec = scenario::coastal_net().expect("net");
     let registry = authority::Registry::parse("registry", registry).expect("registry");
-    let gate = authority::Gate::new(registry, dep.clone());
-    let (marking, record) = scenario::state_at(&spec, &sensors, gate, t(2.0)).expect("runs");
-    let threat = marking
-        .into_iter()
-        .find(|t| t.label() == "ConfirmedThreat")
-        .expect("a ConfirmedThreat to authorise");
-    let g = authority::grant_for(
-        &threat,
-        authority::evidence_digest_in(&record, &threat),
-        dep,
-        "approve",
-        "intercept",
-        "test",
-        dep.utc(t(2.0)),
-        dep.utc(t(3.0)),
-        "clock-1",
-    );
-    let approval = authority::sign_as(
-        key,
-        &g,
-        "Authorisation",
-        "supervisor/authorisation",
-        Vec::new(),
-    );
+    let approval =
+        common::approval_of_threat(key, &registry, dep, &sensors, (t(2.0), t(3.0)), "clock-1");
     let full = format!(
         "{sensors}{}\n{{\"at\": 4}}\n",
         netspec::draft_line(t(2.5), &approval)

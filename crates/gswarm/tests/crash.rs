@@ -5,10 +5,6 @@
 use authority::Key;
 use testkit::records;
 
-/// Signs a decision as the coastal net's authority place takes them.
-fn sign(key: &Key, g: &authority::Grant, extra: Vec<(&str, tbcspn::Value)>) -> tbcspn::TokenDraft {
-    authority::sign_as(key, g, "Authorisation", "supervisor/authorisation", extra)
-}
 use node::kind;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -39,7 +35,6 @@ fn node_command(db: &Path, events: &Path, registry: &Path) -> Command {
 /// Thirty targets, each seen by radar, RF and EO, each authorised by a test key, the
 /// authorisation signed for the ConfirmedThreat the node will have formed by then.
 fn long_stream(key: &Key, registry: &str, targets: usize) -> String {
-    let spec = scenario::coastal_net().expect("net");
     let registry = authority::Registry::parse("registry", registry).expect("registry");
     let mut out = String::new();
     for k in 0..targets {
@@ -49,25 +44,11 @@ fn long_stream(key: &Key, registry: &str, targets: usize) -> String {
         out.push_str(&format!("{{\"at\": {}, \"token\": {{\"label\": \"RfDetection\", \"topics\": [\"sensor/rf\"], \"source\": \"rf/passive-1\", \"confidence\": 0.65, \"ttl_s\": 30, \"payload\": {{\"band\": \"2.4GHz\", \"signature\": \"fhss\", \"bearing_deg\": 20.0, \"remote_id\": false}}}}}}\n", t0 + 1.5));
         out.push_str(&format!("{{\"at\": {}, \"token\": {{\"label\": \"EoDetection\", \"topics\": [\"sensor/eo\"], \"source\": \"eo/uav-2\", \"confidence\": 0.9, \"ttl_s\": 20, \"payload\": {{\"class\": \"small_uav\", \"class_likelihood\": 0.86, \"pos\": {{\"$pos\": [820.0, 2380.0, 118.0]}}}}}}}}\n", t0 + 8.0));
         let at = Time::from_secs_f64(t0 + 15.0).expect("t");
+        let until = Time::from_secs_f64(t0 + 135.0).expect("t");
         let dep = authority::Deployment::new(DEPLOYMENT, scenario::EPOCH);
-        let gate = authority::Gate::new(registry.clone(), dep.clone());
-        let (marking, record) = scenario::state_at(&spec, &out, gate, at).expect("runs");
-        let threat = marking
-            .into_iter()
-            .find(|t| t.label() == "ConfirmedThreat")
-            .expect("a ConfirmedThreat to authorise");
-        let g = authority::grant_for(
-            &threat,
-            authority::evidence_digest_in(&record, &threat),
-            &dep,
-            "approve",
-            "intercept",
-            "test",
-            dep.utc(at),
-            dep.utc(Time::from_secs_f64(t0 + 135.0).expect("t")),
-            &format!("n-{k}"),
-        );
-        out.push_str(&netspec::draft_line(at, &sign(key, &g, Vec::new())));
+        let approval =
+            common::approval_of_threat(key, &registry, &dep, &out, (at, until), &format!("n-{k}"));
+        out.push_str(&netspec::draft_line(at, &approval));
         out.push('\n');
         out.push_str(&format!("{{\"at\": {}}}\n", t0 + 20.0));
     }

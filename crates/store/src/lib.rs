@@ -636,7 +636,12 @@ impl Store {
         conn.execute_batch("BEGIN")
             .map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
         let (m, verified) = verify_conn(&conn, path, None, anchors)?;
-        let store = Store {
+        Ok((Store::on(conn, path, m), verified))
+    }
+
+    /// A store open on `conn` at the head `m` read there, not yet holding its key.
+    fn on(conn: Connection, path: &Path, m: Meta) -> Store {
+        Store {
             conn,
             path: path.to_path_buf(),
             seq: m.seq,
@@ -647,8 +652,7 @@ impl Store {
             _lock: None,
             checkpoints: None,
             buffers: Buffers::default(),
-        };
-        Ok((store, verified))
+        }
     }
 
     /// [`Store::verify`], waiting while another process's lock keeps the store from being
@@ -694,18 +698,7 @@ impl Store {
             pragmas(&conn)?;
         }
         let m = read_meta(&conn)?;
-        Ok(Store {
-            conn,
-            path: path.to_path_buf(),
-            seq: m.seq,
-            head: m.head,
-            store_key: m.store_key,
-            signature: m.signature,
-            key: None,
-            _lock: None,
-            checkpoints: None,
-            buffers: Buffers::default(),
-        })
+        Ok(Store::on(conn, path, m))
     }
 
     /// Opens the store at `path`, creating it if there is none.

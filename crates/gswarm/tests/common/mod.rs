@@ -21,3 +21,41 @@ pub fn gswarm(args: &[&str]) -> (bool, String, String) {
 pub fn one_key_registry(id: &str, holder: &str, public: &str) -> String {
     format!("[[key]]\nid = \"{id}\"\nholder = \"{holder}\"\npublic = \"{public}\"\nmission_types = [\"intercept\"]\nvalid_from = \"2027-01-01T00:00:00Z\"\nvalid_until = \"2028-01-01T00:00:00Z\"\n")
 }
+
+/// An approval, signed with `key`, of the ConfirmedThreat the coastal net has formed from
+/// `feed` by engine time `from` (it must have formed one), valid from `from` to `until`:
+/// the token, as the net's authority place takes it.
+pub fn approval_of_threat(
+    key: &authority::Key,
+    registry: &authority::Registry,
+    dep: &authority::Deployment,
+    feed: &str,
+    (from, until): (tbcspn::Time, tbcspn::Time),
+    nonce: &str,
+) -> tbcspn::TokenDraft {
+    let spec = scenario::coastal_net().expect("net");
+    let gate = authority::Gate::new(registry.clone(), dep.clone());
+    let (marking, record) = scenario::state_at(&spec, feed, gate, from).expect("runs");
+    let threat = marking
+        .into_iter()
+        .find(|t| t.label() == "ConfirmedThreat")
+        .expect("a ConfirmedThreat to authorise");
+    let g = authority::grant_for(
+        &threat,
+        authority::evidence_digest_in(&record, &threat),
+        dep,
+        "approve",
+        "intercept",
+        "test",
+        dep.utc(from),
+        dep.utc(until),
+        nonce,
+    );
+    authority::sign_as(
+        key,
+        &g,
+        "Authorisation",
+        "supervisor/authorisation",
+        Vec::new(),
+    )
+}
