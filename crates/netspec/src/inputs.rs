@@ -41,7 +41,29 @@ impl std::fmt::Display for InputLineError {
 struct Line {
     at: f64,
     #[serde(default)]
-    token: Option<RawToken>,
+    token: Option<Object<RawToken>>,
+}
+
+/// A struct read from a JSON object only. Serde also reads a struct from an array of its
+/// fields in order, so one input line had two spellings (found by outside testing: an
+/// authorisation line written `[at, [label, topics, …]]` was admitted as the object one).
+struct Object<T>(T);
+
+impl<'de, T: Deserialize<'de>> Deserialize<'de> for Object<T> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Object<T>, D::Error> {
+        struct Fields<T>(std::marker::PhantomData<T>);
+        impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for Fields<T> {
+            type Value = T;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a JSON object")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<T, A::Error> {
+                T::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+            }
+        }
+        d.deserialize_map(Fields(std::marker::PhantomData))
+            .map(Object)
+    }
 }
 
 #[derive(Deserialize)]
@@ -220,11 +242,11 @@ fn parse_line(
     if let Some(note) = text.strip_prefix(NOT_UTF8) {
         return Err(err(note.trim().to_string()));
     }
-    let raw: Line = serde_json::from_str(text).map_err(|e| err(e.to_string()))?;
+    let Object(raw): Object<Line> = serde_json::from_str(text).map_err(|e| err(e.to_string()))?;
     let at = Time::from_secs_f64(raw.at).ok_or_else(|| err("`at` is not a valid time".into()))?;
     let token = match raw.token {
         None => None,
-        Some(t) => {
+        Some(Object(t)) => {
             let created = match t.t {
                 Some(s) => {
                     Time::from_secs_f64(s).ok_or_else(|| err("`t` is not a valid time".into()))?

@@ -187,3 +187,27 @@ fn a_key_written_twice_makes_a_line_refused() {
     let got = netspec::parse_inputs(&ok);
     assert!(matches!(&got[..], [Ok(e)] if e.token.is_some()), "{got:?}");
 }
+
+/// A line and its token are JSON objects: serde would read either from an array of its
+/// fields in order too, so one line had two spellings (found by an outside reviewer: an
+/// authorisation written `[at, [label, topics, …]]` was admitted as the object one).
+#[test]
+fn a_line_or_a_token_written_as_an_array_is_refused() {
+    let object = r#"{"at":1.0,"token":{"label":"R","topics":["sensor/radar"],"source":"r","confidence":0.7,"ttl_s":30}}"#;
+    assert!(matches!(&netspec::parse_inputs(object)[..], [Ok(e)] if e.token.is_some()));
+    for line in [
+        r#"[1.0,{"label":"R","topics":["sensor/radar"],"source":"r","confidence":0.7,"ttl_s":30}]"#,
+        r#"{"at":1.0,"token":["R",["sensor/radar"],"r",0.7,null,30,{}]}"#,
+        r#"[1.0,["R",["sensor/radar"],"r",0.7,null,30,{}]]"#,
+        r#"[1.0]"#,
+    ] {
+        match &netspec::parse_inputs(line)[..] {
+            [Err(e)] => assert!(
+                e.message.contains("expected a JSON object"),
+                "{line}: {}",
+                e.message
+            ),
+            other => panic!("{line}: {other:?}"),
+        }
+    }
+}
