@@ -343,10 +343,15 @@ enum AuditCommand {
 impl NodeArgs {
     /// Whose clock places a new store's input lines: `--clock`, else the node's for the
     /// deployment a node makes and the feed's for one named (a rehearsal on its epoch).
-    fn input_clock(&self) -> node::InputClock {
-        match (self.clock.as_deref(), &self.deployment) {
+    /// Given, it is insisted on: a store made with the other is refused.
+    fn input_clock(&self) -> node::ClockAsked {
+        let clock = match (self.clock.as_deref(), &self.deployment) {
             (Some("node"), _) | (None, None) => node::InputClock::Node,
             _ => node::InputClock::Feed,
+        };
+        node::ClockAsked {
+            clock,
+            insisted: self.clock.is_some(),
         }
     }
 }
@@ -415,7 +420,7 @@ struct NodeArgs {
     /// placed in the past, nor an authorisation used after it really expired) or `feed` (each
     /// line at its own `at`: a rehearsal on the deployment's epoch). Default: `node` for the
     /// deployment a node makes, `feed` with --deployment. A store keeps the clock it was
-    /// made with.
+    /// made with; naming the other is refused.
     #[arg(long, value_parser = ["node", "feed"])]
     clock: Option<String>,
     /// Wait this long between input lines, as a live feed would (0 to 60000 ms).
@@ -1530,11 +1535,13 @@ fn audit(c: AuditCommand) -> Result<()> {
         AuditCommand::Entries { db, kind, json } => {
             files::existing(&db, FileKind::Store)?;
             // Printed whether or not the store verifies (an auditor looks at a broken one
-            // too), then verified through the same connection: the verdict is on the file
-            // printed.
-            let mut s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
+            // too), then verified in the same read of one commit: the verdict is on what was
+            // printed (printed from one commit and verified at another, a cut tail printed
+            // without a word: found by outside testing).
+            let s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let anchors = store::Anchors::default();
             // Printed as read, a block at a time: a store larger than memory prints too.
-            s.each_entry(kind.as_deref(), |e| {
+            let (printed, verdict) = s.read_then_verify(&anchors, |s| s.each_entry(kind.as_deref(), |e| {
                 let printed = if json {
                     let body = serde_json::from_str::<serde_json::Value>(&e.body)
                         .unwrap_or(serde_json::Value::String(e.body));
@@ -1546,10 +1553,10 @@ fn audit(c: AuditCommand) -> Result<()> {
                     outln!("{} {} {} {}", e.seq, e.t_us, e.kind, e.body)
                 };
                 printed.map_err(|e| store::StoreError::Io(e.to_string()))
-            })
-            .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
-            s.verify(&store::Anchors::default())
-                .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
+            }))
+            .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
+            printed.map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
+            verdict.map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
             Ok(())
         }
     }

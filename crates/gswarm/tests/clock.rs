@@ -118,6 +118,22 @@ fn an_authorisation_held_back_past_its_real_expiry_is_refused_by_the_nodes_clock
         inputs.iter().all(|b| b.contains("\"received_utc_us\":")),
         "{inputs:?}"
     );
+    // A store keeps its clock: started insisting on the other, it is refused.
+    let (ok, _, err) = gswarm(&[
+        "node",
+        "--db",
+        &live.display().to_string(),
+        "--events",
+        &full_file.display().to_string(),
+        "--registry",
+        &registry.display().to_string(),
+        "--clock",
+        "feed",
+    ]);
+    assert!(
+        !ok && err.contains("placed by the node's clock, and keeps it"),
+        "{err}"
+    );
     for db in [&live, &rehearsal] {
         let (ok, out, err) = gswarm(&["audit", "verify", &db.display().to_string()]);
         assert!(ok, "{err}");

@@ -42,12 +42,20 @@ impl Sector {
                 // hold (an entry edited, deleted or cut off) is refused, not replayed. The
                 // store checked is the one open here, not whatever is at the path.
                 let mut st = store::patiently(|| store::Store::open_or_create(db), &mut |_| {})?;
-                st.verify_patiently(&store::Anchors::default())
+                // Verified and replayed in one read of one commit (a forger's commit in
+                // between would be replayed unchecked); its own configuration first, when
+                // the store is new.
+                let anchors = store::Anchors::default();
+                let (_, configured) = st
+                    .verified_then(&anchors, |st| st.entries(Some(SECTOR_CONFIG)))
                     .map_err(|b| does_not_verify(db, b))?;
-                if st.entries(Some(SECTOR_CONFIG))?.is_empty() {
+                if configured?.is_empty() {
                     st.append([(SECTOR_CONFIG, 0, s.config_text.to_string())])?;
                 }
-                let past = replay_deliveries(&st, &mut node)?;
+                let (_, past) = st
+                    .verified_then(&anchors, |st| replay_deliveries(st, &mut node))
+                    .map_err(|b| does_not_verify(db, b))?;
+                let past = past?;
                 said.push(Said::Recovered {
                     recovered_inputs: past,
                 });

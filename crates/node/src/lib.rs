@@ -155,6 +155,10 @@ pub enum NodeError {
     /// The store's chain does not verify (the first bad entry): the node does not resume.
     Broken(String),
     /// The node was started as another deployment than its store was created as.
+    /// The node was started insisting on another input clock than its store was made with.
+    ClockChanged {
+        stored: &'static str,
+    },
     DeploymentChanged {
         stored: String,
     },
@@ -183,6 +187,10 @@ impl fmt::Display for NodeError {
             NodeError::RegistryChanged => write!(
                 f,
                 "the store was recorded with another key registry: a node keeps its registry unless told to record the change (gswarm node --change-registry)"
+            ),
+            NodeError::ClockChanged { stored } => write!(
+                f,
+                "the store was made with its input lines placed by the {stored}'s clock, and keeps it"
             ),
             NodeError::DeploymentChanged { stored } => {
                 write!(f, "the store was created as deployment {stored:?}, not this one")
@@ -254,6 +262,14 @@ pub enum InputClock {
     /// testing: an approval delivered six seconds after it expired, stamped within its
     /// validity, released a mission).
     Node,
+}
+
+/// The input clock a node is started with: a new store is made with `clock`; an existing
+/// store keeps its own, and is refused if it is another and the clock was `insisted` on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ClockAsked {
+    pub clock: InputClock,
+    pub insisted: bool,
 }
 
 /// How far behind the node's own clock a line's `at` may lie under [`InputClock::Node`]:
@@ -687,6 +703,34 @@ fn new_deployment() -> Result<Deployment, NodeError> {
     ))
 }
 
+impl Replayed {
+    /// Refuses a start that asks for another net, deployment or (insisted on) input clock
+    /// than the store was made with.
+    fn started_as(
+        &self,
+        net_text: &str,
+        deployment: Option<&Deployment>,
+        clock: ClockAsked,
+    ) -> Result<(), NodeError> {
+        if self.net_text != net_text {
+            return Err(NodeError::NetChanged {
+                stored: self.spec.name.clone(),
+            });
+        }
+        if clock.insisted && clock.clock != self.clock {
+            return Err(NodeError::ClockChanged {
+                stored: self.clock.name(),
+            });
+        }
+        match deployment {
+            Some(d) if *d != self.deployment => Err(NodeError::DeploymentChanged {
+                stored: format!("{} (epoch {})", self.deployment.id, self.deployment.epoch),
+            }),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// The `deployment` entry's body.
 fn deployment_entry(d: &Deployment, clock: InputClock) -> String {
     let mut v = json!({"id": d.id, "epoch_utc_us": d.epoch.0, "epoch": d.epoch.to_string()});
@@ -754,7 +798,10 @@ impl Node {
             deployment,
             OnRegistry::Keep,
             &store::Anchors::default(),
-            InputClock::Feed,
+            ClockAsked {
+                clock: InputClock::Feed,
+                insisted: false,
+            },
             deliver,
         )
     }
@@ -774,7 +821,7 @@ impl Node {
         deployment: Option<&Deployment>,
         on_registry: OnRegistry,
         anchors: &store::Anchors,
-        clock: InputClock,
+        clock: ClockAsked,
         deliver: Deliver,
     ) -> Result<(Node, Recovery), NodeError> {
         // A registry that does not parse is refused before anything is written.
@@ -790,10 +837,10 @@ impl Node {
         // path: a file swapped in between a check by path and the open was resumed on,
         // checkpoints and all, and dispatched its missions again (found by outside testing).
         // Another process's lock on the store delays the check; it decides nothing.
-        store
-            .verify_patiently(anchors)
-            .map_err(|b| NodeError::Broken(b.to_string()))?;
+        let broken = |b: store::Broken| NodeError::Broken(b.to_string());
         if store.head().0 == 0 {
+            // New (or emptied): refused if its anchors say it held entries.
+            store.verify_patiently(anchors).map_err(broken)?;
             let deployment = match deployment {
                 Some(d) => d.clone(),
                 None => new_deployment()?,
@@ -805,17 +852,26 @@ impl Node {
                     0,
                     json!({"text": registry_text}).to_string(),
                 ),
-                (kind::DEPLOYMENT, 0, deployment_entry(&deployment, clock)),
+                (
+                    kind::DEPLOYMENT,
+                    0,
+                    deployment_entry(&deployment, clock.clock),
+                ),
             ])?;
         }
         // Replay rebuilds the engine with the store's own registry and deployment as its
         // authority, so the gate's nonce memory is what it was, whatever the verdicts were.
-        let r = replay(&store)?;
-        if r.net_text != net_text {
-            return Err(NodeError::NetChanged {
-                stored: r.spec.name.clone(),
-            });
-        }
+        // Verified, replayed and read in one read of one commit: a forger's commit between a
+        // check and a replay (a cut tail) was replayed unchecked, and its missions dispatched
+        // again (found by outside testing). After it, every commit of this node's checks that
+        // the file's head is still the one it left ([`store::StoreError::Moved`]).
+        let (_, read) = store
+            .verified_then(anchors, |s| -> Result<_, NodeError> {
+                Ok((replay(s)?, s.entries(None)?))
+            })
+            .map_err(broken)?;
+        let (r, entries) = read?;
+        r.started_as(net_text, deployment, clock)?;
         let mut engine = r.engine;
         if r.registry.as_deref() != Some(registry_text) {
             if on_registry == OnRegistry::Keep {
@@ -828,12 +884,6 @@ impl Node {
                 r.registry_changes + 1,
             )?;
         }
-        if deployment.is_some_and(|d| *d != r.deployment) {
-            return Err(NodeError::DeploymentChanged {
-                stored: format!("{} (epoch {})", r.deployment.id, r.deployment.epoch),
-            });
-        }
-        let entries = store.entries(None)?;
         let resumed = entries.iter().filter(|e| e.kind == kind::INPUT).count() as u64;
         let mut nonce = [0u8; 16];
         getrandom::getrandom(&mut nonce).map_err(|e| NodeError::Random(e.to_string()))?;

@@ -521,7 +521,10 @@ fn a_registry_change_is_recorded_and_replayed_where_it_stands() {
         Some(&scenario::deployment()),
         node::OnRegistry::RecordChange,
         &store::Anchors::default(),
-        node::InputClock::Feed,
+        node::ClockAsked {
+            clock: node::InputClock::Feed,
+            insisted: false,
+        },
         acked(),
     )
     .expect("starts, recording the change");

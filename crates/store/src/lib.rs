@@ -88,6 +88,12 @@ pub enum StoreError {
         seq: u64,
         bytes: usize,
     },
+    /// The file's head is not the one this writer last committed (or verified): another
+    /// process wrote to the store, which has one writer. Nothing of the commit was written.
+    Moved {
+        ours: u64,
+        file: u64,
+    },
 }
 
 impl StoreError {
@@ -142,6 +148,10 @@ impl fmt::Display for StoreError {
             StoreError::TooLarge { seq, bytes } => write!(
                 f,
                 "entry {seq} holds {bytes} bytes, more than a store takes (16 MiB): its batch was not written"
+            ),
+            StoreError::Moved { ours, file } => write!(
+                f,
+                "the store's head moved under its writer (entry {file} in the file, {ours} as this writer left it): another process wrote to it; nothing was written"
             ),
             StoreError::InUse(p) => write!(
                 f,
@@ -365,7 +375,12 @@ impl SignedHead {
     /// Reads one line of a checkpoint file.
     pub fn parse_line(line: &str) -> Option<SignedHead> {
         let v: serde_json::Value = serde_json::from_str(line).ok()?;
-        let text = |k: &str| v.get(k)?.as_str().map(str::to_string);
+        // Hex as the store writes it, lower case: one spelling of a head (an upper-case one
+        // was read as a different hash and a genuine store called altered).
+        let text = |k: &str| {
+            let t = v.get(k)?.as_str()?;
+            (!t.bytes().any(|b| b.is_ascii_uppercase())).then(|| t.to_string())
+        };
         Some(SignedHead {
             seq: v.get("seq")?.as_u64()?,
             head: text("head")?,
@@ -658,11 +673,7 @@ impl Store {
     /// [`Store::verify`], waiting while another process's lock keeps the store from being
     /// read, as [`verify_patiently`] does.
     pub fn verify_patiently(&mut self, anchors: &Anchors) -> Result<Verified, Broken> {
-        wait_out_locks(
-            || self.verify(anchors),
-            |b| matches!(b, Broken::Locked { .. }),
-            &mut |_| {},
-        )
+        self.verified_then(anchors, |_| ()).map(|(v, ())| v)
     }
 
     /// Verifies this open store as [`verify`] does the file at a path, through its own
@@ -670,14 +681,65 @@ impl Store {
     /// is at its path now. A store open to write is checked with the key it holds locked,
     /// and goes on from the head verified.
     pub fn verify(&mut self, anchors: &Anchors) -> Result<Verified, Broken> {
-        let sql = |e: rusqlite::Error| locked_or_unreadable(StoreError::Sqlite(e));
-        self.conn.execute_batch("BEGIN").map_err(sql)?;
         let held = self.key.as_ref().map(|(k, seal)| (k, *seal));
-        let checked = verify_conn(&self.conn, &self.path, held, anchors);
-        self.conn.execute_batch("COMMIT").map_err(sql)?;
-        let (m, verified) = checked?;
+        let (m, verified) = self.in_one_read(|s| verify_conn(&s.conn, &s.path, held, anchors))?;
         (self.seq, self.head, self.signature) = (m.seq, m.head, m.signature);
         Ok(verified)
+    }
+
+    /// Verifies this open store ([`Store::verify`], waiting out another process's lock),
+    /// then runs `then` on it in the same read transaction: what `then` reads (a replay, the
+    /// entries) is the commit verified, not one another process made in between (found by
+    /// outside testing: a node verified its store, a forger cut its tail, and the node
+    /// replayed the cut store and dispatched a mission again).
+    pub fn verified_then<R>(
+        &mut self,
+        anchors: &Anchors,
+        then: impl FnOnce(&Store) -> R,
+    ) -> Result<(Verified, R), Broken> {
+        let held = self.key.as_ref().map(|(k, seal)| (k.clone(), *seal));
+        let mut then = Some(then);
+        let ((m, verified), r) = wait_out_locks(
+            || {
+                self.in_one_read(|s| {
+                    let held = held.as_ref().map(|(k, seal)| (k, *seal));
+                    let checked = verify_conn(&s.conn, &s.path, held, anchors)?;
+                    Ok((checked, then.take().map(|f| f(s))))
+                })
+            },
+            |b| matches!(b, Broken::Locked { .. }),
+            &mut |_| {},
+        )?;
+        (self.seq, self.head, self.signature) = (m.seq, m.head, m.signature);
+        let r = r.ok_or_else(|| unreadable(&"verified twice"))?;
+        Ok((verified, r))
+    }
+
+    /// Runs `f` on this store inside one read transaction (of one commit), ended after.
+    fn in_one_read<R>(&self, f: impl FnOnce(&Store) -> Result<R, Broken>) -> Result<R, Broken> {
+        let sql = |e: rusqlite::Error| locked_or_unreadable(StoreError::Sqlite(e));
+        self.conn.execute_batch("BEGIN").map_err(sql)?;
+        let r = f(self);
+        self.conn.execute_batch("COMMIT").map_err(sql)?;
+        r
+    }
+
+    /// Runs `f` on this store, then verifies it, both in one read transaction: `f` reads
+    /// the commit the verdict is on, whether or not it verifies (an auditor reads a broken
+    /// store too).
+    pub fn read_then_verify<R>(
+        &self,
+        anchors: &Anchors,
+        f: impl FnOnce(&Store) -> R,
+    ) -> Result<(R, Result<Verified, Broken>), Broken> {
+        let held = self.key.as_ref().map(|(k, seal)| (k, *seal));
+        self.in_one_read(|s| {
+            let r = f(s);
+            Ok((
+                r,
+                verify_conn(&s.conn, &s.path, held, anchors).map(|(_, v)| v),
+            ))
+        })
     }
 
     fn open_as(path: &Path, flags: OpenFlags) -> Result<Store, StoreError> {
@@ -782,7 +844,16 @@ impl Store {
         let tx = self
             .conn
             .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
-        check_schema(&tx)?;
+        // (`read_meta` checks the schema.) The head this writer chains from must be the
+        // file's: a store has one writer, and a commit on top of another process's would hide
+        // what that process did.
+        let m = read_meta(&tx)?;
+        if (m.seq, m.head) != (self.seq, self.head) {
+            return Err(StoreError::Moved {
+                ours: self.seq,
+                file: m.seq,
+            });
+        }
         let mut seq = self.seq;
         for (kind, _, body) in batch {
             seq += 1;

@@ -109,3 +109,60 @@ fn a_store_open_to_write_verifies_the_file_it_holds_not_the_one_at_its_path() {
         11
     );
 }
+
+/// A verification and what is read after it are of one commit (`Store::verified_then`): a
+/// forger's commit in between (a cut tail) is not what is read; and a writer's next commit
+/// refuses a file whose head another process moved (`StoreError::Moved`). Found by outside
+/// testing: a node verified its store, the forger cut it, the node replayed the cut store
+/// and dispatched a mission again.
+#[test]
+fn what_is_read_after_a_verification_is_the_commit_verified() {
+    let d = dir("snapshot");
+    let path = d.join("record.db");
+    let mut s = Store::create(&path).expect("created");
+    for k in 0..5 {
+        grow(&mut s, &format!("b{k}"), 2);
+    }
+    drop(s);
+    let mut s = Store::open(&path).expect("opens");
+    let (v, read) = s
+        .verified_then(&Anchors::default(), |s| {
+            let forger = rusqlite::Connection::open(&path).expect("opens");
+            forger
+                .execute_batch(
+                    "DELETE FROM blocks WHERE n > 2; UPDATE meta SET value = '4' WHERE key = 'head_seq'",
+                )
+                .expect("forged");
+            s.entries(None).expect("entries").len()
+        })
+        .expect("verifies");
+    assert_eq!((v.entries, read), (10, 10), "read as verified");
+    assert!(matches!(
+        s.append([("engine", 0, "{}")]),
+        Err(store::StoreError::Moved { ours: 10, file: 4 })
+    ));
+    drop(s);
+    assert!(verify(&path, &Anchors::default()).is_err());
+}
+
+/// A checkpoint line's hex is read as the store writes it, lower case: an upper-case head was
+/// read as another hash, and a genuine store called altered.
+#[test]
+fn a_checkpoint_line_has_one_spelling() {
+    let d = dir("spelling");
+    let path = d.join("record.db");
+    let mut s = Store::create(&path).expect("created");
+    grow(&mut s, "a", 3);
+    let line = s.signed_head().to_line();
+    assert!(store::SignedHead::parse_line(&line).is_some());
+    for field in ["head", "signature", "store_key"] {
+        let v: serde_json::Value = serde_json::from_str(&line).expect("json");
+        let mut v = v.clone();
+        let upper = v[field].as_str().expect("hex").to_ascii_uppercase();
+        v[field] = serde_json::Value::String(upper);
+        assert!(
+            store::SignedHead::parse_line(&v.to_string()).is_none(),
+            "{field}"
+        );
+    }
+}
