@@ -91,7 +91,7 @@ impl NetChange {
     }
 
     pub fn parse(text: &str) -> Result<NetChange, String> {
-        let c: NetChange = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        let c: NetChange = crate::json_object(text)?;
         if c.format != NET_CHANGE_FORMAT {
             return Err(format!("format {:?}, not {NET_CHANGE_FORMAT:?}", c.format));
         }

@@ -79,6 +79,16 @@ fn unhex<const N: usize>(s: &str) -> Option<[u8; N]> {
     Some(out)
 }
 
+/// A signed document read from its text: a JSON object only. Serde also reads a struct
+/// from an array of its fields in order, which gave one signed decision a second spelling
+/// (found by outside testing, for a delegation inside a decision).
+pub(crate) fn json_object<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, String> {
+    if !text.trim_start().starts_with('{') {
+        return Err("not a JSON object".into());
+    }
+    serde_json::from_str(text).map_err(|e| e.to_string())
+}
+
 /// A signature as signers write it: 128 lower-case hex digits. A signed decision has one
 /// spelling (an upper-case copy read as the same signature: found by outside testing; the
 /// nonce kept it from being used twice, but the record held two spellings of one decision).
@@ -589,7 +599,7 @@ impl Delegation {
     }
 
     pub fn parse(text: &str) -> Result<Delegation, String> {
-        let d: Delegation = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        let d: Delegation = json_object(text)?;
         if d.format != DELEGATION_FORMAT {
             return Err(format!("format {:?}, not {DELEGATION_FORMAT:?}", d.format));
         }

@@ -146,8 +146,7 @@ impl Registry {
         deployment: &str,
         address: &str,
     ) -> Result<Unsealed, SealError> {
-        let s: Sealed =
-            serde_json::from_str(text.trim()).map_err(|e| SealError::Malformed(e.to_string()))?;
+        let s: Sealed = crate::json_object(text.trim()).map_err(SealError::Malformed)?;
         if s.format != SEAL_FORMAT {
             return Err(SealError::Malformed(format!(
                 "format {:?}, not {SEAL_FORMAT:?}",

@@ -864,3 +864,36 @@ fn a_remembered_delegation_vouches_for_its_own_signature_and_text_only() {
         Ok(())
     );
 }
+
+/// A delegation (and any signed document) is read from a JSON object only: the same fields
+/// as an array, in order, was read as the object (found by outside testing).
+#[test]
+fn a_signed_document_has_one_spelling() {
+    let (op, _, _, _) = keys();
+    let d = delegation(&op, "auto-1", None);
+    let text = serde_json::to_string(&d).expect("json");
+    assert!(authority::Delegation::parse(&text).is_ok());
+    let v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    let fields = [
+        "format",
+        "delegate",
+        "deployment",
+        "epoch",
+        "mission_types",
+        "area",
+        "valid_from",
+        "valid_until",
+        "reason",
+        "nonce",
+        "signed_by",
+        "key_id",
+        "signature",
+    ];
+    let array = serde_json::Value::Array(fields.iter().map(|f| v[*f].clone()).collect());
+    assert_eq!(
+        authority::Delegation::parse(&array.to_string())
+            .err()
+            .as_deref(),
+        Some("not a JSON object")
+    );
+}

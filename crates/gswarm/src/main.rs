@@ -1493,8 +1493,8 @@ fn audit(c: AuditCommand) -> Result<()> {
             registry,
         } => {
             files::existing(&db, FileKind::Store)?;
-            // Verified and then read through one connection, held at the commit verified.
-            let (s, v) = store::Store::read_verified(&db, &anchors.anchors()?)
+            // Replayed from the very entries verified, read once.
+            let (_, v, entries) = store::Store::read_verified_entries(&db, &anchors.anchors()?)
                 .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
             outln!(
                 "{}: ok, {} entries, head {} signed by store key {}{}; anchored by {}",
@@ -1510,7 +1510,7 @@ fn audit(c: AuditCommand) -> Result<()> {
             // What the entries say is checked too: a record is replayed, and every
             // authorisation's signature re-checked. A store that is not a recorded run (a
             // mesh sector's) has its chain only.
-            match node::replay(&s) {
+            match node::replay_entries(&entries) {
                 Err(node::NodeError::NoNet) => outln!(
                     "{}: not a recorded run: its chain and head only",
                     db.display()
@@ -1534,14 +1534,17 @@ fn audit(c: AuditCommand) -> Result<()> {
         }
         AuditCommand::Entries { db, kind, json } => {
             files::existing(&db, FileKind::Store)?;
-            // Printed whether or not the store verifies (an auditor looks at a broken one
-            // too), then verified in the same read of one commit: the verdict is on what was
-            // printed (printed from one commit and verified at another, a cut tail printed
-            // without a word: found by outside testing).
+            // Printed as the verification reads each entry, before it is checked: what is
+            // printed is the very bytes the verdict is on (printed from one read and verified
+            // from another, a cut tail or an altered entry was printed without a word: found
+            // by outside testing), up to the first entry that breaks the chain, that one
+            // included. One block in memory at a time: a store larger than memory prints too.
             let s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
-            let anchors = store::Anchors::default();
-            // Printed as read, a block at a time: a store larger than memory prints too.
-            let (printed, verdict) = s.read_then_verify(&anchors, |s| s.each_entry(kind.as_deref(), |e| {
+            let mut failed: Option<std::io::Error> = None;
+            let mut print = |e: store::Entry| {
+                if failed.is_some() || kind.as_deref().is_some_and(|k| e.kind != k) {
+                    return;
+                }
                 let printed = if json {
                     let body = serde_json::from_str::<serde_json::Value>(&e.body)
                         .unwrap_or(serde_json::Value::String(e.body));
@@ -1552,10 +1555,12 @@ fn audit(c: AuditCommand) -> Result<()> {
                 } else {
                     outln!("{} {} {} {}", e.seq, e.t_us, e.kind, e.body)
                 };
-                printed.map_err(|e| store::StoreError::Io(e.to_string()))
-            }))
-            .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
-            printed.map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
+                failed = printed.err();
+            };
+            let verdict = s.visit_verified(&store::Anchors::default(), &mut print);
+            if let Some(e) = failed {
+                return Err(e.into());
+            }
             verdict.map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
             Ok(())
         }
@@ -1580,22 +1585,23 @@ fn verified_head(db: &std::path::Path) -> Result<store::SignedHead> {
     Ok(s.signed_head())
 }
 
-/// A store verified against its chain, signed head, key and the anchors given, and
-/// replayed: both through one connection held at the commit verified (`Store::read_verified`),
-/// so what is replayed and explained is the file that verified, whatever is put at its path
-/// meanwhile. A store nothing beyond its file anchors is said so, on standard error.
+/// A store verified against its chain, signed head, key and the anchors given, and its
+/// entries, read once as they were verified (`Store::read_verified_entries`), replayed: what
+/// is replayed and explained is the very bytes that verified, whatever is put at the path or
+/// written into the file meanwhile. A store nothing beyond its file anchors is said so, on
+/// standard error.
 fn open_verified(
     db: &std::path::Path,
     anchors: &AnchorArgs,
-) -> Result<(store::Store, node::Replayed)> {
+) -> Result<(Vec<store::Entry>, node::Replayed)> {
     files::existing(db, FileKind::Store)?;
-    let (s, v) = store::Store::read_verified(db, &anchors.anchors()?)
+    let (_, v, entries) = store::Store::read_verified_entries(db, &anchors.anchors()?)
         .map_err(|b| anyhow::anyhow!("{}: {b}", db.display()))?;
     if v.anchored_by.is_empty() {
         eprintln!("gswarm: {}: anchored by {}", db.display(), anchored_by(&v));
     }
-    let r = node::replay(&s).map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
-    Ok((s, r))
+    let r = node::replay_entries(&entries).map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
+    Ok((entries, r))
 }
 
 fn replay(
@@ -1690,8 +1696,7 @@ fn explain(
         .iter()
         .map(|p| mesh_cmd::sector_record(p))
         .collect::<Result<_>>()?;
-    let (s, r) = open_verified(db, anchors)?;
-    let entries = s.entries(None).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (entries, r) = open_verified(db, anchors)?;
     let mut x = node::explain::explain(&r, &entries, mission, trusted.as_ref())
         .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
     let followed = mesh::deploy::graft_sectors(&mut x.evidence, &sectors);

@@ -196,8 +196,7 @@ fn shown(s: &str) -> std::borrow::Cow<'_, str> {
 }
 
 fn diff_store(db: &Path) -> Result<()> {
-    let (s, r) = crate::open_verified(db, &crate::AnchorArgs::default())?;
-    let entries = s.entries(None).map_err(|e| anyhow!("{e}"))?;
+    let (entries, r) = crate::open_verified(db, &crate::AnchorArgs::default())?;
     let history = node::explain::net_history(&r.net_text, &entries);
     for h in &history {
         let verdict = match (&h.applied, &h.refused) {

@@ -525,8 +525,10 @@ fn sectors_in_store(db: &std::path::Path) -> Result<BTreeMap<String, String>, Ro
     if !db.exists() {
         return Ok(out);
     }
-    let store = store::Store::read(db)?;
-    for e in store.entries(Some(node::kind::INPUT))? {
+    // Read once as verified: a file put at the path, or written into, is not read instead.
+    let (_, _, entries) = store::read_verified_entries_patiently(db, &store::Anchors::default())
+        .map_err(|b| RoleError::Store(format!("{}: does not verify: {b}", db.display())))?;
+    for e in entries.iter().filter(|e| e.kind == node::kind::INPUT) {
         let v: serde_json::Value = serde_json::from_str(&e.body)
             .map_err(|err| RoleError::Store(format!("input entry {}: {err}", e.seq)))?;
         // An input line the engine refused is in the store too: it names no sector.

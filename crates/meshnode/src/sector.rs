@@ -42,20 +42,21 @@ impl Sector {
                 // hold (an entry edited, deleted or cut off) is refused, not replayed. The
                 // store checked is the one open here, not whatever is at the path.
                 let mut st = store::patiently(|| store::Store::open_or_create(db), &mut |_| {})?;
-                // Verified and replayed in one read of one commit (a forger's commit in
-                // between would be replayed unchecked); its own configuration first, when
-                // the store is new.
+                // Replayed from the very entries verified (a forger's write in between
+                // would be replayed unchecked); its own configuration first, when the store
+                // is new.
                 let anchors = store::Anchors::default();
-                let (_, configured) = st
-                    .verified_then(&anchors, |st| st.entries(Some(SECTOR_CONFIG)))
+                let (_, mut entries) = st
+                    .verified_entries(&anchors)
                     .map_err(|b| does_not_verify(db, b))?;
-                if configured?.is_empty() {
+                if !entries.iter().any(|e| e.kind == SECTOR_CONFIG) {
                     st.append([(SECTOR_CONFIG, 0, s.config_text.to_string())])?;
+                    entries = st
+                        .verified_entries(&anchors)
+                        .map_err(|b| does_not_verify(db, b))?
+                        .1;
                 }
-                let (_, past) = st
-                    .verified_then(&anchors, |st| replay_deliveries(st, &mut node))
-                    .map_err(|b| does_not_verify(db, b))?;
-                let past = past?;
+                let past = replay_deliveries(&entries, &mut node)?;
                 said.push(Said::Recovered {
                     recovered_inputs: past,
                 });
@@ -134,10 +135,10 @@ fn sector_node(
 
 /// The store verified against its chain, its signed head and its own key (the key file
 /// beside it), as `gswarm audit verify` checks it.
-/// Returned open at the commit verified, to be read through the connection that verified it.
-fn checked(db: &Path) -> Result<store::Store, RoleError> {
-    store::read_verified_patiently(db, &store::Anchors::default())
-        .map(|(s, _)| s)
+/// Its entries, read once as they were verified.
+fn checked(db: &Path) -> Result<Vec<store::Entry>, RoleError> {
+    store::read_verified_entries_patiently(db, &store::Anchors::default())
+        .map(|(_, _, entries)| entries)
         .map_err(|b| does_not_verify(db, b))
 }
 
@@ -172,13 +173,14 @@ fn delivery_of(seq: u64, body: &str) -> Result<(String, Vec<u8>), RoleError> {
 
 /// Feeds a sector node every delivery its store holds, in order; returns how many. What it
 /// forwarded then is in its outbox again, and goes at its next resend.
-fn replay_deliveries(st: &store::Store, node: &mut SectorNode) -> Result<usize, RoleError> {
-    let past = st.entries(Some(DELIVERY))?;
-    for e in &past {
+fn replay_deliveries(entries: &[store::Entry], node: &mut SectorNode) -> Result<usize, RoleError> {
+    let mut past = 0;
+    for e in entries.iter().filter(|e| e.kind == DELIVERY) {
         let (key, payload) = delivery_of(e.seq, &e.body)?;
         node.on(&key, &payload);
+        past += 1;
     }
-    Ok(past.len())
+    Ok(past)
 }
 
 /// A sector node's record, rebuilt from its store: its configuration and deliveries replayed
@@ -189,11 +191,10 @@ pub fn sector_record(
     net: &netspec::NetSpec,
     files: impl Fn(&Config) -> Result<Files, RoleError>,
 ) -> Result<(String, tbcspn::Record), RoleError> {
-    let st = checked(db)?;
-    let conf = st
-        .entries(Some(SECTOR_CONFIG))?
-        .into_iter()
-        .next()
+    let entries = checked(db)?;
+    let conf = entries
+        .iter()
+        .find(|e| e.kind == SECTOR_CONFIG)
         .ok_or_else(|| RoleError::Store("not a sector node's store".into()))?;
     let mut c = Config::parse(&conf.body)
         .map_err(|e| RoleError::Store(format!("its configuration: {e}")))?;
@@ -201,7 +202,7 @@ pub fn sector_record(
     let mut files = files(&c)?;
     files.key = None;
     let mut node = sector_node(&c, &c.spec(net)?, &mut files)?.recording();
-    replay_deliveries(&st, &mut node)?;
+    replay_deliveries(&entries, &mut node)?;
     let record = node
         .into_record()
         .ok_or_else(|| RoleError::Store("the sector node kept no record".into()))?;

@@ -47,7 +47,7 @@ pub mod attack;
 pub mod explain;
 mod replay;
 mod writer;
-pub use replay::replay;
+pub use replay::{replay, replay_entries};
 
 pub mod kind {
     pub const NET: &str = "net";
@@ -861,16 +861,13 @@ impl Node {
         }
         // Replay rebuilds the engine with the store's own registry and deployment as its
         // authority, so the gate's nonce memory is what it was, whatever the verdicts were.
-        // Verified, replayed and read in one read of one commit: a forger's commit between a
+        // Replayed from the very entries verified, read once: a forger's commit between a
         // check and a replay (a cut tail) was replayed unchecked, and its missions dispatched
-        // again (found by outside testing). After it, every commit of this node's checks that
+        // again (found by outside testing), and a write to the file itself, under SQLite, is
+        // seen even inside one read transaction. After it, every commit of this node's checks that
         // the file's head is still the one it left ([`store::StoreError::Moved`]).
-        let (_, read) = store
-            .verified_then(anchors, |s| -> Result<_, NodeError> {
-                Ok((replay(s)?, s.entries(None)?))
-            })
-            .map_err(broken)?;
-        let (r, entries) = read?;
+        let (_, entries) = store.verified_entries(anchors).map_err(broken)?;
+        let r = replay_entries(&entries)?;
         r.started_as(net_text, deployment, clock)?;
         let mut engine = r.engine;
         if r.registry.as_deref() != Some(registry_text) {

@@ -20,8 +20,12 @@ use tbcspn::{Config, Engine, EventBody, Record};
 /// recorded, each dispatch names a mission the net formed (once), each acknowledgement a
 /// dispatched one (once); and each admitted authorisation's signature is re-checked.
 pub fn replay(store: &Store) -> Result<Replayed, NodeError> {
-    let entries = store.entries(None)?;
-    let mut walk = Replay::start(&entries)?;
+    replay_entries(&store.entries(None)?)
+}
+
+/// [`replay`] of entries already read (and verified: `Store::verified_entries`).
+pub fn replay_entries(entries: &[store::Entry]) -> Result<Replayed, NodeError> {
+    let mut walk = Replay::start(entries)?;
     for (i, e) in entries.iter().enumerate() {
         if let Some(made) = walk.entry(i, e)? {
             walk.out.calls += made.len() as u64;

@@ -673,7 +673,29 @@ impl Store {
     /// [`Store::verify`], waiting while another process's lock keeps the store from being
     /// read, as [`verify_patiently`] does.
     pub fn verify_patiently(&mut self, anchors: &Anchors) -> Result<Verified, Broken> {
-        self.verified_then(anchors, |_| ()).map(|(v, ())| v)
+        wait_out_locks(
+            || self.verify(anchors),
+            |b| matches!(b, Broken::Locked { .. }),
+            &mut |_| {},
+        )
+    }
+
+    /// [`Store::read_verified`], handing back the entries verified, read once: what the
+    /// caller replays or explains is the very bytes verified (reading the file again, even at
+    /// the commit held, reads what a process writing to the file itself has put there).
+    pub fn read_verified_entries(
+        path: &Path,
+        anchors: &Anchors,
+    ) -> Result<(Store, Verified, Vec<Entry>), Broken> {
+        if !path.exists() {
+            return Err(unreadable(&format!("{} does not exist", path.display())));
+        }
+        no_journal(path).map_err(|e| unreadable(&e))?;
+        let conn = reader(path).map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
+        let m = read_meta(&conn).map_err(locked_or_unreadable)?;
+        let mut s = Store::on(conn, path, m);
+        let (v, entries) = s.verified_entries(anchors)?;
+        Ok((s, v, entries))
     }
 
     /// Verifies this open store as [`verify`] does the file at a path, through its own
@@ -687,32 +709,31 @@ impl Store {
         Ok(verified)
     }
 
-    /// Verifies this open store ([`Store::verify`], waiting out another process's lock),
-    /// then runs `then` on it in the same read transaction: what `then` reads (a replay, the
-    /// entries) is the commit verified, not one another process made in between (found by
-    /// outside testing: a node verified its store, a forger cut its tail, and the node
-    /// replayed the cut store and dispatched a mission again).
-    pub fn verified_then<R>(
+    /// Verifies this open store ([`Store::verify`], waiting out another process's lock) and
+    /// hands back the entries it verified, read once: what the caller goes on with (a
+    /// replay) is the very bytes the chain and the seals were checked on. Reading the file
+    /// again, even in the same read transaction, reads what a process writing to the file
+    /// itself (not through SQLite) has put there since.
+    pub fn verified_entries(
         &mut self,
         anchors: &Anchors,
-        then: impl FnOnce(&Store) -> R,
-    ) -> Result<(Verified, R), Broken> {
+    ) -> Result<(Verified, Vec<Entry>), Broken> {
         let held = self.key.as_ref().map(|(k, seal)| (k.clone(), *seal));
-        let mut then = Some(then);
-        let ((m, verified), r) = wait_out_locks(
+        let ((m, verified), entries) = wait_out_locks(
             || {
                 self.in_one_read(|s| {
                     let held = held.as_ref().map(|(k, seal)| (k, *seal));
-                    let checked = verify_conn(&s.conn, &s.path, held, anchors)?;
-                    Ok((checked, then.take().map(|f| f(s))))
+                    let mut entries = Vec::new();
+                    let mut keep = |e: &Sealed| entries.push(entry_of(e));
+                    let checked = verify_walk(&s.conn, &s.path, held, anchors, &mut keep)?;
+                    Ok((checked, entries))
                 })
             },
             |b| matches!(b, Broken::Locked { .. }),
             &mut |_| {},
         )?;
         (self.seq, self.head, self.signature) = (m.seq, m.head, m.signature);
-        let r = r.ok_or_else(|| unreadable(&"verified twice"))?;
-        Ok((verified, r))
+        Ok((verified, entries))
     }
 
     /// Runs `f` on this store inside one read transaction (of one commit), ended after.
@@ -724,21 +745,19 @@ impl Store {
         r
     }
 
-    /// Runs `f` on this store, then verifies it, both in one read transaction: `f` reads
-    /// the commit the verdict is on, whether or not it verifies (an auditor reads a broken
-    /// store too).
-    pub fn read_then_verify<R>(
+    /// Verifies this store, telling `visit` every entry as it is read and before it is
+    /// checked: what `visit` is told is the very bytes the verdict is on, up to the first
+    /// entry that breaks the chain, that one included (an auditor reads a broken store too).
+    /// One block is in memory at a time.
+    pub fn visit_verified(
         &self,
         anchors: &Anchors,
-        f: impl FnOnce(&Store) -> R,
-    ) -> Result<(R, Result<Verified, Broken>), Broken> {
+        visit: &mut dyn FnMut(Entry),
+    ) -> Result<Verified, Broken> {
         let held = self.key.as_ref().map(|(k, seal)| (k, *seal));
         self.in_one_read(|s| {
-            let r = f(s);
-            Ok((
-                r,
-                verify_conn(&s.conn, &s.path, held, anchors).map(|(_, v)| v),
-            ))
+            verify_walk(&s.conn, &s.path, held, anchors, &mut |e| visit(entry_of(e)))
+                .map(|(_, v)| v)
         })
     }
 
@@ -935,6 +954,16 @@ impl Store {
     }
 }
 
+/// An entry as callers read it, from the entry as sealed in its block.
+fn entry_of(e: &Sealed) -> Entry {
+    Entry {
+        seq: e.seq,
+        kind: e.kind.clone(),
+        t_us: e.t_us,
+        body: e.body.clone(),
+    }
+}
+
 /// Calls `f` with each block's number and row, in order, stopping at its first error.
 fn for_each_block<E: From<rusqlite::Error>>(
     conn: &Connection,
@@ -1043,6 +1072,19 @@ pub fn read_verified_patiently(
 ) -> Result<(Store, Verified), Broken> {
     wait_out_locks(
         || Store::read_verified(path, anchors),
+        |b| matches!(b, Broken::Locked { .. }),
+        &mut |_| {},
+    )
+}
+
+/// [`Store::read_verified_entries`], waiting while another process's lock keeps the store
+/// from being read ([`Broken::Locked`]).
+pub fn read_verified_entries_patiently(
+    path: &Path,
+    anchors: &Anchors,
+) -> Result<(Store, Verified, Vec<Entry>), Broken> {
+    wait_out_locks(
+        || Store::read_verified_entries(path, anchors),
         |b| matches!(b, Broken::Locked { .. }),
         &mut |_| {},
     )
@@ -1273,6 +1315,17 @@ fn verify_conn(
     held: Option<(&SigningKey, [u8; 32])>,
     anchors: &Anchors,
 ) -> Result<(Meta, Verified), Broken> {
+    verify_walk(conn, path, held, anchors, &mut |_| {})
+}
+
+/// [`verify_conn`], telling `visit` every entry as it is read.
+fn verify_walk(
+    conn: &Connection,
+    path: &Path,
+    held: Option<(&SigningKey, [u8; 32])>,
+    anchors: &Anchors,
+    visit: &mut dyn FnMut(&Sealed),
+) -> Result<(Meta, Verified), Broken> {
     let meta = read_meta(conn).map_err(locked_or_unreadable)?;
     let found = hex(&meta.store_key);
     let (seals, mut anchored_by) = match held {
@@ -1299,6 +1352,7 @@ fn verify_conn(
         expect: 1,
         wanted: anchors.head.as_ref().map(|e| e.to_ascii_lowercase()),
         expected_at: None,
+        visit,
     };
     let genesis_hash = walk.prev;
     walk.checkpoint(0, &genesis_hash)?;
@@ -1418,6 +1472,11 @@ struct Walk<'a, I: Iterator<Item = &'a SignedHead>> {
     expect: u64,
     wanted: Option<String>,
     expected_at: Option<u64>,
+    /// Told every entry as it is read, before it is checked: a caller that goes on to use the
+    /// entries (a replay, a print) uses the very bytes verified, read once, whatever is
+    /// written to the file afterwards (a write to the file itself, not through SQLite, is
+    /// seen even inside one read transaction: found by outside testing).
+    visit: &'a mut dyn FnMut(&Sealed),
 }
 
 impl<'a, I: Iterator<Item = &'a SignedHead>> Walk<'a, I> {
@@ -1450,6 +1509,7 @@ impl<'a, I: Iterator<Item = &'a SignedHead>> Walk<'a, I> {
                 return Err(Broken::Altered { seq: self.expect });
             };
             for e in entries {
+                (self.visit)(&e);
                 self.entry(&e)?;
             }
         }

@@ -110,13 +110,15 @@ fn a_store_open_to_write_verifies_the_file_it_holds_not_the_one_at_its_path() {
     );
 }
 
-/// A verification and what is read after it are of one commit (`Store::verified_then`): a
-/// forger's commit in between (a cut tail) is not what is read; and a writer's next commit
-/// refuses a file whose head another process moved (`StoreError::Moved`). Found by outside
-/// testing: a node verified its store, the forger cut it, the node replayed the cut store
-/// and dispatched a mission again.
+/// What a caller goes on with after a verification is the very entries verified, read once
+/// (`Store::verified_entries`; `Store::visit_verified` tells each as it is read, before it is
+/// checked, up to the first that breaks the chain): reading the file again after verifying
+/// it, even inside one read transaction, read what a forger had written into the file itself
+/// meanwhile (found by outside testing: a node replayed a store whose clock had been flipped
+/// to the feed's and released a mission on an expired approval). And a writer's next commit
+/// refuses a file whose head another process moved (`StoreError::Moved`).
 #[test]
-fn what_is_read_after_a_verification_is_the_commit_verified() {
+fn what_is_used_after_a_verification_is_the_bytes_verified() {
     let d = dir("snapshot");
     let path = d.join("record.db");
     let mut s = Store::create(&path).expect("created");
@@ -125,24 +127,44 @@ fn what_is_read_after_a_verification_is_the_commit_verified() {
     }
     drop(s);
     let mut s = Store::open(&path).expect("opens");
-    let (v, read) = s
-        .verified_then(&Anchors::default(), |s| {
-            let forger = rusqlite::Connection::open(&path).expect("opens");
-            forger
-                .execute_batch(
-                    "DELETE FROM blocks WHERE n > 2; UPDATE meta SET value = '4' WHERE key = 'head_seq'",
-                )
-                .expect("forged");
-            s.entries(None).expect("entries").len()
-        })
-        .expect("verifies");
-    assert_eq!((v.entries, read), (10, 10), "read as verified");
+    let (v, entries) = s.verified_entries(&Anchors::default()).expect("verifies");
+    assert_eq!((v.entries, entries.len()), (10, 10));
+    assert_eq!(
+        entries.iter().map(|e| e.body.clone()).collect::<Vec<_>>(),
+        markers(&s)
+    );
+    // A forger moves the head behind the writer's back.
+    let forger = rusqlite::Connection::open(&path).expect("opens");
+    forger
+        .execute_batch(
+            "DELETE FROM blocks WHERE n > 2; UPDATE meta SET value = '4' WHERE key = 'head_seq'",
+        )
+        .expect("forged");
     assert!(matches!(
         s.append([("engine", 0, "{}")]),
         Err(store::StoreError::Moved { ours: 10, file: 4 })
     ));
     drop(s);
-    assert!(verify(&path, &Anchors::default()).is_err());
+
+    // An entry altered: visited (so an auditor sees it), then refused, and nothing after it.
+    let d = dir("visit");
+    let path = d.join("record.db");
+    let mut s = Store::create(&path).expect("created");
+    grow(&mut s, "a", 6);
+    drop(s);
+    store::forgery::set_body(&path, 3, "{\"marker\":\"forged\"}").expect("forged");
+    let mut seen = Vec::new();
+    let verdict = Store::read(&path)
+        .expect("reads")
+        .visit_verified(&Anchors::default(), &mut |e| seen.push((e.seq, e.body)));
+    assert!(
+        matches!(verdict, Err(Broken::Altered { seq: 3 })),
+        "{verdict:?}"
+    );
+    assert_eq!(
+        seen.last(),
+        Some(&(3, "{\"marker\":\"forged\"}".to_string()))
+    );
 }
 
 /// A checkpoint line's hex is read as the store writes it, lower case: an upper-case head was

@@ -97,14 +97,11 @@ impl Replay {
 
 /// Opens `db` read-only, verifies it and replays it; the console then serves it.
 pub fn start(db: &Path) -> Result<Arc<Shared>, String> {
-    // Served from the connection that verified it, held at the commit verified.
-    let (s, _) = store::Store::read_verified(db, &store::Anchors::default())
+    // Served from the very entries verified, read once.
+    let (s, _, entries) = store::Store::read_verified_entries(db, &store::Anchors::default())
         .map_err(|b| format!("{}: the store does not verify: {b}", db.display()))?;
-    let r = node::replay(&s).map_err(|e| format!("{}: {e}", db.display()))?;
+    let r = node::replay_entries(&entries).map_err(|e| format!("{}: {e}", db.display()))?;
     let end = r.record.events().last().map_or(0.0, |e| e.t.as_secs_f64());
-    let entries = s
-        .entries(None)
-        .map_err(|e| format!("{}: {e}", db.display()))?;
     let created_with = r.net_versions.first().unwrap_or(&r.net_text);
     let changes = node::explain::net_history(created_with, &entries)
         .iter()
