@@ -1755,13 +1755,13 @@ fn checkpoint_anchors(a: &NodeArgs, db: &std::path::Path) -> Result<store::Ancho
 
 /// The lines of the feed a restarted node has not recorded yet.
 fn unrecorded_lines<'f>(
-    n: &node::Node,
+    n: &mut node::Node,
     events: &'f str,
     feed: &std::path::Path,
 ) -> Result<std::str::Lines<'f>> {
     // A restarted node skips what its store recorded: only if the feed begins with exactly
     // that (another feed, or one edited since, would be fed from the wrong place).
-    let recorded = n.recorded_inputs().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let recorded = n.take_recorded_inputs();
     let mut fed = events.lines();
     for (k, want) in recorded.iter().enumerate() {
         match fed.next() {
@@ -1899,7 +1899,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
         rec.dispatched_now,
         rec.redelivered
     );
-    let fed = unrecorded_lines(&n, &events, &feed)?;
+    let fed = unrecorded_lines(&mut n, &events, &feed)?;
     let mut tak = node_tak(&a.tak, &n, &net_file, &net_text)?;
     // What the record holds already (a node started again on its store) is the picture
     // before any new line: a new TAK connection gets it even when nothing new comes (an

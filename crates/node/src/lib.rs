@@ -104,6 +104,29 @@ fn hex(b: &[u8]) -> String {
     hex::encode(b)
 }
 
+/// The input lines `entries` record, in order.
+fn recorded_lines(entries: &[store::Entry]) -> Result<Vec<Recorded>, NodeError> {
+    entries
+        .iter()
+        .filter(|e| e.kind == kind::INPUT)
+        .map(|e| {
+            let v = serde_json::from_str::<serde_json::Value>(&e.body).ok();
+            let text = v.as_ref().and_then(|v| v["text"].as_str());
+            let refused = v.as_ref().and_then(|v| v["refused"].as_str());
+            match (text, refused) {
+                (Some(""), Some(why)) if why.contains(OVERSIZED) => {
+                    Ok(Recorded::Oversized(why.to_string()))
+                }
+                (Some(t), _) => Ok(Recorded::Text(t.to_string())),
+                _ => Err(NodeError::BadEntry {
+                    seq: e.seq,
+                    why: "an input entry without its text".into(),
+                }),
+            }
+        })
+        .collect()
+}
+
 /// An input line as its store recorded it.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Recorded {
@@ -608,14 +631,16 @@ pub type Hook = Box<dyn FnMut(&str)>;
 
 /// A coordination node recording into a store.
 pub struct Node {
-    /// The store, committed by a thread of its own ([`writer`]); read through `path`.
+    /// The store, committed by a thread of its own ([`writer`]); never read again after the
+    /// start verified it.
     writer: writer::Writer,
-    path: std::path::PathBuf,
     engine: Engine,
     roles: Roles,
     deployment: Deployment,
     /// Whose clock places its input lines (the store's, as recorded when it was made).
     clock: InputClock,
+    /// The input lines recorded before this start (`take_recorded_inputs`).
+    recorded: Vec<Recorded>,
     record: Record,
     inputs: u64,
     dispatched: BTreeSet<String>,
@@ -906,11 +931,11 @@ impl Node {
             dispatched: ids(kind::DISPATCH),
             acked: ids(kind::ACK),
             writer: writer::Writer::spawn(store).map_err(NodeError::Writer)?,
-            path: path.to_path_buf(),
             engine,
             roles: r.spec.roles.clone(),
             deployment: r.deployment.clone(),
             clock: r.clock,
+            recorded: recorded_lines(&entries)?,
             record: r.record,
             deliver,
             before_dispatch: None,
@@ -969,41 +994,14 @@ impl Node {
         self.inputs
     }
 
-    /// The input lines this node's store recorded, in order: what a restarted feed must begin
-    /// with (a driver that skips what was recorded checks that it is the same feed).
-    pub fn recorded_inputs(&self) -> Result<Vec<Recorded>, NodeError> {
-        self.writer.wait().map_err(NodeError::Writer)?;
-        // Read beside the writer's own connection, from the path: only if what is there is
-        // the store this node holds open (its chain, verified, ends at this node's head),
-        // not a file put at the path since.
-        let (seq, head) = self.head();
-        let (s, v) = Store::read_verified(&self.path, &store::Anchors::default())
-            .map_err(|b| NodeError::Broken(b.to_string()))?;
-        if (v.entries, v.head.as_str()) != (seq, head.as_str()) {
-            return Err(NodeError::Broken(format!(
-                "the store at {} is not the one this node holds open: it ends at entry {} where the node's ends at {seq} (another file was put at its path)",
-                self.path.display(),
-                v.entries
-            )));
-        }
-        s.entries(Some(kind::INPUT))?
-            .into_iter()
-            .map(|e| {
-                let v = serde_json::from_str::<serde_json::Value>(&e.body).ok();
-                let text = v.as_ref().and_then(|v| v["text"].as_str());
-                let refused = v.as_ref().and_then(|v| v["refused"].as_str());
-                match (text, refused) {
-                    (Some(""), Some(why)) if why.contains(OVERSIZED) => {
-                        Ok(Recorded::Oversized(why.to_string()))
-                    }
-                    (Some(t), _) => Ok(Recorded::Text(t.to_string())),
-                    _ => Err(NodeError::BadEntry {
-                        seq: e.seq,
-                        why: "an input entry without its text".into(),
-                    }),
-                }
-            })
-            .collect()
+    /// The input lines this node's store had recorded when it started, in order: what a
+    /// restarted feed must begin with (a driver that skips what was recorded checks that it
+    /// is the same feed). Taken from the very entries the start verified and replayed, never
+    /// read from the file again (a second read, even of a file that verifies, read what a
+    /// forger had written into its pages since: a restarted node skipped a denial it had
+    /// never recorded, and released a mission; found by outside testing). Handed out once.
+    pub fn take_recorded_inputs(&mut self) -> Vec<Recorded> {
+        std::mem::take(&mut self.recorded)
     }
 
     pub fn record(&self) -> &Record {

@@ -605,9 +605,9 @@ fn an_oversized_input_line_is_refused_and_the_node_goes_on() {
     // And a restart goes on from after it, knowing the feed's line again by its length and
     // digest (outside testing: the feed's check compared it with the empty text recorded, and
     // refused every restart).
-    let (n, rec) = coastal_node(&db).expect("restarts");
+    let (mut n, rec) = coastal_node(&db).expect("restarts");
     assert_eq!(rec.inputs as usize, input.len() + 1);
-    let recorded = n.recorded_inputs().expect("recorded");
+    let recorded = n.take_recorded_inputs();
     assert!(recorded[4].is(&huge));
     assert!(!recorded[4].is(&huge.replacen("40.0", "41.0", 1)));
     assert!(recorded[3].is(&input[3]) && !recorded[3].is(&input[4]));
@@ -716,11 +716,12 @@ fn a_process_holding_the_stores_write_lock_delays_the_record_and_cuts_nothing() 
     assert!(store::verify(&db, &store::Anchors::default()).is_ok());
 }
 
-/// What a restarted node skips of its feed is read from its path beside the connection it
-/// writes through: only while the file there is the store it holds open (found by outside
-/// testing, where a file put at the path misled what the node read).
+/// What a restarted node skips of its feed is what the entries it verified and replayed at
+/// its start record, never a second read of the file (found by outside testing: a file put
+/// at the path, and then a forger's write into the file's pages between two reads, misled
+/// what the node skipped, and a denial it had never recorded was skipped).
 #[test]
-fn a_node_reads_its_recorded_inputs_only_from_the_store_it_holds_open() {
+fn a_node_knows_what_it_recorded_from_the_entries_it_verified_at_its_start() {
     let d = testkit::scratch("gs-node", "held");
     let input = lines(nominal());
     let path = d.join("live.db");
@@ -729,22 +730,25 @@ fn a_node_reads_its_recorded_inputs_only_from_the_store_it_holds_open() {
         n.feed(l).expect("fed");
     }
     n.flush().expect("flushed");
-    assert_eq!(n.recorded_inputs().expect("its own").len(), 3);
     let earlier = d.join("earlier.db");
     store::copy(&path, &earlier).expect("copied");
     n.feed(&input[3]).expect("fed");
-    n.flush().expect("flushed");
-    // The earlier copy is put at the node's path, the node's write-ahead log moved out of
-    // the way (it would otherwise be read into the copy): three inputs where it has four.
+    drop(n);
+    let (mut n, rec) = coastal_node(&path).expect("restarts");
+    assert_eq!(rec.inputs, 4);
+    // The earlier copy is put at the path, write-ahead log and all moved aside: three
+    // inputs there, where the node verified four.
     for side in ["-wal", "-shm"] {
         let f = format!("{}{side}", path.display());
-        std::fs::rename(&f, format!("{f}.aside")).expect("moved");
+        let _ = std::fs::rename(&f, format!("{f}.aside"));
     }
     std::fs::rename(&earlier, &path).expect("swapped");
-    match n.recorded_inputs() {
-        Err(NodeError::Broken(why)) => {
-            assert!(why.contains("is not the one this node holds open"), "{why}")
-        }
-        other => panic!("read a store it does not hold: {other:?}"),
-    }
+    let recorded = n.take_recorded_inputs();
+    assert_eq!(
+        recorded.len(),
+        4,
+        "what it verified, not what is at the path"
+    );
+    assert!(recorded.iter().zip(&input).all(|(r, l)| r.is(l)));
+    assert!(n.take_recorded_inputs().is_empty(), "handed out once");
 }
