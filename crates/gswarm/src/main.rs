@@ -1539,7 +1539,7 @@ fn audit(c: AuditCommand) -> Result<()> {
             // from another, a cut tail or an altered entry was printed without a word: found
             // by outside testing), up to the first entry that breaks the chain, that one
             // included. One block in memory at a time: a store larger than memory prints too.
-            let s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let mut s = store::Store::read(&db).map_err(|e| anyhow::anyhow!("{e}"))?;
             let mut failed: Option<std::io::Error> = None;
             let mut print = |e: store::Entry| {
                 if failed.is_some() || kind.as_deref().is_some_and(|k| e.kind != k) {

@@ -642,11 +642,7 @@ impl Store {
     /// is read from it is what was verified, whatever is put at the path meanwhile and
     /// whatever a node appends.
     pub fn read_verified(path: &Path, anchors: &Anchors) -> Result<(Store, Verified), Broken> {
-        if !path.exists() {
-            return Err(unreadable(&format!("{} does not exist", path.display())));
-        }
-        no_journal(path).map_err(|e| unreadable(&e))?;
-        let conn = reader(path).map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
+        let conn = reader_at(path)?;
         // Never ended: every later read is of this transaction's commit.
         conn.execute_batch("BEGIN")
             .map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
@@ -687,11 +683,7 @@ impl Store {
         path: &Path,
         anchors: &Anchors,
     ) -> Result<(Store, Verified, Vec<Entry>), Broken> {
-        if !path.exists() {
-            return Err(unreadable(&format!("{} does not exist", path.display())));
-        }
-        no_journal(path).map_err(|e| unreadable(&e))?;
-        let conn = reader(path).map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))?;
+        let conn = reader_at(path)?;
         let m = read_meta(&conn).map_err(locked_or_unreadable)?;
         let mut s = Store::on(conn, path, m);
         let (v, entries) = s.verified_entries(anchors)?;
@@ -703,10 +695,7 @@ impl Store {
     /// is at its path now. A store open to write is checked with the key it holds locked,
     /// and goes on from the head verified.
     pub fn verify(&mut self, anchors: &Anchors) -> Result<Verified, Broken> {
-        let held = self.key.as_ref().map(|(k, seal)| (k, *seal));
-        let (m, verified) = self.in_one_read(|s| verify_conn(&s.conn, &s.path, held, anchors))?;
-        (self.seq, self.head, self.signature) = (m.seq, m.head, m.signature);
-        Ok(verified)
+        self.verify_visiting(anchors, &mut |_| {})
     }
 
     /// Verifies this open store ([`Store::verify`], waiting out another process's lock) and
@@ -718,22 +707,41 @@ impl Store {
         &mut self,
         anchors: &Anchors,
     ) -> Result<(Verified, Vec<Entry>), Broken> {
-        let held = self.key.as_ref().map(|(k, seal)| (k.clone(), *seal));
-        let ((m, verified), entries) = wait_out_locks(
+        wait_out_locks(
             || {
-                self.in_one_read(|s| {
-                    let held = held.as_ref().map(|(k, seal)| (k, *seal));
-                    let mut entries = Vec::new();
-                    let mut keep = |e: &Sealed| entries.push(entry_of(e));
-                    let checked = verify_walk(&s.conn, &s.path, held, anchors, &mut keep)?;
-                    Ok((checked, entries))
-                })
+                let mut entries = Vec::new();
+                let verified = self.visit_verified(anchors, &mut |e| entries.push(e))?;
+                Ok((verified, entries))
             },
             |b| matches!(b, Broken::Locked { .. }),
             &mut |_| {},
-        )?;
+        )
+    }
+
+    /// Verifies this store, telling `visit` every entry as it is read and before it is
+    /// checked: what `visit` is told is the very bytes the verdict is on, up to the first
+    /// entry that breaks the chain, that one included (an auditor reads a broken store too).
+    /// One block is in memory at a time.
+    pub fn visit_verified(
+        &mut self,
+        anchors: &Anchors,
+        visit: &mut dyn FnMut(Entry),
+    ) -> Result<Verified, Broken> {
+        self.verify_visiting(anchors, &mut |e| visit(entry_of(e)))
+    }
+
+    /// The one verification of an open store, in one read of one commit, `visit` told every
+    /// entry as it is read; the store goes on from the head verified.
+    fn verify_visiting(
+        &mut self,
+        anchors: &Anchors,
+        visit: &mut dyn FnMut(&Sealed),
+    ) -> Result<Verified, Broken> {
+        let held = self.key.as_ref().map(|(k, seal)| (k, *seal));
+        let (m, verified) =
+            self.in_one_read(|s| verify_walk(&s.conn, &s.path, held, anchors, visit))?;
         (self.seq, self.head, self.signature) = (m.seq, m.head, m.signature);
-        Ok((verified, entries))
+        Ok(verified)
     }
 
     /// Runs `f` on this store inside one read transaction (of one commit), ended after.
@@ -743,22 +751,6 @@ impl Store {
         let r = f(self);
         self.conn.execute_batch("COMMIT").map_err(sql)?;
         r
-    }
-
-    /// Verifies this store, telling `visit` every entry as it is read and before it is
-    /// checked: what `visit` is told is the very bytes the verdict is on, up to the first
-    /// entry that breaks the chain, that one included (an auditor reads a broken store too).
-    /// One block is in memory at a time.
-    pub fn visit_verified(
-        &self,
-        anchors: &Anchors,
-        visit: &mut dyn FnMut(Entry),
-    ) -> Result<Verified, Broken> {
-        let held = self.key.as_ref().map(|(k, seal)| (k, *seal));
-        self.in_one_read(|s| {
-            verify_walk(&s.conn, &s.path, held, anchors, &mut |e| visit(entry_of(e)))
-                .map(|(_, v)| v)
-        })
     }
 
     fn open_as(path: &Path, flags: OpenFlags) -> Result<Store, StoreError> {
@@ -1003,6 +995,16 @@ fn no_journal(path: &Path) -> Result<(), String> {
     }
 }
 
+/// A reader on the store at `path`, refused if there is no file or a rollback journal lies
+/// beside it.
+fn reader_at(path: &Path) -> Result<Connection, Broken> {
+    if !path.exists() {
+        return Err(unreadable(&format!("{} does not exist", path.display())));
+    }
+    no_journal(path).map_err(|e| unreadable(&e))?;
+    reader(path).map_err(|e| locked_or_unreadable(StoreError::Sqlite(e)))
+}
+
 fn reader(path: &Path) -> Result<Connection, rusqlite::Error> {
     match Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_WRITE) {
         Ok(c) => {
@@ -1061,17 +1063,8 @@ pub fn patiently<T>(
 /// [`verify`], waiting while another process's lock keeps the store from being read
 /// ([`Broken::Locked`]): a lock is no verdict, so it neither passes the store nor refuses it.
 pub fn verify_patiently(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
-    read_verified_patiently(path, anchors).map(|(_, v)| v)
-}
-
-/// [`Store::read_verified`], waiting while another process's lock keeps the store from being
-/// read ([`Broken::Locked`]).
-pub fn read_verified_patiently(
-    path: &Path,
-    anchors: &Anchors,
-) -> Result<(Store, Verified), Broken> {
     wait_out_locks(
-        || Store::read_verified(path, anchors),
+        || verify(path, anchors),
         |b| matches!(b, Broken::Locked { .. }),
         &mut |_| {},
     )
