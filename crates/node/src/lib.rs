@@ -177,11 +177,11 @@ pub enum NodeError {
     BadRegistry(String),
     /// The store's chain does not verify (the first bad entry): the node does not resume.
     Broken(String),
-    /// The node was started as another deployment than its store was created as.
     /// The node was started insisting on another input clock than its store was made with.
     ClockChanged {
         stored: &'static str,
     },
+    /// The node was started as another deployment than its store was created as.
     DeploymentChanged {
         stored: String,
     },
@@ -267,8 +267,6 @@ impl fmt::Display for Divergence {
     }
 }
 
-/// An input entry's body: `{"n", "refused"?, "text"}`, keys in byte order as a
-/// `serde_json::Value` would print them, written without building one (the live path's cost).
 /// Whose clock places an input line in engine time. Recorded in the store's `deployment`
 /// entry when the store is made (absent: the feed's), and kept for the store's life.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -335,6 +333,9 @@ impl InputClock {
     }
 }
 
+/// An input entry's body: `{"n", "refused"?, "received_utc_us"?, "text"}`, keys in byte
+/// order as a `serde_json::Value` would print them, written without building one (the live
+/// path's cost).
 fn input_entry(n: u64, text: &str, refused: Option<&str>, received: Option<i64>) -> String {
     #[derive(serde::Serialize)]
     struct Input<'a> {
@@ -547,10 +548,9 @@ impl Replayed {
 }
 
 /// Feeds input line `n` to the engine (or records it refused for `refused`, without feeding
-/// it): the calls it became. The one way a line becomes calls, live and in replay.
-/// The calls an input line makes, made on `engine`. A line whose `at` lies before `floor`
-/// (the node's clock, [`InputClock::floor`]) is placed at the floor, or at the engine's now if
-/// that is later: it arrived late, and is taken as it arrived.
+/// it): the calls it became. The one way a line becomes calls, live and in replay. A line
+/// whose `at` lies before `floor` (the node's clock, [`InputClock::floor`]) is placed at the
+/// floor, or at the engine's now if that is later: it arrived late, and is taken as it arrived.
 fn input_calls(
     engine: &mut Engine,
     n: u64,
@@ -888,9 +888,9 @@ impl Node {
         // authority, so the gate's nonce memory is what it was, whatever the verdicts were.
         // Replayed from the very entries verified, read once: a forger's commit between a
         // check and a replay (a cut tail) was replayed unchecked, and its missions dispatched
-        // again (found by outside testing), and a write to the file itself, under SQLite, is
-        // seen even inside one read transaction. After it, every commit of this node's checks that
-        // the file's head is still the one it left ([`store::StoreError::Moved`]).
+        // again (found by outside testing), and a write into the file itself, past SQLite, is
+        // seen even inside one read transaction. After it, every commit of this node's checks
+        // that the file's head is still the one it left ([`store::StoreError::Moved`]).
         let (_, entries) = store.verified_entries(anchors).map_err(broken)?;
         let r = replay_entries(&entries)?;
         r.started_as(net_text, deployment, clock)?;
@@ -906,7 +906,8 @@ impl Node {
                 r.registry_changes + 1,
             )?;
         }
-        let resumed = entries.iter().filter(|e| e.kind == kind::INPUT).count() as u64;
+        let recorded = recorded_lines(&entries)?;
+        let resumed = recorded.len() as u64;
         let mut nonce = [0u8; 16];
         getrandom::getrandom(&mut nonce).map_err(|e| NodeError::Random(e.to_string()))?;
         store.append([(
@@ -935,7 +936,7 @@ impl Node {
             roles: r.spec.roles.clone(),
             deployment: r.deployment.clone(),
             clock: r.clock,
-            recorded: recorded_lines(&entries)?,
+            recorded,
             record: r.record,
             deliver,
             before_dispatch: None,
