@@ -855,6 +855,15 @@ impl VehicleNode {
         None
     }
 
+    /// A mission it took before a restart (its store's), held again: a copy of its task,
+    /// genuine or replayed by anyone who can publish on the bus, is a duplicate, acknowledged
+    /// and not acted on.
+    pub fn remember(&mut self, mission: &str) {
+        if self.held.insert(mission.to_string()) {
+            self.tasks.push(mission.to_string());
+        }
+    }
+
     pub fn on(&mut self, key: &str, payload: &[u8]) -> Option<Happening> {
         if key == keys::heartbeat(&self.sector) {
             // A forged heartbeat would keep a cut-off vehicle on its task: only a command

@@ -438,6 +438,14 @@ impl RecordingCommand {
             .insert(target.clone(), sector.to_string());
         let now = draft.0.max(self.node.engine().now());
         if !threat_known {
+            // The sector's seal goes into the record beside the line it vouches for: the
+            // store alone then shows who sent what the command node decided on.
+            let sealed = serde_json::json!({
+                "from": format!("sector/{sector}"),
+                "key": k,
+                "sealed": String::from_utf8_lossy(p),
+            });
+            self.node.record_world(node::World::Sealed, &sealed)?;
             let released = self.node.feed(&netspec::draft_line(now, &draft.1))?;
             self.node.flush()?;
             say_released(released, &target, said);

@@ -18,6 +18,7 @@
 //! bearing_deg = 117            # gateway: report a target at this bearing from the shared site
 //! track = "trk-edge"           # gateway: its track id (with bearing_deg)
 //! modalities = ["radar"]       # gateway: only these of its reports (radar, rf, eo)
+//! db = "s0.db"                 # sector, command, vehicle: its store (see `db` below)
 //! key = "s0.key"               # sector, vehicle: the relay key it seals with (default: the
 //!                              # simulated one, which only a simulated command node accepts);
 //!                              # command with db: the automaton's key
@@ -99,6 +100,8 @@ pub struct Config {
     /// Command: record into this store and resume from it after a restart (missions are
     /// dispatched exactly once across crashes); authorisations are then signed with `key`
     /// and admitted by the gate against `registry`.
+    /// Vehicle: commit every task it takes before acting on it, and hold those missions
+    /// again after a restart (a replayed copy of a task it flew is not flown again).
     #[serde(default)]
     pub db: Option<PathBuf>,
     /// Sector: the shared site's wedges (crates/mesh/src/sectors.rs) and the border margin.

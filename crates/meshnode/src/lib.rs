@@ -3,9 +3,10 @@
 //! This crate owns a node's configuration ([`Config`]), its roles as steppable state
 //! (router, sector, command, vehicle, gateway: [`Running`]), the loop that drives one over
 //! any [`mesh::bus::Bus`] and [`Clock`] ([`run`]), and the stores of the sector and command
-//! nodes with their recovery: a sector replays its committed deliveries, a recording command
-//! node resumes on its `node::Node` and sends every task of every stored mission again until
-//! its vehicle acknowledges it. Because the roles take the bus and the time as arguments, the
+//! nodes and vehicles with their recovery: a sector replays its committed deliveries, a
+//! recording command node resumes on its `node::Node` and sends every task of every stored
+//! mission again until its vehicle acknowledges it, a vehicle holds again the missions it
+//! took. Because the roles take the bus and the time as arguments, the
 //! in-process router runs a whole deployment, kills a node and starts it again on its store,
 //! in one test, with no sockets and no sleeps.
 //!
@@ -29,7 +30,7 @@ pub use command::{RecordingCommand, SimulatedCommand};
 pub use config::{Config, Role, RoutingName};
 pub use gateway::Gateway;
 pub use sector::{sector_record, Sector, SECTOR_CONFIG};
-pub use vehicle::Vehicle;
+pub use vehicle::{Vehicle, TASK_TAKEN, VEHICLE_CONFIG};
 
 use mesh::bus::{Bus, NodeId};
 use std::time::Duration;
@@ -119,6 +120,11 @@ pub enum Said {
     VehicleTask {
         vehicle: String,
         task: String,
+    },
+    /// A vehicle started on its store holds again the missions it took.
+    VehicleRecovered {
+        vehicle: String,
+        missions_held: usize,
     },
     VehicleIgnored {
         vehicle: String,
@@ -235,7 +241,9 @@ impl Running {
                 RecordingCommand::start(&mut s, &spec, bus, &mut said)?,
             )),
             Role::Command => Running::Command(Box::new(SimulatedCommand::start(&s, &spec, bus)?)),
-            Role::Vehicle => Running::Vehicle(Box::new(Vehicle::start(&mut s, &spec, bus)?)),
+            Role::Vehicle => {
+                Running::Vehicle(Box::new(Vehicle::start(&mut s, &spec, bus, &mut said)?))
+            }
             Role::Gateway => Running::Gateway(Gateway::start(c)?),
         };
         Ok((running, said))
@@ -250,7 +258,7 @@ impl Running {
             Running::Sector(r) => r.step(bus, now_s, &mut said)?,
             Running::Command(r) => r.step(bus, now_s, &mut said),
             Running::Recording(r) => r.step(bus, now_s, &mut said)?,
-            Running::Vehicle(r) => r.step(bus, now_s, &mut said),
+            Running::Vehicle(r) => r.step(bus, now_s, &mut said)?,
             Running::Gateway(r) => r.step(bus, now_s, &mut said),
         }
         Ok(said)
@@ -318,6 +326,11 @@ pub fn run<B: Bus, C: Clock>(
         }
         after(role);
     }
+}
+
+/// A store that does not verify, as a node refuses it.
+fn does_not_verify(db: &std::path::Path, b: store::Broken) -> RoleError {
+    RoleError::Store(format!("{}: does not verify: {b}", db.display()))
 }
 
 /// A duty done once a second: due when a second has passed since it was last done.

@@ -2,7 +2,7 @@
 //! again until the command node acknowledges them; with a store, every delivery committed
 //! before the sector acts on it, and replayed after a restart.
 
-use crate::{Config, EverySecond, Files, RoleError, Said, Start};
+use crate::{does_not_verify, Config, EverySecond, Files, RoleError, Said, Start};
 use mesh::bus::{Bus, NodeId};
 use mesh::deploy::SectorNode;
 use std::path::Path;
@@ -140,10 +140,6 @@ fn checked(db: &Path) -> Result<Vec<store::Entry>, RoleError> {
     store::read_verified_entries_patiently(db, &store::Anchors::default())
         .map(|(_, _, entries)| entries)
         .map_err(|b| does_not_verify(db, b))
-}
-
-fn does_not_verify(db: &Path, b: store::Broken) -> RoleError {
-    RoleError::Store(format!("{}: does not verify: {b}", db.display()))
 }
 
 /// A delivery as the store keeps it: its key and its payload exactly (as text when it is

@@ -1,10 +1,20 @@
 //! The vehicle role: a worker of the net's fleet that acts on the tasks a command node
 //! sealed for it, acknowledges each (acted on or not), and falls back when the command
-//! node's heartbeats stop.
+//! node's heartbeats stop. With a store, every task it takes is committed before it acts on
+//! it, and a restart holds those missions again: a copy of a task it already flew, replayed
+//! by any process that can publish on the bus (seals carry no nonce), is not flown again.
 
-use crate::{RoleError, Said, Start};
+use crate::{does_not_verify, RoleError, Said, Start};
 use mesh::bus::{Bus, NodeId};
 use mesh::deploy::{Happening, Seals, VehicleNode};
+
+/// The store entry naming whose store it is: `{"vehicle": ID, "config": TEXT}`.
+pub const VEHICLE_CONFIG: &str = "vehicle_config";
+
+/// The store entry of a task taken, committed before the vehicle acts on it: the mission,
+/// the bus key and the sealed text it came in (the command node's seal, for an audit), and
+/// the vehicle's clock.
+pub const TASK_TAKEN: &str = "task_taken";
 
 #[derive(Debug)]
 pub struct Vehicle {
@@ -13,6 +23,7 @@ pub struct Vehicle {
     sector: String,
     clock_s: f64,
     id: NodeId,
+    log: Option<store::Store>,
 }
 
 impl Vehicle {
@@ -20,6 +31,7 @@ impl Vehicle {
         s: &mut Start<'_>,
         spec: &netspec::NetSpec,
         bus: &mut B,
+        said: &mut Vec<Said>,
     ) -> Result<Vehicle, RoleError> {
         let c = s.config;
         let fleet = &spec.roles.fleet;
@@ -42,7 +54,21 @@ impl Vehicle {
             .take()
             .unwrap_or_else(|| mesh::deploy::simulated_vehicle_key(&id));
         let seals = c.seals(Some(key), s.files.registry.as_ref().map(|(_, r)| r))?;
-        let node = VehicleNode::new(&c.sector, name, &spec.roles, seals.clone());
+        let mut node = VehicleNode::new(&c.sector, name, &spec.roles, seals.clone());
+        let log = match &c.db {
+            Some(db) => {
+                let (st, held) = open_log(db, &id, s.config_text)?;
+                for m in &held {
+                    node.remember(m);
+                }
+                said.push(Said::VehicleRecovered {
+                    vehicle: id.clone(),
+                    missions_held: held.len(),
+                });
+                Some(st)
+            }
+            None => None,
+        };
         for e in node.subscriptions(c.routing.routing()) {
             bus.subscribe(s.id, &e);
         }
@@ -52,10 +78,16 @@ impl Vehicle {
             sector: c.sector.clone(),
             clock_s: c.clock_s,
             id: s.id,
+            log,
         })
     }
 
-    pub(crate) fn step<B: Bus>(&mut self, bus: &mut B, now_s: f64, said: &mut Vec<Said>) {
+    pub(crate) fn step<B: Bus>(
+        &mut self,
+        bus: &mut B,
+        now_s: f64,
+        said: &mut Vec<Said>,
+    ) -> Result<(), RoleError> {
         let now = self.clock_s + now_s;
         if let Some(Happening::Fallback { vehicle, at }) = self.node.tick(now) {
             said.push(Said::Fallback {
@@ -71,6 +103,11 @@ impl Vehicle {
                     vehicle,
                     mission_id,
                 }) => {
+                    // Committed before it is acted on: a crash in between loses the task
+                    // (it is held, so a resend is acknowledged unflown), never flies it twice.
+                    if let Some(st) = self.log.as_mut() {
+                        st.append([(TASK_TAKEN, 0, taken_entry(&mission_id, &key, &p, now))])?;
+                    }
                     said.push(Said::VehicleTask {
                         vehicle: vehicle.clone(),
                         task: mission_id.clone(),
@@ -105,9 +142,72 @@ impl Vehicle {
             let ack = mesh::keys::task_ack(&self.sector, &vehicle);
             bus.put_from(self.id, &ack, &self.seals.seal(&ack, &mission_id));
         }
+        Ok(())
     }
 
     pub fn node(&self) -> &VehicleNode {
         &self.node
     }
+}
+
+/// The vehicle's store at `db`, verified (chain, signed head, its key file), and the
+/// missions it took, read from the very entries verified. A new store is marked with the
+/// vehicle's id and configuration; a store of another vehicle is refused.
+fn open_log(
+    db: &std::path::Path,
+    id: &str,
+    config_text: &str,
+) -> Result<(store::Store, Vec<String>), RoleError> {
+    let mut st = store::patiently(|| store::Store::open_or_create(db), &mut |_| {})?;
+    let anchors = store::Anchors::default();
+    let (_, mut entries) = st
+        .verified_entries(&anchors)
+        .map_err(|b| does_not_verify(db, b))?;
+    match entries.iter().find(|e| e.kind == VEHICLE_CONFIG) {
+        Some(e) => {
+            let v: serde_json::Value = serde_json::from_str(&e.body).unwrap_or_default();
+            if v["vehicle"].as_str() != Some(id) {
+                return Err(RoleError::Config(format!(
+                    "{} is the store of vehicle {}, not of {id}",
+                    db.display(),
+                    v["vehicle"]
+                )));
+            }
+        }
+        None => {
+            let body = serde_json::json!({"vehicle": id, "config": config_text}).to_string();
+            st.append([(VEHICLE_CONFIG, 0, body)])?;
+            entries = st
+                .verified_entries(&anchors)
+                .map_err(|b| does_not_verify(db, b))?
+                .1;
+        }
+    }
+    let held = entries
+        .iter()
+        .filter(|e| e.kind == TASK_TAKEN)
+        .map(|e| {
+            let v: serde_json::Value = serde_json::from_str(&e.body).unwrap_or_default();
+            v["mission"].as_str().map(str::to_string).ok_or_else(|| {
+                RoleError::Store(format!(
+                    "{}: entry {} names no mission",
+                    db.display(),
+                    e.seq
+                ))
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((st, held))
+}
+
+/// A task taken, as its store entry keeps it: the sealed text is the one whose seal opened
+/// (the bytes read as UTF-8, as the opening read them).
+fn taken_entry(mission: &str, key: &str, payload: &[u8], clock_s: f64) -> String {
+    serde_json::json!({
+        "mission": mission,
+        "key": key,
+        "sealed": String::from_utf8_lossy(payload),
+        "clock_s": clock_s,
+    })
+    .to_string()
 }

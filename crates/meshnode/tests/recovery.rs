@@ -23,6 +23,8 @@ struct Site {
     nodes: Vec<Option<Running>>,
     /// Whether the sector records its deliveries.
     sector_db: bool,
+    /// Whether the vehicles record the tasks they take.
+    vehicle_db: bool,
     said: Vec<(NodeId, f64, Said)>,
     now_s: f64,
 }
@@ -53,6 +55,7 @@ impl Site {
             registry: (text, registry),
             nodes: (0..6).map(|_| None).collect(),
             sector_db: true,
+            vehicle_db: false,
             said: Vec::new(),
             now_s: 0.0,
         }
@@ -75,6 +78,11 @@ impl Site {
             COMMAND => format!(
                 "role = \"command\"\nsectors = [\"s0\"]\ndb = \"{}\"\n{sealing}",
                 self.dir.join("command.db").display()
+            ),
+            v if self.vehicle_db => format!(
+                "role = \"vehicle\"\nsector = \"s0\"\nslot = {}\ndb = \"{}\"\n{sealing}",
+                v - 3,
+                self.dir.join(format!("vehicle-{v}.db")).display()
             ),
             v => format!(
                 "role = \"vehicle\"\nsector = \"s0\"\nslot = {}\n{sealing}",
@@ -255,6 +263,156 @@ fn a_sector_node_killed_between_reports_keeps_its_evidence_only_with_its_store()
             assert_eq!(recovered, None);
             assert!(site.released().is_empty(), "{:?}", site.released());
         }
+    }
+}
+
+/// What a hostile process on the bus does with a vehicle's task: it listens on the task's
+/// key, keeps the genuine sealed copy, and publishes it again once the vehicle has restarted.
+/// With its store the vehicle holds the mission it flew and does not fly it again; without
+/// one (the control) it flies it twice.
+#[test]
+fn a_vehicle_restarted_on_its_store_does_not_fly_a_replayed_task_again() {
+    const SPY: NodeId = 6;
+    let uav = vehicle_id("s0", FLEET[0]);
+    let task_key = mesh::keys::task("s0", &uav);
+    for with_store in [true, false] {
+        let mut site = Site::new(if with_store {
+            "vehicle"
+        } else {
+            "vehicle-nodb"
+        });
+        site.vehicle_db = with_store;
+        site.bus.subscribe(SPY, &task_key);
+        site.start_all();
+        site.run_until(20.0);
+        let flown = |site: &Site| site.acted().iter().filter(|(v, _)| *v == uav).count();
+        assert_eq!(flown(&site), 1, "{:?}", site.said);
+        let captured = site.bus.take(SPY);
+        assert!(!captured.is_empty(), "the spy heard the task");
+        // The vehicle's process dies and starts again; the spy replays what it kept.
+        site.kill(3);
+        site.run_until(21.0);
+        site.start(3);
+        let recovered = site.said.iter().rev().find_map(|(id, _, s)| match (id, s) {
+            (&3, Said::VehicleRecovered { missions_held, .. }) => Some(*missions_held),
+            _ => None,
+        });
+        for (key, payload) in &captured {
+            site.bus.put(key, payload);
+        }
+        site.run_until(25.0);
+        if with_store {
+            assert_eq!(recovered, Some(1));
+            assert_eq!(
+                flown(&site),
+                1,
+                "flown once across both lives: {:?}",
+                site.acted()
+            );
+            let ignored = site.said.iter().any(|(id, _, s)| {
+                *id == 3 && matches!(s, Said::VehicleIgnored { ignored, .. } if *ignored == site.released()[0])
+            });
+            assert!(ignored, "the replay is acknowledged as a duplicate");
+            // The store holds the task with the command node's seal on it.
+            let db = site.dir.join("vehicle-3.db");
+            let (_, _, entries) =
+                store::read_verified_entries_patiently(&db, &store::Anchors::default())
+                    .expect("the vehicle's store verifies");
+            let taken: Vec<_> = entries
+                .iter()
+                .filter(|e| e.kind == meshnode::TASK_TAKEN)
+                .collect();
+            assert_eq!(taken.len(), 1, "{entries:?}");
+            assert!(
+                taken[0].body.contains("gswarm-seal/v2"),
+                "{}",
+                taken[0].body
+            );
+        } else {
+            assert_eq!(recovered, None);
+            assert_eq!(flown(&site), 2, "the control flies the replay again");
+        }
+    }
+}
+
+/// The command node's store keeps each forward it decided on as the sector sealed it, so an
+/// auditor with the registry checks who sent it from the store alone.
+#[test]
+fn a_command_store_keeps_the_sectors_seal_on_what_it_decided_on() {
+    let mut site = Site::new("sealed");
+    site.start_all();
+    site.run_until(20.0);
+    assert_eq!(site.released().len(), 1, "{:?}", site.said);
+    site.kill(COMMAND);
+    let db = site.dir.join("command.db");
+    let (_, _, entries) = store::read_verified_entries_patiently(&db, &store::Anchors::default())
+        .expect("the command store verifies");
+    let sealed: Vec<serde_json::Value> = entries
+        .iter()
+        .filter(|e| e.kind == node::kind::SEALED)
+        .map(|e| serde_json::from_str(&e.body).expect("json"))
+        .collect();
+    // Sent every second until acknowledged, recorded once.
+    assert_eq!(sealed.len(), 1, "{sealed:?}");
+    let s = &sealed[0];
+    let at = mesh::deploy::COMMAND_EPOCH.plus_secs(20.0);
+    let key = s["key"].as_str().expect("its key");
+    let opened = site
+        .registry
+        .1
+        .unseal(
+            s["sealed"].as_str().expect("its text"),
+            at,
+            COMMAND_DEPLOYMENT,
+            key,
+        )
+        .expect("the stored seal verifies against the registry");
+    assert_eq!(opened.holder, "sector/s0");
+    assert_eq!(s["from"], "sector/s0");
+    assert!(opened.line.contains("ConfirmedThreat"), "{}", opened.line);
+    // Altered in the record, it no longer opens (and the chain would refuse it first).
+    let forged = s["sealed"]
+        .as_str()
+        .unwrap_or_default()
+        .replace("trk-s0-0", "trk-evil");
+    assert!(site
+        .registry
+        .1
+        .unseal(&forged, at, COMMAND_DEPLOYMENT, key)
+        .is_err());
+}
+
+/// A vehicle's store is its own: another vehicle's is refused at the start.
+#[test]
+fn a_vehicle_refuses_another_vehicles_store() {
+    let mut site = Site::new("vehicle-swap");
+    site.vehicle_db = true;
+    site.start_all();
+    site.run_until(2.0);
+    site.kill(3);
+    site.kill(4);
+    copy_store(&site.dir, "vehicle-4.db", "vehicle-3.db");
+    let text = site.config(3);
+    let config = Config::parse(&text).expect("a configuration");
+    let start = Start {
+        config: &config,
+        config_text: &text,
+        files: Files {
+            registry: Some(site.registry.clone()),
+            ..Files::default()
+        },
+        net: &site.net,
+        default_epoch: mesh::deploy::COMMAND_EPOCH,
+        id: 3,
+    };
+    match Running::start(start, &mut site.bus) {
+        Err(meshnode::RoleError::Config(why)) => {
+            assert!(
+                why.contains("s0-uav-2") && why.contains("s0-uav-1"),
+                "{why}"
+            )
+        }
+        other => panic!("another vehicle's store was taken: {other:?}"),
     }
 }
 

@@ -44,7 +44,7 @@ impl Bytes<'_> {
     }
 }
 
-const KINDS: [&str; 11] = [
+const KINDS: [&str; 12] = [
     "net",
     "registry",
     "deployment",
@@ -55,6 +55,7 @@ const KINDS: [&str; 11] = [
     "ack",
     "agent",
     "observation",
+    "sealed",
     "unknown",
 ];
 

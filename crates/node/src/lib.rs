@@ -58,6 +58,8 @@ pub mod kind {
     pub const ENGINE: &str = "engine";
     pub const AGENT: &str = "agent";
     pub const SAFETY: &str = "safety";
+    /// A message from another node as it arrived sealed (`World::Sealed`).
+    pub const SEALED: &str = "sealed";
     /// A sensor report consultants read outside the net (the simulator's), which tokens
     /// cite by number.
     pub const OBSERVATION: &str = "observation";
@@ -152,6 +154,10 @@ impl Recorded {
 pub enum World {
     Agent,
     Safety,
+    /// What another node sent, as it was sealed (a sector's forward: its relay key and
+    /// signature over the line and where it was sent), so that an audit can check the sender
+    /// of what the node took in, not only the line.
+    Sealed,
 }
 
 #[derive(Debug)]
@@ -1382,6 +1388,7 @@ impl Node {
         let k = match what {
             World::Agent => kind::AGENT,
             World::Safety => kind::SAFETY,
+            World::Sealed => kind::SEALED,
         };
         self.stage(vec![(k, self.engine.now().0, body.to_string())])
     }

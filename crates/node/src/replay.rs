@@ -172,7 +172,7 @@ impl<'a> Replay<'a> {
             kind::INPUT => self.input(i, e).map(Some),
             kind::REGISTRY => self.registry(e).map(|()| None),
             kind::DISPATCH | kind::ACK => self.dispatch_or_ack(e).map(|()| None),
-            kind::AGENT | kind::SAFETY | kind::OBSERVATION => {
+            kind::AGENT | kind::SAFETY | kind::OBSERVATION | kind::SEALED => {
                 body_json(e)?;
                 self.out.world += 1;
                 Ok(None)
