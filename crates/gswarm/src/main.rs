@@ -393,7 +393,9 @@ impl AnchorArgs {
 struct NodeArgs {
     /// One node of a distributed deployment on Zenoh (role, sector, routing, endpoints):
     /// see docs/mesh.md. Without it, a single recording node on `--db` and `--events`.
-    #[arg(long)]
+    /// Its store and checkpoints are named in the file (`db`, `checkpoints`): the flags
+    /// for them are refused beside it, never silently dropped.
+    #[arg(long, conflicts_with_all = ["db", "events", "checkpoints"])]
     config: Option<PathBuf>,
     /// The store to record into: created if absent, recovered and resumed if it exists.
     #[arg(long)]
@@ -1736,21 +1738,14 @@ fn checkpoint_anchors(a: &NodeArgs, db: &std::path::Path) -> Result<store::Ancho
     // The checkpoints written so far anchor the store it resumes on: one rolled back (a
     // deleted or cut WAL, an old copy) or rewritten is refused, and so is a store that is
     // gone while its checkpoints say it had entries.
-    let mut anchors = store::Anchors::default();
-    if let Some(p) = a.checkpoints.as_ref().filter(|p| p.exists()) {
-        anchors.checkpoints =
-            store::Anchors::checkpoints_from(&files::read(p, FileKind::Checkpoints)?)
-                .map_err(|b| anyhow::anyhow!("{}: {b}", p.display()))?;
-        let recorded = anchors.checkpoints.iter().map(|c| c.seq).max().unwrap_or(0);
-        if !db.exists() && recorded > 0 {
-            bail!(
-                "{}: no store, but {} says it held {recorded} entries: it was deleted (starting afresh would dispatch its missions again)",
-                db.display(),
-                p.display()
-            );
-        }
-    }
-    Ok(anchors)
+    let text = match a.checkpoints.as_ref().filter(|p| p.exists()) {
+        Some(p) => Some(files::read(p, FileKind::Checkpoints)?),
+        None => None,
+    };
+    store::Anchors::for_resuming(db, text.as_deref()).map_err(|b| {
+        let p = a.checkpoints.as_deref().unwrap_or(db);
+        anyhow::anyhow!("{} (checkpoints {}): {b}", db.display(), p.display())
+    })
 }
 
 /// The lines of the feed a restarted node has not recorded yet.

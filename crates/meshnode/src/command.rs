@@ -227,8 +227,9 @@ impl RecordingCommand {
                 .ok_or_else(|| RoleError::Config("a recording command node needs `db`".into()))?;
         let (mut signer, registry_text, registry) = signer(s)?;
         let dep = deployment(s)?;
+        let anchors = crate::resume_anchors(c, &db)?;
         let shared = Rc::new(RefCell::new(Shared {
-            sectors: sectors_in_store(&db)?,
+            sectors: sectors_in_store(&db, &anchors)?,
             ..Shared::default()
         }));
         let net = mesh::deploy::command_net_text(spec)?;
@@ -247,15 +248,25 @@ impl RecordingCommand {
             epoch: dep.epoch,
             registry: Arc::new(registry),
         };
-        let (node, rec) = node::Node::start_as(
+        let (mut node, rec) = node::Node::start_with(
             &db,
             "nets/command.toml",
             &net,
             &registry_text,
             Some(&dep),
+            node::OnRegistry::Keep,
+            &anchors,
+            node::ClockAsked {
+                clock: node::InputClock::Feed,
+                insisted: false,
+            },
             deliver(shared.clone(), relay.clone(), roles.clone()),
         )
         .map_err(|e| RoleError::Store(format!("{}: {e}", db.display())))?;
+        if let Some(p) = &c.checkpoints {
+            node.checkpoint_to(p)
+                .map_err(|e| RoleError::Store(format!("{}: {e}", p.display())))?;
+        }
         signer.nonce = rec.inputs;
         said.push(Said::Resumed {
             recovered_inputs: rec.inputs,
@@ -528,13 +539,16 @@ fn say_released(released: Vec<String>, target: &str, said: &mut Vec<Said>) {
 }
 
 /// Targets and the sectors their ConfirmedThreats came from, from what the store holds.
-fn sectors_in_store(db: &std::path::Path) -> Result<BTreeMap<String, String>, RoleError> {
+fn sectors_in_store(
+    db: &std::path::Path,
+    anchors: &store::Anchors,
+) -> Result<BTreeMap<String, String>, RoleError> {
     let mut out = BTreeMap::new();
     if !db.exists() {
         return Ok(out);
     }
     // Read once as verified: a file put at the path, or written into, is not read instead.
-    let (_, _, entries) = store::read_verified_entries_patiently(db, &store::Anchors::default())
+    let (_, _, entries) = store::read_verified_entries_patiently(db, anchors)
         .map_err(|b| RoleError::Store(format!("{}: does not verify: {b}", db.display())))?;
     for e in entries.iter().filter(|e| e.kind == node::kind::INPUT) {
         let v: serde_json::Value = serde_json::from_str(&e.body)

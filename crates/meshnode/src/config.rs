@@ -19,6 +19,7 @@
 //! track = "trk-edge"           # gateway: its track id (with bearing_deg)
 //! modalities = ["radar"]       # gateway: only these of its reports (radar, rf, eo)
 //! db = "s0.db"                 # sector, command, vehicle: its store (see `db` below)
+//! checkpoints = "/var/anchor/s0.heads"   # with db: its signed heads, checked at every start
 //! key = "s0.key"               # sector, vehicle: the relay key it seals with (default: the
 //!                              # simulated one, which only a simulated command node accepts);
 //!                              # command with db: the automaton's key
@@ -104,6 +105,12 @@ pub struct Config {
     /// again after a restart (a replayed copy of a task it flew is not flown again).
     #[serde(default)]
     pub db: Option<PathBuf>,
+    /// Sector, command, vehicle with `db`: after every commit the store's signed head is
+    /// appended here, and a start checks the store against the heads written so far, so a
+    /// store rolled back (a deleted WAL, an old copy) or deleted is refused, not resumed.
+    /// Keep it where whoever can write the store cannot (docs/store.md).
+    #[serde(default)]
+    pub checkpoints: Option<PathBuf>,
     /// Sector: the shared site's wedges (crates/mesh/src/sectors.rs) and the border margin.
     #[serde(default)]
     pub wedges: Vec<mesh::sectors::Wedge>,

@@ -10,7 +10,8 @@
 //! in-process router runs a whole deployment, kills a node and starts it again on its store,
 //! in one test, with no sockets and no sleeps.
 //!
-//! It must not open a socket, read a file other than its stores, or read the wall clock
+//! It must not open a socket, read a file other than its stores and their checkpoint files,
+//! or read the wall clock
 //! except through [`Wall`]: keys, registries and delegations come in already read
 //! ([`Files`]), the bus is the caller's (Zenoh at the edge), and what a node does comes out as
 //! [`Said`] values, which the binary prints as JSON lines. The roles' protocol (seals,
@@ -326,6 +327,28 @@ pub fn run<B: Bus, C: Clock>(
         }
         after(role);
     }
+}
+
+/// The anchors node's store at `db` is resumed against: the checkpoint file its
+/// configuration names, if it has been written yet ([`store::Anchors::for_resuming`]).
+fn resume_anchors(c: &Config, db: &std::path::Path) -> Result<store::Anchors, RoleError> {
+    let text = match c.checkpoints.as_ref().filter(|p| p.exists()) {
+        Some(p) => Some(
+            std::fs::read_to_string(p)
+                .map_err(|e| RoleError::Store(format!("{}: {e}", p.display())))?,
+        ),
+        None => None,
+    };
+    store::Anchors::for_resuming(db, text.as_deref()).map_err(|b| does_not_verify(db, b))
+}
+
+/// After every commit of `st`, its signed head goes to the configuration's checkpoint file.
+fn keep_checkpoints(c: &Config, st: &mut store::Store) -> Result<(), RoleError> {
+    if let Some(p) = &c.checkpoints {
+        st.checkpoint_to(p)
+            .map_err(|e| RoleError::Store(format!("{}: {e}", p.display())))?;
+    }
+    Ok(())
 }
 
 /// A store that does not verify, as a node refuses it.

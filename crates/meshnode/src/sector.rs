@@ -2,7 +2,10 @@
 //! again until the command node acknowledges them; with a store, every delivery committed
 //! before the sector acts on it, and replayed after a restart.
 
-use crate::{does_not_verify, Config, EverySecond, Files, RoleError, Said, Start};
+use crate::{
+    does_not_verify, keep_checkpoints, resume_anchors, Config, EverySecond, Files, RoleError, Said,
+    Start,
+};
 use mesh::bus::{Bus, NodeId};
 use mesh::deploy::SectorNode;
 use std::path::Path;
@@ -45,7 +48,7 @@ impl Sector {
                 // Replayed from the very entries verified (a forger's write in between
                 // would be replayed unchecked); its own configuration first, when the store
                 // is new.
-                let anchors = store::Anchors::default();
+                let anchors = resume_anchors(c, db)?;
                 let (_, mut entries) = st
                     .verified_entries(&anchors)
                     .map_err(|b| does_not_verify(db, b))?;
@@ -56,6 +59,7 @@ impl Sector {
                         .map_err(|b| does_not_verify(db, b))?
                         .1;
                 }
+                keep_checkpoints(c, &mut st)?;
                 let past = replay_deliveries(&entries, &mut node)?;
                 said.push(Said::Recovered {
                     recovered_inputs: past,

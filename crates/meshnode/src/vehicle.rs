@@ -4,7 +4,7 @@
 //! it, and a restart holds those missions again: a copy of a task it already flew, replayed
 //! by any process that can publish on the bus (seals carry no nonce), is not flown again.
 
-use crate::{does_not_verify, RoleError, Said, Start};
+use crate::{does_not_verify, keep_checkpoints, resume_anchors, RoleError, Said, Start};
 use mesh::bus::{Bus, NodeId};
 use mesh::deploy::{Happening, Seals, VehicleNode};
 
@@ -57,7 +57,9 @@ impl Vehicle {
         let mut node = VehicleNode::new(&c.sector, name, &spec.roles, seals.clone());
         let log = match &c.db {
             Some(db) => {
-                let (st, held) = open_log(db, &id, s.config_text)?;
+                let anchors = resume_anchors(c, db)?;
+                let (mut st, held) = open_log(db, &anchors, &id, s.config_text)?;
+                keep_checkpoints(c, &mut st)?;
                 for m in &held {
                     node.remember(m);
                 }
@@ -150,18 +152,18 @@ impl Vehicle {
     }
 }
 
-/// The vehicle's store at `db`, verified (chain, signed head, its key file), and the
+/// The vehicle's store at `db`, verified (chain, signed head, its key file, `anchors`), and the
 /// missions it took, read from the very entries verified. A new store is marked with the
 /// vehicle's id and configuration; a store of another vehicle is refused.
 fn open_log(
     db: &std::path::Path,
+    anchors: &store::Anchors,
     id: &str,
     config_text: &str,
 ) -> Result<(store::Store, Vec<String>), RoleError> {
     let mut st = store::patiently(|| store::Store::open_or_create(db), &mut |_| {})?;
-    let anchors = store::Anchors::default();
     let (_, mut entries) = st
-        .verified_entries(&anchors)
+        .verified_entries(anchors)
         .map_err(|b| does_not_verify(db, b))?;
     match entries.iter().find(|e| e.kind == VEHICLE_CONFIG) {
         Some(e) => {
@@ -178,7 +180,7 @@ fn open_log(
             let body = serde_json::json!({"vehicle": id, "config": config_text}).to_string();
             st.append([(VEHICLE_CONFIG, 0, body)])?;
             entries = st
-                .verified_entries(&anchors)
+                .verified_entries(anchors)
                 .map_err(|b| does_not_verify(db, b))?
                 .1;
         }

@@ -25,6 +25,8 @@ struct Site {
     sector_db: bool,
     /// Whether the vehicles record the tasks they take.
     vehicle_db: bool,
+    /// Whether the vehicles keep checkpoints of their stores.
+    vehicle_checkpoints: bool,
     said: Vec<(NodeId, f64, Said)>,
     now_s: f64,
 }
@@ -56,6 +58,7 @@ impl Site {
             nodes: (0..6).map(|_| None).collect(),
             sector_db: true,
             vehicle_db: false,
+            vehicle_checkpoints: false,
             said: Vec::new(),
             now_s: 0.0,
         }
@@ -80,9 +83,17 @@ impl Site {
                 self.dir.join("command.db").display()
             ),
             v if self.vehicle_db => format!(
-                "role = \"vehicle\"\nsector = \"s0\"\nslot = {}\ndb = \"{}\"\n{sealing}",
+                "role = \"vehicle\"\nsector = \"s0\"\nslot = {}\ndb = \"{}\"\n{}{sealing}",
                 v - 3,
-                self.dir.join(format!("vehicle-{v}.db")).display()
+                self.dir.join(format!("vehicle-{v}.db")).display(),
+                if self.vehicle_checkpoints {
+                    format!(
+                        "checkpoints = \"{}\"\n",
+                        self.dir.join(format!("vehicle-{v}.heads")).display()
+                    )
+                } else {
+                    String::new()
+                }
             ),
             v => format!(
                 "role = \"vehicle\"\nsector = \"s0\"\nslot = {}\n{sealing}",
@@ -94,6 +105,10 @@ impl Site {
     /// Starts node `id` (again, on its store if it has one). What was published to it while
     /// it was down is gone, as it is for a process the middleware saw disconnect.
     fn start(&mut self, id: NodeId) {
+        self.try_start(id).expect("the node starts");
+    }
+
+    fn try_start(&mut self, id: NodeId) -> Result<(), meshnode::RoleError> {
         self.bus.take(id);
         let text = self.config(id);
         let config = Config::parse(&text).expect("a configuration");
@@ -112,10 +127,11 @@ impl Site {
             default_epoch: mesh::deploy::COMMAND_EPOCH,
             id,
         };
-        let (role, said) = Running::start(start, &mut self.bus).expect("the node starts");
+        let (role, said) = Running::start(start, &mut self.bus)?;
         let now = self.now_s;
         self.said.extend(said.into_iter().map(|s| (id, now, s)));
         self.nodes[id] = Some(role);
+        Ok(())
     }
 
     /// The process dies: whatever it had not committed is gone, and so is what its
@@ -380,6 +396,61 @@ fn a_command_store_keeps_the_sectors_seal_on_what_it_decided_on() {
         .1
         .unseal(&forged, at, COMMAND_DEPLOYMENT, key)
         .is_err());
+}
+
+/// A forger with write access rolls a vehicle's store back to a copy made before its task
+/// (a deleted WAL does the same after a kill), then replays the task. With checkpoints kept
+/// elsewhere the rolled-back store is refused at the start; without them (the control) the
+/// vehicle starts holding nothing and flies the replay again.
+#[test]
+fn a_vehicle_store_rolled_back_is_refused_against_its_checkpoints() {
+    const SPY: NodeId = 6;
+    let uav = vehicle_id("s0", FLEET[0]);
+    for with_checkpoints in [true, false] {
+        let mut site = Site::new(if with_checkpoints {
+            "vehicle-heads"
+        } else {
+            "vehicle-noheads"
+        });
+        site.vehicle_db = true;
+        site.vehicle_checkpoints = with_checkpoints;
+        site.bus.subscribe(SPY, &mesh::keys::task("s0", &uav));
+        site.start_all();
+        site.run_until(2.0);
+        let early = site.dir.join("early.db");
+        store::copy(&site.dir.join("vehicle-3.db"), &early).expect("a copy");
+        std::fs::copy(
+            site.dir.join("vehicle-3.db.key"),
+            site.dir.join("early.db.key"),
+        )
+        .expect("its key");
+        site.run_until(20.0);
+        let captured = site.bus.take(SPY);
+        assert!(!captured.is_empty());
+        site.kill(3);
+        for end in ["", "-wal", "-shm"] {
+            let _ = std::fs::remove_file(site.dir.join(format!("vehicle-3.db{end}")));
+        }
+        copy_store(&site.dir, "early.db", "vehicle-3.db");
+        let started = site.try_start(3);
+        for (key, payload) in &captured {
+            site.bus.put(key, payload);
+        }
+        site.run_until(25.0);
+        let flown = site.acted().iter().filter(|(v, _)| *v == uav).count();
+        if with_checkpoints {
+            match started {
+                Err(meshnode::RoleError::Store(why)) => {
+                    assert!(why.contains("rolled back"), "{why}")
+                }
+                other => panic!("a rolled-back store was resumed: {other:?}"),
+            }
+            assert_eq!(flown, 1);
+        } else {
+            assert!(started.is_ok());
+            assert_eq!(flown, 2, "the control flies the replay again");
+        }
+    }
 }
 
 /// A vehicle's store is its own: another vehicle's is refused at the start.

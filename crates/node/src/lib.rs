@@ -647,6 +647,9 @@ pub struct Node {
     clock: InputClock,
     /// The input lines recorded before this start (`take_recorded_inputs`).
     recorded: Vec<Recorded>,
+    /// The change requests (applied and refused) its store held at this start, from the
+    /// entries the start verified ([`Node::changes_at_start`]).
+    changes_at_start: Vec<store::Entry>,
     record: Record,
     inputs: u64,
     dispatched: BTreeSet<String>,
@@ -943,6 +946,11 @@ impl Node {
             deployment: r.deployment.clone(),
             clock: r.clock,
             recorded,
+            changes_at_start: entries
+                .iter()
+                .filter(|e| e.kind == kind::NET_CHANGE || e.kind == kind::NET_CHANGE_REFUSED)
+                .cloned()
+                .collect(),
             record: r.record,
             deliver,
             before_dispatch: None,
@@ -1009,6 +1017,13 @@ impl Node {
     /// never recorded, and released a mission; found by outside testing). Handed out once.
     pub fn take_recorded_inputs(&mut self) -> Vec<Recorded> {
         std::mem::take(&mut self.recorded)
+    }
+
+    /// The change requests of the net, applied and refused, that its store held when this
+    /// node started, as entries of the very read its start verified (for
+    /// [`explain::net_history`]; a reader of the file by path reads whatever is there now).
+    pub fn changes_at_start(&self) -> &[store::Entry] {
+        &self.changes_at_start
     }
 
     pub fn record(&self) -> &Record {

@@ -1181,6 +1181,27 @@ pub struct Anchors {
 }
 
 impl Anchors {
+    /// The anchors a writer resumes the store at `db` against: the signed heads of its
+    /// checkpoint file's text `checkpoints` (none yet: a new store). A store rolled back (a
+    /// deleted or cut WAL, an old copy) then fails its start as [`Broken::RolledBack`], and a
+    /// store that is gone while its checkpoints name entries is [`Broken::Deleted`]. Every
+    /// writer that keeps checkpoints (a node, a mesh sector, a command node, a vehicle) takes
+    /// its anchors here.
+    pub fn for_resuming(db: &Path, checkpoints: Option<&str>) -> Result<Anchors, Broken> {
+        let checkpoints = match checkpoints {
+            Some(text) => Anchors::checkpoints_from(text)?,
+            None => Vec::new(),
+        };
+        let recorded = checkpoints.iter().map(|c| c.seq).max().unwrap_or(0);
+        if recorded > 0 && !db.exists() {
+            return Err(Broken::Deleted { recorded });
+        }
+        Ok(Anchors {
+            checkpoints,
+            ..Anchors::default()
+        })
+    }
+
     /// Anchors from a checkpoint file's text; a line that does not parse is refused, with
     /// its number.
     pub fn checkpoints_from(text: &str) -> Result<Vec<SignedHead>, Broken> {
@@ -1242,6 +1263,9 @@ pub enum Broken {
     NotTheExpectedHead { head: String },
     /// A checkpoint line is not a head signed by this store's key.
     BadCheckpoint { line: usize, why: String },
+    /// There is no store, but its checkpoints say it held `recorded` entries: it was
+    /// deleted (starting afresh would act on what it had recorded again).
+    Deleted { recorded: u64 },
     /// A checkpoint names entry `seq`, past the store's last (`last`): the store was rolled
     /// back to an earlier head.
     RolledBack { last: u64, seq: u64 },
@@ -1265,6 +1289,7 @@ impl fmt::Display for Broken {
             Broken::ForeignKey { found, by } => write!(f, "the store's genesis names key {found}, not the one the {by} gives: the store was rewritten under another key"),
             Broken::NotTheExpectedHead { head } => write!(f, "the chain is sound (head {head}) but no entry of it has the expected hash: the store was rewritten since that head was published"),
             Broken::BadCheckpoint { line, why } => write!(f, "checkpoint line {line}: {why}"),
+            Broken::Deleted { recorded } => write!(f, "there is no store, but its checkpoints say it held {recorded} entries: it was deleted (starting afresh would act on what it recorded again)"),
             Broken::RolledBack { last, seq } => write!(f, "the store ends at entry {last} but a checkpoint names entry {seq}: the store was rolled back (entries {}..={seq} at least are gone)", last + 1),
             Broken::CheckpointDiffers { from, seq } => write!(f, "entry {seq}'s hash is not the one checkpointed: an entry in {}..={seq} was altered and the chain recomputed", from + 1),
         }

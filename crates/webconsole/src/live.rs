@@ -445,7 +445,7 @@ impl Live {
             Box::new(|_, _, _| true),
         )
         .map_err(|e| format!("{}: {e}", cfg.db.display()))?;
-        let (spec, changes) = net_in_force(&node, &cfg.db, net)?;
+        let (spec, changes) = net_in_force(&node, net)?;
         let offset = node.engine().now().as_secs_f64();
         let script = scenario_lines(&spec, cfg.inputs.as_deref());
         // On a store that already holds a run, the script is not fed again.
@@ -1730,17 +1730,13 @@ fn console_keys(
 /// change requests the store holds, as the console lists them.
 fn net_in_force(
     node: &node::Node,
-    db: &std::path::Path,
     created_with: netspec::NetSpec,
 ) -> Result<(netspec::NetSpec, Vec<Value>), String> {
     if node.engine().net_version() == 0 {
         return Ok((created_with, Vec::new()));
     }
     let spec = netspec::parse_net("net", node.net_text()).map_err(|e| e.to_string())?;
-    let entries = store::Store::read(db)
-        .and_then(|s| s.entries(None))
-        .map_err(|e| format!("{}: {e}", db.display()))?;
-    let changes = node::explain::net_history(scenario::COASTAL_NET, &entries)
+    let changes = node::explain::net_history(scenario::COASTAL_NET, node.changes_at_start())
         .iter()
         .map(change_json)
         .collect();
