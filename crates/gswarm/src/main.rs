@@ -82,7 +82,8 @@ enum Command {
         #[arg(long = "sector", value_name = "DB")]
         sectors: Vec<PathBuf>,
         /// A key registry you trust: each authorisation's signature is checked against it
-        /// too, not only against the registry the store recorded.
+        /// too, not only against the registry the store recorded, and each forwarding seal
+        /// against it instead.
         #[arg(long)]
         registry: Option<PathBuf>,
         #[command(flatten)]
@@ -1704,12 +1705,15 @@ fn explain(
     let followed = mesh::deploy::graft_sectors(&mut x.evidence, &sectors);
     // An authorisation that does not verify is printed as such, and the command fails, as
     // `audit verify` does: a script reading the exit code learns it too.
-    let unverified = || match x.unverified() {
+    let unverified = || {
+        match x.unverified() {
         0 => Ok(()),
         n => Err(anyhow::anyhow!(
-            "{n} of the mission's {} authorisation(s) do not verify (see above)",
-            x.decisions.len()
+            "{n} of the mission's {} authorisation(s) and {} forwarding seal(s) do not verify (see above)",
+            x.decisions.len(),
+            x.seals.len()
         )),
+    }
     };
     if json {
         outln!("{}", serde_json::to_string_pretty(&x.to_json())?)?;

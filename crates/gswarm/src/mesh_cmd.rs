@@ -45,6 +45,15 @@ pub fn run(path: &Path) -> Result<()> {
             c.endpoint
         );
     }
+    if let (Some(db), None) = (&c.db, &c.checkpoints) {
+        // A killed node's store loses every commit since its last WAL checkpoint to whoever
+        // deletes its -wal file: only heads kept elsewhere would show it (docs/store.md).
+        eprintln!(
+            "gswarm node: {}: nothing beyond its files anchors this store (give `checkpoints = PATH` in {}, kept where the store's writer cannot write): a rollback would go unseen",
+            db.display(),
+            path.display()
+        );
+    }
     let join = if c.role == Role::Router {
         Join::Router {
             listen: c.endpoint.clone(),

@@ -396,6 +396,27 @@ fn a_command_store_keeps_the_sectors_seal_on_what_it_decided_on() {
         .1
         .unseal(&forged, at, COMMAND_DEPLOYMENT, key)
         .is_err());
+    // `explain` shows it under the mission, opened again against the recorded registry; an
+    // auditor whose registry does not hold the sector's key sees that it does not open, and
+    // the explanation counts it as unverified.
+    let replayed = node::replay_entries(&entries).expect("the store replays");
+    let mission = &site.released()[0];
+    let x = node::explain::explain(&replayed, &entries, mission, None).expect("explained");
+    assert_eq!(x.seals.len(), 1);
+    assert_eq!(x.seals[0].opened.as_deref(), Ok("sector/s0"));
+    assert!(
+        x.render().contains("opens as sector/s0's"),
+        "{}",
+        x.render()
+    );
+    assert_eq!(x.unverified(), 0);
+    let mut stranger = site.registry.1.clone();
+    stranger.keys.retain(|k| k.holder != "sector/s0");
+    let y =
+        node::explain::explain(&replayed, &entries, mission, Some(&stranger)).expect("explained");
+    assert!(y.seals[0].opened.is_err(), "{:?}", y.seals);
+    assert!(y.render().contains("DOES NOT OPEN"), "{}", y.render());
+    assert!(y.unverified() >= 1);
 }
 
 /// A forger with write access rolls a vehicle's store back to a copy made before its task

@@ -67,6 +67,19 @@ pub struct Step {
     pub body: Json,
 }
 
+/// Another node's seal on a forward the mission rests on (a mesh command node's `sealed`
+/// entry about the mission's target), checked again here.
+#[derive(Clone, Debug)]
+pub struct SealRecord {
+    pub step: Step,
+    /// The node it came from, as recorded (`sector/s0`).
+    pub from: String,
+    /// The bus key it arrived on.
+    pub key: String,
+    /// Who the registry says sealed it, or why the seal does not open.
+    pub opened: Result<String, String>,
+}
+
 /// Everything the store says about one mission.
 #[derive(Clone, Debug)]
 pub struct Explanation {
@@ -90,6 +103,9 @@ pub struct Explanation {
     pub world: Vec<Step>,
     /// Safety board interventions on its vehicles.
     pub safety: Vec<Step>,
+    /// The seals of the nodes that forwarded what it was decided on, each opened again
+    /// against the registry the auditor trusts, else the one the store recorded.
+    pub seals: Vec<SealRecord>,
     /// Every change of the net the record holds, in order (empty: it ran one net).
     pub net_changes: Vec<NetVersion>,
     /// Each token of its evidence a firing made: the transition and the net version it
@@ -223,6 +239,7 @@ pub fn explain(
                 .is_some_and(|x| vehicles.iter().any(|y| y == x))
         })
         .collect();
+    let seals = seals_about(r, entries, &m, trusted);
     let (net_changes, made) = versions(r, entries);
     let fired_under = if net_changes.is_empty() {
         Vec::new()
@@ -248,9 +265,65 @@ pub fn explain(
         dispatch,
         world,
         safety,
+        seals,
         net_changes,
         fired_under,
     })
+}
+
+/// The `sealed` entries whose forwarded token is about the mission's target, each opened
+/// with [`Registry::unseal`] at the time it was recorded, in the store's deployment, at the
+/// key it arrived on: against `trusted` if given, else the last registry the store recorded.
+fn seals_about(
+    r: &Replayed,
+    entries: &[store::Entry],
+    m: &Token,
+    trusted: Option<&Registry>,
+) -> Vec<SealRecord> {
+    let Some(Value::Str(target)) = m.payload().get("target") else {
+        return Vec::new();
+    };
+    let recorded = r
+        .registry
+        .as_deref()
+        .and_then(|t| Registry::parse("registry", t).ok());
+    let registry = trusted.or(recorded.as_ref());
+    entries
+        .iter()
+        .filter(|e| e.kind == kind::SEALED)
+        .filter_map(|e| {
+            let v = json_of(e);
+            let text = v["sealed"].as_str()?.to_string();
+            let inner: Json = serde_json::from_str(&text).unwrap_or_default();
+            let about = netspec::parse_inputs(inner["line"].as_str().unwrap_or(""))
+                .into_iter()
+                .filter_map(Result::ok)
+                .filter_map(|ev| ev.token)
+                .any(|d| matches!(d.payload.get("target"), Some(Value::Str(t)) if **t == **target));
+            if !about {
+                return None;
+            }
+            let key = text_of(&v, "key");
+            let at = r.deployment.epoch.plus_secs(secs(e.t_us).max(0.0));
+            let opened = match registry {
+                Some(reg) => reg
+                    .unseal(&text, at, &r.deployment.id, &key)
+                    .map(|u| u.holder)
+                    .map_err(|err| err.to_string()),
+                None => Err("no registry to check it against".into()),
+            };
+            Some(SealRecord {
+                step: step(e),
+                from: text_of(&v, "from"),
+                key,
+                opened,
+            })
+        })
+        .collect()
+}
+
+fn text_of(v: &Json, k: &str) -> String {
+    v[k].as_str().unwrap_or_default().to_string()
 }
 
 /// The mission asked for, by its mission id or its token id (whole ids only: `M-trk-17-9`
@@ -480,6 +553,23 @@ impl Explanation {
                 );
             }
         }
+        if !self.seals.is_empty() {
+            let _ = writeln!(s, "\nSealed by the node that forwarded it:");
+            for c in &self.seals {
+                let verdict = match &c.opened {
+                    Ok(holder) => format!("opens as {}'s", shown(holder)),
+                    Err(why) => format!("DOES NOT OPEN: {}", shown(why)),
+                };
+                let _ = writeln!(
+                    s,
+                    "  {:>9.3}s  from {} on {}: {verdict} (store entry {})",
+                    secs(c.step.t_us),
+                    shown(&c.from),
+                    shown(&c.key),
+                    c.step.seq
+                );
+            }
+        }
         if !self.net_changes.is_empty() {
             let _ = writeln!(s, "\nThe net changed while the record ran:");
             for c in &self.net_changes {
@@ -520,7 +610,8 @@ impl Explanation {
     }
 
     /// The authorisations of the mission whose signature does not verify, against the
-    /// recorded registry or against the one the auditor trusts.
+    /// recorded registry or against the one the auditor trusts, and the forwarding seals
+    /// that do not open.
     pub fn unverified(&self) -> usize {
         self.decisions
             .iter()
@@ -529,6 +620,7 @@ impl Explanation {
                     || d.against_trusted.as_ref().is_some_and(|c| !c.verifies())
             })
             .count()
+            + self.seals.iter().filter(|c| c.opened.is_err()).count()
     }
 
     /// The explanation as one JSON object.
@@ -562,6 +654,10 @@ impl Explanation {
             "dispatch": self.dispatch.iter().map(|(k, e)| json!({"kind": k, "seq": e.seq, "t": secs(e.t_us)})).collect::<Vec<_>>(),
             "world": steps(&self.world),
             "safety": steps(&self.safety),
+            "seals": self.seals.iter().map(|c| json!({
+                "seq": c.step.seq, "t": secs(c.step.t_us), "from": c.from, "key": c.key,
+                "opens_as": c.opened.as_ref().ok(), "refused": c.opened.as_ref().err(),
+            })).collect::<Vec<_>>(),
             "net_changes": self.net_changes.iter().map(|c| json!({
                 "version": c.version, "seq": c.seq, "t": secs(c.t_us),
                 "signed_by": c.signed_by, "reason": c.reason,
