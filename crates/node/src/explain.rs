@@ -553,23 +553,7 @@ impl Explanation {
                 );
             }
         }
-        if !self.seals.is_empty() {
-            let _ = writeln!(s, "\nSealed by the node that forwarded it:");
-            for c in &self.seals {
-                let verdict = match &c.opened {
-                    Ok(holder) => format!("opens as {}'s", shown(holder)),
-                    Err(why) => format!("DOES NOT OPEN: {}", shown(why)),
-                };
-                let _ = writeln!(
-                    s,
-                    "  {:>9.3}s  from {} on {}: {verdict} (store entry {})",
-                    secs(c.step.t_us),
-                    shown(&c.from),
-                    shown(&c.key),
-                    c.step.seq
-                );
-            }
-        }
+        self.render_seals(&mut s);
         if !self.net_changes.is_empty() {
             let _ = writeln!(s, "\nThe net changed while the record ran:");
             for c in &self.net_changes {
@@ -607,6 +591,27 @@ impl Explanation {
             }
         }
         s
+    }
+
+    /// The forwarding seals, each with whether it opens.
+    fn render_seals(&self, s: &mut String) {
+        if !self.seals.is_empty() {
+            let _ = writeln!(s, "\nSealed by the node that forwarded it:");
+            for c in &self.seals {
+                let verdict = match &c.opened {
+                    Ok(holder) => format!("opens as {}'s", shown(holder)),
+                    Err(why) => format!("DOES NOT OPEN: {}", shown(why)),
+                };
+                let _ = writeln!(
+                    s,
+                    "  {:>9.3}s  from {} on {}: {verdict} (store entry {})",
+                    secs(c.step.t_us),
+                    shown(&c.from),
+                    shown(&c.key),
+                    c.step.seq
+                );
+            }
+        }
     }
 
     /// The authorisations of the mission whose signature does not verify, against the
