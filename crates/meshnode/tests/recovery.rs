@@ -484,20 +484,7 @@ fn a_vehicle_refuses_another_vehicles_store() {
     site.kill(3);
     site.kill(4);
     copy_store(&site.dir, "vehicle-4.db", "vehicle-3.db");
-    let text = site.config(3);
-    let config = Config::parse(&text).expect("a configuration");
-    let start = Start {
-        config: &config,
-        config_text: &text,
-        files: Files {
-            registry: Some(site.registry.clone()),
-            ..Files::default()
-        },
-        net: &site.net,
-        default_epoch: mesh::deploy::COMMAND_EPOCH,
-        id: 3,
-    };
-    match Running::start(start, &mut site.bus) {
+    match site.try_start(3) {
         Err(meshnode::RoleError::Config(why)) => {
             assert!(
                 why.contains("s0-uav-2") && why.contains("s0-uav-1"),
@@ -565,20 +552,7 @@ fn a_sector_store_edited_deleted_or_rechained_is_refused_not_replayed() {
     for (what, tamper) in &tampers {
         copy_store(&dir, "pristine.db", "sector.db");
         tamper(&db, radar.seq);
-        let text = site.config(SECTOR);
-        let config = Config::parse(&text).expect("config");
-        let start = Start {
-            config: &config,
-            config_text: &text,
-            files: Files {
-                registry: Some(site.registry.clone()),
-                ..Files::default()
-            },
-            net: &site.net,
-            default_epoch: mesh::deploy::COMMAND_EPOCH,
-            id: SECTOR,
-        };
-        match Running::start(start, &mut site.bus) {
+        match site.try_start(SECTOR) {
             Err(meshnode::RoleError::Store(why)) => {
                 assert!(why.contains("does not verify"), "{what}: {why}")
             }
