@@ -47,8 +47,12 @@ impl Utc {
 
 impl fmt::Display for Utc {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let t = time::OffsetDateTime::from_unix_timestamp_nanos(i128::from(self.0) * 1000)
-            .map_err(|_| fmt::Error)?;
+        // Never an error: `to_string` panics on one, and an instant past the calendar's
+        // years (a clock pushed there by a configuration) is still printed, as its count.
+        let Ok(t) = time::OffsetDateTime::from_unix_timestamp_nanos(i128::from(self.0) * 1000)
+        else {
+            return write!(f, "{} µs from 1970-01-01T00:00:00Z", self.0);
+        };
         write!(
             f,
             "{:04}-{:02}-{:02}T{:02}:{:02}:{:02}",
@@ -126,6 +130,10 @@ mod tests {
             Utc::parse("2027-03-14T09:00:00Z").map(|u| u.0),
             Ok(1_805_014_800_000_000)
         );
+        // An instant past the calendar prints (as its count) and does not read back.
+        let far = Utc(i64::MAX).to_string();
+        assert!(far.contains("µs from 1970"), "{far}");
+        assert!(Utc::parse(&far).is_err());
         for bad in [
             "2027-02-29T00:00:00Z",
             "2027-03-14T09:00:00",

@@ -394,9 +394,14 @@ impl AnchorArgs {
 struct NodeArgs {
     /// One node of a distributed deployment on Zenoh (role, sector, routing, endpoints):
     /// see docs/mesh.md. Without it, a single recording node on `--db` and `--events`.
-    /// Its store and checkpoints are named in the file (`db`, `checkpoints`): the flags
-    /// for them are refused beside it, never silently dropped.
-    #[arg(long, conflicts_with_all = ["db", "events", "checkpoints"])]
+    /// Everything it runs on is named in the file (`db`, `checkpoints`, `registry`,
+    /// `deployment`, `tak`, ...): every other flag of `gswarm node` is refused beside it,
+    /// never silently dropped.
+    #[arg(long, conflicts_with_all = [
+        "db", "events", "net", "registry", "deployment", "epoch", "clock", "pace_ms",
+        "checkpoints", "change_registry", "crash_after_formed", "crash_after_dispatch",
+        "tak", "tak_ca", "tak_cert", "tak_key", "tak_interval_ms", "site",
+    ])]
     config: Option<PathBuf>,
     /// The store to record into: created if absent, recovered and resumed if it exists.
     #[arg(long)]

@@ -989,3 +989,24 @@ fn a_node_says_what_it_refused_of_its_feed_and_goes_on() {
     assert!(ok, "{err}");
     assert!(!err.contains("⊘"), "{err}");
 }
+
+/// A mesh node takes everything from its configuration file: a flag of the single node
+/// beside `--config` is refused, never dropped (an outsider's `--checkpoints` was dropped
+/// without a word, and the node ran unanchored).
+#[test]
+fn a_flag_a_mesh_node_would_drop_is_refused_beside_its_configuration() {
+    for flag in [
+        &["--checkpoints", "heads"][..],
+        &["--db", "x.db"],
+        &["--registry", "registry.toml"],
+        &["--deployment", "site"],
+        &["--tak", "tcp://127.0.0.1:8087"],
+        &["--clock", "node"],
+    ] {
+        let mut args = vec!["node", "--config", "node.toml"];
+        args.extend_from_slice(flag);
+        let (ok, _, err) = gswarm(&args);
+        assert!(!ok, "{flag:?}");
+        assert!(err.contains("cannot be used with"), "{flag:?}: {err}");
+    }
+}

@@ -340,11 +340,14 @@ impl RecordingCommand {
                 bus.put_from(self.id, k, body);
             }
         }
+        // Seals are opened at this node's own clock: a key's period is never checked
+        // against a time another node sent (the engine's now follows the forwards' times).
+        let at = self.clock_s + now_s;
         for (k, p) in bus.take(self.id) {
             if let Some(task_key) = k.strip_suffix("/ack").filter(|t| t.contains("/vehicle/")) {
-                self.on_task_ack(task_key, &k, &p, said);
+                self.on_task_ack(task_key, &k, &p, at, said);
             } else {
-                self.on_forward(bus, &k, &p, said)?;
+                self.on_forward(bus, &k, &p, at, said)?;
             }
             self.drain(bus, said);
         }
@@ -355,9 +358,8 @@ impl RecordingCommand {
 
     /// Only the vehicle's own sealed acknowledgement ends the resending (a forged one would
     /// keep a vehicle that missed its task from ever getting it).
-    fn on_task_ack(&mut self, task_key: &str, k: &str, p: &[u8], said: &mut Vec<Said>) {
+    fn on_task_ack(&mut self, task_key: &str, k: &str, p: &[u8], at: f64, said: &mut Vec<Said>) {
         let vehicle = task_key.rsplit('/').next().unwrap_or("");
-        let at = self.node.engine().now().as_secs_f64();
         match self
             .relay
             .open(k, p, at, &mesh::deploy::vehicle_holder(vehicle))
@@ -402,6 +404,7 @@ impl RecordingCommand {
         bus: &mut B,
         k: &str,
         p: &[u8],
+        at: f64,
         said: &mut Vec<Said>,
     ) -> Result<(), RoleError> {
         let parts: Vec<&str> = k.split('/').collect();
@@ -411,7 +414,6 @@ impl RecordingCommand {
             return Ok(());
         }
         let (sector, label) = (parts[1], parts[3]);
-        let at = self.node.engine().now().as_secs_f64();
         let text = match mesh::deploy::unseal_forward(&self.relay, k, at, sector, p) {
             Ok(line) => line,
             Err((kind, detail)) => return self.refuse(k, p, kind, detail, said),
@@ -455,6 +457,7 @@ impl RecordingCommand {
                 "from": format!("sector/{sector}"),
                 "key": k,
                 "sealed": String::from_utf8_lossy(p),
+                "opened_at_s": at,
             });
             self.node.record_world(node::World::Sealed, &sealed)?;
             let released = self.node.feed(&netspec::draft_line(now, &draft.1))?;

@@ -161,6 +161,12 @@ pub struct Config {
 /// The largest clock-skew bound a node accepts: windows shrink by twice it.
 pub const SKEW_BOUND_MAX_S: f64 = 60.0;
 
+/// The farthest a node's scenario clock may start from its epoch (`clock_s`, either way):
+/// about 31 years. Beyond it every key's period is missed, or the instant is past the
+/// calendar (a vehicle configured at 1.7e308 s panicked printing the time it refused a seal
+/// at: found by outside testing).
+pub const CLOCK_MAX_S: f64 = 1.0e9;
+
 fn clock_s() -> f64 {
     10.0 - start_s()
 }
@@ -198,7 +204,7 @@ impl Config {
             ("run_s", self.run_s, 0.0),
             ("start_s", self.start_s, 0.0),
             ("skew_bound_s", self.skew_bound_s, 0.0),
-            ("clock_s", self.clock_s, f64::MIN),
+            ("clock_s", self.clock_s, -CLOCK_MAX_S),
             ("border_margin_deg", self.border_margin_deg, 0.0),
         ] {
             if !v.is_finite() || v < min {
@@ -207,6 +213,15 @@ impl Config {
                     &format!("= {v} is not a finite number at least {min}"),
                 );
             }
+        }
+        if self.clock_s > CLOCK_MAX_S {
+            return bad(
+                "clock_s",
+                &format!(
+                    "= {} is beyond {CLOCK_MAX_S} s of scenario time",
+                    self.clock_s
+                ),
+            );
         }
         if self.skew_bound_s > SKEW_BOUND_MAX_S {
             return bad(

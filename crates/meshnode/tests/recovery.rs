@@ -409,6 +409,8 @@ fn a_command_store_keeps_the_sectors_seal_on_what_it_decided_on() {
         "{}",
         x.render()
     );
+    // Opened at the command node's own clock when it arrived, not at its engine's 0.
+    assert!(x.seals[0].opened_at_s > 0.0, "{:?}", x.seals[0]);
     assert_eq!(x.unverified(), 0);
     let mut stranger = site.registry.1.clone();
     stranger.keys.retain(|k| k.holder != "sector/s0");
@@ -583,6 +585,16 @@ fn a_configuration_a_node_cannot_run_is_refused_naming_the_field() {
         ),
         (
             "role = \"gateway\"\nsector = \"s0\"\nclock_s = inf",
+            "clock_s",
+        ),
+        // Finite, but past the calendar: a vehicle so configured panicked printing the time
+        // it refused a seal at (found by outside testing).
+        (
+            "role = \"vehicle\"\nsector = \"s0\"\nclock_s = 1.7e308",
+            "clock_s",
+        ),
+        (
+            "role = \"vehicle\"\nsector = \"s0\"\nclock_s = -3e9",
             "clock_s",
         ),
         ("role = \"sector\"\nsector = \"s0\"\nrun_s = nan", "run_s"),

@@ -76,6 +76,8 @@ pub struct SealRecord {
     pub from: String,
     /// The bus key it arrived on.
     pub key: String,
+    /// When the node opened it, by its own clock (seconds from the deployment's epoch).
+    pub opened_at_s: f64,
     /// Who the registry says sealed it, or why the seal does not open.
     pub opened: Result<String, String>,
 }
@@ -272,8 +274,8 @@ pub fn explain(
 }
 
 /// The `sealed` entries whose forwarded token is about the mission's target, each opened
-/// with [`Registry::unseal`] at the time it was recorded, in the store's deployment, at the
-/// key it arrived on: against `trusted` if given, else the last registry the store recorded.
+/// with [`Registry::unseal`] at the time the node opened it (its own clock, recorded with
+/// it), in the store's deployment, at the key it arrived on: against `trusted` if given, else the last registry the store recorded.
 fn seals_about(
     r: &Replayed,
     entries: &[store::Entry],
@@ -304,7 +306,9 @@ fn seals_about(
                 return None;
             }
             let key = text_of(&v, "key");
-            let at = r.deployment.epoch.plus_secs(secs(e.t_us).max(0.0));
+            // At the time the node opened it by its own clock, as it recorded it.
+            let opened_at = v["opened_at_s"].as_f64().unwrap_or(secs(e.t_us));
+            let at = r.deployment.epoch.plus_secs(opened_at.clamp(0.0, 1.0e10));
             let opened = match registry {
                 Some(reg) => reg
                     .unseal(&text, at, &r.deployment.id, &key)
@@ -316,6 +320,7 @@ fn seals_about(
                 step: step(e),
                 from: text_of(&v, "from"),
                 key,
+                opened_at_s: opened_at,
                 opened,
             })
         })
@@ -605,7 +610,7 @@ impl Explanation {
                 let _ = writeln!(
                     s,
                     "  {:>9.3}s  from {} on {}: {verdict} (store entry {})",
-                    secs(c.step.t_us),
+                    c.opened_at_s,
                     shown(&c.from),
                     shown(&c.key),
                     c.step.seq
@@ -660,7 +665,8 @@ impl Explanation {
             "world": steps(&self.world),
             "safety": steps(&self.safety),
             "seals": self.seals.iter().map(|c| json!({
-                "seq": c.step.seq, "t": secs(c.step.t_us), "from": c.from, "key": c.key,
+                "seq": c.step.seq, "t": secs(c.step.t_us), "opened_at_s": c.opened_at_s,
+                "from": c.from, "key": c.key,
                 "opens_as": c.opened.as_ref().ok(), "refused": c.opened.as_ref().err(),
             })).collect::<Vec<_>>(),
             "net_changes": self.net_changes.iter().map(|c| json!({
