@@ -218,7 +218,7 @@ impl Config {
             return bad(
                 "clock_s",
                 &format!(
-                    "= {} is beyond {CLOCK_MAX_S} s of scenario time",
+                    "= {:e} is beyond {CLOCK_MAX_S:e} s of scenario time",
                     self.clock_s
                 ),
             );
