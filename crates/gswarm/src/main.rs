@@ -81,6 +81,10 @@ enum Command {
         /// node received from that sector is followed into it, down to the sensor reports.
         #[arg(long = "sector", value_name = "DB")]
         sectors: Vec<PathBuf>,
+        /// A mesh vehicle's store (`gswarm node` with `db`): the mission's tasks it took are
+        /// listed, with the command node's seal on each opened again.
+        #[arg(long = "vehicle", value_name = "DB")]
+        vehicles: Vec<PathBuf>,
         /// A key registry you trust: each authorisation's signature is checked against it
         /// too, not only against the registry the store recorded, and each forwarding seal
         /// against it instead.
@@ -746,9 +750,17 @@ fn main() -> ExitCode {
             mission,
             json,
             sectors,
+            vehicles,
             registry,
             anchors,
-        }) => explain(&db, &anchors, &mission, json, &sectors, registry.as_deref()),
+        }) => explain(
+            &db,
+            &anchors,
+            &mission,
+            json,
+            (&sectors, &vehicles),
+            registry.as_deref(),
+        ),
         Some(Command::Replay {
             db,
             registry,
@@ -1693,7 +1705,7 @@ fn explain(
     anchors: &AnchorArgs,
     mission: &str,
     json: bool,
-    sector_dbs: &[std::path::PathBuf],
+    (sector_dbs, vehicle_dbs): (&[std::path::PathBuf], &[std::path::PathBuf]),
     trusted: Option<&std::path::Path>,
 ) -> Result<()> {
     let trusted = match trusted {
@@ -1708,15 +1720,22 @@ fn explain(
     let mut x = node::explain::explain(&r, &entries, mission, trusted.as_ref())
         .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
     let followed = mesh::deploy::graft_sectors(&mut x.evidence, &sectors);
+    for p in vehicle_dbs {
+        // Read once as verified (its chain, signed head and key file), as every store is.
+        let (_, _, v) = store::Store::read_verified_entries(p, &store::Anchors::default())
+            .map_err(|b| anyhow::anyhow!("{}: does not verify: {b}", p.display()))?;
+        x.follow_vehicle(&r, trusted.as_ref(), &v);
+    }
     // An authorisation that does not verify is printed as such, and the command fails, as
     // `audit verify` does: a script reading the exit code learns it too.
     let unverified = || {
         match x.unverified() {
         0 => Ok(()),
         n => Err(anyhow::anyhow!(
-            "{n} of the mission's {} authorisation(s) and {} forwarding seal(s) do not verify (see above)",
+            "{n} of the mission's {} authorisation(s), {} forwarding seal(s) and {} task seal(s) do not verify (see above)",
             x.decisions.len(),
-            x.seals.len()
+            x.seals.len(),
+            x.taken.len()
         )),
     }
     };

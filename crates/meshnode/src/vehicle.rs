@@ -9,12 +9,12 @@ use mesh::bus::{Bus, NodeId};
 use mesh::deploy::{Happening, Seals, VehicleNode};
 
 /// The store entry naming whose store it is: `{"vehicle": ID, "config": TEXT}`.
-pub const VEHICLE_CONFIG: &str = "vehicle_config";
+pub const VEHICLE_CONFIG: &str = node::kind::VEHICLE;
 
 /// The store entry of a task taken, committed before the vehicle acts on it: the mission,
 /// the bus key and the sealed text it came in (the command node's seal, for an audit), and
 /// the vehicle's clock.
-pub const TASK_TAKEN: &str = "task_taken";
+pub const TASK_TAKEN: &str = node::kind::TASK_TAKEN;
 
 #[derive(Debug)]
 pub struct Vehicle {

@@ -476,6 +476,67 @@ fn a_vehicle_store_rolled_back_is_refused_against_its_checkpoints() {
     }
 }
 
+/// `explain` follows a mission into its vehicles' own stores: each task they took, with the
+/// command node's seal on it opened again; against a registry without the command node's
+/// relay key the seal does not open, and the explanation counts it.
+#[test]
+fn a_mission_is_explained_into_the_stores_of_the_vehicles_that_took_it() {
+    let mut site = Site::new("vehicle-explain");
+    site.vehicle_db = true;
+    site.start_all();
+    site.run_until(20.0);
+    let mission = site.released()[0].clone();
+    for id in [COMMAND, 3, 4, 5] {
+        site.kill(id);
+    }
+    let read = |name: &str| {
+        store::read_verified_entries_patiently(&site.dir.join(name), &store::Anchors::default())
+            .expect("verifies")
+            .2
+    };
+    let command = read("command.db");
+    let replayed = node::replay_entries(&command).expect("the store replays");
+    let explain = |trusted: Option<&authority::Registry>| {
+        let mut x =
+            node::explain::explain(&replayed, &command, &mission, trusted).expect("explained");
+        for v in 3..6 {
+            assert_eq!(
+                x.follow_vehicle(&replayed, trusted, &read(&format!("vehicle-{v}.db"))),
+                1
+            );
+        }
+        x
+    };
+    let x = explain(None);
+    let vehicles: Vec<_> = x.taken.iter().map(|t| t.vehicle.clone()).collect();
+    let fleet: Vec<_> = FLEET.iter().map(|v| vehicle_id("s0", v)).collect();
+    assert_eq!(vehicles, fleet);
+    assert!(
+        x.taken
+            .iter()
+            .all(|t| t.opened.as_deref() == Ok("node/command")),
+        "{:?}",
+        x.taken
+    );
+    assert!(
+        x.render()
+            .contains("took its task on gswarm/s0/vehicle/s0-uav-1/task: sealed by node/command"),
+        "{}",
+        x.render()
+    );
+    assert_eq!(x.unverified(), 0);
+    let mut stranger = site.registry.1.clone();
+    stranger.keys.retain(|k| k.holder != "node/command");
+    let y = explain(Some(&stranger));
+    assert!(y.taken.iter().all(|t| t.opened.is_err()));
+    assert!(
+        y.render().contains("ITS SEAL DOES NOT OPEN"),
+        "{}",
+        y.render()
+    );
+    assert!(y.unverified() >= 3);
+}
+
 /// A vehicle's store is its own: another vehicle's is refused at the start.
 #[test]
 fn a_vehicle_refuses_another_vehicles_store() {

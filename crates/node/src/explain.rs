@@ -82,6 +82,21 @@ pub struct SealRecord {
     pub opened: Result<String, String>,
 }
 
+/// A task of the mission its vehicle took, read from the vehicle's own store (a mesh vehicle
+/// with `db`), with the command node's seal on it opened again.
+#[derive(Clone, Debug)]
+pub struct VehicleTake {
+    pub vehicle: String,
+    /// The entry in the vehicle's store.
+    pub seq: u64,
+    /// The vehicle's clock when it took it (seconds from the deployment's epoch).
+    pub clock_s: f64,
+    /// The bus key it came on.
+    pub key: String,
+    /// Who the registry says sealed it, or why the seal does not open.
+    pub opened: Result<String, String>,
+}
+
 /// Everything the store says about one mission.
 #[derive(Clone, Debug)]
 pub struct Explanation {
@@ -108,6 +123,8 @@ pub struct Explanation {
     /// The seals of the nodes that forwarded what it was decided on, each opened again
     /// against the registry the auditor trusts, else the one the store recorded.
     pub seals: Vec<SealRecord>,
+    /// Its tasks as the vehicles that took them recorded them ([`Explanation::follow_vehicle`]).
+    pub taken: Vec<VehicleTake>,
     /// Every change of the net the record holds, in order (empty: it ran one net).
     pub net_changes: Vec<NetVersion>,
     /// Each token of its evidence a firing made: the transition and the net version it
@@ -268,9 +285,78 @@ pub fn explain(
         world,
         safety,
         seals,
+        taken: Vec::new(),
         net_changes,
         fired_under,
     })
+}
+
+/// The registry a seal in this store is opened against: the one the auditor trusts, else
+/// the last one the store recorded.
+fn seal_registry(r: &Replayed, trusted: Option<&Registry>) -> Option<Registry> {
+    match trusted {
+        Some(reg) => Some(reg.clone()),
+        None => r
+            .registry
+            .as_deref()
+            .and_then(|t| Registry::parse("registry", t).ok()),
+    }
+}
+
+/// `sealed` opened again with [`Registry::unseal`] at `at_s` (seconds from the store's
+/// epoch), in the store's deployment, at the bus key it arrived on: who sealed it, or why not.
+fn open_again(
+    r: &Replayed,
+    registry: Option<&Registry>,
+    sealed: &str,
+    key: &str,
+    at_s: f64,
+) -> Result<String, String> {
+    let at = r.deployment.epoch.plus_secs(at_s.clamp(0.0, 1.0e10));
+    match registry {
+        Some(reg) => reg
+            .unseal(sealed, at, &r.deployment.id, key)
+            .map(|u| u.holder)
+            .map_err(|err| err.to_string()),
+        None => Err("no registry to check it against".into()),
+    }
+}
+
+impl Explanation {
+    /// Adds the tasks of this mission that a vehicle's store (`entries`, verified by the
+    /// caller) says it took, each with the command node's seal opened again against `trusted`,
+    /// else the registry of the replayed command store `r`; returns how many.
+    pub fn follow_vehicle(
+        &mut self,
+        r: &Replayed,
+        trusted: Option<&Registry>,
+        entries: &[store::Entry],
+    ) -> usize {
+        let registry = seal_registry(r, trusted);
+        let vehicle = entries
+            .iter()
+            .find(|e| e.kind == kind::VEHICLE)
+            .map(|e| text_of(&json_of(e), "vehicle"))
+            .unwrap_or_default();
+        let before = self.taken.len();
+        for e in entries.iter().filter(|e| e.kind == kind::TASK_TAKEN) {
+            let v = json_of(e);
+            if v["mission"].as_str() != Some(self.id.as_str()) {
+                continue;
+            }
+            let key = text_of(&v, "key");
+            let clock_s = v["clock_s"].as_f64().unwrap_or(0.0);
+            let opened = open_again(r, registry.as_ref(), &text_of(&v, "sealed"), &key, clock_s);
+            self.taken.push(VehicleTake {
+                vehicle: vehicle.clone(),
+                seq: e.seq,
+                clock_s,
+                key,
+                opened,
+            });
+        }
+        self.taken.len() - before
+    }
 }
 
 /// The `sealed` entries whose forwarded token is about the mission's target, each opened
@@ -285,11 +371,7 @@ fn seals_about(
     let Some(Value::Str(target)) = m.payload().get("target") else {
         return Vec::new();
     };
-    let recorded = r
-        .registry
-        .as_deref()
-        .and_then(|t| Registry::parse("registry", t).ok());
-    let registry = trusted.or(recorded.as_ref());
+    let registry = seal_registry(r, trusted);
     entries
         .iter()
         .filter(|e| e.kind == kind::SEALED)
@@ -308,14 +390,7 @@ fn seals_about(
             let key = text_of(&v, "key");
             // At the time the node opened it by its own clock, as it recorded it.
             let opened_at = v["opened_at_s"].as_f64().unwrap_or(secs(e.t_us));
-            let at = r.deployment.epoch.plus_secs(opened_at.clamp(0.0, 1.0e10));
-            let opened = match registry {
-                Some(reg) => reg
-                    .unseal(&text, at, &r.deployment.id, &key)
-                    .map(|u| u.holder)
-                    .map_err(|err| err.to_string()),
-                None => Err("no registry to check it against".into()),
-            };
+            let opened = open_again(r, registry.as_ref(), &text, &key, opened_at);
             Some(SealRecord {
                 step: step(e),
                 from: text_of(&v, "from"),
@@ -545,20 +620,9 @@ impl Explanation {
                 let _ = writeln!(s, "  {:>9.3}s  {k} (store entry {})", secs(e.t_us), e.seq);
             }
         }
-        if !self.world.is_empty() {
-            let _ = writeln!(s, "\nWhat the vehicles and the world did on it:");
-            for e in &self.world {
-                let _ = writeln!(
-                    s,
-                    "  {:>9.3}s  {} {}: {}",
-                    secs(e.t_us),
-                    text(&e.body, "actor"),
-                    text(&e.body, "what"),
-                    text(&e.body, "text")
-                );
-            }
-        }
+        self.render_world(&mut s);
         self.render_seals(&mut s);
+        self.render_taken(&mut s);
         if !self.net_changes.is_empty() {
             let _ = writeln!(s, "\nThe net changed while the record ran:");
             for c in &self.net_changes {
@@ -598,6 +662,23 @@ impl Explanation {
         s
     }
 
+    /// What agents, vehicles and the world did on it.
+    fn render_world(&self, s: &mut String) {
+        if !self.world.is_empty() {
+            let _ = writeln!(s, "\nWhat the vehicles and the world did on it:");
+            for e in &self.world {
+                let _ = writeln!(
+                    s,
+                    "  {:>9.3}s  {} {}: {}",
+                    secs(e.t_us),
+                    text(&e.body, "actor"),
+                    text(&e.body, "what"),
+                    text(&e.body, "text")
+                );
+            }
+        }
+    }
+
     /// The forwarding seals, each with whether it opens.
     fn render_seals(&self, s: &mut String) {
         if !self.seals.is_empty() {
@@ -619,6 +700,28 @@ impl Explanation {
         }
     }
 
+    /// Its tasks as the vehicles recorded taking them.
+    fn render_taken(&self, s: &mut String) {
+        if self.taken.is_empty() {
+            return;
+        }
+        let _ = writeln!(s, "\nTaken by its vehicles (from their own stores):");
+        for t in &self.taken {
+            let verdict = match &t.opened {
+                Ok(holder) => format!("sealed by {}", shown(holder)),
+                Err(why) => format!("ITS SEAL DOES NOT OPEN: {}", shown(why)),
+            };
+            let _ = writeln!(
+                s,
+                "  {:>9.3}s  {} took its task on {}: {verdict} (its store entry {})",
+                t.clock_s,
+                shown(&t.vehicle),
+                shown(&t.key),
+                t.seq
+            );
+        }
+    }
+
     /// The authorisations of the mission whose signature does not verify, against the
     /// recorded registry or against the one the auditor trusts, and the forwarding seals
     /// that do not open.
@@ -631,6 +734,7 @@ impl Explanation {
             })
             .count()
             + self.seals.iter().filter(|c| c.opened.is_err()).count()
+            + self.taken.iter().filter(|t| t.opened.is_err()).count()
     }
 
     /// The explanation as one JSON object.
@@ -664,6 +768,10 @@ impl Explanation {
             "dispatch": self.dispatch.iter().map(|(k, e)| json!({"kind": k, "seq": e.seq, "t": secs(e.t_us)})).collect::<Vec<_>>(),
             "world": steps(&self.world),
             "safety": steps(&self.safety),
+            "taken_by_vehicles": self.taken.iter().map(|t| json!({
+                "vehicle": t.vehicle, "seq": t.seq, "clock_s": t.clock_s, "key": t.key,
+                "sealed_by": t.opened.as_ref().ok(), "refused": t.opened.as_ref().err(),
+            })).collect::<Vec<_>>(),
             "seals": self.seals.iter().map(|c| json!({
                 "seq": c.step.seq, "t": secs(c.step.t_us), "opened_at_s": c.opened_at_s,
                 "from": c.from, "key": c.key,

@@ -60,6 +60,11 @@ pub mod kind {
     pub const SAFETY: &str = "safety";
     /// A message from another node as it arrived sealed (`World::Sealed`).
     pub const SEALED: &str = "sealed";
+    /// A mesh vehicle's store: whose it is (`{"vehicle": ID, "config": TEXT}`).
+    pub const VEHICLE: &str = "vehicle_config";
+    /// A mesh vehicle's store: a task it took, committed before it acted on it (the mission,
+    /// the bus key, the sealed text with the command node's seal, its clock).
+    pub const TASK_TAKEN: &str = "task_taken";
     /// A sensor report consultants read outside the net (the simulator's), which tokens
     /// cite by number.
     pub const OBSERVATION: &str = "observation";
