@@ -1729,15 +1729,20 @@ fn explain(
     // An authorisation that does not verify is printed as such, and the command fails, as
     // `audit verify` does: a script reading the exit code learns it too.
     let unverified = || {
+        let mut checked = format!("{} authorisation(s)", x.decisions.len());
+        if !x.seals.is_empty() || !x.taken.is_empty() {
+            checked += &format!(
+                ", {} forwarding seal(s) and {} task seal(s)",
+                x.seals.len(),
+                x.taken.len()
+            );
+        }
         match x.unverified() {
-        0 => Ok(()),
-        n => Err(anyhow::anyhow!(
-            "{n} of the mission's {} authorisation(s), {} forwarding seal(s) and {} task seal(s) do not verify (see above)",
-            x.decisions.len(),
-            x.seals.len(),
-            x.taken.len()
-        )),
-    }
+            0 => Ok(()),
+            n => Err(anyhow::anyhow!(
+                "{n} of the mission's {checked} do not verify (see above)"
+            )),
+        }
     };
     if json {
         outln!("{}", serde_json::to_string_pretty(&x.to_json())?)?;
