@@ -210,8 +210,9 @@ fn sharded(c: &mut Criterion) {
     // timing, as in the one-core run).
     // The machine's own ratio, in the same rounds: a pointer chase over a random cycle of
     // 4 MB per core (memory-bound, as the engine's sector is, but touching nothing shared).
-    // Register-only work scales ×2 on this VM; work that goes to the caches does not
-    // always, and each round reads the engine's ratio beside the chase's.
+    // A second control, compute-bound (`spin`): the two vCPUs of this VM are at times one
+    // core's two hardware threads, which halves what high-IPC work gets from the second
+    // while a pointer chase barely notices; each round reads the engine's ratio beside both.
     let chases = [chase_cycle(1), chase_cycle(2)];
     let (work_tx, work_rx) = std::sync::mpsc::sync_channel::<Work>(1);
     let (done_tx, done_rx) = std::sync::mpsc::sync_channel::<Option<(f64, f64)>>(2);
@@ -236,6 +237,12 @@ fn sharded(c: &mut Criterion) {
                     Work::Chase => {
                         let t = Instant::now();
                         std::hint::black_box(chase(&own_chase));
+                        let _ = done_tx.send(Some((t.elapsed().as_secs_f64(), 0.0)));
+                        continue;
+                    }
+                    Work::Spin => {
+                        let t = Instant::now();
+                        std::hint::black_box(spin(std::hint::black_box(3)));
                         let _ = done_tx.send(Some((t.elapsed().as_secs_f64(), 0.0)));
                         continue;
                     }
@@ -295,6 +302,18 @@ fn sharded(c: &mut Criterion) {
                     std::hint::black_box(chase(&chases[1]));
                     done_rx.recv().expect("the sector thread ran its chase");
                     let chase_two = t.elapsed();
+                    // The second control: compute-bound, the same pairing.
+                    let t = Instant::now();
+                    std::hint::black_box((
+                        spin(std::hint::black_box(1)),
+                        spin(std::hint::black_box(2)),
+                    ));
+                    let spin_one = t.elapsed();
+                    let t = Instant::now();
+                    work_tx.send(Work::Spin).expect("the sector thread runs");
+                    std::hint::black_box(spin(std::hint::black_box(2)));
+                    done_rx.recv().expect("the sector thread ran its spin");
+                    let spin_two = t.elapsed();
                     rounds.borrow_mut().push([
                         one.as_secs_f64(),
                         two.as_secs_f64(),
@@ -308,6 +327,8 @@ fn sharded(c: &mut Criterion) {
                         other_faults,
                         chase_one.as_secs_f64(),
                         chase_two.as_secs_f64(),
+                        spin_one.as_secs_f64(),
+                        spin_two.as_secs_f64(),
                     ]);
                     total += one + two;
                 }
@@ -333,12 +354,14 @@ fn sharded(c: &mut Criterion) {
             "two_cores_sector_thread_page_faults",
             "chase_one_core_s",
             "chase_two_cores_s",
+            "spin_one_core_s",
+            "spin_two_cores_s",
         ],
         &rounds.borrow(),
     );
 }
 
-const SHARDED_COLUMNS: usize = 12;
+const SHARDED_COLUMNS: usize = 14;
 
 /// What the sector thread is told to do.
 #[derive(Clone, Copy, Debug)]
@@ -347,10 +370,29 @@ enum Work {
     Prepare,
     Sector,
     Chase,
+    Spin,
 }
 
 /// Steps of one chase: about as long as one sector's stream on this VM.
 const CHASE_STEPS: usize = 250_000;
+
+/// Rounds of the compute-bound control: about as long as one sector's stream on this VM.
+const SPIN_ROUNDS: u64 = 15_000_000;
+
+/// The compute-bound control: four independent multiply-xorshift chains in registers, no
+/// memory touched, several instructions a cycle (as the engine runs at about three). Work
+/// like this slows when the two vCPUs are one core's two hardware threads sharing its
+/// execution units; a pointer chase, waiting on memory, barely does.
+fn spin(seed: u64) -> u64 {
+    let mut x = [seed | 1, seed ^ 0x9E37, seed.rotate_left(17) | 3, !seed];
+    for _ in 0..SPIN_ROUNDS {
+        for v in &mut x {
+            *v = v.wrapping_mul(0x2545_F491_4F6C_DD1D);
+            *v ^= *v >> 29;
+        }
+    }
+    x.iter().fold(0, |a, v| a ^ v)
+}
 
 /// A random cyclic permutation of 4 MB of indices (Sattolo's algorithm, a fixed seed).
 fn chase_cycle(seed: u64) -> Vec<u32> {
