@@ -1765,9 +1765,24 @@ fn explain(
     unverified()
 }
 
+/// A checkpoint file taken, and where it is.
+type Heads = Option<(PathBuf, store::HeadsFile)>;
+
 /// The anchors a node's store is checked against before it resumes: the checkpoints written
-/// so far.
-fn checkpoint_anchors(a: &NodeArgs, db: &std::path::Path) -> Result<store::Anchors> {
+/// so far; and the checkpoint file, taken first, so that a second node on the same record (a
+/// copy of a running node's store put at its path) is refused before it dispatches anything.
+fn checkpoint_anchors(a: &NodeArgs, db: &std::path::Path) -> Result<(store::Anchors, Heads)> {
+    let heads = match &a.checkpoints {
+        Some(p) => Some((
+            p.clone(),
+            store::HeadsFile::take(p).map_err(|e| anyhow::anyhow!("{e}"))?,
+        )),
+        None => None,
+    };
+    Ok((checkpoint_text_anchors(a, db)?, heads))
+}
+
+fn checkpoint_text_anchors(a: &NodeArgs, db: &std::path::Path) -> Result<store::Anchors> {
     // The checkpoints written so far anchor the store it resumes on: one rolled back (a
     // deleted or cut WAL, an old copy) or rewritten is refused, and so is a store that is
     // gone while its checkpoints say it had entries.
@@ -1885,7 +1900,7 @@ fn run_node(a: NodeArgs) -> Result<()> {
         .deployment
         .as_deref()
         .map(|d| authority::Deployment::new(d, a.epoch.unwrap_or(scenario::EPOCH)));
-    let anchors = checkpoint_anchors(&a, &db)?;
+    let (anchors, heads) = checkpoint_anchors(&a, &db)?;
     let (mut n, rec) = node::Node::start_with(
         &db,
         &net_file,
@@ -1902,8 +1917,8 @@ fn run_node(a: NodeArgs) -> Result<()> {
         deliver,
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
-    if let Some(p) = &a.checkpoints {
-        n.checkpoint_to(p)
+    if let Some((p, h)) = heads {
+        n.keep_heads(&p, h)
             .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
     }
     if let Some(k) = a.crash_after_formed {

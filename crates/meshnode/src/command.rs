@@ -227,7 +227,8 @@ impl RecordingCommand {
                 .ok_or_else(|| RoleError::Config("a recording command node needs `db`".into()))?;
         let (mut signer, registry_text, registry) = signer(s)?;
         let dep = deployment(s)?;
-        let anchors = crate::resume_anchors(c, &db)?;
+        let resume = crate::resume_anchors(c, &db)?;
+        let anchors = resume.anchors;
         let shared = Rc::new(RefCell::new(Shared {
             sectors: sectors_in_store(&db, &anchors)?,
             ..Shared::default()
@@ -263,8 +264,8 @@ impl RecordingCommand {
             deliver(shared.clone(), relay.clone(), roles.clone()),
         )
         .map_err(|e| RoleError::Store(format!("{}: {e}", db.display())))?;
-        if let Some(p) = &c.checkpoints {
-            node.checkpoint_to(p)
+        if let Some((p, heads)) = resume.heads {
+            node.keep_heads(&p, heads)
                 .map_err(|e| RoleError::Store(format!("{}: {e}", p.display())))?;
         }
         signer.nonce = rec.inputs;

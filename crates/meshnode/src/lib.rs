@@ -329,23 +329,41 @@ pub fn run<B: Bus, C: Clock>(
     }
 }
 
-/// The anchors node's store at `db` is resumed against: the checkpoint file its
-/// configuration names, if it has been written yet ([`store::Anchors::for_resuming`]).
-fn resume_anchors(c: &Config, db: &std::path::Path) -> Result<store::Anchors, RoleError> {
-    let text = match c.checkpoints.as_ref().filter(|p| p.exists()) {
-        Some(p) => Some(
-            std::fs::read_to_string(p)
-                .map_err(|e| RoleError::Store(format!("{}: {e}", p.display())))?,
-        ),
-        None => None,
-    };
-    store::Anchors::for_resuming(db, text.as_deref()).map_err(|b| does_not_verify(db, b))
+/// The checkpoint file a recording node keeps, taken (locked) before its store is opened,
+/// and what its store is resumed against.
+struct Resume {
+    anchors: store::Anchors,
+    heads: Option<(std::path::PathBuf, store::HeadsFile)>,
 }
 
-/// After every commit of `st`, its signed head goes to the configuration's checkpoint file.
-fn keep_checkpoints(c: &Config, st: &mut store::Store) -> Result<(), RoleError> {
-    if let Some(p) = &c.checkpoints {
-        st.checkpoint_to(p)
+/// Takes the checkpoint file the configuration names (a second writer of the same record is
+/// refused here, before it opens anything) and reads the heads written so far: the anchors
+/// the store at `db` is resumed against ([`store::Anchors::for_resuming`]).
+fn resume_anchors(c: &Config, db: &std::path::Path) -> Result<Resume, RoleError> {
+    let Some(p) = &c.checkpoints else {
+        return Ok(Resume {
+            anchors: store::Anchors::default(),
+            heads: None,
+        });
+    };
+    let heads = store::HeadsFile::take(p)?;
+    let text = std::fs::read_to_string(p)
+        .map_err(|e| RoleError::Store(format!("{}: {e}", p.display())))?;
+    let anchors =
+        store::Anchors::for_resuming(db, Some(&text)).map_err(|b| does_not_verify(db, b))?;
+    Ok(Resume {
+        anchors,
+        heads: Some((p.clone(), heads)),
+    })
+}
+
+/// After every commit of `st`, its signed head goes to the checkpoint file taken.
+fn keep_checkpoints(
+    heads: Option<(std::path::PathBuf, store::HeadsFile)>,
+    st: &mut store::Store,
+) -> Result<(), RoleError> {
+    if let Some((p, h)) = heads {
+        st.keep_heads(h)
             .map_err(|e| RoleError::Store(format!("{}: {e}", p.display())))?;
     }
     Ok(())

@@ -44,11 +44,12 @@ impl Sector {
                 // What it replays is evidence: a store whose chain, head or seals do not
                 // hold (an entry edited, deleted or cut off) is refused, not replayed. The
                 // store checked is the one open here, not whatever is at the path.
+                let resume = resume_anchors(c, db)?;
                 let mut st = store::patiently(|| store::Store::open_or_create(db), &mut |_| {})?;
                 // Replayed from the very entries verified (a forger's write in between
                 // would be replayed unchecked); its own configuration first, when the store
                 // is new.
-                let anchors = resume_anchors(c, db)?;
+                let anchors = resume.anchors;
                 let (_, mut entries) = st
                     .verified_entries(&anchors)
                     .map_err(|b| does_not_verify(db, b))?;
@@ -59,7 +60,7 @@ impl Sector {
                         .map_err(|b| does_not_verify(db, b))?
                         .1;
                 }
-                keep_checkpoints(c, &mut st)?;
+                keep_checkpoints(resume.heads, &mut st)?;
                 let past = replay_deliveries(&entries, &mut node)?;
                 said.push(Said::Recovered {
                     recovered_inputs: past,

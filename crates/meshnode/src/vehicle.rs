@@ -57,9 +57,9 @@ impl Vehicle {
         let mut node = VehicleNode::new(&c.sector, name, &spec.roles, seals.clone());
         let log = match &c.db {
             Some(db) => {
-                let anchors = resume_anchors(c, db)?;
-                let (mut st, held) = open_log(db, &anchors, &id, s.config_text)?;
-                keep_checkpoints(c, &mut st)?;
+                let resume = resume_anchors(c, db)?;
+                let (mut st, held) = open_log(db, &resume.anchors, &id, s.config_text)?;
+                keep_checkpoints(resume.heads, &mut st)?;
                 for m in &held {
                     node.remember(m);
                 }

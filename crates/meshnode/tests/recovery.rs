@@ -537,6 +537,60 @@ fn a_mission_is_explained_into_the_stores_of_the_vehicles_that_took_it() {
     assert!(y.unverified() >= 3);
 }
 
+/// A second writer of a vehicle's record: its store, WAL and key moved aside while it runs
+/// (it keeps its open files and their locks) and copies put at their paths, then the vehicle
+/// started again beside the first. The copies are the genuine current state, so every
+/// anchor agrees; only the checkpoint file, out of the forger's reach, names the record. It
+/// is held locked by the running vehicle, and the twin is refused before it subscribes to
+/// anything; without checkpoints (the control) the twin starts.
+#[test]
+fn a_second_writer_of_a_vehicles_record_is_refused_by_its_checkpoint_file() {
+    for with_checkpoints in [true, false] {
+        let mut site = Site::new(if with_checkpoints {
+            "vehicle-twin"
+        } else {
+            "vehicle-twin-noheads"
+        });
+        site.vehicle_db = true;
+        site.vehicle_checkpoints = with_checkpoints;
+        site.start_all();
+        site.run_until(2.0);
+        let aside = site.dir.join("aside");
+        std::fs::create_dir_all(&aside).expect("a directory");
+        for end in [".db", ".db-wal", ".db-shm", ".db.key"] {
+            let name = format!("vehicle-3{end}");
+            if site.dir.join(&name).exists() {
+                std::fs::rename(site.dir.join(&name), aside.join(&name)).expect("moved aside");
+                std::fs::copy(aside.join(&name), site.dir.join(&name)).expect("copied back");
+            }
+        }
+        let text = site.config(3);
+        let config = Config::parse(&text).expect("a configuration");
+        let start = Start {
+            config: &config,
+            config_text: &text,
+            files: Files {
+                registry: Some(site.registry.clone()),
+                ..Files::default()
+            },
+            net: &site.net,
+            default_epoch: mesh::deploy::COMMAND_EPOCH,
+            id: 7,
+        };
+        let twin = Running::start(start, &mut site.bus);
+        if with_checkpoints {
+            match twin {
+                Err(meshnode::RoleError::Store(why)) => {
+                    assert!(why.contains("kept by another process"), "{why}")
+                }
+                other => panic!("a second writer of the record started: {other:?}"),
+            }
+        } else {
+            assert!(twin.is_ok(), "the control's twin starts: {twin:?}");
+        }
+    }
+}
+
 /// A vehicle's store is its own: another vehicle's is refused at the start.
 #[test]
 fn a_vehicle_refuses_another_vehicles_store() {

@@ -1054,11 +1054,19 @@ impl Node {
     }
 
     /// Appends the store's signed head to `path` now and after every commit
-    /// ([`Store::checkpoint_to`]).
+    /// ([`Store::checkpoint_to`]), holding the file locked.
     pub fn checkpoint_to(&mut self, path: &Path) -> Result<(), NodeError> {
+        let heads = store::HeadsFile::take(path)?;
+        self.keep_heads(path, heads)
+    }
+
+    /// [`Node::checkpoint_to`] with the checkpoint file at `path` already taken: a node takes
+    /// it before it starts ([`store::HeadsFile::take`]), so that a second writer of the same
+    /// record stops before it dispatches anything.
+    pub fn keep_heads(&mut self, path: &Path, heads: store::HeadsFile) -> Result<(), NodeError> {
         self.flush()?;
         self.writer
-            .checkpoint_to(path.to_path_buf())
+            .keep_heads(path.to_path_buf(), heads)
             .map_err(NodeError::Writer)
     }
 

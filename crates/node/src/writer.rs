@@ -16,7 +16,7 @@ pub(crate) type Entries = Vec<(&'static str, i64, String)>;
 enum Job {
     /// A group of entries, and when each part of it was staged (for the latency figures).
     Append(Entries, Vec<(Instant, usize)>),
-    Checkpoint(PathBuf),
+    Checkpoint(PathBuf, store::HeadsFile),
 }
 
 #[derive(Default)]
@@ -112,8 +112,12 @@ impl Writer {
         }
     }
 
-    pub(crate) fn checkpoint_to(&mut self, path: PathBuf) -> Result<(), String> {
-        self.hand(Job::Checkpoint(path))?;
+    pub(crate) fn keep_heads(
+        &mut self,
+        path: PathBuf,
+        heads: store::HeadsFile,
+    ) -> Result<(), String> {
+        self.hand(Job::Checkpoint(path, heads))?;
         self.wait()
     }
 
@@ -190,8 +194,8 @@ fn write(mut store: Store, from: &Receiver<Job>, shared: &Shared) {
                 Job::Append(entries, staged) => {
                     append_until_written(&mut store, &entries, shared).map(|()| Some(staged))
                 }
-                Job::Checkpoint(p) => store
-                    .checkpoint_to(&p)
+                Job::Checkpoint(p, heads) => store
+                    .keep_heads(heads)
                     .map(|()| None)
                     .map_err(|e| format!("{}: {e}", p.display())),
             }

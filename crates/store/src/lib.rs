@@ -82,6 +82,9 @@ pub enum StoreError {
     ReadOnly,
     /// Another process (or handle) has the store open to write.
     InUse(PathBuf),
+    /// The checkpoint file is kept by another process: a second writer of the same record
+    /// (a store copied to the path of one that is running, and started again) is refused.
+    HeadsInUse(PathBuf),
     /// An entry (`seq`, as it would have been) larger than a store takes
     /// ([`MAX_BODY`](block::MAX_BODY), 16 MiB): nothing of its batch was written.
     TooLarge {
@@ -152,6 +155,11 @@ impl fmt::Display for StoreError {
             StoreError::Moved { ours, file } => write!(
                 f,
                 "the store's head moved under its writer (entry {file} in the file, {ours} as this writer left it): another process wrote to it; nothing was written"
+            ),
+            StoreError::HeadsInUse(p) => write!(
+                f,
+                "the checkpoint file {} is kept by another process: this record already has a writer",
+                p.display()
             ),
             StoreError::InUse(p) => write!(
                 f,
@@ -486,6 +494,38 @@ fn read_key(store: &Path, store_key: &[u8; 32]) -> Result<(SigningKey, std::fs::
     Ok((key, file))
 }
 
+/// A checkpoint file, held with an exclusive advisory lock for as long as this value (or the
+/// store it is handed to) lives. The store's own key file is locked too, but that lock is on
+/// the file a name points to: copies of a running node's store and key put at its paths, and
+/// a second node started on them, took the copies' locks, and a vehicle flew its task twice
+/// (found by outside testing). The checkpoint file lives where the store's writer cannot
+/// write, so its lock names the record itself: one writer per record.
+#[derive(Debug)]
+pub struct HeadsFile {
+    file: std::fs::File,
+}
+
+impl HeadsFile {
+    /// Opens (creating if need be) and locks the checkpoint file at `path`; refused with
+    /// [`StoreError::HeadsInUse`] while another process keeps it.
+    pub fn take(path: &Path) -> Result<HeadsFile, StoreError> {
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| StoreError::Io(format!("opening {}: {e}", path.display())))?;
+        match file.try_lock() {
+            Ok(()) => Ok(HeadsFile { file }),
+            Err(std::fs::TryLockError::WouldBlock) => {
+                Err(StoreError::HeadsInUse(path.to_path_buf()))
+            }
+            Err(std::fs::TryLockError::Error(e)) => {
+                Err(StoreError::Io(format!("locking {}: {e}", path.display())))
+            }
+        }
+    }
+}
+
 impl Store {
     /// Creates a new store at `path`, with its key at [`key_path`]; refuses a path that
     /// exists.
@@ -790,14 +830,16 @@ impl Store {
     /// be), which an operator can keep, or copy, elsewhere: `verify` with it as an anchor
     /// catches a store rolled back to an earlier head, and locates an edit to a batch. A line
     /// is written after its commit is durable, so a checkpoint never names a head the store
-    /// could lose.
+    /// could lose. The file is held locked ([`HeadsFile::take`]).
     pub fn checkpoint_to(&mut self, path: &Path) -> Result<(), StoreError> {
-        let f = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(path)
-            .map_err(|e| StoreError::Io(format!("opening {}: {e}", path.display())))?;
-        self.checkpoints = Some(f);
+        self.keep_heads(HeadsFile::take(path)?)
+    }
+
+    /// [`Store::checkpoint_to`] with a checkpoint file already taken (a writer takes it
+    /// before it opens its store, so that a second writer of the same record stops before it
+    /// does anything).
+    pub fn keep_heads(&mut self, heads: HeadsFile) -> Result<(), StoreError> {
+        self.checkpoints = Some(heads.file);
         self.write_checkpoint()
     }
 
