@@ -85,6 +85,10 @@ enum Command {
         /// listed, with the command node's seal on each opened again.
         #[arg(long = "vehicle", value_name = "DB")]
         vehicles: Vec<PathBuf>,
+        /// The checkpoint file of each `--vehicle` store, in the same order: a store rolled
+        /// back to before a task it took is then refused.
+        #[arg(long = "vehicle-heads", value_name = "HEADS")]
+        vehicle_heads: Vec<PathBuf>,
         /// A key registry you trust: each authorisation's signature is checked against it
         /// too, not only against the registry the store recorded, and each forwarding seal
         /// against it instead.
@@ -751,6 +755,7 @@ fn main() -> ExitCode {
             json,
             sectors,
             vehicles,
+            vehicle_heads,
             registry,
             anchors,
         }) => explain(
@@ -758,7 +763,7 @@ fn main() -> ExitCode {
             &anchors,
             &mission,
             json,
-            (&sectors, &vehicles),
+            (&sectors, &vehicles, &vehicle_heads),
             registry.as_deref(),
         ),
         Some(Command::Replay {
@@ -1705,7 +1710,7 @@ fn explain(
     anchors: &AnchorArgs,
     mission: &str,
     json: bool,
-    (sector_dbs, vehicle_dbs): (&[std::path::PathBuf], &[std::path::PathBuf]),
+    (sector_dbs, vehicle_dbs, vehicle_heads): (&[PathBuf], &[PathBuf], &[PathBuf]),
     trusted: Option<&std::path::Path>,
 ) -> Result<()> {
     let trusted = match trusted {
@@ -1720,12 +1725,7 @@ fn explain(
     let mut x = node::explain::explain(&r, &entries, mission, trusted.as_ref())
         .map_err(|e| anyhow::anyhow!("{}: {e}", db.display()))?;
     let followed = mesh::deploy::graft_sectors(&mut x.evidence, &sectors);
-    for p in vehicle_dbs {
-        // Read once as verified (its chain, signed head and key file), as every store is.
-        let (_, _, v) = store::Store::read_verified_entries(p, &store::Anchors::default())
-            .map_err(|b| anyhow::anyhow!("{}: does not verify: {b}", p.display()))?;
-        x.follow_vehicle(&r, trusted.as_ref(), &v);
-    }
+    follow_vehicles(&mut x, &r, trusted.as_ref(), vehicle_dbs, vehicle_heads)?;
     // An authorisation that does not verify is printed as such, and the command fails, as
     // `audit verify` does: a script reading the exit code learns it too.
     let unverified = || {
@@ -1767,6 +1767,42 @@ fn explain(
 
 /// A checkpoint file taken, and where it is.
 type Heads = Option<(PathBuf, store::HeadsFile)>;
+
+/// Each vehicle store given, verified (its chain, signed head, key file, and its checkpoint
+/// file when one is given in the same place of `--vehicle-heads`: without it, an earlier
+/// genuine copy of a vehicle's store would hide a task it took), then followed.
+fn follow_vehicles(
+    x: &mut node::explain::Explanation,
+    r: &node::Replayed,
+    trusted: Option<&authority::Registry>,
+    dbs: &[PathBuf],
+    heads: &[PathBuf],
+) -> Result<()> {
+    if !heads.is_empty() && heads.len() != dbs.len() {
+        bail!(
+            "--vehicle-heads is given {} times for {} --vehicle stores: one for each, in the same order",
+            heads.len(),
+            dbs.len()
+        );
+    }
+    if heads.is_empty() && !dbs.is_empty() {
+        eprintln!("gswarm explain: the vehicle stores are read without their checkpoints (--vehicle-heads): an earlier copy of one would hide a task it took");
+    }
+    for (i, p) in dbs.iter().enumerate() {
+        let mut anchors = store::Anchors::default();
+        if let Some(h) = heads.get(i) {
+            anchors.checkpoints =
+                store::Anchors::checkpoints_from(&files::read(h, FileKind::Checkpoints)?)
+                    .map_err(|b| anyhow::anyhow!("{}: {b}", h.display()))?;
+        }
+        // Read once as verified, as every store is.
+        let (_, _, v) = store::Store::read_verified_entries(p, &anchors)
+            .map_err(|b| anyhow::anyhow!("{}: does not verify: {b}", p.display()))?;
+        x.follow_vehicle(r, trusted, &v)
+            .map_err(|why| anyhow::anyhow!("{}: {why}", p.display()))?;
+    }
+    Ok(())
+}
 
 /// The anchors a node's store is checked against before it resumes: the checkpoints written
 /// so far; and the checkpoint file, taken first, so that a second node on the same record (a

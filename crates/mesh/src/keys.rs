@@ -41,6 +41,13 @@ pub fn task_ack(sector: &str, vehicle: &str) -> String {
     format!("gswarm/{sector}/vehicle/{vehicle}/ack")
 }
 
+/// Where a vehicle's seal on a task it took is addressed: never published, only kept in its
+/// store, so that a copy of its acknowledgements (which it sends for every task it receives,
+/// acted on or not) cannot stand for it.
+pub fn task_took(sector: &str, vehicle: &str) -> String {
+    format!("gswarm/{sector}/vehicle/{vehicle}/took")
+}
+
 /// Whether `name` can stand as one chunk of a key (a sector's or a vehicle's name): not empty,
 /// and only letters, digits, `-`, `_` and `.` (no `/`, no wildcard).
 pub fn is_chunk(name: &str) -> bool {

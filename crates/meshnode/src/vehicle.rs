@@ -108,7 +108,12 @@ impl Vehicle {
                     // Committed before it is acted on: a crash in between loses the task
                     // (it is held, so a resend is acknowledged unflown), never flies it twice.
                     if let Some(st) = self.log.as_mut() {
-                        st.append([(TASK_TAKEN, 0, taken_entry(&mission_id, &key, &p, now))])?;
+                        // Its own seal on what it took: a store made by anyone else, fed a
+                        // genuine task off the bus, cannot carry it.
+                        let took = mesh::keys::task_took(&self.sector, &vehicle);
+                        let took = self.seals.seal(&took, &mission_id);
+                        let body = taken_entry(&mission_id, &key, &p, &took, now);
+                        st.append([(TASK_TAKEN, 0, body)])?;
                     }
                     said.push(Said::VehicleTask {
                         vehicle: vehicle.clone(),
@@ -203,12 +208,14 @@ fn open_log(
 }
 
 /// A task taken, as its store entry keeps it: the sealed text is the one whose seal opened
-/// (the bytes read as UTF-8, as the opening read them).
-fn taken_entry(mission: &str, key: &str, payload: &[u8], clock_s: f64) -> String {
+/// (the bytes read as UTF-8, as the opening read them), `took` the vehicle's own seal over
+/// the mission id, addressed to its `took` key.
+fn taken_entry(mission: &str, key: &str, payload: &[u8], took: &[u8], clock_s: f64) -> String {
     serde_json::json!({
         "mission": mission,
         "key": key,
         "sealed": String::from_utf8_lossy(payload),
+        "took": String::from_utf8_lossy(took),
         "clock_s": clock_s,
     })
     .to_string()

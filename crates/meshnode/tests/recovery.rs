@@ -502,7 +502,7 @@ fn a_mission_is_explained_into_the_stores_of_the_vehicles_that_took_it() {
         for v in 3..6 {
             assert_eq!(
                 x.follow_vehicle(&replayed, trusted, &read(&format!("vehicle-{v}.db"))),
-                1
+                Ok(1)
             );
         }
         x
@@ -520,7 +520,7 @@ fn a_mission_is_explained_into_the_stores_of_the_vehicles_that_took_it() {
     );
     assert!(
         x.render()
-            .contains("took its task on gswarm/s0/vehicle/s0-uav-1/task: sealed by node/command"),
+            .contains("took its task on gswarm/s0/vehicle/s0-uav-1/task: sealed by node/command, taken under its own seal"),
         "{}",
         x.render()
     );
@@ -529,12 +529,50 @@ fn a_mission_is_explained_into_the_stores_of_the_vehicles_that_took_it() {
     stranger.keys.retain(|k| k.holder != "node/command");
     let y = explain(Some(&stranger));
     assert!(y.taken.iter().all(|t| t.opened.is_err()));
-    assert!(
-        y.render().contains("ITS SEAL DOES NOT OPEN"),
-        "{}",
-        y.render()
-    );
+    assert!(y.render().contains("DOES NOT HOLD"), "{}", y.render());
     assert!(y.unverified() >= 3);
+    // A store someone else made for s0-uav-2 and fed its genuine sealed task off the bus:
+    // the command node's seal opens, but the vehicle's own seal on taking it is not there, or
+    // is another vehicle's (found by outside testing: the forged store read as uav-2's take).
+    let genuine = read("vehicle-4.db");
+    let other = read("vehicle-3.db");
+    let taken = |es: &[store::Entry]| -> serde_json::Value {
+        let e = es
+            .iter()
+            .find(|e| e.kind == node::kind::TASK_TAKEN)
+            .expect("a take");
+        serde_json::from_str(&e.body).expect("json")
+    };
+    let mut without = taken(&genuine);
+    without.as_object_mut().expect("an object").remove("took");
+    let mut borrowed = taken(&genuine);
+    borrowed["took"] = taken(&other)["took"].clone();
+    let config = genuine
+        .iter()
+        .find(|e| e.kind == node::kind::VEHICLE)
+        .expect("its id");
+    for (what, body) in [("without", without), ("borrowed", borrowed)] {
+        let forged = site.dir.join(format!("forged-{what}.db"));
+        let mut st = store::Store::create(&forged).expect("a store of the forger's own");
+        st.append([
+            (node::kind::VEHICLE, 0, config.body.clone()),
+            (node::kind::TASK_TAKEN, 0, body.to_string()),
+        ])
+        .expect("written");
+        drop(st);
+        let mut z = node::explain::explain(&replayed, &command, &mission, None).expect("explained");
+        assert_eq!(
+            z.follow_vehicle(&replayed, None, &read(&format!("forged-{what}.db"))),
+            Ok(1)
+        );
+        assert!(z.taken[0].opened.is_err(), "{what}: {:?}", z.taken);
+        assert!(z.unverified() >= 1, "{what}");
+    }
+    // Not a vehicle's store, or one vehicle's store twice: refused, not passed over.
+    let mut w = node::explain::explain(&replayed, &command, &mission, None).expect("explained");
+    assert!(w.follow_vehicle(&replayed, None, &command).is_err());
+    assert_eq!(w.follow_vehicle(&replayed, None, &genuine), Ok(1));
+    assert!(w.follow_vehicle(&replayed, None, &genuine).is_err());
 }
 
 /// A second writer of a vehicle's record: its store, WAL and key moved aside while it runs

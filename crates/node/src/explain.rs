@@ -125,6 +125,8 @@ pub struct Explanation {
     pub seals: Vec<SealRecord>,
     /// Its tasks as the vehicles that took them recorded them ([`Explanation::follow_vehicle`]).
     pub taken: Vec<VehicleTake>,
+    /// The vehicles whose stores were followed, in order.
+    pub followed: Vec<String>,
     /// Every change of the net the record holds, in order (empty: it ran one net).
     pub net_changes: Vec<NetVersion>,
     /// Each token of its evidence a firing made: the transition and the net version it
@@ -286,6 +288,7 @@ pub fn explain(
         safety,
         seals,
         taken: Vec::new(),
+        followed: Vec::new(),
         net_changes,
         fired_under,
     })
@@ -324,20 +327,29 @@ fn open_again(
 
 impl Explanation {
     /// Adds the tasks of this mission that a vehicle's store (`entries`, verified by the
-    /// caller) says it took, each with the command node's seal opened again against `trusted`,
-    /// else the registry of the replayed command store `r`; returns how many.
+    /// caller) says it took, each opened again against `trusted`, else the registry of the
+    /// replayed command store `r`: the command node's seal on the task, and the vehicle's own
+    /// seal on having taken it (its relay key, at its `took` address; a store that anyone
+    /// else made and fed a genuine task off the bus has none). Returns how many; refuses a
+    /// store that is not a vehicle's, or a vehicle already followed.
     pub fn follow_vehicle(
         &mut self,
         r: &Replayed,
         trusted: Option<&Registry>,
         entries: &[store::Entry],
-    ) -> usize {
+    ) -> Result<usize, String> {
         let registry = seal_registry(r, trusted);
-        let vehicle = entries
+        let Some(vehicle) = entries
             .iter()
             .find(|e| e.kind == kind::VEHICLE)
             .map(|e| text_of(&json_of(e), "vehicle"))
-            .unwrap_or_default();
+        else {
+            return Err("not a vehicle's store (no vehicle_config entry)".into());
+        };
+        if self.followed.contains(&vehicle) {
+            return Err(format!("vehicle {vehicle}'s store was given twice"));
+        }
+        self.followed.push(vehicle.clone());
         let before = self.taken.len();
         for e in entries.iter().filter(|e| e.kind == kind::TASK_TAKEN) {
             let v = json_of(e);
@@ -346,7 +358,7 @@ impl Explanation {
             }
             let key = text_of(&v, "key");
             let clock_s = v["clock_s"].as_f64().unwrap_or(0.0);
-            let opened = open_again(r, registry.as_ref(), &text_of(&v, "sealed"), &key, clock_s);
+            let opened = took_task(r, registry.as_ref(), &self.id, &vehicle, &v, &key, clock_s);
             self.taken.push(VehicleTake {
                 vehicle: vehicle.clone(),
                 seq: e.seq,
@@ -355,8 +367,56 @@ impl Explanation {
                 opened,
             });
         }
-        self.taken.len() - before
+        Ok(self.taken.len() - before)
     }
+}
+
+/// Whether a `task_taken` entry `v` of vehicle `vehicle` holds: the task arrived on that
+/// vehicle's own task key, sealed by a command node's relay key (`node/…`), and the vehicle's
+/// own seal says it took this mission. Who sealed the task, or the first thing that fails.
+fn took_task(
+    r: &Replayed,
+    registry: Option<&Registry>,
+    mission: &str,
+    vehicle: &str,
+    v: &Json,
+    key: &str,
+    clock_s: f64,
+) -> Result<String, String> {
+    let mut chunks = key.split('/');
+    let (sector, on) = match (
+        chunks.next(),
+        chunks.next(),
+        chunks.next(),
+        chunks.next(),
+        chunks.next(),
+    ) {
+        (Some("gswarm"), Some(s), Some("vehicle"), Some(id), Some("task")) => (s, id),
+        _ => return Err(format!("{key} is not a vehicle's task key")),
+    };
+    if on != vehicle {
+        return Err(format!("the task came on {on}'s key, not {vehicle}'s"));
+    }
+    let holder = open_again(r, registry, &text_of(v, "sealed"), key, clock_s)?;
+    if !holder.starts_with("node/") {
+        return Err(format!(
+            "the task was sealed by {holder}, not by a command node"
+        ));
+    }
+    let took_key = format!("gswarm/{sector}/vehicle/{vehicle}/took");
+    let took = v["took"]
+        .as_str()
+        .ok_or("no seal of the vehicle's own on it")?;
+    let by = open_again(r, registry, took, &took_key, clock_s)
+        .map_err(|why| format!("the vehicle's own seal: {why}"))?;
+    if by != format!("vehicle/{vehicle}") {
+        return Err(format!("taken under {by}'s seal, not vehicle/{vehicle}'s"));
+    }
+    let line: Json = serde_json::from_str(took).unwrap_or_default();
+    if line["line"].as_str() != Some(mission) {
+        return Err("the vehicle's own seal is on another mission".into());
+    }
+    Ok(holder)
 }
 
 /// The `sealed` entries whose forwarded token is about the mission's target, each opened
@@ -702,14 +762,14 @@ impl Explanation {
 
     /// Its tasks as the vehicles recorded taking them.
     fn render_taken(&self, s: &mut String) {
-        if self.taken.is_empty() {
+        if self.followed.is_empty() {
             return;
         }
         let _ = writeln!(s, "\nTaken by its vehicles (from their own stores):");
         for t in &self.taken {
             let verdict = match &t.opened {
-                Ok(holder) => format!("sealed by {}", shown(holder)),
-                Err(why) => format!("ITS SEAL DOES NOT OPEN: {}", shown(why)),
+                Ok(holder) => format!("sealed by {}, taken under its own seal", shown(holder)),
+                Err(why) => format!("DOES NOT HOLD: {}", shown(why)),
             };
             let _ = writeln!(
                 s,
@@ -719,6 +779,15 @@ impl Explanation {
                 shown(&t.key),
                 t.seq
             );
+        }
+        for v in &self.followed {
+            if !self.taken.iter().any(|t| t.vehicle == *v) {
+                let _ = writeln!(
+                    s,
+                    "             {} : its store holds no task of this mission",
+                    shown(v)
+                );
+            }
         }
     }
 
