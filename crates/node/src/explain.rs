@@ -397,7 +397,22 @@ fn took_task(
     if on != vehicle {
         return Err(format!("the task came on {on}'s key, not {vehicle}'s"));
     }
-    let holder = open_again(r, registry, &text_of(v, "sealed"), key, clock_s)?;
+    let task = text_of(v, "sealed");
+    let holder = open_again(r, registry, &task, key, clock_s)?;
+    // The task itself names this mission (its line carries the id in a payload field).
+    let sealed: Json = serde_json::from_str(&task).unwrap_or_default();
+    let names_it = netspec::parse_inputs(sealed["line"].as_str().unwrap_or(""))
+        .into_iter()
+        .filter_map(Result::ok)
+        .filter_map(|ev| ev.token)
+        .any(|d| {
+            d.payload
+                .iter()
+                .any(|(_, x)| matches!(x, Value::Str(m) if **m == *mission))
+        });
+    if !names_it {
+        return Err("the sealed task is not one of this mission".into());
+    }
     if !holder.starts_with("node/") {
         return Err(format!(
             "the task was sealed by {holder}, not by a command node"

@@ -848,6 +848,11 @@ impl Store {
         if let Some(f) = self.checkpoints.as_mut() {
             f.write_all(format!("{line}\n").as_bytes())
                 .map_err(|e| StoreError::Io(format!("writing a checkpoint: {e}")))?;
+            // Synced before the commit counts as done: an unsynced line lost to a power cut
+            // left the file a commit behind its store, and a copy of the store from before
+            // that commit then passed it (an outside review's).
+            f.sync_data()
+                .map_err(|e| StoreError::Io(format!("syncing a checkpoint: {e}")))?;
         }
         Ok(())
     }
