@@ -442,8 +442,9 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
                 &base(
                     "vehicle",
                     &format!(
-                        "sector = \"{s}\"\nslot = {slot}\nkey = \"{}\"\n{sealing}",
-                        dir.join(format!("{s}-{name}.key")).display()
+                        "sector = \"{s}\"\nslot = {slot}\nkey = \"{}\"\ndb = \"{}\"\n{sealing}",
+                        dir.join(format!("{s}-{name}.key")).display(),
+                        dir.join(format!("vehicle-{s}-{slot}.db")).display()
                     ),
                 ),
             );
@@ -661,6 +662,30 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
             "{l} missing from {across:?}"
         );
     }
+    // And into the stores of the vehicles that took it: each of s0's three tasks, sealed by
+    // the command node's relay key and taken under the vehicle's own.
+    let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
+    c.args(["explain", "--json"]).arg(&db).arg(&mission);
+    for slot in 0..3 {
+        c.arg("--vehicle")
+            .arg(dir.join(format!("vehicle-s0-{slot}.db")));
+    }
+    let out = c.output().expect("gswarm explain");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let taken = v["taken_by_vehicles"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    assert_eq!(taken.len(), 3, "{taken:?}");
+    assert!(
+        taken.iter().all(|t| t["sealed_by"] == "node/command"),
+        "{taken:?}"
+    );
 }
 
 /// A sector cut off on the real middleware: sector s1 and its vehicles hang off their own
