@@ -357,16 +357,37 @@ fn resume_anchors(c: &Config, db: &std::path::Path) -> Result<Resume, RoleError>
     })
 }
 
-/// After every commit of `st`, its signed head goes to the checkpoint file taken.
-fn keep_checkpoints(
-    heads: Option<(std::path::PathBuf, store::HeadsFile)>,
-    st: &mut store::Store,
-) -> Result<(), RoleError> {
-    if let Some((p, h)) = heads {
+/// A sector's or vehicle's own store at `db` (the command node's is a `node::Node`, which
+/// verifies its own): its checkpoint file taken first, the store opened and verified
+/// against it (chain, signed head, key file, checkpoints), marked with `mark` (kind, body)
+/// when it holds no entry of that kind yet, `accept`ed by its node (refused: nothing is
+/// written to the checkpoint file), and its signed head kept in the checkpoint file after
+/// every commit from here on. The entries returned are the very ones verified (a forger's
+/// write between a verification and a second read would be used unchecked).
+fn open_own_store(
+    c: &Config,
+    db: &std::path::Path,
+    mark: (&'static str, String),
+    accept: impl FnOnce(&[store::Entry]) -> Result<(), RoleError>,
+) -> Result<(store::Store, Vec<store::Entry>), RoleError> {
+    let resume = resume_anchors(c, db)?;
+    let mut st = store::patiently(|| store::Store::open_or_create(db), &mut |_| {})?;
+    let verified = |st: &mut store::Store| {
+        st.verified_entries(&resume.anchors)
+            .map(|(_, entries)| entries)
+            .map_err(|b| does_not_verify(db, b))
+    };
+    let mut entries = verified(&mut st)?;
+    if !entries.iter().any(|e| e.kind == mark.0) {
+        st.append([(mark.0, 0, mark.1)])?;
+        entries = verified(&mut st)?;
+    }
+    accept(&entries)?;
+    if let Some((p, h)) = resume.heads {
         st.keep_heads(h)
             .map_err(|e| RoleError::Store(format!("{}: {e}", p.display())))?;
     }
-    Ok(())
+    Ok((st, entries))
 }
 
 /// A store that does not verify, as a node refuses it.

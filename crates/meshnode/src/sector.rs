@@ -2,10 +2,7 @@
 //! again until the command node acknowledges them; with a store, every delivery committed
 //! before the sector acts on it, and replayed after a restart.
 
-use crate::{
-    does_not_verify, keep_checkpoints, resume_anchors, Config, EverySecond, Files, RoleError, Said,
-    Start,
-};
+use crate::{does_not_verify, open_own_store, Config, EverySecond, Files, RoleError, Said, Start};
 use mesh::bus::{Bus, NodeId};
 use mesh::deploy::SectorNode;
 use std::path::Path;
@@ -44,23 +41,10 @@ impl Sector {
                 // What it replays is evidence: a store whose chain, head or seals do not
                 // hold (an entry edited, deleted or cut off) is refused, not replayed. The
                 // store checked is the one open here, not whatever is at the path.
-                let resume = resume_anchors(c, db)?;
-                let mut st = store::patiently(|| store::Store::open_or_create(db), &mut |_| {})?;
-                // Replayed from the very entries verified (a forger's write in between
-                // would be replayed unchecked); its own configuration first, when the store
-                // is new.
-                let anchors = resume.anchors;
-                let (_, mut entries) = st
-                    .verified_entries(&anchors)
-                    .map_err(|b| does_not_verify(db, b))?;
-                if !entries.iter().any(|e| e.kind == SECTOR_CONFIG) {
-                    st.append([(SECTOR_CONFIG, 0, s.config_text.to_string())])?;
-                    entries = st
-                        .verified_entries(&anchors)
-                        .map_err(|b| does_not_verify(db, b))?
-                        .1;
-                }
-                keep_checkpoints(resume.heads, &mut st)?;
+                // Replayed from the very entries verified; its own configuration first,
+                // when the store is new.
+                let mark = (SECTOR_CONFIG, s.config_text.to_string());
+                let (st, entries) = open_own_store(c, db, mark, |_| Ok(()))?;
                 let past = replay_deliveries(&entries, &mut node)?;
                 said.push(Said::Recovered {
                     recovered_inputs: past,

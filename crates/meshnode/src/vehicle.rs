@@ -4,7 +4,7 @@
 //! it, and a restart holds those missions again: a copy of a task it already flew, replayed
 //! by any process that can publish on the bus (seals carry no nonce), is not flown again.
 
-use crate::{does_not_verify, keep_checkpoints, resume_anchors, RoleError, Said, Start};
+use crate::{open_own_store, RoleError, Said, Start};
 use mesh::bus::{Bus, NodeId};
 use mesh::deploy::{Happening, Seals, VehicleNode};
 
@@ -57,9 +57,7 @@ impl Vehicle {
         let mut node = VehicleNode::new(&c.sector, name, &spec.roles, seals.clone());
         let log = match &c.db {
             Some(db) => {
-                let resume = resume_anchors(c, db)?;
-                let (mut st, held) = open_log(db, &resume.anchors, &id, s.config_text)?;
-                keep_checkpoints(resume.heads, &mut st)?;
+                let (st, held) = open_log(c, db, &id, s.config_text)?;
                 for m in &held {
                     node.remember(m);
                 }
@@ -157,39 +155,34 @@ impl Vehicle {
     }
 }
 
-/// The vehicle's store at `db`, verified (chain, signed head, its key file, `anchors`), and the
-/// missions it took, read from the very entries verified. A new store is marked with the
-/// vehicle's id and configuration; a store of another vehicle is refused.
+/// The vehicle's store at `db`, opened and verified as every recording node's own is
+/// ([`open_own_store`]), and the missions it took, read from the very entries verified. A new
+/// store is marked with the vehicle's id and configuration; a store of another vehicle is
+/// refused.
 fn open_log(
+    c: &crate::Config,
     db: &std::path::Path,
-    anchors: &store::Anchors,
     id: &str,
     config_text: &str,
 ) -> Result<(store::Store, Vec<String>), RoleError> {
-    let mut st = store::patiently(|| store::Store::open_or_create(db), &mut |_| {})?;
-    let (_, mut entries) = st
-        .verified_entries(anchors)
-        .map_err(|b| does_not_verify(db, b))?;
-    match entries.iter().find(|e| e.kind == VEHICLE_CONFIG) {
-        Some(e) => {
-            let v: serde_json::Value = serde_json::from_str(&e.body).unwrap_or_default();
-            if v["vehicle"].as_str() != Some(id) {
-                return Err(RoleError::Config(format!(
-                    "{} is the store of vehicle {}, not of {id}",
-                    db.display(),
-                    v["vehicle"]
-                )));
-            }
+    let mark = serde_json::json!({"vehicle": id, "config": config_text}).to_string();
+    // Another vehicle's store is refused before its head goes into this one's checkpoints.
+    let theirs = |entries: &[store::Entry]| {
+        let marked = entries
+            .iter()
+            .find(|e| e.kind == VEHICLE_CONFIG)
+            .map(|e| serde_json::from_str::<serde_json::Value>(&e.body).unwrap_or_default())
+            .unwrap_or_default();
+        if marked["vehicle"].as_str() == Some(id) {
+            return Ok(());
         }
-        None => {
-            let body = serde_json::json!({"vehicle": id, "config": config_text}).to_string();
-            st.append([(VEHICLE_CONFIG, 0, body)])?;
-            entries = st
-                .verified_entries(anchors)
-                .map_err(|b| does_not_verify(db, b))?
-                .1;
-        }
-    }
+        Err(RoleError::Config(format!(
+            "{} is the store of vehicle {}, not of {id}",
+            db.display(),
+            marked["vehicle"]
+        )))
+    };
+    let (st, entries) = open_own_store(c, db, (VEHICLE_CONFIG, mark), theirs)?;
     let held = entries
         .iter()
         .filter(|e| e.kind == TASK_TAKEN)
