@@ -400,16 +400,11 @@ fn took_task(
     let task = text_of(v, "sealed");
     let holder = open_again(r, registry, &task, key, clock_s)?;
     // The task itself names this mission (its line carries the id in a payload field).
-    let sealed: Json = serde_json::from_str(&task).unwrap_or_default();
-    let names_it = netspec::parse_inputs(sealed["line"].as_str().unwrap_or(""))
-        .into_iter()
-        .filter_map(Result::ok)
-        .filter_map(|ev| ev.token)
-        .any(|d| {
-            d.payload
-                .iter()
-                .any(|(_, x)| matches!(x, Value::Str(m) if **m == *mission))
-        });
+    let names_it = sealed_tokens(&task).into_iter().any(|d| {
+        d.payload
+            .iter()
+            .any(|(_, x)| matches!(x, Value::Str(m) if **m == *mission))
+    });
     if !names_it {
         return Err("the sealed task is not one of this mission".into());
     }
@@ -453,11 +448,8 @@ fn seals_about(
         .filter_map(|e| {
             let v = json_of(e);
             let text = v["sealed"].as_str()?.to_string();
-            let inner: Json = serde_json::from_str(&text).unwrap_or_default();
-            let about = netspec::parse_inputs(inner["line"].as_str().unwrap_or(""))
+            let about = sealed_tokens(&text)
                 .into_iter()
-                .filter_map(Result::ok)
-                .filter_map(|ev| ev.token)
                 .any(|d| matches!(d.payload.get("target"), Some(Value::Str(t)) if **t == **target));
             if !about {
                 return None;
@@ -474,6 +466,17 @@ fn seals_about(
                 opened,
             })
         })
+        .collect()
+}
+
+/// The tokens of the line a sealed message carries, as read (whether its seal holds is
+/// checked apart, by [`open_again`]).
+fn sealed_tokens(sealed: &str) -> Vec<tbcspn::TokenDraft> {
+    let inner: Json = serde_json::from_str(sealed).unwrap_or_default();
+    netspec::parse_inputs(inner["line"].as_str().unwrap_or(""))
+        .into_iter()
+        .filter_map(Result::ok)
+        .filter_map(|ev| ev.token)
         .collect()
 }
 
