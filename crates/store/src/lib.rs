@@ -709,11 +709,7 @@ impl Store {
     /// [`Store::verify`], waiting while another process's lock keeps the store from being
     /// read, as [`verify_patiently`] does.
     pub fn verify_patiently(&mut self, anchors: &Anchors) -> Result<Verified, Broken> {
-        wait_out_locks(
-            || self.verify(anchors),
-            |b| matches!(b, Broken::Locked { .. }),
-            &mut |_| {},
-        )
+        verdict_through_locks(|| self.verify(anchors))
     }
 
     /// [`Store::read_verified`], handing back the entries verified, read once: what the
@@ -747,15 +743,11 @@ impl Store {
         &mut self,
         anchors: &Anchors,
     ) -> Result<(Verified, Vec<Entry>), Broken> {
-        wait_out_locks(
-            || {
-                let mut entries = Vec::new();
-                let verified = self.visit_verified(anchors, &mut |e| entries.push(e))?;
-                Ok((verified, entries))
-            },
-            |b| matches!(b, Broken::Locked { .. }),
-            &mut |_| {},
-        )
+        verdict_through_locks(|| {
+            let mut entries = Vec::new();
+            let verified = self.visit_verified(anchors, &mut |e| entries.push(e))?;
+            Ok((verified, entries))
+        })
     }
 
     /// Verifies this store, telling `visit` every entry as it is read and before it is
@@ -1110,11 +1102,7 @@ pub fn patiently<T>(
 /// [`verify`], waiting while another process's lock keeps the store from being read
 /// ([`Broken::Locked`]): a lock is no verdict, so it neither passes the store nor refuses it.
 pub fn verify_patiently(path: &Path, anchors: &Anchors) -> Result<Verified, Broken> {
-    wait_out_locks(
-        || verify(path, anchors),
-        |b| matches!(b, Broken::Locked { .. }),
-        &mut |_| {},
-    )
+    verdict_through_locks(|| verify(path, anchors))
 }
 
 /// [`Store::read_verified_entries`], waiting while another process's lock keeps the store
@@ -1123,11 +1111,14 @@ pub fn read_verified_entries_patiently(
     path: &Path,
     anchors: &Anchors,
 ) -> Result<(Store, Verified, Vec<Entry>), Broken> {
-    wait_out_locks(
-        || Store::read_verified_entries(path, anchors),
-        |b| matches!(b, Broken::Locked { .. }),
-        &mut |_| {},
-    )
+    verdict_through_locks(|| Store::read_verified_entries(path, anchors))
+}
+
+/// `op`, a verification, tried again while another process's lock keeps the store from
+/// being read ([`Broken::Locked`]): a lock is no verdict, so it neither passes the store nor
+/// refuses it.
+fn verdict_through_locks<T>(op: impl FnMut() -> Result<T, Broken>) -> Result<T, Broken> {
+    wait_out_locks(op, |b| matches!(b, Broken::Locked { .. }), &mut |_| {})
 }
 
 /// The one retry loop behind [`patiently`] and [`verify_patiently`].
