@@ -621,19 +621,27 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
             _ => None,
         })
         .expect("s0's mission");
-    let labels = |sector_db: Option<&Path>| -> Vec<String> {
-        let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
-        c.args(["explain", "--json"]).arg(&db).arg(&mission);
-        if let Some(s) = sector_db {
-            c.arg("--sector").arg(s);
-        }
-        let out = c.output().expect("gswarm explain");
+    // `gswarm explain --json` on the command store, with `more` arguments; it must succeed.
+    let explained = |more: &[&std::ffi::OsStr]| -> serde_json::Value {
+        let out = Command::new(env!("CARGO_BIN_EXE_gswarm"))
+            .args(["explain", "--json"])
+            .arg(&db)
+            .arg(&mission)
+            .args(more)
+            .output()
+            .expect("gswarm explain");
         assert!(
             out.status.success(),
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+        serde_json::from_slice(&out.stdout).expect("json")
+    };
+    let labels = |sector_db: Option<&Path>| -> Vec<String> {
+        let v = match sector_db {
+            Some(s) => explained(&["--sector".as_ref(), s.as_os_str()]),
+            None => explained(&[]),
+        };
         let mut labels = Vec::new();
         let mut stack = vec![&v["evidence"]];
         while let Some(n) = stack.pop() {
@@ -664,19 +672,14 @@ fn a_killed_command_node_resumes_from_its_store_without_losing_or_repeating_a_mi
     }
     // And into the stores of the vehicles that took it: each of s0's three tasks, sealed by
     // the command node's relay key and taken under the vehicle's own.
-    let mut c = Command::new(env!("CARGO_BIN_EXE_gswarm"));
-    c.args(["explain", "--json"]).arg(&db).arg(&mission);
-    for slot in 0..3 {
-        c.arg("--vehicle")
-            .arg(dir.join(format!("vehicle-s0-{slot}.db")));
+    let stores: Vec<std::path::PathBuf> = (0..3)
+        .map(|slot| dir.join(format!("vehicle-s0-{slot}.db")))
+        .collect();
+    let mut more: Vec<&std::ffi::OsStr> = Vec::new();
+    for p in &stores {
+        more.extend(["--vehicle".as_ref(), p.as_os_str()]);
     }
-    let out = c.output().expect("gswarm explain");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let v = explained(&more);
     let taken = v["taken_by_vehicles"]
         .as_array()
         .cloned()
