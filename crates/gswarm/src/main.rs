@@ -1808,28 +1808,17 @@ fn follow_vehicles(
 /// so far; and the checkpoint file, taken first, so that a second node on the same record (a
 /// copy of a running node's store put at its path) is refused before it dispatches anything.
 fn checkpoint_anchors(a: &NodeArgs, db: &std::path::Path) -> Result<(store::Anchors, Heads)> {
-    let heads = match &a.checkpoints {
-        Some(p) => Some((
-            p.clone(),
-            store::HeadsFile::take(p).map_err(|e| anyhow::anyhow!("{e}"))?,
-        )),
-        None => None,
+    let Some(p) = &a.checkpoints else {
+        return Ok((store::Anchors::default(), None));
     };
-    Ok((checkpoint_text_anchors(a, db)?, heads))
-}
-
-fn checkpoint_text_anchors(a: &NodeArgs, db: &std::path::Path) -> Result<store::Anchors> {
+    let heads = store::HeadsFile::take(p).map_err(|e| anyhow::anyhow!("{e}"))?;
     // The checkpoints written so far anchor the store it resumes on: one rolled back (a
     // deleted or cut WAL, an old copy) or rewritten is refused, and so is a store that is
     // gone while its checkpoints say it had entries.
-    let text = match a.checkpoints.as_ref().filter(|p| p.exists()) {
-        Some(p) => Some(files::read(p, FileKind::Checkpoints)?),
-        None => None,
-    };
-    store::Anchors::for_resuming(db, text.as_deref()).map_err(|b| {
-        let p = a.checkpoints.as_deref().unwrap_or(db);
-        anyhow::anyhow!("{} (checkpoints {}): {b}", db.display(), p.display())
-    })
+    let text = files::read(p, FileKind::Checkpoints)?;
+    let anchors = store::Anchors::for_resuming(db, Some(&text))
+        .map_err(|b| anyhow::anyhow!("{} (checkpoints {}): {b}", db.display(), p.display()))?;
+    Ok((anchors, Some((p.clone(), heads))))
 }
 
 /// The lines of the feed a restarted node has not recorded yet.
